@@ -1,0 +1,263 @@
+//! A body model in the SMPL / SMPL-X `.npz` layout.
+//!
+//! The arrays are kept exactly as the files store them (in f64, C order) so that a
+//! licensed SMPL-X file and odah's built-in body follow one code path.
+
+use crate::formats::npy::{self, Array, DType};
+use crate::{Error, Result};
+use std::path::Path;
+
+/// Part labels of the built-in body, used to colour outfits and for segmentation
+/// masks. Stored per vertex in the optional `part_labels` array as the index here.
+pub const PART_NAMES: [&str; 7] = ["head", "torso", "arms", "hands", "legs", "feet", "skates"];
+
+/// Arrays of a linear-blend-skinned body model, in the SMPL-X npz layout.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyModel {
+    /// Number of vertices V.
+    pub num_verts: usize,
+    /// Number of joints J.
+    pub num_joints: usize,
+    /// Number of shape directions S.
+    pub num_betas: usize,
+    /// Rest-pose template `[V,3]`, metres, Y up.
+    pub v_template: Vec<f64>,
+    /// Triangles `[T,3]`, counter-clockwise seen from outside.
+    pub faces: Vec<u32>,
+    /// Shape blend directions `[V,3,S]`.
+    pub shapedirs: Vec<f64>,
+    /// Pose-corrective directions `[V,3,P]` with P = 9(J−1), as files store them.
+    pub posedirs: Option<Vec<f64>>,
+    /// Joint regressor `[J,V]`, dense.
+    pub j_regressor: Vec<f64>,
+    /// Skinning weights `[V,J]`.
+    pub weights: Vec<f64>,
+    /// Parent of each joint; `None` for the root (joint 0).
+    pub parents: Vec<Option<usize>>,
+    /// Optional per-vertex index into [`PART_NAMES`].
+    pub part_labels: Option<Vec<u8>>,
+}
+
+fn take(arrays: &mut Vec<(String, Array)>, name: &str) -> Option<Array> {
+    let i = arrays.iter().position(|(n, _)| n == name)?;
+    Some(arrays.swap_remove(i).1)
+}
+
+fn expect_shape(
+    path: &Path,
+    name: &str,
+    a: &Array,
+    want: &[Option<usize>],
+    desc: &str,
+) -> Result<()> {
+    let ok = a.shape.len() == want.len()
+        && a.shape
+            .iter()
+            .zip(want)
+            .all(|(&d, w)| w.is_none_or(|w| w == d));
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::format(
+            path,
+            format!("array '{name}' has shape {:?}, expected {desc}", a.shape),
+        ))
+    }
+}
+
+impl BodyModel {
+    /// Loads an SMPL / SMPL-X style `.npz`. Extra arrays (hand PCA, landmarks, …)
+    /// are ignored; the required ones are checked against each other.
+    pub fn load_npz(path: &Path) -> Result<BodyModel> {
+        let mut arrays = npy::read_npz(path)?;
+        let missing = |n: &str| {
+            Error::format(
+                path,
+                format!("array '{n}' is missing (required by the SMPL-X layout)"),
+            )
+        };
+        let vt = take(&mut arrays, "v_template").ok_or_else(|| missing("v_template"))?;
+        expect_shape(path, "v_template", &vt, &[None, Some(3)], "[V,3]")?;
+        let v = vt.shape[0];
+        let f = take(&mut arrays, "f").ok_or_else(|| missing("f"))?;
+        expect_shape(path, "f", &f, &[None, Some(3)], "[T,3]")?;
+        let jr = take(&mut arrays, "J_regressor").ok_or_else(|| missing("J_regressor"))?;
+        expect_shape(
+            path,
+            "J_regressor",
+            &jr,
+            &[None, Some(v)],
+            &format!("[J,{v}] (dense)"),
+        )?;
+        let j = jr.shape[0];
+        let w = take(&mut arrays, "weights").ok_or_else(|| missing("weights"))?;
+        expect_shape(
+            path,
+            "weights",
+            &w,
+            &[Some(v), Some(j)],
+            &format!("[{v},{j}]"),
+        )?;
+        let sd = take(&mut arrays, "shapedirs").ok_or_else(|| missing("shapedirs"))?;
+        expect_shape(
+            path,
+            "shapedirs",
+            &sd,
+            &[Some(v), Some(3), None],
+            &format!("[{v},3,S]"),
+        )?;
+        let s = sd.shape[2];
+        let kt = take(&mut arrays, "kintree_table").ok_or_else(|| missing("kintree_table"))?;
+        expect_shape(
+            path,
+            "kintree_table",
+            &kt,
+            &[Some(2), Some(j)],
+            &format!("[2,{j}]"),
+        )?;
+        let p = 9 * j.saturating_sub(1);
+        let posedirs = match take(&mut arrays, "posedirs") {
+            None => None,
+            Some(pd) => {
+                expect_shape(
+                    path,
+                    "posedirs",
+                    &pd,
+                    &[Some(v), Some(3), Some(p)],
+                    &format!("[{v},3,{p}]"),
+                )?;
+                Some(pd.data)
+            }
+        };
+        let part_labels = match take(&mut arrays, "part_labels") {
+            None => None,
+            Some(pl) => {
+                expect_shape(path, "part_labels", &pl, &[Some(v)], &format!("[{v}]"))?;
+                let mut out = Vec::with_capacity(v);
+                for (i, &x) in pl.data.iter().enumerate() {
+                    if x < 0.0 || x as usize >= PART_NAMES.len() || x.fract() != 0.0 {
+                        return Err(Error::format(
+                            path,
+                            format!(
+                                "part_labels[{i}] = {x}, expected an integer in 0..{}",
+                                PART_NAMES.len()
+                            ),
+                        ));
+                    }
+                    out.push(x as u8);
+                }
+                Some(out)
+            }
+        };
+        let nv = v as f64;
+        for (i, &x) in f.data.iter().enumerate() {
+            if x < 0.0 || x >= nv || x.fract() != 0.0 {
+                return Err(Error::format(
+                    path,
+                    format!(
+                        "f[{}][{}] = {x} is not a vertex index in 0..{v}",
+                        i / 3,
+                        i % 3
+                    ),
+                ));
+            }
+        }
+        // kintree_table row 0 holds parents; the root's is -1 or u32::MAX (4294967295).
+        let mut parents = Vec::with_capacity(j);
+        for (i, &pv) in kt.data[..j].iter().enumerate() {
+            if i == 0 {
+                parents.push(None);
+                continue;
+            }
+            if pv < 0.0 || pv as usize >= i || pv.fract() != 0.0 {
+                return Err(Error::format(
+                    path,
+                    format!("kintree_table[0][{i}] = {pv}: the parent of joint {i} must be a joint before it (0..{i})"),
+                ));
+            }
+            parents.push(Some(pv as usize));
+        }
+        for (name, data) in [
+            ("v_template", &vt.data),
+            ("shapedirs", &sd.data),
+            ("weights", &w.data),
+            ("J_regressor", &jr.data),
+        ] {
+            if let Some(i) = data.iter().position(|x| !x.is_finite()) {
+                return Err(Error::format(
+                    path,
+                    format!("array '{name}' holds a non-finite value at flat index {i}"),
+                ));
+            }
+        }
+        Ok(BodyModel {
+            num_verts: v,
+            num_joints: j,
+            num_betas: s,
+            v_template: vt.data,
+            faces: f.data.iter().map(|&x| x as u32).collect(),
+            shapedirs: sd.data,
+            posedirs,
+            j_regressor: jr.data,
+            weights: w.data,
+            parents,
+            part_labels,
+        })
+    }
+
+    /// Writes the model as an SMPL-X style `.npz` (float64 arrays, `f` as uint32,
+    /// root parent stored as 4294967295 like real files).
+    pub fn save_npz(&self, path: &Path) -> Result<()> {
+        let (v, j, s) = (self.num_verts, self.num_joints, self.num_betas);
+        let mut kt = Vec::with_capacity(2 * j);
+        kt.extend(
+            self.parents
+                .iter()
+                .map(|p| p.map_or(u32::MAX as f64, |p| p as f64)),
+        );
+        kt.extend((0..j).map(|i| i as f64));
+        let vt = Array::new(vec![v, 3], self.v_template.clone(), DType::F64);
+        let f = Array::new(
+            vec![self.faces.len() / 3, 3],
+            self.faces.iter().map(|&x| x as f64).collect(),
+            DType::U32,
+        );
+        let sd = Array::new(vec![v, 3, s], self.shapedirs.clone(), DType::F64);
+        let jr = Array::new(vec![j, v], self.j_regressor.clone(), DType::F64);
+        let w = Array::new(vec![v, j], self.weights.clone(), DType::F64);
+        let kta = Array::new(vec![2, j], kt, DType::U32);
+        let pd = self
+            .posedirs
+            .as_ref()
+            .map(|p| Array::new(vec![v, 3, 9 * (j - 1)], p.clone(), DType::F64));
+        let pl = self
+            .part_labels
+            .as_ref()
+            .map(|l| Array::new(vec![v], l.iter().map(|&x| x as f64).collect(), DType::U8));
+        let mut list: Vec<(&str, &Array)> = vec![
+            ("v_template", &vt),
+            ("f", &f),
+            ("shapedirs", &sd),
+            ("J_regressor", &jr),
+            ("weights", &w),
+            ("kintree_table", &kta),
+        ];
+        if let Some(pd) = &pd {
+            list.push(("posedirs", pd));
+        }
+        if let Some(pl) = &pl {
+            list.push(("part_labels", pl));
+        }
+        npy::write_npz(path, &list)
+    }
+
+    /// The largest number of non-zero skin influences of any vertex: the K for
+    /// which top-K skinning is exact.
+    pub fn max_influences(&self) -> usize {
+        self.weights
+            .chunks(self.num_joints)
+            .map(|row| row.iter().filter(|&&w| w != 0.0).count())
+            .max()
+            .unwrap_or(0)
+    }
+}

@@ -1,0 +1,1 @@
+//! Vulkan through ash: context, memory, shaders and passes.

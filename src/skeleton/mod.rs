@@ -1,0 +1,1 @@
+//! OpenSim skeletal models and their forward kinematics.
