@@ -1,1 +1,15 @@
-//! Vulkan through ash: context, memory, shaders and passes.
+//! Vulkan through ash: context, memory, shaders, passes and timing.
+//!
+//! Data stays on the device between passes; the host sees only inputs, the
+//! small results it asked for, and final outputs.
+
+pub mod buffer;
+pub mod context;
+pub mod pipeline;
+pub mod shaders;
+pub mod timing;
+
+pub use buffer::Buffer;
+pub use context::{Context, ContextOptions, DeviceChoice};
+pub use pipeline::{compute_barrier, ComputePipeline};
+pub use timing::Timer;

@@ -1,0 +1,461 @@
+//! The Vulkan instance, the chosen device, its queue and memory allocator.
+//!
+//! odah is headless: no surface, no swapchain. One compute+graphics queue is
+//! enough for batched passes; everything recorded for a batch goes into one
+//! command buffer and is submitted once.
+
+use crate::{Error, Result};
+use ash::vk;
+use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
+use std::ffi::{c_void, CStr};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+
+/// What the user needs to do when no Vulkan driver can be loaded or no device is found.
+pub const INSTALL_HINT: &str = "no Vulkan driver found. On Debian/Ubuntu install the loader and \
+Mesa's software driver with:  apt-get install libvulkan1 mesa-vulkan-drivers  (and a GPU vendor \
+driver for hardware acceleration)";
+
+/// Which device to use, as given by `--device` or `ODAH_DEVICE`.
+#[derive(Debug, Clone, Default)]
+pub enum DeviceChoice {
+    /// Discrete GPU, else integrated, else virtual, else CPU (lavapipe).
+    #[default]
+    Auto,
+    /// The n-th device as listed by `odah devices`.
+    Index(usize),
+    /// The first device whose name contains this text (case-insensitive).
+    Name(String),
+}
+
+impl DeviceChoice {
+    /// Parses `--device` / `ODAH_DEVICE`: a number selects by index, anything else by name.
+    pub fn parse(s: &str) -> DeviceChoice {
+        let s = s.trim();
+        if s.is_empty() || s.eq_ignore_ascii_case("auto") {
+            DeviceChoice::Auto
+        } else if let Ok(i) = s.parse() {
+            DeviceChoice::Index(i)
+        } else {
+            DeviceChoice::Name(s.to_string())
+        }
+    }
+
+    /// `explicit` if given, else `ODAH_DEVICE`, else automatic.
+    pub fn from_env_or(explicit: Option<&str>) -> DeviceChoice {
+        match explicit {
+            Some(s) => DeviceChoice::parse(s),
+            None => std::env::var("ODAH_DEVICE")
+                .map(|s| DeviceChoice::parse(&s))
+                .unwrap_or_default(),
+        }
+    }
+}
+
+/// Options for creating a [`Context`].
+#[derive(Debug, Clone, Default)]
+pub struct ContextOptions {
+    /// Device selection.
+    pub device: DeviceChoice,
+    /// Enable VK_LAYER_KHRONOS_validation and count its errors. Tests do, so a
+    /// validation error fails them; `ODAH_VALIDATION=1` turns it on anywhere.
+    pub validation: bool,
+}
+
+/// A physical device as `odah devices` lists it.
+#[derive(Debug, Clone)]
+pub struct DeviceInfo {
+    /// Position in the driver's enumeration (what `--device INDEX` selects).
+    pub index: usize,
+    /// Driver-reported name, e.g. `llvmpipe (LLVM 15.0.6, 256 bits)`.
+    pub name: String,
+    /// discrete / integrated / virtual / cpu / other.
+    pub kind: &'static str,
+    /// Vulkan version the device supports, as major.minor.patch.
+    pub api_version: String,
+    /// Whether odah can use it (Vulkan ≥ 1.2 with a compute queue).
+    pub usable: bool,
+}
+
+fn kind_name(t: vk::PhysicalDeviceType) -> &'static str {
+    match t {
+        vk::PhysicalDeviceType::DISCRETE_GPU => "discrete",
+        vk::PhysicalDeviceType::INTEGRATED_GPU => "integrated",
+        vk::PhysicalDeviceType::VIRTUAL_GPU => "virtual",
+        vk::PhysicalDeviceType::CPU => "cpu",
+        _ => "other",
+    }
+}
+
+fn kind_rank(t: vk::PhysicalDeviceType) -> u32 {
+    match t {
+        vk::PhysicalDeviceType::DISCRETE_GPU => 4,
+        vk::PhysicalDeviceType::INTEGRATED_GPU => 3,
+        vk::PhysicalDeviceType::VIRTUAL_GPU => 2,
+        vk::PhysicalDeviceType::CPU => 1,
+        _ => 0,
+    }
+}
+
+/// The allocator, shared by the context and every buffer made from it.
+pub type SharedAllocator = Arc<Mutex<Option<Allocator>>>;
+
+/// The live Vulkan state every pass is recorded against.
+pub struct Context {
+    /// Kept alive: the loaded Vulkan library.
+    pub entry: ash::Entry,
+    /// The instance.
+    pub instance: ash::Instance,
+    /// The chosen physical device.
+    pub physical_device: vk::PhysicalDevice,
+    /// The logical device.
+    pub device: ash::Device,
+    /// The queue all work is submitted to.
+    pub queue: vk::Queue,
+    /// Its family index.
+    pub queue_family: u32,
+    /// Device properties (limits, timestamp period, name).
+    pub properties: vk::PhysicalDeviceProperties,
+    /// Whether timestamp queries work on the queue (per-pass GPU times).
+    pub timestamps: bool,
+    /// All device memory comes from here; buffers hold a share so they can free
+    /// themselves on drop. `None` once the context is torn down.
+    pub allocator: SharedAllocator,
+    /// Pool for the per-batch command buffers.
+    pub command_pool: vk::CommandPool,
+    debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
+    validation_errors: Arc<AtomicUsize>,
+    _validation_counter: Option<Box<Arc<AtomicUsize>>>,
+}
+
+unsafe extern "system" fn debug_callback(
+    severity: vk::DebugUtilsMessageSeverityFlagsEXT,
+    _types: vk::DebugUtilsMessageTypeFlagsEXT,
+    data: *const vk::DebugUtilsMessengerCallbackDataEXT<'_>,
+    user: *mut c_void,
+) -> vk::Bool32 {
+    if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR)
+        || severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::WARNING)
+    {
+        let msg = if data.is_null() || (*data).p_message.is_null() {
+            "(no message)".into()
+        } else {
+            CStr::from_ptr((*data).p_message).to_string_lossy()
+        };
+        eprintln!("[vulkan validation] {msg}");
+        if !user.is_null() {
+            (*(user as *const Arc<AtomicUsize>)).fetch_add(1, Ordering::SeqCst);
+        }
+    }
+    vk::FALSE
+}
+
+fn load_entry() -> Result<ash::Entry> {
+    unsafe { ash::Entry::load() }.map_err(|e| Error::Gpu(format!("{INSTALL_HINT} ({e})")))
+}
+
+fn create_instance(entry: &ash::Entry, validation: bool) -> Result<(ash::Instance, bool)> {
+    let app = vk::ApplicationInfo::default()
+        .application_name(c"odah")
+        .engine_name(c"odah")
+        .api_version(vk::API_VERSION_1_2);
+    let layer = c"VK_LAYER_KHRONOS_validation";
+    let have_layer = validation
+        && unsafe { entry.enumerate_instance_layer_properties() }
+            .unwrap_or_default()
+            .iter()
+            .any(|l| l.layer_name_as_c_str().map(|n| n == layer).unwrap_or(false));
+    if validation && !have_layer {
+        return Err(Error::Gpu(
+            "validation requested but VK_LAYER_KHRONOS_validation is not installed \
+             (apt-get install vulkan-validationlayers)"
+                .into(),
+        ));
+    }
+    let layers = [layer.as_ptr()];
+    let exts = [ash::ext::debug_utils::NAME.as_ptr()];
+    let mut info = vk::InstanceCreateInfo::default().application_info(&app);
+    if have_layer {
+        info = info
+            .enabled_layer_names(&layers)
+            .enabled_extension_names(&exts);
+    }
+    let instance = unsafe { entry.create_instance(&info, None) }.map_err(|e| match e {
+        vk::Result::ERROR_INCOMPATIBLE_DRIVER => Error::Gpu(INSTALL_HINT.into()),
+        e => Error::Gpu(format!("vkCreateInstance failed: {e}")),
+    })?;
+    Ok((instance, have_layer))
+}
+
+fn describe(instance: &ash::Instance, pd: vk::PhysicalDevice, index: usize) -> DeviceInfo {
+    let p = unsafe { instance.get_physical_device_properties(pd) };
+    let name = p
+        .device_name_as_c_str()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let v = p.api_version;
+    let has_compute = unsafe { instance.get_physical_device_queue_family_properties(pd) }
+        .iter()
+        .any(|q| {
+            q.queue_flags
+                .contains(vk::QueueFlags::COMPUTE | vk::QueueFlags::GRAPHICS)
+        });
+    DeviceInfo {
+        index,
+        name,
+        kind: kind_name(p.device_type),
+        api_version: format!(
+            "{}.{}.{}",
+            vk::api_version_major(v),
+            vk::api_version_minor(v),
+            vk::api_version_patch(v)
+        ),
+        usable: has_compute && v >= vk::API_VERSION_1_2,
+    }
+}
+
+/// Lists the Vulkan devices present (for `odah devices`).
+pub fn list_devices() -> Result<Vec<DeviceInfo>> {
+    let entry = load_entry()?;
+    let (instance, _) = create_instance(&entry, false)?;
+    let pds = unsafe { instance.enumerate_physical_devices() }.unwrap_or_default();
+    let out = pds
+        .iter()
+        .enumerate()
+        .map(|(i, &pd)| describe(&instance, pd, i))
+        .collect();
+    unsafe { instance.destroy_instance(None) };
+    Ok(out)
+}
+
+impl Context {
+    /// Creates the instance and device. Fails with an install hint when there is
+    /// no driver, and names the available devices when a `--device` matches none.
+    pub fn new(opts: &ContextOptions) -> Result<Context> {
+        let validation =
+            opts.validation || std::env::var("ODAH_VALIDATION").is_ok_and(|v| v == "1");
+        let entry = load_entry()?;
+        let (instance, have_layer) = create_instance(&entry, validation)?;
+        let validation_errors = Arc::new(AtomicUsize::new(0));
+        let mut counter_box = None;
+        let debug = if have_layer {
+            let du = ash::ext::debug_utils::Instance::new(&entry, &instance);
+            let boxed: Box<Arc<AtomicUsize>> = Box::new(validation_errors.clone());
+            let info = vk::DebugUtilsMessengerCreateInfoEXT::default()
+                .message_severity(
+                    vk::DebugUtilsMessageSeverityFlagsEXT::ERROR
+                        | vk::DebugUtilsMessageSeverityFlagsEXT::WARNING,
+                )
+                .message_type(
+                    vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
+                        | vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION
+                        | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
+                )
+                .pfn_user_callback(Some(debug_callback))
+                .user_data(&*boxed as *const Arc<AtomicUsize> as *mut c_void);
+            let m = unsafe { du.create_debug_utils_messenger(&info, None) }
+                .map_err(|e| Error::Gpu(format!("debug messenger: {e}")))?;
+            counter_box = Some(boxed);
+            Some((du, m))
+        } else {
+            None
+        };
+        let pds = unsafe { instance.enumerate_physical_devices() }.unwrap_or_default();
+        let infos: Vec<DeviceInfo> = pds
+            .iter()
+            .enumerate()
+            .map(|(i, &pd)| describe(&instance, pd, i))
+            .collect();
+        let listing = || {
+            infos
+                .iter()
+                .map(|d| {
+                    format!(
+                        "  {}: {} ({}, Vulkan {})",
+                        d.index, d.name, d.kind, d.api_version
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join("\n")
+        };
+        if pds.is_empty() {
+            return Err(Error::Gpu(INSTALL_HINT.into()));
+        }
+        let chosen = match &opts.device {
+            DeviceChoice::Auto => (0..pds.len())
+                .filter(|&i| infos[i].usable)
+                .max_by_key(|&i| {
+                    let p = unsafe { instance.get_physical_device_properties(pds[i]) };
+                    (kind_rank(p.device_type), std::cmp::Reverse(i))
+                }),
+            DeviceChoice::Index(i) => Some(*i).filter(|&i| i < pds.len()),
+            DeviceChoice::Name(n) => {
+                let n = n.to_lowercase();
+                (0..pds.len()).find(|&i| infos[i].name.to_lowercase().contains(&n))
+            }
+        };
+        let Some(ci) = chosen else {
+            return Err(Error::Gpu(format!(
+                "no Vulkan device matches {:?}; available devices:\n{}",
+                opts.device,
+                listing()
+            )));
+        };
+        if !infos[ci].usable {
+            return Err(Error::Gpu(format!(
+                "device {} ({}) lacks Vulkan 1.2 or a compute+graphics queue; available devices:\n{}",
+                ci,
+                infos[ci].name,
+                listing()
+            )));
+        }
+        let pd = pds[ci];
+        let properties = unsafe { instance.get_physical_device_properties(pd) };
+        let qfs = unsafe { instance.get_physical_device_queue_family_properties(pd) };
+        let (qf, qprops) = qfs
+            .iter()
+            .enumerate()
+            .find(|(_, q)| {
+                q.queue_flags
+                    .contains(vk::QueueFlags::COMPUTE | vk::QueueFlags::GRAPHICS)
+            })
+            .map(|(i, q)| (i as u32, *q))
+            .ok_or_else(|| Error::Gpu("no compute+graphics queue".into()))?;
+        let prio = [1.0f32];
+        let qinfo = [vk::DeviceQueueCreateInfo::default()
+            .queue_family_index(qf)
+            .queue_priorities(&prio)];
+        let mut f12 = vk::PhysicalDeviceVulkan12Features::default();
+        let mut f13_avail = vk::PhysicalDeviceVulkan13Features::default();
+        let mut feats2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut f13_avail);
+        unsafe { instance.get_physical_device_features2(pd, &mut feats2) };
+        let mut f13 = vk::PhysicalDeviceVulkan13Features::default();
+        if properties.api_version >= vk::API_VERSION_1_3 {
+            f13 = f13
+                .dynamic_rendering(f13_avail.dynamic_rendering == vk::TRUE)
+                .synchronization2(f13_avail.synchronization2 == vk::TRUE);
+        }
+        f12 = f12.scalar_block_layout(true).host_query_reset(true);
+        let base = vk::PhysicalDeviceFeatures::default();
+        let mut dinfo = vk::DeviceCreateInfo::default()
+            .queue_create_infos(&qinfo)
+            .enabled_features(&base)
+            .push_next(&mut f12);
+        if properties.api_version >= vk::API_VERSION_1_3 {
+            dinfo = dinfo.push_next(&mut f13);
+        }
+        let device = unsafe { instance.create_device(pd, &dinfo, None) }
+            .map_err(|e| Error::Gpu(format!("vkCreateDevice on {}: {e}", infos[ci].name)))?;
+        let queue = unsafe { device.get_device_queue(qf, 0) };
+        let allocator = Allocator::new(&AllocatorCreateDesc {
+            instance: instance.clone(),
+            device: device.clone(),
+            physical_device: pd,
+            debug_settings: Default::default(),
+            buffer_device_address: false,
+            allocation_sizes: Default::default(),
+        })
+        .map_err(|e| Error::Gpu(format!("memory allocator: {e}")))?;
+        let command_pool = unsafe {
+            device.create_command_pool(
+                &vk::CommandPoolCreateInfo::default()
+                    .queue_family_index(qf)
+                    .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER),
+                None,
+            )
+        }
+        .map_err(|e| Error::Gpu(format!("command pool: {e}")))?;
+        Ok(Context {
+            entry,
+            instance,
+            physical_device: pd,
+            device,
+            queue,
+            queue_family: qf,
+            properties,
+            timestamps: qprops.timestamp_valid_bits > 0 && properties.limits.timestamp_period > 0.0,
+            allocator: Arc::new(Mutex::new(Some(allocator))),
+            command_pool,
+            debug,
+            validation_errors,
+            _validation_counter: counter_box,
+        })
+    }
+
+    /// The device's name as the driver reports it.
+    pub fn device_name(&self) -> String {
+        self.properties
+            .device_name_as_c_str()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    }
+
+    /// Whether the validation layer is active on this context.
+    pub fn validation_enabled(&self) -> bool {
+        self.debug.is_some()
+    }
+
+    /// How many validation errors or warnings the layer reported so far.
+    pub fn validation_errors(&self) -> usize {
+        self.validation_errors.load(Ordering::SeqCst)
+    }
+
+    /// Records commands with `record`, submits them once and waits for completion.
+    /// One call is one batch: the whole batch's passes go into one command buffer.
+    pub fn submit_and_wait(&self, record: impl FnOnce(vk::CommandBuffer)) -> Result<()> {
+        let d = &self.device;
+        let gpu = |what: &str, e: vk::Result| Error::Gpu(format!("{what}: {e}"));
+        let cb = unsafe {
+            d.allocate_command_buffers(
+                &vk::CommandBufferAllocateInfo::default()
+                    .command_pool(self.command_pool)
+                    .level(vk::CommandBufferLevel::PRIMARY)
+                    .command_buffer_count(1),
+            )
+        }
+        .map_err(|e| gpu("allocate command buffer", e))?[0];
+        let result = (|| unsafe {
+            d.begin_command_buffer(
+                cb,
+                &vk::CommandBufferBeginInfo::default()
+                    .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
+            )
+            .map_err(|e| gpu("begin command buffer", e))?;
+            record(cb);
+            d.end_command_buffer(cb)
+                .map_err(|e| gpu("end command buffer", e))?;
+            let fence = d
+                .create_fence(&vk::FenceCreateInfo::default(), None)
+                .map_err(|e| gpu("create fence", e))?;
+            let cbs = [cb];
+            let submit = [vk::SubmitInfo::default().command_buffers(&cbs)];
+            let r = d
+                .queue_submit(self.queue, &submit, fence)
+                .map_err(|e| gpu("queue submit", e))
+                .and_then(|_| {
+                    d.wait_for_fences(&[fence], true, u64::MAX)
+                        .map_err(|e| gpu("wait for fence", e))
+                });
+            d.destroy_fence(fence, None);
+            r
+        })();
+        unsafe { d.free_command_buffers(self.command_pool, &[cb]) };
+        result
+    }
+}
+
+impl Drop for Context {
+    fn drop(&mut self) {
+        unsafe {
+            let _ = self.device.device_wait_idle();
+            // The allocator must release its memory blocks before the device goes.
+            drop(self.allocator.lock().map(|mut a| a.take()));
+            self.device.destroy_command_pool(self.command_pool, None);
+            self.device.destroy_device(None);
+            if let Some((du, m)) = self.debug.take() {
+                du.destroy_debug_utils_messenger(m, None);
+            }
+            self.instance.destroy_instance(None);
+        }
+    }
+}

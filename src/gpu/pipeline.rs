@@ -1,0 +1,229 @@
+//! Compute pipelines: one per pass, built from a [`PassDecl`], with storage
+//! buffers in set 0 and one push-constant block.
+
+use super::shaders::{spirv, PassDecl};
+use super::{Buffer, Context};
+use crate::{Error, Result};
+use ash::vk;
+
+/// A compiled compute pipeline and the layout its descriptor sets use.
+pub struct ComputePipeline {
+    /// What the pass binds.
+    pub decl: PassDecl,
+    layout: vk::PipelineLayout,
+    pipeline: vk::Pipeline,
+    set_layout: vk::DescriptorSetLayout,
+    pool: vk::DescriptorPool,
+    device: ash::Device,
+}
+
+/// Descriptor sets a pipeline's pool can hold at once; a batch binds a handful.
+const MAX_SETS: u32 = 256;
+
+impl ComputePipeline {
+    /// Builds the pipeline for `decl`'s shader.
+    pub fn new(ctx: &Context, decl: PassDecl) -> Result<ComputePipeline> {
+        let d = &ctx.device;
+        let gpu = |what: &str, e: vk::Result| Error::Gpu(format!("{}: {what}: {e}", decl.shader));
+        let bytes = spirv(decl.shader)?;
+        let words: Vec<u32> = bytes
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        let module = unsafe {
+            d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&words), None)
+        }
+        .map_err(|e| gpu("shader module", e))?;
+        let lb: Vec<vk::DescriptorSetLayoutBinding> = decl
+            .bindings
+            .iter()
+            .map(|b| {
+                vk::DescriptorSetLayoutBinding::default()
+                    .binding(b.binding)
+                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                    .descriptor_count(1)
+                    .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            })
+            .collect();
+        let set_layout = unsafe {
+            d.create_descriptor_set_layout(
+                &vk::DescriptorSetLayoutCreateInfo::default().bindings(&lb),
+                None,
+            )
+        }
+        .map_err(|e| gpu("descriptor set layout", e))?;
+        let ranges = [vk::PushConstantRange::default()
+            .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            .offset(0)
+            .size(decl.push_constant_size)];
+        let sls = [set_layout];
+        let mut li = vk::PipelineLayoutCreateInfo::default().set_layouts(&sls);
+        if decl.push_constant_size > 0 {
+            li = li.push_constant_ranges(&ranges);
+        }
+        let layout = unsafe { d.create_pipeline_layout(&li, None) }
+            .map_err(|e| gpu("pipeline layout", e))?;
+        let stage = vk::PipelineShaderStageCreateInfo::default()
+            .stage(vk::ShaderStageFlags::COMPUTE)
+            .module(module)
+            .name(c"main");
+        let pi = [vk::ComputePipelineCreateInfo::default()
+            .stage(stage)
+            .layout(layout)];
+        let pipeline = unsafe { d.create_compute_pipelines(vk::PipelineCache::null(), &pi, None) }
+            .map_err(|(_, e)| gpu("compute pipeline", e))?[0];
+        unsafe { d.destroy_shader_module(module, None) };
+        let sizes = [vk::DescriptorPoolSize::default()
+            .ty(vk::DescriptorType::STORAGE_BUFFER)
+            .descriptor_count(MAX_SETS * decl.bindings.len().max(1) as u32)];
+        let pool = unsafe {
+            d.create_descriptor_pool(
+                &vk::DescriptorPoolCreateInfo::default()
+                    .max_sets(MAX_SETS)
+                    .pool_sizes(&sizes)
+                    .flags(vk::DescriptorPoolCreateFlags::FREE_DESCRIPTOR_SET),
+                None,
+            )
+        }
+        .map_err(|e| gpu("descriptor pool", e))?;
+        Ok(ComputePipeline {
+            decl,
+            layout,
+            pipeline,
+            set_layout,
+            pool,
+            device: d.clone(),
+        })
+    }
+
+    /// A descriptor set binding `buffers` in declaration order. Free it with
+    /// [`ComputePipeline::free`] once the batch that used it has completed.
+    pub fn bind(&self, buffers: &[&Buffer]) -> Result<vk::DescriptorSet> {
+        if buffers.len() != self.decl.bindings.len() {
+            return Err(Error::Gpu(format!(
+                "{}: {} buffers bound, pass declares {}",
+                self.decl.shader,
+                buffers.len(),
+                self.decl.bindings.len()
+            )));
+        }
+        let sls = [self.set_layout];
+        let set = unsafe {
+            self.device.allocate_descriptor_sets(
+                &vk::DescriptorSetAllocateInfo::default()
+                    .descriptor_pool(self.pool)
+                    .set_layouts(&sls),
+            )
+        }
+        .map_err(|e| Error::Gpu(format!("{}: descriptor set: {e}", self.decl.shader)))?[0];
+        let infos: Vec<[vk::DescriptorBufferInfo; 1]> = buffers
+            .iter()
+            .map(|b| {
+                [vk::DescriptorBufferInfo::default()
+                    .buffer(b.raw)
+                    .offset(0)
+                    .range(vk::WHOLE_SIZE)]
+            })
+            .collect();
+        let writes: Vec<vk::WriteDescriptorSet> = self
+            .decl
+            .bindings
+            .iter()
+            .zip(&infos)
+            .map(|(b, info)| {
+                vk::WriteDescriptorSet::default()
+                    .dst_set(set)
+                    .dst_binding(b.binding)
+                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                    .buffer_info(info)
+            })
+            .collect();
+        unsafe { self.device.update_descriptor_sets(&writes, &[]) };
+        Ok(set)
+    }
+
+    /// Returns descriptor sets to the pool.
+    pub fn free(&self, sets: &[vk::DescriptorSet]) {
+        if !sets.is_empty() {
+            let _ = unsafe { self.device.free_descriptor_sets(self.pool, sets) };
+        }
+    }
+
+    /// Records bind + push constants + dispatch of `groups` workgroups.
+    pub fn dispatch<P: bytemuck::Pod>(
+        &self,
+        cb: vk::CommandBuffer,
+        set: vk::DescriptorSet,
+        push: &P,
+        groups: [u32; 3],
+    ) {
+        debug_assert_eq!(
+            std::mem::size_of::<P>() as u32,
+            self.decl.push_constant_size
+        );
+        let d = &self.device;
+        unsafe {
+            d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::COMPUTE, self.pipeline);
+            d.cmd_bind_descriptor_sets(
+                cb,
+                vk::PipelineBindPoint::COMPUTE,
+                self.layout,
+                0,
+                &[set],
+                &[],
+            );
+            if self.decl.push_constant_size > 0 {
+                d.cmd_push_constants(
+                    cb,
+                    self.layout,
+                    vk::ShaderStageFlags::COMPUTE,
+                    0,
+                    bytemuck::bytes_of(push),
+                );
+            }
+            d.cmd_dispatch(cb, groups[0], groups[1], groups[2]);
+        }
+    }
+
+    /// Workgroups needed to cover `n` invocations along x.
+    pub fn groups_for(&self, n: u32) -> u32 {
+        n.div_ceil(self.decl.local_size_x)
+    }
+}
+
+impl Drop for ComputePipeline {
+    fn drop(&mut self) {
+        unsafe {
+            self.device.destroy_descriptor_pool(self.pool, None);
+            self.device.destroy_pipeline(self.pipeline, None);
+            self.device.destroy_pipeline_layout(self.layout, None);
+            self.device
+                .destroy_descriptor_set_layout(self.set_layout, None);
+        }
+    }
+}
+
+/// Makes every shader write before this point visible to every shader read and
+/// transfer after it. Passes in a batch are separated by this explicit barrier.
+pub fn compute_barrier(ctx: &Context, cb: vk::CommandBuffer) {
+    let mb = [vk::MemoryBarrier::default()
+        .src_access_mask(vk::AccessFlags::SHADER_WRITE | vk::AccessFlags::TRANSFER_WRITE)
+        .dst_access_mask(
+            vk::AccessFlags::SHADER_READ
+                | vk::AccessFlags::SHADER_WRITE
+                | vk::AccessFlags::TRANSFER_READ,
+        )];
+    unsafe {
+        ctx.device.cmd_pipeline_barrier(
+            cb,
+            vk::PipelineStageFlags::COMPUTE_SHADER | vk::PipelineStageFlags::TRANSFER,
+            vk::PipelineStageFlags::COMPUTE_SHADER
+                | vk::PipelineStageFlags::TRANSFER
+                | vk::PipelineStageFlags::VERTEX_INPUT,
+            vk::DependencyFlags::empty(),
+            &mb,
+            &[],
+            &[],
+        )
+    };
+}

@@ -1,0 +1,64 @@
+//! Shared helpers for integration tests.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+/// The shared fixtures folder: $ODAH_FIXTURES, else ../shared/fixtures beside the
+/// checkout. `None` (and a plain "skipped" line) when absent, as in a user's clone.
+pub fn fixtures(test: &str) -> Option<PathBuf> {
+    let dir = std::env::var_os("ODAH_FIXTURES")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures"));
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!(
+            "{test}: skipped: fixtures not found at {} (set ODAH_FIXTURES)",
+            dir.display()
+        );
+        None
+    }
+}
+
+/// A GPU context for tests, with the validation layer when it is installed
+/// (CI installs it and sets ODAH_REQUIRE_VALIDATION=1 so its absence fails).
+pub fn gpu() -> odah::gpu::Context {
+    let require = std::env::var("ODAH_REQUIRE_VALIDATION").is_ok_and(|v| v == "1");
+    let opts = odah::gpu::ContextOptions {
+        validation: true,
+        ..Default::default()
+    };
+    match odah::gpu::Context::new(&opts) {
+        Ok(c) => c,
+        Err(e) if !require => {
+            eprintln!("validation layer unavailable ({e}); running without it");
+            odah::gpu::Context::new(&odah::gpu::ContextOptions::default()).expect("Vulkan device")
+        }
+        Err(e) => panic!("{e}"),
+    }
+}
+
+/// Fails the test if the validation layer reported anything on `ctx`.
+pub fn assert_clean(ctx: &odah::gpu::Context) {
+    assert_eq!(
+        ctx.validation_errors(),
+        0,
+        "Vulkan validation reported errors (see stderr)"
+    );
+}
+
+/// Small deterministic PRNG (splitmix64) so tests need no extra crate.
+pub struct Rng(pub u64);
+impl Rng {
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [lo, hi).
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
+    }
+}
