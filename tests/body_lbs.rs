@@ -53,3 +53,137 @@ fn cpu_reference_matches_smplx() {
         .fold(0.0, f64::max);
     assert!(d0 > 1e-4, "correctives had no effect ({d0})");
 }
+
+fn random_params(model: &BodyModel, frames: usize, seed: u64, extreme: bool) -> PoseParams {
+    let mut rng = common::Rng(seed);
+    let amax = if extreme { std::f64::consts::PI } else { 0.6 };
+    let bmax = if extreme { 5.0 } else { 2.0 };
+    PoseParams {
+        betas: (0..model.num_betas)
+            .map(|_| rng.uniform(-bmax, bmax))
+            .collect(),
+        poses: (0..frames)
+            .map(|_| {
+                (0..model.num_joints)
+                    .map(|_| [0; 3].map(|_| rng.uniform(-amax, amax)))
+                    .collect()
+            })
+            .collect(),
+        transl: (0..frames)
+            .map(|_| [0; 3].map(|_| rng.uniform(-1.0, 1.0)))
+            .collect(),
+    }
+}
+
+fn max_abs_diff(a: &[f32], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(&x, &y)| (x as f64 - y).abs())
+        .fold(
+            0.0,
+            |m, d| if d.is_nan() { f64::INFINITY } else { m.max(d) },
+        )
+}
+
+/// 1,000 random poses (angles up to ±π per axis component, β up to ±5) in
+/// batches of subjects: the device result equals the f64 reference to 1e-5 m.
+#[test]
+fn gpu_skinning_matches_f64_reference() {
+    let Some((model, ..)) = smpl_fixture("gpu_skinning_matches_f64_reference") else {
+        return;
+    };
+    let ctx = common::gpu();
+    let skinner = odah::gpu::lbs::Skinner::new(&ctx, &model, Default::default()).unwrap();
+    assert_eq!(skinner.k, model.max_influences());
+    let mut worst_v: f64 = 0.0;
+    let mut worst_j: f64 = 0.0;
+    let mut worst_n: f64 = 0.0;
+    let mut total = 0;
+    for (s, (frames, extreme)) in [(200, false), (200, false), (300, true), (300, true)]
+        .into_iter()
+        .enumerate()
+    {
+        let params = random_params(&model, frames, 100 + s as u64, extreme);
+        let subject = skinner.subject(&ctx, &params.betas).unwrap();
+        let posed = skinner.pose(&ctx, &subject, &params, false).unwrap();
+        let gv = posed.read_verts(&ctx, model.num_verts).unwrap();
+        let gj = posed.read_joints(&ctx, model.num_joints).unwrap();
+        let gn = posed.read_normals(&ctx, model.num_verts).unwrap().unwrap();
+        assert!(gv.iter().all(|x| x.is_finite()), "NaN/inf in GPU vertices");
+        let (cv, cj) = lbs::pose_batch(&model, &params, true);
+        worst_v = worst_v.max(max_abs_diff(&gv, &cv));
+        worst_j = worst_j.max(max_abs_diff(&gj, &cj));
+        // Normals: compare on the first frames (the f64 normals are per mesh).
+        let vn = model.num_verts * 3;
+        for f in 0..4 {
+            let cn = lbs::vertex_normals(&cv[f * vn..(f + 1) * vn], &model.faces);
+            for (g, c) in gn[f * vn..(f + 1) * vn].chunks(3).zip(cn.chunks(3)) {
+                let dot = g[0] as f64 * c[0] + g[1] as f64 * c[1] + g[2] as f64 * c[2];
+                worst_n = worst_n.max(1.0 - dot);
+            }
+        }
+        total += frames;
+    }
+    common::assert_clean(&ctx);
+    eprintln!("{total} poses: max vertex error {worst_v:.3e} m, joint {worst_j:.3e} m, normal 1-cos {worst_n:.3e}");
+    assert_eq!(total, 1000);
+    assert!(worst_v < 1e-5, "max vertex error {worst_v}");
+    assert!(worst_j < 1e-5, "max joint error {worst_j}");
+    assert!(worst_n < 1e-3, "normals deviate: 1-cos = {worst_n}");
+}
+
+#[test]
+fn gpu_skinning_is_deterministic() {
+    let Some((model, ..)) = smpl_fixture("gpu_skinning_is_deterministic") else {
+        return;
+    };
+    let ctx = common::gpu();
+    let skinner = odah::gpu::lbs::Skinner::new(&ctx, &model, Default::default()).unwrap();
+    let params = random_params(&model, 64, 7, true);
+    let run = || {
+        let s = skinner.subject(&ctx, &params.betas).unwrap();
+        let p = skinner.pose(&ctx, &s, &params, false).unwrap();
+        (
+            p.read_verts(&ctx, model.num_verts).unwrap(),
+            p.read_normals(&ctx, model.num_verts).unwrap().unwrap(),
+        )
+    };
+    let (a, an) = run();
+    let (b, bn) = run();
+    assert!(
+        bytemuck::cast_slice::<f32, u8>(&a) == bytemuck::cast_slice::<f32, u8>(&b),
+        "vertices differ between runs"
+    );
+    assert!(
+        bytemuck::cast_slice::<f32, u8>(&an) == bytemuck::cast_slice::<f32, u8>(&bn),
+        "normals differ between runs"
+    );
+    common::assert_clean(&ctx);
+}
+
+/// Reduced K: the error is real (the fixture has up to 8 influences) but bounded.
+#[test]
+fn reduced_k_error_is_reported_and_bounded() {
+    let Some((model, ..)) = smpl_fixture("reduced_k_error_is_reported_and_bounded") else {
+        return;
+    };
+    assert!(model.max_influences() > 4);
+    let ctx = common::gpu();
+    let opts = odah::gpu::lbs::SkinOptions {
+        k: Some(4),
+        ..Default::default()
+    };
+    let skinner = odah::gpu::lbs::Skinner::new(&ctx, &model, opts).unwrap();
+    assert_eq!(skinner.k, 4);
+    let params = random_params(&model, 16, 9, false);
+    let s = skinner.subject(&ctx, &params.betas).unwrap();
+    let gv = skinner
+        .pose(&ctx, &s, &params, false)
+        .unwrap()
+        .read_verts(&ctx, model.num_verts)
+        .unwrap();
+    let (cv, _) = lbs::pose_batch(&model, &params, true);
+    let err = max_abs_diff(&gv, &cv);
+    eprintln!("K=4 max vertex error against exact weights: {err:.3e} m");
+    assert!(err > 1e-5 && err < 0.05, "K=4 error {err}");
+}

@@ -142,7 +142,8 @@ unsafe extern "system" fn debug_callback(
         } else {
             CStr::from_ptr((*data).p_message).to_string_lossy()
         };
-        eprintln!("[vulkan validation] {msg}");
+        let short: String = msg.chars().take(600).collect();
+        eprintln!("[vulkan validation] {short}");
         if !user.is_null() {
             (*(user as *const Arc<AtomicUsize>)).fetch_add(1, Ordering::SeqCst);
         }
@@ -154,11 +155,20 @@ fn load_entry() -> Result<ash::Entry> {
     unsafe { ash::Entry::load() }.map_err(|e| Error::Gpu(format!("{INSTALL_HINT} ({e})")))
 }
 
+/// The API version odah asks for: 1.3 where the loader has it (dynamic rendering,
+/// synchronization2), else 1.2, the minimum.
+fn instance_api(entry: &ash::Entry) -> u32 {
+    match unsafe { entry.try_enumerate_instance_version() } {
+        Ok(Some(v)) if v >= vk::API_VERSION_1_3 => vk::API_VERSION_1_3,
+        _ => vk::API_VERSION_1_2,
+    }
+}
+
 fn create_instance(entry: &ash::Entry, validation: bool) -> Result<(ash::Instance, bool)> {
     let app = vk::ApplicationInfo::default()
         .application_name(c"odah")
         .engine_name(c"odah")
-        .api_version(vk::API_VERSION_1_2);
+        .api_version(instance_api(entry));
     let layer = c"VK_LAYER_KHRONOS_validation";
     let have_layer = validation
         && unsafe { entry.enumerate_instance_layer_properties() }
@@ -311,6 +321,8 @@ impl Context {
         }
         let pd = pds[ci];
         let properties = unsafe { instance.get_physical_device_properties(pd) };
+        let use13 = properties.api_version >= vk::API_VERSION_1_3
+            && instance_api(&entry) >= vk::API_VERSION_1_3;
         let qfs = unsafe { instance.get_physical_device_queue_family_properties(pd) };
         let (qf, qprops) = qfs
             .iter()
@@ -330,7 +342,7 @@ impl Context {
         let mut feats2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut f13_avail);
         unsafe { instance.get_physical_device_features2(pd, &mut feats2) };
         let mut f13 = vk::PhysicalDeviceVulkan13Features::default();
-        if properties.api_version >= vk::API_VERSION_1_3 {
+        if use13 {
             f13 = f13
                 .dynamic_rendering(f13_avail.dynamic_rendering == vk::TRUE)
                 .synchronization2(f13_avail.synchronization2 == vk::TRUE);
@@ -341,7 +353,7 @@ impl Context {
             .queue_create_infos(&qinfo)
             .enabled_features(&base)
             .push_next(&mut f12);
-        if properties.api_version >= vk::API_VERSION_1_3 {
+        if use13 {
             dinfo = dinfo.push_next(&mut f13);
         }
         let device = unsafe { instance.create_device(pd, &dinfo, None) }

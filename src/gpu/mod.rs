@@ -5,6 +5,7 @@
 
 pub mod buffer;
 pub mod context;
+pub mod lbs;
 pub mod pipeline;
 pub mod shaders;
 pub mod timing;
