@@ -13,12 +13,7 @@ fn main() {
     let mut shaders: Vec<PathBuf> = std::fs::read_dir(glsl)
         .expect("glsl/ directory missing")
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            matches!(
-                p.extension().and_then(|e| e.to_str()),
-                Some("comp" | "vert" | "frag")
-            )
-        })
+        .filter(|p| matches!(p.extension().and_then(|e| e.to_str()), Some("comp" | "vert" | "frag")))
         .collect();
     shaders.sort();
     let mut failures = Vec::new();
@@ -41,8 +36,7 @@ fn main() {
             }
             Err(e) => panic!("could not run {tool}: {e}"),
             Ok(o) if !o.status.success() => {
-                let text = String::from_utf8_lossy(&o.stdout).to_string()
-                    + &String::from_utf8_lossy(&o.stderr);
+                let text = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
                 // glslang reports "ERROR: glsl/x.comp:12: 'foo' : undeclared identifier"
                 let msgs: Vec<&str> = text.lines().filter(|l| l.contains("ERROR")).collect();
                 failures.push(format!("{}:\n  {}", src.display(), msgs.join("\n  ")));
@@ -54,7 +48,9 @@ fn main() {
         panic!("\n\nshader compilation failed:\n{}\n", failures.join("\n"));
     }
     // A generated table of the embedded modules, so Rust code names shaders by file.
-    let mut table = String::from("/// Every shader in glsl/, compiled to SPIR-V: (file name, words).\npub static SPIRV: &[(&str, &[u8])] = &[\n");
+    let mut table = String::from(
+        "/// Every shader in glsl/, compiled to SPIR-V: (file name, words).\npub static SPIRV: &[(&str, &[u8])] = &[\n",
+    );
     for src in &shaders {
         let name = src.file_name().unwrap().to_string_lossy().to_string();
         table.push_str(&format!(

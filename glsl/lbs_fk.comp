@@ -10,14 +10,16 @@ layout(std430, set = 0, binding = 0) readonly buffer Poses { float poses[]; };  
 layout(std430, set = 0, binding = 1) readonly buffer Transl { float transl[]; };         // [F, 3]
 layout(std430, set = 0, binding = 2) readonly buffer JointsRest { float joints_rest[]; };// [J*3]
 layout(std430, set = 0, binding = 3) readonly buffer Parents { int parents[]; };         // [J]
-layout(std430, set = 0, binding = 4) buffer Transforms { float xf[]; };                  // [F, J, 12] row-major 3x4
-layout(std430, set = 0, binding = 5) writeonly buffer Feat { float feat[]; };            // [F, 9(J-1)]
+// Per frame, 1 + 3J vec4s: row 0 = (transl, 0), then rows r of [R | t] at 1 + 3j + r.
+layout(std430, set = 0, binding = 4) buffer Transforms { vec4 xf[]; };
+layout(std430, set = 0, binding = 5) writeonly buffer Feat { float feat[]; };            // [F, feat_stride]
 layout(std430, set = 0, binding = 6) writeonly buffer JointsOut { float joints_out[]; }; // [F, J, 3]
 
 layout(push_constant) uniform Push {
     uint num_frames;
     uint num_joints;
     uint write_feat;
+    uint feat_stride;
 } pc;
 
 mat3 rodrigues(vec3 r) {
@@ -34,21 +36,18 @@ vec3 joint_rest(uint j) {
     return vec3(joints_rest[3u * j], joints_rest[3u * j + 1u], joints_rest[3u * j + 2u]);
 }
 
+// Row r of the 3x4 matrix [R | t] is xf[base + r].
 void store(uint base, mat3 R, vec3 t) {
-    for (uint r = 0u; r < 3u; ++r) {
-        xf[base + 4u * r + 0u] = R[0][r];
-        xf[base + 4u * r + 1u] = R[1][r];
-        xf[base + 4u * r + 2u] = R[2][r];
-        xf[base + 4u * r + 3u] = t[r];
-    }
+    for (uint r = 0u; r < 3u; ++r) xf[base + r] = vec4(R[0][r], R[1][r], R[2][r], t[r]);
 }
 
 void load(uint base, out mat3 R, out vec3 t) {
     for (uint r = 0u; r < 3u; ++r) {
-        R[0][r] = xf[base + 4u * r + 0u];
-        R[1][r] = xf[base + 4u * r + 1u];
-        R[2][r] = xf[base + 4u * r + 2u];
-        t[r] = xf[base + 4u * r + 3u];
+        vec4 row = xf[base + r];
+        R[0][r] = row.x;
+        R[1][r] = row.y;
+        R[2][r] = row.z;
+        t[r] = row.w;
     }
 }
 
@@ -56,8 +55,8 @@ void main() {
     uint f = gl_GlobalInvocationID.x;
     if (f >= pc.num_frames) return;
     uint J = pc.num_joints;
-    uint P = 9u * (J - 1u);
     vec3 tr = vec3(transl[3u * f], transl[3u * f + 1u], transl[3u * f + 2u]);
+    xf[f * (1u + 3u * J)] = vec4(tr, 0.0);
     // Pass 1: world transforms G_j, stored in place (parents come before children).
     for (uint j = 0u; j < J; ++j) {
         uint pb = 3u * (f * J + j);
@@ -66,7 +65,7 @@ void main() {
             mat3 D = R - mat3(1.0);
             for (uint r = 0u; r < 3u; ++r)
                 for (uint c = 0u; c < 3u; ++c)
-                    feat[f * P + 9u * (j - 1u) + 3u * r + c] = D[c][r];
+                    feat[f * pc.feat_stride + 9u * (j - 1u) + 3u * r + c] = D[c][r];
         }
         vec3 Jj = joint_rest(j);
         mat3 Rg;
@@ -78,11 +77,11 @@ void main() {
         } else {
             mat3 Rp;
             vec3 tp;
-            load(12u * (f * J + uint(p)), Rp, tp);
+            load(f * (1u + 3u * J) + 1u + 3u * uint(p), Rp, tp);
             Rg = Rp * R;
             tg = Rp * (Jj - joint_rest(uint(p))) + tp;
         }
-        store(12u * (f * J + j), Rg, tg);
+        store(f * (1u + 3u * J) + 1u + 3u * j, Rg, tg);
         uint jo = 3u * (f * J + j);
         joints_out[jo] = tg.x + tr.x;
         joints_out[jo + 1u] = tg.y + tr.y;
@@ -92,7 +91,7 @@ void main() {
     for (uint j = 0u; j < J; ++j) {
         mat3 Rg;
         vec3 tg;
-        uint base = 12u * (f * J + j);
+        uint base = f * (1u + 3u * J) + 1u + 3u * j;
         load(base, Rg, tg);
         store(base, Rg, tg - Rg * joint_rest(j));
     }

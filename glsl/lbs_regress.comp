@@ -5,7 +5,7 @@
 layout(local_size_x = 256) in;
 
 layout(std430, set = 0, binding = 0) readonly buffer Regressor { float j_regressor[]; }; // [J, V]
-layout(std430, set = 0, binding = 1) readonly buffer Shaped { float v_shaped[]; };      // [V*3]
+layout(std430, set = 0, binding = 1) readonly buffer Shaped { vec4 v_shaped[]; };       // [V] (xyz, 1)
 layout(std430, set = 0, binding = 2) writeonly buffer Joints { float joints_rest[]; };  // [J*3]
 
 layout(push_constant) uniform Push {
@@ -21,7 +21,7 @@ void main() {
     vec3 acc = vec3(0.0);
     for (uint v = t; v < pc.num_verts; v += 256u) {
         float w = j_regressor[j * pc.num_verts + v];
-        acc += w * vec3(v_shaped[3u * v], v_shaped[3u * v + 1u], v_shaped[3u * v + 2u]);
+        acc += w * v_shaped[v].xyz;
     }
     partial[t] = acc;
     barrier();

@@ -1,63 +1,91 @@
 #version 450
-// Linear blend skinning with the top-K influences of each vertex, batched over
-// frames: one invocation owns one vertex for a run of frames, so the vertex's
-// rest position, weights and pose-corrective rows are read once and reused.
-//   v_posed = v_shaped + Σ_p posedirs[v, p] · feat[f, p]   (when num_feat > 0)
-//   v_out   = (Σ_k w_k A[f, j_k]) · [v_posed, 1] + transl[f]
+#extension GL_EXT_scalar_block_layout : require
+#extension GL_EXT_control_flow_attributes : require
+// Linear blend skinning with each vertex's top-K influences, for one chunk of
+// frames. One invocation owns one vertex for a run of frames, so its weights,
+// joint indices and rest position are read once and reused for every frame:
+//   v_posed = v_shaped + Σ_p posedirs[v, p] · feat[f, p]      (when num_feat > 0)
+//   v_out   = (Σ_k w[v, k] A[f, j(v, k)]) · [v_posed, 1] + transl[f]
+// Per-lane inputs are texel buffers: a fetch is one SIMD gather on lavapipe (a
+// storage-buffer load there loops over the lanes) and a cached fetch on GPUs.
+// The pose features are the same for every lane, so they come from a uniform
+// buffer: one broadcast load.
 layout(local_size_x = 64) in;
 
-layout(std430, set = 0, binding = 0) readonly buffer Shaped { float v_shaped[]; };     // [V*3]
-layout(std430, set = 0, binding = 1) readonly buffer SkinIdx { uint skin_idx[]; };     // [V, K]
-layout(std430, set = 0, binding = 2) readonly buffer SkinW { float skin_w[]; };        // [V, K]
-layout(std430, set = 0, binding = 3) readonly buffer Transforms { float xf[]; };       // [F, J, 12]
-layout(std430, set = 0, binding = 4) readonly buffer Transl { float transl[]; };       // [F, 3]
-layout(std430, set = 0, binding = 5) readonly buffer PoseDirs { float posedirs[]; };   // [V, P, 3]
-layout(std430, set = 0, binding = 6) readonly buffer Feat { float feat[]; };           // [F, P]
-layout(std430, set = 0, binding = 7) writeonly buffer Out { float v_out[]; };          // [F, V*3]
+layout(set = 0, binding = 0) uniform samplerBuffer v_shaped;   // RGBA32F [V] (xyz, 1)
+layout(set = 0, binding = 1) uniform usamplerBuffer skin_idx;  // R32UI [V*K]
+layout(set = 0, binding = 2) uniform samplerBuffer skin_w;     // R32F [V*K]
+layout(set = 0, binding = 3) uniform samplerBuffer frames;     // RGBA32F [F*(1+3J)]: (transl,0), rows of A_j
+layout(set = 0, binding = 4) uniform samplerBuffer posedirs;   // RGBA32F [V*P] (xyz, 0)
+// This chunk's pose features: feat_stride floats per frame (P used), 64 KiB window.
+layout(std140, set = 0, binding = 5) uniform Feat { vec4 feat4[4096]; };
+layout(scalar, set = 0, binding = 6) writeonly buffer Out { vec3 v_out[]; };  // [F, V]
 
 layout(push_constant) uniform Push {
     uint num_verts;
     uint num_joints;
-    uint num_frames;
+    uint first_frame;   // of this chunk in the batch
+    uint chunk_frames;
     uint k;
     uint num_feat;
+    uint feat_stride;
     uint frames_per_invocation;
 } pc;
 
+const uint MAX_K = 16u;
 const uint TILE = 8u;
+
+float w[MAX_K];
+uint row[MAX_K];
+
+vec3 skin(uint f, vec3 x) {
+    uint fb = f * (1u + 3u * pc.num_joints);
+    vec4 r0 = vec4(0.0), r1 = vec4(0.0), r2 = vec4(0.0);
+    for (uint q = 0u; q < pc.k; ++q) {
+        int b = int(fb + row[q]);
+        r0 += w[q] * texelFetch(frames, b);
+        r1 += w[q] * texelFetch(frames, b + 1);
+        r2 += w[q] * texelFetch(frames, b + 2);
+    }
+    vec4 h = vec4(x, 1.0);
+    return vec3(dot(r0, h), dot(r1, h), dot(r2, h)) + texelFetch(frames, int(fb)).xyz;
+}
 
 void main() {
     uint v = gl_GlobalInvocationID.x;
     if (v >= pc.num_verts) return;
-    uint f_begin = gl_GlobalInvocationID.y * pc.frames_per_invocation;
-    uint f_end = min(pc.num_frames, f_begin + pc.frames_per_invocation);
-    vec3 rest = vec3(v_shaped[3u * v], v_shaped[3u * v + 1u], v_shaped[3u * v + 2u]);
+    uint c_begin = gl_GlobalInvocationID.y * pc.frames_per_invocation;
+    uint c_end = min(pc.chunk_frames, c_begin + pc.frames_per_invocation);
+    for (uint q = 0u; q < pc.k; ++q) {
+        w[q] = texelFetch(skin_w, int(v * pc.k + q)).x;
+        row[q] = 1u + 3u * texelFetch(skin_idx, int(v * pc.k + q)).x;
+    }
+    vec3 rest = texelFetch(v_shaped, int(v)).xyz;
     uint P = pc.num_feat;
-    for (uint f0 = f_begin; f0 < f_end; f0 += TILE) {
-        uint n = min(TILE, f_end - f0);
-        vec3 posed[TILE];
-        for (uint i = 0u; i < TILE; ++i) posed[i] = rest;
-        // Pose correctives for a tile of frames: each posedirs row is loaded once per tile.
-        for (uint p = 0u; p < P; ++p) {
-            uint b = 3u * (v * P + p);
-            vec3 d = vec3(posedirs[b], posedirs[b + 1u], posedirs[b + 2u]);
-            for (uint i = 0u; i < n; ++i) posed[i] += feat[(f0 + i) * P + p] * d;
+    if (P == 0u) {
+        for (uint c = c_begin; c < c_end; ++c) {
+            uint f = pc.first_frame + c;
+            v_out[f * pc.num_verts + v] = skin(f, rest);
         }
-        for (uint i = 0u; i < n; ++i) {
-            uint f = f0 + i;
-            vec4 r0 = vec4(0.0), r1 = vec4(0.0), r2 = vec4(0.0);
-            for (uint q = 0u; q < pc.k; ++q) {
-                float w = skin_w[v * pc.k + q];
-                uint b = 12u * (f * pc.num_joints + skin_idx[v * pc.k + q]);
-                r0 += w * vec4(xf[b], xf[b + 1u], xf[b + 2u], xf[b + 3u]);
-                r1 += w * vec4(xf[b + 4u], xf[b + 5u], xf[b + 6u], xf[b + 7u]);
-                r2 += w * vec4(xf[b + 8u], xf[b + 9u], xf[b + 10u], xf[b + 11u]);
+        return;
+    }
+    for (uint c0 = c_begin; c0 < c_end; c0 += TILE) {
+        // Pose correctives for a tile of frames: each posedirs texel is fetched
+        // once per tile. Frames past the end repeat the last one and are not stored.
+        vec3 posed[TILE];
+        [[unroll]] for (uint i = 0u; i < TILE; ++i) posed[i] = rest;
+        for (uint p = 0u; p < P; ++p) {
+            vec3 d = texelFetch(posedirs, int(v * P + p)).xyz;
+            [[unroll]] for (uint i = 0u; i < TILE; ++i) {
+                uint e = min(c0 + i, c_end - 1u) * pc.feat_stride + p;
+                posed[i] += feat4[e >> 2u][e & 3u] * d;
             }
-            vec4 h = vec4(posed[i], 1.0);
-            uint o = 3u * (f * pc.num_verts + v);
-            v_out[o] = dot(r0, h) + transl[3u * f];
-            v_out[o + 1u] = dot(r1, h) + transl[3u * f + 1u];
-            v_out[o + 2u] = dot(r2, h) + transl[3u * f + 2u];
+        }
+        [[unroll]] for (uint i = 0u; i < TILE; ++i) {
+            if (c0 + i < c_end) {
+                uint f = pc.first_frame + c0 + i;
+                v_out[f * pc.num_verts + v] = skin(f, posed[i]);
+            }
         }
     }
 }

@@ -7,6 +7,7 @@
 #![warn(missing_docs)]
 
 pub mod body;
+pub mod commands;
 pub mod error;
 pub mod formats;
 pub mod gpu;

@@ -1,5 +1,213 @@
 //! The `odah` command line: parses arguments, calls the library, prints.
 
-fn main() {
-    println!("odah");
+use clap::{Parser, Subcommand};
+use odah::gpu::{ContextOptions, DeviceChoice};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "odah",
+    version,
+    about = "Virtual multi-camera datasets of speed skaters, with exact biomechanical labels"
+)]
+struct Cli {
+    /// Vulkan device: index or part of its name as `odah devices` lists it
+    /// (default: discrete GPU, else integrated, else CPU/lavapipe).
+    #[arg(long, global = true, env = "ODAH_DEVICE")]
+    device: Option<String>,
+    /// Print per-pass GPU times (timestamp queries).
+    #[arg(long, global = true)]
+    profile: bool,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// List the Vulkan devices and which one odah picks.
+    Devices,
+    /// Body models: pose or export.
+    Body {
+        #[command(subcommand)]
+        cmd: BodyCmd,
+    },
+    /// Benchmarks that print time and error side by side.
+    Bench {
+        #[command(subcommand)]
+        cmd: BenchCmd,
+    },
+}
+
+#[derive(Subcommand)]
+enum BodyCmd {
+    /// Skin a body for a sequence of poses; writes float32 vertices [F,V,3] as .npy.
+    Pose {
+        /// SMPL-X layout .npz, or `default` for the built-in body.
+        #[arg(long, default_value = "default")]
+        model: String,
+        /// JSON with `betas` [S], `poses` [F][J][3] axis-angle (root first), `transl` [F][3].
+        #[arg(long)]
+        params: PathBuf,
+        /// Output vertices (.npy, float32 [F,V,3]).
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write posed joints (.npy, float32 [F,J,3]).
+        #[arg(long)]
+        joints_out: Option<PathBuf>,
+        /// Skin influences per vertex (default: the model's maximum, which is exact).
+        #[arg(long)]
+        k: Option<usize>,
+        /// Skip pose correctives even if the model has posedirs.
+        #[arg(long)]
+        no_correctives: bool,
+        /// Use the f64 CPU reference instead of the GPU.
+        #[arg(long)]
+        cpu: bool,
+    },
+    /// Write the built-in default body as an SMPL-X layout .npz.
+    Export {
+        /// Output .npz.
+        #[arg(long)]
+        out: PathBuf,
+        /// Target vertex count of the surface.
+        #[arg(long, default_value_t = 10_000)]
+        verts: usize,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCmd {
+    /// Batched skinning: GPU vs the f64 CPU reference (and smplx on PyTorch if installed).
+    Lbs {
+        /// Frames per batch.
+        #[arg(long, default_value_t = 256)]
+        frames: usize,
+        /// Body model (.npz) or `default`.
+        #[arg(long, default_value = "default")]
+        model: String,
+        /// Timed repetitions (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        reps: usize,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Skip pose correctives (smplx cannot, so its baseline is then skipped).
+        #[arg(long)]
+        no_correctives: bool,
+        /// Frames each skinning invocation processes.
+        #[arg(long, default_value_t = 16)]
+        frames_per_invocation: u32,
+    },
+}
+
+fn run(cli: Cli) -> odah::Result<()> {
+    let ctx = ContextOptions {
+        device: DeviceChoice::from_env_or(cli.device.as_deref()),
+        validation: false,
+    };
+    match cli.cmd {
+        Cmd::Devices => {
+            let devs = odah::gpu::context::list_devices()?;
+            if devs.is_empty() {
+                return Err(odah::Error::Gpu(odah::gpu::context::INSTALL_HINT.into()));
+            }
+            let chosen = odah::gpu::Context::new(&ctx).map(|c| c.device_name()).ok();
+            for d in devs {
+                let mark = if Some(&d.name) == chosen.as_ref() { "*" } else { " " };
+                println!(
+                    "{mark} {}: {} ({}, Vulkan {}){}",
+                    d.index,
+                    d.name,
+                    d.kind,
+                    d.api_version,
+                    if d.usable {
+                        ""
+                    } else {
+                        " — not usable: needs Vulkan 1.2"
+                    }
+                );
+            }
+        }
+        Cmd::Body { cmd } => match cmd {
+            BodyCmd::Pose {
+                model,
+                params,
+                out,
+                joints_out,
+                k,
+                no_correctives,
+                cpu,
+            } => {
+                let m = odah::commands::body::load_body(&model)?;
+                let p = odah::commands::body::load_params(&params, &m)?;
+                let args = odah::commands::body::PoseArgs {
+                    ctx,
+                    skin: odah::gpu::lbs::SkinOptions {
+                        k,
+                        correctives: !no_correctives,
+                        ..Default::default()
+                    },
+                    cpu,
+                    profile: cli.profile,
+                };
+                let (v, j) = odah::commands::body::pose(&m, &p, &args)?;
+                let f = p.num_frames();
+                odah::commands::body::write_f32_npy(&out, &[f, m.num_verts, 3], &v)?;
+                if let Some(jo) = joints_out {
+                    odah::commands::body::write_f32_npy(&jo, &[f, m.num_joints, 3], &j)?;
+                }
+                eprintln!("wrote {f} frames × {} vertices to {}", m.num_verts, out.display());
+            }
+            BodyCmd::Export { out, verts } => {
+                let opts = odah::body::DefaultBodyOptions {
+                    target_verts: verts,
+                    ..Default::default()
+                };
+                let m = odah::body::default_body(&opts);
+                m.save_npz(&out)?;
+                eprintln!(
+                    "wrote {}: {} vertices, {} faces, {} joints, {} shape directions",
+                    out.display(),
+                    m.num_verts,
+                    m.faces.len() / 3,
+                    m.num_joints,
+                    m.num_betas
+                );
+            }
+        },
+        Cmd::Bench { cmd } => match cmd {
+            BenchCmd::Lbs {
+                frames,
+                model,
+                reps,
+                json,
+                no_correctives,
+                frames_per_invocation,
+            } => {
+                let skin = odah::gpu::lbs::SkinOptions {
+                    correctives: !no_correctives,
+                    frames_per_invocation,
+                    ..Default::default()
+                };
+                let report = odah::commands::bench_lbs::run(&ctx, &model, frames, reps, skin)?;
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
+                } else {
+                    print!("{}", report.table());
+                }
+            }
+        },
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("odah: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }

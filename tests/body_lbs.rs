@@ -12,8 +12,7 @@ fn load_npy(path: &std::path::Path) -> npy::Array {
 fn smpl_fixture(test: &str) -> Option<(BodyModel, PoseParams, npy::Array, npy::Array)> {
     let dir = common::fixtures(test)?.join("body");
     let model = BodyModel::load_npz(&dir.join("smpl_synthetic.npz")).unwrap();
-    let params: PoseParams =
-        serde_json::from_slice(&std::fs::read(dir.join("smpl_params.json")).unwrap()).unwrap();
+    let params: PoseParams = serde_json::from_slice(&std::fs::read(dir.join("smpl_params.json")).unwrap()).unwrap();
     Some((
         model,
         params,
@@ -59,9 +58,7 @@ fn random_params(model: &BodyModel, frames: usize, seed: u64, extreme: bool) -> 
     let amax = if extreme { std::f64::consts::PI } else { 0.6 };
     let bmax = if extreme { 5.0 } else { 2.0 };
     PoseParams {
-        betas: (0..model.num_betas)
-            .map(|_| rng.uniform(-bmax, bmax))
-            .collect(),
+        betas: (0..model.num_betas).map(|_| rng.uniform(-bmax, bmax)).collect(),
         poses: (0..frames)
             .map(|_| {
                 (0..model.num_joints)
@@ -69,9 +66,7 @@ fn random_params(model: &BodyModel, frames: usize, seed: u64, extreme: bool) -> 
                     .collect()
             })
             .collect(),
-        transl: (0..frames)
-            .map(|_| [0; 3].map(|_| rng.uniform(-1.0, 1.0)))
-            .collect(),
+        transl: (0..frames).map(|_| [0; 3].map(|_| rng.uniform(-1.0, 1.0))).collect(),
     }
 }
 
@@ -79,10 +74,7 @@ fn max_abs_diff(a: &[f32], b: &[f64]) -> f64 {
     a.iter()
         .zip(b)
         .map(|(&x, &y)| (x as f64 - y).abs())
-        .fold(
-            0.0,
-            |m, d| if d.is_nan() { f64::INFINITY } else { m.max(d) },
-        )
+        .fold(0.0, |m, d| if d.is_nan() { f64::INFINITY } else { m.max(d) })
 }
 
 /// 1,000 random poses (angles up to ±π per axis component, β up to ±5) in

@@ -117,8 +117,7 @@ pub fn regress_joints(model: &BodyModel, v_shaped: &[f64]) -> Vec<DVec3> {
             let mut acc = DVec3::ZERO;
             for (i, &w) in row.iter().enumerate() {
                 if w != 0.0 {
-                    acc +=
-                        w * DVec3::new(v_shaped[3 * i], v_shaped[3 * i + 1], v_shaped[3 * i + 2]);
+                    acc += w * DVec3::new(v_shaped[3 * i], v_shaped[3 * i + 1], v_shaped[3 * i + 2]);
                 }
             }
             acc
@@ -157,9 +156,7 @@ pub fn pose_frame(
         joints_out[3 * j..3 * j + 3].copy_from_slice(&jt.to_array());
     }
     // A_j maps a rest-pose point to its posed position under joint j alone.
-    let a_tr: Vec<DVec3> = (0..nj)
-        .map(|j| g_tr[j] - g_rot[j] * joints_rest[j])
-        .collect();
+    let a_tr: Vec<DVec3> = (0..nj).map(|j| g_tr[j] - g_rot[j] * joints_rest[j]).collect();
     let feat: Option<Vec<f64>> = match (&model.posedirs, correctives) {
         (Some(_), true) => {
             let mut f = Vec::with_capacity(9 * (nj - 1));
@@ -200,11 +197,7 @@ pub fn pose_frame(
 }
 
 /// The whole batch: vertices `[F*V*3]` and joints `[F*J*3]`.
-pub fn pose_batch(
-    model: &BodyModel,
-    params: &PoseParams,
-    correctives: bool,
-) -> (Vec<f64>, Vec<f64>) {
+pub fn pose_batch(model: &BodyModel, params: &PoseParams, correctives: bool) -> (Vec<f64>, Vec<f64>) {
     let betas = params.betas_padded(model);
     let vs = shape(model, &betas);
     let jr = regress_joints(model, &vs);

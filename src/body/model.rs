@@ -43,18 +43,8 @@ fn take(arrays: &mut Vec<(String, Array)>, name: &str) -> Option<Array> {
     Some(arrays.swap_remove(i).1)
 }
 
-fn expect_shape(
-    path: &Path,
-    name: &str,
-    a: &Array,
-    want: &[Option<usize>],
-    desc: &str,
-) -> Result<()> {
-    let ok = a.shape.len() == want.len()
-        && a.shape
-            .iter()
-            .zip(want)
-            .all(|(&d, w)| w.is_none_or(|w| w == d));
+fn expect_shape(path: &Path, name: &str, a: &Array, want: &[Option<usize>], desc: &str) -> Result<()> {
+    let ok = a.shape.len() == want.len() && a.shape.iter().zip(want).all(|(&d, w)| w.is_none_or(|w| w == d));
     if ok {
         Ok(())
     } else {
@@ -70,51 +60,22 @@ impl BodyModel {
     /// are ignored; the required ones are checked against each other.
     pub fn load_npz(path: &Path) -> Result<BodyModel> {
         let mut arrays = npy::read_npz(path)?;
-        let missing = |n: &str| {
-            Error::format(
-                path,
-                format!("array '{n}' is missing (required by the SMPL-X layout)"),
-            )
-        };
+        let missing = |n: &str| Error::format(path, format!("array '{n}' is missing (required by the SMPL-X layout)"));
         let vt = take(&mut arrays, "v_template").ok_or_else(|| missing("v_template"))?;
         expect_shape(path, "v_template", &vt, &[None, Some(3)], "[V,3]")?;
         let v = vt.shape[0];
         let f = take(&mut arrays, "f").ok_or_else(|| missing("f"))?;
         expect_shape(path, "f", &f, &[None, Some(3)], "[T,3]")?;
         let jr = take(&mut arrays, "J_regressor").ok_or_else(|| missing("J_regressor"))?;
-        expect_shape(
-            path,
-            "J_regressor",
-            &jr,
-            &[None, Some(v)],
-            &format!("[J,{v}] (dense)"),
-        )?;
+        expect_shape(path, "J_regressor", &jr, &[None, Some(v)], &format!("[J,{v}] (dense)"))?;
         let j = jr.shape[0];
         let w = take(&mut arrays, "weights").ok_or_else(|| missing("weights"))?;
-        expect_shape(
-            path,
-            "weights",
-            &w,
-            &[Some(v), Some(j)],
-            &format!("[{v},{j}]"),
-        )?;
+        expect_shape(path, "weights", &w, &[Some(v), Some(j)], &format!("[{v},{j}]"))?;
         let sd = take(&mut arrays, "shapedirs").ok_or_else(|| missing("shapedirs"))?;
-        expect_shape(
-            path,
-            "shapedirs",
-            &sd,
-            &[Some(v), Some(3), None],
-            &format!("[{v},3,S]"),
-        )?;
+        expect_shape(path, "shapedirs", &sd, &[Some(v), Some(3), None], &format!("[{v},3,S]"))?;
         let s = sd.shape[2];
         let kt = take(&mut arrays, "kintree_table").ok_or_else(|| missing("kintree_table"))?;
-        expect_shape(
-            path,
-            "kintree_table",
-            &kt,
-            &[Some(2), Some(j)],
-            &format!("[2,{j}]"),
-        )?;
+        expect_shape(path, "kintree_table", &kt, &[Some(2), Some(j)], &format!("[2,{j}]"))?;
         let p = 9 * j.saturating_sub(1);
         let posedirs = match take(&mut arrays, "posedirs") {
             None => None,
@@ -138,10 +99,7 @@ impl BodyModel {
                     if x < 0.0 || x as usize >= PART_NAMES.len() || x.fract() != 0.0 {
                         return Err(Error::format(
                             path,
-                            format!(
-                                "part_labels[{i}] = {x}, expected an integer in 0..{}",
-                                PART_NAMES.len()
-                            ),
+                            format!("part_labels[{i}] = {x}, expected an integer in 0..{}", PART_NAMES.len()),
                         ));
                     }
                     out.push(x as u8);
@@ -154,11 +112,7 @@ impl BodyModel {
             if x < 0.0 || x >= nv || x.fract() != 0.0 {
                 return Err(Error::format(
                     path,
-                    format!(
-                        "f[{}][{}] = {x} is not a vertex index in 0..{v}",
-                        i / 3,
-                        i % 3
-                    ),
+                    format!("f[{}][{}] = {x} is not a vertex index in 0..{v}", i / 3, i % 3),
                 ));
             }
         }
@@ -210,11 +164,7 @@ impl BodyModel {
     pub fn save_npz(&self, path: &Path) -> Result<()> {
         let (v, j, s) = (self.num_verts, self.num_joints, self.num_betas);
         let mut kt = Vec::with_capacity(2 * j);
-        kt.extend(
-            self.parents
-                .iter()
-                .map(|p| p.map_or(u32::MAX as f64, |p| p as f64)),
-        );
+        kt.extend(self.parents.iter().map(|p| p.map_or(u32::MAX as f64, |p| p as f64)));
         kt.extend((0..j).map(|i| i as f64));
         let vt = Array::new(vec![v, 3], self.v_template.clone(), DType::F64);
         let f = Array::new(

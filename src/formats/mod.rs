@@ -19,14 +19,10 @@ pub fn atomic_write(
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let fname = path.file_name().ok_or_else(|| {
-        Error::Invalid(format!("output path '{}' has no file name", path.display()))
-    })?;
-    let tmp = dir.join(format!(
-        ".{}.tmp{}",
-        fname.to_string_lossy(),
-        std::process::id()
-    ));
+    let fname = path
+        .file_name()
+        .ok_or_else(|| Error::Invalid(format!("output path '{}' has no file name", path.display())))?;
+    let tmp = dir.join(format!(".{}.tmp{}", fname.to_string_lossy(), std::process::id()));
     let result = (|| {
         let f = std::fs::File::create(&tmp)?;
         let mut w = std::io::BufWriter::new(f);

@@ -112,16 +112,13 @@ pub fn read_npy(bytes: &[u8], name: &str) -> Result<Array> {
         .checked_add(hlen)
         .filter(|&e| e <= bytes.len())
         .ok_or_else(|| bad(name, "truncated header"))?;
-    let header =
-        std::str::from_utf8(&bytes[hstart..hend]).map_err(|_| bad(name, "header is not text"))?;
+    let header = std::str::from_utf8(&bytes[hstart..hend]).map_err(|_| bad(name, "header is not text"))?;
     let descr = header_value(header, "descr").ok_or_else(|| bad(name, "header lacks 'descr'"))?;
     let descr = descr.trim_matches(|c| c == '\'' || c == '"');
     let dtype = DType::parse(descr).ok_or_else(|| {
         bad(
             name,
-            format!(
-                "dtype '{descr}' is not supported (expected little-endian f4/f8/i4/i8/u4/u8/u1/b1)"
-            ),
+            format!("dtype '{descr}' is not supported (expected little-endian f4/f8/i4/i8/u4/u8/u1/b1)"),
         )
     })?;
     let fortran = match header_value(header, "fortran_order").map(str::trim) {
@@ -137,12 +134,11 @@ pub fn read_npy(bytes: &[u8], name: &str) -> Result<Array> {
         if p.is_empty() {
             continue;
         }
-        shape.push(p.trim_end_matches('L').parse::<usize>().map_err(|_| {
-            bad(
-                name,
-                format!("shape entry '{p}' is not a non-negative integer"),
-            )
-        })?);
+        shape.push(
+            p.trim_end_matches('L')
+                .parse::<usize>()
+                .map_err(|_| bad(name, format!("shape entry '{p}' is not a non-negative integer")))?,
+        );
     }
     let count = shape
         .iter()
@@ -226,21 +222,12 @@ fn header_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
 }
 
 /// Encodes an array as `.npy` (version 1.0) in the given dtype.
-pub fn write_npy(
-    out: &mut impl Write,
-    shape: &[usize],
-    data: &[f64],
-    dtype: DType,
-) -> std::io::Result<()> {
+pub fn write_npy(out: &mut impl Write, shape: &[usize], data: &[f64], dtype: DType) -> std::io::Result<()> {
     let shape_s = match shape.len() {
         1 => format!("({},)", shape[0]),
         _ => format!(
             "({})",
-            shape
-                .iter()
-                .map(|d| d.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
+            shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
         ),
     };
     let mut header = format!(
@@ -299,15 +286,12 @@ pub fn read_npz_from(reader: impl Read + Seek, path: &Path) -> Result<Vec<(Strin
             .to_string();
         // Guard against zip bombs: body models are well under a few GB.
         if entry.size() > (4u64 << 30) {
-            return Err(Error::format(
-                path,
-                format!("array '{name}' is larger than 4 GiB"),
-            ));
+            return Err(Error::format(path, format!("array '{name}' is larger than 4 GiB")));
         }
         let mut bytes = Vec::with_capacity(entry.size() as usize);
-        entry.read_to_end(&mut bytes).map_err(|e| {
-            Error::format(path, format!("array '{name}': truncated or corrupt ({e})"))
-        })?;
+        entry
+            .read_to_end(&mut bytes)
+            .map_err(|e| Error::format(path, format!("array '{name}': truncated or corrupt ({e})")))?;
         let arr = read_npy(&bytes, &name).map_err(|e| Error::format(path, e.to_string()))?;
         out.push((name, arr));
     }
@@ -338,14 +322,7 @@ mod tests {
 
     #[test]
     fn npy_round_trip_all_dtypes() {
-        for dt in [
-            DType::F32,
-            DType::F64,
-            DType::I32,
-            DType::I64,
-            DType::U32,
-            DType::U8,
-        ] {
+        for dt in [DType::F32, DType::F64, DType::I32, DType::I64, DType::U32, DType::U8] {
             let data: Vec<f64> = (0..24).map(|i| i as f64).collect();
             let mut buf = Vec::new();
             write_npy(&mut buf, &[2, 3, 4], &data, dt).unwrap();
@@ -361,8 +338,7 @@ mod tests {
         // numpy: np.asfortranarray(np.arange(6).reshape(2,3)) stores 0,3,1,4,2,5
         let mut buf = Vec::new();
         write_npy(&mut buf, &[2, 3], &[0., 3., 1., 4., 2., 5.], DType::F64).unwrap();
-        let s = String::from_utf8_lossy(&buf)
-            .replace("'fortran_order': False", "'fortran_order': True ");
+        let s = String::from_utf8_lossy(&buf).replace("'fortran_order': False", "'fortran_order': True ");
         let a = read_npy(s.as_bytes(), "x");
         // replacing changes header text length only by padding, keep byte-exact version:
         let mut b2 = buf.clone();

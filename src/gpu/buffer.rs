@@ -33,7 +33,11 @@ impl Buffer {
         location: MemoryLocation,
     ) -> Result<Buffer> {
         let size = size.max(16);
-        let usage = usage | vk::BufferUsageFlags::TRANSFER_SRC | vk::BufferUsageFlags::TRANSFER_DST;
+        let usage = usage
+            | vk::BufferUsageFlags::TRANSFER_SRC
+            | vk::BufferUsageFlags::TRANSFER_DST
+            | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER
+            | vk::BufferUsageFlags::STORAGE_TEXEL_BUFFER;
         let d = &ctx.device;
         let raw = unsafe {
             d.create_buffer(
@@ -111,9 +115,7 @@ impl Buffer {
             )));
         }
         if let Some(p) = self.mapped() {
-            unsafe {
-                std::ptr::copy_nonoverlapping(bytes.as_ptr(), p.as_ptr() as *mut u8, bytes.len())
-            };
+            unsafe { std::ptr::copy_nonoverlapping(bytes.as_ptr(), p.as_ptr() as *mut u8, bytes.len()) };
             return Ok(());
         }
         let staging = Buffer::new(
@@ -126,9 +128,7 @@ impl Buffer {
         let p = staging
             .mapped()
             .ok_or_else(|| Error::Gpu("staging buffer is not host-visible".into()))?;
-        unsafe {
-            std::ptr::copy_nonoverlapping(bytes.as_ptr(), p.as_ptr() as *mut u8, bytes.len())
-        };
+        unsafe { std::ptr::copy_nonoverlapping(bytes.as_ptr(), p.as_ptr() as *mut u8, bytes.len()) };
         ctx.submit_and_wait(|cb| unsafe {
             ctx.device.cmd_copy_buffer(
                 cb,
@@ -152,9 +152,7 @@ impl Buffer {
         let mut out = vec![T::default(); count];
         let dst: &mut [u8] = bytemuck::cast_slice_mut(&mut out);
         if let Some(p) = self.mapped() {
-            unsafe {
-                std::ptr::copy_nonoverlapping(p.as_ptr() as *const u8, dst.as_mut_ptr(), dst.len())
-            };
+            unsafe { std::ptr::copy_nonoverlapping(p.as_ptr() as *const u8, dst.as_mut_ptr(), dst.len()) };
             return Ok(out);
         }
         let staging = Buffer::new(
@@ -165,19 +163,13 @@ impl Buffer {
             MemoryLocation::GpuToCpu,
         )?;
         ctx.submit_and_wait(|cb| unsafe {
-            ctx.device.cmd_copy_buffer(
-                cb,
-                self.raw,
-                staging.raw,
-                &[vk::BufferCopy::default().size(nbytes)],
-            );
+            ctx.device
+                .cmd_copy_buffer(cb, self.raw, staging.raw, &[vk::BufferCopy::default().size(nbytes)]);
         })?;
         let p = staging
             .mapped()
             .ok_or_else(|| Error::Gpu("staging buffer is not host-visible".into()))?;
-        unsafe {
-            std::ptr::copy_nonoverlapping(p.as_ptr() as *const u8, dst.as_mut_ptr(), dst.len())
-        };
+        unsafe { std::ptr::copy_nonoverlapping(p.as_ptr() as *const u8, dst.as_mut_ptr(), dst.len()) };
         Ok(out)
     }
 }

@@ -186,9 +186,7 @@ fn create_instance(entry: &ash::Entry, validation: bool) -> Result<(ash::Instanc
     let exts = [ash::ext::debug_utils::NAME.as_ptr()];
     let mut info = vk::InstanceCreateInfo::default().application_info(&app);
     if have_layer {
-        info = info
-            .enabled_layer_names(&layers)
-            .enabled_extension_names(&exts);
+        info = info.enabled_layer_names(&layers).enabled_extension_names(&exts);
     }
     let instance = unsafe { entry.create_instance(&info, None) }.map_err(|e| match e {
         vk::Result::ERROR_INCOMPATIBLE_DRIVER => Error::Gpu(INSTALL_HINT.into()),
@@ -242,8 +240,7 @@ impl Context {
     /// Creates the instance and device. Fails with an install hint when there is
     /// no driver, and names the available devices when a `--device` matches none.
     pub fn new(opts: &ContextOptions) -> Result<Context> {
-        let validation =
-            opts.validation || std::env::var("ODAH_VALIDATION").is_ok_and(|v| v == "1");
+        let validation = opts.validation || std::env::var("ODAH_VALIDATION").is_ok_and(|v| v == "1");
         let entry = load_entry()?;
         let (instance, have_layer) = create_instance(&entry, validation)?;
         let validation_errors = Arc::new(AtomicUsize::new(0));
@@ -253,8 +250,7 @@ impl Context {
             let boxed: Box<Arc<AtomicUsize>> = Box::new(validation_errors.clone());
             let info = vk::DebugUtilsMessengerCreateInfoEXT::default()
                 .message_severity(
-                    vk::DebugUtilsMessageSeverityFlagsEXT::ERROR
-                        | vk::DebugUtilsMessageSeverityFlagsEXT::WARNING,
+                    vk::DebugUtilsMessageSeverityFlagsEXT::ERROR | vk::DebugUtilsMessageSeverityFlagsEXT::WARNING,
                 )
                 .message_type(
                     vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
@@ -279,12 +275,7 @@ impl Context {
         let listing = || {
             infos
                 .iter()
-                .map(|d| {
-                    format!(
-                        "  {}: {} ({}, Vulkan {})",
-                        d.index, d.name, d.kind, d.api_version
-                    )
-                })
+                .map(|d| format!("  {}: {} ({}, Vulkan {})", d.index, d.name, d.kind, d.api_version))
                 .collect::<Vec<_>>()
                 .join("\n")
         };
@@ -292,12 +283,10 @@ impl Context {
             return Err(Error::Gpu(INSTALL_HINT.into()));
         }
         let chosen = match &opts.device {
-            DeviceChoice::Auto => (0..pds.len())
-                .filter(|&i| infos[i].usable)
-                .max_by_key(|&i| {
-                    let p = unsafe { instance.get_physical_device_properties(pds[i]) };
-                    (kind_rank(p.device_type), std::cmp::Reverse(i))
-                }),
+            DeviceChoice::Auto => (0..pds.len()).filter(|&i| infos[i].usable).max_by_key(|&i| {
+                let p = unsafe { instance.get_physical_device_properties(pds[i]) };
+                (kind_rank(p.device_type), std::cmp::Reverse(i))
+            }),
             DeviceChoice::Index(i) => Some(*i).filter(|&i| i < pds.len()),
             DeviceChoice::Name(n) => {
                 let n = n.to_lowercase();
@@ -321,8 +310,19 @@ impl Context {
         }
         let pd = pds[ci];
         let properties = unsafe { instance.get_physical_device_properties(pd) };
-        let use13 = properties.api_version >= vk::API_VERSION_1_3
-            && instance_api(&entry) >= vk::API_VERSION_1_3;
+        let mut sg = vk::PhysicalDeviceSubgroupProperties::default();
+        let mut p2 = vk::PhysicalDeviceProperties2::default().push_next(&mut sg);
+        unsafe { instance.get_physical_device_properties2(pd, &mut p2) };
+        // The skinning pass votes across a subgroup to skip joints no lane uses.
+        if !sg.supported_stages.contains(vk::ShaderStageFlags::COMPUTE)
+            || !sg.supported_operations.contains(vk::SubgroupFeatureFlags::VOTE)
+        {
+            return Err(Error::Gpu(format!(
+                "device {} lacks subgroup vote operations in compute shaders, which odah needs",
+                infos[ci].name
+            )));
+        }
+        let use13 = properties.api_version >= vk::API_VERSION_1_3 && instance_api(&entry) >= vk::API_VERSION_1_3;
         let qfs = unsafe { instance.get_physical_device_queue_family_properties(pd) };
         let (qf, qprops) = qfs
             .iter()
@@ -429,13 +429,11 @@ impl Context {
         let result = (|| unsafe {
             d.begin_command_buffer(
                 cb,
-                &vk::CommandBufferBeginInfo::default()
-                    .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
+                &vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
             )
             .map_err(|e| gpu("begin command buffer", e))?;
             record(cb);
-            d.end_command_buffer(cb)
-                .map_err(|e| gpu("end command buffer", e))?;
+            d.end_command_buffer(cb).map_err(|e| gpu("end command buffer", e))?;
             let fence = d
                 .create_fence(&vk::FenceCreateInfo::default(), None)
                 .map_err(|e| gpu("create fence", e))?;

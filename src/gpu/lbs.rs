@@ -4,10 +4,12 @@
 //! Per batch of frames (one command buffer): FK → skinning (+ correctives) → normals.
 //! The posed vertices stay in a device buffer that later passes bind directly.
 
-use super::shaders::{ro, rw, PassDecl};
-use super::{compute_barrier, Buffer, ComputePipeline, Context, Timer};
+use super::shaders::{ro, rw, tex, ubo, PassDecl};
+use super::{compute_barrier, Bind, Buffer, ComputePipeline, Context, TexelView, Timer};
 use crate::body::{BodyModel, PoseParams};
 use crate::{Error, Result};
+use ash::vk;
+use gpu_allocator::MemoryLocation;
 
 /// The interface of each skinning pass, checked against the SPIR-V by a test.
 pub mod decls {
@@ -30,20 +32,20 @@ pub mod decls {
     pub const FK: PassDecl = PassDecl {
         shader: "lbs_fk.comp",
         bindings: &[ro(0), ro(1), ro(2), ro(3), rw(4), rw(5), rw(6)],
-        push_constant_size: 12,
+        push_constant_size: 16,
         local_size_x: 32,
     };
     /// glsl/lbs_skin.comp
     pub const SKIN: PassDecl = PassDecl {
         shader: "lbs_skin.comp",
-        bindings: &[ro(0), ro(1), ro(2), ro(3), ro(4), ro(5), ro(6), rw(7)],
-        push_constant_size: 24,
+        bindings: &[tex(0), tex(1), tex(2), tex(3), tex(4), ubo(5), rw(6)],
+        push_constant_size: 32,
         local_size_x: 64,
     };
     /// glsl/lbs_normals.comp
     pub const NORMALS: PassDecl = PassDecl {
         shader: "lbs_normals.comp",
-        bindings: &[ro(0), ro(1), ro(2), ro(3), rw(4)],
+        bindings: &[tex(0), tex(1), tex(2), rw(3)],
         push_constant_size: 8,
         local_size_x: 64,
     };
@@ -71,6 +73,7 @@ struct FkPush {
     num_frames: u32,
     num_joints: u32,
     write_feat: u32,
+    feat_stride: u32,
 }
 
 #[repr(C)]
@@ -78,11 +81,22 @@ struct FkPush {
 struct SkinPush {
     num_verts: u32,
     num_joints: u32,
-    num_frames: u32,
+    first_frame: u32,
+    chunk_frames: u32,
     k: u32,
     num_feat: u32,
+    feat_stride: u32,
     frames_per_invocation: u32,
 }
+
+/// The pose-feature uniform block is declared 64 KiB (4096 vec4).
+const UBO_WINDOW: u64 = 65536;
+/// Per-frame pose features are padded to a multiple of this many floats, so each
+/// chunk's window starts at an offset every device accepts (≤ 256-byte alignment).
+const FEAT_ALIGN: usize = 64;
+
+/// The most influences per vertex the skinning shader holds (its MAX_K).
+pub const MAX_K: usize = 16;
 
 /// How to skin.
 #[derive(Debug, Clone)]
@@ -109,6 +123,20 @@ impl Default for SkinOptions {
     }
 }
 
+/// A buffer with the texel view a pass reads it through.
+struct Viewed {
+    buf: Buffer,
+    view: TexelView,
+}
+
+impl Viewed {
+    fn new<T: bytemuck::Pod>(ctx: &Context, name: &str, data: &[T], format: vk::Format) -> Result<Viewed> {
+        let buf = Buffer::from_slice(ctx, name, data)?;
+        let view = TexelView::new(ctx, &buf, format)?;
+        Ok(Viewed { buf, view })
+    }
+}
+
 /// A model resident on the device with its skinning pipelines.
 pub struct Skinner {
     /// Vertex count.
@@ -130,19 +158,21 @@ pub struct Skinner {
     shapedirs: Buffer,
     j_regressor: Buffer,
     parents: Buffer,
-    skin_idx: Buffer,
-    skin_w: Buffer,
-    posedirs: Buffer,
-    faces: Buffer,
-    adj_offsets: Buffer,
-    adj_faces: Buffer,
-    max_range: u64,
+    skin_idx: Viewed,
+    skin_w: Viewed,
+    posedirs: Viewed,
+    ring_offsets: Viewed,
+    ring: Viewed,
+    max_frames: usize,
+    /// Floats per frame in the pose-feature buffer.
+    feat_stride: usize,
 }
 
 /// A subject's shaped template and rest joints, cached on the device.
 pub struct Subject {
-    /// v_shaped `[V*3]` f32.
+    /// v_shaped `[V]` as f32 vec4 (xyz, 1).
     pub v_shaped: Buffer,
+    v_shaped_view: TexelView,
     /// Rest joints `[J*3]` f32.
     pub joints_rest: Buffer,
 }
@@ -161,53 +191,51 @@ pub struct PosedBatch {
     pub timings: Vec<(String, f64)>,
 }
 
-/// Top-K influences per vertex: (indices, weights), each `[V*K]`.
+/// Each vertex's top-K influences: joint indices and weights, each `[V*K]`,
+/// zero-padded. With K ≥ the model's most influences they are the model's own
+/// weights; a smaller K renormalises the kept weights to sum to one (the usual
+/// choice; its error is reported by `odah bench lbs`).
 pub fn top_k(model: &BodyModel, k: usize) -> (Vec<u32>, Vec<f32>) {
     let nj = model.num_joints;
-    let mut idx = Vec::with_capacity(model.num_verts * k);
-    let mut wts = Vec::with_capacity(model.num_verts * k);
     let exact = k >= model.max_influences();
-    for row in model.weights.chunks(nj) {
+    let mut idx = vec![0u32; model.num_verts * k];
+    let mut wts = vec![0f32; model.num_verts * k];
+    for (v, row) in model.weights.chunks(nj).enumerate() {
         let mut order: Vec<usize> = (0..nj).filter(|&j| row[j] != 0.0).collect();
         // Largest weight first; ties by joint index so the choice is deterministic.
         order.sort_by(|&a, &b| row[b].abs().total_cmp(&row[a].abs()).then(a.cmp(&b)));
         order.truncate(k);
         let sum: f64 = order.iter().map(|&j| row[j]).sum();
         let scale = if exact || sum == 0.0 { 1.0 } else { 1.0 / sum };
-        for q in 0..k {
-            match order.get(q) {
-                Some(&j) => {
-                    idx.push(j as u32);
-                    wts.push((row[j] * scale) as f32);
-                }
-                None => {
-                    idx.push(0);
-                    wts.push(0.0);
-                }
-            }
+        for (q, j) in order.into_iter().enumerate() {
+            idx[v * k + q] = j as u32;
+            wts[v * k + q] = (row[j] * scale) as f32;
         }
     }
     (idx, wts)
 }
 
-/// Vertex → adjacent faces, as CSR (offsets `[V+1]`, faces).
-pub fn vertex_faces(num_verts: usize, faces: &[u32]) -> (Vec<u32>, Vec<u32>) {
-    let mut count = vec![0u32; num_verts + 1];
+/// For every vertex, the other two corners (a, b) of each adjacent face in the
+/// face's winding order starting at the vertex, as CSR (offsets `[V+1]`, pairs).
+/// The face normal is then cross(a − v, b − v) for whichever corner v is.
+pub fn vertex_rings(num_verts: usize, faces: &[u32]) -> (Vec<u32>, Vec<[u32; 2]>) {
+    let mut off = vec![0u32; num_verts + 1];
     for &i in faces {
-        count[i as usize + 1] += 1;
+        off[i as usize + 1] += 1;
     }
     for i in 0..num_verts {
-        count[i + 1] += count[i];
+        off[i + 1] += off[i];
     }
-    let mut fill = count.clone();
-    let mut adj = vec![0u32; faces.len()];
-    for (t, tri) in faces.chunks_exact(3).enumerate() {
-        for &i in tri {
-            adj[fill[i as usize] as usize] = t as u32;
-            fill[i as usize] += 1;
+    let mut fill = off.clone();
+    let mut ring = vec![[0u32; 2]; faces.len()];
+    for t in faces.chunks_exact(3) {
+        for c in 0..3 {
+            let v = t[c] as usize;
+            ring[fill[v] as usize] = [t[(c + 1) % 3], t[(c + 2) % 3]];
+            fill[v] += 1;
         }
     }
-    (count, adj)
+    (off, ring)
 }
 
 fn f32s(x: &[f64]) -> Vec<f32> {
@@ -221,19 +249,25 @@ impl Skinner {
             .k
             .unwrap_or_else(|| model.max_influences())
             .clamp(1, model.num_joints);
+        if k > MAX_K {
+            return Err(Error::Invalid(format!(
+                "the model has vertices with {k} skin influences; the skinning pass holds at most {MAX_K} \
+                 (choose a smaller K, e.g. --k {MAX_K}, and check its error with `odah bench lbs`)"
+            )));
+        }
         let (idx, wts) = top_k(model, k);
         let (v, j) = (model.num_verts, model.num_joints);
         let p = 9 * (j - 1);
         let use_pd = opts.correctives && model.posedirs.is_some();
-        // Files store posedirs [V,3,P]; the shader reads [V,P,3] so one vertex's
-        // three coordinates for a feature are adjacent.
+        // Files store posedirs [V,3,P]; the shader fetches one (x, y, z, 0) texel
+        // per vertex and feature, [V,P].
         let pd: Vec<f32> = match (&model.posedirs, use_pd) {
             (Some(pd), true) => {
-                let mut out = vec![0f32; v * p * 3];
+                let mut out = vec![0f32; v * p * 4];
                 for vi in 0..v {
                     for c in 0..3 {
                         for pi in 0..p {
-                            out[(vi * p + pi) * 3 + c] = pd[(vi * 3 + c) * p + pi] as f32;
+                            out[(vi * p + pi) * 4 + c] = pd[(vi * 3 + c) * p + pi] as f32;
                         }
                     }
                 }
@@ -241,13 +275,34 @@ impl Skinner {
             }
             _ => vec![0f32; 4],
         };
-        let (adj_off, adj) = vertex_faces(v, &model.faces);
-        let parents: Vec<i32> = model
-            .parents
-            .iter()
-            .map(|p| p.map_or(-1, |p| p as i32))
-            .collect();
+        let (ring_off, ring) = vertex_rings(v, &model.faces);
+        let ring_flat: Vec<u32> = ring.iter().flatten().copied().collect();
+        let parents: Vec<i32> = model.parents.iter().map(|p| p.map_or(-1, |p| p as i32)).collect();
+        let limits = &ctx.properties.limits;
+        // A batch must fit one storage binding (vertices) and one texel view (frames).
+        let by_storage = limits.max_storage_buffer_range as usize / (v * 12).max(1);
+        let by_texels = limits.max_texel_buffer_elements as usize / (3 * v).max(1 + 3 * j);
+        let max_frames = by_storage.min(by_texels).max(1);
+        if (limits.max_uniform_buffer_range as u64) < UBO_WINDOW || limits.min_uniform_buffer_offset_alignment > 256 {
+            return Err(Error::Gpu(format!(
+                "the device's uniform buffers (range {}, alignment {}) are too small for the skinning pass \
+                 (needs 64 KiB, ≤ 256 bytes)",
+                limits.max_uniform_buffer_range, limits.min_uniform_buffer_offset_alignment
+            )));
+        }
+        let feat_stride = if use_pd {
+            p.next_multiple_of(FEAT_ALIGN)
+        } else {
+            FEAT_ALIGN
+        };
+        if feat_stride * 4 > UBO_WINDOW as usize {
+            return Err(Error::Invalid(format!(
+                "{j} joints: the pose features of one frame exceed 64 KiB"
+            )));
+        }
+        use vk::Format as F;
         Ok(Skinner {
+            feat_stride,
             num_verts: v,
             num_joints: j,
             num_betas: model.num_betas,
@@ -262,21 +317,20 @@ impl Skinner {
             shapedirs: Buffer::from_slice(ctx, "shapedirs", &f32s(&model.shapedirs))?,
             j_regressor: Buffer::from_slice(ctx, "J_regressor", &f32s(&model.j_regressor))?,
             parents: Buffer::from_slice(ctx, "parents", &parents)?,
-            skin_idx: Buffer::from_slice(ctx, "skin_idx", &idx)?,
-            skin_w: Buffer::from_slice(ctx, "skin_w", &wts)?,
-            posedirs: Buffer::from_slice(ctx, "posedirs", &pd)?,
-            faces: Buffer::from_slice(ctx, "faces", &model.faces)?,
-            adj_offsets: Buffer::from_slice(ctx, "adj_offsets", &adj_off)?,
-            adj_faces: Buffer::from_slice(ctx, "adj_faces", &adj)?,
-            max_range: ctx.properties.limits.max_storage_buffer_range as u64,
+            skin_idx: Viewed::new(ctx, "skin_idx", &idx, F::R32_UINT)?,
+            skin_w: Viewed::new(ctx, "skin_w", &wts, F::R32_SFLOAT)?,
+            posedirs: Viewed::new(ctx, "posedirs", &pd, F::R32G32B32A32_SFLOAT)?,
+            ring_offsets: Viewed::new(ctx, "ring_offsets", &ring_off, F::R32_UINT)?,
+            ring: Viewed::new(ctx, "ring", &ring_flat, F::R32G32_UINT)?,
+            max_frames,
             opts,
         })
     }
 
-    /// The largest batch whose vertex buffer fits one storage-buffer binding
-    /// (128 MiB on lavapipe); longer sequences are posed in several batches.
+    /// The largest batch this device holds in one binding (128 MiB of vertices
+    /// on lavapipe); longer sequences are posed in several batches.
     pub fn max_frames_per_batch(&self) -> usize {
-        (self.max_range / (self.num_verts as u64 * 12)).max(1) as usize
+        self.max_frames
     }
 
     /// Shape blend and joint regression for one subject (run once, then cached).
@@ -291,14 +345,12 @@ impl Skinner {
         let mut b = f32s(betas);
         b.resize(self.num_betas.max(1), 0.0);
         let betas_buf = Buffer::from_slice(ctx, "betas", &b)?;
-        let v_shaped = Buffer::storage(ctx, "v_shaped", (self.num_verts * 12) as u64)?;
+        let v_shaped = Buffer::storage(ctx, "v_shaped", (self.num_verts * 16) as u64)?;
         let joints_rest = Buffer::storage(ctx, "joints_rest", (self.num_joints * 12) as u64)?;
         let s1 = self
             .shape_p
             .bind(&[&self.template, &self.shapedirs, &betas_buf, &v_shaped])?;
-        let s2 = self
-            .regress_p
-            .bind(&[&self.j_regressor, &v_shaped, &joints_rest])?;
+        let s2 = self.regress_p.bind(&[&self.j_regressor, &v_shaped, &joints_rest])?;
         let (v, j) = (self.num_verts as u32, self.num_joints as u32);
         let r = ctx.submit_and_wait(|cb| {
             self.shape_p.dispatch(
@@ -308,176 +360,183 @@ impl Skinner {
                     a: v,
                     b: self.num_betas as u32,
                 },
-                [self.shape_p.groups_for(3 * v), 1, 1],
+                [self.shape_p.groups_for(v), 1, 1],
             );
             compute_barrier(ctx, cb);
-            self.regress_p
-                .dispatch(cb, s2, &Push2 { a: v, b: j }, [j, 1, 1]);
+            self.regress_p.dispatch(cb, s2, &Push2 { a: v, b: j }, [j, 1, 1]);
         });
         self.shape_p.free(&[s1]);
         self.regress_p.free(&[s2]);
         r?;
+        let v_shaped_view = TexelView::new(ctx, &v_shaped, vk::Format::R32G32B32A32_SFLOAT)?;
         Ok(Subject {
             v_shaped,
+            v_shaped_view,
             joints_rest,
         })
     }
 
     /// Poses a batch of frames of one subject: FK, skinning and (if enabled)
     /// normals, recorded into one command buffer and submitted once.
-    pub fn pose(
-        &self,
-        ctx: &Context,
-        subject: &Subject,
-        params: &PoseParams,
-        profile: bool,
-    ) -> Result<PosedBatch> {
+    pub fn pose(&self, ctx: &Context, subject: &Subject, params: &PoseParams, profile: bool) -> Result<PosedBatch> {
         let f = params.num_frames();
         if f == 0 {
             return Err(Error::Invalid("no frames to pose".into()));
         }
-        if f > self.max_frames_per_batch() {
+        if f > self.max_frames {
             return Err(Error::Invalid(format!(
                 "{f} frames exceed one batch ({} on this device); split the sequence",
-                self.max_frames_per_batch()
+                self.max_frames
             )));
         }
         let (v, j) = (self.num_verts, self.num_joints);
         let mut poses = Vec::with_capacity(f * j * 3);
         for p in &params.poses {
             if p.len() != j {
-                return Err(Error::Invalid(format!(
-                    "a frame has {} joints, the model {j}",
-                    p.len()
-                )));
+                return Err(Error::Invalid(format!("a frame has {} joints, the model {j}", p.len())));
             }
             poses.extend(p.iter().flatten().map(|&x| x as f32));
         }
         let transl: Vec<f32> = params.transl.iter().flatten().map(|&x| x as f32).collect();
         let poses_b = Buffer::from_slice(ctx, "poses", &poses)?;
         let transl_b = Buffer::from_slice(ctx, "transl", &transl)?;
-        let xf = Buffer::storage(ctx, "transforms", (f * j * 48) as u64)?;
-        let feat = Buffer::storage(ctx, "pose_features", (f * self.num_feat.max(1) * 4) as u64)?;
-        let joints = Buffer::storage(ctx, "joints", (f * j * 12) as u64)?;
-        let verts = Buffer::new(
+        let frames = Buffer::storage(ctx, "frame_transforms", (f * (1 + 3 * j) * 16) as u64)?;
+        let frames_view = TexelView::new(ctx, &frames, vk::Format::R32G32B32A32_SFLOAT)?;
+        // One spare window so that the last chunk can bind a full 64 KiB range.
+        let feat = Buffer::new(
             ctx,
-            "posed_vertices",
-            (f * v * 12) as u64,
-            ash::vk::BufferUsageFlags::STORAGE_BUFFER | ash::vk::BufferUsageFlags::VERTEX_BUFFER,
-            gpu_allocator::MemoryLocation::GpuOnly,
+            "pose_features",
+            (f * self.feat_stride * 4) as u64 + UBO_WINDOW,
+            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::UNIFORM_BUFFER,
+            MemoryLocation::GpuOnly,
         )?;
+        let joints = Buffer::storage(ctx, "joints", (f * j * 12) as u64)?;
+        let vb = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::VERTEX_BUFFER;
+        let verts = Buffer::new(ctx, "posed_vertices", (f * v * 12) as u64, vb, MemoryLocation::GpuOnly)?;
         let normals = if self.opts.normals {
             Some(Buffer::new(
                 ctx,
                 "posed_normals",
                 (f * v * 12) as u64,
-                ash::vk::BufferUsageFlags::STORAGE_BUFFER
-                    | ash::vk::BufferUsageFlags::VERTEX_BUFFER,
-                gpu_allocator::MemoryLocation::GpuOnly,
+                vb,
+                MemoryLocation::GpuOnly,
             )?)
         } else {
             None
         };
-        let s_fk = self.fk_p.bind(&[
-            &poses_b,
-            &transl_b,
-            &subject.joints_rest,
-            &self.parents,
-            &xf,
-            &feat,
-            &joints,
-        ])?;
-        let s_skin = self.skin_p.bind(&[
-            &subject.v_shaped,
-            &self.skin_idx,
-            &self.skin_w,
-            &xf,
-            &transl_b,
-            &self.posedirs,
-            &feat,
-            &verts,
-        ])?;
-        let s_n = match &normals {
-            Some(n) => Some(self.normals_p.bind(&[
-                &verts,
-                &self.faces,
-                &self.adj_offsets,
-                &self.adj_faces,
-                n,
-            ])?),
+        let verts_view = match normals {
+            Some(_) => Some(TexelView::new(ctx, &verts, vk::Format::R32_SFLOAT)?),
             None => None,
         };
-        let mut timer = Timer::new(ctx, 8)?;
-        let fpi = self.opts.frames_per_invocation.max(1);
-        let r = ctx.submit_and_wait(|cb| {
-            if profile {
-                timer.begin(cb);
+        let mut sets: Vec<(&ComputePipeline, vk::DescriptorSet)> = Vec::new();
+        let result = (|| {
+            let s_fk = self.fk_p.bind(&[
+                &poses_b,
+                &transl_b,
+                &subject.joints_rest,
+                &self.parents,
+                &frames,
+                &feat,
+                &joints,
+            ])?;
+            sets.push((&self.fk_p, s_fk));
+            // Frames per skinning dispatch: as many as one 64 KiB feature window holds.
+            let chunk = UBO_WINDOW as usize / (self.feat_stride * 4);
+            let mut s_skin = Vec::new();
+            for c0 in (0..f).step_by(chunk) {
+                let set = self.skin_p.bind_items(&[
+                    Bind::Texel(&subject.v_shaped_view),
+                    Bind::Texel(&self.skin_idx.view),
+                    Bind::Texel(&self.skin_w.view),
+                    Bind::Texel(&frames_view),
+                    Bind::Texel(&self.posedirs.view),
+                    Bind::Range(&feat, (c0 * self.feat_stride * 4) as u64, UBO_WINDOW),
+                    Bind::Whole(&verts),
+                ])?;
+                sets.push((&self.skin_p, set));
+                s_skin.push((c0, chunk.min(f - c0), set));
             }
-            let fkp = FkPush {
-                num_frames: f as u32,
-                num_joints: j as u32,
-                write_feat: (self.num_feat > 0) as u32,
+            let s_n = match (&normals, &verts_view) {
+                (Some(n), Some(vv)) => {
+                    let s = self.normals_p.bind_items(&[
+                        Bind::Texel(vv),
+                        Bind::Texel(&self.ring_offsets.view),
+                        Bind::Texel(&self.ring.view),
+                        Bind::Whole(n),
+                    ])?;
+                    sets.push((&self.normals_p, s));
+                    Some(s)
+                }
+                _ => None,
             };
-            self.fk_p
-                .dispatch(cb, s_fk, &fkp, [self.fk_p.groups_for(f as u32), 1, 1]);
-            compute_barrier(ctx, cb);
-            if profile {
-                timer.mark(cb, "fk");
-            }
-            let sp = SkinPush {
-                num_verts: v as u32,
-                num_joints: j as u32,
-                num_frames: f as u32,
-                k: self.k as u32,
-                num_feat: self.num_feat as u32,
-                frames_per_invocation: fpi,
-            };
-            self.skin_p.dispatch(
-                cb,
-                s_skin,
-                &sp,
-                [
-                    self.skin_p.groups_for(v as u32),
-                    (f as u32).div_ceil(fpi),
-                    1,
-                ],
-            );
-            compute_barrier(ctx, cb);
-            if profile {
-                timer.mark(cb, "skin");
-            }
-            if let Some(s) = s_n {
-                self.normals_p.dispatch(
-                    cb,
-                    s,
-                    &Push2 {
-                        a: v as u32,
-                        b: f as u32,
-                    },
-                    [self.normals_p.groups_for(v as u32), f as u32, 1],
-                );
+            let mut timer = Timer::new(ctx, 8)?;
+            let fpi = self.opts.frames_per_invocation.max(1);
+            ctx.submit_and_wait(|cb| {
+                if profile {
+                    timer.begin(cb);
+                }
+                let fkp = FkPush {
+                    num_frames: f as u32,
+                    num_joints: j as u32,
+                    write_feat: (self.num_feat > 0) as u32,
+                    feat_stride: self.feat_stride as u32,
+                };
+                self.fk_p
+                    .dispatch(cb, s_fk, &fkp, [self.fk_p.groups_for(f as u32), 1, 1]);
                 compute_barrier(ctx, cb);
                 if profile {
-                    timer.mark(cb, "normals");
+                    timer.mark(cb, "fk");
                 }
+                for &(c0, n, set) in &s_skin {
+                    let sp = SkinPush {
+                        num_verts: v as u32,
+                        num_joints: j as u32,
+                        first_frame: c0 as u32,
+                        chunk_frames: n as u32,
+                        k: self.k as u32,
+                        num_feat: self.num_feat as u32,
+                        feat_stride: self.feat_stride as u32,
+                        frames_per_invocation: fpi,
+                    };
+                    self.skin_p.dispatch(
+                        cb,
+                        set,
+                        &sp,
+                        [self.skin_p.groups_for(v as u32), (n as u32).div_ceil(fpi), 1],
+                    );
+                }
+                compute_barrier(ctx, cb);
+                if profile {
+                    timer.mark(cb, "skin");
+                }
+                if let Some(s) = s_n {
+                    let push = Push2 {
+                        a: v as u32,
+                        b: f as u32,
+                    };
+                    self.normals_p
+                        .dispatch(cb, s, &push, [self.normals_p.groups_for(v as u32), f as u32, 1]);
+                    compute_barrier(ctx, cb);
+                    if profile {
+                        timer.mark(cb, "normals");
+                    }
+                }
+            })?;
+            if profile {
+                timer.results()
+            } else {
+                Ok(Vec::new())
             }
-        });
-        self.fk_p.free(&[s_fk]);
-        self.skin_p.free(&[s_skin]);
-        if let Some(s) = s_n {
-            self.normals_p.free(&[s]);
+        })();
+        for (p, s) in sets {
+            p.free(&[s]);
         }
-        r?;
         Ok(PosedBatch {
             num_frames: f,
             verts,
             normals,
             joints,
-            timings: if profile {
-                timer.results()?
-            } else {
-                Vec::new()
-            },
+            timings: result?,
         })
     }
 }
@@ -512,33 +571,31 @@ mod tests {
     }
 
     #[test]
+    fn naga_cross_checks_every_module_without_texel_buffers() {
+        for (name, _) in super::super::shaders::SPIRV {
+            let r = super::super::shaders::reflect(name).unwrap();
+            let texel = r.bindings.iter().any(|b| {
+                b.kind != super::super::shaders::BindingKind::Storage
+                    && b.kind != super::super::shaders::BindingKind::Uniform
+            });
+            assert_eq!(r.naga_checked, !texel, "{name}");
+        }
+    }
+
+    #[test]
     fn push_constant_structs_have_declared_sizes() {
-        assert_eq!(
-            std::mem::size_of::<Push2>() as u32,
-            decls::SHAPE.push_constant_size
-        );
-        assert_eq!(
-            std::mem::size_of::<Push2>() as u32,
-            decls::REGRESS.push_constant_size
-        );
-        assert_eq!(
-            std::mem::size_of::<FkPush>() as u32,
-            decls::FK.push_constant_size
-        );
-        assert_eq!(
-            std::mem::size_of::<SkinPush>() as u32,
-            decls::SKIN.push_constant_size
-        );
-        assert_eq!(
-            std::mem::size_of::<Push2>() as u32,
-            decls::NORMALS.push_constant_size
-        );
+        assert_eq!(std::mem::size_of::<Push2>() as u32, decls::SHAPE.push_constant_size);
+        assert_eq!(std::mem::size_of::<Push2>() as u32, decls::REGRESS.push_constant_size);
+        assert_eq!(std::mem::size_of::<FkPush>() as u32, decls::FK.push_constant_size);
+        assert_eq!(std::mem::size_of::<SkinPush>() as u32, decls::SKIN.push_constant_size);
+        assert_eq!(std::mem::size_of::<Push2>() as u32, decls::NORMALS.push_constant_size);
     }
 
     #[test]
     fn a_wrong_declaration_is_caught() {
+        // The output declared read-only: the shader writes it.
         const ALL_READONLY: &[super::super::shaders::BindingDecl] =
-            &[ro(0), ro(1), ro(2), ro(3), ro(4), ro(5), ro(6), ro(7)];
+            &[tex(0), tex(1), tex(2), tex(3), tex(4), ubo(5), ro(6)];
         let mut d = decls::SKIN;
         d.bindings = ALL_READONLY;
         assert!(super::super::shaders::check(&d).is_err());

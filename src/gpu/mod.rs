@@ -12,5 +12,5 @@ pub mod timing;
 
 pub use buffer::Buffer;
 pub use context::{Context, ContextOptions, DeviceChoice};
-pub use pipeline::{compute_barrier, ComputePipeline};
+pub use pipeline::{compute_barrier, Bind, ComputePipeline, TexelView};
 pub use timing::Timer;

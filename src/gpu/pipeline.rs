@@ -1,7 +1,7 @@
 //! Compute pipelines: one per pass, built from a [`PassDecl`], with storage
 //! buffers in set 0 and one push-constant block.
 
-use super::shaders::{spirv, PassDecl};
+use super::shaders::{spirv, BindingKind, PassDecl};
 use super::{Buffer, Context};
 use crate::{Error, Result};
 use ash::vk;
@@ -17,6 +17,51 @@ pub struct ComputePipeline {
     device: ash::Device,
 }
 
+/// What one binding of a descriptor set points at.
+pub enum Bind<'a> {
+    /// A whole buffer.
+    Whole(&'a Buffer),
+    /// A window of a buffer: (buffer, offset, range) in bytes.
+    Range(&'a Buffer, u64, u64),
+    /// A texel view of a buffer.
+    Texel(&'a TexelView),
+}
+
+/// A typed view of a buffer for `samplerBuffer` access.
+pub struct TexelView {
+    /// The Vulkan handle.
+    pub raw: vk::BufferView,
+    device: ash::Device,
+}
+
+impl TexelView {
+    /// A view of the whole of `buffer` as elements of `format`
+    /// (e.g. R32G32B32A32_SFLOAT for vec4, R32_UINT for uint).
+    pub fn new(ctx: &Context, buffer: &Buffer, format: vk::Format) -> Result<TexelView> {
+        let raw = unsafe {
+            ctx.device.create_buffer_view(
+                &vk::BufferViewCreateInfo::default()
+                    .buffer(buffer.raw)
+                    .format(format)
+                    .offset(0)
+                    .range(vk::WHOLE_SIZE),
+                None,
+            )
+        }
+        .map_err(|e| Error::Gpu(format!("buffer view: {e}")))?;
+        Ok(TexelView {
+            raw,
+            device: ctx.device.clone(),
+        })
+    }
+}
+
+impl Drop for TexelView {
+    fn drop(&mut self) {
+        unsafe { self.device.destroy_buffer_view(self.raw, None) };
+    }
+}
+
 /// Descriptor sets a pipeline's pool can hold at once; a batch binds a handful.
 const MAX_SETS: u32 = 256;
 
@@ -30,26 +75,21 @@ impl ComputePipeline {
             .chunks_exact(4)
             .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
             .collect();
-        let module = unsafe {
-            d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&words), None)
-        }
-        .map_err(|e| gpu("shader module", e))?;
+        let module = unsafe { d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&words), None) }
+            .map_err(|e| gpu("shader module", e))?;
         let lb: Vec<vk::DescriptorSetLayoutBinding> = decl
             .bindings
             .iter()
             .map(|b| {
                 vk::DescriptorSetLayoutBinding::default()
                     .binding(b.binding)
-                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                    .descriptor_type(descriptor_type(b))
                     .descriptor_count(1)
                     .stage_flags(vk::ShaderStageFlags::COMPUTE)
             })
             .collect();
         let set_layout = unsafe {
-            d.create_descriptor_set_layout(
-                &vk::DescriptorSetLayoutCreateInfo::default().bindings(&lb),
-                None,
-            )
+            d.create_descriptor_set_layout(&vk::DescriptorSetLayoutCreateInfo::default().bindings(&lb), None)
         }
         .map_err(|e| gpu("descriptor set layout", e))?;
         let ranges = [vk::PushConstantRange::default()
@@ -61,21 +101,30 @@ impl ComputePipeline {
         if decl.push_constant_size > 0 {
             li = li.push_constant_ranges(&ranges);
         }
-        let layout = unsafe { d.create_pipeline_layout(&li, None) }
-            .map_err(|e| gpu("pipeline layout", e))?;
+        let layout = unsafe { d.create_pipeline_layout(&li, None) }.map_err(|e| gpu("pipeline layout", e))?;
         let stage = vk::PipelineShaderStageCreateInfo::default()
             .stage(vk::ShaderStageFlags::COMPUTE)
             .module(module)
             .name(c"main");
-        let pi = [vk::ComputePipelineCreateInfo::default()
-            .stage(stage)
-            .layout(layout)];
+        let pi = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(layout)];
         let pipeline = unsafe { d.create_compute_pipelines(vk::PipelineCache::null(), &pi, None) }
             .map_err(|(_, e)| gpu("compute pipeline", e))?[0];
         unsafe { d.destroy_shader_module(module, None) };
-        let sizes = [vk::DescriptorPoolSize::default()
-            .ty(vk::DescriptorType::STORAGE_BUFFER)
-            .descriptor_count(MAX_SETS * decl.bindings.len().max(1) as u32)];
+        let n = decl.bindings.len().max(1) as u32;
+        let sizes = [
+            vk::DescriptorPoolSize::default()
+                .ty(vk::DescriptorType::STORAGE_BUFFER)
+                .descriptor_count(MAX_SETS * n),
+            vk::DescriptorPoolSize::default()
+                .ty(vk::DescriptorType::UNIFORM_BUFFER)
+                .descriptor_count(MAX_SETS * n),
+            vk::DescriptorPoolSize::default()
+                .ty(vk::DescriptorType::UNIFORM_TEXEL_BUFFER)
+                .descriptor_count(MAX_SETS * n),
+            vk::DescriptorPoolSize::default()
+                .ty(vk::DescriptorType::STORAGE_TEXEL_BUFFER)
+                .descriptor_count(MAX_SETS * n),
+        ];
         let pool = unsafe {
             d.create_descriptor_pool(
                 &vk::DescriptorPoolCreateInfo::default()
@@ -96,16 +145,31 @@ impl ComputePipeline {
         })
     }
 
-    /// A descriptor set binding `buffers` in declaration order. Free it with
-    /// [`ComputePipeline::free`] once the batch that used it has completed.
+    /// A descriptor set binding whole `buffers` in declaration order. Free it
+    /// with [`ComputePipeline::free`] once the batch that used it has completed.
     pub fn bind(&self, buffers: &[&Buffer]) -> Result<vk::DescriptorSet> {
-        if buffers.len() != self.decl.bindings.len() {
+        let items: Vec<Bind> = buffers.iter().map(|b| Bind::Whole(b)).collect();
+        self.bind_items(&items)
+    }
+
+    /// Like [`ComputePipeline::bind`] with a window or a texel view per binding.
+    pub fn bind_items(&self, items: &[Bind]) -> Result<vk::DescriptorSet> {
+        if items.len() != self.decl.bindings.len() {
             return Err(Error::Gpu(format!(
                 "{}: {} buffers bound, pass declares {}",
                 self.decl.shader,
-                buffers.len(),
+                items.len(),
                 self.decl.bindings.len()
             )));
+        }
+        for (i, (item, decl)) in items.iter().zip(self.decl.bindings).enumerate() {
+            let texel = matches!(decl.kind, BindingKind::Texel | BindingKind::StorageTexel);
+            if matches!(item, Bind::Texel(_)) != texel {
+                return Err(Error::Gpu(format!(
+                    "{}: binding {i} given the wrong kind of resource",
+                    self.decl.shader
+                )));
+            }
         }
         let sls = [self.set_layout];
         let set = unsafe {
@@ -116,26 +180,42 @@ impl ComputePipeline {
             )
         }
         .map_err(|e| Error::Gpu(format!("{}: descriptor set: {e}", self.decl.shader)))?[0];
-        let infos: Vec<[vk::DescriptorBufferInfo; 1]> = buffers
+        let infos: Vec<[vk::DescriptorBufferInfo; 1]> = items
             .iter()
-            .map(|b| {
-                [vk::DescriptorBufferInfo::default()
-                    .buffer(b.raw)
-                    .offset(0)
-                    .range(vk::WHOLE_SIZE)]
+            .map(|it| {
+                let (b, off, range) = match it {
+                    Bind::Whole(b) => (b.raw, 0, vk::WHOLE_SIZE),
+                    Bind::Range(b, off, range) => (b.raw, *off, *range),
+                    Bind::Texel(_) => (vk::Buffer::null(), 0, 0),
+                };
+                [vk::DescriptorBufferInfo::default().buffer(b).offset(off).range(range)]
+            })
+            .collect();
+        let views: Vec<[vk::BufferView; 1]> = items
+            .iter()
+            .map(|it| {
+                [if let Bind::Texel(v) = it {
+                    v.raw
+                } else {
+                    vk::BufferView::null()
+                }]
             })
             .collect();
         let writes: Vec<vk::WriteDescriptorSet> = self
             .decl
             .bindings
             .iter()
-            .zip(&infos)
-            .map(|(b, info)| {
-                vk::WriteDescriptorSet::default()
+            .enumerate()
+            .map(|(i, b)| {
+                let w = vk::WriteDescriptorSet::default()
                     .dst_set(set)
                     .dst_binding(b.binding)
-                    .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
-                    .buffer_info(info)
+                    .descriptor_type(descriptor_type(b));
+                if matches!(b.kind, BindingKind::Texel | BindingKind::StorageTexel) {
+                    w.texel_buffer_view(&views[i])
+                } else {
+                    w.buffer_info(&infos[i])
+                }
             })
             .collect();
         unsafe { self.device.update_descriptor_sets(&writes, &[]) };
@@ -157,21 +237,11 @@ impl ComputePipeline {
         push: &P,
         groups: [u32; 3],
     ) {
-        debug_assert_eq!(
-            std::mem::size_of::<P>() as u32,
-            self.decl.push_constant_size
-        );
+        debug_assert_eq!(std::mem::size_of::<P>() as u32, self.decl.push_constant_size);
         let d = &self.device;
         unsafe {
             d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::COMPUTE, self.pipeline);
-            d.cmd_bind_descriptor_sets(
-                cb,
-                vk::PipelineBindPoint::COMPUTE,
-                self.layout,
-                0,
-                &[set],
-                &[],
-            );
+            d.cmd_bind_descriptor_sets(cb, vk::PipelineBindPoint::COMPUTE, self.layout, 0, &[set], &[]);
             if self.decl.push_constant_size > 0 {
                 d.cmd_push_constants(
                     cb,
@@ -197,9 +267,17 @@ impl Drop for ComputePipeline {
             self.device.destroy_descriptor_pool(self.pool, None);
             self.device.destroy_pipeline(self.pipeline, None);
             self.device.destroy_pipeline_layout(self.layout, None);
-            self.device
-                .destroy_descriptor_set_layout(self.set_layout, None);
+            self.device.destroy_descriptor_set_layout(self.set_layout, None);
         }
+    }
+}
+
+fn descriptor_type(b: &super::shaders::BindingDecl) -> vk::DescriptorType {
+    match b.kind {
+        BindingKind::Storage => vk::DescriptorType::STORAGE_BUFFER,
+        BindingKind::Uniform => vk::DescriptorType::UNIFORM_BUFFER,
+        BindingKind::Texel => vk::DescriptorType::UNIFORM_TEXEL_BUFFER,
+        BindingKind::StorageTexel => vk::DescriptorType::STORAGE_TEXEL_BUFFER,
     }
 }
 
@@ -209,9 +287,7 @@ pub fn compute_barrier(ctx: &Context, cb: vk::CommandBuffer) {
     let mb = [vk::MemoryBarrier::default()
         .src_access_mask(vk::AccessFlags::SHADER_WRITE | vk::AccessFlags::TRANSFER_WRITE)
         .dst_access_mask(
-            vk::AccessFlags::SHADER_READ
-                | vk::AccessFlags::SHADER_WRITE
-                | vk::AccessFlags::TRANSFER_READ,
+            vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE | vk::AccessFlags::TRANSFER_READ,
         )];
     unsafe {
         ctx.device.cmd_pipeline_barrier(

@@ -19,13 +19,30 @@ pub fn spirv(name: &str) -> Result<&'static [u8]> {
         .ok_or_else(|| Error::Gpu(format!("no compiled shader named {name}")))
 }
 
-/// One storage-buffer binding of a compute pass (always descriptor set 0).
+/// One buffer binding of a compute pass (always descriptor set 0).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct BindingDecl {
     /// The `binding = N` of the GLSL block.
     pub binding: u32,
     /// Whether the shader writes it (a `readonly` block must be declared false).
     pub writable: bool,
+    /// What kind of descriptor it is.
+    pub kind: BindingKind,
+}
+
+/// The descriptor types odah's passes use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BindingKind {
+    /// A `buffer` block (storage buffer).
+    Storage,
+    /// A `uniform` block: per-frame data every lane reads at the same address.
+    Uniform,
+    /// A `samplerBuffer` / `usamplerBuffer` (uniform texel buffer): per-lane
+    /// gathers, which lavapipe turns into SIMD gathers rather than a loop over lanes.
+    Texel,
+    /// An `imageBuffer` (storage texel buffer) written with `imageStore`: on
+    /// lavapipe a SIMD scatter, where a storage-buffer store loops over lanes.
+    StorageTexel,
 }
 
 /// What the Rust side of a compute pass assumes about its shader.
@@ -41,18 +58,44 @@ pub struct PassDecl {
     pub local_size_x: u32,
 }
 
-/// A read-only binding N.
+/// A read-only storage buffer at binding N.
 pub const fn ro(binding: u32) -> BindingDecl {
     BindingDecl {
         binding,
         writable: false,
+        kind: BindingKind::Storage,
     }
 }
-/// A written binding N.
+/// A written storage buffer at binding N.
 pub const fn rw(binding: u32) -> BindingDecl {
     BindingDecl {
         binding,
         writable: true,
+        kind: BindingKind::Storage,
+    }
+}
+/// A uniform buffer at binding N.
+pub const fn ubo(binding: u32) -> BindingDecl {
+    BindingDecl {
+        binding,
+        writable: false,
+        kind: BindingKind::Uniform,
+    }
+}
+/// A written storage texel buffer at binding N.
+pub const fn img(binding: u32) -> BindingDecl {
+    BindingDecl {
+        binding,
+        writable: true,
+        kind: BindingKind::StorageTexel,
+    }
+}
+/// A uniform texel buffer at binding N.
+pub const fn tex(binding: u32) -> BindingDecl {
+    BindingDecl {
+        binding,
+        writable: false,
+        kind: BindingKind::Texel,
     }
 }
 
@@ -65,48 +108,216 @@ pub struct Reflected {
     pub push_constant_size: u32,
     /// Workgroup size.
     pub workgroup_size: [u32; 3],
+    /// Whether naga parsed the module and agreed with the scan.
+    pub naga_checked: bool,
 }
 
-/// Reflects a compiled module with naga.
+/// Reflects a compiled module.
+///
+/// The interface is read by a direct scan of the SPIR-V (bindings, `readonly`,
+/// push-constant block, workgroup size). Every module is also given to naga;
+/// where naga parses it, its push-constant size and workgroup size must agree
+/// with the scan, which keeps the scanner honest. naga cannot parse modules with
+/// texel buffers (SampledBuffer capability; naga has no buffer images), and its
+/// front end drops GLSL's `readonly` (a NonWritable member decoration), so the
+/// scan is the source of truth and naga the cross-check.
 pub fn reflect(name: &str) -> Result<Reflected> {
     let bytes = spirv(name)?;
-    let module = naga::front::spv::parse_u8_slice(bytes, &naga::front::spv::Options::default())
-        .map_err(|e| Error::Gpu(format!("naga cannot parse {name}: {e}")))?;
-    let mut bindings = Vec::new();
-    let mut push_constant_size = 0;
-    for (_, var) in module.global_variables.iter() {
-        match var.space {
-            naga::AddressSpace::Storage { access } => {
-                let b = var
-                    .binding
-                    .as_ref()
-                    .ok_or_else(|| Error::Gpu(format!("{name}: storage buffer without binding")))?;
-                if b.group != 0 {
-                    return Err(Error::Gpu(format!(
-                        "{name}: binding in set {} (odah uses set 0 only)",
-                        b.group
-                    )));
+    let mut r = scan(bytes).map_err(|m| Error::Gpu(format!("{name}: {m}")))?;
+    r.bindings.sort_by_key(|b| b.binding);
+    if let Ok(module) = naga::front::spv::parse_u8_slice(bytes, &naga::front::spv::Options::default()) {
+        let mut pc = 0;
+        for (_, var) in module.global_variables.iter() {
+            if var.space == naga::AddressSpace::Immediate {
+                pc = module.types[var.ty].inner.size(module.to_ctx());
+            }
+        }
+        let ws = module
+            .entry_points
+            .first()
+            .map(|e| e.workgroup_size)
+            .unwrap_or_default();
+        if pc != r.push_constant_size || ws != r.workgroup_size {
+            return Err(Error::Gpu(format!(
+                "{name}: naga reads push constants {pc} B / workgroup {ws:?}, the scan {} B / {:?}",
+                r.push_constant_size, r.workgroup_size
+            )));
+        }
+        r.naga_checked = true;
+    } else if !r
+        .bindings
+        .iter()
+        .any(|b| matches!(b.kind, BindingKind::Texel | BindingKind::StorageTexel))
+    {
+        return Err(Error::Gpu(format!(
+            "naga cannot parse {name}, which uses no texel buffers"
+        )));
+    }
+    Ok(r)
+}
+
+/// The interface of a module, read from its SPIR-V words.
+fn scan(bytes: &[u8]) -> std::result::Result<Reflected, String> {
+    use std::collections::{HashMap, HashSet};
+    const OP_DECORATE: u32 = 71;
+    const OP_MEMBER_DECORATE: u32 = 72;
+    const OP_TYPE_POINTER: u32 = 32;
+    const OP_TYPE_STRUCT: u32 = 30;
+    const OP_VARIABLE: u32 = 59;
+    const DEC_BINDING: u32 = 33;
+    const DEC_SET: u32 = 34;
+    const DEC_NON_WRITABLE: u32 = 24;
+    const SC_STORAGE_BUFFER: u32 = 12;
+    const SC_UNIFORM: u32 = 2;
+    const SC_PUSH_CONSTANT: u32 = 9;
+    const OP_EXECUTION_MODE: u32 = 16;
+    const MODE_LOCAL_SIZE: u32 = 17;
+    const OP_TYPE_INT: u32 = 21;
+    const OP_TYPE_FLOAT: u32 = 22;
+    const OP_TYPE_VECTOR: u32 = 23;
+    const DEC_OFFSET: u32 = 35;
+    let mut workgroup_size = [0u32; 3];
+    let mut scalar_size: HashMap<u32, u32> = HashMap::new();
+    let mut member_types: HashMap<u32, Vec<u32>> = HashMap::new();
+    let mut member_offsets: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut push_ptr = None;
+    const SC_UNIFORM_CONSTANT: u32 = 0;
+    const OP_TYPE_IMAGE: u32 = 25;
+    const OP_TYPE_SAMPLED_IMAGE: u32 = 27;
+    const DIM_BUFFER: u32 = 5;
+    let mut buffer_images = HashSet::new();
+    let mut storage_images = HashSet::new();
+    let words: Vec<u32> = bytes
+        .chunks_exact(4)
+        .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    if words.len() < 5 || words[0] != 0x0723_0203 {
+        return Err("not a SPIR-V module".into());
+    }
+    let mut binding = HashMap::new();
+    let mut set = HashMap::new();
+    let mut nonwritable_var = HashSet::new();
+    let mut nonwritable_members: HashMap<u32, HashSet<u32>> = HashMap::new();
+    let mut struct_members = HashMap::new();
+    let mut pointee = HashMap::new();
+    let mut vars = Vec::new();
+    let mut i = 5;
+    while i < words.len() {
+        let (count, op) = ((words[i] >> 16) as usize, words[i] & 0xffff);
+        if count == 0 || i + count > words.len() {
+            return Err(format!("malformed instruction at word {i}"));
+        }
+        let w = &words[i + 1..i + count];
+        match op {
+            OP_DECORATE if w.len() >= 2 => match w[1] {
+                DEC_BINDING if w.len() >= 3 => {
+                    binding.insert(w[0], w[2]);
                 }
-                bindings.push(BindingDecl {
-                    binding: b.binding,
-                    writable: access.contains(naga::StorageAccess::STORE),
-                });
+                DEC_SET if w.len() >= 3 => {
+                    set.insert(w[0], w[2]);
+                }
+                DEC_NON_WRITABLE => {
+                    nonwritable_var.insert(w[0]);
+                }
+                _ => {}
+            },
+            OP_MEMBER_DECORATE if w.len() >= 3 && w[2] == DEC_NON_WRITABLE => {
+                nonwritable_members.entry(w[0]).or_default().insert(w[1]);
             }
-            naga::AddressSpace::Immediate => {
-                push_constant_size = module.types[var.ty].inner.size(module.to_ctx());
+            OP_MEMBER_DECORATE if w.len() >= 4 && w[2] == DEC_OFFSET => {
+                member_offsets.insert((w[0], w[1]), w[3]);
             }
+            OP_TYPE_STRUCT if !w.is_empty() => {
+                struct_members.insert(w[0], (w.len() - 1) as u32);
+                member_types.insert(w[0], w[1..].to_vec());
+            }
+            OP_TYPE_INT | OP_TYPE_FLOAT if w.len() >= 2 => {
+                scalar_size.insert(w[0], w[1] / 8);
+            }
+            OP_TYPE_VECTOR if w.len() >= 3 => {
+                let c = scalar_size.get(&w[1]).copied().unwrap_or(0);
+                scalar_size.insert(w[0], c * w[2]);
+            }
+            OP_EXECUTION_MODE if w.len() >= 5 && w[1] == MODE_LOCAL_SIZE => {
+                workgroup_size = [w[2], w[3], w[4]];
+            }
+            OP_VARIABLE if w.len() >= 3 && w[2] == SC_PUSH_CONSTANT => push_ptr = Some(w[0]),
+            OP_TYPE_POINTER if w.len() >= 3 => {
+                pointee.insert(w[0], w[2]);
+            }
+            OP_TYPE_IMAGE if w.len() >= 7 && w[2] == DIM_BUFFER => {
+                // Sampled = 2: a storage image (imageBuffer); 1: sampled (samplerBuffer).
+                if w[6] == 2 {
+                    storage_images.insert(w[0]);
+                }
+                buffer_images.insert(w[0]);
+            }
+            OP_TYPE_SAMPLED_IMAGE if w.len() >= 2 && buffer_images.contains(&w[1]) => {
+                buffer_images.insert(w[0]);
+            }
+            OP_VARIABLE if w.len() >= 3 && (w[2] == SC_STORAGE_BUFFER || w[2] == SC_UNIFORM) => vars.push((
+                w[0],
+                w[1],
+                if w[2] == SC_UNIFORM {
+                    BindingKind::Uniform
+                } else {
+                    BindingKind::Storage
+                },
+            )),
+            OP_VARIABLE if w.len() >= 3 && w[2] == SC_UNIFORM_CONSTANT => vars.push((w[0], w[1], BindingKind::Texel)),
             _ => {}
         }
+        i += count;
     }
-    bindings.sort_by_key(|b| b.binding);
-    let ep = module
-        .entry_points
-        .first()
-        .ok_or_else(|| Error::Gpu(format!("{name}: no entry point")))?;
+    let mut push_constant_size = 0;
+    if let Some(ptr) = push_ptr {
+        let st = pointee
+            .get(&ptr)
+            .copied()
+            .ok_or("push constant without a pointer type")?;
+        let members = member_types.get(&st).ok_or("push constant block is not a struct")?;
+        for (m, ty) in members.iter().enumerate() {
+            let size = scalar_size
+                .get(ty)
+                .copied()
+                .ok_or("push constant member is not a scalar or vector")?;
+            let off = member_offsets
+                .get(&(st, m as u32))
+                .copied()
+                .ok_or("push constant member without Offset")?;
+            push_constant_size = push_constant_size.max(off + size);
+        }
+    }
+    let mut out = Vec::new();
+    for (ty, id, mut kind) in vars {
+        let pt = pointee.get(&ty).copied().unwrap_or(0);
+        if kind == BindingKind::Texel {
+            if !buffer_images.contains(&pt) {
+                continue; // some other opaque type; odah's passes use none
+            }
+            if storage_images.contains(&pt) {
+                kind = BindingKind::StorageTexel;
+            }
+        }
+        let b = *binding.get(&id).ok_or("storage buffer without a binding")?;
+        if set.get(&id).copied().unwrap_or(0) != 0 {
+            return Err(format!("binding {b} is not in descriptor set 0 (odah uses set 0 only)"));
+        }
+        let st = pointee.get(&ty).copied().unwrap_or(0);
+        let members = struct_members.get(&st).copied().unwrap_or(0);
+        let ro_members = nonwritable_members.get(&st).map_or(0, |m| m.len() as u32);
+        let readonly = nonwritable_var.contains(&id) || (members > 0 && ro_members == members);
+        out.push(BindingDecl {
+            binding: b,
+            writable: !readonly && matches!(kind, BindingKind::Storage | BindingKind::StorageTexel),
+            kind,
+        });
+    }
     Ok(Reflected {
-        bindings,
+        bindings: out,
         push_constant_size,
-        workgroup_size: ep.workgroup_size,
+        workgroup_size,
+        naga_checked: false,
     })
 }
 
@@ -135,10 +346,6 @@ pub fn check(decl: &PassDecl) -> Result<()> {
     if problems.is_empty() {
         Ok(())
     } else {
-        Err(Error::Gpu(format!(
-            "{}: {}",
-            decl.shader,
-            problems.join("; ")
-        )))
+        Err(Error::Gpu(format!("{}: {}", decl.shader, problems.join("; "))))
     }
 }

@@ -48,14 +48,9 @@ impl Timer {
             return;
         }
         unsafe {
+            self.device.cmd_reset_query_pool(cb, self.pool, 0, self.capacity);
             self.device
-                .cmd_reset_query_pool(cb, self.pool, 0, self.capacity);
-            self.device.cmd_write_timestamp(
-                cb,
-                vk::PipelineStageFlags::BOTTOM_OF_PIPE,
-                self.pool,
-                0,
-            );
+                .cmd_write_timestamp(cb, vk::PipelineStageFlags::BOTTOM_OF_PIPE, self.pool, 0);
         }
     }
 
