@@ -1,5 +1,8 @@
 //! Body models (SMPL-X layout), the built-in default body and skinning.
 
+pub mod default;
 pub mod model;
+pub mod preview;
 
+pub use default::{default_body, DefaultBodyOptions};
 pub use model::BodyModel;
