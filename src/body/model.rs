@@ -54,7 +54,7 @@ fn expect_shape(
         && a.shape
             .iter()
             .zip(want)
-            .all(|(&d, w)| w.is_none_or(|w| w == d));
+            .all(|(&d, w)| w.map_or(true, |w| w == d));
     if ok {
         Ok(())
     } else {

@@ -16,10 +16,21 @@ pub(crate) struct BodyRig {
 fn blend_width(b: usize) -> f64 {
     let bn = BONES[b];
     match bn.joint {
-        PELVIS | SPINE1 | SPINE2 | SPINE3 => 0.06,
-        L_WRIST | R_WRIST | L_HAND | R_HAND => 0.02,
-        NECK | HEAD => 0.03,
-        _ => 0.035,
+        PELVIS | SPINE1 | SPINE2 | SPINE3 => 0.10,
+        L_WRIST | R_WRIST | L_HAND | R_HAND => 0.05,
+        NECK | HEAD => 0.05,
+        _ => 0.07,
+    }
+}
+
+/// +1 for the subject's left limbs, −1 for the right, 0 on the midline.
+fn joint_side(j: usize) -> i32 {
+    match j {
+        L_HIP | L_KNEE | L_ANKLE | L_FOOT | L_COLLAR | L_SHOULDER | L_ELBOW | L_WRIST | L_HAND => 1,
+        R_HIP | R_KNEE | R_ANKLE | R_FOOT | R_COLLAR | R_SHOULDER | R_ELBOW | R_WRIST | R_HAND => {
+            -1
+        }
+        _ => 0,
     }
 }
 
@@ -29,9 +40,10 @@ fn falloff(x: f64) -> f64 {
 }
 
 /// Labels every vertex by its nearest primitive and weights it over the bones
-/// next to that primitive's bone: a bone's weight fades smoothly with the
+/// of that primitive's joint, its parent, its children and its siblings
+/// on the same side: a bone's weight fades smoothly with the
 /// distance from the vertex to the bone's flesh (its primitives) beyond the
-/// nearest bone's. Restricting to neighbouring bones keeps the inner thigh off
+/// nearest bone's. Restricting to neighbouring joints keeps the inner thigh off
 /// the other leg and the chest off the upper arm. Foot vertices (inside the
 /// boot) are bound 1.0 to the ankle, like the skate.
 pub(crate) fn rig_body(field: &Field, verts: &[DVec3], scale: f64) -> BodyRig {
@@ -49,13 +61,16 @@ pub(crate) fn rig_body(field: &Field, verts: &[DVec3], scale: f64) -> BodyRig {
             bone_weights.push(vec![(hp.bone, 1.0)]);
             continue;
         }
-        let hb = BONES[hp.bone];
+        let hj = BONES[hp.bone].joint;
         let mut cand: Vec<(usize, f64)> = Vec::new();
         for (bi, b) in BONES.iter().enumerate() {
-            let touches = [b.start, b.end]
-                .iter()
-                .any(|&q| q == hb.start || q == hb.end);
-            if !touches || prims_of[bi].is_empty() {
+            let sibling = DEFAULT_PARENTS[hj] == DEFAULT_PARENTS[b.joint]
+                && joint_side(hj) * joint_side(b.joint) >= 0;
+            let near = b.joint == hj
+                || sibling
+                || DEFAULT_PARENTS[hj] == Some(b.joint)
+                || DEFAULT_PARENTS[b.joint] == Some(hj);
+            if !near || prims_of[bi].is_empty() {
                 continue;
             }
             let d = prims_of[bi]

@@ -240,7 +240,6 @@ pub(crate) fn body_field(sk: &Skeleton) -> Field {
     let b_sp1 = bone(SPINE1, SPINE2);
     let b_sp2 = bone(SPINE2, SPINE3);
     let b_sp3 = bone(SPINE3, NECK);
-    let b_coll = (bone(SPINE3, L_COLLAR), bone(SPINE3, R_COLLAR));
     let b_sh = (bone(L_COLLAR, L_SHOULDER), bone(R_COLLAR, R_SHOULDER));
     let b_upper = (bone(L_SHOULDER, L_ELBOW), bone(R_SHOULDER, R_ELBOW));
     let b_fore = (bone(L_ELBOW, L_WRIST), bone(R_ELBOW, R_WRIST));
@@ -278,16 +277,25 @@ pub(crate) fn body_field(sk: &Skeleton) -> Field {
         b_sp3,
         TORSO_PART,
     );
-    // Trapezius / shoulder girdle from the neck base out over the collar joints.
+    // Trapezius / shoulder girdle from the neck base out over the collar
+    // joints: the inner half moves with spine3, the outer with the collars, so
+    // every junction is between a joint and its parent or child.
+    let girdle_mid = v(0.10, 0.455, -0.028);
+    f.push_pair(
+        cone(v(0.03, 0.455, -0.03), girdle_mid, 0.055, 0.053),
+        0.05 * s,
+        (bone(SPINE3, L_COLLAR), bone(SPINE3, R_COLLAR)),
+        TORSO_PART,
+    );
     f.push_pair(
         cone(
-            v(0.03, 0.455, -0.03),
+            girdle_mid,
             p[L_SHOULDER] + v(-0.01, 0.005, 0.0),
-            0.055,
+            0.053,
             0.05,
         ),
         0.05 * s,
-        b_coll,
+        b_sh,
         TORSO_PART,
     );
     // Neck and head.

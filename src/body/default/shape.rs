@@ -137,8 +137,8 @@ pub(crate) fn shape_dirs(sk: &Skeleton) -> Vec<ShapeDir> {
     // girths included, scales: taller adults are proportionally bigger.
     let mut sd = ShapeDir::zero();
     let c = 0.039;
-    for i in 0..NUM_POINTS {
-        sd.d[i] = p[i] * c;
+    for (d, q) in sd.d.iter_mut().zip(&p) {
+        *d = *q * c;
     }
     sd.g = [DMat3::IDENTITY * c; 28];
     out.push(sd);
@@ -156,7 +156,7 @@ pub(crate) fn shape_dirs(sk: &Skeleton) -> Vec<ShapeDir> {
             PELVIS => DMat3::from_diagonal(DVec3::new(0.3, 0.0, 1.0) * 0.07),
             SPINE1 => radial(sk, b, 0.11),
             SPINE2 => radial(sk, b, 0.08),
-            SPINE3 if bn.end == NECK => DMat3::from_diagonal(DVec3::new(0.5, 0.0, 1.0) * 0.07),
+            SPINE3 if bn.end == NECK => DMat3::from_diagonal(DVec3::new(0.0, 0.0, 0.07)),
             SPINE3 => radial(sk, b, 0.05),
             NECK => radial(sk, b, 0.06),
             L_COLLAR | R_COLLAR => radial(sk, b, 0.06),
@@ -176,11 +176,11 @@ pub(crate) fn shape_dirs(sk: &Skeleton) -> Vec<ShapeDir> {
     let mut sd = ShapeDir::zero();
     let dt = 0.025 * s;
     let (y0, y1) = (p[SPINE1].y, p[L_COLLAR].y);
-    for i in 0..NUM_POINTS {
+    for (i, q) in p.iter().enumerate() {
         if leg_points(i) || i == PELVIS {
             continue;
         }
-        let f = ((p[i].y - y0) / (y1 - y0)).clamp(0.0, 1.0);
+        let f = ((q.y - y0) / (y1 - y0)).clamp(0.0, 1.0);
         sd.d[i] = DVec3::Y * dt * if arm_points(i) { 1.0 } else { f };
     }
     out.push(sd);
