@@ -1,7 +1,10 @@
 //! Readers and writers for the file formats people already use. Every reader
 //! reports errors with the file and the line, element or array involved.
 
+pub mod mot;
 pub mod npy;
+pub mod osim;
+pub mod trc;
 
 use crate::{Error, Result};
 use std::io::Write;

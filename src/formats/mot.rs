@@ -1,0 +1,327 @@
+//! OpenSim `.mot` / `.sto` tables (Storage files): IK and scaling results,
+//! model marker locations, any time series OpenSim writes.
+//!
+//! ```text
+//! Coordinates            <- name (version 1; optional in later versions)
+//! version=1              <- key=value header lines (nRows, nColumns, inDegrees,
+//! nRows=238                 DataType, OpenSimVersion, ...)
+//! nColumns=40
+//! inDegrees=yes
+//! <free text lines>
+//! endheader
+//! time<TAB>pelvis_tilt<TAB>...
+//! 0.0<TAB>2.25<TAB>...
+//! ```
+//!
+//! Version 1 files (OpenSim 3 and the 4.x `Storage` class) put the name on the
+//! first line; later `STOFileAdapter` files (version=3/4 with `DataType=double`)
+//! have only key=value lines. Both are read and written back line for line;
+//! `nRows`/`nColumns` are rewritten from the data. Only scalar (`double`)
+//! tables are supported: a `DataType` of Vec3 etc. is an error.
+
+use super::osim::{fmt_f64, parse_f64};
+use crate::{Error, Result};
+use std::io::Write;
+use std::path::Path;
+
+/// One header line before `endheader`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum HeaderLine {
+    /// `key=value`.
+    KeyValue(String, String),
+    /// Any other text (the name line, comments, blank lines).
+    Text(String),
+}
+
+/// A Storage table.
+#[derive(Debug, Clone)]
+pub struct Storage {
+    /// Header lines in order (the first `Text` of a version 1 file is its name).
+    pub header: Vec<HeaderLine>,
+    /// Column labels (the first is normally `time`).
+    pub labels: Vec<String>,
+    /// Row-major values, `labels.len()` per row.
+    pub data: Vec<f64>,
+}
+
+impl PartialEq for Storage {
+    fn eq(&self, o: &Self) -> bool {
+        self.header == o.header
+            && self.labels == o.labels
+            && self.data.len() == o.data.len()
+            && self
+                .data
+                .iter()
+                .zip(&o.data)
+                .all(|(a, b)| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()))
+    }
+}
+
+impl Storage {
+    /// A version-1 table as OpenSim's Storage class writes it.
+    pub fn new(name: &str, labels: Vec<String>, in_degrees: bool) -> Storage {
+        Storage {
+            header: vec![
+                HeaderLine::Text(name.to_string()),
+                HeaderLine::KeyValue("version".into(), "1".into()),
+                HeaderLine::KeyValue("nRows".into(), "0".into()),
+                HeaderLine::KeyValue("nColumns".into(), labels.len().to_string()),
+                HeaderLine::KeyValue(
+                    "inDegrees".into(),
+                    if in_degrees { "yes" } else { "no" }.into(),
+                ),
+            ],
+            labels,
+            data: vec![],
+        }
+    }
+
+    /// Value of a `key=value` header line.
+    pub fn get(&self, key: &str) -> Option<&str> {
+        self.header.iter().find_map(|h| match h {
+            HeaderLine::KeyValue(k, v) if k == key => Some(v.as_str()),
+            _ => None,
+        })
+    }
+
+    /// `inDegrees` (None when absent).
+    pub fn in_degrees(&self) -> Option<bool> {
+        self.get("inDegrees")
+            .map(|v| v.eq_ignore_ascii_case("yes") || v.eq_ignore_ascii_case("true"))
+    }
+
+    /// `version` (None when absent).
+    pub fn version(&self) -> Option<u32> {
+        self.get("version").and_then(|v| v.trim().parse().ok())
+    }
+
+    /// Number of rows.
+    pub fn num_rows(&self) -> usize {
+        if self.labels.is_empty() {
+            0
+        } else {
+            self.data.len() / self.labels.len()
+        }
+    }
+
+    /// Row `r`.
+    pub fn row(&self, r: usize) -> &[f64] {
+        let n = self.labels.len();
+        &self.data[r * n..(r + 1) * n]
+    }
+
+    /// Index of a column.
+    pub fn column(&self, label: &str) -> Option<usize> {
+        self.labels.iter().position(|l| l == label)
+    }
+
+    /// Appends a row.
+    pub fn push_row(&mut self, row: &[f64]) -> Result<()> {
+        if row.len() != self.labels.len() {
+            return Err(Error::Invalid(format!(
+                "row has {} values; the table has {} columns",
+                row.len(),
+                self.labels.len()
+            )));
+        }
+        self.data.extend_from_slice(row);
+        Ok(())
+    }
+}
+
+/// Reads a .mot or .sto file.
+pub fn read_mot(path: &Path) -> Result<Storage> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    parse_mot(&String::from_utf8_lossy(&bytes), path)
+}
+
+/// Parses .mot/.sto text; `path` only names the file in messages.
+pub fn parse_mot(text: &str, path: &Path) -> Result<Storage> {
+    let err = |line: usize, msg: String| Error::format(path, format!("line {line}: {msg}"));
+    let mut lines = text
+        .split('\n')
+        .map(|l| l.strip_suffix('\r').unwrap_or(l))
+        .enumerate();
+    let mut header = Vec::new();
+    let mut ended = false;
+    for (_, l) in lines.by_ref() {
+        if l.trim().eq_ignore_ascii_case("endheader") {
+            ended = true;
+            break;
+        }
+        match l.split_once('=') {
+            Some((k, v)) if !k.trim().is_empty() && !k.contains(char::is_whitespace) => {
+                header.push(HeaderLine::KeyValue(k.to_string(), v.to_string()))
+            }
+            _ => header.push(HeaderLine::Text(l.to_string())),
+        }
+        if header.len() > 100_000 {
+            break;
+        }
+    }
+    if !ended {
+        return Err(err(header.len() + 1, "no 'endheader' line".into()));
+    }
+    let mut st = Storage {
+        header,
+        labels: vec![],
+        data: vec![],
+    };
+    if let Some(dt) = st.get("DataType") {
+        if !dt.trim().eq_ignore_ascii_case("double") {
+            return Err(Error::format(
+                path,
+                format!("DataType={dt}: only scalar (double) tables are supported"),
+            ));
+        }
+    }
+    let (li, label_line) = loop {
+        match lines.next() {
+            Some((_, l)) if l.trim().is_empty() => continue,
+            Some(x) => break x,
+            None => {
+                return Err(err(
+                    st.header.len() + 2,
+                    "no column labels after endheader".into(),
+                ))
+            }
+        }
+    };
+    st.labels = if label_line.contains('\t') {
+        label_line
+            .split('\t')
+            .map(|s| s.trim().to_string())
+            .collect()
+    } else {
+        label_line.split_whitespace().map(str::to_string).collect()
+    };
+    while st.labels.last().is_some_and(|s| s.is_empty()) {
+        st.labels.pop();
+    }
+    if st.labels.iter().any(|s| s.is_empty()) {
+        return Err(err(li + 1, "empty column label".into()));
+    }
+    let n = st.labels.len();
+    if let Some(nc) = st.get("nColumns") {
+        match nc.trim().parse::<usize>() {
+            Ok(v) if v == n => {}
+            Ok(v) => {
+                return Err(err(
+                    li + 1,
+                    format!("{n} column labels but the header says nColumns={v}"),
+                ))
+            }
+            Err(_) => {
+                return Err(Error::format(
+                    path,
+                    format!("nColumns={nc}: expected an integer"),
+                ))
+            }
+        }
+    }
+    for (i, l) in lines {
+        if l.trim().is_empty() {
+            continue;
+        }
+        let before = st.data.len();
+        for tok in l.split_whitespace() {
+            let v = parse_f64(tok).ok_or_else(|| {
+                err(
+                    i + 1,
+                    format!(
+                        "expected a number, found '{}'",
+                        tok.chars().take(40).collect::<String>()
+                    ),
+                )
+            })?;
+            st.data.push(v);
+        }
+        let got = st.data.len() - before;
+        if got != n {
+            return Err(err(
+                i + 1,
+                format!("{got} values; expected {n} (one per column label)"),
+            ));
+        }
+    }
+    if let Some(nr) = st.get("nRows") {
+        match nr.trim().parse::<usize>() {
+            Ok(v) if v == st.num_rows() => {}
+            Ok(v) => {
+                return Err(Error::format(
+                    path,
+                    format!(
+                        "header says nRows={v} but the file has {} data rows",
+                        st.num_rows()
+                    ),
+                ))
+            }
+            Err(_) => {
+                return Err(Error::format(
+                    path,
+                    format!("nRows={nr}: expected an integer"),
+                ))
+            }
+        }
+    }
+    Ok(st)
+}
+
+/// Writes a .mot/.sto file atomically (nRows/nColumns set from the data).
+pub fn write_mot(st: &Storage, path: &Path) -> Result<()> {
+    let n = st.labels.len();
+    if n == 0 || st.data.len() % n != 0 {
+        return Err(Error::Invalid(format!(
+            "{}: {} values do not fill rows of {n} columns",
+            path.display(),
+            st.data.len()
+        )));
+    }
+    super::atomic_write(path, |w| {
+        for h in &st.header {
+            match h {
+                HeaderLine::KeyValue(k, _) if k == "nRows" => {
+                    writeln!(w, "nRows={}", st.num_rows())?
+                }
+                HeaderLine::KeyValue(k, _) if k == "nColumns" => writeln!(w, "nColumns={n}")?,
+                HeaderLine::KeyValue(k, v) => writeln!(w, "{k}={v}")?,
+                HeaderLine::Text(t) => writeln!(w, "{t}")?,
+            }
+        }
+        writeln!(w, "endheader")?;
+        writeln!(w, "{}", st.labels.join("\t"))?;
+        for r in 0..st.num_rows() {
+            let row: Vec<String> = st.row(r).iter().map(|v| fmt_f64(*v)).collect();
+            writeln!(w, "{}", row.join("\t"))?;
+        }
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_version_1_and_adapter_layouts() {
+        let v1 = "Coordinates\nversion=1\nnRows=2\nnColumns=3\ninDegrees=yes\n\nUnits are S.I.\nendheader\ntime\ta\tb\n0\t1\t2\n0.1\t3\t4\n";
+        let s = parse_mot(v1, Path::new("a.mot")).unwrap();
+        assert_eq!(s.in_degrees(), Some(true));
+        assert_eq!(s.version(), Some(1));
+        assert_eq!(s.row(1), [0.1, 3.0, 4.0]);
+        let v4 = "inDegrees=no\nDataType=double\nversion=3\nOpenSimVersion=4.5\nendheader\ntime a\n0 1\n";
+        let s = parse_mot(v4, Path::new("b.sto")).unwrap();
+        assert_eq!(s.labels, ["time", "a"]);
+        assert_eq!(s.in_degrees(), Some(false));
+    }
+
+    #[test]
+    fn short_row_and_bad_counts_are_errors() {
+        let bad = "x\nnColumns=2\nendheader\ntime\ta\n0\n";
+        let e = parse_mot(bad, Path::new("c.mot")).unwrap_err().to_string();
+        assert!(e.contains("line 5") && e.contains("expected 2"), "{e}");
+        let bad = "x\nnRows=3\nendheader\ntime\ta\n0 1\n";
+        assert!(parse_mot(bad, Path::new("c.mot")).is_err());
+        assert!(parse_mot("no end\n", Path::new("c.mot")).is_err());
+    }
+}

@@ -1,0 +1,406 @@
+//! `.trc` marker trajectories (the Motion Analysis format OpenSim reads and
+//! writes), because both the experimental markers and odah's FK output travel
+//! in it.
+//!
+//! Layout (tab separated, LF or CRLF):
+//!
+//! ```text
+//! PathFileType  4  (X/Y/Z)  <file name>
+//! DataRate CameraRate NumFrames NumMarkers Units OrigDataRate OrigDataStartFrame OrigNumFrames
+//! <values of the line above>
+//! Frame#  Time  M1 _ _  M2 _ _ ...
+//!         X1 Y1 Z1 X2 Y2 Z2 ...
+//! <optional blank line>
+//! 1  0.000  x y z  x y z ...
+//! ```
+//!
+//! Missing marker samples are blank fields or `NaN` (also a row cut short);
+//! they are NaN in memory and written back as blank fields, which OpenSim
+//! reads as missing.
+
+use super::osim::{fmt_f64, parse_f64};
+use crate::{Error, Result};
+use std::io::Write;
+use std::path::Path;
+
+/// A marker trajectory table.
+#[derive(Debug, Clone)]
+pub struct Trc {
+    /// Text after `PathFileType\t4\t` on the first line (usually `(X/Y/Z)\tname`).
+    pub path_file_type: String,
+    /// Frames per second of the data.
+    pub data_rate: f64,
+    /// Camera rate (usually equal to `data_rate`).
+    pub camera_rate: f64,
+    /// Length unit of the coordinates: `mm`, `cm` or `m`.
+    pub units: String,
+    /// Rate of the original recording.
+    pub orig_data_rate: f64,
+    /// First frame number of the original recording.
+    pub orig_data_start_frame: i64,
+    /// Frame count of the original recording.
+    pub orig_num_frames: i64,
+    /// Marker labels.
+    pub markers: Vec<String>,
+    /// `Frame#` column.
+    pub frame_numbers: Vec<i64>,
+    /// `Time` column (s).
+    pub times: Vec<f64>,
+    /// Positions, frame-major: `data[(f * markers + m) * 3 + k]`; NaN = missing.
+    pub data: Vec<f64>,
+}
+
+impl PartialEq for Trc {
+    /// Bitwise-equal numbers (NaN equals NaN), so a round-trip test can compare.
+    fn eq(&self, o: &Self) -> bool {
+        let same = |a: &[f64], b: &[f64]| {
+            a.len() == b.len()
+                && a.iter()
+                    .zip(b)
+                    .all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()))
+        };
+        self.path_file_type == o.path_file_type
+            && self.data_rate.to_bits() == o.data_rate.to_bits()
+            && self.camera_rate.to_bits() == o.camera_rate.to_bits()
+            && self.units == o.units
+            && self.orig_data_rate.to_bits() == o.orig_data_rate.to_bits()
+            && self.orig_data_start_frame == o.orig_data_start_frame
+            && self.orig_num_frames == o.orig_num_frames
+            && self.markers == o.markers
+            && self.frame_numbers == o.frame_numbers
+            && same(&self.times, &o.times)
+            && same(&self.data, &o.data)
+    }
+}
+
+impl Trc {
+    /// A table of `markers` at `rate` Hz with no frames yet, ready to `push_frame`.
+    pub fn new(markers: Vec<String>, rate: f64, units: &str, file_name: &str) -> Trc {
+        Trc {
+            path_file_type: format!("(X/Y/Z)\t{file_name}"),
+            data_rate: rate,
+            camera_rate: rate,
+            units: units.to_string(),
+            orig_data_rate: rate,
+            orig_data_start_frame: 1,
+            orig_num_frames: 0,
+            markers,
+            frame_numbers: vec![],
+            times: vec![],
+            data: vec![],
+        }
+    }
+
+    /// Appends one frame (`positions.len()` must equal the marker count).
+    pub fn push_frame(&mut self, time: f64, positions: &[[f64; 3]]) -> Result<()> {
+        if positions.len() != self.markers.len() {
+            return Err(Error::Invalid(format!(
+                "frame has {} markers; the table has {}",
+                positions.len(),
+                self.markers.len()
+            )));
+        }
+        let n = self.frame_numbers.len() as i64;
+        self.frame_numbers.push(n + 1);
+        self.times.push(time);
+        self.data.extend(positions.iter().flatten());
+        self.orig_num_frames = self.frame_numbers.len() as i64;
+        Ok(())
+    }
+
+    /// Number of frames.
+    pub fn num_frames(&self) -> usize {
+        self.times.len()
+    }
+
+    /// Position of marker `m` in frame `f` (in file units).
+    pub fn position(&self, f: usize, m: usize) -> [f64; 3] {
+        let i = (f * self.markers.len() + m) * 3;
+        [self.data[i], self.data[i + 1], self.data[i + 2]]
+    }
+
+    /// Factor converting the file's units to metres.
+    pub fn to_metres(&self) -> Option<f64> {
+        units_factor(&self.units)
+    }
+}
+
+/// Metres per unit for `mm`, `cm`, `m` (case-insensitive).
+pub fn units_factor(u: &str) -> Option<f64> {
+    match u.trim().to_ascii_lowercase().as_str() {
+        "mm" => Some(1e-3),
+        "cm" => Some(1e-2),
+        "m" => Some(1.0),
+        _ => None,
+    }
+}
+
+/// Reads a .trc file.
+pub fn read_trc(path: &Path) -> Result<Trc> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let text = String::from_utf8_lossy(&bytes);
+    parse_trc(&text, path)
+}
+
+fn fields(line: &str) -> Vec<&str> {
+    line.split('\t').map(str::trim).collect()
+}
+
+/// Parses .trc text; `path` only names the file in messages.
+pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
+    let lines: Vec<&str> = text
+        .split('\n')
+        .map(|l| l.strip_suffix('\r').unwrap_or(l))
+        .collect();
+    let err = |line: usize, msg: String| Error::format(path, format!("line {line}: {msg}"));
+    let get = |i: usize| -> Result<&str> {
+        lines
+            .get(i)
+            .copied()
+            .ok_or_else(|| err(i + 1, "file ends inside the header".into()))
+    };
+    let l1 = get(0)?;
+    let mut f1 = l1.splitn(3, '\t');
+    if f1.next().map(str::trim) != Some("PathFileType") {
+        return Err(err(
+            1,
+            format!("expected 'PathFileType', found '{}'", truncate(l1)),
+        ));
+    }
+    let _type_no = f1.next();
+    let path_file_type = f1.next().unwrap_or("").to_string();
+    let keys = fields(get(1)?);
+    let vals = fields(get(2)?);
+    let find = |k: &str| keys.iter().position(|x| x.eq_ignore_ascii_case(k));
+    let num = |k: &str, required: bool| -> Result<Option<f64>> {
+        match find(k) {
+            None if required => Err(err(2, format!("header has no '{k}' field"))),
+            None => Ok(None),
+            Some(i) => {
+                let v = vals.get(i).copied().unwrap_or("");
+                parse_f64(v).map(Some).ok_or_else(|| {
+                    err(
+                        3,
+                        format!("{k}: expected a number, found '{}'", truncate(v)),
+                    )
+                })
+            }
+        }
+    };
+    let data_rate = num("DataRate", true)?.unwrap_or(0.0);
+    let camera_rate = num("CameraRate", false)?.unwrap_or(data_rate);
+    let num_markers = num("NumMarkers", true)?.unwrap_or(0.0);
+    let orig_data_rate = num("OrigDataRate", false)?.unwrap_or(data_rate);
+    let orig_start = num("OrigDataStartFrame", false)?.unwrap_or(1.0);
+    let num_frames_hdr = num("NumFrames", true)?.unwrap_or(0.0);
+    let orig_frames = num("OrigNumFrames", false)?.unwrap_or(num_frames_hdr);
+    let units = match find("Units") {
+        Some(i) => vals.get(i).copied().unwrap_or("").to_string(),
+        None => return Err(err(2, "header has no 'Units' field".into())),
+    };
+    if units_factor(&units).is_none() {
+        return Err(err(
+            3,
+            format!("Units '{}': expected mm, cm or m", truncate(&units)),
+        ));
+    }
+    let as_int = |v: f64, what: &str, line: usize| -> Result<i64> {
+        if v.fract() == 0.0 && v.abs() < 1e15 {
+            Ok(v as i64)
+        } else {
+            Err(err(line, format!("{what}: expected an integer, found {v}")))
+        }
+    };
+    let num_markers = as_int(num_markers, "NumMarkers", 3)?;
+    if !(0..=1_000_000).contains(&num_markers) {
+        return Err(err(3, format!("NumMarkers {num_markers} out of range")));
+    }
+    let num_markers = num_markers as usize;
+    // Marker labels: every non-empty field after Frame#, Time.
+    let l4 = fields(get(3)?);
+    if l4.len() < 2 || !l4[0].eq_ignore_ascii_case("Frame#") {
+        return Err(err(4, "expected 'Frame#\\tTime\\t<marker names>'".into()));
+    }
+    let markers: Vec<String> = l4[2..]
+        .iter()
+        .filter(|s| !s.is_empty())
+        .map(|s| s.to_string())
+        .collect();
+    if markers.len() != num_markers {
+        return Err(err(
+            4,
+            format!(
+                "{} marker labels but NumMarkers is {num_markers}",
+                markers.len()
+            ),
+        ));
+    }
+    let l5 = fields(get(4)?);
+    let coord_labels: Vec<&str> = l5.iter().copied().filter(|s| !s.is_empty()).collect();
+    if coord_labels.len() != 3 * num_markers {
+        return Err(err(
+            5,
+            format!(
+                "{} X/Y/Z labels; expected {} (3 per marker)",
+                coord_labels.len(),
+                3 * num_markers
+            ),
+        ));
+    }
+    let width = 2 + 3 * num_markers;
+    let mut frame_numbers = Vec::new();
+    let mut times = Vec::new();
+    let mut data = Vec::new();
+    for (i, line) in lines.iter().enumerate().skip(5) {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f = fields(line);
+        // Trailing empty fields are allowed beyond the width (editors add tabs).
+        if f.len() > width && f[width..].iter().any(|s| !s.is_empty()) {
+            return Err(err(
+                i + 1,
+                format!(
+                    "{} fields; expected at most {width} (Frame#, Time, 3 per marker)",
+                    f.len()
+                ),
+            ));
+        }
+        let fnum = parse_f64(f[0])
+            .filter(|v| v.fract() == 0.0 && v.abs() < 1e15)
+            .ok_or_else(|| {
+                err(
+                    i + 1,
+                    format!("Frame#: expected an integer, found '{}'", truncate(f[0])),
+                )
+            })?;
+        let t = f
+            .get(1)
+            .and_then(|s| parse_f64(s))
+            .ok_or_else(|| err(i + 1, "Time: expected a number".into()))?;
+        frame_numbers.push(fnum as i64);
+        times.push(t);
+        for k in 2..width {
+            let v = match f.get(k).copied().unwrap_or("") {
+                "" => f64::NAN,
+                s => parse_f64(s).ok_or_else(|| {
+                    err(
+                        i + 1,
+                        format!(
+                            "field {}: expected a number or blank, found '{}'",
+                            k + 1,
+                            truncate(s)
+                        ),
+                    )
+                })?,
+            };
+            data.push(v);
+        }
+    }
+    Ok(Trc {
+        path_file_type,
+        data_rate,
+        camera_rate,
+        units,
+        orig_data_rate,
+        orig_data_start_frame: as_int(orig_start, "OrigDataStartFrame", 3)?,
+        orig_num_frames: as_int(orig_frames, "OrigNumFrames", 3)?,
+        markers,
+        frame_numbers,
+        times,
+        data,
+    })
+}
+
+fn truncate(s: &str) -> String {
+    s.chars().take(40).collect()
+}
+
+/// Writes a .trc file atomically in OpenSim's layout.
+pub fn write_trc(trc: &Trc, path: &Path) -> Result<()> {
+    let nm = trc.markers.len();
+    if trc.data.len() != trc.times.len() * nm * 3 || trc.frame_numbers.len() != trc.times.len() {
+        return Err(Error::Invalid(format!(
+            "{}: table sizes are inconsistent ({} times, {} frame numbers, {} values for {nm} markers)",
+            path.display(),
+            trc.times.len(),
+            trc.frame_numbers.len(),
+            trc.data.len()
+        )));
+    }
+    super::atomic_write(path, |w| {
+        writeln!(w, "PathFileType\t4\t{}", trc.path_file_type)?;
+        writeln!(w, "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames")?;
+        writeln!(
+            w,
+            "{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}",
+            fmt_f64(trc.data_rate),
+            fmt_f64(trc.camera_rate),
+            trc.times.len(),
+            nm,
+            trc.units,
+            fmt_f64(trc.orig_data_rate),
+            trc.orig_data_start_frame,
+            trc.orig_num_frames
+        )?;
+        write!(w, "Frame#\tTime")?;
+        for m in &trc.markers {
+            write!(w, "\t{m}\t\t")?;
+        }
+        writeln!(w)?;
+        write!(w, "\t")?;
+        for i in 1..=nm {
+            write!(w, "\tX{i}\tY{i}\tZ{i}")?;
+        }
+        writeln!(w)?;
+        writeln!(w)?;
+        for f in 0..trc.times.len() {
+            write!(w, "{}\t{}", trc.frame_numbers[f], fmt_f64(trc.times[f]))?;
+            for v in &trc.data[f * nm * 3..(f + 1) * nm * 3] {
+                if v.is_nan() {
+                    write!(w, "\t")?;
+                } else {
+                    write!(w, "\t{}", fmt_f64(*v))?;
+                }
+            }
+            writeln!(w)?;
+        }
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SAMPLE: &str = "PathFileType\t4\t(X/Y/Z)\ttest.trc\r\nDataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames\r\n100\t100\t2\t2\tmm\t100\t1\t2\r\nFrame#\tTime\tA\t\t\tB\t\t\r\n\t\tX1\tY1\tZ1\tX2\tY2\tZ2\r\n\r\n1\t0\t1.5\t2\t3\t\t\t\r\n2\t0.01\t1\t2\t3\tNaN\t5\t6\r\n";
+
+    #[test]
+    fn reads_crlf_with_blanks_and_nan() {
+        let t = parse_trc(SAMPLE, Path::new("s.trc")).unwrap();
+        assert_eq!(t.markers, ["A", "B"]);
+        assert_eq!(t.num_frames(), 2);
+        assert_eq!(t.position(0, 0), [1.5, 2.0, 3.0]);
+        assert!(t.position(0, 1).iter().all(|v| v.is_nan()));
+        assert!(t.position(1, 1)[0].is_nan());
+        assert_eq!(t.position(1, 1)[2], 6.0);
+        assert_eq!(t.to_metres(), Some(1e-3));
+    }
+
+    #[test]
+    fn short_row_is_missing_markers() {
+        let s = SAMPLE.replace("1\t0\t1.5\t2\t3\t\t\t\r\n", "1\t0\t1.5\t2\t3\r\n");
+        let t = parse_trc(&s, Path::new("s.trc")).unwrap();
+        assert!(t.position(0, 1)[1].is_nan());
+    }
+
+    #[test]
+    fn bad_number_names_line_and_field() {
+        let s = SAMPLE.replace("0.01\t1\t2", "0.01\t1\tzz");
+        let e = parse_trc(&s, Path::new("s.trc")).unwrap_err().to_string();
+        assert!(
+            e.contains("s.trc") && e.contains("line 8") && e.contains("zz"),
+            "{e}"
+        );
+    }
+}
