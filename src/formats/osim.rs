@@ -597,13 +597,10 @@ impl<'a, 'i> Reader<'a, 'i> {
                     intercept: c[1],
                 })
             }
-            "SimmSpline" => {
+            // OpenSim 4.6 registers NaturalCubicSpline as an alias of SimmSpline.
+            "SimmSpline" | "NaturalCubicSpline" => {
                 let (x, y) = xy()?;
                 wrap(Spline::simm(x, y).map(Function::SimmSpline))
-            }
-            "NaturalCubicSpline" => {
-                let (x, y) = xy()?;
-                wrap(Spline::natural(x, y).map(Function::NaturalCubicSpline))
             }
             "PiecewiseLinearFunction" => {
                 let (x, y) = xy()?;
@@ -693,22 +690,24 @@ impl<'a, 'i> Reader<'a, 'i> {
                 JointKind::Slider => MotionType::Translational,
                 JointKind::Free if i >= 3 => MotionType::Translational,
                 JointKind::Custom(axes) => {
-                    // OpenSim 4.6 (observed: a mirrored hip with slope -1 is
-                    // Rotational): the first axis naming the coordinate with a
-                    // LinearFunction decides; none: Coupled.
-                    axes.iter()
+                    // OpenSim 4.6, as observed: the first axis naming the
+                    // coordinate decides; a LinearFunction there (any slope: a
+                    // mirrored hip with slope -1 is Rotational) gives the
+                    // axis' kind, any other function gives Coupled.
+                    match axes
+                        .iter()
                         .enumerate()
-                        .find(|(_, a)| {
-                            a.coordinates.contains(&c.name)
-                                && matches!(a.function, Function::Linear { .. })
-                        })
-                        .map_or(MotionType::Coupled, |(k, _)| {
+                        .find(|(_, a)| a.coordinates.contains(&c.name))
+                    {
+                        Some((k, a)) if matches!(a.function, Function::Linear { .. }) => {
                             if k < 3 {
                                 MotionType::Rotational
                             } else {
                                 MotionType::Translational
                             }
-                        })
+                        }
+                        _ => MotionType::Coupled,
+                    }
                 }
                 _ => MotionType::Rotational,
             };
@@ -1041,9 +1040,7 @@ fn write_function(out: &mut String, f: &Function, name: Option<&str>, ind: usize
                 fmt_vec(&[*slope, *intercept])
             );
         }
-        Function::SimmSpline(s)
-        | Function::NaturalCubicSpline(s)
-        | Function::PiecewiseLinear(s) => {
+        Function::SimmSpline(s) | Function::PiecewiseLinear(s) => {
             let _ = writeln!(out, "{p1}<x>{}</x>", fmt_vec(&s.x));
             let _ = writeln!(out, "{p1}<y>{}</y>", fmt_vec(&s.y));
         }

@@ -10,7 +10,9 @@
 //! * `SimmSpline`: the SIMM cubic spline (Forsythe–Malcolm–Moler end conditions,
 //!   third derivatives at the ends from divided differences), linear
 //!   extrapolation with the end slopes outside `[x0, xn]`.
-//! * `NaturalCubicSpline`: cubic spline with zero second derivative at the ends.
+//! * `NaturalCubicSpline`: OpenSim 4.6 loads this element *as a SimmSpline*
+//!   (observed: `getConcreteClassName()` is SimmSpline and the values are the
+//!   SIMM spline's), so odah reads it as [`Function::SimmSpline`] too.
 //! * `GCVSpline`: Woltring's natural interpolating spline of odd degree
 //!   `2m-1` (default 5). Only `error_variance = 0` (pure interpolation, what
 //!   models store) is supported; smoothing fits are rejected when read.
@@ -34,8 +36,6 @@ pub enum Function {
     },
     /// `SimmSpline`.
     SimmSpline(Spline),
-    /// `NaturalCubicSpline`.
-    NaturalCubicSpline(Spline),
     /// `GCVSpline` with `error_variance` 0 (interpolating).
     GcvSpline(GcvSpline),
     /// `PiecewiseLinearFunction`.
@@ -80,6 +80,34 @@ impl PartialEq for Spline {
 }
 
 const TINY_NUMBER: f64 = 1e-7;
+
+/// SIMM's binary search for the interval k with x[k] <= t <= x[k+1], for t
+/// strictly inside the range. Exactly on an inner knot it may return the left
+/// or the right interval depending on the search path — OpenSim does the
+/// same, which shows in the derivative of a PiecewiseLinearFunction and the
+/// value of a PiecewiseConstantFunction at a knot, so it is reproduced.
+fn simm_interval(x: &[f64], t: f64) -> usize {
+    let n = x.len();
+    if n < 3 {
+        return 0;
+    }
+    let (mut i, mut j) = (0usize, n);
+    // Terminates: each step strictly shrinks [i, j]; bounded for safety with NaN.
+    for _ in 0..2 * usize::BITS {
+        let k = (i + j) / 2;
+        if k + 1 >= n {
+            return n - 2;
+        }
+        if t < x[k] {
+            j = k;
+        } else if t > x[k + 1] {
+            i = k;
+        } else {
+            return k;
+        }
+    }
+    0
+}
 const ROUNDOFF_ERROR: f64 = 2e-13;
 
 /// Checks knots so that evaluation can never index out of bounds or divide by
@@ -166,48 +194,6 @@ impl Spline {
         Ok(Spline { x, y, b, c, d })
     }
 
-    /// Natural cubic spline (OpenSim `NaturalCubicSpline::calcCoefficients`:
-    /// second derivative zero at both ends).
-    pub fn natural(x: Vec<f64>, y: Vec<f64>) -> Result<Spline, String> {
-        check_knots(&x, &y, 2)?;
-        let n = x.len();
-        let (mut b, mut c, mut d) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-        if n == 2 {
-            b[0] = (y[1] - y[0]) / (x[1] - x[0]);
-            b[1] = b[0];
-            return Ok(Spline { x, y, b, c, d });
-        }
-        // Solve for second derivatives m (natural: m0 = m_{n-1} = 0).
-        let h: Vec<f64> = (0..n - 1).map(|i| x[i + 1] - x[i]).collect();
-        let mut diag = vec![0.0; n];
-        let mut rhs = vec![0.0; n];
-        let mut m = vec![0.0; n];
-        for i in 1..n - 1 {
-            diag[i] = 2.0 * (h[i - 1] + h[i]);
-            rhs[i] = 6.0 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1]);
-        }
-        // Thomas algorithm on rows 1..n-2 (sub = h[i-1], super = h[i]).
-        for i in 2..n - 1 {
-            let w = h[i - 1] / diag[i - 1];
-            diag[i] -= w * h[i - 1];
-            rhs[i] -= w * rhs[i - 1];
-        }
-        for i in (1..n - 1).rev() {
-            let next = if i + 1 < n - 1 { m[i + 1] } else { 0.0 };
-            m[i] = (rhs[i] - h[i] * next) / diag[i];
-        }
-        for i in 0..n - 1 {
-            b[i] = (y[i + 1] - y[i]) / h[i] - h[i] * (2.0 * m[i] + m[i + 1]) / 6.0;
-            c[i] = m[i] / 2.0;
-            d[i] = (m[i + 1] - m[i]) / (6.0 * h[i]);
-        }
-        let hl = h[n - 2];
-        b[n - 1] = b[n - 2] + 2.0 * c[n - 2] * hl + 3.0 * d[n - 2] * hl * hl;
-        c[n - 1] = 0.0;
-        d[n - 1] = 0.0;
-        Ok(Spline { x, y, b, c, d })
-    }
-
     /// Piecewise linear interpolation; the end segments' slopes extrapolate.
     pub fn linear(x: Vec<f64>, y: Vec<f64>) -> Result<Spline, String> {
         check_knots(&x, &y, 2)?;
@@ -226,12 +212,8 @@ impl Spline {
         })
     }
 
-    /// Interval index k with x[k] <= t <= x[k+1] (t inside the range).
     fn interval(&self, t: f64) -> usize {
-        let n = self.x.len();
-        // partition_point: first index whose x > t.
-        let p = self.x.partition_point(|&v| v <= t);
-        p.saturating_sub(1).min(n - 2)
+        simm_interval(&self.x, t)
     }
 
     /// Value and first derivative, with OpenSim's end handling.
@@ -391,7 +373,6 @@ impl Function {
             Function::Constant(_) => "Constant",
             Function::Linear { .. } => "LinearFunction",
             Function::SimmSpline(_) => "SimmSpline",
-            Function::NaturalCubicSpline(_) => "NaturalCubicSpline",
             Function::GcvSpline(_) => "GCVSpline",
             Function::PiecewiseLinear(_) => "PiecewiseLinearFunction",
             Function::PiecewiseConstant { .. } => "PiecewiseConstantFunction",
@@ -411,13 +392,6 @@ impl Function {
         }
     }
 
-    /// True for `LinearFunction` with slope exactly 1 — OpenSim's test for an
-    /// axis whose displacement *is* the coordinate (decides motion type and
-    /// exempts the axis from scaling).
-    pub fn is_identity_slope(&self) -> bool {
-        matches!(self, Function::Linear { slope, .. } if *slope == 1.0)
-    }
-
     /// Value at `x`.
     pub fn value(&self, x: f64) -> f64 {
         self.value_and_derivative(x).0
@@ -428,7 +402,7 @@ impl Function {
         match self {
             Function::Constant(v) => (*v, 0.0),
             Function::Linear { slope, intercept } => (slope * x + intercept, *slope),
-            Function::SimmSpline(s) | Function::NaturalCubicSpline(s) => s.eval(x),
+            Function::SimmSpline(s) => s.eval(x),
             Function::PiecewiseLinear(s) => s.eval(x),
             Function::GcvSpline(g) => g.eval(x),
             Function::PiecewiseConstant { x: xs, y } => (piecewise_constant(xs, y, x), 0.0),
@@ -449,21 +423,21 @@ impl Function {
     }
 }
 
-/// OpenSim `PiecewiseConstantFunction::calcValue`: y of the first knot at or
-/// after x, the last y beyond the range.
+/// OpenSim `PiecewiseConstantFunction` as observed in 4.6: the first y below
+/// the range, the last y from the last knot on, otherwise y of the interval's
+/// left knot (interval from the SIMM search, see [`simm_interval`]).
 fn piecewise_constant(xs: &[f64], y: &[f64], x: f64) -> f64 {
     let n = xs.len();
-    if n == 0 {
+    if n == 0 || x.is_nan() {
         return f64::NAN;
     }
-    if x <= xs[0] {
+    if x <= xs[0] + ROUNDOFF_ERROR || n == 1 {
         return y[0];
     }
-    if x >= xs[n - 1] {
+    if x >= xs[n - 1] - ROUNDOFF_ERROR {
         return y[n - 1];
     }
-    let p = xs.partition_point(|&v| v < x);
-    y[p.min(n - 1)]
+    y[simm_interval(xs, x)]
 }
 
 #[cfg(test)]
@@ -481,7 +455,6 @@ mod tests {
         let y = vec![0.1, -0.2, 0.4, 0.45, 0.0, 0.3];
         let fs = [
             Function::SimmSpline(Spline::simm(x.clone(), y.clone()).unwrap()),
-            Function::NaturalCubicSpline(Spline::natural(x.clone(), y.clone()).unwrap()),
             Function::PiecewiseLinear(Spline::linear(x.clone(), y.clone()).unwrap()),
             Function::GcvSpline(GcvSpline::new(5, x.clone(), y.clone()).unwrap()),
             Function::GcvSpline(GcvSpline::new(3, x.clone(), y.clone()).unwrap()),
@@ -503,7 +476,6 @@ mod tests {
         let y = vec![0.1, -0.2, 0.4, 0.45, 0.0, 0.3];
         let fs = [
             Function::SimmSpline(Spline::simm(x.clone(), y.clone()).unwrap()),
-            Function::NaturalCubicSpline(Spline::natural(x.clone(), y.clone()).unwrap()),
             Function::GcvSpline(GcvSpline::new(5, x.clone(), y.clone()).unwrap()),
             Function::Multiplier {
                 scale: 1.7,
@@ -531,13 +503,13 @@ mod tests {
     }
 
     #[test]
-    fn natural_spline_has_zero_curvature_at_ends() {
-        let x = vec![0.0, 1.0, 2.0, 3.0];
-        let y = vec![0.0, 1.0, 0.0, 2.0];
-        let f = Function::NaturalCubicSpline(Spline::natural(x, y).unwrap());
-        let h = 1e-4;
-        let c0 = (f.value(h * 2.0) - 2.0 * f.value(h) + f.value(0.0)) / (h * h);
-        assert!(c0.abs() < 1e-2, "{c0}");
+    fn knot_interval_follows_simm_search() {
+        let x = [-1.0, -0.6, -0.2, 0.1, 0.5, 0.8, 1.0];
+        // OpenSim picks the right interval at -0.6 and the left one at 0.5.
+        assert_eq!(simm_interval(&x, -0.6), 1);
+        assert_eq!(simm_interval(&x, 0.5), 3);
+        assert_eq!(simm_interval(&x, 0.95), 5);
+        assert_eq!(simm_interval(&x, f64::NAN), 0);
     }
 
     #[test]
@@ -550,7 +522,7 @@ mod tests {
     fn bad_knots_are_rejected() {
         assert!(Spline::simm(vec![0.0, 0.0, 1.0], vec![1.0, 2.0, 3.0]).is_err());
         assert!(Spline::simm(vec![0.0], vec![1.0]).is_err());
-        assert!(Spline::natural(vec![0.0, 1.0], vec![1.0]).is_err());
+        assert!(Spline::linear(vec![0.0, 1.0], vec![1.0]).is_err());
         assert!(GcvSpline::new(5, vec![0.0, 1.0, 2.0], vec![0.0; 3]).is_err());
         assert!(GcvSpline::new(4, vec![0.0; 8], vec![0.0; 8]).is_err());
     }
