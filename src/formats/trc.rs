@@ -160,17 +160,24 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
             .ok_or_else(|| err(i + 1, "file ends inside the header".into()))
     };
     let l1 = get(0)?;
-    let mut f1 = l1.splitn(3, '\t');
-    if f1.next().map(str::trim) != Some("PathFileType") {
+    // "PathFileType<ws>4<ws>(X/Y/Z)<tab>name": some writers use spaces.
+    let rest = l1.trim_start();
+    let Some(rest) = rest.strip_prefix("PathFileType") else {
         return Err(err(
             1,
             format!("expected 'PathFileType', found '{}'", truncate(l1)),
         ));
-    }
-    let _type_no = f1.next();
-    let path_file_type = f1.next().unwrap_or("").to_string();
-    let keys = fields(get(1)?);
-    let vals = fields(get(2)?);
+    };
+    let rest = rest.trim_start_matches([' ', '\t']);
+    let type_end = rest.find([' ', '\t']).unwrap_or(rest.len());
+    let path_file_type = rest[type_end..]
+        .strip_prefix([' ', '\t'])
+        .unwrap_or(&rest[type_end..])
+        .to_string();
+    // Header keys and values: any run of tabs/spaces separates (some writers
+    // put two tabs between values).
+    let keys: Vec<&str> = get(1)?.split_whitespace().collect();
+    let vals: Vec<&str> = get(2)?.split_whitespace().collect();
     let find = |k: &str| keys.iter().position(|x| x.eq_ignore_ascii_case(k));
     let num = |k: &str, required: bool| -> Result<Option<f64>> {
         match find(k) {

@@ -522,32 +522,31 @@ impl KinematicProgram {
         let mut m_origin = vec![[0.0; 3]; self.joints.len()];
         for (oi, op) in self.joints.iter().enumerate() {
             let xgf = bodies[op.parent_body].compose(&op.parent_offset);
+            // Same arithmetic as `pose`, so positions agree to the last bit.
+            let xgm = xgf.compose(&self.mobilizer(op, &q));
             let mut r = xgf.r;
-            let mut p_f = [0.0; 3];
             for ax in &op.axes {
                 let x = ax.coordinate.map_or(0.0, |c| q[c]);
                 let (s, ds) = ax.function.value_and_derivative(x);
                 match ax.kind {
                     AxisKind::Rotation => {
-                        let w = mat_vec(&r, ax.axis);
                         if let Some(c) = ax.coordinate {
-                            axis_info[oi].push((c, AxisKind::Rotation, w, ds));
+                            axis_info[oi].push((c, AxisKind::Rotation, mat_vec(&r, ax.axis), ds));
                         }
                         r = mat_mul(&r, &axis_angle(ax.axis, s));
                     }
                     AxisKind::Translation => {
-                        let w = mat_vec(&xgf.r, ax.axis);
                         if let Some(c) = ax.coordinate {
-                            axis_info[oi].push((c, AxisKind::Translation, w, ds));
+                            axis_info[oi].push((
+                                c,
+                                AxisKind::Translation,
+                                mat_vec(&xgf.r, ax.axis),
+                                ds,
+                            ));
                         }
-                        p_f = add(p_f, [s * ax.axis[0], s * ax.axis[1], s * ax.axis[2]]);
                     }
                 }
             }
-            let xgm = Transform {
-                r,
-                p: xgf.apply(p_f),
-            };
             m_origin[oi] = xgm.p;
             bodies[op.child_body] = xgm.compose(&op.child_offset_inv);
         }

@@ -1,0 +1,136 @@
+//! read → write → read is lossless for .trc, .mot/.sto and .osim, on the real
+//! fixtures and on odah's own all-joint-types model.
+
+mod common;
+
+use odah::formats::{mot, osim, trc};
+use std::path::{Path, PathBuf};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("odah-roundtrip-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+#[test]
+fn trc_round_trip_is_lossless() {
+    let Some(dir) = common::rajagopal() else {
+        return;
+    };
+    for f in [
+        "motion_capture_walk.trc",
+        "static_walk_1.trc",
+        "static_walk_2.trc",
+    ] {
+        let a = trc::read_trc(&dir.join("ExpData").join(f)).unwrap();
+        assert!(a.num_frames() > 0 && !a.markers.is_empty());
+        let out = tmp(f);
+        trc::write_trc(&a, &out).unwrap();
+        let b = trc::read_trc(&out).unwrap();
+        assert_eq!(a, b, "{f}");
+    }
+    let w = trc::read_trc(&dir.join("ExpData/motion_capture_walk.trc")).unwrap();
+    assert_eq!(
+        (w.num_frames(), w.markers.len(), w.units.as_str()),
+        (238, 41, "mm")
+    );
+    assert_eq!(w.markers[0], "R.Shoulder");
+    assert_eq!(w.position(0, 0), [-652.630, 1529.542, -94.520]);
+}
+
+#[test]
+fn trc_with_missing_markers_round_trips() {
+    let mut t = trc::Trc::new(vec!["A".into(), "B".into()], 60.0, "m", "x.trc");
+    t.push_frame(0.0, &[[1.0, 2.0, 3.0], [f64::NAN; 3]])
+        .unwrap();
+    t.push_frame(1.0 / 60.0, &[[0.1, f64::NAN, 0.3], [4.0, 5.0, 6.0]])
+        .unwrap();
+    let out = tmp("missing.trc");
+    trc::write_trc(&t, &out).unwrap();
+    let back = trc::read_trc(&out).unwrap();
+    assert_eq!(t, back);
+    assert!(back.position(0, 1)[0].is_nan() && back.position(1, 0)[1].is_nan());
+}
+
+#[test]
+fn mot_and_sto_round_trip_is_lossless() {
+    let Some(dir) = common::rajagopal() else {
+        return;
+    };
+    let d = dir.join("opensim-4.6");
+    let mut n = 0;
+    for e in std::fs::read_dir(&d).unwrap() {
+        let p = e.unwrap().path();
+        let ext = p.extension().and_then(|s| s.to_str()).unwrap_or("");
+        if ext != "mot" && ext != "sto" {
+            continue;
+        }
+        let a = mot::read_mot(&p).unwrap();
+        let out = tmp(p.file_name().unwrap().to_str().unwrap());
+        mot::write_mot(&a, &out).unwrap();
+        let b = mot::read_mot(&out).unwrap();
+        assert_eq!(a, b, "{}", p.display());
+        n += 1;
+    }
+    assert!(n >= 5);
+    let ik = mot::read_mot(&d.join("ik_walk_acc1e-08.mot")).unwrap();
+    assert_eq!((ik.num_rows(), ik.labels.len()), (238, 40));
+    assert_eq!(ik.in_degrees(), Some(true));
+    assert_eq!(ik.version(), Some(1));
+}
+
+fn osim_round_trip(path: &Path) {
+    let a = osim::read_osim(path).unwrap();
+    let out = tmp(&format!(
+        "rt-{}",
+        path.file_name().unwrap().to_str().unwrap()
+    ));
+    osim::write_osim(&a, &out).unwrap();
+    let b = osim::read_osim(&out).unwrap();
+    assert_eq!(a.name, b.name);
+    assert_eq!(a.gravity, b.gravity);
+    assert_eq!(a.bodies, b.bodies);
+    assert_eq!(a.joints, b.joints);
+    assert_eq!(a.coordinates, b.coordinates);
+    assert_eq!(a.couplers, b.couplers);
+    assert_eq!(a.markers, b.markers);
+    assert_eq!(b.document_version, 40000);
+}
+
+#[test]
+fn osim_round_trip_gives_an_equal_model() {
+    osim_round_trip(&Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/all_joints.osim"));
+    let Some(dir) = common::rajagopal() else {
+        return;
+    };
+    osim_round_trip(&dir.join("generic_unscaled.osim"));
+    osim_round_trip(&dir.join("opensim-4.6/subject_scaled_walk.osim"));
+}
+
+#[test]
+fn rajagopal_model_contents() {
+    let Some(dir) = common::rajagopal() else {
+        return;
+    };
+    let m = osim::read_osim(&dir.join("generic_unscaled.osim")).unwrap();
+    assert_eq!(m.bodies.len(), 23); // 22 + ground
+    assert_eq!(m.coordinates.len(), 39);
+    assert_eq!(m.couplers.len(), 2);
+    let kinds: Vec<&str> = m.joints.iter().map(|j| j.kind.type_name()).collect();
+    assert_eq!(kinds.iter().filter(|k| **k == "CustomJoint").count(), 10);
+    assert_eq!(kinds.iter().filter(|k| **k == "PinJoint").count(), 10);
+    assert_eq!(kinds.iter().filter(|k| **k == "UniversalJoint").count(), 2);
+    let locked: Vec<&str> = m
+        .coordinates
+        .iter()
+        .filter(|c| c.locked)
+        .map(|c| c.name.as_str())
+        .collect();
+    assert_eq!(locked.len(), 8, "{locked:?}");
+    assert!(m
+        .skipped
+        .iter()
+        .any(|s| s.kind == "Millard2012EquilibriumMuscle"));
+    let beta = &m.coordinates[m.coordinate_index("knee_angle_r_beta").unwrap()];
+    assert_eq!(beta.motion_type, odah::skeleton::model::MotionType::Coupled);
+}
