@@ -134,3 +134,35 @@ fn rajagopal_model_contents() {
     let beta = &m.coordinates[m.coordinate_index("knee_angle_r_beta").unwrap()];
     assert_eq!(beta.motion_type, odah::skeleton::model::MotionType::Coupled);
 }
+
+/// With ODAH_WRITE_MODELS_TO=DIR, writes every test model through odah's .osim
+/// writer into DIR, for `tools/opensim_fk_reference.py --check-written DIR`
+/// (OpenSim 4.6 loads them and reproduces the reference FK).
+#[test]
+fn write_models_for_opensim_check() {
+    let Some(dir) = std::env::var_os("ODAH_WRITE_MODELS_TO") else {
+        return;
+    };
+    let dir = PathBuf::from(dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let mut todo = vec![
+        ("all_joints", data.join("all_joints.osim")),
+        ("v3_model", data.join("v3_model.osim")),
+        (
+            "pose2sim_simple",
+            data.join("pose2sim/Model_Pose2Sim_simple.osim"),
+        ),
+    ];
+    if let Some(r) = common::rajagopal() {
+        todo.push(("rajagopal_generic", r.join("generic_unscaled.osim")));
+        todo.push((
+            "rajagopal_scaled",
+            r.join("opensim-4.6/subject_scaled_walk.osim"),
+        ));
+    }
+    for (name, p) in todo {
+        let m = osim::read_osim(&p).unwrap();
+        osim::write_osim(&m, &dir.join(format!("{name}.osim"))).unwrap();
+    }
+}

@@ -162,3 +162,26 @@ fn random_configurations_match_opensim_rajagopal_scaled() {
     assert!(n >= 100);
     assert!(em <= 1e-9 && eb <= 1e-9, "{em:e} {eb:e}");
 }
+
+#[test]
+fn random_configurations_match_opensim_v3_layout() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/v3_model.osim");
+    let (n, em, eb, ej) = compare_with_reference(&path, "opensim_fk_v3_model.json");
+    assert!(n >= 100);
+    assert!(
+        em <= 1e-9 && eb <= 1e-9 && ej <= 1e-9,
+        "{em:e} {eb:e} {ej:e}"
+    );
+}
+
+#[test]
+fn random_configurations_match_opensim_pose2sim_model() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/pose2sim/Model_Pose2Sim_simple.osim");
+    let (n, em, eb, ej) = compare_with_reference(&path, "opensim_fk_pose2sim_simple.json");
+    assert!(n >= 100);
+    assert!(
+        em <= 1e-9 && eb <= 1e-9 && ej <= 1e-9,
+        "{em:e} {eb:e} {ej:e}"
+    );
+}

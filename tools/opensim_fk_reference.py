@@ -135,15 +135,55 @@ def function_samples(path):
     return out
 
 
+def check_written(directory):
+    """Loads models written by odah's .osim writer (see the test
+    write_models_for_opensim_check) and compares OpenSim's FK of them with the
+    stored references: proves OpenSim 4.6 opens odah's output unchanged."""
+    worst = 0.0
+    for ref_name in sorted(os.listdir(os.path.join(REPO, "tests", "data"))):
+        if not (ref_name.startswith("opensim_fk_") and ref_name.endswith(".json")):
+            continue
+        name = ref_name[len("opensim_fk_"):-len(".json")]
+        path = os.path.join(directory, name + ".osim")
+        if not os.path.exists(path):
+            print(f"{name}: no written model, skipped")
+            continue
+        with open(os.path.join(REPO, "tests", "data", ref_name)) as f:
+            ref = json.load(f)
+        model = osim.Model(path)
+        state = model.initSystem()
+        cs = model.getCoordinateSet()
+        err = 0.0
+        for cfg in ref["configs"]:
+            for cname, v in zip(ref["coordinates"], cfg["q"]):
+                cs.get(cname).setValue(state, v, False)
+            model.realizePosition(state)
+            for bname, p in zip(ref["bodies"], cfg["bodies"]):
+                got = vec3(model.getBodySet().get(bname).getPositionInGround(state))
+                err = max(err, max(abs(a - b) for a, b in zip(got, p)))
+            for mname, p in zip(ref["markers"], cfg["markers"]):
+                got = vec3(model.getMarkerSet().get(mname).getLocationInGround(state))
+                err = max(err, max(abs(a - b) for a, b in zip(got, p)))
+        print(f"{name}: OpenSim FK of odah-written model vs reference: max diff {err:.3e} m over {len(ref['configs'])} configurations")
+        worst = max(worst, err)
+    return worst
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--fixtures", default=os.environ.get("ODAH_FIXTURES", os.path.join(REPO, "..", "shared", "fixtures")))
     ap.add_argument("-n", type=int, default=100)
     ap.add_argument("--seed", type=int, default=20161)
+    ap.add_argument("--check-written", metavar="DIR", help="only check models odah wrote into DIR")
     args = ap.parse_args()
+    if args.check_written:
+        worst = check_written(args.check_written)
+        sys.exit(0 if worst <= 1e-9 else 1)
     raj = os.path.join(args.fixtures, "opensim", "rajagopal")
     todo = [
         ("all_joints", os.path.join(REPO, "tests", "data", "all_joints.osim"), True),
+        ("v3_model", os.path.join(REPO, "tests", "data", "v3_model.osim"), True),
+        ("pose2sim_simple", os.path.join(REPO, "tests", "data", "pose2sim", "Model_Pose2Sim_simple.osim"), True),
         ("rajagopal_generic", os.path.join(raj, "generic_unscaled.osim"), False),
         ("rajagopal_scaled", os.path.join(raj, "opensim-4.6", "subject_scaled_walk.osim"), False),
     ]

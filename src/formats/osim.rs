@@ -586,6 +586,13 @@ impl<'a, 'i> Reader<'a, 'i> {
         };
         let wrap = |r: std::result::Result<Function, String>| r.map_err(|e| self.err(f, e));
         match tag {
+            // 3.x wraps the function of a TransformAxis in <function>.
+            "function" => {
+                let inner = children(f)
+                    .next()
+                    .ok_or_else(|| self.err(f, "empty <function>"))?;
+                self.function(inner)
+            }
             "Constant" => Ok(Function::Constant(self.opt_num(f, "value", 0.0)?)),
             "LinearFunction" => {
                 let c = child(f, "coefficients").map_or(Ok(vec![1.0, 0.0]), |n| self.numbers(n))?;
