@@ -578,6 +578,15 @@ impl<'a, 'i> Reader<'a, 'i> {
     }
 
     fn function(&self, f: N) -> Result<Function> {
+        self.function_at(f, 0)
+    }
+
+    /// `depth` bounds the nesting of MultiplierFunction / `<function>`
+    /// wrappers so a hostile file cannot overflow the stack.
+    fn function_at(&self, f: N, depth: usize) -> Result<Function> {
+        if depth > 16 {
+            return Err(self.err(f, "functions nested more than 16 deep"));
+        }
         let tag = f.tag_name().name();
         let xy = || -> Result<(Vec<f64>, Vec<f64>)> {
             let x = child(f, "x").map_or(Ok(vec![]), |n| self.numbers(n))?;
@@ -591,7 +600,7 @@ impl<'a, 'i> Reader<'a, 'i> {
                 let inner = children(f)
                     .next()
                     .ok_or_else(|| self.err(f, "empty <function>"))?;
-                self.function(inner)
+                self.function_at(inner, depth + 1)
             }
             "Constant" => Ok(Function::Constant(self.opt_num(f, "value", 0.0)?)),
             "LinearFunction" => {
@@ -648,7 +657,7 @@ impl<'a, 'i> Reader<'a, 'i> {
                     .ok_or_else(|| self.err(holder, "empty <function>"))?;
                 Ok(Function::Multiplier {
                     scale,
-                    inner: Box::new(self.function(inner)?),
+                    inner: Box::new(self.function_at(inner, depth + 1)?),
                 })
             }
             "PolynomialFunction" => {
