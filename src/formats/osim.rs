@@ -674,18 +674,18 @@ impl<'a, 'i> Reader<'a, 'i> {
         }
     }
 
+    /// Validates the joint's coordinates, derives their motion types and
+    /// appends both. `joint.coordinates` is filled here.
     fn finish_joint(
         &self,
         j: N,
-        name: String,
-        kind: JointKind,
-        parent: FixedFrame,
-        child_f: FixedFrame,
+        mut joint: Joint,
         mut new_coords: Vec<Coordinate>,
-        joints: &mut Vec<Joint>,
-        coords: &mut Vec<Coordinate>,
+        model: (&mut Vec<Joint>, &mut Vec<Coordinate>),
         explicit_motion: bool,
     ) -> Result<()> {
+        let (joints, coords) = model;
+        let kind = &joint.kind;
         if let Some(n) = kind.fixed_coordinate_count() {
             if new_coords.len() != n {
                 return Err(self.err(
@@ -702,7 +702,7 @@ impl<'a, 'i> Reader<'a, 'i> {
             if explicit_motion {
                 continue;
             }
-            c.motion_type = match &kind {
+            c.motion_type = match kind {
                 JointKind::Slider => MotionType::Translational,
                 JointKind::Free if i >= 3 => MotionType::Translational,
                 JointKind::Custom(axes) => {
@@ -728,14 +728,6 @@ impl<'a, 'i> Reader<'a, 'i> {
                 _ => MotionType::Rotational,
             };
         }
-        if let JointKind::Custom(axes) = &kind {
-            for c in &new_coords {
-                if !axes.iter().any(|a| a.coordinates.contains(&c.name)) {
-                    // OpenSim accepts it; the coordinate simply does nothing.
-                    continue;
-                }
-            }
-        }
         let first = coords.len();
         for c in &new_coords {
             if coords.iter().any(|o: &Coordinate| o.name == c.name) {
@@ -743,13 +735,8 @@ impl<'a, 'i> Reader<'a, 'i> {
             }
         }
         coords.extend(new_coords);
-        joints.push(Joint {
-            name,
-            kind,
-            parent,
-            child: child_f,
-            coordinates: (first..coords.len()).collect(),
-        });
+        joint.coordinates = (first..coords.len()).collect();
+        joints.push(joint);
         Ok(())
     }
 
@@ -781,9 +768,14 @@ impl<'a, 'i> Reader<'a, 'i> {
         }
         let names: Vec<String> = new_coords.iter().map(|c| c.name.clone()).collect();
         let kind = self.joint_kind(j, &names)?;
-        self.finish_joint(
-            j, name, kind, parent, child_f, new_coords, joints, coords, false,
-        )
+        let joint = Joint {
+            name,
+            kind,
+            parent,
+            child: child_f,
+            coordinates: vec![],
+        };
+        self.finish_joint(j, joint, new_coords, (joints, coords), false)
     }
 
     fn read_constraint(&mut self, c: N, m: &mut Model) -> Result<()> {
@@ -913,17 +905,14 @@ impl<'a, 'i> Reader<'a, 'i> {
             }
             let names: Vec<String> = new_coords.iter().map(|c| c.name.clone()).collect();
             let kind = self.joint_kind(j, &names)?;
-            self.finish_joint(
-                j,
+            let joint = Joint {
                 name,
                 kind,
                 parent,
-                child_f,
-                new_coords,
-                &mut joints,
-                &mut coords,
-                explicit,
-            )?;
+                child: child_f,
+                coordinates: vec![],
+            };
+            self.finish_joint(j, joint, new_coords, (&mut joints, &mut coords), explicit)?;
             for wrap in child(b, "WrapObjectSet")
                 .map(set_objects)
                 .unwrap_or_default()

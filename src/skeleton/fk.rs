@@ -223,6 +223,13 @@ pub struct KinematicProgram {
     pub body_op: Vec<Option<usize>>,
 }
 
+/// `jac[marker][coordinate]`: d(marker position in ground)/d(coordinate), m per
+/// rad or m per m.
+pub type MarkerJacobian = Vec<Vec<[f64; 3]>>;
+
+/// (coordinate, kind, axis in ground, d(axis value)/d(coordinate)).
+type AxisDerivative = (usize, AxisKind, [f64; 3], f64);
+
 /// Result of one FK evaluation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pose {
@@ -510,15 +517,14 @@ impl KinematicProgram {
     /// coordinates: `jac[m][k]` is d(marker m)/d(q_k) (3-vector). Couplers are
     /// folded in by the chain rule, so dependent coordinates' columns are zero
     /// and independent ones carry `∂p/∂q_dep · scale · f'(q_ind)`.
-    pub fn marker_jacobian(&self, q: &[f64]) -> Result<(Vec<[f64; 3]>, Vec<Vec<[f64; 3]>>)> {
+    pub fn marker_jacobian(&self, q: &[f64]) -> Result<(Vec<[f64; 3]>, MarkerJacobian)> {
         self.check_len(q)?;
         let mut q = q.to_vec();
         self.apply_couplers(&mut q);
         let n = self.n_coordinates;
         let mut bodies = vec![Transform::IDENTITY; self.n_bodies];
         // Per op: list of (coordinate, kind, world axis, df/dq) and the M origin.
-        let mut axis_info: Vec<Vec<(usize, AxisKind, [f64; 3], f64)>> =
-            vec![Vec::new(); self.joints.len()];
+        let mut axis_info: Vec<Vec<AxisDerivative>> = vec![Vec::new(); self.joints.len()];
         let mut m_origin = vec![[0.0; 3]; self.joints.len()];
         for (oi, op) in self.joints.iter().enumerate() {
             let xgf = bodies[op.parent_body].compose(&op.parent_offset);

@@ -1,0 +1,89 @@
+//! `model_info` and `fk` command logic on the fixtures.
+
+mod common;
+
+use odah::formats::{mot, osim, trc};
+use odah::skeleton::cli;
+use std::path::Path;
+
+#[test]
+fn model_info_lists_everything() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/all_joints.osim");
+    let s = cli::model_info(&path).unwrap();
+    for want in [
+        "bodies: 10",
+        "joints: 10",
+        "FreeJoint",
+        "BallJoint",
+        "GimbalJoint",
+        "UniversalJoint",
+        "SliderJoint",
+        "PinJoint",
+        "WeldJoint",
+        "CustomJoint",
+        "coordinates: 22",
+        "locked",
+        "constraints: 2",
+        "c4 = 0.7 * SimmSpline(c3)",
+        "markers: 11",
+        "skipped",
+    ] {
+        assert!(s.contains(want), "missing '{want}' in:\n{s}");
+    }
+    let Some(dir) = common::rajagopal() else {
+        return;
+    };
+    let s = cli::model_info(&dir.join("generic_unscaled.osim")).unwrap();
+    assert!(s.contains("Millard2012EquilibriumMuscle x80"), "{s}");
+    assert!(s.contains("knee_angle_r_beta    coupled"), "{s}");
+    assert!(
+        s.contains("walker_knee_r        CustomJoint     parent femur_r"),
+        "{s}"
+    );
+}
+
+#[test]
+fn fk_command_writes_markers_and_joint_centres() {
+    let Some(dir) = common::rajagopal() else {
+        return;
+    };
+    let tmp = std::env::temp_dir().join(format!("odah-fkcli-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let (out, jout) = (tmp.join("markers.trc"), tmp.join("joints.trc"));
+    let d = dir.join("opensim-4.6");
+    cli::fk(
+        &d.join("subject_scaled_walk.osim"),
+        &d.join("ik_walk_acc1e-08.mot"),
+        &out,
+        Some(&jout),
+    )
+    .unwrap();
+    let t = trc::read_trc(&out).unwrap();
+    let j = trc::read_trc(&jout).unwrap();
+    assert_eq!((t.num_frames(), t.units.as_str()), (238, "m"));
+    assert_eq!(j.markers.len(), 22);
+    assert!((t.data_rate - 100.0).abs() < 1e-9);
+    // Markers agree with OpenSim's own marker locations.
+    let locs = mot::read_mot(&d.join("ik_walk_acc1e-08_ik_model_marker_locations.sto")).unwrap();
+    let m = t.markers.iter().position(|n| n == "R.Knee").unwrap();
+    let c = locs.column("R.Knee_tx").unwrap();
+    for f in [0, 100, 237] {
+        let p = t.position(f, m);
+        for k in 0..3 {
+            assert!((p[k] - locs.row(f)[c + k]).abs() < 1e-7);
+        }
+    }
+    // Bad input: a motion without matching columns is a clear error.
+    let bad = tmp.join("bad.mot");
+    std::fs::write(&bad, "x\nendheader\ntime\tfoo\n0\t1\n").unwrap();
+    let e = cli::fk(
+        &d.join("subject_scaled_walk.osim"),
+        &bad,
+        &tmp.join("o.trc"),
+        None,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("no column"), "{e}");
+    assert!(!tmp.join("o.trc").exists());
+    let _ = osim::read_osim(&d.join("subject_scaled_walk.osim")).unwrap();
+}
