@@ -353,10 +353,17 @@ impl<'a, 'i> Reader<'a, 'i> {
         frames: &mut BTreeMap<String, FixedFrame>,
     ) -> Result<()> {
         for c in children(comps) {
-            if c.tag_name().name() == "PhysicalOffsetFrame" {
+            let tag = c.tag_name().name();
+            if tag == "PhysicalOffsetFrame" {
                 self.add_offset_frame(c, base, frames)?;
+            } else if tag.ends_with("Joint") || tag.ends_with("Constraint") || tag == "Body" {
+                // A joint, body or constraint outside its Set still moves things.
+                return Err(self.err(
+                    c,
+                    format!("<{tag}> inside <components> is not supported (it affects kinematics); move it to its Set"),
+                ));
             } else {
-                self.skip(c.tag_name().name());
+                self.skip(tag);
             }
         }
         Ok(())
@@ -1282,6 +1289,34 @@ mod tests {
             Some("/bodyset/torso")
         );
         assert_eq!(normalize_path("/a", "../../x"), None);
+    }
+
+    #[test]
+    fn kinematic_elements_are_never_skipped_silently() {
+        let base = |inner: &str| {
+            format!(
+                "<OpenSimDocument Version=\"40000\"><Model name=\"m\"><BodySet><objects><Body name=\"b\"/></objects></BodySet>\n<ConstraintSet><objects>\n{inner}</objects></ConstraintSet></Model></OpenSimDocument>"
+            )
+        };
+        let e = parse_osim(&base("<WeldConstraint name=\"w\"/>"), Path::new("c.osim"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("WeldConstraint") && e.contains("line 3"), "{e}");
+        // Disabled, it cannot move anything: skipped and listed.
+        let m = parse_osim(
+            &base("<WeldConstraint name=\"w\"><isEnforced>false</isEnforced></WeldConstraint>"),
+            Path::new("c.osim"),
+        )
+        .unwrap();
+        assert_eq!(m.skipped[0].kind, "WeldConstraint (not enforced)");
+        let comp = "<OpenSimDocument Version=\"40000\"><Model name=\"m\"><components><PinJoint name=\"p\"/></components></Model></OpenSimDocument>";
+        assert!(parse_osim(comp, Path::new("c.osim")).is_err());
+        let f = "<OpenSimDocument Version=\"40000\"><Model name=\"m\"><ForceSet><objects><Thelen2003Muscle name=\"a\"/><Thelen2003Muscle name=\"b\"/></objects></ForceSet></Model></OpenSimDocument>";
+        let m = parse_osim(f, Path::new("c.osim")).unwrap();
+        assert_eq!(
+            (m.skipped[0].kind.as_str(), m.skipped[0].count),
+            ("Thelen2003Muscle", 2)
+        );
     }
 
     #[test]

@@ -509,7 +509,8 @@ mod tests {
         assert_eq!(simm_interval(&x, -0.6), 1);
         assert_eq!(simm_interval(&x, 0.5), 3);
         assert_eq!(simm_interval(&x, 0.95), 5);
-        assert_eq!(simm_interval(&x, f64::NAN), 0);
+        // NaN stops the search at the first midpoint, a valid index, as in OpenSim.
+        assert_eq!(simm_interval(&x, f64::NAN), 3);
     }
 
     #[test]
