@@ -154,7 +154,13 @@ fn write_models_for_opensim_check() {
             data.join("pose2sim/Model_Pose2Sim_simple.osim"),
         ),
     ];
+    let t = trc::read_trc(&data.join("opensim_written.trc")).unwrap();
+    trc::write_trc(&t, &dir.join("table.trc")).unwrap();
+    let s = mot::read_mot(&data.join("opensim_written.sto")).unwrap();
+    mot::write_mot(&s, &dir.join("table.sto")).unwrap();
     if let Some(r) = common::rajagopal() {
+        let ik = mot::read_mot(&r.join("opensim-4.6/ik_walk_acc1e-08.mot")).unwrap();
+        mot::write_mot(&ik, &dir.join("ik.mot")).unwrap();
         todo.push(("rajagopal_generic", r.join("generic_unscaled.osim")));
         todo.push((
             "rajagopal_scaled",
@@ -165,4 +171,38 @@ fn write_models_for_opensim_check() {
         let m = osim::read_osim(&p).unwrap();
         osim::write_osim(&m, &dir.join(format!("{name}.osim"))).unwrap();
     }
+}
+
+#[test]
+fn reads_what_opensim_4_6_writes() {
+    // Written by OpenSim 4.6's STOFileAdapter / TRCFileAdapter (tools: see README in tests/data).
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let s = mot::read_mot(&data.join("opensim_written.sto")).unwrap();
+    assert_eq!(s.labels, ["time", "a", "b_tx", "c"]);
+    assert_eq!(s.version(), Some(3));
+    assert_eq!(s.row(2)[2], 2.0 * std::f64::consts::PI);
+    assert_eq!(s.row(0)[3].to_bits(), (-0.0f64).to_bits());
+    let t = trc::read_trc(&data.join("opensim_written.trc")).unwrap();
+    assert_eq!(t.markers, ["M1", "M2"]);
+    assert_eq!(t.position(2, 1), [4.0, 5.5, 6.25]);
+    assert!(t.position(1, 1).iter().all(|v| v.is_nan()));
+    assert_eq!(t.orig_data_start_frame, 0);
+    // Our writer reproduces OpenSim's text for the same table, line for line
+    // (OpenSim adds a trailing tab to TRC rows, which carries no data).
+    let out = tmp("again.sto");
+    mot::write_mot(&s, &out).unwrap();
+    assert_eq!(
+        std::fs::read_to_string(&out).unwrap(),
+        std::fs::read_to_string(data.join("opensim_written.sto")).unwrap()
+    );
+    let out = tmp("again.trc");
+    trc::write_trc(&t, &out).unwrap();
+    let ours = std::fs::read_to_string(&out).unwrap();
+    let theirs = std::fs::read_to_string(data.join("opensim_written.trc")).unwrap();
+    let norm = |s: &str| {
+        s.lines()
+            .map(|l| l.trim_end_matches('\t').to_string())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(norm(&ours), norm(&theirs));
 }

@@ -166,6 +166,22 @@ def check_written(directory):
                 err = max(err, max(abs(a - b) for a, b in zip(got, p)))
         print(f"{name}: OpenSim FK of odah-written model vs reference: max diff {err:.3e} m over {len(ref['configs'])} configurations")
         worst = max(worst, err)
+    # Tables odah wrote must load in OpenSim with the same values.
+    data = os.path.join(REPO, "tests", "data")
+    if os.path.exists(os.path.join(directory, "table.trc")):
+        a = osim.TimeSeriesTableVec3(os.path.join(directory, "table.trc"))
+        b = osim.TimeSeriesTableVec3(os.path.join(data, "opensim_written.trc"))
+        same = a.getNumRows() == b.getNumRows() and all(
+            (math.isnan(x) and math.isnan(y)) or x == y
+            for i in range(a.getNumRows()) for j in range(a.getNumColumns()) for k in range(3)
+            for x, y in [(a.getRowAtIndex(i)[j].get(k), b.getRowAtIndex(i)[j].get(k))])
+        print(f"table.trc: OpenSim reads odah's TRC with identical values: {same}")
+        worst = worst if same else 1.0
+    for tab in ["table.sto", "ik.mot"]:
+        p = os.path.join(directory, tab)
+        if os.path.exists(p):
+            t = osim.TimeSeriesTable(p)
+            print(f"{tab}: OpenSim reads odah's table: {t.getNumRows()} rows x {t.getNumColumns()} columns")
     return worst
 
 

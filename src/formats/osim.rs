@@ -1005,7 +1005,9 @@ pub(crate) fn parse_f64(s: &str) -> Option<f64> {
     }
 }
 
-/// Formats a number so it parses back to the same f64 (OpenSim-readable).
+/// Formats a number so it parses back to the same f64, in the shortest form,
+/// as OpenSim 4.6 writes numbers (`1`, `-0`, `0.01`, `3.141592653589793`;
+/// exponent form only for very large or small magnitudes).
 pub(crate) fn fmt_f64(v: f64) -> String {
     if v.is_nan() {
         "NaN".into()
@@ -1013,8 +1015,10 @@ pub(crate) fn fmt_f64(v: f64) -> String {
         "Inf".into()
     } else if v == f64::NEG_INFINITY {
         "-Inf".into()
+    } else if v == 0.0 || (1e-5..1e16).contains(&v.abs()) {
+        format!("{v}")
     } else {
-        format!("{v:?}")
+        format!("{v:e}")
     }
 }
 
@@ -1273,6 +1277,30 @@ pub fn osim_string(model: &Model) -> Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn numbers_are_shortest_and_exact() {
+        for v in [
+            1.0,
+            -0.0,
+            0.01,
+            std::f64::consts::PI,
+            1e-300,
+            6.02e23,
+            -123456.789,
+            1e-5,
+            9.9e-6,
+        ] {
+            assert_eq!(
+                parse_f64(&fmt_f64(v)).unwrap().to_bits(),
+                v.to_bits(),
+                "{v}"
+            );
+        }
+        assert_eq!(fmt_f64(1.0), "1");
+        assert_eq!(fmt_f64(-0.0), "-0");
+        assert_eq!(fmt_f64(1e-300), "1e-300");
+    }
 
     #[test]
     fn socket_paths_resolve_like_opensim() {

@@ -14,9 +14,9 @@
 //! 1  0.000  x y z  x y z ...
 //! ```
 //!
-//! Missing marker samples are blank fields or `NaN` (also a row cut short);
-//! they are NaN in memory and written back as blank fields, which OpenSim
-//! reads as missing.
+//! Missing marker samples are blank fields or `NaN`/`nan` (also a row cut
+//! short); they are NaN in memory and written as `nan`, as OpenSim 4.6's
+//! TRCFileAdapter writes them (tests/data/opensim_written.trc).
 
 use super::osim::{fmt_f64, parse_f64};
 use crate::{Error, Result};
@@ -365,7 +365,8 @@ pub fn write_trc(trc: &Trc, path: &Path) -> Result<()> {
             write!(w, "{}\t{}", trc.frame_numbers[f], fmt_f64(trc.times[f]))?;
             for v in &trc.data[f * nm * 3..(f + 1) * nm * 3] {
                 if v.is_nan() {
-                    write!(w, "\t")?;
+                    // What OpenSim's TRCFileAdapter writes for a missing sample.
+                    write!(w, "\tnan")?;
                 } else {
                     write!(w, "\t{}", fmt_f64(*v))?;
                 }
