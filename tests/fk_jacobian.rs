@@ -44,8 +44,8 @@ fn check(model: &Model, configs: usize) -> f64 {
             let pm = prog.pose(&qm).unwrap().markers;
             for m in 0..pos.len() {
                 for d in 0..3 {
-                    let fd = if dependents.contains(&k) {
-                        0.0 // overwritten by the coupler: no effect on FK
+                    let fd = if dependents.contains(&k) || model.coordinates[k].locked {
+                        0.0 // overwritten by the coupler or the lock: no effect on FK
                     } else {
                         (pp[m][d] - pm[m][d]) / (2.0 * h)
                     };

@@ -2,10 +2,11 @@
 """Reference forward kinematics from the real OpenSim (PyPI `opensim==4.6`).
 
 Writes tests/data/opensim_fk_<name>.json for tests/opensim_fk.rs: for each model,
-N seeded random configurations (unlocked, independent coordinates uniform in
-their range, huge ranges cut to +-pi rad / +-1 m; locked coordinates at their
-default; coupled coordinates set through OpenSim's own coupler function and
-scale factor, then checked against the constraint error Simbody reports), and
+N seeded random configurations (independent coordinates uniform in their range, huge
+ranges cut to +-pi rad / +-1 m; locked coordinates get random values too,
+which OpenSim ignores -- "q_set" is what was set, "q" what OpenSim holds;
+coupled coordinates set through OpenSim's own coupler function and scale
+factor, then checked against the constraint error Simbody reports), and
 for each configuration every coordinate value, every body origin in ground,
 every marker in ground and every joint centre (child frame origin) in ground,
 all with repr() precision.
@@ -71,9 +72,6 @@ def reference(path, n, seed, with_joints):
         for c in coords:
             if c.getName() in dependents:
                 continue
-            if c.getLocked(state):
-                values[c.getName()] = c.getDefaultValue()
-                continue
             lo, hi = c.getRangeMin(), c.getRangeMax()
             cap = math.pi if c.getMotionType() != 2 else 1.0
             lo, hi = max(lo, -cap), min(hi, cap)
@@ -91,6 +89,9 @@ def reference(path, n, seed, with_joints):
         for i in range(qerr.size()):
             max_qerr = max(max_qerr, abs(qerr.get(i)))
         cfg = {
+            # What was set (locked coordinates too: OpenSim ignores those)...
+            "q_set": [values[c.getName()] for c in coords],
+            # ...and what OpenSim holds afterwards.
             "q": [c.getValue(state) for c in coords],
             "bodies": [vec3(b.getPositionInGround(state)) for b in bodies],
             "markers": [vec3(m.getLocationInGround(state)) for m in markers],

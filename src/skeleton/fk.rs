@@ -20,7 +20,10 @@
 //! Universal = x then y; Ball, Gimbal = X, Y, Z; Free = X, Y, Z then
 //! translations x, y, z in F; Weld = identity.
 //!
-//! Coordinate couplers are applied first: `q_dep = scale · f(q_ind)`.
+//! Before that, locked coordinates are reset to their locked (default) value —
+//! OpenSim's `Coordinate::setValue` leaves a locked coordinate unchanged — and
+//! coordinate couplers are applied: `q_dep = scale · f(q_ind)`. Clamping is
+//! *not* applied: OpenSim's `setValue` does not clamp either (observed).
 //!
 //! # The kinematic program (for a GPU mirror)
 //!
@@ -31,7 +34,7 @@
 //! `X_MC = X_CM⁻¹`, and up to six [`AxisOp`]s (rotations first, in order,
 //! then translations), each with a unit axis, an optional coordinate index
 //! and its [`Function`] (kind + parameters; [`Function::type_name`]). A GPU
-//! pass evaluates exactly: `q ← couplers(q)`; for each op in order:
+//! pass evaluates exactly: `q ← couplers(locks(q))`; for each op in order:
 //! `R = Π R(fᵢ(q[cᵢ]), âᵢ)`, `p = Σ fⱼ(q[cⱼ]) âⱼ`,
 //! `X_G[child] = X_G[parent] · X_PF · (R, p) · X_MC`; markers are
 //! `X_G[body] · location`.
@@ -221,6 +224,9 @@ pub struct KinematicProgram {
     pub markers: Vec<(usize, [f64; 3])>,
     /// For each body, the op index that produces it (`None` for ground).
     pub body_op: Vec<Option<usize>>,
+    /// Locked coordinates and the value they are locked at (their default):
+    /// OpenSim ignores any other value set on a locked coordinate, so FK does too.
+    pub locked: Vec<(usize, f64)>,
 }
 
 /// `jac[marker][coordinate]`: d(marker position in ground)/d(coordinate), m per
@@ -451,11 +457,23 @@ impl KinematicProgram {
             joints,
             markers,
             body_op,
+            locked: model
+                .coordinates
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| c.locked)
+                .map(|(i, c)| (i, c.default_value))
+                .collect(),
         })
     }
 
-    /// Applies the couplers to `q` in place.
+    /// Makes `q` what OpenSim would hold after setting it: locked coordinates
+    /// back at their locked value, then every coupled coordinate from its
+    /// independent one.
     pub fn apply_couplers(&self, q: &mut [f64]) {
+        for &(i, v) in &self.locked {
+            q[i] = v;
+        }
         for c in &self.couplers {
             q[c.dependent] = c.scale * c.function.value(q[c.independent]);
         }
@@ -516,7 +534,8 @@ impl KinematicProgram {
     /// Marker positions and their total derivatives with respect to the
     /// coordinates: `jac[m][k]` is d(marker m)/d(q_k) (3-vector). Couplers are
     /// folded in by the chain rule, so dependent coordinates' columns are zero
-    /// and independent ones carry `∂p/∂q_dep · scale · f'(q_ind)`.
+    /// and independent ones carry `∂p/∂q_dep · scale · f'(q_ind)`; locked
+    /// coordinates' columns are zero (their value is ignored).
     pub fn marker_jacobian(&self, q: &[f64]) -> Result<(Vec<[f64; 3]>, MarkerJacobian)> {
         self.check_len(q)?;
         let mut q = q.to_vec();
@@ -581,6 +600,9 @@ impl KinematicProgram {
                     col[cp.independent][k] += dep[k] * cp.scale * df;
                 }
                 col[cp.dependent] = [0.0; 3];
+            }
+            for &(i, _) in &self.locked {
+                col[i] = [0.0; 3];
             }
             positions.push(p);
             jac.push(col);
