@@ -69,8 +69,8 @@ fn fk_command_writes_markers_and_joint_centres() {
     let c = locs.column("R.Knee_tx").unwrap();
     for f in [0, 100, 237] {
         let p = t.position(f, m);
-        for k in 0..3 {
-            assert!((p[k] - locs.row(f)[c + k]).abs() < 1e-7);
+        for (k, v) in p.iter().enumerate() {
+            assert!((v - locs.row(f)[c + k]).abs() < 1e-7);
         }
     }
     // Bad input: a motion without matching columns is a clear error.
