@@ -10,7 +10,11 @@
 //!
 //! The writer produces the 4.x layout (`Version="40000"`), one
 //! `PhysicalOffsetFrame` per non-trivial joint frame, with numbers in
-//! shortest round-trip form so read → write → read is exact.
+//! shortest round-trip form so read → write → read is exact. It writes the
+//! kinematic model only (bodies with mass properties, joints, coordinates,
+//! couplers, markers): forces, muscles, geometry and wrap objects are not
+//! carried over. OpenSim 4.6 loads its output and computes identical FK
+//! (`tools/opensim_fk_reference.py --check-written`).
 
 use crate::skeleton::functions::{Function, GcvSpline, Spline};
 use crate::skeleton::model::*;
