@@ -9,7 +9,7 @@ fn load_npy(path: &std::path::Path) -> npy::Array {
     npy::read_npy(&std::fs::read(path).unwrap(), "x").unwrap()
 }
 
-fn smpl_fixture(test: &str) -> Option<(BodyModel, PoseParams, npy::Array, npy::Array)> {
+fn smpl_fixture() -> Option<(BodyModel, PoseParams, npy::Array, npy::Array)> {
     let dir = common::fixtures(test)?.join("body");
     let model = BodyModel::load_npz(&dir.join("smpl_synthetic.npz")).unwrap();
     let params: PoseParams = serde_json::from_slice(&std::fs::read(dir.join("smpl_params.json")).unwrap()).unwrap();
@@ -23,7 +23,7 @@ fn smpl_fixture(test: &str) -> Option<(BodyModel, PoseParams, npy::Array, npy::A
 
 #[test]
 fn cpu_reference_matches_smplx() {
-    let Some((model, params, verts, joints)) = smpl_fixture("cpu_reference_matches_smplx") else {
+    let Some((model, params, verts, joints)) = smpl_fixture() else {
         return;
     };
     assert_eq!(model.num_verts, 6890);
@@ -126,7 +126,7 @@ fn gpu_skinning_matches_f64_reference() {
 
 #[test]
 fn gpu_skinning_is_deterministic() {
-    let Some((model, ..)) = smpl_fixture("gpu_skinning_is_deterministic") else {
+    let Some((model, ..)) = smpl_fixture() else {
         return;
     };
     let ctx = common::gpu();
@@ -156,7 +156,7 @@ fn gpu_skinning_is_deterministic() {
 /// Reduced K: the error is real (the fixture has up to 8 influences) but bounded.
 #[test]
 fn reduced_k_error_is_reported_and_bounded() {
-    let Some((model, ..)) = smpl_fixture("reduced_k_error_is_reported_and_bounded") else {
+    let Some((model, ..)) = smpl_fixture() else {
         return;
     };
     assert!(model.max_influences() > 4);

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 /// The shared fixtures folder: $ODAH_FIXTURES, else ../shared/fixtures beside the
 /// checkout. `None` (and a plain "skipped" line) when absent, as in a user's clone.
-pub fn fixtures(test: &str) -> Option<PathBuf> {
+pub fn fixtures() -> Option<PathBuf> {
     let dir = std::env::var_os("ODAH_FIXTURES")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures"));
@@ -61,4 +61,9 @@ impl Rng {
     pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
         lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
     }
+}
+
+/// The Rajagopal fixture folder.
+pub fn rajagopal() -> Option<PathBuf> {
+    fixtures().map(|f| f.join("opensim/rajagopal")).filter(|p| p.is_dir())
 }

@@ -1,0 +1,208 @@
+//! read → write → read is lossless for .trc, .mot/.sto and .osim, on the real
+//! fixtures and on odah's own all-joint-types model.
+
+mod common;
+
+use odah::formats::{mot, osim, trc};
+use std::path::{Path, PathBuf};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("odah-roundtrip-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+#[test]
+fn trc_round_trip_is_lossless() {
+    let Some(dir) = common::rajagopal() else {
+        return;
+    };
+    for f in [
+        "motion_capture_walk.trc",
+        "static_walk_1.trc",
+        "static_walk_2.trc",
+    ] {
+        let a = trc::read_trc(&dir.join("ExpData").join(f)).unwrap();
+        assert!(a.num_frames() > 0 && !a.markers.is_empty());
+        let out = tmp(f);
+        trc::write_trc(&a, &out).unwrap();
+        let b = trc::read_trc(&out).unwrap();
+        assert_eq!(a, b, "{f}");
+    }
+    let w = trc::read_trc(&dir.join("ExpData/motion_capture_walk.trc")).unwrap();
+    assert_eq!(
+        (w.num_frames(), w.markers.len(), w.units.as_str()),
+        (238, 41, "mm")
+    );
+    assert_eq!(w.markers[0], "R.Shoulder");
+    assert_eq!(w.position(0, 0), [-652.630, 1529.542, -94.520]);
+}
+
+#[test]
+fn trc_with_missing_markers_round_trips() {
+    let mut t = trc::Trc::new(vec!["A".into(), "B".into()], 60.0, "m", "x.trc");
+    t.push_frame(0.0, &[[1.0, 2.0, 3.0], [f64::NAN; 3]])
+        .unwrap();
+    t.push_frame(1.0 / 60.0, &[[0.1, f64::NAN, 0.3], [4.0, 5.0, 6.0]])
+        .unwrap();
+    let out = tmp("missing.trc");
+    trc::write_trc(&t, &out).unwrap();
+    let back = trc::read_trc(&out).unwrap();
+    assert_eq!(t, back);
+    assert!(back.position(0, 1)[0].is_nan() && back.position(1, 0)[1].is_nan());
+}
+
+#[test]
+fn mot_and_sto_round_trip_is_lossless() {
+    let Some(dir) = common::rajagopal() else {
+        return;
+    };
+    let d = dir.join("opensim-4.6");
+    let mut n = 0;
+    for e in std::fs::read_dir(&d).unwrap() {
+        let p = e.unwrap().path();
+        let ext = p.extension().and_then(|s| s.to_str()).unwrap_or("");
+        if ext != "mot" && ext != "sto" {
+            continue;
+        }
+        let a = mot::read_mot(&p).unwrap();
+        let out = tmp(p.file_name().unwrap().to_str().unwrap());
+        mot::write_mot(&a, &out).unwrap();
+        let b = mot::read_mot(&out).unwrap();
+        assert_eq!(a, b, "{}", p.display());
+        n += 1;
+    }
+    assert!(n >= 5);
+    let ik = mot::read_mot(&d.join("ik_walk_acc1e-08.mot")).unwrap();
+    assert_eq!((ik.num_rows(), ik.labels.len()), (238, 40));
+    assert_eq!(ik.in_degrees(), Some(true));
+    assert_eq!(ik.version(), Some(1));
+}
+
+fn osim_round_trip(path: &Path) {
+    let a = osim::read_osim(path).unwrap();
+    let out = tmp(&format!(
+        "rt-{}",
+        path.file_name().unwrap().to_str().unwrap()
+    ));
+    osim::write_osim(&a, &out).unwrap();
+    let b = osim::read_osim(&out).unwrap();
+    assert_eq!(a.name, b.name);
+    assert_eq!(a.gravity, b.gravity);
+    assert_eq!(a.bodies, b.bodies);
+    assert_eq!(a.joints, b.joints);
+    assert_eq!(a.coordinates, b.coordinates);
+    assert_eq!(a.couplers, b.couplers);
+    assert_eq!(a.markers, b.markers);
+    assert_eq!(b.document_version, 40000);
+}
+
+#[test]
+fn osim_round_trip_gives_an_equal_model() {
+    osim_round_trip(&Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/all_joints.osim"));
+    let Some(dir) = common::rajagopal() else {
+        return;
+    };
+    osim_round_trip(&dir.join("generic_unscaled.osim"));
+    osim_round_trip(&dir.join("opensim-4.6/subject_scaled_walk.osim"));
+}
+
+#[test]
+fn rajagopal_model_contents() {
+    let Some(dir) = common::rajagopal() else {
+        return;
+    };
+    let m = osim::read_osim(&dir.join("generic_unscaled.osim")).unwrap();
+    assert_eq!(m.bodies.len(), 23); // 22 + ground
+    assert_eq!(m.coordinates.len(), 39);
+    assert_eq!(m.couplers.len(), 2);
+    let kinds: Vec<&str> = m.joints.iter().map(|j| j.kind.type_name()).collect();
+    assert_eq!(kinds.iter().filter(|k| **k == "CustomJoint").count(), 10);
+    assert_eq!(kinds.iter().filter(|k| **k == "PinJoint").count(), 10);
+    assert_eq!(kinds.iter().filter(|k| **k == "UniversalJoint").count(), 2);
+    let locked: Vec<&str> = m
+        .coordinates
+        .iter()
+        .filter(|c| c.locked)
+        .map(|c| c.name.as_str())
+        .collect();
+    assert_eq!(locked.len(), 8, "{locked:?}");
+    assert!(m
+        .skipped
+        .iter()
+        .any(|s| s.kind == "Millard2012EquilibriumMuscle"));
+    let beta = &m.coordinates[m.coordinate_index("knee_angle_r_beta").unwrap()];
+    assert_eq!(beta.motion_type, odah::skeleton::model::MotionType::Coupled);
+}
+
+/// With ODAH_WRITE_MODELS_TO=DIR, writes every test model through odah's .osim
+/// writer into DIR, for `tools/opensim_fk_reference.py --check-written DIR`
+/// (OpenSim 4.6 loads them and reproduces the reference FK).
+#[test]
+fn write_models_for_opensim_check() {
+    let Some(dir) = std::env::var_os("ODAH_WRITE_MODELS_TO") else {
+        return;
+    };
+    let dir = PathBuf::from(dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let mut todo = vec![
+        ("all_joints", data.join("all_joints.osim")),
+        ("v3_model", data.join("v3_model.osim")),
+        (
+            "pose2sim_simple",
+            data.join("pose2sim/Model_Pose2Sim_simple.osim"),
+        ),
+    ];
+    let t = trc::read_trc(&data.join("opensim_written.trc")).unwrap();
+    trc::write_trc(&t, &dir.join("table.trc")).unwrap();
+    let s = mot::read_mot(&data.join("opensim_written.sto")).unwrap();
+    mot::write_mot(&s, &dir.join("table.sto")).unwrap();
+    if let Some(r) = common::rajagopal() {
+        let ik = mot::read_mot(&r.join("opensim-4.6/ik_walk_acc1e-08.mot")).unwrap();
+        mot::write_mot(&ik, &dir.join("ik.mot")).unwrap();
+        todo.push(("rajagopal_generic", r.join("generic_unscaled.osim")));
+        todo.push((
+            "rajagopal_scaled",
+            r.join("opensim-4.6/subject_scaled_walk.osim"),
+        ));
+    }
+    for (name, p) in todo {
+        let m = osim::read_osim(&p).unwrap();
+        osim::write_osim(&m, &dir.join(format!("{name}.osim"))).unwrap();
+    }
+}
+
+#[test]
+fn reads_what_opensim_4_6_writes() {
+    // Written by OpenSim 4.6's STOFileAdapter / TRCFileAdapter (tools: see README in tests/data).
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let s = mot::read_mot(&data.join("opensim_written.sto")).unwrap();
+    assert_eq!(s.labels, ["time", "a", "b_tx", "c"]);
+    assert_eq!(s.version(), Some(3));
+    assert_eq!(s.row(2)[2], 2.0 * std::f64::consts::PI);
+    assert_eq!(s.row(0)[3].to_bits(), (-0.0f64).to_bits());
+    let t = trc::read_trc(&data.join("opensim_written.trc")).unwrap();
+    assert_eq!(t.markers, ["M1", "M2"]);
+    assert_eq!(t.position(2, 1), [4.0, 5.5, 6.25]);
+    assert!(t.position(1, 1).iter().all(|v| v.is_nan()));
+    assert_eq!(t.orig_data_start_frame, 0);
+    // Our writer reproduces OpenSim's text for the same table, line for line
+    // (OpenSim adds a trailing tab to TRC rows, which carries no data).
+    let out = tmp("again.sto");
+    mot::write_mot(&s, &out).unwrap();
+    assert_eq!(
+        std::fs::read_to_string(&out).unwrap(),
+        std::fs::read_to_string(data.join("opensim_written.sto")).unwrap()
+    );
+    let out = tmp("again.trc");
+    trc::write_trc(&t, &out).unwrap();
+    let ours = std::fs::read_to_string(&out).unwrap();
+    let theirs = std::fs::read_to_string(data.join("opensim_written.trc")).unwrap();
+    let norm = |s: &str| {
+        s.lines()
+            .map(|l| l.trim_end_matches('\t').to_string())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(norm(&ours), norm(&theirs));
+}
