@@ -109,8 +109,7 @@ fn main() {
         imageops::replace(&mut img, &panel(&m, v, pw, h, y, p, ppm), x, 0);
         x += pw as i64;
     }
-    img.save(format!("{out}/default_body.png"))
-        .expect("write png");
+    img.save(format!("{out}/default_body.png")).expect("write png");
 
     // A long-track crouch: trunk ~65° forward, knees at ~110°, feet flat,
     // arms folded onto the back.
@@ -151,14 +150,8 @@ fn main() {
         .fold(f64::INFINITY, f64::min);
     let mut img = RgbImage::new(w, h);
     for (i, &(y, p)) in views.iter().enumerate() {
-        imageops::replace(
-            &mut img,
-            &panel(&m, &posed, pw, h, y, p, ppm),
-            i as i64 * 600,
-            0,
-        );
+        imageops::replace(&mut img, &panel(&m, &posed, pw, h, y, p, ppm), i as i64 * 600, 0);
     }
-    img.save(format!("{out}/default_body_posed.png"))
-        .expect("write png");
+    img.save(format!("{out}/default_body_posed.png")).expect("write png");
     println!("wrote {out}/default_body.png and {out}/default_body_posed.png");
 }

@@ -87,6 +87,11 @@ void main() {
         joints_out[jo + 1u] = tg.y + tr.y;
         joints_out[jo + 2u] = tg.z + tr.z;
     }
+    // Zero the padding after the 9(J−1) features: the skinning pass reads
+    // features four at a time, and padding must contribute nothing (not NaN).
+    if (pc.write_feat != 0u) {
+        for (uint e = 9u * (J - 1u); e < pc.feat_stride; ++e) feat[f * pc.feat_stride + e] = 0.0;
+    }
     // Pass 2: remove the rest joint position so A_j maps rest vertices to posed ones.
     for (uint j = 0u; j < J; ++j) {
         mat3 Rg;

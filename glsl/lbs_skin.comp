@@ -26,22 +26,22 @@ layout(push_constant) uniform Push {
     uint num_joints;
     uint first_frame;   // of this chunk in the batch
     uint chunk_frames;
-    uint k;
-    uint num_feat;
     uint feat_stride;
     uint frames_per_invocation;
 } pc;
 
-const uint MAX_K = 16u;
+// K, the influences per vertex, is fixed when the pipeline is built, so the
+// per-vertex arrays are exactly K long and the influence loops unroll.
+layout(constant_id = 0) const uint K = 4u;
+// P, the pose features per frame rounded up to a multiple of 4 (0: no
+// correctives), likewise fixed per model; the padding features are zero.
+layout(constant_id = 1) const uint P = 0u;
 const uint TILE = 8u;
 
-float w[MAX_K];
-uint row[MAX_K];
-
-vec3 skin(uint f, vec3 x) {
+vec3 skin(uint f, vec3 x, float w[K], uint row[K]) {
     uint fb = f * (1u + 3u * pc.num_joints);
     vec4 r0 = vec4(0.0), r1 = vec4(0.0), r2 = vec4(0.0);
-    for (uint q = 0u; q < pc.k; ++q) {
+    for (uint q = 0u; q < K; ++q) {
         int b = int(fb + row[q]);
         r0 += w[q] * texelFetch(frames, b);
         r1 += w[q] * texelFetch(frames, b + 1);
@@ -56,16 +56,17 @@ void main() {
     if (v >= pc.num_verts) return;
     uint c_begin = gl_GlobalInvocationID.y * pc.frames_per_invocation;
     uint c_end = min(pc.chunk_frames, c_begin + pc.frames_per_invocation);
-    for (uint q = 0u; q < pc.k; ++q) {
-        w[q] = texelFetch(skin_w, int(v * pc.k + q)).x;
-        row[q] = 1u + 3u * texelFetch(skin_idx, int(v * pc.k + q)).x;
+    float w[K];
+    uint row[K];
+    for (uint q = 0u; q < K; ++q) {
+        w[q] = texelFetch(skin_w, int(v * K + q)).x;
+        row[q] = 1u + 3u * texelFetch(skin_idx, int(v * K + q)).x;
     }
     vec3 rest = texelFetch(v_shaped, int(v)).xyz;
-    uint P = pc.num_feat;
     if (P == 0u) {
         for (uint c = c_begin; c < c_end; ++c) {
             uint f = pc.first_frame + c;
-            v_out[f * pc.num_verts + v] = skin(f, rest);
+            v_out[f * pc.num_verts + v] = skin(f, rest, w, row);
         }
         return;
     }
@@ -74,17 +75,21 @@ void main() {
         // once per tile. Frames past the end repeat the last one and are not stored.
         vec3 posed[TILE];
         [[unroll]] for (uint i = 0u; i < TILE; ++i) posed[i] = rest;
-        for (uint p = 0u; p < P; ++p) {
-            vec3 d = texelFetch(posedirs, int(v * P + p)).xyz;
+        // Four features at a time: one vec4 of each frame's features per step.
+        for (uint p = 0u; p < P; p += 4u) {
+            vec3 d0 = texelFetch(posedirs, int(v * P + p)).xyz;
+            vec3 d1 = texelFetch(posedirs, int(v * P + p + 1u)).xyz;
+            vec3 d2 = texelFetch(posedirs, int(v * P + p + 2u)).xyz;
+            vec3 d3 = texelFetch(posedirs, int(v * P + p + 3u)).xyz;
             [[unroll]] for (uint i = 0u; i < TILE; ++i) {
-                uint e = min(c0 + i, c_end - 1u) * pc.feat_stride + p;
-                posed[i] += feat4[e >> 2u][e & 3u] * d;
+                vec4 e = feat4[(min(c0 + i, c_end - 1u) * pc.feat_stride + p) >> 2u];
+                posed[i] += e.x * d0 + e.y * d1 + e.z * d2 + e.w * d3;
             }
         }
         [[unroll]] for (uint i = 0u; i < TILE; ++i) {
             if (c0 + i < c_end) {
                 uint f = pc.first_frame + c0 + i;
-                v_out[f * pc.num_verts + v] = skin(f, posed[i]);
+                v_out[f * pc.num_verts + v] = skin(f, posed[i], w, row);
             }
         }
     }

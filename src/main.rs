@@ -32,6 +32,27 @@ enum Cmd {
         #[command(subcommand)]
         cmd: BodyCmd,
     },
+    /// OpenSim models: inspect one.
+    Model {
+        #[command(subcommand)]
+        cmd: ModelCmd,
+    },
+    /// Forward kinematics of an OpenSim model for a motion: marker (and joint
+    /// centre) trajectories as .trc, the way OpenSim writes them.
+    Fk {
+        /// The OpenSim model (.osim).
+        #[arg(long)]
+        model: PathBuf,
+        /// Coordinates over time (.mot or .sto).
+        #[arg(long)]
+        motion: PathBuf,
+        /// Output marker trajectories (.trc).
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write joint-centre trajectories (.trc).
+        #[arg(long)]
+        joints_out: Option<PathBuf>,
+    },
     /// Benchmarks that print time and error side by side.
     Bench {
         #[command(subcommand)]
@@ -73,6 +94,16 @@ enum BodyCmd {
         /// Target vertex count of the surface.
         #[arg(long, default_value_t = 10_000)]
         verts: usize,
+    },
+}
+
+#[derive(Subcommand)]
+enum ModelCmd {
+    /// Bodies, joints, coordinates with ranges, markers, constraints, and
+    /// anything in the file odah does not model.
+    Info {
+        /// The OpenSim model (.osim).
+        model: PathBuf,
     },
 }
 
@@ -161,7 +192,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             }
             BodyCmd::Export { out, verts } => {
                 let opts = odah::body::DefaultBodyOptions {
-                    target_verts: verts,
+                    target_vertices: verts,
                     ..Default::default()
                 };
                 let m = odah::body::default_body(&opts);
@@ -176,6 +207,20 @@ fn run(cli: Cli) -> odah::Result<()> {
                 );
             }
         },
+        Cmd::Model {
+            cmd: ModelCmd::Info { model },
+        } => {
+            print!("{}", odah::skeleton::cli::model_info(&model)?);
+        }
+        Cmd::Fk {
+            model,
+            motion,
+            out,
+            joints_out,
+        } => {
+            odah::skeleton::cli::fk(&model, &motion, &out, joints_out.as_deref())?;
+            eprintln!("wrote {}", out.display());
+        }
         Cmd::Bench { cmd } => match cmd {
             BenchCmd::Lbs {
                 frames,

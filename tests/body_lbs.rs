@@ -10,7 +10,7 @@ fn load_npy(path: &std::path::Path) -> npy::Array {
 }
 
 fn smpl_fixture() -> Option<(BodyModel, PoseParams, npy::Array, npy::Array)> {
-    let dir = common::fixtures(test)?.join("body");
+    let dir = common::fixtures()?.join("body");
     let model = BodyModel::load_npz(&dir.join("smpl_synthetic.npz")).unwrap();
     let params: PoseParams = serde_json::from_slice(&std::fs::read(dir.join("smpl_params.json")).unwrap()).unwrap();
     Some((
@@ -81,7 +81,7 @@ fn max_abs_diff(a: &[f32], b: &[f64]) -> f64 {
 /// batches of subjects: the device result equals the f64 reference to 1e-5 m.
 #[test]
 fn gpu_skinning_matches_f64_reference() {
-    let Some((model, ..)) = smpl_fixture("gpu_skinning_matches_f64_reference") else {
+    let Some((model, ..)) = smpl_fixture() else {
         return;
     };
     let ctx = common::gpu();

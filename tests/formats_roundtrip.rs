@@ -17,11 +17,7 @@ fn trc_round_trip_is_lossless() {
     let Some(dir) = common::rajagopal() else {
         return;
     };
-    for f in [
-        "motion_capture_walk.trc",
-        "static_walk_1.trc",
-        "static_walk_2.trc",
-    ] {
+    for f in ["motion_capture_walk.trc", "static_walk_1.trc", "static_walk_2.trc"] {
         let a = trc::read_trc(&dir.join("ExpData").join(f)).unwrap();
         assert!(a.num_frames() > 0 && !a.markers.is_empty());
         let out = tmp(f);
@@ -30,10 +26,7 @@ fn trc_round_trip_is_lossless() {
         assert_eq!(a, b, "{f}");
     }
     let w = trc::read_trc(&dir.join("ExpData/motion_capture_walk.trc")).unwrap();
-    assert_eq!(
-        (w.num_frames(), w.markers.len(), w.units.as_str()),
-        (238, 41, "mm")
-    );
+    assert_eq!((w.num_frames(), w.markers.len(), w.units.as_str()), (238, 41, "mm"));
     assert_eq!(w.markers[0], "R.Shoulder");
     assert_eq!(w.position(0, 0), [-652.630, 1529.542, -94.520]);
 }
@@ -41,8 +34,7 @@ fn trc_round_trip_is_lossless() {
 #[test]
 fn trc_with_missing_markers_round_trips() {
     let mut t = trc::Trc::new(vec!["A".into(), "B".into()], 60.0, "m", "x.trc");
-    t.push_frame(0.0, &[[1.0, 2.0, 3.0], [f64::NAN; 3]])
-        .unwrap();
+    t.push_frame(0.0, &[[1.0, 2.0, 3.0], [f64::NAN; 3]]).unwrap();
     t.push_frame(1.0 / 60.0, &[[0.1, f64::NAN, 0.3], [4.0, 5.0, 6.0]])
         .unwrap();
     let out = tmp("missing.trc");
@@ -81,10 +73,7 @@ fn mot_and_sto_round_trip_is_lossless() {
 
 fn osim_round_trip(path: &Path) {
     let a = osim::read_osim(path).unwrap();
-    let out = tmp(&format!(
-        "rt-{}",
-        path.file_name().unwrap().to_str().unwrap()
-    ));
+    let out = tmp(&format!("rt-{}", path.file_name().unwrap().to_str().unwrap()));
     osim::write_osim(&a, &out).unwrap();
     let b = osim::read_osim(&out).unwrap();
     assert_eq!(a.name, b.name);
@@ -127,10 +116,7 @@ fn rajagopal_model_contents() {
         .map(|c| c.name.as_str())
         .collect();
     assert_eq!(locked.len(), 8, "{locked:?}");
-    assert!(m
-        .skipped
-        .iter()
-        .any(|s| s.kind == "Millard2012EquilibriumMuscle"));
+    assert!(m.skipped.iter().any(|s| s.kind == "Millard2012EquilibriumMuscle"));
     let beta = &m.coordinates[m.coordinate_index("knee_angle_r_beta").unwrap()];
     assert_eq!(beta.motion_type, odah::skeleton::model::MotionType::Coupled);
 }
@@ -149,10 +135,7 @@ fn write_models_for_opensim_check() {
     let mut todo = vec![
         ("all_joints", data.join("all_joints.osim")),
         ("v3_model", data.join("v3_model.osim")),
-        (
-            "pose2sim_simple",
-            data.join("pose2sim/Model_Pose2Sim_simple.osim"),
-        ),
+        ("pose2sim_simple", data.join("pose2sim/Model_Pose2Sim_simple.osim")),
     ];
     let t = trc::read_trc(&data.join("opensim_written.trc")).unwrap();
     trc::write_trc(&t, &dir.join("table.trc")).unwrap();
@@ -162,10 +145,7 @@ fn write_models_for_opensim_check() {
         let ik = mot::read_mot(&r.join("opensim-4.6/ik_walk_acc1e-08.mot")).unwrap();
         mot::write_mot(&ik, &dir.join("ik.mot")).unwrap();
         todo.push(("rajagopal_generic", r.join("generic_unscaled.osim")));
-        todo.push((
-            "rajagopal_scaled",
-            r.join("opensim-4.6/subject_scaled_walk.osim"),
-        ));
+        todo.push(("rajagopal_scaled", r.join("opensim-4.6/subject_scaled_walk.osim")));
     }
     for (name, p) in todo {
         let m = osim::read_osim(&p).unwrap();

@@ -13,10 +13,7 @@ const TRC: &str = "PathFileType\t4\t(X/Y/Z)\tt.trc\r\nDataRate\tCameraRate\tNumF
 const MOT: &str = "Coordinates\nversion=1\nnRows=3\nnColumns=4\ninDegrees=yes\n\nUnits are S.I. units\nendheader\ntime\ta\tb\tc\n0\t1\t2\t3\n0.1\t1.5\t2.5\t3.5\n0.2\t-1\t-2\tInf\n";
 
 fn all_joints() -> String {
-    std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/all_joints.osim"),
-    )
-    .unwrap()
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/all_joints.osim")).unwrap()
 }
 
 /// A mutation of `base`: (kind, position, length, replacement text).
@@ -89,12 +86,7 @@ fn ops() -> impl Strategy<Value = Vec<(u8, usize, usize, String)>> {
 
 /// Runs `cases` generated inputs through `body` (returns whether the input
 /// was accepted) and prints executions and acceptances: the record the brief asks for.
-fn run<S: Strategy>(
-    name: &str,
-    cases: u32,
-    strategy: S,
-    body: impl Fn(S::Value) -> (usize, usize),
-) {
+fn run<S: Strategy>(name: &str, cases: u32, strategy: S, body: impl Fn(S::Value) -> (usize, usize)) {
     let runs = AtomicUsize::new(0);
     let oks = AtomicUsize::new(0);
     let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
@@ -162,10 +154,7 @@ fn check_osim(text: &str) -> bool {
         }
         Err(e) => {
             let msg = e.to_string();
-            assert!(
-                msg.contains("fuzz.osim"),
-                "error does not name the file: {msg}"
-            );
+            assert!(msg.contains("fuzz.osim"), "error does not name the file: {msg}");
             false
         }
     }
@@ -200,15 +189,9 @@ fn osim_reader_never_panics() {
 fn nested_functions_are_rejected_not_overflowed() {
     let mut f = String::from("<Constant><value>1</value></Constant>");
     for _ in 0..5000 {
-        f = format!(
-            "<MultiplierFunction><function>{f}</function><scale>1</scale></MultiplierFunction>"
-        );
+        f = format!("<MultiplierFunction><function>{f}</function><scale>1</scale></MultiplierFunction>");
     }
-    let text = all_joints().replacen(
-        "<Constant name=\"function\"><value>0.05</value></Constant>",
-        &f,
-        1,
-    );
+    let text = all_joints().replacen("<Constant name=\"function\"><value>0.05</value></Constant>", &f, 1);
     let e = osim::parse_osim(&text, Path::new("deep.osim"));
     assert!(e.is_err());
 }

@@ -14,9 +14,7 @@ fn ik_output_reproduces_opensim_model_marker_locations() {
     let model = osim::read_osim(&dir.join("opensim-4.6/subject_scaled_walk.osim")).unwrap();
     let prog = KinematicProgram::new(&model).unwrap();
     let motion = mot::read_mot(&dir.join("opensim-4.6/ik_walk_acc1e-08.mot")).unwrap();
-    let locs =
-        mot::read_mot(&dir.join("opensim-4.6/ik_walk_acc1e-08_ik_model_marker_locations.sto"))
-            .unwrap();
+    let locs = mot::read_mot(&dir.join("opensim-4.6/ik_walk_acc1e-08_ik_model_marker_locations.sto")).unwrap();
     let (times, qs) = cli::motion_to_coordinates(&model, &motion).unwrap();
     assert_eq!(times.len(), locs.num_rows());
     let mut max_err = 0.0f64;
@@ -64,17 +62,10 @@ fn compare_with_reference(model_path: &std::path::Path, reference: &str) -> (usi
     };
     let coord_idx: Vec<usize> = names("coordinates")
         .iter()
-        .map(|n| {
-            model
-                .coordinate_index(n)
-                .unwrap_or_else(|| panic!("coordinate {n}"))
-        })
+        .map(|n| model.coordinate_index(n).unwrap_or_else(|| panic!("coordinate {n}")))
         .collect();
     assert_eq!(coord_idx.len(), model.coordinates.len());
-    let body_idx: Vec<usize> = names("bodies")
-        .iter()
-        .map(|n| model.body_index(n).unwrap())
-        .collect();
+    let body_idx: Vec<usize> = names("bodies").iter().map(|n| model.body_index(n).unwrap()).collect();
     let marker_idx: Vec<usize> = names("markers")
         .iter()
         .map(|n| model.markers.iter().position(|m| &m.name == n).unwrap())
@@ -86,15 +77,10 @@ fn compare_with_reference(model_path: &std::path::Path, reference: &str) -> (usi
     assert_eq!(marker_idx.len(), model.markers.len());
     let v3 = |v: &serde_json::Value| -> [f64; 3] {
         let a = v.as_array().unwrap();
-        [
-            a[0].as_f64().unwrap(),
-            a[1].as_f64().unwrap(),
-            a[2].as_f64().unwrap(),
-        ]
+        [a[0].as_f64().unwrap(), a[1].as_f64().unwrap(), a[2].as_f64().unwrap()]
     };
-    let dist = |a: [f64; 3], b: [f64; 3]| {
-        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-    };
+    let dist =
+        |a: [f64; 3], b: [f64; 3]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
     let (mut em, mut eb, mut ej) = (0.0f64, 0.0f64, 0.0f64);
     let configs = r["configs"].as_array().unwrap();
     for cfg in configs {
@@ -105,10 +91,7 @@ fn compare_with_reference(model_path: &std::path::Path, reference: &str) -> (usi
         let pose = prog.pose(&q).unwrap();
         // Our couplers must reproduce the dependent values OpenSim computed.
         for (a, b) in pose.q.iter().zip(&q) {
-            assert!(
-                (a - b).abs() <= 1e-12,
-                "coupled coordinate {a} vs OpenSim {b}"
-            );
+            assert!((a - b).abs() <= 1e-12, "coupled coordinate {a} vs OpenSim {b}");
         }
         for (k, p) in cfg["bodies"].as_array().unwrap().iter().enumerate() {
             eb = eb.max(dist(pose.bodies[body_idx[k]].p, v3(p)));
@@ -131,10 +114,7 @@ fn random_configurations_match_opensim_all_joint_types() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/all_joints.osim");
     let (n, em, eb, ej) = compare_with_reference(&path, "opensim_fk_all_joints.json");
     assert!(n >= 100);
-    assert!(
-        em <= 1e-9 && eb <= 1e-9 && ej <= 1e-9,
-        "{em:e} {eb:e} {ej:e}"
-    );
+    assert!(em <= 1e-9 && eb <= 1e-9 && ej <= 1e-9, "{em:e} {eb:e} {ej:e}");
 }
 
 #[test]
@@ -142,10 +122,8 @@ fn random_configurations_match_opensim_rajagopal_generic() {
     let Some(dir) = common::rajagopal() else {
         return;
     };
-    let (n, em, eb, _) = compare_with_reference(
-        &dir.join("generic_unscaled.osim"),
-        "opensim_fk_rajagopal_generic.json",
-    );
+    let (n, em, eb, _) =
+        compare_with_reference(&dir.join("generic_unscaled.osim"), "opensim_fk_rajagopal_generic.json");
     assert!(n >= 100);
     assert!(em <= 1e-9 && eb <= 1e-9, "{em:e} {eb:e}");
 }
@@ -168,20 +146,13 @@ fn random_configurations_match_opensim_v3_layout() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/v3_model.osim");
     let (n, em, eb, ej) = compare_with_reference(&path, "opensim_fk_v3_model.json");
     assert!(n >= 100);
-    assert!(
-        em <= 1e-9 && eb <= 1e-9 && ej <= 1e-9,
-        "{em:e} {eb:e} {ej:e}"
-    );
+    assert!(em <= 1e-9 && eb <= 1e-9 && ej <= 1e-9, "{em:e} {eb:e} {ej:e}");
 }
 
 #[test]
 fn random_configurations_match_opensim_pose2sim_model() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data/pose2sim/Model_Pose2Sim_simple.osim");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/pose2sim/Model_Pose2Sim_simple.osim");
     let (n, em, eb, ej) = compare_with_reference(&path, "opensim_fk_pose2sim_simple.json");
     assert!(n >= 100);
-    assert!(
-        em <= 1e-9 && eb <= 1e-9 && ej <= 1e-9,
-        "{em:e} {eb:e} {ej:e}"
-    );
+    assert!(em <= 1e-9 && eb <= 1e-9 && ej <= 1e-9, "{em:e} {eb:e} {ej:e}");
 }

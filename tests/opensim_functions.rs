@@ -10,18 +10,12 @@ fn functions_match_opensim() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
     let model = osim::read_osim(&dir.join("all_joints.osim")).unwrap();
     let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("opensim_functions.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.join("opensim_functions.json")).unwrap()).unwrap();
     let mut worst: std::collections::BTreeMap<String, (f64, f64)> = Default::default();
     for f in r.as_array().unwrap() {
         let label = f["label"].as_str().unwrap();
         let func = if let Some(name) = label.strip_prefix("coupler/") {
-            &model
-                .couplers
-                .iter()
-                .find(|c| c.name == name)
-                .unwrap()
-                .function
+            &model.couplers.iter().find(|c| c.name == name).unwrap().function
         } else {
             let (j, k) = label.split_once('/').unwrap();
             let joint = model.joints.iter().find(|x| x.name == j).unwrap();
@@ -48,11 +42,7 @@ fn functions_match_opensim() {
         println!("{k}: max |value diff| {ev:.3e}, max |derivative diff| {ed:.3e}");
         // The GCV spline is solved in a different basis than GCVSPL's, so it
         // agrees to rounding of that solve (~1e-12), not to the last bit.
-        let tol = if k.starts_with("GCVSpline") {
-            1e-10
-        } else {
-            1e-13
-        };
+        let tol = if k.starts_with("GCVSpline") { 1e-10 } else { 1e-13 };
         if *ev > tol || *ed > tol {
             bad.push(k.clone());
         }

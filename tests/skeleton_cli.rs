@@ -36,10 +36,7 @@ fn model_info_lists_everything() {
     let s = cli::model_info(&dir.join("generic_unscaled.osim")).unwrap();
     assert!(s.contains("Millard2012EquilibriumMuscle x80"), "{s}");
     assert!(s.contains("knee_angle_r_beta    coupled"), "{s}");
-    assert!(
-        s.contains("walker_knee_r        CustomJoint     parent femur_r"),
-        "{s}"
-    );
+    assert!(s.contains("walker_knee_r        CustomJoint     parent femur_r"), "{s}");
 }
 
 #[test]
@@ -76,13 +73,7 @@ fn fk_command_writes_markers_and_joint_centres() {
     // Bad input: a motion without matching columns is a clear error.
     let bad = tmp.join("bad.mot");
     std::fs::write(&bad, "x\nendheader\ntime\tfoo\n0\t1\n").unwrap();
-    let e = cli::fk(
-        &d.join("subject_scaled_walk.osim"),
-        &bad,
-        &tmp.join("o.trc"),
-        None,
-    )
-    .unwrap_err();
+    let e = cli::fk(&d.join("subject_scaled_walk.osim"), &bad, &tmp.join("o.trc"), None).unwrap_err();
     assert!(e.to_string().contains("no column"), "{e}");
     assert!(!tmp.join("o.trc").exists());
     let _ = osim::read_osim(&d.join("subject_scaled_walk.osim")).unwrap();

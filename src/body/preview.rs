@@ -40,8 +40,7 @@ impl PreviewView {
     };
 
     fn rotation(&self) -> DMat3 {
-        DMat3::from_rotation_x(self.pitch_deg.to_radians())
-            * DMat3::from_rotation_y(-self.yaw_deg.to_radians())
+        DMat3::from_rotation_x(self.pitch_deg.to_radians()) * DMat3::from_rotation_y(-self.yaw_deg.to_radians())
     }
 
     /// The scale at which `vertices` fit a `width` × `height` frame in this view,
@@ -80,13 +79,7 @@ fn bounds(vertices: &[f64], r: DMat3) -> (DVec3, DVec3) {
 /// Renders `vertices` (`[V,3]`, e.g. `model.v_template` or a posed copy) with
 /// the model's triangles: Lambert shading on smooth vertex normals (face
 /// normals across sharp creases, e.g. the blade), coloured by part label.
-pub fn render_preview(
-    model: &BodyModel,
-    vertices: &[f64],
-    width: u32,
-    height: u32,
-    view: PreviewView,
-) -> RgbImage {
+pub fn render_preview(model: &BodyModel, vertices: &[f64], width: u32, height: u32, view: PreviewView) -> RgbImage {
     let r = view.rotation();
     let nv = vertices.len() / 3;
     let pv: Vec<DVec3> = vertices
@@ -129,11 +122,7 @@ pub fn render_preview(
     for (y, row) in img.rows_mut().enumerate() {
         let g = 0.93 - 0.12 * y as f64 / height as f64;
         for px in row {
-            *px = Rgb([
-                (g * 255.0) as u8,
-                (g * 255.0) as u8,
-                ((g + 0.02) * 255.0) as u8,
-            ]);
+            *px = Rgb([(g * 255.0) as u8, (g * 255.0) as u8, ((g + 0.02) * 255.0) as u8]);
         }
     }
     let mut zbuf = vec![f64::NEG_INFINITY; (width * height) as usize];
@@ -141,11 +130,7 @@ pub fn render_preview(
         if fnrm.z <= 0.0 {
             continue;
         }
-        let s = [
-            to_screen(pv[t[0]]),
-            to_screen(pv[t[1]]),
-            to_screen(pv[t[2]]),
-        ];
+        let s = [to_screen(pv[t[0]]), to_screen(pv[t[1]]), to_screen(pv[t[2]])];
         let ns: Vec<DVec3> = t
             .iter()
             .map(|&i| if vn[i].dot(*fnrm) < 0.7 { *fnrm } else { vn[i] })
@@ -156,24 +141,14 @@ pub fn render_preview(
             .map_or(1, |l| l[t[0]] as usize)
             .min(PART_COLOURS.len() - 1);
         let base = PART_COLOURS[part];
-        let x0 = s
-            .iter()
-            .map(|p| p.x)
-            .fold(f64::INFINITY, f64::min)
-            .floor()
-            .max(0.0) as i64;
+        let x0 = s.iter().map(|p| p.x).fold(f64::INFINITY, f64::min).floor().max(0.0) as i64;
         let x1 = s
             .iter()
             .map(|p| p.x)
             .fold(f64::NEG_INFINITY, f64::max)
             .ceil()
             .min(width as f64 - 1.0) as i64;
-        let y0 = s
-            .iter()
-            .map(|p| p.y)
-            .fold(f64::INFINITY, f64::min)
-            .floor()
-            .max(0.0) as i64;
+        let y0 = s.iter().map(|p| p.y).fold(f64::INFINITY, f64::min).floor().max(0.0) as i64;
         let y1 = s
             .iter()
             .map(|p| p.y)

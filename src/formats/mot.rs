@@ -66,10 +66,7 @@ impl Storage {
                 HeaderLine::KeyValue("version".into(), "1".into()),
                 HeaderLine::KeyValue("nRows".into(), "0".into()),
                 HeaderLine::KeyValue("nColumns".into(), labels.len().to_string()),
-                HeaderLine::KeyValue(
-                    "inDegrees".into(),
-                    if in_degrees { "yes" } else { "no" }.into(),
-                ),
+                HeaderLine::KeyValue("inDegrees".into(), if in_degrees { "yes" } else { "no" }.into()),
             ],
             labels,
             data: vec![],
@@ -138,10 +135,7 @@ pub fn read_mot(path: &Path) -> Result<Storage> {
 /// Parses .mot/.sto text; `path` only names the file in messages.
 pub fn parse_mot(text: &str, path: &Path) -> Result<Storage> {
     let err = |line: usize, msg: String| Error::format(path, format!("line {line}: {msg}"));
-    let mut lines = text
-        .split('\n')
-        .map(|l| l.strip_suffix('\r').unwrap_or(l))
-        .enumerate();
+    let mut lines = text.split('\n').map(|l| l.strip_suffix('\r').unwrap_or(l)).enumerate();
     let mut header = Vec::new();
     let mut ended = false;
     for (_, l) in lines.by_ref() {
@@ -179,19 +173,11 @@ pub fn parse_mot(text: &str, path: &Path) -> Result<Storage> {
         match lines.next() {
             Some((_, l)) if l.trim().is_empty() => continue,
             Some(x) => break x,
-            None => {
-                return Err(err(
-                    st.header.len() + 2,
-                    "no column labels after endheader".into(),
-                ))
-            }
+            None => return Err(err(st.header.len() + 2, "no column labels after endheader".into())),
         }
     };
     st.labels = if label_line.contains('\t') {
-        label_line
-            .split('\t')
-            .map(|s| s.trim().to_string())
-            .collect()
+        label_line.split('\t').map(|s| s.trim().to_string()).collect()
     } else {
         label_line.split_whitespace().map(str::to_string).collect()
     };
@@ -211,12 +197,7 @@ pub fn parse_mot(text: &str, path: &Path) -> Result<Storage> {
                     format!("{n} column labels but the header says nColumns={v}"),
                 ))
             }
-            Err(_) => {
-                return Err(Error::format(
-                    path,
-                    format!("nColumns={nc}: expected an integer"),
-                ))
-            }
+            Err(_) => return Err(Error::format(path, format!("nColumns={nc}: expected an integer"))),
         }
     }
     for (i, l) in lines {
@@ -238,10 +219,7 @@ pub fn parse_mot(text: &str, path: &Path) -> Result<Storage> {
         }
         let got = st.data.len() - before;
         if got != n {
-            return Err(err(
-                i + 1,
-                format!("{got} values; expected {n} (one per column label)"),
-            ));
+            return Err(err(i + 1, format!("{got} values; expected {n} (one per column label)")));
         }
     }
     if let Some(nr) = st.get("nRows") {
@@ -250,18 +228,10 @@ pub fn parse_mot(text: &str, path: &Path) -> Result<Storage> {
             Ok(v) => {
                 return Err(Error::format(
                     path,
-                    format!(
-                        "header says nRows={v} but the file has {} data rows",
-                        st.num_rows()
-                    ),
+                    format!("header says nRows={v} but the file has {} data rows", st.num_rows()),
                 ))
             }
-            Err(_) => {
-                return Err(Error::format(
-                    path,
-                    format!("nRows={nr}: expected an integer"),
-                ))
-            }
+            Err(_) => return Err(Error::format(path, format!("nRows={nr}: expected an integer"))),
         }
     }
     Ok(st)
@@ -280,9 +250,7 @@ pub fn write_mot(st: &Storage, path: &Path) -> Result<()> {
     super::atomic_write(path, |w| {
         for h in &st.header {
             match h {
-                HeaderLine::KeyValue(k, _) if k == "nRows" => {
-                    writeln!(w, "nRows={}", st.num_rows())?
-                }
+                HeaderLine::KeyValue(k, _) if k == "nRows" => writeln!(w, "nRows={}", st.num_rows())?,
                 HeaderLine::KeyValue(k, _) if k == "nColumns" => writeln!(w, "nColumns={n}")?,
                 HeaderLine::KeyValue(k, v) => writeln!(w, "{k}={v}")?,
                 HeaderLine::Text(t) => writeln!(w, "{t}")?,

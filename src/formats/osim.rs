@@ -67,9 +67,7 @@ fn child<'a, 'i>(n: N<'a, 'i>, tag: &str) -> Option<N<'a, 'i>> {
 
 /// `objects` children of a Set element (OpenSim `<XSet><objects>...`).
 fn set_objects<'a, 'i>(n: N<'a, 'i>) -> Vec<N<'a, 'i>> {
-    child(n, "objects")
-        .map(|o| children(o).collect())
-        .unwrap_or_default()
+    child(n, "objects").map(|o| children(o).collect()).unwrap_or_default()
 }
 
 fn xml_path(n: N) -> String {
@@ -92,10 +90,7 @@ fn xml_path(n: N) -> String {
 impl<'a, 'i> Reader<'a, 'i> {
     fn err(&self, n: N, msg: impl std::fmt::Display) -> Error {
         let pos = self.doc.text_pos_at(n.range().start);
-        Error::format(
-            self.path,
-            format!("line {}: {}: {msg}", pos.row, xml_path(n)),
-        )
+        Error::format(self.path, format!("line {}: {}: {msg}", pos.row, xml_path(n)))
     }
 
     fn skip(&mut self, kind: &str) {
@@ -110,9 +105,7 @@ impl<'a, 'i> Reader<'a, 'i> {
         let t = n.text().unwrap_or("");
         t.split(|c: char| c.is_whitespace() || c == ',')
             .filter(|s| !s.is_empty())
-            .map(|s| {
-                parse_f64(s).ok_or_else(|| self.err(n, format!("expected numbers, found '{}'", s)))
-            })
+            .map(|s| parse_f64(s).ok_or_else(|| self.err(n, format!("expected numbers, found '{}'", s))))
             .collect()
     }
 
@@ -256,10 +249,7 @@ impl<'a, 'i> Reader<'a, 'i> {
                 if b.tag_name().name() != "Body" {
                     return Err(self.err(
                         b,
-                        format!(
-                            "unsupported body type <{}>; expected <Body>",
-                            b.tag_name().name()
-                        ),
+                        format!("unsupported body type <{}>; expected <Body>", b.tag_name().name()),
                     ));
                 }
                 let body = self.read_body(b)?;
@@ -271,10 +261,7 @@ impl<'a, 'i> Reader<'a, 'i> {
                     return Err(self.err(b, format!("duplicate body name '{}'", body.name)));
                 }
                 bodies.push(body);
-                for wrap in child(b, "WrapObjectSet")
-                    .map(set_objects)
-                    .unwrap_or_default()
-                {
+                for wrap in child(b, "WrapObjectSet").map(set_objects).unwrap_or_default() {
                     self.skip(wrap.tag_name().name());
                 }
                 if let Some(comps) = child(b, "components") {
@@ -287,9 +274,7 @@ impl<'a, 'i> Reader<'a, 'i> {
             self.collect_component_frames(comps, "", &mut frames)?;
         }
         // Joint-owned offset frames first, so sockets can refer to them.
-        let jointset: Vec<N> = child(model, "JointSet")
-            .map(set_objects)
-            .unwrap_or_default();
+        let jointset: Vec<N> = child(model, "JointSet").map(set_objects).unwrap_or_default();
         for j in &jointset {
             let jname = self.name(*j)?;
             if let Some(fr) = child(*j, "frames") {
@@ -339,13 +324,7 @@ impl<'a, 'i> Reader<'a, 'i> {
         }
         self.skip_model_children(
             model,
-            &[
-                "BodySet",
-                "JointSet",
-                "ConstraintSet",
-                "MarkerSet",
-                "components",
-            ],
+            &["BodySet", "JointSet", "ConstraintSet", "MarkerSet", "components"],
         );
         Ok(m)
     }
@@ -373,12 +352,7 @@ impl<'a, 'i> Reader<'a, 'i> {
         Ok(())
     }
 
-    fn add_offset_frame(
-        &mut self,
-        f: N,
-        owner: &str,
-        frames: &mut BTreeMap<String, FixedFrame>,
-    ) -> Result<()> {
+    fn add_offset_frame(&mut self, f: N, owner: &str, frames: &mut BTreeMap<String, FixedFrame>) -> Result<()> {
         if f.tag_name().name() != "PhysicalOffsetFrame" {
             return Err(self.err(
                 f,
@@ -427,9 +401,7 @@ impl<'a, 'i> Reader<'a, 'i> {
         // OpenSim also accepts a bare name found next to the owner.
         Err(self.err(
             at,
-            format!(
-                "socket path '{socket}' does not name a body, ground or offset frame of this model"
-            ),
+            format!("socket path '{socket}' does not name a body, ground or offset frame of this model"),
         ))
     }
 
@@ -498,9 +470,7 @@ impl<'a, 'i> Reader<'a, 'i> {
         let defaults = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
         let mut axes: Vec<TransformAxis> = Vec::with_capacity(6);
         for (i, nm) in NAMES.iter().enumerate() {
-            let node = children(st).find(|c| {
-                c.tag_name().name() == "TransformAxis" && c.attribute("name") == Some(nm)
-            });
+            let node = children(st).find(|c| c.tag_name().name() == "TransformAxis" && c.attribute("name") == Some(nm));
             let ax = match node {
                 None => TransformAxis {
                     coordinates: vec![],
@@ -509,12 +479,7 @@ impl<'a, 'i> Reader<'a, 'i> {
                 },
                 Some(n) => {
                     let coordinates: Vec<String> = child(n, "coordinates")
-                        .map(|c| {
-                            self.text(c)
-                                .split_whitespace()
-                                .map(str::to_string)
-                                .collect()
-                        })
+                        .map(|c| self.text(c).split_whitespace().map(str::to_string).collect())
                         .unwrap_or_default();
                     if coordinates.len() > 1 {
                         return Err(self.err(
@@ -527,15 +492,11 @@ impl<'a, 'i> Reader<'a, 'i> {
                     }
                     for c in &coordinates {
                         if !coord_names.contains(c) {
-                            return Err(self.err(
-                                n,
-                                format!("coordinate '{c}' is not one of the joint's coordinates"),
-                            ));
+                            return Err(self.err(n, format!("coordinate '{c}' is not one of the joint's coordinates")));
                         }
                     }
                     let axis = self.opt_vec(n, "axis", defaults[i % 3])?;
-                    let fnode = children(n)
-                        .find(|c| !matches!(c.tag_name().name(), "coordinates" | "axis"));
+                    let fnode = children(n).find(|c| !matches!(c.tag_name().name(), "coordinates" | "axis"));
                     let function = match fnode {
                         Some(f) => self.function(f)?,
                         None if coordinates.len() == 1 => Function::Linear {
@@ -701,11 +662,7 @@ impl<'a, 'i> Reader<'a, 'i> {
             if new_coords.len() != n {
                 return Err(self.err(
                     j,
-                    format!(
-                        "{} needs {n} coordinates, found {}",
-                        kind.type_name(),
-                        new_coords.len()
-                    ),
+                    format!("{} needs {n} coordinates, found {}", kind.type_name(), new_coords.len()),
                 ));
             }
         }
@@ -721,11 +678,7 @@ impl<'a, 'i> Reader<'a, 'i> {
                     // coordinate decides; a LinearFunction there (any slope: a
                     // mirrored hip with slope -1 is Rotational) gives the
                     // axis' kind, any other function gives Coupled.
-                    match axes
-                        .iter()
-                        .enumerate()
-                        .find(|(_, a)| a.coordinates.contains(&c.name))
-                    {
+                    match axes.iter().enumerate().find(|(_, a)| a.coordinates.contains(&c.name)) {
                         Some((k, a)) if matches!(a.function, Function::Linear { .. }) => {
                             if k < 3 {
                                 MotionType::Rotational
@@ -806,19 +759,14 @@ impl<'a, 'i> Reader<'a, 'i> {
             ));
         }
         let name = self.name(c)?;
-        let fholder = child(c, "coupled_coordinates_function")
-            .ok_or_else(|| self.err(c, "no <coupled_coordinates_function>"))?;
+        let fholder =
+            child(c, "coupled_coordinates_function").ok_or_else(|| self.err(c, "no <coupled_coordinates_function>"))?;
         let fnode = children(fholder)
             .next()
             .ok_or_else(|| self.err(fholder, "empty <coupled_coordinates_function>"))?;
         let function = self.function(fnode)?;
         let ind: Vec<String> = child(c, "independent_coordinate_names")
-            .map(|n| {
-                self.text(n)
-                    .split_whitespace()
-                    .map(str::to_string)
-                    .collect()
-            })
+            .map(|n| self.text(n).split_whitespace().map(str::to_string).collect())
             .unwrap_or_default();
         if ind.len() != 1 {
             return Err(self.err(
@@ -863,18 +811,13 @@ impl<'a, 'i> Reader<'a, 'i> {
         // Ground is the body without a joint (named "ground" by convention).
         let gi = body_nodes
             .iter()
-            .position(|b| {
-                child(*b, "Joint")
-                    .map(|j| children(j).next().is_none())
-                    .unwrap_or(true)
-            })
+            .position(|b| child(*b, "Joint").map(|j| children(j).next().is_none()).unwrap_or(true))
             .ok_or_else(|| self.err(bs, "no ground body (a body without joint)"))?;
         // Put ground first, keep the others in order.
         let mut order: Vec<usize> = vec![gi];
         order.extend((0..bodies.len()).filter(|&i| i != gi));
-        let index_of = |name: &str, bodies: &[Body]| -> Option<usize> {
-            order.iter().position(|&i| bodies[i].name == name)
-        };
+        let index_of =
+            |name: &str, bodies: &[Body]| -> Option<usize> { order.iter().position(|&i| bodies[i].name == name) };
         let mut joints = Vec::new();
         let mut coords = Vec::new();
         for (new_i, &old_i) in order.iter().enumerate().skip(1) {
@@ -891,8 +834,8 @@ impl<'a, 'i> Reader<'a, 'i> {
             let pname = child(j, "parent_body")
                 .map(|n| self.text(n))
                 .ok_or_else(|| self.err(j, "joint has no <parent_body>"))?;
-            let pi = index_of(&pname, &bodies)
-                .ok_or_else(|| self.err(j, format!("parent body '{pname}' not found")))?;
+            let pi =
+                index_of(&pname, &bodies).ok_or_else(|| self.err(j, format!("parent body '{pname}' not found")))?;
             let parent = FixedFrame {
                 offset_name: None,
                 body: pi,
@@ -924,10 +867,7 @@ impl<'a, 'i> Reader<'a, 'i> {
                 coordinates: vec![],
             };
             self.finish_joint(j, joint, new_coords, (&mut joints, &mut coords), explicit)?;
-            for wrap in child(b, "WrapObjectSet")
-                .map(set_objects)
-                .unwrap_or_default()
-            {
+            for wrap in child(b, "WrapObjectSet").map(set_objects).unwrap_or_default() {
                 self.skip(wrap.tag_name().name());
             }
         }
@@ -1098,9 +1038,7 @@ fn frame_path(model: &Model, f: &FixedFrame) -> String {
 /// The XML text of [`write_osim`].
 pub fn osim_string(model: &Model) -> Result<String> {
     let mut o = String::new();
-    o.push_str(
-        "<?xml version=\"1.0\" encoding=\"UTF-8\" ?>\n<OpenSimDocument Version=\"40000\">\n",
-    );
+    o.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\" ?>\n<OpenSimDocument Version=\"40000\">\n");
     let _ = writeln!(o, "\t<Model name=\"{}\">", esc(&model.name));
     let _ = writeln!(o, "\t\t<gravity>{}</gravity>", fmt_vec(&model.gravity));
     let _ = writeln!(o, "\t\t<Ground name=\"{}\" />", esc(&model.bodies[0].name));
@@ -1108,11 +1046,7 @@ pub fn osim_string(model: &Model) -> Result<String> {
     for b in &model.bodies[1..] {
         let _ = writeln!(o, "\t\t\t\t<Body name=\"{}\">", esc(&b.name));
         let _ = writeln!(o, "\t\t\t\t\t<mass>{}</mass>", fmt_f64(b.mass));
-        let _ = writeln!(
-            o,
-            "\t\t\t\t\t<mass_center>{}</mass_center>",
-            fmt_vec(&b.mass_center)
-        );
+        let _ = writeln!(o, "\t\t\t\t\t<mass_center>{}</mass_center>", fmt_vec(&b.mass_center));
         let _ = writeln!(o, "\t\t\t\t\t<inertia>{}</inertia>", fmt_vec(&b.inertia));
         o.push_str("\t\t\t\t</Body>\n");
     }
@@ -1124,17 +1058,12 @@ pub fn osim_string(model: &Model) -> Result<String> {
         // Frames: offset frames are written whenever the frame is not the body itself.
         let mut frames = String::new();
         let mut socket = |f: &FixedFrame, default_name: String| -> String {
-            let trivial =
-                f.offset_name.is_none() && f.translation == [0.0; 3] && f.orientation == [0.0; 3];
+            let trivial = f.offset_name.is_none() && f.translation == [0.0; 3] && f.orientation == [0.0; 3];
             if trivial {
                 return frame_path(model, f);
             }
             let name = f.offset_name.clone().unwrap_or(default_name);
-            let _ = writeln!(
-                frames,
-                "\t\t\t\t\t\t<PhysicalOffsetFrame name=\"{}\">",
-                esc(&name)
-            );
+            let _ = writeln!(frames, "\t\t\t\t\t\t<PhysicalOffsetFrame name=\"{}\">", esc(&name));
             let _ = writeln!(
                 frames,
                 "\t\t\t\t\t\t\t<socket_parent>{}</socket_parent>",
@@ -1167,10 +1096,7 @@ pub fn osim_string(model: &Model) -> Result<String> {
         }
         ps = esc(&ps);
         cs = esc(&cs);
-        let _ = writeln!(
-            o,
-            "\t\t\t\t\t<socket_parent_frame>{ps}</socket_parent_frame>"
-        );
+        let _ = writeln!(o, "\t\t\t\t\t<socket_parent_frame>{ps}</socket_parent_frame>");
         let _ = writeln!(o, "\t\t\t\t\t<socket_child_frame>{cs}</socket_child_frame>");
         o.push_str("\t\t\t\t\t<coordinates>\n");
         for &ci in &j.coordinates {
@@ -1225,11 +1151,7 @@ pub fn osim_string(model: &Model) -> Result<String> {
     o.push_str("\t\t\t</objects>\n\t\t\t<groups />\n\t\t</JointSet>\n");
     o.push_str("\t\t<ConstraintSet name=\"constraintset\">\n\t\t\t<objects>\n");
     for c in &model.couplers {
-        let _ = writeln!(
-            o,
-            "\t\t\t\t<CoordinateCouplerConstraint name=\"{}\">",
-            esc(&c.name)
-        );
+        let _ = writeln!(o, "\t\t\t\t<CoordinateCouplerConstraint name=\"{}\">", esc(&c.name));
         let _ = writeln!(o, "\t\t\t\t\t<isEnforced>{}</isEnforced>", c.enforced);
         o.push_str("\t\t\t\t\t<coupled_coordinates_function>\n");
         write_function(&mut o, &c.function, None, 6);
@@ -1244,20 +1166,13 @@ pub fn osim_string(model: &Model) -> Result<String> {
             "\t\t\t\t\t<dependent_coordinate_name>{}</dependent_coordinate_name>",
             esc(&model.coordinates[c.dependent].name)
         );
-        let _ = writeln!(
-            o,
-            "\t\t\t\t\t<scale_factor>{}</scale_factor>",
-            fmt_f64(c.scale_factor)
-        );
+        let _ = writeln!(o, "\t\t\t\t\t<scale_factor>{}</scale_factor>", fmt_f64(c.scale_factor));
         o.push_str("\t\t\t\t</CoordinateCouplerConstraint>\n");
     }
     o.push_str("\t\t\t</objects>\n\t\t\t<groups />\n\t\t</ConstraintSet>\n");
     o.push_str("\t\t<MarkerSet name=\"markerset\">\n\t\t\t<objects>\n");
     for m in &model.markers {
-        if m.frame.offset_name.is_some()
-            || m.frame.translation != [0.0; 3]
-            || m.frame.orientation != [0.0; 3]
-        {
+        if m.frame.offset_name.is_some() || m.frame.translation != [0.0; 3] || m.frame.orientation != [0.0; 3] {
             return Err(Error::Invalid(format!(
                 "marker '{}' is attached to an offset frame; the writer only writes markers on bodies",
                 m.name
@@ -1295,11 +1210,7 @@ mod tests {
             1e-5,
             9.9e-6,
         ] {
-            assert_eq!(
-                parse_f64(&fmt_f64(v)).unwrap().to_bits(),
-                v.to_bits(),
-                "{v}"
-            );
+            assert_eq!(parse_f64(&fmt_f64(v)).unwrap().to_bits(), v.to_bits(), "{v}");
         }
         assert_eq!(fmt_f64(1.0), "1");
         assert_eq!(fmt_f64(-0.0), "-0");
@@ -1354,9 +1265,7 @@ mod tests {
     #[test]
     fn errors_name_line_and_element() {
         let xml = "<OpenSimDocument Version=\"40000\"><Model name=\"m\">\n<JointSet><objects>\n<HingeJoint name=\"h\"/>\n</objects></JointSet></Model></OpenSimDocument>";
-        let e = parse_osim(xml, Path::new("x.osim"))
-            .unwrap_err()
-            .to_string();
+        let e = parse_osim(xml, Path::new("x.osim")).unwrap_err().to_string();
         assert!(e.contains("line 3"), "{e}");
         assert!(e.contains("HingeJoint"), "{e}");
         assert!(e.contains("x.osim"), "{e}");

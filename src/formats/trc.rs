@@ -148,10 +148,7 @@ fn fields(line: &str) -> Vec<&str> {
 
 /// Parses .trc text; `path` only names the file in messages.
 pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
-    let lines: Vec<&str> = text
-        .split('\n')
-        .map(|l| l.strip_suffix('\r').unwrap_or(l))
-        .collect();
+    let lines: Vec<&str> = text.split('\n').map(|l| l.strip_suffix('\r').unwrap_or(l)).collect();
     let err = |line: usize, msg: String| Error::format(path, format!("line {line}: {msg}"));
     let get = |i: usize| -> Result<&str> {
         lines
@@ -163,10 +160,7 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
     // "PathFileType<ws>4<ws>(X/Y/Z)<tab>name": some writers use spaces.
     let rest = l1.trim_start();
     let Some(rest) = rest.strip_prefix("PathFileType") else {
-        return Err(err(
-            1,
-            format!("expected 'PathFileType', found '{}'", truncate(l1)),
-        ));
+        return Err(err(1, format!("expected 'PathFileType', found '{}'", truncate(l1))));
     };
     let rest = rest.trim_start_matches([' ', '\t']);
     let type_end = rest.find([' ', '\t']).unwrap_or(rest.len());
@@ -185,12 +179,9 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
             None => Ok(None),
             Some(i) => {
                 let v = vals.get(i).copied().unwrap_or("");
-                parse_f64(v).map(Some).ok_or_else(|| {
-                    err(
-                        3,
-                        format!("{k}: expected a number, found '{}'", truncate(v)),
-                    )
-                })
+                parse_f64(v)
+                    .map(Some)
+                    .ok_or_else(|| err(3, format!("{k}: expected a number, found '{}'", truncate(v))))
             }
         }
     };
@@ -206,10 +197,7 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
         None => return Err(err(2, "header has no 'Units' field".into())),
     };
     if units_factor(&units).is_none() {
-        return Err(err(
-            3,
-            format!("Units '{}': expected mm, cm or m", truncate(&units)),
-        ));
+        return Err(err(3, format!("Units '{}': expected mm, cm or m", truncate(&units))));
     }
     let as_int = |v: f64, what: &str, line: usize| -> Result<i64> {
         if v.fract() == 0.0 && v.abs() < 1e15 {
@@ -236,10 +224,7 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
     if markers.len() != num_markers {
         return Err(err(
             4,
-            format!(
-                "{} marker labels but NumMarkers is {num_markers}",
-                markers.len()
-            ),
+            format!("{} marker labels but NumMarkers is {num_markers}", markers.len()),
         ));
     }
     let l5 = fields(get(4)?);
@@ -293,11 +278,7 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
                 s => parse_f64(s).ok_or_else(|| {
                     err(
                         i + 1,
-                        format!(
-                            "field {}: expected a number or blank, found '{}'",
-                            k + 1,
-                            truncate(s)
-                        ),
+                        format!("field {}: expected a number or blank, found '{}'", k + 1, truncate(s)),
                     )
                 })?,
             };
@@ -337,7 +318,10 @@ pub fn write_trc(trc: &Trc, path: &Path) -> Result<()> {
     }
     super::atomic_write(path, |w| {
         writeln!(w, "PathFileType\t4\t{}", trc.path_file_type)?;
-        writeln!(w, "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames")?;
+        writeln!(
+            w,
+            "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames"
+        )?;
         writeln!(
             w,
             "{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}",
@@ -406,9 +390,6 @@ mod tests {
     fn bad_number_names_line_and_field() {
         let s = SAMPLE.replace("0.01\t1\t2", "0.01\t1\tzz");
         let e = parse_trc(&s, Path::new("s.trc")).unwrap_err().to_string();
-        assert!(
-            e.contains("s.trc") && e.contains("line 8") && e.contains("zz"),
-            "{e}"
-        );
+        assert!(e.contains("s.trc") && e.contains("line 8") && e.contains("zz"), "{e}");
     }
 }

@@ -39,7 +39,7 @@ pub mod decls {
     pub const SKIN: PassDecl = PassDecl {
         shader: "lbs_skin.comp",
         bindings: &[tex(0), tex(1), tex(2), tex(3), tex(4), ubo(5), rw(6)],
-        push_constant_size: 32,
+        push_constant_size: 24,
         local_size_x: 64,
     };
     /// glsl/lbs_normals.comp
@@ -83,8 +83,6 @@ struct SkinPush {
     num_joints: u32,
     first_frame: u32,
     chunk_frames: u32,
-    k: u32,
-    num_feat: u32,
     feat_stride: u32,
     frames_per_invocation: u32,
 }
@@ -95,8 +93,9 @@ const UBO_WINDOW: u64 = 65536;
 /// chunk's window starts at an offset every device accepts (≤ 256-byte alignment).
 const FEAT_ALIGN: usize = 64;
 
-/// The most influences per vertex the skinning shader holds (its MAX_K).
-pub const MAX_K: usize = 16;
+/// The most influences per vertex the skinning pass accepts: K is a
+/// specialisation constant, and more than this is no longer skinning a body.
+pub const MAX_K: usize = 32;
 
 /// How to skin.
 #[derive(Debug, Clone)]
@@ -125,7 +124,8 @@ impl Default for SkinOptions {
 
 /// A buffer with the texel view a pass reads it through.
 struct Viewed {
-    buf: Buffer,
+    /// Held so the memory outlives the view that passes read it through.
+    _buf: Buffer,
     view: TexelView,
 }
 
@@ -133,7 +133,7 @@ impl Viewed {
     fn new<T: bytemuck::Pod>(ctx: &Context, name: &str, data: &[T], format: vk::Format) -> Result<Viewed> {
         let buf = Buffer::from_slice(ctx, name, data)?;
         let view = TexelView::new(ctx, &buf, format)?;
-        Ok(Viewed { buf, view })
+        Ok(Viewed { _buf: buf, view })
     }
 }
 
@@ -260,14 +260,15 @@ impl Skinner {
         let p = 9 * (j - 1);
         let use_pd = opts.correctives && model.posedirs.is_some();
         // Files store posedirs [V,3,P]; the shader fetches one (x, y, z, 0) texel
-        // per vertex and feature, [V,P].
+        // per vertex and feature, [V,P4], with P4 = P rounded up to 4 (zero rows).
+        let p4 = p.next_multiple_of(4);
         let pd: Vec<f32> = match (&model.posedirs, use_pd) {
             (Some(pd), true) => {
-                let mut out = vec![0f32; v * p * 4];
+                let mut out = vec![0f32; v * p4 * 4];
                 for vi in 0..v {
                     for c in 0..3 {
                         for pi in 0..p {
-                            out[(vi * p + pi) * 4 + c] = pd[(vi * 3 + c) * p + pi] as f32;
+                            out[(vi * p4 + pi) * 4 + c] = pd[(vi * 3 + c) * p + pi] as f32;
                         }
                     }
                 }
@@ -311,7 +312,7 @@ impl Skinner {
             shape_p: ComputePipeline::new(ctx, decls::SHAPE)?,
             regress_p: ComputePipeline::new(ctx, decls::REGRESS)?,
             fk_p: ComputePipeline::new(ctx, decls::FK)?,
-            skin_p: ComputePipeline::new(ctx, decls::SKIN)?,
+            skin_p: ComputePipeline::specialized(ctx, decls::SKIN, &[k as u32, if use_pd { p4 as u32 } else { 0 }])?,
             normals_p: ComputePipeline::new(ctx, decls::NORMALS)?,
             template: Buffer::from_slice(ctx, "v_template", &f32s(&model.v_template))?,
             shapedirs: Buffer::from_slice(ctx, "shapedirs", &f32s(&model.shapedirs))?,
@@ -493,8 +494,6 @@ impl Skinner {
                         num_joints: j as u32,
                         first_frame: c0 as u32,
                         chunk_frames: n as u32,
-                        k: self.k as u32,
-                        num_feat: self.num_feat as u32,
                         feat_stride: self.feat_stride as u32,
                         frames_per_invocation: fpi,
                     };

@@ -68,6 +68,12 @@ const MAX_SETS: u32 = 256;
 impl ComputePipeline {
     /// Builds the pipeline for `decl`'s shader.
     pub fn new(ctx: &Context, decl: PassDecl) -> Result<ComputePipeline> {
+        Self::specialized(ctx, decl, &[])
+    }
+
+    /// Builds the pipeline with `constant_id = i` specialisation constants set
+    /// to `spec[i]` (u32), for sizes a pass fixes per model.
+    pub fn specialized(ctx: &Context, decl: PassDecl, spec: &[u32]) -> Result<ComputePipeline> {
         let d = &ctx.device;
         let gpu = |what: &str, e: vk::Result| Error::Gpu(format!("{}: {what}: {e}", decl.shader));
         let bytes = spirv(decl.shader)?;
@@ -102,10 +108,24 @@ impl ComputePipeline {
             li = li.push_constant_ranges(&ranges);
         }
         let layout = unsafe { d.create_pipeline_layout(&li, None) }.map_err(|e| gpu("pipeline layout", e))?;
-        let stage = vk::PipelineShaderStageCreateInfo::default()
+        let entries: Vec<vk::SpecializationMapEntry> = (0..spec.len())
+            .map(|i| {
+                vk::SpecializationMapEntry::default()
+                    .constant_id(i as u32)
+                    .offset(4 * i as u32)
+                    .size(4)
+            })
+            .collect();
+        let spec_info = vk::SpecializationInfo::default()
+            .map_entries(&entries)
+            .data(bytemuck::cast_slice(spec));
+        let mut stage = vk::PipelineShaderStageCreateInfo::default()
             .stage(vk::ShaderStageFlags::COMPUTE)
             .module(module)
             .name(c"main");
+        if !spec.is_empty() {
+            stage = stage.specialization_info(&spec_info);
+        }
         let pi = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(layout)];
         let pipeline = unsafe { d.create_compute_pipelines(vk::PipelineCache::null(), &pi, None) }
             .map_err(|(_, e)| gpu("compute pipeline", e))?[0];

@@ -21,17 +21,8 @@ pub fn model_info(path: &Path) -> Result<String> {
 /// [`model_info`] for an already-read model.
 pub fn describe(m: &Model) -> String {
     let mut o = String::new();
-    let _ = writeln!(
-        o,
-        "model '{}' (OpenSimDocument Version {})",
-        m.name, m.document_version
-    );
-    let _ = writeln!(
-        o,
-        "bodies: {} (+ ground '{}')",
-        m.bodies.len() - 1,
-        m.bodies[0].name
-    );
+    let _ = writeln!(o, "model '{}' (OpenSimDocument Version {})", m.name, m.document_version);
+    let _ = writeln!(o, "bodies: {} (+ ground '{}')", m.bodies.len() - 1, m.bodies[0].name);
     for b in &m.bodies[1..] {
         let _ = writeln!(
             o,
@@ -189,20 +180,9 @@ pub fn fk(model: &Path, motion: &Path, out: &Path, joints_out: Option<&Path>) ->
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default()
     };
-    let mut markers = trc::Trc::new(
-        m.markers.iter().map(|k| k.name.clone()).collect(),
-        hz,
-        "m",
-        &fname(out),
-    );
-    let mut joints = joints_out.map(|p| {
-        trc::Trc::new(
-            m.joints.iter().map(|j| j.name.clone()).collect(),
-            hz,
-            "m",
-            &fname(p),
-        )
-    });
+    let mut markers = trc::Trc::new(m.markers.iter().map(|k| k.name.clone()).collect(), hz, "m", &fname(out));
+    let mut joints =
+        joints_out.map(|p| trc::Trc::new(m.joints.iter().map(|j| j.name.clone()).collect(), hz, "m", &fname(p)));
     for (t, q) in times.iter().zip(&qs) {
         let pose = prog.pose(q)?;
         markers.push_frame(*t, &pose.markers)?;

@@ -291,14 +291,7 @@ fn joint_axes(model: &Model, j: &Joint) -> Result<Vec<AxisOp>> {
         JointKind::Slider => vec![tr(x, 0)],
         JointKind::Universal => vec![rot(x, 0), rot(y, 1)],
         JointKind::Ball | JointKind::Gimbal => vec![rot(x, 0), rot(y, 1), rot(z, 2)],
-        JointKind::Free => vec![
-            rot(x, 0),
-            rot(y, 1),
-            rot(z, 2),
-            tr(x, 3),
-            tr(y, 4),
-            tr(z, 5),
-        ],
+        JointKind::Free => vec![rot(x, 0), rot(y, 1), rot(z, 2), tr(x, 3), tr(y, 4), tr(z, 5)],
         JointKind::Custom(axes) => {
             let mut out = Vec::with_capacity(6);
             for (i, ax) in axes.iter().enumerate() {
@@ -440,9 +433,7 @@ impl KinematicProgram {
                 }
             }
             if !progress {
-                return Err(Error::Invalid(
-                    "coordinate coupler constraints form a cycle".into(),
-                ));
+                return Err(Error::Invalid("coordinate coupler constraints form a cycle".into()));
             }
         }
         let markers = model
@@ -497,9 +488,7 @@ impl KinematicProgram {
             let s = ax.function.value(ax.coordinate.map_or(0.0, |c| q[c]));
             match ax.kind {
                 AxisKind::Rotation => x.r = mat_mul(&x.r, &axis_angle(ax.axis, s)),
-                AxisKind::Translation => {
-                    x.p = add(x.p, [s * ax.axis[0], s * ax.axis[1], s * ax.axis[2]])
-                }
+                AxisKind::Translation => x.p = add(x.p, [s * ax.axis[0], s * ax.axis[1], s * ax.axis[2]]),
             }
         }
         x
@@ -518,11 +507,7 @@ impl KinematicProgram {
             centres[op.joint] = xgm.p;
             bodies[op.child_body] = xgm.compose(&op.child_offset_inv);
         }
-        let markers = self
-            .markers
-            .iter()
-            .map(|(b, loc)| bodies[*b].apply(*loc))
-            .collect();
+        let markers = self.markers.iter().map(|(b, loc)| bodies[*b].apply(*loc)).collect();
         Ok(Pose {
             q,
             bodies,
@@ -562,12 +547,7 @@ impl KinematicProgram {
                     }
                     AxisKind::Translation => {
                         if let Some(c) = ax.coordinate {
-                            axis_info[oi].push((
-                                c,
-                                AxisKind::Translation,
-                                mat_vec(&xgf.r, ax.axis),
-                                ds,
-                            ));
+                            axis_info[oi].push((c, AxisKind::Translation, mat_vec(&xgf.r, ax.axis), ds));
                         }
                     }
                 }
@@ -622,10 +602,7 @@ mod tests {
         // parent, is Rx*Ry*ez.
         let ez = t.apply([0.0, 0.0, 1.0]);
         let expect = mat_vec(
-            &mat_mul(
-                &axis_angle([1.0, 0.0, 0.0], 0.3),
-                &axis_angle([0.0, 1.0, 0.0], -0.2),
-            ),
+            &mat_mul(&axis_angle([1.0, 0.0, 0.0], 0.3), &axis_angle([0.0, 1.0, 0.0], -0.2)),
             [0.0, 0.0, 1.0],
         );
         for k in 0..3 {

@@ -121,10 +121,7 @@ fn check_knots(x: &[f64], y: &[f64], min: usize) -> Result<(), String> {
         ));
     }
     if x.len() < min {
-        return Err(format!(
-            "{} data points; at least {min} are required",
-            x.len()
-        ));
+        return Err(format!("{} data points; at least {min} are required", x.len()));
     }
     if x.iter().chain(y.iter()).any(|v| !v.is_finite()) {
         return Err("non-finite x or y value".into());
@@ -293,8 +290,7 @@ impl GcvSpline {
             }
             rhs[i] = y[i];
         }
-        let sol = solve_dense(&mut a, &mut rhs, dim)
-            .ok_or_else(|| "spline system is singular".to_string())?;
+        let sol = solve_dense(&mut a, &mut rhs, dim).ok_or_else(|| "spline system is singular".to_string())?;
         Ok(GcvSpline {
             half_order: m,
             x,
@@ -461,11 +457,7 @@ mod tests {
         ];
         for f in &fs {
             for (xi, yi) in x.iter().zip(&y) {
-                assert!(
-                    (f.value(*xi) - yi).abs() < 1e-9,
-                    "{} at {xi}",
-                    f.type_name()
-                );
+                assert!((f.value(*xi) - yi).abs() < 1e-9, "{} at {xi}", f.type_name());
             }
         }
     }
@@ -479,9 +471,7 @@ mod tests {
             Function::GcvSpline(GcvSpline::new(5, x.clone(), y.clone()).unwrap()),
             Function::Multiplier {
                 scale: 1.7,
-                inner: Box::new(Function::SimmSpline(
-                    Spline::simm(x.clone(), y.clone()).unwrap(),
-                )),
+                inner: Box::new(Function::SimmSpline(Spline::simm(x.clone(), y.clone()).unwrap())),
             },
             Function::Polynomial(vec![0.5, -1.0, 2.0, 0.25]),
             Function::Linear {

@@ -12,10 +12,7 @@ pub fn fixtures() -> Option<PathBuf> {
     if dir.is_dir() {
         Some(dir)
     } else {
-        eprintln!(
-            "{test}: skipped: fixtures not found at {} (set ODAH_FIXTURES)",
-            dir.display()
-        );
+        println!("skipped: fixtures not found at {} (set ODAH_FIXTURES)", dir.display());
         None
     }
 }

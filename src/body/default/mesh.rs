@@ -18,12 +18,8 @@ impl Mesh {
     pub fn append(&mut self, other: &Mesh) {
         let base = self.verts.len() as u32;
         self.verts.extend_from_slice(&other.verts);
-        self.tris.extend(
-            other
-                .tris
-                .iter()
-                .map(|t| [t[0] + base, t[1] + base, t[2] + base]),
-        );
+        self.tris
+            .extend(other.tris.iter().map(|t| [t[0] + base, t[1] + base, t[2] + base]));
     }
 }
 
@@ -217,8 +213,7 @@ pub(crate) fn surface_nets(solid: Solid, h: f64, shift: DVec3) -> Mesh {
                         q.reverse();
                     }
                     let p = |x: u32| mesh.verts[x as usize];
-                    if (p(q[0]) - p(q[2])).length_squared() <= (p(q[1]) - p(q[3])).length_squared()
-                    {
+                    if (p(q[0]) - p(q[2])).length_squared() <= (p(q[1]) - p(q[3])).length_squared() {
                         mesh.tris.push([q[0], q[1], q[2]]);
                         mesh.tris.push([q[0], q[2], q[3]]);
                     } else {
@@ -261,11 +256,7 @@ pub(crate) fn relax(mesh: &mut Mesh, solid: Solid, h: f64, iters: usize) {
             }
             let step = g * (d / g2);
             let len = step.length();
-            p -= if len > 0.5 * h {
-                step * (0.5 * h / len)
-            } else {
-                step
-            };
+            p -= if len > 0.5 * h { step * (0.5 * h / len) } else { step };
             if d.abs() < 1e-7 {
                 break;
             }
@@ -343,10 +334,7 @@ pub(crate) fn check_closed_manifold(tris: &[[u32; 3]], nverts: usize) -> Result<
             }
         }
         if steps != fan.len() {
-            return Err(format!(
-                "vertex {v} joins {} triangles in more than one fan",
-                fan.len()
-            ));
+            return Err(format!("vertex {v} joins {} triangles in more than one fan", fan.len()));
         }
     }
     Ok(())
@@ -357,11 +345,7 @@ pub(crate) fn check_closed_manifold(tris: &[[u32; 3]], nverts: usize) -> Result<
 pub(crate) fn signed_volume(verts: &[DVec3], tris: &[[u32; 3]]) -> f64 {
     tris.iter()
         .map(|t| {
-            let (a, b, c) = (
-                verts[t[0] as usize],
-                verts[t[1] as usize],
-                verts[t[2] as usize],
-            );
+            let (a, b, c) = (verts[t[0] as usize], verts[t[1] as usize], verts[t[2] as usize]);
             a.dot(b.cross(c)) / 6.0
         })
         .sum()
@@ -387,7 +371,5 @@ pub(crate) fn components(tris: &[[u32; 3]], nverts: usize) -> usize {
             }
         }
     }
-    (0..nverts as u32)
-        .filter(|&v| find(&mut parent, v) == v)
-        .count()
+    (0..nverts as u32).filter(|&v| find(&mut parent, v) == v).count()
 }

@@ -86,10 +86,7 @@ pub fn default_body(opts: &DefaultBodyOptions) -> BodyModel {
     let sk = Skeleton::new(opts.stature_m);
     let body = sdf::body_field(&sk);
     let boots = [sdf::boot_field(&sk, 1.0), sdf::boot_field(&sk, -1.0)];
-    let hardware = [
-        skate::skate_hardware(&sk, 1.0),
-        skate::skate_hardware(&sk, -1.0),
-    ];
+    let hardware = [skate::skate_hardware(&sk, 1.0), skate::skate_hardware(&sk, -1.0)];
     let hw_verts: usize = hardware.iter().flatten().map(|m| m.verts.len()).sum();
     let target = opts.target_vertices.max(3000);
     let body_solid = Solid {

@@ -27,9 +27,7 @@ fn blend_width(b: usize) -> f64 {
 fn joint_side(j: usize) -> i32 {
     match j {
         L_HIP | L_KNEE | L_ANKLE | L_FOOT | L_COLLAR | L_SHOULDER | L_ELBOW | L_WRIST | L_HAND => 1,
-        R_HIP | R_KNEE | R_ANKLE | R_FOOT | R_COLLAR | R_SHOULDER | R_ELBOW | R_WRIST | R_HAND => {
-            -1
-        }
+        R_HIP | R_KNEE | R_ANKLE | R_FOOT | R_COLLAR | R_SHOULDER | R_ELBOW | R_WRIST | R_HAND => -1,
         _ => 0,
     }
 }
@@ -64,8 +62,7 @@ pub(crate) fn rig_body(field: &Field, verts: &[DVec3], scale: f64) -> BodyRig {
         let hj = BONES[hp.bone].joint;
         let mut cand: Vec<(usize, f64)> = Vec::new();
         for (bi, b) in BONES.iter().enumerate() {
-            let sibling = DEFAULT_PARENTS[hj] == DEFAULT_PARENTS[b.joint]
-                && joint_side(hj) * joint_side(b.joint) >= 0;
+            let sibling = DEFAULT_PARENTS[hj] == DEFAULT_PARENTS[b.joint] && joint_side(hj) * joint_side(b.joint) >= 0;
             let near = b.joint == hj
                 || sibling
                 || DEFAULT_PARENTS[hj] == Some(b.joint)
@@ -204,11 +201,7 @@ pub(crate) fn regressor(sk: &Skeleton, verts: &[DVec3], nbody: usize) -> Vec<f64
             slab *= 1.5;
             rad *= 1.2;
         }
-        assert!(
-            done,
-            "no vertex ring encloses joint {}",
-            DEFAULT_JOINT_NAMES[j]
-        );
+        assert!(done, "no vertex ring encloses joint {}", DEFAULT_JOINT_NAMES[j]);
     }
     jr
 }

@@ -10,12 +10,7 @@ use glam::DVec3;
 #[derive(Debug, Clone, Copy)]
 pub(crate) enum Shape {
     /// Capsule from `a` (radius `ra`) to `b` (radius `rb`), a cone with spherical caps.
-    RoundCone {
-        a: DVec3,
-        b: DVec3,
-        ra: f64,
-        rb: f64,
-    },
+    RoundCone { a: DVec3, b: DVec3, ra: f64, rb: f64 },
     /// Axis-aligned ellipsoid.
     Ellipsoid { c: DVec3, r: DVec3 },
     /// Axis-aligned box with half extents `half`, rounded by `round`.
@@ -117,11 +112,7 @@ impl Shape {
                 rb,
             },
             Shape::Ellipsoid { c, r } => Shape::Ellipsoid { c: m(c), r },
-            Shape::RoundBox { c, half, round } => Shape::RoundBox {
-                c: m(c),
-                half,
-                round,
-            },
+            Shape::RoundBox { c, half, round } => Shape::RoundBox { c: m(c), half, round },
         }
     }
 }
@@ -168,11 +159,7 @@ impl Field {
         for &i in active {
             let pr = &self.prims[i as usize];
             let di = pr.shape.eval(p);
-            d = if d.is_infinite() {
-                di
-            } else {
-                smin(d, di, pr.k)
-            };
+            d = if d.is_infinite() { di } else { smin(d, di, pr.k) };
         }
         d
     }
@@ -182,11 +169,7 @@ impl Field {
         let mut d = f64::INFINITY;
         for pr in &self.prims {
             let di = pr.shape.eval(p);
-            d = if d.is_infinite() {
-                di
-            } else {
-                smin(d, di, pr.k)
-            };
+            d = if d.is_infinite() { di } else { smin(d, di, pr.k) };
         }
         d
     }
@@ -288,24 +271,14 @@ pub(crate) fn body_field(sk: &Skeleton) -> Field {
         TORSO_PART,
     );
     f.push_pair(
-        cone(
-            girdle_mid,
-            p[L_SHOULDER] + v(-0.01, 0.005, 0.0),
-            0.053,
-            0.05,
-        ),
+        cone(girdle_mid, p[L_SHOULDER] + v(-0.01, 0.005, 0.0), 0.053, 0.05),
         0.05 * s,
         b_sh,
         TORSO_PART,
     );
     // Neck and head.
     f.push(
-        cone(
-            p[NECK] + v(0.0, -0.06, 0.0),
-            p[HEAD] + v(0.0, 0.01, 0.0),
-            0.058,
-            0.054,
-        ),
+        cone(p[NECK] + v(0.0, -0.06, 0.0), p[HEAD] + v(0.0, 0.01, 0.0), 0.058, 0.054),
         0.03 * s,
         b_neck,
         HEAD_PART,
@@ -338,10 +311,7 @@ pub(crate) fn body_field(sk: &Skeleton) -> Field {
     );
     // Arms (palms down, thumbs forward as in SMPL's T-pose).
     f.push_pair(
-        ell(
-            p[L_SHOULDER] + v(0.0, 0.005, 0.0),
-            DVec3::new(0.065, 0.058, 0.058),
-        ),
+        ell(p[L_SHOULDER] + v(0.0, 0.005, 0.0), DVec3::new(0.065, 0.058, 0.058)),
         0.035 * s,
         b_sh,
         ARMS_PART,
@@ -397,10 +367,7 @@ pub(crate) fn body_field(sk: &Skeleton) -> Field {
         LEGS_PART,
     );
     f.push_pair(
-        ell(
-            p[L_KNEE] + v(0.0, 0.01, 0.008),
-            DVec3::new(0.05, 0.06, 0.05),
-        ),
+        ell(p[L_KNEE] + v(0.0, 0.01, 0.008), DVec3::new(0.05, 0.06, 0.05)),
         0.03 * s,
         b_shank,
         LEGS_PART,
@@ -412,20 +379,14 @@ pub(crate) fn body_field(sk: &Skeleton) -> Field {
         LEGS_PART,
     );
     f.push_pair(
-        ell(
-            p[L_KNEE] + v(0.003, -0.14, -0.022),
-            DVec3::new(0.048, 0.12, 0.052),
-        ),
+        ell(p[L_KNEE] + v(0.003, -0.14, -0.022), DVec3::new(0.048, 0.12, 0.052)),
         0.04 * s,
         b_shank,
         LEGS_PART,
     );
     // Foot: heel, instep and toes (hidden in the boot, but present and closed).
     f.push_pair(
-        ell(
-            p[L_ANKLE] + v(0.0, -0.02, -0.015),
-            DVec3::new(0.035, 0.05, 0.05),
-        ),
+        ell(p[L_ANKLE] + v(0.0, -0.02, -0.015), DVec3::new(0.035, 0.05, 0.05)),
         0.02 * s,
         b_foot,
         FEET_PART,
@@ -442,10 +403,7 @@ pub(crate) fn body_field(sk: &Skeleton) -> Field {
         FEET_PART,
     );
     f.push_pair(
-        ell(
-            p[L_FOOT] + v(0.0, 0.0, -0.02),
-            DVec3::new(0.045, 0.028, 0.06),
-        ),
+        ell(p[L_FOOT] + v(0.0, 0.0, -0.02), DVec3::new(0.045, 0.028, 0.06)),
         0.03 * s,
         b_foot,
         FEET_PART,

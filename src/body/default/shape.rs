@@ -66,33 +66,13 @@ fn radial(sk: &Skeleton, b: usize, g: f64) -> DMat3 {
 fn is_left(p: usize) -> bool {
     matches!(
         p,
-        L_HIP
-            | L_KNEE
-            | L_ANKLE
-            | L_FOOT
-            | L_TOE
-            | L_COLLAR
-            | L_SHOULDER
-            | L_ELBOW
-            | L_WRIST
-            | L_HAND
-            | L_FINGERTIP
+        L_HIP | L_KNEE | L_ANKLE | L_FOOT | L_TOE | L_COLLAR | L_SHOULDER | L_ELBOW | L_WRIST | L_HAND | L_FINGERTIP
     )
 }
 fn is_right(p: usize) -> bool {
     matches!(
         p,
-        R_HIP
-            | R_KNEE
-            | R_ANKLE
-            | R_FOOT
-            | R_TOE
-            | R_COLLAR
-            | R_SHOULDER
-            | R_ELBOW
-            | R_WRIST
-            | R_HAND
-            | R_FINGERTIP
+        R_HIP | R_KNEE | R_ANKLE | R_FOOT | R_TOE | R_COLLAR | R_SHOULDER | R_ELBOW | R_WRIST | R_HAND | R_FINGERTIP
     )
 }
 fn side(p: usize) -> f64 {

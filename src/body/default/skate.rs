@@ -80,19 +80,11 @@ pub(crate) fn skate_hardware(sk: &Skeleton, side: f64) -> Vec<Mesh> {
     let z0 = ankle.z - 0.095 * s;
     let z1 = z0 + 0.45 * s;
     let r_toe = height;
-    let mut profile = vec![
-        (z0, y_top),
-        (z0, y_ice + 0.004 * s),
-        (z0 + 0.004 * s, y_ice),
-    ];
+    let mut profile = vec![(z0, y_top), (z0, y_ice + 0.004 * s), (z0 + 0.004 * s, y_ice)];
     let steps = 8;
     for i in 0..=steps {
-        let a =
-            -std::f64::consts::FRAC_PI_2 + std::f64::consts::FRAC_PI_2 * i as f64 / steps as f64;
-        profile.push((
-            z1 - r_toe + r_toe * a.cos(),
-            y_ice + r_toe + r_toe * a.sin(),
-        ));
+        let a = -std::f64::consts::FRAC_PI_2 + std::f64::consts::FRAC_PI_2 * i as f64 / steps as f64;
+        profile.push((z1 - r_toe + r_toe * a.cos(), y_ice + r_toe + r_toe * a.sin()));
     }
     let half_t = 0.00175 * s;
     let blade = extrude_zy(&profile, x - half_t, x + half_t);

@@ -200,10 +200,7 @@ impl Skeleton {
         for q in &mut p {
             *q *= s;
         }
-        Skeleton {
-            points: p,
-            scale: s,
-        }
+        Skeleton { points: p, scale: s }
     }
 
     /// The height of the soles (the floor of the bare foot).

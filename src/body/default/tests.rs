@@ -12,16 +12,11 @@ fn model() -> &'static BodyModel {
 }
 
 fn verts(v: &[f64]) -> Vec<DVec3> {
-    v.chunks_exact(3)
-        .map(|p| DVec3::new(p[0], p[1], p[2]))
-        .collect()
+    v.chunks_exact(3).map(|p| DVec3::new(p[0], p[1], p[2])).collect()
 }
 
 fn tris(m: &BodyModel) -> Vec<[u32; 3]> {
-    m.faces
-        .chunks_exact(3)
-        .map(|t| [t[0], t[1], t[2]])
-        .collect()
+    m.faces.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect()
 }
 
 fn shaped(m: &BodyModel, s: usize, beta: f64) -> Vec<f64> {
@@ -35,10 +30,7 @@ fn regress(m: &BodyModel, v: &[f64]) -> Vec<DVec3> {
     (0..24)
         .map(|j| {
             (0..m.num_verts)
-                .map(|i| {
-                    DVec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2])
-                        * m.j_regressor[j * m.num_verts + i]
-                })
+                .map(|i| DVec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]) * m.j_regressor[j * m.num_verts + i])
                 .sum()
         })
         .collect()
@@ -135,19 +127,12 @@ fn skeleton_follows_smpl_conventions() {
     let smpl = [
         -1i64, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21,
     ];
-    let ours: Vec<i64> = m
-        .parents
-        .iter()
-        .map(|p| p.map_or(-1, |p| p as i64))
-        .collect();
+    let ours: Vec<i64> = m.parents.iter().map(|p| p.map_or(-1, |p| p as i64)).collect();
     assert_eq!(ours, smpl);
     let j = regress(m, &m.v_template);
     assert!(j[0].length() < 0.01, "pelvis near the origin");
     assert!(j[1].x > 0.05 && j[2].x < -0.05, "left at +X");
-    assert!(
-        j[15].y > j[12].y && j[12].y > j[9].y,
-        "head above neck above chest"
-    );
+    assert!(j[15].y > j[12].y && j[12].y > j[9].y, "head above neck above chest");
     // T-pose: arms horizontal.
     for (a, b) in [(16, 20), (17, 21)] {
         assert!((j[a].y - j[b].y).abs() < 0.01 && (j[a].x - j[b].x).abs() > 0.4);
@@ -239,10 +224,7 @@ fn skin_weights_are_convex_sparse_and_smooth() {
                 continue;
             }
             // The crotch seam: each thigh is rigged without the other.
-            let (pa, pb) = (
-                &m.v_template[3 * a..3 * a + 3],
-                &m.v_template[3 * b..3 * b + 3],
-            );
+            let (pa, pb) = (&m.v_template[3 * a..3 * a + 3], &m.v_template[3 * b..3 * b + 3]);
             if pa[0] * pb[0] <= 0.0 && pa[1] < -0.1 {
                 continue;
             }
@@ -270,12 +252,8 @@ fn part_labels_cover_all_parts() {
     }
     // Skates are the lowest thing; the head is the highest.
     let vs = verts(&m.v_template);
-    let lowest = (0..vs.len())
-        .min_by(|&a, &b| vs[a].y.total_cmp(&vs[b].y))
-        .unwrap();
-    let highest = (0..vs.len())
-        .max_by(|&a, &b| vs[a].y.total_cmp(&vs[b].y))
-        .unwrap();
+    let lowest = (0..vs.len()).min_by(|&a, &b| vs[a].y.total_cmp(&vs[b].y)).unwrap();
+    let highest = (0..vs.len()).max_by(|&a, &b| vs[a].y.total_cmp(&vs[b].y)).unwrap();
     assert_eq!(PART_NAMES[labels[lowest] as usize], "skates");
     assert_eq!(PART_NAMES[labels[highest] as usize], "head");
     // Blades are about 45 cm long.
@@ -283,8 +261,7 @@ fn part_labels_cover_all_parts() {
         .filter(|&i| labels[i] == 6 && vs[i].x > 0.0)
         .map(|i| vs[i].z)
         .collect();
-    let len = skate_z.iter().fold(f64::MIN, |a, &b| a.max(b))
-        - skate_z.iter().fold(f64::MAX, |a, &b| a.min(b));
+    let len = skate_z.iter().fold(f64::MIN, |a, &b| a.max(b)) - skate_z.iter().fold(f64::MAX, |a, &b| a.min(b));
     assert!((len - 0.45).abs() < 0.02, "left skate {len} m long");
 }
 
@@ -295,9 +272,7 @@ fn extreme_shapes_stay_valid() {
     let vs0 = verts(&m.v_template);
     let normals = |vs: &[DVec3]| -> Vec<DVec3> {
         ts.iter()
-            .map(|t| {
-                (vs[t[1] as usize] - vs[t[0] as usize]).cross(vs[t[2] as usize] - vs[t[0] as usize])
-            })
+            .map(|t| (vs[t[1] as usize] - vs[t[0] as usize]).cross(vs[t[2] as usize] - vs[t[0] as usize]))
             .collect()
     };
     let n0 = normals(&vs0);
@@ -307,11 +282,7 @@ fn extreme_shapes_stay_valid() {
             for v in component_volumes(&vs, &ts) {
                 assert!(v > 0.0, "{} at {beta}: component volume {v}", name);
             }
-            let flipped = normals(&vs)
-                .iter()
-                .zip(&n0)
-                .filter(|(a, b)| a.dot(**b) <= 0.0)
-                .count();
+            let flipped = normals(&vs).iter().zip(&n0).filter(|(a, b)| a.dot(**b) <= 0.0).count();
             assert!(
                 flipped * 200 < ts.len(),
                 "{} at {beta}: {flipped} triangles flipped",
@@ -359,10 +330,7 @@ fn directions_change_what_their_names_say() {
     assert!(span(&shaped(m, idx("chest_depth"), 1.0), 1, 2) > span(base, 1, 2) + 0.01);
     let vol = |v: &[f64]| signed_volume(&verts(v), &tris(m));
     let gain = vol(&shaped(m, idx("mass"), 1.0)) / vol(base);
-    assert!(
-        (1.08..1.25).contains(&gain),
-        "mass +1 SD changes volume by {gain}"
-    );
+    assert!((1.08..1.25).contains(&gain), "mass +1 SD changes volume by {gain}");
     // Every direction moves something, and leaves the skate blades' shape alone
     // except for overall size (stature) -- they stay rigid with the ankle.
     for (s, name) in DEFAULT_SHAPE_NAMES.iter().enumerate() {
@@ -403,10 +371,7 @@ fn preview_shows_a_silhouette_that_differs_by_view() {
     let front = render_preview(m, &m.v_template, 320, 320, mk(PreviewView::FRONT));
     let side = render_preview(m, &m.v_template, 320, 320, mk(PreviewView::SIDE));
     // Front: arm span ~1.8 m; side: the skate, ~0.45 m.
-    let (wf, ws) = (
-        count_cols(&front) as f64 / ppm,
-        count_cols(&side) as f64 / ppm,
-    );
+    let (wf, ws) = (count_cols(&front) as f64 / ppm, count_cols(&side) as f64 / ppm);
     assert!(wf > 1.6 && wf < 2.0, "front width {wf}");
     assert!(ws > 0.35 && ws < 0.6, "side width {ws}");
 }
