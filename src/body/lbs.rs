@@ -125,17 +125,34 @@ pub fn regress_joints(model: &BodyModel, v_shaped: &[f64]) -> Vec<DVec3> {
         .collect()
 }
 
+/// A subject after steps 1–2: what every frame of it starts from.
+pub struct Shaped {
+    /// v_shaped `[V*3]`.
+    pub verts: Vec<f64>,
+    /// Rest joints `[J]`.
+    pub joints: Vec<DVec3>,
+}
+
+impl Shaped {
+    /// Steps 1–2 for shape coefficients `betas` (padded to the model's S).
+    pub fn new(model: &BodyModel, betas: &[f64]) -> Shaped {
+        let verts = shape(model, betas);
+        let joints = regress_joints(model, &verts);
+        Shaped { verts, joints }
+    }
+}
+
 /// Steps 3–5 for one frame: writes vertices `[V*3]` and joints `[J*3]`.
 pub fn pose_frame(
     model: &BodyModel,
-    v_shaped: &[f64],
-    joints_rest: &[DVec3],
+    subject: &Shaped,
     pose: &[[f64; 3]],
     transl: [f64; 3],
     correctives: bool,
     verts_out: &mut [f64],
     joints_out: &mut [f64],
 ) {
+    let (v_shaped, joints_rest) = (&subject.verts, &subject.joints);
     let nj = model.num_joints;
     let t = DVec3::from(transl);
     let rots: Vec<DMat3> = pose.iter().map(|&r| rodrigues(r)).collect();
@@ -198,17 +215,14 @@ pub fn pose_frame(
 
 /// The whole batch: vertices `[F*V*3]` and joints `[F*J*3]`.
 pub fn pose_batch(model: &BodyModel, params: &PoseParams, correctives: bool) -> (Vec<f64>, Vec<f64>) {
-    let betas = params.betas_padded(model);
-    let vs = shape(model, &betas);
-    let jr = regress_joints(model, &vs);
+    let subject = Shaped::new(model, &params.betas_padded(model));
     let (v, j, f) = (model.num_verts, model.num_joints, params.num_frames());
     let mut verts = vec![0.0; f * v * 3];
     let mut joints = vec![0.0; f * j * 3];
     for i in 0..f {
         pose_frame(
             model,
-            &vs,
-            &jr,
+            &subject,
             &params.poses[i],
             params.transl[i],
             correctives,

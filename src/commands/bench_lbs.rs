@@ -316,10 +316,23 @@ pub fn run(
     let skin_bytes = v * 12.0 + v * k * 8.0 + f * j * 48.0 + f * 12.0 + v * p * 12.0 + f * p * 4.0 + f * v * 12.0;
     let skin_ms = gpu_passes.iter().find(|p| p.0 == "skin").map(|p| p.1).unwrap_or(gpu_ms);
     let skin_gb_per_s = skin_bytes / (skin_ms * 1e-3) / 1e9;
+    // smplx always applies correctives (with zero posedirs when the model has
+    // none), so it is a like-for-like baseline unless correctives were skipped.
     let smplx = if p > 0.0 || model.posedirs.is_none() {
-        smplx_baseline((model_spec != "default").then_some(model_spec), &params, &cv, reps)
+        let path = if model_spec == "default" {
+            let tmp = std::env::temp_dir().join(format!("odah-bench-default-{}.npz", std::process::id()));
+            model.save_npz(&tmp)?;
+            tmp
+        } else {
+            std::path::PathBuf::from(model_spec)
+        };
+        let b = smplx_baseline(path.to_str(), &params, &cv, reps);
+        if model_spec == "default" {
+            let _ = std::fs::remove_file(&path);
+        }
+        b
     } else {
-        None // smplx always applies correctives: no like-for-like baseline
+        None
     };
     let vf = (model.num_verts * frames) as f64;
     Ok(LbsReport {

@@ -124,8 +124,9 @@ pub struct Context {
     /// Pool for the per-batch command buffers.
     pub command_pool: vk::CommandPool,
     debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
+    /// Counted by the debug callback, which holds a raw pointer to it: the Arc
+    /// keeps the counter at one address for the context's lifetime.
     validation_errors: Arc<AtomicUsize>,
-    _validation_counter: Option<Box<Arc<AtomicUsize>>>,
 }
 
 unsafe extern "system" fn debug_callback(
@@ -145,7 +146,7 @@ unsafe extern "system" fn debug_callback(
         let short: String = msg.chars().take(600).collect();
         eprintln!("[vulkan validation] {short}");
         if !user.is_null() {
-            (*(user as *const Arc<AtomicUsize>)).fetch_add(1, Ordering::SeqCst);
+            (*(user as *const AtomicUsize)).fetch_add(1, Ordering::SeqCst);
         }
     }
     vk::FALSE
@@ -244,10 +245,8 @@ impl Context {
         let entry = load_entry()?;
         let (instance, have_layer) = create_instance(&entry, validation)?;
         let validation_errors = Arc::new(AtomicUsize::new(0));
-        let mut counter_box = None;
         let debug = if have_layer {
             let du = ash::ext::debug_utils::Instance::new(&entry, &instance);
-            let boxed: Box<Arc<AtomicUsize>> = Box::new(validation_errors.clone());
             let info = vk::DebugUtilsMessengerCreateInfoEXT::default()
                 .message_severity(
                     vk::DebugUtilsMessageSeverityFlagsEXT::ERROR | vk::DebugUtilsMessageSeverityFlagsEXT::WARNING,
@@ -258,10 +257,9 @@ impl Context {
                         | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
                 )
                 .pfn_user_callback(Some(debug_callback))
-                .user_data(&*boxed as *const Arc<AtomicUsize> as *mut c_void);
+                .user_data(Arc::as_ptr(&validation_errors) as *mut c_void);
             let m = unsafe { du.create_debug_utils_messenger(&info, None) }
                 .map_err(|e| Error::Gpu(format!("debug messenger: {e}")))?;
-            counter_box = Some(boxed);
             Some((du, m))
         } else {
             None
@@ -390,7 +388,6 @@ impl Context {
             command_pool,
             debug,
             validation_errors,
-            _validation_counter: counter_box,
         })
     }
 

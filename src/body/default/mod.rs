@@ -29,12 +29,16 @@ use mesh::{check_closed_manifold, relax, surface_nets, Mesh, Solid};
 use sdf::SKATES_PART;
 use skeleton::{bone, Skeleton, L_ANKLE, L_FOOT, R_ANKLE, R_FOOT};
 
+/// The coarsest default body: below about 3,500 vertices the wrists are too few
+/// grid cells across for a ring of vertices to enclose the hand joints.
+pub const MIN_VERTICES: usize = 3500;
+
 /// Options of the built-in body. Kept small on purpose: body shape variation
 /// belongs in the shape coefficients, not in regenerating the mesh.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DefaultBodyOptions {
     /// Wanted number of vertices, skates included; the result lands within a
-    /// few percent. Values below 3000 are raised to 3000, under which hands and
+    /// few percent. Values below [`MIN_VERTICES`] are raised to it, under which hands and
     /// feet can no longer be resolved as closed surfaces.
     pub target_vertices: usize,
     /// Stature of the rest body in metres (soles to crown, skates excluded);
@@ -88,7 +92,7 @@ pub fn default_body(opts: &DefaultBodyOptions) -> BodyModel {
     let boots = [sdf::boot_field(&sk, 1.0), sdf::boot_field(&sk, -1.0)];
     let hardware = [skate::skate_hardware(&sk, 1.0), skate::skate_hardware(&sk, -1.0)];
     let hw_verts: usize = hardware.iter().flatten().map(|m| m.verts.len()).sum();
-    let target = opts.target_vertices.max(3000);
+    let target = opts.target_vertices.max(MIN_VERTICES);
     let body_solid = Solid {
         field: &body,
         floor: None,

@@ -1,0 +1,253 @@
+//! `odah body ...` end to end: bad input gives a clear error, a non-zero exit
+//! and no output file; good input writes what smplx would.
+
+mod common;
+
+use odah::body::{lbs, BodyModel, DefaultBodyOptions, PoseParams};
+use odah::formats::npy;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn odah(args: &[&str]) -> (bool, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_odah")).args(args).output().unwrap();
+    (o.status.success(), String::from_utf8_lossy(&o.stderr).into_owned())
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("odah-cli-body-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+fn small_body() -> (BodyModel, PathBuf) {
+    let m = odah::body::default_body(&DefaultBodyOptions {
+        target_vertices: 3500,
+        ..Default::default()
+    });
+    let p = tmp("small.npz");
+    m.save_npz(&p).unwrap();
+    (m, p)
+}
+
+fn params_json(m: &BodyModel, frames: usize) -> String {
+    let p = PoseParams {
+        betas: vec![0.5; m.num_betas],
+        poses: (0..frames)
+            .map(|f| {
+                (0..m.num_joints)
+                    .map(|j| [0.1 * f as f64, 0.05 * j as f64, -0.2])
+                    .collect()
+            })
+            .collect(),
+        transl: (0..frames).map(|f| [f as f64, 0.0, 0.5]).collect(),
+    };
+    serde_json::to_string(&p).unwrap()
+}
+
+fn assert_fails_cleanly(args: &[&str], out: &Path, expect: &str) {
+    let (ok, err) = odah(args);
+    assert!(!ok, "odah {args:?} succeeded on bad input");
+    assert!(
+        err.contains(expect),
+        "error for {args:?} does not mention {expect:?}: {err}"
+    );
+    assert!(!err.contains("panicked"), "odah panicked: {err}");
+    assert!(!out.exists(), "{} was left behind", out.display());
+    let dir = out.parent().unwrap();
+    let stem = format!(".{}.tmp", out.file_name().unwrap().to_string_lossy());
+    let leftovers: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&stem))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}
+
+#[test]
+fn pose_writes_what_the_reference_computes() {
+    let (m, model) = small_body();
+    let pj = tmp("good.json");
+    std::fs::write(&pj, params_json(&m, 3)).unwrap();
+    let out = tmp("good.npy");
+    let jo = tmp("good_joints.npy");
+    let (ok, err) = odah(&[
+        "body",
+        "pose",
+        "--model",
+        model.to_str().unwrap(),
+        "--params",
+        pj.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--joints-out",
+        jo.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let v = npy::read_npy(&std::fs::read(&out).unwrap(), "v").unwrap();
+    assert_eq!(v.shape, vec![3, m.num_verts, 3]);
+    assert_eq!(v.dtype, npy::DType::F32);
+    let p: PoseParams = serde_json::from_str(&params_json(&m, 3)).unwrap();
+    let (cv, cj) = lbs::pose_batch(&m, &p, true);
+    let dv = v.data.iter().zip(&cv).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(dv < 1e-5, "vertices differ from the f64 reference by {dv}");
+    let j = npy::read_npy(&std::fs::read(&jo).unwrap(), "j").unwrap();
+    let dj = j.data.iter().zip(&cj).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(dj < 1e-5, "joints differ from the f64 reference by {dj}");
+}
+
+#[test]
+fn bad_params_fail_cleanly() {
+    let (m, model) = small_body();
+    let model = model.to_str().unwrap().to_string();
+    let out = tmp("bad.npy");
+    let case = |name: &str, json: String, expect: &str| {
+        let pj = tmp(name);
+        std::fs::write(&pj, json).unwrap();
+        assert_fails_cleanly(
+            &[
+                "body",
+                "pose",
+                "--model",
+                &model,
+                "--params",
+                pj.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            &out,
+            expect,
+        );
+    };
+    let good: serde_json::Value = serde_json::from_str(&params_json(&m, 2)).unwrap();
+    let mut short = good.clone();
+    short["poses"][1].as_array_mut().unwrap().pop();
+    case("short.json", short.to_string(), "poses[1]");
+    let mut betas = good.clone();
+    betas["betas"] = serde_json::json!(vec![0.0; m.num_betas + 3]);
+    case("betas.json", betas.to_string(), "betas");
+    let mut transl = good.clone();
+    transl["transl"].as_array_mut().unwrap().pop();
+    case("transl.json", transl.to_string(), "transl");
+    let nan = params_json(&m, 2).replacen("0.5", "NaN", 1);
+    case("nan.json", nan, "nan.json");
+    // An overflowing literal (JSON has no inf) must not turn into inf silently.
+    let inf_text = params_json(&m, 2).replacen("0.5", "1e999", 1);
+    case("inf.json", inf_text, "inf.json");
+}
+
+#[test]
+fn bad_models_fail_cleanly() {
+    let (m, model) = small_body();
+    let pj = tmp("ok.json");
+    std::fs::write(&pj, params_json(&m, 1)).unwrap();
+    let out = tmp("badmodel.npy");
+    let run = |model: &Path, expect: &str| {
+        assert_fails_cleanly(
+            &[
+                "body",
+                "pose",
+                "--model",
+                model.to_str().unwrap(),
+                "--params",
+                pj.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            &out,
+            expect,
+        )
+    };
+    // Truncated archive.
+    let bytes = std::fs::read(&model).unwrap();
+    let trunc = tmp("trunc.npz");
+    std::fs::write(&trunc, &bytes[..bytes.len() / 2]).unwrap();
+    run(&trunc, "trunc.npz");
+    // Wrong shape: weights with one joint too few.
+    let mut bad = m.clone();
+    bad.weights.truncate(m.num_verts * (m.num_joints - 1));
+    let arrays = [
+        (
+            "v_template",
+            npy::Array::new(vec![m.num_verts, 3], m.v_template.clone(), npy::DType::F64),
+        ),
+        (
+            "f",
+            npy::Array::new(
+                vec![m.faces.len() / 3, 3],
+                m.faces.iter().map(|&x| x as f64).collect(),
+                npy::DType::U32,
+            ),
+        ),
+        (
+            "shapedirs",
+            npy::Array::new(vec![m.num_verts, 3, m.num_betas], m.shapedirs.clone(), npy::DType::F64),
+        ),
+        (
+            "J_regressor",
+            npy::Array::new(vec![m.num_joints, m.num_verts], m.j_regressor.clone(), npy::DType::F64),
+        ),
+        (
+            "weights",
+            npy::Array::new(
+                vec![m.num_verts, m.num_joints - 1],
+                bad.weights.clone(),
+                npy::DType::F64,
+            ),
+        ),
+        (
+            "kintree_table",
+            npy::Array::new(vec![2, m.num_joints], vec![0.0; 2 * m.num_joints], npy::DType::U32),
+        ),
+    ];
+    let shaped = tmp("shape.npz");
+    npy::write_npz(&shaped, &arrays.iter().map(|(n, a)| (*n, a)).collect::<Vec<_>>()).unwrap();
+    run(&shaped, "'weights' has shape");
+    // Missing array.
+    let missing = tmp("missing.npz");
+    npy::write_npz(&missing, &arrays[..4].iter().map(|(n, a)| (*n, a)).collect::<Vec<_>>()).unwrap();
+    run(&missing, "'weights' is missing");
+}
+
+#[test]
+fn default_body_on_the_gpu_matches_the_reference_in_extreme_poses() {
+    let m = odah::body::default_body(&Default::default());
+    assert!(m.max_influences() <= 4);
+    let ctx = common::gpu();
+    let skinner = odah::gpu::lbs::Skinner::new(&ctx, &m, Default::default()).unwrap();
+    let mut rng = common::Rng(3);
+    let p = PoseParams {
+        betas: (0..m.num_betas).map(|_| rng.uniform(-5.0, 5.0)).collect(),
+        poses: (0..48)
+            .map(|_| {
+                (0..m.num_joints)
+                    .map(|_| [0; 3].map(|_| rng.uniform(-std::f64::consts::PI, std::f64::consts::PI)))
+                    .collect()
+            })
+            .collect(),
+        transl: (0..48).map(|_| [0; 3].map(|_| rng.uniform(-2.0, 2.0))).collect(),
+    };
+    let s = skinner.subject(&ctx, &p.betas).unwrap();
+    let posed = skinner.pose(&ctx, &s, &p, false).unwrap();
+    let gv = posed.read_verts(&ctx, m.num_verts).unwrap();
+    let (cv, _) = lbs::pose_batch(&m, &p, true);
+    let d = gv
+        .iter()
+        .zip(&cv)
+        .map(|(&a, &b)| (a as f64 - b).abs())
+        .fold(0.0, |x: f64, y| if y.is_nan() { f64::INFINITY } else { x.max(y) });
+    assert!(d < 1e-5, "max vertex error {d}");
+    common::assert_clean(&ctx);
+}
+
+#[test]
+fn export_round_trips() {
+    let out = tmp("export.npz");
+    let (ok, err) = odah(&["body", "export", "--out", out.to_str().unwrap(), "--verts", "4000"]);
+    assert!(ok, "{err}");
+    let m = BodyModel::load_npz(&out).unwrap();
+    let direct = odah::body::default_body(&DefaultBodyOptions {
+        target_vertices: 4000,
+        ..Default::default()
+    });
+    assert_eq!(m, direct);
+}
