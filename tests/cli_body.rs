@@ -19,12 +19,12 @@ fn tmp(name: &str) -> PathBuf {
     d.join(name)
 }
 
-fn small_body() -> (BodyModel, PathBuf) {
+fn small_body(test: &str) -> (BodyModel, PathBuf) {
     let m = odah::body::default_body(&DefaultBodyOptions {
         target_vertices: 3500,
         ..Default::default()
     });
-    let p = tmp("small.npz");
+    let p = tmp(&format!("small-{test}.npz"));
     m.save_npz(&p).unwrap();
     (m, p)
 }
@@ -65,7 +65,7 @@ fn assert_fails_cleanly(args: &[&str], out: &Path, expect: &str) {
 
 #[test]
 fn pose_writes_what_the_reference_computes() {
-    let (m, model) = small_body();
+    let (m, model) = small_body("good");
     let pj = tmp("good.json");
     std::fs::write(&pj, params_json(&m, 3)).unwrap();
     let out = tmp("good.npy");
@@ -97,7 +97,7 @@ fn pose_writes_what_the_reference_computes() {
 
 #[test]
 fn bad_params_fail_cleanly() {
-    let (m, model) = small_body();
+    let (m, model) = small_body("params");
     let model = model.to_str().unwrap().to_string();
     let out = tmp("bad.npy");
     let case = |name: &str, json: String, expect: &str| {
@@ -137,7 +137,7 @@ fn bad_params_fail_cleanly() {
 
 #[test]
 fn bad_models_fail_cleanly() {
-    let (m, model) = small_body();
+    let (m, model) = small_body("models");
     let pj = tmp("ok.json");
     std::fs::write(&pj, params_json(&m, 1)).unwrap();
     let out = tmp("badmodel.npy");

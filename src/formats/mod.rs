@@ -25,7 +25,11 @@ pub fn atomic_write(
     let fname = path
         .file_name()
         .ok_or_else(|| Error::Invalid(format!("output path '{}' has no file name", path.display())))?;
-    let tmp = dir.join(format!(".{}.tmp{}", fname.to_string_lossy(), std::process::id()));
+    // Unique per process and call, so concurrent writers of one target never
+    // share a temporary file; the last rename wins with a complete file.
+    static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let seq = SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = dir.join(format!(".{}.tmp{}-{seq}", fname.to_string_lossy(), std::process::id()));
     let result = (|| {
         let f = std::fs::File::create(&tmp)?;
         let mut w = std::io::BufWriter::new(f);
