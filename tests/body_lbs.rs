@@ -179,3 +179,30 @@ fn reduced_k_error_is_reported_and_bounded() {
     eprintln!("K=4 max vertex error against exact weights: {err:.3e} m");
     assert!(err > 1e-5 && err < 0.05, "K=4 error {err}");
 }
+
+/// Several subjects in one submit give the same bytes as each posed alone.
+#[test]
+fn subjects_batched_in_one_submit_match_separate_batches() {
+    let Some((model, ..)) = smpl_fixture() else { return };
+    let ctx = common::gpu();
+    let skinner = odah::gpu::lbs::Skinner::new(&ctx, &model, Default::default()).unwrap();
+    let a = random_params(&model, 40, 21, false);
+    let b = random_params(&model, 90, 22, true);
+    let sa = skinner.subject(&ctx, &a.betas).unwrap();
+    let sb = skinner.subject(&ctx, &b.betas).unwrap();
+    let both = skinner.pose_many(&ctx, &[(&sa, &a), (&sb, &b)], false).unwrap();
+    for (batch, (s, p)) in both.iter().zip([(&sa, &a), (&sb, &b)]) {
+        let alone = skinner.pose(&ctx, s, p, false).unwrap();
+        assert_eq!(
+            batch.read_verts(&ctx, model.num_verts).unwrap(),
+            alone.read_verts(&ctx, model.num_verts).unwrap()
+        );
+        assert_eq!(
+            batch.read_normals(&ctx, model.num_verts).unwrap(),
+            alone.read_normals(&ctx, model.num_verts).unwrap()
+        );
+        let (cv, _) = lbs::pose_batch(&model, p, true);
+        assert!(max_abs_diff(&batch.read_verts(&ctx, model.num_verts).unwrap(), &cv) < 1e-5);
+    }
+    common::assert_clean(&ctx);
+}

@@ -124,9 +124,10 @@ impl Default for SkinOptions {
 
 /// A buffer with the texel view a pass reads it through.
 struct Viewed {
-    /// Held so the memory outlives the view that passes read it through.
-    _buf: Buffer,
     view: TexelView,
+    /// Held so the memory outlives the view that passes read it through
+    /// (declared after it: fields drop in order).
+    _buf: Buffer,
 }
 
 impl Viewed {
@@ -170,9 +171,9 @@ pub struct Skinner {
 
 /// A subject's shaped template and rest joints, cached on the device.
 pub struct Subject {
+    v_shaped_view: TexelView,
     /// v_shaped `[V]` as f32 vec4 (xyz, 1).
     pub v_shaped: Buffer,
-    v_shaped_view: TexelView,
     /// Rest joints `[J*3]` f32.
     pub joints_rest: Buffer,
 }
@@ -380,6 +381,103 @@ impl Skinner {
     /// Poses a batch of frames of one subject: FK, skinning and (if enabled)
     /// normals, recorded into one command buffer and submitted once.
     pub fn pose(&self, ctx: &Context, subject: &Subject, params: &PoseParams, profile: bool) -> Result<PosedBatch> {
+        let mut out = self.pose_many(ctx, &[(subject, params)], profile)?;
+        Ok(out.remove(0))
+    }
+
+    /// Poses batches of several subjects in one command buffer and one submit:
+    /// every FK, then every skinning, then every normals pass, with one barrier
+    /// between the phases. Timings (with `profile`) are per phase, for all jobs.
+    pub fn pose_many(&self, ctx: &Context, jobs: &[(&Subject, &PoseParams)], profile: bool) -> Result<Vec<PosedBatch>> {
+        let mut sets: Vec<(&ComputePipeline, vk::DescriptorSet)> = Vec::new();
+        let result = (|| {
+            let mut prepared = Vec::with_capacity(jobs.len());
+            for (subject, params) in jobs {
+                prepared.push(self.prepare(ctx, subject, params, &mut sets)?);
+            }
+            let mut timer = Timer::new(ctx, 8)?;
+            let fpi = self.opts.frames_per_invocation.max(1);
+            let (v, j) = (self.num_verts as u32, self.num_joints as u32);
+            ctx.submit_and_wait(|cb| {
+                if profile {
+                    timer.begin(cb);
+                }
+                for job in &prepared {
+                    let fkp = FkPush {
+                        num_frames: job.frames as u32,
+                        num_joints: j,
+                        write_feat: (self.num_feat > 0) as u32,
+                        feat_stride: self.feat_stride as u32,
+                    };
+                    self.fk_p
+                        .dispatch(cb, job.fk_set, &fkp, [self.fk_p.groups_for(job.frames as u32), 1, 1]);
+                }
+                compute_barrier(ctx, cb);
+                if profile {
+                    timer.mark(cb, "fk");
+                }
+                for job in &prepared {
+                    for &(c0, n, set) in &job.skin_sets {
+                        let sp = SkinPush {
+                            num_verts: v,
+                            num_joints: j,
+                            first_frame: c0 as u32,
+                            chunk_frames: n as u32,
+                            feat_stride: self.feat_stride as u32,
+                            frames_per_invocation: fpi,
+                        };
+                        let groups = [self.skin_p.groups_for(v), (n as u32).div_ceil(fpi), 1];
+                        self.skin_p.dispatch(cb, set, &sp, groups);
+                    }
+                }
+                compute_barrier(ctx, cb);
+                if profile {
+                    timer.mark(cb, "skin");
+                }
+                if self.opts.normals {
+                    for job in &prepared {
+                        if let Some(set) = job.normals_set {
+                            let push = Push2 {
+                                a: v,
+                                b: job.frames as u32,
+                            };
+                            let groups = [self.normals_p.groups_for(v), job.frames as u32, 1];
+                            self.normals_p.dispatch(cb, set, &push, groups);
+                        }
+                    }
+                    compute_barrier(ctx, cb);
+                    if profile {
+                        timer.mark(cb, "normals");
+                    }
+                }
+            })?;
+            let timings = if profile { timer.results()? } else { Vec::new() };
+            Ok(prepared
+                .into_iter()
+                .map(|p| PosedBatch {
+                    num_frames: p.frames,
+                    verts: p.verts,
+                    normals: p.normals,
+                    joints: p.joints,
+                    timings: timings.clone(),
+                })
+                .collect())
+        })();
+        for (p, s) in sets {
+            p.free(&[s]);
+        }
+        result
+    }
+
+    /// Uploads one job's inputs, allocates its outputs and binds its passes.
+    /// The descriptor sets go into `sets` so the caller frees them after the submit.
+    fn prepare<'s>(
+        &'s self,
+        ctx: &Context,
+        subject: &Subject,
+        params: &PoseParams,
+        sets: &mut Vec<(&'s ComputePipeline, vk::DescriptorSet)>,
+    ) -> Result<Prepared> {
         let f = params.num_frames();
         if f == 0 {
             return Err(Error::Invalid("no frames to pose".into()));
@@ -398,6 +496,12 @@ impl Skinner {
             }
             poses.extend(p.iter().flatten().map(|&x| x as f32));
         }
+        if params.transl.len() != f {
+            return Err(Error::Invalid(format!(
+                "{} translations for {f} frames",
+                params.transl.len()
+            )));
+        }
         let transl: Vec<f32> = params.transl.iter().flatten().map(|&x| x as f32).collect();
         let poses_b = Buffer::from_slice(ctx, "poses", &poses)?;
         let transl_b = Buffer::from_slice(ctx, "transl", &transl)?;
@@ -414,130 +518,79 @@ impl Skinner {
         let joints = Buffer::storage(ctx, "joints", (f * j * 12) as u64)?;
         let vb = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::VERTEX_BUFFER;
         let verts = Buffer::new(ctx, "posed_vertices", (f * v * 12) as u64, vb, MemoryLocation::GpuOnly)?;
-        let normals = if self.opts.normals {
-            Some(Buffer::new(
-                ctx,
-                "posed_normals",
-                (f * v * 12) as u64,
-                vb,
-                MemoryLocation::GpuOnly,
-            )?)
+        let (normals, verts_view) = if self.opts.normals {
+            let n = Buffer::new(ctx, "posed_normals", (f * v * 12) as u64, vb, MemoryLocation::GpuOnly)?;
+            (Some(n), Some(TexelView::new(ctx, &verts, vk::Format::R32_SFLOAT)?))
         } else {
-            None
+            (None, None)
         };
-        let verts_view = match normals {
-            Some(_) => Some(TexelView::new(ctx, &verts, vk::Format::R32_SFLOAT)?),
-            None => None,
-        };
-        let mut sets: Vec<(&ComputePipeline, vk::DescriptorSet)> = Vec::new();
-        let result = (|| {
-            let s_fk = self.fk_p.bind(&[
-                &poses_b,
-                &transl_b,
-                &subject.joints_rest,
-                &self.parents,
-                &frames,
-                &feat,
-                &joints,
+        let fk_set = self.fk_p.bind(&[
+            &poses_b,
+            &transl_b,
+            &subject.joints_rest,
+            &self.parents,
+            &frames,
+            &feat,
+            &joints,
+        ])?;
+        sets.push((&self.fk_p, fk_set));
+        // Frames per skinning dispatch: as many as one 64 KiB feature window holds.
+        let chunk = UBO_WINDOW as usize / (self.feat_stride * 4);
+        let mut skin_sets = Vec::new();
+        for c0 in (0..f).step_by(chunk) {
+            let set = self.skin_p.bind_items(&[
+                Bind::Texel(&subject.v_shaped_view),
+                Bind::Texel(&self.skin_idx.view),
+                Bind::Texel(&self.skin_w.view),
+                Bind::Texel(&frames_view),
+                Bind::Texel(&self.posedirs.view),
+                Bind::Range(&feat, (c0 * self.feat_stride * 4) as u64, UBO_WINDOW),
+                Bind::Whole(&verts),
             ])?;
-            sets.push((&self.fk_p, s_fk));
-            // Frames per skinning dispatch: as many as one 64 KiB feature window holds.
-            let chunk = UBO_WINDOW as usize / (self.feat_stride * 4);
-            let mut s_skin = Vec::new();
-            for c0 in (0..f).step_by(chunk) {
-                let set = self.skin_p.bind_items(&[
-                    Bind::Texel(&subject.v_shaped_view),
-                    Bind::Texel(&self.skin_idx.view),
-                    Bind::Texel(&self.skin_w.view),
-                    Bind::Texel(&frames_view),
-                    Bind::Texel(&self.posedirs.view),
-                    Bind::Range(&feat, (c0 * self.feat_stride * 4) as u64, UBO_WINDOW),
-                    Bind::Whole(&verts),
-                ])?;
-                sets.push((&self.skin_p, set));
-                s_skin.push((c0, chunk.min(f - c0), set));
-            }
-            let s_n = match (&normals, &verts_view) {
-                (Some(n), Some(vv)) => {
-                    let s = self.normals_p.bind_items(&[
-                        Bind::Texel(vv),
-                        Bind::Texel(&self.ring_offsets.view),
-                        Bind::Texel(&self.ring.view),
-                        Bind::Whole(n),
-                    ])?;
-                    sets.push((&self.normals_p, s));
-                    Some(s)
-                }
-                _ => None,
-            };
-            let mut timer = Timer::new(ctx, 8)?;
-            let fpi = self.opts.frames_per_invocation.max(1);
-            ctx.submit_and_wait(|cb| {
-                if profile {
-                    timer.begin(cb);
-                }
-                let fkp = FkPush {
-                    num_frames: f as u32,
-                    num_joints: j as u32,
-                    write_feat: (self.num_feat > 0) as u32,
-                    feat_stride: self.feat_stride as u32,
-                };
-                self.fk_p
-                    .dispatch(cb, s_fk, &fkp, [self.fk_p.groups_for(f as u32), 1, 1]);
-                compute_barrier(ctx, cb);
-                if profile {
-                    timer.mark(cb, "fk");
-                }
-                for &(c0, n, set) in &s_skin {
-                    let sp = SkinPush {
-                        num_verts: v as u32,
-                        num_joints: j as u32,
-                        first_frame: c0 as u32,
-                        chunk_frames: n as u32,
-                        feat_stride: self.feat_stride as u32,
-                        frames_per_invocation: fpi,
-                    };
-                    self.skin_p.dispatch(
-                        cb,
-                        set,
-                        &sp,
-                        [self.skin_p.groups_for(v as u32), (n as u32).div_ceil(fpi), 1],
-                    );
-                }
-                compute_barrier(ctx, cb);
-                if profile {
-                    timer.mark(cb, "skin");
-                }
-                if let Some(s) = s_n {
-                    let push = Push2 {
-                        a: v as u32,
-                        b: f as u32,
-                    };
-                    self.normals_p
-                        .dispatch(cb, s, &push, [self.normals_p.groups_for(v as u32), f as u32, 1]);
-                    compute_barrier(ctx, cb);
-                    if profile {
-                        timer.mark(cb, "normals");
-                    }
-                }
-            })?;
-            if profile {
-                timer.results()
-            } else {
-                Ok(Vec::new())
-            }
-        })();
-        for (p, s) in sets {
-            p.free(&[s]);
+            sets.push((&self.skin_p, set));
+            skin_sets.push((c0, chunk.min(f - c0), set));
         }
-        Ok(PosedBatch {
-            num_frames: f,
+        let normals_set = match (&normals, &verts_view) {
+            (Some(n), Some(vv)) => {
+                let set = self.normals_p.bind_items(&[
+                    Bind::Texel(vv),
+                    Bind::Texel(&self.ring_offsets.view),
+                    Bind::Texel(&self.ring.view),
+                    Bind::Whole(n),
+                ])?;
+                sets.push((&self.normals_p, set));
+                Some(set)
+            }
+            _ => None,
+        };
+        Ok(Prepared {
+            frames: f,
+            fk_set,
+            skin_sets,
+            normals_set,
             verts,
             normals,
             joints,
-            timings: result?,
+            _views: (frames_view, verts_view),
+            _inputs: (poses_b, transl_b, frames, feat),
         })
     }
+}
+
+/// One job of a [`Skinner::pose_many`] submit: its buffers and bound passes.
+struct Prepared {
+    frames: usize,
+    fk_set: vk::DescriptorSet,
+    /// (first frame, frames, set) per 64 KiB feature window.
+    skin_sets: Vec<(usize, usize, vk::DescriptorSet)>,
+    normals_set: Option<vk::DescriptorSet>,
+    verts: Buffer,
+    normals: Option<Buffer>,
+    joints: Buffer,
+    /// Views go before the buffers they view (fields drop in order).
+    _views: (TexelView, Option<TexelView>),
+    /// Held until the submit completed: inputs and intermediates of the passes.
+    _inputs: (Buffer, Buffer, Buffer, Buffer),
 }
 
 impl PosedBatch {
