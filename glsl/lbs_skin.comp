@@ -54,7 +54,9 @@ vec3 skin(uint f, vec3 x, float w[K], uint row[K]) {
 void main() {
     uint v = gl_GlobalInvocationID.x;
     if (v >= pc.num_verts) return;
-    uint c_begin = gl_GlobalInvocationID.y * pc.frames_per_invocation;
+    // The workgroup id (not the invocation id) keeps the frame range provably
+    // uniform, so per-frame loads stay broadcasts.
+    uint c_begin = gl_WorkGroupID.y * pc.frames_per_invocation;
     uint c_end = min(pc.chunk_frames, c_begin + pc.frames_per_invocation);
     float w[K];
     uint row[K];
