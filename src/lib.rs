@@ -11,6 +11,7 @@ pub mod commands;
 pub mod error;
 pub mod formats;
 pub mod gpu;
+pub mod render;
 pub mod skeleton;
 
 pub use error::{Error, Result};

@@ -86,6 +86,42 @@ enum BodyCmd {
         #[arg(long)]
         cpu: bool,
     },
+    /// Skin one frame on the GPU and rasterise it (MSAA, reversed-Z) to a PNG.
+    Render {
+        /// SMPL-X layout .npz, or `default` for the built-in body.
+        #[arg(long, default_value = "default")]
+        model: String,
+        /// JSON with `betas`, `poses` [F][J][3], `transl` [F][3] (as for `body pose`).
+        #[arg(long)]
+        params: PathBuf,
+        /// Frame to draw.
+        #[arg(long, default_value_t = 0)]
+        frame: usize,
+        /// Output PNG.
+        #[arg(long)]
+        out: PathBuf,
+        /// Image width.
+        #[arg(long, default_value_t = 1280)]
+        width: u32,
+        /// Image height.
+        #[arg(long, default_value_t = 720)]
+        height: u32,
+        /// Samples per pixel (1, 2, 4, 8; lavapipe: 1 or 4).
+        #[arg(long, default_value_t = 4)]
+        msaa: u32,
+        /// Focal length in mm on a 36 mm sensor.
+        #[arg(long, default_value_t = 35.0)]
+        focal: f64,
+        /// Camera distance from the pelvis, m.
+        #[arg(long, default_value_t = 4.0)]
+        distance: f64,
+        /// Camera placement.
+        #[arg(long, value_enum, default_value = "three-quarter")]
+        view: odah::commands::body::View,
+        /// Suit colour (0–3).
+        #[arg(long, default_value_t = 0)]
+        outfit: u32,
+    },
     /// Write the built-in default body as an SMPL-X layout .npz.
     Export {
         /// Output .npz.
@@ -189,6 +225,36 @@ fn run(cli: Cli) -> odah::Result<()> {
                     odah::commands::body::write_f32_npy(&jo, &[f, m.num_joints, 3], &j)?;
                 }
                 eprintln!("wrote {f} frames × {} vertices to {}", m.num_verts, out.display());
+            }
+            BodyCmd::Render {
+                model,
+                params,
+                frame,
+                out,
+                width,
+                height,
+                msaa,
+                focal,
+                distance,
+                view,
+                outfit,
+            } => {
+                let m = odah::commands::body::load_body(&model)?;
+                let p = odah::commands::body::load_params(&params, &m)?;
+                let args = odah::commands::body::RenderArgs {
+                    ctx,
+                    frame,
+                    width,
+                    height,
+                    msaa,
+                    focal_mm: focal,
+                    distance,
+                    view,
+                    outfit,
+                };
+                let (rgba, _) = odah::commands::body::render(&m, &p, &args)?;
+                odah::commands::body::write_png(&out, width, height, &rgba)?;
+                eprintln!("wrote {}", out.display());
             }
             BodyCmd::Export { out, verts } => {
                 let opts = odah::body::DefaultBodyOptions {

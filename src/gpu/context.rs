@@ -118,6 +118,8 @@ pub struct Context {
     pub properties: vk::PhysicalDeviceProperties,
     /// Whether timestamp queries work on the queue (per-pass GPU times).
     pub timestamps: bool,
+    /// Whether dynamic rendering (Vulkan 1.3) is enabled: the raster passes use it.
+    pub dynamic_rendering: bool,
     /// All device memory comes from here; buffers hold a share so they can free
     /// themselves on drop. `None` once the context is torn down.
     pub allocator: SharedAllocator,
@@ -384,6 +386,7 @@ impl Context {
             queue_family: qf,
             properties,
             timestamps: qprops.timestamp_valid_bits > 0 && properties.limits.timestamp_period > 0.0,
+            dynamic_rendering: use13 && f13_avail.dynamic_rendering == vk::TRUE,
             allocator: Arc::new(Mutex::new(Some(allocator))),
             command_pool,
             debug,

@@ -5,6 +5,7 @@
 
 pub mod buffer;
 pub mod context;
+pub mod image;
 pub mod lbs;
 pub mod pipeline;
 pub mod shaders;
@@ -12,5 +13,6 @@ pub mod timing;
 
 pub use buffer::Buffer;
 pub use context::{Context, ContextOptions, DeviceChoice};
+pub use image::Image;
 pub use pipeline::{compute_barrier, Bind, ComputePipeline, TexelView};
 pub use timing::Timer;

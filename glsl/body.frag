@@ -1,0 +1,30 @@
+#version 450
+// Lambert shading with an ambient term; colour by body part: the suit in one
+// of the outfit colours, skin for head and hands, black boots, steel blades.
+layout(location = 0) in vec3 v_normal;
+layout(location = 1) flat in uint v_part;
+
+layout(push_constant) uniform Push {
+    mat4 view_proj;
+    vec4 origin;
+    vec4 light_dir;
+    uint outfit;
+} pc;
+
+layout(location = 0) out vec4 out_color;
+
+// Linear RGB (the colour attachment is sRGB, so the hardware encodes on write).
+const vec3 OUTFITS[4] = vec3[4](vec3(0.02, 0.08, 0.60), vec3(0.60, 0.03, 0.03),
+                                vec3(0.80, 0.45, 0.02), vec3(0.02, 0.02, 0.02));
+const vec3 SKIN = vec3(0.70, 0.45, 0.32);
+const vec3 BOOT = vec3(0.03, 0.03, 0.03);
+
+void main() {
+    // Part labels of the built-in body: head, torso, arms, hands, legs, feet, skates.
+    vec3 base = OUTFITS[pc.outfit % 4u];
+    if (v_part == 0u || v_part == 3u) base = SKIN;
+    if (v_part == 5u || v_part == 6u) base = BOOT;
+    vec3 n = normalize(v_normal);
+    float lambert = max(dot(n, normalize(pc.light_dir.xyz)), 0.0);
+    out_color = vec4(base * (0.25 + 0.75 * lambert), 1.0);
+}

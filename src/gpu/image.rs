@@ -1,0 +1,201 @@
+//! Images for the raster passes: colour and depth attachments (optionally
+//! multisampled) and their readback.
+
+use super::{Buffer, Context};
+use crate::{Error, Result};
+use ash::vk;
+use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
+use gpu_allocator::MemoryLocation;
+
+/// A 2D image with one view, its memory from the shared allocator.
+pub struct Image {
+    /// The Vulkan handle.
+    pub raw: vk::Image,
+    /// A view of the whole image.
+    pub view: vk::ImageView,
+    /// Pixel format.
+    pub format: vk::Format,
+    /// Size in pixels.
+    pub extent: vk::Extent2D,
+    /// Samples per pixel.
+    pub samples: vk::SampleCountFlags,
+    allocation: Option<Allocation>,
+    device: ash::Device,
+    allocator: super::context::SharedAllocator,
+}
+
+impl Image {
+    /// An image for rendering into (`usage` adds to the attachment usage).
+    pub fn new(
+        ctx: &Context,
+        name: &str,
+        format: vk::Format,
+        extent: vk::Extent2D,
+        samples: vk::SampleCountFlags,
+        usage: vk::ImageUsageFlags,
+    ) -> Result<Image> {
+        let d = &ctx.device;
+        let depth = is_depth(format);
+        let attach = if depth {
+            vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT
+        } else {
+            vk::ImageUsageFlags::COLOR_ATTACHMENT
+        };
+        let info = vk::ImageCreateInfo::default()
+            .image_type(vk::ImageType::TYPE_2D)
+            .format(format)
+            .extent(vk::Extent3D {
+                width: extent.width,
+                height: extent.height,
+                depth: 1,
+            })
+            .mip_levels(1)
+            .array_layers(1)
+            .samples(samples)
+            .tiling(vk::ImageTiling::OPTIMAL)
+            .usage(attach | usage)
+            .initial_layout(vk::ImageLayout::UNDEFINED);
+        let raw =
+            unsafe { d.create_image(&info, None) }.map_err(|e| Error::Gpu(format!("create image '{name}': {e}")))?;
+        let req = unsafe { d.get_image_memory_requirements(raw) };
+        let alloc = {
+            let mut g = ctx
+                .allocator
+                .lock()
+                .map_err(|_| Error::Gpu("allocator poisoned".into()))?;
+            g.as_mut()
+                .ok_or_else(|| Error::Gpu("allocator released".into()))?
+                .allocate(&AllocationCreateDesc {
+                    name,
+                    requirements: req,
+                    location: MemoryLocation::GpuOnly,
+                    linear: false,
+                    allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+                })
+        };
+        let alloc = match alloc {
+            Ok(a) => a,
+            Err(e) => {
+                unsafe { d.destroy_image(raw, None) };
+                return Err(Error::Gpu(format!("allocate image '{name}': {e}")));
+            }
+        };
+        unsafe { d.bind_image_memory(raw, alloc.memory(), alloc.offset()) }
+            .map_err(|e| Error::Gpu(format!("bind image memory '{name}': {e}")))?;
+        let aspect = if depth {
+            vk::ImageAspectFlags::DEPTH
+        } else {
+            vk::ImageAspectFlags::COLOR
+        };
+        let view = unsafe {
+            d.create_image_view(
+                &vk::ImageViewCreateInfo::default()
+                    .image(raw)
+                    .view_type(vk::ImageViewType::TYPE_2D)
+                    .format(format)
+                    .subresource_range(range(aspect)),
+                None,
+            )
+        }
+        .map_err(|e| Error::Gpu(format!("image view '{name}': {e}")))?;
+        Ok(Image {
+            raw,
+            view,
+            format,
+            extent,
+            samples,
+            allocation: Some(alloc),
+            device: d.clone(),
+            allocator: ctx.allocator.clone(),
+        })
+    }
+
+    /// The aspect of this image's format.
+    pub fn aspect(&self) -> vk::ImageAspectFlags {
+        if is_depth(self.format) {
+            vk::ImageAspectFlags::DEPTH
+        } else {
+            vk::ImageAspectFlags::COLOR
+        }
+    }
+
+    /// Records a layout transition with the given access/stage scopes.
+    #[allow(clippy::too_many_arguments)]
+    pub fn transition(
+        &self,
+        ctx: &Context,
+        cb: vk::CommandBuffer,
+        from: vk::ImageLayout,
+        to: vk::ImageLayout,
+        src_stage: vk::PipelineStageFlags,
+        src_access: vk::AccessFlags,
+        dst_stage: vk::PipelineStageFlags,
+        dst_access: vk::AccessFlags,
+    ) {
+        let b = [vk::ImageMemoryBarrier::default()
+            .old_layout(from)
+            .new_layout(to)
+            .src_access_mask(src_access)
+            .dst_access_mask(dst_access)
+            .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+            .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
+            .image(self.raw)
+            .subresource_range(range(self.aspect()))];
+        unsafe {
+            ctx.device
+                .cmd_pipeline_barrier(cb, src_stage, dst_stage, vk::DependencyFlags::empty(), &[], &[], &b)
+        };
+    }
+
+    /// Records a copy of this (single-sample, TRANSFER_SRC_OPTIMAL) colour image
+    /// into `dst`, tightly packed rows.
+    pub fn copy_to_buffer(&self, ctx: &Context, cb: vk::CommandBuffer, dst: &Buffer) {
+        let region = [vk::BufferImageCopy::default()
+            .image_subresource(vk::ImageSubresourceLayers {
+                aspect_mask: self.aspect(),
+                mip_level: 0,
+                base_array_layer: 0,
+                layer_count: 1,
+            })
+            .image_extent(vk::Extent3D {
+                width: self.extent.width,
+                height: self.extent.height,
+                depth: 1,
+            })];
+        unsafe {
+            ctx.device
+                .cmd_copy_image_to_buffer(cb, self.raw, vk::ImageLayout::TRANSFER_SRC_OPTIMAL, dst.raw, &region)
+        };
+    }
+}
+
+fn is_depth(f: vk::Format) -> bool {
+    matches!(
+        f,
+        vk::Format::D32_SFLOAT | vk::Format::D24_UNORM_S8_UINT | vk::Format::D16_UNORM
+    )
+}
+
+fn range(aspect: vk::ImageAspectFlags) -> vk::ImageSubresourceRange {
+    vk::ImageSubresourceRange {
+        aspect_mask: aspect,
+        base_mip_level: 0,
+        level_count: 1,
+        base_array_layer: 0,
+        layer_count: 1,
+    }
+}
+
+impl Drop for Image {
+    fn drop(&mut self) {
+        unsafe { self.device.destroy_image_view(self.view, None) };
+        if let Some(a) = self.allocation.take() {
+            if let Ok(mut g) = self.allocator.lock() {
+                if let Some(al) = g.as_mut() {
+                    let _ = al.free(a);
+                }
+            }
+        }
+        unsafe { self.device.destroy_image(self.raw, None) };
+    }
+}

@@ -1,0 +1,433 @@
+//! The body raster pass (glsl/body.vert, glsl/body.frag): draws a posed frame
+//! straight from the skinning pass's vertex and normal buffers (no host
+//! round-trip), with MSAA and reversed-Z depth, into an sRGB colour image.
+
+use super::camera::Camera;
+use crate::gpu::lbs::PosedBatch;
+use crate::gpu::{shaders, Buffer, Context, Image};
+use crate::{Error, Result};
+use ash::vk;
+use gpu_allocator::MemoryLocation;
+
+/// Push constants shared by both body shaders (std430 layout, 100 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct BodyPush {
+    /// Clip from positions relative to `origin` (column-major).
+    pub view_proj: [f32; 16],
+    /// xyz: the local origin (camera centre).
+    pub origin: [f32; 4],
+    /// xyz: direction towards the light.
+    pub light_dir: [f32; 4],
+    /// Suit colour index.
+    pub outfit: u32,
+}
+
+/// Colour format: 8-bit sRGB, so shaders write linear colour and PNGs get sRGB.
+pub const COLOR_FORMAT: vk::Format = vk::Format::R8G8B8A8_SRGB;
+/// Depth format: 32-bit float for reversed Z.
+pub const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
+/// Near plane, metres.
+pub const NEAR: f64 = 0.05;
+
+/// Mesh topology and labels for drawing a body model.
+pub struct BodyMesh {
+    index: Buffer,
+    index_count: u32,
+    parts: Buffer,
+    num_verts: usize,
+}
+
+impl BodyMesh {
+    /// Uploads the faces and per-vertex part labels (0 = head when absent).
+    pub fn new(ctx: &Context, faces: &[u32], part_labels: Option<&[u8]>, num_verts: usize) -> Result<BodyMesh> {
+        let index = Buffer::new(
+            ctx,
+            "body_index",
+            std::mem::size_of_val(faces) as u64,
+            vk::BufferUsageFlags::INDEX_BUFFER,
+            MemoryLocation::GpuOnly,
+        )?;
+        index.write(ctx, faces)?;
+        let labels: Vec<u32> = match part_labels {
+            Some(l) => l.iter().map(|&x| x as u32).collect(),
+            None => vec![1; num_verts],
+        };
+        let parts = Buffer::new(
+            ctx,
+            "body_parts",
+            (num_verts * 4) as u64,
+            vk::BufferUsageFlags::VERTEX_BUFFER,
+            MemoryLocation::GpuOnly,
+        )?;
+        parts.write(ctx, &labels)?;
+        Ok(BodyMesh {
+            index,
+            index_count: faces.len() as u32,
+            parts,
+            num_verts,
+        })
+    }
+}
+
+/// A graphics pipeline and the attachments for one image size.
+pub struct BodyRenderer {
+    pipeline: vk::Pipeline,
+    layout: vk::PipelineLayout,
+    color_ms: Option<Image>,
+    color: Image,
+    depth: Image,
+    readback: Buffer,
+    extent: vk::Extent2D,
+    device: ash::Device,
+}
+
+fn samples_flag(n: u32) -> Result<vk::SampleCountFlags> {
+    Ok(match n {
+        1 => vk::SampleCountFlags::TYPE_1,
+        2 => vk::SampleCountFlags::TYPE_2,
+        4 => vk::SampleCountFlags::TYPE_4,
+        8 => vk::SampleCountFlags::TYPE_8,
+        _ => return Err(Error::Invalid(format!("MSAA of {n} samples: expected 1, 2, 4 or 8"))),
+    })
+}
+
+impl BodyRenderer {
+    /// A renderer for `width`×`height` images with `msaa` samples per pixel.
+    pub fn new(ctx: &Context, width: u32, height: u32, msaa: u32) -> Result<BodyRenderer> {
+        if !ctx.dynamic_rendering {
+            return Err(Error::Gpu(
+                "rendering needs Vulkan 1.3 dynamic rendering, which this device lacks".into(),
+            ));
+        }
+        let samples = samples_flag(msaa)?;
+        let lim = &ctx.properties.limits;
+        if !lim.framebuffer_color_sample_counts.contains(samples)
+            || !lim.framebuffer_depth_sample_counts.contains(samples)
+        {
+            return Err(Error::Gpu(format!("the device does not render with {msaa}× MSAA")));
+        }
+        let d = &ctx.device;
+        let extent = vk::Extent2D { width, height };
+        let module = |name: &str| -> Result<vk::ShaderModule> {
+            let bytes = shaders::spirv(name)?;
+            let words: Vec<u32> = bytes
+                .chunks_exact(4)
+                .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect();
+            unsafe { d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&words), None) }
+                .map_err(|e| Error::Gpu(format!("{name}: {e}")))
+        };
+        let vs = module("body.vert")?;
+        let fs = module("body.frag")?;
+        let ranges = [vk::PushConstantRange::default()
+            .stage_flags(vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT)
+            .size(std::mem::size_of::<BodyPush>() as u32)];
+        let layout = unsafe {
+            d.create_pipeline_layout(
+                &vk::PipelineLayoutCreateInfo::default().push_constant_ranges(&ranges),
+                None,
+            )
+        }
+        .map_err(|e| Error::Gpu(format!("body pipeline layout: {e}")))?;
+        let stages = [
+            vk::PipelineShaderStageCreateInfo::default()
+                .stage(vk::ShaderStageFlags::VERTEX)
+                .module(vs)
+                .name(c"main"),
+            vk::PipelineShaderStageCreateInfo::default()
+                .stage(vk::ShaderStageFlags::FRAGMENT)
+                .module(fs)
+                .name(c"main"),
+        ];
+        let bindings = [
+            vk::VertexInputBindingDescription {
+                binding: 0,
+                stride: 12,
+                input_rate: vk::VertexInputRate::VERTEX,
+            },
+            vk::VertexInputBindingDescription {
+                binding: 1,
+                stride: 12,
+                input_rate: vk::VertexInputRate::VERTEX,
+            },
+            vk::VertexInputBindingDescription {
+                binding: 2,
+                stride: 4,
+                input_rate: vk::VertexInputRate::VERTEX,
+            },
+        ];
+        let attrs = [
+            vk::VertexInputAttributeDescription {
+                location: 0,
+                binding: 0,
+                format: vk::Format::R32G32B32_SFLOAT,
+                offset: 0,
+            },
+            vk::VertexInputAttributeDescription {
+                location: 1,
+                binding: 1,
+                format: vk::Format::R32G32B32_SFLOAT,
+                offset: 0,
+            },
+            vk::VertexInputAttributeDescription {
+                location: 2,
+                binding: 2,
+                format: vk::Format::R32_UINT,
+                offset: 0,
+            },
+        ];
+        let vi = vk::PipelineVertexInputStateCreateInfo::default()
+            .vertex_binding_descriptions(&bindings)
+            .vertex_attribute_descriptions(&attrs);
+        let ia = vk::PipelineInputAssemblyStateCreateInfo::default().topology(vk::PrimitiveTopology::TRIANGLE_LIST);
+        let viewport = [vk::Viewport {
+            x: 0.0,
+            y: 0.0,
+            width: width as f32,
+            height: height as f32,
+            min_depth: 0.0,
+            max_depth: 1.0,
+        }];
+        let scissor = [vk::Rect2D {
+            offset: vk::Offset2D { x: 0, y: 0 },
+            extent,
+        }];
+        let vp = vk::PipelineViewportStateCreateInfo::default()
+            .viewports(&viewport)
+            .scissors(&scissor);
+        // Meshes are counter-clockwise seen from outside in a Y-up world; the
+        // camera's y-down image mirrors that, so front faces are clockwise here.
+        let rs = vk::PipelineRasterizationStateCreateInfo::default()
+            .polygon_mode(vk::PolygonMode::FILL)
+            .cull_mode(vk::CullModeFlags::BACK)
+            .front_face(vk::FrontFace::CLOCKWISE)
+            .line_width(1.0);
+        let ms = vk::PipelineMultisampleStateCreateInfo::default().rasterization_samples(samples);
+        let ds = vk::PipelineDepthStencilStateCreateInfo::default()
+            .depth_test_enable(true)
+            .depth_write_enable(true)
+            .depth_compare_op(vk::CompareOp::GREATER);
+        let blend = [vk::PipelineColorBlendAttachmentState::default().color_write_mask(vk::ColorComponentFlags::RGBA)];
+        let cb = vk::PipelineColorBlendStateCreateInfo::default().attachments(&blend);
+        let formats = [COLOR_FORMAT];
+        let mut rendering = vk::PipelineRenderingCreateInfo::default()
+            .color_attachment_formats(&formats)
+            .depth_attachment_format(DEPTH_FORMAT);
+        let info = [vk::GraphicsPipelineCreateInfo::default()
+            .stages(&stages)
+            .vertex_input_state(&vi)
+            .input_assembly_state(&ia)
+            .viewport_state(&vp)
+            .rasterization_state(&rs)
+            .multisample_state(&ms)
+            .depth_stencil_state(&ds)
+            .color_blend_state(&cb)
+            .layout(layout)
+            .push_next(&mut rendering)];
+        let pipeline = unsafe { d.create_graphics_pipelines(vk::PipelineCache::null(), &info, None) }
+            .map_err(|(_, e)| Error::Gpu(format!("body graphics pipeline: {e}")))?[0];
+        unsafe {
+            d.destroy_shader_module(vs, None);
+            d.destroy_shader_module(fs, None);
+        }
+        let one = vk::SampleCountFlags::TYPE_1;
+        let color_ms = if samples != one {
+            Some(Image::new(
+                ctx,
+                "color_ms",
+                COLOR_FORMAT,
+                extent,
+                samples,
+                vk::ImageUsageFlags::TRANSIENT_ATTACHMENT,
+            )?)
+        } else {
+            None
+        };
+        let color = Image::new(
+            ctx,
+            "color",
+            COLOR_FORMAT,
+            extent,
+            one,
+            vk::ImageUsageFlags::TRANSFER_SRC,
+        )?;
+        let depth = Image::new(
+            ctx,
+            "depth",
+            DEPTH_FORMAT,
+            extent,
+            samples,
+            vk::ImageUsageFlags::empty(),
+        )?;
+        let readback = Buffer::new(
+            ctx,
+            "color_readback",
+            (width * height * 4) as u64,
+            vk::BufferUsageFlags::empty(),
+            MemoryLocation::GpuToCpu,
+        )?;
+        Ok(BodyRenderer {
+            pipeline,
+            layout,
+            color_ms,
+            color,
+            depth,
+            readback,
+            extent,
+            device: d.clone(),
+        })
+    }
+
+    /// Renders frame `frame` of a posed batch (which must have normals) seen by
+    /// `camera`; returns RGBA8 sRGB pixels, rows top to bottom.
+    pub fn render(
+        &self,
+        ctx: &Context,
+        mesh: &BodyMesh,
+        posed: &PosedBatch,
+        frame: usize,
+        camera: &Camera,
+        outfit: u32,
+    ) -> Result<Vec<u8>> {
+        if camera.width != self.extent.width || camera.height != self.extent.height {
+            return Err(Error::Invalid(format!(
+                "camera is {}×{}, the renderer {}×{}",
+                camera.width, camera.height, self.extent.width, self.extent.height
+            )));
+        }
+        let normals = posed
+            .normals
+            .as_ref()
+            .ok_or_else(|| Error::Invalid("the posed batch has no normals".into()))?;
+        if frame >= posed.num_frames {
+            return Err(Error::Invalid(format!(
+                "frame {frame} of a batch of {}",
+                posed.num_frames
+            )));
+        }
+        let o = camera.centre();
+        let push = BodyPush {
+            view_proj: camera.view_proj_relative(NEAR),
+            origin: [o.x as f32, o.y as f32, o.z as f32, 0.0],
+            light_dir: [0.3, 0.9, 0.4, 0.0],
+            outfit,
+        };
+        let offset = (frame * mesh.num_verts * 12) as u64;
+        let d = &self.device;
+        ctx.submit_and_wait(|cb| unsafe {
+            use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+            let target = self.color_ms.as_ref().unwrap_or(&self.color);
+            target.transition(
+                ctx,
+                cb,
+                L::UNDEFINED,
+                L::COLOR_ATTACHMENT_OPTIMAL,
+                S::TOP_OF_PIPE,
+                A::empty(),
+                S::COLOR_ATTACHMENT_OUTPUT,
+                A::COLOR_ATTACHMENT_WRITE,
+            );
+            if self.color_ms.is_some() {
+                self.color.transition(
+                    ctx,
+                    cb,
+                    L::UNDEFINED,
+                    L::COLOR_ATTACHMENT_OPTIMAL,
+                    S::TOP_OF_PIPE,
+                    A::empty(),
+                    S::COLOR_ATTACHMENT_OUTPUT,
+                    A::COLOR_ATTACHMENT_WRITE,
+                );
+            }
+            self.depth.transition(
+                ctx,
+                cb,
+                L::UNDEFINED,
+                L::DEPTH_ATTACHMENT_OPTIMAL,
+                S::TOP_OF_PIPE,
+                A::empty(),
+                S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
+                A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
+            );
+            let mut color_att = vk::RenderingAttachmentInfo::default()
+                .image_view(target.view)
+                .image_layout(L::COLOR_ATTACHMENT_OPTIMAL)
+                .load_op(vk::AttachmentLoadOp::CLEAR)
+                .store_op(vk::AttachmentStoreOp::STORE)
+                .clear_value(vk::ClearValue {
+                    color: vk::ClearColorValue {
+                        float32: [0.8, 0.82, 0.85, 1.0],
+                    },
+                });
+            if self.color_ms.is_some() {
+                color_att = color_att
+                    .resolve_mode(vk::ResolveModeFlags::AVERAGE)
+                    .resolve_image_view(self.color.view)
+                    .resolve_image_layout(L::COLOR_ATTACHMENT_OPTIMAL)
+                    .store_op(vk::AttachmentStoreOp::DONT_CARE);
+            }
+            let color_atts = [color_att];
+            let depth_att = vk::RenderingAttachmentInfo::default()
+                .image_view(self.depth.view)
+                .image_layout(L::DEPTH_ATTACHMENT_OPTIMAL)
+                .load_op(vk::AttachmentLoadOp::CLEAR)
+                .store_op(vk::AttachmentStoreOp::DONT_CARE)
+                .clear_value(vk::ClearValue {
+                    depth_stencil: vk::ClearDepthStencilValue { depth: 0.0, stencil: 0 },
+                });
+            let info = vk::RenderingInfo::default()
+                .render_area(vk::Rect2D {
+                    offset: vk::Offset2D { x: 0, y: 0 },
+                    extent: self.extent,
+                })
+                .layer_count(1)
+                .color_attachments(&color_atts)
+                .depth_attachment(&depth_att);
+            d.cmd_begin_rendering(cb, &info);
+            d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, self.pipeline);
+            d.cmd_push_constants(
+                cb,
+                self.layout,
+                vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+                0,
+                bytemuck::bytes_of(&push),
+            );
+            d.cmd_bind_vertex_buffers(
+                cb,
+                0,
+                &[posed.verts.raw, normals.raw, mesh.parts.raw],
+                &[offset, offset, 0],
+            );
+            d.cmd_bind_index_buffer(cb, mesh.index.raw, 0, vk::IndexType::UINT32);
+            d.cmd_draw_indexed(cb, mesh.index_count, 1, 0, 0, 0);
+            d.cmd_end_rendering(cb);
+            self.color.transition(
+                ctx,
+                cb,
+                L::COLOR_ATTACHMENT_OPTIMAL,
+                L::TRANSFER_SRC_OPTIMAL,
+                S::COLOR_ATTACHMENT_OUTPUT,
+                A::COLOR_ATTACHMENT_WRITE,
+                S::TRANSFER,
+                A::TRANSFER_READ,
+            );
+            self.color.copy_to_buffer(ctx, cb, &self.readback);
+            let mb = [vk::MemoryBarrier::default()
+                .src_access_mask(A::TRANSFER_WRITE)
+                .dst_access_mask(A::HOST_READ)];
+            d.cmd_pipeline_barrier(cb, S::TRANSFER, S::HOST, vk::DependencyFlags::empty(), &mb, &[], &[]);
+        })?;
+        self.readback
+            .read::<u8>(ctx, (self.extent.width * self.extent.height * 4) as usize)
+    }
+}
+
+impl Drop for BodyRenderer {
+    fn drop(&mut self) {
+        unsafe {
+            self.device.destroy_pipeline(self.pipeline, None);
+            self.device.destroy_pipeline_layout(self.layout, None);
+        }
+    }
+}

@@ -1,0 +1,7 @@
+//! Rendering: cameras and the raster passes that draw posed bodies.
+
+pub mod body_pass;
+pub mod camera;
+
+pub use body_pass::{BodyMesh, BodyRenderer};
+pub use camera::Camera;

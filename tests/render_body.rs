@@ -1,0 +1,107 @@
+//! The body raster pass: the silhouette lands where the camera model projects
+//! the f64 reference vertices, the output is deterministic, and it runs clean
+//! under the validation layer.
+
+mod common;
+
+use glam::DVec3;
+use odah::body::{lbs, DefaultBodyOptions, PoseParams};
+use odah::gpu::lbs::{SkinOptions, Skinner};
+use odah::render::{BodyMesh, BodyRenderer, Camera};
+
+fn is_background(p: &[u8]) -> bool {
+    // The clear colour (0.8, 0.82, 0.85) in sRGB; anything else is body.
+    let clear = [231u8, 232, 237];
+    p.iter().zip(clear).all(|(&a, b)| (a as i32 - b as i32).abs() <= 2)
+}
+
+#[test]
+fn silhouette_matches_projected_reference_vertices() {
+    let m = odah::body::default_body(&DefaultBodyOptions {
+        target_vertices: 6000,
+        ..Default::default()
+    });
+    let ctx = common::gpu();
+    let mut rng = common::Rng(11);
+    let params = PoseParams {
+        betas: (0..m.num_betas).map(|_| rng.uniform(-1.0, 1.0)).collect(),
+        poses: vec![(0..m.num_joints)
+            .map(|_| [0; 3].map(|_| rng.uniform(-0.5, 0.5)))
+            .collect()],
+        transl: vec![[0.3, -0.1, 0.2]],
+    };
+    let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
+    let subject = skinner.subject(&ctx, &params.betas).unwrap();
+    let posed = skinner.pose(&ctx, &subject, &params, false).unwrap();
+    let mesh = BodyMesh::new(&ctx, &m.faces, m.part_labels.as_deref(), m.num_verts).unwrap();
+    let (w, h) = (320u32, 240u32);
+    let cam = Camera::look_at(
+        DVec3::new(2.5, 0.3, 4.0),
+        DVec3::new(0.3, -0.2, 0.2),
+        DVec3::Y,
+        35.0,
+        36.0,
+        w,
+        h,
+    );
+    let (cv, _) = lbs::pose_batch(&m, &params, true);
+    // An independent coverage reference: every projected triangle rasterised on
+    // the CPU at pixel centres (the silhouette of a closed mesh is the union of
+    // all its triangles, so winding does not matter here).
+    let uv: Vec<(f64, f64)> = cv
+        .chunks(3)
+        .map(|p| {
+            let (u, v, _) = cam.project(DVec3::new(p[0], p[1], p[2])).unwrap();
+            (u, v)
+        })
+        .collect();
+    let mut reference = vec![false; (w * h) as usize];
+    for t in m.faces.chunks(3) {
+        let [a, b, c] = [uv[t[0] as usize], uv[t[1] as usize], uv[t[2] as usize]];
+        let area = (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        let (xa, xb) = (
+            a.0.min(b.0).min(c.0).floor().max(0.0) as u32,
+            a.0.max(b.0).max(c.0).ceil().min(w as f64) as u32,
+        );
+        let (ya, yb) = (
+            a.1.min(b.1).min(c.1).floor().max(0.0) as u32,
+            a.1.max(b.1).max(c.1).ceil().min(h as f64) as u32,
+        );
+        for y in ya..yb {
+            for x in xa..xb {
+                let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+                let e = |p: (f64, f64), q: (f64, f64)| ((q.0 - p.0) * (py - p.1) - (q.1 - p.1) * (px - p.0)) / area;
+                if e(a, b) >= 0.0 && e(b, c) >= 0.0 && e(c, a) >= 0.0 {
+                    reference[(y * w + x) as usize] = true;
+                }
+            }
+        }
+    }
+    let ref_count = reference.iter().filter(|&&c| c).count();
+    assert!(ref_count > 500, "reference silhouette has only {ref_count} pixels");
+    for msaa in [1, 4] {
+        let r = BodyRenderer::new(&ctx, w, h, msaa).unwrap();
+        let img = r.render(&ctx, &mesh, &posed, 0, &cam, 0).unwrap();
+        let again = r.render(&ctx, &mesh, &posed, 0, &cam, 0).unwrap();
+        assert!(img == again, "msaa {msaa}: two renders differ");
+        let gpu: Vec<bool> = img.chunks(4).map(|p| !is_background(&p[..3])).collect();
+        let differ = gpu.iter().zip(&reference).filter(|(a, b)| a != b).count();
+        // At 1 sample per pixel only pixels whose centre lies on an edge may
+        // differ; with 4× MSAA, partly covered edge pixels blend and count too.
+        let allowed = if msaa == 1 { ref_count / 100 } else { ref_count / 10 };
+        assert!(
+            differ <= allowed,
+            "msaa {msaa}: {differ} of {ref_count} silhouette pixels differ from the reference"
+        );
+        if msaa == 4 {
+            // MSAA only adds partial coverage at edges: every reference pixel is drawn.
+            let missing = reference.iter().zip(&gpu).filter(|(r, g)| **r && !**g).count();
+            assert!(missing <= ref_count / 200, "msaa 4 misses {missing} reference pixels");
+        }
+        eprintln!("msaa {msaa}: {differ} of {ref_count} pixels differ from the CPU coverage reference");
+    }
+    common::assert_clean(&ctx);
+}
