@@ -4,11 +4,11 @@
 //! (lavapipe and integrated GPUs: staging would only add a copy) and go through a
 //! staging buffer and `vkCmdCopyBuffer` when it is not (discrete GPUs).
 
-use super::context::SharedAllocator;
+use super::context::{free_allocation, SharedAllocator};
 use super::Context;
 use crate::{Error, Result};
 use ash::vk;
-use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
+use gpu_allocator::vulkan::Allocation;
 use gpu_allocator::MemoryLocation;
 
 /// A storage buffer and its memory.
@@ -50,25 +50,11 @@ impl Buffer {
         }
         .map_err(|e| Error::Gpu(format!("create buffer '{name}' ({size} bytes): {e}")))?;
         let req = unsafe { d.get_buffer_memory_requirements(raw) };
-        let mut guard = ctx
-            .allocator
-            .lock()
-            .map_err(|_| Error::Gpu("allocator poisoned".into()))?;
-        let alloc = guard
-            .as_mut()
-            .ok_or_else(|| Error::Gpu("allocator already released".into()))?
-            .allocate(&AllocationCreateDesc {
-                name,
-                requirements: req,
-                location,
-                linear: true,
-                allocation_scheme: AllocationScheme::GpuAllocatorManaged,
-            });
-        let alloc = match alloc {
+        let alloc = match ctx.allocate(name, req, location, true) {
             Ok(a) => a,
             Err(e) => {
                 unsafe { d.destroy_buffer(raw, None) };
-                return Err(Error::Gpu(format!("allocate '{name}' ({size} bytes): {e}")));
+                return Err(e);
             }
         };
         unsafe { d.bind_buffer_memory(raw, alloc.memory(), alloc.offset()) }
@@ -177,11 +163,7 @@ impl Buffer {
 impl Drop for Buffer {
     fn drop(&mut self) {
         if let Some(a) = self.allocation.take() {
-            if let Ok(mut g) = self.allocator.lock() {
-                if let Some(al) = g.as_mut() {
-                    let _ = al.free(a);
-                }
-            }
+            free_allocation(&self.allocator, a);
             unsafe { self.device.destroy_buffer(self.raw, None) };
         }
     }

@@ -100,6 +100,15 @@ fn kind_rank(t: vk::PhysicalDeviceType) -> u32 {
 /// The allocator, shared by the context and every buffer made from it.
 pub type SharedAllocator = Arc<Mutex<Option<Allocator>>>;
 
+/// Returns an allocation to a shared allocator (a no-op once it is released).
+pub fn free_allocation(allocator: &SharedAllocator, a: gpu_allocator::vulkan::Allocation) {
+    if let Ok(mut g) = allocator.lock() {
+        if let Some(al) = g.as_mut() {
+            let _ = al.free(a);
+        }
+    }
+}
+
 /// The live Vulkan state every pass is recorded against.
 pub struct Context {
     /// Kept alive: the loaded Vulkan library.
@@ -392,6 +401,31 @@ impl Context {
             debug,
             validation_errors,
         })
+    }
+
+    /// Memory for a buffer or image from the shared allocator. Buffers are
+    /// `linear`; optimal-tiling images are not (the allocator keeps them apart).
+    pub fn allocate(
+        &self,
+        name: &str,
+        requirements: vk::MemoryRequirements,
+        location: gpu_allocator::MemoryLocation,
+        linear: bool,
+    ) -> Result<gpu_allocator::vulkan::Allocation> {
+        let mut g = self
+            .allocator
+            .lock()
+            .map_err(|_| Error::Gpu("allocator poisoned".into()))?;
+        g.as_mut()
+            .ok_or_else(|| Error::Gpu("allocator already released".into()))?
+            .allocate(&gpu_allocator::vulkan::AllocationCreateDesc {
+                name,
+                requirements,
+                location,
+                linear,
+                allocation_scheme: gpu_allocator::vulkan::AllocationScheme::GpuAllocatorManaged,
+            })
+            .map_err(|e| Error::Gpu(format!("allocate '{name}' ({} bytes): {e}", requirements.size)))
     }
 
     /// The device's name as the driver reports it.

@@ -4,7 +4,7 @@
 use super::{Buffer, Context};
 use crate::{Error, Result};
 use ash::vk;
-use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
+use gpu_allocator::vulkan::Allocation;
 use gpu_allocator::MemoryLocation;
 
 /// A 2D image with one view, its memory from the shared allocator.
@@ -58,26 +58,11 @@ impl Image {
         let raw =
             unsafe { d.create_image(&info, None) }.map_err(|e| Error::Gpu(format!("create image '{name}': {e}")))?;
         let req = unsafe { d.get_image_memory_requirements(raw) };
-        let alloc = {
-            let mut g = ctx
-                .allocator
-                .lock()
-                .map_err(|_| Error::Gpu("allocator poisoned".into()))?;
-            g.as_mut()
-                .ok_or_else(|| Error::Gpu("allocator released".into()))?
-                .allocate(&AllocationCreateDesc {
-                    name,
-                    requirements: req,
-                    location: MemoryLocation::GpuOnly,
-                    linear: false,
-                    allocation_scheme: AllocationScheme::GpuAllocatorManaged,
-                })
-        };
-        let alloc = match alloc {
+        let alloc = match ctx.allocate(name, req, MemoryLocation::GpuOnly, false) {
             Ok(a) => a,
             Err(e) => {
                 unsafe { d.destroy_image(raw, None) };
-                return Err(Error::Gpu(format!("allocate image '{name}': {e}")));
+                return Err(e);
             }
         };
         unsafe { d.bind_image_memory(raw, alloc.memory(), alloc.offset()) }
@@ -190,11 +175,7 @@ impl Drop for Image {
     fn drop(&mut self) {
         unsafe { self.device.destroy_image_view(self.view, None) };
         if let Some(a) = self.allocation.take() {
-            if let Ok(mut g) = self.allocator.lock() {
-                if let Some(al) = g.as_mut() {
-                    let _ = al.free(a);
-                }
-            }
+            super::context::free_allocation(&self.allocator, a);
         }
         unsafe { self.device.destroy_image(self.raw, None) };
     }

@@ -318,27 +318,23 @@ impl BodyRenderer {
         ctx.submit_and_wait(|cb| unsafe {
             use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
             let target = self.color_ms.as_ref().unwrap_or(&self.color);
-            target.transition(
-                ctx,
-                cb,
-                L::UNDEFINED,
-                L::COLOR_ATTACHMENT_OPTIMAL,
-                S::TOP_OF_PIPE,
-                A::empty(),
-                S::COLOR_ATTACHMENT_OUTPUT,
-                A::COLOR_ATTACHMENT_WRITE,
-            );
-            if self.color_ms.is_some() {
-                self.color.transition(
+            // Every attachment starts the frame fresh (its old content is cleared).
+            let fresh_color = |img: &Image| {
+                let (stage, access) = (S::COLOR_ATTACHMENT_OUTPUT, A::COLOR_ATTACHMENT_WRITE);
+                img.transition(
                     ctx,
                     cb,
                     L::UNDEFINED,
                     L::COLOR_ATTACHMENT_OPTIMAL,
                     S::TOP_OF_PIPE,
                     A::empty(),
-                    S::COLOR_ATTACHMENT_OUTPUT,
-                    A::COLOR_ATTACHMENT_WRITE,
+                    stage,
+                    access,
                 );
+            };
+            fresh_color(target);
+            if self.color_ms.is_some() {
+                fresh_color(&self.color);
             }
             self.depth.transition(
                 ctx,
