@@ -36,8 +36,7 @@ impl Buffer {
         let usage = usage
             | vk::BufferUsageFlags::TRANSFER_SRC
             | vk::BufferUsageFlags::TRANSFER_DST
-            | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER
-            | vk::BufferUsageFlags::STORAGE_TEXEL_BUFFER;
+            | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER;
         let d = &ctx.device;
         let raw = unsafe {
             d.create_buffer(
