@@ -3,7 +3,9 @@
 //!
 //! The library is cut by responsibility: [`gpu`] owns Vulkan, [`formats`] reads and
 //! writes the files people already use, [`body`] holds body models and skinning,
-//! [`skeleton`] the OpenSim models and their kinematics.
+//! [`skeleton`] the OpenSim models and their kinematics, [`ik`] inverse
+//! kinematics on them (with [`solve`], the damped least squares) and
+//! [`metrics`] the method's accuracy metrics and trial selection.
 #![warn(missing_docs)]
 
 pub mod body;
@@ -11,6 +13,11 @@ pub mod commands;
 pub mod error;
 pub mod formats;
 pub mod gpu;
+pub mod ik;
+pub mod metrics;
 pub mod skeleton;
+pub mod solve;
+
+pub(crate) mod setup_xml;
 
 pub use error::{Error, Result};

@@ -1,0 +1,180 @@
+//! The logic of `odah ik`: read the setup (or take files directly), solve,
+//! write OpenSim's outputs, and report timing and the method's metrics.
+
+use super::{frames_in_range, output, solve_trial, IkModel, IkSetup, IkTasks, TaskSet, TrialSolution};
+use crate::formats::{osim, trc};
+use crate::metrics;
+use crate::solve::LmSettings;
+use crate::{Error, Result};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// Overrides of what the setup file says (all optional; without a setup
+/// file the model, marker file and output must be given).
+#[derive(Debug, Clone, Default)]
+pub struct IkOptions {
+    /// Model instead of `model_file`.
+    pub model: Option<PathBuf>,
+    /// Marker trajectories instead of `marker_file`.
+    pub marker_file: Option<PathBuf>,
+    /// Output motion instead of `output_motion_file`.
+    pub output_motion: Option<PathBuf>,
+    /// Marker-error file (default: OpenSim's `<results_directory>/<name>_ik_marker_errors.sto`).
+    pub errors_file: Option<PathBuf>,
+    /// Model marker locations file (default: OpenSim's name when the setup asks for it).
+    pub locations_file: Option<PathBuf>,
+    /// JSON report.
+    pub report: Option<PathBuf>,
+    /// Solver settings (default: converged far below OpenSim's 1e-8).
+    pub settings: Option<LmSettings>,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Serialize)]
+pub struct IkReport {
+    /// Frames solved.
+    pub frames: usize,
+    /// Marker tasks used.
+    pub markers: usize,
+    /// Solve time (s), excluding file I/O.
+    pub solve_seconds: f64,
+    /// Frames per second of the solve.
+    pub frames_per_second: f64,
+    /// Mean solver proposals per frame.
+    pub mean_iterations: f64,
+    /// Frames that hit the iteration limit.
+    pub unconverged_frames: usize,
+    /// Eq. 2 of the method (m).
+    pub total_rmse: f64,
+    /// Mean over frames of OpenSim's marker_error_RMS (m).
+    pub mean_marker_error_rms: f64,
+    /// Largest marker error over the trial (m).
+    pub max_marker_error: f64,
+    /// Selection with the method's default limits.
+    pub selection: metrics::Decision,
+    /// Files written.
+    pub written: Vec<PathBuf>,
+}
+
+/// Runs IK as the setup file (if any) and the overrides say. Without a
+/// setup, every marker in both the model and the data is a task of weight 1.
+pub fn run_ik(setup: Option<&Path>, opts: &IkOptions) -> Result<IkReport> {
+    let setup = setup.map(IkSetup::read).transpose()?;
+    let need = |o: &Option<PathBuf>, s: Option<&PathBuf>, what: &str| -> Result<PathBuf> {
+        o.clone().or_else(|| s.cloned()).ok_or_else(|| {
+            Error::Invalid(format!(
+                "no {what}: give it on the command line or in the setup's <{}>",
+                match what {
+                    "model" => "model_file",
+                    "marker file" => "marker_file",
+                    _ => "output_motion_file",
+                }
+            ))
+        })
+    };
+    let st = setup.as_ref();
+    let model_path = need(&opts.model, st.and_then(|s| s.model_file.as_ref()), "model")?;
+    let trc_path = need(
+        &opts.marker_file,
+        st.and_then(|s| s.marker_file.as_ref()),
+        "marker file",
+    )?;
+    let out = need(
+        &opts.output_motion,
+        st.and_then(|s| s.output_motion_file.as_ref()),
+        "output motion",
+    )?;
+    let model = osim::read_osim(&model_path)?;
+    let data = trc::read_trc(&trc_path)?;
+    let ik = IkModel::new(model)?;
+    let ts = match st {
+        Some(s) => s.tasks.clone(),
+        None => TaskSet {
+            markers: ik
+                .model
+                .markers
+                .iter()
+                .map(|m| super::setup::MarkerTaskSpec {
+                    name: m.name.clone(),
+                    apply: true,
+                    weight: 1.0,
+                })
+                .collect(),
+            coordinates: vec![],
+        },
+    };
+    let tasks = IkTasks::resolve(&ik, &ts, &data.markers).map_err(|e| match e {
+        Error::Invalid(m) => Error::Invalid(format!("{} with {}: {m}", model_path.display(), trc_path.display())),
+        e => e,
+    })?;
+    let frames = frames_in_range(&data, st.and_then(|s| s.time_range));
+    if frames.is_empty() {
+        return Err(Error::Invalid(format!(
+            "{}: no frame lies in the time range {:?}",
+            trc_path.display(),
+            st.and_then(|s| s.time_range)
+        )));
+    }
+    let settings = opts.settings.clone().unwrap_or_default();
+    let t0 = std::time::Instant::now();
+    let sol = solve_trial(&ik, &tasks, &data, &frames, None, &settings)?;
+    let secs = t0.elapsed().as_secs_f64();
+
+    let mut written = Vec::new();
+    output::write_motion(&out, &ik.model, &sol)?;
+    written.push(out.clone());
+    let results_dir = st.map(|s| s.results_directory.clone());
+    let name = st.map(|s| s.name.clone()).unwrap_or_else(|| {
+        out.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "ik".into())
+    });
+    let default_in = |suffix: &str| -> PathBuf {
+        let dir = results_dir
+            .clone()
+            .unwrap_or_else(|| out.parent().map(Path::to_path_buf).unwrap_or_default());
+        dir.join(format!("{name}{suffix}"))
+    };
+    let errors = opts.errors_file.clone().or_else(|| {
+        st.map_or(true, |s| s.report_errors)
+            .then(|| default_in("_ik_marker_errors.sto"))
+    });
+    if let Some(p) = errors {
+        output::write_marker_errors(&p, &sol)?;
+        written.push(p);
+    }
+    let locations = opts.locations_file.clone().or_else(|| {
+        st.is_some_and(|s| s.report_marker_locations)
+            .then(|| default_in("_ik_model_marker_locations.sto"))
+    });
+    if let Some(p) = locations {
+        output::write_marker_locations(&p, &sol)?;
+        written.push(p);
+    }
+    let report = summarise(&sol, secs, written);
+    if let Some(p) = &opts.report {
+        let json = serde_json::to_string_pretty(&report).map_err(|e| Error::Invalid(e.to_string()))?;
+        crate::formats::atomic_write(p, |w| std::io::Write::write_all(w, json.as_bytes()))?;
+    }
+    Ok(report)
+}
+
+/// Metrics and timing of a solved trial.
+pub fn summarise(sol: &TrialSolution, secs: f64, written: Vec<PathBuf>) -> IkReport {
+    let res: Vec<Vec<[f64; 3]>> = sol.frames.iter().map(|f| f.residuals.clone()).collect();
+    let per = metrics::marker_rmse(&res);
+    let n = sol.frames.len().max(1) as f64;
+    IkReport {
+        frames: sol.frames.len(),
+        markers: sol.markers.len(),
+        solve_seconds: secs,
+        frames_per_second: sol.frames.len() as f64 / secs.max(1e-12),
+        mean_iterations: sol.frames.iter().map(|f| f.iterations as f64).sum::<f64>() / n,
+        unconverged_frames: sol.frames.iter().filter(|f| !f.converged).count(),
+        total_rmse: metrics::total_rmse(&per),
+        mean_marker_error_rms: sol.frames.iter().map(|f| f.errors.rms).sum::<f64>() / n,
+        max_marker_error: sol.frames.iter().map(|f| f.errors.max).fold(0.0, f64::max),
+        selection: metrics::select(&sol.markers, &res, &metrics::SelectionCriteria::default()),
+        written,
+    }
+}

@@ -1,0 +1,487 @@
+//! Inverse kinematics as OpenSim's InverseKinematicsTool solves it, on the
+//! CPU in f64 (the reference any faster path is checked against).
+//!
+//! Per frame: minimise `Σ wᵢ‖pᵢ(q) − mᵢ‖² + Σ w_c (q_c − v_c)²` over the
+//! markers that have data in that frame and the coordinate tasks, where
+//! * couplers are hard constraints: dependent coordinates follow their
+//!   independent one and are not parameters (the FK Jacobian folds them in);
+//! * locked coordinates are not parameters (FK holds them at their value);
+//! * clamped coordinates are box-bounded (active-set LM, [`crate::solve`]);
+//! * each frame starts from the previous frame's solution, the first from
+//!   the model's default pose — OpenSim's warm start, which decides which
+//!   local minimum a frame lands in.
+//!
+//! [`IkModel`] + [`IkTasks`] + one frame's targets form [`FrameProblem`], the
+//! per-frame least-squares problem. It exposes residuals and Jacobian rows
+//! ([`FrameProblem::residuals_and_jacobian`]) and normal equations, so a
+//! batched device pass can produce the same `JᵀJ`/`Jᵀr` for many frames and
+//! let [`crate::solve::LmState`] do the damped solves.
+
+pub mod cli;
+pub mod output;
+pub mod setup;
+
+use crate::formats::trc::Trc;
+use crate::skeleton::{KinematicProgram, Model};
+use crate::solve::{self, Bounds, LmSettings, NormalEquations, NormalSource, Status};
+use crate::{Error, Result};
+pub use setup::{CoordinateValue, IkSetup, TaskSet};
+
+/// The model prepared for IK: which coordinates are parameters and their bounds.
+#[derive(Debug, Clone)]
+pub struct IkModel {
+    /// The model.
+    pub model: Model,
+    /// Its kinematic program.
+    pub prog: KinematicProgram,
+    /// Coordinates that are IK parameters (not locked, not coupler-dependent).
+    pub free: Vec<usize>,
+    /// Bounds on the parameters (clamped coordinates' ranges, else ±∞).
+    pub bounds: Bounds,
+}
+
+impl IkModel {
+    /// Prepares `model`; fails when its kinematics cannot be evaluated.
+    pub fn new(model: Model) -> Result<IkModel> {
+        let prog = KinematicProgram::new(&model)?;
+        let dependent: Vec<usize> = prog.couplers.iter().map(|c| c.dependent).collect();
+        let free: Vec<usize> = (0..model.coordinates.len())
+            .filter(|&i| !model.coordinates[i].locked && !dependent.contains(&i))
+            .collect();
+        let mut bounds = Bounds::unbounded(free.len());
+        for (k, &i) in free.iter().enumerate() {
+            let c = &model.coordinates[i];
+            if c.clamped {
+                let [lo, hi] = c.range;
+                if !(lo <= hi) {
+                    return Err(Error::Invalid(format!(
+                        "coordinate '{}' is clamped to an empty range [{lo}, {hi}]",
+                        c.name
+                    )));
+                }
+                bounds.lo[k] = lo;
+                bounds.hi[k] = hi;
+            }
+        }
+        Ok(IkModel {
+            model,
+            prog,
+            free,
+            bounds,
+        })
+    }
+
+    /// Full coordinate vector (couplers and locks applied) from parameters.
+    pub fn coordinates(&self, x: &[f64]) -> Vec<f64> {
+        let mut q = self.model.default_coordinates();
+        for (k, &i) in self.free.iter().enumerate() {
+            q[i] = x[k];
+        }
+        self.prog.apply_couplers(&mut q);
+        q
+    }
+
+    /// Parameters of a full coordinate vector.
+    pub fn parameters(&self, q: &[f64]) -> Vec<f64> {
+        self.free.iter().map(|&i| q[i]).collect()
+    }
+}
+
+/// A marker task resolved against the model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MarkerTask {
+    /// Marker name.
+    pub name: String,
+    /// Index into the model's markers.
+    pub model_marker: usize,
+    /// Weight.
+    pub weight: f64,
+}
+
+/// A coordinate task resolved against the model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CoordinateTask {
+    /// Index of the coordinate among the IK parameters.
+    pub parameter: usize,
+    /// Weight.
+    pub weight: f64,
+    /// Target value (rad or m); `from_file` tasks get theirs per frame.
+    pub value: f64,
+}
+
+/// The tasks that take part, in task-set order.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct IkTasks {
+    /// Marker tasks with apply=true whose marker is in the model and in the data.
+    pub markers: Vec<MarkerTask>,
+    /// Coordinate tasks with apply=true on parameter coordinates.
+    pub coordinates: Vec<CoordinateTask>,
+}
+
+impl IkTasks {
+    /// Resolves a task set as OpenSim does: tasks with apply=false are
+    /// dropped, markers in the model and the data but without a task are
+    /// ignored, a task whose marker is missing from the model or the data is
+    /// dropped. Coordinate tasks on locked or coupled coordinates are dropped
+    /// (IK cannot move them on their own). `data_markers` are the TRC labels.
+    pub fn resolve(ik: &IkModel, ts: &TaskSet, data_markers: &[String]) -> Result<IkTasks> {
+        let mut out = IkTasks::default();
+        for t in ts.markers.iter().filter(|t| t.apply) {
+            let Some(m) = ik.model.markers.iter().position(|m| m.name == t.name) else {
+                continue;
+            };
+            if !data_markers.iter().any(|d| d == &t.name) {
+                continue;
+            }
+            if out.markers.iter().any(|x| x.name == t.name) {
+                return Err(Error::Invalid(format!("marker task '{}' appears twice", t.name)));
+            }
+            out.markers.push(MarkerTask {
+                name: t.name.clone(),
+                model_marker: m,
+                weight: t.weight,
+            });
+        }
+        for t in ts.coordinates.iter().filter(|t| t.apply) {
+            let c = ik.model.coordinate_index(&t.name).ok_or_else(|| {
+                Error::Invalid(format!("coordinate task '{}' names no coordinate of the model", t.name))
+            })?;
+            let Some(p) = ik.free.iter().position(|&i| i == c) else {
+                continue;
+            };
+            let value = match t.value {
+                CoordinateValue::Default => ik.model.coordinates[c].default_value,
+                CoordinateValue::Manual(v) => v,
+                CoordinateValue::FromFile => {
+                    return Err(Error::Invalid(format!(
+                        "coordinate task '{}': value_type from_file is not supported; use manual_value",
+                        t.name
+                    )))
+                }
+            };
+            out.coordinates.push(CoordinateTask {
+                parameter: p,
+                weight: t.weight,
+                value,
+            });
+        }
+        if out.markers.is_empty() && out.coordinates.is_empty() {
+            return Err(Error::Invalid(
+                "no IK task applies: no marker task names a marker present in both the model and the data".into(),
+            ));
+        }
+        Ok(out)
+    }
+
+    /// Experimental positions (m) of the task markers in TRC frame `f`, NaN
+    /// where missing.
+    pub fn targets(&self, trc: &Trc, columns: &[usize], f: usize, to_m: f64) -> Vec<[f64; 3]> {
+        columns
+            .iter()
+            .map(|&c| {
+                let p = trc.position(f, c);
+                [p[0] * to_m, p[1] * to_m, p[2] * to_m]
+            })
+            .collect()
+    }
+
+    /// TRC column of each marker task.
+    pub fn trc_columns(&self, trc: &Trc) -> Vec<usize> {
+        self.markers
+            .iter()
+            .map(|t| trc.markers.iter().position(|m| m == &t.name).unwrap_or(usize::MAX))
+            .collect()
+    }
+}
+
+/// One frame's least-squares problem in the IK parameters.
+pub struct FrameProblem<'a> {
+    /// Model and parameters.
+    pub ik: &'a IkModel,
+    /// Tasks.
+    pub tasks: &'a IkTasks,
+    /// Target per marker task (NaN: no data this frame, task dropped).
+    pub targets: &'a [[f64; 3]],
+}
+
+impl FrameProblem<'_> {
+    fn present(&self, k: usize) -> bool {
+        self.targets[k].iter().all(|v| v.is_finite())
+    }
+
+    /// Residual vector and row-major Jacobian (rows × parameters):
+    /// `√w (p − m)` per present marker and axis, then `√w (q − v)` per
+    /// coordinate task. This is what a device pass evaluates per frame.
+    pub fn residuals_and_jacobian(&self, x: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
+        let q = self.ik.coordinates(x);
+        let (pos, jac) = self.ik.prog.marker_jacobian(&q)?;
+        let n = self.ik.free.len();
+        let mut r = Vec::new();
+        let mut j = Vec::new();
+        for (k, t) in self.tasks.markers.iter().enumerate() {
+            if !self.present(k) {
+                continue;
+            }
+            let sw = t.weight.sqrt();
+            for a in 0..3 {
+                r.push(sw * (pos[t.model_marker][a] - self.targets[k][a]));
+                j.extend(self.ik.free.iter().map(|&c| sw * jac[t.model_marker][c][a]));
+            }
+        }
+        for t in &self.tasks.coordinates {
+            let sw = t.weight.sqrt();
+            r.push(sw * (x[t.parameter] - t.value));
+            let mut row = vec![0.0; n];
+            row[t.parameter] = sw;
+            j.extend(row);
+        }
+        Ok((r, j))
+    }
+
+    /// Per marker task: model − experimental position (m), NaN when missing.
+    pub fn marker_residuals(&self, x: &[f64]) -> Result<Vec<[f64; 3]>> {
+        let pose = self.ik.prog.pose(&self.ik.coordinates(x))?;
+        Ok(self
+            .tasks
+            .markers
+            .iter()
+            .enumerate()
+            .map(|(k, t)| {
+                if self.present(k) {
+                    let p = pose.markers[t.model_marker];
+                    let m = self.targets[k];
+                    [p[0] - m[0], p[1] - m[1], p[2] - m[2]]
+                } else {
+                    [f64::NAN; 3]
+                }
+            })
+            .collect())
+    }
+}
+
+impl NormalSource for FrameProblem<'_> {
+    fn n_params(&self) -> usize {
+        self.ik.free.len()
+    }
+
+    fn cost(&mut self, x: &[f64]) -> Result<f64> {
+        let pose = self.ik.prog.pose(&self.ik.coordinates(x))?;
+        let mut c = 0.0;
+        for (k, t) in self.tasks.markers.iter().enumerate() {
+            if self.present(k) {
+                let p = pose.markers[t.model_marker];
+                let m = self.targets[k];
+                c += t.weight * ((p[0] - m[0]).powi(2) + (p[1] - m[1]).powi(2) + (p[2] - m[2]).powi(2));
+            }
+        }
+        for t in &self.tasks.coordinates {
+            c += t.weight * (x[t.parameter] - t.value).powi(2);
+        }
+        Ok(c)
+    }
+
+    fn normal_equations(&mut self, x: &[f64]) -> Result<NormalEquations> {
+        let q = self.ik.coordinates(x);
+        let (pos, jac) = self.ik.prog.marker_jacobian(&q)?;
+        let n = self.ik.free.len();
+        let mut ne = NormalEquations::zeros(n);
+        let mut row = vec![0.0; n];
+        for (k, t) in self.tasks.markers.iter().enumerate() {
+            if !self.present(k) {
+                continue;
+            }
+            let sw = t.weight.sqrt();
+            let col = &jac[t.model_marker];
+            for a in 0..3 {
+                for (p, &c) in self.ik.free.iter().enumerate() {
+                    row[p] = sw * col[c][a];
+                }
+                ne.add_row(&row, sw * (pos[t.model_marker][a] - self.targets[k][a]));
+            }
+        }
+        for t in &self.tasks.coordinates {
+            row.iter_mut().for_each(|v| *v = 0.0);
+            let sw = t.weight.sqrt();
+            row[t.parameter] = sw;
+            ne.add_row(&row, sw * (x[t.parameter] - t.value));
+        }
+        ne.symmetrize();
+        Ok(ne)
+    }
+}
+
+/// Marker errors of one frame as OpenSim reports them (unweighted, over the
+/// markers with data).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FrameErrors {
+    /// `Σ ‖p − m‖²` (m²).
+    pub total_squared: f64,
+    /// `√(total / n)` (m).
+    pub rms: f64,
+    /// Largest distance (m).
+    pub max: f64,
+    /// Task index of the largest distance.
+    pub max_marker: Option<usize>,
+    /// Markers with data.
+    pub n_markers: usize,
+}
+
+impl FrameErrors {
+    /// Summarises per-marker residual vectors (NaN = missing).
+    pub fn from_residuals(res: &[[f64; 3]]) -> FrameErrors {
+        let mut e = FrameErrors {
+            total_squared: 0.0,
+            rms: 0.0,
+            max: 0.0,
+            max_marker: None,
+            n_markers: 0,
+        };
+        for (k, r) in res.iter().enumerate() {
+            if !r.iter().all(|v| v.is_finite()) {
+                continue;
+            }
+            let d2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+            e.total_squared += d2;
+            e.n_markers += 1;
+            if d2.sqrt() > e.max || e.max_marker.is_none() {
+                e.max = d2.sqrt();
+                e.max_marker = Some(k);
+            }
+        }
+        if e.n_markers > 0 {
+            e.rms = (e.total_squared / e.n_markers as f64).sqrt();
+        } else {
+            e.rms = f64::NAN;
+            e.max = f64::NAN;
+        }
+        e
+    }
+}
+
+/// One solved frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameSolution {
+    /// Time (s).
+    pub time: f64,
+    /// All coordinates (rad / m; couplers and locks applied).
+    pub q: Vec<f64>,
+    /// Weighted objective at the solution.
+    pub cost: f64,
+    /// Model − experimental position per marker task (NaN when missing).
+    pub residuals: Vec<[f64; 3]>,
+    /// OpenSim-style error summary.
+    pub errors: FrameErrors,
+    /// Model marker positions in ground, per marker task.
+    pub model_markers: Vec<[f64; 3]>,
+    /// Solver proposals.
+    pub iterations: usize,
+    /// Whether a tolerance was met (false: iteration limit).
+    pub converged: bool,
+}
+
+/// A solved trial.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialSolution {
+    /// Marker task names (column order of residuals).
+    pub markers: Vec<String>,
+    /// Frames in time order.
+    pub frames: Vec<FrameSolution>,
+}
+
+/// Solves one frame from `x0` (parameters).
+pub fn solve_frame(
+    ik: &IkModel,
+    tasks: &IkTasks,
+    targets: &[[f64; 3]],
+    x0: Vec<f64>,
+    settings: &LmSettings,
+) -> Result<(solve::SolveReport, FrameErrors, Vec<[f64; 3]>)> {
+    if targets.len() != tasks.markers.len() {
+        return Err(Error::Invalid(format!(
+            "{} marker targets for {} marker tasks",
+            targets.len(),
+            tasks.markers.len()
+        )));
+    }
+    let mut p = FrameProblem { ik, tasks, targets };
+    let rep = solve::solve(&mut p, x0, &ik.bounds, settings)?;
+    let res = p.marker_residuals(&rep.x)?;
+    Ok((rep, FrameErrors::from_residuals(&res), res))
+}
+
+/// Initial damping of a cold start (the first frame). The default pose can be
+/// metres and radians away from the data; an undamped Gauss–Newton step from
+/// there lands the arms in a twisted local minimum (observed on the
+/// Rajagopal walking trial: left humerus rotated −81° instead of −6°, 3.5 %
+/// higher objective), while a strongly damped start descends along the
+/// gradient first, as OpenSim's quasi-Newton assembly does, and reaches the
+/// minimum OpenSim reports.
+pub const COLD_START_LAMBDA: f64 = 100.0;
+
+/// Solves frames `frames` of `trc` (indices, in order), warm-starting each
+/// from the previous one and the first from `start` (the default pose when
+/// None) with [`COLD_START_LAMBDA`].
+pub fn solve_trial(
+    ik: &IkModel,
+    tasks: &IkTasks,
+    trc: &Trc,
+    frames: &[usize],
+    start: Option<&[f64]>,
+    settings: &LmSettings,
+) -> Result<TrialSolution> {
+    let to_m = trc
+        .to_metres()
+        .ok_or_else(|| Error::Invalid(format!("TRC units '{}' are not mm, cm or m", trc.units)))?;
+    let cols = tasks.trc_columns(trc);
+    let mut x = match start {
+        Some(q) => ik.parameters(q),
+        None => ik.parameters(&ik.model.default_coordinates()),
+    };
+    let mut out = Vec::with_capacity(frames.len());
+    let cold = LmSettings {
+        initial_lambda: settings.initial_lambda.max(COLD_START_LAMBDA),
+        ..settings.clone()
+    };
+    for (i, &f) in frames.iter().enumerate() {
+        if f >= trc.num_frames() {
+            return Err(Error::Invalid(format!(
+                "frame {f} is beyond the trial's {}",
+                trc.num_frames()
+            )));
+        }
+        let targets = tasks.targets(trc, &cols, f, to_m);
+        let st = if i == 0 && start.is_none() { &cold } else { settings };
+        let (rep, errors, residuals) = solve_frame(ik, tasks, &targets, x, st)?;
+        let q = ik.coordinates(&rep.x);
+        let pose = ik.prog.pose(&q)?;
+        let model_markers = tasks.markers.iter().map(|t| pose.markers[t.model_marker]).collect();
+        x = rep.x;
+        out.push(FrameSolution {
+            time: trc.times[f],
+            q,
+            cost: rep.cost,
+            residuals,
+            errors,
+            model_markers,
+            iterations: rep.iterations,
+            converged: rep.status == Status::Converged,
+        });
+    }
+    Ok(TrialSolution {
+        markers: tasks.markers.iter().map(|t| t.name.clone()).collect(),
+        frames: out,
+    })
+}
+
+/// Indices of the frames whose time lies in `range` (all frames when None),
+/// with a tolerance of a thousandth of a frame so printed times match.
+pub fn frames_in_range(trc: &Trc, range: Option<[f64; 2]>) -> Vec<usize> {
+    let dt = if trc.data_rate > 0.0 { 1.0 / trc.data_rate } else { 0.0 };
+    let eps = 1e-3 * dt + 1e-9;
+    (0..trc.num_frames())
+        .filter(|&f| match range {
+            None => true,
+            Some([a, b]) => trc.times[f] >= a - eps && trc.times[f] <= b + eps,
+        })
+        .collect()
+}

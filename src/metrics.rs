@@ -1,0 +1,294 @@
+//! The method's accuracy metrics of an IK solution and its trial selection.
+//!
+//! Eq. 1 (per marker j): `RMSE_j = ⅓ Σ_{k∈x,y,z} √( (1/f) Σ_i (P̂_ijk − P_ijk)² )`
+//! — the mean over the axes of the per-axis RMS over frames, *not* the 3D
+//! RMS distance. Eq. 2: total RMSE = mean of `RMSE_j` over the markers.
+//! Frames where a marker has no data are left out of that marker's sums
+//! (f counts the frames with data), the way IK dropped them.
+//!
+//! Selection: a trial passes when every marker with a limit is within it and
+//! the total RMSE is within its limit. The defaults are the method's (2 cm
+//! for C7, SAE, FAL, FM2, FM5; 3 cm for ICT, TROC, FLE, TTC), matched by
+//! name token so `L_FLE`, `R.FLE`, `RFLE` all get the FLE limit.
+
+use serde::Serialize;
+
+/// Eq. 1 for every marker. `residuals[frame][marker]` is model − experimental
+/// (m), NaN where missing. A marker with no data in any frame gets NaN.
+pub fn marker_rmse(residuals: &[Vec<[f64; 3]>]) -> Vec<f64> {
+    let nm = residuals.first().map_or(0, |r| r.len());
+    (0..nm)
+        .map(|m| {
+            let mut s = [0.0; 3];
+            let mut n = 0usize;
+            for fr in residuals {
+                let r = fr[m];
+                if r.iter().all(|v| v.is_finite()) {
+                    for k in 0..3 {
+                        s[k] += r[k] * r[k];
+                    }
+                    n += 1;
+                }
+            }
+            if n == 0 {
+                f64::NAN
+            } else {
+                s.iter().map(|v| (v / n as f64).sqrt()).sum::<f64>() / 3.0
+            }
+        })
+        .collect()
+}
+
+/// Eq. 2: the mean of the per-marker RMSEs (markers without data left out;
+/// NaN when none has data).
+pub fn total_rmse(per_marker: &[f64]) -> f64 {
+    let v: Vec<f64> = per_marker.iter().copied().filter(|v| v.is_finite()).collect();
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+/// Largest marker distance per frame and which marker (None: no data).
+pub fn max_error_per_frame(residuals: &[Vec<[f64; 3]>]) -> Vec<(f64, Option<usize>)> {
+    residuals
+        .iter()
+        .map(|fr| {
+            let mut best = (f64::NAN, None);
+            for (m, r) in fr.iter().enumerate() {
+                let d = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
+                if d.is_finite() && (best.1.is_none() || d > best.0) {
+                    best = (d, Some(m));
+                }
+            }
+            best
+        })
+        .collect()
+}
+
+/// A per-marker limit: applies to every marker whose name contains the
+/// pattern as a token (see the module documentation).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MarkerLimit {
+    /// Anatomical name, e.g. `FLE`.
+    pub pattern: String,
+    /// Limit on eq. 1 (m).
+    pub limit: f64,
+}
+
+/// Whether marker `name` is covered by `pattern`: a token of the name
+/// (split at anything not alphanumeric) equals it, or the name is the
+/// pattern with a one-letter side prefix (`LFLE`, `RFLE`). Case-insensitive.
+pub fn name_matches(name: &str, pattern: &str) -> bool {
+    let n = name.to_ascii_uppercase();
+    let p = pattern.to_ascii_uppercase();
+    if p.is_empty() {
+        return false;
+    }
+    if n.split(|c: char| !c.is_ascii_alphanumeric()).any(|t| t == p) {
+        return true;
+    }
+    n.len() == p.len() + 1 && n.ends_with(&p) && (n.starts_with('L') || n.starts_with('R'))
+}
+
+/// Selection thresholds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SelectionCriteria {
+    /// Per-marker limits; the first matching pattern applies.
+    pub limits: Vec<MarkerLimit>,
+    /// Limit on eq. 2 (m).
+    pub total_limit: f64,
+}
+
+impl Default for SelectionCriteria {
+    /// The method's limits; the total limit is 1.5 cm, the bound the method
+    /// reports for its selected trials.
+    fn default() -> Self {
+        let mk = |p: &str, l: f64| MarkerLimit {
+            pattern: p.into(),
+            limit: l,
+        };
+        SelectionCriteria {
+            limits: vec![
+                mk("C7", 0.02),
+                mk("SAE", 0.02),
+                mk("FAL", 0.02),
+                mk("FM2", 0.02),
+                mk("FM5", 0.02),
+                mk("ICT", 0.03),
+                mk("TROC", 0.03),
+                mk("FLE", 0.03),
+                mk("TTC", 0.03),
+            ],
+            total_limit: 0.015,
+        }
+    }
+}
+
+impl SelectionCriteria {
+    /// The limit for a marker, if any pattern covers it.
+    pub fn limit_for(&self, name: &str) -> Option<f64> {
+        self.limits
+            .iter()
+            .find(|l| name_matches(name, &l.pattern))
+            .map(|l| l.limit)
+    }
+}
+
+/// A marker over its limit.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Violation {
+    /// Marker name.
+    pub marker: String,
+    /// Its eq. 1 RMSE (m).
+    pub rmse: f64,
+    /// Its limit (m).
+    pub limit: f64,
+    /// Frames (indices into the solution) where its distance exceeds the limit.
+    pub frames: Vec<usize>,
+}
+
+/// The verdict on one trial, with the method's Table 2 row.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Decision {
+    /// Whether the trial is selected.
+    pub passed: bool,
+    /// Eq. 2 (m).
+    pub total_rmse: f64,
+    /// Its limit (m).
+    pub total_limit: f64,
+    /// Whether eq. 2 is within its limit.
+    pub total_ok: bool,
+    /// (marker, eq. 1 RMSE in m) for every marker.
+    pub per_marker: Vec<(String, f64)>,
+    /// Markers over their limits.
+    pub violations: Vec<Violation>,
+    /// For a rejection on total RMSE: frames whose largest marker distance
+    /// exceeds three times the total limit, to find the bad part of the trial.
+    pub worst_frames: Vec<usize>,
+}
+
+/// Applies the criteria. `names[m]` labels `residuals[frame][m]`.
+pub fn select(names: &[String], residuals: &[Vec<[f64; 3]>], c: &SelectionCriteria) -> Decision {
+    let per = marker_rmse(residuals);
+    let total = total_rmse(&per);
+    let mut violations = Vec::new();
+    for (m, name) in names.iter().enumerate() {
+        let Some(limit) = c.limit_for(name) else { continue };
+        let r = per.get(m).copied().unwrap_or(f64::NAN);
+        // A limited marker without any data cannot be shown to be within limits.
+        if !(r <= limit) {
+            let frames = residuals
+                .iter()
+                .enumerate()
+                .filter(|(_, fr)| {
+                    let e = fr[m];
+                    (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt() > limit
+                })
+                .map(|(i, _)| i)
+                .collect();
+            violations.push(Violation {
+                marker: name.clone(),
+                rmse: r,
+                limit,
+                frames,
+            });
+        }
+    }
+    let total_ok = total <= c.total_limit;
+    let worst_frames = if total_ok {
+        vec![]
+    } else {
+        // The frames where the largest error exceeds three times the total
+        // limit: the frames that pushed the mean over.
+        max_error_per_frame(residuals)
+            .iter()
+            .enumerate()
+            .filter(|(_, (d, _))| *d > 3.0 * c.total_limit)
+            .map(|(i, _)| i)
+            .collect()
+    };
+    Decision {
+        passed: violations.is_empty() && total_ok,
+        total_rmse: total,
+        total_limit: c.total_limit,
+        total_ok,
+        per_marker: names.iter().cloned().zip(per).collect(),
+        violations,
+        worst_frames,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eq1_is_mean_of_axis_rms_not_3d_rms() {
+        // Marker 0: x error 3 in one frame, −3 in the other → x RMS 3, y, z 0 → 1.
+        // The 3D RMS distance would be 3.
+        let r = vec![
+            vec![[3.0, 0.0, 0.0], [1.0, 2.0, 2.0]],
+            vec![[-3.0, 0.0, 0.0], [1.0, 2.0, 2.0]],
+        ];
+        let per = marker_rmse(&r);
+        assert!((per[0] - 1.0).abs() < 1e-15);
+        assert!((per[1] - 5.0 / 3.0).abs() < 1e-15);
+        assert!((total_rmse(&per) - (1.0 + 5.0 / 3.0) / 2.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn missing_frames_are_left_out_per_marker() {
+        let n = f64::NAN;
+        let r = vec![vec![[0.3, 0.3, 0.3], [n, n, n]], vec![[0.3, 0.3, 0.3], [n; 3]]];
+        let per = marker_rmse(&r);
+        assert!((per[0] - 0.3).abs() < 1e-15);
+        assert!(per[1].is_nan());
+        assert!((total_rmse(&per) - 0.3).abs() < 1e-15);
+        let mx = max_error_per_frame(&r);
+        assert_eq!(mx[0].1, Some(0));
+        assert!((mx[0].0 - (0.27f64).sqrt()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn names_match_by_token_and_side_prefix() {
+        for n in ["L_FLE", "R.FLE", "FLE_r", "RFLE", "fle"] {
+            assert!(name_matches(n, "FLE"), "{n}");
+        }
+        for n in ["FLEX", "L_FLEX", "XXFLE", "C77"] {
+            assert!(!name_matches(n, "FLE") && !name_matches(n, "C7"), "{n}");
+        }
+        let c = SelectionCriteria::default();
+        assert_eq!(c.limit_for("R_TROC"), Some(0.03));
+        assert_eq!(c.limit_for("C7"), Some(0.02));
+        assert_eq!(c.limit_for("R.Knee"), None);
+    }
+
+    #[test]
+    fn selection_names_the_offending_marker_and_frames() {
+        let names: Vec<String> = ["C7", "R_FLE", "Other"].iter().map(|s| s.to_string()).collect();
+        // C7: 1 cm on x in every frame → eq.1 = 1/3 cm; fine. R_FLE: 12 cm on
+        // every axis in frame 1 only → per-axis RMS 12/√2 cm → over 3 cm.
+        let mut r = vec![vec![[0.01, 0.0, 0.0], [0.0; 3], [0.0; 3]]; 2];
+        r[1][1] = [0.12, 0.12, 0.12];
+        let c = SelectionCriteria {
+            total_limit: 1.0,
+            ..Default::default()
+        };
+        let d = select(&names, &r, &c);
+        assert!(!d.passed && d.total_ok);
+        assert_eq!(d.violations.len(), 1);
+        assert_eq!(d.violations[0].marker, "R_FLE");
+        assert_eq!(d.violations[0].frames, vec![1]);
+        // Within limits when the spike is gone; total limit then decides.
+        r[1][1] = [0.0; 3];
+        assert!(select(&names, &r, &c).passed);
+        let strict = SelectionCriteria {
+            total_limit: 0.0001,
+            ..Default::default()
+        };
+        let d = select(&names, &r, &strict);
+        assert!(!d.passed && !d.total_ok && d.violations.is_empty());
+    }
+}
