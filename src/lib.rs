@@ -15,6 +15,7 @@ pub mod formats;
 pub mod gpu;
 pub mod ik;
 pub mod metrics;
+pub mod scale;
 pub mod skeleton;
 pub mod solve;
 

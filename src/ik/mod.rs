@@ -416,11 +416,57 @@ pub fn solve_frame(
 /// higher objective), while a strongly damped start descends along the
 /// gradient first, as OpenSim's quasi-Newton assembly does, and reaches the
 /// minimum OpenSim reports.
-pub const COLD_START_LAMBDA: f64 = 100.0;
+pub const COLD_START_LAMBDA: f64 = 1e4;
+
+/// Solves a frame with no previous solution to start from. A single descent
+/// from the default pose can end at a poor constrained minimum — on the
+/// Rajagopal static trial (arms abducted ~100°) the arms run into their
+/// adduction and rotation limits and stop at 4× OpenSim's objective, while
+/// OpenSim's interior-point solver keeps away from the bounds on its way.
+/// So three starts are tried and the lowest objective wins: the damped
+/// default pose; the root joint's coordinates first (everything else held
+/// at the default), then all; and an unbounded solve projected into the
+/// bounds, then the bounded one.
+pub fn solve_cold(
+    ik: &IkModel,
+    tasks: &IkTasks,
+    targets: &[[f64; 3]],
+    settings: &LmSettings,
+) -> Result<(solve::SolveReport, FrameErrors, Vec<[f64; 3]>)> {
+    let st = LmSettings {
+        initial_lambda: settings.initial_lambda.max(COLD_START_LAMBDA),
+        ..settings.clone()
+    };
+    let x0 = ik.parameters(&ik.model.default_coordinates());
+    let mut best = solve_frame(ik, tasks, targets, x0.clone(), &st)?;
+    let mut p = FrameProblem { ik, tasks, targets };
+    // Root first: non-root parameters boxed at their start value.
+    let root: Vec<bool> = ik
+        .free
+        .iter()
+        .map(|&c| ik.model.joints[ik.model.coordinates[c].joint].parent.body == 0)
+        .collect();
+    let mut b = ik.bounds.clone();
+    for (k, r) in root.iter().enumerate() {
+        if !r {
+            b.lo[k] = x0[k].max(ik.bounds.lo[k]).min(ik.bounds.hi[k]);
+            b.hi[k] = b.lo[k];
+        }
+    }
+    let mut starts = vec![solve::solve(&mut p, x0.clone(), &b, &st)?.x];
+    starts.push(solve::solve(&mut p, x0, &Bounds::unbounded(ik.free.len()), &st)?.x);
+    for x in starts {
+        let cand = solve_frame(ik, tasks, targets, x, &st)?;
+        if cand.0.cost < best.0.cost {
+            best = cand;
+        }
+    }
+    Ok(best)
+}
 
 /// Solves frames `frames` of `trc` (indices, in order), warm-starting each
 /// from the previous one and the first from `start` (the default pose when
-/// None) with [`COLD_START_LAMBDA`].
+/// None) with [`solve_cold`].
 pub fn solve_trial(
     ik: &IkModel,
     tasks: &IkTasks,
@@ -438,10 +484,6 @@ pub fn solve_trial(
         None => ik.parameters(&ik.model.default_coordinates()),
     };
     let mut out = Vec::with_capacity(frames.len());
-    let cold = LmSettings {
-        initial_lambda: settings.initial_lambda.max(COLD_START_LAMBDA),
-        ..settings.clone()
-    };
     for (i, &f) in frames.iter().enumerate() {
         if f >= trc.num_frames() {
             return Err(Error::Invalid(format!(
@@ -450,8 +492,11 @@ pub fn solve_trial(
             )));
         }
         let targets = tasks.targets(trc, &cols, f, to_m);
-        let st = if i == 0 && start.is_none() { &cold } else { settings };
-        let (rep, errors, residuals) = solve_frame(ik, tasks, &targets, x, st)?;
+        let (rep, errors, residuals) = if i == 0 && start.is_none() {
+            solve_cold(ik, tasks, &targets, settings)?
+        } else {
+            solve_frame(ik, tasks, &targets, x, settings)?
+        };
         let q = ik.coordinates(&rep.x);
         let pose = ik.prog.pose(&q)?;
         let model_markers = tasks.markers.iter().map(|t| pose.markers[t.model_marker]).collect();

@@ -1,0 +1,149 @@
+//! The logic of `odah scale`: run a ScaleTool setup end to end.
+
+use super::setup::ScaleSetup;
+use super::{compute_scale_factors, place_markers, read_marker_set, scale_model, update_marker_set, write_scale_set};
+use crate::formats::{osim, trc};
+use crate::ik::output;
+use crate::{Error, Result};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// Overrides of what the setup file says.
+#[derive(Debug, Clone, Default)]
+pub struct ScaleOptions {
+    /// Generic model instead of GenericModelMaker's `model_file`.
+    pub model: Option<PathBuf>,
+    /// Static trial instead of the ModelScaler's and MarkerPlacer's `marker_file`.
+    pub static_trial: Option<PathBuf>,
+    /// Final scaled model instead of the setup's output model file.
+    pub out: Option<PathBuf>,
+    /// Scale factor file instead of `output_scale_file`.
+    pub scale_file: Option<PathBuf>,
+    /// Static pose motion instead of the MarkerPlacer's `output_motion_file`.
+    pub static_motion: Option<PathBuf>,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Serialize)]
+pub struct ScaleReport {
+    /// (body, x y z factors) in model order, ground first.
+    pub factors: Vec<(String, [f64; 3])>,
+    /// (measurement, factor or null when no marker pair was usable).
+    pub measurements: Vec<(String, Option<f64>)>,
+    /// Total mass of the scaled model (kg).
+    pub total_mass: f64,
+    /// Static pose marker RMS error before placement (m), when markers were placed.
+    pub static_rms: Option<f64>,
+    /// Static pose max marker error before placement (m).
+    pub static_max: Option<f64>,
+    /// (marker, distance moved in m) for the placed markers.
+    pub moved: Vec<(String, f64)>,
+    /// Files written.
+    pub written: Vec<PathBuf>,
+}
+
+fn pick(o: &Option<PathBuf>, s: Option<&PathBuf>) -> Option<PathBuf> {
+    o.clone().or_else(|| s.cloned())
+}
+
+/// Runs the ScaleTool steps of `setup` (module documentation of
+/// [`crate::scale`]); paths in the setup resolve against its folder.
+pub fn run_scale(setup: &Path, opts: &ScaleOptions) -> Result<ScaleReport> {
+    let s = ScaleSetup::read(setup)?;
+    let model_path = pick(&opts.model, s.model_file.as_ref()).ok_or_else(|| {
+        Error::Invalid(format!(
+            "{}: no generic model: give --model or GenericModelMaker's <model_file>",
+            setup.display()
+        ))
+    })?;
+    let mut model = osim::read_osim(&model_path)?;
+    if let Some(ms) = &s.marker_set_file {
+        let markers = read_marker_set(ms, &model)?;
+        update_marker_set(&mut model, markers);
+    }
+    let mut written = Vec::new();
+    let mut factors = vec![[1.0; 3]; model.bodies.len()];
+    let mut measurements = vec![];
+    if let Some(sc) = s.scaler.as_ref().filter(|sc| sc.apply) {
+        let needs_trial = sc.order.iter().any(|o| o == "measurements");
+        let trial = match pick(&opts.static_trial, sc.marker_file.as_ref()) {
+            Some(p) if needs_trial => Some(trc::read_trc(&p)?),
+            None if needs_trial => {
+                return Err(Error::Invalid(format!(
+                    "{}: measurement scaling needs ModelScaler's <marker_file> (or --static)",
+                    setup.display()
+                )))
+            }
+            _ => None,
+        };
+        let f = compute_scale_factors(&model, sc, trial.as_ref())?;
+        factors = f.bodies;
+        measurements = f.measurements;
+        model = scale_model(&model, &factors, sc.preserve_mass_distribution, s.mass)?;
+        if let Some(p) = pick(&opts.scale_file, sc.output_scale_file.as_ref()) {
+            write_scale_set(&p, &model, &factors)?;
+            written.push(p);
+        }
+        let placing = s.placer.as_ref().is_some_and(|p| p.apply);
+        let out = if placing { None } else { opts.out.as_ref() };
+        if let Some(p) = pick(&out.cloned(), sc.output_model_file.as_ref()) {
+            osim::write_osim(&model, &p)?;
+            written.push(p);
+        }
+    }
+    let (mut static_rms, mut static_max, mut moved) = (None, None, vec![]);
+    if let Some(mp) = s.placer.as_ref().filter(|p| p.apply) {
+        let tp = pick(&opts.static_trial, mp.marker_file.as_ref()).ok_or_else(|| {
+            Error::Invalid(format!(
+                "{}: marker placement needs MarkerPlacer's <marker_file> (or --static)",
+                setup.display()
+            ))
+        })?;
+        let trial = trc::read_trc(&tp)?;
+        let pl = place_markers(&model, &mp.tasks, &trial, mp.time_range, mp.max_marker_movement)?;
+        static_rms = Some(pl.errors.rms);
+        static_max = Some(pl.errors.max);
+        moved = pl.moved;
+        model = pl.model;
+        if let Some(p) = pick(&opts.static_motion, mp.output_motion_file.as_ref()) {
+            let t = trial
+                .times
+                .get(super::frame_range(&trial, mp.time_range).0)
+                .copied()
+                .unwrap_or(0.0);
+            let sol = crate::ik::TrialSolution {
+                markers: vec![],
+                frames: vec![crate::ik::FrameSolution {
+                    time: t,
+                    q: pl.q,
+                    cost: 0.0,
+                    residuals: vec![],
+                    errors: pl.errors.clone(),
+                    model_markers: vec![],
+                    iterations: 0,
+                    converged: true,
+                }],
+            };
+            output::write_motion(&p, &model, &sol)?;
+            written.push(p);
+        }
+        if let Some(p) = pick(&opts.out, mp.output_model_file.as_ref()) {
+            osim::write_osim(&model, &p)?;
+            written.push(p);
+        }
+    } else if s.scaler.as_ref().map_or(true, |sc| !sc.apply) {
+        if let Some(p) = &opts.out {
+            osim::write_osim(&model, p)?;
+            written.push(p.clone());
+        }
+    }
+    Ok(ScaleReport {
+        factors: model.bodies.iter().map(|b| b.name.clone()).zip(factors).collect(),
+        measurements,
+        total_mass: model.bodies.iter().map(|b| b.mass).sum(),
+        static_rms,
+        static_max,
+        moved,
+        written,
+    })
+}

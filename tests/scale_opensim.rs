@@ -1,0 +1,296 @@
+//! Scaling the Rajagopal walking subject from the generic model, both
+//! ScaleTool steps, against OpenSim 4.6's outputs.
+
+mod common;
+
+use odah::formats::{mot, osim};
+use odah::scale::{self, cli};
+use odah::skeleton::{KinematicProgram, Model};
+
+fn tmpdir(tag: &str) -> std::path::PathBuf {
+    let t = std::env::temp_dir().join(format!("odah-scale-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&t).unwrap();
+    t
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Max differences (m, or relative for masses) between two models: marker
+/// locations in their bodies, and at the default pose body origins, joint
+/// centres and markers in ground; body masses and mass centres.
+fn compare(label: &str, ours: &Model, theirs: &Model) -> [f64; 6] {
+    let mut names_o: Vec<&str> = ours.markers.iter().map(|m| m.name.as_str()).collect();
+    let mut names_t: Vec<&str> = theirs.markers.iter().map(|m| m.name.as_str()).collect();
+    names_o.sort();
+    names_t.sort();
+    assert_eq!(names_o, names_t, "{label}: same marker set");
+    let po = KinematicProgram::new(ours)
+        .unwrap()
+        .pose(&ours.default_coordinates())
+        .unwrap();
+    let pt = KinematicProgram::new(theirs)
+        .unwrap()
+        .pose(&theirs.default_coordinates())
+        .unwrap();
+    let mut loc = (0.0f64, "");
+    let mut mk_g = 0.0f64;
+    let mut fixed = 0.0f64;
+    for (i, m) in ours.markers.iter().enumerate() {
+        let j = theirs.markers.iter().position(|x| x.name == m.name).unwrap();
+        let t = &theirs.markers[j];
+        assert_eq!(ours.bodies[m.frame.body].name, theirs.bodies[t.frame.body].name);
+        let d = dist(m.location, t.location);
+        assert_eq!(m.fixed, t.fixed, "{label}: {} fixed flag", m.name);
+        if m.fixed {
+            fixed = fixed.max(d);
+        }
+        if d > loc.0 {
+            loc = (d, &m.name);
+        }
+        mk_g = mk_g.max(dist(po.markers[i], pt.markers[j]));
+    }
+    let mut body = 0.0f64;
+    let mut com = 0.0f64;
+    let mut mass = 0.0f64;
+    for (b, bo) in ours.bodies.iter().enumerate() {
+        let bt = theirs.body_index(&bo.name).unwrap();
+        body = body.max(dist(po.bodies[b].p, pt.bodies[bt].p));
+        com = com.max(dist(bo.mass_center, theirs.bodies[bt].mass_center));
+        if theirs.bodies[bt].mass > 0.0 {
+            mass = mass.max((bo.mass - theirs.bodies[bt].mass).abs() / theirs.bodies[bt].mass);
+            // Inertia relative to the largest diagonal term.
+            let it = theirs.bodies[bt].inertia;
+            let scale = it[0].abs().max(it[1].abs()).max(it[2].abs());
+            for k in 0..6 {
+                mass = mass.max((bo.inertia[k] - it[k]).abs() / scale);
+            }
+        }
+    }
+    let mut joint = 0.0f64;
+    for (j, jo) in ours.joints.iter().enumerate() {
+        let jt = theirs.joints.iter().position(|x| x.name == jo.name).unwrap();
+        joint = joint.max(dist(po.joint_centres[j], pt.joint_centres[jt]));
+    }
+    println!(
+        "{label}: max marker location diff {:.4} mm ({}; fixed markers {:.2e} mm), markers in ground {:.4} mm, body origins {:.4} mm, joint centres {:.4} mm, mass centres {:.4} mm, masses and inertias {:.2e} relative",
+        loc.0 * 1e3,
+        loc.1,
+        fixed * 1e3,
+        mk_g * 1e3,
+        body * 1e3,
+        joint * 1e3,
+        com * 1e3,
+        mass
+    );
+    [loc.0, mk_g, body.max(joint), com, mass, fixed]
+}
+
+/// Static pose against OpenSim's state file (`/jointset/J/C/value`, rad / m):
+/// max difference over coordinates in degrees (rotations) and mm.
+fn compare_static(label: &str, model: &Model, ours: &std::path::Path, theirs: &std::path::Path) -> (f64, f64) {
+    let o = mot::read_mot(ours).unwrap();
+    let t = mot::read_mot(theirs).unwrap();
+    let (_, qo) = odah::skeleton::cli::motion_to_coordinates(model, &o).unwrap();
+    let (mut ang, mut lin) = ((0.0f64, String::new()), 0.0f64);
+    for (i, c) in model.coordinates.iter().enumerate() {
+        let col = t
+            .labels
+            .iter()
+            .position(|l| l.ends_with(&format!("/{}/value", c.name)))
+            .unwrap();
+        let d = qo[0][i] - t.row(0)[col];
+        if c.motion_type == odah::skeleton::model::MotionType::Translational {
+            lin = lin.max(d.abs() * 1e3);
+        } else if d.abs().to_degrees() > ang.0 {
+            ang = (d.abs().to_degrees(), c.name.clone());
+        }
+    }
+    println!(
+        "{label}: static pose vs OpenSim: max angle diff {:.4}° ({}), max translation diff {:.4} mm",
+        ang.0, ang.1, lin
+    );
+    (ang.0, lin)
+}
+
+#[test]
+fn two_step_scaling_matches_opensim() {
+    let Some(d) = common::rajagopal() else { return };
+    let os = d.join("opensim-4.6");
+    let tmp = tmpdir("walk");
+    let step1 = tmp.join("step1.osim");
+    let t0 = std::time::Instant::now();
+    let r1 = cli::run_scale(
+        &d.join("Scale/scale_setup_walk_scaleOnly.xml"),
+        &cli::ScaleOptions {
+            out: Some(step1.clone()),
+            scale_file: Some(tmp.join("scaleSet.xml")),
+            static_motion: Some(tmp.join("static1.mot")),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    println!(
+        "step 1 took {:.3} s; measurements {:?}",
+        t0.elapsed().as_secs_f64(),
+        r1.measurements
+    );
+
+    // Scale factors against OpenSim's scale set (6 significant digits).
+    let theirs = scale::read_scale_set(&os.join("scaleSet_applied_walk.xml")).unwrap();
+    let ours = scale::read_scale_set(&tmp.join("scaleSet.xml")).unwrap();
+    let segs = |v: &[(String, [f64; 3])]| v.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(segs(&ours), segs(&theirs), "same entries in the same order");
+    let mut worst = (0.0f64, String::new());
+    for (seg, st) in &theirs {
+        let Some((_, so)) = r1.factors.iter().find(|(n, _)| n == seg) else {
+            assert_eq!(st, &[1.0; 3], "{seg}: offset frames are not scaled");
+            continue;
+        };
+        for k in 0..3 {
+            let rel = (so[k] - st[k]).abs() / st[k];
+            if rel > worst.0 {
+                worst = (rel, seg.clone());
+            }
+        }
+        let written = &ours.iter().find(|(n, _)| n == seg).unwrap().1;
+        assert_eq!(written, st, "{seg}: written scale set equals OpenSim's to its 6 digits");
+    }
+    println!("scale factors: max relative difference {:.2e} ({})", worst.0, worst.1);
+    assert!(worst.0 < 1e-5, "{worst:?}");
+
+    let m1 = osim::read_osim(&step1).unwrap();
+    let t1 = osim::read_osim(&os.join("subject_scaled_walk_step1_scaleOnly.osim")).unwrap();
+    let c1 = compare("step 1", &m1, &t1);
+    assert!(c1[2] < 1e-6 && c1[3] < 1e-6, "bodies/joints/mass centres {c1:?}");
+    assert!(c1[4] < 1e-6, "masses {c1:?}");
+    let (a1, l1) = compare_static(
+        "step 1",
+        &m1,
+        &tmp.join("static1.mot"),
+        &os.join("scale_static_pose_walk_step1_scaleOnly.mot"),
+    );
+
+    // Step 2: marker placement only, on odah's step-1 model.
+    let step2 = tmp.join("step2.osim");
+    cli::run_scale(
+        &d.join("Scale/scale_setup_walk.xml"),
+        &cli::ScaleOptions {
+            model: Some(step1.clone()),
+            out: Some(step2.clone()),
+            static_motion: Some(tmp.join("static2.mot")),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    // Moved markers differ because OpenSim's static pose is not converged
+    // (see placement_at_opensims_pose_reproduces_its_markers); fixed ones are
+    // only scaled and must agree.
+    assert!(c1[5] < 1e-9, "fixed markers {c1:?}");
+    let m2 = osim::read_osim(&step2).unwrap();
+    let t2 = osim::read_osim(&os.join("subject_scaled_walk.osim")).unwrap();
+    let c2 = compare("step 2", &m2, &t2);
+    assert!(c2[2] < 1e-6 && c2[4] < 1e-6, "{c2:?}");
+    assert!(c2[5] < 1e-9, "fixed markers {c2:?}");
+    let (a2, l2) = compare_static(
+        "step 2",
+        &m2,
+        &tmp.join("static2.mot"),
+        &os.join("scale_static_pose_walk.mot"),
+    );
+    let _ = (a1, a2, l1, l2);
+}
+
+#[test]
+fn bad_scale_setup_is_an_error_naming_the_file() {
+    let tmp = tmpdir("bad");
+    let p = tmp.join("bad_scale.xml");
+    std::fs::write(
+        &p,
+        "<OpenSimDocument><ScaleTool><ModelScaler>\n<scaling_order>sideways</scaling_order></ModelScaler></ScaleTool></OpenSimDocument>",
+    )
+    .unwrap();
+    let e = cli::run_scale(&p, &cli::ScaleOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("bad_scale.xml") && e.contains("line 2") && e.contains("sideways"),
+        "{e}"
+    );
+    std::fs::write(&p, "<OpenSimDocument><ScaleTool/></OpenSimDocument>").unwrap();
+    let e = cli::run_scale(&p, &cli::ScaleOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("model"), "{e}");
+}
+
+/// OpenSim's static pose from its state file (`/jointset/J/C/value`).
+fn opensim_static(model: &Model, path: &std::path::Path) -> Vec<f64> {
+    let t = mot::read_mot(path).unwrap();
+    model
+        .coordinates
+        .iter()
+        .map(|c| {
+            let col = t
+                .labels
+                .iter()
+                .position(|l| l.ends_with(&format!("/{}/value", c.name)))
+                .unwrap();
+            t.row(0)[col]
+        })
+        .collect()
+}
+
+/// Marker placement separated from the static IK: moving the markers at
+/// OpenSim's own static pose must reproduce OpenSim's placed markers (this
+/// checks the frame averaging and the transform into the marker's frame),
+/// and odah's static pose must have an objective no higher than OpenSim's.
+#[test]
+fn placement_at_opensims_pose_reproduces_its_markers() {
+    use odah::scale::setup::ScaleSetup;
+    use odah::solve::NormalSource;
+    let Some(d) = common::rajagopal() else { return };
+    let os = d.join("opensim-4.6");
+    let s = ScaleSetup::read(&d.join("Scale/scale_setup_walk_scaleOnly.xml")).unwrap();
+    let mut generic = osim::read_osim(s.model_file.as_ref().unwrap()).unwrap();
+    let ms = scale::read_marker_set(s.marker_set_file.as_ref().unwrap(), &generic).unwrap();
+    scale::update_marker_set(&mut generic, ms);
+    let sc = s.scaler.as_ref().unwrap();
+    let trial1 = odah::formats::trc::read_trc(sc.marker_file.as_ref().unwrap()).unwrap();
+    let f = scale::compute_scale_factors(&generic, sc, Some(&trial1)).unwrap();
+    let scaled = scale::scale_model(&generic, &f.bodies, sc.preserve_mass_distribution, s.mass).unwrap();
+    let mp = s.placer.as_ref().unwrap();
+    let trial = odah::formats::trc::read_trc(mp.marker_file.as_ref().unwrap()).unwrap();
+    let sp = scale::static_problem(&scaled, &mp.tasks, &trial, mp.time_range).unwrap();
+    let q_os = opensim_static(&sp.ik.model, &os.join("scale_static_pose_walk_step1_scaleOnly.mot"));
+    let (placed, _) = sp.move_markers(&q_os, -1.0).unwrap();
+    let theirs = osim::read_osim(&os.join("subject_scaled_walk_step1_scaleOnly.osim")).unwrap();
+    let c = compare("step 1 placed at OpenSim's pose", &placed, &theirs);
+    assert!(c[0] < 1e-5, "{c:?}");
+
+    let (q, _) = sp.solve().unwrap();
+    let mut p = odah::ik::FrameProblem {
+        ik: &sp.ik,
+        tasks: &sp.tasks,
+        targets: &sp.targets,
+    };
+    let co = p.cost(&sp.ik.parameters(&q)).unwrap();
+    let ct = p.cost(&sp.ik.parameters(&q_os)).unwrap();
+    // Is OpenSim's pose a stationary point of the objective? The projected
+    // gradient there says whether it stopped early or found another minimum.
+    let pg = |x: &[f64], p: &mut odah::ik::FrameProblem| {
+        let ne = p.normal_equations(x).unwrap();
+        let b = &sp.ik.bounds;
+        (0..x.len())
+            .filter(|&i| !((x[i] <= b.lo[i] + 1e-9 && ne.jtr[i] > 0.0) || (x[i] >= b.hi[i] - 1e-9 && ne.jtr[i] < 0.0)))
+            .map(|i| 2.0 * ne.jtr[i].abs())
+            .fold(0.0, f64::max)
+    };
+    let go = pg(&sp.ik.parameters(&q), &mut p);
+    let gt = pg(&sp.ik.parameters(&q_os), &mut p);
+    println!(
+        "step 1 static objective: odah {co:.6}, OpenSim's pose {ct:.6}; projected gradient max odah {go:.2e}, OpenSim's pose {gt:.2e}"
+    );
+    assert!(co <= ct * (1.0 + 1e-9));
+}
