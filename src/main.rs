@@ -53,6 +53,49 @@ enum Cmd {
         #[arg(long)]
         joints_out: Option<PathBuf>,
     },
+    /// Inverse kinematics as OpenSim's InverseKinematicsTool: joint angles
+    /// (.mot) and marker errors (.sto) from marker trajectories.
+    Ik {
+        /// IK setup file (task set, weights, time range, files).
+        #[arg(long)]
+        setup: Option<PathBuf>,
+        /// The scaled model (.osim), instead of the setup's model_file.
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Marker trajectories (.trc), instead of the setup's marker_file.
+        #[arg(long)]
+        trc: Option<PathBuf>,
+        /// Output motion (.mot), instead of the setup's output_motion_file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Marker errors per frame (.sto); default: OpenSim's name in results_directory.
+        #[arg(long)]
+        errors: Option<PathBuf>,
+        /// Also write a JSON report (timing, the method's RMSE, selection).
+        #[arg(long)]
+        report: Option<PathBuf>,
+    },
+    /// Scale a generic model to a subject as OpenSim's ScaleTool does.
+    Scale {
+        /// Scale setup file.
+        #[arg(long)]
+        setup: PathBuf,
+        /// Generic model (.osim), instead of GenericModelMaker's model_file.
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Static trial (.trc) for measurements and marker placement.
+        #[arg(long = "static")]
+        static_trial: Option<PathBuf>,
+        /// Scaled model (.osim), instead of the setup's output model file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Scale factors file, instead of the setup's output_scale_file.
+        #[arg(long)]
+        scale_file: Option<PathBuf>,
+        /// Static pose (.mot), instead of the MarkerPlacer's output_motion_file.
+        #[arg(long)]
+        static_pose: Option<PathBuf>,
+    },
     /// Benchmarks that print time and error side by side.
     Bench {
         #[command(subcommand)]
@@ -220,6 +263,43 @@ fn run(cli: Cli) -> odah::Result<()> {
         } => {
             odah::skeleton::cli::fk(&model, &motion, &out, joints_out.as_deref())?;
             eprintln!("wrote {}", out.display());
+        }
+        Cmd::Ik {
+            setup,
+            model,
+            trc,
+            out,
+            errors,
+            report,
+        } => {
+            let opts = odah::ik::cli::IkOptions {
+                model,
+                marker_file: trc,
+                output_motion: out,
+                errors_file: errors,
+                report,
+                ..Default::default()
+            };
+            let r = odah::ik::cli::run_ik(setup.as_deref(), &opts)?;
+            eprintln!("{}", r.summary());
+        }
+        Cmd::Scale {
+            setup,
+            model,
+            static_trial,
+            out,
+            scale_file,
+            static_pose,
+        } => {
+            let opts = odah::scale::cli::ScaleOptions {
+                model,
+                static_trial,
+                out,
+                scale_file,
+                static_motion: static_pose,
+            };
+            let r = odah::scale::cli::run_scale(&setup, &opts)?;
+            eprintln!("{}", r.summary());
         }
         Cmd::Bench { cmd } => match cmd {
             BenchCmd::Lbs {

@@ -178,7 +178,7 @@ pub fn select(names: &[String], residuals: &[Vec<[f64; 3]>], c: &SelectionCriter
         let Some(limit) = c.limit_for(name) else { continue };
         let r = per.get(m).copied().unwrap_or(f64::NAN);
         // A limited marker without any data cannot be shown to be within limits.
-        if !(r <= limit) {
+        if r.is_nan() || r > limit {
             let frames = residuals
                 .iter()
                 .enumerate()

@@ -136,8 +136,8 @@ fn walking_ik_matches_opensim_1e8() {
     let mut dmax = [0.0f64; 3];
     let (mut so, mut stt) = (0.0, 0.0);
     for r in 0..et.num_rows() {
-        for k in 0..3 {
-            dmax[k] = dmax[k].max((eo.row(r)[k + 1] - et.row(r)[k + 1]).abs());
+        for (k, m) in dmax.iter_mut().enumerate() {
+            *m = m.max((eo.row(r)[k + 1] - et.row(r)[k + 1]).abs());
         }
         so += eo.row(r)[2];
         stt += et.row(r)[2];

@@ -63,8 +63,8 @@ fn compare(label: &str, ours: &Model, theirs: &Model) -> [f64; 6] {
             // Inertia relative to the largest diagonal term.
             let it = theirs.bodies[bt].inertia;
             let scale = it[0].abs().max(it[1].abs()).max(it[2].abs());
-            for k in 0..6 {
-                mass = mass.max((bo.inertia[k] - it[k]).abs() / scale);
+            for (a, b) in bo.inertia.iter().zip(&it) {
+                mass = mass.max((a - b).abs() / scale);
             }
         }
     }

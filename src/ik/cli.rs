@@ -56,6 +56,47 @@ pub struct IkReport {
     pub written: Vec<PathBuf>,
 }
 
+impl IkReport {
+    /// A few lines for the terminal: what was solved, how fast, how well.
+    pub fn summary(&self) -> String {
+        let mut s = format!(
+            "IK: {} frames, {} markers in {:.3} s ({:.0} frames/s, {:.1} solver proposals/frame, {} unconverged)\n\
+             total RMSE (method eq. 2) {:.2} mm, mean marker RMS {:.2} mm, max marker error {:.2} mm\n\
+             selection: {}",
+            self.frames,
+            self.markers,
+            self.solve_seconds,
+            self.frames_per_second,
+            self.mean_iterations,
+            self.unconverged_frames,
+            self.total_rmse * 1e3,
+            self.mean_marker_error_rms * 1e3,
+            self.max_marker_error * 1e3,
+            if self.selection.passed { "passed" } else { "rejected" }
+        );
+        for v in &self.selection.violations {
+            s.push_str(&format!(
+                "\n  {}: RMSE {:.2} mm > {:.2} mm in {} frames",
+                v.marker,
+                v.rmse * 1e3,
+                v.limit * 1e3,
+                v.frames.len()
+            ));
+        }
+        if !self.selection.total_ok {
+            s.push_str(&format!(
+                "\n  total RMSE {:.2} mm > {:.2} mm",
+                self.selection.total_rmse * 1e3,
+                self.selection.total_limit * 1e3
+            ));
+        }
+        for p in &self.written {
+            s.push_str(&format!("\nwrote {}", p.display()));
+        }
+        s
+    }
+}
+
 /// Runs IK as the setup file (if any) and the overrides say. Without a
 /// setup, every marker in both the model and the data is a task of weight 1.
 pub fn run_ik(setup: Option<&Path>, opts: &IkOptions) -> Result<IkReport> {

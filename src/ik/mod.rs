@@ -53,7 +53,7 @@ impl IkModel {
             let c = &model.coordinates[i];
             if c.clamped {
                 let [lo, hi] = c.range;
-                if !(lo <= hi) {
+                if lo.is_nan() || hi.is_nan() || lo > hi {
                     return Err(Error::Invalid(format!(
                         "coordinate '{}' is clamped to an empty range [{lo}, {hi}]",
                         c.name

@@ -59,7 +59,7 @@ pub(crate) fn parse_task_set(d: &SetupDoc, set: N) -> Result<TaskSet> {
             .to_string();
         let apply = d.opt_bool(t, "apply")?.unwrap_or(true);
         let weight = d.opt_number(t, "weight")?.unwrap_or(1.0);
-        if !(weight >= 0.0) || !weight.is_finite() {
+        if weight.is_nan() || weight < 0.0 || !weight.is_finite() {
             return Err(d.err(t, format!("weight {weight} must be finite and not negative")));
         }
         match t.tag_name().name() {
@@ -139,7 +139,7 @@ impl IkSetup {
             None => return Err(d.err(t, "no <IKTaskSet>: IK needs marker tasks")),
         };
         let accuracy = d.opt_number(t, "accuracy")?.unwrap_or(1e-5);
-        if !(accuracy > 0.0) {
+        if accuracy.is_nan() || accuracy <= 0.0 {
             let n = child(t, "accuracy").unwrap_or(t);
             return Err(d.err(n, format!("accuracy {accuracy} must be positive")));
         }

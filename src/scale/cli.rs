@@ -42,6 +42,29 @@ pub struct ScaleReport {
     pub written: Vec<PathBuf>,
 }
 
+impl ScaleReport {
+    /// A few lines for the terminal.
+    pub fn summary(&self) -> String {
+        let mut s = String::from("scale factors:");
+        for (b, f) in self.factors.iter().filter(|(_, f)| *f != [1.0; 3]) {
+            s.push_str(&format!("\n  {b}: {:.5} {:.5} {:.5}", f[0], f[1], f[2]));
+        }
+        s.push_str(&format!("\ntotal mass {:.3} kg", self.total_mass));
+        if let (Some(r), Some(m)) = (self.static_rms, self.static_max) {
+            s.push_str(&format!(
+                "\nstatic pose: marker RMS {:.2} mm, max {:.2} mm; {} markers placed",
+                r * 1e3,
+                m * 1e3,
+                self.moved.len()
+            ));
+        }
+        for p in &self.written {
+            s.push_str(&format!("\nwrote {}", p.display()));
+        }
+        s
+    }
+}
+
 fn pick(o: &Option<PathBuf>, s: Option<&PathBuf>) -> Option<PathBuf> {
     o.clone().or_else(|| s.cloned())
 }

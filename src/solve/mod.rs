@@ -69,9 +69,9 @@ impl NormalEquations {
                 continue;
             }
             self.jtr[a] += ja * ri;
-            let base = a * n;
-            for b in a..n {
-                self.jtj[base + b] += ja * row[b];
+            let dst = &mut self.jtj[a * n + a..(a + 1) * n];
+            for (d, &jb) in dst.iter_mut().zip(&row[a..n]) {
+                *d += ja * jb;
             }
         }
     }
