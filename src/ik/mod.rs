@@ -174,11 +174,14 @@ impl IkTasks {
     }
 
     /// Experimental positions (m) of the task markers in TRC frame `f`, NaN
-    /// where missing.
+    /// where missing (also for a column or frame the table lacks).
     pub fn targets(&self, trc: &Trc, columns: &[usize], f: usize, to_m: f64) -> Vec<[f64; 3]> {
         columns
             .iter()
             .map(|&c| {
+                if c >= trc.markers.len() || f >= trc.num_frames() {
+                    return [f64::NAN; 3];
+                }
                 let p = trc.position(f, c);
                 [p[0] * to_m, p[1] * to_m, p[2] * to_m]
             })
@@ -205,8 +208,10 @@ pub struct FrameProblem<'a> {
 }
 
 impl FrameProblem<'_> {
+    /// A task is used when its target exists and is finite (a short target
+    /// list drops the remaining tasks instead of panicking).
     fn present(&self, k: usize) -> bool {
-        self.targets[k].iter().all(|v| v.is_finite())
+        self.targets.get(k).is_some_and(|t| t.iter().all(|v| v.is_finite()))
     }
 
     /// Residual vector and row-major Jacobian (rows × parameters):

@@ -242,9 +242,10 @@ impl LmState {
     }
 
     /// A candidate point from the normal equations at `self.x`, or `None`
-    /// when the solve has ended (then `status` says why). The equations'
-    /// cost replaces `self.cost`, so a device that evaluates both stays the
-    /// single source of truth.
+    /// when the solve has ended (then `status` says why). `self.cost` stays
+    /// the value of the cost evaluation that accepted `self.x`, not the
+    /// equations' own sum (which can differ in the last bits), so that
+    /// acceptance always compares values of the same function.
     pub fn propose(&mut self, ne: &NormalEquations, bounds: &Bounds) -> Option<Vec<f64>> {
         if self.status != Status::Running {
             return None;
@@ -254,7 +255,6 @@ impl LmState {
             return None;
         }
         let n = ne.n;
-        self.cost = ne.cost;
         // Active set: parameters at a bound pushed outwards by the descent
         // direction -g are held.
         let free: Vec<usize> = (0..n)
