@@ -428,10 +428,11 @@ pub const COLD_START_LAMBDA: f64 = 1e4;
 /// Rajagopal static trial (arms abducted ~100°) the arms run into their
 /// adduction and rotation limits and stop at 4× OpenSim's objective, while
 /// OpenSim's interior-point solver keeps away from the bounds on its way.
-/// So three starts are tried and the lowest objective wins: the damped
+/// So four starts are tried and the lowest objective wins: the damped
 /// default pose; the root joint's coordinates first (everything else held
-/// at the default), then all; and an unbounded solve projected into the
-/// bounds, then the bounded one.
+/// at the default), then all; an unbounded solve projected into the
+/// bounds, then the bounded one; and the joints released level by level
+/// outward from the root, then all.
 pub fn solve_cold(
     ik: &IkModel,
     tasks: &IkTasks,
@@ -459,7 +460,36 @@ pub fn solve_cold(
         }
     }
     let mut starts = vec![solve::solve(&mut p, x0.clone(), &b, &st)?.x];
-    starts.push(solve::solve(&mut p, x0, &Bounds::unbounded(ik.free.len()), &st)?.x);
+    starts.push(solve::solve(&mut p, x0.clone(), &Bounds::unbounded(ik.free.len()), &st)?.x);
+    // Outward from the root: joints released level by level of the tree.
+    let depth: Vec<usize> = ik
+        .free
+        .iter()
+        .map(|&c| {
+            let mut body = ik.model.joints[ik.model.coordinates[c].joint].parent.body;
+            let mut d = 0;
+            while body != 0 && d <= ik.model.joints.len() {
+                match ik.model.joints.iter().find(|j| j.child.body == body) {
+                    Some(j) => body = j.parent.body,
+                    None => break,
+                }
+                d += 1;
+            }
+            d
+        })
+        .collect();
+    let mut x = x0;
+    for level in 0..=depth.iter().copied().max().unwrap_or(0) {
+        let mut b = ik.bounds.clone();
+        for (k, &dk) in depth.iter().enumerate() {
+            if dk > level {
+                b.lo[k] = x[k].max(ik.bounds.lo[k]).min(ik.bounds.hi[k]);
+                b.hi[k] = b.lo[k];
+            }
+        }
+        x = solve::solve(&mut p, x, &b, &st)?.x;
+    }
+    starts.push(x);
     for x in starts {
         let cand = solve_frame(ik, tasks, targets, x, &st)?;
         if cand.0.cost < best.0.cost {
