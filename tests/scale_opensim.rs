@@ -74,7 +74,7 @@ fn compare(label: &str, ours: &Model, theirs: &Model) -> [f64; 6] {
         joint = joint.max(dist(po.joint_centres[j], pt.joint_centres[jt]));
     }
     println!(
-        "{label}: max marker location diff {:.4} mm ({}; fixed markers {:.2e} mm), markers in ground {:.4} mm, body origins {:.4} mm, joint centres {:.4} mm, mass centres {:.4} mm, masses and inertias {:.2e} relative",
+        "{label}: max marker location diff {:.3e} mm ({}; fixed markers {:.2e} mm), markers in ground {:.3e} mm, body origins {:.2e} mm, joint centres {:.2e} mm, mass centres {:.2e} mm, masses and inertias {:.2e} relative",
         loc.0 * 1e3,
         loc.1,
         fixed * 1e3,
@@ -242,32 +242,26 @@ fn opensim_static(model: &Model, path: &std::path::Path) -> Vec<f64> {
         .collect()
 }
 
-/// Marker placement separated from the static IK: moving the markers at
-/// OpenSim's own static pose must reproduce OpenSim's placed markers (this
-/// checks the frame averaging and the transform into the marker's frame),
-/// and odah's static pose must have an objective no higher than OpenSim's.
-#[test]
-fn placement_at_opensims_pose_reproduces_its_markers() {
-    use odah::scale::setup::ScaleSetup;
+/// Marker placement at OpenSim's own static pose must reproduce OpenSim's
+/// placed markers (checks the frame averaging and the transform into the
+/// marker's frame); odah's static pose must have an objective no higher
+/// than OpenSim's. Returns (odah objective, OpenSim objective, OpenSim's
+/// projected gradient).
+fn check_placement(
+    label: &str,
+    before: &Model,
+    mp: &odah::scale::setup::MarkerPlacerSpec,
+    os_pose: &std::path::Path,
+    os_model: &std::path::Path,
+) -> (f64, f64, f64) {
     use odah::solve::NormalSource;
-    let Some(d) = common::rajagopal() else { return };
-    let os = d.join("opensim-4.6");
-    let s = ScaleSetup::read(&d.join("Scale/scale_setup_walk_scaleOnly.xml")).unwrap();
-    let mut generic = osim::read_osim(s.model_file.as_ref().unwrap()).unwrap();
-    let ms = scale::read_marker_set(s.marker_set_file.as_ref().unwrap(), &generic).unwrap();
-    scale::update_marker_set(&mut generic, ms);
-    let sc = s.scaler.as_ref().unwrap();
-    let trial1 = odah::formats::trc::read_trc(sc.marker_file.as_ref().unwrap()).unwrap();
-    let f = scale::compute_scale_factors(&generic, sc, Some(&trial1)).unwrap();
-    let scaled = scale::scale_model(&generic, &f.bodies, sc.preserve_mass_distribution, s.mass).unwrap();
-    let mp = s.placer.as_ref().unwrap();
     let trial = odah::formats::trc::read_trc(mp.marker_file.as_ref().unwrap()).unwrap();
-    let sp = scale::static_problem(&scaled, &mp.tasks, &trial, mp.time_range).unwrap();
-    let q_os = opensim_static(&sp.ik.model, &os.join("scale_static_pose_walk_step1_scaleOnly.mot"));
+    let sp = scale::static_problem(before, &mp.tasks, &trial, mp.time_range).unwrap();
+    let q_os = opensim_static(&sp.ik.model, os_pose);
     let (placed, _) = sp.move_markers(&q_os, -1.0).unwrap();
-    let theirs = osim::read_osim(&os.join("subject_scaled_walk_step1_scaleOnly.osim")).unwrap();
-    let c = compare("step 1 placed at OpenSim's pose", &placed, &theirs);
-    assert!(c[0] < 1e-5, "{c:?}");
+    let theirs = osim::read_osim(os_model).unwrap();
+    let c = compare(&format!("{label} placed at OpenSim's pose"), &placed, &theirs);
+    assert!(c[0] < 1e-6, "{c:?}");
 
     let (q, _) = sp.solve().unwrap();
     let mut p = odah::ik::FrameProblem {
@@ -278,19 +272,50 @@ fn placement_at_opensims_pose_reproduces_its_markers() {
     let co = p.cost(&sp.ik.parameters(&q)).unwrap();
     let ct = p.cost(&sp.ik.parameters(&q_os)).unwrap();
     // Is OpenSim's pose a stationary point of the objective? The projected
-    // gradient there says whether it stopped early or found another minimum.
-    let pg = |x: &[f64], p: &mut odah::ik::FrameProblem| {
-        let ne = p.normal_equations(x).unwrap();
-        let b = &sp.ik.bounds;
-        (0..x.len())
-            .filter(|&i| !((x[i] <= b.lo[i] + 1e-9 && ne.jtr[i] > 0.0) || (x[i] >= b.hi[i] - 1e-9 && ne.jtr[i] < 0.0)))
-            .map(|i| 2.0 * ne.jtr[i].abs())
-            .fold(0.0, f64::max)
-    };
-    let go = pg(&sp.ik.parameters(&q), &mut p);
-    let gt = pg(&sp.ik.parameters(&q_os), &mut p);
+    // gradient there says whether it stopped early.
+    let x = sp.ik.parameters(&q_os);
+    let ne = p.normal_equations(&x).unwrap();
+    let b = &sp.ik.bounds;
+    let gt = (0..x.len())
+        .filter(|&i| !((x[i] <= b.lo[i] + 1e-9 && ne.jtr[i] > 0.0) || (x[i] >= b.hi[i] - 1e-9 && ne.jtr[i] < 0.0)))
+        .map(|i| 2.0 * ne.jtr[i].abs())
+        .fold(0.0, f64::max);
     println!(
-        "step 1 static objective: odah {co:.6}, OpenSim's pose {ct:.6}; projected gradient max odah {go:.2e}, OpenSim's pose {gt:.2e}"
+        "{label} static objective: odah {co:.6}, OpenSim's pose {ct:.6}; projected gradient at OpenSim's pose {gt:.2e}"
     );
     assert!(co <= ct * (1.0 + 1e-9));
+    (co, ct, gt)
+}
+
+#[test]
+fn placement_at_opensims_pose_reproduces_its_markers() {
+    use odah::scale::setup::ScaleSetup;
+    let Some(d) = common::rajagopal() else { return };
+    let os = d.join("opensim-4.6");
+    // Step 1: the scaled model before placement, rebuilt with odah.
+    let s = ScaleSetup::read(&d.join("Scale/scale_setup_walk_scaleOnly.xml")).unwrap();
+    let mut generic = osim::read_osim(s.model_file.as_ref().unwrap()).unwrap();
+    let ms = scale::read_marker_set(s.marker_set_file.as_ref().unwrap(), &generic).unwrap();
+    scale::update_marker_set(&mut generic, ms);
+    let sc = s.scaler.as_ref().unwrap();
+    let trial1 = odah::formats::trc::read_trc(sc.marker_file.as_ref().unwrap()).unwrap();
+    let f = scale::compute_scale_factors(&generic, sc, Some(&trial1)).unwrap();
+    let scaled = scale::scale_model(&generic, &f.bodies, sc.preserve_mass_distribution, s.mass).unwrap();
+    check_placement(
+        "step 1",
+        &scaled,
+        s.placer.as_ref().unwrap(),
+        &os.join("scale_static_pose_walk_step1_scaleOnly.mot"),
+        &os.join("subject_scaled_walk_step1_scaleOnly.osim"),
+    );
+    // Step 2 on OpenSim's own step-1 model.
+    let s2 = ScaleSetup::read(&d.join("Scale/scale_setup_walk.xml")).unwrap();
+    let m1 = osim::read_osim(&os.join("subject_scaled_walk_step1_scaleOnly.osim")).unwrap();
+    check_placement(
+        "step 2",
+        &m1,
+        s2.placer.as_ref().unwrap(),
+        &os.join("scale_static_pose_walk.mot"),
+        &os.join("subject_scaled_walk.osim"),
+    );
 }
