@@ -73,6 +73,30 @@ fn compare(label: &str, ours: &Model, theirs: &Model) -> [f64; 6] {
         let jt = theirs.joints.iter().position(|x| x.name == jo.name).unwrap();
         joint = joint.max(dist(po.joint_centres[j], pt.joint_centres[jt]));
     }
+    // Also away from the default pose, where the scaled translation
+    // functions (knee splines in MultiplierFunctions) are not zero.
+    let mut rng = common::Rng(5);
+    let (ko, kt) = (
+        KinematicProgram::new(ours).unwrap(),
+        KinematicProgram::new(theirs).unwrap(),
+    );
+    for _ in 0..20 {
+        let q: Vec<f64> = ours
+            .coordinates
+            .iter()
+            .map(|c| rng.uniform(c.range[0].max(-2.0), c.range[1].min(2.0)))
+            .collect();
+        let qt: Vec<f64> = theirs
+            .coordinates
+            .iter()
+            .map(|c| q[ours.coordinate_index(&c.name).unwrap()])
+            .collect();
+        let (a, b) = (ko.pose(&q).unwrap(), kt.pose(&qt).unwrap());
+        for (bi, bo) in ours.bodies.iter().enumerate() {
+            let bt = theirs.body_index(&bo.name).unwrap();
+            body = body.max(dist(a.bodies[bi].p, b.bodies[bt].p));
+        }
+    }
     println!(
         "{label}: max marker location diff {:.3e} mm ({}; fixed markers {:.2e} mm), markers in ground {:.3e} mm, body origins {:.2e} mm, joint centres {:.2e} mm, mass centres {:.2e} mm, masses and inertias {:.2e} relative",
         loc.0 * 1e3,
