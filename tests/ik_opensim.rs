@@ -83,6 +83,34 @@ fn walking_ik_matches_opensim_1e8() {
         }
     }
     println!("objective: odah − OpenSim relative, max over frames {max_rel:.3e}; frames where odah is higher: {worse}");
+    // OpenSim at the setup's own accuracy (1e-5) is not converged: its
+    // objective is higher than odah's in every frame.
+    let loose = mot::read_mot(&os.join("ik_walk_acc1e-05.mot")).unwrap();
+    let (_, q_l) = motion_to_coordinates(&model, &loose).unwrap();
+    let (mut excess, mut above, mut dmax) = (0.0f64, 0, 0.0f64);
+    for (i, &f) in frames.iter().enumerate() {
+        let tg = tasks.targets(&data, &cols, f, data.to_metres().unwrap());
+        let mut p = FrameProblem {
+            ik: &ikm,
+            tasks: &tasks,
+            targets: &tg,
+        };
+        let co = p.cost(&ikm.parameters(&q_o[i])).unwrap();
+        let cl = p.cost(&ikm.parameters(&q_l[i])).unwrap();
+        excess = excess.max((cl - co) / co);
+        above += usize::from(cl > co);
+        for (c, coord) in model.coordinates.iter().enumerate() {
+            if coord.motion_type != MotionType::Translational {
+                dmax = dmax.max((q_l[i][c] - q_o[i][c]).abs().to_degrees());
+            }
+        }
+    }
+    println!(
+        "OpenSim at 1e-5: objective above odah's in {above}/{} frames (by up to {:.2e} relative); max angle difference {dmax:.3}°",
+        frames.len(),
+        excess
+    );
+    assert!(above * 10 >= frames.len() * 9);
 
     println!(
         "{:<22} {:>12} {:>12}   (deg, or mm for translations)",
