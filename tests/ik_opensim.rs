@@ -280,3 +280,61 @@ fn bad_setup_is_an_error_naming_the_file() {
     let e = cli::run_ik(None, &cli::IkOptions::default()).unwrap_err().to_string();
     assert!(e.contains("model"), "{e}");
 }
+
+/// A `from_file` coordinate task with a huge weight pins its coordinate to
+/// the coordinate file's values, frame by frame (OpenSim's 1e-8 angles of
+/// the left humerus rotation, offset by 5° so the pull is visible).
+#[test]
+fn from_file_coordinate_task_follows_the_file() {
+    let Some(d) = common::rajagopal() else { return };
+    let os = d.join("opensim-4.6");
+    let tmp = tmpdir("fromfile");
+    let model = osim::read_osim(&os.join("subject_scaled_walk.osim")).unwrap();
+    let mut st = mot::read_mot(&os.join("ik_walk_acc1e-08.mot")).unwrap();
+    let col = st.column("arm_rot_l").unwrap();
+    let nl = st.labels.len();
+    for r in 0..st.num_rows() {
+        st.data[r * nl + col] += 5.0;
+    }
+    let cfile = tmp.join("coords.mot");
+    mot::write_mot(&st, &cfile).unwrap();
+    let text = std::fs::read_to_string(d.join("IK/ik_setup_walk.xml"))
+        .unwrap()
+        .replace("../ExpData", d.join("ExpData").to_str().unwrap())
+        .replace("<coordinate_file>Unassigned</coordinate_file>", &format!("<coordinate_file>{}</coordinate_file>", cfile.display()))
+        .replace("<time_range> 0 2.3700</time_range>", "<time_range> 0 0.19</time_range>")
+        .replace(
+            "<objects>",
+            "<objects><IKCoordinateTask name=\"arm_rot_l\"><apply>true</apply><weight>1e8</weight><value_type>from_file</value_type></IKCoordinateTask>",
+        );
+    let setup = tmp.join("ik_from_file.xml");
+    std::fs::write(&setup, text).unwrap();
+    let out = tmp.join("o.mot");
+    cli::run_ik(
+        Some(&setup),
+        &cli::IkOptions {
+            model: Some(os.join("subject_scaled_walk.osim")),
+            output_motion: Some(out.clone()),
+            errors_file: Some(tmp.join("e.sto")),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let (_, q) = motion_to_coordinates(&model, &mot::read_mot(&out).unwrap()).unwrap();
+    let (_, qf) = motion_to_coordinates(&model, &st).unwrap();
+    let c = model.coordinate_index("arm_rot_l").unwrap();
+    assert_eq!(q.len(), 20);
+    for (i, qi) in q.iter().enumerate() {
+        let dd = (qi[c] - qf[i][c]).to_degrees();
+        assert!(dd.abs() < 0.01, "frame {i}: {dd}° from the file's value");
+    }
+    // Without a coordinate file the task is an error naming the task.
+    let e = IkTasks::resolve(
+        &IkModel::new(model).unwrap(),
+        &IkSetup::read(&setup).unwrap().tasks,
+        &["R.ASIS".to_string()],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("arm_rot_l") && e.contains("coordinate_file"), "{e}");
+}

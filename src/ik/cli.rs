@@ -144,7 +144,18 @@ pub fn run_ik(setup: Option<&Path>, opts: &IkOptions) -> Result<IkReport> {
             coordinates: vec![],
         },
     };
-    let tasks = IkTasks::resolve(&ik, &ts, &data.markers).map_err(|e| match e {
+    let series = match st.and_then(|s| s.coordinate_file.as_ref()) {
+        Some(p)
+            if ts
+                .coordinates
+                .iter()
+                .any(|c| c.apply && c.value == super::CoordinateValue::FromFile) =>
+        {
+            Some(super::CoordinateSeries::read(p, &ik.model)?)
+        }
+        _ => None,
+    };
+    let tasks = IkTasks::resolve_with(&ik, &ts, &data.markers, series.as_ref()).map_err(|e| match e {
         Error::Invalid(m) => Error::Invalid(format!("{} with {}: {m}", model_path.display(), trc_path.display())),
         e => e,
     })?;

@@ -105,8 +105,49 @@ pub struct CoordinateTask {
     pub parameter: usize,
     /// Weight.
     pub weight: f64,
-    /// Target value (rad or m); `from_file` tasks get theirs per frame.
+    /// Target value (rad or m); `from_file` tasks get theirs per frame
+    /// ([`IkTasks::at_time`]).
     pub value: f64,
+    /// For `from_file` tasks: (time, value) samples of the coordinate file.
+    pub series: Option<Vec<(f64, f64)>>,
+}
+
+/// Coordinate values over time from a tool's `coordinate_file`, as full
+/// coordinate vectors (rad / m), for `from_file` coordinate tasks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CoordinateSeries {
+    /// Sample times (s), increasing.
+    pub times: Vec<f64>,
+    /// One coordinate vector per sample.
+    pub q: Vec<Vec<f64>>,
+}
+
+impl CoordinateSeries {
+    /// Reads a .mot/.sto against the model (degrees converted where the file
+    /// says so; coordinates without a column keep their default).
+    pub fn read(path: &std::path::Path, model: &Model) -> Result<CoordinateSeries> {
+        let st = crate::formats::mot::read_mot(path)?;
+        let (times, q) =
+            crate::skeleton::cli::motion_to_coordinates(model, &st).map_err(|e| Error::format(path, e.to_string()))?;
+        if times.windows(2).any(|w| w[1].is_nan() || w[1] <= w[0]) {
+            return Err(Error::format(path, "times must increase strictly"));
+        }
+        Ok(CoordinateSeries { times, q })
+    }
+}
+
+/// Linear interpolation in (time, value) samples, held constant outside
+/// them. At the sample times this equals OpenSim's interpolating
+/// (zero-variance) GCV splines of the coordinate file.
+fn interpolate(s: &[(f64, f64)], t: f64) -> f64 {
+    match s.iter().position(|&(ti, _)| ti >= t) {
+        None => s.last().map_or(f64::NAN, |p| p.1),
+        Some(0) => s[0].1,
+        Some(i) => {
+            let ((t0, v0), (t1, v1)) = (s[i - 1], s[i]);
+            v0 + (v1 - v0) * (t - t0) / (t1 - t0)
+        }
+    }
 }
 
 /// The tasks that take part, in task-set order.
@@ -125,6 +166,17 @@ impl IkTasks {
     /// dropped. Coordinate tasks on locked or coupled coordinates are dropped
     /// (IK cannot move them on their own). `data_markers` are the TRC labels.
     pub fn resolve(ik: &IkModel, ts: &TaskSet, data_markers: &[String]) -> Result<IkTasks> {
+        IkTasks::resolve_with(ik, ts, data_markers, None)
+    }
+
+    /// [`IkTasks::resolve`] with the coordinate file that `from_file`
+    /// coordinate tasks take their values from.
+    pub fn resolve_with(
+        ik: &IkModel,
+        ts: &TaskSet,
+        data_markers: &[String],
+        coordinates: Option<&CoordinateSeries>,
+    ) -> Result<IkTasks> {
         let mut out = IkTasks::default();
         for t in ts.markers.iter().filter(|t| t.apply) {
             let Some(m) = ik.model.markers.iter().position(|m| m.name == t.name) else {
@@ -149,20 +201,25 @@ impl IkTasks {
             let Some(p) = ik.free.iter().position(|&i| i == c) else {
                 continue;
             };
-            let value = match t.value {
-                CoordinateValue::Default => ik.model.coordinates[c].default_value,
-                CoordinateValue::Manual(v) => v,
+            let (value, series) = match t.value {
+                CoordinateValue::Default => (ik.model.coordinates[c].default_value, None),
+                CoordinateValue::Manual(v) => (v, None),
                 CoordinateValue::FromFile => {
-                    return Err(Error::Invalid(format!(
-                        "coordinate task '{}': value_type from_file is not supported; use manual_value",
-                        t.name
-                    )))
+                    let cs = coordinates.ok_or_else(|| {
+                        Error::Invalid(format!(
+                            "coordinate task '{}' takes its value from_file, but no coordinate_file is given",
+                            t.name
+                        ))
+                    })?;
+                    let s: Vec<(f64, f64)> = cs.times.iter().zip(&cs.q).map(|(&t, q)| (t, q[c])).collect();
+                    (s.first().map_or(f64::NAN, |p| p.1), Some(s))
                 }
             };
             out.coordinates.push(CoordinateTask {
                 parameter: p,
                 weight: t.weight,
                 value,
+                series,
             });
         }
         if out.markers.is_empty() && out.coordinates.is_empty() {
@@ -186,6 +243,21 @@ impl IkTasks {
                 [p[0] * to_m, p[1] * to_m, p[2] * to_m]
             })
             .collect()
+    }
+
+    /// The tasks at time `t`: `from_file` coordinate targets interpolated
+    /// (a copy only when there are such tasks).
+    pub fn at_time(&self, t: f64) -> std::borrow::Cow<'_, IkTasks> {
+        if self.coordinates.iter().all(|c| c.series.is_none()) {
+            return std::borrow::Cow::Borrowed(self);
+        }
+        let mut c = self.clone();
+        for ct in &mut c.coordinates {
+            if let Some(s) = &ct.series {
+                ct.value = interpolate(s, t);
+            }
+        }
+        std::borrow::Cow::Owned(c)
     }
 
     /// TRC column of each marker task.
@@ -527,10 +599,11 @@ pub fn solve_trial(
             )));
         }
         let targets = tasks.targets(trc, &cols, f, to_m);
+        let tasks_now = tasks.at_time(trc.times[f]);
         let (rep, errors, residuals) = if i == 0 && start.is_none() {
-            solve_cold(ik, tasks, &targets, settings)?
+            solve_cold(ik, &tasks_now, &targets, settings)?
         } else {
-            solve_frame(ik, tasks, &targets, x, settings)?
+            solve_frame(ik, &tasks_now, &targets, x, settings)?
         };
         let q = ik.coordinates(&rep.x);
         let pose = ik.prog.pose(&q)?;

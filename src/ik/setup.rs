@@ -23,7 +23,7 @@ pub enum CoordinateValue {
     Default,
     /// A fixed value (rad or m, as the model stores it).
     Manual(f64),
-    /// The tool's coordinate file, per frame.
+    /// The tool's `coordinate_file`, per frame ([`crate::ik::CoordinateSeries`]).
     FromFile,
 }
 
