@@ -52,7 +52,7 @@ fn generic_model_to_joint_angles() {
         "--model",
         &p("s2.osim"),
         "--out",
-        &p("walk.mot"),
+        &p("results/new/walk.mot"),
         "--errors",
         &p("walk_errors.sto"),
         "--report",
@@ -60,7 +60,7 @@ fn generic_model_to_joint_angles() {
     ]);
     assert!(ok, "{out}");
     println!("{out}");
-    let st = odah::formats::mot::read_mot(&tmp.join("walk.mot")).unwrap();
+    let st = odah::formats::mot::read_mot(&tmp.join("results/new/walk.mot")).unwrap();
     assert_eq!(st.num_rows(), 238);
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(tmp.join("walk.json")).unwrap()).unwrap();
     // odah's own scaled model fits the trial at least as well as OpenSim's

@@ -173,6 +173,7 @@ pub fn run_ik(setup: Option<&Path>, opts: &IkOptions) -> Result<IkReport> {
     let secs = t0.elapsed().as_secs_f64();
 
     let mut written = Vec::new();
+    ensure_parent(&out)?;
     output::write_motion(&out, &ik.model, &sol)?;
     written.push(out.clone());
     let results_dir = st.map(|s| s.results_directory.clone());
@@ -192,6 +193,7 @@ pub fn run_ik(setup: Option<&Path>, opts: &IkOptions) -> Result<IkReport> {
             .then(|| default_in("_ik_marker_errors.sto"))
     });
     if let Some(p) = errors {
+        ensure_parent(&p)?;
         output::write_marker_errors(&p, &sol)?;
         written.push(p);
     }
@@ -200,6 +202,7 @@ pub fn run_ik(setup: Option<&Path>, opts: &IkOptions) -> Result<IkReport> {
             .then(|| default_in("_ik_model_marker_locations.sto"))
     });
     if let Some(p) = locations {
+        ensure_parent(&p)?;
         output::write_marker_locations(&p, &sol)?;
         written.push(p);
     }
@@ -209,6 +212,16 @@ pub fn run_ik(setup: Option<&Path>, opts: &IkOptions) -> Result<IkReport> {
         crate::formats::atomic_write(p, |w| std::io::Write::write_all(w, json.as_bytes()))?;
     }
     Ok(report)
+}
+
+/// Creates the folder an output goes into. OpenSim 4.6 does not (its IK
+/// tool then silently fails to write the .mot while reporting success);
+/// odah creates it, and any failure is an error naming the folder.
+pub(crate) fn ensure_parent(path: &Path) -> Result<()> {
+    match path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        Some(dir) if !dir.is_dir() => std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e)),
+        _ => Ok(()),
+    }
 }
 
 /// Metrics and timing of a solved trial.

@@ -3,6 +3,7 @@
 use super::setup::ScaleSetup;
 use super::{compute_scale_factors, place_markers, read_marker_set, scale_model, update_marker_set, write_scale_set};
 use crate::formats::{osim, trc};
+use crate::ik::cli::ensure_parent;
 use crate::ik::output;
 use crate::{Error, Result};
 use serde::Serialize;
@@ -104,12 +105,14 @@ pub fn run_scale(setup: &Path, opts: &ScaleOptions) -> Result<ScaleReport> {
         measurements = f.measurements;
         model = scale_model(&model, &factors, sc.preserve_mass_distribution, s.mass)?;
         if let Some(p) = pick(&opts.scale_file, sc.output_scale_file.as_ref()) {
+            ensure_parent(&p)?;
             write_scale_set(&p, &model, &factors)?;
             written.push(p);
         }
         let placing = s.placer.as_ref().is_some_and(|p| p.apply);
         let out = if placing { None } else { opts.out.as_ref() };
         if let Some(p) = pick(&out.cloned(), sc.output_model_file.as_ref()) {
+            ensure_parent(&p)?;
             osim::write_osim(&model, &p)?;
             written.push(p);
         }
@@ -147,15 +150,18 @@ pub fn run_scale(setup: &Path, opts: &ScaleOptions) -> Result<ScaleReport> {
                     converged: true,
                 }],
             };
+            ensure_parent(&p)?;
             output::write_motion(&p, &model, &sol)?;
             written.push(p);
         }
         if let Some(p) = pick(&opts.out, mp.output_model_file.as_ref()) {
+            ensure_parent(&p)?;
             osim::write_osim(&model, &p)?;
             written.push(p);
         }
     } else if s.scaler.as_ref().map_or(true, |sc| !sc.apply) {
         if let Some(p) = &opts.out {
+            ensure_parent(p)?;
             osim::write_osim(&model, p)?;
             written.push(p.clone());
         }

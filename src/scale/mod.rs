@@ -119,12 +119,15 @@ pub fn average_markers(trc: &Trc, range: Option<[f64; 2]>) -> Result<Vec<[f64; 3
     let to_m = trc
         .to_metres()
         .ok_or_else(|| Error::Invalid(format!("TRC units '{}' are not mm, cm or m", trc.units)))?;
+    if trc.num_frames() == 0 {
+        return Ok(vec![[f64::NAN; 3]; trc.markers.len()]);
+    }
     let (s, e) = frame_range(trc, range);
     Ok((0..trc.markers.len())
         .map(|m| {
             let mut sum = [0.0; 3];
             let mut n = 0;
-            for f in s..=e.min(trc.num_frames().saturating_sub(1)) {
+            for f in s..=e.min(trc.num_frames() - 1) {
                 let p = trc.position(f, m);
                 if p.iter().all(|v| v.is_finite()) {
                     for k in 0..3 {
@@ -133,7 +136,7 @@ pub fn average_markers(trc: &Trc, range: Option<[f64; 2]>) -> Result<Vec<[f64; 3
                     n += 1;
                 }
             }
-            if n == 0 || trc.num_frames() == 0 {
+            if n == 0 {
                 [f64::NAN; 3]
             } else {
                 sum.map(|v| v / n as f64 * to_m)
@@ -587,6 +590,22 @@ pub fn read_scale_set(path: &Path) -> Result<Vec<(String, [f64; 3])>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frame_range_and_averages_follow_opensim() {
+        let mut t = Trc::new(vec!["A".into()], 10.0, "mm", "t.trc");
+        for (i, x) in [1.0, 2.0, f64::NAN, 4.0, 5.0].iter().enumerate() {
+            t.push_frame(i as f64 * 0.1, &[[*x, 0.0, 0.0]]).unwrap();
+        }
+        // Last frame at or before 0.15 is 0.1; first at or after 0.35 is 0.4.
+        assert_eq!(frame_range(&t, Some([0.15, 0.35])), (1, 4));
+        assert_eq!(frame_range(&t, None), (0, 4));
+        // Frames 1..=4 without the missing one: (2 + 4 + 5) / 3 mm.
+        let a = average_markers(&t, Some([0.15, 0.35])).unwrap();
+        assert!((a[0][0] - 11.0 / 3.0 * 1e-3).abs() < 1e-15);
+        let empty = Trc::new(vec!["A".into()], 10.0, "mm", "t.trc");
+        assert!(average_markers(&empty, None).unwrap()[0][0].is_nan());
+    }
 
     #[test]
     fn g6_matches_printf() {
