@@ -175,9 +175,11 @@ fn scan(bytes: &[u8]) -> std::result::Result<Reflected, String> {
     const OP_TYPE_INT: u32 = 21;
     const OP_TYPE_FLOAT: u32 = 22;
     const OP_TYPE_VECTOR: u32 = 23;
+    const OP_TYPE_MATRIX: u32 = 24;
     const DEC_OFFSET: u32 = 35;
     let mut workgroup_size = [0u32; 3];
     let mut scalar_size: HashMap<u32, u32> = HashMap::new();
+    let mut align: HashMap<u32, u32> = HashMap::new();
     let mut member_types: HashMap<u32, Vec<u32>> = HashMap::new();
     let mut member_offsets: HashMap<(u32, u32), u32> = HashMap::new();
     let mut push_ptr = None;
@@ -233,10 +235,20 @@ fn scan(bytes: &[u8]) -> std::result::Result<Reflected, String> {
             }
             OP_TYPE_INT | OP_TYPE_FLOAT if w.len() >= 2 => {
                 scalar_size.insert(w[0], w[1] / 8);
+                align.insert(w[0], w[1] / 8);
             }
             OP_TYPE_VECTOR if w.len() >= 3 => {
                 let c = scalar_size.get(&w[1]).copied().unwrap_or(0);
                 scalar_size.insert(w[0], c * w[2]);
+                // std430: vec2 aligns to 2 components, vec3 and vec4 to 4.
+                align.insert(w[0], c * if w[2] == 2 { 2 } else { 4 });
+            }
+            // Columns are vectors; for the mat4 the raster passes push, the
+            // column stride equals the column size.
+            OP_TYPE_MATRIX if w.len() >= 3 => {
+                let c = scalar_size.get(&w[1]).copied().unwrap_or(0);
+                scalar_size.insert(w[0], c * w[2]);
+                align.insert(w[0], align.get(&w[1]).copied().unwrap_or(4));
             }
             OP_EXECUTION_MODE if w.len() >= 5 && w[1] == MODE_LOCAL_SIZE => {
                 workgroup_size = [w[2], w[3], w[4]];
@@ -270,6 +282,7 @@ fn scan(bytes: &[u8]) -> std::result::Result<Reflected, String> {
         i += count;
     }
     let mut push_constant_size = 0;
+    let mut struct_align = 4;
     if let Some(ptr) = push_ptr {
         let st = pointee
             .get(&ptr)
@@ -280,13 +293,16 @@ fn scan(bytes: &[u8]) -> std::result::Result<Reflected, String> {
             let size = scalar_size
                 .get(ty)
                 .copied()
-                .ok_or("push constant member is not a scalar or vector")?;
+                .ok_or("push constant member is not a scalar, vector or matrix")?;
             let off = member_offsets
                 .get(&(st, m as u32))
                 .copied()
                 .ok_or("push constant member without Offset")?;
             push_constant_size = push_constant_size.max(off + size);
+            struct_align = struct_align.max(align.get(ty).copied().unwrap_or(4));
         }
+        // A struct's size is rounded up to its alignment (as naga and std430 do).
+        push_constant_size = push_constant_size.next_multiple_of(struct_align);
     }
     let mut out = Vec::new();
     for (ty, id, mut kind) in vars {

@@ -9,7 +9,8 @@ use crate::{Error, Result};
 use ash::vk;
 use gpu_allocator::MemoryLocation;
 
-/// Push constants shared by both body shaders (std430 layout, 100 bytes).
+/// Push constants shared by both body shaders (std430 layout: 112 bytes, the
+/// struct rounded up to its 16-byte alignment).
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct BodyPush {
@@ -21,6 +22,8 @@ pub struct BodyPush {
     pub light_dir: [f32; 4],
     /// Suit colour index.
     pub outfit: u32,
+    /// Up to the struct's alignment.
+    pub _pad: [u32; 3],
 }
 
 /// Colour format: 8-bit sRGB, so shaders write linear colour and PNGs get sRGB.
@@ -312,6 +315,7 @@ impl BodyRenderer {
             origin: [o.x as f32, o.y as f32, o.z as f32, 0.0],
             light_dir: [0.3, 0.9, 0.4, 0.0],
             outfit,
+            _pad: [0; 3],
         };
         let offset = (frame * mesh.num_verts * 12) as u64;
         let d = &self.device;
@@ -424,6 +428,24 @@ impl Drop for BodyRenderer {
         unsafe {
             self.device.destroy_pipeline(self.pipeline, None);
             self.device.destroy_pipeline_layout(self.layout, None);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn push_block_matches_both_shaders() {
+        for name in ["body.vert", "body.frag"] {
+            let r = shaders::reflect(name).unwrap();
+            assert!(r.naga_checked, "{name}");
+            assert_eq!(r.push_constant_size as usize, std::mem::size_of::<BodyPush>(), "{name}");
+            assert!(
+                r.bindings.is_empty(),
+                "{name} binds buffers the pipeline layout does not declare"
+            );
         }
     }
 }
