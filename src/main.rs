@@ -130,6 +130,22 @@ enum BenchCmd {
         #[arg(long, default_value_t = 16)]
         frames_per_invocation: u32,
     },
+    /// Batched OpenSim forward kinematics: GPU vs the f64 CPU path.
+    Fk {
+        /// The OpenSim model (.osim); default: the Rajagopal fixture if present,
+        /// else tests/data/all_joints.osim (the output says which).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Frames per batch.
+        #[arg(long, default_value_t = 1024)]
+        frames: usize,
+        /// Timed repetitions (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        reps: usize,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn run(cli: Cli) -> odah::Result<()> {
@@ -236,6 +252,19 @@ fn run(cli: Cli) -> odah::Result<()> {
                     ..Default::default()
                 };
                 let report = odah::commands::bench_lbs::run(&ctx, &model, frames, reps, skin)?;
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
+                } else {
+                    print!("{}", report.table());
+                }
+            }
+            BenchCmd::Fk {
+                model,
+                frames,
+                reps,
+                json,
+            } => {
+                let report = odah::commands::bench_fk::run(&ctx, model.as_deref(), frames, reps)?;
                 if json {
                     println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
                 } else {

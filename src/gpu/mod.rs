@@ -8,6 +8,7 @@ pub mod context;
 pub mod lbs;
 pub mod pipeline;
 pub mod shaders;
+pub mod skeleton_fk;
 pub mod timing;
 
 pub use buffer::Buffer;

@@ -209,6 +209,12 @@ impl Spline {
         })
     }
 
+    /// The cached cubic coefficients `(b, c, d)` (see [`Spline`]), so that a
+    /// device mirror evaluates exactly the polynomial pieces this type does.
+    pub fn coefficients(&self) -> (&[f64], &[f64], &[f64]) {
+        (&self.b, &self.c, &self.d)
+    }
+
     fn interval(&self, t: f64) -> usize {
         simm_interval(&self.x, t)
     }
@@ -300,6 +306,13 @@ impl GcvSpline {
             w: sol[..n].to_vec(),
             poly: sol[n..].to_vec(),
         })
+    }
+
+    /// The fitted representation `(centre, scale, polynomial coefficients a_j
+    /// (lowest degree first), knot weights w_i)` of the type documentation, so
+    /// that a device mirror can expand it into its exact polynomial pieces.
+    pub fn natural_form(&self) -> (f64, f64, &[f64], &[f64]) {
+        (self.centre, self.scale, &self.poly, &self.w)
     }
 
     fn eval(&self, t: f64) -> (f64, f64) {

@@ -1,0 +1,743 @@
+//! Batched forward kinematics of an OpenSim model on the device
+//! (glsl/skeleton_fk.comp): every body's ground transform, every marker and
+//! every joint centre for F frames of coordinates at once.
+//!
+//! The pass interprets the [`KinematicProgram`] the f64 path evaluates
+//! (`skeleton::fk`), flattened here into a table: locks, couplers in
+//! dependency order, joint ops in topological order, markers, and every
+//! coordinate function as a polynomial or as per-interval polynomial pieces
+//! computed in f64 from the very coefficients the CPU evaluates (SIMM and
+//! natural cubic splines, piecewise linear/constant, and GCV splines expanded
+//! from their natural form). Multiplier and coupler scale factors are folded
+//! into the coefficients, so the device evaluates only two kinds of function
+//! and has no recursion.
+//!
+//! The outputs stay on the device in an [`FkBatch`] (storage texel buffers a
+//! later pass can read through texel views, e.g. the IK residuals) and are read
+//! back only on request.
+
+use super::shaders::{img, tex, ubo, PassDecl};
+use super::{Bind, Buffer, ComputePipeline, Context, TexelView, Timer};
+use crate::skeleton::fk::{AxisKind, KinematicProgram, Transform};
+use crate::skeleton::functions::Function;
+use crate::{Error, Result};
+use ash::vk;
+use gpu_allocator::MemoryLocation;
+
+/// The interface of the pass, checked against the SPIR-V by a test.
+pub mod decls {
+    use super::*;
+    /// glsl/skeleton_fk.comp
+    pub const SKELETON_FK: PassDecl = PassDecl {
+        shader: "skeleton_fk.comp",
+        bindings: &[ubo(0), tex(1), tex(2), img(3), img(4), img(5)],
+        push_constant_size: 4,
+        local_size_x: 32,
+    };
+    /// Every pass of this module.
+    pub const ALL: [PassDecl; 1] = [SKELETON_FK];
+}
+
+/// Entries (uvec4) of the shader's program block: `uvec4 prog[4096]`, 64 KiB.
+pub const PROGRAM_ENTRIES: usize = 4096;
+/// Entries per joint op: header, X_PF (3 rows), X_MC (3 rows), 6 axes.
+const OP_SLOTS: usize = 13;
+/// Coordinates an axis can name: 15 bits of its packed word.
+const MAX_COORDINATES: usize = 0x7FFF;
+/// Functions an axis can name: 16 bits of its packed word.
+const MAX_FUNCTIONS: usize = 0xFFFF;
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Push {
+    num_frames: u32,
+}
+
+/// One coordinate function as the device evaluates it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FlatFunction {
+    /// Coefficients, highest degree first (Horner in the argument).
+    Polynomial(Vec<f64>),
+    /// Knots `x`, and `x.len() + 1` pieces of `degree + 1` coefficients each
+    /// (lowest first) in `t − origin`: piece 0 for `t ≤ x₀` (origin `x₀`),
+    /// piece `k + 1` on `[x_k, x_k+1]` (origin `x_k`, interval found by SIMM's
+    /// search), the last for `t ≥ x_{n−1}` (origin `x_{n−1}`).
+    Piecewise {
+        /// Knots, strictly increasing.
+        x: Vec<f64>,
+        /// Polynomial degree of every piece.
+        degree: usize,
+        /// `(x.len() + 1) * (degree + 1)` coefficients.
+        coefficients: Vec<f64>,
+    },
+}
+
+fn binomial(n: usize, k: usize) -> f64 {
+    (0..k).fold(1.0, |acc, i| acc * (n - i) as f64 / (i + 1) as f64)
+}
+
+impl FlatFunction {
+    /// `scale · f` in the device's form. Multipliers nest by multiplying their
+    /// scales; every other kind is linear in its coefficients.
+    pub fn new(f: &Function, scale: f64) -> Result<FlatFunction> {
+        Ok(match f {
+            Function::Constant(v) => FlatFunction::Polynomial(vec![scale * v]),
+            Function::Linear { slope, intercept } => FlatFunction::Polynomial(vec![scale * slope, scale * intercept]),
+            Function::Polynomial(c) => FlatFunction::Polynomial(c.iter().map(|a| scale * a).collect()),
+            Function::Multiplier { scale: s, inner } => FlatFunction::new(inner, scale * s)?,
+            Function::SimmSpline(s) | Function::PiecewiseLinear(s) => {
+                let (b, c, d) = s.coefficients();
+                let (x, y) = (&s.x, &s.y);
+                let n = x.len();
+                let degree = if matches!(f, Function::SimmSpline(_)) { 3 } else { 1 };
+                let mut coefficients = Vec::with_capacity((n + 1) * (degree + 1));
+                let mut push = |cs: [f64; 4]| coefficients.extend(cs[..=degree].iter().map(|v| scale * v));
+                // Outside the knots OpenSim extrapolates linearly with the end slopes.
+                push([y[0], b[0], 0.0, 0.0]);
+                for k in 0..n - 1 {
+                    push([y[k], b[k], c[k], d[k]]);
+                }
+                push([y[n - 1], b[n - 1], 0.0, 0.0]);
+                FlatFunction::Piecewise {
+                    x: x.clone(),
+                    degree,
+                    coefficients,
+                }
+            }
+            Function::PiecewiseConstant { x, y } => {
+                if x.is_empty() || x.len() != y.len() {
+                    return Err(Error::Invalid(format!(
+                        "PiecewiseConstantFunction with {} x and {} y values cannot be evaluated on the device",
+                        x.len(),
+                        y.len()
+                    )));
+                }
+                let n = x.len();
+                let mut coefficients = vec![scale * y[0]];
+                coefficients.extend(y[..n - 1].iter().map(|v| scale * v));
+                coefficients.push(scale * y[n - 1]);
+                FlatFunction::Piecewise {
+                    x: x.clone(),
+                    degree: 0,
+                    coefficients,
+                }
+            }
+            Function::GcvSpline(g) => {
+                // s(u) = Σ_j a_j u^j + Σ_i w_i |u − u_i|^p, u = (t − centre)/scale. Between
+                // two knots (and beyond the ends) each |u − u_i|^p is ±(u − u_i)^p with a
+                // fixed sign, so s is a polynomial of degree p there: expand it about the
+                // piece's origin u_o and convert to powers of dx = t − x_o = σ·(u − u_o).
+                let (centre, sigma, poly, w) = g.natural_form();
+                let x = &g.x;
+                let n = x.len();
+                let p = 2 * g.half_order - 1;
+                let u: Vec<f64> = x.iter().map(|v| (v - centre) / sigma).collect();
+                let mut coefficients = Vec::with_capacity((n + 1) * (p + 1));
+                for piece in 0..=n {
+                    let (origin, left_of) = match piece {
+                        0 => (0, 0),
+                        k if k == n => (n - 1, n),
+                        k => (k - 1, k),
+                    };
+                    // Knots i < left_of lie left of the piece (sign +), the others right (sign −).
+                    let uo = u[origin];
+                    let mut e = vec![0.0; p + 1];
+                    for (k, a) in poly.iter().enumerate() {
+                        for (j, ej) in e.iter_mut().enumerate().take(k + 1) {
+                            *ej += a * binomial(k, j) * uo.powi((k - j) as i32);
+                        }
+                    }
+                    for (i, wi) in w.iter().enumerate() {
+                        let sign = if i < left_of { 1.0 } else { -1.0 };
+                        for (j, ej) in e.iter_mut().enumerate() {
+                            *ej += sign * wi * binomial(p, j) * (uo - u[i]).powi((p - j) as i32);
+                        }
+                    }
+                    coefficients.extend(e.iter().enumerate().map(|(j, ej)| scale * ej / sigma.powi(j as i32)));
+                }
+                FlatFunction::Piecewise {
+                    x: x.clone(),
+                    degree: p,
+                    coefficients,
+                }
+            }
+        })
+    }
+
+    /// The value at `t`, computed in f64 exactly the way the shader computes it
+    /// in f32 (so the flattening can be tested without a device).
+    pub fn value(&self, t: f64) -> f64 {
+        match self {
+            FlatFunction::Polynomial(c) => c.iter().fold(0.0, |v, a| v * t + a),
+            FlatFunction::Piecewise {
+                x,
+                degree,
+                coefficients,
+            } => {
+                let n = x.len();
+                let (piece, origin) = if t <= x[0] {
+                    (0, x[0])
+                } else if t >= x[n - 1] {
+                    (n, x[n - 1])
+                } else {
+                    let k = simm_interval(x, t);
+                    (k + 1, x[k])
+                };
+                let cs = &coefficients[piece * (degree + 1)..(piece + 1) * (degree + 1)];
+                let dx = t - origin;
+                cs.iter().rev().fold(0.0, |v, a| v * dx + a)
+            }
+        }
+    }
+}
+
+/// The shader's copy of SIMM's interval search (t strictly inside the knots).
+fn simm_interval(x: &[f64], t: f64) -> usize {
+    let n = x.len();
+    if n < 3 {
+        return 0;
+    }
+    let (mut i, mut j) = (0usize, n);
+    for _ in 0..64 {
+        let k = (i + j) / 2;
+        if k + 1 >= n {
+            return n - 2;
+        }
+        if t < x[k] {
+            j = k;
+        } else if t > x[k + 1] {
+            i = k;
+        } else {
+            return k;
+        }
+    }
+    0
+}
+
+/// The program in the layout glsl/skeleton_fk.comp reads (its header comment).
+#[derive(Debug, Clone)]
+pub struct FlatProgram {
+    /// The uniform block, `uvec4` entries (floats as their bits).
+    pub entries: Vec<[u32; 4]>,
+    /// Spline knots and piece coefficients (the texel buffer), f32.
+    pub pieces: Vec<f32>,
+    /// Specialisation constants: coordinates (≥ 1), bodies, joints, markers,
+    /// locks, couplers, functions.
+    pub spec: [u32; 7],
+}
+
+fn transform_rows(t: &Transform) -> [[u32; 4]; 3] {
+    let row = |r: usize| {
+        [
+            (t.r[r][0] as f32).to_bits(),
+            (t.r[r][1] as f32).to_bits(),
+            (t.r[r][2] as f32).to_bits(),
+            (t.p[r] as f32).to_bits(),
+        ]
+    };
+    [row(0), row(1), row(2)]
+}
+
+fn bits3(v: [f64; 3]) -> [u32; 3] {
+    [
+        (v[0] as f32).to_bits(),
+        (v[1] as f32).to_bits(),
+        (v[2] as f32).to_bits(),
+    ]
+}
+
+impl FlatProgram {
+    /// Flattens `prog`. Fails, naming the limit, when the model does not fit the
+    /// shader's 64 KiB program block or its packed indices.
+    pub fn new(prog: &KinematicProgram) -> Result<FlatProgram> {
+        if prog.n_coordinates > MAX_COORDINATES {
+            return Err(Error::Invalid(format!(
+                "{} coordinates; the GPU FK pass holds at most {MAX_COORDINATES}",
+                prog.n_coordinates
+            )));
+        }
+        let mut funcs: Vec<FlatFunction> = Vec::new();
+        let mut add = |f: &Function, scale: f64| -> Result<u32> {
+            funcs.push(FlatFunction::new(f, scale)?);
+            Ok((funcs.len() - 1) as u32)
+        };
+        let mut entries: Vec<[u32; 4]> = Vec::new();
+        for &(c, v) in &prog.locked {
+            entries.push([c as u32, (v as f32).to_bits(), 0, 0]);
+        }
+        for cp in &prog.couplers {
+            let fi = add(&cp.function, cp.scale)?;
+            entries.push([cp.independent as u32, cp.dependent as u32, fi, 0]);
+        }
+        for op in &prog.joints {
+            if op.axes.len() > 6 {
+                return Err(Error::Invalid(format!(
+                    "joint {} has {} mobilizer axes; at most 6",
+                    op.joint,
+                    op.axes.len()
+                )));
+            }
+            entries.push([
+                op.parent_body as u32,
+                op.child_body as u32,
+                op.axes.len() as u32,
+                op.joint as u32,
+            ]);
+            entries.extend(transform_rows(&op.parent_offset));
+            entries.extend(transform_rows(&op.child_offset_inv));
+            for a in 0..6 {
+                let Some(ax) = op.axes.get(a) else {
+                    entries.push([0; 4]);
+                    continue;
+                };
+                let fi = add(&ax.function, 1.0)?;
+                let kind = (ax.kind == AxisKind::Translation) as u32;
+                let coord = ax.coordinate.map_or(0, |c| c as u32 + 1);
+                let [x, y, z] = bits3(ax.axis);
+                entries.push([x, y, z, kind | (coord << 1) | (fi << 16)]);
+            }
+        }
+        for &(body, loc) in &prog.markers {
+            let [x, y, z] = bits3(loc);
+            entries.push([x, y, z, body as u32]);
+        }
+        if funcs.len() > MAX_FUNCTIONS {
+            return Err(Error::Invalid(format!(
+                "{} coordinate functions; the GPU FK pass holds at most {MAX_FUNCTIONS}",
+                funcs.len()
+            )));
+        }
+        let mut pool: Vec<f32> = Vec::new();
+        let mut pieces: Vec<f32> = Vec::new();
+        let mut headers = Vec::with_capacity(funcs.len());
+        for f in &funcs {
+            headers.push(match f {
+                FlatFunction::Polynomial(c) => {
+                    let h = [0, c.len() as u32, 0, pool.len() as u32];
+                    pool.extend(c.iter().map(|&v| v as f32));
+                    h
+                }
+                FlatFunction::Piecewise {
+                    x,
+                    degree,
+                    coefficients,
+                } => {
+                    let h = [1, x.len() as u32, *degree as u32, pieces.len() as u32];
+                    pieces.extend(x.iter().map(|&v| v as f32));
+                    pieces.extend(coefficients.iter().map(|&v| v as f32));
+                    h
+                }
+            });
+        }
+        entries.extend(headers);
+        entries.extend(pool.chunks(4).map(|c| {
+            let mut e = [0u32; 4];
+            for (k, v) in c.iter().enumerate() {
+                e[k] = v.to_bits();
+            }
+            e
+        }));
+        if entries.len() > PROGRAM_ENTRIES {
+            return Err(Error::Invalid(format!(
+                "the model's kinematic program needs {} uniform entries; the GPU FK pass holds {PROGRAM_ENTRIES} \
+                 (64 KiB)",
+                entries.len()
+            )));
+        }
+        if pieces.is_empty() {
+            pieces.push(0.0);
+        }
+        debug_assert_eq!(
+            entries.len(),
+            prog.locked.len()
+                + prog.couplers.len()
+                + OP_SLOTS * prog.joints.len()
+                + prog.markers.len()
+                + funcs.len()
+                + pool.len().div_ceil(4)
+        );
+        Ok(FlatProgram {
+            entries,
+            pieces,
+            spec: [
+                prog.n_coordinates.max(1) as u32,
+                prog.n_bodies as u32,
+                prog.joints.len() as u32,
+                prog.markers.len() as u32,
+                prog.locked.len() as u32,
+                prog.couplers.len() as u32,
+                funcs.len() as u32,
+            ],
+        })
+    }
+}
+
+/// A model's FK program resident on the device, with its pipeline.
+pub struct SkeletonFk {
+    pipeline: ComputePipeline,
+    pieces_view: TexelView,
+    /// Held for the view above (declared after it: fields drop in order).
+    _pieces: Buffer,
+    program: Buffer,
+    n_coordinates: usize,
+    stride: usize,
+    n_bodies: usize,
+    n_joints: usize,
+    n_markers: usize,
+    max_frames: usize,
+}
+
+/// One batch of frames on the device: the coordinates it was given and the
+/// outputs of the pass, which stay there until read back. A later pass (IK)
+/// can write `coordinates` and read `markers` through its own views, and
+/// record [`SkeletonFk::record`] in its own command buffer.
+pub struct FkBatch<'a> {
+    fk: &'a SkeletonFk,
+    set: vk::DescriptorSet,
+    /// Views go before the buffers they view (fields drop in order).
+    _views: [TexelView; 4],
+    /// Frames in the batch.
+    pub num_frames: usize,
+    /// Input `[F, C]` f32 (C ≥ 1: a model without coordinates has a padding column).
+    pub coordinates: Buffer,
+    /// `[F, bodies, 3]` vec4 rows `[R | p]` of every body's ground transform (ground first).
+    pub bodies: Buffer,
+    /// `[F, markers]` vec4 `(x, y, z, 1)` in ground, model marker order.
+    pub markers: Buffer,
+    /// `[F, joints]` vec4 `(x, y, z, 1)`: joint centres in ground, model joint order.
+    pub centres: Buffer,
+    /// GPU milliseconds of the last [`SkeletonFk::run`] with `profile`.
+    pub timings: Vec<(String, f64)>,
+}
+
+impl Drop for FkBatch<'_> {
+    fn drop(&mut self) {
+        self.fk.pipeline.free(&[self.set]);
+    }
+}
+
+impl SkeletonFk {
+    /// Flattens and uploads `prog` and builds the pass, specialised to the
+    /// model's sizes so the per-frame arrays have their exact length.
+    pub fn new(ctx: &Context, prog: &KinematicProgram) -> Result<SkeletonFk> {
+        let flat = FlatProgram::new(prog)?;
+        let limits = &ctx.properties.limits;
+        let block = (PROGRAM_ENTRIES * 16) as u64;
+        if (limits.max_uniform_buffer_range as u64) < block {
+            return Err(Error::Gpu(format!(
+                "the device's uniform buffers hold {} bytes; the FK pass needs {block}",
+                limits.max_uniform_buffer_range
+            )));
+        }
+        let program = Buffer::new(
+            ctx,
+            "fk_program",
+            block,
+            vk::BufferUsageFlags::UNIFORM_BUFFER,
+            MemoryLocation::GpuOnly,
+        )?;
+        let mut entries = flat.entries.clone();
+        entries.resize(PROGRAM_ENTRIES, [0; 4]);
+        program.write(ctx, &entries)?;
+        let pieces = Buffer::from_slice(ctx, "fk_pieces", &flat.pieces)?;
+        let pieces_view = TexelView::new(ctx, &pieces, vk::Format::R32_SFLOAT)?;
+        let stride = flat.spec[0] as usize;
+        let (nb, nj, nm) = (prog.n_bodies, prog.joints.len(), prog.markers.len());
+        let per_frame = (3 * nb).max(nm).max(nj).max(stride).max(1);
+        let max_frames = (limits.max_texel_buffer_elements as usize / per_frame).max(1);
+        if flat.pieces.len() > limits.max_texel_buffer_elements as usize {
+            return Err(Error::Gpu(format!(
+                "{} spline coefficients exceed the device's texel buffers ({} elements)",
+                flat.pieces.len(),
+                limits.max_texel_buffer_elements
+            )));
+        }
+        Ok(SkeletonFk {
+            pipeline: ComputePipeline::specialized(ctx, decls::SKELETON_FK, &flat.spec)?,
+            pieces_view,
+            _pieces: pieces,
+            program,
+            n_coordinates: prog.n_coordinates,
+            stride,
+            n_bodies: nb,
+            n_joints: nj,
+            n_markers: nm,
+            max_frames,
+        })
+    }
+
+    /// Frames one batch can hold on this device (texel-buffer size); longer
+    /// motions are evaluated in several batches.
+    pub fn max_frames_per_batch(&self) -> usize {
+        self.max_frames
+    }
+
+    /// Bodies including ground, as in [`crate::skeleton::Pose::bodies`].
+    pub fn num_bodies(&self) -> usize {
+        self.n_bodies
+    }
+
+    /// Markers per frame.
+    pub fn num_markers(&self) -> usize {
+        self.n_markers
+    }
+
+    /// Joint centres per frame.
+    pub fn num_joints(&self) -> usize {
+        self.n_joints
+    }
+
+    /// Coordinates per frame the batch expects.
+    pub fn num_coordinates(&self) -> usize {
+        self.n_coordinates
+    }
+
+    /// Allocates a batch of `frames` frames (inputs, outputs, their views and
+    /// the descriptor set), reusable for any number of runs.
+    pub fn batch(&self, ctx: &Context, frames: usize) -> Result<FkBatch<'_>> {
+        if frames == 0 {
+            return Err(Error::Invalid("no frames to evaluate".into()));
+        }
+        if frames > self.max_frames {
+            return Err(Error::Invalid(format!(
+                "{frames} frames exceed one FK batch ({} on this device); split the motion",
+                self.max_frames
+            )));
+        }
+        let f = frames as u64;
+        let coordinates = Buffer::storage(ctx, "fk_coordinates", f * self.stride as u64 * 4)?;
+        let bodies = Buffer::storage(ctx, "fk_bodies", f * self.n_bodies as u64 * 48)?;
+        let markers = Buffer::storage(ctx, "fk_markers", f * self.n_markers as u64 * 16)?;
+        let centres = Buffer::storage(ctx, "fk_centres", f * self.n_joints as u64 * 16)?;
+        use vk::Format as F;
+        let views = [
+            TexelView::new(ctx, &coordinates, F::R32_SFLOAT)?,
+            TexelView::new(ctx, &bodies, F::R32G32B32A32_SFLOAT)?,
+            TexelView::new(ctx, &markers, F::R32G32B32A32_SFLOAT)?,
+            TexelView::new(ctx, &centres, F::R32G32B32A32_SFLOAT)?,
+        ];
+        let set = self.pipeline.bind_items(&[
+            Bind::Whole(&self.program),
+            Bind::Texel(&self.pieces_view),
+            Bind::Texel(&views[0]),
+            Bind::Texel(&views[1]),
+            Bind::Texel(&views[2]),
+            Bind::Texel(&views[3]),
+        ])?;
+        Ok(FkBatch {
+            fk: self,
+            set,
+            _views: views,
+            num_frames: frames,
+            coordinates,
+            bodies,
+            markers,
+            centres,
+            timings: Vec::new(),
+        })
+    }
+
+    /// Records the pass for `batch` into `cb`. The caller orders it against
+    /// other passes with [`super::compute_barrier`].
+    pub fn record(&self, cb: vk::CommandBuffer, batch: &FkBatch) {
+        let push = Push {
+            num_frames: batch.num_frames as u32,
+        };
+        let groups = [self.pipeline.groups_for(batch.num_frames as u32), 1, 1];
+        self.pipeline.dispatch(cb, batch.set, &push, groups);
+    }
+
+    /// Runs the pass on `batch` in one submit and waits; with `profile`,
+    /// `batch.timings` gets its GPU time.
+    pub fn run(&self, ctx: &Context, batch: &mut FkBatch, profile: bool) -> Result<()> {
+        let mut timer = Timer::new(ctx, 2)?;
+        ctx.submit_and_wait(|cb| {
+            if profile {
+                timer.begin(cb);
+            }
+            self.record(cb, batch);
+            if profile {
+                timer.mark(cb, "skeleton_fk");
+            }
+        })?;
+        batch.timings = if profile { timer.results()? } else { Vec::new() };
+        Ok(())
+    }
+
+    /// Uploads `frames` (one coordinate vector per frame) into a new batch and
+    /// runs the pass: the one-call form of [`SkeletonFk::batch`],
+    /// [`FkBatch::write_coordinates`] and [`SkeletonFk::run`].
+    pub fn evaluate(&self, ctx: &Context, frames: &[Vec<f64>], profile: bool) -> Result<FkBatch<'_>> {
+        let mut batch = self.batch(ctx, frames.len())?;
+        batch.write_coordinates(ctx, frames)?;
+        self.run(ctx, &mut batch, profile)?;
+        Ok(batch)
+    }
+}
+
+fn vec3s(v: Vec<[f32; 4]>) -> Vec<[f32; 3]> {
+    v.into_iter().map(|p| [p[0], p[1], p[2]]).collect()
+}
+
+impl FkBatch<'_> {
+    /// Converts `frames` to f32 and writes them as the batch's input. Every
+    /// frame must have the model's coordinate count, and there must be as many
+    /// frames as the batch holds.
+    pub fn write_coordinates(&self, ctx: &Context, frames: &[Vec<f64>]) -> Result<()> {
+        if frames.len() != self.num_frames {
+            return Err(Error::Invalid(format!(
+                "{} frames given for a batch of {}",
+                frames.len(),
+                self.num_frames
+            )));
+        }
+        let (c, stride) = (self.fk.n_coordinates, self.fk.stride);
+        let mut q = vec![0f32; frames.len() * stride];
+        for (i, fr) in frames.iter().enumerate() {
+            if fr.len() != c {
+                return Err(Error::Invalid(format!(
+                    "frame {i} has {} coordinate values; the model has {c}",
+                    fr.len()
+                )));
+            }
+            for (k, v) in fr.iter().enumerate() {
+                q[i * stride + k] = *v as f32;
+            }
+        }
+        self.coordinates.write(ctx, &q)
+    }
+
+    /// Marker positions in ground, `[F × markers]`, frame-major.
+    pub fn read_markers(&self, ctx: &Context) -> Result<Vec<[f32; 3]>> {
+        Ok(vec3s(self.markers.read(ctx, self.num_frames * self.fk.n_markers)?))
+    }
+
+    /// Joint centres in ground, `[F × joints]`, frame-major, model joint order.
+    pub fn read_centres(&self, ctx: &Context) -> Result<Vec<[f32; 3]>> {
+        Ok(vec3s(self.centres.read(ctx, self.num_frames * self.fk.n_joints)?))
+    }
+
+    /// Body ground transforms, `[F × bodies]` of three rows `[R | p]`.
+    pub fn read_bodies(&self, ctx: &Context) -> Result<Vec<[[f32; 4]; 3]>> {
+        let rows: Vec<[f32; 4]> = self.bodies.read(ctx, self.num_frames * self.fk.n_bodies * 3)?;
+        Ok(rows.chunks_exact(3).map(|r| [r[0], r[1], r[2]]).collect())
+    }
+
+    /// The raw bytes of every output (bodies, markers, centres), for
+    /// determinism checks.
+    pub fn read_raw(&self, ctx: &Context) -> Result<Vec<u8>> {
+        let f = self.num_frames;
+        let mut out: Vec<u8> = self.bodies.read(ctx, f * self.fk.n_bodies * 48)?;
+        out.extend(self.markers.read::<u8>(ctx, f * self.fk.n_markers * 16)?);
+        out.extend(self.centres.read::<u8>(ctx, f * self.fk.n_joints * 16)?);
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::skeleton::functions::{GcvSpline, Spline};
+
+    #[test]
+    fn shader_interfaces_match_rust_declarations() {
+        for d in decls::ALL {
+            super::super::shaders::check(&d).unwrap();
+        }
+    }
+
+    #[test]
+    fn push_constant_struct_has_declared_size() {
+        assert_eq!(
+            std::mem::size_of::<Push>() as u32,
+            decls::SKELETON_FK.push_constant_size
+        );
+    }
+
+    #[test]
+    fn a_wrong_declaration_is_caught() {
+        // The bodies output declared read-only: the shader writes it.
+        const BODIES_READ_ONLY: &[super::super::shaders::BindingDecl] =
+            &[ubo(0), tex(1), tex(2), tex(3), img(4), img(5)];
+        let mut d = decls::SKELETON_FK;
+        d.bindings = BODIES_READ_ONLY;
+        assert!(super::super::shaders::check(&d).is_err());
+        let mut d = decls::SKELETON_FK;
+        d.push_constant_size = 8;
+        assert!(super::super::shaders::check(&d).is_err());
+    }
+
+    fn functions() -> Vec<Function> {
+        let x = vec![-1.0, -0.4, 0.1, 0.3, 0.9, 1.6, 2.0];
+        let y = vec![0.2, -0.3, 0.5, 0.55, 0.1, 0.4, -0.2];
+        vec![
+            Function::Constant(0.7),
+            Function::Linear {
+                slope: -1.3,
+                intercept: 0.2,
+            },
+            Function::Polynomial(vec![0.5, -1.0, 2.0, 0.25]),
+            Function::SimmSpline(Spline::simm(x.clone(), y.clone()).unwrap()),
+            Function::SimmSpline(Spline::simm(x[..2].to_vec(), y[..2].to_vec()).unwrap()),
+            Function::SimmSpline(Spline::simm(x[..3].to_vec(), y[..3].to_vec()).unwrap()),
+            Function::PiecewiseLinear(Spline::linear(x.clone(), y.clone()).unwrap()),
+            Function::PiecewiseConstant {
+                x: x.clone(),
+                y: y.clone(),
+            },
+            Function::PiecewiseConstant {
+                x: vec![0.5],
+                y: vec![1.5],
+            },
+            Function::GcvSpline(GcvSpline::new(5, x.clone(), y.clone()).unwrap()),
+            Function::GcvSpline(GcvSpline::new(3, x.clone(), y.clone()).unwrap()),
+            Function::GcvSpline(
+                GcvSpline::new(7, [x.clone(), vec![2.4]].concat(), [y.clone(), vec![0.3]].concat()).unwrap(),
+            ),
+            Function::Multiplier {
+                scale: 1.7,
+                inner: Box::new(Function::Multiplier {
+                    scale: -0.4,
+                    inner: Box::new(Function::SimmSpline(Spline::simm(x.clone(), y.clone()).unwrap())),
+                }),
+            },
+        ]
+    }
+
+    #[test]
+    fn flattened_functions_equal_the_cpu_functions() {
+        for f in functions() {
+            for scale in [1.0, -2.5] {
+                let flat = FlatFunction::new(&f, scale).unwrap();
+                let mut t = -2.0;
+                while t <= 3.0 {
+                    let (a, b) = (flat.value(t), scale * f.value(t));
+                    assert!(
+                        (a - b).abs() <= 1e-9 * (1.0 + b.abs()),
+                        "{} at {t}: {a} vs {b}",
+                        f.type_name()
+                    );
+                    t += 0.0137;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn flattened_piecewise_constant_takes_opensims_value_at_knots() {
+        let f = Function::PiecewiseConstant {
+            x: vec![-1.0, -0.6, -0.2, 0.1, 0.5, 0.8, 1.0],
+            y: vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0],
+        };
+        let flat = FlatFunction::new(&f, 1.0).unwrap();
+        for t in [-1.0, -0.6, -0.2, 0.1, 0.5, 0.8, 1.0, -3.0, 3.0] {
+            assert_eq!(flat.value(t), f.value(t), "at {t}");
+        }
+    }
+
+    #[test]
+    fn empty_piecewise_constant_is_an_error() {
+        let f = Function::PiecewiseConstant { x: vec![], y: vec![] };
+        assert!(FlatFunction::new(&f, 1.0).is_err());
+    }
+}

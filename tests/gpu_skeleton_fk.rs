@@ -1,0 +1,170 @@
+//! The GPU batch FK pass (glsl/skeleton_fk.comp) against the f64 path: markers,
+//! joint centres and body transforms for ≥ 256 frames, under the validation layer.
+
+mod common;
+
+use odah::formats::{mot, osim};
+use odah::gpu::skeleton_fk::SkeletonFk;
+use odah::skeleton::{cli, KinematicProgram, Model};
+use std::path::{Path, PathBuf};
+
+const TOL_M: f64 = 1e-5;
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+}
+
+/// `n` frames uniform within every coordinate's range, rounded to f32 so that
+/// the f64 path sees exactly the device's inputs.
+fn random_frames(model: &Model, n: usize, seed: u64) -> Vec<Vec<f64>> {
+    let mut rng = common::Rng(seed);
+    (0..n)
+        .map(|_| {
+            model
+                .coordinates
+                .iter()
+                .map(|c| {
+                    let (lo, hi) = (c.range[0].min(c.range[1]), c.range[0].max(c.range[1]));
+                    rng.uniform(lo, hi) as f32 as f64
+                })
+                .collect()
+        })
+        .collect()
+}
+
+#[derive(Debug, Default)]
+struct Errors {
+    markers: f64,
+    centres: f64,
+    origins: f64,
+    rotations: f64,
+}
+
+fn compare(ctx: &odah::gpu::Context, model: &Model, frames: &[Vec<f64>]) -> Errors {
+    let prog = KinematicProgram::new(model).unwrap();
+    let fk = SkeletonFk::new(ctx, &prog).unwrap();
+    let batch = fk.evaluate(ctx, frames, false).unwrap();
+    let (markers, centres, bodies) = (
+        batch.read_markers(ctx).unwrap(),
+        batch.read_centres(ctx).unwrap(),
+        batch.read_bodies(ctx).unwrap(),
+    );
+    let (nm, nj, nb) = (fk.num_markers(), fk.num_joints(), fk.num_bodies());
+    assert_eq!(
+        (nm, nj, nb),
+        (model.markers.len(), model.joints.len(), model.bodies.len())
+    );
+    let d3 = |a: [f32; 3], b: [f64; 3]| (0..3).map(|k| (a[k] as f64 - b[k]).abs()).fold(0.0, f64::max);
+    let mut e = Errors::default();
+    for (f, q) in frames.iter().enumerate() {
+        let pose = prog.pose(q).unwrap();
+        for (m, p) in pose.markers.iter().enumerate() {
+            e.markers = e.markers.max(d3(markers[f * nm + m], *p));
+        }
+        for (j, p) in pose.joint_centres.iter().enumerate() {
+            e.centres = e.centres.max(d3(centres[f * nj + j], *p));
+        }
+        for (b, t) in pose.bodies.iter().enumerate() {
+            let rows = bodies[f * nb + b];
+            e.origins = e.origins.max(d3([rows[0][3], rows[1][3], rows[2][3]], t.p));
+            for r in 0..3 {
+                for c in 0..3 {
+                    e.rotations = e.rotations.max((rows[r][c] as f64 - t.r[r][c]).abs());
+                }
+            }
+        }
+    }
+    e
+}
+
+fn check(name: &str, model: &Model, frames: &[Vec<f64>]) {
+    let ctx = common::gpu();
+    let e = compare(&ctx, model, frames);
+    println!("{name}: {} frames, max |GPU - f64|: {e:?}", frames.len());
+    assert!(e.markers <= TOL_M, "{name}: markers {:e} m", e.markers);
+    assert!(e.centres <= TOL_M, "{name}: joint centres {:e} m", e.centres);
+    assert!(e.origins <= TOL_M, "{name}: body origins {:e} m", e.origins);
+    assert!(e.rotations <= 1e-5, "{name}: body rotations {:e}", e.rotations);
+    common::assert_clean(&ctx);
+}
+
+#[test]
+fn all_joints_model_agrees_with_f64() {
+    let model = osim::read_osim(&data("all_joints.osim")).unwrap();
+    check("all_joints", &model, &random_frames(&model, 512, 1));
+}
+
+#[test]
+fn v3_model_agrees_with_f64() {
+    let model = osim::read_osim(&data("v3_model.osim")).unwrap();
+    check("v3_model", &model, &random_frames(&model, 300, 2));
+}
+
+#[test]
+fn rajagopal_generic_agrees_with_f64() {
+    let Some(dir) = common::rajagopal() else {
+        return;
+    };
+    let model = osim::read_osim(&dir.join("generic_unscaled.osim")).unwrap();
+    check("rajagopal generic", &model, &random_frames(&model, 1024, 3));
+}
+
+#[test]
+fn rajagopal_scaled_agrees_with_f64_at_random_and_ik_frames() {
+    let Some(dir) = common::rajagopal() else {
+        return;
+    };
+    let model = osim::read_osim(&dir.join("opensim-4.6/subject_scaled_walk.osim")).unwrap();
+    check("rajagopal scaled, random", &model, &random_frames(&model, 1024, 4));
+    let motion = mot::read_mot(&dir.join("opensim-4.6/ik_walk_acc1e-08.mot")).unwrap();
+    let (_, qs) = cli::motion_to_coordinates(&model, &motion).unwrap();
+    let qs: Vec<Vec<f64>> = qs
+        .into_iter()
+        .map(|q| q.into_iter().map(|v| v as f32 as f64).collect())
+        .collect();
+    assert!(qs.len() >= 100, "{} IK frames", qs.len());
+    check("rajagopal scaled, IK walk", &model, &qs);
+}
+
+#[test]
+fn the_pass_is_deterministic_and_batches_are_reusable() {
+    let model = osim::read_osim(&data("all_joints.osim")).unwrap();
+    let prog = KinematicProgram::new(&model).unwrap();
+    let ctx = common::gpu();
+    let fk = SkeletonFk::new(&ctx, &prog).unwrap();
+    let a = random_frames(&model, 257, 5);
+    let b = random_frames(&model, 257, 6);
+    let first = fk.evaluate(&ctx, &a, false).unwrap().read_raw(&ctx).unwrap();
+    let again = fk.evaluate(&ctx, &a, true).unwrap().read_raw(&ctx).unwrap();
+    assert_eq!(first, again, "two runs on the same input differ");
+    // One batch reused for other frames, then the first ones again.
+    let mut batch = fk.batch(&ctx, a.len()).unwrap();
+    batch.write_coordinates(&ctx, &b).unwrap();
+    fk.run(&ctx, &mut batch, false).unwrap();
+    let other = batch.read_raw(&ctx).unwrap();
+    assert_ne!(first, other, "different frames gave the same outputs");
+    batch.write_coordinates(&ctx, &a).unwrap();
+    fk.run(&ctx, &mut batch, true).unwrap();
+    assert_eq!(first, batch.read_raw(&ctx).unwrap());
+    if ctx.timestamps {
+        assert_eq!(batch.timings.len(), 1);
+        assert!(batch.timings[0].1 > 0.0);
+    }
+    common::assert_clean(&ctx);
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let model = osim::read_osim(&data("all_joints.osim")).unwrap();
+    let prog = KinematicProgram::new(&model).unwrap();
+    let ctx = common::gpu();
+    let fk = SkeletonFk::new(&ctx, &prog).unwrap();
+    let n = model.coordinates.len();
+    assert!(fk.evaluate(&ctx, &[], false).is_err());
+    let e = fk.evaluate(&ctx, &[vec![0.0; n + 1]], false).err().unwrap();
+    assert!(e.to_string().contains("coordinate values"), "{e}");
+    let batch = fk.batch(&ctx, 2).unwrap();
+    assert!(batch.write_coordinates(&ctx, &[vec![0.0; n]]).is_err());
+    assert!(fk.batch(&ctx, fk.max_frames_per_batch() + 1).is_err());
+    common::assert_clean(&ctx);
+}
