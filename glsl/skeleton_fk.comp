@@ -1,16 +1,20 @@
 #version 450
-// Forward kinematics of an OpenSim model for a batch of frames, one invocation
-// per frame, interpreting the flattened KinematicProgram (src/skeleton/fk.rs,
+// Forward kinematics of an OpenSim model for a batch of frames, K consecutive
+// frames per invocation, interpreting the flattened KinematicProgram (src/skeleton/fk.rs,
 // src/gpu/skeleton_fk.rs):
 //   q ← locks(q); q[dep] = f(q[ind]) for each coupler (scale folded into f);
 //   for each joint op in topological order:
 //     R = Π R(fᵢ(q[cᵢ]), âᵢ), p = Σ fⱼ(q[cⱼ]) âⱼ,
 //     X_G[child] = X_G[parent] · X_PF · (R, p) · X_MC;   centre = origin of X_G·X_PF·(R, p)
 //   markers = X_G[body] · location.
-// The program is the same for every lane, so it lives in a uniform buffer
-// (broadcast loads); only spline knots/coefficients are indexed per lane (the
-// interval depends on q), so they are a texel buffer (gathers). Outputs are
-// storage texel buffers (SIMD scatters on lavapipe).
+// The program is the same for every lane, but its addresses come from loop
+// counters and from the program itself, which lavapipe cannot prove uniform: a
+// uniform-buffer load would then loop over the lanes, so the program is a texel
+// buffer (one SIMD gather per entry), and each entry fetched serves K frames.
+// Spline knots and coefficients, indexed per frame (the interval depends on q),
+// are a texel buffer too. Outputs are storage buffers: measured on lavapipe,
+// their per-lane stores cost about half of rgba32f imageStores (SIMD "scatters"
+// that convert the format lane by lane), and stores are most of this pass.
 layout(local_size_x = 32) in;
 
 layout(constant_id = 0) const uint NC = 1; // coordinates (≥ 1: stride of the q buffer)
@@ -22,36 +26,50 @@ layout(constant_id = 5) const uint NK = 0; // couplers
 layout(constant_id = 6) const uint NF = 0; // functions
 
 // Sections of prog[], in this order (every entry one uvec4; floats as bits):
+//   header   1 × (first ground marker, ground markers, 0, 0)
 //   locks    NL × (coordinate, value)
 //   couplers NK × (independent, dependent, function)
-//   ops      NJ × 13: header (parent body, child body, axes, joint index),
-//                     X_PF rows [r | p] ×3, X_MC rows ×3, axes ×6 (â, kind | (coord+1) << 1 | fn << 16)
-//   markers  NM × (location xyz, body)
+//   ops      NJ × 14: (parent body, child body, axes, joint index),
+//                     X_PF rows [r | p] ×3, X_MC rows ×3, axes ×6 (â, kind | (coord+1) << 1 | fn << 16),
+//                     (first marker on the child body, markers on it)
+//   markers  NM × (location xyz, output index), grouped by body
 //   funcs    NF × (kind, n, degree, offset)  kind 0: polynomial, n coefficients (highest
 //            degree first) at pool[offset]; kind 1: piecewise, n knots at pieces[offset],
 //            then n+1 pieces of degree+1 coefficients (lowest first, in t − origin):
 //            piece 0 for t ≤ x₀ (origin x₀), piece k+1 on [x_k, x_k+1] (origin x_k),
 //            piece n for t ≥ x_n−1 (origin x_n−1)
-//   pool     polynomial coefficients, four floats per entry
-const uint COUPLERS = NL;
-const uint OPS = NL + NK;
-const uint OP_SLOTS = 13u;
+//   pool     polynomial coefficients, one per entry (.x)
+// Per-frame state (coordinates, body transforms) is never kept in arrays indexed
+// by program data: lavapipe lowers such indexing to a ladder over every element.
+// It goes through the output buffers instead (a load per read), and the last
+// body produced stays in registers, since a chain's next joint is usually its
+// child. Arrays over the K frames are indexed only by constant-trip loops,
+// which are unrolled into registers.
+const uint LOCKS = 1u;
+const uint COUPLERS = LOCKS + NL;
+const uint OPS = COUPLERS + NK;
+const uint OP_SLOTS = 14u;
 const uint MARKERS = OPS + OP_SLOTS * NJ;
 const uint FUNCS = MARKERS + NM;
 const uint POOL = FUNCS + NF;
 
-layout(std140, set = 0, binding = 0) uniform Program { uvec4 prog[4096]; };
-layout(set = 0, binding = 1) uniform samplerBuffer pieces;                    // spline data, f32
-layout(set = 0, binding = 2) uniform samplerBuffer coords;                    // [F, NC] f32
-layout(set = 0, binding = 3, rgba32f) uniform writeonly imageBuffer bodies;   // [F, NB, 3] rows [R | p]
-layout(set = 0, binding = 4, rgba32f) uniform writeonly imageBuffer markers;  // [F, NM] (x, y, z, 1)
-layout(set = 0, binding = 5, rgba32f) uniform writeonly imageBuffer centres;  // [F, NJ] (x, y, z, 1), model joint order
+layout(set = 0, binding = 0) uniform usamplerBuffer program;                 // the entries below
+uvec4 P(uint i) { return texelFetch(program, int(i)); }
+layout(set = 0, binding = 1) uniform samplerBuffer pieces;                  // spline data, f32
+layout(set = 0, binding = 2) uniform samplerBuffer coords;                  // [F, NC] f32
+layout(std430, set = 0, binding = 3) buffer Bodies { vec4 bodies[]; };           // [F, NB, 3] rows [R | p]
+layout(std430, set = 0, binding = 4) writeonly buffer Markers { vec4 markers[]; };// [F, NM] (x, y, z, 1)
+layout(std430, set = 0, binding = 5) writeonly buffer Centres { vec4 centres[]; };// [F, NJ] (x, y, z, 1), model joint order
+layout(std430, set = 0, binding = 6) buffer Qused { float qused[]; };               // [F, NC] after locks and couplers
 
 layout(push_constant) uniform Push {
     uint num_frames;
 } pc;
 
-float pool(uint i) { return uintBitsToFloat(prog[POOL + i / 4u][i % 4u]); }
+// Frames per invocation: program fetches are shared by K frames.
+const uint K = 4u;
+
+float pool(uint i) { return uintBitsToFloat(P(POOL + i).x); }
 float piece(uint i) { return texelFetch(pieces, int(i)).x; }
 
 // SIMM's binary search (functions.rs simm_interval) for x_k ≤ t ≤ x_k+1,
@@ -74,36 +92,42 @@ uint simm_interval(uint off, uint n, float t) {
     return 0u;
 }
 
-float eval_fn(uint fi, float t) {
-    uvec4 h = prog[FUNCS + fi];
+// Function fi at the K arguments t.
+void eval_fn(uint fi, in float t[K], out float v[K]) {
+    uvec4 h = P(FUNCS + fi);
     uint n = h.y;
     uint deg = h.z;
     uint off = h.w;
     if (h.x == 0u) {
-        float v = 0.0;
-        for (uint i = 0u; i < n; ++i) v = v * t + pool(off + i);
-        return v;
+        for (uint k = 0u; k < K; ++k) v[k] = 0.0;
+        for (uint i = 0u; i < n; ++i) {
+            float a = pool(off + i);
+            for (uint k = 0u; k < K; ++k) v[k] = v[k] * t[k] + a;
+        }
+        return;
     }
     float x0 = piece(off);
     float xn = piece(off + n - 1u);
-    uint pi;
-    float origin;
-    if (t <= x0) {
-        pi = 0u;
-        origin = x0;
-    } else if (t >= xn) {
-        pi = n;
-        origin = xn;
-    } else {
-        uint k = simm_interval(off, n, t);
-        pi = k + 1u;
-        origin = piece(off + k);
+    for (uint k = 0u; k < K; ++k) {
+        uint pi;
+        float origin;
+        if (t[k] <= x0) {
+            pi = 0u;
+            origin = x0;
+        } else if (t[k] >= xn) {
+            pi = n;
+            origin = xn;
+        } else {
+            uint i = simm_interval(off, n, t[k]);
+            pi = i + 1u;
+            origin = piece(off + i);
+        }
+        uint base = off + n + pi * (deg + 1u);
+        float dx = t[k] - origin;
+        float y = piece(base + deg);
+        for (uint i = deg; i > 0u; --i) y = y * dx + piece(base + i - 1u);
+        v[k] = y;
     }
-    uint base = off + n + pi * (deg + 1u);
-    float dx = t - origin;
-    float v = piece(base + deg);
-    for (uint i = deg; i > 0u; --i) v = v * dx + piece(base + i - 1u);
-    return v;
 }
 
 // SimTK::Rotation(angle, unit axis), column-major.
@@ -118,72 +142,139 @@ mat3 axis_angle(vec3 a, float angle) {
 
 vec3 bits3(uvec4 v) { return uintBitsToFloat(v.xyz); }
 
-// Three row entries [r | p] starting at prog[at].
+// Three row entries [r | p] starting at P(at).
 void load_transform(uint at, out mat3 R, out vec3 p) {
-    for (uint r = 0u; r < 3u; ++r) {
-        vec4 row = uintBitsToFloat(prog[at + r]);
-        R[0][r] = row.x;
-        R[1][r] = row.y;
-        R[2][r] = row.z;
-        p[r] = row.w;
-    }
+    vec4 r0 = uintBitsToFloat(P(at));
+    vec4 r1 = uintBitsToFloat(P(at + 1u));
+    vec4 r2 = uintBitsToFloat(P(at + 2u));
+    R = mat3(r0.x, r1.x, r2.x, r0.y, r1.y, r2.y, r0.z, r1.z, r2.z);
+    p = vec3(r0.w, r1.w, r2.w);
+}
+
+void store_body(uint f, uint b, mat3 R, vec3 p) {
+    int at = int((f * NB + b) * 3u);
+    bodies[at] = vec4(R[0][0], R[1][0], R[2][0], p.x);
+    bodies[at + 1] = vec4(R[0][1], R[1][1], R[2][1], p.y);
+    bodies[at + 2] = vec4(R[0][2], R[1][2], R[2][2], p.z);
+}
+
+void load_body(uint f, uint b, out mat3 R, out vec3 p) {
+    int at = int((f * NB + b) * 3u);
+    vec4 r0 = bodies[at];
+    vec4 r1 = bodies[at + 1];
+    vec4 r2 = bodies[at + 2];
+    R = mat3(r0.x, r1.x, r2.x, r0.y, r1.y, r2.y, r0.z, r1.z, r2.z);
+    p = vec3(r0.w, r1.w, r2.w);
+}
+
+// The coordinate c of the K frames from f0 (frames past the batch read frame f0's).
+void q_at(uint f0, uint n, uint c, out float v[K]) {
+    for (uint k = 0u; k < K; ++k) v[k] = qused[(k < n ? f0 + k : f0) * NC + c];
+}
+
+void store_q(uint f0, uint n, uint c, float v[K]) {
+    for (uint k = 0u; k < K; ++k)
+        if (k < n) qused[(f0 + k) * NC + c] = v[k];
 }
 
 void main() {
-    uint f = gl_GlobalInvocationID.x;
-    if (f >= pc.num_frames) return;
-    float q[NC];
-    for (uint i = 0u; i < NC; ++i) q[i] = texelFetch(coords, int(f * NC + i)).x;
+    uint f0 = gl_GlobalInvocationID.x * K;
+    if (f0 >= pc.num_frames) return;
+    uint n = min(K, pc.num_frames - f0); // frames of this invocation in the batch
+    for (uint i = 0u; i < NC; ++i)
+        for (uint k = 0u; k < K; ++k)
+            if (k < n) qused[(f0 + k) * NC + i] = texelFetch(coords, int((f0 + k) * NC + i)).x;
     for (uint i = 0u; i < NL; ++i) {
-        uvec4 l = prog[i];
-        q[l.x] = uintBitsToFloat(l.y);
+        uvec4 l = P(LOCKS + i);
+        float v[K];
+        for (uint k = 0u; k < K; ++k) v[k] = uintBitsToFloat(l.y);
+        store_q(f0, n, l.x, v);
     }
     for (uint i = 0u; i < NK; ++i) {
-        uvec4 c = prog[COUPLERS + i];
-        q[c.y] = eval_fn(c.z, q[c.x]);
+        uvec4 c = P(COUPLERS + i);
+        float t[K], v[K];
+        q_at(f0, n, c.x, t);
+        eval_fn(c.z, t, v);
+        store_q(f0, n, c.y, v);
     }
-    mat3 BR[NB];
-    vec3 BP[NB];
-    BR[0] = mat3(1.0);
-    BP[0] = vec3(0.0);
+    // The transform of body `last` for each frame, kept in registers.
+    mat3 R[K];
+    vec3 p[K];
+    for (uint k = 0u; k < K; ++k) {
+        R[k] = mat3(1.0);
+        p[k] = vec3(0.0);
+        if (k < n) store_body(f0 + k, 0u, R[k], p[k]);
+    }
+    uvec4 g = P(0u);
+    for (uint m = g.x; m < g.x + g.y; ++m) {
+        uvec4 mk = P(MARKERS + m);
+        for (uint k = 0u; k < n; ++k) markers[(f0 + k) * NM + mk.w] = vec4(bits3(mk), 1.0);
+    }
+    uint last = 0u;
     for (uint o = 0u; o < NJ; ++o) {
         uint at = OPS + OP_SLOTS * o;
-        uvec4 h = prog[at];
+        uvec4 h = P(at);
         mat3 Rpf, Rmc;
         vec3 ppf, pmc;
         load_transform(at + 1u, Rpf, ppf);
         load_transform(at + 4u, Rmc, pmc);
-        // X_G·X_PF
-        mat3 Rgp = BR[h.x];
-        vec3 pgp = BP[h.x];
-        mat3 Rf = Rgp * Rpf;
-        vec3 pf = Rgp * ppf + pgp;
-        // X_FM(q)
-        mat3 Rm = mat3(1.0);
-        vec3 pm = vec3(0.0);
+        // X_G·X_PF for each frame.
+        mat3 Rf[K];
+        vec3 pf[K];
+        for (uint k = 0u; k < K; ++k) {
+            mat3 Rgp = mat3(1.0);
+            vec3 pgp = vec3(0.0);
+            if (h.x == last) {
+                Rgp = R[k];
+                pgp = p[k];
+            } else if (h.x != 0u) {
+                load_body(k < n ? f0 + k : f0, h.x, Rgp, pgp);
+            }
+            Rf[k] = Rgp * Rpf;
+            pf[k] = Rgp * ppf + pgp;
+        }
+        // X_FM(q): each axis entry and its function serve the K frames.
+        mat3 Rm[K];
+        vec3 pm[K];
+        for (uint k = 0u; k < K; ++k) {
+            Rm[k] = mat3(1.0);
+            pm[k] = vec3(0.0);
+        }
         for (uint a = 0u; a < h.z; ++a) {
-            uvec4 ax = prog[at + 7u + a];
+            uvec4 ax = P(at + 7u + a);
             uint w = ax.w;
             uint c = (w >> 1u) & 0x7FFFu;
-            float s = eval_fn(w >> 16u, c == 0u ? 0.0 : q[c - 1u]);
-            if ((w & 1u) == 0u) {
-                Rm = Rm * axis_angle(bits3(ax), s);
+            float t[K], s[K];
+            if (c == 0u) {
+                for (uint k = 0u; k < K; ++k) t[k] = 0.0;
             } else {
-                pm += s * bits3(ax);
+                q_at(f0, n, c - 1u, t);
+            }
+            eval_fn(w >> 16u, t, s);
+            vec3 axis = bits3(ax);
+            if ((w & 1u) == 0u) {
+                for (uint k = 0u; k < K; ++k) Rm[k] = Rm[k] * axis_angle(axis, s[k]);
+            } else {
+                for (uint k = 0u; k < K; ++k) pm[k] += s[k] * axis;
             }
         }
-        mat3 Rgm = Rf * Rm;
-        vec3 pgm = Rf * pm + pf;
-        imageStore(centres, int(f * NJ + h.w), vec4(pgm, 1.0));
-        BR[h.y] = Rgm * Rmc;
-        BP[h.y] = Rgm * pmc + pgm;
-    }
-    for (uint b = 0u; b < NB; ++b) {
-        for (uint r = 0u; r < 3u; ++r)
-            imageStore(bodies, int((f * NB + b) * 3u + r), vec4(BR[b][0][r], BR[b][1][r], BR[b][2][r], BP[b][r]));
-    }
-    for (uint m = 0u; m < NM; ++m) {
-        uvec4 mk = prog[MARKERS + m];
-        imageStore(markers, int(f * NM + m), vec4(BR[mk.w] * bits3(mk) + BP[mk.w], 1.0));
+        uvec4 mr = P(at + 13u);
+        for (uint k = 0u; k < K; ++k) {
+            mat3 Rgm = Rf[k] * Rm[k];
+            vec3 pgm = Rf[k] * pm[k] + pf[k];
+            R[k] = Rgm * Rmc;
+            p[k] = Rgm * pmc + pgm;
+            if (k < n) {
+                centres[(f0 + k) * NJ + h.w] = vec4(pgm, 1.0);
+                store_body(f0 + k, h.y, R[k], p[k]);
+            }
+        }
+        last = h.y;
+        for (uint m = mr.x; m < mr.x + mr.y; ++m) {
+            uvec4 mk = P(MARKERS + m);
+            vec3 loc = bits3(mk);
+            for (uint k = 0u; k < K; ++k)
+                if (k < n) markers[(f0 + k) * NM + mk.w] = vec4(R[k] * loc + p[k], 1.0);
+        }
     }
 }

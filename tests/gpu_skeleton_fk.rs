@@ -38,6 +38,7 @@ struct Errors {
     centres: f64,
     origins: f64,
     rotations: f64,
+    coordinates: f64,
 }
 
 fn compare(ctx: &odah::gpu::Context, model: &Model, frames: &[Vec<f64>]) -> Errors {
@@ -49,6 +50,7 @@ fn compare(ctx: &odah::gpu::Context, model: &Model, frames: &[Vec<f64>]) -> Erro
         batch.read_centres(ctx).unwrap(),
         batch.read_bodies(ctx).unwrap(),
     );
+    let used = batch.read_coordinates_used(ctx).unwrap();
     let (nm, nj, nb) = (fk.num_markers(), fk.num_joints(), fk.num_bodies());
     assert_eq!(
         (nm, nj, nb),
@@ -58,6 +60,9 @@ fn compare(ctx: &odah::gpu::Context, model: &Model, frames: &[Vec<f64>]) -> Erro
     let mut e = Errors::default();
     for (f, q) in frames.iter().enumerate() {
         let pose = prog.pose(q).unwrap();
+        for (a, b) in used[f].iter().zip(&pose.q) {
+            e.coordinates = e.coordinates.max((*a as f64 - b).abs());
+        }
         for (m, p) in pose.markers.iter().enumerate() {
             e.markers = e.markers.max(d3(markers[f * nm + m], *p));
         }
@@ -85,6 +90,8 @@ fn check(name: &str, model: &Model, frames: &[Vec<f64>]) {
     assert!(e.centres <= TOL_M, "{name}: joint centres {:e} m", e.centres);
     assert!(e.origins <= TOL_M, "{name}: body origins {:e} m", e.origins);
     assert!(e.rotations <= 1e-5, "{name}: body rotations {:e}", e.rotations);
+    // Locks and couplers applied on the device: the values FK used, as f64's Pose::q.
+    assert!(e.coordinates <= 1e-5, "{name}: coordinates used {:e}", e.coordinates);
     common::assert_clean(&ctx);
 }
 
@@ -97,7 +104,7 @@ fn all_joints_model_agrees_with_f64() {
 #[test]
 fn v3_model_agrees_with_f64() {
     let model = osim::read_osim(&data("v3_model.osim")).unwrap();
-    check("v3_model", &model, &random_frames(&model, 300, 2));
+    check("v3_model", &model, &random_frames(&model, 303, 2));
 }
 
 #[test]

@@ -12,17 +12,17 @@
 //! into the coefficients, so the device evaluates only two kinds of function
 //! and has no recursion.
 //!
-//! The outputs stay on the device in an [`FkBatch`] (storage texel buffers a
-//! later pass can read through texel views, e.g. the IK residuals) and are read
-//! back only on request.
+//! One invocation evaluates four consecutive frames, so that each program entry
+//! it fetches serves four frames. The outputs stay on the device in an
+//! [`FkBatch`] (storage buffers a later pass binds directly, e.g. the IK
+//! residuals) and are read back only on request.
 
-use super::shaders::{img, tex, ubo, PassDecl};
+use super::shaders::{rw, tex, PassDecl};
 use super::{Bind, Buffer, ComputePipeline, Context, TexelView, Timer};
 use crate::skeleton::fk::{AxisKind, KinematicProgram, Transform};
 use crate::skeleton::functions::Function;
 use crate::{Error, Result};
 use ash::vk;
-use gpu_allocator::MemoryLocation;
 
 /// The interface of the pass, checked against the SPIR-V by a test.
 pub mod decls {
@@ -30,7 +30,7 @@ pub mod decls {
     /// glsl/skeleton_fk.comp
     pub const SKELETON_FK: PassDecl = PassDecl {
         shader: "skeleton_fk.comp",
-        bindings: &[ubo(0), tex(1), tex(2), img(3), img(4), img(5)],
+        bindings: &[tex(0), tex(1), tex(2), rw(3), rw(4), rw(5), rw(6)],
         push_constant_size: 4,
         local_size_x: 32,
     };
@@ -38,14 +38,16 @@ pub mod decls {
     pub const ALL: [PassDecl; 1] = [SKELETON_FK];
 }
 
-/// Entries (uvec4) of the shader's program block: `uvec4 prog[4096]`, 64 KiB.
-pub const PROGRAM_ENTRIES: usize = 4096;
-/// Entries per joint op: header, X_PF (3 rows), X_MC (3 rows), 6 axes.
-const OP_SLOTS: usize = 13;
+/// Entries per joint op: header, X_PF (3 rows), X_MC (3 rows), 6 axes, markers.
+const OP_SLOTS: usize = 14;
 /// Coordinates an axis can name: 15 bits of its packed word.
 const MAX_COORDINATES: usize = 0x7FFF;
 /// Functions an axis can name: 16 bits of its packed word.
 const MAX_FUNCTIONS: usize = 0xFFFF;
+
+/// The shader's `K`: consecutive frames one invocation evaluates, so that each
+/// program entry it fetches serves K frames.
+const FRAMES_PER_INVOCATION: u32 = 4;
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -217,7 +219,7 @@ fn simm_interval(x: &[f64], t: f64) -> usize {
 /// The program in the layout glsl/skeleton_fk.comp reads (its header comment).
 #[derive(Debug, Clone)]
 pub struct FlatProgram {
-    /// The uniform block, `uvec4` entries (floats as their bits).
+    /// The program texel buffer, `uvec4` entries (floats as their bits).
     pub entries: Vec<[u32; 4]>,
     /// Spline knots and piece coefficients (the texel buffer), f32.
     pub pieces: Vec<f32>,
@@ -247,8 +249,8 @@ fn bits3(v: [f64; 3]) -> [u32; 3] {
 }
 
 impl FlatProgram {
-    /// Flattens `prog`. Fails, naming the limit, when the model does not fit the
-    /// shader's 64 KiB program block or its packed indices.
+    /// Flattens `prog`. Fails, naming the limit, when the model does not fit
+    /// the shader's packed indices.
     pub fn new(prog: &KinematicProgram) -> Result<FlatProgram> {
         if prog.n_coordinates > MAX_COORDINATES {
             return Err(Error::Invalid(format!(
@@ -261,7 +263,16 @@ impl FlatProgram {
             funcs.push(FlatFunction::new(f, scale)?);
             Ok((funcs.len() - 1) as u32)
         };
-        let mut entries: Vec<[u32; 4]> = Vec::new();
+        // Markers grouped by body (stable, so each body's keep model order): the
+        // pass writes a body's markers right after computing its transform.
+        let mut by_body: Vec<usize> = (0..prog.markers.len()).collect();
+        by_body.sort_by_key(|&m| prog.markers[m].0);
+        let range = |body: usize| -> [u32; 4] {
+            let first = by_body.partition_point(|&m| prog.markers[m].0 < body);
+            let end = by_body.partition_point(|&m| prog.markers[m].0 <= body);
+            [first as u32, (end - first) as u32, 0, 0]
+        };
+        let mut entries: Vec<[u32; 4]> = vec![range(0)];
         for &(c, v) in &prog.locked {
             entries.push([c as u32, (v as f32).to_bits(), 0, 0]);
         }
@@ -296,10 +307,11 @@ impl FlatProgram {
                 let [x, y, z] = bits3(ax.axis);
                 entries.push([x, y, z, kind | (coord << 1) | (fi << 16)]);
             }
+            entries.push(range(op.child_body));
         }
-        for &(body, loc) in &prog.markers {
-            let [x, y, z] = bits3(loc);
-            entries.push([x, y, z, body as u32]);
+        for &m in &by_body {
+            let [x, y, z] = bits3(prog.markers[m].1);
+            entries.push([x, y, z, m as u32]);
         }
         if funcs.len() > MAX_FUNCTIONS {
             return Err(Error::Invalid(format!(
@@ -330,31 +342,18 @@ impl FlatProgram {
             });
         }
         entries.extend(headers);
-        entries.extend(pool.chunks(4).map(|c| {
-            let mut e = [0u32; 4];
-            for (k, v) in c.iter().enumerate() {
-                e[k] = v.to_bits();
-            }
-            e
-        }));
-        if entries.len() > PROGRAM_ENTRIES {
-            return Err(Error::Invalid(format!(
-                "the model's kinematic program needs {} uniform entries; the GPU FK pass holds {PROGRAM_ENTRIES} \
-                 (64 KiB)",
-                entries.len()
-            )));
-        }
+        entries.extend(pool.iter().map(|v| [v.to_bits(), 0, 0, 0]));
         if pieces.is_empty() {
             pieces.push(0.0);
         }
         debug_assert_eq!(
             entries.len(),
-            prog.locked.len()
+            1 + prog.locked.len()
                 + prog.couplers.len()
                 + OP_SLOTS * prog.joints.len()
                 + prog.markers.len()
                 + funcs.len()
-                + pool.len().div_ceil(4)
+                + pool.len()
         );
         Ok(FlatProgram {
             entries,
@@ -378,7 +377,9 @@ pub struct SkeletonFk {
     pieces_view: TexelView,
     /// Held for the view above (declared after it: fields drop in order).
     _pieces: Buffer,
-    program: Buffer,
+    program_view: TexelView,
+    /// Held for the view above.
+    _program: Buffer,
     n_coordinates: usize,
     stride: usize,
     n_bodies: usize,
@@ -389,13 +390,13 @@ pub struct SkeletonFk {
 
 /// One batch of frames on the device: the coordinates it was given and the
 /// outputs of the pass, which stay there until read back. A later pass (IK)
-/// can write `coordinates` and read `markers` through its own views, and
-/// record [`SkeletonFk::record`] in its own command buffer.
+/// can write `coordinates`, bind `markers` and `coordinates_used`, and record
+/// [`SkeletonFk::record`] in its own command buffer.
 pub struct FkBatch<'a> {
     fk: &'a SkeletonFk,
     set: vk::DescriptorSet,
-    /// Views go before the buffers they view (fields drop in order).
-    _views: [TexelView; 4],
+    /// The view of `coordinates` the pass reads; before the buffer (fields drop in order).
+    _coordinates_view: TexelView,
     /// Frames in the batch.
     pub num_frames: usize,
     /// Input `[F, C]` f32 (C ≥ 1: a model without coordinates has a padding column).
@@ -406,6 +407,9 @@ pub struct FkBatch<'a> {
     pub markers: Buffer,
     /// `[F, joints]` vec4 `(x, y, z, 1)`: joint centres in ground, model joint order.
     pub centres: Buffer,
+    /// `[F, C]` f32: the coordinates the pass used, locks and couplers applied
+    /// (as [`crate::skeleton::Pose::q`]), which a Jacobian pass needs.
+    pub coordinates_used: Buffer,
     /// GPU milliseconds of the last [`SkeletonFk::run`] with `profile`.
     pub timings: Vec<(String, f64)>,
 }
@@ -422,41 +426,32 @@ impl SkeletonFk {
     pub fn new(ctx: &Context, prog: &KinematicProgram) -> Result<SkeletonFk> {
         let flat = FlatProgram::new(prog)?;
         let limits = &ctx.properties.limits;
-        let block = (PROGRAM_ENTRIES * 16) as u64;
-        if (limits.max_uniform_buffer_range as u64) < block {
-            return Err(Error::Gpu(format!(
-                "the device's uniform buffers hold {} bytes; the FK pass needs {block}",
-                limits.max_uniform_buffer_range
-            )));
-        }
-        let program = Buffer::new(
-            ctx,
-            "fk_program",
-            block,
-            vk::BufferUsageFlags::UNIFORM_BUFFER,
-            MemoryLocation::GpuOnly,
-        )?;
-        let mut entries = flat.entries.clone();
-        entries.resize(PROGRAM_ENTRIES, [0; 4]);
-        program.write(ctx, &entries)?;
+        let program = Buffer::from_slice(ctx, "fk_program", &flat.entries)?;
+        let program_view = TexelView::new(ctx, &program, vk::Format::R32G32B32A32_UINT)?;
         let pieces = Buffer::from_slice(ctx, "fk_pieces", &flat.pieces)?;
         let pieces_view = TexelView::new(ctx, &pieces, vk::Format::R32_SFLOAT)?;
         let stride = flat.spec[0] as usize;
         let (nb, nj, nm) = (prog.n_bodies, prog.joints.len(), prog.markers.len());
-        let per_frame = (3 * nb).max(nm).max(nj).max(stride).max(1);
-        let max_frames = (limits.max_texel_buffer_elements as usize / per_frame).max(1);
-        if flat.pieces.len() > limits.max_texel_buffer_elements as usize {
+        // A batch's coordinates are one texel view, each output one storage binding.
+        let by_texels = limits.max_texel_buffer_elements as usize / stride;
+        let bytes_per_frame = (48 * nb).max(16 * nm).max(16 * nj).max(4 * stride);
+        let by_storage = limits.max_storage_buffer_range as usize / bytes_per_frame;
+        let max_frames = by_texels.min(by_storage).max(1);
+        let texels = limits.max_texel_buffer_elements as usize;
+        if flat.pieces.len() > texels || flat.entries.len() > texels {
             return Err(Error::Gpu(format!(
-                "{} spline coefficients exceed the device's texel buffers ({} elements)",
-                flat.pieces.len(),
-                limits.max_texel_buffer_elements
+                "the model's program ({} entries, {} spline coefficients) exceeds the device's texel buffers \
+                 ({texels} elements)",
+                flat.entries.len(),
+                flat.pieces.len()
             )));
         }
         Ok(SkeletonFk {
             pipeline: ComputePipeline::specialized(ctx, decls::SKELETON_FK, &flat.spec)?,
             pieces_view,
             _pieces: pieces,
-            program,
+            program_view,
+            _program: program,
             n_coordinates: prog.n_coordinates,
             stride,
             n_bodies: nb,
@@ -466,7 +461,8 @@ impl SkeletonFk {
         })
     }
 
-    /// Frames one batch can hold on this device (texel-buffer size); longer
+    /// Frames one batch can hold on this device (texel-view and storage-binding
+    /// sizes); longer
     /// motions are evaluated in several batches.
     pub fn max_frames_per_batch(&self) -> usize {
         self.max_frames
@@ -492,8 +488,8 @@ impl SkeletonFk {
         self.n_coordinates
     }
 
-    /// Allocates a batch of `frames` frames (inputs, outputs, their views and
-    /// the descriptor set), reusable for any number of runs.
+    /// Allocates a batch of `frames` frames (inputs, outputs, the input's view
+    /// and the descriptor set), reusable for any number of runs.
     pub fn batch(&self, ctx: &Context, frames: usize) -> Result<FkBatch<'_>> {
         if frames == 0 {
             return Err(Error::Invalid("no frames to evaluate".into()));
@@ -509,30 +505,27 @@ impl SkeletonFk {
         let bodies = Buffer::storage(ctx, "fk_bodies", f * self.n_bodies as u64 * 48)?;
         let markers = Buffer::storage(ctx, "fk_markers", f * self.n_markers as u64 * 16)?;
         let centres = Buffer::storage(ctx, "fk_centres", f * self.n_joints as u64 * 16)?;
-        use vk::Format as F;
-        let views = [
-            TexelView::new(ctx, &coordinates, F::R32_SFLOAT)?,
-            TexelView::new(ctx, &bodies, F::R32G32B32A32_SFLOAT)?,
-            TexelView::new(ctx, &markers, F::R32G32B32A32_SFLOAT)?,
-            TexelView::new(ctx, &centres, F::R32G32B32A32_SFLOAT)?,
-        ];
+        let coordinates_used = Buffer::storage(ctx, "fk_coordinates_used", f * self.stride as u64 * 4)?;
+        let coordinates_view = TexelView::new(ctx, &coordinates, vk::Format::R32_SFLOAT)?;
         let set = self.pipeline.bind_items(&[
-            Bind::Whole(&self.program),
+            Bind::Texel(&self.program_view),
             Bind::Texel(&self.pieces_view),
-            Bind::Texel(&views[0]),
-            Bind::Texel(&views[1]),
-            Bind::Texel(&views[2]),
-            Bind::Texel(&views[3]),
+            Bind::Texel(&coordinates_view),
+            Bind::Whole(&bodies),
+            Bind::Whole(&markers),
+            Bind::Whole(&centres),
+            Bind::Whole(&coordinates_used),
         ])?;
         Ok(FkBatch {
             fk: self,
             set,
-            _views: views,
+            _coordinates_view: coordinates_view,
             num_frames: frames,
             coordinates,
             bodies,
             markers,
             centres,
+            coordinates_used,
             timings: Vec::new(),
         })
     }
@@ -543,7 +536,8 @@ impl SkeletonFk {
         let push = Push {
             num_frames: batch.num_frames as u32,
         };
-        let groups = [self.pipeline.groups_for(batch.num_frames as u32), 1, 1];
+        let invocations = (batch.num_frames as u32).div_ceil(FRAMES_PER_INVOCATION);
+        let groups = [self.pipeline.groups_for(invocations), 1, 1];
         self.pipeline.dispatch(cb, batch.set, &push, groups);
     }
 
@@ -617,19 +611,26 @@ impl FkBatch<'_> {
         Ok(vec3s(self.centres.read(ctx, self.num_frames * self.fk.n_joints)?))
     }
 
-    /// Body ground transforms, `[F × bodies]` of three rows `[R | p]`.
-    pub fn read_bodies(&self, ctx: &Context) -> Result<Vec<[[f32; 4]; 3]>> {
-        let rows: Vec<[f32; 4]> = self.bodies.read(ctx, self.num_frames * self.fk.n_bodies * 3)?;
-        Ok(rows.chunks_exact(3).map(|r| [r[0], r[1], r[2]]).collect())
+    /// The coordinates the pass used (locks and couplers applied), one vector per frame.
+    pub fn read_coordinates_used(&self, ctx: &Context) -> Result<Vec<Vec<f32>>> {
+        let (c, stride) = (self.fk.n_coordinates, self.fk.stride);
+        let q: Vec<f32> = self.coordinates_used.read(ctx, self.num_frames * stride)?;
+        Ok(q.chunks_exact(stride).map(|r| r[..c].to_vec()).collect())
     }
 
-    /// The raw bytes of every output (bodies, markers, centres), for
+    /// Body ground transforms, `[F × bodies]` of three rows `[R | p]`.
+    pub fn read_bodies(&self, ctx: &Context) -> Result<Vec<[[f32; 4]; 3]>> {
+        self.bodies.read(ctx, self.num_frames * self.fk.n_bodies)
+    }
+
+    /// The raw bytes of every output (bodies, markers, centres, coordinates used), for
     /// determinism checks.
     pub fn read_raw(&self, ctx: &Context) -> Result<Vec<u8>> {
         let f = self.num_frames;
         let mut out: Vec<u8> = self.bodies.read(ctx, f * self.fk.n_bodies * 48)?;
         out.extend(self.markers.read::<u8>(ctx, f * self.fk.n_markers * 16)?);
         out.extend(self.centres.read::<u8>(ctx, f * self.fk.n_joints * 16)?);
+        out.extend(self.coordinates_used.read::<u8>(ctx, f * self.fk.stride * 4)?);
         Ok(out)
     }
 }
@@ -657,8 +658,15 @@ mod tests {
     #[test]
     fn a_wrong_declaration_is_caught() {
         // The bodies output declared read-only: the shader writes it.
-        const BODIES_READ_ONLY: &[super::super::shaders::BindingDecl] =
-            &[ubo(0), tex(1), tex(2), tex(3), img(4), img(5)];
+        const BODIES_READ_ONLY: &[super::super::shaders::BindingDecl] = &[
+            tex(0),
+            tex(1),
+            tex(2),
+            super::super::shaders::ro(3),
+            rw(4),
+            rw(5),
+            rw(6),
+        ];
         let mut d = decls::SKELETON_FK;
         d.bindings = BODIES_READ_ONLY;
         assert!(super::super::shaders::check(&d).is_err());
