@@ -24,13 +24,17 @@ layout(constant_id = 3) const uint NM = 0; // markers
 layout(constant_id = 4) const uint NL = 0; // locked coordinates
 layout(constant_id = 5) const uint NK = 0; // couplers
 layout(constant_id = 6) const uint NF = 0; // functions
+layout(constant_id = 7) const uint ND = 1; // derived slots: locked or coupled coordinates (≥ 1: stride)
 
 // Sections of prog[], in this order (every entry one uvec4; floats as bits):
 //   header   1 × (first ground marker, ground markers, 0, 0)
-//   locks    NL × (coordinate, value)
-//   couplers NK × (independent, dependent, function)
+//   locks    NL × (slot, value)
+//   couplers NK × (source, slot, function)
+// A source is (index << 1) | derived: derived slot `index`, else input coordinate
+// `index`. Only locked and coupled coordinates get a slot (written once, read
+// back); every other coordinate is read straight from the input texel buffer.
 //   ops      NJ × 14: (parent body, child body, axes, joint index),
-//                     X_PF rows [r | p] ×3, X_MC rows ×3, axes ×6 (â, kind | (coord+1) << 1 | fn << 16),
+//                     X_PF rows [r | p] ×3, X_MC rows ×3, axes ×6 (â, kind | has coordinate << 1 | source << 2 | fn << 16),
 //                     (first marker on the child body, markers on it)
 //   markers  NM × (location xyz, output index), grouped by body
 //   funcs    NF × (kind, n, degree, offset)  kind 0: polynomial, n coefficients (highest
@@ -60,7 +64,7 @@ layout(set = 0, binding = 2) uniform samplerBuffer coords;                  // [
 layout(std430, set = 0, binding = 3) buffer Bodies { vec4 bodies[]; };           // [F, NB, 3] rows [R | p]
 layout(std430, set = 0, binding = 4) writeonly buffer Markers { vec4 markers[]; };// [F, NM] (x, y, z, 1)
 layout(std430, set = 0, binding = 5) writeonly buffer Centres { vec4 centres[]; };// [F, NJ] (x, y, z, 1), model joint order
-layout(std430, set = 0, binding = 6) buffer Qused { float qused[]; };               // [F, NC] after locks and couplers
+layout(std430, set = 0, binding = 6) buffer Derived { float derived[]; };           // [F, ND] locked and coupled values
 
 layout(push_constant) uniform Push {
     uint num_frames;
@@ -167,35 +171,37 @@ void load_body(uint f, uint b, out mat3 R, out vec3 p) {
     p = vec3(r0.w, r1.w, r2.w);
 }
 
-// The coordinate c of the K frames from f0 (frames past the batch read frame f0's).
-void q_at(uint f0, uint n, uint c, out float v[K]) {
-    for (uint k = 0u; k < K; ++k) v[k] = qused[(k < n ? f0 + k : f0) * NC + c];
+// Source `src` of the K frames from f0 (frames past the batch read frame f0's).
+void q_at(uint f0, uint n, uint src, out float v[K]) {
+    uint i = src >> 1u;
+    if ((src & 1u) != 0u) {
+        for (uint k = 0u; k < K; ++k) v[k] = derived[(k < n ? f0 + k : f0) * ND + i];
+    } else {
+        for (uint k = 0u; k < K; ++k) v[k] = texelFetch(coords, int((k < n ? f0 + k : f0) * NC + i)).x;
+    }
 }
 
-void store_q(uint f0, uint n, uint c, float v[K]) {
+void store_derived(uint f0, uint n, uint slot, float v[K]) {
     for (uint k = 0u; k < K; ++k)
-        if (k < n) qused[(f0 + k) * NC + c] = v[k];
+        if (k < n) derived[(f0 + k) * ND + slot] = v[k];
 }
 
 void main() {
     uint f0 = gl_GlobalInvocationID.x * K;
     if (f0 >= pc.num_frames) return;
     uint n = min(K, pc.num_frames - f0); // frames of this invocation in the batch
-    for (uint i = 0u; i < NC; ++i)
-        for (uint k = 0u; k < K; ++k)
-            if (k < n) qused[(f0 + k) * NC + i] = texelFetch(coords, int((f0 + k) * NC + i)).x;
     for (uint i = 0u; i < NL; ++i) {
         uvec4 l = P(LOCKS + i);
         float v[K];
         for (uint k = 0u; k < K; ++k) v[k] = uintBitsToFloat(l.y);
-        store_q(f0, n, l.x, v);
+        store_derived(f0, n, l.x, v);
     }
     for (uint i = 0u; i < NK; ++i) {
         uvec4 c = P(COUPLERS + i);
         float t[K], v[K];
         q_at(f0, n, c.x, t);
         eval_fn(c.z, t, v);
-        store_q(f0, n, c.y, v);
+        store_derived(f0, n, c.y, v);
     }
     // The transform of body `last` for each frame, kept in registers.
     mat3 R[K];
@@ -243,12 +249,11 @@ void main() {
         for (uint a = 0u; a < h.z; ++a) {
             uvec4 ax = P(at + 7u + a);
             uint w = ax.w;
-            uint c = (w >> 1u) & 0x7FFFu;
             float t[K], s[K];
-            if (c == 0u) {
+            if ((w & 2u) == 0u) {
                 for (uint k = 0u; k < K; ++k) t[k] = 0.0;
             } else {
-                q_at(f0, n, c - 1u, t);
+                q_at(f0, n, (w >> 2u) & 0x3FFFu, t);
             }
             eval_fn(w >> 16u, t, s);
             vec3 axis = bits3(ax);

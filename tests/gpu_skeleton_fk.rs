@@ -50,7 +50,15 @@ fn compare(ctx: &odah::gpu::Context, model: &Model, frames: &[Vec<f64>]) -> Erro
         batch.read_centres(ctx).unwrap(),
         batch.read_bodies(ctx).unwrap(),
     );
-    let used = batch.read_coordinates_used(ctx).unwrap();
+    let derived = batch.read_derived(ctx).unwrap();
+    let slots = fk.derived_coordinates().to_vec();
+    let mut expect_slots: Vec<usize> = prog.locked.iter().map(|l| l.0).collect();
+    expect_slots.extend(prog.couplers.iter().map(|c| c.dependent));
+    expect_slots.sort();
+    expect_slots.dedup();
+    let mut got_slots = slots.clone();
+    got_slots.sort();
+    assert_eq!(got_slots, expect_slots, "derived slots are the locked and coupled coordinates");
     let (nm, nj, nb) = (fk.num_markers(), fk.num_joints(), fk.num_bodies());
     assert_eq!(
         (nm, nj, nb),
@@ -60,8 +68,8 @@ fn compare(ctx: &odah::gpu::Context, model: &Model, frames: &[Vec<f64>]) -> Erro
     let mut e = Errors::default();
     for (f, q) in frames.iter().enumerate() {
         let pose = prog.pose(q).unwrap();
-        for (a, b) in used[f].iter().zip(&pose.q) {
-            e.coordinates = e.coordinates.max((*a as f64 - b).abs());
+        for (a, &c) in derived[f].iter().zip(&slots) {
+            e.coordinates = e.coordinates.max((*a as f64 - pose.q[c]).abs());
         }
         for (m, p) in pose.markers.iter().enumerate() {
             e.markers = e.markers.max(d3(markers[f * nm + m], *p));
@@ -72,9 +80,9 @@ fn compare(ctx: &odah::gpu::Context, model: &Model, frames: &[Vec<f64>]) -> Erro
         for (b, t) in pose.bodies.iter().enumerate() {
             let rows = bodies[f * nb + b];
             e.origins = e.origins.max(d3([rows[0][3], rows[1][3], rows[2][3]], t.p));
-            for r in 0..3 {
-                for c in 0..3 {
-                    e.rotations = e.rotations.max((rows[r][c] as f64 - t.r[r][c]).abs());
+            for (row, tr) in rows.iter().zip(&t.r) {
+                for (a, b) in row.iter().zip(tr) {
+                    e.rotations = e.rotations.max((*a as f64 - b).abs());
                 }
             }
         }
@@ -91,7 +99,7 @@ fn check(name: &str, model: &Model, frames: &[Vec<f64>]) {
     assert!(e.origins <= TOL_M, "{name}: body origins {:e} m", e.origins);
     assert!(e.rotations <= 1e-5, "{name}: body rotations {:e}", e.rotations);
     // Locks and couplers applied on the device: the values FK used, as f64's Pose::q.
-    assert!(e.coordinates <= 1e-5, "{name}: coordinates used {:e}", e.coordinates);
+    assert!(e.coordinates <= 1e-5, "{name}: locked/coupled coordinates {:e}", e.coordinates);
     common::assert_clean(&ctx);
 }
 

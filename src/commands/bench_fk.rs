@@ -231,9 +231,9 @@ pub fn run(opts: &ContextOptions, model: Option<&Path>, frames: usize, reps: usi
         for (i, x) in pose.bodies.iter().enumerate() {
             let rows = bodies[f * nb + i];
             eb = eb.max(d3([rows[0][3], rows[1][3], rows[2][3]], x.p));
-            for r in 0..3 {
-                for c in 0..3 {
-                    er = er.max((rows[r][c] as f64 - x.r[r][c]).abs());
+            for (row, xr) in rows.iter().zip(&x.r) {
+                for (a, b) in row.iter().zip(xr) {
+                    er = er.max((*a as f64 - b).abs());
                 }
             }
         }

@@ -40,8 +40,8 @@ pub mod decls {
 
 /// Entries per joint op: header, X_PF (3 rows), X_MC (3 rows), 6 axes, markers.
 const OP_SLOTS: usize = 14;
-/// Coordinates an axis can name: 15 bits of its packed word.
-const MAX_COORDINATES: usize = 0x7FFF;
+/// Coordinates (and derived slots) a source can name: 13 bits of an axis's packed word.
+const MAX_COORDINATES: usize = 0x1FFF;
 /// Functions an axis can name: 16 bits of its packed word.
 const MAX_FUNCTIONS: usize = 0xFFFF;
 
@@ -224,8 +224,10 @@ pub struct FlatProgram {
     /// Spline knots and piece coefficients (the texel buffer), f32.
     pub pieces: Vec<f32>,
     /// Specialisation constants: coordinates (≥ 1), bodies, joints, markers,
-    /// locks, couplers, functions.
-    pub spec: [u32; 7],
+    /// locks, couplers, functions, derived slots (≥ 1).
+    pub spec: [u32; 8],
+    /// The coordinate each derived slot holds (locked or coupled coordinates).
+    pub derived: Vec<usize>,
 }
 
 fn transform_rows(t: &Transform) -> [[u32; 4]; 3] {
@@ -272,13 +274,27 @@ impl FlatProgram {
             let end = by_body.partition_point(|&m| prog.markers[m].0 <= body);
             [first as u32, (end - first) as u32, 0, 0]
         };
+        // Locked and coupled coordinates get a derived slot; the others are read
+        // from the input as given.
+        let mut derived: Vec<usize> = Vec::new();
+        let mut slot_of: Vec<Option<u32>> = vec![None; prog.n_coordinates];
+        for c in prog.locked.iter().map(|l| l.0).chain(prog.couplers.iter().map(|c| c.dependent)) {
+            if slot_of[c].is_none() {
+                slot_of[c] = Some(derived.len() as u32);
+                derived.push(c);
+            }
+        }
+        let source = |c: usize| slot_of[c].map_or((c as u32) << 1, |s| (s << 1) | 1);
         let mut entries: Vec<[u32; 4]> = vec![range(0)];
         for &(c, v) in &prog.locked {
-            entries.push([c as u32, (v as f32).to_bits(), 0, 0]);
+            entries.push([slot_of[c].unwrap_or(0), (v as f32).to_bits(), 0, 0]);
         }
         for cp in &prog.couplers {
             let fi = add(&cp.function, cp.scale)?;
-            entries.push([cp.independent as u32, cp.dependent as u32, fi, 0]);
+            let slot = slot_of[cp.dependent].unwrap_or(0);
+            // A coupled independent coordinate was produced by an earlier coupler
+            // (dependency order), a locked one by the locks: both read their slot.
+            entries.push([source(cp.independent), slot, fi, 0]);
         }
         for op in &prog.joints {
             if op.axes.len() > 6 {
@@ -303,9 +319,9 @@ impl FlatProgram {
                 };
                 let fi = add(&ax.function, 1.0)?;
                 let kind = (ax.kind == AxisKind::Translation) as u32;
-                let coord = ax.coordinate.map_or(0, |c| c as u32 + 1);
+                let src = ax.coordinate.map_or(0, |c| 2 | (source(c) << 2));
                 let [x, y, z] = bits3(ax.axis);
-                entries.push([x, y, z, kind | (coord << 1) | (fi << 16)]);
+                entries.push([x, y, z, kind | src | (fi << 16)]);
             }
             entries.push(range(op.child_body));
         }
@@ -366,7 +382,9 @@ impl FlatProgram {
                 prog.locked.len() as u32,
                 prog.couplers.len() as u32,
                 funcs.len() as u32,
+                derived.len().max(1) as u32,
             ],
+            derived,
         })
     }
 }
@@ -382,6 +400,7 @@ pub struct SkeletonFk {
     _program: Buffer,
     n_coordinates: usize,
     stride: usize,
+    derived: Vec<usize>,
     n_bodies: usize,
     n_joints: usize,
     n_markers: usize,
@@ -390,7 +409,7 @@ pub struct SkeletonFk {
 
 /// One batch of frames on the device: the coordinates it was given and the
 /// outputs of the pass, which stay there until read back. A later pass (IK)
-/// can write `coordinates`, bind `markers` and `coordinates_used`, and record
+/// can write `coordinates`, bind `markers` and `derived`, and record
 /// [`SkeletonFk::record`] in its own command buffer.
 pub struct FkBatch<'a> {
     fk: &'a SkeletonFk,
@@ -407,9 +426,10 @@ pub struct FkBatch<'a> {
     pub markers: Buffer,
     /// `[F, joints]` vec4 `(x, y, z, 1)`: joint centres in ground, model joint order.
     pub centres: Buffer,
-    /// `[F, C]` f32: the coordinates the pass used, locks and couplers applied
-    /// (as [`crate::skeleton::Pose::q`]), which a Jacobian pass needs.
-    pub coordinates_used: Buffer,
+    /// `[F, D]` f32: the values the pass used for the locked and coupled
+    /// coordinates ([`SkeletonFk::derived_coordinates`] says which), as in
+    /// [`crate::skeleton::Pose::q`]; every other coordinate is the input's.
+    pub derived: Buffer,
     /// GPU milliseconds of the last [`SkeletonFk::run`] with `profile`.
     pub timings: Vec<(String, f64)>,
 }
@@ -434,7 +454,8 @@ impl SkeletonFk {
         let (nb, nj, nm) = (prog.n_bodies, prog.joints.len(), prog.markers.len());
         // A batch's coordinates are one texel view, each output one storage binding.
         let by_texels = limits.max_texel_buffer_elements as usize / stride;
-        let bytes_per_frame = (48 * nb).max(16 * nm).max(16 * nj).max(4 * stride);
+        let nd = flat.spec[7] as usize;
+        let bytes_per_frame = (48 * nb).max(16 * nm).max(16 * nj).max(4 * stride).max(4 * nd);
         let by_storage = limits.max_storage_buffer_range as usize / bytes_per_frame;
         let max_frames = by_texels.min(by_storage).max(1);
         let texels = limits.max_texel_buffer_elements as usize;
@@ -454,6 +475,7 @@ impl SkeletonFk {
             _program: program,
             n_coordinates: prog.n_coordinates,
             stride,
+            derived: flat.derived.clone(),
             n_bodies: nb,
             n_joints: nj,
             n_markers: nm,
@@ -483,6 +505,12 @@ impl SkeletonFk {
         self.n_joints
     }
 
+    /// The coordinate held by each slot of [`FkBatch::derived`]: the locked
+    /// coordinates and the couplers' dependent ones.
+    pub fn derived_coordinates(&self) -> &[usize] {
+        &self.derived
+    }
+
     /// Coordinates per frame the batch expects.
     pub fn num_coordinates(&self) -> usize {
         self.n_coordinates
@@ -505,7 +533,7 @@ impl SkeletonFk {
         let bodies = Buffer::storage(ctx, "fk_bodies", f * self.n_bodies as u64 * 48)?;
         let markers = Buffer::storage(ctx, "fk_markers", f * self.n_markers as u64 * 16)?;
         let centres = Buffer::storage(ctx, "fk_centres", f * self.n_joints as u64 * 16)?;
-        let coordinates_used = Buffer::storage(ctx, "fk_coordinates_used", f * self.stride as u64 * 4)?;
+        let derived = Buffer::storage(ctx, "fk_derived", f * self.derived.len().max(1) as u64 * 4)?;
         let coordinates_view = TexelView::new(ctx, &coordinates, vk::Format::R32_SFLOAT)?;
         let set = self.pipeline.bind_items(&[
             Bind::Texel(&self.program_view),
@@ -514,7 +542,7 @@ impl SkeletonFk {
             Bind::Whole(&bodies),
             Bind::Whole(&markers),
             Bind::Whole(&centres),
-            Bind::Whole(&coordinates_used),
+            Bind::Whole(&derived),
         ])?;
         Ok(FkBatch {
             fk: self,
@@ -525,7 +553,7 @@ impl SkeletonFk {
             bodies,
             markers,
             centres,
-            coordinates_used,
+            derived,
             timings: Vec::new(),
         })
     }
@@ -611,11 +639,13 @@ impl FkBatch<'_> {
         Ok(vec3s(self.centres.read(ctx, self.num_frames * self.fk.n_joints)?))
     }
 
-    /// The coordinates the pass used (locks and couplers applied), one vector per frame.
-    pub fn read_coordinates_used(&self, ctx: &Context) -> Result<Vec<Vec<f32>>> {
-        let (c, stride) = (self.fk.n_coordinates, self.fk.stride);
-        let q: Vec<f32> = self.coordinates_used.read(ctx, self.num_frames * stride)?;
-        Ok(q.chunks_exact(stride).map(|r| r[..c].to_vec()).collect())
+    /// The locked and coupled coordinates' values, one vector per frame in the
+    /// order of [`SkeletonFk::derived_coordinates`].
+    pub fn read_derived(&self, ctx: &Context) -> Result<Vec<Vec<f32>>> {
+        let nd = self.fk.derived.len();
+        let stride = nd.max(1);
+        let q: Vec<f32> = self.derived.read(ctx, self.num_frames * stride)?;
+        Ok(q.chunks_exact(stride).map(|r| r[..nd].to_vec()).collect())
     }
 
     /// Body ground transforms, `[F × bodies]` of three rows `[R | p]`.
@@ -623,14 +653,14 @@ impl FkBatch<'_> {
         self.bodies.read(ctx, self.num_frames * self.fk.n_bodies)
     }
 
-    /// The raw bytes of every output (bodies, markers, centres, coordinates used), for
+    /// The raw bytes of every output (bodies, markers, centres, derived values), for
     /// determinism checks.
     pub fn read_raw(&self, ctx: &Context) -> Result<Vec<u8>> {
         let f = self.num_frames;
         let mut out: Vec<u8> = self.bodies.read(ctx, f * self.fk.n_bodies * 48)?;
         out.extend(self.markers.read::<u8>(ctx, f * self.fk.n_markers * 16)?);
         out.extend(self.centres.read::<u8>(ctx, f * self.fk.n_joints * 16)?);
-        out.extend(self.coordinates_used.read::<u8>(ctx, f * self.fk.stride * 4)?);
+        out.extend(self.derived.read::<u8>(ctx, f * self.fk.derived.len().max(1) * 4)?);
         Ok(out)
     }
 }
