@@ -304,16 +304,24 @@ impl FlatProgram {
                     op.axes.len()
                 )));
             }
+            // An axis whose function is the constant 0 is an exact identity (R(0, â)
+            // has entries exactly 0 and 1; 0·â adds exact zeros), whatever the
+            // coordinate, even NaN: skipping it changes no bit. CustomJoints have many.
+            let axes: Vec<_> = op
+                .axes
+                .iter()
+                .filter(|ax| !(ax.function.is_constant() && ax.function.value(0.0) == 0.0))
+                .collect();
             entries.push([
                 op.parent_body as u32,
                 op.child_body as u32,
-                op.axes.len() as u32,
+                axes.len() as u32,
                 op.joint as u32,
             ]);
             entries.extend(transform_rows(&op.parent_offset));
             entries.extend(transform_rows(&op.child_offset_inv));
             for a in 0..6 {
-                let Some(ax) = op.axes.get(a) else {
+                let Some(ax) = axes.get(a) else {
                     entries.push([0; 4]);
                     continue;
                 };
