@@ -15,7 +15,7 @@
 // are a texel buffer too. Outputs are storage buffers: measured on lavapipe,
 // their per-lane stores cost about half of rgba32f imageStores (SIMD "scatters"
 // that convert the format lane by lane), and stores are most of this pass.
-layout(local_size_x = 32) in;
+layout(local_size_x = 8) in;
 
 layout(constant_id = 0) const uint NC = 1; // coordinates (≥ 1: stride of the q buffer)
 layout(constant_id = 1) const uint NB = 1; // bodies including ground
@@ -62,8 +62,9 @@ uvec4 P(uint i) { return texelFetch(program, int(i)); }
 layout(set = 0, binding = 1) uniform samplerBuffer pieces;                  // spline data, f32
 layout(set = 0, binding = 2) uniform samplerBuffer coords;                  // [F, NC] f32
 layout(std430, set = 0, binding = 3) buffer Bodies { vec4 bodies[]; };           // [F, NB, 3] rows [R | p]
-layout(std430, set = 0, binding = 4) writeonly buffer Markers { vec4 markers[]; };// [F, NM] (x, y, z, 1)
-layout(std430, set = 0, binding = 5) writeonly buffer Centres { vec4 centres[]; };// [F, NJ] (x, y, z, 1), model joint order
+// Markers and centres are packed xyz floats: lavapipe stores component by component.
+layout(std430, set = 0, binding = 4) writeonly buffer Markers { float markers[]; }; // [F, NM, 3]
+layout(std430, set = 0, binding = 5) writeonly buffer Centres { float centres[]; }; // [F, NJ, 3], model joint order
 layout(std430, set = 0, binding = 6) buffer Derived { float derived[]; };           // [F, ND] locked and coupled values
 
 layout(push_constant) uniform Push {
@@ -186,6 +187,20 @@ void store_derived(uint f0, uint n, uint slot, float v[K]) {
         if (k < n) derived[(f0 + k) * ND + slot] = v[k];
 }
 
+void store3(uint f, uint count, uint i, vec3 v) {
+    uint at = 3u * (f * count + i);
+    markers[at] = v.x;
+    markers[at + 1u] = v.y;
+    markers[at + 2u] = v.z;
+}
+
+void store3c(uint f, uint i, vec3 v) {
+    uint at = 3u * (f * NJ + i);
+    centres[at] = v.x;
+    centres[at + 1u] = v.y;
+    centres[at + 2u] = v.z;
+}
+
 void main() {
     uint f0 = gl_GlobalInvocationID.x * K;
     if (f0 >= pc.num_frames) return;
@@ -214,7 +229,7 @@ void main() {
     uvec4 g = P(0u);
     for (uint m = g.x; m < g.x + g.y; ++m) {
         uvec4 mk = P(MARKERS + m);
-        for (uint k = 0u; k < n; ++k) markers[(f0 + k) * NM + mk.w] = vec4(bits3(mk), 1.0);
+        for (uint k = 0u; k < n; ++k) store3(f0 + k, NM, mk.w, bits3(mk));
     }
     uint last = 0u;
     for (uint o = 0u; o < NJ; ++o) {
@@ -270,7 +285,7 @@ void main() {
             R[k] = Rgm * Rmc;
             p[k] = Rgm * pmc + pgm;
             if (k < n) {
-                centres[(f0 + k) * NJ + h.w] = vec4(pgm, 1.0);
+                store3c(f0 + k, h.w, pgm);
                 store_body(f0 + k, h.y, R[k], p[k]);
             }
         }
@@ -279,7 +294,7 @@ void main() {
             uvec4 mk = P(MARKERS + m);
             vec3 loc = bits3(mk);
             for (uint k = 0u; k < K; ++k)
-                if (k < n) markers[(f0 + k) * NM + mk.w] = vec4(R[k] * loc + p[k], 1.0);
+                if (k < n) store3(f0 + k, NM, mk.w, R[k] * loc + p[k]);
         }
     }
 }

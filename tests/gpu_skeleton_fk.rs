@@ -58,7 +58,10 @@ fn compare(ctx: &odah::gpu::Context, model: &Model, frames: &[Vec<f64>]) -> Erro
     expect_slots.dedup();
     let mut got_slots = slots.clone();
     got_slots.sort();
-    assert_eq!(got_slots, expect_slots, "derived slots are the locked and coupled coordinates");
+    assert_eq!(
+        got_slots, expect_slots,
+        "derived slots are the locked and coupled coordinates"
+    );
     let (nm, nj, nb) = (fk.num_markers(), fk.num_joints(), fk.num_bodies());
     assert_eq!(
         (nm, nj, nb),
@@ -99,7 +102,11 @@ fn check(name: &str, model: &Model, frames: &[Vec<f64>]) {
     assert!(e.origins <= TOL_M, "{name}: body origins {:e} m", e.origins);
     assert!(e.rotations <= 1e-5, "{name}: body rotations {:e}", e.rotations);
     // Locks and couplers applied on the device: the values FK used, as f64's Pose::q.
-    assert!(e.coordinates <= 1e-5, "{name}: locked/coupled coordinates {:e}", e.coordinates);
+    assert!(
+        e.coordinates <= 1e-5,
+        "{name}: locked/coupled coordinates {:e}",
+        e.coordinates
+    );
     common::assert_clean(&ctx);
 }
 

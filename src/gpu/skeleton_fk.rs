@@ -32,7 +32,7 @@ pub mod decls {
         shader: "skeleton_fk.comp",
         bindings: &[tex(0), tex(1), tex(2), rw(3), rw(4), rw(5), rw(6)],
         push_constant_size: 4,
-        local_size_x: 32,
+        local_size_x: 8,
     };
     /// Every pass of this module.
     pub const ALL: [PassDecl; 1] = [SKELETON_FK];
@@ -278,7 +278,12 @@ impl FlatProgram {
         // from the input as given.
         let mut derived: Vec<usize> = Vec::new();
         let mut slot_of: Vec<Option<u32>> = vec![None; prog.n_coordinates];
-        for c in prog.locked.iter().map(|l| l.0).chain(prog.couplers.iter().map(|c| c.dependent)) {
+        for c in prog
+            .locked
+            .iter()
+            .map(|l| l.0)
+            .chain(prog.couplers.iter().map(|c| c.dependent))
+        {
             if slot_of[c].is_none() {
                 slot_of[c] = Some(derived.len() as u32);
                 derived.push(c);
@@ -430,9 +435,9 @@ pub struct FkBatch<'a> {
     pub coordinates: Buffer,
     /// `[F, bodies, 3]` vec4 rows `[R | p]` of every body's ground transform (ground first).
     pub bodies: Buffer,
-    /// `[F, markers]` vec4 `(x, y, z, 1)` in ground, model marker order.
+    /// `[F, markers, 3]` f32 positions in ground, model marker order.
     pub markers: Buffer,
-    /// `[F, joints]` vec4 `(x, y, z, 1)`: joint centres in ground, model joint order.
+    /// `[F, joints, 3]` f32 joint centres in ground, model joint order.
     pub centres: Buffer,
     /// `[F, D]` f32: the values the pass used for the locked and coupled
     /// coordinates ([`SkeletonFk::derived_coordinates`] says which), as in
@@ -463,7 +468,7 @@ impl SkeletonFk {
         // A batch's coordinates are one texel view, each output one storage binding.
         let by_texels = limits.max_texel_buffer_elements as usize / stride;
         let nd = flat.spec[7] as usize;
-        let bytes_per_frame = (48 * nb).max(16 * nm).max(16 * nj).max(4 * stride).max(4 * nd);
+        let bytes_per_frame = (48 * nb).max(12 * nm).max(12 * nj).max(4 * stride).max(4 * nd);
         let by_storage = limits.max_storage_buffer_range as usize / bytes_per_frame;
         let max_frames = by_texels.min(by_storage).max(1);
         let texels = limits.max_texel_buffer_elements as usize;
@@ -539,8 +544,8 @@ impl SkeletonFk {
         let f = frames as u64;
         let coordinates = Buffer::storage(ctx, "fk_coordinates", f * self.stride as u64 * 4)?;
         let bodies = Buffer::storage(ctx, "fk_bodies", f * self.n_bodies as u64 * 48)?;
-        let markers = Buffer::storage(ctx, "fk_markers", f * self.n_markers as u64 * 16)?;
-        let centres = Buffer::storage(ctx, "fk_centres", f * self.n_joints as u64 * 16)?;
+        let markers = Buffer::storage(ctx, "fk_markers", f * self.n_markers as u64 * 12)?;
+        let centres = Buffer::storage(ctx, "fk_centres", f * self.n_joints as u64 * 12)?;
         let derived = Buffer::storage(ctx, "fk_derived", f * self.derived.len().max(1) as u64 * 4)?;
         let coordinates_view = TexelView::new(ctx, &coordinates, vk::Format::R32_SFLOAT)?;
         let set = self.pipeline.bind_items(&[
@@ -605,10 +610,6 @@ impl SkeletonFk {
     }
 }
 
-fn vec3s(v: Vec<[f32; 4]>) -> Vec<[f32; 3]> {
-    v.into_iter().map(|p| [p[0], p[1], p[2]]).collect()
-}
-
 impl FkBatch<'_> {
     /// Converts `frames` to f32 and writes them as the batch's input. Every
     /// frame must have the model's coordinate count, and there must be as many
@@ -639,12 +640,12 @@ impl FkBatch<'_> {
 
     /// Marker positions in ground, `[F × markers]`, frame-major.
     pub fn read_markers(&self, ctx: &Context) -> Result<Vec<[f32; 3]>> {
-        Ok(vec3s(self.markers.read(ctx, self.num_frames * self.fk.n_markers)?))
+        self.markers.read(ctx, self.num_frames * self.fk.n_markers)
     }
 
     /// Joint centres in ground, `[F × joints]`, frame-major, model joint order.
     pub fn read_centres(&self, ctx: &Context) -> Result<Vec<[f32; 3]>> {
-        Ok(vec3s(self.centres.read(ctx, self.num_frames * self.fk.n_joints)?))
+        self.centres.read(ctx, self.num_frames * self.fk.n_joints)
     }
 
     /// The locked and coupled coordinates' values, one vector per frame in the
@@ -666,8 +667,8 @@ impl FkBatch<'_> {
     pub fn read_raw(&self, ctx: &Context) -> Result<Vec<u8>> {
         let f = self.num_frames;
         let mut out: Vec<u8> = self.bodies.read(ctx, f * self.fk.n_bodies * 48)?;
-        out.extend(self.markers.read::<u8>(ctx, f * self.fk.n_markers * 16)?);
-        out.extend(self.centres.read::<u8>(ctx, f * self.fk.n_joints * 16)?);
+        out.extend(self.markers.read::<u8>(ctx, f * self.fk.n_markers * 12)?);
+        out.extend(self.centres.read::<u8>(ctx, f * self.fk.n_joints * 12)?);
         out.extend(self.derived.read::<u8>(ctx, f * self.fk.derived.len().max(1) * 4)?);
         Ok(out)
     }
