@@ -96,7 +96,11 @@ fn compare(ctx: &odah::gpu::Context, model: &Model, frames: &[Vec<f64>]) -> Erro
 fn check(name: &str, model: &Model, frames: &[Vec<f64>]) {
     let ctx = common::gpu();
     let e = compare(&ctx, model, frames);
-    println!("{name}: {} frames, max |GPU - f64|: {e:?}", frames.len());
+    println!(
+        "{name}: {} frames (validation layer {}), max |GPU - f64|: {e:?}",
+        frames.len(),
+        if ctx.validation_enabled() { "on" } else { "off" }
+    );
     assert!(e.markers <= TOL_M, "{name}: markers {:e} m", e.markers);
     assert!(e.centres <= TOL_M, "{name}: joint centres {:e} m", e.centres);
     assert!(e.origins <= TOL_M, "{name}: body origins {:e} m", e.origins);

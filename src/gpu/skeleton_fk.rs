@@ -445,6 +445,7 @@ pub struct FkBatch<'a> {
     pub derived: Buffer,
     /// GPU milliseconds of the last [`SkeletonFk::run`] with `profile`.
     pub timings: Vec<(String, f64)>,
+    timer: Option<Timer>,
 }
 
 impl Drop for FkBatch<'_> {
@@ -568,6 +569,7 @@ impl SkeletonFk {
             centres,
             derived,
             timings: Vec::new(),
+            timer: None,
         })
     }
 
@@ -585,17 +587,23 @@ impl SkeletonFk {
     /// Runs the pass on `batch` in one submit and waits; with `profile`,
     /// `batch.timings` gets its GPU time.
     pub fn run(&self, ctx: &Context, batch: &mut FkBatch, profile: bool) -> Result<()> {
-        let mut timer = Timer::new(ctx, 2)?;
-        ctx.submit_and_wait(|cb| {
-            if profile {
-                timer.begin(cb);
-            }
+        if !profile {
+            batch.timings.clear();
+            return ctx.submit_and_wait(|cb| self.record(cb, batch));
+        }
+        // The batch keeps its query pool: repeated runs (benchmarks, IK) reuse it.
+        let mut timer = match batch.timer.take() {
+            Some(t) => t,
+            None => Timer::new(ctx, 2)?,
+        };
+        let r = ctx.submit_and_wait(|cb| {
+            timer.begin(cb);
             self.record(cb, batch);
-            if profile {
-                timer.mark(cb, "skeleton_fk");
-            }
-        })?;
-        batch.timings = if profile { timer.results()? } else { Vec::new() };
+            timer.mark(cb, "skeleton_fk");
+        });
+        let timings = r.and_then(|_| timer.results());
+        batch.timer = Some(timer);
+        batch.timings = timings?;
         Ok(())
     }
 
