@@ -194,3 +194,20 @@ fn bad_input_is_an_error_not_a_panic() {
     assert!(fk.batch(&ctx, fk.max_frames_per_batch() + 1).is_err());
     common::assert_clean(&ctx);
 }
+
+#[test]
+fn bench_fk_reports_time_and_error_side_by_side() {
+    let opts = odah::gpu::ContextOptions::default();
+    let model = data("all_joints.osim");
+    let r = odah::commands::bench_fk::run(&opts, Some(&model), 64, 2).unwrap();
+    assert_eq!((r.frames, r.reps, r.model_source.as_str()), (64, 2, "given"));
+    assert!(r.max_err_m <= TOL_M && r.max_err_m > 0.0, "max error {:e}", r.max_err_m);
+    assert!(r.wall_ms > 0.0 && r.cpu_ms > 0.0 && r.wall_frames_per_s > 0.0);
+    assert!(r.wall_ms >= r.dispatch_ms);
+    let table = r.table();
+    assert!(table.contains("CPU f64") && table.contains("GPU (wall)"), "{table}");
+    // Bad input is an error with a message, not a panic.
+    assert!(odah::commands::bench_fk::run(&opts, Some(&model), 0, 1).is_err());
+    let missing = odah::commands::bench_fk::run(&opts, Some(Path::new("/nonexistent/model.osim")), 8, 1);
+    assert!(missing.is_err());
+}
