@@ -10,7 +10,13 @@
 //! natural cubic splines, piecewise linear/constant, and GCV splines expanded
 //! from their natural form). Multiplier and coupler scale factors are folded
 //! into the coefficients, so the device evaluates only two kinds of function
-//! and has no recursion.
+//! and has no recursion. Axes whose function is the constant 0 are left out:
+//! they are exact identities, so no bit of the result changes.
+//!
+//! Locked and coupled coordinates get a slot in the `derived` output (what a
+//! Jacobian pass needs to chain couplers); every other coordinate is read from
+//! the input as given. Layout choices were measured on lavapipe: see the
+//! comment at the top of the shader.
 //!
 //! One invocation evaluates four consecutive frames, so that each program entry
 //! it fetches serves four frames. The outputs stay on the device in an
