@@ -35,7 +35,8 @@ pub struct FkReport {
     pub reps: usize,
     /// GPU time of the FK pass from timestamps, median, ms.
     pub gpu_ms: f64,
-    /// Wall time of one batch: upload + dispatch + readback of every output, median, ms.
+    /// Wall time of one batch without timestamps: upload + dispatch + readback of
+    /// every output (bodies, markers, joint centres), median, ms.
     pub wall_ms: f64,
     /// Of the wall time: converting the coordinates to f32 and writing them, median, ms.
     pub upload_ms: f64,
@@ -189,11 +190,15 @@ pub fn run(opts: &ContextOptions, model: Option<&Path>, frames: usize, reps: usi
     fk.run(&ctx, &mut batch, true)?;
     let (mut up, mut disp, mut down, mut wall, mut gpu) = (vec![], vec![], vec![], vec![], vec![]);
     let mut outputs = None;
+    // Each repetition times the GPU batch as a user runs it (no timestamps), then
+    // once more with timestamps for the GPU time, then the CPU path: interleaved,
+    // so that load from other processes affects all three alike.
+    let (mut cpu, mut poses) = (Vec::with_capacity(reps), Vec::new());
     for _ in 0..reps {
         let t0 = Instant::now();
         batch.write_coordinates(&ctx, &qs)?;
         let t1 = Instant::now();
-        fk.run(&ctx, &mut batch, true)?;
+        fk.run(&ctx, &mut batch, false)?;
         let t2 = Instant::now();
         let out = (
             batch.read_markers(&ctx)?,
@@ -206,18 +211,15 @@ pub fn run(opts: &ContextOptions, model: Option<&Path>, frames: usize, reps: usi
         disp.push(ms(t1, t2));
         down.push(ms(t2, t3));
         wall.push(ms(t0, t3));
-        gpu.push(batch.timings.iter().map(|t| t.1).sum::<f64>());
         outputs = Some(out);
-    }
-    let (markers, centres, bodies) = outputs.ok_or_else(|| Error::Invalid("no repetitions ran".into()))?;
-    let mut cpu = Vec::with_capacity(reps);
-    let mut poses = Vec::new();
-    for _ in 0..reps {
+        fk.run(&ctx, &mut batch, true)?;
+        gpu.push(batch.timings.iter().map(|t| t.1).sum::<f64>());
         let t = Instant::now();
         let ps = qs.iter().map(|q| prog.pose(q)).collect::<Result<Vec<_>>>()?;
         cpu.push(t.elapsed().as_secs_f64() * 1e3);
         poses = ps;
     }
+    let (markers, centres, bodies) = outputs.ok_or_else(|| Error::Invalid("no repetitions ran".into()))?;
     let (nm, nj, nb) = (fk.num_markers(), fk.num_joints(), fk.num_bodies());
     let d3 = |a: [f32; 3], b: [f64; 3]| (0..3).map(|k| (a[k] as f64 - b[k]).abs()).fold(0.0, f64::max);
     let (mut em, mut ec, mut eb, mut er) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
