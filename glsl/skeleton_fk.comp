@@ -38,7 +38,7 @@ layout(constant_id = 7) const uint ND = 1; // derived slots: locked or coupled c
 //                     (first marker on the child body, markers on it)
 //   markers  NM × (location xyz, output index), grouped by body
 //   funcs    NF × (kind, n, degree, offset)  kind 0: polynomial, n coefficients (highest
-//            degree first) at pool[offset]; kind 1: piecewise, n knots at pieces[offset],
+//            degree first) at pool[offset], "degree" 1 if Horner starts from 0; kind 1: piecewise, n knots at pieces[offset],
 //            then n+1 pieces of degree+1 coefficients (lowest first, in t − origin):
 //            piece 0 for t ≤ x₀ (origin x₀), piece k+1 on [x_k, x_k+1] (origin x_k),
 //            piece n for t ≥ x_n−1 (origin x_n−1)
@@ -104,8 +104,12 @@ void eval_fn(uint fi, in float t[K], out float v[K]) {
     uint deg = h.z;
     uint off = h.w;
     if (h.x == 0u) {
-        for (uint k = 0u; k < K; ++k) v[k] = 0.0;
-        for (uint i = 0u; i < n; ++i) {
+        // h.z = 1: Horner from 0 (PolynomialFunction); 0: from the first coefficient
+        // (Constant, LinearFunction), which is how OpenSim evaluates each.
+        uint first = (h.z == 0u && n > 0u) ? 1u : 0u;
+        float a0 = first == 1u ? pool(off) : 0.0;
+        for (uint k = 0u; k < K; ++k) v[k] = a0;
+        for (uint i = first; i < n; ++i) {
             float a = pool(off + i);
             for (uint k = 0u; k < K; ++k) v[k] = v[k] * t[k] + a;
         }
@@ -113,25 +117,48 @@ void eval_fn(uint fi, in float t[K], out float v[K]) {
     }
     float x0 = piece(off);
     float xn = piece(off + n - 1u);
-    for (uint k = 0u; k < K; ++k) {
-        uint pi;
-        float origin;
-        if (t[k] <= x0) {
-            pi = 0u;
-            origin = x0;
-        } else if (t[k] >= xn) {
-            pi = n;
-            origin = xn;
-        } else {
-            uint i = simm_interval(off, n, t[k]);
-            pi = i + 1u;
-            origin = piece(off + i);
+    // Each frame's piece and its origin. Continuous pieces (degree ≥ 1): count the
+    // inner knots below t, one fetch per knot shared by the K frames and all lanes
+    // (on a knot this picks the left piece, where SIMM's search may pick the right:
+    // both give the knot's value). Piecewise constant: SIMM's own search, whose
+    // choice at a knot is the value.
+    uint pi[K];
+    float origin[K];
+    if (deg > 0u) {
+        for (uint k = 0u; k < K; ++k) {
+            pi[k] = 1u;
+            origin[k] = x0;
         }
-        uint base = off + n + pi * (deg + 1u);
-        float dx = t[k] - origin;
+        for (uint i = 1u; i + 1u < n; ++i) {
+            float xi = piece(off + i);
+            for (uint k = 0u; k < K; ++k) {
+                if (t[k] > xi) {
+                    pi[k] = i + 1u;
+                    origin[k] = xi;
+                }
+            }
+        }
+    } else {
+        for (uint k = 0u; k < K; ++k) {
+            uint i = (t[k] > x0 && t[k] < xn) ? simm_interval(off, n, t[k]) : 0u;
+            pi[k] = i + 1u;
+            origin[k] = piece(off + i);
+        }
+    }
+    for (uint k = 0u; k < K; ++k) {
+        if (t[k] <= x0) {
+            pi[k] = 0u;
+            origin[k] = x0;
+        } else if (t[k] >= xn) {
+            pi[k] = n;
+            origin[k] = xn;
+        }
+        uint base = off + n + pi[k] * (deg + 1u);
+        float dx = t[k] - origin[k];
         float y = piece(base + deg);
         for (uint i = deg; i > 0u; --i) y = y * dx + piece(base + i - 1u);
-        v[k] = y;
+        // OpenSim's PiecewiseConstantFunction gives NaN for NaN (others propagate it).
+        v[k] = (deg == 0u && isnan(t[k])) ? t[k] : y;
     }
 }
 

@@ -211,3 +211,44 @@ fn bench_fk_reports_time_and_error_side_by_side() {
     let missing = odah::commands::bench_fk::run(&opts, Some(Path::new("/nonexistent/model.osim")), 8, 1);
     assert!(missing.is_err());
 }
+
+#[test]
+fn a_nan_coordinate_gives_nan_exactly_where_f64_does() {
+    // Missing data arrives as NaN: each coordinate in turn is NaN in one frame.
+    let model = osim::read_osim(&data("all_joints.osim")).unwrap();
+    let prog = KinematicProgram::new(&model).unwrap();
+    let ctx = common::gpu();
+    let fk = SkeletonFk::new(&ctx, &prog).unwrap();
+    let base = random_frames(&model, 1, 7).remove(0);
+    let frames: Vec<Vec<f64>> = (0..model.coordinates.len())
+        .map(|c| {
+            let mut q = base.clone();
+            q[c] = f64::NAN;
+            q
+        })
+        .collect();
+    let batch = fk.evaluate(&ctx, &frames, false).unwrap();
+    let markers = batch.read_markers(&ctx).unwrap();
+    let nm = fk.num_markers();
+    let mut nan_markers = 0;
+    for (f, q) in frames.iter().enumerate() {
+        let pose = prog.pose(q).unwrap();
+        for (m, p) in pose.markers.iter().enumerate() {
+            let g = markers[f * nm + m];
+            for k in 0..3 {
+                assert_eq!(
+                    (g[k] as f64).is_nan(),
+                    p[k].is_nan(),
+                    "coordinate {} NaN, marker {m}",
+                    model.coordinates[f].name
+                );
+                if !p[k].is_nan() {
+                    assert!((g[k] as f64 - p[k]).abs() <= TOL_M);
+                }
+            }
+            nan_markers += p[0].is_nan() as usize;
+        }
+    }
+    assert!(nan_markers > 0, "no NaN reached a marker");
+    common::assert_clean(&ctx);
+}

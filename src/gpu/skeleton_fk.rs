@@ -64,12 +64,22 @@ struct Push {
 /// One coordinate function as the device evaluates it.
 #[derive(Debug, Clone, PartialEq)]
 pub enum FlatFunction {
-    /// Coefficients, highest degree first (Horner in the argument).
-    Polynomial(Vec<f64>),
+    /// Coefficients, highest degree first, by Horner's rule in the argument.
+    Polynomial {
+        /// Highest degree first.
+        coefficients: Vec<f64>,
+        /// Start Horner's rule from 0, as OpenSim's `PolynomialFunction` does
+        /// (so `0·NaN` makes a NaN argument give NaN); otherwise from the first
+        /// coefficient, as `Constant` (any argument gives the value) and
+        /// `LinearFunction` (`slope·x + intercept`) evaluate.
+        from_zero: bool,
+    },
     /// Knots `x`, and `x.len() + 1` pieces of `degree + 1` coefficients each
     /// (lowest first) in `t − origin`: piece 0 for `t ≤ x₀` (origin `x₀`),
-    /// piece `k + 1` on `[x_k, x_k+1]` (origin `x_k`, interval found by SIMM's
-    /// search), the last for `t ≥ x_{n−1}` (origin `x_{n−1}`).
+    /// piece `k + 1` on `[x_k, x_k+1]` (origin `x_k`), the last for
+    /// `t ≥ x_{n−1}` (origin `x_{n−1}`). On an inner knot a continuous function
+    /// takes the left piece (either gives the knot's value); a piecewise
+    /// constant one takes the interval SIMM's search finds, as OpenSim does.
     Piecewise {
         /// Knots, strictly increasing.
         x: Vec<f64>,
@@ -89,9 +99,18 @@ impl FlatFunction {
     /// scales; every other kind is linear in its coefficients.
     pub fn new(f: &Function, scale: f64) -> Result<FlatFunction> {
         Ok(match f {
-            Function::Constant(v) => FlatFunction::Polynomial(vec![scale * v]),
-            Function::Linear { slope, intercept } => FlatFunction::Polynomial(vec![scale * slope, scale * intercept]),
-            Function::Polynomial(c) => FlatFunction::Polynomial(c.iter().map(|a| scale * a).collect()),
+            Function::Constant(v) => FlatFunction::Polynomial {
+                coefficients: vec![scale * v],
+                from_zero: false,
+            },
+            Function::Linear { slope, intercept } => FlatFunction::Polynomial {
+                coefficients: vec![scale * slope, scale * intercept],
+                from_zero: false,
+            },
+            Function::Polynomial(c) => FlatFunction::Polynomial {
+                coefficients: c.iter().map(|a| scale * a).collect(),
+                from_zero: true,
+            },
             Function::Multiplier { scale: s, inner } => FlatFunction::new(inner, scale * s)?,
             Function::SimmSpline(s) | Function::PiecewiseLinear(s) => {
                 let (b, c, d) = s.coefficients();
@@ -176,7 +195,13 @@ impl FlatFunction {
     /// in f32 (so the flattening can be tested without a device).
     pub fn value(&self, t: f64) -> f64 {
         match self {
-            FlatFunction::Polynomial(c) => c.iter().fold(0.0, |v, a| v * t + a),
+            FlatFunction::Polynomial {
+                coefficients: c,
+                from_zero,
+            } => match (from_zero, c.split_first()) {
+                (false, Some((first, rest))) => rest.iter().fold(*first, |v, a| v * t + a),
+                _ => c.iter().fold(0.0, |v, a| v * t + a),
+            },
             FlatFunction::Piecewise {
                 x,
                 degree,
@@ -188,11 +213,22 @@ impl FlatFunction {
                 } else if t >= x[n - 1] {
                     (n, x[n - 1])
                 } else {
-                    let k = simm_interval(x, t);
+                    // The shader's choice: continuous pieces by counting inner knots
+                    // below t (the left piece on a knot), constant ones by SIMM's search.
+                    let k = if *degree > 0 {
+                        x[1..n - 1].iter().filter(|&&xi| t > xi).count()
+                    } else {
+                        simm_interval(x, t)
+                    };
                     (k + 1, x[k])
                 };
                 let cs = &coefficients[piece * (degree + 1)..(piece + 1) * (degree + 1)];
                 let dx = t - origin;
+                if *degree == 0 && t.is_nan() {
+                    // OpenSim's PiecewiseConstantFunction gives NaN for NaN (the
+                    // other kinds propagate it through dx).
+                    return t;
+                }
                 cs.iter().rev().fold(0.0, |v, a| v * dx + a)
             }
         }
@@ -359,8 +395,11 @@ impl FlatProgram {
         let mut headers = Vec::with_capacity(funcs.len());
         for f in &funcs {
             headers.push(match f {
-                FlatFunction::Polynomial(c) => {
-                    let h = [0, c.len() as u32, 0, pool.len() as u32];
+                FlatFunction::Polynomial {
+                    coefficients: c,
+                    from_zero,
+                } => {
+                    let h = [0, c.len() as u32, *from_zero as u32, pool.len() as u32];
                     pool.extend(c.iter().map(|&v| v as f32));
                     h
                 }
@@ -738,6 +777,12 @@ mod tests {
                 intercept: 0.2,
             },
             Function::Polynomial(vec![0.5, -1.0, 2.0, 0.25]),
+            Function::Polynomial(vec![0.6]),
+            Function::Polynomial(vec![]),
+            Function::Multiplier {
+                scale: 3.0,
+                inner: Box::new(Function::Constant(-0.2)),
+            },
             Function::SimmSpline(Spline::simm(x.clone(), y.clone()).unwrap()),
             Function::SimmSpline(Spline::simm(x[..2].to_vec(), y[..2].to_vec()).unwrap()),
             Function::SimmSpline(Spline::simm(x[..3].to_vec(), y[..3].to_vec()).unwrap()),
@@ -779,6 +824,20 @@ mod tests {
                         f.type_name()
                     );
                     t += 0.0137;
+                }
+                // Exactly on every knot (left piece here, maybe the right one in
+                // OpenSim: the same value).
+                if let FlatFunction::Piecewise { x, .. } = &flat {
+                    for &t in x {
+                        let (a, b) = (flat.value(t), scale * f.value(t));
+                        assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{} at knot {t}", f.type_name());
+                    }
+                }
+                // A NaN argument (missing data) gives NaN exactly where OpenSim does.
+                let (a, b) = (flat.value(f64::NAN), scale * f.value(f64::NAN));
+                assert_eq!(a.is_nan(), b.is_nan(), "{} at NaN: {a} vs {b}", f.type_name());
+                if !b.is_nan() {
+                    assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "{} at NaN", f.type_name());
                 }
             }
         }
