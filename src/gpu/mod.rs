@@ -9,6 +9,7 @@ pub mod image;
 pub mod lbs;
 pub mod pipeline;
 pub mod shaders;
+pub mod skeleton_fk;
 pub mod timing;
 
 pub use buffer::Buffer;

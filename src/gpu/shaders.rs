@@ -40,8 +40,9 @@ pub enum BindingKind {
     /// A `samplerBuffer` / `usamplerBuffer` (uniform texel buffer): per-lane
     /// gathers, which lavapipe turns into SIMD gathers rather than a loop over lanes.
     Texel,
-    /// An `imageBuffer` (storage texel buffer) written with `imageStore`: on
-    /// lavapipe a SIMD scatter, where a storage-buffer store loops over lanes.
+    /// An `imageBuffer` (storage texel buffer) written with `imageStore`. No pass
+    /// uses one today: on lavapipe rgba32f image stores measured about twice as
+    /// slow as storage-buffer stores.
     StorageTexel,
 }
 

@@ -1,0 +1,327 @@
+#version 450
+// Forward kinematics of an OpenSim model for a batch of frames, K consecutive
+// frames per invocation, interpreting the flattened KinematicProgram (src/skeleton/fk.rs,
+// src/gpu/skeleton_fk.rs):
+//   q ← locks(q); q[dep] = f(q[ind]) for each coupler (scale folded into f);
+//   for each joint op in topological order:
+//     R = Π R(fᵢ(q[cᵢ]), âᵢ), p = Σ fⱼ(q[cⱼ]) âⱼ,
+//     X_G[child] = X_G[parent] · X_PF · (R, p) · X_MC;   centre = origin of X_G·X_PF·(R, p)
+//   markers = X_G[body] · location.
+// The program is the same for every lane, but its addresses come from loop
+// counters and from the program itself, which lavapipe cannot prove uniform: a
+// uniform-buffer load would then loop over the lanes, so the program is a texel
+// buffer (one SIMD gather per entry), and each entry fetched serves K frames.
+// Spline knots and coefficients, indexed per frame (the interval depends on q),
+// are a texel buffer too. Outputs are storage buffers: measured on lavapipe,
+// their per-lane stores cost about half of rgba32f imageStores (SIMD "scatters"
+// that convert the format lane by lane), and stores are most of this pass.
+layout(local_size_x = 8) in;
+
+layout(constant_id = 0) const uint NC = 1; // coordinates (≥ 1: stride of the q buffer)
+layout(constant_id = 1) const uint NB = 1; // bodies including ground
+layout(constant_id = 2) const uint NJ = 0; // joint ops (= joints)
+layout(constant_id = 3) const uint NM = 0; // markers
+layout(constant_id = 4) const uint NL = 0; // locked coordinates
+layout(constant_id = 5) const uint NK = 0; // couplers
+layout(constant_id = 6) const uint NF = 0; // functions
+layout(constant_id = 7) const uint ND = 1; // derived slots: locked or coupled coordinates (≥ 1: stride)
+
+// Sections of prog[], in this order (every entry one uvec4; floats as bits):
+//   header   1 × (first ground marker, ground markers, 0, 0)
+//   locks    NL × (slot, value)
+//   couplers NK × (source, slot, function)
+// A source is (index << 1) | derived: derived slot `index`, else input coordinate
+// `index`. Only locked and coupled coordinates get a slot (written once, read
+// back); every other coordinate is read straight from the input texel buffer.
+//   ops      NJ × 14: (parent body, child body, axes, joint index),
+//                     X_PF rows [r | p] ×3, X_MC rows ×3, axes ×6 (â, kind | has coordinate << 1 | source << 2 | fn << 16),
+//                     (first marker on the child body, markers on it)
+//   markers  NM × (location xyz, output index), grouped by body
+//   funcs    NF × (kind, n, degree, offset)  kind 0: polynomial, n coefficients (highest
+//            degree first) at pool[offset], "degree" 1 if Horner starts from 0; kind 1: piecewise, n knots at pieces[offset],
+//            then n+1 pieces of degree+1 coefficients (lowest first, in t − origin):
+//            piece 0 for t ≤ x₀ (origin x₀), piece k+1 on [x_k, x_k+1] (origin x_k),
+//            piece n for t ≥ x_n−1 (origin x_n−1)
+//   pool     polynomial coefficients, one per entry (.x)
+// Per-frame state (coordinates, body transforms) is never kept in arrays indexed
+// by program data: lavapipe lowers such indexing to a ladder over every element.
+// It goes through the output buffers instead (a load per read), and the last
+// body produced stays in registers, since a chain's next joint is usually its
+// child. Arrays over the K frames are indexed only by constant-trip loops,
+// which are unrolled into registers.
+const uint LOCKS = 1u;
+const uint COUPLERS = LOCKS + NL;
+const uint OPS = COUPLERS + NK;
+const uint OP_SLOTS = 14u;
+const uint MARKERS = OPS + OP_SLOTS * NJ;
+const uint FUNCS = MARKERS + NM;
+const uint POOL = FUNCS + NF;
+
+layout(set = 0, binding = 0) uniform usamplerBuffer program;                 // the entries below
+uvec4 P(uint i) { return texelFetch(program, int(i)); }
+layout(set = 0, binding = 1) uniform samplerBuffer pieces;                  // spline data, f32
+layout(set = 0, binding = 2) uniform samplerBuffer coords;                  // [F, NC] f32
+layout(std430, set = 0, binding = 3) buffer Bodies { vec4 bodies[]; };           // [F, NB, 3] rows [R | p]
+// Markers and centres are packed xyz floats: lavapipe stores component by component.
+layout(std430, set = 0, binding = 4) writeonly buffer Markers { float markers[]; }; // [F, NM, 3]
+layout(std430, set = 0, binding = 5) writeonly buffer Centres { float centres[]; }; // [F, NJ, 3], model joint order
+layout(std430, set = 0, binding = 6) buffer Derived { float derived[]; };           // [F, ND] locked and coupled values
+
+layout(push_constant) uniform Push {
+    uint num_frames;
+} pc;
+
+// Frames per invocation: program fetches are shared by K frames.
+const uint K = 4u;
+
+float pool(uint i) { return uintBitsToFloat(P(POOL + i).x); }
+float piece(uint i) { return texelFetch(pieces, int(i)).x; }
+
+// SIMM's binary search (functions.rs simm_interval) for x_k ≤ t ≤ x_k+1,
+// t strictly inside the knots; the same interval on the same knots.
+uint simm_interval(uint off, uint n, float t) {
+    if (n < 3u) return 0u;
+    uint i = 0u;
+    uint j = n;
+    for (uint it = 0u; it < 64u; ++it) {
+        uint k = (i + j) / 2u;
+        if (k + 1u >= n) return n - 2u;
+        if (t < piece(off + k)) {
+            j = k;
+        } else if (t > piece(off + k + 1u)) {
+            i = k;
+        } else {
+            return k;
+        }
+    }
+    return 0u;
+}
+
+// Function fi at the K arguments t.
+void eval_fn(uint fi, in float t[K], out float v[K]) {
+    uvec4 h = P(FUNCS + fi);
+    uint n = h.y;
+    uint deg = h.z;
+    uint off = h.w;
+    if (h.x == 0u) {
+        // h.z = 1: Horner from 0 (PolynomialFunction); 0: from the first coefficient
+        // (Constant, LinearFunction), which is how OpenSim evaluates each.
+        uint first = (h.z == 0u && n > 0u) ? 1u : 0u;
+        float a0 = first == 1u ? pool(off) : 0.0;
+        for (uint k = 0u; k < K; ++k) v[k] = a0;
+        for (uint i = first; i < n; ++i) {
+            float a = pool(off + i);
+            for (uint k = 0u; k < K; ++k) v[k] = v[k] * t[k] + a;
+        }
+        return;
+    }
+    float x0 = piece(off);
+    float xn = piece(off + n - 1u);
+    // Each frame's piece and its origin. Continuous pieces (degree ≥ 1): count the
+    // inner knots below t, one fetch per knot shared by the K frames and all lanes
+    // (on a knot this picks the left piece, where SIMM's search may pick the right:
+    // both give the knot's value). Piecewise constant: SIMM's own search, whose
+    // choice at a knot is the value.
+    uint pi[K];
+    float origin[K];
+    if (deg > 0u) {
+        for (uint k = 0u; k < K; ++k) {
+            pi[k] = 1u;
+            origin[k] = x0;
+        }
+        for (uint i = 1u; i + 1u < n; ++i) {
+            float xi = piece(off + i);
+            for (uint k = 0u; k < K; ++k) {
+                if (t[k] > xi) {
+                    pi[k] = i + 1u;
+                    origin[k] = xi;
+                }
+            }
+        }
+    } else {
+        for (uint k = 0u; k < K; ++k) {
+            uint i = (t[k] > x0 && t[k] < xn) ? simm_interval(off, n, t[k]) : 0u;
+            pi[k] = i + 1u;
+            origin[k] = piece(off + i);
+        }
+    }
+    for (uint k = 0u; k < K; ++k) {
+        if (t[k] <= x0) {
+            pi[k] = 0u;
+            origin[k] = x0;
+        } else if (t[k] >= xn) {
+            pi[k] = n;
+            origin[k] = xn;
+        }
+        uint base = off + n + pi[k] * (deg + 1u);
+        float dx = t[k] - origin[k];
+        float y = piece(base + deg);
+        for (uint i = deg; i > 0u; --i) y = y * dx + piece(base + i - 1u);
+        // OpenSim's PiecewiseConstantFunction gives NaN for NaN (others propagate it).
+        v[k] = (deg == 0u && isnan(t[k])) ? t[k] : y;
+    }
+}
+
+// SimTK::Rotation(angle, unit axis), column-major.
+mat3 axis_angle(vec3 a, float angle) {
+    float s = sin(angle);
+    float c = cos(angle);
+    float t = 1.0 - c;
+    return mat3(t * a.x * a.x + c, t * a.x * a.y + s * a.z, t * a.x * a.z - s * a.y,
+                t * a.x * a.y - s * a.z, t * a.y * a.y + c, t * a.y * a.z + s * a.x,
+                t * a.x * a.z + s * a.y, t * a.y * a.z - s * a.x, t * a.z * a.z + c);
+}
+
+vec3 bits3(uvec4 v) { return uintBitsToFloat(v.xyz); }
+
+// Three row entries [r | p] starting at P(at).
+void load_transform(uint at, out mat3 R, out vec3 p) {
+    vec4 r0 = uintBitsToFloat(P(at));
+    vec4 r1 = uintBitsToFloat(P(at + 1u));
+    vec4 r2 = uintBitsToFloat(P(at + 2u));
+    R = mat3(r0.x, r1.x, r2.x, r0.y, r1.y, r2.y, r0.z, r1.z, r2.z);
+    p = vec3(r0.w, r1.w, r2.w);
+}
+
+void store_body(uint f, uint b, mat3 R, vec3 p) {
+    int at = int((f * NB + b) * 3u);
+    bodies[at] = vec4(R[0][0], R[1][0], R[2][0], p.x);
+    bodies[at + 1] = vec4(R[0][1], R[1][1], R[2][1], p.y);
+    bodies[at + 2] = vec4(R[0][2], R[1][2], R[2][2], p.z);
+}
+
+void load_body(uint f, uint b, out mat3 R, out vec3 p) {
+    int at = int((f * NB + b) * 3u);
+    vec4 r0 = bodies[at];
+    vec4 r1 = bodies[at + 1];
+    vec4 r2 = bodies[at + 2];
+    R = mat3(r0.x, r1.x, r2.x, r0.y, r1.y, r2.y, r0.z, r1.z, r2.z);
+    p = vec3(r0.w, r1.w, r2.w);
+}
+
+// Source `src` of the K frames from f0 (frames past the batch read frame f0's).
+void q_at(uint f0, uint n, uint src, out float v[K]) {
+    uint i = src >> 1u;
+    if ((src & 1u) != 0u) {
+        for (uint k = 0u; k < K; ++k) v[k] = derived[(k < n ? f0 + k : f0) * ND + i];
+    } else {
+        for (uint k = 0u; k < K; ++k) v[k] = texelFetch(coords, int((k < n ? f0 + k : f0) * NC + i)).x;
+    }
+}
+
+void store_derived(uint f0, uint n, uint slot, float v[K]) {
+    for (uint k = 0u; k < K; ++k)
+        if (k < n) derived[(f0 + k) * ND + slot] = v[k];
+}
+
+void store3(uint f, uint count, uint i, vec3 v) {
+    uint at = 3u * (f * count + i);
+    markers[at] = v.x;
+    markers[at + 1u] = v.y;
+    markers[at + 2u] = v.z;
+}
+
+void store3c(uint f, uint i, vec3 v) {
+    uint at = 3u * (f * NJ + i);
+    centres[at] = v.x;
+    centres[at + 1u] = v.y;
+    centres[at + 2u] = v.z;
+}
+
+void main() {
+    uint f0 = gl_GlobalInvocationID.x * K;
+    if (f0 >= pc.num_frames) return;
+    uint n = min(K, pc.num_frames - f0); // frames of this invocation in the batch
+    for (uint i = 0u; i < NL; ++i) {
+        uvec4 l = P(LOCKS + i);
+        float v[K];
+        for (uint k = 0u; k < K; ++k) v[k] = uintBitsToFloat(l.y);
+        store_derived(f0, n, l.x, v);
+    }
+    for (uint i = 0u; i < NK; ++i) {
+        uvec4 c = P(COUPLERS + i);
+        float t[K], v[K];
+        q_at(f0, n, c.x, t);
+        eval_fn(c.z, t, v);
+        store_derived(f0, n, c.y, v);
+    }
+    // The transform of body `last` for each frame, kept in registers.
+    mat3 R[K];
+    vec3 p[K];
+    for (uint k = 0u; k < K; ++k) {
+        R[k] = mat3(1.0);
+        p[k] = vec3(0.0);
+        if (k < n) store_body(f0 + k, 0u, R[k], p[k]);
+    }
+    uvec4 g = P(0u);
+    for (uint m = g.x; m < g.x + g.y; ++m) {
+        uvec4 mk = P(MARKERS + m);
+        for (uint k = 0u; k < n; ++k) store3(f0 + k, NM, mk.w, bits3(mk));
+    }
+    uint last = 0u;
+    for (uint o = 0u; o < NJ; ++o) {
+        uint at = OPS + OP_SLOTS * o;
+        uvec4 h = P(at);
+        mat3 Rpf, Rmc;
+        vec3 ppf, pmc;
+        load_transform(at + 1u, Rpf, ppf);
+        load_transform(at + 4u, Rmc, pmc);
+        // X_G·X_PF for each frame.
+        mat3 Rf[K];
+        vec3 pf[K];
+        for (uint k = 0u; k < K; ++k) {
+            mat3 Rgp = mat3(1.0);
+            vec3 pgp = vec3(0.0);
+            if (h.x == last) {
+                Rgp = R[k];
+                pgp = p[k];
+            } else if (h.x != 0u) {
+                load_body(k < n ? f0 + k : f0, h.x, Rgp, pgp);
+            }
+            Rf[k] = Rgp * Rpf;
+            pf[k] = Rgp * ppf + pgp;
+        }
+        // X_FM(q): each axis entry and its function serve the K frames.
+        mat3 Rm[K];
+        vec3 pm[K];
+        for (uint k = 0u; k < K; ++k) {
+            Rm[k] = mat3(1.0);
+            pm[k] = vec3(0.0);
+        }
+        for (uint a = 0u; a < h.z; ++a) {
+            uvec4 ax = P(at + 7u + a);
+            uint w = ax.w;
+            float t[K], s[K];
+            if ((w & 2u) == 0u) {
+                for (uint k = 0u; k < K; ++k) t[k] = 0.0;
+            } else {
+                q_at(f0, n, (w >> 2u) & 0x3FFFu, t);
+            }
+            eval_fn(w >> 16u, t, s);
+            vec3 axis = bits3(ax);
+            if ((w & 1u) == 0u) {
+                for (uint k = 0u; k < K; ++k) Rm[k] = Rm[k] * axis_angle(axis, s[k]);
+            } else {
+                for (uint k = 0u; k < K; ++k) pm[k] += s[k] * axis;
+            }
+        }
+        uvec4 mr = P(at + 13u);
+        for (uint k = 0u; k < K; ++k) {
+            mat3 Rgm = Rf[k] * Rm[k];
+            vec3 pgm = Rf[k] * pm[k] + pf[k];
+            R[k] = Rgm * Rmc;
+            p[k] = Rgm * pmc + pgm;
+            if (k < n) {
+                store3c(f0 + k, h.w, pgm);
+                store_body(f0 + k, h.y, R[k], p[k]);
+            }
+        }
+        last = h.y;
+        for (uint m = mr.x; m < mr.x + mr.y; ++m) {
+            uvec4 mk = P(MARKERS + m);
+            vec3 loc = bits3(mk);
+            for (uint k = 0u; k < K; ++k)
+                if (k < n) store3(f0 + k, NM, mk.w, R[k] * loc + p[k]);
+        }
+    }
+}
