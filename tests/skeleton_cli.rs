@@ -62,14 +62,27 @@ fn fk_command_writes_markers_and_joint_centres() {
     assert!((t.data_rate - 100.0).abs() < 1e-9);
     // Markers agree with OpenSim's own marker locations.
     let locs = mot::read_mot(&d.join("ik_walk_acc1e-08_ik_model_marker_locations.sto")).unwrap();
-    let m = t.markers.iter().position(|n| n == "R.Knee").unwrap();
-    let c = locs.column("R.Knee_tx").unwrap();
-    for f in [0, 100, 237] {
-        let p = t.position(f, m);
-        for (k, v) in p.iter().enumerate() {
-            assert!((v - locs.row(f)[c + k]).abs() < 1e-7);
+    // Every marker of every frame, as `odah fk` wrote them to the .trc.
+    let mut max_err: f64 = 0.0;
+    let mut compared = 0;
+    for (m, name) in t.markers.iter().enumerate() {
+        let Some(c) = locs.column(&format!("{name}_tx")) else {
+            continue;
+        };
+        for f in 0..t.num_frames() {
+            let p = t.position(f, m);
+            for (k, v) in p.iter().enumerate() {
+                max_err = max_err.max((v - locs.row(f)[c + k]).abs());
+            }
+            compared += 1;
         }
     }
+    assert!(compared >= 238 * 30, "only {compared} marker samples compared");
+    assert!(
+        max_err <= 1e-6,
+        "odah fk vs OpenSim's model marker locations: {max_err:e} m"
+    );
+    println!("odah fk: {compared} marker samples, max error {max_err:e} m");
     // Bad input: a motion without matching columns is a clear error.
     let bad = tmp.join("bad.mot");
     std::fs::write(&bad, "x\nendheader\ntime\tfoo\n0\t1\n").unwrap();
