@@ -9,6 +9,7 @@
 #![warn(missing_docs)]
 
 pub mod body;
+pub mod clean;
 pub mod commands;
 pub mod error;
 pub mod formats;

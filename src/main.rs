@@ -96,6 +96,22 @@ enum Cmd {
         #[arg(long)]
         static_pose: Option<PathBuf>,
     },
+    /// Clean a marker trial: trim incomplete ends, remove spikes, fill short
+    /// gaps (natural cubic spline), report gaps, spikes and jitter per marker.
+    Clean {
+        /// Input marker trajectories (.trc).
+        #[arg(long)]
+        trc: PathBuf,
+        /// Cleaned marker trajectories (.trc).
+        #[arg(long)]
+        out: PathBuf,
+        /// Thresholds (JSON, fields of odah::clean::CleanConfig; missing ones take defaults).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Also write the report (JSON).
+        #[arg(long)]
+        report: Option<PathBuf>,
+    },
     /// Benchmarks that print time and error side by side.
     Bench {
         #[command(subcommand)]
@@ -365,6 +381,22 @@ fn run(cli: Cli) -> odah::Result<()> {
                 static_motion: static_pose,
             };
             let r = odah::scale::cli::run_scale(&setup, &opts)?;
+            eprintln!("{}", r.summary());
+        }
+        Cmd::Clean {
+            trc,
+            out,
+            config,
+            report,
+        } => {
+            let cfg = match config {
+                Some(p) => odah::clean::CleanConfig::read(&p)?,
+                None => odah::clean::CleanConfig::default(),
+            };
+            let r = odah::clean::cli::run(&trc, &out, &cfg)?;
+            if let Some(p) = report {
+                odah::clean::cli::write_json(&r, &p)?;
+            }
             eprintln!("{}", r.summary());
         }
         Cmd::Bench { cmd } => match cmd {
