@@ -454,7 +454,8 @@ const DELTA: [f64; 3] = [0.015, -0.012, 0.02];
 fn systematic_correction_recovers_an_offset_on_model_consistent_walking() {
     let Some(w) = walk() else { return };
     let settings = odah::solve::LmSettings::default();
-    let sol = &odah::clean::systematic::solve_trials(&w.model, &[w.trc.clone()], &w.tasks, &settings).unwrap()[0];
+    let sol =
+        &odah::clean::systematic::solve_trials(&w.model, std::slice::from_ref(&w.trc), &w.tasks, &settings).unwrap()[0];
     let prog = odah::skeleton::KinematicProgram::new(&w.model).unwrap();
     let name = "R.TH2";
     let mi = w.model.markers.iter().position(|m| m.name == name).unwrap();
@@ -589,8 +590,8 @@ fn systematic_correction_on_real_walking_adds_the_injected_offset() {
     let mut bad = w.model.clone();
     let i = bad.markers.iter().position(|m| m.name == name).unwrap();
     assert!(!bad.markers[i].fixed);
-    for k in 0..3 {
-        bad.markers[i].location[k] -= DELTA[k];
+    for (l, d) in bad.markers[i].location.iter_mut().zip(DELTA) {
+        *l -= d;
     }
     let only = SystematicConfig {
         candidates: Some(vec![name.into()]),

@@ -421,14 +421,20 @@ pub fn fill_gaps(p: &mut [[f64; 3]], times: &[f64], max_frames: usize) -> Vec<Ga
     }
     let idx: Vec<usize> = (0..n).filter(|&i| valid(&p[i])).collect();
     let x: Vec<f64> = idx.iter().map(|&i| times[i]).collect();
-    for k in 0..3 {
-        let y: Vec<f64> = idx.iter().map(|&i| p[i][k]).collect();
-        let m = natural_spline(&x, &y);
-        for g in gaps.iter().filter(|g| g.filled) {
-            for f in g.start..g.start + g.frames {
-                p[f][k] = spline_eval(&x, &y, &m, times[f]);
-            }
-        }
+    let fill: Vec<usize> = gaps
+        .iter()
+        .filter(|g| g.filled)
+        .flat_map(|g| g.start..g.start + g.frames)
+        .collect();
+    let axes: Vec<Vec<f64>> = (0..3)
+        .map(|k| {
+            let y: Vec<f64> = idx.iter().map(|&i| p[i][k]).collect();
+            let m = natural_spline(&x, &y);
+            fill.iter().map(|&f| spline_eval(&x, &y, &m, times[f])).collect()
+        })
+        .collect();
+    for (j, &f) in fill.iter().enumerate() {
+        p[f] = [axes[0][j], axes[1][j], axes[2][j]];
     }
     gaps
 }
@@ -456,7 +462,11 @@ pub fn clean_trial(trc: &Trc, cfg: &CleanConfig) -> Result<(Trc, TrialReport)> {
             trc.data_rate
         )));
     }
-    if trc.times.windows(2).any(|w| !(w[1] > w[0])) {
+    if trc
+        .times
+        .windows(2)
+        .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+    {
         return Err(Error::Invalid("the trial's times are not strictly increasing".into()));
     }
     let to_m = trc

@@ -304,8 +304,8 @@ fn moved_report(before: &Model, after: &Model, names: &[String]) -> Vec<MovedMar
 
 fn shift(model: &mut Model, name: &str, d: [f64; 3]) {
     if let Some(m) = model.markers.iter_mut().find(|m| m.name == name) {
-        for k in 0..3 {
-            m.location[k] += d[k];
+        for (l, dk) in m.location.iter_mut().zip(d) {
+            *l += dk;
         }
     }
 }
