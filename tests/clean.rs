@@ -6,7 +6,7 @@
 
 mod common;
 
-use odah::clean::systematic::{correct_subject, SystematicConfig};
+use odah::clean::systematic::{correct_markers, correct_subject, SubjectTrial, SystematicConfig};
 use odah::clean::{clean_trial, CleanConfig};
 use odah::formats::{osim, trc, trc::Trc};
 use std::f64::consts::PI;
@@ -404,11 +404,62 @@ fn walking_trial_defaults_change_nothing_but_artefacts() {
             m.name, m.speed_spikes, m.acceleration_spikes
         );
     }
+    let to_m = 1e-3;
+    let dt = 1.0 / t.data_rate;
+    let (mut amax, mut at) = (0.0f64, String::new());
+    for (m, name) in t.markers.iter().enumerate() {
+        for f in 1..t.num_frames() - 1 {
+            let (a, b, c) = (t.position(f - 1, m), t.position(f, m), t.position(f + 1, m));
+            let acc = (0..3)
+                .map(|k| ((a[k] - 2.0 * b[k] + c[k]) * to_m / (dt * dt)).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            if acc > amax {
+                (amax, at) = (acc, format!("{name} frame {f}"));
+            }
+        }
+    }
+    println!("  largest |a| in the trial: {amax:.0} m/s² ({at}); threshold floor 400 m/s²");
     assert_eq!((rep.trimmed_start, rep.trimmed_end), (0, 0));
     assert_eq!(rep.spikes_removed, 0, "good data: no spike");
     assert_eq!(rep.gaps_found, 0);
     assert!(rep.jittery_markers.is_empty());
     assert!(out == t, "the cleaned trial is the input");
+
+    // The same trial with 4 cm spikes injected (one where the toe's own
+    // acceleration peaks): exactly those are found, and the fills land near
+    // the recorded samples.
+    let spikes = [
+        ("R.Toe", 103usize),
+        ("S2", 40),
+        ("L.TH1", 150),
+        ("R.Wrist", 200),
+        ("R.Toe", 180),
+    ];
+    let mut sp = t.clone();
+    for (k, &(name, f)) in spikes.iter().enumerate() {
+        let m = t.markers.iter().position(|x| x == name).unwrap();
+        let mut p = t.position(f, m);
+        p[k % 3] += if k % 2 == 0 { 40.0 } else { -40.0 };
+        set(&mut sp, f, m, p);
+    }
+    let (out, rep) = clean_trial(&sp, &CleanConfig::default()).unwrap();
+    assert_eq!(rep.spikes_removed, spikes.len());
+    let mut worst: f64 = 0.0;
+    for &(name, f) in &spikes {
+        let m = t.markers.iter().position(|x| x == name).unwrap();
+        assert!(rep.markers[m].acceleration_spikes.contains(&f), "{name} {f}");
+        let e = dist3(out.position(f, m), t.position(f, m));
+        println!("  {name} frame {f}: fill {e:.2} mm from the recorded sample");
+        worst = worst.max(e);
+    }
+    println!(
+        "  injected 40 mm spikes: all {} found, none else; fills within {worst:.2} mm of the recording",
+        spikes.len()
+    );
+    // One frame at 100 Hz is 1 cm of toe travel during push-off; the fill
+    // error there is a few mm, elsewhere well under one.
+    assert!(worst < 5.0);
 }
 
 fn half(t: &Trc, r: std::ops::Range<usize>) -> Trc {
@@ -486,6 +537,38 @@ fn systematic_correction_recovers_an_offset_on_model_consistent_walking() {
     }
     let trials = halves(&data);
     let cfg = SystematicConfig::default();
+
+    // One step from given IK solutions (the library's model + trials + IK
+    // entry point): only the offset marker is consistent, and it moves by the
+    // mean offset that IK left in it.
+    let sols = odah::clean::systematic::solve_trials(&w.model, &trials, &w.tasks, &settings).unwrap();
+    let pairs: Vec<SubjectTrial> = trials
+        .iter()
+        .zip(&sols)
+        .map(|(trc, solution)| SubjectTrial { trc, solution })
+        .collect();
+    let (stepped, step) = correct_markers(&w.model, &pairs, &cfg).unwrap();
+    let consistent: Vec<&str> = step
+        .offsets
+        .iter()
+        .filter(|o| o.consistent)
+        .map(|o| o.name.as_str())
+        .collect();
+    assert_eq!(consistent, vec![name]);
+    assert_eq!(step.moved.len(), 1);
+    let o = step.offsets.iter().find(|o| o.name == name).unwrap();
+    assert_eq!(o.samples, data.num_frames());
+    assert_eq!(o.trials, 2);
+    assert!(dist3(step.moved[0].moved, o.mean) < 1e-12);
+    assert_eq!(
+        stepped.markers[mi].location,
+        [
+            mk.location[0] + o.mean[0],
+            mk.location[1] + o.mean[1],
+            mk.location[2] + o.mean[2],
+        ]
+    );
+
     let t0 = std::time::Instant::now();
     let (fixed, rep) = correct_subject(&w.model, &trials, &w.tasks, &cfg, &settings).unwrap();
     let moved: Vec<&str> = rep.moved.iter().map(|m| m.name.as_str()).collect();
@@ -551,10 +634,12 @@ fn systematic_correction_on_real_walking_adds_the_injected_offset() {
     let t0 = std::time::Instant::now();
     let (_, base) = correct_subject(&w.model, &trials, &w.tasks, &cfg, &settings).unwrap();
     println!(
-        "real walk, baseline ({:.1} s, {} IK solves per half, converged {}): moved {:?}; held (fixed) {:?}",
+        "real walk, baseline ({:.1} s, {} IK solves per half, converged {}, refinements {:?} m): moved {:?}; \
+         held (fixed) {:?}",
         t0.elapsed().as_secs_f64(),
         base.ik_iterations,
         base.converged,
+        base.refinements,
         base.moved
             .iter()
             .map(|m| format!("{} {:.1} mm", m.name, m.distance * 1e3))

@@ -569,13 +569,22 @@ mod tests {
     use super::*;
 
     #[test]
-    fn natural_spline_reproduces_a_line_and_a_cubic_interior() {
+    fn natural_spline_reproduces_a_line_and_interpolates_its_knots() {
         let x: Vec<f64> = (0..20).map(|i| i as f64 * 0.01).collect();
         let y: Vec<f64> = x.iter().map(|t| 2.0 * t - 1.0).collect();
         let m = natural_spline(&x, &y);
         for t in [0.005, 0.0731, 0.1899] {
             assert!((spline_eval(&x, &y, &m, t) - (2.0 * t - 1.0)).abs() < 1e-12);
         }
+        // Knots of a curved signal are hit exactly; second derivatives vanish at the ends.
+        let y: Vec<f64> = x.iter().map(|t| (9.0 * t).sin()).collect();
+        let m = natural_spline(&x, &y);
+        assert_eq!((m[0], m[19]), (0.0, 0.0));
+        for (xi, yi) in x.iter().zip(&y) {
+            assert!((spline_eval(&x, &y, &m, *xi) - yi).abs() < 1e-14);
+        }
+        // Interior second derivatives approach the true −81 sin(9t).
+        assert!((m[10] + 81.0 * (9.0 * x[10]).sin()).abs() < 0.05 * 81.0);
     }
 
     #[test]

@@ -137,6 +137,9 @@ pub struct SystematicReport {
     pub held_fixed: Vec<String>,
     /// IK solves per trial that [`correct_subject`] ran (0 for [`correct_markers`]).
     pub ik_iterations: usize,
+    /// Largest marker move of each refinement after the first step (m), so a
+    /// slow or stalled convergence shows.
+    pub refinements: Vec<f64>,
     /// Whether [`correct_subject`]'s last refinement was within `tolerance`
     /// (false: `max_iterations` reached first; always true for one step).
     pub converged: bool,
@@ -350,6 +353,7 @@ pub fn correct_markers(
             moved,
             held_fixed,
             ik_iterations: 0,
+            refinements: vec![],
             converged: true,
         },
     ))
@@ -379,8 +383,9 @@ pub fn solve_trials(
 /// The whole correction for a subject: IK on all trials, one
 /// [`correct_markers`] step to select and move the markers, then IK again
 /// and refinement of the selected markers by their remaining mean offset,
-/// until none moves by more than `tolerance` or `max_iterations` IK solves.
-/// The report's offsets are those of the first step; `moved` holds the total
+/// until none moves by more than `tolerance`, a refinement is no smaller
+/// than the one before (not applied), or `max_iterations` IK solves. The
+/// report's offsets are those of the first step; `moved` holds the total
 /// moves.
 pub fn correct_subject(
     model: &Model,
@@ -409,12 +414,21 @@ pub fn correct_subject(
             .map(|(trc, solution)| SubjectTrial { trc, solution })
             .collect();
         let offsets = marker_offsets(&current, &pairs, cfg)?;
-        let mut largest: f64 = 0.0;
-        for o in offsets.iter().filter(|o| selected.contains(&o.name)) {
-            shift(&mut current, &o.name, o.mean);
-            largest = largest.max(o.mean_norm);
-        }
+        let picked: Vec<&MarkerOffset> = offsets.iter().filter(|o| selected.contains(&o.name)).collect();
+        let largest = picked.iter().map(|o| o.mean_norm).fold(0.0, f64::max);
+        let previous = report.refinements.last().copied();
+        report.refinements.push(largest);
         report.converged = largest <= cfg.tolerance;
+        // Markers on one body trade offsets with the pose (moving them all
+        // together is indistinguishable from moving the body), so the
+        // iteration can stall; a refinement no smaller than the last one is
+        // not applied and ends it.
+        if previous.is_some_and(|p| largest >= p) {
+            break;
+        }
+        for o in picked {
+            shift(&mut current, &o.name, o.mean);
+        }
         if report.converged {
             break;
         }
