@@ -7,7 +7,7 @@
 mod common;
 
 use odah::clean::systematic::{correct_markers, correct_subject, SubjectTrial, SystematicConfig};
-use odah::clean::{clean_trial, CleanConfig};
+use odah::clean::{clean_subject, clean_trial, CleanConfig};
 use odah::formats::{osim, trc, trc::Trc};
 use std::f64::consts::PI;
 
@@ -725,6 +725,46 @@ fn systematic_correction_on_real_walking_adds_the_injected_offset() {
     }
 }
 
+/// The subject pipeline: each trial cleaned (one with artefacts), then the
+/// correction on the cleaned trials, as correct_subject does on the raw ones
+/// (the artefacts are removed and the fills are within mm, so the moves agree).
+#[test]
+fn clean_subject_cleans_each_trial_then_corrects_the_model() {
+    let Some(w) = walk() else { return };
+    let settings = odah::solve::LmSettings::default();
+    let mut trials = halves(&w.trc);
+    let c = trials[1].markers.iter().position(|m| m == "L.TH3").unwrap();
+    let p = trials[1].position(30, c);
+    set(&mut trials[1], 30, c, [p[0], p[1] + 60.0, p[2]]);
+    for f in 0..3 {
+        set(&mut trials[0], f, c, [f64::NAN; 3]);
+    }
+    let cfg = SystematicConfig::default();
+    let (cleaned, _, rep) =
+        clean_subject(&w.model, &trials, &w.tasks, &CleanConfig::default(), &cfg, &settings).unwrap();
+    assert_eq!(rep.trials.len(), 2);
+    assert_eq!((rep.trials[0].trimmed_start, rep.trials[0].spikes_removed), (3, 0));
+    assert_eq!(rep.trials[1].markers[c].acceleration_spikes, vec![30]);
+    assert_eq!(cleaned[0].num_frames(), trials[0].num_frames() - 3);
+    let (_, direct) = correct_subject(&w.model, &halves(&w.trc), &w.tasks, &cfg, &settings).unwrap();
+    let names = |r: &odah::clean::systematic::SystematicReport| -> Vec<String> {
+        r.moved.iter().map(|m| m.name.clone()).collect()
+    };
+    assert_eq!(names(&rep.systematic), names(&direct));
+    for (a, b) in rep.systematic.moved.iter().zip(&direct.moved) {
+        assert!(
+            dist3(a.moved, b.moved) < 1e-3,
+            "{}: {:?} vs {:?}",
+            a.name,
+            a.moved,
+            b.moved
+        );
+    }
+    let json = serde_json::to_value(&rep).unwrap();
+    assert!(json["systematic"]["moved"].as_array().is_some_and(|a| !a.is_empty()));
+    assert!(clean_subject(&w.model, &[], &w.tasks, &CleanConfig::default(), &cfg, &settings).is_err());
+}
+
 #[test]
 fn systematic_bad_input_is_an_error() {
     let Some(w) = walk() else { return };
@@ -749,4 +789,46 @@ fn systematic_bad_input_is_an_error() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("'NOPE'"), "{e}");
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+    /// Any table (NaN, ±∞, huge or repeated values, 0–3 markers, 0–40
+    /// frames, any rate) gives a cleaned trial or an error, never a panic,
+    /// and never more frames or missing samples than it had.
+    #[test]
+    fn clean_trial_never_panics(
+        nm in 0usize..4,
+        nf in 0usize..40,
+        rate in proptest::prop_oneof![proptest::prelude::Just(100.0), proptest::prelude::Just(0.0), 1e-3f64..1e6],
+        vals in proptest::collection::vec(
+            proptest::prop_oneof![
+                -5e3f64..5e3,
+                proptest::prelude::Just(f64::NAN),
+                proptest::prelude::Just(f64::INFINITY),
+                proptest::prelude::Just(1e300),
+                proptest::prelude::Just(0.0),
+            ],
+            0..480,
+        ),
+    ) {
+        let mut t = Trc::new(names(nm), rate, "mm", "p.trc");
+        for f in 0..nf {
+            let pos: Vec<[f64; 3]> = (0..nm)
+                .map(|m| {
+                    let i = (f * nm + m) * 3;
+                    let g = |k: usize| vals.get(i + k).copied().unwrap_or(1.0);
+                    [g(0), g(1), g(2)]
+                })
+                .collect();
+            t.push_frame(f as f64 / rate.max(1e-3), &pos).unwrap();
+        }
+        if let Ok((out, rep)) = clean_trial(&t, &CleanConfig::default()) {
+            proptest::prop_assert!(out.num_frames() <= t.num_frames());
+            proptest::prop_assert_eq!(rep.frames_out, out.num_frames());
+            for m in &rep.markers {
+                proptest::prop_assert!(m.missing_after <= m.missing_frames + m.speed_spikes.len() + m.acceleration_spikes.len());
+            }
+        }
+    }
 }

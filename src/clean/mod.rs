@@ -184,6 +184,50 @@ pub struct TrialReport {
     pub markers: Vec<MarkerReport>,
 }
 
+/// What cleaning did for a whole subject: each trial, then the markers the
+/// systematic correction moved on the subject's model.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SubjectReport {
+    /// Per trial, in the order given.
+    pub trials: Vec<TrialReport>,
+    /// The systematic-error correction over all of them.
+    pub systematic: systematic::SystematicReport,
+}
+
+/// Cleans every trial of a subject ([`clean_trial`]) and then corrects the
+/// model's systematic marker offsets over all the cleaned trials
+/// ([`systematic::correct_subject`], CPU IK with `tasks`), because the
+/// correction must see the trials as IK will. Returns the cleaned trials, the
+/// corrected model and the report.
+pub fn clean_subject(
+    model: &crate::skeleton::Model,
+    trials: &[Trc],
+    tasks: &crate::ik::TaskSet,
+    cfg: &CleanConfig,
+    sys: &systematic::SystematicConfig,
+    settings: &crate::solve::LmSettings,
+) -> Result<(Vec<Trc>, crate::skeleton::Model, SubjectReport)> {
+    let mut cleaned = Vec::with_capacity(trials.len());
+    let mut reports = Vec::with_capacity(trials.len());
+    for (i, t) in trials.iter().enumerate() {
+        let (c, r) = clean_trial(t, cfg).map_err(|e| match e {
+            Error::Invalid(m) => Error::Invalid(format!("trial {i}: {m}")),
+            e => e,
+        })?;
+        cleaned.push(c);
+        reports.push(r);
+    }
+    let (model, systematic) = systematic::correct_subject(model, &cleaned, tasks, sys, settings)?;
+    Ok((
+        cleaned,
+        model,
+        SubjectReport {
+            trials: reports,
+            systematic,
+        },
+    ))
+}
+
 /// Leading and trailing frames to drop so that every marker in `columns` has
 /// data in the first and last kept frame. Errors when no frame qualifies.
 pub fn trim_range(trc: &Trc, columns: &[usize]) -> Result<(usize, usize)> {
