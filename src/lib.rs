@@ -5,7 +5,8 @@
 //! writes the files people already use, [`body`] holds body models and skinning,
 //! [`skeleton`] the OpenSim models and their kinematics, [`ik`] inverse
 //! kinematics on them (with [`solve`], the damped least squares) and
-//! [`metrics`] the method's accuracy metrics and trial selection.
+//! [`metrics`] the method's accuracy metrics and trial selection, [`clean`] the
+//! cleaning of trials and the systematic marker-offset correction.
 #![warn(missing_docs)]
 
 pub mod body;
