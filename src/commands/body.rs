@@ -16,7 +16,7 @@ pub fn load_body(spec: &str) -> Result<BodyModel> {
     }
 }
 
-/// Reads and checks pose parameters (`betas`, `poses` [F][J][3], `transl` [F][3]).
+/// Reads and checks pose parameters (`betas`, `poses` `[F][J][3]`, `transl` `[F][3]`).
 pub fn load_params(path: &Path, model: &BodyModel) -> Result<PoseParams> {
     let text = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     // serde_json refuses NaN literals; the message names line and column.
