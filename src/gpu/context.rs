@@ -134,6 +134,8 @@ pub struct Context {
     pub allocator: SharedAllocator,
     /// Pool for the per-batch command buffers.
     pub command_pool: vk::CommandPool,
+    /// The one command buffer and fence every batch reuses (made on first use).
+    batch: Mutex<Option<(vk::CommandBuffer, vk::Fence)>>,
     debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
     /// Counted by the debug callback, which holds a raw pointer to it: the Arc
     /// keeps the counter at one address for the context's lifetime.
@@ -398,6 +400,7 @@ impl Context {
             dynamic_rendering: use13 && f13_avail.dynamic_rendering == vk::TRUE,
             allocator: Arc::new(Mutex::new(Some(allocator))),
             command_pool,
+            batch: Mutex::new(None),
             debug,
             validation_errors,
         })
@@ -448,19 +451,37 @@ impl Context {
 
     /// Records commands with `record`, submits them once and waits for completion.
     /// One call is one batch: the whole batch's passes go into one command buffer.
+    /// The command buffer and fence are made once and reused, so a small batch
+    /// pays only for recording and the submit itself.
     pub fn submit_and_wait(&self, record: impl FnOnce(vk::CommandBuffer)) -> Result<()> {
         let d = &self.device;
         let gpu = |what: &str, e: vk::Result| Error::Gpu(format!("{what}: {e}"));
-        let cb = unsafe {
-            d.allocate_command_buffers(
-                &vk::CommandBufferAllocateInfo::default()
-                    .command_pool(self.command_pool)
-                    .level(vk::CommandBufferLevel::PRIMARY)
-                    .command_buffer_count(1),
-            )
-        }
-        .map_err(|e| gpu("allocate command buffer", e))?[0];
-        let result = (|| unsafe {
+        let mut slot = self
+            .batch
+            .lock()
+            .map_err(|_| Error::Gpu("batch command buffer poisoned".into()))?;
+        let (cb, fence) = match *slot {
+            Some(pair) => pair,
+            None => {
+                let cb = unsafe {
+                    d.allocate_command_buffers(
+                        &vk::CommandBufferAllocateInfo::default()
+                            .command_pool(self.command_pool)
+                            .level(vk::CommandBufferLevel::PRIMARY)
+                            .command_buffer_count(1),
+                    )
+                }
+                .map_err(|e| gpu("allocate command buffer", e))?[0];
+                let fence = unsafe { d.create_fence(&vk::FenceCreateInfo::default(), None) }
+                    .map_err(|e| gpu("create fence", e))?;
+                *slot = Some((cb, fence));
+                (cb, fence)
+            }
+        };
+        unsafe {
+            d.reset_command_buffer(cb, vk::CommandBufferResetFlags::empty())
+                .map_err(|e| gpu("reset command buffer", e))?;
+            d.reset_fences(&[fence]).map_err(|e| gpu("reset fence", e))?;
             d.begin_command_buffer(
                 cb,
                 &vk::CommandBufferBeginInfo::default().flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
@@ -468,23 +489,13 @@ impl Context {
             .map_err(|e| gpu("begin command buffer", e))?;
             record(cb);
             d.end_command_buffer(cb).map_err(|e| gpu("end command buffer", e))?;
-            let fence = d
-                .create_fence(&vk::FenceCreateInfo::default(), None)
-                .map_err(|e| gpu("create fence", e))?;
             let cbs = [cb];
             let submit = [vk::SubmitInfo::default().command_buffers(&cbs)];
-            let r = d
-                .queue_submit(self.queue, &submit, fence)
-                .map_err(|e| gpu("queue submit", e))
-                .and_then(|_| {
-                    d.wait_for_fences(&[fence], true, u64::MAX)
-                        .map_err(|e| gpu("wait for fence", e))
-                });
-            d.destroy_fence(fence, None);
-            r
-        })();
-        unsafe { d.free_command_buffers(self.command_pool, &[cb]) };
-        result
+            d.queue_submit(self.queue, &submit, fence)
+                .map_err(|e| gpu("queue submit", e))?;
+            d.wait_for_fences(&[fence], true, u64::MAX)
+                .map_err(|e| gpu("wait for fence", e))
+        }
     }
 }
 
@@ -494,6 +505,10 @@ impl Drop for Context {
             let _ = self.device.device_wait_idle();
             // The allocator must release its memory blocks before the device goes.
             drop(self.allocator.lock().map(|mut a| a.take()));
+            if let Ok(Some((cb, fence))) = self.batch.lock().map(|mut b| b.take()) {
+                self.device.destroy_fence(fence, None);
+                self.device.free_command_buffers(self.command_pool, &[cb]);
+            }
             self.device.destroy_command_pool(self.command_pool, None);
             self.device.destroy_device(None);
             if let Some((du, m)) = self.debug.take() {
