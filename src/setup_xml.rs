@@ -136,10 +136,12 @@ pub(crate) fn parse_number(s: &str) -> Option<f64> {
     }
 }
 
+/// Element children only (no text or comments).
 pub(crate) fn children<'a, 'i>(n: N<'a, 'i>) -> impl Iterator<Item = N<'a, 'i>> {
     n.children().filter(|c| c.is_element())
 }
 
+/// The first child element named `tag`.
 pub(crate) fn child<'a, 'i>(n: N<'a, 'i>, tag: &str) -> Option<N<'a, 'i>> {
     children(n).find(|c| c.tag_name().name() == tag)
 }
@@ -149,7 +151,8 @@ pub(crate) fn set_objects<'a, 'i>(n: N<'a, 'i>) -> Vec<N<'a, 'i>> {
     child(n, "objects").map(|o| children(o).collect()).unwrap_or_default()
 }
 
-fn xml_path(n: N) -> String {
+/// `/OpenSimDocument/Model[@name='x']/...`: where an element sits, for errors.
+pub(crate) fn xml_path(n: N) -> String {
     let mut parts = Vec::new();
     let mut cur = Some(n);
     while let Some(c) = cur {

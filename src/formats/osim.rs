@@ -19,7 +19,7 @@
 use crate::skeleton::functions::{Function, GcvSpline, Spline};
 use crate::skeleton::model::*;
 use crate::{Error, Result};
-use roxmltree::{Document, Node};
+use roxmltree::Document;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -55,37 +55,8 @@ struct Reader<'a, 'i> {
     skipped: BTreeMap<String, usize>,
 }
 
-type N<'a, 'i> = Node<'a, 'i>;
-
-fn children<'a, 'i>(n: N<'a, 'i>) -> impl Iterator<Item = N<'a, 'i>> {
-    n.children().filter(|c| c.is_element())
-}
-
-fn child<'a, 'i>(n: N<'a, 'i>, tag: &str) -> Option<N<'a, 'i>> {
-    children(n).find(|c| c.tag_name().name() == tag)
-}
-
-/// `objects` children of a Set element (OpenSim `<XSet><objects>...`).
-fn set_objects<'a, 'i>(n: N<'a, 'i>) -> Vec<N<'a, 'i>> {
-    child(n, "objects").map(|o| children(o).collect()).unwrap_or_default()
-}
-
-fn xml_path(n: N) -> String {
-    let mut parts = Vec::new();
-    let mut cur = Some(n);
-    while let Some(c) = cur {
-        if c.is_element() {
-            let tag = c.tag_name().name();
-            match c.attribute("name") {
-                Some(name) => parts.push(format!("{tag}[@name='{name}']")),
-                None => parts.push(tag.to_string()),
-            }
-        }
-        cur = c.parent();
-    }
-    parts.reverse();
-    format!("/{}", parts.join("/"))
-}
+// The node helpers are shared with the setup-file readers.
+use crate::setup_xml::{child, children, set_objects, xml_path, N};
 
 impl<'a, 'i> Reader<'a, 'i> {
     fn err(&self, n: N, msg: impl std::fmt::Display) -> Error {
