@@ -218,7 +218,7 @@ impl FlatFunction {
                     let k = if *degree > 0 {
                         x[1..n - 1].iter().filter(|&&xi| t > xi).count()
                     } else {
-                        simm_interval(x, t)
+                        crate::skeleton::functions::simm_interval(x, t)
                     };
                     (k + 1, x[k])
                 };
@@ -233,29 +233,6 @@ impl FlatFunction {
             }
         }
     }
-}
-
-/// The shader's copy of SIMM's interval search (t strictly inside the knots).
-fn simm_interval(x: &[f64], t: f64) -> usize {
-    let n = x.len();
-    if n < 3 {
-        return 0;
-    }
-    let (mut i, mut j) = (0usize, n);
-    for _ in 0..64 {
-        let k = (i + j) / 2;
-        if k + 1 >= n {
-            return n - 2;
-        }
-        if t < x[k] {
-            j = k;
-        } else if t > x[k + 1] {
-            i = k;
-        } else {
-            return k;
-        }
-    }
-    0
 }
 
 /// The program in the layout glsl/skeleton_fk.comp reads (its header comment).

@@ -86,7 +86,7 @@ const TINY_NUMBER: f64 = 1e-7;
 /// or the right interval depending on the search path — OpenSim does the
 /// same, which shows in the derivative of a PiecewiseLinearFunction and the
 /// value of a PiecewiseConstantFunction at a knot, so it is reproduced.
-fn simm_interval(x: &[f64], t: f64) -> usize {
+pub(crate) fn simm_interval(x: &[f64], t: f64) -> usize {
     let n = x.len();
     if n < 3 {
         return 0;
