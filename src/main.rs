@@ -241,6 +241,28 @@ enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    /// Stage-1 IK on a trial: odah (CPU f64) vs OpenSim 4.6 run in the same
+    /// invocation (when ODAH_PYTHON has opensim), angles compared.
+    Ik {
+        /// IK setup (default: the Rajagopal walking fixture).
+        #[arg(long)]
+        setup: Option<PathBuf>,
+        /// Scaled model (default: OpenSim's scaled Rajagopal model from the fixtures).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Marker trajectories (default: the fixture walking trial).
+        #[arg(long)]
+        trc: Option<PathBuf>,
+        /// A reference motion to compare with (default: OpenSim's converged 1e-8 IK of the fixture).
+        #[arg(long)]
+        reference: Option<PathBuf>,
+        /// Accuracy the OpenSim baseline runs at.
+        #[arg(long, default_value_t = 1e-5)]
+        accuracy: f64,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn run(cli: Cli) -> odah::Result<()> {
@@ -430,6 +452,40 @@ fn run(cli: Cli) -> odah::Result<()> {
                     ..Default::default()
                 };
                 let report = odah::commands::bench_lbs::run(&ctx, &model, frames, reps, skin)?;
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
+                } else {
+                    print!("{}", report.table());
+                }
+            }
+            BenchCmd::Ik {
+                setup,
+                model,
+                trc,
+                reference,
+                accuracy,
+                json,
+            } => {
+                let fx = std::env::var_os("ODAH_FIXTURES")
+                    .map(PathBuf::from)
+                    .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures"))
+                    .join("opensim/rajagopal");
+                let pick = |given: Option<PathBuf>, rel: &str| -> odah::Result<PathBuf> {
+                    given
+                        .or_else(|| Some(fx.join(rel)).filter(|p| p.exists()))
+                        .ok_or_else(|| {
+                            odah::Error::Invalid(format!(
+                                "no fixtures at {} to default to: give --setup, --model and --trc",
+                                fx.display()
+                            ))
+                        })
+                };
+                let setup = pick(setup, "IK/ik_setup_walk.xml")?;
+                let model = pick(model, "opensim-4.6/subject_scaled_walk.osim")?;
+                let trc = pick(trc, "ExpData/motion_capture_walk.trc")?;
+                let reference =
+                    reference.or_else(|| Some(fx.join("opensim-4.6/ik_walk_acc1e-08.mot")).filter(|p| p.exists()));
+                let report = odah::commands::bench_ik::run(&setup, &model, &trc, reference.as_deref(), accuracy)?;
                 if json {
                     println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
                 } else {

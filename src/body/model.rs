@@ -44,7 +44,7 @@ fn take(arrays: &mut Vec<(String, Array)>, name: &str) -> Option<Array> {
 }
 
 fn expect_shape(path: &Path, name: &str, a: &Array, want: &[Option<usize>], desc: &str) -> Result<()> {
-    let ok = a.shape.len() == want.len() && a.shape.iter().zip(want).all(|(&d, w)| w.map_or(true, |w| w == d));
+    let ok = a.shape.len() == want.len() && a.shape.iter().zip(want).all(|(&d, w)| w.is_none_or(|w| w == d));
     if ok {
         Ok(())
     } else {

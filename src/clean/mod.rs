@@ -296,7 +296,7 @@ pub fn remove_speed_spikes(p: &mut [[f64; 3]], dt: f64, vmax: f64) -> Vec<usize>
                 continue;
             }
             let s = speeds.iter().copied().fold(f64::INFINITY, f64::min);
-            if worst.map_or(true, |(_, w)| s > w) {
+            if worst.is_none_or(|(_, w)| s > w) {
                 worst = Some((i, s));
             }
         }

@@ -335,7 +335,7 @@ pub fn correct_markers(
             "systematic config: candidate '{c}' is not a marker of the model"
         )));
     }
-    let allowed = |n: &str| cfg.candidates.as_ref().map_or(true, |c| c.iter().any(|x| x == n));
+    let allowed = |n: &str| cfg.candidates.as_ref().is_none_or(|c| c.iter().any(|x| x == n));
     for o in offsets.iter().filter(|o| o.consistent && allowed(&o.name)) {
         let fixed = model.markers.iter().find(|m| m.name == o.name).is_some_and(|m| m.fixed);
         if fixed && !cfg.move_fixed {

@@ -189,7 +189,7 @@ pub fn run_ik(setup: Option<&Path>, opts: &IkOptions) -> Result<IkReport> {
         dir.join(format!("{name}{suffix}"))
     };
     let errors = opts.errors_file.clone().or_else(|| {
-        st.map_or(true, |s| s.report_errors)
+        st.is_none_or(|s| s.report_errors)
             .then(|| default_in("_ik_marker_errors.sto"))
     });
     if let Some(p) = errors {

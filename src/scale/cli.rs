@@ -159,7 +159,7 @@ pub fn run_scale(setup: &Path, opts: &ScaleOptions) -> Result<ScaleReport> {
             osim::write_osim(&model, &p)?;
             written.push(p);
         }
-    } else if s.scaler.as_ref().map_or(true, |sc| !sc.apply) {
+    } else if s.scaler.as_ref().is_none_or(|sc| !sc.apply) {
         if let Some(p) = &opts.out {
             ensure_parent(p)?;
             osim::write_osim(&model, p)?;

@@ -142,8 +142,8 @@ pub fn default_body(opts: &DefaultBodyOptions) -> BodyModel {
         pieces.extend(hardware[side].iter().cloned());
         for m in &pieces {
             all.append(m);
-            part.extend(std::iter::repeat(SKATES_PART).take(m.verts.len()));
-            bone_w.extend(std::iter::repeat(vec![(ankle_bone, 1.0)]).take(m.verts.len()));
+            part.extend(std::iter::repeat_n(SKATES_PART, m.verts.len()));
+            bone_w.extend(std::iter::repeat_n(vec![(ankle_bone, 1.0)], m.verts.len()));
         }
     }
     let nv = all.verts.len();
