@@ -112,6 +112,26 @@ enum Cmd {
         #[arg(long)]
         report: Option<PathBuf>,
     },
+    /// Trial selection (stage 1): IK per trial, the method's per-marker and total
+    /// RMSE, and a table like its Table 2 with the decision and, for rejected
+    /// trials, the markers and frames that caused it.
+    Select {
+        /// The subject's scaled model (.osim).
+        #[arg(long)]
+        model: PathBuf,
+        /// Marker trials (.trc), one or more.
+        #[arg(long, num_args = 1.., required = true)]
+        trc: Vec<PathBuf>,
+        /// IK setup for the task set and weights (default: every marker, weight 1).
+        #[arg(long)]
+        setup: Option<PathBuf>,
+        /// Per-marker and total limits as JSON, metres (default: the method's).
+        #[arg(long)]
+        limits: Option<PathBuf>,
+        /// Output folder: motions, marker errors, selection.tsv and selection.json.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Benchmarks that print time and error side by side.
     Bench {
         #[command(subcommand)]
@@ -436,6 +456,21 @@ fn run(cli: Cli) -> odah::Result<()> {
                 odah::clean::cli::write_json(&r, &p)?;
             }
             eprintln!("{}", r.summary());
+        }
+        Cmd::Select {
+            model,
+            trc,
+            setup,
+            limits,
+            out,
+        } => {
+            let criteria = match limits {
+                Some(p) => odah::commands::select::read_criteria(&p)?,
+                None => Default::default(),
+            };
+            let sel = odah::commands::select::run(&model, setup.as_deref(), &trc, &out, criteria)?;
+            print!("{}", sel.table());
+            eprintln!("wrote {}", out.join("selection.tsv").display());
         }
         Cmd::Bench { cmd } => match cmd {
             BenchCmd::Lbs {

@@ -11,7 +11,7 @@
 //! for C7, SAE, FAL, FM2, FM5; 3 cm for ICT, TROC, FLE, TTC), matched by
 //! name token so `L_FLE`, `R.FLE`, `RFLE` all get the FLE limit.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Eq. 1 for every marker. `residuals[frame][marker]` is model − experimental
 /// (m), NaN where missing. A marker with no data in any frame gets NaN.
@@ -69,7 +69,8 @@ pub fn max_error_per_frame(residuals: &[Vec<[f64; 3]>]) -> Vec<(f64, Option<usiz
 
 /// A per-marker limit: applies to every marker whose name contains the
 /// pattern as a token (see the module documentation).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MarkerLimit {
     /// Anatomical name, e.g. `FLE`.
     pub pattern: String,
@@ -92,8 +93,10 @@ pub fn name_matches(name: &str, pattern: &str) -> bool {
     n.len() == p.len() + 1 && n.ends_with(&p) && (n.starts_with('L') || n.starts_with('R'))
 }
 
-/// Selection thresholds.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// Selection thresholds (JSON: `{"limits": [{"pattern": "C7", "limit": 0.02}, ...],
+/// "total_limit": 0.015}`; omitted fields keep the method's defaults).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SelectionCriteria {
     /// Per-marker limits; the first matching pattern applies.
     pub limits: Vec<MarkerLimit>,

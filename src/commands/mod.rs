@@ -5,3 +5,4 @@ pub mod bench_fk;
 pub mod bench_ik;
 pub mod bench_lbs;
 pub mod body;
+pub mod select;

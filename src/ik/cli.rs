@@ -27,6 +27,8 @@ pub struct IkOptions {
     pub report: Option<PathBuf>,
     /// Solver settings (default: converged far below OpenSim's 1e-8).
     pub settings: Option<LmSettings>,
+    /// Trial-selection criteria (default: the method's limits).
+    pub criteria: Option<metrics::SelectionCriteria>,
 }
 
 /// What a run did.
@@ -206,7 +208,8 @@ pub fn run_ik(setup: Option<&Path>, opts: &IkOptions) -> Result<IkReport> {
         output::write_marker_locations(&p, &sol)?;
         written.push(p);
     }
-    let report = summarise(&sol, secs, written);
+    let criteria = opts.criteria.clone().unwrap_or_default();
+    let report = summarise(&sol, secs, written, &criteria);
     if let Some(p) = &opts.report {
         let json = serde_json::to_string_pretty(&report).map_err(|e| Error::Invalid(e.to_string()))?;
         crate::formats::atomic_write(p, |w| std::io::Write::write_all(w, json.as_bytes()))?;
@@ -225,7 +228,12 @@ pub(crate) fn ensure_parent(path: &Path) -> Result<()> {
 }
 
 /// Metrics and timing of a solved trial.
-pub fn summarise(sol: &TrialSolution, secs: f64, written: Vec<PathBuf>) -> IkReport {
+pub fn summarise(
+    sol: &TrialSolution,
+    secs: f64,
+    written: Vec<PathBuf>,
+    criteria: &metrics::SelectionCriteria,
+) -> IkReport {
     let res: Vec<Vec<[f64; 3]>> = sol.frames.iter().map(|f| f.residuals.clone()).collect();
     let per = metrics::marker_rmse(&res);
     let n = sol.frames.len().max(1) as f64;
@@ -239,7 +247,7 @@ pub fn summarise(sol: &TrialSolution, secs: f64, written: Vec<PathBuf>) -> IkRep
         total_rmse: metrics::total_rmse(&per),
         mean_marker_error_rms: sol.frames.iter().map(|f| f.errors.rms).sum::<f64>() / n,
         max_marker_error: sol.frames.iter().map(|f| f.errors.max).fold(0.0, f64::max),
-        selection: metrics::select(&sol.markers, &res, &metrics::SelectionCriteria::default()),
+        selection: metrics::select(&sol.markers, &res, criteria),
         written,
     }
 }

@@ -1,0 +1,220 @@
+//! `odah select`: stage 1's trial selection over a subject's (or study's)
+//! trials — IK per trial, the method's per-marker RMSE (eq. 1) and total RMSE
+//! (eq. 2), and a table laid out like the method's Table 2 with the decision
+//! and, for each rejection, the markers and frames that caused it.
+
+use crate::formats::atomic_write;
+use crate::ik::cli::{run_ik, IkOptions};
+use crate::metrics::{Decision, SelectionCriteria};
+use crate::{Error, Result};
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// One trial's row.
+#[derive(Debug, Serialize)]
+pub struct TrialRow {
+    /// The marker file.
+    pub trial: PathBuf,
+    /// Frames solved.
+    pub frames: usize,
+    /// The decision with every marker's RMSE.
+    pub decision: Decision,
+}
+
+/// The whole selection.
+#[derive(Debug, Serialize)]
+pub struct Selection {
+    /// The criteria applied.
+    pub criteria: SelectionCriteria,
+    /// One row per trial, in the order given.
+    pub trials: Vec<TrialRow>,
+}
+
+impl Selection {
+    /// Trials kept.
+    pub fn kept(&self) -> usize {
+        self.trials.iter().filter(|t| t.decision.passed).count()
+    }
+
+    /// The limited markers present in any trial, in the criteria's order.
+    fn columns(&self) -> Vec<(String, f64)> {
+        let mut cols: Vec<(String, f64)> = Vec::new();
+        for l in &self.criteria.limits {
+            let mut names: Vec<&String> = self
+                .trials
+                .iter()
+                .flat_map(|t| t.decision.per_marker.iter().map(|(n, _)| n))
+                .filter(|n| crate::metrics::name_matches(n, &l.pattern))
+                .collect();
+            names.sort();
+            names.dedup();
+            for n in names {
+                if !cols.iter().any(|(c, _)| c == n) {
+                    cols.push((n.clone(), l.limit));
+                }
+            }
+        }
+        cols
+    }
+
+    /// Tab-separated, like the method's Table 2: trial, selection, total RMSE
+    /// and each limited marker's RMSE in cm, the limits in the second row, and
+    /// footnotes for the rejected trials.
+    pub fn table(&self) -> String {
+        let cols = self.columns();
+        let mut s = String::from("trial\tselection\ttotal RMSE");
+        for (c, _) in &cols {
+            s += &format!("\t{c}");
+        }
+        s += &format!("\n(limit, cm)\t\t{:.1}", self.criteria.total_limit * 100.0);
+        for (_, l) in &cols {
+            s += &format!("\t{:.1}", l * 100.0);
+        }
+        let mut notes = Vec::new();
+        for (i, t) in self.trials.iter().enumerate() {
+            let name = t
+                .trial
+                .file_stem()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let mark = if t.decision.passed {
+                "yes".to_string()
+            } else {
+                format!("no [{}]", notes.len() + 1)
+            };
+            s += &format!("\n{name}\t{mark}\t{:.3}", t.decision.total_rmse * 100.0);
+            for (c, _) in &cols {
+                match t.decision.per_marker.iter().find(|(n, _)| n == c) {
+                    Some((_, r)) => s += &format!("\t{:.3}", r * 100.0),
+                    None => s += "\t-",
+                }
+            }
+            if !t.decision.passed {
+                let mut why = Vec::new();
+                for v in &t.decision.violations {
+                    why.push(format!(
+                        "{} RMSE {:.2} cm > {:.1} cm (over the limit in {} of {} frames{})",
+                        v.marker,
+                        v.rmse * 100.0,
+                        v.limit * 100.0,
+                        v.frames.len(),
+                        t.frames,
+                        frame_ranges(&v.frames)
+                    ));
+                }
+                if !t.decision.total_ok {
+                    why.push(format!(
+                        "total RMSE {:.2} cm > {:.1} cm{}",
+                        t.decision.total_rmse * 100.0,
+                        t.decision.total_limit * 100.0,
+                        frame_ranges(&t.decision.worst_frames)
+                    ));
+                }
+                notes.push(format!(
+                    "[{}] {name} (trial {}): {}",
+                    notes.len() + 1,
+                    i + 1,
+                    why.join("; ")
+                ));
+            }
+        }
+        s += &format!("\nkept {} of {} trials\n", self.kept(), self.trials.len());
+        for n in notes {
+            s += &n;
+            s.push('\n');
+        }
+        s
+    }
+}
+
+/// ", frames 3–17, 40" for a sorted list of frame indices (empty when none).
+fn frame_ranges(frames: &[usize]) -> String {
+    if frames.is_empty() {
+        return String::new();
+    }
+    let mut parts = Vec::new();
+    let mut start = frames[0];
+    let mut prev = frames[0];
+    for &f in &frames[1..] {
+        if f != prev + 1 {
+            parts.push(if start == prev {
+                format!("{start}")
+            } else {
+                format!("{start}–{prev}")
+            });
+            start = f;
+        }
+        prev = f;
+    }
+    parts.push(if start == prev {
+        format!("{start}")
+    } else {
+        format!("{start}–{prev}")
+    });
+    if parts.len() > 8 {
+        let n = parts.len();
+        parts.truncate(8);
+        parts.push(format!("… ({} more runs)", n - 8));
+    }
+    format!(", frames {}", parts.join(", "))
+}
+
+/// Reads selection criteria from JSON, naming the file and what was expected.
+pub fn read_criteria(path: &Path) -> Result<SelectionCriteria> {
+    let text = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let c: SelectionCriteria = serde_json::from_slice(&text).map_err(|e| {
+        Error::format(path, format!("{e}; expected {{\"limits\": [{{\"pattern\": \"C7\", \"limit\": 0.02}}], \"total_limit\": 0.015}} (metres)"))
+    })?;
+    // Positive and finite (NaN fails the comparison, so it is refused too).
+    let valid = |x: f64| x > 0.0 && x.is_finite();
+    if !valid(c.total_limit) || c.limits.iter().any(|l| !valid(l.limit) || l.pattern.is_empty()) {
+        return Err(Error::format(
+            path,
+            "limits must be positive numbers (metres) with non-empty patterns",
+        ));
+    }
+    Ok(c)
+}
+
+/// Solves IK for every trial (outputs in `out`), applies `criteria`, and writes
+/// `selection.tsv` and `selection.json` there.
+pub fn run(
+    model: &Path,
+    setup: Option<&Path>,
+    trials: &[PathBuf],
+    out: &Path,
+    criteria: SelectionCriteria,
+) -> Result<Selection> {
+    if trials.is_empty() {
+        return Err(Error::Invalid("no trials given (--trc FILE...)".into()));
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let mut rows = Vec::with_capacity(trials.len());
+    for (i, trc) in trials.iter().enumerate() {
+        let stem = trc
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| format!("trial{i}"));
+        eprintln!("[{}/{}] {}", i + 1, trials.len(), trc.display());
+        let opts = IkOptions {
+            model: Some(model.to_path_buf()),
+            marker_file: Some(trc.clone()),
+            output_motion: Some(out.join(format!("{stem}.mot"))),
+            errors_file: Some(out.join(format!("{stem}_ik_marker_errors.sto"))),
+            criteria: Some(criteria.clone()),
+            ..Default::default()
+        };
+        let report = run_ik(setup, &opts)?;
+        rows.push(TrialRow {
+            trial: trc.clone(),
+            frames: report.frames,
+            decision: report.selection,
+        });
+    }
+    let sel = Selection { criteria, trials: rows };
+    atomic_write(&out.join("selection.tsv"), |w| w.write_all(sel.table().as_bytes()))?;
+    let json = serde_json::to_vec_pretty(&sel).map_err(|e| Error::Invalid(e.to_string()))?;
+    atomic_write(&out.join("selection.json"), |w| w.write_all(&json))?;
+    Ok(sel)
+}
