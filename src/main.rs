@@ -501,25 +501,8 @@ fn run(cli: Cli) -> odah::Result<()> {
                 accuracy,
                 json,
             } => {
-                let fx = std::env::var_os("ODAH_FIXTURES")
-                    .map(PathBuf::from)
-                    .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures"))
-                    .join("opensim/rajagopal");
-                let pick = |given: Option<PathBuf>, rel: &str| -> odah::Result<PathBuf> {
-                    given
-                        .or_else(|| Some(fx.join(rel)).filter(|p| p.exists()))
-                        .ok_or_else(|| {
-                            odah::Error::Invalid(format!(
-                                "no fixtures at {} to default to: give --setup, --model and --trc",
-                                fx.display()
-                            ))
-                        })
-                };
-                let setup = pick(setup, "IK/ik_setup_walk.xml")?;
-                let model = pick(model, "opensim-4.6/subject_scaled_walk.osim")?;
-                let trc = pick(trc, "ExpData/motion_capture_walk.trc")?;
-                let reference =
-                    reference.or_else(|| Some(fx.join("opensim-4.6/ik_walk_acc1e-08.mot")).filter(|p| p.exists()));
+                let (setup, model, trc, reference) =
+                    odah::commands::bench_ik::default_inputs(setup, model, trc, reference)?;
                 let report = odah::commands::bench_ik::run(&setup, &model, &trc, reference.as_deref(), accuracy)?;
                 if json {
                     println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));

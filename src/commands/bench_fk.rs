@@ -3,6 +3,7 @@
 //! side from one run, with the wall time split into upload, dispatch and
 //! readback so a loss on a software device shows where the time goes.
 
+use super::median;
 use crate::formats::osim;
 use crate::gpu::skeleton_fk::SkeletonFk;
 use crate::gpu::{Context, ContextOptions};
@@ -111,20 +112,13 @@ impl FkReport {
     }
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 /// The model `odah bench fk` uses without `--model`: the Rajagopal 2016
 /// fixture when the shared fixtures are present ($ODAH_FIXTURES or
 /// ../shared/fixtures beside the source), else the repository's
 /// tests/data/all_joints.osim. Returns the path and why it was chosen.
 pub fn default_model() -> Result<(PathBuf, String)> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let fixtures = std::env::var_os("ODAH_FIXTURES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join("../shared/fixtures"));
+    let fixtures = super::fixtures_dir();
     let raj = fixtures.join("opensim/rajagopal/generic_unscaled.osim");
     if raj.is_file() {
         return Ok((raj, "default: Rajagopal 2016 fixture".into()));

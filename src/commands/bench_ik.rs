@@ -157,3 +157,32 @@ pub fn run(setup: &Path, model: &Path, trc: &Path, reference: Option<&Path>, acc
         max_diff_vs_reference,
     })
 }
+
+/// The inputs `odah bench ik` uses for any not given: the Rajagopal walking
+/// trial of the shared fixtures, with OpenSim's scaled model and its converged
+/// (1e-8) IK as the reference. Returns (setup, model, trc, reference).
+pub fn default_inputs(
+    setup: Option<PathBuf>,
+    model: Option<PathBuf>,
+    trc: Option<PathBuf>,
+    reference: Option<PathBuf>,
+) -> Result<(PathBuf, PathBuf, PathBuf, Option<PathBuf>)> {
+    let fx = super::fixtures_dir().join("opensim/rajagopal");
+    let pick = |given: Option<PathBuf>, rel: &str| -> Result<PathBuf> {
+        given
+            .or_else(|| Some(fx.join(rel)).filter(|p| p.exists()))
+            .ok_or_else(|| {
+                Error::Invalid(format!(
+                    "no fixtures at {} to default to: give --setup, --model and --trc",
+                    fx.display()
+                ))
+            })
+    };
+    let reference = reference.or_else(|| Some(fx.join("opensim-4.6/ik_walk_acc1e-08.mot")).filter(|p| p.exists()));
+    Ok((
+        pick(setup, "IK/ik_setup_walk.xml")?,
+        pick(model, "opensim-4.6/subject_scaled_walk.osim")?,
+        pick(trc, "ExpData/motion_capture_walk.trc")?,
+        reference,
+    ))
+}

@@ -2,6 +2,7 @@
 //! reference (and smplx on PyTorch CPU when it is installed), time and error
 //! side by side, plus the device's copy bandwidth measured in the same run.
 
+use super::median;
 use crate::body::{lbs, BodyModel, PoseParams};
 use crate::gpu::lbs::{decls, SkinOptions, Skinner};
 use crate::gpu::{compute_barrier, Buffer, ComputePipeline, Context, ContextOptions, Timer};
@@ -112,11 +113,6 @@ impl LbsReport {
         }
         s
     }
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 /// Random poses like the tests': joint angles within ±0.8 rad, β within ±2.

@@ -259,22 +259,7 @@ impl<'a, 'i> Reader<'a, 'i> {
         for j in &jointset {
             self.read_joint_v4(*j, &frames, &mut joints, &mut coords)?;
         }
-        let mut m = Model {
-            name: String::new(),
-            document_version: 0,
-            gravity: [0.0; 3],
-            bodies,
-            joints,
-            coordinates: coords,
-            couplers: vec![],
-            markers: vec![],
-            skipped: vec![],
-        };
-        if let Some(cs) = child(model, "ConstraintSet") {
-            for c in set_objects(cs) {
-                self.read_constraint(c, &mut m)?;
-            }
-        }
+        let mut m = self.with_constraints(model, bodies, joints, coords)?;
         if let Some(ms) = child(model, "MarkerSet") {
             for mk in set_objects(ms) {
                 if mk.tag_name().name() != "Marker" {
@@ -713,6 +698,34 @@ impl<'a, 'i> Reader<'a, 'i> {
         self.finish_joint(j, joint, new_coords, (joints, coords), false)
     }
 
+    /// The model from its kinematic parts, with the ConstraintSet read in
+    /// (both layouts store constraints the same way).
+    fn with_constraints(
+        &mut self,
+        model: N,
+        bodies: Vec<Body>,
+        joints: Vec<Joint>,
+        coords: Vec<Coordinate>,
+    ) -> Result<Model> {
+        let mut m = Model {
+            name: String::new(),
+            document_version: 0,
+            gravity: [0.0; 3],
+            bodies,
+            joints,
+            coordinates: coords,
+            couplers: vec![],
+            markers: vec![],
+            skipped: vec![],
+        };
+        if let Some(cs) = child(model, "ConstraintSet") {
+            for c in set_objects(cs) {
+                self.read_constraint(c, &mut m)?;
+            }
+        }
+        Ok(m)
+    }
+
     fn read_constraint(&mut self, c: N, m: &mut Model) -> Result<()> {
         let tag = c.tag_name().name();
         let enforced = match child(c, "isDisabled") {
@@ -843,22 +856,7 @@ impl<'a, 'i> Reader<'a, 'i> {
             }
         }
         let bodies: Vec<Body> = order.iter().map(|&i| bodies[i].clone()).collect();
-        let mut m = Model {
-            name: String::new(),
-            document_version: 0,
-            gravity: [0.0; 3],
-            bodies,
-            joints,
-            coordinates: coords,
-            couplers: vec![],
-            markers: vec![],
-            skipped: vec![],
-        };
-        if let Some(cs) = child(model, "ConstraintSet") {
-            for c in set_objects(cs) {
-                self.read_constraint(c, &mut m)?;
-            }
-        }
+        let mut m = self.with_constraints(model, bodies, joints, coords)?;
         if let Some(ms) = child(model, "MarkerSet") {
             for mk in set_objects(ms) {
                 let name = self.name(mk)?;
