@@ -13,6 +13,7 @@ pub mod body;
 pub mod clean;
 pub mod commands;
 pub mod error;
+pub mod fit;
 pub mod formats;
 pub mod gpu;
 pub mod ik;

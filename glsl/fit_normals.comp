@@ -1,0 +1,211 @@
+#version 450
+#extension GL_EXT_control_flow_attributes : require
+// The pose fit's data term for a batch of frames: residuals of the skinned
+// marker points and joints, their Jacobian, and its reduction to the normal
+// equations, all on the device. One workgroup per frame. The CPU twin is
+// src/fit/points.rs (f64); the formulas:
+//
+//   R_j = R_parent · rodrigues(θ_j)     c_j = c_parent + R_parent (J_j − J_parent)
+//   y_i = R_(j_i) x_i + c_(j_i)         r_p = ω_p (Σ_i w_i y_i + t − target_p)
+//   ∂r_p/∂t = ω_p I                     ∂r_p/∂θ_k,a = ω_p α_k,a × (Σ_(i below k) w_i y_i − W_k c_k)
+//   α_k,a = R_parent(k) J_l(θ_k) e_a    (J_l: left Jacobian of SO(3))
+//
+// Columns come in groups: group 0 is t, group g (1..G−2) the free joint
+// g−1, group G−1 the residual itself, so that the upper triangle of
+// [J r]ᵀ[J r] holds JᵀJ, Jᵀr and Σ r² at once. A point touches only the
+// groups of the joints above its influences (its mask), so each 3×3 block
+// (g1, g2) is accumulated only over the points whose mask has both; blocks
+// are numbered g1-major so that neighbouring lanes mostly share g1 and skip
+// together.
+layout(local_size_x = 64) in;
+
+layout(constant_id = 0) const uint NJ = 24u;   // body joints
+layout(constant_id = 1) const uint L = 12u;    // influences per point (padded)
+layout(constant_id = 2) const uint CH = 16u;   // points per chunk in shared memory
+layout(constant_id = 3) const uint NC = 70u;   // columns: 3(G−1) + 1
+layout(constant_id = 4) const uint QB = 5u;    // blocks per invocation: ceil(blocks / 64)
+
+struct Joint {
+    vec4 rest;      // rest joint (xyz)
+    int parent;     // −1 for the root
+    int group;      // column group of a free joint, −1 when held
+    uint gmask;     // groups of the free joints at or above this one
+    uint pad;
+};
+
+layout(std430, set = 0, binding = 0) readonly buffer Params { float params[]; };      // [F][3 NJ + 3]: θ, then t
+layout(std430, set = 0, binding = 1) readonly buffer Frames { uint frame_of[]; };     // [F]: trial frame of each
+layout(std430, set = 0, binding = 2) readonly buffer Targets { vec4 targets[]; };     // [trial frames][P]
+layout(std430, set = 0, binding = 3) readonly buffer Infl { vec4 infl[]; };           // [P][L]: x − J_j, w
+layout(std430, set = 0, binding = 4) readonly buffer InflJ { uint infl_joint[]; };    // [P][L]
+struct PointInfo {
+    float w;        // ω
+    uint mask;      // column groups the point touches
+};
+layout(std430, set = 0, binding = 5) readonly buffer Points { PointInfo point_info[]; }; // [P]
+layout(std430, set = 0, binding = 6) readonly buffer Joints { Joint joints[]; };      // [NJ]
+layout(std430, set = 0, binding = 7) readonly buffer Blocks { uint blocks[]; };       // [B]: g1 | g2 << 8
+layout(std430, set = 0, binding = 8) writeonly buffer Out { float outv[]; };          // [F][B][9]
+
+layout(push_constant) uniform Push {
+    uint num_frames;
+    uint num_points;
+    uint num_groups;
+    uint num_blocks;
+} pc;
+
+shared mat3 s_rot[NJ];
+shared mat3 s_axes[NJ];
+shared vec3 s_c[NJ];
+shared vec3 s_y[CH * L];
+shared float s_jac[CH * 3u * NC];
+shared uint s_mask[CH];
+
+mat3 skew(vec3 r) {
+    return mat3(0.0, r.z, -r.y, -r.z, 0.0, r.x, r.y, -r.x, 0.0);
+}
+
+mat3 rodrigues(vec3 r) {
+    float th2 = dot(r, r);
+    mat3 k = skew(r);
+    float a, b;
+    if (th2 < 1e-12) {
+        a = 1.0 - th2 / 6.0;
+        b = 0.5 - th2 / 24.0;
+    } else {
+        float th = sqrt(th2);
+        a = sin(th) / th;
+        b = (1.0 - cos(th)) / th2;
+    }
+    return mat3(1.0) + a * k + b * (k * k);
+}
+
+mat3 left_jacobian(vec3 r) {
+    float th2 = dot(r, r);
+    mat3 k = skew(r);
+    float a, b;
+    if (th2 < 1e-6) {
+        a = 0.5 - th2 / 24.0;
+        b = 1.0 / 6.0 - th2 / 120.0;
+    } else {
+        float th = sqrt(th2);
+        a = (1.0 - cos(th)) / th2;
+        b = (th - sin(th)) / (th2 * th);
+    }
+    return mat3(1.0) + a * k + b * (k * k);
+}
+
+uint group_col(uint g) { return 3u * g; }
+uint group_width(uint g) { return g + 1u == pc.num_groups ? 1u : 3u; }
+
+void main() {
+    uint f = gl_WorkGroupID.x;
+    if (f >= pc.num_frames) return;
+    uint tid = gl_LocalInvocationID.x;
+    uint pbase = f * (3u * NJ + 3u);
+    uint tf = frame_of[f];
+
+    // Local rotations and left Jacobians, one joint per invocation.
+    for (uint j = tid; j < NJ; j += 64u) {
+        vec3 th = vec3(params[pbase + 3u * j], params[pbase + 3u * j + 1u], params[pbase + 3u * j + 2u]);
+        s_rot[j] = rodrigues(th);
+        s_axes[j] = left_jacobian(th);
+    }
+    barrier();
+    // The chain is serial and short: one invocation walks it.
+    if (tid == 0u) {
+        for (uint j = 0u; j < NJ; ++j) {
+            int p = joints[j].parent;
+            if (p < 0) {
+                s_c[j] = joints[j].rest.xyz;
+            } else {
+                s_c[j] = s_c[p] + s_rot[p] * (joints[j].rest.xyz - joints[p].rest.xyz);
+                s_rot[j] = s_rot[p] * s_rot[j];
+            }
+        }
+    }
+    barrier();
+    for (uint j = tid; j < NJ; j += 64u) {
+        int p = joints[j].parent;
+        if (p >= 0) s_axes[j] = s_rot[p] * s_axes[j];
+    }
+    barrier();
+    vec3 t = vec3(params[pbase + 3u * NJ], params[pbase + 3u * NJ + 1u], params[pbase + 3u * NJ + 2u]);
+
+    float acc[QB * 9u];
+    [[unroll]] for (uint i = 0u; i < QB * 9u; ++i) acc[i] = 0.0;
+
+    uint ng = pc.num_groups;
+    for (uint c0 = 0u; c0 < pc.num_points; c0 += CH) {
+        uint np = min(CH, pc.num_points - c0);
+        // Posed influences.
+        for (uint q = tid; q < np * L; q += 64u) {
+            uint gi = c0 * L + q;
+            uint j = infl_joint[gi];
+            s_y[q] = s_rot[j] * infl[gi].xyz + s_c[j];
+        }
+        for (uint q = tid; q < np; q += 64u) s_mask[q] = point_info[c0 + q].mask;
+        barrier();
+        // Jacobian rows and residuals, one (point, group) per invocation.
+        for (uint q = tid; q < np * ng; q += 64u) {
+            uint pl = q / ng, g = q % ng;
+            uint p = c0 + pl;
+            float w = point_info[p].w;
+            uint row0 = pl * 3u * NC;
+            if (g == 0u) {
+                for (uint r = 0u; r < 3u; ++r)
+                    for (uint a = 0u; a < 3u; ++a) s_jac[row0 + r * NC + a] = r == a ? w : 0.0;
+            } else if (g + 1u == ng) {
+                vec3 s = t;
+                for (uint i = 0u; i < L; ++i) s += infl[p * L + i].w * s_y[pl * L + i];
+                vec3 res = w * (s - targets[tf * pc.num_points + p].xyz);
+                for (uint r = 0u; r < 3u; ++r) s_jac[row0 + r * NC + group_col(g)] = res[r];
+            } else if (((s_mask[pl] >> g) & 1u) != 0u) {
+                vec3 s = vec3(0.0);
+                float ws = 0.0;
+                for (uint i = 0u; i < L; ++i) {
+                    uint j = infl_joint[p * L + i];
+                    if (((joints[j].gmask >> g) & 1u) != 0u) {
+                        float wi = infl[p * L + i].w;
+                        s += wi * s_y[pl * L + i];
+                        ws += wi;
+                    }
+                }
+                // The joint of group g: the one whose own group is g.
+                uint k = 0u;
+                for (uint j = 0u; j < NJ; ++j) if (joints[j].group == int(g)) k = j;
+                vec3 d = s - ws * s_c[k];
+                for (uint a = 0u; a < 3u; ++a) {
+                    vec3 col = w * cross(s_axes[k][a], d);
+                    for (uint r = 0u; r < 3u; ++r) s_jac[row0 + r * NC + group_col(g) + a] = col[r];
+                }
+            }
+        }
+        barrier();
+        // Reduction into this invocation's blocks.
+        [[unroll]] for (uint qb = 0u; qb < QB; ++qb) {
+            uint b = tid + 64u * qb;
+            if (b >= pc.num_blocks) break;
+            uint g1 = blocks[b] & 255u, g2 = blocks[b] >> 8;
+            uint c1 = group_col(g1), c2 = group_col(g2);
+            uint w1 = group_width(g1), w2 = group_width(g2);
+            for (uint pl = 0u; pl < np; ++pl) {
+                uint m = s_mask[pl];
+                if ((((m >> g1) & (m >> g2)) & 1u) == 0u) continue;
+                for (uint r = 0u; r < 3u; ++r) {
+                    uint row = pl * 3u * NC + r * NC;
+                    for (uint a = 0u; a < w1; ++a) {
+                        float ja = s_jac[row + c1 + a];
+                        for (uint bb = 0u; bb < w2; ++bb) acc[qb * 9u + a * 3u + bb] += ja * s_jac[row + c2 + bb];
+                    }
+                }
+            }
+        }
+        barrier();
+    }
+    [[unroll]] for (uint qb = 0u; qb < QB; ++qb) {
+        uint b = tid + 64u * qb;
+        if (b >= pc.num_blocks) break;
+        for (uint e = 0u; e < 9u; ++e) outv[(f * pc.num_blocks + b) * 9u + e] = acc[qb * 9u + e];
+    }
+}

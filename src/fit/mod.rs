@@ -1,0 +1,536 @@
+//! Stage 2: the body mesh fitted to the OpenSim skeleton.
+//!
+//! Per subject, on a standing frame of the scaled skeleton ([`fit_subject`]):
+//!
+//! 1. align: pose and shape from the joint correspondences alone, the root
+//!    turned from OpenSim's axes (x forward, y up, z right) to the body's
+//!    (z forward, y up, x left);
+//! 2. place the markers: each OpenSim marker becomes the nearest surface
+//!    point of the aligned mesh (unless a layout file gives them);
+//! 3. refit pose and shape to markers and joints, and place again once.
+//!
+//! Per trial ([`TrialProblem`]): every frame's first guess turns each body
+//! segment with the OpenSim body it follows (the rotation between the two
+//! taken at the standing frame), then all frames are refined together by
+//! Levenberg–Marquardt ([`solver::fit_frames`]), on the device
+//! ([`gpu::GpuNormals`]) or the CPU ([`solver::CpuNormals`]).
+//!
+//! The errors are the method's eq. 3: the distance between each OpenSim
+//! virtual marker and its point on the mesh, averaged over frames and
+//! markers, and the same for the joint centres.
+
+pub mod gpu;
+pub mod layout;
+// pub mod output;
+pub mod points;
+pub mod shape;
+pub mod solver;
+
+use crate::body::lbs::{pose_frame, Shaped};
+use crate::body::BodyModel;
+use crate::skeleton::fk::{KinematicProgram, Transform};
+use crate::skeleton::model::Model;
+use crate::solve::{self, Bounds, LmSettings};
+use crate::{Error, Result};
+use glam::{DMat3, DQuat, DVec3};
+use layout::{default_joints, held_joints, joint_names, nearest_surface, Layout, Resolved};
+use points::{joint_frames, Columns};
+use shape::{ShapeProblem, VolumeTerm, BODY_DENSITY};
+pub use solver::{FitSettings, FrameData, FrameFit};
+
+/// Options of the subject (shape) fit.
+#[derive(Debug, Clone)]
+pub struct ShapeOptions {
+    /// λ_β: metres of point error per standard deviation of shape.
+    pub beta_prior: f64,
+    /// λ_pose during the shape fit.
+    pub pose_prior: f64,
+    /// Weight of the mass (volume) term; 0 switches it off.
+    pub volume_weight: f64,
+    /// A marker layout to use instead of placing markers automatically.
+    pub layout: Option<Layout>,
+}
+
+impl Default for ShapeOptions {
+    fn default() -> Self {
+        ShapeOptions {
+            beta_prior: 0.003,
+            pose_prior: 0.002,
+            volume_weight: 0.02,
+            layout: None,
+        }
+    }
+}
+
+/// A rotation matrix as axis-angle with angle in [0, π].
+pub fn log_rotation(m: DMat3) -> DVec3 {
+    let q = DQuat::from_mat3(&m).normalize();
+    let q = if q.w < 0.0 { -q } else { q };
+    let v = DVec3::new(q.x, q.y, q.z);
+    let s = v.length();
+    if s < 1e-12 {
+        return 2.0 * v;
+    }
+    let angle = 2.0 * s.atan2(q.w);
+    v / s * angle
+}
+
+fn mat(t: &Transform) -> DMat3 {
+    DMat3::from_cols(
+        DVec3::new(t.r[0][0], t.r[1][0], t.r[2][0]),
+        DVec3::new(t.r[0][1], t.r[1][1], t.r[2][1]),
+        DVec3::new(t.r[0][2], t.r[1][2], t.r[2][2]),
+    )
+}
+
+/// The body's axes in OpenSim's: body x (left) is OpenSim −z, y is y, body z
+/// (forward) is OpenSim x.
+fn body_to_opensim() -> DMat3 {
+    DMat3::from_cols(DVec3::new(0.0, 0.0, -1.0), DVec3::Y, DVec3::X)
+}
+
+/// The OpenSim skeleton evaluated over frames: what the body is fitted to.
+#[derive(Debug, Clone)]
+pub struct SkeletonFrames {
+    /// Marker names (model order).
+    pub marker_names: Vec<String>,
+    /// Joint names (model order).
+    pub joint_names: Vec<String>,
+    /// Body names (model order, ground first).
+    pub body_names: Vec<String>,
+    /// Markers per frame.
+    pub markers: Vec<Vec<DVec3>>,
+    /// Joint centres per frame.
+    pub centres: Vec<Vec<DVec3>>,
+    /// Body transforms per frame.
+    pub bodies: Vec<Vec<Transform>>,
+}
+
+impl SkeletonFrames {
+    /// FK of `model` at each coordinate vector.
+    pub fn new(model: &Model, qs: &[Vec<f64>]) -> Result<SkeletonFrames> {
+        let prog = KinematicProgram::new(model)?;
+        let mut out = SkeletonFrames {
+            marker_names: model.markers.iter().map(|m| m.name.clone()).collect(),
+            joint_names: model.joints.iter().map(|j| j.name.clone()).collect(),
+            body_names: model.bodies.iter().map(|b| b.name.clone()).collect(),
+            markers: Vec::with_capacity(qs.len()),
+            centres: Vec::with_capacity(qs.len()),
+            bodies: Vec::with_capacity(qs.len()),
+        };
+        for q in qs {
+            let p = prog.pose(q)?;
+            out.markers.push(p.markers.iter().map(|&m| DVec3::from(m)).collect());
+            out.centres
+                .push(p.joint_centres.iter().map(|&m| DVec3::from(m)).collect());
+            out.bodies.push(p.bodies);
+        }
+        Ok(out)
+    }
+
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.markers.len()
+    }
+
+    /// True without frames.
+    pub fn is_empty(&self) -> bool {
+        self.markers.is_empty()
+    }
+
+    /// Targets of a layout's points in frame `f`: markers, then joints.
+    pub fn targets(&self, layout: &Layout, f: usize) -> Result<Vec<DVec3>> {
+        let mut out = Vec::with_capacity(layout.markers.len() + layout.joints.len());
+        for m in &layout.markers {
+            let i = self.marker_names.iter().position(|n| n == &m.name).ok_or_else(|| {
+                Error::Invalid(format!("the layout's marker '{}' is not in the OpenSim model", m.name))
+            })?;
+            out.push(self.markers[f][i]);
+        }
+        for j in &layout.joints {
+            let i = self.joint_names.iter().position(|n| n == &j.opensim).ok_or_else(|| {
+                Error::Invalid(format!(
+                    "the layout's joint '{}' is not in the OpenSim model",
+                    j.opensim
+                ))
+            })?;
+            out.push(self.centres[f][i]);
+        }
+        Ok(out)
+    }
+
+    fn body(&self, name: &str) -> Option<usize> {
+        self.body_names.iter().position(|n| n == name)
+    }
+}
+
+/// A subject's fitted shape and what its trials start from.
+#[derive(Debug, Clone)]
+pub struct SubjectFit {
+    /// Shape coefficients.
+    pub betas: Vec<f64>,
+    /// Marker and joint correspondences.
+    pub layout: Layout,
+    /// Pose at the standing frame `[J]`.
+    pub static_theta: Vec<DVec3>,
+    /// Translation at the standing frame.
+    pub static_t: DVec3,
+    /// Per body joint: the OpenSim body it follows and the rotation from that
+    /// body's frame to the joint's (world) frame at the standing frame.
+    pub calib: Vec<Option<(usize, DMat3)>>,
+    /// The body's root joint in the OpenSim pelvis frame.
+    pub root_in_pelvis: DVec3,
+    /// Distance of every point to its target at the standing frame.
+    pub static_errors: Vec<f64>,
+}
+
+/// Which joints a set of points depends on, excluding held ones.
+fn effective(res: &Resolved, held: &[bool]) -> Vec<bool> {
+    let mut mask = 0u64;
+    for (i, m) in res.layout.markers.iter().enumerate() {
+        let _ = i;
+        for (&v, &b) in m.triangle.iter().zip(&m.barycentric) {
+            if b != 0.0 {
+                for &(j, _) in &res.infl[v as usize] {
+                    mask |= res.tree.anc[j];
+                }
+            }
+        }
+    }
+    for (jc, &j) in res.layout.joints.iter().zip(&res.joint_index) {
+        let own = if jc.offset == [0.0; 3] { 1u64 << j } else { 0 };
+        mask |= res.tree.anc[j] & !own;
+    }
+    (0..held.len()).map(|j| (mask >> j) & 1 == 1 && !held[j]).collect()
+}
+
+fn skate_mask(model: &BodyModel) -> Vec<bool> {
+    let skates = crate::body::model::PART_NAMES.iter().position(|&p| p == "skates");
+    match (&model.part_labels, skates) {
+        (Some(l), Some(s)) => l.iter().map(|&x| x as usize == s).collect(),
+        _ => vec![false; model.num_verts],
+    }
+}
+
+/// The skeleton's mass without skates (bodies named `skate*` are equipment).
+fn body_mass(model: &Model) -> f64 {
+    model
+        .bodies
+        .iter()
+        .filter(|b| !b.name.starts_with("skate"))
+        .map(|b| b.mass)
+        .sum()
+}
+
+/// The body joints (as a bit mask) whose segments may carry a marker of
+/// OpenSim body `b`: the joints that follow b (or, for a body nothing follows,
+/// like the ulna or the patella, those following its nearest relative), their
+/// parents and their children.
+fn segment_joints(body: &BodyModel, names: &[String], osim: &Model, l: &Layout, b: usize) -> u64 {
+    let follows = |b: usize| -> u64 {
+        let name = &osim.bodies[b].name;
+        l.retarget
+            .iter()
+            .filter(|r| &r.opensim_body == name)
+            .filter_map(|r| names.iter().position(|n| n == &r.joint))
+            .fold(0u64, |m, j| m | 1 << j)
+    };
+    let mut m = follows(b);
+    if m == 0 {
+        for j in osim.joints.iter().filter(|j| j.parent.body == b) {
+            m |= follows(j.child.body);
+        }
+    }
+    if m == 0 {
+        if let Some(j) = osim.joints.iter().find(|j| j.child.body == b) {
+            m = follows(j.parent.body);
+        }
+    }
+    let mut out = m;
+    for j in 0..body.num_joints {
+        if let Some(p) = body.parents[j] {
+            if m >> j & 1 == 1 {
+                out |= 1 << p;
+            }
+            if m >> p & 1 == 1 {
+                out |= 1 << j;
+            }
+        }
+    }
+    out
+}
+
+/// Fits shape and places markers on the standing frame `f` of `sk`.
+pub fn fit_subject(
+    body: &BodyModel,
+    osim: &Model,
+    sk: &SkeletonFrames,
+    f: usize,
+    opts: &ShapeOptions,
+) -> Result<SubjectFit> {
+    let names = joint_names(body);
+    let held = held_joints(&names);
+    let base = default_joints(body, &sk.joint_names, &sk.body_names);
+    if base.joints.len() < 4 {
+        return Err(Error::Invalid(format!(
+            "only {} joints of the OpenSim model match the body's ({}); a layout file must name the joint correspondences",
+            base.joints.len(),
+            base.joints.iter().map(|j| j.opensim.as_str()).collect::<Vec<_>>().join(", ")
+        )));
+    }
+    let skate = skate_mask(body);
+    let faces: Vec<[u32; 3]> = body
+        .faces
+        .chunks_exact(3)
+        .filter(|t| !t.iter().all(|&v| skate[v as usize]))
+        .map(|t| [t[0], t[1], t[2]])
+        .collect();
+    let mass = body_mass(osim);
+    let volume = (opts.volume_weight > 0.0 && mass > 0.0).then(|| VolumeTerm {
+        target: mass / BODY_DENSITY,
+        weight: opts.volume_weight,
+        faces: faces.clone(),
+    });
+    let pelvis = sk
+        .body("pelvis")
+        .ok_or_else(|| Error::Invalid("the OpenSim model has no body 'pelvis'".into()))?;
+    let root = body.parents.iter().position(|p| p.is_none()).unwrap_or(0);
+    // First guess: rest pose, root turned into OpenSim's axes, root joint at
+    // the middle of the hip centres (or the pelvis origin).
+    let rest = Shaped::new(body, &[]);
+    let mut theta = vec![DVec3::ZERO; body.num_joints];
+    theta[root] = log_rotation(mat(&sk.bodies[f][pelvis]) * body_to_opensim());
+    let hips: Vec<DVec3> = ["hip_r", "hip_l"]
+        .iter()
+        .filter_map(|h| sk.joint_names.iter().position(|n| n == h))
+        .map(|i| sk.centres[f][i])
+        .collect();
+    let anchor = if hips.len() == 2 {
+        (hips[0] + hips[1]) * 0.5
+    } else {
+        DVec3::from(sk.bodies[f][pelvis].p)
+    };
+    let mut t = anchor - rest.joints[root];
+    let mut betas = vec![0.0; body.num_betas];
+
+    let solve_stage =
+        |layout: &Layout, theta: &mut Vec<DVec3>, t: &mut DVec3, betas: &mut Vec<f64>| -> Result<Vec<f64>> {
+            let res = Resolved::new(body, layout.clone())?;
+            let free = effective(&res, &held);
+            let cols = Columns::new(body.num_joints, &free);
+            let targets = sk.targets(layout, f)?;
+            let weights = res.weights();
+            let mut prob = ShapeProblem::new(
+                body,
+                &res,
+                cols.clone(),
+                targets,
+                weights,
+                opts.beta_prior,
+                opts.pose_prior,
+                volume.clone(),
+            );
+            prob.held = theta.clone();
+            let mut x0 = cols.pack(theta, *t);
+            x0.extend_from_slice(betas);
+            let n = x0.len();
+            let st = LmSettings {
+                max_iterations: 200,
+                initial_lambda: 1e-2,
+                step_tolerance: 1e-10,
+                cost_tolerance: 1e-12,
+                gradient_tolerance: 1e-14,
+            };
+            let rep = solve::solve(&mut prob, x0, &Bounds::unbounded(n), &st)?;
+            let nc = cols.len();
+            let (th, tt) = cols.unpack(&rep.x[..nc], theta);
+            *theta = th;
+            *t = tt;
+            betas.copy_from_slice(&rep.x[nc..]);
+            // Unweighted distances at the solution.
+            let subj = Shaped::new(body, betas);
+            let pts = res.subject_points(&subj);
+            let fr = joint_frames(&res.tree, &subj.joints, theta);
+            let (p, _) = points::posed_points(&res.tree, &fr, &pts, *t, None);
+            Ok(p.iter().zip(&prob.targets).map(|(a, b)| (*a - *b).length()).collect())
+        };
+
+    // Where each marker may land: vertices whose strongest joint is one of
+    // those that follow the marker's OpenSim body, or their neighbours.
+    let dominant: Vec<usize> = layout::vertex_influences(body)
+        .iter()
+        .map(|v| {
+            v.iter()
+                .fold((0, f64::MIN), |b, &(j, w)| if w > b.1 { (j, w) } else { b })
+                .0
+        })
+        .collect();
+    let marker_joints: Vec<u64> = osim
+        .markers
+        .iter()
+        .map(|m| segment_joints(body, &names, osim, &base, m.frame.body))
+        .collect();
+    // 1. Joints only.
+    solve_stage(&base, &mut theta, &mut t, &mut betas)?;
+    // 2–3. Markers placed on the aligned surface, refit, placed again, refit.
+    let marker_targets: Vec<DVec3> = sk.markers[f].clone();
+    let place = |theta: &[DVec3], t: DVec3, betas: &[f64]| {
+        let subj = Shaped::new(body, betas);
+        let mut verts = vec![0.0; body.num_verts * 3];
+        let mut joints = vec![0.0; body.num_joints * 3];
+        let pose: Vec<[f64; 3]> = theta.iter().map(|v| v.to_array()).collect();
+        pose_frame(body, &subj, &pose, t.to_array(), false, &mut verts, &mut joints);
+        nearest_surface(&sk.marker_names, &marker_targets, &verts, &body.faces, &|m, v| {
+            !skate[v as usize] && marker_joints[m] >> dominant[v as usize] & 1 == 1
+        })
+    };
+    let mut layout = base.clone();
+    let mut errors = Vec::new();
+    match &opts.layout {
+        Some(l) => {
+            layout.markers = l.markers.clone();
+            if !l.joints.is_empty() {
+                layout.joints = l.joints.clone();
+            }
+            if !l.retarget.is_empty() {
+                layout.retarget = l.retarget.clone();
+            }
+            errors = solve_stage(&layout, &mut theta, &mut t, &mut betas)?;
+        }
+        None => {
+            for _ in 0..2 {
+                layout.markers = place(&theta, t, &betas);
+                errors = solve_stage(&layout, &mut theta, &mut t, &mut betas)?;
+            }
+        }
+    }
+    // Calibration of the first guess.
+    let subj = Shaped::new(body, &betas);
+    let tree = points::Tree::new(&body.parents)?;
+    let fr = joint_frames(&tree, &subj.joints, &theta);
+    let mut calib = vec![None; body.num_joints];
+    for r in &layout.retarget {
+        let (Some(j), Some(b)) = (names.iter().position(|n| n == &r.joint), sk.body(&r.opensim_body)) else {
+            continue;
+        };
+        calib[j] = Some((b, mat(&sk.bodies[f][b]).transpose() * fr.rot[j]));
+    }
+    let root_world = subj.joints[root] + t;
+    let root_in_pelvis = DVec3::from(sk.bodies[f][pelvis].inverse().apply(root_world.to_array()));
+    Ok(SubjectFit {
+        betas,
+        layout,
+        static_theta: theta,
+        static_t: t,
+        calib,
+        root_in_pelvis,
+        static_errors: errors,
+    })
+}
+
+/// One trial set up for the pose fit.
+pub struct TrialProblem {
+    /// Frame data (targets shifted to each frame's origin).
+    pub data: FrameData,
+    /// First guess per frame.
+    pub x0: Vec<Vec<f64>>,
+    /// Origin subtracted from frame f's targets and translation (the OpenSim
+    /// pelvis origin), so that f32 device arithmetic works near zero.
+    pub origins: Vec<DVec3>,
+    /// The root joint.
+    pub root: usize,
+    /// Number of marker points (the first points).
+    pub num_markers: usize,
+}
+
+impl TrialProblem {
+    /// Targets, parameter layout and first guesses for every frame of `sk`.
+    pub fn new(body: &BodyModel, subject: &SubjectFit, sk: &SkeletonFrames) -> Result<TrialProblem> {
+        let names = joint_names(body);
+        let held = held_joints(&names);
+        let res = Resolved::new(body, subject.layout.clone())?;
+        let free = effective(&res, &held);
+        let cols = Columns::new(body.num_joints, &free);
+        let subj = Shaped::new(body, &subject.betas);
+        let root = body.parents.iter().position(|p| p.is_none()).unwrap_or(0);
+        let pelvis = sk
+            .body("pelvis")
+            .ok_or_else(|| Error::Invalid("the OpenSim model has no body 'pelvis'".into()))?;
+        let mut targets = Vec::with_capacity(sk.len());
+        let mut origins = Vec::with_capacity(sk.len());
+        let mut x0 = Vec::with_capacity(sk.len());
+        for f in 0..sk.len() {
+            let o = DVec3::from(sk.bodies[f][pelvis].p);
+            origins.push(o);
+            targets.push(sk.targets(&subject.layout, f)?.into_iter().map(|p| p - o).collect());
+            // Segment rotations from the OpenSim bodies, local rotations from them.
+            let mut rot = vec![DMat3::IDENTITY; body.num_joints];
+            let mut theta = subject.static_theta.clone();
+            for j in 0..body.num_joints {
+                let parent = body.parents[j].map_or(DMat3::IDENTITY, |p| rot[p]);
+                match (subject.calib[j], free[j]) {
+                    (Some((b, c)), true) => {
+                        rot[j] = mat(&sk.bodies[f][b]) * c;
+                        theta[j] = log_rotation(parent.transpose() * rot[j]);
+                    }
+                    _ => rot[j] = parent * crate::body::lbs::rodrigues(theta[j].to_array()),
+                }
+            }
+            let root_world = DVec3::from(sk.bodies[f][pelvis].apply(subject.root_in_pelvis.to_array()));
+            let t = root_world - subj.joints[root] - o;
+            x0.push(cols.pack(&theta, t));
+        }
+        let data = FrameData {
+            tree: res.tree.clone(),
+            rest_joints: subj.joints.clone(),
+            points: res.subject_points(&subj),
+            weights: res.weights(),
+            cols,
+            held: subject.static_theta.clone(),
+            targets,
+        };
+        Ok(TrialProblem {
+            data,
+            x0,
+            origins,
+            root,
+            num_markers: subject.layout.markers.len(),
+        })
+    }
+
+    /// Poses `[F][J]` and translations `[F]` (origin restored) from solutions.
+    pub fn unpack(&self, xs: &[Vec<f64>]) -> (Vec<Vec<DVec3>>, Vec<DVec3>) {
+        xs.iter()
+            .zip(&self.origins)
+            .map(|(x, o)| {
+                let (th, t) = self.data.cols.unpack(x, &self.data.held);
+                (th, t + *o)
+            })
+            .unzip()
+    }
+
+    /// Distances of every point in every frame at solutions `xs`.
+    pub fn distances(&self, xs: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        xs.iter().enumerate().map(|(f, x)| self.data.distances(f, x)).collect()
+    }
+}
+
+/// Eq. 3 per point: mean distance over frames.
+pub fn mean_per_point(d: &[Vec<f64>]) -> Vec<f64> {
+    if d.is_empty() {
+        return Vec::new();
+    }
+    let np = d[0].len();
+    (0..np)
+        .map(|p| d.iter().map(|r| r[p]).sum::<f64>() / d.len() as f64)
+        .collect()
+}
+
+/// Mean of a slice (0 when empty).
+pub fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}

@@ -1,0 +1,272 @@
+//! The per-frame pose fit: every frame of a trial is stepped in lock step
+//! (one [`LmState`] each), so that one device dispatch evaluates the normal
+//! equations of all of them per iteration; the CPU adds the priors, solves
+//! the damped steps and accepts or rejects them.
+//!
+//! Per frame the cost is
+//!
+//! ```text
+//! Σ_p ω_p² |p(θ, t) − target_p|²  +  λ_pose² Σ_(k non-root) |θ_k|²  +  λ_time² Σ_k |θ_k − θ̄_k|²
+//! ```
+//!
+//! with θ̄ the mean of the neighbouring frames' current poses. The temporal
+//! term couples frames; taking the neighbours as they stand at the start of
+//! each iteration (a Jacobi sweep) keeps the frames independent within an
+//! iteration and so batchable. It penalises the second difference of the
+//! pose, which at capture rates is small for real motion, and steadies the
+//! joints the markers barely see (the spine split, the neck).
+
+use super::points::{joint_frames, posed_points, Columns, Influence, Tree};
+use crate::solve::{Bounds, LmSettings, LmState, NormalEquations, Status};
+use crate::{Error, Result};
+use glam::DVec3;
+
+/// The data residuals' normal equations for a set of frames: the part the
+/// device computes.
+pub trait DataNormals {
+    /// Parameters per frame.
+    fn n_params(&self) -> usize;
+    /// Normal equations (cost included) of frame `frames[i]` at `xs[i]`.
+    fn evaluate(&mut self, frames: &[usize], xs: &[Vec<f64>]) -> Result<Vec<NormalEquations>>;
+}
+
+/// One subject's points and one trial's targets: everything a frame's data
+/// residuals need.
+#[derive(Debug, Clone)]
+pub struct FrameData {
+    /// Body joint tree.
+    pub tree: Tree,
+    /// Rest joints of the shaped subject.
+    pub rest_joints: Vec<DVec3>,
+    /// Influences per residual point.
+    pub points: Vec<Vec<Influence>>,
+    /// Residual weight per point.
+    pub weights: Vec<f64>,
+    /// Parameter layout.
+    pub cols: Columns,
+    /// Rotations of held joints (and the start of free ones).
+    pub held: Vec<DVec3>,
+    /// Target per frame and point.
+    pub targets: Vec<Vec<DVec3>>,
+}
+
+impl FrameData {
+    /// Weighted residuals and their Jacobian (`3P × n`) of frame `f` at `x`.
+    pub fn residuals(&self, f: usize, x: &[f64], jacobian: bool) -> (Vec<f64>, Vec<f64>) {
+        let (theta, t) = self.cols.unpack(x, &self.held);
+        let fr = joint_frames(&self.tree, &self.rest_joints, &theta);
+        let (p, mut jac) = posed_points(&self.tree, &fr, &self.points, t, jacobian.then_some(&self.cols));
+        let n = self.cols.len();
+        let mut r = Vec::with_capacity(3 * p.len());
+        for (i, (pi, ti)) in p.iter().zip(&self.targets[f]).enumerate() {
+            let w = self.weights[i];
+            r.extend(((*pi - *ti) * w).to_array());
+            if jacobian {
+                for v in &mut jac[3 * i * n..3 * (i + 1) * n] {
+                    *v *= w;
+                }
+            }
+        }
+        (r, jac)
+    }
+
+    /// Unweighted distance of every point to its target in frame `f` at `x`.
+    pub fn distances(&self, f: usize, x: &[f64]) -> Vec<f64> {
+        let (theta, t) = self.cols.unpack(x, &self.held);
+        let fr = joint_frames(&self.tree, &self.rest_joints, &theta);
+        let (p, _) = posed_points(&self.tree, &fr, &self.points, t, None);
+        p.iter()
+            .zip(&self.targets[f])
+            .map(|(a, b)| (*a - *b).length())
+            .collect()
+    }
+}
+
+/// The f64 CPU evaluation: the reference the device pass is held against.
+pub struct CpuNormals<'a> {
+    /// The problem.
+    pub data: &'a FrameData,
+}
+
+impl DataNormals for CpuNormals<'_> {
+    fn n_params(&self) -> usize {
+        self.data.cols.len()
+    }
+
+    fn evaluate(&mut self, frames: &[usize], xs: &[Vec<f64>]) -> Result<Vec<NormalEquations>> {
+        let n = self.data.cols.len();
+        Ok(frames
+            .iter()
+            .zip(xs)
+            .map(|(&f, x)| {
+                let (r, j) = self.data.residuals(f, x, true);
+                let mut ne = NormalEquations::from_residuals(&r, &j, n);
+                ne.symmetrize();
+                ne
+            })
+            .collect())
+    }
+}
+
+/// Weights of the priors and the iteration budget.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitSettings {
+    /// LM iterations (proposals) per frame.
+    pub iterations: usize,
+    /// λ_pose (metres of marker error per radian of non-root rotation).
+    pub pose_prior: f64,
+    /// λ_time (metres per radian of second difference).
+    pub temporal: f64,
+}
+
+impl Default for FitSettings {
+    fn default() -> Self {
+        FitSettings {
+            iterations: 10,
+            pose_prior: 0.002,
+            temporal: 0.02,
+        }
+    }
+}
+
+/// How each frame's solve ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameFit {
+    /// Parameters.
+    pub x: Vec<f64>,
+    /// Total cost (data and priors).
+    pub cost: f64,
+    /// Proposals made.
+    pub iterations: usize,
+    /// Whether a tolerance was met before the iteration budget.
+    pub converged: bool,
+}
+
+fn neighbour_means(xs: &[&[f64]], cols: &Columns) -> Vec<Vec<f64>> {
+    let f = xs.len();
+    (0..f)
+        .map(|i| {
+            let mut m = vec![0.0; cols.len()];
+            let nb: Vec<usize> = [i.checked_sub(1), (i + 1 < f).then_some(i + 1)]
+                .into_iter()
+                .flatten()
+                .collect();
+            if nb.is_empty() {
+                m.copy_from_slice(xs[i]);
+            } else {
+                for &k in &nb {
+                    for (a, b) in m.iter_mut().zip(xs[k]) {
+                        *a += b / nb.len() as f64;
+                    }
+                }
+            }
+            m
+        })
+        .collect()
+}
+
+/// Adds the priors at `x` (neighbour mean `bar`) to data equations.
+fn add_priors(ne: &mut NormalEquations, x: &[f64], bar: &[f64], cols: &Columns, root: usize, s: &FitSettings) {
+    let n = ne.n;
+    for (i, &j) in cols.free.iter().enumerate() {
+        for a in 0..3 {
+            let c = 3 + 3 * i + a;
+            if j != root {
+                let l2 = s.pose_prior * s.pose_prior;
+                ne.jtj[c * n + c] += l2;
+                ne.jtr[c] += l2 * x[c];
+                ne.cost += l2 * x[c] * x[c];
+            }
+            let l2 = s.temporal * s.temporal;
+            let d = x[c] - bar[c];
+            ne.jtj[c * n + c] += l2;
+            ne.jtr[c] += l2 * d;
+            ne.cost += l2 * d * d;
+        }
+    }
+}
+
+fn prior_cost(x: &[f64], bar: &[f64], cols: &Columns, root: usize, s: &FitSettings) -> f64 {
+    let mut ne = NormalEquations::zeros(cols.len());
+    add_priors(&mut ne, x, bar, cols, root, s);
+    ne.cost
+}
+
+/// Fits all frames from `x0`, calling `progress(iteration, xs)` after every
+/// iteration (benchmarks read the error curve from it).
+pub fn fit_frames(
+    eval: &mut dyn DataNormals,
+    cols: &Columns,
+    root: usize,
+    x0: Vec<Vec<f64>>,
+    s: &FitSettings,
+    progress: &mut dyn FnMut(usize, &[Vec<f64>]),
+) -> Result<Vec<FrameFit>> {
+    let nf = x0.len();
+    let n = cols.len();
+    if eval.n_params() != n || x0.iter().any(|x| x.len() != n) {
+        return Err(Error::Invalid(
+            "pose fit: start values do not match the parameter layout".into(),
+        ));
+    }
+    if let Some(f) = x0.iter().position(|x| x.iter().any(|v| !v.is_finite())) {
+        return Err(Error::Invalid(format!(
+            "pose fit: the first guess of frame {f} is not finite"
+        )));
+    }
+    let lm = LmSettings {
+        max_iterations: s.iterations,
+        initial_lambda: 1e-3,
+        step_tolerance: 1e-9,
+        cost_tolerance: 1e-12,
+        gradient_tolerance: 1e-16,
+    };
+    let bounds = Bounds::unbounded(n);
+    let all: Vec<usize> = (0..nf).collect();
+    let mut data_ne = eval.evaluate(&all, &x0)?;
+    let mut st: Vec<LmState> = x0
+        .into_iter()
+        .zip(&data_ne)
+        .map(|(x, ne)| LmState::new(x, ne.cost, &bounds, &lm))
+        .collect();
+    for it in 0..s.iterations {
+        let xs: Vec<&[f64]> = st.iter().map(|s| s.x.as_slice()).collect();
+        let bar = neighbour_means(&xs, cols);
+        let mut frames = Vec::new();
+        let mut cands = Vec::new();
+        for f in 0..nf {
+            if st[f].status != Status::Running {
+                continue;
+            }
+            let mut ne = data_ne[f].clone();
+            add_priors(&mut ne, &st[f].x, &bar[f], cols, root, s);
+            // The neighbours moved since this frame's cost was taken.
+            st[f].cost = ne.cost;
+            if let Some(c) = st[f].propose(&ne, &bounds) {
+                frames.push(f);
+                cands.push(c);
+            }
+        }
+        if frames.is_empty() {
+            break;
+        }
+        let cand_ne = eval.evaluate(&frames, &cands)?;
+        for ((f, c), ne) in frames.into_iter().zip(cands).zip(cand_ne) {
+            let total = ne.cost + prior_cost(&c, &bar[f], cols, root, s);
+            if st[f].update(c, total) {
+                data_ne[f] = ne;
+            }
+        }
+        let xs: Vec<Vec<f64>> = st.iter().map(|s| s.x.clone()).collect();
+        progress(it + 1, &xs);
+    }
+    Ok(st
+        .into_iter()
+        .map(|s| FrameFit {
+            converged: s.status == Status::Converged,
+            x: s.x,
+            cost: s.cost,
+            iterations: s.iterations,
+        })
+        .collect())
+}
