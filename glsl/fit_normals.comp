@@ -10,8 +10,8 @@
 //   ∂r_p/∂t = ω_p I                     ∂r_p/∂θ_k,a = ω_p α_k,a × (Σ_(i below k) w_i y_i − W_k c_k)
 //   α_k,a = R_parent(k) J_l(θ_k) e_a    (J_l: left Jacobian of SO(3))
 //
-// Columns come in groups: group 0 is t, group g (1..G−2) the free joint
-// g−1, group G−1 the residual itself, so that the upper triangle of
+// Columns come in groups of three: group 0 is t, group g (1..G−2) the free
+// joint g−1, group G−1 the residual itself (then two zero columns), so that the upper triangle of
 // [J r]ᵀ[J r] holds JᵀJ, Jᵀr and Σ r² at once. A point touches only the
 // groups of the joints above its influences (its mask), so each 3×3 block
 // (g1, g2) is accumulated only over the points whose mask has both; blocks
@@ -22,7 +22,7 @@ layout(local_size_x = 64) in;
 layout(constant_id = 0) const uint NJ = 24u;   // body joints
 layout(constant_id = 1) const uint L = 12u;    // influences per point (padded)
 layout(constant_id = 2) const uint CH = 16u;   // points per chunk in shared memory
-layout(constant_id = 3) const uint NC = 70u;   // columns: 3(G−1) + 1
+layout(constant_id = 3) const uint NC = 72u;   // columns: 3G (the residual's group padded to 3)
 layout(constant_id = 4) const uint QB = 5u;    // blocks per invocation: ceil(blocks / 64)
 
 struct Joint {
@@ -57,7 +57,10 @@ layout(push_constant) uniform Push {
 shared mat3 s_rot[NJ];
 shared mat3 s_axes[NJ];
 shared vec3 s_c[NJ];
-shared vec3 s_y[CH * L];
+shared uint s_gmask[NJ];
+shared uint s_joint_of[32];      // joint of each column group
+shared vec4 s_y[CH * L];         // posed influence (xyz) and its weight
+shared uint s_yg[CH * L];        // groups above the influence's joint
 shared float s_jac[CH * 3u * NC];
 shared uint s_mask[CH];
 
@@ -95,9 +98,6 @@ mat3 left_jacobian(vec3 r) {
     return mat3(1.0) + a * k + b * (k * k);
 }
 
-uint group_col(uint g) { return 3u * g; }
-uint group_width(uint g) { return g + 1u == pc.num_groups ? 1u : 3u; }
-
 void main() {
     uint f = gl_WorkGroupID.x;
     if (f >= pc.num_frames) return;
@@ -110,6 +110,9 @@ void main() {
         vec3 th = vec3(params[pbase + 3u * j], params[pbase + 3u * j + 1u], params[pbase + 3u * j + 2u]);
         s_rot[j] = rodrigues(th);
         s_axes[j] = left_jacobian(th);
+        s_gmask[j] = joints[j].gmask;
+        int g = joints[j].group;
+        if (g >= 0) s_joint_of[g] = j;
     }
     barrier();
     // The chain is serial and short: one invocation walks it.
@@ -138,65 +141,68 @@ void main() {
     uint ng = pc.num_groups;
     for (uint c0 = 0u; c0 < pc.num_points; c0 += CH) {
         uint np = min(CH, pc.num_points - c0);
-        // Posed influences.
+        // Posed influences, into shared memory with their weights and groups.
         for (uint q = tid; q < np * L; q += 64u) {
             uint gi = c0 * L + q;
             uint j = infl_joint[gi];
-            s_y[q] = s_rot[j] * infl[gi].xyz + s_c[j];
+            vec4 xi = infl[gi];
+            s_y[q] = vec4(s_rot[j] * xi.xyz + s_c[j], xi.w);
+            s_yg[q] = s_gmask[j];
         }
         for (uint q = tid; q < np; q += 64u) s_mask[q] = point_info[c0 + q].mask;
         barrier();
         // Jacobian rows and residuals, one (point, group) per invocation.
+        // Every group is three columns wide; the residual's group carries r
+        // in its first column and zeros, so all blocks are 3×3.
         for (uint q = tid; q < np * ng; q += 64u) {
             uint pl = q / ng, g = q % ng;
             uint p = c0 + pl;
             float w = point_info[p].w;
-            uint row0 = pl * 3u * NC;
+            uint row0 = pl * 3u * NC + 3u * g;
+            mat3 blk = mat3(0.0);   // blk[a] = column a of the group
             if (g == 0u) {
-                for (uint r = 0u; r < 3u; ++r)
-                    for (uint a = 0u; a < 3u; ++a) s_jac[row0 + r * NC + a] = r == a ? w : 0.0;
+                blk = mat3(w);
             } else if (g + 1u == ng) {
                 vec3 s = t;
-                for (uint i = 0u; i < L; ++i) s += infl[p * L + i].w * s_y[pl * L + i];
-                vec3 res = w * (s - targets[tf * pc.num_points + p].xyz);
-                for (uint r = 0u; r < 3u; ++r) s_jac[row0 + r * NC + group_col(g)] = res[r];
+                for (uint i = 0u; i < L; ++i) s += s_y[pl * L + i].w * s_y[pl * L + i].xyz;
+                blk[0] = w * (s - targets[tf * pc.num_points + p].xyz);
             } else if (((s_mask[pl] >> g) & 1u) != 0u) {
                 vec3 s = vec3(0.0);
                 float ws = 0.0;
                 for (uint i = 0u; i < L; ++i) {
-                    uint j = infl_joint[p * L + i];
-                    if (((joints[j].gmask >> g) & 1u) != 0u) {
-                        float wi = infl[p * L + i].w;
-                        s += wi * s_y[pl * L + i];
-                        ws += wi;
+                    if (((s_yg[pl * L + i] >> g) & 1u) != 0u) {
+                        vec4 y = s_y[pl * L + i];
+                        s += y.w * y.xyz;
+                        ws += y.w;
                     }
                 }
-                // The joint of group g: the one whose own group is g.
-                uint k = 0u;
-                for (uint j = 0u; j < NJ; ++j) if (joints[j].group == int(g)) k = j;
+                uint k = s_joint_of[g];
                 vec3 d = s - ws * s_c[k];
-                for (uint a = 0u; a < 3u; ++a) {
-                    vec3 col = w * cross(s_axes[k][a], d);
-                    for (uint r = 0u; r < 3u; ++r) s_jac[row0 + r * NC + group_col(g) + a] = col[r];
-                }
+                mat3 ax = s_axes[k];
+                blk = mat3(w * cross(ax[0], d), w * cross(ax[1], d), w * cross(ax[2], d));
             }
+            [[unroll]] for (uint r = 0u; r < 3u; ++r)
+                [[unroll]] for (uint a = 0u; a < 3u; ++a) s_jac[row0 + r * NC + a] = blk[a][r];
         }
         barrier();
-        // Reduction into this invocation's blocks.
+        // Reduction into this invocation's blocks. The block loop unrolls
+        // (no break), so acc is indexed by constants and stays in registers:
+        // a dynamically indexed array would live in memory, one gather per
+        // access on lavapipe.
         [[unroll]] for (uint qb = 0u; qb < QB; ++qb) {
             uint b = tid + 64u * qb;
-            if (b >= pc.num_blocks) break;
-            uint g1 = blocks[b] & 255u, g2 = blocks[b] >> 8;
-            uint c1 = group_col(g1), c2 = group_col(g2);
-            uint w1 = group_width(g1), w2 = group_width(g2);
-            for (uint pl = 0u; pl < np; ++pl) {
-                uint m = s_mask[pl];
-                if ((((m >> g1) & (m >> g2)) & 1u) == 0u) continue;
-                for (uint r = 0u; r < 3u; ++r) {
-                    uint row = pl * 3u * NC + r * NC;
-                    for (uint a = 0u; a < w1; ++a) {
-                        float ja = s_jac[row + c1 + a];
-                        for (uint bb = 0u; bb < w2; ++bb) acc[qb * 9u + a * 3u + bb] += ja * s_jac[row + c2 + bb];
+            if (b < pc.num_blocks) {
+                uint g1 = blocks[b] & 255u, g2 = blocks[b] >> 8;
+                uint c1 = 3u * g1, c2 = 3u * g2;
+                for (uint pl = 0u; pl < np; ++pl) {
+                    uint m = s_mask[pl];
+                    if ((((m >> g1) & (m >> g2)) & 1u) == 0u) continue;
+                    [[unroll]] for (uint r = 0u; r < 3u; ++r) {
+                        uint row = pl * 3u * NC + r * NC;
+                        vec3 ja = vec3(s_jac[row + c1], s_jac[row + c1 + 1u], s_jac[row + c1 + 2u]);
+                        vec3 jb = vec3(s_jac[row + c2], s_jac[row + c2 + 1u], s_jac[row + c2 + 2u]);
+                        [[unroll]] for (uint a = 0u; a < 3u; ++a)
+                            [[unroll]] for (uint bb = 0u; bb < 3u; ++bb) acc[qb * 9u + a * 3u + bb] += ja[a] * jb[bb];
                     }
                 }
             }
@@ -205,7 +211,8 @@ void main() {
     }
     [[unroll]] for (uint qb = 0u; qb < QB; ++qb) {
         uint b = tid + 64u * qb;
-        if (b >= pc.num_blocks) break;
-        for (uint e = 0u; e < 9u; ++e) outv[(f * pc.num_blocks + b) * 9u + e] = acc[qb * 9u + e];
+        if (b < pc.num_blocks) {
+            [[unroll]] for (uint e = 0u; e < 9u; ++e) outv[(f * pc.num_blocks + b) * 9u + e] = acc[qb * 9u + e];
+        }
     }
 }

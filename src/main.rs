@@ -161,6 +161,37 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Stage 2: fit the body mesh to a scaled OpenSim model's motions (shape
+    /// on the standing frame, then pose per frame on the device).
+    Fit {
+        /// Scaled OpenSim model (.osim).
+        #[arg(long)]
+        model: PathBuf,
+        /// IK motions (.mot) of the subject's trials.
+        #[arg(long, num_args = 1.., required = true)]
+        motion: Vec<PathBuf>,
+        /// Static trial (.trc) for the standing frame (default: the model's default pose).
+        #[arg(long = "static")]
+        static_trc: Option<PathBuf>,
+        /// Body model: `default` or an SMPL-X layout .npz.
+        #[arg(long, default_value = "default")]
+        body: String,
+        /// Marker layout (JSON, as written to OUT/layout.json) instead of automatic placement.
+        #[arg(long)]
+        layout: Option<PathBuf>,
+        /// LM iterations per frame.
+        #[arg(long, default_value_t = 10)]
+        iterations: usize,
+        /// Evaluate the normal equations on the CPU in f64 instead of the device.
+        #[arg(long)]
+        cpu: bool,
+        /// Also write every frame's fitted mesh (<trial>_mesh.npz).
+        #[arg(long)]
+        mesh: bool,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Derive motions from others (the method's data augmentation).
     Augment {
         #[command(subcommand)]
@@ -277,6 +308,18 @@ enum ModelCmd {
 
 #[derive(Subcommand)]
 enum BenchCmd {
+    /// Stage-2 pose fit: time against error at 1–10 iterations, device vs the f64 CPU.
+    Fit {
+        /// Body model (.npz) or `default`.
+        #[arg(long, default_value = "default")]
+        body: String,
+        /// Frames of the synthetic trial.
+        #[arg(long, default_value_t = 480)]
+        frames: usize,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Batched skinning: GPU vs the f64 CPU reference (and smplx on PyTorch if installed).
     Lbs {
         /// Frames per batch.
@@ -525,6 +568,41 @@ fn run(cli: Cli) -> odah::Result<()> {
             print!("{}", sel.table());
             eprintln!("wrote {}", out.join("selection.tsv").display());
         }
+        Cmd::Fit {
+            model,
+            motion,
+            static_trc,
+            body,
+            layout,
+            iterations,
+            cpu,
+            mesh,
+            out,
+        } => {
+            let args = odah::commands::fit::FitArgs {
+                model,
+                motions: motion,
+                static_trc,
+                body,
+                layout,
+                out: out.clone(),
+                cpu,
+                settings: odah::fit::FitSettings {
+                    iterations,
+                    ..Default::default()
+                },
+                mesh,
+                ctx,
+            };
+            let r = odah::commands::fit::run(&args)?;
+            println!(
+                "eq. 3 over {} trials: markers {:.1} mm, joint centres {:.1} mm; wrote {}",
+                r.trials.len(),
+                r.participant_marker_error_m * 1e3,
+                r.participant_joint_error_m * 1e3,
+                out.display()
+            );
+        }
         Cmd::Synth {
             skaters,
             trials,
@@ -607,6 +685,14 @@ fn run(cli: Cli) -> odah::Result<()> {
                     println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
                 } else {
                     print!("{}", report.table());
+                }
+            }
+            BenchCmd::Fit { body, frames, json } => {
+                let b = odah::commands::fit::bench(&body, frames, &ctx)?;
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&b).expect("serialisable"));
+                } else {
+                    print!("{}", odah::commands::fit::bench_table(&b));
                 }
             }
             BenchCmd::Fk {

@@ -82,7 +82,7 @@ impl<'a> GpuNormals<'a> {
         }
         let np = data.points.len();
         let l = data.points.iter().map(|p| p.len()).max().unwrap_or(1).max(1);
-        let nc = data.cols.len() + 1;
+        let nc = 3 * groups;
         let mut blocks = Vec::new();
         for g1 in 0..groups {
             for g2 in g1..groups {
@@ -93,9 +93,9 @@ impl<'a> GpuNormals<'a> {
         // Points per chunk: as many as fit the device's shared memory.
         let limit = ctx.properties.limits.max_compute_shared_memory_size as usize / 4;
         // mat3 and vec3 in shared memory are laid out with vec4 columns.
-        let fixed = nj * 28 + 64;
-        let per_point = 4 * l + 3 * nc + 1;
-        let ch = ((limit.saturating_sub(fixed)) / per_point).min(16);
+        let fixed = nj * 30 + 64;
+        let per_point = 5 * l + 3 * nc + 1;
+        let ch = ((limit.saturating_sub(fixed)) / per_point).min(32);
         if ch == 0 {
             return Err(Error::Gpu(format!(
                 "the device's {} bytes of shared memory are too few for the pose fit",
@@ -108,13 +108,13 @@ impl<'a> GpuNormals<'a> {
             .map(|j| data.cols.of_joint[j].map_or(-1, |c| (c / 3) as i32))
             .collect();
         let mut gmask = vec![0u32; nj];
-        for j in 0..nj {
+        for (j, gm) in gmask.iter_mut().enumerate() {
             let mut a = data.tree.anc[j];
             while a != 0 {
                 let k = a.trailing_zeros() as usize;
                 a &= a - 1;
                 if group_of[k] >= 0 {
-                    gmask[j] |= 1 << group_of[k];
+                    *gm |= 1 << group_of[k];
                 }
             }
         }

@@ -21,7 +21,7 @@
 
 pub mod gpu;
 pub mod layout;
-// pub mod output;
+pub mod output;
 pub mod points;
 pub mod shape;
 pub mod solver;

@@ -73,6 +73,7 @@ pub struct ShapeProblem<'a> {
 
 impl<'a> ShapeProblem<'a> {
     /// Sets up the problem; the shape directions are split out once.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         model: &'a BodyModel,
         res: &'a Resolved,

@@ -1,0 +1,237 @@
+//! Stage 2: every Jacobian against finite differences, the device pass
+//! against the f64 CPU reference, and the fit end to end on a synthetic
+//! skater.
+
+mod common;
+
+use odah::commands::fit::synthetic_trial;
+use odah::fit::layout::Resolved;
+use odah::fit::shape::ShapeProblem;
+use odah::fit::solver::{fit_frames, CpuNormals, DataNormals};
+use odah::fit::{self, gpu::GpuNormals, FitSettings, ShapeOptions, SkeletonFrames, TrialProblem};
+use odah::solve::NormalSource;
+use std::sync::OnceLock;
+
+struct Setup {
+    body: odah::body::BodyModel,
+    model: odah::skeleton::model::Model,
+    subject: fit::SubjectFit,
+    tp: TrialProblem,
+}
+
+/// One synthetic skater fitted once for all tests (the shape fit is the slow part).
+fn setup() -> &'static Setup {
+    static S: OnceLock<Setup> = OnceLock::new();
+    S.get_or_init(|| {
+        let (model, _, qs) = synthetic_trial(96, 240.0).unwrap();
+        let body = odah::body::default_body(&Default::default());
+        let stand = SkeletonFrames::new(&model, &[model.default_coordinates()]).unwrap();
+        let subject = fit::fit_subject(&body, &model, &stand, 0, &ShapeOptions::default()).unwrap();
+        let sk = SkeletonFrames::new(&model, &qs).unwrap();
+        let tp = TrialProblem::new(&body, &subject, &sk).unwrap();
+        Setup {
+            body,
+            model,
+            subject,
+            tp,
+        }
+    })
+}
+
+/// A point away from the first guess, so no derivative is evaluated at a
+/// special configuration.
+fn perturbed(x: &[f64], k: usize) -> Vec<f64> {
+    x.iter()
+        .enumerate()
+        .map(|(i, v)| v + 0.05 * (((i * 7919 + k * 104729) % 97) as f64 / 97.0 - 0.5))
+        .collect()
+}
+
+#[test]
+fn pose_jacobian_matches_central_differences() {
+    let s = setup();
+    let d = &s.tp.data;
+    let n = d.cols.len();
+    for f in [0, 40, 95] {
+        let x = perturbed(&s.tp.x0[f], f);
+        let (_, jac) = d.residuals(f, &x, true);
+        let m = jac.len() / n;
+        let h = 1e-6;
+        let mut worst: f64 = 0.0;
+        for c in 0..n {
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[c] += h;
+            xm[c] -= h;
+            let (rp, _) = d.residuals(f, &xp, false);
+            let (rm, _) = d.residuals(f, &xm, false);
+            for r in 0..m {
+                let fd = (rp[r] - rm[r]) / (2.0 * h);
+                worst = worst.max((fd - jac[r * n + c]).abs());
+            }
+        }
+        assert!(
+            worst < 1e-7,
+            "frame {f}: analytic vs central difference off by {worst:e}"
+        );
+    }
+}
+
+#[test]
+fn shape_jacobian_matches_central_differences() {
+    let s = setup();
+    let res = Resolved::new(&s.body, s.subject.layout.clone()).unwrap();
+    let stand = SkeletonFrames::new(&s.model, &[s.model.default_coordinates()]).unwrap();
+    let targets = stand.targets(&s.subject.layout, 0).unwrap();
+    let weights = res.weights();
+    let cols = s.tp.data.cols.clone();
+    let vol = fit::shape::VolumeTerm {
+        target: 0.07,
+        weight: 0.02,
+        faces: s.body.faces.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect(),
+    };
+    let prob = ShapeProblem::new(&s.body, &res, cols.clone(), targets, weights, 0.003, 0.002, Some(vol));
+    let mut x = cols.pack(&s.subject.static_theta, s.subject.static_t);
+    x.extend(s.subject.betas.iter().map(|b| b + 0.1));
+    let x = perturbed(&x, 3);
+    let nt = x.len();
+    let (_, jac) = prob.residuals(&x, true);
+    let m = jac.len() / nt;
+    let h = 1e-6;
+    let mut worst: f64 = 0.0;
+    for c in 0..nt {
+        let (mut xp, mut xm) = (x.clone(), x.clone());
+        xp[c] += h;
+        xm[c] -= h;
+        let (rp, _) = prob.residuals(&xp, false);
+        let (rm, _) = prob.residuals(&xm, false);
+        for r in 0..m {
+            let fd = (rp[r] - rm[r]) / (2.0 * h);
+            worst = worst.max((fd - jac[r * nt + c]).abs());
+        }
+    }
+    assert!(
+        worst < 1e-7,
+        "shape fit: analytic vs central difference off by {worst:e}"
+    );
+    // The normal equations are those of the residuals.
+    let mut p = prob;
+    let ne = p.normal_equations(&x).unwrap();
+    let c = p.cost(&x).unwrap();
+    assert!((ne.cost - c).abs() <= 1e-12 * c.max(1.0));
+}
+
+#[test]
+fn device_normal_equations_match_f64_and_repeat_bit_for_bit() {
+    let s = setup();
+    let ctx = common::gpu();
+    let d = &s.tp.data;
+    let frames: Vec<usize> = (0..d.targets.len()).collect();
+    let xs: Vec<Vec<f64>> = frames.iter().map(|&f| perturbed(&s.tp.x0[f], f)).collect();
+    let cpu = CpuNormals { data: d }.evaluate(&frames, &xs).unwrap();
+    let mut g = GpuNormals::new(&ctx, d, false).unwrap();
+    let a = g.evaluate(&frames, &xs).unwrap();
+    let b = g.evaluate(&frames, &xs).unwrap();
+    assert_eq!(a, b, "two device evaluations differ");
+    for (f, (c, g)) in cpu.iter().zip(&a).enumerate() {
+        let scale = c.jtj.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let dj = c.jtj.iter().zip(&g.jtj).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+        let gs = c.jtr.iter().map(|v| v.abs()).fold(0.0, f64::max);
+        let dr = c.jtr.iter().zip(&g.jtr).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+        assert!(dj <= 1e-5 * scale, "frame {f}: JᵀJ off by {dj:e} (of {scale:e})");
+        assert!(dr <= 1e-4 * gs.max(1e-6), "frame {f}: Jᵀr off by {dr:e} (of {gs:e})");
+        assert!(
+            (c.cost - g.cost).abs() <= 1e-5 * c.cost,
+            "frame {f}: cost {} vs {}",
+            c.cost,
+            g.cost
+        );
+    }
+    assert_eq!(ctx.validation_errors(), 0);
+}
+
+#[test]
+fn pose_fit_lowers_the_error_of_every_frame_and_device_agrees() {
+    let s = setup();
+    let tp = &s.tp;
+    let nm = tp.num_markers;
+    let st = FitSettings {
+        iterations: 6,
+        ..Default::default()
+    };
+    let d0 = tp.distances(&tp.x0);
+    let fits = fit_frames(
+        &mut CpuNormals { data: &tp.data },
+        &tp.data.cols,
+        tp.root,
+        tp.x0.clone(),
+        &st,
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let xs: Vec<Vec<f64>> = fits.iter().map(|f| f.x.clone()).collect();
+    let d1 = tp.distances(&xs);
+    let m0 = fit::mean(&fit::mean_per_point(&d0)[..nm]);
+    let m1 = fit::mean(&fit::mean_per_point(&d1)[..nm]);
+    assert!(m1 < 0.7 * m0, "eq. 3 {m0} → {m1}: the fit barely moved");
+    // No frame diverges: every marker within 6 cm, every frame better than its start.
+    for (f, (a, b)) in d0.iter().zip(&d1).enumerate() {
+        let worst = b[..nm].iter().cloned().fold(0.0, f64::max);
+        assert!(worst < 0.06, "frame {f}: a marker is {worst} m off");
+        assert!(fit::mean(&b[..nm]) < fit::mean(&a[..nm]), "frame {f} got worse");
+    }
+    // Regression guard on the figure the closing note reports (12 mm here).
+    assert!(m1 < 0.016, "mean marker error {m1} m");
+    let ctx = common::gpu();
+    let mut g = GpuNormals::new(&ctx, &tp.data, false).unwrap();
+    let gf = fit_frames(&mut g, &tp.data.cols, tp.root, tp.x0.clone(), &st, &mut |_, _| {}).unwrap();
+    let gx: Vec<Vec<f64>> = gf.iter().map(|f| f.x.clone()).collect();
+    let mg = fit::mean(&fit::mean_per_point(&tp.distances(&gx))[..nm]);
+    assert!((mg - m1).abs() < 2e-4, "device fit {mg} vs CPU {m1}");
+}
+
+#[test]
+fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
+    let s = setup();
+    let dir = std::env::temp_dir().join(format!("odah-fit-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    let osim = dir.join("skater.osim");
+    odah::formats::osim::write_osim(&s.model, &osim).unwrap();
+    let (_, times, qs) = synthetic_trial(24, 240.0).unwrap();
+    let mot = dir.join("T1.mot");
+    odah::ik::output::write_coordinates(
+        &mot,
+        &s.model,
+        times.iter().copied().zip(qs.iter().map(|q| q.as_slice())),
+    )
+    .unwrap();
+    let out = dir.join("fit");
+    let args = odah::commands::fit::FitArgs {
+        model: osim.clone(),
+        motions: vec![mot.clone()],
+        static_trc: None,
+        body: "default".into(),
+        layout: None,
+        out: out.clone(),
+        cpu: true,
+        settings: FitSettings::default(),
+        mesh: false,
+        ctx: Default::default(),
+    };
+    let r = odah::commands::fit::run(&args).unwrap();
+    assert_eq!(r.trials[0].poses.len(), 24);
+    for f in ["T1.npz", "fit.json", "layout.json", "spatial_errors.csv"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let csv = std::fs::read_to_string(out.join("spatial_errors.csv")).unwrap();
+    assert!(csv.starts_with("point,kind,T1,mean") && csv.contains("R_FLE,marker,"));
+    // The layout it wrote is accepted back.
+    let back = odah::fit::layout::Layout::load(&out.join("layout.json"), &s.body).unwrap();
+    assert_eq!(back.markers.len(), s.model.markers.len());
+    let bad = odah::commands::fit::FitArgs {
+        motions: vec![dir.join("missing.mot")],
+        ..args
+    };
+    let e = odah::commands::fit::run(&bad).unwrap_err().to_string();
+    assert!(e.contains("missing.mot"), "{e}");
+}
