@@ -24,6 +24,12 @@ layout(constant_id = 1) const uint L = 12u;    // influences per point (padded)
 layout(constant_id = 2) const uint CH = 16u;   // points per chunk in shared memory
 layout(constant_id = 3) const uint NC = 72u;   // columns: 3G (the residual's group padded to 3)
 layout(constant_id = 4) const uint QB = 5u;    // blocks per invocation: ceil(blocks / 64)
+// Array sizes as constants of their own (set by the host to the products
+// shown), because a specialisation-constant expression as an array length
+// is an OpSpecConstantOp that naga, the interface cross-check, cannot read.
+layout(constant_id = 5) const uint NACC = 45u;  // QB · 9
+layout(constant_id = 6) const uint NY = 192u;   // CH · L
+layout(constant_id = 7) const uint NJAC = 3456u; // CH · 3 · NC
 
 struct Joint {
     vec4 rest;      // rest joint (xyz)
@@ -52,6 +58,7 @@ layout(push_constant) uniform Push {
     uint num_points;
     uint num_groups;
     uint num_blocks;
+    uint param_stride;  // 3 NJ + 3 (pushed: a constant expression of NJ would be an OpSpecConstantOp)
 } pc;
 
 shared mat3 s_rot[NJ];
@@ -59,9 +66,9 @@ shared mat3 s_axes[NJ];
 shared vec3 s_c[NJ];
 shared uint s_gmask[NJ];
 shared uint s_joint_of[32];      // joint of each column group
-shared vec4 s_y[CH * L];         // posed influence (xyz) and its weight
-shared uint s_yg[CH * L];        // groups above the influence's joint
-shared float s_jac[CH * 3u * NC];
+shared vec4 s_y[NY];         // posed influence (xyz) and its weight
+shared uint s_yg[NY];        // groups above the influence's joint
+shared float s_jac[NJAC];
 shared uint s_mask[CH];
 
 mat3 skew(vec3 r) {
@@ -102,7 +109,8 @@ void main() {
     uint f = gl_WorkGroupID.x;
     if (f >= pc.num_frames) return;
     uint tid = gl_LocalInvocationID.x;
-    uint pbase = f * (3u * NJ + 3u);
+    uint pbase = f * pc.param_stride;
+    uint tofs = pc.param_stride - 3u;
     uint tf = frame_of[f];
 
     // Local rotations and left Jacobians, one joint per invocation.
@@ -133,10 +141,10 @@ void main() {
         if (p >= 0) s_axes[j] = s_rot[p] * s_axes[j];
     }
     barrier();
-    vec3 t = vec3(params[pbase + 3u * NJ], params[pbase + 3u * NJ + 1u], params[pbase + 3u * NJ + 2u]);
+    vec3 t = vec3(params[pbase + tofs], params[pbase + tofs + 1u], params[pbase + tofs + 2u]);
 
-    float acc[QB * 9u];
-    [[unroll]] for (uint i = 0u; i < QB * 9u; ++i) acc[i] = 0.0;
+    float acc[NACC];
+    [[unroll]] for (uint i = 0u; i < NACC; ++i) acc[i] = 0.0;
 
     uint ng = pc.num_groups;
     for (uint c0 = 0u; c0 < pc.num_points; c0 += CH) {

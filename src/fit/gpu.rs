@@ -17,7 +17,7 @@ use gpu_allocator::MemoryLocation;
 pub const DECL: PassDecl = PassDecl {
     shader: "fit_normals.comp",
     bindings: &[ro(0), ro(1), ro(2), ro(3), ro(4), ro(5), ro(6), ro(7), rw(8)],
-    push_constant_size: 16,
+    push_constant_size: 20,
     local_size_x: 64,
 };
 
@@ -28,6 +28,7 @@ struct Push {
     num_points: u32,
     num_groups: u32,
     num_blocks: u32,
+    param_stride: u32,
 }
 
 #[repr(C)]
@@ -102,7 +103,8 @@ impl<'a> GpuNormals<'a> {
                 limit * 4
             )));
         }
-        let pipe = ComputePipeline::specialized(ctx, DECL, &[nj as u32, l as u32, ch as u32, nc as u32, qb as u32])?;
+        let spec = [nj, l, ch, nc, qb, qb * 9, ch * l, ch * 3 * nc].map(|v| v as u32);
+        let pipe = ComputePipeline::specialized(ctx, DECL, &spec)?;
         // Subject data.
         let group_of: Vec<i32> = (0..nj)
             .map(|j| data.cols.of_joint[j].map_or(-1, |c| (c / 3) as i32))
@@ -222,6 +224,7 @@ impl<'a> GpuNormals<'a> {
             num_points: self.data.points.len() as u32,
             num_groups: self.groups as u32,
             num_blocks: self.blocks.len() as u32,
+            param_stride: (3 * nj + 3) as u32,
         };
         let mut timer = Timer::new(self.ctx, 2)?;
         let profile = self.profile;

@@ -630,7 +630,8 @@ mod tests {
                 b.kind != super::super::shaders::BindingKind::Storage
                     && b.kind != super::super::shaders::BindingKind::Uniform
             });
-            assert_eq!(r.naga_checked, !texel, "{name}");
+            let spec_sized = super::super::shaders::spec_sized_arrays(super::super::shaders::spirv(name).unwrap());
+            assert_eq!(r.naga_checked, !texel && !spec_sized, "{name}");
         }
     }
 

@@ -126,7 +126,8 @@ pub fn reflect(name: &str) -> Result<Reflected> {
     let bytes = spirv(name)?;
     let mut r = scan(bytes).map_err(|m| Error::Gpu(format!("{name}: {m}")))?;
     r.bindings.sort_by_key(|b| b.binding);
-    if let Ok(module) = naga::front::spv::parse_u8_slice(bytes, &naga::front::spv::Options::default()) {
+    let parsed = naga::front::spv::parse_u8_slice(bytes, &naga::front::spv::Options::default());
+    if let Ok(module) = &parsed {
         let mut pc = 0;
         for (_, var) in module.global_variables.iter() {
             if var.space == naga::AddressSpace::Immediate {
@@ -149,12 +150,42 @@ pub fn reflect(name: &str) -> Result<Reflected> {
         .bindings
         .iter()
         .any(|b| matches!(b.kind, BindingKind::Texel | BindingKind::StorageTexel))
+        && !spec_sized_arrays(bytes)
     {
+        let why = parsed.err().map(|e| e.to_string()).unwrap_or_default();
         return Err(Error::Gpu(format!(
-            "naga cannot parse {name}, which uses no texel buffers"
+            "naga cannot parse {name}, which uses no texel buffers: {why}"
         )));
     }
     Ok(r)
+}
+
+/// Whether an array type's length is a specialisation constant (shared
+/// memory sized per model, as fit_normals.comp does): naga rejects those
+/// modules ("invalid array size"), so they are checked by the scan alone.
+pub fn spec_sized_arrays(bytes: &[u8]) -> bool {
+    const OP_SPEC_CONSTANT: u32 = 50;
+    const OP_TYPE_ARRAY: u32 = 28;
+    let words: Vec<u32> = bytes
+        .chunks_exact(4)
+        .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    let mut spec = std::collections::HashSet::new();
+    let mut i = 5;
+    while i < words.len() {
+        let (count, op) = ((words[i] >> 16) as usize, words[i] & 0xffff);
+        if count == 0 || i + count > words.len() {
+            break;
+        }
+        if op == OP_SPEC_CONSTANT && count >= 3 {
+            spec.insert(words[i + 2]);
+        }
+        if op == OP_TYPE_ARRAY && count >= 4 && spec.contains(&words[i + 3]) {
+            return true;
+        }
+        i += count;
+    }
+    false
 }
 
 /// The interface of a module, read from its SPIR-V words.
