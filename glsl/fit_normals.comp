@@ -29,7 +29,7 @@ layout(constant_id = 4) const uint QB = 5u;    // blocks per invocation: ceil(bl
 // is an OpSpecConstantOp that naga, the interface cross-check, cannot read.
 layout(constant_id = 5) const uint NACC = 45u;  // QB · 9
 layout(constant_id = 6) const uint NY = 192u;   // CH · L
-layout(constant_id = 7) const uint NJAC = 3456u; // CH · 3 · NC
+layout(constant_id = 7) const uint NJAC = 1152u; // CH · 3 · G (one vec4 per row and group)
 
 struct Joint {
     vec4 rest;      // rest joint (xyz)
@@ -52,6 +52,11 @@ layout(std430, set = 0, binding = 5) readonly buffer Points { PointInfo point_in
 layout(std430, set = 0, binding = 6) readonly buffer Joints { Joint joints[]; };      // [NJ]
 layout(std430, set = 0, binding = 7) readonly buffer Blocks { uint blocks[]; };       // [B]: g1 | g2 << 8
 layout(std430, set = 0, binding = 8) writeonly buffer Out { float outv[]; };          // [F][B][9]
+// Which points of each chunk touch each block (fixed per subject, so built
+// once on the host): offsets [chunks · B + 1], then chunk-local point
+// indices; from pairs_base, the (point, group) pairs of each chunk a point
+// touches: offsets [chunks + 1], then pl | g << 8.
+layout(std430, set = 0, binding = 9) readonly buffer Lists { uint lists[]; };
 
 layout(push_constant) uniform Push {
     uint num_frames;
@@ -59,6 +64,7 @@ layout(push_constant) uniform Push {
     uint num_groups;
     uint num_blocks;
     uint param_stride;  // 3 NJ + 3 (pushed: a constant expression of NJ would be an OpSpecConstantOp)
+    uint pairs_base;    // where the (point, group) lists start in `lists`
 } pc;
 
 shared mat3 s_rot[NJ];
@@ -68,7 +74,7 @@ shared uint s_gmask[NJ];
 shared uint s_joint_of[32];      // joint of each column group
 shared vec4 s_y[NY];         // posed influence (xyz) and its weight
 shared uint s_yg[NY];        // groups above the influence's joint
-shared float s_jac[NJAC];
+shared vec4 s_jac[NJAC];      // [point][row][group]: the group's 3 columns (w unused)
 shared uint s_mask[CH];
 
 mat3 skew(vec3 r) {
@@ -159,22 +165,27 @@ void main() {
         }
         for (uint q = tid; q < np; q += 64u) s_mask[q] = point_info[c0 + q].mask;
         barrier();
-        // Jacobian rows and residuals, one (point, group) per invocation.
+        // Jacobian rows and residuals, one (point, group) per invocation, for
+        // the groups the point touches only: the reduction reads no others.
         // Every group is three columns wide; the residual's group carries r
-        // in its first column and zeros, so all blocks are 3×3.
-        for (uint q = tid; q < np * ng; q += 64u) {
-            uint pl = q / ng, g = q % ng;
+        // in its first column, so all blocks are 3×3.
+        uint chunk = c0 / CH;
+        uint q0 = lists[pc.pairs_base + chunk], q1 = lists[pc.pairs_base + chunk + 1u];
+        for (uint q = q0 + tid; q < q1; q += 64u) {
+            uint pair = lists[q];
+            uint pl = pair & 255u, g = pair >> 8;
             uint p = c0 + pl;
             float w = point_info[p].w;
-            uint row0 = pl * 3u * NC + 3u * g;
-            mat3 blk = mat3(0.0);   // blk[a] = column a of the group
+            uint row0 = pl * 3u * ng + g;
+            mat3 blk;   // blk[a] = column a of the group
             if (g == 0u) {
                 blk = mat3(w);
             } else if (g + 1u == ng) {
                 vec3 s = t;
                 for (uint i = 0u; i < L; ++i) s += s_y[pl * L + i].w * s_y[pl * L + i].xyz;
+                blk = mat3(0.0);
                 blk[0] = w * (s - targets[tf * pc.num_points + p].xyz);
-            } else if (((s_mask[pl] >> g) & 1u) != 0u) {
+            } else {
                 vec3 s = vec3(0.0);
                 float ws = 0.0;
                 for (uint i = 0u; i < L; ++i) {
@@ -189,26 +200,26 @@ void main() {
                 mat3 ax = s_axes[k];
                 blk = mat3(w * cross(ax[0], d), w * cross(ax[1], d), w * cross(ax[2], d));
             }
-            [[unroll]] for (uint r = 0u; r < 3u; ++r)
-                [[unroll]] for (uint a = 0u; a < 3u; ++a) s_jac[row0 + r * NC + a] = blk[a][r];
+            [[unroll]] for (uint r = 0u; r < 3u; ++r) s_jac[row0 + r * ng] = vec4(blk[0][r], blk[1][r], blk[2][r], 0.0);
         }
         barrier();
-        // Reduction into this invocation's blocks. The block loop unrolls
-        // (no break), so acc is indexed by constants and stays in registers:
-        // a dynamically indexed array would live in memory, one gather per
-        // access on lavapipe.
+        // Reduction into this invocation's blocks, over the points that
+        // touch each (a list per chunk and block: no mask tests, no idle
+        // iterations). The block loop unrolls (no break), so acc is indexed
+        // by constants and stays in registers: a dynamically indexed array
+        // would live in memory, one gather per access on lavapipe.
         [[unroll]] for (uint qb = 0u; qb < QB; ++qb) {
             uint b = tid + 64u * qb;
             if (b < pc.num_blocks) {
                 uint g1 = blocks[b] & 255u, g2 = blocks[b] >> 8;
-                uint c1 = 3u * g1, c2 = 3u * g2;
-                for (uint pl = 0u; pl < np; ++pl) {
-                    uint m = s_mask[pl];
-                    if ((((m >> g1) & (m >> g2)) & 1u) == 0u) continue;
+                uint o = chunk * pc.num_blocks + b;
+                uint l0 = lists[o], l1 = lists[o + 1u];
+                for (uint li = l0; li < l1; ++li) {
+                    uint pl = lists[li];
                     [[unroll]] for (uint r = 0u; r < 3u; ++r) {
-                        uint row = pl * 3u * NC + r * NC;
-                        vec3 ja = vec3(s_jac[row + c1], s_jac[row + c1 + 1u], s_jac[row + c1 + 2u]);
-                        vec3 jb = vec3(s_jac[row + c2], s_jac[row + c2 + 1u], s_jac[row + c2 + 2u]);
+                        uint row = (pl * 3u + r) * ng;
+                        vec3 ja = s_jac[row + g1].xyz;
+                        vec3 jb = s_jac[row + g2].xyz;
                         [[unroll]] for (uint a = 0u; a < 3u; ++a)
                             [[unroll]] for (uint bb = 0u; bb < 3u; ++bb) acc[qb * 9u + a * 3u + bb] += ja[a] * jb[bb];
                     }

@@ -100,10 +100,23 @@ pub fn solve_trial(
     s: &FitSettings,
     progress: &mut dyn FnMut(usize, &[Vec<f64>]),
 ) -> Result<(Vec<Vec<f64>>, usize, f64)> {
+    let (xs, conv, secs, _) = solve_trial_profiled(ctx, tp, s, false, progress)?;
+    Ok((xs, conv, secs))
+}
+
+/// [`solve_trial`], also returning the device milliseconds of the pass
+/// (timestamps; empty on the CPU or without `profile`).
+pub fn solve_trial_profiled(
+    ctx: Option<&Context>,
+    tp: &TrialProblem,
+    s: &FitSettings,
+    profile: bool,
+    progress: &mut dyn FnMut(usize, &[Vec<f64>]),
+) -> Result<(Vec<Vec<f64>>, usize, f64, Vec<f64>)> {
     let t0 = std::time::Instant::now();
     let mut cpu = CpuNormals { data: &tp.data };
     let mut gpu = match ctx {
-        Some(c) => Some(GpuNormals::new(c, &tp.data, false)?),
+        Some(c) => Some(GpuNormals::new(c, &tp.data, profile)?),
         None => None,
     };
     let ev: &mut dyn DataNormals = match gpu.as_mut() {
@@ -111,12 +124,10 @@ pub fn solve_trial(
         None => &mut cpu,
     };
     let fits = fit_frames(ev, &tp.data.cols, tp.root, tp.x0.clone(), s, progress)?;
+    let secs = t0.elapsed().as_secs_f64();
     let conv = fits.iter().filter(|f| f.converged).count();
-    Ok((
-        fits.into_iter().map(|f| f.x).collect(),
-        conv,
-        t0.elapsed().as_secs_f64(),
-    ))
+    let ms = gpu.map(|g| g.device_ms).unwrap_or_default();
+    Ok((fits.into_iter().map(|f| f.x).collect(), conv, secs, ms))
 }
 
 /// `odah fit`.
@@ -251,6 +262,9 @@ pub struct CurvePoint {
     pub seconds_per_frame: f64,
     /// Frames per second.
     pub frames_per_second: f64,
+    /// Device time of the normal-equation pass per frame and evaluation
+    /// (timestamps; 0 on the CPU).
+    pub pass_us_per_frame: f64,
     /// Eq. 3 over markers (m).
     pub marker_error_m: f64,
     /// The same over joint centres (m).
@@ -317,9 +331,14 @@ pub fn bench(body: &str, frames: usize, ctx: &ContextOptions) -> Result<FitBench
                 iterations: it,
                 ..Default::default()
             };
-            let (xs, _, secs) = solve_trial(dev, &tp, &s, &mut |_, _| {})?;
+            let (xs, _, secs, ms) = solve_trial_profiled(dev, &tp, &s, true, &mut |_, _| {})?;
             let (em, ej) = err(&xs);
             curves[ci].push(CurvePoint {
+                pass_us_per_frame: if ms.is_empty() {
+                    0.0
+                } else {
+                    1e3 * ms.iter().sum::<f64>() / (ms.len() * frames) as f64
+                },
                 iterations: it,
                 seconds_per_frame: secs / frames as f64,
                 frames_per_second: frames as f64 / secs,
@@ -348,7 +367,7 @@ pub fn bench_table(b: &FitBench) -> String {
     let mut s = format!(
         "pose fit on {} ({}; body {} vertices, {} parameters and {} points per frame)\n\
          shape fit {:.2} s; first guess: markers {:.1} mm, joints {:.1} mm\n\
-         {:>5}  {:>12} {:>10} {:>10}   {:>12} {:>10} {:>10}\n",
+         {:>5}  {:>12} {:>8} {:>10} {:>10}   {:>12} {:>10} {:>10}\n",
         b.device,
         b.input,
         b.body_vertices,
@@ -359,6 +378,7 @@ pub fn bench_table(b: &FitBench) -> String {
         b.start_error_m[1] * 1e3,
         "iters",
         "GPU frames/s",
+        "pass µs",
         "marker mm",
         "joint mm",
         "CPU frames/s",
@@ -367,9 +387,10 @@ pub fn bench_table(b: &FitBench) -> String {
     );
     for (g, c) in b.gpu.iter().zip(&b.cpu) {
         s += &format!(
-            "{:>5}  {:>12.0} {:>10.2} {:>10.2}   {:>12.0} {:>10.2} {:>10.2}\n",
+            "{:>5}  {:>12.0} {:>8.1} {:>10.2} {:>10.2}   {:>12.0} {:>10.2} {:>10.2}\n",
             g.iterations,
             g.frames_per_second,
+            g.pass_us_per_frame,
             g.marker_error_m * 1e3,
             g.joint_error_m * 1e3,
             c.frames_per_second,

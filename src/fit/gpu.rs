@@ -16,8 +16,8 @@ use gpu_allocator::MemoryLocation;
 /// The interface of the pass, checked against the SPIR-V by a test.
 pub const DECL: PassDecl = PassDecl {
     shader: "fit_normals.comp",
-    bindings: &[ro(0), ro(1), ro(2), ro(3), ro(4), ro(5), ro(6), ro(7), rw(8)],
-    push_constant_size: 20,
+    bindings: &[ro(0), ro(1), ro(2), ro(3), ro(4), ro(5), ro(6), ro(7), rw(8), ro(9)],
+    push_constant_size: 24,
     local_size_x: 64,
 };
 
@@ -29,6 +29,7 @@ struct Push {
     num_groups: u32,
     num_blocks: u32,
     param_stride: u32,
+    pairs_base: u32,
 }
 
 #[repr(C)]
@@ -59,6 +60,7 @@ pub struct GpuNormals<'a> {
     pipe: ComputePipeline,
     blocks: Vec<(usize, usize)>,
     groups: usize,
+    pairs_base: usize,
     num_joints: usize,
     inputs: Vec<Buffer>,
     params: Buffer,
@@ -95,7 +97,7 @@ impl<'a> GpuNormals<'a> {
         let limit = ctx.properties.limits.max_compute_shared_memory_size as usize / 4;
         // mat3 and vec3 in shared memory are laid out with vec4 columns.
         let fixed = nj * 30 + 64;
-        let per_point = 5 * l + 3 * nc + 1;
+        let per_point = 5 * l + 12 * groups + 1;
         let ch = ((limit.saturating_sub(fixed)) / per_point).min(32);
         if ch == 0 {
             return Err(Error::Gpu(format!(
@@ -103,7 +105,7 @@ impl<'a> GpuNormals<'a> {
                 limit * 4
             )));
         }
-        let spec = [nj, l, ch, nc, qb, qb * 9, ch * l, ch * 3 * nc].map(|v| v as u32);
+        let spec = [nj, l, ch, nc, qb, qb * 9, ch * l, ch * 3 * groups].map(|v| v as u32);
         let pipe = ComputePipeline::specialized(ctx, DECL, &spec)?;
         // Subject data.
         let group_of: Vec<i32> = (0..nj)
@@ -154,6 +156,39 @@ impl<'a> GpuNormals<'a> {
             targets.extend(fr.iter().map(|t| [t.x as f32, t.y as f32, t.z as f32, 0.0]));
         }
         let blocks_u: Vec<u32> = blocks.iter().map(|&(a, b)| (a | b << 8) as u32).collect();
+        // Per chunk and block, the chunk's points that touch the block.
+        let chunks = np.div_ceil(ch);
+        let mut offsets = Vec::with_capacity(chunks * blocks.len() + 1);
+        let mut entries = Vec::new();
+        let head = (chunks * blocks.len() + 1) as u32;
+        for c in 0..chunks {
+            for &(g1, g2) in &blocks {
+                offsets.push(head + entries.len() as u32);
+                for (pl, pt) in points[c * ch..(np).min((c + 1) * ch)].iter().enumerate() {
+                    if (pt.mask >> g1) & (pt.mask >> g2) & 1 == 1 {
+                        entries.push(pl as u32);
+                    }
+                }
+            }
+        }
+        offsets.push(head + entries.len() as u32);
+        offsets.extend(entries);
+        // Per chunk, the (point, group) pairs a point touches.
+        let pairs_base = offsets.len();
+        let mut pairs = Vec::new();
+        let phead = (pairs_base + chunks + 1) as u32;
+        for c in 0..chunks {
+            offsets.push(phead + pairs.len() as u32);
+            for (pl, pt) in points[c * ch..np.min((c + 1) * ch)].iter().enumerate() {
+                for g in 0..groups {
+                    if (pt.mask >> g) & 1 == 1 {
+                        pairs.push((pl | g << 8) as u32);
+                    }
+                }
+            }
+        }
+        offsets.push(phead + pairs.len() as u32);
+        offsets.extend(pairs);
         let bufs = vec![
             Buffer::from_slice(ctx, "fit_targets", &targets)?,
             Buffer::from_slice(ctx, "fit_influences", &infl)?,
@@ -161,6 +196,7 @@ impl<'a> GpuNormals<'a> {
             Buffer::from_slice(ctx, "fit_points", &points)?,
             Buffer::from_slice(ctx, "fit_joints", &joints)?,
             Buffer::from_slice(ctx, "fit_blocks", &blocks_u)?,
+            Buffer::from_slice(ctx, "fit_block_points", &offsets)?,
         ];
         let batch = MAX_BATCH.min(data.targets.len().max(1));
         let up = vk::BufferUsageFlags::STORAGE_BUFFER;
@@ -184,6 +220,7 @@ impl<'a> GpuNormals<'a> {
             data,
             pipe,
             groups,
+            pairs_base,
             num_joints: nj,
             inputs: bufs,
             blocks,
@@ -218,6 +255,7 @@ impl<'a> GpuNormals<'a> {
             &b[4],
             &b[5],
             &self.out,
+            &b[6],
         ])?;
         let push = Push {
             num_frames: f as u32,
@@ -225,6 +263,7 @@ impl<'a> GpuNormals<'a> {
             num_groups: self.groups as u32,
             num_blocks: self.blocks.len() as u32,
             param_stride: (3 * nj + 3) as u32,
+            pairs_base: self.pairs_base as u32,
         };
         let mut timer = Timer::new(self.ctx, 2)?;
         let profile = self.profile;

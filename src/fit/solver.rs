@@ -187,9 +187,17 @@ fn add_priors(ne: &mut NormalEquations, x: &[f64], bar: &[f64], cols: &Columns, 
 }
 
 fn prior_cost(x: &[f64], bar: &[f64], cols: &Columns, root: usize, s: &FitSettings) -> f64 {
-    let mut ne = NormalEquations::zeros(cols.len());
-    add_priors(&mut ne, x, bar, cols, root, s);
-    ne.cost
+    let (lp, lt) = (s.pose_prior * s.pose_prior, s.temporal * s.temporal);
+    let mut c = 0.0;
+    for (i, &j) in cols.free.iter().enumerate() {
+        for k in 3 + 3 * i..6 + 3 * i {
+            if j != root {
+                c += lp * x[k] * x[k];
+            }
+            c += lt * (x[k] - bar[k]) * (x[k] - bar[k]);
+        }
+    }
+    c
 }
 
 /// Fits all frames from `x0`, calling `progress(iteration, xs)` after every
