@@ -92,27 +92,29 @@ fn stem(p: &Path) -> String {
         .unwrap_or_else(|| "trial".into())
 }
 
-/// Runs the pose fit of one trial with the chosen evaluator; returns the
-/// solutions, converged count and seconds.
-pub fn solve_trial(
-    ctx: Option<&Context>,
-    tp: &TrialProblem,
-    s: &FitSettings,
-    progress: &mut dyn FnMut(usize, &[Vec<f64>]),
-) -> Result<(Vec<Vec<f64>>, usize, f64)> {
-    let (xs, conv, secs, _) = solve_trial_profiled(ctx, tp, s, false, progress)?;
-    Ok((xs, conv, secs))
+/// What one trial's pose fit produced.
+#[derive(Debug, Clone)]
+pub struct TrialSolve {
+    /// Parameters per frame.
+    pub xs: Vec<Vec<f64>>,
+    /// Frames whose solve met a tolerance within the budget.
+    pub converged: usize,
+    /// Wall seconds of the pose fit.
+    pub seconds: f64,
+    /// Device milliseconds of each normal-equation pass (timestamps; empty
+    /// on the CPU or without profiling).
+    pub device_ms: Vec<f64>,
 }
 
-/// [`solve_trial`], also returning the device milliseconds of the pass
-/// (timestamps; empty on the CPU or without `profile`).
-pub fn solve_trial_profiled(
+/// Runs the pose fit of one trial on the device (`ctx`) or, without one,
+/// on the CPU in f64.
+pub fn solve_trial(
     ctx: Option<&Context>,
     tp: &TrialProblem,
     s: &FitSettings,
     profile: bool,
     progress: &mut dyn FnMut(usize, &[Vec<f64>]),
-) -> Result<(Vec<Vec<f64>>, usize, f64, Vec<f64>)> {
+) -> Result<TrialSolve> {
     let t0 = std::time::Instant::now();
     let mut cpu = CpuNormals { data: &tp.data };
     let mut gpu = match ctx {
@@ -124,10 +126,13 @@ pub fn solve_trial_profiled(
         None => &mut cpu,
     };
     let fits = fit_frames(ev, &tp.data.cols, tp.root, tp.x0.clone(), s, progress)?;
-    let secs = t0.elapsed().as_secs_f64();
-    let conv = fits.iter().filter(|f| f.converged).count();
-    let ms = gpu.map(|g| g.device_ms).unwrap_or_default();
-    Ok((fits.into_iter().map(|f| f.x).collect(), conv, secs, ms))
+    let seconds = t0.elapsed().as_secs_f64();
+    Ok(TrialSolve {
+        converged: fits.iter().filter(|f| f.converged).count(),
+        xs: fits.into_iter().map(|f| f.x).collect(),
+        seconds,
+        device_ms: gpu.map(|g| g.device_ms).unwrap_or_default(),
+    })
 }
 
 /// `odah fit`.
@@ -159,7 +164,8 @@ pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
             crate::skeleton::cli::motion_to_coordinates(&model, &st).map_err(|e| Error::format(m, e.to_string()))?;
         let sk = SkeletonFrames::new(&model, &qs)?;
         let tp = TrialProblem::new(&body, &subject, &sk)?;
-        let (xs, conv, secs) = solve_trial(ctx.as_ref(), &tp, &args.settings, &mut |_, _| {})?;
+        let sol = solve_trial(ctx.as_ref(), &tp, &args.settings, false, &mut |_, _| {})?;
+        let (xs, conv, secs) = (sol.xs, sol.converged, sol.seconds);
         let (poses, transl) = tp.unpack(&xs);
         let d = tp.distances(&xs);
         let t = TrialOutput::new(&stem(m), times, poses, transl, &subject.layout, &d, conv, secs);
@@ -324,6 +330,7 @@ pub fn bench(body: &str, frames: usize, ctx: &ContextOptions) -> Result<FitBench
                 iterations: 1,
                 ..Default::default()
             },
+            false,
             &mut |_, _| {},
         )?;
         for it in [1usize, 2, 3, 5, 10] {
@@ -331,7 +338,8 @@ pub fn bench(body: &str, frames: usize, ctx: &ContextOptions) -> Result<FitBench
                 iterations: it,
                 ..Default::default()
             };
-            let (xs, _, secs, ms) = solve_trial_profiled(dev, &tp, &s, true, &mut |_, _| {})?;
+            let sol = solve_trial(dev, &tp, &s, true, &mut |_, _| {})?;
+            let (xs, secs, ms) = (sol.xs, sol.seconds, sol.device_ms);
             let (em, ej) = err(&xs);
             curves[ci].push(CurvePoint {
                 pass_us_per_frame: if ms.is_empty() {
