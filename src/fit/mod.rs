@@ -260,6 +260,61 @@ fn segment_joints(body: &BodyModel, names: &[String], osim: &Model, l: &Layout, 
     out
 }
 
+/// λ_pose of the joints-only alignment (m per radian).
+const ALIGN_POSE_PRIOR: f64 = 0.03;
+
+/// Limb bones whose direction the first guess takes from the OpenSim joint
+/// centres: (joint, the joint at the bone's far end).
+const SWING: [(&str, &str); 8] = [
+    ("right_hip", "right_knee"),
+    ("left_hip", "left_knee"),
+    ("right_knee", "right_ankle"),
+    ("left_knee", "left_ankle"),
+    ("right_shoulder", "right_elbow"),
+    ("left_shoulder", "left_elbow"),
+    ("right_elbow", "right_wrist"),
+    ("left_elbow", "left_wrist"),
+];
+
+/// Turns the limbs of the first guess (rest pose, root aligned) along the
+/// OpenSim bones by the smallest rotations. From the T-pose the arms must
+/// come down about 80°; left to the solver, the collar and shoulder can
+/// share that in a twisted minimum (observed: collars −100°, shoulders
+/// +120°), which the pose prior is too weak to prevent.
+fn swing_limbs(
+    body: &BodyModel,
+    names: &[String],
+    l: &Layout,
+    sk: &SkeletonFrames,
+    f: usize,
+    rest: &Shaped,
+    theta: &mut [DVec3],
+) {
+    let centre = |body_joint: &str| -> Option<DVec3> {
+        let jc = l.joints.iter().find(|j| j.body == body_joint)?;
+        let i = sk.joint_names.iter().position(|n| n == &jc.opensim)?;
+        Some(sk.centres[f][i])
+    };
+    let index = |n: &str| names.iter().position(|x| x == n);
+    for (a, b) in SWING {
+        let (Some(ja), Some(jb), Some(ca), Some(cb)) = (index(a), index(b), centre(a), centre(b)) else {
+            continue;
+        };
+        let tree = match points::Tree::new(&body.parents) {
+            Ok(t) => t,
+            Err(_) => return,
+        };
+        let fr = joint_frames(&tree, &rest.joints, theta);
+        let parent_rot = body.parents[ja].map_or(DMat3::IDENTITY, |p| fr.rot[p]);
+        let bone = (rest.joints[jb] - rest.joints[ja]).normalize_or_zero();
+        let want = (parent_rot.transpose() * (cb - ca)).normalize_or_zero();
+        if bone == DVec3::ZERO || want == DVec3::ZERO {
+            continue;
+        }
+        theta[ja] = log_rotation(DMat3::from_quat(DQuat::from_rotation_arc(bone, want)));
+    }
+}
+
 /// Fits shape and places markers on the standing frame `f` of `sk`.
 pub fn fit_subject(
     body: &BodyModel,
@@ -311,52 +366,60 @@ pub fn fit_subject(
         DVec3::from(sk.bodies[f][pelvis].p)
     };
     let mut t = anchor - rest.joints[root];
+    swing_limbs(body, &names, &base, sk, f, &rest, &mut theta);
     let mut betas = vec![0.0; body.num_betas];
 
-    let solve_stage =
-        |layout: &Layout, theta: &mut Vec<DVec3>, t: &mut DVec3, betas: &mut Vec<f64>| -> Result<Vec<f64>> {
-            let res = Resolved::new(body, layout.clone())?;
-            let free = effective(&res, &held);
-            let cols = Columns::new(body.num_joints, &free);
-            let targets = sk.targets(layout, f)?;
-            let weights = res.weights();
-            let mut prob = ShapeProblem::new(
-                body,
-                &res,
-                cols.clone(),
-                targets,
-                weights,
-                opts.beta_prior,
-                opts.pose_prior,
-                volume.clone(),
-            );
-            prob.held = theta.clone();
-            let mut x0 = cols.pack(theta, *t);
-            x0.extend_from_slice(betas);
-            let n = x0.len();
-            let st = LmSettings {
-                max_iterations: 200,
-                initial_lambda: 1e-2,
-                step_tolerance: 1e-10,
-                cost_tolerance: 1e-12,
-                gradient_tolerance: 1e-14,
-            };
-            let rep = solve::solve(&mut prob, x0, &Bounds::unbounded(n), &st)?;
-            let nc = cols.len();
-            let (th, tt) = cols.unpack(&rep.x[..nc], theta);
-            *theta = th;
-            *t = tt;
-            betas.copy_from_slice(&rep.x[nc..]);
-            // Unweighted distances at the solution.
-            let subj = Shaped::new(body, betas);
-            let pts = res.subject_points(&subj);
-            let fr = joint_frames(&res.tree, &subj.joints, theta);
-            let (p, _) = points::posed_points(&res.tree, &fr, &pts, *t, None);
-            Ok(p.iter().zip(&prob.targets).map(|(a, b)| (*a - *b).length()).collect())
+    let solve_stage = |layout: &Layout,
+                       pose_prior: f64,
+                       theta: &mut Vec<DVec3>,
+                       t: &mut DVec3,
+                       betas: &mut Vec<f64>|
+     -> Result<Vec<f64>> {
+        let res = Resolved::new(body, layout.clone())?;
+        let free = effective(&res, &held);
+        let cols = Columns::new(body.num_joints, &free);
+        let targets = sk.targets(layout, f)?;
+        let weights = res.weights();
+        let mut prob = ShapeProblem::new(
+            body,
+            &res,
+            cols.clone(),
+            targets,
+            weights,
+            opts.beta_prior,
+            pose_prior,
+            volume.clone(),
+        );
+        prob.held = theta.clone();
+        let mut x0 = cols.pack(theta, *t);
+        x0.extend_from_slice(betas);
+        let n = x0.len();
+        let st = LmSettings {
+            max_iterations: 200,
+            initial_lambda: 1e-2,
+            step_tolerance: 1e-10,
+            cost_tolerance: 1e-12,
+            gradient_tolerance: 1e-14,
         };
+        let rep = solve::solve(&mut prob, x0, &Bounds::unbounded(n), &st)?;
+        let nc = cols.len();
+        let (th, tt) = cols.unpack(&rep.x[..nc], theta);
+        *theta = th;
+        *t = tt;
+        betas.copy_from_slice(&rep.x[nc..]);
+        // Unweighted distances at the solution.
+        let subj = Shaped::new(body, betas);
+        let pts = res.subject_points(&subj);
+        let fr = joint_frames(&res.tree, &subj.joints, theta);
+        let (p, _) = points::posed_points(&res.tree, &fr, &pts, *t, None);
+        Ok(p.iter().zip(&prob.targets).map(|(a, b)| (*a - *b).length()).collect())
+    };
 
     // Where each marker may land: vertices whose strongest joint is one of
-    // those that follow the marker's OpenSim body, or their neighbours.
+    // those that follow the marker's OpenSim body, or their neighbours. The
+    // boots count: on a skater the malleolus and metatarsal markers sit on
+    // them (the boot is bound to the ankle, so only shank and foot markers
+    // can reach it).
     let dominant: Vec<usize> = layout::vertex_influences(body)
         .iter()
         .map(|v| {
@@ -371,7 +434,10 @@ pub fn fit_subject(
         .map(|m| segment_joints(body, &names, osim, &base, m.frame.body))
         .collect();
     // 1. Joints only.
-    solve_stage(&base, &mut theta, &mut t, &mut betas)?;
+    // The joints alone leave the spine and collars free to twist (two
+    // shoulder centres for five joints), so the alignment holds them close
+    // to the rest pose with a strong prior; the markers then decide.
+    solve_stage(&base, ALIGN_POSE_PRIOR, &mut theta, &mut t, &mut betas)?;
     // 2–3. Markers placed on the aligned surface, refit, placed again, refit.
     let marker_targets: Vec<DVec3> = sk.markers[f].clone();
     let place = |theta: &[DVec3], t: DVec3, betas: &[f64]| {
@@ -381,7 +447,7 @@ pub fn fit_subject(
         let pose: Vec<[f64; 3]> = theta.iter().map(|v| v.to_array()).collect();
         pose_frame(body, &subj, &pose, t.to_array(), false, &mut verts, &mut joints);
         nearest_surface(&sk.marker_names, &marker_targets, &verts, &body.faces, &|m, v| {
-            !skate[v as usize] && marker_joints[m] >> dominant[v as usize] & 1 == 1
+            marker_joints[m] >> dominant[v as usize] & 1 == 1
         })
     };
     let mut layout = base.clone();
@@ -395,12 +461,12 @@ pub fn fit_subject(
             if !l.retarget.is_empty() {
                 layout.retarget = l.retarget.clone();
             }
-            errors = solve_stage(&layout, &mut theta, &mut t, &mut betas)?;
+            errors = solve_stage(&layout, opts.pose_prior, &mut theta, &mut t, &mut betas)?;
         }
         None => {
             for _ in 0..2 {
                 layout.markers = place(&theta, t, &betas);
-                errors = solve_stage(&layout, &mut theta, &mut t, &mut betas)?;
+                errors = solve_stage(&layout, opts.pose_prior, &mut theta, &mut t, &mut betas)?;
             }
         }
     }

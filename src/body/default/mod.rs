@@ -128,7 +128,7 @@ pub fn default_body(opts: &DefaultBodyOptions) -> BodyModel {
 
     let body_mesh = polygonise(body_solid, h);
     let nbody = body_mesh.verts.len();
-    let rigged = rig::rig_body(&body, &body_mesh.verts, sk.scale);
+    let rigged = rig::rig_body(&body, &body_mesh.verts, &sk);
     let mut all = body_mesh;
     let mut part = rigged.part;
     let mut bone_w = rigged.bone_weights;

@@ -37,6 +37,47 @@ fn falloff(x: f64) -> f64 {
     1.0 - x * x * (3.0 - 2.0 * x)
 }
 
+/// Joints whose segment is separated from its parent's by a plane.
+const GATED: [usize; 7] = [L_HIP, R_HIP, L_KNEE, R_KNEE, SPINE1, L_ELBOW, R_ELBOW];
+
+/// The normal of the plane that separates joint `j`'s segment from its
+/// parent's: j's own bone where it has one, else (a branching joint like
+/// spine3) the parent's bone that ends at j.
+fn plane_normal(sk: &Skeleton, j: usize) -> DVec3 {
+    let own: Vec<&Bone> = BONES.iter().filter(|b| b.joint == j).collect();
+    let (a, e) = match own.as_slice() {
+        [b] => (b.start, b.end),
+        _ => match BONES.iter().find(|b| b.end == j) {
+            Some(b) => (b.start, b.end),
+            None => return DVec3::ZERO,
+        },
+    };
+    (sk.points[e] - sk.points[a]).normalize_or_zero()
+}
+
+/// 0 well on the parent's side of the plane through joint `j`, 1 well on
+/// j's side, smooth across ±¾ of the joint's blend width (narrower makes the skin jump across an edge of the default mesh).
+fn joint_gate(sk: &Skeleton, j: usize, v: DVec3) -> f64 {
+    let half = 0.75 * blend_width(BONES.iter().position(|b| b.joint == j).unwrap_or(0)) * sk.scale;
+    let s = (v - sk.points[j]).dot(plane_normal(sk, j));
+    let g = smoothstep((s + half) / (2.0 * half));
+    // A limb joint on a midline parent (the hips on the pelvis) claims only
+    // its own side: below the hips the crotch stays on the pelvis instead of
+    // splitting between the legs.
+    match joint_side(j) {
+        0 => g,
+        side => {
+            let h = 0.04 * sk.scale;
+            g * smoothstep((side as f64 * v.x + h) / (2.0 * h))
+        }
+    }
+}
+
+fn smoothstep(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
 /// Labels every vertex by its nearest primitive and weights it over the bones
 /// of that primitive's joint, its parent, its children and its siblings
 /// on the same side: a bone's weight fades smoothly with the
@@ -44,7 +85,17 @@ fn falloff(x: f64) -> f64 {
 /// nearest bone's. Restricting to neighbouring joints keeps the inner thigh off
 /// the other leg and the chest off the upper arm. Foot vertices (inside the
 /// boot) are bound 1.0 to the ankle, like the skate.
-pub(crate) fn rig_body(field: &Field, verts: &[DVec3], scale: f64) -> BodyRig {
+///
+/// Across a joint, blending is also limited to a band about the plane
+/// through the joint normal to the child bone (±half the blend width): flesh
+/// well above the hip stays on the pelvis however near the thigh's flesh it
+/// is. Bony landmarks near joints — the anterior superior iliac spines and
+/// iliac crests above the hip, the tibial tuberosity below the knee — then
+/// move rigidly with their own segment, as markers on a skeleton do; with
+/// distance-only blending the deep hip flexion of skating carried the iliac
+/// markers 30–40 mm off the pelvis.
+pub(crate) fn rig_body(field: &Field, verts: &[DVec3], sk: &Skeleton) -> BodyRig {
+    let scale = sk.scale;
     let mut part = Vec::with_capacity(verts.len());
     let mut bone_weights = Vec::with_capacity(verts.len());
     let mut prims_of: Vec<Vec<usize>> = vec![Vec::new(); BONES.len()];
@@ -78,14 +129,40 @@ pub(crate) fn rig_body(field: &Field, verts: &[DVec3], scale: f64) -> BodyRig {
         }
         let dmin = cand.iter().map(|c| c.1).fold(f64::INFINITY, f64::min);
         let wh = blend_width(hp.bone);
-        let mut w: Vec<(usize, f64)> = cand
+        // Across the hips, knees, elbows and the lower spine, the child's
+        // weight is scaled by the joint's gate g and the parent's by 1 − g,
+        // the same g whichever segment the vertex is nearest, and only
+        // between segments that both reach the vertex (so weights stay
+        // continuous across the boundary between home segments). Shoulder
+        // girdle and neck keep distance-only blending: their segments meet
+        // at angles no single plane separates.
+        let fall: Vec<(usize, f64)> = cand
             .iter()
-            .map(|&(bi, d)| {
-                let width = 0.5 * (wh + blend_width(bi)) * scale;
-                (bi, falloff((d - dmin) / width))
-            })
-            .filter(|c| c.1 > 1e-4)
+            .map(|&(bi, d)| (bi, falloff((d - dmin) / (0.5 * (wh + blend_width(bi)) * scale))))
             .collect();
+        let reaching: Vec<usize> = fall.iter().filter(|c| c.1 > 1e-4).map(|c| BONES[c.0].joint).collect();
+        let mut w: Vec<(usize, f64)> = fall
+            .iter()
+            .map(|&(bi, f)| {
+                let mut wt = f;
+                let bj = BONES[bi].joint;
+                if GATED.contains(&bj) && DEFAULT_PARENTS[bj].is_some_and(|p| reaching.contains(&p)) {
+                    wt *= joint_gate(sk, bj, v);
+                }
+                let mut seen: Vec<usize> = Vec::new();
+                for &cj in &reaching {
+                    if GATED.contains(&cj) && DEFAULT_PARENTS[cj] == Some(bj) && !seen.contains(&cj) {
+                        seen.push(cj);
+                        wt *= 1.0 - joint_gate(sk, cj, v);
+                    }
+                }
+                (bi, wt)
+            })
+            .collect();
+        if !w.iter().any(|c| c.1 > 1e-4) {
+            w = fall;
+        }
+        w.retain(|c| c.1 > 1e-4);
         // At most four joints: merge by joint, keep the strongest four.
         w.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
         let mut joints: Vec<usize> = Vec::new();
