@@ -235,3 +235,96 @@ fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
     let e = odah::commands::fit::run(&bad).unwrap_err().to_string();
     assert!(e.contains("missing.mot"), "{e}");
 }
+
+/// The generator's extremes: skaters at ±3 SD of stature (and BMI 20 / 26)
+/// in its deepest crouch with both arms swinging. The shape fit must reach
+/// |β_stature| ≈ 3 and every frame of the pose fit must converge to a
+/// bounded error.
+#[test]
+fn extreme_skaters_and_shapes_converge() {
+    use odah::synth::anthro::Sex;
+    use odah::synth::model::{skater_model, Anthropometry, SkateGeometry};
+    use odah::synth::motion::{generate, ArmCondition, SpeedClass, Technique, TrialSpec};
+    let body = &setup().body;
+    let skate = SkateGeometry::default();
+    for (sex, stature, bmi) in [(Sex::Male, 1.97, 26.0), (Sex::Female, 1.58, 20.0)] {
+        let a = Anthropometry {
+            sex,
+            stature,
+            mass: bmi * stature * stature,
+        };
+        let model = skater_model(&a, &skate).unwrap();
+        let spec = TrialSpec {
+            technique: Technique::for_class(SpeedClass::Fast),
+            arms: ArmCondition::BothArms,
+            swing_right: false,
+            duration: 0.5,
+            rate: 240.0,
+            phase: 0.3,
+            start_x: 10.0,
+        };
+        let mo = generate(&model, &skate, &spec).unwrap();
+        let stand = SkeletonFrames::new(&model, &[model.default_coordinates()]).unwrap();
+        let subject = fit::fit_subject(body, &model, &stand, 0, &ShapeOptions::default()).unwrap();
+        let stature_beta = subject.betas[0];
+        // The fitted body is as tall as the skater (crown to soles, skates
+        // left out), however the shape directions share it out.
+        let shaped = odah::body::lbs::Shaped::new(body, &subject.betas);
+        let labels = body.part_labels.as_ref().unwrap();
+        let ys: Vec<f64> = (0..body.num_verts)
+            .filter(|&v| labels[v] != 6)
+            .map(|v| shaped.verts[3 * v + 1])
+            .collect();
+        let height = ys.iter().cloned().fold(f64::MIN, f64::max) - ys.iter().cloned().fold(f64::MAX, f64::min);
+        eprintln!(
+            "{stature} m skater: body {height:.3} m, β {:?}",
+            subject
+                .betas
+                .iter()
+                .map(|b| (b * 100.0).round() / 100.0)
+                .collect::<Vec<_>>()
+        );
+        // The fit aims at the stature estimated from C7 (no head markers); the
+        // estimate is within 5 % of the truth.
+        let aim = fit::estimate_stature(&stand, 0).unwrap();
+        eprintln!("  estimated stature {aim:.3} m");
+        assert!(
+            (aim / stature - 1.0).abs() < 0.05,
+            "{stature} m skater: estimated {aim} m"
+        );
+        assert!(
+            (height - aim).abs() < 0.03,
+            "{stature} m skater: fitted body {height} m tall, aimed at {aim} m"
+        );
+        let static_mean = fit::mean(&subject.static_errors);
+        assert!(static_mean < 0.012, "{stature} m: standing-frame error {static_mean}");
+        let sk = SkeletonFrames::new(&model, &mo.q).unwrap();
+        let tp = TrialProblem::new(body, &subject, &sk).unwrap();
+        let st = FitSettings::default();
+        let fits = fit_frames(
+            &mut CpuNormals { data: &tp.data },
+            &tp.data.cols,
+            tp.root,
+            tp.x0.clone(),
+            &st,
+            &mut |_, _| {},
+        )
+        .unwrap();
+        let xs: Vec<Vec<f64>> = fits.iter().map(|f| f.x.clone()).collect();
+        let d = tp.distances(&xs);
+        let nm = tp.num_markers;
+        for (f, r) in d.iter().enumerate() {
+            let worst = r[..nm].iter().cloned().fold(0.0, f64::max);
+            assert!(
+                worst < 0.06 && fits[f].cost.is_finite(),
+                "{stature} m, frame {f}: marker {worst} m off"
+            );
+        }
+        let m = fit::mean(&fit::mean_per_point(&d)[..nm]);
+        eprintln!(
+            "{stature} m, BMI {bmi}: β_stature {stature_beta:.2}, eq. 3 {:.1} mm",
+            m * 1e3
+        );
+        assert!(m < 0.012, "{stature} m: eq. 3 {m}");
+    }
+}

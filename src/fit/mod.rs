@@ -47,6 +47,12 @@ pub struct ShapeOptions {
     pub pose_prior: f64,
     /// Weight of the mass (volume) term; 0 switches it off.
     pub volume_weight: f64,
+    /// The subject's stature (m); `None`: estimated from the standing frame
+    /// (C7 above the ankle centres, over 0.826 of stature: ANSUR II cervicale
+    /// height 0.865 minus lateral malleolus height 0.039).
+    pub stature: Option<f64>,
+    /// Weight of the stature term; 0 switches it off.
+    pub stature_weight: f64,
     /// A marker layout to use instead of placing markers automatically.
     pub layout: Option<Layout>,
 }
@@ -57,6 +63,8 @@ impl Default for ShapeOptions {
             beta_prior: 0.003,
             pose_prior: 0.002,
             volume_weight: 0.02,
+            stature: None,
+            stature_weight: 1.0,
             layout: None,
         }
     }
@@ -260,6 +268,24 @@ fn segment_joints(body: &BodyModel, names: &[String], osim: &Model, l: &Layout, 
     out
 }
 
+/// Stature from a standing frame: the C7 marker's height above the ankle
+/// centres over 0.826 (ANSUR II: cervicale 0.865, lateral malleolus 0.039 of
+/// stature). `None` without a C7 marker or ankle joints.
+pub fn estimate_stature(sk: &SkeletonFrames, f: usize) -> Option<f64> {
+    let c7 = sk.marker_names.iter().position(|n| n == "C7")?;
+    let ankles: Vec<f64> = ["ankle_r", "ankle_l"]
+        .iter()
+        .filter_map(|a| sk.joint_names.iter().position(|n| n == a))
+        .map(|i| sk.centres[f][i].y)
+        .collect();
+    if ankles.is_empty() {
+        return None;
+    }
+    let ankle = ankles.iter().sum::<f64>() / ankles.len() as f64;
+    let h = (sk.markers[f][c7].y - ankle) / 0.826;
+    (h > 0.5 && h < 2.6).then_some(h)
+}
+
 /// λ_pose of the joints-only alignment (m per radian).
 const ALIGN_POSE_PRIOR: f64 = 0.03;
 
@@ -346,6 +372,15 @@ pub fn fit_subject(
         weight: opts.volume_weight,
         faces: faces.clone(),
     });
+    let stature = opts.stature.or_else(|| estimate_stature(sk, f));
+    let stature_term = (opts.stature_weight > 0.0)
+        .then_some(())
+        .and(stature)
+        .map(|h| shape::StatureTerm {
+            target: h,
+            weight: opts.stature_weight,
+            verts: (0..body.num_verts).filter(|&v| !skate[v]).collect(),
+        });
     let pelvis = sk
         .body("pelvis")
         .ok_or_else(|| Error::Invalid("the OpenSim model has no body 'pelvis'".into()))?;
@@ -391,6 +426,7 @@ pub fn fit_subject(
             volume.clone(),
         );
         prob.held = theta.clone();
+        prob.stature = stature_term.clone();
         let mut x0 = cols.pack(theta, *t);
         x0.extend_from_slice(betas);
         let n = x0.len();

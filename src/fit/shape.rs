@@ -32,6 +32,19 @@ pub struct VolumeTerm {
     pub faces: Vec<[u32; 3]>,
 }
 
+/// The stature target of the shape fit: crown to soles of the rest mesh
+/// (skates left out), because no marker of the method's set is on the head
+/// and the shape would otherwise stretch the neck to reach the shoulders.
+#[derive(Debug, Clone)]
+pub struct StatureTerm {
+    /// Target stature (m).
+    pub target: f64,
+    /// Residual weight (metres of point error per metre of stature error).
+    pub weight: f64,
+    /// Vertices that count (not the skates).
+    pub verts: Vec<usize>,
+}
+
 /// Signed volume of a closed mesh and its gradient direction helper.
 pub fn mesh_volume(verts: &[f64], faces: &[[u32; 3]]) -> f64 {
     let v = |i: u32| {
@@ -67,6 +80,8 @@ pub struct ShapeProblem<'a> {
     pub root: usize,
     /// The mass term.
     pub volume: Option<VolumeTerm>,
+    /// The stature term.
+    pub stature: Option<StatureTerm>,
     /// Shape directions `[S][V*3]` and their joints `[S][J]`.
     dirs: Vec<(Vec<f64>, Vec<DVec3>)>,
 }
@@ -103,6 +118,7 @@ impl<'a> ShapeProblem<'a> {
             pose_prior,
             root: model.parents.iter().position(|p| p.is_none()).unwrap_or(0),
             volume,
+            stature: None,
             dirs,
         }
     }
@@ -123,7 +139,8 @@ impl<'a> ShapeProblem<'a> {
             .filter(|&i| self.cols.free[i] != self.root)
             .flat_map(|i| [3 + 3 * i, 4 + 3 * i, 5 + 3 * i])
             .collect();
-        let rows = 3 * np + s + usize::from(self.volume.is_some()) + priored.len();
+        let rows =
+            3 * np + s + usize::from(self.volume.is_some()) + usize::from(self.stature.is_some()) + priored.len();
         let mut r = Vec::with_capacity(rows);
         let mut jac = if jacobian { vec![0.0; rows * nt] } else { Vec::new() };
         for (i, (pi, ti)) in p.iter().zip(&self.targets).enumerate() {
@@ -193,6 +210,28 @@ impl<'a> ShapeProblem<'a> {
                         .map(|(i, g)| g.x * d[3 * i] + g.y * d[3 * i + 1] + g.z * d[3 * i + 2])
                         .sum();
                     jac[row * nt + n + k] = vt.weight * dv / vt.target;
+                }
+            }
+        }
+        if let Some(st) = &self.stature {
+            let y = |v: usize| subj.verts[3 * v + 1];
+            let top = st
+                .verts
+                .iter()
+                .copied()
+                .max_by(|&a, &b| y(a).total_cmp(&y(b)))
+                .unwrap_or(0);
+            let bottom = st
+                .verts
+                .iter()
+                .copied()
+                .min_by(|&a, &b| y(a).total_cmp(&y(b)))
+                .unwrap_or(0);
+            r.push(st.weight * (y(top) - y(bottom) - st.target));
+            if jacobian {
+                let row = 3 * np + s + priored.len() + usize::from(self.volume.is_some());
+                for (k, (d, _)) in self.dirs.iter().enumerate() {
+                    jac[row * nt + n + k] = st.weight * (d[3 * top + 1] - d[3 * bottom + 1]);
                 }
             }
         }
