@@ -182,6 +182,9 @@ enum Cmd {
         /// LM iterations per frame.
         #[arg(long, default_value_t = 10)]
         iterations: usize,
+        /// The subject's stature in metres (default: estimated from C7 above the ankles).
+        #[arg(long)]
+        stature: Option<f64>,
         /// Evaluate the normal equations on the CPU in f64 instead of the device.
         #[arg(long)]
         cpu: bool,
@@ -575,6 +578,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             body,
             layout,
             iterations,
+            stature,
             cpu,
             mesh,
             out,
@@ -592,6 +596,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                     ..Default::default()
                 },
                 mesh,
+                stature,
                 ctx,
             };
             let r = odah::commands::fit::run(&args)?;

@@ -216,6 +216,7 @@ fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
         cpu: true,
         settings: FitSettings::default(),
         mesh: false,
+        stature: None,
         ctx: Default::default(),
     };
     let r = odah::commands::fit::run(&args).unwrap();
@@ -228,6 +229,10 @@ fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
     // The layout it wrote is accepted back.
     let back = odah::fit::layout::Layout::load(&out.join("layout.json"), &s.body).unwrap();
     assert_eq!(back.markers.len(), s.model.markers.len());
+    // The parameters load back as a pose batch (odah body pose/render --params).
+    let p = odah::commands::body::load_params(&out.join("T1.npz"), &s.body).unwrap();
+    assert_eq!(p.poses.len(), 24);
+    assert_eq!(p.betas, r.betas);
     let bad = odah::commands::fit::FitArgs {
         motions: vec![dir.join("missing.mot")],
         ..args

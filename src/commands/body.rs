@@ -18,6 +18,9 @@ pub fn load_body(spec: &str) -> Result<BodyModel> {
 
 /// Reads and checks pose parameters (`betas`, `poses` `[F][J][3]`, `transl` `[F][3]`).
 pub fn load_params(path: &Path, model: &BodyModel) -> Result<PoseParams> {
+    if path.extension().is_some_and(|e| e == "npz") {
+        return load_params_npz(path, model);
+    }
     let text = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     // serde_json refuses NaN literals; the message names line and column.
     let params: PoseParams = serde_json::from_slice(&text).map_err(|e| {
@@ -26,6 +29,48 @@ pub fn load_params(path: &Path, model: &BodyModel) -> Result<PoseParams> {
             format!("{e}; expected {{\"betas\": [S], \"poses\": [F][J][3] axis-angle, \"transl\": [F][3]}}"),
         )
     })?;
+    params.validate(model, &path.display().to_string())?;
+    if params.num_frames() == 0 {
+        return Err(Error::format(path, "'poses' holds no frames"));
+    }
+    Ok(params)
+}
+
+/// Pose parameters from an npz with `betas [S]`, `poses [F,J,3]` and
+/// `transl [F,3]` — what `odah fit` writes and smplx users save.
+fn load_params_npz(path: &Path, model: &BodyModel) -> Result<PoseParams> {
+    let arrays = crate::formats::npy::read_npz(path)?;
+    let get = |n: &str| {
+        arrays
+            .iter()
+            .find(|(k, _)| k == n)
+            .map(|(_, a)| a)
+            .ok_or_else(|| Error::format(path, format!("array '{n}' is missing (expected betas, poses, transl)")))
+    };
+    let (b, p, t) = (get("betas")?, get("poses")?, get("transl")?);
+    let j = model.num_joints;
+    if p.shape.len() != 3 || p.shape[1] != j || p.shape[2] != 3 {
+        return Err(Error::format(
+            path,
+            format!("'poses' has shape {:?}, expected [F,{j},3]", p.shape),
+        ));
+    }
+    let f = p.shape[0];
+    if t.shape != [f, 3] {
+        return Err(Error::format(
+            path,
+            format!("'transl' has shape {:?}, expected [{f},3]", t.shape),
+        ));
+    }
+    let params = PoseParams {
+        betas: b.data.clone(),
+        poses: p
+            .data
+            .chunks(3 * j)
+            .map(|fr| fr.chunks(3).map(|a| [a[0], a[1], a[2]]).collect())
+            .collect(),
+        transl: t.data.chunks(3).map(|a| [a[0], a[1], a[2]]).collect(),
+    };
     params.validate(model, &path.display().to_string())?;
     if params.num_frames() == 0 {
         return Err(Error::format(path, "'poses' holds no frames"));

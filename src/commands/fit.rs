@@ -32,6 +32,8 @@ pub struct FitArgs {
     pub settings: FitSettings,
     /// Also write the fitted mesh of every frame.
     pub mesh: bool,
+    /// The subject's stature (m), if known.
+    pub stature: Option<f64>,
     /// Device selection.
     pub ctx: ContextOptions,
 }
@@ -149,8 +151,16 @@ pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
         .transpose()?;
     let q0 = standing_pose(&model, args.static_trc.as_deref())?;
     let stand = SkeletonFrames::new(&model, &[q0])?;
+    if let Some(h) = args.stature {
+        if !(0.5..=2.6).contains(&h) {
+            return Err(Error::Invalid(format!(
+                "--stature {h}: expected metres between 0.5 and 2.6"
+            )));
+        }
+    }
     let opts = ShapeOptions {
         layout,
+        stature: args.stature,
         ..Default::default()
     };
     eprintln!("[fit] shape on the standing frame…");
