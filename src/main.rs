@@ -195,6 +195,23 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Stage 3's cameras and labels: the method's set-ups placed along each
+    /// fitted trial (calibration files, per-frame 2D labels) and its eq. 4
+    /// pixel error per set-up and arm condition (Table 1).
+    Cameras {
+        /// An `odah fit` output folder.
+        #[arg(long)]
+        fit: PathBuf,
+        /// Set-ups: 1, 2, 3, 4 or all.
+        #[arg(long, default_value = "all")]
+        setup: String,
+        /// Camera configuration (JSON; absent fields keep the method's values).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Derive motions from others (the method's data augmentation).
     Augment {
         #[command(subcommand)]
@@ -606,6 +623,44 @@ fn run(cli: Cli) -> odah::Result<()> {
                 r.participant_marker_error_m * 1e3,
                 r.participant_joint_error_m * 1e3,
                 out.display()
+            );
+        }
+        Cmd::Cameras {
+            fit,
+            setup,
+            config,
+            out,
+        } => {
+            let setups: Vec<u8> = if setup == "all" {
+                vec![1, 2, 3, 4]
+            } else {
+                setup
+                    .split(',')
+                    .map(|s| match s.trim().parse::<u8>() {
+                        Ok(n @ 1..=4) => Ok(n),
+                        _ => Err(odah::Error::Invalid(format!(
+                            "--setup '{s}': expected 1, 2, 3, 4 (comma-separated) or all"
+                        ))),
+                    })
+                    .collect::<odah::Result<_>>()?
+            };
+            let config = match config {
+                Some(p) => odah::render::setups::SetupConfig::load(&p)?,
+                None => Default::default(),
+            };
+            let args = odah::commands::cameras::CamerasArgs {
+                fit,
+                setups,
+                config,
+                out: out.clone(),
+            };
+            let r = odah::commands::cameras::run(&args)?;
+            for (s, n) in &r.videos {
+                println!("set-up {s}: {n} videos");
+            }
+            print!(
+                "{}",
+                std::fs::read_to_string(out.join("pixel_errors.tsv")).unwrap_or_default()
             );
         }
         Cmd::Synth {

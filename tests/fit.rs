@@ -333,3 +333,112 @@ fn extreme_skaters_and_shapes_converge() {
         assert!(m < 0.012, "{stature} m: eq. 3 {m}");
     }
 }
+
+/// Stage 3's cameras on a fitted trial: every set-up yields a video with
+/// calibration and labels, and the Pose2Sim calibration (Rodrigues vector,
+/// translation, K) reprojects the 3D labels onto the 2D labels.
+#[test]
+fn cameras_write_calibrations_that_reproject_the_labels() {
+    let s = setup();
+    let dir = std::env::temp_dir().join(format!("odah-cameras-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    let osim = dir.join("skater.osim");
+    odah::formats::osim::write_osim(&s.model, &osim).unwrap();
+    let (_, times, qs) = synthetic_trial(480, 240.0).unwrap();
+    let mot = dir.join("T1_fast_both_arms.mot");
+    odah::ik::output::write_coordinates(
+        &mot,
+        &s.model,
+        times.iter().copied().zip(qs.iter().map(|q| q.as_slice())),
+    )
+    .unwrap();
+    let fit_dir = dir.join("fit");
+    let args = odah::commands::fit::FitArgs {
+        model: osim,
+        motions: vec![mot],
+        static_trc: None,
+        body: "default".into(),
+        layout: None,
+        out: fit_dir.clone(),
+        cpu: true,
+        settings: FitSettings {
+            iterations: 4,
+            ..Default::default()
+        },
+        mesh: false,
+        stature: None,
+        ctx: Default::default(),
+    };
+    odah::commands::fit::run(&args).unwrap();
+    let out = dir.join("cams");
+    let r = odah::commands::cameras::run(&odah::commands::cameras::CamerasArgs {
+        fit: fit_dir,
+        setups: vec![1, 2, 3, 4],
+        config: Default::default(),
+        out: out.clone(),
+    })
+    .unwrap();
+    for (setup, n) in &r.videos {
+        assert!(*n >= 1, "set-up {setup}: no video");
+    }
+    let table = std::fs::read_to_string(out.join("pixel_errors.tsv")).unwrap();
+    assert!(table.contains("both-arm movement"), "{table}");
+    // Every cell is a small positive pixel error (the body's markers are a
+    // few millimetres off the skeleton's, 2.7 mm per pixel at the lane).
+    for (_, _, e) in &r.cells {
+        assert!(e.count > 0 && e.mean() > 0.1 && e.mean() < 6.0, "{e:?}");
+    }
+    // Reproject with the calibration file.
+    let rig = out.join("T1_fast_both_arms/setup2/rig00");
+    let rig = if rig.is_dir() {
+        rig
+    } else {
+        std::fs::read_dir(out.join("T1_fast_both_arms/setup2"))
+            .unwrap()
+            .next()
+            .unwrap()
+            .unwrap()
+            .path()
+    };
+    let toml = std::fs::read_to_string(rig.join("calibration.toml")).unwrap();
+    let nums = |key: &str, section: usize| -> Vec<f64> {
+        let block = toml.split("\n[").nth(section).unwrap();
+        let line = block.lines().find(|l| l.starts_with(key)).unwrap();
+        line.split('=')
+            .nth(1)
+            .unwrap()
+            .replace(['[', ']'], " ")
+            .split(',')
+            .map(|x| x.trim().parse::<f64>().unwrap())
+            .collect()
+    };
+    let arrays = odah::formats::npy::read_npz(&rig.join("labels.npz")).unwrap();
+    let get = |n: &str| &arrays.iter().find(|(k, _)| k == n).unwrap().1;
+    let (p2, p3) = (get("opensim_markers_2d"), get("opensim_markers_3d"));
+    let (nf, nm) = (p3.shape[0], p3.shape[1]);
+    for cam in 0..2 {
+        let k = nums("matrix", cam);
+        let rv = nums("rotation", cam);
+        let t = nums("translation", cam);
+        let rm = odah::body::lbs::rodrigues([rv[0], rv[1], rv[2]]);
+        let mut worst: f64 = 0.0;
+        for f in (0..nf).step_by(7) {
+            for m in 0..nm {
+                let x = glam::DVec3::new(
+                    p3.data[(f * nm + m) * 3],
+                    p3.data[(f * nm + m) * 3 + 1],
+                    p3.data[(f * nm + m) * 3 + 2],
+                );
+                let c = rm * x + glam::DVec3::new(t[0], t[1], t[2]);
+                let (u, v) = (k[0] * c.x / c.z + k[2], k[4] * c.y / c.z + k[5]);
+                let i = ((cam * nf + f) * nm + m) * 2;
+                worst = worst.max((u - p2.data[i]).abs()).max((v - p2.data[i + 1]).abs());
+            }
+        }
+        assert!(
+            worst < 1e-3,
+            "camera {cam}: calibration reprojects {worst} px off the labels"
+        );
+    }
+}

@@ -178,7 +178,11 @@ pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
         let (xs, conv, secs) = (sol.xs, sol.converged, sol.seconds);
         let (poses, transl) = tp.unpack(&xs);
         let d = tp.distances(&xs);
-        let t = TrialOutput::new(&stem(m), times, poses, transl, &subject.layout, &d, conv, secs);
+        let mut t = TrialOutput::new(&stem(m), times, poses, transl, &subject.layout, &d, conv, secs);
+        t.motion = std::fs::canonicalize(m)
+            .unwrap_or_else(|_| m.clone())
+            .display()
+            .to_string();
         eprintln!(
             "[fit {}/{}] {}: {} frames in {:.2} s ({:.0} frames/s), eq. 3 markers {:.1} mm, joints {:.1} mm",
             i + 1,
@@ -211,8 +215,17 @@ pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
         .collect();
     let _ = nm;
     let out = SubjectOutput {
-        body: args.body.clone(),
-        model: args.model.display().to_string(),
+        body: if args.body == "default" {
+            args.body.clone()
+        } else {
+            std::fs::canonicalize(&args.body)
+                .map(|p| p.display().to_string())
+                .unwrap_or_else(|_| args.body.clone())
+        },
+        model: std::fs::canonicalize(&args.model)
+            .unwrap_or_else(|_| args.model.clone())
+            .display()
+            .to_string(),
         betas: subject.betas.clone(),
         static_errors_m: names.into_iter().zip(subject.static_errors.iter().copied()).collect(),
         participant_marker_error_m: fit::mean(&trials.iter().map(|t| t.mean_marker_error_m).collect::<Vec<_>>()),

@@ -5,6 +5,7 @@ pub mod bench_fk;
 pub mod bench_ik;
 pub mod bench_lbs;
 pub mod body;
+pub mod cameras;
 pub mod fit;
 pub mod select;
 

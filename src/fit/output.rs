@@ -11,10 +11,12 @@ use std::io::Write;
 use std::path::Path;
 
 /// One fitted trial.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct TrialOutput {
     /// Trial name (the motion file's stem).
     pub trial: String,
+    /// The motion file fitted (as given), for the stages that follow.
+    pub motion: String,
     /// Frame times (s).
     pub times: Vec<f64>,
     /// Axis-angle per frame and joint.
@@ -70,6 +72,7 @@ impl TrialOutput {
             .fold(0.0, f64::max);
         TrialOutput {
             trial: trial.to_string(),
+            motion: String::new(),
             times,
             poses: poses.iter().map(|p| p.iter().map(|v| v.to_array()).collect()).collect(),
             transl: transl.iter().map(|v| v.to_array()).collect(),
@@ -101,7 +104,7 @@ impl TrialOutput {
 }
 
 /// The whole subject: shape, layout and every trial (fit.json).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct SubjectOutput {
     /// Body model used.
     pub body: String,

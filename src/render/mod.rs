@@ -2,6 +2,7 @@
 
 pub mod body_pass;
 pub mod camera;
+pub mod setups;
 
 pub use body_pass::{BodyMesh, BodyRenderer};
 pub use camera::Camera;

@@ -1,0 +1,336 @@
+//! `odah cameras`: the method's camera set-ups placed along each fitted
+//! trial's path, their calibration files, the per-frame 2D labels of every
+//! OpenSim marker and joint centre and of the body's virtual markers, and
+//! the method's eq. 4 (mean marker pixel error) per set-up and arm condition,
+//! laid out like its Table 1.
+//!
+//! Visibility here is "inside the image"; occlusion needs the depth buffer
+//! of the render pass.
+
+use crate::body::lbs::Shaped;
+use crate::fit::layout::{Layout, Resolved};
+use crate::fit::output::SubjectOutput;
+use crate::fit::points::{joint_frames, posed_points};
+use crate::fit::SkeletonFrames;
+use crate::formats::atomic_write;
+use crate::formats::npy::{write_npz, Array, DType};
+use crate::formats::{mot, osim};
+use crate::render::setups::{bounds_corners, pose2sim_toml, rigs_along, visible_span, Rig, SetupConfig, SETUP_NAMES};
+use crate::{Error, Result};
+use glam::DVec3;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Arguments of `odah cameras`.
+#[derive(Debug, Clone)]
+pub struct CamerasArgs {
+    /// An `odah fit` output folder.
+    pub fit: PathBuf,
+    /// Set-ups to place (1–4).
+    pub setups: Vec<u8>,
+    /// Camera configuration (JSON; defaults: the method's).
+    pub config: SetupConfig,
+    /// Output folder.
+    pub out: PathBuf,
+}
+
+/// Eq. 4 sums for one (set-up, condition) cell.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct PixelError {
+    /// Σ‖x̂ − x‖ over markers, frames and views (px).
+    pub sum_px: f64,
+    /// Points counted.
+    pub count: usize,
+    /// Videos (rigs with a visible span).
+    pub videos: usize,
+}
+
+impl PixelError {
+    /// The mean (px); NaN when nothing was counted.
+    pub fn mean(&self) -> f64 {
+        self.sum_px / self.count as f64
+    }
+}
+
+/// The method's three arm conditions, from a trial's name.
+pub fn arm_condition(trial: &str) -> &'static str {
+    if trial.contains("both") {
+        "both-arm movement"
+    } else if trial.contains("one") {
+        "one arm movement"
+    } else if trial.contains("locked") || trial.contains("no_arm") {
+        "no arm movement"
+    } else {
+        "other"
+    }
+}
+
+/// What one run placed and measured.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct CamerasReport {
+    /// (set-up, condition, eq. 4 sums).
+    pub cells: Vec<(u8, String, PixelError)>,
+    /// Videos written per set-up.
+    pub videos: Vec<(u8, usize)>,
+}
+
+/// `odah cameras`.
+pub fn run(args: &CamerasArgs) -> Result<CamerasReport> {
+    let fit_json = args.fit.join("fit.json");
+    let text = std::fs::read_to_string(&fit_json).map_err(|e| Error::io(&fit_json, e))?;
+    let subject: SubjectOutput =
+        serde_json::from_str(&text).map_err(|e| Error::format(&fit_json, format!("not an odah fit output: {e}")))?;
+    let model = osim::read_osim(Path::new(&subject.model))?;
+    let body = super::body::load_body(&subject.body)?;
+    let layout = Layout::load(&args.fit.join("layout.json"), &body)?;
+    let res = Resolved::new(&body, layout.clone())?;
+    let shaped = Shaped::new(&body, &subject.betas);
+    let pts = res.subject_points(&shaped);
+    let nm = layout.markers.len();
+    let marker_pts = &pts[..nm];
+    let osim_marker: Vec<usize> = layout
+        .markers
+        .iter()
+        .map(|m| {
+            model
+                .markers
+                .iter()
+                .position(|x| x.name == m.name)
+                .ok_or_else(|| Error::Invalid(format!("layout marker '{}' is not in {}", m.name, subject.model)))
+        })
+        .collect::<Result<_>>()?;
+    let mut cells: Vec<(u8, String, PixelError)> = Vec::new();
+    let mut videos: Vec<(u8, usize)> = args.setups.iter().map(|&s| (s, 0)).collect();
+    std::fs::create_dir_all(&args.out).map_err(|e| Error::io(&args.out, e))?;
+    for trial in &subject.trials {
+        let st = mot::read_mot(Path::new(&trial.motion))?;
+        let (times, qs) = crate::skeleton::cli::motion_to_coordinates(&model, &st)
+            .map_err(|e| Error::format(&trial.motion, e.to_string()))?;
+        if qs.len() != trial.poses.len() {
+            return Err(Error::format(
+                &trial.motion,
+                format!("{} frames, but the fit has {}", qs.len(), trial.poses.len()),
+            ));
+        }
+        let sk = SkeletonFrames::new(&model, &qs)?;
+        // The body's virtual markers in every frame.
+        let body_markers: Vec<Vec<DVec3>> = trial
+            .poses
+            .iter()
+            .zip(&trial.transl)
+            .map(|(p, t)| {
+                let theta: Vec<DVec3> = p.iter().map(|a| DVec3::from(*a)).collect();
+                let fr = joint_frames(&res.tree, &shaped.joints, &theta);
+                posed_points(&res.tree, &fr, marker_pts, DVec3::from(*t), None).0
+            })
+            .collect();
+        let pelvis = sk
+            .body_names
+            .iter()
+            .position(|n| n == "pelvis")
+            .ok_or_else(|| Error::Invalid("the OpenSim model has no body 'pelvis'".into()))?;
+        let px: Vec<f64> = sk.bodies.iter().map(|b| b[pelvis].p[0]).collect();
+        let lane = sk.bodies.iter().map(|b| b[pelvis].p[2]).sum::<f64>() / sk.len() as f64;
+        let x_range = [
+            px.iter().cloned().fold(f64::INFINITY, f64::min),
+            px.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+        ];
+        let corners: Vec<Vec<DVec3>> = (0..sk.len())
+            .map(|f| {
+                let all: Vec<DVec3> = sk.markers[f].iter().chain(&sk.centres[f]).copied().collect();
+                bounds_corners(&all, args.config.margin_m)
+            })
+            .collect();
+        let cond = arm_condition(&trial.trial);
+        for &setup in &args.setups {
+            let rigs = rigs_along(&args.config, setup, x_range, lane)?;
+            let cell = match cells.iter().position(|c| c.0 == setup && c.1 == cond) {
+                Some(i) => i,
+                None => {
+                    cells.push((setup, cond.to_string(), PixelError::default()));
+                    cells.len() - 1
+                }
+            };
+            for rig in &rigs {
+                let Some((a, b)) = visible_span(rig, &corners) else {
+                    continue;
+                };
+                let dir = args
+                    .out
+                    .join(&trial.trial)
+                    .join(format!("setup{setup}"))
+                    .join(format!("rig{:02}", rig.index));
+                std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+                let e = write_rig(
+                    &dir,
+                    rig,
+                    &args.config,
+                    &sk,
+                    &times,
+                    &qs,
+                    &body_markers,
+                    &osim_marker,
+                    a,
+                    b,
+                )?;
+                cells[cell].2.sum_px += e.sum_px;
+                cells[cell].2.count += e.count;
+                cells[cell].2.videos += 1;
+                if let Some(v) = videos.iter_mut().find(|v| v.0 == setup) {
+                    v.1 += 1;
+                }
+            }
+        }
+    }
+    write_table(&args.out.join("pixel_errors.tsv"), &cells, &args.setups)?;
+    Ok(CamerasReport { cells, videos })
+}
+
+/// One rig's video span: cameras.json, calibration.toml, labels.npz and
+/// labels.json. Returns the eq. 4 sums over its frames and views.
+#[allow(clippy::too_many_arguments)]
+fn write_rig(
+    dir: &Path,
+    rig: &Rig,
+    cfg: &SetupConfig,
+    sk: &SkeletonFrames,
+    times: &[f64],
+    qs: &[Vec<f64>],
+    body_markers: &[Vec<DVec3>],
+    osim_marker: &[usize],
+    a: usize,
+    b: usize,
+) -> Result<PixelError> {
+    let cams: Vec<serde_json::Value> = rig
+        .cameras
+        .iter()
+        .map(|nc| {
+            let c = &nc.camera;
+            serde_json::json!({
+                "name": nc.name,
+                "K": [[c.fx, 0.0, c.cx], [0.0, c.fy, c.cy], [0.0, 0.0, 1.0]],
+                "R": c.r,
+                "t": c.t,
+                "distortion": [0.0, 0.0, 0.0, 0.0, 0.0],
+                "width": c.width,
+                "height": c.height,
+                "fps": cfg.fps,
+            })
+        })
+        .collect();
+    let text = serde_json::to_string_pretty(&serde_json::json!({
+        "setup": rig.setup,
+        "setup_name": SETUP_NAMES[rig.setup as usize - 1],
+        "station_x_m": rig.station_x,
+        "frames": [a, b],
+        "frame": "OpenSim ground (x along the straight, y up, z right); x_cam = R x_world + t, OpenCV axes",
+        "cameras": cams,
+    }))
+    .map_err(|e| Error::Invalid(e.to_string()))?;
+    atomic_write(&dir.join("cameras.json"), |w| w.write_all(text.as_bytes()))?;
+    let toml = pose2sim_toml(rig);
+    atomic_write(&dir.join("calibration.toml"), |w| w.write_all(toml.as_bytes()))?;
+    let nf = b - a;
+    let nc = rig.cameras.len();
+    let nm = osim_marker.len();
+    let (nmk, nj) = (sk.marker_names.len(), sk.joint_names.len());
+    let mut err = PixelError::default();
+    let mut om2 = Vec::with_capacity(nc * nf * nmk * 2);
+    let mut oj2 = Vec::with_capacity(nc * nf * nj * 2);
+    let mut bm2 = Vec::with_capacity(nc * nf * nm * 2);
+    let proj = |c: &crate::render::Camera, p: DVec3| c.project(p).map(|(u, v, _)| [u, v]).unwrap_or([f64::NAN; 2]);
+    let inside = |c: &crate::render::Camera, x: [f64; 2]| {
+        x[0] >= 0.0 && x[1] >= 0.0 && x[0] <= c.width as f64 && x[1] <= c.height as f64
+    };
+    for ncam in &rig.cameras {
+        let c = &ncam.camera;
+        for ((markers, centres), bm) in sk.markers[a..b].iter().zip(&sk.centres[a..b]).zip(&body_markers[a..b]) {
+            om2.extend(markers.iter().flat_map(|&p| proj(c, p)));
+            oj2.extend(centres.iter().flat_map(|&p| proj(c, p)));
+            for (k, &om) in osim_marker.iter().enumerate() {
+                let xb = proj(c, bm[k]);
+                let xo = proj(c, markers[om]);
+                bm2.extend(xb);
+                if inside(c, xb) && inside(c, xo) {
+                    err.sum_px += ((xb[0] - xo[0]).powi(2) + (xb[1] - xo[1]).powi(2)).sqrt();
+                    err.count += 1;
+                }
+            }
+        }
+    }
+    let flat3 = |v: &[Vec<DVec3>]| -> Vec<f64> { v[a..b].iter().flatten().flat_map(|p| p.to_array()).collect() };
+    let q: Vec<f64> = qs[a..b].iter().flatten().copied().collect();
+    let arrays = [
+        (
+            "frames",
+            Array::new(vec![nf], (a..b).map(|f| f as f64).collect(), DType::U32),
+        ),
+        ("times", Array::new(vec![nf], times[a..b].to_vec(), DType::F64)),
+        ("opensim_markers_2d", Array::new(vec![nc, nf, nmk, 2], om2, DType::F32)),
+        ("opensim_joints_2d", Array::new(vec![nc, nf, nj, 2], oj2, DType::F32)),
+        ("body_markers_2d", Array::new(vec![nc, nf, nm, 2], bm2, DType::F32)),
+        (
+            "opensim_markers_3d",
+            Array::new(vec![nf, nmk, 3], flat3(&sk.markers), DType::F64),
+        ),
+        (
+            "opensim_joints_3d",
+            Array::new(vec![nf, nj, 3], flat3(&sk.centres), DType::F64),
+        ),
+        (
+            "body_markers_3d",
+            Array::new(vec![nf, nm, 3], flat3(body_markers), DType::F64),
+        ),
+        ("coordinates", Array::new(vec![nf, qs[0].len()], q, DType::F64)),
+    ];
+    let list: Vec<(&str, &Array)> = arrays.iter().map(|(n, a)| (*n, a)).collect();
+    write_npz(&dir.join("labels.npz"), &list)?;
+    let names = serde_json::json!({
+        "cameras": rig.cameras.iter().map(|c| c.name.clone()).collect::<Vec<_>>(),
+        "opensim_markers": sk.marker_names,
+        "opensim_joints": sk.joint_names,
+        "body_markers": osim_marker.iter().map(|&i| sk.marker_names[i].clone()).collect::<Vec<_>>(),
+        "coordinates": "model coordinate order, rad / m (see the .osim)",
+        "visibility": "points outside the image are still listed; occlusion needs the render pass's depth",
+        "mean_marker_pixel_error_px": err.mean(),
+    });
+    let text = serde_json::to_string_pretty(&names).map_err(|e| Error::Invalid(e.to_string()))?;
+    atomic_write(&dir.join("labels.json"), |w| w.write_all(text.as_bytes()))?;
+    Ok(err)
+}
+
+/// Table 1: eq. 4 per arm condition (rows) and set-up (columns), in pixels.
+fn write_table(path: &Path, cells: &[(u8, String, PixelError)], setups: &[u8]) -> Result<()> {
+    let conds = ["no arm movement", "one arm movement", "both-arm movement", "other"];
+    atomic_write(path, |w| {
+        write!(w, "condition")?;
+        for &s in setups {
+            write!(w, "\t{}", SETUP_NAMES[s as usize - 1])?;
+        }
+        writeln!(w)?;
+        let mut total: Vec<PixelError> = vec![PixelError::default(); setups.len()];
+        for c in conds {
+            if !cells.iter().any(|x| x.1 == c) {
+                continue;
+            }
+            write!(w, "{c}")?;
+            for (i, &s) in setups.iter().enumerate() {
+                match cells.iter().find(|x| x.0 == s && x.1 == c) {
+                    Some((_, _, e)) if e.count > 0 => {
+                        write!(w, "\t{:.2}", e.mean())?;
+                        total[i].sum_px += e.sum_px;
+                        total[i].count += e.count;
+                    }
+                    _ => write!(w, "\t-")?,
+                }
+            }
+            writeln!(w)?;
+        }
+        write!(w, "mean")?;
+        for t in &total {
+            write!(w, "\t{:.2}", t.mean())?;
+        }
+        writeln!(w)?;
+        Ok(())
+    })
+}

@@ -1,0 +1,383 @@
+//! The method's on-rink camera set-ups, placed as rigs along the straight.
+//!
+//! World frame: OpenSim's ground, as the synthetic trials and the method's
+//! capture use it — x along the straight in the skating direction, y up, z to
+//! the skater's right. The lane is the line the skater's pelvis follows.
+//!
+//! The four set-ups (the method's §2.5, Fig. 4):
+//! 1. two horizontal side views, one on each side of the lane;
+//! 2. two oblique side views, each turned 45° towards the oncoming skater;
+//! 3. a front view from beyond the straight facing along it (120 mm) and a
+//!    side view (35 mm);
+//! 4. four oblique side views, two per side, facing each other in pairs.
+//!
+//! Cameras stand 1 m high; side cameras 5 m from the lane, which is what the
+//! method's "one pixel ≈ 0.267 cm" at 1920 px across a 35 mm / 36 mm lens
+//! implies (1920 × 2.67 mm = 5.1 m of lane in view at 5.0 m). One rig of a
+//! set-up covers one camera's width of the straight; rigs repeat along the
+//! path (the method's Fig. 5) so that every part of it is seen.
+
+use super::Camera;
+use crate::{Error, Result};
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Everything that places and configures the cameras; the defaults are the
+/// method's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SetupConfig {
+    /// Camera height above the ice (m).
+    pub height_m: f64,
+    /// Height of the point the cameras aim at (m): the crouched skater's middle.
+    pub aim_height_m: f64,
+    /// Distance of side cameras from the lane (m).
+    pub side_distance_m: f64,
+    /// Side-camera focal length (mm).
+    pub side_focal_mm: f64,
+    /// Front-camera focal length (mm).
+    pub front_focal_mm: f64,
+    /// Distance of the front camera ahead of its rig's centre (m).
+    pub front_distance_m: f64,
+    /// Sensor width (mm), fitted to the image width (Blender's "sensor fit").
+    pub sensor_mm: f64,
+    /// Image width (px).
+    pub width: u32,
+    /// Image height (px).
+    pub height: u32,
+    /// Frames per second.
+    pub fps: f64,
+    /// Turn of the oblique cameras from the lane's normal (degrees).
+    pub oblique_deg: f64,
+    /// Rig spacing along the straight (m); `None`: a side camera's field of
+    /// view at the lane less `margin_m`, so consecutive rigs overlap by the
+    /// skater's length.
+    pub rig_spacing_m: Option<f64>,
+    /// Skater bounds are grown by this much (m) around the skeleton's
+    /// markers and joints for the visibility test (the flesh and the blades).
+    pub margin_m: f64,
+}
+
+impl Default for SetupConfig {
+    fn default() -> Self {
+        SetupConfig {
+            height_m: 1.0,
+            aim_height_m: 0.8,
+            side_distance_m: 5.0,
+            side_focal_mm: 35.0,
+            front_focal_mm: 120.0,
+            front_distance_m: 14.0,
+            sensor_mm: 36.0,
+            width: 1920,
+            height: 1080,
+            fps: 240.0,
+            oblique_deg: 45.0,
+            rig_spacing_m: None,
+            margin_m: 0.25,
+        }
+    }
+}
+
+impl SetupConfig {
+    /// Reads a JSON file; absent fields keep the method's values.
+    pub fn load(path: &Path) -> Result<SetupConfig> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let c: SetupConfig = serde_json::from_str(&text)
+            .map_err(|e| Error::format(path, format!("camera set-up (line {}): {e}", e.line())))?;
+        c.check().map_err(|m| Error::format(path, m))?;
+        Ok(c)
+    }
+
+    fn check(&self) -> std::result::Result<(), String> {
+        let pos = [
+            ("side_distance_m", self.side_distance_m),
+            ("side_focal_mm", self.side_focal_mm),
+            ("front_focal_mm", self.front_focal_mm),
+            ("front_distance_m", self.front_distance_m),
+            ("sensor_mm", self.sensor_mm),
+            ("fps", self.fps),
+        ];
+        for (n, v) in pos {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(format!("'{n}' is {v}; expected a positive number"));
+            }
+        }
+        if self.width == 0 || self.height == 0 {
+            return Err("'width' and 'height' must be positive".into());
+        }
+        if !(0.0..90.0).contains(&self.oblique_deg) {
+            return Err(format!("'oblique_deg' is {}; expected 0 to 90", self.oblique_deg));
+        }
+        Ok(())
+    }
+
+    /// Horizontal field of view of a side camera at the lane (m).
+    pub fn side_coverage_m(&self) -> f64 {
+        self.side_distance_m * self.sensor_mm / self.side_focal_mm
+    }
+
+    fn spacing(&self) -> f64 {
+        self.rig_spacing_m
+            .unwrap_or_else(|| (self.side_coverage_m() - 2.0 * self.margin_m - 1.0).max(0.5))
+    }
+}
+
+/// One camera of a rig, with the name its video and calibration carry.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NamedCamera {
+    /// View name: L / R for the sides, F for the front, a–d for set-up 4.
+    pub name: String,
+    /// The camera.
+    pub camera: Camera,
+}
+
+/// The cameras of one set-up at one station along the straight.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Rig {
+    /// Set-up number (1–4).
+    pub setup: u8,
+    /// Index along the straight.
+    pub index: usize,
+    /// x of the station (m).
+    pub station_x: f64,
+    /// Its cameras.
+    pub cameras: Vec<NamedCamera>,
+}
+
+/// The method's set-up names, for tables.
+pub const SETUP_NAMES: [&str; 4] = [
+    "two horizontal side views",
+    "two oblique side views",
+    "front & side views",
+    "four oblique side views",
+];
+
+/// The cameras of set-up `setup` at station x on a lane at `lane_z`.
+pub fn rig(cfg: &SetupConfig, setup: u8, index: usize, station_x: f64, lane_z: f64) -> Result<Rig> {
+    let target = DVec3::new(station_x, cfg.aim_height_m, lane_z);
+    let d = cfg.side_distance_m;
+    let side = |name: &str, s: f64, turn_deg: f64| {
+        // s = −1: the skater's left (−z), +1: right. turn > 0: ahead (+x).
+        let a = turn_deg.to_radians();
+        let eye = DVec3::new(station_x + d * a.sin(), cfg.height_m, lane_z + s * d * a.cos());
+        NamedCamera {
+            name: name.to_string(),
+            camera: Camera::look_at(
+                eye,
+                target,
+                DVec3::Y,
+                cfg.side_focal_mm,
+                cfg.sensor_mm,
+                cfg.width,
+                cfg.height,
+            ),
+        }
+    };
+    let o = cfg.oblique_deg;
+    let cameras = match setup {
+        1 => vec![side("L", -1.0, 0.0), side("R", 1.0, 0.0)],
+        2 => vec![side("L", -1.0, o), side("R", 1.0, o)],
+        3 => {
+            let eye = DVec3::new(station_x + cfg.front_distance_m, cfg.height_m, lane_z);
+            let front = NamedCamera {
+                name: "F".into(),
+                camera: Camera::look_at(
+                    eye,
+                    target,
+                    DVec3::Y,
+                    cfg.front_focal_mm,
+                    cfg.sensor_mm,
+                    cfg.width,
+                    cfg.height,
+                ),
+            };
+            vec![front, side("L", -1.0, 0.0)]
+        }
+        4 => vec![
+            side("a", -1.0, o),
+            side("b", -1.0, -o),
+            side("c", 1.0, o),
+            side("d", 1.0, -o),
+        ],
+        n => return Err(Error::Invalid(format!("camera set-up {n}: expected 1, 2, 3 or 4"))),
+    };
+    Ok(Rig {
+        setup,
+        index,
+        station_x,
+        cameras,
+    })
+}
+
+/// Rigs of a set-up along the part of the straight the skater covers
+/// (`x_range` of the pelvis), spaced so that consecutive rigs overlap.
+pub fn rigs_along(cfg: &SetupConfig, setup: u8, x_range: [f64; 2], lane_z: f64) -> Result<Vec<Rig>> {
+    let s = cfg.spacing();
+    let len = (x_range[1] - x_range[0]).max(0.0);
+    let n = ((len / s).ceil() as usize).max(1);
+    // Centre the stations on the path.
+    let first = 0.5 * (x_range[0] + x_range[1]) - 0.5 * (n - 1) as f64 * s;
+    (0..n)
+        .map(|i| rig(cfg, setup, i, first + i as f64 * s, lane_z))
+        .collect()
+}
+
+/// Whether every point projects inside the image, in front of the camera.
+pub fn sees_all(cam: &Camera, pts: &[DVec3]) -> bool {
+    pts.iter().all(|&p| {
+        cam.project(p)
+            .is_some_and(|(u, v, _)| u >= 0.0 && v >= 0.0 && u <= cam.width as f64 && v <= cam.height as f64)
+    })
+}
+
+/// The eight corners of the axis-aligned box around `pts`, grown by `m`.
+pub fn bounds_corners(pts: &[DVec3], m: f64) -> Vec<DVec3> {
+    let lo = pts.iter().fold(DVec3::splat(f64::INFINITY), |a, &p| a.min(p)) - DVec3::splat(m);
+    let hi = pts.iter().fold(DVec3::splat(f64::NEG_INFINITY), |a, &p| a.max(p)) + DVec3::splat(m);
+    (0..8)
+        .map(|i| {
+            DVec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            )
+        })
+        .collect()
+}
+
+/// The longest run of frames in which every camera of the rig sees the
+/// whole skater (`corners[f]`): the rig's one video. `None` if no frame.
+pub fn visible_span(rig: &Rig, corners: &[Vec<DVec3>]) -> Option<(usize, usize)> {
+    let mut best: Option<(usize, usize)> = None;
+    let mut start = None;
+    for (f, c) in corners.iter().enumerate() {
+        let ok = rig.cameras.iter().all(|nc| sees_all(&nc.camera, c));
+        match (ok, start) {
+            (true, None) => start = Some(f),
+            (false, Some(s)) => {
+                if best.is_none_or(|(a, b)| f - s > b - a) {
+                    best = Some((s, f));
+                }
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(s) = start {
+        let f = corners.len();
+        if best.is_none_or(|(a, b)| f - s > b - a) {
+            best = Some((s, f));
+        }
+    }
+    best
+}
+
+/// A Pose2Sim-style calibration file for a rig: per camera its size, K,
+/// zero distortion, rotation (Rodrigues vector, world → camera) and
+/// translation (m).
+pub fn pose2sim_toml(rig: &Rig) -> String {
+    let mut s = String::new();
+    for nc in &rig.cameras {
+        let c = &nc.camera;
+        let r = glam::DMat3::from_cols(c.r[0].into(), c.r[1].into(), c.r[2].into()).transpose();
+        let rv = crate::fit::log_rotation(r);
+        s += &format!(
+            "[{name}]\nname = \"{name}\"\nsize = [ {w}.0, {h}.0]\nmatrix = [ [ {fx:?}, 0.0, {cx:?}], [ 0.0, {fy:?}, {cy:?}], [ 0.0, 0.0, 1.0]]\n\
+             distortions = [ 0.0, 0.0, 0.0, 0.0]\nrotation = [ {r0:?}, {r1:?}, {r2:?}]\ntranslation = [ {t0:?}, {t1:?}, {t2:?}]\nfisheye = false\n\n",
+            name = nc.name,
+            w = c.width,
+            h = c.height,
+            fx = c.fx,
+            fy = c.fy,
+            cx = c.cx,
+            cy = c.cy,
+            r0 = rv.x,
+            r1 = rv.y,
+            r2 = rv.z,
+            t0 = c.t[0],
+            t1 = c.t[1],
+            t2 = c.t[2],
+        );
+    }
+    s += "[metadata]\nadjusted = false\nerror = 0.0\n";
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn side_camera_frames_the_lane_as_the_method_says() {
+        let cfg = SetupConfig::default();
+        // 36/35 × 5 m of lane in view: 2.67 mm per pixel, the method's 0.267 cm.
+        assert!((cfg.side_coverage_m() / 1920.0 * 1000.0 - 2.68).abs() < 0.02);
+        let r = rig(&cfg, 1, 0, 10.0, 0.5).unwrap();
+        let l = &r.cameras[0].camera;
+        let (u, v, z) = l.project(DVec3::new(10.0, 0.8, 0.5)).unwrap();
+        assert!((u - 960.0).abs() < 1e-6 && (v - 540.0).abs() < 1e-6);
+        assert!((z - (5.0f64 * 5.0 + 0.2 * 0.2).sqrt()).abs() < 1e-9);
+        // The left camera stands on the skater's left (−z), 1 m high.
+        let c = l.centre();
+        assert!((c.z - (0.5 - 5.0)).abs() < 1e-9 && (c.y - 1.0).abs() < 1e-12);
+        // Seen from the skater's left, the skater moves leftwards in the image.
+        let (u2, _, _) = l.project(DVec3::new(11.0, 0.8, 0.5)).unwrap();
+        assert!(u2 < u);
+    }
+
+    #[test]
+    fn every_setup_has_its_views_and_obliques_face_the_skater() {
+        let cfg = SetupConfig::default();
+        let n: Vec<usize> = (1..=4)
+            .map(|s| rig(&cfg, s, 0, 0.0, 0.0).unwrap().cameras.len())
+            .collect();
+        assert_eq!(n, [2, 2, 2, 4]);
+        let r2 = rig(&cfg, 2, 0, 0.0, 0.0).unwrap();
+        for nc in &r2.cameras {
+            // Ahead of the station, looking back at 45°.
+            let c = nc.camera.centre();
+            assert!(c.x > 3.0 && (c.x - c.z.abs()).abs() < 1e-9);
+        }
+        let r3 = rig(&cfg, 3, 0, 0.0, 0.0).unwrap();
+        assert_eq!(r3.cameras[0].name, "F");
+        assert!((r3.cameras[0].camera.fx - 120.0 / 36.0 * 1920.0).abs() < 1e-9);
+        assert!(rig(&cfg, 5, 0, 0.0, 0.0).is_err());
+    }
+
+    #[test]
+    fn rigs_cover_the_path_and_spans_follow_the_skater() {
+        let cfg = SetupConfig::default();
+        let rigs = rigs_along(&cfg, 1, [0.0, 40.0], 0.0).unwrap();
+        assert!(rigs.len() >= 10);
+        let span = rigs[1].station_x - rigs[0].station_x;
+        assert!(span < cfg.side_coverage_m());
+        // A skater box moving at 12 m/s past the stations: each rig sees it
+        // for a contiguous run of frames around its station.
+        let corners: Vec<Vec<DVec3>> = (0..800)
+            .map(|f| {
+                let x = f as f64 * 12.0 / 240.0;
+                bounds_corners(&[DVec3::new(x - 0.5, 0.0, -0.3), DVec3::new(x + 0.5, 1.4, 0.3)], 0.0)
+            })
+            .collect();
+        for r in &rigs {
+            let (a, b) = visible_span(r, &corners).expect("seen");
+            let mid = 0.5 * (a + b) as f64 * 12.0 / 240.0;
+            assert!(
+                (mid - r.station_x).abs() < 0.3,
+                "rig at {} seen around {mid}",
+                r.station_x
+            );
+        }
+    }
+
+    #[test]
+    fn pose2sim_calibration_lists_every_camera() {
+        let r = rig(&SetupConfig::default(), 4, 0, 0.0, 0.0).unwrap();
+        let t = pose2sim_toml(&r);
+        for n in ["[a]", "[b]", "[c]", "[d]", "[metadata]"] {
+            assert!(t.contains(n), "{n}");
+        }
+        assert!(t.contains("size = [ 1920.0, 1080.0]"));
+    }
+}
