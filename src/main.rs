@@ -212,6 +212,35 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Stage 3: render each fitted trial through a camera set-up's rigs in the
+    /// rink (PNG per camera and frame of each rig's visible span, with its
+    /// calibration and labels).
+    Render {
+        /// An `odah fit` output folder.
+        #[arg(long)]
+        fit: PathBuf,
+        /// Camera set-up: 1, 2, 3 or 4.
+        #[arg(long)]
+        setup: u8,
+        /// Camera configuration (JSON; absent fields keep the method's values).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Only this rig (its index along the straight).
+        #[arg(long)]
+        rig: Option<usize>,
+        /// Only trial frames A..B (end exclusive).
+        #[arg(long)]
+        frames: Option<String>,
+        /// MSAA samples per pixel.
+        #[arg(long, default_value_t = 4)]
+        msaa: u32,
+        /// Seed of the outfit colours.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Derive motions from others (the method's data augmentation).
     Augment {
         #[command(subcommand)]
@@ -661,6 +690,61 @@ fn run(cli: Cli) -> odah::Result<()> {
             print!(
                 "{}",
                 std::fs::read_to_string(out.join("pixel_errors.tsv")).unwrap_or_default()
+            );
+        }
+        Cmd::Render {
+            fit,
+            setup,
+            config,
+            rig,
+            frames,
+            msaa,
+            seed,
+            out,
+        } => {
+            if !(1..=4).contains(&setup) {
+                return Err(odah::Error::Invalid(format!("--setup {setup}: expected 1, 2, 3 or 4")));
+            }
+            let frames = match frames {
+                None => None,
+                Some(f) => {
+                    let parsed = f
+                        .split_once("..")
+                        .and_then(|(a, b)| Some((a.trim().parse::<usize>().ok()?, b.trim().parse::<usize>().ok()?)));
+                    match parsed {
+                        Some((a, b)) if a < b => Some((a, b)),
+                        _ => {
+                            return Err(odah::Error::Invalid(format!(
+                                "--frames '{f}': expected A..B with A < B"
+                            )))
+                        }
+                    }
+                }
+            };
+            let config = match config {
+                Some(p) => odah::render::setups::SetupConfig::load(&p)?,
+                None => Default::default(),
+            };
+            let args = odah::commands::render::RenderArgs {
+                fit,
+                setup,
+                config,
+                rig,
+                frames,
+                msaa,
+                seed,
+                out: out.clone(),
+                ctx,
+            };
+            let r = odah::commands::render::run(&args)?;
+            println!(
+                "{} videos, {} images in {:.1} s rendering + {:.1} s writing ({:.2} images/s); wrote {}",
+                r.videos,
+                r.images,
+                r.render_seconds,
+                r.write_seconds,
+                r.images as f64 / (r.render_seconds + r.write_seconds).max(1e-9),
+                out.display()
             );
         }
         Cmd::Synth {

@@ -442,3 +442,102 @@ fn cameras_write_calibrations_that_reproject_the_labels() {
         );
     }
 }
+
+/// Stage 3's render of a fitted trial: PNG frames per camera of a rig, the
+/// rink drawn (ice and padding colours present, not just the clear colour),
+/// and identical bytes on a second run.
+#[test]
+fn render_draws_the_rink_and_repeats_bit_for_bit() {
+    let s = setup();
+    let dir = std::env::temp_dir().join(format!("odah-render-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    let osim = dir.join("skater.osim");
+    odah::formats::osim::write_osim(&s.model, &osim).unwrap();
+    let (_, times, qs) = synthetic_trial(240, 240.0).unwrap();
+    let mot = dir.join("T1_fast_both_arms.mot");
+    odah::ik::output::write_coordinates(
+        &mot,
+        &s.model,
+        times.iter().copied().zip(qs.iter().map(|q| q.as_slice())),
+    )
+    .unwrap();
+    let fit_dir = dir.join("fit");
+    odah::commands::fit::run(&odah::commands::fit::FitArgs {
+        model: osim,
+        motions: vec![mot],
+        static_trc: None,
+        body: "default".into(),
+        layout: None,
+        out: fit_dir.clone(),
+        cpu: true,
+        settings: FitSettings {
+            iterations: 3,
+            ..Default::default()
+        },
+        mesh: false,
+        stature: None,
+        ctx: Default::default(),
+    })
+    .unwrap();
+    let config = odah::render::setups::SetupConfig {
+        width: 320,
+        height: 180,
+        ..Default::default()
+    };
+    let render = |out: &std::path::Path| {
+        odah::commands::render::run(&odah::commands::render::RenderArgs {
+            fit: fit_dir.clone(),
+            setup: 3,
+            config: config.clone(),
+            rig: None,
+            frames: Some((0, 240)),
+            msaa: 4,
+            seed: 1,
+            out: out.to_path_buf(),
+            ctx: odah::gpu::ContextOptions {
+                validation: std::env::var("ODAH_REQUIRE_VALIDATION").is_ok_and(|v| v == "1"),
+                ..Default::default()
+            },
+        })
+        .unwrap()
+    };
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let ra = render(&a);
+    render(&b);
+    assert!(ra.videos >= 1 && ra.images >= 2, "{ra:?}");
+    let mut pngs: Vec<std::path::PathBuf> = Vec::new();
+    let mut stack = vec![a.clone()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().is_some_and(|x| x == "png") {
+                pngs.push(p);
+            }
+        }
+    }
+    assert_eq!(pngs.len(), ra.images);
+    for p in &pngs {
+        let q = b.join(p.strip_prefix(&a).unwrap());
+        assert_eq!(
+            std::fs::read(p).unwrap(),
+            std::fs::read(&q).unwrap(),
+            "{} differs between runs",
+            p.display()
+        );
+    }
+    // The side view shows the ice and the padding behind the skater.
+    let side = pngs.iter().find(|p| p.parent().unwrap().ends_with("L")).unwrap();
+    let img = image::open(side).unwrap().to_rgb8();
+    let near = |c: [u8; 3], r: [u8; 3]| c.iter().zip(r).all(|(a, b)| (*a as i32 - b as i32).abs() < 12);
+    let count = |r: [u8; 3]| img.pixels().filter(|p| near(p.0, r)).count();
+    let (clear, padding) = ([231, 234, 237], [29, 63, 104]);
+    let total = (img.width() * img.height()) as usize;
+    assert!(count(padding) > total / 50, "no padding in view");
+    assert!(
+        count(clear) < total * 9 / 10,
+        "mostly clear colour: the rink was not drawn"
+    );
+}

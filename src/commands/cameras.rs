@@ -74,6 +74,83 @@ pub struct CamerasReport {
     pub videos: Vec<(u8, usize)>,
 }
 
+/// One fitted trial as the cameras need it.
+pub struct TrialGeometry {
+    /// The skeleton per frame.
+    pub sk: SkeletonFrames,
+    /// Frame times.
+    pub times: Vec<f64>,
+    /// Coordinates per frame.
+    pub qs: Vec<Vec<f64>>,
+    /// The body's virtual markers per frame (layout order).
+    pub body_markers: Vec<Vec<DVec3>>,
+    /// The skater's bounds per frame (8 corners).
+    pub corners: Vec<Vec<DVec3>>,
+    /// Mean pelvis z: the lane.
+    pub lane: f64,
+    /// Pelvis x from first to last.
+    pub x_range: [f64; 2],
+}
+
+impl TrialGeometry {
+    /// Skeleton, body markers and bounds of one fitted trial.
+    pub fn new(
+        model: &crate::skeleton::model::Model,
+        trial: &crate::fit::output::TrialOutput,
+        res: &Resolved,
+        shaped: &Shaped,
+        marker_pts: &[Vec<crate::fit::points::Influence>],
+        cfg: &SetupConfig,
+    ) -> Result<TrialGeometry> {
+        let st = mot::read_mot(Path::new(&trial.motion))?;
+        let (times, qs) = crate::skeleton::cli::motion_to_coordinates(model, &st)
+            .map_err(|e| Error::format(&trial.motion, e.to_string()))?;
+        if qs.len() != trial.poses.len() {
+            return Err(Error::format(
+                &trial.motion,
+                format!("{} frames, but the fit has {}", qs.len(), trial.poses.len()),
+            ));
+        }
+        let sk = SkeletonFrames::new(model, &qs)?;
+        let body_markers: Vec<Vec<DVec3>> = trial
+            .poses
+            .iter()
+            .zip(&trial.transl)
+            .map(|(p, t)| {
+                let theta: Vec<DVec3> = p.iter().map(|a| DVec3::from(*a)).collect();
+                let fr = joint_frames(&res.tree, &shaped.joints, &theta);
+                posed_points(&res.tree, &fr, marker_pts, DVec3::from(*t), None).0
+            })
+            .collect();
+        let pelvis = sk
+            .body_names
+            .iter()
+            .position(|n| n == "pelvis")
+            .ok_or_else(|| Error::Invalid("the OpenSim model has no body 'pelvis'".into()))?;
+        let px: Vec<f64> = sk.bodies.iter().map(|b| b[pelvis].p[0]).collect();
+        let lane = sk.bodies.iter().map(|b| b[pelvis].p[2]).sum::<f64>() / sk.len().max(1) as f64;
+        let x_range = [
+            px.iter().cloned().fold(f64::INFINITY, f64::min),
+            px.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+        ];
+        let corners: Vec<Vec<DVec3>> = (0..sk.len())
+            .map(|f| {
+                let all: Vec<DVec3> = sk.markers[f].iter().chain(&sk.centres[f]).copied().collect();
+                bounds_corners(&all, cfg.margin_m)
+            })
+            .collect();
+        Ok(TrialGeometry {
+            sk,
+            times,
+            qs,
+            body_markers,
+            corners,
+            lane,
+            x_range,
+        })
+    }
+}
+
 /// `odah cameras`.
 pub fn run(args: &CamerasArgs) -> Result<CamerasReport> {
     let fit_json = args.fit.join("fit.json");
@@ -103,44 +180,16 @@ pub fn run(args: &CamerasArgs) -> Result<CamerasReport> {
     let mut videos: Vec<(u8, usize)> = args.setups.iter().map(|&s| (s, 0)).collect();
     std::fs::create_dir_all(&args.out).map_err(|e| Error::io(&args.out, e))?;
     for trial in &subject.trials {
-        let st = mot::read_mot(Path::new(&trial.motion))?;
-        let (times, qs) = crate::skeleton::cli::motion_to_coordinates(&model, &st)
-            .map_err(|e| Error::format(&trial.motion, e.to_string()))?;
-        if qs.len() != trial.poses.len() {
-            return Err(Error::format(
-                &trial.motion,
-                format!("{} frames, but the fit has {}", qs.len(), trial.poses.len()),
-            ));
-        }
-        let sk = SkeletonFrames::new(&model, &qs)?;
-        // The body's virtual markers in every frame.
-        let body_markers: Vec<Vec<DVec3>> = trial
-            .poses
-            .iter()
-            .zip(&trial.transl)
-            .map(|(p, t)| {
-                let theta: Vec<DVec3> = p.iter().map(|a| DVec3::from(*a)).collect();
-                let fr = joint_frames(&res.tree, &shaped.joints, &theta);
-                posed_points(&res.tree, &fr, marker_pts, DVec3::from(*t), None).0
-            })
-            .collect();
-        let pelvis = sk
-            .body_names
-            .iter()
-            .position(|n| n == "pelvis")
-            .ok_or_else(|| Error::Invalid("the OpenSim model has no body 'pelvis'".into()))?;
-        let px: Vec<f64> = sk.bodies.iter().map(|b| b[pelvis].p[0]).collect();
-        let lane = sk.bodies.iter().map(|b| b[pelvis].p[2]).sum::<f64>() / sk.len() as f64;
-        let x_range = [
-            px.iter().cloned().fold(f64::INFINITY, f64::min),
-            px.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
-        ];
-        let corners: Vec<Vec<DVec3>> = (0..sk.len())
-            .map(|f| {
-                let all: Vec<DVec3> = sk.markers[f].iter().chain(&sk.centres[f]).copied().collect();
-                bounds_corners(&all, args.config.margin_m)
-            })
-            .collect();
+        let tg = TrialGeometry::new(&model, trial, &res, &shaped, marker_pts, &args.config)?;
+        let (sk, times, qs, body_markers, corners, lane, x_range) = (
+            &tg.sk,
+            &tg.times,
+            &tg.qs,
+            &tg.body_markers,
+            &tg.corners,
+            tg.lane,
+            tg.x_range,
+        );
         let cond = arm_condition(&trial.trial);
         for &setup in &args.setups {
             let rigs = rigs_along(&args.config, setup, x_range, lane)?;
@@ -152,7 +201,7 @@ pub fn run(args: &CamerasArgs) -> Result<CamerasReport> {
                 }
             };
             for rig in &rigs {
-                let Some((a, b)) = visible_span(rig, &corners) else {
+                let Some((a, b)) = visible_span(rig, corners) else {
                     continue;
                 };
                 let dir = args
@@ -161,18 +210,7 @@ pub fn run(args: &CamerasArgs) -> Result<CamerasReport> {
                     .join(format!("setup{setup}"))
                     .join(format!("rig{:02}", rig.index));
                 std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-                let e = write_rig(
-                    &dir,
-                    rig,
-                    &args.config,
-                    &sk,
-                    &times,
-                    &qs,
-                    &body_markers,
-                    &osim_marker,
-                    a,
-                    b,
-                )?;
+                let e = write_rig(&dir, rig, &args.config, sk, times, qs, body_markers, &osim_marker, a, b)?;
                 cells[cell].2.sum_px += e.sum_px;
                 cells[cell].2.count += e.count;
                 cells[cell].2.videos += 1;
@@ -189,7 +227,7 @@ pub fn run(args: &CamerasArgs) -> Result<CamerasReport> {
 /// One rig's video span: cameras.json, calibration.toml, labels.npz and
 /// labels.json. Returns the eq. 4 sums over its frames and views.
 #[allow(clippy::too_many_arguments)]
-fn write_rig(
+pub fn write_rig(
     dir: &Path,
     rig: &Rig,
     cfg: &SetupConfig,

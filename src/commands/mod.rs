@@ -7,6 +7,7 @@ pub mod bench_lbs;
 pub mod body;
 pub mod cameras;
 pub mod fit;
+pub mod render;
 pub mod select;
 
 use std::path::PathBuf;

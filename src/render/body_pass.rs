@@ -73,6 +73,50 @@ impl BodyMesh {
     }
 }
 
+/// Static scene geometry (the rink) drawn in the same pass as the body:
+/// world positions and normals with a part label per vertex (7 and up, see
+/// glsl/body.frag), uploaded once and reused for every frame and camera.
+pub struct SceneMesh {
+    index: Buffer,
+    index_count: u32,
+    verts: Buffer,
+    normals: Buffer,
+    parts: Buffer,
+}
+
+impl SceneMesh {
+    /// Uploads a scene: positions and normals `[N*3]`, parts `[N]`, triangles.
+    pub fn new(ctx: &Context, positions: &[f32], normals: &[f32], parts: &[u32], faces: &[u32]) -> Result<SceneMesh> {
+        let n = parts.len();
+        if positions.len() != 3 * n || normals.len() != 3 * n || faces.iter().any(|&i| i as usize >= n) {
+            return Err(Error::Invalid(
+                "scene mesh: arrays disagree in length or an index is out of range".into(),
+            ));
+        }
+        let vb = vk::BufferUsageFlags::VERTEX_BUFFER;
+        let up = |name: &str, bytes: u64, usage| Buffer::new(ctx, name, bytes, usage, MemoryLocation::GpuOnly);
+        let verts = up("scene_positions", (positions.len() * 4) as u64, vb)?;
+        verts.write(ctx, positions)?;
+        let nb = up("scene_normals", (normals.len() * 4) as u64, vb)?;
+        nb.write(ctx, normals)?;
+        let pb = up("scene_parts", (parts.len() * 4) as u64, vb)?;
+        pb.write(ctx, parts)?;
+        let index = up(
+            "scene_index",
+            (faces.len() * 4) as u64,
+            vk::BufferUsageFlags::INDEX_BUFFER,
+        )?;
+        index.write(ctx, faces)?;
+        Ok(SceneMesh {
+            index,
+            index_count: faces.len() as u32,
+            verts,
+            normals: nb,
+            parts: pb,
+        })
+    }
+}
+
 /// A graphics pipeline and the attachments for one image size.
 pub struct BodyRenderer {
     pipeline: vk::Pipeline,
@@ -293,6 +337,21 @@ impl BodyRenderer {
         camera: &Camera,
         outfit: u32,
     ) -> Result<Vec<u8>> {
+        self.render_in(ctx, None, mesh, posed, frame, camera, outfit)
+    }
+
+    /// [`BodyRenderer::render`] with a static scene drawn in the same pass.
+    #[allow(clippy::too_many_arguments)]
+    pub fn render_in(
+        &self,
+        ctx: &Context,
+        scene: Option<&SceneMesh>,
+        mesh: &BodyMesh,
+        posed: &PosedBatch,
+        frame: usize,
+        camera: &Camera,
+        outfit: u32,
+    ) -> Result<Vec<u8>> {
         if camera.width != self.extent.width || camera.height != self.extent.height {
             return Err(Error::Invalid(format!(
                 "camera is {}×{}, the renderer {}×{}",
@@ -393,6 +452,11 @@ impl BodyRenderer {
                 0,
                 bytemuck::bytes_of(&push),
             );
+            if let Some(sc) = scene {
+                d.cmd_bind_vertex_buffers(cb, 0, &[sc.verts.raw, sc.normals.raw, sc.parts.raw], &[0, 0, 0]);
+                d.cmd_bind_index_buffer(cb, sc.index.raw, 0, vk::IndexType::UINT32);
+                d.cmd_draw_indexed(cb, sc.index_count, 1, 0, 0, 0);
+            }
             d.cmd_bind_vertex_buffers(
                 cb,
                 0,

@@ -2,7 +2,8 @@
 
 pub mod body_pass;
 pub mod camera;
+pub mod rink;
 pub mod setups;
 
-pub use body_pass::{BodyMesh, BodyRenderer};
+pub use body_pass::{BodyMesh, BodyRenderer, SceneMesh};
 pub use camera::Camera;
