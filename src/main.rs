@@ -357,6 +357,24 @@ enum ModelCmd {
 
 #[derive(Subcommand)]
 enum BenchCmd {
+    /// Stage-3 render: frames/s raster only, with readback and with PNG encoding, and each part's time.
+    Render {
+        /// Frames timed.
+        #[arg(long, default_value_t = 24)]
+        frames: usize,
+        /// Image width.
+        #[arg(long, default_value_t = 1920)]
+        width: u32,
+        /// Image height.
+        #[arg(long, default_value_t = 1080)]
+        height: u32,
+        /// MSAA samples.
+        #[arg(long, default_value_t = 4)]
+        msaa: u32,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Stage-2 pose fit: time against error at 1–10 iterations, device vs the f64 CPU.
     Fit {
         /// Body model (.npz) or `default`.
@@ -829,6 +847,20 @@ fn run(cli: Cli) -> odah::Result<()> {
                     println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
                 } else {
                     print!("{}", report.table());
+                }
+            }
+            BenchCmd::Render {
+                frames,
+                width,
+                height,
+                msaa,
+                json,
+            } => {
+                let b = odah::commands::bench_render::run(&ctx, frames, width, height, msaa)?;
+                if json {
+                    println!("{}", serde_json::to_string_pretty(&b).expect("serialisable"));
+                } else {
+                    print!("{}", b.table());
                 }
             }
             BenchCmd::Fit { body, frames, json } => {

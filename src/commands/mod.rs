@@ -4,6 +4,7 @@
 pub mod bench_fk;
 pub mod bench_ik;
 pub mod bench_lbs;
+pub mod bench_render;
 pub mod body;
 pub mod cameras;
 pub mod fit;

@@ -352,6 +352,38 @@ impl BodyRenderer {
         camera: &Camera,
         outfit: u32,
     ) -> Result<Vec<u8>> {
+        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, true)
+    }
+
+    /// The raster pass alone, without copying the image back (for `odah
+    /// bench render`, which times raster and readback apart).
+    #[allow(clippy::too_many_arguments)]
+    pub fn raster_only(
+        &self,
+        ctx: &Context,
+        scene: Option<&SceneMesh>,
+        mesh: &BodyMesh,
+        posed: &PosedBatch,
+        frame: usize,
+        camera: &Camera,
+        outfit: u32,
+    ) -> Result<()> {
+        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, false)
+            .map(|_| ())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn draw(
+        &self,
+        ctx: &Context,
+        scene: Option<&SceneMesh>,
+        mesh: &BodyMesh,
+        posed: &PosedBatch,
+        frame: usize,
+        camera: &Camera,
+        outfit: u32,
+        readback: bool,
+    ) -> Result<Vec<u8>> {
         if camera.width != self.extent.width || camera.height != self.extent.height {
             return Err(Error::Invalid(format!(
                 "camera is {}×{}, the renderer {}×{}",
@@ -466,6 +498,9 @@ impl BodyRenderer {
             d.cmd_bind_index_buffer(cb, mesh.index.raw, 0, vk::IndexType::UINT32);
             d.cmd_draw_indexed(cb, mesh.index_count, 1, 0, 0, 0);
             d.cmd_end_rendering(cb);
+            if !readback {
+                return;
+            }
             self.color.transition(
                 ctx,
                 cb,
@@ -482,6 +517,9 @@ impl BodyRenderer {
                 .dst_access_mask(A::HOST_READ)];
             d.cmd_pipeline_barrier(cb, S::TRANSFER, S::HOST, vk::DependencyFlags::empty(), &mb, &[], &[]);
         })?;
+        if !readback {
+            return Ok(Vec::new());
+        }
         self.readback
             .read::<u8>(ctx, (self.extent.width * self.extent.height * 4) as usize)
     }
