@@ -105,3 +105,107 @@ fn silhouette_matches_projected_reference_vertices() {
     }
     common::assert_clean(&ctx);
 }
+
+/// Labels land on the rendered pixels: small camera-facing squares drawn at
+/// 3D points through a set-up's camera have their (coverage-weighted) pixel
+/// centroids where `Camera::project` — the labels' projection — puts the
+/// points: measured ≤ 0.12 px, asserted < 0.25 px (the issue asks < 0.5).
+#[test]
+fn projected_labels_land_on_the_rendered_pixels() {
+    use odah::render::setups::{rig, SetupConfig};
+    use odah::render::SceneMesh;
+    let ctx = common::gpu();
+    let (w, h) = (640u32, 360u32);
+    let cfg = SetupConfig {
+        width: w,
+        height: h,
+        ..Default::default()
+    };
+    let cam = rig(&cfg, 2, 0, 3.0, 0.5).unwrap().cameras[0].camera.clone();
+    let rot = |i: usize| DVec3::from(cam.r[i]);
+    let (right, down, fwd) = (rot(0), rot(1), rot(2));
+    let centre = cam.centre();
+    // A grid of points at 4.5–5.5 m, at sub-pixel offsets.
+    let mut pts = Vec::new();
+    let mut rng = common::Rng(5);
+    for gy in 0..3 {
+        for gx in 0..5 {
+            let (u, v) = (
+                80.0 + 120.0 * gx as f64 + rng.uniform(-0.5, 0.5),
+                70.0 + 110.0 * gy as f64 + rng.uniform(-0.5, 0.5),
+            );
+            let ray = (right * ((u - cam.cx) / cam.fx) + down * ((v - cam.cy) / cam.fy) + fwd).normalize();
+            let d = rng.uniform(4.5, 5.5);
+            pts.push(centre + ray * (d / ray.dot(fwd)));
+        }
+    }
+    // Two-sided squares 8 cm across (10 px here), facing the camera.
+    let (mut pos, mut nrm, mut parts, mut faces) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let s = 0.04;
+    for p in &pts {
+        let base = parts.len() as u32;
+        for (a, b) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+            let q = *p + right * (a * s) + down * (b * s);
+            pos.extend([q.x as f32, q.y as f32, q.z as f32]);
+            nrm.extend((-fwd).to_array().map(|x| x as f32));
+            parts.push(odah::render::rink::RED);
+        }
+        faces.extend([base, base + 1, base + 2, base, base + 2, base + 3]);
+        faces.extend([base, base + 2, base + 1, base, base + 3, base + 2]);
+    }
+    let scene = SceneMesh::new(&ctx, &pos, &nrm, &parts, &faces).unwrap();
+    // The body far behind the camera, out of view.
+    let m = odah::body::default_body(&DefaultBodyOptions {
+        target_vertices: 4000,
+        ..Default::default()
+    });
+    let params = PoseParams {
+        betas: vec![],
+        poses: vec![vec![[0.0; 3]; m.num_joints]],
+        transl: vec![(centre - fwd * 50.0).to_array()],
+    };
+    let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
+    let subject = skinner.subject(&ctx, &params.betas).unwrap();
+    let posed = skinner.pose(&ctx, &subject, &params, false).unwrap();
+    let mesh = BodyMesh::new(&ctx, &m.faces, m.part_labels.as_deref(), m.num_verts).unwrap();
+    // 4× MSAA, as the dataset renders: edge pixels carry their coverage,
+    // which the centroid weights (from the green channel, linearised; the
+    // squares' green is near zero, the background's high).
+    let r = BodyRenderer::new(&ctx, w, h, 4).unwrap();
+    let img = r.render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0).unwrap();
+    let lin = |c: u8| {
+        let c = c as f64 / 255.0;
+        if c <= 0.04045 {
+            c / 12.92
+        } else {
+            ((c + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    let g_bg = lin(img[1]);
+    let red = |x: u32, y: u32| {
+        let p = &img[((y * w + x) * 4) as usize..];
+        ((g_bg - lin(p[1])) / g_bg).clamp(0.0, 1.0)
+    };
+    let mut worst: f64 = 0.0;
+    for p in &pts {
+        let (u, v, _) = cam.project(*p).unwrap();
+        let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
+        for y in (v as i64 - 15).max(0)..(v as i64 + 15).min(h as i64) {
+            for x in (u as i64 - 15).max(0)..(u as i64 + 15).min(w as i64) {
+                // Pixel centres are at +0.5 in the label convention.
+                let a = red(x as u32, y as u32);
+                sx += a * (x as f64 + 0.5);
+                sy += a * (y as f64 + 0.5);
+                n += a;
+            }
+        }
+        assert!(n > 10.0, "marker at ({u:.1}, {v:.1}) not drawn ({n} pixels)");
+        worst = worst.max(((sx / n - u).powi(2) + (sy / n - v).powi(2)).sqrt());
+    }
+    eprintln!("worst marker centroid vs label: {worst:.3} px");
+    assert!(
+        worst < 0.25,
+        "rendered marker centroids {worst} px from their labels (issue: < 0.5 px)"
+    );
+    assert_eq!(ctx.validation_errors(), 0);
+}
