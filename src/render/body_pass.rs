@@ -120,6 +120,7 @@ impl SceneMesh {
 /// A graphics pipeline and the attachments for one image size.
 pub struct BodyRenderer {
     pipeline: vk::Pipeline,
+    shadow_pipeline: vk::Pipeline,
     layout: vk::PipelineLayout,
     color_ms: Option<Image>,
     color: Image,
@@ -165,8 +166,6 @@ impl BodyRenderer {
             unsafe { d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&words), None) }
                 .map_err(|e| Error::Gpu(format!("{name}: {e}")))
         };
-        let vs = module("body.vert")?;
-        let fs = module("body.frag")?;
         let ranges = [vk::PushConstantRange::default()
             .stage_flags(vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT)
             .size(std::mem::size_of::<BodyPush>() as u32)];
@@ -177,107 +176,116 @@ impl BodyRenderer {
             )
         }
         .map_err(|e| Error::Gpu(format!("body pipeline layout: {e}")))?;
-        let stages = [
-            vk::PipelineShaderStageCreateInfo::default()
-                .stage(vk::ShaderStageFlags::VERTEX)
-                .module(vs)
-                .name(c"main"),
-            vk::PipelineShaderStageCreateInfo::default()
-                .stage(vk::ShaderStageFlags::FRAGMENT)
-                .module(fs)
-                .name(c"main"),
-        ];
-        let bindings = [
-            vk::VertexInputBindingDescription {
-                binding: 0,
-                stride: 12,
-                input_rate: vk::VertexInputRate::VERTEX,
-            },
-            vk::VertexInputBindingDescription {
-                binding: 1,
-                stride: 12,
-                input_rate: vk::VertexInputRate::VERTEX,
-            },
-            vk::VertexInputBindingDescription {
-                binding: 2,
-                stride: 4,
-                input_rate: vk::VertexInputRate::VERTEX,
-            },
-        ];
-        let attrs = [
-            vk::VertexInputAttributeDescription {
-                location: 0,
-                binding: 0,
-                format: vk::Format::R32G32B32_SFLOAT,
-                offset: 0,
-            },
-            vk::VertexInputAttributeDescription {
-                location: 1,
-                binding: 1,
-                format: vk::Format::R32G32B32_SFLOAT,
-                offset: 0,
-            },
-            vk::VertexInputAttributeDescription {
-                location: 2,
-                binding: 2,
-                format: vk::Format::R32_UINT,
-                offset: 0,
-            },
-        ];
-        let vi = vk::PipelineVertexInputStateCreateInfo::default()
-            .vertex_binding_descriptions(&bindings)
-            .vertex_attribute_descriptions(&attrs);
-        let ia = vk::PipelineInputAssemblyStateCreateInfo::default().topology(vk::PrimitiveTopology::TRIANGLE_LIST);
-        let viewport = [vk::Viewport {
-            x: 0.0,
-            y: 0.0,
-            width: width as f32,
-            height: height as f32,
-            min_depth: 0.0,
-            max_depth: 1.0,
-        }];
-        let scissor = [vk::Rect2D {
-            offset: vk::Offset2D { x: 0, y: 0 },
-            extent,
-        }];
-        let vp = vk::PipelineViewportStateCreateInfo::default()
-            .viewports(&viewport)
-            .scissors(&scissor);
-        // Meshes are counter-clockwise seen from outside in a Y-up world; the
-        // camera's y-down image mirrors that, so front faces are clockwise here.
-        let rs = vk::PipelineRasterizationStateCreateInfo::default()
-            .polygon_mode(vk::PolygonMode::FILL)
-            .cull_mode(vk::CullModeFlags::BACK)
-            .front_face(vk::FrontFace::CLOCKWISE)
-            .line_width(1.0);
-        let ms = vk::PipelineMultisampleStateCreateInfo::default().rasterization_samples(samples);
-        let ds = vk::PipelineDepthStencilStateCreateInfo::default()
-            .depth_test_enable(true)
-            .depth_write_enable(true)
-            .depth_compare_op(vk::CompareOp::GREATER);
-        let blend = [vk::PipelineColorBlendAttachmentState::default().color_write_mask(vk::ColorComponentFlags::RGBA)];
-        let cb = vk::PipelineColorBlendStateCreateInfo::default().attachments(&blend);
-        let formats = [COLOR_FORMAT];
-        let mut rendering = vk::PipelineRenderingCreateInfo::default()
-            .color_attachment_formats(&formats)
-            .depth_attachment_format(DEPTH_FORMAT);
-        let info = [vk::GraphicsPipelineCreateInfo::default()
-            .stages(&stages)
-            .vertex_input_state(&vi)
-            .input_assembly_state(&ia)
-            .viewport_state(&vp)
-            .rasterization_state(&rs)
-            .multisample_state(&ms)
-            .depth_stencil_state(&ds)
-            .color_blend_state(&cb)
-            .layout(layout)
-            .push_next(&mut rendering)];
-        let pipeline = unsafe { d.create_graphics_pipelines(vk::PipelineCache::null(), &info, None) }
-            .map_err(|(_, e)| Error::Gpu(format!("body graphics pipeline: {e}")))?[0];
-        unsafe {
-            d.destroy_shader_module(vs, None);
-            d.destroy_shader_module(fs, None);
-        }
+        let make = |vs_name: &str, fs_name: &str, cull: vk::CullModeFlags| -> Result<vk::Pipeline> {
+            let vs = module(vs_name)?;
+            let fs = module(fs_name)?;
+            let stages = [
+                vk::PipelineShaderStageCreateInfo::default()
+                    .stage(vk::ShaderStageFlags::VERTEX)
+                    .module(vs)
+                    .name(c"main"),
+                vk::PipelineShaderStageCreateInfo::default()
+                    .stage(vk::ShaderStageFlags::FRAGMENT)
+                    .module(fs)
+                    .name(c"main"),
+            ];
+            let bindings = [
+                vk::VertexInputBindingDescription {
+                    binding: 0,
+                    stride: 12,
+                    input_rate: vk::VertexInputRate::VERTEX,
+                },
+                vk::VertexInputBindingDescription {
+                    binding: 1,
+                    stride: 12,
+                    input_rate: vk::VertexInputRate::VERTEX,
+                },
+                vk::VertexInputBindingDescription {
+                    binding: 2,
+                    stride: 4,
+                    input_rate: vk::VertexInputRate::VERTEX,
+                },
+            ];
+            let attrs = [
+                vk::VertexInputAttributeDescription {
+                    location: 0,
+                    binding: 0,
+                    format: vk::Format::R32G32B32_SFLOAT,
+                    offset: 0,
+                },
+                vk::VertexInputAttributeDescription {
+                    location: 1,
+                    binding: 1,
+                    format: vk::Format::R32G32B32_SFLOAT,
+                    offset: 0,
+                },
+                vk::VertexInputAttributeDescription {
+                    location: 2,
+                    binding: 2,
+                    format: vk::Format::R32_UINT,
+                    offset: 0,
+                },
+            ];
+            let vi = vk::PipelineVertexInputStateCreateInfo::default()
+                .vertex_binding_descriptions(&bindings)
+                .vertex_attribute_descriptions(&attrs);
+            let ia = vk::PipelineInputAssemblyStateCreateInfo::default().topology(vk::PrimitiveTopology::TRIANGLE_LIST);
+            let viewport = [vk::Viewport {
+                x: 0.0,
+                y: 0.0,
+                width: width as f32,
+                height: height as f32,
+                min_depth: 0.0,
+                max_depth: 1.0,
+            }];
+            let scissor = [vk::Rect2D {
+                offset: vk::Offset2D { x: 0, y: 0 },
+                extent,
+            }];
+            let vp = vk::PipelineViewportStateCreateInfo::default()
+                .viewports(&viewport)
+                .scissors(&scissor);
+            // Meshes are counter-clockwise seen from outside in a Y-up world; the
+            // camera's y-down image mirrors that, so front faces are clockwise here.
+            let rs = vk::PipelineRasterizationStateCreateInfo::default()
+                .polygon_mode(vk::PolygonMode::FILL)
+                .cull_mode(cull)
+                .front_face(vk::FrontFace::CLOCKWISE)
+                .line_width(1.0);
+            let ms = vk::PipelineMultisampleStateCreateInfo::default().rasterization_samples(samples);
+            let ds = vk::PipelineDepthStencilStateCreateInfo::default()
+                .depth_test_enable(true)
+                .depth_write_enable(true)
+                .depth_compare_op(vk::CompareOp::GREATER);
+            let blend =
+                [vk::PipelineColorBlendAttachmentState::default().color_write_mask(vk::ColorComponentFlags::RGBA)];
+            let cb = vk::PipelineColorBlendStateCreateInfo::default().attachments(&blend);
+            let formats = [COLOR_FORMAT];
+            let mut rendering = vk::PipelineRenderingCreateInfo::default()
+                .color_attachment_formats(&formats)
+                .depth_attachment_format(DEPTH_FORMAT);
+            let info = [vk::GraphicsPipelineCreateInfo::default()
+                .stages(&stages)
+                .vertex_input_state(&vi)
+                .input_assembly_state(&ia)
+                .viewport_state(&vp)
+                .rasterization_state(&rs)
+                .multisample_state(&ms)
+                .depth_stencil_state(&ds)
+                .color_blend_state(&cb)
+                .layout(layout)
+                .push_next(&mut rendering)];
+            let pipeline = unsafe { d.create_graphics_pipelines(vk::PipelineCache::null(), &info, None) }
+                .map_err(|(_, e)| Error::Gpu(format!("{vs_name} graphics pipeline: {e}")))?[0];
+            unsafe {
+                d.destroy_shader_module(vs, None);
+                d.destroy_shader_module(fs, None);
+            }
+            Ok(pipeline)
+        };
+        let pipeline = make("body.vert", "body.frag", vk::CullModeFlags::BACK)?;
+        // The flattened shadow's triangles can face either way.
+        let shadow_pipeline = make("body_shadow.vert", "body_shadow.frag", vk::CullModeFlags::NONE)?;
         let one = vk::SampleCountFlags::TYPE_1;
         let color_ms = if samples != one {
             Some(Image::new(
@@ -322,6 +330,7 @@ impl BodyRenderer {
             depth,
             readback,
             extent,
+            shadow_pipeline,
             device: d.clone(),
         })
     }
@@ -488,6 +497,31 @@ impl BodyRenderer {
                 d.cmd_bind_vertex_buffers(cb, 0, &[sc.verts.raw, sc.normals.raw, sc.parts.raw], &[0, 0, 0]);
                 d.cmd_bind_index_buffer(cb, sc.index.raw, 0, vk::IndexType::UINT32);
                 d.cmd_draw_indexed(cb, sc.index_count, 1, 0, 0, 0);
+                // The skater's shadow on the ice, before the skater.
+                d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, self.shadow_pipeline);
+                d.cmd_push_constants(
+                    cb,
+                    self.layout,
+                    vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+                    0,
+                    bytemuck::bytes_of(&push),
+                );
+                d.cmd_bind_vertex_buffers(
+                    cb,
+                    0,
+                    &[posed.verts.raw, normals.raw, mesh.parts.raw],
+                    &[offset, offset, 0],
+                );
+                d.cmd_bind_index_buffer(cb, mesh.index.raw, 0, vk::IndexType::UINT32);
+                d.cmd_draw_indexed(cb, mesh.index_count, 1, 0, 0, 0);
+                d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, self.pipeline);
+                d.cmd_push_constants(
+                    cb,
+                    self.layout,
+                    vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+                    0,
+                    bytemuck::bytes_of(&push),
+                );
             }
             d.cmd_bind_vertex_buffers(
                 cb,
@@ -529,6 +563,7 @@ impl Drop for BodyRenderer {
     fn drop(&mut self) {
         unsafe {
             self.device.destroy_pipeline(self.pipeline, None);
+            self.device.destroy_pipeline(self.shadow_pipeline, None);
             self.device.destroy_pipeline_layout(self.layout, None);
         }
     }
@@ -540,7 +575,7 @@ mod tests {
 
     #[test]
     fn push_block_matches_both_shaders() {
-        for name in ["body.vert", "body.frag"] {
+        for name in ["body.vert", "body.frag", "body_shadow.vert", "body_shadow.frag"] {
             let r = shaders::reflect(name).unwrap();
             assert!(r.naga_checked, "{name}");
             assert_eq!(r.push_constant_size as usize, std::mem::size_of::<BodyPush>(), "{name}");
