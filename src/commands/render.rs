@@ -127,6 +127,12 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                 b,
             )?;
             report.videos += 1;
+            let nf = b - a;
+            let nc = rig.cameras.len();
+            let (nmk, nj) = (tg.sk.marker_names.len(), tg.sk.joint_names.len());
+            let mut vis_m = vec![0f64; nc * nf * nmk];
+            let mut vis_j = vec![0f64; nc * nf * nj];
+            let mut vis_b = vec![0f64; nc * nf * nm];
             let step = skinner.max_frames_per_batch().clamp(1, 64);
             for c0 in (a..b).step_by(step) {
                 let c1 = (c0 + step).min(b);
@@ -138,14 +144,26 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                 let t0 = std::time::Instant::now();
                 let posed = skinner.pose(&ctx, &subj, &params, false)?;
                 report.render_seconds += t0.elapsed().as_secs_f64();
-                for nc in &rig.cameras {
+                for (ci, nc) in rig.cameras.iter().enumerate() {
                     let cam_dir = dir.join(&nc.name);
                     std::fs::create_dir_all(&cam_dir).map_err(|e| Error::io(&cam_dir, e))?;
                     for f in c0..c1 {
                         let t1 = std::time::Instant::now();
-                        let rgba = renderer.render_in(&ctx, Some(&scene), &mesh, &posed, f - c0, &nc.camera, suit)?;
+                        let (rgba, depth) =
+                            renderer.render_with_depth(&ctx, Some(&scene), &mesh, &posed, f - c0, &nc.camera, suit)?;
                         let t2 = std::time::Instant::now();
                         report.render_seconds += (t2 - t1).as_secs_f64();
+                        let row = ci * nf + (f - a);
+                        let cam = &nc.camera;
+                        for (k, p) in tg.sk.markers[f].iter().enumerate() {
+                            vis_m[row * nmk + k] = visible(cam, &depth, *p, VISIBLE_MARKER_M) as u8 as f64;
+                        }
+                        for (k, p) in tg.sk.centres[f].iter().enumerate() {
+                            vis_j[row * nj + k] = visible(cam, &depth, *p, VISIBLE_JOINT_M) as u8 as f64;
+                        }
+                        for (k, p) in tg.body_markers[f].iter().enumerate() {
+                            vis_b[row * nm + k] = visible(cam, &depth, *p, VISIBLE_BODY_M) as u8 as f64;
+                        }
                         super::body::write_png(
                             &cam_dir.join(format!("{f:05}.png")),
                             args.config.width,
@@ -157,7 +175,44 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                     }
                 }
             }
+            use crate::formats::npy::{write_npz, Array, DType};
+            let arrays = [
+                (
+                    "opensim_markers_visible",
+                    Array::new(vec![nc, nf, nmk], vis_m, DType::U8),
+                ),
+                ("opensim_joints_visible", Array::new(vec![nc, nf, nj], vis_j, DType::U8)),
+                ("body_markers_visible", Array::new(vec![nc, nf, nm], vis_b, DType::U8)),
+            ];
+            let list: Vec<(&str, &Array)> = arrays.iter().map(|(n, a)| (*n, a)).collect();
+            write_npz(&dir.join("visibility.npz"), &list)?;
         }
     }
     Ok(report)
+}
+
+/// How far behind the rendered surface a label may lie and still count as
+/// seen (m): OpenSim markers sit up to about a centimetre off the skin plus
+/// the fit's error, the body's own markers on it; joint centres are inside
+/// the flesh, so a joint is "seen" when the surface in front of it is its
+/// own limb's, within a limb's radius.
+pub const VISIBLE_MARKER_M: f64 = 0.03;
+/// For the body's virtual markers (on the surface).
+pub const VISIBLE_BODY_M: f64 = 0.02;
+/// For joint centres.
+pub const VISIBLE_JOINT_M: f64 = 0.15;
+
+/// Whether world point `p` is in the image and not behind the rendered
+/// surface by more than `tol` (depth is reversed Z, `near / z`, 0 = empty).
+pub fn visible(cam: &crate::render::Camera, depth: &[f32], p: glam::DVec3, tol: f64) -> bool {
+    let Some((u, v, z)) = cam.project(p) else { return false };
+    if u < 0.0 || v < 0.0 || u >= cam.width as f64 || v >= cam.height as f64 {
+        return false;
+    }
+    let d = depth[v as usize * cam.width as usize + u as usize] as f64;
+    if d <= 0.0 {
+        return true;
+    }
+    let surface = crate::render::body_pass::NEAR / d;
+    z <= surface + tol
 }

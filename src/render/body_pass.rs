@@ -125,6 +125,8 @@ pub struct BodyRenderer {
     color_ms: Option<Image>,
     color: Image,
     depth: Image,
+    depth_resolve: Option<Image>,
+    depth_readback: Buffer,
     readback: Buffer,
     extent: vk::Extent2D,
     device: ash::Device,
@@ -313,7 +315,32 @@ impl BodyRenderer {
             DEPTH_FORMAT,
             extent,
             samples,
-            vk::ImageUsageFlags::empty(),
+            if samples == one {
+                vk::ImageUsageFlags::TRANSFER_SRC
+            } else {
+                vk::ImageUsageFlags::empty()
+            },
+        )?;
+        // With MSAA, sample 0 of each pixel's depth is resolved into a
+        // single-sample image for readback (labels' visibility, depth output).
+        let depth_resolve = if samples != one {
+            Some(Image::new(
+                ctx,
+                "depth_resolve",
+                DEPTH_FORMAT,
+                extent,
+                one,
+                vk::ImageUsageFlags::TRANSFER_SRC,
+            )?)
+        } else {
+            None
+        };
+        let depth_readback = Buffer::new(
+            ctx,
+            "depth_readback",
+            (width * height * 4) as u64,
+            vk::BufferUsageFlags::empty(),
+            MemoryLocation::GpuToCpu,
         )?;
         let readback = Buffer::new(
             ctx,
@@ -328,6 +355,8 @@ impl BodyRenderer {
             color_ms,
             color,
             depth,
+            depth_resolve,
+            depth_readback,
             readback,
             extent,
             shadow_pipeline,
@@ -361,7 +390,25 @@ impl BodyRenderer {
         camera: &Camera,
         outfit: u32,
     ) -> Result<Vec<u8>> {
-        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, true)
+        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, true, false)
+            .map(|(c, _)| c)
+    }
+
+    /// [`BodyRenderer::render_in`] that also reads the depth buffer back:
+    /// per pixel (rows top to bottom) the reversed-Z depth `near / z`
+    /// (0 where nothing was drawn); with MSAA, each pixel's sample 0.
+    #[allow(clippy::too_many_arguments)]
+    pub fn render_with_depth(
+        &self,
+        ctx: &Context,
+        scene: Option<&SceneMesh>,
+        mesh: &BodyMesh,
+        posed: &PosedBatch,
+        frame: usize,
+        camera: &Camera,
+        outfit: u32,
+    ) -> Result<(Vec<u8>, Vec<f32>)> {
+        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, true, true)
     }
 
     /// The raster pass alone, without copying the image back (for `odah
@@ -377,7 +424,7 @@ impl BodyRenderer {
         camera: &Camera,
         outfit: u32,
     ) -> Result<()> {
-        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, false)
+        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, false, false)
             .map(|_| ())
     }
 
@@ -392,7 +439,8 @@ impl BodyRenderer {
         camera: &Camera,
         outfit: u32,
         readback: bool,
-    ) -> Result<Vec<u8>> {
+        want_depth: bool,
+    ) -> Result<(Vec<u8>, Vec<f32>)> {
         if camera.width != self.extent.width || camera.height != self.extent.height {
             return Err(Error::Invalid(format!(
                 "camera is {}×{}, the renderer {}×{}",
@@ -440,16 +488,22 @@ impl BodyRenderer {
             if self.color_ms.is_some() {
                 fresh_color(&self.color);
             }
-            self.depth.transition(
-                ctx,
-                cb,
-                L::UNDEFINED,
-                L::DEPTH_ATTACHMENT_OPTIMAL,
-                S::TOP_OF_PIPE,
-                A::empty(),
-                S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
-                A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
-            );
+            let fresh_depth = |img: &Image| {
+                img.transition(
+                    ctx,
+                    cb,
+                    L::UNDEFINED,
+                    L::DEPTH_ATTACHMENT_OPTIMAL,
+                    S::TOP_OF_PIPE,
+                    A::empty(),
+                    S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS | S::COLOR_ATTACHMENT_OUTPUT,
+                    A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ | A::COLOR_ATTACHMENT_WRITE,
+                );
+            };
+            fresh_depth(&self.depth);
+            if let (true, Some(r)) = (want_depth, &self.depth_resolve) {
+                fresh_depth(r);
+            }
             let mut color_att = vk::RenderingAttachmentInfo::default()
                 .image_view(target.view)
                 .image_layout(L::COLOR_ATTACHMENT_OPTIMAL)
@@ -468,7 +522,7 @@ impl BodyRenderer {
                     .store_op(vk::AttachmentStoreOp::DONT_CARE);
             }
             let color_atts = [color_att];
-            let depth_att = vk::RenderingAttachmentInfo::default()
+            let mut depth_att = vk::RenderingAttachmentInfo::default()
                 .image_view(self.depth.view)
                 .image_layout(L::DEPTH_ATTACHMENT_OPTIMAL)
                 .load_op(vk::AttachmentLoadOp::CLEAR)
@@ -476,6 +530,15 @@ impl BodyRenderer {
                 .clear_value(vk::ClearValue {
                     depth_stencil: vk::ClearDepthStencilValue { depth: 0.0, stencil: 0 },
                 });
+            if want_depth {
+                depth_att = match &self.depth_resolve {
+                    Some(r) => depth_att
+                        .resolve_mode(vk::ResolveModeFlags::SAMPLE_ZERO)
+                        .resolve_image_view(r.view)
+                        .resolve_image_layout(L::DEPTH_ATTACHMENT_OPTIMAL),
+                    None => depth_att.store_op(vk::AttachmentStoreOp::STORE),
+                };
+            }
             let info = vk::RenderingInfo::default()
                 .render_area(vk::Rect2D {
                     offset: vk::Offset2D { x: 0, y: 0 },
@@ -532,6 +595,20 @@ impl BodyRenderer {
             d.cmd_bind_index_buffer(cb, mesh.index.raw, 0, vk::IndexType::UINT32);
             d.cmd_draw_indexed(cb, mesh.index_count, 1, 0, 0, 0);
             d.cmd_end_rendering(cb);
+            if want_depth {
+                let src = self.depth_resolve.as_ref().unwrap_or(&self.depth);
+                src.transition(
+                    ctx,
+                    cb,
+                    L::DEPTH_ATTACHMENT_OPTIMAL,
+                    L::TRANSFER_SRC_OPTIMAL,
+                    S::LATE_FRAGMENT_TESTS | S::COLOR_ATTACHMENT_OUTPUT,
+                    A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_WRITE,
+                    S::TRANSFER,
+                    A::TRANSFER_READ,
+                );
+                src.copy_to_buffer(ctx, cb, &self.depth_readback);
+            }
             if !readback {
                 return;
             }
@@ -551,11 +628,16 @@ impl BodyRenderer {
                 .dst_access_mask(A::HOST_READ)];
             d.cmd_pipeline_barrier(cb, S::TRANSFER, S::HOST, vk::DependencyFlags::empty(), &mb, &[], &[]);
         })?;
+        let n = (self.extent.width * self.extent.height) as usize;
+        let depth = if want_depth {
+            self.depth_readback.read::<f32>(ctx, n)?
+        } else {
+            Vec::new()
+        };
         if !readback {
-            return Ok(Vec::new());
+            return Ok((Vec::new(), depth));
         }
-        self.readback
-            .read::<u8>(ctx, (self.extent.width * self.extent.height * 4) as usize)
+        Ok((self.readback.read::<u8>(ctx, n * 4)?, depth))
     }
 }
 
