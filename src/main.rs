@@ -237,6 +237,10 @@ enum Cmd {
         /// Seed of the outfit colours.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// What to write: rgb (an MP4 per camera when ffmpeg is installed, else
+        /// PNG frames), png or mp4 to choose, depth (EXR per frame, metres); comma-separated.
+        #[arg(long, default_value = "rgb")]
+        outputs: String,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
@@ -718,8 +722,24 @@ fn run(cli: Cli) -> odah::Result<()> {
             frames,
             msaa,
             seed,
+            outputs,
             out,
         } => {
+            let mut depth = false;
+            let mut mp4 = None;
+            for o in outputs.split(',').map(str::trim) {
+                match o {
+                    "rgb" => {}
+                    "png" => mp4 = Some(false),
+                    "mp4" => mp4 = Some(true),
+                    "depth" => depth = true,
+                    _ => {
+                        return Err(odah::Error::Invalid(format!(
+                            "--outputs '{o}': expected rgb, png or mp4, and depth (segmentation masks are not implemented yet)"
+                        )))
+                    }
+                }
+            }
             if !(1..=4).contains(&setup) {
                 return Err(odah::Error::Invalid(format!("--setup {setup}: expected 1, 2, 3 or 4")));
             }
@@ -751,6 +771,8 @@ fn run(cli: Cli) -> odah::Result<()> {
                 frames,
                 msaa,
                 seed,
+                mp4: mp4.unwrap_or_else(odah::commands::render::ffmpeg_available),
+                depth,
                 out: out.clone(),
                 ctx,
             };

@@ -494,6 +494,8 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
             frames: Some((0, 240)),
             msaa: 4,
             seed: 1,
+            mp4: false,
+            depth: true,
             out: out.to_path_buf(),
             ctx: odah::gpu::ContextOptions {
                 validation: std::env::var("ODAH_REQUIRE_VALIDATION").is_ok_and(|v| v == "1"),
@@ -540,4 +542,154 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
         count(clear) < total * 9 / 10,
         "mostly clear colour: the rink was not drawn"
     );
+    // Visibility from the depth buffer: the left view sees the skater's left
+    // markers and loses some of the right ones behind the body.
+    let rig = side.parent().unwrap().parent().unwrap();
+    let vis = odah::formats::npy::read_npz(&rig.join("visibility.npz")).unwrap();
+    let names: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rig.join("labels.json")).unwrap()).unwrap();
+    let cams: Vec<String> = serde_json::from_value(names["cameras"].clone()).unwrap();
+    let markers: Vec<String> = serde_json::from_value(names["opensim_markers"].clone()).unwrap();
+    let m = &vis.iter().find(|(k, _)| k == "opensim_markers_visible").unwrap().1;
+    let (nf, nm) = (m.shape[1], m.shape[2]);
+    let c = cams.iter().position(|n| n == "L").unwrap();
+    let side_seen = |prefix: char| {
+        let idx: Vec<usize> = (0..nm).filter(|&k| markers[k].starts_with(prefix)).collect();
+        let seen: f64 = (0..nf)
+            .flat_map(|f| idx.iter().map(move |&k| (f, k)))
+            .map(|(f, k)| m.data[(c * nf + f) * nm + k])
+            .sum();
+        seen / (nf * idx.len()) as f64
+    };
+    let (left, right) = (side_seen('L'), side_seen('R'));
+    assert!(
+        left > 0.9 && right < left - 0.2,
+        "left view sees left markers {left}, right markers {right}"
+    );
+    // Depth (EXR, metres): at the pixel of every visible body marker the
+    // drawn surface is the marker's own depth (it lies on the surface).
+    let png = side.file_name().unwrap().to_string_lossy().to_string();
+    let exr = side.with_file_name(png.replace(".png", "_depth.exr"));
+    let img = exr::prelude::read_first_flat_layer_from_file(&exr).unwrap();
+    let ch = &img.layer_data.channel_data.list[0];
+    assert_eq!(ch.name.to_string(), "Z");
+    let z: Vec<f32> = ch.sample_data.values_as_f32().collect();
+    assert!(
+        z.iter().filter(|v| v.is_finite()).count() > z.len() / 2,
+        "depth mostly empty"
+    );
+    let frame: usize = png.trim_end_matches(".png").parse().unwrap();
+    let cams_json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rig.join("cameras.json")).unwrap()).unwrap();
+    let k = &cams_json["cameras"][c];
+    let fx = k["K"][0][0].as_f64().unwrap();
+    let (cx, cy) = (k["K"][0][2].as_f64().unwrap(), k["K"][1][2].as_f64().unwrap());
+    let r: Vec<Vec<f64>> = serde_json::from_value(k["R"].clone()).unwrap();
+    let t: Vec<f64> = serde_json::from_value(k["t"].clone()).unwrap();
+    let labels = odah::formats::npy::read_npz(&rig.join("labels.npz")).unwrap();
+    let get = |n: &str| &labels.iter().find(|(k, _)| k == n).unwrap().1;
+    let (b3, frames) = (get("body_markers_3d"), get("frames"));
+    let bvis = &vis.iter().find(|(k, _)| k == "body_markers_visible").unwrap().1;
+    let fi = frames.data.iter().position(|&x| x as usize == frame).unwrap();
+    let nb = b3.shape[1];
+    let mut checked = 0;
+    for q in 0..nb {
+        if bvis.data[(c * nf + fi) * nb + q] == 0.0 {
+            continue;
+        }
+        let p: Vec<f64> = (0..3).map(|a| b3.data[(fi * nb + q) * 3 + a]).collect();
+        let pc: Vec<f64> = (0..3)
+            .map(|i| (0..3).map(|j| r[i][j] * p[j]).sum::<f64>() + t[i])
+            .collect();
+        let (u, v) = (fx * pc[0] / pc[2] + cx, fx * pc[1] / pc[2] + cy);
+        let zs = z[v as usize * config.width as usize + u as usize] as f64;
+        // Nothing is drawn in front of a visible marker; most lie on the
+        // surface drawn at their pixel (at the silhouette the pixel may show
+        // what is behind).
+        assert!(
+            zs > pc[2] - 0.03,
+            "visible body marker {q} behind the surface: {zs} m vs {} m",
+            pc[2]
+        );
+        if (zs - pc[2]).abs() < 0.03 {
+            checked += 1;
+        }
+    }
+    assert!(checked > nb / 4, "only {checked} visible body markers on the surface");
+}
+
+/// With ffmpeg installed, each camera's video is one MP4 at the capture
+/// rate, and a second run writes the same bytes.
+#[test]
+fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
+    if !odah::commands::render::ffmpeg_available() {
+        println!("skipped: ffmpeg not installed");
+        return;
+    }
+    let s = setup();
+    let dir = std::env::temp_dir().join(format!("odah-mp4-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    let osim = dir.join("skater.osim");
+    odah::formats::osim::write_osim(&s.model, &osim).unwrap();
+    let (_, times, qs) = synthetic_trial(120, 240.0).unwrap();
+    let mot = dir.join("T1_fast_both_arms.mot");
+    odah::ik::output::write_coordinates(
+        &mot,
+        &s.model,
+        times.iter().copied().zip(qs.iter().map(|q| q.as_slice())),
+    )
+    .unwrap();
+    let fit_dir = dir.join("fit");
+    odah::commands::fit::run(&odah::commands::fit::FitArgs {
+        model: osim,
+        motions: vec![mot],
+        static_trc: None,
+        body: "default".into(),
+        layout: None,
+        out: fit_dir.clone(),
+        cpu: true,
+        settings: FitSettings {
+            iterations: 2,
+            ..Default::default()
+        },
+        mesh: false,
+        stature: None,
+        ctx: Default::default(),
+    })
+    .unwrap();
+    let render = |out: &std::path::Path| {
+        odah::commands::render::run(&odah::commands::render::RenderArgs {
+            fit: fit_dir.clone(),
+            setup: 1,
+            config: odah::render::setups::SetupConfig {
+                width: 320,
+                height: 180,
+                ..Default::default()
+            },
+            rig: None,
+            frames: None,
+            msaa: 4,
+            seed: 1,
+            mp4: true,
+            depth: false,
+            out: out.to_path_buf(),
+            ctx: Default::default(),
+        })
+        .unwrap()
+    };
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    render(&a);
+    render(&b);
+    let rig = std::fs::read_dir(a.join("T1_fast_both_arms/setup1"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let mp4 = rig.join("L.mp4");
+    let bytes = std::fs::read(&mp4).unwrap();
+    assert!(bytes.len() > 1000 && &bytes[4..8] == b"ftyp", "not an MP4");
+    let other = b.join(mp4.strip_prefix(&a).unwrap());
+    assert_eq!(bytes, std::fs::read(other).unwrap(), "MP4 bytes differ between runs");
 }

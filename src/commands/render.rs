@@ -35,6 +35,11 @@ pub struct RenderArgs {
     pub msaa: u32,
     /// Seed of the outfit colours.
     pub seed: u64,
+    /// Encode each camera's frames as an MP4 through ffmpeg instead of PNGs.
+    pub mp4: bool,
+    /// Also write each frame's depth (metres along the optical axis, +∞
+    /// where nothing is drawn) as a one-channel EXR next to the image.
+    pub depth: bool,
     /// Output folder.
     pub out: PathBuf,
     /// Device selection.
@@ -133,6 +138,7 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
             let mut vis_m = vec![0f64; nc * nf * nmk];
             let mut vis_j = vec![0f64; nc * nf * nj];
             let mut vis_b = vec![0f64; nc * nf * nm];
+            let mut encoders: Vec<Mp4> = Vec::new();
             let step = skinner.max_frames_per_batch().clamp(1, 64);
             for c0 in (a..b).step_by(step) {
                 let c1 = (c0 + step).min(b);
@@ -147,6 +153,9 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                 for (ci, nc) in rig.cameras.iter().enumerate() {
                     let cam_dir = dir.join(&nc.name);
                     std::fs::create_dir_all(&cam_dir).map_err(|e| Error::io(&cam_dir, e))?;
+                    if args.mp4 && encoders.len() <= ci {
+                        encoders.push(Mp4::start(&dir.join(format!("{}.mp4", nc.name)), &args.config)?);
+                    }
                     for f in c0..c1 {
                         let t1 = std::time::Instant::now();
                         let (rgba, depth) =
@@ -164,16 +173,26 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                         for (k, p) in tg.body_markers[f].iter().enumerate() {
                             vis_b[row * nm + k] = visible(cam, &depth, *p, VISIBLE_BODY_M) as u8 as f64;
                         }
-                        super::body::write_png(
-                            &cam_dir.join(format!("{f:05}.png")),
-                            args.config.width,
-                            args.config.height,
-                            &rgba,
-                        )?;
+                        if args.mp4 {
+                            encoders[ci].frame(&rgba)?;
+                        } else {
+                            super::body::write_png(
+                                &cam_dir.join(format!("{f:05}.png")),
+                                args.config.width,
+                                args.config.height,
+                                &rgba,
+                            )?;
+                        }
+                        if args.depth {
+                            write_depth_exr(&cam_dir.join(format!("{f:05}_depth.exr")), cam, &depth)?;
+                        }
                         report.write_seconds += t2.elapsed().as_secs_f64();
                         report.images += 1;
                     }
                 }
+            }
+            for e in encoders {
+                e.finish()?;
             }
             use crate::formats::npy::{write_npz, Array, DType};
             let arrays = [
@@ -189,6 +208,102 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
         }
     }
     Ok(report)
+}
+
+/// Whether ffmpeg is on the PATH.
+pub fn ffmpeg_available() -> bool {
+    std::process::Command::new("ffmpeg")
+        .arg("-version")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// One camera's video: raw RGB frames piped to ffmpeg (H.264, yuv420p,
+/// CRF 18, one thread so the bytes repeat), written to a temporary name and
+/// renamed when ffmpeg finished cleanly.
+struct Mp4 {
+    child: std::process::Child,
+    tmp: PathBuf,
+    path: PathBuf,
+}
+
+impl Mp4 {
+    fn start(path: &Path, cfg: &SetupConfig) -> Result<Mp4> {
+        let tmp = path.with_extension("mp4.part");
+        let child = std::process::Command::new("ffmpeg")
+            .args(["-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s"])
+            .arg(format!("{}x{}", cfg.width, cfg.height))
+            .arg("-r")
+            .arg(format!("{}", cfg.fps))
+            .args([
+                "-i", "-", "-c:v", "libx264", "-preset", "veryfast", "-crf", "18", "-pix_fmt", "yuv420p",
+            ])
+            .args(["-threads", "1", "-bitexact", "-map_metadata", "-1", "-f", "mp4"])
+            .arg(&tmp)
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .map_err(|e| Error::Invalid(format!("could not start ffmpeg ({e}); install it or use --outputs png")))?;
+        Ok(Mp4 {
+            child,
+            tmp,
+            path: path.to_path_buf(),
+        })
+    }
+
+    fn frame(&mut self, rgba: &[u8]) -> Result<()> {
+        use std::io::Write;
+        let rgb: Vec<u8> = rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+        let stdin = self
+            .child
+            .stdin
+            .as_mut()
+            .ok_or_else(|| Error::Invalid("ffmpeg's input closed".into()))?;
+        stdin.write_all(&rgb).map_err(|e| {
+            Error::Invalid(format!(
+                "ffmpeg stopped reading frames for {}: {e}",
+                self.path.display()
+            ))
+        })
+    }
+
+    fn finish(mut self) -> Result<()> {
+        drop(self.child.stdin.take());
+        let status = self.child.wait().map_err(|e| Error::io(&self.tmp, e))?;
+        if !status.success() {
+            std::fs::remove_file(&self.tmp).ok();
+            return Err(Error::Invalid(format!(
+                "ffmpeg failed ({status}) writing {}",
+                self.path.display()
+            )));
+        }
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))
+    }
+}
+
+/// Depth in metres (z along the optical axis) from reversed-Z values, as a
+/// one-channel ("Z") float EXR; +∞ where nothing was drawn. Written to a
+/// temporary name and renamed, like every output.
+pub fn write_depth_exr(path: &Path, cam: &crate::render::Camera, depth: &[f32]) -> Result<()> {
+    use exr::prelude::*;
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let near = crate::render::body_pass::NEAR as f32;
+    let z: Vec<f32> = depth
+        .iter()
+        .map(|&d| if d > 0.0 { near / d } else { f32::INFINITY })
+        .collect();
+    let pixels = SpecificChannels::build()
+        .with_channel("Z")
+        .with_pixel_fn(|p: Vec2<usize>| (z[p.y() * w + p.x()],));
+    let image = Image::from_channels((w, h), pixels);
+    crate::formats::atomic_write(path, |out| {
+        image
+            .write()
+            .to_buffered(out)
+            .map_err(|e| std::io::Error::other(e.to_string()))
+    })
 }
 
 /// How far behind the rendered surface a label may lie and still count as
