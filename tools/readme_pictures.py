@@ -43,7 +43,7 @@ def main():
         mid = (f0 + f1) // 2
         out = os.path.join(tmp, f"r{s}")
         run([a.odah, "render", "--fit", a.fit, "--setup", str(s), "--rig", str(a.rig),
-             "--frames", f"{mid}..{mid + 1}", "--out", out])
+             "--frames", f"{mid}..{mid + 1}", "--outputs", "png", "--out", out])
         views = []
         for c in cams["cameras"]:
             im = Image.open(os.path.join(out, trial, f"setup{s}", f"rig{a.rig:02d}", c["name"], f"{mid:05d}.png"))
@@ -62,7 +62,8 @@ def main():
     cams = json.load(open(os.path.join(tmp, "cams", trial, "setup1", f"rig{a.rig:02d}", "cameras.json")))
     f0, f1 = cams["frames"]
     out = os.path.join(tmp, "video")
-    run([a.odah, "render", "--fit", a.fit, "--setup", "1", "--rig", str(a.rig), "--frames", f"{f0}..{f1}", "--out", out])
+    run([a.odah, "render", "--fit", a.fit, "--setup", "1", "--rig", str(a.rig), "--frames", f"{f0}..{f1}",
+         "--outputs", "png", "--out", out])
     step = max(1, (f1 - f0) // 12)
     frames = list(range(f0, f1, step))[:12]
     cs = Image.new("RGB", (4 * tw, 3 * th), (255, 255, 255))
