@@ -735,7 +735,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                     "depth" => depth = true,
                     _ => {
                         return Err(odah::Error::Invalid(format!(
-                            "--outputs '{o}': expected rgb, png or mp4, and depth (segmentation masks are not implemented yet)"
+                            "--outputs '{o}': expected rgb, png, mp4 or depth"
                         )))
                     }
                 }

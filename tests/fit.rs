@@ -334,27 +334,20 @@ fn extreme_skaters_and_shapes_converge() {
     }
 }
 
-/// Stage 3's cameras on a fitted trial: every set-up yields a video with
-/// calibration and labels, and the Pose2Sim calibration (Rodrigues vector,
-/// translation, K) reprojects the 3D labels onto the 2D labels.
-#[test]
-fn cameras_write_calibrations_that_reproject_the_labels() {
+/// Writes the synthetic skater and `frames` of its fastest trial to `dir`
+/// and fits them on the CPU: the `odah fit` folder later stages read.
+fn fitted_trial(dir: &std::path::Path, frames: usize, iterations: usize) -> std::path::PathBuf {
     let s = setup();
-    let dir = std::env::temp_dir().join(format!("odah-cameras-{}", std::process::id()));
-    std::fs::remove_dir_all(&dir).ok();
-    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::remove_dir_all(dir).ok();
+    std::fs::create_dir_all(dir).unwrap();
     let osim = dir.join("skater.osim");
     odah::formats::osim::write_osim(&s.model, &osim).unwrap();
-    let (_, times, qs) = synthetic_trial(480, 240.0).unwrap();
+    let (_, times, qs) = synthetic_trial(frames, 240.0).unwrap();
     let mot = dir.join("T1_fast_both_arms.mot");
-    odah::ik::output::write_coordinates(
-        &mot,
-        &s.model,
-        times.iter().copied().zip(qs.iter().map(|q| q.as_slice())),
-    )
-    .unwrap();
+    let rows = times.iter().copied().zip(qs.iter().map(|q| q.as_slice()));
+    odah::ik::output::write_coordinates(&mot, &s.model, rows).unwrap();
     let fit_dir = dir.join("fit");
-    let args = odah::commands::fit::FitArgs {
+    odah::commands::fit::run(&odah::commands::fit::FitArgs {
         model: osim,
         motions: vec![mot],
         static_trc: None,
@@ -363,14 +356,24 @@ fn cameras_write_calibrations_that_reproject_the_labels() {
         out: fit_dir.clone(),
         cpu: true,
         settings: FitSettings {
-            iterations: 4,
+            iterations,
             ..Default::default()
         },
         mesh: false,
         stature: None,
         ctx: Default::default(),
-    };
-    odah::commands::fit::run(&args).unwrap();
+    })
+    .unwrap();
+    fit_dir
+}
+
+/// Stage 3's cameras on a fitted trial: every set-up yields a video with
+/// calibration and labels, and the Pose2Sim calibration (Rodrigues vector,
+/// translation, K) reprojects the 3D labels onto the 2D labels.
+#[test]
+fn cameras_write_calibrations_that_reproject_the_labels() {
+    let dir = std::env::temp_dir().join(format!("odah-cameras-{}", std::process::id()));
+    let fit_dir = fitted_trial(&dir, 480, 4);
     let out = dir.join("cams");
     let r = odah::commands::cameras::run(&odah::commands::cameras::CamerasArgs {
         fit: fit_dir,
@@ -448,38 +451,8 @@ fn cameras_write_calibrations_that_reproject_the_labels() {
 /// and identical bytes on a second run.
 #[test]
 fn render_draws_the_rink_and_repeats_bit_for_bit() {
-    let s = setup();
     let dir = std::env::temp_dir().join(format!("odah-render-{}", std::process::id()));
-    std::fs::remove_dir_all(&dir).ok();
-    std::fs::create_dir_all(&dir).unwrap();
-    let osim = dir.join("skater.osim");
-    odah::formats::osim::write_osim(&s.model, &osim).unwrap();
-    let (_, times, qs) = synthetic_trial(240, 240.0).unwrap();
-    let mot = dir.join("T1_fast_both_arms.mot");
-    odah::ik::output::write_coordinates(
-        &mot,
-        &s.model,
-        times.iter().copied().zip(qs.iter().map(|q| q.as_slice())),
-    )
-    .unwrap();
-    let fit_dir = dir.join("fit");
-    odah::commands::fit::run(&odah::commands::fit::FitArgs {
-        model: osim,
-        motions: vec![mot],
-        static_trc: None,
-        body: "default".into(),
-        layout: None,
-        out: fit_dir.clone(),
-        cpu: true,
-        settings: FitSettings {
-            iterations: 3,
-            ..Default::default()
-        },
-        mesh: false,
-        stature: None,
-        ctx: Default::default(),
-    })
-    .unwrap();
+    let fit_dir = fitted_trial(&dir, 240, 3);
     let config = odah::render::setups::SetupConfig {
         width: 320,
         height: 180,
@@ -626,38 +599,8 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
         println!("skipped: ffmpeg not installed");
         return;
     }
-    let s = setup();
     let dir = std::env::temp_dir().join(format!("odah-mp4-{}", std::process::id()));
-    std::fs::remove_dir_all(&dir).ok();
-    std::fs::create_dir_all(&dir).unwrap();
-    let osim = dir.join("skater.osim");
-    odah::formats::osim::write_osim(&s.model, &osim).unwrap();
-    let (_, times, qs) = synthetic_trial(120, 240.0).unwrap();
-    let mot = dir.join("T1_fast_both_arms.mot");
-    odah::ik::output::write_coordinates(
-        &mot,
-        &s.model,
-        times.iter().copied().zip(qs.iter().map(|q| q.as_slice())),
-    )
-    .unwrap();
-    let fit_dir = dir.join("fit");
-    odah::commands::fit::run(&odah::commands::fit::FitArgs {
-        model: osim,
-        motions: vec![mot],
-        static_trc: None,
-        body: "default".into(),
-        layout: None,
-        out: fit_dir.clone(),
-        cpu: true,
-        settings: FitSettings {
-            iterations: 2,
-            ..Default::default()
-        },
-        mesh: false,
-        stature: None,
-        ctx: Default::default(),
-    })
-    .unwrap();
+    let fit_dir = fitted_trial(&dir, 120, 2);
     let render = |out: &std::path::Path| {
         odah::commands::render::run(&odah::commands::render::RenderArgs {
             fit: fit_dir.clone(),

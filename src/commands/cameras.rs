@@ -151,36 +151,71 @@ impl TrialGeometry {
     }
 }
 
-/// `odah cameras`.
-pub fn run(args: &CamerasArgs) -> Result<CamerasReport> {
-    let fit_json = args.fit.join("fit.json");
-    let text = std::fs::read_to_string(&fit_json).map_err(|e| Error::io(&fit_json, e))?;
-    let subject: SubjectOutput =
-        serde_json::from_str(&text).map_err(|e| Error::format(&fit_json, format!("not an odah fit output: {e}")))?;
-    let model = osim::read_osim(Path::new(&subject.model))?;
-    let body = super::body::load_body(&subject.body)?;
-    let layout = Layout::load(&args.fit.join("layout.json"), &body)?;
-    let res = Resolved::new(&body, layout.clone())?;
-    let shaped = Shaped::new(&body, &subject.betas);
-    let pts = res.subject_points(&shaped);
-    let nm = layout.markers.len();
-    let marker_pts = &pts[..nm];
-    let osim_marker: Vec<usize> = layout
-        .markers
-        .iter()
-        .map(|m| {
-            model
+/// An `odah fit` folder loaded back: the subject's fit, its OpenSim model
+/// and body, and the body's marker points.
+pub struct FittedSubject {
+    /// fit.json.
+    pub subject: SubjectOutput,
+    /// The scaled OpenSim model it was fitted to.
+    pub model: crate::skeleton::model::Model,
+    /// The body model.
+    pub body: crate::body::BodyModel,
+    /// layout.json, resolved against the body.
+    pub res: Resolved,
+    /// The subject's shaped rest body.
+    pub shaped: Shaped,
+    /// Residual points of the markers (layout order).
+    pub marker_pts: Vec<Vec<crate::fit::points::Influence>>,
+    /// The OpenSim marker index of each layout marker.
+    pub osim_marker: Vec<usize>,
+}
+
+impl FittedSubject {
+    /// Loads `dir` (fit.json, layout.json) and what they name.
+    pub fn load(dir: &Path) -> Result<FittedSubject> {
+        let fit_json = dir.join("fit.json");
+        let text = std::fs::read_to_string(&fit_json).map_err(|e| Error::io(&fit_json, e))?;
+        let subject: SubjectOutput = serde_json::from_str(&text)
+            .map_err(|e| Error::format(&fit_json, format!("not an odah fit output: {e}")))?;
+        let model = osim::read_osim(Path::new(&subject.model))?;
+        let body = super::body::load_body(&subject.body)?;
+        let layout = Layout::load(&dir.join("layout.json"), &body)?;
+        let res = Resolved::new(&body, layout.clone())?;
+        let shaped = Shaped::new(&body, &subject.betas);
+        let mut marker_pts = res.subject_points(&shaped);
+        marker_pts.truncate(layout.markers.len());
+        let osim_marker =
+            layout
                 .markers
                 .iter()
-                .position(|x| x.name == m.name)
-                .ok_or_else(|| Error::Invalid(format!("layout marker '{}' is not in {}", m.name, subject.model)))
+                .map(|m| {
+                    model.markers.iter().position(|x| x.name == m.name).ok_or_else(|| {
+                        Error::Invalid(format!("layout marker '{}' is not in {}", m.name, subject.model))
+                    })
+                })
+                .collect::<Result<_>>()?;
+        Ok(FittedSubject {
+            subject,
+            model,
+            body,
+            res,
+            shaped,
+            marker_pts,
+            osim_marker,
         })
-        .collect::<Result<_>>()?;
+    }
+}
+
+/// `odah cameras`.
+pub fn run(args: &CamerasArgs) -> Result<CamerasReport> {
+    let fs = FittedSubject::load(&args.fit)?;
+    let (subject, model, res, shaped, osim_marker) = (&fs.subject, &fs.model, &fs.res, &fs.shaped, &fs.osim_marker);
+    let marker_pts = &fs.marker_pts[..];
     let mut cells: Vec<(u8, String, PixelError)> = Vec::new();
     let mut videos: Vec<(u8, usize)> = args.setups.iter().map(|&s| (s, 0)).collect();
     std::fs::create_dir_all(&args.out).map_err(|e| Error::io(&args.out, e))?;
     for trial in &subject.trials {
-        let tg = TrialGeometry::new(&model, trial, &res, &shaped, marker_pts, &args.config)?;
+        let tg = TrialGeometry::new(model, trial, res, shaped, marker_pts, &args.config)?;
         let (sk, times, qs, body_markers, corners, lane, x_range) = (
             &tg.sk,
             &tg.times,
@@ -210,7 +245,7 @@ pub fn run(args: &CamerasArgs) -> Result<CamerasReport> {
                     .join(format!("setup{setup}"))
                     .join(format!("rig{:02}", rig.index));
                 std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-                let e = write_rig(&dir, rig, &args.config, sk, times, qs, body_markers, &osim_marker, a, b)?;
+                let e = write_rig(&dir, rig, &args.config, sk, times, qs, body_markers, osim_marker, a, b)?;
                 cells[cell].2.sum_px += e.sum_px;
                 cells[cell].2.count += e.count;
                 cells[cell].2.videos += 1;

@@ -6,11 +6,7 @@
 //! raster pass; the rink is one static mesh uploaded once per trial.
 
 use super::cameras::{write_rig, TrialGeometry};
-use crate::body::lbs::Shaped;
 use crate::body::PoseParams;
-use crate::fit::layout::{Layout, Resolved};
-use crate::fit::output::SubjectOutput;
-use crate::formats::osim;
 use crate::gpu::lbs::{SkinOptions, Skinner};
 use crate::gpu::{Context, ContextOptions};
 use crate::render::setups::{rigs_along, visible_span, SetupConfig};
@@ -72,30 +68,18 @@ pub fn outfit(seed: u64, trial: &str) -> u32 {
 
 /// `odah render`.
 pub fn run(args: &RenderArgs) -> Result<RenderReport> {
-    let fit_json = args.fit.join("fit.json");
-    let text = std::fs::read_to_string(&fit_json).map_err(|e| Error::io(&fit_json, e))?;
-    let subject: SubjectOutput =
-        serde_json::from_str(&text).map_err(|e| Error::format(&fit_json, format!("not an odah fit output: {e}")))?;
-    let model = osim::read_osim(Path::new(&subject.model))?;
-    let body = super::body::load_body(&subject.body)?;
-    let layout = Layout::load(&args.fit.join("layout.json"), &body)?;
-    let res = Resolved::new(&body, layout.clone())?;
-    let shaped = Shaped::new(&body, &subject.betas);
-    let pts = res.subject_points(&shaped);
-    let nm = layout.markers.len();
-    let osim_marker: Vec<usize> = layout
-        .markers
-        .iter()
-        .map(|m| model.markers.iter().position(|x| x.name == m.name).unwrap_or(0))
-        .collect();
+    let fs = super::cameras::FittedSubject::load(&args.fit)?;
+    let (subject, model, body, res, shaped) = (&fs.subject, &fs.model, &fs.body, &fs.res, &fs.shaped);
+    let (osim_marker, pts) = (&fs.osim_marker, &fs.marker_pts);
+    let nm = pts.len();
     let ctx = Context::new(&args.ctx)?;
-    let skinner = Skinner::new(&ctx, &body, SkinOptions::default())?;
+    let skinner = Skinner::new(&ctx, body, SkinOptions::default())?;
     let subj = skinner.subject(&ctx, &subject.betas)?;
     let mesh = BodyMesh::new(&ctx, &body.faces, body.part_labels.as_deref(), body.num_verts)?;
     let renderer = BodyRenderer::new(&ctx, args.config.width, args.config.height, args.msaa)?;
     let mut report = RenderReport::default();
     for trial in &subject.trials {
-        let tg = TrialGeometry::new(&model, trial, &res, &shaped, &pts[..nm], &args.config)?;
+        let tg = TrialGeometry::new(model, trial, res, shaped, &pts[..nm], &args.config)?;
         let r = rink::straight(tg.x_range[0], tg.x_range[1], tg.lane);
         let scene = SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces)?;
         let suit = outfit(args.seed, &trial.trial);
@@ -127,7 +111,7 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                 &tg.times,
                 &tg.qs,
                 &tg.body_markers,
-                &osim_marker,
+                osim_marker,
                 a,
                 b,
             )?;

@@ -548,20 +548,8 @@ impl BodyRenderer {
                 .color_attachments(&color_atts)
                 .depth_attachment(&depth_att);
             d.cmd_begin_rendering(cb, &info);
-            d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, self.pipeline);
-            d.cmd_push_constants(
-                cb,
-                self.layout,
-                vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
-                0,
-                bytemuck::bytes_of(&push),
-            );
-            if let Some(sc) = scene {
-                d.cmd_bind_vertex_buffers(cb, 0, &[sc.verts.raw, sc.normals.raw, sc.parts.raw], &[0, 0, 0]);
-                d.cmd_bind_index_buffer(cb, sc.index.raw, 0, vk::IndexType::UINT32);
-                d.cmd_draw_indexed(cb, sc.index_count, 1, 0, 0, 0);
-                // The skater's shadow on the ice, before the skater.
-                d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, self.shadow_pipeline);
+            let use_pipeline = |p: vk::Pipeline| {
+                d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, p);
                 d.cmd_push_constants(
                     cb,
                     self.layout,
@@ -569,6 +557,8 @@ impl BodyRenderer {
                     0,
                     bytemuck::bytes_of(&push),
                 );
+            };
+            let draw_body = || {
                 d.cmd_bind_vertex_buffers(
                     cb,
                     0,
@@ -577,23 +567,18 @@ impl BodyRenderer {
                 );
                 d.cmd_bind_index_buffer(cb, mesh.index.raw, 0, vk::IndexType::UINT32);
                 d.cmd_draw_indexed(cb, mesh.index_count, 1, 0, 0, 0);
-                d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, self.pipeline);
-                d.cmd_push_constants(
-                    cb,
-                    self.layout,
-                    vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
-                    0,
-                    bytemuck::bytes_of(&push),
-                );
+            };
+            if let Some(sc) = scene {
+                use_pipeline(self.pipeline);
+                d.cmd_bind_vertex_buffers(cb, 0, &[sc.verts.raw, sc.normals.raw, sc.parts.raw], &[0, 0, 0]);
+                d.cmd_bind_index_buffer(cb, sc.index.raw, 0, vk::IndexType::UINT32);
+                d.cmd_draw_indexed(cb, sc.index_count, 1, 0, 0, 0);
+                // The skater's shadow on the ice, before the skater.
+                use_pipeline(self.shadow_pipeline);
+                draw_body();
             }
-            d.cmd_bind_vertex_buffers(
-                cb,
-                0,
-                &[posed.verts.raw, normals.raw, mesh.parts.raw],
-                &[offset, offset, 0],
-            );
-            d.cmd_bind_index_buffer(cb, mesh.index.raw, 0, vk::IndexType::UINT32);
-            d.cmd_draw_indexed(cb, mesh.index_count, 1, 0, 0, 0);
+            use_pipeline(self.pipeline);
+            draw_body();
             d.cmd_end_rendering(cb);
             if want_depth {
                 let src = self.depth_resolve.as_ref().unwrap_or(&self.depth);
