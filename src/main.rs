@@ -238,7 +238,8 @@ enum Cmd {
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// What to write: rgb (an MP4 per camera when ffmpeg is installed, else
-        /// PNG frames), png or mp4 to choose, depth (EXR per frame, metres); comma-separated.
+        /// PNG frames), png or mp4 to choose, depth (EXR per frame, metres), seg
+        /// (part mask PNG per frame); comma-separated.
         #[arg(long, default_value = "rgb")]
         outputs: String,
         /// Output folder.
@@ -726,6 +727,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             out,
         } => {
             let mut depth = false;
+            let mut seg = false;
             let mut mp4 = None;
             for o in outputs.split(',').map(str::trim) {
                 match o {
@@ -733,9 +735,10 @@ fn run(cli: Cli) -> odah::Result<()> {
                     "png" => mp4 = Some(false),
                     "mp4" => mp4 = Some(true),
                     "depth" => depth = true,
+                    "seg" => seg = true,
                     _ => {
                         return Err(odah::Error::Invalid(format!(
-                            "--outputs '{o}': expected rgb, png, mp4 or depth"
+                            "--outputs '{o}': expected rgb, png, mp4, depth or seg"
                         )))
                     }
                 }
@@ -772,6 +775,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 msaa,
                 seed,
                 mp4: mp4.unwrap_or_else(odah::commands::render::ffmpeg_available),
+                seg,
                 depth,
                 out: out.clone(),
                 ctx,

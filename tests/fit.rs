@@ -468,6 +468,7 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
             msaa: 4,
             seed: 1,
             mp4: false,
+            seg: true,
             depth: true,
             out: out.to_path_buf(),
             ctx: odah::gpu::ContextOptions {
@@ -493,7 +494,12 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
             }
         }
     }
-    assert_eq!(pngs.len(), ra.images);
+    let frames_png: Vec<&std::path::PathBuf> = pngs
+        .iter()
+        .filter(|p| !p.to_string_lossy().ends_with("_seg.png"))
+        .collect();
+    assert_eq!(frames_png.len(), ra.images);
+    assert_eq!(pngs.len(), 2 * ra.images, "a mask per frame");
     for p in &pngs {
         let q = b.join(p.strip_prefix(&a).unwrap());
         assert_eq!(
@@ -504,7 +510,7 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
         );
     }
     // The side view shows the ice and the padding behind the skater.
-    let side = pngs.iter().find(|p| p.parent().unwrap().ends_with("L")).unwrap();
+    let side = *frames_png.iter().find(|p| p.parent().unwrap().ends_with("L")).unwrap();
     let img = image::open(side).unwrap().to_rgb8();
     let near = |c: [u8; 3], r: [u8; 3]| c.iter().zip(r).all(|(a, b)| (*a as i32 - b as i32).abs() < 12);
     let count = |r: [u8; 3]| img.pixels().filter(|p| near(p.0, r)).count();
@@ -589,6 +595,31 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
         }
     }
     assert!(checked > nb / 4, "only {checked} visible body markers on the surface");
+    // The part mask of the same frame labels head, torso and legs, and its
+    // body pixels are where the image differs from the background.
+    let mask = image::open(side.with_file_name(png.replace(".png", "_seg.png")))
+        .unwrap()
+        .to_luma8();
+    let mut hist = [0usize; 8];
+    for p in mask.pixels() {
+        hist[p.0[0].min(7) as usize] += 1;
+    }
+    for (part, name) in [(1, "head"), (2, "torso"), (5, "legs")] {
+        assert!(hist[part] > 0, "no {name} in the mask: {hist:?}");
+    }
+    let rgb = image::open(side).unwrap().to_rgb8();
+    let body: Vec<bool> = mask.pixels().map(|p| p.0[0] > 0).collect();
+    let skater_coloured = rgb
+        .pixels()
+        .zip(&body)
+        .filter(|(_, &b)| b)
+        .filter(|(p, _)| !near(p.0, clear) && !near(p.0, padding))
+        .count();
+    let n_body = body.iter().filter(|&&b| b).count();
+    assert!(
+        skater_coloured * 10 > n_body * 9,
+        "mask and image disagree: {skater_coloured} of {n_body}"
+    );
 }
 
 /// With ffmpeg installed, each camera's video is one MP4 at the capture
@@ -615,6 +646,7 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
             msaa: 4,
             seed: 1,
             mp4: true,
+            seg: false,
             depth: false,
             out: out.to_path_buf(),
             ctx: Default::default(),

@@ -33,6 +33,9 @@ pub struct RenderArgs {
     pub seed: u64,
     /// Encode each camera's frames as an MP4 through ffmpeg instead of PNGs.
     pub mp4: bool,
+    /// Also write each frame's part-segmentation mask: an 8-bit PNG, 0 for
+    /// background and rink, 1 + the part index (`PART_NAMES`) for the body.
+    pub seg: bool,
     /// Also write each frame's depth (metres along the optical axis, +∞
     /// where nothing is drawn) as a one-channel EXR next to the image.
     pub depth: bool,
@@ -77,6 +80,12 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
     let subj = skinner.subject(&ctx, &subject.betas)?;
     let mesh = BodyMesh::new(&ctx, &body.faces, body.part_labels.as_deref(), body.num_verts)?;
     let renderer = BodyRenderer::new(&ctx, args.config.width, args.config.height, args.msaa)?;
+    // Masks at one sample per pixel, so no edge mixes two parts.
+    let seg_renderer = if args.seg {
+        Some(BodyRenderer::new(&ctx, args.config.width, args.config.height, 1)?)
+    } else {
+        None
+    };
     let mut report = RenderReport::default();
     for trial in &subject.trials {
         let tg = TrialGeometry::new(model, trial, res, shaped, &pts[..nm], &args.config)?;
@@ -169,6 +178,10 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                         }
                         if args.depth {
                             write_depth_exr(&cam_dir.join(format!("{f:05}_depth.exr")), cam, &depth)?;
+                        }
+                        if let Some(sr) = &seg_renderer {
+                            let parts = sr.render_parts(&ctx, Some(&scene), &mesh, &posed, f - c0, cam)?;
+                            write_mask(&cam_dir.join(format!("{f:05}_seg.png")), cam, &parts)?;
                         }
                         report.write_seconds += t2.elapsed().as_secs_f64();
                         report.images += 1;
@@ -265,6 +278,16 @@ impl Mp4 {
         }
         std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))
     }
+}
+
+/// A part mask as an 8-bit grey PNG (values 0–7), atomically.
+pub fn write_mask(path: &Path, cam: &crate::render::Camera, parts: &[u8]) -> Result<()> {
+    use image::ImageEncoder;
+    crate::formats::atomic_write(path, |w| {
+        image::codecs::png::PngEncoder::new(w)
+            .write_image(parts, cam.width, cam.height, image::ExtendedColorType::L8)
+            .map_err(|e| std::io::Error::other(e.to_string()))
+    })
 }
 
 /// Depth in metres (z along the optical axis) from reversed-Z values, as a

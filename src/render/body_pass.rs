@@ -121,6 +121,7 @@ impl SceneMesh {
 pub struct BodyRenderer {
     pipeline: vk::Pipeline,
     shadow_pipeline: vk::Pipeline,
+    seg_pipeline: vk::Pipeline,
     layout: vk::PipelineLayout,
     color_ms: Option<Image>,
     color: Image,
@@ -288,6 +289,7 @@ impl BodyRenderer {
         let pipeline = make("body.vert", "body.frag", vk::CullModeFlags::BACK)?;
         // The flattened shadow's triangles can face either way.
         let shadow_pipeline = make("body_shadow.vert", "body_shadow.frag", vk::CullModeFlags::NONE)?;
+        let seg_pipeline = make("body.vert", "body_seg.frag", vk::CullModeFlags::BACK)?;
         let one = vk::SampleCountFlags::TYPE_1;
         let color_ms = if samples != one {
             Some(Image::new(
@@ -360,6 +362,7 @@ impl BodyRenderer {
             readback,
             extent,
             shadow_pipeline,
+            seg_pipeline,
             device: d.clone(),
         })
     }
@@ -441,6 +444,45 @@ impl BodyRenderer {
         readback: bool,
         want_depth: bool,
     ) -> Result<(Vec<u8>, Vec<f32>)> {
+        self.draw_mode(
+            ctx, scene, mesh, posed, frame, camera, outfit, readback, want_depth, false,
+        )
+    }
+
+    /// Part labels of every pixel (0: background or rink, 1 + the index in
+    /// `PART_NAMES` for the body), for segmentation masks. Use a renderer
+    /// with one sample per pixel: resolved edges would mix parts.
+    #[allow(clippy::too_many_arguments)]
+    pub fn render_parts(
+        &self,
+        ctx: &Context,
+        scene: Option<&SceneMesh>,
+        mesh: &BodyMesh,
+        posed: &PosedBatch,
+        frame: usize,
+        camera: &Camera,
+    ) -> Result<Vec<u8>> {
+        let (rgba, _) = self.draw_mode(ctx, scene, mesh, posed, frame, camera, 0, true, false, true)?;
+        Ok(rgba
+            .chunks_exact(4)
+            .map(|p| ((p[0] as f32 / 30.0).round() as u8).min(7))
+            .collect())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn draw_mode(
+        &self,
+        ctx: &Context,
+        scene: Option<&SceneMesh>,
+        mesh: &BodyMesh,
+        posed: &PosedBatch,
+        frame: usize,
+        camera: &Camera,
+        outfit: u32,
+        readback: bool,
+        want_depth: bool,
+        seg: bool,
+    ) -> Result<(Vec<u8>, Vec<f32>)> {
         if camera.width != self.extent.width || camera.height != self.extent.height {
             return Err(Error::Invalid(format!(
                 "camera is {}×{}, the renderer {}×{}",
@@ -511,7 +553,11 @@ impl BodyRenderer {
                 .store_op(vk::AttachmentStoreOp::STORE)
                 .clear_value(vk::ClearValue {
                     color: vk::ClearColorValue {
-                        float32: [0.8, 0.82, 0.85, 1.0],
+                        float32: if seg {
+                            [0.0, 0.0, 0.0, 1.0]
+                        } else {
+                            [0.8, 0.82, 0.85, 1.0]
+                        },
                     },
                 });
             if self.color_ms.is_some() {
@@ -568,16 +614,19 @@ impl BodyRenderer {
                 d.cmd_bind_index_buffer(cb, mesh.index.raw, 0, vk::IndexType::UINT32);
                 d.cmd_draw_indexed(cb, mesh.index_count, 1, 0, 0, 0);
             };
+            let main = if seg { self.seg_pipeline } else { self.pipeline };
             if let Some(sc) = scene {
-                use_pipeline(self.pipeline);
+                use_pipeline(main);
                 d.cmd_bind_vertex_buffers(cb, 0, &[sc.verts.raw, sc.normals.raw, sc.parts.raw], &[0, 0, 0]);
                 d.cmd_bind_index_buffer(cb, sc.index.raw, 0, vk::IndexType::UINT32);
                 d.cmd_draw_indexed(cb, sc.index_count, 1, 0, 0, 0);
                 // The skater's shadow on the ice, before the skater.
-                use_pipeline(self.shadow_pipeline);
-                draw_body();
+                if !seg {
+                    use_pipeline(self.shadow_pipeline);
+                    draw_body();
+                }
             }
-            use_pipeline(self.pipeline);
+            use_pipeline(main);
             draw_body();
             d.cmd_end_rendering(cb);
             if want_depth {
@@ -631,6 +680,7 @@ impl Drop for BodyRenderer {
         unsafe {
             self.device.destroy_pipeline(self.pipeline, None);
             self.device.destroy_pipeline(self.shadow_pipeline, None);
+            self.device.destroy_pipeline(self.seg_pipeline, None);
             self.device.destroy_pipeline_layout(self.layout, None);
         }
     }
@@ -642,7 +692,13 @@ mod tests {
 
     #[test]
     fn push_block_matches_both_shaders() {
-        for name in ["body.vert", "body.frag", "body_shadow.vert", "body_shadow.frag"] {
+        for name in [
+            "body.vert",
+            "body.frag",
+            "body_shadow.vert",
+            "body_shadow.frag",
+            "body_seg.frag",
+        ] {
             let r = shaders::reflect(name).unwrap();
             assert!(r.naga_checked, "{name}");
             assert_eq!(r.push_constant_size as usize, std::mem::size_of::<BodyPush>(), "{name}");
