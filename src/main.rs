@@ -242,6 +242,10 @@ enum Cmd {
         /// (part mask PNG per frame); comma-separated.
         #[arg(long, default_value = "rgb")]
         outputs: String,
+        /// Also export two-camera rigs for the two-view kinematics network
+        /// (Lin et al. 2024) under this folder (60 fps videos, camera_info.npy; needs ffmpeg).
+        #[arg(long)]
+        two_view: Option<PathBuf>,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
@@ -724,8 +728,14 @@ fn run(cli: Cli) -> odah::Result<()> {
             msaa,
             seed,
             outputs,
+            two_view,
             out,
         } => {
+            if two_view.is_some() && !odah::commands::render::ffmpeg_available() {
+                return Err(odah::Error::Invalid(
+                    "--two-view writes videos and needs ffmpeg (apt-get install ffmpeg)".into(),
+                ));
+            }
             let mut depth = false;
             let mut seg = false;
             let mut mp4 = None;
@@ -775,6 +785,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 msaa,
                 seed,
                 mp4: mp4.unwrap_or_else(odah::commands::render::ffmpeg_available),
+                two_view,
                 seg,
                 depth,
                 out: out.clone(),

@@ -468,6 +468,7 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
             msaa: 4,
             seed: 1,
             mp4: false,
+            two_view: None,
             seg: true,
             depth: true,
             out: out.to_path_buf(),
@@ -646,6 +647,7 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
             msaa: 4,
             seed: 1,
             mp4: true,
+            two_view: Some(out.join("two_view")),
             seg: false,
             depth: false,
             out: out.to_path_buf(),
@@ -667,4 +669,22 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
     assert!(bytes.len() > 1000 && &bytes[4..8] == b"ftyp", "not an MP4");
     let other = b.join(mp4.strip_prefix(&a).unwrap());
     assert_eq!(bytes, std::fs::read(other).unwrap(), "MP4 bytes differ between runs");
+    // The two-view export: both views at 60 fps and the camera dictionary.
+    let tv = a.join("two_view");
+    let vids: Vec<String> = std::fs::read_dir(tv.join("video/fit"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        vids.iter().any(|v| v.ends_with("_front.mp4")) && vids.iter().any(|v| v.ends_with("_side.mp4")),
+        "{vids:?}"
+    );
+    let info: Vec<_> = std::fs::read_dir(&tv)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.to_string_lossy().ends_with("_camera_info.npy"))
+        .collect();
+    assert!(!info.is_empty());
+    let head = std::fs::read(&info[0]).unwrap();
+    assert!(head.starts_with(b"\x93NUMPY") && head.windows(19).any(|w| w == b"front_camera_matrix"));
 }

@@ -186,3 +186,43 @@ fn reads_what_opensim_4_6_writes() {
     };
     assert_eq!(norm(&ours), norm(&theirs));
 }
+
+/// The camera dictionary for the two-view network loads with numpy as a
+/// dict of float64 arrays (checked where ODAH_PYTHON has numpy).
+#[test]
+fn npy_dict_loads_in_numpy() {
+    let dir = std::env::temp_dir().join(format!("odah-pickle-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("cam.npy");
+    let k = vec![1867.0, 0.0, 960.0, 0.0, 1867.0, 540.0, 0.0, 0.0, 1.0];
+    let rt: Vec<f64> = (0..12).map(|i| i as f64 * 0.25 - 1.0).collect();
+    odah::formats::pickle::write_npy_dict(
+        &path,
+        &[
+            ("front_camera_matrix", vec![3, 3], k.clone()),
+            ("front_camera_rot_trans", vec![3, 4], rt.clone()),
+        ],
+    )
+    .unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    assert!(bytes.starts_with(b"\x93NUMPY\x01\x00"));
+    let hl = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    assert_eq!((10 + hl) % 64, 0, "header not aligned to 64 bytes");
+    let Some(py) = std::env::var_os("ODAH_PYTHON") else {
+        println!("skipped numpy check: set ODAH_PYTHON to a python with numpy");
+        return;
+    };
+    let script = format!(
+        "import numpy as np\nd = np.load(r'{}', allow_pickle=True).item()\n\
+         print(sorted(d), d['front_camera_matrix'].shape, d['front_camera_rot_trans'].shape, \
+         float(d['front_camera_matrix'][0, 2]), float(d['front_camera_rot_trans'][2, 3]))",
+        path.display()
+    );
+    let out = std::process::Command::new(py).arg("-c").arg(script).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        text.trim(),
+        "['front_camera_matrix', 'front_camera_rot_trans'] (3, 3) (3, 4) 960.0 1.75"
+    );
+}

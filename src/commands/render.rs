@@ -33,6 +33,12 @@ pub struct RenderArgs {
     pub seed: u64,
     /// Encode each camera's frames as an MP4 through ffmpeg instead of PNGs.
     pub mp4: bool,
+    /// Also export every two-camera rig for the two-view kinematics network
+    /// (Lin et al. 2024) under this folder: `video/<subject>/<action>_front.mp4`
+    /// and `_side.mp4` decimated to 60 fps, and
+    /// `<subject>_<action>_camera_info.npy` (K and [R|t] in metres per view).
+    /// Needs ffmpeg.
+    pub two_view: Option<PathBuf>,
     /// Also write each frame's part-segmentation mask: an 8-bit PNG, 0 for
     /// background and rink, 1 + the part index (`PART_NAMES`) for the body.
     pub seg: bool,
@@ -132,6 +138,43 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
             let mut vis_j = vec![0f64; nc * nf * nj];
             let mut vis_b = vec![0f64; nc * nf * nm];
             let mut encoders: Vec<Mp4> = Vec::new();
+            // The two-view export: view 0 is the network's "front", view 1 its "side".
+            let mut two_view: Vec<Mp4> = Vec::new();
+            let decimate = (args.config.fps / 60.0).round().max(1.0) as usize;
+            if let (Some(root), 2) = (&args.two_view, rig.cameras.len()) {
+                let subject_name = args
+                    .fit
+                    .file_name()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| "subject".into());
+                let action = format!("{}_setup{}_rig{:02}", trial.trial, args.setup, rig.index);
+                let vdir = root.join("video").join(&subject_name);
+                std::fs::create_dir_all(&vdir).map_err(|e| Error::io(&vdir, e))?;
+                let cfg60 = SetupConfig {
+                    fps: args.config.fps / decimate as f64,
+                    ..args.config.clone()
+                };
+                let mut items = Vec::new();
+                for (view, nc) in ["front", "side"].iter().zip(&rig.cameras) {
+                    two_view.push(Mp4::start(&vdir.join(format!("{action}_{view}.mp4")), &cfg60)?);
+                    let c = &nc.camera;
+                    items.push((
+                        format!("{view}_camera_matrix"),
+                        vec![3, 3],
+                        vec![c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
+                    ));
+                    let rt: Vec<f64> = (0..3).flat_map(|i| [c.r[i][0], c.r[i][1], c.r[i][2], c.t[i]]).collect();
+                    items.push((format!("{view}_camera_rot_trans"), vec![3, 4], rt));
+                }
+                let refs: Vec<(&str, Vec<usize>, Vec<f64>)> = items
+                    .iter()
+                    .map(|(n, s, d)| (n.as_str(), s.clone(), d.clone()))
+                    .collect();
+                crate::formats::pickle::write_npy_dict(
+                    &root.join(format!("{subject_name}_{action}_camera_info.npy")),
+                    &refs,
+                )?;
+            }
             let step = skinner.max_frames_per_batch().clamp(1, 64);
             for c0 in (a..b).step_by(step) {
                 let c1 = (c0 + step).min(b);
@@ -166,6 +209,9 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                         for (k, p) in tg.body_markers[f].iter().enumerate() {
                             vis_b[row * nm + k] = visible(cam, &depth, *p, VISIBLE_BODY_M) as u8 as f64;
                         }
+                        if !two_view.is_empty() && (f - a) % decimate == 0 {
+                            two_view[ci].frame(&rgba)?;
+                        }
                         if args.mp4 {
                             encoders[ci].frame(&rgba)?;
                         } else {
@@ -188,7 +234,7 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                     }
                 }
             }
-            for e in encoders {
+            for e in encoders.into_iter().chain(two_view) {
                 e.finish()?;
             }
             use crate::formats::npy::{write_npz, Array, DType};

@@ -4,6 +4,7 @@
 pub mod mot;
 pub mod npy;
 pub mod osim;
+pub mod pickle;
 pub mod trc;
 
 use crate::{Error, Result};
