@@ -380,6 +380,9 @@ enum BenchCmd {
         /// MSAA samples.
         #[arg(long, default_value_t = 4)]
         msaa: u32,
+        /// Frames Blender renders per engine for the baseline (its first is not timed).
+        #[arg(long, default_value_t = 3)]
+        blender_frames: usize,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -891,9 +894,10 @@ fn run(cli: Cli) -> odah::Result<()> {
                 width,
                 height,
                 msaa,
+                blender_frames,
                 json,
             } => {
-                let b = odah::commands::bench_render::run(&ctx, frames, width, height, msaa)?;
+                let b = odah::commands::bench_render::run(&ctx, frames, width, height, msaa, blender_frames)?;
                 if json {
                     println!("{}", serde_json::to_string_pretty(&b).expect("serialisable"));
                 } else {

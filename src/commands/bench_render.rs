@@ -41,6 +41,11 @@ pub struct RenderBench {
     pub fps: [f64; 3],
     /// The Blender baseline, when installed (else why not).
     pub blender: String,
+    /// Blender's seconds per frame (after its first frame), per engine:
+    /// (engine, samples, seconds), measured in this run.
+    pub blender_seconds: Vec<(String, u32, f64)>,
+    /// odah's frames/s with encoding over Blender's, per engine.
+    pub speedup: Vec<(String, f64)>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -49,7 +54,14 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Runs the bench.
-pub fn run(ctx_opts: &ContextOptions, frames: usize, width: u32, height: u32, msaa: u32) -> Result<RenderBench> {
+pub fn run(
+    ctx_opts: &ContextOptions,
+    frames: usize,
+    width: u32,
+    height: u32,
+    msaa: u32,
+    blender_frames: usize,
+) -> Result<RenderBench> {
     let frames = frames.max(1);
     let (model, _, qs) = synthetic_trial(frames.max(48), 240.0)?;
     let body = crate::body::default_body(&Default::default());
@@ -126,12 +138,24 @@ pub fn run(ctx_opts: &ContextOptions, frames: usize, width: u32, height: u32, ms
         encode.push(t.elapsed().as_secs_f64() * 1e3);
     }
     let (raster_ms, raster_readback_ms, encode_ms) = (median(raster), median(readback), median(encode));
-    let blender = match which("blender") {
-        Some(p) => format!(
-            "blender found at {p}, but the Blender baseline is not automated yet (needs the skater exported as a scene)"
+    let fps_encoded = 1e3 / (skin_ms + raster_readback_ms + encode_ms);
+    let (blender, blender_seconds) = match which("blender") {
+        Some(p) => match blender_baseline(&body, &params, &cam, blender_frames) {
+            Ok(v) => (
+                format!("Blender ({p}, headless, same mesh sequence and camera on a plane)"),
+                v,
+            ),
+            Err(e) => (format!("Blender at {p} failed: {e}"), Vec::new()),
+        },
+        None => (
+            "blender not installed (apt-get install blender) — baseline skipped".into(),
+            Vec::new(),
         ),
-        None => "blender not installed (apt-get install blender) — baseline skipped".into(),
     };
+    let speedup = blender_seconds
+        .iter()
+        .map(|(e, s, secs)| (format!("{e} {s}"), fps_encoded * secs))
+        .collect();
     Ok(RenderBench {
         device: ctx.device_name(),
         width,
@@ -149,7 +173,75 @@ pub fn run(ctx_opts: &ContextOptions, frames: usize, width: u32, height: u32, ms
             1e3 / (skin_ms + raster_readback_ms + encode_ms),
         ],
         blender,
+        blender_seconds,
+        speedup,
     })
+}
+
+/// Renders the first frames of the sequence with Blender's EEVEE (16
+/// samples) and Workbench (8 AA samples) through tools/bench_blender.py;
+/// returns seconds per frame, the first frame (shader compilation) left out.
+fn blender_baseline(
+    body: &crate::body::BodyModel,
+    params: &PoseParams,
+    cam: &crate::render::Camera,
+    frames: usize,
+) -> Result<Vec<(String, u32, f64)>> {
+    let dir = std::env::temp_dir().join(format!("odah-blender-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| crate::Error::io(&dir, e))?;
+    let n = frames.min(params.num_frames()).max(2);
+    let sub = PoseParams {
+        betas: params.betas.clone(),
+        poses: params.poses[..n].to_vec(),
+        transl: params.transl[..n].to_vec(),
+    };
+    let (v, _) = crate::body::lbs::pose_batch(body, &sub, true);
+    // Plain binaries: Debian's Blender has no numpy to read an npz.
+    let mesh = dir.clone();
+    let io = |p: std::path::PathBuf, b: &[u8]| std::fs::write(&p, b).map_err(|e| crate::Error::io(&p, e));
+    let vb: Vec<u8> = v.iter().flat_map(|&x| (x as f32).to_le_bytes()).collect();
+    io(dir.join("vertices.f32"), &vb)?;
+    let fb: Vec<u8> = body.faces.iter().flat_map(|x| x.to_le_bytes()).collect();
+    io(dir.join("faces.u32"), &fb)?;
+    let meta = serde_json::json!({"frames": n, "verts": body.num_verts, "faces": body.faces.len() / 3}).to_string();
+    io(dir.join("meta.json"), meta.as_bytes())?;
+    let cam_json = dir.join("camera.json");
+    let text = serde_json::json!({
+        "K": [[cam.fx, 0.0, cam.cx], [0.0, cam.fy, cam.cy], [0.0, 0.0, 1.0]],
+        "R": cam.r, "t": cam.t, "width": cam.width, "height": cam.height,
+    })
+    .to_string();
+    std::fs::write(&cam_json, text).map_err(|e| crate::Error::io(&cam_json, e))?;
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tools/bench_blender.py");
+    let mut out = Vec::new();
+    for (engine, samples) in [("EEVEE", 16u32), ("WORKBENCH", 8)] {
+        let o = std::process::Command::new("blender")
+            .args(["-b", "--factory-startup", "--python", script, "--"])
+            .arg(&mesh)
+            .arg(&cam_json)
+            .arg(engine)
+            .arg(samples.to_string())
+            .arg(&dir)
+            .arg(n.to_string())
+            .output()
+            .map_err(|e| crate::Error::Invalid(format!("could not run blender: {e}")))?;
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        let line = stdout
+            .lines()
+            .find_map(|l| l.strip_prefix("ODAH_BLENDER "))
+            .ok_or_else(|| crate::Error::Invalid(format!("blender printed no timing ({engine}): {}", o.status)))?;
+        let v: serde_json::Value = serde_json::from_str(line).map_err(|e| crate::Error::Invalid(e.to_string()))?;
+        let times: Vec<f64> =
+            serde_json::from_value(v["seconds_per_frame"].clone()).map_err(|e| crate::Error::Invalid(e.to_string()))?;
+        let rest = &times[1.min(times.len() - 1)..];
+        out.push((
+            engine.to_string(),
+            samples,
+            rest.iter().sum::<f64>() / rest.len() as f64,
+        ));
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    Ok(out)
 }
 
 fn which(cmd: &str) -> Option<String> {
@@ -169,7 +261,7 @@ impl RenderBench {
              raster                    {:8.2} ms   → {:6.1} frames/s with skinning\n\
              raster + readback         {:8.2} ms   → {:6.1} frames/s\n\
              + PNG encoding            {:8.2} ms   → {:6.1} frames/s\n\
-             baseline: {}\n",
+             baseline: {}\n{}",
             self.device,
             self.width,
             self.height,
@@ -184,7 +276,14 @@ impl RenderBench {
             self.fps[1],
             self.encode_ms,
             self.fps[2],
-            self.blender
+            self.blender,
+            self.blender_seconds
+                .iter()
+                .zip(&self.speedup)
+                .map(|((e, smp, secs), (_, x))| format!(
+                    "  {e:<10} {smp:>2} samples {secs:8.2} s/frame → odah (with encoding) {x:.0}× faster\n"
+                ))
+                .collect::<String>()
         )
     }
 }
