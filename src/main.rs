@@ -219,9 +219,10 @@ enum Cmd {
         /// An `odah fit` output folder.
         #[arg(long)]
         fit: PathBuf,
-        /// Camera set-up: 1, 2, 3 or 4.
+        /// Camera set-up: 1, 2, 3 or 4, or a JSON file naming one ("setup": N)
+        /// with any of the configuration's fields.
         #[arg(long)]
-        setup: u8,
+        setup: String,
         /// Camera configuration (JSON; absent fields keep the method's values).
         #[arg(long)]
         config: Option<PathBuf>,
@@ -756,9 +757,22 @@ fn run(cli: Cli) -> odah::Result<()> {
                     }
                 }
             }
-            if !(1..=4).contains(&setup) {
-                return Err(odah::Error::Invalid(format!("--setup {setup}: expected 1, 2, 3 or 4")));
-            }
+            let (setup, file_config) = match setup.trim().parse::<u8>() {
+                Ok(n @ 1..=4) => (n, None),
+                Ok(n) => {
+                    return Err(odah::Error::Invalid(format!(
+                        "--setup {n}: expected 1, 2, 3, 4 or a file"
+                    )))
+                }
+                Err(_) => {
+                    let path = PathBuf::from(&setup);
+                    let c = odah::render::setups::SetupConfig::load(&path)?;
+                    let n = c
+                        .setup
+                        .ok_or_else(|| odah::Error::format(&path, "names no set-up; add \"setup\": 1, 2, 3 or 4"))?;
+                    (n, Some(c))
+                }
+            };
             let frames = match frames {
                 None => None,
                 Some(f) => {
@@ -775,9 +789,15 @@ fn run(cli: Cli) -> odah::Result<()> {
                     }
                 }
             };
-            let config = match config {
-                Some(p) => odah::render::setups::SetupConfig::load(&p)?,
-                None => Default::default(),
+            let config = match (config, file_config) {
+                (Some(_), Some(_)) => {
+                    return Err(odah::Error::Invalid(
+                        "--setup FILE already configures the cameras; drop --config".into(),
+                    ))
+                }
+                (Some(p), None) => odah::render::setups::SetupConfig::load(&p)?,
+                (None, Some(c)) => c,
+                (None, None) => Default::default(),
             };
             let args = odah::commands::render::RenderArgs {
                 fit,

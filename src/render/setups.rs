@@ -28,6 +28,9 @@ use std::path::Path;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SetupConfig {
+    /// Which of the method's set-ups (1–4) a configuration file describes,
+    /// for `odah render --setup FILE`.
+    pub setup: Option<u8>,
     /// Camera height above the ice (m).
     pub height_m: f64,
     /// Height of the point the cameras aim at (m): the crouched skater's middle.
@@ -62,6 +65,7 @@ pub struct SetupConfig {
 impl Default for SetupConfig {
     fn default() -> Self {
         SetupConfig {
+            setup: None,
             height_m: 1.0,
             aim_height_m: 0.8,
             side_distance_m: 5.0,
@@ -105,6 +109,11 @@ impl SetupConfig {
         }
         if self.width == 0 || self.height == 0 {
             return Err("'width' and 'height' must be positive".into());
+        }
+        if let Some(n) = self.setup {
+            if !(1..=4).contains(&n) {
+                return Err(format!("'setup' is {n}; expected 1, 2, 3 or 4"));
+            }
         }
         if !(0.0..90.0).contains(&self.oblique_deg) {
             return Err(format!("'oblique_deg' is {}; expected 0 to 90", self.oblique_deg));
