@@ -34,11 +34,14 @@ pub struct RenderBench {
     pub raster_ms: f64,
     /// Raster with the image copied back to the host, ms per frame.
     pub raster_readback_ms: f64,
+    /// The same over the rink rendered once for the camera and copied under
+    /// each frame (what `odah render` does), ms per frame.
+    pub background_readback_ms: f64,
     /// PNG encoding of a read-back frame, ms per frame.
     pub encode_ms: f64,
-    /// Frames per second: raster only, with readback, with encoding (all
-    /// with skinning).
-    pub fps: [f64; 3],
+    /// Frames per second: raster only, with readback, over the reused
+    /// background with readback, and that with encoding (all with skinning).
+    pub fps: [f64; 4],
     /// The Blender baseline, when installed (else why not).
     pub blender: String,
     /// Blender's seconds per frame (after its first frame), per engine:
@@ -110,16 +113,21 @@ pub fn run(
     let t = Instant::now();
     let posed = skinner.pose(&ctx, &subj, &params, false)?;
     let skin_ms = t.elapsed().as_secs_f64() * 1e3 / frames as f64;
+    let bg = renderer.background(&ctx, &scene, &cam)?;
     let mut raster = Vec::new();
     let mut readback = Vec::new();
+    let mut over_bg = Vec::new();
     let mut encode = Vec::new();
     for f in 0..frames {
         let t = Instant::now();
         renderer.raster_only(&ctx, Some(&scene), &mesh, &posed, f, &cam, 0)?;
         raster.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
-        let rgba = renderer.render_in(&ctx, Some(&scene), &mesh, &posed, f, &cam, 0)?;
+        renderer.render_in(&ctx, Some(&scene), &mesh, &posed, f, &cam, 0)?;
         readback.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        let (rgba, _) = renderer.render_on(&ctx, &bg, &mesh, &posed, f, &cam, 0, false)?;
+        over_bg.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
         let rgb: Vec<u8> = rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
         let mut png = Vec::new();
@@ -138,7 +146,8 @@ pub fn run(
         encode.push(t.elapsed().as_secs_f64() * 1e3);
     }
     let (raster_ms, raster_readback_ms, encode_ms) = (median(raster), median(readback), median(encode));
-    let fps_encoded = 1e3 / (skin_ms + raster_readback_ms + encode_ms);
+    let background_readback_ms = median(over_bg);
+    let fps_encoded = 1e3 / (skin_ms + background_readback_ms + encode_ms);
     let (blender, blender_seconds) = match which("blender") {
         Some(p) => match blender_baseline(&body, &params, &cam, blender_frames) {
             Ok(v) => (
@@ -166,11 +175,13 @@ pub fn run(
         skin_ms,
         raster_ms,
         raster_readback_ms,
+        background_readback_ms,
         encode_ms,
         fps: [
             1e3 / (skin_ms + raster_ms),
             1e3 / (skin_ms + raster_readback_ms),
-            1e3 / (skin_ms + raster_readback_ms + encode_ms),
+            1e3 / (skin_ms + background_readback_ms),
+            1e3 / (skin_ms + background_readback_ms + encode_ms),
         ],
         blender,
         blender_seconds,
@@ -260,6 +271,7 @@ impl RenderBench {
              skinning (with normals)   {:8.2} ms\n\
              raster                    {:8.2} ms   → {:6.1} frames/s with skinning\n\
              raster + readback         {:8.2} ms   → {:6.1} frames/s\n\
+             rink reused + readback    {:8.2} ms   → {:6.1} frames/s\n\
              + PNG encoding            {:8.2} ms   → {:6.1} frames/s\n\
              baseline: {}\n{}",
             self.device,
@@ -274,8 +286,10 @@ impl RenderBench {
             self.fps[0],
             self.raster_readback_ms,
             self.fps[1],
-            self.encode_ms,
+            self.background_readback_ms,
             self.fps[2],
+            self.encode_ms,
+            self.fps[3],
             self.blender,
             self.blender_seconds
                 .iter()

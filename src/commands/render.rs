@@ -137,6 +137,13 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
             let mut vis_m = vec![0f64; nc * nf * nmk];
             let mut vis_j = vec![0f64; nc * nf * nj];
             let mut vis_b = vec![0f64; nc * nf * nm];
+            // The rink as each camera sees it, drawn once and copied under
+            // every frame.
+            let backgrounds = rig
+                .cameras
+                .iter()
+                .map(|nc| renderer.background(&ctx, &scene, &nc.camera))
+                .collect::<Result<Vec<_>>>()?;
             let mut encoders: Vec<Mp4> = Vec::new();
             // The two-view export: view 0 is the network's "front", view 1 its "side".
             let mut two_view: Vec<Mp4> = Vec::new();
@@ -194,8 +201,16 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                     }
                     for f in c0..c1 {
                         let t1 = std::time::Instant::now();
-                        let (rgba, depth) =
-                            renderer.render_with_depth(&ctx, Some(&scene), &mesh, &posed, f - c0, &nc.camera, suit)?;
+                        let (rgba, depth) = renderer.render_on(
+                            &ctx,
+                            &backgrounds[ci],
+                            &mesh,
+                            &posed,
+                            f - c0,
+                            &nc.camera,
+                            suit,
+                            true,
+                        )?;
                         let t2 = std::time::Instant::now();
                         report.render_seconds += (t2 - t1).as_secs_f64();
                         let row = ci * nf + (f - a);
@@ -249,6 +264,12 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
             let list: Vec<(&str, &Array)> = arrays.iter().map(|(n, a)| (*n, a)).collect();
             write_npz(&dir.join("visibility.npz"), &list)?;
         }
+    }
+    if ctx.validation_errors() > 0 {
+        return Err(Error::Gpu(format!(
+            "the Vulkan validation layer reported {} errors while rendering",
+            ctx.validation_errors()
+        )));
     }
     Ok(report)
 }

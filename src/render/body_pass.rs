@@ -130,7 +130,15 @@ pub struct BodyRenderer {
     depth_readback: Buffer,
     readback: Buffer,
     extent: vk::Extent2D,
+    samples: vk::SampleCountFlags,
     device: ash::Device,
+}
+
+/// The static scene as one camera sees it, rendered once (colour and depth,
+/// at the renderer's samples) and copied under every frame of that camera.
+pub struct Background {
+    color: Image,
+    depth: Image,
 }
 
 fn samples_flag(n: u32) -> Result<vk::SampleCountFlags> {
@@ -298,7 +306,8 @@ impl BodyRenderer {
                 COLOR_FORMAT,
                 extent,
                 samples,
-                vk::ImageUsageFlags::TRANSIENT_ATTACHMENT,
+                // Not transient: a prepared background is copied into it.
+                vk::ImageUsageFlags::TRANSFER_DST,
             )?)
         } else {
             None
@@ -309,7 +318,7 @@ impl BodyRenderer {
             COLOR_FORMAT,
             extent,
             one,
-            vk::ImageUsageFlags::TRANSFER_SRC,
+            vk::ImageUsageFlags::TRANSFER_SRC | vk::ImageUsageFlags::TRANSFER_DST,
         )?;
         let depth = Image::new(
             ctx,
@@ -318,9 +327,9 @@ impl BodyRenderer {
             extent,
             samples,
             if samples == one {
-                vk::ImageUsageFlags::TRANSFER_SRC
+                vk::ImageUsageFlags::TRANSFER_SRC | vk::ImageUsageFlags::TRANSFER_DST
             } else {
-                vk::ImageUsageFlags::empty()
+                vk::ImageUsageFlags::TRANSFER_DST
             },
         )?;
         // With MSAA, sample 0 of each pixel's depth is resolved into a
@@ -363,6 +372,7 @@ impl BodyRenderer {
             extent,
             shadow_pipeline,
             seg_pipeline,
+            samples,
             device: d.clone(),
         })
     }
@@ -445,7 +455,155 @@ impl BodyRenderer {
         want_depth: bool,
     ) -> Result<(Vec<u8>, Vec<f32>)> {
         self.draw_mode(
-            ctx, scene, mesh, posed, frame, camera, outfit, readback, want_depth, false,
+            ctx, scene, None, mesh, posed, frame, camera, outfit, readback, want_depth, false,
+        )
+    }
+
+    /// Renders the static scene alone for `camera`, to be copied under every
+    /// frame that camera sees ([`BodyRenderer::render_on`]) instead of
+    /// drawing it again.
+    pub fn background(&self, ctx: &Context, scene: &SceneMesh, camera: &Camera) -> Result<Background> {
+        let color = Image::new(
+            ctx,
+            "background_color",
+            COLOR_FORMAT,
+            self.extent,
+            self.samples,
+            vk::ImageUsageFlags::TRANSFER_SRC,
+        )?;
+        let depth = Image::new(
+            ctx,
+            "background_depth",
+            DEPTH_FORMAT,
+            self.extent,
+            self.samples,
+            vk::ImageUsageFlags::TRANSFER_SRC,
+        )?;
+        let o = camera.centre();
+        let push = BodyPush {
+            view_proj: camera.view_proj_relative(NEAR),
+            origin: [o.x as f32, o.y as f32, o.z as f32, 0.0],
+            light_dir: [0.3, 0.9, 0.4, 0.0],
+            outfit: 0,
+            _pad: [0; 3],
+        };
+        let d = &self.device;
+        ctx.submit_and_wait(|cb| unsafe {
+            use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+            color.transition(
+                ctx,
+                cb,
+                L::UNDEFINED,
+                L::COLOR_ATTACHMENT_OPTIMAL,
+                S::TOP_OF_PIPE,
+                A::empty(),
+                S::COLOR_ATTACHMENT_OUTPUT,
+                A::COLOR_ATTACHMENT_WRITE,
+            );
+            depth.transition(
+                ctx,
+                cb,
+                L::UNDEFINED,
+                L::DEPTH_ATTACHMENT_OPTIMAL,
+                S::TOP_OF_PIPE,
+                A::empty(),
+                S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
+                A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
+            );
+            let color_atts = [vk::RenderingAttachmentInfo::default()
+                .image_view(color.view)
+                .image_layout(L::COLOR_ATTACHMENT_OPTIMAL)
+                .load_op(vk::AttachmentLoadOp::CLEAR)
+                .store_op(vk::AttachmentStoreOp::STORE)
+                .clear_value(vk::ClearValue {
+                    color: vk::ClearColorValue {
+                        float32: [0.8, 0.82, 0.85, 1.0],
+                    },
+                })];
+            let depth_att = vk::RenderingAttachmentInfo::default()
+                .image_view(depth.view)
+                .image_layout(L::DEPTH_ATTACHMENT_OPTIMAL)
+                .load_op(vk::AttachmentLoadOp::CLEAR)
+                .store_op(vk::AttachmentStoreOp::STORE)
+                .clear_value(vk::ClearValue {
+                    depth_stencil: vk::ClearDepthStencilValue { depth: 0.0, stencil: 0 },
+                });
+            let info = vk::RenderingInfo::default()
+                .render_area(vk::Rect2D {
+                    offset: vk::Offset2D { x: 0, y: 0 },
+                    extent: self.extent,
+                })
+                .layer_count(1)
+                .color_attachments(&color_atts)
+                .depth_attachment(&depth_att);
+            d.cmd_begin_rendering(cb, &info);
+            d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, self.pipeline);
+            d.cmd_push_constants(
+                cb,
+                self.layout,
+                vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+                0,
+                bytemuck::bytes_of(&push),
+            );
+            d.cmd_bind_vertex_buffers(
+                cb,
+                0,
+                &[scene.verts.raw, scene.normals.raw, scene.parts.raw],
+                &[0, 0, 0],
+            );
+            d.cmd_bind_index_buffer(cb, scene.index.raw, 0, vk::IndexType::UINT32);
+            d.cmd_draw_indexed(cb, scene.index_count, 1, 0, 0, 0);
+            d.cmd_end_rendering(cb);
+            color.transition(
+                ctx,
+                cb,
+                L::COLOR_ATTACHMENT_OPTIMAL,
+                L::TRANSFER_SRC_OPTIMAL,
+                S::COLOR_ATTACHMENT_OUTPUT,
+                A::COLOR_ATTACHMENT_WRITE,
+                S::TRANSFER,
+                A::TRANSFER_READ,
+            );
+            depth.transition(
+                ctx,
+                cb,
+                L::DEPTH_ATTACHMENT_OPTIMAL,
+                L::TRANSFER_SRC_OPTIMAL,
+                S::LATE_FRAGMENT_TESTS,
+                A::DEPTH_STENCIL_ATTACHMENT_WRITE,
+                S::TRANSFER,
+                A::TRANSFER_READ,
+            );
+        })?;
+        Ok(Background { color, depth })
+    }
+
+    /// [`BodyRenderer::render_with_depth`] over a prepared background: the
+    /// scene is copied in, not drawn; the shadow and the body are drawn on it.
+    #[allow(clippy::too_many_arguments)]
+    pub fn render_on(
+        &self,
+        ctx: &Context,
+        bg: &Background,
+        mesh: &BodyMesh,
+        posed: &PosedBatch,
+        frame: usize,
+        camera: &Camera,
+        outfit: u32,
+        want_depth: bool,
+    ) -> Result<(Vec<u8>, Vec<f32>)> {
+        self.draw_mode(
+            ctx,
+            None,
+            Some(bg),
+            mesh,
+            posed,
+            frame,
+            camera,
+            outfit,
+            true,
+            want_depth,
+            false,
         )
     }
 
@@ -462,7 +620,7 @@ impl BodyRenderer {
         frame: usize,
         camera: &Camera,
     ) -> Result<Vec<u8>> {
-        let (rgba, _) = self.draw_mode(ctx, scene, mesh, posed, frame, camera, 0, true, false, true)?;
+        let (rgba, _) = self.draw_mode(ctx, scene, None, mesh, posed, frame, camera, 0, true, false, true)?;
         Ok(rgba
             .chunks_exact(4)
             .map(|p| ((p[0] as f32 / 30.0).round() as u8).min(7))
@@ -474,6 +632,7 @@ impl BodyRenderer {
         &self,
         ctx: &Context,
         scene: Option<&SceneMesh>,
+        bg: Option<&Background>,
         mesh: &BodyMesh,
         posed: &PosedBatch,
         frame: usize,
@@ -526,7 +685,62 @@ impl BodyRenderer {
                     access,
                 );
             };
-            fresh_color(target);
+            // With a background, the target and depth start as copies of it.
+            let copy_in = |src: &Image, dst: &Image, layout: L, stage: S, access: A| {
+                dst.transition(
+                    ctx,
+                    cb,
+                    L::UNDEFINED,
+                    L::TRANSFER_DST_OPTIMAL,
+                    S::TOP_OF_PIPE,
+                    A::empty(),
+                    S::TRANSFER,
+                    A::TRANSFER_WRITE,
+                );
+                let aspect = src.aspect();
+                let sub = vk::ImageSubresourceLayers {
+                    aspect_mask: aspect,
+                    mip_level: 0,
+                    base_array_layer: 0,
+                    layer_count: 1,
+                };
+                let region = [vk::ImageCopy::default()
+                    .src_subresource(sub)
+                    .dst_subresource(sub)
+                    .extent(vk::Extent3D {
+                        width: self.extent.width,
+                        height: self.extent.height,
+                        depth: 1,
+                    })];
+                d.cmd_copy_image(
+                    cb,
+                    src.raw,
+                    L::TRANSFER_SRC_OPTIMAL,
+                    dst.raw,
+                    L::TRANSFER_DST_OPTIMAL,
+                    &region,
+                );
+                dst.transition(
+                    ctx,
+                    cb,
+                    L::TRANSFER_DST_OPTIMAL,
+                    layout,
+                    S::TRANSFER,
+                    A::TRANSFER_WRITE,
+                    stage,
+                    access,
+                );
+            };
+            match bg {
+                Some(b) => copy_in(
+                    &b.color,
+                    target,
+                    L::COLOR_ATTACHMENT_OPTIMAL,
+                    S::COLOR_ATTACHMENT_OUTPUT,
+                    A::COLOR_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_READ,
+                ),
+                None => fresh_color(target),
+            }
             if self.color_ms.is_some() {
                 fresh_color(&self.color);
             }
@@ -542,14 +756,27 @@ impl BodyRenderer {
                     A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ | A::COLOR_ATTACHMENT_WRITE,
                 );
             };
-            fresh_depth(&self.depth);
+            match bg {
+                Some(b) => copy_in(
+                    &b.depth,
+                    &self.depth,
+                    L::DEPTH_ATTACHMENT_OPTIMAL,
+                    S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
+                    A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
+                ),
+                None => fresh_depth(&self.depth),
+            }
             if let (true, Some(r)) = (want_depth, &self.depth_resolve) {
                 fresh_depth(r);
             }
             let mut color_att = vk::RenderingAttachmentInfo::default()
                 .image_view(target.view)
                 .image_layout(L::COLOR_ATTACHMENT_OPTIMAL)
-                .load_op(vk::AttachmentLoadOp::CLEAR)
+                .load_op(if bg.is_some() {
+                    vk::AttachmentLoadOp::LOAD
+                } else {
+                    vk::AttachmentLoadOp::CLEAR
+                })
                 .store_op(vk::AttachmentStoreOp::STORE)
                 .clear_value(vk::ClearValue {
                     color: vk::ClearColorValue {
@@ -571,7 +798,11 @@ impl BodyRenderer {
             let mut depth_att = vk::RenderingAttachmentInfo::default()
                 .image_view(self.depth.view)
                 .image_layout(L::DEPTH_ATTACHMENT_OPTIMAL)
-                .load_op(vk::AttachmentLoadOp::CLEAR)
+                .load_op(if bg.is_some() {
+                    vk::AttachmentLoadOp::LOAD
+                } else {
+                    vk::AttachmentLoadOp::CLEAR
+                })
                 .store_op(vk::AttachmentStoreOp::DONT_CARE)
                 .clear_value(vk::ClearValue {
                     depth_stencil: vk::ClearDepthStencilValue { depth: 0.0, stencil: 0 },
@@ -620,11 +851,11 @@ impl BodyRenderer {
                 d.cmd_bind_vertex_buffers(cb, 0, &[sc.verts.raw, sc.normals.raw, sc.parts.raw], &[0, 0, 0]);
                 d.cmd_bind_index_buffer(cb, sc.index.raw, 0, vk::IndexType::UINT32);
                 d.cmd_draw_indexed(cb, sc.index_count, 1, 0, 0, 0);
-                // The skater's shadow on the ice, before the skater.
-                if !seg {
-                    use_pipeline(self.shadow_pipeline);
-                    draw_body();
-                }
+            }
+            // The skater's shadow on the ice, before the skater.
+            if (scene.is_some() || bg.is_some()) && !seg {
+                use_pipeline(self.shadow_pipeline);
+                draw_body();
             }
             use_pipeline(main);
             draw_body();
