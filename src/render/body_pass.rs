@@ -26,6 +26,61 @@ pub struct BodyPush {
     pub _pad: [u32; 3],
 }
 
+impl BodyPush {
+    /// The push block for `camera` (positions relative to its centre) and a
+    /// suit colour; the light comes from above and a little to the side.
+    pub fn new(camera: &Camera, outfit: u32) -> BodyPush {
+        let o = camera.centre();
+        BodyPush {
+            view_proj: camera.view_proj_relative(NEAR),
+            origin: [o.x as f32, o.y as f32, o.z as f32, 0.0],
+            light_dir: [0.3, 0.9, 0.4, 0.0],
+            outfit,
+            _pad: [0; 3],
+        }
+    }
+}
+
+/// A colour attachment cleared to `clear` (or loaded).
+fn color_attachment(view: vk::ImageView, load: bool, clear: [f32; 4]) -> vk::RenderingAttachmentInfo<'static> {
+    vk::RenderingAttachmentInfo::default()
+        .image_view(view)
+        .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+        .load_op(if load {
+            vk::AttachmentLoadOp::LOAD
+        } else {
+            vk::AttachmentLoadOp::CLEAR
+        })
+        .store_op(vk::AttachmentStoreOp::STORE)
+        .clear_value(vk::ClearValue {
+            color: vk::ClearColorValue { float32: clear },
+        })
+}
+
+/// A reversed-Z depth attachment cleared to 0 (far) or loaded; stored only
+/// when `store`.
+fn depth_attachment(view: vk::ImageView, load: bool, store: bool) -> vk::RenderingAttachmentInfo<'static> {
+    vk::RenderingAttachmentInfo::default()
+        .image_view(view)
+        .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
+        .load_op(if load {
+            vk::AttachmentLoadOp::LOAD
+        } else {
+            vk::AttachmentLoadOp::CLEAR
+        })
+        .store_op(if store {
+            vk::AttachmentStoreOp::STORE
+        } else {
+            vk::AttachmentStoreOp::DONT_CARE
+        })
+        .clear_value(vk::ClearValue {
+            depth_stencil: vk::ClearDepthStencilValue { depth: 0.0, stencil: 0 },
+        })
+}
+
+/// The clear colour of the images (linear; the attachment is sRGB).
+const CLEAR: [f32; 4] = [0.8, 0.82, 0.85, 1.0];
+
 /// Colour format: 8-bit sRGB, so shaders write linear colour and PNGs get sRGB.
 pub const COLOR_FORMAT: vk::Format = vk::Format::R8G8B8A8_SRGB;
 /// Depth format: 32-bit float for reversed Z.
@@ -479,14 +534,7 @@ impl BodyRenderer {
             self.samples,
             vk::ImageUsageFlags::TRANSFER_SRC,
         )?;
-        let o = camera.centre();
-        let push = BodyPush {
-            view_proj: camera.view_proj_relative(NEAR),
-            origin: [o.x as f32, o.y as f32, o.z as f32, 0.0],
-            light_dir: [0.3, 0.9, 0.4, 0.0],
-            outfit: 0,
-            _pad: [0; 3],
-        };
+        let push = BodyPush::new(camera, 0);
         let d = &self.device;
         ctx.submit_and_wait(|cb| unsafe {
             use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
@@ -510,24 +558,8 @@ impl BodyRenderer {
                 S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
                 A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
             );
-            let color_atts = [vk::RenderingAttachmentInfo::default()
-                .image_view(color.view)
-                .image_layout(L::COLOR_ATTACHMENT_OPTIMAL)
-                .load_op(vk::AttachmentLoadOp::CLEAR)
-                .store_op(vk::AttachmentStoreOp::STORE)
-                .clear_value(vk::ClearValue {
-                    color: vk::ClearColorValue {
-                        float32: [0.8, 0.82, 0.85, 1.0],
-                    },
-                })];
-            let depth_att = vk::RenderingAttachmentInfo::default()
-                .image_view(depth.view)
-                .image_layout(L::DEPTH_ATTACHMENT_OPTIMAL)
-                .load_op(vk::AttachmentLoadOp::CLEAR)
-                .store_op(vk::AttachmentStoreOp::STORE)
-                .clear_value(vk::ClearValue {
-                    depth_stencil: vk::ClearDepthStencilValue { depth: 0.0, stencil: 0 },
-                });
+            let color_atts = [color_attachment(color.view, false, CLEAR)];
+            let depth_att = depth_attachment(depth.view, false, true);
             let info = vk::RenderingInfo::default()
                 .render_area(vk::Rect2D {
                     offset: vk::Offset2D { x: 0, y: 0 },
@@ -658,14 +690,7 @@ impl BodyRenderer {
                 posed.num_frames
             )));
         }
-        let o = camera.centre();
-        let push = BodyPush {
-            view_proj: camera.view_proj_relative(NEAR),
-            origin: [o.x as f32, o.y as f32, o.z as f32, 0.0],
-            light_dir: [0.3, 0.9, 0.4, 0.0],
-            outfit,
-            _pad: [0; 3],
-        };
+        let push = BodyPush::new(camera, outfit);
         let offset = (frame * mesh.num_verts * 12) as u64;
         let d = &self.device;
         ctx.submit_and_wait(|cb| unsafe {
@@ -769,24 +794,11 @@ impl BodyRenderer {
             if let (true, Some(r)) = (want_depth, &self.depth_resolve) {
                 fresh_depth(r);
             }
-            let mut color_att = vk::RenderingAttachmentInfo::default()
-                .image_view(target.view)
-                .image_layout(L::COLOR_ATTACHMENT_OPTIMAL)
-                .load_op(if bg.is_some() {
-                    vk::AttachmentLoadOp::LOAD
-                } else {
-                    vk::AttachmentLoadOp::CLEAR
-                })
-                .store_op(vk::AttachmentStoreOp::STORE)
-                .clear_value(vk::ClearValue {
-                    color: vk::ClearColorValue {
-                        float32: if seg {
-                            [0.0, 0.0, 0.0, 1.0]
-                        } else {
-                            [0.8, 0.82, 0.85, 1.0]
-                        },
-                    },
-                });
+            let mut color_att = color_attachment(
+                target.view,
+                bg.is_some(),
+                if seg { [0.0, 0.0, 0.0, 1.0] } else { CLEAR },
+            );
             if self.color_ms.is_some() {
                 color_att = color_att
                     .resolve_mode(vk::ResolveModeFlags::AVERAGE)
@@ -795,18 +807,7 @@ impl BodyRenderer {
                     .store_op(vk::AttachmentStoreOp::DONT_CARE);
             }
             let color_atts = [color_att];
-            let mut depth_att = vk::RenderingAttachmentInfo::default()
-                .image_view(self.depth.view)
-                .image_layout(L::DEPTH_ATTACHMENT_OPTIMAL)
-                .load_op(if bg.is_some() {
-                    vk::AttachmentLoadOp::LOAD
-                } else {
-                    vk::AttachmentLoadOp::CLEAR
-                })
-                .store_op(vk::AttachmentStoreOp::DONT_CARE)
-                .clear_value(vk::ClearValue {
-                    depth_stencil: vk::ClearDepthStencilValue { depth: 0.0, stencil: 0 },
-                });
+            let mut depth_att = depth_attachment(self.depth.view, bg.is_some(), false);
             if want_depth {
                 depth_att = match &self.depth_resolve {
                     Some(r) => depth_att
