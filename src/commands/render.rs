@@ -95,7 +95,7 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
     let mut report = RenderReport::default();
     for trial in &subject.trials {
         let tg = TrialGeometry::new(model, trial, res, shaped, &pts[..nm], &args.config)?;
-        let r = rink::straight(tg.x_range[0], tg.x_range[1], tg.lane);
+        let r = rink::track(tg.x_range[0], tg.x_range[1], tg.lane);
         let scene = SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces)?;
         let suit = outfit(args.seed, &trial.trial);
         for rig in rigs_along(&args.config, args.setup, tg.x_range, tg.lane)? {

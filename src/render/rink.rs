@@ -1,12 +1,11 @@
-//! The long-track rink around the straight, as one static mesh for the
-//! body pass: the ice, the lane lines, the ISU track's coloured lane
+//! The long-track rink, as one static mesh for the body pass: the ice, the
+//! lane lines of the 400 m double track with its curves, the coloured lane
 //! markings and the boards with their padding.
 //!
 //! Dimensions (ISU Special Regulations, rule 253): 400 m double track of two
 //! 4 m lanes, inner curve radius 26 m, straights 111.98 m, a 4 m warm-up lane
 //! inside; boards 1.2 m high with crash padding at least 2 m outside the
-//! outer lane. Only the straight the cameras see is modelled here; the
-//! curves are beyond every camera's view of the set-ups along the straight.
+//! outer lane.
 //!
 //! Frame: OpenSim ground, x along the straight, y up, z to the skater's
 //! right; the skater's lane is centred on `lane_z`.
@@ -60,47 +59,102 @@ impl Mesh {
             }
             self.parts.push(part);
         }
+        // Both windings: the rink is seen from either side of its walls.
         self.faces.extend([base, base + 2, base + 1, base, base + 3, base + 2]);
+        self.faces.extend([base, base + 1, base + 2, base, base + 2, base + 3]);
     }
 }
 
-/// The straight around x in `[x0, x1]` (the part the cameras see, with room
-/// for the front camera's view), the skater's lane centred on `lane_z`.
-pub fn straight(x0: f64, x1: f64, lane_z: f64) -> Mesh {
+/// Inner radius of the skaters' inner lane in the curves (m).
+pub const CURVE_RADIUS_M: f64 = 26.0;
+
+/// The 400 m double track around the skater's path: the straight the path
+/// lies on (x in `[x0, x1]`, centred on it), the two curves and the back
+/// straight; the skater's lane (centred on `lane_z`) is the inner one, the
+/// outer lane to its right (+z), the warm-up lane and the infield to its
+/// left. Lane lines, the coloured blocks every 10 m, boards with padding
+/// around the outside and a low barrier around the infield.
+pub fn track(x0: f64, x1: f64, lane_z: f64) -> Mesh {
     let mut m = Mesh::default();
-    let (xa, xb) = (x0 - 40.0, x1 + 40.0);
-    let len = xb - xa;
-    // Ice, from the infield to the boards: the skater's lane is the inner
-    // one; the outer lane and then the boards lie to its right (+z).
-    let (inner, outer) = (
-        lane_z - 0.5 * LANE_M - LANE_M - 6.0,
-        lane_z + 0.5 * LANE_M + LANE_M + 3.0,
+    let mid = 0.5 * (x0 + x1);
+    let (xs, xe) = (mid - 0.5 * STRAIGHT_M, mid + 0.5 * STRAIGHT_M);
+    let r_in = CURVE_RADIUS_M;
+    // The curves' centre line: the inner lane's inner edge is r_in from it.
+    let zc = lane_z - 0.5 * LANE_M - r_in;
+    let r_board = r_in + 2.0 * LANE_M + 3.0;
+    let r_infield = r_in - LANE_M - 2.0;
+    // Ice over the whole oval.
+    let pad = 5.0;
+    m.quad(
+        [xs - r_board - pad, 0.0, zc + r_board + pad],
+        [xe - xs + 2.0 * (r_board + pad), 0.0, 0.0],
+        [0.0, 0.0, -2.0 * (r_board + pad)],
+        ICE,
     );
-    m.quad([xa, 0.0, outer], [len, 0.0, 0.0], [0.0, 0.0, inner - outer], ICE);
-    // Lane lines (5 cm) at the edges of both lanes and of the warm-up lane.
     let y = 0.002;
-    for z in [-1.5, -0.5, 0.5, 1.5] {
-        let zc = lane_z + z * LANE_M;
-        m.quad([xa, y, zc + 0.025], [len, 0.0, 0.0], [0.0, 0.0, -0.05], WHITE);
+    // A flat band of half-width w along the oval at radius r, or a wall of
+    // height h standing on it.
+    let segments = 48;
+    // Walls face the track: inwards for the boards, outwards for the infield.
+    let oval = |m: &mut Mesh, r: f64, w: f64, h: f64, lift: f64, part: u32, inward: bool| {
+        let mut pts: Vec<[f64; 2]> = Vec::new();
+        // Front straight (x from xs to xe at z = zc + r), east curve, back
+        // straight, west curve: counter-clockwise seen from above.
+        for i in 0..=segments {
+            let phi = std::f64::consts::PI * i as f64 / segments as f64;
+            pts.push([xe + r * phi.sin(), zc + r * phi.cos()]);
+        }
+        for i in 0..=segments {
+            let phi = std::f64::consts::PI * i as f64 / segments as f64;
+            pts.push([xs - r * phi.sin(), zc - r * phi.cos()]);
+        }
+        pts.push(pts[0]);
+        for win in pts.windows(2) {
+            let (p, q) = (win[0], win[1]);
+            let t = [q[0] - p[0], 0.0, q[1] - p[1]];
+            if t[0].abs() + t[2].abs() < 1e-9 {
+                continue;
+            }
+            if h > 0.0 && inward {
+                m.quad([q[0], lift, q[1]], [-t[0], 0.0, -t[2]], [0.0, h, 0.0], part);
+            } else if h > 0.0 {
+                m.quad([p[0], lift, p[1]], t, [0.0, h, 0.0], part);
+            } else {
+                // Outward normal of a counter-clockwise loop seen from above.
+                let l = (t[0] * t[0] + t[2] * t[2]).sqrt();
+                let n = [t[2] / l * w, 0.0, -t[0] / l * w];
+                let a = [p[0] - n[0], lift, p[1] - n[2]];
+                m.quad(a, t, [2.0 * n[0], 0.0, 2.0 * n[2]], part);
+            }
+        }
+    };
+    // Lane lines (5 cm): the warm-up lane's inner edge and every lane edge.
+    for k in [-1.0, 0.0, 1.0, 2.0] {
+        oval(&mut m, r_in + k * LANE_M, 0.025, 0.0, y, WHITE, false);
     }
-    // Lane markings: blocks every 10 m along the outer lane's edge, alternating
-    // blue and red (the colours of the inner and outer lane's start).
+    // Blocks every 10 m along the outer lane's outer edge on the straights,
+    // alternating blue and red.
+    let zo = zc + r_in + 2.0 * LANE_M;
     let mut k = 0;
-    let mut x = (xa / 10.0).ceil() * 10.0;
-    while x < xb {
+    let mut x = (xs / 10.0).ceil() * 10.0;
+    while x < xe {
         let part = if k % 2 == 0 { BLUE } else { RED };
-        let zc = lane_z + 1.5 * LANE_M;
-        m.quad([x - 0.25, 2.0 * y, zc + 0.1], [0.5, 0.0, 0.0], [0.0, 0.0, -0.2], part);
+        m.quad([x - 0.25, 2.0 * y, zo + 0.1], [0.5, 0.0, 0.0], [0.0, 0.0, -0.2], part);
+        m.quad(
+            [x - 0.25, 2.0 * y, 2.0 * zc - zo + 0.1],
+            [0.5, 0.0, 0.0],
+            [0.0, 0.0, -0.2],
+            part,
+        );
         x += 10.0;
         k += 1;
     }
-    // Boards 1.2 m high beyond the outer lane, padding in front of them.
-    let zb = outer;
-    m.quad([xa, 0.0, zb], [0.0, 1.2, 0.0], [len, 0.0, 0.0], BOARD);
-    m.quad([xa, 0.0, zb - 0.4], [0.0, 0.9, 0.0], [len, 0.0, 0.0], PADDING);
-    m.quad([xa, 0.9, zb - 0.4], [0.0, 0.0, 0.4], [len, 0.0, 0.0], PADDING);
-    // The infield's low barrier.
-    m.quad([xa, 0.0, inner], [len, 0.0, 0.0], [0.0, 0.6, 0.0], BOARD);
+    // Boards 1.2 m high around the outside, padding 0.4 m in front of them;
+    // the infield's low barrier.
+    oval(&mut m, r_board, 0.0, 1.2, 0.0, BOARD, true);
+    oval(&mut m, r_board - 0.4, 0.0, 0.9, 0.0, PADDING, true);
+    oval(&mut m, r_board - 0.2, 0.2, 0.0, 0.9, PADDING, false);
+    oval(&mut m, r_infield, 0.0, 0.6, 0.0, BOARD, false);
     m
 }
 
@@ -110,7 +164,7 @@ mod tests {
 
     #[test]
     fn the_ice_faces_up_and_the_boards_face_the_lane() {
-        let m = straight(0.0, 40.0, 0.0);
+        let m = track(0.0, 40.0, 0.0);
         for (i, &p) in m.parts.iter().enumerate() {
             let n = &m.normals[3 * i..3 * i + 3];
             match p {
