@@ -133,7 +133,7 @@ pub fn solve_trial(
         converged: fits.iter().filter(|f| f.converged).count(),
         xs: fits.into_iter().map(|f| f.x).collect(),
         seconds,
-        device_ms: gpu.map(|g| g.device_ms).unwrap_or_default(),
+        device_ms: gpu.map(|mut g| std::mem::take(&mut g.device_ms)).unwrap_or_default(),
     })
 }
 
@@ -205,7 +205,6 @@ pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
         }
         trials.push(t);
     }
-    let nm = subject.layout.markers.len();
     let names: Vec<String> = subject
         .layout
         .markers
@@ -213,7 +212,6 @@ pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
         .map(|m| m.name.clone())
         .chain(subject.layout.joints.iter().map(|j| j.opensim.clone()))
         .collect();
-    let _ = nm;
     let out = SubjectOutput {
         body: if args.body == "default" {
             args.body.clone()

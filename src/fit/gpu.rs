@@ -62,13 +62,16 @@ pub struct GpuNormals<'a> {
     groups: usize,
     pairs_base: usize,
     num_joints: usize,
-    inputs: Vec<Buffer>,
+    /// Held for the descriptor set bound to them (read by the device only).
+    _inputs: Vec<Buffer>,
     params: Buffer,
     frame_of: Buffer,
     out: Buffer,
     /// Milliseconds of device time per evaluation, when profiling.
     pub device_ms: Vec<f64>,
-    profile: bool,
+    /// Bound once: the per-iteration buffers are rewritten, never replaced.
+    set: vk::DescriptorSet,
+    timer: Option<Timer>,
 }
 
 impl<'a> GpuNormals<'a> {
@@ -215,6 +218,10 @@ impl<'a> GpuNormals<'a> {
             up,
             MemoryLocation::GpuToCpu,
         )?;
+        let set = pipe.bind(&[
+            &params, &frame_of, &bufs[0], &bufs[1], &bufs[2], &bufs[3], &bufs[4], &bufs[5], &out, &bufs[6],
+        ])?;
+        let timer = if profile { Some(Timer::new(ctx, 2)?) } else { None };
         Ok(GpuNormals {
             ctx,
             data,
@@ -222,13 +229,14 @@ impl<'a> GpuNormals<'a> {
             groups,
             pairs_base,
             num_joints: nj,
-            inputs: bufs,
+            _inputs: bufs,
             blocks,
             params,
             frame_of,
             out,
             device_ms: Vec::new(),
-            profile,
+            set,
+            timer,
         })
     }
 
@@ -244,19 +252,6 @@ impl<'a> GpuNormals<'a> {
         let idx: Vec<u32> = frames.iter().map(|&i| i as u32).collect();
         self.params.write(self.ctx, &params)?;
         self.frame_of.write(self.ctx, &idx)?;
-        let b = &self.inputs;
-        let set = self.pipe.bind(&[
-            &self.params,
-            &self.frame_of,
-            &b[0],
-            &b[1],
-            &b[2],
-            &b[3],
-            &b[4],
-            &b[5],
-            &self.out,
-            &b[6],
-        ])?;
         let push = Push {
             num_frames: f as u32,
             num_points: self.data.points.len() as u32,
@@ -265,21 +260,20 @@ impl<'a> GpuNormals<'a> {
             param_stride: (3 * nj + 3) as u32,
             pairs_base: self.pairs_base as u32,
         };
-        let mut timer = Timer::new(self.ctx, 2)?;
-        let profile = self.profile;
-        let r = self.ctx.submit_and_wait(|cb| {
-            if profile {
-                timer.begin(cb);
+        let set = self.set;
+        let timer = &mut self.timer;
+        let pipe = &self.pipe;
+        self.ctx.submit_and_wait(|cb| {
+            if let Some(t) = timer.as_mut() {
+                t.begin(cb);
             }
-            self.pipe.dispatch(cb, set, &push, [f as u32, 1, 1]);
-            if profile {
-                timer.mark(cb, "fit_normals");
+            pipe.dispatch(cb, set, &push, [f as u32, 1, 1]);
+            if let Some(t) = timer.as_mut() {
+                t.mark(cb, "fit_normals");
             }
-        });
-        self.pipe.free(&[set]);
-        r?;
-        if profile {
-            self.device_ms.extend(timer.results()?.into_iter().map(|(_, ms)| ms));
+        })?;
+        if let Some(t) = &self.timer {
+            self.device_ms.extend(t.results()?.into_iter().map(|(_, ms)| ms));
         }
         let nb = self.blocks.len();
         let raw: Vec<f32> = self.out.read(self.ctx, f * nb * 9)?;
@@ -308,6 +302,12 @@ impl<'a> GpuNormals<'a> {
             out.push(ne);
         }
         Ok(())
+    }
+}
+
+impl Drop for GpuNormals<'_> {
+    fn drop(&mut self) {
+        self.pipe.free(&[self.set]);
     }
 }
 

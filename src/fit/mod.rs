@@ -146,14 +146,15 @@ impl SkeletonFrames {
         self.markers.is_empty()
     }
 
-    /// Targets of a layout's points in frame `f`: markers, then joints.
-    pub fn targets(&self, layout: &Layout, f: usize) -> Result<Vec<DVec3>> {
+    /// Indices of a layout's points among the model's markers, then joints,
+    /// resolved once for all frames.
+    pub fn target_indices(&self, layout: &Layout) -> Result<Vec<(bool, usize)>> {
         let mut out = Vec::with_capacity(layout.markers.len() + layout.joints.len());
         for m in &layout.markers {
             let i = self.marker_names.iter().position(|n| n == &m.name).ok_or_else(|| {
                 Error::Invalid(format!("the layout's marker '{}' is not in the OpenSim model", m.name))
             })?;
-            out.push(self.markers[f][i]);
+            out.push((true, i));
         }
         for j in &layout.joints {
             let i = self.joint_names.iter().position(|n| n == &j.opensim).ok_or_else(|| {
@@ -162,9 +163,21 @@ impl SkeletonFrames {
                     j.opensim
                 ))
             })?;
-            out.push(self.centres[f][i]);
+            out.push((false, i));
         }
         Ok(out)
+    }
+
+    /// Targets at frame `f` for indices from [`SkeletonFrames::target_indices`].
+    pub fn targets_at(&self, idx: &[(bool, usize)], f: usize) -> Vec<DVec3> {
+        idx.iter()
+            .map(|&(marker, i)| if marker { self.markers[f][i] } else { self.centres[f][i] })
+            .collect()
+    }
+
+    /// Targets of a layout's points in frame `f`: markers, then joints.
+    pub fn targets(&self, layout: &Layout, f: usize) -> Result<Vec<DVec3>> {
+        Ok(self.targets_at(&self.target_indices(layout)?, f))
     }
 
     fn body(&self, name: &str) -> Option<usize> {
@@ -195,8 +208,7 @@ pub struct SubjectFit {
 /// Which joints a set of points depends on, excluding held ones.
 fn effective(res: &Resolved, held: &[bool]) -> Vec<bool> {
     let mut mask = 0u64;
-    for (i, m) in res.layout.markers.iter().enumerate() {
-        let _ = i;
+    for m in &res.layout.markers {
         for (&v, &b) in m.triangle.iter().zip(&m.barycentric) {
             if b != 0.0 {
                 for &(j, _) in &res.infl[v as usize] {
@@ -558,13 +570,14 @@ impl TrialProblem {
         let pelvis = sk
             .body("pelvis")
             .ok_or_else(|| Error::Invalid("the OpenSim model has no body 'pelvis'".into()))?;
+        let idx = sk.target_indices(&subject.layout)?;
         let mut targets = Vec::with_capacity(sk.len());
         let mut origins = Vec::with_capacity(sk.len());
         let mut x0 = Vec::with_capacity(sk.len());
         for f in 0..sk.len() {
             let o = DVec3::from(sk.bodies[f][pelvis].p);
             origins.push(o);
-            targets.push(sk.targets(&subject.layout, f)?.into_iter().map(|p| p - o).collect());
+            targets.push(sk.targets_at(&idx, f).into_iter().map(|p| p - o).collect());
             // Segment rotations from the OpenSim bodies, local rotations from them.
             let mut rot = vec![DMat3::IDENTITY; body.num_joints];
             let mut theta = subject.static_theta.clone();
