@@ -38,6 +38,19 @@ fn setup() -> &'static Setup {
     })
 }
 
+/// The pose fit on the CPU (f64) from the first guess.
+fn cpu_fit(tp: &TrialProblem, st: &FitSettings) -> Vec<odah::fit::FrameFit> {
+    fit_frames(
+        &mut CpuNormals { data: &tp.data },
+        &tp.data.cols,
+        tp.root,
+        tp.x0.clone(),
+        st,
+        &mut |_, _| {},
+    )
+    .unwrap()
+}
+
 /// A point away from the first guess, so no derivative is evaluated at a
 /// special configuration.
 fn perturbed(x: &[f64], k: usize) -> Vec<f64> {
@@ -159,15 +172,7 @@ fn pose_fit_lowers_the_error_of_every_frame_and_device_agrees() {
         ..Default::default()
     };
     let d0 = tp.distances(&tp.x0);
-    let fits = fit_frames(
-        &mut CpuNormals { data: &tp.data },
-        &tp.data.cols,
-        tp.root,
-        tp.x0.clone(),
-        &st,
-        &mut |_, _| {},
-    )
-    .unwrap();
+    let fits = cpu_fit(tp, &st);
     let xs: Vec<Vec<f64>> = fits.iter().map(|f| f.x.clone()).collect();
     let d1 = tp.distances(&xs);
     let m0 = fit::mean(&fit::mean_per_point(&d0)[..nm]);
@@ -306,15 +311,7 @@ fn extreme_skaters_and_shapes_converge() {
         let sk = SkeletonFrames::new(&model, &mo.q).unwrap();
         let tp = TrialProblem::new(body, &subject, &sk).unwrap();
         let st = FitSettings::default();
-        let fits = fit_frames(
-            &mut CpuNormals { data: &tp.data },
-            &tp.data.cols,
-            tp.root,
-            tp.x0.clone(),
-            &st,
-            &mut |_, _| {},
-        )
-        .unwrap();
+        let fits = cpu_fit(&tp, &st);
         let xs: Vec<Vec<f64>> = fits.iter().map(|f| f.x.clone()).collect();
         let d = tp.distances(&xs);
         let nm = tp.num_markers;
