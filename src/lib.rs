@@ -6,19 +6,25 @@
 //! [`skeleton`] the OpenSim models and their kinematics, [`ik`] inverse
 //! kinematics on them (with [`solve`], the damped least squares) and
 //! [`metrics`] the method's accuracy metrics and trial selection, [`clean`] the
-//! cleaning of trials and the systematic marker-offset correction.
+//! cleaning of trials and the systematic marker-offset correction; [`fit`] the
+//! body fit (stage 2), [`render`] the cameras and the rink (stage 3), [`eval`]
+//! and [`baseline`] stage 4, and [`pipeline`] and [`report`] the whole job.
 #![warn(missing_docs)]
 
+pub mod baseline;
 pub mod body;
 pub mod clean;
 pub mod commands;
 pub mod error;
+pub mod eval;
 pub mod fit;
 pub mod formats;
 pub mod gpu;
 pub mod ik;
 pub mod metrics;
+pub mod pipeline;
 pub mod render;
+pub mod report;
 pub mod scale;
 pub mod skeleton;
 pub mod solve;

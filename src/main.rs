@@ -226,6 +226,9 @@ enum Cmd {
         /// Camera configuration (JSON; absent fields keep the method's values).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Only this trial (its name in fit.json).
+        #[arg(long)]
+        trial: Option<String>,
         /// Only this rig (its index along the straight).
         #[arg(long)]
         rig: Option<usize>,
@@ -250,6 +253,68 @@ enum Cmd {
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
+    },
+    /// The whole job: stages 1–4 over a study as described by a TOML
+    /// configuration, into a dataset folder (videos, labels, stage reports,
+    /// evaluation, report and a manifest with checksums). Rerun the same
+    /// command after an interruption to resume.
+    Pipeline {
+        /// The configuration (TOML; see `odah demo --print-config`).
+        config: PathBuf,
+        /// Dataset folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Run only shard I of N (1-based), for job arrays; join with `odah merge`.
+        #[arg(long)]
+        shard: Option<String>,
+        /// Print the job list and its estimated cost; run nothing.
+        #[arg(long)]
+        dry_run: bool,
+    },
+    /// `odah pipeline` on the built-in synthetic skaters: small by default
+    /// (a few minutes on two cores with lavapipe), the method's scale with --full.
+    Demo {
+        /// Dataset folder.
+        #[arg(long, default_value = "odah-demo")]
+        out: PathBuf,
+        /// The method's scale: 6 skaters, 52 trials, set-ups 1–4 at 1920×1080.
+        #[arg(long)]
+        full: bool,
+        /// Print the configuration and exit (a starting point for your own).
+        #[arg(long)]
+        print_config: bool,
+        /// Print the job list and its estimated cost; run nothing.
+        #[arg(long)]
+        dry_run: bool,
+    },
+    /// Join the outputs of `odah pipeline --shard` runs into one dataset and
+    /// run the jobs that need all of it (evaluation, report).
+    Merge {
+        /// Shard dataset folders.
+        #[arg(num_args = 1.., required = true)]
+        shards: Vec<PathBuf>,
+        /// Merged dataset folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Stage 4: joint-angle MAE (the method's eq. 5) of predicted motions
+    /// against the truth, per coordinate, set-up and arm condition (its
+    /// Tables 5 and 6), as CSV, JSON and Markdown.
+    Eval {
+        /// Predicted motion (.mot) or a folder of them (setupN folders give the set-up).
+        #[arg(long)]
+        pred: PathBuf,
+        /// Ground-truth motion (.mot) or a folder of them (paired by file name).
+        #[arg(long)]
+        truth: PathBuf,
+        /// Folder for mae_trials.csv, mae_groups.csv, mae.json and mae.md.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Verify a dataset against its manifest (sizes and SHA-256 of every file).
+    Verify {
+        /// Dataset folder.
+        dir: PathBuf,
     },
     /// Derive motions from others (the method's data augmentation).
     Augment {
@@ -727,6 +792,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             fit,
             setup,
             config,
+            trial,
             rig,
             frames,
             msaa,
@@ -803,6 +869,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 fit,
                 setup,
                 config,
+                trial,
                 rig,
                 frames,
                 msaa,
@@ -858,6 +925,76 @@ fn run(cli: Cli) -> odah::Result<()> {
                 study.trials.len(),
                 study.trials.iter().filter(|t| t.bad).count()
             );
+        }
+        Cmd::Pipeline {
+            config,
+            out,
+            shard,
+            dry_run,
+        } => {
+            let (cfg, bytes) = odah::pipeline::PipelineConfig::read(&config)?;
+            let shard = shard.as_deref().map(odah::pipeline::Shard::parse).transpose()?;
+            let opts = odah::pipeline::RunOptions {
+                out,
+                shard,
+                dry_run,
+                ctx,
+            };
+            let s = odah::pipeline::run(&cfg, &bytes, &opts)?;
+            if !dry_run {
+                print_summary(&opts.out, &s);
+            }
+        }
+        Cmd::Demo {
+            out,
+            full,
+            print_config,
+            dry_run,
+        } => {
+            let text = odah::pipeline::config::demo_config(full);
+            if print_config {
+                print!("{text}");
+                return Ok(());
+            }
+            let path = PathBuf::from(if full { "odah-demo-full.toml" } else { "odah-demo.toml" });
+            let cfg = odah::pipeline::PipelineConfig::parse(&text, &path)?;
+            let opts = odah::pipeline::RunOptions {
+                out,
+                shard: None,
+                dry_run,
+                ctx,
+            };
+            let s = odah::pipeline::run(&cfg, text.as_bytes(), &opts)?;
+            if !dry_run {
+                print_summary(&opts.out, &s);
+            }
+        }
+        Cmd::Merge { shards, out } => {
+            let s = odah::pipeline::merge(&shards, &out, &ctx)?;
+            print_summary(&out, &s);
+        }
+        Cmd::Eval { pred, truth, out } => {
+            let items = odah::eval::pair(&pred, &truth)?;
+            let r = odah::eval::evaluate(&items)?;
+            if let Some(o) = &out {
+                r.write(o)?;
+                eprintln!("wrote {}", o.display());
+            }
+            print!("{}", r.markdown());
+        }
+        Cmd::Verify { dir } => {
+            let m = odah::pipeline::manifest::Manifest::load(&dir)?;
+            let bad = m.verify(&dir)?;
+            if !bad.is_empty() {
+                return Err(odah::Error::Invalid(format!(
+                    "{}: {} of {} files missing or changed: {}",
+                    dir.display(),
+                    bad.len(),
+                    m.files.len(),
+                    bad.iter().take(10).cloned().collect::<Vec<_>>().join(", ")
+                )));
+            }
+            println!("{}: all {} files match manifest.json", dir.display(), m.files.len());
         }
         Cmd::Augment {
             cmd:
@@ -948,6 +1085,36 @@ fn run(cli: Cli) -> odah::Result<()> {
         },
     }
     Ok(())
+}
+
+/// The end-of-run summary: jobs run and skipped, the dataset's size, and
+/// where the report is.
+fn print_summary(out: &std::path::Path, s: &odah::pipeline::RunSummary) {
+    println!(
+        "{} jobs run, {} already done; {} files, {:.1} MB in {} ({:.1} s)",
+        s.ran.len(),
+        s.skipped,
+        s.files,
+        s.bytes as f64 / 1e6,
+        out.display(),
+        s.seconds
+    );
+    let mut slow = s.ran.clone();
+    slow.sort_by(|a, b| b.1.total_cmp(&a.1));
+    for (id, secs) in slow.iter().take(5) {
+        println!("  {id}: {secs:.1} s");
+    }
+    let report = out.join("report/report.md");
+    if report.exists() {
+        println!("report: {}", report.display());
+    }
+    let mae = out.join("stage4/eval/mae.md");
+    if let Ok(t) = std::fs::read_to_string(&mae) {
+        // The summary table: the first block of the evaluation.
+        for line in t.lines().take_while(|l| !l.starts_with("###")) {
+            println!("{line}");
+        }
+    }
 }
 
 fn main() -> ExitCode {

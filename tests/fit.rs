@@ -460,6 +460,7 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
             fit: fit_dir.clone(),
             setup: 3,
             config: config.clone(),
+            trial: None,
             rig: None,
             frames: Some((0, 240)),
             msaa: 4,
@@ -639,6 +640,7 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
                 height: 180,
                 ..Default::default()
             },
+            trial: None,
             rig: None,
             frames: None,
             msaa: 4,

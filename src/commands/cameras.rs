@@ -175,8 +175,17 @@ impl FittedSubject {
     pub fn load(dir: &Path) -> Result<FittedSubject> {
         let fit_json = dir.join("fit.json");
         let text = std::fs::read_to_string(&fit_json).map_err(|e| Error::io(&fit_json, e))?;
-        let subject: SubjectOutput = serde_json::from_str(&text)
+        let mut subject: SubjectOutput = serde_json::from_str(&text)
             .map_err(|e| Error::format(&fit_json, format!("not an odah fit output: {e}")))?;
+        // fit.json names its model, body and motions relative to its folder.
+        let named = |p: &str| crate::formats::resolve_from(dir, p).display().to_string();
+        subject.model = named(&subject.model);
+        if subject.body != "default" {
+            subject.body = named(&subject.body);
+        }
+        for t in &mut subject.trials {
+            t.motion = named(&t.motion);
+        }
         let model = osim::read_osim(Path::new(&subject.model))?;
         let body = super::body::load_body(&subject.body)?;
         let layout = Layout::load(&dir.join("layout.json"), &body)?;

@@ -4,7 +4,7 @@ use crate::body::BodyModel;
 use crate::fit::output::{write_json, write_table, SubjectOutput, TrialOutput};
 use crate::fit::solver::{fit_frames, CpuNormals, DataNormals};
 use crate::fit::{self, gpu::GpuNormals, FitSettings, ShapeOptions, SkeletonFrames, TrialProblem};
-use crate::formats::{mot, osim, trc};
+use crate::formats::{mot, osim, relative_to, trc};
 use crate::gpu::{Context, ContextOptions};
 use crate::ik::{self, IkModel, IkTasks, MarkerTask};
 use crate::skeleton::model::Model;
@@ -179,10 +179,7 @@ pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
         let (poses, transl) = tp.unpack(&xs);
         let d = tp.distances(&xs);
         let mut t = TrialOutput::new(&stem(m), times, poses, transl, &subject.layout, &d, conv, secs);
-        t.motion = std::fs::canonicalize(m)
-            .unwrap_or_else(|_| m.clone())
-            .display()
-            .to_string();
+        t.motion = relative_to(m, &args.out).display().to_string();
         eprintln!(
             "[fit {}/{}] {}: {} frames in {:.2} s ({:.0} frames/s), eq. 3 markers {:.1} mm, joints {:.1} mm",
             i + 1,
@@ -216,14 +213,9 @@ pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
         body: if args.body == "default" {
             args.body.clone()
         } else {
-            std::fs::canonicalize(&args.body)
-                .map(|p| p.display().to_string())
-                .unwrap_or_else(|_| args.body.clone())
+            relative_to(Path::new(&args.body), &args.out).display().to_string()
         },
-        model: std::fs::canonicalize(&args.model)
-            .unwrap_or_else(|_| args.model.clone())
-            .display()
-            .to_string(),
+        model: relative_to(&args.model, &args.out).display().to_string(),
         betas: subject.betas.clone(),
         static_errors_m: names.into_iter().zip(subject.static_errors.iter().copied()).collect(),
         participant_marker_error_m: fit::mean(&trials.iter().map(|t| t.mean_marker_error_m).collect::<Vec<_>>()),

@@ -23,6 +23,9 @@ pub struct RenderArgs {
     pub setup: u8,
     /// Camera configuration.
     pub config: SetupConfig,
+    /// Only this trial (its name in fit.json), so a long study can be split
+    /// into jobs.
+    pub trial: Option<String>,
     /// Only this rig (index along the straight).
     pub rig: Option<usize>,
     /// Only trial frames in this range (within each rig's span).
@@ -92,8 +95,25 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
     } else {
         None
     };
+    if let Some(t) = &args.trial {
+        if !subject.trials.iter().any(|x| &x.trial == t) {
+            return Err(Error::Invalid(format!(
+                "--trial {t}: {} has no such trial (it has {})",
+                args.fit.join("fit.json").display(),
+                subject
+                    .trials
+                    .iter()
+                    .map(|x| x.trial.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+    }
     let mut report = RenderReport::default();
     for trial in &subject.trials {
+        if args.trial.as_ref().is_some_and(|t| t != &trial.trial) {
+            continue;
+        }
         let tg = TrialGeometry::new(model, trial, res, shaped, &pts[..nm], &args.config)?;
         let r = rink::track(tg.x_range[0], tg.x_range[1], tg.lane);
         let scene = SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces)?;

@@ -207,7 +207,7 @@ pub fn run(
         };
         let report = run_ik(setup, &opts)?;
         rows.push(TrialRow {
-            trial: trc.clone(),
+            trial: crate::formats::relative_to(trc, out),
             frames: report.frames,
             decision: report.selection,
         });

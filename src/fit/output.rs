@@ -35,7 +35,9 @@ pub struct TrialOutput {
     pub max_marker_error_m: f64,
     /// Frames whose solve met a tolerance before the iteration budget.
     pub converged_frames: usize,
-    /// Seconds spent in the pose fit.
+    /// Seconds spent in the pose fit. Not written to fit.json: a dataset's
+    /// files must be the same bytes on every run (timings go to the log).
+    #[serde(skip)]
     pub fit_seconds: f64,
 }
 

@@ -9,7 +9,42 @@ pub mod trc;
 
 use crate::{Error, Result};
 use std::io::Write;
-use std::path::Path;
+use std::path::{Component, Path, PathBuf};
+
+/// `path` as seen from the folder `base`, so that files naming other files
+/// (fit.json naming its model and motions, selection.json its trials) stay
+/// valid when a dataset is moved, and two runs into different folders write
+/// the same bytes. Falls back to `path` as given when either side cannot be
+/// resolved (it does not exist) or they share no root.
+pub fn relative_to(path: &Path, base: &Path) -> PathBuf {
+    let (Ok(p), Ok(b)) = (std::fs::canonicalize(path), std::fs::canonicalize(base)) else {
+        return path.to_path_buf();
+    };
+    let (pc, bc): (Vec<Component>, Vec<Component>) = (p.components().collect(), b.components().collect());
+    let common = pc.iter().zip(&bc).take_while(|(a, b)| a == b).count();
+    if common == 0 {
+        return p;
+    }
+    let mut r = PathBuf::new();
+    for _ in common..bc.len() {
+        r.push("..");
+    }
+    for c in &pc[common..] {
+        r.push(c);
+    }
+    r
+}
+
+/// Resolves a path a file names relative to that file's folder (absolute
+/// paths pass through).
+pub fn resolve_from(base: &Path, named: &str) -> PathBuf {
+    let p = Path::new(named);
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        base.join(p)
+    }
+}
 
 /// Writes a file so that it either appears complete or not at all: the content
 /// goes to a temporary file in the same directory, which is renamed over the

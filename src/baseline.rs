@@ -1,0 +1,330 @@
+//! A baseline kinematics estimator, so stage 4 has a real subject to score:
+//! the annotated 2D marker positions of a set-up's views (the labels `odah
+//! cameras` writes), disturbed by Gaussian pixel noise and dropped detections,
+//! triangulated (linear least squares over every view that kept the point,
+//! the DLT of Hartley & Zisserman §12.2 in its inhomogeneous form) and run
+//! through stage 1's IK. Comparing its angles with the truth says which
+//! camera set-up gives the best kinematics before any network is trained.
+//!
+//! A point counts in a view only when it projects inside the image; occlusion
+//! by the body is not modelled (a keypoint detector also guesses hidden
+//! joints). Where a trial frame lies in more than one rig's span, the rig
+//! that sees the most points is used.
+
+use crate::formats::npy::read_npz;
+use crate::formats::trc::{write_trc, Trc};
+use crate::synth::rng::Rng;
+use crate::{Error, Result};
+use glam::{DMat3, DVec3};
+use std::path::{Path, PathBuf};
+
+/// How the 2D detections are disturbed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detections {
+    /// Standard deviation of the Gaussian noise on u and v (px).
+    pub noise_px: f64,
+    /// Probability that a detection is dropped.
+    pub drop: f64,
+    /// Seed of the noise and the drops.
+    pub seed: u64,
+}
+
+/// One camera as cameras.json gives it: P = K [R | t].
+#[derive(Debug, Clone)]
+pub struct View {
+    /// The 3×4 projection matrix, rows.
+    pub p: [[f64; 4]; 3],
+    /// Image size (px).
+    pub size: [f64; 2],
+}
+
+/// One rig's views and labels.
+#[derive(Debug, Clone)]
+pub struct RigLabels {
+    /// Cameras.
+    pub views: Vec<View>,
+    /// Trial frame index of each label frame.
+    pub frames: Vec<usize>,
+    /// Time of each label frame (s).
+    pub times: Vec<f64>,
+    /// Frames per second.
+    pub fps: f64,
+    /// Marker names.
+    pub markers: Vec<String>,
+    /// 2D positions, `[camera][frame][marker]`.
+    pub points: Vec<Vec<Vec<[f64; 2]>>>,
+}
+
+fn json(path: &Path) -> Result<serde_json::Value> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::format(path, e.to_string()))
+}
+
+fn num(v: &serde_json::Value, path: &Path, what: &str) -> Result<f64> {
+    v.as_f64()
+        .ok_or_else(|| Error::format(path, format!("{what}: expected a number")))
+}
+
+/// Reads a rig folder (cameras.json, labels.json, labels.npz).
+pub fn load_rig(dir: &Path) -> Result<RigLabels> {
+    let cj = dir.join("cameras.json");
+    let c = json(&cj)?;
+    let cams = c["cameras"]
+        .as_array()
+        .ok_or_else(|| Error::format(&cj, "no \"cameras\" list"))?;
+    let mut views = Vec::new();
+    let mut fps = 0.0;
+    for (i, cam) in cams.iter().enumerate() {
+        let m =
+            |v: &serde_json::Value, r: usize, k: usize, what: &str| num(&v[r][k], &cj, &format!("camera {i} {what}"));
+        let mut kk = [[0.0; 3]; 3];
+        let mut rr = [[0.0; 3]; 3];
+        for r in 0..3 {
+            for k in 0..3 {
+                kk[r][k] = m(&cam["K"], r, k, "K")?;
+                rr[r][k] = m(&cam["R"], r, k, "R")?;
+            }
+        }
+        let t = [0, 1, 2]
+            .map(|k| num(&cam["t"][k], &cj, &format!("camera {i} t")))
+            .into_iter()
+            .collect::<Result<Vec<f64>>>()?;
+        let mut p = [[0.0; 4]; 3];
+        for (r, row) in p.iter_mut().enumerate() {
+            for k in 0..3 {
+                row[k] = (0..3).map(|j| kk[r][j] * rr[j][k]).sum();
+            }
+            row[3] = (0..3).map(|j| kk[r][j] * t[j]).sum();
+        }
+        let size = [
+            num(&cam["width"], &cj, &format!("camera {i} width"))?,
+            num(&cam["height"], &cj, &format!("camera {i} height"))?,
+        ];
+        fps = num(&cam["fps"], &cj, &format!("camera {i} fps"))?;
+        views.push(View { p, size });
+    }
+    let lj = dir.join("labels.json");
+    let l = json(&lj)?;
+    let markers: Vec<String> = l["opensim_markers"]
+        .as_array()
+        .ok_or_else(|| Error::format(&lj, "no \"opensim_markers\" list"))?
+        .iter()
+        .map(|v| v.as_str().unwrap_or_default().to_string())
+        .collect();
+    let np = dir.join("labels.npz");
+    let arrays = read_npz(&np)?;
+    let get = |name: &str| {
+        arrays
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, a)| a)
+            .ok_or_else(|| Error::format(&np, format!("no array '{name}'")))
+    };
+    let pts = get("opensim_markers_2d")?;
+    let (nc, nm) = (views.len(), markers.len());
+    let nf = get("frames")?.data.len();
+    if pts.shape != [nc, nf, nm, 2] {
+        return Err(Error::format(
+            &np,
+            format!(
+                "opensim_markers_2d has shape {:?}; cameras.json and labels.json say [{nc}, {nf}, {nm}, 2]",
+                pts.shape
+            ),
+        ));
+    }
+    let points = (0..nc)
+        .map(|c| {
+            (0..nf)
+                .map(|f| {
+                    (0..nm)
+                        .map(|m| {
+                            let i = ((c * nf + f) * nm + m) * 2;
+                            [pts.data[i], pts.data[i + 1]]
+                        })
+                        .collect()
+                })
+                .collect()
+        })
+        .collect();
+    Ok(RigLabels {
+        views,
+        frames: get("frames")?.data.iter().map(|&f| f as usize).collect(),
+        times: get("times")?.data.clone(),
+        fps,
+        markers,
+        points,
+    })
+}
+
+/// The point seen at `obs[i]` by `views[i]`, by linear least squares on
+/// u·P₃ − P₁ = 0 and v·P₃ − P₂ = 0 over the views; `None` with fewer than two
+/// views or a degenerate geometry.
+pub fn triangulate(views: &[&View], obs: &[[f64; 2]]) -> Option<DVec3> {
+    if views.len() < 2 {
+        return None;
+    }
+    let mut ata = DMat3::ZERO;
+    let mut atb = DVec3::ZERO;
+    for (v, o) in views.iter().zip(obs) {
+        for (coord, r) in [(o[0], 0), (o[1], 1)] {
+            let row: [f64; 4] = std::array::from_fn(|k| coord * v.p[2][k] - v.p[r][k]);
+            let a = DVec3::new(row[0], row[1], row[2]);
+            ata += DMat3::from_cols(a * a.x, a * a.y, a * a.z);
+            atb -= a * row[3];
+        }
+    }
+    let det = ata.determinant();
+    if !det.is_finite() || det.abs() < 1e-12 * ata.col(0).length().powi(3).max(1e-300) {
+        return None;
+    }
+    let x = ata.inverse() * atb;
+    x.is_finite().then_some(x)
+}
+
+/// The trial's markers triangulated from a set-up's rigs, one TRC frame per
+/// trial frame that some rig sees (mm; NaN where fewer than two views kept a
+/// marker). `stream` separates the noise of trials and set-ups.
+pub fn triangulate_trial(rigs: &[RigLabels], det: &Detections, stream: &[u64], name: &str) -> Result<Trc> {
+    let first = rigs
+        .first()
+        .ok_or_else(|| Error::Invalid(format!("{name}: no rig sees the trial")))?;
+    let markers = first.markers.clone();
+    if let Some(r) = rigs.iter().find(|r| r.markers != markers) {
+        return Err(Error::Invalid(format!(
+            "{name}: rigs disagree on the marker list ({} vs {} markers)",
+            r.markers.len(),
+            markers.len()
+        )));
+    }
+    let mut rng = Rng::new(det.seed, stream);
+    // Noisy, kept observations of every rig: [rig][cam][frame][marker].
+    let observed: Vec<Vec<Vec<Vec<Option<[f64; 2]>>>>> = rigs
+        .iter()
+        .map(|r| {
+            r.views
+                .iter()
+                .zip(&r.points)
+                .map(|(v, frames)| {
+                    frames
+                        .iter()
+                        .map(|ms| {
+                            ms.iter()
+                                .map(|&x| {
+                                    // Draw for every point, kept or not, so one
+                                    // dropped point does not shift the rest.
+                                    let (du, dv, keep) = (
+                                        rng.normal(0.0, 1.0) * det.noise_px,
+                                        rng.normal(0.0, 1.0) * det.noise_px,
+                                        rng.unit() >= det.drop,
+                                    );
+                                    let inside = x[0].is_finite()
+                                        && x[1].is_finite()
+                                        && (0.0..=v.size[0]).contains(&x[0])
+                                        && (0.0..=v.size[1]).contains(&x[1]);
+                                    (inside && keep).then_some([x[0] + du, x[1] + dv])
+                                })
+                                .collect()
+                        })
+                        .collect()
+                })
+                .collect()
+        })
+        .collect();
+    let last = rigs.iter().flat_map(|r| r.frames.iter().copied()).max().unwrap_or(0);
+    let mut trc = Trc::new(markers.clone(), first.fps, "mm", name);
+    for f in 0..=last {
+        // The rig that sees the most points this frame.
+        let mut best: Option<(usize, usize, usize)> = None;
+        for (ri, r) in rigs.iter().enumerate() {
+            let Some(fi) = r.frames.iter().position(|&x| x == f) else {
+                continue;
+            };
+            let seen = observed[ri]
+                .iter()
+                .map(|c| c[fi].iter().flatten().count())
+                .sum::<usize>();
+            if best.is_none_or(|b| seen > b.2) {
+                best = Some((ri, fi, seen));
+            }
+        }
+        let Some((ri, fi, _)) = best else { continue };
+        let r = &rigs[ri];
+        let pos: Vec<[f64; 3]> = (0..markers.len())
+            .map(|m| {
+                let (vs, os): (Vec<&View>, Vec<[f64; 2]>) = r
+                    .views
+                    .iter()
+                    .zip(&observed[ri])
+                    .filter_map(|(v, c)| c[fi][m].map(|o| (v, o)))
+                    .unzip();
+                triangulate(&vs, &os).map_or([f64::NAN; 3], |x| (x * 1e3).to_array())
+            })
+            .collect();
+        trc.push_frame(r.times[fi], &pos)?;
+    }
+    if trc.num_frames() == 0 {
+        return Err(Error::Invalid(format!("{name}: no frame of the trial is seen")));
+    }
+    Ok(trc)
+}
+
+/// The rig folders of one trial and set-up (`<labels>/<trial>/setup<S>/rig*`), in order.
+pub fn rig_dirs(labels: &Path, trial: &str, setup: u8) -> Result<Vec<PathBuf>> {
+    let d = labels.join(trial).join(format!("setup{setup}"));
+    if !d.is_dir() {
+        return Ok(Vec::new());
+    }
+    let mut v: Vec<PathBuf> = std::fs::read_dir(&d)
+        .map_err(|e| Error::io(&d, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir() && p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("rig")))
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+/// Stable stream id of a name (FNV-1a).
+pub fn stream_id(s: &str) -> u64 {
+    let mut h: u64 = 0xcbf29ce484222325;
+    for b in s.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    h
+}
+
+/// One trial through the baseline: triangulated markers (`<out>/<trial>.trc`),
+/// then IK with the subject's scaled model and the study's task set
+/// (`<out>/<trial>.mot` and the marker errors). `None` when no rig of the
+/// set-up sees the trial.
+pub fn run_trial(
+    labels: &Path,
+    trial: &str,
+    setup: u8,
+    model: &Path,
+    ik_setup: Option<&Path>,
+    det: &Detections,
+    out: &Path,
+) -> Result<Option<PathBuf>> {
+    let rigs = rig_dirs(labels, trial, setup)?
+        .iter()
+        .map(|d| load_rig(d))
+        .collect::<Result<Vec<_>>>()?;
+    if rigs.is_empty() {
+        return Ok(None);
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let trc_path = out.join(format!("{trial}.trc"));
+    let trc = triangulate_trial(&rigs, det, &[stream_id(trial), setup as u64], &format!("{trial}.trc"))?;
+    write_trc(&trc, &trc_path)?;
+    let mot = out.join(format!("{trial}.mot"));
+    let opts = crate::ik::cli::IkOptions {
+        model: Some(model.to_path_buf()),
+        marker_file: Some(trc_path),
+        output_motion: Some(mot.clone()),
+        errors_file: Some(out.join(format!("{trial}_ik_marker_errors.sto"))),
+        ..Default::default()
+    };
+    crate::ik::cli::run_ik(ik_setup, &opts)?;
+    Ok(Some(mot))
+}

@@ -1,0 +1,267 @@
+//! `odah pipeline`'s configuration file (TOML). Every table and field is
+//! optional except where the study comes from; absent ones take the method's
+//! values. Relative paths resolve against the configuration file's folder.
+
+use crate::render::setups::SetupConfig;
+use crate::synth::study::StudyConfig;
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The whole configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct PipelineConfig {
+    /// Where the marker trials come from.
+    pub study: StudySource,
+    /// Stage 1: cleaning and selection.
+    pub stage1: Stage1,
+    /// Stage 2: the body fit.
+    pub stage2: Stage2,
+    /// Stage 3: set-ups and what to render.
+    pub stage3: Stage3,
+    /// The cameras (the fields of `odah render --config`).
+    pub cameras: SetupConfig,
+    /// Stage 4's baseline estimator.
+    pub baseline: Baseline,
+}
+
+/// Exactly one of a study folder or a synthetic study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct StudySource {
+    /// A folder laid out like `odah synth`'s: `ik_setup.xml`, and one folder
+    /// per subject with `<S>_scale_setup.xml`, `<S>_static.trc` and the
+    /// dynamic trials (`*.trc`).
+    pub dir: Option<PathBuf>,
+    /// Generate a synthetic study (the fields of `odah synth`) into `input/`.
+    pub synthetic: Option<StudyConfig>,
+}
+
+/// Stage 1 settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct Stage1 {
+    /// Cleaning thresholds (JSON, as `odah clean --config`).
+    pub clean: Option<PathBuf>,
+    /// Selection limits (JSON, as `odah select --limits`).
+    pub limits: Option<PathBuf>,
+}
+
+/// Stage 2 settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Stage2 {
+    /// Body model: `default` or an SMPL-X layout .npz.
+    pub body: String,
+    /// LM iterations per frame.
+    pub iterations: usize,
+}
+
+impl Default for Stage2 {
+    fn default() -> Self {
+        Stage2 {
+            body: "default".into(),
+            iterations: crate::fit::FitSettings::default().iterations,
+        }
+    }
+}
+
+/// Stage 3 settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Stage3 {
+    /// Set-ups to render (1–4).
+    pub setups: Vec<u8>,
+    /// What to write: rgb, png, mp4, depth, seg (as `odah render --outputs`).
+    pub outputs: Vec<String>,
+    /// MSAA samples per pixel.
+    pub msaa: u32,
+    /// Seed of the outfit colours.
+    pub seed: u64,
+    /// Render only trial frames `[a, b)` (a quick look at a big study).
+    pub frames: Option<[usize; 2]>,
+}
+
+impl Default for Stage3 {
+    fn default() -> Self {
+        Stage3 {
+            setups: vec![1, 2, 3, 4],
+            outputs: vec!["rgb".into()],
+            msaa: 4,
+            seed: 1,
+            frames: None,
+        }
+    }
+}
+
+/// The baseline estimator's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Baseline {
+    /// Run it.
+    pub enabled: bool,
+    /// Pixel noise levels (σ, px); one evaluation per level.
+    pub noise_px: Vec<f64>,
+    /// Probability that a detection is dropped.
+    pub drop: f64,
+    /// Seed of the noise.
+    pub seed: u64,
+    /// Set-ups to evaluate (default: stage 3's).
+    pub setups: Option<Vec<u8>>,
+}
+
+impl Default for Baseline {
+    fn default() -> Self {
+        Baseline {
+            enabled: true,
+            noise_px: vec![0.0, 1.0, 3.0],
+            drop: 0.0,
+            seed: 1,
+            setups: None,
+        }
+    }
+}
+
+impl PipelineConfig {
+    /// Parses and checks a configuration; `base` is its folder.
+    pub fn parse(text: &str, path: &Path) -> Result<PipelineConfig> {
+        let mut c: PipelineConfig = toml::from_str(text).map_err(|e| Error::format(path, e.to_string()))?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let fix = |p: &mut Option<PathBuf>| {
+            if let Some(x) = p {
+                if x.is_relative() {
+                    *x = base.join(&*x);
+                }
+            }
+        };
+        fix(&mut c.study.dir);
+        fix(&mut c.stage1.clean);
+        fix(&mut c.stage1.limits);
+        if c.stage2.body != "default" && Path::new(&c.stage2.body).is_relative() {
+            c.stage2.body = base.join(&c.stage2.body).display().to_string();
+        }
+        c.check().map_err(|m| Error::format(path, m))?;
+        Ok(c)
+    }
+
+    /// Reads a configuration file.
+    pub fn read(path: &Path) -> Result<(PipelineConfig, Vec<u8>)> {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        let text = std::str::from_utf8(&bytes).map_err(|_| Error::format(path, "not UTF-8 text"))?;
+        Ok((PipelineConfig::parse(text, path)?, bytes))
+    }
+
+    fn check(&self) -> std::result::Result<(), String> {
+        match (&self.study.dir, &self.study.synthetic) {
+            (None, None) => return Err("[study]: give dir = \"FOLDER\" or a [study.synthetic] table".into()),
+            (Some(_), Some(_)) => return Err("[study]: give dir or [study.synthetic], not both".into()),
+            _ => {}
+        }
+        let setups_ok = |v: &[u8]| v.iter().all(|s| (1..=4).contains(s));
+        if !setups_ok(&self.stage3.setups) {
+            return Err(format!(
+                "[stage3] setups = {:?}: expected values 1 to 4",
+                self.stage3.setups
+            ));
+        }
+        if let Some(s) = &self.baseline.setups {
+            if !setups_ok(s) {
+                return Err(format!("[baseline] setups = {s:?}: expected values 1 to 4"));
+            }
+        }
+        for o in &self.stage3.outputs {
+            if !["rgb", "png", "mp4", "depth", "seg"].contains(&o.as_str()) {
+                return Err(format!("[stage3] outputs: '{o}': expected rgb, png, mp4, depth or seg"));
+            }
+        }
+        if let Some([a, b]) = self.stage3.frames {
+            if a >= b {
+                return Err(format!("[stage3] frames = [{a}, {b}]: expected a < b"));
+            }
+        }
+        if !(0.0..1.0).contains(&self.baseline.drop) {
+            return Err(format!(
+                "[baseline] drop = {}: expected a probability in [0, 1)",
+                self.baseline.drop
+            ));
+        }
+        if self.baseline.noise_px.iter().any(|n| !(n.is_finite() && *n >= 0.0)) {
+            return Err("[baseline] noise_px: expected non-negative pixel values".into());
+        }
+        if self.cameras.width == 0 || self.cameras.height == 0 {
+            return Err("[cameras] width and height must be positive".into());
+        }
+        Ok(())
+    }
+
+    /// The set-ups stage 4's baseline scores.
+    pub fn baseline_setups(&self) -> Vec<u8> {
+        if !self.baseline.enabled {
+            return Vec::new();
+        }
+        self.baseline
+            .setups
+            .clone()
+            .unwrap_or_else(|| self.stage3.setups.clone())
+    }
+
+    /// The set-ups that need labels: rendered or scored.
+    pub fn label_setups(&self) -> Vec<u8> {
+        let mut v = self.stage3.setups.clone();
+        v.extend(self.baseline_setups());
+        v.sort();
+        v.dedup();
+        v
+    }
+}
+
+/// The configuration `odah demo` runs: the built-in synthetic skaters, small
+/// by default (minutes on two CPU cores with lavapipe), the method's scale
+/// with `full`.
+pub fn demo_config(full: bool) -> String {
+    if full {
+        // The method: 6 skaters, 52 trials (6 made bad), all four set-ups at
+        // 1920×1080, 240 fps.
+        r#"# odah demo --full: the method's scale (6 skaters, 52 trials, set-ups 1-4, 1920x1080 at 240 fps).
+[study.synthetic]
+skaters = 6
+trials = 52
+bad_trials = 6
+seed = 1
+
+[stage3]
+setups = [1, 2, 3, 4]
+outputs = ["rgb"]
+
+[baseline]
+noise_px = [0.0, 1.0, 3.0]
+"#
+        .to_string()
+    } else {
+        r#"# odah demo: two synthetic skaters, six trials (one made bad on purpose),
+# all four set-ups at a quarter of the method's resolution, the first
+# 120 trial frames rendered, the baseline at 0, 1 and 3 px of noise.
+[study.synthetic]
+skaters = 2
+trials = 6
+bad_trials = 1
+length = 20.0
+seed = 1
+
+[stage3]
+setups = [1, 2, 3, 4]
+outputs = ["rgb"]
+frames = [0, 120]
+msaa = 4
+
+[cameras]
+width = 480
+height = 270
+
+[baseline]
+noise_px = [0.0, 1.0, 3.0]
+"#
+        .to_string()
+    }
+}

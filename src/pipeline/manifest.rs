@@ -1,0 +1,226 @@
+//! The dataset's bookkeeping: per-job markers (what a finished job wrote)
+//! and the manifest (every file of the dataset with its size and SHA-256).
+
+use super::{Plan, Shard, STATE};
+use crate::formats::atomic_write;
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+/// One file, by its path relative to the dataset folder (`/`-separated).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FileEntry {
+    /// Relative path.
+    pub path: String,
+    /// Size.
+    pub bytes: u64,
+    /// SHA-256, lower-case hex.
+    pub sha256: String,
+}
+
+/// SHA-256 of a file, hex.
+pub fn sha256_file(path: &Path) -> Result<(u64, String)> {
+    let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    let mut n = 0u64;
+    loop {
+        let k = f.read(&mut buf).map_err(|e| Error::io(path, e))?;
+        if k == 0 {
+            break;
+        }
+        h.update(&buf[..k]);
+        n += k as u64;
+    }
+    let d = h.finalize();
+    Ok((n, d.iter().map(|b| format!("{b:02x}")).collect()))
+}
+
+fn rel_string(p: &Path) -> String {
+    p.components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect::<Vec<_>>()
+        .join("/")
+}
+
+/// Every file under `owned` (a file or folder relative to `out`), hashed,
+/// sorted by path.
+pub fn hash_tree(out: &Path, owned: &Path) -> Result<Vec<FileEntry>> {
+    let mut files = Vec::new();
+    walk(&out.join(owned), &mut files)?;
+    let mut v = files
+        .into_iter()
+        .map(|p| {
+            let (bytes, sha256) = sha256_file(&p)?;
+            Ok(FileEntry {
+                path: rel_string(p.strip_prefix(out).unwrap_or(&p)),
+                bytes,
+                sha256,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    v.sort_by(|a, b| a.path.cmp(&b.path));
+    Ok(v)
+}
+
+fn walk(p: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+    let Ok(md) = std::fs::symlink_metadata(p) else {
+        return Ok(());
+    };
+    if md.is_dir() {
+        let mut entries: Vec<PathBuf> = std::fs::read_dir(p)
+            .map_err(|e| Error::io(p, e))?
+            .map(|e| e.map(|e| e.path()).map_err(|e| Error::io(p, e)))
+            .collect::<Result<_>>()?;
+        entries.sort();
+        for e in entries {
+            walk(&e, out)?;
+        }
+    } else if md.is_file() {
+        out.push(p.to_path_buf());
+    }
+    Ok(())
+}
+
+/// Removes what a job owns and the temporary siblings a killed run of it
+/// may have left (`.<name>.partial-*`, `.<name>.tmp*`).
+pub fn remove_owned(out: &Path, owned: &Path) -> Result<()> {
+    let p = out.join(owned);
+    if let Ok(md) = std::fs::symlink_metadata(&p) {
+        let r = if md.is_dir() {
+            std::fs::remove_dir_all(&p)
+        } else {
+            std::fs::remove_file(&p)
+        };
+        r.map_err(|e| Error::io(&p, e))?;
+    }
+    if let (Some(parent), Some(name)) = (p.parent(), p.file_name()) {
+        let prefix = format!(".{}.", name.to_string_lossy());
+        if let Ok(rd) = std::fs::read_dir(parent) {
+            for e in rd.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&prefix) {
+                    let q = e.path();
+                    let _ = if q.is_dir() {
+                        std::fs::remove_dir_all(&q)
+                    } else {
+                        std::fs::remove_file(&q)
+                    };
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// What a finished job wrote.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct JobMarker {
+    /// The job.
+    pub id: String,
+    /// Its files.
+    pub files: Vec<FileEntry>,
+}
+
+impl JobMarker {
+    fn path(out: &Path, id: &str) -> PathBuf {
+        out.join(STATE).join("jobs").join(format!("{id}.json"))
+    }
+
+    /// The marker of `id`, if the job finished.
+    pub fn load(out: &Path, id: &str) -> Result<Option<JobMarker>> {
+        let p = Self::path(out, id);
+        match std::fs::read(&p) {
+            Ok(b) => serde_json::from_slice(&b)
+                .map(Some)
+                .map_err(|e| Error::format(&p, format!("damaged job marker ({e}); delete it to redo the job"))),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(Error::io(&p, e)),
+        }
+    }
+
+    /// Writes it (atomically: a job is finished exactly when this exists).
+    pub fn save(&self, out: &Path) -> Result<()> {
+        let b = serde_json::to_vec_pretty(self).map_err(|e| Error::Invalid(e.to_string()))?;
+        atomic_write(&Self::path(out, &self.id), |w| std::io::Write::write_all(w, &b))
+    }
+
+    /// Whether every file it lists is still there with its size (a cheap
+    /// check; the manifest's hashes are the thorough one).
+    pub fn intact(&self, out: &Path) -> bool {
+        self.files.iter().all(|f| {
+            std::fs::metadata(out.join(&f.path))
+                .map(|m| m.len() == f.bytes)
+                .unwrap_or(false)
+        })
+    }
+}
+
+/// The dataset's manifest.json.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Manifest {
+    /// The software that made it.
+    pub odah: String,
+    /// The shard, for a shard's manifest; `null` for a whole dataset.
+    pub shard: Option<Shard>,
+    /// Jobs whose outputs are listed, in plan order.
+    pub jobs: Vec<String>,
+    /// Every file (config.toml and the jobs' outputs), sorted by path.
+    pub files: Vec<FileEntry>,
+}
+
+impl Manifest {
+    /// The manifest of the selected jobs, from their markers.
+    pub fn collect(out: &Path, plan: &Plan, selected: &[usize], shard: Option<Shard>) -> Result<Manifest> {
+        let mut files = vec![{
+            let (bytes, sha256) = sha256_file(&out.join("config.toml"))?;
+            FileEntry {
+                path: "config.toml".into(),
+                bytes,
+                sha256,
+            }
+        }];
+        let mut jobs = Vec::new();
+        for &j in selected {
+            let id = &plan.jobs[j].id;
+            let m = JobMarker::load(out, id)?
+                .ok_or_else(|| Error::Invalid(format!("job {id} has not finished; rerun the pipeline")))?;
+            files.extend(m.files);
+            jobs.push(id.clone());
+        }
+        files.sort_by(|a, b| a.path.cmp(&b.path));
+        files.dedup_by(|a, b| a.path == b.path);
+        Ok(Manifest {
+            odah: env!("CARGO_PKG_VERSION").into(),
+            shard,
+            jobs,
+            files,
+        })
+    }
+
+    /// Writes manifest.json.
+    pub fn save(&self, out: &Path) -> Result<()> {
+        let b = serde_json::to_vec_pretty(self).map_err(|e| Error::Invalid(e.to_string()))?;
+        atomic_write(&out.join("manifest.json"), |w| std::io::Write::write_all(w, &b))
+    }
+
+    /// Reads a dataset's or shard's manifest.json.
+    pub fn load(dir: &Path) -> Result<Manifest> {
+        let p = dir.join("manifest.json");
+        let b = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
+        serde_json::from_slice(&b).map_err(|e| Error::format(&p, format!("not an odah manifest: {e}")))
+    }
+
+    /// Re-hashes every file; the paths that are missing or differ.
+    pub fn verify(&self, dir: &Path) -> Result<Vec<String>> {
+        let mut bad = Vec::new();
+        for f in &self.files {
+            match sha256_file(&dir.join(&f.path)) {
+                Ok((n, h)) if n == f.bytes && h == f.sha256 => {}
+                _ => bad.push(f.path.clone()),
+            }
+        }
+        Ok(bad)
+    }
+}

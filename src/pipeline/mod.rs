@@ -1,0 +1,306 @@
+//! `odah pipeline`: stages 1–4 over a whole study as a list of jobs, each
+//! owning its output folders, so a long run can be killed and resumed, split
+//! across machines and merged, and still give the same bytes.
+//!
+//! The rules that make that hold:
+//! - a job's outputs live only under the folders it owns; before it runs,
+//!   those are removed (with any temporary files a killed run left), so a
+//!   half-finished job never survives;
+//! - a job is finished when its marker (`.odah/jobs/<id>.json`, written
+//!   atomically after its outputs) lists every file it wrote with its size
+//!   and SHA-256; a rerun skips such jobs;
+//! - nothing written into the dataset depends on time, the machine or the
+//!   output folder (paths inside files are relative; timings go to `logs/`,
+//!   which the manifest leaves out);
+//! - `--shard I/N` takes every N-th leaf job (renders, baselines) and the
+//!   jobs they need; `odah merge` joins the shards and runs the jobs that
+//!   read them all (evaluation, report).
+
+pub mod config;
+pub mod manifest;
+pub mod plan;
+
+pub use config::PipelineConfig;
+pub use plan::{Job, Plan, Task};
+
+use crate::gpu::ContextOptions;
+use crate::{Error, Result};
+use manifest::{hash_tree, FileEntry, JobMarker, Manifest};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// One shard of a job list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Shard {
+    /// 0-based index.
+    pub index: usize,
+    /// Number of shards.
+    pub count: usize,
+}
+
+impl Shard {
+    /// Parses `I/N` (1-based I, as Slurm's and Kubernetes' indices are
+    /// turned into with `$((SLURM_ARRAY_TASK_ID))` or `JOB_COMPLETION_INDEX + 1`).
+    pub fn parse(s: &str) -> Result<Shard> {
+        let bad = || Error::Invalid(format!("--shard '{s}': expected I/N with 1 ≤ I ≤ N, e.g. 2/8"));
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let (i, n): (usize, usize) = (
+            i.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        if n == 0 || i == 0 || i > n {
+            return Err(bad());
+        }
+        Ok(Shard { index: i - 1, count: n })
+    }
+}
+
+/// How to run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// The dataset folder.
+    pub out: PathBuf,
+    /// Only this shard.
+    pub shard: Option<Shard>,
+    /// Print the plan and its cost, run nothing.
+    pub dry_run: bool,
+    /// Device selection.
+    pub ctx: ContextOptions,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default)]
+pub struct RunSummary {
+    /// Jobs run now.
+    pub ran: Vec<(String, f64)>,
+    /// Jobs found finished and skipped.
+    pub skipped: usize,
+    /// Files in the manifest.
+    pub files: usize,
+    /// Their bytes.
+    pub bytes: u64,
+    /// Wall seconds.
+    pub seconds: f64,
+}
+
+const STATE: &str = ".odah";
+
+/// Runs (or resumes) the pipeline: `config_bytes` is the configuration
+/// file's content, kept in the dataset so a resume or a merge can tell it is
+/// the same job.
+pub fn run(cfg: &PipelineConfig, config_bytes: &[u8], opts: &RunOptions) -> Result<RunSummary> {
+    let t0 = Instant::now();
+    let out = &opts.out;
+    let state = out.join(STATE);
+    let saved = state.join("config.toml");
+    if saved.exists() {
+        let old = std::fs::read(&saved).map_err(|e| Error::io(&saved, e))?;
+        if old != config_bytes {
+            return Err(Error::Invalid(format!(
+                "{} holds a run of a different configuration ({}); give a new --out, or delete the folder to start over",
+                out.display(),
+                saved.display()
+            )));
+        }
+    }
+    let plan = Plan::load_or_make(cfg, out)?;
+    let selected = plan.select(opts.shard);
+    if opts.dry_run {
+        print!("{}", plan.describe(cfg, &selected, opts.shard));
+        return Ok(RunSummary::default());
+    }
+    for d in [&state, &state.join("jobs"), &out.join("logs")] {
+        std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
+    }
+    crate::formats::atomic_write(&saved, |w| std::io::Write::write_all(w, config_bytes))?;
+    crate::formats::atomic_write(&out.join("config.toml"), |w| std::io::Write::write_all(w, config_bytes))?;
+    plan.save(out)?;
+    let mut summary = RunSummary::default();
+    let total: f64 = selected.iter().map(|&j| plan.jobs[j].cost).sum();
+    let bar = indicatif::ProgressBar::new((total * 10.0).ceil() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {percent:>3}% ETA {eta:>5} {msg}").expect("valid template"),
+    );
+    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let mut done_cost = 0.0;
+    for (n, &j) in selected.iter().enumerate() {
+        let job = &plan.jobs[j];
+        if JobMarker::load(out, &job.id)?.is_some_and(|m| m.intact(out)) {
+            summary.skipped += 1;
+            done_cost += job.cost;
+            bar.set_position((done_cost * 10.0) as u64);
+            continue;
+        }
+        bar.set_message(job.id.clone());
+        let t = Instant::now();
+        for owned in &job.owns {
+            manifest::remove_owned(out, owned)?;
+        }
+        let _ = std::fs::remove_file(out.join(STATE).join("jobs").join(format!("{}.json", job.id)));
+        let log = plan::execute(&plan, job, cfg, out, &opts.ctx).map_err(|e| match e {
+            Error::Invalid(m) => Error::Invalid(format!("job {}: {m}", job.id)),
+            other => other,
+        })?;
+        let secs = t.elapsed().as_secs_f64();
+        let mut files = Vec::new();
+        for owned in &job.owns {
+            files.extend(hash_tree(out, owned)?);
+        }
+        JobMarker {
+            id: job.id.clone(),
+            files,
+        }
+        .save(out)?;
+        let text = serde_json::to_vec_pretty(&serde_json::json!({"job": job.id, "seconds": secs, "log": log}))
+            .map_err(|e| Error::Invalid(e.to_string()))?;
+        crate::formats::atomic_write(&out.join("logs").join(format!("{}.json", job.id)), |w| {
+            std::io::Write::write_all(w, &text)
+        })?;
+        done_cost += job.cost;
+        bar.set_position((done_cost * 10.0) as u64);
+        if !tty {
+            let eta = if done_cost > 0.0 {
+                t0.elapsed().as_secs_f64() * (total - done_cost) / done_cost
+            } else {
+                0.0
+            };
+            eprintln!(
+                "[{}/{}] {} done in {secs:.1} s{}; ETA {eta:.0} s",
+                n + 1,
+                selected.len(),
+                job.id,
+                if log.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({log})")
+                }
+            );
+        }
+        summary.ran.push((job.id.clone(), secs));
+    }
+    bar.finish_and_clear();
+    let m = Manifest::collect(out, &plan, &selected, opts.shard)?;
+    summary.files = m.files.len();
+    summary.bytes = m.files.iter().map(|f| f.bytes).sum();
+    m.save(out)?;
+    summary.seconds = t0.elapsed().as_secs_f64();
+    Ok(summary)
+}
+
+/// Joins shard outputs into `out` (copies every file a shard's manifest
+/// lists, checking that files two shards both made are the same bytes),
+/// then runs the jobs that read the whole dataset. The result equals an
+/// unsharded run's, byte for byte.
+pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<RunSummary> {
+    if shards.is_empty() {
+        return Err(Error::Invalid("odah merge: give the shard folders".into()));
+    }
+    let mut config: Option<Vec<u8>> = None;
+    let mut count = None;
+    let mut seen = Vec::new();
+    let mut taken: std::collections::BTreeMap<String, FileEntry> = Default::default();
+    for s in shards {
+        let m = Manifest::load(s)?;
+        let sh = m
+            .shard
+            .ok_or_else(|| Error::Invalid(format!("{}: not a shard (its manifest has no \"shard\")", s.display())))?;
+        if *count.get_or_insert(sh.count) != sh.count {
+            return Err(Error::Invalid(format!(
+                "{}: shard {}/{} of a different split",
+                s.display(),
+                sh.index + 1,
+                sh.count
+            )));
+        }
+        if seen.contains(&sh.index) {
+            return Err(Error::Invalid(format!(
+                "{}: shard {} given twice",
+                s.display(),
+                sh.index + 1
+            )));
+        }
+        seen.push(sh.index);
+        let cp = s.join(STATE).join("config.toml");
+        let c = std::fs::read(&cp).map_err(|e| Error::io(&cp, e))?;
+        if config.get_or_insert_with(|| c.clone()) != &c {
+            return Err(Error::Invalid(format!(
+                "{}: made from a different configuration",
+                s.display()
+            )));
+        }
+        for f in &m.files {
+            if let Some(prev) = taken.get(&f.path) {
+                if prev.sha256 != f.sha256 {
+                    return Err(Error::Invalid(format!(
+                        "{}: {} differs from another shard's copy (the shards did not run the same software or device)",
+                        s.display(),
+                        f.path
+                    )));
+                }
+                continue;
+            }
+            let (src, dst) = (s.join(&f.path), out.join(&f.path));
+            if let Some(p) = dst.parent() {
+                std::fs::create_dir_all(p).map_err(|e| Error::io(p, e))?;
+            }
+            let tmp = dst.with_file_name(format!(
+                ".{}.merge-{}",
+                dst.file_name().unwrap_or_default().to_string_lossy(),
+                std::process::id()
+            ));
+            std::fs::copy(&src, &tmp).map_err(|e| Error::io(&src, e))?;
+            std::fs::rename(&tmp, &dst).map_err(|e| Error::io(&dst, e))?;
+            taken.insert(f.path.clone(), f.clone());
+        }
+        for id in &m.jobs {
+            let src = s.join(STATE).join("jobs").join(format!("{id}.json"));
+            let dst_dir = out.join(STATE).join("jobs");
+            std::fs::create_dir_all(&dst_dir).map_err(|e| Error::io(&dst_dir, e))?;
+            let bytes = std::fs::read(&src).map_err(|e| Error::io(&src, e))?;
+            crate::formats::atomic_write(&dst_dir.join(format!("{id}.json")), |w| {
+                std::io::Write::write_all(w, &bytes)
+            })?;
+        }
+        let plan_src = s.join(STATE).join("plan.json");
+        let bytes = std::fs::read(&plan_src).map_err(|e| Error::io(&plan_src, e))?;
+        crate::formats::atomic_write(&out.join(STATE).join("plan.json"), |w| {
+            std::io::Write::write_all(w, &bytes)
+        })?;
+    }
+    let n = count.unwrap_or(0);
+    let missing: Vec<String> = (0..n)
+        .filter(|i| !seen.contains(i))
+        .map(|i| format!("{}/{n}", i + 1))
+        .collect();
+    if !missing.is_empty() {
+        return Err(Error::Invalid(format!(
+            "odah merge: shards {} are missing",
+            missing.join(", ")
+        )));
+    }
+    let config = config.unwrap_or_default();
+    let text = std::str::from_utf8(&config).map_err(|_| Error::Invalid("shard config is not UTF-8".into()))?;
+    // Paths in the saved configuration resolve against the first shard's
+    // folder only for reading; everything the remaining jobs read is in the dataset.
+    let cfg = PipelineConfig::parse(text, &shards[0].join(STATE).join("config.toml"))?;
+    // Everything but the whole-dataset jobs must be there now.
+    let plan = Plan::load_or_make(&cfg, out)?;
+    for (j, job) in plan.jobs.iter().enumerate() {
+        if !job.task.reads_all() && JobMarker::load(out, &job.id)?.is_none_or(|m| !m.intact(out)) {
+            return Err(Error::Invalid(format!(
+                "odah merge: job {} (#{j}) is in no shard's output; rerun its shard",
+                job.id
+            )));
+        }
+    }
+    run(
+        &cfg,
+        &config,
+        &RunOptions {
+            out: out.to_path_buf(),
+            shard: None,
+            dry_run: false,
+            ctx: ctx.clone(),
+        },
+    )
+}

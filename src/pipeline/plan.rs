@@ -1,0 +1,752 @@
+//! The job list of a study and what each job runs.
+
+use super::config::PipelineConfig;
+use super::Shard;
+use crate::gpu::ContextOptions;
+use crate::render::setups::SETUP_NAMES;
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// What a job does.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Task {
+    /// Generate the synthetic study into `input/`.
+    Synth,
+    /// Stage 1: scale the generic model to subject `s`.
+    Scale(usize),
+    /// Stage 1: clean subject `s`'s trials.
+    Clean(usize),
+    /// Stage 1: IK and selection of subject `s`'s trials.
+    Select(usize),
+    /// Stage 2: the body fitted to subject `s`'s kept trials.
+    Fit(usize),
+    /// Stage 3: cameras and 2D labels of subject `s` for every set-up used.
+    Labels(usize),
+    /// Stage 3: subject `s` rendered through a set-up.
+    Render(usize, u8),
+    /// Stage 4: the baseline estimator on subject `s` through a set-up.
+    Baseline(usize, u8),
+    /// Stage 4: eq. 5 over every baseline output.
+    Eval,
+    /// The dataset report.
+    Report,
+}
+
+impl Task {
+    /// Whether the job reads the whole dataset (run after all shards, by `odah merge`).
+    pub fn reads_all(&self) -> bool {
+        matches!(self, Task::Eval | Task::Report)
+    }
+
+    /// Whether shards split on it.
+    pub fn is_leaf(&self) -> bool {
+        matches!(self, Task::Render(..) | Task::Baseline(..))
+    }
+
+    fn stage(&self) -> &'static str {
+        match self {
+            Task::Synth => "input (synthetic study)",
+            Task::Scale(_) => "stage 1: scale",
+            Task::Clean(_) => "stage 1: clean",
+            Task::Select(_) => "stage 1: IK + selection",
+            Task::Fit(_) => "stage 2: body fit",
+            Task::Labels(_) => "stage 3: cameras + labels",
+            Task::Render(..) => "stage 3: render",
+            Task::Baseline(..) => "stage 4: baseline",
+            Task::Eval => "stage 4: evaluation",
+            Task::Report => "report",
+        }
+    }
+}
+
+/// One job.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Job {
+    /// Name (also its marker's file name).
+    pub id: String,
+    /// What it runs.
+    pub task: Task,
+    /// Jobs that must finish first (indices).
+    pub deps: Vec<usize>,
+    /// Folders it owns, relative to the dataset.
+    pub owns: Vec<PathBuf>,
+    /// Estimated seconds on a 2-core lavapipe machine (progress and --dry-run).
+    pub cost: f64,
+    /// Estimated images it writes.
+    pub images: f64,
+}
+
+/// One subject's input files.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SubjectInput {
+    /// `P1`, …
+    pub id: String,
+    /// ScaleTool setup.
+    pub scale_setup: PathBuf,
+    /// Static trial.
+    pub static_trc: PathBuf,
+    /// Dynamic trials.
+    pub trials: Vec<PathBuf>,
+    /// Estimated frames over its dynamic trials.
+    pub frames: usize,
+}
+
+/// A study's jobs, in an order where every job follows its dependencies.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Plan {
+    /// Paths are relative to the dataset when the study is synthetic.
+    pub in_dataset: bool,
+    /// The study's IK setup (task set).
+    pub ik_setup: PathBuf,
+    /// Subjects.
+    pub subjects: Vec<SubjectInput>,
+    /// Jobs.
+    pub jobs: Vec<Job>,
+}
+
+/// Cameras per set-up.
+pub fn cameras_in(setup: u8) -> usize {
+    if setup == 4 {
+        4
+    } else {
+        2
+    }
+}
+
+/// Measured on the 2-core machine with lavapipe: 1920×1080 frames rendered
+/// and written (`odah render`, 1,166 images in 94 s).
+const IMAGES_PER_SECOND_1080P: f64 = 12.4;
+
+fn list_trcs(dir: &Path, static_trc: &Path) -> Result<Vec<PathBuf>> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "trc") && p != static_trc)
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+impl Plan {
+    /// The saved plan of `out` if there is one, else a new one.
+    pub fn load_or_make(cfg: &PipelineConfig, out: &Path) -> Result<Plan> {
+        let p = out.join(super::STATE).join("plan.json");
+        if let Ok(b) = std::fs::read(&p) {
+            return serde_json::from_slice(&b).map_err(|e| Error::format(&p, e.to_string()));
+        }
+        Plan::make(cfg)
+    }
+
+    /// Saves the plan, so a resume or merge uses the same job list.
+    pub fn save(&self, out: &Path) -> Result<()> {
+        let b = serde_json::to_vec_pretty(self).map_err(|e| Error::Invalid(e.to_string()))?;
+        crate::formats::atomic_write(&out.join(super::STATE).join("plan.json"), |w| {
+            std::io::Write::write_all(w, &b)
+        })
+    }
+
+    /// Resolves a plan path against the dataset.
+    pub fn path(&self, out: &Path, p: &Path) -> PathBuf {
+        if self.in_dataset {
+            out.join(p)
+        } else {
+            p.to_path_buf()
+        }
+    }
+
+    /// The job list of a study.
+    pub fn make(cfg: &PipelineConfig) -> Result<Plan> {
+        let (in_dataset, ik_setup, subjects) = if let Some(s) = &cfg.study.synthetic {
+            let per = s.trials.div_ceil(s.skaters.max(1));
+            let frames_per_trial = (s.length / 10.5 * s.rate).round() as usize;
+            let subjects = (1..=s.skaters)
+                .map(|k| {
+                    let id = format!("P{k}");
+                    SubjectInput {
+                        scale_setup: PathBuf::from(format!("input/{id}/{id}_scale_setup.xml")),
+                        static_trc: PathBuf::from(format!("input/{id}/{id}_static.trc")),
+                        trials: Vec::new(),
+                        frames: per * frames_per_trial,
+                        id,
+                    }
+                })
+                .collect();
+            (true, PathBuf::from("input/ik_setup.xml"), subjects)
+        } else {
+            let dir = cfg.study.dir.as_ref().expect("checked by the config");
+            let dir = std::fs::canonicalize(dir).map_err(|e| Error::io(dir, e))?;
+            let ik = dir.join("ik_setup.xml");
+            if !ik.is_file() {
+                return Err(Error::Invalid(format!(
+                    "{}: no ik_setup.xml (the study's IK task set) in the study folder",
+                    dir.display()
+                )));
+            }
+            let mut entries: Vec<PathBuf> = std::fs::read_dir(&dir)
+                .map_err(|e| Error::io(&dir, e))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.is_dir())
+                .collect();
+            entries.sort();
+            let mut subjects = Vec::new();
+            for d in entries {
+                let id = d.file_name().unwrap_or_default().to_string_lossy().into_owned();
+                let setup = d.join(format!("{id}_scale_setup.xml"));
+                if !setup.is_file() {
+                    continue;
+                }
+                let static_trc = d.join(format!("{id}_static.trc"));
+                if !static_trc.is_file() {
+                    return Err(Error::Invalid(format!(
+                        "{}: subject {id} has a scale setup but no {id}_static.trc",
+                        d.display()
+                    )));
+                }
+                let trials = list_trcs(&d, &static_trc)?;
+                let mut frames = 0;
+                for t in &trials {
+                    frames += crate::formats::trc::read_trc(t)?.num_frames();
+                }
+                subjects.push(SubjectInput {
+                    id,
+                    scale_setup: setup,
+                    static_trc,
+                    trials,
+                    frames,
+                });
+            }
+            if subjects.is_empty() {
+                return Err(Error::Invalid(format!(
+                    "{}: no subject folders (a folder S with S_scale_setup.xml and S_static.trc)",
+                    dir.display()
+                )));
+            }
+            (false, ik, subjects)
+        };
+        let mut jobs: Vec<Job> = Vec::new();
+        let push = |jobs: &mut Vec<Job>, id: String, task: Task, deps: Vec<usize>, owns: Vec<&str>, cost: f64| {
+            jobs.push(Job {
+                id,
+                task,
+                deps,
+                owns: owns.into_iter().map(PathBuf::from).collect(),
+                cost,
+                images: 0.0,
+            });
+            jobs.len() - 1
+        };
+        let synth = cfg.study.synthetic.as_ref().map(|s| {
+            push(
+                &mut jobs,
+                "synth".into(),
+                Task::Synth,
+                vec![],
+                vec!["input"],
+                0.3 * s.trials as f64,
+            )
+        });
+        let pre: Vec<usize> = synth.into_iter().collect();
+        let label_setups = cfg.label_setups();
+        let px = (cfg.cameras.width as f64 * cfg.cameras.height as f64) / (1920.0 * 1080.0);
+        let mut fits = Vec::new();
+        let mut labels = Vec::new();
+        let mut selects = Vec::new();
+        let mut scales = Vec::new();
+        for (k, s) in subjects.iter().enumerate() {
+            let id = &s.id;
+            let f = s.frames as f64;
+            let sc = push(
+                &mut jobs,
+                format!("scale-{id}"),
+                Task::Scale(k),
+                pre.clone(),
+                vec![&format!("stage1/{id}/model")],
+                1.0,
+            );
+            let cl = push(
+                &mut jobs,
+                format!("clean-{id}"),
+                Task::Clean(k),
+                pre.clone(),
+                vec![&format!("stage1/{id}/clean")],
+                0.5 + f * 2e-4,
+            );
+            let se = push(
+                &mut jobs,
+                format!("select-{id}"),
+                Task::Select(k),
+                vec![sc, cl],
+                vec![&format!("stage1/{id}/ik")],
+                0.5 + f * 4e-4,
+            );
+            let fi = push(
+                &mut jobs,
+                format!("fit-{id}"),
+                Task::Fit(k),
+                vec![sc, se],
+                vec![&format!("stage2/{id}")],
+                3.0 + f * 3e-3,
+            );
+            let la = (!label_setups.is_empty()).then(|| {
+                push(
+                    &mut jobs,
+                    format!("labels-{id}"),
+                    Task::Labels(k),
+                    vec![fi],
+                    vec![&format!("stage3/{id}/labels")],
+                    0.5 + f * 1e-3 * label_setups.len() as f64,
+                )
+            });
+            scales.push(sc);
+            selects.push(se);
+            fits.push(fi);
+            labels.push(la);
+        }
+        let mut leaves = Vec::new();
+        for (k, s) in subjects.iter().enumerate() {
+            let id = &s.id;
+            // A trial's frames are seen by about one rig each (rigs overlap
+            // by the skater's length); a frames limit applies per trial.
+            let trials = match &cfg.study.synthetic {
+                Some(c) => c.trials.div_ceil(c.skaters.max(1)),
+                None => s.trials.len(),
+            }
+            .max(1) as f64;
+            let per_trial = match cfg.stage3.frames {
+                Some([a, b]) => (s.frames as f64 / trials).min((b - a) as f64),
+                None => s.frames as f64 / trials,
+            };
+            for &st in &cfg.stage3.setups {
+                let images = per_trial * trials * cameras_in(st) as f64 * 1.15;
+                let j = push(
+                    &mut jobs,
+                    format!("render-{id}-setup{st}"),
+                    Task::Render(k, st),
+                    vec![fits[k]],
+                    vec![&format!("stage3/{id}/video/setup{st}")],
+                    2.0 + images * px.max(0.05) / IMAGES_PER_SECOND_1080P,
+                );
+                jobs[j].images = images;
+                leaves.push(j);
+            }
+        }
+        let mut baselines = Vec::new();
+        for (k, s) in subjects.iter().enumerate() {
+            let Some(la) = labels[k] else { continue };
+            for st in cfg.baseline_setups() {
+                let j = push(
+                    &mut jobs,
+                    format!("baseline-{}-setup{st}", s.id),
+                    Task::Baseline(k, st),
+                    vec![la, selects[k], scales[k]],
+                    vec![&format!("stage4/baseline/{}/setup{st}", s.id)],
+                    cfg.baseline.noise_px.len() as f64 * (0.5 + s.frames as f64 * 6e-4),
+                );
+                baselines.push(j);
+            }
+        }
+        let mut all: Vec<usize> = (0..jobs.len()).collect();
+        if !baselines.is_empty() {
+            let e = push(
+                &mut jobs,
+                "eval".into(),
+                Task::Eval,
+                baselines,
+                vec!["stage4/eval"],
+                1.0,
+            );
+            all.push(e);
+        }
+        push(&mut jobs, "report".into(), Task::Report, all, vec!["report"], 3.0);
+        Ok(Plan {
+            in_dataset,
+            ik_setup,
+            subjects,
+            jobs,
+        })
+    }
+
+    /// The jobs a shard runs, in plan order: every `count`-th leaf (renders,
+    /// baselines) and what they need; shard 1 also takes what no leaf
+    /// needs. Without a shard: everything.
+    pub fn select(&self, shard: Option<Shard>) -> Vec<usize> {
+        let Some(sh) = shard else {
+            return (0..self.jobs.len()).collect();
+        };
+        let mut take = vec![false; self.jobs.len()];
+        let mut needed = vec![false; self.jobs.len()];
+        let leaves: Vec<usize> = (0..self.jobs.len()).filter(|&j| self.jobs[j].task.is_leaf()).collect();
+        fn mark(plan: &Plan, j: usize, v: &mut [bool]) {
+            if !v[j] {
+                v[j] = true;
+                for &d in &plan.jobs[j].deps {
+                    mark(plan, d, v);
+                }
+            }
+        }
+        for (n, &l) in leaves.iter().enumerate() {
+            mark(self, l, &mut needed);
+            if n % sh.count == sh.index {
+                mark(self, l, &mut take);
+            }
+        }
+        if sh.index == 0 {
+            for j in 0..self.jobs.len() {
+                if !needed[j] && !self.jobs[j].task.reads_all() {
+                    mark(self, j, &mut take);
+                }
+            }
+        }
+        (0..self.jobs.len())
+            .filter(|&j| take[j] && !self.jobs[j].task.reads_all())
+            .collect()
+    }
+
+    /// `--dry-run`'s table: jobs and estimated cost per stage.
+    pub fn describe(&self, cfg: &PipelineConfig, selected: &[usize], shard: Option<Shard>) -> String {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "plan: {} subjects, {} jobs{}",
+            self.subjects.len(),
+            self.jobs.len(),
+            match shard {
+                Some(sh) => format!(", shard {}/{} runs {}", sh.index + 1, sh.count, selected.len()),
+                None => String::new(),
+            }
+        );
+        let _ = writeln!(s, "{:<28} {:>6} {:>10} {:>12}", "stage", "jobs", "images", "est. time");
+        let mut stages: Vec<&str> = Vec::new();
+        for &j in selected {
+            let st = self.jobs[j].task.stage();
+            if !stages.contains(&st) {
+                stages.push(st);
+            }
+        }
+        let (mut total, mut images) = (0.0, 0.0);
+        for st in stages {
+            let js: Vec<&Job> = selected
+                .iter()
+                .map(|&j| &self.jobs[j])
+                .filter(|j| j.task.stage() == st)
+                .collect();
+            let c: f64 = js.iter().map(|j| j.cost).sum();
+            let im: f64 = js.iter().map(|j| j.images).sum();
+            total += c;
+            images += im;
+            let _ = writeln!(s, "{:<28} {:>6} {:>10.0} {:>12}", st, js.len(), im, hms(c));
+        }
+        let _ = writeln!(
+            s,
+            "{:<28} {:>6} {:>10.0} {:>12}",
+            "total",
+            selected.len(),
+            images,
+            hms(total)
+        );
+        let px = cfg.cameras.width as f64 * cfg.cameras.height as f64;
+        let _ = writeln!(
+            s,
+            "set-ups rendered: {}; {}×{} at {} fps; outputs {}",
+            cfg.stage3
+                .setups
+                .iter()
+                .map(|&x| format!("{x} ({})", SETUP_NAMES[x as usize - 1]))
+                .collect::<Vec<_>>()
+                .join(", "),
+            cfg.cameras.width,
+            cfg.cameras.height,
+            cfg.cameras.fps,
+            cfg.stage3.outputs.join(",")
+        );
+        let _ = writeln!(
+            s,
+            "estimates assume this project's 2-core lavapipe machine ({IMAGES_PER_SECOND_1080P} images/s at 1920×1080, \
+             scaled by pixel count); a GPU host renders faster. Disk: about {:.1} GB as PNG, {:.2} GB as MP4.",
+            images * px * 0.35 / 1e9,
+            images * px * 1.9e-3 / 1e9
+        );
+        s
+    }
+}
+
+/// Seconds as `1h02m03s`.
+pub fn hms(s: f64) -> String {
+    let s = s.round() as u64;
+    if s >= 3600 {
+        format!("{}h{:02}m{:02}s", s / 3600, s / 60 % 60, s % 60)
+    } else if s >= 60 {
+        format!("{}m{:02}s", s / 60, s % 60)
+    } else {
+        format!("{s}s")
+    }
+}
+
+/// The kept trials of a subject's selection (the IK motions, in order).
+pub fn kept_motions(ik_dir: &Path) -> Result<Vec<PathBuf>> {
+    let p = ik_dir.join("selection.json");
+    let b = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
+    let v: serde_json::Value = serde_json::from_slice(&b).map_err(|e| Error::format(&p, e.to_string()))?;
+    let trials = v["trials"]
+        .as_array()
+        .ok_or_else(|| Error::format(&p, "no \"trials\" list"))?;
+    Ok(trials
+        .iter()
+        .filter(|t| t["decision"]["passed"].as_bool() == Some(true))
+        .filter_map(|t| t["trial"].as_str())
+        .filter_map(|t| {
+            Path::new(t)
+                .file_stem()
+                .map(|s| ik_dir.join(format!("{}.mot", s.to_string_lossy())))
+        })
+        .collect())
+}
+
+/// The fitted trials' names (fit.json), empty when the subject kept none.
+pub fn fitted_trials(fit_dir: &Path) -> Result<Vec<String>> {
+    let p = fit_dir.join("fit.json");
+    if !p.exists() {
+        return Ok(Vec::new());
+    }
+    let b = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
+    let s: crate::fit::output::SubjectOutput =
+        serde_json::from_slice(&b).map_err(|e| Error::format(&p, e.to_string()))?;
+    Ok(s.trials.into_iter().map(|t| t.trial).collect())
+}
+
+/// Runs one job; returns a line for the log.
+pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &ContextOptions) -> Result<String> {
+    let subject = |k: usize| &plan.subjects[k];
+    let dir = |s: &str| out.join(s);
+    match &job.task {
+        Task::Synth => {
+            let s = cfg.study.synthetic.as_ref().expect("synthetic study");
+            let st = crate::synth::study::write_study(s, &out.join("input"))?;
+            Ok(format!("{} skaters, {} trials", st.skaters.len(), st.trials.len()))
+        }
+        Task::Scale(k) => {
+            let s = subject(*k);
+            let d = dir(&format!("stage1/{}/model", s.id));
+            std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+            let r = crate::scale::cli::run_scale(
+                &plan.path(out, &s.scale_setup),
+                &crate::scale::cli::ScaleOptions {
+                    model: None,
+                    static_trial: Some(plan.path(out, &s.static_trc)),
+                    out: Some(d.join(format!("{}_scaled.osim", s.id))),
+                    scale_file: Some(d.join(format!("{}_scale_set.xml", s.id))),
+                    static_motion: Some(d.join(format!("{}_static.mot", s.id))),
+                },
+            )?;
+            Ok(r.summary().lines().next().unwrap_or_default().to_string())
+        }
+        Task::Clean(k) => {
+            let s = subject(*k);
+            let d = dir(&format!("stage1/{}/clean", s.id));
+            std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+            let ccfg = match &cfg.stage1.clean {
+                Some(p) => crate::clean::CleanConfig::read(p)?,
+                None => Default::default(),
+            };
+            let static_trc = plan.path(out, &s.static_trc);
+            let trials = if plan.in_dataset {
+                list_trcs(static_trc.parent().unwrap_or(out), &static_trc)?
+            } else {
+                s.trials.clone()
+            };
+            for t in &trials {
+                let name = t.file_name().unwrap_or_default();
+                let dst = d.join(name);
+                let mut r = crate::clean::cli::run(t, &dst, &ccfg)?;
+                r.input = crate::formats::relative_to(t, &d);
+                r.output = PathBuf::from(name);
+                crate::clean::cli::write_json(&r, &dst.with_extension("json"))?;
+            }
+            Ok(format!("{} trials", trials.len()))
+        }
+        Task::Select(k) => {
+            let s = subject(*k);
+            let clean = dir(&format!("stage1/{}/clean", s.id));
+            let mut trcs: Vec<PathBuf> = std::fs::read_dir(&clean)
+                .map_err(|e| Error::io(&clean, e))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "trc"))
+                .collect();
+            trcs.sort();
+            let criteria = match &cfg.stage1.limits {
+                Some(p) => crate::commands::select::read_criteria(p)?,
+                None => Default::default(),
+            };
+            let sel = crate::commands::select::run(
+                &dir(&format!("stage1/{}/model/{}_scaled.osim", s.id, s.id)),
+                Some(&plan.path(out, &plan.ik_setup)),
+                &trcs,
+                &dir(&format!("stage1/{}/ik", s.id)),
+                criteria,
+            )?;
+            Ok(format!("kept {} of {}", sel.kept(), sel.trials.len()))
+        }
+        Task::Fit(k) => {
+            let s = subject(*k);
+            let d = dir(&format!("stage2/{}", s.id));
+            let motions = kept_motions(&dir(&format!("stage1/{}/ik", s.id)))?;
+            std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+            if motions.is_empty() {
+                crate::formats::atomic_write(&d.join("NO_TRIALS.txt"), |w| {
+                    std::io::Write::write_all(w, b"stage 1 kept no trial of this subject; nothing to fit\n")
+                })?;
+                return Ok("no kept trials".into());
+            }
+            let r = crate::commands::fit::run(&crate::commands::fit::FitArgs {
+                model: dir(&format!("stage1/{}/model/{}_scaled.osim", s.id, s.id)),
+                motions,
+                static_trc: Some(plan.path(out, &s.static_trc)),
+                body: cfg.stage2.body.clone(),
+                layout: None,
+                out: d,
+                cpu: false,
+                settings: crate::fit::FitSettings {
+                    iterations: cfg.stage2.iterations,
+                    ..Default::default()
+                },
+                mesh: false,
+                stature: None,
+                ctx: ctx.clone(),
+            })?;
+            Ok(format!(
+                "{} trials, eq. 3 markers {:.1} mm, joints {:.1} mm",
+                r.trials.len(),
+                r.participant_marker_error_m * 1e3,
+                r.participant_joint_error_m * 1e3
+            ))
+        }
+        Task::Labels(k) => {
+            let s = subject(*k);
+            let fit = dir(&format!("stage2/{}", s.id));
+            if fitted_trials(&fit)?.is_empty() {
+                return Ok("no fitted trials".into());
+            }
+            let r = crate::commands::cameras::run(&crate::commands::cameras::CamerasArgs {
+                fit,
+                setups: cfg.label_setups(),
+                config: cfg.cameras.clone(),
+                out: dir(&format!("stage3/{}/labels", s.id)),
+            })?;
+            Ok(r.videos
+                .iter()
+                .map(|(s, n)| format!("set-up {s}: {n} rigs"))
+                .collect::<Vec<_>>()
+                .join(", "))
+        }
+        Task::Render(k, st) => {
+            let s = subject(*k);
+            let fit = dir(&format!("stage2/{}", s.id));
+            if fitted_trials(&fit)?.is_empty() {
+                return Ok("no fitted trials".into());
+            }
+            let o = &cfg.stage3.outputs;
+            let has = |x: &str| o.iter().any(|y| y == x);
+            let ff = crate::commands::render::ffmpeg_available();
+            if has("mp4") && !ff {
+                return Err(Error::Invalid(
+                    "[stage3] outputs asks for mp4, which needs ffmpeg (apt-get install ffmpeg)".into(),
+                ));
+            }
+            let mp4 = if has("png") { false } else { has("mp4") || ff };
+            let r = crate::commands::render::run(&crate::commands::render::RenderArgs {
+                fit,
+                setup: *st,
+                config: cfg.cameras.clone(),
+                trial: None,
+                rig: None,
+                frames: cfg.stage3.frames.map(|[a, b]| (a, b)),
+                msaa: cfg.stage3.msaa,
+                seed: cfg.stage3.seed,
+                mp4,
+                two_view: None,
+                seg: has("seg"),
+                depth: has("depth"),
+                out: dir(&format!("stage3/{}/video/setup{st}", s.id)),
+                ctx: ctx.clone(),
+            })?;
+            Ok(format!(
+                "{} videos, {} images, {:.1} s render + {:.1} s write",
+                r.videos, r.images, r.render_seconds, r.write_seconds
+            ))
+        }
+        Task::Baseline(k, st) => {
+            let s = subject(*k);
+            let trials = fitted_trials(&dir(&format!("stage2/{}", s.id)))?;
+            let model = dir(&format!("stage1/{}/model/{}_scaled.osim", s.id, s.id));
+            let labels = dir(&format!("stage3/{}/labels", s.id));
+            let mut n = 0;
+            for &noise in &cfg.baseline.noise_px {
+                let o = dir(&format!("stage4/baseline/{}/setup{st}/noise{noise}px", s.id));
+                for t in &trials {
+                    let det = crate::baseline::Detections {
+                        noise_px: noise,
+                        drop: cfg.baseline.drop,
+                        seed: cfg.baseline.seed,
+                    };
+                    if crate::baseline::run_trial(
+                        &labels,
+                        t,
+                        *st,
+                        &model,
+                        Some(&plan.path(out, &plan.ik_setup)),
+                        &det,
+                        &o,
+                    )?
+                    .is_some()
+                    {
+                        n += 1;
+                    }
+                }
+            }
+            Ok(format!("{n} trial estimates"))
+        }
+        Task::Eval => {
+            let items = eval_items(plan, cfg, out)?;
+            if items.is_empty() {
+                return Ok("nothing to evaluate".into());
+            }
+            let r = crate::eval::evaluate(&items)?;
+            r.write(&out.join("stage4/eval"))?;
+            Ok(format!("{} trial estimates scored", r.trials.len()))
+        }
+        Task::Report => {
+            crate::report::write(plan, cfg, out)?;
+            Ok("report/report.md".into())
+        }
+    }
+}
+
+/// The baseline outputs paired with their truths.
+pub fn eval_items(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<Vec<crate::eval::EvalItem>> {
+    let mut items = Vec::new();
+    for s in &plan.subjects {
+        let trials = fitted_trials(&out.join(format!("stage2/{}", s.id)))?;
+        for st in cfg.baseline_setups() {
+            for &noise in &cfg.baseline.noise_px {
+                for t in &trials {
+                    let pred = out.join(format!("stage4/baseline/{}/setup{st}/noise{noise}px/{t}.mot", s.id));
+                    if !pred.exists() {
+                        continue;
+                    }
+                    items.push(crate::eval::EvalItem {
+                        pred,
+                        truth: out.join(format!("stage1/{}/ik/{t}.mot", s.id)),
+                        setup: Some(st),
+                        variant: format!("noise {noise} px"),
+                        subject: s.id.clone(),
+                        trial: t.clone(),
+                    });
+                }
+            }
+        }
+    }
+    Ok(items)
+}
