@@ -38,6 +38,27 @@ pub struct View {
     pub size: [f64; 2],
 }
 
+impl View {
+    /// P = K [R | t] from the intrinsics and the world → camera transform.
+    pub fn new(k: [[f64; 3]; 3], r: [[f64; 3]; 3], t: [f64; 3], size: [f64; 2]) -> View {
+        let p = std::array::from_fn(|row| {
+            let mut out = [0.0; 4];
+            for (col, o) in out.iter_mut().enumerate().take(3) {
+                *o = (0..3).map(|j| k[row][j] * r[j][col]).sum();
+            }
+            out[3] = (0..3).map(|j| k[row][j] * t[j]).sum();
+            out
+        });
+        View { p, size }
+    }
+
+    /// The view of a renderer camera.
+    pub fn from_camera(c: &crate::render::Camera) -> View {
+        let k = [[c.fx, 0.0, c.cx], [0.0, c.fy, c.cy], [0.0, 0.0, 1.0]];
+        View::new(k, c.r, c.t, [c.width as f64, c.height as f64])
+    }
+}
+
 /// One rig's views and labels.
 #[derive(Debug, Clone)]
 pub struct RigLabels {
@@ -89,19 +110,13 @@ pub fn load_rig(dir: &Path) -> Result<RigLabels> {
             .map(|k| num(&cam["t"][k], &cj, &format!("camera {i} t")))
             .into_iter()
             .collect::<Result<Vec<f64>>>()?;
-        let mut p = [[0.0; 4]; 3];
-        for (r, row) in p.iter_mut().enumerate() {
-            for k in 0..3 {
-                row[k] = (0..3).map(|j| kk[r][j] * rr[j][k]).sum();
-            }
-            row[3] = (0..3).map(|j| kk[r][j] * t[j]).sum();
-        }
+        let t = [t[0], t[1], t[2]];
         let size = [
             num(&cam["width"], &cj, &format!("camera {i} width"))?,
             num(&cam["height"], &cj, &format!("camera {i} height"))?,
         ];
         fps = num(&cam["fps"], &cj, &format!("camera {i} fps"))?;
-        views.push(View { p, size });
+        views.push(View::new(kk, rr, t, size));
     }
     let lj = dir.join("labels.json");
     let l = json(&lj)?;
@@ -181,6 +196,9 @@ pub fn triangulate(views: &[&View], obs: &[[f64; 2]]) -> Option<DVec3> {
     x.is_finite().then_some(x)
 }
 
+/// A kept, disturbed 2D detection, or none.
+type Detection = Option<[f64; 2]>;
+
 /// The trial's markers triangulated from a set-up's rigs, one TRC frame per
 /// trial frame that some rig sees (mm; NaN where fewer than two views kept a
 /// marker). `stream` separates the noise of trials and set-ups.
@@ -198,7 +216,7 @@ pub fn triangulate_trial(rigs: &[RigLabels], det: &Detections, stream: &[u64], n
     }
     let mut rng = Rng::new(det.seed, stream);
     // Noisy, kept observations of every rig: [rig][cam][frame][marker].
-    let observed: Vec<Vec<Vec<Vec<Option<[f64; 2]>>>>> = rigs
+    let observed: Vec<Vec<Vec<Vec<Detection>>>> = rigs
         .iter()
         .map(|r| {
             r.views

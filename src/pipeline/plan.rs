@@ -394,8 +394,8 @@ impl Plan {
             }
         }
         if sh.index == 0 {
-            for j in 0..self.jobs.len() {
-                if !needed[j] && !self.jobs[j].task.reads_all() {
+            for (j, &n) in needed.iter().enumerate() {
+                if !n && !self.jobs[j].task.reads_all() {
                     mark(self, j, &mut take);
                 }
             }

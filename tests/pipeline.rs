@@ -1,0 +1,452 @@
+//! The whole job: `odah pipeline` killed and resumed gives the dataset an
+//! uninterrupted run gives, shards merge to it byte for byte, and stage 4's
+//! evaluation and baseline measure what they claim.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_odah");
+
+/// One skater, two trials, set-ups 1 and 3 at 320×180 over 24 frames, the
+/// baseline at 0 and 1 px: every stage, small enough for lavapipe in CI.
+const CONFIG: &str = r#"
+[study.synthetic]
+skaters = 1
+trials = 2
+bad_trials = 0
+length = 12.0
+
+[stage3]
+setups = [1, 3]
+outputs = ["png"]
+frames = [0, 24]
+
+[cameras]
+width = 320
+height = 180
+
+[baseline]
+noise_px = [0.0, 1.0]
+"#;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("odah-pipeline-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn odah(args: &[&str]) -> std::process::Output {
+    let o = Command::new(BIN).args(args).output().expect("run odah");
+    assert!(
+        o.status.success(),
+        "odah {args:?} failed:\n{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+/// Every file of a dataset except the run's own bookkeeping (logs/, .odah/).
+fn dataset_files(dir: &Path) -> BTreeSet<String> {
+    fn walk(base: &Path, d: &Path, out: &mut BTreeSet<String>) {
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            let rel = p.strip_prefix(base).unwrap().to_string_lossy().into_owned();
+            if rel == "logs" || rel == ".odah" {
+                continue;
+            }
+            if p.is_dir() {
+                walk(base, &p, out);
+            } else {
+                out.insert(rel);
+            }
+        }
+    }
+    let mut s = BTreeSet::new();
+    walk(dir, dir, &mut s);
+    s
+}
+
+fn manifest_paths(dir: &Path) -> BTreeSet<String> {
+    let m: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
+    m["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["path"].as_str().unwrap().to_string())
+        .chain(["manifest.json".to_string()])
+        .collect()
+}
+
+/// Starts a run and SIGKILLs it as soon as `marker` (a job's finished
+/// marker) appears, i.e. while the next job is writing. Returns whether it
+/// was killed before finishing.
+fn run_and_kill_after(config: &Path, out: &Path, marker: &str) -> bool {
+    let mut child = Command::new(BIN)
+        .args(["pipeline", config.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let m = out.join(".odah/jobs").join(format!("{marker}.json"));
+    let t0 = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            assert!(status.success(), "the run failed before it could be killed");
+            return false;
+        }
+        if m.exists() {
+            child.kill().unwrap();
+            child.wait().unwrap();
+            return true;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(600), "no {marker} after 10 minutes");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn killed_and_resumed_and_sharded_runs_give_the_uninterrupted_dataset() {
+    let root = tmp("runs");
+    let cfg = root.join("study.toml");
+    std::fs::write(&cfg, CONFIG).unwrap();
+    let c = cfg.to_str().unwrap();
+
+    // Uninterrupted.
+    let a = root.join("a");
+    odah(&["pipeline", c, "--out", a.to_str().unwrap()]);
+    odah(&["verify", a.to_str().unwrap()]);
+    let files = dataset_files(&a);
+    assert_eq!(files, manifest_paths(&a), "dataset files and manifest disagree");
+    for must in [
+        "report/report.md",
+        "report/baseline_mae.png",
+        "stage4/eval/mae.json",
+        "stage2/P1/fit.json",
+        "stage1/P1/ik/selection.tsv",
+    ] {
+        assert!(files.contains(must), "{must} missing from the dataset");
+    }
+    assert!(files
+        .iter()
+        .any(|f| f.starts_with("stage3/P1/video/setup3/") && f.ends_with(".png")));
+
+    // Killed twice mid-run (while a render and while a baseline is writing), then resumed.
+    let b = root.join("b");
+    let bs = b.to_str().unwrap();
+    let killed_render = run_and_kill_after(&cfg, &b, "labels-P1");
+    let killed_baseline = run_and_kill_after(&cfg, &b, "render-P1-setup3");
+    assert!(
+        killed_render && killed_baseline,
+        "the runs finished before they could be killed"
+    );
+    assert!(
+        !b.join("manifest.json").exists(),
+        "a killed run must not leave a manifest"
+    );
+    let resumed = odah(&["pipeline", c, "--out", bs]);
+    let out = String::from_utf8_lossy(&resumed.stdout);
+    // The resume redid only what had not finished.
+    let done: usize = out
+        .split(" already done")
+        .next()
+        .and_then(|s| s.rsplit(", ").next())
+        .and_then(|s| s.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no summary in {out}"));
+    assert!(done >= 7, "the resume redid finished jobs: {out}");
+    assert_eq!(
+        std::fs::read(a.join("manifest.json")).unwrap(),
+        std::fs::read(b.join("manifest.json")).unwrap(),
+        "killed + resumed run differs from the uninterrupted one"
+    );
+    assert_eq!(
+        dataset_files(&b),
+        files,
+        "the resumed dataset has different files (left-overs?)"
+    );
+    odah(&["verify", bs]);
+
+    // A second resume does nothing.
+    let again = odah(&["pipeline", c, "--out", bs]);
+    assert!(String::from_utf8_lossy(&again.stdout).starts_with("0 jobs run"));
+
+    // Two shards, merged.
+    let (s1, s2, m) = (root.join("s1"), root.join("s2"), root.join("m"));
+    odah(&["pipeline", c, "--out", s1.to_str().unwrap(), "--shard", "1/2"]);
+    odah(&["pipeline", c, "--out", s2.to_str().unwrap(), "--shard", "2/2"]);
+    let s1_files = manifest_paths(&s1);
+    let s2_files = manifest_paths(&s2);
+    assert!(
+        s1_files.iter().any(|f| f.contains("render-")) || s1_files != s2_files,
+        "the shards did the same work"
+    );
+    odah(&[
+        "merge",
+        s1.to_str().unwrap(),
+        s2.to_str().unwrap(),
+        "--out",
+        m.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        std::fs::read(a.join("manifest.json")).unwrap(),
+        std::fs::read(m.join("manifest.json")).unwrap(),
+        "merged shards differ from the unsharded run"
+    );
+    assert_eq!(dataset_files(&m), files);
+    odah(&["verify", m.to_str().unwrap()]);
+
+    // A changed file is caught.
+    let victim = m.join("stage2/P1/fit.json");
+    let mut bytes = std::fs::read(&victim).unwrap();
+    bytes.push(b'\n');
+    std::fs::write(&victim, bytes).unwrap();
+    let v = Command::new(BIN)
+        .args(["verify", m.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!v.status.success());
+    assert!(String::from_utf8_lossy(&v.stderr).contains("stage2/P1/fit.json"));
+
+    // Stage 4 on exact labels: triangulation and IK give back stage 1's angles.
+    let mae: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.join("stage4/eval/mae.json")).unwrap()).unwrap();
+    let groups = mae["groups"].as_array().unwrap();
+    let mean = |setup: u64, variant: &str| {
+        groups
+            .iter()
+            .find(|g| g["setup"] == setup && g["variant"] == variant && g["condition"] == "all")
+            .and_then(|g| g["mean_deg"].as_f64())
+            .unwrap()
+    };
+    for s in [1, 3] {
+        assert!(
+            mean(s, "noise 0 px") < 0.05,
+            "set-up {s}: MAE {} at 0 px",
+            mean(s, "noise 0 px")
+        );
+        assert!(mean(s, "noise 1 px") > 10.0 * mean(s, "noise 0 px").max(0.01));
+    }
+    // Two parallel side views see depth badly; front + side does better.
+    assert!(mean(3, "noise 1 px") < mean(1, "noise 1 px"));
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn resume_refuses_another_configuration_and_bad_configs_name_the_field() {
+    let root = tmp("config");
+    let cfg = root.join("a.toml");
+    std::fs::write(&cfg, CONFIG.replace("setups = [1, 3]", "setups = [5]")).unwrap();
+    let o = Command::new(BIN)
+        .args([
+            "pipeline",
+            cfg.to_str().unwrap(),
+            "--out",
+            root.join("x").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("a.toml") && e.contains("[stage3] setups"), "{e}");
+
+    std::fs::write(&cfg, CONFIG.replace("[stage3]", "[stage3]\nsetup = 1")).unwrap();
+    let o = Command::new(BIN)
+        .args([
+            "pipeline",
+            cfg.to_str().unwrap(),
+            "--dry-run",
+            "--out",
+            root.join("x").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown field"));
+
+    // A dry run plans and writes nothing.
+    std::fs::write(&cfg, CONFIG).unwrap();
+    let o = odah(&[
+        "pipeline",
+        cfg.to_str().unwrap(),
+        "--dry-run",
+        "--out",
+        root.join("y").to_str().unwrap(),
+    ]);
+    let plan = String::from_utf8_lossy(&o.stdout);
+    assert!(plan.contains("stage 3: render") && plan.contains("total"), "{plan}");
+    assert!(!root.join("y").exists());
+
+    // A folder holding another configuration's run is refused.
+    let out = root.join("z");
+    std::fs::create_dir_all(out.join(".odah")).unwrap();
+    std::fs::write(out.join(".odah/config.toml"), "something else").unwrap();
+    let o = Command::new(BIN)
+        .args(["pipeline", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("different configuration"));
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+fn write_mot(path: &Path, labels: &[&str], rows: &[Vec<f64>], degrees: bool) {
+    let mut st = odah::formats::mot::Storage::new("t", labels.iter().map(|s| s.to_string()).collect(), degrees);
+    for r in rows {
+        st.push_row(r).unwrap();
+    }
+    odah::formats::mot::write_mot(&st, path).unwrap();
+}
+
+#[test]
+fn eval_mae_matches_hand_computed_values() {
+    let root = tmp("eval");
+    let labels = [
+        "time",
+        "pelvis_tx",
+        "hip_flexion_r",
+        "pelvis_rotation",
+        "knee_angle_r_beta",
+        "wrist_flex_r",
+        "arm_flex_l",
+    ];
+    // Truth: 5 frames at 100 Hz.
+    let truth: Vec<Vec<f64>> = (0..5)
+        .map(|f| vec![f as f64 * 0.01, 1.0, 10.0 * f as f64, 179.0, 3.0, 0.0, 20.0])
+        .collect();
+    // Prediction: frames 1..4 only; hip off by +2 and −4 alternately, the yaw
+    // across ±180 (2° off), the wrist locked at the truth's value, arm off by 1.
+    let pred: Vec<Vec<f64>> = (1..4)
+        .map(|f| {
+            let d = if f % 2 == 1 { 2.0 } else { -4.0 };
+            vec![
+                f as f64 * 0.01 + 1e-5,
+                9.0,
+                10.0 * f as f64 + d,
+                -179.0,
+                50.0,
+                0.0,
+                21.0,
+            ]
+        })
+        .collect();
+    let (tdir, pdir) = (root.join("truth/P1"), root.join("pred/setup2/P1"));
+    std::fs::create_dir_all(&tdir).unwrap();
+    std::fs::create_dir_all(&pdir).unwrap();
+    write_mot(&tdir.join("T01_fast_both.mot"), &labels, &truth, true);
+    // The prediction in radians: the unit must be honoured.
+    let pred_rad: Vec<Vec<f64>> = pred
+        .iter()
+        .map(|r| {
+            r.iter()
+                .enumerate()
+                .map(|(i, &v)| if i >= 2 { v.to_radians() } else { v })
+                .collect()
+        })
+        .collect();
+    write_mot(&pdir.join("T01_fast_both.mot"), &labels, &pred_rad, false);
+    let items = odah::eval::pair(&root.join("pred"), &root.join("truth")).unwrap();
+    assert_eq!(items.len(), 1);
+    assert_eq!(items[0].setup, Some(2));
+    assert_eq!(items[0].subject, "P1");
+    let r = odah::eval::evaluate(&items).unwrap();
+    assert_eq!(r.trials[0].frames, 3);
+    assert_eq!(r.trials[0].condition, "both-arm movement");
+    let get = |name: &str| {
+        let k = r
+            .coordinates
+            .iter()
+            .position(|c| c == name)
+            .unwrap_or_else(|| panic!("{name} not scored"));
+        r.trials[0].per_coordinate[k].mae()
+    };
+    assert!(
+        (get("hip_flexion_r") - 8.0 / 3.0).abs() < 1e-9,
+        "{}",
+        get("hip_flexion_r")
+    );
+    assert!(
+        (get("pelvis_rotation") - 2.0).abs() < 1e-9,
+        "wrap-around: {}",
+        get("pelvis_rotation")
+    );
+    assert!((get("arm_flex_l") - 1.0).abs() < 1e-9);
+    assert!(get("wrist_flex_r").is_nan(), "a locked coordinate must not be scored");
+    assert!(!r
+        .coordinates
+        .iter()
+        .any(|c| c == "pelvis_tx" || c == "knee_angle_r_beta"));
+    // Lower body columns first (Table 5), then upper (Table 6).
+    let first_upper = r.upper_body.iter().position(|&u| u).unwrap();
+    assert!(r.upper_body[first_upper..].iter().all(|&u| u));
+    let md = r.markdown();
+    assert!(md.contains("upper body (Table 6)") && md.contains("both-arm movement"));
+
+    // The CLI writes the same tables.
+    let out = root.join("scores");
+    odah(&[
+        "eval",
+        "--pred",
+        root.join("pred").to_str().unwrap(),
+        "--truth",
+        root.join("truth").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    for f in ["mae_trials.csv", "mae_groups.csv", "mae.json", "mae.md"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    // A prediction with no matching frame is an error naming it.
+    write_mot(
+        &pdir.join("T01_fast_both.mot"),
+        &labels,
+        &[vec![9.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]],
+        true,
+    );
+    let e = odah::eval::evaluate(&odah::eval::pair(&root.join("pred"), &root.join("truth")).unwrap()).unwrap_err();
+    assert!(e.to_string().contains("T01_fast_both.mot"), "{e}");
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn triangulation_is_exact_on_exact_views_and_degrades_with_noise() {
+    use odah::baseline::{triangulate, View};
+    // Two cameras 5 m from the lane looking at it from 90° apart.
+    let cam = |eye: [f64; 3], target: [f64; 3]| {
+        let c = odah::render::Camera::look_at(
+            glam::DVec3::from(eye),
+            glam::DVec3::from(target),
+            glam::DVec3::Y,
+            35.0,
+            36.0,
+            1920,
+            1080,
+        );
+        let v = View::from_camera(&c);
+        (c, v)
+    };
+    let (c1, v1) = cam([0.0, 1.0, 5.0], [0.0, 0.8, 0.0]);
+    let (c2, v2) = cam([5.0, 1.0, 0.0], [0.0, 0.8, 0.0]);
+    let mut worst: f64 = 0.0;
+    for k in 0..50 {
+        let x = glam::DVec3::new(
+            (k as f64 * 0.37).sin() * 0.8,
+            0.2 + (k as f64 * 0.11) % 1.5,
+            (k as f64 * 0.53).cos() * 0.5,
+        );
+        let o1 = c1.project(x).map(|(u, v, _)| [u, v]).unwrap();
+        let o2 = c2.project(x).map(|(u, v, _)| [u, v]).unwrap();
+        let y = triangulate(&[&v1, &v2], &[o1, o2]).unwrap();
+        worst = worst.max((y - x).length());
+        // One pixel off in one view moves the point by about a pixel's
+        // footprint at 5 m (5 m / 1,867 px ≈ 2.7 mm), not more than a few.
+        let y1 = triangulate(&[&v1, &v2], &[[o1[0] + 1.0, o1[1]], o2]).unwrap();
+        let moved = (y1 - x).length();
+        assert!(moved > 1e-4 && moved < 0.01, "1 px moved the point {moved} m");
+    }
+    assert!(worst < 1e-9, "exact views triangulate {worst} m off");
+    // One view is not enough.
+    assert!(triangulate(&[&v1], &[[960.0, 540.0]]).is_none());
+}
