@@ -187,16 +187,7 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
         "{} subjects; set-ups rendered: {}; cameras {}×{} at {} fps. Made by odah {} from `config.toml`; \
          every file is listed with its SHA-256 in `manifest.json`.\n",
         plan.subjects.len(),
-        if cfg.stage3.setups.is_empty() {
-            "none".to_string()
-        } else {
-            cfg.stage3
-                .setups
-                .iter()
-                .map(|s| s.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        },
+        cfg.stage3.setup_list(false),
         cfg.cameras.width,
         cfg.cameras.height,
         cfg.cameras.fps,
@@ -287,10 +278,54 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
         fm.push(f.participant_marker_error_m * 1e3);
         fj.push(f.participant_joint_error_m * 1e3);
     }
-    let _ = writeln!(
-        md,
-        "\nPer point and trial: `stage2/<subject>/spatial_errors.csv` (Table 3).\n"
-    );
+    // Table 3, compact: each point's error averaged over a subject's trials.
+    let mut points: Vec<(String, Vec<Option<f64>>)> = Vec::new();
+    let mut subjects_t3 = Vec::new();
+    for s in &plan.subjects {
+        let Some(t) = read_text(&out.join(format!("stage2/{}/spatial_errors.csv", s.id))) else {
+            continue;
+        };
+        let col = subjects_t3.len();
+        subjects_t3.push(s.id.clone());
+        for line in t.lines().skip(1) {
+            let cells: Vec<&str> = line.split(',').collect();
+            let (Some(name), Some(kind), Some(mean)) = (cells.first(), cells.get(1), cells.last()) else {
+                continue;
+            };
+            let key = format!("{name} ({kind})");
+            let i = match points.iter().position(|p| p.0 == key) {
+                Some(i) => i,
+                None => {
+                    points.push((key, Vec::new()));
+                    points.len() - 1
+                }
+            };
+            points[i].1.resize(col + 1, None);
+            points[i].1[col] = mean.parse::<f64>().ok();
+        }
+    }
+    if !subjects_t3.is_empty() {
+        let _ = writeln!(
+            md,
+            "\nPer point, mean over each subject's trials (mm; the method's Table 3; per trial in \
+             `stage2/<subject>/spatial_errors.csv`):\n"
+        );
+        let _ = writeln!(md, "| point | {} |", subjects_t3.join(" | "));
+        let _ = writeln!(md, "|---|{}", "---|".repeat(subjects_t3.len()));
+        for (name, v) in &points {
+            let _ = write!(md, "| {name} |");
+            for k in 0..subjects_t3.len() {
+                match v.get(k).copied().flatten() {
+                    Some(x) => {
+                        let _ = write!(md, " {:.1} |", x * 1e3);
+                    }
+                    None => md.push_str(" - |"),
+                }
+            }
+            md.push('\n');
+        }
+        md.push('\n');
+    }
     let mut plots = Vec::new();
     if !fit_groups.is_empty() {
         BarChart {
@@ -392,18 +427,24 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
             plots.push(("baseline_mae.png", "baseline MAE per set-up and noise"));
         }
     }
-    // Sample frames: the first rendered PNG of each set-up, if PNGs were written.
+    // Sample frames: the first rendered PNG of each set-up, else the first
+    // frame of its first MP4 (decoded by ffmpeg, bit-exact).
     let mut samples = Vec::new();
     for &st in &cfg.stage3.setups {
-        if let Some(p) = plan
+        let name = format!("sample_setup{st}.png");
+        let dirs: Vec<PathBuf> = plan
             .subjects
             .iter()
-            .find_map(|s| first_png(&out.join(format!("stage3/{}/video/setup{st}", s.id))))
-        {
-            let name = format!("sample_setup{st}.png");
+            .map(|s| out.join(format!("stage3/{}/video/setup{st}", s.id)))
+            .collect();
+        if let Some(p) = dirs.iter().find_map(|d| first_file(d, "png")) {
             let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
             atomic_write(&dir.join(&name), |w| std::io::Write::write_all(w, &bytes))?;
             samples.push((st, name, p.strip_prefix(out).unwrap_or(&p).display().to_string()));
+        } else if let Some(p) = dirs.iter().find_map(|d| first_file(d, "mp4")) {
+            if mp4_frame(&p, &dir.join(&name))? {
+                samples.push((st, name, p.strip_prefix(out).unwrap_or(&p).display().to_string()));
+            }
         }
     }
     let _ = writeln!(md, "## Plots\n");
@@ -439,7 +480,7 @@ fn counts(v: &[(String, usize)]) -> String {
     v.iter().map(|(k, n)| format!("{k} {n}")).collect::<Vec<_>>().join(", ")
 }
 
-fn first_png(dir: &Path) -> Option<PathBuf> {
+fn first_file(dir: &Path, ext: &str) -> Option<PathBuf> {
     let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
         .ok()?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -447,14 +488,42 @@ fn first_png(dir: &Path) -> Option<PathBuf> {
     entries.sort();
     for e in entries {
         if e.is_dir() {
-            if let Some(p) = first_png(&e) {
+            if let Some(p) = first_file(&e, ext) {
                 return Some(p);
             }
-        } else if e.extension().is_some_and(|x| x == "png")
+        } else if e.extension().is_some_and(|x| x == ext)
             && !e.file_name().is_some_and(|n| n.to_string_lossy().ends_with("_seg.png"))
         {
             return Some(e);
         }
     }
     None
+}
+
+/// The first frame of a video as PNG (like the first PNG of a PNG render), through ffmpeg; false without ffmpeg.
+fn mp4_frame(video: &Path, png: &Path) -> Result<bool> {
+    if !crate::commands::render::ffmpeg_available() {
+        return Ok(false);
+    }
+    let tmp = png.with_file_name(format!(
+        ".{}.tmp{}.png",
+        png.file_name().unwrap_or_default().to_string_lossy(),
+        std::process::id()
+    ));
+    let status = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-y", "-i"])
+        .arg(video)
+        .args(["-frames:v", "1", "-fflags", "+bitexact", "-flags:v", "+bitexact"])
+        .arg(&tmp)
+        .status()
+        .map_err(|e| Error::io(video, e))?;
+    if !status.success() || !tmp.exists() {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::Invalid(format!(
+            "ffmpeg could not decode a frame of {}",
+            video.display()
+        )));
+    }
+    std::fs::rename(&tmp, png).map_err(|e| Error::io(png, e))?;
+    Ok(true)
 }

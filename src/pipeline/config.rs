@@ -95,6 +95,24 @@ impl Default for Stage3 {
     }
 }
 
+impl Stage3 {
+    /// The rendered set-ups for a summary line (`none` when there are none),
+    /// with their names when `named`.
+    pub fn setup_list(&self, named: bool) -> String {
+        if self.setups.is_empty() {
+            return "none".into();
+        }
+        self.setups
+            .iter()
+            .map(|&x| match named {
+                true => format!("{x} ({})", crate::render::setups::SETUP_NAMES[x as usize - 1]),
+                false => x.to_string(),
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
 /// The baseline estimator's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -3,7 +3,6 @@
 use super::config::PipelineConfig;
 use super::Shard;
 use crate::gpu::ContextOptions;
-use crate::render::setups::SETUP_NAMES;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
@@ -451,12 +450,7 @@ impl Plan {
         let _ = writeln!(
             s,
             "set-ups rendered: {}; {}×{} at {} fps; outputs {}",
-            cfg.stage3
-                .setups
-                .iter()
-                .map(|&x| format!("{x} ({})", SETUP_NAMES[x as usize - 1]))
-                .collect::<Vec<_>>()
-                .join(", "),
+            cfg.stage3.setup_list(true),
             cfg.cameras.width,
             cfg.cameras.height,
             cfg.cameras.fps,
@@ -465,11 +459,24 @@ impl Plan {
         let _ = writeln!(
             s,
             "estimates assume this project's 2-core lavapipe machine ({IMAGES_PER_SECOND_1080P} images/s at 1920×1080, \
-             scaled by pixel count); a GPU host renders faster. Disk: about {:.1} GB as PNG, {:.2} GB as MP4.",
-            images * px * 0.35 / 1e9,
-            images * px * 1.9e-3 / 1e9
+             scaled by pixel count); a GPU host renders faster. Disk for the images: about {} as PNG, {} as MP4.",
+            bytes(images * px * PNG_BYTES_PER_PIXEL),
+            bytes(images * px * MP4_BYTES_PER_PIXEL)
         );
         s
+    }
+}
+
+/// Bytes per image pixel, measured on `odah demo`'s output: rink frames as
+/// 8-bit RGBA PNG, and H.264 at ffmpeg's defaults for the capture rate.
+const PNG_BYTES_PER_PIXEL: f64 = 0.35;
+const MP4_BYTES_PER_PIXEL: f64 = 1.9e-3;
+
+fn bytes(b: f64) -> String {
+    if b >= 1e9 {
+        format!("{:.1} GB", b / 1e9)
+    } else {
+        format!("{:.0} MB", b / 1e6)
     }
 }
 
