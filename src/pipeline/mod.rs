@@ -137,10 +137,20 @@ pub fn run(cfg: &PipelineConfig, config_bytes: &[u8], opts: &RunOptions) -> Resu
             manifest::remove_owned(out, owned)?;
         }
         let _ = std::fs::remove_file(out.join(STATE).join("jobs").join(format!("{}.json", job.id)));
-        let log = plan::execute(&plan, job, cfg, out, &opts.ctx).map_err(|e| match e {
-            Error::Invalid(m) => Error::Invalid(format!("job {}: {m}", job.id)),
-            other => other,
-        })?;
+        let log = match plan::execute(&plan, job, cfg, out, &opts.ctx) {
+            Ok(l) => l,
+            Err(e) => {
+                // A failed job leaves nothing half-written behind.
+                bar.finish_and_clear();
+                for owned in &job.owns {
+                    let _ = manifest::remove_owned(out, owned);
+                }
+                return Err(match e {
+                    Error::Invalid(m) => Error::Invalid(format!("job {}: {m}", job.id)),
+                    other => other,
+                });
+            }
+        };
         let secs = t.elapsed().as_secs_f64();
         let mut files = Vec::new();
         for owned in &job.owns {
