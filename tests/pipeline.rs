@@ -450,3 +450,40 @@ fn triangulation_is_exact_on_exact_views_and_degrades_with_noise() {
     // One view is not enough.
     assert!(triangulate(&[&v1], &[[960.0, 540.0]]).is_none());
 }
+
+#[test]
+fn a_study_folder_with_a_broken_trial_fails_naming_it_and_writes_nothing() {
+    let root = tmp("broken");
+    let study = root.join("study");
+    odah(&[
+        "synth",
+        "--skaters",
+        "1",
+        "--trials",
+        "1",
+        "--bad",
+        "0",
+        "--length",
+        "6",
+        "--out",
+        study.to_str().unwrap(),
+    ]);
+    let trial = std::fs::read_dir(study.join("P1"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "trc") && !p.to_string_lossy().contains("static"))
+        .unwrap();
+    std::fs::write(&trial, "PathFileType\t4\t(X/Y/Z)\tx.trc\nnot a header\n").unwrap();
+    let cfg = root.join("study.toml");
+    std::fs::write(&cfg, "[study]\ndir = \"study\"\n[stage3]\nsetups = []\n").unwrap();
+    let out = root.join("ds");
+    let o = Command::new(BIN)
+        .args(["pipeline", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains(&*trial.file_name().unwrap().to_string_lossy()), "{e}");
+    assert!(!out.exists(), "a failed plan must not start a dataset");
+    let _ = std::fs::remove_dir_all(&root);
+}
