@@ -23,6 +23,7 @@ pub mod gpu;
 pub mod ik;
 pub mod metrics;
 pub mod pipeline;
+pub mod progress;
 pub mod render;
 pub mod report;
 pub mod scale;

@@ -163,7 +163,7 @@ pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
         stature: args.stature,
         ..Default::default()
     };
-    eprintln!("[fit] shape on the standing frame…");
+    crate::progress::line("[fit] shape on the standing frame…");
     let subject = fit::fit_subject(&body, &model, &stand, 0, &opts)?;
     let ctx = if args.cpu { None } else { Some(Context::new(&args.ctx)?) };
     std::fs::create_dir_all(&args.out).map_err(|e| Error::io(&args.out, e))?;
@@ -180,7 +180,7 @@ pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
         let d = tp.distances(&xs);
         let mut t = TrialOutput::new(&stem(m), times, poses, transl, &subject.layout, &d, conv, secs);
         t.motion = relative_to(m, &args.out).display().to_string();
-        eprintln!(
+        crate::progress::line(&format!(
             "[fit {}/{}] {}: {} frames in {:.2} s ({:.0} frames/s), eq. 3 markers {:.1} mm, joints {:.1} mm",
             i + 1,
             args.motions.len(),
@@ -190,7 +190,7 @@ pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
             t.poses.len() as f64 / secs.max(1e-9),
             t.mean_marker_error_m * 1e3,
             t.mean_joint_error_m * 1e3
-        );
+        ));
         t.write_npz(&args.out.join(format!("{}.npz", t.trial)), &subject.betas)?;
         if args.mesh {
             write_mesh(
@@ -201,6 +201,7 @@ pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
             )?;
         }
         trials.push(t);
+        crate::progress::fraction(i + 1, args.motions.len());
     }
     let names: Vec<String> = subject
         .layout

@@ -110,15 +110,30 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
         }
     }
     let mut report = RenderReport::default();
+    let todo = subject
+        .trials
+        .iter()
+        .filter(|t| args.trial.as_ref().is_none_or(|x| x == &t.trial))
+        .count();
+    let mut done = 0;
     for trial in &subject.trials {
         if args.trial.as_ref().is_some_and(|t| t != &trial.trial) {
             continue;
         }
+        crate::progress::line(&format!(
+            "[render {}/{todo}] {} set-up {}",
+            done + 1,
+            trial.trial,
+            args.setup
+        ));
         let tg = TrialGeometry::new(model, trial, res, shaped, &pts[..nm], &args.config)?;
         let r = rink::track(tg.x_range[0], tg.x_range[1], tg.lane);
         let scene = SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces)?;
         let suit = outfit(args.seed, &trial.trial);
-        for rig in rigs_along(&args.config, args.setup, tg.x_range, tg.lane)? {
+        let rigs = rigs_along(&args.config, args.setup, tg.x_range, tg.lane)?;
+        let n_rigs = rigs.len();
+        for (ri, rig) in rigs.into_iter().enumerate() {
+            crate::progress::fraction(done * n_rigs + ri, todo * n_rigs);
             if args.rig.is_some_and(|k| k != rig.index) {
                 continue;
             }
@@ -284,6 +299,7 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
             let list: Vec<(&str, &Array)> = arrays.iter().map(|(n, a)| (*n, a)).collect();
             write_npz(&dir.join("visibility.npz"), &list)?;
         }
+        done += 1;
     }
     if ctx.validation_errors() > 0 {
         return Err(Error::Gpu(format!(

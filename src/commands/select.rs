@@ -196,7 +196,7 @@ pub fn run(
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| format!("trial{i}"));
-        eprintln!("[{}/{}] {}", i + 1, trials.len(), trc.display());
+        crate::progress::line(&format!("[{}/{}] {}", i + 1, trials.len(), trc.display()));
         let opts = IkOptions {
             model: Some(model.to_path_buf()),
             marker_file: Some(trc.clone()),
@@ -206,6 +206,7 @@ pub fn run(
             ..Default::default()
         };
         let report = run_ik(setup, &opts)?;
+        crate::progress::fraction(i, trials.len());
         rows.push(TrialRow {
             trial: crate::formats::relative_to(trc, out),
             frames: report.frames,

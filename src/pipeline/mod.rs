@@ -119,7 +119,8 @@ pub fn run(cfg: &PipelineConfig, config_bytes: &[u8], opts: &RunOptions) -> Resu
     let total: f64 = selected.iter().map(|&j| plan.jobs[j].cost).sum();
     let bar = indicatif::ProgressBar::new((total * 10.0).ceil() as u64);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {percent:>3}% ETA {eta:>5} {msg}").expect("valid template"),
+        indicatif::ProgressStyle::with_template("{bar:40} {percent:>3}% ETA {eta:>5} {wide_msg}")
+            .expect("valid template"),
     );
     let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let mut done_cost = 0.0;
@@ -137,7 +138,16 @@ pub fn run(cfg: &PipelineConfig, config_bytes: &[u8], opts: &RunOptions) -> Resu
             manifest::remove_owned(out, owned)?;
         }
         let _ = std::fs::remove_file(out.join(STATE).join("jobs").join(format!("{}.json", job.id)));
-        let log = match plan::execute(&plan, job, cfg, out, &opts.ctx) {
+        // The job's own progress moves the bar within its share and shows
+        // its latest line (on a terminal; elsewhere the lines go to stderr).
+        let (b2, start, share, id) = (bar.clone(), done_cost, job.cost, job.id.clone());
+        let sink = move |e: crate::progress::Event| match e {
+            crate::progress::Event::Fraction(f) => b2.set_position(((start + share * f) * 10.0) as u64),
+            crate::progress::Event::Line(l) if tty => b2.set_message(format!("{id}: {l}")),
+            crate::progress::Event::Line(l) => eprintln!("  {l}"),
+        };
+        let result = crate::progress::with_sink(sink, || plan::execute(&plan, job, cfg, out, &opts.ctx));
+        let log = match result {
             Ok(l) => l,
             Err(e) => {
                 // A failed job leaves nothing half-written behind.

@@ -115,6 +115,12 @@ pub fn cameras_in(setup: u8) -> usize {
     }
 }
 
+/// Images per fitted trial frame of each set-up with the method's rigs,
+/// measured over the labels of the method's whole study (41,852 fitted
+/// frames: 73,712 / 107,026 / 56,752 / 38,644 images for set-ups 1–4): a
+/// frame is in a rig's visible span only while the whole skater is in view.
+const IMAGES_PER_TRIAL_FRAME: [f64; 4] = [1.76, 2.56, 1.36, 0.92];
+
 /// Measured on the 2-core machine with lavapipe: 1920×1080 frames rendered
 /// and written (`odah render`, 1,166 images in 94 s).
 const IMAGES_PER_SECOND_1080P: f64 = 12.4;
@@ -307,19 +313,22 @@ impl Plan {
         let mut leaves = Vec::new();
         for (k, s) in subjects.iter().enumerate() {
             let id = &s.id;
-            // A trial's frames are seen by about one rig each (rigs overlap
-            // by the skater's length); a frames limit applies per trial.
-            let trials = match &cfg.study.synthetic {
-                Some(c) => c.trials.div_ceil(c.skaters.max(1)),
-                None => s.trials.len(),
-            }
-            .max(1) as f64;
+            // Trials per subject, and the share stage 1 keeps (the synthetic
+            // study's bad trials are rejected; a real study's unknown: all).
+            let (trials, kept) = match &cfg.study.synthetic {
+                Some(c) => (
+                    c.trials.div_ceil(c.skaters.max(1)),
+                    1.0 - c.bad_trials as f64 / c.trials.max(1) as f64,
+                ),
+                None => (s.trials.len(), 1.0),
+            };
+            let trials = trials.max(1) as f64;
             let per_trial = match cfg.stage3.frames {
                 Some([a, b]) => (s.frames as f64 / trials).min((b - a) as f64),
                 None => s.frames as f64 / trials,
             };
             for &st in &cfg.stage3.setups {
-                let images = per_trial * trials * cameras_in(st) as f64 * 1.15;
+                let images = per_trial * trials * kept * IMAGES_PER_TRIAL_FRAME[st as usize - 1];
                 let j = push(
                     &mut jobs,
                     format!("render-{id}-setup{st}"),

@@ -483,7 +483,8 @@ fn write_into(cfg: &StudyConfig, dir: &Path) -> Result<Study> {
             start_x: 0.0,
         };
         let name = format!("{id}_{}_{}", speed.name(), arms[t].name());
-        eprintln!(
+        crate::progress::fraction(t, cfg.trials);
+        crate::progress::line(&format!(
             "[{}/{}] {sid} {name}: {:.1} s at {:.1} m/s, {:.2} strokes/s{}",
             t + 1,
             cfg.trials,
@@ -491,7 +492,7 @@ fn write_into(cfg: &StudyConfig, dir: &Path) -> Result<Study> {
             technique.speed,
             technique.stroke_rate,
             if bad[t] { " (made bad on purpose)" } else { "" }
-        );
+        ));
         let motion = generate(truth, &skate, &spec).map_err(|e| Error::Invalid(format!("{sid} {name}: {e}")))?;
         let exact = exact_markers(truth, &motion.q)?;
         let defect = bad[t].then(|| {
