@@ -487,3 +487,103 @@ fn a_study_folder_with_a_broken_trial_fails_naming_it_and_writes_nothing() {
     assert!(!out.exists(), "a failed plan must not start a dataset");
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn dropped_detections_lose_the_points_two_views_no_longer_see() {
+    use odah::baseline::{triangulate_trial, Detections, RigLabels, View};
+    let cam = |eye: [f64; 3]| {
+        odah::render::Camera::look_at(
+            glam::DVec3::from(eye),
+            glam::DVec3::new(0.0, 0.8, 0.0),
+            glam::DVec3::Y,
+            35.0,
+            36.0,
+            1920,
+            1080,
+        )
+    };
+    let cams = [cam([0.0, 1.0, 5.0]), cam([5.0, 1.0, 0.0])];
+    let (nf, nm) = (40, 30);
+    let truth: Vec<Vec<glam::DVec3>> = (0..nf)
+        .map(|f| {
+            (0..nm)
+                .map(|m| glam::DVec3::new(0.01 * f as f64, 0.1 + 0.05 * m as f64, 0.02 * (m % 5) as f64))
+                .collect()
+        })
+        .collect();
+    let rig = RigLabels {
+        views: cams.iter().map(View::from_camera).collect(),
+        frames: (0..nf).collect(),
+        times: (0..nf).map(|f| f as f64 / 240.0).collect(),
+        fps: 240.0,
+        markers: (0..nm).map(|m| format!("M{m}")).collect(),
+        points: cams
+            .iter()
+            .map(|c| {
+                truth
+                    .iter()
+                    .map(|fr| {
+                        fr.iter()
+                            .map(|&p| c.project(p).map(|(u, v, _)| [u, v]).unwrap())
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect(),
+    };
+    let run = |drop: f64, noise_px: f64| {
+        triangulate_trial(
+            &[rig.clone()],
+            &Detections {
+                noise_px,
+                drop,
+                seed: 7,
+            },
+            &[1],
+            "t.trc",
+        )
+        .unwrap()
+    };
+    // Nothing dropped, no noise: every marker, exact (mm).
+    let exact = run(0.0, 0.0);
+    assert_eq!(exact.num_frames(), nf);
+    for f in 0..nf {
+        for m in 0..nm {
+            let p = exact.position(f, m);
+            let t = truth[f][m] * 1e3;
+            assert!(
+                (glam::DVec3::from(p) - t).length() < 1e-6,
+                "frame {f} marker {m}: {p:?} vs {t}"
+            );
+        }
+    }
+    // Half the detections dropped: a point needs both views, so about a
+    // quarter survive, and those still triangulate exactly.
+    let half = run(0.5, 0.0);
+    let mut kept = 0;
+    for f in 0..nf {
+        for m in 0..nm {
+            let p = half.position(f, m);
+            if p[0].is_finite() {
+                kept += 1;
+                assert!((glam::DVec3::from(p) - truth[f][m] * 1e3).length() < 1e-6);
+            }
+        }
+    }
+    let share = kept as f64 / (nf * nm) as f64;
+    assert!(
+        (0.2..0.3).contains(&share),
+        "{share} of the points survived a 50 % drop"
+    );
+    // The same seed repeats; noise moves points by millimetres, not more.
+    let (n1, n2) = (run(0.0, 1.0), run(0.0, 1.0));
+    assert_eq!(n1, n2);
+    let err: f64 = (0..nm)
+        .map(|m| (glam::DVec3::from(n1.position(3, m)) - truth[3][m] * 1e3).length())
+        .sum::<f64>()
+        / nm as f64;
+    assert!(
+        err > 0.1 && err < 10.0,
+        "1 px noise moved points by {err} mm on average"
+    );
+}

@@ -468,18 +468,28 @@ impl Plan {
         let _ = writeln!(
             s,
             "estimates assume this project's 2-core lavapipe machine ({IMAGES_PER_SECOND_1080P} images/s at 1920×1080, \
-             scaled by pixel count); a GPU host renders faster. Disk for the images: about {} as PNG, {} as MP4.",
+             scaled by pixel count); a GPU host renders faster. Disk for the images: about {} as PNG, {} as MP4; \
+             labels and stage outputs about {}.",
             bytes(images * px * PNG_BYTES_PER_PIXEL),
-            bytes(images * px * MP4_BYTES_PER_PIXEL)
+            bytes(images * px * MP4_BYTES_PER_PIXEL),
+            bytes(
+                self.subjects.iter().map(|s| s.frames as f64).sum::<f64>()
+                    * cfg.label_setups().len().max(1) as f64
+                    * LABEL_BYTES_PER_FRAME_AND_SETUP
+            )
         );
         s
     }
 }
 
-/// Bytes per image pixel, measured on `odah demo`'s output: rink frames as
-/// 8-bit RGBA PNG, and H.264 at ffmpeg's defaults for the capture rate.
-const PNG_BYTES_PER_PIXEL: f64 = 0.35;
-const MP4_BYTES_PER_PIXEL: f64 = 1.9e-3;
+/// Bytes per image pixel, measured at 1920×1080 on the default rink and
+/// skater: 284 PNG frames of set-up 1 (8-bit RGBA, 0.038 B/px) and the 12
+/// H.264 videos of a 2-trial render (1,528 frames, 7.7e-4 B/px).
+const PNG_BYTES_PER_PIXEL: f64 = 0.038;
+const MP4_BYTES_PER_PIXEL: f64 = 7.7e-4;
+/// The method's whole study without videos came to 1,765 MB for 41,852
+/// fitted frames labelled for 4 set-ups.
+const LABEL_BYTES_PER_FRAME_AND_SETUP: f64 = 10.5e3;
 
 fn bytes(b: f64) -> String {
     if b >= 1e9 {
