@@ -533,7 +533,7 @@ fn dropped_detections_lose_the_points_two_views_no_longer_see() {
     };
     let run = |drop: f64, noise_px: f64| {
         triangulate_trial(
-            &[rig.clone()],
+            std::slice::from_ref(&rig),
             &Detections {
                 noise_px,
                 drop,
@@ -547,10 +547,10 @@ fn dropped_detections_lose_the_points_two_views_no_longer_see() {
     // Nothing dropped, no noise: every marker, exact (mm).
     let exact = run(0.0, 0.0);
     assert_eq!(exact.num_frames(), nf);
-    for f in 0..nf {
-        for m in 0..nm {
+    for (f, frame) in truth.iter().enumerate() {
+        for (m, &x) in frame.iter().enumerate() {
             let p = exact.position(f, m);
-            let t = truth[f][m] * 1e3;
+            let t = x * 1e3;
             assert!(
                 (glam::DVec3::from(p) - t).length() < 1e-6,
                 "frame {f} marker {m}: {p:?} vs {t}"
@@ -561,12 +561,12 @@ fn dropped_detections_lose_the_points_two_views_no_longer_see() {
     // quarter survive, and those still triangulate exactly.
     let half = run(0.5, 0.0);
     let mut kept = 0;
-    for f in 0..nf {
-        for m in 0..nm {
+    for (f, frame) in truth.iter().enumerate() {
+        for (m, &x) in frame.iter().enumerate() {
             let p = half.position(f, m);
             if p[0].is_finite() {
                 kept += 1;
-                assert!((glam::DVec3::from(p) - truth[f][m] * 1e3).length() < 1e-6);
+                assert!((glam::DVec3::from(p) - x * 1e3).length() < 1e-6);
             }
         }
     }
