@@ -39,13 +39,30 @@ pub struct StudySource {
 }
 
 /// Stage 1 settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Stage1 {
     /// Cleaning thresholds (JSON, as `odah clean --config`).
     pub clean: Option<PathBuf>,
     /// Selection limits (JSON, as `odah select --limits`).
     pub limits: Option<PathBuf>,
+    /// The method's systematic-error correction: move model markers that sit
+    /// at a constant offset across all of a subject's cleaned trials before
+    /// the final IK.
+    pub systematic: bool,
+    /// Its thresholds (JSON, the fields of `SystematicConfig`).
+    pub systematic_config: Option<PathBuf>,
+}
+
+impl Default for Stage1 {
+    fn default() -> Self {
+        Stage1 {
+            clean: None,
+            limits: None,
+            systematic: true,
+            systematic_config: None,
+        }
+    }
 }
 
 /// Stage 2 settings.
@@ -156,6 +173,7 @@ impl PipelineConfig {
         fix(&mut c.study.dir);
         fix(&mut c.stage1.clean);
         fix(&mut c.stage1.limits);
+        fix(&mut c.stage1.systematic_config);
         if c.stage2.body != "default" && Path::new(&c.stage2.body).is_relative() {
             c.stage2.body = base.join(&c.stage2.body).display().to_string();
         }

@@ -275,9 +275,9 @@ impl Plan {
                 &mut jobs,
                 format!("clean-{id}"),
                 Task::Clean(k),
-                pre.clone(),
+                vec![sc],
                 vec![&format!("stage1/{id}/clean")],
-                0.5 + f * 2e-4,
+                0.5 + f * if cfg.stage1.systematic { 2e-3 } else { 2e-4 },
             );
             let se = push(
                 &mut jobs,
@@ -511,6 +511,16 @@ pub fn hms(s: f64) -> String {
     }
 }
 
+/// The subject's model for IK and the fit: stage 1's systematically
+/// corrected one when the correction is on, else the scaled one.
+pub fn subject_model(cfg: &PipelineConfig, out: &Path, id: &str) -> PathBuf {
+    if cfg.stage1.systematic {
+        out.join(format!("stage1/{id}/clean/{id}_corrected.osim"))
+    } else {
+        out.join(format!("stage1/{id}/model/{id}_scaled.osim"))
+    }
+}
+
 /// The kept trials of a subject's selection (the IK motions, in order).
 pub fn kept_motions(ik_dir: &Path) -> Result<Vec<PathBuf>> {
     let p = ik_dir.join("selection.json");
@@ -583,6 +593,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
             } else {
                 s.trials.clone()
             };
+            let mut cleaned = Vec::with_capacity(trials.len());
             for t in &trials {
                 let name = t.file_name().unwrap_or_default();
                 let dst = d.join(name);
@@ -590,8 +601,47 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                 r.input = crate::formats::relative_to(t, &d);
                 r.output = PathBuf::from(name);
                 crate::clean::cli::write_json(&r, &dst.with_extension("json"))?;
+                cleaned.push(dst);
             }
-            Ok(format!("{} trials", trials.len()))
+            if !cfg.stage1.systematic {
+                return Ok(format!("{} trials", trials.len()));
+            }
+            let sys = match &cfg.stage1.systematic_config {
+                Some(p) => {
+                    let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
+                    serde_json::from_str(&text).map_err(|e| Error::format(p, e.to_string()))?
+                }
+                None => crate::clean::systematic::SystematicConfig::default(),
+            };
+            let model = crate::formats::osim::read_osim(&dir(&format!("stage1/{}/model/{}_scaled.osim", s.id, s.id)))?;
+            let tasks = crate::ik::setup::IkSetup::read(&plan.path(out, &plan.ik_setup))?.tasks;
+            let trcs = cleaned
+                .iter()
+                .map(|p| crate::formats::trc::read_trc(p))
+                .collect::<Result<Vec<_>>>()?;
+            let (corrected, report) = crate::clean::systematic::correct_subject(
+                &model,
+                &trcs,
+                &tasks,
+                &sys,
+                &crate::solve::LmSettings::default(),
+            )?;
+            crate::formats::osim::write_osim(&corrected, &d.join(format!("{}_corrected.osim", s.id)))?;
+            crate::clean::cli::write_json(&report, &d.join("systematic.json"))?;
+            Ok(format!(
+                "{} trials; systematic correction moved {}",
+                trials.len(),
+                if report.moved.is_empty() {
+                    "no marker".to_string()
+                } else {
+                    report
+                        .moved
+                        .iter()
+                        .map(|m| format!("{} {:.1} mm", m.name, m.distance * 1e3))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                }
+            ))
         }
         Task::Select(k) => {
             let s = subject(*k);
@@ -607,7 +657,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                 None => Default::default(),
             };
             let sel = crate::commands::select::run(
-                &dir(&format!("stage1/{}/model/{}_scaled.osim", s.id, s.id)),
+                &subject_model(cfg, out, &s.id),
                 Some(&plan.path(out, &plan.ik_setup)),
                 &trcs,
                 &dir(&format!("stage1/{}/ik", s.id)),
@@ -627,7 +677,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                 return Ok("no kept trials".into());
             }
             let r = crate::commands::fit::run(&crate::commands::fit::FitArgs {
-                model: dir(&format!("stage1/{}/model/{}_scaled.osim", s.id, s.id)),
+                model: subject_model(cfg, out, &s.id),
                 motions,
                 static_trc: Some(plan.path(out, &s.static_trc)),
                 body: cfg.stage2.body.clone(),
@@ -706,7 +756,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
         Task::Baseline(k, st) => {
             let s = subject(*k);
             let trials = fitted_trials(&dir(&format!("stage2/{}", s.id)))?;
-            let model = dir(&format!("stage1/{}/model/{}_scaled.osim", s.id, s.id));
+            let model = subject_model(cfg, out, &s.id);
             let labels = dir(&format!("stage3/{}/labels", s.id));
             let mut n = 0;
             for &noise in &cfg.baseline.noise_px {
