@@ -250,7 +250,8 @@ impl Plan {
                 Task::Synth,
                 vec![],
                 vec!["input"],
-                0.3 * s.trials as f64,
+                // Measured: the method's 52 trials of 40 m in 63 s.
+                1.2 * s.trials as f64 * s.length / 40.0,
             )
         });
         let pre: Vec<usize> = synth.into_iter().collect();
@@ -277,7 +278,7 @@ impl Plan {
                 Task::Clean(k),
                 vec![sc],
                 vec![&format!("stage1/{id}/clean")],
-                0.5 + f * if cfg.stage1.systematic { 2e-3 } else { 2e-4 },
+                0.5 + f * if cfg.stage1.systematic { 7e-4 } else { 2e-4 },
             );
             let se = push(
                 &mut jobs,
@@ -285,7 +286,7 @@ impl Plan {
                 Task::Select(k),
                 vec![sc, cl],
                 vec![&format!("stage1/{id}/ik")],
-                0.5 + f * 4e-4,
+                0.5 + f * 5e-4,
             );
             let fi = push(
                 &mut jobs,
