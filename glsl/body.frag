@@ -1,16 +1,16 @@
 #version 450
+#extension GL_GOOGLE_include_directive : require
 // Lambert shading with an ambient term; colour by body part: the suit in one
 // of the outfit colours, skin for head and hands, black boots, steel blades;
-// parts from 7 are the rink's.
+// parts from 7 are the rink's. The body shadows itself through the shadow
+// map (an arm over the trunk); the ice gets the skater's shadow from
+// shadow_receiver.frag, because the rink is drawn once per camera.
 layout(location = 0) in vec3 v_normal;
 layout(location = 1) flat in uint v_part;
+layout(location = 2) in vec3 v_rel;
 
-layout(push_constant) uniform Push {
-    mat4 view_proj;
-    vec4 origin;
-    vec4 light_dir;
-    uint outfit;
-} pc;
+#define SHADOW_LOOKUP
+#include "body_common.glsl"
 
 layout(location = 0) out vec4 out_color;
 
@@ -31,6 +31,14 @@ void main() {
     if (v_part == 5u || v_part == 6u) base = BOOT;
     if (v_part >= 7u) base = SCENE[min(v_part - 7u, 5u)];
     vec3 n = normalize(v_normal);
-    float lambert = max(dot(n, normalize(pc.light_dir.xyz)), 0.0);
+    vec3 l = normalize(pc.light_dir.xyz);
+    float lambert = max(dot(n, l), 0.0);
+    // Surfaces turned from the light are dark already. The lookup point is
+    // pushed 12 mm off the surface along its normal (ten shadow texels, more
+    // than the mesh's facets stand off their smooth normals) and biased as
+    // the light grazes it, against self-shadowing acne at the terminator.
+    if (v_part < 7u && lambert > 0.0) {
+        lambert *= lit(v_rel + 0.012 * n, 0.001 + 0.003 * (1.0 - lambert));
+    }
     out_color = vec4(base * (0.25 + 0.75 * lambert), 1.0);
 }

@@ -1,4 +1,5 @@
 #version 450
+#extension GL_GOOGLE_include_directive : require
 // Part segmentation: each body part (PART_NAMES: head, torso, arms, hands,
 // legs, feet, skates) as a flat grey level 30·(part + 1) in the sRGB image,
 // the rink (parts from 7) as 0 like the background, so that the rink still
@@ -8,13 +9,9 @@
 // would mix parts).
 layout(location = 0) in vec3 v_normal;
 layout(location = 1) flat in uint v_part;
+layout(location = 2) in vec3 v_rel;  // body.vert's output, unused here
 
-layout(push_constant) uniform Push {
-    mat4 view_proj;
-    vec4 origin;
-    vec4 light_dir;
-    uint outfit;
-} pc;
+#include "body_common.glsl"
 
 layout(location = 0) out vec4 out_color;
 

@@ -172,7 +172,9 @@ fn projected_labels_land_on_the_rendered_pixels() {
     // which the centroid weights (from the green channel, linearised; the
     // squares' green is near zero, the background's high).
     let r = BodyRenderer::new(&ctx, w, h, 4).unwrap();
-    let img = r.render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0).unwrap();
+    let img = r
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0, None)
+        .unwrap();
     let lin = |c: u8| {
         let c = c as f64 / 255.0;
         if c <= 0.04045 {
@@ -207,5 +209,105 @@ fn projected_labels_land_on_the_rendered_pixels() {
         worst < 0.25,
         "rendered marker centroids {worst} px from their labels (issue: < 0.5 px)"
     );
+    assert_eq!(ctx.validation_errors(), 0);
+}
+
+/// The skater's shadow from the shadow map: the ice where the light ray
+/// through the trunk meets it is darkened to the ambient share (body.frag's
+/// 0.25 of 0.25 + 0.75·l_y), ice away from the shadow keeps its colour to the
+/// byte, and the same frame renders to the same bytes.
+#[test]
+fn shadow_map_darkens_the_ice_behind_the_body_along_the_light() {
+    use odah::render::{rink, SceneMesh, ShadowBox};
+    let ctx = common::gpu();
+    let m = odah::body::default_body(&DefaultBodyOptions {
+        target_vertices: 4000,
+        ..Default::default()
+    });
+    let at = DVec3::new(20.0, 0.0, 2.0);
+    let params = PoseParams {
+        betas: vec![],
+        poses: vec![vec![[0.0; 3]; m.num_joints]],
+        transl: vec![at.to_array()],
+    };
+    // Stand the body on the ice: the f64 reference tells where its feet are.
+    let (v, _) = lbs::pose_batch(&m, &params, true);
+    let low = v.chunks_exact(3).map(|p| p[1]).fold(f64::INFINITY, f64::min);
+    let params = PoseParams {
+        transl: vec![[at.x, at.y - low + 0.002, at.z]],
+        ..params
+    };
+    let (v, _) = lbs::pose_batch(&m, &params, true);
+    let verts: Vec<DVec3> = v.chunks_exact(3).map(|p| DVec3::new(p[0], p[1], p[2])).collect();
+    let torso: Vec<DVec3> = verts
+        .iter()
+        .zip(m.part_labels.as_deref().unwrap())
+        .filter(|(_, &p)| p == 1)
+        .map(|(v, _)| *v)
+        .collect();
+    let chest = torso.iter().copied().sum::<DVec3>() / torso.len() as f64;
+    let light = DVec3::new(0.3, 0.9, 0.4).normalize();
+    let on_ice = |p: DVec3| p - light * (p.y / light.y);
+    let shadowed = on_ice(chest);
+    let away = on_ice(chest) + DVec3::new(0.0, 0.0, 2.5);
+    // Looking down at the shadow from the side the light goes to.
+    let (w, h) = (640, 480);
+    let cam = Camera::look_at(
+        shadowed + DVec3::new(-1.5, 3.5, -4.0),
+        shadowed,
+        DVec3::Y,
+        24.0,
+        36.0,
+        w,
+        h,
+    );
+    let r = rink::track(10.0, 30.0, 2.0);
+    let scene = SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces).unwrap();
+    let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
+    let subject = skinner.subject(&ctx, &params.betas).unwrap();
+    let posed = skinner.pose(&ctx, &subject, &params, true).unwrap();
+    let mesh = BodyMesh::new(&ctx, &m.faces, m.part_labels.as_deref(), m.num_verts).unwrap();
+    let renderer = BodyRenderer::new(&ctx, w, h, 4).unwrap();
+    let boxed = ShadowBox::around(&verts);
+    let lit = renderer
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0, None)
+        .unwrap();
+    let dark = renderer
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0, boxed)
+        .unwrap();
+    let again = renderer
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0, boxed)
+        .unwrap();
+    assert!(dark == again, "a shadowed frame differs between two renders");
+    let lin = |c: u8| {
+        let c = c as f64 / 255.0;
+        if c <= 0.04045 {
+            c / 12.92
+        } else {
+            ((c + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    // Mean linear red over 5×5 pixels around a projected point.
+    let patch = |img: &[u8], p: DVec3| {
+        let (u, v, _) = cam.project(p).unwrap();
+        assert!(
+            u > 3.0 && v > 3.0 && u < w as f64 - 3.0 && v < h as f64 - 3.0,
+            "{p} off screen"
+        );
+        let mut s = 0.0;
+        for y in v as i64 - 2..=v as i64 + 2 {
+            for x in u as i64 - 2..=u as i64 + 2 {
+                s += lin(img[((y * w as i64 + x) * 4) as usize]);
+            }
+        }
+        s / 25.0
+    };
+    let ratio = patch(&dark, shadowed) / patch(&lit, shadowed);
+    let expect = 0.25 / (0.25 + 0.75 * light.y);
+    assert!(
+        (ratio - expect).abs() < 0.05,
+        "shadowed ice at {ratio:.3} of its lit value; the ambient share is {expect:.3}"
+    );
+    assert_eq!(patch(&dark, away), patch(&lit, away), "ice outside the shadow changed");
     assert_eq!(ctx.validation_errors(), 0);
 }

@@ -9,7 +9,7 @@ use crate::fit::{self, FitSettings, ShapeOptions, SkeletonFrames, TrialProblem};
 use crate::gpu::lbs::{SkinOptions, Skinner};
 use crate::gpu::{Context, ContextOptions};
 use crate::render::setups::{rig, SetupConfig};
-use crate::render::{rink, BodyMesh, BodyRenderer, SceneMesh};
+use crate::render::{rink, BodyMesh, BodyRenderer, SceneMesh, ShadowBox};
 use crate::Result;
 use std::time::Instant;
 
@@ -109,7 +109,14 @@ pub fn run(
     let renderer = BodyRenderer::new(&ctx, width, height, msaa)?;
     // Warm-up.
     let posed = skinner.pose(&ctx, &subj, &params, false)?;
-    renderer.render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0)?;
+    // The skater's shadow box per frame, as `odah render` gives it.
+    let boxes: Vec<Option<ShadowBox>> = (0..frames)
+        .map(|f| {
+            let all: Vec<glam::DVec3> = sk.markers[f].iter().chain(&sk.centres[f]).copied().collect();
+            ShadowBox::around(&crate::render::setups::bounds_corners(&all, cfg.margin_m))
+        })
+        .collect();
+    renderer.render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0, boxes[0])?;
     let t = Instant::now();
     let posed = skinner.pose(&ctx, &subj, &params, false)?;
     let skin_ms = t.elapsed().as_secs_f64() * 1e3 / frames as f64;
@@ -118,15 +125,15 @@ pub fn run(
     let mut readback = Vec::new();
     let mut over_bg = Vec::new();
     let mut encode = Vec::new();
-    for f in 0..frames {
+    for (f, &shadow) in boxes.iter().enumerate() {
         let t = Instant::now();
-        renderer.raster_only(&ctx, Some(&scene), &mesh, &posed, f, &cam, 0)?;
+        renderer.raster_only(&ctx, Some(&scene), &mesh, &posed, f, &cam, 0, shadow)?;
         raster.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
-        renderer.render_in(&ctx, Some(&scene), &mesh, &posed, f, &cam, 0)?;
+        renderer.render_in(&ctx, Some(&scene), &mesh, &posed, f, &cam, 0, shadow)?;
         readback.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
-        let (rgba, _) = renderer.render_on(&ctx, &bg, &mesh, &posed, f, &cam, 0, false)?;
+        let (rgba, _) = renderer.render_on(&ctx, &bg, &mesh, &posed, f, &cam, 0, shadow, false)?;
         over_bg.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
         let rgb: Vec<u8> = rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();

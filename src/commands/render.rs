@@ -10,7 +10,7 @@ use crate::body::PoseParams;
 use crate::gpu::lbs::{SkinOptions, Skinner};
 use crate::gpu::{Context, ContextOptions};
 use crate::render::setups::{rigs_along, visible_span, SetupConfig};
-use crate::render::{rink, BodyMesh, BodyRenderer, SceneMesh};
+use crate::render::{rink, BodyMesh, BodyRenderer, SceneMesh, ShadowBox};
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 
@@ -244,6 +244,7 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                             f - c0,
                             &nc.camera,
                             suit,
+                            ShadowBox::around(&tg.corners[f]),
                             true,
                         )?;
                         let t2 = std::time::Instant::now();

@@ -9,8 +9,8 @@ use crate::{Error, Result};
 use ash::vk;
 use gpu_allocator::MemoryLocation;
 
-/// Push constants shared by both body shaders (std430 layout: 112 bytes, the
-/// struct rounded up to its 16-byte alignment).
+/// Push constants shared by every body and rink shader (glsl/body_common.glsl;
+/// std430 layout: 128 bytes, the most Vulkan guarantees).
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct BodyPush {
@@ -20,6 +20,9 @@ pub struct BodyPush {
     pub origin: [f32; 4],
     /// xyz: direction towards the light.
     pub light_dir: [f32; 4],
+    /// xyz: the shadow box's centre relative to `origin`; w: its half size
+    /// (m), 0 for no shadow map.
+    pub shadow: [f32; 4],
     /// Suit colour index.
     pub outfit: u32,
     /// Up to the struct's alignment.
@@ -35,11 +38,49 @@ impl BodyPush {
             view_proj: camera.view_proj_relative(NEAR),
             origin: [o.x as f32, o.y as f32, o.z as f32, 0.0],
             light_dir: [0.3, 0.9, 0.4, 0.0],
+            shadow: [0.0; 4],
             outfit,
             _pad: [0; 3],
         }
     }
+
+    /// With the skater's shadow map over `shadow`.
+    fn with_shadow(mut self, shadow: Option<ShadowBox>) -> BodyPush {
+        if let Some(b) = shadow {
+            let c = b.centre - glam::DVec3::new(self.origin[0] as f64, self.origin[1] as f64, self.origin[2] as f64);
+            self.shadow = [c.x as f32, c.y as f32, c.z as f32, b.half_size as f32];
+        }
+        self
+    }
 }
+
+/// Where the skater is in a frame, for the shadow map: an orthographic box
+/// seen from the light, centred on the skater's bounds and just large enough
+/// for them, so its 2048² texels stay about a millimetre.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShadowBox {
+    /// Centre (world, m).
+    pub centre: glam::DVec3,
+    /// Half size (m).
+    pub half_size: f64,
+}
+
+impl ShadowBox {
+    /// The box around a set of points (the skater's bounds corners).
+    pub fn around(points: &[glam::DVec3]) -> Option<ShadowBox> {
+        let (lo, hi) = points.iter().fold(
+            (glam::DVec3::splat(f64::INFINITY), glam::DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        (lo.is_finite() && hi.is_finite()).then(|| ShadowBox {
+            centre: 0.5 * (lo + hi),
+            half_size: 0.5 * (hi - lo).length() + 0.05,
+        })
+    }
+}
+
+/// Texels along each side of the shadow map (glsl/body_common.glsl's SHADOW_TEXELS).
+pub const SHADOW_MAP_SIZE: u32 = 2048;
 
 /// A colour attachment cleared to `clear` (or loaded).
 fn color_attachment(view: vk::ImageView, load: bool, clear: [f32; 4]) -> vk::RenderingAttachmentInfo<'static> {
@@ -175,9 +216,15 @@ impl SceneMesh {
 /// A graphics pipeline and the attachments for one image size.
 pub struct BodyRenderer {
     pipeline: vk::Pipeline,
-    shadow_pipeline: vk::Pipeline,
+    shadow_map_pipeline: vk::Pipeline,
+    receiver_pipeline: vk::Pipeline,
     seg_pipeline: vk::Pipeline,
     layout: vk::PipelineLayout,
+    set_layout: vk::DescriptorSetLayout,
+    pool: vk::DescriptorPool,
+    set: vk::DescriptorSet,
+    sampler: vk::Sampler,
+    shadow_map: Image,
     color_ms: Option<Image>,
     color: Image,
     depth: Image,
@@ -204,6 +251,54 @@ fn samples_flag(n: u32) -> Result<vk::SampleCountFlags> {
         8 => vk::SampleCountFlags::TYPE_8,
         _ => return Err(Error::Invalid(format!("MSAA of {n} samples: expected 1, 2, 4 or 8"))),
     })
+}
+
+/// Begins the depth-only pass into the shadow map (cleared to 1, the far
+/// side of the light's box), moving it from `from` to a depth attachment.
+unsafe fn shadow_pass_begin(ctx: &Context, cb: vk::CommandBuffer, map: &Image, from: vk::ImageLayout) {
+    use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+    // The previous frame's reads finish before this frame's writes.
+    map.transition(
+        ctx,
+        cb,
+        from,
+        L::DEPTH_ATTACHMENT_OPTIMAL,
+        S::FRAGMENT_SHADER,
+        A::empty(),
+        S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
+        A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
+    );
+    let att = vk::RenderingAttachmentInfo::default()
+        .image_view(map.view)
+        .image_layout(L::DEPTH_ATTACHMENT_OPTIMAL)
+        .load_op(vk::AttachmentLoadOp::CLEAR)
+        .store_op(vk::AttachmentStoreOp::STORE)
+        .clear_value(vk::ClearValue {
+            depth_stencil: vk::ClearDepthStencilValue { depth: 1.0, stencil: 0 },
+        });
+    let info = vk::RenderingInfo::default()
+        .render_area(vk::Rect2D {
+            offset: vk::Offset2D { x: 0, y: 0 },
+            extent: map.extent,
+        })
+        .layer_count(1)
+        .depth_attachment(&att);
+    ctx.device.cmd_begin_rendering(cb, &info);
+}
+
+/// After the shadow pass: the map becomes readable by the fragment shaders.
+unsafe fn shadow_pass_end(ctx: &Context, cb: vk::CommandBuffer, map: &Image) {
+    use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+    map.transition(
+        ctx,
+        cb,
+        L::DEPTH_ATTACHMENT_OPTIMAL,
+        L::SHADER_READ_ONLY_OPTIMAL,
+        S::LATE_FRAGMENT_TESTS,
+        A::DEPTH_STENCIL_ATTACHMENT_WRITE,
+        S::FRAGMENT_SHADER,
+        A::SHADER_READ,
+    );
 }
 
 impl BodyRenderer {
@@ -235,124 +330,311 @@ impl BodyRenderer {
         let ranges = [vk::PushConstantRange::default()
             .stage_flags(vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT)
             .size(std::mem::size_of::<BodyPush>() as u32)];
+        // Set 0: the shadow map, read by the fragment shaders.
+        let set_bindings = [
+            vk::DescriptorSetLayoutBinding::default()
+                .binding(0)
+                .descriptor_type(vk::DescriptorType::SAMPLED_IMAGE)
+                .descriptor_count(1)
+                .stage_flags(vk::ShaderStageFlags::FRAGMENT),
+            vk::DescriptorSetLayoutBinding::default()
+                .binding(1)
+                .descriptor_type(vk::DescriptorType::SAMPLER)
+                .descriptor_count(1)
+                .stage_flags(vk::ShaderStageFlags::FRAGMENT),
+        ];
+        let set_layout = unsafe {
+            d.create_descriptor_set_layout(
+                &vk::DescriptorSetLayoutCreateInfo::default().bindings(&set_bindings),
+                None,
+            )
+        }
+        .map_err(|e| Error::Gpu(format!("body descriptor set layout: {e}")))?;
+        let set_layouts = [set_layout];
         let layout = unsafe {
             d.create_pipeline_layout(
-                &vk::PipelineLayoutCreateInfo::default().push_constant_ranges(&ranges),
+                &vk::PipelineLayoutCreateInfo::default()
+                    .set_layouts(&set_layouts)
+                    .push_constant_ranges(&ranges),
                 None,
             )
         }
         .map_err(|e| Error::Gpu(format!("body pipeline layout: {e}")))?;
-        let make = |vs_name: &str, fs_name: &str, cull: vk::CullModeFlags| -> Result<vk::Pipeline> {
-            let vs = module(vs_name)?;
-            let fs = module(fs_name)?;
-            let stages = [
-                vk::PipelineShaderStageCreateInfo::default()
+        /// What differs between the pass's pipelines.
+        #[derive(Clone, Copy, PartialEq)]
+        enum Kind {
+            /// The body or rink into the camera's image.
+            Main,
+            /// Depth only, from the light, into the shadow map.
+            ShadowMap,
+            /// The ice under the skater, blended darker where shadowed.
+            Receiver,
+        }
+        let make =
+            |vs_name: &str, fs_name: Option<&str>, cull: vk::CullModeFlags, kind: Kind| -> Result<vk::Pipeline> {
+                let vs = module(vs_name)?;
+                let fs = fs_name.map(module).transpose()?;
+                let mut stages = vec![vk::PipelineShaderStageCreateInfo::default()
                     .stage(vk::ShaderStageFlags::VERTEX)
                     .module(vs)
-                    .name(c"main"),
-                vk::PipelineShaderStageCreateInfo::default()
-                    .stage(vk::ShaderStageFlags::FRAGMENT)
-                    .module(fs)
-                    .name(c"main"),
-            ];
-            let bindings = [
-                vk::VertexInputBindingDescription {
-                    binding: 0,
-                    stride: 12,
-                    input_rate: vk::VertexInputRate::VERTEX,
-                },
-                vk::VertexInputBindingDescription {
-                    binding: 1,
-                    stride: 12,
-                    input_rate: vk::VertexInputRate::VERTEX,
-                },
-                vk::VertexInputBindingDescription {
-                    binding: 2,
-                    stride: 4,
-                    input_rate: vk::VertexInputRate::VERTEX,
-                },
-            ];
-            let attrs = [
-                vk::VertexInputAttributeDescription {
-                    location: 0,
-                    binding: 0,
-                    format: vk::Format::R32G32B32_SFLOAT,
-                    offset: 0,
-                },
-                vk::VertexInputAttributeDescription {
-                    location: 1,
-                    binding: 1,
-                    format: vk::Format::R32G32B32_SFLOAT,
-                    offset: 0,
-                },
-                vk::VertexInputAttributeDescription {
-                    location: 2,
-                    binding: 2,
-                    format: vk::Format::R32_UINT,
-                    offset: 0,
-                },
-            ];
-            let vi = vk::PipelineVertexInputStateCreateInfo::default()
-                .vertex_binding_descriptions(&bindings)
-                .vertex_attribute_descriptions(&attrs);
-            let ia = vk::PipelineInputAssemblyStateCreateInfo::default().topology(vk::PrimitiveTopology::TRIANGLE_LIST);
-            let viewport = [vk::Viewport {
-                x: 0.0,
-                y: 0.0,
-                width: width as f32,
-                height: height as f32,
-                min_depth: 0.0,
-                max_depth: 1.0,
-            }];
-            let scissor = [vk::Rect2D {
-                offset: vk::Offset2D { x: 0, y: 0 },
-                extent,
-            }];
-            let vp = vk::PipelineViewportStateCreateInfo::default()
-                .viewports(&viewport)
-                .scissors(&scissor);
-            // Meshes are counter-clockwise seen from outside in a Y-up world; the
-            // camera's y-down image mirrors that, so front faces are clockwise here.
-            let rs = vk::PipelineRasterizationStateCreateInfo::default()
-                .polygon_mode(vk::PolygonMode::FILL)
-                .cull_mode(cull)
-                .front_face(vk::FrontFace::CLOCKWISE)
-                .line_width(1.0);
-            let ms = vk::PipelineMultisampleStateCreateInfo::default().rasterization_samples(samples);
-            let ds = vk::PipelineDepthStencilStateCreateInfo::default()
-                .depth_test_enable(true)
-                .depth_write_enable(true)
-                .depth_compare_op(vk::CompareOp::GREATER);
-            let blend =
-                [vk::PipelineColorBlendAttachmentState::default().color_write_mask(vk::ColorComponentFlags::RGBA)];
-            let cb = vk::PipelineColorBlendStateCreateInfo::default().attachments(&blend);
-            let formats = [COLOR_FORMAT];
-            let mut rendering = vk::PipelineRenderingCreateInfo::default()
-                .color_attachment_formats(&formats)
-                .depth_attachment_format(DEPTH_FORMAT);
-            let info = [vk::GraphicsPipelineCreateInfo::default()
-                .stages(&stages)
-                .vertex_input_state(&vi)
-                .input_assembly_state(&ia)
-                .viewport_state(&vp)
-                .rasterization_state(&rs)
-                .multisample_state(&ms)
-                .depth_stencil_state(&ds)
-                .color_blend_state(&cb)
-                .layout(layout)
-                .push_next(&mut rendering)];
-            let pipeline = unsafe { d.create_graphics_pipelines(vk::PipelineCache::null(), &info, None) }
-                .map_err(|(_, e)| Error::Gpu(format!("{vs_name} graphics pipeline: {e}")))?[0];
-            unsafe {
-                d.destroy_shader_module(vs, None);
-                d.destroy_shader_module(fs, None);
-            }
-            Ok(pipeline)
+                    .name(c"main")];
+                if let Some(fs) = fs {
+                    stages.push(
+                        vk::PipelineShaderStageCreateInfo::default()
+                            .stage(vk::ShaderStageFlags::FRAGMENT)
+                            .module(fs)
+                            .name(c"main"),
+                    );
+                }
+                let bindings = [
+                    vk::VertexInputBindingDescription {
+                        binding: 0,
+                        stride: 12,
+                        input_rate: vk::VertexInputRate::VERTEX,
+                    },
+                    vk::VertexInputBindingDescription {
+                        binding: 1,
+                        stride: 12,
+                        input_rate: vk::VertexInputRate::VERTEX,
+                    },
+                    vk::VertexInputBindingDescription {
+                        binding: 2,
+                        stride: 4,
+                        input_rate: vk::VertexInputRate::VERTEX,
+                    },
+                ];
+                let attrs = [
+                    vk::VertexInputAttributeDescription {
+                        location: 0,
+                        binding: 0,
+                        format: vk::Format::R32G32B32_SFLOAT,
+                        offset: 0,
+                    },
+                    vk::VertexInputAttributeDescription {
+                        location: 1,
+                        binding: 1,
+                        format: vk::Format::R32G32B32_SFLOAT,
+                        offset: 0,
+                    },
+                    vk::VertexInputAttributeDescription {
+                        location: 2,
+                        binding: 2,
+                        format: vk::Format::R32_UINT,
+                        offset: 0,
+                    },
+                ];
+                // The receiver's square comes from gl_VertexIndex alone.
+                let vi = if kind == Kind::Receiver {
+                    vk::PipelineVertexInputStateCreateInfo::default()
+                } else {
+                    vk::PipelineVertexInputStateCreateInfo::default()
+                        .vertex_binding_descriptions(&bindings)
+                        .vertex_attribute_descriptions(&attrs)
+                };
+                let ia = vk::PipelineInputAssemblyStateCreateInfo::default().topology(if kind == Kind::Receiver {
+                    vk::PrimitiveTopology::TRIANGLE_STRIP
+                } else {
+                    vk::PrimitiveTopology::TRIANGLE_LIST
+                });
+                let target = if kind == Kind::ShadowMap {
+                    vk::Extent2D {
+                        width: SHADOW_MAP_SIZE,
+                        height: SHADOW_MAP_SIZE,
+                    }
+                } else {
+                    extent
+                };
+                let viewport = [vk::Viewport {
+                    x: 0.0,
+                    y: 0.0,
+                    width: target.width as f32,
+                    height: target.height as f32,
+                    min_depth: 0.0,
+                    max_depth: 1.0,
+                }];
+                let scissor = [vk::Rect2D {
+                    offset: vk::Offset2D { x: 0, y: 0 },
+                    extent: target,
+                }];
+                let vp = vk::PipelineViewportStateCreateInfo::default()
+                    .viewports(&viewport)
+                    .scissors(&scissor);
+                // Meshes are counter-clockwise seen from outside in a Y-up world; the
+                // camera's y-down image mirrors that, so front faces are clockwise here.
+                let rs = vk::PipelineRasterizationStateCreateInfo::default()
+                    .polygon_mode(vk::PolygonMode::FILL)
+                    .cull_mode(cull)
+                    .front_face(vk::FrontFace::CLOCKWISE)
+                    .line_width(1.0);
+                let ms = vk::PipelineMultisampleStateCreateInfo::default().rasterization_samples(
+                    if kind == Kind::ShadowMap {
+                        vk::SampleCountFlags::TYPE_1
+                    } else {
+                        samples
+                    },
+                );
+                // The camera's depth is reversed (near = 1); the light's is not.
+                let ds = match kind {
+                    Kind::Main => vk::PipelineDepthStencilStateCreateInfo::default()
+                        .depth_test_enable(true)
+                        .depth_write_enable(true)
+                        .depth_compare_op(vk::CompareOp::GREATER),
+                    Kind::ShadowMap => vk::PipelineDepthStencilStateCreateInfo::default()
+                        .depth_test_enable(true)
+                        .depth_write_enable(true)
+                        .depth_compare_op(vk::CompareOp::LESS),
+                    Kind::Receiver => vk::PipelineDepthStencilStateCreateInfo::default()
+                        .depth_test_enable(true)
+                        .depth_write_enable(false)
+                        .depth_compare_op(vk::CompareOp::GREATER),
+                };
+                let blend = [if kind == Kind::Receiver {
+                    // dst × (1 − a): the shader writes black with the shadow's strength.
+                    vk::PipelineColorBlendAttachmentState::default()
+                        .blend_enable(true)
+                        .src_color_blend_factor(vk::BlendFactor::SRC_ALPHA)
+                        .dst_color_blend_factor(vk::BlendFactor::ONE_MINUS_SRC_ALPHA)
+                        .color_blend_op(vk::BlendOp::ADD)
+                        .src_alpha_blend_factor(vk::BlendFactor::ZERO)
+                        .dst_alpha_blend_factor(vk::BlendFactor::ONE)
+                        .alpha_blend_op(vk::BlendOp::ADD)
+                        .color_write_mask(vk::ColorComponentFlags::RGBA)
+                } else {
+                    vk::PipelineColorBlendAttachmentState::default().color_write_mask(vk::ColorComponentFlags::RGBA)
+                }];
+                let no_blend: [vk::PipelineColorBlendAttachmentState; 0] = [];
+                let cb = vk::PipelineColorBlendStateCreateInfo::default().attachments(if kind == Kind::ShadowMap {
+                    &no_blend
+                } else {
+                    &blend
+                });
+                let formats = [COLOR_FORMAT];
+                let no_formats: [vk::Format; 0] = [];
+                let mut rendering = vk::PipelineRenderingCreateInfo::default()
+                    .color_attachment_formats(if kind == Kind::ShadowMap { &no_formats } else { &formats })
+                    .depth_attachment_format(DEPTH_FORMAT);
+                let info = [vk::GraphicsPipelineCreateInfo::default()
+                    .stages(&stages)
+                    .vertex_input_state(&vi)
+                    .input_assembly_state(&ia)
+                    .viewport_state(&vp)
+                    .rasterization_state(&rs)
+                    .multisample_state(&ms)
+                    .depth_stencil_state(&ds)
+                    .color_blend_state(&cb)
+                    .layout(layout)
+                    .push_next(&mut rendering)];
+                let pipeline = unsafe { d.create_graphics_pipelines(vk::PipelineCache::null(), &info, None) }
+                    .map_err(|(_, e)| Error::Gpu(format!("{vs_name} graphics pipeline: {e}")))?[0];
+                unsafe {
+                    d.destroy_shader_module(vs, None);
+                    if let Some(fs) = fs {
+                        d.destroy_shader_module(fs, None);
+                    }
+                }
+                Ok(pipeline)
+            };
+        let pipeline = make("body.vert", Some("body.frag"), vk::CullModeFlags::BACK, Kind::Main)?;
+        // Both faces go into the shadow map: the body's own bias keeps it from shadowing itself.
+        let shadow_map_pipeline = make("shadow_map.vert", None, vk::CullModeFlags::NONE, Kind::ShadowMap)?;
+        let receiver_pipeline = make(
+            "shadow_receiver.vert",
+            Some("shadow_receiver.frag"),
+            vk::CullModeFlags::NONE,
+            Kind::Receiver,
+        )?;
+        let seg_pipeline = make("body.vert", Some("body_seg.frag"), vk::CullModeFlags::BACK, Kind::Main)?;
+        let shadow_map = Image::new(
+            ctx,
+            "shadow_map",
+            DEPTH_FORMAT,
+            vk::Extent2D {
+                width: SHADOW_MAP_SIZE,
+                height: SHADOW_MAP_SIZE,
+            },
+            vk::SampleCountFlags::TYPE_1,
+            vk::ImageUsageFlags::SAMPLED,
+        )?;
+        // Nearest texels with the comparison in the sampler; the shader
+        // filters 3×3 itself (no linear-filter support needed for depth).
+        let sampler = unsafe {
+            d.create_sampler(
+                &vk::SamplerCreateInfo::default()
+                    .mag_filter(vk::Filter::NEAREST)
+                    .min_filter(vk::Filter::NEAREST)
+                    .mipmap_mode(vk::SamplerMipmapMode::NEAREST)
+                    .address_mode_u(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                    .address_mode_v(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                    .address_mode_w(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                    .compare_enable(true)
+                    .compare_op(vk::CompareOp::LESS_OR_EQUAL)
+                    .max_lod(0.0),
+                None,
+            )
+        }
+        .map_err(|e| Error::Gpu(format!("shadow sampler: {e}")))?;
+        let pool_sizes = [
+            vk::DescriptorPoolSize {
+                ty: vk::DescriptorType::SAMPLED_IMAGE,
+                descriptor_count: 1,
+            },
+            vk::DescriptorPoolSize {
+                ty: vk::DescriptorType::SAMPLER,
+                descriptor_count: 1,
+            },
+        ];
+        let pool = unsafe {
+            d.create_descriptor_pool(
+                &vk::DescriptorPoolCreateInfo::default()
+                    .max_sets(1)
+                    .pool_sizes(&pool_sizes),
+                None,
+            )
+        }
+        .map_err(|e| Error::Gpu(format!("body descriptor pool: {e}")))?;
+        let set = unsafe {
+            d.allocate_descriptor_sets(
+                &vk::DescriptorSetAllocateInfo::default()
+                    .descriptor_pool(pool)
+                    .set_layouts(&set_layouts),
+            )
+        }
+        .map_err(|e| Error::Gpu(format!("body descriptor set: {e}")))?[0];
+        let image_info = [vk::DescriptorImageInfo {
+            sampler: vk::Sampler::null(),
+            image_view: shadow_map.view,
+            image_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+        }];
+        let sampler_info = [vk::DescriptorImageInfo {
+            sampler,
+            image_view: vk::ImageView::null(),
+            image_layout: vk::ImageLayout::UNDEFINED,
+        }];
+        unsafe {
+            d.update_descriptor_sets(
+                &[
+                    vk::WriteDescriptorSet::default()
+                        .dst_set(set)
+                        .dst_binding(0)
+                        .descriptor_type(vk::DescriptorType::SAMPLED_IMAGE)
+                        .image_info(&image_info),
+                    vk::WriteDescriptorSet::default()
+                        .dst_set(set)
+                        .dst_binding(1)
+                        .descriptor_type(vk::DescriptorType::SAMPLER)
+                        .image_info(&sampler_info),
+                ],
+                &[],
+            )
         };
-        let pipeline = make("body.vert", "body.frag", vk::CullModeFlags::BACK)?;
-        // The flattened shadow's triangles can face either way.
-        let shadow_pipeline = make("body_shadow.vert", "body_shadow.frag", vk::CullModeFlags::NONE)?;
-        let seg_pipeline = make("body.vert", "body_seg.frag", vk::CullModeFlags::BACK)?;
+        // The map lives in SHADER_READ_ONLY_OPTIMAL between frames; it starts
+        // cleared (all lit) so that a frame without a skater shadow reads
+        // something defined.
+        ctx.submit_and_wait(|cb| unsafe {
+            shadow_pass_begin(ctx, cb, &shadow_map, vk::ImageLayout::UNDEFINED);
+            d.cmd_end_rendering(cb);
+            shadow_pass_end(ctx, cb, &shadow_map);
+        })?;
         let one = vk::SampleCountFlags::TYPE_1;
         let color_ms = if samples != one {
             Some(Image::new(
@@ -417,6 +699,13 @@ impl BodyRenderer {
         )?;
         Ok(BodyRenderer {
             pipeline,
+            shadow_map_pipeline,
+            receiver_pipeline,
+            set_layout,
+            pool,
+            set,
+            sampler,
+            shadow_map,
             layout,
             color_ms,
             color,
@@ -425,7 +714,6 @@ impl BodyRenderer {
             depth_readback,
             readback,
             extent,
-            shadow_pipeline,
             seg_pipeline,
             samples,
             device: d.clone(),
@@ -443,10 +731,12 @@ impl BodyRenderer {
         camera: &Camera,
         outfit: u32,
     ) -> Result<Vec<u8>> {
-        self.render_in(ctx, None, mesh, posed, frame, camera, outfit)
+        self.render_in(ctx, None, mesh, posed, frame, camera, outfit, None)
     }
 
-    /// [`BodyRenderer::render`] with a static scene drawn in the same pass.
+    /// [`BodyRenderer::render`] with a static scene drawn in the same pass
+    /// and, given the skater's `shadow` box, the skater's shadow on the ice
+    /// and on itself from a shadow map rendered first.
     #[allow(clippy::too_many_arguments)]
     pub fn render_in(
         &self,
@@ -457,8 +747,9 @@ impl BodyRenderer {
         frame: usize,
         camera: &Camera,
         outfit: u32,
+        shadow: Option<ShadowBox>,
     ) -> Result<Vec<u8>> {
-        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, true, false)
+        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, shadow, true, false)
             .map(|(c, _)| c)
     }
 
@@ -476,7 +767,7 @@ impl BodyRenderer {
         camera: &Camera,
         outfit: u32,
     ) -> Result<(Vec<u8>, Vec<f32>)> {
-        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, true, true)
+        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, None, true, true)
     }
 
     /// The raster pass alone, without copying the image back (for `odah
@@ -491,8 +782,9 @@ impl BodyRenderer {
         frame: usize,
         camera: &Camera,
         outfit: u32,
+        shadow: Option<ShadowBox>,
     ) -> Result<()> {
-        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, false, false)
+        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, shadow, false, false)
             .map(|_| ())
     }
 
@@ -506,11 +798,12 @@ impl BodyRenderer {
         frame: usize,
         camera: &Camera,
         outfit: u32,
+        shadow: Option<ShadowBox>,
         readback: bool,
         want_depth: bool,
     ) -> Result<(Vec<u8>, Vec<f32>)> {
         self.draw_mode(
-            ctx, scene, None, mesh, posed, frame, camera, outfit, readback, want_depth, false,
+            ctx, scene, None, mesh, posed, frame, camera, outfit, shadow, readback, want_depth, false,
         )
     }
 
@@ -569,6 +862,7 @@ impl BodyRenderer {
                 .color_attachments(&color_atts)
                 .depth_attachment(&depth_att);
             d.cmd_begin_rendering(cb, &info);
+            d.cmd_bind_descriptor_sets(cb, vk::PipelineBindPoint::GRAPHICS, self.layout, 0, &[self.set], &[]);
             d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, self.pipeline);
             d.cmd_push_constants(
                 cb,
@@ -611,7 +905,8 @@ impl BodyRenderer {
     }
 
     /// [`BodyRenderer::render_with_depth`] over a prepared background: the
-    /// scene is copied in, not drawn; the shadow and the body are drawn on it.
+    /// scene is copied in, not drawn; the skater's shadow (given its box) and
+    /// the body are drawn on it.
     #[allow(clippy::too_many_arguments)]
     pub fn render_on(
         &self,
@@ -622,6 +917,7 @@ impl BodyRenderer {
         frame: usize,
         camera: &Camera,
         outfit: u32,
+        shadow: Option<ShadowBox>,
         want_depth: bool,
     ) -> Result<(Vec<u8>, Vec<f32>)> {
         self.draw_mode(
@@ -633,6 +929,7 @@ impl BodyRenderer {
             frame,
             camera,
             outfit,
+            shadow,
             true,
             want_depth,
             false,
@@ -652,7 +949,7 @@ impl BodyRenderer {
         frame: usize,
         camera: &Camera,
     ) -> Result<Vec<u8>> {
-        let (rgba, _) = self.draw_mode(ctx, scene, None, mesh, posed, frame, camera, 0, true, false, true)?;
+        let (rgba, _) = self.draw_mode(ctx, scene, None, mesh, posed, frame, camera, 0, None, true, false, true)?;
         Ok(rgba
             .chunks_exact(4)
             .map(|p| ((p[0] as f32 / 30.0).round() as u8).min(7))
@@ -670,6 +967,7 @@ impl BodyRenderer {
         frame: usize,
         camera: &Camera,
         outfit: u32,
+        shadow: Option<ShadowBox>,
         readback: bool,
         want_depth: bool,
         seg: bool,
@@ -690,12 +988,35 @@ impl BodyRenderer {
                 posed.num_frames
             )));
         }
-        let push = BodyPush::new(camera, outfit);
+        // Masks need no light; without a scene there is no ice to shadow, but
+        // the body still shadows itself.
+        let shadow = if seg { None } else { shadow };
+        let push = BodyPush::new(camera, outfit).with_shadow(shadow);
         let offset = (frame * mesh.num_verts * 12) as u64;
         let d = &self.device;
         ctx.submit_and_wait(|cb| unsafe {
             use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
             let target = self.color_ms.as_ref().unwrap_or(&self.color);
+            let bind_vertices = |verts: vk::Buffer, normals: vk::Buffer, parts: vk::Buffer, at: u64| {
+                d.cmd_bind_vertex_buffers(cb, 0, &[verts, normals, parts], &[at, at, 0]);
+            };
+            // The shadow map first: the skater seen from the light.
+            if shadow.is_some() {
+                shadow_pass_begin(ctx, cb, &self.shadow_map, L::SHADER_READ_ONLY_OPTIMAL);
+                d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, self.shadow_map_pipeline);
+                d.cmd_push_constants(
+                    cb,
+                    self.layout,
+                    vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+                    0,
+                    bytemuck::bytes_of(&push),
+                );
+                bind_vertices(posed.verts.raw, normals.raw, mesh.parts.raw, offset);
+                d.cmd_bind_index_buffer(cb, mesh.index.raw, 0, vk::IndexType::UINT32);
+                d.cmd_draw_indexed(cb, mesh.index_count, 1, 0, 0, 0);
+                d.cmd_end_rendering(cb);
+                shadow_pass_end(ctx, cb, &self.shadow_map);
+            }
             // Every attachment starts the frame fresh (its old content is cleared).
             let fresh_color = |img: &Image| {
                 let (stage, access) = (S::COLOR_ATTACHMENT_OUTPUT, A::COLOR_ATTACHMENT_WRITE);
@@ -826,6 +1147,7 @@ impl BodyRenderer {
                 .color_attachments(&color_atts)
                 .depth_attachment(&depth_att);
             d.cmd_begin_rendering(cb, &info);
+            d.cmd_bind_descriptor_sets(cb, vk::PipelineBindPoint::GRAPHICS, self.layout, 0, &[self.set], &[]);
             let use_pipeline = |p: vk::Pipeline| {
                 d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, p);
                 d.cmd_push_constants(
@@ -837,12 +1159,7 @@ impl BodyRenderer {
                 );
             };
             let draw_body = || {
-                d.cmd_bind_vertex_buffers(
-                    cb,
-                    0,
-                    &[posed.verts.raw, normals.raw, mesh.parts.raw],
-                    &[offset, offset, 0],
-                );
+                bind_vertices(posed.verts.raw, normals.raw, mesh.parts.raw, offset);
                 d.cmd_bind_index_buffer(cb, mesh.index.raw, 0, vk::IndexType::UINT32);
                 d.cmd_draw_indexed(cb, mesh.index_count, 1, 0, 0, 0);
             };
@@ -854,9 +1171,9 @@ impl BodyRenderer {
                 d.cmd_draw_indexed(cb, sc.index_count, 1, 0, 0, 0);
             }
             // The skater's shadow on the ice, before the skater.
-            if (scene.is_some() || bg.is_some()) && !seg {
-                use_pipeline(self.shadow_pipeline);
-                draw_body();
+            if (scene.is_some() || bg.is_some()) && shadow.is_some() {
+                use_pipeline(self.receiver_pipeline);
+                d.cmd_draw(cb, 4, 1, 0, 0);
             }
             use_pipeline(main);
             draw_body();
@@ -911,9 +1228,13 @@ impl Drop for BodyRenderer {
     fn drop(&mut self) {
         unsafe {
             self.device.destroy_pipeline(self.pipeline, None);
-            self.device.destroy_pipeline(self.shadow_pipeline, None);
+            self.device.destroy_pipeline(self.shadow_map_pipeline, None);
+            self.device.destroy_pipeline(self.receiver_pipeline, None);
             self.device.destroy_pipeline(self.seg_pipeline, None);
             self.device.destroy_pipeline_layout(self.layout, None);
+            self.device.destroy_descriptor_pool(self.pool, None);
+            self.device.destroy_descriptor_set_layout(self.set_layout, None);
+            self.device.destroy_sampler(self.sampler, None);
         }
     }
 }
@@ -923,21 +1244,35 @@ mod tests {
     use super::*;
 
     #[test]
-    fn push_block_matches_both_shaders() {
+    fn push_block_and_shadow_map_match_the_shaders() {
         for name in [
             "body.vert",
             "body.frag",
-            "body_shadow.vert",
-            "body_shadow.frag",
+            "shadow_map.vert",
+            "shadow_receiver.vert",
+            "shadow_receiver.frag",
             "body_seg.frag",
         ] {
             let r = shaders::reflect(name).unwrap();
             assert!(r.naga_checked, "{name}");
             assert_eq!(r.push_constant_size as usize, std::mem::size_of::<BodyPush>(), "{name}");
+            // Only the shadow map, at set 0 binding 0, as the pipeline layout declares.
             assert!(
-                r.bindings.is_empty(),
-                "{name} binds buffers the pipeline layout does not declare"
+                r.bindings.len() <= 1,
+                "{name} binds more than the shadow map: {:?}",
+                r.bindings
             );
         }
+        assert_eq!(std::mem::size_of::<BodyPush>(), 128);
+    }
+
+    #[test]
+    fn shadow_box_holds_the_points() {
+        let pts = [glam::DVec3::new(10.0, 0.0, 1.0), glam::DVec3::new(10.6, 1.7, 1.4)];
+        let b = ShadowBox::around(&pts).unwrap();
+        for p in pts {
+            assert!((p - b.centre).length() < b.half_size);
+        }
+        assert!(ShadowBox::around(&[]).is_none());
     }
 }

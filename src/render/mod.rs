@@ -5,5 +5,5 @@ pub mod camera;
 pub mod rink;
 pub mod setups;
 
-pub use body_pass::{BodyMesh, BodyRenderer, SceneMesh};
+pub use body_pass::{BodyMesh, BodyRenderer, SceneMesh, ShadowBox};
 pub use camera::Camera;
