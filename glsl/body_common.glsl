@@ -32,7 +32,7 @@ vec3 light_space(vec3 p_rel) {
 layout(set = 0, binding = 0) uniform texture2D shadow_image;
 layout(set = 0, binding = 1) uniform samplerShadow shadow_sampler;
 // src/render/body_pass.rs SHADOW_MAP_SIZE.
-const float SHADOW_TEXELS = 2048.0;
+const float SHADOW_TEXELS = 1024.0;
 
 // Share of light reaching a point (1 lit, 0 in the skater's shadow): 3×3
 // percentage-closer filtering for a soft edge; outside the box, lit.

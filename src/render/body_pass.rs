@@ -56,7 +56,8 @@ impl BodyPush {
 
 /// Where the skater is in a frame, for the shadow map: an orthographic box
 /// seen from the light, centred on the skater's bounds and just large enough
-/// for them, so its 2048² texels stay about a millimetre.
+/// for them, so its 1024² texels stay about 2.4 mm, under a 1080p pixel at
+/// the side cameras' 5 m.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ShadowBox {
     /// Centre (world, m).
@@ -80,7 +81,7 @@ impl ShadowBox {
 }
 
 /// Texels along each side of the shadow map (glsl/body_common.glsl's SHADOW_TEXELS).
-pub const SHADOW_MAP_SIZE: u32 = 2048;
+pub const SHADOW_MAP_SIZE: u32 = 1024;
 
 /// A colour attachment cleared to `clear` (or loaded).
 fn color_attachment(view: vk::ImageView, load: bool, clear: [f32; 4]) -> vk::RenderingAttachmentInfo<'static> {
