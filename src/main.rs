@@ -131,6 +131,9 @@ enum Cmd {
         /// Output folder: motions, marker errors, selection.tsv and selection.json.
         #[arg(long)]
         out: PathBuf,
+        /// Also write the report as FILE.md, FILE.csv or FILE.json (repeatable).
+        #[arg(long)]
+        report: Vec<PathBuf>,
     },
     /// Generate a synthetic study like the method's: skaters (models with
     /// the truth), static and dynamic marker trials with realistic errors,
@@ -704,12 +707,26 @@ fn run(cli: Cli) -> odah::Result<()> {
             setup,
             limits,
             out,
+            report,
         } => {
             let criteria = match limits {
                 Some(p) => odah::commands::select::read_criteria(&p)?,
                 None => Default::default(),
             };
+            // A bad report name fails before any IK is spent.
+            for r in &report {
+                if !matches!(r.extension().and_then(|e| e.to_str()), Some("md" | "csv" | "json")) {
+                    return Err(odah::Error::Invalid(format!(
+                        "--report {}: expected a .md, .csv or .json file name",
+                        r.display()
+                    )));
+                }
+            }
             let sel = odah::commands::select::run(&model, setup.as_deref(), &trc, &out, criteria)?;
+            for r in &report {
+                sel.write_report(r)?;
+                eprintln!("wrote {}", r.display());
+            }
             print!("{}", sel.table());
             eprintln!("wrote {}", out.join("selection.tsv").display());
         }

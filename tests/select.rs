@@ -40,6 +40,31 @@ fn selection_table_and_decisions() {
         table.contains("no [1]") && table.contains("Knee") && table.contains("frames"),
         "{table}"
     );
+    // The same table as Markdown, CSV and JSON reports, rows for rows.
+    for ext in ["md", "csv", "json"] {
+        sel.write_report(&out.join(format!("report.{ext}"))).unwrap();
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let tsv_rows = table.lines().take_while(|l| !l.starts_with("kept ")).count();
+    assert_eq!(md.lines().filter(|l| l.starts_with("| ")).count(), tsv_rows, "{md}");
+    assert!(md.contains("no [1]") && md.contains("[1] "), "{md}");
+    let csv = std::fs::read_to_string(out.join("report.csv")).unwrap();
+    // The limits row's label holds a comma, so it is quoted.
+    assert!(csv.contains("\"(limit, cm)\","), "{csv}");
+    let widths: Vec<usize> = csv
+        .replace("\"(limit, cm)\"", "limit")
+        .lines()
+        .map(|l| l.split(',').count())
+        .collect();
+    assert_eq!(widths.len(), tsv_rows);
+    assert!(widths.iter().all(|&w| w == widths[0]), "{csv}");
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(json["trials"][0]["decision"]["passed"], false);
+    assert!(sel
+        .write_report(&out.join("report.txt"))
+        .unwrap_err()
+        .to_string()
+        .contains(".md, .csv or .json"));
     // Bad limits.
     let bad = out.join("bad.json");
     std::fs::write(&bad, r#"{"total_limit": -1}"#).unwrap();

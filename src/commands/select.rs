@@ -58,19 +58,20 @@ impl Selection {
         cols
     }
 
-    /// Tab-separated, like the method's Table 2: trial, selection, total RMSE
-    /// and each limited marker's RMSE in cm, the limits in the second row, and
-    /// footnotes for the rejected trials.
-    pub fn table(&self) -> String {
+    /// The cells of the method's Table 2: header, the limits row, one row per
+    /// trial (trial, selection, total RMSE and each limited marker's RMSE, cm)
+    /// and a footnote per rejected trial naming the markers and frames.
+    fn cells(&self) -> (Vec<String>, Vec<String>, Vec<Vec<String>>, Vec<String>) {
         let cols = self.columns();
-        let mut s = String::from("trial\tselection\ttotal RMSE");
-        for (c, _) in &cols {
-            s += &format!("\t{c}");
-        }
-        s += &format!("\n(limit, cm)\t\t{:.1}", self.criteria.total_limit * 100.0);
-        for (_, l) in &cols {
-            s += &format!("\t{:.1}", l * 100.0);
-        }
+        let mut header = vec!["trial".to_string(), "selection".into(), "total RMSE".into()];
+        header.extend(cols.iter().map(|(c, _)| c.clone()));
+        let mut limits = vec![
+            "(limit, cm)".to_string(),
+            String::new(),
+            format!("{:.1}", self.criteria.total_limit * 100.0),
+        ];
+        limits.extend(cols.iter().map(|(_, l)| format!("{:.1}", l * 100.0)));
+        let mut rows = Vec::new();
         let mut notes = Vec::new();
         for (i, t) in self.trials.iter().enumerate() {
             let name = t
@@ -83,13 +84,14 @@ impl Selection {
             } else {
                 format!("no [{}]", notes.len() + 1)
             };
-            s += &format!("\n{name}\t{mark}\t{:.3}", t.decision.total_rmse * 100.0);
+            let mut row = vec![name.clone(), mark, format!("{:.3}", t.decision.total_rmse * 100.0)];
             for (c, _) in &cols {
-                match t.decision.per_marker.iter().find(|(n, _)| n == c) {
-                    Some((_, r)) => s += &format!("\t{:.3}", r * 100.0),
-                    None => s += "\t-",
-                }
+                row.push(match t.decision.per_marker.iter().find(|(n, _)| n == c) {
+                    Some((_, r)) => format!("{:.3}", r * 100.0),
+                    None => "-".into(),
+                });
             }
+            rows.push(row);
             if !t.decision.passed {
                 let mut why = Vec::new();
                 for v in &t.decision.violations {
@@ -119,12 +121,73 @@ impl Selection {
                 ));
             }
         }
+        (header, limits, rows, notes)
+    }
+
+    /// Tab-separated, like the method's Table 2: trial, selection, total RMSE
+    /// and each limited marker's RMSE in cm, the limits in the second row, and
+    /// footnotes for the rejected trials.
+    pub fn table(&self) -> String {
+        let (header, limits, rows, notes) = self.cells();
+        let mut s = header.join("\t");
+        for r in std::iter::once(&limits).chain(&rows) {
+            s += "\n";
+            s += &r.join("\t");
+        }
         s += &format!("\nkept {} of {} trials\n", self.kept(), self.trials.len());
         for n in notes {
             s += &n;
             s.push('\n');
         }
         s
+    }
+
+    /// The same as a Markdown table with the footnotes below.
+    pub fn markdown(&self) -> String {
+        let (header, limits, rows, notes) = self.cells();
+        let mut s = format!("| {} |\n|{}\n", header.join(" | "), "---|".repeat(header.len()));
+        for r in std::iter::once(&limits).chain(&rows) {
+            s += &format!("| {} |\n", r.join(" | "));
+        }
+        s += &format!("\nKept {} of {} trials.\n", self.kept(), self.trials.len());
+        for n in notes {
+            s += &format!("\n{n}\n");
+        }
+        s
+    }
+
+    /// The same as CSV (RFC 4180 quoting), one row per trial, no footnotes:
+    /// the reasons are in the JSON.
+    pub fn csv(&self) -> String {
+        let (header, limits, rows, _) = self.cells();
+        let quote = |c: &String| {
+            if c.contains([',', '"', '\n']) {
+                format!("\"{}\"", c.replace('"', "\"\""))
+            } else {
+                c.clone()
+            }
+        };
+        std::iter::once(&header)
+            .chain(std::iter::once(&limits))
+            .chain(&rows)
+            .map(|r| r.iter().map(quote).collect::<Vec<_>>().join(",") + "\n")
+            .collect()
+    }
+
+    /// Writes the report in the format its extension names: .md, .csv or .json.
+    pub fn write_report(&self, path: &Path) -> Result<()> {
+        let text = match path.extension().and_then(|e| e.to_str()) {
+            Some("md") => self.markdown(),
+            Some("csv") => self.csv(),
+            Some("json") => serde_json::to_string_pretty(self).map_err(|e| Error::Invalid(e.to_string()))?,
+            _ => {
+                return Err(Error::Invalid(format!(
+                    "--report {}: expected a .md, .csv or .json file name",
+                    path.display()
+                )))
+            }
+        };
+        atomic_write(path, |w| w.write_all(text.as_bytes()))
     }
 }
 
