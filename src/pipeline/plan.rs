@@ -250,8 +250,8 @@ impl Plan {
                 Task::Synth,
                 vec![],
                 vec!["input"],
-                // Measured: the method's 52 trials of 40 m in 63 s.
-                1.2 * s.trials as f64 * s.length / 40.0,
+                // Measured: the method's 52 trials of 40 m in 29.5 s on two cores.
+                0.57 * s.trials as f64 * s.length / 40.0,
             )
         });
         let pre: Vec<usize> = synth.into_iter().collect();

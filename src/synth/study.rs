@@ -461,10 +461,23 @@ fn write_into(cfg: &StudyConfig, dir: &Path) -> Result<Study> {
         });
         models.push((truth, techniques, q0));
     }
-    let mut trials = vec![];
     let defects = Defect::ALL;
-    let mut bad_seen = 0;
-    for t in 0..cfg.trials {
+    // Which defect each bad trial gets: the k-th bad trial in trial order
+    // the k-th defect, as if made one after another.
+    let defect_of: Vec<Option<Defect>> = bad
+        .iter()
+        .scan(0usize, |seen, &b| {
+            Some(b.then(|| {
+                *seen += 1;
+                defects[(*seen - 1) % defects.len()]
+            }))
+        })
+        .collect();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    // One trial: everything random in it comes from its own stream, so the
+    // trials can be made in any order, on any number of threads, and give
+    // the same files.
+    let make_trial = |t: usize| -> Result<TrialRecord> {
         let s = t % cfg.skaters;
         let (truth, techniques, q0) = &models[s];
         let sid = skaters[s].id.clone();
@@ -483,7 +496,6 @@ fn write_into(cfg: &StudyConfig, dir: &Path) -> Result<Study> {
             start_x: 0.0,
         };
         let name = format!("{id}_{}_{}", speed.name(), arms[t].name());
-        crate::progress::fraction(t, cfg.trials);
         crate::progress::line(&format!(
             "[{}/{}] {sid} {name}: {:.1} s at {:.1} m/s, {:.2} strokes/s{}",
             t + 1,
@@ -495,11 +507,7 @@ fn write_into(cfg: &StudyConfig, dir: &Path) -> Result<Study> {
         ));
         let motion = generate(truth, &skate, &spec).map_err(|e| Error::Invalid(format!("{sid} {name}: {e}")))?;
         let exact = exact_markers(truth, &motion.q)?;
-        let defect = bad[t].then(|| {
-            bad_seen += 1;
-            defects[(bad_seen - 1) % defects.len()]
-        });
-        let (noisy, record) = add_artefacts(truth, &exact, &motion.q, q0, &cfg.artefacts, defect, false, &mut r);
+        let (noisy, record) = add_artefacts(truth, &exact, &motion.q, q0, &cfg.artefacts, defect_of[t], false, &mut r);
         let trc_rel = PathBuf::from(&sid).join(format!("{name}.trc"));
         let mot_rel = PathBuf::from(&sid).join("truth").join(format!("{name}.mot"));
         write_markers(&dir.join(&trc_rel), &motion.times, &noisy, cfg.rate, true)?;
@@ -508,7 +516,9 @@ fn write_into(cfg: &StudyConfig, dir: &Path) -> Result<Study> {
             truth,
             motion.times.iter().copied().zip(motion.q.iter().map(Vec::as_slice)),
         )?;
-        trials.push(TrialRecord {
+        let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        crate::progress::fraction(n, cfg.trials);
+        Ok(TrialRecord {
             id,
             skater: sid,
             speed,
@@ -519,8 +529,36 @@ fn write_into(cfg: &StudyConfig, dir: &Path) -> Result<Study> {
             truth_motion: mot_rel,
             bad: bad[t],
             artefacts: record,
-        });
-    }
+        })
+    };
+    let workers = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(cfg.trials)
+        .max(1);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut made: Vec<(usize, Result<TrialRecord>)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..workers)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let t = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        if t >= cfg.trials {
+                            break;
+                        }
+                        mine.push((t, make_trial(t)));
+                    }
+                    mine
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().expect("a trial thread panicked"))
+            .collect()
+    });
+    made.sort_by_key(|(t, _)| *t);
+    let trials = made.into_iter().map(|(_, r)| r).collect::<Result<Vec<_>>>()?;
     let study = Study {
         config: cfg.clone(),
         generic_model: "generic_skater.osim".into(),
