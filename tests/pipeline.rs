@@ -279,6 +279,23 @@ fn resume_refuses_another_configuration_and_bad_configs_name_the_field() {
     assert!(plan.contains("stage 3: render") && plan.contains("total"), "{plan}");
     assert!(!root.join("y").exists());
 
+    // A folder another live run is writing is refused (this test process
+    // plays the other run; a killed run's lock is taken over, which the
+    // kill-and-resume test exercises).
+    let busy = root.join("busy");
+    std::fs::create_dir_all(busy.join(".odah")).unwrap();
+    std::fs::write(busy.join(".odah/lock"), std::process::id().to_string()).unwrap();
+    let o = Command::new(BIN)
+        .args(["pipeline", cfg.to_str().unwrap(), "--out", busy.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("another odah run"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(!busy.join("stage1").exists());
     // A folder holding another configuration's run is refused.
     let out = root.join("z");
     std::fs::create_dir_all(out.join(".odah")).unwrap();

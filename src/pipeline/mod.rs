@@ -85,6 +85,51 @@ pub struct RunSummary {
 
 const STATE: &str = ".odah";
 
+/// One run per dataset folder at a time: two runs into one folder (a job
+/// array task started twice, say) would remove each other's half-written
+/// jobs. The lock file holds the owner's process id; a lock whose process is
+/// gone (a killed run) is taken over.
+struct RunLock(PathBuf);
+
+impl RunLock {
+    fn take(state: &Path) -> Result<RunLock> {
+        let p = state.join("lock");
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new().write(true).create_new(true).open(&p) {
+                Ok(mut f) => {
+                    std::io::Write::write_all(&mut f, std::process::id().to_string().as_bytes())
+                        .map_err(|e| Error::io(&p, e))?;
+                    return Ok(RunLock(p));
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let owner = std::fs::read_to_string(&p).unwrap_or_default();
+                    let alive = owner
+                        .trim()
+                        .parse::<u32>()
+                        .is_ok_and(|pid| Path::new(&format!("/proc/{pid}")).exists());
+                    if alive {
+                        return Err(Error::Invalid(format!(
+                            "{} is being written by another odah run (process {}); wait for it, or give another --out",
+                            state.parent().unwrap_or(state).display(),
+                            owner.trim()
+                        )));
+                    }
+                    // Left by a run that was killed: take it over.
+                    let _ = std::fs::remove_file(&p);
+                }
+                Err(e) => return Err(Error::io(&p, e)),
+            }
+        }
+        Err(Error::Invalid(format!("{}: could not take the run lock", p.display())))
+    }
+}
+
+impl Drop for RunLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
 /// Runs (or resumes) the pipeline: `config_bytes` is the configuration
 /// file's content, kept in the dataset so a resume or a merge can tell it is
 /// the same job.
@@ -112,6 +157,7 @@ pub fn run(cfg: &PipelineConfig, config_bytes: &[u8], opts: &RunOptions) -> Resu
     for d in [&state, &state.join("jobs"), &out.join("logs")] {
         std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
     }
+    let _lock = RunLock::take(&state)?;
     crate::formats::atomic_write(&saved, |w| std::io::Write::write_all(w, config_bytes))?;
     crate::formats::atomic_write(&out.join("config.toml"), |w| std::io::Write::write_all(w, config_bytes))?;
     plan.save(out)?;

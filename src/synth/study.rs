@@ -507,7 +507,16 @@ fn write_into(cfg: &StudyConfig, dir: &Path) -> Result<Study> {
         ));
         let motion = generate(truth, &skate, &spec).map_err(|e| Error::Invalid(format!("{sid} {name}: {e}")))?;
         let exact = exact_markers(truth, &motion.q)?;
-        let (noisy, record) = add_artefacts(truth, &exact, &motion.q, q0, &cfg.artefacts, defect_of[t], false, &mut r);
+        let (noisy, record) = add_artefacts(
+            truth,
+            &exact,
+            &motion.q,
+            q0,
+            &cfg.artefacts,
+            defect_of[t],
+            false,
+            &mut r,
+        );
         let trc_rel = PathBuf::from(&sid).join(format!("{name}.trc"));
         let mot_rel = PathBuf::from(&sid).join("truth").join(format!("{name}.mot"));
         write_markers(&dir.join(&trc_rel), &motion.times, &noisy, cfg.rate, true)?;
