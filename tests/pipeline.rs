@@ -296,6 +296,21 @@ fn resume_refuses_another_configuration_and_bad_configs_name_the_field() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(!busy.join("stage1").exists());
+    // A folder that is not an odah dataset is never written into (a run
+    // clears the folders its jobs own).
+    let foreign = root.join("mine");
+    std::fs::create_dir_all(foreign.join("input")).unwrap();
+    std::fs::write(foreign.join("input/precious.txt"), "keep").unwrap();
+    let o = Command::new(BIN)
+        .args(["pipeline", cfg.to_str().unwrap(), "--out", foreign.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("holds no odah dataset"));
+    assert_eq!(
+        std::fs::read_to_string(foreign.join("input/precious.txt")).unwrap(),
+        "keep"
+    );
     // A folder holding another configuration's run is refused.
     let out = root.join("z");
     std::fs::create_dir_all(out.join(".odah")).unwrap();

@@ -85,6 +85,22 @@ pub struct RunSummary {
 
 const STATE: &str = ".odah";
 
+/// A run removes the folders its jobs own before redoing them, so it must
+/// never run in a folder that is not one of its datasets: a user's own
+/// `input/` or `report/` would go. New, empty or odah's own folders only.
+fn refuse_foreign(out: &Path) -> Result<()> {
+    let Ok(mut entries) = std::fs::read_dir(out) else {
+        return Ok(());
+    };
+    if out.join(STATE).is_dir() || entries.next().is_none() {
+        return Ok(());
+    }
+    Err(Error::Invalid(format!(
+        "{} exists, is not empty and holds no odah dataset (no {STATE}/); give a new or empty folder",
+        out.display()
+    )))
+}
+
 /// One run per dataset folder at a time: two runs into one folder (a job
 /// array task started twice, say) would remove each other's half-written
 /// jobs. The lock file holds the owner's process id; a lock whose process is
@@ -148,6 +164,7 @@ pub fn run(cfg: &PipelineConfig, config_bytes: &[u8], opts: &RunOptions) -> Resu
             )));
         }
     }
+    refuse_foreign(out)?;
     let plan = Plan::load_or_make(cfg, out)?;
     let selected = plan.select(opts.shard);
     if opts.dry_run {
@@ -261,6 +278,7 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
     if shards.is_empty() {
         return Err(Error::Invalid("odah merge: give the shard folders".into()));
     }
+    refuse_foreign(out)?;
     let mut config: Option<Vec<u8>> = None;
     let mut count = None;
     let mut seen = Vec::new();
