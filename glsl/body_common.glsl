@@ -39,7 +39,12 @@ const float SHADOW_TEXELS = 1024.0;
 float lit(vec3 p_rel, float bias) {
     if (pc.shadow.w <= 0.0) return 1.0;
     vec3 s = light_space(p_rel);
-    if (any(lessThan(s, vec3(0.0))) || any(greaterThan(s, vec3(1.0)))) return 1.0;
+    // Beside the box, or between it and the light: nothing of the skater
+    // is in the way. Beyond its far side (the ice under a raised hand) the
+    // map still holds the occluders; the map is cleared to 1, so clamping
+    // keeps open ground lit.
+    if (any(lessThan(s, vec3(0.0))) || any(greaterThan(s.xy, vec2(1.0)))) return 1.0;
+    s.z = min(s.z, 1.0);
     vec2 texel = vec2(1.0 / SHADOW_TEXELS);
     float sum = 0.0;
     for (int dy = -1; dy <= 1; dy++) {

@@ -119,6 +119,9 @@ fn score(item: &EvalItem, coordinates: &mut Vec<String>) -> Result<TrialScore> {
         .column("time")
         .ok_or_else(|| Error::format(&item.pred, "no 'time' column"))?;
     let ttimes: Vec<f64> = (0..t.num_rows()).map(|r| t.row(r)[tcol]).collect();
+    if ttimes.is_empty() {
+        return Err(Error::format(&item.truth, "has no rows: nothing to score against"));
+    }
     let dt = ttimes.windows(2).map(|w| w[1] - w[0]).fold(f64::INFINITY, f64::min);
     let tol = if dt.is_finite() { dt / 4.0 } else { 1e-6 };
     // The coordinates both files have, in the truth's order.

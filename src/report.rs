@@ -442,9 +442,15 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
             atomic_write(&dir.join(&name), |w| std::io::Write::write_all(w, &bytes))?;
             samples.push((st, name, p.strip_prefix(out).unwrap_or(&p).display().to_string()));
         } else if let Some(p) = dirs.iter().find_map(|d| first_file(d, "mp4")) {
-            if mp4_frame(&p, &dir.join(&name))? {
-                samples.push((st, name, p.strip_prefix(out).unwrap_or(&p).display().to_string()));
+            // The same report on every host: no silent "no samples" where
+            // ffmpeg happens to be missing.
+            if !mp4_frame(&p, &dir.join(&name))? {
+                return Err(Error::Invalid(
+                    "the report's sample frames are decoded from the MP4 videos: install ffmpeg (apt-get install ffmpeg)"
+                        .into(),
+                ));
             }
+            samples.push((st, name, p.strip_prefix(out).unwrap_or(&p).display().to_string()));
         }
     }
     let _ = writeln!(md, "## Plots\n");
@@ -461,10 +467,7 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
             );
         }
     } else if !cfg.stage3.setups.is_empty() {
-        let _ = writeln!(
-            md,
-            "Videos are MP4; add \"png\" to [stage3] outputs for sample frames in this report.\n"
-        );
+        let _ = writeln!(md, "No sample frames: no rig saw a rendered frame.\n");
     }
     atomic_write(&dir.join("report.md"), |w| std::io::Write::write_all(w, md.as_bytes()))
 }

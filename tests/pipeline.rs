@@ -280,11 +280,12 @@ fn resume_refuses_another_configuration_and_bad_configs_name_the_field() {
     assert!(!root.join("y").exists());
 
     // A folder another live run is writing is refused (this test process
-    // plays the other run; a killed run's lock is taken over, which the
-    // kill-and-resume test exercises).
+    // holds the lock as the other run would; a killed run's lock goes with
+    // it, which the kill-and-resume test exercises).
     let busy = root.join("busy");
     std::fs::create_dir_all(busy.join(".odah")).unwrap();
-    std::fs::write(busy.join(".odah/lock"), std::process::id().to_string()).unwrap();
+    let held = std::fs::File::create(busy.join(".odah/lock")).unwrap();
+    held.try_lock().unwrap();
     let o = Command::new(BIN)
         .args(["pipeline", cfg.to_str().unwrap(), "--out", busy.to_str().unwrap()])
         .output()
@@ -296,6 +297,7 @@ fn resume_refuses_another_configuration_and_bad_configs_name_the_field() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(!busy.join("stage1").exists());
+    drop(held);
     // A folder that is not an odah dataset is never written into (a run
     // clears the folders its jobs own).
     let foreign = root.join("mine");

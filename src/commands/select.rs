@@ -277,8 +277,13 @@ pub fn run(
         });
     }
     let sel = Selection { criteria, trials: rows };
-    atomic_write(&out.join("selection.tsv"), |w| w.write_all(sel.table().as_bytes()))?;
-    let json = serde_json::to_vec_pretty(&sel).map_err(|e| Error::Invalid(e.to_string()))?;
-    atomic_write(&out.join("selection.json"), |w| w.write_all(&json))?;
+    write_outputs(&sel, out)?;
     Ok(sel)
+}
+
+/// `selection.tsv` and `selection.json` in `out`.
+pub fn write_outputs(sel: &Selection, out: &Path) -> Result<()> {
+    atomic_write(&out.join("selection.tsv"), |w| w.write_all(sel.table().as_bytes()))?;
+    let json = serde_json::to_vec_pretty(sel).map_err(|e| Error::Invalid(e.to_string()))?;
+    atomic_write(&out.join("selection.json"), |w| w.write_all(&json))
 }

@@ -240,7 +240,7 @@ pub fn parse_mot(text: &str, path: &Path) -> Result<Storage> {
 /// Writes a .mot/.sto file atomically (nRows/nColumns set from the data).
 pub fn write_mot(st: &Storage, path: &Path) -> Result<()> {
     let n = st.labels.len();
-    if n == 0 || st.data.len() % n != 0 {
+    if n == 0 || !st.data.len().is_multiple_of(n) {
         return Err(Error::Invalid(format!(
             "{}: {} values do not fill rows of {n} columns",
             path.display(),

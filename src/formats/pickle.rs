@@ -87,7 +87,7 @@ pub fn npy_dict_of_arrays(items: &[(&str, Vec<usize>, Vec<f64>)]) -> Vec<u8> {
     }
     p.extend([b'u', b'a', b't', b'b', b'.']); // SETITEMS, APPEND, TUPLE, BUILD, STOP
     let mut header = "{'descr': '|O', 'fortran_order': False, 'shape': (), }".to_string();
-    while (10 + header.len() + 1) % 64 != 0 {
+    while !(10 + header.len() + 1).is_multiple_of(64) {
         header.push(' ');
     }
     header.push('\n');

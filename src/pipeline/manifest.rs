@@ -45,11 +45,66 @@ fn rel_string(p: &Path) -> String {
         .join("/")
 }
 
-/// Every file under `owned` (a file or folder relative to `out`), hashed,
-/// sorted by path.
+/// Whether `name` matches `glob`, where `*` stands for any run of characters.
+pub fn glob_match(glob: &str, name: &str) -> bool {
+    let parts: Vec<&str> = glob.split('*').collect();
+    if parts.len() == 1 {
+        return glob == name;
+    }
+    let (first, last) = (parts[0], parts[parts.len() - 1]);
+    if !name.starts_with(first) || name.len() < first.len() + last.len() || !name.ends_with(last) {
+        return false;
+    }
+    let mut rest = &name[first.len()..name.len() - last.len()];
+    for p in &parts[1..parts.len() - 1] {
+        match rest.find(p) {
+            Some(i) => rest = &rest[i + p.len()..],
+            None => return false,
+        }
+    }
+    true
+}
+
+/// The entries of a folder an owned pattern (`dir/prefix*suffix`) names.
+fn pattern_matches(dir: &Path, glob: &str, temporaries: bool) -> Vec<PathBuf> {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut v: Vec<PathBuf> = rd
+        .flatten()
+        .filter(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            // A killed writer's temporaries: `.name.tmp…` (atomic_write) and
+            // `name.part` (ffmpeg's output before its rename).
+            let temp_of = n
+                .strip_prefix('.')
+                .and_then(|m| m.split(".tmp").next())
+                .or_else(|| n.strip_suffix(".part"));
+            let finished = !n.starts_with('.') && !n.ends_with(".part") && glob_match(glob, &n);
+            finished || (temporaries && temp_of.is_some_and(|b| glob_match(glob, b)))
+        })
+        .map(|e| e.path())
+        .collect();
+    v.sort();
+    v
+}
+
+/// Every file under `owned` (a file or folder relative to `out`, or files
+/// matching a `*` pattern in its last part), hashed, sorted by path.
 pub fn hash_tree(out: &Path, owned: &Path) -> Result<Vec<FileEntry>> {
     let mut files = Vec::new();
-    walk(&out.join(owned), &mut files)?;
+    let full = out.join(owned);
+    match (
+        full.parent(),
+        full.file_name().map(|n| n.to_string_lossy().into_owned()),
+    ) {
+        (Some(dir), Some(glob)) if glob.contains('*') => {
+            for p in pattern_matches(dir, &glob, false) {
+                walk(&p, &mut files)?;
+            }
+        }
+        _ => walk(&full, &mut files)?,
+    }
     let mut v = files
         .into_iter()
         .map(|p| {
@@ -88,6 +143,19 @@ fn walk(p: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
 /// may have left (`.<name>.partial-*`, `.<name>.tmp*`).
 pub fn remove_owned(out: &Path, owned: &Path) -> Result<()> {
     let p = out.join(owned);
+    if let (Some(dir), Some(glob)) = (p.parent(), p.file_name().map(|n| n.to_string_lossy().into_owned())) {
+        if glob.contains('*') {
+            for q in pattern_matches(dir, &glob, true) {
+                let r = if q.is_dir() {
+                    std::fs::remove_dir_all(&q)
+                } else {
+                    std::fs::remove_file(&q)
+                };
+                r.map_err(|e| Error::io(&q, e))?;
+            }
+            return Ok(());
+        }
+    }
     if let Ok(md) = std::fs::symlink_metadata(&p) {
         let r = if md.is_dir() {
             std::fs::remove_dir_all(&p)
@@ -222,5 +290,50 @@ impl Manifest {
             }
         }
         Ok(bad)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn owned_patterns_match_their_files_and_temporaries_only() {
+        assert!(glob_match(
+            "P1_*_setup1_rig*_camera_info.npy",
+            "P1_T01_fast_setup1_rig03_camera_info.npy"
+        ));
+        assert!(!glob_match(
+            "P1_*_setup1_rig*_camera_info.npy",
+            "P1_T01_fast_setup2_rig03_camera_info.npy"
+        ));
+        assert!(!glob_match(
+            "P1_*_setup1_rig*_camera_info.npy",
+            "P12_T01_setup1_rig03_camera_info.npy"
+        ));
+        assert!(glob_match("*_setup1_rig*", "T01_setup1_rig03_front.mp4"));
+        assert!(!glob_match("a*a", "a"));
+        let d = std::env::temp_dir().join(format!("odah-owned-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        for n in [
+            "T01_setup1_rig03_front.mp4",
+            "T01_setup1_rig03_side.mp4.part",
+            ".T02_setup1_rig01_front.mp4.tmp77-1",
+            "T01_setup2_rig03_front.mp4",
+        ] {
+            std::fs::write(d.join(n), n).unwrap();
+        }
+        let owned = PathBuf::from("*_setup1_rig*");
+        let listed: Vec<String> = hash_tree(&d, &owned).unwrap().into_iter().map(|f| f.path).collect();
+        assert_eq!(listed, vec!["T01_setup1_rig03_front.mp4"]);
+        remove_owned(&d, &owned).unwrap();
+        let mut left: Vec<String> = std::fs::read_dir(&d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(left, vec!["T01_setup2_rig03_front.mp4"]);
+        let _ = std::fs::remove_dir_all(&d);
     }
 }

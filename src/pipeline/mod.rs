@@ -103,46 +103,44 @@ fn refuse_foreign(out: &Path) -> Result<()> {
 
 /// One run per dataset folder at a time: two runs into one folder (a job
 /// array task started twice, say) would remove each other's half-written
-/// jobs. The lock file holds the owner's process id; a lock whose process is
-/// gone (a killed run) is taken over.
-struct RunLock(PathBuf);
+/// jobs. An advisory lock on `.odah/lock` (flock), which the OS drops when
+/// the process dies however it dies, so a killed run never blocks its
+/// resume; the file holds the holder's host and process id for the message.
+struct RunLock(#[allow(dead_code)] std::fs::File);
 
 impl RunLock {
     fn take(state: &Path) -> Result<RunLock> {
         let p = state.join("lock");
-        for _ in 0..2 {
-            match std::fs::OpenOptions::new().write(true).create_new(true).open(&p) {
-                Ok(mut f) => {
-                    std::io::Write::write_all(&mut f, std::process::id().to_string().as_bytes())
-                        .map_err(|e| Error::io(&p, e))?;
-                    return Ok(RunLock(p));
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let owner = std::fs::read_to_string(&p).unwrap_or_default();
-                    let alive = owner
-                        .trim()
-                        .parse::<u32>()
-                        .is_ok_and(|pid| Path::new(&format!("/proc/{pid}")).exists());
-                    if alive {
-                        return Err(Error::Invalid(format!(
-                            "{} is being written by another odah run (process {}); wait for it, or give another --out",
-                            state.parent().unwrap_or(state).display(),
-                            owner.trim()
-                        )));
+        let mut f = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&p)
+            .map_err(|e| Error::io(&p, e))?;
+        match f.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let holder = std::fs::read_to_string(&p).unwrap_or_default();
+                return Err(Error::Invalid(format!(
+                    "{} is being written by another odah run ({}); wait for it, or give another --out",
+                    state.parent().unwrap_or(state).display(),
+                    if holder.trim().is_empty() {
+                        "unknown process"
+                    } else {
+                        holder.trim()
                     }
-                    // Left by a run that was killed: take it over.
-                    let _ = std::fs::remove_file(&p);
-                }
-                Err(e) => return Err(Error::io(&p, e)),
+                )));
             }
+            Err(std::fs::TryLockError::Error(e)) => return Err(Error::io(&p, e)),
         }
-        Err(Error::Invalid(format!("{}: could not take the run lock", p.display())))
-    }
-}
-
-impl Drop for RunLock {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.0);
+        let host = std::fs::read_to_string("/etc/hostname").unwrap_or_default();
+        let me = format!("host {}, process {}", host.trim(), std::process::id());
+        use std::io::{Seek, Write};
+        let _ = f.set_len(0);
+        let _ = f.seek(std::io::SeekFrom::Start(0));
+        let _ = f.write_all(me.as_bytes());
+        Ok(RunLock(f))
     }
 }
 
@@ -279,7 +277,38 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
         return Err(Error::Invalid("odah merge: give the shard folders".into()));
     }
     refuse_foreign(out)?;
+    // Everything is checked before anything is copied, so a refused merge
+    // leaves `out` as it was.
     let mut config: Option<Vec<u8>> = None;
+    let mut plan_bytes: Option<Vec<u8>> = None;
+    for s in shards {
+        let cp = s.join(STATE).join("config.toml");
+        let c = std::fs::read(&cp).map_err(|e| Error::io(&cp, e))?;
+        if config.get_or_insert_with(|| c.clone()) != &c {
+            return Err(Error::Invalid(format!(
+                "{}: made from a different configuration",
+                s.display()
+            )));
+        }
+        let pp = s.join(STATE).join("plan.json");
+        let p = std::fs::read(&pp).map_err(|e| Error::io(&pp, e))?;
+        if plan_bytes.get_or_insert_with(|| p.clone()) != &p {
+            return Err(Error::Invalid(format!(
+                "{}: planned differently from {} (MP4 on one host, PNG on another where only one has ffmpeg?); \
+                 set [stage3] outputs to \"png\" or \"mp4\" and rerun the shards",
+                s.display(),
+                shards[0].display()
+            )));
+        }
+    }
+    if let Ok(existing) = std::fs::read(out.join(STATE).join("config.toml")) {
+        if Some(&existing) != config.as_ref() {
+            return Err(Error::Invalid(format!(
+                "{} holds a dataset of another configuration; give a new --out",
+                out.display()
+            )));
+        }
+    }
     let mut count = None;
     let mut seen = Vec::new();
     let mut taken: std::collections::BTreeMap<String, FileEntry> = Default::default();
@@ -304,14 +333,6 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
             )));
         }
         seen.push(sh.index);
-        let cp = s.join(STATE).join("config.toml");
-        let c = std::fs::read(&cp).map_err(|e| Error::io(&cp, e))?;
-        if config.get_or_insert_with(|| c.clone()) != &c {
-            return Err(Error::Invalid(format!(
-                "{}: made from a different configuration",
-                s.display()
-            )));
-        }
         for f in &m.files {
             if let Some(prev) = taken.get(&f.path) {
                 if prev.sha256 != f.sha256 {

@@ -98,6 +98,10 @@ pub struct SubjectInput {
 pub struct Plan {
     /// Paths are relative to the dataset when the study is synthetic.
     pub in_dataset: bool,
+    /// How renders store their frames: `mp4` or `png`, decided once when
+    /// the plan is made ("rgb" means MP4 where ffmpeg is installed) and kept
+    /// with it, so a resume or a shard on another host writes the same files.
+    pub video: String,
     /// The study's IK setup (task set).
     pub ik_setup: PathBuf,
     /// Subjects.
@@ -370,8 +374,23 @@ impl Plan {
             all.push(e);
         }
         push(&mut jobs, "report".into(), Task::Report, all, vec!["report"], 3.0);
+        let o = &cfg.stage3.outputs;
+        let has = |x: &str| o.iter().any(|y| y == x);
+        let ff = crate::commands::render::ffmpeg_available();
+        if has("mp4") && !ff && !cfg.stage3.setups.is_empty() {
+            return Err(Error::Invalid(
+                "[stage3] outputs asks for mp4, which needs ffmpeg (apt-get install ffmpeg)".into(),
+            ));
+        }
+        let video = if has("png") || !(has("mp4") || ff) {
+            "png"
+        } else {
+            "mp4"
+        }
+        .to_string();
         Ok(Plan {
             in_dataset,
+            video,
             ik_setup,
             subjects,
             jobs,
@@ -459,12 +478,13 @@ impl Plan {
         let px = cfg.cameras.width as f64 * cfg.cameras.height as f64;
         let _ = writeln!(
             s,
-            "set-ups rendered: {}; {}×{} at {} fps; outputs {}",
+            "set-ups rendered: {}; {}×{} at {} fps; outputs {} (frames as {})",
             cfg.stage3.setup_list(true),
             cfg.cameras.width,
             cfg.cameras.height,
             cfg.cameras.fps,
-            cfg.stage3.outputs.join(",")
+            cfg.stage3.outputs.join(","),
+            self.video
         );
         let _ = writeln!(
             s,
@@ -599,13 +619,29 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                 let name = t.file_name().unwrap_or_default();
                 let dst = d.join(name);
                 let mut r = crate::clean::cli::run(t, &dst, &ccfg)?;
-                r.input = crate::formats::relative_to(t, &d);
+                // The input as the study names it (relative to the study
+                // folder), so the report does not depend on where the
+                // dataset is written.
+                r.input = match study_root(plan, out) {
+                    Some(root) => t
+                        .strip_prefix(&root)
+                        .map(Path::to_path_buf)
+                        .unwrap_or_else(|_| t.clone()),
+                    None => t.clone(),
+                };
                 r.output = PathBuf::from(name);
                 crate::clean::cli::write_json(&r, &dst.with_extension("json"))?;
                 cleaned.push(dst);
             }
             if !cfg.stage1.systematic {
                 return Ok(format!("{} trials", trials.len()));
+            }
+            if cleaned.is_empty() {
+                // Nothing to correct over: the model stays as scaled.
+                let model = dir(&format!("stage1/{}/model/{}_scaled.osim", s.id, s.id));
+                let m = crate::formats::osim::read_osim(&model)?;
+                crate::formats::osim::write_osim(&m, &d.join(format!("{}_corrected.osim", s.id)))?;
+                return Ok("no dynamic trials".into());
             }
             let sys = match &cfg.stage1.systematic_config {
                 Some(p) => {
@@ -653,6 +689,18 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                 .filter(|p| p.extension().is_some_and(|x| x == "trc"))
                 .collect();
             trcs.sort();
+            if trcs.is_empty() {
+                // A subject with only a static trial: an empty selection, so
+                // the later stages see "no kept trials" rather than an error.
+                let d = dir(&format!("stage1/{}/ik", s.id));
+                std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+                let sel = crate::commands::select::Selection {
+                    criteria: Default::default(),
+                    trials: Vec::new(),
+                };
+                crate::commands::select::write_outputs(&sel, &d)?;
+                return Ok("no dynamic trials".into());
+            }
             let criteria = match &cfg.stage1.limits {
                 Some(p) => crate::commands::select::read_criteria(p)?,
                 None => Default::default(),
@@ -726,13 +774,13 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
             }
             let o = &cfg.stage3.outputs;
             let has = |x: &str| o.iter().any(|y| y == x);
-            let ff = crate::commands::render::ffmpeg_available();
-            if has("mp4") && !ff {
+            let mp4 = plan.video == "mp4";
+            if mp4 && !crate::commands::render::ffmpeg_available() {
                 return Err(Error::Invalid(
-                    "[stage3] outputs asks for mp4, which needs ffmpeg (apt-get install ffmpeg)".into(),
+                    "this dataset's plan writes MP4 (its first run had ffmpeg); install ffmpeg (apt-get install ffmpeg)"
+                        .into(),
                 ));
             }
-            let mp4 = if has("png") { false } else { has("mp4") || ff };
             let r = crate::commands::render::run(&crate::commands::render::RenderArgs {
                 fit,
                 setup: *st,
@@ -799,6 +847,12 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
             Ok("report/report.md".into())
         }
     }
+}
+
+/// The study folder the plan's input paths live in: `input/` of the
+/// dataset for a synthetic study, else the folder holding `ik_setup.xml`.
+fn study_root(plan: &Plan, out: &Path) -> Option<PathBuf> {
+    plan.path(out, &plan.ik_setup).parent().map(Path::to_path_buf)
 }
 
 /// The baseline outputs paired with their truths.

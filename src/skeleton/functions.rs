@@ -273,7 +273,7 @@ impl PartialEq for GcvSpline {
 impl GcvSpline {
     /// Fits the interpolating natural spline; `degree` must be odd 1..=7.
     pub fn new(degree: usize, x: Vec<f64>, y: Vec<f64>) -> Result<GcvSpline, String> {
-        if degree % 2 == 0 || !(1..=7).contains(&degree) {
+        if degree.is_multiple_of(2) || !(1..=7).contains(&degree) {
             return Err(format!("degree {degree}; expected 1, 3, 5 or 7"));
         }
         let m = degree.div_ceil(2);
