@@ -621,3 +621,55 @@ fn dropped_detections_lose_the_points_two_views_no_longer_see() {
         "1 px noise moved points by {err} mm on average"
     );
 }
+
+/// The two-view export shares one folder between subjects and set-ups; a
+/// redone render job clears exactly its own files there (and a killed
+/// encoder's `.part`), and writes them again byte for byte.
+#[test]
+fn two_view_export_is_owned_per_job_and_redone_byte_for_byte() {
+    if !odah::commands::render::ffmpeg_available() {
+        println!("skipped: ffmpeg not installed");
+        return;
+    }
+    let root = tmp("two-view");
+    let cfg = root.join("tv.toml");
+    std::fs::write(
+        &cfg,
+        CONFIG
+            .replace("skaters = 1", "skaters = 2")
+            .replace("outputs = [\"png\"]", "outputs = [\"mp4\"]\ntwo_view = true")
+            .replace("noise_px = [0.0, 1.0]", "enabled = false"),
+    )
+    .unwrap();
+    let out = root.join("ds");
+    let (c, o) = (cfg.to_str().unwrap(), out.to_str().unwrap());
+    odah(&["pipeline", c, "--out", o]);
+    let before = std::fs::read(out.join("manifest.json")).unwrap();
+    let tv = dataset_files(&out)
+        .into_iter()
+        .filter(|f| f.starts_with("stage3/two_view/"))
+        .collect::<Vec<_>>();
+    assert!(tv
+        .iter()
+        .any(|f| f.starts_with("stage3/two_view/video/P1/") && f.ends_with("_front.mp4")));
+    assert!(tv
+        .iter()
+        .any(|f| f.starts_with("stage3/two_view/P2_") && f.ends_with("_camera_info.npy")));
+    std::fs::remove_file(out.join(".odah/jobs/render-P1-setup1.json")).unwrap();
+    let stray = tv
+        .iter()
+        .find(|f| f.starts_with("stage3/two_view/video/P1/") && f.contains("_setup1_"))
+        .unwrap();
+    std::fs::write(out.join(format!("{stray}.part")), b"killed encoder").unwrap();
+    let again = odah(&["pipeline", c, "--out", o]);
+    assert!(String::from_utf8_lossy(&again.stdout).starts_with("1 jobs run"));
+    assert_eq!(std::fs::read(out.join("manifest.json")).unwrap(), before);
+    assert_eq!(
+        dataset_files(&out)
+            .into_iter()
+            .filter(|f| f.starts_with("stage3/two_view/"))
+            .collect::<Vec<_>>(),
+        tv
+    );
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -98,6 +98,10 @@ pub struct Stage3 {
     pub seed: u64,
     /// Render only trial frames `[a, b)` (a quick look at a big study).
     pub frames: Option<[usize; 2]>,
+    /// Also export every two-camera rig in the layout of the method's
+    /// two-view kinematics network (Lin et al. 2024) under
+    /// `stage3/two_view/`: 60 fps videos and camera_info.npy. Needs ffmpeg.
+    pub two_view: bool,
 }
 
 impl Default for Stage3 {
@@ -108,6 +112,7 @@ impl Default for Stage3 {
             msaa: 4,
             seed: 1,
             frames: None,
+            two_view: false,
         }
     }
 }

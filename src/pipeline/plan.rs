@@ -334,12 +334,22 @@ impl Plan {
             };
             for &st in &cfg.stage3.setups {
                 let images = per_trial * trials * kept * IMAGES_PER_TRIAL_FRAME[st as usize - 1];
+                let video = format!("stage3/{id}/video/setup{st}");
+                // The two-view export shares one folder (the network's
+                // layout) between subjects and set-ups: each job owns its
+                // files by name.
+                let tv_video = format!("stage3/two_view/video/{id}/*_setup{st}_rig*");
+                let tv_info = format!("stage3/two_view/{id}_*_setup{st}_rig*_camera_info.npy");
+                let mut owns = vec![video.as_str()];
+                if cfg.stage3.two_view && cameras_in(st) == 2 {
+                    owns.extend([tv_video.as_str(), tv_info.as_str()]);
+                }
                 let j = push(
                     &mut jobs,
                     format!("render-{id}-setup{st}"),
                     Task::Render(k, st),
                     vec![fits[k]],
-                    vec![&format!("stage3/{id}/video/setup{st}")],
+                    owns,
                     2.0 + images * px.max(0.05) / IMAGES_PER_SECOND_1080P,
                 );
                 jobs[j].images = images;
@@ -380,6 +390,11 @@ impl Plan {
         if has("mp4") && !ff && !cfg.stage3.setups.is_empty() {
             return Err(Error::Invalid(
                 "[stage3] outputs asks for mp4, which needs ffmpeg (apt-get install ffmpeg)".into(),
+            ));
+        }
+        if cfg.stage3.two_view && !ff {
+            return Err(Error::Invalid(
+                "[stage3] two_view writes videos and needs ffmpeg (apt-get install ffmpeg)".into(),
             ));
         }
         let video = if has("png") || !(has("mp4") || ff) {
@@ -791,7 +806,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                 msaa: cfg.stage3.msaa,
                 seed: cfg.stage3.seed,
                 mp4,
-                two_view: None,
+                two_view: cfg.stage3.two_view.then(|| dir("stage3/two_view")),
                 seg: has("seg"),
                 depth: has("depth"),
                 out: dir(&format!("stage3/{}/video/setup{st}", s.id)),
