@@ -808,6 +808,27 @@ impl BodyRenderer {
         )
     }
 
+    /// Begins a pass into the camera's attachments with the shadow map's
+    /// descriptor set bound (every body and rink shader declares it).
+    unsafe fn begin_camera_pass(
+        &self,
+        cb: vk::CommandBuffer,
+        color: &[vk::RenderingAttachmentInfo],
+        depth: &vk::RenderingAttachmentInfo,
+    ) {
+        let info = vk::RenderingInfo::default()
+            .render_area(vk::Rect2D {
+                offset: vk::Offset2D { x: 0, y: 0 },
+                extent: self.extent,
+            })
+            .layer_count(1)
+            .color_attachments(color)
+            .depth_attachment(depth);
+        self.device.cmd_begin_rendering(cb, &info);
+        self.device
+            .cmd_bind_descriptor_sets(cb, vk::PipelineBindPoint::GRAPHICS, self.layout, 0, &[self.set], &[]);
+    }
+
     /// Renders the static scene alone for `camera`, to be copied under every
     /// frame that camera sees ([`BodyRenderer::render_on`]) instead of
     /// drawing it again.
@@ -853,17 +874,7 @@ impl BodyRenderer {
                 A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
             );
             let color_atts = [color_attachment(color.view, false, CLEAR)];
-            let depth_att = depth_attachment(depth.view, false, true);
-            let info = vk::RenderingInfo::default()
-                .render_area(vk::Rect2D {
-                    offset: vk::Offset2D { x: 0, y: 0 },
-                    extent: self.extent,
-                })
-                .layer_count(1)
-                .color_attachments(&color_atts)
-                .depth_attachment(&depth_att);
-            d.cmd_begin_rendering(cb, &info);
-            d.cmd_bind_descriptor_sets(cb, vk::PipelineBindPoint::GRAPHICS, self.layout, 0, &[self.set], &[]);
+            self.begin_camera_pass(cb, &color_atts, &depth_attachment(depth.view, false, true));
             d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, self.pipeline);
             d.cmd_push_constants(
                 cb,
@@ -1139,16 +1150,7 @@ impl BodyRenderer {
                     None => depth_att.store_op(vk::AttachmentStoreOp::STORE),
                 };
             }
-            let info = vk::RenderingInfo::default()
-                .render_area(vk::Rect2D {
-                    offset: vk::Offset2D { x: 0, y: 0 },
-                    extent: self.extent,
-                })
-                .layer_count(1)
-                .color_attachments(&color_atts)
-                .depth_attachment(&depth_att);
-            d.cmd_begin_rendering(cb, &info);
-            d.cmd_bind_descriptor_sets(cb, vk::PipelineBindPoint::GRAPHICS, self.layout, 0, &[self.set], &[]);
+            self.begin_camera_pass(cb, &color_atts, &depth_att);
             let use_pipeline = |p: vk::Pipeline| {
                 d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, p);
                 d.cmd_push_constants(
