@@ -378,7 +378,8 @@ impl EvalReport {
         let mut variants: Vec<&str> = groups.iter().map(|g| g.variant.as_str()).collect();
         variants.dedup();
         let _ = writeln!(md, "Mean absolute error of the joint angles (eq. 5), degrees.\n");
-        let _ = writeln!(md, "| set-up | {} |", variants.join(" | "));
+        let heads: Vec<&str> = variants.iter().map(|v| if v.is_empty() { "MAE" } else { v }).collect();
+        let _ = writeln!(md, "| set-up | {} |", heads.join(" | "));
         let _ = writeln!(md, "|---|{}", "---|".repeat(variants.len()));
         let mut setups: Vec<Option<u8>> = groups.iter().map(|g| g.setup).collect();
         setups.sort();
@@ -519,9 +520,19 @@ pub fn pair(pred: &Path, truth: &Path) -> Result<Vec<EvalItem>> {
             .map(|c| c.as_os_str().to_string_lossy().into_owned())
             .find(|c| comps.contains(c))
             .unwrap_or_else(|| subject_of(t));
+        // A `setupN` folder, else a `_setupN_` in the name (the two-view
+        // export's `ik_<trial>_setupN_rigK_radians.mot`).
+        let stem = p
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
         let setup = comps
             .iter()
-            .find_map(|c| c.strip_prefix("setup").and_then(|n| n.parse::<u8>().ok()));
+            .find_map(|c| c.strip_prefix("setup").and_then(|n| n.parse::<u8>().ok()))
+            .or_else(|| {
+                stem.split('_')
+                    .find_map(|w| w.strip_prefix("setup").and_then(|n| n.parse::<u8>().ok()))
+            });
         let variant: Vec<&str> = comps
             .iter()
             .filter(|c| **c != subject && !(c.starts_with("setup") && c[5..].parse::<u8>().is_ok()))

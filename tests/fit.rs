@@ -686,4 +686,36 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
     assert!(!info.is_empty());
     let head = std::fs::read(&info[0]).unwrap();
     assert!(head.starts_with(b"\x93NUMPY") && head.windows(19).any(|w| w == b"front_camera_matrix"));
+    // Each clip's truth for the network's evaluation: radians at 60 fps,
+    // one row per frame of the 60 fps videos, time from the clip's start.
+    let action = info[0]
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .trim_start_matches("fit_")
+        .trim_end_matches("_camera_info.npy")
+        .to_string();
+    let gt = tv.join(format!("ik_groundtruth_sync_final/fit/ik_{action}_radians.mot"));
+    let st = odah::formats::mot::read_mot(&gt).unwrap();
+    assert_eq!(st.in_degrees(), Some(false));
+    let t = st.column("time").unwrap();
+    assert_eq!(st.row(0)[t], 0.0);
+    assert!((st.row(1)[t] - 1.0 / 60.0).abs() < 1e-9);
+    // The labels' angles at the clip's first frame, in radians.
+    let rig = a.join(action.replace("_setup", "/setup").replace("_rig", "/rig"));
+    let labels = odah::formats::npy::read_npz(&rig.join("labels.npz")).unwrap();
+    let q = &labels.iter().find(|(n, _)| n == "coordinates").unwrap().1;
+    let k = st.column("hip_flexion_r").unwrap();
+    let model = odah::commands::cameras::FittedSubject::load(&fit_dir).unwrap().model;
+    let ki = model
+        .coordinates
+        .iter()
+        .position(|c| c.name == "hip_flexion_r")
+        .unwrap();
+    assert!(
+        (st.row(0)[k] - q.data[ki]).abs() < 1e-9,
+        "{} vs {}",
+        st.row(0)[k],
+        q.data[ki]
+    );
 }

@@ -38,8 +38,9 @@ pub struct RenderArgs {
     pub mp4: bool,
     /// Also export every two-camera rig for the two-view kinematics network
     /// (Lin et al. 2024) under this folder: `video/<subject>/<action>_front.mp4`
-    /// and `_side.mp4` decimated to 60 fps, and
-    /// `<subject>_<action>_camera_info.npy` (K and [R|t] in metres per view).
+    /// and `_side.mp4` decimated to 60 fps,
+    /// `<subject>_<action>_camera_info.npy` (K and [R|t] in metres per view)
+    /// and the clip's truth `ik_groundtruth_sync_final/<subject>/ik_<action>_radians.mot`.
     /// Needs ffmpeg.
     pub two_view: Option<PathBuf>,
     /// Also write each frame's part-segmentation mask: an 8-bit PNG, 0 for
@@ -216,6 +217,23 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                     &root.join(format!("{subject_name}_{action}_camera_info.npy")),
                     &refs,
                 )?;
+                // The clip's ground truth as the network's evaluation reads it
+                // (ik_groundtruth_sync_final/<subject>/ik_<action>_radians.mot):
+                // the stage-1 angles at the videos' frames, radians, time from
+                // the clip's first frame at 60 fps.
+                let gdir = root.join("ik_groundtruth_sync_final").join(&subject_name);
+                std::fs::create_dir_all(&gdir).map_err(|e| Error::io(&gdir, e))?;
+                let labels: Vec<String> = std::iter::once("time".to_string())
+                    .chain(model.coordinates.iter().map(|c| c.name.clone()))
+                    .collect();
+                let mut st = crate::formats::mot::Storage::new(&format!("ik_{action}_radians"), labels, false);
+                for (k, f) in (a..b).step_by(decimate).enumerate() {
+                    let row: Vec<f64> = std::iter::once(k as f64 / cfg60.fps)
+                        .chain(tg.qs[f].iter().copied())
+                        .collect();
+                    st.push_row(&row)?;
+                }
+                crate::formats::mot::write_mot(&st, &gdir.join(format!("ik_{action}_radians.mot")))?;
             }
             let step = skinner.max_frames_per_batch().clamp(1, 64);
             for c0 in (a..b).step_by(step) {

@@ -340,9 +340,11 @@ impl Plan {
                 // files by name.
                 let tv_video = format!("stage3/two_view/video/{id}/*_setup{st}_rig*");
                 let tv_info = format!("stage3/two_view/{id}_*_setup{st}_rig*_camera_info.npy");
+                let tv_truth =
+                    format!("stage3/two_view/ik_groundtruth_sync_final/{id}/ik_*_setup{st}_rig*_radians.mot");
                 let mut owns = vec![video.as_str()];
                 if cfg.stage3.two_view && cameras_in(st) == 2 {
-                    owns.extend([tv_video.as_str(), tv_info.as_str()]);
+                    owns.extend([tv_video.as_str(), tv_info.as_str(), tv_truth.as_str()]);
                 }
                 let j = push(
                     &mut jobs,
