@@ -6,10 +6,11 @@
 //! through stage 1's IK. Comparing its angles with the truth says which
 //! camera set-up gives the best kinematics before any network is trained.
 //!
-//! A point counts in a view only when it projects inside the image; occlusion
-//! by the body is not modelled (a keypoint detector also guesses hidden
-//! joints). Where a trial frame lies in more than one rig's span, the rig
-//! that sees the most points is used.
+//! A point counts in a view when it projects inside the image and, for a
+//! rendered rig (its `visibility.npz`), when the depth buffer shows it: a
+//! marker hidden by the body or the rink is not detected. Where a trial
+//! frame lies in more than one rig's span, the rig that sees the most points
+//! is used.
 
 use crate::formats::npy::read_npz;
 use crate::formats::trc::{write_trc, Trc};
@@ -74,6 +75,11 @@ pub struct RigLabels {
     pub markers: Vec<String>,
     /// 2D positions, `[camera][frame][marker]`.
     pub points: Vec<Vec<Vec<[f64; 2]>>>,
+    /// Whether each point is seen (not hidden by the body or the rink),
+    /// `[camera][frame][marker]`, where the rig was rendered
+    /// (`visibility.npz` from the depth buffer); `None`: every point in the
+    /// image counts.
+    pub visible: Option<Vec<Vec<Vec<bool>>>>,
 }
 
 fn json(path: &Path) -> Result<serde_json::Value> {
@@ -161,6 +167,36 @@ pub fn load_rig(dir: &Path) -> Result<RigLabels> {
                 .collect()
         })
         .collect();
+    // A rendered rig also knows what the depth buffer hid.
+    let vp = dir.join("visibility.npz");
+    let visible = if vp.exists() {
+        let v = read_npz(&vp)?;
+        let a = v
+            .iter()
+            .find(|(n, _)| n == "opensim_markers_visible")
+            .map(|(_, a)| a)
+            .ok_or_else(|| Error::format(&vp, "no array 'opensim_markers_visible'"))?;
+        if a.shape != [nc, nf, nm] {
+            return Err(Error::format(
+                &vp,
+                format!(
+                    "opensim_markers_visible has shape {:?}; expected [{nc}, {nf}, {nm}]",
+                    a.shape
+                ),
+            ));
+        }
+        Some(
+            (0..nc)
+                .map(|c| {
+                    (0..nf)
+                        .map(|f| (0..nm).map(|m| a.data[(c * nf + f) * nm + m] != 0.0).collect())
+                        .collect()
+                })
+                .collect(),
+        )
+    } else {
+        None
+    };
     Ok(RigLabels {
         views,
         frames: get("frames")?.data.iter().map(|&f| f as usize).collect(),
@@ -168,6 +204,7 @@ pub fn load_rig(dir: &Path) -> Result<RigLabels> {
         fps,
         markers,
         points,
+        visible,
     })
 }
 
@@ -222,12 +259,15 @@ pub fn triangulate_trial(rigs: &[RigLabels], det: &Detections, stream: &[u64], n
             r.views
                 .iter()
                 .zip(&r.points)
-                .map(|(v, frames)| {
+                .enumerate()
+                .map(|(ci, (v, frames))| {
                     frames
                         .iter()
-                        .map(|ms| {
+                        .enumerate()
+                        .map(|(fi, ms)| {
                             ms.iter()
-                                .map(|&x| {
+                                .enumerate()
+                                .map(|(mi, &x)| {
                                     // Draw for every point, kept or not, so one
                                     // dropped point does not shift the rest.
                                     let (du, dv, keep) = (
@@ -239,7 +279,8 @@ pub fn triangulate_trial(rigs: &[RigLabels], det: &Detections, stream: &[u64], n
                                         && x[1].is_finite()
                                         && (0.0..=v.size[0]).contains(&x[0])
                                         && (0.0..=v.size[1]).contains(&x[1]);
-                                    (inside && keep).then_some([x[0] + du, x[1] + dv])
+                                    let seen = r.visible.as_ref().is_none_or(|vis| vis[ci][fi][mi]);
+                                    (inside && seen && keep).then_some([x[0] + du, x[1] + dv])
                                 })
                                 .collect()
                         })

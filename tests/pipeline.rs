@@ -564,6 +564,7 @@ fn dropped_detections_lose_the_points_two_views_no_longer_see() {
                     .collect()
             })
             .collect(),
+        visible: None,
     };
     let run = |drop: f64, noise_px: f64| {
         triangulate_trial(
@@ -609,6 +610,30 @@ fn dropped_detections_lose_the_points_two_views_no_longer_see() {
         (0.2..0.3).contains(&share),
         "{share} of the points survived a 50 % drop"
     );
+    // A marker the depth buffer hides in one of the two views is lost.
+    let mut hidden = rig.clone();
+    hidden.visible = Some(
+        (0..2)
+            .map(|c| {
+                (0..nf)
+                    .map(|_| (0..nm).map(|m| !(c == 0 && m == 3)).collect())
+                    .collect()
+            })
+            .collect(),
+    );
+    let occluded = triangulate_trial(
+        &[hidden],
+        &Detections {
+            noise_px: 0.0,
+            drop: 0.0,
+            seed: 7,
+        },
+        &[1],
+        "t.trc",
+    )
+    .unwrap();
+    assert!((0..nf).all(|f| occluded.position(f, 3)[0].is_nan()));
+    assert!((0..nf).all(|f| occluded.position(f, 4)[0].is_finite()));
     // The same seed repeats; noise moves points by millimetres, not more.
     let (n1, n2) = (run(0.0, 1.0), run(0.0, 1.0));
     assert_eq!(n1, n2);

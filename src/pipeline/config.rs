@@ -149,6 +149,10 @@ pub struct Baseline {
     pub seed: u64,
     /// Set-ups to evaluate (default: stage 3's).
     pub setups: Option<Vec<u8>>,
+    /// Drop the detections the render's depth buffer shows hidden (a marker
+    /// behind the body): uses the rendered rigs, so it scores only rendered
+    /// frames and needs every baseline set-up rendered.
+    pub occlusion: bool,
 }
 
 impl Default for Baseline {
@@ -159,6 +163,7 @@ impl Default for Baseline {
             drop: 0.0,
             seed: 1,
             setups: None,
+            occlusion: false,
         }
     }
 }
@@ -209,6 +214,13 @@ impl PipelineConfig {
         if let Some(s) = &self.baseline.setups {
             if !setups_ok(s) {
                 return Err(format!("[baseline] setups = {s:?}: expected values 1 to 4"));
+            }
+        }
+        if self.baseline.enabled && self.baseline.occlusion {
+            if let Some(s) = self.baseline_setups().iter().find(|s| !self.stage3.setups.contains(s)) {
+                return Err(format!(
+                    "[baseline] occlusion = true reads the rendered rigs, but set-up {s} is not in [stage3] setups"
+                ));
             }
         }
         for o in &self.stage3.outputs {

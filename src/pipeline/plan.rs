@@ -362,11 +362,16 @@ impl Plan {
         for (k, s) in subjects.iter().enumerate() {
             let Some(la) = labels[k] else { continue };
             for st in cfg.baseline_setups() {
+                let mut deps = vec![la, selects[k], scales[k]];
+                if cfg.baseline.occlusion {
+                    let render = format!("render-{}-setup{st}", s.id);
+                    deps.extend(jobs.iter().position(|j| j.id == render));
+                }
                 let j = push(
                     &mut jobs,
                     format!("baseline-{}-setup{st}", s.id),
                     Task::Baseline(k, st),
-                    vec![la, selects[k], scales[k]],
+                    deps,
                     vec![&format!("stage4/baseline/{}/setup{st}", s.id)],
                     cfg.baseline.noise_px.len() as f64 * (0.5 + s.frames as f64 * 6e-4),
                 );
@@ -823,7 +828,13 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
             let s = subject(*k);
             let trials = fitted_trials(&dir(&format!("stage2/{}", s.id)))?;
             let model = subject_model(cfg, out, &s.id);
-            let labels = dir(&format!("stage3/{}/labels", s.id));
+            // With occlusion, the rendered rigs: their labels come with the
+            // depth buffer's visibility.
+            let labels = if cfg.baseline.occlusion {
+                dir(&format!("stage3/{}/video/setup{st}", s.id))
+            } else {
+                dir(&format!("stage3/{}/labels", s.id))
+            };
             let mut n = 0;
             for &noise in &cfg.baseline.noise_px {
                 let o = dir(&format!("stage4/baseline/{}/setup{st}/noise{noise}px", s.id));
