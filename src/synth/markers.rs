@@ -287,7 +287,10 @@ fn apply_defect(d: Defect, out: &mut [Vec<[f64; 3]>], rng: &mut Rng) -> String {
     let frames = out.len();
     match d {
         Defect::PelvisHipNoise => {
-            let sd = rng.uniform(0.03, 0.05);
+            // Enough that IK cannot absorb it: at 30 mm a short trial's ICT and
+            // TROC RMSE came out at 2.3–2.8 cm, under the method's 3 cm limit
+            // (IK absorbs about a third of the noise).
+            let sd = rng.uniform(0.055, 0.075);
             for name in ["R_ICT", "L_ICT", "R_TROC", "L_TROC"] {
                 let m = marker_index(name);
                 for fr in out.iter_mut() {
