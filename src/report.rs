@@ -202,8 +202,14 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
         "| subject | trials in | kept (stage 1) | fitted | by speed | by arm condition |"
     );
     let _ = writeln!(md, "|---|---|---|---|---|---|");
+    // Each subject's fitted trials, read once for the counts and the videos.
+    let fitted_of = plan
+        .subjects
+        .iter()
+        .map(|s| fitted_trials(&out.join(format!("stage2/{}", s.id))))
+        .collect::<Result<Vec<_>>>()?;
     let mut totals = (0, 0, 0);
-    for s in &plan.subjects {
+    for (s, fitted) in plan.subjects.iter().zip(&fitted_of) {
         let ik = out.join(format!("stage1/{}/ik", s.id));
         let sel: Option<serde_json::Value> =
             read_text(&ik.join("selection.json")).and_then(|t| serde_json::from_str(&t).ok());
@@ -212,10 +218,9 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
             .and_then(|v| v["trials"].as_array().map(|a| a.len()))
             .unwrap_or(0);
         let kept = crate::pipeline::plan::kept_motions(&ik).map(|v| v.len()).unwrap_or(0);
-        let fitted = fitted_trials(&out.join(format!("stage2/{}", s.id)))?;
         let mut speed: Vec<(String, usize)> = Vec::new();
         let mut arms: Vec<(String, usize)> = Vec::new();
-        for t in &fitted {
+        for t in fitted {
             let sp = study
                 .as_ref()
                 .and_then(|st| {
@@ -368,9 +373,9 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
     let _ = writeln!(md, "| set-up | videos (rig spans) | camera videos |\n|---|---|---|");
     for &st in &cfg.stage3.setups {
         let mut rigs = 0;
-        for s in &plan.subjects {
-            for t in fitted_trials(&out.join(format!("stage2/{}", s.id)))? {
-                rigs += crate::baseline::rig_dirs(&out.join(format!("stage3/{}/video/setup{st}", s.id)), &t, st)?.len();
+        for (s, fitted) in plan.subjects.iter().zip(&fitted_of) {
+            for t in fitted {
+                rigs += crate::baseline::rig_dirs(&out.join(format!("stage3/{}/video/setup{st}", s.id)), t, st)?.len();
             }
         }
         let _ = writeln!(

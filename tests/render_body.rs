@@ -9,6 +9,16 @@ use odah::body::{lbs, DefaultBodyOptions, PoseParams};
 use odah::gpu::lbs::{SkinOptions, Skinner};
 use odah::render::{BodyMesh, BodyRenderer, Camera};
 
+/// An 8-bit sRGB value as linear light (the attachment encodes on write).
+fn srgb_to_linear(c: u8) -> f64 {
+    let c = c as f64 / 255.0;
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
 fn is_background(p: &[u8]) -> bool {
     // The clear colour (0.8, 0.82, 0.85) in sRGB; anything else is body.
     let clear = [231u8, 232, 237];
@@ -175,18 +185,10 @@ fn projected_labels_land_on_the_rendered_pixels() {
     let img = r
         .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0, None)
         .unwrap();
-    let lin = |c: u8| {
-        let c = c as f64 / 255.0;
-        if c <= 0.04045 {
-            c / 12.92
-        } else {
-            ((c + 0.055) / 1.055).powf(2.4)
-        }
-    };
-    let g_bg = lin(img[1]);
+    let g_bg = srgb_to_linear(img[1]);
     let red = |x: u32, y: u32| {
         let p = &img[((y * w + x) * 4) as usize..];
-        ((g_bg - lin(p[1])) / g_bg).clamp(0.0, 1.0)
+        ((g_bg - srgb_to_linear(p[1])) / g_bg).clamp(0.0, 1.0)
     };
     let mut worst: f64 = 0.0;
     for p in &pts {
@@ -279,14 +281,6 @@ fn shadow_map_darkens_the_ice_behind_the_body_along_the_light() {
         .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0, boxed)
         .unwrap();
     assert!(dark == again, "a shadowed frame differs between two renders");
-    let lin = |c: u8| {
-        let c = c as f64 / 255.0;
-        if c <= 0.04045 {
-            c / 12.92
-        } else {
-            ((c + 0.055) / 1.055).powf(2.4)
-        }
-    };
     // Mean linear red over 5×5 pixels around a projected point.
     let patch = |img: &[u8], p: DVec3| {
         let (u, v, _) = cam.project(p).unwrap();
@@ -297,7 +291,7 @@ fn shadow_map_darkens_the_ice_behind_the_body_along_the_light() {
         let mut s = 0.0;
         for y in v as i64 - 2..=v as i64 + 2 {
             for x in u as i64 - 2..=u as i64 + 2 {
-                s += lin(img[((y * w as i64 + x) * 4) as usize]);
+                s += srgb_to_linear(img[((y * w as i64 + x) * 4) as usize]);
             }
         }
         s / 25.0

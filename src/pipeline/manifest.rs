@@ -139,6 +139,17 @@ fn walk(p: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
     Ok(())
 }
 
+/// Removes a file, or a folder with everything in it.
+fn remove_path(p: &Path) -> Result<()> {
+    let dir = std::fs::symlink_metadata(p).is_ok_and(|m| m.is_dir());
+    if dir {
+        std::fs::remove_dir_all(p)
+    } else {
+        std::fs::remove_file(p)
+    }
+    .map_err(|e| Error::io(p, e))
+}
+
 /// Removes what a job owns and the temporary siblings a killed run of it
 /// may have left (`.<name>.partial-*`, `.<name>.tmp*`).
 pub fn remove_owned(out: &Path, owned: &Path) -> Result<()> {
@@ -146,35 +157,20 @@ pub fn remove_owned(out: &Path, owned: &Path) -> Result<()> {
     if let (Some(dir), Some(glob)) = (p.parent(), p.file_name().map(|n| n.to_string_lossy().into_owned())) {
         if glob.contains('*') {
             for q in pattern_matches(dir, &glob, true) {
-                let r = if q.is_dir() {
-                    std::fs::remove_dir_all(&q)
-                } else {
-                    std::fs::remove_file(&q)
-                };
-                r.map_err(|e| Error::io(&q, e))?;
+                remove_path(&q)?;
             }
             return Ok(());
         }
     }
-    if let Ok(md) = std::fs::symlink_metadata(&p) {
-        let r = if md.is_dir() {
-            std::fs::remove_dir_all(&p)
-        } else {
-            std::fs::remove_file(&p)
-        };
-        r.map_err(|e| Error::io(&p, e))?;
+    if std::fs::symlink_metadata(&p).is_ok() {
+        remove_path(&p)?;
     }
     if let (Some(parent), Some(name)) = (p.parent(), p.file_name()) {
         let prefix = format!(".{}.", name.to_string_lossy());
         if let Ok(rd) = std::fs::read_dir(parent) {
             for e in rd.flatten() {
                 if e.file_name().to_string_lossy().starts_with(&prefix) {
-                    let q = e.path();
-                    let _ = if q.is_dir() {
-                        std::fs::remove_dir_all(&q)
-                    } else {
-                        std::fs::remove_file(&q)
-                    };
+                    let _ = remove_path(&e.path());
                 }
             }
         }

@@ -366,12 +366,12 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
                 std::io::Write::write_all(w, &bytes)
             })?;
         }
-        let plan_src = s.join(STATE).join("plan.json");
-        let bytes = std::fs::read(&plan_src).map_err(|e| Error::io(&plan_src, e))?;
-        crate::formats::atomic_write(&out.join(STATE).join("plan.json"), |w| {
-            std::io::Write::write_all(w, &bytes)
-        })?;
     }
+    // Every shard's plan is the same bytes (checked above): write it once.
+    let plan_bytes = plan_bytes.unwrap_or_default();
+    crate::formats::atomic_write(&out.join(STATE).join("plan.json"), |w| {
+        std::io::Write::write_all(w, &plan_bytes)
+    })?;
     let n = count.unwrap_or(0);
     let missing: Vec<String> = (0..n)
         .filter(|i| !seen.contains(i))
