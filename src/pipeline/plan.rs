@@ -674,6 +674,9 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
             };
             let model = crate::formats::osim::read_osim(&dir(&format!("stage1/{}/model/{}_scaled.osim", s.id, s.id)))?;
             let tasks = crate::ik::setup::IkSetup::read(&plan.path(out, &plan.ik_setup))?.tasks;
+            // Read back from the files, not kept from cleaning: the
+            // correction must see the trials exactly as the select job's IK
+            // will (as written, at the file's precision).
             let trcs = cleaned
                 .iter()
                 .map(|p| crate::formats::trc::read_trc(p))
