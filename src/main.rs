@@ -188,6 +188,11 @@ enum Cmd {
         /// The subject's stature in metres (default: estimated from C7 above the ankles).
         #[arg(long)]
         stature: Option<f64>,
+        /// Height of the marker centres above the skin in metres, along the surface normal, for
+        /// every marker (MoSh++ assumes 0.0095; 0 puts the body's markers on the skin). Default:
+        /// measured per marker on the standing frame, between 0 and 0.02.
+        #[arg(long)]
+        distance_from_skin: Option<f64>,
         /// Evaluate the normal equations on the CPU in f64 instead of the device.
         #[arg(long)]
         cpu: bool,
@@ -738,6 +743,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             layout,
             iterations,
             stature,
+            distance_from_skin,
             cpu,
             mesh,
             out,
@@ -756,6 +762,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 },
                 mesh,
                 stature,
+                distance_from_skin,
                 ctx,
             };
             let r = odah::commands::fit::run(&args)?;

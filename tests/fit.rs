@@ -162,6 +162,115 @@ fn device_normal_equations_match_f64_and_repeat_bit_for_bit() {
     assert_eq!(ctx.validation_errors(), 0);
 }
 
+/// A marker lifted off the skin rides on its surface point: posed, it is the
+/// posed vertex plus the template's normal scaled by the lift and turned by
+/// the vertex's joint, at exactly the lift's length, in any pose and shape
+/// (vertices skinned to one joint, which LBS turns rigidly).
+#[test]
+fn lifted_markers_ride_their_surface_point_along_the_normal() {
+    use odah::fit::layout::{Layout, MarkerCorr};
+    use odah::fit::points::{joint_frames, posed_points};
+    let s = setup();
+    let body = &s.body;
+    let nj = body.num_joints;
+    let rigid: Vec<(usize, usize)> = (0..body.num_verts)
+        .filter_map(|v| {
+            let w = &body.weights[v * nj..(v + 1) * nj];
+            w.iter().position(|&x| x == 1.0).map(|j| (v, j))
+        })
+        .step_by(997)
+        .take(12)
+        .collect();
+    assert!(rigid.len() >= 6, "too few rigidly skinned vertices");
+    let lift = 0.012;
+    let marker = |v: usize, d: f64| MarkerCorr {
+        name: format!("v{v}_{d}"),
+        triangle: [v as u32; 3],
+        barycentric: [1.0, 0.0, 0.0],
+        weight: 1.0,
+        distance_from_skin: d,
+    };
+    let layout = Layout {
+        body_vertices: body.num_verts,
+        markers: rigid
+            .iter()
+            .flat_map(|&(v, _)| [marker(v, 0.0), marker(v, lift)])
+            .collect(),
+        joints: vec![],
+        retarget: vec![],
+    };
+    let res = Resolved::new(body, layout).unwrap();
+    let normals = odah::body::lbs::vertex_normals(&body.v_template, &body.faces);
+    let mut rng = common::Rng(11);
+    for betas in [vec![0.0; body.num_betas], vec![1.5; body.num_betas]] {
+        let shaped = odah::body::lbs::Shaped::new(body, &betas);
+        let pts = res.subject_points(&shaped);
+        let theta: Vec<glam::DVec3> = (0..nj)
+            .map(|_| glam::DVec3::new(rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6)))
+            .collect();
+        let fr = joint_frames(&res.tree, &shaped.joints, &theta);
+        let (p, _) = posed_points(&res.tree, &fr, &pts, glam::DVec3::new(0.3, -0.2, 5.0), None);
+        for (k, &(v, j)) in rigid.iter().enumerate() {
+            let n = glam::DVec3::from_slice(&normals[3 * v..3 * v + 3]).normalize();
+            let want = fr.rot[j] * n * lift;
+            let got = p[2 * k + 1] - p[2 * k];
+            assert!(
+                (got - want).length() < 1e-12,
+                "vertex {v}: lift {got:?}, expected {want:?} (|{}| m)",
+                got.length()
+            );
+        }
+    }
+}
+
+/// Lifts are measured along the surface normal and kept within 0..max: a
+/// target above the skin gives its height, one under the skin 0, one far out
+/// the maximum.
+#[test]
+fn measured_lifts_are_the_height_above_the_skin_within_bounds() {
+    use odah::fit::layout::{measure_lifts, MarkerCorr, MAX_MEASURED_LIFT};
+    let body = &setup().body;
+    let verts = &body.v_template;
+    let normals = odah::body::lbs::vertex_normals(verts, &body.faces);
+    let tri = &body.faces[3 * 1234..3 * 1234 + 3];
+    let bc = [0.2, 0.3, 0.5];
+    let at = |a: &[f64]| -> glam::DVec3 {
+        tri.iter()
+            .zip(bc)
+            .map(|(&v, b)| glam::DVec3::from_slice(&a[3 * v as usize..3 * v as usize + 3]) * b)
+            .sum()
+    };
+    let (p, n) = (at(verts), at(&normals).normalize());
+    let mut markers: Vec<MarkerCorr> = (0..3)
+        .map(|i| MarkerCorr {
+            name: format!("m{i}"),
+            triangle: [tri[0], tri[1], tri[2]],
+            barycentric: bc,
+            weight: 1.0,
+            distance_from_skin: 0.5,
+        })
+        .collect();
+    let targets = [p + n * 0.007, p - n * 0.005, p + n * 0.08];
+    measure_lifts(&mut markers, &targets, verts, &body.faces, MAX_MEASURED_LIFT);
+    assert!(
+        (markers[0].distance_from_skin - 0.007).abs() < 1e-12,
+        "{:?}",
+        markers[0]
+    );
+    assert_eq!(markers[1].distance_from_skin, 0.0);
+    assert_eq!(markers[2].distance_from_skin, MAX_MEASURED_LIFT);
+    // The automatic layout of the shared skater measured its lifts.
+    let lifts: Vec<f64> = setup()
+        .subject
+        .layout
+        .markers
+        .iter()
+        .map(|m| m.distance_from_skin)
+        .collect();
+    assert!(lifts.iter().all(|d| (0.0..=MAX_MEASURED_LIFT).contains(d)), "{lifts:?}");
+    assert!(lifts.iter().any(|&d| d > 0.002), "no marker was lifted: {lifts:?}");
+}
+
 #[test]
 fn pose_fit_lowers_the_error_of_every_frame_and_device_agrees() {
     let s = setup();
@@ -184,8 +293,10 @@ fn pose_fit_lowers_the_error_of_every_frame_and_device_agrees() {
         assert!(worst < 0.06, "frame {f}: a marker is {worst} m off");
         assert!(fit::mean(&b[..nm]) < fit::mean(&a[..nm]), "frame {f} got worse");
     }
-    // Regression guard on the figure the closing note reports (12 mm here).
-    assert!(m1 < 0.016, "mean marker error {m1} m");
+    // The issue's ≤ 5 mm (3.8 mm here, 18 mm at the first guess; 6 mm with
+    // the markers on the skin instead of at their measured lifts).
+    eprintln!("eq. 3 markers {m0} m at the first guess, {m1} m fitted");
+    assert!(m1 < 0.005, "mean marker error {m1} m");
     let ctx = common::gpu();
     let mut g = GpuNormals::new(&ctx, &tp.data, false).unwrap();
     let gf = fit_frames(&mut g, &tp.data.cols, tp.root, tp.x0.clone(), &st, &mut |_, _| {}).unwrap();
@@ -222,6 +333,7 @@ fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
         settings: FitSettings::default(),
         mesh: false,
         stature: None,
+        distance_from_skin: None,
         ctx: Default::default(),
     };
     let r = odah::commands::fit::run(&args).unwrap();
@@ -234,6 +346,18 @@ fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
     // The layout it wrote is accepted back.
     let back = odah::fit::layout::Layout::load(&out.join("layout.json"), &s.body).unwrap();
     assert_eq!(back.markers.len(), s.model.markers.len());
+    // A lift in millimetres by mistake is refused, naming the marker.
+    let mut mm = back.clone();
+    mm.markers[0].distance_from_skin = 9.5;
+    let bad_layout = dir.join("layout_mm.json");
+    mm.save(&bad_layout).unwrap();
+    let e = odah::fit::layout::Layout::load(&bad_layout, &s.body)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("layout_mm.json") && e.contains(&mm.markers[0].name) && e.contains("distance_from_skin"),
+        "{e}"
+    );
     // The parameters load back as a pose batch (odah body pose/render --params).
     let p = odah::commands::body::load_params(&out.join("T1.npz"), &s.body).unwrap();
     assert_eq!(p.poses.len(), 24);
@@ -358,6 +482,7 @@ fn fitted_trial(dir: &std::path::Path, frames: usize, iterations: usize) -> std:
         },
         mesh: false,
         stature: None,
+        distance_from_skin: None,
         ctx: Default::default(),
     })
     .unwrap();

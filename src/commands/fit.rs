@@ -34,6 +34,9 @@ pub struct FitArgs {
     pub mesh: bool,
     /// The subject's stature (m), if known.
     pub stature: Option<f64>,
+    /// Marker centres' height above the skin (m) for automatic placement;
+    /// `None` measures it per marker on the standing frame.
+    pub distance_from_skin: Option<f64>,
     /// Device selection.
     pub ctx: ContextOptions,
 }
@@ -158,9 +161,19 @@ pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
             )));
         }
     }
+    if let Some(d) = args
+        .distance_from_skin
+        .filter(|d| !(0.0..=fit::layout::MAX_DISTANCE_FROM_SKIN).contains(d))
+    {
+        return Err(Error::Invalid(format!(
+            "--distance-from-skin {d}: expected metres between 0 and {}",
+            fit::layout::MAX_DISTANCE_FROM_SKIN
+        )));
+    }
     let opts = ShapeOptions {
         layout,
         stature: args.stature,
+        distance_from_skin: args.distance_from_skin,
         ..Default::default()
     };
     crate::progress::line("[fit] shape on the standing frame…");

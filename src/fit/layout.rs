@@ -31,6 +31,21 @@ pub struct MarkerCorr {
     /// Weight of its residual.
     #[serde(default = "one")]
     pub weight: f64,
+    /// Height of the marker's centre above the skin, along the surface
+    /// normal (metres). A mocap marker is a sphere on a base, so its centre
+    /// — what the cameras triangulate and OpenSim's marker stands for — is
+    /// not on the skin; MoSh++ models it the same way and its layouts carry
+    /// the same field (`distance_from_skin`, default 9.5 mm).
+    #[serde(default = "skin_distance")]
+    pub distance_from_skin: f64,
+}
+
+/// MoSh++'s default marker-to-skin distance (m), for markers of about 14 mm
+/// on a thin base.
+pub const DEFAULT_DISTANCE_FROM_SKIN: f64 = 0.0095;
+
+fn skin_distance() -> f64 {
+    DEFAULT_DISTANCE_FROM_SKIN
 }
 
 /// An OpenSim joint centre matched to a body joint.
@@ -206,6 +221,12 @@ impl Layout {
             if !(m.weight >= 0.0 && m.weight.is_finite()) {
                 return Err(format!("marker '{}': weight {} is not ≥ 0", m.name, m.weight));
             }
+            if !(0.0..=MAX_DISTANCE_FROM_SKIN).contains(&m.distance_from_skin) {
+                return Err(format!(
+                    "marker '{}': distance_from_skin {} m is not within 0..{MAX_DISTANCE_FROM_SKIN} m",
+                    m.name, m.distance_from_skin
+                ));
+            }
         }
         for j in &self.joints {
             if !names.contains(&j.body) {
@@ -226,6 +247,16 @@ impl Layout {
         Ok(())
     }
 }
+
+/// Largest accepted marker-to-skin distance (m): markers on sticks or wands
+/// (MoSh++'s wrist bars are at 39 mm) stay well below it, a value in
+/// millimetres by mistake does not.
+pub const MAX_DISTANCE_FROM_SKIN: f64 = 0.1;
+
+/// Largest lift [`measure_lifts`] gives a marker (m): a 14 mm marker on its
+/// base over a skin suit, with room for soft tissue the body's shape space
+/// does not have; a target further out is a shape or placement error.
+pub const MAX_MEASURED_LIFT: f64 = 0.02;
 
 /// Default joint correspondences and retargeting for a body and the OpenSim
 /// joint/body names present.
@@ -307,12 +338,15 @@ pub fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> [f64; 3] {
 /// Markers as their nearest surface points on a posed mesh `verts [V*3]`,
 /// each among the triangles `allowed(marker, vertex)` accepts for all three
 /// corners — so that a pelvis marker does not land on the hanging hand
-/// beside it, nor a foot marker on the skate.
+/// beside it, nor a foot marker on the skate. A marker `distance_from_skin`
+/// outside the skin has the same nearest surface point as its foot on the
+/// skin, so the distance only enters the layout.
 pub fn nearest_surface(
     names: &[String],
     targets: &[DVec3],
     verts: &[f64],
     faces: &[u32],
+    distance_from_skin: f64,
     allowed: &dyn Fn(usize, u32) -> bool,
 ) -> Vec<MarkerCorr> {
     let vtx = |i: u32| {
@@ -351,9 +385,30 @@ pub fn nearest_surface(
                 triangle: best.1,
                 barycentric: best.2,
                 weight: 1.0,
+                distance_from_skin,
             }
         })
         .collect()
+}
+
+/// Sets each marker's `distance_from_skin` to its target's height above its
+/// surface point on the posed mesh `verts`, along the surface normal, within
+/// `0..=max`: MoSh's latent marker, whose tangential place is the nearest
+/// surface point and whose lift is measured rather than assumed. A marker
+/// under the skin keeps lift 0 — that is the shape's error, not the marker's.
+pub fn measure_lifts(markers: &mut [MarkerCorr], targets: &[DVec3], verts: &[f64], faces: &[u32], max: f64) {
+    let normals = crate::body::lbs::vertex_normals(verts, faces);
+    let at = |a: &[f64], m: &MarkerCorr| -> DVec3 {
+        m.triangle
+            .iter()
+            .zip(m.barycentric)
+            .map(|(&v, b)| DVec3::from_slice(&a[3 * v as usize..3 * v as usize + 3]) * b)
+            .sum()
+    };
+    for (m, &p) in markers.iter_mut().zip(targets) {
+        let n = at(&normals, m).normalize_or_zero();
+        m.distance_from_skin = n.dot(p - at(verts, m)).clamp(0.0, max);
+    }
 }
 
 /// Skin weights per vertex as (joint, weight) lists, the non-zero ones.
@@ -384,6 +439,12 @@ pub struct Resolved {
     pub tree: Tree,
     /// Skin influences per vertex.
     pub infl: Vec<Vec<(usize, f64)>>,
+    /// Per marker: its lift off the skin in the rest pose, the distance along
+    /// the template's surface normal at its point. Taken from the template
+    /// (β = 0) so that it does not change with shape: the marker stays linear
+    /// in β and the shape Jacobian exact; a girth change barely turns a
+    /// normal.
+    pub lift: Vec<DVec3>,
 }
 
 impl Resolved {
@@ -401,9 +462,24 @@ impl Resolved {
                     .ok_or_else(|| Error::Invalid(format!("the body has no joint '{}'", j.body)))
             })
             .collect::<Result<Vec<_>>>()?;
+        let normals = crate::body::lbs::vertex_normals(&model.v_template, &model.faces);
+        let lift = layout
+            .markers
+            .iter()
+            .map(|m| {
+                let n: DVec3 = m
+                    .triangle
+                    .iter()
+                    .zip(m.barycentric)
+                    .map(|(&v, b)| DVec3::from_slice(&normals[3 * v as usize..3 * v as usize + 3]) * b)
+                    .sum();
+                n.normalize_or_zero() * m.distance_from_skin
+            })
+            .collect();
         Ok(Resolved {
             tree: Tree::new(&model.parents)?,
             infl: vertex_influences(model),
+            lift,
             layout,
             joint_index,
         })
@@ -426,7 +502,11 @@ impl Resolved {
 
     /// Influences of every point for vertex positions `verts [V*3]` and rest
     /// joints `joints`, both either a shaped subject or one shape direction
-    /// (then `offsets` is false: offsets do not change with shape).
+    /// (then `offsets` is false: joint offsets and marker lifts do not change
+    /// with shape). A marker's lift is added to every corner's rest position:
+    /// the weights sum to one, so the marker is its skinned surface point
+    /// plus the lift turned by the blended rotation, as MoSh++ skins its
+    /// latent markers.
     pub fn influences(&self, verts: &[f64], joints: &[DVec3], offsets: bool) -> Vec<Vec<Influence>> {
         let vtx = |i: u32| {
             DVec3::new(
@@ -436,7 +516,8 @@ impl Resolved {
             )
         };
         let mut out = Vec::with_capacity(self.num_points());
-        for m in &self.layout.markers {
+        for (m, &lift) in self.layout.markers.iter().zip(&self.lift) {
+            let lift = if offsets { lift } else { DVec3::ZERO };
             let mut pt = Vec::new();
             for (c, &v) in m.triangle.iter().enumerate() {
                 let b = m.barycentric[c];
@@ -445,7 +526,7 @@ impl Resolved {
                 }
                 for &(j, w) in &self.infl[v as usize] {
                     pt.push(Influence {
-                        x: vtx(v) - joints[j],
+                        x: vtx(v) + lift - joints[j],
                         joint: j,
                         w: b * w,
                     });

@@ -55,6 +55,9 @@ pub struct ShapeOptions {
     pub stature_weight: f64,
     /// A marker layout to use instead of placing markers automatically.
     pub layout: Option<Layout>,
+    /// Marker centres' height above the skin for automatic placement (m);
+    /// `None` measures it per marker on the standing frame.
+    pub distance_from_skin: Option<f64>,
 }
 
 impl Default for ShapeOptions {
@@ -66,6 +69,7 @@ impl Default for ShapeOptions {
             stature: None,
             stature_weight: 1.0,
             layout: None,
+            distance_from_skin: None,
         }
     }
 }
@@ -486,17 +490,27 @@ pub fn fit_subject(
     // shoulder centres for five joints), so the alignment holds them close
     // to the rest pose with a strong prior; the markers then decide.
     solve_stage(&base, ALIGN_POSE_PRIOR, &mut theta, &mut t, &mut betas)?;
-    // 2–3. Markers placed on the aligned surface, refit, placed again, refit.
+    // 2–4. Markers placed on the aligned surface, refit; placed again with
+    // their lifts measured, refit; once more (the lifts moved the shape).
     let marker_targets: Vec<DVec3> = sk.markers[f].clone();
-    let place = |theta: &[DVec3], t: DVec3, betas: &[f64]| {
+    let place = |theta: &[DVec3], t: DVec3, betas: &[f64], lift: Option<f64>| {
         let subj = Shaped::new(body, betas);
         let mut verts = vec![0.0; body.num_verts * 3];
         let mut joints = vec![0.0; body.num_joints * 3];
         let pose: Vec<[f64; 3]> = theta.iter().map(|v| v.to_array()).collect();
         pose_frame(body, &subj, &pose, t.to_array(), false, &mut verts, &mut joints);
-        nearest_surface(&sk.marker_names, &marker_targets, &verts, &body.faces, &|m, v| {
-            marker_joints[m] >> dominant[v as usize] & 1 == 1
-        })
+        let mut m = nearest_surface(
+            &sk.marker_names,
+            &marker_targets,
+            &verts,
+            &body.faces,
+            lift.unwrap_or(0.0),
+            &|m, v| marker_joints[m] >> dominant[v as usize] & 1 == 1,
+        );
+        if lift.is_none() {
+            layout::measure_lifts(&mut m, &marker_targets, &verts, &body.faces, layout::MAX_MEASURED_LIFT);
+        }
+        m
     };
     let mut layout = base.clone();
     let mut errors = Vec::new();
@@ -512,8 +526,12 @@ pub fn fit_subject(
             errors = solve_stage(&layout, opts.pose_prior, &mut theta, &mut t, &mut betas)?;
         }
         None => {
-            for _ in 0..2 {
-                layout.markers = place(&theta, t, &betas);
+            for r in 0..3 {
+                // The first placement is on the joints-only alignment, whose
+                // surface is still far from the markers: lifts measured
+                // there would be the shape's error.
+                let lift = opts.distance_from_skin.or((r == 0).then_some(0.0));
+                layout.markers = place(&theta, t, &betas, lift);
                 errors = solve_stage(&layout, opts.pose_prior, &mut theta, &mut t, &mut betas)?;
             }
         }

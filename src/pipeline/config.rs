@@ -73,6 +73,9 @@ pub struct Stage2 {
     pub body: String,
     /// LM iterations per frame.
     pub iterations: usize,
+    /// Marker centres' height above the skin (m), as `odah fit
+    /// --distance-from-skin`; absent: measured per marker.
+    pub distance_from_skin: Option<f64>,
 }
 
 impl Default for Stage2 {
@@ -80,6 +83,7 @@ impl Default for Stage2 {
         Stage2 {
             body: "default".into(),
             iterations: crate::fit::FitSettings::default().iterations,
+            distance_from_skin: None,
         }
     }
 }

@@ -764,6 +764,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                 },
                 mesh: false,
                 stature: None,
+                distance_from_skin: cfg.stage2.distance_from_skin,
                 ctx: ctx.clone(),
             })?;
             Ok(format!(
