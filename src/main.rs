@@ -185,6 +185,10 @@ enum Cmd {
         /// LM iterations per frame.
         #[arg(long, default_value_t = 10)]
         iterations: usize,
+        /// Frames solved together (one device batch), each batch warm-started from the frame
+        /// before it; 0 solves the whole trial at once from the first guesses alone.
+        #[arg(long, default_value_t = 32)]
+        chunk: usize,
         /// The subject's stature in metres (default: estimated from C7 above the ankles).
         #[arg(long)]
         stature: Option<f64>,
@@ -742,6 +746,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             body,
             layout,
             iterations,
+            chunk,
             stature,
             distance_from_skin,
             cpu,
@@ -758,6 +763,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 cpu,
                 settings: odah::fit::FitSettings {
                     iterations,
+                    chunk,
                     ..Default::default()
                 },
                 mesh,

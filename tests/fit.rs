@@ -305,6 +305,43 @@ fn pose_fit_lowers_the_error_of_every_frame_and_device_agrees() {
     assert!((mg - m1).abs() < 2e-4, "device fit {mg} vs CPU {m1}");
 }
 
+/// The warm start pays: at one iteration, chunks that start from the frame
+/// before them end closer than the whole trial stepped from the first
+/// guesses (4.1 against 5.4 mm on 480 frames), and every frame still ends
+/// no worse than its first guess.
+#[test]
+fn warm_started_chunks_beat_the_first_guess_alone() {
+    let s = setup();
+    let tp = &s.tp;
+    let nm = tp.num_markers;
+    let run = |chunk| {
+        let st = FitSettings {
+            iterations: 1,
+            chunk,
+            ..Default::default()
+        };
+        let xs: Vec<Vec<f64>> = cpu_fit(tp, &st).into_iter().map(|f| f.x).collect();
+        tp.distances(&xs)
+    };
+    let (whole, chunked) = (run(0), run(16));
+    let m = |d: &[Vec<f64>]| fit::mean(&fit::mean_per_point(d)[..nm]);
+    eprintln!(
+        "one iteration: whole trial {} m, chunks of 16 {} m",
+        m(&whole),
+        m(&chunked)
+    );
+    assert!(
+        m(&chunked) < 0.9 * m(&whole),
+        "warm start {} vs {}",
+        m(&chunked),
+        m(&whole)
+    );
+    let d0 = tp.distances(&tp.x0);
+    for (f, (a, b)) in d0.iter().zip(&chunked).enumerate() {
+        assert!(fit::mean(&b[..nm]) < fit::mean(&a[..nm]), "frame {f} got worse");
+    }
+}
+
 #[test]
 fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
     let s = setup();

@@ -109,6 +109,8 @@ pub struct TrialSolve {
     /// Device milliseconds of each normal-equation pass (timestamps; empty
     /// on the CPU or without profiling).
     pub device_ms: Vec<f64>,
+    /// Frames those passes evaluated, summed.
+    pub device_frames: usize,
 }
 
 /// Runs the pose fit of one trial on the device (`ctx`) or, without one,
@@ -136,6 +138,7 @@ pub fn solve_trial(
         converged: fits.iter().filter(|f| f.converged).count(),
         xs: fits.into_iter().map(|f| f.x).collect(),
         seconds,
+        device_frames: gpu.as_ref().map_or(0, |g| g.frames_timed),
         device_ms: gpu.map(|mut g| std::mem::take(&mut g.device_ms)).unwrap_or_default(),
     })
 }
@@ -366,13 +369,13 @@ pub fn bench(body: &str, frames: usize, ctx: &ContextOptions) -> Result<FitBench
                 ..Default::default()
             };
             let sol = solve_trial(dev, &tp, &s, true, &mut |_, _| {})?;
-            let (xs, secs, ms) = (sol.xs, sol.seconds, sol.device_ms);
+            let (xs, secs, ms, evaluated) = (sol.xs, sol.seconds, sol.device_ms, sol.device_frames);
             let (em, ej) = err(&xs);
             curves[ci].push(CurvePoint {
                 pass_us_per_frame: if ms.is_empty() {
                     0.0
                 } else {
-                    1e3 * ms.iter().sum::<f64>() / (ms.len() * frames) as f64
+                    1e3 * ms.iter().sum::<f64>() / evaluated.max(1) as f64
                 },
                 iterations: it,
                 seconds_per_frame: secs / frames as f64,

@@ -69,6 +69,8 @@ pub struct GpuNormals<'a> {
     out: Buffer,
     /// Milliseconds of device time per evaluation, when profiling.
     pub device_ms: Vec<f64>,
+    /// Frames evaluated, summed over the evaluations `device_ms` timed.
+    pub frames_timed: usize,
     /// Bound once: the per-iteration buffers are rewritten, never replaced.
     set: vk::DescriptorSet,
     timer: Option<Timer>,
@@ -235,6 +237,7 @@ impl<'a> GpuNormals<'a> {
             frame_of,
             out,
             device_ms: Vec::new(),
+            frames_timed: 0,
             set,
             timer,
         })
@@ -274,6 +277,7 @@ impl<'a> GpuNormals<'a> {
         })?;
         if let Some(t) = &self.timer {
             self.device_ms.extend(t.results()?.into_iter().map(|(_, ms)| ms));
+            self.frames_timed += f;
         }
         let nb = self.blocks.len();
         let raw: Vec<f32> = self.out.read(self.ctx, f * nb * 9)?;

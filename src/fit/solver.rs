@@ -1,7 +1,11 @@
-//! The per-frame pose fit: every frame of a trial is stepped in lock step
-//! (one [`LmState`] each), so that one device dispatch evaluates the normal
-//! equations of all of them per iteration; the CPU adds the priors, solves
-//! the damped steps and accepts or rejects them.
+//! The per-frame pose fit: the frames of a chunk of a trial are stepped in
+//! lock step (one [`LmState`] each), so that one device dispatch evaluates
+//! the normal equations of all of them per iteration; the CPU adds the
+//! priors, solves the damped steps and accepts or rejects them. Chunks run
+//! in order, each warm-started from the frame before it (see [`fit_frames`]):
+//! 32 frames keep a dispatch busy and carry the previous solve's correction
+//! over a short span (on the synthetic skater one iteration then reaches
+//! what two did from the first guess alone).
 //!
 //! Per frame the cost is
 //!
@@ -117,6 +121,9 @@ pub struct FitSettings {
     pub pose_prior: f64,
     /// λ_time (metres per radian of second difference).
     pub temporal: f64,
+    /// Frames stepped together (one device batch); each chunk warm-starts
+    /// from the frame before it. 0: the whole trial at once, no warm start.
+    pub chunk: usize,
 }
 
 impl Default for FitSettings {
@@ -125,6 +132,7 @@ impl Default for FitSettings {
             iterations: 10,
             pose_prior: 0.002,
             temporal: 0.02,
+            chunk: 32,
         }
     }
 }
@@ -142,20 +150,20 @@ pub struct FrameFit {
     pub converged: bool,
 }
 
-fn neighbour_means(xs: &[&[f64]], cols: &Columns) -> Vec<Vec<f64>> {
+/// Mean of each frame's neighbours; `left` is the solved frame before the
+/// first (the previous chunk's last), which stays fixed.
+fn neighbour_means(xs: &[&[f64]], left: Option<&[f64]>, cols: &Columns) -> Vec<Vec<f64>> {
     let f = xs.len();
     (0..f)
         .map(|i| {
             let mut m = vec![0.0; cols.len()];
-            let nb: Vec<usize> = [i.checked_sub(1), (i + 1 < f).then_some(i + 1)]
-                .into_iter()
-                .flatten()
-                .collect();
+            let before = if i == 0 { left } else { Some(xs[i - 1]) };
+            let nb: Vec<&[f64]> = [before, xs.get(i + 1).copied()].into_iter().flatten().collect();
             if nb.is_empty() {
                 m.copy_from_slice(xs[i]);
             } else {
-                for &k in &nb {
-                    for (a, b) in m.iter_mut().zip(xs[k]) {
+                for k in &nb {
+                    for (a, b) in m.iter_mut().zip(*k) {
                         *a += b / nb.len() as f64;
                     }
                 }
@@ -200,8 +208,16 @@ fn prior_cost(x: &[f64], bar: &[f64], cols: &Columns, root: usize, s: &FitSettin
     c
 }
 
-/// Fits all frames from `x0`, calling `progress(iteration, xs)` after every
-/// iteration (benchmarks read the error curve from it).
+/// Fits all frames from their first guesses `x0`, [`FitSettings::chunk`]
+/// frames at a time, calling `progress(frames_done, solved)` after each
+/// chunk with the parameters of the frames solved so far.
+///
+/// The warm start: a chunk's frames start from their first guess plus the
+/// correction the solve made to the frame before the chunk — the offset
+/// between the body and the skeleton changes slowly, so the previous
+/// frame's correction is most of this one's. Each frame keeps whichever of
+/// the two starts has the lower data cost, so a poor previous frame cannot
+/// drag the next chunk down.
 pub fn fit_frames(
     eval: &mut dyn DataNormals,
     cols: &Columns,
@@ -222,6 +238,62 @@ pub fn fit_frames(
             "pose fit: the first guess of frame {f} is not finite"
         )));
     }
+    let chunk = if s.chunk == 0 { nf.max(1) } else { s.chunk };
+    let mut out: Vec<FrameFit> = Vec::with_capacity(nf);
+    let mut f0 = 0;
+    while f0 < nf {
+        let f1 = (f0 + chunk).min(nf);
+        let frames: Vec<usize> = (f0..f1).collect();
+        let mut starts: Vec<Vec<f64>> = x0[f0..f1].to_vec();
+        let mut start_ne = eval.evaluate(&frames, &starts)?;
+        if let Some(prev) = out.last() {
+            let g = &x0[f0 - 1];
+            let warm: Vec<Vec<f64>> = starts
+                .iter()
+                .map(|x| x.iter().zip(&prev.x).zip(g).map(|((a, b), c)| a + b - c).collect())
+                .collect();
+            let warm_ne = eval.evaluate(&frames, &warm)?;
+            for (i, (x, ne)) in warm.into_iter().zip(warm_ne).enumerate() {
+                if ne.cost < start_ne[i].cost {
+                    starts[i] = x;
+                    start_ne[i] = ne;
+                }
+            }
+        }
+        let left = out.last().map(|p| p.x.clone());
+        out.extend(fit_chunk(
+            eval,
+            cols,
+            root,
+            &frames,
+            starts,
+            start_ne,
+            left.as_deref(),
+            s,
+        )?);
+        f0 = f1;
+        let solved: Vec<Vec<f64>> = out.iter().map(|f| f.x.clone()).collect();
+        progress(f1, &solved);
+    }
+    Ok(out)
+}
+
+/// Steps the frames `frames` (consecutive) in lock step from `x0`, whose
+/// data normal equations are `data_ne`; `left` is the solved frame before
+/// them, the first frame's fixed neighbour.
+#[allow(clippy::too_many_arguments)]
+fn fit_chunk(
+    eval: &mut dyn DataNormals,
+    cols: &Columns,
+    root: usize,
+    frames_all: &[usize],
+    x0: Vec<Vec<f64>>,
+    mut data_ne: Vec<NormalEquations>,
+    left: Option<&[f64]>,
+    s: &FitSettings,
+) -> Result<Vec<FrameFit>> {
+    let nf = x0.len();
+    let n = cols.len();
     let lm = LmSettings {
         max_iterations: s.iterations,
         initial_lambda: 1e-3,
@@ -230,16 +302,14 @@ pub fn fit_frames(
         gradient_tolerance: 1e-16,
     };
     let bounds = Bounds::unbounded(n);
-    let all: Vec<usize> = (0..nf).collect();
-    let mut data_ne = eval.evaluate(&all, &x0)?;
     let mut st: Vec<LmState> = x0
         .into_iter()
         .zip(&data_ne)
         .map(|(x, ne)| LmState::new(x, ne.cost, &bounds, &lm))
         .collect();
-    for it in 0..s.iterations {
+    for _ in 0..s.iterations {
         let xs: Vec<&[f64]> = st.iter().map(|s| s.x.as_slice()).collect();
-        let bar = neighbour_means(&xs, cols);
+        let bar = neighbour_means(&xs, left, cols);
         let mut frames = Vec::new();
         let mut cands = Vec::new();
         for f in 0..nf {
@@ -258,15 +328,14 @@ pub fn fit_frames(
         if frames.is_empty() {
             break;
         }
-        let cand_ne = eval.evaluate(&frames, &cands)?;
+        let global: Vec<usize> = frames.iter().map(|&f| frames_all[f]).collect();
+        let cand_ne = eval.evaluate(&global, &cands)?;
         for ((f, c), ne) in frames.into_iter().zip(cands).zip(cand_ne) {
             let total = ne.cost + prior_cost(&c, &bar[f], cols, root, s);
             if st[f].update(c, total) {
                 data_ne[f] = ne;
             }
         }
-        let xs: Vec<Vec<f64>> = st.iter().map(|s| s.x.clone()).collect();
-        progress(it + 1, &xs);
     }
     Ok(st
         .into_iter()
