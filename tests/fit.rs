@@ -408,9 +408,11 @@ fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
 }
 
 /// The generator's extremes: skaters at ±3 SD of stature (and BMI 20 / 26)
-/// in its deepest crouch with both arms swinging. The shape fit must reach
-/// |β_stature| ≈ 3 and every frame of the pose fit must converge to a
-/// bounded error.
+/// in its deepest crouch with both arms swinging. The shape fit must make
+/// the body as tall as the skater (β then reaches ±3 to ±5 on the stature,
+/// trunk and leg directions), and every frame of the pose fit must converge
+/// to a bounded error, the trial's eq. 3 within the 5 mm (3.8 and
+/// 3.5 mm measured).
 #[test]
 fn extreme_skaters_and_shapes_converge() {
     use odah::synth::anthro::Sex;
@@ -488,7 +490,7 @@ fn extreme_skaters_and_shapes_converge() {
             "{stature} m, BMI {bmi}: β_stature {stature_beta:.2}, eq. 3 {:.1} mm",
             m * 1e3
         );
-        assert!(m < 0.012, "{stature} m: eq. 3 {m}");
+        assert!(m < 0.005, "{stature} m: eq. 3 {m}");
     }
 }
 

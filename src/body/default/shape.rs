@@ -16,7 +16,7 @@ use glam::{DMat3, DVec3};
 
 /// Names of the shape directions, in `shapedirs` order, so tools can expose
 /// meaningful sliders instead of anonymous β indices.
-pub const DEFAULT_SHAPE_NAMES: [&str; 12] = [
+pub const DEFAULT_SHAPE_NAMES: [&str; 13] = [
     "stature",
     "mass",
     "trunk_length",
@@ -29,6 +29,7 @@ pub const DEFAULT_SHAPE_NAMES: [&str; 12] = [
     "upper_arm_girth",
     "chest_depth",
     "head_size",
+    "knee_height",
 ];
 
 /// One direction: point displacements and per-bone cross-section maps.
@@ -106,7 +107,7 @@ fn leg_points(p: usize) -> bool {
     .contains(&p)
 }
 
-/// The twelve directions, in [`DEFAULT_SHAPE_NAMES`] order, for skeleton `sk`.
+/// The directions, in [`DEFAULT_SHAPE_NAMES`] order, for skeleton `sk`.
 pub(crate) fn shape_dirs(sk: &Skeleton) -> Vec<ShapeDir> {
     let s = sk.scale;
     let p = sk.points;
@@ -255,6 +256,17 @@ pub(crate) fn shape_dirs(sk: &Skeleton) -> Vec<ShapeDir> {
     let ch = 0.03;
     sd.d[HEAD_TOP] = (p[HEAD_TOP] - p[HEAD]) * ch;
     sd.g[bone(HEAD, HEAD_TOP)] = DMat3::IDENTITY * ch;
+    out.push(sd);
+
+    // knee_height: the knee 15 mm higher for the same leg, thigh shorter and
+    // shank longer (ANSUR II knee height SD ≈ 28 mm in men, correlated ≈ 0.85
+    // with crotch height, leaves ≈ 15 mm of thigh/shank split not explained
+    // by leg_length). Without it a skater whose shank is long for the leg
+    // gets a knee 15 mm off OpenSim's and knee markers that drift with flexion.
+    let mut sd = ShapeDir::zero();
+    for i in [L_KNEE, R_KNEE] {
+        sd.d[i] = DVec3::Y * 0.015 * s;
+    }
     out.push(sd);
 
     debug_assert_eq!(out.len(), DEFAULT_SHAPE_NAMES.len());
