@@ -102,7 +102,13 @@ fn shape_jacobian_matches_central_differences() {
         weight: 0.02,
         faces: s.body.faces.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect(),
     };
-    let prob = ShapeProblem::new(&s.body, &res, cols.clone(), targets, weights, 0.003, 0.002, Some(vol));
+    let mut prob = ShapeProblem::new(&s.body, &res, cols.clone(), targets, weights, 0.003, 0.002, Some(vol));
+    // The stature term too (crown to soles of the shaped rest mesh).
+    prob.stature = Some(fit::shape::StatureTerm {
+        target: 1.8,
+        weight: 1.0,
+        verts: (0..s.body.num_verts).collect(),
+    });
     let mut x = cols.pack(&s.subject.static_theta, s.subject.static_t);
     x.extend(s.subject.betas.iter().map(|b| b + 0.1));
     let x = perturbed(&x, 3);
