@@ -388,7 +388,10 @@ pub fn bench(body: &str, frames: usize, ctx: &ContextOptions) -> Result<FitBench
     let [gpu, cpu] = curves;
     Ok(FitBench {
         device: c.device_name(),
-        input: format!("synthetic skater (fast, both arms), {frames} frames at 240 Hz"),
+        input: format!(
+            "synthetic skater (fast, both arms), {frames} frames at 240 Hz, warm-started chunks of {}",
+            FitSettings::default().chunk
+        ),
         frames,
         body_vertices: body_m.num_verts,
         parameters: tp.data.cols.len(),
