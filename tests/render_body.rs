@@ -131,7 +131,7 @@ fn projected_labels_land_on_the_rendered_pixels() {
         height: h,
         ..Default::default()
     };
-    let cam = rig(&cfg, 2, 0, 3.0, 0.5).unwrap().cameras[0].camera.clone();
+    let cam = rig(&cfg, 2, 0, 3.0, 0.5, 3.0).unwrap().cameras[0].camera.clone();
     let rot = |i: usize| DVec3::from(cam.r[i]);
     let (right, down, fwd) = (rot(0), rot(1), rot(2));
     let centre = cam.centre();

@@ -102,7 +102,7 @@ pub fn run(
     let pelvis: Vec<f64> = transl[..frames].iter().map(|t| t.x).collect();
     let mid = 0.5 * (pelvis[0] + pelvis[frames - 1]);
     let lane = transl.iter().map(|t| t.z).sum::<f64>() / transl.len() as f64;
-    let cam = rig(&cfg, 1, 0, mid, lane)?.cameras[0].camera.clone();
+    let cam = rig(&cfg, 1, 0, mid, lane, mid)?.cameras[0].camera.clone();
     let r = rink::track(mid - 5.0, mid + 5.0, lane);
     let scene = SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces)?;
     let mesh = BodyMesh::new(&ctx, &body.faces, body.part_labels.as_deref(), body.num_verts)?;

@@ -7,8 +7,8 @@
 //! The four set-ups (the method's §2.5, Fig. 4):
 //! 1. two horizontal side views, one on each side of the lane;
 //! 2. two oblique side views, each turned 45° towards the oncoming skater;
-//! 3. a front view from beyond the straight facing along it (120 mm) and a
-//!    side view (35 mm);
+//! 3. a front view from the curve beyond the straight, facing along it
+//!    (120 mm), and a side view (35 mm);
 //! 4. four oblique side views, two per side, facing each other in pairs.
 //!
 //! Cameras stand 1 m high; side cameras 5 m from the lane, which is what the
@@ -41,8 +41,12 @@ pub struct SetupConfig {
     pub side_focal_mm: f64,
     /// Front-camera focal length (mm).
     pub front_focal_mm: f64,
-    /// Distance of the front camera ahead of its rig's centre (m).
-    pub front_distance_m: f64,
+    /// Distance of the front camera ahead of its rig's centre (m); absent:
+    /// where the method puts it, "outside at the curve, facing the straight"
+    /// — on the lane's line beyond the end of the straight, in the curve
+    /// between the outer lane and the padding (see [`front_eye_x`]), the
+    /// same place for every rig along the straight.
+    pub front_distance_m: Option<f64>,
     /// Sensor width (mm), fitted to the image width (Blender's "sensor fit").
     pub sensor_mm: f64,
     /// Image width (px).
@@ -71,7 +75,7 @@ impl Default for SetupConfig {
             side_distance_m: 5.0,
             side_focal_mm: 35.0,
             front_focal_mm: 120.0,
-            front_distance_m: 14.0,
+            front_distance_m: None,
             sensor_mm: 36.0,
             width: 1920,
             height: 1080,
@@ -98,7 +102,7 @@ impl SetupConfig {
             ("side_distance_m", self.side_distance_m),
             ("side_focal_mm", self.side_focal_mm),
             ("front_focal_mm", self.front_focal_mm),
-            ("front_distance_m", self.front_distance_m),
+            ("front_distance_m", self.front_distance_m.unwrap_or(1.0)),
             ("sensor_mm", self.sensor_mm),
             ("fps", self.fps),
         ];
@@ -162,8 +166,33 @@ pub const SETUP_NAMES: [&str; 4] = [
     "four oblique side views",
 ];
 
-/// The cameras of set-up `setup` at station x on a lane at `lane_z`.
-pub fn rig(cfg: &SetupConfig, setup: u8, index: usize, station_x: f64, lane_z: f64) -> Result<Rig> {
+/// Radius about the curve's centre at which the method's front camera stands
+/// (m): 1.5 m outside the outer lane, 1.1 m inside the padding, so that the
+/// 1.2 m boards do not hide the ice from a camera 1 m high.
+pub const FRONT_RADIUS_M: f64 = super::rink::CURVE_RADIUS_M + 2.0 * super::rink::LANE_M + 1.5;
+
+/// x of the method's front camera for a straight centred on `straight_mid_x`
+/// (the rink is laid out that way around the skater's path): on the lane's
+/// line (which runs 2 m outside the inner lane's inner edge, so 28 m from the
+/// curve's centre) at [`FRONT_RADIUS_M`] from the curve's centre beyond the
+/// straight's end in the skating direction — 21.8 m past the end.
+pub fn front_eye_x(straight_mid_x: f64) -> f64 {
+    use super::rink::{CURVE_RADIUS_M, LANE_M, STRAIGHT_M};
+    let off = 0.5 * LANE_M + CURVE_RADIUS_M;
+    straight_mid_x + 0.5 * STRAIGHT_M + (FRONT_RADIUS_M * FRONT_RADIUS_M - off * off).sqrt()
+}
+
+/// The cameras of set-up `setup` at station x on a lane at `lane_z`, on a
+/// straight centred on `straight_mid_x` (where set-up 3's front camera stands
+/// unless `front_distance_m` places it relative to the station).
+pub fn rig(
+    cfg: &SetupConfig,
+    setup: u8,
+    index: usize,
+    station_x: f64,
+    lane_z: f64,
+    straight_mid_x: f64,
+) -> Result<Rig> {
     let target = DVec3::new(station_x, cfg.aim_height_m, lane_z);
     let d = cfg.side_distance_m;
     let side = |name: &str, s: f64, turn_deg: f64| {
@@ -188,7 +217,11 @@ pub fn rig(cfg: &SetupConfig, setup: u8, index: usize, station_x: f64, lane_z: f
         1 => vec![side("L", -1.0, 0.0), side("R", 1.0, 0.0)],
         2 => vec![side("L", -1.0, o), side("R", 1.0, o)],
         3 => {
-            let eye = DVec3::new(station_x + cfg.front_distance_m, cfg.height_m, lane_z);
+            let x = match cfg.front_distance_m {
+                Some(d) => station_x + d,
+                None => front_eye_x(straight_mid_x),
+            };
+            let eye = DVec3::new(x, cfg.height_m, lane_z);
             let front = NamedCamera {
                 name: "F".into(),
                 camera: Camera::look_at(
@@ -228,7 +261,16 @@ pub fn rigs_along(cfg: &SetupConfig, setup: u8, x_range: [f64; 2], lane_z: f64) 
     // Centre the stations on the path.
     let first = 0.5 * (x_range[0] + x_range[1]) - 0.5 * (n - 1) as f64 * s;
     (0..n)
-        .map(|i| rig(cfg, setup, i, first + i as f64 * s, lane_z))
+        .map(|i| {
+            rig(
+                cfg,
+                setup,
+                i,
+                first + i as f64 * s,
+                lane_z,
+                0.5 * (x_range[0] + x_range[1]),
+            )
+        })
         .collect()
 }
 
@@ -322,7 +364,7 @@ mod tests {
         let cfg = SetupConfig::default();
         // 36/35 × 5 m of lane in view: 2.67 mm per pixel, the method's 0.267 cm.
         assert!((cfg.side_coverage_m() / 1920.0 * 1000.0 - 2.68).abs() < 0.02);
-        let r = rig(&cfg, 1, 0, 10.0, 0.5).unwrap();
+        let r = rig(&cfg, 1, 0, 10.0, 0.5, 10.0).unwrap();
         let l = &r.cameras[0].camera;
         let (u, v, z) = l.project(DVec3::new(10.0, 0.8, 0.5)).unwrap();
         assert!((u - 960.0).abs() < 1e-6 && (v - 540.0).abs() < 1e-6);
@@ -339,19 +381,70 @@ mod tests {
     fn every_setup_has_its_views_and_obliques_face_the_skater() {
         let cfg = SetupConfig::default();
         let n: Vec<usize> = (1..=4)
-            .map(|s| rig(&cfg, s, 0, 0.0, 0.0).unwrap().cameras.len())
+            .map(|s| rig(&cfg, s, 0, 0.0, 0.0, 0.0).unwrap().cameras.len())
             .collect();
         assert_eq!(n, [2, 2, 2, 4]);
-        let r2 = rig(&cfg, 2, 0, 0.0, 0.0).unwrap();
+        let r2 = rig(&cfg, 2, 0, 0.0, 0.0, 0.0).unwrap();
         for nc in &r2.cameras {
             // Ahead of the station, looking back at 45°.
             let c = nc.camera.centre();
             assert!(c.x > 3.0 && (c.x - c.z.abs()).abs() < 1e-9);
         }
-        let r3 = rig(&cfg, 3, 0, 0.0, 0.0).unwrap();
+        let r3 = rig(&cfg, 3, 0, 0.0, 0.0, 0.0).unwrap();
         assert_eq!(r3.cameras[0].name, "F");
         assert!((r3.cameras[0].camera.fx - 120.0 / 36.0 * 1920.0).abs() < 1e-9);
-        assert!(rig(&cfg, 5, 0, 0.0, 0.0).is_err());
+        assert!(rig(&cfg, 5, 0, 0.0, 0.0, 0.0).is_err());
+    }
+
+    /// Set-up 3's front camera stands where the method says, outside at the
+    /// curve facing the straight: beyond the straight's end, between the
+    /// outer lane and the padding, with nothing of the rink between it and
+    /// the skater, and it frames a skater anywhere along the straight.
+    #[test]
+    fn front_camera_stands_in_the_curve_and_sees_the_whole_straight() {
+        use crate::render::rink::{CURVE_RADIUS_M, LANE_M, STRAIGHT_M};
+        let cfg = SetupConfig::default();
+        let (mid, lane) = (20.0, 0.5);
+        let xe = mid + 0.5 * STRAIGHT_M;
+        let centre = DVec3::new(xe, 0.0, lane - 0.5 * LANE_M - CURVE_RADIUS_M);
+        let flat = |p: DVec3| DVec3::new(p.x, 0.0, p.z);
+        for station in [mid - 50.0, mid, mid + 50.0] {
+            let r = rig(&cfg, 3, 0, station, lane, mid).unwrap();
+            let eye = r.cameras[0].camera.centre();
+            assert!(eye.x > xe + 20.0, "front camera at x {} (straight ends at {xe})", eye.x);
+            let radius = (flat(eye) - centre).length();
+            let outer_lane = CURVE_RADIUS_M + 2.0 * LANE_M;
+            assert!(
+                radius > outer_lane + 1.0 && radius < outer_lane + 3.0 - 0.4,
+                "front camera {radius} m from the curve's centre"
+            );
+            // The sight line to the skater stays inside the boards' radius.
+            let skater = DVec3::new(station, 0.8, lane);
+            for k in 0..=100 {
+                let p = eye + (skater - eye) * (k as f64 / 100.0);
+                if p.x > xe {
+                    assert!(
+                        (flat(p) - centre).length() < outer_lane + 2.6,
+                        "sight line crosses the padding"
+                    );
+                }
+            }
+            let pts: Vec<DVec3> = [0.0, 1.8]
+                .iter()
+                .flat_map(|&y| [-0.6, 0.6].map(|dx| DVec3::new(station + dx, y, lane)))
+                .collect();
+            assert!(
+                sees_all(&r.cameras[0].camera, &pts),
+                "front camera misses a skater at x {station}"
+            );
+        }
+        // A fixed distance ahead of the station, when configured.
+        let near = SetupConfig {
+            front_distance_m: Some(14.0),
+            ..Default::default()
+        };
+        let r = rig(&near, 3, 0, 5.0, lane, mid).unwrap();
+        assert!((r.cameras[0].camera.centre().x - 19.0).abs() < 1e-9);
     }
 
     #[test]
@@ -382,7 +475,7 @@ mod tests {
 
     #[test]
     fn pose2sim_calibration_lists_every_camera() {
-        let r = rig(&SetupConfig::default(), 4, 0, 0.0, 0.0).unwrap();
+        let r = rig(&SetupConfig::default(), 4, 0, 0.0, 0.0, 0.0).unwrap();
         let t = pose2sim_toml(&r);
         for n in ["[a]", "[b]", "[c]", "[d]", "[metadata]"] {
             assert!(t.contains(n), "{n}");
