@@ -120,7 +120,7 @@ pub fn solve_trial(
     tp: &TrialProblem,
     s: &FitSettings,
     profile: bool,
-    progress: &mut dyn FnMut(usize, &[Vec<f64>]),
+    progress: &mut dyn FnMut(usize, usize),
 ) -> Result<TrialSolve> {
     let t0 = std::time::Instant::now();
     let mut cpu = CpuNormals { data: &tp.data };

@@ -40,6 +40,18 @@ pub struct MarkerCorr {
     pub distance_from_skin: f64,
 }
 
+impl MarkerCorr {
+    /// The barycentric blend of per-vertex vectors `a [V*3]` (positions or
+    /// normals) at the marker's surface point.
+    pub fn blend(&self, a: &[f64]) -> DVec3 {
+        self.triangle
+            .iter()
+            .zip(self.barycentric)
+            .map(|(&v, b)| DVec3::from_slice(&a[3 * v as usize..3 * v as usize + 3]) * b)
+            .sum()
+    }
+}
+
 /// MoSh++'s default marker-to-skin distance (m), for markers of about 14 mm
 /// on a thin base.
 pub const DEFAULT_DISTANCE_FROM_SKIN: f64 = 0.0095;
@@ -398,16 +410,9 @@ pub fn nearest_surface(
 /// under the skin keeps lift 0 — that is the shape's error, not the marker's.
 pub fn measure_lifts(markers: &mut [MarkerCorr], targets: &[DVec3], verts: &[f64], faces: &[u32], max: f64) {
     let normals = crate::body::lbs::vertex_normals(verts, faces);
-    let at = |a: &[f64], m: &MarkerCorr| -> DVec3 {
-        m.triangle
-            .iter()
-            .zip(m.barycentric)
-            .map(|(&v, b)| DVec3::from_slice(&a[3 * v as usize..3 * v as usize + 3]) * b)
-            .sum()
-    };
     for (m, &p) in markers.iter_mut().zip(targets) {
-        let n = at(&normals, m).normalize_or_zero();
-        m.distance_from_skin = n.dot(p - at(verts, m)).clamp(0.0, max);
+        let n = m.blend(&normals).normalize_or_zero();
+        m.distance_from_skin = n.dot(p - m.blend(verts)).clamp(0.0, max);
     }
 }
 
@@ -466,15 +471,7 @@ impl Resolved {
         let lift = layout
             .markers
             .iter()
-            .map(|m| {
-                let n: DVec3 = m
-                    .triangle
-                    .iter()
-                    .zip(m.barycentric)
-                    .map(|(&v, b)| DVec3::from_slice(&normals[3 * v as usize..3 * v as usize + 3]) * b)
-                    .sum();
-                n.normalize_or_zero() * m.distance_from_skin
-            })
+            .map(|m| m.blend(&normals).normalize_or_zero() * m.distance_from_skin)
             .collect();
         Ok(Resolved {
             tree: Tree::new(&model.parents)?,

@@ -209,8 +209,8 @@ fn prior_cost(x: &[f64], bar: &[f64], cols: &Columns, root: usize, s: &FitSettin
 }
 
 /// Fits all frames from their first guesses `x0`, [`FitSettings::chunk`]
-/// frames at a time, calling `progress(frames_done, solved)` after each
-/// chunk with the parameters of the frames solved so far.
+/// frames at a time, calling `progress(frames_done, frames)` after each
+/// chunk.
 ///
 /// The warm start: a chunk's frames start from their first guess plus the
 /// correction the solve made to the frame before the chunk — the offset
@@ -224,7 +224,7 @@ pub fn fit_frames(
     root: usize,
     x0: Vec<Vec<f64>>,
     s: &FitSettings,
-    progress: &mut dyn FnMut(usize, &[Vec<f64>]),
+    progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Vec<FrameFit>> {
     let nf = x0.len();
     let n = cols.len();
@@ -272,8 +272,7 @@ pub fn fit_frames(
             s,
         )?);
         f0 = f1;
-        let solved: Vec<Vec<f64>> = out.iter().map(|f| f.x.clone()).collect();
-        progress(f1, &solved);
+        progress(f1, nf);
     }
     Ok(out)
 }
