@@ -25,6 +25,11 @@ layout(constant_id = 4) const uint NL = 0; // locked coordinates
 layout(constant_id = 5) const uint NK = 0; // couplers
 layout(constant_id = 6) const uint NF = 0; // functions
 layout(constant_id = 7) const uint ND = 1; // derived slots: locked or coupled coordinates (≥ 1: stride)
+// 1: also write what a Jacobian needs (the IK normals pass, glsl/ik_normals.comp):
+// every axis's direction in ground and d(axis value)/d(its chain's free
+// coordinate), and each derived slot's derivative along its coupler chain.
+// 0 (plain FK): those stores, and the derivatives feeding them, are dead code.
+layout(constant_id = 8) const uint JAC = 0;
 
 // Sections of prog[], in this order (every entry one uvec4; floats as bits):
 //   header   1 × (first ground marker, ground markers, 0, 0)
@@ -66,6 +71,11 @@ layout(std430, set = 0, binding = 3) buffer Bodies { vec4 bodies[]; };          
 layout(std430, set = 0, binding = 4) writeonly buffer Markers { float markers[]; }; // [F, NM, 3]
 layout(std430, set = 0, binding = 5) writeonly buffer Centres { float centres[]; }; // [F, NJ, 3], model joint order
 layout(std430, set = 0, binding = 6) buffer Derived { float derived[]; };           // [F, ND] locked and coupled values
+// With JAC: [F, NJ, 6] (ground direction, d value / d free coordinate) per axis slot
+// of each op (program order), and [F, ND] d(slot)/d(the free coordinate its
+// coupler chain starts from); 0 for locked slots.
+layout(std430, set = 0, binding = 7) writeonly buffer Axes { vec4 axes[]; };
+layout(std430, set = 0, binding = 8) buffer DerivedD { float derived_d[]; };
 
 layout(push_constant) uniform Push {
     uint num_frames;
@@ -97,8 +107,9 @@ uint simm_interval(uint off, uint n, float t) {
     return 0u;
 }
 
-// Function fi at the K arguments t.
-void eval_fn(uint fi, in float t[K], out float v[K]) {
+// Function fi at the K arguments t, and its derivative dv (Horner's rule for
+// the value and its derivative together).
+void eval_fn(uint fi, in float t[K], out float v[K], out float dv[K]) {
     uvec4 h = P(FUNCS + fi);
     uint n = h.y;
     uint deg = h.z;
@@ -108,10 +119,16 @@ void eval_fn(uint fi, in float t[K], out float v[K]) {
         // (Constant, LinearFunction), which is how OpenSim evaluates each.
         uint first = (h.z == 0u && n > 0u) ? 1u : 0u;
         float a0 = first == 1u ? pool(off) : 0.0;
-        for (uint k = 0u; k < K; ++k) v[k] = a0;
+        for (uint k = 0u; k < K; ++k) {
+            v[k] = a0;
+            dv[k] = 0.0;
+        }
         for (uint i = first; i < n; ++i) {
             float a = pool(off + i);
-            for (uint k = 0u; k < K; ++k) v[k] = v[k] * t[k] + a;
+            for (uint k = 0u; k < K; ++k) {
+                dv[k] = dv[k] * t[k] + v[k];
+                v[k] = v[k] * t[k] + a;
+            }
         }
         return;
     }
@@ -156,9 +173,14 @@ void eval_fn(uint fi, in float t[K], out float v[K]) {
         uint base = off + n + pi[k] * (deg + 1u);
         float dx = t[k] - origin[k];
         float y = piece(base + deg);
-        for (uint i = deg; i > 0u; --i) y = y * dx + piece(base + i - 1u);
+        float dy = 0.0;
+        for (uint i = deg; i > 0u; --i) {
+            dy = dy * dx + y;
+            y = y * dx + piece(base + i - 1u);
+        }
         // OpenSim's PiecewiseConstantFunction gives NaN for NaN (others propagate it).
         v[k] = (deg == 0u && isnan(t[k])) ? t[k] : y;
+        dv[k] = dy;
     }
 }
 
@@ -214,6 +236,17 @@ void store_derived(uint f0, uint n, uint slot, float v[K]) {
         if (k < n) derived[(f0 + k) * ND + slot] = v[k];
 }
 
+// d(source)/d(its chain's free coordinate): 1 for an input coordinate.
+void dq_at(uint f0, uint n, uint src, out float v[K]) {
+    for (uint k = 0u; k < K; ++k)
+        v[k] = (src & 1u) != 0u ? derived_d[(k < n ? f0 + k : f0) * ND + (src >> 1u)] : 1.0;
+}
+
+void store_derived_d(uint f0, uint n, uint slot, float v[K]) {
+    for (uint k = 0u; k < K; ++k)
+        if (k < n) derived_d[(f0 + k) * ND + slot] = v[k];
+}
+
 void store3(uint f, uint count, uint i, vec3 v) {
     uint at = 3u * (f * count + i);
     markers[at] = v.x;
@@ -237,13 +270,23 @@ void main() {
         float v[K];
         for (uint k = 0u; k < K; ++k) v[k] = uintBitsToFloat(l.y);
         store_derived(f0, n, l.x, v);
+        if (JAC != 0u) {
+            for (uint k = 0u; k < K; ++k) v[k] = 0.0;
+            store_derived_d(f0, n, l.x, v);
+        }
     }
     for (uint i = 0u; i < NK; ++i) {
         uvec4 c = P(COUPLERS + i);
-        float t[K], v[K];
+        float t[K], v[K], dv[K];
         q_at(f0, n, c.x, t);
-        eval_fn(c.z, t, v);
+        eval_fn(c.z, t, v, dv);
         store_derived(f0, n, c.y, v);
+        if (JAC != 0u) {
+            float dt[K];
+            dq_at(f0, n, c.x, dt);
+            for (uint k = 0u; k < K; ++k) dv[k] *= dt[k];
+            store_derived_d(f0, n, c.y, dv);
+        }
     }
     // The transform of body `last` for each frame, kept in registers.
     mat3 R[K];
@@ -291,14 +334,26 @@ void main() {
         for (uint a = 0u; a < h.z; ++a) {
             uvec4 ax = P(at + 7u + a);
             uint w = ax.w;
-            float t[K], s[K];
+            float t[K], s[K], ds[K], dt[K];
             if ((w & 2u) == 0u) {
-                for (uint k = 0u; k < K; ++k) t[k] = 0.0;
+                for (uint k = 0u; k < K; ++k) {
+                    t[k] = 0.0;
+                    dt[k] = 0.0;
+                }
             } else {
                 q_at(f0, n, (w >> 2u) & 0x3FFFu, t);
+                if (JAC != 0u) dq_at(f0, n, (w >> 2u) & 0x3FFFu, dt);
             }
-            eval_fn(w >> 16u, t, s);
+            eval_fn(w >> 16u, t, s, ds);
             vec3 axis = bits3(ax);
+            if (JAC != 0u) {
+                // A rotation turns about its axis as the earlier rotations left it;
+                // a translation moves along its axis in F.
+                for (uint k = 0u; k < K; ++k) {
+                    vec3 dir = (w & 1u) == 0u ? Rf[k] * (Rm[k] * axis) : Rf[k] * axis;
+                    if (k < n) axes[((f0 + k) * NJ + o) * 6u + a] = vec4(dir, ds[k] * dt[k]);
+                }
+            }
             if ((w & 1u) == 0u) {
                 for (uint k = 0u; k < K; ++k) Rm[k] = Rm[k] * axis_angle(axis, s[k]);
             } else {

@@ -74,6 +74,13 @@ enum Cmd {
         /// Also write a JSON report (timing, the method's RMSE, selection).
         #[arg(long)]
         report: Option<PathBuf>,
+        /// Solve on the Vulkan device (--device), frames batched, instead of
+        /// the f64 CPU path (the reference).
+        #[arg(long)]
+        gpu: bool,
+        /// Frames per device batch, with --gpu.
+        #[arg(long, default_value_t = odah::ik::gpu::DEFAULT_CHUNK)]
+        chunk: usize,
     },
     /// Scale a generic model to a subject as OpenSim's ScaleTool does.
     Scale {
@@ -529,9 +536,13 @@ enum BenchCmd {
         /// A reference motion to compare with (default: OpenSim's converged 1e-8 IK of the fixture).
         #[arg(long)]
         reference: Option<PathBuf>,
-        /// Accuracy the OpenSim baseline runs at.
-        #[arg(long, default_value_t = 1e-5)]
+        /// Accuracy the OpenSim baseline runs at: 1e-6 reaches odah's total
+        /// RMSE on the walking trial; OpenSim's default 1e-5 is not converged.
+        #[arg(long, default_value_t = 1e-6)]
         accuracy: f64,
+        /// Frames per device batch.
+        #[arg(long, default_value_t = odah::ik::gpu::DEFAULT_CHUNK)]
+        chunk: usize,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -664,6 +675,8 @@ fn run(cli: Cli) -> odah::Result<()> {
             out,
             errors,
             report,
+            gpu,
+            chunk,
         } => {
             let opts = odah::ik::cli::IkOptions {
                 model,
@@ -671,6 +684,8 @@ fn run(cli: Cli) -> odah::Result<()> {
                 output_motion: out,
                 errors_file: errors,
                 report,
+                gpu: gpu.then(|| ctx.clone()),
+                chunk: Some(chunk),
                 ..Default::default()
             };
             let r = odah::ik::cli::run_ik(setup.as_deref(), &opts)?;
@@ -1065,11 +1080,13 @@ fn run(cli: Cli) -> odah::Result<()> {
                 trc,
                 reference,
                 accuracy,
+                chunk,
                 json,
             } => {
                 let (setup, model, trc, reference) =
                     odah::commands::bench_ik::default_inputs(setup, model, trc, reference)?;
-                let report = odah::commands::bench_ik::run(&setup, &model, &trc, reference.as_deref(), accuracy)?;
+                let report =
+                    odah::commands::bench_ik::run(&ctx, &setup, &model, &trc, reference.as_deref(), accuracy, chunk)?;
                 if json {
                     println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
                 } else {

@@ -2,11 +2,31 @@
 //! OpenSim 4.6's own InverseKinematicsTool run in the same process tree as the
 //! baseline when it is installed (`ODAH_PYTHON` with `opensim`).
 
-use crate::formats::mot;
-use crate::ik::cli::{run_ik, IkOptions};
-use crate::{Error, Result};
+use crate::formats::{mot, osim, trc};
+use crate::gpu::ContextOptions;
+use crate::ik::cli::{run_ik, IkOptions, IkReport};
+use crate::ik::{frames_in_range, FrameProblem, IkModel, IkSetup, IkTasks};
+use crate::{metrics, Error, Result};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
+
+/// One solver's figures.
+#[derive(Debug, Serialize)]
+pub struct IkRow {
+    /// What ran.
+    pub method: String,
+    /// Solve time (s).
+    pub seconds: f64,
+    /// Frames per second.
+    pub frames_per_s: f64,
+    /// Total RMSE (the method's eq. 2) of its solution, m, computed by odah's
+    /// f64 FK for every row alike.
+    pub total_rmse_m: f64,
+    /// Largest |this − reference .mot| (e.g. OpenSim converged at 1e-8) over
+    /// coordinates and frames, in the .mot's units (degrees for rotations),
+    /// with the coordinate.
+    pub max_diff_vs_reference: Option<(String, f64)>,
+}
 
 /// What one run measured.
 #[derive(Debug, Serialize)]
@@ -15,53 +35,89 @@ pub struct IkBench {
     pub setup: PathBuf,
     /// Frames solved.
     pub frames: usize,
-    /// odah's solve time, s (one thread).
-    pub odah_s: f64,
-    /// odah frames per second.
-    pub odah_frames_per_s: f64,
-    /// odah's total RMSE (the method's eq. 2), m.
-    pub odah_total_rmse_m: f64,
-    /// OpenSim's run() time at the same accuracy, s, when it ran.
-    pub opensim_s: Option<f64>,
+    /// odah's f64 CPU path, one thread.
+    pub cpu: IkRow,
+    /// odah's device batch, when a device could be opened.
+    pub gpu: Option<IkRow>,
+    /// The device and what it did (submits, device time by timestamps).
+    pub device: Option<crate::ik::cli::DeviceReport>,
+    /// Why the device row is missing.
+    pub gpu_error: Option<String>,
+    /// Largest |device − CPU| over coordinates and frames (the .mot's units).
+    pub gpu_vs_cpu: Option<(String, f64)>,
+    /// OpenSim 4.6's InverseKinematicsTool, when installed.
+    pub opensim: Option<IkRow>,
     /// The accuracy OpenSim was run at.
     pub opensim_accuracy: f64,
-    /// Largest |odah − OpenSim (this run)| over coordinates and frames, in the
-    /// .mot's units (degrees for rotations), with the coordinate.
-    pub max_diff_vs_opensim: Option<(String, f64)>,
-    /// Largest |odah − reference .mot|, e.g. OpenSim converged at 1e-8.
-    pub max_diff_vs_reference: Option<(String, f64)>,
+}
+
+fn row(method: String, r: &IkReport, ours: &mot::Storage, reference: Option<&mot::Storage>) -> IkRow {
+    IkRow {
+        method,
+        seconds: r.solve_seconds,
+        frames_per_s: r.frames_per_second,
+        total_rmse_m: r.total_rmse,
+        max_diff_vs_reference: reference.and_then(|m| max_diff(ours, m)),
+    }
 }
 
 impl IkBench {
     /// A human-readable table.
     pub fn table(&self) -> String {
         let mut s = format!("IK {} ({} frames)\n", self.setup.display(), self.frames);
-        s += &format!("{:<34}{:>10}{:>12}\n", "", "s", "frames/s");
         s += &format!(
-            "{:<34}{:>10.3}{:>12.0}   total RMSE {:.3} mm\n",
-            "odah (CPU f64, 1 thread)",
-            self.odah_s,
-            self.odah_frames_per_s,
-            self.odah_total_rmse_m * 1e3
+            "{:<40}{:>9}{:>10}{:>12}{:>11}   {}\n",
+            "", "s", "frames/s", "total RMSE", "speed-up", "max |Δ| vs reference (deg / m)"
         );
-        match self.opensim_s {
-            Some(t) => {
+        let base = self.opensim.as_ref().map(|o| o.seconds);
+        let line = |r: &IkRow| {
+            let up = base.map_or("".into(), |b| format!("{:.0}x", b / r.seconds));
+            let d = r
+                .max_diff_vs_reference
+                .as_ref()
+                .map_or(String::new(), |(c, d)| format!("{d:.4} ({c})"));
+            format!(
+                "{:<40}{:>9.3}{:>10.0}{:>9.3} mm{:>11}   {d}\n",
+                r.method,
+                r.seconds,
+                r.frames_per_s,
+                r.total_rmse_m * 1e3,
+                up
+            )
+        };
+        s += &line(&self.cpu);
+        match (&self.gpu, &self.device) {
+            (Some(g), Some(d)) => {
+                s += &line(g);
+                let per_eval = d.stats.device_ms / d.stats.evaluations.max(1) as f64;
                 s += &format!(
-                    "{:<34}{:>10.3}{:>12.0}   speed-up {:.0}x\n",
-                    format!("OpenSim 4.6 (accuracy {:e})", self.opensim_accuracy),
-                    t,
-                    self.frames as f64 / t,
-                    t / self.odah_s
+                    "  device: {}, {} frames per batch, {} submits, {:.1} evaluations per frame; \
+                     FK + normals passes {:.1} ms by timestamps ({:.3} ms per submit, {:.0} % of the solve)\n",
+                    d.name,
+                    d.chunk,
+                    d.stats.evaluations,
+                    d.stats.frames as f64 / self.frames.max(1) as f64,
+                    d.stats.device_ms,
+                    per_eval,
+                    100.0 * d.stats.device_ms / (g.seconds * 1e3)
+                );
+            }
+            _ => {
+                s += &format!(
+                    "odah device batch: not run ({})\n",
+                    self.gpu_error.as_deref().unwrap_or("no device")
                 )
             }
-            None => s +=
-                "OpenSim 4.6                        not installed (ODAH_PYTHON with opensim==4.6) — baseline skipped\n",
         }
-        if let Some((c, d)) = &self.max_diff_vs_opensim {
-            s += &format!("max |odah − OpenSim (this run)|: {d:.4} ({c})\n");
+        if let Some((c, d)) = &self.gpu_vs_cpu {
+            s += &format!("  max |device − CPU|: {d:.4} ({c})\n");
         }
-        if let Some((c, d)) = &self.max_diff_vs_reference {
-            s += &format!("max |odah − reference .mot|:    {d:.4} ({c})\n");
+        match &self.opensim {
+            Some(o) => s += &line(o),
+            None => s += &format!(
+                "OpenSim 4.6 (accuracy {:e})               not installed (ODAH_PYTHON with opensim==4.6) — baseline skipped\n",
+                self.opensim_accuracy
+            ),
         }
         s
     }
@@ -90,23 +146,82 @@ fn max_diff(a: &mot::Storage, b: &mot::Storage) -> Option<(String, f64)> {
     best
 }
 
-/// Runs odah's IK and, where available, OpenSim's on the same inputs.
-pub fn run(setup: &Path, model: &Path, trc: &Path, reference: Option<&Path>, accuracy: f64) -> Result<IkBench> {
+/// Total RMSE (eq. 2) of `motion` against the trial, by odah's f64 FK, so
+/// that OpenSim's solution is scored exactly as odah's are.
+fn total_rmse_of(setup: &Path, model: &Path, trc_path: &Path, motion: &mot::Storage) -> Result<f64> {
+    let ik = IkModel::new(osim::read_osim(model)?)?;
+    let s = IkSetup::read(setup)?;
+    let data = trc::read_trc(trc_path)?;
+    let tasks = IkTasks::resolve(&ik, &s.tasks, &data.markers)?;
+    let cols = tasks.trc_columns(&data);
+    let frames = frames_in_range(&data, s.time_range);
+    let (_, qs) = crate::skeleton::cli::motion_to_coordinates(&ik.model, motion)?;
+    if qs.len() != frames.len() {
+        return Err(Error::Invalid(format!(
+            "the motion has {} rows for {} frames",
+            qs.len(),
+            frames.len()
+        )));
+    }
+    let to_m = data.to_metres().unwrap_or(1.0);
+    let mut res = Vec::with_capacity(frames.len());
+    for (&f, q) in frames.iter().zip(&qs) {
+        let targets = tasks.targets(&data, &cols, f, to_m);
+        let now = tasks.at_time(data.times[f]);
+        let p = FrameProblem {
+            ik: &ik,
+            tasks: &now,
+            targets: &targets,
+        };
+        res.push(p.marker_residuals(&ik.parameters(q))?);
+    }
+    Ok(metrics::total_rmse(&metrics::marker_rmse(&res)))
+}
+
+/// Runs odah's IK on the CPU and on the device and, where available,
+/// OpenSim's, on the same inputs.
+pub fn run(
+    ctx: &ContextOptions,
+    setup: &Path,
+    model: &Path,
+    trc: &Path,
+    reference: Option<&Path>,
+    accuracy: f64,
+    chunk: usize,
+) -> Result<IkBench> {
     let dir = std::env::temp_dir().join(format!("odah-bench-ik-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    let out = dir.join("odah.mot");
-    let opts = IkOptions {
-        model: Some(model.to_path_buf()),
-        marker_file: Some(trc.to_path_buf()),
-        output_motion: Some(out.clone()),
-        errors_file: Some(dir.join("odah_errors.sto")),
-        ..Default::default()
+    let reference = reference.map(mot::read_mot).transpose()?;
+    let solve = |name: &str, gpu: Option<ContextOptions>| -> Result<(IkReport, mot::Storage)> {
+        let out = dir.join(format!("{name}.mot"));
+        let opts = IkOptions {
+            model: Some(model.to_path_buf()),
+            marker_file: Some(trc.to_path_buf()),
+            output_motion: Some(out.clone()),
+            errors_file: Some(dir.join(format!("{name}_errors.sto"))),
+            gpu,
+            chunk: Some(chunk),
+            profile: true,
+            ..Default::default()
+        };
+        let r = run_ik(Some(setup), &opts)?;
+        Ok((r, mot::read_mot(&out)?))
     };
-    let report = run_ik(Some(setup), &opts)?;
-    let ours = mot::read_mot(&out)?;
-    let max_diff_vs_reference = match reference {
-        Some(r) => max_diff(&ours, &mot::read_mot(r)?),
-        None => None,
+    let (cpu_rep, cpu_mot) = solve("cpu", None)?;
+    let cpu = row(
+        "odah CPU (f64, 1 thread)".into(),
+        &cpu_rep,
+        &cpu_mot,
+        reference.as_ref(),
+    );
+    let (gpu, device, gpu_error, gpu_vs_cpu) = match solve("gpu", Some(ctx.clone())) {
+        Ok((r, m)) => (
+            Some(row("odah device batch".into(), &r, &m, reference.as_ref())),
+            r.device.clone(),
+            None,
+            max_diff(&m, &cpu_mot),
+        ),
+        Err(e) => (None, None, Some(e.to_string()), None),
     };
     let python = std::env::var("ODAH_PYTHON").unwrap_or_else(|_| "python3".into());
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tools/bench_opensim_ik.py");
@@ -116,7 +231,7 @@ pub fn run(setup: &Path, model: &Path, trc: &Path, reference: Option<&Path>, acc
         .stderr(std::process::Stdio::null())
         .status()
         .is_ok_and(|s| s.success());
-    let (opensim_s, max_diff_vs_opensim) = if has_opensim {
+    let opensim = if has_opensim {
         let o = std::process::Command::new(&python)
             .arg(script)
             .arg("--setup")
@@ -131,30 +246,37 @@ pub fn run(setup: &Path, model: &Path, trc: &Path, reference: Option<&Path>, acc
             .output()
             .map_err(|e| Error::io(script, e))?;
         let text = String::from_utf8_lossy(&o.stdout);
-        let t = text
+        let t: Option<f64> = text
             .lines()
             .find_map(|l| l.strip_prefix("s "))
             .and_then(|v| v.trim().parse().ok());
-        let d = if t.is_some() {
-            max_diff(&ours, &mot::read_mot(&os_out)?)
-        } else {
-            None
-        };
-        (t, d)
+        match t {
+            Some(t) => {
+                let m = mot::read_mot(&os_out)?;
+                Some(IkRow {
+                    method: format!("OpenSim 4.6 (accuracy {accuracy:e})"),
+                    seconds: t,
+                    frames_per_s: cpu_rep.frames as f64 / t,
+                    total_rmse_m: total_rmse_of(setup, model, trc, &m)?,
+                    max_diff_vs_reference: reference.as_ref().and_then(|r| max_diff(&m, r)),
+                })
+            }
+            None => None,
+        }
     } else {
-        (None, None)
+        None
     };
     let _ = std::fs::remove_dir_all(&dir);
     Ok(IkBench {
         setup: setup.to_path_buf(),
-        frames: report.frames,
-        odah_s: report.solve_seconds,
-        odah_frames_per_s: report.frames_per_second,
-        odah_total_rmse_m: report.total_rmse,
-        opensim_s,
+        frames: cpu_rep.frames,
+        cpu,
+        gpu,
+        device,
+        gpu_error,
+        gpu_vs_cpu,
+        opensim,
         opensim_accuracy: accuracy,
-        max_diff_vs_opensim,
-        max_diff_vs_reference,
     })
 }
 

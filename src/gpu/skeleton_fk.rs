@@ -36,7 +36,7 @@ pub mod decls {
     /// glsl/skeleton_fk.comp
     pub const SKELETON_FK: PassDecl = PassDecl {
         shader: "skeleton_fk.comp",
-        bindings: &[tex(0), tex(1), tex(2), rw(3), rw(4), rw(5), rw(6)],
+        bindings: &[tex(0), tex(1), tex(2), rw(3), rw(4), rw(5), rw(6), rw(7), rw(8)],
         push_constant_size: 4,
         local_size_x: 8,
     };
@@ -243,10 +243,15 @@ pub struct FlatProgram {
     /// Spline knots and piece coefficients (the texel buffer), f32.
     pub pieces: Vec<f32>,
     /// Specialisation constants: coordinates (≥ 1), bodies, joints, markers,
-    /// locks, couplers, functions, derived slots (≥ 1).
-    pub spec: [u32; 8],
+    /// locks, couplers, functions, derived slots (≥ 1), and whether the pass
+    /// writes the Jacobian data (0 here; [`SkeletonFk::with_jacobian`] sets it).
+    pub spec: [u32; 9],
     /// The coordinate each derived slot holds (locked or coupled coordinates).
     pub derived: Vec<usize>,
+    /// Per joint op, the index in [`JointOp::axes`](crate::skeleton::fk::JointOp)
+    /// of each axis slot the pass evaluates (constant-zero axes are left out,
+    /// so slots and axes differ): how a Jacobian pass finds an axis's output.
+    pub axis_slots: Vec<Vec<usize>>,
 }
 
 fn transform_rows(t: &Transform) -> [[u32; 4]; 3] {
@@ -310,6 +315,7 @@ impl FlatProgram {
         }
         let source = |c: usize| slot_of[c].map_or((c as u32) << 1, |s| (s << 1) | 1);
         let mut entries: Vec<[u32; 4]> = vec![range(0)];
+        let mut axis_slots = Vec::with_capacity(prog.joints.len());
         for &(c, v) in &prog.locked {
             entries.push([slot_of[c].unwrap_or(0), (v as f32).to_bits(), 0, 0]);
         }
@@ -331,11 +337,14 @@ impl FlatProgram {
             // An axis whose function is the constant 0 is an exact identity (R(0, â)
             // has entries exactly 0 and 1; 0·â adds exact zeros), whatever the
             // coordinate, even NaN: skipping it changes no bit. CustomJoints have many.
-            let axes: Vec<_> = op
-                .axes
-                .iter()
-                .filter(|ax| !(ax.function.is_constant() && ax.function.value(0.0) == 0.0))
+            let kept: Vec<usize> = (0..op.axes.len())
+                .filter(|&i| {
+                    let f = &op.axes[i].function;
+                    !(f.is_constant() && f.value(0.0) == 0.0)
+                })
                 .collect();
+            let axes: Vec<_> = kept.iter().map(|&i| &op.axes[i]).collect();
+            axis_slots.push(kept);
             entries.push([
                 op.parent_body as u32,
                 op.child_body as u32,
@@ -418,8 +427,10 @@ impl FlatProgram {
                 prog.couplers.len() as u32,
                 funcs.len() as u32,
                 derived.len().max(1) as u32,
+                0,
             ],
             derived,
+            axis_slots,
         })
     }
 }
@@ -440,6 +451,8 @@ pub struct SkeletonFk {
     n_joints: usize,
     n_markers: usize,
     max_frames: usize,
+    jacobian: bool,
+    axis_slots: Vec<Vec<usize>>,
 }
 
 /// One batch of frames on the device: the coordinates it was given and the
@@ -451,8 +464,9 @@ pub struct FkBatch<'a> {
     set: vk::DescriptorSet,
     /// The view of `coordinates` the pass reads; before the buffer (fields drop in order).
     _coordinates_view: TexelView,
-    /// Frames in the batch.
+    /// Frames in the batch (at most its capacity: [`FkBatch::set_frames`]).
     pub num_frames: usize,
+    capacity: usize,
     /// Input `[F, C]` f32 (C ≥ 1: a model without coordinates has a padding column).
     pub coordinates: Buffer,
     /// `[F, bodies, 3]` vec4 rows `[R | p]` of every body's ground transform (ground first).
@@ -465,6 +479,15 @@ pub struct FkBatch<'a> {
     /// coordinates ([`SkeletonFk::derived_coordinates`] says which), as in
     /// [`crate::skeleton::Pose::q`]; every other coordinate is the input's.
     pub derived: Buffer,
+    /// With [`SkeletonFk::with_jacobian`]: `[F, joints, 6]` vec4 per axis slot
+    /// ([`FlatProgram::axis_slots`]) of each op in program order: the axis
+    /// in ground and d(axis value)/d(the free coordinate that drives it,
+    /// through any couplers). A 16-byte placeholder otherwise.
+    pub axes: Buffer,
+    /// With [`SkeletonFk::with_jacobian`]: `[F, D]` each derived slot's
+    /// derivative along its coupler chain (0 for locked ones). A placeholder
+    /// otherwise.
+    pub derived_d: Buffer,
     /// GPU milliseconds of the last [`SkeletonFk::run`] with `profile`.
     pub timings: Vec<(String, f64)>,
     timer: Option<Timer>,
@@ -480,7 +503,20 @@ impl SkeletonFk {
     /// Flattens and uploads `prog` and builds the pass, specialised to the
     /// model's sizes so the per-frame arrays have their exact length.
     pub fn new(ctx: &Context, prog: &KinematicProgram) -> Result<SkeletonFk> {
-        let flat = FlatProgram::new(prog)?;
+        SkeletonFk::build(ctx, prog, false)
+    }
+
+    /// As [`SkeletonFk::new`], and the pass also writes each axis's ground
+    /// direction and derivative ([`FkBatch::axes`], [`FkBatch::derived_d`]),
+    /// from which a later pass assembles marker Jacobians (IK). A separate
+    /// pipeline, so plain FK never pays for those stores.
+    pub fn with_jacobian(ctx: &Context, prog: &KinematicProgram) -> Result<SkeletonFk> {
+        SkeletonFk::build(ctx, prog, true)
+    }
+
+    fn build(ctx: &Context, prog: &KinematicProgram, jacobian: bool) -> Result<SkeletonFk> {
+        let mut flat = FlatProgram::new(prog)?;
+        flat.spec[8] = jacobian as u32;
         let limits = &ctx.properties.limits;
         let program = Buffer::from_slice(ctx, "fk_program", &flat.entries)?;
         let program_view = TexelView::new(ctx, &program, vk::Format::R32G32B32A32_UINT)?;
@@ -491,7 +527,13 @@ impl SkeletonFk {
         // A batch's coordinates are one texel view, each output one storage binding.
         let by_texels = limits.max_texel_buffer_elements as usize / stride;
         let nd = flat.spec[7] as usize;
-        let bytes_per_frame = (48 * nb).max(12 * nm).max(12 * nj).max(4 * stride).max(4 * nd);
+        let axes_per_frame = if jacobian { 96 * nj } else { 0 };
+        let bytes_per_frame = (48 * nb)
+            .max(12 * nm)
+            .max(12 * nj)
+            .max(4 * stride)
+            .max(4 * nd)
+            .max(axes_per_frame);
         let by_storage = limits.max_storage_buffer_range as usize / bytes_per_frame;
         let max_frames = by_texels.min(by_storage).max(1);
         let texels = limits.max_texel_buffer_elements as usize;
@@ -516,6 +558,8 @@ impl SkeletonFk {
             n_joints: nj,
             n_markers: nm,
             max_frames,
+            jacobian,
+            axis_slots: flat.axis_slots,
         })
     }
 
@@ -547,6 +591,11 @@ impl SkeletonFk {
         &self.derived
     }
 
+    /// [`FlatProgram::axis_slots`]: where each joint op's axes are in [`FkBatch::axes`].
+    pub fn axis_slots(&self) -> &[Vec<usize>] {
+        &self.axis_slots
+    }
+
     /// Coordinates per frame the batch expects.
     pub fn num_coordinates(&self) -> usize {
         self.n_coordinates
@@ -565,11 +614,33 @@ impl SkeletonFk {
             )));
         }
         let f = frames as u64;
-        let coordinates = Buffer::storage(ctx, "fk_coordinates", f * self.stride as u64 * 4)?;
+        // An IK solve rewrites the coordinates every iteration: host-visible
+        // memory spares a staging copy and its submit each time.
+        let coordinates = if self.jacobian {
+            Buffer::new(
+                ctx,
+                "fk_coordinates",
+                f * self.stride as u64 * 4,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                gpu_allocator::MemoryLocation::CpuToGpu,
+            )?
+        } else {
+            Buffer::storage(ctx, "fk_coordinates", f * self.stride as u64 * 4)?
+        };
         let bodies = Buffer::storage(ctx, "fk_bodies", f * self.n_bodies as u64 * 48)?;
         let markers = Buffer::storage(ctx, "fk_markers", f * self.n_markers as u64 * 12)?;
         let centres = Buffer::storage(ctx, "fk_centres", f * self.n_joints as u64 * 12)?;
         let derived = Buffer::storage(ctx, "fk_derived", f * self.derived.len().max(1) as u64 * 4)?;
+        let (axes_bytes, dd_bytes) = if self.jacobian {
+            (
+                f * self.n_joints.max(1) as u64 * 96,
+                f * self.derived.len().max(1) as u64 * 4,
+            )
+        } else {
+            (16, 16)
+        };
+        let axes = Buffer::storage(ctx, "fk_axes", axes_bytes)?;
+        let derived_d = Buffer::storage(ctx, "fk_derived_d", dd_bytes)?;
         let coordinates_view = TexelView::new(ctx, &coordinates, vk::Format::R32_SFLOAT)?;
         let set = self.pipeline.bind_items(&[
             Bind::Texel(&self.program_view),
@@ -579,17 +650,22 @@ impl SkeletonFk {
             Bind::Whole(&markers),
             Bind::Whole(&centres),
             Bind::Whole(&derived),
+            Bind::Whole(&axes),
+            Bind::Whole(&derived_d),
         ])?;
         Ok(FkBatch {
             fk: self,
             set,
             _coordinates_view: coordinates_view,
             num_frames: frames,
+            capacity: frames,
             coordinates,
             bodies,
             markers,
             centres,
             derived,
+            axes,
+            derived_d,
             timings: Vec::new(),
             timer: None,
         })
@@ -641,6 +717,29 @@ impl SkeletonFk {
 }
 
 impl FkBatch<'_> {
+    /// Evaluates the first `n` frames from now on (1 ≤ `n` ≤ the frames the
+    /// batch was allocated for), so that a solver can drop frames that are
+    /// done without reallocating.
+    pub fn set_frames(&mut self, n: usize) -> Result<()> {
+        if n == 0 || n > self.capacity {
+            return Err(Error::Invalid(format!(
+                "{n} frames for an FK batch of {}",
+                self.capacity
+            )));
+        }
+        self.num_frames = n;
+        Ok(())
+    }
+
+    /// The axis outputs of [`SkeletonFk::with_jacobian`], `[F × joints × 6]`
+    /// (ground direction, derivative); empty for a plain FK pass.
+    pub fn read_axes(&self, ctx: &Context) -> Result<Vec<[f32; 4]>> {
+        if !self.fk.jacobian {
+            return Ok(Vec::new());
+        }
+        self.axes.read(ctx, self.num_frames * self.fk.n_joints * 6)
+    }
+
     /// Converts `frames` to f32 and writes them as the batch's input. Every
     /// frame must have the model's coordinate count, and there must be as many
     /// frames as the batch holds.

@@ -29,6 +29,27 @@ pub struct IkOptions {
     pub settings: Option<LmSettings>,
     /// Trial-selection criteria (default: the method's limits).
     pub criteria: Option<metrics::SelectionCriteria>,
+    /// Solve on this Vulkan device, batched ([`super::gpu`]), instead of the
+    /// f64 CPU path.
+    pub gpu: Option<crate::gpu::ContextOptions>,
+    /// Frames per device batch (default [`super::gpu::DEFAULT_CHUNK`]).
+    pub chunk: Option<usize>,
+    /// Time the device passes by timestamps (into [`IkReport::device`]).
+    pub profile: bool,
+}
+
+/// What the device did in a `--gpu` solve.
+#[derive(Debug, Clone, Serialize)]
+pub struct DeviceReport {
+    /// The device's name.
+    pub name: String,
+    /// Frames per batch.
+    pub chunk: usize,
+    /// Building the passes and uploading the model and tasks (s), not in
+    /// [`IkReport::solve_seconds`].
+    pub setup_seconds: f64,
+    /// Submits, frames evaluated and device time (with `profile`).
+    pub stats: super::gpu::DeviceStats,
 }
 
 /// What a run did.
@@ -54,6 +75,8 @@ pub struct IkReport {
     pub max_marker_error: f64,
     /// Selection with the method's default limits.
     pub selection: metrics::Decision,
+    /// The device solve's figures, when it ran on one.
+    pub device: Option<DeviceReport>,
     /// Files written.
     pub written: Vec<PathBuf>,
 }
@@ -76,6 +99,15 @@ impl IkReport {
             self.max_marker_error * 1e3,
             if self.selection.passed { "passed" } else { "rejected" }
         );
+        if let Some(d) = &self.device {
+            s.push_str(&format!(
+                "\ndevice: {} ({} frames per batch, {} submits, {:.1} evaluations per frame)",
+                d.name,
+                d.chunk,
+                d.stats.evaluations,
+                d.stats.frames as f64 / self.frames.max(1) as f64
+            ));
+        }
         for v in &self.selection.violations {
             s.push_str(&format!(
                 "\n  {}: RMSE {:.2} mm > {:.2} mm in {} frames",
@@ -170,9 +202,30 @@ pub fn run_ik(setup: Option<&Path>, opts: &IkOptions) -> Result<IkReport> {
         )));
     }
     let settings = opts.settings.clone().unwrap_or_default();
-    let t0 = std::time::Instant::now();
-    let sol = solve_trial(&ik, &tasks, &data, &frames, None, &settings)?;
-    let secs = t0.elapsed().as_secs_f64();
+    let (sol, secs, device) = match &opts.gpu {
+        None => {
+            let t0 = std::time::Instant::now();
+            let sol = solve_trial(&ik, &tasks, &data, &frames, None, &settings)?;
+            (sol, t0.elapsed().as_secs_f64(), None)
+        }
+        Some(c) => {
+            let t0 = std::time::Instant::now();
+            let ctx = crate::gpu::Context::new(c)?;
+            let dev = super::gpu::DeviceIk::new(&ctx, &ik, &tasks, opts.profile)?;
+            let setup_seconds = t0.elapsed().as_secs_f64();
+            let chunk = opts.chunk.unwrap_or(super::gpu::DEFAULT_CHUNK).max(1);
+            let t0 = std::time::Instant::now();
+            let sol = super::gpu::solve_trial_device(&dev, &ik, &tasks, &data, &frames, None, &settings, chunk)?;
+            let secs = t0.elapsed().as_secs_f64();
+            let rep = DeviceReport {
+                name: ctx.device_name(),
+                chunk,
+                setup_seconds,
+                stats: dev.stats(),
+            };
+            (sol, secs, Some(rep))
+        }
+    };
 
     let mut written = Vec::new();
     ensure_parent(&out)?;
@@ -209,7 +262,8 @@ pub fn run_ik(setup: Option<&Path>, opts: &IkOptions) -> Result<IkReport> {
         written.push(p);
     }
     let criteria = opts.criteria.clone().unwrap_or_default();
-    let report = summarise(&sol, secs, written, &criteria);
+    let mut report = summarise(&sol, secs, written, &criteria);
+    report.device = device;
     if let Some(p) = &opts.report {
         let json = serde_json::to_string_pretty(&report).map_err(|e| Error::Invalid(e.to_string()))?;
         crate::formats::atomic_write(p, |w| std::io::Write::write_all(w, json.as_bytes()))?;
@@ -249,5 +303,6 @@ pub fn summarise(
         max_marker_error: sol.frames.iter().map(|f| f.errors.max).fold(0.0, f64::max),
         selection: metrics::select(&sol.markers, &res, criteria),
         written,
+        device: None,
     }
 }

@@ -18,6 +18,7 @@
 //! let [`crate::solve::LmState`] do the damped solves.
 
 pub mod cli;
+pub mod gpu;
 pub mod output;
 pub mod setup;
 

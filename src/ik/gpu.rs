@@ -1,0 +1,730 @@
+//! IK on the device: the batched trial solve.
+//!
+//! Per iteration, one submit evaluates every frame of a batch. First comes
+//! glsl/skeleton_fk.comp with its Jacobian outputs: markers, joint centres,
+//! and each axis's ground direction and derivative. Then glsl/ik_normals.comp
+//! assembles the marker term's `JᵀJ`, `Jᵀr` and cost per frame. The CPU adds
+//! the coordinate tasks, and [`LmState`] does the damped solve and step
+//! control of each frame in f64, as [`super::solve_frame`] does.
+//!
+//! Warm starts are sequential, while a batch wants many frames at once. So a
+//! trial is solved in chunks of consecutive frames. Every frame of a chunk
+//! starts from the previous chunk's last solution, moved on at that
+//! solution's velocity (the difference of the last two solutions, `k` frames
+//! on for the chunk's `k`-th frame), and projected into the bounds. The first
+//! frame of a trial is solved cold on the CPU, from [`super::solve_cold`]'s
+//! several starts.
+//!
+//! The device works in f32, whose spacing at a rink's 100 m is 8 µm, coarser
+//! than the residuals it must resolve. So each frame is evaluated about its
+//! own root: root translations that act linearly along fixed ground
+//! directions (a FreeJoint's, or a CustomJoint's `pelvis_tx/ty/tz`) go to the
+//! device as 0, and the ground displacement they make is taken off the
+//! targets in f64 instead. Every position the device handles is then within
+//! a body's size of its origin.
+//!
+//! The device's cost carries about 1e-6 relative rounding,
+//! so the step and cost tolerances are floored ([`device_settings`]). Every
+//! reported figure is computed in f64 at the solution: objective, residuals,
+//! marker errors and model markers.
+
+use super::{solve_cold, FrameErrors, FrameProblem, FrameSolution, IkModel, IkTasks, TrialSolution};
+use crate::formats::trc::Trc;
+use crate::gpu::shaders::{ro, rw, PassDecl};
+use crate::gpu::skeleton_fk::{FkBatch, SkeletonFk};
+use crate::gpu::{compute_barrier, Buffer, ComputePipeline, Context, Timer};
+use crate::skeleton::fk::AxisKind;
+use crate::solve::{LmSettings, LmState, NormalEquations, NormalSource, Status};
+use crate::{Error, Result};
+use ash::vk;
+use gpu_allocator::MemoryLocation;
+
+/// The interface of the normals pass, checked against the SPIR-V by a test.
+pub const DECL: PassDecl = PassDecl {
+    shader: "ik_normals.comp",
+    bindings: &[ro(0), ro(1), ro(2), ro(3), ro(4), ro(5), rw(6)],
+    push_constant_size: 16,
+    local_size_x: 64,
+};
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Push {
+    num_frames: u32,
+    groups_base: u32,
+    terms_base: u32,
+    pad: u32,
+}
+
+/// Columns the pair table's 16-bit indices hold (parameters + the residual).
+const MAX_COLUMNS: usize = 0xFFFF;
+
+/// Frames per chunk when the caller does not say: enough frames per submit
+/// to amortise it, few enough that the extrapolated starts stay close.
+pub const DEFAULT_CHUNK: usize = 16;
+
+/// The parameter column that coordinate `c` feeds: its own, or, for a
+/// coupled coordinate, that of the free coordinate at the start of its
+/// coupler chain. None for a locked coordinate or a chain that ends at one.
+fn column_of(ik: &IkModel, mut c: usize) -> Option<usize> {
+    for _ in 0..=ik.prog.couplers.len() {
+        match ik.prog.couplers.iter().find(|cp| cp.dependent == c) {
+            Some(cp) => c = cp.independent,
+            None => return ik.free.iter().position(|&f| f == c),
+        }
+    }
+    None
+}
+
+/// `slope` when `f(x) = slope · x + intercept`.
+fn linear_slope(f: &crate::skeleton::functions::Function) -> Option<f64> {
+    use crate::skeleton::functions::Function;
+    match f {
+        Function::Linear { slope, .. } => Some(*slope),
+        Function::Polynomial(c) if c.len() == 2 => Some(c[0]),
+        Function::Multiplier { scale, inner } => linear_slope(inner).map(|s| s * scale),
+        _ => None,
+    }
+}
+
+/// The root translations the device evaluates at 0 (module documentation):
+/// (coordinate, ground displacement per unit of it). A coordinate qualifies
+/// when it is a free parameter that drives exactly one axis, a translation of
+/// a joint on ground, through a linear function, and no coupler reads it.
+/// Only a model with a single joint on ground qualifies, so that every body
+/// moves with the shift (markers fixed on ground do not: [`DeviceIk`] leaves
+/// their targets alone).
+fn root_shifts(ik: &IkModel) -> Vec<(usize, [f64; 3])> {
+    let prog = &ik.prog;
+    if prog.joints.iter().filter(|op| op.parent_body == 0).count() != 1 {
+        return Vec::new();
+    }
+    let uses = |c: usize| {
+        prog.joints
+            .iter()
+            .flat_map(|op| &op.axes)
+            .filter(|ax| ax.coordinate == Some(c))
+            .count()
+            + prog.couplers.iter().filter(|cp| cp.independent == c).count()
+    };
+    let mut out = Vec::new();
+    for op in prog.joints.iter().filter(|op| op.parent_body == 0) {
+        for ax in op.axes.iter().filter(|ax| ax.kind == AxisKind::Translation) {
+            let Some(c) = ax.coordinate else { continue };
+            let Some(slope) = linear_slope(&ax.function) else {
+                continue;
+            };
+            if !ik.free.contains(&c) || uses(c) != 1 {
+                continue;
+            }
+            let r = &op.parent_offset.r;
+            let g = [0, 1, 2].map(|i| slope * (r[i][0] * ax.axis[0] + r[i][1] * ax.axis[1] + r[i][2] * ax.axis[2]));
+            out.push((c, g));
+        }
+    }
+    out
+}
+
+/// The tolerances a device solve stops at: the caller's, floored where f32
+/// rounding of the cost would otherwise make them unreachable. With those
+/// floors the solve ends about 1e-5 rad from the f64 optimum (a 1e-6 relative
+/// change of a cost of ~1e-3 m², over a curvature of a few m²).
+pub fn device_settings(s: &LmSettings) -> LmSettings {
+    LmSettings {
+        step_tolerance: s.step_tolerance.max(1e-7),
+        cost_tolerance: s.cost_tolerance.max(1e-6),
+        ..s.clone()
+    }
+}
+
+/// A model and task set resident on the device: the Jacobian-writing FK
+/// pass, the normals pass, and the task table that ties them together.
+pub struct DeviceIk<'a> {
+    ctx: &'a Context,
+    fk: SkeletonFk,
+    pipe: ComputePipeline,
+    table: Buffer,
+    pairs: Buffer,
+    /// (i, j) of each output entry, i ≤ j, over the parameters and the residual column.
+    pair_list: Vec<(usize, usize)>,
+    n_tasks: usize,
+    n_params: usize,
+    groups_base: u32,
+    terms_base: u32,
+    sqrt_w: Vec<f64>,
+    shifts: Vec<(usize, [f64; 3])>,
+    /// Per marker task: on a body that moves with the shifts (not ground).
+    moves: Vec<bool>,
+    stats: std::cell::Cell<DeviceStats>,
+    profile: bool,
+}
+
+/// What the device did so far ([`DeviceIk::stats`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct DeviceStats {
+    /// Evaluations (submits).
+    pub evaluations: usize,
+    /// Frames evaluated, summed over the evaluations.
+    pub frames: usize,
+    /// Device milliseconds by timestamps (FK + normals), when profiling.
+    pub device_ms: f64,
+}
+
+/// Buffers for up to a fixed number of frames per evaluation.
+pub struct DeviceBatch<'b> {
+    fk: FkBatch<'b>,
+    targets: Buffer,
+    out: Buffer,
+    set: vk::DescriptorSet,
+    pipe: &'b ComputePipeline,
+    capacity: usize,
+    timer: Option<Timer>,
+}
+
+impl Drop for DeviceBatch<'_> {
+    fn drop(&mut self) {
+        self.pipe.free(&[self.set]);
+    }
+}
+
+impl<'a> DeviceIk<'a> {
+    /// Uploads `ik`'s program and the marker tasks of `tasks`. The task set
+    /// is fixed here; the coordinate tasks (and their per-frame values) are
+    /// added on the CPU per evaluation.
+    pub fn new(ctx: &'a Context, ik: &IkModel, tasks: &IkTasks, profile: bool) -> Result<DeviceIk<'a>> {
+        let prog = &ik.prog;
+        let fk = SkeletonFk::with_jacobian(ctx, prog)?;
+        let np = ik.free.len();
+        let nt = tasks.markers.len();
+        if nt == 0 {
+            return Err(Error::Invalid(
+                "the device IK needs at least one marker task; use the CPU path".into(),
+            ));
+        }
+        if np + 1 > MAX_COLUMNS {
+            return Err(Error::Invalid(format!(
+                "{np} IK parameters; the device pass holds at most {}",
+                MAX_COLUMNS - 1
+            )));
+        }
+        // Per task: its (column, terms) groups, walking the marker's body up to ground.
+        let mut groups: Vec<[u32; 4]> = Vec::new();
+        let mut terms: Vec<[u32; 4]> = Vec::new();
+        let mut heads: Vec<[u32; 4]> = Vec::with_capacity(nt);
+        for (t, task) in tasks.markers.iter().enumerate() {
+            let (body, _) = prog.markers[task.model_marker];
+            let mut by_column: Vec<(usize, Vec<[u32; 4]>)> = Vec::new();
+            let mut b = body;
+            let mut guard = 0;
+            while let Some(oi) = prog.body_op[b] {
+                let op = &prog.joints[oi];
+                for (slot, &ai) in fk.axis_slots()[oi].iter().enumerate() {
+                    let ax = &op.axes[ai];
+                    let Some(col) = ax.coordinate.and_then(|c| column_of(ik, c)) else {
+                        continue;
+                    };
+                    let term = [
+                        op.joint as u32,
+                        (oi * 6 + slot) as u32,
+                        (ax.kind == AxisKind::Translation) as u32,
+                        0,
+                    ];
+                    match by_column.iter_mut().find(|(c, _)| *c == col) {
+                        Some((_, v)) => v.push(term),
+                        None => by_column.push((col, vec![term])),
+                    }
+                }
+                b = op.parent_body;
+                guard += 1;
+                if guard > prog.joints.len() {
+                    return Err(Error::Invalid("the model's joint tree has a cycle".into()));
+                }
+            }
+            by_column.sort_by_key(|(c, _)| *c);
+            heads.push([task.model_marker as u32, groups.len() as u32, by_column.len() as u32, 0]);
+            for (col, ts) in by_column {
+                groups.push([col as u32, terms.len() as u32, ts.len() as u32, t as u32]);
+                terms.extend(ts);
+            }
+        }
+        let groups_base = nt as u32;
+        let terms_base = (nt + groups.len()) as u32;
+        let mut table = heads;
+        table.extend(groups);
+        table.extend(terms);
+        let nc = np + 1;
+        let mut pair_list = Vec::with_capacity(nc * (nc + 1) / 2);
+        for i in 0..nc {
+            for j in i..nc {
+                pair_list.push((i, j));
+            }
+        }
+        let pairs: Vec<u32> = pair_list.iter().map(|&(i, j)| (i | j << 16) as u32).collect();
+        let ne = pair_list.len();
+        // Tasks per shared block: as many as the device's shared memory holds, up to 16.
+        let shared = ctx.properties.limits.max_compute_shared_memory_size as usize / 4;
+        let tb = (shared / (3 * nc)).min(16).min(nt);
+        if tb == 0 {
+            return Err(Error::Gpu(format!(
+                "the device's {} bytes of shared memory cannot hold one task's rows for {np} parameters",
+                shared * 4
+            )));
+        }
+        let spec = [
+            nt,
+            np,
+            fk.num_markers().max(1),
+            fk.num_joints().max(1),
+            tb,
+            tb * 3 * nc,
+            ne.div_ceil(64),
+            ne,
+        ]
+        .map(|v| v as u32);
+        let pipe = ComputePipeline::specialized(ctx, DECL, &spec)?;
+        Ok(DeviceIk {
+            ctx,
+            fk,
+            pipe,
+            table: Buffer::from_slice(ctx, "ik_table", &table)?,
+            pairs: Buffer::from_slice(ctx, "ik_pairs", &pairs)?,
+            pair_list,
+            n_tasks: nt,
+            n_params: np,
+            groups_base,
+            terms_base,
+            sqrt_w: tasks.markers.iter().map(|t| t.weight.max(0.0).sqrt()).collect(),
+            shifts: root_shifts(ik),
+            moves: tasks
+                .markers
+                .iter()
+                .map(|t| prog.markers[t.model_marker].0 != 0)
+                .collect(),
+            stats: Default::default(),
+            profile,
+        })
+    }
+
+    /// Evaluations, frames and device time so far.
+    pub fn stats(&self) -> DeviceStats {
+        self.stats.get()
+    }
+
+    /// Buffers for evaluations of up to `frames` frames at once.
+    pub fn batch(&self, frames: usize) -> Result<DeviceBatch<'_>> {
+        let ctx = self.ctx;
+        let fk = self.fk.batch(ctx, frames)?;
+        let up = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let targets = Buffer::new(
+            ctx,
+            "ik_targets",
+            (frames * self.n_tasks * 16) as u64,
+            up,
+            MemoryLocation::CpuToGpu,
+        )?;
+        let out = Buffer::new(
+            ctx,
+            "ik_normals",
+            (frames * self.pair_list.len() * 4) as u64,
+            up,
+            MemoryLocation::GpuToCpu,
+        )?;
+        let set = self.pipe.bind(&[
+            &self.table,
+            &self.pairs,
+            &fk.markers,
+            &fk.centres,
+            &fk.axes,
+            &targets,
+            &out,
+        ])?;
+        let timer = if self.profile { Some(Timer::new(ctx, 3)?) } else { None };
+        Ok(DeviceBatch {
+            fk,
+            targets,
+            out,
+            set,
+            pipe: &self.pipe,
+            capacity: frames,
+            timer,
+        })
+    }
+
+    /// The marker term's normal equations (`JᵀJ`, `Jᵀr`, weighted cost) at
+    /// full coordinate vectors `qs`, one per frame, against `targets` (per
+    /// frame and marker task, m; a non-finite target drops that task).
+    pub fn evaluate(
+        &self,
+        batch: &mut DeviceBatch,
+        qs: &[Vec<f64>],
+        targets: &[&[[f64; 3]]],
+    ) -> Result<Vec<NormalEquations>> {
+        let n = qs.len();
+        if n == 0 || n > batch.capacity || targets.len() != n {
+            return Err(Error::Invalid(format!(
+                "{n} frames and {} target sets for a device IK batch of {}",
+                targets.len(),
+                batch.capacity
+            )));
+        }
+        let mut tg = Vec::with_capacity(n * self.n_tasks);
+        let mut local = Vec::with_capacity(n);
+        for (t, q) in targets.iter().zip(qs) {
+            if q.len() != self.fk.num_coordinates() {
+                return Err(Error::Invalid(format!(
+                    "{} coordinate values given; the model has {}",
+                    q.len(),
+                    self.fk.num_coordinates()
+                )));
+            }
+            let mut ql = q.clone();
+            let mut o = [0.0f64; 3];
+            for &(c, g) in &self.shifts {
+                for k in 0..3 {
+                    o[k] += g[k] * q[c];
+                }
+                ql[c] = 0.0;
+            }
+            local.push(ql);
+            if t.len() != self.n_tasks {
+                return Err(Error::Invalid(format!(
+                    "{} marker targets for {} marker tasks",
+                    t.len(),
+                    self.n_tasks
+                )));
+            }
+            for ((p, &sw), &moves) in t.iter().zip(&self.sqrt_w).zip(&self.moves) {
+                let o = if moves { o } else { [0.0; 3] };
+                tg.push(if p.iter().all(|v| v.is_finite()) {
+                    [
+                        (p[0] - o[0]) as f32,
+                        (p[1] - o[1]) as f32,
+                        (p[2] - o[2]) as f32,
+                        sw as f32,
+                    ]
+                } else {
+                    [0.0; 4]
+                });
+            }
+        }
+        batch.fk.set_frames(n)?;
+        batch.fk.write_coordinates(self.ctx, &local)?;
+        batch.targets.write(self.ctx, &tg)?;
+        let push = Push {
+            num_frames: n as u32,
+            groups_base: self.groups_base,
+            terms_base: self.terms_base,
+            pad: 0,
+        };
+        let (fk, pipe, set) = (&self.fk, &self.pipe, batch.set);
+        let ctx = self.ctx;
+        let fkb = &batch.fk;
+        let timer = &mut batch.timer;
+        ctx.submit_and_wait(|cb| {
+            if let Some(t) = timer.as_mut() {
+                t.begin(cb);
+            }
+            fk.record(cb, fkb);
+            if let Some(t) = timer.as_mut() {
+                t.mark(cb, "skeleton_fk");
+            }
+            compute_barrier(ctx, cb);
+            pipe.dispatch(cb, set, &push, [n as u32, 1, 1]);
+            if let Some(t) = timer.as_mut() {
+                t.mark(cb, "ik_normals");
+            }
+        })?;
+        let mut st = self.stats.get();
+        st.evaluations += 1;
+        st.frames += n;
+        if let Some(t) = &batch.timer {
+            st.device_ms += t.results()?.iter().map(|(_, ms)| ms).sum::<f64>();
+        }
+        self.stats.set(st);
+        let ne = self.pair_list.len();
+        let raw: Vec<f32> = batch.out.read(self.ctx, n * ne)?;
+        let np = self.n_params;
+        let mut out = Vec::with_capacity(n);
+        for fr in raw.chunks_exact(ne) {
+            let mut eq = NormalEquations::zeros(np);
+            for (&(i, j), &v) in self.pair_list.iter().zip(fr) {
+                let v = v as f64;
+                if j == np {
+                    if i == np {
+                        eq.cost = v;
+                    } else {
+                        eq.jtr[i] = v;
+                    }
+                } else {
+                    eq.jtj[i * np + j] = v;
+                    eq.jtj[j * np + i] = v;
+                }
+            }
+            out.push(eq);
+        }
+        Ok(out)
+    }
+}
+
+/// Adds the coordinate tasks to a frame's marker-term equations at `x`.
+fn add_coordinate_tasks(eq: &mut NormalEquations, tasks: &IkTasks, x: &[f64]) {
+    let n = eq.n;
+    for t in &tasks.coordinates {
+        let r = x[t.parameter] - t.value;
+        eq.jtj[t.parameter * n + t.parameter] += t.weight;
+        eq.jtr[t.parameter] += t.weight * r;
+        eq.cost += t.weight * r * r;
+    }
+}
+
+/// A jump between consecutive frames' solutions that the sequential warm
+/// start would not make: 5° in any rotation or 2 cm in any translation.
+/// Extrapolated starts can land a frame in another local minimum than its
+/// neighbours (observed on a synthetic trial: an arm rotation 34° off with a
+/// 5 % higher objective); such a frame is solved again from its
+/// predecessor's solution, as the CPU path starts it.
+const JUMP_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
+const JUMP_M: f64 = 0.02;
+
+/// One frame's solve in a batch: where it ended, proposals made, status and
+/// the device's cost there.
+#[derive(Debug, Clone)]
+struct Solved {
+    x: Vec<f64>,
+    iterations: usize,
+    status: Status,
+    cost: f64,
+}
+
+/// Runs Levenberg–Marquardt for every frame of `starts` in lock step, one
+/// device evaluation of all frames still running per step.
+fn lm_batch(
+    dev: &DeviceIk,
+    batch: &mut DeviceBatch,
+    ik: &IkModel,
+    starts: Vec<Vec<f64>>,
+    targets: &[&[[f64; 3]]],
+    now: &[&IkTasks],
+    settings: &LmSettings,
+) -> Result<Vec<Solved>> {
+    let n = starts.len();
+    let mut cand: Vec<Option<Vec<f64>>> = starts
+        .into_iter()
+        .map(|mut x| {
+            ik.bounds.project(&mut x);
+            Some(x)
+        })
+        .collect();
+    let mut state: Vec<Option<LmState>> = vec![None; n];
+    let mut eqs: Vec<Option<NormalEquations>> = vec![None; n];
+    loop {
+        let active: Vec<usize> = (0..n).filter(|&i| cand[i].is_some()).collect();
+        if active.is_empty() {
+            break;
+        }
+        for part in active.chunks(batch.capacity) {
+            let qs: Vec<Vec<f64>> = part
+                .iter()
+                .map(|&i| ik.coordinates(cand[i].as_ref().unwrap()))
+                .collect();
+            let tg: Vec<&[[f64; 3]]> = part.iter().map(|&i| targets[i]).collect();
+            let got = dev.evaluate(batch, &qs, &tg)?;
+            for (&i, mut eq) in part.iter().zip(got) {
+                let x = cand[i].take().unwrap();
+                add_coordinate_tasks(&mut eq, now[i], &x);
+                match &mut state[i] {
+                    None => {
+                        state[i] = Some(LmState::new(x, eq.cost, &ik.bounds, settings));
+                        eqs[i] = Some(eq);
+                    }
+                    Some(st) => {
+                        if st.update(x, eq.cost) {
+                            eqs[i] = Some(eq);
+                        }
+                    }
+                }
+                if let (Some(st), Some(eq)) = (state[i].as_mut(), eqs[i].as_ref()) {
+                    cand[i] = st.propose(eq, &ik.bounds);
+                }
+            }
+        }
+    }
+    Ok(state
+        .into_iter()
+        .flatten()
+        .map(|st| Solved {
+            x: st.x,
+            iterations: st.iterations,
+            status: st.status,
+            cost: st.cost,
+        })
+        .collect())
+}
+
+/// Whether `b` is a jump from `a` ([`JUMP_RAD`], [`JUMP_M`]).
+fn jumped(ik: &IkModel, a: &[f64], b: &[f64]) -> bool {
+    ik.free.iter().enumerate().any(|(p, &c)| {
+        let lim = match ik.model.coordinates[c].motion_type {
+            crate::skeleton::model::MotionType::Translational => JUMP_M,
+            _ => JUMP_RAD,
+        };
+        (a[p] - b[p]).abs() > lim
+    })
+}
+
+/// Solves frames `frames` of `trc` as [`super::solve_trial`] does, with the
+/// normal equations of each chunk of `chunk` frames evaluated on the device
+/// in one submit per iteration (module documentation).
+#[allow(clippy::too_many_arguments)]
+pub fn solve_trial_device(
+    dev: &DeviceIk,
+    ik: &IkModel,
+    tasks: &IkTasks,
+    trc: &Trc,
+    frames: &[usize],
+    start: Option<&[f64]>,
+    settings: &LmSettings,
+    chunk: usize,
+) -> Result<TrialSolution> {
+    let to_m = trc
+        .to_metres()
+        .ok_or_else(|| Error::Invalid(format!("TRC units '{}' are not mm, cm or m", trc.units)))?;
+    if let Some(&f) = frames.iter().find(|&&f| f >= trc.num_frames()) {
+        return Err(Error::Invalid(format!(
+            "frame {f} is beyond the trial's {}",
+            trc.num_frames()
+        )));
+    }
+    if tasks.markers.len() != dev.n_tasks || ik.free.len() != dev.n_params {
+        return Err(Error::Invalid(
+            "the device IK was built for another model or task set".into(),
+        ));
+    }
+    let chunk = chunk.max(1);
+    let cols = tasks.trc_columns(trc);
+    let ds = device_settings(settings);
+    let mut solved: Vec<(Vec<f64>, usize, Status)> = Vec::with_capacity(frames.len());
+    let mut rest = frames;
+    if start.is_none() && !frames.is_empty() {
+        let targets = tasks.targets(trc, &cols, frames[0], to_m);
+        let (rep, _, _) = solve_cold(ik, &tasks.at_time(trc.times[frames[0]]), &targets, settings)?;
+        solved.push((rep.x, rep.iterations, rep.status));
+        rest = &frames[1..];
+    }
+    if rest.is_empty() {
+        return finish(ik, tasks, trc, frames, solved, &cols, to_m);
+    }
+    let mut batch = dev.batch(chunk.min(rest.len()))?;
+    let start_x = start.map(|q| ik.parameters(q));
+    for part in rest.chunks(chunk) {
+        let targets: Vec<Vec<[f64; 3]>> = part.iter().map(|&f| tasks.targets(trc, &cols, f, to_m)).collect();
+        let tg: Vec<&[[f64; 3]]> = targets.iter().map(|t| t.as_slice()).collect();
+        let now_owned: Vec<_> = part.iter().map(|&f| tasks.at_time(trc.times[f])).collect();
+        let now: Vec<&IkTasks> = now_owned.iter().map(|c| c.as_ref()).collect();
+        // Starts: the last solution moved on at its velocity.
+        let before = match solved.last() {
+            Some(s) => s.0.clone(),
+            None => start_x
+                .clone()
+                .unwrap_or_else(|| ik.parameters(&ik.model.default_coordinates())),
+        };
+        let velocity: Option<Vec<f64>> = (solved.len() >= 2).then(|| {
+            let (a, b) = (&solved[solved.len() - 1].0, &solved[solved.len() - 2].0);
+            a.iter().zip(b).map(|(a, b)| a - b).collect()
+        });
+        let starts: Vec<Vec<f64>> = (0..part.len())
+            .map(|i| {
+                let mut x = before.clone();
+                if let Some(v) = &velocity {
+                    for (xp, vp) in x.iter_mut().zip(v) {
+                        *xp += (i + 1) as f64 * vp;
+                    }
+                }
+                x
+            })
+            .collect();
+        let mut sol = lm_batch(dev, &mut batch, ik, starts, &tg, &now, &ds)?;
+        // Frames that jumped away from their predecessor are solved again from
+        // it, until no frame's predecessor changed since its last such try.
+        let mut tried_from: Vec<Option<Vec<f64>>> = vec![None; part.len()];
+        loop {
+            let prev = |i: usize, sol: &[Solved]| if i == 0 { before.clone() } else { sol[i - 1].x.clone() };
+            let redo: Vec<usize> = (0..part.len())
+                .filter(|&i| {
+                    let p = prev(i, &sol);
+                    jumped(ik, &p, &sol[i].x) && tried_from[i].as_ref() != Some(&p)
+                })
+                .collect();
+            if redo.is_empty() {
+                break;
+            }
+            let starts: Vec<Vec<f64>> = redo.iter().map(|&i| prev(i, &sol)).collect();
+            let rtg: Vec<&[[f64; 3]]> = redo.iter().map(|&i| tg[i]).collect();
+            let rnow: Vec<&IkTasks> = redo.iter().map(|&i| now[i]).collect();
+            let again = lm_batch(dev, &mut batch, ik, starts.clone(), &rtg, &rnow, &ds)?;
+            for ((&i, st), a) in redo.iter().zip(starts).zip(again) {
+                tried_from[i] = Some(st);
+                let iterations = sol[i].iterations + a.iterations;
+                if a.cost < sol[i].cost {
+                    sol[i] = a;
+                }
+                sol[i].iterations = iterations;
+            }
+        }
+        solved.extend(sol.into_iter().map(|s| (s.x, s.iterations, s.status)));
+    }
+    finish(ik, tasks, trc, frames, solved, &cols, to_m)
+}
+
+/// The trial's solution from each frame's parameters, every figure in f64.
+fn finish(
+    ik: &IkModel,
+    tasks: &IkTasks,
+    trc: &Trc,
+    frames: &[usize],
+    solved: Vec<(Vec<f64>, usize, Status)>,
+    cols: &[usize],
+    to_m: f64,
+) -> Result<TrialSolution> {
+    // Everything reported is f64, at the device's solution.
+    let mut out = Vec::with_capacity(frames.len());
+    for (&f, (x, iterations, status)) in frames.iter().zip(solved) {
+        let targets = tasks.targets(trc, cols, f, to_m);
+        let now = tasks.at_time(trc.times[f]);
+        let mut p = FrameProblem {
+            ik,
+            tasks: &now,
+            targets: &targets,
+        };
+        let cost = p.cost(&x)?;
+        let residuals = p.marker_residuals(&x)?;
+        let q = ik.coordinates(&x);
+        let pose = ik.prog.pose(&q)?;
+        out.push(FrameSolution {
+            time: trc.times[f],
+            cost,
+            errors: FrameErrors::from_residuals(&residuals),
+            residuals,
+            model_markers: tasks.markers.iter().map(|t| pose.markers[t.model_marker]).collect(),
+            q,
+            iterations,
+            converged: status == Status::Converged,
+        });
+    }
+    Ok(TrialSolution {
+        markers: tasks.markers.iter().map(|t| t.name.clone()).collect(),
+        frames: out,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn shader_interface_matches_rust_declaration() {
+        crate::gpu::shaders::check(&super::DECL).unwrap();
+        assert_eq!(
+            std::mem::size_of::<super::Push>() as u32,
+            super::DECL.push_constant_size
+        );
+    }
+}

@@ -1,0 +1,341 @@
+//! Stage 1 IK on the device (src/ik/gpu.rs: the FK pass's Jacobian outputs
+//! and glsl/ik_normals.comp) against the f64 CPU path: the normal equations
+//! at random configurations, and whole trials solved both ways.
+
+mod common;
+
+use odah::formats::{osim, trc::Trc};
+use odah::ik::gpu::{solve_trial_device, DeviceIk};
+use odah::ik::{self, FrameProblem, IkModel, IkSetup, IkTasks, MarkerTask};
+use odah::skeleton::model::{FixedFrame, Marker, Model, MotionType};
+use odah::solve::{LmSettings, NormalSource};
+use std::path::Path;
+
+fn data(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+}
+
+/// Coordinates uniform within every range (locked ones at their default).
+fn random_q(model: &Model, rng: &mut common::Rng) -> Vec<f64> {
+    model
+        .coordinates
+        .iter()
+        .map(|c| {
+            if c.locked {
+                c.default_value
+            } else {
+                let (lo, hi) = (c.range[0].min(c.range[1]), c.range[0].max(c.range[1]));
+                rng.uniform(lo, hi)
+            }
+        })
+        .collect()
+}
+
+/// Every marker a task with a weight in [0.5, 2).
+fn all_marker_tasks(model: &Model, rng: &mut common::Rng) -> IkTasks {
+    IkTasks {
+        markers: (0..model.markers.len())
+            .map(|m| MarkerTask {
+                name: model.markers[m].name.clone(),
+                model_marker: m,
+                weight: rng.uniform(0.5, 2.0),
+            })
+            .collect(),
+        coordinates: vec![],
+    }
+}
+
+/// Largest |device − f64| over JᵀJ (relative to its largest entry), Jᵀr
+/// (relative to each entry's bound) and cost (relative), over `n` random frames whose
+/// targets lie 0–3 cm from the model markers, with one in seven missing.
+fn worst_relative_error(model: Model, n: usize, seed: u64) -> (f64, f64, f64) {
+    let mut rng = common::Rng(seed);
+    let ik = IkModel::new(model).unwrap();
+    let tasks = all_marker_tasks(&ik.model, &mut rng);
+    let ctx = common::gpu();
+    let dev = DeviceIk::new(&ctx, &ik, &tasks, true).unwrap();
+    let mut batch = dev.batch(n).unwrap();
+    let mut qs = Vec::new();
+    let mut targets = Vec::new();
+    for f in 0..n {
+        let q = random_q(&ik.model, &mut rng);
+        let pose = ik.prog.pose(&q).unwrap();
+        let t: Vec<[f64; 3]> = tasks
+            .markers
+            .iter()
+            .enumerate()
+            .map(|(k, t)| {
+                if (k + f) % 7 == 3 {
+                    return [f64::NAN; 3];
+                }
+                let p = pose.markers[t.model_marker];
+                [
+                    p[0] + rng.uniform(-0.03, 0.03),
+                    p[1] + rng.uniform(-0.03, 0.03),
+                    p[2] + rng.uniform(-0.03, 0.03),
+                ]
+            })
+            .collect();
+        qs.push(pose.q);
+        targets.push(t);
+    }
+    let tg: Vec<&[[f64; 3]]> = targets.iter().map(|t| t.as_slice()).collect();
+    let got = dev.evaluate(&mut batch, &qs, &tg).unwrap();
+    let (mut ejtj, mut ejtr, mut ecost) = (0.0f64, 0.0f64, 0.0f64);
+    for (f, eq) in got.iter().enumerate() {
+        let mut p = FrameProblem {
+            ik: &ik,
+            tasks: &tasks,
+            targets: &targets[f],
+        };
+        let want = p.normal_equations(&ik.parameters(&qs[f])).unwrap();
+        let rel = |a: &[f64], b: &[f64]| {
+            let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+            a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max) / scale
+        };
+        ejtj = ejtj.max(rel(&eq.jtj, &want.jtj));
+        // Each Jᵀr entry against its Cauchy–Schwarz bound ‖J_i‖‖r‖: the
+        // entries themselves are sums with cancellation.
+        for i in 0..want.n {
+            let bound = (want.jtj[i * want.n + i] * want.cost).sqrt().max(1e-300);
+            ejtr = ejtr.max((eq.jtr[i] - want.jtr[i]).abs() / bound);
+        }
+        ecost = ecost.max((eq.cost - want.cost).abs() / want.cost);
+        assert!(
+            eq.jtj.iter().chain(&eq.jtr).all(|v| v.is_finite()),
+            "frame {f}: non-finite"
+        );
+    }
+    assert_eq!(dev.stats().evaluations, 1);
+    assert_eq!(dev.stats().frames, n);
+    common::assert_clean(&ctx);
+    (ejtj, ejtr, ecost)
+}
+
+fn check_normals(name: &str, model: Model, n: usize, seed: u64) {
+    let (a, b, c) = worst_relative_error(model, n, seed);
+    println!("{name}: {n} frames, max relative |device − f64|: JᵀJ {a:.2e}, Jᵀr {b:.2e}, cost {c:.2e}");
+    // f32 on the device: a few hundred ulps of the largest entry at most.
+    assert!(a < 1e-4 && b < 1e-4 && c < 1e-4, "{name}: {a:e} {b:e} {c:e}");
+}
+
+/// The all-joints model (every joint type, couplers, a lock, splines) with
+/// markers on every body, so each joint's axes enter some marker's Jacobian.
+fn all_joints_with_markers() -> Model {
+    let mut model = osim::read_osim(&data("all_joints.osim")).unwrap();
+    let bodies: Vec<String> = model.bodies.iter().map(|b| b.name.clone()).collect();
+    for (i, b) in bodies.iter().enumerate().skip(1) {
+        for k in 0..2 {
+            model.markers.push(Marker {
+                name: format!("m_{b}_{k}"),
+                frame: FixedFrame {
+                    offset_name: None,
+                    body: i,
+                    translation: [0.0; 3],
+                    orientation: [0.0; 3],
+                },
+                location: [0.05 + 0.1 * k as f64, -0.2 + 0.07 * i as f64, 0.03 - 0.05 * k as f64],
+                fixed: false,
+            });
+        }
+    }
+    model
+}
+
+#[test]
+fn device_normal_equations_equal_f64_on_every_joint_type() {
+    check_normals("all_joints", all_joints_with_markers(), 67, 11);
+}
+
+#[test]
+fn device_normal_equations_equal_f64_on_the_skater_model() {
+    use odah::synth::model::{skater_model, Anthropometry, SkateGeometry};
+    let m = skater_model(&Anthropometry::default(), &SkateGeometry::default()).unwrap();
+    check_normals("skater", m, 40, 12);
+}
+
+#[test]
+fn device_normal_equations_equal_f64_on_rajagopal() {
+    let Some(d) = common::rajagopal() else { return };
+    let m = osim::read_osim(&d.join("opensim-4.6/subject_scaled_walk.osim")).unwrap();
+    check_normals("rajagopal scaled", m, 64, 13);
+}
+
+/// A smooth synthetic trial of the skater model: every free coordinate
+/// swinging within a third of its range, markers with 2 mm noise and a few
+/// gaps, at 100 Hz.
+fn skater_trial(frames: usize) -> (IkModel, Trc, Vec<Vec<f64>>) {
+    use odah::synth::model::{skater_model, Anthropometry, SkateGeometry};
+    let model = skater_model(&Anthropometry::default(), &SkateGeometry::default()).unwrap();
+    let ik = IkModel::new(model).unwrap();
+    let mut rng = common::Rng(21);
+    let names: Vec<String> = ik.model.markers.iter().map(|m| m.name.clone()).collect();
+    let mut trc = Trc::new(names, 100.0, "m", "synthetic.trc");
+    let q0 = ik.model.default_coordinates();
+    let phase: Vec<f64> = q0.iter().map(|_| rng.uniform(0.0, std::f64::consts::TAU)).collect();
+    let mut truth = Vec::new();
+    for f in 0..frames {
+        let t = f as f64 / 100.0;
+        let mut q = q0.clone();
+        for &c in &ik.free {
+            let co = &ik.model.coordinates[c];
+            let (lo, hi) = (co.range[0].min(co.range[1]), co.range[0].max(co.range[1]));
+            let amp = if co.motion_type == MotionType::Translational {
+                0.3
+            } else {
+                (hi - lo) / 6.0
+            };
+            let mid = (q0[c].clamp(lo, hi) + (lo + hi) / 2.0) / 2.0;
+            q[c] = (mid + amp * (2.0 * t + phase[c]).sin()).clamp(lo, hi);
+        }
+        let pose = ik.prog.pose(&q).unwrap();
+        let pos: Vec<[f64; 3]> = pose
+            .markers
+            .iter()
+            .enumerate()
+            .map(|(m, p)| {
+                if (m * 7 + f) % 53 == 0 {
+                    [f64::NAN; 3]
+                } else {
+                    [
+                        p[0] + rng.uniform(-0.002, 0.002),
+                        p[1] + rng.uniform(-0.002, 0.002),
+                        p[2] + rng.uniform(-0.002, 0.002),
+                    ]
+                }
+            })
+            .collect();
+        trc.push_frame(t, &pos).unwrap();
+        truth.push(pose.q);
+    }
+    (ik, trc, truth)
+}
+
+/// Max |device − CPU| over rotational coordinates (deg) and translations (mm),
+/// and the largest relative excess of the device's objective over the CPU's.
+fn compare_solutions(ik: &IkModel, a: &ik::TrialSolution, b: &ik::TrialSolution) -> (f64, f64, f64) {
+    let (mut deg, mut mm, mut excess) = (0.0f64, 0.0f64, 0.0f64);
+    for (fa, fb) in a.frames.iter().zip(&b.frames) {
+        for (c, co) in ik.model.coordinates.iter().enumerate() {
+            let d = (fa.q[c] - fb.q[c]).abs();
+            if co.motion_type == MotionType::Translational {
+                mm = mm.max(d * 1e3);
+            } else {
+                deg = deg.max(d.to_degrees());
+            }
+        }
+        excess = excess.max((fa.cost - fb.cost) / fb.cost);
+        if std::env::var("ODAH_DEBUG_IK").is_ok() && (fa.cost - fb.cost) / fb.cost > 1e-5 {
+            let (c, d) = (0..fa.q.len())
+                .map(|c| (c, (fa.q[c] - fb.q[c]).abs()))
+                .fold((0, 0.0), |m, v| if v.1 > m.1 { v } else { m });
+            eprintln!(
+                "t {:.2}: cost {:.3e} vs {:.3e}, it {} vs {}, worst {} {:.2}",
+                fa.time,
+                fa.cost,
+                fb.cost,
+                fa.iterations,
+                fb.iterations,
+                ik.model.coordinates[c].name,
+                d.to_degrees()
+            );
+        }
+        assert!(fa.q.iter().all(|v| v.is_finite()));
+    }
+    (deg, mm, excess)
+}
+
+#[test]
+fn device_ik_solves_a_trial_as_the_cpu_does() {
+    let (ik, trc, _) = skater_trial(120);
+    let mut rng = common::Rng(5);
+    let mut tasks = all_marker_tasks(&ik.model, &mut rng);
+    for t in &mut tasks.markers {
+        t.weight = 1.0;
+    }
+    let frames: Vec<usize> = (0..trc.num_frames()).collect();
+    let settings = LmSettings::default();
+    let cpu = ik::solve_trial(&ik, &tasks, &trc, &frames, None, &settings).unwrap();
+    let ctx = common::gpu();
+    let dev = DeviceIk::new(&ctx, &ik, &tasks, false).unwrap();
+    let gpu = solve_trial_device(&dev, &ik, &tasks, &trc, &frames, None, &settings, 16).unwrap();
+    let (deg, mm, excess) = compare_solutions(&ik, &gpu, &cpu);
+    let st = dev.stats();
+    println!(
+        "skater trial, {} frames: max |device − CPU| {deg:.2e}° / {mm:.2e} mm; objective at most {excess:.2e} above \
+         the CPU's; {} submits, {:.1} evaluations per frame",
+        frames.len(),
+        st.evaluations,
+        st.frames as f64 / frames.len() as f64
+    );
+    assert_eq!(gpu.frames.len(), cpu.frames.len());
+    assert!(deg < 0.1 && mm < 0.1, "{deg}° {mm} mm");
+    assert!(excess < 1e-5, "{excess}");
+    // Clamped coordinates stay in range.
+    for f in &gpu.frames {
+        for (c, co) in ik.model.coordinates.iter().enumerate() {
+            if co.clamped && !co.locked {
+                let (lo, hi) = (co.range[0].min(co.range[1]), co.range[0].max(co.range[1]));
+                assert!(f.q[c] >= lo - 1e-12 && f.q[c] <= hi + 1e-12, "{} out of range", co.name);
+            }
+        }
+    }
+    // Same input, same device: same bits (Debug prints every f64 exactly and
+    // NaN, the missing markers' residuals, as itself).
+    let again = solve_trial_device(&dev, &ik, &tasks, &trc, &frames, None, &settings, 16).unwrap();
+    assert_eq!(format!("{again:?}"), format!("{gpu:?}"), "two device solves differ");
+    common::assert_clean(&ctx);
+}
+
+#[test]
+fn device_ik_on_the_walking_trial_matches_the_cpu_path() {
+    let Some(d) = common::rajagopal() else { return };
+    let os = d.join("opensim-4.6");
+    let model = osim::read_osim(&os.join("subject_scaled_walk.osim")).unwrap();
+    let ik = IkModel::new(model).unwrap();
+    let s = IkSetup::read(&d.join("IK/ik_setup_walk.xml")).unwrap();
+    let data = odah::formats::trc::read_trc(&d.join("ExpData/motion_capture_walk.trc")).unwrap();
+    let tasks = IkTasks::resolve(&ik, &s.tasks, &data.markers).unwrap();
+    let frames = ik::frames_in_range(&data, s.time_range);
+    let settings = LmSettings::default();
+    let cpu = ik::solve_trial(&ik, &tasks, &data, &frames, None, &settings).unwrap();
+    let ctx = common::gpu();
+    let dev = DeviceIk::new(&ctx, &ik, &tasks, false).unwrap();
+    let gpu = solve_trial_device(&dev, &ik, &tasks, &data, &frames, None, &settings, 16).unwrap();
+    let (deg, mm, excess) = compare_solutions(&ik, &gpu, &cpu);
+    println!(
+        "walking trial, {} frames: max |device − CPU| {deg:.3e}° / {mm:.3e} mm; objective at most {excess:.2e} above the CPU's",
+        frames.len()
+    );
+    assert!(deg < 0.1, "{deg}°");
+    assert!(mm < 0.1, "{mm} mm");
+    assert!(excess < 1e-5, "{excess}");
+    common::assert_clean(&ctx);
+}
+
+#[test]
+fn device_ik_rejects_a_mismatched_task_set() {
+    let (ik, trc, _) = skater_trial(4);
+    let mut rng = common::Rng(1);
+    let tasks = all_marker_tasks(&ik.model, &mut rng);
+    let ctx = common::gpu();
+    let dev = DeviceIk::new(&ctx, &ik, &tasks, false).unwrap();
+    let mut fewer = tasks.clone();
+    fewer.markers.pop();
+    let frames = [0, 1, 2];
+    let e = solve_trial_device(&dev, &ik, &fewer, &trc, &frames, None, &LmSettings::default(), 8)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("another model or task set"), "{e}");
+    let e = solve_trial_device(&dev, &ik, &tasks, &trc, &[0, 9], None, &LmSettings::default(), 8)
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("beyond"), "{e}");
+    let mut batch = dev.batch(2).unwrap();
+    let q = ik.model.default_coordinates();
+    let t = vec![[0.0; 3]; tasks.markers.len()];
+    assert!(dev
+        .evaluate(&mut batch, &[q.clone(), q.clone(), q], &[&t, &t, &t])
+        .is_err());
+    common::assert_clean(&ctx);
+}
