@@ -1,57 +1,57 @@
 #version 450
-#extension GL_EXT_control_flow_attributes : require
 // Stage 1 IK's marker term for a batch of frames: residuals, Jacobian and
 // their reduction to the normal equations, on the device. It reads what
 // glsl/skeleton_fk.comp wrote for the same frames with JAC = 1 (markers,
-// joint centres, each axis's ground direction and derivative). One workgroup
-// per frame. The CPU twin is FrameProblem::normal_equations (src/ik/mod.rs,
-// f64); the formulas:
+// joint centres, each axis's ground direction and derivative). The CPU twin
+// is FrameProblem::normal_equations (src/ik/mod.rs, f64).
 //
-//   r_m = √w_m (p_m − target_m)
-//   ∂r_m/∂x_c = √w_m Σ over the axes a on m's chain driven by x_c of
-//               s'_a · (â_a × (p_m − o_a))   (rotation about joint centre o_a)
-//               s'_a · â_a                    (translation)
-//
-// where s'_a is d(axis value)/d(x_c) through any couplers. Column NP of the
-// shared block is the residual itself, so the upper triangle of
-// [J r]ᵀ[J r] holds JᵀJ, Jᵀr and Σ w‖r‖² at once. Tasks go through shared
-// memory TB at a time: each task's rows are built by the invocations that own
-// its (task, column) groups, then every invocation adds its entries of the
-// triangle over the block's rows.
-layout(local_size_x = 64) in;
+// Column a of a marker's Jacobian is affine in the marker's position. Take
+// p' = p − c, about the centre c of the joint that moves the marker's body.
+// Then
+//   ∂p/∂x_a = Ω_a × p' + B_a,
+//   Ω_a = Σ s' ω       over the rotation axes driven by x_a,
+//   B_a = Σ s' ω × (c − o) + Σ s' d
+// where s' is d(axis value)/d(x_a) through any couplers, o is the axis's
+// joint centre, and d runs over the translation axes. Ω_a and B_a are the
+// same for every marker on the body, so a body's markers enter only
+// through their weighted moments:
+//   W = Σ w,  m = Σ w p',  M = Σ w p' p'ᵀ,  R = Σ w r,  S = Σ w p' × r,  C = Σ w ‖r‖²
+// with r = p − target. Each entry then costs the same whatever the number
+// of markers:
+//   (JᵀJ)_ab = (Ω_a·Ω_b) tr M − Ω_aᵀ M Ω_b + m·(B_b × Ω_a + B_a × Ω_b) + W B_a·B_b
+//   (Jᵀr)_a  = Ω_a·S + B_a·R,          cost = Σ_bodies C
+// One invocation per frame, and the program (bodies, their tasks, column
+// groups and axis terms) is the same for every invocation. Lavapipe runs
+// the invocations of a SIMD group in lock step, so uniform loops keep every
+// lane busy. Only the frame's own data is gathered per lane.
+layout(local_size_x = 8) in;
 
-layout(constant_id = 0) const uint NT = 1u;   // marker tasks
+layout(constant_id = 0) const uint NT = 1u;   // marker tasks (stride of targets)
 layout(constant_id = 1) const uint NP = 1u;   // parameters (columns of J)
 layout(constant_id = 2) const uint NM = 1u;   // model markers (stride of the FK output)
 layout(constant_id = 3) const uint NJ = 1u;   // joint ops (stride of the FK output)
-layout(constant_id = 4) const uint TB = 1u;   // tasks per shared block
-// Array sizes as constants of their own (set by the host to the products
-// shown): a specialisation-constant expression as an array length is an
-// OpSpecConstantOp that naga, the interface cross-check, cannot read.
-layout(constant_id = 5) const uint NA = 3u;   // TB · 3 · (NP + 1)
-layout(constant_id = 6) const uint EPL = 1u;  // triangle entries per invocation: ceil(NE / 64)
-layout(constant_id = 7) const uint NE = 1u;   // (NP + 1)(NP + 2) / 2
+layout(constant_id = 4) const uint NB = 1u;   // bodies that carry marker tasks
+layout(constant_id = 5) const uint MAXG = 1u; // most column groups on one body
+layout(constant_id = 6) const uint NE = 1u;   // (NP + 1)(NP + 2) / 2 entries of the packed upper triangle
 
-// Task table (fixed per model and task set), one uvec4 per entry:
-//   tasks   NT × (model marker, first group, groups, 0)
-//   groups  (column, first term, terms, task), task-major
+// The program, one uvec4 per entry:
+//   bodies  NB × (first task slot, tasks | groups << 16, first group, centre joint or ~0 for ground)
+//   tasks   (task index, model marker, 0, 0), body-major
+//   groups  (column, first term, terms, 0), body-major, columns ascending
 //   terms   (joint centre index, axis slot = op · 6 + slot, translation?, 0)
 layout(std430, set = 0, binding = 0) readonly buffer Table { uvec4 table[]; };
-layout(std430, set = 0, binding = 1) readonly buffer Pairs { uint pairs[]; };       // [NE]: i | j << 16, i ≤ j
-layout(std430, set = 0, binding = 2) readonly buffer Markers { float markers[]; };  // [F, NM, 3]
-layout(std430, set = 0, binding = 3) readonly buffer Centres { float centres[]; };  // [F, NJ, 3]
-layout(std430, set = 0, binding = 4) readonly buffer Axes { vec4 axes[]; };         // [F, NJ, 6]
-layout(std430, set = 0, binding = 5) readonly buffer Targets { vec4 targets[]; };   // [F, NT]: xyz, √w (0: missing)
-layout(std430, set = 0, binding = 6) writeonly buffer Out { float outv[]; };        // [F, NE]
+layout(std430, set = 0, binding = 1) readonly buffer Markers { float markers[]; };  // [F, NM, 3]
+layout(std430, set = 0, binding = 2) readonly buffer Centres { float centres[]; };  // [F, NJ, 3]
+layout(std430, set = 0, binding = 3) readonly buffer Axes { vec4 axes[]; };         // [F, NJ, 6]
+layout(std430, set = 0, binding = 4) readonly buffer Targets { vec4 targets[]; };   // [F, NT]: xyz, √w (0: missing)
+layout(std430, set = 0, binding = 5) buffer Out { float outv[]; };                  // [F, NE]
 
 layout(push_constant) uniform Push {
     uint num_frames;
-    uint groups_base;   // NT
-    uint terms_base;    // NT + groups
-    uint pad;
+    uint tasks_base;
+    uint groups_base;
+    uint terms_base;
 } pc;
-
-shared float A[NA]; // [3 TB][NP + 1]: √w J | √w r
 
 vec3 marker(uint f, uint m) {
     uint at = 3u * (f * NM + m);
@@ -63,64 +63,80 @@ vec3 centre(uint f, uint j) {
     return vec3(centres[at], centres[at + 1u], centres[at + 2u]);
 }
 
+// Index of (i, j), i ≤ j, in the packed upper triangle of NP + 1 columns.
+uint entry(uint i, uint j) {
+    return i * (NP + 1u) - (i * (i - 1u)) / 2u + (j - i);
+}
+
 void main() {
-    uint f = gl_WorkGroupID.x;
+    uint f = gl_GlobalInvocationID.x;
     if (f >= pc.num_frames) return;
-    uint tid = gl_LocalInvocationID.x;
-    uint NC = NP + 1u;
-    float acc[EPL];
-    uint pr[EPL];
-    [[unroll]] for (uint e = 0u; e < EPL; ++e) {
-        uint idx = tid + 64u * e;
-        acc[e] = 0.0;
-        pr[e] = idx < NE ? pairs[idx] : 0u;
-    }
-    for (uint b0 = 0u; b0 < NT; b0 += TB) {
-        uint nt = min(TB, NT - b0);
-        for (uint i = tid; i < NA; i += 64u) A[i] = 0.0;
-        barrier();
-        for (uint i = tid; i < nt; i += 64u) {
-            vec4 tg = targets[f * NT + b0 + i];
-            if (tg.w > 0.0) {
-                vec3 r = tg.w * (marker(f, table[b0 + i].x) - tg.xyz);
-                A[(3u * i) * NC + NP] = r.x;
-                A[(3u * i + 1u) * NC + NP] = r.y;
-                A[(3u * i + 2u) * NC + NP] = r.z;
-            }
+    uint base = f * NE;
+    for (uint e = 0u; e < NE; ++e) outv[base + e] = 0.0;
+    vec3 gO[MAXG];
+    vec3 gB[MAXG];
+    float cost = 0.0;
+    for (uint bi = 0u; bi < NB; ++bi) {
+        uvec4 b = table[bi];
+        uint nt = b.y & 0xFFFFu;
+        uint ng = b.y >> 16u;
+        vec3 c = b.w == 0xFFFFFFFFu ? vec3(0.0) : centre(f, b.w);
+        // The body's weighted moments. A missing target has w = 0 and xyz = 0.
+        float W = 0.0;
+        vec3 m = vec3(0.0);
+        vec3 R = vec3(0.0);
+        vec3 S = vec3(0.0);
+        vec3 Md = vec3(0.0); // M's diagonal xx, yy, zz
+        vec3 Mo = vec3(0.0); // M's off-diagonal xy, xz, yz
+        for (uint k = 0u; k < nt; ++k) {
+            uvec4 ts = table[pc.tasks_base + b.x + k];
+            vec4 tg = targets[f * NT + ts.x];
+            float w = tg.w * tg.w;
+            vec3 p = marker(f, ts.y);
+            vec3 q = p - c;
+            vec3 r = w > 0.0 ? p - tg.xyz : vec3(0.0);
+            W += w;
+            m += w * q;
+            Md += w * q * q;
+            Mo += w * vec3(q.x * q.y, q.x * q.z, q.y * q.z);
+            R += w * r;
+            S += w * cross(q, r);
+            cost += w * dot(r, r);
         }
-        uvec4 last = table[b0 + nt - 1u];
-        uint g_end = last.y + last.z;
-        for (uint g = table[b0].y + tid; g < g_end; g += 64u) {
-            uvec4 gr = table[pc.groups_base + g];
-            float sw = targets[f * NT + gr.w].w;
-            if (sw > 0.0) {
-                vec3 p = marker(f, table[gr.w].x);
-                vec3 d = vec3(0.0);
-                for (uint e = gr.y; e < gr.y + gr.z; ++e) {
-                    uvec4 tm = table[pc.terms_base + e];
-                    vec4 ax = axes[f * NJ * 6u + tm.y];
-                    d += tm.z == 0u ? ax.w * cross(ax.xyz, p - centre(f, tm.x)) : ax.w * ax.xyz;
+        for (uint g = 0u; g < ng; ++g) {
+            uvec4 gr = table[pc.groups_base + b.z + g];
+            vec3 O = vec3(0.0);
+            vec3 B = vec3(0.0);
+            for (uint t = gr.y; t < gr.y + gr.z; ++t) {
+                uvec4 tm = table[pc.terms_base + t];
+                vec4 ax = axes[f * NJ * 6u + tm.y];
+                if (tm.z == 0u) {
+                    O += ax.w * ax.xyz;
+                    B += ax.w * cross(ax.xyz, c - centre(f, tm.x));
+                } else {
+                    B += ax.w * ax.xyz;
                 }
-                uint row = 3u * (gr.w - b0);
-                A[row * NC + gr.x] = sw * d.x;
-                A[(row + 1u) * NC + gr.x] = sw * d.y;
-                A[(row + 2u) * NC + gr.x] = sw * d.z;
+            }
+            gO[g] = O;
+            gB[g] = B;
+        }
+        float trM = Md.x + Md.y + Md.z;
+        for (uint a = 0u; a < ng; ++a) {
+            uint ca = table[pc.groups_base + b.z + a].x;
+            vec3 Oa = gO[a];
+            vec3 Ba = gB[a];
+            outv[base + entry(ca, NP)] += dot(Oa, S) + dot(Ba, R);
+            for (uint bb = a; bb < ng; ++bb) {
+                uint cb = table[pc.groups_base + b.z + bb].x;
+                vec3 Ob = gO[bb];
+                vec3 Bb = gB[bb];
+                vec3 MOb = vec3(Md.x * Ob.x + Mo.x * Ob.y + Mo.y * Ob.z,
+                                Mo.x * Ob.x + Md.y * Ob.y + Mo.z * Ob.z,
+                                Mo.y * Ob.x + Mo.z * Ob.y + Md.z * Ob.z);
+                float v = dot(Oa, Ob) * trM - dot(Oa, MOb) + dot(m, cross(Bb, Oa) + cross(Ba, Ob)) + W * dot(Ba, Bb);
+                outv[base + entry(ca, cb)] += v;
             }
         }
-        barrier();
-        [[unroll]] for (uint e = 0u; e < EPL; ++e) {
-            if (tid + 64u * e < NE) {
-                uint i = pr[e] & 0xFFFFu;
-                uint j = pr[e] >> 16u;
-                float s = 0.0;
-                for (uint row = 0u; row < 3u * nt; ++row) s += A[row * NC + i] * A[row * NC + j];
-                acc[e] += s;
-            }
-        }
-        barrier();
     }
-    [[unroll]] for (uint e = 0u; e < EPL; ++e) {
-        uint idx = tid + 64u * e;
-        if (idx < NE) outv[f * NE + idx] = acc[e];
-    }
+    outv[base + entry(NP, NP)] += cost;
 }

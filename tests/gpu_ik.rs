@@ -301,7 +301,17 @@ fn device_ik_on_the_walking_trial_matches_the_cpu_path() {
     let cpu = ik::solve_trial(&ik, &tasks, &data, &frames, None, &settings).unwrap();
     let ctx = common::gpu();
     let dev = DeviceIk::new(&ctx, &ik, &tasks, false).unwrap();
-    let gpu = solve_trial_device(&dev, &ik, &tasks, &data, &frames, None, &settings, 16).unwrap();
+    let gpu = solve_trial_device(
+        &dev,
+        &ik,
+        &tasks,
+        &data,
+        &frames,
+        None,
+        &settings,
+        odah::ik::gpu::DEFAULT_CHUNK,
+    )
+    .unwrap();
     let (deg, mm, excess) = compare_solutions(&ik, &gpu, &cpu);
     println!(
         "walking trial, {} frames: max |device − CPU| {deg:.3e}° / {mm:.3e} mm; objective at most {excess:.2e} above the CPU's",

@@ -42,26 +42,30 @@ use gpu_allocator::MemoryLocation;
 /// The interface of the normals pass, checked against the SPIR-V by a test.
 pub const DECL: PassDecl = PassDecl {
     shader: "ik_normals.comp",
-    bindings: &[ro(0), ro(1), ro(2), ro(3), ro(4), ro(5), rw(6)],
+    bindings: &[ro(0), ro(1), ro(2), ro(3), ro(4), rw(5)],
     push_constant_size: 16,
-    local_size_x: 64,
+    local_size_x: 8,
 };
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct Push {
     num_frames: u32,
+    tasks_base: u32,
     groups_base: u32,
     terms_base: u32,
-    pad: u32,
 }
 
-/// Columns the pair table's 16-bit indices hold (parameters + the residual).
-const MAX_COLUMNS: usize = 0xFFFF;
+/// Parameters the pass holds: its output per frame is the packed upper
+/// triangle of `[J r]ᵀ[J r]`, ~2 MB a frame at this size.
+const MAX_COLUMNS: usize = 1024;
 
 /// Frames per chunk when the caller does not say: enough frames per submit
-/// to amortise it, few enough that the extrapolated starts stay close.
-pub const DEFAULT_CHUNK: usize = 16;
+/// to amortise it, few enough that the extrapolated starts stay close. On the
+/// Rajagopal walking trial (100 Hz), on lavapipe: 8 frames run 724 frames/s
+/// with 6.7 evaluations per frame; 16 run 711 (7.2); 32 run 1,288 (7.7);
+/// 64 run 1,305 (9.0).
+pub const DEFAULT_CHUNK: usize = 32;
 
 /// The parameter column that coordinate `c` feeds: its own, or, for a
 /// coupled coordinate, that of the free coordinate at the start of its
@@ -144,11 +148,11 @@ pub struct DeviceIk<'a> {
     fk: SkeletonFk,
     pipe: ComputePipeline,
     table: Buffer,
-    pairs: Buffer,
     /// (i, j) of each output entry, i ≤ j, over the parameters and the residual column.
     pair_list: Vec<(usize, usize)>,
     n_tasks: usize,
     n_params: usize,
+    tasks_base: u32,
     groups_base: u32,
     terms_base: u32,
     sqrt_w: Vec<f64>,
@@ -207,12 +211,23 @@ impl<'a> DeviceIk<'a> {
                 MAX_COLUMNS - 1
             )));
         }
-        // Per task: its (column, terms) groups, walking the marker's body up to ground.
+        // Per body that carries marker tasks: its tasks, and its (column,
+        // terms) groups from walking the body up to ground.
+        let mut bodies: Vec<usize> = tasks.markers.iter().map(|t| prog.markers[t.model_marker].0).collect();
+        bodies.sort_unstable();
+        bodies.dedup();
+        let mut heads: Vec<[u32; 4]> = Vec::with_capacity(bodies.len());
+        let mut slots: Vec<[u32; 4]> = Vec::with_capacity(nt);
         let mut groups: Vec<[u32; 4]> = Vec::new();
         let mut terms: Vec<[u32; 4]> = Vec::new();
-        let mut heads: Vec<[u32; 4]> = Vec::with_capacity(nt);
-        for (t, task) in tasks.markers.iter().enumerate() {
-            let (body, _) = prog.markers[task.model_marker];
+        let mut max_groups = 1;
+        for &body in &bodies {
+            let first_slot = slots.len();
+            for (t, task) in tasks.markers.iter().enumerate() {
+                if prog.markers[task.model_marker].0 == body {
+                    slots.push([t as u32, task.model_marker as u32, 0, 0]);
+                }
+            }
             let mut by_column: Vec<(usize, Vec<[u32; 4]>)> = Vec::new();
             let mut b = body;
             let mut guard = 0;
@@ -241,15 +256,31 @@ impl<'a> DeviceIk<'a> {
                 }
             }
             by_column.sort_by_key(|(c, _)| *c);
-            heads.push([task.model_marker as u32, groups.len() as u32, by_column.len() as u32, 0]);
+            let (n_slots, n_groups) = (slots.len() - first_slot, by_column.len());
+            if n_slots > 0xFFFF || n_groups > 0xFFFF {
+                return Err(Error::Invalid(format!(
+                    "body {body} carries {n_slots} marker tasks and {n_groups} parameters; the device pass holds 65535"
+                )));
+            }
+            max_groups = max_groups.max(n_groups);
+            let centre = prog.body_op[body].map_or(u32::MAX, |oi| prog.joints[oi].joint as u32);
+            heads.push([
+                first_slot as u32,
+                (n_slots | n_groups << 16) as u32,
+                groups.len() as u32,
+                centre,
+            ]);
             for (col, ts) in by_column {
-                groups.push([col as u32, terms.len() as u32, ts.len() as u32, t as u32]);
+                groups.push([col as u32, terms.len() as u32, ts.len() as u32, 0]);
                 terms.extend(ts);
             }
         }
-        let groups_base = nt as u32;
-        let terms_base = (nt + groups.len()) as u32;
+        let tasks_base = heads.len() as u32;
+        let groups_base = tasks_base + slots.len() as u32;
+        let terms_base = groups_base + groups.len() as u32;
+        let n_bodies = heads.len();
         let mut table = heads;
+        table.extend(slots);
         table.extend(groups);
         table.extend(terms);
         let nc = np + 1;
@@ -259,25 +290,14 @@ impl<'a> DeviceIk<'a> {
                 pair_list.push((i, j));
             }
         }
-        let pairs: Vec<u32> = pair_list.iter().map(|&(i, j)| (i | j << 16) as u32).collect();
         let ne = pair_list.len();
-        // Tasks per shared block: as many as the device's shared memory holds, up to 16.
-        let shared = ctx.properties.limits.max_compute_shared_memory_size as usize / 4;
-        let tb = (shared / (3 * nc)).min(16).min(nt);
-        if tb == 0 {
-            return Err(Error::Gpu(format!(
-                "the device's {} bytes of shared memory cannot hold one task's rows for {np} parameters",
-                shared * 4
-            )));
-        }
         let spec = [
             nt,
             np,
             fk.num_markers().max(1),
             fk.num_joints().max(1),
-            tb,
-            tb * 3 * nc,
-            ne.div_ceil(64),
+            n_bodies,
+            max_groups,
             ne,
         ]
         .map(|v| v as u32);
@@ -287,10 +307,10 @@ impl<'a> DeviceIk<'a> {
             fk,
             pipe,
             table: Buffer::from_slice(ctx, "ik_table", &table)?,
-            pairs: Buffer::from_slice(ctx, "ik_pairs", &pairs)?,
             pair_list,
             n_tasks: nt,
             n_params: np,
+            tasks_base,
             groups_base,
             terms_base,
             sqrt_w: tasks.markers.iter().map(|t| t.weight.max(0.0).sqrt()).collect(),
@@ -329,15 +349,9 @@ impl<'a> DeviceIk<'a> {
             up,
             MemoryLocation::GpuToCpu,
         )?;
-        let set = self.pipe.bind(&[
-            &self.table,
-            &self.pairs,
-            &fk.markers,
-            &fk.centres,
-            &fk.axes,
-            &targets,
-            &out,
-        ])?;
+        let set = self
+            .pipe
+            .bind(&[&self.table, &fk.markers, &fk.centres, &fk.axes, &targets, &out])?;
         let timer = if self.profile { Some(Timer::new(ctx, 3)?) } else { None };
         Ok(DeviceBatch {
             fk,
@@ -412,9 +426,9 @@ impl<'a> DeviceIk<'a> {
         batch.targets.write(self.ctx, &tg)?;
         let push = Push {
             num_frames: n as u32,
+            tasks_base: self.tasks_base,
             groups_base: self.groups_base,
             terms_base: self.terms_base,
-            pad: 0,
         };
         let (fk, pipe, set) = (&self.fk, &self.pipe, batch.set);
         let ctx = self.ctx;
@@ -429,7 +443,7 @@ impl<'a> DeviceIk<'a> {
                 t.mark(cb, "skeleton_fk");
             }
             compute_barrier(ctx, cb);
-            pipe.dispatch(cb, set, &push, [n as u32, 1, 1]);
+            pipe.dispatch(cb, set, &push, [pipe.groups_for(n as u32), 1, 1]);
             if let Some(t) = timer.as_mut() {
                 t.mark(cb, "ik_normals");
             }
