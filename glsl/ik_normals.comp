@@ -39,7 +39,11 @@ layout(constant_id = 6) const uint NE = 1u;   // (NP + 1)(NP + 2) / 2 entries of
 //   tasks   (task index, model marker, 0, 0), body-major
 //   groups  (column, first term, terms, 0), body-major, columns ascending
 //   terms   (joint centre index, axis slot = op · 6 + slot, translation?, 0)
-layout(std430, set = 0, binding = 0) readonly buffer Table { uvec4 table[]; };
+// A texel buffer, as in skeleton_fk.comp: lavapipe cannot prove these loads
+// uniform, and a texel fetch is one SIMD gather where a storage-buffer load
+// is a bounds-checked load per lane.
+layout(set = 0, binding = 0) uniform usamplerBuffer program;
+uvec4 table(uint i) { return texelFetch(program, int(i)); }
 layout(std430, set = 0, binding = 1) readonly buffer Markers { float markers[]; };  // [F, NM, 3]
 layout(std430, set = 0, binding = 2) readonly buffer Centres { float centres[]; };  // [F, NJ, 3]
 layout(std430, set = 0, binding = 3) readonly buffer Axes { vec4 axes[]; };         // [F, NJ, 6]
@@ -77,7 +81,7 @@ void main() {
     vec3 gB[MAXG];
     float cost = 0.0;
     for (uint bi = 0u; bi < NB; ++bi) {
-        uvec4 b = table[bi];
+        uvec4 b = table(bi);
         uint nt = b.y & 0xFFFFu;
         uint ng = b.y >> 16u;
         vec3 c = b.w == 0xFFFFFFFFu ? vec3(0.0) : centre(f, b.w);
@@ -89,7 +93,7 @@ void main() {
         vec3 Md = vec3(0.0); // M's diagonal xx, yy, zz
         vec3 Mo = vec3(0.0); // M's off-diagonal xy, xz, yz
         for (uint k = 0u; k < nt; ++k) {
-            uvec4 ts = table[pc.tasks_base + b.x + k];
+            uvec4 ts = table(pc.tasks_base + b.x + k);
             vec4 tg = targets[f * NT + ts.x];
             float w = tg.w * tg.w;
             vec3 p = marker(f, ts.y);
@@ -104,11 +108,11 @@ void main() {
             cost += w * dot(r, r);
         }
         for (uint g = 0u; g < ng; ++g) {
-            uvec4 gr = table[pc.groups_base + b.z + g];
+            uvec4 gr = table(pc.groups_base + b.z + g);
             vec3 O = vec3(0.0);
             vec3 B = vec3(0.0);
             for (uint t = gr.y; t < gr.y + gr.z; ++t) {
-                uvec4 tm = table[pc.terms_base + t];
+                uvec4 tm = table(pc.terms_base + t);
                 vec4 ax = axes[f * NJ * 6u + tm.y];
                 if (tm.z == 0u) {
                     O += ax.w * ax.xyz;
@@ -122,12 +126,12 @@ void main() {
         }
         float trM = Md.x + Md.y + Md.z;
         for (uint a = 0u; a < ng; ++a) {
-            uint ca = table[pc.groups_base + b.z + a].x;
+            uint ca = table(pc.groups_base + b.z + a).x;
             vec3 Oa = gO[a];
             vec3 Ba = gB[a];
             outv[base + entry(ca, NP)] += dot(Oa, S) + dot(Ba, R);
             for (uint bb = a; bb < ng; ++bb) {
-                uint cb = table[pc.groups_base + b.z + bb].x;
+                uint cb = table(pc.groups_base + b.z + bb).x;
                 vec3 Ob = gO[bb];
                 vec3 Bb = gB[bb];
                 vec3 MOb = vec3(Md.x * Ob.x + Mo.x * Ob.y + Mo.y * Ob.z,

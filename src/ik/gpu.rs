@@ -30,9 +30,9 @@
 
 use super::{solve_cold, FrameErrors, FrameProblem, FrameSolution, IkModel, IkTasks, TrialSolution};
 use crate::formats::trc::Trc;
-use crate::gpu::shaders::{ro, rw, PassDecl};
+use crate::gpu::shaders::{ro, rw, tex, PassDecl};
 use crate::gpu::skeleton_fk::{FkBatch, SkeletonFk};
-use crate::gpu::{compute_barrier, Buffer, ComputePipeline, Context, Timer};
+use crate::gpu::{compute_barrier, Bind, Buffer, ComputePipeline, Context, TexelView, Timer};
 use crate::skeleton::fk::AxisKind;
 use crate::solve::{LmSettings, LmState, NormalEquations, NormalSource, Status};
 use crate::{Error, Result};
@@ -42,7 +42,7 @@ use gpu_allocator::MemoryLocation;
 /// The interface of the normals pass, checked against the SPIR-V by a test.
 pub const DECL: PassDecl = PassDecl {
     shader: "ik_normals.comp",
-    bindings: &[ro(0), ro(1), ro(2), ro(3), ro(4), rw(5)],
+    bindings: &[tex(0), ro(1), ro(2), ro(3), ro(4), rw(5)],
     push_constant_size: 16,
     local_size_x: 8,
 };
@@ -130,13 +130,18 @@ fn root_shifts(ik: &IkModel) -> Vec<(usize, [f64; 3])> {
 }
 
 /// The tolerances a device solve stops at: the caller's, floored where f32
-/// rounding of the cost would otherwise make them unreachable. With those
-/// floors the solve ends about 1e-5 rad from the f64 optimum (a 1e-6 relative
-/// change of a cost of ~1e-3 m², over a curvature of a few m²).
+/// rounding of the cost (about 1e-6 relative) would make them unreachable or
+/// a waste of evaluations. Measured on the Rajagopal walking trial, chunks of
+/// 32: floors of 1e-7 (step) and 1e-6 (relative cost) take 7.7 evaluations
+/// per frame and end within 0.041° of the f64 CPU solution; 1e-6 and 1e-5
+/// take 5.8 and end within 0.061°; 1e-7 and 1e-7 take 14.3 for 0.030°. The
+/// remaining difference sits in the coordinates the markers barely constrain
+/// (elbow_flex_r there), where f32 rounding decides it whatever the
+/// tolerance.
 pub fn device_settings(s: &LmSettings) -> LmSettings {
     LmSettings {
-        step_tolerance: s.step_tolerance.max(1e-7),
-        cost_tolerance: s.cost_tolerance.max(1e-6),
+        step_tolerance: s.step_tolerance.max(1e-6),
+        cost_tolerance: s.cost_tolerance.max(1e-5),
         ..s.clone()
     }
 }
@@ -147,7 +152,9 @@ pub struct DeviceIk<'a> {
     ctx: &'a Context,
     fk: SkeletonFk,
     pipe: ComputePipeline,
-    table: Buffer,
+    table_view: TexelView,
+    /// Held for the view above (declared after it: fields drop in order).
+    _table: Buffer,
     /// (i, j) of each output entry, i ≤ j, over the parameters and the residual column.
     pair_list: Vec<(usize, usize)>,
     n_tasks: usize,
@@ -302,11 +309,14 @@ impl<'a> DeviceIk<'a> {
         ]
         .map(|v| v as u32);
         let pipe = ComputePipeline::specialized(ctx, DECL, &spec)?;
+        let table_buf = Buffer::from_slice(ctx, "ik_table", &table)?;
+        let table_view = TexelView::new(ctx, &table_buf, vk::Format::R32G32B32A32_UINT)?;
         Ok(DeviceIk {
             ctx,
             fk,
             pipe,
-            table: Buffer::from_slice(ctx, "ik_table", &table)?,
+            table_view,
+            _table: table_buf,
             pair_list,
             n_tasks: nt,
             n_params: np,
@@ -349,9 +359,14 @@ impl<'a> DeviceIk<'a> {
             up,
             MemoryLocation::GpuToCpu,
         )?;
-        let set = self
-            .pipe
-            .bind(&[&self.table, &fk.markers, &fk.centres, &fk.axes, &targets, &out])?;
+        let set = self.pipe.bind_items(&[
+            Bind::Texel(&self.table_view),
+            Bind::Whole(&fk.markers),
+            Bind::Whole(&fk.centres),
+            Bind::Whole(&fk.axes),
+            Bind::Whole(&targets),
+            Bind::Whole(&out),
+        ])?;
         let timer = if self.profile { Some(Timer::new(ctx, 3)?) } else { None };
         Ok(DeviceBatch {
             fk,

@@ -360,21 +360,26 @@ impl NormalSource for FrameProblem<'_> {
 
     fn normal_equations(&mut self, x: &[f64]) -> Result<NormalEquations> {
         let q = self.ik.coordinates(x);
-        let (pos, jac) = self.ik.prog.marker_jacobian(&q)?;
+        let used: Vec<usize> = self.tasks.markers.iter().map(|t| t.model_marker).collect();
+        let (pos, jac) = self.ik.prog.markers_jacobian(&q, &used)?;
         let n = self.ik.free.len();
         let mut ne = NormalEquations::zeros(n);
         let mut row = vec![0.0; n];
+        let mut idx = Vec::with_capacity(n);
         for (k, t) in self.tasks.markers.iter().enumerate() {
             if !self.present(k) {
                 continue;
             }
             let sw = t.weight.sqrt();
-            let col = &jac[t.model_marker];
+            let col = &jac[k];
+            // A marker's rows are non-zero only in the columns of its chain.
+            idx.clear();
+            idx.extend((0..n).filter(|&p| col[self.ik.free[p]] != [0.0; 3]));
             for a in 0..3 {
-                for (p, &c) in self.ik.free.iter().enumerate() {
-                    row[p] = sw * col[c][a];
+                for &p in &idx {
+                    row[p] = sw * col[self.ik.free[p]][a];
                 }
-                ne.add_row(&row, sw * (pos[t.model_marker][a] - self.targets[k][a]));
+                ne.add_sparse_row(&idx, &row, sw * (pos[k][a] - self.targets[k][a]));
             }
         }
         for t in &self.tasks.coordinates {

@@ -522,7 +522,20 @@ impl KinematicProgram {
     /// and independent ones carry `∂p/∂q_dep · scale · f'(q_ind)`; locked
     /// coordinates' columns are zero (their value is ignored).
     pub fn marker_jacobian(&self, q: &[f64]) -> Result<(Vec<[f64; 3]>, MarkerJacobian)> {
+        let all: Vec<usize> = (0..self.markers.len()).collect();
+        self.markers_jacobian(q, &all)
+    }
+
+    /// [`KinematicProgram::marker_jacobian`] for the markers `which` only (in
+    /// that order), so that IK evaluates no marker without a task.
+    pub fn markers_jacobian(&self, q: &[f64], which: &[usize]) -> Result<(Vec<[f64; 3]>, MarkerJacobian)> {
         self.check_len(q)?;
+        if let Some(&m) = which.iter().find(|&&m| m >= self.markers.len()) {
+            return Err(Error::Invalid(format!(
+                "marker {m} requested; the model has {}",
+                self.markers.len()
+            )));
+        }
         let mut q = q.to_vec();
         self.apply_couplers(&mut q);
         let n = self.n_coordinates;
@@ -555,9 +568,9 @@ impl KinematicProgram {
             m_origin[oi] = xgm.p;
             bodies[op.child_body] = xgm.compose(&op.child_offset_inv);
         }
-        let mut positions = Vec::with_capacity(self.markers.len());
-        let mut jac = Vec::with_capacity(self.markers.len());
-        for (b, loc) in &self.markers {
+        let mut positions = Vec::with_capacity(which.len());
+        let mut jac = Vec::with_capacity(which.len());
+        for (b, loc) in which.iter().map(|&m| &self.markers[m]) {
             let p = bodies[*b].apply(*loc);
             let mut col = vec![[0.0; 3]; n];
             let mut body = *b;

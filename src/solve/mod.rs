@@ -76,6 +76,25 @@ impl NormalEquations {
         }
     }
 
+    /// [`NormalEquations::add_row`] for a row whose only non-zero entries are
+    /// at `idx` (ascending): the same sums in the same order, without the
+    /// zero products.
+    pub fn add_sparse_row(&mut self, idx: &[usize], row: &[f64], ri: f64) {
+        let n = self.n;
+        self.cost += ri * ri;
+        for (k, &a) in idx.iter().enumerate() {
+            let ja = row[a];
+            if ja == 0.0 {
+                continue;
+            }
+            self.jtr[a] += ja * ri;
+            let dst = &mut self.jtj[a * n..(a + 1) * n];
+            for &b in &idx[k..] {
+                dst[b] += ja * row[b];
+            }
+        }
+    }
+
     /// Copies the upper triangle to the lower one (rows are accumulated into
     /// the upper triangle only).
     pub fn symmetrize(&mut self) {
