@@ -543,6 +543,9 @@ enum BenchCmd {
         /// Frames per device batch.
         #[arg(long, default_value_t = odah::ik::gpu::DEFAULT_CHUNK)]
         chunk: usize,
+        /// Runs of each odah path (the median time is reported).
+        #[arg(long, default_value_t = 3)]
+        reps: usize,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -1081,12 +1084,21 @@ fn run(cli: Cli) -> odah::Result<()> {
                 reference,
                 accuracy,
                 chunk,
+                reps,
                 json,
             } => {
                 let (setup, model, trc, reference) =
                     odah::commands::bench_ik::default_inputs(setup, model, trc, reference)?;
-                let report =
-                    odah::commands::bench_ik::run(&ctx, &setup, &model, &trc, reference.as_deref(), accuracy, chunk)?;
+                let report = odah::commands::bench_ik::run(
+                    &ctx,
+                    &setup,
+                    &model,
+                    &trc,
+                    reference.as_deref(),
+                    accuracy,
+                    chunk,
+                    reps,
+                )?;
                 if json {
                     println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
                 } else {

@@ -14,6 +14,7 @@ fn bench_ik_reports_agreement_with_opensim_reference() {
         Some(&dir.join("opensim-4.6/ik_walk_acc1e-08.mot")),
         1e-6,
         odah::ik::gpu::DEFAULT_CHUNK,
+        1,
     )
     .unwrap();
     assert_eq!(r.frames, 238);

@@ -49,6 +49,8 @@ pub struct IkBench {
     pub opensim: Option<IkRow>,
     /// The accuracy OpenSim was run at.
     pub opensim_accuracy: f64,
+    /// Runs of each odah path; their median time is reported (OpenSim runs once).
+    pub reps: usize,
 }
 
 fn row(method: String, r: &IkReport, ours: &mot::Storage, reference: Option<&mot::Storage>) -> IkRow {
@@ -64,7 +66,12 @@ fn row(method: String, r: &IkReport, ours: &mot::Storage, reference: Option<&mot
 impl IkBench {
     /// A human-readable table.
     pub fn table(&self) -> String {
-        let mut s = format!("IK {} ({} frames)\n", self.setup.display(), self.frames);
+        let mut s = format!(
+            "IK {} ({} frames; odah: median of {} runs)\n",
+            self.setup.display(),
+            self.frames,
+            self.reps
+        );
         s += &format!(
             "{:<40}{:>9}{:>10}{:>12}{:>11}   {}\n",
             "", "s", "frames/s", "total RMSE", "speed-up", "max |Δ| vs reference (deg / m)"
@@ -180,6 +187,7 @@ fn total_rmse_of(setup: &Path, model: &Path, trc_path: &Path, motion: &mot::Stor
 
 /// Runs odah's IK on the CPU and on the device and, where available,
 /// OpenSim's, on the same inputs.
+#[allow(clippy::too_many_arguments)]
 pub fn run(
     ctx: &ContextOptions,
     setup: &Path,
@@ -188,6 +196,7 @@ pub fn run(
     reference: Option<&Path>,
     accuracy: f64,
     chunk: usize,
+    reps: usize,
 ) -> Result<IkBench> {
     let dir = std::env::temp_dir().join(format!("odah-bench-ik-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
@@ -204,7 +213,18 @@ pub fn run(
             profile: true,
             ..Default::default()
         };
-        let r = run_ik(Some(setup), &opts)?;
+        // The median of `reps` runs (this VM's timings vary by ±30 %); the
+        // solutions are identical, and the last one's report is kept.
+        let mut times = Vec::with_capacity(reps.max(1));
+        let mut r = run_ik(Some(setup), &opts)?;
+        times.push(r.solve_seconds);
+        for _ in 1..reps.max(1) {
+            r = run_ik(Some(setup), &opts)?;
+            times.push(r.solve_seconds);
+        }
+        times.sort_by(f64::total_cmp);
+        r.solve_seconds = times[times.len() / 2];
+        r.frames_per_second = r.frames as f64 / r.solve_seconds.max(1e-12);
         Ok((r, mot::read_mot(&out)?))
     };
     let (cpu_rep, cpu_mot) = solve("cpu", None)?;
@@ -277,6 +297,7 @@ pub fn run(
         gpu_vs_cpu,
         opensim,
         opensim_accuracy: accuracy,
+        reps: reps.max(1),
     })
 }
 

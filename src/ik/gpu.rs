@@ -506,8 +506,10 @@ fn add_coordinate_tasks(eq: &mut NormalEquations, tasks: &IkTasks, x: &[f64]) {
     }
 }
 
-/// A jump between consecutive frames' solutions that the sequential warm
-/// start would not make: 5° in any rotation or 2 cm in any translation.
+/// A jump off the course of the frames before (a frame's solution against
+/// its predecessor moved on at its velocity) that the sequential warm start
+/// would not make: 5° in any rotation or 2 cm in any translation. The course,
+/// not the predecessor itself, because a skater covers 5 cm a frame at 240 Hz.
 /// Extrapolated starts can land a frame in another local minimum than its
 /// neighbours (observed on a synthetic trial: an arm rotation 34° off with a
 /// 5 % higher objective); such a frame is solved again from its
@@ -673,21 +675,35 @@ pub fn solve_trial_device(
             })
             .collect();
         let mut sol = lm_batch(dev, &mut batch, ik, starts, &tg, &now, &ds)?;
-        // Frames that jumped away from their predecessor are solved again from
-        // it, until no frame's predecessor changed since its last such try.
+        // Frames that jumped away from their predecessors' course are solved
+        // again from it (the predecessor moved on at its velocity), until no
+        // frame's predecessors changed since its last such try.
+        let before2 = solved.len().checked_sub(2).map(|k| solved[k].0.clone());
         let mut tried_from: Vec<Option<Vec<f64>>> = vec![None; part.len()];
         loop {
-            let prev = |i: usize, sol: &[Solved]| if i == 0 { before.clone() } else { sol[i - 1].x.clone() };
+            // The course frame i would follow: x_{i−1} + (x_{i−1} − x_{i−2}).
+            let course = |i: usize, sol: &[Solved]| -> Vec<f64> {
+                let p1 = if i == 0 { &before } else { &sol[i - 1].x };
+                let p2 = match i {
+                    0 => before2.as_ref(),
+                    1 => Some(&before),
+                    _ => Some(&sol[i - 2].x),
+                };
+                match p2 {
+                    Some(p2) => p1.iter().zip(p2).map(|(a, b)| 2.0 * a - b).collect(),
+                    None => p1.clone(),
+                }
+            };
             let redo: Vec<usize> = (0..part.len())
                 .filter(|&i| {
-                    let p = prev(i, &sol);
-                    jumped(ik, &p, &sol[i].x) && tried_from[i].as_ref() != Some(&p)
+                    let c = course(i, &sol);
+                    jumped(ik, &c, &sol[i].x) && tried_from[i].as_ref() != Some(&c)
                 })
                 .collect();
             if redo.is_empty() {
                 break;
             }
-            let starts: Vec<Vec<f64>> = redo.iter().map(|&i| prev(i, &sol)).collect();
+            let starts: Vec<Vec<f64>> = redo.iter().map(|&i| course(i, &sol)).collect();
             let rtg: Vec<&[[f64; 3]]> = redo.iter().map(|&i| tg[i]).collect();
             let rnow: Vec<&IkTasks> = redo.iter().map(|&i| now[i]).collect();
             let again = lm_batch(dev, &mut batch, ik, starts.clone(), &rtg, &rnow, &ds)?;
