@@ -141,6 +141,9 @@ enum Cmd {
         /// Also write the report as FILE.md, FILE.csv or FILE.json (repeatable).
         #[arg(long)]
         report: Vec<PathBuf>,
+        /// Solve each trial's IK on the Vulkan device (as `odah ik --gpu`).
+        #[arg(long)]
+        gpu: bool,
     },
     /// Generate a synthetic study like the method's: skaters (models with
     /// the truth), static and dynamic marker trials with realistic errors,
@@ -735,6 +738,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             limits,
             out,
             report,
+            gpu,
         } => {
             let criteria = match limits {
                 Some(p) => odah::commands::select::read_criteria(&p)?,
@@ -749,7 +753,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                     )));
                 }
             }
-            let sel = odah::commands::select::run(&model, setup.as_deref(), &trc, &out, criteria)?;
+            let sel = odah::commands::select::run(&model, setup.as_deref(), &trc, &out, criteria, gpu.then_some(&ctx))?;
             for r in &report {
                 sel.write_report(r)?;
                 eprintln!("wrote {}", r.display());

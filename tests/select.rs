@@ -14,7 +14,7 @@ fn selection_table_and_decisions() {
     let model = dir.join("opensim-4.6/subject_scaled_walk.osim");
     let setup = dir.join("IK/ik_setup_walk.xml");
     let trc = vec![dir.join("ExpData/motion_capture_walk.trc")];
-    let sel = select::run(&model, Some(&setup), &trc, &out, SelectionCriteria::default()).unwrap();
+    let sel = select::run(&model, Some(&setup), &trc, &out, SelectionCriteria::default(), None).unwrap();
     assert_eq!(sel.kept(), 1);
     assert!((sel.trials[0].decision.total_rmse - 9.2945e-3).abs() < 1e-5);
     assert!(out.join("selection.tsv").exists() && out.join("selection.json").exists());
@@ -26,7 +26,7 @@ fn selection_table_and_decisions() {
         }],
         ..Default::default()
     };
-    let sel = select::run(&model, Some(&setup), &trc, &out, tight).unwrap();
+    let sel = select::run(&model, Some(&setup), &trc, &out, tight, None).unwrap();
     let d = &sel.trials[0].decision;
     assert!(!d.passed);
     let names: Vec<&str> = d.violations.iter().map(|v| v.marker.as_str()).collect();

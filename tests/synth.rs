@@ -294,8 +294,35 @@ fn selection_rejects_the_bad_trials_and_keeps_the_rest() {
             &trcs,
             &dir.join("sel").join(&s.id),
             Default::default(),
+            None,
         )
         .unwrap();
+        // The device path decides every trial the same way, at the same RMSE.
+        let on_device = odah::commands::select::run(
+            &model,
+            Some(&dir.join("ik_setup.xml")),
+            &trcs,
+            &dir.join("sel_gpu").join(&s.id),
+            Default::default(),
+            Some(&odah::gpu::ContextOptions::default()),
+        )
+        .unwrap();
+        for (a, b) in sel.trials.iter().zip(&on_device.trials) {
+            assert_eq!(
+                a.decision.passed,
+                b.decision.passed,
+                "{}: CPU and device disagree",
+                a.trial.display()
+            );
+            let d = (a.decision.total_rmse - b.decision.total_rmse).abs();
+            assert!(
+                d < 5e-5,
+                "{}: total RMSE CPU {} device {}",
+                a.trial.display(),
+                a.decision.total_rmse,
+                b.decision.total_rmse
+            );
+        }
         for (row, t) in sel.trials.iter().zip(study.trials.iter().filter(|t| t.skater == s.id)) {
             assert_eq!(
                 row.decision.passed,

@@ -241,13 +241,15 @@ pub fn read_criteria(path: &Path) -> Result<SelectionCriteria> {
 }
 
 /// Solves IK for every trial (outputs in `out`), applies `criteria`, and writes
-/// `selection.tsv` and `selection.json` there.
+/// `selection.tsv` and `selection.json` there. With `gpu`, each trial is
+/// solved by the batched device path (`odah ik --gpu`).
 pub fn run(
     model: &Path,
     setup: Option<&Path>,
     trials: &[PathBuf],
     out: &Path,
     criteria: SelectionCriteria,
+    gpu: Option<&crate::gpu::ContextOptions>,
 ) -> Result<Selection> {
     if trials.is_empty() {
         return Err(Error::Invalid("no trials given (--trc FILE...)".into()));
@@ -266,6 +268,7 @@ pub fn run(
             output_motion: Some(out.join(format!("{stem}.mot"))),
             errors_file: Some(out.join(format!("{stem}_ik_marker_errors.sto"))),
             criteria: Some(criteria.clone()),
+            gpu: gpu.cloned(),
             ..Default::default()
         };
         let report = run_ik(setup, &opts)?;

@@ -52,6 +52,9 @@ pub struct Stage1 {
     pub systematic: bool,
     /// Its thresholds (JSON, the fields of `SystematicConfig`).
     pub systematic_config: Option<PathBuf>,
+    /// Solve the selection's IK on the device (`odah ik --gpu`) instead of
+    /// the f64 CPU path.
+    pub gpu: bool,
 }
 
 impl Default for Stage1 {
@@ -61,6 +64,7 @@ impl Default for Stage1 {
             limits: None,
             systematic: true,
             systematic_config: None,
+            gpu: false,
         }
     }
 }

@@ -736,6 +736,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                 &trcs,
                 &dir(&format!("stage1/{}/ik", s.id)),
                 criteria,
+                cfg.stage1.gpu.then_some(ctx),
             )?;
             Ok(format!("kept {} of {}", sel.kept(), sel.trials.len()))
         }
