@@ -343,3 +343,91 @@ fn placement_at_opensims_pose_reproduces_its_markers() {
         &os.join("subject_scaled_walk.osim"),
     );
 }
+
+/// odah's marker placement against OpenSim's MarkerPlacer run to
+/// convergence: OpenSim 4.6's own placer never sets its IK accuracy, so
+/// its static pose stops at the assembler's default 1e-4 (objectives
+/// 0.308 and 0.141 m², against 0.283 and 0.108 converged).
+/// tools/opensim_converged_placement.py reruns OpenSim's placer step by step
+/// with the accuracy at 1e-11. It checks that at the default accuracy it
+/// reproduces OpenSim's own outputs to 1e-9 m, and writes the converged
+/// pose, objective and placed markers to tests/data. odah must reach the
+/// same objective and place every marker within 1 mm of OpenSim's, as the
+/// issue asks. The few tenths of a millimetre left come from forearm
+/// rotation, which the static markers barely constrain.
+#[test]
+fn placement_matches_opensims_converged_placer() {
+    use odah::scale::setup::ScaleSetup;
+    use odah::solve::NormalSource;
+    let Some(d) = common::rajagopal() else { return };
+    let os = d.join("opensim-4.6");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/opensim_placement_converged.json");
+    let reference: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    // Step 1's model before placement, rebuilt with odah; step 2 on OpenSim's step-1 model.
+    let s1 = ScaleSetup::read(&d.join("Scale/scale_setup_walk_scaleOnly.xml")).unwrap();
+    let mut generic = osim::read_osim(s1.model_file.as_ref().unwrap()).unwrap();
+    let ms = scale::read_marker_set(s1.marker_set_file.as_ref().unwrap(), &generic).unwrap();
+    scale::update_marker_set(&mut generic, ms);
+    let sc = s1.scaler.as_ref().unwrap();
+    let trial1 = odah::formats::trc::read_trc(sc.marker_file.as_ref().unwrap()).unwrap();
+    let f = scale::compute_scale_factors(&generic, sc, Some(&trial1)).unwrap();
+    let before1 = scale::scale_model(&generic, &f.bodies, sc.preserve_mass_distribution, s1.mass).unwrap();
+    let s2 = ScaleSetup::read(&d.join("Scale/scale_setup_walk.xml")).unwrap();
+    let before2 = osim::read_osim(&os.join("subject_scaled_walk_step1_scaleOnly.osim")).unwrap();
+    for (step, before, setup) in [("step1", &before1, &s1), ("step2", &before2, &s2)] {
+        let r = &reference[step];
+        let mp = setup.placer.as_ref().unwrap();
+        let trial = odah::formats::trc::read_trc(mp.marker_file.as_ref().unwrap()).unwrap();
+        let sp = scale::static_problem(before, &mp.tasks, &trial, mp.time_range).unwrap();
+        let (q, _) = sp.solve().unwrap();
+        let mut p = odah::ik::FrameProblem {
+            ik: &sp.ik,
+            tasks: &sp.tasks,
+            targets: &sp.targets,
+        };
+        let ours = p.cost(&sp.ik.parameters(&q)).unwrap();
+        let theirs = r["objective"].as_f64().unwrap();
+        let (placed, _) = sp.move_markers(&q, -1.0).unwrap();
+        let mut worst = (0.0f64, String::new());
+        let markers = r["markers"].as_object().unwrap();
+        for (name, m) in markers {
+            let ours_m = placed
+                .markers
+                .iter()
+                .find(|x| &x.name == name)
+                .unwrap_or_else(|| panic!("{step}: odah's placed model lacks {name}"));
+            assert_eq!(
+                placed.bodies[ours_m.frame.body].name,
+                m["body"].as_str().unwrap(),
+                "{step} {name}"
+            );
+            let loc: Vec<f64> = m["location"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            let dd = dist(ours_m.location, [loc[0], loc[1], loc[2]]);
+            if dd > worst.0 {
+                worst = (dd, name.clone());
+            }
+        }
+        println!(
+            "{step}: static objective odah {ours:.9} m², OpenSim converged {theirs:.9} m²; placed markers within {:.4} mm \
+             of OpenSim's converged placer ({}, {} markers)",
+            worst.0 * 1e3,
+            worst.1,
+            markers.len()
+        );
+        assert!(
+            ours <= theirs * (1.0 + 1e-6),
+            "{step}: objective {ours} above OpenSim's converged {theirs}"
+        );
+        assert!(
+            worst.0 < 1e-3,
+            "{step}: {} placed {:.3} mm from OpenSim's",
+            worst.1,
+            worst.0 * 1e3
+        );
+    }
+}

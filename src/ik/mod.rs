@@ -501,16 +501,81 @@ pub fn solve_frame(
 /// minimum OpenSim reports.
 pub const COLD_START_LAMBDA: f64 = 1e4;
 
+/// A problem plus an inverse-square barrier at its bounds ([`solve_cold`]'s
+/// barrier path). Outside the bounds its cost is infinite, so the solver
+/// rejects any step that leaves them.
+struct Barrier<'p, 'a> {
+    inner: &'p mut FrameProblem<'a>,
+    bounds: &'p Bounds,
+    mu: f64,
+}
+
+impl Barrier<'_, '_> {
+    /// Per bounded parameter: (its two residuals, their derivatives).
+    fn terms(&self, x: &[f64]) -> Vec<(usize, [f64; 2], [f64; 2])> {
+        let sm = self.mu.sqrt();
+        (0..x.len())
+            .filter_map(|k| {
+                let (lo, hi) = (self.bounds.lo[k], self.bounds.hi[k]);
+                let w = hi - lo;
+                if !(w.is_finite() && w > 0.0) {
+                    return None;
+                }
+                let (a, b) = (x[k] - lo, hi - x[k]);
+                Some((k, [sm * w / a, sm * w / b], [-sm * w / (a * a), sm * w / (b * b)]))
+            })
+            .collect()
+    }
+}
+
+impl NormalSource for Barrier<'_, '_> {
+    fn n_params(&self) -> usize {
+        self.inner.n_params()
+    }
+
+    fn cost(&mut self, x: &[f64]) -> Result<f64> {
+        if (0..x.len()).any(|k| {
+            let w = self.bounds.hi[k] - self.bounds.lo[k];
+            w.is_finite() && w > 0.0 && (x[k] <= self.bounds.lo[k] || x[k] >= self.bounds.hi[k])
+        }) {
+            return Ok(f64::INFINITY);
+        }
+        let mut c = self.inner.cost(x)?;
+        for (_, r, _) in self.terms(x) {
+            c += r[0] * r[0] + r[1] * r[1];
+        }
+        Ok(c)
+    }
+
+    fn normal_equations(&mut self, x: &[f64]) -> Result<NormalEquations> {
+        let mut ne = self.inner.normal_equations(x)?;
+        let n = ne.n;
+        for (k, r, d) in self.terms(x) {
+            for i in 0..2 {
+                ne.jtj[k * n + k] += d[i] * d[i];
+                ne.jtr[k] += d[i] * r[i];
+                ne.cost += r[i] * r[i];
+            }
+        }
+        Ok(ne)
+    }
+}
+
 /// Solves a frame with no previous solution to start from. A single descent
 /// from the default pose can end at a poor constrained minimum — on the
 /// Rajagopal static trial (arms abducted ~100°) the arms run into their
 /// adduction and rotation limits and stop at 4× OpenSim's objective, while
 /// OpenSim's interior-point solver keeps away from the bounds on its way.
-/// So four starts are tried and the lowest objective wins: the damped
+/// So five starts are tried and the lowest objective wins: the damped
 /// default pose; the root joint's coordinates first (everything else held
 /// at the default), then all; an unbounded solve projected into the
-/// bounds, then the bounded one; and the joints released level by level
-/// outward from the root, then all.
+/// bounds, then the bounded one; the joints released level by level
+/// outward from the root, then all; and a barrier path from the default
+/// pose ([`Barrier`]), the way an interior-point solver approaches the
+/// bounds. The last one finds the minimum that OpenSim's MarkerPlacer
+/// converges to at accuracy 1e-10 on the Rajagopal step-2 static trial
+/// (objective 0.107543 m², where the other starts stop at 0.117760 with an
+/// arm on its rotation limit).
 pub fn solve_cold(
     ik: &IkModel,
     tasks: &IkTasks,
@@ -566,6 +631,28 @@ pub fn solve_cold(
             }
         }
         x = solve::solve(&mut p, x, &b, &st)?.x;
+    }
+    starts.push(x);
+    // A barrier path from the default pose, as an interior-point solver
+    // (OpenSim's IPOPT) takes it: the objective plus μ Σ (w/(x − lo))² +
+    // (w/(hi − x))² over the bounded parameters, w their range, for μ
+    // falling to 0. Early on the barrier keeps the limbs off their limits,
+    // which decides the minimum that a pose with arms near them lands in.
+    let mut x = ik.parameters(&ik.model.default_coordinates());
+    for k in 0..x.len() {
+        let (lo, hi) = (ik.bounds.lo[k], ik.bounds.hi[k]);
+        let w = hi - lo;
+        if w.is_finite() && w > 0.0 {
+            x[k] = x[k].clamp(lo + 1e-3 * w, hi - 1e-3 * w);
+        }
+    }
+    for mu in [1e-2, 1e-3, 1e-4, 1e-5, 1e-6] {
+        let mut bp = Barrier {
+            inner: &mut p,
+            bounds: &ik.bounds,
+            mu,
+        };
+        x = solve::solve(&mut bp, x, &Bounds::unbounded(ik.free.len()), &st)?.x;
     }
     starts.push(x);
     for x in starts {
