@@ -639,11 +639,10 @@ pub fn solve_cold(
     // falling to 0. Early on the barrier keeps the limbs off their limits,
     // which decides the minimum that a pose with arms near them lands in.
     let mut x = ik.parameters(&ik.model.default_coordinates());
-    for k in 0..x.len() {
-        let (lo, hi) = (ik.bounds.lo[k], ik.bounds.hi[k]);
+    for ((xk, &lo), &hi) in x.iter_mut().zip(&ik.bounds.lo).zip(&ik.bounds.hi) {
         let w = hi - lo;
         if w.is_finite() && w > 0.0 {
-            x[k] = x[k].clamp(lo + 1e-3 * w, hi - 1e-3 * w);
+            *xk = xk.clamp(lo + 1e-3 * w, hi - 1e-3 * w);
         }
     }
     for mu in [1e-2, 1e-3, 1e-4, 1e-5, 1e-6] {
