@@ -126,7 +126,7 @@ void eval_fn(uint fi, in float t[K], out float v[K], out float dv[K]) {
         for (uint i = first; i < n; ++i) {
             float a = pool(off + i);
             for (uint k = 0u; k < K; ++k) {
-                dv[k] = dv[k] * t[k] + v[k];
+                if (JAC != 0u) dv[k] = dv[k] * t[k] + v[k];
                 v[k] = v[k] * t[k] + a;
             }
         }
@@ -175,7 +175,7 @@ void eval_fn(uint fi, in float t[K], out float v[K], out float dv[K]) {
         float y = piece(base + deg);
         float dy = 0.0;
         for (uint i = deg; i > 0u; --i) {
-            dy = dy * dx + y;
+            if (JAC != 0u) dy = dy * dx + y;
             y = y * dx + piece(base + i - 1u);
         }
         // OpenSim's PiecewiseConstantFunction gives NaN for NaN (others propagate it).
