@@ -45,7 +45,7 @@ fn all_marker_tasks(model: &Model, rng: &mut common::Rng) -> IkTasks {
     }
 }
 
-/// Largest |device − f64| over JᵀJ (relative to its largest entry), Jᵀr
+/// Largest |device − f64| over JᵀJ (each entry relative to √(J_ii J_jj)), Jᵀr
 /// (relative to each entry's bound) and cost (relative), over `n` random frames whose
 /// targets lie 0–3 cm from the model markers, with one in seven missing.
 fn worst_relative_error(model: Model, n: usize, seed: u64) -> (f64, f64, f64) {
@@ -89,11 +89,19 @@ fn worst_relative_error(model: Model, n: usize, seed: u64) -> (f64, f64, f64) {
             targets: &targets[f],
         };
         let want = p.normal_equations(&ik.parameters(&qs[f])).unwrap();
-        let rel = |a: &[f64], b: &[f64]| {
-            let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
-            a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max) / scale
-        };
-        ejtj = ejtj.max(rel(&eq.jtj, &want.jtj));
+        // Each JᵀJ entry against √(J_ii J_jj), its own scale: distal columns
+        // (toes, wrists) are orders of magnitude below the pelvis's.
+        let n = want.n;
+        for i in 0..n {
+            for j in 0..n {
+                let scale = (want.jtj[i * n + i] * want.jtj[j * n + j]).sqrt();
+                if scale > 0.0 {
+                    ejtj = ejtj.max((eq.jtj[i * n + j] - want.jtj[i * n + j]).abs() / scale);
+                } else {
+                    assert_eq!(eq.jtj[i * n + j], 0.0, "frame {f}: ({i}, {j}) should be 0");
+                }
+            }
+        }
         // Each Jᵀr entry against its Cauchy–Schwarz bound ‖J_i‖‖r‖: the
         // entries themselves are sums with cancellation.
         for i in 0..want.n {
@@ -145,6 +153,18 @@ fn all_joints_with_markers() -> Model {
 #[test]
 fn device_normal_equations_equal_f64_on_every_joint_type() {
     check_normals("all_joints", all_joints_with_markers(), 67, 11);
+}
+
+/// Far from the origin (the free joint's translation at 70–90 m, as on a
+/// rink), with a marker fixed on ground: the root shift must keep f32 exact
+/// without moving the ground marker (f32 spacing at 80 m is 8 µm).
+#[test]
+fn device_normal_equations_hold_at_rink_scale_with_a_ground_marker() {
+    let mut model = all_joints_with_markers();
+    assert!(model.markers.iter().any(|m| m.frame.body == 0), "a marker on ground");
+    let c = model.coordinate_index("ft_x").unwrap();
+    model.coordinates[c].range = [70.0, 90.0];
+    check_normals("all_joints at 80 m", model, 40, 14);
 }
 
 #[test]

@@ -352,9 +352,9 @@ fn placement_at_opensims_pose_reproduces_its_markers() {
 /// with the accuracy at 1e-11. It checks that at the default accuracy it
 /// reproduces OpenSim's own outputs to 1e-9 m, and writes the converged
 /// pose, objective and placed markers to tests/data. odah must reach the
-/// same objective and place every marker within 1 mm of OpenSim's, as the
-/// issue asks. The few tenths of a millimetre left come from forearm
-/// rotation, which the static markers barely constrain.
+/// same objective and place every marker within 0.1 mm of OpenSim's (the
+/// issue asks for 1 mm). The hundredths of a millimetre left come from
+/// forearm rotation, which the static markers barely constrain.
 #[test]
 fn placement_matches_opensims_converged_placer() {
     use odah::scale::setup::ScaleSetup;
@@ -424,7 +424,7 @@ fn placement_matches_opensims_converged_placer() {
             "{step}: objective {ours} above OpenSim's converged {theirs}"
         );
         assert!(
-            worst.0 < 1e-3,
+            worst.0 < 1e-4,
             "{step}: {} placed {:.3} mm from OpenSim's",
             worst.1,
             worst.0 * 1e3

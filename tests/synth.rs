@@ -307,6 +307,7 @@ fn selection_rejects_the_bad_trials_and_keeps_the_rest() {
             Some(&odah::gpu::ContextOptions::default()),
         )
         .unwrap();
+        assert_eq!(sel.trials.len(), on_device.trials.len());
         for (a, b) in sel.trials.iter().zip(&on_device.trials) {
             assert_eq!(
                 a.decision.passed,

@@ -7,7 +7,7 @@
 
 use super::solver::{DataNormals, FrameData};
 use crate::gpu::shaders::{ro, rw, PassDecl};
-use crate::gpu::{Buffer, ComputePipeline, Context, Timer};
+use crate::gpu::{host_read_barrier, Buffer, ComputePipeline, Context, Timer};
 use crate::solve::NormalEquations;
 use crate::{Error, Result};
 use ash::vk;
@@ -266,7 +266,8 @@ impl<'a> GpuNormals<'a> {
         let set = self.set;
         let timer = &mut self.timer;
         let pipe = &self.pipe;
-        self.ctx.submit_and_wait(|cb| {
+        let ctx = self.ctx;
+        ctx.submit_and_wait(|cb| {
             if let Some(t) = timer.as_mut() {
                 t.begin(cb);
             }
@@ -274,6 +275,7 @@ impl<'a> GpuNormals<'a> {
             if let Some(t) = timer.as_mut() {
                 t.mark(cb, "fit_normals");
             }
+            host_read_barrier(ctx, cb);
         })?;
         if let Some(t) = &self.timer {
             self.device_ms.extend(t.results()?.into_iter().map(|(_, ms)| ms));

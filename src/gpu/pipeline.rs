@@ -323,3 +323,23 @@ pub fn compute_barrier(ctx: &Context, cb: vk::CommandBuffer) {
         )
     };
 }
+
+/// Makes the compute and transfer writes recorded so far visible to host
+/// reads after the submit's fence: waiting on a fence alone does not
+/// (Vulkan's memory model), though lavapipe forgives it.
+pub fn host_read_barrier(ctx: &Context, cb: vk::CommandBuffer) {
+    let mb = [vk::MemoryBarrier::default()
+        .src_access_mask(vk::AccessFlags::SHADER_WRITE | vk::AccessFlags::TRANSFER_WRITE)
+        .dst_access_mask(vk::AccessFlags::HOST_READ)];
+    unsafe {
+        ctx.device.cmd_pipeline_barrier(
+            cb,
+            vk::PipelineStageFlags::COMPUTE_SHADER | vk::PipelineStageFlags::TRANSFER,
+            vk::PipelineStageFlags::HOST,
+            vk::DependencyFlags::empty(),
+            &mb,
+            &[],
+            &[],
+        );
+    }
+}

@@ -24,7 +24,7 @@
 //! residuals) and are read back only on request.
 
 use super::shaders::{rw, tex, PassDecl};
-use super::{Bind, Buffer, ComputePipeline, Context, TexelView, Timer};
+use super::{host_read_barrier, Bind, Buffer, ComputePipeline, Context, TexelView, Timer};
 use crate::skeleton::fk::{AxisKind, KinematicProgram, Transform};
 use crate::skeleton::functions::Function;
 use crate::{Error, Result};
@@ -464,8 +464,8 @@ pub struct FkBatch<'a> {
     set: vk::DescriptorSet,
     /// The view of `coordinates` the pass reads; before the buffer (fields drop in order).
     _coordinates_view: TexelView,
-    /// Frames in the batch (at most its capacity: [`FkBatch::set_frames`]).
-    pub num_frames: usize,
+    /// Frames evaluated (at most the capacity: [`FkBatch::set_frames`]).
+    num_frames: usize,
     capacity: usize,
     /// Input `[F, C]` f32 (C ≥ 1: a model without coordinates has a padding column).
     pub coordinates: Buffer,
@@ -687,7 +687,10 @@ impl SkeletonFk {
     pub fn run(&self, ctx: &Context, batch: &mut FkBatch, profile: bool) -> Result<()> {
         if !profile {
             batch.timings.clear();
-            return ctx.submit_and_wait(|cb| self.record(cb, batch));
+            return ctx.submit_and_wait(|cb| {
+                self.record(cb, batch);
+                host_read_barrier(ctx, cb);
+            });
         }
         // The batch keeps its query pool: repeated runs (benchmarks, IK) reuse it.
         let mut timer = match batch.timer.take() {
@@ -698,6 +701,7 @@ impl SkeletonFk {
             timer.begin(cb);
             self.record(cb, batch);
             timer.mark(cb, "skeleton_fk");
+            host_read_barrier(ctx, cb);
         });
         let timings = r.and_then(|_| timer.results());
         batch.timer = Some(timer);
@@ -717,6 +721,11 @@ impl SkeletonFk {
 }
 
 impl FkBatch<'_> {
+    /// Frames the batch evaluates.
+    pub fn num_frames(&self) -> usize {
+        self.num_frames
+    }
+
     /// Evaluates the first `n` frames from now on (1 ≤ `n` ≤ the frames the
     /// batch was allocated for), so that a solver can drop frames that are
     /// done without reallocating.

@@ -11,9 +11,10 @@
 //! trial is solved in chunks of consecutive frames. Every frame of a chunk
 //! starts from the previous chunk's last solution, moved on at that
 //! solution's velocity (the difference of the last two solutions, `k` frames
-//! on for the chunk's `k`-th frame), and projected into the bounds. The first
-//! frame of a trial is solved cold on the CPU, from [`super::solve_cold`]'s
-//! several starts.
+//! on for the chunk's `k`-th frame), and projected into the bounds. A frame
+//! that lands off its predecessors' course is solved again from that course
+//! ([`JUMP_RAD`]). Without a given start, the first frame of a trial is
+//! solved cold on the CPU, from [`super::solve_cold`]'s several starts.
 //!
 //! The device works in f32, whose spacing at a rink's 100 m is 8 µm, coarser
 //! than the residuals it must resolve. So each frame is evaluated about its
@@ -32,7 +33,7 @@ use super::{solve_cold, FrameErrors, FrameProblem, FrameSolution, IkModel, IkTas
 use crate::formats::trc::Trc;
 use crate::gpu::shaders::{ro, rw, tex, PassDecl};
 use crate::gpu::skeleton_fk::{FkBatch, SkeletonFk};
-use crate::gpu::{compute_barrier, Bind, Buffer, ComputePipeline, Context, TexelView, Timer};
+use crate::gpu::{compute_barrier, host_read_barrier, Bind, Buffer, ComputePipeline, Context, TexelView, Timer};
 use crate::skeleton::fk::AxisKind;
 use crate::solve::{LmSettings, LmState, NormalEquations, NormalSource, Status};
 use crate::{Error, Result};
@@ -62,9 +63,10 @@ const MAX_COLUMNS: usize = 1024;
 
 /// Frames per chunk when the caller does not say: enough frames per submit
 /// to amortise it, few enough that the extrapolated starts stay close. On the
-/// Rajagopal walking trial (100 Hz), on lavapipe: 8 frames run 724 frames/s
-/// with 6.7 evaluations per frame; 16 run 711 (7.2); 32 run 1,288 (7.7);
-/// 64 run 1,305 (9.0).
+/// Rajagopal walking trial (100 Hz), on lavapipe, with tolerance floors of
+/// 1e-7 / 1e-6 (tighter than [`device_settings`] now uses): 8 frames ran 724
+/// frames/s with 6.7 evaluations per frame; 16 ran 711 (7.2); 32 ran 1,288
+/// (7.7); 64 ran 1,305 (9.0).
 pub const DEFAULT_CHUNK: usize = 32;
 
 /// The parameter column that coordinate `c` feeds: its own, or, for a
@@ -159,6 +161,9 @@ pub struct DeviceIk<'a> {
     pair_list: Vec<(usize, usize)>,
     n_tasks: usize,
     n_params: usize,
+    /// What the pass was built for: each marker task's (model marker,
+    /// weight), and the free coordinates.
+    built_for: (Vec<(usize, f64)>, Vec<usize>),
     tasks_base: u32,
     groups_base: u32,
     terms_base: u32,
@@ -207,6 +212,19 @@ impl<'a> DeviceIk<'a> {
         let fk = SkeletonFk::with_jacobian(ctx, prog)?;
         let np = ik.free.len();
         let nt = tasks.markers.len();
+        if let Some(t) = tasks
+            .markers
+            .iter()
+            .find(|t| t.model_marker >= prog.markers.len() || !(t.weight >= 0.0 && t.weight.is_finite()))
+        {
+            return Err(Error::Invalid(format!(
+                "marker task '{}': marker {} of {} with weight {}; expected a model marker and a finite weight ≥ 0",
+                t.name,
+                t.model_marker,
+                prog.markers.len(),
+                t.weight
+            )));
+        }
         if nt == 0 {
             return Err(Error::Invalid(
                 "the device IK needs at least one marker task; use the CPU path".into(),
@@ -308,6 +326,13 @@ impl<'a> DeviceIk<'a> {
             ne,
         ]
         .map(|v| v as u32);
+        let texels = ctx.properties.limits.max_texel_buffer_elements as usize;
+        if table.len() > texels {
+            return Err(Error::Gpu(format!(
+                "the IK task table ({} entries) exceeds the device's texel buffers ({texels} elements)",
+                table.len()
+            )));
+        }
         let pipe = ComputePipeline::specialized(ctx, DECL, &spec)?;
         let table_buf = Buffer::from_slice(ctx, "ik_table", &table)?;
         let table_view = TexelView::new(ctx, &table_buf, vk::Format::R32G32B32A32_UINT)?;
@@ -320,6 +345,10 @@ impl<'a> DeviceIk<'a> {
             pair_list,
             n_tasks: nt,
             n_params: np,
+            built_for: (
+                tasks.markers.iter().map(|t| (t.model_marker, t.weight)).collect(),
+                ik.free.clone(),
+            ),
             tasks_base,
             groups_base,
             terms_base,
@@ -343,6 +372,15 @@ impl<'a> DeviceIk<'a> {
     /// Buffers for evaluations of up to `frames` frames at once.
     pub fn batch(&self, frames: usize) -> Result<DeviceBatch<'_>> {
         let ctx = self.ctx;
+        let range = ctx.properties.limits.max_storage_buffer_range as usize;
+        let per_frame = (self.pair_list.len() * 4).max(self.n_tasks * 16);
+        if frames.saturating_mul(per_frame) > range {
+            return Err(Error::Invalid(format!(
+                "{frames} frames of IK normal equations ({per_frame} bytes each) exceed the device's storage \
+                 buffers ({range} bytes); use a smaller chunk (at most {})",
+                (range / per_frame).max(1)
+            )));
+        }
         let fk = self.fk.batch(ctx, frames)?;
         let up = vk::BufferUsageFlags::STORAGE_BUFFER;
         let targets = Buffer::new(
@@ -462,6 +500,7 @@ impl<'a> DeviceIk<'a> {
             if let Some(t) = timer.as_mut() {
                 t.mark(cb, "ik_normals");
             }
+            host_read_barrier(ctx, cb);
         })?;
         let mut st = self.stats.get();
         st.evaluations += 1;
@@ -512,8 +551,8 @@ fn add_coordinate_tasks(eq: &mut NormalEquations, tasks: &IkTasks, x: &[f64]) {
 /// not the predecessor itself, because a skater covers 5 cm a frame at 240 Hz.
 /// Extrapolated starts can land a frame in another local minimum than its
 /// neighbours (observed on a synthetic trial: an arm rotation 34° off with a
-/// 5 % higher objective); such a frame is solved again from its
-/// predecessor's solution, as the CPU path starts it.
+/// 5 % higher objective); such a frame is solved again from that course,
+/// close to where the CPU path's warm start would begin it.
 const JUMP_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
 const JUMP_M: f64 = 0.02;
 
@@ -626,7 +665,8 @@ pub fn solve_trial_device(
             trc.num_frames()
         )));
     }
-    if tasks.markers.len() != dev.n_tasks || ik.free.len() != dev.n_params {
+    let asked: Vec<(usize, f64)> = tasks.markers.iter().map(|t| (t.model_marker, t.weight)).collect();
+    if asked != dev.built_for.0 || ik.free != dev.built_for.1 {
         return Err(Error::Invalid(
             "the device IK was built for another model or task set".into(),
         ));
@@ -663,23 +703,23 @@ pub fn solve_trial_device(
             let (a, b) = (&solved[solved.len() - 1].0, &solved[solved.len() - 2].0);
             a.iter().zip(b).map(|(a, b)| a - b).collect()
         });
+        // Frame 0's start is its course exactly (`2a − b`, as `course` below
+        // computes it), so that it is not solved from the same point twice.
+        let before2 = solved.len().checked_sub(2).map(|k| solved[k].0.clone());
         let starts: Vec<Vec<f64>> = (0..part.len())
-            .map(|i| {
-                let mut x = before.clone();
-                if let Some(v) = &velocity {
-                    for (xp, vp) in x.iter_mut().zip(v) {
-                        *xp += (i + 1) as f64 * vp;
-                    }
-                }
-                x
+            .map(|i| match (&velocity, &before2) {
+                (Some(_), Some(b2)) if i == 0 => before.iter().zip(b2).map(|(a, b)| 2.0 * a - b).collect(),
+                (Some(v), _) => before.iter().zip(v).map(|(a, vp)| a + (i + 1) as f64 * vp).collect(),
+                _ => before.clone(),
             })
             .collect();
+        let first_start = starts[0].clone();
         let mut sol = lm_batch(dev, &mut batch, ik, starts, &tg, &now, &ds)?;
         // Frames that jumped away from their predecessors' course are solved
         // again from it (the predecessor moved on at its velocity), until no
         // frame's predecessors changed since its last such try.
-        let before2 = solved.len().checked_sub(2).map(|k| solved[k].0.clone());
         let mut tried_from: Vec<Option<Vec<f64>>> = vec![None; part.len()];
+        tried_from[0] = Some(first_start);
         loop {
             // The course frame i would follow: x_{i−1} + (x_{i−1} − x_{i−2}).
             let course = |i: usize, sol: &[Solved]| -> Vec<f64> {

@@ -189,6 +189,12 @@ impl IkTasks {
             if out.markers.iter().any(|x| x.name == t.name) {
                 return Err(Error::Invalid(format!("marker task '{}' appears twice", t.name)));
             }
+            if !(t.weight >= 0.0 && t.weight.is_finite()) {
+                return Err(Error::Invalid(format!(
+                    "marker task '{}' has weight {}; expected a finite weight ≥ 0",
+                    t.name, t.weight
+                )));
+            }
             out.markers.push(MarkerTask {
                 name: t.name.clone(),
                 model_marker: m,
@@ -202,6 +208,12 @@ impl IkTasks {
             let Some(p) = ik.free.iter().position(|&i| i == c) else {
                 continue;
             };
+            if !(t.weight >= 0.0 && t.weight.is_finite()) {
+                return Err(Error::Invalid(format!(
+                    "coordinate task '{}' has weight {}; expected a finite weight ≥ 0",
+                    t.name, t.weight
+                )));
+            }
             let (value, series) = match t.value {
                 CoordinateValue::Default => (ik.model.coordinates[c].default_value, None),
                 CoordinateValue::Manual(v) => (v, None),
@@ -573,7 +585,7 @@ impl NormalSource for Barrier<'_, '_> {
 /// outward from the root, then all; and a barrier path from the default
 /// pose ([`Barrier`]), the way an interior-point solver approaches the
 /// bounds. The last one finds the minimum that OpenSim's MarkerPlacer
-/// converges to at accuracy 1e-10 on the Rajagopal step-2 static trial
+/// converges to at accuracy 1e-11 on the Rajagopal step-2 static trial
 /// (objective 0.107543 m², where the other starts stop at 0.117760 with an
 /// arm on its rotation limit).
 pub fn solve_cold(
