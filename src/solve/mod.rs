@@ -145,7 +145,10 @@ impl Bounds {
 }
 
 /// Stopping rules. The defaults converge far below OpenSim's 1e-8 accuracy
-/// setting, because the angles are ground truth and cost little to polish.
+/// setting, because the angles are ground truth. On the Rajagopal walking
+/// trial they end within 3.3e-5° of a solve to 1e-15 relative cost and
+/// 1e-11 steps, at 6.9 proposals per frame instead of 13.6. The tighter
+/// solve only repeats steps that rounding rejects.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LmSettings {
     /// Give up after this many proposals (accepted or not).
@@ -166,8 +169,8 @@ impl Default for LmSettings {
         LmSettings {
             max_iterations: 500,
             initial_lambda: 1e-3,
-            step_tolerance: 1e-11,
-            cost_tolerance: 1e-15,
+            step_tolerance: 1e-9,
+            cost_tolerance: 1e-12,
             gradient_tolerance: 1e-14,
         }
     }

@@ -354,9 +354,14 @@ impl<F: Fn(&[f64]) -> Result<Vec<f64>>> NormalSource for Numeric<F> {
 /// Minimises `|r(x)|²` from `x` (unbounded) with [`crate::solve::solve`].
 fn least_squares(x: Vec<f64>, r: impl Fn(&[f64]) -> Result<Vec<f64>>) -> Result<Vec<f64>> {
     let n = x.len();
+    // Tolerances of their own (the IK defaults' earlier values), so that a
+    // change to those never changes the generated study.
     let settings = LmSettings {
         max_iterations: 60,
-        ..Default::default()
+        initial_lambda: 1e-3,
+        step_tolerance: 1e-11,
+        cost_tolerance: 1e-15,
+        gradient_tolerance: 1e-14,
     };
     Ok(solve::solve(&mut Numeric { r, n, last: None }, x, &Bounds::unbounded(n), &settings)?.x)
 }
