@@ -311,13 +311,9 @@ fn check_placement(
     (co, ct, gt)
 }
 
-#[test]
-fn placement_at_opensims_pose_reproduces_its_markers() {
-    use odah::scale::setup::ScaleSetup;
-    let Some(d) = common::rajagopal() else { return };
-    let os = d.join("opensim-4.6");
-    // Step 1: the scaled model before placement, rebuilt with odah.
-    let s = ScaleSetup::read(&d.join("Scale/scale_setup_walk_scaleOnly.xml")).unwrap();
+/// Step 1's setup and its model scaled by odah, before marker placement.
+fn step1_before_placement(d: &std::path::Path) -> (odah::scale::setup::ScaleSetup, Model) {
+    let s = odah::scale::setup::ScaleSetup::read(&d.join("Scale/scale_setup_walk_scaleOnly.xml")).unwrap();
     let mut generic = osim::read_osim(s.model_file.as_ref().unwrap()).unwrap();
     let ms = scale::read_marker_set(s.marker_set_file.as_ref().unwrap(), &generic).unwrap();
     scale::update_marker_set(&mut generic, ms);
@@ -325,6 +321,16 @@ fn placement_at_opensims_pose_reproduces_its_markers() {
     let trial1 = odah::formats::trc::read_trc(sc.marker_file.as_ref().unwrap()).unwrap();
     let f = scale::compute_scale_factors(&generic, sc, Some(&trial1)).unwrap();
     let scaled = scale::scale_model(&generic, &f.bodies, sc.preserve_mass_distribution, s.mass).unwrap();
+    (s, scaled)
+}
+
+#[test]
+fn placement_at_opensims_pose_reproduces_its_markers() {
+    use odah::scale::setup::ScaleSetup;
+    let Some(d) = common::rajagopal() else { return };
+    let os = d.join("opensim-4.6");
+    // Step 1: the scaled model before placement, rebuilt with odah.
+    let (s, scaled) = step1_before_placement(&d);
     check_placement(
         "step 1",
         &scaled,
@@ -364,14 +370,7 @@ fn placement_matches_opensims_converged_placer() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/opensim_placement_converged.json");
     let reference: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
     // Step 1's model before placement, rebuilt with odah; step 2 on OpenSim's step-1 model.
-    let s1 = ScaleSetup::read(&d.join("Scale/scale_setup_walk_scaleOnly.xml")).unwrap();
-    let mut generic = osim::read_osim(s1.model_file.as_ref().unwrap()).unwrap();
-    let ms = scale::read_marker_set(s1.marker_set_file.as_ref().unwrap(), &generic).unwrap();
-    scale::update_marker_set(&mut generic, ms);
-    let sc = s1.scaler.as_ref().unwrap();
-    let trial1 = odah::formats::trc::read_trc(sc.marker_file.as_ref().unwrap()).unwrap();
-    let f = scale::compute_scale_factors(&generic, sc, Some(&trial1)).unwrap();
-    let before1 = scale::scale_model(&generic, &f.bodies, sc.preserve_mass_distribution, s1.mass).unwrap();
+    let (s1, before1) = step1_before_placement(&d);
     let s2 = ScaleSetup::read(&d.join("Scale/scale_setup_walk.xml")).unwrap();
     let before2 = osim::read_osim(&os.join("subject_scaled_walk_step1_scaleOnly.osim")).unwrap();
     for (step, before, setup) in [("step1", &before1, &s1), ("step2", &before2, &s2)] {
