@@ -29,13 +29,13 @@
 //! reported figure is computed in f64 at the solution: objective, residuals,
 //! marker errors and model markers.
 
-use super::{solve_cold, FrameErrors, FrameProblem, FrameSolution, IkModel, IkTasks, TrialSolution};
+use super::{solve_cold, FrameErrors, FrameSolution, IkModel, IkTasks, TrialSolution};
 use crate::formats::trc::Trc;
 use crate::gpu::shaders::{ro, rw, tex, PassDecl};
 use crate::gpu::skeleton_fk::{FkBatch, SkeletonFk};
 use crate::gpu::{compute_barrier, host_read_barrier, Bind, Buffer, ComputePipeline, Context, TexelView, Timer};
 use crate::skeleton::fk::AxisKind;
-use crate::solve::{LmSettings, LmState, NormalEquations, NormalSource, Status};
+use crate::solve::{LmSettings, LmState, NormalEquations, Status};
 use crate::{Error, Result};
 use ash::vk;
 use gpu_allocator::MemoryLocation;
@@ -776,15 +776,28 @@ fn finish(
     for (&f, (x, iterations, status)) in frames.iter().zip(solved) {
         let targets = tasks.targets(trc, cols, f, to_m);
         let now = tasks.at_time(trc.times[f]);
-        let mut p = FrameProblem {
-            ik,
-            tasks: &now,
-            targets: &targets,
-        };
-        let cost = p.cost(&x)?;
-        let residuals = p.marker_residuals(&x)?;
+        // One FK for residuals, objective and model markers, with the same
+        // arithmetic as FrameProblem::cost and ::marker_residuals.
         let q = ik.coordinates(&x);
         let pose = ik.prog.pose(&q)?;
+        let mut cost = 0.0;
+        let residuals: Vec<[f64; 3]> = now
+            .markers
+            .iter()
+            .zip(&targets)
+            .map(|(t, m)| {
+                if !m.iter().all(|v| v.is_finite()) {
+                    return [f64::NAN; 3];
+                }
+                let p = pose.markers[t.model_marker];
+                let r = [p[0] - m[0], p[1] - m[1], p[2] - m[2]];
+                cost += t.weight * (r[0].powi(2) + r[1].powi(2) + r[2].powi(2));
+                r
+            })
+            .collect();
+        for t in &now.coordinates {
+            cost += t.weight * (x[t.parameter] - t.value).powi(2);
+        }
         out.push(FrameSolution {
             time: trc.times[f],
             cost,
