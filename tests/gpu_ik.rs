@@ -346,6 +346,15 @@ fn device_ik_rejects_a_mismatched_task_set() {
     let dev = DeviceIk::new(&ctx, &ik, &tasks, false).unwrap();
     let mut fewer = tasks.clone();
     fewer.markers.pop();
+    // Reused across trials only for the same model and marker tasks.
+    assert!(dev.serves(&ik, &tasks));
+    assert!(!dev.serves(&ik, &fewer));
+    let mut reweighed = tasks.clone();
+    reweighed.markers[0].weight *= 2.0;
+    assert!(!dev.serves(&ik, &reweighed));
+    let mut other = ik.clone();
+    other.prog.markers[0].1[0] += 0.01;
+    assert!(!dev.serves(&other, &tasks));
     let frames = [0, 1, 2];
     let e = solve_trial_device(&dev, &ik, &fewer, &trc, &frames, None, &LmSettings::default(), 8)
         .err()

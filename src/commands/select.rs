@@ -4,7 +4,7 @@
 //! and, for each rejection, the markers and frames that caused it.
 
 use crate::formats::atomic_write;
-use crate::ik::cli::{run_ik, IkOptions};
+use crate::ik::cli::{run_ik_in, IkOptions};
 use crate::metrics::{Decision, SelectionCriteria};
 use crate::{Error, Result};
 use serde::Serialize;
@@ -255,6 +255,10 @@ pub fn run(
         return Err(Error::Invalid("no trials given (--trc FILE...)".into()));
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    // One Vulkan context for all trials, and their device IK built once while
+    // the model and task set stay the same.
+    let ctx = gpu.map(crate::gpu::Context::new).transpose()?;
+    let mut cache = None;
     let mut rows = Vec::with_capacity(trials.len());
     for (i, trc) in trials.iter().enumerate() {
         let stem = trc
@@ -271,7 +275,7 @@ pub fn run(
             gpu: gpu.cloned(),
             ..Default::default()
         };
-        let report = run_ik(setup, &opts)?;
+        let report = run_ik_in(setup, &opts, ctx.as_ref().map(|c| (c, &mut cache)))?;
         crate::progress::fraction(i, trials.len());
         rows.push(TrialRow {
             trial: crate::formats::relative_to(trc, out),

@@ -45,8 +45,8 @@ pub struct DeviceReport {
     pub name: String,
     /// Frames per batch.
     pub chunk: usize,
-    /// Building the passes and uploading the model and tasks (s), not in
-    /// [`IkReport::solve_seconds`].
+    /// Building the passes and uploading the model and tasks (s; about 0 when
+    /// an earlier trial's were reused), not in [`IkReport::solve_seconds`].
     pub setup_seconds: f64,
     /// Submits, frames evaluated and device time (with `profile`).
     pub stats: super::gpu::DeviceStats,
@@ -134,6 +134,26 @@ impl IkReport {
 /// Runs IK as the setup file (if any) and the overrides say. Without a
 /// setup, every marker in both the model and the data is a task of weight 1.
 pub fn run_ik(setup: Option<&Path>, opts: &IkOptions) -> Result<IkReport> {
+    match &opts.gpu {
+        None => run_ik_in(setup, opts, None),
+        Some(c) => {
+            let ctx = crate::gpu::Context::new(c)?;
+            let mut cache = None;
+            run_ik_in(setup, opts, Some((&ctx, &mut cache)))
+        }
+    }
+}
+
+/// [`run_ik`] on a device the caller keeps across trials: `device` holds the
+/// Vulkan context and the device IK of the previous trial, which is reused
+/// when this trial has the same model and task set (a subject's trials
+/// usually do), so its passes are built once per subject, not per trial.
+/// `None` solves on the CPU whatever `opts.gpu` says.
+pub fn run_ik_in<'c>(
+    setup: Option<&Path>,
+    opts: &IkOptions,
+    device: Option<(&'c crate::gpu::Context, &mut Option<super::gpu::DeviceIk<'c>>)>,
+) -> Result<IkReport> {
     let setup = setup.map(IkSetup::read).transpose()?;
     let need = |o: &Option<PathBuf>, s: Option<&PathBuf>, what: &str| -> Result<PathBuf> {
         o.clone().or_else(|| s.cloned()).ok_or_else(|| {
@@ -202,26 +222,34 @@ pub fn run_ik(setup: Option<&Path>, opts: &IkOptions) -> Result<IkReport> {
         )));
     }
     let settings = opts.settings.clone().unwrap_or_default();
-    let (sol, secs, device) = match &opts.gpu {
+    let (sol, secs, device) = match device {
         None => {
             let t0 = std::time::Instant::now();
             let sol = solve_trial(&ik, &tasks, &data, &frames, None, &settings)?;
             (sol, t0.elapsed().as_secs_f64(), None)
         }
-        Some(c) => {
+        Some((ctx, cache)) => {
             let t0 = std::time::Instant::now();
-            let ctx = crate::gpu::Context::new(c)?;
-            let dev = super::gpu::DeviceIk::new(&ctx, &ik, &tasks, opts.profile)?;
+            if !cache.as_ref().is_some_and(|d| d.serves(&ik, &tasks)) {
+                *cache = Some(super::gpu::DeviceIk::new(ctx, &ik, &tasks, opts.profile)?);
+            }
+            let dev = cache.as_ref().expect("built above");
             let setup_seconds = t0.elapsed().as_secs_f64();
             let chunk = opts.chunk.unwrap_or(super::gpu::DEFAULT_CHUNK).max(1);
+            let before = dev.stats();
             let t0 = std::time::Instant::now();
-            let sol = super::gpu::solve_trial_device(&dev, &ik, &tasks, &data, &frames, None, &settings, chunk)?;
+            let sol = super::gpu::solve_trial_device(dev, &ik, &tasks, &data, &frames, None, &settings, chunk)?;
             let secs = t0.elapsed().as_secs_f64();
+            let after = dev.stats();
             let rep = DeviceReport {
                 name: ctx.device_name(),
                 chunk,
                 setup_seconds,
-                stats: dev.stats(),
+                stats: super::gpu::DeviceStats {
+                    evaluations: after.evaluations - before.evaluations,
+                    frames: after.frames - before.frames,
+                    device_ms: after.device_ms - before.device_ms,
+                },
             };
             (sol, secs, Some(rep))
         }

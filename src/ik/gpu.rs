@@ -162,8 +162,9 @@ pub struct DeviceIk<'a> {
     n_tasks: usize,
     n_params: usize,
     /// What the pass was built for: each marker task's (model marker,
-    /// weight), and the free coordinates.
+    /// weight), the free coordinates, and the model's kinematics.
     built_for: (Vec<(usize, f64)>, Vec<usize>),
+    prog: crate::skeleton::KinematicProgram,
     tasks_base: u32,
     groups_base: u32,
     terms_base: u32,
@@ -349,6 +350,7 @@ impl<'a> DeviceIk<'a> {
                 tasks.markers.iter().map(|t| (t.model_marker, t.weight)).collect(),
                 ik.free.clone(),
             ),
+            prog: ik.prog.clone(),
             tasks_base,
             groups_base,
             terms_base,
@@ -362,6 +364,13 @@ impl<'a> DeviceIk<'a> {
             stats: Default::default(),
             profile,
         })
+    }
+
+    /// Whether this device IK was built for `ik` and the marker tasks of
+    /// `tasks` (coordinate tasks are added per evaluation, so they may differ).
+    pub fn serves(&self, ik: &IkModel, tasks: &IkTasks) -> bool {
+        let asked: Vec<(usize, f64)> = tasks.markers.iter().map(|t| (t.model_marker, t.weight)).collect();
+        asked == self.built_for.0 && ik.free == self.built_for.1 && ik.prog == self.prog
     }
 
     /// Evaluations, frames and device time so far.
@@ -665,8 +674,7 @@ pub fn solve_trial_device(
             trc.num_frames()
         )));
     }
-    let asked: Vec<(usize, f64)> = tasks.markers.iter().map(|t| (t.model_marker, t.weight)).collect();
-    if asked != dev.built_for.0 || ik.free != dev.built_for.1 {
+    if !dev.serves(ik, tasks) {
         return Err(Error::Invalid(
             "the device IK was built for another model or task set".into(),
         ));
