@@ -665,15 +665,7 @@ pub fn solve_trial_device(
     settings: &LmSettings,
     chunk: usize,
 ) -> Result<TrialSolution> {
-    let to_m = trc
-        .to_metres()
-        .ok_or_else(|| Error::Invalid(format!("TRC units '{}' are not mm, cm or m", trc.units)))?;
-    if let Some(&f) = frames.iter().find(|&&f| f >= trc.num_frames()) {
-        return Err(Error::Invalid(format!(
-            "frame {f} is beyond the trial's {}",
-            trc.num_frames()
-        )));
-    }
+    let to_m = super::trial_metres(trc, frames)?;
     if !dev.serves(ik, tasks) {
         return Err(Error::Invalid(
             "the device IK was built for another model or task set".into(),

@@ -686,9 +686,7 @@ pub fn solve_trial(
     start: Option<&[f64]>,
     settings: &LmSettings,
 ) -> Result<TrialSolution> {
-    let to_m = trc
-        .to_metres()
-        .ok_or_else(|| Error::Invalid(format!("TRC units '{}' are not mm, cm or m", trc.units)))?;
+    let to_m = trial_metres(trc, frames)?;
     let cols = tasks.trc_columns(trc);
     let mut x = match start {
         Some(q) => ik.parameters(q),
@@ -696,12 +694,6 @@ pub fn solve_trial(
     };
     let mut out = Vec::with_capacity(frames.len());
     for (i, &f) in frames.iter().enumerate() {
-        if f >= trc.num_frames() {
-            return Err(Error::Invalid(format!(
-                "frame {f} is beyond the trial's {}",
-                trc.num_frames()
-            )));
-        }
         let targets = tasks.targets(trc, &cols, f, to_m);
         let tasks_now = tasks.at_time(trc.times[f]);
         let (rep, errors, residuals) = if i == 0 && start.is_none() {
@@ -728,6 +720,21 @@ pub fn solve_trial(
         markers: tasks.markers.iter().map(|t| t.name.clone()).collect(),
         frames: out,
     })
+}
+
+/// The trial's metres per unit, after checking that every frame of `frames`
+/// exists: what both trial solves (CPU and device) check before solving.
+pub(crate) fn trial_metres(trc: &Trc, frames: &[usize]) -> Result<f64> {
+    let to_m = trc
+        .to_metres()
+        .ok_or_else(|| Error::Invalid(format!("TRC units '{}' are not mm, cm or m", trc.units)))?;
+    if let Some(&f) = frames.iter().find(|&&f| f >= trc.num_frames()) {
+        return Err(Error::Invalid(format!(
+            "frame {f} is beyond the trial's {}",
+            trc.num_frames()
+        )));
+    }
+    Ok(to_m)
 }
 
 /// Indices of the frames whose time lies in `range` (all frames when None),
