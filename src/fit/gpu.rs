@@ -7,7 +7,7 @@
 
 use super::solver::{DataNormals, FrameData};
 use crate::gpu::shaders::{ro, rw, PassDecl};
-use crate::gpu::{host_read_barrier, Buffer, ComputePipeline, Context, Timer};
+use crate::gpu::{Buffer, ComputePipeline, Context, Timer};
 use crate::solve::NormalEquations;
 use crate::{Error, Result};
 use ash::vk;
@@ -275,7 +275,6 @@ impl<'a> GpuNormals<'a> {
             if let Some(t) = timer.as_mut() {
                 t.mark(cb, "fit_normals");
             }
-            host_read_barrier(ctx, cb);
         })?;
         if let Some(t) = &self.timer {
             self.device_ms.extend(t.results()?.into_iter().map(|(_, ms)| ms));

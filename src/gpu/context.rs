@@ -452,7 +452,8 @@ impl Context {
     /// Records commands with `record`, submits them once and waits for completion.
     /// One call is one batch: the whole batch's passes go into one command buffer.
     /// The command buffer and fence are made once and reused, so a small batch
-    /// pays only for recording and the submit itself.
+    /// pays only for recording and the submit itself. The batch ends with a
+    /// barrier to host reads, so its results can be read back directly.
     pub fn submit_and_wait(&self, record: impl FnOnce(vk::CommandBuffer)) -> Result<()> {
         let d = &self.device;
         let gpu = |what: &str, e: vk::Result| Error::Gpu(format!("{what}: {e}"));
@@ -488,6 +489,9 @@ impl Context {
             )
             .map_err(|e| gpu("begin command buffer", e))?;
             record(cb);
+            // Every batch ends visible to host reads after the fence (readbacks
+            // of its results need it; Vulkan's fence alone does not).
+            super::host_read_barrier(self, cb);
             d.end_command_buffer(cb).map_err(|e| gpu("end command buffer", e))?;
             let cbs = [cb];
             let submit = [vk::SubmitInfo::default().command_buffers(&cbs)];

@@ -15,5 +15,6 @@ pub mod timing;
 pub use buffer::Buffer;
 pub use context::{Context, ContextOptions, DeviceChoice};
 pub use image::Image;
-pub use pipeline::{compute_barrier, host_read_barrier, Bind, ComputePipeline, TexelView};
+pub(crate) use pipeline::host_read_barrier;
+pub use pipeline::{compute_barrier, Bind, ComputePipeline, TexelView};
 pub use timing::Timer;

@@ -326,8 +326,9 @@ pub fn compute_barrier(ctx: &Context, cb: vk::CommandBuffer) {
 
 /// Makes the compute and transfer writes recorded so far visible to host
 /// reads after the submit's fence: waiting on a fence alone does not
-/// (Vulkan's memory model), though lavapipe forgives it.
-pub fn host_read_barrier(ctx: &Context, cb: vk::CommandBuffer) {
+/// (Vulkan's memory model), though lavapipe forgives it. Every
+/// [`Context::submit_and_wait`] batch ends with it.
+pub(crate) fn host_read_barrier(ctx: &Context, cb: vk::CommandBuffer) {
     let mb = [vk::MemoryBarrier::default()
         .src_access_mask(vk::AccessFlags::SHADER_WRITE | vk::AccessFlags::TRANSFER_WRITE)
         .dst_access_mask(vk::AccessFlags::HOST_READ)];

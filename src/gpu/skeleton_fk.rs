@@ -24,7 +24,7 @@
 //! residuals) and are read back only on request.
 
 use super::shaders::{rw, tex, PassDecl};
-use super::{host_read_barrier, Bind, Buffer, ComputePipeline, Context, TexelView, Timer};
+use super::{Bind, Buffer, ComputePipeline, Context, TexelView, Timer};
 use crate::skeleton::fk::{AxisKind, KinematicProgram, Transform};
 use crate::skeleton::functions::Function;
 use crate::{Error, Result};
@@ -687,10 +687,7 @@ impl SkeletonFk {
     pub fn run(&self, ctx: &Context, batch: &mut FkBatch, profile: bool) -> Result<()> {
         if !profile {
             batch.timings.clear();
-            return ctx.submit_and_wait(|cb| {
-                self.record(cb, batch);
-                host_read_barrier(ctx, cb);
-            });
+            return ctx.submit_and_wait(|cb| self.record(cb, batch));
         }
         // The batch keeps its query pool: repeated runs (benchmarks, IK) reuse it.
         let mut timer = match batch.timer.take() {
@@ -701,7 +698,6 @@ impl SkeletonFk {
             timer.begin(cb);
             self.record(cb, batch);
             timer.mark(cb, "skeleton_fk");
-            host_read_barrier(ctx, cb);
         });
         let timings = r.and_then(|_| timer.results());
         batch.timer = Some(timer);

@@ -33,7 +33,7 @@ use super::{solve_cold, FrameErrors, FrameSolution, IkModel, IkTasks, TrialSolut
 use crate::formats::trc::Trc;
 use crate::gpu::shaders::{ro, rw, tex, PassDecl};
 use crate::gpu::skeleton_fk::{FkBatch, SkeletonFk};
-use crate::gpu::{compute_barrier, host_read_barrier, Bind, Buffer, ComputePipeline, Context, TexelView, Timer};
+use crate::gpu::{compute_barrier, Bind, Buffer, ComputePipeline, Context, TexelView, Timer};
 use crate::skeleton::fk::AxisKind;
 use crate::solve::{LmSettings, LmState, NormalEquations, Status};
 use crate::{Error, Result};
@@ -509,7 +509,6 @@ impl<'a> DeviceIk<'a> {
             if let Some(t) = timer.as_mut() {
                 t.mark(cb, "ik_normals");
             }
-            host_read_barrier(ctx, cb);
         })?;
         let mut st = self.stats.get();
         st.evaluations += 1;
