@@ -4,12 +4,16 @@
 // Linear blend skinning with each vertex's top-K influences, for one chunk of
 // frames. One invocation owns one vertex for a run of frames, so its weights,
 // joint indices and rest position are read once and reused for every frame:
-//   v_posed = v_shaped + Σ_p posedirs[v, p] · feat[f, p]      (when num_feat > 0)
+//   v_posed = v_shaped + Σ_p posedirs[v, p] · feat[f, p]      (when P > 0)
 //   v_out   = (Σ_k w[v, k] A[f, j(v, k)]) · [v_posed, 1] + transl[f]
 // Per-lane inputs are texel buffers: a fetch is one SIMD gather on lavapipe (a
 // storage-buffer load there loops over the lanes) and a cached fetch on GPUs.
-// The pose features are the same for every lane, so they come from a uniform
-// buffer: one broadcast load.
+// The pose features are the same for every lane, but lavapipe cannot prove an
+// index built from loop counters uniform, so a uniform-buffer load would loop
+// over the lanes, component by component (measured: most of this pass). They
+// are a texel buffer too, four features a texel: one fetch serves the SIMD
+// vector. (A subgroupBroadcast of a different feature per lane costs more on
+// lavapipe 22.3: it finds the source lane with a loop over the lanes.)
 layout(local_size_x = 64) in;
 
 layout(set = 0, binding = 0) uniform samplerBuffer v_shaped;   // RGBA32F [V] (xyz, 1)
@@ -17,8 +21,7 @@ layout(set = 0, binding = 1) uniform usamplerBuffer skin_idx;  // R32UI [V*K]
 layout(set = 0, binding = 2) uniform samplerBuffer skin_w;     // R32F [V*K]
 layout(set = 0, binding = 3) uniform samplerBuffer frames;     // RGBA32F [F*(1+3J)]: (transl,0), rows of A_j
 layout(set = 0, binding = 4) uniform samplerBuffer posedirs;   // RGBA32F [V*P] (xyz, 0)
-// This chunk's pose features: feat_stride floats per frame (P used), 64 KiB window.
-layout(std140, set = 0, binding = 5) uniform Feat { vec4 feat4[4096]; };
+layout(set = 0, binding = 5) uniform samplerBuffer feat;       // RGBA32F [F*feat_stride/4] (P used)
 layout(scalar, set = 0, binding = 6) writeonly buffer Out { vec3 v_out[]; };  // [F, V]
 
 layout(push_constant) uniform Push {
@@ -36,7 +39,7 @@ layout(constant_id = 0) const uint K = 4u;
 // P, the pose features per frame rounded up to a multiple of 4 (0: no
 // correctives), likewise fixed per model; the padding features are zero.
 layout(constant_id = 1) const uint P = 0u;
-const uint TILE = 8u;
+const uint TILE = 16u;
 
 vec3 skin(uint f, vec3 x, float w[K], uint row[K]) {
     uint fb = f * (1u + 3u * pc.num_joints);
@@ -54,8 +57,6 @@ vec3 skin(uint f, vec3 x, float w[K], uint row[K]) {
 void main() {
     uint v = gl_GlobalInvocationID.x;
     if (v >= pc.num_verts) return;
-    // The workgroup id (not the invocation id) keeps the frame range provably
-    // uniform, so per-frame loads stay broadcasts.
     uint c_begin = gl_WorkGroupID.y * pc.frames_per_invocation;
     uint c_end = min(pc.chunk_frames, c_begin + pc.frames_per_invocation);
     float w[K];
@@ -77,14 +78,15 @@ void main() {
         // once per tile. Frames past the end repeat the last one and are not stored.
         vec3 posed[TILE];
         [[unroll]] for (uint i = 0u; i < TILE; ++i) posed[i] = rest;
-        // Four features at a time: one vec4 of each frame's features per step.
+        // Four features at a time: one texel of each frame's features per step.
         for (uint p = 0u; p < P; p += 4u) {
             vec3 d0 = texelFetch(posedirs, int(v * P + p)).xyz;
             vec3 d1 = texelFetch(posedirs, int(v * P + p + 1u)).xyz;
             vec3 d2 = texelFetch(posedirs, int(v * P + p + 2u)).xyz;
             vec3 d3 = texelFetch(posedirs, int(v * P + p + 3u)).xyz;
             [[unroll]] for (uint i = 0u; i < TILE; ++i) {
-                vec4 e = feat4[(min(c0 + i, c_end - 1u) * pc.feat_stride + p) >> 2u];
+                uint f = pc.first_frame + min(c0 + i, c_end - 1u);
+                vec4 e = texelFetch(feat, int((f * pc.feat_stride + p) >> 2u));
                 posed[i] += e.x * d0 + e.y * d1 + e.z * d2 + e.w * d3;
             }
         }

@@ -4,7 +4,7 @@
 //! Per batch of frames (one command buffer): FK → skinning (+ correctives) → normals.
 //! The posed vertices stay in a device buffer that later passes bind directly.
 
-use super::shaders::{ro, rw, tex, ubo, PassDecl};
+use super::shaders::{ro, rw, tex, PassDecl};
 use super::{compute_barrier, Bind, Buffer, ComputePipeline, Context, TexelView, Timer};
 use crate::body::{BodyModel, PoseParams};
 use crate::{Error, Result};
@@ -38,7 +38,7 @@ pub mod decls {
     /// glsl/lbs_skin.comp
     pub const SKIN: PassDecl = PassDecl {
         shader: "lbs_skin.comp",
-        bindings: &[tex(0), tex(1), tex(2), tex(3), tex(4), ubo(5), rw(6)],
+        bindings: &[tex(0), tex(1), tex(2), tex(3), tex(4), tex(5), rw(6)],
         push_constant_size: 24,
         local_size_x: 64,
     };
@@ -87,11 +87,9 @@ struct SkinPush {
     frames_per_invocation: u32,
 }
 
-/// The pose-feature uniform block is declared 64 KiB (4096 vec4).
-const UBO_WINDOW: u64 = 65536;
-/// Per-frame pose features are padded to a multiple of this many floats, so each
-/// chunk's window starts at an offset every device accepts (≤ 256-byte alignment).
-const FEAT_ALIGN: usize = 64;
+/// The skinning pass takes pose features four at a time (one RGBA texel), so
+/// they are padded to a multiple of four with zeros.
+const FEAT_GROUP: usize = 4;
 
 /// The most influences per vertex the skinning pass accepts: K is a
 /// specialisation constant, and more than this is no longer skinning a body.
@@ -262,7 +260,7 @@ impl Skinner {
         let use_pd = opts.correctives && model.posedirs.is_some();
         // Files store posedirs [V,3,P]; the shader fetches one (x, y, z, 0) texel
         // per vertex and feature, [V,P4], with P4 = P rounded up to 4 (zero rows).
-        let p4 = p.next_multiple_of(4);
+        let p4 = p.next_multiple_of(FEAT_GROUP);
         let pd: Vec<f32> = match (&model.posedirs, use_pd) {
             (Some(pd), true) => {
                 let mut out = vec![0f32; v * p4 * 4];
@@ -285,23 +283,7 @@ impl Skinner {
         let by_storage = limits.max_storage_buffer_range as usize / (v * 12).max(1);
         let by_texels = limits.max_texel_buffer_elements as usize / (3 * v).max(1 + 3 * j);
         let max_frames = by_storage.min(by_texels).max(1);
-        if (limits.max_uniform_buffer_range as u64) < UBO_WINDOW || limits.min_uniform_buffer_offset_alignment > 256 {
-            return Err(Error::Gpu(format!(
-                "the device's uniform buffers (range {}, alignment {}) are too small for the skinning pass \
-                 (needs 64 KiB, ≤ 256 bytes)",
-                limits.max_uniform_buffer_range, limits.min_uniform_buffer_offset_alignment
-            )));
-        }
-        let feat_stride = if use_pd {
-            p.next_multiple_of(FEAT_ALIGN)
-        } else {
-            FEAT_ALIGN
-        };
-        if feat_stride * 4 > UBO_WINDOW as usize {
-            return Err(Error::Invalid(format!(
-                "{j} joints: the pose features of one frame exceed 64 KiB"
-            )));
-        }
+        let feat_stride = if use_pd { p4 } else { FEAT_GROUP };
         use vk::Format as F;
         Ok(Skinner {
             feat_stride,
@@ -417,18 +399,17 @@ impl Skinner {
                     timer.mark(cb, "fk");
                 }
                 for job in &prepared {
-                    for &(c0, n, set) in &job.skin_sets {
-                        let sp = SkinPush {
-                            num_verts: v,
-                            num_joints: j,
-                            first_frame: c0 as u32,
-                            chunk_frames: n as u32,
-                            feat_stride: self.feat_stride as u32,
-                            frames_per_invocation: fpi,
-                        };
-                        let groups = [self.skin_p.groups_for(v), (n as u32).div_ceil(fpi), 1];
-                        self.skin_p.dispatch(cb, set, &sp, groups);
-                    }
+                    let n = job.frames as u32;
+                    let sp = SkinPush {
+                        num_verts: v,
+                        num_joints: j,
+                        first_frame: 0,
+                        chunk_frames: n,
+                        feat_stride: self.feat_stride as u32,
+                        frames_per_invocation: fpi,
+                    };
+                    let groups = [self.skin_p.groups_for(v), n.div_ceil(fpi), 1];
+                    self.skin_p.dispatch(cb, job.skin_set, &sp, groups);
                 }
                 compute_barrier(ctx, cb);
                 if profile {
@@ -507,14 +488,8 @@ impl Skinner {
         let transl_b = Buffer::from_slice(ctx, "transl", &transl)?;
         let frames = Buffer::storage(ctx, "frame_transforms", (f * (1 + 3 * j) * 16) as u64)?;
         let frames_view = TexelView::new(ctx, &frames, vk::Format::R32G32B32A32_SFLOAT)?;
-        // One spare window so that the last chunk can bind a full 64 KiB range.
-        let feat = Buffer::new(
-            ctx,
-            "pose_features",
-            (f * self.feat_stride * 4) as u64 + UBO_WINDOW,
-            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::UNIFORM_BUFFER,
-            MemoryLocation::GpuOnly,
-        )?;
+        let feat = Buffer::storage(ctx, "pose_features", (f * self.feat_stride * 4) as u64)?;
+        let feat_view = TexelView::new(ctx, &feat, vk::Format::R32G32B32A32_SFLOAT)?;
         let joints = Buffer::storage(ctx, "joints", (f * j * 12) as u64)?;
         let vb = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::VERTEX_BUFFER;
         let verts = Buffer::new(ctx, "posed_vertices", (f * v * 12) as u64, vb, MemoryLocation::GpuOnly)?;
@@ -534,22 +509,16 @@ impl Skinner {
             &joints,
         ])?;
         sets.push((&self.fk_p, fk_set));
-        // Frames per skinning dispatch: as many as one 64 KiB feature window holds.
-        let chunk = UBO_WINDOW as usize / (self.feat_stride * 4);
-        let mut skin_sets = Vec::new();
-        for c0 in (0..f).step_by(chunk) {
-            let set = self.skin_p.bind_items(&[
-                Bind::Texel(&subject.v_shaped_view),
-                Bind::Texel(&self.skin_idx.view),
-                Bind::Texel(&self.skin_w.view),
-                Bind::Texel(&frames_view),
-                Bind::Texel(&self.posedirs.view),
-                Bind::Range(&feat, (c0 * self.feat_stride * 4) as u64, UBO_WINDOW),
-                Bind::Whole(&verts),
-            ])?;
-            sets.push((&self.skin_p, set));
-            skin_sets.push((c0, chunk.min(f - c0), set));
-        }
+        let skin_set = self.skin_p.bind_items(&[
+            Bind::Texel(&subject.v_shaped_view),
+            Bind::Texel(&self.skin_idx.view),
+            Bind::Texel(&self.skin_w.view),
+            Bind::Texel(&frames_view),
+            Bind::Texel(&self.posedirs.view),
+            Bind::Texel(&feat_view),
+            Bind::Whole(&verts),
+        ])?;
+        sets.push((&self.skin_p, skin_set));
         let normals_set = match (&normals, &verts_view) {
             (Some(n), Some(vv)) => {
                 let set = self.normals_p.bind_items(&[
@@ -566,12 +535,12 @@ impl Skinner {
         Ok(Prepared {
             frames: f,
             fk_set,
-            skin_sets,
+            skin_set,
             normals_set,
             verts,
             normals,
             joints,
-            _views: (frames_view, verts_view),
+            _views: (frames_view, feat_view, verts_view),
             _inputs: (poses_b, transl_b, frames, feat),
         })
     }
@@ -581,14 +550,13 @@ impl Skinner {
 struct Prepared {
     frames: usize,
     fk_set: vk::DescriptorSet,
-    /// (first frame, frames, set) per 64 KiB feature window.
-    skin_sets: Vec<(usize, usize, vk::DescriptorSet)>,
+    skin_set: vk::DescriptorSet,
     normals_set: Option<vk::DescriptorSet>,
     verts: Buffer,
     normals: Option<Buffer>,
     joints: Buffer,
     /// Views go before the buffers they view (fields drop in order).
-    _views: (TexelView, Option<TexelView>),
+    _views: (TexelView, TexelView, Option<TexelView>),
     /// Held until the submit completed: inputs and intermediates of the passes.
     _inputs: (Buffer, Buffer, Buffer, Buffer),
 }
@@ -648,7 +616,7 @@ mod tests {
     fn a_wrong_declaration_is_caught() {
         // The output declared read-only: the shader writes it.
         const ALL_READONLY: &[super::super::shaders::BindingDecl] =
-            &[tex(0), tex(1), tex(2), tex(3), tex(4), ubo(5), ro(6)];
+            &[tex(0), tex(1), tex(2), tex(3), tex(4), tex(5), ro(6)];
         let mut d = decls::SKIN;
         d.bindings = ALL_READONLY;
         assert!(super::super::shaders::check(&d).is_err());
