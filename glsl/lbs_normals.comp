@@ -7,7 +7,13 @@
 // Reads go through texel buffers (SIMD gathers on lavapipe).
 layout(local_size_x = 64) in;
 
-layout(set = 0, binding = 0) uniform samplerBuffer verts;          // R32F [F*V*3]
+// 1: the vertices are viewed as R32G32B32_SFLOAT [F*V], one fetch a vertex
+// (where the device offers that format for texel buffers: on lavapipe one
+// fetch of three floats per lane costs well under three single-float gathers);
+// 0: as R32_SFLOAT [F*V*3], three fetches a vertex.
+layout(constant_id = 0) const uint RGB = 0u;
+
+layout(set = 0, binding = 0) uniform samplerBuffer verts;          // see RGB
 layout(set = 0, binding = 1) uniform usamplerBuffer ring_offsets;  // R32UI [V+1]
 layout(set = 0, binding = 2) uniform usamplerBuffer ring;          // RG32UI [Σ]
 layout(scalar, set = 0, binding = 3) writeonly buffer Normals { vec3 normals[]; };  // [F, V]
@@ -18,22 +24,37 @@ layout(push_constant) uniform Push {
 } pc;
 
 vec3 vert(uint base, uint i) {
+    if (RGB != 0u) return texelFetch(verts, int(base + i)).xyz;
     int b = int(3u * (base + i));
     return vec3(texelFetch(verts, b).x, texelFetch(verts, b + 1).x, texelFetch(verts, b + 2).x);
 }
 
+// Frames per invocation: each ring entry is fetched once for all of them.
+const uint NF = 4u;
+
 void main() {
     uint v = gl_GlobalInvocationID.x;
-    uint f = gl_GlobalInvocationID.y;
-    if (v >= pc.num_verts || f >= pc.num_frames) return;
-    uint base = f * pc.num_verts;
-    vec3 p = vert(base, v);
-    vec3 n = vec3(0.0);
+    uint f0 = gl_GlobalInvocationID.y * NF;
+    if (v >= pc.num_verts || f0 >= pc.num_frames) return;
+    uint nf = min(NF, pc.num_frames - f0);
+    vec3 p[NF], n[NF];
+    for (uint k = 0u; k < NF; ++k) {
+        // Frames past the batch repeat its last frame and are not stored.
+        p[k] = vert(min(f0 + k, pc.num_frames - 1u) * pc.num_verts, v);
+        n[k] = vec3(0.0);
+    }
     uint end = texelFetch(ring_offsets, int(v + 1u)).x;
     for (uint a = texelFetch(ring_offsets, int(v)).x; a < end; ++a) {
         uvec2 e = texelFetch(ring, int(a)).xy;
-        n += cross(vert(base, e.x) - p, vert(base, e.y) - p);
+        for (uint k = 0u; k < NF; ++k) {
+            uint base = min(f0 + k, pc.num_frames - 1u) * pc.num_verts;
+            n[k] += cross(vert(base, e.x) - p[k], vert(base, e.y) - p[k]);
+        }
     }
-    float len = length(n);
-    normals[base + v] = len > 0.0 ? n / len : vec3(0.0, 1.0, 0.0);
+    for (uint k = 0u; k < NF; ++k) {
+        if (k < nf) {
+            float len = length(n[k]);
+            normals[(f0 + k) * pc.num_verts + v] = len > 0.0 ? n[k] / len : vec3(0.0, 1.0, 0.0);
+        }
+    }
 }

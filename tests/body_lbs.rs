@@ -91,7 +91,7 @@ fn gpu_skinning_matches_f64_reference() {
     let mut worst_j: f64 = 0.0;
     let mut worst_n: f64 = 0.0;
     let mut total = 0;
-    for (s, (frames, extreme)) in [(200, false), (200, false), (300, true), (300, true)]
+    for (s, (frames, extreme)) in [(199, false), (201, false), (300, true), (300, true)]
         .into_iter()
         .enumerate()
     {
@@ -105,9 +105,11 @@ fn gpu_skinning_matches_f64_reference() {
         let (cv, cj) = lbs::pose_batch(&model, &params, true);
         worst_v = worst_v.max(max_abs_diff(&gv, &cv));
         worst_j = worst_j.max(max_abs_diff(&gj, &cj));
-        // Normals: compare on the first frames (the f64 normals are per mesh).
+        // Normals on the first frames and the last ones (the f64 normals are per
+        // mesh): the pass takes frames in groups, and odd batch lengths leave the
+        // last group short.
         let vn = model.num_verts * 3;
-        for f in 0..4 {
+        for f in (0..6).chain(frames - 3..frames) {
             let cn = lbs::vertex_normals(&cv[f * vn..(f + 1) * vn], &model.faces);
             for (g, c) in gn[f * vn..(f + 1) * vn].chunks(3).zip(cn.chunks(3)) {
                 let dot = g[0] as f64 * c[0] + g[1] as f64 * c[1] + g[2] as f64 * c[2];

@@ -91,6 +91,9 @@ struct SkinPush {
 /// they are padded to a multiple of four with zeros.
 const FEAT_GROUP: usize = 4;
 
+/// Frames per invocation of the normals pass (NF in glsl/lbs_normals.comp).
+const NORMALS_FRAMES: u32 = 4;
+
 /// The most influences per vertex the skinning pass accepts: K is a
 /// specialisation constant, and more than this is no longer skinning a body.
 pub const MAX_K: usize = 32;
@@ -162,6 +165,8 @@ pub struct Skinner {
     posedirs: Viewed,
     ring_offsets: Viewed,
     ring: Viewed,
+    /// The normals pass reads vertices as R32G32B32_SFLOAT texels (else R32_SFLOAT).
+    rgb_verts: bool,
     max_frames: usize,
     /// Floats per frame in the pose-feature buffer.
     feat_stride: usize,
@@ -237,6 +242,17 @@ pub fn vertex_rings(num_verts: usize, faces: &[u32]) -> (Vec<u32>, Vec<[u32; 2]>
     (off, ring)
 }
 
+/// Whether the device reads `format` through uniform texel buffers.
+fn texel_format_supported(ctx: &Context, format: vk::Format) -> bool {
+    let props = unsafe {
+        ctx.instance
+            .get_physical_device_format_properties(ctx.physical_device, format)
+    };
+    props
+        .buffer_features
+        .contains(vk::FormatFeatureFlags::UNIFORM_TEXEL_BUFFER)
+}
+
 fn f32s(x: &[f64]) -> Vec<f32> {
     x.iter().map(|&v| v as f32).collect()
 }
@@ -284,6 +300,7 @@ impl Skinner {
         let by_texels = limits.max_texel_buffer_elements as usize / (3 * v).max(1 + 3 * j);
         let max_frames = by_storage.min(by_texels).max(1);
         let feat_stride = if use_pd { p4 } else { FEAT_GROUP };
+        let rgb_verts = texel_format_supported(ctx, vk::Format::R32G32B32_SFLOAT);
         use vk::Format as F;
         Ok(Skinner {
             feat_stride,
@@ -296,7 +313,7 @@ impl Skinner {
             regress_p: ComputePipeline::new(ctx, decls::REGRESS)?,
             fk_p: ComputePipeline::new(ctx, decls::FK)?,
             skin_p: ComputePipeline::specialized(ctx, decls::SKIN, &[k as u32, if use_pd { p4 as u32 } else { 0 }])?,
-            normals_p: ComputePipeline::new(ctx, decls::NORMALS)?,
+            normals_p: ComputePipeline::specialized(ctx, decls::NORMALS, &[rgb_verts as u32])?,
             template: Buffer::from_slice(ctx, "v_template", &f32s(&model.v_template))?,
             shapedirs: Buffer::from_slice(ctx, "shapedirs", &f32s(&model.shapedirs))?,
             j_regressor: Buffer::from_slice(ctx, "J_regressor", &f32s(&model.j_regressor))?,
@@ -307,6 +324,7 @@ impl Skinner {
             ring_offsets: Viewed::new(ctx, "ring_offsets", &ring_off, F::R32_UINT)?,
             ring: Viewed::new(ctx, "ring", &ring_flat, F::R32G32_UINT)?,
             max_frames,
+            rgb_verts,
             opts,
         })
     }
@@ -422,7 +440,11 @@ impl Skinner {
                                 a: v,
                                 b: job.frames as u32,
                             };
-                            let groups = [self.normals_p.groups_for(v), job.frames as u32, 1];
+                            let groups = [
+                                self.normals_p.groups_for(v),
+                                (job.frames as u32).div_ceil(NORMALS_FRAMES),
+                                1,
+                            ];
                             self.normals_p.dispatch(cb, set, &push, groups);
                         }
                     }
@@ -495,7 +517,12 @@ impl Skinner {
         let verts = Buffer::new(ctx, "posed_vertices", (f * v * 12) as u64, vb, MemoryLocation::GpuOnly)?;
         let (normals, verts_view) = if self.opts.normals {
             let n = Buffer::new(ctx, "posed_normals", (f * v * 12) as u64, vb, MemoryLocation::GpuOnly)?;
-            (Some(n), Some(TexelView::new(ctx, &verts, vk::Format::R32_SFLOAT)?))
+            let format = if self.rgb_verts {
+                vk::Format::R32G32B32_SFLOAT
+            } else {
+                vk::Format::R32_SFLOAT
+            };
+            (Some(n), Some(TexelView::new(ctx, &verts, format)?))
         } else {
             (None, None)
         };
