@@ -360,6 +360,70 @@ fn selection_rejects_the_bad_trials_and_keeps_the_rest() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// IK straight on raw trials (ragged starts, gaps, spikes, soft-tissue
+/// artefact; not cleaned): both paths stay on the skater. Before the solve
+/// began at the best-observed frame, a cold start on a first frame that saw a
+/// few markers carried a wrong pose (an arm flipped) through three of these
+/// six trials on the CPU path: total RMSE 38–70 mm against 9–10 on the device.
+#[test]
+fn ik_on_raw_trials_starts_where_the_markers_are() {
+    let dir = tmp("raw-ik");
+    let cfg = StudyConfig {
+        skaters: 1,
+        trials: 6,
+        bad_trials: 2,
+        seed: 7,
+        ..Default::default()
+    };
+    let study = write_study(&cfg, &dir).unwrap();
+    scale_all(&dir, &study);
+    let mut late_anchors = 0;
+    for t in &study.trials {
+        let model = dir.join(&t.skater).join(format!("{}_scaled.osim", t.skater));
+        let run = |gpu: bool| {
+            let opts = odah::ik::cli::IkOptions {
+                model: Some(model.clone()),
+                marker_file: Some(dir.join(&t.trc)),
+                output_motion: Some(dir.join(format!("{}_{gpu}.mot", t.id))),
+                errors_file: Some(dir.join(format!("{}_{gpu}.sto", t.id))),
+                gpu: gpu.then(odah::gpu::ContextOptions::default),
+                ..Default::default()
+            };
+            odah::ik::cli::run_ik(Some(&dir.join("ik_setup.xml")), &opts).unwrap()
+        };
+        let (cpu, dev) = (run(false), run(true));
+        let trc = odah::formats::trc::read_trc(&dir.join(&t.trc)).unwrap();
+        let first_full = (0..trc.num_frames())
+            .position(|f| (0..trc.markers.len()).all(|c| trc.position(f, c).iter().all(|v| v.is_finite())));
+        late_anchors += usize::from(first_full != Some(0));
+        eprintln!(
+            "{} (bad: {}): total RMSE CPU {:.2} mm, device {:.2} mm",
+            t.id,
+            t.bad,
+            cpu.total_rmse * 1e3,
+            dev.total_rmse * 1e3
+        );
+        assert!(
+            (cpu.total_rmse - dev.total_rmse).abs() < 1e-4,
+            "{}: CPU {} m, device {} m",
+            t.id,
+            cpu.total_rmse,
+            dev.total_rmse
+        );
+        if !t.bad {
+            assert!(
+                cpu.total_rmse < 0.015,
+                "{}: raw-trial total RMSE {} m",
+                t.id,
+                cpu.total_rmse
+            );
+        }
+    }
+    // The property is only tested if trials start with markers missing.
+    assert!(late_anchors >= 3, "{late_anchors} trials start without every marker");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 fn tree_bytes(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     let mut out = vec![];
     let mut stack = vec![dir.to_path_buf()];

@@ -673,91 +673,139 @@ pub fn solve_trial_device(
     let chunk = chunk.max(1);
     let cols = tasks.trc_columns(trc);
     let ds = device_settings(settings);
-    let mut solved: Vec<(Vec<f64>, usize, Status)> = Vec::with_capacity(frames.len());
-    let mut rest = frames;
-    if start.is_none() && !frames.is_empty() {
-        let targets = tasks.targets(trc, &cols, frames[0], to_m);
-        let (rep, _, _) = solve_cold(ik, &tasks.at_time(trc.times[frames[0]]), &targets, settings)?;
-        solved.push((rep.x, rep.iterations, rep.status));
-        rest = &frames[1..];
+    if frames.is_empty() {
+        return finish(ik, tasks, trc, frames, Vec::new(), &cols, to_m);
     }
-    if rest.is_empty() {
-        return finish(ik, tasks, trc, frames, solved, &cols, to_m);
-    }
-    let mut batch = dev.batch(chunk.min(rest.len()))?;
-    let start_x = start.map(|q| ik.parameters(q));
-    for part in rest.chunks(chunk) {
-        let targets: Vec<Vec<[f64; 3]>> = part.iter().map(|&f| tasks.targets(trc, &cols, f, to_m)).collect();
-        let tg: Vec<&[[f64; 3]]> = targets.iter().map(|t| t.as_slice()).collect();
-        let now_owned: Vec<_> = part.iter().map(|&f| tasks.at_time(trc.times[f])).collect();
-        let now: Vec<&IkTasks> = now_owned.iter().map(|c| c.as_ref()).collect();
-        // Starts: the last solution moved on at its velocity.
-        let before = match solved.last() {
-            Some(s) => s.0.clone(),
-            None => start_x
-                .clone()
-                .unwrap_or_else(|| ik.parameters(&ik.model.default_coordinates())),
-        };
-        let velocity: Option<Vec<f64>> = (solved.len() >= 2).then(|| {
-            let (a, b) = (&solved[solved.len() - 1].0, &solved[solved.len() - 2].0);
-            a.iter().zip(b).map(|(a, b)| a - b).collect()
-        });
-        // Frame 0's start is its course exactly (`2a − b`, as `course` below
-        // computes it), so that it is not solved from the same point twice.
-        let before2 = solved.len().checked_sub(2).map(|k| solved[k].0.clone());
-        let starts: Vec<Vec<f64>> = (0..part.len())
-            .map(|i| match (&velocity, &before2) {
-                (Some(_), Some(b2)) if i == 0 => before.iter().zip(b2).map(|(a, b)| 2.0 * a - b).collect(),
-                (Some(v), _) => before.iter().zip(v).map(|(a, vp)| a + (i + 1) as f64 * vp).collect(),
-                _ => before.clone(),
-            })
-            .collect();
-        let first_start = starts[0].clone();
-        let mut sol = lm_batch(dev, &mut batch, ik, starts, &tg, &now, &ds)?;
-        // Frames that jumped away from their predecessors' course are solved
-        // again from it (the predecessor moved on at its velocity), until no
-        // frame's predecessors changed since its last such try.
-        let mut tried_from: Vec<Option<Vec<f64>>> = vec![None; part.len()];
-        tried_from[0] = Some(first_start);
-        loop {
-            // The course frame i would follow: x_{i−1} + (x_{i−1} − x_{i−2}).
-            let course = |i: usize, sol: &[Solved]| -> Vec<f64> {
-                let p1 = if i == 0 { &before } else { &sol[i - 1].x };
-                let p2 = match i {
-                    0 => before2.as_ref(),
-                    1 => Some(&before),
-                    _ => Some(&sol[i - 2].x),
-                };
-                match p2 {
-                    Some(p2) => p1.iter().zip(p2).map(|(a, b)| 2.0 * a - b).collect(),
-                    None => p1.clone(),
-                }
+    let seq = Sequence {
+        dev,
+        ik,
+        tasks,
+        trc,
+        cols: &cols,
+        to_m,
+        settings: &ds,
+        chunk,
+    };
+    let mut batch = dev.batch(chunk.min(frames.len()))?;
+    let solved = match start {
+        // Forward from the given start, the first frame included.
+        Some(q) => seq.run(&mut batch, frames, Vec::new(), Some(ik.parameters(q)))?,
+        None => {
+            // Cold at the anchor, then forward to the end and backward to the
+            // first frame ([`super::solve_trial`]).
+            let a = super::anchor_frame(tasks, trc, &cols, frames);
+            let targets = tasks.targets(trc, &cols, frames[a], to_m);
+            let (rep, _, _) = solve_cold(ik, &tasks.at_time(trc.times[frames[a]]), &targets, settings)?;
+            let anchor = vec![(rep.x, rep.iterations, rep.status)];
+            let forward = seq.run(&mut batch, &frames[a + 1..], anchor.clone(), None)?;
+            let earlier: Vec<usize> = frames[..a].iter().rev().copied().collect();
+            let backward = seq.run(&mut batch, &earlier, anchor, None)?;
+            backward.into_iter().skip(1).rev().chain(forward).collect()
+        }
+    };
+    finish(ik, tasks, trc, frames, solved, &cols, to_m)
+}
+
+/// What a run of frames in one direction needs (one trial's solve).
+struct Sequence<'a> {
+    dev: &'a DeviceIk<'a>,
+    ik: &'a IkModel,
+    tasks: &'a IkTasks,
+    trc: &'a Trc,
+    cols: &'a [usize],
+    to_m: f64,
+    settings: &'a LmSettings,
+    chunk: usize,
+}
+
+impl Sequence<'_> {
+    /// Solves `frames` in the order given, each chunk's starts moved on from
+    /// the solutions before it: `solved` (extended and returned), else `start`,
+    /// else the default pose.
+    fn run(
+        &self,
+        batch: &mut DeviceBatch,
+        frames: &[usize],
+        mut solved: Vec<(Vec<f64>, usize, Status)>,
+        start: Option<Vec<f64>>,
+    ) -> Result<Vec<(Vec<f64>, usize, Status)>> {
+        let (dev, ik, tasks, trc) = (self.dev, self.ik, self.tasks, self.trc);
+        for part in frames.chunks(self.chunk) {
+            let targets: Vec<Vec<[f64; 3]>> = part
+                .iter()
+                .map(|&f| tasks.targets(trc, self.cols, f, self.to_m))
+                .collect();
+            let tg: Vec<&[[f64; 3]]> = targets.iter().map(|t| t.as_slice()).collect();
+            let now_owned: Vec<_> = part.iter().map(|&f| tasks.at_time(trc.times[f])).collect();
+            let now: Vec<&IkTasks> = now_owned.iter().map(|c| c.as_ref()).collect();
+            // Starts: the last solution moved on at its velocity.
+            let before = match solved.last() {
+                Some(s) => s.0.clone(),
+                None => start
+                    .clone()
+                    .unwrap_or_else(|| ik.parameters(&ik.model.default_coordinates())),
             };
-            let redo: Vec<usize> = (0..part.len())
-                .filter(|&i| {
-                    let c = course(i, &sol);
-                    jumped(ik, &c, &sol[i].x) && tried_from[i].as_ref() != Some(&c)
+            let velocity: Option<Vec<f64>> = (solved.len() >= 2).then(|| {
+                let (a, b) = (&solved[solved.len() - 1].0, &solved[solved.len() - 2].0);
+                a.iter().zip(b).map(|(a, b)| a - b).collect()
+            });
+            // Frame 0's start is its course exactly (`2a − b`, as `course` below
+            // computes it), so that it is not solved from the same point twice.
+            let before2 = solved.len().checked_sub(2).map(|k| solved[k].0.clone());
+            let starts: Vec<Vec<f64>> = (0..part.len())
+                .map(|i| match (&velocity, &before2) {
+                    (Some(_), Some(b2)) if i == 0 => before.iter().zip(b2).map(|(a, b)| 2.0 * a - b).collect(),
+                    (Some(v), _) => before.iter().zip(v).map(|(a, vp)| a + (i + 1) as f64 * vp).collect(),
+                    _ => before.clone(),
                 })
                 .collect();
-            if redo.is_empty() {
-                break;
-            }
-            let starts: Vec<Vec<f64>> = redo.iter().map(|&i| course(i, &sol)).collect();
-            let rtg: Vec<&[[f64; 3]]> = redo.iter().map(|&i| tg[i]).collect();
-            let rnow: Vec<&IkTasks> = redo.iter().map(|&i| now[i]).collect();
-            let again = lm_batch(dev, &mut batch, ik, starts.clone(), &rtg, &rnow, &ds)?;
-            for ((&i, st), a) in redo.iter().zip(starts).zip(again) {
-                tried_from[i] = Some(st);
-                let iterations = sol[i].iterations + a.iterations;
-                if a.cost < sol[i].cost {
-                    sol[i] = a;
+            let first_start = starts[0].clone();
+            let mut sol = lm_batch(dev, batch, ik, starts, &tg, &now, self.settings)?;
+            // Frames that jumped away from their predecessors' course are solved
+            // again from it (the predecessor moved on at its velocity), until no
+            // frame's predecessors changed since its last such try.
+            let mut tried_from: Vec<Option<Vec<f64>>> = vec![None; part.len()];
+            tried_from[0] = Some(first_start);
+            loop {
+                // The course frame i would follow: x_{i−1} + (x_{i−1} − x_{i−2}).
+                let course = |i: usize, sol: &[Solved]| -> Vec<f64> {
+                    let p1 = if i == 0 { &before } else { &sol[i - 1].x };
+                    let p2 = match i {
+                        0 => before2.as_ref(),
+                        1 => Some(&before),
+                        _ => Some(&sol[i - 2].x),
+                    };
+                    match p2 {
+                        Some(p2) => p1.iter().zip(p2).map(|(a, b)| 2.0 * a - b).collect(),
+                        None => p1.clone(),
+                    }
+                };
+                let redo: Vec<usize> = (0..part.len())
+                    .filter(|&i| {
+                        let c = course(i, &sol);
+                        jumped(ik, &c, &sol[i].x) && tried_from[i].as_ref() != Some(&c)
+                    })
+                    .collect();
+                if redo.is_empty() {
+                    break;
                 }
-                sol[i].iterations = iterations;
+                let starts: Vec<Vec<f64>> = redo.iter().map(|&i| course(i, &sol)).collect();
+                let rtg: Vec<&[[f64; 3]]> = redo.iter().map(|&i| tg[i]).collect();
+                let rnow: Vec<&IkTasks> = redo.iter().map(|&i| now[i]).collect();
+                let again = lm_batch(dev, batch, ik, starts.clone(), &rtg, &rnow, self.settings)?;
+                for ((&i, st), a) in redo.iter().zip(starts).zip(again) {
+                    tried_from[i] = Some(st);
+                    let iterations = sol[i].iterations + a.iterations;
+                    if a.cost < sol[i].cost {
+                        sol[i] = a;
+                    }
+                    sol[i].iterations = iterations;
+                }
             }
+            solved.extend(sol.into_iter().map(|s| (s.x, s.iterations, s.status)));
         }
-        solved.extend(sol.into_iter().map(|s| (s.x, s.iterations, s.status)));
+        Ok(solved)
     }
-    finish(ik, tasks, trc, frames, solved, &cols, to_m)
 }
 
 /// The trial's solution from each frame's parameters, every figure in f64.

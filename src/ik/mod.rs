@@ -676,8 +676,9 @@ pub fn solve_cold(
 }
 
 /// Solves frames `frames` of `trc` (indices, in order), warm-starting each
-/// from the previous one and the first from `start` (the default pose when
-/// None) with [`solve_cold`].
+/// from its neighbour. Without `start`, the solve begins at the trial's
+/// [`anchor_frame`] with [`solve_cold`] and runs forward from there to the end
+/// and backward to the first frame; with `start`, forward from the first frame.
 pub fn solve_trial(
     ik: &IkModel,
     tasks: &IkTasks,
@@ -688,24 +689,19 @@ pub fn solve_trial(
 ) -> Result<TrialSolution> {
     let to_m = trial_metres(trc, frames)?;
     let cols = tasks.trc_columns(trc);
-    let mut x = match start {
-        Some(q) => ik.parameters(q),
-        None => ik.parameters(&ik.model.default_coordinates()),
-    };
-    let mut out = Vec::with_capacity(frames.len());
-    for (i, &f) in frames.iter().enumerate() {
+    // A frame's solution, and its parameters for the neighbour's warm start.
+    let solve_at = |i: usize, from: Option<Vec<f64>>| -> Result<(FrameSolution, Vec<f64>)> {
+        let f = frames[i];
         let targets = tasks.targets(trc, &cols, f, to_m);
         let tasks_now = tasks.at_time(trc.times[f]);
-        let (rep, errors, residuals) = if i == 0 && start.is_none() {
-            solve_cold(ik, &tasks_now, &targets, settings)?
-        } else {
-            solve_frame(ik, &tasks_now, &targets, x, settings)?
+        let (rep, errors, residuals) = match from {
+            None => solve_cold(ik, &tasks_now, &targets, settings)?,
+            Some(x) => solve_frame(ik, &tasks_now, &targets, x, settings)?,
         };
         let q = ik.coordinates(&rep.x);
         let pose = ik.prog.pose(&q)?;
         let model_markers = tasks.markers.iter().map(|t| pose.markers[t.model_marker]).collect();
-        x = rep.x;
-        out.push(FrameSolution {
+        let fs = FrameSolution {
             time: trc.times[f],
             q,
             cost: rep.cost,
@@ -714,12 +710,62 @@ pub fn solve_trial(
             model_markers,
             iterations: rep.iterations,
             converged: rep.status == Status::Converged,
-        });
+        };
+        Ok((fs, rep.x))
+    };
+    let mut out: Vec<Option<FrameSolution>> = (0..frames.len()).map(|_| None).collect();
+    if !frames.is_empty() {
+        let a = if start.is_some() {
+            0
+        } else {
+            anchor_frame(tasks, trc, &cols, frames)
+        };
+        let (first, anchor_x) = solve_at(a, start.map(|q| ik.parameters(q)))?;
+        out[a] = Some(first);
+        let mut x = anchor_x.clone();
+        for (i, slot) in out.iter_mut().enumerate().skip(a + 1) {
+            let (fs, next) = solve_at(i, Some(x))?;
+            x = next;
+            *slot = Some(fs);
+        }
+        let mut x = anchor_x;
+        for i in (0..a).rev() {
+            let (fs, next) = solve_at(i, Some(x))?;
+            x = next;
+            out[i] = Some(fs);
+        }
     }
     Ok(TrialSolution {
         markers: tasks.markers.iter().map(|t| t.name.clone()).collect(),
-        frames: out,
+        frames: out.into_iter().flatten().collect(),
     })
+}
+
+/// Where a trial's solve begins: the first frame (index into `frames`) with
+/// the most task markers present. A raw trial often starts with markers still
+/// missing ("ragged" ends); a cold solve on a frame that sees a handful of
+/// them finds a pose that fits those and nothing else (an arm flipped, the
+/// trunk folded), and warm starts then carry it through the whole trial
+/// (observed on synthetic raw trials: 38–70 mm total RMSE instead of 9–10).
+/// On a trial whose first frame sees every marker this is frame 0.
+pub fn anchor_frame(tasks: &IkTasks, trc: &Trc, cols: &[usize], frames: &[usize]) -> usize {
+    let to_m = trc.to_metres().unwrap_or(1.0);
+    let mut best = (0usize, 0usize);
+    for (i, &f) in frames.iter().enumerate() {
+        let seen = tasks
+            .targets(trc, cols, f, to_m)
+            .iter()
+            .zip(&tasks.markers)
+            .filter(|(p, t)| t.weight > 0.0 && p.iter().all(|v| v.is_finite()))
+            .count();
+        if seen > best.1 {
+            best = (i, seen);
+            if seen == tasks.markers.len() {
+                break;
+            }
+        }
+    }
+    best.0
 }
 
 /// The trial's metres per unit, after checking that every frame of `frames`
