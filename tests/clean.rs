@@ -316,8 +316,7 @@ fn bad_input_is_an_error_not_a_panic() {
         assert!(rep.markers[0].jitter.is_nan() || n >= 5);
     }
 
-    let dir = std::env::temp_dir().join(format!("odah-clean-cfg-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::Scratch::new("clean-cfg");
     let p = dir.join("c.json");
     std::fs::write(&p, r#"{"max_sped": 3}"#).unwrap();
     let e = CleanConfig::read(&p).unwrap_err().to_string();
@@ -332,8 +331,7 @@ fn bad_input_is_an_error_not_a_panic() {
 
 #[test]
 fn cli_writes_trial_and_report() {
-    let dir = std::env::temp_dir().join(format!("odah-clean-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::Scratch::new("clean-cli");
     let mut t = synthetic(2);
     set(&mut t, 0, 0, [f64::NAN; 3]);
     set(&mut t, 300, 1, [f64::NAN; 3]);

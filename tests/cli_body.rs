@@ -13,18 +13,12 @@ fn odah(args: &[&str]) -> (bool, String) {
     (o.status.success(), String::from_utf8_lossy(&o.stderr).into_owned())
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("odah-cli-body-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
-}
-
-fn small_body(test: &str) -> (BodyModel, PathBuf) {
+fn small_body(dir: &Path, test: &str) -> (BodyModel, PathBuf) {
     let m = odah::body::default_body(&DefaultBodyOptions {
         target_vertices: 3500,
         ..Default::default()
     });
-    let p = tmp(&format!("small-{test}.npz"));
+    let p = dir.join(format!("small-{test}.npz"));
     m.save_npz(&p).unwrap();
     (m, p)
 }
@@ -65,11 +59,12 @@ fn assert_fails_cleanly(args: &[&str], out: &Path, expect: &str) {
 
 #[test]
 fn pose_writes_what_the_reference_computes() {
-    let (m, model) = small_body("good");
-    let pj = tmp("good.json");
+    let dir = common::Scratch::new("cli-body-good");
+    let (m, model) = small_body(&dir, "good");
+    let pj = dir.join("good.json");
     std::fs::write(&pj, params_json(&m, 3)).unwrap();
-    let out = tmp("good.npy");
-    let jo = tmp("good_joints.npy");
+    let out = dir.join("good.npy");
+    let jo = dir.join("good_joints.npy");
     let (ok, err) = odah(&[
         "body",
         "pose",
@@ -97,11 +92,12 @@ fn pose_writes_what_the_reference_computes() {
 
 #[test]
 fn bad_params_fail_cleanly() {
-    let (m, model) = small_body("params");
+    let dir = common::Scratch::new("cli-body-params");
+    let (m, model) = small_body(&dir, "params");
     let model = model.to_str().unwrap().to_string();
-    let out = tmp("bad.npy");
+    let out = dir.join("bad.npy");
     let case = |name: &str, json: String, expect: &str| {
-        let pj = tmp(name);
+        let pj = dir.join(name);
         std::fs::write(&pj, json).unwrap();
         assert_fails_cleanly(
             &[
@@ -137,10 +133,11 @@ fn bad_params_fail_cleanly() {
 
 #[test]
 fn bad_models_fail_cleanly() {
-    let (m, model) = small_body("models");
-    let pj = tmp("ok.json");
+    let dir = common::Scratch::new("cli-body-models");
+    let (m, model) = small_body(&dir, "models");
+    let pj = dir.join("ok.json");
     std::fs::write(&pj, params_json(&m, 1)).unwrap();
-    let out = tmp("badmodel.npy");
+    let out = dir.join("badmodel.npy");
     let run = |model: &Path, expect: &str| {
         assert_fails_cleanly(
             &[
@@ -159,7 +156,7 @@ fn bad_models_fail_cleanly() {
     };
     // Truncated archive.
     let bytes = std::fs::read(&model).unwrap();
-    let trunc = tmp("trunc.npz");
+    let trunc = dir.join("trunc.npz");
     std::fs::write(&trunc, &bytes[..bytes.len() / 2]).unwrap();
     run(&trunc, "trunc.npz");
     // Wrong shape: weights with one joint too few.
@@ -199,11 +196,11 @@ fn bad_models_fail_cleanly() {
             npy::Array::new(vec![2, m.num_joints], vec![0.0; 2 * m.num_joints], npy::DType::U32),
         ),
     ];
-    let shaped = tmp("shape.npz");
+    let shaped = dir.join("shape.npz");
     npy::write_npz(&shaped, &arrays.iter().map(|(n, a)| (*n, a)).collect::<Vec<_>>()).unwrap();
     run(&shaped, "'weights' has shape");
     // Missing array.
-    let missing = tmp("missing.npz");
+    let missing = dir.join("missing.npz");
     npy::write_npz(&missing, &arrays[..4].iter().map(|(n, a)| (*n, a)).collect::<Vec<_>>()).unwrap();
     run(&missing, "'weights' is missing");
 }
@@ -241,7 +238,8 @@ fn default_body_on_the_gpu_matches_the_reference_in_extreme_poses() {
 
 #[test]
 fn export_round_trips() {
-    let out = tmp("export.npz");
+    let dir = common::Scratch::new("cli-body-export");
+    let out = dir.join("export.npz");
     let (ok, err) = odah(&["body", "export", "--out", out.to_str().unwrap(), "--verts", "4000"]);
     assert!(ok, "{err}");
     let m = BodyModel::load_npz(&out).unwrap();

@@ -16,8 +16,7 @@ fn odah(args: &[&str]) -> (bool, String) {
 #[test]
 fn generic_model_to_joint_angles() {
     let Some(d) = common::rajagopal() else { return };
-    let tmp = std::env::temp_dir().join(format!("odah-cli-ik-{}", std::process::id()));
-    std::fs::create_dir_all(&tmp).unwrap();
+    let tmp = common::Scratch::new("cli-ik");
     let p = |n: &str| tmp.join(n).to_str().unwrap().to_string();
     let s = |n: &str| d.join(n).to_str().unwrap().to_string();
     let (ok, out) = odah(&[

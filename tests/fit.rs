@@ -351,9 +351,7 @@ fn warm_started_chunks_beat_the_first_guess_alone() {
 #[test]
 fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
     let s = setup();
-    let dir = std::env::temp_dir().join(format!("odah-fit-{}", std::process::id()));
-    std::fs::remove_dir_all(&dir).ok();
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::Scratch::new("fit");
     let osim = dir.join("skater.osim");
     odah::formats::osim::write_osim(&s.model, &osim).unwrap();
     let (_, times, qs) = synthetic_trial(24, 240.0).unwrap();
@@ -539,7 +537,7 @@ fn fitted_trial(dir: &std::path::Path, frames: usize, iterations: usize) -> std:
 /// translation, K) reprojects the 3D labels onto the 2D labels.
 #[test]
 fn cameras_write_calibrations_that_reproject_the_labels() {
-    let dir = std::env::temp_dir().join(format!("odah-cameras-{}", std::process::id()));
+    let dir = common::Scratch::new("cameras");
     let fit_dir = fitted_trial(&dir, 480, 4);
     let out = dir.join("cams");
     let r = odah::commands::cameras::run(&odah::commands::cameras::CamerasArgs {
@@ -618,7 +616,7 @@ fn cameras_write_calibrations_that_reproject_the_labels() {
 /// and identical bytes on a second run.
 #[test]
 fn render_draws_the_rink_and_repeats_bit_for_bit() {
-    let dir = std::env::temp_dir().join(format!("odah-render-{}", std::process::id()));
+    let dir = common::Scratch::new("render");
     let fit_dir = fitted_trial(&dir, 240, 3);
     let config = odah::render::setups::SetupConfig {
         width: 320,
@@ -799,7 +797,7 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
         println!("skipped: ffmpeg not installed");
         return;
     }
-    let dir = std::env::temp_dir().join(format!("odah-mp4-{}", std::process::id()));
+    let dir = common::Scratch::new("mp4");
     let fit_dir = fitted_trial(&dir, 120, 2);
     let render = |out: &std::path::Path| {
         odah::commands::render::run(&odah::commands::render::RenderArgs {

@@ -6,21 +6,16 @@ mod common;
 use odah::formats::{mot, osim, trc};
 use std::path::{Path, PathBuf};
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("odah-roundtrip-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
-}
-
 #[test]
 fn trc_round_trip_is_lossless() {
+    let scratch = common::Scratch::new("rt-trc");
     let Some(dir) = common::rajagopal() else {
         return;
     };
     for f in ["motion_capture_walk.trc", "static_walk_1.trc", "static_walk_2.trc"] {
         let a = trc::read_trc(&dir.join("ExpData").join(f)).unwrap();
         assert!(a.num_frames() > 0 && !a.markers.is_empty());
-        let out = tmp(f);
+        let out = scratch.join(f);
         trc::write_trc(&a, &out).unwrap();
         let b = trc::read_trc(&out).unwrap();
         assert_eq!(a, b, "{f}");
@@ -33,11 +28,12 @@ fn trc_round_trip_is_lossless() {
 
 #[test]
 fn trc_with_missing_markers_round_trips() {
+    let scratch = common::Scratch::new("rt-missing");
     let mut t = trc::Trc::new(vec!["A".into(), "B".into()], 60.0, "m", "x.trc");
     t.push_frame(0.0, &[[1.0, 2.0, 3.0], [f64::NAN; 3]]).unwrap();
     t.push_frame(1.0 / 60.0, &[[0.1, f64::NAN, 0.3], [4.0, 5.0, 6.0]])
         .unwrap();
-    let out = tmp("missing.trc");
+    let out = scratch.join("missing.trc");
     trc::write_trc(&t, &out).unwrap();
     let back = trc::read_trc(&out).unwrap();
     assert_eq!(t, back);
@@ -46,6 +42,7 @@ fn trc_with_missing_markers_round_trips() {
 
 #[test]
 fn mot_and_sto_round_trip_is_lossless() {
+    let scratch = common::Scratch::new("rt-mot");
     let Some(dir) = common::rajagopal() else {
         return;
     };
@@ -58,7 +55,7 @@ fn mot_and_sto_round_trip_is_lossless() {
             continue;
         }
         let a = mot::read_mot(&p).unwrap();
-        let out = tmp(p.file_name().unwrap().to_str().unwrap());
+        let out = scratch.join(p.file_name().unwrap().to_str().unwrap());
         mot::write_mot(&a, &out).unwrap();
         let b = mot::read_mot(&out).unwrap();
         assert_eq!(a, b, "{}", p.display());
@@ -72,8 +69,10 @@ fn mot_and_sto_round_trip_is_lossless() {
 }
 
 fn osim_round_trip(path: &Path) {
+    let name = path.file_stem().unwrap().to_str().unwrap();
+    let scratch = common::Scratch::new(&format!("rt-osim-{name}"));
     let a = osim::read_osim(path).unwrap();
-    let out = tmp(&format!("rt-{}", path.file_name().unwrap().to_str().unwrap()));
+    let out = scratch.join(format!("rt-{}", path.file_name().unwrap().to_str().unwrap()));
     osim::write_osim(&a, &out).unwrap();
     let b = osim::read_osim(&out).unwrap();
     assert_eq!(a.name, b.name);
@@ -155,6 +154,7 @@ fn write_models_for_opensim_check() {
 
 #[test]
 fn reads_what_opensim_4_6_writes() {
+    let scratch = common::Scratch::new("rt-opensim");
     // Written by OpenSim 4.6's STOFileAdapter / TRCFileAdapter (tools: see README in tests/data).
     let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
     let s = mot::read_mot(&data.join("opensim_written.sto")).unwrap();
@@ -169,13 +169,13 @@ fn reads_what_opensim_4_6_writes() {
     assert_eq!(t.orig_data_start_frame, 0);
     // Our writer reproduces OpenSim's text for the same table, line for line
     // (OpenSim adds a trailing tab to TRC rows, which carries no data).
-    let out = tmp("again.sto");
+    let out = scratch.join("again.sto");
     mot::write_mot(&s, &out).unwrap();
     assert_eq!(
         std::fs::read_to_string(&out).unwrap(),
         std::fs::read_to_string(data.join("opensim_written.sto")).unwrap()
     );
-    let out = tmp("again.trc");
+    let out = scratch.join("again.trc");
     trc::write_trc(&t, &out).unwrap();
     let ours = std::fs::read_to_string(&out).unwrap();
     let theirs = std::fs::read_to_string(data.join("opensim_written.trc")).unwrap();
@@ -191,8 +191,7 @@ fn reads_what_opensim_4_6_writes() {
 /// dict of float64 arrays (checked where ODAH_PYTHON has numpy).
 #[test]
 fn npy_dict_loads_in_numpy() {
-    let dir = std::env::temp_dir().join(format!("odah-pickle-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::Scratch::new("pickle");
     let path = dir.join("cam.npy");
     let k = vec![1867.0, 0.0, 960.0, 0.0, 1867.0, 540.0, 0.0, 0.0, 1.0];
     let rt: Vec<f64> = (0..12).map(|i| i as f64 * 0.25 - 1.0).collect();

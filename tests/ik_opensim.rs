@@ -9,10 +9,8 @@ use odah::skeleton::cli::motion_to_coordinates;
 use odah::skeleton::model::MotionType;
 use odah::solve::NormalSource;
 
-fn tmpdir(tag: &str) -> std::path::PathBuf {
-    let t = std::env::temp_dir().join(format!("odah-ik-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&t).unwrap();
-    t
+fn tmpdir(tag: &str) -> common::Scratch {
+    common::Scratch::new(&format!("ik-{tag}"))
 }
 
 #[test]

@@ -7,10 +7,8 @@ use odah::formats::{mot, osim};
 use odah::scale::{self, cli};
 use odah::skeleton::{KinematicProgram, Model};
 
-fn tmpdir(tag: &str) -> std::path::PathBuf {
-    let t = std::env::temp_dir().join(format!("odah-scale-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&t).unwrap();
-    t
+fn tmpdir(tag: &str) -> common::Scratch {
+    common::Scratch::new(&format!("scale-{tag}"))
 }
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {

@@ -44,8 +44,7 @@ fn fk_command_writes_markers_and_joint_centres() {
     let Some(dir) = common::rajagopal() else {
         return;
     };
-    let tmp = std::env::temp_dir().join(format!("odah-fkcli-{}", std::process::id()));
-    std::fs::create_dir_all(&tmp).unwrap();
+    let tmp = common::Scratch::new("fkcli");
     let (out, jout) = (tmp.join("markers.trc"), tmp.join("joints.trc"));
     let d = dir.join("opensim-4.6");
     cli::fk(

@@ -62,3 +62,43 @@ impl Rng {
 pub fn rajagopal() -> Option<PathBuf> {
     fixtures().map(|f| f.join("opensim/rajagopal")).filter(|p| p.is_dir())
 }
+
+/// A test's own scratch folder under the system temp dir, emptied when made
+/// and removed when the test passes. A failing test keeps it and says where,
+/// to look at; a passing one leaves nothing behind (the render tests alone
+/// wrote about 190 MB a run).
+pub struct Scratch(PathBuf);
+
+impl Scratch {
+    /// `odah-<tag>-<pid>`; `tag` must be unique among the binary's tests,
+    /// which run in parallel in one process.
+    pub fn new(tag: &str) -> Scratch {
+        let d = std::env::temp_dir().join(format!("odah-{tag}-{}", std::process::id()));
+        std::fs::remove_dir_all(&d).ok();
+        std::fs::create_dir_all(&d).unwrap();
+        Scratch(d)
+    }
+}
+
+impl std::ops::Deref for Scratch {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept {} for inspection", self.0.display());
+        } else {
+            std::fs::remove_dir_all(&self.0).ok();
+        }
+    }
+}
+
+impl AsRef<std::path::Path> for Scratch {
+    fn as_ref(&self) -> &std::path::Path {
+        &self.0
+    }
+}
