@@ -213,15 +213,18 @@ fn rms_by_column(a: &mot::Storage, b: &mot::Storage, skip_rows: usize) -> Vec<(S
     out
 }
 
-fn scale_all(dir: &Path, study: &odah::synth::study::Study) {
+/// A study written to a fresh folder, every skater's model scaled.
+fn scaled_study(name: &str, cfg: &StudyConfig) -> (PathBuf, odah::synth::study::Study) {
+    let dir = tmp(name);
+    let study = write_study(cfg, &dir).unwrap();
     for s in &study.skaters {
         odah::scale::cli::run_scale(&dir.join(&s.scale_setup), &Default::default()).unwrap();
     }
+    (dir, study)
 }
 
 #[test]
 fn round_trip_synth_scale_ik_recovers_the_truth() {
-    let dir = tmp("roundtrip");
     let cfg = StudyConfig {
         skaters: 2,
         trials: 3,
@@ -231,8 +234,7 @@ fn round_trip_synth_scale_ik_recovers_the_truth() {
         artefacts: ArtefactConfig::none(),
         ..Default::default()
     };
-    let study = write_study(&cfg, &dir).unwrap();
-    scale_all(&dir, &study);
+    let (dir, study) = scaled_study("roundtrip", &cfg);
     let mut worst = (String::new(), 0.0);
     for t in &study.trials {
         let out = dir.join(format!("{}_ik.mot", t.id));
@@ -265,7 +267,6 @@ fn round_trip_synth_scale_ik_recovers_the_truth() {
 
 #[test]
 fn selection_rejects_the_bad_trials_and_keeps_the_rest() {
-    let dir = tmp("select");
     let cfg = StudyConfig {
         skaters: 2,
         trials: 8,
@@ -275,8 +276,7 @@ fn selection_rejects_the_bad_trials_and_keeps_the_rest() {
         seed: 7,
         ..Default::default()
     };
-    let study = write_study(&cfg, &dir).unwrap();
-    scale_all(&dir, &study);
+    let (dir, study) = scaled_study("select", &cfg);
     let mut totals = vec![];
     for s in &study.skaters {
         let mut trcs = vec![];
@@ -367,7 +367,6 @@ fn selection_rejects_the_bad_trials_and_keeps_the_rest() {
 /// six trials on the CPU path: total RMSE 38–70 mm against 9–10 on the device.
 #[test]
 fn ik_on_raw_trials_starts_where_the_markers_are() {
-    let dir = tmp("raw-ik");
     let cfg = StudyConfig {
         skaters: 1,
         trials: 6,
@@ -375,8 +374,7 @@ fn ik_on_raw_trials_starts_where_the_markers_are() {
         seed: 7,
         ..Default::default()
     };
-    let study = write_study(&cfg, &dir).unwrap();
-    scale_all(&dir, &study);
+    let (dir, study) = scaled_study("raw-ik", &cfg);
     let mut late_anchors = 0;
     for t in &study.trials {
         let model = dir.join(&t.skater).join(format!("{}_scaled.osim", t.skater));
