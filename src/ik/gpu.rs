@@ -191,7 +191,11 @@ pub struct DeviceStats {
 pub struct DeviceBatch<'b> {
     fk: FkBatch<'b>,
     targets: Buffer,
+    /// The normals pass accumulates into `out` (`+=`), so it lives in device
+    /// memory: on a discrete GPU each `+=` on host-visible memory would be a
+    /// read across the bus. One copy per evaluation brings it to `readback`.
     out: Buffer,
+    readback: Buffer,
     set: vk::DescriptorSet,
     pipe: &'b ComputePipeline,
     capacity: usize,
@@ -399,11 +403,13 @@ impl<'a> DeviceIk<'a> {
             up,
             MemoryLocation::CpuToGpu,
         )?;
-        let out = Buffer::new(
+        let out_bytes = (frames * self.pair_list.len() * 4) as u64;
+        let out = Buffer::new(ctx, "ik_normals", out_bytes, up, MemoryLocation::GpuOnly)?;
+        let readback = Buffer::new(
             ctx,
-            "ik_normals",
-            (frames * self.pair_list.len() * 4) as u64,
-            up,
+            "ik_normals_readback",
+            out_bytes,
+            vk::BufferUsageFlags::empty(),
             MemoryLocation::GpuToCpu,
         )?;
         let set = self.pipe.bind_items(&[
@@ -419,6 +425,7 @@ impl<'a> DeviceIk<'a> {
             fk,
             targets,
             out,
+            readback,
             set,
             pipe: &self.pipe,
             capacity: frames,
@@ -496,6 +503,8 @@ impl<'a> DeviceIk<'a> {
         let ctx = self.ctx;
         let fkb = &batch.fk;
         let timer = &mut batch.timer;
+        let (out, readback) = (&batch.out, &batch.readback);
+        let nbytes = (n * self.pair_list.len() * 4) as u64;
         ctx.submit_and_wait(|cb| {
             if let Some(t) = timer.as_mut() {
                 t.begin(cb);
@@ -509,6 +518,11 @@ impl<'a> DeviceIk<'a> {
             if let Some(t) = timer.as_mut() {
                 t.mark(cb, "ik_normals");
             }
+            compute_barrier(ctx, cb);
+            unsafe {
+                ctx.device
+                    .cmd_copy_buffer(cb, out.raw, readback.raw, &[vk::BufferCopy::default().size(nbytes)]);
+            }
         })?;
         let mut st = self.stats.get();
         st.evaluations += 1;
@@ -518,7 +532,7 @@ impl<'a> DeviceIk<'a> {
         }
         self.stats.set(st);
         let ne = self.pair_list.len();
-        let raw: Vec<f32> = batch.out.read(self.ctx, n * ne)?;
+        let raw: Vec<f32> = batch.readback.read(self.ctx, n * ne)?;
         let np = self.n_params;
         let mut out = Vec::with_capacity(n);
         for fr in raw.chunks_exact(ne) {
