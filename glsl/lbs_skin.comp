@@ -1,7 +1,7 @@
 #version 450
 #extension GL_EXT_scalar_block_layout : require
 #extension GL_EXT_control_flow_attributes : require
-// Linear blend skinning with each vertex's top-K influences, for one chunk of
+// Linear blend skinning with each vertex's top-K influences, for a batch of
 // frames. One invocation owns one vertex for a run of frames, so its weights,
 // joint indices and rest position are read once and reused for every frame:
 //   v_posed = v_shaped + Σ_p posedirs[v, p] · feat[f, p]      (when P > 0)
@@ -27,8 +27,7 @@ layout(scalar, set = 0, binding = 6) writeonly buffer Out { vec3 v_out[]; };  //
 layout(push_constant) uniform Push {
     uint num_verts;
     uint num_joints;
-    uint first_frame;   // of this chunk in the batch
-    uint chunk_frames;
+    uint num_frames;
     uint feat_stride;
     uint frames_per_invocation;
 } pc;
@@ -58,7 +57,7 @@ void main() {
     uint v = gl_GlobalInvocationID.x;
     if (v >= pc.num_verts) return;
     uint c_begin = gl_WorkGroupID.y * pc.frames_per_invocation;
-    uint c_end = min(pc.chunk_frames, c_begin + pc.frames_per_invocation);
+    uint c_end = min(pc.num_frames, c_begin + pc.frames_per_invocation);
     float w[K];
     uint row[K];
     for (uint q = 0u; q < K; ++q) {
@@ -68,7 +67,7 @@ void main() {
     vec3 rest = texelFetch(v_shaped, int(v)).xyz;
     if (P == 0u) {
         for (uint c = c_begin; c < c_end; ++c) {
-            uint f = pc.first_frame + c;
+            uint f = c;
             v_out[f * pc.num_verts + v] = skin(f, rest, w, row);
         }
         return;
@@ -85,14 +84,14 @@ void main() {
             vec3 d2 = texelFetch(posedirs, int(v * P + p + 2u)).xyz;
             vec3 d3 = texelFetch(posedirs, int(v * P + p + 3u)).xyz;
             [[unroll]] for (uint i = 0u; i < TILE; ++i) {
-                uint f = pc.first_frame + min(c0 + i, c_end - 1u);
+                uint f = min(c0 + i, c_end - 1u);
                 vec4 e = texelFetch(feat, int((f * pc.feat_stride + p) >> 2u));
                 posed[i] += e.x * d0 + e.y * d1 + e.z * d2 + e.w * d3;
             }
         }
         [[unroll]] for (uint i = 0u; i < TILE; ++i) {
             if (c0 + i < c_end) {
-                uint f = pc.first_frame + c0 + i;
+                uint f = c0 + i;
                 v_out[f * pc.num_verts + v] = skin(f, posed[i], w, row);
             }
         }

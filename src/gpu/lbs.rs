@@ -39,7 +39,7 @@ pub mod decls {
     pub const SKIN: PassDecl = PassDecl {
         shader: "lbs_skin.comp",
         bindings: &[tex(0), tex(1), tex(2), tex(3), tex(4), tex(5), rw(6)],
-        push_constant_size: 24,
+        push_constant_size: 20,
         local_size_x: 64,
     };
     /// glsl/lbs_normals.comp
@@ -81,8 +81,7 @@ struct FkPush {
 struct SkinPush {
     num_verts: u32,
     num_joints: u32,
-    first_frame: u32,
-    chunk_frames: u32,
+    num_frames: u32,
     feat_stride: u32,
     frames_per_invocation: u32,
 }
@@ -421,8 +420,7 @@ impl Skinner {
                     let sp = SkinPush {
                         num_verts: v,
                         num_joints: j,
-                        first_frame: 0,
-                        chunk_frames: n,
+                        num_frames: n,
                         feat_stride: self.feat_stride as u32,
                         frames_per_invocation: fpi,
                     };
