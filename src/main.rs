@@ -504,9 +504,10 @@ enum BenchCmd {
         /// Skip pose correctives (smplx cannot, so its baseline is then skipped).
         #[arg(long)]
         no_correctives: bool,
-        /// Frames each skinning invocation processes.
-        #[arg(long, default_value_t = 16)]
-        frames_per_invocation: u32,
+        /// Frames each skinning invocation processes [default: 16; 256 with
+        /// pose correctives on a CPU device]
+        #[arg(long)]
+        frames_per_invocation: Option<u32>,
     },
     /// Batched OpenSim forward kinematics: GPU vs the f64 CPU path.
     Fk {

@@ -85,8 +85,17 @@ fn gpu_skinning_matches_f64_reference() {
         return;
     };
     let ctx = common::gpu();
-    let skinner = odah::gpu::lbs::Skinner::new(&ctx, &model, Default::default()).unwrap();
-    assert_eq!(skinner.k, model.max_influences());
+    // The default work per invocation (256 frames with correctives on lavapipe)
+    // and 20, which is what a GPU's 16 would exercise plus a tile cut short
+    // inside every invocation (the shader's tiles are 16 frames).
+    let skinners = [None, Some(20)].map(|fpi| {
+        let opts = odah::gpu::lbs::SkinOptions {
+            frames_per_invocation: fpi,
+            ..Default::default()
+        };
+        odah::gpu::lbs::Skinner::new(&ctx, &model, opts).unwrap()
+    });
+    assert_eq!(skinners[0].k, model.max_influences());
     let mut worst_v: f64 = 0.0;
     let mut worst_j: f64 = 0.0;
     let mut worst_n: f64 = 0.0;
@@ -96,6 +105,7 @@ fn gpu_skinning_matches_f64_reference() {
         .enumerate()
     {
         let params = random_params(&model, frames, 100 + s as u64, extreme);
+        let skinner = &skinners[s % 2];
         let subject = skinner.subject(&ctx, &params.betas).unwrap();
         let posed = skinner.pose(&ctx, &subject, &params, false).unwrap();
         let gv = posed.read_verts(&ctx, model.num_verts).unwrap();

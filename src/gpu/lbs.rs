@@ -108,7 +108,21 @@ pub struct SkinOptions {
     /// Compute vertex normals (rendering needs them; fitting does not).
     pub normals: bool,
     /// Frames each skinning invocation processes (work per invocation).
-    pub frames_per_invocation: u32,
+    /// `None`: [`auto_frames_per_invocation`].
+    pub frames_per_invocation: Option<u32>,
+}
+
+/// The default work per skinning invocation: 16 frames, or 256 with pose
+/// correctives on a CPU device (lavapipe). There an invocation's vertices keep
+/// their posedirs rows in cache across all its frames, which measured faster
+/// (`odah bench lbs` on the SMPL fixture, 256 frames: skin pass 140–199 ms
+/// against 207–226 ms at 16); a GPU needs the parallelism of short runs.
+pub fn auto_frames_per_invocation(ctx: &Context, correctives: bool) -> u32 {
+    if correctives && ctx.properties.device_type == vk::PhysicalDeviceType::CPU {
+        256
+    } else {
+        16
+    }
 }
 
 impl Default for SkinOptions {
@@ -117,7 +131,7 @@ impl Default for SkinOptions {
             k: None,
             correctives: true,
             normals: true,
-            frames_per_invocation: 16,
+            frames_per_invocation: None,
         }
     }
 }
@@ -395,7 +409,11 @@ impl Skinner {
                 prepared.push(self.prepare(ctx, subject, params, &mut sets)?);
             }
             let mut timer = Timer::new(ctx, 8)?;
-            let fpi = self.opts.frames_per_invocation.max(1);
+            let fpi = self
+                .opts
+                .frames_per_invocation
+                .unwrap_or_else(|| auto_frames_per_invocation(ctx, self.num_feat > 0))
+                .max(1);
             let (v, j) = (self.num_verts as u32, self.num_joints as u32);
             ctx.submit_and_wait(|cb| {
                 if profile {
