@@ -37,19 +37,18 @@ void main() {
     uint f0 = gl_GlobalInvocationID.y * NF;
     if (v >= pc.num_verts || f0 >= pc.num_frames) return;
     uint nf = min(NF, pc.num_frames - f0);
+    uint base[NF];
     vec3 p[NF], n[NF];
     for (uint k = 0u; k < NF; ++k) {
         // Frames past the batch repeat its last frame and are not stored.
-        p[k] = vert(min(f0 + k, pc.num_frames - 1u) * pc.num_verts, v);
+        base[k] = min(f0 + k, pc.num_frames - 1u) * pc.num_verts;
+        p[k] = vert(base[k], v);
         n[k] = vec3(0.0);
     }
     uint end = texelFetch(ring_offsets, int(v + 1u)).x;
     for (uint a = texelFetch(ring_offsets, int(v)).x; a < end; ++a) {
         uvec2 e = texelFetch(ring, int(a)).xy;
-        for (uint k = 0u; k < NF; ++k) {
-            uint base = min(f0 + k, pc.num_frames - 1u) * pc.num_verts;
-            n[k] += cross(vert(base, e.x) - p[k], vert(base, e.y) - p[k]);
-        }
+        for (uint k = 0u; k < NF; ++k) n[k] += cross(vert(base[k], e.x) - p[k], vert(base[k], e.y) - p[k]);
     }
     for (uint k = 0u; k < NF; ++k) {
         if (k < nf) {

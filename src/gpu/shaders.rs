@@ -75,14 +75,6 @@ pub const fn rw(binding: u32) -> BindingDecl {
         kind: BindingKind::Storage,
     }
 }
-/// A uniform buffer at binding N.
-pub const fn ubo(binding: u32) -> BindingDecl {
-    BindingDecl {
-        binding,
-        writable: false,
-        kind: BindingKind::Uniform,
-    }
-}
 /// A written storage texel buffer at binding N.
 pub const fn img(binding: u32) -> BindingDecl {
     BindingDecl {

@@ -749,11 +749,11 @@ pub fn solve_trial(
 /// (observed on synthetic raw trials: 38–70 mm total RMSE instead of 9–10).
 /// On a trial whose first frame sees every marker this is frame 0.
 pub fn anchor_frame(tasks: &IkTasks, trc: &Trc, cols: &[usize], frames: &[usize]) -> usize {
-    let to_m = trc.to_metres().unwrap_or(1.0);
     let mut best = (0usize, 0usize);
     for (i, &f) in frames.iter().enumerate() {
+        // Presence only: the units do not matter.
         let seen = tasks
-            .targets(trc, cols, f, to_m)
+            .targets(trc, cols, f, 1.0)
             .iter()
             .zip(&tasks.markers)
             .filter(|(p, t)| t.weight > 0.0 && p.iter().all(|v| v.is_finite()))
