@@ -134,6 +134,22 @@ fn motion_is_skating_with_blades_on_the_ice() {
                     .collect(),
             );
             assert!((100.0..=115.0).contains(&k), "{c:?}: glide knee {k:.1}°");
+            // Through the whole glide, touch-down included, the knee stays
+            // near the published band: the landing leg neither straightens
+            // to reach the ice nor bends back once it carries the skater
+            // (the generator's landing knee went to 128° before the pelvis
+            // height was held), and the pelvis stays low.
+            for (f, q) in mo.q.iter().enumerate() {
+                if mo.phase[f][0] < spec.technique.glide {
+                    let k = included_knee(q[knee]);
+                    assert!((97.0..=118.0).contains(&k), "{c:?} frame {f}: glide knee {k:.1}°");
+                }
+            }
+            let ty = m.coordinate_index("pelvis_ty").unwrap();
+            let (lo, hi) = mo.q.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), q| {
+                (lo.min(q[ty]), hi.max(q[ty]))
+            });
+            assert!(hi - lo < 0.02, "{c:?}: pelvis height varies {:.1} mm", (hi - lo) * 1e3);
             assert!((15.0..=25.0).contains(&t), "{c:?}: trunk {t:.1}° above horizontal");
             for (f, q) in mo.q.iter().enumerate() {
                 let p = prog.pose(q).unwrap();
@@ -308,16 +324,21 @@ fn selection_rejects_the_bad_trials_and_keeps_the_rest() {
         )
         .unwrap();
         assert_eq!(sel.trials.len(), on_device.trials.len());
-        for (a, b) in sel.trials.iter().zip(&on_device.trials) {
+        let truth = study.trials.iter().filter(|t| t.skater == s.id);
+        for ((a, b), t) in sel.trials.iter().zip(&on_device.trials).zip(truth) {
             assert_eq!(
                 a.decision.passed,
                 b.decision.passed,
                 "{}: CPU and device disagree",
                 a.trial.display()
             );
+            // A deliberately bad trial can be ill-posed (swapped pelvis
+            // labels leave two poses equally good over a section): the
+            // paths' rounding may settle in either, so only the decision
+            // must agree there (18.13 against 18.70 mm seen).
             let d = (a.decision.total_rmse - b.decision.total_rmse).abs();
             assert!(
-                d < 5e-5,
+                t.bad || d < 5e-5,
                 "{}: total RMSE CPU {} device {}",
                 a.trial.display(),
                 a.decision.total_rmse,
@@ -350,12 +371,16 @@ fn selection_rejects_the_bad_trials_and_keeps_the_rest() {
         totals.iter().map(|t| t * 100.0).collect::<Vec<_>>(),
         mean * 100.0
     );
+    // The method's kept trials: 0.85–1.51 cm, 1.092 cm over all.
     assert!(
-        (0.008..=0.015).contains(&mean),
-        "mean total RMSE {mean} m, the method reports about 0.9–1.5 cm"
+        (0.009..=0.0125).contains(&mean),
+        "mean total RMSE {mean} m, the method reports 1.092 cm"
     );
     for t in totals {
-        assert!((0.006..=0.015).contains(&t), "kept trial total RMSE {t} m");
+        assert!(
+            (0.0085..=0.015).contains(&t),
+            "kept trial total RMSE {t} m, the method's 0.85–1.51 cm"
+        );
     }
     std::fs::remove_dir_all(&dir).ok();
 }

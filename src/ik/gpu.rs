@@ -13,7 +13,7 @@
 //! solution's velocity (the difference of the last two solutions, `k` frames
 //! on for the chunk's `k`-th frame), and projected into the bounds. A frame
 //! that lands off its predecessors' course is solved again from that course
-//! ([`JUMP_RAD`]). Without a given start, the first frame of a trial is
+//! (`JUMP_RAD`). Without a given start, the first frame of a trial is
 //! solved cold on the CPU, from [`super::solve_cold`]'s several starts.
 //!
 //! The device works in f32, whose spacing at a rink's 100 m is 8 µm, coarser

@@ -583,7 +583,7 @@ impl NormalSource for Barrier<'_, '_> {
 /// at the default), then all; an unbounded solve projected into the
 /// bounds, then the bounded one; the joints released level by level
 /// outward from the root, then all; and a barrier path from the default
-/// pose ([`Barrier`]), the way an interior-point solver approaches the
+/// pose (`Barrier`), the way an interior-point solver approaches the
 /// bounds. The last one finds the minimum that OpenSim's MarkerPlacer
 /// converges to at accuracy 1e-11 on the Rajagopal step-2 static trial
 /// (objective 0.107543 m², where the other starts stop at 0.117760 with an

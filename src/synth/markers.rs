@@ -1,8 +1,11 @@
 //! Virtual markers from a motion, with the errors real marker data has.
 //!
 //! * Soft-tissue artefact: each marker moves against its bone by a
-//!   per-trial constant offset plus a part that follows the nearest joint's
-//!   angle, both along directions drawn per trial. Magnitudes grow from the
+//!   constant offset plus a part that follows the nearest joint's angle,
+//!   along directions drawn per skater (the markers go on once per session)
+//!   and varied a little per trial ([`SoftTissue`]); skaters differ in how
+//!   much their markers move, and no marker of a good trial moves by more
+//!   than most of its selection limit (`STA_CAP`). Magnitudes grow from the
 //!   skate boot (a few mm) to the thigh and pelvis (2–3 cm), the order the
 //!   literature reports (Leardini et al. 2005, Gait Posture 21:212–225:
 //!   greatest at the thigh; Peters et al. 2010, Gait Posture 31:1–8) and that
@@ -17,6 +20,7 @@
 
 use super::model::{MARKERS, STATIC_ONLY};
 use super::rng::Rng;
+use crate::metrics::SelectionCriteria;
 use crate::skeleton::model::Model;
 use crate::skeleton::KinematicProgram;
 use crate::Result;
@@ -26,7 +30,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ArtefactConfig {
-    /// Multiplies every soft-tissue amplitude (0 = none).
+    /// Multiplies every soft-tissue amplitude (0 = none); see [`SoftTissue`].
     pub soft_tissue: f64,
     /// Noise standard deviation per coordinate (m).
     pub noise: f64,
@@ -127,22 +131,90 @@ fn marker_index(name: &str) -> usize {
 }
 
 /// Peak soft-tissue amplitude (m) and the coordinate whose angle drives it.
-fn sta(name: &str) -> (f64, &'static str) {
+fn sta_table(name: &str) -> (f64, &'static str) {
     let side = |r: &'static str, l: &'static str| if name.starts_with('R') { r } else { l };
     let core = name.trim_start_matches(['R', 'L']).trim_start_matches('_');
     match core {
-        "TROC" => (0.026, side("hip_flexion_r", "hip_flexion_l")),
-        "FLE" | "FME" => (0.026, side("knee_angle_r", "knee_angle_l")),
-        "ICT" | "IAS" => (0.026, side("hip_flexion_r", "hip_flexion_l")),
-        "TTC" => (0.030, side("knee_angle_r", "knee_angle_l")),
-        "FAL" | "TAM" => (0.024, side("ankle_angle_r", "ankle_angle_l")),
-        "FM2" | "FM5" => (0.018, side("ankle_angle_r", "ankle_angle_l")),
-        "SAE" => (0.028, side("arm_flex_r", "arm_flex_l")),
+        "TROC" => (0.028, side("hip_flexion_r", "hip_flexion_l")),
+        "FLE" | "FME" => (0.020, side("knee_angle_r", "knee_angle_l")),
+        "ICT" | "IAS" => (0.025, side("hip_flexion_r", "hip_flexion_l")),
+        "TTC" => (0.026, side("knee_angle_r", "knee_angle_l")),
+        "FAL" | "TAM" => (0.038, side("ankle_angle_r", "ankle_angle_l")),
+        "FM2" | "FM5" => (0.021, side("ankle_angle_r", "ankle_angle_l")),
+        "SAE" => (0.024, side("arm_flex_r", "arm_flex_l")),
         "LEL" | "MEL" => (0.030, side("elbow_flex_r", "elbow_flex_l")),
         "FAradius" | "FAulna" => (0.025, side("pro_sup_r", "pro_sup_l")),
-        "C7" | "CLAV" => (0.022, "lumbar_extension"),
+        "C7" | "CLAV" => (0.034, "lumbar_extension"),
         _ => (0.01, "lumbar_extension"),
     }
+}
+
+fn sta_driver(name: &str) -> &'static str {
+    sta_table(name).1
+}
+
+/// A skater's soft tissue: per marker of [`MARKERS`], the amplitudes (m) of
+/// its constant and angle-driven parts and their directions. The markers go
+/// on once per session, so the directions are the skater's own; each trial
+/// moves them a little ([`SoftTissue::for_trial`]). Drawn per trial, the
+/// directions made one trial's thigh marker RMSE twice another's and spread
+/// the kept trials far wider than the method's (its Table 2).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SoftTissue {
+    parts: Vec<(f64, f64, [f64; 3], [f64; 3])>,
+}
+
+impl SoftTissue {
+    /// Draws a skater's soft tissue with every amplitude times `scale`.
+    pub fn draw(scale: f64, rng: &mut Rng) -> SoftTissue {
+        let parts = MARKERS
+            .iter()
+            .map(|name| {
+                let a = sta_table(name).0 * scale;
+                let (c, v) = (a * rng.uniform(0.4, 0.7), a * rng.uniform(0.75, 0.95));
+                (c, v, rng.direction(), rng.direction())
+            })
+            .collect();
+        SoftTissue { parts }
+    }
+
+    /// One trial's: amplitudes within ±10 % and directions within about 15°
+    /// of the skater's.
+    pub fn for_trial(&self, rng: &mut Rng) -> SoftTissue {
+        let mut turn = |d: [f64; 3]| {
+            let e = rng.direction();
+            let v = [d[0] + 0.25 * e[0], d[1] + 0.25 * e[1], d[2] + 0.25 * e[2]];
+            let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            v.map(|x| x / n)
+        };
+        let parts = self
+            .parts
+            .iter()
+            .map(|&(c, v, d_c, d_v)| (c, v, turn(d_c), turn(d_v)))
+            .collect::<Vec<_>>();
+        let parts = parts
+            .into_iter()
+            .map(|(c, v, d_c, d_v)| (c * rng.uniform(0.9, 1.1), v * rng.uniform(0.9, 1.1), d_c, d_v))
+            .collect();
+        SoftTissue { parts }
+    }
+}
+
+/// The largest soft-tissue displacement a marker may have in a good trial,
+/// as its eq. 1 measure over the trial, relative to the method's limit for
+/// it (2 cm where the method sets none). IK absorbs part of it; at 0.8 no
+/// good trial of the default study or the tests' studies broke a limit,
+/// while without a cap one skater in eight had a thigh marker at 4 cm.
+const STA_CAP: f64 = 0.7;
+
+/// The method's eq. 1 of a displacement series: the mean over the axes of
+/// each axis's RMS.
+fn eq1_measure(d: &[[f64; 3]]) -> f64 {
+    let n = d.len().max(1) as f64;
+    (0..3)
+        .map(|i| (d.iter().map(|o| o[i] * o[i]).sum::<f64>() / n).sqrt())
+        .sum::<f64>()
+        / 3.0
 }
 
 /// Marker positions (m, ground) for every frame of `q`, in [`MARKERS`] order.
@@ -168,15 +240,17 @@ pub fn exact_markers(model: &Model, q: &[Vec<f64>]) -> Result<Vec<Vec<[f64; 3]>>
 }
 
 /// Adds the artefacts of `cfg` (and `defect`) to exact markers
-/// `exact[frame][marker]`; `q` drives the soft tissue, `q_static` is the
-/// pose its angle-driven part is zero in. Missing samples become NaN.
-/// `static_trial` keeps the static-only markers and skips gaps and defects.
+/// `exact[frame][marker]`: `sta`'s soft tissue, driven by `q` and zero in
+/// the pose `q_static`, then noise, gaps, spikes and ragged ends. Missing
+/// samples become NaN. `static_trial` keeps the static-only markers and
+/// skips gaps and defects.
 #[allow(clippy::too_many_arguments)]
 pub fn add_artefacts(
     model: &Model,
     exact: &[Vec<[f64; 3]>],
     q: &[Vec<f64>],
     q_static: &[f64],
+    sta: Option<&SoftTissue>,
     cfg: &ArtefactConfig,
     defect: Option<Defect>,
     static_trial: bool,
@@ -194,26 +268,34 @@ pub fn add_artefacts(
         defect,
         defect_detail: None,
     };
-    // Soft tissue: constant + angle-driven parts along per-trial directions.
+    // Soft tissue: constant + angle-driven parts along the trial's directions.
+    let limits = SelectionCriteria::default();
     for (m, name) in MARKERS.iter().enumerate() {
-        let (amp, driver) = sta(name);
-        // The static trial is the reference the markers were placed in:
-        // soft tissue moves them only once the skater moves.
-        let a = if static_trial { 0.0 } else { amp * cfg.soft_tissue };
-        let c = a * rng.uniform(0.3, 0.8);
-        let v = a * rng.uniform(0.7, 1.0);
-        let (d_c, d_v) = (rng.direction(), rng.direction());
-        rec.soft_tissue.push((name.to_string(), c, v));
-        if a == 0.0 {
+        let (c, v, d_c, d_v) = sta.map_or((0.0, 0.0, [0.0; 3], [0.0; 3]), |s| s.parts[m]);
+        if c == 0.0 && v == 0.0 {
+            rec.soft_tissue.push((name.to_string(), c, v));
             continue;
         }
-        let k = model.coordinate_index(driver);
-        for f in 0..frames {
-            // One radian of the driving angle away from the static pose moves
-            // the marker by its full angle-driven amplitude.
-            let s = k.map_or(0.0, |k| (q[f][k] - q_static[k]).clamp(-1.5, 1.5));
+        let k = model.coordinate_index(sta_driver(name));
+        let offsets: Vec<[f64; 3]> = q
+            .iter()
+            .map(|q| {
+                // One radian of the driving angle away from the static pose
+                // moves the marker by its full angle-driven amplitude.
+                let s = k.map_or(0.0, |k| (q[k] - q_static[k]).clamp(-1.5, 1.5));
+                [0, 1, 2].map(|i| c * d_c[i] + v * s * d_v[i])
+            })
+            .collect();
+        // The kept trials of a study are those whose markers stayed within
+        // the limits: a skater whose draw would move a marker by more (its
+        // own eq. 1 measure) gets that marker's soft tissue scaled down.
+        let cap = STA_CAP * limits.limit_for(name).unwrap_or(0.02);
+        let measure = eq1_measure(&offsets);
+        let scale = if measure > cap { cap / measure } else { 1.0 };
+        rec.soft_tissue.push((name.to_string(), c * scale, v * scale));
+        for (f, o) in offsets.iter().enumerate() {
             for i in 0..3 {
-                out[f][m][i] += c * d_c[i] + v * s * d_v[i];
+                out[f][m][i] += scale * o[i];
             }
         }
     }

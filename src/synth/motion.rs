@@ -17,7 +17,8 @@
 //! the project's LM solver, [`crate::solve`]): every blade in contact has
 //! both ends of its edge at y = 0 — so it neither floats nor sinks and lies
 //! flat along its length — by moving the pelvis height, the ankles and
-//! per-leg hip-abduction and knee corrections. A recovering blade is set
+//! per-leg hip-abduction and knee corrections, with the pelvis held near
+//! its mid-glide height (`TY_PULL`). A recovering blade is set
 //! down over the last quarter of its recovery and lifted just after toe-off
 //! by contact weights ramped on a log scale, so both are continuous.
 //! Sideways slip of the blade is not modelled.
@@ -201,10 +202,43 @@ pub struct Motion {
     pub phase: Vec<[f64; 2]>,
 }
 
+/// Pull (per m) of the pelvis height towards its mid-glide value, against
+/// 1 per rad on a prescribed knee angle and 0.1 on a freed one: the pelvis
+/// stays within a few millimetres of it (skaters keep low through the
+/// stroke), so the pushing hip abducts and the landing knee bends instead of
+/// the pelvis rising into the double support. At 1 it rose 4 cm there and
+/// the landing knee straightened by 15° and bent again once loaded; at 3,
+/// 2 cm.
+const TY_PULL: f64 = 10.0;
+
+/// One frame before its contact solve (see [`generate`]).
+struct FrameSpec {
+    /// Prescribed coordinates.
+    q: Vec<f64>,
+    /// The legs' phases (right, left).
+    psis: [f64; 2],
+    /// Per leg: 0 glide, 1 push-off, 2 recovery.
+    mode: [u8; 2],
+    w_contact: [f64; 2],
+    clearance: [Option<f64>; 2],
+    w_clear: [f64; 2],
+    w_pitch: [f64; 2],
+    pitch_target: [f64; 2],
+    w_add: [f64; 2],
+    w_knee: [f64; 2],
+    w_ankle: [f64; 2],
+}
+
 /// Periodic smooth curve through `(ψ, value)` keys (ψ increasing in [0, 1),
 /// the last key wrapping to the first): cubic Hermite with Catmull-Rom
 /// tangents, C¹ everywhere including the wrap.
 fn periodic(keys: &[(f64, f64)], psi: f64) -> f64 {
+    periodic_flat(keys, &[], psi)
+}
+
+/// [`periodic`] with a zero tangent at the keys listed in `flat` (turning
+/// points, and the ends of a segment that must start and stop smoothly).
+fn periodic_flat(keys: &[(f64, f64)], flat: &[usize], psi: f64) -> f64 {
     let n = keys.len();
     let psi = psi.rem_euclid(1.0);
     let at = |i: isize| -> (f64, f64) {
@@ -225,8 +259,9 @@ fn periodic(keys: &[(f64, f64)], psi: f64) -> f64 {
     let (x1, y1) = at(i + 1);
     let (xm, ym) = at(i - 1);
     let (xp, yp) = at(i + 2);
-    let m0 = (y1 - ym) / (x1 - xm);
-    let m1 = (yp - y0) / (xp - x0);
+    let is_flat = |i: isize| flat.contains(&(i.rem_euclid(n as isize) as usize));
+    let m0 = if is_flat(i) { 0.0 } else { (y1 - ym) / (x1 - xm) };
+    let m1 = if is_flat(i + 1) { 0.0 } else { (yp - y0) / (xp - x0) };
     let h = x1 - x0;
     let t = (psi - x0) / h;
     let (t2, t3) = (t * t, t * t * t);
@@ -428,22 +463,32 @@ pub fn generate(model: &Model, skate: &SkateGeometry, spec: &TrialSpec) -> Resul
     // Shank leans forward about a third of the knee flexion when the blade
     // is flat, so the thigh takes the rest.
     let hip_glide = 0.65 * kg + tilt;
+    // The push-off extends the knee slowly at first and fastest late (de
+    // Boer et al. 1986: better skaters extend faster and in less time;
+    // Houdijk et al. 2000: the gain comes in the last 50 ms), starting and
+    // ending at rest; the touch-down, the glide's deepest flexion and the
+    // recovery's are turning points too.
     let knee_keys = [
         (0.0, kg),
         (0.5 * g, kg + 4.0),
         (g, kg + 3.0),
+        (g + 0.55 * (p - g), kg + 3.0 + 0.3 * (kp - kg - 3.0)),
         (p, kp),
         (rec(0.12), 55.0),
         (rec(0.35), 105.0),
         (rec(0.75), kg + 15.0),
     ];
+    let knee_flat = [0, 1, 2, 4, 6];
     let hip_keys = [
         (0.0, hip_glide),
         (g, hip_glide - 3.0),
         (p, hip_glide - 35.0),
-        (rec(0.3), hip_glide - 10.0),
-        (rec(0.7), hip_glide + 8.0),
+        (rec(0.55), hip_glide + 8.0),
     ];
+    // Turning points: the glide's end, toe-off and the recovery's deepest
+    // flexion (with Catmull-Rom tangents there the glide overshot upwards
+    // after the touch-down and looked like a corner).
+    let hip_flat = [1, 2, 3];
     let a = t.push_abduction;
     let add_keys = [
         (0.0, 2.0),
@@ -479,10 +524,11 @@ pub fn generate(model: &Model, skate: &SkateGeometry, spec: &TrialSpec) -> Resul
     // One stroke cycle of spin-up before t = 0, so the first written frame
     // is already on the smooth trajectory the warm-started solves follow.
     let warm = (period * spec.rate).ceil() as i64;
-    for fi in -warm..frames as i64 {
-        let time = fi as f64 / spec.rate;
-        let f = fi.max(0) as usize;
-        let spin_up = fi < 0;
+    let ty0 = q_default[ix.pelvis[4]];
+    // The frame at `time`: the prescribed coordinates (before the contact
+    // solve), the legs' phases and modes, and the solve's weights, all
+    // functions of the phases only.
+    let frame_at = |time: f64| -> FrameSpec {
         let psi_r = (spec.phase + time / period).rem_euclid(1.0);
         let psis = [psi_r, (psi_r + 0.5).rem_euclid(1.0)];
         let mut q = q_default.clone();
@@ -506,8 +552,8 @@ pub fn generate(model: &Model, skate: &SkateGeometry, spec: &TrialSpec) -> Resul
             } else {
                 2
             };
-            q[ix.knee[s]] = periodic(&knee_keys, psi) * DEG;
-            q[ix.hip[s][0]] = periodic(&hip_keys, psi) * DEG;
+            q[ix.knee[s]] = periodic_flat(&knee_keys, &knee_flat, psi) * DEG;
+            q[ix.hip[s][0]] = periodic_flat(&hip_keys, &hip_flat, psi) * DEG;
             q[ix.hip[s][1]] = periodic(&add_keys, psi) * DEG;
             q[ix.hip[s][2]] = periodic(&rot_keys, psi) * DEG;
             // Arms: swinging ones sweep forward-and-in then back-and-out,
@@ -533,7 +579,6 @@ pub fn generate(model: &Model, skate: &SkateGeometry, spec: &TrialSpec) -> Resul
                 q[ix.arm[s][k]] = arm[k];
             }
         }
-        let first = fi == -warm;
         // Per leg: contact weight (a log-scale ramp, so the solution moves
         // smoothly as a blade lands or lifts), clearance for a swinging
         // blade, and the pull of each correction towards zero.
@@ -558,10 +603,15 @@ pub fn generate(model: &Model, skate: &SkateGeometry, spec: &TrialSpec) -> Resul
                 0 => {
                     w_contact[s] = 1.0;
                     w_knee[s] = 0.01 + 0.99 * smoothstep(psi / (0.3 * g));
+                    // From the late recovery's hold on the hip down to the
+                    // glide's, smoothly.
+                    w_add[s] = 1.0 + 99.0 * (1.0 - smoothstep(psi / (0.3 * g)));
                 }
                 1 => {
                     w_contact[s] = 1.0;
-                    w_add[s] = 1.0 - 0.99 * smoothstep((psi - g) / (0.3 * (p - g)));
+                    // The hip is freed over the whole push-off, so the abduction
+                    // the extending knee needs grows as smoothly as the knee.
+                    w_add[s] = 1.0 - 0.99 * smoothstep((psi - g) / (p - g));
                 }
                 _ => {
                     let u = (psi - p) / (1.0 - p);
@@ -573,7 +623,8 @@ pub fn generate(model: &Model, skate: &SkateGeometry, spec: &TrialSpec) -> Resul
                     w_add[s] = 0.01 + 0.99 * smoothstep(u / 0.4) + 99.0 * smoothstep((u - 0.5) / 0.25);
                     w_knee[s] = 1.0 - 0.99 * smoothstep((u - 0.6) / 0.25);
                     clearance[s] = Some(0.02 * (PI * u).sin() * (1.0 - land));
-                    w_clear[s] = 1.0 - land;
+                    // Engaged from zero: the softplus is not zero at contact.
+                    w_clear[s] = smoothstep(u / 0.1) * (1.0 - land);
                     // Toes a little down once the blade is clear (de Boer &
                     // Nilsen: all skaters plantar-flex at the end of the
                     // stroke), level again for the touch-down.
@@ -584,9 +635,25 @@ pub fn generate(model: &Model, skate: &SkateGeometry, spec: &TrialSpec) -> Resul
                 }
             }
         }
-        let ty0 = q_default[ix.pelvis[4]];
+        FrameSpec {
+            q,
+            psis,
+            mode,
+            w_contact,
+            clearance,
+            w_clear,
+            w_pitch,
+            pitch_target,
+            w_add,
+            w_knee,
+            w_ankle,
+        }
+    };
+    // Solves frame `fr`'s contact problem from `start`, pulling the pelvis
+    // towards height `ty_pull.0` with weight `ty_pull.1` (per m).
+    let solve_frame = |fr: &FrameSpec, start: Vec<f64>, ty_pull: (f64, f64), cold: bool| -> Result<Vec<f64>> {
         let residual = |v: &[f64]| -> Result<Vec<f64>> {
-            let mut qq = q.clone();
+            let mut qq = fr.q.clone();
             qq[ix.pelvis[4]] = v[0];
             for s in 0..2 {
                 qq[ix.ankle[s]] = v[1 + s];
@@ -596,7 +663,7 @@ pub fn generate(model: &Model, skate: &SkateGeometry, spec: &TrialSpec) -> Resul
             let pose = prog.pose(&qq)?;
             let mut r = Vec::with_capacity(18);
             for s in 0..2 {
-                let wc = 1e4 * w_contact[s].sqrt();
+                let wc = 1e4 * fr.w_contact[s].sqrt();
                 let mut ys = [0.0; 2];
                 for (i, e) in ends.iter().enumerate() {
                     ys[i] = pose.bodies[ix.skate[s]].apply(*e)[1];
@@ -604,35 +671,52 @@ pub fn generate(model: &Model, skate: &SkateGeometry, spec: &TrialSpec) -> Resul
                     // A swinging blade keeps above its clearance (one-sided).
 
                     // Smooth (softplus) so the solution cannot jump where it engages.
-                    r.push(clearance[s].map_or(0.0, |c| {
+                    r.push(fr.clearance[s].map_or(0.0, |c| {
                         let (d, eps) = (ys[i] - c, 0.003);
-                        -1e3 * w_clear[s] * eps * (1.0 + (-d / eps).exp()).ln()
+                        -1e3 * fr.w_clear[s] * eps * (1.0 + (-d / eps).exp()).ln()
                     }));
                 }
                 let pitch = ((ys[1] - ys[0]) / skate.blade_length).clamp(-1.0, 1.0).asin();
-                r.push(w_pitch[s].sqrt() * (pitch - pitch_target[s]));
-                r.push(w_add[s].sqrt() * v[3 + s]);
-                r.push(w_knee[s].sqrt() * v[5 + s]);
-                r.push(w_ankle[s].sqrt() * (v[1 + s] - 0.3));
+                r.push(fr.w_pitch[s].sqrt() * (pitch - fr.pitch_target[s]));
+                r.push(fr.w_add[s].sqrt() * v[3 + s]);
+                r.push(fr.w_knee[s].sqrt() * v[5 + s]);
+                r.push(fr.w_ankle[s].sqrt() * (v[1 + s] - 0.3));
             }
-            r.push(1e-3 * (v[0] - ty0));
+            r.push(ty_pull.1 * (v[0] - ty_pull.0));
             Ok(r)
         };
-        let start = if first {
-            let mut s = x.clone();
-            s[1] = 0.3;
-            s[2] = 0.3;
-            s
-        } else {
-            x.clone()
-        };
         let mut sol = least_squares(start, residual)?;
-        if first {
+        if cold {
             // A cold start may stall short of contact; restart from there.
             for _ in 0..4 {
                 sol = least_squares(sol, residual)?;
             }
         }
+        Ok(sol)
+    };
+    let cold_start = |x: &[f64]| {
+        let mut s = x.to_vec();
+        s[1] = 0.3;
+        s[2] = 0.3;
+        s
+    };
+    // The pelvis height of single support in mid-glide. Around the double
+    // support the legs alone leave the height nearly free (the pushing hip
+    // may abduct, the landing knee may bend): held near this height, the
+    // pushing leg abducts and the landing knee bends as much as the blade
+    // needs, instead of the pelvis rising and the landing leg straightening
+    // and bending again once it carries the skater.
+    let mid_glide = frame_at((0.5 * g - spec.phase).rem_euclid(1.0) * period);
+    let ty_glide = solve_frame(&mid_glide, cold_start(&x), (ty0, 1e-3), true)?[0];
+    for fi in -warm..frames as i64 {
+        let time = fi as f64 / spec.rate;
+        let f = fi.max(0) as usize;
+        let spin_up = fi < 0;
+        let first = fi == -warm;
+        let fr = frame_at(time);
+        let start = if first { cold_start(&x) } else { x.clone() };
+        let sol = solve_frame(&fr, start, (ty_glide, TY_PULL), first)?;
+        let (mut q, psis, mode) = (fr.q, fr.psis, fr.mode);
         // A blade in contact must end on the ice.
         q[ix.pelvis[4]] = sol[0];
         for s in 0..2 {

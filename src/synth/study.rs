@@ -20,7 +20,7 @@
 //! marker pairs on that group — so stage 1 can recover the truth.
 
 use super::anthro::{de_leva, reference_stature, Segment, Sex};
-use super::markers::{add_artefacts, exact_markers, ArtefactConfig, ArtefactRecord, Defect};
+use super::markers::{add_artefacts, exact_markers, ArtefactConfig, ArtefactRecord, Defect, SoftTissue};
 use super::model::{skater_model, stand_on_blades, Anthropometry, SkateGeometry, MARKERS, STATIC_ONLY};
 use super::motion::{generate, ArmCondition, SpeedClass, Technique, TrialSpec};
 use super::rng::Rng;
@@ -80,6 +80,9 @@ pub struct SkaterRecord {
     pub anthropometry: Anthropometry,
     /// (segment group, factor) the truth model applies to the generic one.
     pub segment_factors: Vec<(String, f64)>,
+    /// How far this skater's markers move on their soft tissue, as a
+    /// multiple of the study's `artefacts.soft_tissue`.
+    pub soft_tissue: f64,
     /// Files, relative to the study folder.
     pub static_trc: PathBuf,
     /// ScaleTool setup.
@@ -232,6 +235,11 @@ pub fn ik_setup_xml() -> String {
          \t\t<accuracy>1e-5</accuracy>\n\t</InverseKinematicsTool>\n</OpenSimDocument>\n"
     )
 }
+
+/// Range of the per-skater soft-tissue factor ([`SkaterRecord::soft_tissue`]).
+/// Chosen so that the default study's kept trials spread over the method's
+/// range of total RMSE (its Table 2: 0.85–1.51 cm, 1.092 cm over all).
+const SOFT_TISSUE_SPREAD: (f64, f64) = (1.4, 1.75);
 
 /// Draws a skater: sex, stature, mass and per-group segment factors.
 pub fn draw_skater(i: usize, seed: u64) -> (Anthropometry, Vec<(String, f64)>) {
@@ -433,7 +441,7 @@ fn write_into(cfg: &StudyConfig, dir: &Path) -> Result<Study> {
         let times: Vec<f64> = (0..n).map(|f| f as f64 / cfg.rate).collect();
         let exact = exact_markers(&truth, &qs)?;
         let mut srng = Rng::new(cfg.seed, &[2, i as u64]);
-        let (noisy, _) = add_artefacts(&truth, &exact, &qs, &q0, &cfg.artefacts, None, true, &mut srng);
+        let (noisy, _) = add_artefacts(&truth, &exact, &qs, &q0, None, &cfg.artefacts, None, true, &mut srng);
         let static_rel = PathBuf::from(&id).join(format!("{id}_static.trc"));
         write_markers(&dir.join(&static_rel), &times, &noisy, cfg.rate, false)?;
         let setup_rel = PathBuf::from(&id).join(format!("{id}_scale_setup.xml"));
@@ -451,15 +459,22 @@ fn write_into(cfg: &StudyConfig, dir: &Path) -> Result<Study> {
             .iter()
             .map(|c| Technique::for_class(*c).vary(&mut trng, 0.03))
             .collect();
+        // Skaters differ in how much their markers move: the method's kept
+        // trials run 0.85–1.04 cm total RMSE for P1 but 1.08–1.39 cm for P4
+        // (its Table 2).
+        let mut st_rng = Rng::new(cfg.seed, &[5, i as u64]);
+        let soft_tissue = st_rng.uniform(SOFT_TISSUE_SPREAD.0, SOFT_TISSUE_SPREAD.1);
+        let sta = SoftTissue::draw(cfg.artefacts.soft_tissue * soft_tissue, &mut st_rng);
         skaters.push(SkaterRecord {
             id,
             anthropometry,
             segment_factors: factors,
+            soft_tissue,
             static_trc: static_rel,
             scale_setup: setup_rel,
             truth_model: truth_rel,
         });
-        models.push((truth, techniques, q0));
+        models.push((truth, techniques, q0, sta));
     }
     let defects = Defect::ALL;
     // Which defect each bad trial gets: the k-th bad trial in trial order
@@ -479,7 +494,7 @@ fn write_into(cfg: &StudyConfig, dir: &Path) -> Result<Study> {
     // the same files.
     let make_trial = |t: usize| -> Result<TrialRecord> {
         let s = t % cfg.skaters;
-        let (truth, techniques, q0) = &models[s];
+        let (truth, techniques, q0, sta) = &models[s];
         let sid = skaters[s].id.clone();
         let id = format!("T{:02}", t + 1);
         let mut r = Rng::new(cfg.seed, &[4, t as u64]);
@@ -512,6 +527,7 @@ fn write_into(cfg: &StudyConfig, dir: &Path) -> Result<Study> {
             &exact,
             &motion.q,
             q0,
+            Some(&sta.for_trial(&mut r)),
             &cfg.artefacts,
             defect_of[t],
             false,
