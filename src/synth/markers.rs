@@ -156,9 +156,9 @@ fn sta_driver(name: &str) -> &'static str {
 /// A skater's soft tissue: per marker of [`MARKERS`], the amplitudes (m) of
 /// its constant and angle-driven parts and their directions. The markers go
 /// on once per session, so the directions are the skater's own; each trial
-/// moves them a little ([`SoftTissue::for_trial`]). Drawn per trial, the
-/// directions made one trial's thigh marker RMSE twice another's and spread
-/// the kept trials far wider than the method's (its Table 2).
+/// moves them some way ([`SoftTissue::for_trial`]). Drawn independently per
+/// trial, the directions made one trial's thigh marker RMSE twice another's
+/// and spread the kept trials far wider than the method's (its Table 2).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SoftTissue {
     parts: Vec<(f64, f64, [f64; 3], [f64; 3])>,
@@ -178,12 +178,16 @@ impl SoftTissue {
         SoftTissue { parts }
     }
 
-    /// One trial's: amplitudes within ±10 % and directions within about 15°
-    /// of the skater's.
+    /// One trial's: amplitudes within ±10 % and directions within 37° of the
+    /// skater's (`TRIAL_TURN`).
     pub fn for_trial(&self, rng: &mut Rng) -> SoftTissue {
         let mut turn = |d: [f64; 3]| {
             let e = rng.direction();
-            let v = [d[0] + 0.25 * e[0], d[1] + 0.25 * e[1], d[2] + 0.25 * e[2]];
+            let v = [
+                d[0] + TRIAL_TURN * e[0],
+                d[1] + TRIAL_TURN * e[1],
+                d[2] + TRIAL_TURN * e[2],
+            ];
             let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
             v.map(|x| x / n)
         };
@@ -206,6 +210,16 @@ impl SoftTissue {
 /// good trial of the default study or the tests' studies broke a limit,
 /// while without a cap one skater in eight had a thigh marker at 4 cm.
 const STA_CAP: f64 = 0.7;
+
+/// How far a trial's soft-tissue directions leave the skater's: a random
+/// unit vector of this weight is added (up to asin 0.6 = 37°). The method
+/// corrected a "constant offset throughout all trials of the skater" on
+/// the model (its section 2.4, `clean::systematic`): at 0.25 the correction
+/// moved 3–18 markers per skater by up to 64 mm and the kept trials' RMSE
+/// fell to 0.36–0.91 cm, below the method's; at 1.0 it found nothing to
+/// move; at 0.6 it moves 1–3 per skater and the RMSE stays in the method's
+/// range with and without it.
+const TRIAL_TURN: f64 = 0.6;
 
 /// The method's eq. 1 of a displacement series: the mean over the axes of
 /// each axis's RMS.

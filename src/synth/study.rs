@@ -239,7 +239,7 @@ pub fn ik_setup_xml() -> String {
 /// Range of the per-skater soft-tissue factor ([`SkaterRecord::soft_tissue`]).
 /// Chosen so that the default study's kept trials spread over the method's
 /// range of total RMSE (its Table 2: 0.85–1.51 cm, 1.092 cm over all).
-const SOFT_TISSUE_SPREAD: (f64, f64) = (1.4, 1.75);
+const SOFT_TISSUE_SPREAD: (f64, f64) = (1.5, 1.85);
 
 /// Draws a skater: sex, stature, mass and per-group segment factors.
 pub fn draw_skater(i: usize, seed: u64) -> (Anthropometry, Vec<(String, f64)>) {
