@@ -191,6 +191,8 @@ impl SoftTissue {
             let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
             v.map(|x| x / n)
         };
+        // Every direction is drawn before any amplitude: the order of the
+        // draws is part of the study's bytes.
         let parts = self
             .parts
             .iter()
