@@ -321,18 +321,6 @@ impl Context {
         }
         let pd = pds[ci];
         let properties = unsafe { instance.get_physical_device_properties(pd) };
-        let mut sg = vk::PhysicalDeviceSubgroupProperties::default();
-        let mut p2 = vk::PhysicalDeviceProperties2::default().push_next(&mut sg);
-        unsafe { instance.get_physical_device_properties2(pd, &mut p2) };
-        // The skinning pass votes across a subgroup to skip joints no lane uses.
-        if !sg.supported_stages.contains(vk::ShaderStageFlags::COMPUTE)
-            || !sg.supported_operations.contains(vk::SubgroupFeatureFlags::VOTE)
-        {
-            return Err(Error::Gpu(format!(
-                "device {} lacks subgroup vote operations in compute shaders, which odah needs",
-                infos[ci].name
-            )));
-        }
         let use13 = properties.api_version >= vk::API_VERSION_1_3 && instance_api(&entry) >= vk::API_VERSION_1_3;
         let qfs = unsafe { instance.get_physical_device_queue_family_properties(pd) };
         let (qf, qprops) = qfs
