@@ -66,10 +66,7 @@ void main() {
     }
     vec3 rest = texelFetch(v_shaped, int(v)).xyz;
     if (P == 0u) {
-        for (uint c = c_begin; c < c_end; ++c) {
-            uint f = c;
-            v_out[f * pc.num_verts + v] = skin(f, rest, w, row);
-        }
+        for (uint f = c_begin; f < c_end; ++f) v_out[f * pc.num_verts + v] = skin(f, rest, w, row);
         return;
     }
     for (uint c0 = c_begin; c0 < c_end; c0 += TILE) {

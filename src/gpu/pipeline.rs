@@ -21,8 +21,6 @@ pub struct ComputePipeline {
 pub enum Bind<'a> {
     /// A whole buffer.
     Whole(&'a Buffer),
-    /// A window of a buffer: (buffer, offset, range) in bytes.
-    Range(&'a Buffer, u64, u64),
     /// A texel view of a buffer.
     Texel(&'a TexelView),
 }
@@ -203,12 +201,11 @@ impl ComputePipeline {
         let infos: Vec<[vk::DescriptorBufferInfo; 1]> = items
             .iter()
             .map(|it| {
-                let (b, off, range) = match it {
-                    Bind::Whole(b) => (b.raw, 0, vk::WHOLE_SIZE),
-                    Bind::Range(b, off, range) => (b.raw, *off, *range),
-                    Bind::Texel(_) => (vk::Buffer::null(), 0, 0),
+                let (b, range) = match it {
+                    Bind::Whole(b) => (b.raw, vk::WHOLE_SIZE),
+                    Bind::Texel(_) => (vk::Buffer::null(), 0),
                 };
-                [vk::DescriptorBufferInfo::default().buffer(b).offset(off).range(range)]
+                [vk::DescriptorBufferInfo::default().buffer(b).offset(0).range(range)]
             })
             .collect();
         let views: Vec<[vk::BufferView; 1]> = items

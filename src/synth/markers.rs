@@ -20,7 +20,7 @@
 
 use super::model::{MARKERS, STATIC_ONLY};
 use super::rng::Rng;
-use crate::metrics::SelectionCriteria;
+use crate::metrics::{marker_rmse, SelectionCriteria};
 use crate::skeleton::model::Model;
 use crate::skeleton::KinematicProgram;
 use crate::Result;
@@ -149,10 +149,6 @@ fn sta_table(name: &str) -> (f64, &'static str) {
     }
 }
 
-fn sta_driver(name: &str) -> &'static str {
-    sta_table(name).1
-}
-
 /// A skater's soft tissue: per marker of [`MARKERS`], the amplitudes (m) of
 /// its constant and angle-driven parts and their directions. The markers go
 /// on once per session, so the directions are the skater's own; each trial
@@ -208,9 +204,10 @@ impl SoftTissue {
 
 /// The largest soft-tissue displacement a marker may have in a good trial,
 /// as its eq. 1 measure over the trial, relative to the method's limit for
-/// it (2 cm where the method sets none). IK absorbs part of it; at 0.8 no
-/// good trial of the default study or the tests' studies broke a limit,
-/// while without a cap one skater in eight had a thigh marker at 4 cm.
+/// it (2 cm where the method sets none). IK absorbs part of it, and trades
+/// some back between markers: at 0.8 a kept trochanter reached 2.89 of its
+/// 3 cm; without a cap one skater of the tests' study had a thigh marker at
+/// 4 cm in every trial.
 const STA_CAP: f64 = 0.7;
 
 /// How far a trial's soft-tissue directions leave the skater's: a random
@@ -222,16 +219,6 @@ const STA_CAP: f64 = 0.7;
 /// move; at 0.6 it moves 1–3 per skater and the RMSE stays in the method's
 /// range with and without it.
 const TRIAL_TURN: f64 = 0.6;
-
-/// The method's eq. 1 of a displacement series: the mean over the axes of
-/// each axis's RMS.
-fn eq1_measure(d: &[[f64; 3]]) -> f64 {
-    let n = d.len().max(1) as f64;
-    (0..3)
-        .map(|i| (d.iter().map(|o| o[i] * o[i]).sum::<f64>() / n).sqrt())
-        .sum::<f64>()
-        / 3.0
-}
 
 /// Marker positions (m, ground) for every frame of `q`, in [`MARKERS`] order.
 pub fn exact_markers(model: &Model, q: &[Vec<f64>]) -> Result<Vec<Vec<[f64; 3]>>> {
@@ -292,26 +279,27 @@ pub fn add_artefacts(
             rec.soft_tissue.push((name.to_string(), c, v));
             continue;
         }
-        let k = model.coordinate_index(sta_driver(name));
-        let offsets: Vec<[f64; 3]> = q
+        let k = model.coordinate_index(sta_table(name).1);
+        // Per frame, as a one-marker residual series for eq. 1.
+        let offsets: Vec<Vec<[f64; 3]>> = q
             .iter()
             .map(|q| {
                 // One radian of the driving angle away from the static pose
                 // moves the marker by its full angle-driven amplitude.
                 let s = k.map_or(0.0, |k| (q[k] - q_static[k]).clamp(-1.5, 1.5));
-                [0, 1, 2].map(|i| c * d_c[i] + v * s * d_v[i])
+                vec![[0, 1, 2].map(|i| c * d_c[i] + v * s * d_v[i])]
             })
             .collect();
         // The kept trials of a study are those whose markers stayed within
         // the limits: a skater whose draw would move a marker by more (its
         // own eq. 1 measure) gets that marker's soft tissue scaled down.
         let cap = STA_CAP * limits.limit_for(name).unwrap_or(0.02);
-        let measure = eq1_measure(&offsets);
+        let measure = marker_rmse(&offsets).first().copied().unwrap_or(0.0);
         let scale = if measure > cap { cap / measure } else { 1.0 };
         rec.soft_tissue.push((name.to_string(), c * scale, v * scale));
         for (f, o) in offsets.iter().enumerate() {
             for i in 0..3 {
-                out[f][m][i] += scale * o[i];
+                out[f][m][i] += scale * o[0][i];
             }
         }
     }
