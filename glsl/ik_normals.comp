@@ -44,8 +44,9 @@ layout(constant_id = 6) const uint NE = 1u;   // (NP + 1)(NP + 2) / 2 entries of
 // is a bounds-checked load per lane.
 layout(set = 0, binding = 0) uniform usamplerBuffer program;
 uvec4 table(uint i) { return texelFetch(program, int(i)); }
-layout(std430, set = 0, binding = 1) readonly buffer Markers { float markers[]; };  // [F, NM, 3]
-layout(std430, set = 0, binding = 2) readonly buffer Centres { float centres[]; };  // [F, NJ, 3]
+// Points as glsl/skeleton_fk.comp writes them, vec4 (w = 1): one load loop over the lanes each.
+layout(std430, set = 0, binding = 1) readonly buffer Markers { vec4 markers[]; };  // [F, NM]
+layout(std430, set = 0, binding = 2) readonly buffer Centres { vec4 centres[]; };  // [F, NJ]
 layout(std430, set = 0, binding = 3) readonly buffer Axes { vec4 axes[]; };         // [F, NJ, 6]
 layout(std430, set = 0, binding = 4) readonly buffer Targets { vec4 targets[]; };   // [F, NT]: xyz, √w (0: missing)
 layout(std430, set = 0, binding = 5) buffer Out { float outv[]; };                  // [F, NE]
@@ -58,13 +59,11 @@ layout(push_constant) uniform Push {
 } pc;
 
 vec3 marker(uint f, uint m) {
-    uint at = 3u * (f * NM + m);
-    return vec3(markers[at], markers[at + 1u], markers[at + 2u]);
+    return markers[f * NM + m].xyz;
 }
 
 vec3 centre(uint f, uint j) {
-    uint at = 3u * (f * NJ + j);
-    return vec3(centres[at], centres[at + 1u], centres[at + 2u]);
+    return centres[f * NJ + j].xyz;
 }
 
 // Index of (i, j), i ≤ j, in the packed upper triangle of NP + 1 columns.

@@ -2,19 +2,29 @@
 // Forward kinematics of an OpenSim model for a batch of frames, K consecutive
 // frames per invocation, interpreting the flattened KinematicProgram (src/skeleton/fk.rs,
 // src/gpu/skeleton_fk.rs):
-//   q ← locks(q); q[dep] = f(q[ind]) for each coupler (scale folded into f);
+//   q ← locks(q); slot = f(q[source]) for each coupler and each axis whose
+//   function is not linear (scale folded into f);
 //   for each joint op in topological order:
-//     R = Π R(fᵢ(q[cᵢ]), âᵢ), p = Σ fⱼ(q[cⱼ]) âⱼ,
+//     R = Π R(aᵢ·q[cᵢ] + bᵢ, âᵢ), p = Σ (aⱼ·q[cⱼ] + bⱼ) âⱼ,
 //     X_G[child] = X_G[parent] · X_PF · (R, p) · X_MC;   centre = origin of X_G·X_PF·(R, p)
 //   markers = X_G[body] · location.
+// Why it is laid out so, measured on lavapipe (Mesa 22.3), which runs eight
+// lanes as one SIMD vector and cannot branch around code: an `if` runs both
+// sides under a mask, and a loop body runs at least once. So every line of an
+// op's body costs every op, and the general function evaluation (two kinds,
+// knot search, SIMM's search) lives in the slot loop, which runs once per
+// function that needs it, not once per axis; the joint ops see only linear
+// axes (Constant and LinearFunction, what most axes are), rotations and
+// translations in loops of their own.
 // The program is the same for every lane, but its addresses come from loop
 // counters and from the program itself, which lavapipe cannot prove uniform: a
 // uniform-buffer load would then loop over the lanes, so the program is a texel
 // buffer (one SIMD gather per entry), and each entry fetched serves K frames.
 // Spline knots and coefficients, indexed per frame (the interval depends on q),
-// are a texel buffer too. Outputs are storage buffers: measured on lavapipe,
-// their per-lane stores cost about half of rgba32f imageStores (SIMD "scatters"
-// that convert the format lane by lane), and stores are most of this pass.
+// are a texel buffer too. Outputs are storage buffers: each store is a loop over
+// the lanes with a bounds check per component, so a vec4 costs far less than
+// three floats (about half of rgba32f imageStores, which convert the format lane
+// by lane), and stores are most of this pass.
 layout(local_size_x = 8) in;
 
 layout(constant_id = 0) const uint NC = 1; // coordinates (≥ 1: stride of the q buffer)
@@ -22,9 +32,9 @@ layout(constant_id = 1) const uint NB = 1; // bodies including ground
 layout(constant_id = 2) const uint NJ = 0; // joint ops (= joints)
 layout(constant_id = 3) const uint NM = 0; // markers
 layout(constant_id = 4) const uint NL = 0; // locked coordinates
-layout(constant_id = 5) const uint NK = 0; // couplers
+layout(constant_id = 5) const uint NK = 0; // slot functions: couplers, then non-linear axes
 layout(constant_id = 6) const uint NF = 0; // functions
-layout(constant_id = 7) const uint ND = 1; // derived slots: locked or coupled coordinates (≥ 1: stride)
+layout(constant_id = 7) const uint ND = 1; // derived slots: locked and coupled coordinates, then function axes (≥ 1: stride)
 // 1: also write what a Jacobian needs (the IK normals pass, glsl/ik_normals.comp):
 // every axis's direction in ground and d(axis value)/d(its chain's free
 // coordinate), and each derived slot's derivative along its coupler chain.
@@ -34,12 +44,18 @@ layout(constant_id = 8) const uint JAC = 0;
 // Sections of prog[], in this order (every entry one uvec4; floats as bits):
 //   header   1 × (first ground marker, ground markers, 0, 0)
 //   locks    NL × (slot, value)
-//   couplers NK × (source, slot, function)
+//   slot fns NK × (source, slot, function): couplers in dependency order, then
+//            every axis whose function is neither Constant nor LinearFunction
 // A source is (index << 1) | derived: derived slot `index`, else input coordinate
-// `index`. Only locked and coupled coordinates get a slot (written once, read
-// back); every other coordinate is read straight from the input texel buffer.
-//   ops      NJ × 14: (parent body, child body, axes, joint index),
-//                     X_PF rows [r | p] ×3, X_MC rows ×3, axes ×6 (â, kind | has coordinate << 1 | source << 2 | fn << 16),
+// `index`. Only locked and coupled coordinates and function axes get a slot
+// (written once, read back); every other coordinate is read straight from the
+// input texel buffer.
+//   ops      NJ × 20: (parent body, child body, rotations | translations << 4 | parent
+//                     from << 8 | keep << 12, joint index): see main() for `from` and `keep`,
+//                     X_PF rows [r | p] ×3, X_MC rows ×3,
+//                     axes ×6, two entries each: (â, has source << 1 | source << 2), (a, b, 0, 0)
+//                     for the value a·q[source] + b (q = 0 without a source): rotations
+//                     in the joint's order, then translations,
 //                     (first marker on the child body, markers on it)
 //   markers  NM × (location xyz, output index), grouped by body
 //   funcs    NF × (kind, n, degree, offset)  kind 0: polynomial, n coefficients (highest
@@ -50,14 +66,15 @@ layout(constant_id = 8) const uint JAC = 0;
 //   pool     polynomial coefficients, one per entry (.x)
 // Per-frame state (coordinates, body transforms) is never kept in arrays indexed
 // by program data: lavapipe lowers such indexing to a ladder over every element.
-// It goes through the output buffers instead (a load per read), and the last
-// body produced stays in registers, since a chain's next joint is usually its
-// child. Arrays over the K frames are indexed only by constant-trip loops,
-// which are unrolled into registers.
+// Body transforms stay in registers where the host found room (the last body
+// and three slots) and are read back from the output buffer otherwise: a load
+// is a loop over the lanes, most of this pass's time when every branching
+// joint paid for one. Arrays over the K frames are indexed only by
+// constant-trip loops, which are unrolled into registers.
 const uint LOCKS = 1u;
 const uint COUPLERS = LOCKS + NL;
 const uint OPS = COUPLERS + NK;
-const uint OP_SLOTS = 14u;
+const uint OP_SLOTS = 20u;
 const uint MARKERS = OPS + OP_SLOTS * NJ;
 const uint FUNCS = MARKERS + NM;
 const uint POOL = FUNCS + NF;
@@ -67,9 +84,9 @@ uvec4 P(uint i) { return texelFetch(program, int(i)); }
 layout(set = 0, binding = 1) uniform samplerBuffer pieces;                  // spline data, f32
 layout(set = 0, binding = 2) uniform samplerBuffer coords;                  // [F, NC] f32
 layout(std430, set = 0, binding = 3) buffer Bodies { vec4 bodies[]; };           // [F, NB, 3] rows [R | p]
-// Markers and centres are packed xyz floats: lavapipe stores component by component.
-layout(std430, set = 0, binding = 4) writeonly buffer Markers { float markers[]; }; // [F, NM, 3]
-layout(std430, set = 0, binding = 5) writeonly buffer Centres { float centres[]; }; // [F, NJ, 3], model joint order
+// Points are vec4 (w = 1): one store loop over the lanes instead of three.
+layout(std430, set = 0, binding = 4) writeonly buffer Markers { vec4 markers[]; }; // [F, NM]
+layout(std430, set = 0, binding = 5) writeonly buffer Centres { vec4 centres[]; }; // [F, NJ], model joint order
 layout(std430, set = 0, binding = 6) buffer Derived { float derived[]; };           // [F, ND] locked and coupled values
 // With JAC: [F, NJ, 6] (ground direction, d value / d free coordinate) per axis slot
 // of each op (program order), and [F, ND] d(slot)/d(the free coordinate its
@@ -247,18 +264,33 @@ void store_derived_d(uint f0, uint n, uint slot, float v[K]) {
         if (k < n) derived_d[(f0 + k) * ND + slot] = v[k];
 }
 
-void store3(uint f, uint count, uint i, vec3 v) {
-    uint at = 3u * (f * count + i);
-    markers[at] = v.x;
-    markers[at + 1u] = v.y;
-    markers[at + 2u] = v.z;
+void store_marker(uint f, uint i, vec3 v) {
+    markers[f * NM + i] = vec4(v, 1.0);
 }
 
-void store3c(uint f, uint i, vec3 v) {
-    uint at = 3u * (f * NJ + i);
-    centres[at] = v.x;
-    centres[at + 1u] = v.y;
-    centres[at + 2u] = v.z;
+void store_centre(uint f, uint i, vec3 v) {
+    centres[f * NJ + i] = vec4(v, 1.0);
+}
+
+// Axis entry `e` of the K frames from f0: its value a·q + b and, with JAC,
+// d(value)/d(its chain's free coordinate).
+void axis_value(uint f0, uint n, uvec4 e, uvec4 lin, out float s[K], out float ds[K]) {
+    float t[K], dt[K];
+    if ((e.w & 2u) == 0u) {
+        for (uint k = 0u; k < K; ++k) {
+            t[k] = 0.0;
+            dt[k] = 0.0;
+        }
+    } else {
+        q_at(f0, n, e.w >> 2u, t);
+        if (JAC != 0u) dq_at(f0, n, e.w >> 2u, dt);
+    }
+    float a = uintBitsToFloat(lin.x);
+    float b = uintBitsToFloat(lin.y);
+    for (uint k = 0u; k < K; ++k) {
+        s[k] = a * t[k] + b;
+        ds[k] = JAC != 0u ? a * dt[k] : 0.0;
+    }
 }
 
 void main() {
@@ -288,20 +320,23 @@ void main() {
             store_derived_d(f0, n, c.y, dv);
         }
     }
-    // The transform of body `last` for each frame, kept in registers.
-    mat3 R[K];
-    vec3 p[K];
+    // Body transforms for each frame kept in registers: the last one produced
+    // (a chain's next joint is usually its child), and three slots for bodies
+    // a later joint names as its parent (the host assigns them).
+    mat3 R[K], S0[K], S1[K], S2[K];
+    vec3 p[K], s0[K], s1[K], s2[K];
     for (uint k = 0u; k < K; ++k) {
         R[k] = mat3(1.0);
         p[k] = vec3(0.0);
+        S0[k] = S1[k] = S2[k] = R[k];
+        s0[k] = s1[k] = s2[k] = p[k];
         if (k < n) store_body(f0 + k, 0u, R[k], p[k]);
     }
     uvec4 g = P(0u);
     for (uint m = g.x; m < g.x + g.y; ++m) {
         uvec4 mk = P(MARKERS + m);
-        for (uint k = 0u; k < n; ++k) store3(f0 + k, NM, mk.w, bits3(mk));
+        for (uint k = 0u; k < n; ++k) store_marker(f0 + k, mk.w, bits3(mk));
     }
-    uint last = 0u;
     for (uint o = 0u; o < NJ; ++o) {
         uint at = OPS + OP_SLOTS * o;
         uvec4 h = P(at);
@@ -309,16 +344,27 @@ void main() {
         vec3 ppf, pmc;
         load_transform(at + 1u, Rpf, ppf);
         load_transform(at + 4u, Rmc, pmc);
-        // X_G·X_PF for each frame.
+        // X_G·X_PF for each frame. The parent: 0 ground, 1 the last body, 2–4 a
+        // slot, 15 from memory (more bodies waiting than slots).
+        uint from = (h.z >> 8u) & 15u;
         mat3 Rf[K];
         vec3 pf[K];
         for (uint k = 0u; k < K; ++k) {
             mat3 Rgp = mat3(1.0);
             vec3 pgp = vec3(0.0);
-            if (h.x == last) {
+            if (from == 1u) {
                 Rgp = R[k];
                 pgp = p[k];
-            } else if (h.x != 0u) {
+            } else if (from == 2u) {
+                Rgp = S0[k];
+                pgp = s0[k];
+            } else if (from == 3u) {
+                Rgp = S1[k];
+                pgp = s1[k];
+            } else if (from == 4u) {
+                Rgp = S2[k];
+                pgp = s2[k];
+            } else if (from == 15u) {
                 load_body(k < n ? f0 + k : f0, h.x, Rgp, pgp);
             }
             Rf[k] = Rgp * Rpf;
@@ -331,52 +377,58 @@ void main() {
             Rm[k] = mat3(1.0);
             pm[k] = vec3(0.0);
         }
-        for (uint a = 0u; a < h.z; ++a) {
-            uvec4 ax = P(at + 7u + a);
-            uint w = ax.w;
-            float t[K], s[K], ds[K], dt[K];
-            if ((w & 2u) == 0u) {
-                for (uint k = 0u; k < K; ++k) {
-                    t[k] = 0.0;
-                    dt[k] = 0.0;
-                }
-            } else {
-                q_at(f0, n, (w >> 2u) & 0x3FFFu, t);
-                if (JAC != 0u) dq_at(f0, n, (w >> 2u) & 0x3FFFu, dt);
-            }
-            eval_fn(w >> 16u, t, s, ds);
-            vec3 axis = bits3(ax);
-            if (JAC != 0u) {
-                // A rotation turns about its axis as the earlier rotations left it;
-                // a translation moves along its axis in F.
-                for (uint k = 0u; k < K; ++k) {
-                    vec3 dir = (w & 1u) == 0u ? Rf[k] * (Rm[k] * axis) : Rf[k] * axis;
-                    if (k < n) axes[((f0 + k) * NJ + o) * 6u + a] = vec4(dir, ds[k] * dt[k]);
-                }
-            }
-            if ((w & 1u) == 0u) {
-                for (uint k = 0u; k < K; ++k) Rm[k] = Rm[k] * axis_angle(axis, s[k]);
-            } else {
-                for (uint k = 0u; k < K; ++k) pm[k] += s[k] * axis;
+        uint nrot = h.z & 15u;
+        uint ntr = (h.z >> 4u) & 15u;
+        // Rotations compose in the joint's order; a rotation turns about its axis
+        // as the earlier rotations left it.
+        for (uint a = 0u; a < nrot; ++a) {
+            uvec4 e = P(at + 7u + 2u * a);
+            float s[K], ds[K];
+            axis_value(f0, n, e, P(at + 8u + 2u * a), s, ds);
+            vec3 axis = bits3(e);
+            for (uint k = 0u; k < K; ++k) {
+                if (JAC != 0u && k < n) axes[((f0 + k) * NJ + o) * 6u + a] = vec4(Rf[k] * (Rm[k] * axis), ds[k]);
+                Rm[k] = Rm[k] * axis_angle(axis, s[k]);
             }
         }
-        uvec4 mr = P(at + 13u);
+        // Translations add along their axes in F.
+        for (uint a = nrot; a < nrot + ntr; ++a) {
+            uvec4 e = P(at + 7u + 2u * a);
+            float s[K], ds[K];
+            axis_value(f0, n, e, P(at + 8u + 2u * a), s, ds);
+            vec3 axis = bits3(e);
+            for (uint k = 0u; k < K; ++k) {
+                if (JAC != 0u && k < n) axes[((f0 + k) * NJ + o) * 6u + a] = vec4(Rf[k] * axis, ds[k]);
+                pm[k] += s[k] * axis;
+            }
+        }
+        uvec4 mr = P(at + 19u);
+        uint keep = (h.z >> 12u) & 3u; // the child goes to slot keep − 1 too
         for (uint k = 0u; k < K; ++k) {
             mat3 Rgm = Rf[k] * Rm[k];
             vec3 pgm = Rf[k] * pm[k] + pf[k];
             R[k] = Rgm * Rmc;
             p[k] = Rgm * pmc + pgm;
+            if (keep == 1u) {
+                S0[k] = R[k];
+                s0[k] = p[k];
+            } else if (keep == 2u) {
+                S1[k] = R[k];
+                s1[k] = p[k];
+            } else if (keep == 3u) {
+                S2[k] = R[k];
+                s2[k] = p[k];
+            }
             if (k < n) {
-                store3c(f0 + k, h.w, pgm);
+                store_centre(f0 + k, h.w, pgm);
                 store_body(f0 + k, h.y, R[k], p[k]);
             }
         }
-        last = h.y;
         for (uint m = mr.x; m < mr.x + mr.y; ++m) {
             uvec4 mk = P(MARKERS + m);
             vec3 loc = bits3(mk);
             for (uint k = 0u; k < K; ++k)
-                if (k < n) store3(f0 + k, NM, mk.w, R[k] * loc + p[k]);
+                if (k < n) store_marker(f0 + k, mk.w, R[k] * loc + p[k]);
         }
     }
 }

@@ -120,6 +120,74 @@ fn all_joints_model_agrees_with_f64() {
     check("all_joints", &model, &random_frames(&model, 512, 1));
 }
 
+/// A comb of pin joints: a chain a1…a5 from ground, then a tooth c_i on each
+/// of a1…a4, in that order, so four bodies wait for a later joint at once: the
+/// shader's three register slots take three, the fourth is read back from
+/// memory. Every path a parent can come by (ground, the last body, a slot,
+/// memory) is taken.
+fn comb_model() -> String {
+    let body = |n: &str| {
+        format!(
+            r#"<Body name="{n}"><mass>1</mass><mass_center>0 0 0</mass_center><inertia>0.1 0.1 0.1 0 0 0</inertia></Body>"#
+        )
+    };
+    let pin = |i: usize, parent: &str, child: &str| {
+        let pframe = if parent == "ground" {
+            "/ground".to_string()
+        } else {
+            format!("/bodyset/{parent}")
+        };
+        let o = 0.1 * i as f64;
+        format!(
+            r#"<PinJoint name="j{i}"><socket_parent_frame>p{i}</socket_parent_frame><socket_child_frame>c{i}</socket_child_frame>
+<coordinates><Coordinate name="q{i}"><default_value>0</default_value><range>-2 2</range><clamped>false</clamped><locked>false</locked></Coordinate></coordinates><frames>
+<PhysicalOffsetFrame name="p{i}"><socket_parent>{pframe}</socket_parent><translation>0.02 0.3 {o}</translation><orientation>{o} 0.2 -0.1</orientation></PhysicalOffsetFrame>
+<PhysicalOffsetFrame name="c{i}"><socket_parent>/bodyset/{child}</socket_parent><translation>-0.01 0.05 0.02</translation><orientation>0.3 -{o} 0.1</orientation></PhysicalOffsetFrame>
+</frames></PinJoint>"#
+        )
+    };
+    let joints = [
+        ("ground", "a1"),
+        ("a1", "a2"),
+        ("a2", "a3"),
+        ("a3", "a4"),
+        ("a4", "a5"),
+        ("a4", "c4"),
+        ("a3", "c3"),
+        ("a2", "c2"),
+        ("a1", "c1"),
+    ];
+    let bodies: String = joints.iter().map(|(_, c)| body(c)).collect();
+    let js: String = joints.iter().enumerate().map(|(i, (p, c))| pin(i, p, c)).collect();
+    let markers: String = joints
+        .iter()
+        .map(|(_, c)| {
+            format!(
+                r#"<Marker name="m_{c}"><socket_parent_frame>/bodyset/{c}</socket_parent_frame><location>0.1 -0.2 0.05</location><fixed>false</fixed></Marker>"#
+            )
+        })
+        .collect();
+    format!(
+        r#"<?xml version="1.0" encoding="UTF-8" ?>
+<OpenSimDocument Version="40000"><Model name="comb"><gravity>0 -9.80665 0</gravity><Ground name="ground"/>
+<BodySet name="bodyset"><objects>{bodies}</objects><groups/></BodySet>
+<JointSet name="jointset"><objects>{js}</objects><groups/></JointSet>
+<MarkerSet name="markerset"><objects>{markers}</objects><groups/></MarkerSet>
+</Model></OpenSimDocument>
+"#
+    )
+}
+
+#[test]
+fn branching_tree_agrees_with_f64_with_parents_in_slots_and_memory() {
+    let dir = common::Scratch::new("gpu_fk_comb");
+    let path = dir.join("comb.osim");
+    std::fs::write(&path, comb_model()).unwrap();
+    let model = osim::read_osim(&path).unwrap();
+    assert_eq!(model.joints.len(), 9);
+    check("comb", &model, &random_frames(&model, 97, 4));
+}
+
 #[test]
 fn v3_model_agrees_with_f64() {
     let model = osim::read_osim(&data("v3_model.osim")).unwrap();

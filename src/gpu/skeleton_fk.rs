@@ -44,12 +44,57 @@ pub mod decls {
     pub const ALL: [PassDecl; 1] = [SKELETON_FK];
 }
 
-/// Entries per joint op: header, X_PF (3 rows), X_MC (3 rows), 6 axes, markers.
-const OP_SLOTS: usize = 14;
-/// Coordinates (and derived slots) a source can name: 13 bits of an axis's packed word.
-const MAX_COORDINATES: usize = 0x1FFF;
-/// Functions an axis can name: 16 bits of its packed word.
-const MAX_FUNCTIONS: usize = 0xFFFF;
+/// Entries per joint op: header, X_PF (3 rows), X_MC (3 rows), 6 axes of two
+/// entries, markers.
+const OP_SLOTS: usize = 20;
+/// Coordinates (and derived slots) a source can name: 29 bits of an axis's
+/// packed word (flag, derived bit, index).
+const MAX_COORDINATES: usize = 0x1FFF_FFFF;
+
+/// Register slots the shader keeps for parent bodies (`S0`–`S2`).
+const PARENT_SLOTS: usize = 3;
+
+/// Where each joint op (given as (parent body, child body) in program order)
+/// finds its parent's transform, and which slot its child goes to: the
+/// shader's `from` (0 ground, 1 the last body produced, 2 + s slot s, 15 the
+/// output buffer) and `keep` (0 none, 1 + s slot s). A body that a later op
+/// names as its parent, other than right after it, takes a slot that is free
+/// from its creation to its last such use (a slot read and refilled by the same
+/// op is free for it: the read comes first); with none free it is read back
+/// from memory, which is always correct and only slower.
+fn parent_sources(ops: &[(usize, usize)]) -> Vec<(u32, u32)> {
+    let mut out: Vec<(u32, u32)> = vec![(15, 0); ops.len()];
+    let mut last_use: Vec<Option<usize>> = Vec::new();
+    for (j, &(parent, _)) in ops.iter().enumerate() {
+        if parent == 0 {
+            out[j].0 = 0;
+        } else if j > 0 && ops[j - 1].1 == parent {
+            out[j].0 = 1;
+        } else {
+            if last_use.len() <= parent {
+                last_use.resize(parent + 1, None);
+            }
+            last_use[parent] = Some(j);
+        }
+    }
+    let mut free_at = [0usize; PARENT_SLOTS];
+    for (i, &(_, child)) in ops.iter().enumerate() {
+        let Some(end) = last_use.get(child).copied().flatten() else {
+            continue;
+        };
+        let Some(slot) = (0..PARENT_SLOTS).find(|&s| free_at[s] <= i) else {
+            continue;
+        };
+        free_at[slot] = end;
+        out[i].1 = 1 + slot as u32;
+        for j in i + 1..=end {
+            if ops[j].0 == child && out[j].0 == 15 {
+                out[j].0 = 2 + slot as u32;
+            }
+        }
+    }
+    out
+}
 
 /// The shader's `K`: consecutive frames one invocation evaluates, so that each
 /// program entry it fetches serves K frames.
@@ -246,11 +291,17 @@ pub struct FlatProgram {
     /// locks, couplers, functions, derived slots (≥ 1), and whether the pass
     /// writes the Jacobian data (0 here; [`SkeletonFk::with_jacobian`] sets it).
     pub spec: [u32; 9],
-    /// The coordinate each derived slot holds (locked or coupled coordinates).
+    /// The coordinate each of the first derived slots holds (locked or coupled
+    /// coordinates).
     pub derived: Vec<usize>,
+    /// Derived slots in all: `derived`, then one per axis whose function is
+    /// neither constant nor linear (its value, evaluated once per frame before
+    /// the joint ops, which then see only linear axes).
+    pub n_slots: usize,
     /// Per joint op, the index in [`JointOp::axes`](crate::skeleton::fk::JointOp)
     /// of each axis slot the pass evaluates (constant-zero axes are left out,
-    /// so slots and axes differ): how a Jacobian pass finds an axis's output.
+    /// and rotations come before translations, so slots and axes differ): how a
+    /// Jacobian pass finds an axis's output.
     pub axis_slots: Vec<Vec<usize>>,
 }
 
@@ -326,7 +377,12 @@ impl FlatProgram {
             // (dependency order), a locked one by the locks: both read their slot.
             entries.push([source(cp.independent), slot, fi, 0]);
         }
-        for op in &prog.joints {
+        // The joint ops see linear axes only: an axis with any other function
+        // gets a slot of its own, filled by the slot loop after the couplers.
+        let mut n_slots = derived.len();
+        let mut ops: Vec<[u32; 4]> = Vec::with_capacity(OP_SLOTS * prog.joints.len());
+        let pairs: Vec<(usize, usize)> = prog.joints.iter().map(|o| (o.parent_body, o.child_body)).collect();
+        for (op, (from, keep)) in prog.joints.iter().zip(parent_sources(&pairs)) {
             if op.axes.len() > 6 {
                 return Err(Error::Invalid(format!(
                     "joint {} has {} mobilizer axes; at most 6",
@@ -337,44 +393,74 @@ impl FlatProgram {
             // An axis whose function is the constant 0 is an exact identity (R(0, â)
             // has entries exactly 0 and 1; 0·â adds exact zeros), whatever the
             // coordinate, even NaN: skipping it changes no bit. CustomJoints have many.
-            let kept: Vec<usize> = (0..op.axes.len())
-                .filter(|&i| {
+            // Rotations keep their order; translations, which commute, follow them.
+            let kept = |kind: AxisKind| {
+                (0..op.axes.len()).filter(move |&i| {
                     let f = &op.axes[i].function;
-                    !(f.is_constant() && f.value(0.0) == 0.0)
+                    op.axes[i].kind == kind && !(f.is_constant() && f.value(0.0) == 0.0)
                 })
-                .collect();
-            let axes: Vec<_> = kept.iter().map(|&i| &op.axes[i]).collect();
-            axis_slots.push(kept);
-            entries.push([
+            };
+            let order: Vec<usize> = kept(AxisKind::Rotation).chain(kept(AxisKind::Translation)).collect();
+            let n_rot = kept(AxisKind::Rotation).count();
+            ops.push([
                 op.parent_body as u32,
                 op.child_body as u32,
-                axes.len() as u32,
+                (n_rot | (order.len() - n_rot) << 4) as u32 | from << 8 | keep << 12,
                 op.joint as u32,
             ]);
-            entries.extend(transform_rows(&op.parent_offset));
-            entries.extend(transform_rows(&op.child_offset_inv));
+            ops.extend(transform_rows(&op.parent_offset));
+            ops.extend(transform_rows(&op.child_offset_inv));
             for a in 0..6 {
-                let Some(ax) = axes.get(a) else {
-                    entries.push([0; 4]);
+                let Some(ax) = order.get(a).map(|&i| &op.axes[i]) else {
+                    ops.extend([[0; 4]; 2]);
                     continue;
                 };
-                let fi = add(&ax.function, 1.0)?;
-                let kind = (ax.kind == AxisKind::Translation) as u32;
-                let src = ax.coordinate.map_or(0, |c| 2 | (source(c) << 2));
+                let flat = FlatFunction::new(&ax.function, 1.0)?;
+                // (source word, a, b): the value is a·q[source] + b.
+                let (src, a, b) = match (&flat, ax.coordinate) {
+                    // Constant: the coordinate is not read (a NaN in it gives the value).
+                    (
+                        FlatFunction::Polynomial {
+                            coefficients: c,
+                            from_zero: false,
+                        },
+                        _,
+                    ) if c.len() == 1 => (0, 0.0, c[0]),
+                    (
+                        FlatFunction::Polynomial {
+                            coefficients: c,
+                            from_zero: false,
+                        },
+                        Some(q),
+                    ) if c.len() == 2 => (2 | (source(q) << 2), c[0], c[1]),
+                    (_, Some(q)) => {
+                        let fi = add(&ax.function, 1.0)?;
+                        if n_slots >= MAX_COORDINATES {
+                            return Err(Error::Invalid(format!(
+                                "{} coordinates and coordinate functions; the GPU FK pass holds at most \
+                                 {MAX_COORDINATES}",
+                                n_slots + 1
+                            )));
+                        }
+                        entries.push([source(q), n_slots as u32, fi, 0]);
+                        n_slots += 1;
+                        (2 | (((n_slots as u32 - 1) << 1 | 1) << 2), 1.0, 0.0)
+                    }
+                    // No coordinate: the function's value at 0, once.
+                    (f, None) => (0, 0.0, f.value(0.0)),
+                };
                 let [x, y, z] = bits3(ax.axis);
-                entries.push([x, y, z, kind | src | (fi << 16)]);
+                ops.push([x, y, z, src]);
+                ops.push([(a as f32).to_bits(), (b as f32).to_bits(), 0, 0]);
             }
-            entries.push(range(op.child_body));
+            ops.push(range(op.child_body));
+            axis_slots.push(order);
         }
+        let n_slot_fns = entries.len() - 1 - prog.locked.len();
+        entries.extend(ops);
         for &m in &by_body {
             let [x, y, z] = bits3(prog.markers[m].1);
             entries.push([x, y, z, m as u32]);
-        }
-        if funcs.len() > MAX_FUNCTIONS {
-            return Err(Error::Invalid(format!(
-                "{} coordinate functions; the GPU FK pass holds at most {MAX_FUNCTIONS}",
-                funcs.len()
-            )));
         }
         let mut pool: Vec<f32> = Vec::new();
         let mut pieces: Vec<f32> = Vec::new();
@@ -409,7 +495,7 @@ impl FlatProgram {
         debug_assert_eq!(
             entries.len(),
             1 + prog.locked.len()
-                + prog.couplers.len()
+                + n_slot_fns
                 + OP_SLOTS * prog.joints.len()
                 + prog.markers.len()
                 + funcs.len()
@@ -424,12 +510,13 @@ impl FlatProgram {
                 prog.joints.len() as u32,
                 prog.markers.len() as u32,
                 prog.locked.len() as u32,
-                prog.couplers.len() as u32,
+                n_slot_fns as u32,
                 funcs.len() as u32,
-                derived.len().max(1) as u32,
+                n_slots.max(1) as u32,
                 0,
             ],
             derived,
+            n_slots,
             axis_slots,
         })
     }
@@ -447,6 +534,8 @@ pub struct SkeletonFk {
     n_coordinates: usize,
     stride: usize,
     derived: Vec<usize>,
+    /// Derived slots per frame ([`FlatProgram::n_slots`], ≥ 1): the stride of `derived`.
+    n_slots: usize,
     n_bodies: usize,
     n_joints: usize,
     n_markers: usize,
@@ -529,8 +618,8 @@ impl SkeletonFk {
         let nd = flat.spec[7] as usize;
         let axes_per_frame = if jacobian { 96 * nj } else { 0 };
         let bytes_per_frame = (48 * nb)
-            .max(12 * nm)
-            .max(12 * nj)
+            .max(16 * nm)
+            .max(16 * nj)
             .max(4 * stride)
             .max(4 * nd)
             .max(axes_per_frame);
@@ -554,6 +643,7 @@ impl SkeletonFk {
             n_coordinates: prog.n_coordinates,
             stride,
             derived: flat.derived.clone(),
+            n_slots: nd,
             n_bodies: nb,
             n_joints: nj,
             n_markers: nm,
@@ -628,14 +718,11 @@ impl SkeletonFk {
             Buffer::storage(ctx, "fk_coordinates", f * self.stride as u64 * 4)?
         };
         let bodies = Buffer::storage(ctx, "fk_bodies", f * self.n_bodies as u64 * 48)?;
-        let markers = Buffer::storage(ctx, "fk_markers", f * self.n_markers as u64 * 12)?;
-        let centres = Buffer::storage(ctx, "fk_centres", f * self.n_joints as u64 * 12)?;
-        let derived = Buffer::storage(ctx, "fk_derived", f * self.derived.len().max(1) as u64 * 4)?;
+        let markers = Buffer::storage(ctx, "fk_markers", f * self.n_markers.max(1) as u64 * 16)?;
+        let centres = Buffer::storage(ctx, "fk_centres", f * self.n_joints.max(1) as u64 * 16)?;
+        let derived = Buffer::storage(ctx, "fk_derived", f * self.n_slots as u64 * 4)?;
         let (axes_bytes, dd_bytes) = if self.jacobian {
-            (
-                f * self.n_joints.max(1) as u64 * 96,
-                f * self.derived.len().max(1) as u64 * 4,
-            )
+            (f * self.n_joints.max(1) as u64 * 96, f * self.n_slots as u64 * 4)
         } else {
             (16, 16)
         };
@@ -774,19 +861,21 @@ impl FkBatch<'_> {
 
     /// Marker positions in ground, `[F × markers]`, frame-major.
     pub fn read_markers(&self, ctx: &Context) -> Result<Vec<[f32; 3]>> {
-        self.markers.read(ctx, self.num_frames * self.fk.n_markers)
+        let v: Vec<[f32; 4]> = self.markers.read(ctx, self.num_frames * self.fk.n_markers)?;
+        Ok(v.iter().map(|p| [p[0], p[1], p[2]]).collect())
     }
 
     /// Joint centres in ground, `[F × joints]`, frame-major, model joint order.
     pub fn read_centres(&self, ctx: &Context) -> Result<Vec<[f32; 3]>> {
-        self.centres.read(ctx, self.num_frames * self.fk.n_joints)
+        let v: Vec<[f32; 4]> = self.centres.read(ctx, self.num_frames * self.fk.n_joints)?;
+        Ok(v.iter().map(|p| [p[0], p[1], p[2]]).collect())
     }
 
     /// The locked and coupled coordinates' values, one vector per frame in the
     /// order of [`SkeletonFk::derived_coordinates`].
     pub fn read_derived(&self, ctx: &Context) -> Result<Vec<Vec<f32>>> {
         let nd = self.fk.derived.len();
-        let stride = nd.max(1);
+        let stride = self.fk.n_slots;
         let q: Vec<f32> = self.derived.read(ctx, self.num_frames * stride)?;
         Ok(q.chunks_exact(stride).map(|r| r[..nd].to_vec()).collect())
     }
@@ -801,9 +890,9 @@ impl FkBatch<'_> {
     pub fn read_raw(&self, ctx: &Context) -> Result<Vec<u8>> {
         let f = self.num_frames;
         let mut out: Vec<u8> = self.bodies.read(ctx, f * self.fk.n_bodies * 48)?;
-        out.extend(self.markers.read::<u8>(ctx, f * self.fk.n_markers * 12)?);
-        out.extend(self.centres.read::<u8>(ctx, f * self.fk.n_joints * 12)?);
-        out.extend(self.derived.read::<u8>(ctx, f * self.fk.derived.len().max(1) * 4)?);
+        out.extend(self.markers.read::<u8>(ctx, f * self.fk.n_markers * 16)?);
+        out.extend(self.centres.read::<u8>(ctx, f * self.fk.n_joints * 16)?);
+        out.extend(self.derived.read::<u8>(ctx, f * self.fk.n_slots * 4)?);
         Ok(out)
     }
 }
@@ -889,6 +978,23 @@ mod tests {
                 }),
             },
         ]
+    }
+
+    #[test]
+    fn parents_come_from_the_last_body_slots_or_memory() {
+        // ground → 1 → 2, 1 → 3 (1 waits in a slot), 3 → 4, ground → 5, 1 → 6.
+        let ops = [(0, 1), (1, 2), (1, 3), (3, 4), (0, 5), (1, 6)];
+        assert_eq!(
+            parent_sources(&ops),
+            vec![(0, 1), (1, 0), (2, 0), (1, 0), (0, 0), (2, 0)]
+        );
+        // More waiting bodies than slots: the last falls back to memory.
+        let ops = [(0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (4, 6), (3, 7), (2, 8), (1, 9)];
+        let got = parent_sources(&ops);
+        let kept: Vec<u32> = got.iter().map(|g| g.1).collect();
+        assert_eq!(kept, vec![1, 2, 3, 0, 0, 0, 0, 0, 0]);
+        let from: Vec<u32> = got.iter().map(|g| g.0).collect();
+        assert_eq!(from, vec![0, 1, 1, 1, 0, 15, 4, 3, 2]);
     }
 
     #[test]
