@@ -58,14 +58,11 @@ layout(constant_id = 8) const uint JAC = 0;
 //                     in the joint's order, then translations,
 //                     (first marker on the child body, markers on it)
 //   markers  NM × (location xyz, output index), grouped by body
-//   funcs    NF × (kind, n, degree, offset)  kind 0: polynomial, n coefficients (highest
-//            degree first) at pool[offset], "degree" 1 if Horner starts from 0; kind 1: piecewise, n knots at pieces[offset],
-//            then n+1 pieces of degree+1 coefficients (lowest first, in t − origin):
-//            piece 0 for t ≤ x₀ (origin x₀), piece k+1 on [x_k, x_k+1] (origin x_k),
-//            piece n for t ≥ x_n−1 (origin x_n−1)
-//   pool     polynomial coefficients, one per entry (.x)
-// Per-frame state (coordinates, body transforms) is never kept in arrays indexed
-// by program data: lavapipe lowers such indexing to a ladder over every element.
+//   funcs    NF × (n, degree, offset, NaN gives NaN): n knots at pieces[offset],
+//            then n right-at-knot flags (0 or 1), then n+1 pieces of degree+1
+//            coefficients (lowest first, in t − origin): piece 0 for t ≤ x₀
+//            (origin x₀), piece k+1 on [x_k, x_k+1] (origin x_k), piece n for
+//            t ≥ x_n−1 (origin x_n−1)
 // Body transforms stay in registers where the host found room (the last body
 // and three slots) and are read back from the output buffer otherwise: a load
 // is a loop over the lanes, most of this pass's time when every branching
@@ -77,117 +74,69 @@ const uint OPS = COUPLERS + NK;
 const uint OP_SLOTS = 20u;
 const uint MARKERS = OPS + OP_SLOTS * NJ;
 const uint FUNCS = MARKERS + NM;
-const uint POOL = FUNCS + NF;
 
 layout(set = 0, binding = 0) uniform usamplerBuffer program;                 // the entries below
 uvec4 P(uint i) { return texelFetch(program, int(i)); }
 layout(set = 0, binding = 1) uniform samplerBuffer pieces;                  // spline data, f32
-layout(set = 0, binding = 2) uniform samplerBuffer coords;                  // [F, NC] f32
+// Per-frame scalars come in groups of the K = 4 frames of one invocation, one
+// vec4 each: one fetch, load or store instead of four.
+layout(set = 0, binding = 2) uniform samplerBuffer coords;                  // [F/4, NC] rgba32f
 layout(std430, set = 0, binding = 3) buffer Bodies { vec4 bodies[]; };           // [F, NB, 3] rows [R | p]
 // Points are vec4 (w = 1): one store loop over the lanes instead of three.
 layout(std430, set = 0, binding = 4) writeonly buffer Markers { vec4 markers[]; }; // [F, NM]
 layout(std430, set = 0, binding = 5) writeonly buffer Centres { vec4 centres[]; }; // [F, NJ], model joint order
-layout(std430, set = 0, binding = 6) buffer Derived { float derived[]; };           // [F, ND] locked and coupled values
+layout(std430, set = 0, binding = 6) buffer Derived { vec4 derived[]; };            // [F/4, ND] slot values
 // With JAC: [F, NJ, 6] (ground direction, d value / d free coordinate) per axis slot
 // of each op (program order), and [F, ND] d(slot)/d(the free coordinate its
 // coupler chain starts from); 0 for locked slots.
 layout(std430, set = 0, binding = 7) writeonly buffer Axes { vec4 axes[]; };
-layout(std430, set = 0, binding = 8) buffer DerivedD { float derived_d[]; };
+layout(std430, set = 0, binding = 8) buffer DerivedD { vec4 derived_d[]; };
 
 layout(push_constant) uniform Push {
     uint num_frames;
 } pc;
 
-// Frames per invocation: program fetches are shared by K frames.
+// Frames per invocation: program fetches are shared by K frames, and the
+// per-frame scalars (coordinates, slots) come as one vec4 per K = 4 frames.
 const uint K = 4u;
 
-float pool(uint i) { return uintBitsToFloat(P(POOL + i).x); }
 float piece(uint i) { return texelFetch(pieces, int(i)).x; }
 
-// SIMM's binary search (functions.rs simm_interval) for x_k ≤ t ≤ x_k+1,
-// t strictly inside the knots; the same interval on the same knots.
-uint simm_interval(uint off, uint n, float t) {
-    if (n < 3u) return 0u;
-    uint i = 0u;
-    uint j = n;
-    for (uint it = 0u; it < 64u; ++it) {
-        uint k = (i + j) / 2u;
-        if (k + 1u >= n) return n - 2u;
-        if (t < piece(off + k)) {
-            j = k;
-        } else if (t > piece(off + k + 1u)) {
-            i = k;
-        } else {
-            return k;
-        }
-    }
-    return 0u;
-}
-
 // Function fi at the K arguments t, and its derivative dv (Horner's rule for
-// the value and its derivative together).
+// the value and its derivative together). Every kind is polynomial pieces
+// between knots (src/gpu/skeleton_fk.rs, FlatFunction), so there is one path.
 void eval_fn(uint fi, in float t[K], out float v[K], out float dv[K]) {
-    uvec4 h = P(FUNCS + fi);
-    uint n = h.y;
-    uint deg = h.z;
-    uint off = h.w;
-    if (h.x == 0u) {
-        // h.z = 1: Horner from 0 (PolynomialFunction); 0: from the first coefficient
-        // (Constant, LinearFunction), which is how OpenSim evaluates each.
-        uint first = (h.z == 0u && n > 0u) ? 1u : 0u;
-        float a0 = first == 1u ? pool(off) : 0.0;
-        for (uint k = 0u; k < K; ++k) {
-            v[k] = a0;
-            dv[k] = 0.0;
-        }
-        for (uint i = first; i < n; ++i) {
-            float a = pool(off + i);
-            for (uint k = 0u; k < K; ++k) {
-                if (JAC != 0u) dv[k] = dv[k] * t[k] + v[k];
-                v[k] = v[k] * t[k] + a;
-            }
-        }
-        return;
-    }
+    uvec4 h = P(FUNCS + fi); // (knots n, degree, offset, NaN gives NaN)
+    uint n = h.x;
+    uint deg = h.y;
+    uint off = h.z;
     float x0 = piece(off);
     float xn = piece(off + n - 1u);
-    // Each frame's piece and its origin. Continuous pieces (degree ≥ 1): count the
-    // inner knots below t, one fetch per knot shared by the K frames and all lanes
-    // (on a knot this picks the left piece, where SIMM's search may pick the right:
-    // both give the knot's value). Piecewise constant: SIMM's own search, whose
-    // choice at a knot is the value.
+    // Each frame's piece and its origin: count the inner knots below t (or on
+    // it, where the knot says right), one fetch per knot shared by the K
+    // frames and all lanes. Selects, not ifs: a masked write in a loop is
+    // lane-by-lane scalar code on lavapipe.
     uint pi[K];
     float origin[K];
-    if (deg > 0u) {
+    for (uint k = 0u; k < K; ++k) {
+        pi[k] = 1u;
+        origin[k] = x0;
+    }
+    for (uint i = 1u; i + 1u < n; ++i) {
+        float xi = piece(off + i);
+        bool right = piece(off + n + i) != 0.0;
         for (uint k = 0u; k < K; ++k) {
-            pi[k] = 1u;
-            origin[k] = x0;
-        }
-        for (uint i = 1u; i + 1u < n; ++i) {
-            float xi = piece(off + i);
-            for (uint k = 0u; k < K; ++k) {
-                if (t[k] > xi) {
-                    pi[k] = i + 1u;
-                    origin[k] = xi;
-                }
-            }
-        }
-    } else {
-        for (uint k = 0u; k < K; ++k) {
-            uint i = (t[k] > x0 && t[k] < xn) ? simm_interval(off, n, t[k]) : 0u;
-            pi[k] = i + 1u;
-            origin[k] = piece(off + i);
+            bool past = t[k] > xi || (right && t[k] == xi);
+            pi[k] = past ? i + 1u : pi[k];
+            origin[k] = past ? xi : origin[k];
         }
     }
     for (uint k = 0u; k < K; ++k) {
-        if (t[k] <= x0) {
-            pi[k] = 0u;
-            origin[k] = x0;
-        } else if (t[k] >= xn) {
-            pi[k] = n;
-            origin[k] = xn;
-        }
-        uint base = off + n + pi[k] * (deg + 1u);
+        bool lo = t[k] <= x0;
+        bool hi = !lo && t[k] >= xn;
+        pi[k] = lo ? 0u : (hi ? n : pi[k]);
+        origin[k] = lo ? x0 : (hi ? xn : origin[k]);
+        uint base = off + 2u * n + pi[k] * (deg + 1u);
         float dx = t[k] - origin[k];
         float y = piece(base + deg);
         float dy = 0.0;
@@ -195,8 +144,7 @@ void eval_fn(uint fi, in float t[K], out float v[K], out float dv[K]) {
             if (JAC != 0u) dy = dy * dx + y;
             y = y * dx + piece(base + i - 1u);
         }
-        // OpenSim's PiecewiseConstantFunction gives NaN for NaN (others propagate it).
-        v[k] = (deg == 0u && isnan(t[k])) ? t[k] : y;
+        v[k] = (h.w != 0u && isnan(t[k])) ? t[k] : y;
         dv[k] = dy;
     }
 }
@@ -238,30 +186,32 @@ void load_body(uint f, uint b, out mat3 R, out vec3 p) {
     p = vec3(r0.w, r1.w, r2.w);
 }
 
-// Source `src` of the K frames from f0 (frames past the batch read frame f0's).
-void q_at(uint f0, uint n, uint src, out float v[K]) {
+// Source `src` of group g's K frames (frames past the batch hold whatever the
+// padding holds; nothing of theirs is stored).
+void q_at(uint g, uint src, out float v[K]) {
     uint i = src >> 1u;
+    vec4 x;
     if ((src & 1u) != 0u) {
-        for (uint k = 0u; k < K; ++k) v[k] = derived[(k < n ? f0 + k : f0) * ND + i];
+        x = derived[g * ND + i];
     } else {
-        for (uint k = 0u; k < K; ++k) v[k] = texelFetch(coords, int((k < n ? f0 + k : f0) * NC + i)).x;
+        x = texelFetch(coords, int(g * NC + i));
     }
+    for (uint k = 0u; k < K; ++k) v[k] = x[k];
 }
 
-void store_derived(uint f0, uint n, uint slot, float v[K]) {
-    for (uint k = 0u; k < K; ++k)
-        if (k < n) derived[(f0 + k) * ND + slot] = v[k];
+void store_derived(uint g, uint slot, float v[K]) {
+    derived[g * ND + slot] = vec4(v[0], v[1], v[2], v[3]);
 }
 
 // d(source)/d(its chain's free coordinate): 1 for an input coordinate.
-void dq_at(uint f0, uint n, uint src, out float v[K]) {
-    for (uint k = 0u; k < K; ++k)
-        v[k] = (src & 1u) != 0u ? derived_d[(k < n ? f0 + k : f0) * ND + (src >> 1u)] : 1.0;
+void dq_at(uint g, uint src, out float v[K]) {
+    vec4 x = vec4(1.0);
+    if ((src & 1u) != 0u) x = derived_d[g * ND + (src >> 1u)];
+    for (uint k = 0u; k < K; ++k) v[k] = x[k];
 }
 
-void store_derived_d(uint f0, uint n, uint slot, float v[K]) {
-    for (uint k = 0u; k < K; ++k)
-        if (k < n) derived_d[(f0 + k) * ND + slot] = v[k];
+void store_derived_d(uint g, uint slot, float v[K]) {
+    derived_d[g * ND + slot] = vec4(v[0], v[1], v[2], v[3]);
 }
 
 void store_marker(uint f, uint i, vec3 v) {
@@ -274,7 +224,7 @@ void store_centre(uint f, uint i, vec3 v) {
 
 // Axis entry `e` of the K frames from f0: its value a·q + b and, with JAC,
 // d(value)/d(its chain's free coordinate).
-void axis_value(uint f0, uint n, uvec4 e, uvec4 lin, out float s[K], out float ds[K]) {
+void axis_value(uint g, uvec4 e, uvec4 lin, out float s[K], out float ds[K]) {
     float t[K], dt[K];
     if ((e.w & 2u) == 0u) {
         for (uint k = 0u; k < K; ++k) {
@@ -282,8 +232,8 @@ void axis_value(uint f0, uint n, uvec4 e, uvec4 lin, out float s[K], out float d
             dt[k] = 0.0;
         }
     } else {
-        q_at(f0, n, e.w >> 2u, t);
-        if (JAC != 0u) dq_at(f0, n, e.w >> 2u, dt);
+        q_at(g, e.w >> 2u, t);
+        if (JAC != 0u) dq_at(g, e.w >> 2u, dt);
     }
     float a = uintBitsToFloat(lin.x);
     float b = uintBitsToFloat(lin.y);
@@ -294,30 +244,31 @@ void axis_value(uint f0, uint n, uvec4 e, uvec4 lin, out float s[K], out float d
 }
 
 void main() {
-    uint f0 = gl_GlobalInvocationID.x * K;
+    uint g = gl_GlobalInvocationID.x;
+    uint f0 = g * K;
     if (f0 >= pc.num_frames) return;
     uint n = min(K, pc.num_frames - f0); // frames of this invocation in the batch
     for (uint i = 0u; i < NL; ++i) {
         uvec4 l = P(LOCKS + i);
         float v[K];
         for (uint k = 0u; k < K; ++k) v[k] = uintBitsToFloat(l.y);
-        store_derived(f0, n, l.x, v);
+        store_derived(g, l.x, v);
         if (JAC != 0u) {
             for (uint k = 0u; k < K; ++k) v[k] = 0.0;
-            store_derived_d(f0, n, l.x, v);
+            store_derived_d(g, l.x, v);
         }
     }
     for (uint i = 0u; i < NK; ++i) {
         uvec4 c = P(COUPLERS + i);
         float t[K], v[K], dv[K];
-        q_at(f0, n, c.x, t);
+        q_at(g, c.x, t);
         eval_fn(c.z, t, v, dv);
-        store_derived(f0, n, c.y, v);
+        store_derived(g, c.y, v);
         if (JAC != 0u) {
             float dt[K];
-            dq_at(f0, n, c.x, dt);
+            dq_at(g, c.x, dt);
             for (uint k = 0u; k < K; ++k) dv[k] *= dt[k];
-            store_derived_d(f0, n, c.y, dv);
+            store_derived_d(g, c.y, dv);
         }
     }
     // Body transforms for each frame kept in registers: the last one produced
@@ -332,8 +283,8 @@ void main() {
         s0[k] = s1[k] = s2[k] = p[k];
         if (k < n) store_body(f0 + k, 0u, R[k], p[k]);
     }
-    uvec4 g = P(0u);
-    for (uint m = g.x; m < g.x + g.y; ++m) {
+    uvec4 gm = P(0u);
+    for (uint m = gm.x; m < gm.x + gm.y; ++m) {
         uvec4 mk = P(MARKERS + m);
         for (uint k = 0u; k < n; ++k) store_marker(f0 + k, mk.w, bits3(mk));
     }
@@ -384,7 +335,7 @@ void main() {
         for (uint a = 0u; a < nrot; ++a) {
             uvec4 e = P(at + 7u + 2u * a);
             float s[K], ds[K];
-            axis_value(f0, n, e, P(at + 8u + 2u * a), s, ds);
+            axis_value(g, e, P(at + 8u + 2u * a), s, ds);
             vec3 axis = bits3(e);
             for (uint k = 0u; k < K; ++k) {
                 if (JAC != 0u && k < n) axes[((f0 + k) * NJ + o) * 6u + a] = vec4(Rf[k] * (Rm[k] * axis), ds[k]);
@@ -395,7 +346,7 @@ void main() {
         for (uint a = nrot; a < nrot + ntr; ++a) {
             uvec4 e = P(at + 7u + 2u * a);
             float s[K], ds[K];
-            axis_value(f0, n, e, P(at + 8u + 2u * a), s, ds);
+            axis_value(g, e, P(at + 8u + 2u * a), s, ds);
             vec3 axis = bits3(e);
             for (uint k = 0u; k < K; ++k) {
                 if (JAC != 0u && k < n) axes[((f0 + k) * NJ + o) * 6u + a] = vec4(Rf[k] * axis, ds[k]);

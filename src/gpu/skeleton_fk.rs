@@ -51,6 +51,15 @@ const OP_SLOTS: usize = 20;
 /// packed word (flag, derived bit, index).
 const MAX_COORDINATES: usize = 0x1FFF_FFFF;
 
+/// Frames whose per-frame scalars (coordinates, derived slots) share one vec4:
+/// the shader's `K`.
+const GROUP: usize = 4;
+
+/// Where value `i` of frame `f` lies in a grouped `[F/4, stride]` vec4 array.
+fn grouped(f: usize, i: usize, stride: usize) -> usize {
+    ((f / GROUP) * stride + i) * GROUP + f % GROUP
+}
+
 /// Register slots the shader keeps for parent bodies (`S0`–`S2`).
 const PARENT_SLOTS: usize = 3;
 
@@ -98,7 +107,7 @@ fn parent_sources(ops: &[(usize, usize)]) -> Vec<(u32, u32)> {
 
 /// The shader's `K`: consecutive frames one invocation evaluates, so that each
 /// program entry it fetches serves K frames.
-const FRAMES_PER_INVOCATION: u32 = 4;
+const FRAMES_PER_INVOCATION: u32 = GROUP as u32;
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -106,33 +115,46 @@ struct Push {
     num_frames: u32,
 }
 
-/// One coordinate function as the device evaluates it.
+/// One coordinate function as the device evaluates it: every kind as
+/// polynomial pieces between knots, so that the shader has one evaluation path
+/// (lavapipe runs every path of a shader, taken or not).
+///
+/// Knots `x`, and `x.len() + 1` pieces of `degree + 1` coefficients each
+/// (lowest first) in `t − origin`: piece 0 for `t ≤ x₀` (origin `x₀`), piece
+/// `k + 1` on `[x_k, x_k+1]` (origin `x_k`), the last for `t ≥ x_{n−1}` (origin
+/// `x_{n−1}`). Constant, LinearFunction and PolynomialFunction are one knot at
+/// 0 with the same polynomial on both sides, evaluated by Horner's rule from
+/// the highest coefficient as OpenSim does (for finite arguments OpenSim's
+/// Horner from 0 gives the same bits).
 #[derive(Debug, Clone, PartialEq)]
-pub enum FlatFunction {
-    /// Coefficients, highest degree first, by Horner's rule in the argument.
-    Polynomial {
-        /// Highest degree first.
-        coefficients: Vec<f64>,
-        /// Start Horner's rule from 0, as OpenSim's `PolynomialFunction` does
-        /// (so `0·NaN` makes a NaN argument give NaN); otherwise from the first
-        /// coefficient, as `Constant` (any argument gives the value) and
-        /// `LinearFunction` (`slope·x + intercept`) evaluate.
-        from_zero: bool,
-    },
-    /// Knots `x`, and `x.len() + 1` pieces of `degree + 1` coefficients each
-    /// (lowest first) in `t − origin`: piece 0 for `t ≤ x₀` (origin `x₀`),
-    /// piece `k + 1` on `[x_k, x_k+1]` (origin `x_k`), the last for
-    /// `t ≥ x_{n−1}` (origin `x_{n−1}`). On an inner knot a continuous function
-    /// takes the left piece (either gives the knot's value); a piecewise
-    /// constant one takes the interval SIMM's search finds, as OpenSim does.
-    Piecewise {
-        /// Knots, strictly increasing.
-        x: Vec<f64>,
-        /// Polynomial degree of every piece.
-        degree: usize,
-        /// `(x.len() + 1) * (degree + 1)` coefficients.
-        coefficients: Vec<f64>,
-    },
+pub struct FlatFunction {
+    /// Knots, strictly increasing.
+    pub x: Vec<f64>,
+    /// Polynomial degree of every piece.
+    pub degree: usize,
+    /// `(x.len() + 1) * (degree + 1)` coefficients.
+    pub coefficients: Vec<f64>,
+    /// Per knot: exactly on it, take the piece to its right. On an inner knot
+    /// a continuous function takes the left piece (either gives the knot's
+    /// value); a piecewise constant one takes the interval SIMM's binary search
+    /// finds there, as OpenSim does, which may be either.
+    pub right_at_knot: Vec<bool>,
+    /// A NaN argument gives NaN even where the pieces would not propagate it:
+    /// OpenSim's PiecewiseConstantFunction, and PolynomialFunction, whose
+    /// Horner's rule starts from 0 (`0·NaN`). Constant ignores its argument.
+    pub nan_gives_nan: bool,
+}
+
+/// `(a, b, reads its argument)` when `scale · f` is `a·t + b`: Constant (which
+/// never reads its argument, so a NaN coordinate still gives the value) and
+/// LinearFunction, under any multipliers. The joint ops evaluate these inline.
+fn linear_form(f: &Function, scale: f64) -> Option<(f64, f64, bool)> {
+    match f {
+        Function::Constant(v) => Some((0.0, scale * v, false)),
+        Function::Linear { slope, intercept } => Some((scale * slope, scale * intercept, true)),
+        Function::Multiplier { scale: s, inner } => linear_form(inner, scale * s),
+        _ => None,
+    }
 }
 
 fn binomial(n: usize, k: usize) -> f64 {
@@ -143,19 +165,32 @@ impl FlatFunction {
     /// `scale · f` in the device's form. Multipliers nest by multiplying their
     /// scales; every other kind is linear in its coefficients.
     pub fn new(f: &Function, scale: f64) -> Result<FlatFunction> {
+        // One knot at 0, the same polynomial (lowest coefficient first) on both sides.
+        let polynomial = |lowest_first: Vec<f64>, nan_gives_nan: bool| {
+            let c = if lowest_first.is_empty() {
+                vec![0.0]
+            } else {
+                lowest_first
+            };
+            FlatFunction {
+                x: vec![0.0],
+                degree: c.len() - 1,
+                coefficients: [c.clone(), c].concat(),
+                right_at_knot: vec![false],
+                nan_gives_nan,
+            }
+        };
+        let pieces = |x: &Vec<f64>, degree: usize, coefficients: Vec<f64>| FlatFunction {
+            x: x.clone(),
+            degree,
+            coefficients,
+            right_at_knot: vec![false; x.len()],
+            nan_gives_nan: false,
+        };
         Ok(match f {
-            Function::Constant(v) => FlatFunction::Polynomial {
-                coefficients: vec![scale * v],
-                from_zero: false,
-            },
-            Function::Linear { slope, intercept } => FlatFunction::Polynomial {
-                coefficients: vec![scale * slope, scale * intercept],
-                from_zero: false,
-            },
-            Function::Polynomial(c) => FlatFunction::Polynomial {
-                coefficients: c.iter().map(|a| scale * a).collect(),
-                from_zero: true,
-            },
+            Function::Constant(v) => polynomial(vec![scale * v], false),
+            Function::Linear { slope, intercept } => polynomial(vec![scale * intercept, scale * slope], false),
+            Function::Polynomial(c) => polynomial(c.iter().rev().map(|a| scale * a).collect(), !c.is_empty()),
             Function::Multiplier { scale: s, inner } => FlatFunction::new(inner, scale * s)?,
             Function::SimmSpline(s) | Function::PiecewiseLinear(s) => {
                 let (b, c, d) = s.coefficients();
@@ -170,11 +205,7 @@ impl FlatFunction {
                     push([y[k], b[k], c[k], d[k]]);
                 }
                 push([y[n - 1], b[n - 1], 0.0, 0.0]);
-                FlatFunction::Piecewise {
-                    x: x.clone(),
-                    degree,
-                    coefficients,
-                }
+                pieces(x, degree, coefficients)
             }
             Function::PiecewiseConstant { x, y } => {
                 if x.is_empty() || x.len() != y.len() {
@@ -188,10 +219,14 @@ impl FlatFunction {
                 let mut coefficients = vec![scale * y[0]];
                 coefficients.extend(y[..n - 1].iter().map(|v| scale * v));
                 coefficients.push(scale * y[n - 1]);
-                FlatFunction::Piecewise {
-                    x: x.clone(),
-                    degree: 0,
-                    coefficients,
+                // Where SIMM's search lands exactly on each inner knot.
+                let right_at_knot = (0..n)
+                    .map(|j| j > 0 && j + 1 < n && crate::skeleton::functions::simm_interval(x, x[j]) == j)
+                    .collect();
+                FlatFunction {
+                    right_at_knot,
+                    nan_gives_nan: true,
+                    ..pieces(x, 0, coefficients)
                 }
             }
             Function::GcvSpline(g) => {
@@ -227,11 +262,7 @@ impl FlatFunction {
                     }
                     coefficients.extend(e.iter().enumerate().map(|(j, ej)| scale * ej / sigma.powi(j as i32)));
                 }
-                FlatFunction::Piecewise {
-                    x: x.clone(),
-                    degree: p,
-                    coefficients,
-                }
+                pieces(x, p, coefficients)
             }
         })
     }
@@ -239,44 +270,24 @@ impl FlatFunction {
     /// The value at `t`, computed in f64 exactly the way the shader computes it
     /// in f32 (so the flattening can be tested without a device).
     pub fn value(&self, t: f64) -> f64 {
-        match self {
-            FlatFunction::Polynomial {
-                coefficients: c,
-                from_zero,
-            } => match (from_zero, c.split_first()) {
-                (false, Some((first, rest))) => rest.iter().fold(*first, |v, a| v * t + a),
-                _ => c.iter().fold(0.0, |v, a| v * t + a),
-            },
-            FlatFunction::Piecewise {
-                x,
-                degree,
-                coefficients,
-            } => {
-                let n = x.len();
-                let (piece, origin) = if t <= x[0] {
-                    (0, x[0])
-                } else if t >= x[n - 1] {
-                    (n, x[n - 1])
-                } else {
-                    // The shader's choice: continuous pieces by counting inner knots
-                    // below t (the left piece on a knot), constant ones by SIMM's search.
-                    let k = if *degree > 0 {
-                        x[1..n - 1].iter().filter(|&&xi| t > xi).count()
-                    } else {
-                        crate::skeleton::functions::simm_interval(x, t)
-                    };
-                    (k + 1, x[k])
-                };
-                let cs = &coefficients[piece * (degree + 1)..(piece + 1) * (degree + 1)];
-                let dx = t - origin;
-                if *degree == 0 && t.is_nan() {
-                    // OpenSim's PiecewiseConstantFunction gives NaN for NaN (the
-                    // other kinds propagate it through dx).
-                    return t;
-                }
-                cs.iter().rev().fold(0.0, |v, a| v * dx + a)
-            }
+        let (x, n, d) = (&self.x, self.x.len(), self.degree);
+        let (piece, origin) = if t <= x[0] {
+            (0, x[0])
+        } else if t >= x[n - 1] {
+            (n, x[n - 1])
+        } else {
+            // Inner knots below t, or on t where the knot says right.
+            let k = (1..n - 1)
+                .filter(|&i| t > x[i] || (self.right_at_knot[i] && t == x[i]))
+                .count();
+            (k + 1, x[k])
+        };
+        if self.nan_gives_nan && t.is_nan() {
+            return t;
         }
+        let cs = &self.coefficients[piece * (d + 1)..(piece + 1) * (d + 1)];
+        let dx = t - origin;
+        cs[..d].iter().rev().fold(cs[d], |v, a| v * dx + a)
     }
 }
 
@@ -415,25 +426,11 @@ impl FlatProgram {
                     ops.extend([[0; 4]; 2]);
                     continue;
                 };
-                let flat = FlatFunction::new(&ax.function, 1.0)?;
                 // (source word, a, b): the value is a·q[source] + b.
-                let (src, a, b) = match (&flat, ax.coordinate) {
-                    // Constant: the coordinate is not read (a NaN in it gives the value).
-                    (
-                        FlatFunction::Polynomial {
-                            coefficients: c,
-                            from_zero: false,
-                        },
-                        _,
-                    ) if c.len() == 1 => (0, 0.0, c[0]),
-                    (
-                        FlatFunction::Polynomial {
-                            coefficients: c,
-                            from_zero: false,
-                        },
-                        Some(q),
-                    ) if c.len() == 2 => (2 | (source(q) << 2), c[0], c[1]),
-                    (_, Some(q)) => {
+                let (src, a, b) = match (linear_form(&ax.function, 1.0), ax.coordinate) {
+                    (Some((a, b, true)), Some(q)) => (2 | (source(q) << 2), a, b),
+                    (Some((_, b, _)), _) => (0, 0.0, b),
+                    (None, Some(q)) => {
                         let fi = add(&ax.function, 1.0)?;
                         if n_slots >= MAX_COORDINATES {
                             return Err(Error::Invalid(format!(
@@ -447,7 +444,7 @@ impl FlatProgram {
                         (2 | (((n_slots as u32 - 1) << 1 | 1) << 2), 1.0, 0.0)
                     }
                     // No coordinate: the function's value at 0, once.
-                    (f, None) => (0, 0.0, f.value(0.0)),
+                    (None, None) => (0, 0.0, FlatFunction::new(&ax.function, 1.0)?.value(0.0)),
                 };
                 let [x, y, z] = bits3(ax.axis);
                 ops.push([x, y, z, src]);
@@ -462,44 +459,26 @@ impl FlatProgram {
             let [x, y, z] = bits3(prog.markers[m].1);
             entries.push([x, y, z, m as u32]);
         }
-        let mut pool: Vec<f32> = Vec::new();
         let mut pieces: Vec<f32> = Vec::new();
         let mut headers = Vec::with_capacity(funcs.len());
         for f in &funcs {
-            headers.push(match f {
-                FlatFunction::Polynomial {
-                    coefficients: c,
-                    from_zero,
-                } => {
-                    let h = [0, c.len() as u32, *from_zero as u32, pool.len() as u32];
-                    pool.extend(c.iter().map(|&v| v as f32));
-                    h
-                }
-                FlatFunction::Piecewise {
-                    x,
-                    degree,
-                    coefficients,
-                } => {
-                    let h = [1, x.len() as u32, *degree as u32, pieces.len() as u32];
-                    pieces.extend(x.iter().map(|&v| v as f32));
-                    pieces.extend(coefficients.iter().map(|&v| v as f32));
-                    h
-                }
-            });
+            headers.push([
+                f.x.len() as u32,
+                f.degree as u32,
+                pieces.len() as u32,
+                f.nan_gives_nan as u32,
+            ]);
+            pieces.extend(f.x.iter().map(|&v| v as f32));
+            pieces.extend(f.right_at_knot.iter().map(|&r| r as u32 as f32));
+            pieces.extend(f.coefficients.iter().map(|&v| v as f32));
         }
         entries.extend(headers);
-        entries.extend(pool.iter().map(|v| [v.to_bits(), 0, 0, 0]));
         if pieces.is_empty() {
             pieces.push(0.0);
         }
         debug_assert_eq!(
             entries.len(),
-            1 + prog.locked.len()
-                + n_slot_fns
-                + OP_SLOTS * prog.joints.len()
-                + prog.markers.len()
-                + funcs.len()
-                + pool.len()
+            1 + prog.locked.len() + n_slot_fns + OP_SLOTS * prog.joints.len() + prog.markers.len() + funcs.len()
         );
         Ok(FlatProgram {
             entries,
@@ -613,8 +592,9 @@ impl SkeletonFk {
         let pieces_view = TexelView::new(ctx, &pieces, vk::Format::R32_SFLOAT)?;
         let stride = flat.spec[0] as usize;
         let (nb, nj, nm) = (prog.n_bodies, prog.joints.len(), prog.markers.len());
-        // A batch's coordinates are one texel view, each output one storage binding.
-        let by_texels = limits.max_texel_buffer_elements as usize / stride;
+        // A batch's coordinates are one texel view (a texel per coordinate and
+        // group of four frames), each output one storage binding.
+        let by_texels = limits.max_texel_buffer_elements as usize / stride * GROUP;
         let nd = flat.spec[7] as usize;
         let axes_per_frame = if jacobian { 96 * nj } else { 0 };
         let bytes_per_frame = (48 * nb)
@@ -704,31 +684,33 @@ impl SkeletonFk {
             )));
         }
         let f = frames as u64;
+        // Coordinates and slots are stored per group of four frames.
+        let fg = frames.div_ceil(GROUP) as u64 * GROUP as u64;
         // An IK solve rewrites the coordinates every iteration: host-visible
         // memory spares a staging copy and its submit each time.
         let coordinates = if self.jacobian {
             Buffer::new(
                 ctx,
                 "fk_coordinates",
-                f * self.stride as u64 * 4,
+                fg * self.stride as u64 * 4,
                 vk::BufferUsageFlags::STORAGE_BUFFER,
                 gpu_allocator::MemoryLocation::CpuToGpu,
             )?
         } else {
-            Buffer::storage(ctx, "fk_coordinates", f * self.stride as u64 * 4)?
+            Buffer::storage(ctx, "fk_coordinates", fg * self.stride as u64 * 4)?
         };
         let bodies = Buffer::storage(ctx, "fk_bodies", f * self.n_bodies as u64 * 48)?;
         let markers = Buffer::storage(ctx, "fk_markers", f * self.n_markers.max(1) as u64 * 16)?;
         let centres = Buffer::storage(ctx, "fk_centres", f * self.n_joints.max(1) as u64 * 16)?;
-        let derived = Buffer::storage(ctx, "fk_derived", f * self.n_slots as u64 * 4)?;
+        let derived = Buffer::storage(ctx, "fk_derived", fg * self.n_slots as u64 * 4)?;
         let (axes_bytes, dd_bytes) = if self.jacobian {
-            (f * self.n_joints.max(1) as u64 * 96, f * self.n_slots as u64 * 4)
+            (f * self.n_joints.max(1) as u64 * 96, fg * self.n_slots as u64 * 4)
         } else {
             (16, 16)
         };
         let axes = Buffer::storage(ctx, "fk_axes", axes_bytes)?;
         let derived_d = Buffer::storage(ctx, "fk_derived_d", dd_bytes)?;
-        let coordinates_view = TexelView::new(ctx, &coordinates, vk::Format::R32_SFLOAT)?;
+        let coordinates_view = TexelView::new(ctx, &coordinates, vk::Format::R32G32B32A32_SFLOAT)?;
         let set = self.pipeline.bind_items(&[
             Bind::Texel(&self.program_view),
             Bind::Texel(&self.pieces_view),
@@ -844,7 +826,7 @@ impl FkBatch<'_> {
             )));
         }
         let (c, stride) = (self.fk.n_coordinates, self.fk.stride);
-        let mut q = vec![0f32; frames.len() * stride];
+        let mut q = vec![0f32; frames.len().div_ceil(GROUP) * GROUP * stride];
         for (i, fr) in frames.iter().enumerate() {
             if fr.len() != c {
                 return Err(Error::Invalid(format!(
@@ -853,7 +835,7 @@ impl FkBatch<'_> {
                 )));
             }
             for (k, v) in fr.iter().enumerate() {
-                q[i * stride + k] = *v as f32;
+                q[grouped(i, k, stride)] = *v as f32;
             }
         }
         self.coordinates.write(ctx, &q)
@@ -874,10 +856,13 @@ impl FkBatch<'_> {
     /// The locked and coupled coordinates' values, one vector per frame in the
     /// order of [`SkeletonFk::derived_coordinates`].
     pub fn read_derived(&self, ctx: &Context) -> Result<Vec<Vec<f32>>> {
-        let nd = self.fk.derived.len();
-        let stride = self.fk.n_slots;
-        let q: Vec<f32> = self.derived.read(ctx, self.num_frames * stride)?;
-        Ok(q.chunks_exact(stride).map(|r| r[..nd].to_vec()).collect())
+        let (nd, stride) = (self.fk.derived.len(), self.fk.n_slots);
+        let q: Vec<f32> = self
+            .derived
+            .read(ctx, self.num_frames.div_ceil(GROUP) * GROUP * stride)?;
+        Ok((0..self.num_frames)
+            .map(|f| (0..nd).map(|s| q[grouped(f, s, stride)]).collect())
+            .collect())
     }
 
     /// Body ground transforms, `[F × bodies]` of three rows `[R | p]`.
@@ -892,7 +877,9 @@ impl FkBatch<'_> {
         let mut out: Vec<u8> = self.bodies.read(ctx, f * self.fk.n_bodies * 48)?;
         out.extend(self.markers.read::<u8>(ctx, f * self.fk.n_markers * 16)?);
         out.extend(self.centres.read::<u8>(ctx, f * self.fk.n_joints * 16)?);
-        out.extend(self.derived.read::<u8>(ctx, f * self.fk.n_slots * 4)?);
+        for v in self.read_derived(ctx)? {
+            out.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+        }
         Ok(out)
     }
 }
@@ -1014,11 +1001,9 @@ mod tests {
                 }
                 // Exactly on every knot (left piece here, maybe the right one in
                 // OpenSim: the same value).
-                if let FlatFunction::Piecewise { x, .. } = &flat {
-                    for &t in x {
-                        let (a, b) = (flat.value(t), scale * f.value(t));
-                        assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{} at knot {t}", f.type_name());
-                    }
+                for &t in &flat.x {
+                    let (a, b) = (flat.value(t), scale * f.value(t));
+                    assert!((a - b).abs() <= 1e-9 * (1.0 + b.abs()), "{} at knot {t}", f.type_name());
                 }
                 // A NaN argument (missing data) gives NaN exactly where OpenSim does.
                 let (a, b) = (flat.value(f64::NAN), scale * f.value(f64::NAN));
