@@ -1,4 +1,5 @@
 #version 450
+#extension GL_ARB_gpu_shader_int64 : require
 // Stage 1 IK's marker term for a batch of frames: residuals, Jacobian and
 // their reduction to the normal equations, on the device. It reads what
 // glsl/skeleton_fk.comp wrote for the same frames with JAC = 1 (markers,
@@ -44,11 +45,17 @@ layout(constant_id = 6) const uint NE = 1u;   // (NP + 1)(NP + 2) / 2 entries of
 // is a bounds-checked load per lane.
 layout(set = 0, binding = 0) uniform usamplerBuffer program;
 uvec4 table(uint i) { return texelFetch(program, int(i)); }
-// Points as glsl/skeleton_fk.comp writes them, vec4 (w = 1): one load loop over the lanes each.
-layout(std430, set = 0, binding = 1) readonly buffer Markers { vec4 markers[]; };  // [F, NM]
-layout(std430, set = 0, binding = 2) readonly buffer Centres { vec4 centres[]; };  // [F, NJ]
-layout(std430, set = 0, binding = 3) readonly buffer Axes { vec4 axes[]; };         // [F, NJ, 6]
-layout(std430, set = 0, binding = 4) readonly buffer Targets { vec4 targets[]; };   // [F, NT]: xyz, √w (0: missing)
+// Every input is vec4s (points as glsl/skeleton_fk.comp writes them, w = 1),
+// read as two 64-bit words: a load is a loop over the lanes with a bounds
+// check per component on lavapipe, so two components cost about half of four.
+layout(std430, set = 0, binding = 1) readonly buffer Markers { u64vec2 markers[]; };  // [F, NM]
+layout(std430, set = 0, binding = 2) readonly buffer Centres { u64vec2 centres[]; };  // [F, NJ]
+layout(std430, set = 0, binding = 3) readonly buffer Axes { u64vec2 axes[]; };         // [F, NJ, 6]
+layout(std430, set = 0, binding = 4) readonly buffer Targets { u64vec2 targets[]; };   // [F, NT]: xyz, √w (0: missing)
+
+vec4 unpack4(u64vec2 w) {
+    return uintBitsToFloat(uvec4(unpackUint2x32(w.x), unpackUint2x32(w.y)));
+}
 layout(std430, set = 0, binding = 5) buffer Out { float outv[]; };                  // [F, NE]
 
 layout(push_constant) uniform Push {
@@ -59,11 +66,11 @@ layout(push_constant) uniform Push {
 } pc;
 
 vec3 marker(uint f, uint m) {
-    return markers[f * NM + m].xyz;
+    return unpack4(markers[f * NM + m]).xyz;
 }
 
 vec3 centre(uint f, uint j) {
-    return centres[f * NJ + j].xyz;
+    return unpack4(centres[f * NJ + j]).xyz;
 }
 
 // Index of (i, j), i ≤ j, in the packed upper triangle of NP + 1 columns.
@@ -93,7 +100,7 @@ void main() {
         vec3 Mo = vec3(0.0); // M's off-diagonal xy, xz, yz
         for (uint k = 0u; k < nt; ++k) {
             uvec4 ts = table(pc.tasks_base + b.x + k);
-            vec4 tg = targets[f * NT + ts.x];
+            vec4 tg = unpack4(targets[f * NT + ts.x]);
             float w = tg.w * tg.w;
             vec3 p = marker(f, ts.y);
             vec3 q = p - c;
@@ -112,7 +119,7 @@ void main() {
             vec3 B = vec3(0.0);
             for (uint t = gr.y; t < gr.y + gr.z; ++t) {
                 uvec4 tm = table(pc.terms_base + t);
-                vec4 ax = axes[f * NJ * 6u + tm.y];
+                vec4 ax = unpack4(axes[f * NJ * 6u + tm.y]);
                 if (tm.z == 0u) {
                     O += ax.w * ax.xyz;
                     B += ax.w * cross(ax.xyz, c - centre(f, tm.x));

@@ -1,4 +1,5 @@
 #version 450
+#extension GL_ARB_gpu_shader_int64 : require
 // Forward kinematics of an OpenSim model for a batch of frames, K consecutive
 // frames per invocation, interpreting the flattened KinematicProgram (src/skeleton/fk.rs,
 // src/gpu/skeleton_fk.rs):
@@ -81,16 +82,16 @@ layout(set = 0, binding = 1) uniform samplerBuffer pieces;                  // s
 // Per-frame scalars come in groups of the K = 4 frames of one invocation, one
 // vec4 each: one fetch, load or store instead of four.
 layout(set = 0, binding = 2) uniform samplerBuffer coords;                  // [F/4, NC] rgba32f
-layout(std430, set = 0, binding = 3) buffer Bodies { vec4 bodies[]; };           // [F, NB, 3] rows [R | p]
+layout(std430, set = 0, binding = 3) buffer Bodies { u64vec2 bodies[]; };           // [F, NB, 3] rows [R | p]
 // Points are vec4 (w = 1): one store loop over the lanes instead of three.
-layout(std430, set = 0, binding = 4) writeonly buffer Markers { vec4 markers[]; }; // [F, NM]
-layout(std430, set = 0, binding = 5) writeonly buffer Centres { vec4 centres[]; }; // [F, NJ], model joint order
-layout(std430, set = 0, binding = 6) buffer Derived { vec4 derived[]; };            // [F/4, ND] slot values
+layout(std430, set = 0, binding = 4) writeonly buffer Markers { u64vec2 markers[]; }; // [F, NM]
+layout(std430, set = 0, binding = 5) writeonly buffer Centres { u64vec2 centres[]; }; // [F, NJ], model joint order
+layout(std430, set = 0, binding = 6) buffer Derived { u64vec2 derived[]; };            // [F/4, ND] slot values
 // With JAC: [F, NJ, 6] (ground direction, d value / d free coordinate) per axis slot
 // of each op (program order), and [F, ND] d(slot)/d(the free coordinate its
 // coupler chain starts from); 0 for locked slots.
-layout(std430, set = 0, binding = 7) writeonly buffer Axes { vec4 axes[]; };
-layout(std430, set = 0, binding = 8) buffer DerivedD { vec4 derived_d[]; };
+layout(std430, set = 0, binding = 7) writeonly buffer Axes { u64vec2 axes[]; };
+layout(std430, set = 0, binding = 8) buffer DerivedD { u64vec2 derived_d[]; };
 
 layout(push_constant) uniform Push {
     uint num_frames;
@@ -170,18 +171,28 @@ void load_transform(uint at, out mat3 R, out vec3 p) {
     p = vec3(r0.w, r1.w, r2.w);
 }
 
+// A vec4 as two 64-bit words: a store or load is a loop over the lanes with
+// a bounds check per component, so two components cost about half of four.
+u64vec2 pack4(vec4 v) {
+    return u64vec2(packUint2x32(floatBitsToUint(v.xy)), packUint2x32(floatBitsToUint(v.zw)));
+}
+
+vec4 unpack4(u64vec2 w) {
+    return uintBitsToFloat(uvec4(unpackUint2x32(w.x), unpackUint2x32(w.y)));
+}
+
 void store_body(uint f, uint b, mat3 R, vec3 p) {
     int at = int((f * NB + b) * 3u);
-    bodies[at] = vec4(R[0][0], R[1][0], R[2][0], p.x);
-    bodies[at + 1] = vec4(R[0][1], R[1][1], R[2][1], p.y);
-    bodies[at + 2] = vec4(R[0][2], R[1][2], R[2][2], p.z);
+    bodies[at] = pack4(vec4(R[0][0], R[1][0], R[2][0], p.x));
+    bodies[at + 1] = pack4(vec4(R[0][1], R[1][1], R[2][1], p.y));
+    bodies[at + 2] = pack4(vec4(R[0][2], R[1][2], R[2][2], p.z));
 }
 
 void load_body(uint f, uint b, out mat3 R, out vec3 p) {
     int at = int((f * NB + b) * 3u);
-    vec4 r0 = bodies[at];
-    vec4 r1 = bodies[at + 1];
-    vec4 r2 = bodies[at + 2];
+    vec4 r0 = unpack4(bodies[at]);
+    vec4 r1 = unpack4(bodies[at + 1]);
+    vec4 r2 = unpack4(bodies[at + 2]);
     R = mat3(r0.x, r1.x, r2.x, r0.y, r1.y, r2.y, r0.z, r1.z, r2.z);
     p = vec3(r0.w, r1.w, r2.w);
 }
@@ -192,7 +203,7 @@ void q_at(uint g, uint src, out float v[K]) {
     uint i = src >> 1u;
     vec4 x;
     if ((src & 1u) != 0u) {
-        x = derived[g * ND + i];
+        x = unpack4(derived[g * ND + i]);
     } else {
         x = texelFetch(coords, int(g * NC + i));
     }
@@ -200,26 +211,26 @@ void q_at(uint g, uint src, out float v[K]) {
 }
 
 void store_derived(uint g, uint slot, float v[K]) {
-    derived[g * ND + slot] = vec4(v[0], v[1], v[2], v[3]);
+    derived[g * ND + slot] = pack4(vec4(v[0], v[1], v[2], v[3]));
 }
 
 // d(source)/d(its chain's free coordinate): 1 for an input coordinate.
 void dq_at(uint g, uint src, out float v[K]) {
     vec4 x = vec4(1.0);
-    if ((src & 1u) != 0u) x = derived_d[g * ND + (src >> 1u)];
+    if ((src & 1u) != 0u) x = unpack4(derived_d[g * ND + (src >> 1u)]);
     for (uint k = 0u; k < K; ++k) v[k] = x[k];
 }
 
 void store_derived_d(uint g, uint slot, float v[K]) {
-    derived_d[g * ND + slot] = vec4(v[0], v[1], v[2], v[3]);
+    derived_d[g * ND + slot] = pack4(vec4(v[0], v[1], v[2], v[3]));
 }
 
 void store_marker(uint f, uint i, vec3 v) {
-    markers[f * NM + i] = vec4(v, 1.0);
+    markers[f * NM + i] = pack4(vec4(v, 1.0));
 }
 
 void store_centre(uint f, uint i, vec3 v) {
-    centres[f * NJ + i] = vec4(v, 1.0);
+    centres[f * NJ + i] = pack4(vec4(v, 1.0));
 }
 
 // Axis entry `e` of the K frames from f0: its value a·q + b and, with JAC,
@@ -338,7 +349,7 @@ void main() {
             axis_value(g, e, P(at + 8u + 2u * a), s, ds);
             vec3 axis = bits3(e);
             for (uint k = 0u; k < K; ++k) {
-                if (JAC != 0u && k < n) axes[((f0 + k) * NJ + o) * 6u + a] = vec4(Rf[k] * (Rm[k] * axis), ds[k]);
+                if (JAC != 0u && k < n) axes[((f0 + k) * NJ + o) * 6u + a] = pack4(vec4(Rf[k] * (Rm[k] * axis), ds[k]));
                 Rm[k] = Rm[k] * axis_angle(axis, s[k]);
             }
         }
@@ -349,7 +360,7 @@ void main() {
             axis_value(g, e, P(at + 8u + 2u * a), s, ds);
             vec3 axis = bits3(e);
             for (uint k = 0u; k < K; ++k) {
-                if (JAC != 0u && k < n) axes[((f0 + k) * NJ + o) * 6u + a] = vec4(Rf[k] * axis, ds[k]);
+                if (JAC != 0u && k < n) axes[((f0 + k) * NJ + o) * 6u + a] = pack4(vec4(Rf[k] * axis, ds[k]));
                 pm[k] += s[k] * axis;
             }
         }

@@ -129,6 +129,9 @@ pub struct Context {
     pub timestamps: bool,
     /// Whether dynamic rendering (Vulkan 1.3) is enabled: the raster passes use it.
     pub dynamic_rendering: bool,
+    /// Whether shaders may use 64-bit integers (`shaderInt64`), which the FK
+    /// and IK passes use to move a vec4 as two words.
+    pub int64: bool,
     /// All device memory comes from here; buffers hold a share so they can free
     /// themselves on drop. `None` once the context is torn down.
     pub allocator: SharedAllocator,
@@ -340,6 +343,8 @@ impl Context {
         let mut f13_avail = vk::PhysicalDeviceVulkan13Features::default();
         let mut feats2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut f13_avail);
         unsafe { instance.get_physical_device_features2(pd, &mut feats2) };
+        // 64-bit integers let a pass move a vec4 as two words (glsl/skeleton_fk.comp).
+        let int64 = feats2.features.shader_int64 == vk::TRUE;
         let mut f13 = vk::PhysicalDeviceVulkan13Features::default();
         if use13 {
             f13 = f13
@@ -347,7 +352,7 @@ impl Context {
                 .synchronization2(f13_avail.synchronization2 == vk::TRUE);
         }
         f12 = f12.scalar_block_layout(true).host_query_reset(true);
-        let base = vk::PhysicalDeviceFeatures::default();
+        let base = vk::PhysicalDeviceFeatures::default().shader_int64(int64);
         let mut dinfo = vk::DeviceCreateInfo::default()
             .queue_create_infos(&qinfo)
             .enabled_features(&base)
@@ -386,6 +391,7 @@ impl Context {
             properties,
             timestamps: qprops.timestamp_valid_bits > 0 && properties.limits.timestamp_period > 0.0,
             dynamic_rendering: use13 && f13_avail.dynamic_rendering == vk::TRUE,
+            int64,
             allocator: Arc::new(Mutex::new(Some(allocator))),
             command_pool,
             batch: Mutex::new(None),

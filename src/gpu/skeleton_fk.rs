@@ -583,6 +583,12 @@ impl SkeletonFk {
     }
 
     fn build(ctx: &Context, prog: &KinematicProgram, jacobian: bool) -> Result<SkeletonFk> {
+        if !ctx.int64 {
+            return Err(Error::Gpu(format!(
+                "{} has no shaderInt64, which the GPU FK pass needs; use the CPU path or another device",
+                ctx.device_name()
+            )));
+        }
         let mut flat = FlatProgram::new(prog)?;
         flat.spec[8] = jacobian as u32;
         let limits = &ctx.properties.limits;
