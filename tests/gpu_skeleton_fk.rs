@@ -4,7 +4,7 @@
 mod common;
 
 use odah::formats::{mot, osim};
-use odah::gpu::skeleton_fk::SkeletonFk;
+use odah::gpu::skeleton_fk::{FkOutputs, SkeletonFk};
 use odah::skeleton::{cli, KinematicProgram, Model};
 use std::path::{Path, PathBuf};
 
@@ -240,6 +240,18 @@ fn the_pass_is_deterministic_and_batches_are_reusable() {
     batch.write_coordinates(&ctx, &a).unwrap();
     fk.run(&ctx, &mut batch, true).unwrap();
     assert_eq!(first, batch.read_raw(&ctx).unwrap());
+    // Reading into kept vectors gives what the one-shot reads give, also when
+    // a later read is shorter than the vectors' allocation.
+    let mut out = FkOutputs::default();
+    for n in [a.len(), 100] {
+        batch.set_frames(n).unwrap();
+        fk.run(&ctx, &mut batch, false).unwrap();
+        batch.read_into(&ctx, &mut out).unwrap();
+        assert_eq!(out.markers, batch.read_markers(&ctx).unwrap());
+        assert_eq!(out.centres, batch.read_centres(&ctx).unwrap());
+        assert_eq!(out.bodies, batch.read_bodies(&ctx).unwrap());
+        assert_eq!(out.markers.len(), n * fk.num_markers());
+    }
     if ctx.timestamps {
         assert_eq!(batch.timings.len(), 1);
         assert!(batch.timings[0].1 > 0.0);

@@ -5,7 +5,7 @@
 
 use super::median;
 use crate::formats::osim;
-use crate::gpu::skeleton_fk::SkeletonFk;
+use crate::gpu::skeleton_fk::{FkOutputs, SkeletonFk};
 use crate::gpu::{Context, ContextOptions};
 use crate::skeleton::{KinematicProgram, Model};
 use crate::{Error, Result};
@@ -43,7 +43,8 @@ pub struct FkReport {
     pub upload_ms: f64,
     /// Of the wall time: recording, submitting and waiting for the pass, median, ms.
     pub dispatch_ms: f64,
-    /// Of the wall time: reading back bodies, markers and joint centres, median, ms.
+    /// Of the wall time: reading back bodies, markers and joint centres into host
+    /// vectors kept from the previous repetition, median, ms.
     pub readback_ms: f64,
     /// Allocating the batch's buffers, views and descriptor set (once, not in `wall_ms`), ms.
     pub alloc_ms: f64,
@@ -183,7 +184,9 @@ pub fn run(opts: &ContextOptions, model: Option<&Path>, frames: usize, reps: usi
     batch.write_coordinates(&ctx, &qs)?;
     fk.run(&ctx, &mut batch, true)?;
     let (mut up, mut disp, mut down, mut wall, mut gpu) = (vec![], vec![], vec![], vec![], vec![]);
-    let mut outputs = None;
+    // One set of host vectors for every repetition, as a caller reading each
+    // batch keeps them.
+    let mut out = FkOutputs::default();
     // Each repetition times the GPU batch as a user runs it (no timestamps), then
     // once more with timestamps for the GPU time, then the CPU path: interleaved,
     // so that load from other processes affects all three alike.
@@ -194,18 +197,13 @@ pub fn run(opts: &ContextOptions, model: Option<&Path>, frames: usize, reps: usi
         let t1 = Instant::now();
         fk.run(&ctx, &mut batch, false)?;
         let t2 = Instant::now();
-        let out = (
-            batch.read_markers(&ctx)?,
-            batch.read_centres(&ctx)?,
-            batch.read_bodies(&ctx)?,
-        );
+        batch.read_into(&ctx, &mut out)?;
         let t3 = Instant::now();
         let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
         up.push(ms(t0, t1));
         disp.push(ms(t1, t2));
         down.push(ms(t2, t3));
         wall.push(ms(t0, t3));
-        outputs = Some(out);
         fk.run(&ctx, &mut batch, true)?;
         gpu.push(batch.timings.iter().map(|t| t.1).sum::<f64>());
         let t = Instant::now();
@@ -213,7 +211,7 @@ pub fn run(opts: &ContextOptions, model: Option<&Path>, frames: usize, reps: usi
         cpu.push(t.elapsed().as_secs_f64() * 1e3);
         poses = ps;
     }
-    let (markers, centres, bodies) = outputs.ok_or_else(|| Error::Invalid("no repetitions ran".into()))?;
+    let (markers, centres, bodies) = (&out.markers, &out.centres, &out.bodies);
     let (nm, nj, nb) = (fk.num_markers(), fk.num_joints(), fk.num_bodies());
     let d3 = |a: [f32; 3], b: [f64; 3]| (0..3).map(|k| (a[k] as f64 - b[k]).abs()).fold(0.0, f64::max);
     let (mut em, mut ec, mut eb, mut er) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);

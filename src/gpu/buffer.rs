@@ -127,6 +127,17 @@ impl Buffer {
     /// Reads `count` elements from the start of the buffer. The caller has waited
     /// for the work that wrote it (every submit in odah waits on its fence).
     pub fn read<T: bytemuck::Pod + Default>(&self, ctx: &Context, count: usize) -> Result<Vec<T>> {
+        let mut out = Vec::new();
+        self.read_into(ctx, count, &mut out)?;
+        Ok(out)
+    }
+
+    /// As [`Buffer::read`], into `out` (resized to `count`, its allocation
+    /// kept). A caller that reads every batch should keep one: a fresh vector
+    /// of a few hundred kB is fresh pages from the kernel, and their faults
+    /// cost more than the copy (measured: 0.1–0.4 ms of `odah bench fk`'s
+    /// 0.6 MB readback).
+    pub fn read_into<T: bytemuck::Pod + Default>(&self, ctx: &Context, count: usize, out: &mut Vec<T>) -> Result<()> {
         let nbytes = (count * std::mem::size_of::<T>()) as u64;
         if nbytes > self.size {
             return Err(Error::Gpu(format!(
@@ -134,11 +145,11 @@ impl Buffer {
                 self.size
             )));
         }
-        let mut out = vec![T::default(); count];
-        let dst: &mut [u8] = bytemuck::cast_slice_mut(&mut out);
+        out.resize(count, T::default());
+        let dst: &mut [u8] = bytemuck::cast_slice_mut(&mut out[..count]);
         if let Some(p) = self.mapped() {
             unsafe { std::ptr::copy_nonoverlapping(p.as_ptr() as *const u8, dst.as_mut_ptr(), dst.len()) };
-            return Ok(out);
+            return Ok(());
         }
         let staging = Buffer::new(
             ctx,
@@ -155,7 +166,7 @@ impl Buffer {
             .mapped()
             .ok_or_else(|| Error::Gpu("staging buffer is not host-visible".into()))?;
         unsafe { std::ptr::copy_nonoverlapping(p.as_ptr() as *const u8, dst.as_mut_ptr(), dst.len()) };
-        Ok(out)
+        Ok(())
     }
 }
 

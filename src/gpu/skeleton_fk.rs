@@ -523,6 +523,33 @@ pub struct SkeletonFk {
     axis_slots: Vec<Vec<usize>>,
 }
 
+/// A batch's outputs on the host ([`FkBatch::read_into`]), reusable across reads.
+#[derive(Debug, Clone, Default)]
+pub struct FkOutputs {
+    /// `[F × bodies]` ground transforms, three rows `[R | p]` each (ground first).
+    pub bodies: Vec<[[f32; 4]; 3]>,
+    /// `[F × markers]` positions in ground, model marker order.
+    pub markers: Vec<[f32; 3]>,
+    /// `[F × joints]` joint centres in ground, model joint order.
+    pub centres: Vec<[f32; 3]>,
+    /// The device's vec4 points before their w is dropped.
+    points: Vec<[f32; 4]>,
+}
+
+/// `count` vec4 points of `buf` as xyz into `out`, through `scratch`.
+fn read_points(
+    ctx: &Context,
+    buf: &Buffer,
+    count: usize,
+    scratch: &mut Vec<[f32; 4]>,
+    out: &mut Vec<[f32; 3]>,
+) -> Result<()> {
+    buf.read_into(ctx, count, scratch)?;
+    out.clear();
+    out.extend(scratch.iter().map(|p| [p[0], p[1], p[2]]));
+    Ok(())
+}
+
 /// One batch of frames on the device: the coordinates it was given and the
 /// outputs of the pass, which stay there until read back. A later pass (IK)
 /// can write `coordinates`, bind `markers` and `derived`, and record
@@ -849,14 +876,50 @@ impl FkBatch<'_> {
 
     /// Marker positions in ground, `[F × markers]`, frame-major.
     pub fn read_markers(&self, ctx: &Context) -> Result<Vec<[f32; 3]>> {
-        let v: Vec<[f32; 4]> = self.markers.read(ctx, self.num_frames * self.fk.n_markers)?;
-        Ok(v.iter().map(|p| [p[0], p[1], p[2]]).collect())
+        let mut out = FkOutputs::default();
+        read_points(
+            ctx,
+            &self.markers,
+            self.num_frames * self.fk.n_markers,
+            &mut out.points,
+            &mut out.markers,
+        )?;
+        Ok(out.markers)
     }
 
     /// Joint centres in ground, `[F × joints]`, frame-major, model joint order.
     pub fn read_centres(&self, ctx: &Context) -> Result<Vec<[f32; 3]>> {
-        let v: Vec<[f32; 4]> = self.centres.read(ctx, self.num_frames * self.fk.n_joints)?;
-        Ok(v.iter().map(|p| [p[0], p[1], p[2]]).collect())
+        let mut out = FkOutputs::default();
+        read_points(
+            ctx,
+            &self.centres,
+            self.num_frames * self.fk.n_joints,
+            &mut out.points,
+            &mut out.centres,
+        )?;
+        Ok(out.centres)
+    }
+
+    /// Bodies, markers and joint centres at once into `out`, whose vectors
+    /// keep their allocations from one read to the next: what a caller that
+    /// reads every batch should use ([`Buffer::read_into`] says why).
+    pub fn read_into(&self, ctx: &Context, out: &mut FkOutputs) -> Result<()> {
+        let f = self.num_frames;
+        self.bodies.read_into(ctx, f * self.fk.n_bodies, &mut out.bodies)?;
+        read_points(
+            ctx,
+            &self.markers,
+            f * self.fk.n_markers,
+            &mut out.points,
+            &mut out.markers,
+        )?;
+        read_points(
+            ctx,
+            &self.centres,
+            f * self.fk.n_joints,
+            &mut out.points,
+            &mut out.centres,
+        )
     }
 
     /// The locked and coupled coordinates' values, one vector per frame in the
