@@ -240,6 +240,10 @@ fn the_pass_is_deterministic_and_batches_are_reusable() {
     batch.write_coordinates(&ctx, &a).unwrap();
     fk.run(&ctx, &mut batch, true).unwrap();
     assert_eq!(first, batch.read_raw(&ctx).unwrap());
+    if ctx.timestamps {
+        assert_eq!(batch.timings.len(), 1);
+        assert!(batch.timings[0].1 > 0.0);
+    }
     // Reading into kept vectors gives what the one-shot reads give, also when
     // a later read is shorter than the vectors' allocation.
     let mut out = FkOutputs::default();
@@ -251,10 +255,6 @@ fn the_pass_is_deterministic_and_batches_are_reusable() {
         assert_eq!(out.centres, batch.read_centres(&ctx).unwrap());
         assert_eq!(out.bodies, batch.read_bodies(&ctx).unwrap());
         assert_eq!(out.markers.len(), n * fk.num_markers());
-    }
-    if ctx.timestamps {
-        assert_eq!(batch.timings.len(), 1);
-        assert!(batch.timings[0].1 > 0.0);
     }
     common::assert_clean(&ctx);
 }
