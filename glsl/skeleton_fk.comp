@@ -1,5 +1,6 @@
 #version 450
 #extension GL_ARB_gpu_shader_int64 : require
+#extension GL_EXT_control_flow_attributes : require
 // Forward kinematics of an OpenSim model for a batch of frames, K consecutive
 // frames per invocation, interpreting the flattened KinematicProgram (src/skeleton/fk.rs,
 // src/gpu/skeleton_fk.rs):
@@ -12,8 +13,8 @@
 // Why it is laid out so, measured on lavapipe (Mesa 22.3), which runs eight
 // lanes as one SIMD vector and cannot branch around code: an `if` runs both
 // sides under a mask, and a loop body runs at least once. So every line of an
-// op's body costs every op, and the general function evaluation (two kinds,
-// knot search, SIMM's search) lives in the slot loop, which runs once per
+// op's body costs every op, and the general function evaluation (pieces,
+// knot search) lives in the slot loop, which runs once per
 // function that needs it, not once per axis; the joint ops see only linear
 // axes (Constant and LinearFunction, what most axes are), rotations and
 // translations in loops of their own.
@@ -41,6 +42,11 @@ layout(constant_id = 7) const uint ND = 1; // derived slots: locked and coupled 
 // coordinate), and each derived slot's derivative along its coupler chain.
 // 0 (plain FK): those stores, and the derivatives feeding them, are dead code.
 layout(constant_id = 8) const uint JAC = 0;
+// The model's most inner knots and highest degree over all its functions: the
+// knot search and Horner's rule are unrolled to these (every piece is padded
+// with zero coefficients to MAXD + 1), so that they are straight-line selects.
+layout(constant_id = 9) const uint MAXK = 0;
+layout(constant_id = 10) const uint MAXD = 0;
 
 // Sections of prog[], in this order (every entry one uvec4; floats as bits):
 //   header   1 × (first ground marker, ground markers, 0, 0)
@@ -59,11 +65,11 @@ layout(constant_id = 8) const uint JAC = 0;
 //                     in the joint's order, then translations,
 //                     (first marker on the child body, markers on it)
 //   markers  NM × (location xyz, output index), grouped by body
-//   funcs    NF × (n, degree, offset, NaN gives NaN): n knots at pieces[offset],
-//            then n right-at-knot flags (0 or 1), then n+1 pieces of degree+1
-//            coefficients (lowest first, in t − origin): piece 0 for t ≤ x₀
-//            (origin x₀), piece k+1 on [x_k, x_k+1] (origin x_k), piece n for
-//            t ≥ x_n−1 (origin x_n−1)
+//   funcs    NF × (n, degree, offset, flags: 1 NaN gives NaN, 2 constant pieces):
+//            n knots at pieces[offset], then n right-at-knot flags (0 or 1), then
+//            n+1 pieces of MAXD+1 coefficients (lowest first, in t − origin, zero
+//            above the function's degree): piece 0 for t ≤ x₀ (origin x₀), piece
+//            k+1 on [x_k, x_k+1] (origin x_k), piece n for t ≥ x_n−1 (origin x_n−1)
 // Body transforms stay in registers where the host found room (the last body
 // and three slots) and are read back from the output buffer otherwise: a load
 // is a loop over the lanes, most of this pass's time when every branching
@@ -103,51 +109,107 @@ const uint K = 4u;
 
 float piece(uint i) { return texelFetch(pieces, int(i)).x; }
 
+// Branch-free choices. glslang compiles `c ? a : b`, `&&` and `||` to
+// branches, and lavapipe writes a variable assigned under a branch lane by
+// lane; mix() with a bool is one vector select (OpSelect).
+mat3 pick(mat3 a, mat3 b, bool c) {
+    bvec3 m = bvec3(c);
+    return mat3(mix(a[0], b[0], m), mix(a[1], b[1], m), mix(a[2], b[2], m));
+}
+vec3 pick(vec3 a, vec3 b, bool c) { return mix(a, b, bvec3(c)); }
+float pick(float a, float b, bool c) { return mix(a, b, c); }
+uint pick(uint a, uint b, bool c) { return mix(a, b, c); }
+bool both(bool a, bool b) { return all(bvec2(a, b)); }
+bool either(bool a, bool b) { return any(bvec2(a, b)); }
+
 // Function fi at the K arguments t, and its derivative dv (Horner's rule for
 // the value and its derivative together). Every kind is polynomial pieces
 // between knots (src/gpu/skeleton_fk.rs, FlatFunction), so there is one path.
-void eval_fn(uint fi, in float t[K], out float v[K], out float dv[K]) {
-    uvec4 h = P(FUNCS + fi); // (knots n, degree, offset, NaN gives NaN)
+void eval_fn(uint fi, in float ta[K], out float v[K], out float dv[K]) {
+    uvec4 h = P(FUNCS + fi); // (knots n, degree, offset, flags: 1 NaN gives NaN, 2 constant pieces)
     uint n = h.x;
-    uint deg = h.y;
     uint off = h.z;
     float x0 = piece(off);
     float xn = piece(off + n - 1u);
+    // The K = 4 frames as one vec4: per-frame arrays in a function are kept in
+    // memory by lavapipe and written lane by lane; vectors stay in registers.
+    vec4 t = vec4(ta[0], ta[1], ta[2], ta[3]);
     // Each frame's piece and its origin: count the inner knots below t (or on
     // it, where the knot says right), one fetch per knot shared by the K
-    // frames and all lanes. Selects, not ifs: a masked write in a loop is
-    // lane-by-lane scalar code on lavapipe.
-    uint pi[K];
-    float origin[K];
-    for (uint k = 0u; k < K; ++k) {
-        pi[k] = 1u;
-        origin[k] = x0;
+    // frames and all lanes. Unrolled by hand: KNOT(i) for i ≤ MAXK survives
+    // specialisation, the rest is dead code.
+    uvec4 pi = uvec4(1u);
+    vec4 origin = vec4(x0);
+#define KNOT(I)                                                                          \
+    if (I <= MAXK) {                                                                     \
+        uint at = off + min(I, n - 1u);                                                  \
+        float xi = piece(at);                                                            \
+        uint right = uint(piece(at + n) != 0.0);                                         \
+        uvec4 m = uvec4(greaterThan(t, vec4(xi))) | (uvec4(equal(t, vec4(xi))) * right); \
+        bvec4 past = bvec4(m * uint(I + 1u < n));                                        \
+        pi = mix(pi, uvec4(I + 1u), past);                                               \
+        origin = mix(origin, vec4(xi), past);                                            \
     }
-    for (uint i = 1u; i + 1u < n; ++i) {
-        float xi = piece(off + i);
-        bool right = piece(off + n + i) != 0.0;
-        for (uint k = 0u; k < K; ++k) {
-            bool past = t[k] > xi || (right && t[k] == xi);
-            pi[k] = past ? i + 1u : pi[k];
-            origin[k] = past ? xi : origin[k];
+    KNOT(1u)
+    KNOT(2u)
+    KNOT(3u)
+    KNOT(4u)
+    KNOT(5u)
+    KNOT(6u)
+    KNOT(7u)
+    KNOT(8u)
+    KNOT(9u)
+    KNOT(10u)
+    KNOT(11u)
+    KNOT(12u)
+    KNOT(13u)
+    KNOT(14u)
+    KNOT(15u)
+    KNOT(16u)
+    KNOT(17u)
+    KNOT(18u)
+    KNOT(19u)
+    KNOT(20u)
+    KNOT(21u)
+    KNOT(22u)
+    KNOT(23u)
+    KNOT(24u)
+    KNOT(25u)
+    KNOT(26u)
+    KNOT(27u)
+    KNOT(28u)
+    KNOT(29u)
+    KNOT(30u)
+    KNOT(31u)
+    KNOT(32u)
+#undef KNOT
+    if (MAXK > 32u) {
+        // Longer splines: the rest as a loop (compiled only for such models).
+        for (uint i = 33u; i + 1u < n; ++i) {
+            float xi = piece(off + i);
+            uint right = uint(piece(off + n + i) != 0.0);
+            uvec4 m = uvec4(greaterThan(t, vec4(xi))) | (uvec4(equal(t, vec4(xi))) * right);
+            pi = mix(pi, uvec4(i + 1u), bvec4(m));
+            origin = mix(origin, vec4(xi), bvec4(m));
         }
     }
-    for (uint k = 0u; k < K; ++k) {
-        bool lo = t[k] <= x0;
-        bool hi = !lo && t[k] >= xn;
-        pi[k] = lo ? 0u : (hi ? n : pi[k]);
-        origin[k] = lo ? x0 : (hi ? xn : origin[k]);
-        uint base = off + 2u * n + pi[k] * (deg + 1u);
-        float dx = t[k] - origin[k];
-        float y = piece(base + deg);
-        float dy = 0.0;
-        for (uint i = deg; i > 0u; --i) {
-            if (JAC != 0u) dy = dy * dx + y;
-            y = y * dx + piece(base + i - 1u);
-        }
-        v[k] = (h.w != 0u && isnan(t[k])) ? t[k] : y;
-        dv[k] = dy;
+    bvec4 lo = lessThanEqual(t, vec4(x0));
+    bvec4 hi = bvec4(uvec4(not(lo)) * uvec4(greaterThanEqual(t, vec4(xn))));
+    pi = mix(mix(pi, uvec4(n), hi), uvec4(0u), lo);
+    origin = mix(mix(origin, vec4(xn), hi), vec4(x0), lo);
+    uvec4 base = off + 2u * n + pi * (MAXD + 1u);
+    vec4 dx = (h.w & 2u) != 0u ? vec4(0.0) : t - origin;
+    vec4 y = vec4(piece(base.x + MAXD), piece(base.y + MAXD), piece(base.z + MAXD), piece(base.w + MAXD));
+    vec4 dy = vec4(0.0);
+    [[unroll]] for (uint i = MAXD; i > 0u; --i) {
+        if (JAC != 0u) dy = dy * dx + y;
+        uvec4 c = base + (i - 1u);
+        y = y * dx + vec4(piece(c.x), piece(c.y), piece(c.z), piece(c.w));
     }
+    bvec4 nan = bvec4(uvec4(isnan(t)) * uint((h.w & 1u) != 0u));
+    y = mix(y, t, nan);
+    v[0] = y.x; v[1] = y.y; v[2] = y.z; v[3] = y.w;
+    dv[0] = dy.x; dv[1] = dy.y; dv[2] = dy.z; dv[3] = dy.w;
 }
 
 // SimTK::Rotation(angle, unit axis), column-major.
@@ -161,6 +223,8 @@ mat3 axis_angle(vec3 a, float angle) {
 }
 
 vec3 bits3(uvec4 v) { return uintBitsToFloat(v.xyz); }
+
+
 
 // Three row entries [r | p] starting at P(at).
 void load_transform(uint at, out mat3 R, out vec3 p) {
@@ -250,7 +314,7 @@ void axis_value(uint g, uvec4 e, uvec4 lin, out float s[K], out float ds[K]) {
     float b = uintBitsToFloat(lin.y);
     for (uint k = 0u; k < K; ++k) {
         s[k] = a * t[k] + b;
-        ds[k] = JAC != 0u ? a * dt[k] : 0.0;
+        ds[k] = JAC != 0u ? a * dt[k] : 0.0; // JAC is constant: no branch survives
     }
 }
 
@@ -312,23 +376,19 @@ void main() {
         mat3 Rf[K];
         vec3 pf[K];
         for (uint k = 0u; k < K; ++k) {
-            mat3 Rgp = mat3(1.0);
-            vec3 pgp = vec3(0.0);
-            if (from == 1u) {
-                Rgp = R[k];
-                pgp = p[k];
-            } else if (from == 2u) {
-                Rgp = S0[k];
-                pgp = s0[k];
-            } else if (from == 3u) {
-                Rgp = S1[k];
-                pgp = s1[k];
-            } else if (from == 4u) {
-                Rgp = S2[k];
-                pgp = s2[k];
-            } else if (from == 15u) {
-                load_body(k < n ? f0 + k : f0, h.x, Rgp, pgp);
-            }
+            mat3 Rm15 = mat3(1.0);
+            vec3 pm15 = vec3(0.0);
+            if (from == 15u) load_body(f0 + min(k, n - 1u), h.x, Rm15, pm15);
+            mat3 Rgp = pick(mat3(1.0), R[k], from == 1u);
+            vec3 pgp = pick(vec3(0.0), p[k], from == 1u);
+            Rgp = pick(Rgp, S0[k], from == 2u);
+            pgp = pick(pgp, s0[k], from == 2u);
+            Rgp = pick(Rgp, S1[k], from == 3u);
+            pgp = pick(pgp, s1[k], from == 3u);
+            Rgp = pick(Rgp, S2[k], from == 4u);
+            pgp = pick(pgp, s2[k], from == 4u);
+            Rgp = pick(Rgp, Rm15, from == 15u);
+            pgp = pick(pgp, pm15, from == 15u);
             Rf[k] = Rgp * Rpf;
             pf[k] = Rgp * ppf + pgp;
         }
@@ -371,16 +431,12 @@ void main() {
             vec3 pgm = Rf[k] * pm[k] + pf[k];
             R[k] = Rgm * Rmc;
             p[k] = Rgm * pmc + pgm;
-            if (keep == 1u) {
-                S0[k] = R[k];
-                s0[k] = p[k];
-            } else if (keep == 2u) {
-                S1[k] = R[k];
-                s1[k] = p[k];
-            } else if (keep == 3u) {
-                S2[k] = R[k];
-                s2[k] = p[k];
-            }
+            S0[k] = pick(S0[k], R[k], keep == 1u);
+            s0[k] = pick(s0[k], p[k], keep == 1u);
+            S1[k] = pick(S1[k], R[k], keep == 2u);
+            s1[k] = pick(s1[k], p[k], keep == 2u);
+            S2[k] = pick(S2[k], R[k], keep == 3u);
+            s2[k] = pick(s2[k], p[k], keep == 3u);
             if (k < n) {
                 store_centre(f0 + k, h.w, pgm);
                 store_body(f0 + k, h.y, R[k], p[k]);

@@ -124,7 +124,8 @@ fn all_joints_model_agrees_with_f64() {
 /// of a1…a4, in that order, so four bodies wait for a later joint at once: the
 /// shader's three register slots take three, the fourth is read back from
 /// memory. Every path a parent can come by (ground, the last body, a slot,
-/// memory) is taken.
+/// memory) is taken. One more joint has 40-knot functions (a SIMM spline
+/// and a piecewise constant one, evaluated on its knots too).
 fn comb_model() -> String {
     let body = |n: &str| {
         format!(
@@ -157,10 +158,26 @@ fn comb_model() -> String {
         ("a2", "c2"),
         ("a1", "c1"),
     ];
-    let bodies: String = joints.iter().map(|(_, c)| body(c)).collect();
-    let js: String = joints.iter().enumerate().map(|(i, (p, c))| pin(i, p, c)).collect();
+    let mut bodies: String = joints.iter().map(|(_, c)| body(c)).collect();
+    let mut js: String = joints.iter().enumerate().map(|(i, (p, c))| pin(i, p, c)).collect();
+    // A tooth on a5 whose functions have 40 knots: past the shader's 32
+    // unrolled knots, so its loop for longer splines runs too.
+    let xs: Vec<String> = (0..40).map(|i| format!("{:.3}", -1.9 + 0.1 * i as f64)).collect();
+    let ys: Vec<String> = (0..40)
+        .map(|i| format!("{:.3}", 0.3 * (0.7 * i as f64).sin()))
+        .collect();
+    let (xs, ys) = (xs.join(" "), ys.join(" "));
+    bodies.push_str(&body("c5"));
+    js.push_str(&format!(
+        r#"<CustomJoint name="long"><socket_parent_frame>pl</socket_parent_frame><socket_child_frame>cl</socket_child_frame>
+<coordinates><Coordinate name="ql"><default_value>0</default_value><range>-2 2</range><clamped>false</clamped><locked>false</locked></Coordinate></coordinates><frames>
+<PhysicalOffsetFrame name="pl"><socket_parent>/bodyset/a5</socket_parent><translation>0.01 0.2 0.03</translation><orientation>0.2 0.1 0</orientation></PhysicalOffsetFrame>
+<PhysicalOffsetFrame name="cl"><socket_parent>/bodyset/c5</socket_parent><translation>0 0.05 0</translation><orientation>0 0 0.1</orientation></PhysicalOffsetFrame>
+</frames><SpatialTransform><TransformAxis name="rotation1"><coordinates>ql</coordinates><axis>0 0 1</axis><SimmSpline name="function"><x>{xs}</x><y>{ys}</y></SimmSpline></TransformAxis><TransformAxis name="rotation2"><coordinates></coordinates><axis>1 0 0</axis><Constant name="function"><value>0</value></Constant></TransformAxis><TransformAxis name="rotation3"><coordinates></coordinates><axis>0 1 0</axis><Constant name="function"><value>0</value></Constant></TransformAxis><TransformAxis name="translation1"><coordinates>ql</coordinates><axis>1 0 0</axis><PiecewiseConstantFunction name="function"><x>{xs}</x><y>{ys}</y></PiecewiseConstantFunction></TransformAxis><TransformAxis name="translation2"><coordinates></coordinates><axis>0 1 0</axis><Constant name="function"><value>0</value></Constant></TransformAxis><TransformAxis name="translation3"><coordinates></coordinates><axis>0 0 1</axis><Constant name="function"><value>0</value></Constant></TransformAxis></SpatialTransform></CustomJoint>"#
+    ));
     let markers: String = joints
         .iter()
+        .chain(&[("a5", "c5")])
         .map(|(_, c)| {
             format!(
                 r#"<Marker name="m_{c}"><socket_parent_frame>/bodyset/{c}</socket_parent_frame><location>0.1 -0.2 0.05</location><fixed>false</fixed></Marker>"#
@@ -184,8 +201,15 @@ fn branching_tree_agrees_with_f64_with_parents_in_slots_and_memory() {
     let path = dir.join("comb.osim");
     std::fs::write(&path, comb_model()).unwrap();
     let model = osim::read_osim(&path).unwrap();
-    assert_eq!(model.joints.len(), 9);
-    check("comb", &model, &random_frames(&model, 97, 4));
+    assert_eq!(model.joints.len(), 10);
+    let mut frames = random_frames(&model, 97, 4);
+    // Exactly on knots of the 40-knot functions, beyond the unrolled 32 too.
+    let ql = model.coordinates.iter().position(|c| c.name == "ql").unwrap();
+    for (i, f) in frames.iter_mut().take(40).enumerate() {
+        // The knot as the model file writes it, so f64 and f32 both sit on it.
+        f[ql] = format!("{:.3}", -1.9 + 0.1 * i as f64).parse().unwrap();
+    }
+    check("comb", &model, &frames);
 }
 
 #[test]

@@ -3,24 +3,27 @@
 //! every joint centre for F frames of coordinates at once.
 //!
 //! The pass interprets the [`KinematicProgram`] the f64 path evaluates
-//! (`skeleton::fk`), flattened here into a table: locks, couplers in
-//! dependency order, joint ops in topological order, markers, and every
-//! coordinate function as a polynomial or as per-interval polynomial pieces
-//! computed in f64 from the very coefficients the CPU evaluates (SIMM and
-//! natural cubic splines, piecewise linear/constant, and GCV splines expanded
-//! from their natural form). Multiplier and coupler scale factors are folded
-//! into the coefficients, so the device evaluates only two kinds of function
-//! and has no recursion. Axes whose function is the constant 0 are left out:
-//! they are exact identities, so no bit of the result changes.
+//! (`skeleton::fk`), flattened here into a table: locks, slot functions
+//! (couplers in dependency order, then every axis whose function is neither
+//! Constant nor LinearFunction), joint ops in topological order, markers, and
+//! every function as per-interval polynomial pieces computed in f64 from the
+//! very coefficients the CPU evaluates (SIMM and natural cubic splines,
+//! piecewise linear/constant, GCV splines expanded from their natural form,
+//! polynomials as one knot). Multiplier and coupler scale factors are folded
+//! into the coefficients, so the device evaluates one kind of function and
+//! has no recursion; the joint ops see only `a·q + b` axes. Axes whose
+//! function is the constant 0 are left out: they are exact identities, so no
+//! bit of the result changes.
 //!
-//! Locked and coupled coordinates get a slot in the `derived` output (what a
-//! Jacobian pass needs to chain couplers); every other coordinate is read from
-//! the input as given. Layout choices were measured on lavapipe: see the
-//! comment at the top of the shader.
+//! Locked and coupled coordinates, and the non-linear axes, get a slot in the
+//! `derived` output (what a Jacobian pass needs to chain couplers); every
+//! other coordinate is read from the input as given. Layout choices were
+//! measured on lavapipe: see the comment at the top of the shader.
 //!
 //! One invocation evaluates four consecutive frames, so that each program entry
-//! it fetches serves four frames. The outputs stay on the device in an
-//! [`FkBatch`] (storage buffers a later pass binds directly, e.g. the IK
+//! it fetches serves four frames, and per-frame scalars (coordinates, slots)
+//! are stored per group of four as one vec4. The outputs stay on the device in
+//! an [`FkBatch`] (storage buffers a later pass binds directly, e.g. the IK
 //! residuals) and are read back only on request.
 
 use super::shaders::{rw, tex, PassDecl};
@@ -299,9 +302,11 @@ pub struct FlatProgram {
     /// Spline knots and piece coefficients (the texel buffer), f32.
     pub pieces: Vec<f32>,
     /// Specialisation constants: coordinates (≥ 1), bodies, joints, markers,
-    /// locks, couplers, functions, derived slots (≥ 1), and whether the pass
-    /// writes the Jacobian data (0 here; [`SkeletonFk::with_jacobian`] sets it).
-    pub spec: [u32; 9],
+    /// locks, slot functions, functions, derived slots (≥ 1), whether the pass
+    /// writes the Jacobian data (0 here; [`SkeletonFk::with_jacobian`] sets
+    /// it), and the most inner knots and the highest degree of any function
+    /// (the shader unrolls its knot search and Horner's rule to them).
+    pub spec: [u32; 11],
     /// The coordinate each of the first derived slots holds (locked or coupled
     /// coordinates).
     pub derived: Vec<usize>,
@@ -459,6 +464,9 @@ impl FlatProgram {
             let [x, y, z] = bits3(prog.markers[m].1);
             entries.push([x, y, z, m as u32]);
         }
+        // Every piece padded to the model's highest degree (the shader's MAXD).
+        let max_deg = funcs.iter().map(|f| f.degree).max().unwrap_or(0);
+        let max_inner = funcs.iter().map(|f| f.x.len().saturating_sub(2)).max().unwrap_or(0);
         let mut pieces: Vec<f32> = Vec::new();
         let mut headers = Vec::with_capacity(funcs.len());
         for f in &funcs {
@@ -466,11 +474,14 @@ impl FlatProgram {
                 f.x.len() as u32,
                 f.degree as u32,
                 pieces.len() as u32,
-                f.nan_gives_nan as u32,
+                f.nan_gives_nan as u32 | ((f.degree == 0) as u32) << 1,
             ]);
             pieces.extend(f.x.iter().map(|&v| v as f32));
             pieces.extend(f.right_at_knot.iter().map(|&r| r as u32 as f32));
-            pieces.extend(f.coefficients.iter().map(|&v| v as f32));
+            for piece in f.coefficients.chunks_exact(f.degree + 1) {
+                pieces.extend(piece.iter().map(|&v| v as f32));
+                pieces.extend(std::iter::repeat_n(0.0, max_deg - f.degree));
+            }
         }
         entries.extend(headers);
         if pieces.is_empty() {
@@ -493,6 +504,8 @@ impl FlatProgram {
                 funcs.len() as u32,
                 n_slots.max(1) as u32,
                 0,
+                max_inner as u32,
+                max_deg as u32,
             ],
             derived,
             n_slots,
