@@ -110,17 +110,13 @@ const uint K = 4u;
 float piece(uint i) { return texelFetch(pieces, int(i)).x; }
 
 // Branch-free choices. glslang compiles `c ? a : b`, `&&` and `||` to
-// branches, and lavapipe writes a variable assigned under a branch lane by
-// lane; mix() with a bool is one vector select (OpSelect).
+// branches, whose both sides lavapipe runs under a mask; mix() with a bool is
+// one vector select (OpSelect), with no optimiser needed to turn it back.
 mat3 pick(mat3 a, mat3 b, bool c) {
     bvec3 m = bvec3(c);
     return mat3(mix(a[0], b[0], m), mix(a[1], b[1], m), mix(a[2], b[2], m));
 }
 vec3 pick(vec3 a, vec3 b, bool c) { return mix(a, b, bvec3(c)); }
-float pick(float a, float b, bool c) { return mix(a, b, c); }
-uint pick(uint a, uint b, bool c) { return mix(a, b, c); }
-bool both(bool a, bool b) { return all(bvec2(a, b)); }
-bool either(bool a, bool b) { return any(bvec2(a, b)); }
 
 // Function fi at the K arguments t, and its derivative dv (Horner's rule for
 // the value and its derivative together). Every kind is polynomial pieces
@@ -136,53 +132,20 @@ void eval_fn(uint fi, in float ta[K], out float v[K], out float dv[K]) {
     vec4 t = vec4(ta[0], ta[1], ta[2], ta[3]);
     // Each frame's piece and its origin: count the inner knots below t (or on
     // it, where the knot says right), one fetch per knot shared by the K
-    // frames and all lanes. Unrolled by hand: KNOT(i) for i ≤ MAXK survives
-    // specialisation, the rest is dead code.
+    // frames and all lanes; unrolled to the model's most inner knots (at most
+    // 32, then a loop), so that it is straight-line selects.
     uvec4 pi = uvec4(1u);
     vec4 origin = vec4(x0);
-#define KNOT(I)                                                                          \
-    if (I <= MAXK) {                                                                     \
-        uint at = off + min(I, n - 1u);                                                  \
-        float xi = piece(at);                                                            \
-        uint right = uint(piece(at + n) != 0.0);                                         \
-        uvec4 m = uvec4(greaterThan(t, vec4(xi))) | (uvec4(equal(t, vec4(xi))) * right); \
-        bvec4 past = bvec4(m * uint(I + 1u < n));                                        \
-        pi = mix(pi, uvec4(I + 1u), past);                                               \
-        origin = mix(origin, vec4(xi), past);                                            \
+    const uint UNROLLED = MAXK < 32u ? MAXK : 32u;
+    [[unroll]] for (uint i = 1u; i <= UNROLLED; ++i) {
+        uint at = off + min(i, n - 1u);
+        float xi = piece(at);
+        uint right = uint(piece(at + n) != 0.0);
+        uvec4 m = uvec4(greaterThan(t, vec4(xi))) | (uvec4(equal(t, vec4(xi))) * right);
+        bvec4 past = bvec4(m * uint(i + 1u < n));
+        pi = mix(pi, uvec4(i + 1u), past);
+        origin = mix(origin, vec4(xi), past);
     }
-    KNOT(1u)
-    KNOT(2u)
-    KNOT(3u)
-    KNOT(4u)
-    KNOT(5u)
-    KNOT(6u)
-    KNOT(7u)
-    KNOT(8u)
-    KNOT(9u)
-    KNOT(10u)
-    KNOT(11u)
-    KNOT(12u)
-    KNOT(13u)
-    KNOT(14u)
-    KNOT(15u)
-    KNOT(16u)
-    KNOT(17u)
-    KNOT(18u)
-    KNOT(19u)
-    KNOT(20u)
-    KNOT(21u)
-    KNOT(22u)
-    KNOT(23u)
-    KNOT(24u)
-    KNOT(25u)
-    KNOT(26u)
-    KNOT(27u)
-    KNOT(28u)
-    KNOT(29u)
-    KNOT(30u)
-    KNOT(31u)
-    KNOT(32u)
-#undef KNOT
     if (MAXK > 32u) {
         // Longer splines: the rest as a loop (compiled only for such models).
         for (uint i = 33u; i + 1u < n; ++i) {
@@ -198,7 +161,7 @@ void eval_fn(uint fi, in float ta[K], out float v[K], out float dv[K]) {
     pi = mix(mix(pi, uvec4(n), hi), uvec4(0u), lo);
     origin = mix(mix(origin, vec4(xn), hi), vec4(x0), lo);
     uvec4 base = off + 2u * n + pi * (MAXD + 1u);
-    vec4 dx = (h.w & 2u) != 0u ? vec4(0.0) : t - origin;
+    vec4 dx = mix(t - origin, vec4(0.0), bvec4((h.w & 2u) != 0u));
     vec4 y = vec4(piece(base.x + MAXD), piece(base.y + MAXD), piece(base.z + MAXD), piece(base.w + MAXD));
     vec4 dy = vec4(0.0);
     [[unroll]] for (uint i = MAXD; i > 0u; --i) {
