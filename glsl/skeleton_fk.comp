@@ -94,8 +94,8 @@ layout(std430, set = 0, binding = 4) writeonly buffer Markers { u64vec2 markers[
 layout(std430, set = 0, binding = 5) writeonly buffer Centres { u64vec2 centres[]; }; // [F, NJ], model joint order
 layout(std430, set = 0, binding = 6) buffer Derived { u64vec2 derived[]; };            // [F/4, ND] slot values
 // With JAC: [F, NJ, 6] (ground direction, d value / d free coordinate) per axis slot
-// of each op (program order), and [F, ND] d(slot)/d(the free coordinate its
-// coupler chain starts from); 0 for locked slots.
+// of each op (program order), and [F/4, ND] (as Derived) d(slot)/d(the free
+// coordinate its coupler chain starts from); 0 for locked slots.
 layout(std430, set = 0, binding = 7) writeonly buffer Axes { u64vec2 axes[]; };
 layout(std430, set = 0, binding = 8) buffer DerivedD { u64vec2 derived_d[]; };
 
@@ -260,7 +260,7 @@ void store_centre(uint f, uint i, vec3 v) {
     centres[f * NJ + i] = pack4(vec4(v, 1.0));
 }
 
-// Axis entry `e` of the K frames from f0: its value a·q + b and, with JAC,
+// Axis entry `e` of invocation g's K frames: its value a·q + b and, with JAC,
 // d(value)/d(its chain's free coordinate).
 void axis_value(uint g, uvec4 e, uvec4 lin, out float s[K], out float ds[K]) {
     float t[K], dt[K];

@@ -146,6 +146,10 @@ impl Buffer {
             )));
         }
         out.resize(count, T::default());
+        if nbytes == 0 {
+            // Vulkan forbids a copy of zero bytes.
+            return Ok(());
+        }
         let dst: &mut [u8] = bytemuck::cast_slice_mut(&mut out[..count]);
         if let Some(p) = self.mapped() {
             unsafe { std::ptr::copy_nonoverlapping(p.as_ptr() as *const u8, dst.as_mut_ptr(), dst.len()) };

@@ -148,6 +148,15 @@ pub struct FlatFunction {
     pub nan_gives_nan: bool,
 }
 
+/// Per knot: whether SIMM's binary search, exactly on that inner knot, takes
+/// the interval to its right.
+fn simm_right_at_knots(x: &[f64]) -> Vec<bool> {
+    let n = x.len();
+    (0..n)
+        .map(|j| j > 0 && j + 1 < n && crate::skeleton::functions::simm_interval(x, x[j]) == j)
+        .collect()
+}
+
 /// `(a, b, reads its argument)` when `scale · f` is `a·t + b`: Constant (which
 /// never reads its argument, so a NaN coordinate still gives the value) and
 /// LinearFunction, under any multipliers. The joint ops evaluate these inline.
@@ -208,7 +217,12 @@ impl FlatFunction {
                     push([y[k], b[k], c[k], d[k]]);
                 }
                 push([y[n - 1], b[n - 1], 0.0, 0.0]);
-                pieces(x, degree, coefficients)
+                // On a knot the value is the same either side; the derivative (the
+                // Jacobian pass's) is the side SIMM's search takes, as on the CPU.
+                FlatFunction {
+                    right_at_knot: simm_right_at_knots(x),
+                    ..pieces(x, degree, coefficients)
+                }
             }
             Function::PiecewiseConstant { x, y } => {
                 if x.is_empty() || x.len() != y.len() {
@@ -222,12 +236,8 @@ impl FlatFunction {
                 let mut coefficients = vec![scale * y[0]];
                 coefficients.extend(y[..n - 1].iter().map(|v| scale * v));
                 coefficients.push(scale * y[n - 1]);
-                // Where SIMM's search lands exactly on each inner knot.
-                let right_at_knot = (0..n)
-                    .map(|j| j > 0 && j + 1 < n && crate::skeleton::functions::simm_interval(x, x[j]) == j)
-                    .collect();
                 FlatFunction {
-                    right_at_knot,
+                    right_at_knot: simm_right_at_knots(x),
                     nan_gives_nan: true,
                     ..pieces(x, 0, coefficients)
                 }
@@ -271,7 +281,9 @@ impl FlatFunction {
     }
 
     /// The value at `t`, computed in f64 exactly the way the shader computes it
-    /// in f32 (so the flattening can be tested without a device).
+    /// in f32 (so the flattening can be tested without a device), except at
+    /// t = ±∞: there the shader's zero padding above the function's degree
+    /// gives 0·∞ = NaN.
     pub fn value(&self, t: f64) -> f64 {
         let (x, n, d) = (&self.x, self.x.len(), self.degree);
         let (piece, origin) = if t <= x[0] {
@@ -406,14 +418,15 @@ impl FlatProgram {
                     op.axes.len()
                 )));
             }
-            // An axis whose function is the constant 0 is an exact identity (R(0, â)
+            // An axis whose function is Constant 0 is an exact identity (R(0, â)
             // has entries exactly 0 and 1; 0·â adds exact zeros), whatever the
-            // coordinate, even NaN: skipping it changes no bit. CustomJoints have many.
+            // coordinate, even NaN (a Constant never reads it): skipping it
+            // changes no bit. CustomJoints have many. (A zero polynomial does
+            // read it: 0·NaN is NaN, so it stays.)
             // Rotations keep their order; translations, which commute, follow them.
             let kept = |kind: AxisKind| {
                 (0..op.axes.len()).filter(move |&i| {
-                    let f = &op.axes[i].function;
-                    op.axes[i].kind == kind && !(f.is_constant() && f.value(0.0) == 0.0)
+                    op.axes[i].kind == kind && linear_form(&op.axes[i].function, 1.0) != Some((0.0, 0.0, false))
                 })
             };
             let order: Vec<usize> = kept(AxisKind::Rotation).chain(kept(AxisKind::Translation)).collect();
@@ -575,24 +588,28 @@ pub struct FkBatch<'a> {
     /// Frames evaluated (at most the capacity: [`FkBatch::set_frames`]).
     num_frames: usize,
     capacity: usize,
-    /// Input `[F, C]` f32 (C ≥ 1: a model without coordinates has a padding column).
+    /// Input: per group of four frames, one vec4 per coordinate (the four
+    /// frames' values), `[⌈F/4⌉, C]` (C ≥ 1: a model without coordinates has a
+    /// padding column); [`FkBatch::write_coordinates`] writes that layout.
     pub coordinates: Buffer,
     /// `[F, bodies, 3]` vec4 rows `[R | p]` of every body's ground transform (ground first).
     pub bodies: Buffer,
-    /// `[F, markers, 3]` f32 positions in ground, model marker order.
+    /// `[F, markers]` vec4 positions in ground (w = 1), model marker order.
     pub markers: Buffer,
-    /// `[F, joints, 3]` f32 joint centres in ground, model joint order.
+    /// `[F, joints]` vec4 joint centres in ground (w = 1), model joint order.
     pub centres: Buffer,
-    /// `[F, D]` f32: the values the pass used for the locked and coupled
-    /// coordinates ([`SkeletonFk::derived_coordinates`] says which), as in
-    /// [`crate::skeleton::Pose::q`]; every other coordinate is the input's.
+    /// Per group of four frames, one vec4 per derived slot, `[⌈F/4⌉, slots]`:
+    /// the values the pass used for the locked and coupled coordinates
+    /// ([`SkeletonFk::derived_coordinates`] says which, as in
+    /// [`crate::skeleton::Pose::q`]; every other coordinate is the input's),
+    /// then the non-linear axes' values. [`FkBatch::read_derived`] unpacks it.
     pub derived: Buffer,
     /// With [`SkeletonFk::with_jacobian`]: `[F, joints, 6]` vec4 per axis slot
     /// ([`FlatProgram::axis_slots`]) of each op in program order: the axis
     /// in ground and d(axis value)/d(the free coordinate that drives it,
     /// through any couplers). A 16-byte placeholder otherwise.
     pub axes: Buffer,
-    /// With [`SkeletonFk::with_jacobian`]: `[F, D]` each derived slot's
+    /// With [`SkeletonFk::with_jacobian`]: laid out as `derived`, each slot's
     /// derivative along its coupler chain (0 for locked ones). A placeholder
     /// otherwise.
     pub derived_d: Buffer,
@@ -650,7 +667,8 @@ impl SkeletonFk {
             .max(4 * nd)
             .max(axes_per_frame);
         let by_storage = limits.max_storage_buffer_range as usize / bytes_per_frame;
-        let max_frames = by_texels.min(by_storage).max(1);
+        // Whole groups of four frames: the grouped buffers are rounded up to them.
+        let max_frames = (by_texels.min(by_storage) / GROUP * GROUP).max(GROUP);
         let texels = limits.max_texel_buffer_elements as usize;
         if flat.pieces.len() > texels || flat.entries.len() > texels {
             return Err(Error::Gpu(format!(
