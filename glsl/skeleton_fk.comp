@@ -121,6 +121,19 @@ vec3 pick(vec3 a, vec3 b, bool c) { return mix(a, b, bvec3(c)); }
 // Function fi at the K arguments t, and its derivative dv (Horner's rule for
 // the value and its derivative together). Every kind is polynomial pieces
 // between knots (src/gpu/skeleton_fk.rs, FlatFunction), so there is one path.
+// Inner knot i (if the function has it) of the function at pieces[off] with n
+// knots: the frames past it (or on it, where the knot says right) move to the
+// piece after it.
+void knot(uint off, uint n, uint i, vec4 t, inout uvec4 pi, inout vec4 origin) {
+    uint at = off + min(i, n - 1u);
+    float xi = piece(at);
+    uint right = uint(piece(at + n) != 0.0);
+    uvec4 m = uvec4(greaterThan(t, vec4(xi))) | (uvec4(equal(t, vec4(xi))) * right);
+    bvec4 past = bvec4(m * uint(i + 1u < n));
+    pi = mix(pi, uvec4(i + 1u), past);
+    origin = mix(origin, vec4(xi), past);
+}
+
 void eval_fn(uint fi, in float ta[K], out float v[K], out float dv[K]) {
     uvec4 h = P(FUNCS + fi); // (knots n, degree, offset, flags: 1 NaN gives NaN, 2 constant pieces)
     uint n = h.x;
@@ -137,25 +150,10 @@ void eval_fn(uint fi, in float ta[K], out float v[K], out float dv[K]) {
     uvec4 pi = uvec4(1u);
     vec4 origin = vec4(x0);
     const uint UNROLLED = MAXK < 32u ? MAXK : 32u;
-    [[unroll]] for (uint i = 1u; i <= UNROLLED; ++i) {
-        uint at = off + min(i, n - 1u);
-        float xi = piece(at);
-        uint right = uint(piece(at + n) != 0.0);
-        uvec4 m = uvec4(greaterThan(t, vec4(xi))) | (uvec4(equal(t, vec4(xi))) * right);
-        bvec4 past = bvec4(m * uint(i + 1u < n));
-        pi = mix(pi, uvec4(i + 1u), past);
-        origin = mix(origin, vec4(xi), past);
-    }
-    if (MAXK > 32u) {
-        // Longer splines: the rest as a loop (compiled only for such models).
-        for (uint i = 33u; i + 1u < n; ++i) {
-            float xi = piece(off + i);
-            uint right = uint(piece(off + n + i) != 0.0);
-            uvec4 m = uvec4(greaterThan(t, vec4(xi))) | (uvec4(equal(t, vec4(xi))) * right);
-            pi = mix(pi, uvec4(i + 1u), bvec4(m));
-            origin = mix(origin, vec4(xi), bvec4(m));
-        }
-    }
+    [[unroll]] for (uint i = 1u; i <= UNROLLED; ++i) knot(off, n, i, t, pi, origin);
+    // Longer splines: the rest as a loop (compiled only for such models).
+    if (MAXK > 32u)
+        for (uint i = 33u; i + 1u < n; ++i) knot(off, n, i, t, pi, origin);
     bvec4 lo = lessThanEqual(t, vec4(x0));
     bvec4 hi = bvec4(uvec4(not(lo)) * uvec4(greaterThanEqual(t, vec4(xn))));
     pi = mix(mix(pi, uvec4(n), hi), uvec4(0u), lo);

@@ -54,8 +54,9 @@ const OP_SLOTS: usize = 20;
 /// packed word (flag, derived bit, index).
 const MAX_COORDINATES: usize = 0x1FFF_FFFF;
 
-/// Frames whose per-frame scalars (coordinates, derived slots) share one vec4:
-/// the shader's `K`.
+/// The shader's `K`: consecutive frames one invocation evaluates, so that each
+/// program entry it fetches serves K frames, and whose per-frame scalars
+/// (coordinates, derived slots) share one vec4.
 const GROUP: usize = 4;
 
 /// Where value `i` of frame `f` lies in a grouped `[F/4, stride]` vec4 array.
@@ -107,10 +108,6 @@ fn parent_sources(ops: &[(usize, usize)]) -> Vec<(u32, u32)> {
     }
     out
 }
-
-/// The shader's `K`: consecutive frames one invocation evaluates, so that each
-/// program entry it fetches serves K frames.
-const FRAMES_PER_INVOCATION: u32 = GROUP as u32;
 
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -429,8 +426,9 @@ impl FlatProgram {
                     op.axes[i].kind == kind && linear_form(&op.axes[i].function, 1.0) != Some((0.0, 0.0, false))
                 })
             };
-            let order: Vec<usize> = kept(AxisKind::Rotation).chain(kept(AxisKind::Translation)).collect();
-            let n_rot = kept(AxisKind::Rotation).count();
+            let mut order: Vec<usize> = kept(AxisKind::Rotation).collect();
+            let n_rot = order.len();
+            order.extend(kept(AxisKind::Translation));
             ops.push([
                 op.parent_body as u32,
                 op.child_body as u32,
@@ -574,6 +572,13 @@ fn read_points(
     out.clear();
     out.extend(scratch.iter().map(|p| [p[0], p[1], p[2]]));
     Ok(())
+}
+
+/// [`read_points`] into fresh vectors.
+fn read_points_once(ctx: &Context, buf: &Buffer, count: usize) -> Result<Vec<[f32; 3]>> {
+    let (mut scratch, mut out) = (Vec::new(), Vec::new());
+    read_points(ctx, buf, count, &mut scratch, &mut out)?;
+    Ok(out)
 }
 
 /// One batch of frames on the device: the coordinates it was given and the
@@ -810,7 +815,7 @@ impl SkeletonFk {
         let push = Push {
             num_frames: batch.num_frames as u32,
         };
-        let invocations = (batch.num_frames as u32).div_ceil(FRAMES_PER_INVOCATION);
+        let invocations = (batch.num_frames as u32).div_ceil(GROUP as u32);
         let groups = [self.pipeline.groups_for(invocations), 1, 1];
         self.pipeline.dispatch(cb, batch.set, &push, groups);
     }
@@ -907,28 +912,12 @@ impl FkBatch<'_> {
 
     /// Marker positions in ground, `[F × markers]`, frame-major.
     pub fn read_markers(&self, ctx: &Context) -> Result<Vec<[f32; 3]>> {
-        let mut out = FkOutputs::default();
-        read_points(
-            ctx,
-            &self.markers,
-            self.num_frames * self.fk.n_markers,
-            &mut out.points,
-            &mut out.markers,
-        )?;
-        Ok(out.markers)
+        read_points_once(ctx, &self.markers, self.num_frames * self.fk.n_markers)
     }
 
     /// Joint centres in ground, `[F × joints]`, frame-major, model joint order.
     pub fn read_centres(&self, ctx: &Context) -> Result<Vec<[f32; 3]>> {
-        let mut out = FkOutputs::default();
-        read_points(
-            ctx,
-            &self.centres,
-            self.num_frames * self.fk.n_joints,
-            &mut out.points,
-            &mut out.centres,
-        )?;
-        Ok(out.centres)
+        read_points_once(ctx, &self.centres, self.num_frames * self.fk.n_joints)
     }
 
     /// Bodies, markers and joint centres at once into `out`, whose vectors
