@@ -255,6 +255,54 @@ pub fn vertex_rings(num_verts: usize, faces: &[u32]) -> (Vec<u32>, Vec<[u32; 2]>
     (off, ring)
 }
 
+/// Marks the first corner of a fan segment in [`vertex_fans`]: it closes no face.
+pub const FAN_START: u32 = 1 << 31;
+
+/// Each vertex's adjacent faces as fans, so that the normals pass fetches each
+/// neighbour once per frame instead of once per face it shares (twice, on a
+/// closed surface). The faces (v, a, b) of [`vertex_rings`] are chained where
+/// one's b is the next one's a. A segment lists corners c0 | FAN_START, c1, …,
+/// cn and stands for the faces (v, c(i−1), ci); around an inner vertex of a
+/// closed surface it is one cycle, n faces in n + 1 entries (c0 again at the
+/// end). Boundaries and non-manifold vertices give several segments; every face
+/// is in exactly one. CSR: offsets `[V+1]`, entries.
+pub fn vertex_fans(num_verts: usize, faces: &[u32]) -> Result<(Vec<u32>, Vec<u32>)> {
+    if num_verts as u64 >= FAN_START as u64 {
+        return Err(Error::Invalid(format!(
+            "{num_verts} vertices: the normals pass indexes at most {FAN_START}"
+        )));
+    }
+    let (ring_off, ring) = vertex_rings(num_verts, faces);
+    let mut off = Vec::with_capacity(num_verts + 1);
+    let mut out = Vec::with_capacity(ring.len() + num_verts);
+    off.push(0u32);
+    for v in 0..num_verts {
+        let pairs = &ring[ring_off[v] as usize..ring_off[v + 1] as usize];
+        let mut used = vec![false; pairs.len()];
+        let mut left = pairs.len();
+        while left > 0 {
+            // Start where no unused face leads in (an open fan's first face),
+            // else anywhere (a cycle).
+            let open = (0..pairs.len())
+                .find(|&i| !used[i] && !(0..pairs.len()).any(|k| !used[k] && pairs[k][1] == pairs[i][0]));
+            let first = open.unwrap_or_else(|| used.iter().position(|u| !u).unwrap_or(0));
+            used[first] = true;
+            left -= 1;
+            out.push(pairs[first][0] | FAN_START);
+            out.push(pairs[first][1]);
+            let mut cur = pairs[first][1];
+            while let Some(next) = (0..pairs.len()).find(|&k| !used[k] && pairs[k][0] == cur) {
+                used[next] = true;
+                left -= 1;
+                cur = pairs[next][1];
+                out.push(cur);
+            }
+        }
+        off.push(out.len() as u32);
+    }
+    Ok((off, out))
+}
+
 /// Whether the device reads `format` through uniform texel buffers.
 fn texel_format_supported(ctx: &Context, format: vk::Format) -> bool {
     let props = unsafe {
@@ -304,8 +352,7 @@ impl Skinner {
             }
             _ => vec![0f32; 4],
         };
-        let (ring_off, ring) = vertex_rings(v, &model.faces);
-        let ring_flat: Vec<u32> = ring.iter().flatten().copied().collect();
+        let (ring_off, fans) = vertex_fans(v, &model.faces)?;
         let parents: Vec<i32> = model.parents.iter().map(|p| p.map_or(-1, |p| p as i32)).collect();
         let limits = &ctx.properties.limits;
         // A batch must fit one storage binding (vertices) and one texel view (frames).
@@ -335,7 +382,7 @@ impl Skinner {
             skin_w: Viewed::new(ctx, "skin_w", &wts, F::R32_SFLOAT)?,
             posedirs: Viewed::new(ctx, "posedirs", &pd, F::R32G32B32A32_SFLOAT)?,
             ring_offsets: Viewed::new(ctx, "ring_offsets", &ring_off, F::R32_UINT)?,
-            ring: Viewed::new(ctx, "ring", &ring_flat, F::R32G32_UINT)?,
+            ring: Viewed::new(ctx, "fans", &fans, F::R32_UINT)?,
             max_frames,
             rgb_verts,
             opts,
@@ -653,6 +700,57 @@ mod tests {
         assert_eq!(std::mem::size_of::<FkPush>() as u32, decls::FK.push_constant_size);
         assert_eq!(std::mem::size_of::<SkinPush>() as u32, decls::SKIN.push_constant_size);
         assert_eq!(std::mem::size_of::<Push2>() as u32, decls::NORMALS.push_constant_size);
+    }
+
+    /// The faces each vertex's fans stand for, as (a, b) pairs.
+    fn fan_faces(off: &[u32], fans: &[u32], v: usize) -> Vec<[u32; 2]> {
+        let mut faces = Vec::new();
+        let mut prev = None;
+        for &e in &fans[off[v] as usize..off[v + 1] as usize] {
+            let c = e & !FAN_START;
+            if e & FAN_START == 0 {
+                faces.push([prev.expect("a fan starts with FAN_START"), c]);
+            }
+            prev = Some(c);
+        }
+        faces
+    }
+
+    #[test]
+    fn fans_stand_for_exactly_the_adjacent_faces() {
+        // An octahedron (closed), plus a separate strip (boundary) and a bowtie
+        // (two faces sharing only vertex 10: two fans there) and a face listed
+        // twice (non-manifold edge 14-15).
+        #[rustfmt::skip]
+        let faces: Vec<u32> = vec![
+            0, 2, 4,  2, 1, 4,  1, 3, 4,  3, 0, 4,  2, 0, 5,  1, 2, 5,  3, 1, 5,  0, 3, 5,
+            6, 7, 8,  8, 7, 9,
+            10, 11, 12,  10, 13, 14,
+            14, 15, 16,  14, 15, 16,
+        ];
+        let nv = 17;
+        let (ring_off, ring) = vertex_rings(nv, &faces);
+        let (off, fans) = vertex_fans(nv, &faces).unwrap();
+        let mut segments = 0;
+        for v in 0..nv {
+            let mut want: Vec<[u32; 2]> = ring[ring_off[v] as usize..ring_off[v + 1] as usize].to_vec();
+            let mut got = fan_faces(&off, &fans, v);
+            want.sort();
+            got.sort();
+            assert_eq!(got, want, "vertex {v}");
+            segments += fans[off[v] as usize..off[v + 1] as usize]
+                .iter()
+                .filter(|&&e| e & FAN_START != 0)
+                .count();
+        }
+        // Closed octahedron: one cycle per vertex (4 faces in 5 entries).
+        for v in 0..6 {
+            assert_eq!(off[v + 1] - off[v], 5, "vertex {v}");
+        }
+        assert_eq!(fans.len(), faces.len() + segments);
+        // Vertex 10 has two one-face fans; 7 and 8 one two-face fan.
+        assert_eq!(off[11] - off[10], 4);
+        assert_eq!(off[8] - off[7], 3);
     }
 
     #[test]
