@@ -1,5 +1,6 @@
 #version 450
 #extension GL_ARB_gpu_shader_int64 : require
+#extension GL_EXT_scalar_block_layout : require
 // Stage 1 IK's marker term for a batch of frames: residuals, Jacobian and
 // their reduction to the normal equations, on the device. It reads what
 // glsl/skeleton_fk.comp wrote for the same frames with JAC = 1 (markers,
@@ -29,7 +30,7 @@ layout(local_size_x = 8) in;
 
 layout(constant_id = 0) const uint NT = 1u;   // marker tasks (stride of targets)
 layout(constant_id = 1) const uint NP = 1u;   // parameters (columns of J)
-layout(constant_id = 2) const uint NM = 1u;   // model markers (stride of the FK output)
+layout(constant_id = 2) const uint NM = 2u;   // marker slots of the FK output per frame (even)
 layout(constant_id = 3) const uint NJ = 1u;   // joint ops (stride of the FK output)
 layout(constant_id = 4) const uint NB = 1u;   // bodies that carry marker tasks
 layout(constant_id = 5) const uint MAXG = 1u; // most column groups on one body
@@ -37,7 +38,7 @@ layout(constant_id = 6) const uint NE = 1u;   // (NP + 1)(NP + 2) / 2 entries of
 
 // The program, one uvec4 per entry:
 //   bodies  NB × (first task slot, tasks | groups << 16, first group, centre joint or ~0 for ground)
-//   tasks   (task index, model marker, 0, 0), body-major
+//   tasks   (task index, marker slot in the FK output, 0, 0), body-major
 //   groups  (column, first term, terms, 0), body-major, columns ascending
 //   terms   (joint centre index, axis slot = op · 6 + slot, translation?, 0)
 // A texel buffer, as in skeleton_fk.comp: lavapipe cannot prove these loads
@@ -48,7 +49,9 @@ uvec4 table(uint i) { return texelFetch(program, int(i)); }
 // Every input is vec4s (points as glsl/skeleton_fk.comp writes them, w = 1),
 // read as two 64-bit words: a load is a loop over the lanes with a bounds
 // check per component on lavapipe, so two components cost about half of four.
-layout(std430, set = 0, binding = 1) readonly buffer Markers { u64vec2 markers[]; };  // [F, NM]
+// Markers as glsl/skeleton_fk.comp stores them: pairs of xyz slots, three
+// 64-bit words each (scalar layout).
+layout(scalar, set = 0, binding = 1) readonly buffer Markers { u64vec3 markers[]; };  // [F, NM/2]
 layout(std430, set = 0, binding = 2) readonly buffer Centres { u64vec2 centres[]; };  // [F, NJ]
 layout(std430, set = 0, binding = 3) readonly buffer Axes { u64vec2 axes[]; };         // [F, NJ, 6]
 layout(std430, set = 0, binding = 4) readonly buffer Targets { u64vec2 targets[]; };   // [F, NT]: xyz, √w (0: missing)
@@ -65,8 +68,11 @@ layout(push_constant) uniform Push {
     uint terms_base;
 } pc;
 
-vec3 marker(uint f, uint m) {
-    return unpack4(markers[f * NM + m]).xyz;
+// Slot s of frame f (the pair's first or second half).
+vec3 marker(uint f, uint s) {
+    u64vec3 w = markers[(f * NM + s) >> 1u];
+    uvec2 a = unpackUint2x32(w.x), b = unpackUint2x32(w.y), c = unpackUint2x32(w.z);
+    return uintBitsToFloat(mix(uvec3(a, b.x), uvec3(b.y, c), bvec3((s & 1u) != 0u)));
 }
 
 vec3 centre(uint f, uint j) {

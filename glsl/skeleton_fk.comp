@@ -1,6 +1,7 @@
 #version 450
 #extension GL_ARB_gpu_shader_int64 : require
 #extension GL_EXT_control_flow_attributes : require
+#extension GL_EXT_scalar_block_layout : require
 // Forward kinematics of an OpenSim model for a batch of frames, K consecutive
 // frames per invocation, interpreting the flattened KinematicProgram (src/skeleton/fk.rs,
 // src/gpu/skeleton_fk.rs):
@@ -64,7 +65,9 @@ layout(constant_id = 10) const uint MAXD = 0;
 //                     for the value a·q[source] + b (q = 0 without a source): rotations
 //                     in the joint's order, then translations,
 //                     (first marker on the child body, markers on it)
-//   markers  NM × (location xyz, output index), grouped by body
+//   markers  NM × (location xyz, model marker or ~0 for padding), grouped by
+//            body, each body's padded to an even count; entry i is output slot
+//            i, and slots are stored in pairs (six floats, one store)
 //   funcs    NF × (n, degree, offset, flags: 1 NaN gives NaN, 2 constant pieces):
 //            n knots at pieces[offset], then n right-at-knot flags (0 or 1), then
 //            n+1 pieces of MAXD+1 coefficients (lowest first, in t − origin, zero
@@ -88,9 +91,14 @@ layout(set = 0, binding = 1) uniform samplerBuffer pieces;                  // s
 // Per-frame scalars come in groups of the K = 4 frames of one invocation, one
 // vec4 each: one fetch, load or store instead of four.
 layout(set = 0, binding = 2) uniform samplerBuffer coords;                  // [F/4, NC] rgba32f
-layout(std430, set = 0, binding = 3) buffer Bodies { u64vec2 bodies[]; };           // [F, NB, 3] rows [R | p]
+// A body's rows [R | p] are three vec4s, stored as two u64vec3 (scalar layout,
+// no padding): two store loops over the lanes instead of three.
+layout(scalar, set = 0, binding = 3) buffer Bodies { u64vec3 bodies[]; };          // [F, NB, 3] rows [R | p]
 // Points are vec4 (w = 1): one store loop over the lanes instead of three.
-layout(std430, set = 0, binding = 4) writeonly buffer Markers { u64vec2 markers[]; }; // [F, NM]
+// Markers as pairs of xyz, three 64-bit words (scalar layout): one store loop
+// over the lanes per two markers instead of one per marker. By-body slot order;
+// the host puts them back in model order.
+layout(scalar, set = 0, binding = 4) writeonly buffer Markers { u64vec3 markers[]; }; // [F, NM/2]
 layout(std430, set = 0, binding = 5) writeonly buffer Centres { u64vec2 centres[]; }; // [F, NJ], model joint order
 layout(std430, set = 0, binding = 6) buffer Derived { u64vec2 derived[]; };            // [F/4, ND] slot values
 // With JAC: [F, NJ, 6] (ground direction, d value / d free coordinate) per axis slot
@@ -207,17 +215,20 @@ vec4 unpack4(u64vec2 w) {
 }
 
 void store_body(uint f, uint b, mat3 R, vec3 p) {
-    int at = int((f * NB + b) * 3u);
-    bodies[at] = pack4(vec4(R[0][0], R[1][0], R[2][0], p.x));
-    bodies[at + 1] = pack4(vec4(R[0][1], R[1][1], R[2][1], p.y));
-    bodies[at + 2] = pack4(vec4(R[0][2], R[1][2], R[2][2], p.z));
+    int at = int((f * NB + b) * 2u);
+    u64vec2 r0 = pack4(vec4(R[0][0], R[1][0], R[2][0], p.x));
+    u64vec2 r1 = pack4(vec4(R[0][1], R[1][1], R[2][1], p.y));
+    u64vec2 r2 = pack4(vec4(R[0][2], R[1][2], R[2][2], p.z));
+    bodies[at] = u64vec3(r0, r1.x);
+    bodies[at + 1] = u64vec3(r1.y, r2);
 }
 
 void load_body(uint f, uint b, out mat3 R, out vec3 p) {
-    int at = int((f * NB + b) * 3u);
-    vec4 r0 = unpack4(bodies[at]);
-    vec4 r1 = unpack4(bodies[at + 1]);
-    vec4 r2 = unpack4(bodies[at + 2]);
+    int at = int((f * NB + b) * 2u);
+    u64vec3 a = bodies[at], c = bodies[at + 1];
+    vec4 r0 = unpack4(a.xy);
+    vec4 r1 = unpack4(u64vec2(a.z, c.x));
+    vec4 r2 = unpack4(c.yz);
     R = mat3(r0.x, r1.x, r2.x, r0.y, r1.y, r2.y, r0.z, r1.z, r2.z);
     p = vec3(r0.w, r1.w, r2.w);
 }
@@ -250,8 +261,10 @@ void store_derived_d(uint g, uint slot, float v[K]) {
     derived_d[g * ND + slot] = pack4(vec4(v[0], v[1], v[2], v[3]));
 }
 
-void store_marker(uint f, uint i, vec3 v) {
-    markers[f * NM + i] = pack4(vec4(v, 1.0));
+// Slots i and i + 1 (i even) of frame f.
+void store_markers(uint f, uint i, vec3 a, vec3 b) {
+    uvec3 u = floatBitsToUint(a), w = floatBitsToUint(b);
+    markers[(f * NM + i) >> 1u] = u64vec3(packUint2x32(u.xy), packUint2x32(uvec2(u.z, w.x)), packUint2x32(w.yz));
 }
 
 void store_centre(uint f, uint i, vec3 v) {
@@ -320,9 +333,9 @@ void main() {
         if (k < n) store_body(f0 + k, 0u, R[k], p[k]);
     }
     uvec4 gm = P(0u);
-    for (uint m = gm.x; m < gm.x + gm.y; ++m) {
-        uvec4 mk = P(MARKERS + m);
-        for (uint k = 0u; k < n; ++k) store_marker(f0 + k, mk.w, bits3(mk));
+    for (uint m = gm.x; m < gm.x + gm.y; m += 2u) {
+        vec3 a = bits3(P(MARKERS + m)), b = bits3(P(MARKERS + m + 1u));
+        for (uint k = 0u; k < n; ++k) store_markers(f0 + k, m, a, b);
     }
     for (uint o = 0u; o < NJ; ++o) {
         uint at = OPS + OP_SLOTS * o;
@@ -403,11 +416,10 @@ void main() {
                 store_body(f0 + k, h.y, R[k], p[k]);
             }
         }
-        for (uint m = mr.x; m < mr.x + mr.y; ++m) {
-            uvec4 mk = P(MARKERS + m);
-            vec3 loc = bits3(mk);
+        for (uint m = mr.x; m < mr.x + mr.y; m += 2u) {
+            vec3 a = bits3(P(MARKERS + m)), b = bits3(P(MARKERS + m + 1u));
             for (uint k = 0u; k < K; ++k)
-                if (k < n) store_marker(f0 + k, mk.w, R[k] * loc + p[k]);
+                if (k < n) store_markers(f0 + k, m, R[k] * a + p[k], R[k] * b + p[k]);
         }
     }
 }

@@ -310,7 +310,7 @@ pub struct FlatProgram {
     pub entries: Vec<[u32; 4]>,
     /// Spline knots and piece coefficients (the texel buffer), f32.
     pub pieces: Vec<f32>,
-    /// Specialisation constants: coordinates (≥ 1), bodies, joints, markers,
+    /// Specialisation constants: coordinates (≥ 1), bodies, joints, marker slots,
     /// locks, slot functions, functions, derived slots (≥ 1), whether the pass
     /// writes the Jacobian data (0 here; [`SkeletonFk::with_jacobian`] sets
     /// it), and the most inner knots and the highest degree of any function
@@ -328,6 +328,9 @@ pub struct FlatProgram {
     /// and rotations come before translations, so slots and axes differ): how a
     /// Jacobian pass finds an axis's output.
     pub axis_slots: Vec<Vec<usize>>,
+    /// Each model marker's output slot: the pass stores markers by body, two
+    /// at a time, each body's padded to an even count (spec\[3\] slots a frame).
+    pub marker_slots: Vec<u32>,
 }
 
 fn transform_rows(t: &Transform) -> [[u32; 4]; 3] {
@@ -366,14 +369,26 @@ impl FlatProgram {
             Ok((funcs.len() - 1) as u32)
         };
         // Markers grouped by body (stable, so each body's keep model order): the
-        // pass writes a body's markers right after computing its transform.
-        let mut by_body: Vec<usize> = (0..prog.markers.len()).collect();
-        by_body.sort_by_key(|&m| prog.markers[m].0);
-        let range = |body: usize| -> [u32; 4] {
-            let first = by_body.partition_point(|&m| prog.markers[m].0 < body);
-            let end = by_body.partition_point(|&m| prog.markers[m].0 <= body);
-            [first as u32, (end - first) as u32, 0, 0]
-        };
+        // pass writes a body's markers right after computing its transform, two
+        // at a time, so each body's list is padded to an even length. Entry i
+        // of the list is output slot i.
+        let mut marker_list: Vec<Option<usize>> = Vec::with_capacity(prog.markers.len() + prog.n_bodies);
+        let mut ranges = vec![[0u32; 4]; prog.n_bodies.max(1)];
+        for (body, r) in ranges.iter_mut().enumerate() {
+            let first = marker_list.len();
+            marker_list.extend((0..prog.markers.len()).filter(|&m| prog.markers[m].0 == body).map(Some));
+            if (marker_list.len() - first) % 2 == 1 {
+                marker_list.push(None);
+            }
+            *r = [first as u32, (marker_list.len() - first) as u32, 0, 0];
+        }
+        let mut marker_slots = vec![0u32; prog.markers.len()];
+        for (slot, m) in marker_list.iter().enumerate() {
+            if let Some(m) = m {
+                marker_slots[*m] = slot as u32;
+            }
+        }
+        let range = |body: usize| ranges[body];
         // Locked and coupled coordinates get a derived slot; the others are read
         // from the input as given.
         let mut derived: Vec<usize> = Vec::new();
@@ -471,9 +486,9 @@ impl FlatProgram {
         }
         let n_slot_fns = entries.len() - 1 - prog.locked.len();
         entries.extend(ops);
-        for &m in &by_body {
-            let [x, y, z] = bits3(prog.markers[m].1);
-            entries.push([x, y, z, m as u32]);
+        for m in &marker_list {
+            let [x, y, z] = m.map_or([0; 3], |m| bits3(prog.markers[m].1));
+            entries.push([x, y, z, m.map_or(u32::MAX, |m| m as u32)]);
         }
         // Every piece padded to the model's highest degree (the shader's MAXD).
         let max_deg = funcs.iter().map(|f| f.degree).max().unwrap_or(0);
@@ -500,7 +515,7 @@ impl FlatProgram {
         }
         debug_assert_eq!(
             entries.len(),
-            1 + prog.locked.len() + n_slot_fns + OP_SLOTS * prog.joints.len() + prog.markers.len() + funcs.len()
+            1 + prog.locked.len() + n_slot_fns + OP_SLOTS * prog.joints.len() + marker_list.len() + funcs.len()
         );
         Ok(FlatProgram {
             entries,
@@ -509,7 +524,7 @@ impl FlatProgram {
                 prog.n_coordinates.max(1) as u32,
                 prog.n_bodies as u32,
                 prog.joints.len() as u32,
-                prog.markers.len() as u32,
+                marker_list.len() as u32,
                 prog.locked.len() as u32,
                 n_slot_fns as u32,
                 funcs.len() as u32,
@@ -521,6 +536,7 @@ impl FlatProgram {
             derived,
             n_slots,
             axis_slots,
+            marker_slots,
         })
     }
 }
@@ -542,6 +558,9 @@ pub struct SkeletonFk {
     n_bodies: usize,
     n_joints: usize,
     n_markers: usize,
+    /// Marker slots per frame in [`FkBatch::markers`] (even, ≥ 2).
+    n_marker_slots: usize,
+    marker_slots: Vec<u32>,
     max_frames: usize,
     jacobian: bool,
     axis_slots: Vec<Vec<usize>>,
@@ -558,6 +577,8 @@ pub struct FkOutputs {
     pub centres: Vec<[f32; 3]>,
     /// The device's vec4 points before their w is dropped.
     points: Vec<[f32; 4]>,
+    /// The device's marker slots before they are put in model order.
+    slots: Vec<[f32; 3]>,
 }
 
 /// `count` vec4 points of `buf` as xyz into `out`, through `scratch`.
@@ -599,7 +620,8 @@ pub struct FkBatch<'a> {
     pub coordinates: Buffer,
     /// `[F, bodies, 3]` vec4 rows `[R | p]` of every body's ground transform (ground first).
     pub bodies: Buffer,
-    /// `[F, markers]` vec4 positions in ground (w = 1), model marker order.
+    /// `[F, marker slots]` xyz positions in ground (f32, no padding), in slot
+    /// order ([`SkeletonFk::marker_slot`]); the read functions return model order.
     pub markers: Buffer,
     /// `[F, joints]` vec4 joint centres in ground (w = 1), model joint order.
     pub centres: Buffer,
@@ -660,13 +682,14 @@ impl SkeletonFk {
         let pieces_view = TexelView::new(ctx, &pieces, vk::Format::R32_SFLOAT)?;
         let stride = flat.spec[0] as usize;
         let (nb, nj, nm) = (prog.n_bodies, prog.joints.len(), prog.markers.len());
+        let nms = (flat.spec[3] as usize).max(2);
         // A batch's coordinates are one texel view (a texel per coordinate and
         // group of four frames), each output one storage binding.
         let by_texels = limits.max_texel_buffer_elements as usize / stride * GROUP;
         let nd = flat.spec[7] as usize;
         let axes_per_frame = if jacobian { 96 * nj } else { 0 };
         let bytes_per_frame = (48 * nb)
-            .max(16 * nm)
+            .max(12 * nms)
             .max(16 * nj)
             .max(4 * stride)
             .max(4 * nd)
@@ -696,6 +719,8 @@ impl SkeletonFk {
             n_bodies: nb,
             n_joints: nj,
             n_markers: nm,
+            n_marker_slots: nms,
+            marker_slots: flat.marker_slots,
             max_frames,
             jacobian,
             axis_slots: flat.axis_slots,
@@ -717,6 +742,16 @@ impl SkeletonFk {
     /// Markers per frame.
     pub fn num_markers(&self) -> usize {
         self.n_markers
+    }
+
+    /// Marker slots per frame in [`FkBatch::markers`]: its frame stride.
+    pub fn num_marker_slots(&self) -> usize {
+        self.n_marker_slots
+    }
+
+    /// Where model marker `m` is within a frame of [`FkBatch::markers`].
+    pub fn marker_slot(&self, m: usize) -> usize {
+        self.marker_slots[m] as usize
     }
 
     /// Joint centres per frame.
@@ -769,7 +804,7 @@ impl SkeletonFk {
             Buffer::storage(ctx, "fk_coordinates", fg * self.stride as u64 * 4)?
         };
         let bodies = Buffer::storage(ctx, "fk_bodies", f * self.n_bodies as u64 * 48)?;
-        let markers = Buffer::storage(ctx, "fk_markers", f * self.n_markers.max(1) as u64 * 16)?;
+        let markers = Buffer::storage(ctx, "fk_markers", f * self.n_marker_slots as u64 * 12)?;
         let centres = Buffer::storage(ctx, "fk_centres", f * self.n_joints.max(1) as u64 * 16)?;
         let derived = Buffer::storage(ctx, "fk_derived", fg * self.n_slots as u64 * 4)?;
         let (axes_bytes, dd_bytes) = if self.jacobian {
@@ -912,7 +947,22 @@ impl FkBatch<'_> {
 
     /// Marker positions in ground, `[F × markers]`, frame-major.
     pub fn read_markers(&self, ctx: &Context) -> Result<Vec<[f32; 3]>> {
-        read_points_once(ctx, &self.markers, self.num_frames * self.fk.n_markers)
+        let (mut slots, mut out) = (Vec::new(), Vec::new());
+        self.read_markers_into(ctx, &mut slots, &mut out)?;
+        Ok(out)
+    }
+
+    /// The slots of every frame into `slots`, then in model order into `out`.
+    fn read_markers_into(&self, ctx: &Context, slots: &mut Vec<[f32; 3]>, out: &mut Vec<[f32; 3]>) -> Result<()> {
+        let (f, nms) = (self.num_frames, self.fk.n_marker_slots);
+        self.markers.read_into(ctx, f * nms, slots)?;
+        out.clear();
+        out.extend(
+            slots
+                .chunks_exact(nms)
+                .flat_map(|frame| self.fk.marker_slots.iter().map(|&s| frame[s as usize])),
+        );
+        Ok(())
     }
 
     /// Joint centres in ground, `[F × joints]`, frame-major, model joint order.
@@ -926,13 +976,7 @@ impl FkBatch<'_> {
     pub fn read_into(&self, ctx: &Context, out: &mut FkOutputs) -> Result<()> {
         let f = self.num_frames;
         self.bodies.read_into(ctx, f * self.fk.n_bodies, &mut out.bodies)?;
-        read_points(
-            ctx,
-            &self.markers,
-            f * self.fk.n_markers,
-            &mut out.points,
-            &mut out.markers,
-        )?;
+        self.read_markers_into(ctx, &mut out.slots, &mut out.markers)?;
         read_points(
             ctx,
             &self.centres,
@@ -964,7 +1008,7 @@ impl FkBatch<'_> {
     pub fn read_raw(&self, ctx: &Context) -> Result<Vec<u8>> {
         let f = self.num_frames;
         let mut out: Vec<u8> = self.bodies.read(ctx, f * self.fk.n_bodies * 48)?;
-        out.extend(self.markers.read::<u8>(ctx, f * self.fk.n_markers * 16)?);
+        out.extend(self.markers.read::<u8>(ctx, f * self.fk.n_marker_slots * 12)?);
         out.extend(self.centres.read::<u8>(ctx, f * self.fk.n_joints * 16)?);
         for v in self.read_derived(ctx)? {
             out.extend(v.iter().flat_map(|x| x.to_le_bytes()));

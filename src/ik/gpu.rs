@@ -255,7 +255,7 @@ impl<'a> DeviceIk<'a> {
             let first_slot = slots.len();
             for (t, task) in tasks.markers.iter().enumerate() {
                 if prog.markers[task.model_marker].0 == body {
-                    slots.push([t as u32, task.model_marker as u32, 0, 0]);
+                    slots.push([t as u32, fk.marker_slot(task.model_marker) as u32, 0, 0]);
                 }
             }
             let mut by_column: Vec<(usize, Vec<[u32; 4]>)> = Vec::new();
@@ -324,7 +324,7 @@ impl<'a> DeviceIk<'a> {
         let spec = [
             nt,
             np,
-            fk.num_markers().max(1),
+            fk.num_marker_slots(),
             fk.num_joints().max(1),
             n_bodies,
             max_groups,
