@@ -2,8 +2,9 @@
 #extension GL_EXT_scalar_block_layout : require
 #extension GL_EXT_control_flow_attributes : require
 // Linear blend skinning with each vertex's top-K influences, for a batch of
-// frames. One invocation owns one vertex for a run of frames, so its weights,
-// joint indices and rest position are read once and reused for every frame:
+// frames. One invocation owns one vertex for a run of frames, taken in tiles
+// of TILE frames, so its rest position is read once and its weights, joint
+// indices and posedirs once per tile:
 //   v_posed = v_shaped + Σ_p posedirs[v, p] · feat[f, p]      (when P > 0)
 //   v_out   = (Σ_k w[v, k] A[f, j(v, k)]) · [v_posed, 1] + transl[f]
 // Per-lane inputs are texel buffers: a fetch is one SIMD gather on lavapipe (a
@@ -32,14 +33,16 @@ layout(push_constant) uniform Push {
     uint frames_per_invocation;
 } pc;
 
-// K, the influences per vertex, is fixed when the pipeline is built, so the
-// per-vertex arrays are exactly K long and the influence loops unroll.
+// K, the influences per vertex (the length of each vertex's zero-padded
+// list), is fixed when the pipeline is built: without correctives the
+// per-vertex arrays are exactly K long and the influence loop unrolls.
 layout(constant_id = 0) const uint K = 4u;
 // P, the pose features per frame rounded up to a multiple of 4 (0: no
 // correctives), likewise fixed per model; the padding features are zero.
 layout(constant_id = 1) const uint P = 0u;
 const uint TILE = 16u;
 
+// One frame of a vertex whose K influences are in registers (no correctives).
 vec3 skin(uint f, vec3 x, float w[K], uint row[K]) {
     uint fb = f * (1u + 3u * pc.num_joints);
     vec4 r0 = vec4(0.0), r1 = vec4(0.0), r2 = vec4(0.0);
@@ -58,22 +61,30 @@ void main() {
     if (v >= pc.num_verts) return;
     uint c_begin = gl_WorkGroupID.y * pc.frames_per_invocation;
     uint c_end = min(pc.num_frames, c_begin + pc.frames_per_invocation);
-    float w[K];
-    uint row[K];
-    for (uint q = 0u; q < K; ++q) {
-        w[q] = texelFetch(skin_w, int(v * K + q)).x;
-        row[q] = 1u + 3u * texelFetch(skin_idx, int(v * K + q)).x;
-    }
+    uint stride = 1u + 3u * pc.num_joints;
     vec3 rest = texelFetch(v_shaped, int(v)).xyz;
     if (P == 0u) {
+        // Weights and joints read once for all the invocation's frames, the
+        // influence loop unrolled to K: measured faster here than the
+        // corrective path's blend (default body, K = 4: 37-41 against 52-55 ms).
+        float w[K];
+        uint row[K];
+        for (uint q = 0u; q < K; ++q) {
+            w[q] = texelFetch(skin_w, int(v * K + q)).x;
+            row[q] = 1u + 3u * texelFetch(skin_idx, int(v * K + q)).x;
+        }
         for (uint f = c_begin; f < c_end; ++f) v_out[f * pc.num_verts + v] = skin(f, rest, w, row);
         return;
     }
     for (uint c0 = c_begin; c0 < c_end; c0 += TILE) {
-        // Pose correctives for a tile of frames: each posedirs texel is fetched
-        // once per tile. Frames past the end repeat the last one and are not stored.
+        // Frames past the end repeat the last one and are not stored.
+        uint fr[TILE];
         vec3 posed[TILE];
-        [[unroll]] for (uint i = 0u; i < TILE; ++i) posed[i] = rest;
+        [[unroll]] for (uint i = 0u; i < TILE; ++i) {
+            fr[i] = min(c0 + i, c_end - 1u);
+            posed[i] = rest;
+        }
+        // Pose correctives for the tile: each posedirs texel is fetched once per tile.
         // Four features at a time: one texel of each frame's features per step.
         for (uint p = 0u; p < P; p += 4u) {
             vec3 d0 = texelFetch(posedirs, int(v * P + p)).xyz;
@@ -81,15 +92,41 @@ void main() {
             vec3 d2 = texelFetch(posedirs, int(v * P + p + 2u)).xyz;
             vec3 d3 = texelFetch(posedirs, int(v * P + p + 3u)).xyz;
             [[unroll]] for (uint i = 0u; i < TILE; ++i) {
-                uint f = min(c0 + i, c_end - 1u);
-                vec4 e = texelFetch(feat, int((f * pc.feat_stride + p) >> 2u));
+                vec4 e = texelFetch(feat, int((fr[i] * pc.feat_stride + p) >> 2u));
                 posed[i] += e.x * d0 + e.y * d1 + e.z * d2 + e.w * d3;
+            }
+        }
+        // Blend the rows of [R | t] over the vertex's influences, heaviest first,
+        // for the whole tile: each influence's weight and joint are fetched once
+        // per tile and nothing per-vertex is held across the corrective loop.
+        // The list is zero-padded to K: the loop stops at the first zero weight,
+        // and a SIMD vector of vertices runs only as many steps as its longest
+        // list (on lavapipe a loop ends when every lane has left it; the code
+        // inside an if runs regardless). Measured against a per-frame blend with
+        // the influences held in registers (SMPL fixture, K = 8, 207 features,
+        // 256 frames): skin pass 135-151 ms against 156-171 ms.
+        vec4 r0[TILE], r1[TILE], r2[TILE];
+        [[unroll]] for (uint i = 0u; i < TILE; ++i) {
+            r0[i] = vec4(0.0);
+            r1[i] = vec4(0.0);
+            r2[i] = vec4(0.0);
+        }
+        for (uint q = 0u; q < K; ++q) {
+            float w = texelFetch(skin_w, int(v * K + q)).x;
+            if (w == 0.0) break;
+            uint row = 1u + 3u * texelFetch(skin_idx, int(v * K + q)).x;
+            [[unroll]] for (uint i = 0u; i < TILE; ++i) {
+                int b = int(fr[i] * stride + row);
+                r0[i] += w * texelFetch(frames, b);
+                r1[i] += w * texelFetch(frames, b + 1);
+                r2[i] += w * texelFetch(frames, b + 2);
             }
         }
         [[unroll]] for (uint i = 0u; i < TILE; ++i) {
             if (c0 + i < c_end) {
-                uint f = c0 + i;
-                v_out[f * pc.num_verts + v] = skin(f, posed[i], w, row);
+                vec4 h = vec4(posed[i], 1.0);
+                vec3 t = texelFetch(frames, int(fr[i] * stride)).xyz;
+                v_out[fr[i] * pc.num_verts + v] = vec3(dot(r0[i], h), dot(r1[i], h), dot(r2[i], h)) + t;
             }
         }
     }
