@@ -21,7 +21,9 @@ layout(set = 0, binding = 0) uniform samplerBuffer v_shaped;   // RGBA32F [V] (x
 layout(set = 0, binding = 1) uniform usamplerBuffer skin_idx;  // R32UI [V*K]
 layout(set = 0, binding = 2) uniform samplerBuffer skin_w;     // R32F [V*K]
 layout(set = 0, binding = 3) uniform samplerBuffer frames;     // RGBA32F [F*(1+3J)]: (transl,0), rows of A_j
-layout(set = 0, binding = 4) uniform samplerBuffer posedirs;   // RGBA32F [V*P] (xyz, 0)
+// RGBA32F [V*P/4*3]: per vertex and group of four features, the four's x,
+// then y, then z offsets (three fetches per group, no padding lane).
+layout(set = 0, binding = 4) uniform samplerBuffer posedirs;
 layout(set = 0, binding = 5) uniform samplerBuffer feat;       // RGBA32F [F*feat_stride/4] (P used)
 layout(scalar, set = 0, binding = 6) writeonly buffer Out { vec3 v_out[]; };  // [F, V]
 
@@ -87,13 +89,11 @@ void main() {
         // Pose correctives for the tile: each posedirs texel is fetched once per tile.
         // Four features at a time: one texel of each frame's features per step.
         for (uint p = 0u; p < P; p += 4u) {
-            vec3 d0 = texelFetch(posedirs, int(v * P + p)).xyz;
-            vec3 d1 = texelFetch(posedirs, int(v * P + p + 1u)).xyz;
-            vec3 d2 = texelFetch(posedirs, int(v * P + p + 2u)).xyz;
-            vec3 d3 = texelFetch(posedirs, int(v * P + p + 3u)).xyz;
+            int t = int(3u * (v * P + p) / 4u);
+            vec4 dx = texelFetch(posedirs, t), dy = texelFetch(posedirs, t + 1), dz = texelFetch(posedirs, t + 2);
             [[unroll]] for (uint i = 0u; i < TILE; ++i) {
                 vec4 e = texelFetch(feat, int((fr[i] * pc.feat_stride + p) >> 2u));
-                posed[i] += e.x * d0 + e.y * d1 + e.z * d2 + e.w * d3;
+                posed[i] += vec3(dot(e, dx), dot(e, dy), dot(e, dz));
             }
         }
         // Blend the rows of [R | t] over the vertex's influences, heaviest first,

@@ -335,16 +335,19 @@ impl Skinner {
         let (v, j) = (model.num_verts, model.num_joints);
         let p = 9 * (j - 1);
         let use_pd = opts.correctives && model.posedirs.is_some();
-        // Files store posedirs [V,3,P]; the shader fetches one (x, y, z, 0) texel
-        // per vertex and feature, [V,P4], with P4 = P rounded up to 4 (zero rows).
+        // Files store posedirs [V,3,P]; the shader fetches, per vertex and group
+        // of four features, the four's x, y and z offsets as three texels:
+        // [V, P4/4, 3, 4], with P4 = P rounded up to 4 (zero features).
         let p4 = p.next_multiple_of(FEAT_GROUP);
+        let groups = p4 / FEAT_GROUP;
         let pd: Vec<f32> = match (&model.posedirs, use_pd) {
             (Some(pd), true) => {
-                let mut out = vec![0f32; v * p4 * 4];
+                let mut out = vec![0f32; v * p4 * 3];
                 for vi in 0..v {
                     for c in 0..3 {
                         for pi in 0..p {
-                            out[(vi * p4 + pi) * 4 + c] = pd[(vi * 3 + c) * p + pi] as f32;
+                            let (g, e) = (pi / FEAT_GROUP, pi % FEAT_GROUP);
+                            out[((vi * groups + g) * 3 + c) * FEAT_GROUP + e] = pd[(vi * 3 + c) * p + pi] as f32;
                         }
                     }
                 }
