@@ -9,9 +9,10 @@
 //   v_out   = (Σ_k w[v, k] A[f, j(v, k)]) · [v_posed, 1] + transl[f]
 // Per-lane inputs are texel buffers: a fetch is one SIMD gather on lavapipe (a
 // storage-buffer load there loops over the lanes) and a cached fetch on GPUs.
-// The pose features are the same for every lane, but lavapipe cannot prove an
-// index built from loop counters uniform, so a uniform-buffer load would loop
-// over the lanes, component by component (measured: most of this pass). They
+// The pose features are the same for every lane, but lavapipe 22.3 broadcasts
+// a uniform-buffer load only outside every loop and branch (docs/ARCHITECTURE.md),
+// so here it would load lane by lane, component by component (measured: most
+// of this pass; fully unrolling the blend instead was 2-3x slower). They
 // are a texel buffer too, four features a texel: one fetch serves the SIMD
 // vector. (A subgroupBroadcast of a different feature per lane costs more on
 // lavapipe 22.3: it finds the source lane with a loop over the lanes.)
@@ -104,7 +105,7 @@ void main() {
         // list (on lavapipe a loop ends when every lane has left it; the code
         // inside an if runs regardless). Measured against a per-frame blend with
         // the influences held in registers (SMPL fixture, K = 8, 207 features,
-        // 256 frames): skin pass 135-151 ms against 156-171 ms.
+        // 256 frames): skin pass 129-141 ms against 155-174 ms.
         vec4 r0[TILE], r1[TILE], r2[TILE];
         [[unroll]] for (uint i = 0u; i < TILE; ++i) {
             r0[i] = vec4(0.0);

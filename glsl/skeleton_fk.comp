@@ -94,11 +94,11 @@ layout(set = 0, binding = 2) uniform samplerBuffer coords;                  // [
 // A body's rows [R | p] are three vec4s, stored as two u64vec3 (scalar layout,
 // no padding): two store loops over the lanes instead of three.
 layout(scalar, set = 0, binding = 3) buffer Bodies { u64vec3 bodies[]; };          // [F, NB, 3] rows [R | p]
-// Points are vec4 (w = 1): one store loop over the lanes instead of three.
 // Markers as pairs of xyz, three 64-bit words (scalar layout): one store loop
 // over the lanes per two markers instead of one per marker. By-body slot order;
 // the host puts them back in model order.
 layout(scalar, set = 0, binding = 4) writeonly buffer Markers { u64vec3 markers[]; }; // [F, NM/2]
+// Joint centres are vec4 (w = 1): one store loop over the lanes instead of three.
 layout(std430, set = 0, binding = 5) writeonly buffer Centres { u64vec2 centres[]; }; // [F, NJ], model joint order
 layout(std430, set = 0, binding = 6) buffer Derived { u64vec2 derived[]; };            // [F/4, ND] slot values
 // With JAC: [F, NJ, 6] (ground direction, d value / d free coordinate) per axis slot

@@ -278,24 +278,39 @@ pub fn vertex_fans(num_verts: usize, faces: &[u32]) -> Result<(Vec<u32>, Vec<u32
     off.push(0u32);
     for v in 0..num_verts {
         let pairs = &ring[ring_off[v] as usize..ring_off[v + 1] as usize];
+        // Faces by their first corner, and how many lead into each corner: a
+        // chain step and the test for an open fan's start are then lookups, so
+        // a vertex with thousands of faces (a cone's apex) stays linear.
+        let mut by_first: std::collections::HashMap<u32, Vec<usize>> = Default::default();
+        let mut incoming: std::collections::HashMap<u32, usize> = Default::default();
+        for (i, &[a, b]) in pairs.iter().enumerate().rev() {
+            by_first.entry(a).or_default().push(i);
+            *incoming.entry(b).or_default() += 1;
+        }
         let mut used = vec![false; pairs.len()];
-        let mut left = pairs.len();
-        while left > 0 {
-            // Start where no unused face leads in (an open fan's first face),
-            // else anywhere (a cycle).
-            let open = (0..pairs.len())
-                .find(|&i| !used[i] && !(0..pairs.len()).any(|k| !used[k] && pairs[k][1] == pairs[i][0]));
-            let first = open.unwrap_or_else(|| used.iter().position(|u| !u).unwrap_or(0));
-            used[first] = true;
-            left -= 1;
-            out.push(pairs[first][0] | FAN_START);
-            out.push(pairs[first][1]);
-            let mut cur = pairs[first][1];
-            while let Some(next) = (0..pairs.len()).find(|&k| !used[k] && pairs[k][0] == cur) {
-                used[next] = true;
-                left -= 1;
-                cur = pairs[next][1];
-                out.push(cur);
+        // Open fans first (no unused face leads into their first corner), then
+        // whatever is left: cycles.
+        for open in [true, false] {
+            for i in 0..pairs.len() {
+                if used[i] || (open && incoming.get(&pairs[i][0]).is_some_and(|&n| n > 0)) {
+                    continue;
+                }
+                used[i] = true;
+                out.push(pairs[i][0] | FAN_START);
+                let mut cur = pairs[i][1];
+                loop {
+                    out.push(cur);
+                    *incoming.entry(cur).or_default() -= 1;
+                    let next = by_first.get_mut(&cur).and_then(|c| {
+                        while c.last().is_some_and(|&k| used[k]) {
+                            c.pop();
+                        }
+                        c.pop()
+                    });
+                    let Some(next) = next else { break };
+                    used[next] = true;
+                    cur = pairs[next][1];
+                }
             }
         }
         off.push(out.len() as u32);
@@ -754,6 +769,22 @@ mod tests {
         // Vertex 10 has two one-face fans; 7 and 8 one two-face fan.
         assert_eq!(off[11] - off[10], 4);
         assert_eq!(off[8] - off[7], 3);
+    }
+
+    #[test]
+    fn a_cone_apex_with_many_faces_is_one_fan() {
+        // 20,000 faces around vertex 0 (where a search over the faces per chain
+        // step would be quadratic): one cycle of n + 1 entries.
+        let n = 20_000u32;
+        let faces: Vec<u32> = (0..n).flat_map(|i| [0, 1 + i, 1 + (i + 1) % n]).collect();
+        let (off, fans) = vertex_fans(n as usize + 1, &faces).unwrap();
+        assert_eq!(off[1] - off[0], n + 1);
+        let mut got = fan_faces(&off, &fans, 0);
+        let (ring_off, ring) = vertex_rings(n as usize + 1, &faces);
+        let mut want = ring[ring_off[0] as usize..ring_off[1] as usize].to_vec();
+        got.sort();
+        want.sort();
+        assert_eq!(got, want);
     }
 
     #[test]
