@@ -45,9 +45,16 @@ layout(constant_id = 0) const uint K = 4u;
 layout(constant_id = 1) const uint P = 0u;
 const uint TILE = 16u;
 
-// One frame of a vertex whose K influences are in registers (no correctives).
-vec3 skin(uint f, vec3 x, float w[K], uint row[K]) {
-    uint fb = f * (1u + 3u * pc.num_joints);
+// The blended rows [R | t] applied to x, plus the frame's translation; fb is
+// the frame's first texel in `frames`.
+vec3 place(vec4 r0, vec4 r1, vec4 r2, vec3 x, uint fb) {
+    vec4 h = vec4(x, 1.0);
+    return vec3(dot(r0, h), dot(r1, h), dot(r2, h)) + texelFetch(frames, int(fb)).xyz;
+}
+
+// One frame of a vertex whose K influences are in registers (no correctives);
+// fb as for place().
+vec3 skin(uint fb, vec3 x, float w[K], uint row[K]) {
     vec4 r0 = vec4(0.0), r1 = vec4(0.0), r2 = vec4(0.0);
     for (uint q = 0u; q < K; ++q) {
         int b = int(fb + row[q]);
@@ -55,8 +62,7 @@ vec3 skin(uint f, vec3 x, float w[K], uint row[K]) {
         r1 += w[q] * texelFetch(frames, b + 1);
         r2 += w[q] * texelFetch(frames, b + 2);
     }
-    vec4 h = vec4(x, 1.0);
-    return vec3(dot(r0, h), dot(r1, h), dot(r2, h)) + texelFetch(frames, int(fb)).xyz;
+    return place(r0, r1, r2, x, fb);
 }
 
 void main() {
@@ -76,7 +82,7 @@ void main() {
             w[q] = texelFetch(skin_w, int(v * K + q)).x;
             row[q] = 1u + 3u * texelFetch(skin_idx, int(v * K + q)).x;
         }
-        for (uint f = c_begin; f < c_end; ++f) v_out[f * pc.num_verts + v] = skin(f, rest, w, row);
+        for (uint f = c_begin; f < c_end; ++f) v_out[f * pc.num_verts + v] = skin(f * stride, rest, w, row);
         return;
     }
     for (uint c0 = c_begin; c0 < c_end; c0 += TILE) {
@@ -124,11 +130,7 @@ void main() {
             }
         }
         [[unroll]] for (uint i = 0u; i < TILE; ++i) {
-            if (c0 + i < c_end) {
-                vec4 h = vec4(posed[i], 1.0);
-                vec3 t = texelFetch(frames, int(fr[i] * stride)).xyz;
-                v_out[fr[i] * pc.num_verts + v] = vec3(dot(r0[i], h), dot(r1[i], h), dot(r2[i], h)) + t;
-            }
+            if (c0 + i < c_end) v_out[fr[i] * pc.num_verts + v] = place(r0[i], r1[i], r2[i], posed[i], fr[i] * stride);
         }
     }
 }
