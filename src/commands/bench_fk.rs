@@ -7,7 +7,7 @@ use super::median;
 use crate::formats::osim;
 use crate::gpu::skeleton_fk::{FkOutputs, SkeletonFk};
 use crate::gpu::{Context, ContextOptions};
-use crate::skeleton::{KinematicProgram, Model};
+use crate::skeleton::{KinematicProgram, Model, Pose};
 use crate::{Error, Result};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -48,7 +48,8 @@ pub struct FkReport {
     pub readback_ms: f64,
     /// Allocating the batch's buffers, views and descriptor set (once, not in `wall_ms`), ms.
     pub alloc_ms: f64,
-    /// The f64 FK (`KinematicProgram::pose`) over the same frames, one thread, median, ms.
+    /// The f64 FK (`KinematicProgram::pose_into`, into vectors kept from the
+    /// previous repetition) over the same frames, one thread, median, ms.
     pub cpu_ms: f64,
     /// Frames per second from the GPU timestamps.
     pub gpu_frames_per_s: f64,
@@ -190,7 +191,8 @@ pub fn run(opts: &ContextOptions, model: Option<&Path>, frames: usize, reps: usi
     // Each repetition times the GPU batch as a user runs it (no timestamps), then
     // once more with timestamps for the GPU time, then the CPU path: interleaved,
     // so that load from other processes affects all three alike.
-    let (mut cpu, mut poses) = (Vec::with_capacity(reps), Vec::new());
+    // The f64 path likewise poses into vectors kept from the previous repetition.
+    let (mut cpu, mut poses) = (Vec::with_capacity(reps), vec![Pose::default(); frames]);
     for _ in 0..reps {
         let t0 = Instant::now();
         batch.write_coordinates(&ctx, &qs)?;
@@ -207,9 +209,10 @@ pub fn run(opts: &ContextOptions, model: Option<&Path>, frames: usize, reps: usi
         fk.run(&ctx, &mut batch, true)?;
         gpu.push(batch.timings.iter().map(|t| t.1).sum::<f64>());
         let t = Instant::now();
-        let ps = qs.iter().map(|q| prog.pose(q)).collect::<Result<Vec<_>>>()?;
+        for (q, pose) in qs.iter().zip(&mut poses) {
+            prog.pose_into(q, pose)?;
+        }
         cpu.push(t.elapsed().as_secs_f64() * 1e3);
-        poses = ps;
     }
     let (markers, centres, bodies) = (&out.markers, &out.centres, &out.bodies);
     let (nm, nj, nb) = (fk.num_markers(), fk.num_joints(), fk.num_bodies());

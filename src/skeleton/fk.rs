@@ -237,7 +237,7 @@ pub type MarkerJacobian = Vec<Vec<[f64; 3]>>;
 type AxisDerivative = (usize, AxisKind, [f64; 3], f64);
 
 /// Result of one FK evaluation.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Pose {
     /// The coordinates used (couplers applied).
     pub q: Vec<f64>,
@@ -496,24 +496,34 @@ impl KinematicProgram {
 
     /// Forward kinematics at `q` (couplers applied to a copy of `q` first).
     pub fn pose(&self, q: &[f64]) -> Result<Pose> {
+        let mut pose = Pose::default();
+        self.pose_into(q, &mut pose)?;
+        Ok(pose)
+    }
+
+    /// [`KinematicProgram::pose`] into `pose`, whose vectors are reused: a
+    /// caller posing many frames (a benchmark, a batch) allocates nothing per
+    /// frame once they have grown to the model's sizes.
+    pub fn pose_into(&self, q: &[f64], pose: &mut Pose) -> Result<()> {
         self.check_len(q)?;
-        let mut q = q.to_vec();
-        self.apply_couplers(&mut q);
-        let mut bodies = vec![Transform::IDENTITY; self.n_bodies];
-        let mut centres = vec![[0.0; 3]; self.joints.len()];
+        pose.q.clear();
+        pose.q.extend_from_slice(q);
+        self.apply_couplers(&mut pose.q);
+        pose.bodies.clear();
+        pose.bodies.resize(self.n_bodies, Transform::IDENTITY);
+        pose.joint_centres.clear();
+        pose.joint_centres.resize(self.joints.len(), [0.0; 3]);
+        let (q, bodies, centres) = (&pose.q, &mut pose.bodies, &mut pose.joint_centres);
         for op in &self.joints {
             let xgf = bodies[op.parent_body].compose(&op.parent_offset);
-            let xgm = xgf.compose(&self.mobilizer(op, &q));
+            let xgm = xgf.compose(&self.mobilizer(op, q));
             centres[op.joint] = xgm.p;
             bodies[op.child_body] = xgm.compose(&op.child_offset_inv);
         }
-        let markers = self.markers.iter().map(|(b, loc)| bodies[*b].apply(*loc)).collect();
-        Ok(Pose {
-            q,
-            bodies,
-            markers,
-            joint_centres: centres,
-        })
+        pose.markers.clear();
+        pose.markers
+            .extend(self.markers.iter().map(|(b, loc)| bodies[*b].apply(*loc)));
+        Ok(())
     }
 
     /// Marker positions and their total derivatives with respect to the
