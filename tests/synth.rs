@@ -11,17 +11,19 @@ use odah::synth::motion::{generate, included_knee, trunk_angle, ArmCondition, Sp
 use odah::synth::study::{write_study, StudyConfig};
 use std::path::{Path, PathBuf};
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("odah-synth-{name}-{}", std::process::id()));
-    std::fs::remove_dir_all(&d).ok();
-    d
+/// A scratch folder (removed when the test passes) and a path inside it that
+/// does not exist yet, for writers that must create their folder themselves.
+fn tmp(name: &str) -> (common::Scratch, PathBuf) {
+    let s = common::Scratch::new(&format!("synth-{name}"));
+    let d = s.join("out");
+    (s, d)
 }
 
 #[test]
 fn skater_model_round_trips_and_stands_on_its_blades() {
     let skate = SkateGeometry::default();
     let m = skater_model(&Anthropometry::default(), &skate).unwrap();
-    let dir = tmp("model");
+    let (_scratch, dir) = tmp("model");
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join("skater.osim");
     osim::write_osim(&m, &p).unwrap();
@@ -86,7 +88,6 @@ fn skater_model_round_trips_and_stands_on_its_blades() {
         &skate
     )
     .is_err());
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// Every speed class on a smallish and a tall skater: the glide posture is
@@ -230,13 +231,13 @@ fn rms_by_column(a: &mot::Storage, b: &mot::Storage, skip_rows: usize) -> Vec<(S
 }
 
 /// A study written to a fresh folder, every skater's model scaled.
-fn scaled_study(name: &str, cfg: &StudyConfig) -> (PathBuf, odah::synth::study::Study) {
-    let dir = tmp(name);
+fn scaled_study(name: &str, cfg: &StudyConfig) -> (common::Scratch, PathBuf, odah::synth::study::Study) {
+    let (scratch, dir) = tmp(name);
     let study = write_study(cfg, &dir).unwrap();
     for s in &study.skaters {
         odah::scale::cli::run_scale(&dir.join(&s.scale_setup), &Default::default()).unwrap();
     }
-    (dir, study)
+    (scratch, dir, study)
 }
 
 #[test]
@@ -250,7 +251,7 @@ fn round_trip_synth_scale_ik_recovers_the_truth() {
         artefacts: ArtefactConfig::none(),
         ..Default::default()
     };
-    let (dir, study) = scaled_study("roundtrip", &cfg);
+    let (_scratch, dir, study) = scaled_study("roundtrip", &cfg);
     let mut worst = (String::new(), 0.0);
     for t in &study.trials {
         let out = dir.join(format!("{}_ik.mot", t.id));
@@ -278,7 +279,6 @@ fn round_trip_synth_scale_ik_recovers_the_truth() {
         }
     }
     eprintln!("round trip: worst coordinate RMS {:.4}° ({})", worst.1, worst.0);
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -292,7 +292,7 @@ fn selection_rejects_the_bad_trials_and_keeps_the_rest() {
         seed: 7,
         ..Default::default()
     };
-    let (dir, study) = scaled_study("select", &cfg);
+    let (_scratch, dir, study) = scaled_study("select", &cfg);
     let mut totals = vec![];
     for s in &study.skaters {
         let mut trcs = vec![];
@@ -382,7 +382,6 @@ fn selection_rejects_the_bad_trials_and_keeps_the_rest() {
             "kept trial total RMSE {t} m, the method's 0.85–1.51 cm"
         );
     }
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// IK straight on raw trials (ragged starts, gaps, spikes, soft-tissue
@@ -399,7 +398,7 @@ fn ik_on_raw_trials_starts_where_the_markers_are() {
         seed: 7,
         ..Default::default()
     };
-    let (dir, study) = scaled_study("raw-ik", &cfg);
+    let (_scratch, dir, study) = scaled_study("raw-ik", &cfg);
     let mut late_anchors = 0;
     for t in &study.trials {
         let model = dir.join(&t.skater).join(format!("{}_scaled.osim", t.skater));
@@ -444,7 +443,6 @@ fn ik_on_raw_trials_starts_where_the_markers_are() {
     }
     // The property is only tested if trials start with markers missing.
     assert!(late_anchors >= 3, "{late_anchors} trials start without every marker");
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 fn tree_bytes(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
@@ -474,7 +472,7 @@ fn same_seed_same_files_other_seed_other_files() {
         bad_trials: 1,
         ..Default::default()
     };
-    let (a, b, c) = (tmp("det-a"), tmp("det-b"), tmp("det-c"));
+    let ((_sa, a), (_sb, b), (_sc, c)) = (tmp("det-a"), tmp("det-b"), tmp("det-c"));
     write_study(&cfg, &a).unwrap();
     write_study(&cfg, &b).unwrap();
     write_study(&StudyConfig { seed: 2, ..cfg.clone() }, &c).unwrap();
@@ -484,14 +482,11 @@ fn same_seed_same_files_other_seed_other_files() {
     assert_ne!(ta, tc);
     // A second run into a non-empty folder refuses instead of overwriting.
     assert!(write_study(&cfg, &a).is_err());
-    for d in [a, b, c] {
-        std::fs::remove_dir_all(&d).ok();
-    }
 }
 
 #[test]
 fn lock_arms_puts_the_hands_behind_the_back() {
-    let dir = tmp("lock");
+    let (_scratch, dir) = tmp("lock");
     let cfg = StudyConfig {
         skaters: 1,
         trials: 1,
@@ -529,12 +524,11 @@ fn lock_arms_puts_the_hands_behind_the_back() {
         }
     }
     assert_eq!(odah::formats::trc::read_trc(&trc).unwrap().num_frames(), n);
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn bad_study_config_is_refused_with_a_reason() {
-    let dir = tmp("bad");
+    let (_scratch, dir) = tmp("bad");
     let e = write_study(
         &StudyConfig {
             trials: 2,
