@@ -236,6 +236,17 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                 crate::formats::mot::write_mot(&st, &gdir.join(format!("ik_{action}_radians.mot")))?;
             }
             let step = skinner.max_frames_per_batch().clamp(1, 64);
+            let mut cam_dirs = Vec::with_capacity(rig.cameras.len());
+            if b > a {
+                for nc in &rig.cameras {
+                    let cam_dir = dir.join(&nc.name);
+                    std::fs::create_dir_all(&cam_dir).map_err(|e| Error::io(&cam_dir, e))?;
+                    if args.mp4 {
+                        encoders.push(Mp4::start(&dir.join(format!("{}.mp4", nc.name)), &args.config)?);
+                    }
+                    cam_dirs.push(cam_dir);
+                }
+            }
             for c0 in (a..b).step_by(step) {
                 let c1 = (c0 + step).min(b);
                 let params = PoseParams {
@@ -246,13 +257,11 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                 let t0 = std::time::Instant::now();
                 let posed = skinner.pose(&ctx, &subj, &params, false)?;
                 report.render_seconds += t0.elapsed().as_secs_f64();
-                for (ci, nc) in rig.cameras.iter().enumerate() {
-                    let cam_dir = dir.join(&nc.name);
-                    std::fs::create_dir_all(&cam_dir).map_err(|e| Error::io(&cam_dir, e))?;
-                    if args.mp4 && encoders.len() <= ci {
-                        encoders.push(Mp4::start(&dir.join(format!("{}.mp4", nc.name)), &args.config)?);
-                    }
-                    for f in c0..c1 {
+                // Frame by frame, every camera in turn, so that each camera's
+                // encoder always has work while the next frames render.
+                for f in c0..c1 {
+                    for (ci, nc) in rig.cameras.iter().enumerate() {
+                        let cam_dir = &cam_dirs[ci];
                         let t1 = std::time::Instant::now();
                         let (rgba, depth) = renderer.render_on(
                             &ctx,
@@ -342,16 +351,29 @@ pub fn ffmpeg_available() -> bool {
 /// One camera's video: raw RGB frames piped to ffmpeg (H.264, yuv420p,
 /// CRF 18, one thread so the bytes repeat), written to a temporary name and
 /// renamed when ffmpeg finished cleanly.
+///
+/// A thread of its own converts and writes the frames, behind a short queue,
+/// so that rendering never waits on one encoder while another is idle: with
+/// every camera of a rig encoding at once, a rig's views cost about one
+/// encoder's time, not the sum of them (the encoders, not the raster, bound
+/// stage 3 on a GPU). Each encoder still gets its frames in order, so the
+/// bytes are the same.
 struct Mp4 {
+    queue: Option<std::sync::mpsc::SyncSender<Vec<u8>>>,
+    writer: Option<std::thread::JoinHandle<std::io::Result<()>>>,
     child: std::process::Child,
     tmp: PathBuf,
     path: PathBuf,
 }
 
+/// Frames waiting per encoder (RGBA; 8.3 MB each at 1920×1080).
+const ENCODE_QUEUE: usize = 4;
+
 impl Mp4 {
     fn start(path: &Path, cfg: &SetupConfig) -> Result<Mp4> {
+        use std::io::Write;
         let tmp = path.with_extension("mp4.part");
-        let child = std::process::Command::new("ffmpeg")
+        let mut child = std::process::Command::new("ffmpeg")
             .args(["-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s"])
             .arg(format!("{}x{}", cfg.width, cfg.height))
             .arg("-r")
@@ -365,7 +387,21 @@ impl Mp4 {
             .stdout(std::process::Stdio::null())
             .spawn()
             .map_err(|e| Error::Invalid(format!("could not start ffmpeg ({e}); install it or use --outputs png")))?;
+        let mut stdin = child.stdin.take().expect("stdin is piped");
+        let (queue, frames) = std::sync::mpsc::sync_channel::<Vec<u8>>(ENCODE_QUEUE);
+        let writer = std::thread::spawn(move || {
+            let mut rgb = Vec::new();
+            for rgba in frames {
+                rgb.clear();
+                rgb.extend(rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]));
+                stdin.write_all(&rgb)?;
+            }
+            // Dropping stdin here ends ffmpeg's input.
+            Ok(())
+        });
         Ok(Mp4 {
+            queue: Some(queue),
+            writer: Some(writer),
             child,
             tmp,
             path: path.to_path_buf(),
@@ -373,32 +409,56 @@ impl Mp4 {
     }
 
     fn frame(&mut self, rgba: &[u8]) -> Result<()> {
-        use std::io::Write;
-        let rgb: Vec<u8> = rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
-        let stdin = self
-            .child
-            .stdin
-            .as_mut()
-            .ok_or_else(|| Error::Invalid("ffmpeg's input closed".into()))?;
-        stdin.write_all(&rgb).map_err(|e| {
-            Error::Invalid(format!(
-                "ffmpeg stopped reading frames for {}: {e}",
-                self.path.display()
-            ))
-        })
+        let sent = self.queue.as_ref().is_some_and(|q| q.send(rgba.to_vec()).is_ok());
+        if sent {
+            return Ok(());
+        }
+        // The writer ended early: ffmpeg stopped reading.
+        let why = self.join_writer().err().unwrap_or_else(|| "its input closed".into());
+        Err(Error::Invalid(format!(
+            "ffmpeg stopped reading frames for {}: {why}",
+            self.path.display()
+        )))
+    }
+
+    /// Ends the queue and waits for the writer; its error, if it had one.
+    fn join_writer(&mut self) -> std::result::Result<(), String> {
+        drop(self.queue.take());
+        match self.writer.take().map(|w| w.join()) {
+            Some(Ok(Err(e))) => Err(e.to_string()),
+            Some(Err(_)) => Err("the frame writer panicked".into()),
+            _ => Ok(()),
+        }
     }
 
     fn finish(mut self) -> Result<()> {
-        drop(self.child.stdin.take());
+        let written = self.join_writer();
         let status = self.child.wait().map_err(|e| Error::io(&self.tmp, e))?;
-        if !status.success() {
+        let failure = match (written, status.success()) {
+            (Err(e), _) => Some(e),
+            (Ok(()), false) => Some(format!("exit {status}")),
+            (Ok(()), true) => None,
+        };
+        if let Some(e) = failure {
             std::fs::remove_file(&self.tmp).ok();
             return Err(Error::Invalid(format!(
-                "ffmpeg failed ({status}) writing {}",
+                "ffmpeg failed ({e}) writing {}",
                 self.path.display()
             )));
         }
         std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))
+    }
+}
+
+impl Drop for Mp4 {
+    /// A video abandoned half-way (an error elsewhere) leaves no file behind.
+    fn drop(&mut self) {
+        if self.writer.is_some() {
+            let _ = self.child.kill();
+            let _ = self.join_writer();
+            let _ = self.child.wait();
+            std::fs::remove_file(&self.tmp).ok();
+        }
     }
 }
 
