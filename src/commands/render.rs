@@ -355,9 +355,9 @@ pub fn ffmpeg_available() -> bool {
 /// A thread of its own converts and writes the frames, behind a short queue,
 /// so that rendering never waits on one encoder while another is idle: with
 /// every camera of a rig encoding at once, a rig's views cost about one
-/// encoder's time, not the sum of them (the encoders, not the raster, bound
-/// stage 3 on a GPU). Each encoder still gets its frames in order, so the
-/// bytes are the same.
+/// encoder's time, not the sum of them. That matters where the raster is
+/// faster than one x264 thread at 1080p, as on a GPU. Each encoder still gets
+/// its frames in order, so the bytes are the same.
 struct Mp4 {
     queue: Option<std::sync::mpsc::SyncSender<Vec<u8>>>,
     writer: Option<std::thread::JoinHandle<std::io::Result<()>>>,
