@@ -928,6 +928,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 msaa,
                 seed,
                 mp4: mp4.unwrap_or_else(odah::commands::render::ffmpeg_available),
+                ffmpeg: "ffmpeg".into(),
                 two_view,
                 seg,
                 depth,

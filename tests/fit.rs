@@ -634,6 +634,7 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
             msaa: 4,
             seed: 1,
             mp4: false,
+            ffmpeg: "ffmpeg".into(),
             two_view: None,
             seg: true,
             depth: true,
@@ -814,6 +815,7 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
             msaa: 4,
             seed: 1,
             mp4: true,
+            ffmpeg: "ffmpeg".into(),
             two_view: Some(out.join("two_view")),
             seg: false,
             depth: false,
@@ -886,4 +888,60 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
         st.row(0)[k],
         q.data[ki]
     );
+}
+
+/// An ffmpeg that fails part-way (here a stand-in that writes a stub output
+/// and quits after reading a little) ends the render with an error naming
+/// the video, leaves no MP4 or `.part` behind, and leaves no ffmpeg running.
+/// Runs whether or not ffmpeg is installed.
+#[test]
+fn a_failing_ffmpeg_is_an_error_and_leaves_no_video() {
+    let dir = common::Scratch::new("mp4-fail");
+    let fit_dir = fitted_trial(&dir.join("fit"), 48, 1);
+    let fake = dir.join("ffmpeg");
+    std::fs::write(
+        &fake,
+        "#!/bin/sh\nfor last; do :; done\necho partial > \"$last\"\nhead -c 100 >/dev/null\nexit 1\n",
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let out = dir.join("out");
+    let err = odah::commands::render::run(&odah::commands::render::RenderArgs {
+        fit: fit_dir,
+        setup: 1,
+        config: odah::render::setups::SetupConfig {
+            width: 160,
+            height: 90,
+            ..Default::default()
+        },
+        trial: None,
+        rig: None,
+        frames: None,
+        msaa: 1,
+        seed: 1,
+        mp4: true,
+        ffmpeg: fake,
+        two_view: None,
+        seg: false,
+        depth: false,
+        out: out.clone(),
+        ctx: Default::default(),
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("ffmpeg") && err.contains(".mp4"), "{err}");
+    let mut left = Vec::new();
+    let mut todo = vec![out];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                todo.push(p);
+            } else if p.to_string_lossy().contains(".mp4") {
+                left.push(p);
+            }
+        }
+    }
+    assert!(left.is_empty(), "left behind: {left:?}");
 }

@@ -36,6 +36,9 @@ pub struct RenderArgs {
     pub seed: u64,
     /// Encode each camera's frames as an MP4 through ffmpeg instead of PNGs.
     pub mp4: bool,
+    /// The ffmpeg program for MP4s: `ffmpeg` (found on the PATH) unless a
+    /// caller has its own build, or a stand-in that tests how failures end.
+    pub ffmpeg: PathBuf,
     /// Also export every two-camera rig for the two-view kinematics network
     /// (Lin et al. 2024) under this folder: `video/<subject>/<action>_front.mp4`
     /// and `_side.mp4` decimated to 60 fps,
@@ -199,7 +202,11 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                 };
                 let mut items = Vec::new();
                 for (view, nc) in ["front", "side"].iter().zip(&rig.cameras) {
-                    two_view.push(Mp4::start(&vdir.join(format!("{action}_{view}.mp4")), &cfg60)?);
+                    two_view.push(Mp4::start(
+                        &args.ffmpeg,
+                        &vdir.join(format!("{action}_{view}.mp4")),
+                        &cfg60,
+                    )?);
                     let c = &nc.camera;
                     items.push((
                         format!("{view}_camera_matrix"),
@@ -242,7 +249,11 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                     let cam_dir = dir.join(&nc.name);
                     std::fs::create_dir_all(&cam_dir).map_err(|e| Error::io(&cam_dir, e))?;
                     if args.mp4 {
-                        encoders.push(Mp4::start(&dir.join(format!("{}.mp4", nc.name)), &args.config)?);
+                        encoders.push(Mp4::start(
+                            &args.ffmpeg,
+                            &dir.join(format!("{}.mp4", nc.name)),
+                            &args.config,
+                        )?);
                     }
                     cam_dirs.push(cam_dir);
                 }
@@ -364,16 +375,18 @@ struct Mp4 {
     child: std::process::Child,
     tmp: PathBuf,
     path: PathBuf,
+    /// Set once the video is renamed into place; until then Drop cleans up.
+    done: bool,
 }
 
 /// Frames waiting per encoder (RGBA; 8.3 MB each at 1920×1080).
 const ENCODE_QUEUE: usize = 4;
 
 impl Mp4 {
-    fn start(path: &Path, cfg: &SetupConfig) -> Result<Mp4> {
+    fn start(ffmpeg: &Path, path: &Path, cfg: &SetupConfig) -> Result<Mp4> {
         use std::io::Write;
         let tmp = path.with_extension("mp4.part");
-        let mut child = std::process::Command::new("ffmpeg")
+        let mut child = std::process::Command::new(ffmpeg)
             .args(["-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s"])
             .arg(format!("{}x{}", cfg.width, cfg.height))
             .arg("-r")
@@ -389,7 +402,7 @@ impl Mp4 {
             .map_err(|e| Error::Invalid(format!("could not start ffmpeg ({e}); install it or use --outputs png")))?;
         let mut stdin = child.stdin.take().expect("stdin is piped");
         let (queue, frames) = std::sync::mpsc::sync_channel::<Vec<u8>>(ENCODE_QUEUE);
-        let writer = std::thread::spawn(move || {
+        let writer = std::thread::Builder::new().name("mp4-writer".into()).spawn(move || {
             let mut rgb = Vec::new();
             for rgba in frames {
                 rgb.clear();
@@ -399,12 +412,21 @@ impl Mp4 {
             // Dropping stdin here ends ffmpeg's input.
             Ok(())
         });
+        let writer = match writer {
+            Ok(w) => w,
+            Err(e) => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(Error::Invalid(format!("could not start a frame writer thread: {e}")));
+            }
+        };
         Ok(Mp4 {
             queue: Some(queue),
             writer: Some(writer),
             child,
             tmp,
             path: path.to_path_buf(),
+            done: false,
         })
     }
 
@@ -446,14 +468,17 @@ impl Mp4 {
                 self.path.display()
             )));
         }
-        std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))?;
+        self.done = true;
+        Ok(())
     }
 }
 
 impl Drop for Mp4 {
-    /// A video abandoned half-way (an error elsewhere) leaves no file behind.
+    /// A video abandoned half-way (an error here or elsewhere) leaves no file
+    /// behind and no ffmpeg running.
     fn drop(&mut self) {
-        if self.writer.is_some() {
+        if !self.done {
             let _ = self.child.kill();
             let _ = self.join_writer();
             let _ = self.child.wait();

@@ -818,6 +818,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                 msaa: cfg.stage3.msaa,
                 seed: cfg.stage3.seed,
                 mp4,
+                ffmpeg: "ffmpeg".into(),
                 two_view: cfg.stage3.two_view.then(|| dir("stage3/two_view")),
                 seg: has("seg"),
                 depth: has("depth"),
