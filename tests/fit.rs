@@ -498,6 +498,38 @@ fn extreme_skaters_and_shapes_converge() {
     }
 }
 
+/// Render arguments for set-up `setup` of the fit in `fit` at `width`×`height`,
+/// PNG frames, 4× MSAA, seed 1, nothing else; tests change what they need.
+fn render_args(
+    fit: &std::path::Path,
+    setup: u8,
+    width: u32,
+    height: u32,
+    out: &std::path::Path,
+) -> odah::commands::render::RenderArgs {
+    odah::commands::render::RenderArgs {
+        fit: fit.to_path_buf(),
+        setup,
+        config: odah::render::setups::SetupConfig {
+            width,
+            height,
+            ..Default::default()
+        },
+        trial: None,
+        rig: None,
+        frames: None,
+        msaa: 4,
+        seed: 1,
+        mp4: false,
+        ffmpeg: "ffmpeg".into(),
+        two_view: None,
+        seg: false,
+        depth: false,
+        out: out.to_path_buf(),
+        ctx: Default::default(),
+    }
+}
+
 /// Writes the synthetic skater and `frames` of its fastest trial to `dir`
 /// and fits them on the CPU: the `odah fit` folder later stages read.
 fn fitted_trial(dir: &std::path::Path, frames: usize, iterations: usize) -> std::path::PathBuf {
@@ -618,31 +650,17 @@ fn cameras_write_calibrations_that_reproject_the_labels() {
 fn render_draws_the_rink_and_repeats_bit_for_bit() {
     let dir = common::Scratch::new("render");
     let fit_dir = fitted_trial(&dir, 240, 3);
-    let config = odah::render::setups::SetupConfig {
-        width: 320,
-        height: 180,
-        ..Default::default()
-    };
+    const W: u32 = 320;
     let render = |out: &std::path::Path| {
         odah::commands::render::run(&odah::commands::render::RenderArgs {
-            fit: fit_dir.clone(),
-            setup: 3,
-            config: config.clone(),
-            trial: None,
-            rig: None,
             frames: Some((0, 240)),
-            msaa: 4,
-            seed: 1,
-            mp4: false,
-            ffmpeg: "ffmpeg".into(),
-            two_view: None,
             seg: true,
             depth: true,
-            out: out.to_path_buf(),
             ctx: odah::gpu::ContextOptions {
                 validation: std::env::var("ODAH_REQUIRE_VALIDATION").is_ok_and(|v| v == "1"),
                 ..Default::default()
             },
+            ..render_args(&fit_dir, 3, W, 180, out)
         })
         .unwrap()
     };
@@ -749,7 +767,7 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
             .map(|i| (0..3).map(|j| r[i][j] * p[j]).sum::<f64>() + t[i])
             .collect();
         let (u, v) = (fx * pc[0] / pc[2] + cx, fx * pc[1] / pc[2] + cy);
-        let zs = z[v as usize * config.width as usize + u as usize] as f64;
+        let zs = z[v as usize * W as usize + u as usize] as f64;
         // Nothing is drawn in front of a visible marker; most lie on the
         // surface drawn at their pixel (at the silhouette the pixel may show
         // what is behind).
@@ -802,25 +820,9 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
     let fit_dir = fitted_trial(&dir, 120, 2);
     let render = |out: &std::path::Path| {
         odah::commands::render::run(&odah::commands::render::RenderArgs {
-            fit: fit_dir.clone(),
-            setup: 1,
-            config: odah::render::setups::SetupConfig {
-                width: 320,
-                height: 180,
-                ..Default::default()
-            },
-            trial: None,
-            rig: None,
-            frames: None,
-            msaa: 4,
-            seed: 1,
             mp4: true,
-            ffmpeg: "ffmpeg".into(),
             two_view: Some(out.join("two_view")),
-            seg: false,
-            depth: false,
-            out: out.to_path_buf(),
-            ctx: Default::default(),
+            ..render_args(&fit_dir, 1, 320, 180, out)
         })
         .unwrap()
     };
@@ -908,25 +910,10 @@ fn a_failing_ffmpeg_is_an_error_and_leaves_no_video() {
     std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
     let out = dir.join("out");
     let err = odah::commands::render::run(&odah::commands::render::RenderArgs {
-        fit: fit_dir,
-        setup: 1,
-        config: odah::render::setups::SetupConfig {
-            width: 160,
-            height: 90,
-            ..Default::default()
-        },
-        trial: None,
-        rig: None,
-        frames: None,
         msaa: 1,
-        seed: 1,
         mp4: true,
         ffmpeg: fake,
-        two_view: None,
-        seg: false,
-        depth: false,
-        out: out.clone(),
-        ctx: Default::default(),
+        ..render_args(&fit_dir, 1, 160, 90, &out)
     })
     .unwrap_err()
     .to_string();
