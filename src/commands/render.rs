@@ -400,7 +400,11 @@ impl Mp4 {
             .stdout(std::process::Stdio::null())
             .spawn()
             .map_err(|e| Error::Invalid(format!("could not start ffmpeg ({e}); install it or use --outputs png")))?;
-        let mut stdin = child.stdin.take().expect("stdin is piped");
+        let Some(mut stdin) = child.stdin.take() else {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(Error::Invalid("ffmpeg started without an input pipe".into()));
+        };
         let (queue, frames) = std::sync::mpsc::sync_channel::<Vec<u8>>(ENCODE_QUEUE);
         let writer = std::thread::Builder::new().name("mp4-writer".into()).spawn(move || {
             let mut rgb = Vec::new();
