@@ -47,18 +47,18 @@ fn run(name: &str, opts: &ContextOptions) -> odah::Result<()> {
     match name {
         // Rajagopal 2016 where the fixtures are, at the 256 frames the FK issue names.
         "fk" => print!("{}", bench_fk::run(opts, None, 256, 51)?.table()),
-        "lbs" => print!(
-            "{}",
-            bench_lbs::run(opts, "default", 256, 5, SkinOptions::default())?.table()
-        ),
-        // The SMPL-layout fixture: pose correctives, smplx's own conventions.
-        "lbs-smpl" => {
-            let npz = fixtures_dir().join("body/smpl_synthetic.npz");
-            if !npz.exists() {
-                println!("skipped: {} not found (set ODAH_FIXTURES)", npz.display());
-                return Ok(());
-            }
-            let spec = npz.display().to_string();
+        // "lbs-smpl": the SMPL-layout fixture, pose correctives, smplx's own conventions.
+        "lbs" | "lbs-smpl" => {
+            let spec = if name == "lbs" {
+                "default".to_string()
+            } else {
+                let npz = fixtures_dir().join("body/smpl_synthetic.npz");
+                if !npz.exists() {
+                    println!("skipped: {} not found (set ODAH_FIXTURES)", npz.display());
+                    return Ok(());
+                }
+                npz.display().to_string()
+            };
             print!(
                 "{}",
                 bench_lbs::run(opts, &spec, 256, 5, SkinOptions::default())?.table()

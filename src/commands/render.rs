@@ -401,8 +401,7 @@ impl Mp4 {
             .spawn()
             .map_err(|e| Error::Invalid(format!("could not start ffmpeg ({e}); install it or use --outputs png")))?;
         let Some(mut stdin) = child.stdin.take() else {
-            let _ = child.kill();
-            let _ = child.wait();
+            stop(&mut child);
             return Err(Error::Invalid("ffmpeg started without an input pipe".into()));
         };
         let (queue, frames) = std::sync::mpsc::sync_channel::<Vec<u8>>(ENCODE_QUEUE);
@@ -419,8 +418,7 @@ impl Mp4 {
         let writer = match writer {
             Ok(w) => w,
             Err(e) => {
-                let _ = child.kill();
-                let _ = child.wait();
+                stop(&mut child);
                 return Err(Error::Invalid(format!("could not start a frame writer thread: {e}")));
             }
         };
@@ -457,6 +455,7 @@ impl Mp4 {
         }
     }
 
+    /// Every early return leaves the clean-up to Drop.
     fn finish(mut self) -> Result<()> {
         let written = self.join_writer();
         let status = self.child.wait().map_err(|e| Error::io(&self.tmp, e))?;
@@ -466,7 +465,6 @@ impl Mp4 {
             (Ok(()), true) => None,
         };
         if let Some(e) = failure {
-            std::fs::remove_file(&self.tmp).ok();
             return Err(Error::Invalid(format!(
                 "ffmpeg failed ({e}) writing {}",
                 self.path.display()
@@ -489,6 +487,12 @@ impl Drop for Mp4 {
             std::fs::remove_file(&self.tmp).ok();
         }
     }
+}
+
+/// Kills and reaps an ffmpeg that will get no frames.
+fn stop(child: &mut std::process::Child) {
+    let _ = child.kill();
+    let _ = child.wait();
 }
 
 /// A part mask as an 8-bit grey PNG (values 0–7), atomically.
