@@ -2,20 +2,25 @@
 #extension GL_EXT_scalar_block_layout : require
 #extension GL_EXT_control_flow_attributes : require
 // Linear blend skinning with each vertex's top-K influences, for a batch of
-// frames. One invocation owns one vertex for a run of frames, taken in tiles
-// of TILE frames, so its rest position is read once and its weights, joint
-// indices and posedirs once per tile:
+// frames:
 //   v_posed = v_shaped + Σ_p posedirs[v, p] · feat[f, p]      (when P > 0)
 //   v_out   = (Σ_k w[v, k] A[f, j(v, k)]) · [v_posed, 1] + transl[f]
+// Without correctives one invocation owns one vertex for a run of frames.
+// With them it owns B vertices (v, v + span, ...) for a run of frames taken
+// in tiles of TILE, and the corrective blend is a small matrix product per
+// tile: each posedirs texel is fetched once per tile, each feature texel once
+// per frame for all B vertices.
+//
 // Per-lane inputs are texel buffers: a fetch is one SIMD gather on lavapipe (a
 // storage-buffer load there loops over the lanes) and a cached fetch on GPUs.
 // The pose features are the same for every lane, but lavapipe 22.3 broadcasts
 // a uniform-buffer load only outside every loop and branch (docs/ARCHITECTURE.md),
-// so here it would load lane by lane, component by component (measured: most
-// of this pass; fully unrolling the blend instead was 2-3x slower). They
-// are a texel buffer too, four features a texel: one fetch serves the SIMD
-// vector. (A subgroupBroadcast of a different feature per lane costs more on
-// lavapipe 22.3: it finds the source lane with a loop over the lanes.)
+// so they are a texel buffer too, four features a texel: one fetch serves the
+// SIMD vector. On lavapipe that fetch is a call that costs about as much as the
+// twelve products it feeds, and it clobbers every vector register, so B > 1
+// shares it among several vertices (B = 4, TILE = 32 on lavapipe: the skin pass
+// on the SMPL fixture 94 -> 62 ms at 256 frames). A GPU wants B = 1: the
+// parallelism of one vertex per invocation.
 layout(local_size_x = 64) in;
 
 layout(set = 0, binding = 0) uniform samplerBuffer v_shaped;   // RGBA32F [V] (xyz, 1)
@@ -40,10 +45,13 @@ layout(push_constant) uniform Push {
 // list), is fixed when the pipeline is built: without correctives the
 // per-vertex arrays are exactly K long and the influence loop unrolls.
 layout(constant_id = 0) const uint K = 4u;
-// P, the pose features per frame rounded up to a multiple of 4 (0: no
+// P, the pose features per frame rounded up to a multiple of 8 (0: no
 // correctives), likewise fixed per model; the padding features are zero.
+// The corrective loop takes two texels of four features a step.
 layout(constant_id = 1) const uint P = 0u;
-const uint TILE = 16u;
+// Vertices per invocation (1..8) and frames per tile on the corrective path.
+layout(constant_id = 2) const uint B = 1u;
+layout(constant_id = 3) const uint TILE = 16u;
 
 // The blended rows [R | t] applied to x, plus the frame's translation; fb is
 // the frame's first texel in `frames`.
@@ -65,14 +73,81 @@ vec3 skin(uint fb, vec3 x, float w[K], uint row[K]) {
     return place(r0, r1, r2, x, fb);
 }
 
+// The corrective path spells its B vertex slots out one by one, as macros
+// over the slot number s (a literal; slots from B on fold away): an array of
+// accumulators per slot stays in registers and spill slots, while a [B][TILE]
+// or [B*TILE] array, even indexed only by unrolled loops, does not on
+// lavapipe (B = 2: 160 against 85 ms; the flat array far slower still).
+#define SLOTS(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7)
+
+// Start the tile: every frame's accumulator at the vertex's shaped position.
+#define SLOT_START(s)                                                          \
+    vec3 posed##s[TILE];                                                       \
+    [[unroll]] for (uint i = 0u; i < TILE; ++i) posed##s[i] = rest[s];
+
+// The slot's posedirs for features p..p+7: two groups, x, y, z each.
+#define SLOT_FETCH(s)                                                          \
+    vec4 dx##s##a, dy##s##a, dz##s##a, dx##s##b, dy##s##b, dz##s##b;           \
+    if (s < B) {                                                               \
+        int t = pd_at[s] + int(3u * p / 4u);                                   \
+        dx##s##a = texelFetch(posedirs, t);                                    \
+        dy##s##a = texelFetch(posedirs, t + 1);                                \
+        dz##s##a = texelFetch(posedirs, t + 2);                                \
+        dx##s##b = texelFetch(posedirs, t + 3);                                \
+        dy##s##b = texelFetch(posedirs, t + 4);                                \
+        dz##s##b = texelFetch(posedirs, t + 5);                                \
+    }
+
+// Frame i of the tile: the slot's offsets for features p..p+7 (in ea, eb).
+#define SLOT_ADD(s)                                                            \
+    if (s < B) {                                                               \
+        posed##s[i] += vec3(dot(ea, dx##s##a), dot(ea, dy##s##a), dot(ea, dz##s##a)) \
+                     + vec3(dot(eb, dx##s##b), dot(eb, dy##s##b), dot(eb, dz##s##b)); \
+    }
+
+// Blend the rows of [R | t] over the slot's influences, heaviest first, for
+// the whole tile, and store: each influence's weight and joint are fetched
+// once per tile. The list is zero-padded to K: the loop stops at the first
+// zero weight, and a SIMD vector of vertices runs only as many steps as its
+// longest list (on lavapipe a loop ends when every lane has left it; the code
+// inside an if runs regardless). Measured against a per-frame blend with the
+// influences held in registers (SMPL fixture, K = 8, 207 features, 256
+// frames): skin pass 129-141 ms against 155-174 ms.
+#define SLOT_BLEND(s)                                                          \
+    if (s < B) {                                                               \
+        uint vs = vert[s];                                                     \
+        vec4 r0[TILE], r1[TILE], r2[TILE];                                     \
+        [[unroll]] for (uint i = 0u; i < TILE; ++i) {                          \
+            r0[i] = vec4(0.0);                                                 \
+            r1[i] = vec4(0.0);                                                 \
+            r2[i] = vec4(0.0);                                                 \
+        }                                                                      \
+        for (uint q = 0u; q < K; ++q) {                                        \
+            float w = texelFetch(skin_w, int(vs * K + q)).x;                   \
+            if (w == 0.0) break;                                               \
+            uint row = 1u + 3u * texelFetch(skin_idx, int(vs * K + q)).x;      \
+            [[unroll]] for (uint i = 0u; i < TILE; ++i) {                      \
+                int at = int(fr[i] * stride + row);                            \
+                r0[i] += w * texelFetch(frames, at);                           \
+                r1[i] += w * texelFetch(frames, at + 1);                       \
+                r2[i] += w * texelFetch(frames, at + 2);                       \
+            }                                                                  \
+        }                                                                      \
+        bool mine = v + s * span < pc.num_verts;                               \
+        [[unroll]] for (uint i = 0u; i < TILE; ++i) {                          \
+            if (mine && c0 + i < c_end)                                        \
+                v_out[fr[i] * pc.num_verts + vs] = place(r0[i], r1[i], r2[i], posed##s[i], fr[i] * stride); \
+        }                                                                      \
+    }
+
 void main() {
     uint v = gl_GlobalInvocationID.x;
-    if (v >= pc.num_verts) return;
     uint c_begin = gl_WorkGroupID.y * pc.frames_per_invocation;
     uint c_end = min(pc.num_frames, c_begin + pc.frames_per_invocation);
     uint stride = 1u + 3u * pc.num_joints;
-    vec3 rest = texelFetch(v_shaped, int(v)).xyz;
     if (P == 0u) {
+        if (v >= pc.num_verts) return;
+        vec3 rest = texelFetch(v_shaped, int(v)).xyz;
         // Weights and joints read once for all the invocation's frames, the
         // influence loop unrolled to K: measured faster here than the
         // corrective path's blend (default body, K = 4: 37-41 against 52-55 ms).
@@ -85,52 +160,36 @@ void main() {
         for (uint f = c_begin; f < c_end; ++f) v_out[f * pc.num_verts + v] = skin(f * stride, rest, w, row);
         return;
     }
+    // Slot s holds vertex v + s·span; past the last vertex a slot repeats it
+    // and stores nothing.
+    uint span = (pc.num_verts + B - 1u) / B;
+    if (v >= span) return;
+    uint vert[8];
+    vec3 rest[8];
+    int pd_at[8];
+    [[unroll]] for (uint s = 0u; s < B; ++s) {
+        vert[s] = min(v + s * span, pc.num_verts - 1u);
+        rest[s] = texelFetch(v_shaped, int(vert[s])).xyz;
+        pd_at[s] = int(3u * vert[s] * P / 4u);
+    }
     for (uint c0 = c_begin; c0 < c_end; c0 += TILE) {
         // Frames past the end repeat the last one and are not stored.
         uint fr[TILE];
-        vec3 posed[TILE];
+        int fe[TILE];
         [[unroll]] for (uint i = 0u; i < TILE; ++i) {
             fr[i] = min(c0 + i, c_end - 1u);
-            posed[i] = rest;
+            fe[i] = int(fr[i] * pc.feat_stride / 4u);
         }
-        // Pose correctives for the tile: each posedirs texel is fetched once per tile.
-        // Four features at a time: one texel of each frame's features per step.
-        for (uint p = 0u; p < P; p += 4u) {
-            int t = int(3u * (v * P + p) / 4u);
-            vec4 dx = texelFetch(posedirs, t), dy = texelFetch(posedirs, t + 1), dz = texelFetch(posedirs, t + 2);
+        SLOTS(SLOT_START)
+        // Pose correctives for the tile, eight features a step.
+        for (uint p = 0u; p < P; p += 8u) {
+            SLOTS(SLOT_FETCH)
             [[unroll]] for (uint i = 0u; i < TILE; ++i) {
-                vec4 e = texelFetch(feat, int((fr[i] * pc.feat_stride + p) >> 2u));
-                posed[i] += vec3(dot(e, dx), dot(e, dy), dot(e, dz));
+                int e = fe[i] + int(p / 4u);
+                vec4 ea = texelFetch(feat, e), eb = texelFetch(feat, e + 1);
+                SLOTS(SLOT_ADD)
             }
         }
-        // Blend the rows of [R | t] over the vertex's influences, heaviest first,
-        // for the whole tile: each influence's weight and joint are fetched once
-        // per tile and nothing per-vertex is held across the corrective loop.
-        // The list is zero-padded to K: the loop stops at the first zero weight,
-        // and a SIMD vector of vertices runs only as many steps as its longest
-        // list (on lavapipe a loop ends when every lane has left it; the code
-        // inside an if runs regardless). Measured against a per-frame blend with
-        // the influences held in registers (SMPL fixture, K = 8, 207 features,
-        // 256 frames): skin pass 129-141 ms against 155-174 ms.
-        vec4 r0[TILE], r1[TILE], r2[TILE];
-        [[unroll]] for (uint i = 0u; i < TILE; ++i) {
-            r0[i] = vec4(0.0);
-            r1[i] = vec4(0.0);
-            r2[i] = vec4(0.0);
-        }
-        for (uint q = 0u; q < K; ++q) {
-            float w = texelFetch(skin_w, int(v * K + q)).x;
-            if (w == 0.0) break;
-            uint row = 1u + 3u * texelFetch(skin_idx, int(v * K + q)).x;
-            [[unroll]] for (uint i = 0u; i < TILE; ++i) {
-                int b = int(fr[i] * stride + row);
-                r0[i] += w * texelFetch(frames, b);
-                r1[i] += w * texelFetch(frames, b + 1);
-                r2[i] += w * texelFetch(frames, b + 2);
-            }
-        }
-        [[unroll]] for (uint i = 0u; i < TILE; ++i) {
-            if (c0 + i < c_end) v_out[fr[i] * pc.num_verts + v] = place(r0[i], r1[i], r2[i], posed[i], fr[i] * stride);
-        }
+        SLOTS(SLOT_BLEND)
     }
 }

@@ -508,6 +508,10 @@ enum BenchCmd {
         /// pose correctives on a CPU device]
         #[arg(long)]
         frames_per_invocation: Option<u32>,
+        /// Vertices each skinning invocation holds when correctives run, 1 to 8
+        /// [default: 1; 4 on a CPU device]
+        #[arg(long)]
+        verts_per_invocation: Option<u32>,
     },
     /// Batched OpenSim forward kinematics: GPU vs the f64 CPU path.
     Fk {
@@ -1070,10 +1074,12 @@ fn run(cli: Cli) -> odah::Result<()> {
                 json,
                 no_correctives,
                 frames_per_invocation,
+                verts_per_invocation,
             } => {
                 let skin = odah::gpu::lbs::SkinOptions {
                     correctives: !no_correctives,
                     frames_per_invocation,
+                    verts_per_invocation,
                     ..Default::default()
                 };
                 let report = odah::commands::bench_lbs::run(&ctx, &model, frames, reps, skin)?;

@@ -85,12 +85,15 @@ fn gpu_skinning_matches_f64_reference() {
         return;
     };
     let ctx = common::gpu();
-    // The default work per invocation (256 frames with correctives on lavapipe)
-    // and 20, which is what a GPU's 16 would exercise plus a tile cut short
-    // inside every invocation (the shader's tiles are 16 frames).
-    let skinners = [None, Some(20)].map(|fpi| {
+    // The default work per invocation (on lavapipe with correctives: 256
+    // frames in tiles of 32, 4 vertices); a GPU's (16 frames, 1 vertex) with
+    // 40 frames, so the last run of every batch is short; and 3 vertices with
+    // runs of 20 frames, so the last invocation's third slot is past the end
+    // (6,890 = 3 × 2,297 − 1) and the tile is cut short.
+    let skinners = [(None, None), (Some(40), Some(1)), (Some(20), Some(3))].map(|(fpi, vpi)| {
         let opts = odah::gpu::lbs::SkinOptions {
             frames_per_invocation: fpi,
+            verts_per_invocation: vpi,
             ..Default::default()
         };
         odah::gpu::lbs::Skinner::new(&ctx, &model, opts).unwrap()
@@ -105,7 +108,7 @@ fn gpu_skinning_matches_f64_reference() {
         .enumerate()
     {
         let params = random_params(&model, frames, 100 + s as u64, extreme);
-        let skinner = &skinners[s % 2];
+        let skinner = &skinners[s % 3];
         let subject = skinner.subject(&ctx, &params.betas).unwrap();
         let posed = skinner.pose(&ctx, &subject, &params, false).unwrap();
         let gv = posed.read_verts(&ctx, model.num_verts).unwrap();
@@ -217,4 +220,25 @@ fn subjects_batched_in_one_submit_match_separate_batches() {
         assert!(max_abs_diff(&batch.read_verts(&ctx, model.num_verts).unwrap(), &cv) < 1e-5);
     }
     common::assert_clean(&ctx);
+}
+
+/// Work per invocation outside what the pass holds is a clear error, not a
+/// pipeline that silently skins fewer vertices.
+#[test]
+fn verts_per_invocation_out_of_range_is_an_error() {
+    let Some((model, ..)) = smpl_fixture() else {
+        return;
+    };
+    let ctx = common::gpu();
+    for vpi in [0, odah::gpu::lbs::MAX_VERTS_PER_INVOCATION + 1] {
+        let opts = odah::gpu::lbs::SkinOptions {
+            verts_per_invocation: Some(vpi),
+            ..Default::default()
+        };
+        let msg = match odah::gpu::lbs::Skinner::new(&ctx, &model, opts) {
+            Ok(_) => panic!("{vpi} vertices per invocation accepted"),
+            Err(e) => e.to_string(),
+        };
+        assert!(msg.contains("vertices per skinning invocation"), "{msg}");
+    }
 }

@@ -25,6 +25,10 @@ pub struct LbsReport {
     pub correctives: bool,
     /// Frames per batch.
     pub frames: usize,
+    /// Work per skinning invocation: frames, and vertices (with correctives).
+    pub frames_per_invocation: u32,
+    /// See `frames_per_invocation`.
+    pub verts_per_invocation: u32,
     /// GPU time of the whole posed batch from timestamps (FK + skinning + normals), median, ms.
     pub gpu_ms: f64,
     /// Per-pass GPU times of the median run, ms.
@@ -66,8 +70,15 @@ impl LbsReport {
     /// A human-readable table.
     pub fn table(&self) -> String {
         let mut s = format!(
-            "device {} | V={} J={} K={} frames={} correctives={}\n",
-            self.device, self.verts, self.joints, self.k, self.frames, self.correctives
+            "device {} | V={} J={} K={} frames={} correctives={} | per invocation: {} frames, {} vertices\n",
+            self.device,
+            self.verts,
+            self.joints,
+            self.k,
+            self.frames,
+            self.correctives,
+            self.frames_per_invocation,
+            self.verts_per_invocation
         );
         s += &format!(
             "{:<26}{:>12}{:>18}{:>14}\n",
@@ -338,6 +349,8 @@ pub fn run(
         k: skinner.k,
         correctives: p > 0.0,
         frames,
+        frames_per_invocation: skinner.frames_per_invocation,
+        verts_per_invocation: skinner.verts_per_invocation,
         gpu_ms,
         gpu_passes,
         wall_ms,

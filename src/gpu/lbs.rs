@@ -86,9 +86,15 @@ struct SkinPush {
     frames_per_invocation: u32,
 }
 
-/// The skinning pass takes pose features four at a time (one RGBA texel), so
-/// they are padded to a multiple of four with zeros.
+/// The skinning pass fetches pose features four at a time (one RGBA texel).
 const FEAT_GROUP: usize = 4;
+
+/// Its corrective loop takes two texels a step, so the features are padded
+/// to a multiple of eight with zeros.
+const FEAT_STEP: usize = 8;
+
+/// The most vertices one corrective invocation holds (the shader's slots).
+pub const MAX_VERTS_PER_INVOCATION: u32 = 8;
 
 /// Frames per invocation of the normals pass (NF in glsl/lbs_normals.comp).
 const NORMALS_FRAMES: u32 = 4;
@@ -110,6 +116,9 @@ pub struct SkinOptions {
     /// Frames each skinning invocation processes (work per invocation).
     /// `None`: [`auto_frames_per_invocation`].
     pub frames_per_invocation: Option<u32>,
+    /// Vertices each skinning invocation holds when correctives run (1 to
+    /// [`MAX_VERTS_PER_INVOCATION`]). `None`: [`auto_verts_per_invocation`].
+    pub verts_per_invocation: Option<u32>,
 }
 
 /// The default work per skinning invocation: 16 frames, or 256 with pose
@@ -125,6 +134,33 @@ pub fn auto_frames_per_invocation(ctx: &Context, correctives: bool) -> u32 {
     }
 }
 
+/// The default vertices per corrective invocation: 4 on a CPU device, 1 on a
+/// GPU. On lavapipe the shared feature fetch is a call that costs as much as
+/// the products it feeds, so several vertices share it (`odah bench lbs` on
+/// the SMPL fixture, 256 frames, skin pass: 94 ms with one vertex; 62-63,
+/// 62-67 and 63-66 ms with 4, 6 and 8, alternated runs); a GPU wants the
+/// parallelism of one vertex per invocation.
+pub fn auto_verts_per_invocation(ctx: &Context, correctives: bool) -> u32 {
+    if correctives && ctx.properties.device_type == vk::PhysicalDeviceType::CPU {
+        4
+    } else {
+        1
+    }
+}
+
+/// Frames per tile of the corrective path: each posedirs texel is fetched
+/// once per tile, so longer tiles fetch less but hold more accumulators.
+/// 32 on a CPU device (measured against 16 there: fewer instructions and no
+/// slower), 16 on a GPU; never longer than an invocation's run of frames.
+fn corrective_tile(ctx: &Context, frames_per_invocation: u32) -> u32 {
+    let tile = if ctx.properties.device_type == vk::PhysicalDeviceType::CPU {
+        32
+    } else {
+        16
+    };
+    tile.min(frames_per_invocation).max(1)
+}
+
 impl Default for SkinOptions {
     fn default() -> Self {
         SkinOptions {
@@ -132,6 +168,7 @@ impl Default for SkinOptions {
             correctives: true,
             normals: true,
             frames_per_invocation: None,
+            verts_per_invocation: None,
         }
     }
 }
@@ -183,6 +220,11 @@ pub struct Skinner {
     max_frames: usize,
     /// Floats per frame in the pose-feature buffer.
     feat_stride: usize,
+    /// Work per skinning invocation, resolved for this device: frames, and
+    /// vertices (1 without correctives).
+    pub frames_per_invocation: u32,
+    /// See `frames_per_invocation`.
+    pub verts_per_invocation: u32,
 }
 
 /// A subject's shaped template and rest joints, cached on the device.
@@ -352,8 +394,8 @@ impl Skinner {
         let use_pd = opts.correctives && model.posedirs.is_some();
         // Files store posedirs [V,3,P]; the shader fetches, per vertex and group
         // of four features, the four's x, y and z offsets as three texels:
-        // [V, P4/4, 3, 4], with P4 = P rounded up to 4 (zero features).
-        let p4 = p.next_multiple_of(FEAT_GROUP);
+        // [V, P4/4, 3, 4], with P4 = P rounded up to 8 (zero features).
+        let p4 = p.next_multiple_of(FEAT_STEP);
         let groups = p4 / FEAT_GROUP;
         let pd: Vec<f32> = match (&model.posedirs, use_pd) {
             (Some(pd), true) => {
@@ -378,6 +420,24 @@ impl Skinner {
         let by_texels = limits.max_texel_buffer_elements as usize / (3 * v).max(1 + 3 * j);
         let max_frames = by_storage.min(by_texels).max(1);
         let feat_stride = if use_pd { p4 } else { FEAT_GROUP };
+        let fpi = opts
+            .frames_per_invocation
+            .unwrap_or_else(|| auto_frames_per_invocation(ctx, use_pd))
+            .max(1);
+        let vpi = if use_pd {
+            let vpi = opts
+                .verts_per_invocation
+                .unwrap_or_else(|| auto_verts_per_invocation(ctx, use_pd));
+            if !(1..=MAX_VERTS_PER_INVOCATION).contains(&vpi) {
+                return Err(Error::Invalid(format!(
+                    "{vpi} vertices per skinning invocation asked for; the pass holds 1 to {MAX_VERTS_PER_INVOCATION}"
+                )));
+            }
+            vpi
+        } else {
+            1
+        };
+        let tile = corrective_tile(ctx, fpi);
         let rgb_verts = texel_format_supported(ctx, vk::Format::R32G32B32_SFLOAT);
         use vk::Format as F;
         Ok(Skinner {
@@ -390,7 +450,11 @@ impl Skinner {
             shape_p: ComputePipeline::new(ctx, decls::SHAPE)?,
             regress_p: ComputePipeline::new(ctx, decls::REGRESS)?,
             fk_p: ComputePipeline::new(ctx, decls::FK)?,
-            skin_p: ComputePipeline::specialized(ctx, decls::SKIN, &[k as u32, if use_pd { p4 as u32 } else { 0 }])?,
+            skin_p: ComputePipeline::specialized(
+                ctx,
+                decls::SKIN,
+                &[k as u32, if use_pd { p4 as u32 } else { 0 }, vpi, tile],
+            )?,
             normals_p: ComputePipeline::specialized(ctx, decls::NORMALS, &[rgb_verts as u32])?,
             template: Buffer::from_slice(ctx, "v_template", &f32s(&model.v_template))?,
             shapedirs: Buffer::from_slice(ctx, "shapedirs", &f32s(&model.shapedirs))?,
@@ -403,6 +467,8 @@ impl Skinner {
             ring: Viewed::new(ctx, "fans", &fans, F::R32_UINT)?,
             max_frames,
             rgb_verts,
+            frames_per_invocation: fpi,
+            verts_per_invocation: vpi,
             opts,
         })
     }
@@ -474,11 +540,7 @@ impl Skinner {
                 prepared.push(self.prepare(ctx, subject, params, &mut sets)?);
             }
             let mut timer = Timer::new(ctx, 8)?;
-            let fpi = self
-                .opts
-                .frames_per_invocation
-                .unwrap_or_else(|| auto_frames_per_invocation(ctx, self.num_feat > 0))
-                .max(1);
+            let fpi = self.frames_per_invocation;
             let (v, j) = (self.num_verts as u32, self.num_joints as u32);
             ctx.submit_and_wait(|cb| {
                 if profile {
@@ -507,7 +569,11 @@ impl Skinner {
                         feat_stride: self.feat_stride as u32,
                         frames_per_invocation: fpi,
                     };
-                    let groups = [self.skin_p.groups_for(v), n.div_ceil(fpi), 1];
+                    let groups = [
+                        self.skin_p.groups_for(v.div_ceil(self.verts_per_invocation)),
+                        n.div_ceil(fpi),
+                        1,
+                    ];
                     self.skin_p.dispatch(cb, job.skin_set, &sp, groups);
                 }
                 compute_barrier(ctx, cb);
