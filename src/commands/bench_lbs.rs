@@ -70,7 +70,7 @@ impl LbsReport {
     /// A human-readable table.
     pub fn table(&self) -> String {
         let mut s = format!(
-            "device {} | V={} J={} K={} frames={} correctives={} | per invocation: {} frames, {} vertices\n",
+            "device {} | V={} J={} K={} frames={} correctives={} | per invocation: {} frames, {} vert{}\n",
             self.device,
             self.verts,
             self.joints,
@@ -78,7 +78,8 @@ impl LbsReport {
             self.frames,
             self.correctives,
             self.frames_per_invocation,
-            self.verts_per_invocation
+            self.verts_per_invocation,
+            if self.verts_per_invocation == 1 { "ex" } else { "ices" }
         );
         s += &format!(
             "{:<26}{:>12}{:>18}{:>14}\n",

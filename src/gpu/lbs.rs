@@ -150,8 +150,9 @@ pub fn auto_verts_per_invocation(ctx: &Context, correctives: bool) -> u32 {
 
 /// Frames per tile of the corrective path: each posedirs texel is fetched
 /// once per tile, so longer tiles fetch less but hold more accumulators.
-/// 32 on a CPU device (measured against 16 there: fewer instructions and no
-/// slower), 16 on a GPU; never longer than an invocation's run of frames.
+/// 32 on a CPU device (against 16 there, SMPL fixture: skin pass 64.5 against
+/// 66.2 ms with 4 vertices, 7 % fewer JIT instructions with 8), 16 on a GPU;
+/// never longer than an invocation's run of frames.
 fn corrective_tile(ctx: &Context, frames_per_invocation: u32) -> u32 {
     let tile = if ctx.properties.device_type == vk::PhysicalDeviceType::CPU {
         32
