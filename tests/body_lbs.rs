@@ -86,11 +86,11 @@ fn gpu_skinning_matches_f64_reference() {
     };
     let ctx = common::gpu();
     // The default work per invocation (on lavapipe with correctives: 256
-    // frames in tiles of 32, 4 vertices); a GPU's (16 frames, 1 vertex) with
-    // 40 frames, so the last run of every batch is short; and 3 vertices with
-    // runs of 20 frames, so the last invocation's third slot is past the end
-    // (6,890 = 3 × 2,297 − 1) and the tile is cut short.
-    let skinners = [(None, None), (Some(40), Some(1)), (Some(20), Some(3))].map(|(fpi, vpi)| {
+    // frames in tiles of 32, 4 vertices); a GPU's (16 frames in one tile of
+    // 16, 1 vertex), whose 201-frame batch ends in a short run; and 3 vertices
+    // with runs of 20 frames, so the last invocation's third slot is past the
+    // end (6,890 = 3 × 2,297 − 1) and the tile is cut short.
+    let skinners = [(None, None), (Some(16), Some(1)), (Some(20), Some(3))].map(|(fpi, vpi)| {
         let opts = odah::gpu::lbs::SkinOptions {
             frames_per_invocation: fpi,
             verts_per_invocation: vpi,
