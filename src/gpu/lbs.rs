@@ -425,19 +425,18 @@ impl Skinner {
             .frames_per_invocation
             .unwrap_or_else(|| auto_frames_per_invocation(ctx, use_pd))
             .max(1);
-        let vpi = if use_pd {
-            let vpi = opts
+        // Without correctives the pass always holds one vertex per invocation.
+        let vpi = match use_pd {
+            true => opts
                 .verts_per_invocation
-                .unwrap_or_else(|| auto_verts_per_invocation(ctx, use_pd));
-            if !(1..=MAX_VERTS_PER_INVOCATION).contains(&vpi) {
-                return Err(Error::Invalid(format!(
-                    "{vpi} vertices per skinning invocation asked for; the pass holds 1 to {MAX_VERTS_PER_INVOCATION}"
-                )));
-            }
-            vpi
-        } else {
-            1
+                .unwrap_or_else(|| auto_verts_per_invocation(ctx, true)),
+            false => 1,
         };
+        if !(1..=MAX_VERTS_PER_INVOCATION).contains(&vpi) {
+            return Err(Error::Invalid(format!(
+                "{vpi} vertices per skinning invocation asked for; the pass holds 1 to {MAX_VERTS_PER_INVOCATION}"
+            )));
+        }
         let tile = corrective_tile(ctx, fpi);
         let rgb_verts = texel_format_supported(ctx, vk::Format::R32G32B32_SFLOAT);
         use vk::Format as F;
