@@ -12,7 +12,7 @@ layout(std430, set = 0, binding = 2) readonly buffer JointsRest { float joints_r
 layout(std430, set = 0, binding = 3) readonly buffer Parents { int parents[]; };         // [J]
 // Per frame, 1 + 3J vec4s: row 0 = (transl, 0), then rows r of [R | t] at 1 + 3j + r.
 layout(std430, set = 0, binding = 4) buffer Transforms { vec4 xf[]; };
-layout(std430, set = 0, binding = 5) writeonly buffer Feat { float feat[]; };            // [F, feat_stride]
+layout(std430, set = 0, binding = 5) writeonly buffer Feat { float feat[]; };            // see feat_at()
 layout(std430, set = 0, binding = 6) writeonly buffer JointsOut { float joints_out[]; }; // [F, J, 3]
 
 layout(push_constant) uniform Push {
@@ -51,6 +51,12 @@ void load(uint base, out mat3 R, out vec3 t) {
     }
 }
 
+// Feature e of frame f: frames in pairs, each pair's features interleaved,
+// so that one RG texel holds a feature of two consecutive frames.
+uint feat_at(uint f, uint e) {
+    return ((f >> 1u) * pc.feat_stride + e) * 2u + (f & 1u);
+}
+
 void main() {
     uint f = gl_GlobalInvocationID.x;
     if (f >= pc.num_frames) return;
@@ -65,7 +71,7 @@ void main() {
             mat3 D = R - mat3(1.0);
             for (uint r = 0u; r < 3u; ++r)
                 for (uint c = 0u; c < 3u; ++c)
-                    feat[f * pc.feat_stride + 9u * (j - 1u) + 3u * r + c] = D[c][r];
+                    feat[feat_at(f, 9u * (j - 1u) + 3u * r + c)] = D[c][r];
         }
         vec3 Jj = joint_rest(j);
         mat3 Rg;
@@ -88,9 +94,9 @@ void main() {
         joints_out[jo + 2u] = tg.z + tr.z;
     }
     // Zero the padding after the 9(J−1) features: the skinning pass reads
-    // features four at a time, and padding must contribute nothing (not NaN).
+    // features eight at a time, and padding must contribute nothing (not NaN).
     if (pc.write_feat != 0u) {
-        for (uint e = 9u * (J - 1u); e < pc.feat_stride; ++e) feat[f * pc.feat_stride + e] = 0.0;
+        for (uint e = 9u * (J - 1u); e < pc.feat_stride; ++e) feat[feat_at(f, e)] = 0.0;
     }
     // Pass 2: remove the rest joint position so A_j maps rest vertices to posed ones.
     for (uint j = 0u; j < J; ++j) {

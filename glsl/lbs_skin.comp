@@ -1,6 +1,7 @@
 #version 450
 #extension GL_EXT_scalar_block_layout : require
 #extension GL_EXT_control_flow_attributes : require
+#extension GL_KHR_shader_subgroup_shuffle : require
 // Linear blend skinning with each vertex's top-K influences, for a batch of
 // frames:
 //   v_posed = v_shaped + Σ_p posedirs[v, p] · feat[f, p]      (when P > 0)
@@ -13,14 +14,18 @@
 //
 // Per-lane inputs are texel buffers: a fetch is one SIMD gather on lavapipe (a
 // storage-buffer load there loops over the lanes) and a cached fetch on GPUs.
-// The pose features are the same for every lane, but lavapipe 22.3 broadcasts
-// a uniform-buffer load only outside every loop and branch (docs/ARCHITECTURE.md),
-// so they are a texel buffer too, four features a texel: one fetch serves the
-// SIMD vector. On lavapipe that fetch is a call that costs about as much as the
-// twelve products it feeds, and it clobbers every vector register, so B > 1
-// shares it among several vertices (B = 4, TILE = 32 on lavapipe: the skin pass
-// on the SMPL fixture 94 -> 62 ms at 256 frames). A GPU wants B = 1: the
-// parallelism of one vertex per invocation.
+// On lavapipe 22.3 a fetch is also a call that clobbers every vector register,
+// so the corrective path makes few: B > 1 shares each posedirs fetch among
+// TILE frames and each feature fetch among B vertices. The pose features are
+// the same for every lane, but lavapipe broadcasts a uniform-buffer load only
+// outside every loop and branch, and its subgroupBroadcast is a loop over the
+// lanes (docs/ARCHITECTURE.md). So each of the first FEAT_LANES lanes fetches
+// one feature, for two frames at once (an RG texel), and every lane takes the
+// eight of a step from them with subgroupShuffle by a constant lane, which is
+// one register permute there. Against one RGBA fetch of four features per
+// frame, this and fetching the tile's translations once (not once per slot)
+// took the skin pass on the SMPL fixture from 62 to 55 ms at 256 frames. A GPU
+// wants B = 1: the parallelism of one vertex per invocation.
 layout(local_size_x = 64) in;
 
 layout(set = 0, binding = 0) uniform samplerBuffer v_shaped;   // RGBA32F [V] (xyz, 1)
@@ -30,7 +35,8 @@ layout(set = 0, binding = 3) uniform samplerBuffer frames;     // RGBA32F [F*(1+
 // RGBA32F [V*P/4*3]: per vertex and group of four features, the four's x,
 // then y, then z offsets (three fetches per group, no padding lane).
 layout(set = 0, binding = 4) uniform samplerBuffer posedirs;
-layout(set = 0, binding = 5) uniform samplerBuffer feat;       // RGBA32F [F*feat_stride/4] (P used)
+// RG32F [F/2, feat_stride]: texel (k, e) holds feature e of frames 2k and 2k+1.
+layout(set = 0, binding = 5) uniform samplerBuffer feat;
 layout(scalar, set = 0, binding = 6) writeonly buffer Out { vec3 v_out[]; };  // [F, V]
 
 layout(push_constant) uniform Push {
@@ -52,12 +58,19 @@ layout(constant_id = 1) const uint P = 0u;
 // Vertices per invocation (1..8) and frames per tile on the corrective path.
 layout(constant_id = 2) const uint B = 1u;
 layout(constant_id = 3) const uint TILE = 16u;
+// Lanes that fetch a step's eight features, a power of two up to 8 and up to
+// the subgroup size; 8 / FEAT_LANES fetches per pair of frames and step.
+layout(constant_id = 4) const uint FEAT_LANES = 8u;
 
-// The blended rows [R | t] applied to x, plus the frame's translation; fb is
-// the frame's first texel in `frames`.
-vec3 place(vec4 r0, vec4 r1, vec4 r2, vec3 x, uint fb) {
+// The blended rows [R | t] applied to x.
+vec3 blended(vec4 r0, vec4 r1, vec4 r2, vec3 x) {
     vec4 h = vec4(x, 1.0);
-    return vec3(dot(r0, h), dot(r1, h), dot(r2, h)) + texelFetch(frames, int(fb)).xyz;
+    return vec3(dot(r0, h), dot(r1, h), dot(r2, h));
+}
+
+// The same plus the frame's translation; fb is the frame's first texel in `frames`.
+vec3 place(vec4 r0, vec4 r1, vec4 r2, vec3 x, uint fb) {
+    return blended(r0, r1, r2, x) + texelFetch(frames, int(fb)).xyz;
 }
 
 // One frame of a vertex whose K influences are in registers (no correctives);
@@ -98,15 +111,15 @@ vec3 skin(uint fb, vec3 x, float w[K], uint row[K]) {
         dz##s##b = texelFetch(posedirs, t + 5);                                \
     }
 
-// Frame i of the tile: the slot's offsets for features p..p+7 (in ea, eb).
+// Frame fi of the tile: the slot's offsets for features p..p+7 (in ea, eb).
 #define SLOT_ADD(s)                                                            \
     if (s < B) {                                                               \
-        posed##s[i] += vec3(dot(ea, dx##s##a), dot(ea, dy##s##a), dot(ea, dz##s##a)) \
+        posed##s[fi] += vec3(dot(ea, dx##s##a), dot(ea, dy##s##a), dot(ea, dz##s##a)) \
                      + vec3(dot(eb, dx##s##b), dot(eb, dy##s##b), dot(eb, dz##s##b)); \
     }
 
 // Blend the rows of [R | t] over the slot's influences, heaviest first, for
-// the whole tile, and store: each influence's weight and joint are fetched
+// the whole tile, and store (tr: the tile's translations): each influence's weight and joint are fetched
 // once per tile. The list is zero-padded to K: the loop stops at the first
 // zero weight, and a SIMD vector of vertices runs only as many steps as its
 // longest list (on lavapipe a loop ends when every lane has left it; the code
@@ -133,10 +146,10 @@ vec3 skin(uint fb, vec3 x, float w[K], uint row[K]) {
                 r2[i] += w * texelFetch(frames, at + 2);                       \
             }                                                                  \
         }                                                                      \
-        bool mine = v + s * span < pc.num_verts;                               \
+        bool mine = v < span && v + s * span < pc.num_verts;                   \
         [[unroll]] for (uint i = 0u; i < TILE; ++i) {                          \
             if (mine && c0 + i < c_end)                                        \
-                v_out[fr[i] * pc.num_verts + vs] = place(r0[i], r1[i], r2[i], posed##s[i], fr[i] * stride); \
+                v_out[fr[i] * pc.num_verts + vs] = blended(r0[i], r1[i], r2[i], posed##s[i]) + tr[i]; \
         }                                                                      \
     }
 
@@ -161,9 +174,10 @@ void main() {
         return;
     }
     // Slot s holds vertex v + s·span; past the last vertex a slot repeats it
-    // and stores nothing.
+    // and stores nothing. Every lane stays to the end: the feature shuffles
+    // read the fetching lanes.
     uint span = (pc.num_verts + B - 1u) / B;
-    if (v >= span) return;
+    uint lane = gl_SubgroupInvocationID % FEAT_LANES;
     uint vert[8];
     vec3 rest[8];
     int pd_at[8];
@@ -172,24 +186,37 @@ void main() {
         rest[s] = texelFetch(v_shaped, int(vert[s])).xyz;
         pd_at[s] = int(3u * vert[s] * P / 4u);
     }
+    // c_begin and TILE are even: a tile's frames pair up as the feature texels do.
     for (uint c0 = c_begin; c0 < c_end; c0 += TILE) {
         // Frames past the end repeat the last one and are not stored.
         uint fr[TILE];
         int fe[TILE];
         [[unroll]] for (uint i = 0u; i < TILE; ++i) {
             fr[i] = min(c0 + i, c_end - 1u);
-            fe[i] = int(fr[i] * pc.feat_stride / 4u);
+            fe[i] = int((fr[i] >> 1u) * pc.feat_stride + lane);
         }
         SLOTS(SLOT_START)
-        // Pose correctives for the tile, eight features a step.
+        // Pose correctives for the tile, eight features a step, frames in pairs.
         for (uint p = 0u; p < P; p += 8u) {
             SLOTS(SLOT_FETCH)
-            [[unroll]] for (uint i = 0u; i < TILE; ++i) {
-                int e = fe[i] + int(p / 4u);
-                vec4 ea = texelFetch(feat, e), eb = texelFetch(feat, e + 1);
-                SLOTS(SLOT_ADD)
+            [[unroll]] for (uint i = 0u; i < TILE; i += 2u) {
+                // Fetch r, lane l: feature p + r·FEAT_LANES + l of frames i, i + 1.
+                vec2 fv[8u / FEAT_LANES];
+                [[unroll]] for (uint r = 0u; r < 8u / FEAT_LANES; ++r)
+                    fv[r] = texelFetch(feat, fe[i] + int(p + r * FEAT_LANES)).xy;
+                [[unroll]] for (uint h = 0u; h < 2u; ++h) {
+                    uint fi = i + h;
+                    float e[8];
+                    [[unroll]] for (uint m = 0u; m < 8u; ++m)
+                        e[m] = subgroupShuffle(fv[m / FEAT_LANES][h], m % FEAT_LANES);
+                    vec4 ea = vec4(e[0], e[1], e[2], e[3]), eb = vec4(e[4], e[5], e[6], e[7]);
+                    SLOTS(SLOT_ADD)
+                }
             }
         }
+        // The tile's translations, fetched once for all B slots.
+        vec3 tr[TILE];
+        [[unroll]] for (uint i = 0u; i < TILE; ++i) tr[i] = texelFetch(frames, int(fr[i] * stride)).xyz;
         SLOTS(SLOT_BLEND)
     }
 }

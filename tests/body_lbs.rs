@@ -86,14 +86,24 @@ fn gpu_skinning_matches_f64_reference() {
     };
     let ctx = common::gpu();
     // The default work per invocation (on lavapipe with correctives: 256
-    // frames in tiles of 32, 4 vertices); a GPU's (16 frames in one tile of
-    // 16, 1 vertex), whose 201-frame batch ends in a short run; and 3 vertices
+    // frames in tiles of 32, 3 vertices, 8 feature lanes), whose 199-frame
+    // batch ends in half a pair of frames; a GPU's (16 frames in one tile of
+    // 16, 1 vertex), whose 201-frame batch ends in a short run; 3 vertices
     // with runs of 20 frames, so the last invocation's third slot is past the
-    // end (6,890 = 3 × 2,297 − 1) and the tile is cut short.
-    let skinners = [(None, None), (Some(16), Some(1)), (Some(20), Some(3))].map(|(fpi, vpi)| {
+    // end (6,890 = 3 × 2,297 − 1) and the tile is cut short, with the features
+    // of a step fetched by 4 lanes in two fetches (a 4-lane subgroup's path);
+    // and 2 vertices with every feature fetched on its own (1 lane).
+    let configs = [
+        (None, None, None),
+        (Some(16), Some(1), None),
+        (Some(20), Some(3), Some(4)),
+        (None, Some(2), Some(1)),
+    ];
+    let skinners = configs.map(|(fpi, vpi, lanes)| {
         let opts = odah::gpu::lbs::SkinOptions {
             frames_per_invocation: fpi,
             verts_per_invocation: vpi,
+            feature_lanes: lanes,
             ..Default::default()
         };
         odah::gpu::lbs::Skinner::new(&ctx, &model, opts).unwrap()
@@ -108,7 +118,7 @@ fn gpu_skinning_matches_f64_reference() {
         .enumerate()
     {
         let params = random_params(&model, frames, 100 + s as u64, extreme);
-        let skinner = &skinners[s % 3];
+        let skinner = &skinners[s];
         let subject = skinner.subject(&ctx, &params.betas).unwrap();
         let posed = skinner.pose(&ctx, &subject, &params, false).unwrap();
         let gv = posed.read_verts(&ctx, model.num_verts).unwrap();
@@ -240,5 +250,16 @@ fn verts_per_invocation_out_of_range_is_an_error() {
             Err(e) => e.to_string(),
         };
         assert!(msg.contains("vertices per skinning invocation"), "{msg}");
+    }
+    for lanes in [0, 3, 16] {
+        let opts = odah::gpu::lbs::SkinOptions {
+            feature_lanes: Some(lanes),
+            ..Default::default()
+        };
+        let msg = match odah::gpu::lbs::Skinner::new(&ctx, &model, opts) {
+            Ok(_) => panic!("{lanes} feature lanes accepted"),
+            Err(e) => e.to_string(),
+        };
+        assert!(msg.contains("feature lanes"), "{msg}");
     }
 }

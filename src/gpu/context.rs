@@ -132,6 +132,12 @@ pub struct Context {
     /// Whether shaders may use 64-bit integers (`shaderInt64`), which the FK
     /// and IK passes use to move a vec4 as two words.
     pub int64: bool,
+    /// Invocations per subgroup (8 on lavapipe with AVX, 32 on NVIDIA).
+    pub subgroup_size: u32,
+    /// Whether compute shaders may use subgroup shuffles, with which the
+    /// skinning pass hands pose features from the lanes that fetched them to
+    /// every lane.
+    pub subgroup_shuffle: bool,
     /// All device memory comes from here; buffers hold a share so they can free
     /// themselves on drop. `None` once the context is torn down.
     pub allocator: SharedAllocator,
@@ -324,6 +330,15 @@ impl Context {
         }
         let pd = pds[ci];
         let properties = unsafe { instance.get_physical_device_properties(pd) };
+        let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
+        {
+            let mut p2 = vk::PhysicalDeviceProperties2::default().push_next(&mut subgroup);
+            unsafe { instance.get_physical_device_properties2(pd, &mut p2) };
+        }
+        let subgroup_shuffle = subgroup.supported_stages.contains(vk::ShaderStageFlags::COMPUTE)
+            && subgroup
+                .supported_operations
+                .contains(vk::SubgroupFeatureFlags::SHUFFLE);
         let use13 = properties.api_version >= vk::API_VERSION_1_3 && instance_api(&entry) >= vk::API_VERSION_1_3;
         let qfs = unsafe { instance.get_physical_device_queue_family_properties(pd) };
         let (qf, qprops) = qfs
@@ -392,6 +407,8 @@ impl Context {
             timestamps: qprops.timestamp_valid_bits > 0 && properties.limits.timestamp_period > 0.0,
             dynamic_rendering: use13 && f13_avail.dynamic_rendering == vk::TRUE,
             int64,
+            subgroup_size: subgroup.subgroup_size.max(1),
+            subgroup_shuffle,
             allocator: Arc::new(Mutex::new(Some(allocator))),
             command_pool,
             batch: Mutex::new(None),

@@ -119,6 +119,11 @@ pub struct SkinOptions {
     /// Vertices each skinning invocation holds when correctives run (1 to
     /// [`MAX_VERTS_PER_INVOCATION`]). `None`: [`auto_verts_per_invocation`].
     pub verts_per_invocation: Option<u32>,
+    /// Lanes of a subgroup that fetch the pose features the others take by
+    /// shuffle: a power of two up to 8 and the subgroup size. `None`: the
+    /// most the device allows. Fewer run the narrow-subgroup path (a CPU
+    /// without AVX has 4 lanes) on any device, which is what tests use it for.
+    pub feature_lanes: Option<u32>,
 }
 
 /// The default work per skinning invocation: 16 frames, or 256 with pose
@@ -134,15 +139,15 @@ pub fn auto_frames_per_invocation(ctx: &Context, correctives: bool) -> u32 {
     }
 }
 
-/// The default vertices per corrective invocation: 4 on a CPU device, 1 on a
-/// GPU. On lavapipe the shared feature fetch is a call that costs as much as
-/// the products it feeds, so several vertices share it (`odah bench lbs` on
-/// the SMPL fixture, 256 frames, skin pass: 94 ms with one vertex; 62-63,
-/// 62-67 and 63-66 ms with 4, 6 and 8, alternated runs); a GPU wants the
-/// parallelism of one vertex per invocation.
+/// The default vertices per corrective invocation: 3 on a CPU device, 1 on a
+/// GPU. On lavapipe every fetch is a call that clobbers the vector registers,
+/// so several vertices share each feature fetch (`odah bench lbs` on the SMPL
+/// fixture, 256 frames, skin pass, medians of 5 alternated runs: 58.5, 55.3
+/// and 56.2 ms with 2, 3 and 4 vertices); a GPU wants the parallelism of one
+/// vertex per invocation.
 pub fn auto_verts_per_invocation(ctx: &Context, correctives: bool) -> u32 {
     if correctives && ctx.properties.device_type == vk::PhysicalDeviceType::CPU {
-        4
+        3
     } else {
         1
     }
@@ -159,7 +164,8 @@ fn corrective_tile(ctx: &Context, frames_per_invocation: u32) -> u32 {
     } else {
         16
     };
-    tile.min(frames_per_invocation).max(1)
+    // Even: the frames pair up as the feature texels do.
+    tile.min(frames_per_invocation).max(2) & !1
 }
 
 impl Default for SkinOptions {
@@ -170,6 +176,7 @@ impl Default for SkinOptions {
             normals: true,
             frames_per_invocation: None,
             verts_per_invocation: None,
+            feature_lanes: None,
         }
     }
 }
@@ -425,6 +432,8 @@ impl Skinner {
             .frames_per_invocation
             .unwrap_or_else(|| auto_frames_per_invocation(ctx, use_pd))
             .max(1);
+        // The corrective path takes frames in pairs (one feature texel holds two).
+        let fpi = if use_pd { fpi.next_multiple_of(2) } else { fpi };
         // Without correctives the pass always holds one vertex per invocation.
         let vpi = match use_pd {
             true => opts
@@ -438,6 +447,22 @@ impl Skinner {
             )));
         }
         let tile = corrective_tile(ctx, fpi);
+        let most_lanes = ctx.subgroup_size.min(8);
+        let lanes = opts.feature_lanes.unwrap_or(most_lanes);
+        // The module declares subgroup shuffles, so even its path without
+        // correctives needs them.
+        if !ctx.subgroup_shuffle {
+            return Err(Error::Gpu(format!(
+                "{}: the skinning pass needs subgroup shuffles in compute shaders \
+                 (VK_SUBGROUP_FEATURE_SHUFFLE_BIT), which this device lacks; choose another with --device",
+                ctx.device_name()
+            )));
+        }
+        if use_pd && (!lanes.is_power_of_two() || lanes > most_lanes) {
+            return Err(Error::Invalid(format!(
+                "{lanes} feature lanes asked for; this device's subgroups allow a power of two up to {most_lanes}"
+            )));
+        }
         let rgb_verts = texel_format_supported(ctx, vk::Format::R32G32B32_SFLOAT);
         use vk::Format as F;
         Ok(Skinner {
@@ -453,7 +478,13 @@ impl Skinner {
             skin_p: ComputePipeline::specialized(
                 ctx,
                 decls::SKIN,
-                &[k as u32, if use_pd { p4 as u32 } else { 0 }, vpi, tile],
+                &[
+                    k as u32,
+                    if use_pd { p4 as u32 } else { 0 },
+                    vpi,
+                    tile,
+                    lanes.clamp(1, 8),
+                ],
             )?,
             normals_p: ComputePipeline::specialized(ctx, decls::NORMALS, &[rgb_verts as u32])?,
             template: Buffer::from_slice(ctx, "v_template", &f32s(&model.v_template))?,
@@ -657,8 +688,12 @@ impl Skinner {
         let transl_b = Buffer::from_slice(ctx, "transl", &transl)?;
         let frames = Buffer::storage(ctx, "frame_transforms", (f * (1 + 3 * j) * 16) as u64)?;
         let frames_view = TexelView::new(ctx, &frames, vk::Format::R32G32B32A32_SFLOAT)?;
-        let feat = Buffer::storage(ctx, "pose_features", (f * self.feat_stride * 4) as u64)?;
-        let feat_view = TexelView::new(ctx, &feat, vk::Format::R32G32B32A32_SFLOAT)?;
+        let feat = Buffer::storage(
+            ctx,
+            "pose_features",
+            (f.next_multiple_of(2) * self.feat_stride * 4) as u64,
+        )?;
+        let feat_view = TexelView::new(ctx, &feat, vk::Format::R32G32_SFLOAT)?;
         let joints = Buffer::storage(ctx, "joints", (f * j * 12) as u64)?;
         let vb = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::VERTEX_BUFFER;
         let verts = Buffer::new(ctx, "posed_vertices", (f * v * 12) as u64, vb, MemoryLocation::GpuOnly)?;
