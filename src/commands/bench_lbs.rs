@@ -158,11 +158,11 @@ pub fn copy_bandwidth(ctx: &Context, bytes: u64, reps: usize) -> Result<f64> {
     let set = p.bind(&[&src, &dst])?;
     let count = (bytes / 16) as u32;
     let groups = p.groups_for(count);
-    let (gx, gy) = if groups > 65535 {
-        (65535, groups.div_ceil(65535))
-    } else {
-        (groups, 1)
-    };
+    // Rows of equal length: lavapipe hands each thread a contiguous range of
+    // workgroups, so a full first row and a nearly empty second one (65,535 +
+    // 1 for 64 MiB) gave one thread all the work and halved the figure.
+    let gy = groups.div_ceil(65535);
+    let gx = groups.div_ceil(gy);
     let mut times = Vec::new();
     for _ in 0..reps + 1 {
         let mut t = Timer::new(ctx, 4)?;
