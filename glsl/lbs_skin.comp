@@ -154,8 +154,13 @@ vec3 skin(uint fb, vec3 x, float w[K], uint row[K]) {
     }
 
 void main() {
-    uint v = gl_GlobalInvocationID.x;
-    uint c_begin = gl_WorkGroupID.y * pc.frames_per_invocation;
+    // Workgroups: x runs over the runs of frames, y over groups of vertices.
+    // lavapipe hands each thread a contiguous range of workgroups, so this
+    // order gives each whole groups of vertices with all their runs, and a
+    // short last run costs every thread alike (y over runs gave one of two
+    // threads all the full runs: 300 frames in runs of 256 and 44).
+    uint v = gl_WorkGroupID.y * gl_WorkGroupSize.x + gl_LocalInvocationID.x;
+    uint c_begin = gl_WorkGroupID.x * pc.frames_per_invocation;
     uint c_end = min(pc.num_frames, c_begin + pc.frames_per_invocation);
     uint stride = 1u + 3u * pc.num_joints;
     if (P == 0u) {

@@ -600,9 +600,10 @@ impl Skinner {
                         feat_stride: self.feat_stride as u32,
                         frames_per_invocation: fpi,
                     };
+                    // Runs of frames along x, groups of vertices along y (see the shader).
                     let groups = [
-                        self.skin_p.groups_for(v.div_ceil(self.verts_per_invocation)),
                         n.div_ceil(fpi),
+                        self.skin_p.groups_for(v.div_ceil(self.verts_per_invocation)),
                         1,
                     ];
                     self.skin_p.dispatch(cb, job.skin_set, &sp, groups);
