@@ -509,7 +509,7 @@ enum BenchCmd {
         #[arg(long)]
         frames_per_invocation: Option<u32>,
         /// Vertices each skinning invocation holds when correctives run, 1 to 8
-        /// [default: 1; 4 on a CPU device]
+        /// [default: 1; 3 on a CPU device]
         #[arg(long)]
         verts_per_invocation: Option<u32>,
     },
