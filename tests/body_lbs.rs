@@ -263,3 +263,14 @@ fn verts_per_invocation_out_of_range_is_an_error() {
         assert!(msg.contains("feature lanes"), "{msg}");
     }
 }
+
+/// The bandwidth baseline copies every word, also where its workgroups need
+/// two rows (more than 65,535 of them), and its figure is a rate.
+#[test]
+fn copy_kernel_copies_every_word_in_two_rows() {
+    let ctx = common::gpu();
+    let bytes = (65_535 * 64 + 64 * 3) * 16;
+    let gb_per_s = odah::commands::bench_lbs::copy_bandwidth(&ctx, bytes, 1).unwrap();
+    assert!(gb_per_s.is_finite() && gb_per_s > 0.0, "{gb_per_s}");
+    common::assert_clean(&ctx);
+}

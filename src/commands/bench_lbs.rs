@@ -153,7 +153,10 @@ pub fn bench_params(model: &BodyModel, frames: usize, seed: u64) -> PoseParams {
 pub fn copy_bandwidth(ctx: &Context, bytes: u64, reps: usize) -> Result<f64> {
     let p = ComputePipeline::new(ctx, decls::COPY)?;
     let src = Buffer::storage(ctx, "copy-src", bytes)?;
-    src.write(ctx, &vec![1u8; bytes as usize])?;
+    // A pattern that differs from word to word, so the check below sees any
+    // word the kernel skipped or misplaced.
+    let pattern: Vec<u32> = (0..bytes / 4).map(|i| (i as u32).wrapping_mul(2_654_435_761)).collect();
+    src.write(ctx, &pattern)?;
     let dst = Buffer::storage(ctx, "copy-dst", bytes)?;
     let set = p.bind(&[&src, &dst])?;
     let count = (bytes / 16) as u32;
@@ -179,6 +182,15 @@ pub fn copy_bandwidth(ctx: &Context, bytes: u64, reps: usize) -> Result<f64> {
     }
     times.remove(0); // the first dispatch JIT-compiles the shader on lavapipe
     p.free(&[set]);
+    // A baseline that skipped part of its work would flatter it.
+    let copied: Vec<u32> = dst.read(ctx, pattern.len())?;
+    if let Some(i) = copied.iter().zip(&pattern).position(|(a, b)| a != b) {
+        return Err(Error::Gpu(format!(
+            "the copy kernel did not copy word {i} of {} ({} workgroups as {gx} × {gy})",
+            pattern.len(),
+            groups
+        )));
+    }
     Ok(2.0 * bytes as f64 / (median(times) * 1e-3) / 1e9)
 }
 
