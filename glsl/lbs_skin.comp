@@ -9,8 +9,8 @@
 // Without correctives one invocation owns one vertex for a run of frames.
 // With them it owns B vertices (v, v + span, ...) for a run of frames taken
 // in tiles of TILE, and the corrective blend is a small matrix product per
-// tile: each posedirs texel is fetched once per tile, each feature texel once
-// per frame for all B vertices.
+// tile: each posedirs texel is fetched once per tile, a step's eight features
+// once per pair of frames for all B vertices.
 //
 // Per-lane inputs are texel buffers: a fetch is one SIMD gather on lavapipe (a
 // storage-buffer load there loops over the lanes) and a cached fetch on GPUs.
@@ -53,7 +53,7 @@ layout(push_constant) uniform Push {
 layout(constant_id = 0) const uint K = 4u;
 // P, the pose features per frame rounded up to a multiple of 8 (0: no
 // correctives), likewise fixed per model; the padding features are zero.
-// The corrective loop takes two texels of four features a step.
+// The corrective loop takes eight features a step.
 layout(constant_id = 1) const uint P = 0u;
 // Vertices per invocation (1..8) and frames per tile on the corrective path.
 layout(constant_id = 2) const uint B = 1u;
@@ -119,8 +119,8 @@ vec3 skin(uint fb, vec3 x, float w[K], uint row[K]) {
     }
 
 // Blend the rows of [R | t] over the slot's influences, heaviest first, for
-// the whole tile, and store (tr: the tile's translations): each influence's weight and joint are fetched
-// once per tile. The list is zero-padded to K: the loop stops at the first
+// the whole tile, and store (tr: the tile's translations): each influence's
+// weight and joint are fetched once per tile. The list is zero-padded to K: the loop stops at the first
 // zero weight, and a SIMD vector of vertices runs only as many steps as its
 // longest list (on lavapipe a loop ends when every lane has left it; the code
 // inside an if runs regardless). Measured against a per-frame blend with the

@@ -233,22 +233,23 @@ fn subjects_batched_in_one_submit_match_separate_batches() {
 }
 
 /// Work per invocation outside what the pass holds is a clear error, not a
-/// pipeline that silently skins fewer vertices.
+/// pipeline that silently skins fewer vertices or reads lanes that are not there.
 #[test]
-fn verts_per_invocation_out_of_range_is_an_error() {
+fn work_per_invocation_out_of_range_is_an_error() {
     let Some((model, ..)) = smpl_fixture() else {
         return;
     };
     let ctx = common::gpu();
+    let refusal = |opts, what: String| match odah::gpu::lbs::Skinner::new(&ctx, &model, opts) {
+        Ok(_) => panic!("{what} accepted"),
+        Err(e) => e.to_string(),
+    };
     for vpi in [0, odah::gpu::lbs::MAX_VERTS_PER_INVOCATION + 1] {
         let opts = odah::gpu::lbs::SkinOptions {
             verts_per_invocation: Some(vpi),
             ..Default::default()
         };
-        let msg = match odah::gpu::lbs::Skinner::new(&ctx, &model, opts) {
-            Ok(_) => panic!("{vpi} vertices per invocation accepted"),
-            Err(e) => e.to_string(),
-        };
+        let msg = refusal(opts, format!("{vpi} vertices per invocation"));
         assert!(msg.contains("vertices per skinning invocation"), "{msg}");
     }
     for lanes in [0, 3, 16] {
@@ -256,10 +257,7 @@ fn verts_per_invocation_out_of_range_is_an_error() {
             feature_lanes: Some(lanes),
             ..Default::default()
         };
-        let msg = match odah::gpu::lbs::Skinner::new(&ctx, &model, opts) {
-            Ok(_) => panic!("{lanes} feature lanes accepted"),
-            Err(e) => e.to_string(),
-        };
+        let msg = refusal(opts, format!("{lanes} feature lanes"));
         assert!(msg.contains("feature lanes"), "{msg}");
     }
 }

@@ -86,11 +86,12 @@ struct SkinPush {
     frames_per_invocation: u32,
 }
 
-/// The skinning pass fetches pose features four at a time (one RGBA texel).
+/// The skinning pass fetches posedirs four features at a time (one RGBA
+/// texel per coordinate).
 const FEAT_GROUP: usize = 4;
 
-/// Its corrective loop takes two texels a step, so the features are padded
-/// to a multiple of eight with zeros.
+/// Its corrective loop takes eight features a step, so the features are
+/// padded to a multiple of eight with zeros.
 const FEAT_STEP: usize = 8;
 
 /// The most vertices one corrective invocation holds (the shader's slots).
