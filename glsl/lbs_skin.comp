@@ -120,9 +120,9 @@ vec3 skin(uint fb, vec3 x, float w[K], uint row[K]) {
 
 // Blend the rows of [R | t] over the slot's influences, heaviest first, for
 // the whole tile, and store (tr: the tile's translations): each influence's
-// weight and joint are fetched once per tile. The list is zero-padded to K: the loop stops at the first
-// zero weight, and a SIMD vector of vertices runs only as many steps as its
-// longest list (on lavapipe a loop ends when every lane has left it; the code
+// weight and joint are fetched once per tile. The list is zero-padded to K:
+// the loop stops at the first zero weight, and a SIMD vector of vertices runs
+// only as many steps as its longest list (on lavapipe a loop ends when every lane has left it; the code
 // inside an if runs regardless). Measured against a per-frame blend with the
 // influences held in registers (SMPL fixture, K = 8, 207 features, 256
 // frames): skin pass 129-141 ms against 155-174 ms.

@@ -484,7 +484,8 @@ impl Skinner {
                     if use_pd { p4 as u32 } else { 0 },
                     vpi,
                     tile,
-                    lanes.clamp(1, 8),
+                    // Only the corrective path fetches features.
+                    if use_pd { lanes } else { 1 },
                 ],
             )?,
             normals_p: ComputePipeline::specialized(ctx, decls::NORMALS, &[rgb_verts as u32])?,
