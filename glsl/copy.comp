@@ -1,6 +1,7 @@
 #version 450
 // A plain copy kernel: the device's achievable memory bandwidth for a compute
-// pass, measured in the same run as the kernels it is compared with.
+// pass, measured in the same run as the kernels it is compared with (and
+// against copy_texel.comp, the faster of the two on lavapipe).
 layout(local_size_x = 64) in;
 
 layout(std430, set = 0, binding = 0) readonly buffer Src { vec4 src[]; };

@@ -262,13 +262,18 @@ fn work_per_invocation_out_of_range_is_an_error() {
     }
 }
 
-/// The bandwidth baseline copies every word, also where its workgroups need
-/// two rows (more than 65,535 of them), and its figure is a rate.
+/// Both bandwidth baselines copy every word (checked inside), also where
+/// their workgroups need two rows (more than 65,535 of them), and the figure
+/// the skinning pass is measured against is the faster one.
 #[test]
-fn copy_kernel_copies_every_word_in_two_rows() {
+fn copy_kernels_copy_every_word_in_two_rows() {
     let ctx = common::gpu();
     let bytes = (65_535 * 64 + 64 * 3) * 16;
-    let gb_per_s = odah::commands::bench_lbs::copy_bandwidth(&ctx, bytes, 1).unwrap();
-    assert!(gb_per_s.is_finite() && gb_per_s > 0.0, "{gb_per_s}");
+    let c = odah::commands::bench_lbs::copy_bandwidths(&ctx, bytes, 1).unwrap();
+    let texel = c.texel_gb_per_s.expect("lavapipe runs the texel copy (shaderInt64)");
+    for gb_per_s in [c.storage_gb_per_s, texel] {
+        assert!(gb_per_s.is_finite() && gb_per_s > 0.0, "{c:?}");
+    }
+    assert_eq!(c.best_gb_per_s, c.storage_gb_per_s.max(texel), "{c:?}");
     common::assert_clean(&ctx);
 }

@@ -3,7 +3,10 @@
 
 Runs smplx.lbs.lbs (shape blend, joint regression, pose correctives, FK and
 skinning) on the same model and parameters odah skins, prints the median time
-as `ms <value>` and writes the vertices (float64 .npy) so that odah measures the
+as `ms <value>`, and the median time of its pose-corrective product alone
+(pose features [F, P] times posedirs [P, 3V], torch's BLAS with FMA) as
+`matmul_ms <value>`: the floor that a compute-bound corrective blend on this
+CPU is measured against. It writes the vertices (float64 .npy) so that odah measures the
 baseline's error against its f64 reference in the same run.
 
 Needs `pip install torch smplx` (never installed in CI).
@@ -14,7 +17,7 @@ import time
 
 import numpy as np
 import torch
-from smplx.lbs import lbs
+from smplx.lbs import batch_rodrigues, lbs
 
 
 def main():
@@ -60,6 +63,17 @@ def main():
             times.append((time.perf_counter() - t) * 1e3)
     times = sorted(times[1:])
     print("ms", times[len(times) // 2])
+    with torch.no_grad():
+        rot = batch_rodrigues(poses.reshape(-1, 3)).reshape(F, -1, 3, 3)
+        feat = (rot[:, 1:] - torch.eye(3, dtype=dt)).reshape(F, -1)
+        mm = []
+        for i in range(a.reps + 1):
+            t = time.perf_counter()
+            offsets = torch.matmul(feat, pd)
+            mm.append((time.perf_counter() - t) * 1e3)
+        assert offsets.shape == (F, V * 3)
+    mm = sorted(mm[1:])
+    print("matmul_ms", mm[len(mm) // 2])
     np.save(a.out, verts.numpy().astype(np.float64))
 
 

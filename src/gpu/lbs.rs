@@ -56,8 +56,15 @@ pub mod decls {
         push_constant_size: 4,
         local_size_x: 64,
     };
+    /// glsl/copy_texel.comp
+    pub const COPY_TEXEL: PassDecl = PassDecl {
+        shader: "copy_texel.comp",
+        bindings: &[tex(0), rw(1)],
+        push_constant_size: 4,
+        local_size_x: 64,
+    };
     /// Every pass of this module.
-    pub const ALL: [PassDecl; 6] = [SHAPE, REGRESS, FK, SKIN, NORMALS, COPY];
+    pub const ALL: [PassDecl; 7] = [SHAPE, REGRESS, FK, SKIN, NORMALS, COPY, COPY_TEXEL];
 }
 
 #[repr(C)]
