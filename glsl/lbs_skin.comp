@@ -19,18 +19,32 @@
 // TILE frames and each feature fetch among B vertices. The pose features are
 // the same for every lane, but lavapipe broadcasts a uniform-buffer load only
 // outside every loop and branch, and its subgroupBroadcast is a loop over the
-// lanes (docs/ARCHITECTURE.md). So each of the first FEAT_LANES lanes fetches
+// lanes (docs/ARCHITECTURE.md). So each of the first FETCH_LANES lanes fetches
 // one feature, for two frames at once (an RG texel), and every lane takes the
 // eight of a step from them with subgroupShuffle by a constant lane, which is
 // one register permute there. Against one RGBA fetch of four features per
 // frame, this and fetching the tile's translations once (not once per slot)
 // took the skin pass on the SMPL fixture from 62 to 55 ms at 256 frames. A GPU
 // wants B = 1: the parallelism of one vertex per invocation.
+//
+// Without correctives on a CPU device the pass runs frame-major (FRAME_MAJOR):
+// an invocation owns one frame, and a workgroup's 64 frames walk one chunk of
+// vertices that share a joint set (gpu::lbs::frame_major_tables). The chunk's
+// K skinning rows are then fetched once per frame for all its vertices,
+// where vertex-major fetches 3K + 1 texels per vertex-frame; each vertex's
+// position and weights are fetched by one of FETCH_LANES lanes and taken by
+// the others with shuffles. On the default body (K = 4, 256 frames) the skin
+// pass went 23-37 ms -> 12-19 ms.
 layout(local_size_x = 64) in;
 
 layout(set = 0, binding = 0) uniform samplerBuffer v_shaped;   // RGBA32F [V] (xyz, 1)
-layout(set = 0, binding = 1) uniform usamplerBuffer skin_idx;  // R32UI [V*K]
-layout(set = 0, binding = 2) uniform samplerBuffer skin_w;     // R32F [V*K]
+// Vertex-major: each vertex's K joints and weights, R32UI [V*K] and R32F
+// [V*K]. Frame-major: skin_idx holds the vertex order [V] (chunk by chunk)
+// then per chunk (first, end, K skinning rows 1 + 3j of its joint set, padded
+// with row 1); skin_w holds each ordered vertex's K weights in its chunk's
+// joint order [V*K].
+layout(set = 0, binding = 1) uniform usamplerBuffer skin_idx;
+layout(set = 0, binding = 2) uniform samplerBuffer skin_w;
 layout(set = 0, binding = 3) uniform samplerBuffer frames;     // RGBA32F [F*(1+3J)]: (transl,0), rows of A_j
 // RGBA32F [V*P/4*3]: per vertex and group of four features, the four's x,
 // then y, then z offsets (three fetches per group, no padding lane).
@@ -58,9 +72,13 @@ layout(constant_id = 1) const uint P = 0u;
 // Vertices per invocation (1..8) and frames per tile on the corrective path.
 layout(constant_id = 2) const uint B = 1u;
 layout(constant_id = 3) const uint TILE = 16u;
-// Lanes that fetch a step's eight features, a power of two up to 8 and up to
-// the subgroup size; 8 / FEAT_LANES fetches per pair of frames and step.
-layout(constant_id = 4) const uint FEAT_LANES = 8u;
+// Lanes that fetch for the others to take by shuffle, a power of two up to 8
+// and up to the subgroup size: with correctives a step's eight features
+// (8 / FETCH_LANES fetches per pair of frames and step), frame-major the
+// vertices of a step of FETCH_LANES.
+layout(constant_id = 4) const uint FETCH_LANES = 8u;
+// 1: frame-major (only without correctives; see the header).
+layout(constant_id = 5) const uint FRAME_MAJOR = 0u;
 
 // The blended rows [R | t] applied to x.
 vec3 blended(vec4 r0, vec4 r1, vec4 r2, vec3 x) {
@@ -163,6 +181,46 @@ void main() {
     uint c_begin = gl_WorkGroupID.x * pc.frames_per_invocation;
     uint c_end = min(pc.num_frames, c_begin + pc.frames_per_invocation);
     uint stride = 1u + 3u * pc.num_joints;
+    if (FRAME_MAJOR != 0u) {
+        // Workgroups: x over groups of 64 frames, y over the chunks. Lanes past
+        // the last frame repeat it and store nothing; all stay for the shuffles.
+        uint f = gl_WorkGroupID.x * gl_WorkGroupSize.x + gl_LocalInvocationID.x;
+        bool live = f < pc.num_frames;
+        uint fb = min(f, pc.num_frames - 1u) * stride;
+        uint head = pc.num_verts + gl_WorkGroupID.y * (2u + K);
+        uint first = texelFetch(skin_idx, int(head)).x, end = texelFetch(skin_idx, int(head + 1u)).x;
+        // The chunk's rows for this frame, fetched once for all its vertices.
+        vec4 r0[K], r1[K], r2[K];
+        [[unroll]] for (uint s = 0u; s < K; ++s) {
+            int at = int(fb + texelFetch(skin_idx, int(head + 2u + s)).x);
+            r0[s] = texelFetch(frames, at);
+            r1[s] = texelFetch(frames, at + 1);
+            r2[s] = texelFetch(frames, at + 2);
+        }
+        vec3 tr = texelFetch(frames, int(fb)).xyz;
+        uint lane = gl_SubgroupInvocationID % FETCH_LANES;
+        for (uint i = first; i < end; i += FETCH_LANES) {
+            // Lane l fetches vertex i + l (the last one again past the end).
+            uint at = min(i + lane, end - 1u);
+            uint vid_l = texelFetch(skin_idx, int(at)).x;
+            vec3 x_l = texelFetch(v_shaped, int(vid_l)).xyz;
+            float w_l[K];
+            [[unroll]] for (uint s = 0u; s < K; ++s) w_l[s] = texelFetch(skin_w, int(at * K + s)).x;
+            [[unroll]] for (uint m = 0u; m < FETCH_LANES; ++m) {
+                uint vid = subgroupShuffle(vid_l, m);
+                vec3 x = vec3(subgroupShuffle(x_l.x, m), subgroupShuffle(x_l.y, m), subgroupShuffle(x_l.z, m));
+                vec4 b0 = vec4(0.0), b1 = vec4(0.0), b2 = vec4(0.0);
+                [[unroll]] for (uint s = 0u; s < K; ++s) {
+                    float w = subgroupShuffle(w_l[s], m);
+                    b0 += w * r0[s];
+                    b1 += w * r1[s];
+                    b2 += w * r2[s];
+                }
+                if (live && i + m < end) v_out[f * pc.num_verts + vid] = blended(b0, b1, b2, x) + tr;
+            }
+        }
+        return;
+    }
     if (P == 0u) {
         if (v >= pc.num_verts) return;
         vec3 rest = texelFetch(v_shaped, int(v)).xyz;
@@ -182,7 +240,7 @@ void main() {
     // and stores nothing. Every lane stays to the end: the feature shuffles
     // read the fetching lanes.
     uint span = (pc.num_verts + B - 1u) / B;
-    uint lane = gl_SubgroupInvocationID % FEAT_LANES;
+    uint lane = gl_SubgroupInvocationID % FETCH_LANES;
     uint vert[8];
     vec3 rest[8];
     int pd_at[8];
@@ -205,15 +263,15 @@ void main() {
         for (uint p = 0u; p < P; p += 8u) {
             SLOTS(SLOT_FETCH)
             [[unroll]] for (uint i = 0u; i < TILE; i += 2u) {
-                // Fetch r, lane l: feature p + r·FEAT_LANES + l of frames i, i + 1.
-                vec2 fv[8u / FEAT_LANES];
-                [[unroll]] for (uint r = 0u; r < 8u / FEAT_LANES; ++r)
-                    fv[r] = texelFetch(feat, fe[i] + int(p + r * FEAT_LANES)).xy;
+                // Fetch r, lane l: feature p + r·FETCH_LANES + l of frames i, i + 1.
+                vec2 fv[8u / FETCH_LANES];
+                [[unroll]] for (uint r = 0u; r < 8u / FETCH_LANES; ++r)
+                    fv[r] = texelFetch(feat, fe[i] + int(p + r * FETCH_LANES)).xy;
                 [[unroll]] for (uint h = 0u; h < 2u; ++h) {
                     uint fi = i + h;
                     float e[8];
                     [[unroll]] for (uint m = 0u; m < 8u; ++m)
-                        e[m] = subgroupShuffle(fv[m / FEAT_LANES][h], m % FEAT_LANES);
+                        e[m] = subgroupShuffle(fv[m / FETCH_LANES][h], m % FETCH_LANES);
                     vec4 ea = vec4(e[0], e[1], e[2], e[3]), eb = vec4(e[4], e[5], e[6], e[7]);
                     SLOTS(SLOT_ADD)
                 }

@@ -512,6 +512,11 @@ enum BenchCmd {
         /// [default: 1; 3 on a CPU device]
         #[arg(long)]
         verts_per_invocation: Option<u32>,
+        /// Skin frame-major (one frame per invocation, chunks of vertices with
+        /// one joint set; without correctives only) [default: true on a CPU
+        /// device without correctives, else false]
+        #[arg(long)]
+        frame_major: Option<bool>,
     },
     /// Batched OpenSim forward kinematics: GPU vs the f64 CPU path.
     Fk {
@@ -1075,11 +1080,13 @@ fn run(cli: Cli) -> odah::Result<()> {
                 no_correctives,
                 frames_per_invocation,
                 verts_per_invocation,
+                frame_major,
             } => {
                 let skin = odah::gpu::lbs::SkinOptions {
                     correctives: !no_correctives,
                     frames_per_invocation,
                     verts_per_invocation,
+                    frame_major,
                     ..Default::default()
                 };
                 let report = odah::commands::bench_lbs::run(&ctx, &model, frames, reps, skin)?;

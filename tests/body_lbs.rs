@@ -205,6 +205,44 @@ fn reduced_k_error_is_reported_and_bounded() {
     assert!(err > 1e-5 && err < 0.05, "K=4 error {err}");
 }
 
+/// The frame-major layout without correctives on the SMPL fixture (K = 8, 82
+/// joint sets, 27 of them under 8 vertices, so chunks end inside a step of
+/// the fetching lanes) against the f64 reference, for several subjects in one
+/// submit and 130 frames (a third workgroup of frames, nearly empty).
+#[test]
+fn frame_major_skinning_without_correctives_matches_f64_reference() {
+    let Some((model, ..)) = smpl_fixture() else { return };
+    let ctx = common::gpu();
+    let opts = odah::gpu::lbs::SkinOptions {
+        correctives: false,
+        frame_major: Some(true),
+        ..Default::default()
+    };
+    let skinner = odah::gpu::lbs::Skinner::new(&ctx, &model, opts).unwrap();
+    assert!(skinner.frame_major);
+    let a = random_params(&model, 130, 31, true);
+    let b = random_params(&model, 5, 32, false);
+    let sa = skinner.subject(&ctx, &a.betas).unwrap();
+    let sb = skinner.subject(&ctx, &b.betas).unwrap();
+    let both = skinner.pose_many(&ctx, &[(&sa, &a), (&sb, &b)], false).unwrap();
+    for (batch, p) in both.iter().zip([&a, &b]) {
+        let (cv, _) = lbs::pose_batch(&model, p, false);
+        let err = max_abs_diff(&batch.read_verts(&ctx, model.num_verts).unwrap(), &cv);
+        assert!(err < 1e-5, "max vertex error {err}");
+    }
+    // With correctives the layout is refused, not silently dropped.
+    let refused = odah::gpu::lbs::Skinner::new(
+        &ctx,
+        &model,
+        odah::gpu::lbs::SkinOptions {
+            frame_major: Some(true),
+            ..Default::default()
+        },
+    );
+    assert!(refused.is_err_and(|e| e.to_string().contains("without pose correctives")));
+    common::assert_clean(&ctx);
+}
+
 /// Several subjects in one submit give the same bytes as each posed alone.
 #[test]
 fn subjects_batched_in_one_submit_match_separate_batches() {

@@ -205,34 +205,65 @@ fn bad_models_fail_cleanly() {
     run(&missing, "'weights' is missing");
 }
 
+/// Both layouts of the pass without correctives (frame-major, lavapipe's
+/// default, with 8 and with 4 fetching lanes; vertex-major, a GPU's) against
+/// the f64 reference in extreme poses. 70 frames: frame-major takes frames in
+/// workgroups of 64, so the second one is mostly past the end.
 #[test]
 fn default_body_on_the_gpu_matches_the_reference_in_extreme_poses() {
     let m = odah::body::default_body(&Default::default());
     assert!(m.max_influences() <= 4);
     let ctx = common::gpu();
-    let skinner = odah::gpu::lbs::Skinner::new(&ctx, &m, Default::default()).unwrap();
     let mut rng = common::Rng(3);
+    let frames = 70;
     let p = PoseParams {
         betas: (0..m.num_betas).map(|_| rng.uniform(-5.0, 5.0)).collect(),
-        poses: (0..48)
+        poses: (0..frames)
             .map(|_| {
                 (0..m.num_joints)
                     .map(|_| [0; 3].map(|_| rng.uniform(-std::f64::consts::PI, std::f64::consts::PI)))
                     .collect()
             })
             .collect(),
-        transl: (0..48).map(|_| [0; 3].map(|_| rng.uniform(-2.0, 2.0))).collect(),
+        transl: (0..frames).map(|_| [0; 3].map(|_| rng.uniform(-2.0, 2.0))).collect(),
     };
-    let s = skinner.subject(&ctx, &p.betas).unwrap();
-    let posed = skinner.pose(&ctx, &s, &p, false).unwrap();
-    let gv = posed.read_verts(&ctx, m.num_verts).unwrap();
     let (cv, _) = lbs::pose_batch(&m, &p, true);
-    let d = gv
-        .iter()
-        .zip(&cv)
-        .map(|(&a, &b)| (a as f64 - b).abs())
-        .fold(0.0, |x: f64, y| if y.is_nan() { f64::INFINITY } else { x.max(y) });
-    assert!(d < 1e-5, "max vertex error {d}");
+    for (frame_major, lanes) in [(None, None), (Some(true), Some(4)), (Some(false), None)] {
+        let opts = odah::gpu::lbs::SkinOptions {
+            frame_major,
+            feature_lanes: lanes,
+            ..Default::default()
+        };
+        let skinner = odah::gpu::lbs::Skinner::new(&ctx, &m, opts).unwrap();
+        assert_eq!(
+            skinner.frame_major,
+            frame_major.unwrap_or(true),
+            "lavapipe's default is frame-major"
+        );
+        let s = skinner.subject(&ctx, &p.betas).unwrap();
+        let gv = skinner
+            .pose(&ctx, &s, &p, false)
+            .unwrap()
+            .read_verts(&ctx, m.num_verts)
+            .unwrap();
+        let d = gv
+            .iter()
+            .zip(&cv)
+            .map(|(&a, &b)| (a as f64 - b).abs())
+            .fold(0.0, |x: f64, y| if y.is_nan() { f64::INFINITY } else { x.max(y) });
+        assert!(
+            d < 1e-5,
+            "frame-major {frame_major:?}, {lanes:?} lanes: max vertex error {d}"
+        );
+        // Deterministic within a layout (the layouts sum the influences in
+        // different orders, so they may differ in the last bit).
+        let again = skinner
+            .pose(&ctx, &s, &p, false)
+            .unwrap()
+            .read_verts(&ctx, m.num_verts)
+            .unwrap();
+        assert!(gv == again, "frame-major {frame_major:?}: two runs differ");
+    }
     common::assert_clean(&ctx);
 }
 

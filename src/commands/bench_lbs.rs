@@ -30,6 +30,8 @@ pub struct LbsReport {
     pub frames_per_invocation: u32,
     /// See `frames_per_invocation`.
     pub verts_per_invocation: u32,
+    /// Whether the skinning pass ran frame-major.
+    pub frame_major: bool,
     /// GPU time of the whole posed batch from timestamps (FK + skinning + normals), median, ms.
     pub gpu_ms: f64,
     /// Per-pass GPU times of the median run, ms.
@@ -78,7 +80,7 @@ impl LbsReport {
     /// A human-readable table.
     pub fn table(&self) -> String {
         let mut s = format!(
-            "device {} | V={} J={} K={} frames={} correctives={} | per invocation: {} frames, {} vert{}\n",
+            "device {} | V={} J={} K={} frames={} correctives={} | per invocation: {} frame{}, {} vert{}{}\n",
             self.device,
             self.verts,
             self.joints,
@@ -86,8 +88,10 @@ impl LbsReport {
             self.frames,
             self.correctives,
             self.frames_per_invocation,
+            if self.frames_per_invocation == 1 { "" } else { "s" },
             self.verts_per_invocation,
-            if self.verts_per_invocation == 1 { "ex" } else { "ices" }
+            if self.verts_per_invocation == 1 { "ex" } else { "ices" },
+            if self.frame_major { " (frame-major)" } else { "" }
         );
         s += &format!(
             "{:<26}{:>12}{:>18}{:>14}\n",
@@ -435,6 +439,7 @@ pub fn run(
         frames,
         frames_per_invocation: skinner.frames_per_invocation,
         verts_per_invocation: skinner.verts_per_invocation,
+        frame_major: skinner.frame_major,
         gpu_ms,
         gpu_passes,
         wall_ms,

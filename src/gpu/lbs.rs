@@ -104,6 +104,12 @@ const FEAT_STEP: usize = 8;
 /// The most vertices one corrective invocation holds (the shader's slots).
 pub const MAX_VERTS_PER_INVOCATION: u32 = 8;
 
+/// Vertices per chunk of the frame-major skinning layout: a workgroup's
+/// vertices, all with one joint set. 64 measured fastest (default body, 256
+/// frames, skin pass, three alternated rounds: 11.2–14.7, 9.8–10.6, 10.0–10.7
+/// and 10.7–12.3 ms with 32, 64, 128 and 256).
+pub const FRAME_MAJOR_CHUNK: usize = 64;
+
 /// Frames per invocation of the normals pass (NF in glsl/lbs_normals.comp).
 const NORMALS_FRAMES: u32 = 4;
 
@@ -131,7 +137,23 @@ pub struct SkinOptions {
     /// shuffle: a power of two up to 8 and the subgroup size. `None`: the
     /// most the device allows. Fewer run the narrow-subgroup path (a CPU
     /// without AVX has 4 lanes) on any device, which is what tests use it for.
+    /// The frame-major layout shares vertices among as many lanes.
     pub feature_lanes: Option<u32>,
+    /// Skin frame-major (one frame per invocation, chunks of vertices that
+    /// share a joint set) instead of vertex-major; only without correctives.
+    /// `None`: [`auto_frame_major`].
+    pub frame_major: Option<bool>,
+}
+
+/// The default layout without correctives: frame-major on a CPU device,
+/// vertex-major on a GPU. On lavapipe every texel fetch is a gather call, and
+/// frame-major fetches a chunk's skinning rows once per frame for all its
+/// vertices instead of 3K + 1 texels per vertex-frame (`odah bench lbs`,
+/// 256 frames, skin pass, three alternated rounds: default body 23–37 →
+/// 12–19 ms, the SMPL fixture without correctives 28–42 → 10–17 ms). A GPU
+/// caches those rows and wants a vertex per invocation.
+pub fn auto_frame_major(ctx: &Context, correctives: bool) -> bool {
+    !correctives && ctx.properties.device_type == vk::PhysicalDeviceType::CPU
 }
 
 /// The default work per skinning invocation: 16 frames, or 256 with pose
@@ -185,6 +207,7 @@ impl Default for SkinOptions {
             frames_per_invocation: None,
             verts_per_invocation: None,
             feature_lanes: None,
+            frame_major: None,
         }
     }
 }
@@ -237,10 +260,15 @@ pub struct Skinner {
     /// Floats per frame in the pose-feature buffer.
     feat_stride: usize,
     /// Work per skinning invocation, resolved for this device: frames, and
-    /// vertices (1 without correctives).
+    /// vertices (1 vertex-major without correctives; frame-major, 1 frame and
+    /// up to [`FRAME_MAJOR_CHUNK`] vertices).
     pub frames_per_invocation: u32,
     /// See `frames_per_invocation`.
     pub verts_per_invocation: u32,
+    /// Whether the skinning pass runs frame-major ([`SkinOptions::frame_major`]).
+    pub frame_major: bool,
+    /// Chunks of the frame-major layout (0 vertex-major).
+    chunks: u32,
 }
 
 /// A subject's shaped template and rest joints, cached on the device.
@@ -288,6 +316,64 @@ pub fn top_k(model: &BodyModel, k: usize) -> (Vec<u32>, Vec<f32>) {
         }
     }
     (idx, wts)
+}
+
+/// The frame-major layout's tables, from [`top_k`]'s lists.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameMajorTables {
+    /// The vertex order `[V]` (chunk by chunk), then per chunk its first and
+    /// end position in that order and the skinning rows (1 + 3j) of its K
+    /// joints, padded with row 1: what the pass reads as `skin_idx`.
+    pub index: Vec<u32>,
+    /// Each ordered vertex's K weights in its chunk's joint order `[V*K]`
+    /// (zero in the padding): the pass's `skin_w`.
+    pub weights: Vec<f32>,
+    /// Chunks.
+    pub chunks: usize,
+}
+
+/// Groups the vertices by the set of joints with non-zero weight and cuts each
+/// group into chunks of at most `chunk`, so that a workgroup fetches its
+/// chunk's K skinning rows once per frame for all its vertices. Groups come in
+/// joint-set order and vertices by index within one: the same model gives the
+/// same tables. Few groups in practice: 53 on the default body (1.67 joints a
+/// vertex), 82 on the SMPL fixture.
+pub fn frame_major_tables(num_verts: usize, k: usize, idx: &[u32], wts: &[f32], chunk: usize) -> FrameMajorTables {
+    let mut groups: std::collections::BTreeMap<Vec<u32>, Vec<usize>> = Default::default();
+    for v in 0..num_verts {
+        let mut set: Vec<u32> = (0..k)
+            .filter(|&q| wts[v * k + q] != 0.0)
+            .map(|q| idx[v * k + q])
+            .collect();
+        set.sort_unstable();
+        groups.entry(set).or_default().push(v);
+    }
+    let mut order = Vec::with_capacity(num_verts);
+    let mut weights = vec![0f32; num_verts * k];
+    let mut heads = Vec::new();
+    for (set, verts) in &groups {
+        for part in verts.chunks(chunk.max(1)) {
+            heads.push(order.len() as u32);
+            for &v in part {
+                let at = order.len();
+                for q in (0..k).filter(|&q| wts[v * k + q] != 0.0) {
+                    // The set holds every joint of the vertex's non-zero weights.
+                    let s = set.iter().position(|&j| j == idx[v * k + q]).unwrap_or(0);
+                    weights[at * k + s] = wts[v * k + q];
+                }
+                order.push(v as u32);
+            }
+            heads.push(order.len() as u32);
+            heads.extend((0..k).map(|s| 1 + 3 * set.get(s).copied().unwrap_or(0)));
+        }
+    }
+    let chunks = heads.len() / (2 + k);
+    order.extend(heads);
+    FrameMajorTables {
+        index: order,
+        weights,
+        chunks,
+    }
 }
 
 /// For every vertex, the other two corners (a, b) of each adjacent face in the
@@ -408,6 +494,32 @@ impl Skinner {
         let (v, j) = (model.num_verts, model.num_joints);
         let p = 9 * (j - 1);
         let use_pd = opts.correctives && model.posedirs.is_some();
+        let frame_major = match opts.frame_major {
+            Some(true) if use_pd => {
+                return Err(Error::Invalid(
+                    "the frame-major skinning layout runs without pose correctives only; \
+                     skip the correctives or choose the vertex-major layout"
+                        .into(),
+                ))
+            }
+            Some(fm) => fm,
+            None => auto_frame_major(ctx, use_pd),
+        };
+        let (idx, wts, chunks) = match frame_major {
+            true => {
+                let t = frame_major_tables(v, k, &idx, &wts, FRAME_MAJOR_CHUNK);
+                let most = ctx.properties.limits.max_compute_work_group_count[1] as usize;
+                if t.chunks > most {
+                    return Err(Error::Invalid(format!(
+                        "{v} vertices make {} frame-major chunks, more than this device's {most} workgroups \
+                         along y; choose the vertex-major skinning layout",
+                        t.chunks
+                    )));
+                }
+                (t.index, t.weights, t.chunks as u32)
+            }
+            false => (idx, wts, 0),
+        };
         // Files store posedirs [V,3,P]; the shader fetches, per vertex and group
         // of four features, the four's x, y and z offsets as three texels:
         // [V, P4/4, 3, 4], with P4 = P rounded up to 8 (zero features).
@@ -466,7 +578,7 @@ impl Skinner {
                 ctx.device_name()
             )));
         }
-        if use_pd && (!lanes.is_power_of_two() || lanes > most_lanes) {
+        if (use_pd || frame_major) && (!lanes.is_power_of_two() || lanes > most_lanes) {
             return Err(Error::Invalid(format!(
                 "{lanes} feature lanes asked for; this device's subgroups allow a power of two up to {most_lanes}"
             )));
@@ -491,8 +603,9 @@ impl Skinner {
                     if use_pd { p4 as u32 } else { 0 },
                     vpi,
                     tile,
-                    // Only the corrective path fetches features.
-                    if use_pd { lanes } else { 1 },
+                    // Only these paths fetch for other lanes.
+                    if use_pd || frame_major { lanes } else { 1 },
+                    frame_major as u32,
                 ],
             )?,
             normals_p: ComputePipeline::specialized(ctx, decls::NORMALS, &[rgb_verts as u32])?,
@@ -507,8 +620,10 @@ impl Skinner {
             ring: Viewed::new(ctx, "fans", &fans, F::R32_UINT)?,
             max_frames,
             rgb_verts,
-            frames_per_invocation: fpi,
-            verts_per_invocation: vpi,
+            frames_per_invocation: if frame_major { 1 } else { fpi },
+            verts_per_invocation: if frame_major { FRAME_MAJOR_CHUNK as u32 } else { vpi },
+            frame_major,
+            chunks,
             opts,
         })
     }
@@ -609,12 +724,16 @@ impl Skinner {
                         feat_stride: self.feat_stride as u32,
                         frames_per_invocation: fpi,
                     };
-                    // Runs of frames along x, groups of vertices along y (see the shader).
-                    let groups = [
-                        n.div_ceil(fpi),
-                        self.skin_p.groups_for(v.div_ceil(self.verts_per_invocation)),
-                        1,
-                    ];
+                    // Runs of frames along x, groups of vertices along y (see the
+                    // shader); frame-major, groups of frames along x, chunks along y.
+                    let groups = match self.frame_major {
+                        true => [self.skin_p.groups_for(n), self.chunks, 1],
+                        false => [
+                            n.div_ceil(fpi),
+                            self.skin_p.groups_for(v.div_ceil(self.verts_per_invocation)),
+                            1,
+                        ],
+                    };
                     self.skin_p.dispatch(cb, job.skin_set, &sp, groups);
                 }
                 compute_barrier(ctx, cb);
@@ -801,6 +920,60 @@ impl PosedBatch {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every vertex once, each chunk one joint set and at most `chunk` long,
+    /// and each vertex's weights, read back through its chunk's rows, its own
+    /// (including a vertex without weights and one with a negative weight).
+    #[test]
+    fn frame_major_tables_keep_every_vertex_and_weight() {
+        let (k, nv, chunk) = (3, 11, 2);
+        // Joint lists as top_k gives them: heaviest first, zero-padded.
+        let lists: [&[(u32, f32)]; 11] = [
+            &[(2, 1.0)],
+            &[(1, 0.6), (2, 0.4)],
+            &[(2, 0.7), (1, 0.3)],
+            &[(2, 1.0)],
+            &[],
+            &[(0, 0.5), (4, 0.3), (1, 0.2)],
+            &[(2, 1.0)],
+            &[(1, 1.2), (2, -0.2)],
+            &[(4, 0.9), (0, 0.05), (1, 0.05)],
+            &[(2, 0.5), (1, 0.5)],
+            &[(3, 1.0)],
+        ];
+        let mut idx = vec![0u32; nv * k];
+        let mut wts = vec![0f32; nv * k];
+        for (v, l) in lists.iter().enumerate() {
+            for (q, &(j, w)) in l.iter().enumerate() {
+                idx[v * k + q] = j;
+                wts[v * k + q] = w;
+            }
+        }
+        let t = frame_major_tables(nv, k, &idx, &wts, chunk);
+        let (order, heads) = t.index.split_at(nv);
+        assert_eq!(heads.len(), t.chunks * (2 + k));
+        let mut seen = vec![0; nv];
+        for h in heads.chunks(2 + k) {
+            let (first, end) = (h[0] as usize, h[1] as usize);
+            assert!(first < end && end - first <= chunk, "{h:?}");
+            for (at, &v) in order.iter().enumerate().take(end).skip(first) {
+                let v = v as usize;
+                seen[v] += 1;
+                let mut got: Vec<(u32, f32)> = (0..k)
+                    .filter(|&s| t.weights[at * k + s] != 0.0)
+                    .map(|s| ((h[2 + s] - 1) / 3, t.weights[at * k + s]))
+                    .collect();
+                let mut want = lists[v].to_vec();
+                got.sort_by_key(|e| e.0);
+                want.sort_by_key(|e| e.0);
+                assert_eq!(got, want, "vertex {v}");
+            }
+        }
+        assert!(seen.iter().all(|&n| n == 1), "{seen:?}");
+        // Sets {} ×1, {0,1,4} ×2, {1,2} ×4, {2} ×3, {3} ×1: 1 + 1 + 2 + 2 + 1 chunks of at most two.
+        assert_eq!(t.chunks, 1 + 1 + 2 + 2 + 1);
+        assert_eq!(t, frame_major_tables(nv, k, &idx, &wts, chunk), "deterministic");
+    }
 
     #[test]
     fn shader_interfaces_match_rust_declarations() {
