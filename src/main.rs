@@ -417,9 +417,10 @@ enum BodyCmd {
         /// Output .npz.
         #[arg(long)]
         out: PathBuf,
-        /// Target vertex count of the surface.
-        #[arg(long, default_value_t = 10_000)]
-        verts: usize,
+        /// Target vertex count of the surface (4,000 to 200,000; the
+        /// generator's coarsest surface has about 3,600)
+        #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u32).range(4_000..=200_000))]
+        verts: u32,
     },
 }
 
@@ -617,10 +618,13 @@ fn run(cli: Cli) -> odah::Result<()> {
                 };
                 let (v, j) = odah::commands::body::pose(&m, &p, &args)?;
                 let f = p.num_frames();
-                odah::commands::body::write_f32_npy(&out, &[f, m.num_verts, 3], &v)?;
-                if let Some(jo) = joints_out {
-                    odah::commands::body::write_f32_npy(&jo, &[f, m.num_joints, 3], &j)?;
-                }
+                odah::formats::all_or_nothing(|| {
+                    odah::commands::body::write_f32_npy(&out, &[f, m.num_verts, 3], &v)?;
+                    if let Some(jo) = &joints_out {
+                        odah::commands::body::write_f32_npy(jo, &[f, m.num_joints, 3], &j)?;
+                    }
+                    Ok(())
+                })?;
                 eprintln!("wrote {f} frames × {} vertices to {}", m.num_verts, out.display());
             }
             BodyCmd::Render {
@@ -655,7 +659,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             }
             BodyCmd::Export { out, verts } => {
                 let opts = odah::body::DefaultBodyOptions {
-                    target_vertices: verts,
+                    target_vertices: verts as usize,
                     ..Default::default()
                 };
                 let m = odah::body::default_body(&opts);
@@ -681,7 +685,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             out,
             joints_out,
         } => {
-            odah::skeleton::cli::fk(&model, &motion, &out, joints_out.as_deref())?;
+            odah::formats::all_or_nothing(|| odah::skeleton::cli::fk(&model, &motion, &out, joints_out.as_deref()))?;
             eprintln!("wrote {}", out.display());
         }
         Cmd::Ik {
@@ -704,7 +708,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 chunk: Some(chunk),
                 ..Default::default()
             };
-            let r = odah::ik::cli::run_ik(setup.as_deref(), &opts)?;
+            let r = odah::formats::all_or_nothing(|| odah::ik::cli::run_ik(setup.as_deref(), &opts))?;
             eprintln!("{}", r.summary());
         }
         Cmd::Scale {
@@ -722,7 +726,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 scale_file,
                 static_motion: static_pose,
             };
-            let r = odah::scale::cli::run_scale(&setup, &opts)?;
+            let r = odah::formats::all_or_nothing(|| odah::scale::cli::run_scale(&setup, &opts))?;
             eprintln!("{}", r.summary());
         }
         Cmd::Clean {
@@ -735,10 +739,13 @@ fn run(cli: Cli) -> odah::Result<()> {
                 Some(p) => odah::clean::CleanConfig::read(&p)?,
                 None => odah::clean::CleanConfig::default(),
             };
-            let r = odah::clean::cli::run(&trc, &out, &cfg)?;
-            if let Some(p) = report {
-                odah::clean::cli::write_json(&r, &p)?;
-            }
+            let r = odah::formats::all_or_nothing(|| {
+                let r = odah::clean::cli::run(&trc, &out, &cfg)?;
+                if let Some(p) = &report {
+                    odah::clean::cli::write_json(&r, p)?;
+                }
+                Ok(r)
+            })?;
             eprintln!("{}", r.summary());
         }
         Cmd::Select {
@@ -1068,7 +1075,9 @@ fn run(cli: Cli) -> odah::Result<()> {
                     trc,
                 },
         } => {
-            let n = odah::synth::augment::lock_arms(&model, &motion, &out, trc.as_deref())?;
+            let n = odah::formats::all_or_nothing(|| {
+                odah::synth::augment::lock_arms(&model, &motion, &out, trc.as_deref())
+            })?;
             println!("wrote {} ({n} frames, arms locked behind the back)", out.display());
         }
         Cmd::Bench { cmd } => match cmd {

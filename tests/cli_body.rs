@@ -267,6 +267,93 @@ fn default_body_on_the_gpu_matches_the_reference_in_extreme_poses() {
     common::assert_clean(&ctx);
 }
 
+/// Axis-angles far beyond 2π (1e3 to 1e6 rad) pose as the f64 reference
+/// does, and 1e30 rad gives finite vertices: the host wraps the angle in f64
+/// before the f32 pass (in f32, 1e4 rad alone is off by ~1e-3 rad).
+#[test]
+fn huge_rotation_angles_pose_like_the_reference() {
+    let m = odah::body::default_body(&DefaultBodyOptions {
+        target_vertices: 3500,
+        ..Default::default()
+    });
+    let ctx = common::gpu();
+    let skinner = odah::gpu::lbs::Skinner::new(&ctx, &m, Default::default()).unwrap();
+    let mut rng = common::Rng(5);
+    let pose = |scale: f64, rng: &mut common::Rng| -> Vec<[f64; 3]> {
+        (0..m.num_joints)
+            .map(|_| [0; 3].map(|_| scale * rng.uniform(0.5, 1.0)))
+            .collect()
+    };
+    let mut p = PoseParams {
+        betas: vec![0.0; m.num_betas],
+        poses: [1e3, 1e4, 1e5, 1e6].iter().map(|&s| pose(s, &mut rng)).collect(),
+        transl: vec![[0.0; 3]; 4],
+    };
+    let s = skinner.subject(&ctx, &p.betas).unwrap();
+    let gv = skinner
+        .pose(&ctx, &s, &p, false)
+        .unwrap()
+        .read_verts(&ctx, m.num_verts)
+        .unwrap();
+    let (cv, _) = lbs::pose_batch(&m, &p, true);
+    let d = gv
+        .iter()
+        .zip(&cv)
+        .map(|(&a, &b)| (a as f64 - b).abs())
+        .fold(0.0, f64::max);
+    assert!(d < 1e-5, "max vertex error {d}");
+    p.poses = vec![pose(1e30, &mut rng)];
+    p.transl.truncate(1);
+    let gv = skinner
+        .pose(&ctx, &s, &p, false)
+        .unwrap()
+        .read_verts(&ctx, m.num_verts)
+        .unwrap();
+    assert!(gv.iter().all(|x| x.is_finite()), "1e30 rad gave non-finite vertices");
+    common::assert_clean(&ctx);
+}
+
+/// A failing second output leaves nothing: not the first output, and not a
+/// replacement of an existing file at its path.
+#[test]
+fn pose_with_an_unwritable_joints_out_keeps_the_old_output() {
+    let dir = common::Scratch::new("cli-body-both-or-none");
+    let params = dir.join("p.json");
+    let m = dir.join("m.npz");
+    let (ok, err) = odah(&["body", "export", "--out", m.to_str().unwrap(), "--verts", "4000"]);
+    assert!(ok, "{err}");
+    let body = BodyModel::load_npz(&m).unwrap();
+    let frame = vec![vec![[0.0; 3]; body.num_joints]];
+    std::fs::write(
+        &params,
+        serde_json::json!({"betas": [], "poses": frame, "transl": [[0, 0, 0]]}).to_string(),
+    )
+    .unwrap();
+    let out = dir.join("verts.npy");
+    std::fs::write(&out, "precious").unwrap();
+    let joints = dir.join("missing-folder").join("j.npy");
+    let (ok, err) = odah(&[
+        "body",
+        "pose",
+        "--model",
+        m.to_str().unwrap(),
+        "--params",
+        params.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--joints-out",
+        joints.to_str().unwrap(),
+        "--cpu",
+    ]);
+    assert!(!ok && err.contains("j.npy"), "{err}");
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), "precious");
+    let left: Vec<_> = std::fs::read_dir(&*dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left.len(), 3, "temporary files left: {left:?}");
+}
+
 #[test]
 fn export_round_trips() {
     let dir = common::Scratch::new("cli-body-export");

@@ -188,6 +188,7 @@ impl FittedSubject {
         }
         let model = osim::read_osim(Path::new(&subject.model))?;
         let body = super::body::load_body(&subject.body)?;
+        check_fit(&subject, &body, &fit_json)?;
         let layout = Layout::load(&dir.join("layout.json"), &body)?;
         let res = Resolved::new(&body, layout.clone())?;
         let shaped = Shaped::new(&body, &subject.betas);
@@ -213,6 +214,67 @@ impl FittedSubject {
             osim_marker,
         })
     }
+}
+
+/// What the later stages index without looking: per trial one pose of every
+/// body joint and one translation per frame time, finite, and a trial name
+/// that is a plain file name (the outputs go to folders named after it),
+/// unique within the subject. A fit.json edited or written by another tool
+/// gets an error naming the trial and frame instead of a panic or files
+/// outside `--out`.
+fn check_fit(s: &SubjectOutput, body: &crate::body::BodyModel, path: &Path) -> Result<()> {
+    let bad = |msg: String| Err(Error::format(path, msg));
+    if s.betas.len() > body.num_betas || s.betas.iter().any(|b| !b.is_finite()) {
+        return bad(format!(
+            "'betas' must be at most {} finite numbers (the body's shape directions), found {}",
+            body.num_betas,
+            s.betas.len()
+        ));
+    }
+    for (i, t) in s.trials.iter().enumerate() {
+        let plain = Path::new(&t.trial).file_name().is_some_and(|n| n == t.trial.as_str()) && t.trial != "..";
+        if !plain {
+            return bad(format!(
+                "trial {i}: name '{}' is not a plain file name (the outputs are folders named after it)",
+                t.trial
+            ));
+        }
+        if s.trials[..i].iter().any(|o| o.trial == t.trial) {
+            return bad(format!("trial '{}' appears twice", t.trial));
+        }
+        let n = t.times.len();
+        if t.poses.len() != n || t.transl.len() != n {
+            return bad(format!(
+                "trial '{}': {n} times, {} poses and {} translations; expected one of each per frame",
+                t.trial,
+                t.poses.len(),
+                t.transl.len()
+            ));
+        }
+        for (f, (p, tr)) in t.poses.iter().zip(&t.transl).enumerate() {
+            if p.len() != body.num_joints {
+                return bad(format!(
+                    "trial '{}' frame {f}: {} joint rotations, expected {} (the body's joints)",
+                    t.trial,
+                    p.len(),
+                    body.num_joints
+                ));
+            }
+            let finite = p
+                .iter()
+                .flatten()
+                .chain(tr)
+                .chain(std::iter::once(&t.times[f]))
+                .all(|x| x.is_finite());
+            if !finite {
+                return bad(format!(
+                    "trial '{}' frame {f}: a pose, translation or time is not finite",
+                    t.trial
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// `odah cameras`.
@@ -415,4 +477,65 @@ fn write_table(path: &Path, cells: &[(u8, String, PixelError)], setups: &[u8]) -
         writeln!(w)?;
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn subject(trials: serde_json::Value) -> SubjectOutput {
+        serde_json::from_value(serde_json::json!({
+            "body": "default", "model": "m.osim", "betas": [0.5],
+            "static_errors_m": [], "trials": trials,
+            "participant_marker_error_m": 0.0, "participant_joint_error_m": 0.0,
+        }))
+        .unwrap()
+    }
+
+    fn trial(name: &str, frames: usize, joints: usize, transl: usize) -> serde_json::Value {
+        serde_json::json!({
+            "trial": name, "motion": "t.mot",
+            "times": (0..frames).map(|f| f as f64 / 240.0).collect::<Vec<_>>(),
+            "poses": vec![vec![[0.0; 3]; joints]; frames],
+            "transl": vec![[0.0; 3]; transl],
+            "marker_error_m": [], "joint_error_m": [],
+            "mean_marker_error_m": 0.0, "mean_joint_error_m": 0.0, "max_marker_error_m": 0.0,
+            "converged_frames": frames,
+        })
+    }
+
+    /// A fit.json the later stages would index out of bounds with, or whose
+    /// trial name would put files outside `--out`, is refused by name.
+    #[test]
+    fn inconsistent_fit_json_is_refused_by_trial_and_frame() {
+        let body = crate::body::default_body(&crate::body::DefaultBodyOptions {
+            target_vertices: 3500,
+            ..Default::default()
+        });
+        let j = body.num_joints;
+        let path = Path::new("fit/fit.json");
+        let check = |trials| check_fit(&subject(trials), &body, path);
+        check(serde_json::json!([trial("T01", 5, j, 5), trial("T02", 3, j, 3)])).unwrap();
+        let cases = [
+            (
+                serde_json::json!([trial("T01", 5, j - 4, 5)]),
+                "frame 0: 20 joint rotations, expected 24",
+            ),
+            (
+                serde_json::json!([trial("T01", 5, j, 2)]),
+                "5 times, 5 poses and 2 translations",
+            ),
+            (serde_json::json!([trial("../../x", 5, j, 5)]), "not a plain file name"),
+            (serde_json::json!([trial("..", 5, j, 5)]), "not a plain file name"),
+            (serde_json::json!([trial("", 5, j, 5)]), "not a plain file name"),
+            (
+                serde_json::json!([trial("T01", 2, j, 2), trial("T01", 2, j, 2)]),
+                "appears twice",
+            ),
+        ];
+        for (trials, want) in cases {
+            let e = check(trials).unwrap_err().to_string();
+            assert!(e.contains(want) && e.contains("fit.json"), "{e}");
+        }
+    }
 }

@@ -75,6 +75,7 @@ pub fn atomic_write(
         Ok(())
     })();
     match result {
+        Ok(()) if staging(|s| s.push((tmp.clone(), path.to_path_buf()))) => Ok(()),
         Ok(()) => std::fs::rename(&tmp, path).map_err(|e| {
             let _ = std::fs::remove_file(&tmp);
             Error::io(path, e)
@@ -84,4 +85,56 @@ pub fn atomic_write(
             Err(Error::io(path, e))
         }
     }
+}
+
+thread_local! {
+    /// The files [`all_or_nothing`] holds back: (temporary, target).
+    static STAGED: std::cell::RefCell<Option<Vec<(PathBuf, PathBuf)>>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Runs `f` on the staging list if one is open; false if none is.
+fn staging(f: impl FnOnce(&mut Vec<(PathBuf, PathBuf)>)) -> bool {
+    STAGED.with(|s| s.borrow_mut().as_mut().map(f).is_some())
+}
+
+/// Runs a command whose outputs must appear together or not at all: every
+/// [`atomic_write`] inside `run` leaves its complete temporary file in place,
+/// and only when `run` succeeds are they all renamed over their targets. A
+/// command that wrote its main output and then failed on a second one (a
+/// report in a missing folder, say) would otherwise leave the first behind,
+/// or replace a good file from an earlier run. Not for commands that read
+/// back what they wrote.
+pub fn all_or_nothing<T>(run: impl FnOnce() -> Result<T>) -> Result<T> {
+    let outer = STAGED.with(|s| s.borrow_mut().replace(Vec::new()));
+    let result = run();
+    let staged = STAGED
+        .with(|s| std::mem::replace(&mut *s.borrow_mut(), outer))
+        .unwrap_or_default();
+    let discard = |from: usize| {
+        for (tmp, _) in &staged[from..] {
+            let _ = std::fs::remove_file(tmp);
+        }
+    };
+    let value = match result {
+        Ok(v) => v,
+        Err(e) => {
+            discard(0);
+            return Err(e);
+        }
+    };
+    // A folder in a target's place fails the rename: find it before any rename.
+    if let Some((_, path)) = staged.iter().find(|(_, p)| p.is_dir()) {
+        discard(0);
+        return Err(Error::Invalid(format!(
+            "output '{}' is a folder; name a file",
+            path.display()
+        )));
+    }
+    for (i, (tmp, path)) in staged.iter().enumerate() {
+        if let Err(e) = std::fs::rename(tmp, path) {
+            discard(i);
+            return Err(Error::io(path, e));
+        }
+    }
+    Ok(value)
 }

@@ -294,6 +294,19 @@ pub struct PosedBatch {
     pub timings: Vec<(String, f64)>,
 }
 
+/// The same rotation with its angle reduced to [0, 2π), in f64. The pass
+/// evaluates sin and cos in f32, where a huge angle (1e30 rad) gives NaN and
+/// even 1e4 rad loses digits; the f64 reference has neither problem.
+pub fn wrapped_axis_angle(r: [f64; 3]) -> [f64; 3] {
+    let angle = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
+    let tau = std::f64::consts::TAU;
+    if angle < tau || !angle.is_finite() {
+        return r;
+    }
+    let s = angle.rem_euclid(tau) / angle;
+    [r[0] * s, r[1] * s, r[2] * s]
+}
+
 /// Each vertex's top-K influences: joint indices and weights, each `[V*K]`,
 /// zero-padded. With K ≥ the model's most influences they are the model's own
 /// weights; a smaller K renormalises the kept weights to sum to one (the usual
@@ -804,7 +817,7 @@ impl Skinner {
             if p.len() != j {
                 return Err(Error::Invalid(format!("a frame has {} joints, the model {j}", p.len())));
             }
-            poses.extend(p.iter().flatten().map(|&x| x as f32));
+            poses.extend(p.iter().flat_map(|&r| wrapped_axis_angle(r)).map(|x| x as f32));
         }
         if params.transl.len() != f {
             return Err(Error::Invalid(format!(
