@@ -170,6 +170,15 @@ fn score(item: &EvalItem, coordinates: &mut Vec<String>) -> Result<TrialScore> {
         frames += 1;
         for (n, &(k, pi, ti)) in pairs.iter().enumerate() {
             let (a, b) = (row[pi] * fp, trow[ti] * ft);
+            // A NaN would vanish from the sums' ranges and leave the
+            // coordinate looking locked, i.e. unscored with a perfect mean.
+            for (v, file, row) in [(a, &item.pred, r), (b, &item.truth, tj)] {
+                if !v.is_finite() {
+                    let name = &t.labels[ti];
+                    let msg = format!("data row {}: '{name}' is {v}; expected a finite angle", row + 1);
+                    return Err(Error::format(file, msg));
+                }
+            }
             let r = &mut range[n];
             *r = [r[0].min(a), r[1].max(a), r[2].min(b), r[3].max(b)];
             let d = a - b;
@@ -551,4 +560,45 @@ pub fn pair(pred: &Path, truth: &Path) -> Result<Vec<EvalItem>> {
         });
     }
     Ok(items)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A prediction with a NaN angle is an error naming the file, row and
+    /// coordinate: skipping it left the coordinate looking locked, unscored,
+    /// with a mean error of 0.
+    #[test]
+    fn a_non_finite_prediction_is_an_error() {
+        let dir = std::env::temp_dir().join(format!("odah-eval-nan-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mot = |name: &str, v: &str| {
+            let p = dir.join(name);
+            let text = format!("x\ninDegrees=yes\nendheader\ntime\thip_flexion_r\n0\t10\n0.01\t{v}\n0.02\t12\n");
+            std::fs::write(&p, text).unwrap();
+            p
+        };
+        let truth = mot("T01.mot", "11");
+        let item = |pred: PathBuf| EvalItem {
+            pred,
+            truth: truth.clone(),
+            setup: None,
+            variant: String::new(),
+            subject: "P1".into(),
+            trial: "T01".into(),
+        };
+        let ok = evaluate(&[item(mot("ok.mot", "12"))]).unwrap();
+        let g = ok.groups();
+        assert!(
+            g.iter().all(|g| (g.mean_over(0..1) - 1.0 / 3.0).abs() < 1e-9),
+            "one frame off by 1° of three"
+        );
+        let e = evaluate(&[item(mot("nan.mot", "NaN"))]).unwrap_err().to_string();
+        assert!(
+            e.contains("nan.mot") && e.contains("data row 2: 'hip_flexion_r' is NaN"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

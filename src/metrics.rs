@@ -42,7 +42,9 @@ pub fn marker_rmse(residuals: &[Vec<[f64; 3]>]) -> Vec<f64> {
 /// Eq. 2: the mean of the per-marker RMSEs (markers without data left out;
 /// NaN when none has data).
 pub fn total_rmse(per_marker: &[f64]) -> f64 {
-    let v: Vec<f64> = per_marker.iter().copied().filter(|v| v.is_finite()).collect();
+    // NaN is a marker without data; an infinite RMSE (a residual whose square
+    // overflows) is an enormous error and must fail the trial, not vanish.
+    let v: Vec<f64> = per_marker.iter().copied().filter(|v| !v.is_nan()).collect();
     if v.is_empty() {
         f64::NAN
     } else {
@@ -226,6 +228,25 @@ pub fn select(names: &[String], residuals: &[Vec<[f64; 3]>], c: &SelectionCriter
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A residual of 1e300 m (a wild marker coordinate) overflows its square:
+    /// the trial fails on the total even when that marker has no own limit,
+    /// while a marker without data is still left out.
+    #[test]
+    fn an_overflowing_residual_fails_the_trial() {
+        let names: Vec<String> = ["C7", "HEAD", "NODATA"].map(String::from).to_vec();
+        let ok = [0.001, 0.0, 0.0];
+        let frames = |wild: f64| -> Vec<Vec<[f64; 3]>> {
+            (0..10)
+                .map(|f| vec![ok, [if f == 4 { wild } else { 0.002 }, 0.0, 0.0], [f64::NAN; 3]])
+                .collect()
+        };
+        let c = SelectionCriteria::default();
+        let good = select(&names, &frames(0.002), &c);
+        assert!(good.passed && good.total_rmse.is_finite(), "{good:?}");
+        let bad = select(&names, &frames(1e300), &c);
+        assert!(!bad.passed && bad.total_rmse.is_infinite(), "{bad:?}");
+    }
 
     #[test]
     fn eq1_is_mean_of_axis_rms_not_3d_rms() {

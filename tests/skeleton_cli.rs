@@ -90,3 +90,45 @@ fn fk_command_writes_markers_and_joint_centres() {
     assert!(!tmp.join("o.trc").exists());
     let _ = osim::read_osim(&d.join("subject_scaled_walk.osim")).unwrap();
 }
+
+/// A motion value that is not a number, an unknown angle unit and time going
+/// backwards are errors naming the file, the row and the column; none leaves
+/// an output behind.
+#[test]
+fn fk_refuses_non_finite_values_unknown_units_and_backward_time() {
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/all_joints.osim");
+    let m = osim::read_osim(&model).unwrap();
+    let c = &m.coordinates[0].name;
+    let tmp = common::Scratch::new("fkcli-bad");
+    let out = tmp.join("o.trc");
+    let n = std::cell::Cell::new(0);
+    let motion = |header: &str, rows: &str| {
+        n.set(n.get() + 1);
+        let p = tmp.join(format!("m{}.mot", n.get()));
+        std::fs::write(&p, format!("x\n{header}endheader\ntime\t{c}\n{rows}")).unwrap();
+        p
+    };
+    let good = motion("inDegrees=yes\n", "0\t1\n0.01\t2\n");
+    cli::fk(&model, &good, &out, None).unwrap();
+    std::fs::remove_file(&out).unwrap();
+    let cases = [
+        (
+            motion("", "0\t1\n0.01\tNaN\n"),
+            format!("data row 2 (time 0.01): '{c}' is NaN"),
+        ),
+        (motion("", "0\tinf\n"), format!("data row 1 (time 0): '{c}' is inf")),
+        (
+            motion("inDegrees=maybe\n", "0\t1\n"),
+            "inDegrees=maybe: expected yes or no".to_string(),
+        ),
+        (
+            motion("", "0\t1\n0.02\t1\n0.01\t1\n"),
+            "data row 3: time 0.01 does not follow 0.02".to_string(),
+        ),
+    ];
+    for (p, want) in cases {
+        let e = cli::fk(&model, &p, &out, None).unwrap_err().to_string();
+        assert!(e.contains(&*p.to_string_lossy()) && e.contains(&want), "{e}");
+        assert!(!out.exists());
+    }
+}

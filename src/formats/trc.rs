@@ -221,6 +221,13 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
         .filter(|s| !s.is_empty())
         .map(|s| s.to_string())
         .collect();
+    // Two columns of one name would be one marker to every later stage,
+    // which would keep one of them silently.
+    for (i, m) in markers.iter().enumerate() {
+        if markers[..i].contains(m) {
+            return Err(err(4, format!("marker '{}' is named twice", truncate(m))));
+        }
+    }
     if markers.len() != num_markers {
         return Err(err(
             4,
@@ -243,6 +250,7 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
     let mut frame_numbers = Vec::new();
     let mut times = Vec::new();
     let mut data = Vec::new();
+    let mut last_short = None;
     for (i, line) in lines.iter().enumerate().skip(5) {
         if line.trim().is_empty() {
             continue;
@@ -258,6 +266,7 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
                 ),
             ));
         }
+        last_short = (f.len() < width).then_some(i + 1);
         let fnum = parse_f64(f[0])
             .filter(|v| v.fract() == 0.0 && v.abs() < 1e15)
             .ok_or_else(|| {
@@ -283,6 +292,21 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
                 })?,
             };
             data.push(v);
+        }
+    }
+    // A short row is a row whose last markers are missing (some writers drop
+    // trailing blanks), except at the end of a file with fewer rows than its
+    // NumFrames: that file was cut off inside a frame. (Fewer full rows than
+    // NumFrames alone is accepted, as OpenSim does.)
+    if let Some(line) = last_short {
+        if (times.len() as f64) < num_frames_hdr {
+            return Err(err(
+                line,
+                format!(
+                    "the file ends inside frame {} of NumFrames {num_frames_hdr}: it is truncated",
+                    times.len()
+                ),
+            ));
         }
     }
     Ok(Trc {
@@ -384,6 +408,30 @@ mod tests {
         let s = SAMPLE.replace("1\t0\t1.5\t2\t3\t\t\t\r\n", "1\t0\t1.5\t2\t3\r\n");
         let t = parse_trc(&s, Path::new("s.trc")).unwrap();
         assert!(t.position(0, 1)[1].is_nan());
+    }
+
+    /// A file cut inside its last frame is an error; a short row inside a
+    /// complete file is not.
+    #[test]
+    fn a_file_cut_inside_a_frame_is_truncated() {
+        let three = SAMPLE.replace("100\t100\t2\t2", "100\t100\t3\t2");
+        let cut = three.strip_suffix("\t5\t6\r\n").unwrap();
+        let e = parse_trc(cut, Path::new("s.trc")).unwrap_err().to_string();
+        assert!(
+            e.contains("s.trc") && e.contains("line 8") && e.contains("truncated"),
+            "{e}"
+        );
+        assert!(
+            parse_trc(&three, Path::new("s.trc")).is_ok(),
+            "full rows, NumFrames too large: as OpenSim"
+        );
+    }
+
+    #[test]
+    fn a_marker_named_twice_is_an_error() {
+        let s = SAMPLE.replace("Time\tA\t\t\tB", "Time\tA\t\t\tA");
+        let e = parse_trc(&s, Path::new("s.trc")).unwrap_err().to_string();
+        assert!(e.contains("line 4") && e.contains("'A' is named twice"), "{e}");
     }
 
     #[test]

@@ -123,7 +123,16 @@ pub fn motion_to_coordinates(m: &Model, st: &mot::Storage) -> Result<(Vec<f64>, 
     let tcol = st
         .column("time")
         .ok_or_else(|| Error::Invalid("motion has no 'time' column".into()))?;
-    let deg = st.in_degrees().unwrap_or(false);
+    let deg = match st.get("inDegrees").map(str::trim) {
+        None => false,
+        Some(v) if v.eq_ignore_ascii_case("yes") || v.eq_ignore_ascii_case("true") => true,
+        Some(v) if v.eq_ignore_ascii_case("no") || v.eq_ignore_ascii_case("false") => false,
+        Some(v) => {
+            return Err(Error::Invalid(format!(
+                "inDegrees={v}: expected yes or no (the angle unit)"
+            )))
+        }
+    };
     let cols: Vec<Option<usize>> = m.coordinates.iter().map(|c| st.column(&c.name)).collect();
     if cols.iter().all(|c| c.is_none()) {
         return Err(Error::Invalid(
@@ -135,6 +144,27 @@ pub fn motion_to_coordinates(m: &Model, st: &mot::Storage) -> Result<(Vec<f64>, 
     let mut qs = Vec::with_capacity(st.num_rows());
     for r in 0..st.num_rows() {
         let row = st.row(r);
+        // A NaN coordinate would reach every marker and joint of the frame;
+        // a motion has no missing values (unlike marker data).
+        let used = std::iter::once(tcol).chain(cols.iter().flatten().copied());
+        if let Some(k) = used.into_iter().find(|&k| !row[k].is_finite()) {
+            return Err(Error::Invalid(format!(
+                "data row {} (time {}): '{}' is {}; expected a finite number",
+                r + 1,
+                row[tcol],
+                st.labels[k],
+                row[k]
+            )));
+        }
+        if let Some(&prev) = times.last() {
+            if row[tcol] <= prev {
+                return Err(Error::Invalid(format!(
+                    "data row {}: time {} does not follow {prev}; times must increase strictly",
+                    r + 1,
+                    row[tcol]
+                )));
+            }
+        }
         times.push(row[tcol]);
         let q: Vec<f64> = cols
             .iter()
@@ -173,7 +203,7 @@ pub fn fk(model: &Path, motion: &Path, out: &Path, joints_out: Option<&Path>) ->
     let m = osim::read_osim(model)?;
     let prog = KinematicProgram::new(&m)?;
     let st = mot::read_mot(motion)?;
-    let (times, qs) = motion_to_coordinates(&m, &st)?;
+    let (times, qs) = motion_to_coordinates(&m, &st).map_err(|e| Error::format(motion, e.to_string()))?;
     let hz = rate(&times);
     let fname = |p: &Path| {
         p.file_name()
