@@ -79,7 +79,7 @@ enum Cmd {
         #[arg(long)]
         gpu: bool,
         /// Frames per device batch, with --gpu.
-        #[arg(long, default_value_t = odah::ik::gpu::DEFAULT_CHUNK)]
+        #[arg(long, default_value_t = odah::ik::gpu::DEFAULT_CHUNK, value_parser = positive_count)]
         chunk: usize,
     },
     /// Scale a generic model to a subject as OpenSim's ScaleTool does.
@@ -193,7 +193,7 @@ enum Cmd {
         #[arg(long)]
         layout: Option<PathBuf>,
         /// LM iterations per frame.
-        #[arg(long, default_value_t = 10)]
+        #[arg(long, default_value_t = 10, value_parser = positive_count)]
         iterations: usize,
         /// Frames solved together (one device batch), each batch warm-started from the frame
         /// before it; 0 solves the whole trial at once from the first guesses alone.
@@ -367,7 +367,7 @@ enum BodyCmd {
         #[arg(long)]
         joints_out: Option<PathBuf>,
         /// Skin influences per vertex (default: the model's maximum, which is exact).
-        #[arg(long)]
+        #[arg(long, value_parser = positive_count)]
         k: Option<usize>,
         /// Skip pose correctives even if the model has posedirs.
         #[arg(long)]
@@ -391,25 +391,25 @@ enum BodyCmd {
         #[arg(long)]
         out: PathBuf,
         /// Image width.
-        #[arg(long, default_value_t = 1280)]
+        #[arg(long, default_value_t = 1280, value_parser = clap::value_parser!(u32).range(1..))]
         width: u32,
         /// Image height.
-        #[arg(long, default_value_t = 720)]
+        #[arg(long, default_value_t = 720, value_parser = clap::value_parser!(u32).range(1..))]
         height: u32,
         /// Samples per pixel (1, 2, 4, 8; lavapipe: 1 or 4).
         #[arg(long, default_value_t = 4)]
         msaa: u32,
         /// Focal length in mm on a 36 mm sensor.
-        #[arg(long, default_value_t = 35.0)]
+        #[arg(long, default_value_t = 35.0, value_parser = positive_finite)]
         focal: f64,
         /// Camera distance from the pelvis, m.
-        #[arg(long, default_value_t = 4.0)]
+        #[arg(long, default_value_t = 4.0, value_parser = positive_finite)]
         distance: f64,
         /// Camera placement.
         #[arg(long, value_enum, default_value = "three-quarter")]
         view: odah::commands::body::View,
         /// Suit colour (0–3).
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=3))]
         outfit: u32,
     },
     /// Write the built-in default body as an SMPL-X layout .npz.
@@ -458,13 +458,13 @@ enum BenchCmd {
     /// Stage-3 render: frames/s raster only, with readback and with PNG encoding, and each part's time.
     Render {
         /// Frames timed.
-        #[arg(long, default_value_t = 24)]
+        #[arg(long, default_value_t = 24, value_parser = positive_count)]
         frames: usize,
         /// Image width.
-        #[arg(long, default_value_t = 1920)]
+        #[arg(long, default_value_t = 1920, value_parser = clap::value_parser!(u32).range(1..))]
         width: u32,
         /// Image height.
-        #[arg(long, default_value_t = 1080)]
+        #[arg(long, default_value_t = 1080, value_parser = clap::value_parser!(u32).range(1..))]
         height: u32,
         /// MSAA samples.
         #[arg(long, default_value_t = 4)]
@@ -482,7 +482,7 @@ enum BenchCmd {
         #[arg(long, default_value = "default")]
         body: String,
         /// Frames of the synthetic trial.
-        #[arg(long, default_value_t = 480)]
+        #[arg(long, default_value_t = 480, value_parser = positive_count)]
         frames: usize,
         /// Print one JSON object instead of a table.
         #[arg(long)]
@@ -555,7 +555,7 @@ enum BenchCmd {
         #[arg(long, default_value_t = 1e-6)]
         accuracy: f64,
         /// Frames per device batch.
-        #[arg(long, default_value_t = odah::ik::gpu::DEFAULT_CHUNK)]
+        #[arg(long, default_value_t = odah::ik::gpu::DEFAULT_CHUNK, value_parser = positive_count)]
         chunk: usize,
         /// Runs of each odah path (the median time is reported).
         #[arg(long, default_value_t = 3)]
@@ -577,9 +577,13 @@ fn run(cli: Cli) -> odah::Result<()> {
             if devs.is_empty() {
                 return Err(odah::Error::Gpu(odah::gpu::context::INSTALL_HINT.into()));
             }
-            let chosen = odah::gpu::Context::new(&ctx).map(|c| c.device_name()).ok();
+            let chosen = odah::gpu::Context::new(&ctx).map(|c| c.device_name());
             for d in devs {
-                let mark = if Some(&d.name) == chosen.as_ref() { "*" } else { " " };
+                let mark = if chosen.as_ref().ok() == Some(&d.name) {
+                    "*"
+                } else {
+                    " "
+                };
                 println!(
                     "{mark} {}: {} ({}, Vulkan {}){}",
                     d.index,
@@ -593,6 +597,9 @@ fn run(cli: Cli) -> odah::Result<()> {
                     }
                 );
             }
+            // The list is shown either way; a --device / ODAH_DEVICE that
+            // matches none of it is still an error.
+            chosen?;
         }
         Cmd::Body { cmd } => match cmd {
             BodyCmd::Pose {
@@ -1054,7 +1061,7 @@ fn run(cli: Cli) -> odah::Result<()> {
         }
         Cmd::Verify { dir } => {
             let m = odah::pipeline::manifest::Manifest::load(&dir)?;
-            let bad = m.verify(&dir)?;
+            let (bad, unlisted) = m.verify(&dir)?;
             if !bad.is_empty() {
                 return Err(odah::Error::Invalid(format!(
                     "{}: {} of {} files missing or changed: {}",
@@ -1062,6 +1069,14 @@ fn run(cli: Cli) -> odah::Result<()> {
                     bad.len(),
                     m.files.len(),
                     bad.iter().take(10).cloned().collect::<Vec<_>>().join(", ")
+                )));
+            }
+            if !unlisted.is_empty() {
+                return Err(odah::Error::Invalid(format!(
+                    "{}: {} files are not in manifest.json (not made by this run?): {}",
+                    dir.display(),
+                    unlisted.len(),
+                    unlisted.iter().take(10).cloned().collect::<Vec<_>>().join(", ")
                 )));
             }
             println!("{}: all {} files match manifest.json", dir.display(), m.files.len());
@@ -1201,6 +1216,24 @@ fn print_summary(out: &std::path::Path, s: &odah::pipeline::RunSummary) {
         for line in t.lines().take_while(|l| !l.starts_with("###")) {
             println!("{line}");
         }
+    }
+}
+
+/// A count that must be at least 1 (frames, iterations, influences).
+fn positive_count(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("expected at least 1".into()),
+        Ok(v) => Ok(v),
+        Err(e) => Err(format!("'{s}': {e}")),
+    }
+}
+
+/// A number that must be positive and finite (a focal length, a distance).
+fn positive_finite(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(v) => Err(format!("{v} is not a positive finite number")),
+        Err(e) => Err(format!("'{s}': {e}")),
     }
 }
 

@@ -895,7 +895,8 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
 /// An ffmpeg that fails part-way (here a stand-in that writes a stub output
 /// and quits after reading a little) ends the render with an error naming
 /// the video, leaves no MP4 or `.part` behind, and leaves no ffmpeg running.
-/// Runs whether or not ffmpeg is installed.
+/// Runs whether or not ffmpeg is installed. An ffmpeg that does not run at
+/// all is refused before anything is rendered.
 #[test]
 fn a_failing_ffmpeg_is_an_error_and_leaves_no_video() {
     let dir = common::Scratch::new("mp4-fail");
@@ -903,7 +904,7 @@ fn a_failing_ffmpeg_is_an_error_and_leaves_no_video() {
     let fake = dir.join("ffmpeg");
     std::fs::write(
         &fake,
-        "#!/bin/sh\nfor last; do :; done\necho partial > \"$last\"\nhead -c 100 >/dev/null\nexit 1\n",
+        "#!/bin/sh\n[ \"$1\" = -version ] && exit 0\nfor last; do :; done\necho partial > \"$last\"\nhead -c 100 >/dev/null\nexit 1\n",
     )
     .unwrap();
     use std::os::unix::fs::PermissionsExt;
@@ -931,4 +932,15 @@ fn a_failing_ffmpeg_is_an_error_and_leaves_no_video() {
         }
     }
     assert!(left.is_empty(), "left behind: {left:?}");
+    let none = dir.join("out-none");
+    let err = odah::commands::render::run(&odah::commands::render::RenderArgs {
+        msaa: 1,
+        mp4: true,
+        ffmpeg: dir.join("no-such-ffmpeg"),
+        ..render_args(&fit_dir, 1, 160, 90, &none)
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("needs ffmpeg") && err.contains("no-such-ffmpeg"), "{err}");
+    assert!(!none.exists(), "an output folder was made");
 }

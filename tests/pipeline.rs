@@ -119,6 +119,29 @@ fn killed_and_resumed_and_sharded_runs_give_the_uninterrupted_dataset() {
     let a = root.join("a");
     odah(&["pipeline", c, "--out", a.to_str().unwrap()]);
     odah(&["verify", a.to_str().unwrap()]);
+    // verify vouches for the dataset only: a file it does not list, or an
+    // entry that points outside it, fails.
+    let refused = |want: &str| {
+        let o = Command::new(BIN)
+            .args(["verify", a.to_str().unwrap()])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(want), "{err}");
+    };
+    std::fs::write(a.join("stage1/extra.txt"), "x").unwrap();
+    refused("not in manifest.json (not made by this run?): stage1/extra.txt");
+    std::fs::remove_file(a.join("stage1/extra.txt")).unwrap();
+    let manifest = std::fs::read_to_string(a.join("manifest.json")).unwrap();
+    let mut m: serde_json::Value = serde_json::from_str(&manifest).unwrap();
+    let first = m["files"][0].clone();
+    let mut outside = first.clone();
+    outside["path"] = "../study.toml".into();
+    m["files"].as_array_mut().unwrap().push(outside);
+    std::fs::write(a.join("manifest.json"), serde_json::to_string(&m).unwrap()).unwrap();
+    refused("entry '../study.toml' is not a path inside the dataset");
+    std::fs::write(a.join("manifest.json"), manifest).unwrap();
+    odah(&["verify", a.to_str().unwrap()]);
     let files = dataset_files(&a);
     assert_eq!(files, manifest_paths(&a), "dataset files and manifest disagree");
     for must in [

@@ -182,12 +182,29 @@ pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
     crate::progress::line("[fit] shape on the standing frame…");
     let subject = fit::fit_subject(&body, &model, &stand, 0, &opts)?;
     let ctx = if args.cpu { None } else { Some(Context::new(&args.ctx)?) };
-    std::fs::create_dir_all(&args.out).map_err(|e| Error::io(&args.out, e))?;
-    let mut trials = Vec::new();
+    // Every motion is read and checked before the output folder exists, so a
+    // bad one leaves no folder (or half its trials) behind.
+    let mut motions = Vec::with_capacity(args.motions.len());
     for (i, m) in args.motions.iter().enumerate() {
         let st = mot::read_mot(m)?;
         let (times, qs) =
             crate::skeleton::cli::motion_to_coordinates(&model, &st).map_err(|e| Error::format(m, e.to_string()))?;
+        if times.is_empty() {
+            return Err(Error::format(m, "no rows; expected a motion with at least one frame"));
+        }
+        if let Some(o) = args.motions[..i].iter().find(|o| stem(o) == stem(m)) {
+            return Err(Error::Invalid(format!(
+                "{} and {} are both trial '{}': their outputs would overwrite each other",
+                o.display(),
+                m.display(),
+                stem(m)
+            )));
+        }
+        motions.push((times, qs));
+    }
+    std::fs::create_dir_all(&args.out).map_err(|e| Error::io(&args.out, e))?;
+    let mut trials = Vec::new();
+    for (i, (m, (times, qs))) in args.motions.iter().zip(motions).enumerate() {
         let sk = SkeletonFrames::new(&model, &qs)?;
         let tp = TrialProblem::new(&body, &subject, &sk)?;
         let sol = solve_trial(ctx.as_ref(), &tp, &args.settings, false, &mut |_, _| {})?;

@@ -88,6 +88,24 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
     let (subject, model, body, res, shaped) = (&fs.subject, &fs.model, &fs.body, &fs.res, &fs.shaped);
     let (osim_marker, pts) = (&fs.osim_marker, &fs.marker_pts);
     let nm = pts.len();
+    // Before any frame is rendered: without ffmpeg the first video would
+    // fail only after its rig's folder and labels were written.
+    if args.mp4 || args.two_view.is_some() {
+        let runs = std::process::Command::new(&args.ffmpeg)
+            .arg("-version")
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        if !runs {
+            return Err(Error::Invalid(format!(
+                "MP4 output needs ffmpeg, and '{}' does not run; install it (apt-get install ffmpeg) \
+                 or use --outputs png",
+                args.ffmpeg.display()
+            )));
+        }
+    }
     let ctx = Context::new(&args.ctx)?;
     let skinner = Skinner::new(&ctx, body, SkinOptions::default())?;
     let subj = skinner.subject(&ctx, &subject.betas)?;
@@ -344,6 +362,17 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
         return Err(Error::Gpu(format!(
             "the Vulkan validation layer reported {} errors while rendering",
             ctx.validation_errors()
+        )));
+    }
+    // A selection that matched nothing is a mistake to report, not an empty
+    // success (a set-up's rigs and spans are listed by `odah cameras`).
+    if report.videos == 0 && (args.rig.is_some() || args.frames.is_some()) {
+        return Err(Error::Invalid(format!(
+            "no rig of set-up {} sees the skater{}{}; `odah cameras` lists the rigs and their frame spans",
+            args.setup,
+            args.rig.map_or(String::new(), |r| format!(" with --rig {r}")),
+            args.frames
+                .map_or(String::new(), |(a, b)| format!(" in --frames {a}..{b}"))
         )));
     }
     Ok(report)

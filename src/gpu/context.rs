@@ -315,8 +315,12 @@ impl Context {
         };
         let Some(ci) = chosen else {
             return Err(Error::Gpu(format!(
-                "no Vulkan device matches {:?}; available devices:\n{}",
-                opts.device,
+                "no Vulkan device matches --device / ODAH_DEVICE {}; available devices:\n{}",
+                match &opts.device {
+                    DeviceChoice::Index(i) => format!("index {i}"),
+                    DeviceChoice::Name(n) => format!("'{n}'"),
+                    DeviceChoice::Auto => "(automatic)".into(),
+                },
                 listing()
             )));
         };

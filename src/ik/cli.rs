@@ -216,9 +216,12 @@ pub fn run_ik_in<'c>(
     let frames = frames_in_range(&data, st.and_then(|s| s.time_range));
     if frames.is_empty() {
         return Err(Error::Invalid(format!(
-            "{}: no frame lies in the time range {:?}",
+            "{}: no frame lies in the time range {}",
             trc_path.display(),
-            st.and_then(|s| s.time_range)
+            match st.and_then(|s| s.time_range) {
+                Some([a, b]) => format!("{a} to {b} s (the setup's time_range)"),
+                None => "(the whole trial: it has no frames)".into(),
+            }
         )));
     }
     let settings = opts.settings.clone().unwrap_or_default();

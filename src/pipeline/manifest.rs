@@ -276,16 +276,40 @@ impl Manifest {
         serde_json::from_slice(&b).map_err(|e| Error::format(&p, format!("not an odah manifest: {e}")))
     }
 
-    /// Re-hashes every file; the paths that are missing or differ.
-    pub fn verify(&self, dir: &Path) -> Result<Vec<String>> {
+    /// Re-hashes every file: the paths that are missing or differ, then the
+    /// files in `dir` the manifest does not list (besides manifest.json, the
+    /// run's bookkeeping in .odah/ and its logs/). A manifest entry that
+    /// leaves the dataset (absolute, or through `..`) is an error: verifying
+    /// a file elsewhere would vouch for something that is not in the dataset.
+    pub fn verify(&self, dir: &Path) -> Result<(Vec<String>, Vec<String>)> {
+        use std::path::Component;
         let mut bad = Vec::new();
         for f in &self.files {
+            let inside = !f.path.is_empty()
+                && Path::new(&f.path)
+                    .components()
+                    .all(|c| matches!(c, Component::Normal(_)));
+            if !inside {
+                return Err(Error::format(
+                    dir.join("manifest.json"),
+                    format!("entry '{}' is not a path inside the dataset", f.path),
+                ));
+            }
             match sha256_file(&dir.join(&f.path)) {
                 Ok((n, h)) if n == f.bytes && h == f.sha256 => {}
                 _ => bad.push(f.path.clone()),
             }
         }
-        Ok(bad)
+        let listed: std::collections::HashSet<&str> = self.files.iter().map(|f| f.path.as_str()).collect();
+        let mut all = Vec::new();
+        walk(dir, &mut all)?;
+        let unlisted = all
+            .iter()
+            .map(|p| rel_string(p.strip_prefix(dir).unwrap_or(p)))
+            .filter(|r| r != "manifest.json" && !r.starts_with(".odah/") && !r.starts_with("logs/"))
+            .filter(|r| !listed.contains(r.as_str()))
+            .collect();
+        Ok((bad, unlisted))
     }
 }
 

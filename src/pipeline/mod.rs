@@ -312,6 +312,9 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
     let mut count = None;
     let mut seen = Vec::new();
     let mut taken: std::collections::BTreeMap<String, FileEntry> = Default::default();
+    // The manifests first: a missing, repeated or changed shard is refused
+    // before a file is copied.
+    let mut manifests = Vec::with_capacity(shards.len());
     for s in shards {
         let m = Manifest::load(s)?;
         let sh = m
@@ -333,6 +336,15 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
             )));
         }
         seen.push(sh.index);
+        let (changed, _) = m.verify(s)?;
+        if !changed.is_empty() {
+            return Err(Error::Invalid(format!(
+                "{}: {} files missing or changed since the shard ran: {}",
+                s.display(),
+                changed.len(),
+                changed.iter().take(10).cloned().collect::<Vec<_>>().join(", ")
+            )));
+        }
         for f in &m.files {
             if let Some(prev) = taken.get(&f.path) {
                 if prev.sha256 != f.sha256 {
@@ -342,6 +354,27 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
                         f.path
                     )));
                 }
+            } else {
+                taken.insert(f.path.clone(), f.clone());
+            }
+        }
+        manifests.push(m);
+    }
+    let mut copied = std::collections::BTreeSet::new();
+    let n = count.unwrap_or(0);
+    let missing: Vec<String> = (0..n)
+        .filter(|i| !seen.contains(i))
+        .map(|i| format!("{}/{n}", i + 1))
+        .collect();
+    if !missing.is_empty() {
+        return Err(Error::Invalid(format!(
+            "odah merge: shards {} are missing",
+            missing.join(", ")
+        )));
+    }
+    for (s, m) in shards.iter().zip(&manifests) {
+        for f in &m.files {
+            if !copied.insert(f.path.clone()) {
                 continue;
             }
             let (src, dst) = (s.join(&f.path), out.join(&f.path));
@@ -355,7 +388,6 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
             ));
             std::fs::copy(&src, &tmp).map_err(|e| Error::io(&src, e))?;
             std::fs::rename(&tmp, &dst).map_err(|e| Error::io(&dst, e))?;
-            taken.insert(f.path.clone(), f.clone());
         }
         for id in &m.jobs {
             let src = s.join(STATE).join("jobs").join(format!("{id}.json"));
@@ -372,17 +404,6 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
     crate::formats::atomic_write(&out.join(STATE).join("plan.json"), |w| {
         std::io::Write::write_all(w, &plan_bytes)
     })?;
-    let n = count.unwrap_or(0);
-    let missing: Vec<String> = (0..n)
-        .filter(|i| !seen.contains(i))
-        .map(|i| format!("{}/{n}", i + 1))
-        .collect();
-    if !missing.is_empty() {
-        return Err(Error::Invalid(format!(
-            "odah merge: shards {} are missing",
-            missing.join(", ")
-        )));
-    }
     let config = config.unwrap_or_default();
     let text = std::str::from_utf8(&config).map_err(|_| Error::Invalid("shard config is not UTF-8".into()))?;
     // Paths in the saved configuration resolve against the first shard's
