@@ -159,10 +159,10 @@ enum Cmd {
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Frames per second.
-        #[arg(long, default_value_t = 240.0)]
+        #[arg(long, default_value_t = 240.0, value_parser = positive_finite)]
         rate: f64,
         /// Metres of the straight each trial covers.
-        #[arg(long, default_value_t = 40.0)]
+        #[arg(long, default_value_t = 40.0, value_parser = positive_finite)]
         length: f64,
         /// Trials made bad on purpose (selection must reject them).
         #[arg(long, default_value_t = 6)]

@@ -292,6 +292,29 @@ fn resume_refuses_another_configuration_and_bad_configs_name_the_field() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("unknown field"));
 
+    // What a job would refuse hours into the run, a dry run refuses now.
+    for (change, want) in [
+        (
+            ("bad_trials = 0", "bad_trials = 9"),
+            "[study.synthetic]: 9 bad trials asked for, but only 2",
+        ),
+        (("[stage3]", "[stage2]\nbody = \"no.npz\"\n[stage3]"), "[stage2] body: "),
+    ] {
+        std::fs::write(&cfg, CONFIG.replace(change.0, change.1)).unwrap();
+        let o = Command::new(BIN)
+            .args([
+                "pipeline",
+                cfg.to_str().unwrap(),
+                "--dry-run",
+                "--out",
+                root.join("x").to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && e.contains("a.toml") && e.contains(want), "{e}");
+    }
+
     // A dry run plans and writes nothing.
     std::fs::write(&cfg, CONFIG).unwrap();
     let o = odah(&[

@@ -99,8 +99,15 @@ impl<'a, 'i> Reader<'a, 'i> {
         child(n, tag).map_or(Ok(default), |c| self.number(c))
     }
 
+    /// Vectors are geometry (locations, orientations, axes, inertias): a NaN
+    /// or infinity there would reach every marker and joint downstream.
     fn opt_vec<const K: usize>(&self, n: N, tag: &str, default: [f64; K]) -> Result<[f64; K]> {
-        child(n, tag).map_or(Ok(default), |c| self.vecn(c))
+        let Some(c) = child(n, tag) else { return Ok(default) };
+        let v = self.vecn(c)?;
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(self.err(c, format!("expected {K} finite numbers, found {v:?}")));
+        }
+        Ok(v)
     }
 
     fn opt_bool(&self, n: N, tag: &str, default: bool) -> Result<bool> {
@@ -161,7 +168,14 @@ impl<'a, 'i> Reader<'a, 'i> {
     fn read_body(&self, b: N) -> Result<Body> {
         Ok(Body {
             name: self.name(b)?,
-            mass: self.opt_num(b, "mass", 0.0)?,
+            mass: {
+                let m = self.opt_num(b, "mass", 0.0)?;
+                if !(m.is_finite() && m >= 0.0) {
+                    let at = child(b, "mass").unwrap_or(b);
+                    return Err(self.err(at, format!("mass {m}: expected a finite number of kg, 0 or more")));
+                }
+                m
+            },
             mass_center: self.opt_vec(b, "mass_center", [0.0; 3])?,
             inertia: self.opt_vec(b, "inertia", [0.0; 6])?,
         })
@@ -1238,5 +1252,31 @@ mod tests {
         assert!(e.contains("line 3"), "{e}");
         assert!(e.contains("HingeJoint"), "{e}");
         assert!(e.contains("x.osim"), "{e}");
+    }
+
+    /// A NaN marker location or a negative or NaN mass is refused at its
+    /// element, not carried into every frame (or a scaled model) downstream.
+    #[test]
+    fn non_finite_geometry_and_bad_masses_are_refused() {
+        let model = |mass: &str, loc: &str| {
+            format!(
+                "<OpenSimDocument Version=\"40000\"><Model name=\"m\">\n<BodySet><objects>\n\
+                 <Body name=\"b\"><mass>{mass}</mass></Body>\n</objects></BodySet>\n<MarkerSet><objects>\n\
+                 <Marker name=\"k\"><socket_parent_frame>/bodyset/b</socket_parent_frame>\
+                 <location>{loc}</location></Marker>\n</objects></MarkerSet></Model></OpenSimDocument>"
+            )
+        };
+        parse_osim(&model("2", "0 0.1 0"), Path::new("x.osim")).unwrap();
+        for (mass, loc, want) in [
+            ("2", "0 NaN 0", "line 6"),
+            ("2", "0 inf 0", "expected 3 finite numbers"),
+            ("NaN", "0 0 0", "mass NaN"),
+            ("-5", "0 0 0", "mass -5: expected a finite number of kg"),
+        ] {
+            let e = parse_osim(&model(mass, loc), Path::new("x.osim"))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(want) && e.contains("x.osim"), "{e}");
+        }
     }
 }

@@ -203,13 +203,41 @@ impl PipelineConfig {
     pub fn read(path: &Path) -> Result<(PipelineConfig, Vec<u8>)> {
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
         let text = std::str::from_utf8(&bytes).map_err(|_| Error::format(path, "not UTF-8 text"))?;
-        Ok((PipelineConfig::parse(text, path)?, bytes))
+        let cfg = PipelineConfig::parse(text, path)?;
+        // The files it names must be there now, not when a job hours into the
+        // run first reads them. (A merge parses a shard's saved copy, whose
+        // paths need not resolve there, so this is here and not in parse.)
+        let named = [
+            ("[study] dir", cfg.study.dir.clone(), true),
+            ("[stage1] clean", cfg.stage1.clean.clone(), false),
+            ("[stage1] limits", cfg.stage1.limits.clone(), false),
+            (
+                "[stage1] systematic_config",
+                cfg.stage1.systematic_config.clone(),
+                false,
+            ),
+            (
+                "[stage2] body",
+                (cfg.stage2.body != "default").then(|| PathBuf::from(&cfg.stage2.body)),
+                false,
+            ),
+        ];
+        for (what, p, dir) in named {
+            let Some(p) = p else { continue };
+            let ok = if dir { p.is_dir() } else { p.is_file() };
+            if !ok {
+                let kind = if dir { "folder" } else { "file" };
+                return Err(Error::format(path, format!("{what}: {} is not a {kind}", p.display())));
+            }
+        }
+        Ok((cfg, bytes))
     }
 
     fn check(&self) -> std::result::Result<(), String> {
         match (&self.study.dir, &self.study.synthetic) {
             (None, None) => return Err("[study]: give dir = \"FOLDER\" or a [study.synthetic] table".into()),
             (Some(_), Some(_)) => return Err("[study]: give dir or [study.synthetic], not both".into()),
+            (None, Some(s)) => s.check().map_err(|m| format!("[study.synthetic]: {m}"))?,
             _ => {}
         }
         let setups_ok = |v: &[u8]| v.iter().all(|s| (1..=4).contains(s));

@@ -342,21 +342,32 @@ pub fn write_markers(path: &Path, times: &[f64], markers: &[Vec<[f64; 3]>], rate
     crate::formats::trc::write_trc(&t, path)
 }
 
+impl StudyConfig {
+    /// What `write_study` would refuse, also for a pipeline configuration's
+    /// `[study.synthetic]`, so that `odah pipeline --dry-run` says it first.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if self.skaters == 0 || self.trials == 0 || !positive(self.rate) || !positive(self.length) {
+            return Err(format!(
+                "skaters ({}), trials ({}), rate ({}) and length ({}) must be positive and finite",
+                self.skaters, self.trials, self.rate, self.length
+            ));
+        }
+        if self.bad_trials > self.trials {
+            return Err(format!(
+                "{} bad trials asked for, but only {} trials",
+                self.bad_trials, self.trials
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Generates the study into `out`, which must not exist yet or be empty.
 /// Everything is first written to a sibling folder and renamed into place,
 /// so a failed or killed run leaves no half-written study behind.
 pub fn write_study(cfg: &StudyConfig, out: &Path) -> Result<Study> {
-    if cfg.skaters == 0 || cfg.trials == 0 || cfg.rate <= 0.0 || cfg.length <= 0.0 {
-        return Err(Error::Invalid(
-            "synth: --skaters, --trials, the rate and the length must be positive".into(),
-        ));
-    }
-    if cfg.bad_trials > cfg.trials {
-        return Err(Error::Invalid(format!(
-            "synth: {} bad trials asked for, but only {} trials",
-            cfg.bad_trials, cfg.trials
-        )));
-    }
+    cfg.check().map_err(|m| Error::Invalid(format!("synth: {m}")))?;
     if out.exists() && std::fs::read_dir(out).map_err(|e| Error::io(out, e))?.next().is_some() {
         return Err(Error::Invalid(format!(
             "{}: already exists and is not empty; give a new folder (odah never overwrites a study)",
