@@ -74,5 +74,17 @@ fn selection_table_and_decisions() {
         .contains("bad.json"));
     std::fs::write(&bad, r#"{"limts": []}"#).unwrap();
     assert!(select::read_criteria(&bad).unwrap_err().to_string().contains("limts"));
+    // A bad second trial leaves no folder and none of the first trial's
+    // files; two trials of one name are refused before any IK.
+    let fresh = out.join("fresh");
+    let broken = out.join("broken.trc");
+    std::fs::write(&broken, "PathFileType\t4\n").unwrap();
+    let two = vec![trc[0].clone(), broken];
+    let e = select::run(&model, Some(&setup), &two, &fresh, SelectionCriteria::default(), None).unwrap_err();
+    assert!(e.to_string().contains("broken.trc"), "{e}");
+    assert!(!fresh.exists(), "a failed selection left {}", fresh.display());
+    let twice = vec![trc[0].clone(), trc[0].clone()];
+    let e = select::run(&model, Some(&setup), &twice, &fresh, SelectionCriteria::default(), None).unwrap_err();
+    assert!(e.to_string().contains("both trial 'motion_capture_walk'"), "{e}");
     let _ = std::fs::remove_dir_all(&out);
 }

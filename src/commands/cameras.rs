@@ -231,6 +231,9 @@ fn check_fit(s: &SubjectOutput, body: &crate::body::BodyModel, path: &Path) -> R
             s.betas.len()
         ));
     }
+    if s.trials.is_empty() {
+        return bad("no trials: nothing to film".into());
+    }
     for (i, t) in s.trials.iter().enumerate() {
         let plain = Path::new(&t.trial).file_name().is_some_and(|n| n == t.trial.as_str()) && t.trial != "..";
         if !plain {
@@ -532,6 +535,7 @@ mod tests {
                 serde_json::json!([trial("T01", 2, j, 2), trial("T01", 2, j, 2)]),
                 "appears twice",
             ),
+            (serde_json::json!([]), "no trials"),
         ];
         for (trials, want) in cases {
             let e = check(trials).unwrap_err().to_string();

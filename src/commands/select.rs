@@ -254,17 +254,49 @@ pub fn run(
     if trials.is_empty() {
         return Err(Error::Invalid("no trials given (--trc FILE...)".into()));
     }
+    let stem = |i: usize, trc: &Path| {
+        trc.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| format!("trial{i}"))
+    };
+    for (i, t) in trials.iter().enumerate() {
+        if let Some(o) = trials[..i].iter().find(|o| stem(0, o) == stem(0, t)) {
+            return Err(Error::Invalid(format!(
+                "{} and {} are both trial '{}': their outputs would overwrite each other",
+                o.display(),
+                t.display(),
+                stem(i, t)
+            )));
+        }
+    }
+    // The trials' motions and errors and the tables appear together or not at
+    // all: a bad third trial leaves neither the first two's files nor a new
+    // folder behind.
+    let made = !out.exists();
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let r = crate::formats::all_or_nothing(|| solve_and_select(model, setup, trials, out, criteria, gpu, &stem));
+    if r.is_err() && made {
+        let _ = std::fs::remove_dir(out);
+    }
+    r
+}
+
+fn solve_and_select(
+    model: &Path,
+    setup: Option<&Path>,
+    trials: &[PathBuf],
+    out: &Path,
+    criteria: SelectionCriteria,
+    gpu: Option<&crate::gpu::ContextOptions>,
+    stem: &dyn Fn(usize, &Path) -> String,
+) -> Result<Selection> {
     // One Vulkan context for all trials, and their device IK built once while
     // the model and task set stay the same.
     let ctx = gpu.map(crate::gpu::Context::new).transpose()?;
     let mut cache = None;
     let mut rows = Vec::with_capacity(trials.len());
     for (i, trc) in trials.iter().enumerate() {
-        let stem = trc
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| format!("trial{i}"));
+        let stem = stem(i, trc);
         crate::progress::line(&format!("[{}/{}] {}", i + 1, trials.len(), trc.display()));
         let opts = IkOptions {
             model: Some(model.to_path_buf()),
