@@ -318,17 +318,9 @@ fn huge_rotation_angles_pose_like_the_reference() {
 #[test]
 fn pose_with_an_unwritable_joints_out_keeps_the_old_output() {
     let dir = common::Scratch::new("cli-body-both-or-none");
+    let (body, m) = small_body(&dir, "both-or-none");
     let params = dir.join("p.json");
-    let m = dir.join("m.npz");
-    let (ok, err) = odah(&["body", "export", "--out", m.to_str().unwrap(), "--verts", "4000"]);
-    assert!(ok, "{err}");
-    let body = BodyModel::load_npz(&m).unwrap();
-    let frame = vec![vec![[0.0; 3]; body.num_joints]];
-    std::fs::write(
-        &params,
-        serde_json::json!({"betas": [], "poses": frame, "transl": [[0, 0, 0]]}).to_string(),
-    )
-    .unwrap();
+    std::fs::write(&params, params_json(&body, 1)).unwrap();
     let out = dir.join("verts.npy");
     std::fs::write(&out, "precious").unwrap();
     let joints = dir.join("missing-folder").join("j.npy");
