@@ -50,6 +50,13 @@ impl ScaleReport {
         for (b, f) in self.factors.iter().filter(|(_, f)| *f != [1.0; 3]) {
             s.push_str(&format!("\n  {b}: {:.5} {:.5} {:.5}", f[0], f[1], f[2]));
         }
+        // OpenSim warns and goes on here too ("measurement not used to scale").
+        for (m, _) in self.measurements.iter().filter(|(_, f)| f.is_none()) {
+            s.push_str(&format!(
+                "\nwarning: measurement '{m}' not used: none of its marker pairs is in both the model and \
+                 the static trial (with data), so its axes keep their factors"
+            ));
+        }
         s.push_str(&format!("\ntotal mass {:.3} kg", self.total_mass));
         if let (Some(r), Some(m)) = (self.static_rms, self.static_max) {
             s.push_str(&format!(
@@ -162,4 +169,29 @@ pub fn run_scale(setup: &Path, opts: &ScaleOptions) -> Result<ScaleReport> {
         moved,
         written,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A measurement without a usable pair is named in the summary (OpenSim
+    /// warns likewise) instead of silently leaving its axes at 1.
+    #[test]
+    fn an_unused_measurement_is_named_in_the_summary() {
+        let r = ScaleReport {
+            factors: vec![("pelvis".into(), [1.2, 1.0, 1.0])],
+            measurements: vec![("PelvisX".into(), None), ("PelvisY".into(), Some(1.0))],
+            total_mass: 70.0,
+            static_rms: None,
+            static_max: None,
+            moved: vec![],
+            written: vec![],
+        };
+        let s = r.summary();
+        assert!(
+            s.contains("measurement 'PelvisX' not used") && !s.contains("'PelvisY' not used"),
+            "{s}"
+        );
+    }
 }

@@ -113,6 +113,22 @@ pub fn frame_range(trc: &Trc, range: Option<[f64; 2]>) -> (usize, usize) {
     (s, e)
 }
 
+/// A time range that starts after the trial's last frame or ends before its
+/// first is an error, as in OpenSim ("Invalid time range"), not the nearest
+/// single frame.
+pub fn check_time_range(trc: &Trc, range: Option<[f64; 2]>) -> Result<()> {
+    let (Some([a, b]), Some(&first), Some(&last)) = (range, trc.times.first(), trc.times.last()) else {
+        return Ok(());
+    };
+    let (a, b) = (a.min(b), a.max(b));
+    if a > last + 1e-9 || b < first - 1e-9 {
+        return Err(Error::Invalid(format!(
+            "time range {a} to {b} s lies outside the static trial's frames ({first} to {last} s)"
+        )));
+    }
+    Ok(())
+}
+
 /// Mean position (m) of every TRC marker over the frames of `range`,
 /// frames without data for a marker left out (NaN when it has none).
 pub fn average_markers(trc: &Trc, range: Option<[f64; 2]>) -> Result<Vec<[f64; 3]>> {
@@ -122,6 +138,7 @@ pub fn average_markers(trc: &Trc, range: Option<[f64; 2]>) -> Result<Vec<[f64; 3
     if trc.num_frames() == 0 {
         return Ok(vec![[f64::NAN; 3]; trc.markers.len()]);
     }
+    check_time_range(trc, range)?;
     let (s, e) = frame_range(trc, range);
     Ok((0..trc.markers.len())
         .map(|m| {
@@ -174,6 +191,7 @@ pub fn measurement_factor(
     let to_m = trc
         .to_metres()
         .ok_or_else(|| Error::Invalid(format!("TRC units '{}' are not mm, cm or m", trc.units)))?;
+    check_time_range(trc, range)?;
     let mut sum = 0.0;
     let mut n = 0;
     for (a, b) in &m.pairs {
@@ -605,6 +623,15 @@ mod tests {
         assert!((a[0][0] - 11.0 / 3.0 * 1e-3).abs() < 1e-15);
         let empty = Trc::new(vec!["A".into()], 10.0, "mm", "t.trc");
         assert!(average_markers(&empty, None).unwrap()[0][0].is_nan());
+        // Outside the trial (0 to 0.4 s): an error, as OpenSim's "Invalid time range".
+        for r in [[50.0, 60.0], [-2.0, -1.0]] {
+            let e = average_markers(&t, Some(r)).unwrap_err().to_string();
+            assert!(e.contains("lies outside the static trial's frames (0 to 0.4 s)"), "{e}");
+        }
+        assert!(
+            average_markers(&t, Some([0.3, 9.0])).is_ok(),
+            "overlapping the end is fine"
+        );
     }
 
     #[test]
