@@ -506,12 +506,15 @@ pub fn clean_trial(trc: &Trc, cfg: &CleanConfig) -> Result<(Trc, TrialReport)> {
             trc.data_rate
         )));
     }
-    if trc
-        .times
-        .windows(2)
-        .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
-    {
-        return Err(Error::Invalid("the trial's times are not strictly increasing".into()));
+    let not_after = |w: &[f64]| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater);
+    if let Some(i) = trc.times.windows(2).position(not_after) {
+        return Err(Error::Invalid(format!(
+            "the trial's times are not strictly increasing: frame {} (Frame# {}) has time {} after {}",
+            i + 2,
+            trc.frame_numbers.get(i + 1).copied().unwrap_or(0),
+            trc.times[i + 1],
+            trc.times[i]
+        )));
     }
     let to_m = trc
         .to_metres()

@@ -133,7 +133,17 @@ pub fn run_scale(setup: &Path, opts: &ScaleOptions) -> Result<ScaleReport> {
             ))
         })?;
         let trial = trc::read_trc(&tp)?;
-        let pl = place_markers(&model, &mp.tasks, &trial, mp.time_range, mp.max_marker_movement)?;
+        // Name the files the placement read (its errors are about their markers and times).
+        let pl =
+            place_markers(&model, &mp.tasks, &trial, mp.time_range, mp.max_marker_movement).map_err(|e| match e {
+                Error::Invalid(m) => Error::Invalid(format!(
+                    "marker placement of {} with {} (setup {}): {m}",
+                    model_path.display(),
+                    tp.display(),
+                    setup.display()
+                )),
+                e => e,
+            })?;
         static_rms = Some(pl.errors.rms);
         static_max = Some(pl.errors.max);
         moved = pl.moved;
