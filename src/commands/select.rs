@@ -274,50 +274,40 @@ pub fn run(
     // folder behind.
     let made = !out.exists();
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    let r = crate::formats::all_or_nothing(|| solve_and_select(model, setup, trials, out, criteria, gpu, &stem));
+    let r = crate::formats::all_or_nothing(|| {
+        // One Vulkan context for all trials, and their device IK built once while
+        // the model and task set stay the same.
+        let ctx = gpu.map(crate::gpu::Context::new).transpose()?;
+        let mut cache = None;
+        let mut rows = Vec::with_capacity(trials.len());
+        for (i, trc) in trials.iter().enumerate() {
+            let stem = stem(i, trc);
+            crate::progress::line(&format!("[{}/{}] {}", i + 1, trials.len(), trc.display()));
+            let opts = IkOptions {
+                model: Some(model.to_path_buf()),
+                marker_file: Some(trc.clone()),
+                output_motion: Some(out.join(format!("{stem}.mot"))),
+                errors_file: Some(out.join(format!("{stem}_ik_marker_errors.sto"))),
+                criteria: Some(criteria.clone()),
+                gpu: gpu.cloned(),
+                ..Default::default()
+            };
+            let report = run_ik_in(setup, &opts, ctx.as_ref().map(|c| (c, &mut cache)))?;
+            crate::progress::fraction(i, trials.len());
+            rows.push(TrialRow {
+                trial: crate::formats::relative_to(trc, out),
+                frames: report.frames,
+                decision: report.selection,
+            });
+        }
+        let sel = Selection { criteria, trials: rows };
+        write_outputs(&sel, out)?;
+        Ok(sel)
+    });
     if r.is_err() && made {
         let _ = std::fs::remove_dir(out);
     }
     r
-}
-
-fn solve_and_select(
-    model: &Path,
-    setup: Option<&Path>,
-    trials: &[PathBuf],
-    out: &Path,
-    criteria: SelectionCriteria,
-    gpu: Option<&crate::gpu::ContextOptions>,
-    stem: &dyn Fn(usize, &Path) -> String,
-) -> Result<Selection> {
-    // One Vulkan context for all trials, and their device IK built once while
-    // the model and task set stay the same.
-    let ctx = gpu.map(crate::gpu::Context::new).transpose()?;
-    let mut cache = None;
-    let mut rows = Vec::with_capacity(trials.len());
-    for (i, trc) in trials.iter().enumerate() {
-        let stem = stem(i, trc);
-        crate::progress::line(&format!("[{}/{}] {}", i + 1, trials.len(), trc.display()));
-        let opts = IkOptions {
-            model: Some(model.to_path_buf()),
-            marker_file: Some(trc.clone()),
-            output_motion: Some(out.join(format!("{stem}.mot"))),
-            errors_file: Some(out.join(format!("{stem}_ik_marker_errors.sto"))),
-            criteria: Some(criteria.clone()),
-            gpu: gpu.cloned(),
-            ..Default::default()
-        };
-        let report = run_ik_in(setup, &opts, ctx.as_ref().map(|c| (c, &mut cache)))?;
-        crate::progress::fraction(i, trials.len());
-        rows.push(TrialRow {
-            trial: crate::formats::relative_to(trc, out),
-            frames: report.frames,
-            decision: report.selection,
-        });
-    }
-    let sel = Selection { criteria, trials: rows };
-    write_outputs(&sel, out)?;
-    Ok(sel)
 }
 
 /// `selection.tsv` and `selection.json` in `out`.
