@@ -326,7 +326,8 @@ fn bad_input_is_an_error_not_a_panic() {
     assert_eq!(c.max_gap_s, 0.1);
     assert_eq!(c.max_speed, CleanConfig::default().max_speed);
     std::fs::write(&p, r#"{"max_jitter": -1}"#).unwrap();
-    assert!(CleanConfig::read(&p).is_err());
+    let e = CleanConfig::read(&p).unwrap_err().to_string();
+    assert!(e.contains("c.json") && e.contains("max_jitter"), "{e}");
 }
 
 #[test]

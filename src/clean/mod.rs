@@ -84,7 +84,10 @@ impl CleanConfig {
     pub fn read(path: &std::path::Path) -> Result<CleanConfig> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let c: CleanConfig = serde_json::from_str(&text).map_err(|e| Error::format(path, e.to_string()))?;
-        c.validate()?;
+        c.validate().map_err(|e| match e {
+            Error::Invalid(m) => Error::format(path, m),
+            e => e,
+        })?;
         Ok(c)
     }
 
