@@ -1068,7 +1068,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                     dir.display(),
                     bad.len(),
                     m.files.len(),
-                    bad.iter().take(10).cloned().collect::<Vec<_>>().join(", ")
+                    odah::pipeline::manifest::Manifest::preview(&bad)
                 )));
             }
             if !unlisted.is_empty() {
@@ -1076,7 +1076,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                     "{}: {} files are not in manifest.json (not made by this run?): {}",
                     dir.display(),
                     unlisted.len(),
-                    unlisted.iter().take(10).cloned().collect::<Vec<_>>().join(", ")
+                    odah::pipeline::manifest::Manifest::preview(&unlisted)
                 )));
             }
             println!("{}: all {} files match manifest.json", dir.display(), m.files.len());

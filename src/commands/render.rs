@@ -90,21 +90,12 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
     let nm = pts.len();
     // Before any frame is rendered: without ffmpeg the first video would
     // fail only after its rig's folder and labels were written.
-    if args.mp4 || args.two_view.is_some() {
-        let runs = std::process::Command::new(&args.ffmpeg)
-            .arg("-version")
-            .stdin(std::process::Stdio::null())
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
-            .status()
-            .is_ok_and(|s| s.success());
-        if !runs {
-            return Err(Error::Invalid(format!(
-                "MP4 output needs ffmpeg, and '{}' does not run; install it (apt-get install ffmpeg) \
-                 or use --outputs png",
-                args.ffmpeg.display()
-            )));
-        }
+    if (args.mp4 || args.two_view.is_some()) && !ffmpeg_runs(&args.ffmpeg) {
+        return Err(Error::Invalid(format!(
+            "MP4 output needs ffmpeg, and '{}' does not run; install it (apt-get install ffmpeg) \
+             or use --outputs png",
+            args.ffmpeg.display()
+        )));
     }
     let ctx = Context::new(&args.ctx)?;
     let skinner = Skinner::new(&ctx, body, SkinOptions::default())?;
@@ -380,8 +371,15 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
 
 /// Whether ffmpeg is on the PATH.
 pub fn ffmpeg_available() -> bool {
-    std::process::Command::new("ffmpeg")
+    ffmpeg_runs(Path::new("ffmpeg"))
+}
+
+/// Whether `program -version` runs and succeeds (stdin closed, so a stand-in
+/// that reads frames cannot wait on it).
+pub fn ffmpeg_runs(program: &Path) -> bool {
+    std::process::Command::new(program)
         .arg("-version")
+        .stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .status()

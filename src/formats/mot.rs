@@ -81,6 +81,18 @@ impl Storage {
         })
     }
 
+    /// `inDegrees` read strictly: None when absent, an error naming the value
+    /// when it is neither yes/true nor no/false (which [`Storage::in_degrees`]
+    /// would read as radians).
+    pub fn in_degrees_checked(&self) -> std::result::Result<Option<bool>, String> {
+        match self.get("inDegrees").map(str::trim) {
+            None => Ok(None),
+            Some(v) if v.eq_ignore_ascii_case("yes") || v.eq_ignore_ascii_case("true") => Ok(Some(true)),
+            Some(v) if v.eq_ignore_ascii_case("no") || v.eq_ignore_ascii_case("false") => Ok(Some(false)),
+            Some(v) => Err(format!("inDegrees={v}: expected yes or no (the angle unit)")),
+        }
+    }
+
     /// `inDegrees` (None when absent).
     pub fn in_degrees(&self) -> Option<bool> {
         self.get("inDegrees")

@@ -128,11 +128,9 @@ impl CoordinateSeries {
     /// says so; coordinates without a column keep their default).
     pub fn read(path: &std::path::Path, model: &Model) -> Result<CoordinateSeries> {
         let st = crate::formats::mot::read_mot(path)?;
+        // motion_to_coordinates refuses times that do not increase strictly.
         let (times, q) =
             crate::skeleton::cli::motion_to_coordinates(model, &st).map_err(|e| Error::format(path, e.to_string()))?;
-        if times.windows(2).any(|w| w[1].is_nan() || w[1] <= w[0]) {
-            return Err(Error::format(path, "times must increase strictly"));
-        }
         Ok(CoordinateSeries { times, q })
     }
 }

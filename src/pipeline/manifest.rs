@@ -276,6 +276,11 @@ impl Manifest {
         serde_json::from_slice(&b).map_err(|e| Error::format(&p, format!("not an odah manifest: {e}")))
     }
 
+    /// Up to ten of `paths`, for a message that lists what failed.
+    pub fn preview(paths: &[String]) -> String {
+        paths.iter().take(10).cloned().collect::<Vec<_>>().join(", ")
+    }
+
     /// Re-hashes every file: the paths that are missing or differ, then the
     /// files in `dir` the manifest does not list (besides manifest.json, the
     /// run's bookkeeping in .odah/ and its logs/). A manifest entry that

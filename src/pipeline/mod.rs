@@ -25,7 +25,7 @@ pub use plan::{Job, Plan, Task};
 
 use crate::gpu::ContextOptions;
 use crate::{Error, Result};
-use manifest::{hash_tree, FileEntry, JobMarker, Manifest};
+use manifest::{hash_tree, JobMarker, Manifest};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -311,11 +311,12 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
     }
     let mut count = None;
     let mut seen = Vec::new();
-    let mut taken: std::collections::BTreeMap<String, FileEntry> = Default::default();
+    // Each file's first shard and hash: every path is copied once, from there.
+    let mut taken: std::collections::BTreeMap<String, (usize, String)> = Default::default();
     // The manifests first: a missing, repeated or changed shard is refused
     // before a file is copied.
     let mut manifests = Vec::with_capacity(shards.len());
-    for s in shards {
+    for (si, s) in shards.iter().enumerate() {
         let m = Manifest::load(s)?;
         let sh = m
             .shard
@@ -342,12 +343,12 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
                 "{}: {} files missing or changed since the shard ran: {}",
                 s.display(),
                 changed.len(),
-                changed.iter().take(10).cloned().collect::<Vec<_>>().join(", ")
+                Manifest::preview(&changed)
             )));
         }
         for f in &m.files {
-            if let Some(prev) = taken.get(&f.path) {
-                if prev.sha256 != f.sha256 {
+            if let Some((_, sha)) = taken.get(&f.path) {
+                if *sha != f.sha256 {
                     return Err(Error::Invalid(format!(
                         "{}: {} differs from another shard's copy (the shards did not run the same software or device)",
                         s.display(),
@@ -355,12 +356,11 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
                     )));
                 }
             } else {
-                taken.insert(f.path.clone(), f.clone());
+                taken.insert(f.path.clone(), (si, f.sha256.clone()));
             }
         }
         manifests.push(m);
     }
-    let mut copied = std::collections::BTreeSet::new();
     let n = count.unwrap_or(0);
     let missing: Vec<String> = (0..n)
         .filter(|i| !seen.contains(i))
@@ -372,23 +372,20 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
             missing.join(", ")
         )));
     }
-    for (s, m) in shards.iter().zip(&manifests) {
-        for f in &m.files {
-            if !copied.insert(f.path.clone()) {
-                continue;
-            }
-            let (src, dst) = (s.join(&f.path), out.join(&f.path));
-            if let Some(p) = dst.parent() {
-                std::fs::create_dir_all(p).map_err(|e| Error::io(p, e))?;
-            }
-            let tmp = dst.with_file_name(format!(
-                ".{}.merge-{}",
-                dst.file_name().unwrap_or_default().to_string_lossy(),
-                std::process::id()
-            ));
-            std::fs::copy(&src, &tmp).map_err(|e| Error::io(&src, e))?;
-            std::fs::rename(&tmp, &dst).map_err(|e| Error::io(&dst, e))?;
+    for (path, &(si, _)) in &taken {
+        let (src, dst) = (shards[si].join(path), out.join(path));
+        if let Some(p) = dst.parent() {
+            std::fs::create_dir_all(p).map_err(|e| Error::io(p, e))?;
         }
+        let tmp = dst.with_file_name(format!(
+            ".{}.merge-{}",
+            dst.file_name().unwrap_or_default().to_string_lossy(),
+            std::process::id()
+        ));
+        std::fs::copy(&src, &tmp).map_err(|e| Error::io(&src, e))?;
+        std::fs::rename(&tmp, &dst).map_err(|e| Error::io(&dst, e))?;
+    }
+    for (s, m) in shards.iter().zip(&manifests) {
         for id in &m.jobs {
             let src = s.join(STATE).join("jobs").join(format!("{id}.json"));
             let dst_dir = out.join(STATE).join("jobs");

@@ -123,16 +123,7 @@ pub fn motion_to_coordinates(m: &Model, st: &mot::Storage) -> Result<(Vec<f64>, 
     let tcol = st
         .column("time")
         .ok_or_else(|| Error::Invalid("motion has no 'time' column".into()))?;
-    let deg = match st.get("inDegrees").map(str::trim) {
-        None => false,
-        Some(v) if v.eq_ignore_ascii_case("yes") || v.eq_ignore_ascii_case("true") => true,
-        Some(v) if v.eq_ignore_ascii_case("no") || v.eq_ignore_ascii_case("false") => false,
-        Some(v) => {
-            return Err(Error::Invalid(format!(
-                "inDegrees={v}: expected yes or no (the angle unit)"
-            )))
-        }
-    };
+    let deg = st.in_degrees_checked().map_err(Error::Invalid)?.unwrap_or(false);
     let cols: Vec<Option<usize>> = m.coordinates.iter().map(|c| st.column(&c.name)).collect();
     if cols.iter().all(|c| c.is_none()) {
         return Err(Error::Invalid(
