@@ -447,16 +447,22 @@ fn round3(x: f64) -> Option<f64> {
     x.is_finite().then(|| (x * 1e3).round() / 1e3)
 }
 
+/// The .mot files under `dir`, sorted. Linked folders are not entered: a
+/// link to `.` or to a parent would score the same files again, or never
+/// end; a linked file is read like any other.
 fn mot_files(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
-    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+    let mut entries: Vec<(PathBuf, std::fs::FileType)> = std::fs::read_dir(dir)
         .map_err(|e| Error::io(dir, e))?
-        .map(|e| e.map(|e| e.path()).map_err(|e| Error::io(dir, e)))
+        .map(|e| {
+            e.and_then(|e| Ok((e.path(), e.file_type()?)))
+                .map_err(|e| Error::io(dir, e))
+        })
         .collect::<Result<_>>()?;
-    entries.sort();
-    for p in entries {
-        if p.is_dir() {
+    entries.sort_by(|a, b| a.0.cmp(&b.0));
+    for (p, kind) in entries {
+        if kind.is_dir() {
             mot_files(&p, out)?;
-        } else if p.extension().is_some_and(|x| x == "mot") {
+        } else if (kind.is_file() || kind.is_symlink() && p.is_file()) && p.extension().is_some_and(|x| x == "mot") {
             out.push(p);
         }
     }

@@ -258,7 +258,7 @@ enum Cmd {
         #[arg(long)]
         frames: Option<String>,
         /// MSAA samples per pixel.
-        #[arg(long, default_value_t = 4)]
+        #[arg(long, default_value_t = 4, value_parser = msaa_samples)]
         msaa: u32,
         /// Seed of the outfit colours.
         #[arg(long, default_value_t = 1)]
@@ -391,13 +391,13 @@ enum BodyCmd {
         #[arg(long)]
         out: PathBuf,
         /// Image width.
-        #[arg(long, default_value_t = 1280, value_parser = clap::value_parser!(u32).range(1..))]
+        #[arg(long, default_value_t = 1280, value_parser = clap::value_parser!(u32).range(1..=16_384))]
         width: u32,
         /// Image height.
-        #[arg(long, default_value_t = 720, value_parser = clap::value_parser!(u32).range(1..))]
+        #[arg(long, default_value_t = 720, value_parser = clap::value_parser!(u32).range(1..=16_384))]
         height: u32,
         /// Samples per pixel (1, 2, 4, 8; lavapipe: 1 or 4).
-        #[arg(long, default_value_t = 4)]
+        #[arg(long, default_value_t = 4, value_parser = msaa_samples)]
         msaa: u32,
         /// Focal length in mm on a 36 mm sensor.
         #[arg(long, default_value_t = 35.0, value_parser = positive_finite)]
@@ -457,20 +457,20 @@ enum ModelCmd {
 enum BenchCmd {
     /// Stage-3 render: frames/s raster only, with readback and with PNG encoding, and each part's time.
     Render {
-        /// Frames timed.
-        #[arg(long, default_value_t = 24, value_parser = positive_count)]
+        /// Frames timed (at most 10,000).
+        #[arg(long, default_value_t = 24, value_parser = count_up_to(10_000))]
         frames: usize,
         /// Image width.
-        #[arg(long, default_value_t = 1920, value_parser = clap::value_parser!(u32).range(1..))]
+        #[arg(long, default_value_t = 1920, value_parser = clap::value_parser!(u32).range(1..=16_384))]
         width: u32,
         /// Image height.
-        #[arg(long, default_value_t = 1080, value_parser = clap::value_parser!(u32).range(1..))]
+        #[arg(long, default_value_t = 1080, value_parser = clap::value_parser!(u32).range(1..=16_384))]
         height: u32,
         /// MSAA samples.
-        #[arg(long, default_value_t = 4)]
+        #[arg(long, default_value_t = 4, value_parser = msaa_samples)]
         msaa: u32,
         /// Frames Blender renders per engine for the baseline (its first is not timed).
-        #[arg(long, default_value_t = 3)]
+        #[arg(long, default_value_t = 3, value_parser = count_up_to(1_000))]
         blender_frames: usize,
         /// Print one JSON object instead of a table.
         #[arg(long)]
@@ -481,8 +481,8 @@ enum BenchCmd {
         /// Body model (.npz) or `default`.
         #[arg(long, default_value = "default")]
         body: String,
-        /// Frames of the synthetic trial.
-        #[arg(long, default_value_t = 480, value_parser = positive_count)]
+        /// Frames of the synthetic trial (at most 100,000).
+        #[arg(long, default_value_t = 480, value_parser = count_up_to(100_000))]
         frames: usize,
         /// Print one JSON object instead of a table.
         #[arg(long)]
@@ -490,14 +490,14 @@ enum BenchCmd {
     },
     /// Batched skinning: GPU vs the f64 CPU reference (and smplx on PyTorch if installed).
     Lbs {
-        /// Frames per batch.
-        #[arg(long, default_value_t = 256)]
+        /// Frames per batch (at most 8,192: the batch is held whole, in f32 and f64).
+        #[arg(long, default_value_t = 256, value_parser = count_up_to(8_192))]
         frames: usize,
         /// Body model (.npz) or `default`.
         #[arg(long, default_value = "default")]
         model: String,
         /// Timed repetitions (the median is reported).
-        #[arg(long, default_value_t = 5)]
+        #[arg(long, default_value_t = 5, value_parser = count_up_to(1_000))]
         reps: usize,
         /// Print one JSON object instead of a table.
         #[arg(long)]
@@ -525,11 +525,11 @@ enum BenchCmd {
         /// else tests/data/all_joints.osim (the output says which).
         #[arg(long)]
         model: Option<PathBuf>,
-        /// Frames per batch.
-        #[arg(long, default_value_t = 1024)]
+        /// Frames per batch (at most 262,144: the batch is held whole, in f32 and f64).
+        #[arg(long, default_value_t = 1024, value_parser = count_up_to(262_144))]
         frames: usize,
         /// Timed repetitions (the median is reported).
-        #[arg(long, default_value_t = 5)]
+        #[arg(long, default_value_t = 5, value_parser = count_up_to(1_000))]
         reps: usize,
         /// Print one JSON object instead of a table.
         #[arg(long)]
@@ -558,7 +558,7 @@ enum BenchCmd {
         #[arg(long, default_value_t = odah::ik::gpu::DEFAULT_CHUNK, value_parser = positive_count)]
         chunk: usize,
         /// Runs of each odah path (the median time is reported).
-        #[arg(long, default_value_t = 3)]
+        #[arg(long, default_value_t = 3, value_parser = count_up_to(1_000))]
         reps: usize,
         /// Print one JSON object instead of a table.
         #[arg(long)]
@@ -623,15 +623,8 @@ fn run(cli: Cli) -> odah::Result<()> {
                     cpu,
                     profile: cli.profile,
                 };
-                let (v, j) = odah::commands::body::pose(&m, &p, &args)?;
                 let f = p.num_frames();
-                odah::formats::all_or_nothing(|| {
-                    odah::commands::body::write_f32_npy(&out, &[f, m.num_verts, 3], &v)?;
-                    if let Some(jo) = &joints_out {
-                        odah::commands::body::write_f32_npy(jo, &[f, m.num_joints, 3], &j)?;
-                    }
-                    Ok(())
-                })?;
+                odah::commands::body::pose_to_files(&m, &p, &args, &out, joints_out.as_deref())?;
                 eprintln!("wrote {f} frames × {} vertices to {}", m.num_verts, out.display());
             }
             BodyCmd::Render {
@@ -732,6 +725,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 out,
                 scale_file,
                 static_motion: static_pose,
+                only_these_outputs: false,
             };
             let r = odah::formats::all_or_nothing(|| odah::scale::cli::run_scale(&setup, &opts))?;
             eprintln!("{}", r.summary());
@@ -1224,6 +1218,24 @@ fn positive_count(s: &str) -> Result<usize, String> {
     match s.parse::<usize>() {
         Ok(0) => Err("expected at least 1".into()),
         Ok(v) => Ok(v),
+        Err(e) => Err(format!("'{s}': {e}")),
+    }
+}
+
+/// A count from 1 to `max`: sizes that set what a command allocates are
+/// bounded before it allocates.
+fn count_up_to(max: usize) -> impl Fn(&str) -> Result<usize, String> + Clone + Send + Sync + 'static {
+    move |s| match positive_count(s)? {
+        v if v > max => Err(format!("{v} is more than the {max} allowed")),
+        v => Ok(v),
+    }
+}
+
+/// Samples per pixel: the counts Vulkan devices offer.
+fn msaa_samples(s: &str) -> Result<u32, String> {
+    match s.parse::<u32>() {
+        Ok(v @ (1 | 2 | 4 | 8)) => Ok(v),
+        Ok(v) => Err(format!("{v}: expected 1, 2, 4 or 8")),
         Err(e) => Err(format!("'{s}': {e}")),
     }
 }

@@ -270,6 +270,42 @@ fn default_body_on_the_gpu_matches_the_reference_in_extreme_poses() {
 /// Axis-angles far beyond 2π (1e3 to 1e6 rad) pose as the f64 reference
 /// does, and 1e30 rad gives finite vertices: the host wraps the angle in f64
 /// before the f32 pass (in f32, 1e4 rad alone is off by ~1e-3 rad).
+/// The vertices are written a batch at a time (they may not fit in memory):
+/// over several batches the file is the reference's, value for value, and
+/// its header the whole array's.
+#[test]
+fn pose_streams_many_frames_exactly() {
+    let dir = common::Scratch::new("cli-body-stream");
+    let (m, model) = small_body(&dir, "stream");
+    let frames = 150;
+    let pj = dir.join("stream.json");
+    std::fs::write(&pj, params_json(&m, frames)).unwrap();
+    let (out, jo) = (dir.join("stream.npy"), dir.join("stream_joints.npy"));
+    let (ok, err) = odah(&[
+        "body",
+        "pose",
+        "--cpu",
+        "--model",
+        model.to_str().unwrap(),
+        "--params",
+        pj.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--joints-out",
+        jo.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let p: PoseParams = serde_json::from_str(&params_json(&m, frames)).unwrap();
+    let (cv, cj) = lbs::pose_batch(&m, &p, true);
+    let v = npy::read_npy(&std::fs::read(&out).unwrap(), "v").unwrap();
+    assert_eq!(v.shape, vec![frames, m.num_verts, 3]);
+    let want: Vec<f64> = cv.iter().map(|&x| x as f32 as f64).collect();
+    assert!(v.data == want, "streamed vertices differ from the reference");
+    let j = npy::read_npy(&std::fs::read(&jo).unwrap(), "j").unwrap();
+    assert_eq!(j.shape, vec![frames, m.num_joints, 3]);
+    assert!(j.data == cj.iter().map(|&x| x as f32 as f64).collect::<Vec<_>>());
+}
+
 #[test]
 fn huge_rotation_angles_pose_like_the_reference() {
     let m = odah::body::default_body(&DefaultBodyOptions {

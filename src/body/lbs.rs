@@ -58,15 +58,15 @@ impl PoseParams {
                 )));
             }
         }
-        if let Some(i) = self.betas.iter().position(|b| !b.is_finite()) {
-            return Err(err(format!("'betas[{i}]' is not a finite number")));
+        if let Some(i) = self.betas.iter().position(|&b| !beta_ok(b)) {
+            return Err(err(format!("'betas[{i}]' is {}; {BETA_RANGE}", self.betas[i])));
         }
         for (f, p) in self.poses.iter().enumerate() {
-            if let Some(j) = p.iter().position(|a| a.iter().any(|x| !x.is_finite())) {
-                return Err(err(format!("'poses[{f}][{j}]' is not finite")));
+            if let Some(j) = p.iter().position(|a| !a.iter().all(|&x| angle_ok(x))) {
+                return Err(err(format!("'poses[{f}][{j}]' is {:?}; {ANGLE_RANGE}", p[j])));
             }
-            if self.transl[f].iter().any(|x| !x.is_finite()) {
-                return Err(err(format!("'transl[{f}]' is not finite")));
+            if !self.transl[f].iter().all(|&x| transl_ok(x)) {
+                return Err(err(format!("'transl[{f}]' is {:?}; {TRANSL_RANGE}", self.transl[f])));
             }
         }
         Ok(())
@@ -78,6 +78,36 @@ impl PoseParams {
         b.resize(model.num_betas, 0.0);
         b
     }
+}
+
+/// Shape coefficients are standard deviations of the shape space: far
+/// beyond a few the mesh is no body, and beyond this its vertices leave f32.
+pub const MAX_BETA: f64 = 1e3;
+/// Axis-angle components are wrapped to one turn before skinning; past this
+/// their norm overflows f64.
+pub const MAX_ANGLE_RAD: f64 = 1e100;
+/// A root translation past this (m) leaves f32 precision for the mesh.
+pub const MAX_TRANSL_M: f64 = 1e6;
+/// What [`MAX_BETA`] allows, for messages.
+pub const BETA_RANGE: &str = "shape coefficients must be finite and within ±1000";
+/// What [`MAX_ANGLE_RAD`] allows, for messages.
+pub const ANGLE_RANGE: &str = "axis-angle components must be finite and within ±1e100 rad";
+/// What [`MAX_TRANSL_M`] allows, for messages.
+pub const TRANSL_RANGE: &str = "translations must be finite and within ±1e6 m";
+
+/// Whether a shape coefficient gives a finite body.
+pub fn beta_ok(x: f64) -> bool {
+    x.abs() <= MAX_BETA
+}
+
+/// Whether an axis-angle component gives a finite rotation.
+pub fn angle_ok(x: f64) -> bool {
+    x.abs() <= MAX_ANGLE_RAD
+}
+
+/// Whether a translation component keeps the mesh finite in f32.
+pub fn transl_ok(x: f64) -> bool {
+    x.abs() <= MAX_TRANSL_M
 }
 
 /// Rodrigues' formula, with a Taylor expansion near zero so tiny angles are exact.

@@ -91,38 +91,100 @@ pub struct PoseArgs {
     pub profile: bool,
 }
 
-/// Poses a model for every frame of `params`; returns float32 vertices and joints.
-pub fn pose(model: &BodyModel, params: &PoseParams, args: &PoseArgs) -> Result<(Vec<f32>, Vec<f32>)> {
-    if args.cpu {
-        let (v, j) = lbs::pose_batch(model, params, args.skin.correctives);
-        return Ok((
-            v.iter().map(|&x| x as f32).collect(),
-            j.iter().map(|&x| x as f32).collect(),
-        ));
-    }
-    let ctx = Context::new(&args.ctx)?;
-    let mut skin = args.skin.clone();
-    skin.normals = false;
-    let skinner = Skinner::new(&ctx, model, skin)?;
-    let subject = skinner.subject(&ctx, &params.betas)?;
-    let mut verts = Vec::with_capacity(params.num_frames() * model.num_verts * 3);
-    let mut joints = Vec::with_capacity(params.num_frames() * model.num_joints * 3);
-    let step = skinner.max_frames_per_batch();
-    for start in (0..params.num_frames()).step_by(step) {
-        let end = (start + step).min(params.num_frames());
-        let chunk = PoseParams {
-            betas: params.betas.clone(),
-            poses: params.poses[start..end].to_vec(),
-            transl: params.transl[start..end].to_vec(),
-        };
-        let posed = skinner.pose(&ctx, &subject, &chunk, args.profile)?;
-        verts.extend(posed.read_verts(&ctx, model.num_verts)?);
-        joints.extend(posed.read_joints(&ctx, model.num_joints)?);
-        for (pass, ms) in &posed.timings {
-            eprintln!("frames {start}..{end}: {pass} {ms:.3} ms");
+/// Poses a model for every frame of `params` and writes the float32
+/// vertices to `out` (`[F, V, 3]`) and, when asked, the joints to
+/// `joints_out` (`[F, J, 3]`). The vertices go to the file a batch at a
+/// time: they grow with the input's frames (100,000 frames of a
+/// 10,000-vertex body are 12 GB) and need not fit in memory. Both files
+/// appear together, complete, or not at all.
+pub fn pose_to_files(
+    model: &BodyModel,
+    params: &PoseParams,
+    args: &PoseArgs,
+    out: &Path,
+    joints_out: Option<&Path>,
+) -> Result<()> {
+    let (f, v, j) = (params.num_frames(), model.num_verts, model.num_joints);
+    let gpu = if args.cpu {
+        None
+    } else {
+        let ctx = Context::new(&args.ctx)?;
+        let mut skin = args.skin.clone();
+        skin.normals = false;
+        let skinner = Skinner::new(&ctx, model, skin)?;
+        Some((ctx, skinner))
+    };
+    let subject = gpu
+        .as_ref()
+        .map(|(ctx, sk)| sk.subject(ctx, &params.betas))
+        .transpose()?;
+    let step = gpu.as_ref().map_or(64, |(_, sk)| sk.max_frames_per_batch());
+    let mut joints = Vec::with_capacity(if joints_out.is_some() { f * j * 3 } else { 0 });
+    // The batch's error, kept whole: the writer's closure can only return I/O errors.
+    let mut failed: Option<Error> = None;
+    let batches = |w: &mut std::io::BufWriter<std::fs::File>,
+                   joints: &mut Vec<f32>,
+                   failed: &mut Option<Error>|
+     -> std::io::Result<()> {
+        npy::write_npy_header(w, &[f, v, 3], npy::DType::F32)?;
+        for start in (0..f).step_by(step) {
+            let end = (start + step).min(f);
+            let chunk = PoseParams {
+                betas: params.betas.clone(),
+                poses: params.poses[start..end].to_vec(),
+                transl: params.transl[start..end].to_vec(),
+            };
+            let posed: Result<(Vec<f32>, Vec<f32>)> = match (&gpu, &subject) {
+                (Some((ctx, skinner)), Some(subject)) => (|| {
+                    let posed = skinner.pose(ctx, subject, &chunk, args.profile)?;
+                    for (pass, ms) in &posed.timings {
+                        eprintln!("frames {start}..{end}: {pass} {ms:.3} ms");
+                    }
+                    Ok((posed.read_verts(ctx, v)?, posed.read_joints(ctx, j)?))
+                })(),
+                _ => {
+                    let (pv, pj) = lbs::pose_batch(model, &chunk, args.skin.correctives);
+                    Ok((
+                        pv.iter().map(|&x| x as f32).collect(),
+                        pj.iter().map(|&x| x as f32).collect(),
+                    ))
+                }
+            };
+            // The parameters are bounded (PoseParams::validate), so this
+            // holds; it is checked because a NaN in a dataset is silent.
+            let posed = posed.and_then(|(pv, pj)| match pv.iter().position(|x| !x.is_finite()) {
+                Some(i) => Err(Error::Invalid(format!(
+                    "frame {}: vertex {} is not finite; nothing was written",
+                    start + i / (3 * v),
+                    i / 3 % v
+                ))),
+                None => Ok((pv, pj)),
+            });
+            let (pv, pj) = match posed {
+                Ok(x) => x,
+                Err(e) => {
+                    *failed = Some(e);
+                    return Err(std::io::Error::other("posing failed"));
+                }
+            };
+            npy::write_f32_values(w, &pv)?;
+            if joints_out.is_some() {
+                joints.extend(pj);
+            }
         }
-    }
-    Ok((verts, joints))
+        Ok(())
+    };
+    crate::formats::all_or_nothing(|| {
+        let written = atomic_write(out, |w| batches(w, &mut joints, &mut failed));
+        if let Some(e) = failed.take() {
+            return Err(e);
+        }
+        written?;
+        if let Some(jo) = joints_out {
+            write_f32_npy(jo, &[f, j, 3], &joints)?;
+        }
+        Ok(())
+    })
 }
 
 /// Writes a float32 `.npy` atomically.

@@ -224,9 +224,10 @@ impl FittedSubject {
 /// outside `--out`.
 fn check_fit(s: &SubjectOutput, body: &crate::body::BodyModel, path: &Path) -> Result<()> {
     let bad = |msg: String| Err(Error::format(path, msg));
-    if s.betas.len() > body.num_betas || s.betas.iter().any(|b| !b.is_finite()) {
+    use crate::body::lbs::{angle_ok, beta_ok, transl_ok, ANGLE_RANGE, BETA_RANGE, TRANSL_RANGE};
+    if s.betas.len() > body.num_betas || !s.betas.iter().all(|&b| beta_ok(b)) {
         return bad(format!(
-            "'betas' must be at most {} finite numbers (the body's shape directions), found {}",
+            "'betas' must be at most {} numbers (the body's shape directions), found {}; {BETA_RANGE}",
             body.num_betas,
             s.betas.len()
         ));
@@ -263,15 +264,12 @@ fn check_fit(s: &SubjectOutput, body: &crate::body::BodyModel, path: &Path) -> R
                     body.num_joints
                 ));
             }
-            let finite = p
-                .iter()
-                .flatten()
-                .chain(tr)
-                .chain(std::iter::once(&t.times[f]))
-                .all(|x| x.is_finite());
-            if !finite {
+            let ok =
+                p.iter().flatten().all(|&x| angle_ok(x)) && tr.iter().all(|&x| transl_ok(x)) && t.times[f].is_finite();
+            if !ok {
                 return bad(format!(
-                    "trial '{}' frame {f}: a pose, translation or time is not finite",
+                    "trial '{}' frame {f}: a pose, translation or time out of range ({ANGLE_RANGE}, \
+                     {TRANSL_RANGE}, times finite)",
                     t.trial
                 ));
             }
@@ -507,6 +505,16 @@ mod tests {
         })
     }
 
+    /// `trial` with its first frame's `field` (poses or transl) set to `v`:
+    /// finite, but past what gives a finite image.
+    fn big(mut t: serde_json::Value, field: &str, v: f64) -> serde_json::Value {
+        match field {
+            "poses" => t["poses"][0][1][0] = v.into(),
+            _ => t["transl"][0][0] = v.into(),
+        }
+        t
+    }
+
     /// A fit.json the later stages would index out of bounds with, or whose
     /// trial name would put files outside `--out`, is refused by name.
     #[test]
@@ -536,6 +544,14 @@ mod tests {
                 "appears twice",
             ),
             (serde_json::json!([]), "no trials"),
+            (
+                serde_json::json!([big(trial("T01", 2, j, 2), "transl", 1e308)]),
+                "frame 0: a pose, translation or time out of range",
+            ),
+            (
+                serde_json::json!([big(trial("T01", 2, j, 2), "poses", 1e200)]),
+                "frame 0: a pose, translation or time out of range",
+            ),
         ];
         for (trials, want) in cases {
             let e = check(trials).unwrap_err().to_string();

@@ -290,6 +290,7 @@ pub fn run(
                 errors_file: Some(out.join(format!("{stem}_ik_marker_errors.sto"))),
                 criteria: Some(criteria.clone()),
                 gpu: gpu.cloned(),
+                only_these_outputs: true,
                 ..Default::default()
             };
             let report = run_ik_in(setup, &opts, ctx.as_ref().map(|c| (c, &mut cache)))?;

@@ -35,6 +35,23 @@ pub fn relative_to(path: &Path, base: &Path) -> PathBuf {
     r
 }
 
+/// Whether `name` is one plain file or folder name: not empty, not `.` or
+/// `..`, no separator. Names read back from a dataset (job ids, trial and
+/// subject names) become parts of output paths; anything else could reach
+/// outside the dataset.
+pub fn plain_name(name: &str) -> bool {
+    !name.is_empty() && name != "." && name != ".." && !name.contains(['/', '\\', '\0'])
+}
+
+/// Whether `p` is a relative path that stays below its base: only plain
+/// components, so joining it to a dataset folder can never leave that folder
+/// (no root, no `..`, not empty).
+pub fn stays_inside(p: &Path) -> bool {
+    p.components().next().is_some()
+        && p.components()
+            .all(|c| matches!(c, Component::Normal(n) if n.to_str().is_some_and(plain_name)))
+}
+
 /// Resolves a path a file names relative to that file's folder (absolute
 /// paths pass through).
 pub fn resolve_from(base: &Path, named: &str) -> PathBuf {

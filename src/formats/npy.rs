@@ -221,8 +221,9 @@ fn header_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
     Some(&rest[off..off + end])
 }
 
-/// Encodes an array as `.npy` (version 1.0) in the given dtype.
-pub fn write_npy(out: &mut impl Write, shape: &[usize], data: &[f64], dtype: DType) -> std::io::Result<()> {
+/// The header of a `.npy` array of `shape` and `dtype`, for writers that
+/// stream the values after it (in C order, little-endian).
+pub fn write_npy_header(out: &mut impl Write, shape: &[usize], dtype: DType) -> std::io::Result<()> {
     let shape_s = match shape.len() {
         1 => format!("({},)", shape[0]),
         _ => format!(
@@ -242,6 +243,21 @@ pub fn write_npy(out: &mut impl Write, shape: &[usize], data: &[f64], dtype: DTy
     out.write_all(b"\x93NUMPY\x01\x00")?;
     out.write_all(&(header.len() as u16).to_le_bytes())?;
     out.write_all(header.as_bytes())?;
+    Ok(())
+}
+
+/// float32 values as a `.npy` body (after [`write_npy_header`]).
+pub fn write_f32_values(out: &mut impl Write, data: &[f32]) -> std::io::Result<()> {
+    let mut buf = Vec::with_capacity(data.len() * 4);
+    for &v in data {
+        buf.extend_from_slice(&v.to_le_bytes());
+    }
+    out.write_all(&buf)
+}
+
+/// Encodes an array as `.npy` (version 1.0) in the given dtype.
+pub fn write_npy(out: &mut impl Write, shape: &[usize], data: &[f64], dtype: DType) -> std::io::Result<()> {
+    write_npy_header(out, shape, dtype)?;
     let mut buf = Vec::with_capacity(data.len() * dtype.size());
     for &v in data {
         match dtype {
@@ -260,9 +276,12 @@ pub fn write_npy(out: &mut impl Write, shape: &[usize], data: &[f64], dtype: DTy
 /// Writes f32 data as `.npy` straight from an f32 slice (the common output case,
 /// without widening to f64 first).
 pub fn write_npy_f32(out: &mut impl Write, shape: &[usize], data: &[f32]) -> std::io::Result<()> {
-    let widened: Vec<f64> = data.iter().map(|&v| v as f64).collect();
-    write_npy(out, shape, &widened, DType::F32)
+    write_npy_header(out, shape, DType::F32)?;
+    write_f32_values(out, data)
 }
+
+/// The most array bytes one `.npz` may hold, inflated.
+pub const NPZ_LIMIT: u64 = 1 << 30;
 
 /// Reads every array of an `.npz` archive, keyed by name (without `.npy`).
 pub fn read_npz(path: &Path) -> Result<Vec<(String, Array)>> {
@@ -272,9 +291,17 @@ pub fn read_npz(path: &Path) -> Result<Vec<(String, Array)>> {
 
 /// Like [`read_npz`] on any seekable reader; `path` is only used in messages.
 pub fn read_npz_from(reader: impl Read + Seek, path: &Path) -> Result<Vec<(String, Array)>> {
+    read_npz_within(reader, path, NPZ_LIMIT)
+}
+
+fn read_npz_within(reader: impl Read + Seek, path: &Path, limit: u64) -> Result<Vec<(String, Array)>> {
     let mut zip = zip::ZipArchive::new(reader)
         .map_err(|e| Error::format(path, format!("not a readable .npz (zip) archive: {e}")))?;
     let mut out = Vec::new();
+    // What the archive may inflate to, all entries together: a deflated
+    // array of zeros declares gigabytes in a few megabytes of file. SMPL-X
+    // files hold about 250 MB of arrays.
+    let mut budget = limit;
     for i in 0..zip.len() {
         let mut entry = zip
             .by_index(i)
@@ -284,14 +311,29 @@ pub fn read_npz_from(reader: impl Read + Seek, path: &Path) -> Result<Vec<(Strin
             .map_err(|e| Error::format(path, format!("zip entry {i}: bad name ({e})")))?
             .trim_end_matches(".npy")
             .to_string();
-        // Guard against zip bombs: body models are well under a few GB.
-        if entry.size() > (4u64 << 30) {
-            return Err(Error::format(path, format!("array '{name}' is larger than 4 GiB")));
+        let too_big = || {
+            Error::format(
+                path,
+                format!(
+                    "array '{name}' takes the archive past {} MiB of arrays (a body model holds a few hundred): \
+                     not a body model or parameter file odah can read",
+                    limit >> 20
+                ),
+            )
+        };
+        if entry.size() > budget {
+            return Err(too_big());
         }
+        // The declared size may lie: read at most one byte past the budget.
         let mut bytes = Vec::with_capacity(entry.size() as usize);
-        entry
+        (&mut entry)
+            .take(budget + 1)
             .read_to_end(&mut bytes)
             .map_err(|e| Error::format(path, format!("array '{name}': truncated or corrupt ({e})")))?;
+        if bytes.len() as u64 > budget {
+            return Err(too_big());
+        }
+        budget -= bytes.len() as u64;
         let arr = read_npy(&bytes, &name).map_err(|e| Error::format(path, e.to_string()))?;
         out.push((name, arr));
     }
@@ -347,6 +389,42 @@ mod tests {
         let a2 = read_npy(&b2, "x").unwrap();
         assert_eq!(a2.data, vec![0., 1., 2., 3., 4., 5.]);
         drop(a);
+    }
+
+    /// A deflated array inflates far past its file: the archive's total is
+    /// capped whatever its entries declare, and the cap counts every entry.
+    #[test]
+    fn an_npz_past_its_limit_is_refused_before_it_is_inflated() {
+        let zeros = |n: usize| {
+            let mut npy = Vec::new();
+            write_npy_header(&mut npy, &[n / 8], DType::F64).unwrap();
+            npy.resize(npy.len() + n, 0);
+            let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+            let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+            for k in 0..3 {
+                zip.start_file(format!("a{k}.npy"), opts).unwrap();
+                zip.write_all(&npy).unwrap();
+            }
+            zip.finish().unwrap().into_inner()
+        };
+        let mib = 1 << 20;
+        // Three 0.4 MiB arrays fit 2 MiB; three 1 MiB ones do not, though each alone would.
+        let small = zeros(400_000);
+        assert_eq!(
+            read_npz_within(std::io::Cursor::new(&small), Path::new("b.npz"), 2 * mib)
+                .unwrap()
+                .len(),
+            3
+        );
+        let big = zeros(1 << 20);
+        assert!(big.len() < 64 * 1024, "the bomb is {} bytes", big.len());
+        let e = read_npz_within(std::io::Cursor::new(&big), Path::new("b.npz"), 2 * mib)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("b.npz") && e.contains("array 'a1'") && e.contains("past 2 MiB"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -223,10 +223,9 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
         .collect();
     // Two columns of one name would be one marker to every later stage,
     // which would keep one of them silently.
-    for (i, m) in markers.iter().enumerate() {
-        if markers[..i].contains(m) {
-            return Err(err(4, format!("marker '{}' is named twice", truncate(m))));
-        }
+    let mut names = std::collections::HashSet::with_capacity(markers.len());
+    if let Some(m) = markers.iter().find(|m| !names.insert(m.as_str())) {
+        return Err(err(4, format!("marker '{}' is named twice", truncate(m))));
     }
     if markers.len() != num_markers {
         return Err(err(
@@ -247,6 +246,11 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
         ));
     }
     let width = 2 + 3 * num_markers;
+    // Every value a row gives costs at least its tab in the file, but a row
+    // cut short is padded with missing values: a few bytes of short rows
+    // under a wide header would fill any memory. Values beyond one per byte
+    // of the file (or a generous floor) are refused.
+    let max_values = text.len().max(MAX_VALUES_FLOOR);
     let mut frame_numbers = Vec::new();
     let mut times = Vec::new();
     let mut data = Vec::new();
@@ -267,6 +271,17 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
             ));
         }
         last_short = (f.len() < width).then_some(i + 1);
+        if data.len() + (width - 2) > max_values {
+            return Err(err(
+                i + 1,
+                format!(
+                    "{} frames of {num_markers} markers are more values than the file's {} bytes can hold \
+                     (its rows are cut short under a header of many markers); check NumMarkers and the rows",
+                    times.len() + 1,
+                    text.len()
+                ),
+            ));
+        }
         let fnum = parse_f64(f[0])
             .filter(|v| v.fract() == 0.0 && v.abs() < 1e15)
             .ok_or_else(|| {
@@ -323,6 +338,10 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
         data,
     })
 }
+
+/// The values (frames × markers × 3) any .trc may hold whatever its size:
+/// 1 GiB of coordinates, some 300 markers for an hour at 240 Hz.
+const MAX_VALUES_FLOOR: usize = 1 << 27;
 
 fn truncate(s: &str) -> String {
     s.chars().take(40).collect()

@@ -36,6 +36,10 @@ pub struct IkOptions {
     pub chunk: Option<usize>,
     /// Time the device passes by timestamps (into [`IkReport::device`]).
     pub profile: bool,
+    /// Write only the outputs named here, none by the setup's
+    /// `results_directory` or report flags: the pipeline writes only inside
+    /// its dataset, whatever a study's setup file says.
+    pub only_these_outputs: bool,
 }
 
 /// What the device did in a `--gpu` solve.
@@ -224,6 +228,29 @@ pub fn run_ik_in<'c>(
             }
         )));
     }
+    // A frame where every marker a task names is missing has no target: its
+    // marker RMS would be NaN and its pose the previous frame's, unmarked.
+    let task_columns: Vec<usize> = tasks
+        .markers
+        .iter()
+        .filter_map(|t| data.markers.iter().position(|n| n == &t.name))
+        .collect();
+    if let Some(&f) = frames.iter().find(|&&f| {
+        !task_columns
+            .iter()
+            .any(|&m| data.position(f, m).iter().all(|v| v.is_finite()))
+    }) {
+        return Err(Error::format(
+            &trc_path,
+            format!(
+                "frame {} (time {} s) has no data for any of the {} markers the IK tasks name; \
+                 fill the gap (odah clean), or set the setup's time_range to leave the frame out",
+                data.frame_numbers.get(f).copied().unwrap_or(f as i64 + 1),
+                data.times[f],
+                tasks.markers.len()
+            ),
+        ));
+    }
     let settings = opts.settings.clone().unwrap_or_default();
     let (sol, secs, device) = match device {
         None => {
@@ -274,17 +301,18 @@ pub fn run_ik_in<'c>(
             .unwrap_or_else(|| out.parent().map(Path::to_path_buf).unwrap_or_default());
         dir.join(format!("{name}{suffix}"))
     };
-    let errors = opts.errors_file.clone().or_else(|| {
-        st.is_none_or(|s| s.report_errors)
-            .then(|| default_in("_ik_marker_errors.sto"))
-    });
+    let setup_may = !opts.only_these_outputs;
+    let errors = opts
+        .errors_file
+        .clone()
+        .or_else(|| (setup_may && st.is_none_or(|s| s.report_errors)).then(|| default_in("_ik_marker_errors.sto")));
     if let Some(p) = errors {
         ensure_parent(&p)?;
         output::write_marker_errors(&p, &sol)?;
         written.push(p);
     }
     let locations = opts.locations_file.clone().or_else(|| {
-        st.is_some_and(|s| s.report_marker_locations)
+        (setup_may && st.is_some_and(|s| s.report_marker_locations))
             .then(|| default_in("_ik_model_marker_locations.sto"))
     });
     if let Some(p) = locations {

@@ -176,10 +176,37 @@ impl Default for Baseline {
     }
 }
 
+/// Samples one camera's multisampled images may hold (8 bytes each:
+/// colour and depth).
+const MAX_SAMPLES: u64 = 1 << 28;
+
+/// A TOML error as a line and column and a bounded excerpt: the parser's
+/// own text quotes the whole offending line (or value), which may be as long
+/// as the file.
+fn toml_message(text: &str, e: &toml::de::Error) -> String {
+    let cut = |s: &str, n: usize| -> String {
+        if s.chars().count() > n {
+            format!("{}…", s.chars().take(n).collect::<String>())
+        } else {
+            s.to_string()
+        }
+    };
+    let msg = cut(e.message().trim(), 200);
+    let Some(start) = e.span().map(|s| s.start).filter(|&s| text.is_char_boundary(s)) else {
+        return msg;
+    };
+    let before = &text[..start];
+    let line = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let column = before[line_start..].chars().count() + 1;
+    let near = cut(text[start..].lines().next().unwrap_or(""), 40);
+    format!("line {line}, column {column}: {msg} (at '{near}')")
+}
+
 impl PipelineConfig {
     /// Parses and checks a configuration; `base` is its folder.
     pub fn parse(text: &str, path: &Path) -> Result<PipelineConfig> {
-        let mut c: PipelineConfig = toml::from_str(text).map_err(|e| Error::format(path, e.to_string()))?;
+        let mut c: PipelineConfig = toml::from_str(text).map_err(|e| Error::format(path, toml_message(text, &e)))?;
         let base = path.parent().unwrap_or(Path::new("."));
         let fix = |p: &mut Option<PathBuf>| {
             if let Some(x) = p {
@@ -278,8 +305,18 @@ impl PipelineConfig {
         if self.baseline.noise_px.iter().any(|n| !(n.is_finite() && *n >= 0.0)) {
             return Err("[baseline] noise_px: expected non-negative pixel values".into());
         }
-        if self.cameras.width == 0 || self.cameras.height == 0 {
-            return Err("[cameras] width and height must be positive".into());
+        self.cameras.check().map_err(|m| format!("[cameras] {m}"))?;
+        if ![1, 2, 4, 8].contains(&self.stage3.msaa) {
+            return Err(format!("[stage3] msaa = {}: expected 1, 2, 4 or 8", self.stage3.msaa));
+        }
+        // The multisampled colour and depth images of one camera.
+        let samples = self.cameras.width as u64 * self.cameras.height as u64 * self.stage3.msaa as u64;
+        if samples > MAX_SAMPLES {
+            return Err(format!(
+                "[cameras] width × height × [stage3] msaa = {} × {} × {} = {samples} samples; at most {MAX_SAMPLES} \
+                 (2 GiB of multisampled colour and depth)",
+                self.cameras.width, self.cameras.height, self.stage3.msaa
+            ));
         }
         Ok(())
     }

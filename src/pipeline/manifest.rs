@@ -153,6 +153,27 @@ fn remove_path(p: &Path) -> Result<()> {
 /// Removes what a job owns and the temporary siblings a killed run of it
 /// may have left (`.<name>.partial-*`, `.<name>.tmp*`).
 pub fn remove_owned(out: &Path, owned: &Path) -> Result<()> {
+    if !crate::formats::stays_inside(owned) {
+        return Err(Error::Invalid(format!(
+            "refusing to remove '{}': not a path inside the dataset {}",
+            owned.display(),
+            out.display()
+        )));
+    }
+    // A symbolic link on the way (the dataset's `stage1` linked to a user's
+    // folder, say) would make the removal happen outside the dataset; the
+    // owned entry itself may be a link, which loses only the link.
+    let mut at = out.to_path_buf();
+    for c in owned.parent().into_iter().flat_map(Path::components) {
+        at.push(c);
+        if std::fs::symlink_metadata(&at).is_ok_and(|m| m.file_type().is_symlink()) {
+            return Err(Error::Invalid(format!(
+                "{} is a symbolic link: odah removes and writes only inside the dataset; \
+                 replace the link with a folder",
+                at.display()
+            )));
+        }
+    }
     let p = out.join(owned);
     if let (Some(dir), Some(glob)) = (p.parent(), p.file_name().map(|n| n.to_string_lossy().into_owned())) {
         if glob.contains('*') {
@@ -195,13 +216,38 @@ impl JobMarker {
     /// The marker of `id`, if the job finished.
     pub fn load(out: &Path, id: &str) -> Result<Option<JobMarker>> {
         let p = Self::path(out, id);
-        match std::fs::read(&p) {
+        let m: JobMarker = match std::fs::read(&p) {
             Ok(b) => serde_json::from_slice(&b)
-                .map(Some)
-                .map_err(|e| Error::format(&p, format!("damaged job marker ({e}); delete it to redo the job"))),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(Error::io(&p, e)),
+                .map_err(|e| Error::format(&p, format!("damaged job marker ({e}); delete it to redo the job")))?,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(Error::io(&p, e)),
+        };
+        // The files it lists go into the manifest and are copied by merge:
+        // a marker naming another job, or a path outside the dataset, is no
+        // marker odah wrote.
+        if m.id != id {
+            return Err(Error::format(
+                &p,
+                format!(
+                    "marker of job '{}' in the file of job '{id}'; delete it to redo the job",
+                    m.id
+                ),
+            ));
         }
+        if let Some(f) = m
+            .files
+            .iter()
+            .find(|f| !crate::formats::stays_inside(Path::new(&f.path)))
+        {
+            return Err(Error::format(
+                &p,
+                format!(
+                    "lists '{}', which is not a path inside the dataset; delete it to redo the job",
+                    f.path
+                ),
+            ));
+        }
+        Ok(Some(m))
     }
 
     /// Writes it (atomically: a job is finished exactly when this exists).
@@ -273,7 +319,13 @@ impl Manifest {
     pub fn load(dir: &Path) -> Result<Manifest> {
         let p = dir.join("manifest.json");
         let b = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
-        serde_json::from_slice(&b).map_err(|e| Error::format(&p, format!("not an odah manifest: {e}")))
+        let m: Manifest =
+            serde_json::from_slice(&b).map_err(|e| Error::format(&p, format!("not an odah manifest: {e}")))?;
+        // Job ids name the markers merge copies.
+        if let Some(id) = m.jobs.iter().find(|id| !crate::formats::plain_name(id)) {
+            return Err(Error::format(&p, format!("job id '{id}' is not a plain name")));
+        }
+        Ok(m)
     }
 
     /// Up to ten of `paths`, for a message that lists what failed.

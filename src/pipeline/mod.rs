@@ -85,6 +85,40 @@ pub struct RunSummary {
 
 const STATE: &str = ".odah";
 
+/// `p` made absolute with its links resolved, also where its last parts do
+/// not exist yet.
+fn resolved(p: &Path) -> PathBuf {
+    let mut rest = Vec::new();
+    let mut at = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+    loop {
+        if let Ok(c) = std::fs::canonicalize(&at) {
+            return rest.iter().rev().fold(c, |acc: PathBuf, n| acc.join(n));
+        }
+        match (at.file_name().map(|n| n.to_os_string()), at.parent()) {
+            (Some(n), Some(parent)) => {
+                rest.push(n);
+                at = parent.to_path_buf();
+            }
+            _ => return p.to_path_buf(),
+        }
+    }
+}
+
+/// The pipeline writes only inside `--out` and never into the study it
+/// reads: a dataset inside the study folder (or a study inside the dataset,
+/// whose jobs remove the folders they own) is refused.
+fn refuse_overlap(study: &Path, out: &Path) -> Result<()> {
+    let (s, o) = (resolved(study), resolved(out));
+    if o.starts_with(&s) || s.starts_with(&o) {
+        return Err(Error::Invalid(format!(
+            "--out {} and the study folder {} overlap; odah never writes into a study: give an --out outside it",
+            out.display(),
+            study.display()
+        )));
+    }
+    Ok(())
+}
+
 /// A run removes the folders its jobs own before redoing them, so it must
 /// never run in a folder that is not one of its datasets: a user's own
 /// `input/` or `report/` would go. New, empty or odah's own folders only.
@@ -148,6 +182,17 @@ impl RunLock {
 /// file's content, kept in the dataset so a resume or a merge can tell it is
 /// the same job.
 pub fn run(cfg: &PipelineConfig, config_bytes: &[u8], opts: &RunOptions) -> Result<RunSummary> {
+    run_holding(cfg, config_bytes, opts, None)
+}
+
+/// [`run`], with the dataset's lock already taken (by `merge`, which must
+/// hold it from before its first copy to the end of the jobs it runs).
+fn run_holding(
+    cfg: &PipelineConfig,
+    config_bytes: &[u8],
+    opts: &RunOptions,
+    held: Option<RunLock>,
+) -> Result<RunSummary> {
     let t0 = Instant::now();
     let out = &opts.out;
     let state = out.join(STATE);
@@ -163,6 +208,9 @@ pub fn run(cfg: &PipelineConfig, config_bytes: &[u8], opts: &RunOptions) -> Resu
         }
     }
     refuse_foreign(out)?;
+    if let Some(study) = &cfg.study.dir {
+        refuse_overlap(study, out)?;
+    }
     let plan = Plan::load_or_make(cfg, out)?;
     let selected = plan.select(opts.shard);
     if opts.dry_run {
@@ -172,7 +220,10 @@ pub fn run(cfg: &PipelineConfig, config_bytes: &[u8], opts: &RunOptions) -> Resu
     for d in [&state, &state.join("jobs"), &out.join("logs")] {
         std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
     }
-    let _lock = RunLock::take(&state)?;
+    let _lock = match held {
+        Some(l) => l,
+        None => RunLock::take(&state)?,
+    };
     crate::formats::atomic_write(&saved, |w| std::io::Write::write_all(w, config_bytes))?;
     crate::formats::atomic_write(&out.join("config.toml"), |w| std::io::Write::write_all(w, config_bytes))?;
     plan.save(out)?;
@@ -277,6 +328,53 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
         return Err(Error::Invalid("odah merge: give the shard folders".into()));
     }
     refuse_foreign(out)?;
+    // Merging a shard into itself (or into a folder inside it) would copy
+    // files onto their own sources and leave the shard unlisted files.
+    if let Ok(o) = std::fs::canonicalize(out) {
+        for s in shards {
+            if std::fs::canonicalize(s).is_ok_and(|c| o.starts_with(&c)) {
+                return Err(Error::Invalid(format!(
+                    "--out {} is the shard {} (or inside it); give a new folder for the merged dataset",
+                    out.display(),
+                    s.display()
+                )));
+            }
+        }
+    }
+    // The lock comes before any check or copy: a live run in `out` would
+    // otherwise see files appear under it (and a refused merge would only
+    // say so afterwards). What this merge creates to hold it is removed again
+    // when the merge is refused.
+    let state = out.join(STATE);
+    let made = [!out.exists(), !state.exists()];
+    std::fs::create_dir_all(&state).map_err(|e| Error::io(&state, e))?;
+    let lock = match RunLock::take(&state) {
+        Ok(l) => l,
+        Err(e) => {
+            undo_made(out, made);
+            return Err(e);
+        }
+    };
+    let r = merge_locked(shards, out, ctx, lock);
+    if r.is_err() {
+        undo_made(out, made);
+    }
+    r
+}
+
+/// Removes the lock file and folders a refused merge made (folders only
+/// when empty: anything else in them is not the merge's).
+fn undo_made(out: &Path, [made_out, made_state]: [bool; 2]) {
+    if made_state {
+        let _ = std::fs::remove_file(out.join(STATE).join("lock"));
+        let _ = std::fs::remove_dir(out.join(STATE));
+    }
+    if made_out {
+        let _ = std::fs::remove_dir(out);
+    }
+}
+
+fn merge_locked(shards: &[PathBuf], out: &Path, ctx: &ContextOptions, lock: RunLock) -> Result<RunSummary> {
     // Everything is checked before anything is copied, so a refused merge
     // leaves `out` as it was.
     let mut config: Option<Vec<u8>> = None;
@@ -309,6 +407,22 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
             )));
         }
     }
+    // Same configuration, other plan (its first run chose PNG where the
+    // shards chose MP4, say): its files would mix with the shards'.
+    if let Ok(existing) = std::fs::read(out.join(STATE).join("plan.json")) {
+        if Some(&existing) != plan_bytes.as_ref() {
+            return Err(Error::Invalid(format!(
+                "{} holds a dataset of another plan than the shards' ({}); give a new --out",
+                out.display(),
+                out.join(STATE).join("plan.json").display()
+            )));
+        }
+    }
+    // The plan decides what the final run removes: checked like any input.
+    Plan::parse(
+        plan_bytes.as_deref().unwrap_or_default(),
+        &shards[0].join(STATE).join("plan.json"),
+    )?;
     let mut count = None;
     let mut seen = Vec::new();
     // Each file's first shard and hash: every path is copied once, from there.
@@ -416,7 +530,7 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
             )));
         }
     }
-    run(
+    run_holding(
         &cfg,
         &config,
         &RunOptions {
@@ -425,5 +539,6 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
             dry_run: false,
             ctx: ctx.clone(),
         },
+        Some(lock),
     )
 }

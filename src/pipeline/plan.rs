@@ -144,9 +144,95 @@ impl Plan {
     pub fn load_or_make(cfg: &PipelineConfig, out: &Path) -> Result<Plan> {
         let p = out.join(super::STATE).join("plan.json");
         if let Ok(b) = std::fs::read(&p) {
-            return serde_json::from_slice(&b).map_err(|e| Error::format(&p, e.to_string()));
+            return Plan::parse(&b, &p);
         }
         Plan::make(cfg)
+    }
+
+    /// Reads a saved plan (`file` names it in messages) and checks it.
+    pub fn parse(bytes: &[u8], file: &Path) -> Result<Plan> {
+        let plan: Plan = serde_json::from_slice(bytes).map_err(|e| Error::format(file, e.to_string()))?;
+        plan.check(file)?;
+        Ok(plan)
+    }
+
+    /// A plan read back from a dataset decides what a run deletes and where
+    /// it writes, so it is trusted no more than any input: every name must be
+    /// a plain name, every path must stay inside the dataset, every index
+    /// must point at something that exists, and a job may depend only on
+    /// jobs before it (so the order runs and cannot loop).
+    fn check(&self, file: &Path) -> Result<()> {
+        use crate::formats::{plain_name, stays_inside};
+        let bad = |m: String| {
+            Err(Error::format(
+                file,
+                format!("{m}; odah never writes that (delete the dataset's .odah/ folder and rerun to plan anew)"),
+            ))
+        };
+        if self.video != "mp4" && self.video != "png" {
+            return bad(format!("video '{}' is neither mp4 nor png", self.video));
+        }
+        if self.in_dataset && !stays_inside(&self.ik_setup) {
+            return bad(format!("ik_setup '{}' leaves the dataset", self.ik_setup.display()));
+        }
+        for s in &self.subjects {
+            if !plain_name(&s.id) {
+                return bad(format!("subject '{}' is not a plain name", s.id));
+            }
+            let inputs = [&s.scale_setup, &s.static_trc].into_iter().chain(&s.trials);
+            for p in inputs {
+                if self.in_dataset && !stays_inside(p) {
+                    return bad(format!("subject {}: input '{}' leaves the dataset", s.id, p.display()));
+                }
+            }
+        }
+        let mut ids = std::collections::HashSet::new();
+        for (j, job) in self.jobs.iter().enumerate() {
+            if !plain_name(&job.id) {
+                return bad(format!("job {j}: id '{}' is not a plain name", job.id));
+            }
+            if !ids.insert(job.id.as_str()) {
+                return bad(format!("job id '{}' appears twice", job.id));
+            }
+            if let Some(o) = job.owns.iter().find(|o| !stays_inside(o)) {
+                return bad(format!(
+                    "job {}: owned path '{}' leaves the dataset",
+                    job.id,
+                    o.display()
+                ));
+            }
+            if let Some(d) = job.deps.iter().find(|&&d| d >= j) {
+                return bad(format!(
+                    "job {}: depends on job {d}, which does not come before it",
+                    job.id
+                ));
+            }
+            let subject = match job.task {
+                Task::Scale(k)
+                | Task::Clean(k)
+                | Task::Select(k)
+                | Task::Fit(k)
+                | Task::Labels(k)
+                | Task::Render(k, _)
+                | Task::Baseline(k, _) => Some(k),
+                _ => None,
+            };
+            if subject.is_some_and(|k| k >= self.subjects.len()) {
+                return bad(format!("job {}: no such subject", job.id));
+            }
+            if let Task::Render(_, st) | Task::Baseline(_, st) = job.task {
+                if !(1..=4).contains(&st) {
+                    return bad(format!("job {}: camera set-up {st} (expected 1-4)", job.id));
+                }
+            }
+            if !(job.cost.is_finite() && job.cost >= 0.0 && job.images.is_finite() && job.images >= 0.0) {
+                return bad(format!(
+                    "job {}: cost and images must be finite and not negative",
+                    job.id
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Saves the plan, so a resume or merge uses the same job list.
@@ -215,6 +301,15 @@ impl Plan {
                     )));
                 }
                 let trials = list_trcs(&d, &static_trc)?;
+                // Stage 1 writes each trial's cleaning report as <trial>.json
+                // beside the systematic correction's systematic.json.
+                if let Some(t) = trials.iter().find(|t| t.file_stem().is_some_and(|n| n == "systematic")) {
+                    return Err(Error::Invalid(format!(
+                        "{}: a trial named 'systematic' would share its report with the systematic \
+                         correction's systematic.json; rename the trial",
+                        t.display()
+                    )));
+                }
                 let mut frames = 0;
                 for t in &trials {
                     frames += crate::formats::trc::read_trc(t)?.num_frames();
@@ -235,6 +330,20 @@ impl Plan {
             }
             (false, ik, subjects)
         };
+        // The two-view export's files of subject S are S_<trial>_…: with a
+        // subject P1 and one P1_retest, P1's render jobs would own (and
+        // remove) P1_retest's files.
+        if cfg.stage3.two_view {
+            for a in &subjects {
+                if let Some(b) = subjects.iter().find(|b| b.id.starts_with(&format!("{}_", a.id))) {
+                    return Err(Error::Invalid(format!(
+                        "subjects '{}' and '{}': the two-view export names files <subject>_<trial>_…, so \
+                         '{}' files would be taken for '{}' ones; rename one subject folder",
+                        a.id, b.id, b.id, a.id
+                    )));
+                }
+            }
+        }
         let mut jobs: Vec<Job> = Vec::new();
         let push = |jobs: &mut Vec<Job>, id: String, task: Task, deps: Vec<usize>, owns: Vec<&str>, cost: f64| {
             jobs.push(Job {
@@ -593,6 +702,13 @@ pub fn fitted_trials(fit_dir: &Path) -> Result<Vec<String>> {
     let b = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
     let s: crate::fit::output::SubjectOutput =
         serde_json::from_slice(&b).map_err(|e| Error::format(&p, e.to_string()))?;
+    // Trial names become output file names (the baseline's `<trial>.mot`).
+    if let Some(t) = s.trials.iter().find(|t| !crate::formats::plain_name(&t.trial)) {
+        return Err(Error::format(
+            &p,
+            format!("trial name '{}' is not a plain file name", t.trial),
+        ));
+    }
     Ok(s.trials.into_iter().map(|t| t.trial).collect())
 }
 
@@ -618,6 +734,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                     out: Some(d.join(format!("{}_scaled.osim", s.id))),
                     scale_file: Some(d.join(format!("{}_scale_set.xml", s.id))),
                     static_motion: Some(d.join(format!("{}_static.mot", s.id))),
+                    only_these_outputs: true,
                 },
             )?;
             Ok(r.summary().lines().next().unwrap_or_default().to_string())

@@ -87,6 +87,10 @@ impl Default for SetupConfig {
     }
 }
 
+/// The largest image side a camera may have: what lavapipe and desktop GPUs
+/// allow for a 2D image (Vulkan's `maxImageDimension2D`).
+pub const MAX_IMAGE_SIDE: u32 = 16_384;
+
 impl SetupConfig {
     /// Reads a JSON file; absent fields keep the method's values.
     pub fn load(path: &Path) -> Result<SetupConfig> {
@@ -97,7 +101,29 @@ impl SetupConfig {
         Ok(c)
     }
 
-    fn check(&self) -> std::result::Result<(), String> {
+    /// The ranges a camera set-up's numbers must lie in, whatever file they
+    /// came from (a set-up JSON, a pipeline's `[cameras]`).
+    pub fn check(&self) -> std::result::Result<(), String> {
+        for (n, v) in [
+            ("height_m", self.height_m),
+            ("aim_height_m", self.aim_height_m),
+            ("margin_m", self.margin_m),
+            ("rig_spacing_m", self.rig_spacing_m.unwrap_or(1.0)),
+        ] {
+            if !v.is_finite() {
+                return Err(format!("'{n}' is {v}; expected a finite number"));
+            }
+        }
+        if self.rig_spacing_m.is_some_and(|v| v <= 0.0) {
+            return Err("'rig_spacing_m' must be positive".into());
+        }
+        if self.width > MAX_IMAGE_SIDE || self.height > MAX_IMAGE_SIDE {
+            return Err(format!(
+                "'width' × 'height' is {} × {}; each side may be at most {MAX_IMAGE_SIDE} pixels \
+                 (the image size Vulkan devices support)",
+                self.width, self.height
+            ));
+        }
         let pos = [
             ("side_distance_m", self.side_distance_m),
             ("side_focal_mm", self.side_focal_mm),

@@ -22,6 +22,11 @@ pub struct ScaleOptions {
     pub scale_file: Option<PathBuf>,
     /// Static pose motion instead of the MarkerPlacer's `output_motion_file`.
     pub static_motion: Option<PathBuf>,
+    /// Write only the outputs named here, none that the setup names: the
+    /// pipeline writes only inside its dataset, whatever a study's setup
+    /// file says (an `output_model_file` naming the study's own generic
+    /// model would overwrite it).
+    pub only_these_outputs: bool,
 }
 
 /// What a run did.
@@ -73,8 +78,37 @@ impl ScaleReport {
     }
 }
 
+/// Reads a static trial and refuses one without a single finite coordinate
+/// (no rows, or every value missing): scaling and placement would then do
+/// nothing, and the generic model would be written as if scaled.
+fn read_static(p: &Path) -> Result<trc::Trc> {
+    let t = trc::read_trc(p)?;
+    if t.num_frames() == 0 {
+        return Err(Error::format(
+            p,
+            "the static trial has no frames: nothing to scale or place markers by",
+        ));
+    }
+    if !t.data.iter().any(|v| v.is_finite()) {
+        return Err(Error::format(
+            p,
+            format!(
+                "every marker of the static trial is missing in all its {} frames: nothing to scale or place markers by",
+                t.num_frames()
+            ),
+        ));
+    }
+    Ok(t)
+}
+
 fn pick(o: &Option<PathBuf>, s: Option<&PathBuf>) -> Option<PathBuf> {
     o.clone().or_else(|| s.cloned())
+}
+
+/// An output: the option's path, else the setup's unless only the options'
+/// are to be written.
+fn output(opts: &ScaleOptions, o: Option<&PathBuf>, s: Option<&PathBuf>) -> Option<PathBuf> {
+    o.cloned().or_else(|| s.filter(|_| !opts.only_these_outputs).cloned())
 }
 
 /// Runs the ScaleTool steps of `setup` (module documentation of
@@ -98,7 +132,7 @@ pub fn run_scale(setup: &Path, opts: &ScaleOptions) -> Result<ScaleReport> {
     if let Some(sc) = s.scaler.as_ref().filter(|sc| sc.apply) {
         let needs_trial = sc.order.iter().any(|o| o == "measurements");
         let trial = match pick(&opts.static_trial, sc.marker_file.as_ref()) {
-            Some(p) if needs_trial => Some(trc::read_trc(&p)?),
+            Some(p) if needs_trial => Some(read_static(&p)?),
             None if needs_trial => {
                 return Err(Error::Invalid(format!(
                     "{}: measurement scaling needs ModelScaler's <marker_file> (or --static)",
@@ -111,14 +145,14 @@ pub fn run_scale(setup: &Path, opts: &ScaleOptions) -> Result<ScaleReport> {
         factors = f.bodies;
         measurements = f.measurements;
         model = scale_model(&model, &factors, sc.preserve_mass_distribution, s.mass)?;
-        if let Some(p) = pick(&opts.scale_file, sc.output_scale_file.as_ref()) {
+        if let Some(p) = output(opts, opts.scale_file.as_ref(), sc.output_scale_file.as_ref()) {
             ensure_parent(&p)?;
             write_scale_set(&p, &model, &factors)?;
             written.push(p);
         }
         let placing = s.placer.as_ref().is_some_and(|p| p.apply);
         let out = if placing { None } else { opts.out.as_ref() };
-        if let Some(p) = pick(&out.cloned(), sc.output_model_file.as_ref()) {
+        if let Some(p) = output(opts, out, sc.output_model_file.as_ref()) {
             ensure_parent(&p)?;
             osim::write_osim(&model, &p)?;
             written.push(p);
@@ -132,7 +166,7 @@ pub fn run_scale(setup: &Path, opts: &ScaleOptions) -> Result<ScaleReport> {
                 setup.display()
             ))
         })?;
-        let trial = trc::read_trc(&tp)?;
+        let trial = read_static(&tp)?;
         // Name the files the placement read (its errors are about their markers and times).
         let pl =
             place_markers(&model, &mp.tasks, &trial, mp.time_range, mp.max_marker_movement).map_err(|e| match e {
@@ -148,7 +182,7 @@ pub fn run_scale(setup: &Path, opts: &ScaleOptions) -> Result<ScaleReport> {
         static_max = Some(pl.errors.max);
         moved = pl.moved;
         model = pl.model;
-        if let Some(p) = pick(&opts.static_motion, mp.output_motion_file.as_ref()) {
+        if let Some(p) = output(opts, opts.static_motion.as_ref(), mp.output_motion_file.as_ref()) {
             let t = trial
                 .times
                 .get(super::frame_range(&trial, mp.time_range).0)
@@ -158,7 +192,7 @@ pub fn run_scale(setup: &Path, opts: &ScaleOptions) -> Result<ScaleReport> {
             output::write_coordinates(&p, &model, std::iter::once((t, pl.q.as_slice())))?;
             written.push(p);
         }
-        if let Some(p) = pick(&opts.out, mp.output_model_file.as_ref()) {
+        if let Some(p) = output(opts, opts.out.as_ref(), mp.output_model_file.as_ref()) {
             ensure_parent(&p)?;
             osim::write_osim(&model, &p)?;
             written.push(p);

@@ -428,7 +428,16 @@ pub fn static_problem(model: &Model, tasks: &TaskSet, trial: &Trc, range: Option
         .markers
         .iter()
         .map(|t| averaged[trial.markers.iter().position(|n| n == &t.name).unwrap_or(0)])
-        .collect();
+        .collect::<Vec<[f64; 3]>>();
+    // Without one target the pose is the solver's start and no marker moves:
+    // the model would come out as it went in, as if placed.
+    if !targets.iter().any(|t| t.iter().all(|v| v.is_finite())) {
+        return Err(Error::Invalid(format!(
+            "none of the {} markers the IK tasks name has data in the static trial's time range: \
+             nothing to place the markers by",
+            tasks.markers.len()
+        )));
+    }
     Ok(StaticProblem {
         ik,
         tasks,

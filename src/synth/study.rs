@@ -353,6 +353,22 @@ impl StudyConfig {
                 self.skaters, self.trials, self.rate, self.length
             ));
         }
+        // Each trial is generated in memory before it is written: bound its
+        // frames (at the slowest skating speed) and the count of files.
+        let frames = self.length / MIN_SPEED * self.rate;
+        if frames > MAX_TRIAL_FRAMES as f64 {
+            return Err(format!(
+                "length {} m at rate {} Hz gives up to {frames:.3e} frames per trial; at most {MAX_TRIAL_FRAMES} \
+                 (lower the length or the rate)",
+                self.length, self.rate
+            ));
+        }
+        if self.trials > MAX_TRIALS || self.skaters > MAX_TRIALS {
+            return Err(format!(
+                "skaters ({}) and trials ({}) must be at most {MAX_TRIALS}",
+                self.skaters, self.trials
+            ));
+        }
         if self.bad_trials > self.trials {
             return Err(format!(
                 "{} bad trials asked for, but only {} trials",
@@ -362,6 +378,13 @@ impl StudyConfig {
         Ok(())
     }
 }
+
+/// Slowest skating speed a trial can get (m/s), for the frame bound.
+const MIN_SPEED: f64 = 5.0;
+/// Frames one synthetic trial may have (over an hour at 240 Hz).
+const MAX_TRIAL_FRAMES: usize = 1_000_000;
+/// Trials (and skaters) one synthetic study may have.
+const MAX_TRIALS: usize = 100_000;
 
 /// Generates the study into `out`, which must not exist yet or be empty.
 /// Everything is first written to a sibling folder and renamed into place,
