@@ -382,6 +382,8 @@ pub fn run_trial(
         marker_file: Some(trc_path),
         output_motion: Some(mot.clone()),
         errors_file: Some(out.join(format!("{trial}_ik_marker_errors.sto"))),
+        // Its outputs are these files in `out`, none the setup names.
+        only_these_outputs: true,
         ..Default::default()
     };
     crate::ik::cli::run_ik(ik_setup, &opts)?;

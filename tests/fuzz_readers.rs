@@ -1,6 +1,11 @@
-//! Property-based fuzzing of the .trc, .mot/.sto and .osim readers: arbitrary
-//! bytes and mutations of valid files must give Ok or a clear Err — never a
-//! panic or a hang — and a model that reads must also survive FK.
+//! Property-based fuzzing of every reader: .trc, .mot/.sto, .osim, .npy and
+//! .npz, the JSON inputs (pose parameters, camera set-ups, cleaning and
+//! selection thresholds, a dataset's plan and manifest) and the pipeline's
+//! TOML. Arbitrary bytes and mutations of valid files must give Ok or a
+//! clear Err naming the file — never a panic or a hang — and a model that
+//! reads must also survive FK. (The setup XML readers: fuzz_setups.rs.)
+//! The seeds are the valid files below; `ODAH_FUZZ_SCALE=N` multiplies
+//! every case count for a long run outside CI.
 //! Each test prints how many inputs it executed.
 
 use odah::formats::{mot, osim, trc};
@@ -89,8 +94,13 @@ fn ops() -> impl Strategy<Value = Vec<(u8, usize, usize, String)>> {
 fn run<S: Strategy>(name: &str, cases: u32, strategy: S, body: impl Fn(S::Value) -> (usize, usize)) {
     let runs = AtomicUsize::new(0);
     let oks = AtomicUsize::new(0);
+    // ODAH_FUZZ_SCALE=N runs N times the cases (a long run outside CI).
+    let scale: u32 = std::env::var("ODAH_FUZZ_SCALE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1);
     let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
-        cases,
+        cases: cases.saturating_mul(scale.max(1)),
         failure_persistence: None,
         ..ProptestConfig::default()
     });
@@ -194,4 +204,225 @@ fn nested_functions_are_rejected_not_overflowed() {
     let text = all_joints().replacen("<Constant name=\"function\"><value>0.05</value></Constant>", &f, 1);
     let e = osim::parse_osim(&text, Path::new("deep.osim"));
     assert!(e.is_err());
+}
+
+/// `mutate` for binary files: the same operations on bytes.
+fn mutate_bytes(base: &[u8], ops: &[(u8, usize, usize, String)]) -> Vec<u8> {
+    let mut s = base.to_vec();
+    for (kind, pos, len, text) in ops {
+        if s.is_empty() {
+            s.extend(text.bytes());
+            continue;
+        }
+        let p = pos % s.len();
+        let end = (p + len % 64).min(s.len());
+        match kind % 4 {
+            0 => {
+                s.drain(p..end);
+            }
+            1 => {
+                s.splice(p..p, text.bytes());
+            }
+            2 => {
+                s.splice(p..end, text.bytes());
+            }
+            _ => s[p] ^= 1 << (len % 8),
+        }
+    }
+    s
+}
+
+fn valid_npy() -> Vec<u8> {
+    let mut b = Vec::new();
+    odah::formats::npy::write_npy(
+        &mut b,
+        &[2, 3],
+        &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+        odah::formats::npy::DType::F32,
+    )
+    .unwrap();
+    b
+}
+
+#[test]
+fn npy_and_npz_readers_never_panic() {
+    use odah::formats::npy;
+    let npy_bytes = valid_npy();
+    // The header after the 10-byte preamble is text: mutate it as text,
+    // keep the preamble (its length field) and the data.
+    let header_len = npy_bytes.len() - 24;
+    let header = String::from_utf8(npy_bytes[10..header_len].to_vec()).unwrap();
+    let dir = std::env::temp_dir().join(format!("odah-fuzz-npz-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let npz_path = dir.join("valid.npz");
+    let arr = npy::Array::new(vec![2, 3], vec![1.0; 6], npy::DType::F64);
+    npy::write_npz(&npz_path, &[("a", &arr), ("b", &arr)]).unwrap();
+    let npz = std::fs::read(&npz_path).unwrap();
+    run(
+        "npy",
+        3000,
+        (prop::collection::vec(any::<u8>(), 0..200), ops(), ops()),
+        |(bytes, m, h)| {
+            let a = npy::read_npy(&bytes, "x").is_ok();
+            let b = npy::read_npy(&mutate_bytes(&npy_bytes, &m), "x").is_ok();
+            let mut c = npy_bytes[..10].to_vec();
+            c.extend(mutate(&header, &h).into_bytes());
+            c.extend_from_slice(&npy_bytes[header_len..]);
+            let c = npy::read_npy(&c, "x").is_ok();
+            (3, a as usize + b as usize + c as usize)
+        },
+    );
+    run("npz", 2000, ops(), |m| {
+        let bytes = mutate_bytes(&npz, &m);
+        match npy::read_npz_from(std::io::Cursor::new(bytes), Path::new("fuzz.npz")) {
+            Ok(_) => (1, 1),
+            Err(e) => {
+                assert!(e.to_string().contains("fuzz.npz"), "{e}");
+                (1, 0)
+            }
+        }
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A reader under test: whether the file at the path was accepted.
+type Reader<'a> = Box<dyn Fn(&Path) -> bool + 'a>;
+
+/// Writes `text` to a scratch file and reads it with `read`, which must
+/// name the file in any error.
+fn through_file<T>(dir: &Path, name: &str, text: &[u8], read: impl Fn(&Path) -> odah::Result<T>) -> bool {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    match read(&p) {
+        Ok(_) => true,
+        Err(e) => {
+            assert!(e.to_string().contains(name), "error does not name {name}: {e}");
+            false
+        }
+    }
+}
+
+#[test]
+fn json_and_toml_readers_never_panic() {
+    let dir = std::env::temp_dir().join(format!("odah-fuzz-json-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let body = odah::body::default_body(&odah::body::DefaultBodyOptions {
+        target_vertices: 3500,
+        ..Default::default()
+    });
+    let params = serde_json::json!({
+        "betas": [0.5, -1.0],
+        "poses": [vec![[0.1, 0.0, -0.2]; body.num_joints]],
+        "transl": [[0.0, 1.0, 2.0]],
+    })
+    .to_string();
+    let setup = r#"{"setup": 2, "height_m": 1.0, "side_focal_mm": 35, "width": 640, "height": 360, "fps": 240}"#;
+    let clean = r#"{"max_speed": 20.0, "max_gap_s": 0.05}"#;
+    let limits = r#"{"total_limit": 0.02}"#;
+    // A real plan and manifest: a study's, made by the pipeline's own code.
+    let toml = "[study.synthetic]\nskaters = 2\ntrials = 3\nbad_trials = 1\nlength = 12.0\n[stage3]\nsetups = [1, 4]\noutputs = [\"png\"]\nframes = [0, 24]\n[cameras]\nwidth = 320\nheight = 180\n[baseline]\nnoise_px = [0.0, 2.0]\n";
+    let cfg = odah::pipeline::PipelineConfig::parse(toml, &dir.join("study.toml")).unwrap();
+    let plan = serde_json::to_string_pretty(&odah::pipeline::Plan::make(&cfg).unwrap()).unwrap();
+    let manifest = r#"{"odah": "0.1.0", "shard": {"index": 0, "count": 2}, "jobs": ["synth", "scale-P1"], "files": [{"path": "config.toml", "bytes": 3, "sha256": "ab"}]}"#;
+    let json_ops = || {
+        prop::collection::vec(
+            (
+                any::<u8>(),
+                any::<usize>(),
+                any::<usize>(),
+                prop::sample::select(vec![
+                    "1e308".to_string(),
+                    "-1".into(),
+                    "null".into(),
+                    "\"../x\"".into(),
+                    "[]".into(),
+                    "{}".into(),
+                    ",".into(),
+                    "\"".into(),
+                    "18446744073709551616".into(),
+                    "0".into(),
+                    "nan".into(),
+                    "inf".into(),
+                    "]".into(),
+                    "=".into(),
+                    "[x]".into(),
+                ]),
+            ),
+            1..5,
+        )
+    };
+    let readers: Vec<(&str, &str, Reader)> = vec![
+        (
+            "pose parameters",
+            &params,
+            Box::new(|p| odah::commands::body::load_params(p, &body).is_ok()),
+        ),
+        (
+            "camera set-up",
+            setup,
+            Box::new(|p| odah::render::setups::SetupConfig::load(p).is_ok()),
+        ),
+        (
+            "clean config",
+            clean,
+            Box::new(|p| odah::clean::CleanConfig::read(p).is_ok()),
+        ),
+        (
+            "selection limits",
+            limits,
+            Box::new(|p| odah::commands::select::read_criteria(p).is_ok()),
+        ),
+        (
+            "plan",
+            &plan,
+            Box::new(|p| odah::pipeline::Plan::parse(&std::fs::read(p).unwrap(), p).is_ok()),
+        ),
+        (
+            "pipeline TOML",
+            toml,
+            Box::new(|p| {
+                let text = String::from_utf8_lossy(&std::fs::read(p).unwrap()).into_owned();
+                odah::pipeline::PipelineConfig::parse(&text, p).is_ok()
+            }),
+        ),
+    ];
+    for (name, base, read) in &readers {
+        // Each valid base reads: the mutations start from something accepted.
+        std::fs::write(dir.join("fuzz.in"), base).unwrap();
+        assert!(read(&dir.join("fuzz.in")), "{name}: the valid base is refused");
+        run(
+            name,
+            600,
+            (json_ops(), prop::collection::vec(any::<u8>(), 0..100)),
+            |(m, bytes)| {
+                let a = through_file(&dir, "fuzz.in", mutate(base, &m).as_bytes(), |p| {
+                    if read(p) {
+                        Ok(())
+                    } else {
+                        Err(odah::Error::Invalid("fuzz.in".into()))
+                    }
+                });
+                let b = through_file(&dir, "fuzz.in", &bytes, |p| {
+                    if read(p) {
+                        Ok(())
+                    } else {
+                        Err(odah::Error::Invalid("fuzz.in".into()))
+                    }
+                });
+                (2, a as usize + b as usize)
+            },
+        );
+    }
+    // The manifest reader takes a folder.
+    run("manifest", 600, json_ops(), |m| {
+        std::fs::write(dir.join("manifest.json"), mutate(manifest, &m)).unwrap();
+        match odah::pipeline::manifest::Manifest::load(&dir) {
+            Ok(_) => (1, 1),
+            Err(e) => {
+                assert!(e.to_string().contains("manifest.json"), "{e}");
+                (1, 0)
+            }
+        }
+    });
+    let _ = std::fs::remove_dir_all(&dir);
 }

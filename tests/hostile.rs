@@ -194,12 +194,17 @@ fn the_pipeline_writes_only_inside_its_dataset_whatever_a_setup_says() {
     );
     std::fs::write(&ik, text).unwrap();
     let (study_before, victim_before) = (snapshot(&study), snapshot(&v));
-    let cfg = config(&root, "");
+    // With stage 4's baseline, whose IK also reads the study's IK setup.
+    let cfg = config(
+        &root,
+        "[baseline]\nsetups = [1]\nnoise_px = [0.0]\n[cameras]\nwidth = 64\nheight = 36\n",
+    );
     let out = root.join("ds");
     ok(&["pipeline", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert_eq!(snapshot(&study), study_before, "the pipeline wrote into its study");
     assert_eq!(snapshot(&v), victim_before, "the pipeline wrote where a setup said");
     assert!(out.join("stage1/P1/model/P1_scaled.osim").is_file());
+    assert!(out.join("stage4/baseline/P1/setup1/noise0px").is_dir());
     // A dataset inside the study folder is refused before anything is made.
     let inside = study.join("ds");
     refused(
@@ -414,22 +419,31 @@ fn nothing_non_finite_is_written_with_exit_0() {
         .collect::<Vec<_>>()
         .join("\t");
     std::fs::write(&trial, lines.join("\n") + "\n").unwrap();
-    let mot = root.join("ik.mot");
-    refused(
-        &[
-            "ik",
-            "--setup",
-            study.join("ik_setup.xml").to_str().unwrap(),
-            "--model",
-            study.join("generic_skater.osim").to_str().unwrap(),
-            "--trc",
-            trial.to_str().unwrap(),
-            "--out",
-            mot.to_str().unwrap(),
-        ],
-        &["T01_normal_locked.trc", "has no data for any of the"],
+    // The frame keeps its neighbour's pose; the report lists it and its
+    // means leave it out (they were NaN, and null in the JSON).
+    let (mot, report) = (root.join("ik.mot"), root.join("ik.json"));
+    let o = ok(&[
+        "ik",
+        "--setup",
+        study.join("ik_setup.xml").to_str().unwrap(),
+        "--model",
+        study.join("generic_skater.osim").to_str().unwrap(),
+        "--trc",
+        trial.to_str().unwrap(),
+        "--out",
+        mot.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("1 frames (") && e.contains("have no data for any marker"),
+        "{e}"
     );
-    assert!(!mot.exists());
+    assert!(!e.contains("NaN mm"), "{e}");
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert_eq!(r["frames_without_data"].as_array().map(Vec::len), Some(1), "{r}");
+    assert!(r["mean_marker_error_rms"].as_f64().is_some_and(f64::is_finite), "{r}");
     let _ = std::fs::remove_dir_all(&root);
 }
 
@@ -448,6 +462,18 @@ fn messages_stay_short_and_name_the_field() {
             "--dry-run",
         ],
         &["long.toml", "line 2"],
+    );
+    assert!(e.len() < 1_000, "message of {} bytes", e.len());
+    std::fs::write(&cfg, format!("[study]\ndir = \"{}\"\n", "x".repeat(2_000_000))).unwrap();
+    let e = refused(
+        &[
+            "pipeline",
+            cfg.to_str().unwrap(),
+            "--out",
+            root.join("a").to_str().unwrap(),
+            "--dry-run",
+        ],
+        &["long.toml", "[study] dir"],
     );
     assert!(e.len() < 1_000, "message of {} bytes", e.len());
     // Image sizes past what a device holds name the field, not an allocation.

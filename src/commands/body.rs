@@ -105,20 +105,15 @@ pub fn pose_to_files(
     joints_out: Option<&Path>,
 ) -> Result<()> {
     let (f, v, j) = (params.num_frames(), model.num_verts, model.num_joints);
-    let gpu = if args.cpu {
-        None
-    } else {
-        let ctx = Context::new(&args.ctx)?;
-        let mut skin = args.skin.clone();
-        skin.normals = false;
-        let skinner = Skinner::new(&ctx, model, skin)?;
-        Some((ctx, skinner))
-    };
-    let subject = gpu
-        .as_ref()
-        .map(|(ctx, sk)| sk.subject(ctx, &params.betas))
-        .transpose()?;
-    let step = gpu.as_ref().map_or(64, |(_, sk)| sk.max_frames_per_batch());
+    // Declared in this order so that they drop in the reverse: the device's
+    // objects before the device.
+    let ctx = (!args.cpu).then(|| Context::new(&args.ctx)).transpose()?;
+    let mut skin = args.skin.clone();
+    skin.normals = false;
+    let skinner = ctx.as_ref().map(|c| Skinner::new(c, model, skin)).transpose()?;
+    let gpu = ctx.as_ref().zip(skinner.as_ref());
+    let subject = gpu.map(|(ctx, sk)| sk.subject(ctx, &params.betas)).transpose()?;
+    let step = skinner.as_ref().map_or(64, |sk| sk.max_frames_per_batch());
     let mut joints = Vec::with_capacity(if joints_out.is_some() { f * j * 3 } else { 0 });
     // The batch's error, kept whole: the writer's closure can only return I/O errors.
     let mut failed: Option<Error> = None;
@@ -134,7 +129,7 @@ pub fn pose_to_files(
                 poses: params.poses[start..end].to_vec(),
                 transl: params.transl[start..end].to_vec(),
             };
-            let posed: Result<(Vec<f32>, Vec<f32>)> = match (&gpu, &subject) {
+            let posed: Result<(Vec<f32>, Vec<f32>)> = match (gpu, &subject) {
                 (Some((ctx, skinner)), Some(subject)) => (|| {
                     let posed = skinner.pose(ctx, subject, &chunk, args.profile)?;
                     for (pass, ms) in &posed.timings {

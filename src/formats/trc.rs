@@ -339,9 +339,10 @@ pub fn parse_trc(text: &str, path: &Path) -> Result<Trc> {
     })
 }
 
-/// The values (frames × markers × 3) any .trc may hold whatever its size:
-/// 1 GiB of coordinates, some 300 markers for an hour at 240 Hz.
-const MAX_VALUES_FLOOR: usize = 1 << 27;
+/// The values (frames × markers × 3) a .trc may hold whatever its size:
+/// 128 MiB of coordinates, 100 markers for 4 minutes at 240 Hz even if
+/// every row were cut to its frame number and time.
+const MAX_VALUES_FLOOR: usize = 1 << 24;
 
 fn truncate(s: &str) -> String {
     s.chars().take(40).collect()

@@ -73,8 +73,15 @@ pub struct IkReport {
     pub unconverged_frames: usize,
     /// Eq. 2 of the method (m).
     pub total_rmse: f64,
-    /// Mean over frames of OpenSim's marker_error_RMS (m).
+    /// Mean over frames of OpenSim's marker_error_RMS (m), over the frames
+    /// with marker data.
     pub mean_marker_error_rms: f64,
+    /// Times (s) of the frames where no marker a task names has data (a
+    /// raw trial's ragged start, say): each keeps the pose of the
+    /// neighbouring frame solved before it, and its marker errors are NaN
+    /// (missing) in the errors file. Listed so that nothing about them is
+    /// silent.
+    pub frames_without_data: Vec<f64>,
     /// Largest marker error over the trial (m).
     pub max_marker_error: f64,
     /// Selection with the method's default limits.
@@ -103,6 +110,14 @@ impl IkReport {
             self.max_marker_error * 1e3,
             if self.selection.passed { "passed" } else { "rejected" }
         );
+        if let (Some(first), Some(last)) = (self.frames_without_data.first(), self.frames_without_data.last()) {
+            s.push_str(&format!(
+                "\n{} frames ({first} to {last} s) have no data for any marker: they keep the pose of the \
+                 neighbouring solved frame, their marker errors are missing (NaN) in the errors file and \
+                 left out of the means above",
+                self.frames_without_data.len()
+            ));
+        }
         if let Some(d) = &self.device {
             s.push_str(&format!(
                 "\ndevice: {} ({} frames per batch, {} submits, {:.1} evaluations per frame)",
@@ -228,29 +243,6 @@ pub fn run_ik_in<'c>(
             }
         )));
     }
-    // A frame where every marker a task names is missing has no target: its
-    // marker RMS would be NaN and its pose the previous frame's, unmarked.
-    let task_columns: Vec<usize> = tasks
-        .markers
-        .iter()
-        .filter_map(|t| data.markers.iter().position(|n| n == &t.name))
-        .collect();
-    if let Some(&f) = frames.iter().find(|&&f| {
-        !task_columns
-            .iter()
-            .any(|&m| data.position(f, m).iter().all(|v| v.is_finite()))
-    }) {
-        return Err(Error::format(
-            &trc_path,
-            format!(
-                "frame {} (time {} s) has no data for any of the {} markers the IK tasks name; \
-                 fill the gap (odah clean), or set the setup's time_range to leave the frame out",
-                data.frame_numbers.get(f).copied().unwrap_or(f as i64 + 1),
-                data.times[f],
-                tasks.markers.len()
-            ),
-        ));
-    }
     let settings = opts.settings.clone().unwrap_or_default();
     let (sol, secs, device) = match device {
         None => {
@@ -358,7 +350,21 @@ pub fn summarise(
         mean_iterations: sol.frames.iter().map(|f| f.iterations as f64).sum::<f64>() / n,
         unconverged_frames: sol.frames.iter().filter(|f| !f.converged).count(),
         total_rmse: metrics::total_rmse(&per),
-        mean_marker_error_rms: sol.frames.iter().map(|f| f.errors.rms).sum::<f64>() / n,
+        mean_marker_error_rms: {
+            let with: Vec<f64> = sol
+                .frames
+                .iter()
+                .map(|f| f.errors.rms)
+                .filter(|r| r.is_finite())
+                .collect();
+            with.iter().sum::<f64>() / with.len().max(1) as f64
+        },
+        frames_without_data: sol
+            .frames
+            .iter()
+            .filter(|f| f.errors.rms.is_nan())
+            .map(|f| f.time)
+            .collect(),
         max_marker_error: sol.frames.iter().map(|f| f.errors.max).fold(0.0, f64::max),
         selection: metrics::select(&sol.markers, &res, criteria),
         written,

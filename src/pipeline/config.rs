@@ -254,7 +254,12 @@ impl PipelineConfig {
             let ok = if dir { p.is_dir() } else { p.is_file() };
             if !ok {
                 let kind = if dir { "folder" } else { "file" };
-                return Err(Error::format(path, format!("{what}: {} is not a {kind}", p.display())));
+                let shown = p.display().to_string();
+                let shown = match shown.char_indices().nth(200) {
+                    Some((i, _)) => format!("{}… ({} characters)", &shown[..i], shown.chars().count()),
+                    None => shown,
+                };
+                return Err(Error::format(path, format!("{what}: {shown} is not a {kind}")));
             }
         }
         Ok((cfg, bytes))
