@@ -11,8 +11,8 @@
 //! where ODAH_PYTHON points at an interpreter that has them; Blender runs where
 //! `blender` is installed.
 
-use odah::commands::{bench_fk, bench_lbs, bench_render, fixtures_dir};
-use odah::gpu::lbs::SkinOptions;
+use odah::bench::{fixtures_dir, fk, lbs, render};
+use odah::body::lbs_gpu::SkinOptions;
 use odah::gpu::{ContextOptions, DeviceChoice};
 
 const ALL: [&str; 4] = ["fk", "lbs", "lbs-smpl", "render"];
@@ -46,7 +46,7 @@ fn main() {
 fn run(name: &str, opts: &ContextOptions) -> odah::Result<()> {
     match name {
         // Rajagopal 2016 where the fixtures are, at the 256 frames the FK issue names.
-        "fk" => print!("{}", bench_fk::run(opts, None, 256, 51)?.table()),
+        "fk" => print!("{}", fk::run(opts, None, 256, 51)?.table()),
         // "lbs-smpl": the SMPL-layout fixture, pose correctives, smplx's own conventions.
         "lbs" | "lbs-smpl" => {
             let spec = if name == "lbs" {
@@ -59,12 +59,9 @@ fn run(name: &str, opts: &ContextOptions) -> odah::Result<()> {
                 }
                 npz.display().to_string()
             };
-            print!(
-                "{}",
-                bench_lbs::run(opts, &spec, 256, 5, SkinOptions::default())?.table()
-            );
+            print!("{}", lbs::run(opts, &spec, 256, 5, SkinOptions::default())?.table());
         }
-        "render" => print!("{}", bench_render::run(opts, 12, 1920, 1080, 4, 3)?.table()),
+        "render" => print!("{}", render::run(opts, 12, 1920, 1080, 4, 3)?.table()),
         _ => unreachable!("names are checked in main"),
     }
     Ok(())

@@ -11,26 +11,19 @@
 //! and [`baseline`] stage 4, and [`pipeline`] and [`report`] the whole job.
 #![warn(missing_docs)]
 
-pub mod baseline;
+pub mod bench;
 pub mod body;
-pub mod clean;
-pub mod commands;
 pub mod error;
-pub mod eval;
+pub mod evaluation;
 pub mod fit;
 pub mod formats;
 pub mod gpu;
-pub mod ik;
-pub mod metrics;
+pub mod kinematics;
 pub mod pipeline;
 pub mod progress;
 pub mod render;
-pub mod report;
-pub mod scale;
 pub mod skeleton;
 pub mod solve;
 pub mod synth;
-
-pub(crate) mod setup_xml;
 
 pub use error::{Error, Result};

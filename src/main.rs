@@ -79,7 +79,7 @@ enum Cmd {
         #[arg(long)]
         gpu: bool,
         /// Frames per device batch, with --gpu.
-        #[arg(long, default_value_t = odah::ik::gpu::DEFAULT_CHUNK, value_parser = positive_count)]
+        #[arg(long, default_value_t = odah::kinematics::ik::gpu::DEFAULT_CHUNK, value_parser = positive_count)]
         chunk: usize,
     },
     /// Scale a generic model to a subject as OpenSim's ScaleTool does.
@@ -112,7 +112,7 @@ enum Cmd {
         /// Cleaned marker trajectories (.trc).
         #[arg(long)]
         out: PathBuf,
-        /// Thresholds (JSON, fields of odah::clean::CleanConfig; missing ones take defaults).
+        /// Thresholds (JSON, fields of odah::kinematics::clean::CleanConfig; missing ones take defaults).
         #[arg(long)]
         config: Option<PathBuf>,
         /// Also write the report (JSON).
@@ -407,7 +407,7 @@ enum BodyCmd {
         distance: f64,
         /// Camera placement.
         #[arg(long, value_enum, default_value = "three-quarter")]
-        view: odah::commands::body::View,
+        view: odah::render::still::View,
         /// Suit colour (0–3).
         #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=3))]
         outfit: u32,
@@ -555,7 +555,7 @@ enum BenchCmd {
         #[arg(long, default_value_t = 1e-6)]
         accuracy: f64,
         /// Frames per device batch.
-        #[arg(long, default_value_t = odah::ik::gpu::DEFAULT_CHUNK, value_parser = positive_count)]
+        #[arg(long, default_value_t = odah::kinematics::ik::gpu::DEFAULT_CHUNK, value_parser = positive_count)]
         chunk: usize,
         /// Runs of each odah path (the median time is reported).
         #[arg(long, default_value_t = 3, value_parser = count_up_to(1_000))]
@@ -611,11 +611,11 @@ fn run(cli: Cli) -> odah::Result<()> {
                 no_correctives,
                 cpu,
             } => {
-                let m = odah::commands::body::load_body(&model)?;
-                let p = odah::commands::body::load_params(&params, &m)?;
-                let args = odah::commands::body::PoseArgs {
+                let m = odah::body::pose::load_body(&model)?;
+                let p = odah::body::pose::load_params(&params, &m)?;
+                let args = odah::body::pose::PoseArgs {
                     ctx,
-                    skin: odah::gpu::lbs::SkinOptions {
+                    skin: odah::body::lbs_gpu::SkinOptions {
                         k,
                         correctives: !no_correctives,
                         ..Default::default()
@@ -624,7 +624,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                     profile: cli.profile,
                 };
                 let f = p.num_frames();
-                odah::commands::body::pose_to_files(&m, &p, &args, &out, joints_out.as_deref())?;
+                odah::body::pose::pose_to_files(&m, &p, &args, &out, joints_out.as_deref())?;
                 eprintln!("wrote {f} frames × {} vertices to {}", m.num_verts, out.display());
             }
             BodyCmd::Render {
@@ -640,9 +640,9 @@ fn run(cli: Cli) -> odah::Result<()> {
                 view,
                 outfit,
             } => {
-                let m = odah::commands::body::load_body(&model)?;
-                let p = odah::commands::body::load_params(&params, &m)?;
-                let args = odah::commands::body::RenderArgs {
+                let m = odah::body::pose::load_body(&model)?;
+                let p = odah::body::pose::load_params(&params, &m)?;
+                let args = odah::render::still::RenderArgs {
                     ctx,
                     frame,
                     width,
@@ -653,8 +653,8 @@ fn run(cli: Cli) -> odah::Result<()> {
                     view,
                     outfit,
                 };
-                let (rgba, _) = odah::commands::body::render(&m, &p, &args)?;
-                odah::commands::body::write_png(&out, width, height, &rgba)?;
+                let (rgba, _) = odah::render::still::render(&m, &p, &args)?;
+                odah::render::still::write_png(&out, width, height, &rgba)?;
                 eprintln!("wrote {}", out.display());
             }
             BodyCmd::Export { out, verts } => {
@@ -677,7 +677,7 @@ fn run(cli: Cli) -> odah::Result<()> {
         Cmd::Model {
             cmd: ModelCmd::Info { model },
         } => {
-            print!("{}", odah::skeleton::cli::model_info(&model)?);
+            print!("{}", odah::kinematics::forward::model_info(&model)?);
         }
         Cmd::Fk {
             model,
@@ -685,7 +685,9 @@ fn run(cli: Cli) -> odah::Result<()> {
             out,
             joints_out,
         } => {
-            odah::formats::all_or_nothing(|| odah::skeleton::cli::fk(&model, &motion, &out, joints_out.as_deref()))?;
+            odah::formats::all_or_nothing(|| {
+                odah::kinematics::forward::fk(&model, &motion, &out, joints_out.as_deref())
+            })?;
             eprintln!("wrote {}", out.display());
         }
         Cmd::Ik {
@@ -698,7 +700,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             gpu,
             chunk,
         } => {
-            let opts = odah::ik::cli::IkOptions {
+            let opts = odah::kinematics::ik::cli::IkOptions {
                 model,
                 marker_file: trc,
                 output_motion: out,
@@ -708,7 +710,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 chunk: Some(chunk),
                 ..Default::default()
             };
-            let r = odah::formats::all_or_nothing(|| odah::ik::cli::run_ik(setup.as_deref(), &opts))?;
+            let r = odah::formats::all_or_nothing(|| odah::kinematics::ik::cli::run_ik(setup.as_deref(), &opts))?;
             eprintln!("{}", r.summary());
         }
         Cmd::Scale {
@@ -719,7 +721,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             scale_file,
             static_pose,
         } => {
-            let opts = odah::scale::cli::ScaleOptions {
+            let opts = odah::kinematics::scale::cli::ScaleOptions {
                 model,
                 static_trial,
                 out,
@@ -727,7 +729,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 static_motion: static_pose,
                 only_these_outputs: false,
             };
-            let r = odah::formats::all_or_nothing(|| odah::scale::cli::run_scale(&setup, &opts))?;
+            let r = odah::formats::all_or_nothing(|| odah::kinematics::scale::cli::run_scale(&setup, &opts))?;
             eprintln!("{}", r.summary());
         }
         Cmd::Clean {
@@ -737,13 +739,13 @@ fn run(cli: Cli) -> odah::Result<()> {
             report,
         } => {
             let cfg = match config {
-                Some(p) => odah::clean::CleanConfig::read(&p)?,
-                None => odah::clean::CleanConfig::default(),
+                Some(p) => odah::kinematics::clean::CleanConfig::read(&p)?,
+                None => odah::kinematics::clean::CleanConfig::default(),
             };
             let r = odah::formats::all_or_nothing(|| {
-                let r = odah::clean::cli::run(&trc, &out, &cfg)?;
+                let r = odah::kinematics::clean::cli::run(&trc, &out, &cfg)?;
                 if let Some(p) = &report {
-                    odah::clean::cli::write_json(&r, p)?;
+                    odah::kinematics::clean::cli::write_json(&r, p)?;
                 }
                 Ok(r)
             })?;
@@ -759,7 +761,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             gpu,
         } => {
             let criteria = match limits {
-                Some(p) => odah::commands::select::read_criteria(&p)?,
+                Some(p) => odah::kinematics::select::read_criteria(&p)?,
                 None => Default::default(),
             };
             // A bad report name fails before any IK is spent.
@@ -771,7 +773,8 @@ fn run(cli: Cli) -> odah::Result<()> {
                     )));
                 }
             }
-            let sel = odah::commands::select::run(&model, setup.as_deref(), &trc, &out, criteria, gpu.then_some(&ctx))?;
+            let sel =
+                odah::kinematics::select::run(&model, setup.as_deref(), &trc, &out, criteria, gpu.then_some(&ctx))?;
             for r in &report {
                 sel.write_report(r)?;
                 eprintln!("wrote {}", r.display());
@@ -793,7 +796,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             mesh,
             out,
         } => {
-            let args = odah::commands::fit::FitArgs {
+            let args = odah::fit::stage::FitArgs {
                 model,
                 motions: motion,
                 static_trc,
@@ -811,7 +814,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 distance_from_skin,
                 ctx,
             };
-            let r = odah::commands::fit::run(&args)?;
+            let r = odah::fit::stage::run(&args)?;
             println!(
                 "eq. 3 over {} trials: markers {:.1} mm, joint centres {:.1} mm; wrote {}",
                 r.trials.len(),
@@ -843,13 +846,13 @@ fn run(cli: Cli) -> odah::Result<()> {
                 Some(p) => odah::render::setups::SetupConfig::load(&p)?,
                 None => Default::default(),
             };
-            let args = odah::commands::cameras::CamerasArgs {
+            let args = odah::render::labels::CamerasArgs {
                 fit,
                 setups,
                 config,
                 out: out.clone(),
             };
-            let r = odah::commands::cameras::run(&args)?;
+            let r = odah::render::labels::run(&args)?;
             for (s, n) in &r.videos {
                 println!("set-up {s}: {n} videos");
             }
@@ -871,7 +874,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             two_view,
             out,
         } => {
-            if two_view.is_some() && !odah::commands::render::ffmpeg_available() {
+            if two_view.is_some() && !odah::render::video::ffmpeg_available() {
                 return Err(odah::Error::Invalid(
                     "--two-view writes videos and needs ffmpeg (apt-get install ffmpeg)".into(),
                 ));
@@ -935,7 +938,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 (None, Some(c)) => c,
                 (None, None) => Default::default(),
             };
-            let args = odah::commands::render::RenderArgs {
+            let args = odah::render::video::RenderArgs {
                 fit,
                 setup,
                 config,
@@ -944,7 +947,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 frames,
                 msaa,
                 seed,
-                mp4: mp4.unwrap_or_else(odah::commands::render::ffmpeg_available),
+                mp4: mp4.unwrap_or_else(odah::render::video::ffmpeg_available),
                 ffmpeg: "ffmpeg".into(),
                 two_view,
                 seg,
@@ -952,7 +955,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 out: out.clone(),
                 ctx,
             };
-            let r = odah::commands::render::run(&args)?;
+            let r = odah::render::video::run(&args)?;
             println!(
                 "{} videos, {} images in {:.1} s rendering + {:.1} s writing ({:.2} images/s); wrote {}",
                 r.videos,
@@ -1045,8 +1048,8 @@ fn run(cli: Cli) -> odah::Result<()> {
             print_summary(&out, &s);
         }
         Cmd::Eval { pred, truth, out } => {
-            let items = odah::eval::pair(&pred, &truth)?;
-            let r = odah::eval::evaluate(&items)?;
+            let items = odah::evaluation::pair(&pred, &truth)?;
+            let r = odah::evaluation::evaluate(&items)?;
             if let Some(o) = &out {
                 r.write(o)?;
                 eprintln!("wrote {}", o.display());
@@ -1100,14 +1103,14 @@ fn run(cli: Cli) -> odah::Result<()> {
                 verts_per_invocation,
                 frame_major,
             } => {
-                let skin = odah::gpu::lbs::SkinOptions {
+                let skin = odah::body::lbs_gpu::SkinOptions {
                     correctives: !no_correctives,
                     frames_per_invocation,
                     verts_per_invocation,
                     frame_major,
                     ..Default::default()
                 };
-                let report = odah::commands::bench_lbs::run(&ctx, &model, frames, reps, skin)?;
+                let report = odah::bench::lbs::run(&ctx, &model, frames, reps, skin)?;
                 if json {
                     println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
                 } else {
@@ -1124,18 +1127,9 @@ fn run(cli: Cli) -> odah::Result<()> {
                 reps,
                 json,
             } => {
-                let (setup, model, trc, reference) =
-                    odah::commands::bench_ik::default_inputs(setup, model, trc, reference)?;
-                let report = odah::commands::bench_ik::run(
-                    &ctx,
-                    &setup,
-                    &model,
-                    &trc,
-                    reference.as_deref(),
-                    accuracy,
-                    chunk,
-                    reps,
-                )?;
+                let (setup, model, trc, reference) = odah::bench::ik::default_inputs(setup, model, trc, reference)?;
+                let report =
+                    odah::bench::ik::run(&ctx, &setup, &model, &trc, reference.as_deref(), accuracy, chunk, reps)?;
                 if json {
                     println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
                 } else {
@@ -1150,7 +1144,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 blender_frames,
                 json,
             } => {
-                let b = odah::commands::bench_render::run(&ctx, frames, width, height, msaa, blender_frames)?;
+                let b = odah::bench::render::run(&ctx, frames, width, height, msaa, blender_frames)?;
                 if json {
                     println!("{}", serde_json::to_string_pretty(&b).expect("serialisable"));
                 } else {
@@ -1158,11 +1152,11 @@ fn run(cli: Cli) -> odah::Result<()> {
                 }
             }
             BenchCmd::Fit { body, frames, json } => {
-                let b = odah::commands::fit::bench(&body, frames, &ctx)?;
+                let b = odah::fit::stage::bench(&body, frames, &ctx)?;
                 if json {
                     println!("{}", serde_json::to_string_pretty(&b).expect("serialisable"));
                 } else {
-                    print!("{}", odah::commands::fit::bench_table(&b));
+                    print!("{}", odah::fit::stage::bench_table(&b));
                 }
             }
             BenchCmd::Fk {
@@ -1171,7 +1165,7 @@ fn run(cli: Cli) -> odah::Result<()> {
                 reps,
                 json,
             } => {
-                let report = odah::commands::bench_fk::run(&ctx, model.as_deref(), frames, reps)?;
+                let report = odah::bench::fk::run(&ctx, model.as_deref(), frames, reps)?;
                 if json {
                     println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
                 } else {

@@ -6,14 +6,14 @@ mod common;
 #[test]
 fn bench_ik_reports_agreement_with_opensim_reference() {
     let Some(dir) = common::rajagopal() else { return };
-    let r = odah::commands::bench_ik::run(
+    let r = odah::bench::ik::run(
         &odah::gpu::ContextOptions::default(),
         &dir.join("IK/ik_setup_walk.xml"),
         &dir.join("opensim-4.6/subject_scaled_walk.osim"),
         &dir.join("ExpData/motion_capture_walk.trc"),
         Some(&dir.join("opensim-4.6/ik_walk_acc1e-08.mot")),
         1e-6,
-        odah::ik::gpu::DEFAULT_CHUNK,
+        odah::kinematics::ik::gpu::DEFAULT_CHUNK,
         1,
     )
     .unwrap();

@@ -100,13 +100,13 @@ fn gpu_skinning_matches_f64_reference() {
         (None, Some(2), Some(1)),
     ];
     let skinners = configs.map(|(fpi, vpi, lanes)| {
-        let opts = odah::gpu::lbs::SkinOptions {
+        let opts = odah::body::lbs_gpu::SkinOptions {
             frames_per_invocation: fpi,
             verts_per_invocation: vpi,
             feature_lanes: lanes,
             ..Default::default()
         };
-        odah::gpu::lbs::Skinner::new(&ctx, &model, opts).unwrap()
+        odah::body::lbs_gpu::Skinner::new(&ctx, &model, opts).unwrap()
     });
     assert_eq!(skinners[0].k, model.max_influences());
     let mut worst_v: f64 = 0.0;
@@ -155,7 +155,7 @@ fn gpu_skinning_is_deterministic() {
         return;
     };
     let ctx = common::gpu();
-    let skinner = odah::gpu::lbs::Skinner::new(&ctx, &model, Default::default()).unwrap();
+    let skinner = odah::body::lbs_gpu::Skinner::new(&ctx, &model, Default::default()).unwrap();
     let params = random_params(&model, 64, 7, true);
     let run = || {
         let s = skinner.subject(&ctx, &params.betas).unwrap();
@@ -186,11 +186,11 @@ fn reduced_k_error_is_reported_and_bounded() {
     };
     assert!(model.max_influences() > 4);
     let ctx = common::gpu();
-    let opts = odah::gpu::lbs::SkinOptions {
+    let opts = odah::body::lbs_gpu::SkinOptions {
         k: Some(4),
         ..Default::default()
     };
-    let skinner = odah::gpu::lbs::Skinner::new(&ctx, &model, opts).unwrap();
+    let skinner = odah::body::lbs_gpu::Skinner::new(&ctx, &model, opts).unwrap();
     assert_eq!(skinner.k, 4);
     let params = random_params(&model, 16, 9, false);
     let s = skinner.subject(&ctx, &params.betas).unwrap();
@@ -213,12 +213,12 @@ fn reduced_k_error_is_reported_and_bounded() {
 fn frame_major_skinning_without_correctives_matches_f64_reference() {
     let Some((model, ..)) = smpl_fixture() else { return };
     let ctx = common::gpu();
-    let opts = odah::gpu::lbs::SkinOptions {
+    let opts = odah::body::lbs_gpu::SkinOptions {
         correctives: false,
         frame_major: Some(true),
         ..Default::default()
     };
-    let skinner = odah::gpu::lbs::Skinner::new(&ctx, &model, opts).unwrap();
+    let skinner = odah::body::lbs_gpu::Skinner::new(&ctx, &model, opts).unwrap();
     assert!(skinner.frame_major);
     let a = random_params(&model, 130, 31, true);
     let b = random_params(&model, 5, 32, false);
@@ -231,10 +231,10 @@ fn frame_major_skinning_without_correctives_matches_f64_reference() {
         assert!(err < 1e-5, "max vertex error {err}");
     }
     // With correctives the layout is refused, not silently dropped.
-    let refused = odah::gpu::lbs::Skinner::new(
+    let refused = odah::body::lbs_gpu::Skinner::new(
         &ctx,
         &model,
-        odah::gpu::lbs::SkinOptions {
+        odah::body::lbs_gpu::SkinOptions {
             frame_major: Some(true),
             ..Default::default()
         },
@@ -248,7 +248,7 @@ fn frame_major_skinning_without_correctives_matches_f64_reference() {
 fn subjects_batched_in_one_submit_match_separate_batches() {
     let Some((model, ..)) = smpl_fixture() else { return };
     let ctx = common::gpu();
-    let skinner = odah::gpu::lbs::Skinner::new(&ctx, &model, Default::default()).unwrap();
+    let skinner = odah::body::lbs_gpu::Skinner::new(&ctx, &model, Default::default()).unwrap();
     let a = random_params(&model, 40, 21, false);
     let b = random_params(&model, 90, 22, true);
     let sa = skinner.subject(&ctx, &a.betas).unwrap();
@@ -278,12 +278,12 @@ fn work_per_invocation_out_of_range_is_an_error() {
         return;
     };
     let ctx = common::gpu();
-    let refusal = |opts, what: String| match odah::gpu::lbs::Skinner::new(&ctx, &model, opts) {
+    let refusal = |opts, what: String| match odah::body::lbs_gpu::Skinner::new(&ctx, &model, opts) {
         Ok(_) => panic!("{what} accepted"),
         Err(e) => e.to_string(),
     };
-    for vpi in [0, odah::gpu::lbs::MAX_VERTS_PER_INVOCATION + 1] {
-        let opts = odah::gpu::lbs::SkinOptions {
+    for vpi in [0, odah::body::lbs_gpu::MAX_VERTS_PER_INVOCATION + 1] {
+        let opts = odah::body::lbs_gpu::SkinOptions {
             verts_per_invocation: Some(vpi),
             ..Default::default()
         };
@@ -291,7 +291,7 @@ fn work_per_invocation_out_of_range_is_an_error() {
         assert!(msg.contains("vertices per skinning invocation"), "{msg}");
     }
     for lanes in [0, 3, 16] {
-        let opts = odah::gpu::lbs::SkinOptions {
+        let opts = odah::body::lbs_gpu::SkinOptions {
             feature_lanes: Some(lanes),
             ..Default::default()
         };
@@ -307,7 +307,7 @@ fn work_per_invocation_out_of_range_is_an_error() {
 fn copy_kernels_copy_every_word_in_two_rows() {
     let ctx = common::gpu();
     let bytes = (65_535 * 64 + 64 * 3) * 16;
-    let c = odah::commands::bench_lbs::copy_bandwidths(&ctx, bytes, 1).unwrap();
+    let c = odah::bench::lbs::copy_bandwidths(&ctx, bytes, 1).unwrap();
     let texel = c.texel_gb_per_s.expect("lavapipe runs the texel copy (shaderInt64)");
     for gb_per_s in [c.storage_gb_per_s, texel] {
         assert!(gb_per_s.is_finite() && gb_per_s > 0.0, "{c:?}");

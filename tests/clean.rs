@@ -6,9 +6,9 @@
 
 mod common;
 
-use odah::clean::systematic::{correct_markers, correct_subject, SubjectTrial, SystematicConfig};
-use odah::clean::{clean_subject, clean_trial, CleanConfig};
 use odah::formats::{osim, trc, trc::Trc};
+use odah::kinematics::clean::systematic::{correct_markers, correct_subject, SubjectTrial, SystematicConfig};
+use odah::kinematics::clean::{clean_subject, clean_trial, CleanConfig};
 use std::f64::consts::PI;
 
 const RATE: f64 = 200.0;
@@ -472,7 +472,7 @@ fn half(t: &Trc, r: std::ops::Range<usize>) -> Trc {
 
 struct Walk {
     model: odah::skeleton::Model,
-    tasks: odah::ik::TaskSet,
+    tasks: odah::kinematics::ik::TaskSet,
     trc: Trc,
 }
 
@@ -480,7 +480,9 @@ fn walk() -> Option<Walk> {
     let d = common::rajagopal()?;
     Some(Walk {
         model: osim::read_osim(&d.join("opensim-4.6/subject_scaled_walk.osim")).unwrap(),
-        tasks: odah::ik::IkSetup::read(&d.join("IK/ik_setup_walk.xml")).unwrap().tasks,
+        tasks: odah::kinematics::ik::IkSetup::read(&d.join("IK/ik_setup_walk.xml"))
+            .unwrap()
+            .tasks,
         trc: trc::read_trc(&d.join("ExpData/motion_capture_walk.trc")).unwrap(),
     })
 }
@@ -505,7 +507,8 @@ fn systematic_correction_recovers_an_offset_on_model_consistent_walking() {
     let Some(w) = walk() else { return };
     let settings = odah::solve::LmSettings::default();
     let sol =
-        &odah::clean::systematic::solve_trials(&w.model, std::slice::from_ref(&w.trc), &w.tasks, &settings).unwrap()[0];
+        &odah::kinematics::clean::systematic::solve_trials(&w.model, std::slice::from_ref(&w.trc), &w.tasks, &settings)
+            .unwrap()[0];
     let prog = odah::skeleton::KinematicProgram::new(&w.model).unwrap();
     let name = "R.TH2";
     let mi = w.model.markers.iter().position(|m| m.name == name).unwrap();
@@ -540,7 +543,7 @@ fn systematic_correction_recovers_an_offset_on_model_consistent_walking() {
     // One step from given IK solutions (the library's model + trials + IK
     // entry point): only the offset marker is consistent, and it moves by the
     // mean offset that IK left in it.
-    let sols = odah::clean::systematic::solve_trials(&w.model, &trials, &w.tasks, &settings).unwrap();
+    let sols = odah::kinematics::clean::systematic::solve_trials(&w.model, &trials, &w.tasks, &settings).unwrap();
     let pairs: Vec<SubjectTrial> = trials
         .iter()
         .zip(&sols)
@@ -746,7 +749,7 @@ fn clean_subject_cleans_each_trial_then_corrects_the_model() {
     assert_eq!(rep.trials[1].markers[c].acceleration_spikes, vec![30]);
     assert_eq!(cleaned[0].num_frames(), trials[0].num_frames() - 3);
     let (_, direct) = correct_subject(&w.model, &halves(&w.trc), &w.tasks, &cfg, &settings).unwrap();
-    let names = |r: &odah::clean::systematic::SystematicReport| -> Vec<String> {
+    let names = |r: &odah::kinematics::clean::systematic::SystematicReport| -> Vec<String> {
         r.moved.iter().map(|m| m.name.clone()).collect()
     };
     assert_eq!(names(&rep.systematic), names(&direct));

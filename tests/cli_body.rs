@@ -229,12 +229,12 @@ fn default_body_on_the_gpu_matches_the_reference_in_extreme_poses() {
     };
     let (cv, _) = lbs::pose_batch(&m, &p, true);
     for (frame_major, lanes) in [(None, None), (Some(true), Some(4)), (Some(false), None)] {
-        let opts = odah::gpu::lbs::SkinOptions {
+        let opts = odah::body::lbs_gpu::SkinOptions {
             frame_major,
             feature_lanes: lanes,
             ..Default::default()
         };
-        let skinner = odah::gpu::lbs::Skinner::new(&ctx, &m, opts).unwrap();
+        let skinner = odah::body::lbs_gpu::Skinner::new(&ctx, &m, opts).unwrap();
         assert_eq!(
             skinner.frame_major,
             frame_major.unwrap_or(true),
@@ -313,7 +313,7 @@ fn huge_rotation_angles_pose_like_the_reference() {
         ..Default::default()
     });
     let ctx = common::gpu();
-    let skinner = odah::gpu::lbs::Skinner::new(&ctx, &m, Default::default()).unwrap();
+    let skinner = odah::body::lbs_gpu::Skinner::new(&ctx, &m, Default::default()).unwrap();
     let mut rng = common::Rng(5);
     let pose = |scale: f64, rng: &mut common::Rng| -> Vec<[f64; 3]> {
         (0..m.num_joints)

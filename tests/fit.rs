@@ -4,10 +4,10 @@
 
 mod common;
 
-use odah::commands::fit::synthetic_trial;
 use odah::fit::layout::Resolved;
 use odah::fit::shape::ShapeProblem;
 use odah::fit::solver::{fit_frames, CpuNormals, DataNormals};
+use odah::fit::stage::synthetic_trial;
 use odah::fit::{self, gpu::GpuNormals, FitSettings, ShapeOptions, SkeletonFrames, TrialProblem};
 use odah::solve::NormalSource;
 use std::sync::OnceLock;
@@ -356,14 +356,14 @@ fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
     odah::formats::osim::write_osim(&s.model, &osim).unwrap();
     let (_, times, qs) = synthetic_trial(24, 240.0).unwrap();
     let mot = dir.join("T1.mot");
-    odah::ik::output::write_coordinates(
+    odah::kinematics::ik::output::write_coordinates(
         &mot,
         &s.model,
         times.iter().copied().zip(qs.iter().map(|q| q.as_slice())),
     )
     .unwrap();
     let out = dir.join("fit");
-    let args = odah::commands::fit::FitArgs {
+    let args = odah::fit::stage::FitArgs {
         model: osim.clone(),
         motions: vec![mot.clone()],
         static_trc: None,
@@ -377,7 +377,7 @@ fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
         distance_from_skin: None,
         ctx: Default::default(),
     };
-    let r = odah::commands::fit::run(&args).unwrap();
+    let r = odah::fit::stage::run(&args).unwrap();
     assert_eq!(r.trials[0].poses.len(), 24);
     for f in ["T1.npz", "fit.json", "layout.json", "spatial_errors.csv"] {
         assert!(out.join(f).is_file(), "{f} missing");
@@ -400,14 +400,14 @@ fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
         "{e}"
     );
     // The parameters load back as a pose batch (odah body pose/render --params).
-    let p = odah::commands::body::load_params(&out.join("T1.npz"), &s.body).unwrap();
+    let p = odah::body::pose::load_params(&out.join("T1.npz"), &s.body).unwrap();
     assert_eq!(p.poses.len(), 24);
     assert_eq!(p.betas, r.betas);
-    let bad = odah::commands::fit::FitArgs {
+    let bad = odah::fit::stage::FitArgs {
         motions: vec![dir.join("missing.mot")],
         ..args
     };
-    let e = odah::commands::fit::run(&bad).unwrap_err().to_string();
+    let e = odah::fit::stage::run(&bad).unwrap_err().to_string();
     assert!(e.contains("missing.mot"), "{e}");
 }
 
@@ -506,8 +506,8 @@ fn render_args(
     width: u32,
     height: u32,
     out: &std::path::Path,
-) -> odah::commands::render::RenderArgs {
-    odah::commands::render::RenderArgs {
+) -> odah::render::video::RenderArgs {
+    odah::render::video::RenderArgs {
         fit: fit.to_path_buf(),
         setup,
         config: odah::render::setups::SetupConfig {
@@ -541,9 +541,9 @@ fn fitted_trial(dir: &std::path::Path, frames: usize, iterations: usize) -> std:
     let (_, times, qs) = synthetic_trial(frames, 240.0).unwrap();
     let mot = dir.join("T1_fast_both_arms.mot");
     let rows = times.iter().copied().zip(qs.iter().map(|q| q.as_slice()));
-    odah::ik::output::write_coordinates(&mot, &s.model, rows).unwrap();
+    odah::kinematics::ik::output::write_coordinates(&mot, &s.model, rows).unwrap();
     let fit_dir = dir.join("fit");
-    odah::commands::fit::run(&odah::commands::fit::FitArgs {
+    odah::fit::stage::run(&odah::fit::stage::FitArgs {
         model: osim,
         motions: vec![mot],
         static_trc: None,
@@ -572,7 +572,7 @@ fn cameras_write_calibrations_that_reproject_the_labels() {
     let dir = common::Scratch::new("cameras");
     let fit_dir = fitted_trial(&dir, 480, 4);
     let out = dir.join("cams");
-    let r = odah::commands::cameras::run(&odah::commands::cameras::CamerasArgs {
+    let r = odah::render::labels::run(&odah::render::labels::CamerasArgs {
         fit: fit_dir,
         setups: vec![1, 2, 3, 4],
         config: Default::default(),
@@ -652,7 +652,7 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
     let fit_dir = fitted_trial(&dir, 240, 3);
     const W: u32 = 320;
     let render = |out: &std::path::Path| {
-        odah::commands::render::run(&odah::commands::render::RenderArgs {
+        odah::render::video::run(&odah::render::video::RenderArgs {
             frames: Some((0, 240)),
             seg: true,
             depth: true,
@@ -812,14 +812,14 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
 /// rate, and a second run writes the same bytes.
 #[test]
 fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
-    if !odah::commands::render::ffmpeg_available() {
+    if !odah::render::video::ffmpeg_available() {
         println!("skipped: ffmpeg not installed");
         return;
     }
     let dir = common::Scratch::new("mp4");
     let fit_dir = fitted_trial(&dir, 120, 2);
     let render = |out: &std::path::Path| {
-        odah::commands::render::run(&odah::commands::render::RenderArgs {
+        odah::render::video::run(&odah::render::video::RenderArgs {
             mp4: true,
             two_view: Some(out.join("two_view")),
             ..render_args(&fit_dir, 1, 320, 180, out)
@@ -878,7 +878,7 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
     let labels = odah::formats::npy::read_npz(&rig.join("labels.npz")).unwrap();
     let q = &labels.iter().find(|(n, _)| n == "coordinates").unwrap().1;
     let k = st.column("hip_flexion_r").unwrap();
-    let model = odah::commands::cameras::FittedSubject::load(&fit_dir).unwrap().model;
+    let model = odah::render::labels::FittedSubject::load(&fit_dir).unwrap().model;
     let ki = model
         .coordinates
         .iter()
@@ -910,7 +910,7 @@ fn a_failing_ffmpeg_is_an_error_and_leaves_no_video() {
     use std::os::unix::fs::PermissionsExt;
     std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
     let out = dir.join("out");
-    let err = odah::commands::render::run(&odah::commands::render::RenderArgs {
+    let err = odah::render::video::run(&odah::render::video::RenderArgs {
         msaa: 1,
         mp4: true,
         ffmpeg: fake,
@@ -933,7 +933,7 @@ fn a_failing_ffmpeg_is_an_error_and_leaves_no_video() {
     }
     assert!(left.is_empty(), "left behind: {left:?}");
     let none = dir.join("out-none");
-    let err = odah::commands::render::run(&odah::commands::render::RenderArgs {
+    let err = odah::render::video::run(&odah::render::video::RenderArgs {
         msaa: 1,
         mp4: true,
         ffmpeg: dir.join("no-such-ffmpeg"),

@@ -355,7 +355,7 @@ fn json_and_toml_readers_never_panic() {
         (
             "pose parameters",
             &params,
-            Box::new(|p| odah::commands::body::load_params(p, &body).is_ok()),
+            Box::new(|p| odah::body::pose::load_params(p, &body).is_ok()),
         ),
         (
             "camera set-up",
@@ -365,12 +365,12 @@ fn json_and_toml_readers_never_panic() {
         (
             "clean config",
             clean,
-            Box::new(|p| odah::clean::CleanConfig::read(p).is_ok()),
+            Box::new(|p| odah::kinematics::clean::CleanConfig::read(p).is_ok()),
         ),
         (
             "selection limits",
             limits,
-            Box::new(|p| odah::commands::select::read_criteria(p).is_ok()),
+            Box::new(|p| odah::kinematics::select::read_criteria(p).is_ok()),
         ),
         (
             "plan",

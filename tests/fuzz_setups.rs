@@ -1,8 +1,8 @@
 //! Property-based fuzzing of the IK and Scale setup readers: mutations of
 //! valid setups must give Ok or an Err naming the file — never a panic.
 
-use odah::ik::IkSetup;
-use odah::scale::setup::ScaleSetup;
+use odah::kinematics::ik::IkSetup;
+use odah::kinematics::scale::setup::ScaleSetup;
 use proptest::prelude::*;
 use std::path::Path;
 

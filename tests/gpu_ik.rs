@@ -5,8 +5,8 @@
 mod common;
 
 use odah::formats::{osim, trc::Trc};
-use odah::ik::gpu::{solve_trial_device, DeviceIk};
-use odah::ik::{self, FrameProblem, IkModel, IkSetup, IkTasks, MarkerTask};
+use odah::kinematics::ik::gpu::{solve_trial_device, DeviceIk};
+use odah::kinematics::ik::{self, FrameProblem, IkModel, IkSetup, IkTasks, MarkerTask};
 use odah::skeleton::model::{FixedFrame, Marker, Model, MotionType};
 use odah::solve::{LmSettings, NormalSource};
 use std::path::Path;
@@ -322,7 +322,7 @@ fn device_ik_on_the_walking_trial_matches_the_cpu_path() {
         &frames,
         None,
         &settings,
-        odah::ik::gpu::DEFAULT_CHUNK,
+        odah::kinematics::ik::gpu::DEFAULT_CHUNK,
     )
     .unwrap();
     let (deg, mm, excess, rms) = compare_solutions(&ik, &gpu, &cpu);
@@ -429,7 +429,7 @@ fn device_ik_under_abuse_never_diverges() {
         starts.push(x);
     }
     let tg: Vec<&[[f64; 3]]> = targets.iter().map(|t| t.as_slice()).collect();
-    let settings = odah::ik::gpu::device_settings(&LmSettings {
+    let settings = odah::kinematics::ik::gpu::device_settings(&LmSettings {
         initial_lambda: ik::COLD_START_LAMBDA,
         ..Default::default()
     });

@@ -4,8 +4,9 @@
 mod common;
 
 use odah::formats::{mot, osim};
-use odah::gpu::skeleton_fk::{FkOutputs, SkeletonFk};
-use odah::skeleton::{cli, KinematicProgram, Model};
+use odah::kinematics::forward;
+use odah::skeleton::fk_gpu::{FkOutputs, SkeletonFk};
+use odah::skeleton::{KinematicProgram, Model};
 use std::path::{Path, PathBuf};
 
 const TOL_M: f64 = 1e-5;
@@ -235,7 +236,7 @@ fn rajagopal_scaled_agrees_with_f64_at_random_and_ik_frames() {
     let model = osim::read_osim(&dir.join("opensim-4.6/subject_scaled_walk.osim")).unwrap();
     check("rajagopal scaled, random", &model, &random_frames(&model, 1024, 4));
     let motion = mot::read_mot(&dir.join("opensim-4.6/ik_walk_acc1e-08.mot")).unwrap();
-    let (_, qs) = cli::motion_to_coordinates(&model, &motion).unwrap();
+    let (_, qs) = forward::motion_to_coordinates(&model, &motion).unwrap();
     let qs: Vec<Vec<f64>> = qs
         .into_iter()
         .map(|q| q.into_iter().map(|v| v as f32 as f64).collect())
@@ -303,7 +304,7 @@ fn bad_input_is_an_error_not_a_panic() {
 fn bench_fk_reports_time_and_error_side_by_side() {
     let opts = odah::gpu::ContextOptions::default();
     let model = data("all_joints.osim");
-    let r = odah::commands::bench_fk::run(&opts, Some(&model), 64, 2).unwrap();
+    let r = odah::bench::fk::run(&opts, Some(&model), 64, 2).unwrap();
     assert_eq!((r.frames, r.reps, r.model_source.as_str()), (64, 2, "given"));
     assert!(r.max_err_m <= TOL_M && r.max_err_m > 0.0, "max error {:e}", r.max_err_m);
     assert!(r.wall_ms > 0.0 && r.cpu_ms > 0.0 && r.wall_frames_per_s > 0.0);
@@ -311,8 +312,8 @@ fn bench_fk_reports_time_and_error_side_by_side() {
     let table = r.table();
     assert!(table.contains("CPU f64") && table.contains("GPU (wall)"), "{table}");
     // Bad input is an error with a message, not a panic.
-    assert!(odah::commands::bench_fk::run(&opts, Some(&model), 0, 1).is_err());
-    let missing = odah::commands::bench_fk::run(&opts, Some(Path::new("/nonexistent/model.osim")), 8, 1);
+    assert!(odah::bench::fk::run(&opts, Some(&model), 0, 1).is_err());
+    let missing = odah::bench::fk::run(&opts, Some(Path::new("/nonexistent/model.osim")), 8, 1);
     assert!(missing.is_err());
 }
 

@@ -437,7 +437,7 @@ fn nothing_non_finite_is_written_with_exit_0() {
     ]);
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(
-        e.contains("1 frames (") && e.contains("have no data for any marker"),
+        e.contains("1 frame (at ") && e.contains("has no data for any marker"),
         "{e}"
     );
     assert!(!e.contains("NaN mm"), "{e}");

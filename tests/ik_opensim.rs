@@ -4,8 +4,8 @@
 mod common;
 
 use odah::formats::{mot, osim, trc};
-use odah::ik::{self, cli, FrameProblem, IkModel, IkSetup, IkTasks};
-use odah::skeleton::cli::motion_to_coordinates;
+use odah::kinematics::forward::motion_to_coordinates;
+use odah::kinematics::ik::{self, cli, FrameProblem, IkModel, IkSetup, IkTasks};
 use odah::skeleton::model::MotionType;
 use odah::solve::NormalSource;
 
@@ -201,7 +201,7 @@ fn walking_ik_matches_opensim_1e8() {
                 .collect()
         })
         .collect();
-    let os_total = odah::metrics::total_rmse(&odah::metrics::marker_rmse(&res));
+    let os_total = odah::kinematics::metrics::total_rmse(&odah::kinematics::metrics::marker_rmse(&res));
     println!(
         "total RMSE (eq. 2): odah {:.5} mm, OpenSim {:.5} mm",
         rep.total_rmse * 1e3,

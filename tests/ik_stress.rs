@@ -8,7 +8,7 @@ mod common;
 
 use common::Rng;
 use odah::formats::{osim, trc};
-use odah::ik::{FrameProblem, IkModel, IkSetup, IkTasks};
+use odah::kinematics::ik::{FrameProblem, IkModel, IkSetup, IkTasks};
 use odah::solve::{LmSettings, LmState, NormalSource, Status};
 
 struct Fixture {
@@ -40,7 +40,7 @@ fn checked_solve(fx: &Fixture, targets: &[[f64; 3]], x0: Vec<f64>, label: &str) 
     };
     let b = &fx.ik.bounds;
     let settings = LmSettings {
-        initial_lambda: odah::ik::COLD_START_LAMBDA,
+        initial_lambda: odah::kinematics::ik::COLD_START_LAMBDA,
         ..Default::default()
     };
     let mut x0 = x0;
@@ -192,18 +192,22 @@ fn coordinate_task_pulls_its_coordinate() {
     let Some(fx) = fixture() else { return };
     let d = common::rajagopal().unwrap();
     let mut s = IkSetup::read(&d.join("IK/ik_setup_walk.xml")).unwrap();
-    s.tasks.coordinates.push(odah::ik::setup::CoordinateTaskSpec {
-        name: "lumbar_rotation".into(),
-        apply: true,
-        weight: 1e6,
-        value: odah::ik::CoordinateValue::Manual(0.3),
-    });
+    s.tasks
+        .coordinates
+        .push(odah::kinematics::ik::setup::CoordinateTaskSpec {
+            name: "lumbar_rotation".into(),
+            apply: true,
+            weight: 1e6,
+            value: odah::kinematics::ik::CoordinateValue::Manual(0.3),
+        });
     let names: Vec<String> = fx.tasks.markers.iter().map(|t| t.name.clone()).collect();
     let tasks = IkTasks::resolve(&fx.ik, &s.tasks, &names).unwrap();
     assert_eq!(tasks.coordinates.len(), 1);
-    let (free, _, _) = odah::ik::solve_cold(&fx.ik, &fx.tasks, &fx.frames[0], &LmSettings::default()).unwrap();
+    let (free, _, _) =
+        odah::kinematics::ik::solve_cold(&fx.ik, &fx.tasks, &fx.frames[0], &LmSettings::default()).unwrap();
     let (pulled, _, _) =
-        odah::ik::solve_frame(&fx.ik, &tasks, &fx.frames[0], free.x.clone(), &LmSettings::default()).unwrap();
+        odah::kinematics::ik::solve_frame(&fx.ik, &tasks, &fx.frames[0], free.x.clone(), &LmSettings::default())
+            .unwrap();
     let c = fx.ik.model.coordinate_index("lumbar_rotation").unwrap();
     let k = fx.ik.free.iter().position(|&i| i == c).unwrap();
     assert!(

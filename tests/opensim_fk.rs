@@ -4,7 +4,8 @@
 mod common;
 
 use odah::formats::{mot, osim};
-use odah::skeleton::{cli, KinematicProgram};
+use odah::kinematics::forward;
+use odah::skeleton::KinematicProgram;
 
 #[test]
 fn ik_output_reproduces_opensim_model_marker_locations() {
@@ -15,7 +16,7 @@ fn ik_output_reproduces_opensim_model_marker_locations() {
     let prog = KinematicProgram::new(&model).unwrap();
     let motion = mot::read_mot(&dir.join("opensim-4.6/ik_walk_acc1e-08.mot")).unwrap();
     let locs = mot::read_mot(&dir.join("opensim-4.6/ik_walk_acc1e-08_ik_model_marker_locations.sto")).unwrap();
-    let (times, qs) = cli::motion_to_coordinates(&model, &motion).unwrap();
+    let (times, qs) = forward::motion_to_coordinates(&model, &motion).unwrap();
     assert_eq!(times.len(), locs.num_rows());
     let mut max_err = 0.0f64;
     let mut compared = 0usize;

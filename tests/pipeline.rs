@@ -430,11 +430,11 @@ fn eval_mae_matches_hand_computed_values() {
         })
         .collect();
     write_mot(&pdir.join("T01_fast_both.mot"), &labels, &pred_rad, false);
-    let items = odah::eval::pair(&root.join("pred"), &root.join("truth")).unwrap();
+    let items = odah::evaluation::pair(&root.join("pred"), &root.join("truth")).unwrap();
     assert_eq!(items.len(), 1);
     assert_eq!(items[0].setup, Some(2));
     assert_eq!(items[0].subject, "P1");
-    let r = odah::eval::evaluate(&items).unwrap();
+    let r = odah::evaluation::evaluate(&items).unwrap();
     assert_eq!(r.trials[0].frames, 3);
     assert_eq!(r.trials[0].condition, "both-arm movement");
     let get = |name: &str| {
@@ -488,14 +488,15 @@ fn eval_mae_matches_hand_computed_values() {
         &[vec![9.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]],
         true,
     );
-    let e = odah::eval::evaluate(&odah::eval::pair(&root.join("pred"), &root.join("truth")).unwrap()).unwrap_err();
+    let e = odah::evaluation::evaluate(&odah::evaluation::pair(&root.join("pred"), &root.join("truth")).unwrap())
+        .unwrap_err();
     assert!(e.to_string().contains("T01_fast_both.mot"), "{e}");
     let _ = std::fs::remove_dir_all(&root);
 }
 
 #[test]
 fn triangulation_is_exact_on_exact_views_and_degrades_with_noise() {
-    use odah::baseline::{triangulate, View};
+    use odah::evaluation::baseline::{triangulate, View};
     // Two cameras 5 m from the lane looking at it from 90° apart.
     let cam = |eye: [f64; 3], target: [f64; 3]| {
         let c = odah::render::Camera::look_at(
@@ -573,7 +574,7 @@ fn a_study_folder_with_a_broken_trial_fails_naming_it_and_writes_nothing() {
 
 #[test]
 fn dropped_detections_lose_the_points_two_views_no_longer_see() {
-    use odah::baseline::{triangulate_trial, Detections, RigLabels, View};
+    use odah::evaluation::baseline::{triangulate_trial, Detections, RigLabels, View};
     let cam = |eye: [f64; 3]| {
         odah::render::Camera::look_at(
             glam::DVec3::from(eye),
@@ -701,7 +702,7 @@ fn dropped_detections_lose_the_points_two_views_no_longer_see() {
 /// encoder's `.part`), and writes them again byte for byte.
 #[test]
 fn two_view_export_is_owned_per_job_and_redone_byte_for_byte() {
-    if !odah::commands::render::ffmpeg_available() {
+    if !odah::render::video::ffmpeg_available() {
         println!("skipped: ffmpeg not installed");
         return;
     }

@@ -5,8 +5,8 @@
 mod common;
 
 use glam::DVec3;
+use odah::body::lbs_gpu::{SkinOptions, Skinner};
 use odah::body::{lbs, DefaultBodyOptions, PoseParams};
-use odah::gpu::lbs::{SkinOptions, Skinner};
 use odah::render::{BodyMesh, BodyRenderer, Camera};
 
 /// An 8-bit sRGB value as linear light (the attachment encodes on write).

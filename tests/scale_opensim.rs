@@ -4,7 +4,7 @@
 mod common;
 
 use odah::formats::{mot, osim};
-use odah::scale::{self, cli};
+use odah::kinematics::scale::{self, cli};
 use odah::skeleton::{KinematicProgram, Model};
 
 fn tmpdir(tag: &str) -> common::Scratch {
@@ -114,7 +114,7 @@ fn compare(label: &str, ours: &Model, theirs: &Model) -> [f64; 6] {
 fn compare_static(label: &str, model: &Model, ours: &std::path::Path, theirs: &std::path::Path) -> (f64, f64) {
     let o = mot::read_mot(ours).unwrap();
     let t = mot::read_mot(theirs).unwrap();
-    let (_, qo) = odah::skeleton::cli::motion_to_coordinates(model, &o).unwrap();
+    let (_, qo) = odah::kinematics::forward::motion_to_coordinates(model, &o).unwrap();
     let (mut ang, mut lin) = ((0.0f64, String::new()), 0.0f64);
     for (i, c) in model.coordinates.iter().enumerate() {
         let col = t
@@ -272,7 +272,7 @@ fn opensim_static(model: &Model, path: &std::path::Path) -> Vec<f64> {
 fn check_placement(
     label: &str,
     before: &Model,
-    mp: &odah::scale::setup::MarkerPlacerSpec,
+    mp: &odah::kinematics::scale::setup::MarkerPlacerSpec,
     os_pose: &std::path::Path,
     os_model: &std::path::Path,
 ) -> (f64, f64, f64) {
@@ -286,7 +286,7 @@ fn check_placement(
     assert!(c[0] < 1e-6, "{c:?}");
 
     let (q, _) = sp.solve().unwrap();
-    let mut p = odah::ik::FrameProblem {
+    let mut p = odah::kinematics::ik::FrameProblem {
         ik: &sp.ik,
         tasks: &sp.tasks,
         targets: &sp.targets,
@@ -310,8 +310,8 @@ fn check_placement(
 }
 
 /// Step 1's setup and its model scaled by odah, before marker placement.
-fn step1_before_placement(d: &std::path::Path) -> (odah::scale::setup::ScaleSetup, Model) {
-    let s = odah::scale::setup::ScaleSetup::read(&d.join("Scale/scale_setup_walk_scaleOnly.xml")).unwrap();
+fn step1_before_placement(d: &std::path::Path) -> (odah::kinematics::scale::setup::ScaleSetup, Model) {
+    let s = odah::kinematics::scale::setup::ScaleSetup::read(&d.join("Scale/scale_setup_walk_scaleOnly.xml")).unwrap();
     let mut generic = osim::read_osim(s.model_file.as_ref().unwrap()).unwrap();
     let ms = scale::read_marker_set(s.marker_set_file.as_ref().unwrap(), &generic).unwrap();
     scale::update_marker_set(&mut generic, ms);
@@ -324,7 +324,7 @@ fn step1_before_placement(d: &std::path::Path) -> (odah::scale::setup::ScaleSetu
 
 #[test]
 fn placement_at_opensims_pose_reproduces_its_markers() {
-    use odah::scale::setup::ScaleSetup;
+    use odah::kinematics::scale::setup::ScaleSetup;
     let Some(d) = common::rajagopal() else { return };
     let os = d.join("opensim-4.6");
     // Step 1: the scaled model before placement, rebuilt with odah.
@@ -361,7 +361,7 @@ fn placement_at_opensims_pose_reproduces_its_markers() {
 /// forearm rotation, which the static markers barely constrain.
 #[test]
 fn placement_matches_opensims_converged_placer() {
-    use odah::scale::setup::ScaleSetup;
+    use odah::kinematics::scale::setup::ScaleSetup;
     use odah::solve::NormalSource;
     let Some(d) = common::rajagopal() else { return };
     let os = d.join("opensim-4.6");
@@ -377,7 +377,7 @@ fn placement_matches_opensims_converged_placer() {
         let trial = odah::formats::trc::read_trc(mp.marker_file.as_ref().unwrap()).unwrap();
         let sp = scale::static_problem(before, &mp.tasks, &trial, mp.time_range).unwrap();
         let (q, _) = sp.solve().unwrap();
-        let mut p = odah::ik::FrameProblem {
+        let mut p = odah::kinematics::ik::FrameProblem {
             ik: &sp.ik,
             tasks: &sp.tasks,
             targets: &sp.targets,

@@ -4,8 +4,8 @@
 
 mod common;
 
-use odah::commands::select;
-use odah::metrics::{MarkerLimit, SelectionCriteria};
+use odah::kinematics::metrics::{MarkerLimit, SelectionCriteria};
+use odah::kinematics::select;
 
 #[test]
 fn selection_table_and_decisions() {

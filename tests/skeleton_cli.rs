@@ -3,13 +3,13 @@
 mod common;
 
 use odah::formats::{mot, osim, trc};
-use odah::skeleton::cli;
+use odah::kinematics::forward;
 use std::path::Path;
 
 #[test]
 fn model_info_lists_everything() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/all_joints.osim");
-    let s = cli::model_info(&path).unwrap();
+    let s = forward::model_info(&path).unwrap();
     for want in [
         "bodies: 10",
         "joints: 10",
@@ -33,7 +33,7 @@ fn model_info_lists_everything() {
     let Some(dir) = common::rajagopal() else {
         return;
     };
-    let s = cli::model_info(&dir.join("generic_unscaled.osim")).unwrap();
+    let s = forward::model_info(&dir.join("generic_unscaled.osim")).unwrap();
     assert!(s.contains("Millard2012EquilibriumMuscle x80"), "{s}");
     assert!(s.contains("knee_angle_r_beta    coupled"), "{s}");
     assert!(s.contains("walker_knee_r        CustomJoint     parent femur_r"), "{s}");
@@ -47,7 +47,7 @@ fn fk_command_writes_markers_and_joint_centres() {
     let tmp = common::Scratch::new("fkcli");
     let (out, jout) = (tmp.join("markers.trc"), tmp.join("joints.trc"));
     let d = dir.join("opensim-4.6");
-    cli::fk(
+    forward::fk(
         &d.join("subject_scaled_walk.osim"),
         &d.join("ik_walk_acc1e-08.mot"),
         &out,
@@ -85,7 +85,7 @@ fn fk_command_writes_markers_and_joint_centres() {
     // Bad input: a motion without matching columns is a clear error.
     let bad = tmp.join("bad.mot");
     std::fs::write(&bad, "x\nendheader\ntime\tfoo\n0\t1\n").unwrap();
-    let e = cli::fk(&d.join("subject_scaled_walk.osim"), &bad, &tmp.join("o.trc"), None).unwrap_err();
+    let e = forward::fk(&d.join("subject_scaled_walk.osim"), &bad, &tmp.join("o.trc"), None).unwrap_err();
     assert!(e.to_string().contains("no column"), "{e}");
     assert!(!tmp.join("o.trc").exists());
     let _ = osim::read_osim(&d.join("subject_scaled_walk.osim")).unwrap();
@@ -109,7 +109,7 @@ fn fk_refuses_non_finite_values_unknown_units_and_backward_time() {
         p
     };
     let good = motion("inDegrees=yes\n", "0\t1\n0.01\t2\n");
-    cli::fk(&model, &good, &out, None).unwrap();
+    forward::fk(&model, &good, &out, None).unwrap();
     std::fs::remove_file(&out).unwrap();
     let cases = [
         (
@@ -127,7 +127,7 @@ fn fk_refuses_non_finite_values_unknown_units_and_backward_time() {
         ),
     ];
     for (p, want) in cases {
-        let e = cli::fk(&model, &p, &out, None).unwrap_err().to_string();
+        let e = forward::fk(&model, &p, &out, None).unwrap_err().to_string();
         assert!(e.contains(&*p.to_string_lossy()) && e.contains(&want), "{e}");
         assert!(!out.exists());
     }

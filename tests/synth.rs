@@ -235,7 +235,7 @@ fn scaled_study(name: &str, cfg: &StudyConfig) -> (common::Scratch, PathBuf, oda
     let (scratch, dir) = tmp(name);
     let study = write_study(cfg, &dir).unwrap();
     for s in &study.skaters {
-        odah::scale::cli::run_scale(&dir.join(&s.scale_setup), &Default::default()).unwrap();
+        odah::kinematics::scale::cli::run_scale(&dir.join(&s.scale_setup), &Default::default()).unwrap();
     }
     (scratch, dir, study)
 }
@@ -256,13 +256,13 @@ fn round_trip_synth_scale_ik_recovers_the_truth() {
     for t in &study.trials {
         let out = dir.join(format!("{}_ik.mot", t.id));
         let model = dir.join(&t.skater).join(format!("{}_scaled.osim", t.skater));
-        let opts = odah::ik::cli::IkOptions {
+        let opts = odah::kinematics::ik::cli::IkOptions {
             model: Some(model),
             marker_file: Some(dir.join(&t.trc)),
             output_motion: Some(out.clone()),
             ..Default::default()
         };
-        odah::ik::cli::run_ik(Some(&dir.join("ik_setup.xml")), &opts).unwrap();
+        odah::kinematics::ik::cli::run_ik(Some(&dir.join("ik_setup.xml")), &opts).unwrap();
         let ik = mot::read_mot(&out).unwrap();
         let truth = mot::read_mot(&dir.join(&t.truth_motion)).unwrap();
         for (name, rms) in rms_by_column(&ik, &truth, 0) {
@@ -298,13 +298,13 @@ fn selection_rejects_the_bad_trials_and_keeps_the_rest() {
         let mut trcs = vec![];
         for t in study.trials.iter().filter(|t| t.skater == s.id) {
             let raw = odah::formats::trc::read_trc(&dir.join(&t.trc)).unwrap();
-            let (clean, _) = odah::clean::clean_trial(&raw, &Default::default()).unwrap();
+            let (clean, _) = odah::kinematics::clean::clean_trial(&raw, &Default::default()).unwrap();
             let p = dir.join(format!("{}_clean.trc", t.id));
             odah::formats::trc::write_trc(&clean, &p).unwrap();
             trcs.push(p);
         }
         let model = dir.join(&s.id).join(format!("{}_scaled.osim", s.id));
-        let sel = odah::commands::select::run(
+        let sel = odah::kinematics::select::run(
             &model,
             Some(&dir.join("ik_setup.xml")),
             &trcs,
@@ -314,7 +314,7 @@ fn selection_rejects_the_bad_trials_and_keeps_the_rest() {
         )
         .unwrap();
         // The device path decides every trial the same way, at the same RMSE.
-        let on_device = odah::commands::select::run(
+        let on_device = odah::kinematics::select::run(
             &model,
             Some(&dir.join("ik_setup.xml")),
             &trcs,
@@ -403,7 +403,7 @@ fn ik_on_raw_trials_starts_where_the_markers_are() {
     for t in &study.trials {
         let model = dir.join(&t.skater).join(format!("{}_scaled.osim", t.skater));
         let run = |gpu: bool| {
-            let opts = odah::ik::cli::IkOptions {
+            let opts = odah::kinematics::ik::cli::IkOptions {
                 model: Some(model.clone()),
                 marker_file: Some(dir.join(&t.trc)),
                 output_motion: Some(dir.join(format!("{}_{gpu}.mot", t.id))),
@@ -411,7 +411,7 @@ fn ik_on_raw_trials_starts_where_the_markers_are() {
                 gpu: gpu.then(odah::gpu::ContextOptions::default),
                 ..Default::default()
             };
-            odah::ik::cli::run_ik(Some(&dir.join("ik_setup.xml")), &opts).unwrap()
+            odah::kinematics::ik::cli::run_ik(Some(&dir.join("ik_setup.xml")), &opts).unwrap()
         };
         let (cpu, dev) = (run(false), run(true));
         let trc = odah::formats::trc::read_trc(&dir.join(&t.trc)).unwrap();
@@ -503,8 +503,8 @@ fn lock_arms_puts_the_hands_behind_the_back() {
     let trc = dir.join("locked.trc");
     let n = odah::synth::augment::lock_arms(&model_path, &dir.join(&t.truth_motion), &out, Some(&trc)).unwrap();
     let m = osim::read_osim(&model_path).unwrap();
-    let series = odah::ik::CoordinateSeries::read(&out, &m).unwrap();
-    let before = odah::ik::CoordinateSeries::read(&dir.join(&t.truth_motion), &m).unwrap();
+    let series = odah::kinematics::ik::CoordinateSeries::read(&out, &m).unwrap();
+    let before = odah::kinematics::ik::CoordinateSeries::read(&dir.join(&t.truth_motion), &m).unwrap();
     assert_eq!(series.q.len(), n);
     let prog = KinematicProgram::new(&m).unwrap();
     let (torso, hands) = (

@@ -2,7 +2,9 @@
 
 pub mod default;
 pub mod lbs;
+pub mod lbs_gpu;
 pub mod model;
+pub mod pose;
 pub mod preview;
 
 pub use default::{default_body, DefaultBodyOptions};

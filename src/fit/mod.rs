@@ -25,6 +25,7 @@ pub mod output;
 pub mod points;
 pub mod shape;
 pub mod solver;
+pub mod stage;
 
 use crate::body::lbs::{pose_frame, Shaped};
 use crate::body::BodyModel;

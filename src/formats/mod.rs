@@ -5,6 +5,7 @@ pub mod mot;
 pub mod npy;
 pub mod osim;
 pub mod pickle;
+pub(crate) mod setup_xml;
 pub mod trc;
 
 use crate::{Error, Result};

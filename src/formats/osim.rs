@@ -56,7 +56,7 @@ struct Reader<'a, 'i> {
 }
 
 // The node helpers are shared with the setup-file readers.
-use crate::setup_xml::{child, children, set_objects, xml_path, N};
+use crate::formats::setup_xml::{child, children, set_objects, xml_path, N};
 
 impl<'a, 'i> Reader<'a, 'i> {
     fn err(&self, n: N, msg: impl std::fmt::Display) -> Error {

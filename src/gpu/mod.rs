@@ -6,10 +6,8 @@
 pub mod buffer;
 pub mod context;
 pub mod image;
-pub mod lbs;
 pub mod pipeline;
 pub mod shaders;
-pub mod skeleton_fk;
 pub mod timing;
 
 pub use buffer::Buffer;

@@ -19,6 +19,7 @@
 pub mod config;
 pub mod manifest;
 pub mod plan;
+pub mod report;
 
 pub use config::PipelineConfig;
 pub use plan::{Job, Plan, Task};

@@ -502,7 +502,7 @@ impl Plan {
         push(&mut jobs, "report".into(), Task::Report, all, vec!["report"], 3.0);
         let o = &cfg.stage3.outputs;
         let has = |x: &str| o.iter().any(|y| y == x);
-        let ff = crate::commands::render::ffmpeg_available();
+        let ff = crate::render::video::ffmpeg_available();
         if has("mp4") && !ff && !cfg.stage3.setups.is_empty() {
             return Err(Error::Invalid(
                 "[stage3] outputs asks for mp4, which needs ffmpeg (apt-get install ffmpeg)".into(),
@@ -726,9 +726,9 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
             let s = subject(*k);
             let d = dir(&format!("stage1/{}/model", s.id));
             std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
-            let r = crate::scale::cli::run_scale(
+            let r = crate::kinematics::scale::cli::run_scale(
                 &plan.path(out, &s.scale_setup),
-                &crate::scale::cli::ScaleOptions {
+                &crate::kinematics::scale::cli::ScaleOptions {
                     model: None,
                     static_trial: Some(plan.path(out, &s.static_trc)),
                     out: Some(d.join(format!("{}_scaled.osim", s.id))),
@@ -744,7 +744,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
             let d = dir(&format!("stage1/{}/clean", s.id));
             std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
             let ccfg = match &cfg.stage1.clean {
-                Some(p) => crate::clean::CleanConfig::read(p)?,
+                Some(p) => crate::kinematics::clean::CleanConfig::read(p)?,
                 None => Default::default(),
             };
             let static_trc = plan.path(out, &s.static_trc);
@@ -757,7 +757,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
             for t in &trials {
                 let name = t.file_name().unwrap_or_default();
                 let dst = d.join(name);
-                let mut r = crate::clean::cli::run(t, &dst, &ccfg)?;
+                let mut r = crate::kinematics::clean::cli::run(t, &dst, &ccfg)?;
                 // The input as the study names it (relative to the study
                 // folder), so the report does not depend on where the
                 // dataset is written.
@@ -769,7 +769,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                     None => t.clone(),
                 };
                 r.output = PathBuf::from(name);
-                crate::clean::cli::write_json(&r, &dst.with_extension("json"))?;
+                crate::kinematics::clean::cli::write_json(&r, &dst.with_extension("json"))?;
                 cleaned.push(dst);
             }
             if !cfg.stage1.systematic {
@@ -787,10 +787,10 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                     let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
                     serde_json::from_str(&text).map_err(|e| Error::format(p, e.to_string()))?
                 }
-                None => crate::clean::systematic::SystematicConfig::default(),
+                None => crate::kinematics::clean::systematic::SystematicConfig::default(),
             };
             let model = crate::formats::osim::read_osim(&dir(&format!("stage1/{}/model/{}_scaled.osim", s.id, s.id)))?;
-            let tasks = crate::ik::setup::IkSetup::read(&plan.path(out, &plan.ik_setup))?.tasks;
+            let tasks = crate::kinematics::ik::setup::IkSetup::read(&plan.path(out, &plan.ik_setup))?.tasks;
             // Read back from the files, not kept from cleaning: the
             // correction must see the trials exactly as the select job's IK
             // will (as written, at the file's precision).
@@ -798,7 +798,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                 .iter()
                 .map(|p| crate::formats::trc::read_trc(p))
                 .collect::<Result<Vec<_>>>()?;
-            let (corrected, report) = crate::clean::systematic::correct_subject(
+            let (corrected, report) = crate::kinematics::clean::systematic::correct_subject(
                 &model,
                 &trcs,
                 &tasks,
@@ -806,7 +806,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                 &crate::solve::LmSettings::default(),
             )?;
             crate::formats::osim::write_osim(&corrected, &d.join(format!("{}_corrected.osim", s.id)))?;
-            crate::clean::cli::write_json(&report, &d.join("systematic.json"))?;
+            crate::kinematics::clean::cli::write_json(&report, &d.join("systematic.json"))?;
             Ok(format!(
                 "{} trials; systematic correction moved {}",
                 trials.len(),
@@ -836,18 +836,18 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                 // the later stages see "no kept trials" rather than an error.
                 let d = dir(&format!("stage1/{}/ik", s.id));
                 std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
-                let sel = crate::commands::select::Selection {
+                let sel = crate::kinematics::select::Selection {
                     criteria: Default::default(),
                     trials: Vec::new(),
                 };
-                crate::commands::select::write_outputs(&sel, &d)?;
+                crate::kinematics::select::write_outputs(&sel, &d)?;
                 return Ok("no dynamic trials".into());
             }
             let criteria = match &cfg.stage1.limits {
-                Some(p) => crate::commands::select::read_criteria(p)?,
+                Some(p) => crate::kinematics::select::read_criteria(p)?,
                 None => Default::default(),
             };
-            let sel = crate::commands::select::run(
+            let sel = crate::kinematics::select::run(
                 &subject_model(cfg, out, &s.id),
                 Some(&plan.path(out, &plan.ik_setup)),
                 &trcs,
@@ -868,7 +868,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
                 })?;
                 return Ok("no kept trials".into());
             }
-            let r = crate::commands::fit::run(&crate::commands::fit::FitArgs {
+            let r = crate::fit::stage::run(&crate::fit::stage::FitArgs {
                 model: subject_model(cfg, out, &s.id),
                 motions,
                 static_trc: Some(plan.path(out, &s.static_trc)),
@@ -898,7 +898,7 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
             if fitted_trials(&fit)?.is_empty() {
                 return Ok("no fitted trials".into());
             }
-            let r = crate::commands::cameras::run(&crate::commands::cameras::CamerasArgs {
+            let r = crate::render::labels::run(&crate::render::labels::CamerasArgs {
                 fit,
                 setups: cfg.label_setups(),
                 config: cfg.cameras.clone(),
@@ -919,13 +919,13 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
             let o = &cfg.stage3.outputs;
             let has = |x: &str| o.iter().any(|y| y == x);
             let mp4 = plan.video == "mp4";
-            if mp4 && !crate::commands::render::ffmpeg_available() {
+            if mp4 && !crate::render::video::ffmpeg_available() {
                 return Err(Error::Invalid(
                     "this dataset's plan writes MP4 (its first run had ffmpeg); install ffmpeg (apt-get install ffmpeg)"
                         .into(),
                 ));
             }
-            let r = crate::commands::render::run(&crate::commands::render::RenderArgs {
+            let r = crate::render::video::run(&crate::render::video::RenderArgs {
                 fit,
                 setup: *st,
                 config: cfg.cameras.clone(),
@@ -962,12 +962,12 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
             for &noise in &cfg.baseline.noise_px {
                 let o = dir(&format!("stage4/baseline/{}/setup{st}/noise{noise}px", s.id));
                 for t in &trials {
-                    let det = crate::baseline::Detections {
+                    let det = crate::evaluation::baseline::Detections {
                         noise_px: noise,
                         drop: cfg.baseline.drop,
                         seed: cfg.baseline.seed,
                     };
-                    if crate::baseline::run_trial(
+                    if crate::evaluation::baseline::run_trial(
                         &labels,
                         t,
                         *st,
@@ -989,12 +989,12 @@ pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &C
             if items.is_empty() {
                 return Ok("nothing to evaluate".into());
             }
-            let r = crate::eval::evaluate(&items)?;
+            let r = crate::evaluation::evaluate(&items)?;
             r.write(&out.join("stage4/eval"))?;
             Ok(format!("{} trial estimates scored", r.trials.len()))
         }
         Task::Report => {
-            crate::report::write(plan, cfg, out)?;
+            crate::pipeline::report::write(plan, cfg, out)?;
             Ok("report/report.md".into())
         }
     }
@@ -1007,7 +1007,7 @@ fn study_root(plan: &Plan, out: &Path) -> Option<PathBuf> {
 }
 
 /// The baseline outputs paired with their truths.
-pub fn eval_items(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<Vec<crate::eval::EvalItem>> {
+pub fn eval_items(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<Vec<crate::evaluation::EvalItem>> {
     let mut items = Vec::new();
     for s in &plan.subjects {
         let trials = fitted_trials(&out.join(format!("stage2/{}", s.id)))?;
@@ -1018,7 +1018,7 @@ pub fn eval_items(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<Vec<c
                     if !pred.exists() {
                         continue;
                     }
-                    items.push(crate::eval::EvalItem {
+                    items.push(crate::evaluation::EvalItem {
                         pred,
                         truth: out.join(format!("stage1/{}/ik/{t}.mot", s.id)),
                         setup: Some(st),

@@ -3,7 +3,7 @@
 //! round-trip), with MSAA and reversed-Z depth, into an sRGB colour image.
 
 use super::camera::Camera;
-use crate::gpu::lbs::PosedBatch;
+use crate::body::lbs_gpu::PosedBatch;
 use crate::gpu::{shaders, Buffer, Context, Image};
 use crate::{Error, Result};
 use ash::vk;

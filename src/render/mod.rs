@@ -2,8 +2,11 @@
 
 pub mod body_pass;
 pub mod camera;
+pub mod labels;
 pub mod rink;
 pub mod setups;
+pub mod still;
+pub mod video;
 
 pub use body_pass::{BodyMesh, BodyRenderer, SceneMesh, ShadowBox};
 pub use camera::Camera;

@@ -5,8 +5,8 @@
 //! flattened "kinematic program" a GPU pass can mirror), [`cli`] the logic of
 //! the `odah model info` and `odah fk` commands.
 
-pub mod cli;
 pub mod fk;
+pub mod fk_gpu;
 pub mod functions;
 pub mod model;
 

@@ -3,8 +3,8 @@
 
 use super::motion::locked_arms;
 use crate::formats::osim;
-use crate::ik::output::write_coordinates;
-use crate::ik::CoordinateSeries;
+use crate::kinematics::ik::output::write_coordinates;
+use crate::kinematics::ik::CoordinateSeries;
 use crate::synth::markers::exact_markers;
 use crate::synth::study::write_markers;
 use crate::{Error, Result};

@@ -20,7 +20,7 @@
 
 use super::model::{MARKERS, STATIC_ONLY};
 use super::rng::Rng;
-use crate::metrics::{marker_rmse, SelectionCriteria};
+use crate::kinematics::metrics::{marker_rmse, SelectionCriteria};
 use crate::skeleton::model::Model;
 use crate::skeleton::KinematicProgram;
 use crate::Result;

@@ -25,8 +25,8 @@ use super::model::{skater_model, stand_on_blades, Anthropometry, SkateGeometry, 
 use super::motion::{generate, ArmCondition, SpeedClass, Technique, TrialSpec};
 use super::rng::Rng;
 use crate::formats::{atomic_write, osim, trc::Trc};
-use crate::ik::output::write_coordinates;
-use crate::scale::scale_model;
+use crate::kinematics::ik::output::write_coordinates;
+use crate::kinematics::scale::scale_model;
 use crate::skeleton::model::Model;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 /// The shared fixtures folder: $ODAH_FIXTURES, else ../shared/fixtures beside the
 /// checkout. `None` (and a plain "skipped" line) when absent, as in a user's clone.
 pub fn fixtures() -> Option<PathBuf> {
-    let dir = odah::commands::fixtures_dir();
+    let dir = odah::bench::fixtures_dir();
     if dir.is_dir() {
         Some(dir)
     } else {

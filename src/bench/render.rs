@@ -1,0 +1,310 @@
+//! `odah bench render`: frames per second of the stage-3 render at the
+//! method's resolution — raster only, with readback, and with PNG encoding —
+//! and the time of each part, on a fitted synthetic skater in the rink.
+//! Blender (Debian's `blender`, headless) is the baseline where installed.
+
+use crate::body::lbs_gpu::{SkinOptions, Skinner};
+use crate::body::PoseParams;
+use crate::fit::stage::{solve_trial, synthetic_trial};
+use crate::fit::{self, FitSettings, ShapeOptions, SkeletonFrames, TrialProblem};
+use crate::gpu::{Context, ContextOptions};
+use crate::render::setups::{rig, SetupConfig};
+use crate::render::{rink, BodyMesh, BodyRenderer, SceneMesh, ShadowBox};
+use crate::Result;
+use std::time::Instant;
+
+/// `odah bench render` result.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RenderBench {
+    /// Device.
+    pub device: String,
+    /// Image size and samples.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// MSAA samples.
+    pub msaa: u32,
+    /// Frames rendered per measurement.
+    pub frames: usize,
+    /// Body triangles and rink triangles.
+    pub triangles: [usize; 2],
+    /// Skinning (with normals), milliseconds per frame.
+    pub skin_ms: f64,
+    /// Raster pass alone (submit and wait), ms per frame.
+    pub raster_ms: f64,
+    /// Raster with the image copied back to the host, ms per frame.
+    pub raster_readback_ms: f64,
+    /// The same over the rink rendered once for the camera and copied under
+    /// each frame (what `odah render` does), ms per frame.
+    pub background_readback_ms: f64,
+    /// PNG encoding of a read-back frame, ms per frame.
+    pub encode_ms: f64,
+    /// Frames per second: raster only, with readback, over the reused
+    /// background with readback, and that with encoding (all with skinning).
+    pub fps: [f64; 4],
+    /// The Blender baseline, when installed (else why not).
+    pub blender: String,
+    /// Blender's seconds per frame (after its first frame), per engine:
+    /// (engine, samples, seconds), measured in this run.
+    pub blender_seconds: Vec<(String, u32, f64)>,
+    /// odah's frames/s with encoding over Blender's, per engine.
+    pub speedup: Vec<(String, f64)>,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Runs the bench.
+pub fn run(
+    ctx_opts: &ContextOptions,
+    frames: usize,
+    width: u32,
+    height: u32,
+    msaa: u32,
+    blender_frames: usize,
+) -> Result<RenderBench> {
+    let frames = frames.max(1);
+    let (model, _, qs) = synthetic_trial(frames.max(48), 240.0)?;
+    let body = crate::body::default_body(&Default::default());
+    let stand = SkeletonFrames::new(&model, &[model.default_coordinates()])?;
+    let subject = fit::fit_subject(&body, &model, &stand, 0, &ShapeOptions::default())?;
+    let sk = SkeletonFrames::new(&model, &qs)?;
+    let tp = TrialProblem::new(&body, &subject, &sk)?;
+    let sol = solve_trial(
+        None,
+        &tp,
+        &FitSettings {
+            iterations: 3,
+            ..Default::default()
+        },
+        false,
+        &mut |_, _| {},
+    )?;
+    let (poses, transl) = tp.unpack(&sol.xs);
+    let params = PoseParams {
+        betas: subject.betas.clone(),
+        poses: poses[..frames]
+            .iter()
+            .map(|p| p.iter().map(|v| v.to_array()).collect())
+            .collect(),
+        transl: transl[..frames].iter().map(|v| v.to_array()).collect(),
+    };
+    let ctx = Context::new(ctx_opts)?;
+    let skinner = Skinner::new(&ctx, &body, SkinOptions::default())?;
+    let subj = skinner.subject(&ctx, &params.betas)?;
+    let cfg = SetupConfig {
+        width,
+        height,
+        ..Default::default()
+    };
+    let pelvis: Vec<f64> = transl[..frames].iter().map(|t| t.x).collect();
+    let mid = 0.5 * (pelvis[0] + pelvis[frames - 1]);
+    let lane = transl.iter().map(|t| t.z).sum::<f64>() / transl.len() as f64;
+    let cam = rig(&cfg, 1, 0, mid, lane, mid)?.cameras[0].camera.clone();
+    let r = rink::track(mid - 5.0, mid + 5.0, lane);
+    let scene = SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces)?;
+    let mesh = BodyMesh::new(&ctx, &body.faces, body.part_labels.as_deref(), body.num_verts)?;
+    let renderer = BodyRenderer::new(&ctx, width, height, msaa)?;
+    // Warm-up.
+    let posed = skinner.pose(&ctx, &subj, &params, false)?;
+    // The skater's shadow box per frame, as `odah render` gives it.
+    let boxes: Vec<Option<ShadowBox>> = (0..frames)
+        .map(|f| {
+            let all: Vec<glam::DVec3> = sk.markers[f].iter().chain(&sk.centres[f]).copied().collect();
+            ShadowBox::around(&crate::render::setups::bounds_corners(&all, cfg.margin_m))
+        })
+        .collect();
+    renderer.render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0, boxes[0])?;
+    let t = Instant::now();
+    let posed = skinner.pose(&ctx, &subj, &params, false)?;
+    let skin_ms = t.elapsed().as_secs_f64() * 1e3 / frames as f64;
+    let bg = renderer.background(&ctx, &scene, &cam)?;
+    let mut raster = Vec::new();
+    let mut readback = Vec::new();
+    let mut over_bg = Vec::new();
+    let mut encode = Vec::new();
+    for (f, &shadow) in boxes.iter().enumerate() {
+        let t = Instant::now();
+        renderer.raster_only(&ctx, Some(&scene), &mesh, &posed, f, &cam, 0, shadow)?;
+        raster.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        renderer.render_in(&ctx, Some(&scene), &mesh, &posed, f, &cam, 0, shadow)?;
+        readback.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        let (rgba, _) = renderer.render_on(&ctx, &bg, &mesh, &posed, f, &cam, 0, shadow, false)?;
+        over_bg.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        let rgb: Vec<u8> = rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+        let mut png = Vec::new();
+        image::ImageEncoder::write_image(
+            image::codecs::png::PngEncoder::new_with_quality(
+                &mut png,
+                image::codecs::png::CompressionType::Fast,
+                image::codecs::png::FilterType::Adaptive,
+            ),
+            &rgb,
+            width,
+            height,
+            image::ExtendedColorType::Rgb8,
+        )
+        .map_err(|e| crate::Error::Invalid(format!("PNG encoding: {e}")))?;
+        encode.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let (raster_ms, raster_readback_ms, encode_ms) = (median(raster), median(readback), median(encode));
+    let background_readback_ms = median(over_bg);
+    let fps_encoded = 1e3 / (skin_ms + background_readback_ms + encode_ms);
+    let (blender, blender_seconds) = match which("blender") {
+        Some(p) => match blender_baseline(&body, &params, &cam, blender_frames) {
+            Ok(v) => (
+                format!("Blender ({p}, headless, same mesh sequence and camera on a plane)"),
+                v,
+            ),
+            Err(e) => (format!("Blender at {p} failed: {e}"), Vec::new()),
+        },
+        None => (
+            "blender not installed (apt-get install blender) — baseline skipped".into(),
+            Vec::new(),
+        ),
+    };
+    let speedup = blender_seconds
+        .iter()
+        .map(|(e, s, secs)| (format!("{e} {s}"), fps_encoded * secs))
+        .collect();
+    Ok(RenderBench {
+        device: ctx.device_name(),
+        width,
+        height,
+        msaa,
+        frames,
+        triangles: [body.faces.len() / 3, r.faces.len() / 3],
+        skin_ms,
+        raster_ms,
+        raster_readback_ms,
+        background_readback_ms,
+        encode_ms,
+        fps: [
+            1e3 / (skin_ms + raster_ms),
+            1e3 / (skin_ms + raster_readback_ms),
+            1e3 / (skin_ms + background_readback_ms),
+            1e3 / (skin_ms + background_readback_ms + encode_ms),
+        ],
+        blender,
+        blender_seconds,
+        speedup,
+    })
+}
+
+/// Renders the first frames of the sequence with Blender's EEVEE (16
+/// samples) and Workbench (8 AA samples) through tools/bench_blender.py;
+/// returns seconds per frame, the first frame (shader compilation) left out.
+fn blender_baseline(
+    body: &crate::body::BodyModel,
+    params: &PoseParams,
+    cam: &crate::render::Camera,
+    frames: usize,
+) -> Result<Vec<(String, u32, f64)>> {
+    let dir = std::env::temp_dir().join(format!("odah-blender-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| crate::Error::io(&dir, e))?;
+    let n = frames.min(params.num_frames()).max(2);
+    let sub = PoseParams {
+        betas: params.betas.clone(),
+        poses: params.poses[..n].to_vec(),
+        transl: params.transl[..n].to_vec(),
+    };
+    let (v, _) = crate::body::lbs::pose_batch(body, &sub, true);
+    // Plain binaries: Debian's Blender has no numpy to read an npz.
+    let mesh = dir.clone();
+    let io = |p: std::path::PathBuf, b: &[u8]| std::fs::write(&p, b).map_err(|e| crate::Error::io(&p, e));
+    let vb: Vec<u8> = v.iter().flat_map(|&x| (x as f32).to_le_bytes()).collect();
+    io(dir.join("vertices.f32"), &vb)?;
+    let fb: Vec<u8> = body.faces.iter().flat_map(|x| x.to_le_bytes()).collect();
+    io(dir.join("faces.u32"), &fb)?;
+    let meta = serde_json::json!({"frames": n, "verts": body.num_verts, "faces": body.faces.len() / 3}).to_string();
+    io(dir.join("meta.json"), meta.as_bytes())?;
+    let cam_json = dir.join("camera.json");
+    let text = serde_json::json!({
+        "K": [[cam.fx, 0.0, cam.cx], [0.0, cam.fy, cam.cy], [0.0, 0.0, 1.0]],
+        "R": cam.r, "t": cam.t, "width": cam.width, "height": cam.height,
+    })
+    .to_string();
+    std::fs::write(&cam_json, text).map_err(|e| crate::Error::io(&cam_json, e))?;
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tools/bench_blender.py");
+    let mut out = Vec::new();
+    for (engine, samples) in [("EEVEE", 16u32), ("WORKBENCH", 8)] {
+        let o = std::process::Command::new("blender")
+            .args(["-b", "--factory-startup", "--python", script, "--"])
+            .arg(&mesh)
+            .arg(&cam_json)
+            .arg(engine)
+            .arg(samples.to_string())
+            .arg(&dir)
+            .arg(n.to_string())
+            .output()
+            .map_err(|e| crate::Error::Invalid(format!("could not run blender: {e}")))?;
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        let line = stdout
+            .lines()
+            .find_map(|l| l.strip_prefix("ODAH_BLENDER "))
+            .ok_or_else(|| crate::Error::Invalid(format!("blender printed no timing ({engine}): {}", o.status)))?;
+        let v: serde_json::Value = serde_json::from_str(line).map_err(|e| crate::Error::Invalid(e.to_string()))?;
+        let times: Vec<f64> =
+            serde_json::from_value(v["seconds_per_frame"].clone()).map_err(|e| crate::Error::Invalid(e.to_string()))?;
+        let rest = &times[1.min(times.len() - 1)..];
+        out.push((
+            engine.to_string(),
+            samples,
+            rest.iter().sum::<f64>() / rest.len() as f64,
+        ));
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    Ok(out)
+}
+
+fn which(cmd: &str) -> Option<String> {
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .map(|d| d.join(cmd))
+        .find(|p| p.is_file())
+        .map(|p| p.display().to_string())
+}
+
+impl RenderBench {
+    /// The bench as a table.
+    pub fn table(&self) -> String {
+        format!(
+            "render on {} at {}×{}, {}× MSAA, {} frames (body {} + rink {} triangles), medians per frame:\n\
+             skinning (with normals)   {:8.2} ms\n\
+             raster                    {:8.2} ms   → {:6.1} frames/s with skinning\n\
+             raster + readback         {:8.2} ms   → {:6.1} frames/s\n\
+             rink reused + readback    {:8.2} ms   → {:6.1} frames/s\n\
+             + PNG encoding            {:8.2} ms   → {:6.1} frames/s\n\
+             baseline: {}\n{}",
+            self.device,
+            self.width,
+            self.height,
+            self.msaa,
+            self.frames,
+            self.triangles[0],
+            self.triangles[1],
+            self.skin_ms,
+            self.raster_ms,
+            self.fps[0],
+            self.raster_readback_ms,
+            self.fps[1],
+            self.background_readback_ms,
+            self.fps[2],
+            self.encode_ms,
+            self.fps[3],
+            self.blender,
+            self.blender_seconds
+                .iter()
+                .zip(&self.speedup)
+                .map(|((e, smp, secs), (_, x))| format!(
+                    "  {e:<10} {smp:>2} samples {secs:8.2} s/frame → odah (with encoding) {x:.0}× faster\n"
+                ))
+                .collect::<String>()
+        )
+    }
+}

@@ -1,0 +1,100 @@
+//! `odah body render`: one posed frame of a body through one camera, to a
+//! PNG — the quickest look at a body model and its parameters; and the PNG
+//! writer the videos' frames share.
+
+use crate::body::lbs_gpu::{SkinOptions, Skinner};
+use crate::body::{BodyModel, PoseParams};
+use crate::formats::atomic_write;
+use crate::gpu::{Context, ContextOptions};
+use crate::{Error, Result};
+use std::path::Path;
+
+/// Where `odah body render` puts its camera, relative to the posed pelvis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum View {
+    /// In front of the body (looking along −Z).
+    Front,
+    /// At the body's left side (looking along −X).
+    Side,
+    /// Front-left, 45°.
+    ThreeQuarter,
+}
+
+/// Options of `odah body render`.
+#[derive(Debug, Clone)]
+pub struct RenderArgs {
+    /// Device selection.
+    pub ctx: ContextOptions,
+    /// Frame of the parameters to draw.
+    pub frame: usize,
+    /// Image size.
+    pub width: u32,
+    /// Image size.
+    pub height: u32,
+    /// Samples per pixel.
+    pub msaa: u32,
+    /// Lens focal length, mm (36 mm sensor).
+    pub focal_mm: f64,
+    /// Camera distance from the pelvis, m.
+    pub distance: f64,
+    /// Camera placement.
+    pub view: View,
+    /// Suit colour index.
+    pub outfit: u32,
+}
+
+/// Skins frame `args.frame` on the GPU and rasterises it; returns RGBA8 pixels
+/// and the camera used.
+pub fn render(model: &BodyModel, params: &PoseParams, args: &RenderArgs) -> Result<(Vec<u8>, crate::render::Camera)> {
+    if args.frame >= params.num_frames() {
+        return Err(Error::Invalid(format!(
+            "--frame {} but the parameters hold {} frames",
+            args.frame,
+            params.num_frames()
+        )));
+    }
+    let ctx = Context::new(&args.ctx)?;
+    let one = PoseParams {
+        betas: params.betas.clone(),
+        poses: vec![params.poses[args.frame].clone()],
+        transl: vec![params.transl[args.frame]],
+    };
+    let skinner = Skinner::new(&ctx, model, SkinOptions::default())?;
+    let subject = skinner.subject(&ctx, &one.betas)?;
+    let posed = skinner.pose(&ctx, &subject, &one, false)?;
+    let joints = posed.read_joints(&ctx, model.num_joints)?;
+    let pelvis = glam::DVec3::new(joints[0] as f64, joints[1] as f64, joints[2] as f64);
+    let dir = match args.view {
+        View::Front => glam::DVec3::Z,
+        View::Side => glam::DVec3::X,
+        View::ThreeQuarter => glam::DVec3::new(1.0, 0.0, 1.0).normalize(),
+    };
+    let cam = crate::render::Camera::look_at(
+        pelvis + dir * args.distance,
+        pelvis,
+        glam::DVec3::Y,
+        args.focal_mm,
+        36.0,
+        args.width,
+        args.height,
+    );
+    let mesh = crate::render::BodyMesh::new(&ctx, &model.faces, model.part_labels.as_deref(), model.num_verts)?;
+    let renderer = crate::render::BodyRenderer::new(&ctx, args.width, args.height, args.msaa)?;
+    let rgba = renderer.render(&ctx, &mesh, &posed, 0, &cam, args.outfit)?;
+    Ok((rgba, cam))
+}
+
+/// Writes RGBA8 pixels as an 8-bit sRGB PNG (alpha dropped), atomically.
+pub fn write_png(path: &Path, width: u32, height: u32, rgba: &[u8]) -> Result<()> {
+    let rgb: Vec<u8> = rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+    let img = image::RgbImage::from_raw(width, height, rgb)
+        .ok_or_else(|| Error::Invalid(format!("{} bytes are not a {width}×{height} image", rgba.len())))?;
+    atomic_write(path, |w| {
+        let enc = image::codecs::png::PngEncoder::new_with_quality(
+            w,
+            image::codecs::png::CompressionType::Fast,
+            image::codecs::png::FilterType::Adaptive,
+        );
+        img.write_with_encoder(enc).map_err(std::io::Error::other)
+    })
+}

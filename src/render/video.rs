@@ -1,0 +1,582 @@
+//! `odah render`: each fitted trial seen by the method's camera rigs, in the
+//! rink — one PNG per camera and frame of every rig's visible span, next to
+//! the rig's calibration and labels (as `odah cameras` writes them).
+//!
+//! The skinned vertex buffer goes straight from the skinning pass to the
+//! raster pass; the rink is one static mesh uploaded once per trial.
+
+use super::labels::{write_rig, TrialGeometry};
+use crate::body::lbs_gpu::{SkinOptions, Skinner};
+use crate::body::PoseParams;
+use crate::gpu::{Context, ContextOptions};
+use crate::render::setups::{rigs_along, visible_span, SetupConfig};
+use crate::render::{rink, BodyMesh, BodyRenderer, SceneMesh, ShadowBox};
+use crate::{Error, Result};
+use std::path::{Path, PathBuf};
+
+/// Arguments of `odah render`.
+#[derive(Debug, Clone)]
+pub struct RenderArgs {
+    /// An `odah fit` output folder.
+    pub fit: PathBuf,
+    /// Camera set-up (1–4).
+    pub setup: u8,
+    /// Camera configuration.
+    pub config: SetupConfig,
+    /// Only this trial (its name in fit.json), so a long study can be split
+    /// into jobs.
+    pub trial: Option<String>,
+    /// Only this rig (index along the straight).
+    pub rig: Option<usize>,
+    /// Only trial frames in this range (within each rig's span).
+    pub frames: Option<(usize, usize)>,
+    /// MSAA samples.
+    pub msaa: u32,
+    /// Seed of the outfit colours.
+    pub seed: u64,
+    /// Encode each camera's frames as an MP4 through ffmpeg instead of PNGs.
+    pub mp4: bool,
+    /// The ffmpeg program for MP4s: `ffmpeg` (found on the PATH) unless a
+    /// caller has its own build, or a stand-in that tests how failures end.
+    pub ffmpeg: PathBuf,
+    /// Also export every two-camera rig for the two-view kinematics network
+    /// (Lin et al. 2024) under this folder: `video/<subject>/<action>_front.mp4`
+    /// and `_side.mp4` decimated to 60 fps,
+    /// `<subject>_<action>_camera_info.npy` (K and [R|t] in metres per view)
+    /// and the clip's truth `ik_groundtruth_sync_final/<subject>/ik_<action>_radians.mot`.
+    /// Needs ffmpeg.
+    pub two_view: Option<PathBuf>,
+    /// Also write each frame's part-segmentation mask: an 8-bit PNG, 0 for
+    /// background and rink, 1 + the part index (`PART_NAMES`) for the body.
+    pub seg: bool,
+    /// Also write each frame's depth (metres along the optical axis, +∞
+    /// where nothing is drawn) as a one-channel EXR next to the image.
+    pub depth: bool,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Device selection.
+    pub ctx: ContextOptions,
+}
+
+/// What a render run wrote.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct RenderReport {
+    /// Videos (rig spans) rendered.
+    pub videos: usize,
+    /// Images written.
+    pub images: usize,
+    /// Seconds spent skinning and rasterising with readback, and writing PNGs.
+    pub render_seconds: f64,
+    /// Seconds spent encoding and writing PNGs.
+    pub write_seconds: f64,
+}
+
+/// The trial's outfit: one of the four colours, drawn from the seed and the
+/// trial name (FNV-1a), so a re-run gives the same suit.
+pub fn outfit(seed: u64, trial: &str) -> u32 {
+    let mut h: u64 = 0xcbf29ce484222325 ^ seed;
+    for b in trial.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    (h % 4) as u32
+}
+
+/// `odah render`.
+pub fn run(args: &RenderArgs) -> Result<RenderReport> {
+    let fs = super::labels::FittedSubject::load(&args.fit)?;
+    let (subject, model, body, res, shaped) = (&fs.subject, &fs.model, &fs.body, &fs.res, &fs.shaped);
+    let (osim_marker, pts) = (&fs.osim_marker, &fs.marker_pts);
+    let nm = pts.len();
+    // Before any frame is rendered: without ffmpeg the first video would
+    // fail only after its rig's folder and labels were written.
+    if (args.mp4 || args.two_view.is_some()) && !ffmpeg_runs(&args.ffmpeg) {
+        return Err(Error::Invalid(format!(
+            "MP4 output needs ffmpeg, and '{}' does not run; install it (apt-get install ffmpeg) \
+             or use --outputs png",
+            args.ffmpeg.display()
+        )));
+    }
+    let ctx = Context::new(&args.ctx)?;
+    let skinner = Skinner::new(&ctx, body, SkinOptions::default())?;
+    let subj = skinner.subject(&ctx, &subject.betas)?;
+    let mesh = BodyMesh::new(&ctx, &body.faces, body.part_labels.as_deref(), body.num_verts)?;
+    let renderer = BodyRenderer::new(&ctx, args.config.width, args.config.height, args.msaa)?;
+    // Masks at one sample per pixel, so no edge mixes two parts.
+    let seg_renderer = if args.seg {
+        Some(BodyRenderer::new(&ctx, args.config.width, args.config.height, 1)?)
+    } else {
+        None
+    };
+    if let Some(t) = &args.trial {
+        if !subject.trials.iter().any(|x| &x.trial == t) {
+            return Err(Error::Invalid(format!(
+                "--trial {t}: {} has no such trial (it has {})",
+                args.fit.join("fit.json").display(),
+                subject
+                    .trials
+                    .iter()
+                    .map(|x| x.trial.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )));
+        }
+    }
+    let mut report = RenderReport::default();
+    let todo = subject
+        .trials
+        .iter()
+        .filter(|t| args.trial.as_ref().is_none_or(|x| x == &t.trial))
+        .count();
+    let mut done = 0;
+    for trial in &subject.trials {
+        if args.trial.as_ref().is_some_and(|t| t != &trial.trial) {
+            continue;
+        }
+        crate::progress::line(&format!(
+            "[render {}/{todo}] {} set-up {}",
+            done + 1,
+            trial.trial,
+            args.setup
+        ));
+        let tg = TrialGeometry::new(model, trial, res, shaped, &pts[..nm], &args.config)?;
+        let r = rink::track(tg.x_range[0], tg.x_range[1], tg.lane);
+        let scene = SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces)?;
+        let suit = outfit(args.seed, &trial.trial);
+        let rigs = rigs_along(&args.config, args.setup, tg.x_range, tg.lane)?;
+        let n_rigs = rigs.len();
+        for (ri, rig) in rigs.into_iter().enumerate() {
+            crate::progress::fraction(done * n_rigs + ri, todo * n_rigs);
+            if args.rig.is_some_and(|k| k != rig.index) {
+                continue;
+            }
+            let Some((a, b)) = visible_span(&rig, &tg.corners) else {
+                continue;
+            };
+            let (a, b) = match args.frames {
+                Some((fa, fb)) => (a.max(fa), b.min(fb)),
+                None => (a, b),
+            };
+            if a >= b {
+                continue;
+            }
+            let dir = args
+                .out
+                .join(&trial.trial)
+                .join(format!("setup{}", args.setup))
+                .join(format!("rig{:02}", rig.index));
+            std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+            write_rig(
+                &dir,
+                &rig,
+                &args.config,
+                &tg.sk,
+                &tg.times,
+                &tg.qs,
+                &tg.body_markers,
+                osim_marker,
+                a,
+                b,
+            )?;
+            report.videos += 1;
+            let nf = b - a;
+            let nc = rig.cameras.len();
+            let (nmk, nj) = (tg.sk.marker_names.len(), tg.sk.joint_names.len());
+            let mut vis_m = vec![0f64; nc * nf * nmk];
+            let mut vis_j = vec![0f64; nc * nf * nj];
+            let mut vis_b = vec![0f64; nc * nf * nm];
+            // The rink as each camera sees it, drawn once and copied under
+            // every frame.
+            let backgrounds = rig
+                .cameras
+                .iter()
+                .map(|nc| renderer.background(&ctx, &scene, &nc.camera))
+                .collect::<Result<Vec<_>>>()?;
+            let mut encoders: Vec<Mp4> = Vec::new();
+            // The two-view export: view 0 is the network's "front", view 1 its "side".
+            let mut two_view: Vec<Mp4> = Vec::new();
+            let decimate = (args.config.fps / 60.0).round().max(1.0) as usize;
+            if let (Some(root), 2) = (&args.two_view, rig.cameras.len()) {
+                let subject_name = args
+                    .fit
+                    .file_name()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| "subject".into());
+                let action = format!("{}_setup{}_rig{:02}", trial.trial, args.setup, rig.index);
+                let vdir = root.join("video").join(&subject_name);
+                std::fs::create_dir_all(&vdir).map_err(|e| Error::io(&vdir, e))?;
+                let cfg60 = SetupConfig {
+                    fps: args.config.fps / decimate as f64,
+                    ..args.config.clone()
+                };
+                let mut items = Vec::new();
+                for (view, nc) in ["front", "side"].iter().zip(&rig.cameras) {
+                    two_view.push(Mp4::start(
+                        &args.ffmpeg,
+                        &vdir.join(format!("{action}_{view}.mp4")),
+                        &cfg60,
+                    )?);
+                    let c = &nc.camera;
+                    items.push((
+                        format!("{view}_camera_matrix"),
+                        vec![3, 3],
+                        vec![c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
+                    ));
+                    let rt: Vec<f64> = (0..3).flat_map(|i| [c.r[i][0], c.r[i][1], c.r[i][2], c.t[i]]).collect();
+                    items.push((format!("{view}_camera_rot_trans"), vec![3, 4], rt));
+                }
+                let refs: Vec<(&str, Vec<usize>, Vec<f64>)> = items
+                    .iter()
+                    .map(|(n, s, d)| (n.as_str(), s.clone(), d.clone()))
+                    .collect();
+                crate::formats::pickle::write_npy_dict(
+                    &root.join(format!("{subject_name}_{action}_camera_info.npy")),
+                    &refs,
+                )?;
+                // The clip's ground truth as the network's evaluation reads it
+                // (ik_groundtruth_sync_final/<subject>/ik_<action>_radians.mot):
+                // the stage-1 angles at the videos' frames, radians, time from
+                // the clip's first frame at 60 fps.
+                let gdir = root.join("ik_groundtruth_sync_final").join(&subject_name);
+                std::fs::create_dir_all(&gdir).map_err(|e| Error::io(&gdir, e))?;
+                let labels: Vec<String> = std::iter::once("time".to_string())
+                    .chain(model.coordinates.iter().map(|c| c.name.clone()))
+                    .collect();
+                let mut st = crate::formats::mot::Storage::new(&format!("ik_{action}_radians"), labels, false);
+                for (k, f) in (a..b).step_by(decimate).enumerate() {
+                    let row: Vec<f64> = std::iter::once(k as f64 / cfg60.fps)
+                        .chain(tg.qs[f].iter().copied())
+                        .collect();
+                    st.push_row(&row)?;
+                }
+                crate::formats::mot::write_mot(&st, &gdir.join(format!("ik_{action}_radians.mot")))?;
+            }
+            let step = skinner.max_frames_per_batch().clamp(1, 64);
+            let mut cam_dirs = Vec::with_capacity(rig.cameras.len());
+            if b > a {
+                for nc in &rig.cameras {
+                    let cam_dir = dir.join(&nc.name);
+                    std::fs::create_dir_all(&cam_dir).map_err(|e| Error::io(&cam_dir, e))?;
+                    if args.mp4 {
+                        encoders.push(Mp4::start(
+                            &args.ffmpeg,
+                            &dir.join(format!("{}.mp4", nc.name)),
+                            &args.config,
+                        )?);
+                    }
+                    cam_dirs.push(cam_dir);
+                }
+            }
+            for c0 in (a..b).step_by(step) {
+                let c1 = (c0 + step).min(b);
+                let params = PoseParams {
+                    betas: subject.betas.clone(),
+                    poses: trial.poses[c0..c1].to_vec(),
+                    transl: trial.transl[c0..c1].to_vec(),
+                };
+                let t0 = std::time::Instant::now();
+                let posed = skinner.pose(&ctx, &subj, &params, false)?;
+                report.render_seconds += t0.elapsed().as_secs_f64();
+                // Frame by frame, every camera in turn, so that each camera's
+                // encoder always has work while the next frames render.
+                for f in c0..c1 {
+                    for (ci, nc) in rig.cameras.iter().enumerate() {
+                        let cam_dir = &cam_dirs[ci];
+                        let t1 = std::time::Instant::now();
+                        let (rgba, depth) = renderer.render_on(
+                            &ctx,
+                            &backgrounds[ci],
+                            &mesh,
+                            &posed,
+                            f - c0,
+                            &nc.camera,
+                            suit,
+                            ShadowBox::around(&tg.corners[f]),
+                            true,
+                        )?;
+                        let t2 = std::time::Instant::now();
+                        report.render_seconds += (t2 - t1).as_secs_f64();
+                        let row = ci * nf + (f - a);
+                        let cam = &nc.camera;
+                        for (k, p) in tg.sk.markers[f].iter().enumerate() {
+                            vis_m[row * nmk + k] = visible(cam, &depth, *p, VISIBLE_MARKER_M) as u8 as f64;
+                        }
+                        for (k, p) in tg.sk.centres[f].iter().enumerate() {
+                            vis_j[row * nj + k] = visible(cam, &depth, *p, VISIBLE_JOINT_M) as u8 as f64;
+                        }
+                        for (k, p) in tg.body_markers[f].iter().enumerate() {
+                            vis_b[row * nm + k] = visible(cam, &depth, *p, VISIBLE_BODY_M) as u8 as f64;
+                        }
+                        if !two_view.is_empty() && (f - a) % decimate == 0 {
+                            two_view[ci].frame(&rgba)?;
+                        }
+                        if args.mp4 {
+                            encoders[ci].frame(&rgba)?;
+                        } else {
+                            crate::render::still::write_png(
+                                &cam_dir.join(format!("{f:05}.png")),
+                                args.config.width,
+                                args.config.height,
+                                &rgba,
+                            )?;
+                        }
+                        if args.depth {
+                            write_depth_exr(&cam_dir.join(format!("{f:05}_depth.exr")), cam, &depth)?;
+                        }
+                        if let Some(sr) = &seg_renderer {
+                            let parts = sr.render_parts(&ctx, Some(&scene), &mesh, &posed, f - c0, cam)?;
+                            write_mask(&cam_dir.join(format!("{f:05}_seg.png")), cam, &parts)?;
+                        }
+                        report.write_seconds += t2.elapsed().as_secs_f64();
+                        report.images += 1;
+                    }
+                }
+            }
+            for e in encoders.into_iter().chain(two_view) {
+                e.finish()?;
+            }
+            use crate::formats::npy::{write_npz, Array, DType};
+            let arrays = [
+                (
+                    "opensim_markers_visible",
+                    Array::new(vec![nc, nf, nmk], vis_m, DType::U8),
+                ),
+                ("opensim_joints_visible", Array::new(vec![nc, nf, nj], vis_j, DType::U8)),
+                ("body_markers_visible", Array::new(vec![nc, nf, nm], vis_b, DType::U8)),
+            ];
+            let list: Vec<(&str, &Array)> = arrays.iter().map(|(n, a)| (*n, a)).collect();
+            write_npz(&dir.join("visibility.npz"), &list)?;
+        }
+        done += 1;
+    }
+    if ctx.validation_errors() > 0 {
+        return Err(Error::Gpu(format!(
+            "the Vulkan validation layer reported {} errors while rendering",
+            ctx.validation_errors()
+        )));
+    }
+    // A selection that matched nothing is a mistake to report, not an empty
+    // success (a set-up's rigs and spans are listed by `odah cameras`).
+    if report.videos == 0 && (args.rig.is_some() || args.frames.is_some()) {
+        return Err(Error::Invalid(format!(
+            "no rig of set-up {} sees the skater{}{}; `odah cameras` lists the rigs and their frame spans",
+            args.setup,
+            args.rig.map_or(String::new(), |r| format!(" with --rig {r}")),
+            args.frames
+                .map_or(String::new(), |(a, b)| format!(" in --frames {a}..{b}"))
+        )));
+    }
+    Ok(report)
+}
+
+/// Whether ffmpeg is on the PATH.
+pub fn ffmpeg_available() -> bool {
+    ffmpeg_runs(Path::new("ffmpeg"))
+}
+
+/// Whether `program -version` runs and succeeds (stdin closed, so a stand-in
+/// that reads frames cannot wait on it).
+pub fn ffmpeg_runs(program: &Path) -> bool {
+    std::process::Command::new(program)
+        .arg("-version")
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// One camera's video: raw RGB frames piped to ffmpeg (H.264, yuv420p,
+/// CRF 18, one thread so the bytes repeat), written to a temporary name and
+/// renamed when ffmpeg finished cleanly.
+///
+/// A thread of its own converts and writes the frames, behind a short queue,
+/// so that rendering never waits on one encoder while another is idle: with
+/// every camera of a rig encoding at once, a rig's views cost about one
+/// encoder's time, not the sum of them. That matters where the raster is
+/// faster than one x264 thread at 1080p, as on a GPU. Each encoder still gets
+/// its frames in order, so the bytes are the same.
+struct Mp4 {
+    queue: Option<std::sync::mpsc::SyncSender<Vec<u8>>>,
+    writer: Option<std::thread::JoinHandle<std::io::Result<()>>>,
+    child: std::process::Child,
+    tmp: PathBuf,
+    path: PathBuf,
+    /// Set once the video is renamed into place; until then Drop cleans up.
+    done: bool,
+}
+
+/// Frames waiting per encoder (RGBA; 8.3 MB each at 1920×1080).
+const ENCODE_QUEUE: usize = 4;
+
+impl Mp4 {
+    fn start(ffmpeg: &Path, path: &Path, cfg: &SetupConfig) -> Result<Mp4> {
+        use std::io::Write;
+        let tmp = path.with_extension("mp4.part");
+        let mut child = std::process::Command::new(ffmpeg)
+            .args(["-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s"])
+            .arg(format!("{}x{}", cfg.width, cfg.height))
+            .arg("-r")
+            .arg(format!("{}", cfg.fps))
+            .args([
+                "-i", "-", "-c:v", "libx264", "-preset", "veryfast", "-crf", "18", "-pix_fmt", "yuv420p",
+            ])
+            .args(["-threads", "1", "-bitexact", "-map_metadata", "-1", "-f", "mp4"])
+            .arg(&tmp)
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .map_err(|e| Error::Invalid(format!("could not start ffmpeg ({e}); install it or use --outputs png")))?;
+        let Some(mut stdin) = child.stdin.take() else {
+            stop(&mut child);
+            return Err(Error::Invalid("ffmpeg started without an input pipe".into()));
+        };
+        let (queue, frames) = std::sync::mpsc::sync_channel::<Vec<u8>>(ENCODE_QUEUE);
+        let writer = std::thread::Builder::new().name("mp4-writer".into()).spawn(move || {
+            let mut rgb = Vec::new();
+            for rgba in frames {
+                rgb.clear();
+                rgb.extend(rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]));
+                stdin.write_all(&rgb)?;
+            }
+            // Dropping stdin here ends ffmpeg's input.
+            Ok(())
+        });
+        let writer = match writer {
+            Ok(w) => w,
+            Err(e) => {
+                stop(&mut child);
+                return Err(Error::Invalid(format!("could not start a frame writer thread: {e}")));
+            }
+        };
+        Ok(Mp4 {
+            queue: Some(queue),
+            writer: Some(writer),
+            child,
+            tmp,
+            path: path.to_path_buf(),
+            done: false,
+        })
+    }
+
+    fn frame(&mut self, rgba: &[u8]) -> Result<()> {
+        let sent = self.queue.as_ref().is_some_and(|q| q.send(rgba.to_vec()).is_ok());
+        if sent {
+            return Ok(());
+        }
+        // The writer ended early: ffmpeg stopped reading.
+        let why = self.join_writer().err().unwrap_or_else(|| "its input closed".into());
+        Err(Error::Invalid(format!(
+            "ffmpeg stopped reading frames for {}: {why}",
+            self.path.display()
+        )))
+    }
+
+    /// Ends the queue and waits for the writer; its error, if it had one.
+    fn join_writer(&mut self) -> std::result::Result<(), String> {
+        drop(self.queue.take());
+        match self.writer.take().map(|w| w.join()) {
+            Some(Ok(Err(e))) => Err(e.to_string()),
+            Some(Err(_)) => Err("the frame writer panicked".into()),
+            _ => Ok(()),
+        }
+    }
+
+    /// Every early return leaves the clean-up to Drop.
+    fn finish(mut self) -> Result<()> {
+        let written = self.join_writer();
+        let status = self.child.wait().map_err(|e| Error::io(&self.tmp, e))?;
+        let failure = match (written, status.success()) {
+            (Err(e), _) => Some(e),
+            (Ok(()), false) => Some(format!("exit {status}")),
+            (Ok(()), true) => None,
+        };
+        if let Some(e) = failure {
+            return Err(Error::Invalid(format!(
+                "ffmpeg failed ({e}) writing {}",
+                self.path.display()
+            )));
+        }
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))?;
+        self.done = true;
+        Ok(())
+    }
+}
+
+impl Drop for Mp4 {
+    /// A video abandoned half-way (an error here or elsewhere) leaves no file
+    /// behind and no ffmpeg running.
+    fn drop(&mut self) {
+        if !self.done {
+            let _ = self.child.kill();
+            let _ = self.join_writer();
+            let _ = self.child.wait();
+            std::fs::remove_file(&self.tmp).ok();
+        }
+    }
+}
+
+/// Kills and reaps an ffmpeg that will get no frames.
+fn stop(child: &mut std::process::Child) {
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+/// A part mask as an 8-bit grey PNG (values 0–7), atomically.
+pub fn write_mask(path: &Path, cam: &crate::render::Camera, parts: &[u8]) -> Result<()> {
+    use image::ImageEncoder;
+    crate::formats::atomic_write(path, |w| {
+        image::codecs::png::PngEncoder::new(w)
+            .write_image(parts, cam.width, cam.height, image::ExtendedColorType::L8)
+            .map_err(|e| std::io::Error::other(e.to_string()))
+    })
+}
+
+/// Depth in metres (z along the optical axis) from reversed-Z values, as a
+/// one-channel ("Z") float EXR; +∞ where nothing was drawn. Written to a
+/// temporary name and renamed, like every output.
+pub fn write_depth_exr(path: &Path, cam: &crate::render::Camera, depth: &[f32]) -> Result<()> {
+    use exr::prelude::*;
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let near = crate::render::body_pass::NEAR as f32;
+    let z: Vec<f32> = depth
+        .iter()
+        .map(|&d| if d > 0.0 { near / d } else { f32::INFINITY })
+        .collect();
+    let pixels = SpecificChannels::build()
+        .with_channel("Z")
+        .with_pixel_fn(|p: Vec2<usize>| (z[p.y() * w + p.x()],));
+    let image = Image::from_channels((w, h), pixels);
+    crate::formats::atomic_write(path, |out| {
+        image
+            .write()
+            .to_buffered(out)
+            .map_err(|e| std::io::Error::other(e.to_string()))
+    })
+}
+
+/// How far behind the rendered surface a label may lie and still count as
+/// seen (m): OpenSim markers sit up to about a centimetre off the skin plus
+/// the fit's error, the body's own markers on it; joint centres are inside
+/// the flesh, so a joint is "seen" when the surface in front of it is its
+/// own limb's, within a limb's radius.
+pub const VISIBLE_MARKER_M: f64 = 0.03;
+/// For the body's virtual markers (on the surface).
+pub const VISIBLE_BODY_M: f64 = 0.02;
+/// For joint centres.
+pub const VISIBLE_JOINT_M: f64 = 0.15;
+
+/// Whether world point `p` is in the image and not behind the rendered
+/// surface by more than `tol` (depth is reversed Z, `near / z`, 0 = empty).
+pub fn visible(cam: &crate::render::Camera, depth: &[f32], p: glam::DVec3, tol: f64) -> bool {
+    let Some((u, v, z)) = cam.project(p) else { return false };
+    if u < 0.0 || v < 0.0 || u >= cam.width as f64 || v >= cam.height as f64 {
+        return false;
+    }
+    let d = depth[v as usize * cam.width as usize + u as usize] as f64;
+    if d <= 0.0 {
+        return true;
+    }
+    let surface = crate::render::body_pass::NEAR / d;
+    z <= surface + tol
+}
