@@ -72,8 +72,17 @@ fn ops() -> impl Strategy<Value = Vec<(u8, usize, usize, String)>> {
     )
 }
 
+/// 400 cases, times ODAH_FUZZ_SCALE for a long run outside CI.
+fn cases() -> u32 {
+    let scale: u32 = std::env::var("ODAH_FUZZ_SCALE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1);
+    400u32.saturating_mul(scale.max(1))
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: cases(), ..ProptestConfig::default() })]
 
     #[test]
     fn ik_setup_never_panics(o in ops()) {

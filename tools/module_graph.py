@@ -7,9 +7,9 @@ Prints, for src/ (the library; main.rs is the CLI):
 - each top-level module and the top-level modules it imports (any
   `crate::x`, `use crate::{x, ...}` or `super::x` that reaches another one);
 - import circles between top-level modules (none is the goal);
-- library modules that import the CLI layer (`commands`; none is the goal);
-- the lines of src/main.rs and the functions longer than N lines (default
-  100), longest first.
+- library modules that import a CLI layer (`commands`; none is the goal);
+- the lines of src/main.rs and src/cli/, and the functions longer than N
+  lines (default 100), longest first.
 
 A reading of the source text, not of rustc's resolution: good enough to
 count edges and long functions, not a compiler."""
@@ -32,9 +32,15 @@ def module_of(path: Path) -> list[str]:
     return parts
 
 
+# The binary's own modules (src/main.rs and src/cli/): the CLI layer.
+CLI = {"cli"}
+
+
 def top_levels() -> set[str]:
     names = set()
     for p in SRC.iterdir():
+        if p.name in CLI:
+            continue
         if p.is_dir():
             names.add(p.name)
         elif p.suffix == ".rs" and p.stem not in ("lib", "main"):
@@ -140,7 +146,7 @@ def main():
     files = sorted(p for p in SRC.rglob("*.rs"))
     for p in files:
         mod = module_of(p)
-        if not mod:  # lib.rs / main.rs
+        if not mod or mod[0] in CLI:  # lib.rs / main.rs / the CLI layer
             continue
         graph[mod[0]].update(imports(p, tops) - {mod[0]})
     print("## Imports between top-level modules (library)\n")
@@ -149,11 +155,14 @@ def main():
     circ = cycles(graph)
     print("\n## Import circles\n")
     print("\n".join(f"- {' ⇄ '.join(c)}" for c in circ) or "none")
-    cli = sorted(m for m, deps in graph.items() if "commands" in deps)
-    print("\n## Library modules importing the CLI layer (commands)\n")
-    print(", ".join(cli) if "commands" in tops and cli else "none")
+    # The old CLI layer inside the library was `commands`; the binary's is
+    # src/cli/, which the library cannot import at all.
+    layer = sorted(m for m, deps in graph.items() if "commands" in deps)
+    print("\n## Library modules importing a CLI layer\n")
+    print(", ".join(layer) if layer else "none")
     main_rs = SRC / "main.rs"
-    print(f"\n## src/main.rs: {len(main_rs.read_text().splitlines())} lines\n")
+    cli_lines = sum(len(p.read_text().splitlines()) for p in (SRC / "cli").glob("*.rs")) if (SRC / "cli").is_dir() else 0
+    print(f"\n## src/main.rs: {len(main_rs.read_text().splitlines())} lines (src/cli/: {cli_lines})\n")
     long = []
     for p in files:
         for n, name, line in functions(p):

@@ -1,0 +1,171 @@
+//! `odah body ...`: pose, render and export body models.
+
+use super::{msaa_samples, positive_count, positive_finite};
+use clap::Args;
+use odah::gpu::ContextOptions;
+use std::path::PathBuf;
+
+/// Skin a body for a sequence of poses; writes float32 vertices [F,V,3] as .npy.
+#[derive(Args)]
+pub(crate) struct BodyPose {
+    /// SMPL-X layout .npz, or `default` for the built-in body.
+    #[arg(long, default_value = "default")]
+    model: String,
+    /// JSON with `betas` [S], `poses` [F][J][3] axis-angle (root first), `transl` [F][3].
+    #[arg(long)]
+    params: PathBuf,
+    /// Output vertices (.npy, float32 [F,V,3]).
+    #[arg(long)]
+    out: PathBuf,
+    /// Also write posed joints (.npy, float32 [F,J,3]).
+    #[arg(long)]
+    joints_out: Option<PathBuf>,
+    /// Skin influences per vertex (default: the model's maximum, which is exact).
+    #[arg(long, value_parser = positive_count)]
+    k: Option<usize>,
+    /// Skip pose correctives even if the model has posedirs.
+    #[arg(long)]
+    no_correctives: bool,
+    /// Use the f64 CPU reference instead of the GPU.
+    #[arg(long)]
+    cpu: bool,
+}
+
+impl BodyPose {
+    pub(crate) fn run(self, ctx: ContextOptions, profile: bool) -> odah::Result<()> {
+        let BodyPose {
+            model,
+            params,
+            out,
+            joints_out,
+            k,
+            no_correctives,
+            cpu,
+        } = self;
+
+        let m = odah::body::pose::load_body(&model)?;
+        let p = odah::body::pose::load_params(&params, &m)?;
+        let args = odah::body::pose::PoseArgs {
+            ctx,
+            skin: odah::body::lbs_gpu::SkinOptions {
+                k,
+                correctives: !no_correctives,
+                ..Default::default()
+            },
+            cpu,
+            profile,
+        };
+        let f = p.num_frames();
+        odah::body::pose::pose_to_files(&m, &p, &args, &out, joints_out.as_deref())?;
+        eprintln!("wrote {f} frames × {} vertices to {}", m.num_verts, out.display());
+        Ok(())
+    }
+}
+
+/// Skin one frame on the GPU and rasterise it (MSAA, reversed-Z) to a PNG.
+#[derive(Args)]
+pub(crate) struct BodyRender {
+    /// SMPL-X layout .npz, or `default` for the built-in body.
+    #[arg(long, default_value = "default")]
+    model: String,
+    /// JSON with `betas`, `poses` [F][J][3], `transl` [F][3] (as for `body pose`).
+    #[arg(long)]
+    params: PathBuf,
+    /// Frame to draw.
+    #[arg(long, default_value_t = 0)]
+    frame: usize,
+    /// Output PNG.
+    #[arg(long)]
+    out: PathBuf,
+    /// Image width.
+    #[arg(long, default_value_t = 1280, value_parser = clap::value_parser!(u32).range(1..=16_384))]
+    width: u32,
+    /// Image height.
+    #[arg(long, default_value_t = 720, value_parser = clap::value_parser!(u32).range(1..=16_384))]
+    height: u32,
+    /// Samples per pixel (1, 2, 4, 8; lavapipe: 1 or 4).
+    #[arg(long, default_value_t = 4, value_parser = msaa_samples)]
+    msaa: u32,
+    /// Focal length in mm on a 36 mm sensor.
+    #[arg(long, default_value_t = 35.0, value_parser = positive_finite)]
+    focal: f64,
+    /// Camera distance from the pelvis, m.
+    #[arg(long, default_value_t = 4.0, value_parser = positive_finite)]
+    distance: f64,
+    /// Camera placement.
+    #[arg(long, value_enum, default_value = "three-quarter")]
+    view: odah::render::still::View,
+    /// Suit colour (0–3).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=3))]
+    outfit: u32,
+}
+
+impl BodyRender {
+    pub(crate) fn run(self, ctx: ContextOptions, _profile: bool) -> odah::Result<()> {
+        let BodyRender {
+            model,
+            params,
+            frame,
+            out,
+            width,
+            height,
+            msaa,
+            focal,
+            distance,
+            view,
+            outfit,
+        } = self;
+
+        let m = odah::body::pose::load_body(&model)?;
+        let p = odah::body::pose::load_params(&params, &m)?;
+        let args = odah::render::still::RenderArgs {
+            ctx,
+            frame,
+            width,
+            height,
+            msaa,
+            focal_mm: focal,
+            distance,
+            view,
+            outfit,
+        };
+        let (rgba, _) = odah::render::still::render(&m, &p, &args)?;
+        odah::render::still::write_png(&out, width, height, &rgba)?;
+        eprintln!("wrote {}", out.display());
+        Ok(())
+    }
+}
+
+/// Write the built-in default body as an SMPL-X layout .npz.
+#[derive(Args)]
+pub(crate) struct BodyExport {
+    /// Output .npz.
+    #[arg(long)]
+    out: PathBuf,
+    /// Target vertex count of the surface (4,000 to 200,000; the
+    /// generator's coarsest surface has about 3,600)
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u32).range(4_000..=200_000))]
+    verts: u32,
+}
+
+impl BodyExport {
+    pub(crate) fn run(self, _ctx: ContextOptions, _profile: bool) -> odah::Result<()> {
+        let BodyExport { out, verts } = self;
+
+        let opts = odah::body::DefaultBodyOptions {
+            target_vertices: verts as usize,
+            ..Default::default()
+        };
+        let m = odah::body::default_body(&opts);
+        m.save_npz(&out)?;
+        eprintln!(
+            "wrote {}: {} vertices, {} faces, {} joints, {} shape directions",
+            out.display(),
+            m.num_verts,
+            m.faces.len() / 3,
+            m.num_joints,
+            m.num_betas
+        );
+        Ok(())
+    }
+}

@@ -1,0 +1,245 @@
+//! Stage 3: `odah cameras` and `odah render`.
+
+use super::msaa_samples;
+use clap::Args;
+use odah::gpu::ContextOptions;
+use std::path::PathBuf;
+
+/// Stage 3's cameras and labels: the method's set-ups placed along each
+/// fitted trial (calibration files, per-frame 2D labels) and its eq. 4
+/// pixel error per set-up and arm condition (Table 1).
+#[derive(Args)]
+pub(crate) struct CamerasCmd {
+    /// An `odah fit` output folder.
+    #[arg(long)]
+    fit: PathBuf,
+    /// Set-ups: 1, 2, 3, 4 (comma-separated) or all.
+    #[arg(long, default_value = "all", value_parser = setup_list)]
+    setup: SetupList,
+    /// Camera configuration (JSON; absent fields keep the method's values).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+impl CamerasCmd {
+    pub(crate) fn run(self, _ctx: ContextOptions, _profile: bool) -> odah::Result<()> {
+        let CamerasCmd {
+            fit,
+            setup,
+            config,
+            out,
+        } = self;
+
+        let SetupList(setups) = setup;
+        let config = match config {
+            Some(p) => odah::render::setups::SetupConfig::load(&p)?,
+            None => Default::default(),
+        };
+        let args = odah::render::labels::CamerasArgs {
+            fit,
+            setups,
+            config,
+            out: out.clone(),
+        };
+        let r = odah::render::labels::run(&args)?;
+        for (s, n) in &r.videos {
+            println!("set-up {s}: {n} videos");
+        }
+        print!(
+            "{}",
+            std::fs::read_to_string(out.join("pixel_errors.tsv")).unwrap_or_default()
+        );
+        Ok(())
+    }
+}
+
+/// Stage 3: render each fitted trial through a camera set-up's rigs in the
+/// rink (PNG per camera and frame of each rig's visible span, with its
+/// calibration and labels).
+#[derive(Args)]
+pub(crate) struct RenderCmd {
+    /// An `odah fit` output folder.
+    #[arg(long)]
+    fit: PathBuf,
+    /// Camera set-up: 1, 2, 3 or 4, or a JSON file naming one ("setup": N)
+    /// with any of the configuration's fields.
+    #[arg(long, value_parser = setup_or_file)]
+    setup: SetupArg,
+    /// Camera configuration (JSON; absent fields keep the method's values).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Only this trial (its name in fit.json).
+    #[arg(long)]
+    trial: Option<String>,
+    /// Only this rig (its index along the straight).
+    #[arg(long)]
+    rig: Option<usize>,
+    /// Only trial frames A..B (end exclusive).
+    #[arg(long, value_parser = frame_range)]
+    frames: Option<(usize, usize)>,
+    /// MSAA samples per pixel.
+    #[arg(long, default_value_t = 4, value_parser = msaa_samples)]
+    msaa: u32,
+    /// Seed of the outfit colours.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// What to write: rgb (an MP4 per camera when ffmpeg is installed, else
+    /// PNG frames), png or mp4 to choose, depth (EXR per frame, metres), seg
+    /// (part mask PNG per frame); comma-separated.
+    #[arg(long, default_value = "rgb", value_parser = outputs)]
+    outputs: Outputs,
+    /// Also export two-camera rigs for the two-view kinematics network
+    /// (Lin et al. 2024) under this folder (60 fps videos, camera_info.npy; needs ffmpeg).
+    #[arg(long)]
+    two_view: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+impl RenderCmd {
+    pub(crate) fn run(self, ctx: ContextOptions, _profile: bool) -> odah::Result<()> {
+        let RenderCmd {
+            fit,
+            setup,
+            config,
+            trial,
+            rig,
+            frames,
+            msaa,
+            seed,
+            outputs,
+            two_view,
+            out,
+        } = self;
+
+        if two_view.is_some() && !odah::render::video::ffmpeg_available() {
+            return Err(odah::Error::Invalid(
+                "--two-view writes videos and needs ffmpeg (apt-get install ffmpeg)".into(),
+            ));
+        }
+        let Outputs { mp4, depth, seg } = outputs;
+        let (setup, file_config) = match setup {
+            SetupArg::Number(n) => (n, None),
+            SetupArg::File(path) => {
+                let c = odah::render::setups::SetupConfig::load(&path)?;
+                let n = c
+                    .setup
+                    .ok_or_else(|| odah::Error::format(&path, "names no set-up; add \"setup\": 1, 2, 3 or 4"))?;
+                (n, Some(c))
+            }
+        };
+        let config = match (config, file_config) {
+            (Some(_), Some(_)) => {
+                return Err(odah::Error::Invalid(
+                    "--setup FILE already configures the cameras; drop --config".into(),
+                ))
+            }
+            (Some(p), None) => odah::render::setups::SetupConfig::load(&p)?,
+            (None, Some(c)) => c,
+            (None, None) => Default::default(),
+        };
+        let args = odah::render::video::RenderArgs {
+            fit,
+            setup,
+            config,
+            trial,
+            rig,
+            frames,
+            msaa,
+            seed,
+            mp4: mp4.unwrap_or_else(odah::render::video::ffmpeg_available),
+            ffmpeg: "ffmpeg".into(),
+            two_view,
+            seg,
+            depth,
+            out: out.clone(),
+            ctx,
+        };
+        let r = odah::render::video::run(&args)?;
+        println!(
+            "{} videos, {} images in {:.1} s rendering + {:.1} s writing ({:.2} images/s); wrote {}",
+            r.videos,
+            r.images,
+            r.render_seconds,
+            r.write_seconds,
+            r.images as f64 / (r.render_seconds + r.write_seconds).max(1e-9),
+            out.display()
+        );
+        Ok(())
+    }
+}
+
+/// `odah cameras --setup`: the set-ups to place.
+#[derive(Clone)]
+pub(crate) struct SetupList(Vec<u8>);
+
+fn setup_list(s: &str) -> Result<SetupList, String> {
+    if s == "all" {
+        return Ok(SetupList(vec![1, 2, 3, 4]));
+    }
+    s.split(',')
+        .map(|x| match x.trim().parse::<u8>() {
+            Ok(n @ 1..=4) => Ok(n),
+            _ => Err(format!("'{x}': expected 1, 2, 3, 4 (comma-separated) or all")),
+        })
+        .collect::<Result<_, _>>()
+        .map(SetupList)
+}
+
+/// `odah render --setup`: one of the method's set-ups, or a set-up file.
+#[derive(Clone)]
+pub(crate) enum SetupArg {
+    Number(u8),
+    File(PathBuf),
+}
+
+fn setup_or_file(s: &str) -> Result<SetupArg, String> {
+    match s.trim().parse::<u8>() {
+        Ok(n @ 1..=4) => Ok(SetupArg::Number(n)),
+        Ok(n) => Err(format!("{n}: expected 1, 2, 3, 4 or a file")),
+        Err(_) => Ok(SetupArg::File(PathBuf::from(s))),
+    }
+}
+
+/// `--frames A..B`: a range of trial frames, end exclusive.
+fn frame_range(s: &str) -> Result<(usize, usize), String> {
+    let parsed = s
+        .split_once("..")
+        .and_then(|(a, b)| Some((a.trim().parse::<usize>().ok()?, b.trim().parse::<usize>().ok()?)));
+    match parsed {
+        Some((a, b)) if a < b => Ok((a, b)),
+        _ => Err(format!("'{s}': expected A..B with A < B")),
+    }
+}
+
+/// `odah render --outputs`: what to write besides the colour frames' format.
+#[derive(Clone)]
+pub(crate) struct Outputs {
+    /// MP4 (true), PNG (false), or MP4 where ffmpeg runs (None).
+    mp4: Option<bool>,
+    depth: bool,
+    seg: bool,
+}
+
+fn outputs(s: &str) -> Result<Outputs, String> {
+    let mut o = Outputs {
+        mp4: None,
+        depth: false,
+        seg: false,
+    };
+    for x in s.split(',').map(str::trim) {
+        match x {
+            "rgb" => {}
+            "png" => o.mp4 = Some(false),
+            "mp4" => o.mp4 = Some(true),
+            "depth" => o.depth = true,
+            "seg" => o.seg = true,
+            _ => return Err(format!("'{x}': expected rgb, png, mp4, depth or seg")),
+        }
+    }
+    Ok(o)
+}
