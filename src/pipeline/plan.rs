@@ -254,95 +254,15 @@ impl Plan {
 
     /// The job list of a study.
     pub fn make(cfg: &PipelineConfig) -> Result<Plan> {
-        let (in_dataset, ik_setup, subjects) = if let Some(s) = &cfg.study.synthetic {
-            let per = s.trials.div_ceil(s.skaters.max(1));
-            let frames_per_trial = (s.length / 10.5 * s.rate).round() as usize;
-            let subjects = (1..=s.skaters)
-                .map(|k| {
-                    let id = format!("P{k}");
-                    SubjectInput {
-                        scale_setup: PathBuf::from(format!("input/{id}/{id}_scale_setup.xml")),
-                        static_trc: PathBuf::from(format!("input/{id}/{id}_static.trc")),
-                        trials: Vec::new(),
-                        frames: per * frames_per_trial,
-                        id,
-                    }
-                })
-                .collect();
-            (true, PathBuf::from("input/ik_setup.xml"), subjects)
-        } else {
-            let dir = cfg.study.dir.as_ref().expect("checked by the config");
-            let dir = std::fs::canonicalize(dir).map_err(|e| Error::io(dir, e))?;
-            let ik = dir.join("ik_setup.xml");
-            if !ik.is_file() {
-                return Err(Error::Invalid(format!(
-                    "{}: no ik_setup.xml (the study's IK task set) in the study folder",
-                    dir.display()
-                )));
+        let (in_dataset, ik_setup, subjects) = match &cfg.study.synthetic {
+            Some(s) => (true, PathBuf::from("input/ik_setup.xml"), synthetic_subjects(s)),
+            None => {
+                let (ik, subjects) = study_subjects(cfg.study.dir.as_ref().expect("checked by the config"))?;
+                (false, ik, subjects)
             }
-            let mut entries: Vec<PathBuf> = std::fs::read_dir(&dir)
-                .map_err(|e| Error::io(&dir, e))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.is_dir())
-                .collect();
-            entries.sort();
-            let mut subjects = Vec::new();
-            for d in entries {
-                let id = d.file_name().unwrap_or_default().to_string_lossy().into_owned();
-                let setup = d.join(format!("{id}_scale_setup.xml"));
-                if !setup.is_file() {
-                    continue;
-                }
-                let static_trc = d.join(format!("{id}_static.trc"));
-                if !static_trc.is_file() {
-                    return Err(Error::Invalid(format!(
-                        "{}: subject {id} has a scale setup but no {id}_static.trc",
-                        d.display()
-                    )));
-                }
-                let trials = list_trcs(&d, &static_trc)?;
-                // Stage 1 writes each trial's cleaning report as <trial>.json
-                // beside the systematic correction's systematic.json.
-                if let Some(t) = trials.iter().find(|t| t.file_stem().is_some_and(|n| n == "systematic")) {
-                    return Err(Error::Invalid(format!(
-                        "{}: a trial named 'systematic' would share its report with the systematic \
-                         correction's systematic.json; rename the trial",
-                        t.display()
-                    )));
-                }
-                let mut frames = 0;
-                for t in &trials {
-                    frames += crate::formats::trc::read_trc(t)?.num_frames();
-                }
-                subjects.push(SubjectInput {
-                    id,
-                    scale_setup: setup,
-                    static_trc,
-                    trials,
-                    frames,
-                });
-            }
-            if subjects.is_empty() {
-                return Err(Error::Invalid(format!(
-                    "{}: no subject folders (a folder S with S_scale_setup.xml and S_static.trc)",
-                    dir.display()
-                )));
-            }
-            (false, ik, subjects)
         };
-        // The two-view export's files of subject S are S_<trial>_…: with a
-        // subject P1 and one P1_retest, P1's render jobs would own (and
-        // remove) P1_retest's files.
         if cfg.stage3.two_view {
-            for a in &subjects {
-                if let Some(b) = subjects.iter().find(|b| b.id.starts_with(&format!("{}_", a.id))) {
-                    return Err(Error::Invalid(format!(
-                        "subjects '{}' and '{}': the two-view export names files <subject>_<trial>_…, so \
-                         '{}' files would be taken for '{}' ones; rename one subject folder",
-                        a.id, b.id, b.id, a.id
-                    )));
-                }
-            }
+            two_view_names_apart(&subjects)?;
         }
         let mut jobs: Vec<Job> = Vec::new();
         let push = |jobs: &mut Vec<Job>, id: String, task: Task, deps: Vec<usize>, owns: Vec<&str>, cost: f64| {
@@ -500,25 +420,7 @@ impl Plan {
             all.push(e);
         }
         push(&mut jobs, "report".into(), Task::Report, all, vec!["report"], 3.0);
-        let o = &cfg.stage3.outputs;
-        let has = |x: &str| o.iter().any(|y| y == x);
-        let ff = crate::render::video::ffmpeg_available();
-        if has("mp4") && !ff && !cfg.stage3.setups.is_empty() {
-            return Err(Error::Invalid(
-                "[stage3] outputs asks for mp4, which needs ffmpeg (apt-get install ffmpeg)".into(),
-            ));
-        }
-        if cfg.stage3.two_view && !ff {
-            return Err(Error::Invalid(
-                "[stage3] two_view writes videos and needs ffmpeg (apt-get install ffmpeg)".into(),
-            ));
-        }
-        let video = if has("png") || !(has("mp4") || ff) {
-            "png"
-        } else {
-            "mp4"
-        }
-        .to_string();
+        let video = video_format(cfg)?;
         Ok(Plan {
             in_dataset,
             video,
@@ -714,276 +616,19 @@ pub fn fitted_trials(fit_dir: &Path) -> Result<Vec<String>> {
 
 /// Runs one job; returns a line for the log.
 pub fn execute(plan: &Plan, job: &Job, cfg: &PipelineConfig, out: &Path, ctx: &ContextOptions) -> Result<String> {
-    let subject = |k: usize| &plan.subjects[k];
-    let dir = |s: &str| out.join(s);
     match &job.task {
         Task::Synth => {
             let s = cfg.study.synthetic.as_ref().expect("synthetic study");
             let st = crate::synth::study::write_study(s, &out.join("input"))?;
             Ok(format!("{} skaters, {} trials", st.skaters.len(), st.trials.len()))
         }
-        Task::Scale(k) => {
-            let s = subject(*k);
-            let d = dir(&format!("stage1/{}/model", s.id));
-            std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
-            let r = crate::kinematics::scale::cli::run_scale(
-                &plan.path(out, &s.scale_setup),
-                &crate::kinematics::scale::cli::ScaleOptions {
-                    model: None,
-                    static_trial: Some(plan.path(out, &s.static_trc)),
-                    out: Some(d.join(format!("{}_scaled.osim", s.id))),
-                    scale_file: Some(d.join(format!("{}_scale_set.xml", s.id))),
-                    static_motion: Some(d.join(format!("{}_static.mot", s.id))),
-                    only_these_outputs: true,
-                },
-            )?;
-            Ok(r.summary().lines().next().unwrap_or_default().to_string())
-        }
-        Task::Clean(k) => {
-            let s = subject(*k);
-            let d = dir(&format!("stage1/{}/clean", s.id));
-            std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
-            let ccfg = match &cfg.stage1.clean {
-                Some(p) => crate::kinematics::clean::CleanConfig::read(p)?,
-                None => Default::default(),
-            };
-            let static_trc = plan.path(out, &s.static_trc);
-            let trials = if plan.in_dataset {
-                list_trcs(static_trc.parent().unwrap_or(out), &static_trc)?
-            } else {
-                s.trials.clone()
-            };
-            let mut cleaned = Vec::with_capacity(trials.len());
-            for t in &trials {
-                let name = t.file_name().unwrap_or_default();
-                let dst = d.join(name);
-                let mut r = crate::kinematics::clean::cli::run(t, &dst, &ccfg)?;
-                // The input as the study names it (relative to the study
-                // folder), so the report does not depend on where the
-                // dataset is written.
-                r.input = match study_root(plan, out) {
-                    Some(root) => t
-                        .strip_prefix(&root)
-                        .map(Path::to_path_buf)
-                        .unwrap_or_else(|_| t.clone()),
-                    None => t.clone(),
-                };
-                r.output = PathBuf::from(name);
-                crate::kinematics::clean::cli::write_json(&r, &dst.with_extension("json"))?;
-                cleaned.push(dst);
-            }
-            if !cfg.stage1.systematic {
-                return Ok(format!("{} trials", trials.len()));
-            }
-            if cleaned.is_empty() {
-                // Nothing to correct over: the model stays as scaled.
-                let model = dir(&format!("stage1/{}/model/{}_scaled.osim", s.id, s.id));
-                let m = crate::formats::osim::read_osim(&model)?;
-                crate::formats::osim::write_osim(&m, &d.join(format!("{}_corrected.osim", s.id)))?;
-                return Ok("no dynamic trials".into());
-            }
-            let sys = match &cfg.stage1.systematic_config {
-                Some(p) => {
-                    let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
-                    serde_json::from_str(&text).map_err(|e| Error::format(p, e.to_string()))?
-                }
-                None => crate::kinematics::clean::systematic::SystematicConfig::default(),
-            };
-            let model = crate::formats::osim::read_osim(&dir(&format!("stage1/{}/model/{}_scaled.osim", s.id, s.id)))?;
-            let tasks = crate::kinematics::ik::setup::IkSetup::read(&plan.path(out, &plan.ik_setup))?.tasks;
-            // Read back from the files, not kept from cleaning: the
-            // correction must see the trials exactly as the select job's IK
-            // will (as written, at the file's precision).
-            let trcs = cleaned
-                .iter()
-                .map(|p| crate::formats::trc::read_trc(p))
-                .collect::<Result<Vec<_>>>()?;
-            let (corrected, report) = crate::kinematics::clean::systematic::correct_subject(
-                &model,
-                &trcs,
-                &tasks,
-                &sys,
-                &crate::solve::LmSettings::default(),
-            )?;
-            crate::formats::osim::write_osim(&corrected, &d.join(format!("{}_corrected.osim", s.id)))?;
-            crate::kinematics::clean::cli::write_json(&report, &d.join("systematic.json"))?;
-            Ok(format!(
-                "{} trials; systematic correction moved {}",
-                trials.len(),
-                if report.moved.is_empty() {
-                    "no marker".to_string()
-                } else {
-                    report
-                        .moved
-                        .iter()
-                        .map(|m| format!("{} {:.1} mm", m.name, m.distance * 1e3))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                }
-            ))
-        }
-        Task::Select(k) => {
-            let s = subject(*k);
-            let clean = dir(&format!("stage1/{}/clean", s.id));
-            let mut trcs: Vec<PathBuf> = std::fs::read_dir(&clean)
-                .map_err(|e| Error::io(&clean, e))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.extension().is_some_and(|x| x == "trc"))
-                .collect();
-            trcs.sort();
-            if trcs.is_empty() {
-                // A subject with only a static trial: an empty selection, so
-                // the later stages see "no kept trials" rather than an error.
-                let d = dir(&format!("stage1/{}/ik", s.id));
-                std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
-                let sel = crate::kinematics::select::Selection {
-                    criteria: Default::default(),
-                    trials: Vec::new(),
-                };
-                crate::kinematics::select::write_outputs(&sel, &d)?;
-                return Ok("no dynamic trials".into());
-            }
-            let criteria = match &cfg.stage1.limits {
-                Some(p) => crate::kinematics::select::read_criteria(p)?,
-                None => Default::default(),
-            };
-            let sel = crate::kinematics::select::run(
-                &subject_model(cfg, out, &s.id),
-                Some(&plan.path(out, &plan.ik_setup)),
-                &trcs,
-                &dir(&format!("stage1/{}/ik", s.id)),
-                criteria,
-                cfg.stage1.gpu.then_some(ctx),
-            )?;
-            Ok(format!("kept {} of {}", sel.kept(), sel.trials.len()))
-        }
-        Task::Fit(k) => {
-            let s = subject(*k);
-            let d = dir(&format!("stage2/{}", s.id));
-            let motions = kept_motions(&dir(&format!("stage1/{}/ik", s.id)))?;
-            std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
-            if motions.is_empty() {
-                crate::formats::atomic_write(&d.join("NO_TRIALS.txt"), |w| {
-                    std::io::Write::write_all(w, b"stage 1 kept no trial of this subject; nothing to fit\n")
-                })?;
-                return Ok("no kept trials".into());
-            }
-            let r = crate::fit::stage::run(&crate::fit::stage::FitArgs {
-                model: subject_model(cfg, out, &s.id),
-                motions,
-                static_trc: Some(plan.path(out, &s.static_trc)),
-                body: cfg.stage2.body.clone(),
-                layout: None,
-                out: d,
-                cpu: false,
-                settings: crate::fit::FitSettings {
-                    iterations: cfg.stage2.iterations,
-                    ..Default::default()
-                },
-                mesh: false,
-                stature: None,
-                distance_from_skin: cfg.stage2.distance_from_skin,
-                ctx: ctx.clone(),
-            })?;
-            Ok(format!(
-                "{} trials, eq. 3 markers {:.1} mm, joints {:.1} mm",
-                r.trials.len(),
-                r.participant_marker_error_m * 1e3,
-                r.participant_joint_error_m * 1e3
-            ))
-        }
-        Task::Labels(k) => {
-            let s = subject(*k);
-            let fit = dir(&format!("stage2/{}", s.id));
-            if fitted_trials(&fit)?.is_empty() {
-                return Ok("no fitted trials".into());
-            }
-            let r = crate::render::labels::run(&crate::render::labels::CamerasArgs {
-                fit,
-                setups: cfg.label_setups(),
-                config: cfg.cameras.clone(),
-                out: dir(&format!("stage3/{}/labels", s.id)),
-            })?;
-            Ok(r.videos
-                .iter()
-                .map(|(s, n)| format!("set-up {s}: {n} rigs"))
-                .collect::<Vec<_>>()
-                .join(", "))
-        }
-        Task::Render(k, st) => {
-            let s = subject(*k);
-            let fit = dir(&format!("stage2/{}", s.id));
-            if fitted_trials(&fit)?.is_empty() {
-                return Ok("no fitted trials".into());
-            }
-            let o = &cfg.stage3.outputs;
-            let has = |x: &str| o.iter().any(|y| y == x);
-            let mp4 = plan.video == "mp4";
-            if mp4 && !crate::render::video::ffmpeg_available() {
-                return Err(Error::Invalid(
-                    "this dataset's plan writes MP4 (its first run had ffmpeg); install ffmpeg (apt-get install ffmpeg)"
-                        .into(),
-                ));
-            }
-            let r = crate::render::video::run(&crate::render::video::RenderArgs {
-                fit,
-                setup: *st,
-                config: cfg.cameras.clone(),
-                trial: None,
-                rig: None,
-                frames: cfg.stage3.frames.map(|[a, b]| (a, b)),
-                msaa: cfg.stage3.msaa,
-                seed: cfg.stage3.seed,
-                mp4,
-                ffmpeg: "ffmpeg".into(),
-                two_view: cfg.stage3.two_view.then(|| dir("stage3/two_view")),
-                seg: has("seg"),
-                depth: has("depth"),
-                out: dir(&format!("stage3/{}/video/setup{st}", s.id)),
-                ctx: ctx.clone(),
-            })?;
-            Ok(format!(
-                "{} videos, {} images, {:.1} s render + {:.1} s write",
-                r.videos, r.images, r.render_seconds, r.write_seconds
-            ))
-        }
-        Task::Baseline(k, st) => {
-            let s = subject(*k);
-            let trials = fitted_trials(&dir(&format!("stage2/{}", s.id)))?;
-            let model = subject_model(cfg, out, &s.id);
-            // With occlusion, the rendered rigs: their labels come with the
-            // depth buffer's visibility.
-            let labels = if cfg.baseline.occlusion {
-                dir(&format!("stage3/{}/video/setup{st}", s.id))
-            } else {
-                dir(&format!("stage3/{}/labels", s.id))
-            };
-            let mut n = 0;
-            for &noise in &cfg.baseline.noise_px {
-                let o = dir(&format!("stage4/baseline/{}/setup{st}/noise{noise}px", s.id));
-                for t in &trials {
-                    let det = crate::evaluation::baseline::Detections {
-                        noise_px: noise,
-                        drop: cfg.baseline.drop,
-                        seed: cfg.baseline.seed,
-                    };
-                    if crate::evaluation::baseline::run_trial(
-                        &labels,
-                        t,
-                        *st,
-                        &model,
-                        Some(&plan.path(out, &plan.ik_setup)),
-                        &det,
-                        &o,
-                    )?
-                    .is_some()
-                    {
-                        n += 1;
-                    }
-                }
-            }
-            Ok(format!("{n} trial estimates"))
-        }
+        Task::Scale(k) => run_scale(plan, out, *k),
+        Task::Clean(k) => run_clean(plan, cfg, out, *k),
+        Task::Select(k) => run_select(plan, cfg, out, ctx, *k),
+        Task::Fit(k) => run_fit(plan, cfg, out, ctx, *k),
+        Task::Labels(k) => run_labels(plan, cfg, out, *k),
+        Task::Render(k, st) => run_render(plan, cfg, out, ctx, *k, *st),
+        Task::Baseline(k, st) => run_baseline(plan, cfg, out, *k, *st),
         Task::Eval => {
             let items = eval_items(plan, cfg, out)?;
             if items.is_empty() {
@@ -1031,4 +676,400 @@ pub fn eval_items(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<Vec<c
         }
     }
     Ok(items)
+}
+
+/// Stage 1: the subject's ScaleTool setup, every output inside the dataset.
+fn run_scale(plan: &Plan, out: &Path, k: usize) -> Result<String> {
+    let s = &plan.subjects[k];
+    let d = out.join(format!("stage1/{}/model", s.id));
+    std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+    let r = crate::kinematics::scale::cli::run_scale(
+        &plan.path(out, &s.scale_setup),
+        &crate::kinematics::scale::cli::ScaleOptions {
+            model: None,
+            static_trial: Some(plan.path(out, &s.static_trc)),
+            out: Some(d.join(format!("{}_scaled.osim", s.id))),
+            scale_file: Some(d.join(format!("{}_scale_set.xml", s.id))),
+            static_motion: Some(d.join(format!("{}_static.mot", s.id))),
+            only_these_outputs: true,
+        },
+    )?;
+    Ok(r.summary().lines().next().unwrap_or_default().to_string())
+}
+
+/// Stage 1: each trial cleaned, then (when on) the systematic marker-offset correction over all of them.
+fn run_clean(plan: &Plan, cfg: &PipelineConfig, out: &Path, k: usize) -> Result<String> {
+    let s = &plan.subjects[k];
+    let d = out.join(format!("stage1/{}/clean", s.id));
+    std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+    let ccfg = match &cfg.stage1.clean {
+        Some(p) => crate::kinematics::clean::CleanConfig::read(p)?,
+        None => Default::default(),
+    };
+    let static_trc = plan.path(out, &s.static_trc);
+    let trials = if plan.in_dataset {
+        list_trcs(static_trc.parent().unwrap_or(out), &static_trc)?
+    } else {
+        s.trials.clone()
+    };
+    let mut cleaned = Vec::with_capacity(trials.len());
+    for t in &trials {
+        let name = t.file_name().unwrap_or_default();
+        let dst = d.join(name);
+        let mut r = crate::kinematics::clean::cli::run(t, &dst, &ccfg)?;
+        // The input as the study names it (relative to the study
+        // folder), so the report does not depend on where the
+        // dataset is written.
+        r.input = match study_root(plan, out) {
+            Some(root) => t
+                .strip_prefix(&root)
+                .map(Path::to_path_buf)
+                .unwrap_or_else(|_| t.clone()),
+            None => t.clone(),
+        };
+        r.output = PathBuf::from(name);
+        crate::kinematics::clean::cli::write_json(&r, &dst.with_extension("json"))?;
+        cleaned.push(dst);
+    }
+    if !cfg.stage1.systematic {
+        return Ok(format!("{} trials", trials.len()));
+    }
+    if cleaned.is_empty() {
+        // Nothing to correct over: the model stays as scaled.
+        let model = out.join(format!("stage1/{}/model/{}_scaled.osim", s.id, s.id));
+        let m = crate::formats::osim::read_osim(&model)?;
+        crate::formats::osim::write_osim(&m, &d.join(format!("{}_corrected.osim", s.id)))?;
+        return Ok("no dynamic trials".into());
+    }
+    let sys = match &cfg.stage1.systematic_config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
+            serde_json::from_str(&text).map_err(|e| Error::format(p, e.to_string()))?
+        }
+        None => crate::kinematics::clean::systematic::SystematicConfig::default(),
+    };
+    let model = crate::formats::osim::read_osim(&out.join(format!("stage1/{}/model/{}_scaled.osim", s.id, s.id)))?;
+    let tasks = crate::kinematics::ik::setup::IkSetup::read(&plan.path(out, &plan.ik_setup))?.tasks;
+    // Read back from the files, not kept from cleaning: the
+    // correction must see the trials exactly as the select job's IK
+    // will (as written, at the file's precision).
+    let trcs = cleaned
+        .iter()
+        .map(|p| crate::formats::trc::read_trc(p))
+        .collect::<Result<Vec<_>>>()?;
+    let (corrected, report) = crate::kinematics::clean::systematic::correct_subject(
+        &model,
+        &trcs,
+        &tasks,
+        &sys,
+        &crate::solve::LmSettings::default(),
+    )?;
+    crate::formats::osim::write_osim(&corrected, &d.join(format!("{}_corrected.osim", s.id)))?;
+    crate::kinematics::clean::cli::write_json(&report, &d.join("systematic.json"))?;
+    Ok(format!(
+        "{} trials; systematic correction moved {}",
+        trials.len(),
+        if report.moved.is_empty() {
+            "no marker".to_string()
+        } else {
+            report
+                .moved
+                .iter()
+                .map(|m| format!("{} {:.1} mm", m.name, m.distance * 1e3))
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
+    ))
+}
+
+/// Stage 1: IK and selection of the cleaned trials.
+fn run_select(plan: &Plan, cfg: &PipelineConfig, out: &Path, ctx: &ContextOptions, k: usize) -> Result<String> {
+    let s = &plan.subjects[k];
+    let clean = out.join(format!("stage1/{}/clean", s.id));
+    let mut trcs: Vec<PathBuf> = std::fs::read_dir(&clean)
+        .map_err(|e| Error::io(&clean, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "trc"))
+        .collect();
+    trcs.sort();
+    if trcs.is_empty() {
+        // A subject with only a static trial: an empty selection, so
+        // the later stages see "no kept trials" rather than an error.
+        let d = out.join(format!("stage1/{}/ik", s.id));
+        std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+        let sel = crate::kinematics::select::Selection {
+            criteria: Default::default(),
+            trials: Vec::new(),
+        };
+        crate::kinematics::select::write_outputs(&sel, &d)?;
+        return Ok("no dynamic trials".into());
+    }
+    let criteria = match &cfg.stage1.limits {
+        Some(p) => crate::kinematics::select::read_criteria(p)?,
+        None => Default::default(),
+    };
+    let sel = crate::kinematics::select::run(
+        &subject_model(cfg, out, &s.id),
+        Some(&plan.path(out, &plan.ik_setup)),
+        &trcs,
+        &out.join(format!("stage1/{}/ik", s.id)),
+        criteria,
+        cfg.stage1.gpu.then_some(ctx),
+    )?;
+    Ok(format!("kept {} of {}", sel.kept(), sel.trials.len()))
+}
+
+/// Stage 2: the body fitted to the kept trials.
+fn run_fit(plan: &Plan, cfg: &PipelineConfig, out: &Path, ctx: &ContextOptions, k: usize) -> Result<String> {
+    let s = &plan.subjects[k];
+    let d = out.join(format!("stage2/{}", s.id));
+    let motions = kept_motions(&out.join(format!("stage1/{}/ik", s.id)))?;
+    std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+    if motions.is_empty() {
+        crate::formats::atomic_write(&d.join("NO_TRIALS.txt"), |w| {
+            std::io::Write::write_all(w, b"stage 1 kept no trial of this subject; nothing to fit\n")
+        })?;
+        return Ok("no kept trials".into());
+    }
+    let r = crate::fit::stage::run(&crate::fit::stage::FitArgs {
+        model: subject_model(cfg, out, &s.id),
+        motions,
+        static_trc: Some(plan.path(out, &s.static_trc)),
+        body: cfg.stage2.body.clone(),
+        layout: None,
+        out: d,
+        cpu: false,
+        settings: crate::fit::FitSettings {
+            iterations: cfg.stage2.iterations,
+            ..Default::default()
+        },
+        mesh: false,
+        stature: None,
+        distance_from_skin: cfg.stage2.distance_from_skin,
+        ctx: ctx.clone(),
+    })?;
+    Ok(format!(
+        "{} trials, eq. 3 markers {:.1} mm, joints {:.1} mm",
+        r.trials.len(),
+        r.participant_marker_error_m * 1e3,
+        r.participant_joint_error_m * 1e3
+    ))
+}
+
+/// Stage 3: cameras and 2D labels of every set-up used.
+fn run_labels(plan: &Plan, cfg: &PipelineConfig, out: &Path, k: usize) -> Result<String> {
+    let s = &plan.subjects[k];
+    let fit = out.join(format!("stage2/{}", s.id));
+    if fitted_trials(&fit)?.is_empty() {
+        return Ok("no fitted trials".into());
+    }
+    let r = crate::render::labels::run(&crate::render::labels::CamerasArgs {
+        fit,
+        setups: cfg.label_setups(),
+        config: cfg.cameras.clone(),
+        out: out.join(format!("stage3/{}/labels", s.id)),
+    })?;
+    Ok(r.videos
+        .iter()
+        .map(|(s, n)| format!("set-up {s}: {n} rigs"))
+        .collect::<Vec<_>>()
+        .join(", "))
+}
+
+/// Stage 3: the subject through one set-up's rigs.
+fn run_render(plan: &Plan, cfg: &PipelineConfig, out: &Path, ctx: &ContextOptions, k: usize, st: u8) -> Result<String> {
+    let s = &plan.subjects[k];
+    let fit = out.join(format!("stage2/{}", s.id));
+    if fitted_trials(&fit)?.is_empty() {
+        return Ok("no fitted trials".into());
+    }
+    let o = &cfg.stage3.outputs;
+    let has = |x: &str| o.iter().any(|y| y == x);
+    let mp4 = plan.video == "mp4";
+    if mp4 && !crate::render::video::ffmpeg_available() {
+        return Err(Error::Invalid(
+            "this dataset's plan writes MP4 (its first run had ffmpeg); install ffmpeg (apt-get install ffmpeg)".into(),
+        ));
+    }
+    let r = crate::render::video::run(&crate::render::video::RenderArgs {
+        fit,
+        setup: st,
+        config: cfg.cameras.clone(),
+        trial: None,
+        rig: None,
+        frames: cfg.stage3.frames.map(|[a, b]| (a, b)),
+        msaa: cfg.stage3.msaa,
+        seed: cfg.stage3.seed,
+        mp4,
+        ffmpeg: "ffmpeg".into(),
+        two_view: cfg.stage3.two_view.then(|| out.join("stage3/two_view")),
+        seg: has("seg"),
+        depth: has("depth"),
+        out: out.join(format!("stage3/{}/video/setup{st}", s.id)),
+        ctx: ctx.clone(),
+    })?;
+    Ok(format!(
+        "{} videos, {} images, {:.1} s render + {:.1} s write",
+        r.videos, r.images, r.render_seconds, r.write_seconds
+    ))
+}
+
+/// Stage 4: the baseline estimator at every noise level.
+fn run_baseline(plan: &Plan, cfg: &PipelineConfig, out: &Path, k: usize, st: u8) -> Result<String> {
+    let s = &plan.subjects[k];
+    let trials = fitted_trials(&out.join(format!("stage2/{}", s.id)))?;
+    let model = subject_model(cfg, out, &s.id);
+    // With occlusion, the rendered rigs: their labels come with the
+    // depth buffer's visibility.
+    let labels = if cfg.baseline.occlusion {
+        out.join(format!("stage3/{}/video/setup{st}", s.id))
+    } else {
+        out.join(format!("stage3/{}/labels", s.id))
+    };
+    let mut n = 0;
+    for &noise in &cfg.baseline.noise_px {
+        let o = out.join(format!("stage4/baseline/{}/setup{st}/noise{noise}px", s.id));
+        for t in &trials {
+            let det = crate::evaluation::baseline::Detections {
+                noise_px: noise,
+                drop: cfg.baseline.drop,
+                seed: cfg.baseline.seed,
+            };
+            if crate::evaluation::baseline::run_trial(
+                &labels,
+                t,
+                st,
+                &model,
+                Some(&plan.path(out, &plan.ik_setup)),
+                &det,
+                &o,
+            )?
+            .is_some()
+            {
+                n += 1;
+            }
+        }
+    }
+    Ok(format!("{n} trial estimates"))
+}
+
+/// The subjects a synthetic study will have, before it is generated.
+fn synthetic_subjects(s: &crate::synth::study::StudyConfig) -> Vec<SubjectInput> {
+    let per = s.trials.div_ceil(s.skaters.max(1));
+    let frames_per_trial = (s.length / 10.5 * s.rate).round() as usize;
+    (1..=s.skaters)
+        .map(|k| {
+            let id = format!("P{k}");
+            SubjectInput {
+                scale_setup: PathBuf::from(format!("input/{id}/{id}_scale_setup.xml")),
+                static_trc: PathBuf::from(format!("input/{id}/{id}_static.trc")),
+                trials: Vec::new(),
+                frames: per * frames_per_trial,
+                id,
+            }
+        })
+        .collect()
+}
+
+/// The subjects of a study folder (each folder S with S_scale_setup.xml
+/// and S_static.trc; its other .trc files are the trials) and its IK setup.
+fn study_subjects(dir: &Path) -> Result<(PathBuf, Vec<SubjectInput>)> {
+    let dir = std::fs::canonicalize(dir).map_err(|e| Error::io(dir, e))?;
+    let ik = dir.join("ik_setup.xml");
+    if !ik.is_file() {
+        return Err(Error::Invalid(format!(
+            "{}: no ik_setup.xml (the study's IK task set) in the study folder",
+            dir.display()
+        )));
+    }
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map_err(|e| Error::io(&dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir())
+        .collect();
+    entries.sort();
+    let mut subjects = Vec::new();
+    for d in entries {
+        let id = d.file_name().unwrap_or_default().to_string_lossy().into_owned();
+        let setup = d.join(format!("{id}_scale_setup.xml"));
+        if !setup.is_file() {
+            continue;
+        }
+        let static_trc = d.join(format!("{id}_static.trc"));
+        if !static_trc.is_file() {
+            return Err(Error::Invalid(format!(
+                "{}: subject {id} has a scale setup but no {id}_static.trc",
+                d.display()
+            )));
+        }
+        let trials = list_trcs(&d, &static_trc)?;
+        // Stage 1 writes each trial's cleaning report as <trial>.json
+        // beside the systematic correction's systematic.json.
+        if let Some(t) = trials.iter().find(|t| t.file_stem().is_some_and(|n| n == "systematic")) {
+            return Err(Error::Invalid(format!(
+                "{}: a trial named 'systematic' would share its report with the systematic \
+                 correction's systematic.json; rename the trial",
+                t.display()
+            )));
+        }
+        let mut frames = 0;
+        for t in &trials {
+            frames += crate::formats::trc::read_trc(t)?.num_frames();
+        }
+        subjects.push(SubjectInput {
+            id,
+            scale_setup: setup,
+            static_trc,
+            trials,
+            frames,
+        });
+    }
+    if subjects.is_empty() {
+        return Err(Error::Invalid(format!(
+            "{}: no subject folders (a folder S with S_scale_setup.xml and S_static.trc)",
+            dir.display()
+        )));
+    }
+    Ok((ik, subjects))
+}
+
+/// The two-view export's files of subject S are S_<trial>_…: with a
+/// subject P1 and one P1_retest, P1's render jobs would own (and remove)
+/// P1_retest's files.
+fn two_view_names_apart(subjects: &[SubjectInput]) -> Result<()> {
+    for a in subjects {
+        if let Some(b) = subjects.iter().find(|b| b.id.starts_with(&format!("{}_", a.id))) {
+            return Err(Error::Invalid(format!(
+                "subjects '{}' and '{}': the two-view export names files <subject>_<trial>_…, so \
+                 '{}' files would be taken for '{}' ones; rename one subject folder",
+                a.id, b.id, b.id, a.id
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// How renders store their frames, decided once with the plan: `png`, or
+/// `mp4` where ffmpeg runs (or is asked for, and then must run).
+fn video_format(cfg: &PipelineConfig) -> Result<String> {
+    let o = &cfg.stage3.outputs;
+    let has = |x: &str| o.iter().any(|y| y == x);
+    let ff = crate::render::video::ffmpeg_available();
+    if has("mp4") && !ff && !cfg.stage3.setups.is_empty() {
+        return Err(Error::Invalid(
+            "[stage3] outputs asks for mp4, which needs ffmpeg (apt-get install ffmpeg)".into(),
+        ));
+    }
+    if cfg.stage3.two_view && !ff {
+        return Err(Error::Invalid(
+            "[stage3] two_view writes videos and needs ffmpeg (apt-get install ffmpeg)".into(),
+        ));
+    }
+    let video = if has("png") || !(has("mp4") || ff) {
+        "png"
+    } else {
+        "mp4"
+    }
+    .to_string();
+    Ok(video)
 }

@@ -193,6 +193,73 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
         cfg.cameras.fps,
         env!("CARGO_PKG_VERSION")
     );
+    // Each subject's fitted trials, read once for the counts and the videos.
+    let fitted_of = plan
+        .subjects
+        .iter()
+        .map(|s| fitted_trials(&out.join(format!("stage2/{}", s.id))))
+        .collect::<Result<Vec<_>>>()?;
+    trials_section(&mut md, plan, out, &fitted_of)?;
+
+    // Stage 1: Table 2 per subject.
+    let _ = writeln!(md, "## Stage 1: marker RMSE and selection (the method's Table 2)\n");
+    for s in &plan.subjects {
+        if let Some(t) = read_text(&out.join(format!("stage1/{}/ik/selection.tsv", s.id))) {
+            let _ = writeln!(md, "**{}** (RMSE in cm)\n\n{}", s.id, tsv_to_md(&t, 3));
+        }
+    }
+    let mut plots = Vec::new();
+    stage2_section(&mut md, &mut plots, plan, out, &dir)?;
+    stage3_section(&mut md, &mut plots, (plan, cfg), out, &dir, &fitted_of)?;
+    stage4_section(&mut md, &mut plots, cfg, out, &dir)?;
+    // Sample frames: the first rendered PNG of each set-up, else the first
+    // frame of its first MP4 (decoded by ffmpeg, bit-exact).
+    let mut samples = Vec::new();
+    for &st in &cfg.stage3.setups {
+        let name = format!("sample_setup{st}.png");
+        let dirs: Vec<PathBuf> = plan
+            .subjects
+            .iter()
+            .map(|s| out.join(format!("stage3/{}/video/setup{st}", s.id)))
+            .collect();
+        if let Some(p) = dirs.iter().find_map(|d| first_file(d, "png")) {
+            let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
+            atomic_write(&dir.join(&name), |w| std::io::Write::write_all(w, &bytes))?;
+            samples.push((st, name, p.strip_prefix(out).unwrap_or(&p).display().to_string()));
+        } else if let Some(p) = dirs.iter().find_map(|d| first_file(d, "mp4")) {
+            // The same report on every host: no silent "no samples" where
+            // ffmpeg happens to be missing.
+            if !mp4_frame(&p, &dir.join(&name))? {
+                return Err(Error::Invalid(
+                    "the report's sample frames are decoded from the MP4 videos: install ffmpeg (apt-get install ffmpeg)"
+                        .into(),
+                ));
+            }
+            samples.push((st, name, p.strip_prefix(out).unwrap_or(&p).display().to_string()));
+        }
+    }
+    let _ = writeln!(md, "## Plots\n");
+    for (f, caption) in &plots {
+        let _ = writeln!(md, "![{caption}]({f})\n");
+    }
+    if !samples.is_empty() {
+        let _ = writeln!(md, "## Sample frames\n");
+        for (st, name, src) in &samples {
+            let _ = writeln!(
+                md,
+                "Set-up {st} ({}), `{src}`:\n\n![set-up {st}]({name})\n",
+                SETUP_NAMES[*st as usize - 1]
+            );
+        }
+    } else if !cfg.stage3.setups.is_empty() {
+        let _ = writeln!(md, "No sample frames: no rig saw a rendered frame.\n");
+    }
+    atomic_write(&dir.join("report.md"), |w| std::io::Write::write_all(w, md.as_bytes()))
+}
+
+/// The trials table: per subject the trials in, kept by stage 1 and fitted,
+/// by speed and arm condition.
+fn trials_section(md: &mut String, plan: &Plan, out: &Path, fitted_of: &[Vec<String>]) -> Result<()> {
     // Counts by speed and arm condition (the synthetic study records speed).
     let study: Option<serde_json::Value> =
         read_text(&out.join("input/study.json")).and_then(|t| serde_json::from_str(&t).ok());
@@ -202,14 +269,8 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
         "| subject | trials in | kept (stage 1) | fitted | by speed | by arm condition |"
     );
     let _ = writeln!(md, "|---|---|---|---|---|---|");
-    // Each subject's fitted trials, read once for the counts and the videos.
-    let fitted_of = plan
-        .subjects
-        .iter()
-        .map(|s| fitted_trials(&out.join(format!("stage2/{}", s.id))))
-        .collect::<Result<Vec<_>>>()?;
     let mut totals = (0, 0, 0);
-    for (s, fitted) in plan.subjects.iter().zip(&fitted_of) {
+    for (s, fitted) in plan.subjects.iter().zip(fitted_of) {
         let ik = out.join(format!("stage1/{}/ik", s.id));
         let sel: Option<serde_json::Value> =
             read_text(&ik.join("selection.json")).and_then(|t| serde_json::from_str(&t).ok());
@@ -247,14 +308,17 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
         );
     }
     let _ = writeln!(md, "| all | {} | {} | {} | | |\n", totals.0, totals.1, totals.2);
+    Ok(())
+}
 
-    // Stage 1: Table 2 per subject.
-    let _ = writeln!(md, "## Stage 1: marker RMSE and selection (the method's Table 2)\n");
-    for s in &plan.subjects {
-        if let Some(t) = read_text(&out.join(format!("stage1/{}/ik/selection.tsv", s.id))) {
-            let _ = writeln!(md, "**{}** (RMSE in cm)\n\n{}", s.id, tsv_to_md(&t, 3));
-        }
-    }
+/// Stage 2: eq. 3 per participant (Table 4) and per point (Table 3), and its chart.
+fn stage2_section(
+    md: &mut String,
+    plots: &mut Vec<(&'static str, &'static str)>,
+    plan: &Plan,
+    out: &Path,
+    dir: &Path,
+) -> Result<()> {
     // Stage 2: Table 4 (eq. 3 per participant).
     let _ = writeln!(
         md,
@@ -331,7 +395,6 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
         }
         md.push('\n');
     }
-    let mut plots = Vec::new();
     if !fit_groups.is_empty() {
         BarChart {
             title: "Stage 2: eq. 3 per subject",
@@ -342,6 +405,18 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
         .save(&dir.join("fit_error.png"))?;
         plots.push(("fit_error.png", "eq. 3 per subject"));
     }
+    Ok(())
+}
+
+/// Stage 3: eq. 4 per subject and set-up (Table 1), its chart, and the videos per set-up.
+fn stage3_section(
+    md: &mut String,
+    plots: &mut Vec<(&'static str, &'static str)>,
+    (plan, cfg): (&Plan, &PipelineConfig),
+    out: &Path,
+    dir: &Path,
+    fitted_of: &[Vec<String>],
+) -> Result<()> {
     // Stage 3: Table 1 per subject and the videos.
     let _ = writeln!(md, "## Stage 3: pixel error, eq. 4 (the method's Table 1)\n");
     let label_setups = cfg.label_setups();
@@ -373,7 +448,7 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
     let _ = writeln!(md, "| set-up | videos (rig spans) | camera videos |\n|---|---|---|");
     for &st in &cfg.stage3.setups {
         let mut rigs = 0;
-        for (s, fitted) in plan.subjects.iter().zip(&fitted_of) {
+        for (s, fitted) in plan.subjects.iter().zip(fitted_of) {
             for t in fitted {
                 rigs += crate::evaluation::baseline::rig_dirs(
                     &out.join(format!("stage3/{}/video/setup{st}", s.id)),
@@ -391,6 +466,17 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
         );
     }
     md.push('\n');
+    Ok(())
+}
+
+/// Stage 4: the baseline's eq. 5 tables (Tables 5 and 6) and its chart.
+fn stage4_section(
+    md: &mut String,
+    plots: &mut Vec<(&'static str, &'static str)>,
+    cfg: &PipelineConfig,
+    out: &Path,
+    dir: &Path,
+) -> Result<()> {
     // Stage 4.
     if let Some(t) = read_text(&out.join("stage4/eval/mae.md")) {
         let _ = writeln!(
@@ -437,49 +523,7 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
             plots.push(("baseline_mae.png", "baseline MAE per set-up and noise"));
         }
     }
-    // Sample frames: the first rendered PNG of each set-up, else the first
-    // frame of its first MP4 (decoded by ffmpeg, bit-exact).
-    let mut samples = Vec::new();
-    for &st in &cfg.stage3.setups {
-        let name = format!("sample_setup{st}.png");
-        let dirs: Vec<PathBuf> = plan
-            .subjects
-            .iter()
-            .map(|s| out.join(format!("stage3/{}/video/setup{st}", s.id)))
-            .collect();
-        if let Some(p) = dirs.iter().find_map(|d| first_file(d, "png")) {
-            let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
-            atomic_write(&dir.join(&name), |w| std::io::Write::write_all(w, &bytes))?;
-            samples.push((st, name, p.strip_prefix(out).unwrap_or(&p).display().to_string()));
-        } else if let Some(p) = dirs.iter().find_map(|d| first_file(d, "mp4")) {
-            // The same report on every host: no silent "no samples" where
-            // ffmpeg happens to be missing.
-            if !mp4_frame(&p, &dir.join(&name))? {
-                return Err(Error::Invalid(
-                    "the report's sample frames are decoded from the MP4 videos: install ffmpeg (apt-get install ffmpeg)"
-                        .into(),
-                ));
-            }
-            samples.push((st, name, p.strip_prefix(out).unwrap_or(&p).display().to_string()));
-        }
-    }
-    let _ = writeln!(md, "## Plots\n");
-    for (f, caption) in &plots {
-        let _ = writeln!(md, "![{caption}]({f})\n");
-    }
-    if !samples.is_empty() {
-        let _ = writeln!(md, "## Sample frames\n");
-        for (st, name, src) in &samples {
-            let _ = writeln!(
-                md,
-                "Set-up {st} ({}), `{src}`:\n\n![set-up {st}]({name})\n",
-                SETUP_NAMES[*st as usize - 1]
-            );
-        }
-    } else if !cfg.stage3.setups.is_empty() {
-        let _ = writeln!(md, "No sample frames: no rig saw a rendered frame.\n");
-    }
-    atomic_write(&dir.join("report.md"), |w| std::io::Write::write_all(w, md.as_bytes()))
+    Ok(())
 }
 
 fn bump(v: &mut Vec<(String, usize)>, k: String) {
