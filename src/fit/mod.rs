@@ -358,6 +358,37 @@ fn swing_limbs(
     }
 }
 
+/// The shape fit's first guess: the rest pose with the root turned into
+/// OpenSim's axes and placed at the middle of the hip centres (or the
+/// pelvis origin), the limbs swung towards the skeleton's.
+fn first_guess(
+    body: &BodyModel,
+    names: &[String],
+    base: &Layout,
+    sk: &SkeletonFrames,
+    f: usize,
+    (pelvis, root): (usize, usize),
+) -> (Vec<DVec3>, DVec3) {
+    // First guess: rest pose, root turned into OpenSim's axes, root joint at
+    // the middle of the hip centres (or the pelvis origin).
+    let rest = Shaped::new(body, &[]);
+    let mut theta = vec![DVec3::ZERO; body.num_joints];
+    theta[root] = log_rotation(mat(&sk.bodies[f][pelvis]) * body_to_opensim());
+    let hips: Vec<DVec3> = ["hip_r", "hip_l"]
+        .iter()
+        .filter_map(|h| sk.joint_names.iter().position(|n| n == h))
+        .map(|i| sk.centres[f][i])
+        .collect();
+    let anchor = if hips.len() == 2 {
+        (hips[0] + hips[1]) * 0.5
+    } else {
+        DVec3::from(sk.bodies[f][pelvis].p)
+    };
+    let t = anchor - rest.joints[root];
+    swing_limbs(body, names, base, sk, f, &rest, &mut theta);
+    (theta, t)
+}
+
 /// Fits shape and places markers on the standing frame `f` of `sk`.
 pub fn fit_subject(
     body: &BodyModel,
@@ -402,23 +433,7 @@ pub fn fit_subject(
         .body("pelvis")
         .ok_or_else(|| Error::Invalid("the OpenSim model has no body 'pelvis'".into()))?;
     let root = body.parents.iter().position(|p| p.is_none()).unwrap_or(0);
-    // First guess: rest pose, root turned into OpenSim's axes, root joint at
-    // the middle of the hip centres (or the pelvis origin).
-    let rest = Shaped::new(body, &[]);
-    let mut theta = vec![DVec3::ZERO; body.num_joints];
-    theta[root] = log_rotation(mat(&sk.bodies[f][pelvis]) * body_to_opensim());
-    let hips: Vec<DVec3> = ["hip_r", "hip_l"]
-        .iter()
-        .filter_map(|h| sk.joint_names.iter().position(|n| n == h))
-        .map(|i| sk.centres[f][i])
-        .collect();
-    let anchor = if hips.len() == 2 {
-        (hips[0] + hips[1]) * 0.5
-    } else {
-        DVec3::from(sk.bodies[f][pelvis].p)
-    };
-    let mut t = anchor - rest.joints[root];
-    swing_limbs(body, &names, &base, sk, f, &rest, &mut theta);
+    let (mut theta, mut t) = first_guess(body, &names, &base, sk, f, (pelvis, root));
     let mut betas = vec![0.0; body.num_betas];
 
     let solve_stage = |layout: &Layout,
