@@ -46,6 +46,11 @@ fn refused(args: &[&str], want: &[&str]) -> String {
     e
 }
 
+/// `odah pipeline CONFIG --out OUT --dry-run` refused with `want`.
+fn dry_run(config: &str, out: &str, want: &[&str]) -> String {
+    refused(&["pipeline", config, "--out", out, "--dry-run"], want)
+}
+
 /// Every file under `dir` with a hash of its bytes (a lock file's holder
 /// aside): what a test compares to prove nothing there was touched.
 fn snapshot(dir: &Path) -> BTreeMap<PathBuf, u64> {
@@ -453,26 +458,16 @@ fn messages_stay_short_and_name_the_field() {
     // A 2 MB line of TOML: the message quotes a few words of it, not all.
     let cfg = root.join("long.toml");
     std::fs::write(&cfg, format!("[study]\ndir = \"{}\n", "x".repeat(2_000_000))).unwrap();
-    let e = refused(
-        &[
-            "pipeline",
-            cfg.to_str().unwrap(),
-            "--out",
-            root.join("a").to_str().unwrap(),
-            "--dry-run",
-        ],
+    let e = dry_run(
+        cfg.to_str().unwrap(),
+        root.join("a").to_str().unwrap(),
         &["long.toml", "line 2"],
     );
     assert!(e.len() < 1_000, "message of {} bytes", e.len());
     std::fs::write(&cfg, format!("[study]\ndir = \"{}\"\n", "x".repeat(2_000_000))).unwrap();
-    let e = refused(
-        &[
-            "pipeline",
-            cfg.to_str().unwrap(),
-            "--out",
-            root.join("a").to_str().unwrap(),
-            "--dry-run",
-        ],
+    let e = dry_run(
+        cfg.to_str().unwrap(),
+        root.join("a").to_str().unwrap(),
         &["long.toml", "[study] dir"],
     );
     assert!(e.len() < 1_000, "message of {} bytes", e.len());
@@ -484,29 +479,15 @@ fn messages_stay_short_and_name_the_field() {
         ("[cameras]\nheight_m = nan\n", "height_m"),
     ] {
         let c = config(&root, extra);
-        refused(
-            &[
-                "pipeline",
-                c.to_str().unwrap(),
-                "--out",
-                root.join("b").to_str().unwrap(),
-                "--dry-run",
-            ],
-            &[want],
-        );
+        dry_run(c.to_str().unwrap(), root.join("b").to_str().unwrap(), &[want]);
     }
     // A trial named like a report of its folder.
     let study = root.join("study");
     std::fs::copy(study.join("P1/T01_normal_locked.trc"), study.join("P1/systematic.trc")).unwrap();
     let c = config(&root, "");
-    refused(
-        &[
-            "pipeline",
-            c.to_str().unwrap(),
-            "--out",
-            root.join("c").to_str().unwrap(),
-            "--dry-run",
-        ],
+    dry_run(
+        c.to_str().unwrap(),
+        root.join("c").to_str().unwrap(),
         &["systematic.trc", "rename the trial"],
     );
     std::fs::remove_file(study.join("P1/systematic.trc")).unwrap();
@@ -521,14 +502,9 @@ fn messages_stay_short_and_name_the_field() {
         }
     }
     let c = config(&root, "two_view = true\n");
-    refused(
-        &[
-            "pipeline",
-            c.to_str().unwrap(),
-            "--out",
-            root.join("d").to_str().unwrap(),
-            "--dry-run",
-        ],
+    dry_run(
+        c.to_str().unwrap(),
+        root.join("d").to_str().unwrap(),
         &["'P1' and 'P1_retest'"],
     );
     let _ = std::fs::remove_dir_all(&root);

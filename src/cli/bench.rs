@@ -59,11 +59,7 @@ impl BenchLbs {
             ..Default::default()
         };
         let report = odah::bench::lbs::run(&ctx, &model, frames, reps, skin)?;
-        if json {
-            println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
-        } else {
-            print!("{}", report.table());
-        }
+        print_report(&report, json, |r| r.table());
         Ok(())
     }
 }
@@ -114,11 +110,7 @@ impl BenchIk {
 
         let (setup, model, trc, reference) = odah::bench::ik::default_inputs(setup, model, trc, reference)?;
         let report = odah::bench::ik::run(&ctx, &setup, &model, &trc, reference.as_deref(), accuracy, chunk, reps)?;
-        if json {
-            println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
-        } else {
-            print!("{}", report.table());
-        }
+        print_report(&report, json, |r| r.table());
         Ok(())
     }
 }
@@ -158,11 +150,7 @@ impl BenchRender {
         } = self;
 
         let b = odah::bench::render::run(&ctx, frames, width, height, msaa, blender_frames)?;
-        if json {
-            println!("{}", serde_json::to_string_pretty(&b).expect("serialisable"));
-        } else {
-            print!("{}", b.table());
-        }
+        print_report(&b, json, |r| r.table());
         Ok(())
     }
 }
@@ -186,11 +174,7 @@ impl BenchFit {
         let BenchFit { body, frames, json } = self;
 
         let b = odah::fit::stage::bench(&body, frames, &ctx)?;
-        if json {
-            println!("{}", serde_json::to_string_pretty(&b).expect("serialisable"));
-        } else {
-            print!("{}", odah::fit::stage::bench_table(&b));
-        }
+        print_report(&b, json, odah::fit::stage::bench_table);
         Ok(())
     }
 }
@@ -223,11 +207,16 @@ impl BenchFk {
         } = self;
 
         let report = odah::bench::fk::run(&ctx, model.as_deref(), frames, reps)?;
-        if json {
-            println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
-        } else {
-            print!("{}", report.table());
-        }
+        print_report(&report, json, |r| r.table());
         Ok(())
+    }
+}
+
+/// A benchmark's report: one JSON object with `--json`, else its table.
+fn print_report<R: serde::Serialize>(report: &R, json: bool, table: impl FnOnce(&R) -> String) {
+    if json {
+        println!("{}", serde_json::to_string_pretty(report).expect("serialisable"));
+    } else {
+        print!("{}", table(report));
     }
 }
