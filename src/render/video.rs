@@ -180,11 +180,11 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
             )?;
             report.videos += 1;
             let nf = b - a;
-            let nc = rig.cameras.len();
-            let (nmk, nj) = (tg.sk.marker_names.len(), tg.sk.joint_names.len());
-            let mut vis_m = vec![0f64; nc * nf * nmk];
-            let mut vis_j = vec![0f64; nc * nf * nj];
-            let mut vis_b = vec![0f64; nc * nf * nm];
+            let mut vis = Visibility::new(
+                rig.cameras.len(),
+                nf,
+                [tg.sk.marker_names.len(), tg.sk.joint_names.len(), nm],
+            );
             // The rink as each camera sees it, drawn once and copied under
             // every frame.
             let backgrounds = rig
@@ -192,81 +192,11 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                 .iter()
                 .map(|nc| renderer.background(&ctx, &scene, &nc.camera))
                 .collect::<Result<Vec<_>>>()?;
-            let mut encoders: Vec<Mp4> = Vec::new();
             // The two-view export: view 0 is the network's "front", view 1 its "side".
-            let mut two_view: Vec<Mp4> = Vec::new();
             let decimate = (args.config.fps / 60.0).round().max(1.0) as usize;
-            if let (Some(root), 2) = (&args.two_view, rig.cameras.len()) {
-                let subject_name = args
-                    .fit
-                    .file_name()
-                    .map(|s| s.to_string_lossy().into_owned())
-                    .unwrap_or_else(|| "subject".into());
-                let action = format!("{}_setup{}_rig{:02}", trial.trial, args.setup, rig.index);
-                let vdir = root.join("video").join(&subject_name);
-                std::fs::create_dir_all(&vdir).map_err(|e| Error::io(&vdir, e))?;
-                let cfg60 = SetupConfig {
-                    fps: args.config.fps / decimate as f64,
-                    ..args.config.clone()
-                };
-                let mut items = Vec::new();
-                for (view, nc) in ["front", "side"].iter().zip(&rig.cameras) {
-                    two_view.push(Mp4::start(
-                        &args.ffmpeg,
-                        &vdir.join(format!("{action}_{view}.mp4")),
-                        &cfg60,
-                    )?);
-                    let c = &nc.camera;
-                    items.push((
-                        format!("{view}_camera_matrix"),
-                        vec![3, 3],
-                        vec![c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
-                    ));
-                    let rt: Vec<f64> = (0..3).flat_map(|i| [c.r[i][0], c.r[i][1], c.r[i][2], c.t[i]]).collect();
-                    items.push((format!("{view}_camera_rot_trans"), vec![3, 4], rt));
-                }
-                let refs: Vec<(&str, Vec<usize>, Vec<f64>)> = items
-                    .iter()
-                    .map(|(n, s, d)| (n.as_str(), s.clone(), d.clone()))
-                    .collect();
-                crate::formats::pickle::write_npy_dict(
-                    &root.join(format!("{subject_name}_{action}_camera_info.npy")),
-                    &refs,
-                )?;
-                // The clip's ground truth as the network's evaluation reads it
-                // (ik_groundtruth_sync_final/<subject>/ik_<action>_radians.mot):
-                // the stage-1 angles at the videos' frames, radians, time from
-                // the clip's first frame at 60 fps.
-                let gdir = root.join("ik_groundtruth_sync_final").join(&subject_name);
-                std::fs::create_dir_all(&gdir).map_err(|e| Error::io(&gdir, e))?;
-                let labels: Vec<String> = std::iter::once("time".to_string())
-                    .chain(model.coordinates.iter().map(|c| c.name.clone()))
-                    .collect();
-                let mut st = crate::formats::mot::Storage::new(&format!("ik_{action}_radians"), labels, false);
-                for (k, f) in (a..b).step_by(decimate).enumerate() {
-                    let row: Vec<f64> = std::iter::once(k as f64 / cfg60.fps)
-                        .chain(tg.qs[f].iter().copied())
-                        .collect();
-                    st.push_row(&row)?;
-                }
-                crate::formats::mot::write_mot(&st, &gdir.join(format!("ik_{action}_radians.mot")))?;
-            }
+            let mut two_view = start_two_view(args, model, &trial.trial, &rig, &tg.qs, (a, b), decimate)?;
             let step = skinner.max_frames_per_batch().clamp(1, 64);
-            let mut cam_dirs = Vec::with_capacity(rig.cameras.len());
-            if b > a {
-                for nc in &rig.cameras {
-                    let cam_dir = dir.join(&nc.name);
-                    std::fs::create_dir_all(&cam_dir).map_err(|e| Error::io(&cam_dir, e))?;
-                    if args.mp4 {
-                        encoders.push(Mp4::start(
-                            &args.ffmpeg,
-                            &dir.join(format!("{}.mp4", nc.name)),
-                            &args.config,
-                        )?);
-                    }
-                    cam_dirs.push(cam_dir);
-                }
-            }
+            let (cam_dirs, mut encoders) = camera_outputs(args, &rig, &dir)?;
             for c0 in (a..b).step_by(step) {
                 let c1 = (c0 + step).min(b);
                 let params = PoseParams {
@@ -296,17 +226,9 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
                         )?;
                         let t2 = std::time::Instant::now();
                         report.render_seconds += (t2 - t1).as_secs_f64();
-                        let row = ci * nf + (f - a);
                         let cam = &nc.camera;
-                        for (k, p) in tg.sk.markers[f].iter().enumerate() {
-                            vis_m[row * nmk + k] = visible(cam, &depth, *p, VISIBLE_MARKER_M) as u8 as f64;
-                        }
-                        for (k, p) in tg.sk.centres[f].iter().enumerate() {
-                            vis_j[row * nj + k] = visible(cam, &depth, *p, VISIBLE_JOINT_M) as u8 as f64;
-                        }
-                        for (k, p) in tg.body_markers[f].iter().enumerate() {
-                            vis_b[row * nm + k] = visible(cam, &depth, *p, VISIBLE_BODY_M) as u8 as f64;
-                        }
+                        let points = [&tg.sk.markers[f][..], &tg.sk.centres[f], &tg.body_markers[f]];
+                        vis.record(ci * nf + (f - a), cam, &depth, points);
                         if !two_view.is_empty() && (f - a) % decimate == 0 {
                             two_view[ci].frame(&rgba)?;
                         }
@@ -335,17 +257,7 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
             for e in encoders.into_iter().chain(two_view) {
                 e.finish()?;
             }
-            use crate::formats::npy::{write_npz, Array, DType};
-            let arrays = [
-                (
-                    "opensim_markers_visible",
-                    Array::new(vec![nc, nf, nmk], vis_m, DType::U8),
-                ),
-                ("opensim_joints_visible", Array::new(vec![nc, nf, nj], vis_j, DType::U8)),
-                ("body_markers_visible", Array::new(vec![nc, nf, nm], vis_b, DType::U8)),
-            ];
-            let list: Vec<(&str, &Array)> = arrays.iter().map(|(n, a)| (*n, a)).collect();
-            write_npz(&dir.join("visibility.npz"), &list)?;
+            vis.write(&dir.join("visibility.npz"))?;
         }
         done += 1;
     }
@@ -367,6 +279,148 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
         )));
     }
     Ok(report)
+}
+
+/// The two-view network's export of a two-camera rig (Lin et al. 2024):
+/// its 60 fps videos' encoders, view 0 the network's "front" and view 1 its
+/// "side", the rig's `<subject>_<action>_camera_info.npy` and the clip's
+/// truth as the network's evaluation reads it. Nothing without
+/// `--two-view`, or for a rig of more than two cameras.
+fn start_two_view(
+    args: &RenderArgs,
+    model: &crate::skeleton::model::Model,
+    trial: &str,
+    rig: &crate::render::setups::Rig,
+    qs: &[Vec<f64>],
+    (a, b): (usize, usize),
+    decimate: usize,
+) -> Result<Vec<Mp4>> {
+    let (Some(root), 2) = (&args.two_view, rig.cameras.len()) else {
+        return Ok(Vec::new());
+    };
+    let mut two_view = Vec::new();
+
+    let subject_name = args
+        .fit
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "subject".into());
+    let action = format!("{trial}_setup{}_rig{:02}", args.setup, rig.index);
+    let vdir = root.join("video").join(&subject_name);
+    std::fs::create_dir_all(&vdir).map_err(|e| Error::io(&vdir, e))?;
+    let cfg60 = SetupConfig {
+        fps: args.config.fps / decimate as f64,
+        ..args.config.clone()
+    };
+    let mut items = Vec::new();
+    for (view, nc) in ["front", "side"].iter().zip(&rig.cameras) {
+        two_view.push(Mp4::start(
+            &args.ffmpeg,
+            &vdir.join(format!("{action}_{view}.mp4")),
+            &cfg60,
+        )?);
+        let c = &nc.camera;
+        items.push((
+            format!("{view}_camera_matrix"),
+            vec![3, 3],
+            vec![c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
+        ));
+        let rt: Vec<f64> = (0..3).flat_map(|i| [c.r[i][0], c.r[i][1], c.r[i][2], c.t[i]]).collect();
+        items.push((format!("{view}_camera_rot_trans"), vec![3, 4], rt));
+    }
+    let refs: Vec<(&str, Vec<usize>, Vec<f64>)> = items
+        .iter()
+        .map(|(n, s, d)| (n.as_str(), s.clone(), d.clone()))
+        .collect();
+    crate::formats::pickle::write_npy_dict(&root.join(format!("{subject_name}_{action}_camera_info.npy")), &refs)?;
+    // The clip's ground truth as the network's evaluation reads it
+    // (ik_groundtruth_sync_final/<subject>/ik_<action>_radians.mot):
+    // the stage-1 angles at the videos' frames, radians, time from
+    // the clip's first frame at 60 fps.
+    let gdir = root.join("ik_groundtruth_sync_final").join(&subject_name);
+    std::fs::create_dir_all(&gdir).map_err(|e| Error::io(&gdir, e))?;
+    let labels: Vec<String> = std::iter::once("time".to_string())
+        .chain(model.coordinates.iter().map(|c| c.name.clone()))
+        .collect();
+    let mut st = crate::formats::mot::Storage::new(&format!("ik_{action}_radians"), labels, false);
+    for (k, f) in (a..b).step_by(decimate).enumerate() {
+        let row: Vec<f64> = std::iter::once(k as f64 / cfg60.fps)
+            .chain(qs[f].iter().copied())
+            .collect();
+        st.push_row(&row)?;
+    }
+    crate::formats::mot::write_mot(&st, &gdir.join(format!("ik_{action}_radians.mot")))?;
+    Ok(two_view)
+}
+
+/// Each camera's folder in a rig's, and with MP4 output its encoder.
+fn camera_outputs(args: &RenderArgs, rig: &crate::render::setups::Rig, dir: &Path) -> Result<(Vec<PathBuf>, Vec<Mp4>)> {
+    let mut cam_dirs = Vec::with_capacity(rig.cameras.len());
+    let mut encoders = Vec::new();
+    for nc in &rig.cameras {
+        let cam_dir = dir.join(&nc.name);
+        std::fs::create_dir_all(&cam_dir).map_err(|e| Error::io(&cam_dir, e))?;
+        if args.mp4 {
+            encoders.push(Mp4::start(
+                &args.ffmpeg,
+                &dir.join(format!("{}.mp4", nc.name)),
+                &args.config,
+            )?);
+        }
+        cam_dirs.push(cam_dir);
+    }
+    Ok((cam_dirs, encoders))
+}
+
+/// Which labels each camera of a rig sees in each frame, from its depth
+/// buffer: the OpenSim markers, the joint centres and the body's virtual
+/// markers, each with its own depth tolerance; written as `visibility.npz`.
+struct Visibility {
+    /// Cameras and frames.
+    shape: [usize; 2],
+    /// Points per kind: OpenSim markers, joint centres, body markers.
+    counts: [usize; 3],
+    /// Per kind, `[camera][frame][point]`, 1 where visible.
+    seen: [Vec<f64>; 3],
+}
+
+impl Visibility {
+    fn new(cameras: usize, frames: usize, counts: [usize; 3]) -> Visibility {
+        Visibility {
+            shape: [cameras, frames],
+            counts,
+            seen: counts.map(|n| vec![0.0; cameras * frames * n]),
+        }
+    }
+
+    /// Row `camera * frames + frame`: the three kinds of point of that frame.
+    fn record(&mut self, row: usize, cam: &crate::render::Camera, depth: &[f32], points: [&[glam::DVec3]; 3]) {
+        let tolerances = [VISIBLE_MARKER_M, VISIBLE_JOINT_M, VISIBLE_BODY_M];
+        for (kind, pts) in points.iter().enumerate() {
+            let n = self.counts[kind];
+            for (k, p) in pts.iter().enumerate() {
+                self.seen[kind][row * n + k] = visible(cam, depth, *p, tolerances[kind]) as u8 as f64;
+            }
+        }
+    }
+
+    fn write(self, path: &Path) -> Result<()> {
+        use crate::formats::npy::{write_npz, Array, DType};
+        let [nc, nf] = self.shape;
+        let names = [
+            "opensim_markers_visible",
+            "opensim_joints_visible",
+            "body_markers_visible",
+        ];
+        let arrays: Vec<Array> = self
+            .seen
+            .into_iter()
+            .zip(self.counts)
+            .map(|(v, n)| Array::new(vec![nc, nf, n], v, DType::U8))
+            .collect();
+        let list: Vec<(&str, &Array)> = names.iter().copied().zip(&arrays).collect();
+        write_npz(path, &list)
+    }
 }
 
 /// Whether ffmpeg is on the PATH.
