@@ -135,7 +135,12 @@ pub fn pose_to_files(
                     for (pass, ms) in &posed.timings {
                         eprintln!("frames {start}..{end}: {pass} {ms:.3} ms");
                     }
-                    Ok((posed.read_verts(ctx, v)?, posed.read_joints(ctx, j)?))
+                    // The joints cross back from the device only when asked for.
+                    let pj = match joints_out {
+                        Some(_) => posed.read_joints(ctx, j)?,
+                        None => Vec::new(),
+                    };
+                    Ok((posed.read_verts(ctx, v)?, pj))
                 })(),
                 _ => {
                     let (pv, pj) = lbs::pose_batch(model, &chunk, args.skin.correctives);

@@ -50,7 +50,6 @@ impl BenchLbs {
             verts_per_invocation,
             frame_major,
         } = self;
-
         let skin = odah::body::lbs_gpu::SkinOptions {
             correctives: !no_correctives,
             frames_per_invocation,
@@ -107,7 +106,6 @@ impl BenchIk {
             reps,
             json,
         } = self;
-
         let (setup, model, trc, reference) = odah::bench::ik::default_inputs(setup, model, trc, reference)?;
         let report = odah::bench::ik::run(&ctx, &setup, &model, &trc, reference.as_deref(), accuracy, chunk, reps)?;
         print_report(&report, json, |r| r.table());
@@ -148,7 +146,6 @@ impl BenchRender {
             blender_frames,
             json,
         } = self;
-
         let b = odah::bench::render::run(&ctx, frames, width, height, msaa, blender_frames)?;
         print_report(&b, json, |r| r.table());
         Ok(())
@@ -172,7 +169,6 @@ pub(crate) struct BenchFit {
 impl BenchFit {
     pub(crate) fn run(self, ctx: ContextOptions, _profile: bool) -> odah::Result<()> {
         let BenchFit { body, frames, json } = self;
-
         let b = odah::fit::stage::bench(&body, frames, &ctx)?;
         print_report(&b, json, odah::fit::stage::bench_table);
         Ok(())
@@ -205,7 +201,6 @@ impl BenchFk {
             reps,
             json,
         } = self;
-
         let report = odah::bench::fk::run(&ctx, model.as_deref(), frames, reps)?;
         print_report(&report, json, |r| r.table());
         Ok(())

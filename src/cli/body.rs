@@ -42,7 +42,6 @@ impl BodyPose {
             no_correctives,
             cpu,
         } = self;
-
         let m = odah::body::pose::load_body(&model)?;
         let p = odah::body::pose::load_params(&params, &m)?;
         let args = odah::body::pose::PoseArgs {
@@ -115,7 +114,6 @@ impl BodyRender {
             view,
             outfit,
         } = self;
-
         let m = odah::body::pose::load_body(&model)?;
         let p = odah::body::pose::load_params(&params, &m)?;
         let args = odah::render::still::RenderArgs {
@@ -151,7 +149,6 @@ pub(crate) struct BodyExport {
 impl BodyExport {
     pub(crate) fn run(self, _ctx: ContextOptions, _profile: bool) -> odah::Result<()> {
         let BodyExport { out, verts } = self;
-
         let opts = odah::body::DefaultBodyOptions {
             target_vertices: verts as usize,
             ..Default::default()

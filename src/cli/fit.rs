@@ -66,7 +66,6 @@ impl FitCmd {
             mesh,
             out,
         } = self;
-
         let args = odah::fit::stage::FitArgs {
             model,
             motions: motion,

@@ -46,7 +46,6 @@ impl FkCmd {
             out,
             joints_out,
         } = self;
-
         odah::formats::all_or_nothing(|| odah::kinematics::forward::fk(&model, &motion, &out, joints_out.as_deref()))?;
         eprintln!("wrote {}", out.display());
         Ok(())
@@ -96,7 +95,6 @@ impl IkCmd {
             gpu,
             chunk,
         } = self;
-
         let opts = odah::kinematics::ik::cli::IkOptions {
             model,
             marker_file: trc,
@@ -146,7 +144,6 @@ impl ScaleCmd {
             scale_file,
             static_pose,
         } = self;
-
         let opts = odah::kinematics::scale::cli::ScaleOptions {
             model,
             static_trial,
@@ -187,7 +184,6 @@ impl CleanCmd {
             config,
             report,
         } = self;
-
         let cfg = match config {
             Some(p) => odah::kinematics::clean::CleanConfig::read(&p)?,
             None => odah::kinematics::clean::CleanConfig::default(),
@@ -243,7 +239,6 @@ impl SelectCmd {
             report,
             gpu,
         } = self;
-
         let criteria = match limits {
             Some(p) => odah::kinematics::select::read_criteria(&p)?,
             None => Default::default(),

@@ -48,7 +48,6 @@ impl SynthCmd {
             clean,
             out,
         } = self;
-
         let cfg = odah::synth::study::StudyConfig {
             skaters,
             trials,
@@ -103,7 +102,6 @@ impl PipelineCmd {
             shard,
             dry_run,
         } = self;
-
         let (cfg, bytes) = odah::pipeline::PipelineConfig::read(&config)?;
         let shard = shard.as_deref().map(odah::pipeline::Shard::parse).transpose()?;
         let opts = odah::pipeline::RunOptions {
@@ -146,7 +144,6 @@ impl DemoCmd {
             print_config,
             dry_run,
         } = self;
-
         let text = odah::pipeline::config::demo_config(full);
         if print_config {
             print!("{text}");
@@ -183,7 +180,6 @@ pub(crate) struct MergeCmd {
 impl MergeCmd {
     pub(crate) fn run(self, ctx: ContextOptions, _profile: bool) -> odah::Result<()> {
         let MergeCmd { shards, out } = self;
-
         let s = odah::pipeline::merge(&shards, &out, &ctx)?;
         print_summary(&out, &s);
         Ok(())
@@ -209,7 +205,6 @@ pub(crate) struct EvalCmd {
 impl EvalCmd {
     pub(crate) fn run(self, _ctx: ContextOptions, _profile: bool) -> odah::Result<()> {
         let EvalCmd { pred, truth, out } = self;
-
         let items = odah::evaluation::pair(&pred, &truth)?;
         let r = odah::evaluation::evaluate(&items)?;
         if let Some(o) = &out {
@@ -231,7 +226,6 @@ pub(crate) struct VerifyCmd {
 impl VerifyCmd {
     pub(crate) fn run(self, _ctx: ContextOptions, _profile: bool) -> odah::Result<()> {
         let VerifyCmd { dir } = self;
-
         let m = odah::pipeline::manifest::Manifest::load(&dir)?;
         let (bad, unlisted) = m.verify(&dir)?;
         if !bad.is_empty() {

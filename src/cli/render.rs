@@ -32,7 +32,6 @@ impl CamerasCmd {
             config,
             out,
         } = self;
-
         let SetupList(setups) = setup;
         let config = match config {
             Some(p) => odah::render::setups::SetupConfig::load(&p)?,
@@ -115,7 +114,6 @@ impl RenderCmd {
             two_view,
             out,
         } = self;
-
         if two_view.is_some() && !odah::render::video::ffmpeg_available() {
             return Err(odah::Error::Invalid(
                 "--two-view writes videos and needs ffmpeg (apt-get install ffmpeg)".into(),

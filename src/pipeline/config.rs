@@ -180,17 +180,19 @@ impl Default for Baseline {
 /// colour and depth).
 const MAX_SAMPLES: u64 = 1 << 28;
 
+/// `s` cut to its first `n` characters for a message (a path or a line of
+/// a file may be as long as the file), saying how long it was.
+fn cut(s: &str, n: usize) -> String {
+    match s.char_indices().nth(n) {
+        Some((i, _)) => format!("{}… ({} characters)", &s[..i], s.chars().count()),
+        None => s.to_string(),
+    }
+}
+
 /// A TOML error as a line and column and a bounded excerpt: the parser's
 /// own text quotes the whole offending line (or value), which may be as long
 /// as the file.
 fn toml_message(text: &str, e: &toml::de::Error) -> String {
-    let cut = |s: &str, n: usize| -> String {
-        if s.chars().count() > n {
-            format!("{}…", s.chars().take(n).collect::<String>())
-        } else {
-            s.to_string()
-        }
-    };
     let msg = cut(e.message().trim(), 200);
     let Some(start) = e.span().map(|s| s.start).filter(|&s| text.is_char_boundary(s)) else {
         return msg;
@@ -254,11 +256,7 @@ impl PipelineConfig {
             let ok = if dir { p.is_dir() } else { p.is_file() };
             if !ok {
                 let kind = if dir { "folder" } else { "file" };
-                let shown = p.display().to_string();
-                let shown = match shown.char_indices().nth(200) {
-                    Some((i, _)) => format!("{}… ({} characters)", &shown[..i], shown.chars().count()),
-                    None => shown,
-                };
+                let shown = cut(&p.display().to_string(), 200);
                 return Err(Error::format(path, format!("{what}: {shown} is not a {kind}")));
             }
         }

@@ -339,14 +339,9 @@ impl Manifest {
     /// leaves the dataset (absolute, or through `..`) is an error: verifying
     /// a file elsewhere would vouch for something that is not in the dataset.
     pub fn verify(&self, dir: &Path) -> Result<(Vec<String>, Vec<String>)> {
-        use std::path::Component;
         let mut bad = Vec::new();
         for f in &self.files {
-            let inside = !f.path.is_empty()
-                && Path::new(&f.path)
-                    .components()
-                    .all(|c| matches!(c, Component::Normal(_)));
-            if !inside {
+            if !crate::formats::stays_inside(Path::new(&f.path)) {
                 return Err(Error::format(
                     dir.join("manifest.json"),
                     format!("entry '{}' is not a path inside the dataset", f.path),

@@ -331,16 +331,13 @@ pub fn merge(shards: &[PathBuf], out: &Path, ctx: &ContextOptions) -> Result<Run
     refuse_foreign(out)?;
     // Merging a shard into itself (or into a folder inside it) would copy
     // files onto their own sources and leave the shard unlisted files.
-    if let Ok(o) = std::fs::canonicalize(out) {
-        for s in shards {
-            if std::fs::canonicalize(s).is_ok_and(|c| o.starts_with(&c)) {
-                return Err(Error::Invalid(format!(
-                    "--out {} is the shard {} (or inside it); give a new folder for the merged dataset",
-                    out.display(),
-                    s.display()
-                )));
-            }
-        }
+    let o = resolved(out);
+    if let Some(s) = shards.iter().find(|s| o.starts_with(resolved(s))) {
+        return Err(Error::Invalid(format!(
+            "--out {} is the shard {} (or inside it); give a new folder for the merged dataset",
+            out.display(),
+            s.display()
+        )));
     }
     // The lock comes before any check or copy: a live run in `out` would
     // otherwise see files appear under it (and a refused merge would only

@@ -45,6 +45,20 @@ impl Task {
         matches!(self, Task::Render(..) | Task::Baseline(..))
     }
 
+    /// The subject a per-subject job works on.
+    fn subject(&self) -> Option<usize> {
+        match *self {
+            Task::Scale(k)
+            | Task::Clean(k)
+            | Task::Select(k)
+            | Task::Fit(k)
+            | Task::Labels(k)
+            | Task::Render(k, _)
+            | Task::Baseline(k, _) => Some(k),
+            Task::Synth | Task::Eval | Task::Report => None,
+        }
+    }
+
     fn stage(&self) -> &'static str {
         match self {
             Task::Synth => "input (synthetic study)",
@@ -207,17 +221,7 @@ impl Plan {
                     job.id
                 ));
             }
-            let subject = match job.task {
-                Task::Scale(k)
-                | Task::Clean(k)
-                | Task::Select(k)
-                | Task::Fit(k)
-                | Task::Labels(k)
-                | Task::Render(k, _)
-                | Task::Baseline(k, _) => Some(k),
-                _ => None,
-            };
-            if subject.is_some_and(|k| k >= self.subjects.len()) {
+            if job.task.subject().is_some_and(|k| k >= self.subjects.len()) {
                 return bad(format!("job {}: no such subject", job.id));
             }
             if let Task::Render(_, st) | Task::Baseline(_, st) = job.task {

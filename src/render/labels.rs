@@ -236,8 +236,7 @@ fn check_fit(s: &SubjectOutput, body: &crate::body::BodyModel, path: &Path) -> R
         return bad("no trials: nothing to film".into());
     }
     for (i, t) in s.trials.iter().enumerate() {
-        let plain = Path::new(&t.trial).file_name().is_some_and(|n| n == t.trial.as_str()) && t.trial != "..";
-        if !plain {
+        if !crate::formats::plain_name(&t.trial) {
             return bad(format!(
                 "trial {i}: name '{}' is not a plain file name (the outputs are folders named after it)",
                 t.trial
