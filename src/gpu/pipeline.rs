@@ -10,10 +10,10 @@ use ash::vk;
 pub struct ComputePipeline {
     /// What the pass binds.
     pub decl: PassDecl,
-    layout: vk::PipelineLayout,
     pipeline: vk::Pipeline,
-    set_layout: vk::DescriptorSetLayout,
     pool: vk::DescriptorPool,
+    // After the pipeline and pool, so that it is destroyed after them.
+    layout: PipelineLayout,
     device: ash::Device,
 }
 
@@ -60,6 +60,94 @@ impl Drop for TexelView {
     }
 }
 
+/// A SPIR-V module from glsl/, alive while the pipelines that use it are built.
+pub struct ShaderModule {
+    /// The Vulkan handle.
+    pub raw: vk::ShaderModule,
+    device: ash::Device,
+}
+
+impl ShaderModule {
+    /// The module compiled from `name` (e.g. `"body.vert"`).
+    pub fn load(ctx: &Context, name: &str) -> Result<ShaderModule> {
+        let words: Vec<u32> = spirv(name)?
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let raw = unsafe {
+            ctx.device
+                .create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&words), None)
+        }
+        .map_err(|e| Error::Gpu(format!("{name}: shader module: {e}")))?;
+        Ok(ShaderModule {
+            raw,
+            device: ctx.device.clone(),
+        })
+    }
+}
+
+impl Drop for ShaderModule {
+    fn drop(&mut self) {
+        unsafe { self.device.destroy_shader_module(self.raw, None) };
+    }
+}
+
+/// One descriptor set layout (set 0) and one push-constant block: the
+/// interface every pipeline in odah has, compute or graphics.
+pub struct PipelineLayout {
+    /// The pipeline layout.
+    pub raw: vk::PipelineLayout,
+    /// The layout of set 0.
+    pub set_layout: vk::DescriptorSetLayout,
+    device: ash::Device,
+}
+
+impl PipelineLayout {
+    /// A layout with `bindings` in set 0 and `push_size` bytes of push
+    /// constants seen by `push_stages` (none when 0); `what` names it in errors.
+    pub fn new(
+        ctx: &Context,
+        what: &str,
+        bindings: &[vk::DescriptorSetLayoutBinding],
+        push_stages: vk::ShaderStageFlags,
+        push_size: u32,
+    ) -> Result<PipelineLayout> {
+        let d = &ctx.device;
+        let gpu = |step: &str, e: vk::Result| Error::Gpu(format!("{what}: {step}: {e}"));
+        let set_layout = unsafe {
+            d.create_descriptor_set_layout(&vk::DescriptorSetLayoutCreateInfo::default().bindings(bindings), None)
+        }
+        .map_err(|e| gpu("descriptor set layout", e))?;
+        let ranges = [vk::PushConstantRange::default()
+            .stage_flags(push_stages)
+            .offset(0)
+            .size(push_size)];
+        let sls = [set_layout];
+        let mut li = vk::PipelineLayoutCreateInfo::default().set_layouts(&sls);
+        if push_size > 0 {
+            li = li.push_constant_ranges(&ranges);
+        }
+        let raw = unsafe { d.create_pipeline_layout(&li, None) }.map_err(|e| {
+            unsafe { d.destroy_descriptor_set_layout(set_layout, None) };
+            gpu("pipeline layout", e)
+        })?;
+        Ok(PipelineLayout {
+            raw,
+            set_layout,
+            device: d.clone(),
+        })
+    }
+}
+
+impl Drop for PipelineLayout {
+    fn drop(&mut self) {
+        unsafe {
+            self.device.destroy_pipeline_layout(self.raw, None);
+            self.device.destroy_descriptor_set_layout(self.set_layout, None);
+        }
+    }
+}
+
 /// Descriptor sets a pipeline's pool can hold at once; a batch binds a handful.
 const MAX_SETS: u32 = 256;
 
@@ -74,13 +162,7 @@ impl ComputePipeline {
     pub fn specialized(ctx: &Context, decl: PassDecl, spec: &[u32]) -> Result<ComputePipeline> {
         let d = &ctx.device;
         let gpu = |what: &str, e: vk::Result| Error::Gpu(format!("{}: {what}: {e}", decl.shader));
-        let bytes = spirv(decl.shader)?;
-        let words: Vec<u32> = bytes
-            .chunks_exact(4)
-            .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
-            .collect();
-        let module = unsafe { d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&words), None) }
-            .map_err(|e| gpu("shader module", e))?;
+        let module = ShaderModule::load(ctx, decl.shader)?;
         let lb: Vec<vk::DescriptorSetLayoutBinding> = decl
             .bindings
             .iter()
@@ -92,20 +174,13 @@ impl ComputePipeline {
                     .stage_flags(vk::ShaderStageFlags::COMPUTE)
             })
             .collect();
-        let set_layout = unsafe {
-            d.create_descriptor_set_layout(&vk::DescriptorSetLayoutCreateInfo::default().bindings(&lb), None)
-        }
-        .map_err(|e| gpu("descriptor set layout", e))?;
-        let ranges = [vk::PushConstantRange::default()
-            .stage_flags(vk::ShaderStageFlags::COMPUTE)
-            .offset(0)
-            .size(decl.push_constant_size)];
-        let sls = [set_layout];
-        let mut li = vk::PipelineLayoutCreateInfo::default().set_layouts(&sls);
-        if decl.push_constant_size > 0 {
-            li = li.push_constant_ranges(&ranges);
-        }
-        let layout = unsafe { d.create_pipeline_layout(&li, None) }.map_err(|e| gpu("pipeline layout", e))?;
+        let layout = PipelineLayout::new(
+            ctx,
+            decl.shader,
+            &lb,
+            vk::ShaderStageFlags::COMPUTE,
+            decl.push_constant_size,
+        )?;
         let entries: Vec<vk::SpecializationMapEntry> = (0..spec.len())
             .map(|i| {
                 vk::SpecializationMapEntry::default()
@@ -119,15 +194,14 @@ impl ComputePipeline {
             .data(bytemuck::cast_slice(spec));
         let mut stage = vk::PipelineShaderStageCreateInfo::default()
             .stage(vk::ShaderStageFlags::COMPUTE)
-            .module(module)
+            .module(module.raw)
             .name(c"main");
         if !spec.is_empty() {
             stage = stage.specialization_info(&spec_info);
         }
-        let pi = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(layout)];
+        let pi = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(layout.raw)];
         let pipeline = unsafe { d.create_compute_pipelines(vk::PipelineCache::null(), &pi, None) }
             .map_err(|(_, e)| gpu("compute pipeline", e))?[0];
-        unsafe { d.destroy_shader_module(module, None) };
         let n = decl.bindings.len().max(1) as u32;
         let sizes = [
             vk::DescriptorPoolSize::default()
@@ -157,7 +231,6 @@ impl ComputePipeline {
             decl,
             layout,
             pipeline,
-            set_layout,
             pool,
             device: d.clone(),
         })
@@ -189,7 +262,7 @@ impl ComputePipeline {
                 )));
             }
         }
-        let sls = [self.set_layout];
+        let sls = [self.layout.set_layout];
         let set = unsafe {
             self.device.allocate_descriptor_sets(
                 &vk::DescriptorSetAllocateInfo::default()
@@ -258,11 +331,11 @@ impl ComputePipeline {
         let d = &self.device;
         unsafe {
             d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::COMPUTE, self.pipeline);
-            d.cmd_bind_descriptor_sets(cb, vk::PipelineBindPoint::COMPUTE, self.layout, 0, &[set], &[]);
+            d.cmd_bind_descriptor_sets(cb, vk::PipelineBindPoint::COMPUTE, self.layout.raw, 0, &[set], &[]);
             if self.decl.push_constant_size > 0 {
                 d.cmd_push_constants(
                     cb,
-                    self.layout,
+                    self.layout.raw,
                     vk::ShaderStageFlags::COMPUTE,
                     0,
                     bytemuck::bytes_of(push),
@@ -283,8 +356,6 @@ impl Drop for ComputePipeline {
         unsafe {
             self.device.destroy_descriptor_pool(self.pool, None);
             self.device.destroy_pipeline(self.pipeline, None);
-            self.device.destroy_pipeline_layout(self.layout, None);
-            self.device.destroy_descriptor_set_layout(self.set_layout, None);
         }
     }
 }

@@ -4,7 +4,7 @@
 
 use super::camera::Camera;
 use crate::body::lbs_gpu::PosedBatch;
-use crate::gpu::{shaders, Buffer, Context, Image};
+use crate::gpu::{Blend, Buffer, Context, DepthTest, GraphicsDesc, GraphicsPipeline, Image, PipelineLayout};
 use crate::{Error, Result};
 use ash::vk;
 use gpu_allocator::MemoryLocation;
@@ -214,24 +214,12 @@ impl SceneMesh {
     }
 }
 
-/// A graphics pipeline and the attachments for one image size.
+/// The body and rink pass at one image size: its pipelines, the skater's
+/// shadow map, and the attachments it draws into and reads back from.
 pub struct BodyRenderer {
-    pipeline: vk::Pipeline,
-    shadow_map_pipeline: vk::Pipeline,
-    receiver_pipeline: vk::Pipeline,
-    seg_pipeline: vk::Pipeline,
-    layout: vk::PipelineLayout,
-    set_layout: vk::DescriptorSetLayout,
-    pool: vk::DescriptorPool,
-    set: vk::DescriptorSet,
-    sampler: vk::Sampler,
-    shadow_map: Image,
-    color_ms: Option<Image>,
-    color: Image,
-    depth: Image,
-    depth_resolve: Option<Image>,
-    depth_readback: Buffer,
-    readback: Buffer,
+    pipelines: Pipelines,
+    shadow_map: ShadowMap,
+    targets: Targets,
     extent: vk::Extent2D,
     samples: vk::SampleCountFlags,
     device: ash::Device,
@@ -302,250 +290,142 @@ unsafe fn shadow_pass_end(ctx: &Context, cb: vk::CommandBuffer, map: &Image) {
     );
 }
 
-impl BodyRenderer {
-    /// A renderer for `width`×`height` images with `msaa` samples per pixel.
-    pub fn new(ctx: &Context, width: u32, height: u32, msaa: u32) -> Result<BodyRenderer> {
-        if !ctx.dynamic_rendering {
-            return Err(Error::Gpu(
-                "rendering needs Vulkan 1.3 dynamic rendering, which this device lacks".into(),
-            ));
-        }
-        let samples = samples_flag(msaa)?;
-        let lim = &ctx.properties.limits;
-        if !lim.framebuffer_color_sample_counts.contains(samples)
-            || !lim.framebuffer_depth_sample_counts.contains(samples)
-        {
-            return Err(Error::Gpu(format!("the device does not render with {msaa}× MSAA")));
-        }
-        let d = &ctx.device;
-        let extent = vk::Extent2D { width, height };
-        let module = |name: &str| -> Result<vk::ShaderModule> {
-            let bytes = shaders::spirv(name)?;
-            let words: Vec<u32> = bytes
-                .chunks_exact(4)
-                .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect();
-            unsafe { d.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&words), None) }
-                .map_err(|e| Error::Gpu(format!("{name}: {e}")))
+/// Every body and rink shader sees the push block in both stages.
+const PUSH_STAGES: vk::ShaderStageFlags =
+    vk::ShaderStageFlags::from_raw(vk::ShaderStageFlags::VERTEX.as_raw() | vk::ShaderStageFlags::FRAGMENT.as_raw());
+
+/// The pass's pipelines over their one layout (set 0: the shadow map).
+struct Pipelines {
+    /// The body or rink into the camera's image.
+    main: GraphicsPipeline,
+    /// The same geometry writing part labels instead of colour.
+    seg: GraphicsPipeline,
+    /// Depth only, from the light, into the shadow map.
+    shadow_map: GraphicsPipeline,
+    /// The ice under the skater, darkened where shadowed.
+    receiver: GraphicsPipeline,
+    // Last, so that it is destroyed after the pipelines.
+    layout: PipelineLayout,
+}
+
+impl Pipelines {
+    fn new(ctx: &Context, extent: vk::Extent2D, samples: vk::SampleCountFlags) -> Result<Pipelines> {
+        let frag = |binding: u32, ty: vk::DescriptorType| {
+            vk::DescriptorSetLayoutBinding::default()
+                .binding(binding)
+                .descriptor_type(ty)
+                .descriptor_count(1)
+                .stage_flags(vk::ShaderStageFlags::FRAGMENT)
         };
-        let ranges = [vk::PushConstantRange::default()
-            .stage_flags(vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT)
-            .size(std::mem::size_of::<BodyPush>() as u32)];
-        // Set 0: the shadow map, read by the fragment shaders.
-        let set_bindings = [
-            vk::DescriptorSetLayoutBinding::default()
-                .binding(0)
-                .descriptor_type(vk::DescriptorType::SAMPLED_IMAGE)
-                .descriptor_count(1)
-                .stage_flags(vk::ShaderStageFlags::FRAGMENT),
-            vk::DescriptorSetLayoutBinding::default()
-                .binding(1)
-                .descriptor_type(vk::DescriptorType::SAMPLER)
-                .descriptor_count(1)
-                .stage_flags(vk::ShaderStageFlags::FRAGMENT),
-        ];
-        let set_layout = unsafe {
-            d.create_descriptor_set_layout(
-                &vk::DescriptorSetLayoutCreateInfo::default().bindings(&set_bindings),
-                None,
-            )
-        }
-        .map_err(|e| Error::Gpu(format!("body descriptor set layout: {e}")))?;
-        let set_layouts = [set_layout];
-        let layout = unsafe {
-            d.create_pipeline_layout(
-                &vk::PipelineLayoutCreateInfo::default()
-                    .set_layouts(&set_layouts)
-                    .push_constant_ranges(&ranges),
-                None,
-            )
-        }
-        .map_err(|e| Error::Gpu(format!("body pipeline layout: {e}")))?;
-        /// What differs between the pass's pipelines.
-        #[derive(Clone, Copy, PartialEq)]
-        enum Kind {
-            /// The body or rink into the camera's image.
-            Main,
-            /// Depth only, from the light, into the shadow map.
-            ShadowMap,
-            /// The ice under the skater, blended darker where shadowed.
-            Receiver,
-        }
-        let make =
-            |vs_name: &str, fs_name: Option<&str>, cull: vk::CullModeFlags, kind: Kind| -> Result<vk::Pipeline> {
-                let vs = module(vs_name)?;
-                let fs = fs_name.map(module).transpose()?;
-                let mut stages = vec![vk::PipelineShaderStageCreateInfo::default()
-                    .stage(vk::ShaderStageFlags::VERTEX)
-                    .module(vs)
-                    .name(c"main")];
-                if let Some(fs) = fs {
-                    stages.push(
-                        vk::PipelineShaderStageCreateInfo::default()
-                            .stage(vk::ShaderStageFlags::FRAGMENT)
-                            .module(fs)
-                            .name(c"main"),
-                    );
-                }
-                let bindings = [
-                    vk::VertexInputBindingDescription {
-                        binding: 0,
-                        stride: 12,
-                        input_rate: vk::VertexInputRate::VERTEX,
-                    },
-                    vk::VertexInputBindingDescription {
-                        binding: 1,
-                        stride: 12,
-                        input_rate: vk::VertexInputRate::VERTEX,
-                    },
-                    vk::VertexInputBindingDescription {
-                        binding: 2,
-                        stride: 4,
-                        input_rate: vk::VertexInputRate::VERTEX,
-                    },
-                ];
-                let attrs = [
-                    vk::VertexInputAttributeDescription {
-                        location: 0,
-                        binding: 0,
-                        format: vk::Format::R32G32B32_SFLOAT,
-                        offset: 0,
-                    },
-                    vk::VertexInputAttributeDescription {
-                        location: 1,
-                        binding: 1,
-                        format: vk::Format::R32G32B32_SFLOAT,
-                        offset: 0,
-                    },
-                    vk::VertexInputAttributeDescription {
-                        location: 2,
-                        binding: 2,
-                        format: vk::Format::R32_UINT,
-                        offset: 0,
-                    },
-                ];
-                // The receiver's square comes from gl_VertexIndex alone.
-                let vi = if kind == Kind::Receiver {
-                    vk::PipelineVertexInputStateCreateInfo::default()
-                } else {
-                    vk::PipelineVertexInputStateCreateInfo::default()
-                        .vertex_binding_descriptions(&bindings)
-                        .vertex_attribute_descriptions(&attrs)
-                };
-                let ia = vk::PipelineInputAssemblyStateCreateInfo::default().topology(if kind == Kind::Receiver {
-                    vk::PrimitiveTopology::TRIANGLE_STRIP
-                } else {
-                    vk::PrimitiveTopology::TRIANGLE_LIST
-                });
-                let target = if kind == Kind::ShadowMap {
-                    vk::Extent2D {
-                        width: SHADOW_MAP_SIZE,
-                        height: SHADOW_MAP_SIZE,
-                    }
-                } else {
-                    extent
-                };
-                let viewport = [vk::Viewport {
-                    x: 0.0,
-                    y: 0.0,
-                    width: target.width as f32,
-                    height: target.height as f32,
-                    min_depth: 0.0,
-                    max_depth: 1.0,
-                }];
-                let scissor = [vk::Rect2D {
-                    offset: vk::Offset2D { x: 0, y: 0 },
-                    extent: target,
-                }];
-                let vp = vk::PipelineViewportStateCreateInfo::default()
-                    .viewports(&viewport)
-                    .scissors(&scissor);
-                // Meshes are counter-clockwise seen from outside in a Y-up world; the
-                // camera's y-down image mirrors that, so front faces are clockwise here.
-                let rs = vk::PipelineRasterizationStateCreateInfo::default()
-                    .polygon_mode(vk::PolygonMode::FILL)
-                    .cull_mode(cull)
-                    .front_face(vk::FrontFace::CLOCKWISE)
-                    .line_width(1.0);
-                let ms = vk::PipelineMultisampleStateCreateInfo::default().rasterization_samples(
-                    if kind == Kind::ShadowMap {
-                        vk::SampleCountFlags::TYPE_1
-                    } else {
-                        samples
-                    },
-                );
-                // The camera's depth is reversed (near = 1); the light's is not.
-                let ds = match kind {
-                    Kind::Main => vk::PipelineDepthStencilStateCreateInfo::default()
-                        .depth_test_enable(true)
-                        .depth_write_enable(true)
-                        .depth_compare_op(vk::CompareOp::GREATER),
-                    Kind::ShadowMap => vk::PipelineDepthStencilStateCreateInfo::default()
-                        .depth_test_enable(true)
-                        .depth_write_enable(true)
-                        .depth_compare_op(vk::CompareOp::LESS),
-                    Kind::Receiver => vk::PipelineDepthStencilStateCreateInfo::default()
-                        .depth_test_enable(true)
-                        .depth_write_enable(false)
-                        .depth_compare_op(vk::CompareOp::GREATER),
-                };
-                let blend = [if kind == Kind::Receiver {
-                    // dst × (1 − a): the shader writes black with the shadow's strength.
-                    vk::PipelineColorBlendAttachmentState::default()
-                        .blend_enable(true)
-                        .src_color_blend_factor(vk::BlendFactor::SRC_ALPHA)
-                        .dst_color_blend_factor(vk::BlendFactor::ONE_MINUS_SRC_ALPHA)
-                        .color_blend_op(vk::BlendOp::ADD)
-                        .src_alpha_blend_factor(vk::BlendFactor::ZERO)
-                        .dst_alpha_blend_factor(vk::BlendFactor::ONE)
-                        .alpha_blend_op(vk::BlendOp::ADD)
-                        .color_write_mask(vk::ColorComponentFlags::RGBA)
-                } else {
-                    vk::PipelineColorBlendAttachmentState::default().color_write_mask(vk::ColorComponentFlags::RGBA)
-                }];
-                let no_blend: [vk::PipelineColorBlendAttachmentState; 0] = [];
-                let cb = vk::PipelineColorBlendStateCreateInfo::default().attachments(if kind == Kind::ShadowMap {
-                    &no_blend
-                } else {
-                    &blend
-                });
-                let formats = [COLOR_FORMAT];
-                let no_formats: [vk::Format; 0] = [];
-                let mut rendering = vk::PipelineRenderingCreateInfo::default()
-                    .color_attachment_formats(if kind == Kind::ShadowMap { &no_formats } else { &formats })
-                    .depth_attachment_format(DEPTH_FORMAT);
-                let info = [vk::GraphicsPipelineCreateInfo::default()
-                    .stages(&stages)
-                    .vertex_input_state(&vi)
-                    .input_assembly_state(&ia)
-                    .viewport_state(&vp)
-                    .rasterization_state(&rs)
-                    .multisample_state(&ms)
-                    .depth_stencil_state(&ds)
-                    .color_blend_state(&cb)
-                    .layout(layout)
-                    .push_next(&mut rendering)];
-                let pipeline = unsafe { d.create_graphics_pipelines(vk::PipelineCache::null(), &info, None) }
-                    .map_err(|(_, e)| Error::Gpu(format!("{vs_name} graphics pipeline: {e}")))?[0];
-                unsafe {
-                    d.destroy_shader_module(vs, None);
-                    if let Some(fs) = fs {
-                        d.destroy_shader_module(fs, None);
-                    }
-                }
-                Ok(pipeline)
-            };
-        let pipeline = make("body.vert", Some("body.frag"), vk::CullModeFlags::BACK, Kind::Main)?;
-        // Both faces go into the shadow map: the body's own bias keeps it from shadowing itself.
-        let shadow_map_pipeline = make("shadow_map.vert", None, vk::CullModeFlags::NONE, Kind::ShadowMap)?;
-        let receiver_pipeline = make(
-            "shadow_receiver.vert",
-            Some("shadow_receiver.frag"),
-            vk::CullModeFlags::NONE,
-            Kind::Receiver,
+        let layout = PipelineLayout::new(
+            ctx,
+            "body pass",
+            &[
+                frag(0, vk::DescriptorType::SAMPLED_IMAGE),
+                frag(1, vk::DescriptorType::SAMPLER),
+            ],
+            PUSH_STAGES,
+            std::mem::size_of::<BodyPush>() as u32,
         )?;
-        let seg_pipeline = make("body.vert", Some("body_seg.frag"), vk::CullModeFlags::BACK, Kind::Main)?;
-        let shadow_map = Image::new(
+        // Positions and normals (vec3) and a part label (uint) per vertex.
+        let vertex_buffers = [
+            (12, vk::Format::R32G32B32_SFLOAT),
+            (12, vk::Format::R32G32B32_SFLOAT),
+            (4, vk::Format::R32_UINT),
+        ];
+        // Meshes are counter-clockwise seen from outside in a Y-up world; the
+        // camera's y-down image mirrors that, so front faces are clockwise here.
+        // The camera's depth is reversed (near = 1).
+        let camera = GraphicsDesc {
+            vertex: "body.vert",
+            fragment: Some("body.frag"),
+            vertex_buffers: &vertex_buffers,
+            topology: vk::PrimitiveTopology::TRIANGLE_LIST,
+            extent,
+            samples,
+            cull: vk::CullModeFlags::BACK,
+            front_face: vk::FrontFace::CLOCKWISE,
+            depth: DepthTest {
+                compare: vk::CompareOp::GREATER,
+                write: true,
+            },
+            color: Some((COLOR_FORMAT, Blend::Replace)),
+            depth_format: DEPTH_FORMAT,
+        };
+        let main = GraphicsPipeline::new(ctx, &layout, &camera)?;
+        // Both faces go into the shadow map: the body's own bias keeps it
+        // from shadowing itself. The light's depth is not reversed.
+        let shadow_map = GraphicsPipeline::new(
+            ctx,
+            &layout,
+            &GraphicsDesc {
+                vertex: "shadow_map.vert",
+                fragment: None,
+                extent: vk::Extent2D {
+                    width: SHADOW_MAP_SIZE,
+                    height: SHADOW_MAP_SIZE,
+                },
+                samples: vk::SampleCountFlags::TYPE_1,
+                cull: vk::CullModeFlags::NONE,
+                depth: DepthTest {
+                    compare: vk::CompareOp::LESS,
+                    write: true,
+                },
+                color: None,
+                ..camera
+            },
+        )?;
+        // The receiver's square comes from gl_VertexIndex alone; it blends
+        // black with the shadow's strength over the ice already drawn.
+        let receiver = GraphicsPipeline::new(
+            ctx,
+            &layout,
+            &GraphicsDesc {
+                vertex: "shadow_receiver.vert",
+                fragment: Some("shadow_receiver.frag"),
+                vertex_buffers: &[],
+                topology: vk::PrimitiveTopology::TRIANGLE_STRIP,
+                cull: vk::CullModeFlags::NONE,
+                depth: DepthTest {
+                    compare: vk::CompareOp::GREATER,
+                    write: false,
+                },
+                color: Some((COLOR_FORMAT, Blend::Over)),
+                ..camera
+            },
+        )?;
+        let seg = GraphicsPipeline::new(
+            ctx,
+            &layout,
+            &GraphicsDesc {
+                fragment: Some("body_seg.frag"),
+                ..camera
+            },
+        )?;
+        Ok(Pipelines {
+            main,
+            seg,
+            shadow_map,
+            receiver,
+            layout,
+        })
+    }
+}
+
+/// The skater seen from the light, and the descriptor set that hands it to
+/// the fragment shaders with a comparison sampler.
+struct ShadowMap {
+    image: Image,
+    sampler: vk::Sampler,
+    pool: vk::DescriptorPool,
+    set: vk::DescriptorSet,
+    device: ash::Device,
+}
+
+impl ShadowMap {
+    fn new(ctx: &Context, layout: &PipelineLayout) -> Result<ShadowMap> {
+        let d = &ctx.device;
+        let image = Image::new(
             ctx,
             "shadow_map",
             DEPTH_FORMAT,
@@ -592,8 +472,20 @@ impl BodyRenderer {
                 None,
             )
         }
-        .map_err(|e| Error::Gpu(format!("body descriptor pool: {e}")))?;
-        let set = unsafe {
+        .map_err(|e| {
+            unsafe { d.destroy_sampler(sampler, None) };
+            Error::Gpu(format!("body descriptor pool: {e}"))
+        })?;
+        // From here on Drop releases the sampler and pool.
+        let mut map = ShadowMap {
+            image,
+            sampler,
+            pool,
+            set: vk::DescriptorSet::null(),
+            device: d.clone(),
+        };
+        let set_layouts = [layout.set_layout];
+        map.set = unsafe {
             d.allocate_descriptor_sets(
                 &vk::DescriptorSetAllocateInfo::default()
                     .descriptor_pool(pool)
@@ -603,7 +495,7 @@ impl BodyRenderer {
         .map_err(|e| Error::Gpu(format!("body descriptor set: {e}")))?[0];
         let image_info = [vk::DescriptorImageInfo {
             sampler: vk::Sampler::null(),
-            image_view: shadow_map.view,
+            image_view: map.image.view,
             image_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
         }];
         let sampler_info = [vk::DescriptorImageInfo {
@@ -615,12 +507,12 @@ impl BodyRenderer {
             d.update_descriptor_sets(
                 &[
                     vk::WriteDescriptorSet::default()
-                        .dst_set(set)
+                        .dst_set(map.set)
                         .dst_binding(0)
                         .descriptor_type(vk::DescriptorType::SAMPLED_IMAGE)
                         .image_info(&image_info),
                     vk::WriteDescriptorSet::default()
-                        .dst_set(set)
+                        .dst_set(map.set)
                         .dst_binding(1)
                         .descriptor_type(vk::DescriptorType::SAMPLER)
                         .image_info(&sampler_info),
@@ -632,24 +524,52 @@ impl BodyRenderer {
         // cleared (all lit) so that a frame without a skater shadow reads
         // something defined.
         ctx.submit_and_wait(|cb| unsafe {
-            shadow_pass_begin(ctx, cb, &shadow_map, vk::ImageLayout::UNDEFINED);
+            shadow_pass_begin(ctx, cb, &map.image, vk::ImageLayout::UNDEFINED);
             d.cmd_end_rendering(cb);
-            shadow_pass_end(ctx, cb, &shadow_map);
+            shadow_pass_end(ctx, cb, &map.image);
         })?;
+        Ok(map)
+    }
+}
+
+impl Drop for ShadowMap {
+    fn drop(&mut self) {
+        unsafe {
+            self.device.destroy_descriptor_pool(self.pool, None);
+            self.device.destroy_sampler(self.sampler, None);
+        }
+    }
+}
+
+/// The camera pass's attachments and the host buffers its images come back in.
+struct Targets {
+    /// The multisampled colour image, resolved into `color`; none at 1×.
+    color_ms: Option<Image>,
+    color: Image,
+    depth: Image,
+    /// Sample 0 of each pixel's depth, for readback; none at 1×.
+    depth_resolve: Option<Image>,
+    depth_readback: Buffer,
+    readback: Buffer,
+}
+
+impl Targets {
+    fn new(ctx: &Context, extent: vk::Extent2D, samples: vk::SampleCountFlags) -> Result<Targets> {
         let one = vk::SampleCountFlags::TYPE_1;
-        let color_ms = if samples != one {
-            Some(Image::new(
-                ctx,
-                "color_ms",
-                COLOR_FORMAT,
-                extent,
-                samples,
+        let multi = samples != one;
+        let color_ms = multi
+            .then(|| {
                 // Not transient: a prepared background is copied into it.
-                vk::ImageUsageFlags::TRANSFER_DST,
-            )?)
-        } else {
-            None
-        };
+                Image::new(
+                    ctx,
+                    "color_ms",
+                    COLOR_FORMAT,
+                    extent,
+                    samples,
+                    vk::ImageUsageFlags::TRANSFER_DST,
+                )
+            })
+            .transpose()?;
         let color = Image::new(
             ctx,
             "color",
@@ -664,60 +584,159 @@ impl BodyRenderer {
             DEPTH_FORMAT,
             extent,
             samples,
-            if samples == one {
-                vk::ImageUsageFlags::TRANSFER_SRC | vk::ImageUsageFlags::TRANSFER_DST
-            } else {
+            if multi {
                 vk::ImageUsageFlags::TRANSFER_DST
+            } else {
+                vk::ImageUsageFlags::TRANSFER_SRC | vk::ImageUsageFlags::TRANSFER_DST
             },
         )?;
         // With MSAA, sample 0 of each pixel's depth is resolved into a
         // single-sample image for readback (labels' visibility, depth output).
-        let depth_resolve = if samples != one {
-            Some(Image::new(
+        let depth_resolve = multi
+            .then(|| {
+                Image::new(
+                    ctx,
+                    "depth_resolve",
+                    DEPTH_FORMAT,
+                    extent,
+                    one,
+                    vk::ImageUsageFlags::TRANSFER_SRC,
+                )
+            })
+            .transpose()?;
+        let bytes = (extent.width * extent.height * 4) as u64;
+        let host = |name: &str| {
+            Buffer::new(
                 ctx,
-                "depth_resolve",
-                DEPTH_FORMAT,
-                extent,
-                one,
-                vk::ImageUsageFlags::TRANSFER_SRC,
-            )?)
-        } else {
-            None
+                name,
+                bytes,
+                vk::BufferUsageFlags::empty(),
+                MemoryLocation::GpuToCpu,
+            )
         };
-        let depth_readback = Buffer::new(
-            ctx,
-            "depth_readback",
-            (width * height * 4) as u64,
-            vk::BufferUsageFlags::empty(),
-            MemoryLocation::GpuToCpu,
-        )?;
-        let readback = Buffer::new(
-            ctx,
-            "color_readback",
-            (width * height * 4) as u64,
-            vk::BufferUsageFlags::empty(),
-            MemoryLocation::GpuToCpu,
-        )?;
-        Ok(BodyRenderer {
-            pipeline,
-            shadow_map_pipeline,
-            receiver_pipeline,
-            set_layout,
-            pool,
-            set,
-            sampler,
-            shadow_map,
-            layout,
+        Ok(Targets {
             color_ms,
             color,
             depth,
             depth_resolve,
-            depth_readback,
-            readback,
+            depth_readback: host("depth_readback")?,
+            readback: host("color_readback")?,
+        })
+    }
+
+    /// The image the pass draws into: the multisampled one when there is one.
+    fn draw_target(&self) -> &Image {
+        self.color_ms.as_ref().unwrap_or(&self.color)
+    }
+}
+
+/// One indexed draw of a mesh, its vertex streams starting at `offset`
+/// bytes (a frame's slice of a batch; the part labels are per mesh).
+struct MeshDraw {
+    verts: vk::Buffer,
+    normals: vk::Buffer,
+    parts: vk::Buffer,
+    offset: u64,
+    index: vk::Buffer,
+    count: u32,
+}
+
+impl MeshDraw {
+    fn body(mesh: &BodyMesh, posed: &PosedBatch, normals: &Buffer, frame: usize) -> MeshDraw {
+        MeshDraw {
+            verts: posed.verts.raw,
+            normals: normals.raw,
+            parts: mesh.parts.raw,
+            offset: (frame * mesh.num_verts * 12) as u64,
+            index: mesh.index.raw,
+            count: mesh.index_count,
+        }
+    }
+
+    fn scene(scene: &SceneMesh) -> MeshDraw {
+        MeshDraw {
+            verts: scene.verts.raw,
+            normals: scene.normals.raw,
+            parts: scene.parts.raw,
+            offset: 0,
+            index: scene.index.raw,
+            count: scene.index_count,
+        }
+    }
+
+    unsafe fn record(&self, d: &ash::Device, cb: vk::CommandBuffer) {
+        let at = self.offset;
+        d.cmd_bind_vertex_buffers(cb, 0, &[self.verts, self.normals, self.parts], &[at, at, 0]);
+        d.cmd_bind_index_buffer(cb, self.index, 0, vk::IndexType::UINT32);
+        d.cmd_draw_indexed(cb, self.count, 1, 0, 0, 0);
+    }
+}
+
+/// What one camera frame draws and what comes back from it.
+#[derive(Clone, Copy)]
+struct FrameDraw<'a> {
+    /// Rink geometry drawn in the pass.
+    scene: Option<&'a SceneMesh>,
+    /// Or a prepared background copied in.
+    background: Option<&'a Background>,
+    mesh: &'a BodyMesh,
+    posed: &'a PosedBatch,
+    frame: usize,
+    camera: &'a Camera,
+    outfit: u32,
+    shadow: Option<ShadowBox>,
+    /// Copy the colour image back.
+    color_back: bool,
+    /// Copy the depth image back.
+    depth_back: bool,
+    /// Part labels instead of shaded colour.
+    seg: bool,
+}
+
+impl<'a> FrameDraw<'a> {
+    fn body(mesh: &'a BodyMesh, posed: &'a PosedBatch, frame: usize, camera: &'a Camera, outfit: u32) -> Self {
+        FrameDraw {
+            scene: None,
+            background: None,
+            mesh,
+            posed,
+            frame,
+            camera,
+            outfit,
+            shadow: None,
+            color_back: true,
+            depth_back: false,
+            seg: false,
+        }
+    }
+}
+
+impl BodyRenderer {
+    /// A renderer for `width`×`height` images with `msaa` samples per pixel.
+    pub fn new(ctx: &Context, width: u32, height: u32, msaa: u32) -> Result<BodyRenderer> {
+        if !ctx.dynamic_rendering {
+            return Err(Error::Gpu(
+                "rendering needs Vulkan 1.3 dynamic rendering, which this device lacks".into(),
+            ));
+        }
+        let samples = samples_flag(msaa)?;
+        let lim = &ctx.properties.limits;
+        if !lim.framebuffer_color_sample_counts.contains(samples)
+            || !lim.framebuffer_depth_sample_counts.contains(samples)
+        {
+            return Err(Error::Gpu(format!("the device does not render with {msaa}× MSAA")));
+        }
+        let extent = vk::Extent2D { width, height };
+        let pipelines = Pipelines::new(ctx, extent, samples)?;
+        let shadow_map = ShadowMap::new(ctx, &pipelines.layout)?;
+        let targets = Targets::new(ctx, extent, samples)?;
+        Ok(BodyRenderer {
+            pipelines,
+            shadow_map,
+            targets,
             extent,
-            seg_pipeline,
             samples,
-            device: d.clone(),
+            device: ctx.device.clone(),
         })
     }
 
@@ -732,7 +751,8 @@ impl BodyRenderer {
         camera: &Camera,
         outfit: u32,
     ) -> Result<Vec<u8>> {
-        self.render_in(ctx, None, mesh, posed, frame, camera, outfit, None)
+        self.draw(ctx, &FrameDraw::body(mesh, posed, frame, camera, outfit))
+            .map(|(c, _)| c)
     }
 
     /// [`BodyRenderer::render`] with a static scene drawn in the same pass
@@ -750,25 +770,12 @@ impl BodyRenderer {
         outfit: u32,
         shadow: Option<ShadowBox>,
     ) -> Result<Vec<u8>> {
-        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, shadow, true, false)
-            .map(|(c, _)| c)
-    }
-
-    /// [`BodyRenderer::render_in`] that also reads the depth buffer back:
-    /// per pixel (rows top to bottom) the reversed-Z depth `near / z`
-    /// (0 where nothing was drawn); with MSAA, each pixel's sample 0.
-    #[allow(clippy::too_many_arguments)]
-    pub fn render_with_depth(
-        &self,
-        ctx: &Context,
-        scene: Option<&SceneMesh>,
-        mesh: &BodyMesh,
-        posed: &PosedBatch,
-        frame: usize,
-        camera: &Camera,
-        outfit: u32,
-    ) -> Result<(Vec<u8>, Vec<f32>)> {
-        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, None, true, true)
+        let job = FrameDraw {
+            scene,
+            shadow,
+            ..FrameDraw::body(mesh, posed, frame, camera, outfit)
+        };
+        self.draw(ctx, &job).map(|(c, _)| c)
     }
 
     /// The raster pass alone, without copying the image back (for `odah
@@ -785,48 +792,13 @@ impl BodyRenderer {
         outfit: u32,
         shadow: Option<ShadowBox>,
     ) -> Result<()> {
-        self.draw(ctx, scene, mesh, posed, frame, camera, outfit, shadow, false, false)
-            .map(|_| ())
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn draw(
-        &self,
-        ctx: &Context,
-        scene: Option<&SceneMesh>,
-        mesh: &BodyMesh,
-        posed: &PosedBatch,
-        frame: usize,
-        camera: &Camera,
-        outfit: u32,
-        shadow: Option<ShadowBox>,
-        readback: bool,
-        want_depth: bool,
-    ) -> Result<(Vec<u8>, Vec<f32>)> {
-        self.draw_mode(
-            ctx, scene, None, mesh, posed, frame, camera, outfit, shadow, readback, want_depth, false,
-        )
-    }
-
-    /// Begins a pass into the camera's attachments with the shadow map's
-    /// descriptor set bound (every body and rink shader declares it).
-    unsafe fn begin_camera_pass(
-        &self,
-        cb: vk::CommandBuffer,
-        color: &[vk::RenderingAttachmentInfo],
-        depth: &vk::RenderingAttachmentInfo,
-    ) {
-        let info = vk::RenderingInfo::default()
-            .render_area(vk::Rect2D {
-                offset: vk::Offset2D { x: 0, y: 0 },
-                extent: self.extent,
-            })
-            .layer_count(1)
-            .color_attachments(color)
-            .depth_attachment(depth);
-        self.device.cmd_begin_rendering(cb, &info);
-        self.device
-            .cmd_bind_descriptor_sets(cb, vk::PipelineBindPoint::GRAPHICS, self.layout, 0, &[self.set], &[]);
+        let job = FrameDraw {
+            scene,
+            shadow,
+            color_back: false,
+            ..FrameDraw::body(mesh, posed, frame, camera, outfit)
+        };
+        self.draw(ctx, &job).map(|_| ())
     }
 
     /// Renders the static scene alone for `camera`, to be copied under every
@@ -875,22 +847,8 @@ impl BodyRenderer {
             );
             let color_atts = [color_attachment(color.view, false, CLEAR)];
             self.begin_camera_pass(cb, &color_atts, &depth_attachment(depth.view, false, true));
-            d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, self.pipeline);
-            d.cmd_push_constants(
-                cb,
-                self.layout,
-                vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
-                0,
-                bytemuck::bytes_of(&push),
-            );
-            d.cmd_bind_vertex_buffers(
-                cb,
-                0,
-                &[scene.verts.raw, scene.normals.raw, scene.parts.raw],
-                &[0, 0, 0],
-            );
-            d.cmd_bind_index_buffer(cb, scene.index.raw, 0, vk::IndexType::UINT32);
-            d.cmd_draw_indexed(cb, scene.index_count, 1, 0, 0, 0);
+            self.use_pipeline(cb, &self.pipelines.main, &push);
+            MeshDraw::scene(scene).record(d, cb);
             d.cmd_end_rendering(cb);
             color.transition(
                 ctx,
@@ -916,9 +874,11 @@ impl BodyRenderer {
         Ok(Background { color, depth })
     }
 
-    /// [`BodyRenderer::render_with_depth`] over a prepared background: the
-    /// scene is copied in, not drawn; the skater's shadow (given its box) and
-    /// the body are drawn on it.
+    /// Renders a frame over a prepared background: the scene is copied in,
+    /// not drawn; the skater's shadow (given its box) and the body are drawn
+    /// on it. Returns the colour and, when `want_depth`, per pixel (rows top
+    /// to bottom) the reversed-Z depth `near / z` (0 where nothing was drawn;
+    /// with MSAA, each pixel's sample 0).
     #[allow(clippy::too_many_arguments)]
     pub fn render_on(
         &self,
@@ -932,26 +892,18 @@ impl BodyRenderer {
         shadow: Option<ShadowBox>,
         want_depth: bool,
     ) -> Result<(Vec<u8>, Vec<f32>)> {
-        self.draw_mode(
-            ctx,
-            None,
-            Some(bg),
-            mesh,
-            posed,
-            frame,
-            camera,
-            outfit,
+        let job = FrameDraw {
+            background: Some(bg),
             shadow,
-            true,
-            want_depth,
-            false,
-        )
+            depth_back: want_depth,
+            ..FrameDraw::body(mesh, posed, frame, camera, outfit)
+        };
+        self.draw(ctx, &job)
     }
 
     /// Part labels of every pixel (0: background or rink, 1 + the index in
     /// `PART_NAMES` for the body), for segmentation masks. Use a renderer
     /// with one sample per pixel: resolved edges would mix parts.
-    #[allow(clippy::too_many_arguments)]
     pub fn render_parts(
         &self,
         ctx: &Context,
@@ -961,284 +913,318 @@ impl BodyRenderer {
         frame: usize,
         camera: &Camera,
     ) -> Result<Vec<u8>> {
-        let (rgba, _) = self.draw_mode(ctx, scene, None, mesh, posed, frame, camera, 0, None, true, false, true)?;
+        let job = FrameDraw {
+            scene,
+            seg: true,
+            ..FrameDraw::body(mesh, posed, frame, camera, 0)
+        };
+        let (rgba, _) = self.draw(ctx, &job)?;
         Ok(rgba
             .chunks_exact(4)
             .map(|p| ((p[0] as f32 / 30.0).round() as u8).min(7))
             .collect())
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn draw_mode(
-        &self,
-        ctx: &Context,
-        scene: Option<&SceneMesh>,
-        bg: Option<&Background>,
-        mesh: &BodyMesh,
-        posed: &PosedBatch,
-        frame: usize,
-        camera: &Camera,
-        outfit: u32,
-        shadow: Option<ShadowBox>,
-        readback: bool,
-        want_depth: bool,
-        seg: bool,
-    ) -> Result<(Vec<u8>, Vec<f32>)> {
+    /// Draws one camera frame in one submission: the shadow map (when the
+    /// frame has a shadow), the attachments made fresh or copied from the
+    /// background, the camera pass, and the copies back to the host.
+    fn draw(&self, ctx: &Context, job: &FrameDraw) -> Result<(Vec<u8>, Vec<f32>)> {
+        let camera = job.camera;
         if camera.width != self.extent.width || camera.height != self.extent.height {
             return Err(Error::Invalid(format!(
                 "camera is {}×{}, the renderer {}×{}",
                 camera.width, camera.height, self.extent.width, self.extent.height
             )));
         }
-        let normals = posed
+        let normals = job
+            .posed
             .normals
             .as_ref()
             .ok_or_else(|| Error::Invalid("the posed batch has no normals".into()))?;
-        if frame >= posed.num_frames {
+        if job.frame >= job.posed.num_frames {
             return Err(Error::Invalid(format!(
-                "frame {frame} of a batch of {}",
-                posed.num_frames
+                "frame {} of a batch of {}",
+                job.frame, job.posed.num_frames
             )));
         }
         // Masks need no light; without a scene there is no ice to shadow, but
         // the body still shadows itself.
-        let shadow = if seg { None } else { shadow };
-        let push = BodyPush::new(camera, outfit).with_shadow(shadow);
-        let offset = (frame * mesh.num_verts * 12) as u64;
-        let d = &self.device;
+        let shadow = if job.seg { None } else { job.shadow };
+        let push = BodyPush::new(camera, job.outfit).with_shadow(shadow);
+        let body = MeshDraw::body(job.mesh, job.posed, normals, job.frame);
         ctx.submit_and_wait(|cb| unsafe {
-            use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
-            let target = self.color_ms.as_ref().unwrap_or(&self.color);
-            let bind_vertices = |verts: vk::Buffer, normals: vk::Buffer, parts: vk::Buffer, at: u64| {
-                d.cmd_bind_vertex_buffers(cb, 0, &[verts, normals, parts], &[at, at, 0]);
-            };
-            // The shadow map first: the skater seen from the light.
             if shadow.is_some() {
-                shadow_pass_begin(ctx, cb, &self.shadow_map, L::SHADER_READ_ONLY_OPTIMAL);
-                d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, self.shadow_map_pipeline);
-                d.cmd_push_constants(
-                    cb,
-                    self.layout,
-                    vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
-                    0,
-                    bytemuck::bytes_of(&push),
-                );
-                bind_vertices(posed.verts.raw, normals.raw, mesh.parts.raw, offset);
-                d.cmd_bind_index_buffer(cb, mesh.index.raw, 0, vk::IndexType::UINT32);
-                d.cmd_draw_indexed(cb, mesh.index_count, 1, 0, 0, 0);
-                d.cmd_end_rendering(cb);
-                shadow_pass_end(ctx, cb, &self.shadow_map);
+                self.record_shadow_map(ctx, cb, &push, &body);
             }
-            // Every attachment starts the frame fresh (its old content is cleared).
-            let fresh_color = |img: &Image| {
-                let (stage, access) = (S::COLOR_ATTACHMENT_OUTPUT, A::COLOR_ATTACHMENT_WRITE);
-                img.transition(
-                    ctx,
-                    cb,
-                    L::UNDEFINED,
-                    L::COLOR_ATTACHMENT_OPTIMAL,
-                    S::TOP_OF_PIPE,
-                    A::empty(),
-                    stage,
-                    access,
-                );
-            };
-            // With a background, the target and depth start as copies of it.
-            let copy_in = |src: &Image, dst: &Image, layout: L, stage: S, access: A| {
-                dst.transition(
-                    ctx,
-                    cb,
-                    L::UNDEFINED,
-                    L::TRANSFER_DST_OPTIMAL,
-                    S::TOP_OF_PIPE,
-                    A::empty(),
-                    S::TRANSFER,
-                    A::TRANSFER_WRITE,
-                );
-                let aspect = src.aspect();
-                let sub = vk::ImageSubresourceLayers {
-                    aspect_mask: aspect,
-                    mip_level: 0,
-                    base_array_layer: 0,
-                    layer_count: 1,
-                };
-                let region = [vk::ImageCopy::default()
-                    .src_subresource(sub)
-                    .dst_subresource(sub)
-                    .extent(vk::Extent3D {
-                        width: self.extent.width,
-                        height: self.extent.height,
-                        depth: 1,
-                    })];
-                d.cmd_copy_image(
-                    cb,
-                    src.raw,
-                    L::TRANSFER_SRC_OPTIMAL,
-                    dst.raw,
-                    L::TRANSFER_DST_OPTIMAL,
-                    &region,
-                );
-                dst.transition(
-                    ctx,
-                    cb,
-                    L::TRANSFER_DST_OPTIMAL,
-                    layout,
-                    S::TRANSFER,
-                    A::TRANSFER_WRITE,
-                    stage,
-                    access,
-                );
-            };
-            match bg {
-                Some(b) => copy_in(
-                    &b.color,
-                    target,
-                    L::COLOR_ATTACHMENT_OPTIMAL,
-                    S::COLOR_ATTACHMENT_OUTPUT,
-                    A::COLOR_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_READ,
-                ),
-                None => fresh_color(target),
-            }
-            if self.color_ms.is_some() {
-                fresh_color(&self.color);
-            }
-            let fresh_depth = |img: &Image| {
-                img.transition(
-                    ctx,
-                    cb,
-                    L::UNDEFINED,
-                    L::DEPTH_ATTACHMENT_OPTIMAL,
-                    S::TOP_OF_PIPE,
-                    A::empty(),
-                    S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS | S::COLOR_ATTACHMENT_OUTPUT,
-                    A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ | A::COLOR_ATTACHMENT_WRITE,
-                );
-            };
-            match bg {
-                Some(b) => copy_in(
-                    &b.depth,
-                    &self.depth,
-                    L::DEPTH_ATTACHMENT_OPTIMAL,
-                    S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
-                    A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
-                ),
-                None => fresh_depth(&self.depth),
-            }
-            if let (true, Some(r)) = (want_depth, &self.depth_resolve) {
-                fresh_depth(r);
-            }
-            let mut color_att = color_attachment(
-                target.view,
-                bg.is_some(),
-                if seg { [0.0, 0.0, 0.0, 1.0] } else { CLEAR },
-            );
-            if self.color_ms.is_some() {
-                color_att = color_att
-                    .resolve_mode(vk::ResolveModeFlags::AVERAGE)
-                    .resolve_image_view(self.color.view)
-                    .resolve_image_layout(L::COLOR_ATTACHMENT_OPTIMAL)
-                    .store_op(vk::AttachmentStoreOp::DONT_CARE);
-            }
-            let color_atts = [color_att];
-            let mut depth_att = depth_attachment(self.depth.view, bg.is_some(), false);
-            if want_depth {
-                depth_att = match &self.depth_resolve {
-                    Some(r) => depth_att
-                        .resolve_mode(vk::ResolveModeFlags::SAMPLE_ZERO)
-                        .resolve_image_view(r.view)
-                        .resolve_image_layout(L::DEPTH_ATTACHMENT_OPTIMAL),
-                    None => depth_att.store_op(vk::AttachmentStoreOp::STORE),
-                };
-            }
-            self.begin_camera_pass(cb, &color_atts, &depth_att);
-            let use_pipeline = |p: vk::Pipeline| {
-                d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, p);
-                d.cmd_push_constants(
-                    cb,
-                    self.layout,
-                    vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
-                    0,
-                    bytemuck::bytes_of(&push),
-                );
-            };
-            let draw_body = || {
-                bind_vertices(posed.verts.raw, normals.raw, mesh.parts.raw, offset);
-                d.cmd_bind_index_buffer(cb, mesh.index.raw, 0, vk::IndexType::UINT32);
-                d.cmd_draw_indexed(cb, mesh.index_count, 1, 0, 0, 0);
-            };
-            let main = if seg { self.seg_pipeline } else { self.pipeline };
-            if let Some(sc) = scene {
-                use_pipeline(main);
-                d.cmd_bind_vertex_buffers(cb, 0, &[sc.verts.raw, sc.normals.raw, sc.parts.raw], &[0, 0, 0]);
-                d.cmd_bind_index_buffer(cb, sc.index.raw, 0, vk::IndexType::UINT32);
-                d.cmd_draw_indexed(cb, sc.index_count, 1, 0, 0, 0);
-            }
-            // The skater's shadow on the ice, before the skater.
-            if (scene.is_some() || bg.is_some()) && shadow.is_some() {
-                use_pipeline(self.receiver_pipeline);
-                d.cmd_draw(cb, 4, 1, 0, 0);
-            }
-            use_pipeline(main);
-            draw_body();
-            d.cmd_end_rendering(cb);
-            if want_depth {
-                let src = self.depth_resolve.as_ref().unwrap_or(&self.depth);
-                src.transition(
-                    ctx,
-                    cb,
-                    L::DEPTH_ATTACHMENT_OPTIMAL,
-                    L::TRANSFER_SRC_OPTIMAL,
-                    S::LATE_FRAGMENT_TESTS | S::COLOR_ATTACHMENT_OUTPUT,
-                    A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_WRITE,
-                    S::TRANSFER,
-                    A::TRANSFER_READ,
-                );
-                src.copy_to_buffer(ctx, cb, &self.depth_readback);
-            }
-            if !readback {
-                return;
-            }
-            self.color.transition(
-                ctx,
-                cb,
-                L::COLOR_ATTACHMENT_OPTIMAL,
-                L::TRANSFER_SRC_OPTIMAL,
-                S::COLOR_ATTACHMENT_OUTPUT,
-                A::COLOR_ATTACHMENT_WRITE,
-                S::TRANSFER,
-                A::TRANSFER_READ,
-            );
-            self.color.copy_to_buffer(ctx, cb, &self.readback);
-            let mb = [vk::MemoryBarrier::default()
-                .src_access_mask(A::TRANSFER_WRITE)
-                .dst_access_mask(A::HOST_READ)];
-            d.cmd_pipeline_barrier(cb, S::TRANSFER, S::HOST, vk::DependencyFlags::empty(), &mb, &[], &[]);
+            self.record_fresh_targets(ctx, cb, job.background, job.depth_back);
+            self.record_camera_pass(cb, job, &push, &body);
+            self.record_copies_back(ctx, cb, job.color_back, job.depth_back);
         })?;
         let n = (self.extent.width * self.extent.height) as usize;
-        let depth = if want_depth {
-            self.depth_readback.read::<f32>(ctx, n)?
+        let depth = if job.depth_back {
+            self.targets.depth_readback.read::<f32>(ctx, n)?
         } else {
             Vec::new()
         };
-        if !readback {
-            return Ok((Vec::new(), depth));
-        }
-        Ok((self.readback.read::<u8>(ctx, n * 4)?, depth))
+        let color = if job.color_back {
+            self.targets.readback.read::<u8>(ctx, n * 4)?
+        } else {
+            Vec::new()
+        };
+        Ok((color, depth))
     }
-}
 
-impl Drop for BodyRenderer {
-    fn drop(&mut self) {
-        unsafe {
-            self.device.destroy_pipeline(self.pipeline, None);
-            self.device.destroy_pipeline(self.shadow_map_pipeline, None);
-            self.device.destroy_pipeline(self.receiver_pipeline, None);
-            self.device.destroy_pipeline(self.seg_pipeline, None);
-            self.device.destroy_pipeline_layout(self.layout, None);
-            self.device.destroy_descriptor_pool(self.pool, None);
-            self.device.destroy_descriptor_set_layout(self.set_layout, None);
-            self.device.destroy_sampler(self.sampler, None);
+    /// Binds `pipeline` with the frame's push block.
+    unsafe fn use_pipeline(&self, cb: vk::CommandBuffer, pipeline: &GraphicsPipeline, push: &BodyPush) {
+        let d = &self.device;
+        d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, pipeline.raw);
+        d.cmd_push_constants(cb, self.pipelines.layout.raw, PUSH_STAGES, 0, bytemuck::bytes_of(push));
+    }
+
+    /// The skater seen from the light, into the shadow map.
+    unsafe fn record_shadow_map(&self, ctx: &Context, cb: vk::CommandBuffer, push: &BodyPush, body: &MeshDraw) {
+        let map = &self.shadow_map.image;
+        shadow_pass_begin(ctx, cb, map, vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL);
+        self.use_pipeline(cb, &self.pipelines.shadow_map, push);
+        body.record(&self.device, cb);
+        self.device.cmd_end_rendering(cb);
+        shadow_pass_end(ctx, cb, map);
+    }
+
+    /// Every attachment starts the frame fresh (its old content is cleared),
+    /// or, over a background, as a copy of it.
+    unsafe fn record_fresh_targets(
+        &self,
+        ctx: &Context,
+        cb: vk::CommandBuffer,
+        bg: Option<&Background>,
+        depth_back: bool,
+    ) {
+        use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+        let t = &self.targets;
+        let fresh_color = |img: &Image| {
+            img.transition(
+                ctx,
+                cb,
+                L::UNDEFINED,
+                L::COLOR_ATTACHMENT_OPTIMAL,
+                S::TOP_OF_PIPE,
+                A::empty(),
+                S::COLOR_ATTACHMENT_OUTPUT,
+                A::COLOR_ATTACHMENT_WRITE,
+            );
+        };
+        let fresh_depth = |img: &Image| {
+            img.transition(
+                ctx,
+                cb,
+                L::UNDEFINED,
+                L::DEPTH_ATTACHMENT_OPTIMAL,
+                S::TOP_OF_PIPE,
+                A::empty(),
+                S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS | S::COLOR_ATTACHMENT_OUTPUT,
+                A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ | A::COLOR_ATTACHMENT_WRITE,
+            );
+        };
+        match bg {
+            Some(b) => self.record_copy_in(
+                ctx,
+                cb,
+                &b.color,
+                t.draw_target(),
+                L::COLOR_ATTACHMENT_OPTIMAL,
+                S::COLOR_ATTACHMENT_OUTPUT,
+                A::COLOR_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_READ,
+            ),
+            None => fresh_color(t.draw_target()),
         }
+        if t.color_ms.is_some() {
+            fresh_color(&t.color);
+        }
+        match bg {
+            Some(b) => self.record_copy_in(
+                ctx,
+                cb,
+                &b.depth,
+                &t.depth,
+                L::DEPTH_ATTACHMENT_OPTIMAL,
+                S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
+                A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
+            ),
+            None => fresh_depth(&t.depth),
+        }
+        if let (true, Some(r)) = (depth_back, &t.depth_resolve) {
+            fresh_depth(r);
+        }
+    }
+
+    /// Copies a background image into `dst` and leaves it in `layout`,
+    /// ready for `stage` and `access`.
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn record_copy_in(
+        &self,
+        ctx: &Context,
+        cb: vk::CommandBuffer,
+        src: &Image,
+        dst: &Image,
+        layout: vk::ImageLayout,
+        stage: vk::PipelineStageFlags,
+        access: vk::AccessFlags,
+    ) {
+        use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+        dst.transition(
+            ctx,
+            cb,
+            L::UNDEFINED,
+            L::TRANSFER_DST_OPTIMAL,
+            S::TOP_OF_PIPE,
+            A::empty(),
+            S::TRANSFER,
+            A::TRANSFER_WRITE,
+        );
+        let sub = vk::ImageSubresourceLayers {
+            aspect_mask: src.aspect(),
+            mip_level: 0,
+            base_array_layer: 0,
+            layer_count: 1,
+        };
+        let region = [vk::ImageCopy::default()
+            .src_subresource(sub)
+            .dst_subresource(sub)
+            .extent(vk::Extent3D {
+                width: self.extent.width,
+                height: self.extent.height,
+                depth: 1,
+            })];
+        self.device.cmd_copy_image(
+            cb,
+            src.raw,
+            L::TRANSFER_SRC_OPTIMAL,
+            dst.raw,
+            L::TRANSFER_DST_OPTIMAL,
+            &region,
+        );
+        dst.transition(
+            ctx,
+            cb,
+            L::TRANSFER_DST_OPTIMAL,
+            layout,
+            S::TRANSFER,
+            A::TRANSFER_WRITE,
+            stage,
+            access,
+        );
+    }
+
+    /// Begins a pass into the camera's attachments with the shadow map's
+    /// descriptor set bound (every body and rink shader declares it).
+    unsafe fn begin_camera_pass(
+        &self,
+        cb: vk::CommandBuffer,
+        color: &[vk::RenderingAttachmentInfo],
+        depth: &vk::RenderingAttachmentInfo,
+    ) {
+        let info = vk::RenderingInfo::default()
+            .render_area(vk::Rect2D {
+                offset: vk::Offset2D { x: 0, y: 0 },
+                extent: self.extent,
+            })
+            .layer_count(1)
+            .color_attachments(color)
+            .depth_attachment(depth);
+        self.device.cmd_begin_rendering(cb, &info);
+        self.device.cmd_bind_descriptor_sets(
+            cb,
+            vk::PipelineBindPoint::GRAPHICS,
+            self.pipelines.layout.raw,
+            0,
+            &[self.shadow_map.set],
+            &[],
+        );
+    }
+
+    /// The camera pass: the rink (when drawn, not copied), the skater's
+    /// shadow on the ice, then the skater; MSAA resolved at its end.
+    unsafe fn record_camera_pass(&self, cb: vk::CommandBuffer, job: &FrameDraw, push: &BodyPush, body: &MeshDraw) {
+        let t = &self.targets;
+        let loaded = job.background.is_some();
+        let clear = if job.seg { [0.0, 0.0, 0.0, 1.0] } else { CLEAR };
+        let mut color_att = color_attachment(t.draw_target().view, loaded, clear);
+        if t.color_ms.is_some() {
+            color_att = color_att
+                .resolve_mode(vk::ResolveModeFlags::AVERAGE)
+                .resolve_image_view(t.color.view)
+                .resolve_image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+                .store_op(vk::AttachmentStoreOp::DONT_CARE);
+        }
+        let mut depth_att = depth_attachment(t.depth.view, loaded, false);
+        if job.depth_back {
+            depth_att = match &t.depth_resolve {
+                Some(r) => depth_att
+                    .resolve_mode(vk::ResolveModeFlags::SAMPLE_ZERO)
+                    .resolve_image_view(r.view)
+                    .resolve_image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL),
+                None => depth_att.store_op(vk::AttachmentStoreOp::STORE),
+            };
+        }
+        self.begin_camera_pass(cb, &[color_att], &depth_att);
+        let main = if job.seg {
+            &self.pipelines.seg
+        } else {
+            &self.pipelines.main
+        };
+        if let Some(scene) = job.scene {
+            self.use_pipeline(cb, main, push);
+            MeshDraw::scene(scene).record(&self.device, cb);
+        }
+        // The skater's shadow on the ice, before the skater.
+        let shadowed = if job.seg { None } else { job.shadow };
+        if (job.scene.is_some() || loaded) && shadowed.is_some() {
+            self.use_pipeline(cb, &self.pipelines.receiver, push);
+            self.device.cmd_draw(cb, 4, 1, 0, 0);
+        }
+        self.use_pipeline(cb, main, push);
+        body.record(&self.device, cb);
+        self.device.cmd_end_rendering(cb);
+    }
+
+    /// Copies the depth (sample 0) and colour images into the host buffers.
+    unsafe fn record_copies_back(&self, ctx: &Context, cb: vk::CommandBuffer, color_back: bool, depth_back: bool) {
+        use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+        let t = &self.targets;
+        if depth_back {
+            let src = t.depth_resolve.as_ref().unwrap_or(&t.depth);
+            src.transition(
+                ctx,
+                cb,
+                L::DEPTH_ATTACHMENT_OPTIMAL,
+                L::TRANSFER_SRC_OPTIMAL,
+                S::LATE_FRAGMENT_TESTS | S::COLOR_ATTACHMENT_OUTPUT,
+                A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_WRITE,
+                S::TRANSFER,
+                A::TRANSFER_READ,
+            );
+            src.copy_to_buffer(ctx, cb, &t.depth_readback);
+        }
+        if !color_back {
+            return;
+        }
+        t.color.transition(
+            ctx,
+            cb,
+            L::COLOR_ATTACHMENT_OPTIMAL,
+            L::TRANSFER_SRC_OPTIMAL,
+            S::COLOR_ATTACHMENT_OUTPUT,
+            A::COLOR_ATTACHMENT_WRITE,
+            S::TRANSFER,
+            A::TRANSFER_READ,
+        );
+        t.color.copy_to_buffer(ctx, cb, &t.readback);
+        let mb = [vk::MemoryBarrier::default()
+            .src_access_mask(A::TRANSFER_WRITE)
+            .dst_access_mask(A::HOST_READ)];
+        self.device
+            .cmd_pipeline_barrier(cb, S::TRANSFER, S::HOST, vk::DependencyFlags::empty(), &mb, &[], &[]);
     }
 }
 
@@ -1256,7 +1242,7 @@ mod tests {
             "shadow_receiver.frag",
             "body_seg.frag",
         ] {
-            let r = shaders::reflect(name).unwrap();
+            let r = crate::gpu::shaders::reflect(name).unwrap();
             assert!(r.naga_checked, "{name}");
             assert_eq!(r.push_constant_size as usize, std::mem::size_of::<BodyPush>(), "{name}");
             // Only the shadow map, at set 0 binding 0, as the pipeline layout declares.
