@@ -263,6 +263,56 @@ fn spline(x: &[f64], f: impl Fn(f64) -> f64) -> Result<Function> {
 
 const DEG: f64 = PI / 180.0;
 
+/// The sizes every part of the model is built from.
+struct Proportions {
+    sex: Sex,
+    /// Stature over de Leva's reference stature.
+    h: f64,
+    /// Stature (m).
+    stature: f64,
+    /// Body mass (kg).
+    body_mass: f64,
+    /// Small landmark offsets scale with stature (k) or foot length (kf),
+    /// relative to the adult male the Rajagopal landmarks were taken from.
+    k: f64,
+    kf: f64,
+    /// Inter-ASIS width and pelvis depth (m). Inter-ASIS width ≈ 0.72 of
+    /// the Drillis–Contini hip width (≈ 24 cm at 1.8 m) and pelvis depth
+    /// ≈ 0.63 of that width are odah's assumptions, not table values.
+    pw: f64,
+    pd: f64,
+}
+
+impl Proportions {
+    fn new(a: &Anthropometry) -> Proportions {
+        let h = a.stature / anthro::reference_stature(a.sex);
+        let pw = 0.72 * anthro::HIP_WIDTH * a.stature;
+        Proportions {
+            sex: a.sex,
+            h,
+            stature: a.stature,
+            body_mass: a.mass,
+            k: a.stature / 1.741,
+            kf: de_leva(a.sex, Segment::Foot).length * h / 0.2581,
+            pw,
+            pd: 0.63 * pw,
+        }
+    }
+
+    /// A segment's length (m).
+    fn len(&self, s: Segment) -> f64 {
+        de_leva(self.sex, s).length * self.h
+    }
+
+    /// A segment's mass (kg).
+    fn mass(&self, s: Segment) -> f64 {
+        de_leva(self.sex, s).mass * self.body_mass
+    }
+}
+
+const R90: f64 = 90.0 * DEG;
+const R120: f64 = 120.0 * DEG;
+
 /// Builds the generic skater model for `a` with `skate` on both feet.
 pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
     if !(1.2..=2.3).contains(&a.stature) || !(30.0..=150.0).contains(&a.mass) {
@@ -271,14 +321,7 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
             a.stature, a.mass
         )));
     }
-    let sex = a.sex;
-    let h = a.stature / anthro::reference_stature(sex);
-    let len = |s: Segment| de_leva(sex, s).length * h;
-    let mass = |s: Segment| de_leva(sex, s).mass * a.mass;
-    // Small landmark offsets scale with stature (k) or foot length (kf),
-    // relative to the adult male the Rajagopal landmarks were taken from.
-    let k = a.stature / 1.741;
-    let kf = len(Segment::Foot) / 0.2581;
+    let p = Proportions::new(a);
     let mut b = Builder {
         m: Model {
             name: "odah_skater".into(),
@@ -297,53 +340,79 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
             skipped: vec![],
         },
     };
-    let r90 = 90.0 * DEG;
-    let r120 = 120.0 * DEG;
-
-    // Pelvis: origin midway between the ASISs. Inter-ASIS width ≈ 0.72 of
-    // the Drillis–Contini hip width (≈ 24 cm at 1.8 m) and pelvis depth
-    // ≈ 0.63 of that width are odah's assumptions, not table values.
-    let pw = 0.72 * anthro::HIP_WIDTH * a.stature;
-    let pd = 0.63 * pw;
-    let lt = de_leva(sex, Segment::LowerTrunk);
-    let pelvis = b.body(
-        "pelvis",
-        mass(Segment::LowerTrunk),
-        [-0.45 * pd, -0.2 * pw, 0.0],
-        lt.gyration,
-        len(Segment::LowerTrunk),
-    );
-    b.joint(
-        "ground_pelvis",
-        rotations(
-            ["pelvis_tilt", "pelvis_list", "pelvis_rotation"],
-            [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
-            Some(["pelvis_tx", "pelvis_ty", "pelvis_tz"]),
-        ),
-        0,
-        [0.0; 3],
-        pelvis,
-        [0.0; 3],
-        &[
-            ("pelvis_tilt", [-r90, r90], false),
-            ("pelvis_list", [-r90, r90], false),
-            ("pelvis_rotation", [-r90, r90], false),
-            ("pelvis_tx", [-1000.0, 1000.0], false),
-            ("pelvis_ty", [-1.0, 3.0], false),
-            ("pelvis_tz", [-100.0, 100.0], false),
-        ],
-    );
-    b.marker("R_IAS", pelvis, [0.0, 0.0, 0.5 * pw]);
-    b.marker("L_IAS", pelvis, [0.0, 0.0, -0.5 * pw]);
-    b.marker("R_ICT", pelvis, [-0.055 * k, 0.06 * k, 0.5 * pw + 0.015 * k]);
-    b.marker("L_ICT", pelvis, [-0.055 * k, 0.06 * k, -0.5 * pw - 0.015 * k]);
-
+    let pelvis = b.pelvis(&p);
     for (side, s) in [("r", 1.0), ("l", -1.0)] {
+        let tibia = b.thigh_and_shank(&p, pelvis, side, s)?;
+        b.foot_and_skate(&p, skate, tibia, side, s);
+    }
+    let (torso, c7) = b.torso(&p, pelvis);
+    for (side, s) in [("r", 1.0), ("l", -1.0)] {
+        b.arm(&p, torso, c7, side, s);
+    }
+    let mut model = b.m;
+    stand_on_blades(&mut model, skate)?;
+    // Markers in the method's order, whatever order the builder made them in.
+    let mut ordered = Vec::with_capacity(MARKERS.len());
+    for name in MARKERS {
+        let m = model.markers.iter().find(|m| m.name == name).cloned();
+        ordered.push(m.ok_or_else(|| Error::Invalid(format!("skater model lacks marker {name}")))?);
+    }
+    model.markers = ordered;
+    Ok(model)
+}
+
+impl Builder {
+    /// The pelvis (origin midway between the ASISs) on its free joint.
+    fn pelvis(&mut self, p: &Proportions) -> usize {
+        let (sex, k, pw, pd) = (p.sex, p.k, p.pw, p.pd);
+        let len = |s: Segment| p.len(s);
+        let mass = |s: Segment| p.mass(s);
+        let lt = de_leva(sex, Segment::LowerTrunk);
+        let pelvis = self.body(
+            "pelvis",
+            mass(Segment::LowerTrunk),
+            [-0.45 * pd, -0.2 * pw, 0.0],
+            lt.gyration,
+            len(Segment::LowerTrunk),
+        );
+        self.joint(
+            "ground_pelvis",
+            rotations(
+                ["pelvis_tilt", "pelvis_list", "pelvis_rotation"],
+                [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+                Some(["pelvis_tx", "pelvis_ty", "pelvis_tz"]),
+            ),
+            0,
+            [0.0; 3],
+            pelvis,
+            [0.0; 3],
+            &[
+                ("pelvis_tilt", [-R90, R90], false),
+                ("pelvis_list", [-R90, R90], false),
+                ("pelvis_rotation", [-R90, R90], false),
+                ("pelvis_tx", [-1000.0, 1000.0], false),
+                ("pelvis_ty", [-1.0, 3.0], false),
+                ("pelvis_tz", [-100.0, 100.0], false),
+            ],
+        );
+        self.marker("R_IAS", pelvis, [0.0, 0.0, 0.5 * pw]);
+        self.marker("L_IAS", pelvis, [0.0, 0.0, -0.5 * pw]);
+        self.marker("R_ICT", pelvis, [-0.055 * k, 0.06 * k, 0.5 * pw + 0.015 * k]);
+        self.marker("L_ICT", pelvis, [-0.055 * k, 0.06 * k, -0.5 * pw - 0.015 * k]);
+        pelvis
+    }
+
+    /// Femur, tibia and patella of one side (`s` = 1 right, −1 left), with
+    /// the hip, the knee and its patellofemoral coupler; returns the tibia.
+    fn thigh_and_shank(&mut self, p: &Proportions, pelvis: usize, side: &str, s: f64) -> Result<usize> {
+        let (sex, k, pw, pd) = (p.sex, p.k, p.pw, p.pd);
+        let len = |s: Segment| p.len(s);
+        let mass = |s: Segment| p.mass(s);
         let n = |base: &str| format!("{base}_{side}");
         let up = |base: &str| format!("{}_{base}", side.to_uppercase());
         let thigh = de_leva(sex, Segment::Thigh);
         let lth = len(Segment::Thigh);
-        let femur = b.body(
+        let femur = self.body(
             &n("femur"),
             mass(Segment::Thigh),
             [0.0, -thigh.com * lth, 0.0],
@@ -351,7 +420,7 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
             lth,
         );
         let hjc = harrington_hjc(pw, pd, s);
-        b.joint(
+        self.joint(
             &n("hip"),
             rotations(
                 [&n("hip_flexion"), &n("hip_adduction"), &n("hip_rotation")],
@@ -363,18 +432,18 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
             femur,
             [0.0; 3],
             &[
-                (&n("hip_flexion"), [-30.0 * DEG, r120 + 20.0 * DEG], false),
+                (&n("hip_flexion"), [-30.0 * DEG, R120 + 20.0 * DEG], false),
                 (&n("hip_adduction"), [-60.0 * DEG, 30.0 * DEG], false),
                 (&n("hip_rotation"), [-50.0 * DEG, 50.0 * DEG], false),
             ],
         );
-        b.marker(&up("TROC"), femur, [-0.005 * k, -0.035 * k, s * 0.08 * k]);
-        b.marker(&up("FLE"), femur, [0.0, -lth + 0.004 * k, s * 0.05 * k]);
-        b.marker(&up("FME"), femur, [0.0, -lth + 0.004 * k, -s * 0.05 * k]);
+        self.marker(&up("TROC"), femur, [-0.005 * k, -0.035 * k, s * 0.08 * k]);
+        self.marker(&up("FLE"), femur, [0.0, -lth + 0.004 * k, s * 0.05 * k]);
+        self.marker(&up("FME"), femur, [0.0, -lth + 0.004 * k, -s * 0.05 * k]);
 
         let shank = de_leva(sex, Segment::Shank);
         let lsh = len(Segment::Shank);
-        let tibia = b.body(
+        let tibia = self.body(
             &n("tibia"),
             mass(Segment::Shank) - 0.0862 * k.powi(3),
             [0.0, -shank.com * lsh, 0.0],
@@ -382,7 +451,7 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
             lsh,
         );
         let knee_name = n("knee_angle");
-        b.joint(
+        self.joint(
             &n("knee"),
             JointKind::Custom(Box::new([
                 axis(Some(&knee_name), [0.0, 0.0, -1.0], lin()),
@@ -398,14 +467,14 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
             [0.0; 3],
             &[(&knee_name, [-10.0 * DEG, 150.0 * DEG], false)],
         );
-        b.marker(&up("TTC"), tibia, [0.032 * k, -0.06 * k, 0.0]);
-        b.marker(&up("FAL"), tibia, [-0.005 * k, -lsh + 0.011 * k, s * 0.053 * k]);
-        b.marker(&up("TAM"), tibia, [0.006 * k, -lsh + 0.011 * k, -s * 0.038 * k]);
+        self.marker(&up("TTC"), tibia, [0.032 * k, -0.06 * k, 0.0]);
+        self.marker(&up("FAL"), tibia, [-0.005 * k, -lsh + 0.011 * k, s * 0.053 * k]);
+        self.marker(&up("TAM"), tibia, [0.006 * k, -lsh + 0.011 * k, -s * 0.038 * k]);
 
         // The patella follows the knee through the beta coupler, as in
         // Rajagopal's model; its path (a 5 cm arc in the trochlear groove)
         // is odah's simplification of that model's splines.
-        let patella = b.body(
+        let patella = self.body(
             &n("patella"),
             0.0862 * k.powi(3),
             [0.0018 * k, 0.0264 * k, 0.0],
@@ -414,7 +483,7 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
         );
         let beta = format!("{knee_name}_beta");
         let knots: Vec<f64> = (0..=10).map(|i| i as f64 * 15.0 * DEG).collect();
-        let pf = b.joint(
+        let pf = self.joint(
             &n("patellofemoral"),
             JointKind::Custom(Box::new([
                 axis(Some(&beta), [0.0, 0.0, 1.0], spline(&knots, |x| -0.85 * x)?),
@@ -439,10 +508,10 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
             &[(&beta, [-99999.9, 99999.9], false)],
         );
         let (ki, bi) = (
-            b.m.coordinate_index(&knee_name).unwrap_or(0),
-            b.m.joints[pf].coordinates[0],
+            self.m.coordinate_index(&knee_name).unwrap_or(0),
+            self.m.joints[pf].coordinates[0],
         );
-        b.m.couplers.push(CouplerConstraint {
+        self.m.couplers.push(CouplerConstraint {
             name: format!("patellofemoral_{knee_name}_con"),
             independent: ki,
             dependent: bi,
@@ -450,11 +519,21 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
             scale_factor: 1.0,
             enforced: true,
         });
+        Ok(tibia)
+    }
 
+    /// Talus, calcaneus, toes and the skate welded to the calcaneus.
+    fn foot_and_skate(&mut self, p: &Proportions, skate: &SkateGeometry, tibia: usize, side: &str, s: f64) {
+        let (sex, k, kf) = (p.sex, p.k, p.kf);
+        let len = |s: Segment| p.len(s);
+        let mass = |s: Segment| p.mass(s);
+        let n = |base: &str| format!("{base}_{side}");
+        let up = |base: &str| format!("{}_{base}", side.to_uppercase());
         let foot = de_leva(sex, Segment::Foot);
         let lf = len(Segment::Foot);
-        let talus = b.body(&n("talus"), 0.1 * kf.powi(3), [0.0; 3], [0.3, 0.3, 0.3], 0.05 * kf);
-        b.joint(
+        let lsh = len(Segment::Shank);
+        let talus = self.body(&n("talus"), 0.1 * kf.powi(3), [0.0; 3], [0.3, 0.3, 0.3], 0.05 * kf);
+        self.joint(
             &n("ankle"),
             JointKind::Pin,
             tibia,
@@ -464,14 +543,14 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
             &[(&n("ankle_angle"), [-50.0 * DEG, 50.0 * DEG], false)],
         );
         let foot_mass = mass(Segment::Foot) - 0.1 * kf.powi(3);
-        let calcn = b.body(
+        let calcn = self.body(
             &n("calcn"),
             0.85 * foot_mass,
             [foot.com * lf, 0.03 * kf, 0.0],
             foot.gyration,
             lf,
         );
-        b.joint(
+        self.joint(
             &n("subtalar"),
             JointKind::Pin,
             talus,
@@ -480,16 +559,16 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
             [-s * 1.76819, s * 0.906223, 1.8196],
             &[(&n("subtalar_angle"), [-20.0 * DEG, 20.0 * DEG], true)],
         );
-        b.marker(&up("FM2"), calcn, [0.170 * kf, 0.025 * kf, -s * 0.015 * kf]);
-        b.marker(&up("FM5"), calcn, [0.145 * kf, 0.020 * kf, s * 0.050 * kf]);
-        let toes = b.body(
+        self.marker(&up("FM2"), calcn, [0.170 * kf, 0.025 * kf, -s * 0.015 * kf]);
+        self.marker(&up("FM5"), calcn, [0.145 * kf, 0.020 * kf, s * 0.050 * kf]);
+        let toes = self.body(
             &n("toes"),
             0.15 * foot_mass,
             [0.0346 * kf, 0.006 * kf, -s * 0.0175 * kf],
             [0.3, 0.3, 0.3],
             0.06 * kf,
         );
-        b.joint(
+        self.joint(
             &n("mtp"),
             JointKind::Pin,
             calcn,
@@ -500,7 +579,7 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
         );
         // The skate frame's origin is the middle of the blade's bottom edge;
         // the blade runs from 5 cm behind the heel forwards.
-        let skate_body = b.body(
+        let skate_body = self.body(
             &n("skate"),
             skate.mass,
             [0.0, 0.5 * skate.height, 0.0],
@@ -508,7 +587,7 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
             skate.blade_length,
         );
         let sole = -0.02 * kf;
-        b.joint(
+        self.joint(
             &n("skate_weld"),
             JointKind::Weld,
             calcn,
@@ -519,59 +598,72 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
         );
     }
 
-    // Torso: head, neck, thorax and abdomen above the lumbar joint.
-    let lumbar = [-0.65 * pd, 0.33 * pw, 0.0];
-    let mid_hip_below = lumbar[1] - harrington_hjc(pw, pd, 1.0)[1];
-    let c7_y = len(Segment::Trunk) - mid_hip_below;
-    let trunk = de_leva(sex, Segment::Trunk);
-    let torso_mass = mass(Segment::Trunk) - mass(Segment::LowerTrunk) + mass(Segment::Head);
-    let torso = b.body(
-        "torso",
-        torso_mass,
-        [-0.03 * k, 0.55 * c7_y, 0.0],
-        trunk.gyration,
-        len(Segment::Trunk),
-    );
-    b.joint(
-        "back",
-        rotations(
-            ["lumbar_extension", "lumbar_bending", "lumbar_rotation"],
-            [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
-            None,
-        ),
-        pelvis,
-        lumbar,
-        torso,
-        [0.0; 3],
-        &[
-            ("lumbar_extension", [-r90, r90], false),
-            ("lumbar_bending", [-r90, r90], false),
-            ("lumbar_rotation", [-r90, r90], false),
-        ],
-    );
-    let c7 = [-0.06 * k, c7_y, 0.0];
-    b.marker("C7", torso, c7);
-    b.marker("CLAV", torso, [c7[0] + 0.125 * k, c7_y - 0.055 * k, 0.0]);
-    let shoulder_half = 0.5 * anthro::SHOULDER_WIDTH * a.stature - 0.063 * k;
-    for (side, s) in [("r", 1.0), ("l", -1.0)] {
+    /// Head, neck, thorax and abdomen as one body above the lumbar joint;
+    /// returns it and the C7 landmark the shoulders hang from.
+    fn torso(&mut self, p: &Proportions, pelvis: usize) -> (usize, [f64; 3]) {
+        let (sex, k, pw, pd) = (p.sex, p.k, p.pw, p.pd);
+        let len = |s: Segment| p.len(s);
+        let mass = |s: Segment| p.mass(s);
+        let lumbar = [-0.65 * pd, 0.33 * pw, 0.0];
+        let mid_hip_below = lumbar[1] - harrington_hjc(pw, pd, 1.0)[1];
+        let c7_y = len(Segment::Trunk) - mid_hip_below;
+        let trunk = de_leva(sex, Segment::Trunk);
+        let torso_mass = mass(Segment::Trunk) - mass(Segment::LowerTrunk) + mass(Segment::Head);
+        let torso = self.body(
+            "torso",
+            torso_mass,
+            [-0.03 * k, 0.55 * c7_y, 0.0],
+            trunk.gyration,
+            len(Segment::Trunk),
+        );
+        self.joint(
+            "back",
+            rotations(
+                ["lumbar_extension", "lumbar_bending", "lumbar_rotation"],
+                [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+                None,
+            ),
+            pelvis,
+            lumbar,
+            torso,
+            [0.0; 3],
+            &[
+                ("lumbar_extension", [-R90, R90], false),
+                ("lumbar_bending", [-R90, R90], false),
+                ("lumbar_rotation", [-R90, R90], false),
+            ],
+        );
+        let c7 = [-0.06 * k, c7_y, 0.0];
+        self.marker("C7", torso, c7);
+        self.marker("CLAV", torso, [c7[0] + 0.125 * k, c7_y - 0.055 * k, 0.0]);
+        (torso, c7)
+    }
+
+    /// Humerus, ulna, radius and hand of one side.
+    fn arm(&mut self, p: &Proportions, torso: usize, c7: [f64; 3], side: &str, s: f64) {
+        let (sex, k) = (p.sex, p.k);
+        let len = |s: Segment| p.len(s);
+        let mass = |s: Segment| p.mass(s);
+        let shoulder_half = 0.5 * anthro::SHOULDER_WIDTH * p.stature - 0.063 * k;
+        let c7_y = c7[1];
         let n = |base: &str| format!("{base}_{side}");
         let up = side.to_uppercase();
         let gh = [c7[0] + 0.088 * k, c7_y - 0.0635 * k, s * shoulder_half];
-        b.marker(
+        self.marker(
             &format!("{up}_SAE"),
             torso,
             [gh[0] - 0.006 * k, gh[1] + 0.0535 * k, s * (shoulder_half - 0.04 * k)],
         );
         let ua = de_leva(sex, Segment::UpperArm);
         let lua = len(Segment::UpperArm);
-        let humerus = b.body(
+        let humerus = self.body(
             &n("humerus"),
             mass(Segment::UpperArm),
             [0.0, -ua.com * lua, 0.0],
             ua.gyration,
             lua,
         );
-        b.joint(
+        self.joint(
             &n("acromial"),
             rotations(
                 [&n("arm_flex"), &n("arm_add"), &n("arm_rot")],
@@ -583,18 +675,18 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
             humerus,
             [0.0; 3],
             &[
-                (&n("arm_flex"), [-r90 - 30.0 * DEG, r90 + 60.0 * DEG], false),
-                (&n("arm_add"), [-r120, r90], false),
-                (&n("arm_rot"), [-r90 - 30.0 * DEG, r90 + 30.0 * DEG], false),
+                (&n("arm_flex"), [-R90 - 30.0 * DEG, R90 + 60.0 * DEG], false),
+                (&n("arm_add"), [-R120, R90], false),
+                (&n("arm_rot"), [-R90 - 30.0 * DEG, R90 + 30.0 * DEG], false),
             ],
         );
         let elbow = [0.0131 * k, -lua, -s * 0.0096 * k];
-        b.marker(
+        self.marker(
             &format!("{up}LEL"),
             humerus,
             [elbow[0] + 0.002 * k, elbow[1] + 0.006 * k, elbow[2] + s * 0.0496 * k],
         );
-        b.marker(
+        self.marker(
             &format!("{up}MEL"),
             humerus,
             [elbow[0] - 0.011 * k, elbow[1], elbow[2] - s * 0.036 * k],
@@ -602,8 +694,8 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
         let fa = de_leva(sex, Segment::Forearm);
         let lfa = len(Segment::Forearm);
         let half = 0.5 * mass(Segment::Forearm);
-        let ulna = b.body(&n("ulna"), half, [0.0, -fa.com * lfa, 0.0], fa.gyration, lfa);
-        b.joint(
+        let ulna = self.body(&n("ulna"), half, [0.0, -fa.com * lfa, 0.0], fa.gyration, lfa);
+        self.joint(
             &n("elbow"),
             JointKind::Pin,
             humerus,
@@ -613,59 +705,49 @@ pub fn skater_model(a: &Anthropometry, skate: &SkateGeometry) -> Result<Model> {
             &[(&n("elbow_flex"), [-5.0 * DEG, 150.0 * DEG], false)],
         );
         let radioulnar = [-0.0067 * k, -0.013 * k, s * 0.026 * k];
-        let radius = b.body(&n("radius"), half, [0.0, -fa.com * lfa, 0.0], fa.gyration, lfa);
-        b.joint(
+        let radius = self.body(&n("radius"), half, [0.0, -fa.com * lfa, 0.0], fa.gyration, lfa);
+        self.joint(
             &n("radioulnar"),
             JointKind::Pin,
             ulna,
             radioulnar,
             radius,
             [-s * 1.56884, s * 0.056428, 1.53614],
-            &[(&n("pro_sup"), [-r90, r90 + 10.0 * DEG], false)],
+            &[(&n("pro_sup"), [-R90, R90 + 10.0 * DEG], false)],
         );
         let wrist = [-0.0088 * k, -(lfa - 0.013 * k), s * 0.0136 * k];
-        b.marker(
+        self.marker(
             &format!("{up}FAradius"),
             radius,
             [wrist[0] + 0.0093 * k, wrist[1] + 0.0108 * k, wrist[2] + s * 0.0364 * k],
         );
-        b.marker(
+        self.marker(
             &format!("{up}FAulna"),
             radius,
             [wrist[0] - 0.0132 * k, wrist[1] + 0.0108 * k, wrist[2] - s * 0.0356 * k],
         );
         let hd = de_leva(sex, Segment::Hand);
         let lh = len(Segment::Hand);
-        let hand = b.body(
+        let hand = self.body(
             &n("hand"),
             mass(Segment::Hand),
             [0.0, -hd.com * lh, 0.0],
             hd.gyration,
             lh,
         );
-        b.joint(
+        self.joint(
             &n("radius_hand"),
             JointKind::Universal,
             radius,
             wrist,
             hand,
-            [-s * r90, 0.0, -s * r90],
+            [-s * R90, 0.0, -s * R90],
             &[
                 (&n("wrist_flex"), [-70.0 * DEG, 70.0 * DEG], true),
                 (&n("wrist_dev"), [-25.0 * DEG, 35.0 * DEG], true),
             ],
         );
     }
-    let mut model = b.m;
-    stand_on_blades(&mut model, skate)?;
-    // Markers in the method's order, whatever order the builder made them in.
-    let mut ordered = Vec::with_capacity(MARKERS.len());
-    for name in MARKERS {
-        let m = model.markers.iter().find(|m| m.name == name).cloned();
-        ordered.push(m.ok_or_else(|| Error::Invalid(format!("skater model lacks marker {name}")))?);
-    }
-    model.markers = ordered;
-    Ok(model)
 }
 
 /// Raises (or lowers) the default pelvis height so that the lowest blade

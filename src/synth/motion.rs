@@ -219,14 +219,87 @@ struct FrameSpec {
     psis: [f64; 2],
     /// Per leg: 0 glide, 1 push-off, 2 recovery.
     mode: [u8; 2],
-    w_contact: [f64; 2],
-    clearance: [Option<f64>; 2],
-    w_clear: [f64; 2],
-    w_pitch: [f64; 2],
-    pitch_target: [f64; 2],
-    w_add: [f64; 2],
-    w_knee: [f64; 2],
-    w_ankle: [f64; 2],
+    /// Per leg: the weights of its terms in the contact solve.
+    legs: [LegWeights; 2],
+}
+
+/// How strongly one leg's terms count in a frame's contact solve: smooth
+/// functions of the leg's phase only, so the solution is smooth in time.
+#[derive(Clone, Copy)]
+struct LegWeights {
+    /// Blade ends on the ice (a log-scale ramp, so the solution moves
+    /// smoothly as a blade lands or lifts).
+    contact: f64,
+    /// Height a swinging blade keeps above the ice (m), and its weight.
+    clearance: Option<f64>,
+    clear: f64,
+    /// The blade's pitch towards `pitch_target` (rad).
+    pitch: f64,
+    pitch_target: f64,
+    /// The pull of the hip-abduction, knee and ankle corrections to zero.
+    add: f64,
+    knee: f64,
+    ankle: f64,
+}
+
+impl LegWeights {
+    /// The weights of a leg at phase `psi` in `mode` (0 glide, 1 push-off,
+    /// 2 recovery) of a stroke whose glide ends at `g` and push-off at `p`.
+    fn at(psi: f64, mode: u8, g: f64, p: f64) -> LegWeights {
+        let mut w = LegWeights {
+            contact: 0.0,
+            clearance: None,
+            clear: 1.0,
+            pitch: 0.0,
+            pitch_target: 0.0,
+            add: 1.0,
+            knee: 1.0,
+            ankle: 1e-4,
+        };
+        let log_ramp = |rho: f64| {
+            if rho <= 0.0 {
+                0.0
+            } else {
+                10f64.powf(-14.0 * (1.0 - rho))
+            }
+        };
+        match mode {
+            0 => {
+                w.contact = 1.0;
+                w.knee = 0.01 + 0.99 * smoothstep(psi / (0.3 * g));
+                // From the late recovery's hold on the hip down to the
+                // glide's, smoothly.
+                w.add = 1.0 + 99.0 * (1.0 - smoothstep(psi / (0.3 * g)));
+            }
+            1 => {
+                w.contact = 1.0;
+                // The hip is freed over the whole push-off, so the abduction
+                // the extending knee needs grows as smoothly as the knee.
+                w.add = 1.0 - 0.99 * smoothstep((psi - g) / (p - g));
+            }
+            _ => {
+                let u = (psi - p) / (1.0 - p);
+                let lift = 1.0 - smoothstep(u / 0.08);
+                let land = smoothstep((u - 0.75) / 0.25);
+                w.contact = log_ramp(lift.max(land));
+                // Late in the recovery the hip stays as prescribed: the
+                // knee alone sets the blade down.
+                w.add = 0.01 + 0.99 * smoothstep(u / 0.4) + 99.0 * smoothstep((u - 0.5) / 0.25);
+                w.knee = 1.0 - 0.99 * smoothstep((u - 0.6) / 0.25);
+                w.clearance = Some(0.02 * (PI * u).sin() * (1.0 - land));
+                // Engaged from zero: the softplus is not zero at contact.
+                w.clear = smoothstep(u / 0.1) * (1.0 - land);
+                // Toes a little down once the blade is clear (de Boer &
+                // Nilsen: all skaters plantar-flex at the end of the
+                // stroke), level again for the touch-down.
+                let bump = (PI * ((u - 0.1) / 0.6).clamp(0.0, 1.0)).sin();
+                w.pitch_target = -12.0 * DEG * bump;
+                w.pitch = 0.2 * smoothstep(u / 0.1) * (1.0 - land);
+                w.ankle = 1e-4 + 0.02 * smoothstep(u / 0.3) * (1.0 - land);
+            }
+        }
+        w
+    }
 }
 
 /// Periodic smooth curve through `(ψ, value)` keys (ψ increasing in [0, 1),
@@ -438,107 +511,116 @@ pub fn locked_arms(model: &Model) -> Result<[[f64; 5]; 2]> {
     Ok(out)
 }
 
-/// Generates one trial on `model` (a skater model made by
-/// [`super::model::skater_model`], scaled or not).
-pub fn generate(model: &Model, skate: &SkateGeometry, spec: &TrialSpec) -> Result<Motion> {
-    let ix = idx(model)?;
-    let prog = KinematicProgram::new(model)?;
-    let t = &spec.technique;
-    if !(spec.rate > 0.0 && spec.duration > 0.0 && t.stroke_rate > 0.0 && t.glide < t.push_end && t.push_end < 0.95) {
-        return Err(Error::Invalid(format!(
-            "trial spec: rate {} Hz, duration {} s, stroke rate {} /s, glide {} < push end {} < 0.95 expected",
-            spec.rate, spec.duration, t.stroke_rate, t.glide, t.push_end
-        )));
+/// One stroke cycle of a technique: each leg's curves as keys over its
+/// phase ψ, and the trunk's inclination.
+struct Stroke {
+    /// Seconds per cycle of one leg (two strokes).
+    period: f64,
+    /// Ends of the glide and of the push-off (fractions of the cycle).
+    g: f64,
+    p: f64,
+    /// Pelvis forward tilt and lumbar flexion (deg), which share the
+    /// trunk's inclination.
+    tilt: f64,
+    lumbar_flex: f64,
+    /// Knee flexion (deg) over ψ; flat at `KNEE_FLAT`.
+    knee: [(f64, f64); 8],
+    /// Hip flexion (deg); flat at `HIP_FLAT`.
+    hip: [(f64, f64); 4],
+    /// Hip adduction and rotation (deg).
+    add: [(f64, f64); 6],
+    rot: [(f64, f64); 4],
+}
+
+/// The knee keys with a zero tangent: the touch-down, the glide's deepest
+/// flexion, toe-off and the recovery's deepest flexion.
+const KNEE_FLAT: [usize; 5] = [0, 1, 2, 4, 6];
+/// The hip keys with a zero tangent: the glide's end, toe-off and the
+/// recovery's deepest flexion (with Catmull-Rom tangents there the glide
+/// overshot upwards after the touch-down and looked like a corner).
+const HIP_FLAT: [usize; 3] = [1, 2, 3];
+
+impl Stroke {
+    fn new(t: &Technique) -> Stroke {
+        let (g, p) = (t.glide, t.push_end);
+        let rec = |u: f64| p + u * (1.0 - p);
+        let kg = 180.0 - t.glide_knee;
+        let kp = 180.0 - t.push_knee;
+        let incline = 90.0 - t.trunk;
+        let lumbar_flex = 0.3 * incline;
+        let tilt = incline - lumbar_flex;
+        // Shank leans forward about a third of the knee flexion when the blade
+        // is flat, so the thigh takes the rest.
+        let hip_glide = 0.65 * kg + tilt;
+        let a = t.push_abduction;
+        Stroke {
+            period: 2.0 / t.stroke_rate,
+            g,
+            p,
+            tilt,
+            lumbar_flex,
+            // The push-off extends the knee slowly at first and fastest late
+            // (de Boer et al. 1986: better skaters extend faster and in less
+            // time; Houdijk et al. 2000: the gain comes in the last 50 ms),
+            // starting and ending at rest.
+            knee: [
+                (0.0, kg),
+                (0.5 * g, kg + 4.0),
+                (g, kg + 3.0),
+                (g + 0.55 * (p - g), kg + 3.0 + 0.3 * (kp - kg - 3.0)),
+                (p, kp),
+                (rec(0.12), 55.0),
+                (rec(0.35), 105.0),
+                (rec(0.75), kg + 15.0),
+            ],
+            hip: [
+                (0.0, hip_glide),
+                (g, hip_glide - 3.0),
+                (p, hip_glide - 35.0),
+                (rec(0.55), hip_glide + 8.0),
+            ],
+            add: [
+                (0.0, 2.0),
+                (g, -8.0),
+                (p, -a),
+                (rec(0.2), -0.8 * a),
+                (rec(0.5), -10.0),
+                (rec(0.8), 5.0),
+            ],
+            rot: [(0.0, -5.0), (g, -8.0), (p, -15.0), (rec(0.5), 0.0)],
+        }
     }
-    let frames = (spec.duration * spec.rate).round() as usize + 1;
-    let period = 2.0 / t.stroke_rate;
-    let (g, p) = (t.glide, t.push_end);
-    let rec = |u: f64| p + u * (1.0 - p);
-    let kg = 180.0 - t.glide_knee;
-    let kp = 180.0 - t.push_knee;
-    // Pelvis forward tilt and lumbar flexion share the trunk's inclination.
-    let incline = 90.0 - t.trunk;
-    let lumbar_flex = 0.3 * incline;
-    let tilt = incline - lumbar_flex;
-    // Shank leans forward about a third of the knee flexion when the blade
-    // is flat, so the thigh takes the rest.
-    let hip_glide = 0.65 * kg + tilt;
-    // The push-off extends the knee slowly at first and fastest late (de
-    // Boer et al. 1986: better skaters extend faster and in less time;
-    // Houdijk et al. 2000: the gain comes in the last 50 ms), starting and
-    // ending at rest; the touch-down, the glide's deepest flexion and the
-    // recovery's are turning points too.
-    let knee_keys = [
-        (0.0, kg),
-        (0.5 * g, kg + 4.0),
-        (g, kg + 3.0),
-        (g + 0.55 * (p - g), kg + 3.0 + 0.3 * (kp - kg - 3.0)),
-        (p, kp),
-        (rec(0.12), 55.0),
-        (rec(0.35), 105.0),
-        (rec(0.75), kg + 15.0),
-    ];
-    let knee_flat = [0, 1, 2, 4, 6];
-    let hip_keys = [
-        (0.0, hip_glide),
-        (g, hip_glide - 3.0),
-        (p, hip_glide - 35.0),
-        (rec(0.55), hip_glide + 8.0),
-    ];
-    // Turning points: the glide's end, toe-off and the recovery's deepest
-    // flexion (with Catmull-Rom tangents there the glide overshot upwards
-    // after the touch-down and looked like a corner).
-    let hip_flat = [1, 2, 3];
-    let a = t.push_abduction;
-    let add_keys = [
-        (0.0, 2.0),
-        (g, -8.0),
-        (p, -a),
-        (rec(0.2), -0.8 * a),
-        (rec(0.5), -10.0),
-        (rec(0.8), 5.0),
-    ];
-    let rot_keys = [(0.0, -5.0), (g, -8.0), (p, -15.0), (rec(0.5), 0.0)];
-    let locked = locked_arms(model)?;
-    let mut out = Motion {
-        times: Vec::with_capacity(frames),
-        q: Vec::with_capacity(frames),
-        contact: Vec::with_capacity(frames),
-        phase: Vec::with_capacity(frames),
-    };
-    let q_default = model.default_coordinates();
-    let ends = skate.blade_ends();
-    // Unknowns per frame: pelvis height, ankles (r, l), hip-abduction
-    // corrections (r, l) and knee corrections (r, l). Their priors and
-    // weights are smooth functions of the legs' phases only, so the solution
-    // is smooth in time; the previous frame only warm-starts the solve.
-    let mut x = vec![
-        q_default[ix.pelvis[4]] * 0.9,
-        10.0 * DEG,
-        10.0 * DEG,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-    ];
-    // One stroke cycle of spin-up before t = 0, so the first written frame
-    // is already on the smooth trajectory the warm-started solves follow.
-    let warm = (period * spec.rate).ceil() as i64;
-    let ty0 = q_default[ix.pelvis[4]];
-    // The frame at `time`: the prescribed coordinates (before the contact
-    // solve), the legs' phases and modes, and the solve's weights, all
-    // functions of the phases only.
-    let frame_at = |time: f64| -> FrameSpec {
-        let psi_r = (spec.phase + time / period).rem_euclid(1.0);
+}
+
+/// What a trial prescribes at every instant: the stroke, the arms, and the
+/// coordinates they start from.
+struct Prescription<'a> {
+    spec: &'a TrialSpec,
+    stroke: Stroke,
+    ix: &'a Idx,
+    q_default: Vec<f64>,
+    /// The arms-behind-the-back posture per side.
+    locked: [[f64; 5]; 2],
+}
+
+impl Prescription<'_> {
+    /// The frame at `time`: the prescribed coordinates (before the contact
+    /// solve), the legs' phases and modes, and the solve's weights, all
+    /// functions of the phases only.
+    fn frame_at(&self, time: f64) -> FrameSpec {
+        let (spec, ix, st) = (self.spec, self.ix, &self.stroke);
+        let t = &spec.technique;
+        let (g, p) = (st.g, st.p);
+        let psi_r = (spec.phase + time / st.period).rem_euclid(1.0);
         let psis = [psi_r, (psi_r + 0.5).rem_euclid(1.0)];
-        let mut q = q_default.clone();
+        let mut q = self.q_default.clone();
         let cyc = TAU * psi_r;
-        q[ix.pelvis[0]] = (-tilt + 1.0 * (2.0 * cyc).sin()) * DEG;
+        q[ix.pelvis[0]] = (-st.tilt + 1.0 * (2.0 * cyc).sin()) * DEG;
         q[ix.pelvis[1]] = 6.0 * (TAU * (psi_r - g)).cos() * DEG;
         q[ix.pelvis[2]] = 4.0 * (cyc + 0.6).sin() * DEG;
         q[ix.pelvis[3]] = spec.start_x + t.speed * time + 0.04 * (2.0 * cyc).sin();
         q[ix.pelvis[5]] = t.sway * (TAU * (psi_r - g)).cos();
-        q[ix.lumbar[0]] = (-lumbar_flex + 1.0 * (2.0 * cyc + 2.4).sin()) * DEG;
+        q[ix.lumbar[0]] = (-st.lumbar_flex + 1.0 * (2.0 * cyc + 2.4).sin()) * DEG;
         q[ix.lumbar[1]] = 3.0 * (TAU * (psi_r - g)).cos() * DEG;
         q[ix.lumbar[2]] = -5.0 * (cyc + 0.6).sin() * DEG;
         // Modes: 0 glide, 1 push-off, 2 recovery.
@@ -552,135 +634,93 @@ pub fn generate(model: &Model, skate: &SkateGeometry, spec: &TrialSpec) -> Resul
             } else {
                 2
             };
-            q[ix.knee[s]] = periodic_flat(&knee_keys, &knee_flat, psi) * DEG;
-            q[ix.hip[s][0]] = periodic_flat(&hip_keys, &hip_flat, psi) * DEG;
-            q[ix.hip[s][1]] = periodic(&add_keys, psi) * DEG;
-            q[ix.hip[s][2]] = periodic(&rot_keys, psi) * DEG;
-            // Arms: swinging ones sweep forward-and-in then back-and-out,
-            // the same-side arm out with its leg's push-off.
-            let swinging = match spec.arms {
-                ArmCondition::Locked => false,
-                ArmCondition::OneArm => (s == 0) == spec.swing_right,
-                ArmCondition::BothArms => true,
-            };
-            let arm = if swinging {
-                let c = (TAU * (psi - p)).cos();
-                [
-                    (10.0 - 60.0 * c) * DEG,
-                    (-25.0 - 15.0 * c) * DEG,
-                    10.0 * DEG,
-                    (30.0 + 12.0 * c) * DEG,
-                    30.0 * DEG,
-                ]
-            } else {
-                locked[s]
-            };
+            q[ix.knee[s]] = periodic_flat(&st.knee, &KNEE_FLAT, psi) * DEG;
+            q[ix.hip[s][0]] = periodic_flat(&st.hip, &HIP_FLAT, psi) * DEG;
+            q[ix.hip[s][1]] = periodic(&st.add, psi) * DEG;
+            q[ix.hip[s][2]] = periodic(&st.rot, psi) * DEG;
+            let arm = self.arm(s, psi);
             for k in 0..5 {
                 q[ix.arm[s][k]] = arm[k];
             }
         }
-        // Per leg: contact weight (a log-scale ramp, so the solution moves
-        // smoothly as a blade lands or lifts), clearance for a swinging
-        // blade, and the pull of each correction towards zero.
-        let mut w_contact = [0.0f64; 2];
-        let mut clearance = [None::<f64>; 2];
-        let mut w_clear = [1.0f64; 2];
-        let mut w_pitch = [0.0f64; 2];
-        let mut pitch_target = [0.0f64; 2];
-        let mut w_add = [1.0f64; 2];
-        let mut w_knee = [1.0f64; 2];
-        let mut w_ankle = [1e-4f64; 2];
-        let log_ramp = |rho: f64| {
-            if rho <= 0.0 {
-                0.0
-            } else {
-                10f64.powf(-14.0 * (1.0 - rho))
-            }
+        let legs = [0, 1].map(|s| LegWeights::at(psis[s], mode[s], g, p));
+        FrameSpec { q, psis, mode, legs }
+    }
+
+    /// Side `s`'s arm coordinates at its leg's phase `psi`: swinging ones
+    /// sweep forward-and-in then back-and-out, the same-side arm out with
+    /// its leg's push-off.
+    fn arm(&self, s: usize, psi: f64) -> [f64; 5] {
+        let swinging = match self.spec.arms {
+            ArmCondition::Locked => false,
+            ArmCondition::OneArm => (s == 0) == self.spec.swing_right,
+            ArmCondition::BothArms => true,
         };
+        if !swinging {
+            return self.locked[s];
+        }
+        let c = (TAU * (psi - self.stroke.p)).cos();
+        [
+            (10.0 - 60.0 * c) * DEG,
+            (-25.0 - 15.0 * c) * DEG,
+            10.0 * DEG,
+            (30.0 + 12.0 * c) * DEG,
+            30.0 * DEG,
+        ]
+    }
+}
+
+/// Each frame's contact problem: the pelvis height, the ankles and small
+/// corrections to hip abduction and knee (per side) that put blades in
+/// contact on the ice and keep swinging ones above it.
+struct Contact<'a> {
+    prog: &'a KinematicProgram,
+    ix: &'a Idx,
+    /// Rear and front blade ends in the skate frame.
+    ends: [[f64; 3]; 2],
+    blade_length: f64,
+}
+
+impl Contact<'_> {
+    /// `fr`'s coordinates with the unknowns `v` applied.
+    fn apply(&self, fr_q: &[f64], v: &[f64]) -> Vec<f64> {
+        let ix = self.ix;
+        let mut q = fr_q.to_vec();
+        q[ix.pelvis[4]] = v[0];
         for s in 0..2 {
-            let psi = psis[s];
-            match mode[s] {
-                0 => {
-                    w_contact[s] = 1.0;
-                    w_knee[s] = 0.01 + 0.99 * smoothstep(psi / (0.3 * g));
-                    // From the late recovery's hold on the hip down to the
-                    // glide's, smoothly.
-                    w_add[s] = 1.0 + 99.0 * (1.0 - smoothstep(psi / (0.3 * g)));
-                }
-                1 => {
-                    w_contact[s] = 1.0;
-                    // The hip is freed over the whole push-off, so the abduction
-                    // the extending knee needs grows as smoothly as the knee.
-                    w_add[s] = 1.0 - 0.99 * smoothstep((psi - g) / (p - g));
-                }
-                _ => {
-                    let u = (psi - p) / (1.0 - p);
-                    let lift = 1.0 - smoothstep(u / 0.08);
-                    let land = smoothstep((u - 0.75) / 0.25);
-                    w_contact[s] = log_ramp(lift.max(land));
-                    // Late in the recovery the hip stays as prescribed: the
-                    // knee alone sets the blade down.
-                    w_add[s] = 0.01 + 0.99 * smoothstep(u / 0.4) + 99.0 * smoothstep((u - 0.5) / 0.25);
-                    w_knee[s] = 1.0 - 0.99 * smoothstep((u - 0.6) / 0.25);
-                    clearance[s] = Some(0.02 * (PI * u).sin() * (1.0 - land));
-                    // Engaged from zero: the softplus is not zero at contact.
-                    w_clear[s] = smoothstep(u / 0.1) * (1.0 - land);
-                    // Toes a little down once the blade is clear (de Boer &
-                    // Nilsen: all skaters plantar-flex at the end of the
-                    // stroke), level again for the touch-down.
-                    let bump = (PI * ((u - 0.1) / 0.6).clamp(0.0, 1.0)).sin();
-                    pitch_target[s] = -12.0 * DEG * bump;
-                    w_pitch[s] = 0.2 * smoothstep(u / 0.1) * (1.0 - land);
-                    w_ankle[s] = 1e-4 + 0.02 * smoothstep(u / 0.3) * (1.0 - land);
-                }
-            }
+            q[ix.ankle[s]] = v[1 + s];
+            q[ix.hip[s][1]] += v[3 + s];
+            q[ix.knee[s]] += v[5 + s];
         }
-        FrameSpec {
-            q,
-            psis,
-            mode,
-            w_contact,
-            clearance,
-            w_clear,
-            w_pitch,
-            pitch_target,
-            w_add,
-            w_knee,
-            w_ankle,
-        }
-    };
-    // Solves frame `fr`'s contact problem from `start`, pulling the pelvis
-    // towards height `ty_pull.0` with weight `ty_pull.1` (per m).
-    let solve_frame = |fr: &FrameSpec, start: Vec<f64>, ty_pull: (f64, f64), cold: bool| -> Result<Vec<f64>> {
+        q
+    }
+
+    /// Solves frame `fr`'s contact problem from `start`, pulling the pelvis
+    /// towards height `ty_pull.0` with weight `ty_pull.1` (per m).
+    fn solve(&self, fr: &FrameSpec, start: Vec<f64>, ty_pull: (f64, f64), cold: bool) -> Result<Vec<f64>> {
         let residual = |v: &[f64]| -> Result<Vec<f64>> {
-            let mut qq = fr.q.clone();
-            qq[ix.pelvis[4]] = v[0];
-            for s in 0..2 {
-                qq[ix.ankle[s]] = v[1 + s];
-                qq[ix.hip[s][1]] += v[3 + s];
-                qq[ix.knee[s]] += v[5 + s];
-            }
-            let pose = prog.pose(&qq)?;
+            let pose = self.prog.pose(&self.apply(&fr.q, v))?;
             let mut r = Vec::with_capacity(18);
             for s in 0..2 {
-                let wc = 1e4 * fr.w_contact[s].sqrt();
+                let w = &fr.legs[s];
+                let wc = 1e4 * w.contact.sqrt();
                 let mut ys = [0.0; 2];
-                for (i, e) in ends.iter().enumerate() {
-                    ys[i] = pose.bodies[ix.skate[s]].apply(*e)[1];
+                for (i, e) in self.ends.iter().enumerate() {
+                    ys[i] = pose.bodies[self.ix.skate[s]].apply(*e)[1];
                     r.push(wc * ys[i]);
-                    // A swinging blade keeps above its clearance (one-sided).
-
-                    // Smooth (softplus) so the solution cannot jump where it engages.
-                    r.push(fr.clearance[s].map_or(0.0, |c| {
+                    // A swinging blade keeps above its clearance (one-sided),
+                    // smoothly (softplus) so the solution cannot jump where
+                    // it engages.
+                    r.push(w.clearance.map_or(0.0, |c| {
                         let (d, eps) = (ys[i] - c, 0.003);
-                        -1e3 * fr.w_clear[s] * eps * (1.0 + (-d / eps).exp()).ln()
+                        -1e3 * w.clear * eps * (1.0 + (-d / eps).exp()).ln()
                     }));
                 }
-                let pitch = ((ys[1] - ys[0]) / skate.blade_length).clamp(-1.0, 1.0).asin();
-                r.push(fr.w_pitch[s].sqrt() * (pitch - fr.pitch_target[s]));
-                r.push(fr.w_add[s].sqrt() * v[3 + s]);
-                r.push(fr.w_knee[s].sqrt() * v[5 + s]);
-                r.push(fr.w_ankle[s].sqrt() * (v[1 + s] - 0.3));
+                let pitch = ((ys[1] - ys[0]) / self.blade_length).clamp(-1.0, 1.0).asin();
+                r.push(w.pitch.sqrt() * (pitch - w.pitch_target));
+                r.push(w.add.sqrt() * v[3 + s]);
+                r.push(w.knee.sqrt() * v[5 + s]);
+                r.push(w.ankle.sqrt() * (v[1 + s] - 0.3));
             }
             r.push(ty_pull.1 * (v[0] - ty_pull.0));
             Ok(r)
@@ -693,7 +733,84 @@ pub fn generate(model: &Model, skate: &SkateGeometry, spec: &TrialSpec) -> Resul
             }
         }
         Ok(sol)
+    }
+
+    /// Which blades are on the ice in frame `f` (at `time`) of `pose`: those
+    /// gliding or pushing, which must touch it; a recovering blade must not
+    /// pass below it.
+    fn check(&self, pose: &Pose, mode: [u8; 2], f: usize, time: f64) -> Result<[bool; 2]> {
+        let mut contact = [false; 2];
+        for s in 0..2 {
+            let side = if s == 0 { "right" } else { "left" };
+            let ys: Vec<f64> = self
+                .ends
+                .iter()
+                .map(|e| pose.bodies[self.ix.skate[s]].apply(*e)[1])
+                .collect();
+            if mode[s] < 2 {
+                contact[s] = true;
+                if ys.iter().any(|y| y.abs() > 1e-4) {
+                    return Err(Error::Invalid(format!(
+                        "frame {f} (t = {time:.4} s): {side} blade cannot reach the ice (ends at {:.1} / {:.1} mm); \
+                         the technique's angles do not fit this model",
+                        ys[0] * 1e3,
+                        ys[1] * 1e3
+                    )));
+                }
+            } else if ys.iter().any(|&y| y < -1e-3) {
+                return Err(Error::Invalid(format!(
+                    "frame {f} (t = {time:.4} s): the recovering {side} blade passes {:.1} mm below the ice",
+                    ys.iter().cloned().fold(f64::INFINITY, f64::min) * -1e3
+                )));
+            }
+        }
+        Ok(contact)
+    }
+}
+
+/// Generates one trial on `model` (a skater model made by
+/// [`super::model::skater_model`], scaled or not): each frame's prescribed
+/// coordinates, then the contact solve that puts the blades on the ice.
+pub fn generate(model: &Model, skate: &SkateGeometry, spec: &TrialSpec) -> Result<Motion> {
+    let ix = idx(model)?;
+    let prog = KinematicProgram::new(model)?;
+    let t = &spec.technique;
+    if !(spec.rate > 0.0 && spec.duration > 0.0 && t.stroke_rate > 0.0 && t.glide < t.push_end && t.push_end < 0.95) {
+        return Err(Error::Invalid(format!(
+            "trial spec: rate {} Hz, duration {} s, stroke rate {} /s, glide {} < push end {} < 0.95 expected",
+            spec.rate, spec.duration, t.stroke_rate, t.glide, t.push_end
+        )));
+    }
+    let frames = (spec.duration * spec.rate).round() as usize + 1;
+    let plan = Prescription {
+        spec,
+        stroke: Stroke::new(t),
+        ix: &ix,
+        q_default: model.default_coordinates(),
+        locked: locked_arms(model)?,
     };
+    let (period, g) = (plan.stroke.period, plan.stroke.g);
+    let contact = Contact {
+        prog: &prog,
+        ix: &ix,
+        ends: skate.blade_ends(),
+        blade_length: skate.blade_length,
+    };
+    let mut out = Motion {
+        times: Vec::with_capacity(frames),
+        q: Vec::with_capacity(frames),
+        contact: Vec::with_capacity(frames),
+        phase: Vec::with_capacity(frames),
+    };
+    // Unknowns per frame: pelvis height, ankles (r, l), hip-abduction
+    // corrections (r, l) and knee corrections (r, l). Their priors and
+    // weights are smooth functions of the legs' phases only, so the solution
+    // is smooth in time; the previous frame only warm-starts the solve.
+    let ty0 = plan.q_default[ix.pelvis[4]];
+    let mut x = vec![ty0 * 0.9, 10.0 * DEG, 10.0 * DEG, 0.0, 0.0, 0.0, 0.0];
+    // One stroke cycle of spin-up before t = 0, so the first written frame
+    // is already on the smooth trajectory the warm-started solves follow.
+    let warm = (period * spec.rate).ceil() as i64;
     let cold_start = |x: &[f64]| {
         let mut s = x.to_vec();
         s[1] = 0.3;
@@ -706,59 +823,29 @@ pub fn generate(model: &Model, skate: &SkateGeometry, spec: &TrialSpec) -> Resul
     // pushing leg abducts and the landing knee bends as much as the blade
     // needs, instead of the pelvis rising and the landing leg straightening
     // and bending again once it carries the skater.
-    let mid_glide = frame_at((0.5 * g - spec.phase).rem_euclid(1.0) * period);
-    let ty_glide = solve_frame(&mid_glide, cold_start(&x), (ty0, 1e-3), true)?[0];
+    let mid_glide = plan.frame_at((0.5 * g - spec.phase).rem_euclid(1.0) * period);
+    let ty_glide = contact.solve(&mid_glide, cold_start(&x), (ty0, 1e-3), true)?[0];
     for fi in -warm..frames as i64 {
         let time = fi as f64 / spec.rate;
         let f = fi.max(0) as usize;
         let spin_up = fi < 0;
         let first = fi == -warm;
-        let fr = frame_at(time);
+        let fr = plan.frame_at(time);
         let start = if first { cold_start(&x) } else { x.clone() };
-        let sol = solve_frame(&fr, start, (ty_glide, TY_PULL), first)?;
-        let (mut q, psis, mode) = (fr.q, fr.psis, fr.mode);
+        let sol = contact.solve(&fr, start, (ty_glide, TY_PULL), first)?;
         // A blade in contact must end on the ice.
-        q[ix.pelvis[4]] = sol[0];
-        for s in 0..2 {
-            q[ix.ankle[s]] = sol[1 + s];
-            q[ix.hip[s][1]] += sol[3 + s];
-            q[ix.knee[s]] += sol[5 + s];
-        }
+        let mut q = contact.apply(&fr.q, &sol);
         prog.apply_couplers(&mut q);
         let pose = prog.pose(&q)?;
-        let mut contact = [false; 2];
-        for s in 0..2 {
-            if spin_up {
-                break;
-            }
-            let ys: Vec<f64> = ends.iter().map(|e| pose.bodies[ix.skate[s]].apply(*e)[1]).collect();
-            if mode[s] < 2 {
-                contact[s] = true;
-                if ys.iter().any(|y| y.abs() > 1e-4) {
-                    return Err(Error::Invalid(format!(
-                        "frame {f} (t = {time:.4} s): {} blade cannot reach the ice (ends at {:.1} / {:.1} mm); \
-                         the technique's angles do not fit this model",
-                        if s == 0 { "right" } else { "left" },
-                        ys[0] * 1e3,
-                        ys[1] * 1e3
-                    )));
-                }
-            } else if ys.iter().any(|&y| y < -1e-3) {
-                return Err(Error::Invalid(format!(
-                    "frame {f} (t = {time:.4} s): the recovering {} blade passes {:.1} mm below the ice",
-                    if s == 0 { "right" } else { "left" },
-                    ys.iter().cloned().fold(f64::INFINITY, f64::min) * -1e3
-                )));
-            }
-        }
         x = sol;
         if spin_up {
             continue;
         }
+        let on_ice = contact.check(&pose, fr.mode, f, time)?;
         out.times.push(time);
         out.q.push(q);
-        out.contact.push(contact);
-        out.phase.push(psis);
+        out.contact.push(on_ice);
+        out.phase.push(fr.psis);
     }
     Ok(out)
 }

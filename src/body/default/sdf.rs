@@ -203,59 +203,84 @@ impl Field {
 /// ~38 cm, upper arm ~31 cm, wrist ~17 cm, thigh ~60 cm, calf ~38 cm, ankle
 /// ~23 cm) and breadths (hip ~35 cm, chest ~32 cm, head 15.5 × 19.5 cm).
 pub(crate) fn body_field(sk: &Skeleton) -> Field {
-    let s = sk.scale;
-    let p = &sk.points;
-    let v = |x: f64, y: f64, z: f64| DVec3::new(x, y, z) * s;
+    let k = Sizes {
+        s: sk.scale,
+        p: &sk.points,
+    };
     let mut f = Field { prims: Vec::new() };
-    let cone = |a: DVec3, b: DVec3, ra: f64, rb: f64| Shape::RoundCone {
-        a,
-        b,
-        ra: ra * s,
-        rb: rb * s,
-    };
-    let ell = |c: DVec3, r: DVec3| Shape::Ellipsoid { c, r: r * s };
-    let rbox = |c: DVec3, half: DVec3, round: f64| Shape::RoundBox {
-        c,
-        half: half * s,
-        round: round * s,
-    };
+    torso(&k, &mut f);
+    neck_and_head(&k, &mut f);
+    arms(&k, &mut f);
+    legs(&k, &mut f);
+    f
+}
+
+/// The skeleton's joints and its scale from the reference body, with the
+/// shapes' constructors in reference-body metres.
+struct Sizes<'a> {
+    s: f64,
+    p: &'a [DVec3],
+}
+
+impl Sizes<'_> {
+    /// A point in reference-body metres, scaled.
+    fn v(&self, x: f64, y: f64, z: f64) -> DVec3 {
+        DVec3::new(x, y, z) * self.s
+    }
+
+    fn cone(&self, a: DVec3, b: DVec3, ra: f64, rb: f64) -> Shape {
+        Shape::RoundCone {
+            a,
+            b,
+            ra: ra * self.s,
+            rb: rb * self.s,
+        }
+    }
+
+    fn ell(&self, c: DVec3, r: DVec3) -> Shape {
+        Shape::Ellipsoid { c, r: r * self.s }
+    }
+
+    fn rbox(&self, c: DVec3, half: DVec3, round: f64) -> Shape {
+        Shape::RoundBox {
+            c,
+            half: half * self.s,
+            round: round * self.s,
+        }
+    }
+}
+
+/// Pelvis, waist, rib cage, upper chest and the shoulder girdle.
+fn torso(k: &Sizes, f: &mut Field) {
+    let (s, p) = (k.s, k.p);
     let b_pelvis = bone(PELVIS, SPINE1);
     let b_sp1 = bone(SPINE1, SPINE2);
     let b_sp2 = bone(SPINE2, SPINE3);
     let b_sp3 = bone(SPINE3, NECK);
     let b_sh = (bone(L_COLLAR, L_SHOULDER), bone(R_COLLAR, R_SHOULDER));
-    let b_upper = (bone(L_SHOULDER, L_ELBOW), bone(R_SHOULDER, R_ELBOW));
-    let b_fore = (bone(L_ELBOW, L_WRIST), bone(R_ELBOW, R_WRIST));
-    let b_palm = (bone(L_WRIST, L_HAND), bone(R_WRIST, R_HAND));
-    let b_fing = (bone(L_HAND, L_FINGERTIP), bone(R_HAND, R_FINGERTIP));
-    let b_thigh = (bone(L_HIP, L_KNEE), bone(R_HIP, R_KNEE));
-    let b_shank = (bone(L_KNEE, L_ANKLE), bone(R_KNEE, R_ANKLE));
-    let b_foot = (bone(L_ANKLE, L_FOOT), bone(R_ANKLE, R_FOOT));
-    let b_neck = bone(NECK, HEAD);
-    let b_head = bone(HEAD, HEAD_TOP);
 
     // Torso: pelvis, waist, rib cage, upper chest. Order matters little; each
     // joins what is there with its own blend radius.
     f.push(
-        ell(v(0.0, -0.035, -0.01), DVec3::new(0.150, 0.115, 0.105)),
+        k.ell(k.v(0.0, -0.035, -0.01), DVec3::new(0.150, 0.115, 0.105)),
         0.0,
         b_pelvis,
         TORSO_PART,
     );
     f.push(
-        ell(v(0.0, 0.13, -0.005), DVec3::new(0.132, 0.15, 0.098)),
+        k.ell(k.v(0.0, 0.13, -0.005), DVec3::new(0.132, 0.15, 0.098)),
         0.06 * s,
         b_sp1,
         TORSO_PART,
     );
     f.push(
-        ell(v(0.0, 0.285, 0.0), DVec3::new(0.155, 0.165, 0.112)),
+        k.ell(k.v(0.0, 0.285, 0.0), DVec3::new(0.155, 0.165, 0.112)),
         0.05 * s,
         b_sp2,
         TORSO_PART,
     );
     f.push(
-        ell(v(0.0, 0.39, -0.01), DVec3::new(0.15, 0.09, 0.095)),
+        k.ell(k.v(0.0, 0.39, -0.01), DVec3::new(0.15, 0.09, 0.095)),
         0.04 * s,
         b_sp3,
         TORSO_PART,
@@ -263,74 +288,93 @@ pub(crate) fn body_field(sk: &Skeleton) -> Field {
     // Trapezius / shoulder girdle from the neck base out over the collar
     // joints: the inner half moves with spine3, the outer with the collars, so
     // every junction is between a joint and its parent or child.
-    let girdle_mid = v(0.10, 0.455, -0.028);
+    let girdle_mid = k.v(0.10, 0.455, -0.028);
     f.push_pair(
-        cone(v(0.03, 0.455, -0.03), girdle_mid, 0.055, 0.053),
+        k.cone(k.v(0.03, 0.455, -0.03), girdle_mid, 0.055, 0.053),
         0.05 * s,
         (bone(SPINE3, L_COLLAR), bone(SPINE3, R_COLLAR)),
         TORSO_PART,
     );
     f.push_pair(
-        cone(girdle_mid, p[L_SHOULDER] + v(-0.01, 0.005, 0.0), 0.053, 0.05),
+        k.cone(girdle_mid, p[L_SHOULDER] + k.v(-0.01, 0.005, 0.0), 0.053, 0.05),
         0.05 * s,
         b_sh,
         TORSO_PART,
     );
+}
+
+/// Neck, skull, jaw, nose and ears.
+fn neck_and_head(k: &Sizes, f: &mut Field) {
+    let (s, p) = (k.s, k.p);
+    let b_neck = bone(NECK, HEAD);
+    let b_head = bone(HEAD, HEAD_TOP);
+
     // Neck and head.
     f.push(
-        cone(p[NECK] + v(0.0, -0.06, 0.0), p[HEAD] + v(0.0, 0.01, 0.0), 0.058, 0.054),
+        k.cone(p[NECK] + k.v(0.0, -0.06, 0.0), p[HEAD] + k.v(0.0, 0.01, 0.0), 0.058, 0.054),
         0.03 * s,
         b_neck,
         HEAD_PART,
     );
     f.push(
-        ell(v(0.0, 0.69, -0.008), DVec3::new(0.078, 0.112, 0.097)),
+        k.ell(k.v(0.0, 0.69, -0.008), DVec3::new(0.078, 0.112, 0.097)),
         0.03 * s,
         b_head,
         HEAD_PART,
     );
     // Jaw and chin.
     f.push(
-        ell(v(0.0, 0.625, 0.03), DVec3::new(0.06, 0.055, 0.065)),
+        k.ell(k.v(0.0, 0.625, 0.03), DVec3::new(0.06, 0.055, 0.065)),
         0.03 * s,
         b_head,
         HEAD_PART,
     );
     // Nose and ears: small hints, enough to tell front from back in pictures.
     f.push(
-        ell(v(0.0, 0.668, 0.094), DVec3::new(0.014, 0.022, 0.018)),
+        k.ell(k.v(0.0, 0.668, 0.094), DVec3::new(0.014, 0.022, 0.018)),
         0.012 * s,
         b_head,
         HEAD_PART,
     );
     f.push_pair(
-        ell(v(0.076, 0.675, -0.01), DVec3::new(0.012, 0.028, 0.018)),
+        k.ell(k.v(0.076, 0.675, -0.01), DVec3::new(0.012, 0.028, 0.018)),
         0.012 * s,
         (b_head, b_head),
         HEAD_PART,
     );
+}
+
+/// Shoulders, arms and hands.
+fn arms(k: &Sizes, f: &mut Field) {
+    let (s, p) = (k.s, k.p);
+    let b_sh = (bone(L_COLLAR, L_SHOULDER), bone(R_COLLAR, R_SHOULDER));
+    let b_upper = (bone(L_SHOULDER, L_ELBOW), bone(R_SHOULDER, R_ELBOW));
+    let b_fore = (bone(L_ELBOW, L_WRIST), bone(R_ELBOW, R_WRIST));
+    let b_palm = (bone(L_WRIST, L_HAND), bone(R_WRIST, R_HAND));
+    let b_fing = (bone(L_HAND, L_FINGERTIP), bone(R_HAND, R_FINGERTIP));
+
     // Arms (palms down, thumbs forward as in SMPL's T-pose).
     f.push_pair(
-        ell(p[L_SHOULDER] + v(0.0, 0.005, 0.0), DVec3::new(0.065, 0.058, 0.058)),
+        k.ell(p[L_SHOULDER] + k.v(0.0, 0.005, 0.0), DVec3::new(0.065, 0.058, 0.058)),
         0.035 * s,
         b_sh,
         ARMS_PART,
     );
     f.push_pair(
-        cone(p[L_SHOULDER], p[L_ELBOW], 0.05, 0.036),
+        k.cone(p[L_SHOULDER], p[L_ELBOW], 0.05, 0.036),
         0.03 * s,
         b_upper,
         ARMS_PART,
     );
     f.push_pair(
-        cone(p[L_ELBOW] + v(0.01, 0.0, 0.0), p[L_WRIST], 0.04, 0.027),
+        k.cone(p[L_ELBOW] + k.v(0.01, 0.0, 0.0), p[L_WRIST], 0.04, 0.027),
         0.03 * s,
         b_fore,
         ARMS_PART,
     );
     f.push_pair(
-        rbox(
-            p[L_WRIST] + v(0.048, 0.0, 0.004),
+        k.rbox(
+            p[L_WRIST] + k.v(0.048, 0.0, 0.004),
             DVec3::new(0.035, 0.004, 0.028),
             0.012,
         ),
@@ -339,8 +383,8 @@ pub(crate) fn body_field(sk: &Skeleton) -> Field {
         HANDS_PART,
     );
     f.push_pair(
-        rbox(
-            p[L_HAND] + v(0.045, -0.004, 0.001),
+        k.rbox(
+            p[L_HAND] + k.v(0.045, -0.004, 0.001),
             DVec3::new(0.04, 0.002, 0.028),
             0.009,
         ),
@@ -349,9 +393,9 @@ pub(crate) fn body_field(sk: &Skeleton) -> Field {
         HANDS_PART,
     );
     f.push_pair(
-        cone(
-            p[L_WRIST] + v(0.025, -0.004, 0.028),
-            p[L_WRIST] + v(0.085, -0.01, 0.062),
+        k.cone(
+            p[L_WRIST] + k.v(0.025, -0.004, 0.028),
+            p[L_WRIST] + k.v(0.085, -0.01, 0.062),
             0.014,
             0.0095,
         ),
@@ -359,42 +403,51 @@ pub(crate) fn body_field(sk: &Skeleton) -> Field {
         b_palm,
         HANDS_PART,
     );
+}
+
+/// Thighs, knees, shanks and feet.
+fn legs(k: &Sizes, f: &mut Field) {
+    let (s, p) = (k.s, k.p);
+    let b_thigh = (bone(L_HIP, L_KNEE), bone(R_HIP, R_KNEE));
+    let b_shank = (bone(L_KNEE, L_ANKLE), bone(R_KNEE, R_ANKLE));
+    let b_foot = (bone(L_ANKLE, L_FOOT), bone(R_ANKLE, R_FOOT));
+
     // Legs.
     f.push_pair(
-        cone(p[L_HIP] + v(-0.005, 0.03, -0.005), p[L_KNEE], 0.088, 0.052),
+        k.cone(p[L_HIP] + k.v(-0.005, 0.03, -0.005), p[L_KNEE], 0.088, 0.052),
         0.05 * s,
         b_thigh,
         LEGS_PART,
     );
     f.push_pair(
-        ell(p[L_KNEE] + v(0.0, 0.01, 0.008), DVec3::new(0.05, 0.06, 0.05)),
+        k.ell(p[L_KNEE] + k.v(0.0, 0.01, 0.008), DVec3::new(0.05, 0.06, 0.05)),
         0.03 * s,
         b_shank,
         LEGS_PART,
     );
     f.push_pair(
-        cone(p[L_KNEE], p[L_ANKLE] + v(0.0, 0.01, 0.0), 0.047, 0.033),
+        k.cone(p[L_KNEE], p[L_ANKLE] + k.v(0.0, 0.01, 0.0), 0.047, 0.033),
         0.02 * s,
         b_shank,
         LEGS_PART,
     );
     f.push_pair(
-        ell(p[L_KNEE] + v(0.003, -0.14, -0.022), DVec3::new(0.048, 0.12, 0.052)),
+        k.ell(p[L_KNEE] + k.v(0.003, -0.14, -0.022), DVec3::new(0.048, 0.12, 0.052)),
         0.04 * s,
         b_shank,
         LEGS_PART,
     );
     // Foot: heel, instep and toes (hidden in the boot, but present and closed).
     f.push_pair(
-        ell(p[L_ANKLE] + v(0.0, -0.02, -0.015), DVec3::new(0.035, 0.05, 0.05)),
+        k.ell(p[L_ANKLE] + k.v(0.0, -0.02, -0.015), DVec3::new(0.035, 0.05, 0.05)),
         0.02 * s,
         b_foot,
         FEET_PART,
     );
     f.push_pair(
-        cone(
-            p[L_ANKLE] + v(0.0, -0.045, -0.03),
-            p[L_TOE] + v(0.0, 0.0, -0.02),
+        k.cone(
+            p[L_ANKLE] + k.v(0.0, -0.045, -0.03),
+            p[L_TOE] + k.v(0.0, 0.0, -0.02),
             0.035,
             0.02,
         ),
@@ -403,12 +456,11 @@ pub(crate) fn body_field(sk: &Skeleton) -> Field {
         FEET_PART,
     );
     f.push_pair(
-        ell(p[L_FOOT] + v(0.0, 0.0, -0.02), DVec3::new(0.045, 0.028, 0.06)),
+        k.ell(p[L_FOOT] + k.v(0.0, 0.0, -0.02), DVec3::new(0.045, 0.028, 0.06)),
         0.03 * s,
         b_foot,
         FEET_PART,
     );
-    f
 }
 
 /// One long-track boot around the left (`side` = 1) or right (`side` = −1)
