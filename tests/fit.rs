@@ -363,7 +363,7 @@ fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
     )
     .unwrap();
     let out = dir.join("fit");
-    let args = odah::fit::stage::FitArgs {
+    let args = odah::fit::stage::FitConfig {
         model: osim.clone(),
         motions: vec![mot.clone()],
         static_trc: None,
@@ -403,7 +403,7 @@ fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
     let p = odah::body::pose::load_params(&out.join("T1.npz"), &s.body).unwrap();
     assert_eq!(p.poses.len(), 24);
     assert_eq!(p.betas, r.betas);
-    let bad = odah::fit::stage::FitArgs {
+    let bad = odah::fit::stage::FitConfig {
         motions: vec![dir.join("missing.mot")],
         ..args
     };
@@ -506,11 +506,11 @@ fn render_args(
     width: u32,
     height: u32,
     out: &std::path::Path,
-) -> odah::render::video::RenderArgs {
-    odah::render::video::RenderArgs {
+) -> odah::render::video::RenderConfig {
+    odah::render::video::RenderConfig {
         fit: fit.to_path_buf(),
         setup,
-        config: odah::render::setups::SetupConfig {
+        config: odah::render::camera_setups::CameraConfig {
             width,
             height,
             ..Default::default()
@@ -543,7 +543,7 @@ fn fitted_trial(dir: &std::path::Path, frames: usize, iterations: usize) -> std:
     let rows = times.iter().copied().zip(qs.iter().map(|q| q.as_slice()));
     odah::kinematics::ik::output::write_coordinates(&mot, &s.model, rows).unwrap();
     let fit_dir = dir.join("fit");
-    odah::fit::stage::run(&odah::fit::stage::FitArgs {
+    odah::fit::stage::run(&odah::fit::stage::FitConfig {
         model: osim,
         motions: vec![mot],
         static_trc: None,
@@ -572,7 +572,7 @@ fn cameras_write_calibrations_that_reproject_the_labels() {
     let dir = common::Scratch::new("cameras");
     let fit_dir = fitted_trial(&dir, 480, 4);
     let out = dir.join("cams");
-    let r = odah::render::labels::run(&odah::render::labels::CamerasArgs {
+    let r = odah::render::labels::run(&odah::render::labels::CamerasConfig {
         fit: fit_dir,
         setups: vec![1, 2, 3, 4],
         config: Default::default(),
@@ -652,7 +652,7 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
     let fit_dir = fitted_trial(&dir, 240, 3);
     const W: u32 = 320;
     let render = |out: &std::path::Path| {
-        odah::render::video::run(&odah::render::video::RenderArgs {
+        odah::render::video::run(&odah::render::video::RenderConfig {
             frames: Some((0, 240)),
             seg: true,
             depth: true,
@@ -819,7 +819,7 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
     let dir = common::Scratch::new("mp4");
     let fit_dir = fitted_trial(&dir, 120, 2);
     let render = |out: &std::path::Path| {
-        odah::render::video::run(&odah::render::video::RenderArgs {
+        odah::render::video::run(&odah::render::video::RenderConfig {
             mp4: true,
             two_view: Some(out.join("two_view")),
             ..render_args(&fit_dir, 1, 320, 180, out)
@@ -910,7 +910,7 @@ fn a_failing_ffmpeg_is_an_error_and_leaves_no_video() {
     use std::os::unix::fs::PermissionsExt;
     std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
     let out = dir.join("out");
-    let err = odah::render::video::run(&odah::render::video::RenderArgs {
+    let err = odah::render::video::run(&odah::render::video::RenderConfig {
         msaa: 1,
         mp4: true,
         ffmpeg: fake,
@@ -933,7 +933,7 @@ fn a_failing_ffmpeg_is_an_error_and_leaves_no_video() {
     }
     assert!(left.is_empty(), "left behind: {left:?}");
     let none = dir.join("out-none");
-    let err = odah::render::video::run(&odah::render::video::RenderArgs {
+    let err = odah::render::video::run(&odah::render::video::RenderConfig {
         msaa: 1,
         mp4: true,
         ffmpeg: dir.join("no-such-ffmpeg"),

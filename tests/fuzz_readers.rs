@@ -360,7 +360,7 @@ fn json_and_toml_readers_never_panic() {
         (
             "camera set-up",
             setup,
-            Box::new(|p| odah::render::setups::SetupConfig::load(p).is_ok()),
+            Box::new(|p| odah::render::camera_setups::CameraConfig::load(p).is_ok()),
         ),
         (
             "clean config",

@@ -5,7 +5,7 @@ mod common;
 
 use odah::formats::{mot, osim, trc};
 use odah::kinematics::forward::motion_to_coordinates;
-use odah::kinematics::ik::{self, cli, FrameProblem, IkModel, IkSetup, IkTasks};
+use odah::kinematics::ik::{self, FrameProblem, IkModel, IkSetup, IkTasks};
 use odah::skeleton::model::MotionType;
 use odah::solve::NormalSource;
 
@@ -20,7 +20,7 @@ fn walking_ik_matches_opensim_1e8() {
     let tmp = tmpdir("walk");
     let out = tmp.join("ik.mot");
     let errs = tmp.join("ik_errors.sto");
-    let opts = cli::IkOptions {
+    let opts = ik::IkConfig {
         model: Some(os.join("subject_scaled_walk.osim")),
         output_motion: Some(out.clone()),
         errors_file: Some(errs.clone()),
@@ -28,7 +28,7 @@ fn walking_ik_matches_opensim_1e8() {
         ..Default::default()
     };
     let setup = d.join("IK/ik_setup_walk.xml");
-    let rep = cli::run_ik(Some(&setup), &opts).unwrap();
+    let rep = ik::run(Some(&setup), &opts).unwrap();
     println!(
         "odah CPU IK: {} frames, {} markers, {:.3} s, {:.1} frames/s, {:.1} proposals/frame, {} unconverged; total RMSE {:.4} mm",
         rep.frames,
@@ -224,9 +224,9 @@ fn output_file_layout_matches_opensim() {
     std::fs::write(&setup2, text.replace("../ExpData", d.join("ExpData").to_str().unwrap())).unwrap();
     let out = tmp.join("o.mot");
     let errs = tmp.join("e.sto");
-    cli::run_ik(
+    ik::run(
         Some(&setup2),
-        &cli::IkOptions {
+        &ik::IkConfig {
             model: Some(os.join("subject_scaled_walk.osim")),
             output_motion: Some(out.clone()),
             errors_file: Some(errs.clone()),
@@ -267,15 +267,13 @@ fn bad_setup_is_an_error_naming_the_file() {
         "<OpenSimDocument><InverseKinematicsTool><accuracy>fast</accuracy></InverseKinematicsTool></OpenSimDocument>",
     )
     .unwrap();
-    let e = cli::run_ik(Some(&p), &cli::IkOptions::default())
-        .unwrap_err()
-        .to_string();
+    let e = ik::run(Some(&p), &ik::IkConfig::default()).unwrap_err().to_string();
     assert!(e.contains("bad.xml"), "{e}");
-    let e = cli::run_ik(Some(&tmp.join("missing.xml")), &cli::IkOptions::default())
+    let e = ik::run(Some(&tmp.join("missing.xml")), &ik::IkConfig::default())
         .unwrap_err()
         .to_string();
     assert!(e.contains("missing.xml"), "{e}");
-    let e = cli::run_ik(None, &cli::IkOptions::default()).unwrap_err().to_string();
+    let e = ik::run(None, &ik::IkConfig::default()).unwrap_err().to_string();
     assert!(e.contains("model"), "{e}");
 }
 
@@ -308,9 +306,9 @@ fn from_file_coordinate_task_follows_the_file() {
     let setup = tmp.join("ik_from_file.xml");
     std::fs::write(&setup, text).unwrap();
     let out = tmp.join("o.mot");
-    cli::run_ik(
+    ik::run(
         Some(&setup),
-        &cli::IkOptions {
+        &ik::IkConfig {
             model: Some(os.join("subject_scaled_walk.osim")),
             output_motion: Some(out.clone()),
             errors_file: Some(tmp.join("e.sto")),

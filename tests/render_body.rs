@@ -122,11 +122,11 @@ fn silhouette_matches_projected_reference_vertices() {
 /// points: measured ≤ 0.12 px, asserted < 0.25 px (the issue asks < 0.5).
 #[test]
 fn projected_labels_land_on_the_rendered_pixels() {
-    use odah::render::setups::{rig, SetupConfig};
+    use odah::render::camera_setups::{rig, CameraConfig};
     use odah::render::SceneMesh;
     let ctx = common::gpu();
     let (w, h) = (640u32, 360u32);
-    let cfg = SetupConfig {
+    let cfg = CameraConfig {
         width: w,
         height: h,
         ..Default::default()

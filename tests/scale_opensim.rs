@@ -4,7 +4,7 @@
 mod common;
 
 use odah::formats::{mot, osim};
-use odah::kinematics::scale::{self, cli};
+use odah::kinematics::scale;
 use odah::skeleton::{KinematicProgram, Model};
 
 fn tmpdir(tag: &str) -> common::Scratch {
@@ -143,9 +143,9 @@ fn two_step_scaling_matches_opensim() {
     let tmp = tmpdir("walk");
     let step1 = tmp.join("step1.osim");
     let t0 = std::time::Instant::now();
-    let r1 = cli::run_scale(
+    let r1 = scale::run(
         &d.join("Scale/scale_setup_walk_scaleOnly.xml"),
-        &cli::ScaleOptions {
+        &scale::ScaleConfig {
             out: Some(step1.clone()),
             scale_file: Some(tmp.join("scaleSet.xml")),
             static_motion: Some(tmp.join("static1.mot")),
@@ -196,9 +196,9 @@ fn two_step_scaling_matches_opensim() {
 
     // Step 2: marker placement only, on odah's step-1 model.
     let step2 = tmp.join("step2.osim");
-    cli::run_scale(
+    scale::run(
         &d.join("Scale/scale_setup_walk.xml"),
-        &cli::ScaleOptions {
+        &scale::ScaleConfig {
             model: Some(step1.clone()),
             out: Some(step2.clone()),
             static_motion: Some(tmp.join("static2.mot")),
@@ -233,17 +233,13 @@ fn bad_scale_setup_is_an_error_naming_the_file() {
         "<OpenSimDocument><ScaleTool><ModelScaler>\n<scaling_order>sideways</scaling_order></ModelScaler></ScaleTool></OpenSimDocument>",
     )
     .unwrap();
-    let e = cli::run_scale(&p, &cli::ScaleOptions::default())
-        .unwrap_err()
-        .to_string();
+    let e = scale::run(&p, &scale::ScaleConfig::default()).unwrap_err().to_string();
     assert!(
         e.contains("bad_scale.xml") && e.contains("line 2") && e.contains("sideways"),
         "{e}"
     );
     std::fs::write(&p, "<OpenSimDocument><ScaleTool/></OpenSimDocument>").unwrap();
-    let e = cli::run_scale(&p, &cli::ScaleOptions::default())
-        .unwrap_err()
-        .to_string();
+    let e = scale::run(&p, &scale::ScaleConfig::default()).unwrap_err().to_string();
     assert!(e.contains("model"), "{e}");
 }
 

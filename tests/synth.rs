@@ -235,7 +235,7 @@ fn scaled_study(name: &str, cfg: &StudyConfig) -> (common::Scratch, PathBuf, oda
     let (scratch, dir) = tmp(name);
     let study = write_study(cfg, &dir).unwrap();
     for s in &study.skaters {
-        odah::kinematics::scale::cli::run_scale(&dir.join(&s.scale_setup), &Default::default()).unwrap();
+        odah::kinematics::scale::run(&dir.join(&s.scale_setup), &Default::default()).unwrap();
     }
     (scratch, dir, study)
 }
@@ -256,13 +256,13 @@ fn round_trip_synth_scale_ik_recovers_the_truth() {
     for t in &study.trials {
         let out = dir.join(format!("{}_ik.mot", t.id));
         let model = dir.join(&t.skater).join(format!("{}_scaled.osim", t.skater));
-        let opts = odah::kinematics::ik::cli::IkOptions {
+        let opts = odah::kinematics::ik::IkConfig {
             model: Some(model),
             marker_file: Some(dir.join(&t.trc)),
             output_motion: Some(out.clone()),
             ..Default::default()
         };
-        odah::kinematics::ik::cli::run_ik(Some(&dir.join("ik_setup.xml")), &opts).unwrap();
+        odah::kinematics::ik::run(Some(&dir.join("ik_setup.xml")), &opts).unwrap();
         let ik = mot::read_mot(&out).unwrap();
         let truth = mot::read_mot(&dir.join(&t.truth_motion)).unwrap();
         for (name, rms) in rms_by_column(&ik, &truth, 0) {
@@ -403,7 +403,7 @@ fn ik_on_raw_trials_starts_where_the_markers_are() {
     for t in &study.trials {
         let model = dir.join(&t.skater).join(format!("{}_scaled.osim", t.skater));
         let run = |gpu: bool| {
-            let opts = odah::kinematics::ik::cli::IkOptions {
+            let opts = odah::kinematics::ik::IkConfig {
                 model: Some(model.clone()),
                 marker_file: Some(dir.join(&t.trc)),
                 output_motion: Some(dir.join(format!("{}_{gpu}.mot", t.id))),
@@ -411,7 +411,7 @@ fn ik_on_raw_trials_starts_where_the_markers_are() {
                 gpu: gpu.then(odah::gpu::ContextOptions::default),
                 ..Default::default()
             };
-            odah::kinematics::ik::cli::run_ik(Some(&dir.join("ik_setup.xml")), &opts).unwrap()
+            odah::kinematics::ik::run(Some(&dir.join("ik_setup.xml")), &opts).unwrap()
         };
         let (cpu, dev) = (run(false), run(true));
         let trc = odah::formats::trc::read_trc(&dir.join(&t.trc)).unwrap();

@@ -4,7 +4,7 @@
 
 use crate::formats::{mot, osim, trc};
 use crate::gpu::ContextOptions;
-use crate::kinematics::ik::cli::{run_ik, IkOptions, IkReport};
+use crate::kinematics::ik::{self, IkConfig, IkReport};
 use crate::kinematics::ik::{frames_in_range, FrameProblem, IkModel, IkSetup, IkTasks};
 use crate::kinematics::metrics;
 use crate::{Error, Result};
@@ -41,7 +41,7 @@ pub struct IkBench {
     /// odah's device batch, when a device could be opened.
     pub gpu: Option<IkRow>,
     /// The device and what it did (submits, device time by timestamps).
-    pub device: Option<crate::kinematics::ik::cli::DeviceReport>,
+    pub device: Option<crate::kinematics::ik::DeviceReport>,
     /// Why the device row is missing.
     pub gpu_error: Option<String>,
     /// Largest |device − CPU| over coordinates and frames (the .mot's units).
@@ -204,7 +204,7 @@ pub fn run(
     let reference = reference.map(mot::read_mot).transpose()?;
     let solve = |name: &str, gpu: Option<ContextOptions>| -> Result<(IkReport, mot::Storage)> {
         let out = dir.join(format!("{name}.mot"));
-        let opts = IkOptions {
+        let opts = IkConfig {
             model: Some(model.to_path_buf()),
             marker_file: Some(trc.to_path_buf()),
             output_motion: Some(out.clone()),
@@ -217,10 +217,10 @@ pub fn run(
         // The median of `reps` runs (this VM's timings vary by ±30 %); the
         // solutions are identical, and the last one's report is kept.
         let mut times = Vec::with_capacity(reps.max(1));
-        let mut r = run_ik(Some(setup), &opts)?;
+        let mut r = ik::run(Some(setup), &opts)?;
         times.push(r.solve_seconds);
         for _ in 1..reps.max(1) {
-            r = run_ik(Some(setup), &opts)?;
+            r = ik::run(Some(setup), &opts)?;
             times.push(r.solve_seconds);
         }
         times.sort_by(f64::total_cmp);

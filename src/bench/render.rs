@@ -8,7 +8,7 @@ use crate::body::PoseParams;
 use crate::fit::stage::{solve_trial, synthetic_trial};
 use crate::fit::{self, FitSettings, ShapeOptions, SkeletonFrames, TrialProblem};
 use crate::gpu::{Context, ContextOptions};
-use crate::render::setups::{rig, SetupConfig};
+use crate::render::camera_setups::{rig, CameraConfig};
 use crate::render::{rink, BodyMesh, BodyRenderer, SceneMesh, ShadowBox};
 use crate::Result;
 use std::time::Instant;
@@ -94,7 +94,7 @@ pub fn run(
     let ctx = Context::new(ctx_opts)?;
     let skinner = Skinner::new(&ctx, &body, SkinOptions::default())?;
     let subj = skinner.subject(&ctx, &params.betas)?;
-    let cfg = SetupConfig {
+    let cfg = CameraConfig {
         width,
         height,
         ..Default::default()
@@ -113,7 +113,7 @@ pub fn run(
     let boxes: Vec<Option<ShadowBox>> = (0..frames)
         .map(|f| {
             let all: Vec<glam::DVec3> = sk.markers[f].iter().chain(&sk.centres[f]).copied().collect();
-            ShadowBox::around(&crate::render::setups::bounds_corners(&all, cfg.margin_m))
+            ShadowBox::around(&crate::render::camera_setups::bounds_corners(&all, cfg.margin_m))
         })
         .collect();
     renderer.render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0, boxes[0])?;

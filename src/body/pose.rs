@@ -80,7 +80,7 @@ fn load_params_npz(path: &Path, model: &BodyModel) -> Result<PoseParams> {
 
 /// Options of `odah body pose`.
 #[derive(Debug, Clone, Default)]
-pub struct PoseArgs {
+pub struct PoseConfig {
     /// Device selection and validation.
     pub ctx: ContextOptions,
     /// Skinning options (K, correctives).
@@ -100,7 +100,7 @@ pub struct PoseArgs {
 pub fn pose_to_files(
     model: &BodyModel,
     params: &PoseParams,
-    args: &PoseArgs,
+    args: &PoseConfig,
     out: &Path,
     joints_out: Option<&Path>,
 ) -> Result<()> {

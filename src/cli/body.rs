@@ -44,7 +44,7 @@ impl BodyPose {
         } = self;
         let m = odah::body::pose::load_body(&model)?;
         let p = odah::body::pose::load_params(&params, &m)?;
-        let args = odah::body::pose::PoseArgs {
+        let args = odah::body::pose::PoseConfig {
             ctx,
             skin: odah::body::lbs_gpu::SkinOptions {
                 k,
@@ -116,7 +116,7 @@ impl BodyRender {
         } = self;
         let m = odah::body::pose::load_body(&model)?;
         let p = odah::body::pose::load_params(&params, &m)?;
-        let args = odah::render::still::RenderArgs {
+        let args = odah::render::still::StillConfig {
             ctx,
             frame,
             width,

@@ -66,7 +66,7 @@ impl FitCmd {
             mesh,
             out,
         } = self;
-        let args = odah::fit::stage::FitArgs {
+        let args = odah::fit::stage::FitConfig {
             model,
             motions: motion,
             static_trc,

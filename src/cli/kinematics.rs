@@ -95,7 +95,7 @@ impl IkCmd {
             gpu,
             chunk,
         } = self;
-        let opts = odah::kinematics::ik::cli::IkOptions {
+        let opts = odah::kinematics::ik::IkConfig {
             model,
             marker_file: trc,
             output_motion: out,
@@ -105,7 +105,7 @@ impl IkCmd {
             chunk: Some(chunk),
             ..Default::default()
         };
-        let r = odah::formats::all_or_nothing(|| odah::kinematics::ik::cli::run_ik(setup.as_deref(), &opts))?;
+        let r = odah::formats::all_or_nothing(|| odah::kinematics::ik::run(setup.as_deref(), &opts))?;
         eprintln!("{}", r.summary());
         Ok(())
     }
@@ -144,7 +144,7 @@ impl ScaleCmd {
             scale_file,
             static_pose,
         } = self;
-        let opts = odah::kinematics::scale::cli::ScaleOptions {
+        let opts = odah::kinematics::scale::ScaleConfig {
             model,
             static_trial,
             out,
@@ -152,7 +152,7 @@ impl ScaleCmd {
             static_motion: static_pose,
             only_these_outputs: false,
         };
-        let r = odah::formats::all_or_nothing(|| odah::kinematics::scale::cli::run_scale(&setup, &opts))?;
+        let r = odah::formats::all_or_nothing(|| odah::kinematics::scale::run(&setup, &opts))?;
         eprintln!("{}", r.summary());
         Ok(())
     }
@@ -189,9 +189,9 @@ impl CleanCmd {
             None => odah::kinematics::clean::CleanConfig::default(),
         };
         let r = odah::formats::all_or_nothing(|| {
-            let r = odah::kinematics::clean::cli::run(&trc, &out, &cfg)?;
+            let r = odah::kinematics::clean::run(&trc, &out, &cfg)?;
             if let Some(p) = &report {
-                odah::kinematics::clean::cli::write_json(&r, p)?;
+                odah::formats::write_json(&r, p)?;
             }
             Ok(r)
         })?;

@@ -34,10 +34,10 @@ impl CamerasCmd {
         } = self;
         let SetupList(setups) = setup;
         let config = match config {
-            Some(p) => odah::render::setups::SetupConfig::load(&p)?,
+            Some(p) => odah::render::camera_setups::CameraConfig::load(&p)?,
             None => Default::default(),
         };
-        let args = odah::render::labels::CamerasArgs {
+        let args = odah::render::labels::CamerasConfig {
             fit,
             setups,
             config,
@@ -123,7 +123,7 @@ impl RenderCmd {
         let (setup, file_config) = match setup {
             SetupArg::Number(n) => (n, None),
             SetupArg::File(path) => {
-                let c = odah::render::setups::SetupConfig::load(&path)?;
+                let c = odah::render::camera_setups::CameraConfig::load(&path)?;
                 let n = c
                     .setup
                     .ok_or_else(|| odah::Error::format(&path, "names no set-up; add \"setup\": 1, 2, 3 or 4"))?;
@@ -136,11 +136,11 @@ impl RenderCmd {
                     "--setup FILE already configures the cameras; drop --config".into(),
                 ))
             }
-            (Some(p), None) => odah::render::setups::SetupConfig::load(&p)?,
+            (Some(p), None) => odah::render::camera_setups::CameraConfig::load(&p)?,
             (None, Some(c)) => c,
             (None, None) => Default::default(),
         };
-        let args = odah::render::video::RenderArgs {
+        let args = odah::render::video::RenderConfig {
             fit,
             setup,
             config,

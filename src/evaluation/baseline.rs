@@ -377,7 +377,7 @@ pub fn run_trial(
     let trc = triangulate_trial(&rigs, det, &[stream_id(trial), setup as u64], &format!("{trial}.trc"))?;
     write_trc(&trc, &trc_path)?;
     let mot = out.join(format!("{trial}.mot"));
-    let opts = crate::kinematics::ik::cli::IkOptions {
+    let opts = crate::kinematics::ik::IkConfig {
         model: Some(model.to_path_buf()),
         marker_file: Some(trc_path),
         output_motion: Some(mot.clone()),
@@ -386,6 +386,6 @@ pub fn run_trial(
         only_these_outputs: true,
         ..Default::default()
     };
-    crate::kinematics::ik::cli::run_ik(ik_setup, &opts)?;
+    crate::kinematics::ik::run(ik_setup, &opts)?;
     Ok(Some(mot))
 }

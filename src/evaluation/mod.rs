@@ -379,7 +379,7 @@ impl EvalReport {
         use std::fmt::Write as _;
         let groups = self.groups();
         let name = |s: Option<u8>| match s {
-            Some(s @ 1..=4) => format!("{s}: {}", crate::render::setups::SETUP_NAMES[s as usize - 1]),
+            Some(s @ 1..=4) => format!("{s}: {}", crate::render::camera_setups::SETUP_NAMES[s as usize - 1]),
             Some(s) => format!("{s}"),
             None => "-".into(),
         };

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 /// Arguments of `odah fit`.
 #[derive(Debug, Clone)]
-pub struct FitArgs {
+pub struct FitConfig {
     /// Scaled OpenSim model.
     pub model: PathBuf,
     /// IK motions of the subject's trials.
@@ -144,7 +144,7 @@ pub fn solve_trial(
 }
 
 /// `odah fit`.
-pub fn run(args: &FitArgs) -> Result<SubjectOutput> {
+pub fn run(args: &FitConfig) -> Result<SubjectOutput> {
     if args.motions.is_empty() {
         return Err(Error::Invalid("no --motion given".into()));
     }

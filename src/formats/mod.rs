@@ -12,6 +12,24 @@ use crate::{Error, Result};
 use std::io::Write;
 use std::path::{Component, Path, PathBuf};
 
+/// Creates the folder an output goes into. OpenSim 4.6 does not (its IK
+/// tool then silently fails to write the .mot while reporting success);
+/// odah creates it, and any failure is an error naming the folder.
+pub fn ensure_parent(path: &Path) -> Result<()> {
+    match path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        Some(dir) if !dir.is_dir() => std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e)),
+        _ => Ok(()),
+    }
+}
+
+/// Writes `value` as pretty JSON to `path` (atomically, its folder made),
+/// for the stage reports.
+pub fn write_json<T: serde::Serialize>(value: &T, path: &Path) -> Result<()> {
+    let json = serde_json::to_string_pretty(value).map_err(|e| Error::Invalid(e.to_string()))?;
+    ensure_parent(path)?;
+    atomic_write(path, |w| w.write_all(json.as_bytes()))
+}
+
 /// `path` as seen from the folder `base`, so that files naming other files
 /// (fit.json naming its model and motions, selection.json its trials) stay
 /// valid when a dataset is moved, and two runs into different folders write

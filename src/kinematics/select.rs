@@ -4,7 +4,7 @@
 //! and, for each rejection, the markers and frames that caused it.
 
 use crate::formats::atomic_write;
-use crate::kinematics::ik::cli::{run_ik_in, IkOptions};
+use crate::kinematics::ik::{self, IkConfig};
 use crate::kinematics::metrics::{Decision, SelectionCriteria};
 use crate::{Error, Result};
 use serde::Serialize;
@@ -283,7 +283,7 @@ pub fn run(
         for (i, trc) in trials.iter().enumerate() {
             let stem = stem(i, trc);
             crate::progress::line(&format!("[{}/{}] {}", i + 1, trials.len(), trc.display()));
-            let opts = IkOptions {
+            let opts = IkConfig {
                 model: Some(model.to_path_buf()),
                 marker_file: Some(trc.clone()),
                 output_motion: Some(out.join(format!("{stem}.mot"))),
@@ -293,7 +293,7 @@ pub fn run(
                 only_these_outputs: true,
                 ..Default::default()
             };
-            let report = run_ik_in(setup, &opts, ctx.as_ref().map(|c| (c, &mut cache)))?;
+            let report = ik::run_with(setup, &opts, ctx.as_ref().map(|c| (c, &mut cache)))?;
             crate::progress::fraction(i, trials.len());
             rows.push(TrialRow {
                 trial: crate::formats::relative_to(trc, out),

@@ -2,7 +2,7 @@
 //! optional except where the study comes from; absent ones take the method's
 //! values. Relative paths resolve against the configuration file's folder.
 
-use crate::render::setups::SetupConfig;
+use crate::render::camera_setups::CameraConfig;
 use crate::synth::study::StudyConfig;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -21,7 +21,7 @@ pub struct PipelineConfig {
     /// Stage 3: set-ups and what to render.
     pub stage3: Stage3,
     /// The cameras (the fields of `odah render --config`).
-    pub cameras: SetupConfig,
+    pub cameras: CameraConfig,
     /// Stage 4's baseline estimator.
     pub baseline: Baseline,
 }
@@ -135,7 +135,7 @@ impl Stage3 {
         self.setups
             .iter()
             .map(|&x| match named {
-                true => format!("{x} ({})", crate::render::setups::SETUP_NAMES[x as usize - 1]),
+                true => format!("{x} ({})", crate::render::camera_setups::SETUP_NAMES[x as usize - 1]),
                 false => x.to_string(),
             })
             .collect::<Vec<_>>()

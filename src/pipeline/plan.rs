@@ -687,9 +687,9 @@ fn run_scale(plan: &Plan, out: &Path, k: usize) -> Result<String> {
     let s = &plan.subjects[k];
     let d = out.join(format!("stage1/{}/model", s.id));
     std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
-    let r = crate::kinematics::scale::cli::run_scale(
+    let r = crate::kinematics::scale::run(
         &plan.path(out, &s.scale_setup),
-        &crate::kinematics::scale::cli::ScaleOptions {
+        &crate::kinematics::scale::ScaleConfig {
             model: None,
             static_trial: Some(plan.path(out, &s.static_trc)),
             out: Some(d.join(format!("{}_scaled.osim", s.id))),
@@ -720,7 +720,7 @@ fn run_clean(plan: &Plan, cfg: &PipelineConfig, out: &Path, k: usize) -> Result<
     for t in &trials {
         let name = t.file_name().unwrap_or_default();
         let dst = d.join(name);
-        let mut r = crate::kinematics::clean::cli::run(t, &dst, &ccfg)?;
+        let mut r = crate::kinematics::clean::run(t, &dst, &ccfg)?;
         // The input as the study names it (relative to the study
         // folder), so the report does not depend on where the
         // dataset is written.
@@ -732,7 +732,7 @@ fn run_clean(plan: &Plan, cfg: &PipelineConfig, out: &Path, k: usize) -> Result<
             None => t.clone(),
         };
         r.output = PathBuf::from(name);
-        crate::kinematics::clean::cli::write_json(&r, &dst.with_extension("json"))?;
+        crate::formats::write_json(&r, &dst.with_extension("json"))?;
         cleaned.push(dst);
     }
     if !cfg.stage1.systematic {
@@ -769,7 +769,7 @@ fn run_clean(plan: &Plan, cfg: &PipelineConfig, out: &Path, k: usize) -> Result<
         &crate::solve::LmSettings::default(),
     )?;
     crate::formats::osim::write_osim(&corrected, &d.join(format!("{}_corrected.osim", s.id)))?;
-    crate::kinematics::clean::cli::write_json(&report, &d.join("systematic.json"))?;
+    crate::formats::write_json(&report, &d.join("systematic.json"))?;
     Ok(format!(
         "{} trials; systematic correction moved {}",
         trials.len(),
@@ -835,7 +835,7 @@ fn run_fit(plan: &Plan, cfg: &PipelineConfig, out: &Path, ctx: &ContextOptions, 
         })?;
         return Ok("no kept trials".into());
     }
-    let r = crate::fit::stage::run(&crate::fit::stage::FitArgs {
+    let r = crate::fit::stage::run(&crate::fit::stage::FitConfig {
         model: subject_model(cfg, out, &s.id),
         motions,
         static_trc: Some(plan.path(out, &s.static_trc)),
@@ -867,7 +867,7 @@ fn run_labels(plan: &Plan, cfg: &PipelineConfig, out: &Path, k: usize) -> Result
     if fitted_trials(&fit)?.is_empty() {
         return Ok("no fitted trials".into());
     }
-    let r = crate::render::labels::run(&crate::render::labels::CamerasArgs {
+    let r = crate::render::labels::run(&crate::render::labels::CamerasConfig {
         fit,
         setups: cfg.label_setups(),
         config: cfg.cameras.clone(),
@@ -895,7 +895,7 @@ fn run_render(plan: &Plan, cfg: &PipelineConfig, out: &Path, ctx: &ContextOption
             "this dataset's plan writes MP4 (its first run had ffmpeg); install ffmpeg (apt-get install ffmpeg)".into(),
         ));
     }
-    let r = crate::render::video::run(&crate::render::video::RenderArgs {
+    let r = crate::render::video::run(&crate::render::video::RenderConfig {
         fit,
         setup: st,
         config: cfg.cameras.clone(),

@@ -6,7 +6,7 @@
 use crate::formats::atomic_write;
 use crate::pipeline::plan::{fitted_trials, Plan};
 use crate::pipeline::PipelineConfig;
-use crate::render::setups::SETUP_NAMES;
+use crate::render::camera_setups::SETUP_NAMES;
 use crate::{Error, Result};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

@@ -15,7 +15,9 @@ use crate::fit::SkeletonFrames;
 use crate::formats::atomic_write;
 use crate::formats::npy::{write_npz, Array, DType};
 use crate::formats::{mot, osim};
-use crate::render::setups::{bounds_corners, pose2sim_toml, rigs_along, visible_span, Rig, SetupConfig, SETUP_NAMES};
+use crate::render::camera_setups::{
+    bounds_corners, pose2sim_toml, rigs_along, visible_span, CameraConfig, Rig, SETUP_NAMES,
+};
 use crate::{Error, Result};
 use glam::DVec3;
 use std::io::Write;
@@ -23,13 +25,13 @@ use std::path::{Path, PathBuf};
 
 /// Arguments of `odah cameras`.
 #[derive(Debug, Clone)]
-pub struct CamerasArgs {
+pub struct CamerasConfig {
     /// An `odah fit` output folder.
     pub fit: PathBuf,
     /// Set-ups to place (1–4).
     pub setups: Vec<u8>,
     /// Camera configuration (JSON; defaults: the method's).
-    pub config: SetupConfig,
+    pub config: CameraConfig,
     /// Output folder.
     pub out: PathBuf,
 }
@@ -100,7 +102,7 @@ impl TrialGeometry {
         res: &Resolved,
         shaped: &Shaped,
         marker_pts: &[Vec<crate::fit::points::Influence>],
-        cfg: &SetupConfig,
+        cfg: &CameraConfig,
     ) -> Result<TrialGeometry> {
         let st = mot::read_mot(Path::new(&trial.motion))?;
         let (times, qs) = crate::kinematics::forward::motion_to_coordinates(model, &st)
@@ -278,7 +280,7 @@ fn check_fit(s: &SubjectOutput, body: &crate::body::BodyModel, path: &Path) -> R
 }
 
 /// `odah cameras`.
-pub fn run(args: &CamerasArgs) -> Result<CamerasReport> {
+pub fn run(args: &CamerasConfig) -> Result<CamerasReport> {
     let fs = FittedSubject::load(&args.fit)?;
     let (subject, model, res, shaped, osim_marker) = (&fs.subject, &fs.model, &fs.res, &fs.shaped, &fs.osim_marker);
     let marker_pts = &fs.marker_pts[..];
@@ -336,7 +338,7 @@ pub fn run(args: &CamerasArgs) -> Result<CamerasReport> {
 pub fn write_rig(
     dir: &Path,
     rig: &Rig,
-    cfg: &SetupConfig,
+    cfg: &CameraConfig,
     sk: &SkeletonFrames,
     times: &[f64],
     qs: &[Vec<f64>],

@@ -2,9 +2,9 @@
 
 pub mod body_pass;
 pub mod camera;
+pub mod camera_setups;
 pub mod labels;
 pub mod rink;
-pub mod setups;
 pub mod still;
 pub mod video;
 

@@ -22,7 +22,7 @@ pub enum View {
 
 /// Options of `odah body render`.
 #[derive(Debug, Clone)]
-pub struct RenderArgs {
+pub struct StillConfig {
     /// Device selection.
     pub ctx: ContextOptions,
     /// Frame of the parameters to draw.
@@ -45,7 +45,7 @@ pub struct RenderArgs {
 
 /// Skins frame `args.frame` on the GPU and rasterises it; returns RGBA8 pixels
 /// and the camera used.
-pub fn render(model: &BodyModel, params: &PoseParams, args: &RenderArgs) -> Result<(Vec<u8>, crate::render::Camera)> {
+pub fn render(model: &BodyModel, params: &PoseParams, args: &StillConfig) -> Result<(Vec<u8>, crate::render::Camera)> {
     if args.frame >= params.num_frames() {
         return Err(Error::Invalid(format!(
             "--frame {} but the parameters hold {} frames",

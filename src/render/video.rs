@@ -9,20 +9,20 @@ use super::labels::{write_rig, TrialGeometry};
 use crate::body::lbs_gpu::{SkinOptions, Skinner};
 use crate::body::PoseParams;
 use crate::gpu::{Context, ContextOptions};
-use crate::render::setups::{rigs_along, visible_span, SetupConfig};
+use crate::render::camera_setups::{rigs_along, visible_span, CameraConfig};
 use crate::render::{rink, BodyMesh, BodyRenderer, SceneMesh, ShadowBox};
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 
 /// Arguments of `odah render`.
 #[derive(Debug, Clone)]
-pub struct RenderArgs {
+pub struct RenderConfig {
     /// An `odah fit` output folder.
     pub fit: PathBuf,
     /// Camera set-up (1–4).
     pub setup: u8,
     /// Camera configuration.
-    pub config: SetupConfig,
+    pub config: CameraConfig,
     /// Only this trial (its name in fit.json), so a long study can be split
     /// into jobs.
     pub trial: Option<String>,
@@ -83,7 +83,7 @@ pub fn outfit(seed: u64, trial: &str) -> u32 {
 }
 
 /// `odah render`.
-pub fn run(args: &RenderArgs) -> Result<RenderReport> {
+pub fn run(args: &RenderConfig) -> Result<RenderReport> {
     let fs = super::labels::FittedSubject::load(&args.fit)?;
     let (subject, model, body, res, shaped) = (&fs.subject, &fs.model, &fs.body, &fs.res, &fs.shaped);
     let (osim_marker, pts) = (&fs.osim_marker, &fs.marker_pts);
@@ -287,10 +287,10 @@ pub fn run(args: &RenderArgs) -> Result<RenderReport> {
 /// truth as the network's evaluation reads it. Nothing without
 /// `--two-view`, or for a rig of more than two cameras.
 fn start_two_view(
-    args: &RenderArgs,
+    args: &RenderConfig,
     model: &crate::skeleton::model::Model,
     trial: &str,
-    rig: &crate::render::setups::Rig,
+    rig: &crate::render::camera_setups::Rig,
     qs: &[Vec<f64>],
     (a, b): (usize, usize),
     decimate: usize,
@@ -308,7 +308,7 @@ fn start_two_view(
     let action = format!("{trial}_setup{}_rig{:02}", args.setup, rig.index);
     let vdir = root.join("video").join(&subject_name);
     std::fs::create_dir_all(&vdir).map_err(|e| Error::io(&vdir, e))?;
-    let cfg60 = SetupConfig {
+    let cfg60 = CameraConfig {
         fps: args.config.fps / decimate as f64,
         ..args.config.clone()
     };
@@ -354,7 +354,11 @@ fn start_two_view(
 }
 
 /// Each camera's folder in a rig's, and with MP4 output its encoder.
-fn camera_outputs(args: &RenderArgs, rig: &crate::render::setups::Rig, dir: &Path) -> Result<(Vec<PathBuf>, Vec<Mp4>)> {
+fn camera_outputs(
+    args: &RenderConfig,
+    rig: &crate::render::camera_setups::Rig,
+    dir: &Path,
+) -> Result<(Vec<PathBuf>, Vec<Mp4>)> {
     let mut cam_dirs = Vec::with_capacity(rig.cameras.len());
     let mut encoders = Vec::new();
     for nc in &rig.cameras {
@@ -464,7 +468,7 @@ struct Mp4 {
 const ENCODE_QUEUE: usize = 4;
 
 impl Mp4 {
-    fn start(ffmpeg: &Path, path: &Path, cfg: &SetupConfig) -> Result<Mp4> {
+    fn start(ffmpeg: &Path, path: &Path, cfg: &CameraConfig) -> Result<Mp4> {
         use std::io::Write;
         let tmp = path.with_extension("mp4.part");
         let mut child = std::process::Command::new(ffmpeg)

@@ -2,8 +2,8 @@
 //!
 //! [`model`] holds the model as read from an .osim file, [`functions`] the
 //! OpenSim function types, [`fk`] the exact f64 forward kinematics (and the
-//! flattened "kinematic program" a GPU pass can mirror), [`cli`] the logic of
-//! the `odah model info` and `odah fk` commands.
+//! flattened "kinematic program" a GPU pass can mirror) and [`fk_gpu`] that
+//! pass, batched over frames, beside its f64 twin.
 
 pub mod fk;
 pub mod fk_gpu;

@@ -311,7 +311,12 @@ fn neck_and_head(k: &Sizes, f: &mut Field) {
 
     // Neck and head.
     f.push(
-        k.cone(p[NECK] + k.v(0.0, -0.06, 0.0), p[HEAD] + k.v(0.0, 0.01, 0.0), 0.058, 0.054),
+        k.cone(
+            p[NECK] + k.v(0.0, -0.06, 0.0),
+            p[HEAD] + k.v(0.0, 0.01, 0.0),
+            0.058,
+            0.054,
+        ),
         0.03 * s,
         b_neck,
         HEAD_PART,

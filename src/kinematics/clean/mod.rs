@@ -32,8 +32,10 @@
 //!    marker (knots at their times, one spline per axis); longer gaps and
 //!    gaps touching a trial end are left missing and reported.
 
-pub mod cli;
+mod run;
 pub mod systematic;
+
+pub use run::{run, CleanReport};
 
 use crate::formats::trc::Trc;
 use crate::{Error, Result};

@@ -1,5 +1,5 @@
-//! The logic of `odah clean`: read a trial, clean it, write the cleaned trial
-//! (and, on request, the report), so the binary only parses arguments.
+//! The cleaning step as a job: read a trial, clean it, write the cleaned
+//! trial; `odah clean` and the pipeline's clean job both call [`run`].
 
 use super::{clean_trial, CleanConfig, TrialReport};
 use crate::formats::trc;
@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 /// What `odah clean` did to one file.
 #[derive(Debug, Clone, Serialize)]
-pub struct Report {
+pub struct CleanReport {
     /// The input trial.
     pub input: PathBuf,
     /// The cleaned trial written.
@@ -20,7 +20,7 @@ pub struct Report {
     pub trial: TrialReport,
 }
 
-impl Report {
+impl CleanReport {
     /// A few lines for the terminal: the totals, and the markers that need a look.
     pub fn summary(&self) -> String {
         let t = &self.trial;
@@ -60,26 +60,18 @@ impl Report {
 }
 
 /// Reads `trc_in`, cleans it with `config`, writes the cleaned trial to `out`.
-pub fn run(trc_in: &Path, out: &Path, config: &CleanConfig) -> Result<Report> {
+pub fn run(trc_in: &Path, out: &Path, config: &CleanConfig) -> Result<CleanReport> {
     let data = trc::read_trc(trc_in)?;
     let (cleaned, trial) = clean_trial(&data, config).map_err(|e| match e {
         Error::Invalid(m) => Error::Invalid(format!("{}: {m}", trc_in.display())),
         e => e,
     })?;
-    crate::kinematics::ik::cli::ensure_parent(out)?;
+    crate::formats::ensure_parent(out)?;
     trc::write_trc(&cleaned, out)?;
-    Ok(Report {
+    Ok(CleanReport {
         input: trc_in.to_path_buf(),
         output: out.to_path_buf(),
         config: config.clone(),
         trial,
     })
-}
-
-/// Writes `value` as pretty JSON to `path` (atomically), for the reports of
-/// `odah clean`.
-pub fn write_json<T: Serialize>(value: &T, path: &Path) -> Result<()> {
-    let json = serde_json::to_string_pretty(value).map_err(|e| Error::Invalid(e.to_string()))?;
-    crate::kinematics::ik::cli::ensure_parent(path)?;
-    crate::formats::atomic_write(path, |w| std::io::Write::write_all(w, json.as_bytes()))
 }

@@ -17,15 +17,16 @@
 //! batched device pass can produce the same `JᵀJ`/`Jᵀr` for many frames and
 //! let [`crate::solve::LmState`] do the damped solves.
 
-pub mod cli;
 pub mod gpu;
 pub mod output;
+mod run;
 pub mod setup;
 
 use crate::formats::trc::Trc;
 use crate::skeleton::{KinematicProgram, Model};
 use crate::solve::{self, Bounds, LmSettings, NormalEquations, NormalSource, Status};
 use crate::{Error, Result};
+pub use run::{run, run_with, summarise, DeviceReport, IkConfig, IkReport};
 pub use setup::{CoordinateValue, IkSetup, TaskSet};
 
 /// The model prepared for IK: which coordinates are parameters and their bounds.

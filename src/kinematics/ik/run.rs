@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 /// Overrides of what the setup file says (all optional; without a setup
 /// file the model, marker file and output must be given).
 #[derive(Debug, Clone, Default)]
-pub struct IkOptions {
+pub struct IkConfig {
     /// Model instead of `model_file`.
     pub model: Option<PathBuf>,
     /// Marker trajectories instead of `marker_file`.
@@ -155,25 +155,25 @@ impl IkReport {
 
 /// Runs IK as the setup file (if any) and the overrides say. Without a
 /// setup, every marker in both the model and the data is a task of weight 1.
-pub fn run_ik(setup: Option<&Path>, opts: &IkOptions) -> Result<IkReport> {
+pub fn run(setup: Option<&Path>, opts: &IkConfig) -> Result<IkReport> {
     match &opts.gpu {
-        None => run_ik_in(setup, opts, None),
+        None => run_with(setup, opts, None),
         Some(c) => {
             let ctx = crate::gpu::Context::new(c)?;
             let mut cache = None;
-            run_ik_in(setup, opts, Some((&ctx, &mut cache)))
+            run_with(setup, opts, Some((&ctx, &mut cache)))
         }
     }
 }
 
-/// [`run_ik`] on a device the caller keeps across trials: `device` holds the
+/// [`run`] on a device the caller keeps across trials: `device` holds the
 /// Vulkan context and the device IK of the previous trial, which is reused
 /// when this trial has the same model and task set (a subject's trials
 /// usually do), so its passes are built once per subject, not per trial.
 /// `None` solves on the CPU whatever `opts.gpu` says.
-pub fn run_ik_in<'c>(
+pub fn run_with<'c>(
     setup: Option<&Path>,
-    opts: &IkOptions,
+    opts: &IkConfig,
     device: Option<(&'c crate::gpu::Context, &mut Option<super::gpu::DeviceIk<'c>>)>,
 ) -> Result<IkReport> {
     let setup = setup.map(IkSetup::read).transpose()?;
@@ -281,7 +281,7 @@ pub fn run_ik_in<'c>(
     };
 
     let mut written = Vec::new();
-    ensure_parent(&out)?;
+    crate::formats::ensure_parent(&out)?;
     output::write_motion(&out, &ik.model, &sol)?;
     written.push(out.clone());
     let results_dir = st.map(|s| s.results_directory.clone());
@@ -302,7 +302,7 @@ pub fn run_ik_in<'c>(
         .clone()
         .or_else(|| (setup_may && st.is_none_or(|s| s.report_errors)).then(|| default_in("_ik_marker_errors.sto")));
     if let Some(p) = errors {
-        ensure_parent(&p)?;
+        crate::formats::ensure_parent(&p)?;
         output::write_marker_errors(&p, &sol)?;
         written.push(p);
     }
@@ -311,7 +311,7 @@ pub fn run_ik_in<'c>(
             .then(|| default_in("_ik_model_marker_locations.sto"))
     });
     if let Some(p) = locations {
-        ensure_parent(&p)?;
+        crate::formats::ensure_parent(&p)?;
         output::write_marker_locations(&p, &sol)?;
         written.push(p);
     }
@@ -323,16 +323,6 @@ pub fn run_ik_in<'c>(
         crate::formats::atomic_write(p, |w| std::io::Write::write_all(w, json.as_bytes()))?;
     }
     Ok(report)
-}
-
-/// Creates the folder an output goes into. OpenSim 4.6 does not (its IK
-/// tool then silently fails to write the .mot while reporting success);
-/// odah creates it, and any failure is an error naming the folder.
-pub(crate) fn ensure_parent(path: &Path) -> Result<()> {
-    match path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        Some(dir) if !dir.is_dir() => std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e)),
-        _ => Ok(()),
-    }
 }
 
 /// Metrics and timing of a solved trial.

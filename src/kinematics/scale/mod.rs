@@ -25,8 +25,10 @@
 //!    one pose from the default pose; every marker not `fixed` is moved onto
 //!    its experimental position, expressed in its frame.
 
-pub mod cli;
+mod run;
 pub mod setup;
+
+pub use run::{run, ScaleConfig, ScaleReport};
 
 use crate::formats::setup_xml::{child, read_text, set_objects, SetupDoc};
 use crate::formats::trc::Trc;

@@ -3,7 +3,6 @@
 use super::setup::ScaleSetup;
 use super::{compute_scale_factors, place_markers, read_marker_set, scale_model, update_marker_set, write_scale_set};
 use crate::formats::{osim, trc};
-use crate::kinematics::ik::cli::ensure_parent;
 use crate::kinematics::ik::output;
 use crate::{Error, Result};
 use serde::Serialize;
@@ -11,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 /// Overrides of what the setup file says.
 #[derive(Debug, Clone, Default)]
-pub struct ScaleOptions {
+pub struct ScaleConfig {
     /// Generic model instead of GenericModelMaker's `model_file`.
     pub model: Option<PathBuf>,
     /// Static trial instead of the ModelScaler's and MarkerPlacer's `marker_file`.
@@ -107,13 +106,13 @@ fn pick(o: &Option<PathBuf>, s: Option<&PathBuf>) -> Option<PathBuf> {
 
 /// An output: the option's path, else the setup's unless only the options'
 /// are to be written.
-fn output(opts: &ScaleOptions, o: Option<&PathBuf>, s: Option<&PathBuf>) -> Option<PathBuf> {
+fn output(opts: &ScaleConfig, o: Option<&PathBuf>, s: Option<&PathBuf>) -> Option<PathBuf> {
     o.cloned().or_else(|| s.filter(|_| !opts.only_these_outputs).cloned())
 }
 
 /// Runs the ScaleTool steps of `setup` (module documentation of
 /// [`crate::kinematics::scale`]); paths in the setup resolve against its folder.
-pub fn run_scale(setup: &Path, opts: &ScaleOptions) -> Result<ScaleReport> {
+pub fn run(setup: &Path, opts: &ScaleConfig) -> Result<ScaleReport> {
     let s = ScaleSetup::read(setup)?;
     let model_path = pick(&opts.model, s.model_file.as_ref()).ok_or_else(|| {
         Error::Invalid(format!(
@@ -146,14 +145,14 @@ pub fn run_scale(setup: &Path, opts: &ScaleOptions) -> Result<ScaleReport> {
         measurements = f.measurements;
         model = scale_model(&model, &factors, sc.preserve_mass_distribution, s.mass)?;
         if let Some(p) = output(opts, opts.scale_file.as_ref(), sc.output_scale_file.as_ref()) {
-            ensure_parent(&p)?;
+            crate::formats::ensure_parent(&p)?;
             write_scale_set(&p, &model, &factors)?;
             written.push(p);
         }
         let placing = s.placer.as_ref().is_some_and(|p| p.apply);
         let out = if placing { None } else { opts.out.as_ref() };
         if let Some(p) = output(opts, out, sc.output_model_file.as_ref()) {
-            ensure_parent(&p)?;
+            crate::formats::ensure_parent(&p)?;
             osim::write_osim(&model, &p)?;
             written.push(p);
         }
@@ -188,18 +187,18 @@ pub fn run_scale(setup: &Path, opts: &ScaleOptions) -> Result<ScaleReport> {
                 .get(super::frame_range(&trial, mp.time_range).0)
                 .copied()
                 .unwrap_or(0.0);
-            ensure_parent(&p)?;
+            crate::formats::ensure_parent(&p)?;
             output::write_coordinates(&p, &model, std::iter::once((t, pl.q.as_slice())))?;
             written.push(p);
         }
         if let Some(p) = output(opts, opts.out.as_ref(), mp.output_model_file.as_ref()) {
-            ensure_parent(&p)?;
+            crate::formats::ensure_parent(&p)?;
             osim::write_osim(&model, &p)?;
             written.push(p);
         }
     } else if s.scaler.as_ref().is_none_or(|sc| !sc.apply) {
         if let Some(p) = &opts.out {
-            ensure_parent(p)?;
+            crate::formats::ensure_parent(p)?;
             osim::write_osim(&model, p)?;
             written.push(p.clone());
         }

@@ -27,7 +27,7 @@ use std::path::Path;
 /// method's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct SetupConfig {
+pub struct CameraConfig {
     /// Which of the method's set-ups (1–4) a configuration file describes,
     /// for `odah render --setup FILE`.
     pub setup: Option<u8>,
@@ -66,9 +66,9 @@ pub struct SetupConfig {
     pub margin_m: f64,
 }
 
-impl Default for SetupConfig {
+impl Default for CameraConfig {
     fn default() -> Self {
-        SetupConfig {
+        CameraConfig {
             setup: None,
             height_m: 1.0,
             aim_height_m: 0.8,
@@ -91,11 +91,11 @@ impl Default for SetupConfig {
 /// allow for a 2D image (Vulkan's `maxImageDimension2D`).
 pub const MAX_IMAGE_SIDE: u32 = 16_384;
 
-impl SetupConfig {
+impl CameraConfig {
     /// Reads a JSON file; absent fields keep the method's values.
-    pub fn load(path: &Path) -> Result<SetupConfig> {
+    pub fn load(path: &Path) -> Result<CameraConfig> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let c: SetupConfig = serde_json::from_str(&text)
+        let c: CameraConfig = serde_json::from_str(&text)
             .map_err(|e| Error::format(path, format!("camera set-up (line {}): {e}", e.line())))?;
         c.check().map_err(|m| Error::format(path, m))?;
         Ok(c)
@@ -212,7 +212,7 @@ pub fn front_eye_x(straight_mid_x: f64) -> f64 {
 /// straight centred on `straight_mid_x` (where set-up 3's front camera stands
 /// unless `front_distance_m` places it relative to the station).
 pub fn rig(
-    cfg: &SetupConfig,
+    cfg: &CameraConfig,
     setup: u8,
     index: usize,
     station_x: f64,
@@ -280,7 +280,7 @@ pub fn rig(
 
 /// Rigs of a set-up along the part of the straight the skater covers
 /// (`x_range` of the pelvis), spaced so that consecutive rigs overlap.
-pub fn rigs_along(cfg: &SetupConfig, setup: u8, x_range: [f64; 2], lane_z: f64) -> Result<Vec<Rig>> {
+pub fn rigs_along(cfg: &CameraConfig, setup: u8, x_range: [f64; 2], lane_z: f64) -> Result<Vec<Rig>> {
     let s = cfg.spacing();
     let len = (x_range[1] - x_range[0]).max(0.0);
     let n = ((len / s).ceil() as usize).max(1);
@@ -387,7 +387,7 @@ mod tests {
 
     #[test]
     fn side_camera_frames_the_lane_as_the_method_says() {
-        let cfg = SetupConfig::default();
+        let cfg = CameraConfig::default();
         // 36/35 × 5 m of lane in view: 2.67 mm per pixel, the method's 0.267 cm.
         assert!((cfg.side_coverage_m() / 1920.0 * 1000.0 - 2.68).abs() < 0.02);
         let r = rig(&cfg, 1, 0, 10.0, 0.5, 10.0).unwrap();
@@ -405,7 +405,7 @@ mod tests {
 
     #[test]
     fn every_setup_has_its_views_and_obliques_face_the_skater() {
-        let cfg = SetupConfig::default();
+        let cfg = CameraConfig::default();
         let n: Vec<usize> = (1..=4)
             .map(|s| rig(&cfg, s, 0, 0.0, 0.0, 0.0).unwrap().cameras.len())
             .collect();
@@ -429,7 +429,7 @@ mod tests {
     #[test]
     fn front_camera_stands_in_the_curve_and_sees_the_whole_straight() {
         use crate::render::rink::{CURVE_RADIUS_M, LANE_M, STRAIGHT_M};
-        let cfg = SetupConfig::default();
+        let cfg = CameraConfig::default();
         let (mid, lane) = (20.0, 0.5);
         let xe = mid + 0.5 * STRAIGHT_M;
         let centre = DVec3::new(xe, 0.0, lane - 0.5 * LANE_M - CURVE_RADIUS_M);
@@ -465,7 +465,7 @@ mod tests {
             );
         }
         // A fixed distance ahead of the station, when configured.
-        let near = SetupConfig {
+        let near = CameraConfig {
             front_distance_m: Some(14.0),
             ..Default::default()
         };
@@ -475,7 +475,7 @@ mod tests {
 
     #[test]
     fn rigs_cover_the_path_and_spans_follow_the_skater() {
-        let cfg = SetupConfig::default();
+        let cfg = CameraConfig::default();
         let rigs = rigs_along(&cfg, 1, [0.0, 40.0], 0.0).unwrap();
         assert!(rigs.len() >= 10);
         let span = rigs[1].station_x - rigs[0].station_x;
@@ -501,7 +501,7 @@ mod tests {
 
     #[test]
     fn pose2sim_calibration_lists_every_camera() {
-        let r = rig(&SetupConfig::default(), 4, 0, 0.0, 0.0, 0.0).unwrap();
+        let r = rig(&CameraConfig::default(), 4, 0, 0.0, 0.0, 0.0).unwrap();
         let t = pose2sim_toml(&r);
         for n in ["[a]", "[b]", "[c]", "[d]", "[metadata]"] {
             assert!(t.contains(n), "{n}");
