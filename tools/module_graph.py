@@ -62,15 +62,11 @@ def imports(path: Path, tops: set[str]) -> set[str]:
         names = re.findall(r"(?:^|[{,\s])(\w+)", grp.strip("{}")) if grp.startswith("{") else [grp]
         found.update(n for n in names if n in tops)
     mod = module_of(path)
-    # `super::x` from a file directly under a top-level folder's root reaches
-    # the crate root; deeper `super::` stays inside its own top-level module.
-    depth = len(mod) - (0 if path.stem in ("mod", "lib", "main") else 1)
-    if depth <= 1:
+    # `super::x` reaches the crate root only from a top-level module itself
+    # (src/x.rs or src/x/mod.rs); from anything below one it stays inside it.
+    if len(mod) == 1:
         for m in re.finditer(r"super::(\w+)", text):
-            if depth == 0 or (depth == 1 and path.stem == "mod"):
-                if m.group(1) in tops:
-                    found.add(m.group(1))
-            elif depth == 1 and m.group(1) in tops and m.group(1) != mod[0]:
+            if m.group(1) in tops:
                 found.add(m.group(1))
     return found
 

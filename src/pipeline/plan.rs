@@ -698,7 +698,7 @@ fn run_scale(plan: &Plan, out: &Path, k: usize) -> Result<String> {
             only_these_outputs: true,
         },
     )?;
-    Ok(r.summary().lines().next().unwrap_or_default().to_string())
+    Ok(r.headline())
 }
 
 /// Stage 1: each trial cleaned, then (when on) the systematic marker-offset correction over all of them.

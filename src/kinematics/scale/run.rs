@@ -48,6 +48,29 @@ pub struct ScaleReport {
 }
 
 impl ScaleReport {
+    /// One line for a pipeline job: how many bodies were scaled and by how
+    /// much, the mass and the static pose's fit.
+    pub fn headline(&self) -> String {
+        let scaled: Vec<f64> = self
+            .factors
+            .iter()
+            .filter(|(_, f)| *f != [1.0; 3])
+            .flat_map(|(_, f)| *f)
+            .collect();
+        let mut s = match scaled.iter().cloned().reduce(f64::min).zip(scaled.iter().cloned().reduce(f64::max)) {
+            Some((lo, hi)) => format!(
+                "{} bodies scaled by {lo:.3}–{hi:.3}",
+                self.factors.iter().filter(|(_, f)| *f != [1.0; 3]).count()
+            ),
+            None => "no body scaled".to_string(),
+        };
+        s.push_str(&format!(", {:.1} kg", self.total_mass));
+        if let Some(r) = self.static_rms {
+            s.push_str(&format!(", static marker RMS {:.2} mm", r * 1e3));
+        }
+        s
+    }
+
     /// A few lines for the terminal.
     pub fn summary(&self) -> String {
         let mut s = String::from("scale factors:");
