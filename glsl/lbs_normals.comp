@@ -2,7 +2,7 @@
 #extension GL_EXT_scalar_block_layout : require
 // Vertex normals of the posed mesh: the area-weighted sum of the adjacent faces'
 // normals, gathered (not scattered with atomics) so the bytes are deterministic.
-// A vertex's adjacent faces come as fans (gpu::lbs::vertex_fans): corners
+// A vertex's adjacent faces come as fans (body::lbs_gpu::vertex_fans): corners
 // c0, c1, …, cn where each (v, c(i−1), ci) is a face in its winding order, so
 // its normal is cross(c(i−1) − v, ci − v) whichever corner v is. Each
 // neighbour is fetched once per frame, not once per face it shares; a corner

@@ -19,22 +19,19 @@
 // TILE frames and each feature fetch among B vertices. The pose features are
 // the same for every lane, but lavapipe broadcasts a uniform-buffer load only
 // outside every loop and branch, and its subgroupBroadcast is a loop over the
-// lanes (docs/ARCHITECTURE.md). So each of the first FETCH_LANES lanes fetches
+// lanes (docs/lavapipe.md). So each of the first FETCH_LANES lanes fetches
 // one feature, for two frames at once (an RG texel), and every lane takes the
 // eight of a step from them with subgroupShuffle by a constant lane, which is
-// one register permute there. Against one RGBA fetch of four features per
-// frame, this and fetching the tile's translations once (not once per slot)
-// took the skin pass on the SMPL fixture from 62 to 55 ms at 256 frames. A GPU
-// wants B = 1: the parallelism of one vertex per invocation.
+// one register permute there; the tile's translations are fetched once for
+// all B slots. A GPU wants B = 1: the parallelism of one vertex per invocation.
 //
 // Without correctives on a CPU device the pass runs frame-major (FRAME_MAJOR):
 // an invocation owns one frame, and a workgroup's 64 frames walk one chunk of
-// vertices that share a joint set (gpu::lbs::frame_major_tables). The chunk's
+// vertices that share a joint set (body::lbs_gpu::frame_major_tables). The chunk's
 // K skinning rows are then fetched once per frame for all its vertices,
 // where vertex-major fetches 3K + 1 texels per vertex-frame; each vertex's
 // position and weights are fetched by one of FETCH_LANES lanes and taken by
-// the others with shuffles. On the default body (K = 4, 256 frames) the skin
-// pass went 23-37 ms -> 12-19 ms.
+// the others with shuffles.
 layout(local_size_x = 64) in;
 
 layout(set = 0, binding = 0) uniform samplerBuffer v_shaped;   // RGBA32F [V] (xyz, 1)

@@ -4,7 +4,7 @@
 #extension GL_EXT_scalar_block_layout : require
 // Forward kinematics of an OpenSim model for a batch of frames, K consecutive
 // frames per invocation, interpreting the flattened KinematicProgram (src/skeleton/fk.rs,
-// src/gpu/skeleton_fk.rs):
+// src/skeleton/fk_gpu.rs):
 //   q ← locks(q); slot = f(q[source]) for each coupler and each axis whose
 //   function is not linear (scale folded into f);
 //   for each joint op in topological order:
@@ -128,7 +128,7 @@ vec3 pick(vec3 a, vec3 b, bool c) { return mix(a, b, bvec3(c)); }
 
 // Function fi at the K arguments t, and its derivative dv (Horner's rule for
 // the value and its derivative together). Every kind is polynomial pieces
-// between knots (src/gpu/skeleton_fk.rs, FlatFunction), so there is one path.
+// between knots (src/skeleton/fk_gpu.rs, FlatFunction), so there is one path.
 // Inner knot i (if the function has it) of the function at pieces[off] with n
 // knots: the frames past it (or on it, where the knot says right) move to the
 // piece after it.

@@ -148,9 +148,8 @@ pub struct SkinOptions {
 /// The default layout without correctives: frame-major on a CPU device,
 /// vertex-major on a GPU. On lavapipe every texel fetch is a gather call, and
 /// frame-major fetches a chunk's skinning rows once per frame for all its
-/// vertices instead of 3K + 1 texels per vertex-frame (`odah bench lbs`,
-/// 256 frames, skin pass, three alternated rounds: default body 23–37 →
-/// 12–19 ms, the SMPL fixture without correctives 28–42 → 10–17 ms). A GPU
+/// vertices instead of 3K + 1 texels per vertex-frame (`odah bench lbs
+/// --frame-major true|false` compares the two; docs/lavapipe.md). A GPU
 /// caches those rows and wants a vertex per invocation.
 pub fn auto_frame_major(ctx: &Context, correctives: bool) -> bool {
     !correctives && ctx.properties.device_type == vk::PhysicalDeviceType::CPU

@@ -51,18 +51,22 @@ impl ScaleReport {
     /// One line for a pipeline job: how many bodies were scaled and by how
     /// much, the mass and the static pose's fit.
     pub fn headline(&self) -> String {
-        let scaled: Vec<f64> = self
+        let scaled: Vec<[f64; 3]> = self
             .factors
             .iter()
-            .filter(|(_, f)| *f != [1.0; 3])
-            .flat_map(|(_, f)| *f)
+            .map(|(_, f)| *f)
+            .filter(|f| *f != [1.0; 3])
             .collect();
-        let mut s = match scaled.iter().cloned().reduce(f64::min).zip(scaled.iter().cloned().reduce(f64::max)) {
-            Some((lo, hi)) => format!(
-                "{} bodies scaled by {lo:.3}–{hi:.3}",
-                self.factors.iter().filter(|(_, f)| *f != [1.0; 3]).count()
-            ),
-            None => "no body scaled".to_string(),
+        let (lo, hi) = scaled
+            .iter()
+            .flatten()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
+                (lo.min(x), hi.max(x))
+            });
+        let mut s = if scaled.is_empty() {
+            "no body scaled".to_string()
+        } else {
+            format!("{} bodies scaled by {lo:.3}–{hi:.3}", scaled.len())
         };
         s.push_str(&format!(", {:.1} kg", self.total_mass));
         if let Some(r) = self.static_rms {
