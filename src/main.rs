@@ -28,7 +28,7 @@ struct Cli {
 enum Cmd {
     /// List the Vulkan devices and which one odah picks.
     Devices,
-    /// Body models: pose or export.
+    /// Body models: pose, render, export or inspect one.
     Body {
         #[command(subcommand)]
         cmd: BodyCmd,
@@ -105,6 +105,8 @@ enum BodyCmd {
     Render(cli::body::BodyRender),
     /// Write the built-in default body as an SMPL-X layout .npz.
     Export(cli::body::BodyExport),
+    /// What a body model file holds: sizes, and every array used or ignored.
+    Info(cli::body::BodyInfo),
 }
 
 #[derive(Subcommand)]
@@ -179,6 +181,7 @@ fn run(cli: Cli) -> odah::Result<()> {
             BodyCmd::Pose(c) => c.run(ctx, profile)?,
             BodyCmd::Render(c) => c.run(ctx, profile)?,
             BodyCmd::Export(c) => c.run(ctx, profile)?,
+            BodyCmd::Info(c) => c.run(ctx, profile)?,
         },
         Cmd::Model { cmd: ModelCmd::Info(c) } => c.run(ctx, profile)?,
         Cmd::Fk(c) => c.run(ctx, profile)?,

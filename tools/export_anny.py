@@ -24,6 +24,7 @@ Written arrays (np.savez, SMPL convention: metres, Y up, facing +Z, left side +X
   weights     f64 [V,24]   Anny's 104-bone skin weights summed into SMPL's 24 joints
   kintree_table u32 [2,24] SMPL's tree and joint order (root parent = 4294967295)
   part_labels u8 [V]       index into [head, torso, arms, hands, legs, feet, skates]
+  joint_names <U14 [24]    SMPL's joint names (text, as numpy stores a list of str)
 A sidecar FILE.json holds joint names, the bone map, the phenotype, the scaling,
 the verification figures and the licence texts shipped in the wheel.
 
@@ -217,6 +218,9 @@ def main():
         ap.add_argument(f"--{name}", type=float, default=value, help=f"phenotype in [0,1] (default {value})")
     ap.add_argument("--step", type=float, default=0.02, help="central-difference step (default 0.02)")
     ap.add_argument("--no-verify", action="store_true", help="skip the verification")
+    ap.add_argument("--odah", type=pathlib.Path,
+                    help="an odah binary: also pose the written file with `odah body pose` (CPU and device) "
+                         "and compare with Anny")
     args = ap.parse_args()
     p0 = np.array([getattr(args, n) for n in PHENOTYPES])
     if np.any(p0 < 0) or np.any(p0 > 1):
@@ -261,7 +265,7 @@ def main():
     kintree = np.array([[p if p >= 0 else 2**32 - 1 for p in PARENTS], range(24)], dtype=np.uint32)
     export = dict(v_template=v_t, f=faces.astype(np.uint32), shapedirs=shapedirs,
                   J_regressor=J_regressor, weights=weights, kintree_table=kintree,
-                  part_labels=part_labels)
+                  part_labels=part_labels, joint_names=np.array(JOINTS))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     np.savez(args.out, **export)
     t_export = time.time() - t0
@@ -278,6 +282,8 @@ def main():
 
     if not args.no_verify:
         report.update(verify(body, export, p0))
+        if args.odah:
+            report.update(verify_odah(body, args.out, p0, args.odah))
     report["seconds"] = time.time() - t0
 
     sidecar = {
@@ -305,6 +311,33 @@ def main():
     args.out.with_suffix(".json").write_text(json.dumps(sidecar, indent=1))
     print(f"wrote {args.out} and {args.out.with_suffix('.json')} (export {t_export:.1f} s, "
           f"total {report['seconds']:.1f} s)")
+
+
+def verify_odah(body, path, p0, odah, n_poses=5, seed=0):
+    """Load the written file in odah and pose it there (the f64 CPU path and
+    the device pass) at the random poses `verify` uses; compare with Anny."""
+    import subprocess
+    import tempfile
+    rng = np.random.default_rng(seed)
+    rot = rng.normal(0.0, 0.3 / np.sqrt(3), (n_poses, 24, 3))
+    _, heads = body.forward(p0)
+    anny_v, _ = body.forward(p0, body.pose_deltas(rot, heads[0]))
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        params = pathlib.Path(tmp) / "poses.json"
+        params.write_text(json.dumps({"betas": [0.0] * 6, "poses": rot.tolist(),
+                                      "transl": [[0.0, 0.0, 0.0]] * n_poses}))
+        info = subprocess.run([str(odah), "body", "info", str(path)], capture_output=True, text=True, check=True)
+        print("    odah body info:\n      " + info.stdout.strip().replace("\n", "\n      "))
+        for mode, extra in (("cpu", ["--cpu"]), ("device", [])):
+            verts = pathlib.Path(tmp) / f"{mode}.npy"
+            subprocess.run([str(odah), "body", "pose", "--model", str(path), "--params", str(params),
+                            "--out", str(verts)] + extra, check=True, capture_output=True)
+            err = np.linalg.norm(np.load(verts).astype(np.float64) - anny_v, axis=2) * 1e3
+            out[f"odah_{mode}_vertex_error_mm"] = {"max": float(err.max()), "mean": float(err.mean())}
+            print(f"(6) odah body pose ({mode}) of the written file vs Anny, {n_poses} poses: vertex error "
+                  f"max {err.max():.3f} mm, mean {err.mean():.4f} mm")
+    return out
 
 
 def verify(body, export, p0, n_poses=5, seed=0):

@@ -63,7 +63,11 @@ impl PoseParams {
         }
         for (f, p) in self.poses.iter().enumerate() {
             if let Some(j) = p.iter().position(|a| !a.iter().all(|&x| angle_ok(x))) {
-                return Err(err(format!("'poses[{f}][{j}]' is {:?}; {ANGLE_RANGE}", p[j])));
+                let name = model
+                    .joint_names
+                    .as_ref()
+                    .map_or(String::new(), |n| format!(" (joint {})", n[j]));
+                return Err(err(format!("'poses[{f}][{j}]'{name} is {:?}; {ANGLE_RANGE}", p[j])));
             }
             if !self.transl[f].iter().all(|&x| transl_ok(x)) {
                 return Err(err(format!("'transl[{f}]' is {:?}; {TRANSL_RANGE}", self.transl[f])));

@@ -3,7 +3,7 @@
 //! The arrays are kept exactly as the files store them (in f64, C order) so that a
 //! licensed SMPL-X file and odah's built-in body follow one code path.
 
-use crate::formats::npy::{self, Array, DType};
+use crate::formats::npy::{self, Array, DType, EntryInfo, Npz};
 use crate::{Error, Result};
 use std::path::Path;
 
@@ -36,11 +36,31 @@ pub struct BodyModel {
     pub parents: Vec<Option<usize>>,
     /// Optional per-vertex index into [`PART_NAMES`].
     pub part_labels: Option<Vec<u8>>,
+    /// The joints' names, when the file carries them (`joint_names`, text).
+    pub joint_names: Option<Vec<String>>,
 }
 
-fn take(arrays: &mut Vec<(String, Array)>, name: &str) -> Option<Array> {
-    let i = arrays.iter().position(|(n, _)| n == name)?;
-    Some(arrays.swap_remove(i).1)
+/// The arrays a body model is made of; every other entry of a file is
+/// listed, never parsed.
+pub const MODEL_ARRAYS: [&str; 9] = [
+    "v_template",
+    "f",
+    "J_regressor",
+    "weights",
+    "shapedirs",
+    "kintree_table",
+    "posedirs",
+    "part_labels",
+    "joint_names",
+];
+
+/// One entry of a body model file and whether the model reads it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FileEntry {
+    /// The entry and its header.
+    pub info: EntryInfo,
+    /// Whether [`BodyModel::load_npz`] reads it.
+    pub used: bool,
 }
 
 fn expect_shape(path: &Path, name: &str, a: &Array, want: &[Option<usize>], desc: &str) -> Result<()> {
@@ -56,28 +76,61 @@ fn expect_shape(path: &Path, name: &str, a: &Array, want: &[Option<usize>], desc
 }
 
 impl BodyModel {
-    /// Loads an SMPL / SMPL-X style `.npz`. Extra arrays (hand PCA, landmarks, …)
-    /// are ignored; the required ones are checked against each other.
+    /// Loads an SMPL / SMPL-X style `.npz`. Only the arrays of
+    /// [`MODEL_ARRAYS`] are read, so extra entries (hand PCA, landmarks,
+    /// name tables, pickled metadata) never stop a load; the ones read are
+    /// checked against each other.
     pub fn load_npz(path: &Path) -> Result<BodyModel> {
-        let mut arrays = npy::read_npz(path)?;
+        Ok(Self::load_npz_listing(path)?.0)
+    }
+
+    /// [`BodyModel::load_npz`] that also lists every entry of the file with
+    /// its header, and whether the model uses it (for `odah body info`).
+    pub fn load_npz_listing(path: &Path) -> Result<(BodyModel, Vec<FileEntry>)> {
+        let mut npz = Npz::open(path)?;
+        let listing: Vec<FileEntry> = npz
+            .entries()?
+            .into_iter()
+            .map(|info| FileEntry {
+                used: MODEL_ARRAYS.contains(&info.name.as_str()),
+                info,
+            })
+            .collect();
+        // A required array stored as a pickle (SMPL's sparse J_regressor
+        // saved through numpy) needs converting, not just another dtype.
+        for e in &listing {
+            if let (true, Ok(h)) = (e.used, &e.info.header) {
+                if h.descr.ends_with('O') && e.info.name != "joint_names" {
+                    return Err(Error::format(
+                        path,
+                        format!(
+                            "array '{}' is a pickled object ({}), not numbers; convert the file with \
+                             tools/smpl_to_npz.py (it writes dense float arrays)",
+                            e.info.name, h.descr
+                        ),
+                    ));
+                }
+            }
+        }
+        let mut take = |name: &str| npz.array(name);
         let missing = |n: &str| Error::format(path, format!("array '{n}' is missing (required by the SMPL-X layout)"));
-        let vt = take(&mut arrays, "v_template").ok_or_else(|| missing("v_template"))?;
+        let vt = take("v_template")?.ok_or_else(|| missing("v_template"))?;
         expect_shape(path, "v_template", &vt, &[None, Some(3)], "[V,3]")?;
         let v = vt.shape[0];
-        let f = take(&mut arrays, "f").ok_or_else(|| missing("f"))?;
+        let f = take("f")?.ok_or_else(|| missing("f"))?;
         expect_shape(path, "f", &f, &[None, Some(3)], "[T,3]")?;
-        let jr = take(&mut arrays, "J_regressor").ok_or_else(|| missing("J_regressor"))?;
+        let jr = take("J_regressor")?.ok_or_else(|| missing("J_regressor"))?;
         expect_shape(path, "J_regressor", &jr, &[None, Some(v)], &format!("[J,{v}] (dense)"))?;
         let j = jr.shape[0];
-        let w = take(&mut arrays, "weights").ok_or_else(|| missing("weights"))?;
+        let w = take("weights")?.ok_or_else(|| missing("weights"))?;
         expect_shape(path, "weights", &w, &[Some(v), Some(j)], &format!("[{v},{j}]"))?;
-        let sd = take(&mut arrays, "shapedirs").ok_or_else(|| missing("shapedirs"))?;
+        let sd = take("shapedirs")?.ok_or_else(|| missing("shapedirs"))?;
         expect_shape(path, "shapedirs", &sd, &[Some(v), Some(3), None], &format!("[{v},3,S]"))?;
         let s = sd.shape[2];
-        let kt = take(&mut arrays, "kintree_table").ok_or_else(|| missing("kintree_table"))?;
+        let kt = take("kintree_table")?.ok_or_else(|| missing("kintree_table"))?;
         expect_shape(path, "kintree_table", &kt, &[Some(2), Some(j)], &format!("[2,{j}]"))?;
         let p = 9 * j.saturating_sub(1);
-        let posedirs = match take(&mut arrays, "posedirs") {
+        let posedirs = match take("posedirs")? {
             None => None,
             Some(pd) => {
                 expect_shape(
@@ -90,7 +143,7 @@ impl BodyModel {
                 Some(pd.data)
             }
         };
-        let part_labels = match take(&mut arrays, "part_labels") {
+        let part_labels = match take("part_labels")? {
             None => None,
             Some(pl) => {
                 expect_shape(path, "part_labels", &pl, &[Some(v)], &format!("[{v}]"))?;
@@ -106,6 +159,28 @@ impl BodyModel {
                 }
                 Some(out)
             }
+        };
+        // Names are optional and only ever text: an entry numpy pickled (a
+        // list of mixed objects) is left alone like any other extra.
+        let names_readable = listing
+            .iter()
+            .any(|e| e.info.name == "joint_names" && e.info.header.as_ref().is_ok_and(|h| !h.descr.ends_with('O')));
+        let joint_names = match names_readable {
+            false => None,
+            true => {
+                let (shape, names) = npz.strings("joint_names")?.unwrap_or_default();
+                if shape != [j] {
+                    return Err(Error::format(
+                        path,
+                        format!("array 'joint_names' has shape {shape:?}, expected [{j}] (one name per joint)"),
+                    ));
+                }
+                Some(names)
+            }
+        };
+        let joint = |i: usize| match &joint_names {
+            Some(n) => format!("joint {i} ({})", n[i]),
+            None => format!("joint {i}"),
         };
         let nv = v as f64;
         for (i, &x) in f.data.iter().enumerate() {
@@ -126,7 +201,10 @@ impl BodyModel {
             if pv < 0.0 || pv as usize >= i || pv.fract() != 0.0 {
                 return Err(Error::format(
                     path,
-                    format!("kintree_table[0][{i}] = {pv}: the parent of joint {i} must be a joint before it (0..{i})"),
+                    format!(
+                        "kintree_table[0][{i}] = {pv}: the parent of {} must be a joint before it (0..{i})",
+                        joint(i)
+                    ),
                 ));
             }
             parents.push(Some(pv as usize));
@@ -144,7 +222,7 @@ impl BodyModel {
                 ));
             }
         }
-        Ok(BodyModel {
+        let model = BodyModel {
             num_verts: v,
             num_joints: j,
             num_betas: s,
@@ -156,7 +234,16 @@ impl BodyModel {
             weights: w.data,
             parents,
             part_labels,
-        })
+            joint_names,
+        };
+        let listing = listing
+            .into_iter()
+            .map(|e| FileEntry {
+                used: e.used && (e.info.name != "joint_names" || model.joint_names.is_some()),
+                ..e
+            })
+            .collect();
+        Ok((model, listing))
     }
 
     /// Writes the model as an SMPL-X style `.npz` (float64 arrays, `f` as uint32,
@@ -198,7 +285,42 @@ impl BodyModel {
         if let Some(pl) = &pl {
             list.push(("part_labels", pl));
         }
-        npy::write_npz(path, &list)
+        npy::write_npz_with_text(
+            path,
+            &list,
+            self.joint_names.as_ref().map(|n| ("joint_names", n.as_slice())),
+        )
+    }
+
+    /// What the model holds, a line each, for `odah body info`.
+    pub fn describe(&self) -> String {
+        let names = match &self.joint_names {
+            Some(n) if n.len() > 8 => format!("{}, … {}", n[..6].join(", "), n[n.len() - 1]),
+            Some(n) => n.join(", "),
+            None => "none in the file (SMPL's order is assumed for 24, 22 + 3 + 30 for 55)".into(),
+        };
+        format!(
+            "vertices {}\nfaces {}\njoints {} ({names})\nshape directions {}\npose correctives {}\n\
+             influences per vertex at most {}\npart labels {}",
+            self.num_verts,
+            self.faces.len() / 3,
+            self.num_joints,
+            self.num_betas,
+            match &self.posedirs {
+                Some(_) => format!(
+                    "{} (posedirs [{},3,{}])",
+                    9 * (self.num_joints - 1),
+                    self.num_verts,
+                    9 * (self.num_joints - 1)
+                ),
+                None => "none".into(),
+            },
+            self.max_influences(),
+            match &self.part_labels {
+                Some(_) => PART_NAMES.join(", "),
+                None => "none".into(),
+            }
+        )
     }
 
     /// The largest number of non-zero skin influences of any vertex: the K for

@@ -37,14 +37,12 @@ pub fn load_params(path: &Path, model: &BodyModel) -> Result<PoseParams> {
 }
 
 /// Pose parameters from an npz with `betas [S]`, `poses [F,J,3]` and
-/// `transl [F,3]` — what `odah fit` writes and smplx users save.
+/// `transl [F,3]` — what `odah fit` writes and smplx users save. Other
+/// entries (a `gender` string, a frame rate) are not read.
 fn load_params_npz(path: &Path, model: &BodyModel) -> Result<PoseParams> {
-    let arrays = crate::formats::npy::read_npz(path)?;
-    let get = |n: &str| {
-        arrays
-            .iter()
-            .find(|(k, _)| k == n)
-            .map(|(_, a)| a)
+    let mut npz = crate::formats::npy::Npz::open(path)?;
+    let mut get = |n: &str| {
+        npz.array(n)?
             .ok_or_else(|| Error::format(path, format!("array '{n}' is missing (expected betas, poses, transl)")))
     };
     let (b, p, t) = (get("betas")?, get("poses")?, get("transl")?);
@@ -63,7 +61,7 @@ fn load_params_npz(path: &Path, model: &BodyModel) -> Result<PoseParams> {
         ));
     }
     let params = PoseParams {
-        betas: b.data.clone(),
+        betas: b.data,
         poses: p
             .data
             .chunks(3 * j)

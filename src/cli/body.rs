@@ -61,6 +61,38 @@ impl BodyPose {
     }
 }
 
+/// What a body model file holds: sizes, and every array with its dtype and
+/// shape, used or ignored.
+#[derive(Args)]
+pub(crate) struct BodyInfo {
+    /// SMPL / SMPL-X layout .npz, or `default` for the built-in body.
+    model: String,
+}
+
+impl BodyInfo {
+    pub(crate) fn run(self, _ctx: ContextOptions, _profile: bool) -> odah::Result<()> {
+        if self.model == "default" {
+            let m = odah::body::pose::load_body("default")?;
+            println!("the built-in body\n{}", m.describe());
+            return Ok(());
+        }
+        let path = std::path::Path::new(&self.model);
+        let (m, entries) = odah::body::BodyModel::load_npz_listing(path)?;
+        println!("{}\n{}", path.display(), m.describe());
+        for (used, title) in [(true, "arrays used"), (false, "arrays ignored (not parsed)")] {
+            let list: Vec<String> = entries
+                .iter()
+                .filter(|e| e.used == used)
+                .map(|e| format!("  {}", e.info.describe()))
+                .collect();
+            if !list.is_empty() {
+                println!("{title}:\n{}", list.join("\n"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Skin one frame on the GPU and rasterise it (MSAA, reversed-Z) to a PNG.
 #[derive(Args)]
 pub(crate) struct BodyRender {

@@ -156,9 +156,13 @@ const DEFAULT_RETARGET: [(&str, &[&str]); 24] = [
 /// SMPL-X joints after SMPL's first 22 (then 15 per hand, named generically).
 const SMPLX_EXTRA: [&str; 3] = ["jaw", "left_eye_smplx", "right_eye_smplx"];
 
-/// Joint names of a body model: SMPL's for 24 joints, SMPL-X's for 55, else
-/// `joint_<i>` (a layout file must then name joints that way).
+/// Joint names of a body model: the file's own (`joint_names`) when it has
+/// them, else SMPL's for 24 joints, SMPL-X's for 55, else `joint_<i>` (a
+/// layout file must then name joints that way).
 pub fn joint_names(model: &BodyModel) -> Vec<String> {
+    if let Some(names) = &model.joint_names {
+        return names.clone();
+    }
     match model.num_joints {
         24 => DEFAULT_JOINT_NAMES.iter().map(|s| s.to_string()).collect(),
         55 => {

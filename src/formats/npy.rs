@@ -1,67 +1,153 @@
 //! NumPy `.npy` arrays and `.npz` archives, the container of SMPL / SMPL-X body
 //! models and of smplx's reference outputs.
 //!
-//! Only what body models and our outputs use is supported: little-endian (or
-//! byte-order-free) numeric dtypes, C or Fortran order. Anything else is an error
-//! that names the array and the dtype found, never a silent reinterpretation.
+//! Numeric arrays of either byte order (f2/f4/f8, signed and unsigned
+//! integers, bool) in C or Fortran order decode to f64 in C order; fixed-width
+//! strings (`U`, `S`) decode to text. Anything else (object arrays, which are
+//! pickles; complex or structured dtypes) is an error naming the array and the
+//! dtype found — but only when that array is asked for: [`Npz`] lists an
+//! archive's entries from their headers and reads just the ones a caller needs.
 
 use crate::{Error, Result};
 use std::io::{Read, Seek, Write};
 use std::path::Path;
 
-/// The element types an array may be stored with.
+/// The element types a numeric array may be stored with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DType {
-    /// `<f4`
+    /// `f2` (IEEE half).
+    F16,
+    /// `f4`
     F32,
-    /// `<f8`
+    /// `f8`
     F64,
-    /// `<i4`
+    /// `i1`
+    I8,
+    /// `i2`
+    I16,
+    /// `i4`
     I32,
-    /// `<i8`
+    /// `i8`
     I64,
-    /// `<u4`
+    /// `u2`
+    U16,
+    /// `u4`
     U32,
-    /// `<u8`
+    /// `u8`
     U64,
-    /// `|u1`
+    /// `u1`
     U8,
-    /// `|b1`
+    /// `b1`
     Bool,
 }
 
-impl DType {
-    fn parse(descr: &str) -> Option<DType> {
-        Some(match descr {
-            "<f4" | "=f4" => DType::F32,
-            "<f8" | "=f8" => DType::F64,
-            "<i4" | "=i4" => DType::I32,
-            "<i8" | "=i8" => DType::I64,
-            "<u4" | "=u4" => DType::U32,
-            "<u8" | "=u8" => DType::U64,
-            "|u1" | "<u1" | "=u1" => DType::U8,
-            "|b1" => DType::Bool,
-            _ => return None,
-        })
-    }
-    fn size(self) -> usize {
-        match self {
-            DType::F32 | DType::I32 | DType::U32 => 4,
-            DType::F64 | DType::I64 | DType::U64 => 8,
-            DType::U8 | DType::Bool => 1,
+/// How a header's `descr` stores its elements.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Element {
+    /// A number, big-endian when `.1`.
+    Number(DType, bool),
+    /// Fixed-width text: `U` (UTF-32, `.1` big-endian) of `.0` characters.
+    Unicode(usize, bool),
+    /// Fixed-width bytes (`S`) of `.0` bytes.
+    Bytes(usize),
+}
+
+impl Element {
+    fn parse(descr: &str) -> Option<Element> {
+        let (order, rest) = match descr.chars().next()? {
+            c @ ('<' | '>' | '=' | '|') => (c, &descr[1..]),
+            _ => ('|', descr),
+        };
+        let big = order == '>';
+        let (kind, width) = rest.split_at(1);
+        let width: usize = width.parse().ok()?;
+        let number = |t: DType| (t.size() == width).then_some(Element::Number(t, big && width > 1));
+        match kind {
+            "f" => [DType::F16, DType::F32, DType::F64].into_iter().find_map(number),
+            "i" => [DType::I8, DType::I16, DType::I32, DType::I64]
+                .into_iter()
+                .find_map(number),
+            "u" => [DType::U8, DType::U16, DType::U32, DType::U64]
+                .into_iter()
+                .find_map(number),
+            "b" => number(DType::Bool),
+            "U" => Some(Element::Unicode(width, big)),
+            "S" => Some(Element::Bytes(width)),
+            _ => None,
         }
     }
+
+    fn size(self) -> usize {
+        match self {
+            Element::Number(t, _) => t.size(),
+            Element::Unicode(n, _) => 4 * n,
+            Element::Bytes(n) => n,
+        }
+    }
+}
+
+impl DType {
+    fn size(self) -> usize {
+        match self {
+            DType::U8 | DType::I8 | DType::Bool => 1,
+            DType::F16 | DType::I16 | DType::U16 => 2,
+            DType::F32 | DType::I32 | DType::U32 => 4,
+            DType::F64 | DType::I64 | DType::U64 => 8,
+        }
+    }
+
+    /// The little-endian descr odah writes.
     fn descr(self) -> &'static str {
         match self {
+            DType::F16 => "<f2",
             DType::F32 => "<f4",
             DType::F64 => "<f8",
+            DType::I8 => "|i1",
+            DType::I16 => "<i2",
             DType::I32 => "<i4",
             DType::I64 => "<i8",
+            DType::U16 => "<u2",
             DType::U32 => "<u4",
             DType::U64 => "<u8",
             DType::U8 => "|u1",
             DType::Bool => "|b1",
         }
+    }
+
+    /// One element from its bytes in file order.
+    fn decode(self, b: &[u8], big: bool) -> f64 {
+        let mut le = [0u8; 8];
+        let n = self.size();
+        le[..n].copy_from_slice(b);
+        if big {
+            le[..n].reverse();
+        }
+        match self {
+            DType::F16 => half_to_f64(u16::from_le_bytes([le[0], le[1]])),
+            DType::F32 => f32::from_le_bytes([le[0], le[1], le[2], le[3]]) as f64,
+            DType::F64 => f64::from_le_bytes(le),
+            DType::I8 => le[0] as i8 as f64,
+            DType::I16 => i16::from_le_bytes([le[0], le[1]]) as f64,
+            DType::I32 => i32::from_le_bytes([le[0], le[1], le[2], le[3]]) as f64,
+            DType::I64 => i64::from_le_bytes(le) as f64,
+            DType::U16 => u16::from_le_bytes([le[0], le[1]]) as f64,
+            DType::U32 => u32::from_le_bytes([le[0], le[1], le[2], le[3]]) as f64,
+            DType::U64 => u64::from_le_bytes(le) as f64,
+            DType::U8 | DType::Bool => le[0] as f64,
+        }
+    }
+}
+
+/// IEEE 754 half precision to f64, subnormals, infinities and NaN included.
+fn half_to_f64(h: u16) -> f64 {
+    let sign = if h & 0x8000 != 0 { -1.0 } else { 1.0 };
+    let exp = ((h >> 10) & 0x1f) as i32;
+    let frac = (h & 0x3ff) as f64;
+    sign * match exp {
+        0 => frac * 2f64.powi(-24),
+        31 if frac == 0.0 => f64::INFINITY,
+        31 => f64::NAN,
+        e => (1.0 + frac / 1024.0) * 2f64.powi(e - 15),
     }
 }
 
@@ -73,7 +159,8 @@ pub struct Array {
     pub shape: Vec<usize>,
     /// Elements in C (row-major) order.
     pub data: Vec<f64>,
-    /// The dtype the file stored.
+    /// The dtype the file stored (its byte order is not kept: odah writes
+    /// little-endian).
     pub dtype: DType,
 }
 
@@ -89,8 +176,29 @@ fn bad(name: &str, msg: impl std::fmt::Display) -> Error {
     Error::Invalid(format!("array '{name}': {msg}"))
 }
 
-/// Parses one `.npy` stream. `name` is used in error messages.
-pub fn read_npy(bytes: &[u8], name: &str) -> Result<Array> {
+/// What a `.npy` header says, before any element is read.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Header {
+    /// The dtype as the file spells it (`<f4`, `>f8`, `<U13`, `|O`, …).
+    pub descr: String,
+    /// Dimensions, outermost first.
+    pub shape: Vec<usize>,
+    /// Whether the elements are stored in Fortran (column-major) order.
+    pub fortran_order: bool,
+    /// Where the elements start, in bytes from the magic.
+    pub data_offset: usize,
+}
+
+impl Header {
+    /// Elements in the array.
+    pub fn count(&self) -> usize {
+        self.shape.iter().product()
+    }
+}
+
+/// Reads a `.npy` header from the first bytes of the stream (all of it is
+/// not needed: the header is at most its length field past the magic).
+pub fn read_header(bytes: &[u8], name: &str) -> Result<Header> {
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return Err(bad(name, "not a .npy array (missing \\x93NUMPY magic)"));
     }
@@ -114,14 +222,8 @@ pub fn read_npy(bytes: &[u8], name: &str) -> Result<Array> {
         .ok_or_else(|| bad(name, "truncated header"))?;
     let header = std::str::from_utf8(&bytes[hstart..hend]).map_err(|_| bad(name, "header is not text"))?;
     let descr = header_value(header, "descr").ok_or_else(|| bad(name, "header lacks 'descr'"))?;
-    let descr = descr.trim_matches(|c| c == '\'' || c == '"');
-    let dtype = DType::parse(descr).ok_or_else(|| {
-        bad(
-            name,
-            format!("dtype '{descr}' is not supported (expected little-endian f4/f8/i4/i8/u4/u8/u1/b1)"),
-        )
-    })?;
-    let fortran = match header_value(header, "fortran_order").map(str::trim) {
+    let descr = descr.trim().trim_matches(|c| c == '\'' || c == '"').to_string();
+    let fortran_order = match header_value(header, "fortran_order").map(str::trim) {
         Some("True") => true,
         Some("False") => false,
         _ => return Err(bad(name, "header lacks a valid 'fortran_order'")),
@@ -140,43 +242,123 @@ pub fn read_npy(bytes: &[u8], name: &str) -> Result<Array> {
                 .map_err(|_| bad(name, format!("shape entry '{p}' is not a non-negative integer")))?,
         );
     }
-    let count = shape
+    shape
         .iter()
         .try_fold(1usize, |a, &d| a.checked_mul(d))
         .ok_or_else(|| bad(name, "shape overflows"))?;
-    let body = &bytes[hend..];
-    let need = count
-        .checked_mul(dtype.size())
+    Ok(Header {
+        descr,
+        shape,
+        fortran_order,
+        data_offset: hend,
+    })
+}
+
+/// The element bytes after the header, checked to be all there.
+fn body<'a>(bytes: &'a [u8], h: &Header, size: usize, name: &str) -> Result<&'a [u8]> {
+    let need = h
+        .count()
+        .checked_mul(size)
         .ok_or_else(|| bad(name, "shape overflows"))?;
+    let body = &bytes[h.data_offset..];
     if body.len() < need {
         return Err(bad(
             name,
             format!(
                 "truncated: shape {:?} of {} needs {need} bytes, file has {}",
-                shape,
-                dtype.descr(),
+                h.shape,
+                h.descr,
                 body.len()
             ),
         ));
     }
-    let mut data = Vec::with_capacity(count);
+    Ok(&body[..need])
+}
+
+/// Parses one numeric `.npy` stream. `name` is used in error messages.
+pub fn read_npy(bytes: &[u8], name: &str) -> Result<Array> {
+    let h = read_header(bytes, name)?;
+    let (dtype, big) = match Element::parse(&h.descr) {
+        Some(Element::Number(t, big)) => (t, big),
+        Some(_) => {
+            return Err(bad(
+                name,
+                format!("dtype '{}' holds text, where numbers are expected", h.descr),
+            ))
+        }
+        None => {
+            return Err(bad(
+                name,
+                format!(
+                "dtype '{}' is not supported (expected a number: f2/f4/f8, i1–i8, u1–u8 or b1, either byte order{})",
+                h.descr,
+                if h.descr.ends_with('O') {
+                    "; 'O' is a pickled object array"
+                } else {
+                    ""
+                }
+            ),
+            ))
+        }
+    };
     let s = dtype.size();
-    for i in 0..count {
-        let b = &body[i * s..(i + 1) * s];
-        data.push(match dtype {
-            DType::F32 => f32::from_le_bytes(b.try_into().unwrap()) as f64,
-            DType::F64 => f64::from_le_bytes(b.try_into().unwrap()),
-            DType::I32 => i32::from_le_bytes(b.try_into().unwrap()) as f64,
-            DType::I64 => i64::from_le_bytes(b.try_into().unwrap()) as f64,
-            DType::U32 => u32::from_le_bytes(b.try_into().unwrap()) as f64,
-            DType::U64 => u64::from_le_bytes(b.try_into().unwrap()) as f64,
-            DType::U8 | DType::Bool => b[0] as f64,
-        });
+    let mut data: Vec<f64> = body(bytes, &h, s, name)?
+        .chunks_exact(s)
+        .map(|b| dtype.decode(b, big))
+        .collect();
+    if h.fortran_order && h.shape.len() > 1 {
+        data = fortran_to_c(&data, &h.shape);
     }
-    if fortran && shape.len() > 1 {
-        data = fortran_to_c(&data, &shape);
+    Ok(Array {
+        shape: h.shape,
+        data,
+        dtype,
+    })
+}
+
+/// Parses a fixed-width text `.npy` stream (`U` or `S` dtype): its shape and
+/// the strings in C order, trailing NULs removed.
+pub fn read_npy_strings(bytes: &[u8], name: &str) -> Result<(Vec<usize>, Vec<String>)> {
+    let h = read_header(bytes, name)?;
+    let el = Element::parse(&h.descr)
+        .filter(|e| !matches!(e, Element::Number(..)))
+        .ok_or_else(|| {
+            bad(
+                name,
+                format!("dtype '{}' is not text (expected U or S, as numpy stores str)", h.descr),
+            )
+        })?;
+    let size = el.size().max(1);
+    let raw = body(bytes, &h, el.size(), name)?;
+    let mut out = Vec::with_capacity(h.count());
+    for (i, b) in raw.chunks(size).take(h.count()).enumerate() {
+        let text = match el {
+            Element::Unicode(_, big) => b
+                .chunks_exact(4)
+                .map(|c| {
+                    let c: [u8; 4] = [c[0], c[1], c[2], c[3]];
+                    if big {
+                        u32::from_be_bytes(c)
+                    } else {
+                        u32::from_le_bytes(c)
+                    }
+                })
+                .take_while(|&c| c != 0)
+                .map(|c| char::from_u32(c).ok_or_else(|| bad(name, format!("element {i}: {c:#x} is not a character"))))
+                .collect::<Result<String>>()?,
+            _ => {
+                let end = b.iter().position(|&c| c == 0).unwrap_or(b.len());
+                String::from_utf8(b[..end].to_vec()).map_err(|_| bad(name, format!("element {i} is not UTF-8 text")))?
+            }
+        };
+        out.push(text);
     }
-    Ok(Array { shape, data, dtype })
+    if h.fortran_order && h.shape.len() > 1 {
+        let idx: Vec<f64> = (0..out.len()).map(|i| i as f64).collect();
+        let order = fortran_to_c(&idx, &h.shape);
+        out = order.iter().map(|&i| out[i as usize].clone()).collect();
+    }
+    Ok((h.shape, out))
 }
 
 fn fortran_to_c(data: &[f64], shape: &[usize]) -> Vec<f64> {
@@ -261,6 +443,10 @@ pub fn write_npy(out: &mut impl Write, shape: &[usize], data: &[f64], dtype: DTy
     let mut buf = Vec::with_capacity(data.len() * dtype.size());
     for &v in data {
         match dtype {
+            DType::F16 => buf.extend_from_slice(&f64_to_half(v).to_le_bytes()),
+            DType::I8 => buf.push(v as i8 as u8),
+            DType::I16 => buf.extend_from_slice(&(v as i16).to_le_bytes()),
+            DType::U16 => buf.extend_from_slice(&(v as u16).to_le_bytes()),
             DType::F32 => buf.extend_from_slice(&(v as f32).to_le_bytes()),
             DType::F64 => buf.extend_from_slice(&v.to_le_bytes()),
             DType::I32 => buf.extend_from_slice(&(v as i32).to_le_bytes()),
@@ -283,37 +469,150 @@ pub fn write_npy_f32(out: &mut impl Write, shape: &[usize], data: &[f32]) -> std
 /// The most array bytes one `.npz` may hold, inflated.
 pub const NPZ_LIMIT: u64 = 1 << 30;
 
-/// Reads every array of an `.npz` archive, keyed by name (without `.npy`).
+/// Reads every array of an `.npz` archive, keyed by name (without `.npy`);
+/// every entry must be numeric. For files that may hold other entries
+/// (body models), open an [`Npz`] and read the arrays needed.
 pub fn read_npz(path: &Path) -> Result<Vec<(String, Array)>> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     read_npz_from(file, path)
 }
 
 /// Like [`read_npz`] on any seekable reader; `path` is only used in messages.
-pub fn read_npz_from(reader: impl Read + Seek, path: &Path) -> Result<Vec<(String, Array)>> {
+pub fn read_npz_from<R: Read + Seek>(reader: R, path: &Path) -> Result<Vec<(String, Array)>> {
     read_npz_within(reader, path, NPZ_LIMIT)
 }
 
-fn read_npz_within(reader: impl Read + Seek, path: &Path, limit: u64) -> Result<Vec<(String, Array)>> {
-    let mut zip = zip::ZipArchive::new(reader)
-        .map_err(|e| Error::format(path, format!("not a readable .npz (zip) archive: {e}")))?;
-    let mut out = Vec::new();
-    // What the archive may inflate to, all entries together: a deflated
-    // array of zeros declares gigabytes in a few megabytes of file. SMPL-X
-    // files hold about 250 MB of arrays.
-    let mut budget = limit;
-    for i in 0..zip.len() {
-        let mut entry = zip
+fn read_npz_within<R: Read + Seek>(reader: R, path: &Path, limit: u64) -> Result<Vec<(String, Array)>> {
+    let mut npz = Npz::from_reader(reader, path, limit)?;
+    let names = npz.names();
+    names
+        .into_iter()
+        .map(|n| {
+            let a = npz
+                .array(&n)?
+                .ok_or_else(|| Error::format(path, format!("array '{n}' vanished")))?;
+            Ok((n, a))
+        })
+        .collect()
+}
+
+/// One entry of an archive as its header describes it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EntryInfo {
+    /// The array's name (the entry's, without `.npy`).
+    pub name: String,
+    /// Its header, or why it could not be read.
+    pub header: std::result::Result<Header, String>,
+}
+
+impl EntryInfo {
+    /// `name: dtype [shape]` for listings.
+    pub fn describe(&self) -> String {
+        match &self.header {
+            Ok(h) => format!(
+                "{} {} {:?}{}",
+                self.name,
+                h.descr,
+                h.shape,
+                if h.fortran_order { " (Fortran order)" } else { "" }
+            ),
+            Err(e) => format!("{} (unreadable header: {e})", self.name),
+        }
+    }
+}
+
+/// An open `.npz` archive whose arrays are read one by one, on request: an
+/// entry nobody asks for is never parsed, whatever it holds.
+pub struct Npz<R> {
+    zip: zip::ZipArchive<R>,
+    /// Each entry's array name (without `.npy`), by entry index.
+    names: Vec<String>,
+    path: std::path::PathBuf,
+    /// Array bytes still allowed to be inflated, all reads together.
+    budget: u64,
+    limit: u64,
+}
+
+impl Npz<std::fs::File> {
+    /// Opens `path`.
+    pub fn open(path: &Path) -> Result<Npz<std::fs::File>> {
+        let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        Npz::from_reader(file, path, NPZ_LIMIT)
+    }
+}
+
+impl<R: Read + Seek> Npz<R> {
+    /// An archive over `reader` that may inflate at most `limit` bytes of
+    /// arrays; `path` names it in messages.
+    pub fn from_reader(reader: R, path: &Path, limit: u64) -> Result<Npz<R>> {
+        let mut zip = zip::ZipArchive::new(reader)
+            .map_err(|e| Error::format(path, format!("not a readable .npz (zip) archive: {e}")))?;
+        let mut names = Vec::with_capacity(zip.len());
+        for i in 0..zip.len() {
+            let entry = zip
+                .by_index_raw(i)
+                .map_err(|e| Error::format(path, format!("zip entry {i}: {e}")))?;
+            let name = entry
+                .name()
+                .map_err(|e| Error::format(path, format!("zip entry {i}: bad name ({e})")))?;
+            names.push(name.strip_suffix(".npy").unwrap_or(&name).to_string());
+        }
+        Ok(Npz {
+            zip,
+            names,
+            path: path.to_path_buf(),
+            budget: limit,
+            limit,
+        })
+    }
+
+    /// The arrays' names, in archive order.
+    pub fn names(&self) -> Vec<String> {
+        self.names.clone()
+    }
+
+    /// Every entry with its header (read from the entry's first bytes only).
+    pub fn entries(&mut self) -> Result<Vec<EntryInfo>> {
+        let names = self.names();
+        let path = self.path.clone();
+        let mut out = Vec::with_capacity(names.len());
+        for name in names {
+            let mut entry = self.entry(&name)?;
+            // A header is at most 64 KiB past its length field (version 1) or
+            // what its 32-bit length says; body model headers are < 200 bytes.
+            let mut head = Vec::new();
+            (&mut entry)
+                .take(65_536 + 12)
+                .read_to_end(&mut head)
+                .map_err(|e| Error::format(&path, format!("array '{name}': truncated or corrupt ({e})")))?;
+            let header = read_header(&head, &name).map_err(|e| e.to_string());
+            drop(entry);
+            out.push(EntryInfo { name, header });
+        }
+        Ok(out)
+    }
+
+    fn entry(&mut self, name: &str) -> Result<zip::read::ZipFile<'_, R>> {
+        let i = self
+            .names
+            .iter()
+            .position(|n| n == name)
+            .ok_or_else(|| Error::format(&self.path, format!("array '{name}' is not in the archive")))?;
+        let path = &self.path;
+        self.zip
             .by_index(i)
-            .map_err(|e| Error::format(path, format!("zip entry {i}: {e}")))?;
-        let name = entry
-            .name()
-            .map_err(|e| Error::format(path, format!("zip entry {i}: bad name ({e})")))?
-            .trim_end_matches(".npy")
-            .to_string();
+            .map_err(|e| Error::format(path, format!("array '{name}': {e}")))
+    }
+
+    /// The raw `.npy` bytes of `name` (none when absent), within the budget.
+    fn bytes(&mut self, name: &str) -> Result<Option<Vec<u8>>> {
+        if !self.names.iter().any(|n| n == name) {
+            return Ok(None);
+        }
+        let (path, budget, limit) = (self.path.clone(), self.budget, self.limit);
         let too_big = || {
             Error::format(
-                path,
+                &path,
                 format!(
                     "array '{name}' takes the archive past {} MiB of arrays (a body model holds a few hundred): \
                      not a body model or parameter file odah can read",
@@ -321,6 +620,7 @@ fn read_npz_within(reader: impl Read + Seek, path: &Path, limit: u64) -> Result<
                 ),
             )
         };
+        let mut entry = self.entry(name)?;
         if entry.size() > budget {
             return Err(too_big());
         }
@@ -329,20 +629,79 @@ fn read_npz_within(reader: impl Read + Seek, path: &Path, limit: u64) -> Result<
         (&mut entry)
             .take(budget + 1)
             .read_to_end(&mut bytes)
-            .map_err(|e| Error::format(path, format!("array '{name}': truncated or corrupt ({e})")))?;
+            .map_err(|e| Error::format(&path, format!("array '{name}': truncated or corrupt ({e})")))?;
         if bytes.len() as u64 > budget {
             return Err(too_big());
         }
-        budget -= bytes.len() as u64;
-        let arr = read_npy(&bytes, &name).map_err(|e| Error::format(path, e.to_string()))?;
-        out.push((name, arr));
+        drop(entry);
+        self.budget -= bytes.len() as u64;
+        Ok(Some(bytes))
     }
-    Ok(out)
+
+    /// The numeric array `name`, or none when the archive lacks it.
+    pub fn array(&mut self, name: &str) -> Result<Option<Array>> {
+        let path = self.path.clone();
+        match self.bytes(name)? {
+            None => Ok(None),
+            Some(b) => read_npy(&b, name)
+                .map(Some)
+                .map_err(|e| Error::format(&path, e.to_string())),
+        }
+    }
+
+    /// The text array `name` (shape and strings), or none when absent.
+    pub fn strings(&mut self, name: &str) -> Result<Option<(Vec<usize>, Vec<String>)>> {
+        let path = self.path.clone();
+        match self.bytes(name)? {
+            None => Ok(None),
+            Some(b) => read_npy_strings(&b, name)
+                .map(Some)
+                .map_err(|e| Error::format(&path, e.to_string())),
+        }
+    }
+}
+
+/// f64 to IEEE half through f32, rounding to nearest even (for writing
+/// test data; a value between two halves may round twice).
+fn f64_to_half(v: f64) -> u16 {
+    let x = (v as f32).to_bits();
+    let sign = ((x >> 16) & 0x8000) as u16;
+    let exp = ((x >> 23) & 0xff) as i32;
+    let mant = x & 0x7f_ffff;
+    if exp == 0xff {
+        return sign | 0x7c00 | if mant != 0 { 0x200 } else { 0 };
+    }
+    let e = exp - 127 + 15;
+    if e >= 0x1f {
+        return sign | 0x7c00;
+    }
+    let round = |value: u32, rem: u32, mid: u32| {
+        if rem > mid || (rem == mid && value & 1 == 1) {
+            value + 1
+        } else {
+            value
+        }
+    };
+    if e <= 0 {
+        if e < -10 {
+            return sign;
+        }
+        let m = mant | 0x80_0000;
+        let shift = (14 - e) as u32;
+        return sign | round(m >> shift, m & ((1 << shift) - 1), 1 << (shift - 1)) as u16;
+    }
+    sign | round(((e as u32) << 10) | (mant >> 13), mant & 0x1fff, 0x1000) as u16
 }
 
 /// Writes arrays into an `.npz` archive (stored, not compressed: fast and exact).
 /// The file appears only when complete: it is written beside the target and renamed.
 pub fn write_npz(path: &Path, arrays: &[(&str, &Array)]) -> Result<()> {
+    write_npz_with_text(path, arrays, None)
+}
+
+/// [`write_npz`] with one text array after the numeric ones (as numpy
+/// stores a list of str: `<U` of the longest, UTF-32, NUL-padded).
+pub fn write_npz_with_text(path: &Path, arrays: &[(&str, &Array)], text: Option<(&str, &[String])>) -> Result<()> {
     crate::formats::atomic_write(path, |w| {
         let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
         let opts = zip::write::SimpleFileOptions::default()
@@ -353,18 +712,140 @@ pub fn write_npz(path: &Path, arrays: &[(&str, &Array)]) -> Result<()> {
                 .map_err(std::io::Error::other)?;
             write_npy(&mut zip, &arr.shape, &arr.data, arr.dtype)?;
         }
+        if let Some((name, strings)) = text {
+            zip.start_file(format!("{name}.npy"), opts)
+                .map_err(std::io::Error::other)?;
+            write_npy_strings(&mut zip, strings)?;
+        }
         let cursor = zip.finish().map_err(std::io::Error::other)?;
         w.write_all(cursor.get_ref())
     })
+}
+
+/// A 1-D text array as `.npy` (`<U` of the longest string, as numpy).
+pub fn write_npy_strings(out: &mut impl Write, strings: &[String]) -> std::io::Result<()> {
+    let width = strings.iter().map(|s| s.chars().count()).max().unwrap_or(0).max(1);
+    let mut header = format!(
+        "{{'descr': '<U{width}', 'fortran_order': False, 'shape': ({},), }}",
+        strings.len()
+    );
+    let total = 10 + header.len() + 1;
+    header.push_str(&" ".repeat((64 - total % 64) % 64));
+    header.push('\n');
+    out.write_all(b"\x93NUMPY\x01\x00")?;
+    out.write_all(&(header.len() as u16).to_le_bytes())?;
+    out.write_all(header.as_bytes())?;
+    let mut buf = Vec::with_capacity(strings.len() * width * 4);
+    for s in strings {
+        let n = s.chars().count();
+        for c in s.chars() {
+            buf.extend_from_slice(&(c as u32).to_le_bytes());
+        }
+        buf.resize(buf.len() + 4 * (width - n), 0);
+    }
+    out.write_all(&buf)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// A `.npy` stream with any descr and raw element bytes, as numpy
+    /// would write it.
+    pub(crate) fn raw_npy(descr: &str, shape: &[usize], fortran: bool, body: &[u8]) -> Vec<u8> {
+        let shape_s = match shape.len() {
+            1 => format!("({},)", shape[0]),
+            _ => format!(
+                "({})",
+                shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
+            ),
+        };
+        let mut header = format!(
+            "{{'descr': '{descr}', 'fortran_order': {}, 'shape': {shape_s}, }}",
+            if fortran { "True" } else { "False" }
+        );
+        let total = 10 + header.len() + 1;
+        header.push_str(&" ".repeat((64 - total % 64) % 64));
+        header.push('\n');
+        let mut out = b"\x93NUMPY\x01\x00".to_vec();
+        out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        out.extend_from_slice(header.as_bytes());
+        out.extend_from_slice(body);
+        out
+    }
+
+    #[test]
+    fn big_endian_arrays_read_as_their_values() {
+        let vals = [1.5f64, -2.25, 1e300];
+        let be: Vec<u8> = vals.iter().flat_map(|v| v.to_be_bytes()).collect();
+        assert_eq!(read_npy(&raw_npy(">f8", &[3], false, &be), "x").unwrap().data, vals);
+        let be32: Vec<u8> = [7i32, -9].iter().flat_map(|v| v.to_be_bytes()).collect();
+        assert_eq!(
+            read_npy(&raw_npy(">i4", &[2], false, &be32), "x").unwrap().data,
+            [7.0, -9.0]
+        );
+        let be16: Vec<u8> = [0x3c00u16, 0xc000].iter().flat_map(|v| v.to_be_bytes()).collect();
+        assert_eq!(
+            read_npy(&raw_npy(">f2", &[2], false, &be16), "x").unwrap().data,
+            [1.0, -2.0]
+        );
+    }
+
+    #[test]
+    fn half_floats_decode_exactly() {
+        // numpy: np.array([1, -2, 65504, 2**-24, 2**-14, inf], dtype='<f2').view('<u2')
+        let bits = [0x3c00u16, 0xc000, 0x7bff, 0x0001, 0x0400, 0x7c00];
+        let want = [1.0, -2.0, 65504.0, 2f64.powi(-24), 2f64.powi(-14), f64::INFINITY];
+        let le: Vec<u8> = bits.iter().flat_map(|v| v.to_le_bytes()).collect();
+        assert_eq!(read_npy(&raw_npy("<f2", &[6], false, &le), "x").unwrap().data, want);
+        assert!(half_to_f64(0x7e00).is_nan());
+        for (&b, &w) in bits.iter().zip(&want) {
+            assert_eq!(f64_to_half(w), b, "{w}");
+        }
+    }
+
+    #[test]
+    fn text_arrays_read_as_strings() {
+        // numpy: np.array(['pelvis', 'left_hip']) is '<U8', UTF-32 padded with NULs
+        let mut u = Vec::new();
+        for w in ["pelvis", "left_hip"] {
+            let mut cs: Vec<u32> = w.chars().map(|c| c as u32).collect();
+            cs.resize(8, 0);
+            u.extend(cs.iter().flat_map(|c| c.to_le_bytes()));
+        }
+        let (shape, names) = read_npy_strings(&raw_npy("<U8", &[2], false, &u), "n").unwrap();
+        assert_eq!(
+            (shape, names),
+            (vec![2], vec!["pelvis".to_string(), "left_hip".to_string()])
+        );
+        let (_, b) = read_npy_strings(&raw_npy("|S4", &[2], false, b"ab\0\0wxyz"), "n").unwrap();
+        assert_eq!(b, ["ab", "wxyz"]);
+        // Text where numbers are expected, and an object array, are named errors.
+        let e = read_npy(&raw_npy("<U8", &[2], false, &u), "joint_names")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("'joint_names'") && e.contains("text"), "{e}");
+        let e = read_npy(&raw_npy("|O", &[1], false, b"\x80\x02N."), "meta")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("'meta'") && e.contains("pickled object"), "{e}");
+    }
+
     #[test]
     fn npy_round_trip_all_dtypes() {
-        for dt in [DType::F32, DType::F64, DType::I32, DType::I64, DType::U32, DType::U8] {
+        for dt in [
+            DType::F16,
+            DType::F32,
+            DType::F64,
+            DType::I8,
+            DType::I16,
+            DType::I32,
+            DType::I64,
+            DType::U16,
+            DType::U32,
+            DType::U64,
+            DType::U8,
+        ] {
             let data: Vec<f64> = (0..24).map(|i| i as f64).collect();
             let mut buf = Vec::new();
             write_npy(&mut buf, &[2, 3, 4], &data, dt).unwrap();
