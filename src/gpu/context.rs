@@ -109,6 +109,70 @@ pub fn free_allocation(allocator: &SharedAllocator, a: gpu_allocator::vulkan::Al
     }
 }
 
+/// A known fault of Mesa's lavapipe that would make odah's results wrong.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LavapipeDefect {
+    /// Before Mesa 25.0, with 128-bit vectors (hosts without AVX, ARM/NEON,
+    /// or `LP_NATIVE_VECTOR_WIDTH=128`): rasterising now and then writes
+    /// past a heap buffer, at any sample count, so an image gets holes or
+    /// the process dies. Measured on 22.3.6; 25.0.7 renders those bytes as
+    /// 22.3.6 does with 256-bit vectors. Compute passes are not affected.
+    Raster128,
+    /// Mesa 25.0 and later with 256-bit vectors: the FK and skinning passes
+    /// come out metres off the f64 reference (measured on 25.0.7, which is
+    /// exact with 128-bit vectors).
+    Compute256,
+}
+
+impl LavapipeDefect {
+    /// What is wrong and what to do, for an error message.
+    pub fn explain(self, name: &str, driver_info: &str) -> String {
+        let driver = if driver_info.is_empty() {
+            "driver version unknown"
+        } else {
+            driver_info
+        };
+        match self {
+            LavapipeDefect::Raster128 => format!(
+                "{name} ({driver}) corrupts or crashes while rasterising with 128-bit vectors; install \
+                 Mesa 25.0.7 or newer (Debian: mesa-vulkan-drivers from bookworm-backports, or Debian 13) \
+                 or set ODAH_TRY_LAVAPIPE=1 to render anyway"
+            ),
+            LavapipeDefect::Compute256 => format!(
+                "{name} ({driver}) computes odah's FK and skinning passes wrongly with 256-bit vectors \
+                 (metres off the f64 reference on Mesa 25.0.7); run with LP_NATIVE_VECTOR_WIDTH=128, use \
+                 Mesa 22.3 (Debian 12), or set ODAH_TRY_LAVAPIPE=1 to run anyway"
+            ),
+        }
+    }
+}
+
+/// Which known lavapipe fault, if any, a device has, from its name (which
+/// carries lavapipe's vector width), its driver's version text and its
+/// type. Mesa versions that were not measured are treated as affected on
+/// the side of the measured ones. `ODAH_TRY_LAVAPIPE=1` lets odah run anyway.
+pub fn lavapipe_defect(name: &str, driver_info: &str, kind: vk::PhysicalDeviceType) -> Option<LavapipeDefect> {
+    if kind != vk::PhysicalDeviceType::CPU || !name.starts_with("llvmpipe") {
+        return None;
+    }
+    let mesa_major = driver_info
+        .strip_prefix("Mesa ")
+        .and_then(|v| v.split('.').next())
+        .and_then(|m| m.parse::<u32>().ok());
+    if name.contains(", 128 bits)") && mesa_major.is_none_or(|m| m < 25) {
+        return Some(LavapipeDefect::Raster128);
+    }
+    if name.contains(", 256 bits)") && mesa_major.is_some_and(|m| m >= 25) {
+        return Some(LavapipeDefect::Compute256);
+    }
+    None
+}
+
+/// Whether the user asked to run on a device with a known lavapipe fault.
+pub fn trying_lavapipe_anyway() -> bool {
+    std::env::var_os("ODAH_TRY_LAVAPIPE").is_some_and(|v| v == "1")
+}
+
 /// The live Vulkan state every pass is recorded against.
 pub struct Context {
     /// Kept alive: the loaded Vulkan library.
@@ -138,6 +202,9 @@ pub struct Context {
     /// skinning pass hands pose features from the lanes that fetched them to
     /// every lane.
     pub subgroup_shuffle: bool,
+    /// The driver's own version text (e.g. `Mesa 22.3.6 (LLVM 15.0.6)`),
+    /// empty when the driver gives none.
+    pub driver_info: String,
     /// All device memory comes from here; buffers hold a share so they can free
     /// themselves on drop. `None` once the context is torn down.
     pub allocator: SharedAllocator,
@@ -335,9 +402,23 @@ impl Context {
         let pd = pds[ci];
         let properties = unsafe { instance.get_physical_device_properties(pd) };
         let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
+        let mut driver = vk::PhysicalDeviceDriverProperties::default();
         {
-            let mut p2 = vk::PhysicalDeviceProperties2::default().push_next(&mut subgroup);
+            let mut p2 = vk::PhysicalDeviceProperties2::default()
+                .push_next(&mut subgroup)
+                .push_next(&mut driver);
             unsafe { instance.get_physical_device_properties2(pd, &mut p2) };
+        }
+        let driver_info = driver
+            .driver_info_as_c_str()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if lavapipe_defect(&infos[ci].name, &driver_info, properties.device_type) == Some(LavapipeDefect::Compute256)
+            && !trying_lavapipe_anyway()
+        {
+            return Err(Error::Gpu(
+                LavapipeDefect::Compute256.explain(&infos[ci].name, &driver_info),
+            ));
         }
         let subgroup_shuffle = subgroup.supported_stages.contains(vk::ShaderStageFlags::COMPUTE)
             && subgroup
@@ -413,6 +494,7 @@ impl Context {
             int64,
             subgroup_size: subgroup.subgroup_size.max(1),
             subgroup_shuffle,
+            driver_info,
             allocator: Arc::new(Mutex::new(Some(allocator))),
             command_pool,
             batch: Mutex::new(None),
@@ -444,6 +526,15 @@ impl Context {
                 allocation_scheme: gpu_allocator::vulkan::AllocationScheme::GpuAllocatorManaged,
             })
             .map_err(|e| Error::Gpu(format!("allocate '{name}' ({} bytes): {e}", requirements.size)))
+    }
+
+    /// Why rasterising on this device cannot be trusted, when it cannot
+    /// (see [`lavapipe_defect`]).
+    pub fn raster_defect(&self) -> Option<String> {
+        let name = self.device_name();
+        lavapipe_defect(&name, &self.driver_info, self.properties.device_type)
+            .filter(|d| *d == LavapipeDefect::Raster128)
+            .map(|d| d.explain(&name, &self.driver_info))
     }
 
     /// The device's name as the driver reports it.
@@ -535,5 +626,30 @@ impl Drop for Context {
             }
             self.instance.destroy_instance(None);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn known_lavapipe_faults_are_told_apart_by_width_and_mesa_version() {
+        let cpu = vk::PhysicalDeviceType::CPU;
+        let lp = |bits: u32| format!("llvmpipe (LLVM 15.0.6, {bits} bits)");
+        let d = |bits: u32, info: &str| lavapipe_defect(&lp(bits), info, cpu);
+        assert_eq!(d(128, "Mesa 22.3.6 (LLVM 15.0.6)"), Some(LavapipeDefect::Raster128));
+        assert_eq!(d(128, ""), Some(LavapipeDefect::Raster128), "unknown version: affected");
+        assert_eq!(d(128, "Mesa 25.0.7-2~bpo12+1 (LLVM 15.0.6)"), None);
+        assert_eq!(d(256, "Mesa 22.3.6 (LLVM 15.0.6)"), None);
+        assert_eq!(d(256, "Mesa 25.0.7 (LLVM 15.0.6)"), Some(LavapipeDefect::Compute256));
+        assert_eq!(
+            d(256, ""),
+            None,
+            "unknown version at 256 bits: the measured 22.3 behaviour"
+        );
+        let gpu = vk::PhysicalDeviceType::DISCRETE_GPU;
+        assert_eq!(lavapipe_defect("NVIDIA H100", "Mesa 25.0.7", gpu), None);
+        assert_eq!(lavapipe_defect(&lp(128), "Mesa 22.3.6", gpu), None);
     }
 }

@@ -719,6 +719,11 @@ impl BodyRenderer {
                 "rendering needs Vulkan 1.3 dynamic rendering, which this device lacks".into(),
             ));
         }
+        if let Some(why) = ctx.raster_defect() {
+            if !crate::gpu::context::trying_lavapipe_anyway() {
+                return Err(Error::Gpu(why));
+            }
+        }
         let samples = samples_flag(msaa)?;
         let lim = &ctx.properties.limits;
         if !lim.framebuffer_color_sample_counts.contains(samples)

@@ -1,0 +1,152 @@
+//! lavapipe at 128-bit vectors (ARM/NEON hosts, x86 without AVX), emulated
+//! with `LP_NATIVE_VECTOR_WIDTH=128`: the compute passes give the same bytes
+//! as at 256 bits (subgroups of 4 lanes instead of 8), and rendering, which
+//! Mesa before 25.0 corrupts or crashes there, is refused with a message
+//! instead of a segfault (or, on a fixed Mesa, matches the 256-bit bytes).
+
+mod common;
+
+use std::os::unix::process::ExitStatusExt;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn odah(args: &[&str], width: Option<&str>) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_odah"));
+    c.args(args).env_remove("ODAH_TRY_LAVAPIPE");
+    match width {
+        Some(w) => c.env("LP_NATIVE_VECTOR_WIDTH", w),
+        None => c.env_remove("LP_NATIVE_VECTOR_WIDTH"),
+    };
+    c.output().unwrap()
+}
+
+/// The device odah picks at `width`, or none when it is not lavapipe at that
+/// width (a GPU host, or a driver that ignores the variable).
+fn lavapipe_at(width: &str) -> Option<String> {
+    let o = odah(&["devices"], Some(width));
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    text.lines()
+        .find(|l| l.starts_with('*'))
+        .filter(|l| l.contains("llvmpipe") && l.contains(&format!("{width} bits")))
+        .map(|l| l.to_string())
+}
+
+fn params(dir: &Path, joints: usize, frames: usize) -> String {
+    let poses: Vec<Vec<[f64; 3]>> = (0..frames)
+        .map(|f| {
+            (0..joints)
+                .map(|j| [0.1 * f as f64 - 0.2, 0.03 * j as f64, 0.15])
+                .collect()
+        })
+        .collect();
+    let p = serde_json::json!({
+        "betas": [0.5, -0.3, 0.2],
+        "poses": poses,
+        "transl": (0..frames).map(|f| [0.02 * f as f64, 0.0, 3.0]).collect::<Vec<_>>(),
+    });
+    let path = dir.join(format!("params{joints}.json"));
+    std::fs::write(&path, p.to_string()).unwrap();
+    path.to_string_lossy().into_owned()
+}
+
+#[test]
+fn skinning_gives_the_same_bytes_at_128_and_256_bit_vectors() {
+    if lavapipe_at("128").is_none() || lavapipe_at("256").is_none() {
+        eprintln!("skipped: the device is not lavapipe, which alone has a vector width to set");
+        return;
+    }
+    let dir = common::Scratch::new("simd-width-pose");
+    let mut models = vec![("default".to_string(), 24)];
+    match common::fixtures() {
+        // The SMPL fixture has pose correctives: the path with subgroup shuffles.
+        Some(f) => models.push((f.join("body/smpl_synthetic.npz").to_string_lossy().into_owned(), 24)),
+        None => eprintln!("skipped the SMPL fixture: fixtures not found"),
+    }
+    for (model, joints) in models {
+        let p = params(&dir, joints, 5);
+        let mut outs = Vec::new();
+        for w in ["128", "256"] {
+            let out = dir.join(format!("v{w}.npy"));
+            let o = odah(
+                &[
+                    "body",
+                    "pose",
+                    "--model",
+                    &model,
+                    "--params",
+                    &p,
+                    "--out",
+                    out.to_str().unwrap(),
+                ],
+                Some(w),
+            );
+            let err = String::from_utf8_lossy(&o.stderr);
+            if !o.status.success() && err.contains("wrongly with 256-bit vectors") {
+                eprintln!("skipped: this lavapipe refuses 256-bit vectors ({err})");
+                return;
+            }
+            assert!(o.status.success(), "{model} at {w} bits: {err}");
+            outs.push(std::fs::read(&out).unwrap());
+        }
+        assert!(
+            outs[0] == outs[1],
+            "{model}: vertices differ between 128- and 256-bit vectors"
+        );
+    }
+}
+
+#[test]
+fn rendering_at_128_bit_vectors_is_refused_or_matches_never_a_crash() {
+    let Some(dev128) = lavapipe_at("128") else {
+        eprintln!("skipped: the device is not lavapipe");
+        return;
+    };
+    let dir = common::Scratch::new("simd-width-render");
+    let p = params(&dir, 24, 1);
+    let render = |w: &str| {
+        let out = dir.join(format!("r{w}.png"));
+        let o = odah(
+            &[
+                "body",
+                "render",
+                "--params",
+                &p,
+                "--width",
+                "320",
+                "--height",
+                "240",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            Some(w),
+        );
+        (o, out)
+    };
+    let (o128, out128) = render("128");
+    assert!(
+        o128.status.signal().is_none(),
+        "odah died of signal {:?} at 128 bits",
+        o128.status.signal()
+    );
+    let stderr = String::from_utf8_lossy(&o128.stderr);
+    if o128.status.success() {
+        // A Mesa that rasterises correctly there: the bytes of the 256-bit run.
+        let (o256, out256) = render("256");
+        let err = String::from_utf8_lossy(&o256.stderr);
+        if !o256.status.success() && err.contains("wrongly with 256-bit vectors") {
+            eprintln!("no 256-bit render to compare with: {err}");
+            return;
+        }
+        assert!(o256.status.success(), "{err}");
+        assert!(
+            std::fs::read(&out128).unwrap() == std::fs::read(&out256).unwrap(),
+            "{dev128}: the render differs from the 256-bit one"
+        );
+    } else {
+        assert!(
+            stderr.contains("128-bit vectors") && stderr.contains("Mesa 25.0.7"),
+            "refused without saying why: {stderr}"
+        );
+        assert!(!out128.exists(), "a refused render left {}", out128.display());
+    }
+}
