@@ -264,7 +264,9 @@ fn npy_and_npz_readers_never_panic() {
         (prop::collection::vec(any::<u8>(), 0..200), ops(), ops()),
         |(bytes, m, h)| {
             let a = npy::read_npy(&bytes, "x").is_ok();
+            let _ = npy::read_npy_strings(&bytes, "x");
             let b = npy::read_npy(&mutate_bytes(&npy_bytes, &m), "x").is_ok();
+            let _ = npy::read_npy_strings(&mutate_bytes(&npy_bytes, &m), "x");
             let mut c = npy_bytes[..10].to_vec();
             c.extend(mutate(&header, &h).into_bytes());
             c.extend_from_slice(&npy_bytes[header_len..]);
@@ -274,6 +276,14 @@ fn npy_and_npz_readers_never_panic() {
     );
     run("npz", 2000, ops(), |m| {
         let bytes = mutate_bytes(&npz, &m);
+        // The lazy reader lists every entry's header and reads on request.
+        if let Ok(mut z) = npy::Npz::from_reader(std::io::Cursor::new(bytes.clone()), Path::new("fuzz.npz"), 1 << 20) {
+            let _ = z.entries();
+            for n in z.names() {
+                let _ = z.array(&n);
+                let _ = z.strings(&n);
+            }
+        }
         match npy::read_npz_from(std::io::Cursor::new(bytes), Path::new("fuzz.npz")) {
             Ok(_) => (1, 1),
             Err(e) => {

@@ -150,3 +150,70 @@ fn rendering_at_128_bit_vectors_is_refused_or_matches_never_a_crash() {
         assert!(!out128.exists(), "a refused render left {}", out128.display());
     }
 }
+
+/// Mesa 25 as `bash scripts/install` unpacks it beside the system's driver
+/// (`.dev/mesa-25`), with an ICD file for it written into `dir`: the
+/// environment a child needs to run on it.
+fn mesa25(dir: &Path) -> Option<Vec<(String, String)>> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join(".dev/mesa-25/root");
+    let lib = std::fs::read_dir(root.join("usr/lib"))
+        .ok()?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .find(|p| p.join("libvulkan_lvp.so").exists())?;
+    let icd = dir.join("lvp25_icd.json");
+    let json = serde_json::json!({
+        "file_format_version": "1.0.0",
+        "ICD": {"library_path": lib.join("libvulkan_lvp.so"), "api_version": "1.3.0"}
+    });
+    std::fs::write(&icd, json.to_string()).unwrap();
+    Some(vec![
+        ("VK_ICD_FILENAMES".into(), icd.to_string_lossy().into_owned()),
+        ("LD_LIBRARY_PATH".into(), lib.to_string_lossy().into_owned()),
+        ("LP_NATIVE_VECTOR_WIDTH".into(), "128".into()),
+    ])
+}
+
+#[test]
+fn mesa_25_at_128_bits_renders_and_skins_the_bytes_of_mesa_22_at_256() {
+    if lavapipe_at("256").is_none() {
+        eprintln!("skipped: the default device is not lavapipe at 256 bits");
+        return;
+    }
+    let dir = common::Scratch::new("simd-width-mesa25");
+    let Some(env) = mesa25(&dir) else {
+        eprintln!("skipped: .dev/mesa-25 not found (bash scripts/install unpacks it on Debian 12)");
+        return;
+    };
+    let p = params(&dir, 24, 2);
+    let run = |args: &[&str], mesa: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_odah"));
+        c.args(args)
+            .env_remove("ODAH_TRY_LAVAPIPE")
+            .env_remove("LP_NATIVE_VECTOR_WIDTH");
+        if mesa {
+            c.envs(env.iter().map(|(k, v)| (k.as_str(), v.as_str())));
+        }
+        let o = c.output().unwrap();
+        assert!(
+            o.status.success(),
+            "odah {args:?} (Mesa 25 at 128 bits: {mesa}): {:?} {}",
+            o.status,
+            String::from_utf8_lossy(&o.stderr)
+        );
+    };
+    for (what, extra) in [("render", vec!["--width", "320", "--height", "240"]), ("pose", vec![])] {
+        let mut bytes = Vec::new();
+        for mesa in [true, false] {
+            let out = dir.join(format!("{what}{mesa}.{}", if what == "render" { "png" } else { "npy" }));
+            let mut args = vec!["body", what, "--params", &p, "--out", out.to_str().unwrap()];
+            args.extend(extra.iter().copied());
+            run(&args, mesa);
+            bytes.push(std::fs::read(&out).unwrap());
+        }
+        assert!(
+            bytes[0] == bytes[1],
+            "body {what}: Mesa 25 at 128 bits differs from the default device"
+        );
+    }
+}

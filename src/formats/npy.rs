@@ -59,8 +59,10 @@ impl Element {
             _ => ('|', descr),
         };
         let big = order == '>';
-        let (kind, width) = rest.split_at(1);
-        let width: usize = width.parse().ok()?;
+        let kind = rest.chars().next()?;
+        let width: usize = rest[kind.len_utf8()..].parse().ok()?;
+        let kind = kind.to_string();
+        let kind = kind.as_str();
         let number = |t: DType| (t.size() == width).then_some(Element::Number(t, big && width > 1));
         match kind {
             "f" => [DType::F16, DType::F32, DType::F64].into_iter().find_map(number),
@@ -789,6 +791,26 @@ mod tests {
             read_npy(&raw_npy(">f2", &[2], false, &be16), "x").unwrap().data,
             [1.0, -2.0]
         );
+    }
+
+    #[test]
+    fn odd_descrs_are_refused_not_panicked_on() {
+        for d in [
+            "",
+            "<",
+            ">",
+            "|",
+            "<é4",
+            "é",
+            "<f",
+            "<f99999999999999999999",
+            "<x4",
+            "O",
+        ] {
+            assert!(Element::parse(d).is_none(), "{d:?}");
+            let e = read_npy(&raw_npy(d, &[1], false, &[0; 8]), "x");
+            assert!(e.is_err(), "{d:?} read as an array");
+        }
     }
 
     #[test]
