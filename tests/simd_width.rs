@@ -170,12 +170,18 @@ fn mesa25(dir: &Path) -> Option<Vec<(String, String)>> {
     Some(vec![
         ("VK_ICD_FILENAMES".into(), icd.to_string_lossy().into_owned()),
         ("LD_LIBRARY_PATH".into(), lib.to_string_lossy().into_owned()),
-        ("LP_NATIVE_VECTOR_WIDTH".into(), "128".into()),
     ])
 }
 
+/// A driver set-up to run odah on: its name, whether it is Mesa 25 from
+/// `.dev/mesa-25`, and the environment it adds.
+type Setup<'a> = (&'a str, bool, &'a [(&'a str, &'a str)]);
+
+/// Mesa 25 at 128 bits, and at 256 bits with gallivm's AoS sampling off
+/// (the workaround for its texel-buffer fetches), give the default device's
+/// bytes; at 256 bits without it odah refuses to run.
 #[test]
-fn mesa_25_at_128_bits_renders_and_skins_the_bytes_of_mesa_22_at_256() {
+fn mesa_25_renders_and_skins_the_bytes_of_mesa_22_at_256() {
     if lavapipe_at("256").is_none() {
         eprintln!("skipped: the default device is not lavapipe at 256 bits");
         return;
@@ -186,34 +192,58 @@ fn mesa_25_at_128_bits_renders_and_skins_the_bytes_of_mesa_22_at_256() {
         return;
     };
     let p = params(&dir, 24, 2);
-    let run = |args: &[&str], mesa: bool| {
+    let setups: [Setup; 3] = [
+        ("default device", false, &[]),
+        ("Mesa 25 at 128 bits", true, &[("LP_NATIVE_VECTOR_WIDTH", "128")]),
+        (
+            "Mesa 25 at 256 bits, GALLIVM_PERF=no_aos_sampling",
+            true,
+            &[("LP_NATIVE_VECTOR_WIDTH", "256"), ("GALLIVM_PERF", "no_aos_sampling")],
+        ),
+    ];
+    let command = |args: &[&str], mesa: bool, extra: &[(&str, &str)]| {
         let mut c = Command::new(env!("CARGO_BIN_EXE_odah"));
         c.args(args)
             .env_remove("ODAH_TRY_LAVAPIPE")
-            .env_remove("LP_NATIVE_VECTOR_WIDTH");
+            .env_remove("LP_NATIVE_VECTOR_WIDTH")
+            .env_remove("GALLIVM_PERF");
         if mesa {
             c.envs(env.iter().map(|(k, v)| (k.as_str(), v.as_str())));
         }
-        let o = c.output().unwrap();
-        assert!(
-            o.status.success(),
-            "odah {args:?} (Mesa 25 at 128 bits: {mesa}): {:?} {}",
-            o.status,
-            String::from_utf8_lossy(&o.stderr)
-        );
+        c.envs(extra.iter().copied());
+        c.output().unwrap()
     };
-    for (what, extra) in [("render", vec!["--width", "320", "--height", "240"]), ("pose", vec![])] {
+    for (what, size) in [("render", vec!["--width", "320", "--height", "240"]), ("pose", vec![])] {
         let mut bytes = Vec::new();
-        for mesa in [true, false] {
-            let out = dir.join(format!("{what}{mesa}.{}", if what == "render" { "png" } else { "npy" }));
+        for (k, (name, mesa, extra)) in setups.iter().enumerate() {
+            let out = dir.join(format!("{what}{k}.{}", if what == "render" { "png" } else { "npy" }));
             let mut args = vec!["body", what, "--params", &p, "--out", out.to_str().unwrap()];
-            args.extend(extra.iter().copied());
-            run(&args, mesa);
-            bytes.push(std::fs::read(&out).unwrap());
+            args.extend(size.iter().copied());
+            let o = command(&args, *mesa, extra);
+            assert!(
+                o.status.success(),
+                "body {what} on {name}: {:?} {}",
+                o.status,
+                String::from_utf8_lossy(&o.stderr)
+            );
+            bytes.push((name, std::fs::read(&out).unwrap()));
         }
-        assert!(
-            bytes[0] == bytes[1],
-            "body {what}: Mesa 25 at 128 bits differs from the default device"
-        );
+        for (name, b) in &bytes[1..] {
+            assert!(*b == bytes[0].1, "body {what}: {name} differs from the default device");
+        }
     }
+    // Without the workaround, 256-bit Mesa 25 is refused, with the remedy.
+    let out = dir.join("refused.npy");
+    let o = command(
+        &["body", "pose", "--params", &p, "--out", out.to_str().unwrap()],
+        true,
+        &[("LP_NATIVE_VECTOR_WIDTH", "256")],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("GALLIVM_PERF=no_aos_sampling"),
+        "{:?} {err}",
+        o.status
+    );
+    assert!(!out.exists());
 }

@@ -118,9 +118,11 @@ pub enum LavapipeDefect {
     /// the process dies. Measured on 22.3.6; 25.0.7 renders those bytes as
     /// 22.3.6 does with 256-bit vectors. Compute passes are not affected.
     Raster128,
-    /// Mesa 25.0 and later with 256-bit vectors: the FK and skinning passes
-    /// come out metres off the f64 reference (measured on 25.0.7, which is
-    /// exact with 128-bit vectors).
+    /// Mesa 25.0 and later with 256-bit vectors: texel-buffer fetches on
+    /// gallivm's AoS sampling path return wrong values, so the FK and
+    /// skinning passes come out metres off the f64 reference (measured on
+    /// 25.0.7). `GALLIVM_PERF=no_aos_sampling`, read when the driver loads,
+    /// takes the other path: then every result is the bytes of 22.3.6.
     Compute256,
 }
 
@@ -139,19 +141,26 @@ impl LavapipeDefect {
                  or set ODAH_TRY_LAVAPIPE=1 to render anyway"
             ),
             LavapipeDefect::Compute256 => format!(
-                "{name} ({driver}) computes odah's FK and skinning passes wrongly with 256-bit vectors \
-                 (metres off the f64 reference on Mesa 25.0.7); run with LP_NATIVE_VECTOR_WIDTH=128, use \
-                 Mesa 22.3 (Debian 12), or set ODAH_TRY_LAVAPIPE=1 to run anyway"
+                "{name} ({driver}) fetches texel buffers wrongly with 256-bit vectors, which puts odah's FK \
+                 and skinning passes metres off; run with GALLIVM_PERF=no_aos_sampling in the environment \
+                 (the same results as Mesa 22.3), or LP_NATIVE_VECTOR_WIDTH=128, or set ODAH_TRY_LAVAPIPE=1 \
+                 to run anyway"
             ),
         }
     }
 }
 
 /// Which known lavapipe fault, if any, a device has, from its name (which
-/// carries lavapipe's vector width), its driver's version text and its
-/// type. Mesa versions that were not measured are treated as affected on
-/// the side of the measured ones. `ODAH_TRY_LAVAPIPE=1` lets odah run anyway.
-pub fn lavapipe_defect(name: &str, driver_info: &str, kind: vk::PhysicalDeviceType) -> Option<LavapipeDefect> {
+/// carries lavapipe's vector width), its driver's version text, its type
+/// and the `GALLIVM_PERF` flags the driver was loaded with. Mesa versions
+/// that were not measured are treated as affected on the side of the
+/// measured ones. `ODAH_TRY_LAVAPIPE=1` lets odah run anyway.
+pub fn lavapipe_defect(
+    name: &str,
+    driver_info: &str,
+    kind: vk::PhysicalDeviceType,
+    gallivm_perf: &str,
+) -> Option<LavapipeDefect> {
     if kind != vk::PhysicalDeviceType::CPU || !name.starts_with("llvmpipe") {
         return None;
     }
@@ -162,10 +171,18 @@ pub fn lavapipe_defect(name: &str, driver_info: &str, kind: vk::PhysicalDeviceTy
     if name.contains(", 128 bits)") && mesa_major.is_none_or(|m| m < 25) {
         return Some(LavapipeDefect::Raster128);
     }
-    if name.contains(", 256 bits)") && mesa_major.is_some_and(|m| m >= 25) {
+    let off_aos = gallivm_perf
+        .split(',')
+        .any(|f| matches!(f.trim(), "no_aos_sampling" | "nopt"));
+    if name.contains(", 256 bits)") && mesa_major.is_some_and(|m| m >= 25) && !off_aos {
         return Some(LavapipeDefect::Compute256);
     }
     None
+}
+
+/// The `GALLIVM_PERF` flags lavapipe reads when it loads.
+pub fn gallivm_perf() -> String {
+    std::env::var("GALLIVM_PERF").unwrap_or_default()
 }
 
 /// Whether the user asked to run on a device with a known lavapipe fault.
@@ -413,7 +430,8 @@ impl Context {
             .driver_info_as_c_str()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
-        if lavapipe_defect(&infos[ci].name, &driver_info, properties.device_type) == Some(LavapipeDefect::Compute256)
+        if lavapipe_defect(&infos[ci].name, &driver_info, properties.device_type, &gallivm_perf())
+            == Some(LavapipeDefect::Compute256)
             && !trying_lavapipe_anyway()
         {
             return Err(Error::Gpu(
@@ -532,7 +550,7 @@ impl Context {
     /// (see [`lavapipe_defect`]).
     pub fn raster_defect(&self) -> Option<String> {
         let name = self.device_name();
-        lavapipe_defect(&name, &self.driver_info, self.properties.device_type)
+        lavapipe_defect(&name, &self.driver_info, self.properties.device_type, &gallivm_perf())
             .filter(|d| *d == LavapipeDefect::Raster128)
             .map(|d| d.explain(&name, &self.driver_info))
     }
@@ -637,7 +655,7 @@ mod tests {
     fn known_lavapipe_faults_are_told_apart_by_width_and_mesa_version() {
         let cpu = vk::PhysicalDeviceType::CPU;
         let lp = |bits: u32| format!("llvmpipe (LLVM 15.0.6, {bits} bits)");
-        let d = |bits: u32, info: &str| lavapipe_defect(&lp(bits), info, cpu);
+        let d = |bits: u32, info: &str| lavapipe_defect(&lp(bits), info, cpu, "");
         assert_eq!(d(128, "Mesa 22.3.6 (LLVM 15.0.6)"), Some(LavapipeDefect::Raster128));
         assert_eq!(d(128, ""), Some(LavapipeDefect::Raster128), "unknown version: affected");
         assert_eq!(d(128, "Mesa 25.0.7-2~bpo12+1 (LLVM 15.0.6)"), None);
@@ -649,7 +667,7 @@ mod tests {
             "unknown version at 256 bits: the measured 22.3 behaviour"
         );
         let gpu = vk::PhysicalDeviceType::DISCRETE_GPU;
-        assert_eq!(lavapipe_defect("NVIDIA H100", "Mesa 25.0.7", gpu), None);
-        assert_eq!(lavapipe_defect(&lp(128), "Mesa 22.3.6", gpu), None);
+        assert_eq!(lavapipe_defect("NVIDIA H100", "Mesa 25.0.7", gpu, ""), None);
+        assert_eq!(lavapipe_defect(&lp(128), "Mesa 22.3.6", gpu, ""), None);
     }
 }
