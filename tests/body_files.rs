@@ -12,23 +12,8 @@ use std::process::Command;
 
 /// One `.npy` stream with any descr and raw element bytes, as numpy writes it.
 fn raw_npy(descr: &str, shape: &[usize], fortran: bool, body: &[u8]) -> Vec<u8> {
-    let shape_s = match shape.len() {
-        1 => format!("({},)", shape[0]),
-        _ => format!(
-            "({})",
-            shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
-        ),
-    };
-    let mut header = format!(
-        "{{'descr': '{descr}', 'fortran_order': {}, 'shape': {shape_s}, }}",
-        if fortran { "True" } else { "False" }
-    );
-    let total = 10 + header.len() + 1;
-    header.push_str(&" ".repeat((64 - total % 64) % 64));
-    header.push('\n');
-    let mut out = b"\x93NUMPY\x01\x00".to_vec();
-    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
-    out.extend_from_slice(header.as_bytes());
+    let mut out = Vec::new();
+    odah::formats::npy::write_header_as(&mut out, descr, shape, fortran).unwrap();
     out.extend_from_slice(body);
     out
 }

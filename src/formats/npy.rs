@@ -408,6 +408,13 @@ fn header_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
 /// The header of a `.npy` array of `shape` and `dtype`, for writers that
 /// stream the values after it (in C order, little-endian).
 pub fn write_npy_header(out: &mut impl Write, shape: &[usize], dtype: DType) -> std::io::Result<()> {
+    write_header_as(out, dtype.descr(), shape, false)
+}
+
+/// A `.npy` header with any `descr` as numpy spells it (`>f8`, `<U13`,
+/// `|O`, …) and either order: for writers of dtypes odah does not write
+/// itself, and for tests that build the files other tools write.
+pub fn write_header_as(out: &mut impl Write, descr: &str, shape: &[usize], fortran: bool) -> std::io::Result<()> {
     let shape_s = match shape.len() {
         1 => format!("({},)", shape[0]),
         _ => format!(
@@ -416,9 +423,8 @@ pub fn write_npy_header(out: &mut impl Write, shape: &[usize], dtype: DType) -> 
         ),
     };
     let mut header = format!(
-        "{{'descr': '{}', 'fortran_order': False, 'shape': {}, }}",
-        dtype.descr(),
-        shape_s
+        "{{'descr': '{descr}', 'fortran_order': {}, 'shape': {shape_s}, }}",
+        if fortran { "True" } else { "False" }
     );
     // Pad so that data starts on a 64-byte boundary, as numpy does.
     let total = 10 + header.len() + 1;
@@ -727,16 +733,7 @@ pub fn write_npz_with_text(path: &Path, arrays: &[(&str, &Array)], text: Option<
 /// A 1-D text array as `.npy` (`<U` of the longest string, as numpy).
 pub fn write_npy_strings(out: &mut impl Write, strings: &[String]) -> std::io::Result<()> {
     let width = strings.iter().map(|s| s.chars().count()).max().unwrap_or(0).max(1);
-    let mut header = format!(
-        "{{'descr': '<U{width}', 'fortran_order': False, 'shape': ({},), }}",
-        strings.len()
-    );
-    let total = 10 + header.len() + 1;
-    header.push_str(&" ".repeat((64 - total % 64) % 64));
-    header.push('\n');
-    out.write_all(b"\x93NUMPY\x01\x00")?;
-    out.write_all(&(header.len() as u16).to_le_bytes())?;
-    out.write_all(header.as_bytes())?;
+    write_header_as(out, &format!("<U{width}"), &[strings.len()], false)?;
     let mut buf = Vec::with_capacity(strings.len() * width * 4);
     for s in strings {
         let n = s.chars().count();
@@ -755,23 +752,8 @@ mod tests {
     /// A `.npy` stream with any descr and raw element bytes, as numpy
     /// would write it.
     pub(crate) fn raw_npy(descr: &str, shape: &[usize], fortran: bool, body: &[u8]) -> Vec<u8> {
-        let shape_s = match shape.len() {
-            1 => format!("({},)", shape[0]),
-            _ => format!(
-                "({})",
-                shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
-            ),
-        };
-        let mut header = format!(
-            "{{'descr': '{descr}', 'fortran_order': {}, 'shape': {shape_s}, }}",
-            if fortran { "True" } else { "False" }
-        );
-        let total = 10 + header.len() + 1;
-        header.push_str(&" ".repeat((64 - total % 64) % 64));
-        header.push('\n');
-        let mut out = b"\x93NUMPY\x01\x00".to_vec();
-        out.extend_from_slice(&(header.len() as u16).to_le_bytes());
-        out.extend_from_slice(header.as_bytes());
+        let mut out = Vec::new();
+        write_header_as(&mut out, descr, shape, fortran).unwrap();
         out.extend_from_slice(body);
         out
     }
