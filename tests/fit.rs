@@ -737,7 +737,7 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
     let exr = side.with_file_name(png.replace(".png", "_depth.exr"));
     let img = exr::prelude::read_first_flat_layer_from_file(&exr).unwrap();
     let ch = &img.layer_data.channel_data.list[0];
-    assert_eq!(ch.name.to_string(), "Z");
+    assert_eq!(ch.name.to_string(), "Y");
     let z: Vec<f32> = ch.sample_data.values_as_f32().collect();
     assert!(
         z.iter().filter(|v| v.is_finite()).count() > z.len() / 2,

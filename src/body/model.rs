@@ -247,8 +247,9 @@ impl BodyModel {
     }
 
     /// Writes the model as an SMPL-X style `.npz` (float64 arrays, `f` as uint32,
-    /// root parent stored as 4294967295 like real files).
+    /// root parent stored as 4294967295 like real files), making its folder.
     pub fn save_npz(&self, path: &Path) -> Result<()> {
+        crate::formats::ensure_parent(path)?;
         let (v, j, s) = (self.num_verts, self.num_joints, self.num_betas);
         let mut kt = Vec::with_capacity(2 * j);
         kt.extend(self.parents.iter().map(|p| p.map_or(u32::MAX as f64, |p| p as f64)));

@@ -591,7 +591,9 @@ pub fn write_mask(path: &Path, cam: &crate::render::Camera, parts: &[u8]) -> Res
 }
 
 /// Depth in metres (z along the optical axis) from reversed-Z values, as a
-/// one-channel ("Z") float EXR; +∞ where nothing was drawn. Written to a
+/// one-channel float EXR; +∞ where nothing was drawn. The channel is "Y"
+/// (luminance), which ffmpeg and most EXR readers take for a grey image and
+/// decode (they refuse a lone "Z"). Written to a
 /// temporary name and renamed, like every output.
 pub fn write_depth_exr(path: &Path, cam: &crate::render::Camera, depth: &[f32]) -> Result<()> {
     use exr::prelude::*;
@@ -602,7 +604,7 @@ pub fn write_depth_exr(path: &Path, cam: &crate::render::Camera, depth: &[f32]) 
         .map(|&d| if d > 0.0 { near / d } else { f32::INFINITY })
         .collect();
     let pixels = SpecificChannels::build()
-        .with_channel("Z")
+        .with_channel("Y")
         .with_pixel_fn(|p: Vec2<usize>| (z[p.y() * w + p.x()],));
     let image = Image::from_channels((w, h), pixels);
     crate::formats::atomic_write(path, |out| {

@@ -185,8 +185,18 @@ pub fn segment_groups() -> Vec<SegmentGroup> {
     g
 }
 
-/// The ScaleTool setup that scales `generic` to a skater from its static trial.
-pub fn scale_setup_xml(name: &str, generic: &str, static_trc: &str, mass: f64, out_model: &str) -> String {
+/// The ScaleTool setup that scales `generic` to a skater from its static
+/// trial, over the trial's whole `time_range` (first and last frame times):
+/// OpenSim's ScaleTool refuses a setup without one ("Invalid time range").
+pub fn scale_setup_xml(
+    name: &str,
+    generic: &str,
+    static_trc: &str,
+    time_range: [f64; 2],
+    mass: f64,
+    out_model: &str,
+) -> String {
+    let [t0, t1] = time_range;
     let mut m = String::new();
     for (group, bodies, pairs) in segment_groups() {
         m.push_str(&format!("\t\t\t\t\t<Measurement name=\"{group}\">\n\t\t\t\t\t\t<apply>true</apply>\n\t\t\t\t\t\t<MarkerPairSet><objects>\n"));
@@ -213,10 +223,12 @@ pub fn scale_setup_xml(name: &str, generic: &str, static_trc: &str, mass: f64, o
          \t\t<GenericModelMaker>\n\t\t\t<model_file>{generic}</model_file>\n\t\t</GenericModelMaker>\n\
          \t\t<ModelScaler>\n\t\t\t<apply>true</apply>\n\t\t\t<scaling_order>measurements</scaling_order>\n\
          \t\t\t<MeasurementSet>\n\t\t\t\t<objects>\n{m}\t\t\t\t</objects>\n\t\t\t</MeasurementSet>\n\
-         \t\t\t<marker_file>{static_trc}</marker_file>\n\t\t\t<preserve_mass_distribution>false</preserve_mass_distribution>\n\
+         \t\t\t<marker_file>{static_trc}</marker_file>\n\t\t\t<time_range>{t0} {t1}</time_range>\n\
+         \t\t\t<preserve_mass_distribution>false</preserve_mass_distribution>\n\
          \t\t</ModelScaler>\n\
          \t\t<MarkerPlacer>\n\t\t\t<apply>true</apply>\n\t\t\t<IKTaskSet>\n\t\t\t\t<objects>\n{tasks}\t\t\t\t</objects>\n\t\t\t</IKTaskSet>\n\
-         \t\t\t<marker_file>{static_trc}</marker_file>\n\t\t\t<output_model_file>{out_model}</output_model_file>\n\
+         \t\t\t<marker_file>{static_trc}</marker_file>\n\t\t\t<time_range>{t0} {t1}</time_range>\n\
+         \t\t\t<output_model_file>{out_model}</output_model_file>\n\
          \t\t\t<max_marker_movement>-1</max_marker_movement>\n\t\t</MarkerPlacer>\n\
          \t</ScaleTool>\n</OpenSimDocument>\n"
     )
@@ -483,6 +495,7 @@ fn write_into(cfg: &StudyConfig, dir: &Path) -> Result<Study> {
             &id,
             "../generic_skater.osim",
             &format!("{id}_static.trc"),
+            [times[0], times[n - 1]],
             anthropometry.mass + 2.0 * skate.mass,
             &format!("{id}_scaled.osim"),
         );
@@ -628,4 +641,26 @@ fn write_into(cfg: &StudyConfig, dir: &Path) -> Result<Study> {
     let json = serde_json::to_vec_pretty(&study).map_err(|e| Error::Invalid(e.to_string()))?;
     atomic_write(&dir.join("study.json"), |w| w.write_all(&json))?;
     Ok(study)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    #[test]
+    fn scale_setups_name_the_static_trials_time_range_for_both_steps() {
+        let xml = scale_setup_xml(
+            "P1",
+            "g.osim",
+            "P1_static.trc",
+            [0.0, 0.9958333333333333],
+            80.0,
+            "P1_scaled.osim",
+        );
+        let s = crate::kinematics::scale::setup::ScaleSetup::parse(&xml, Path::new("P1_scale_setup.xml")).unwrap();
+        let want = Some([0.0, 0.9958333333333333]);
+        assert_eq!(s.scaler.as_ref().unwrap().time_range, want);
+        assert_eq!(s.placer.as_ref().unwrap().time_range, want);
+    }
 }
