@@ -81,38 +81,43 @@ impl BodyModel {
     /// name tables, pickled metadata) never stop a load; the ones read are
     /// checked against each other.
     pub fn load_npz(path: &Path) -> Result<BodyModel> {
-        Ok(Self::load_npz_listing(path)?.0)
+        Self::read_npz(&mut Npz::open(path)?, path)
     }
 
     /// [`BodyModel::load_npz`] that also lists every entry of the file with
     /// its header, and whether the model uses it (for `odah body info`).
     pub fn load_npz_listing(path: &Path) -> Result<(BodyModel, Vec<FileEntry>)> {
         let mut npz = Npz::open(path)?;
-        let listing: Vec<FileEntry> = npz
+        let model = Self::read_npz(&mut npz, path)?;
+        let listing = npz
             .entries()?
             .into_iter()
             .map(|info| FileEntry {
-                used: MODEL_ARRAYS.contains(&info.name.as_str()),
+                used: MODEL_ARRAYS.contains(&info.name.as_str())
+                    && (info.name != "joint_names" || model.joint_names.is_some()),
                 info,
             })
             .collect();
-        // A required array stored as a pickle (SMPL's sparse J_regressor
-        // saved through numpy) needs converting, not just another dtype.
-        for e in &listing {
-            if let (true, Ok(h)) = (e.used, &e.info.header) {
-                if h.descr.ends_with('O') && e.info.name != "joint_names" {
-                    return Err(Error::format(
-                        path,
-                        format!(
-                            "array '{}' is a pickled object ({}), not numbers; convert the file with \
-                             tools/smpl_to_npz.py (it writes dense float arrays)",
-                            e.info.name, h.descr
-                        ),
-                    ));
-                }
-            }
-        }
-        let mut take = |name: &str| npz.array(name);
+        Ok((model, listing))
+    }
+
+    /// The model's arrays out of an open archive; `path` names it in errors.
+    fn read_npz<R: std::io::Read + std::io::Seek>(npz: &mut Npz<R>, path: &Path) -> Result<BodyModel> {
+        // A needed array stored as a pickle (SMPL's sparse J_regressor saved
+        // through numpy) needs converting, not just another dtype.
+        let mut take = |name: &str| -> Result<Option<Array>> {
+            npz.array(name).map_err(|e| match npz.header(name) {
+                Ok(Some(h)) if h.descr.ends_with('O') => Error::format(
+                    path,
+                    format!(
+                        "array '{name}' is a pickled object ({}), not numbers; convert the file with \
+                         tools/smpl_to_npz.py (it writes dense float arrays)",
+                        h.descr
+                    ),
+                ),
+                _ => e,
+            })
+        };
         let missing = |n: &str| Error::format(path, format!("array '{n}' is missing (required by the SMPL-X layout)"));
         let vt = take("v_template")?.ok_or_else(|| missing("v_template"))?;
         expect_shape(path, "v_template", &vt, &[None, Some(3)], "[V,3]")?;
@@ -161,13 +166,10 @@ impl BodyModel {
             }
         };
         // Names are optional and only ever text: an entry numpy pickled (a
-        // list of mixed objects) is left alone like any other extra.
-        let names_readable = listing
-            .iter()
-            .any(|e| e.info.name == "joint_names" && e.info.header.as_ref().is_ok_and(|h| !h.descr.ends_with('O')));
-        let joint_names = match names_readable {
-            false => None,
-            true => {
+        // list of mixed objects), or one that is no array, is left alone
+        // like any other extra.
+        let joint_names = match npz.header("joint_names") {
+            Ok(Some(h)) if !h.descr.ends_with('O') => {
                 let (shape, names) = npz.strings("joint_names")?.unwrap_or_default();
                 if shape != [j] {
                     return Err(Error::format(
@@ -177,6 +179,7 @@ impl BodyModel {
                 }
                 Some(names)
             }
+            _ => None,
         };
         let joint = |i: usize| match &joint_names {
             Some(n) => format!("joint {i} ({})", n[i]),
@@ -222,7 +225,7 @@ impl BodyModel {
                 ));
             }
         }
-        let model = BodyModel {
+        Ok(BodyModel {
             num_verts: v,
             num_joints: j,
             num_betas: s,
@@ -235,15 +238,7 @@ impl BodyModel {
             parents,
             part_labels,
             joint_names,
-        };
-        let listing = listing
-            .into_iter()
-            .map(|e| FileEntry {
-                used: e.used && (e.info.name != "joint_names" || model.joint_names.is_some()),
-                ..e
-            })
-            .collect();
-        Ok((model, listing))
+        })
     }
 
     /// Writes the model as an SMPL-X style `.npz` (float64 arrays, `f` as uint32,

@@ -61,20 +61,18 @@ impl Element {
         let big = order == '>';
         let kind = rest.chars().next()?;
         let width: usize = rest[kind.len_utf8()..].parse().ok()?;
-        let kind = kind.to_string();
-        let kind = kind.as_str();
         let number = |t: DType| (t.size() == width).then_some(Element::Number(t, big && width > 1));
         match kind {
-            "f" => [DType::F16, DType::F32, DType::F64].into_iter().find_map(number),
-            "i" => [DType::I8, DType::I16, DType::I32, DType::I64]
+            'f' => [DType::F16, DType::F32, DType::F64].into_iter().find_map(number),
+            'i' => [DType::I8, DType::I16, DType::I32, DType::I64]
                 .into_iter()
                 .find_map(number),
-            "u" => [DType::U8, DType::U16, DType::U32, DType::U64]
+            'u' => [DType::U8, DType::U16, DType::U32, DType::U64]
                 .into_iter()
                 .find_map(number),
-            "b" => number(DType::Bool),
-            "U" => Some(Element::Unicode(width, big)),
-            "S" => Some(Element::Bytes(width)),
+            'b' => number(DType::Bool),
+            'U' => Some(Element::Unicode(width, big)),
+            'S' => Some(Element::Bytes(width)),
             _ => None,
         }
     }
@@ -582,41 +580,54 @@ impl<R: Read + Seek> Npz<R> {
     /// Every entry with its header (read from the entry's first bytes only).
     pub fn entries(&mut self) -> Result<Vec<EntryInfo>> {
         let names = self.names();
-        let path = self.path.clone();
         let mut out = Vec::with_capacity(names.len());
         for name in names {
-            let mut entry = self.entry(&name)?;
-            // A header is at most 64 KiB past its length field (version 1) or
-            // what its 32-bit length says; body model headers are < 200 bytes.
-            let mut head = Vec::new();
-            (&mut entry)
-                .take(65_536 + 12)
-                .read_to_end(&mut head)
-                .map_err(|e| Error::format(&path, format!("array '{name}': truncated or corrupt ({e})")))?;
-            let header = read_header(&head, &name).map_err(|e| e.to_string());
-            drop(entry);
+            let header = self.header_of(&name)?.unwrap_or_else(|| Err("vanished".into()));
             out.push(EntryInfo { name, header });
         }
         Ok(out)
     }
 
-    fn entry(&mut self, name: &str) -> Result<zip::read::ZipFile<'_, R>> {
-        let i = self
-            .names
-            .iter()
-            .position(|n| n == name)
-            .ok_or_else(|| Error::format(&self.path, format!("array '{name}' is not in the archive")))?;
+    /// The header of `name` (none when absent), read from the entry's first
+    /// bytes only.
+    pub fn header(&mut self, name: &str) -> Result<Option<Header>> {
+        let path = self.path.clone();
+        match self.header_of(name)? {
+            None => Ok(None),
+            Some(h) => h.map(Some).map_err(|e| Error::format(&path, e)),
+        }
+    }
+
+    /// The header of `name`, or why it cannot be read as one.
+    fn header_of(&mut self, name: &str) -> Result<Option<std::result::Result<Header, String>>> {
+        let path = self.path.clone();
+        let Some(entry) = self.entry(name)? else {
+            return Ok(None);
+        };
+        // A header is at most 64 KiB past its length field (version 1) or
+        // what its 32-bit length says; body model headers are < 200 bytes.
+        let mut head = Vec::new();
+        entry
+            .take(65_536 + 12)
+            .read_to_end(&mut head)
+            .map_err(|e| Error::format(&path, format!("array '{name}': truncated or corrupt ({e})")))?;
+        Ok(Some(read_header(&head, name).map_err(|e| e.to_string())))
+    }
+
+    /// The entry holding `name`, or none when the archive lacks it.
+    fn entry(&mut self, name: &str) -> Result<Option<zip::read::ZipFile<'_, R>>> {
+        let Some(i) = self.names.iter().position(|n| n == name) else {
+            return Ok(None);
+        };
         let path = &self.path;
         self.zip
             .by_index(i)
+            .map(Some)
             .map_err(|e| Error::format(path, format!("array '{name}': {e}")))
     }
 
     /// The raw `.npy` bytes of `name` (none when absent), within the budget.
     fn bytes(&mut self, name: &str) -> Result<Option<Vec<u8>>> {
-        if !self.names.iter().any(|n| n == name) {
-            return Ok(None);
-        }
         let (path, budget, limit) = (self.path.clone(), self.budget, self.limit);
         let too_big = || {
             Error::format(
@@ -628,7 +639,9 @@ impl<R: Read + Seek> Npz<R> {
                 ),
             )
         };
-        let mut entry = self.entry(name)?;
+        let Some(mut entry) = self.entry(name)? else {
+            return Ok(None);
+        };
         if entry.size() > budget {
             return Err(too_big());
         }
