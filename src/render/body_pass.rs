@@ -962,7 +962,7 @@ impl BodyRenderer {
                 self.record_shadow_map(ctx, cb, &push, &body);
             }
             self.record_fresh_targets(ctx, cb, job.background, job.depth_back);
-            self.record_camera_pass(cb, job, &push, &body);
+            self.record_camera_pass(cb, job, &push, &body, shadow.is_some());
             self.record_copies_back(ctx, cb, job.color_back, job.depth_back);
         })?;
         let n = (self.extent.width * self.extent.height) as usize;
@@ -1150,7 +1150,15 @@ impl BodyRenderer {
 
     /// The camera pass: the rink (when drawn, not copied), the skater's
     /// shadow on the ice, then the skater; MSAA resolved at its end.
-    unsafe fn record_camera_pass(&self, cb: vk::CommandBuffer, job: &FrameDraw, push: &BodyPush, body: &MeshDraw) {
+    /// `shadowed`: the frame has a shadow map (never for masks).
+    unsafe fn record_camera_pass(
+        &self,
+        cb: vk::CommandBuffer,
+        job: &FrameDraw,
+        push: &BodyPush,
+        body: &MeshDraw,
+        shadowed: bool,
+    ) {
         let t = &self.targets;
         let loaded = job.background.is_some();
         let clear = if job.seg { [0.0, 0.0, 0.0, 1.0] } else { CLEAR };
@@ -1183,8 +1191,7 @@ impl BodyRenderer {
             MeshDraw::scene(scene).record(&self.device, cb);
         }
         // The skater's shadow on the ice, before the skater.
-        let shadowed = if job.seg { None } else { job.shadow };
-        if (job.scene.is_some() || loaded) && shadowed.is_some() {
+        if (job.scene.is_some() || loaded) && shadowed {
             self.use_pipeline(cb, &self.pipelines.receiver, push);
             self.device.cmd_draw(cb, 4, 1, 0, 0);
         }

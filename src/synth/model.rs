@@ -365,15 +365,13 @@ impl Builder {
     /// The pelvis (origin midway between the ASISs) on its free joint.
     fn pelvis(&mut self, p: &Proportions) -> usize {
         let (sex, k, pw, pd) = (p.sex, p.k, p.pw, p.pd);
-        let len = |s: Segment| p.len(s);
-        let mass = |s: Segment| p.mass(s);
         let lt = de_leva(sex, Segment::LowerTrunk);
         let pelvis = self.body(
             "pelvis",
-            mass(Segment::LowerTrunk),
+            p.mass(Segment::LowerTrunk),
             [-0.45 * pd, -0.2 * pw, 0.0],
             lt.gyration,
-            len(Segment::LowerTrunk),
+            p.len(Segment::LowerTrunk),
         );
         self.joint(
             "ground_pelvis",
@@ -406,15 +404,13 @@ impl Builder {
     /// the hip, the knee and its patellofemoral coupler; returns the tibia.
     fn thigh_and_shank(&mut self, p: &Proportions, pelvis: usize, side: &str, s: f64) -> Result<usize> {
         let (sex, k, pw, pd) = (p.sex, p.k, p.pw, p.pd);
-        let len = |s: Segment| p.len(s);
-        let mass = |s: Segment| p.mass(s);
         let n = |base: &str| format!("{base}_{side}");
         let up = |base: &str| format!("{}_{base}", side.to_uppercase());
         let thigh = de_leva(sex, Segment::Thigh);
-        let lth = len(Segment::Thigh);
+        let lth = p.len(Segment::Thigh);
         let femur = self.body(
             &n("femur"),
-            mass(Segment::Thigh),
+            p.mass(Segment::Thigh),
             [0.0, -thigh.com * lth, 0.0],
             thigh.gyration,
             lth,
@@ -442,10 +438,10 @@ impl Builder {
         self.marker(&up("FME"), femur, [0.0, -lth + 0.004 * k, -s * 0.05 * k]);
 
         let shank = de_leva(sex, Segment::Shank);
-        let lsh = len(Segment::Shank);
+        let lsh = p.len(Segment::Shank);
         let tibia = self.body(
             &n("tibia"),
-            mass(Segment::Shank) - 0.0862 * k.powi(3),
+            p.mass(Segment::Shank) - 0.0862 * k.powi(3),
             [0.0, -shank.com * lsh, 0.0],
             shank.gyration,
             lsh,
@@ -525,13 +521,11 @@ impl Builder {
     /// Talus, calcaneus, toes and the skate welded to the calcaneus.
     fn foot_and_skate(&mut self, p: &Proportions, skate: &SkateGeometry, tibia: usize, side: &str, s: f64) {
         let (sex, k, kf) = (p.sex, p.k, p.kf);
-        let len = |s: Segment| p.len(s);
-        let mass = |s: Segment| p.mass(s);
         let n = |base: &str| format!("{base}_{side}");
         let up = |base: &str| format!("{}_{base}", side.to_uppercase());
         let foot = de_leva(sex, Segment::Foot);
-        let lf = len(Segment::Foot);
-        let lsh = len(Segment::Shank);
+        let lf = p.len(Segment::Foot);
+        let lsh = p.len(Segment::Shank);
         let talus = self.body(&n("talus"), 0.1 * kf.powi(3), [0.0; 3], [0.3, 0.3, 0.3], 0.05 * kf);
         self.joint(
             &n("ankle"),
@@ -542,7 +536,7 @@ impl Builder {
             [s * 0.175895, -s * 0.105208, 0.0186622],
             &[(&n("ankle_angle"), [-50.0 * DEG, 50.0 * DEG], false)],
         );
-        let foot_mass = mass(Segment::Foot) - 0.1 * kf.powi(3);
+        let foot_mass = p.mass(Segment::Foot) - 0.1 * kf.powi(3);
         let calcn = self.body(
             &n("calcn"),
             0.85 * foot_mass,
@@ -602,19 +596,17 @@ impl Builder {
     /// returns it and the C7 landmark the shoulders hang from.
     fn torso(&mut self, p: &Proportions, pelvis: usize) -> (usize, [f64; 3]) {
         let (sex, k, pw, pd) = (p.sex, p.k, p.pw, p.pd);
-        let len = |s: Segment| p.len(s);
-        let mass = |s: Segment| p.mass(s);
         let lumbar = [-0.65 * pd, 0.33 * pw, 0.0];
         let mid_hip_below = lumbar[1] - harrington_hjc(pw, pd, 1.0)[1];
-        let c7_y = len(Segment::Trunk) - mid_hip_below;
+        let c7_y = p.len(Segment::Trunk) - mid_hip_below;
         let trunk = de_leva(sex, Segment::Trunk);
-        let torso_mass = mass(Segment::Trunk) - mass(Segment::LowerTrunk) + mass(Segment::Head);
+        let torso_mass = p.mass(Segment::Trunk) - p.mass(Segment::LowerTrunk) + p.mass(Segment::Head);
         let torso = self.body(
             "torso",
             torso_mass,
             [-0.03 * k, 0.55 * c7_y, 0.0],
             trunk.gyration,
-            len(Segment::Trunk),
+            p.len(Segment::Trunk),
         );
         self.joint(
             "back",
@@ -642,8 +634,6 @@ impl Builder {
     /// Humerus, ulna, radius and hand of one side.
     fn arm(&mut self, p: &Proportions, torso: usize, c7: [f64; 3], side: &str, s: f64) {
         let (sex, k) = (p.sex, p.k);
-        let len = |s: Segment| p.len(s);
-        let mass = |s: Segment| p.mass(s);
         let shoulder_half = 0.5 * anthro::SHOULDER_WIDTH * p.stature - 0.063 * k;
         let c7_y = c7[1];
         let n = |base: &str| format!("{base}_{side}");
@@ -655,10 +645,10 @@ impl Builder {
             [gh[0] - 0.006 * k, gh[1] + 0.0535 * k, s * (shoulder_half - 0.04 * k)],
         );
         let ua = de_leva(sex, Segment::UpperArm);
-        let lua = len(Segment::UpperArm);
+        let lua = p.len(Segment::UpperArm);
         let humerus = self.body(
             &n("humerus"),
-            mass(Segment::UpperArm),
+            p.mass(Segment::UpperArm),
             [0.0, -ua.com * lua, 0.0],
             ua.gyration,
             lua,
@@ -692,8 +682,8 @@ impl Builder {
             [elbow[0] - 0.011 * k, elbow[1], elbow[2] - s * 0.036 * k],
         );
         let fa = de_leva(sex, Segment::Forearm);
-        let lfa = len(Segment::Forearm);
-        let half = 0.5 * mass(Segment::Forearm);
+        let lfa = p.len(Segment::Forearm);
+        let half = 0.5 * p.mass(Segment::Forearm);
         let ulna = self.body(&n("ulna"), half, [0.0, -fa.com * lfa, 0.0], fa.gyration, lfa);
         self.joint(
             &n("elbow"),
@@ -727,10 +717,10 @@ impl Builder {
             [wrist[0] - 0.0132 * k, wrist[1] + 0.0108 * k, wrist[2] - s * 0.0356 * k],
         );
         let hd = de_leva(sex, Segment::Hand);
-        let lh = len(Segment::Hand);
+        let lh = p.len(Segment::Hand);
         let hand = self.body(
             &n("hand"),
-            mass(Segment::Hand),
+            p.mass(Segment::Hand),
             [0.0, -hd.com * lh, 0.0],
             hd.gyration,
             lh,
