@@ -10,14 +10,20 @@ use std::os::unix::process::ExitStatusExt;
 use std::path::Path;
 use std::process::{Command, Output};
 
-fn odah(args: &[&str], width: Option<&str>) -> Output {
+/// odah run with `env` on top of this environment less the variables that
+/// steer lavapipe (vector width, gallivm flags, odah's override).
+fn odah_env<'a>(args: &[&str], env: impl IntoIterator<Item = (&'a str, &'a str)>) -> Output {
     let mut c = Command::new(env!("CARGO_BIN_EXE_odah"));
-    c.args(args).env_remove("ODAH_TRY_LAVAPIPE");
-    match width {
-        Some(w) => c.env("LP_NATIVE_VECTOR_WIDTH", w),
-        None => c.env_remove("LP_NATIVE_VECTOR_WIDTH"),
-    };
+    c.args(args)
+        .env_remove("ODAH_TRY_LAVAPIPE")
+        .env_remove("LP_NATIVE_VECTOR_WIDTH")
+        .env_remove("GALLIVM_PERF")
+        .envs(env);
     c.output().unwrap()
+}
+
+fn odah(args: &[&str], width: Option<&str>) -> Output {
+    odah_env(args, width.map(|w| ("LP_NATIVE_VECTOR_WIDTH", w)))
 }
 
 /// The device odah picks at `width`, or none when it is not lavapipe at that
@@ -202,16 +208,8 @@ fn mesa_25_renders_and_skins_the_bytes_of_mesa_22_at_256() {
         ),
     ];
     let command = |args: &[&str], mesa: bool, extra: &[(&str, &str)]| {
-        let mut c = Command::new(env!("CARGO_BIN_EXE_odah"));
-        c.args(args)
-            .env_remove("ODAH_TRY_LAVAPIPE")
-            .env_remove("LP_NATIVE_VECTOR_WIDTH")
-            .env_remove("GALLIVM_PERF");
-        if mesa {
-            c.envs(env.iter().map(|(k, v)| (k.as_str(), v.as_str())));
-        }
-        c.envs(extra.iter().copied());
-        c.output().unwrap()
+        let driver = env.iter().filter(|_| mesa).map(|(k, v)| (k.as_str(), v.as_str()));
+        odah_env(args, driver.chain(extra.iter().copied()))
     };
     for (what, size) in [("render", vec!["--width", "320", "--height", "240"]), ("pose", vec![])] {
         let mut bytes = Vec::new();
