@@ -281,9 +281,10 @@ def main():
           f"{res_s * 1e3:.2e} mm per beta; max |weight| {np.abs(J_regressor).max():.3f}")
 
     if not args.no_verify:
-        report.update(verify(body, export, p0))
+        poses = random_poses(body, p0)
+        report.update(verify(body, export, p0, poses))
         if args.odah:
-            report.update(verify_odah(body, args.out, p0, args.odah))
+            report.update(verify_odah(args.out, poses, args.odah))
     report["seconds"] = time.time() - t0
 
     sidecar = {
@@ -313,15 +314,23 @@ def main():
           f"total {report['seconds']:.1f} s)")
 
 
-def verify_odah(body, path, p0, odah, n_poses=5, seed=0):
-    """Load the written file in odah and pose it there (the f64 CPU path and
-    the device pass) at the random poses `verify` uses; compare with Anny."""
-    import subprocess
-    import tempfile
+def random_poses(body, p0, n_poses=5, seed=0):
+    """Random rotations on all 24 joints (RMS angle 0.3 rad) and Anny's own
+    vertices for them at phenotype p0: what both verifications compare with."""
     rng = np.random.default_rng(seed)
     rot = rng.normal(0.0, 0.3 / np.sqrt(3), (n_poses, 24, 3))
     _, heads = body.forward(p0)
     anny_v, _ = body.forward(p0, body.pose_deltas(rot, heads[0]))
+    return rot, anny_v
+
+
+def verify_odah(path, poses, odah):
+    """Load the written file in odah and pose it there (the f64 CPU path and
+    the device pass) at `poses`; compare with Anny."""
+    import subprocess
+    import tempfile
+    rot, anny_v = poses
+    n_poses = len(rot)
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         params = pathlib.Path(tmp) / "poses.json"
@@ -340,13 +349,11 @@ def verify_odah(body, path, p0, odah, n_poses=5, seed=0):
     return out
 
 
-def verify(body, export, p0, n_poses=5, seed=0):
+def verify(body, export, p0, poses):
     """Compare the export's SMPL LBS against Anny itself."""
     out = {}
-    rng = np.random.default_rng(seed)
-    rot = rng.normal(0.0, 0.3 / np.sqrt(3), (n_poses, 24, 3))  # RMS angle 0.3 rad
-    _, heads = body.forward(p0)
-    anny_v, anny_h = body.forward(p0, body.pose_deltas(rot, heads[0]))
+    rot, anny_v = poses
+    n_poses = len(rot)
     err = []
     for i in range(n_poses):
         err.append(np.linalg.norm(smpl_lbs(export, np.zeros(6), rot[i]) - anny_v[i], axis=1))
