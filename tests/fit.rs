@@ -520,6 +520,7 @@ fn render_args(
         frames: None,
         msaa: 4,
         seed: 1,
+        png: true,
         mp4: false,
         ffmpeg: "ffmpeg".into(),
         two_view: None,
@@ -820,6 +821,7 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
     let fit_dir = fitted_trial(&dir, 120, 2);
     let render = |out: &std::path::Path| {
         odah::render::video::run(&odah::render::video::RenderConfig {
+            png: false,
             mp4: true,
             two_view: Some(out.join("two_view")),
             ..render_args(&fit_dir, 1, 320, 180, out)
@@ -840,41 +842,88 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
     assert!(bytes.len() > 1000 && &bytes[4..8] == b"ftyp", "not an MP4");
     let other = b.join(mp4.strip_prefix(&a).unwrap());
     assert_eq!(bytes, std::fs::read(other).unwrap(), "MP4 bytes differ between runs");
-    // The two-view export: both views at 60 fps and the camera dictionary.
-    let tv = a.join("two_view");
-    let vids: Vec<String> = std::fs::read_dir(tv.join("video/fit"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
+    // An MP4-only render has no per-frame files, so no camera folders.
     assert!(
-        vids.iter().any(|v| v.ends_with("_front.mp4")) && vids.iter().any(|v| v.ends_with("_side.mp4")),
-        "{vids:?}"
+        !rig.join("L").exists(),
+        "empty camera folder {}",
+        rig.join("L").display()
     );
-    let info: Vec<_> = std::fs::read_dir(&tv)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.to_string_lossy().ends_with("_camera_info.npy"))
-        .collect();
-    assert!(!info.is_empty());
-    let head = std::fs::read(&info[0]).unwrap();
-    assert!(head.starts_with(b"\x93NUMPY") && head.windows(19).any(|w| w == b"front_camera_matrix"));
+    // png and mp4 together: both, the PNGs the MP4's frames.
+    let c = dir.join("c");
+    odah::render::video::run(&odah::render::video::RenderConfig {
+        mp4: true,
+        ..render_args(&fit_dir, 1, 320, 180, &c)
+    })
+    .unwrap();
+    let rig_c = c.join(rig.strip_prefix(&a).unwrap());
+    assert!(rig_c.join("L.mp4").is_file(), "png,mp4 wrote no MP4");
+    assert!(
+        std::fs::read_dir(rig_c.join("L"))
+            .is_ok_and(|d| d.flatten().any(|e| e.path().extension().is_some_and(|x| x == "png"))),
+        "png,mp4 wrote no PNG"
+    );
+    // The two-view export, read as the network's testing scripts read it
+    // (testing_scripts 0-2 of Lin et al. 2024): `<data_dir>/ODAH/video/*/*_front.mp4`;
+    // subject = the folder, action = the name up to its first `_`; the side
+    // view by name; the cameras beside the video; the truth by action.
+    let odah_root = a.join("two_view").join(odah::render::video::TWO_VIEW_DATASET);
+    let mut fronts = Vec::new();
+    for s in std::fs::read_dir(odah_root.join("video")).unwrap().flatten() {
+        for v in std::fs::read_dir(s.path()).unwrap().flatten() {
+            if v.file_name().to_string_lossy().ends_with("_front.mp4") {
+                fronts.push(v.path());
+            }
+        }
+    }
+    assert!(!fronts.is_empty(), "no front views");
+    let mut actions = std::collections::BTreeSet::new();
+    for clip in &fronts {
+        let subject = clip
+            .parent()
+            .unwrap()
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
+        let name = clip.file_name().unwrap().to_string_lossy().into_owned();
+        let action = name.split('_').next().unwrap().to_string();
+        assert!(actions.insert(action.clone()), "two clips read as action {action}");
+        let side = clip.to_string_lossy().replace("_front.mp4", "_side.mp4");
+        assert!(std::path::Path::new(&side).is_file(), "no {side}");
+        let info = clip
+            .parent()
+            .unwrap()
+            .join(format!("{subject}_{action}_camera_info.npy"));
+        let head = std::fs::read(&info).unwrap_or_else(|e| panic!("{}: {e}", info.display()));
+        assert!(head.starts_with(b"\x93NUMPY") && head.windows(19).any(|w| w == b"front_camera_matrix"));
+        let gt = odah_root.join(format!("ik_groundtruth_sync_final/{subject}/ik_{action}_radians.mot"));
+        // read_mot of 2_combine_mot_scale_point.py: a tab-separated line
+        // starting `time`, then rows to the end, no blank line after them.
+        let text = std::fs::read_to_string(&gt).unwrap_or_else(|e| panic!("{}: {e}", gt.display()));
+        let lines: Vec<&str> = text.lines().collect();
+        let h = lines
+            .iter()
+            .position(|l| l.starts_with("time\t"))
+            .expect("a `time` header");
+        assert!(lines[h + 1..]
+            .iter()
+            .all(|l| l.split('\t').count() == lines[h].split('\t').count()));
+    }
+    // Every rig of set-up 1 (two cameras) is one clip of its own.
+    let rigs = std::fs::read_dir(a.join("T1_fast_both_arms/setup1")).unwrap().count();
+    assert_eq!(actions.len(), rigs, "{actions:?}");
+    let rig_index: usize = rig.file_name().unwrap().to_string_lossy()[3..].parse().unwrap();
+    let action = odah::render::video::two_view_action("T1_fast_both_arms", 1, rig_index);
+    assert!(!action.contains('_'), "{action}");
     // Each clip's truth for the network's evaluation: radians at 60 fps,
     // one row per frame of the 60 fps videos, time from the clip's start.
-    let action = info[0]
-        .file_name()
-        .unwrap()
-        .to_string_lossy()
-        .trim_start_matches("fit_")
-        .trim_end_matches("_camera_info.npy")
-        .to_string();
-    let gt = tv.join(format!("ik_groundtruth_sync_final/fit/ik_{action}_radians.mot"));
+    let gt = odah_root.join(format!("ik_groundtruth_sync_final/fit/ik_{action}_radians.mot"));
     let st = odah::formats::mot::read_mot(&gt).unwrap();
     assert_eq!(st.in_degrees(), Some(false));
     let t = st.column("time").unwrap();
     assert_eq!(st.row(0)[t], 0.0);
     assert!((st.row(1)[t] - 1.0 / 60.0).abs() < 1e-9);
     // The labels' angles at the clip's first frame, in radians.
-    let rig = a.join(action.replace("_setup", "/setup").replace("_rig", "/rig"));
     let labels = odah::formats::npy::read_npz(&rig.join("labels.npz")).unwrap();
     let q = &labels.iter().find(|(n, _)| n == "coordinates").unwrap().1;
     let k = st.column("hip_flexion_r").unwrap();

@@ -491,21 +491,22 @@ fn messages_stay_short_and_name_the_field() {
         &["systematic.trc", "rename the trial"],
     );
     std::fs::remove_file(study.join("P1/systematic.trc")).unwrap();
-    // Two subjects whose two-view files would match one name pattern.
+    // A subject whose name the two-view scripts would rewrite: they find
+    // the second view by replacing `view0` in the whole path.
     let p1 = study.join("P1");
-    let retest = study.join("P1_retest");
-    std::fs::create_dir_all(&retest).unwrap();
+    let odd = study.join("Pview0");
+    std::fs::create_dir_all(&odd).unwrap();
     for e in std::fs::read_dir(&p1).unwrap().flatten() {
-        let n = e.file_name().to_string_lossy().replace("P1_", "P1_retest_");
+        let n = e.file_name().to_string_lossy().replace("P1_", "Pview0_");
         if e.file_type().unwrap().is_file() {
-            std::fs::copy(e.path(), retest.join(n)).unwrap();
+            std::fs::copy(e.path(), odd.join(n)).unwrap();
         }
     }
     let c = config(&root, "two_view = true\n");
     dry_run(
         c.to_str().unwrap(),
         root.join("d").to_str().unwrap(),
-        &["'P1' and 'P1_retest'"],
+        &["'Pview0' contains view0", "rename its folder"],
     );
     let _ = std::fs::remove_dir_all(&root);
 }

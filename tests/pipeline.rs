@@ -155,7 +155,7 @@ fn killed_and_resumed_and_sharded_runs_give_the_uninterrupted_dataset() {
     }
     assert!(files
         .iter()
-        .any(|f| f.starts_with("stage3/P1/video/setup3/") && f.ends_with(".png")));
+        .any(|f| f.starts_with("stage3/P1/video/") && f.contains("/setup3/rig") && f.ends_with(".png")));
 
     // Killed twice mid-run (while a render and while a baseline is writing), then resumed.
     let b = root.join("b");
@@ -726,14 +726,14 @@ fn two_view_export_is_owned_per_job_and_redone_byte_for_byte() {
         .collect::<Vec<_>>();
     assert!(tv
         .iter()
-        .any(|f| f.starts_with("stage3/two_view/video/P1/") && f.ends_with("_front.mp4")));
+        .any(|f| f.starts_with("stage3/two_view/ODAH/video/P1/") && f.ends_with("_front.mp4")));
     assert!(tv
         .iter()
-        .any(|f| f.starts_with("stage3/two_view/P2_") && f.ends_with("_camera_info.npy")));
+        .any(|f| f.starts_with("stage3/two_view/ODAH/video/P2/P2_") && f.ends_with("_camera_info.npy")));
     std::fs::remove_file(out.join(".odah/jobs/render-P1-setup1.json")).unwrap();
     let stray = tv
         .iter()
-        .find(|f| f.starts_with("stage3/two_view/video/P1/") && f.contains("_setup1_"))
+        .find(|f| f.starts_with("stage3/two_view/ODAH/video/P1/") && f.contains("-setup1-"))
         .unwrap();
     std::fs::write(out.join(format!("{stray}.part")), b"killed encoder").unwrap();
     let again = odah(&["pipeline", c, "--out", o]);

@@ -86,8 +86,8 @@ pub(crate) struct RenderCmd {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// What to write: rgb (an MP4 per camera when ffmpeg is installed, else
-    /// PNG frames), png or mp4 to choose, depth (EXR per frame, metres), seg
-    /// (part mask PNG per frame); comma-separated.
+    /// PNG frames), png and/or mp4 to choose, depth (EXR per frame, metres),
+    /// seg (part mask PNG per frame, 0 background, 1 + part index); comma-separated.
     #[arg(long, default_value = "rgb", value_parser = outputs)]
     outputs: Outputs,
     /// Also export two-camera rigs for the two-view kinematics network
@@ -119,7 +119,7 @@ impl RenderCmd {
                 "--two-view writes videos and needs ffmpeg (apt-get install ffmpeg)".into(),
             ));
         }
-        let Outputs { mp4, depth, seg } = outputs;
+        let Outputs { png, mp4, depth, seg } = outputs;
         let (setup, file_config) = match setup {
             SetupArg::Number(n) => (n, None),
             SetupArg::File(path) => {
@@ -149,7 +149,8 @@ impl RenderCmd {
             frames,
             msaa,
             seed,
-            mp4: mp4.unwrap_or_else(odah::render::video::ffmpeg_available),
+            png: png.unwrap_or_else(|| !mp4.unwrap_or(false) && !odah::render::video::ffmpeg_available()),
+            mp4: mp4.unwrap_or_else(|| !png.unwrap_or(false) && odah::render::video::ffmpeg_available()),
             ffmpeg: "ffmpeg".into(),
             two_view,
             seg,
@@ -217,7 +218,9 @@ fn frame_range(s: &str) -> Result<(usize, usize), String> {
 /// `odah render --outputs`: what to write besides the colour frames' format.
 #[derive(Clone)]
 pub(crate) struct Outputs {
-    /// MP4 (true), PNG (false), or MP4 where ffmpeg runs (None).
+    /// PNG frames asked for (`png`); `None` when only `rgb` was.
+    png: Option<bool>,
+    /// MP4 asked for (`mp4`); with neither, MP4 where ffmpeg runs, else PNG.
     mp4: Option<bool>,
     depth: bool,
     seg: bool,
@@ -225,6 +228,7 @@ pub(crate) struct Outputs {
 
 fn outputs(s: &str) -> Result<Outputs, String> {
     let mut o = Outputs {
+        png: None,
         mp4: None,
         depth: false,
         seg: false,
@@ -232,7 +236,7 @@ fn outputs(s: &str) -> Result<Outputs, String> {
     for x in s.split(',').map(str::trim) {
         match x {
             "rgb" => {}
-            "png" => o.mp4 = Some(false),
+            "png" => o.png = Some(true),
             "mp4" => o.mp4 = Some(true),
             "depth" => o.depth = true,
             "seg" => o.seg = true,

@@ -537,8 +537,8 @@ pub fn pair(pred: &Path, truth: &Path) -> Result<Vec<EvalItem>> {
             .map(|c| c.as_os_str().to_string_lossy().into_owned())
             .find(|c| comps.contains(c))
             .unwrap_or_else(|| subject_of(t));
-        // A `setupN` folder, else a `_setupN_` in the name (the two-view
-        // export's `ik_<trial>_setupN_rigK_radians.mot`).
+        // A `setupN` folder, else a `-setupN-` in the name (the two-view
+        // export's `ik_<trial>-setupN-rigK_radians.mot`).
         let stem = p
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -547,7 +547,7 @@ pub fn pair(pred: &Path, truth: &Path) -> Result<Vec<EvalItem>> {
             .iter()
             .find_map(|c| c.strip_prefix("setup").and_then(|n| n.parse::<u8>().ok()))
             .or_else(|| {
-                stem.split('_')
+                stem.split(['_', '-'])
                     .find_map(|w| w.strip_prefix("setup").and_then(|n| n.parse::<u8>().ok()))
             });
         let variant: Vec<&str> = comps

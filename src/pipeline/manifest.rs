@@ -89,21 +89,59 @@ fn pattern_matches(dir: &Path, glob: &str, temporaries: bool) -> Vec<PathBuf> {
     v
 }
 
-/// Every file under `owned` (a file or folder relative to `out`, or files
-/// matching a `*` pattern in its last part), hashed, sorted by path.
-pub fn hash_tree(out: &Path, owned: &Path) -> Result<Vec<FileEntry>> {
-    let mut files = Vec::new();
-    let full = out.join(owned);
-    match (
-        full.parent(),
-        full.file_name().map(|n| n.to_string_lossy().into_owned()),
-    ) {
-        (Some(dir), Some(glob)) if glob.contains('*') => {
-            for p in pattern_matches(dir, &glob, false) {
-                walk(&p, &mut files)?;
+/// The existing folders the parent of an owned path names, where a `*` in
+/// any part matches a run of characters in a folder's name (the render jobs
+/// own `video/*/setup<S>`: one set-up's folder in every trial's). With
+/// `refuse_links`, a symbolic link on the way is an error, so that a removal
+/// never reaches outside the dataset; the owned entry itself may be a link.
+fn owned_parents(out: &Path, owned: &Path, refuse_links: bool) -> Result<Vec<PathBuf>> {
+    let mut dirs = vec![out.to_path_buf()];
+    for c in owned.parent().into_iter().flat_map(Path::components) {
+        let part = c.as_os_str().to_string_lossy().into_owned();
+        let mut next = Vec::new();
+        for d in &dirs {
+            let candidates = if part.contains('*') {
+                pattern_matches(d, &part, false)
+            } else {
+                vec![d.join(&part)]
+            };
+            for p in candidates {
+                let Ok(md) = std::fs::symlink_metadata(&p) else {
+                    continue;
+                };
+                if md.file_type().is_symlink() && refuse_links {
+                    return Err(Error::Invalid(format!(
+                        "{} is a symbolic link: odah removes and writes only inside the dataset; \
+                         replace the link with a folder",
+                        p.display()
+                    )));
+                }
+                if p.is_dir() {
+                    next.push(p);
+                }
             }
         }
-        _ => walk(&full, &mut files)?,
+        dirs = next;
+    }
+    Ok(dirs)
+}
+
+/// Every file under `owned` (a file or folder relative to `out`; `*` in any
+/// of its parts matches a run of characters), hashed, sorted by path.
+pub fn hash_tree(out: &Path, owned: &Path) -> Result<Vec<FileEntry>> {
+    let mut files = Vec::new();
+    let last = owned
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    for dir in owned_parents(out, owned, false)? {
+        if last.contains('*') {
+            for p in pattern_matches(&dir, &last, false) {
+                walk(&p, &mut files)?;
+            }
+        } else {
+            walk(&dir.join(&last), &mut files)?;
+        }
     }
     let mut v = files
         .into_iter()
@@ -161,34 +199,24 @@ pub fn remove_owned(out: &Path, owned: &Path) -> Result<()> {
         )));
     }
     // A symbolic link on the way (the dataset's `stage1` linked to a user's
-    // folder, say) would make the removal happen outside the dataset; the
-    // owned entry itself may be a link, which loses only the link.
-    let mut at = out.to_path_buf();
-    for c in owned.parent().into_iter().flat_map(Path::components) {
-        at.push(c);
-        if std::fs::symlink_metadata(&at).is_ok_and(|m| m.file_type().is_symlink()) {
-            return Err(Error::Invalid(format!(
-                "{} is a symbolic link: odah removes and writes only inside the dataset; \
-                 replace the link with a folder",
-                at.display()
-            )));
-        }
-    }
-    let p = out.join(owned);
-    if let (Some(dir), Some(glob)) = (p.parent(), p.file_name().map(|n| n.to_string_lossy().into_owned())) {
-        if glob.contains('*') {
-            for q in pattern_matches(dir, &glob, true) {
+    // folder, say) would make the removal happen outside the dataset.
+    let last = owned
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    for dir in owned_parents(out, owned, true)? {
+        if last.contains('*') {
+            for q in pattern_matches(&dir, &last, true) {
                 remove_path(&q)?;
             }
-            return Ok(());
+            continue;
         }
-    }
-    if std::fs::symlink_metadata(&p).is_ok() {
-        remove_path(&p)?;
-    }
-    if let (Some(parent), Some(name)) = (p.parent(), p.file_name()) {
-        let prefix = format!(".{}.", name.to_string_lossy());
-        if let Ok(rd) = std::fs::read_dir(parent) {
+        let p = dir.join(&last);
+        if std::fs::symlink_metadata(&p).is_ok() {
+            remove_path(&p)?;
+        }
+        let prefix = format!(".{last}.");
+        if let Ok(rd) = std::fs::read_dir(&dir) {
             for e in rd.flatten() {
                 if e.file_name().to_string_lossy().starts_with(&prefix) {
                     let _ = remove_path(&e.path());
@@ -371,41 +399,72 @@ mod tests {
 
     #[test]
     fn owned_patterns_match_their_files_and_temporaries_only() {
+        assert!(glob_match("*-setup1-rig*", "P1_T01-fast-setup1-rig03_camera_info.npy"));
+        assert!(!glob_match("*-setup1-rig*", "P1_T01-fast-setup2-rig03_camera_info.npy"));
         assert!(glob_match(
-            "P1_*_setup1_rig*_camera_info.npy",
-            "P1_T01_fast_setup1_rig03_camera_info.npy"
+            "ik_*-setup1-rig*_radians.mot",
+            "ik_T01-setup1-rig03_radians.mot"
         ));
         assert!(!glob_match(
-            "P1_*_setup1_rig*_camera_info.npy",
-            "P1_T01_fast_setup2_rig03_camera_info.npy"
+            "ik_*-setup1-rig*_radians.mot",
+            "ik_T01-setup1-rig03_degrees.mot"
         ));
-        assert!(!glob_match(
-            "P1_*_setup1_rig*_camera_info.npy",
-            "P12_T01_setup1_rig03_camera_info.npy"
-        ));
-        assert!(glob_match("*_setup1_rig*", "T01_setup1_rig03_front.mp4"));
+        assert!(glob_match("*-setup1-rig*", "T01-setup1-rig03_front.mp4"));
         assert!(!glob_match("a*a", "a"));
         let d = std::env::temp_dir().join(format!("odah-owned-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).unwrap();
         for n in [
-            "T01_setup1_rig03_front.mp4",
-            "T01_setup1_rig03_side.mp4.part",
-            ".T02_setup1_rig01_front.mp4.tmp77-1",
-            "T01_setup2_rig03_front.mp4",
+            "T01-setup1-rig03_front.mp4",
+            "T01-setup1-rig03_side.mp4.part",
+            ".T02-setup1-rig01_front.mp4.tmp77-1",
+            "T01-setup2-rig03_front.mp4",
         ] {
             std::fs::write(d.join(n), n).unwrap();
         }
-        let owned = PathBuf::from("*_setup1_rig*");
+        let owned = PathBuf::from("*-setup1-rig*");
         let listed: Vec<String> = hash_tree(&d, &owned).unwrap().into_iter().map(|f| f.path).collect();
-        assert_eq!(listed, vec!["T01_setup1_rig03_front.mp4"]);
+        assert_eq!(listed, vec!["T01-setup1-rig03_front.mp4"]);
         remove_owned(&d, &owned).unwrap();
         let mut left: Vec<String> = std::fs::read_dir(&d)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
         left.sort();
-        assert_eq!(left, vec!["T01_setup2_rig03_front.mp4"]);
+        assert_eq!(left, vec!["T01-setup2-rig03_front.mp4"]);
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    /// A render job owns one set-up's folder in every trial's
+    /// (`video/*/setup1`): those and nothing of the other set-ups, and never
+    /// through a linked trial folder.
+    #[test]
+    fn a_star_inside_an_owned_path_matches_folders_on_the_way() {
+        let d = std::env::temp_dir().join(format!("odah-owned-mid-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        for f in [
+            "video/T01/setup1/rig00/L.mp4",
+            "video/T02/setup1/rig01/R.mp4",
+            "video/T01/setup2/rig00/L.mp4",
+        ] {
+            std::fs::create_dir_all(d.join(f).parent().unwrap()).unwrap();
+            std::fs::write(d.join(f), f).unwrap();
+        }
+        let owned = PathBuf::from("video/*/setup1");
+        let listed: Vec<String> = hash_tree(&d, &owned).unwrap().into_iter().map(|f| f.path).collect();
+        assert_eq!(
+            listed,
+            vec!["video/T01/setup1/rig00/L.mp4", "video/T02/setup1/rig01/R.mp4"]
+        );
+        remove_owned(&d, &owned).unwrap();
+        assert!(!d.join("video/T01/setup1").exists() && !d.join("video/T02/setup1").exists());
+        assert!(d.join("video/T01/setup2/rig00/L.mp4").is_file());
+        let outside = d.join("outside");
+        std::fs::create_dir_all(outside.join("setup1")).unwrap();
+        std::os::unix::fs::symlink(&outside, d.join("video/T03")).unwrap();
+        let err = remove_owned(&d, &owned).unwrap_err().to_string();
+        assert!(err.contains("symbolic link"), "{err}");
+        assert!(outside.join("setup1").is_dir(), "removed through a link");
         let _ = std::fs::remove_dir_all(&d);
     }
 }

@@ -112,7 +112,7 @@ pub struct SubjectInput {
 pub struct Plan {
     /// Paths are relative to the dataset when the study is synthetic.
     pub in_dataset: bool,
-    /// How renders store their frames: `mp4` or `png`, decided once when
+    /// How renders store their frames: `mp4`, `png` or `png,mp4`, decided once when
     /// the plan is made ("rgb" means MP4 where ffmpeg is installed) and kept
     /// with it, so a resume or a shard on another host writes the same files.
     pub video: String,
@@ -183,8 +183,8 @@ impl Plan {
                 format!("{m}; odah never writes that (delete the dataset's .odah/ folder and rerun to plan anew)"),
             ))
         };
-        if self.video != "mp4" && self.video != "png" {
-            return bad(format!("video '{}' is neither mp4 nor png", self.video));
+        if !["mp4", "png", "png,mp4"].contains(&self.video.as_str()) {
+            return bad(format!("video '{}' is not mp4, png or png,mp4", self.video));
         }
         if self.in_dataset && !stays_inside(&self.ik_setup) {
             return bad(format!("ik_setup '{}' leaves the dataset", self.ik_setup.display()));
@@ -266,7 +266,14 @@ impl Plan {
             }
         };
         if cfg.stage3.two_view {
-            two_view_names_apart(&subjects)?;
+            if let Some(why) = subjects
+                .iter()
+                .find_map(|s| crate::render::video::two_view_name_problem(&s.id))
+            {
+                return Err(Error::Invalid(format!(
+                    "[stage3] two_view: subject {why}; rename its folder"
+                )));
+            }
         }
         let mut jobs: Vec<Job> = Vec::new();
         let push = |jobs: &mut Vec<Job>, id: String, task: Task, deps: Vec<usize>, owns: Vec<&str>, cost: f64| {
@@ -367,17 +374,17 @@ impl Plan {
             };
             for &st in &cfg.stage3.setups {
                 let images = per_trial * trials * kept * IMAGES_PER_TRIAL_FRAME[st as usize - 1];
-                let video = format!("stage3/{id}/video/setup{st}");
+                let video = format!("stage3/{id}/video/*/setup{st}");
                 // The two-view export shares one folder (the network's
                 // layout) between subjects and set-ups: each job owns its
                 // files by name.
-                let tv_video = format!("stage3/two_view/video/{id}/*_setup{st}_rig*");
-                let tv_info = format!("stage3/two_view/{id}_*_setup{st}_rig*_camera_info.npy");
+                // Videos and camera_info.npy of the subject's clips of this set-up.
+                let tv_video = format!("stage3/two_view/ODAH/video/{id}/*-setup{st}-rig*");
                 let tv_truth =
-                    format!("stage3/two_view/ik_groundtruth_sync_final/{id}/ik_*_setup{st}_rig*_radians.mot");
+                    format!("stage3/two_view/ODAH/ik_groundtruth_sync_final/{id}/ik_*-setup{st}-rig*_radians.mot");
                 let mut owns = vec![video.as_str()];
                 if cfg.stage3.two_view && cameras_in(st) == 2 {
-                    owns.extend([tv_video.as_str(), tv_info.as_str(), tv_truth.as_str()]);
+                    owns.extend([tv_video.as_str(), tv_truth.as_str()]);
                 }
                 let j = push(
                     &mut jobs,
@@ -889,7 +896,7 @@ fn run_render(plan: &Plan, cfg: &PipelineConfig, out: &Path, ctx: &ContextOption
     }
     let o = &cfg.stage3.outputs;
     let has = |x: &str| o.iter().any(|y| y == x);
-    let mp4 = plan.video == "mp4";
+    let mp4 = plan.video.contains("mp4");
     if mp4 && !crate::render::video::ffmpeg_available() {
         return Err(Error::Invalid(
             "this dataset's plan writes MP4 (its first run had ffmpeg); install ffmpeg (apt-get install ffmpeg)".into(),
@@ -904,12 +911,13 @@ fn run_render(plan: &Plan, cfg: &PipelineConfig, out: &Path, ctx: &ContextOption
         frames: cfg.stage3.frames.map(|[a, b]| (a, b)),
         msaa: cfg.stage3.msaa,
         seed: cfg.stage3.seed,
+        png: plan.video.contains("png"),
         mp4,
         ffmpeg: "ffmpeg".into(),
         two_view: cfg.stage3.two_view.then(|| out.join("stage3/two_view")),
         seg: has("seg"),
         depth: has("depth"),
-        out: out.join(format!("stage3/{}/video/setup{st}", s.id)),
+        out: out.join(format!("stage3/{}/video", s.id)),
         ctx: ctx.clone(),
     })?;
     Ok(format!(
@@ -926,7 +934,7 @@ fn run_baseline(plan: &Plan, cfg: &PipelineConfig, out: &Path, k: usize, st: u8)
     // With occlusion, the rendered rigs: their labels come with the
     // depth buffer's visibility.
     let labels = if cfg.baseline.occlusion {
-        out.join(format!("stage3/{}/video/setup{st}", s.id))
+        out.join(format!("stage3/{}/video", s.id))
     } else {
         out.join(format!("stage3/{}/labels", s.id))
     };
@@ -1037,22 +1045,6 @@ fn study_subjects(dir: &Path) -> Result<(PathBuf, Vec<SubjectInput>)> {
     Ok((ik, subjects))
 }
 
-/// The two-view export's files of subject S are S_<trial>_…: with a
-/// subject P1 and one P1_retest, P1's render jobs would own (and remove)
-/// P1_retest's files.
-fn two_view_names_apart(subjects: &[SubjectInput]) -> Result<()> {
-    for a in subjects {
-        if let Some(b) = subjects.iter().find(|b| b.id.starts_with(&format!("{}_", a.id))) {
-            return Err(Error::Invalid(format!(
-                "subjects '{}' and '{}': the two-view export names files <subject>_<trial>_…, so \
-                 '{}' files would be taken for '{}' ones; rename one subject folder",
-                a.id, b.id, b.id, a.id
-            )));
-        }
-    }
-    Ok(())
-}
-
 /// How renders store their frames, decided once with the plan: `png`, or
 /// `mp4` where ffmpeg runs (or is asked for, and then must run).
 fn video_format(cfg: &PipelineConfig) -> Result<String> {
@@ -1069,10 +1061,12 @@ fn video_format(cfg: &PipelineConfig) -> Result<String> {
             "[stage3] two_view writes videos and needs ffmpeg (apt-get install ffmpeg)".into(),
         ));
     }
-    let video = if has("png") || !(has("mp4") || ff) {
-        "png"
-    } else {
-        "mp4"
+    let video = match (has("png"), has("mp4")) {
+        (true, true) => "png,mp4",
+        (true, false) => "png",
+        (false, true) => "mp4",
+        (false, false) if ff => "mp4",
+        (false, false) => "png",
     }
     .to_string();
     Ok(video)

@@ -220,7 +220,13 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
         let dirs: Vec<PathBuf> = plan
             .subjects
             .iter()
-            .map(|s| out.join(format!("stage3/{}/video/setup{st}", s.id)))
+            .zip(&fitted_of)
+            .flat_map(|(s, fitted)| {
+                let mut ts = fitted.clone();
+                ts.sort();
+                ts.into_iter()
+                    .map(move |t| out.join(format!("stage3/{}/video/{t}/setup{st}", s.id)))
+            })
             .collect();
         if let Some(p) = dirs.iter().find_map(|d| first_file(d, "png")) {
             let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
@@ -450,12 +456,8 @@ fn stage3_section(
         let mut rigs = 0;
         for (s, fitted) in plan.subjects.iter().zip(fitted_of) {
             for t in fitted {
-                rigs += crate::evaluation::baseline::rig_dirs(
-                    &out.join(format!("stage3/{}/video/setup{st}", s.id)),
-                    t,
-                    st,
-                )?
-                .len();
+                rigs +=
+                    crate::evaluation::baseline::rig_dirs(&out.join(format!("stage3/{}/video", s.id)), t, st)?.len();
             }
         }
         let _ = writeln!(

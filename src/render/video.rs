@@ -34,17 +34,21 @@ pub struct RenderConfig {
     pub msaa: u32,
     /// Seed of the outfit colours.
     pub seed: u64,
-    /// Encode each camera's frames as an MP4 through ffmpeg instead of PNGs.
+    /// Write each camera's frames as numbered PNGs in its folder.
+    pub png: bool,
+    /// Encode each camera's frames as an MP4 through ffmpeg (with `png`,
+    /// both are written).
     pub mp4: bool,
     /// The ffmpeg program for MP4s: `ffmpeg` (found on the PATH) unless a
     /// caller has its own build, or a stand-in that tests how failures end.
     pub ffmpeg: PathBuf,
     /// Also export every two-camera rig for the two-view kinematics network
-    /// (Lin et al. 2024) under this folder: `video/<subject>/<action>_front.mp4`
-    /// and `_side.mp4` decimated to 60 fps,
-    /// `<subject>_<action>_camera_info.npy` (K and [R|t] in metres per view)
-    /// and the clip's truth `ik_groundtruth_sync_final/<subject>/ik_<action>_radians.mot`.
-    /// Needs ffmpeg.
+    /// (Lin et al. 2024) under this folder, as its testing scripts read it
+    /// with this folder as their `--data_dir`: `ODAH/video/<subject>/<action>_front.mp4`
+    /// and `_side.mp4` decimated to 60 fps beside
+    /// `<subject>_<action>_camera_info.npy` (K and [R|t] in metres per view),
+    /// and the clip's truth `ODAH/ik_groundtruth_sync_final/<subject>/ik_<action>_radians.mot`;
+    /// the action is [`two_view_action`]. Needs ffmpeg.
     pub two_view: Option<PathBuf>,
     /// Also write each frame's part-segmentation mask: an 8-bit PNG, 0 for
     /// background and rink, 1 + the part index (`PART_NAMES`) for the body.
@@ -121,6 +125,10 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                     .join(", ")
             )));
         }
+    }
+    if args.two_view.is_some() {
+        let trials: Vec<&str> = subject.trials.iter().map(|t| t.trial.as_str()).collect();
+        check_two_view_names(&two_view_subject(&args.fit), &trials)?;
     }
     let mut report = RenderReport::default();
     let todo = subject
@@ -234,7 +242,8 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                         }
                         if args.mp4 {
                             encoders[ci].frame(&rgba)?;
-                        } else {
+                        }
+                        if args.png {
                             crate::render::still::write_png(
                                 &cam_dir.join(format!("{f:05}.png")),
                                 args.config.width,
@@ -281,6 +290,63 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
     Ok(report)
 }
 
+/// The dataset folder the two-view network's scripts read (they fix the
+/// dataset's name: `<data_dir>/ODAH/video/*/*_front.mp4`).
+pub const TWO_VIEW_DATASET: &str = "ODAH";
+
+/// The two-view export's subject: the fit folder's name.
+pub fn two_view_subject(fit: &Path) -> String {
+    fit.file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "subject".into())
+}
+
+/// A clip's action in the two-view export: `<trial>-setup<S>-rig<KK>` with
+/// the trial's `_` as `-`. The network's scripts take the action as a
+/// video's name up to its first `_`, so the action may hold none: with one,
+/// every clip of a trial would be read as the same action and all but the
+/// first skipped.
+pub fn two_view_action(trial: &str, setup: u8, rig: usize) -> String {
+    format!("{}-setup{setup}-rig{rig:02}", trial.replace('_', "-"))
+}
+
+/// Why a subject's or trial's name cannot go into the two-view export, if
+/// it cannot: the scripts find the second view by replacing `view0` in the
+/// whole path and list the videos with a glob.
+pub fn two_view_name_problem(name: &str) -> Option<String> {
+    if name.contains("view0") || name.contains("view1") {
+        Some(format!(
+            "'{name}' contains view0/view1, which the two-view scripts replace in the whole path"
+        ))
+    } else if name.contains(['*', '?', '[', ']']) {
+        Some(format!(
+            "'{name}' contains a glob character (* ? [ ]), which the two-view scripts' glob would expand"
+        ))
+    } else {
+        None
+    }
+}
+
+/// Refuses names the two-view export cannot carry, and trials whose
+/// actions would be the same (`T01_fast` and `T01-fast`).
+fn check_two_view_names(subject: &str, trials: &[&str]) -> Result<()> {
+    for n in std::iter::once(subject).chain(trials.iter().copied()) {
+        if let Some(why) = two_view_name_problem(n) {
+            return Err(Error::Invalid(format!("--two-view: {why}; rename it")));
+        }
+    }
+    for (i, a) in trials.iter().enumerate() {
+        if let Some(b) = trials[..i].iter().find(|b| b.replace('_', "-") == a.replace('_', "-")) {
+            return Err(Error::Invalid(format!(
+                "--two-view: trials '{b}' and '{a}' would share the action '{}' (the export writes `_` \
+                 as `-`); rename one",
+                a.replace('_', "-")
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// The two-view network's export of a two-camera rig (Lin et al. 2024):
 /// its 60 fps videos' encoders, view 0 the network's "front" and view 1 its
 /// "side", the rig's `<subject>_<action>_camera_info.npy` and the clip's
@@ -300,12 +366,9 @@ fn start_two_view(
     };
     let mut two_view = Vec::new();
 
-    let subject_name = args
-        .fit
-        .file_name()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "subject".into());
-    let action = format!("{trial}_setup{}_rig{:02}", args.setup, rig.index);
+    let subject_name = two_view_subject(&args.fit);
+    let action = two_view_action(trial, args.setup, rig.index);
+    let root = root.join(TWO_VIEW_DATASET);
     let vdir = root.join("video").join(&subject_name);
     std::fs::create_dir_all(&vdir).map_err(|e| Error::io(&vdir, e))?;
     let cfg60 = CameraConfig {
@@ -332,7 +395,8 @@ fn start_two_view(
         .iter()
         .map(|(n, s, d)| (n.as_str(), s.clone(), d.clone()))
         .collect();
-    crate::formats::pickle::write_npy_dict(&root.join(format!("{subject_name}_{action}_camera_info.npy")), &refs)?;
+    // Beside the videos: the scripts load it from the video's folder.
+    crate::formats::pickle::write_npy_dict(&vdir.join(format!("{subject_name}_{action}_camera_info.npy")), &refs)?;
     // The clip's ground truth as the network's evaluation reads it
     // (ik_groundtruth_sync_final/<subject>/ik_<action>_radians.mot):
     // the stage-1 angles at the videos' frames, radians, time from
@@ -361,9 +425,13 @@ fn camera_outputs(
 ) -> Result<(Vec<PathBuf>, Vec<Mp4>)> {
     let mut cam_dirs = Vec::with_capacity(rig.cameras.len());
     let mut encoders = Vec::new();
+    // A camera's folder holds its per-frame files; an MP4-only render has none.
+    let per_frame = args.png || args.depth || args.seg;
     for nc in &rig.cameras {
         let cam_dir = dir.join(&nc.name);
-        std::fs::create_dir_all(&cam_dir).map_err(|e| Error::io(&cam_dir, e))?;
+        if per_frame {
+            std::fs::create_dir_all(&cam_dir).map_err(|e| Error::io(&cam_dir, e))?;
+        }
         if args.mp4 {
             encoders.push(Mp4::start(
                 &args.ffmpeg,
