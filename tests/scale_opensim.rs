@@ -424,3 +424,43 @@ fn placement_matches_opensims_converged_placer() {
         );
     }
 }
+
+/// A scale setup that names a body the model lacks (opensim-models'
+/// Gait2392 example names patella bodies its model does not have) scales
+/// as OpenSim's ModelScaler does: the name is passed over, every other
+/// factor is the same.
+#[test]
+fn a_scale_setup_naming_a_missing_body_scales_the_rest_as_before() {
+    let Some(d) = common::rajagopal() else { return };
+    let tmp = tmpdir("missing-body");
+    let text = std::fs::read_to_string(d.join("Scale/scale_setup_walk_scaleOnly.xml")).unwrap();
+    let abs = |rel: &str| d.join("Scale").join(rel).to_str().unwrap().to_string();
+    let text = text
+        .replace("../generic_unscaled.osim", &abs("../generic_unscaled.osim"))
+        .replace("markerset_walk_preScale.xml", &abs("markerset_walk_preScale.xml"))
+        .replace("../ExpData/static_walk_1.trc", &abs("../ExpData/static_walk_1.trc"));
+    let odd = text.replacen(
+        "<BodyScale name=\"pelvis\">",
+        "<BodyScale name=\"kneecap_r\"><axes> X Y Z </axes></BodyScale><BodyScale name=\"pelvis\">",
+        1,
+    );
+    assert_ne!(odd, text);
+    let mut factors = Vec::new();
+    for (name, t) in [("plain", &text), ("odd", &odd)] {
+        let setup = tmp.join(format!("{name}.xml"));
+        std::fs::write(&setup, t).unwrap();
+        let r = scale::run(
+            &setup,
+            &scale::ScaleConfig {
+                out: Some(tmp.join(format!("{name}.osim"))),
+                scale_file: Some(tmp.join(format!("{name}_scaleSet.xml"))),
+                static_motion: Some(tmp.join(format!("{name}_static.mot"))),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        factors.push(r.factors);
+    }
+    assert!(!factors[0].is_empty());
+    assert_eq!(factors[0], factors[1]);
+}

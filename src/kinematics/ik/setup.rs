@@ -109,7 +109,11 @@ pub struct IkSetup {
     /// `accuracy` (OpenSim's convergence setting; odah always converges
     /// at least this tightly).
     pub accuracy: f64,
-    /// `constraint_weight` (∞: couplers are hard constraints, the only mode odah has).
+    /// `constraint_weight`, as read. Constraints (couplers, locks) are hard
+    /// whatever it says, as in OpenSim 4.6's InverseKinematicsTool: the tool
+    /// hands its solver Infinity in place of the setup's weight (the
+    /// `shared_ptr` constructor of InverseKinematicsSolver), so OpenSim's
+    /// own example setups with a weight of 20 solve with exact constraints.
     pub constraint_weight: f64,
     /// `IKTaskSet`.
     pub tasks: TaskSet,
@@ -144,11 +148,11 @@ impl IkSetup {
             return Err(d.err(n, format!("accuracy {accuracy} must be positive")));
         }
         let constraint_weight = d.opt_number(t, "constraint_weight")?.unwrap_or(f64::INFINITY);
-        if constraint_weight.is_finite() {
+        if constraint_weight.is_nan() || constraint_weight < 0.0 {
             let n = child(t, "constraint_weight").unwrap_or(t);
             return Err(d.err(
                 n,
-                "a finite constraint_weight (soft couplers) is not supported; use Inf",
+                format!("constraint_weight {constraint_weight}: expected a weight ≥ 0 or Inf"),
             ));
         }
         let results_directory = d.opt_file(t, "results_directory").unwrap_or_else(|| d.dir());
@@ -193,6 +197,29 @@ mod tests {
         assert!(!s.tasks.markers[1].apply);
         assert_eq!(s.tasks.coordinates[0].value, CoordinateValue::Manual(0.5));
         assert_eq!(s.accuracy, 1e-6);
+    }
+
+    /// OpenSim's example setups (Gait2392's walking IK) give a finite weight;
+    /// OpenSim 4.6's tool runs them with exact constraints, and so does odah.
+    #[test]
+    fn a_finite_constraint_weight_is_read_and_a_meaningless_one_refused() {
+        let x = |w: &str| {
+            format!(
+                "<OpenSimDocument><InverseKinematicsTool><constraint_weight>{w}</constraint_weight>\
+                 <IKTaskSet><objects><IKMarkerTask name=\"A\"><weight>1</weight></IKMarkerTask>\
+                 </objects></IKTaskSet></InverseKinematicsTool></OpenSimDocument>"
+            )
+        };
+        let s = IkSetup::parse(&x("20"), Path::new("s.xml")).unwrap();
+        assert_eq!(s.constraint_weight, 20.0);
+        assert_eq!(
+            IkSetup::parse(&x("Inf"), Path::new("s.xml")).unwrap().constraint_weight,
+            f64::INFINITY
+        );
+        for bad in ["-1", "NaN"] {
+            let e = IkSetup::parse(&x(bad), Path::new("s.xml")).unwrap_err().to_string();
+            assert!(e.contains("constraint_weight") && e.contains("s.xml"), "{e}");
+        }
     }
 
     #[test]

@@ -239,20 +239,24 @@ pub fn compute_scale_factors(
     if !spec.apply {
         return Ok(f);
     }
+    // A body the model lacks is passed over, as OpenSim's ModelScaler
+    // does: it sets factors only on the model's own bodies' entries
+    // (Gait2392's example scale setup names patella bodies its model lacks).
     let body = |name: &str| {
-        model.body_index(name).ok_or_else(|| {
-            Error::Invalid(format!(
-                "scale set names body '{name}', which model '{}' lacks",
+        let b = model.body_index(name);
+        if b.is_none() {
+            crate::progress::line(&format!(
+                "note: the scale setup names body '{name}', which model '{}' lacks; passed over as OpenSim does",
                 model.name
-            ))
-        })
+            ));
+        }
+        b
     };
     for step in &spec.order {
         if step == "manualScale" {
             for ManualScale { segment, scales, apply } in &spec.manual {
                 if *apply {
-                    let b = body(segment)?;
-                    if b != 0 {
+                    if let Some(b) = body(segment).filter(|&b| b != 0) {
                         f.bodies[b] = *scales;
                     }
                 }
@@ -267,7 +271,7 @@ pub fn compute_scale_factors(
                 let v = measurement_factor(model, &pose.markers, trc, spec.time_range, m)?;
                 if let Some(v) = v {
                     for (bn, axes) in &m.bodies {
-                        let b = body(bn)?;
+                        let Some(b) = body(bn) else { continue };
                         for &a in axes {
                             f.bodies[b][a] = v;
                         }
