@@ -120,6 +120,13 @@ impl RenderCmd {
             ));
         }
         let Outputs { png, mp4, depth, seg } = outputs;
+        // Only `rgb`: MP4 where ffmpeg runs, else PNG (ffmpeg asked once).
+        let (png, mp4) = if png || mp4 {
+            (png, mp4)
+        } else {
+            let ff = odah::render::video::ffmpeg_available();
+            (!ff, ff)
+        };
         let (setup, file_config) = match setup {
             SetupArg::Number(n) => (n, None),
             SetupArg::File(path) => {
@@ -149,8 +156,8 @@ impl RenderCmd {
             frames,
             msaa,
             seed,
-            png: png.unwrap_or_else(|| !mp4.unwrap_or(false) && !odah::render::video::ffmpeg_available()),
-            mp4: mp4.unwrap_or_else(|| !png.unwrap_or(false) && odah::render::video::ffmpeg_available()),
+            png,
+            mp4,
             ffmpeg: "ffmpeg".into(),
             two_view,
             seg,
@@ -218,26 +225,26 @@ fn frame_range(s: &str) -> Result<(usize, usize), String> {
 /// `odah render --outputs`: what to write besides the colour frames' format.
 #[derive(Clone)]
 pub(crate) struct Outputs {
-    /// PNG frames asked for (`png`); `None` when only `rgb` was.
-    png: Option<bool>,
+    /// PNG frames asked for (`png`).
+    png: bool,
     /// MP4 asked for (`mp4`); with neither, MP4 where ffmpeg runs, else PNG.
-    mp4: Option<bool>,
+    mp4: bool,
     depth: bool,
     seg: bool,
 }
 
 fn outputs(s: &str) -> Result<Outputs, String> {
     let mut o = Outputs {
-        png: None,
-        mp4: None,
+        png: false,
+        mp4: false,
         depth: false,
         seg: false,
     };
     for x in s.split(',').map(str::trim) {
         match x {
             "rgb" => {}
-            "png" => o.png = Some(true),
-            "mp4" => o.mp4 = Some(true),
+            "png" => o.png = true,
+            "mp4" => o.mp4 = true,
             "depth" => o.depth = true,
             "seg" => o.seg = true,
             _ => return Err(format!("'{x}': expected rgb, png, mp4, depth or seg")),

@@ -126,22 +126,31 @@ fn owned_parents(out: &Path, owned: &Path, refuse_links: bool) -> Result<Vec<Pat
     Ok(dirs)
 }
 
-/// Every file under `owned` (a file or folder relative to `out`; `*` in any
-/// of its parts matches a run of characters), hashed, sorted by path.
-pub fn hash_tree(out: &Path, owned: &Path) -> Result<Vec<FileEntry>> {
-    let mut files = Vec::new();
+/// The existing entries an owned path names: in every folder its parent
+/// matches, the entry of its last part, or those its `*` pattern matches
+/// (with `temporaries`, also a killed writer's leftovers of them).
+fn owned_entries(out: &Path, owned: &Path, temporaries: bool, refuse_links: bool) -> Result<Vec<PathBuf>> {
     let last = owned
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    for dir in owned_parents(out, owned, false)? {
+    let mut v = Vec::new();
+    for dir in owned_parents(out, owned, refuse_links)? {
         if last.contains('*') {
-            for p in pattern_matches(&dir, &last, false) {
-                walk(&p, &mut files)?;
-            }
+            v.extend(pattern_matches(&dir, &last, temporaries));
         } else {
-            walk(&dir.join(&last), &mut files)?;
+            v.push(dir.join(&last));
         }
+    }
+    Ok(v)
+}
+
+/// Every file under `owned` (a file or folder relative to `out`; `*` in any
+/// of its parts matches a run of characters), hashed, sorted by path.
+pub fn hash_tree(out: &Path, owned: &Path) -> Result<Vec<FileEntry>> {
+    let mut files = Vec::new();
+    for p in owned_entries(out, owned, false, false)? {
+        walk(&p, &mut files)?;
     }
     let mut v = files
         .into_iter()
@@ -200,26 +209,20 @@ pub fn remove_owned(out: &Path, owned: &Path) -> Result<()> {
     }
     // A symbolic link on the way (the dataset's `stage1` linked to a user's
     // folder, say) would make the removal happen outside the dataset.
-    let last = owned
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    for dir in owned_parents(out, owned, true)? {
-        if last.contains('*') {
-            for q in pattern_matches(&dir, &last, true) {
-                remove_path(&q)?;
-            }
-            continue;
-        }
-        let p = dir.join(&last);
+    let pattern = owned.file_name().is_some_and(|n| n.to_string_lossy().contains('*'));
+    for p in owned_entries(out, owned, true, true)? {
         if std::fs::symlink_metadata(&p).is_ok() {
             remove_path(&p)?;
         }
-        let prefix = format!(".{last}.");
-        if let Ok(rd) = std::fs::read_dir(&dir) {
-            for e in rd.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&prefix) {
-                    let _ = remove_path(&e.path());
+        // An atomic writer's leftovers of a plain entry (`.<name>.partial-*`,
+        // `.<name>.tmp*`); a pattern's are among its matches already.
+        if let (false, Some(dir), Some(name)) = (pattern, p.parent(), p.file_name()) {
+            let prefix = format!(".{}.", name.to_string_lossy());
+            if let Ok(rd) = std::fs::read_dir(dir) {
+                for e in rd.flatten() {
+                    if e.file_name().to_string_lossy().starts_with(&prefix) {
+                        let _ = remove_path(&e.path());
+                    }
                 }
             }
         }

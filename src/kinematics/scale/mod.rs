@@ -242,16 +242,27 @@ pub fn compute_scale_factors(
     // A body the model lacks is passed over, as OpenSim's ModelScaler
     // does: it sets factors only on the model's own bodies' entries
     // (Gait2392's example scale setup names patella bodies its model lacks).
-    let body = |name: &str| {
-        let b = model.body_index(name);
-        if b.is_none() {
+    let named = spec
+        .manual
+        .iter()
+        .filter(|m| m.apply)
+        .map(|m| m.segment.as_str())
+        .chain(
+            spec.measurements
+                .iter()
+                .filter(|m| m.apply)
+                .flat_map(|m| m.bodies.iter().map(|(b, _)| b.as_str())),
+        );
+    let mut noted = std::collections::BTreeSet::new();
+    for name in named.filter(|n| model.body_index(n).is_none()) {
+        if noted.insert(name) {
             crate::progress::line(&format!(
                 "note: the scale setup names body '{name}', which model '{}' lacks; passed over as OpenSim does",
                 model.name
             ));
         }
-        b
-    };
+    }
+    let body = |name: &str| model.body_index(name);
     for step in &spec.order {
         if step == "manualScale" {
             for ManualScale { segment, scales, apply } in &spec.manual {
