@@ -324,3 +324,75 @@ fn pose_parameters_load_beside_other_entries() {
     assert_eq!(loaded.poses, p.poses);
     assert_eq!(loaded.transl, p.transl);
 }
+
+/// `odah body export --format smplx` writes what smplx's SMPL loader reads:
+/// `<folder>/smpl/SMPL_NEUTRAL.pkl`, a plain pickled dict of numpy arrays with
+/// SMPL's names, `shapedirs` padded to the 300 columns below which smplx
+/// drops every beta past the tenth, zero `posedirs` in smplx's [V,3,207]
+/// layout (it always applies correctives), and the model's arrays unchanged.
+#[test]
+fn smpl_pickle_holds_what_smplx_reads() {
+    let dir = common::Scratch::new("smpl-pkl");
+    let m = odah::body::default_body(&DefaultBodyOptions {
+        target_vertices: 7000,
+        ..Default::default()
+    });
+    assert!(m.num_verts >= 6890 && m.num_betas > 10 && m.posedirs.is_none());
+    let path = m.save_smpl_pickle(&dir.join("models")).unwrap();
+    assert_eq!(path, dir.join("models/smpl/SMPL_NEUTRAL.pkl"));
+    let bytes = std::fs::read(&path).unwrap();
+    let arrays = common::pickle::dict_of_arrays(&common::pickle::load(&bytes));
+    let names: Vec<&str> = arrays.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "v_template",
+            "f",
+            "shapedirs",
+            "posedirs",
+            "J_regressor",
+            "weights",
+            "kintree_table"
+        ]
+    );
+    let get = |n: &str| &arrays.iter().find(|(k, _)| k == n).unwrap().1;
+    let (v, j, s) = (m.num_verts, m.num_joints, m.num_betas);
+    for (name, shape, descr, data) in [
+        ("v_template", vec![v, 3], "<f8", &m.v_template),
+        ("J_regressor", vec![j, v], "<f8", &m.j_regressor),
+        ("weights", vec![v, j], "<f8", &m.weights),
+    ] {
+        let a = get(name);
+        assert_eq!(
+            (&a.shape, a.descr.as_str(), a.fortran),
+            (&shape, descr, false),
+            "{name}"
+        );
+        assert_eq!(&a.data, data, "{name}");
+    }
+    let f = get("f");
+    assert_eq!((f.shape.clone(), f.descr.as_str()), (vec![m.faces.len() / 3, 3], "<u4"));
+    assert!(f.data.iter().zip(&m.faces).all(|(&a, &b)| a == b as f64));
+    let sd = get("shapedirs");
+    assert_eq!(sd.shape, [v, 3, 300]);
+    for (row, src) in sd.data.chunks(300).zip(m.shapedirs.chunks(s)) {
+        assert_eq!(&row[..s], src);
+        assert!(row[s..].iter().all(|&x| x == 0.0));
+    }
+    let pd = get("posedirs");
+    assert_eq!(pd.shape, [v, 3, 9 * (j - 1)]);
+    assert!(pd.data.iter().all(|&x| x == 0.0));
+    let kt = get("kintree_table");
+    assert_eq!((kt.shape.clone(), kt.descr.as_str()), (vec![2, j], "<i8"));
+    assert_eq!(kt.data[0], u32::MAX as f64, "root parent as SMPL's files store it");
+    for (i, p) in m.parents.iter().enumerate().skip(1) {
+        assert_eq!(kt.data[i], p.unwrap() as f64);
+        assert_eq!(kt.data[j + i], i as f64);
+    }
+
+    // What smplx cannot load is refused before anything is written.
+    let small = small_body();
+    let err = small.save_smpl_pickle(&dir.join("small")).unwrap_err().to_string();
+    assert!(err.contains("6890") && err.contains("--verts"), "{err}");
+    assert!(!dir.join("small").exists());
+}

@@ -187,26 +187,39 @@ fn reads_what_opensim_4_6_writes() {
     assert_eq!(norm(&ours), norm(&theirs));
 }
 
-/// The camera dictionary for the two-view network loads with numpy as a
-/// dict of float64 arrays (checked where ODAH_PYTHON has numpy).
+/// The camera dictionary for the two-view network unpickles as a dict of
+/// float64 arrays (and loads in numpy, where ODAH_PYTHON has it).
 #[test]
 fn npy_dict_loads_in_numpy() {
     let dir = common::Scratch::new("pickle");
     let path = dir.join("cam.npy");
     let k = vec![1867.0, 0.0, 960.0, 0.0, 1867.0, 540.0, 0.0, 0.0, 1.0];
     let rt: Vec<f64> = (0..12).map(|i| i as f64 * 0.25 - 1.0).collect();
-    odah::formats::pickle::write_npy_dict(
-        &path,
-        &[
-            ("front_camera_matrix", vec![3, 3], k.clone()),
-            ("front_camera_rot_trans", vec![3, 4], rt.clone()),
-        ],
-    )
-    .unwrap();
+    use odah::formats::npy::{Array, DType};
+    let k = Array::new(vec![3, 3], k, DType::F64);
+    let rt = Array::new(vec![3, 4], rt, DType::F64);
+    odah::formats::pickle::write_npy_dict(&path, &[("front_camera_matrix", &k), ("front_camera_rot_trans", &rt)])
+        .unwrap();
     let bytes = std::fs::read(&path).unwrap();
     assert!(bytes.starts_with(b"\x93NUMPY\x01\x00"));
     let hl = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
     assert_eq!((10 + hl) % 64, 0, "header not aligned to 64 bytes");
+    // What np.load(allow_pickle=True) unpickles: a 0-d object array whose
+    // one element is the dict of float64 arrays.
+    let outer = common::pickle::ndarray(&common::pickle::load(&bytes[10 + hl..]));
+    assert_eq!(
+        (outer.shape.len(), outer.descr.as_str(), outer.objects.len()),
+        (0, "|O8", 1)
+    );
+    let d = common::pickle::dict_of_arrays(&outer.objects[0]);
+    assert_eq!(d[0].0, "front_camera_matrix");
+    assert_eq!((d[0].1.shape.clone(), d[0].1.descr.as_str()), (vec![3, 3], "<f8"));
+    assert_eq!(d[0].1.data[2], 960.0);
+    assert_eq!(
+        (d[1].0.as_str(), d[1].1.shape.clone()),
+        ("front_camera_rot_trans", vec![3, 4])
+    );
+    assert_eq!(d[1].1.data[11], 1.75);
     let Some(py) = std::env::var_os("ODAH_PYTHON") else {
         println!("skipped numpy check: set ODAH_PYTHON to a python with numpy");
         return;

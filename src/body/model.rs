@@ -288,6 +288,69 @@ impl BodyModel {
         )
     }
 
+    /// Writes the model as SMPL's own pickle (`<folder>/smpl/SMPL_NEUTRAL.pkl`),
+    /// the only file `smplx.SMPL` and `smplx.create(folder, model_type="smpl")`
+    /// read; returns the file's path. smplx keeps at most 10 betas unless
+    /// `shapedirs` has its full 300 columns, so they are padded with zeros;
+    /// it always applies pose correctives, so a model without them gets zero
+    /// `posedirs`, which change nothing. smplx's SMPL also picks 21 landmark
+    /// joints by SMPL vertex index (up to 6787), so fewer than SMPL's 6890
+    /// vertices cannot load.
+    pub fn save_smpl_pickle(&self, folder: &Path) -> Result<std::path::PathBuf> {
+        const SHAPE_SPACE: usize = 300;
+        const SMPL_VERTS: usize = 6890;
+        let (v, j, s) = (self.num_verts, self.num_joints, self.num_betas);
+        let refuse = |what: String| Err(Error::Invalid(format!("cannot write an SMPL pickle: {what}")));
+        if j != 24 {
+            return refuse(format!("smplx's SMPL has 24 joints, this model {j}"));
+        }
+        if v < SMPL_VERTS {
+            return refuse(format!(
+                "the model has {v} vertices; smplx's SMPL reads landmark joints at SMPL vertex indices \
+                 up to 6787, so at least {SMPL_VERTS} are needed (odah body export --verts {SMPL_VERTS} or more)"
+            ));
+        }
+        if s > SHAPE_SPACE {
+            return refuse(format!("{s} shape directions; smplx reads at most {SHAPE_SPACE}"));
+        }
+        let mut sd = vec![0.0; v * 3 * SHAPE_SPACE];
+        for (row, src) in sd.chunks_mut(SHAPE_SPACE).zip(self.shapedirs.chunks(s.max(1))) {
+            row[..s].copy_from_slice(&src[..s]);
+        }
+        let p = 9 * (j - 1);
+        let pd = self.posedirs.clone().unwrap_or_else(|| vec![0.0; v * 3 * p]);
+        let mut kt = Vec::with_capacity(2 * j);
+        kt.extend(self.parents.iter().map(|q| q.map_or(u32::MAX as f64, |q| q as f64)));
+        kt.extend((0..j).map(|i| i as f64));
+        let arrays = [
+            (
+                "v_template",
+                Array::new(vec![v, 3], self.v_template.clone(), DType::F64),
+            ),
+            (
+                "f",
+                Array::new(
+                    vec![self.faces.len() / 3, 3],
+                    self.faces.iter().map(|&x| x as f64).collect(),
+                    DType::U32,
+                ),
+            ),
+            ("shapedirs", Array::new(vec![v, 3, SHAPE_SPACE], sd, DType::F64)),
+            ("posedirs", Array::new(vec![v, 3, p], pd, DType::F64)),
+            (
+                "J_regressor",
+                Array::new(vec![j, v], self.j_regressor.clone(), DType::F64),
+            ),
+            ("weights", Array::new(vec![v, j], self.weights.clone(), DType::F64)),
+            ("kintree_table", Array::new(vec![2, j], kt, DType::I64)),
+        ];
+        let refs: Vec<(&str, &Array)> = arrays.iter().map(|(n, a)| (*n, a)).collect();
+        let path = folder.join("smpl").join("SMPL_NEUTRAL.pkl");
+        crate::formats::ensure_parent(&path)?;
+        crate::formats::pickle::write_pickle_dict(&path, &refs)?;
+        Ok(path)
+    }
+
     /// What the model holds, a line each, for `odah body info`.
     pub fn describe(&self) -> String {
         let names = match &self.joint_names {

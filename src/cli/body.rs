@@ -166,35 +166,62 @@ impl BodyRender {
     }
 }
 
-/// Write the built-in default body as an SMPL-X layout .npz.
+/// The files `odah body export` can write.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum ExportFormat {
+    /// An SMPL-X layout .npz, as odah and `np.load` read it.
+    Npz,
+    /// SMPL's pickle in a model folder (`<out>/smpl/SMPL_NEUTRAL.pkl`), for
+    /// `smplx.create(out, model_type="smpl", num_betas=N)`.
+    Smplx,
+}
+
+/// Write the built-in default body as an SMPL-X layout .npz, or as the
+/// model folder smplx's own loaders read.
 #[derive(Args)]
 pub(crate) struct BodyExport {
-    /// Output .npz.
+    /// Output: the .npz (`--format npz`) or the model folder (`--format smplx`).
     #[arg(long)]
     out: PathBuf,
+    /// What to write.
+    #[arg(long, value_enum, default_value = "npz")]
+    format: ExportFormat,
     /// Target vertex count of the surface (4,000 to 200,000; the
-    /// generator's coarsest surface has about 3,600)
+    /// generator's coarsest surface has about 3,600; smplx needs 6,890 or more)
     #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u32).range(4_000..=200_000))]
     verts: u32,
 }
 
 impl BodyExport {
     pub(crate) fn run(self, _ctx: ContextOptions, _profile: bool) -> odah::Result<()> {
-        let BodyExport { out, verts } = self;
+        let BodyExport { out, format, verts } = self;
         let opts = odah::body::DefaultBodyOptions {
             target_vertices: verts as usize,
             ..Default::default()
         };
         let m = odah::body::default_body(&opts);
-        m.save_npz(&out)?;
+        let written = match format {
+            ExportFormat::Npz => {
+                m.save_npz(&out)?;
+                out.clone()
+            }
+            ExportFormat::Smplx => m.save_smpl_pickle(&out)?,
+        };
         eprintln!(
             "wrote {}: {} vertices, {} faces, {} joints, {} shape directions",
-            out.display(),
+            written.display(),
             m.num_verts,
             m.faces.len() / 3,
             m.num_joints,
             m.num_betas
         );
+        if format == ExportFormat::Smplx {
+            eprintln!(
+                "load it with smplx.create({:?}, model_type=\"smpl\", num_betas={})",
+                out.display().to_string(),
+                m.num_betas
+            );
+        }
         Ok(())
     }
 }

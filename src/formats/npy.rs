@@ -87,7 +87,7 @@ impl Element {
 }
 
 impl DType {
-    fn size(self) -> usize {
+    pub(crate) fn size(self) -> usize {
         match self {
             DType::U8 | DType::I8 | DType::Bool => 1,
             DType::F16 | DType::I16 | DType::U16 => 2,
@@ -97,7 +97,7 @@ impl DType {
     }
 
     /// The little-endian descr odah writes.
-    fn descr(self) -> &'static str {
+    pub(crate) fn descr(self) -> &'static str {
         match self {
             DType::F16 => "<f2",
             DType::F32 => "<f4",
@@ -446,6 +446,12 @@ pub fn write_f32_values(out: &mut impl Write, data: &[f32]) -> std::io::Result<(
 /// Encodes an array as `.npy` (version 1.0) in the given dtype.
 pub fn write_npy(out: &mut impl Write, shape: &[usize], data: &[f64], dtype: DType) -> std::io::Result<()> {
     write_npy_header(out, shape, dtype)?;
+    out.write_all(&encode_values(data, dtype))
+}
+
+/// The elements in `dtype`, little-endian, C order: the bytes after a
+/// `.npy` header, and the buffer of a pickled array.
+pub(crate) fn encode_values(data: &[f64], dtype: DType) -> Vec<u8> {
     let mut buf = Vec::with_capacity(data.len() * dtype.size());
     for &v in data {
         match dtype {
@@ -462,7 +468,7 @@ pub fn write_npy(out: &mut impl Write, shape: &[usize], data: &[f64], dtype: DTy
             DType::U8 | DType::Bool => buf.push(v as u8),
         }
     }
-    out.write_all(&buf)
+    buf
 }
 
 /// Writes f32 data as `.npy` straight from an f32 slice (the common output case,

@@ -1,10 +1,17 @@
-//! The one pickle odah writes: what `np.save(path, {name: float64 array})`
-//! produces — a 0-d object array holding a dict of arrays — because the
-//! two-view kinematics network (Lin et al. 2024) reads its cameras with
-//! `np.load(..., allow_pickle=True).item()`. Protocol 3 opcodes, no memo;
-//! the globals are `numpy.core.*`, which numpy 1.x and 2.x both resolve.
+//! The two pickles odah writes, both a dict of numpy arrays:
+//! - what `np.save(path, {name: array})` produces (a 0-d object array
+//!   holding the dict), because the two-view kinematics network (Lin et al.
+//!   2024) reads its cameras with `np.load(..., allow_pickle=True).item()`;
+//! - a plain `pickle.dump({name: array})`, the layout of SMPL's
+//!   `SMPL_NEUTRAL.pkl`, because smplx's loaders read nothing else.
+//!
+//! Protocol 3 opcodes, no memo; the globals are `numpy.core.*`, which numpy
+//! 1.x and 2.x both resolve. Arrays are written in their own dtype so a
+//! reader sees the integers SMPL's files hold as integers.
 
-use crate::Result;
+use super::npy::{encode_values, Array};
+use crate::{Error, Result};
+use std::io::Write;
 use std::path::Path;
 
 fn global(out: &mut Vec<u8>, module: &str, name: &str) {
@@ -57,8 +64,51 @@ fn dtype(out: &mut Vec<u8>, code: &str, order: &str, flags: i32) {
     out.extend([b't', b'b']);
 }
 
-/// The bytes of a `.npy` file holding `{name: array}` (float64, C order).
-pub fn npy_dict_of_arrays(items: &[(&str, Vec<usize>, Vec<f64>)]) -> Vec<u8> {
+/// A protocol-3 pickle's BINBYTES holds at most 4 GiB: refused before
+/// anything is written.
+fn check_sizes(items: &[(&str, &Array)]) -> Result<()> {
+    for (name, a) in items {
+        let bytes = a.data.len() * a.dtype.size();
+        if u32::try_from(bytes).is_err() {
+            return Err(Error::Invalid(format!(
+                "array '{name}' is {bytes} bytes; a protocol-3 pickle holds at most 4 GiB per array"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// `{name: array, ...}` (EMPTY_DICT, MARK, pairs, SETITEMS), streamed: an
+/// array's buffer goes to `out` as soon as it is encoded, so a model of
+/// several hundred MB is never held twice.
+fn dict(out: &mut impl Write, items: &[(&str, &Array)]) -> std::io::Result<()> {
+    out.write_all(b"}(")?;
+    for (name, a) in items {
+        let bytes = encode_values(&a.data, a.dtype);
+        let mut p = Vec::new();
+        short_str(&mut p, name);
+        array_head(&mut p);
+        p.push(b'(');
+        int(&mut p, 1);
+        p.push(b'(');
+        for &d in &a.shape {
+            int(&mut p, d as i32);
+        }
+        p.push(b't');
+        let descr = a.dtype.descr();
+        dtype(&mut p, &descr[1..], &descr[..1], 0);
+        p.push(0x89); // not Fortran order
+        p.push(b'B'); // BINBYTES
+        p.extend((bytes.len() as u32).to_le_bytes());
+        out.write_all(&p)?;
+        out.write_all(&bytes)?;
+        out.write_all(b"tb")?;
+    }
+    out.write_all(b"u")
+}
+
+/// The bytes of a `.npy` file holding `{name: array}`.
+fn npy_dict(out: &mut impl Write, items: &[(&str, &Array)]) -> std::io::Result<()> {
     let mut p = vec![0x80, 3];
     array_head(&mut p);
     p.push(b'(');
@@ -66,40 +116,33 @@ pub fn npy_dict_of_arrays(items: &[(&str, Vec<usize>, Vec<f64>)]) -> Vec<u8> {
     p.push(b')'); // shape ()
     dtype(&mut p, "O8", "|", 63);
     p.push(0x89); // not Fortran order
-    p.extend([b']', b'}', b'(']); // [ {  MARK
-    for (name, shape, data) in items {
-        short_str(&mut p, name);
-        array_head(&mut p);
-        p.push(b'(');
-        int(&mut p, 1);
-        p.push(b'(');
-        for &d in shape {
-            int(&mut p, d as i32);
-        }
-        p.push(b't');
-        dtype(&mut p, "f8", "<", 0);
-        p.push(0x89);
-        let bytes: Vec<u8> = data.iter().flat_map(|v| v.to_le_bytes()).collect();
-        p.push(b'B'); // BINBYTES
-        p.extend((bytes.len() as u32).to_le_bytes());
-        p.extend(bytes);
-        p.extend([b't', b'b']);
-    }
-    p.extend([b'u', b'a', b't', b'b', b'.']); // SETITEMS, APPEND, TUPLE, BUILD, STOP
+    p.push(b']'); // the object array's one element follows
     let mut header = "{'descr': '|O', 'fortran_order': False, 'shape': (), }".to_string();
     while !(10 + header.len() + 1).is_multiple_of(64) {
         header.push(' ');
     }
     header.push('\n');
-    let mut out = b"\x93NUMPY\x01\x00".to_vec();
-    out.extend((header.len() as u16).to_le_bytes());
-    out.extend(header.as_bytes());
-    out.extend(p);
-    out
+    out.write_all(b"\x93NUMPY\x01\x00")?;
+    out.write_all(&(header.len() as u16).to_le_bytes())?;
+    out.write_all(header.as_bytes())?;
+    out.write_all(&p)?;
+    dict(out, items)?;
+    out.write_all(b"atb.") // APPEND, TUPLE, BUILD, STOP
 }
 
-/// Writes [`npy_dict_of_arrays`] atomically.
-pub fn write_npy_dict(path: &Path, items: &[(&str, Vec<usize>, Vec<f64>)]) -> Result<()> {
-    let bytes = npy_dict_of_arrays(items);
-    super::atomic_write(path, |w| std::io::Write::write_all(w, &bytes))
+/// Writes a `.npy` holding `{name: array}` atomically, as `np.save` of a
+/// dict does.
+pub fn write_npy_dict(path: &Path, items: &[(&str, &Array)]) -> Result<()> {
+    check_sizes(items)?;
+    super::atomic_write(path, |w| npy_dict(w, items))
+}
+
+/// Writes `pickle.dump({name: array})` atomically.
+pub fn write_pickle_dict(path: &Path, items: &[(&str, &Array)]) -> Result<()> {
+    check_sizes(items)?;
+    super::atomic_write(path, |w| {
+        w.write_all(&[0x80, 3])?;
+        dict(w, items)?;
+        w.write_all(b".")
+    })
 }

@@ -8,6 +8,7 @@
 use super::labels::{write_rig, TrialGeometry};
 use crate::body::lbs_gpu::{SkinOptions, Skinner};
 use crate::body::PoseParams;
+use crate::formats::npy::{Array, DType};
 use crate::gpu::{Context, ContextOptions};
 use crate::render::camera_setups::{rigs_along, visible_span, CameraConfig};
 use crate::render::{rink, BodyMesh, BodyRenderer, SceneMesh, ShadowBox};
@@ -383,18 +384,15 @@ fn start_two_view(
             &cfg60,
         )?);
         let c = &nc.camera;
-        items.push((
-            format!("{view}_camera_matrix"),
-            vec![3, 3],
-            vec![c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
-        ));
+        let k = vec![c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0];
+        items.push((format!("{view}_camera_matrix"), Array::new(vec![3, 3], k, DType::F64)));
         let rt: Vec<f64> = (0..3).flat_map(|i| [c.r[i][0], c.r[i][1], c.r[i][2], c.t[i]]).collect();
-        items.push((format!("{view}_camera_rot_trans"), vec![3, 4], rt));
+        items.push((
+            format!("{view}_camera_rot_trans"),
+            Array::new(vec![3, 4], rt, DType::F64),
+        ));
     }
-    let refs: Vec<(&str, Vec<usize>, Vec<f64>)> = items
-        .iter()
-        .map(|(n, s, d)| (n.as_str(), s.clone(), d.clone()))
-        .collect();
+    let refs: Vec<(&str, &Array)> = items.iter().map(|(n, a)| (n.as_str(), a)).collect();
     // Beside the videos: the scripts load it from the video's folder.
     crate::formats::pickle::write_npy_dict(&vdir.join(format!("{subject_name}_{action}_camera_info.npy")), &refs)?;
     // The clip's ground truth as the network's evaluation reads it

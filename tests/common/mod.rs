@@ -1,6 +1,8 @@
 //! Shared helpers for integration tests.
 #![allow(dead_code)]
 
+pub mod pickle;
+
 use std::path::PathBuf;
 
 /// The shared fixtures folder: $ODAH_FIXTURES, else ../shared/fixtures beside the
