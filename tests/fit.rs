@@ -567,7 +567,9 @@ fn fitted_trial(dir: &std::path::Path, frames: usize, iterations: usize) -> std:
 
 /// Stage 3's cameras on a fitted trial: every set-up yields a video with
 /// calibration and labels, and the Pose2Sim calibration (Rodrigues vector,
-/// translation, K) reprojects the 3D labels onto the 2D labels.
+/// translation, K) is in Pose2Sim's Z-up world: its cameras stand 1 m high
+/// on Z, it reprojects the 3D labels turned into that world onto the 2D
+/// labels (Pose2Sim's zup2yup turns that world back into OpenSim's).
 #[test]
 fn cameras_write_calibrations_that_reproject_the_labels() {
     let dir = common::Scratch::new("cameras");
@@ -603,16 +605,22 @@ fn cameras_write_calibrations_that_reproject_the_labels() {
             .path()
     };
     let toml = std::fs::read_to_string(rig.join("calibration.toml")).unwrap();
-    let nums = |key: &str, section: usize| -> Vec<f64> {
-        let block = toml.split("\n[").nth(section).unwrap();
-        let line = block.lines().find(|l| l.starts_with(key)).unwrap();
-        line.split('=')
-            .nth(1)
-            .unwrap()
-            .replace(['[', ']'], " ")
-            .split(',')
-            .map(|x| x.trim().parse::<f64>().unwrap())
-            .collect()
+    // Read as Pose2Sim reads it (toml.load): sections by name, in order.
+    let cal: toml::Table = toml.parse().unwrap();
+    let labels: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rig.join("labels.json")).unwrap()).unwrap();
+    let nums = |key: &str, cam: usize| -> Vec<f64> {
+        let v = &cal[labels["cameras"][cam].as_str().unwrap()][key];
+        let flat = |x: &toml::Value| x.as_float().unwrap();
+        match v.as_array().unwrap().first() {
+            Some(toml::Value::Array(_)) => v
+                .as_array()
+                .unwrap()
+                .iter()
+                .flat_map(|row| row.as_array().unwrap().iter().map(flat))
+                .collect(),
+            _ => v.as_array().unwrap().iter().map(flat).collect(),
+        }
     };
     let arrays = odah::formats::npy::read_npz(&rig.join("labels.npz")).unwrap();
     let get = |n: &str| &arrays.iter().find(|(k, _)| k == n).unwrap().1;
@@ -623,6 +631,12 @@ fn cameras_write_calibrations_that_reproject_the_labels() {
         let rv = nums("rotation", cam);
         let t = nums("translation", cam);
         let rm = odah::body::lbs::rodrigues([rv[0], rv[1], rv[2]]);
+        let tv = glam::DVec3::new(t[0], t[1], t[2]);
+        let centre = -(rm.transpose() * tv);
+        assert!(
+            (centre.z - 1.0).abs() < 1e-9,
+            "camera {cam} at {centre}: not 1 m high on Z"
+        );
         let mut worst: f64 = 0.0;
         for f in (0..nf).step_by(7) {
             for m in 0..nm {
@@ -631,7 +645,10 @@ fn cameras_write_calibrations_that_reproject_the_labels() {
                     p3.data[(f * nm + m) * 3 + 1],
                     p3.data[(f * nm + m) * 3 + 2],
                 );
-                let c = rm * x + glam::DVec3::new(t[0], t[1], t[2]);
+                // The label in Pose2Sim's world; its zup2yup, (X, Y, Z) →
+                // (Y, Z, X), gives x back.
+                let xz = glam::DVec3::new(x.z, x.x, x.y);
+                let c = rm * xz + tv;
                 let (u, v) = (k[0] * c.x / c.z + k[2], k[4] * c.y / c.z + k[5]);
                 let i = ((cam * nf + f) * nm + m) * 2;
                 worst = worst.max((u - p2.data[i]).abs()).max((v - p2.data[i + 1]).abs());

@@ -307,7 +307,7 @@ impl BodyModel {
         if v < SMPL_VERTS {
             return refuse(format!(
                 "the model has {v} vertices; smplx's SMPL reads landmark joints at SMPL vertex indices \
-                 up to 6787, so at least {SMPL_VERTS} are needed (odah body export --verts {SMPL_VERTS} or more)"
+                 up to 6787, so at least {SMPL_VERTS} are needed (odah body export --verts 7000 or more)"
             ));
         }
         if s > SHAPE_SPACE {

@@ -350,15 +350,29 @@ pub fn visible_span(rig: &Rig, corners: &[Vec<DVec3>]) -> Option<(usize, usize)>
     best
 }
 
-/// A Pose2Sim-style calibration file for a rig: per camera its size, K,
-/// zero distortion, rotation (Rodrigues vector, world → camera) and
-/// translation (m).
+/// Pose2Sim's calibration world is Z up: its triangulation turns every
+/// point it writes with `zup2yup` ((X, Y, Z) → (Y, Z, X)). The world the
+/// calibration is written in is therefore OpenSim's ground turned by
+/// `p_z = P·p` with `P` = [[0,0,1],[1,0,0],[0,1,0]] (X_z = z, Y_z = x, Z_z =
+/// y: height on Z), so that Pose2Sim's TRC comes out in OpenSim's frame.
+pub const POSE2SIM_FROM_OPENSIM: [[f64; 3]; 3] = [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+
+/// A Pose2Sim calibration file for a rig, in Pose2Sim's Z-up world
+/// ([`POSE2SIM_FROM_OPENSIM`]): per camera its size, K, zero distortion,
+/// rotation (Rodrigues vector, world → camera) and translation (m). A camera
+/// `x_cam = R·p + t` in OpenSim's ground is `x_cam = (R·Pᵀ)·p_z + t` there:
+/// the rotation's columns are permuted and the translation is unchanged.
 pub fn pose2sim_toml(rig: &Rig) -> String {
-    let mut s = String::new();
+    let p = POSE2SIM_FROM_OPENSIM;
+    let pt = glam::DMat3::from_cols(p[0].into(), p[1].into(), p[2].into());
+    let mut s = String::from(
+        "# Pose2Sim's world, Z up: (X, Y, Z) = (z, x, y) of OpenSim's ground (y up).\n\
+         # Pose2Sim's triangulation turns its output back (zup2yup), so its TRC is in OpenSim's frame.\n\n",
+    );
     for nc in &rig.cameras {
         let c = &nc.camera;
         let r = glam::DMat3::from_cols(c.r[0].into(), c.r[1].into(), c.r[2].into()).transpose();
-        let rv = crate::fit::log_rotation(r);
+        let rv = crate::fit::log_rotation(r * pt);
         s += &format!(
             "[{name}]\nname = \"{name}\"\nsize = [ {w}.0, {h}.0]\nmatrix = [ [ {fx:?}, 0.0, {cx:?}], [ 0.0, {fy:?}, {cy:?}], [ 0.0, 0.0, 1.0]]\n\
              distortions = [ 0.0, 0.0, 0.0, 0.0]\nrotation = [ {r0:?}, {r1:?}, {r2:?}]\ntranslation = [ {t0:?}, {t1:?}, {t2:?}]\nfisheye = false\n\n",
