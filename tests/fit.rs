@@ -375,6 +375,8 @@ fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
         mesh: false,
         stature: None,
         distance_from_skin: None,
+        ik_setup: None,
+        joint_offsets: true,
         ctx: Default::default(),
     };
     let r = odah::fit::stage::run(&args).unwrap();
@@ -405,10 +407,97 @@ fn odah_fit_writes_its_outputs_and_names_a_bad_file() {
     assert_eq!(p.betas, r.betas);
     let bad = odah::fit::stage::FitConfig {
         motions: vec![dir.join("missing.mot")],
-        ..args
+        ..args.clone()
     };
     let e = odah::fit::stage::run(&bad).unwrap_err().to_string();
     assert!(e.contains("missing.mot"), "{e}");
+
+    // The joint correspondences' offsets are calibrated on the standing
+    // frame: there the body's joints (plus offsets) meet OpenSim's, and the
+    // offsets are what they were apart.
+    let fit_json = |d: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("fit.json")).unwrap()).unwrap()
+    };
+    let joints: Vec<String> = r.trials[0].joint_error_m.iter().map(|j| j.0.clone()).collect();
+    let j = fit_json(&out);
+    let static_of = |v: &serde_json::Value, name: &str| -> f64 {
+        let row = v["static_errors_m"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .rev()
+            .find(|x| x[0] == name);
+        row.unwrap()[1].as_f64().unwrap()
+    };
+    let offsets: Vec<f64> = j["joint_offsets_m"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x[1].as_f64().unwrap())
+        .collect();
+    assert_eq!(offsets.len(), joints.len());
+    assert!(offsets.iter().any(|&o| o > 0.003), "{offsets:?}");
+    for n in &joints {
+        assert!(
+            static_of(&j, n) < 1e-3,
+            "{n}: {} m at the standing frame",
+            static_of(&j, n)
+        );
+    }
+    let plain = dir.join("fit_plain");
+    odah::fit::stage::run(&odah::fit::stage::FitConfig {
+        out: plain.clone(),
+        motions: vec![mot.clone()],
+        joint_offsets: false,
+        ..args.clone()
+    })
+    .unwrap();
+    let j0 = fit_json(&plain);
+    assert!(j0["joint_offsets_m"].as_array().unwrap().iter().all(|x| x[1] == 0.0));
+    let worst = joints.iter().map(|n| static_of(&j0, n)).fold(0.0, f64::max);
+    assert!(worst > 0.003, "without offsets the joints meet to {worst} m");
+
+    // An IK task set that does not apply a marker, or weighs it 0, makes it
+    // no skin marker: no weight in the fit, out of eq. 3's rows and means,
+    // reported apart.
+    let names: Vec<String> = s.model.markers.iter().map(|m| m.name.clone()).collect();
+    let task = |n: &str, apply: bool, w: f64| {
+        format!("<IKMarkerTask name=\"{n}\"><apply>{apply}</apply><weight>{w}</weight></IKMarkerTask>")
+    };
+    let mut tasks: Vec<String> = names.iter().skip(2).map(|n| task(n, true, 1.0)).collect();
+    tasks.push(task(&names[0], false, 1.0));
+    tasks.push(task(&names[1], true, 0.0));
+    let setup = dir.join("ik_setup.xml");
+    std::fs::write(
+        &setup,
+        format!(
+            "<OpenSimDocument Version=\"40000\"><InverseKinematicsTool name=\"ik\"><IKTaskSet><objects>{}\
+             </objects></IKTaskSet></InverseKinematicsTool></OpenSimDocument>",
+            tasks.join("")
+        ),
+    )
+    .unwrap();
+    let skin_dir = dir.join("fit_skin");
+    let rs = odah::fit::stage::run(&odah::fit::stage::FitConfig {
+        out: skin_dir.clone(),
+        motions: vec![mot.clone()],
+        ik_setup: Some(setup),
+        ..args.clone()
+    })
+    .unwrap();
+    let t = &rs.trials[0];
+    let unused: Vec<&str> = t.unused_marker_error_m.iter().map(|m| m.0.as_str()).collect();
+    assert_eq!(unused, [names[0].as_str(), names[1].as_str()]);
+    assert_eq!(t.marker_error_m.len(), names.len() - 2);
+    assert!(t.marker_error_m.iter().all(|m| m.0 != names[0] && m.0 != names[1]));
+    let mean = t.marker_error_m.iter().map(|m| m.1).sum::<f64>() / t.marker_error_m.len() as f64;
+    assert!((t.mean_marker_error_m - mean).abs() < 1e-15);
+    let lay = odah::fit::layout::Layout::load(&skin_dir.join("layout.json"), &s.body).unwrap();
+    for m in &lay.markers {
+        assert_eq!(m.weight == 0.0, m.name == names[0] || m.name == names[1], "{}", m.name);
+    }
+    let csv = std::fs::read_to_string(skin_dir.join("spatial_errors.csv")).unwrap();
+    assert!(csv.contains(&format!("{},unused marker,", names[0])), "{csv}");
 }
 
 /// The generator's extremes: skaters at ±3 SD of stature (and BMI 20 / 26)
@@ -559,6 +648,8 @@ fn fitted_trial(dir: &std::path::Path, frames: usize, iterations: usize) -> std:
         mesh: false,
         stature: None,
         distance_from_skin: None,
+        ik_setup: None,
+        joint_offsets: true,
         ctx: Default::default(),
     })
     .unwrap();
@@ -1009,4 +1100,46 @@ fn a_failing_ffmpeg_is_an_error_and_leaves_no_video() {
     .to_string();
     assert!(err.contains("needs ffmpeg") && err.contains("no-such-ffmpeg"), "{err}");
     assert!(!none.exists(), "an output folder was made");
+}
+
+/// Real mocap through stage 2: OpenSim's Rajagopal walking trial (its own
+/// scaled model, IK and setup). The setup does not apply the biceps markers,
+/// so they are no skin markers: reported apart, out of eq. 3. Over the 39
+/// applied markers the fit meets the synthetic skaters' level: eq. 3 within
+/// 5 mm for the markers and 10 mm for the joint centres (3.9 and 2.7 mm
+/// measured; before, 5.8 and 12.0 mm).
+#[test]
+fn rajagopal_walk_fits_its_applied_markers_within_5_mm() {
+    let Some(fx) = common::fixtures() else { return };
+    let r = fx.join("opensim/rajagopal");
+    let dir = common::Scratch::new("fit-rajagopal");
+    let out = odah::fit::stage::run(&odah::fit::stage::FitConfig {
+        model: r.join("opensim-4.6/subject_scaled_walk.osim"),
+        motions: vec![r.join("opensim-4.6/ik_walk_acc1e-08.mot")],
+        static_trc: Some(r.join("ExpData/static_walk_1.trc")),
+        body: "default".into(),
+        layout: None,
+        out: dir.join("fit"),
+        cpu: true,
+        settings: FitSettings::default(),
+        mesh: false,
+        stature: None,
+        distance_from_skin: None,
+        ik_setup: Some(r.join("IK/ik_setup_walk.xml")),
+        joint_offsets: true,
+        ctx: Default::default(),
+    })
+    .unwrap();
+    let t = &out.trials[0];
+    let unused: Vec<&str> = t.unused_marker_error_m.iter().map(|m| m.0.as_str()).collect();
+    assert_eq!(unused, ["R.Biceps", "L.Biceps"]);
+    assert_eq!(t.marker_error_m.len(), 39);
+    println!(
+        "Rajagopal walk, 238 frames: eq. 3 markers {:.2} mm, joints {:.2} mm, worst marker frame {:.1} mm",
+        t.mean_marker_error_m * 1e3,
+        t.mean_joint_error_m * 1e3,
+        t.max_marker_error_m * 1e3
+    );
+    assert!(t.mean_marker_error_m < 0.005, "{}", t.mean_marker_error_m);
+    assert!(t.mean_joint_error_m < 0.010, "{}", t.mean_joint_error_m);
 }

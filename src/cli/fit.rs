@@ -36,9 +36,18 @@ pub(crate) struct FitCmd {
     stature: Option<f64>,
     /// Height of the marker centres above the skin in metres, along the surface normal, for
     /// every marker (MoSh++ assumes 0.0095; 0 puts the body's markers on the skin). Default:
-    /// measured per marker on the standing frame, between 0 and 0.02.
+    /// measured per marker on the standing frame, between 0 and 0.04.
     #[arg(long)]
     distance_from_skin: Option<f64>,
+    /// The IK setup (.xml) of the trials: markers its task set does not apply, or gives
+    /// weight 0, are not skin markers; the fit gives them no weight and eq. 3 reports them
+    /// apart (default: every marker of the model is one).
+    #[arg(long)]
+    ik_setup: Option<PathBuf>,
+    /// Keep the joint correspondences' offsets at zero instead of calibrating them on the
+    /// standing frame.
+    #[arg(long)]
+    no_joint_offsets: bool,
     /// Evaluate the normal equations on the CPU in f64 instead of the device.
     #[arg(long)]
     cpu: bool,
@@ -62,6 +71,8 @@ impl FitCmd {
             chunk,
             stature,
             distance_from_skin,
+            ik_setup,
+            no_joint_offsets,
             cpu,
             mesh,
             out,
@@ -82,6 +93,8 @@ impl FitCmd {
             mesh,
             stature,
             distance_from_skin,
+            ik_setup,
+            joint_offsets: !no_joint_offsets,
             ctx,
         };
         let r = odah::fit::stage::run(&args)?;

@@ -269,10 +269,13 @@ impl Layout {
 /// millimetres by mistake does not.
 pub const MAX_DISTANCE_FROM_SKIN: f64 = 0.1;
 
-/// Largest lift [`measure_lifts`] gives a marker (m): a 14 mm marker on its
-/// base over a skin suit, with room for soft tissue the body's shape space
-/// does not have; a target further out is a shape or placement error.
-pub const MAX_MEASURED_LIFT: f64 = 0.02;
+/// Largest lift [`measure_lifts`] gives a marker (m). A 14 mm skin marker
+/// on its base sits about 10 mm off the skin (MoSh++'s 9.5 mm); the rigid
+/// clusters of lab gait data hold theirs on plates strapped to thigh and
+/// shank, further out (with a 20 mm limit, the thigh cluster of OpenSim's
+/// Rajagopal walking trial stayed up to 26 mm out and inflated the thighs
+/// by 3.5 SD). A target further out than this is a shape or placement error.
+pub const MAX_MEASURED_LIFT: f64 = 0.04;
 
 /// Default joint correspondences and retargeting for a body and the OpenSim
 /// joint/body names present.

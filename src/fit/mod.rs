@@ -34,7 +34,7 @@ use crate::skeleton::model::Model;
 use crate::solve::{self, Bounds, LmSettings};
 use crate::{Error, Result};
 use glam::{DMat3, DQuat, DVec3};
-use layout::{default_joints, held_joints, joint_names, nearest_surface, Layout, Resolved};
+use layout::{default_joints, held_joints, joint_names, nearest_surface, Layout, MarkerCorr, Resolved};
 use points::{joint_frames, Columns};
 use shape::{ShapeProblem, VolumeTerm, BODY_DENSITY};
 pub use solver::{FitSettings, FrameData, FrameFit};
@@ -59,6 +59,18 @@ pub struct ShapeOptions {
     /// Marker centres' height above the skin for automatic placement (m);
     /// `None` measures it per marker on the standing frame.
     pub distance_from_skin: Option<f64>,
+    /// The markers that are skin markers for the fit: those the IK task set
+    /// applies with a weight above 0 ([`skin_markers`]). The others (joint
+    /// centres computed in the lab, unreliable markers) are placed and
+    /// reported but weigh nothing. `None`: every marker of the model.
+    pub skin_markers: Option<Vec<String>>,
+    /// Calibrate each joint correspondence's offset on the standing frame,
+    /// as the method iterated the body's joint offsets against OpenSim's:
+    /// the two skeletons put a joint centre in different places (SMPL's
+    /// foot joint sits above OpenSim's toe joint), and a constant mismatch
+    /// would pull every frame's pose against the markers. Not done for a
+    /// `layout` that brings its own joints.
+    pub joint_offsets: bool,
 }
 
 impl Default for ShapeOptions {
@@ -71,6 +83,8 @@ impl Default for ShapeOptions {
             stature_weight: 1.0,
             layout: None,
             distance_from_skin: None,
+            skin_markers: None,
+            joint_offsets: true,
         }
     }
 }
@@ -208,6 +222,21 @@ pub struct SubjectFit {
     pub root_in_pelvis: DVec3,
     /// Distance of every point to its target at the standing frame.
     pub static_errors: Vec<f64>,
+    /// Length of each joint correspondence's calibrated offset (layout
+    /// order; zero when offsets were not calibrated).
+    pub joint_offsets: Vec<f64>,
+}
+
+/// The markers an IK task set makes skin markers for stage 2: tasks with
+/// `apply` true and a weight above 0, in task order. OpenSim's IK ignores a
+/// marker without a task, so such a marker is not one either.
+pub fn skin_markers(tasks: &crate::kinematics::ik::setup::TaskSet) -> Vec<String> {
+    tasks
+        .markers
+        .iter()
+        .filter(|t| t.apply && t.weight > 0.0)
+        .map(|t| t.name.clone())
+        .collect()
 }
 
 /// Which joints a set of points depends on, excluding held ones.
@@ -436,6 +465,16 @@ pub fn fit_subject(
     let (mut theta, mut t) = first_guess(body, &names, &base, sk, f, (pelvis, root));
     let mut betas = vec![0.0; body.num_betas];
 
+    // Unweighted distance of every point to its target at a solution.
+    let distances = |layout: &Layout, theta: &[DVec3], t: DVec3, betas: &[f64]| -> Result<Vec<f64>> {
+        let res = Resolved::new(body, layout.clone())?;
+        let subj = Shaped::new(body, betas);
+        let pts = res.subject_points(&subj);
+        let fr = joint_frames(&res.tree, &subj.joints, theta);
+        let (p, _) = points::posed_points(&res.tree, &fr, &pts, t, None);
+        let targets = sk.targets(layout, f)?;
+        Ok(p.iter().zip(&targets).map(|(a, b)| (*a - *b).length()).collect())
+    };
     let solve_stage = |layout: &Layout,
                        pose_prior: f64,
                        theta: &mut Vec<DVec3>,
@@ -475,12 +514,7 @@ pub fn fit_subject(
         *theta = th;
         *t = tt;
         betas.copy_from_slice(&rep.x[nc..]);
-        // Unweighted distances at the solution.
-        let subj = Shaped::new(body, betas);
-        let pts = res.subject_points(&subj);
-        let fr = joint_frames(&res.tree, &subj.joints, theta);
-        let (p, _) = points::posed_points(&res.tree, &fr, &pts, *t, None);
-        Ok(p.iter().zip(&prob.targets).map(|(a, b)| (*a - *b).length()).collect())
+        distances(layout, theta, *t, betas)
     };
 
     // Where each marker may land: vertices whose strongest joint is one of
@@ -528,12 +562,21 @@ pub fn fit_subject(
         }
         m
     };
+    let unweight = |markers: &mut Vec<MarkerCorr>| {
+        if let Some(skin) = &opts.skin_markers {
+            for m in markers.iter_mut().filter(|m| !skin.contains(&m.name)) {
+                m.weight = 0.0;
+            }
+        }
+    };
     let mut layout = base.clone();
     let mut errors = Vec::new();
+    let own_joints = opts.layout.as_ref().is_some_and(|l| !l.joints.is_empty());
     match &opts.layout {
         Some(l) => {
             layout.markers = l.markers.clone();
-            if !l.joints.is_empty() {
+            unweight(&mut layout.markers);
+            if own_joints {
                 layout.joints = l.joints.clone();
             }
             if !l.retarget.is_empty() {
@@ -542,15 +585,46 @@ pub fn fit_subject(
             errors = solve_stage(&layout, opts.pose_prior, &mut theta, &mut t, &mut betas)?;
         }
         None => {
-            for r in 0..3 {
-                // The first placement is on the joints-only alignment, whose
-                // surface is still far from the markers: lifts measured
-                // there would be the shape's error.
-                let lift = opts.distance_from_skin.or((r == 0).then_some(0.0));
-                layout.markers = place(&theta, t, &betas, lift);
+            for _ in 0..3 {
+                // Lifts are measured from the first placement on, on the
+                // joints-only alignment too: a marker that body does not
+                // reach yet (a cluster plate's, far off the thigh) then
+                // floats instead of inflating the limb under it. Girth is
+                // the mass term's to set; a marker under the skin (lift 0)
+                // still pulls the surface in.
+                layout.markers = place(&theta, t, &betas, opts.distance_from_skin);
+                unweight(&mut layout.markers);
                 errors = solve_stage(&layout, opts.pose_prior, &mut theta, &mut t, &mut betas)?;
             }
         }
+    }
+    let mut joint_offsets = vec![0.0; layout.joints.len()];
+    if opts.joint_offsets && !own_joints {
+        // Each offset is the standing frame's mismatch in the body joint's
+        // rest frame. The shape and pose are fitted once more with the
+        // markers deciding what the joints no longer pull at, and the
+        // offsets measured again at that solution.
+        let calibrate = |layout: &mut Layout, theta: &[DVec3], t: DVec3, betas: &[f64]| -> Result<Vec<f64>> {
+            let subj = Shaped::new(body, betas);
+            let tree = points::Tree::new(&body.parents)?;
+            let fr = joint_frames(&tree, &subj.joints, theta);
+            let targets = sk.targets(layout, f)?;
+            let nm = layout.markers.len();
+            let mut lengths = vec![0.0; layout.joints.len()];
+            for (k, jc) in layout.joints.iter_mut().enumerate() {
+                let Some(j) = names.iter().position(|n| n == &jc.body) else {
+                    continue;
+                };
+                let off = fr.rot[j].transpose() * (targets[nm + k] - (fr.centre[j] + t));
+                jc.offset = off.to_array();
+                lengths[k] = off.length();
+            }
+            Ok(lengths)
+        };
+        calibrate(&mut layout, &theta, t, &betas)?;
+        solve_stage(&layout, opts.pose_prior, &mut theta, &mut t, &mut betas)?;
+        joint_offsets = calibrate(&mut layout, &theta, t, &betas)?;
+        errors = distances(&layout, &theta, t, &betas)?;
     }
     // Calibration of the first guess.
     let subj = Shaped::new(body, &betas);
@@ -573,6 +647,7 @@ pub fn fit_subject(
         calib,
         root_in_pelvis,
         static_errors: errors,
+        joint_offsets,
     })
 }
 

@@ -23,15 +23,19 @@ pub struct TrialOutput {
     pub poses: Vec<Vec<[f64; 3]>>,
     /// Root translation per frame.
     pub transl: Vec<[f64; 3]>,
-    /// Eq. 3 per marker (m), layout order.
+    /// Eq. 3 per skin marker (m), layout order.
     pub marker_error_m: Vec<(String, f64)>,
+    /// The same for the markers the fit gave no weight (not applied by the
+    /// IK task set), reported apart and left out of every mean.
+    #[serde(default)]
+    pub unused_marker_error_m: Vec<(String, f64)>,
     /// The same for the joint centres.
     pub joint_error_m: Vec<(String, f64)>,
-    /// Mean over markers.
+    /// Mean over the skin markers.
     pub mean_marker_error_m: f64,
     /// Mean over joints.
     pub mean_joint_error_m: f64,
-    /// Largest marker distance in any frame.
+    /// Largest skin-marker distance in any frame.
     pub max_marker_error_m: f64,
     /// Frames whose solve met a tolerance before the iteration budget.
     pub converged_frames: usize,
@@ -56,12 +60,18 @@ impl TrialOutput {
     ) -> TrialOutput {
         let per = super::mean_per_point(distances);
         let nm = layout.markers.len();
-        let marker_error_m: Vec<(String, f64)> = layout
-            .markers
-            .iter()
-            .zip(&per[..nm])
-            .map(|(m, &e)| (m.name.clone(), e))
-            .collect();
+        let used: Vec<bool> = layout.markers.iter().map(|m| m.weight > 0.0).collect();
+        let named = |keep: bool| -> Vec<(String, f64)> {
+            layout
+                .markers
+                .iter()
+                .zip(&per[..nm])
+                .zip(&used)
+                .filter(|(_, &u)| u == keep)
+                .map(|((m, &e), _)| (m.name.clone(), e))
+                .collect()
+        };
+        let (marker_error_m, unused_marker_error_m) = (named(true), named(false));
         let joint_error_m: Vec<(String, f64)> = layout
             .joints
             .iter()
@@ -70,18 +80,20 @@ impl TrialOutput {
             .collect();
         let max = distances
             .iter()
-            .flat_map(|d| d[..nm].iter().copied())
+            .flat_map(|d| d[..nm].iter().zip(&used).filter(|(_, &u)| u).map(|(&e, _)| e))
             .fold(0.0, f64::max);
+        let used_mean = super::mean(&marker_error_m.iter().map(|m| m.1).collect::<Vec<_>>());
         TrialOutput {
             trial: trial.to_string(),
             motion: String::new(),
             times,
             poses: poses.iter().map(|p| p.iter().map(|v| v.to_array()).collect()).collect(),
             transl: transl.iter().map(|v| v.to_array()).collect(),
-            mean_marker_error_m: super::mean(&per[..nm]),
+            mean_marker_error_m: used_mean,
             mean_joint_error_m: super::mean(&per[nm..]),
             max_marker_error_m: max,
             marker_error_m,
+            unused_marker_error_m,
             joint_error_m,
             converged_frames,
             fit_seconds,
@@ -116,6 +128,11 @@ pub struct SubjectOutput {
     pub betas: Vec<f64>,
     /// Eq. 3 at the standing frame, per point (markers then joints), m.
     pub static_errors_m: Vec<(String, f64)>,
+    /// Each joint correspondence's offset calibrated on the standing frame
+    /// (its length, m): where the body's joint and OpenSim's differ before
+    /// the pose fit.
+    #[serde(default)]
+    pub joint_offsets_m: Vec<(String, f64)>,
     /// Trials.
     pub trials: Vec<TrialOutput>,
     /// Eq. 3 over all trials (the method's Table 4 figure), m.
@@ -148,6 +165,7 @@ pub fn write_table(path: &Path, s: &SubjectOutput) -> Result<()> {
         };
         rows("marker", &|t| &t.marker_error_m, w)?;
         rows("joint", &|t| &t.joint_error_m, w)?;
+        rows("unused marker", &|t| &t.unused_marker_error_m, w)?;
         Ok(())
     })
 }

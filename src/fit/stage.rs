@@ -37,6 +37,11 @@ pub struct FitConfig {
     /// Marker centres' height above the skin (m) for automatic placement;
     /// `None` measures it per marker on the standing frame.
     pub distance_from_skin: Option<f64>,
+    /// The IK setup whose task set says which markers are skin markers
+    /// ([`fit::skin_markers`]); `None`: every marker of the model.
+    pub ik_setup: Option<PathBuf>,
+    /// Calibrate the joint correspondences' offsets on the standing frame.
+    pub joint_offsets: bool,
     /// Device selection.
     pub ctx: ContextOptions,
 }
@@ -173,10 +178,29 @@ pub fn run(args: &FitConfig) -> Result<SubjectOutput> {
             fit::layout::MAX_DISTANCE_FROM_SKIN
         )));
     }
+    let skin_markers = match &args.ik_setup {
+        Some(p) => {
+            let skin = fit::skin_markers(&ik::setup::IkSetup::read(p)?.tasks);
+            if !model.markers.iter().any(|m| skin.contains(&m.name)) {
+                return Err(Error::format(
+                    p,
+                    format!(
+                        "its task set applies none of the markers of {} with a weight above 0; \
+                         expected the IK setup of this model's trials",
+                        args.model.display()
+                    ),
+                ));
+            }
+            Some(skin)
+        }
+        None => None,
+    };
     let opts = ShapeOptions {
         layout,
         stature: args.stature,
         distance_from_skin: args.distance_from_skin,
+        skin_markers,
+        joint_offsets: args.joint_offsets,
         ..Default::default()
     };
     crate::progress::line("[fit] shape on the standing frame…");
@@ -252,6 +276,13 @@ pub fn run(args: &FitConfig) -> Result<SubjectOutput> {
         model: relative_to(&args.model, &args.out).display().to_string(),
         betas: subject.betas.clone(),
         static_errors_m: names.into_iter().zip(subject.static_errors.iter().copied()).collect(),
+        joint_offsets_m: subject
+            .layout
+            .joints
+            .iter()
+            .map(|j| j.opensim.clone())
+            .zip(subject.joint_offsets.iter().copied())
+            .collect(),
         participant_marker_error_m: fit::mean(&trials.iter().map(|t| t.mean_marker_error_m).collect::<Vec<_>>()),
         participant_joint_error_m: fit::mean(&trials.iter().map(|t| t.mean_joint_error_m).collect::<Vec<_>>()),
         trials,

@@ -857,6 +857,8 @@ fn run_fit(plan: &Plan, cfg: &PipelineConfig, out: &Path, ctx: &ContextOptions, 
         mesh: false,
         stature: None,
         distance_from_skin: cfg.stage2.distance_from_skin,
+        ik_setup: Some(plan.path(out, &plan.ik_setup)),
+        joint_offsets: true,
         ctx: ctx.clone(),
     })?;
     Ok(format!(

@@ -353,7 +353,7 @@ pub fn visible_span(rig: &Rig, corners: &[Vec<DVec3>]) -> Option<(usize, usize)>
 /// Pose2Sim's calibration world is Z up: its triangulation turns every
 /// point it writes with `zup2yup` ((X, Y, Z) → (Y, Z, X)). The world the
 /// calibration is written in is therefore OpenSim's ground turned by
-/// `p_z = P·p` with `P` = [[0,0,1],[1,0,0],[0,1,0]] (X_z = z, Y_z = x, Z_z =
+/// `p_z = P·p` with `P = [[0,0,1],[1,0,0],[0,1,0]]` (X_z = z, Y_z = x, Z_z =
 /// y: height on Z), so that Pose2Sim's TRC comes out in OpenSim's frame.
 pub const POSE2SIM_FROM_OPENSIM: [[f64; 3]; 3] = [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
 

@@ -168,8 +168,18 @@ pub struct FittedSubject {
     pub shaped: Shaped,
     /// Residual points of the markers (layout order).
     pub marker_pts: Vec<Vec<crate::fit::points::Influence>>,
+    /// The layout's markers as the labels use them.
+    pub markers: BodyMarkers,
+}
+
+/// The layout's markers as the labels use them.
+#[derive(Debug, Clone)]
+pub struct BodyMarkers {
     /// The OpenSim marker index of each layout marker.
-    pub osim_marker: Vec<usize>,
+    pub osim: Vec<usize>,
+    /// Whether it is a skin marker (weight above 0): eq. 4, like eq. 3,
+    /// counts only those.
+    pub skin: Vec<bool>,
 }
 
 impl FittedSubject {
@@ -213,7 +223,10 @@ impl FittedSubject {
             res,
             shaped,
             marker_pts,
-            osim_marker,
+            markers: BodyMarkers {
+                osim: osim_marker,
+                skin: layout.markers.iter().map(|m| m.weight > 0.0).collect(),
+            },
         })
     }
 }
@@ -282,7 +295,7 @@ fn check_fit(s: &SubjectOutput, body: &crate::body::BodyModel, path: &Path) -> R
 /// `odah cameras`.
 pub fn run(args: &CamerasConfig) -> Result<CamerasReport> {
     let fs = FittedSubject::load(&args.fit)?;
-    let (subject, model, res, shaped, osim_marker) = (&fs.subject, &fs.model, &fs.res, &fs.shaped, &fs.osim_marker);
+    let (subject, model, res, shaped, markers) = (&fs.subject, &fs.model, &fs.res, &fs.shaped, &fs.markers);
     let marker_pts = &fs.marker_pts[..];
     let mut cells: Vec<(u8, String, PixelError)> = Vec::new();
     let mut videos: Vec<(u8, usize)> = args.setups.iter().map(|&s| (s, 0)).collect();
@@ -318,7 +331,7 @@ pub fn run(args: &CamerasConfig) -> Result<CamerasReport> {
                     .join(format!("setup{setup}"))
                     .join(format!("rig{:02}", rig.index));
                 std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-                let e = write_rig(&dir, rig, &args.config, sk, times, qs, body_markers, osim_marker, a, b)?;
+                let e = write_rig(&dir, rig, &args.config, sk, times, qs, body_markers, markers, a, b)?;
                 cells[cell].2.sum_px += e.sum_px;
                 cells[cell].2.count += e.count;
                 cells[cell].2.videos += 1;
@@ -343,7 +356,7 @@ pub fn write_rig(
     times: &[f64],
     qs: &[Vec<f64>],
     body_markers: &[Vec<DVec3>],
-    osim_marker: &[usize],
+    markers: &BodyMarkers,
     a: usize,
     b: usize,
 ) -> Result<PixelError> {
@@ -378,6 +391,7 @@ pub fn write_rig(
     atomic_write(&dir.join("calibration.toml"), |w| w.write_all(toml.as_bytes()))?;
     let nf = b - a;
     let nc = rig.cameras.len();
+    let (osim_marker, skin) = (&markers.osim, &markers.skin);
     let nm = osim_marker.len();
     let (nmk, nj) = (sk.marker_names.len(), sk.joint_names.len());
     let mut err = PixelError::default();
@@ -397,7 +411,7 @@ pub fn write_rig(
                 let xb = proj(c, bm[k]);
                 let xo = proj(c, markers[om]);
                 bm2.extend(xb);
-                if inside(c, xb) && inside(c, xo) {
+                if skin[k] && inside(c, xb) && inside(c, xo) {
                     err.sum_px += ((xb[0] - xo[0]).powi(2) + (xb[1] - xo[1]).powi(2)).sqrt();
                     err.count += 1;
                 }
@@ -436,6 +450,12 @@ pub fn write_rig(
         "opensim_markers": sk.marker_names,
         "opensim_joints": sk.joint_names,
         "body_markers": osim_marker.iter().map(|&i| sk.marker_names[i].clone()).collect::<Vec<_>>(),
+        "body_markers_not_skin": osim_marker
+            .iter()
+            .zip(skin)
+            .filter(|(_, &s)| !s)
+            .map(|(&i, _)| sk.marker_names[i].clone())
+            .collect::<Vec<_>>(),
         "coordinates": "model coordinate order, rad / m (see the .osim)",
         "visibility": "points outside the image are still listed; occlusion needs the render pass's depth",
         "mean_marker_pixel_error_px": err.mean(),

@@ -91,7 +91,7 @@ pub fn outfit(seed: u64, trial: &str) -> u32 {
 pub fn run(args: &RenderConfig) -> Result<RenderReport> {
     let fs = super::labels::FittedSubject::load(&args.fit)?;
     let (subject, model, body, res, shaped) = (&fs.subject, &fs.model, &fs.body, &fs.res, &fs.shaped);
-    let (osim_marker, pts) = (&fs.osim_marker, &fs.marker_pts);
+    let (markers, pts) = (&fs.markers, &fs.marker_pts);
     let nm = pts.len();
     // Before any frame is rendered: without ffmpeg the first video would
     // fail only after its rig's folder and labels were written.
@@ -183,7 +183,7 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                 &tg.times,
                 &tg.qs,
                 &tg.body_markers,
-                osim_marker,
+                markers,
                 a,
                 b,
             )?;
