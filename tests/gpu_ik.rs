@@ -445,7 +445,7 @@ fn device_ik_under_abuse_never_diverges() {
         .collect();
     let mut eqs = first;
     let mut last: Vec<f64> = states.iter().map(|s| s.cost).collect();
-    for _round in 0..200 {
+    for _round in 0..1000 {
         let cands: Vec<Option<Vec<f64>>> = states.iter_mut().zip(&eqs).map(|(s, e)| s.propose(e, b)).collect();
         if cands.iter().all(|c| c.is_none()) {
             break;

@@ -263,9 +263,13 @@ def check_scale(setup, odah):
         # No reference to compare with (Hamner's setup names no model:
         # the GUI fills it in from the model it has open).
         return "SKIP", f"OpenSim 4.6 itself cannot run it as written: {str(e).split(':')[-1].strip()}"
-    if not ran:
-        return "FAIL", "OpenSim's tool failed"
     placer = tool.getMarkerPlacer().getApply()
+    # OpenSim 4.6's ScaleTool::run returns false whenever its setup has a
+    # MarkerPlacer with apply false (MarkerPlacer::processModel returns
+    # false before doing anything), after the scaled model is written;
+    # Pose2Sim's setups are such, and Pose2Sim ignores the result.
+    if not ran and (placer or not (d / "osim_scaled_only.osim").exists()):
+        return "FAIL", "OpenSim's tool failed"
     theirs = d / ("osim_scaled.osim" if placer else "osim_scaled_only.osim")
     p = subprocess.run([odah, "scale", "--setup", str(run), "--out", str(d / "odah_scaled.osim")],
                        capture_output=True, text=True)

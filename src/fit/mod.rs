@@ -507,6 +507,7 @@ pub fn fit_subject(
             step_tolerance: 1e-10,
             cost_tolerance: 1e-12,
             gradient_tolerance: 1e-14,
+            max_step: f64::INFINITY,
         };
         let rep = solve::solve(&mut prob, x0, &Bounds::unbounded(n), &st)?;
         let nc = cols.len();

@@ -299,6 +299,7 @@ fn fit_chunk(
         step_tolerance: 1e-9,
         cost_tolerance: 1e-12,
         gradient_tolerance: 1e-16,
+        max_step: f64::INFINITY,
     };
     let bounds = Bounds::unbounded(n);
     let mut st: Vec<LmState> = x0

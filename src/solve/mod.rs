@@ -162,6 +162,13 @@ pub struct LmSettings {
     pub cost_tolerance: f64,
     /// Stop when the projected gradient `|Jᵀr|∞` is below this.
     pub gradient_tolerance: f64,
+    /// Largest change of any parameter in one proposal (radians or
+    /// metres); a longer step is damped until it fits. Near a singular pose
+    /// (a shoulder at 90° abduction, where flexion and axial rotation turn
+    /// about one axis) an almost undamped step runs along the near-null
+    /// combination by a half turn and lands in another minimum; a limit
+    /// keeps a warm-started frame near its start. Infinite: no limit.
+    pub max_step: f64,
 }
 
 impl Default for LmSettings {
@@ -172,6 +179,7 @@ impl Default for LmSettings {
             step_tolerance: 1e-9,
             cost_tolerance: 1e-12,
             gradient_tolerance: 1e-14,
+            max_step: f64::INFINITY,
         }
     }
 }
@@ -304,7 +312,8 @@ impl LmState {
                 a[ra * nf + ra] += self.lambda * ne.jtj[ia * n + ia].max(floor);
                 b[ra] = -ne.jtr[ia];
             }
-            if cholesky_solve(&mut a, &mut b, nf) {
+            let too_long = |b: &[f64]| b.iter().any(|v| v.abs() > self.settings.max_step);
+            if cholesky_solve(&mut a, &mut b, nf) && !too_long(&b) {
                 let mut cand = self.x.clone();
                 for (ra, &ia) in free.iter().enumerate() {
                     cand[ia] += b[ra];
@@ -327,7 +336,8 @@ impl LmState {
                     return Some(cand);
                 }
             }
-            // Not positive definite (or a non-finite step): damp harder.
+            // Not positive definite, a non-finite step or one longer than
+            // max_step: damp harder.
             self.lambda *= self.nu;
             self.nu *= 2.0;
             if self.iterations >= self.settings.max_iterations || !self.lambda.is_finite() {

@@ -470,6 +470,7 @@ fn least_squares(x: Vec<f64>, r: impl Fn(&[f64]) -> Result<Vec<f64>>) -> Result<
         step_tolerance: 1e-11,
         cost_tolerance: 1e-15,
         gradient_tolerance: 1e-14,
+        max_step: f64::INFINITY,
     };
     Ok(solve::solve(&mut Numeric { r, n, last: None }, x, &Bounds::unbounded(n), &settings)?.x)
 }

@@ -144,6 +144,7 @@ pub fn device_settings(s: &LmSettings) -> LmSettings {
     LmSettings {
         step_tolerance: s.step_tolerance.max(1e-6),
         cost_tolerance: s.cost_tolerance.max(1e-5),
+        max_step: s.max_step.min(super::WARM_MAX_STEP),
         ..s.clone()
     }
 }

@@ -512,6 +512,15 @@ pub fn solve_frame(
 /// minimum OpenSim reports.
 pub const COLD_START_LAMBDA: f64 = 1e4;
 
+/// Largest change of a coordinate in one step of a warm-started frame
+/// (rad or m; [`LmSettings::max_step`]). A frame starts at its neighbour's
+/// solution, a few degrees away; an undamped step near a singular pose can
+/// otherwise swing a limb by a half turn into another minimum and carry it
+/// through the trial (Pose2Sim's model with arms raised sideways: arm
+/// flexion and rotation turned 160° and 200° in two frames, ending at up to
+/// 64× OpenSim's objective).
+pub const WARM_MAX_STEP: f64 = 0.2;
+
 /// A problem plus an inverse-square barrier at its bounds ([`solve_cold`]'s
 /// barrier path). Outside the bounds its cost is infinite, so the solver
 /// rejects any step that leaves them.
@@ -688,6 +697,10 @@ pub fn solve_trial(
 ) -> Result<TrialSolution> {
     let to_m = trial_metres(trc, frames)?;
     let cols = tasks.trc_columns(trc);
+    let warm = LmSettings {
+        max_step: settings.max_step.min(WARM_MAX_STEP),
+        ..settings.clone()
+    };
     // A frame's solution, and its parameters for the neighbour's warm start.
     let solve_at = |i: usize, from: Option<Vec<f64>>| -> Result<(FrameSolution, Vec<f64>)> {
         let f = frames[i];
@@ -695,7 +708,7 @@ pub fn solve_trial(
         let tasks_now = tasks.at_time(trc.times[f]);
         let (rep, errors, residuals) = match from {
             None => solve_cold(ik, &tasks_now, &targets, settings)?,
-            Some(x) => solve_frame(ik, &tasks_now, &targets, x, settings)?,
+            Some(x) => solve_frame(ik, &tasks_now, &targets, x, &warm)?,
         };
         let q = ik.coordinates(&rep.x);
         let pose = ik.prog.pose(&q)?;

@@ -273,6 +273,12 @@ pub fn compute_scale_factors(
                 }
             }
         } else {
+            // As OpenSim's ModelScaler: the static trial is needed only when
+            // a measurement applies (Pose2Sim's setups keep "measurements"
+            // in the order with every measurement off and no marker file).
+            if !spec.measurements.iter().any(|m| m.apply) {
+                continue;
+            }
             let trc = static_trial.ok_or_else(|| {
                 Error::Invalid("measurement-based scaling needs the ModelScaler's <marker_file>".into())
             })?;
@@ -658,6 +664,42 @@ mod tests {
             average_markers(&t, Some([0.3, 9.0])).is_ok(),
             "overlapping the end is fine"
         );
+    }
+
+    /// Pose2Sim's scaling setups keep "measurements" in the order with every
+    /// measurement off and no marker file; OpenSim's ModelScaler then
+    /// scales by the manual factors alone, and needs the static trial only
+    /// once a measurement applies.
+    #[test]
+    fn measurements_all_off_need_no_static_trial() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/pose2sim/Model_Pose2Sim_simple.osim");
+        let model = crate::formats::osim::read_osim(&path).unwrap();
+        let mut spec = ModelScalerSpec {
+            apply: true,
+            order: vec!["manualScale".into(), "measurements".into()],
+            measurements: vec![setup::Measurement {
+                name: "thigh".into(),
+                apply: false,
+                pairs: vec![("RHip".into(), "RKnee".into())],
+                bodies: vec![("femur_r".into(), vec![0, 1, 2])],
+            }],
+            manual: vec![ManualScale {
+                segment: "femur_r".into(),
+                scales: [1.1, 1.2, 1.3],
+                apply: true,
+            }],
+            marker_file: None,
+            time_range: None,
+            preserve_mass_distribution: true,
+            output_model_file: None,
+            output_scale_file: None,
+        };
+        let f = compute_scale_factors(&model, &spec, None).unwrap();
+        assert_eq!(f.bodies[model.body_index("femur_r").unwrap()], [1.1, 1.2, 1.3]);
+        assert!(f.measurements.is_empty());
+        spec.measurements[0].apply = true;
+        let e = compute_scale_factors(&model, &spec, None).unwrap_err().to_string();
+        assert!(e.contains("marker_file"), "{e}");
     }
 
     #[test]
