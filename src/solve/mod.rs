@@ -479,6 +479,41 @@ mod tests {
         );
     }
 
+    /// With `max_step`, no proposal moves a parameter further (the first
+    /// undamped steps from (-1.2, 1) are longer), and the solve still ends
+    /// at the minimum.
+    #[test]
+    fn max_step_bounds_every_proposal() {
+        let b = Bounds::unbounded(2);
+        let s = LmSettings {
+            max_step: 0.05,
+            ..Default::default()
+        };
+        let mut p = Rosen;
+        let start = vec![-1.2, 1.0];
+        let c0 = p.cost(&start).unwrap();
+        let free = LmState::new(start.clone(), c0, &b, &LmSettings::default())
+            .propose(&p.normal_equations(&start).unwrap(), &b)
+            .unwrap();
+        assert!(free.iter().zip(&start).any(|(a, b)| (a - b).abs() > 0.05));
+        let mut st = LmState::new(start, c0, &b, &s);
+        while let Some(c) = st.propose(&p.normal_equations(&st.x.clone()).unwrap(), &b) {
+            assert!(
+                c.iter().zip(&st.x).all(|(a, b)| (a - b).abs() <= 0.05 + 1e-15),
+                "{c:?} from {:?}",
+                st.x
+            );
+            let cc = p.cost(&c).unwrap();
+            st.update(c, cc);
+        }
+        assert_eq!(st.status, Status::Converged);
+        assert!(
+            (st.x[0] - 1.0).abs() < 1e-6 && (st.x[1] - 1.0).abs() < 1e-6,
+            "{:?}",
+            st.x
+        );
+    }
+
     #[test]
     fn bound_is_active_at_the_constrained_minimum() {
         // Minimum of Rosenbrock with x ≤ 0.5 lies on the bound: x = 0.5, y = 0.25.
