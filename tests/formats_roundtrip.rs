@@ -238,3 +238,42 @@ fn npy_dict_loads_in_numpy() {
         "['front_camera_matrix', 'front_camera_rot_trans'] (3, 3) (3, 4) 960.0 1.75"
     );
 }
+
+/// One trial written in mm, cm and m reads back as the same positions in
+/// metres: each unit's factor is applied, not only millimetres'.
+#[test]
+fn trc_units_mm_cm_m_read_as_the_same_metres() {
+    use odah::formats::trc;
+    let dir = common::Scratch::new("trc-units");
+    let metres = [[0.1234, 1.05, -0.5], [2.0, 0.25, 0.0125]];
+    let mut got = Vec::new();
+    for (units, per_m) in [("mm", 1000.0), ("cm", 100.0), ("m", 1.0)] {
+        let mut t = trc::Trc::new(vec!["A".into(), "B".into()], 100.0, units, "t.trc");
+        for f in 0..3 {
+            let row: Vec<[f64; 3]> = metres
+                .iter()
+                .map(|p| p.map(|v| (v + f as f64 * 0.01) * per_m))
+                .collect();
+            t.push_frame(f as f64 * 0.01, &row).unwrap();
+        }
+        let path = dir.join(format!("t_{units}.trc"));
+        trc::write_trc(&t, &path).unwrap();
+        let back = trc::read_trc(&path).unwrap();
+        assert_eq!(back.units, units);
+        let k = back.to_metres().unwrap();
+        got.push(
+            (0..3)
+                .flat_map(|f| (0..2).map(move |m| (f, m)))
+                .map(|(f, m)| back.position(f, m).map(|v| v * k))
+                .collect::<Vec<_>>(),
+        );
+    }
+    for (f, p) in got[0].iter().enumerate() {
+        for other in &got[1..] {
+            for a in 0..3 {
+                assert!((p[a] - other[f][a]).abs() < 1e-12, "{p:?} against {:?}", other[f]);
+            }
+        }
+    }
+    assert!((got[1][0][0] - 0.1234).abs() < 1e-12);
+}

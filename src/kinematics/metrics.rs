@@ -289,6 +289,56 @@ mod tests {
         assert_eq!(c.limit_for("R.Knee"), None);
     }
 
+    /// Every marker of the method's Table 2 has the limit printed under its
+    /// name there (2 cm: C7, SAE, FAL, FM5, FM2; 3 cm: ICT, TROC, FLE, TTC),
+    /// on both sides.
+    #[test]
+    fn every_table_2_marker_has_the_methods_limit() {
+        let table = [
+            ("C7", 0.02),
+            ("L_SAE", 0.02),
+            ("R_SAE", 0.02),
+            ("L_ICT", 0.03),
+            ("L_TROC", 0.03),
+            ("L_FLE", 0.03),
+            ("L_TTC", 0.03),
+            ("L_FAL", 0.02),
+            ("L_FM5", 0.02),
+            ("L_FM2", 0.02),
+            ("R_ICT", 0.03),
+            ("R_TROC", 0.03),
+            ("R_FLE", 0.03),
+            ("R_TTC", 0.03),
+            ("R_FAL", 0.02),
+            ("R_FM5", 0.02),
+            ("R_FM2", 0.02),
+        ];
+        let c = SelectionCriteria::default();
+        for (m, l) in table {
+            assert_eq!(c.limit_for(m), Some(l), "{m}");
+        }
+        assert_eq!(c.total_limit, 0.015);
+    }
+
+    /// A trial rejected on eq. 2 names the frames whose largest marker
+    /// distance exceeds three times the total limit: 2.5× is not one, 3.5×
+    /// and 4.5× are.
+    #[test]
+    fn worst_frames_are_those_beyond_three_times_the_total_limit() {
+        let names: Vec<String> = vec!["Other".into()];
+        let c = SelectionCriteria {
+            total_limit: 0.01,
+            ..Default::default()
+        };
+        let r: Vec<Vec<[f64; 3]>> = [0.0, 0.025, 0.035, 0.0, 0.045]
+            .iter()
+            .map(|&d| vec![[d / 3f64.sqrt(); 3]])
+            .collect();
+        let d = select(&names, &r, &c);
+        assert!(!d.total_ok && d.violations.is_empty());
+        assert_eq!(d.worst_frames, vec![2, 4]);
+    }
+
     #[test]
     fn selection_names_the_offending_marker_and_frames() {
         let names: Vec<String> = ["C7", "R_FLE", "Other"].iter().map(|s| s.to_string()).collect();

@@ -133,9 +133,11 @@ mod tests {
         assert!((c.fx - 35.0 / 36.0 * 1920.0).abs() < 1e-9);
     }
 
+    /// Also with the principal point off the centre (and fy ≠ fx), where a
+    /// swapped or dropped cx / cy in the clip matrix shows.
     #[test]
     fn clip_matrix_agrees_with_project() {
-        let c = Camera::look_at(
+        let centred = Camera::look_at(
             DVec3::new(3.0, 1.0, 8.0),
             DVec3::new(0.5, 0.9, 0.0),
             DVec3::Y,
@@ -144,6 +146,18 @@ mod tests {
             640,
             480,
         );
+        let off = Camera {
+            cx: 200.5,
+            cy: 310.25,
+            fy: centred.fx * 1.02,
+            ..centred.clone()
+        };
+        for c in [centred, off] {
+            check_clip(&c);
+        }
+    }
+
+    fn check_clip(c: &Camera) {
         let m = c.view_proj_relative(0.05);
         let o = c.centre();
         for p in [DVec3::new(0.2, 1.3, 0.1), DVec3::new(-0.4, 0.2, 0.3)] {

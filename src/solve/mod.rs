@@ -514,6 +514,23 @@ mod tests {
         );
     }
 
+    /// A lower bound active at the minimum: Rosenbrock with x ≥ 1.5 ends on
+    /// the bound, at (1.5, 2.25), from a start below the unconstrained
+    /// minimum's valley.
+    #[test]
+    fn lower_bound_is_active_at_the_constrained_minimum() {
+        let b = Bounds {
+            lo: vec![1.5, f64::NEG_INFINITY],
+            hi: vec![f64::INFINITY, f64::INFINITY],
+        };
+        let r = solve(&mut Rosen, vec![2.0, 1.0], &b, &LmSettings::default()).unwrap();
+        assert!(
+            (r.x[0] - 1.5).abs() < 1e-12 && (r.x[1] - 2.25).abs() < 1e-6,
+            "{:?}",
+            r.x
+        );
+    }
+
     #[test]
     fn bound_is_active_at_the_constrained_minimum() {
         // Minimum of Rosenbrock with x ≤ 0.5 lies on the bound: x = 0.5, y = 0.25.
