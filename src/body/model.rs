@@ -241,24 +241,39 @@ impl BodyModel {
         })
     }
 
+    /// `kintree_table` `[2,J]` as real files store it: parents (the root's
+    /// as 4294967295), then each joint's own index.
+    fn kintree_table(&self, dtype: DType) -> Array {
+        let j = self.num_joints;
+        let mut kt = Vec::with_capacity(2 * j);
+        kt.extend(self.parents.iter().map(|p| p.map_or(u32::MAX as f64, |p| p as f64)));
+        kt.extend((0..j).map(|i| i as f64));
+        Array::new(vec![2, j], kt, dtype)
+    }
+
+    /// The arrays both file layouts share, as they store them.
+    fn template_faces_regressor_weights(&self) -> [Array; 4] {
+        let (v, j) = (self.num_verts, self.num_joints);
+        [
+            Array::new(vec![v, 3], self.v_template.clone(), DType::F64),
+            Array::new(
+                vec![self.faces.len() / 3, 3],
+                self.faces.iter().map(|&x| x as f64).collect(),
+                DType::U32,
+            ),
+            Array::new(vec![j, v], self.j_regressor.clone(), DType::F64),
+            Array::new(vec![v, j], self.weights.clone(), DType::F64),
+        ]
+    }
+
     /// Writes the model as an SMPL-X style `.npz` (float64 arrays, `f` as uint32,
     /// root parent stored as 4294967295 like real files), making its folder.
     pub fn save_npz(&self, path: &Path) -> Result<()> {
         crate::formats::ensure_parent(path)?;
         let (v, j, s) = (self.num_verts, self.num_joints, self.num_betas);
-        let mut kt = Vec::with_capacity(2 * j);
-        kt.extend(self.parents.iter().map(|p| p.map_or(u32::MAX as f64, |p| p as f64)));
-        kt.extend((0..j).map(|i| i as f64));
-        let vt = Array::new(vec![v, 3], self.v_template.clone(), DType::F64);
-        let f = Array::new(
-            vec![self.faces.len() / 3, 3],
-            self.faces.iter().map(|&x| x as f64).collect(),
-            DType::U32,
-        );
+        let [vt, f, jr, w] = self.template_faces_regressor_weights();
         let sd = Array::new(vec![v, 3, s], self.shapedirs.clone(), DType::F64);
-        let jr = Array::new(vec![j, v], self.j_regressor.clone(), DType::F64);
-        let w = Array::new(vec![v, j], self.weights.clone(), DType::F64);
-        let kta = Array::new(vec![2, j], kt, DType::U32);
+        let kta = self.kintree_table(DType::U32);
         let pd = self
             .posedirs
             .as_ref()
@@ -319,30 +334,15 @@ impl BodyModel {
         }
         let p = 9 * (j - 1);
         let pd = self.posedirs.clone().unwrap_or_else(|| vec![0.0; v * 3 * p]);
-        let mut kt = Vec::with_capacity(2 * j);
-        kt.extend(self.parents.iter().map(|q| q.map_or(u32::MAX as f64, |q| q as f64)));
-        kt.extend((0..j).map(|i| i as f64));
+        let [vt, f, jr, w] = self.template_faces_regressor_weights();
         let arrays = [
-            (
-                "v_template",
-                Array::new(vec![v, 3], self.v_template.clone(), DType::F64),
-            ),
-            (
-                "f",
-                Array::new(
-                    vec![self.faces.len() / 3, 3],
-                    self.faces.iter().map(|&x| x as f64).collect(),
-                    DType::U32,
-                ),
-            ),
+            ("v_template", vt),
+            ("f", f),
             ("shapedirs", Array::new(vec![v, 3, SHAPE_SPACE], sd, DType::F64)),
             ("posedirs", Array::new(vec![v, 3, p], pd, DType::F64)),
-            (
-                "J_regressor",
-                Array::new(vec![j, v], self.j_regressor.clone(), DType::F64),
-            ),
-            ("weights", Array::new(vec![v, j], self.weights.clone(), DType::F64)),
-            ("kintree_table", Array::new(vec![2, j], kt, DType::I64)),
+            ("J_regressor", jr),
+            ("weights", w),
+            ("kintree_table", self.kintree_table(DType::I64)),
         ];
         let refs: Vec<(&str, &Array)> = arrays.iter().map(|(n, a)| (*n, a)).collect();
         let path = folder.join("smpl").join("SMPL_NEUTRAL.pkl");

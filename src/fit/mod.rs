@@ -466,14 +466,12 @@ pub fn fit_subject(
     let mut betas = vec![0.0; body.num_betas];
 
     // Unweighted distance of every point to its target at a solution.
-    let distances = |layout: &Layout, theta: &[DVec3], t: DVec3, betas: &[f64]| -> Result<Vec<f64>> {
-        let res = Resolved::new(body, layout.clone())?;
+    let distances = |res: &Resolved, targets: &[DVec3], theta: &[DVec3], t: DVec3, betas: &[f64]| -> Vec<f64> {
         let subj = Shaped::new(body, betas);
         let pts = res.subject_points(&subj);
         let fr = joint_frames(&res.tree, &subj.joints, theta);
         let (p, _) = points::posed_points(&res.tree, &fr, &pts, t, None);
-        let targets = sk.targets(layout, f)?;
-        Ok(p.iter().zip(&targets).map(|(a, b)| (*a - *b).length()).collect())
+        p.iter().zip(targets).map(|(a, b)| (*a - *b).length()).collect()
     };
     let solve_stage = |layout: &Layout,
                        pose_prior: f64,
@@ -515,7 +513,7 @@ pub fn fit_subject(
         *theta = th;
         *t = tt;
         betas.copy_from_slice(&rep.x[nc..]);
-        distances(layout, theta, *t, betas)
+        Ok(distances(&res, &prob.targets, theta, *t, betas))
     };
 
     // Where each marker may land: vertices whose strongest joint is one of
@@ -625,7 +623,8 @@ pub fn fit_subject(
         calibrate(&mut layout, &theta, t, &betas)?;
         solve_stage(&layout, opts.pose_prior, &mut theta, &mut t, &mut betas)?;
         joint_offsets = calibrate(&mut layout, &theta, t, &betas)?;
-        errors = distances(&layout, &theta, t, &betas)?;
+        let res = Resolved::new(body, layout.clone())?;
+        errors = distances(&res, &sk.targets(&layout, f)?, &theta, t, &betas);
     }
     // Calibration of the first guess.
     let subj = Shaped::new(body, &betas);

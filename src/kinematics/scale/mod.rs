@@ -273,10 +273,7 @@ pub fn compute_scale_factors(
                 }
             }
         } else {
-            // As OpenSim's ModelScaler: the static trial is needed only when
-            // a measurement applies (Pose2Sim's setups keep "measurements"
-            // in the order with every measurement off and no marker file).
-            if !spec.measurements.iter().any(|m| m.apply) {
+            if !spec.needs_static_trial() {
                 continue;
             }
             let trc = static_trial.ok_or_else(|| {

@@ -156,7 +156,7 @@ pub fn run(setup: &Path, opts: &ScaleConfig) -> Result<ScaleReport> {
     let mut factors = vec![[1.0; 3]; model.bodies.len()];
     let mut measurements = vec![];
     if let Some(sc) = s.scaler.as_ref().filter(|sc| sc.apply) {
-        let needs_trial = sc.order.iter().any(|o| o == "measurements") && sc.measurements.iter().any(|m| m.apply);
+        let needs_trial = sc.needs_static_trial();
         let trial = match pick(&opts.static_trial, sc.marker_file.as_ref()) {
             Some(p) if needs_trial => Some(read_static(&p)?),
             None if needs_trial => {

@@ -53,6 +53,16 @@ pub struct ModelScalerSpec {
     pub output_scale_file: Option<PathBuf>,
 }
 
+impl ModelScalerSpec {
+    /// Whether scaling reads the static trial: "measurements" in the order
+    /// and at least one measurement applied, as OpenSim's ModelScaler
+    /// decides (Pose2Sim's setups keep "measurements" with every
+    /// measurement off and no marker file).
+    pub fn needs_static_trial(&self) -> bool {
+        self.order.iter().any(|o| o == "measurements") && self.measurements.iter().any(|m| m.apply)
+    }
+}
+
 /// The MarkerPlacer section.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MarkerPlacerSpec {
