@@ -41,6 +41,12 @@ pub struct MarkerCorr {
 }
 
 impl MarkerCorr {
+    /// Whether the fit weighs it: a marker of weight 0 (one the IK task set
+    /// does not apply) is placed and reported, but out of eq. 3 and eq. 4.
+    pub fn is_skin(&self) -> bool {
+        self.weight > 0.0
+    }
+
     /// The barycentric blend of per-vertex vectors `a [V*3]` (positions or
     /// normals) at the marker's surface point.
     pub fn blend(&self, a: &[f64]) -> DVec3 {

@@ -60,7 +60,7 @@ impl TrialOutput {
     ) -> TrialOutput {
         let per = super::mean_per_point(distances);
         let nm = layout.markers.len();
-        let used: Vec<bool> = layout.markers.iter().map(|m| m.weight > 0.0).collect();
+        let used: Vec<bool> = layout.markers.iter().map(|m| m.is_skin()).collect();
         let named = |keep: bool| -> Vec<(String, f64)> {
             layout
                 .markers

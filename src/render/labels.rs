@@ -225,7 +225,7 @@ impl FittedSubject {
             marker_pts,
             markers: BodyMarkers {
                 osim: osim_marker,
-                skin: layout.markers.iter().map(|m| m.weight > 0.0).collect(),
+                skin: layout.markers.iter().map(|m| m.is_skin()).collect(),
             },
         })
     }
