@@ -28,6 +28,7 @@ fn main() {
     let opts = ContextOptions {
         device: DeviceChoice::from_env_or(None),
         validation: false,
+        require_gpu: false,
     };
     let mut failed = false;
     for name in ALL.iter().filter(|n| asked.is_empty() || asked.iter().any(|a| a == *n)) {

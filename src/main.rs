@@ -17,6 +17,11 @@ struct Cli {
     /// (default: discrete GPU, else integrated, else CPU/lavapipe).
     #[arg(long, global = true, env = "ODAH_DEVICE")]
     device: Option<String>,
+    /// Fail instead of running on a software (CPU) Vulkan driver such as
+    /// lavapipe: for GPU nodes, where that means the GPU's driver is not
+    /// visible (`odah devices --require-gpu` as a health check).
+    #[arg(long, global = true, env = "ODAH_REQUIRE_GPU")]
+    require_gpu: bool,
     /// Print per-pass GPU times (timestamp queries).
     #[arg(long, global = true)]
     profile: bool,
@@ -173,8 +178,14 @@ fn run(cli: Cli) -> odah::Result<()> {
     let ctx = ContextOptions {
         device: DeviceChoice::from_env_or(cli.device.as_deref()),
         validation: false,
+        require_gpu: cli.require_gpu,
     };
     let profile = cli.profile;
+    // A job told to need a GPU checks for one before it reads or writes
+    // anything, so a misconfigured node fails in a second, not after stage 1.
+    if ctx.require_gpu && !matches!(cli.cmd, Cmd::Devices) {
+        odah::gpu::Context::new(&ctx)?;
+    }
     match cli.cmd {
         Cmd::Devices => devices(ctx)?,
         Cmd::Body { cmd } => match cmd {

@@ -395,3 +395,57 @@ fn export_round_trips() {
     });
     assert_eq!(m, direct);
 }
+
+/// A GPU node whose container cannot see the vendor's driver falls back to
+/// lavapipe; `--require-gpu` (or ODAH_REQUIRE_GPU) makes that an error that
+/// says what to fix, before any output is written.
+#[test]
+fn require_gpu_refuses_a_software_driver_before_writing() {
+    let bin = env!("CARGO_BIN_EXE_odah");
+    let plain = Command::new(bin).arg("devices").output().unwrap();
+    assert!(plain.status.success(), "{}", String::from_utf8_lossy(&plain.stderr));
+    let listing = String::from_utf8_lossy(&plain.stdout).into_owned();
+    let picked = listing.lines().find(|l| l.starts_with('*')).expect("a device marked *");
+    let software = picked.contains("(cpu,");
+    let strict = Command::new(bin).args(["devices", "--require-gpu"]).output().unwrap();
+    let by_env = Command::new(bin)
+        .arg("devices")
+        .env("ODAH_REQUIRE_GPU", "true")
+        .output()
+        .unwrap();
+    for (how, o) in [("--require-gpu", &strict), ("ODAH_REQUIRE_GPU", &by_env)] {
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.success(), !software, "{how} on {picked}: {err}");
+        if software {
+            for want in ["software (CPU) Vulkan driver", "NVIDIA_DRIVER_CAPABILITIES", "--nv"] {
+                assert!(err.contains(want), "{how}: error lacks {want:?}: {err}");
+            }
+            assert!(
+                String::from_utf8_lossy(&o.stdout).contains("(cpu,"),
+                "{how}: list not shown"
+            );
+        }
+    }
+    let dir = common::Scratch::new("cli-body-require-gpu");
+    let (m, model) = small_body(&dir, "gpu");
+    let pj = dir.join("gpu.json");
+    std::fs::write(&pj, params_json(&m, 2)).unwrap();
+    let out = dir.join("gpu.npy");
+    let args = ["body", "pose", "--require-gpu", "--model", model.to_str().unwrap()];
+    let args = [
+        &args[..],
+        &["--params", pj.to_str().unwrap(), "--out", out.to_str().unwrap()],
+    ]
+    .concat();
+    if software {
+        assert_fails_cleanly(&args, &out, "--require-gpu");
+        // A whole study fails before its folder exists, not after stage 1.
+        let data = dir.join("study");
+        let (ok, err) = odah(&["demo", "--require-gpu", "--out", data.to_str().unwrap()]);
+        assert!(!ok && err.contains("software (CPU) Vulkan driver"), "{err}");
+        assert!(!data.exists(), "{} was made", data.display());
+    } else {
+        let (ok, err) = odah(&args);
+        assert!(ok, "{err}");
+    }
+}

@@ -10,7 +10,7 @@ use crate::skeleton::fk_gpu::{FkOutputs, SkeletonFk};
 use crate::skeleton::{KinematicProgram, Model, Pose};
 use crate::{Error, Result};
 use serde::Serialize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 /// Everything one run of the benchmark measured.
@@ -114,29 +114,29 @@ impl FkReport {
     }
 }
 
+/// The all-joints test model, built in so that the benchmark runs from an
+/// installed binary (a container, a GPU host without the repository).
+const ALL_JOINTS_OSIM: &str = include_str!("../../tests/data/all_joints.osim");
+
 /// The model `odah bench fk` uses without `--model`: the Rajagopal 2016
 /// fixture when the shared fixtures are present ($ODAH_FIXTURES or
-/// ../shared/fixtures beside the source), else the repository's
-/// tests/data/all_joints.osim. Returns the path and why it was chosen.
-pub fn default_model() -> Result<(PathBuf, String)> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+/// ../shared/fixtures beside the source), else the built-in copy of
+/// tests/data/all_joints.osim. Returns the model, its name and why it was chosen.
+pub fn default_model() -> Result<(Model, String, String)> {
     let fixtures = super::fixtures_dir();
     let raj = fixtures.join("opensim/rajagopal/generic_unscaled.osim");
     if raj.is_file() {
-        return Ok((raj, "default: Rajagopal 2016 fixture".into()));
+        let m = osim::read_osim(&raj)?;
+        return Ok((m, raj.display().to_string(), "default: Rajagopal 2016 fixture".into()));
     }
-    let all = root.join("tests/data/all_joints.osim");
-    if all.is_file() {
-        return Ok((
-            all,
-            format!(
-                "default: Rajagopal fixture not found under {}, using the all-joints test model",
-                fixtures.display()
-            ),
-        ));
-    }
-    Err(Error::Invalid(
-        "no default model found (neither the Rajagopal fixture nor tests/data/all_joints.osim); pass --model".into(),
+    let name = "tests/data/all_joints.osim (built in)";
+    Ok((
+        osim::parse_osim(ALL_JOINTS_OSIM, Path::new(name))?,
+        name.into(),
+        format!(
+            "default: Rajagopal fixture not found under {}, using the all-joints test model",
+            fixtures.display()
+        ),
     ))
 }
 
@@ -169,11 +169,10 @@ pub fn run(opts: &ContextOptions, model: Option<&Path>, frames: usize, reps: usi
     if frames == 0 || reps == 0 {
         return Err(Error::Invalid("--frames and --reps must be at least 1".into()));
     }
-    let (path, source) = match model {
-        Some(p) => (p.to_path_buf(), "given".to_string()),
+    let (m, name, source) = match model {
+        Some(p) => (osim::read_osim(p)?, p.display().to_string(), "given".to_string()),
         None => default_model()?,
     };
-    let m = osim::read_osim(&path)?;
     let prog = KinematicProgram::new(&m)?;
     let ctx = Context::new(opts)?;
     let fk = SkeletonFk::new(&ctx, &prog)?;
@@ -245,7 +244,7 @@ pub fn run(opts: &ContextOptions, model: Option<&Path>, frames: usize, reps: usi
     };
     Ok(FkReport {
         device: ctx.device_name(),
-        model: path.display().to_string(),
+        model: name,
         model_source: source,
         bodies: nb,
         joints: nj,

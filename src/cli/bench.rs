@@ -179,7 +179,7 @@ impl BenchFit {
 #[derive(Args)]
 pub(crate) struct BenchFk {
     /// The OpenSim model (.osim); default: the Rajagopal fixture if present,
-    /// else tests/data/all_joints.osim (the output says which).
+    /// else a built-in copy of tests/data/all_joints.osim (the output says which).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Frames per batch (at most 262,144: the batch is held whole, in f32 and f64).

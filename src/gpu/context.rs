@@ -60,6 +60,9 @@ pub struct ContextOptions {
     /// Enable VK_LAYER_KHRONOS_validation and count its errors. Tests do, so a
     /// validation error fails them; `ODAH_VALIDATION=1` turns it on anywhere.
     pub validation: bool,
+    /// Refuse a software (CPU) driver: on a GPU node lavapipe is a
+    /// misconfiguration that would render some 100× slower, not a fallback.
+    pub require_gpu: bool,
 }
 
 /// A physical device as `odah devices` lists it.
@@ -329,6 +332,18 @@ fn describe(instance: &ash::Instance, pd: vk::PhysicalDevice, index: usize) -> D
     }
 }
 
+/// Why a `--require-gpu` run stops on a CPU driver, and what usually causes it
+/// on a GPU node: the vendor's Vulkan driver is not visible to the process.
+fn require_gpu_refusal(index: usize, name: &str, listing: &str) -> String {
+    format!(
+        "--require-gpu / ODAH_REQUIRE_GPU: device {index} ({name}) is a software (CPU) Vulkan driver, \
+         not a GPU. The vendor's Vulkan driver is not visible here: in a container with the NVIDIA \
+         container toolkit, set NVIDIA_DRIVER_CAPABILITIES to include graphics (e.g. \
+         compute,graphics,utility) so that its Vulkan ICD is mounted; under Apptainer pass --nv; \
+         check with `vulkaninfo --summary` or `odah devices`. Available devices:\n{listing}"
+    )
+}
+
 /// Lists the Vulkan devices present (for `odah devices`).
 pub fn list_devices() -> Result<Vec<DeviceInfo>> {
     let entry = load_entry()?;
@@ -418,6 +433,9 @@ impl Context {
         }
         let pd = pds[ci];
         let properties = unsafe { instance.get_physical_device_properties(pd) };
+        if opts.require_gpu && properties.device_type == vk::PhysicalDeviceType::CPU {
+            return Err(Error::Gpu(require_gpu_refusal(ci, &infos[ci].name, &listing())));
+        }
         let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
         let mut driver = vk::PhysicalDeviceDriverProperties::default();
         {
