@@ -17,6 +17,7 @@ fn selection_table_and_decisions() {
     let sel = select::run(&model, Some(&setup), &trc, &out, SelectionCriteria::default(), None).unwrap();
     assert_eq!(sel.kept(), 1);
     assert!((sel.trials[0].decision.total_rmse - 9.2945e-3).abs() < 1e-5);
+    assert_eq!(sel.trials[0].device, None, "solved on the f64 CPU path");
     assert!(out.join("selection.tsv").exists() && out.join("selection.json").exists());
     // A 5 mm limit on the knee markers rejects the trial and names them.
     let tight = SelectionCriteria {
@@ -87,4 +88,79 @@ fn selection_table_and_decisions() {
     let e = select::run(&model, Some(&setup), &twice, &fresh, SelectionCriteria::default(), None).unwrap_err();
     assert!(e.to_string().contains("both trial 'motion_capture_walk'"), "{e}");
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Whatever the study's setup asks for (a results folder elsewhere, marker
+/// locations), a selection writes its trials' motions and errors, and only
+/// those, into its own folder; a failed run leaves an existing folder as it
+/// was, even an empty one. With a device, each row names it.
+#[test]
+fn selection_writes_only_inside_its_folder() {
+    let Some(dir) = common::rajagopal() else { return };
+    let root = std::env::temp_dir().join(format!("odah-select-inside-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    std::fs::create_dir_all(&root).unwrap();
+    let elsewhere = root.join("elsewhere");
+    let setup_text = std::fs::read_to_string(dir.join("IK/ik_setup_walk.xml"))
+        .unwrap()
+        .replace(
+            "./results_walk</results_directory>",
+            &format!("{}</results_directory>", elsewhere.display()),
+        )
+        .replace(
+            "./results_walk/ik_output_walk.mot",
+            &elsewhere.join("walk.mot").display().to_string(),
+        )
+        .replace("<report_marker_locations>false", "<report_marker_locations>true");
+    assert!(setup_text.contains("<report_marker_locations>true"));
+    let setup = root.join("ik_setup.xml");
+    std::fs::write(&setup, setup_text).unwrap();
+    let model = dir.join("opensim-4.6/subject_scaled_walk.osim");
+    let trc = vec![dir.join("ExpData/motion_capture_walk.trc")];
+    let out = root.join("sel");
+    let gpu = odah::gpu::ContextOptions::default();
+    let sel = select::run(
+        &model,
+        Some(&setup),
+        &trc,
+        &out,
+        SelectionCriteria::default(),
+        Some(&gpu),
+    )
+    .unwrap();
+    let mut files: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    assert_eq!(
+        files,
+        [
+            "motion_capture_walk.mot",
+            "motion_capture_walk_ik_marker_errors.sto",
+            "selection.json",
+            "selection.tsv"
+        ]
+    );
+    assert!(!elsewhere.exists(), "the setup's results folder was written");
+    let device = sel.trials[0].device.as_deref().expect("the device is named");
+    assert!(!device.is_empty());
+    let json = std::fs::read_to_string(out.join("selection.json")).unwrap();
+    assert!(json.contains(&format!("\"device\": \"{device}\"")), "{json}");
+    // An existing empty folder survives a run that fails.
+    let empty = root.join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let broken = root.join("broken.trc");
+    std::fs::write(&broken, "PathFileType\t4\n").unwrap();
+    assert!(select::run(
+        &model,
+        Some(&setup),
+        &[broken],
+        &empty,
+        SelectionCriteria::default(),
+        None
+    )
+    .is_err());
+    assert!(empty.is_dir(), "a failed run removed the folder it was given");
+    let _ = std::fs::remove_dir_all(&root);
 }

@@ -275,6 +275,68 @@ mod tests {
         assert!((mx[0].0 - (0.27f64).sqrt()).abs() < 1e-15);
     }
 
+    /// The largest distance of a frame and its marker, whatever the order:
+    /// a marker without data (first or not) is skipped, ties go to the first,
+    /// and a frame without data has none.
+    #[test]
+    fn the_frame_maximum_is_the_largest_finite_distance() {
+        let n = f64::NAN;
+        let r = vec![
+            vec![[n; 3], [1.0, 0.0, 0.0], [0.0, 3.0, 0.0], [0.0, 0.0, 2.0]],
+            vec![[0.0, 3.0, 0.0], [1.0, 0.0, 0.0], [n; 3]],
+            vec![[2.0, 0.0, 0.0], [0.0, 2.0, 0.0]],
+            vec![[n; 3], [n; 3]],
+        ];
+        let mx = max_error_per_frame(&r);
+        assert_eq!((mx[0].0, mx[0].1), (3.0, Some(2)), "{mx:?}");
+        assert_eq!((mx[1].0, mx[1].1), (3.0, Some(0)), "{mx:?}");
+        assert_eq!((mx[2].0, mx[2].1), (2.0, Some(0)), "ties keep the first: {mx:?}");
+        assert!(mx[3].0.is_nan() && mx[3].1.is_none(), "{mx:?}");
+    }
+
+    /// "Within limits" includes the limit: a marker whose eq. 1 equals its
+    /// limit is kept, the next float above fails.
+    #[test]
+    fn a_marker_exactly_at_its_limit_is_within_it() {
+        let names: Vec<String> = vec!["C7".into()];
+        let r: Vec<Vec<[f64; 3]>> = (0..5).map(|f| vec![[0.004 + 0.001 * f as f64, 0.002, 0.003]]).collect();
+        let at = marker_rmse(&r)[0];
+        let c = |limit: f64| SelectionCriteria {
+            limits: vec![MarkerLimit {
+                pattern: "C7".into(),
+                limit,
+            }],
+            total_limit: 1.0,
+        };
+        assert!(select(&names, &r, &c(at)).passed, "at the limit {at}");
+        let below = f64::from_bits(at.to_bits() - 1);
+        let d = select(&names, &r, &c(below));
+        assert!(!d.passed && d.violations.len() == 1, "{d:?}");
+        let total = SelectionCriteria {
+            limits: vec![],
+            total_limit: total_rmse(&[at]),
+        };
+        assert!(select(&names, &r, &total).total_ok, "a total at its limit is within it");
+    }
+
+    /// A violation names the frames whose 3D marker distance exceeds the
+    /// limit: not those at it, not those where only the axes sum past it.
+    #[test]
+    fn a_violation_names_the_frames_beyond_the_limit_in_3d() {
+        let names: Vec<String> = vec!["L_FLE".into()];
+        let r = vec![
+            vec![[0.02, 0.02, 0.02]],    // 34.6 mm
+            vec![[0.03, 0.0, 0.0]],      // at the limit
+            vec![[0.001, 0.001, 0.001]], // 1.7 mm
+            vec![[0.0, 0.025, 0.025]],   // 35.4 mm
+            vec![[0.1, 0.1, 0.1]],       // 173 mm
+        ];
+        let d = select(&names, &r, &SelectionCriteria::default());
+        assert_eq!(d.violations.len(), 1, "{d:?}");
+        assert_eq!(d.violations[0].limit, 0.03);
+        assert_eq!(d.violations[0].frames, vec![0, 3, 4], "{d:?}");
+    }
+
     #[test]
     fn names_match_by_token_and_side_prefix() {
         for n in ["L_FLE", "R.FLE", "FLE_r", "RFLE", "fle"] {
@@ -337,6 +399,11 @@ mod tests {
         let d = select(&names, &r, &c);
         assert!(!d.total_ok && d.violations.is_empty());
         assert_eq!(d.worst_frames, vec![2, 4]);
+        // A frame exactly at three times the limit is not beyond it.
+        let at = 3.0 * c.total_limit;
+        let mut r = r;
+        r.push(vec![[at, 0.0, 0.0]]);
+        assert_eq!(select(&names, &r, &c).worst_frames, vec![2, 4]);
     }
 
     #[test]

@@ -20,6 +20,8 @@ pub struct TrialRow {
     pub frames: usize,
     /// The decision with every marker's RMSE.
     pub decision: Decision,
+    /// The Vulkan device that solved the trial; none: the f64 CPU path.
+    pub device: Option<String>,
 }
 
 /// The whole selection.
@@ -299,6 +301,7 @@ pub fn run(
                 trial: crate::formats::relative_to(trc, out),
                 frames: report.frames,
                 decision: report.selection,
+                device: report.device.map(|d| d.name),
             });
         }
         let sel = Selection { criteria, trials: rows };
@@ -316,4 +319,194 @@ pub fn write_outputs(sel: &Selection, out: &Path) -> Result<()> {
     atomic_write(&out.join("selection.tsv"), |w| w.write_all(sel.table().as_bytes()))?;
     let json = serde_json::to_vec_pretty(sel).map_err(|e| Error::Invalid(e.to_string()))?;
     atomic_write(&out.join("selection.json"), |w| w.write_all(&json))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::metrics::{MarkerLimit, Violation};
+
+    fn decision(total: f64, per: &[(&str, f64)], violations: Vec<Violation>, worst: Vec<usize>) -> Decision {
+        let total_ok = total <= 0.015;
+        Decision {
+            passed: violations.is_empty() && total_ok,
+            total_rmse: total,
+            total_limit: 0.015,
+            total_ok,
+            per_marker: per.iter().map(|(n, r)| (n.to_string(), *r)).collect(),
+            violations,
+            worst_frames: worst,
+        }
+    }
+
+    fn violation(marker: &str, rmse: f64, limit: f64, frames: Vec<usize>) -> Violation {
+        Violation {
+            marker: marker.into(),
+            rmse,
+            limit,
+            frames,
+        }
+    }
+
+    /// Three trials: one kept, one rejected on two markers and the total,
+    /// one without the FLE markers; columns in the criteria's order, sorted
+    /// within a pattern, an unlimited marker left out.
+    fn three_trials() -> Selection {
+        let row = |trial: &str, frames: usize, decision: Decision| TrialRow {
+            trial: PathBuf::from(trial),
+            frames,
+            decision,
+            device: None,
+        };
+        Selection {
+            criteria: SelectionCriteria {
+                limits: vec![
+                    MarkerLimit {
+                        pattern: "C7".into(),
+                        limit: 0.02,
+                    },
+                    MarkerLimit {
+                        pattern: "FLE".into(),
+                        limit: 0.03,
+                    },
+                ],
+                total_limit: 0.015,
+            },
+            trials: vec![
+                row(
+                    "stage1/walk_ok.trc",
+                    4,
+                    decision(
+                        0.0051234,
+                        &[("C7", 0.0042), ("R_FLE", 0.011), ("L_FLE", 0.0123456), ("HEAD", 0.03)],
+                        vec![],
+                        vec![],
+                    ),
+                ),
+                row(
+                    "stage1/skate_bad.trc",
+                    10,
+                    decision(
+                        0.0213,
+                        &[("C7", 0.0251), ("L_FLE", 0.0311), ("R_FLE", 0.009)],
+                        vec![
+                            violation("C7", 0.0251, 0.02, vec![1, 2, 3, 7]),
+                            violation("L_FLE", 0.0311, 0.03, vec![0]),
+                        ],
+                        vec![2, 3, 4, 9],
+                    ),
+                ),
+                row(
+                    "input/T03.trc",
+                    6,
+                    decision(0.004, &[("C7", 0.001), ("HEAD", 0.002)], vec![], vec![]),
+                ),
+            ],
+        }
+    }
+
+    const NOTE: &str = "[1] skate_bad (trial 2): C7 RMSE 2.51 cm > 2.0 cm (over the limit in 4 of 10 \
+        frames, frames 1–3, 7); L_FLE RMSE 3.11 cm > 3.0 cm (over the limit in 1 of 10 frames, frames 0); \
+        total RMSE 2.13 cm > 1.5 cm, frames 2–4, 9";
+
+    #[test]
+    fn the_table_is_the_methods_table_2_cell_for_cell() {
+        let sel = three_trials();
+        assert_eq!(sel.kept(), 2);
+        let tsv = "trial\tselection\ttotal RMSE\tC7\tL_FLE\tR_FLE\n\
+                   (limit, cm)\t\t1.5\t2.0\t3.0\t3.0\n\
+                   walk_ok\tyes\t0.512\t0.420\t1.235\t1.100\n\
+                   skate_bad\tno [1]\t2.130\t2.510\t3.110\t0.900\n\
+                   T03\tyes\t0.400\t0.100\t-\t-\n\
+                   kept 2 of 3 trials\n";
+        assert_eq!(sel.table(), format!("{tsv}{NOTE}\n"));
+        let md = "| trial | selection | total RMSE | C7 | L_FLE | R_FLE |\n\
+                  |---|---|---|---|---|---|\n\
+                  | (limit, cm) |  | 1.5 | 2.0 | 3.0 | 3.0 |\n\
+                  | walk_ok | yes | 0.512 | 0.420 | 1.235 | 1.100 |\n\
+                  | skate_bad | no [1] | 2.130 | 2.510 | 3.110 | 0.900 |\n\
+                  | T03 | yes | 0.400 | 0.100 | - | - |\n\
+                  \nKept 2 of 3 trials.\n";
+        assert_eq!(sel.markdown(), format!("{md}\n{NOTE}\n"));
+        let csv = "trial,selection,total RMSE,C7,L_FLE,R_FLE\n\
+                   \"(limit, cm)\",,1.5,2.0,3.0,3.0\n\
+                   walk_ok,yes,0.512,0.420,1.235,1.100\n\
+                   skate_bad,no [1],2.130,2.510,3.110,0.900\n\
+                   T03,yes,0.400,0.100,-,-\n";
+        assert_eq!(sel.csv(), csv);
+    }
+
+    #[test]
+    fn frame_lists_are_runs_and_long_ones_are_cut_after_eight() {
+        assert_eq!(frame_ranges(&[]), "");
+        assert_eq!(frame_ranges(&[5]), ", frames 5");
+        assert_eq!(frame_ranges(&[0, 1, 2, 4, 6, 7]), ", frames 0–2, 4, 6–7");
+        let spread: Vec<usize> = (0..11).map(|i| 2 * i).collect();
+        assert_eq!(
+            frame_ranges(&spread),
+            ", frames 0, 2, 4, 6, 8, 10, 12, 14, … (3 more runs)"
+        );
+        let nine: Vec<usize> = (0..9).map(|i| 3 * i).collect();
+        assert_eq!(
+            frame_ranges(&nine),
+            ", frames 0, 3, 6, 9, 12, 15, 18, 21, … (1 more runs)"
+        );
+        let eight: Vec<usize> = (0..8).map(|i| 3 * i).collect();
+        assert_eq!(frame_ranges(&eight), ", frames 0, 3, 6, 9, 12, 15, 18, 21");
+    }
+
+    /// Limits must be positive: zero, negative or an empty pattern is refused
+    /// with the file named; omitted fields keep the method's defaults.
+    #[test]
+    fn criteria_files_are_checked() {
+        let dir = std::env::temp_dir().join(format!("odah-criteria-unit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("limits.json");
+        let read = |text: &str| {
+            std::fs::write(&p, text).unwrap();
+            read_criteria(&p)
+        };
+        let c = read(r#"{"limits": [{"pattern": "C7", "limit": 0.025}]}"#).unwrap();
+        assert_eq!(c.limits.len(), 1);
+        assert_eq!(c.total_limit, SelectionCriteria::default().total_limit);
+        assert_eq!(
+            read(r#"{"total_limit": 0.01}"#).unwrap().limits,
+            SelectionCriteria::default().limits
+        );
+        for bad in [
+            r#"{"total_limit": 0}"#,
+            r#"{"total_limit": -0.01}"#,
+            r#"{"limits": [{"pattern": "C7", "limit": 0}]}"#,
+            r#"{"limits": [{"pattern": "C7", "limit": 0.02}, {"pattern": "FLE", "limit": -1}]}"#,
+            r#"{"limits": [{"pattern": "", "limit": 0.02}]}"#,
+        ] {
+            let e = read(bad).expect_err(bad).to_string();
+            assert!(e.contains("limits.json") && e.contains("positive"), "{bad}: {e}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn reports_are_written_in_the_format_their_name_says() {
+        let dir = std::env::temp_dir().join(format!("odah-select-unit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let sel = three_trials();
+        for (ext, want) in [("md", sel.markdown()), ("csv", sel.csv())] {
+            let p = dir.join(format!("r.{ext}"));
+            sel.write_report(&p).unwrap();
+            assert_eq!(std::fs::read_to_string(&p).unwrap(), want);
+        }
+        let p = dir.join("r.json");
+        sel.write_report(&p).unwrap();
+        let j: serde_json::Value = serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap();
+        assert_eq!(
+            j["trials"][1]["decision"]["violations"][0]["frames"],
+            serde_json::json!([1, 2, 3, 7])
+        );
+        write_outputs(&sel, &dir).unwrap();
+        assert_eq!(std::fs::read_to_string(dir.join("selection.tsv")).unwrap(), sel.table());
+        let j: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("selection.json")).unwrap()).unwrap();
+        assert_eq!(j["trials"][2]["trial"], "input/T03.trc");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -133,6 +133,52 @@ mod tests {
         assert!((c.fx - 35.0 / 36.0 * 1920.0).abs() < 1e-9);
     }
 
+    /// A rotated camera with an off-centre principal point and fy ≠ fx,
+    /// worked by hand: x_cam = R p + t, u = fx x/z + cx, v = fy y/z + cy.
+    #[test]
+    fn project_is_the_pinhole_model_worked_by_hand() {
+        let c = Camera {
+            width: 640,
+            height: 480,
+            fx: 1000.0,
+            fy: 1100.0,
+            cx: 300.5,
+            cy: 200.25,
+            // Rows are the camera axes in world: x_cam = −Z, y_cam = Y, z_cam = X.
+            r: [[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]],
+            t: [0.5, -0.2, 3.0],
+        };
+        // x_cam = (−3 + 0.5, 2 − 0.2, 1 + 3) = (−2.5, 1.8, 4).
+        let (u, v, z) = c.project(DVec3::new(1.0, 2.0, 3.0)).unwrap();
+        assert!((u - (1000.0 * -2.5 / 4.0 + 300.5)).abs() < 1e-12, "{u}");
+        assert!((v - (1100.0 * 1.8 / 4.0 + 200.25)).abs() < 1e-12, "{v}");
+        assert!((z - 4.0).abs() < 1e-12);
+        assert!((c.centre() - DVec3::new(-3.0, 0.2, 0.5)).length() < 1e-12);
+        // Depth is world x + 3: zero or negative is behind the camera.
+        assert!(c.project(DVec3::new(-3.0, 0.0, 0.0)).is_none());
+        assert!(c.project(DVec3::new(-3.5, 0.0, 0.0)).is_none());
+        assert!(c.project(DVec3::new(-2.9, 0.0, 0.0)).is_some());
+        check_clip(&c);
+    }
+
+    /// A look-at camera fits the lens to the image width and centres the
+    /// principal point, for any sensor and image size.
+    #[test]
+    fn look_at_fits_the_lens_to_the_width() {
+        let c = Camera::look_at(DVec3::new(1.0, 2.0, 3.0), DVec3::ZERO, DVec3::Y, 50.0, 24.0, 800, 600);
+        assert!((c.fx - 50.0 / 24.0 * 800.0).abs() < 1e-9 && c.fy == c.fx);
+        assert_eq!((c.cx, c.cy), (400.0, 300.0));
+        let rows = c.r.map(DVec3::from);
+        for (i, a) in rows.iter().enumerate() {
+            assert!((a.length() - 1.0).abs() < 1e-12);
+            for b in &rows[i + 1..] {
+                assert!(a.dot(*b).abs() < 1e-12, "rows not orthogonal");
+            }
+        }
+        assert!(rows[0].cross(rows[1]).dot(rows[2]) > 0.999, "right-handed");
+        assert!((c.centre() - DVec3::new(1.0, 2.0, 3.0)).length() < 1e-12);
+    }
+
     /// Also with the principal point off the centre (and fy ≠ fx), where a
     /// swapped or dropped cx / cy in the clip matrix shows.
     #[test]
