@@ -291,7 +291,6 @@ pub fn run(
                 output_motion: Some(out.join(format!("{stem}.mot"))),
                 errors_file: Some(out.join(format!("{stem}_ik_marker_errors.sto"))),
                 criteria: Some(criteria.clone()),
-                gpu: gpu.cloned(),
                 only_these_outputs: true,
                 ..Default::default()
             };
