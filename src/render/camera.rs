@@ -218,8 +218,8 @@ mod tests {
             let (u, v, z) = c.project(p).unwrap();
             let ndc_x = clip[0] / clip[3];
             let ndc_y = clip[1] / clip[3];
-            assert!(((ndc_x + 1.0) * 320.0 - u).abs() < 1e-3);
-            assert!(((ndc_y + 1.0) * 240.0 - v).abs() < 1e-3);
+            assert!(((ndc_x + 1.0) * c.width as f64 / 2.0 - u).abs() < 1e-3);
+            assert!(((ndc_y + 1.0) * c.height as f64 / 2.0 - v).abs() < 1e-3);
             assert!((clip[2] / clip[3] - 0.05 / z).abs() < 1e-6);
         }
     }
