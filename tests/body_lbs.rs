@@ -315,3 +315,224 @@ fn copy_kernels_copy_every_word_in_two_rows() {
     assert_eq!(c.best_gb_per_s, c.storage_gb_per_s.max(texel), "{c:?}");
     common::assert_clean(&ctx);
 }
+
+/// Two joints, four vertices, one shape direction and one pose corrective:
+/// small enough to pose by hand (see `lbs_f64_poses_a_two_joint_body_by_hand`).
+fn two_joint_body() -> BodyModel {
+    let (v, j, s) = (4, 2, 1);
+    let mut shapedirs = vec![0.0; v * 3 * s];
+    shapedirs[2 * 3] = 1.0; // v2.x moves by β
+    shapedirs[3 + 1] = 0.5; // v1.y moves by β/2
+    let mut posedirs = vec![0.0; v * 3 * 9];
+    posedirs[(3 * 3 + 2) * 9 + 1] = 1.0; // v3.z += (R₁ − I)[0][1]
+    BodyModel {
+        num_verts: v,
+        num_joints: j,
+        num_betas: s,
+        v_template: vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 2.0, 0.0, 0.0, 2.0, 1.0, 0.0],
+        faces: vec![0, 1, 3, 1, 2, 3],
+        shapedirs,
+        posedirs: Some(posedirs),
+        // Joint 0 at v0, joint 1 at v1.
+        j_regressor: vec![1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+        weights: vec![1.0, 0.0, 0.5, 0.5, 0.0, 1.0, 0.0, 1.0],
+        parents: vec![None, Some(0)],
+        part_labels: None,
+        joint_names: Some(vec!["pelvis".into(), "spine".into()]),
+    }
+}
+
+fn close(got: &[f64], want: &[f64], what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}");
+    for (i, (a, b)) in got.iter().zip(want).enumerate() {
+        assert!((a - b).abs() < 1e-12, "{what}[{i}]: {a} vs {b}\n{got:?}");
+    }
+}
+
+/// β = 2 puts v1 at (1, 1, 0) (joint 1) and v2 at (4, 0, 0). The root turns
+/// 90° about x, joint 1 90° about z, and t = (0, 0, 10). Worked by hand:
+/// v2 turns about joint 1 to (2, 4, 0), v1 (half-weighted) to (1, 1, 0),
+/// v3 to (1, 2, −1) with its corrective (R₁ − I)[0][1] = −1 on z, and the
+/// root maps (x, y, z) to (x, −z, y). A second frame only moves.
+#[test]
+fn lbs_f64_poses_a_two_joint_body_by_hand() {
+    use std::f64::consts::FRAC_PI_2;
+    let m = two_joint_body();
+    let params = PoseParams {
+        betas: vec![2.0],
+        poses: vec![vec![[FRAC_PI_2, 0.0, 0.0], [0.0, 0.0, FRAC_PI_2]], vec![[0.0; 3]; 2]],
+        transl: vec![[0.0, 0.0, 10.0], [1.0, 2.0, 3.0]],
+    };
+    params.validate(&m, "by hand").unwrap();
+    let (v, j) = lbs::pose_batch(&m, &params, true);
+    #[rustfmt::skip]
+    let want_v = [
+        0.0, 0.0, 10.0,  1.0, 0.0, 11.0,  2.0, 0.0, 14.0,  1.0, 1.0, 12.0,
+        1.0, 2.0, 3.0,   2.0, 3.0, 3.0,   5.0, 2.0, 3.0,   3.0, 3.0, 3.0,
+    ];
+    close(&v, &want_v, "vertices");
+    close(
+        &j,
+        &[0.0, 0.0, 10.0, 1.0, 0.0, 11.0, 1.0, 2.0, 3.0, 2.0, 3.0, 3.0],
+        "joints",
+    );
+    // Without correctives v3 stays at z = 0 before the root turn.
+    let (v0, _) = lbs::pose_batch(&m, &params, false);
+    close(&v0[9..12], &[1.0, 0.0, 12.0], "v3 without correctives");
+    // A model without posedirs skins the same as correctives off.
+    let plain = BodyModel {
+        posedirs: None,
+        ..m.clone()
+    };
+    assert_eq!(lbs::pose_batch(&plain, &params, true).0, v0);
+    // Steps 1–2 on their own.
+    let shaped = lbs::Shaped::new(&m, &[2.0]);
+    close(
+        &shaped.verts,
+        &[0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 4.0, 0.0, 0.0, 2.0, 1.0, 0.0],
+        "v_shaped",
+    );
+    assert_eq!(shaped.joints, [glam::DVec3::ZERO, glam::DVec3::new(1.0, 1.0, 0.0)]);
+    // Fewer betas than the model has are padded with zeros.
+    let none = PoseParams {
+        betas: vec![],
+        ..params.clone()
+    };
+    assert_eq!(none.betas_padded(&m), [0.0]);
+    assert_eq!(
+        lbs::pose_batch(&m, &none, true).0,
+        lbs::pose_batch(
+            &m,
+            &PoseParams {
+                betas: vec![0.0],
+                ..params
+            },
+            true
+        )
+        .0
+    );
+}
+
+/// Rodrigues' formula against sin θ/θ and 2 sin²(θ/2)/θ², which stay exact
+/// where 1 − cos θ cancels: on both sides of the switch to the series and
+/// at large angles.
+#[test]
+fn lbs_f64_rodrigues_is_exact_on_both_sides_of_the_series() {
+    for th in [0.0, 1e-9, 3e-7, 9.9e-7, 1.01e-6, 1e-3, 0.5, 3.0, 7.0] {
+        let dir = glam::DVec3::new(0.48, -0.6, 0.64); // unit
+        let r = dir * th;
+        let got = lbs::rodrigues(r.to_array());
+        let (a, b) = if th == 0.0 {
+            (1.0, 0.5)
+        } else {
+            (th.sin() / th, 2.0 * (th / 2.0).sin().powi(2) / (th * th))
+        };
+        let k = glam::DMat3::from_cols(
+            glam::DVec3::new(0.0, r.z, -r.y),
+            glam::DVec3::new(-r.z, 0.0, r.x),
+            glam::DVec3::new(r.y, -r.x, 0.0),
+        );
+        // The antisymmetric part is sin θ/θ · K, to the last bits of θ's
+        // size; the symmetric part, 1 + 2 sin²(θ/2)/θ² · K², to those of 1
+        // (there 1 − cos θ cancels, and the series' second term is below f64).
+        let (anti, sym) = ((got - got.transpose()) * 0.5, (got + got.transpose()) * 0.5);
+        let (want_anti, want_sym) = (k * a, glam::DMat3::IDENTITY + k * k * b);
+        for c in 0..3 {
+            for row in 0..3 {
+                let (g, w) = (anti.col(c)[row], want_anti.col(c)[row]);
+                assert!(
+                    (g - w).abs() <= 4.0 * f64::EPSILON * th,
+                    "θ = {th}: sin θ/θ part [{row}][{c}] {g} vs {w}"
+                );
+                let (g, w) = (sym.col(c)[row], want_sym.col(c)[row]);
+                assert!(
+                    (g - w).abs() <= 4.0 * f64::EPSILON,
+                    "θ = {th}: cos part [{row}][{c}] {g} vs {w}"
+                );
+            }
+        }
+        // A rotation: orthonormal with determinant 1.
+        let e = (got * got.transpose() - glam::DMat3::IDENTITY).to_cols_array();
+        assert!(
+            e.iter().all(|x| x.abs() < 4e-15) && (got.determinant() - 1.0).abs() < 4e-15,
+            "θ = {th}"
+        );
+    }
+}
+
+/// Normals are the area-weighted mean of the faces' normals; a vertex in no
+/// face gets +Y rather than NaN.
+#[test]
+fn lbs_f64_vertex_normals_weigh_faces_by_area() {
+    #[rustfmt::skip]
+    let verts = [
+        0.0, 0.0, 0.0,  2.0, 0.0, 0.0,  0.0, 2.0, 0.0,  // face A in z = 0, area 2
+        0.0, 0.0, 1.0,  1.0, 0.0, 0.0,                  // face B in y = 0, area 1/2
+        5.0, 5.0, 5.0,                                  // in no face
+    ];
+    let n = lbs::vertex_normals(&verts, &[0, 1, 2, 0, 3, 4]);
+    let s = 17f64.sqrt();
+    close(&n[0..3], &[0.0, 1.0 / s, 4.0 / s], "shared vertex");
+    close(&n[3..6], &[0.0, 0.0, 1.0], "A");
+    close(&n[9..12], &[0.0, 1.0, 0.0], "B");
+    close(&n[15..18], &[0.0, 1.0, 0.0], "unused");
+}
+
+/// Every check of the parameters, with its limits inclusive, names the
+/// array, index and (when the model names its joints) the joint.
+#[test]
+fn lbs_f64_parameters_are_checked_against_the_model() {
+    let m = two_joint_body();
+    let ok = PoseParams {
+        betas: vec![lbs::MAX_BETA],
+        poses: vec![vec![[lbs::MAX_ANGLE_RAD, 0.0, -lbs::MAX_ANGLE_RAD], [0.0; 3]]],
+        transl: vec![[lbs::MAX_TRANSL_M, -lbs::MAX_TRANSL_M, 0.0]],
+    };
+    ok.validate(&m, "p.json").unwrap();
+    let err = |p: PoseParams| p.validate(&m, "p.json").unwrap_err().to_string();
+    let e = err(PoseParams {
+        betas: vec![0.0, 0.0],
+        ..ok.clone()
+    });
+    assert!(
+        e.contains("p.json") && e.contains("'betas' has 2 values, the model has only 1"),
+        "{e}"
+    );
+    let e = err(PoseParams {
+        transl: vec![],
+        ..ok.clone()
+    });
+    assert!(e.contains("'poses' has 1 frames but 'transl' has 0"), "{e}");
+    let e = err(PoseParams {
+        poses: vec![vec![[0.0; 3]]],
+        ..ok.clone()
+    });
+    assert!(e.contains("'poses[0]' has 1 joints, expected 2"), "{e}");
+    let e = err(PoseParams {
+        betas: vec![lbs::MAX_BETA * (1.0 + f64::EPSILON)],
+        ..ok.clone()
+    });
+    assert!(e.contains("'betas[0]'") && e.contains(lbs::BETA_RANGE), "{e}");
+    let e = err(PoseParams {
+        betas: vec![-f64::NAN],
+        ..ok.clone()
+    });
+    assert!(e.contains("'betas[0]' is NaN"), "{e}");
+    let mut p = ok.clone();
+    p.poses[0][1][2] = -lbs::MAX_ANGLE_RAD * 1.01;
+    let e = err(p);
+    assert!(
+        e.contains("'poses[0][1]' (joint spine)") && e.contains(lbs::ANGLE_RANGE),
+        "{e}"
+    );
+    let mut p = ok.clone();
+    p.poses[0][0][1] = f64::INFINITY;
+    assert!(err(p).contains("'poses[0][0]' (joint pelvis)"));
+    let mut p = ok.clone();
+    p.transl[0][2] = lbs::MAX_TRANSL_M * 1.000001;
+    let e = err(p);
+    assert!(e.contains("'transl[0]'") && e.contains(lbs::TRANSL_RANGE), "{e}");
+    assert!(lbs::beta_ok(-lbs::MAX_BETA) && !lbs::beta_ok(f64::INFINITY));
+    assert!(lbs::angle_ok(-lbs::MAX_ANGLE_RAD) && !lbs::angle_ok(f64::NAN));
+    assert!(lbs::transl_ok(-lbs::MAX_TRANSL_M) && !lbs::transl_ok(-f64::INFINITY));
+}

@@ -389,3 +389,7 @@ pub fn run_trial(
     crate::kinematics::ik::run(ik_setup, &opts)?;
     Ok(Some(mot))
 }
+
+#[cfg(test)]
+#[path = "baseline_tests.rs"]
+mod tests;

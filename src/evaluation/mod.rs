@@ -571,42 +571,4 @@ pub fn pair(pred: &Path, truth: &Path) -> Result<Vec<EvalItem>> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A prediction with a NaN angle is an error naming the file, row and
-    /// coordinate: skipping it left the coordinate looking locked, unscored,
-    /// with a mean error of 0.
-    #[test]
-    fn a_non_finite_prediction_is_an_error() {
-        let dir = std::env::temp_dir().join(format!("odah-eval-nan-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let mot = |name: &str, v: &str| {
-            let p = dir.join(name);
-            let text = format!("x\ninDegrees=yes\nendheader\ntime\thip_flexion_r\n0\t10\n0.01\t{v}\n0.02\t12\n");
-            std::fs::write(&p, text).unwrap();
-            p
-        };
-        let truth = mot("T01.mot", "11");
-        let item = |pred: PathBuf| EvalItem {
-            pred,
-            truth: truth.clone(),
-            setup: None,
-            variant: String::new(),
-            subject: "P1".into(),
-            trial: "T01".into(),
-        };
-        let ok = evaluate(&[item(mot("ok.mot", "12"))]).unwrap();
-        let g = ok.groups();
-        assert!(
-            g.iter().all(|g| (g.mean_over(0..1) - 1.0 / 3.0).abs() < 1e-9),
-            "one frame off by 1° of three"
-        );
-        let e = evaluate(&[item(mot("nan.mot", "NaN"))]).unwrap_err().to_string();
-        assert!(
-            e.contains("nan.mot") && e.contains("data row 2: 'hip_flexion_r' is NaN"),
-            "{e}"
-        );
-        std::fs::remove_dir_all(&dir).ok();
-    }
-}
+mod tests;

@@ -645,4 +645,175 @@ mod tests {
             }
         }
     }
+
+    fn all_joints() -> Model {
+        let text = include_str!("../../tests/data/all_joints.osim");
+        crate::formats::osim::parse_osim(text, std::path::Path::new("all_joints.osim")).unwrap()
+    }
+
+    fn joint(m: &Model, name: &str) -> usize {
+        m.joints.iter().position(|j| j.name == name).unwrap()
+    }
+
+    fn custom_axes(m: &mut Model, j: usize) -> &mut [super::super::model::TransformAxis; 6] {
+        match &mut m.joints[j].kind {
+            JointKind::Custom(a) => a.as_mut(),
+            k => panic!("{} is not a CustomJoint", k.type_name()),
+        }
+    }
+
+    fn error(m: &Model) -> String {
+        KinematicProgram::new(m).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn models_that_are_not_trees_rooted_at_ground_are_errors() {
+        let base = all_joints();
+        let (free, ball) = (joint(&base, "free"), joint(&base, "ball"));
+        let mut m = base.clone();
+        m.joints[free].child.body = 0;
+        assert!(
+            error(&m).contains("joint 'free' has ground as its child"),
+            "{}",
+            error(&m)
+        );
+        let mut m = base.clone();
+        m.joints[ball].child.body = m.joints[free].child.body;
+        let e = error(&m);
+        assert!(
+            e.contains("body 'b1' is the child of two joints ('free' and 'ball')"),
+            "{e}"
+        );
+        // free hangs from b2, which ball hangs from b1: a loop nothing connects to ground.
+        let mut m = base.clone();
+        m.joints[free].parent.body = m.joints[ball].child.body;
+        let e = error(&m);
+        assert!(e.contains("joint 'free' is not connected to ground"), "{e}");
+        let mut m = base.clone();
+        m.bodies.push(m.bodies[1].clone());
+        m.bodies.last_mut().unwrap().name = "b11".into();
+        let e = error(&m);
+        assert!(e.contains("body 'b11' has no joint connecting it to the model"), "{e}");
+    }
+
+    #[test]
+    fn couplers_run_in_dependency_order_and_cycles_are_errors() {
+        let base = all_joints();
+        let c = |n: &str| base.coordinate_index(n).unwrap();
+        // cc1 drives c4 from c3, cc2 drives c5 from c4: listed backwards,
+        // cc1 must still come first.
+        let p = KinematicProgram::new(&base).unwrap();
+        let mut m = base.clone();
+        m.couplers.reverse();
+        let r = KinematicProgram::new(&m).unwrap();
+        let deps = |p: &KinematicProgram| p.couplers.iter().map(|k| k.dependent).collect::<Vec<_>>();
+        assert_eq!(deps(&p), [c("c4"), c("c5")]);
+        assert_eq!(deps(&r), [c("c4"), c("c5")]);
+        let mut q = vec![0.1; base.coordinates.len()];
+        q[c("c3")] = 0.35;
+        assert_eq!(p.pose(&q).unwrap(), r.pose(&q).unwrap());
+        let mut qa = q.clone();
+        p.apply_couplers(&mut qa);
+        let c4 = 0.7 * base.couplers[0].function.value(0.35);
+        assert_eq!(qa[c("c4")], c4);
+        assert_eq!(qa[c("c5")], 1.3 * base.couplers[1].function.value(c4));
+        // A coupler that is not enforced is not applied.
+        let mut m = base.clone();
+        m.couplers[1].enforced = false;
+        let p1 = KinematicProgram::new(&m).unwrap();
+        assert_eq!(deps(&p1), [c("c4")]);
+        // c5 → c3 closes the chain into a cycle.
+        let mut m = base.clone();
+        let mut back = m.couplers[0].clone();
+        (back.independent, back.dependent) = (c("c5"), c("c3"));
+        m.couplers.push(back);
+        assert!(
+            error(&m).contains("coordinate coupler constraints form a cycle"),
+            "{}",
+            error(&m)
+        );
+    }
+
+    #[test]
+    fn joints_fk_cannot_evaluate_are_errors_naming_them() {
+        let base = all_joints();
+        let (pin, custom) = (joint(&base, "pin"), joint(&base, "custom1"));
+        let mut m = base.clone();
+        m.joints[pin].coordinates.push(0);
+        assert!(
+            error(&m).contains("joint 'pin' (PinJoint) has 2 coordinates; expected 1"),
+            "{}",
+            error(&m)
+        );
+        for bad in [[0.0; 3], [f64::NAN, 1.0, 0.0], [f64::INFINITY, 0.0, 0.0]] {
+            let mut m = base.clone();
+            custom_axes(&mut m, custom)[1].axis = bad;
+            assert!(
+                error(&m).contains("joint 'custom1': transform axis 2 is zero or not finite"),
+                "{bad:?}: {}",
+                error(&m)
+            );
+        }
+        let mut m = base.clone();
+        custom_axes(&mut m, custom)[0].coordinates = vec!["nope".into()];
+        assert!(
+            error(&m).contains("joint 'custom1': transform axis names unknown coordinate 'nope'"),
+            "{}",
+            error(&m)
+        );
+        let mut m = base.clone();
+        custom_axes(&mut m, custom)[0].coordinates = vec!["c1".into(), "c2".into()];
+        assert!(
+            error(&m).contains("driven by 2 coordinates; only one is supported"),
+            "{}",
+            error(&m)
+        );
+        let mut m = base.clone();
+        custom_axes(&mut m, custom)[0].coordinates.clear();
+        assert!(
+            error(&m).contains("joint 'custom1': transform axis 1 has no coordinate but a non-constant SimmSpline"),
+            "{}",
+            error(&m)
+        );
+        // Axes are normalised; the first three rotate, the last three translate.
+        let mut m = base.clone();
+        custom_axes(&mut m, custom)[3].axis = [3.0, 0.0, 4.0];
+        let p = KinematicProgram::new(&m).unwrap();
+        let op = p.joints.iter().find(|o| o.joint == custom).unwrap();
+        let kinds: Vec<AxisKind> = op.axes.iter().map(|a| a.kind).collect();
+        assert_eq!(kinds[..3], [AxisKind::Rotation; 3]);
+        assert_eq!(kinds[3..], [AxisKind::Translation; 3]);
+        assert_eq!(op.axes[3].axis, [0.6, 0.0, 0.8]);
+        let n = op.axes[0].axis;
+        assert!(
+            (n[0] - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-15 && n[0] == n[1] && n[2] == 0.0,
+            "{n:?}"
+        );
+    }
+
+    #[test]
+    fn wrong_lengths_and_marker_indices_are_errors() {
+        let m = all_joints();
+        let p = KinematicProgram::new(&m).unwrap();
+        let n = m.coordinates.len();
+        let e = p.pose(&vec![0.0; n - 1]).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("{} coordinate values given; the model has {n}", n - 1)),
+            "{e}"
+        );
+        assert!(p.marker_jacobian(&vec![0.0; n + 1]).is_err());
+        let k = p.markers.len();
+        let q = m.default_coordinates();
+        let last = p.markers_jacobian(&q, &[k - 1]).unwrap();
+        assert_eq!(last.0.len(), 1);
+        let e = p.markers_jacobian(&q, &[0, k]).unwrap_err().to_string();
+        assert!(e.contains(&format!("marker {k} requested; the model has {k}")), "{e}");
+        // Posing into a used pose gives what a fresh one does.
+        let mut reused = p.pose(&vec![0.3; n]).unwrap();
+        p.pose_into(&q, &mut reused).unwrap();
+        assert_eq!(reused, p.pose(&q).unwrap());
+        let (pos, jac) = p.marker_jacobian(&q).unwrap();
+        assert_eq!(pos, reused.markers);
+        assert_eq!((jac.len(), jac[0].len()), (k, n));
+    }
 }
