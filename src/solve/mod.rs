@@ -136,10 +136,14 @@ impl Bounds {
         }
     }
 
-    /// Clips `x` into the box (NaN stays NaN and is caught by the caller).
+    /// Clips `x` into the box. NaN stays NaN, for the caller to reject:
+    /// `f64::max` would turn it into the bound, a finite point nothing
+    /// computed.
     pub fn project(&self, x: &mut [f64]) {
         for (i, v) in x.iter_mut().enumerate() {
-            *v = v.max(self.lo[i]).min(self.hi[i]);
+            if !v.is_nan() {
+                *v = v.max(self.lo[i]).min(self.hi[i]);
+            }
         }
     }
 }
@@ -436,130 +440,4 @@ pub fn solve<P: NormalSource>(p: &mut P, x0: Vec<f64>, bounds: &Bounds, settings
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Rosenbrock as residuals (10(y−x²), 1−x): minimum 0 at (1, 1).
-    struct Rosen;
-    impl NormalSource for Rosen {
-        fn n_params(&self) -> usize {
-            2
-        }
-        fn cost(&mut self, x: &[f64]) -> Result<f64> {
-            Ok((10.0 * (x[1] - x[0] * x[0])).powi(2) + (1.0 - x[0]).powi(2))
-        }
-        fn normal_equations(&mut self, x: &[f64]) -> Result<NormalEquations> {
-            let r = [10.0 * (x[1] - x[0] * x[0]), 1.0 - x[0]];
-            let j = [-20.0 * x[0], 10.0, -1.0, 0.0];
-            let mut ne = NormalEquations::from_residuals(&r, &j, 2);
-            ne.symmetrize();
-            Ok(ne)
-        }
-    }
-
-    #[test]
-    fn rosenbrock_converges_and_cost_never_rises() {
-        let b = Bounds::unbounded(2);
-        let s = LmSettings::default();
-        let mut p = Rosen;
-        let c0 = p.cost(&[-1.2, 1.0]).unwrap();
-        let mut st = LmState::new(vec![-1.2, 1.0], c0, &b, &s);
-        let mut last = c0;
-        while let Some(c) = st.propose(&p.normal_equations(&st.x.clone()).unwrap(), &b) {
-            let cc = p.cost(&c).unwrap();
-            st.update(c, cc);
-            assert!(st.cost <= last);
-            last = st.cost;
-        }
-        assert_eq!(st.status, Status::Converged);
-        assert!(
-            (st.x[0] - 1.0).abs() < 1e-9 && (st.x[1] - 1.0).abs() < 1e-9,
-            "{:?}",
-            st.x
-        );
-    }
-
-    /// With `max_step`, no proposal moves a parameter further (the first
-    /// undamped steps from (-1.2, 1) are longer), and the solve still ends
-    /// at the minimum.
-    #[test]
-    fn max_step_bounds_every_proposal() {
-        let b = Bounds::unbounded(2);
-        let s = LmSettings {
-            max_step: 0.05,
-            ..Default::default()
-        };
-        let mut p = Rosen;
-        let start = vec![-1.2, 1.0];
-        let c0 = p.cost(&start).unwrap();
-        let free = LmState::new(start.clone(), c0, &b, &LmSettings::default())
-            .propose(&p.normal_equations(&start).unwrap(), &b)
-            .unwrap();
-        assert!(free.iter().zip(&start).any(|(a, b)| (a - b).abs() > 0.05));
-        let mut st = LmState::new(start, c0, &b, &s);
-        while let Some(c) = st.propose(&p.normal_equations(&st.x.clone()).unwrap(), &b) {
-            assert!(
-                c.iter().zip(&st.x).all(|(a, b)| (a - b).abs() <= 0.05 + 1e-15),
-                "{c:?} from {:?}",
-                st.x
-            );
-            let cc = p.cost(&c).unwrap();
-            st.update(c, cc);
-        }
-        assert_eq!(st.status, Status::Converged);
-        assert!(
-            (st.x[0] - 1.0).abs() < 1e-6 && (st.x[1] - 1.0).abs() < 1e-6,
-            "{:?}",
-            st.x
-        );
-    }
-
-    /// A lower bound active at the minimum: Rosenbrock with x ≥ 1.5 ends on
-    /// the bound, at (1.5, 2.25), from a start below the unconstrained
-    /// minimum's valley.
-    #[test]
-    fn lower_bound_is_active_at_the_constrained_minimum() {
-        let b = Bounds {
-            lo: vec![1.5, f64::NEG_INFINITY],
-            hi: vec![f64::INFINITY, f64::INFINITY],
-        };
-        let r = solve(&mut Rosen, vec![2.0, 1.0], &b, &LmSettings::default()).unwrap();
-        assert!(
-            (r.x[0] - 1.5).abs() < 1e-12 && (r.x[1] - 2.25).abs() < 1e-6,
-            "{:?}",
-            r.x
-        );
-    }
-
-    #[test]
-    fn bound_is_active_at_the_constrained_minimum() {
-        // Minimum of Rosenbrock with x ≤ 0.5 lies on the bound: x = 0.5, y = 0.25.
-        let b = Bounds {
-            lo: vec![f64::NEG_INFINITY; 2],
-            hi: vec![0.5, f64::INFINITY],
-        };
-        let r = solve(&mut Rosen, vec![-1.2, 1.0], &b, &LmSettings::default()).unwrap();
-        assert!(
-            (r.x[0] - 0.5).abs() < 1e-12 && (r.x[1] - 0.25).abs() < 1e-9,
-            "{:?}",
-            r.x
-        );
-    }
-
-    #[test]
-    fn cholesky_solves_and_rejects_indefinite() {
-        let mut a = vec![4.0, 2.0, 2.0, 3.0];
-        let mut b = vec![2.0, 1.0];
-        assert!(cholesky_solve(&mut a, &mut b, 2));
-        assert!((b[0] - 0.5).abs() < 1e-15 && b[1].abs() < 1e-15);
-        let mut a = vec![1.0, 2.0, 2.0, 1.0];
-        assert!(!cholesky_solve(&mut a, &mut [1.0, 1.0], 2));
-    }
-
-    #[test]
-    fn bad_start_is_an_error_not_a_panic() {
-        let b = Bounds::unbounded(2);
-        assert!(solve(&mut Rosen, vec![f64::NAN, 0.0], &b, &LmSettings::default()).is_err());
-        assert!(solve(&mut Rosen, vec![0.0], &b, &LmSettings::default()).is_err());
-    }
-}
+mod tests;
