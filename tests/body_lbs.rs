@@ -458,6 +458,21 @@ fn lbs_f64_rodrigues_is_exact_on_both_sides_of_the_series() {
             "θ = {th}"
         );
     }
+    // About an axis in the x–y plane the x–y entry is the series' second
+    // term alone, b·rx·ry (K has no z component to add to it), so there it
+    // is exact to its own last bits, not to those of 1.
+    for th in [1e-9, 3e-7, 9.9e-7] {
+        let s = th / 2f64.sqrt();
+        let got = lbs::rodrigues([s, s, 0.0]);
+        let want = 2.0 * (th / 2.0).sin().powi(2) / (th * th) * s * s;
+        let (xy, yx) = (got.col(1)[0], got.col(0)[1]);
+        for g in [xy, yx] {
+            assert!(
+                (g - want).abs() <= 1e-14 * want,
+                "θ = {th}: (1 − cos θ)/θ² term {g} vs {want}"
+            );
+        }
+    }
 }
 
 /// Normals are the area-weighted mean of the faces' normals; a vertex in no

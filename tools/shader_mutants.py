@@ -6,7 +6,7 @@ function: one small change at a time (an operator, a comparison, a swizzle, a
 literal), then the tests that cover the pass. A mutant the build rejects
 (glslang or naga) is unviable; one the tests pass is missed.
 
-    tools/shader_mutants.py glsl/lbs_skin.comp --test body_lbs [--max 40] [--seed 1]
+    tools/shader_mutants.py glsl/lbs_skin.comp --test body_lbs [--filter gpu_] [--max 40] [--seed 1]
 
 The shader is restored after every mutant, also on Ctrl-C. Results go to
 mutants.out/shaders/<file>.txt (one line per mutant) and a summary to stdout.
@@ -90,6 +90,8 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--profile", default="mutants")
     ap.add_argument("--timeout", type=float, default=300)
+    ap.add_argument("--filter", action="append", default=[],
+                    help="only the tests whose names contain this (repeatable), as scripts/mutants")
     a = ap.parse_args()
     path = (ROOT / a.shader).resolve()
     original = path.read_text()
@@ -107,7 +109,8 @@ def main():
 
     signal.signal(signal.SIGINT, restore)
     signal.signal(signal.SIGTERM, restore)
-    rc, log = run(base, a.timeout * 3)
+    filters = ["--", *a.filter] if a.filter else []
+    rc, log = run(base + filters, a.timeout * 3)
     if rc != 0:
         sys.exit(f"shader_mutants: the tests fail on the unmutated tree:\n{log[-3000:]}")
     results = []
@@ -122,7 +125,7 @@ def main():
             if rc != 0:
                 status = "unviable"
             else:
-                rc, log = run(base, a.timeout)
+                rc, log = run(base + filters, a.timeout)
                 status = "timeout" if rc is None else ("caught" if rc != 0 else "MISSED")
             results.append((status, line, name, before, after))
             print(f"[{n}/{len(ms)}] {status:8} {a.shader}:{line} {name}: {after}  ({time.time() - t0:.0f} s)", flush=True)
