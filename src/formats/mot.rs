@@ -304,4 +304,149 @@ mod tests {
         assert!(parse_mot(bad, Path::new("c.mot")).is_err());
         assert!(parse_mot("no end\n", Path::new("c.mot")).is_err());
     }
+
+    fn error(text: &str) -> String {
+        parse_mot(text, Path::new("e.mot")).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn header_lines_are_key_values_or_text_and_are_written_back_in_order() {
+        let text = "Coordinates\nversion=1\nnRows=9\nnColumns=9\ninDegrees=yes\nsome key=1\n=x\nname= value \nendheader\ntime\ta\n0\t1\n\n0.5\t-2\n";
+        let text = text.replace("nRows=9\nnColumns=9", "nRows=2\nnColumns=2");
+        let st = parse_mot(&text, Path::new("h.mot")).unwrap();
+        use HeaderLine::*;
+        assert_eq!(
+            st.header,
+            [
+                Text("Coordinates".into()),
+                KeyValue("version".into(), "1".into()),
+                KeyValue("nRows".into(), "2".into()),
+                KeyValue("nColumns".into(), "2".into()),
+                KeyValue("inDegrees".into(), "yes".into()),
+                Text("some key=1".into()),
+                Text("=x".into()),
+                KeyValue("name".into(), " value ".into()),
+            ]
+        );
+        assert_eq!(st.get("name"), Some(" value "));
+        assert_eq!(st.data, [0.0, 1.0, 0.5, -2.0]);
+        let mut st = st;
+        st.push_row(&[1.0, 1e-7]).unwrap();
+        let e = st.push_row(&[1.0]).unwrap_err().to_string();
+        assert!(e.contains("row has 1 values; the table has 2 columns"), "{e}");
+        let path = std::env::temp_dir().join(format!("odah-mot-{}-h.mot", std::process::id()));
+        write_mot(&st, &path).unwrap();
+        let written = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert_eq!(
+            written,
+            "Coordinates\nversion=1\nnRows=3\nnColumns=2\ninDegrees=yes\nsome key=1\n=x\nname= value \n\
+             endheader\ntime\ta\n0\t1\n0.5\t-2\n1\t1e-7\n"
+        );
+        let back = parse_mot(&written, &path).unwrap();
+        assert_eq!((&back.labels, back.get("nRows")), (&st.labels, Some("3")));
+        assert_eq!(back.data, st.data);
+    }
+
+    #[test]
+    fn a_new_table_is_opensims_version_1() {
+        let mut st = Storage::new("Coordinates", vec!["time".into(), "q".into()], false);
+        assert_eq!(
+            (st.version(), st.in_degrees(), st.num_rows()),
+            (Some(1), Some(false), 0)
+        );
+        assert_eq!(st.get("nColumns"), Some("2"));
+        assert_eq!((st.column("q"), st.column("x")), (Some(1), None));
+        st.push_row(&[0.0, 1.0]).unwrap();
+        st.push_row(&[0.1, 2.0]).unwrap();
+        assert_eq!((st.num_rows(), st.row(1)), (2, [0.1, 2.0].as_slice()));
+        assert_eq!(Storage::new("x", vec![], true).in_degrees(), Some(true));
+        assert_eq!(Storage::new("x", vec![], true).num_rows(), 0);
+    }
+
+    #[test]
+    fn in_degrees_and_version_are_read_as_written() {
+        let with = |kv: &str| parse_mot(&format!("{kv}\nendheader\ntime\n0\n"), Path::new("d.mot")).unwrap();
+        for (v, want) in [
+            ("yes", Some(true)),
+            (" TRUE ", Some(true)),
+            ("No", Some(false)),
+            ("false", Some(false)),
+        ] {
+            assert_eq!(with(&format!("inDegrees={v}")).in_degrees_checked(), Ok(want), "{v}");
+        }
+        assert_eq!(with("x").in_degrees_checked(), Ok(None));
+        assert_eq!(with("x").in_degrees(), None);
+        let e = with("inDegrees=deg").in_degrees_checked().unwrap_err();
+        assert_eq!(e, "inDegrees=deg: expected yes or no (the angle unit)");
+        assert_eq!(with("inDegrees=deg").in_degrees(), Some(false));
+        assert_eq!(with("inDegrees=True").in_degrees(), Some(true));
+        assert_eq!(with("version= 4 ").version(), Some(4));
+        assert_eq!(with("version=x").version(), None);
+        assert_eq!(with("x").version(), None);
+    }
+
+    /// Every broken table names the file and, where there is one, the line.
+    #[test]
+    fn errors_name_the_file_line_and_what_was_expected() {
+        let cases = [
+            ("a\nb", "e.mot: line 3: no 'endheader' line"),
+            (
+                "DataType=Vec3\nendheader\ntime\n",
+                "e.mot: DataType=Vec3: only scalar (double) tables are supported",
+            ),
+            ("x\ny\nendheader\n\n", "e.mot: line 4: no column labels after endheader"),
+            ("endheader\ntime\t\ta\n", "e.mot: line 2: empty column label"),
+            (
+                "nColumns=3\nendheader\n\ntime\ta\n",
+                "e.mot: line 4: 2 column labels but the header says nColumns=3",
+            ),
+            (
+                "nColumns=two\nendheader\ntime\ta\n",
+                "e.mot: nColumns=two: expected an integer",
+            ),
+            (
+                "endheader\ntime\ta\n0\t1\n\n0\tx1\n",
+                "e.mot: line 5: expected a number, found 'x1'",
+            ),
+            (
+                "endheader\ntime\ta\n0\t1\t2\n",
+                "e.mot: line 3: 3 values; expected 2 (one per column label)",
+            ),
+            (
+                "nRows=2\nendheader\ntime\ta\n0\t1\n",
+                "e.mot: header says nRows=2 but the file has 1 data rows",
+            ),
+            (
+                "nRows=-1\nendheader\ntime\ta\n0\t1\n",
+                "e.mot: nRows=-1: expected an integer",
+            ),
+        ];
+        for (text, want) in cases {
+            let e = error(text);
+            assert!(e.contains(want), "{e}\n  wanted: {want}");
+        }
+        // Trailing empty labels (a trailing tab) are no columns; labels
+        // without tabs split on blanks; DataType double in any case.
+        let st = parse_mot("DataType= Double\nendheader\ntime\ta\t\t\n0\t1\n", Path::new("e.mot")).unwrap();
+        assert_eq!(st.labels, ["time", "a"]);
+        let st = parse_mot("endheader\ntime  a   b\n0 1 2\n", Path::new("e.mot")).unwrap();
+        assert_eq!(st.labels, ["time", "a", "b"]);
+        // A header that never ends stops being read.
+        let e = error(&"x\n".repeat(100_005));
+        assert!(e.contains("line 100002: no 'endheader' line"), "{e}");
+    }
+
+    #[test]
+    fn tables_that_do_not_fill_their_rows_are_not_written() {
+        let path = std::env::temp_dir().join(format!("odah-mot-{}-bad.mot", std::process::id()));
+        let mut st = Storage::new("x", vec!["time".into(), "a".into()], true);
+        st.data = vec![1.0, 2.0, 3.0];
+        let e = write_mot(&st, &path).unwrap_err().to_string();
+        assert!(e.contains("3 values do not fill rows of 2 columns"), "{e}");
+        st.labels.clear();
+        st.data.clear();
+        assert!(write_mot(&st, &path).is_err(), "no columns");
+        assert!(!path.exists());
+    }
 }

@@ -460,4 +460,235 @@ mod tests {
         let e = parse_trc(&s, Path::new("s.trc")).unwrap_err().to_string();
         assert!(e.contains("s.trc") && e.contains("line 8") && e.contains("zz"), "{e}");
     }
+
+    fn header(keys: &str, vals: &str) -> String {
+        format!(
+            "PathFileType  4 (X/Y/Z) h.trc\n{keys}\n{vals}\nFrame#\tTime\tA\t\t\n\t\tX1\tY1\tZ1\n\n1\t0.5\t1\t2\t3\n"
+        )
+    }
+
+    fn error(text: &str) -> String {
+        parse_trc(text, Path::new("h.trc")).unwrap_err().to_string()
+    }
+
+    /// Optional header fields default as OpenSim's: the rates to DataRate,
+    /// the start frame to 1, the original frame count to NumFrames; keys are
+    /// matched without case, values split on any run of blanks.
+    #[test]
+    fn optional_header_fields_take_their_defaults() {
+        let t = parse_trc(
+            &header("numframes\tDataRate NumMarkers\tUNITS", "1\t\t250  1\tcm"),
+            Path::new("h.trc"),
+        )
+        .unwrap();
+        assert_eq!(t.path_file_type, "(X/Y/Z) h.trc");
+        assert_eq!((t.data_rate, t.camera_rate, t.orig_data_rate), (250.0, 250.0, 250.0));
+        assert_eq!((t.orig_data_start_frame, t.orig_num_frames), (1, 1));
+        assert_eq!((t.units.as_str(), t.to_metres()), ("cm", Some(1e-2)));
+        assert_eq!(
+            (t.frame_numbers.as_slice(), t.times.as_slice()),
+            ([1].as_slice(), [0.5].as_slice())
+        );
+        assert_eq!(t.data, [1.0, 2.0, 3.0]);
+        let all = "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames";
+        let t = parse_trc(&header(all, "250\t120\t1\t1\tm\t60\t7\t9"), Path::new("h.trc")).unwrap();
+        assert_eq!((t.data_rate, t.camera_rate, t.orig_data_rate), (250.0, 120.0, 60.0));
+        assert_eq!((t.orig_data_start_frame, t.orig_num_frames), (7, 9));
+    }
+
+    #[test]
+    fn units_are_mm_cm_or_m_in_any_case() {
+        for (u, f) in [("mm", 1e-3), ("CM", 1e-2), (" m ", 1.0), ("Mm", 1e-3)] {
+            assert_eq!(units_factor(u), Some(f), "{u}");
+        }
+        for u in ["", "km", "in", "mmm"] {
+            assert_eq!(units_factor(u), None, "{u}");
+        }
+    }
+
+    /// Every broken header names the file, its line and what was expected.
+    #[test]
+    fn header_errors_name_the_line_and_field() {
+        let keys = "DataRate\tNumFrames\tNumMarkers\tUnits";
+        let cases = [
+            (
+                header("NumFrames\tNumMarkers\tUnits", "1\t1\tmm"),
+                "line 2: header has no 'DataRate' field",
+            ),
+            (
+                header("DataRate\tNumMarkers\tUnits", "1\t1\tmm"),
+                "line 2: header has no 'NumFrames' field",
+            ),
+            (
+                header("DataRate\tNumFrames\tUnits", "1\t1\tmm"),
+                "line 2: header has no 'NumMarkers' field",
+            ),
+            (
+                header("DataRate\tNumFrames\tNumMarkers", "1\t1\t1"),
+                "line 2: header has no 'Units' field",
+            ),
+            (
+                header(keys, "fast\t1\t1\tmm"),
+                "line 3: DataRate: expected a number, found 'fast'",
+            ),
+            (
+                header(keys, "100\t1\t1\tin"),
+                "line 3: Units 'in': expected mm, cm or m",
+            ),
+            (
+                header(keys, "100\t1\t1.5\tmm"),
+                "line 3: NumMarkers: expected an integer, found 1.5",
+            ),
+            (header(keys, "100\t1\t-1\tmm"), "line 3: NumMarkers -1 out of range"),
+            (
+                header(keys, "100\t1\t1000001\tmm"),
+                "line 3: NumMarkers 1000001 out of range",
+            ),
+            (
+                header(keys, "100\t1\t2\tmm"),
+                "line 4: 1 marker labels but NumMarkers is 2",
+            ),
+            (
+                header(&(keys.to_owned() + "\tOrigNumFrames"), "100\t1\t1\tmm\t2.5"),
+                "line 3: OrigNumFrames: expected an integer",
+            ),
+            (
+                header(&(keys.to_owned() + "\tOrigDataStartFrame"), "100\t1\t1\tmm\t1e15"),
+                "line 3: OrigDataStartFrame: expected an integer",
+            ),
+            ("Path 4\n".into(), "line 1: expected 'PathFileType', found 'Path 4'"),
+            ("PathFileType\t4\n".into(), "line 3: file ends inside the header"),
+            (
+                header(keys, "100\t1\t1\tmm").replace("Frame#\tTime", "Frame\tTime"),
+                "line 4: expected 'Frame#",
+            ),
+            (
+                header(keys, "100\t1\t1\tmm").replace("Frame#\tTime\tA\t\t", "Frame#"),
+                "line 4: expected 'Frame#",
+            ),
+            (
+                header(keys, "100\t1\t1\tmm").replace("\tZ1\n", "\n"),
+                "line 5: 2 X/Y/Z labels; expected 3 (3 per marker)",
+            ),
+        ];
+        for (text, want) in cases {
+            let e = error(&text);
+            assert!(e.starts_with("h.trc: ") && e.contains(want), "{e}\n  wanted: {want}");
+        }
+        let ok = header(keys, "100\t1\t1\tmm");
+        assert!(parse_trc(&ok, Path::new("h.trc")).is_ok());
+        // The largest NumMarkers allowed is not refused for its size.
+        let e = error(&header(keys, "100\t1\t1000000\tmm"));
+        assert!(e.contains("line 4: 1 marker labels but NumMarkers is 1000000"), "{e}");
+    }
+
+    #[test]
+    fn row_errors_name_the_line_and_field() {
+        let ok = header("DataRate\tNumFrames\tNumMarkers\tUnits", "100\t2\t1\tmm");
+        let cases = [
+            (
+                "1\t0.5\t1\t2\t3\n",
+                "1\t0.5\t1\t2\t3\t4\n",
+                "line 7: 6 fields; expected at most 5",
+            ),
+            ("1\t0.5", "1.5\t0.5", "line 7: Frame#: expected an integer, found '1.5'"),
+            ("1\t0.5", "1e15\t0.5", "line 7: Frame#: expected an integer"),
+            ("1\t0.5\t1\t2\t3\n", "1\n", "line 7: Time: expected a number"),
+            (
+                "1\t0.5\t1\t2\t3\n",
+                "1\tnoon\t1\t2\t3\n",
+                "line 7: Time: expected a number",
+            ),
+            (
+                "\t2\t3\n",
+                "\t2\tx\n",
+                "line 7: field 5: expected a number or blank, found 'x'",
+            ),
+        ];
+        for (from, to, want) in cases {
+            let e = error(&ok.replace(from, to));
+            assert!(e.starts_with("h.trc: ") && e.contains(want), "{e}\n  wanted: {want}");
+        }
+        // Empty fields past the width are what editors leave: accepted.
+        let t = parse_trc(&ok.replace("\t3\n", "\t3\t\t\n"), Path::new("h.trc")).unwrap();
+        assert_eq!(t.data, [1.0, 2.0, 3.0]);
+    }
+
+    /// More values than the file has bytes (rows cut short under a header of
+    /// many markers) is refused before it is allocated.
+    #[test]
+    fn short_rows_cannot_claim_more_values_than_the_file_holds() {
+        let n = 100_000;
+        let mut text =
+            format!("PathFileType\t4\n DataRate\tNumFrames\tNumMarkers\tUnits\n100\t1\t{n}\tmm\nFrame#\tTime");
+        for m in 0..n {
+            text += &format!("\tM{m}\t\t");
+        }
+        text += "\n";
+        for m in 0..n {
+            text += &format!("\tX{m}\tY{m}\tZ{m}");
+        }
+        text += "\n";
+        let rows = MAX_VALUES_FLOOR / (3 * n) + 2;
+        for f in 1..=rows {
+            text += &format!("{f}\t0\n");
+        }
+        let e = error(&text);
+        assert!(
+            e.contains("more values than the file's") && e.contains(&format!("{} frames of {n} markers", rows - 1)),
+            "{e}"
+        );
+        // One row fewer fits.
+        let cut = text.rsplit_once(&format!("{}\t0\n", rows - 1)).unwrap().0.to_string();
+        assert!(parse_trc(&cut, Path::new("h.trc")).is_ok());
+    }
+
+    #[test]
+    fn push_frame_numbers_frames_from_one() {
+        let mut t = Trc::new(vec!["A".into(), "B".into()], 240.0, "m", "x.trc");
+        assert_eq!(t.path_file_type, "(X/Y/Z)\tx.trc");
+        t.push_frame(0.0, &[[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]).unwrap();
+        t.push_frame(0.5, &[[7.0, 8.0, 9.0], [f64::NAN; 3]]).unwrap();
+        assert_eq!(t.frame_numbers, [1, 2]);
+        assert_eq!((t.num_frames(), t.orig_num_frames), (2, 2));
+        assert_eq!(t.position(1, 0), [7.0, 8.0, 9.0]);
+        assert_eq!(t.position(0, 1), [4.0, 5.0, 6.0]);
+        let e = t.push_frame(1.0, &[[0.0; 3]]).unwrap_err().to_string();
+        assert!(e.contains("frame has 1 markers; the table has 2"), "{e}");
+        assert_eq!(t.num_frames(), 2);
+    }
+
+    /// The layout OpenSim 4.6 writes (tests/data/opensim_written.trc), byte
+    /// for byte but for its trailing tabs, which readers ignore.
+    #[test]
+    fn written_files_are_opensims_layout() {
+        let mut t = Trc::new(vec!["M1".into(), "M2".into()], 100.0, "mm", "w.trc");
+        t.push_frame(0.0, &[[1.0, 2.0, 3.0], [4.0, 5.5, 6.25]]).unwrap();
+        t.push_frame(0.01, &[[2.0, -0.0, 1e-7], [f64::NAN; 3]]).unwrap();
+        t.orig_data_start_frame = 0;
+        let path = std::env::temp_dir().join(format!("odah-trc-{}-w.trc", std::process::id()));
+        write_trc(&t, &path).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        let want = "PathFileType\t4\t(X/Y/Z)\tw.trc\n\
+            DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames\n\
+            100\t100\t2\t2\tmm\t100\t0\t2\n\
+            Frame#\tTime\tM1\t\t\tM2\t\t\n\
+            \t\tX1\tY1\tZ1\tX2\tY2\tZ2\n\
+            \n\
+            1\t0\t1\t2\t3\t4\t5.5\t6.25\n\
+            2\t0.01\t2\t-0\t1e-7\tnan\tnan\tnan\n";
+        assert_eq!(text, want);
+        assert_eq!(parse_trc(&text, &path).unwrap(), t);
+        t.data.pop();
+        let e = write_trc(&t, &path).unwrap_err().to_string();
+        assert!(
+            e.contains("table sizes are inconsistent (2 times, 2 frame numbers, 11 values for 2 markers)"),
+            "{e}"
+        );
+        assert!(!path.exists(), "nothing is written for an inconsistent table");
+        t.data.push(0.0);
+        t.frame_numbers.pop();
+        assert!(write_trc(&t, &path).is_err());
+    }
 }
