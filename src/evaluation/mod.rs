@@ -155,17 +155,14 @@ fn score(item: &EvalItem, coordinates: &mut Vec<String>) -> Result<TrialScore> {
     // pull the means toward zero.
     let mut range = vec![[f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY]; pairs.len()];
     let mut frames = 0;
-    let mut j = 0;
     for r in 0..p.num_rows() {
         let row = p.row(r);
         let time = row[pcol];
-        while j + 1 < ttimes.len() && ttimes[j + 1] <= time + tol {
-            j += 1;
-        }
-        let Some(tj) = [j, j.saturating_sub(1), (j + 1).min(ttimes.len() - 1)]
-            .into_iter()
-            .find(|&k| (ttimes[k] - time).abs() <= tol)
-        else {
+        // The last truth frame at or before time + tol: truth frames are at
+        // least 4·tol apart, so no other can be within tol. A search, not a
+        // walk, so the prediction's rows may come in any order.
+        let last = ttimes.partition_point(|&tt| tt <= time + tol);
+        let Some(tj) = last.checked_sub(1).filter(|&k| (ttimes[k] - time).abs() <= tol) else {
             continue;
         };
         let trow = t.row(tj);

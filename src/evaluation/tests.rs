@@ -93,22 +93,25 @@ fn mae_of(r: &EvalReport, name: &str) -> f64 {
 fn frames_match_within_a_quarter_of_the_smallest_interval() {
     let d = scratch("match");
     let labels = ["time", "hip_flexion_r"];
-    // Truth at 0, 0.25, 0.5, 0.75 and 1.5 s: the smallest interval is 0.25 s,
-    // the tolerance 0.0625 s.
-    let truth: Vec<Vec<f64>> = [(0.0, 0.0), (0.25, 10.0), (0.5, 20.0), (0.75, 30.0), (1.5, 40.0)]
+    // Truth at 1, 1.25, 1.5, 1.75 and 2.5 s: the smallest interval is 0.25 s,
+    // the tolerance 0.0625 s (from the differences, not from the times).
+    let truth: Vec<Vec<f64>> = [(1.0, 0.0), (1.25, 10.0), (1.5, 20.0), (1.75, 30.0), (2.5, 40.0)]
         .iter()
         .map(|&(t, v)| vec![t, v])
         .collect();
-    // 0.0625 → frame 0 (off by 1); 0.3125 → frame 1 (off by 2); 0.375 is
-    // 0.125 from both neighbours (left out); 0.4375 → frame 2 (off by 4);
-    // 0.8125 → frame 3 (off by 8); 1.0 is 0.25 from 0.75 (left out).
+    // 1.0625 → frame 0 (off by 1); 1.3125 → frame 1 (off by 2); 1.375 is
+    // 0.125 from both neighbours (left out); 1.4375 → frame 2 (off by 4);
+    // 1.8125 → frame 3 (off by 8); 2.0 is 0.25 from 1.75 (left out); 2.5 →
+    // the last frame (off by 1); 3.0 is past it (left out).
     let pred: Vec<Vec<f64>> = [
-        (0.0625, 1.0),
-        (0.3125, 12.0),
-        (0.375, 99.0),
-        (0.4375, 16.0),
-        (0.8125, 38.0),
-        (1.0, 99.0),
+        (1.0625, 1.0),
+        (1.3125, 12.0),
+        (1.375, 99.0),
+        (1.4375, 16.0),
+        (1.8125, 38.0),
+        (2.0, 99.0),
+        (2.5, 41.0),
+        (3.0, 99.0),
     ]
     .iter()
     .map(|&(t, v)| vec![t, v])
@@ -117,11 +120,18 @@ fn frames_match_within_a_quarter_of_the_smallest_interval() {
     write_mot_text(&t, true, &labels, &truth);
     write_mot_text(&p, true, &labels, &pred);
     let r = evaluate(&[item(&p, &t)]).unwrap();
-    assert_eq!(r.trials[0].frames, 4);
+    assert_eq!(r.trials[0].frames, 5);
     let a = &r.trials[0].per_coordinate[0];
-    assert_eq!(a.frames, 4);
-    assert_eq!(a.sum_deg, 15.0);
-    assert_eq!(a.mae(), 3.75);
+    assert_eq!(a.frames, 5);
+    assert_eq!(a.sum_deg, 16.0);
+    assert_eq!(a.mae(), 3.2);
+    // The prediction's rows in any order match the same frames.
+    let mut shuffled = pred.clone();
+    shuffled.reverse();
+    shuffled.swap(0, 3);
+    write_mot_text(&p, true, &labels, &shuffled);
+    let r = evaluate(&[item(&p, &t)]).unwrap();
+    assert_eq!((r.trials[0].frames, r.trials[0].per_coordinate[0].sum_deg), (5, 16.0));
 
     // A truth of one frame has no interval: only (nearly) the same time counts.
     write_mot_text(&t, true, &labels, &[vec![0.5, 10.0]]);
@@ -149,12 +159,43 @@ fn only_coordinates_locked_in_both_files_are_left_out() {
         "lumbar_extension",
         "pelvis_tx",
         "knee_angle_r_beta",
+        "elbow_flex_r",
+        "pro_sup_r",
+        "wrist_dev_r",
     ];
+    // 0 and 1e-9 are 1e-9 apart exactly.
+    let nano = |f: usize| (f % 2) as f64 * 1e-9;
     let truth: Vec<Vec<f64>> = (0..4)
-        .map(|f| vec![f as f64 * 0.01, 5.0, 5.0, 5.0, 5.0 + f as f64, 1.0, 2.0])
+        .map(|f| {
+            vec![
+                f as f64 * 0.01,
+                5.0,
+                5.0,
+                5.0,
+                5.0 + f as f64,
+                1.0,
+                2.0,
+                0.0,
+                nano(f),
+                0.0,
+            ]
+        })
         .collect();
     let pred: Vec<Vec<f64>> = (0..4)
-        .map(|f| vec![f as f64 * 0.01, 5.0, 7.0, 5.0 + (f % 2) as f64, 5.0, 9.0, 9.0])
+        .map(|f| {
+            vec![
+                f as f64 * 0.01,
+                5.0,
+                7.0,
+                5.0 + (f % 2) as f64,
+                5.0,
+                9.0,
+                9.0,
+                nano(f),
+                0.0,
+                1e-9,
+            ]
+        })
         .collect();
     let (p, t) = (d.join("pred.mot"), d.join("truth.mot"));
     write_mot_text(&t, true, &labels, &truth);
@@ -166,6 +207,12 @@ fn only_coordinates_locked_in_both_files_are_left_out() {
         0
     );
     assert_eq!(mae_of(&r, "knee_angle_r"), 2.0, "two different constants");
+    // The three tests of "locked" are strict: a range, or a difference, of
+    // exactly 1e-9 is scored.
+    for name in ["elbow_flex_r", "pro_sup_r", "wrist_dev_r"] {
+        let k = r.coordinates.iter().position(|c| c == name).unwrap();
+        assert_eq!(r.trials[0].per_coordinate[k].frames, 4, "{name}");
+    }
     assert_eq!(
         mae_of(&r, "ankle_angle_r"),
         0.5,
@@ -527,6 +574,10 @@ fn predictions_pair_with_truths_by_name_and_folders() {
     std::fs::create_dir_all(d.join("pred/setup1/P1")).unwrap();
     std::os::unix::fs::symlink(&t_p1b, d.join("pred/setup1/P1/T02_slow_locked.mot")).unwrap();
     std::os::unix::fs::symlink(d.join("pred"), d.join("pred/setup2/loop")).unwrap();
+    // Named like a truth, but not a .mot file, and a linked folder named .mot.
+    std::fs::write(d.join("pred/setup2/P2/T01_fast_both.txt"), "not a motion").unwrap();
+    std::fs::create_dir_all(d.join("pred/setup4/P2")).unwrap();
+    std::os::unix::fs::symlink(d.join("truth/P2"), d.join("pred/setup4/P2/T01_fast_both.mot")).unwrap();
     let items = pair(&d.join("pred"), &d.join("truth")).unwrap();
     let got: Vec<(PathBuf, Option<u8>, &str, &str, &str)> = items
         .iter()
