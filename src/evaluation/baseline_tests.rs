@@ -79,6 +79,41 @@ fn triangulation_needs_two_distinct_views() {
     );
 }
 
+/// Visibility of camera × frame × marker, C order: irregular, so that a
+/// transposed or mis-strided index reads other values.
+const VISIBLE: [u8; 12] = [1, 0, 0, 1, 1, 1, 0, 1, 0, 0, 1, 0];
+
+/// A view 5 m from the origin, turned by `deg` about the vertical.
+fn turned(deg: f64) -> View {
+    let (s, c) = deg.to_radians().sin_cos();
+    View::new(
+        K,
+        [[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]],
+        [0.0, 0.0, 5.0],
+        [1920.0, 1080.0],
+    )
+}
+
+/// Exact views give the point back for narrow baselines (two cameras along
+/// the straight) as for wide ones, and from more than two views.
+#[test]
+fn triangulation_is_exact_from_narrow_wide_and_many_views() {
+    let x = [0.1, -0.2, 0.3];
+    for deg in [2.0, 5.0, 10.0, 30.0, 45.0, 90.0, 135.0] {
+        let vs = [turned(0.0), turned(deg)];
+        let obs = [project(&vs[0], x), project(&vs[1], x)];
+        let got = triangulate(&[&vs[0], &vs[1]], &obs).unwrap_or_else(|| panic!("{deg}°: no point"));
+        assert!((got - DVec3::from(x)).length() < 1e-9, "{deg}°: {got}");
+    }
+    let vs = [turned(0.0), turned(40.0), turned(80.0), turned(-30.0)];
+    let obs: Vec<[f64; 2]> = vs.iter().map(|v| project(v, x)).collect();
+    for n in [3, 4] {
+        let refs: Vec<&View> = vs[..n].iter().collect();
+        let got = triangulate(&refs, &obs[..n]).unwrap_or_else(|| panic!("{n} views: no point"));
+        assert!((got - DVec3::from(x)).length() < 1e-12, "{n} views: {got}");
+    }
+}
+
 /// Writes a rig folder: two cameras, three frames, two markers; every 2D
 /// value encodes its camera, frame, marker and axis.
 fn write_rig(dir: &Path, markers: &[&str], visibility: Option<(&str, Vec<usize>)>) {
@@ -117,7 +152,7 @@ fn write_rig(dir: &Path, markers: &[&str], visibility: Option<(&str, Vec<usize>)
     .unwrap();
     if let Some((name, shape)) = visibility {
         let n = shape.iter().product::<usize>();
-        let data = (0..n).map(|i| ((i / 2 + i % 2 + i / 6) % 2) as f64).collect();
+        let data = (0..n).map(|i| VISIBLE[i % VISIBLE.len()] as f64).collect();
         let a = Array::new(shape, data, DType::U8);
         write_npz(&dir.join("visibility.npz"), &[(name, &a)]).unwrap();
     }
@@ -153,11 +188,7 @@ fn a_rig_folder_reads_back_as_written() {
         for (f, frame) in camera.iter().enumerate() {
             for (m, &seen) in frame.iter().enumerate() {
                 let i = (c * 3 + f) * 2 + m;
-                assert_eq!(
-                    seen,
-                    (i / 2 + i % 2 + i / 6) % 2 == 1,
-                    "camera {c} frame {f} marker {m}"
-                );
+                assert_eq!(seen, VISIBLE[i] == 1, "camera {c} frame {f} marker {m}");
             }
         }
     }
@@ -324,6 +355,160 @@ fn detection_noise_has_its_scale_and_is_the_seeds() {
     let (e1, e2) = (rms(&one), rms(&two));
     assert!(e1 > 0.1 && e1 < 30.0, "{e1} mm");
     assert!((e2 / e1 - 2.0).abs() < 0.01, "{e1} mm and {e2} mm");
+}
+
+/// The noise is drawn per point in camera, frame, marker order (three
+/// draws each: u, v, kept), added to the labels, and triangulated: the
+/// same draws made here by hand give the same millimetres.
+#[test]
+fn detections_are_the_labels_plus_the_seeds_draws_in_order() {
+    let (rigs, _) = two_rigs();
+    let a = &rigs[..1];
+    let det = Detections {
+        noise_px: 1.5,
+        drop: 0.25,
+        seed: 11,
+    };
+    let trc = triangulate_trial(a, &det, &[3, 4], "T01.trc").unwrap();
+    let mut rng = Rng::new(11, &[3, 4]);
+    let r = &a[0];
+    let mut obs = vec![vec![vec![None; 2]; 4]; 2];
+    for (c, cam) in obs.iter_mut().enumerate() {
+        for (f, frame) in cam.iter_mut().enumerate() {
+            for (m, o) in frame.iter_mut().enumerate() {
+                let (du, dv) = (rng.normal(0.0, 1.0) * 1.5, rng.normal(0.0, 1.0) * 1.5);
+                let kept = rng.unit() >= 0.25;
+                let x = r.points[c][f][m];
+                let inside = (0.0..=1920.0).contains(&x[0]) && (0.0..=1080.0).contains(&x[1]);
+                *o = (kept && inside).then_some([x[0] + du, x[1] + dv]);
+            }
+        }
+    }
+    let (mut seen, mut lost) = (0, 0);
+    for (f, (cam0, cam1)) in obs[0].iter().zip(&obs[1]).enumerate() {
+        for (m, pair) in cam0.iter().zip(cam1).enumerate() {
+            let got = trc.position(f, m);
+            match pair {
+                (&Some(o0), &Some(o1)) => {
+                    let want = triangulate(&[&r.views[0], &r.views[1]], &[o0, o1]).unwrap() * 1e3;
+                    let err = (0..3).map(|k| (got[k] - want[k]).abs()).fold(0.0, f64::max);
+                    assert!(err < 1e-9, "frame {f} marker {m}: {got:?} vs {want}");
+                    seen += 1;
+                }
+                _ => {
+                    assert!(got.iter().all(|v| v.is_nan()), "frame {f} marker {m}: {got:?}");
+                    lost += 1;
+                }
+            }
+        }
+    }
+    assert!(
+        seen >= 2 && lost >= 1,
+        "{seen} triangulated, {lost} lost: the case tests both"
+    );
+}
+
+/// One trial through the baseline as the pipeline runs it: its rig's exact
+/// labels triangulate to the model's own markers, IK on them leaves no
+/// marker error, and the three files land in `out` — none where the
+/// study's setup points.
+#[test]
+fn a_trial_runs_through_triangulation_and_ik_into_its_folder() {
+    use crate::synth::model::{skater_model, Anthropometry, SkateGeometry};
+    let d = scratch("run_trial");
+    let model = skater_model(&Anthropometry::default(), &SkateGeometry::default()).unwrap();
+    let model_path = d.join("model.osim");
+    crate::formats::osim::write_osim(&model, &model_path).unwrap();
+    let prog = crate::skeleton::fk::KinematicProgram::new(&model).unwrap();
+    let markers = prog.pose(&model.default_coordinates()).unwrap().markers;
+    let names: Vec<&str> = model.markers.iter().map(|m| m.name.as_str()).collect();
+    // Two views 90° apart, 5 m away, 1 m up: the skater fills 400 px of each.
+    let views = [
+        View::new(K, ID, [0.0, -1.0, 5.0], [1920.0, 1080.0]),
+        View::new(K, SIDE, [0.0, -1.0, 5.0], [1920.0, 1080.0]),
+    ];
+    let rig = d.join("labels/T01/setup2/rig0");
+    std::fs::create_dir_all(&rig).unwrap();
+    let cams: Vec<serde_json::Value> = [(ID, [0.0, -1.0, 5.0]), (SIDE, [0.0, -1.0, 5.0])]
+        .iter()
+        .map(|(r, t)| serde_json::json!({"K": K, "R": r, "t": t, "width": 1920, "height": 1080, "fps": 100}))
+        .collect();
+    let json = |name: &str, v: serde_json::Value| std::fs::write(rig.join(name), v.to_string()).unwrap();
+    json("cameras.json", serde_json::json!({ "cameras": cams }));
+    json("labels.json", serde_json::json!({ "opensim_markers": names }));
+    let mut pts = Vec::new();
+    for v in &views {
+        for _frame in 0..2 {
+            for m in &markers {
+                let uv = project(v, *m);
+                assert!(
+                    (0.0..1920.0).contains(&uv[0]) && (0.0..1080.0).contains(&uv[1]),
+                    "{uv:?}"
+                );
+                pts.extend(uv);
+            }
+        }
+    }
+    let pts = Array::new(vec![2, 2, markers.len(), 2], pts, DType::F64);
+    let frames = Array::new(vec![2], vec![0.0, 1.0], DType::I64);
+    let times = Array::new(vec![2], vec![0.0, 0.01], DType::F64);
+    write_npz(
+        &rig.join("labels.npz"),
+        &[("opensim_markers_2d", &pts), ("frames", &frames), ("times", &times)],
+    )
+    .unwrap();
+    // The study's setup, pointing its outputs elsewhere.
+    let setup = d.join("setup");
+    std::fs::create_dir_all(&setup).unwrap();
+    let xml = crate::synth::study::ik_setup_xml().replace(
+        "<accuracy>",
+        "<results_directory>results</results_directory><output_motion_file>named.mot</output_motion_file>\
+         <report_errors>true</report_errors><report_marker_locations>true</report_marker_locations><accuracy>",
+    );
+    std::fs::write(setup.join("ik.xml"), xml).unwrap();
+    let det = Detections {
+        noise_px: 0.0,
+        drop: 0.0,
+        seed: 1,
+    };
+    let (labels, out) = (d.join("labels"), d.join("out"));
+    let mot = run_trial(&labels, "T01", 2, &model_path, Some(&setup.join("ik.xml")), &det, &out).unwrap();
+    assert_eq!(mot, Some(out.join("T01.mot")));
+    let list = |dir: &Path| {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(list(&out), ["T01.mot", "T01.trc", "T01_ik_marker_errors.sto"]);
+    assert_eq!(list(&setup), ["ik.xml"], "nothing where the setup points");
+    let trc = crate::formats::trc::read_trc(&out.join("T01.trc")).unwrap();
+    assert_eq!(
+        (trc.markers.len(), trc.num_frames(), trc.units.as_str()),
+        (names.len(), 2, "mm")
+    );
+    assert!(trc.markers.iter().zip(&names).all(|(a, b)| a == b));
+    for f in 0..2 {
+        for (m, want) in markers.iter().enumerate() {
+            let got = trc.position(f, m);
+            assert!(
+                (0..3).all(|k| (got[k] - want[k] * 1e3).abs() < 1e-6),
+                "{}: {got:?}",
+                names[m]
+            );
+        }
+    }
+    let errors = crate::formats::mot::read_mot(&out.join("T01_ik_marker_errors.sto")).unwrap();
+    let rms = errors.column("marker_error_RMS").unwrap();
+    assert_eq!(errors.num_rows(), 2);
+    assert!((0..2).all(|r| errors.row(r)[rms] < 1e-6), "{:?}", errors.data);
+    assert_eq!(crate::formats::mot::read_mot(&mot.unwrap()).unwrap().num_rows(), 2);
+    // A set-up no rig of which sees the trial: nothing, not even the folder.
+    let none = run_trial(&labels, "T01", 3, &model_path, None, &det, &d.join("out3")).unwrap();
+    assert!(none.is_none() && !d.join("out3").exists());
+    std::fs::remove_dir_all(&d).ok();
 }
 
 #[test]
