@@ -114,25 +114,39 @@ fn triangulation_is_exact_from_narrow_wide_and_many_views() {
     }
 }
 
-/// Writes a rig folder: two cameras, three frames, two markers; every 2D
-/// value encodes its camera, frame, marker and axis.
-fn write_rig(dir: &Path, markers: &[&str], visibility: Option<(&str, Vec<usize>)>) {
+/// A camera of a test rig: R, t and frame rate (K and the image size are
+/// the tests' own).
+type Cam = ([[f64; 3]; 3], [f64; 3], f64);
+
+/// Writes a rig folder as the pipeline does: cameras.json, labels.json and
+/// labels.npz, its 2D points `pts` laid out [camera, frame, marker, uv]
+/// (as many markers as `pts` holds, which a broken rig makes differ from
+/// `markers`).
+fn write_rig_files(dir: &Path, cams: &[Cam], markers: &[&str], pts: Vec<f64>, frames: &[f64], times: &[f64]) {
     std::fs::create_dir_all(dir).unwrap();
-    let vs = [(ID, [0.0, 0.0, 5.0], 30.0), (SIDE, [0.5, 0.25, 4.0], 240.0)];
-    let cams: Vec<serde_json::Value> = vs
+    let json: Vec<serde_json::Value> = cams
         .iter()
         .map(|(r, t, fps)| serde_json::json!({"K": K, "R": r, "t": t, "width": 1920, "height": 1080, "fps": fps}))
         .collect();
-    std::fs::write(
-        dir.join("cameras.json"),
-        serde_json::json!({ "cameras": cams }).to_string(),
+    let write = |name: &str, v: serde_json::Value| std::fs::write(dir.join(name), v.to_string()).unwrap();
+    write("cameras.json", serde_json::json!({ "cameras": json }));
+    write("labels.json", serde_json::json!({ "opensim_markers": markers }));
+    let n = times.len();
+    let per_frame = pts.len() / (cams.len() * n * 2);
+    let pts = Array::new(vec![cams.len(), n, per_frame, 2], pts, DType::F64);
+    let frames = Array::new(vec![n], frames.to_vec(), DType::I64);
+    let times = Array::new(vec![n], times.to_vec(), DType::F64);
+    write_npz(
+        &dir.join("labels.npz"),
+        &[("opensim_markers_2d", &pts), ("frames", &frames), ("times", &times)],
     )
     .unwrap();
-    std::fs::write(
-        dir.join("labels.json"),
-        serde_json::json!({ "opensim_markers": markers }).to_string(),
-    )
-    .unwrap();
+}
+
+/// Writes a rig folder: two cameras, three frames, two markers; every 2D
+/// value encodes its camera, frame, marker and axis.
+fn write_rig(dir: &Path, markers: &[&str], visibility: Option<(&str, Vec<usize>)>) {
+    let cams = [(ID, [0.0, 0.0, 5.0], 30.0), (SIDE, [0.5, 0.25, 4.0], 240.0)];
     let code = |c: usize, f: usize, m: usize, k: usize| (c * 1000 + f * 100 + m * 10 + k) as f64;
     let mut pts = Vec::new();
     for c in 0..2 {
@@ -142,14 +156,7 @@ fn write_rig(dir: &Path, markers: &[&str], visibility: Option<(&str, Vec<usize>)
             }
         }
     }
-    let pts = Array::new(vec![2, 3, 2, 2], pts, DType::F64);
-    let frames = Array::new(vec![3], vec![5.0, 6.0, 7.0], DType::I64);
-    let times = Array::new(vec![3], vec![0.05, 0.06, 0.07], DType::F64);
-    write_npz(
-        &dir.join("labels.npz"),
-        &[("opensim_markers_2d", &pts), ("frames", &frames), ("times", &times)],
-    )
-    .unwrap();
+    write_rig_files(dir, &cams, markers, pts, &[5.0, 6.0, 7.0], &[0.05, 0.06, 0.07]);
     if let Some((name, shape)) = visibility {
         let n = shape.iter().product::<usize>();
         let data = (0..n).map(|i| VISIBLE[i % VISIBLE.len()] as f64).collect();
@@ -427,15 +434,6 @@ fn a_trial_runs_through_triangulation_and_ik_into_its_folder() {
         View::new(K, ID, [0.0, -1.0, 5.0], [1920.0, 1080.0]),
         View::new(K, SIDE, [0.0, -1.0, 5.0], [1920.0, 1080.0]),
     ];
-    let rig = d.join("labels/T01/setup2/rig0");
-    std::fs::create_dir_all(&rig).unwrap();
-    let cams: Vec<serde_json::Value> = [(ID, [0.0, -1.0, 5.0]), (SIDE, [0.0, -1.0, 5.0])]
-        .iter()
-        .map(|(r, t)| serde_json::json!({"K": K, "R": r, "t": t, "width": 1920, "height": 1080, "fps": 100}))
-        .collect();
-    let json = |name: &str, v: serde_json::Value| std::fs::write(rig.join(name), v.to_string()).unwrap();
-    json("cameras.json", serde_json::json!({ "cameras": cams }));
-    json("labels.json", serde_json::json!({ "opensim_markers": names }));
     let mut pts = Vec::new();
     for v in &views {
         for _frame in 0..2 {
@@ -449,14 +447,9 @@ fn a_trial_runs_through_triangulation_and_ik_into_its_folder() {
             }
         }
     }
-    let pts = Array::new(vec![2, 2, markers.len(), 2], pts, DType::F64);
-    let frames = Array::new(vec![2], vec![0.0, 1.0], DType::I64);
-    let times = Array::new(vec![2], vec![0.0, 0.01], DType::F64);
-    write_npz(
-        &rig.join("labels.npz"),
-        &[("opensim_markers_2d", &pts), ("frames", &frames), ("times", &times)],
-    )
-    .unwrap();
+    let cams = [(ID, [0.0, -1.0, 5.0], 100.0), (SIDE, [0.0, -1.0, 5.0], 100.0)];
+    let rig = d.join("labels/T01/setup2/rig0");
+    write_rig_files(&rig, &cams, &names, pts, &[0.0, 1.0], &[0.0, 0.01]);
     // The study's setup, pointing its outputs elsewhere.
     let setup = d.join("setup");
     std::fs::create_dir_all(&setup).unwrap();
