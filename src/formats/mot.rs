@@ -364,6 +364,30 @@ mod tests {
         assert_eq!(Storage::new("x", vec![], true).num_rows(), 0);
     }
 
+    /// Round trips compare tables bit for bit, with NaN (a missing value)
+    /// equal to NaN: any other difference makes them unequal.
+    #[test]
+    fn tables_are_equal_bit_for_bit_with_nan_equal_to_nan() {
+        let mut a = Storage::new("x", vec!["time".into(), "a".into()], true);
+        a.push_row(&[0.0, f64::NAN]).unwrap();
+        a.push_row(&[0.1, 0.0]).unwrap();
+        assert_eq!(a, a.clone());
+        let differ = |f: &dyn Fn(&mut Storage)| {
+            let mut b = a.clone();
+            f(&mut b);
+            assert_ne!(a, b);
+            assert_ne!(b, a);
+        };
+        differ(&|b| b.header.push(HeaderLine::Text("more".into())));
+        differ(&|b| b.labels[1] = "b".into());
+        differ(&|b| b.data.truncate(2));
+        differ(&|b| b.data.push(1.0));
+        differ(&|b| b.data[3] = -0.0);
+        differ(&|b| b.data[1] = 0.0);
+        differ(&|b| b.data[3] = f64::NAN);
+        differ(&|b| b.data[2] = 0.1 + f64::EPSILON);
+    }
+
     #[test]
     fn in_degrees_and_version_are_read_as_written() {
         let with = |kv: &str| parse_mot(&format!("{kv}\nendheader\ntime\n0\n"), Path::new("d.mot")).unwrap();
