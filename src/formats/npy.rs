@@ -229,7 +229,13 @@ pub fn read_header(bytes: &[u8], name: &str) -> Result<Header> {
         _ => return Err(bad(name, "header lacks a valid 'fortran_order'")),
     };
     let shape_s = header_value(header, "shape").ok_or_else(|| bad(name, "header lacks 'shape'"))?;
-    let shape_s = shape_s.trim().trim_start_matches('(').trim_end_matches(')');
+    // numpy writes a tuple, `()` for a scalar; `'shape': 3` is not a header
+    // numpy reads either.
+    let shape_s = shape_s
+        .trim()
+        .strip_prefix('(')
+        .and_then(|t| t.strip_suffix(')'))
+        .ok_or_else(|| bad(name, format!("shape '{}' is not a tuple", shape_s.trim())))?;
     let mut shape = Vec::new();
     for part in shape_s.split(',') {
         let p = part.trim();
@@ -651,15 +657,13 @@ impl<R: Read + Seek> Npz<R> {
         if entry.size() > budget {
             return Err(too_big());
         }
-        // The declared size may lie: read at most one byte past the budget.
+        // The declared size bounds the read: the zip reader refuses an entry
+        // that inflates past it, the lie a zip bomb would tell
+        // (`an_entry_that_lies_about_its_size_is_an_error`).
         let mut bytes = Vec::with_capacity(entry.size() as usize);
-        (&mut entry)
-            .take(budget + 1)
+        entry
             .read_to_end(&mut bytes)
             .map_err(|e| Error::format(&path, format!("array '{name}': truncated or corrupt ({e})")))?;
-        if bytes.len() as u64 > budget {
-            return Err(too_big());
-        }
         drop(entry);
         self.budget -= bytes.len() as u64;
         Ok(Some(bytes))
@@ -868,8 +872,11 @@ mod tests {
             DType::U32,
             DType::U64,
             DType::U8,
+            DType::Bool,
         ] {
-            let data: Vec<f64> = (0..24).map(|i| i as f64).collect();
+            let data: Vec<f64> = (0..24)
+                .map(|i| if dt == DType::Bool { (i % 2) as f64 } else { i as f64 })
+                .collect();
             let mut buf = Vec::new();
             write_npy(&mut buf, &[2, 3, 4], &data, dt).unwrap();
             let a = read_npy(&buf, "x").unwrap();
@@ -882,17 +889,258 @@ mod tests {
     #[test]
     fn fortran_order_is_transposed() {
         // numpy: np.asfortranarray(np.arange(6).reshape(2,3)) stores 0,3,1,4,2,5
+        let body: Vec<u8> = [0., 3., 1., 4., 2., 5.]
+            .iter()
+            .flat_map(|v: &f64| v.to_le_bytes())
+            .collect();
+        let a = read_npy(&raw_npy("<f8", &[2, 3], true, &body), "x").unwrap();
+        assert_eq!((a.shape, a.data), (vec![2, 3], vec![0., 1., 2., 3., 4., 5.]));
+        // Three axes: element (i, j, k) sits at i + 2j + 6k in the file.
+        let f: Vec<f64> = (0..24)
+            .map(|n| ((n % 2) * 100 + (n / 2 % 3) * 10 + n / 6) as f64)
+            .collect();
+        let body: Vec<u8> = f.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let a = read_npy(&raw_npy("<f8", &[2, 3, 4], true, &body), "x").unwrap();
+        let c: Vec<f64> = (0..24)
+            .map(|n| ((n / 12) * 100 + (n / 4 % 3) * 10 + n % 4) as f64)
+            .collect();
+        assert_eq!(a.data, c);
+    }
+
+    /// Text arrays of two axes, as numpy stores `np.array([[...], [...]])`
+    /// (C order) and its `np.asfortranarray`.
+    #[test]
+    fn text_arrays_of_two_axes_read_in_c_order() {
+        let utf32 = |words: &[&str]| -> Vec<u8> {
+            words
+                .iter()
+                .flat_map(|w| {
+                    let mut cs: Vec<u32> = w.chars().map(|c| c as u32).collect();
+                    cs.resize(2, 0);
+                    cs.into_iter().flat_map(|c| c.to_le_bytes())
+                })
+                .collect()
+        };
+        let c = ["a", "b", "c", "d", "e", "f"];
+        let (shape, got) = read_npy_strings(&raw_npy("<U2", &[2, 3], false, &utf32(&c)), "n").unwrap();
+        assert_eq!((shape, got), (vec![2, 3], c.map(String::from).to_vec()));
+        let fortran = ["a", "d", "b", "e", "c", "f"];
+        let (_, got) = read_npy_strings(&raw_npy("<U2", &[2, 3], true, &utf32(&fortran)), "n").unwrap();
+        assert_eq!(got, c);
+        let (_, got) = read_npy_strings(&raw_npy("<U2", &[3], true, &utf32(&c[..3])), "n").unwrap();
+        assert_eq!(got, ["a", "b", "c"]);
+    }
+
+    /// The header bytes numpy 2.4 writes for these arrays (`np.save`), which
+    /// odah's writer matches: the dict, spaces to a 64-byte boundary, `\n`.
+    #[test]
+    fn headers_are_numpys_to_the_byte() {
+        let numpy = |dict: &str| {
+            let mut h = b"\x93NUMPY\x01\x00v\x00".to_vec();
+            h.extend_from_slice(dict.as_bytes());
+            h.resize(127, b' ');
+            h.push(b'\n');
+            h
+        };
+        for (shape, dtype, dict) in [
+            (
+                vec![3],
+                DType::F64,
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (3,), }",
+            ),
+            (
+                vec![2, 3],
+                DType::F32,
+                "{'descr': '<f4', 'fortran_order': False, 'shape': (2, 3), }",
+            ),
+            (
+                vec![],
+                DType::F64,
+                "{'descr': '<f8', 'fortran_order': False, 'shape': (), }",
+            ),
+            (
+                vec![0],
+                DType::U8,
+                "{'descr': '|u1', 'fortran_order': False, 'shape': (0,), }",
+            ),
+            (
+                vec![1, 2, 3],
+                DType::I64,
+                "{'descr': '<i8', 'fortran_order': False, 'shape': (1, 2, 3), }",
+            ),
+            (
+                vec![2],
+                DType::Bool,
+                "{'descr': '|b1', 'fortran_order': False, 'shape': (2,), }",
+            ),
+        ] {
+            let mut h = Vec::new();
+            write_npy_header(&mut h, &shape, dtype).unwrap();
+            assert_eq!(
+                String::from_utf8_lossy(&h),
+                String::from_utf8_lossy(&numpy(dict)),
+                "{shape:?}"
+            );
+        }
+        // A longer header pads to the next boundary, never past it.
+        let shape = [
+            0,
+            123_456_789,
+            123_456_789,
+            123_456_789,
+            123_456_789,
+            123_456_789,
+            123_456_789,
+            123_456_789,
+        ];
+        let mut h = Vec::new();
+        write_npy_header(&mut h, &shape, DType::F64).unwrap();
+        assert_eq!(h.len(), 192);
+        assert_eq!(read_header(&h, "x").unwrap().data_offset, 192);
+        let dict = format!(
+            "{{'descr': '<f8', 'fortran_order': False, 'shape': ({}), }}",
+            [
+                "0",
+                "123456789",
+                "123456789",
+                "123456789",
+                "123456789",
+                "123456789",
+                "123456789",
+                "123456789"
+            ]
+            .join(", ")
+        );
+        assert_eq!(&h[10..10 + dict.len()], dict.as_bytes());
+        assert!(h[10 + dict.len()..191].iter().all(|&c| c == b' ') && h[191] == b'\n');
+    }
+
+    /// Headers other writers produce: version 2 (a header past 64 KiB),
+    /// double-quoted keys, a version-1 header of the largest length; and the
+    /// smallest streams that are still headers.
+    #[test]
+    fn headers_of_version_2_and_double_quoted_keys_read() {
+        let dict = "{'descr': '<f8', 'fortran_order': False, 'shape': (2,), }\n";
+        let body: Vec<u8> = [1.5f64, -2.0].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let mut v2 = b"\x93NUMPY\x02\x00".to_vec();
+        v2.extend_from_slice(&(dict.len() as u32).to_le_bytes());
+        v2.extend_from_slice(dict.as_bytes());
+        v2.extend_from_slice(&body);
+        let a = read_npy(&v2, "x").unwrap();
+        assert_eq!((a.shape, a.data), (vec![2], vec![1.5, -2.0]));
+        let e = |b: &[u8]| read_header(b, "x").unwrap_err().to_string();
+        assert!(
+            e(&v2[..12]).ends_with("array 'x': truncated header"),
+            "{}",
+            e(&v2[..12])
+        );
+        assert!(
+            e(&v2[..11]).ends_with("array 'x': truncated header"),
+            "{}",
+            e(&v2[..11])
+        );
+        let mut v2_empty = v2[..8].to_vec();
+        v2_empty.extend_from_slice(&[0; 4]);
+        assert!(e(&v2_empty).ends_with("header lacks 'descr'"), "{}", e(&v2_empty));
+        // Ten bytes of version 1 are a header, empty: no magic is missing.
+        let e10 = e(b"\x93NUMPY\x01\x00\x00\x00");
+        assert!(e10.ends_with("array 'x': header lacks 'descr'"), "{e10}");
+        let e9 = e(b"\x93NUMPY\x01\x00\x00");
+        assert!(e9.contains("missing \\x93NUMPY magic"), "{e9}");
+        let quoted = "{\"descr\": \"<f8\", \"fortran_order\": False, \"shape\": (2,)}\n";
+        let mut q = b"\x93NUMPY\x01\x00".to_vec();
+        q.extend_from_slice(&(quoted.len() as u16).to_le_bytes());
+        q.extend_from_slice(quoted.as_bytes());
+        q.extend_from_slice(&body);
+        assert_eq!(read_npy(&q, "x").unwrap().data, [1.5, -2.0]);
+        let mut bare = raw_npy("<f8", &[2], false, &body);
+        let at = bare.windows(4).position(|w| w == b"(2,)").unwrap();
+        bare[at..at + 4].copy_from_slice(b"2   ");
+        assert!(e(&bare).ends_with("shape '2' is not a tuple"), "{}", e(&bare));
+        // The largest version-1 header, read from its entry's first bytes.
+        let mut big = b"\x93NUMPY\x01\x00\xff\xff".to_vec();
+        big.extend_from_slice(dict.trim_end().as_bytes());
+        big.resize(10 + 65_534, b' ');
+        big.push(b'\n');
+        big.extend_from_slice(&body);
+        let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+        zip.start_file("big.npy", zip::write::SimpleFileOptions::default())
+            .unwrap();
+        zip.write_all(&big).unwrap();
+        let archive = zip.finish().unwrap().into_inner();
+        let mut npz = Npz::from_reader(std::io::Cursor::new(archive), Path::new("h.npz"), NPZ_LIMIT).unwrap();
+        let h = npz.header("big").unwrap().unwrap();
+        assert_eq!((h.shape, h.data_offset), (vec![2], 65_545));
+        assert_eq!(npz.array("big").unwrap().unwrap().data, [1.5, -2.0]);
+    }
+
+    #[test]
+    fn f32_writers_and_npz_files_read_back() {
         let mut buf = Vec::new();
-        write_npy(&mut buf, &[2, 3], &[0., 3., 1., 4., 2., 5.], DType::F64).unwrap();
-        let s = String::from_utf8_lossy(&buf).replace("'fortran_order': False", "'fortran_order': True ");
-        let a = read_npy(s.as_bytes(), "x");
-        // replacing changes header text length only by padding, keep byte-exact version:
-        let mut b2 = buf.clone();
-        let pos = b2.windows(5).position(|w| w == b"False").unwrap();
-        b2[pos..pos + 5].copy_from_slice(b"True ");
-        let a2 = read_npy(&b2, "x").unwrap();
-        assert_eq!(a2.data, vec![0., 1., 2., 3., 4., 5.]);
-        drop(a);
+        write_npy_f32(&mut buf, &[2, 2], &[1.5, -0.25, 3.0, f32::MAX]).unwrap();
+        let a = read_npy(&buf, "x").unwrap();
+        assert_eq!((a.shape, a.dtype), (vec![2, 2], DType::F32));
+        assert_eq!(a.data, [1.5, -0.25, 3.0, f32::MAX as f64]);
+        let dir = std::env::temp_dir().join(format!("odah-npy-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("a.npz");
+        let (x, y) = (
+            Array::new(vec![3], vec![1.0, 2.0, 3.0], DType::F64),
+            Array::new(vec![1, 2], vec![1.0, 0.0], DType::Bool),
+        );
+        write_npz(&path, &[("x", &x), ("y", &y)]).unwrap();
+        let want = vec![("x".to_string(), x), ("y".to_string(), y)];
+        assert_eq!(read_npz(&path).unwrap(), want);
+        let file = std::fs::File::open(&path).unwrap();
+        assert_eq!(read_npz_from(file, &path).unwrap(), want);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// An entry whose zip headers claim fewer bytes than it inflates to is
+    /// an error, not read to its end: the budget checks the declared size.
+    #[test]
+    fn an_entry_that_lies_about_its_size_is_an_error() {
+        let mut npy = Vec::new();
+        write_npy_header(&mut npy, &[1 << 17], DType::F64).unwrap();
+        npy.resize(npy.len() + (1 << 20), 0);
+        let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+        let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+        zip.start_file("a.npy", opts).unwrap();
+        zip.write_all(&npy).unwrap();
+        let mut archive = zip.finish().unwrap().into_inner();
+        // The uncompressed size: local header offset 22, central directory 24.
+        let truth = (npy.len() as u32).to_le_bytes();
+        let sites: Vec<usize> = archive
+            .windows(4)
+            .enumerate()
+            .filter(|(_, w)| *w == truth)
+            .map(|(i, _)| i)
+            .collect();
+        assert_eq!(sites.len(), 2, "the size is in both headers");
+        for i in sites {
+            archive[i..i + 4].copy_from_slice(&100u32.to_le_bytes());
+        }
+        let e = read_npz_within(std::io::Cursor::new(&archive), Path::new("l.npz"), 4096)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("l.npz: array 'a': truncated or corrupt"), "{e}");
+    }
+
+    /// An entry exactly the size of what the budget has left is read; one
+    /// byte more is not.
+    #[test]
+    fn an_entry_the_size_of_the_budget_fits_it() {
+        let mut npy = Vec::new();
+        write_npy(&mut npy, &[4], &[1.0; 4], DType::F64).unwrap();
+        let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+        zip.start_file("a.npy", zip::write::SimpleFileOptions::default())
+            .unwrap();
+        zip.write_all(&npy).unwrap();
+        let archive = zip.finish().unwrap().into_inner();
+        let read = |limit: usize| read_npz_within(std::io::Cursor::new(&archive), Path::new("l.npz"), limit as u64);
+        assert_eq!(read(npy.len()).unwrap()[0].1.data, [1.0; 4]);
+        let e = read(npy.len() - 1).unwrap_err().to_string();
+        assert!(e.contains("array 'a' takes the archive past"), "{e}");
     }
 
     /// A deflated array inflates far past its file: the archive's total is
