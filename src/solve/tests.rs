@@ -214,6 +214,16 @@ fn parameters_pushed_out_of_the_box_are_held() {
         close(c[0], 6.008 / det, 1e-14) && close(c[1], 3.004 / det, 1e-14),
         "{c:?}"
     );
+    // On either bound with no gradient along it: free, so the coupling
+    // moves it inwards (the full system, not the reduced one).
+    for (b, g1) in [(at(0.0, 1.0), 2.0), (at(-1.0, 0.0), -2.0)] {
+        let mut st = LmState::new(vec![0.0, 0.0], 10.0, &b, &s);
+        let c = st.propose(&equations(jtj, [0.0, g1]), &b).unwrap();
+        assert!(
+            close(c[0], g1 / det, 1e-14) && close(c[1], -2.002 * g1 / det, 1e-14),
+            "bounds {b:?}: {c:?}"
+        );
+    }
     // Every parameter held: converged, whatever the gradient.
     let b = Bounds {
         lo: vec![0.0, 0.0],
@@ -272,13 +282,20 @@ fn a_step_too_long_is_damped_harder_until_it_fits() {
 /// −1 + λ·4e-9 > 0 first at λ = 1e-3·2⁴⁵, the tenth try.
 #[test]
 fn a_system_without_curvature_is_damped_until_positive_definite() {
-    let ne = equations([4.0, 0.0, 0.0, -1.0], [0.0, 1.0]);
-    let mut st = state(&[0.0, 0.0], 10.0, &LmSettings::default());
-    let c = st.propose(&ne, &Bounds::unbounded(2)).unwrap();
     let lambda = 1e-3 * 2f64.powi(45);
-    assert_eq!((st.iterations, st.lambda), (10, lambda));
-    assert!(close(c[1], -1.0 / (-1.0 + lambda * (1e-9 * 4.0)), 1e-14), "{c:?}");
-    assert_eq!(c[0], 0.0);
+    // Either parameter may be the one without curvature (the largest
+    // diagonal entry is found wherever it is).
+    for (k, jtj, jtr) in [
+        (1, [4.0, 0.0, 0.0, -1.0], [0.0, 1.0]),
+        (0, [-1.0, 0.0, 0.0, 4.0], [1.0, 0.0]),
+    ] {
+        let ne = equations(jtj, jtr);
+        let mut st = state(&[0.0, 0.0], 10.0, &LmSettings::default());
+        let c = st.propose(&ne, &Bounds::unbounded(2)).unwrap();
+        assert_eq!((st.iterations, st.lambda), (10, lambda));
+        assert!(close(c[k], -1.0 / (-1.0 + lambda * (1e-9 * 4.0)), 1e-14), "{c:?}");
+        assert_eq!(c[1 - k], 0.0);
+    }
 }
 
 /// Nielsen's rule: an accepted step scales λ by max(1/3, 1 − (2ρ − 1)³)
