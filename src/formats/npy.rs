@@ -831,6 +831,42 @@ mod tests {
         }
     }
 
+    /// Every half round-trips through f64, and a value between two halves
+    /// rounds to the nearer, to the even one at the midpoint: the writer of
+    /// f2 arrays checked against the reader over all 65,536 bit patterns.
+    #[test]
+    fn halves_are_written_to_the_nearest_even_over_every_bit_pattern() {
+        for h in 0..=u16::MAX {
+            let v = half_to_f64(h);
+            if v.is_nan() {
+                assert_eq!(f64_to_half(v) & 0x7fff, 0x7e00, "{h:#06x}: a quiet NaN");
+                continue;
+            }
+            assert_eq!(f64_to_half(v), h, "{h:#06x} = {v}");
+            let mag = h & 0x7fff;
+            if mag >= 0x7bff {
+                continue; // the largest finite half and infinity: no next half
+            }
+            let next = half_to_f64(h + 1);
+            let mid = 0.5 * (v + next); // exact: both are halves, far from f64's limits
+            let even = if h & 1 == 0 { h } else { h + 1 };
+            assert_eq!(f64_to_half(mid), even, "midpoint of {h:#06x} and the next");
+            let above = mid + (next - v) / 64.0;
+            let below = mid - (next - v) / 64.0;
+            assert_eq!(f64_to_half(above), h + 1, "just above the midpoint of {h:#06x}");
+            assert_eq!(f64_to_half(below), h, "just below the midpoint of {h:#06x}");
+        }
+        // Past the largest half (65504) by half a step or more: infinity; a
+        // magnitude below half the smallest subnormal: zero, signed.
+        assert_eq!(f64_to_half(65_519.0), 0x7bff);
+        assert_eq!(f64_to_half(65_520.0), 0x7c00);
+        assert_eq!(f64_to_half(-1e10), 0xfc00);
+        assert_eq!(f64_to_half(2f64.powi(-25)), 0x0000, "a tie rounds to even: zero");
+        assert_eq!(f64_to_half(2f64.powi(-25) * 1.5), 0x0001);
+        assert_eq!(f64_to_half(-2f64.powi(-26)), 0x8000);
+        assert_eq!(f64_to_half(-f64::INFINITY), 0xfc00);
+    }
+
     #[test]
     fn text_arrays_read_as_strings() {
         // numpy: np.array(['pelvis', 'left_hip']) is '<U8', UTF-32 padded with NULs
