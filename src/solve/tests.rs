@@ -277,6 +277,23 @@ fn a_step_too_long_is_damped_harder_until_it_fits() {
     );
 }
 
+/// The step limit is inclusive: a step exactly `max_step` long is taken
+/// as it is, not damped again.
+#[test]
+fn a_step_exactly_max_step_long_is_taken() {
+    let ne = equations([2.0, 1.0, 1.0, 8.0], [1.0, -2.0]);
+    let free = state(&[0.0, 0.0], 10.0, &LmSettings::default())
+        .propose(&ne, &Bounds::unbounded(2))
+        .unwrap();
+    let s = LmSettings {
+        max_step: free[0].abs().max(free[1].abs()),
+        ..Default::default()
+    };
+    let mut st = state(&[0.0, 0.0], 10.0, &s);
+    assert_eq!(st.propose(&ne, &Bounds::unbounded(2)).unwrap(), free);
+    assert_eq!((st.iterations, st.lambda), (1, 1e-3));
+}
+
 /// A diagonal entry without curvature is damped by λ·1e-9·max diag, and a
 /// system that is not positive definite is retried with more damping:
 /// −1 + λ·4e-9 > 0 first at λ = 1e-3·2⁴⁵, the tenth try.
