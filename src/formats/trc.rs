@@ -411,6 +411,41 @@ mod tests {
 
     const SAMPLE: &str = "PathFileType\t4\t(X/Y/Z)\ttest.trc\r\nDataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames\r\n100\t100\t2\t2\tmm\t100\t1\t2\r\nFrame#\tTime\tA\t\t\tB\t\t\r\n\t\tX1\tY1\tZ1\tX2\tY2\tZ2\r\n\r\n1\t0\t1.5\t2\t3\t\t\t\r\n2\t0.01\t1\t2\t3\tNaN\t5\t6\r\n";
 
+    /// Round trips compare tables bit for bit, NaN (a missing marker) equal
+    /// to NaN: a difference in any field makes them unequal.
+    #[test]
+    fn tables_are_equal_bit_for_bit_with_nan_equal_to_nan() {
+        let a = parse_trc(SAMPLE, Path::new("s.trc")).unwrap();
+        assert!(a.data.iter().any(|v| v.is_nan()));
+        assert_eq!(a, a.clone());
+        let differ = |what: &str, f: &dyn Fn(&mut Trc)| {
+            let mut b = a.clone();
+            f(&mut b);
+            assert_ne!(a, b, "{what}");
+            assert_ne!(b, a, "{what}");
+        };
+        differ("path", &|b| b.path_file_type.push('x'));
+        differ("rate", &|b| b.data_rate = 200.0);
+        differ("camera rate", &|b| b.camera_rate = 200.0);
+        differ("units", &|b| b.units = "m".into());
+        differ("original rate", &|b| b.orig_data_rate = 200.0);
+        differ("original start", &|b| b.orig_data_start_frame = 2);
+        differ("original frames", &|b| b.orig_num_frames = 3);
+        differ("markers", &|b| b.markers[1] = "C".into());
+        differ("frame numbers", &|b| b.frame_numbers[1] = 3);
+        differ("times", &|b| b.times[0] = -0.0);
+        differ("one time fewer", &|b| b.times.truncate(1));
+        differ("a value", &|b| b.data[0] = 1.25);
+        differ("NaN for a value", &|b| b.data[0] = f64::NAN);
+        differ("a value for NaN", &|b| {
+            let i = b.data.iter().position(|v| v.is_nan()).unwrap();
+            b.data[i] = 0.0;
+        });
+        differ("one value fewer", &|b| {
+            b.data.pop();
+        });
+    }
+
     #[test]
     fn reads_crlf_with_blanks_and_nan() {
         let t = parse_trc(SAMPLE, Path::new("s.trc")).unwrap();
