@@ -393,6 +393,16 @@ fn the_stopping_rules_are_inclusive() {
         ..s
     };
     assert_eq!(run(0.6, 5.0, &big), Status::Running, "λ = 8e29");
+    // The step is the distance moved, wherever the parameter stands.
+    let from = |x: f64, cand: f64, cand_cost: f64| {
+        let mut st = state(&[x], 4.0, &s);
+        st.predicted = 1.0;
+        st.update(vec![cand], cand_cost);
+        st.status
+    };
+    assert_eq!(from(10.0, 10.5, 2.0), Status::Converged, "accepted, 0.5 from 10");
+    assert_eq!(from(-10.0, -10.5, 5.0), Status::Converged, "rejected, 0.5 from -10");
+    assert_eq!(from(10.0, 10.75, 2.0), Status::Running);
 }
 
 #[test]
