@@ -390,9 +390,14 @@ fn the_stopping_rules_are_inclusive() {
     assert_eq!(run(0.6, 5.0, &huge), Status::Converged, "λ = 2e30");
     let big = LmSettings {
         initial_lambda: 4e29,
-        ..s
+        ..s.clone()
     };
     assert_eq!(run(0.6, 5.0, &big), Status::Running, "λ = 8e29");
+    let limit = LmSettings {
+        initial_lambda: 5e29,
+        ..s.clone()
+    };
+    assert_eq!(run(0.6, 5.0, &limit), Status::Running, "λ = 1e30 exactly");
     // The step is the distance moved, wherever the parameter stands.
     let from = |x: f64, cand: f64, cand_cost: f64| {
         let mut st = state(&[x], 4.0, &s);
