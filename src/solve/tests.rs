@@ -122,6 +122,20 @@ fn bad_start_is_an_error_not_a_panic() {
     let b = Bounds::unbounded(2);
     assert!(solve(&mut Rosen, vec![f64::NAN, 0.0], &b, &LmSettings::default()).is_err());
     assert!(solve(&mut Rosen, vec![0.0], &b, &LmSettings::default()).is_err());
+    // Either bound of the wrong length alone is an error naming the counts.
+    for (lo, hi, counts) in [(1, 2, "1/2"), (2, 1, "2/1"), (2, 3, "2/3")] {
+        let b = Bounds {
+            lo: vec![f64::NEG_INFINITY; lo],
+            hi: vec![f64::INFINITY; hi],
+        };
+        let e = solve(&mut Rosen, vec![0.0, 0.0], &b, &LmSettings::default())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(&format!("2 start values and {counts} bounds for 2 parameters")),
+            "{e}"
+        );
+    }
 }
 
 /// A state at `x` with the default settings and no bounds' effect on it.
