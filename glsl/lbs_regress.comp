@@ -5,7 +5,7 @@
 layout(local_size_x = 256) in;
 
 layout(std430, set = 0, binding = 0) readonly buffer Regressor { float j_regressor[]; }; // [J, V]
-layout(std430, set = 0, binding = 1) readonly buffer Shaped { vec4 v_shaped[]; };       // [V] (xyz, 1)
+layout(std430, set = 0, binding = 1) readonly buffer Shaped { vec4 v_shaped[]; };       // [V] (xyz, padding)
 layout(std430, set = 0, binding = 2) writeonly buffer Joints { float joints_rest[]; };  // [J*3]
 
 layout(push_constant) uniform Push {

@@ -1,7 +1,8 @@
 #version 450
 // Shape blend, once per subject: v_shaped = v_template + shapedirs · β.
 // The result is cached per subject; no frame ever repeats this work. Stored as
-// vec4 (xyz, 1) so that the skinning pass loads a vertex in one access.
+// vec4 so that the skinning pass loads a vertex in one access; w is padding,
+// never read.
 layout(local_size_x = 64) in;
 
 layout(std430, set = 0, binding = 0) readonly buffer Template { float v_template[]; };   // [V*3]
@@ -17,7 +18,7 @@ layout(push_constant) uniform Push {
 void main() {
     uint v = gl_GlobalInvocationID.x;
     if (v >= pc.num_verts) return;
-    vec4 out_v = vec4(0.0, 0.0, 0.0, 1.0);
+    vec4 out_v = vec4(0.0);
     for (uint c = 0u; c < 3u; ++c) {
         uint i = 3u * v + c;
         float acc = v_template[i];

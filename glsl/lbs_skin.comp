@@ -34,7 +34,7 @@
 // the others with shuffles.
 layout(local_size_x = 64) in;
 
-layout(set = 0, binding = 0) uniform samplerBuffer v_shaped;   // RGBA32F [V] (xyz, 1)
+layout(set = 0, binding = 0) uniform samplerBuffer v_shaped;   // RGBA32F [V] (xyz, padding)
 // Vertex-major: each vertex's K joints and weights, R32UI [V*K] and R32F
 // [V*K]. Frame-major: skin_idx holds the vertex order [V] (chunk by chunk)
 // then per chunk (first, end, K skinning rows 1 + 3j of its joint set, padded

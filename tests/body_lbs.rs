@@ -243,6 +243,33 @@ fn frame_major_skinning_without_correctives_matches_f64_reference() {
     common::assert_clean(&ctx);
 }
 
+/// The vertex-major layout without correctives (the pass's own branch,
+/// weights and rows read once for all of an invocation's frames) against
+/// the f64 reference, two subjects in one submit.
+#[test]
+fn vertex_major_skinning_without_correctives_matches_f64_reference() {
+    let Some((model, ..)) = smpl_fixture() else { return };
+    let ctx = common::gpu();
+    let opts = odah::body::lbs_gpu::SkinOptions {
+        correctives: false,
+        frame_major: Some(false),
+        ..Default::default()
+    };
+    let skinner = odah::body::lbs_gpu::Skinner::new(&ctx, &model, opts).unwrap();
+    assert!(!skinner.frame_major);
+    let a = random_params(&model, 70, 41, true);
+    let b = random_params(&model, 3, 42, false);
+    let sa = skinner.subject(&ctx, &a.betas).unwrap();
+    let sb = skinner.subject(&ctx, &b.betas).unwrap();
+    let both = skinner.pose_many(&ctx, &[(&sa, &a), (&sb, &b)], false).unwrap();
+    for (batch, p) in both.iter().zip([&a, &b]) {
+        let (cv, _) = lbs::pose_batch(&model, p, false);
+        let err = max_abs_diff(&batch.read_verts(&ctx, model.num_verts).unwrap(), &cv);
+        assert!(err < 1e-5, "max vertex error {err}");
+    }
+    common::assert_clean(&ctx);
+}
+
 /// Several subjects in one submit give the same bytes as each posed alone.
 #[test]
 fn subjects_batched_in_one_submit_match_separate_batches() {

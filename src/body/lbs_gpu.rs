@@ -273,7 +273,7 @@ pub struct Skinner {
 /// A subject's shaped template and rest joints, cached on the device.
 pub struct Subject {
     v_shaped_view: TexelView,
-    /// v_shaped `[V]` as f32 vec4 (xyz, 1).
+    /// v_shaped `[V]` as f32 vec4 (xyz, padding).
     pub v_shaped: Buffer,
     /// Rest joints `[J*3]` f32.
     pub joints_rest: Buffer,
