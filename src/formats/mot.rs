@@ -420,6 +420,10 @@ mod tests {
                 "e.mot: DataType=Vec3: only scalar (double) tables are supported",
             ),
             ("x\ny\nendheader\n\n", "e.mot: line 4: no column labels after endheader"),
+            (
+                "x\ny\nz\nendheader\n",
+                "e.mot: line 5: no column labels after endheader",
+            ),
             ("endheader\ntime\t\ta\n", "e.mot: line 2: empty column label"),
             (
                 "nColumns=3\nendheader\n\ntime\ta\n",
@@ -459,6 +463,30 @@ mod tests {
         // A header that never ends stops being read.
         let e = error(&"x\n".repeat(100_005));
         assert!(e.contains("line 100002: no 'endheader' line"), "{e}");
+    }
+
+    /// nRows and nColumns are written from the data, whatever the header
+    /// held (a table read, then grown or cut).
+    #[test]
+    fn row_and_column_counts_are_written_from_the_data() {
+        let path = std::env::temp_dir().join(format!("odah-mot-{}-counts.mot", std::process::id()));
+        let mut st = Storage::new("x", vec!["time".into(), "a".into()], true);
+        for h in &mut st.header {
+            match h {
+                HeaderLine::KeyValue(k, v) if k == "nRows" => *v = "7".into(),
+                HeaderLine::KeyValue(k, v) if k == "nColumns" => *v = "9".into(),
+                _ => {}
+            }
+        }
+        st.push_row(&[0.0, 1.0]).unwrap();
+        st.push_row(&[0.1, 2.0]).unwrap();
+        write_mot(&st, &path).unwrap();
+        let back = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert!(
+            back.starts_with("x\nversion=1\nnRows=2\nnColumns=2\ninDegrees=yes\nendheader\n"),
+            "{back}"
+        );
     }
 
     #[test]
