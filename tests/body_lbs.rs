@@ -92,18 +92,21 @@ fn gpu_skinning_matches_f64_reference() {
     // with runs of 20 frames, so the last invocation's third slot is past the
     // end (6,890 = 3 × 2,297 − 1) and the tile is cut short, with the features
     // of a step fetched by 4 lanes in two fetches (a 4-lane subgroup's path);
-    // and 2 vertices with every feature fetched on its own (1 lane).
+    // and 2 vertices with every feature fetched on its own (1 lane). The
+    // third reads the normals pass's vertices one float a texel, the path of
+    // devices without RGB32F texel buffers.
     let configs = [
-        (None, None, None),
-        (Some(16), Some(1), None),
-        (Some(20), Some(3), Some(4)),
-        (None, Some(2), Some(1)),
+        (None, None, None, None),
+        (Some(16), Some(1), None, None),
+        (Some(20), Some(3), Some(4), Some(false)),
+        (None, Some(2), Some(1), None),
     ];
-    let skinners = configs.map(|(fpi, vpi, lanes)| {
+    let skinners = configs.map(|(fpi, vpi, lanes, rgb_texels)| {
         let opts = odah::body::lbs_gpu::SkinOptions {
             frames_per_invocation: fpi,
             verts_per_invocation: vpi,
             feature_lanes: lanes,
+            rgb_texels,
             ..Default::default()
         };
         odah::body::lbs_gpu::Skinner::new(&ctx, &model, opts).unwrap()
@@ -245,7 +248,8 @@ fn frame_major_skinning_without_correctives_matches_f64_reference() {
 
 /// The vertex-major layout without correctives (the pass's own branch,
 /// weights and rows read once for all of an invocation's frames) against
-/// the f64 reference, two subjects in one submit.
+/// the f64 reference, two subjects in one submit, the rest pose and
+/// near-zero rotations among the frames.
 #[test]
 fn vertex_major_skinning_without_correctives_matches_f64_reference() {
     let Some((model, ..)) = smpl_fixture() else { return };
@@ -257,7 +261,10 @@ fn vertex_major_skinning_without_correctives_matches_f64_reference() {
     };
     let skinner = odah::body::lbs_gpu::Skinner::new(&ctx, &model, opts).unwrap();
     assert!(!skinner.frame_major);
-    let a = random_params(&model, 70, 41, true);
+    let mut a = random_params(&model, 70, 41, true);
+    // The rest pose and rotations below 1e-4 rad: the shaders' series branch.
+    a.poses[0].iter_mut().for_each(|r| *r = [0.0; 3]);
+    a.poses[1].iter_mut().for_each(|r| *r = [3e-5, -2e-5, 1e-5]);
     let b = random_params(&model, 3, 42, false);
     let sa = skinner.subject(&ctx, &a.betas).unwrap();
     let sb = skinner.subject(&ctx, &b.betas).unwrap();

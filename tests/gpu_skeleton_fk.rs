@@ -126,7 +126,8 @@ fn all_joints_model_agrees_with_f64() {
 /// shader's three register slots take three, the fourth is read back from
 /// memory. Every path a parent can come by (ground, the last body, a slot,
 /// memory) is taken. One more joint has 40-knot functions (a SIMM spline
-/// and a piecewise constant one, evaluated on its knots too).
+/// and a piecewise constant one, evaluated on its knots too); q3 is locked
+/// at 0.7.
 fn comb_model() -> String {
     let body = |n: &str| {
         format!(
@@ -140,9 +141,11 @@ fn comb_model() -> String {
             format!("/bodyset/{parent}")
         };
         let o = 0.1 * i as f64;
+        // q3 is locked away from 0: the device must use its locked value.
+        let (default, locked) = if i == 3 { (0.7, true) } else { (0.0, false) };
         format!(
             r#"<PinJoint name="j{i}"><socket_parent_frame>p{i}</socket_parent_frame><socket_child_frame>c{i}</socket_child_frame>
-<coordinates><Coordinate name="q{i}"><default_value>0</default_value><range>-2 2</range><clamped>false</clamped><locked>false</locked></Coordinate></coordinates><frames>
+<coordinates><Coordinate name="q{i}"><default_value>{default}</default_value><range>-2 2</range><clamped>false</clamped><locked>{locked}</locked></Coordinate></coordinates><frames>
 <PhysicalOffsetFrame name="p{i}"><socket_parent>{pframe}</socket_parent><translation>0.02 0.3 {o}</translation><orientation>{o} 0.2 -0.1</orientation></PhysicalOffsetFrame>
 <PhysicalOffsetFrame name="c{i}"><socket_parent>/bodyset/{child}</socket_parent><translation>-0.01 0.05 0.02</translation><orientation>0.3 -{o} 0.1</orientation></PhysicalOffsetFrame>
 </frames></PinJoint>"#
@@ -203,6 +206,8 @@ fn branching_tree_agrees_with_f64_with_parents_in_slots_and_memory() {
     std::fs::write(&path, comb_model()).unwrap();
     let model = osim::read_osim(&path).unwrap();
     assert_eq!(model.joints.len(), 10);
+    let q3 = model.coordinates.iter().find(|c| c.name == "q3").unwrap();
+    assert!(q3.locked && q3.default_value == 0.7);
     let mut frames = random_frames(&model, 97, 4);
     // Exactly on knots of the 40-knot functions, beyond the unrolled 32 too.
     let ql = model.coordinates.iter().position(|c| c.name == "ql").unwrap();

@@ -143,6 +143,11 @@ pub struct SkinOptions {
     /// share a joint set) instead of vertex-major; only without correctives.
     /// `None`: [`auto_frame_major`].
     pub frame_major: Option<bool>,
+    /// The normals pass reads posed vertices as RGB32F texels, one fetch a
+    /// vertex. `None`: where the device supports that format for texel
+    /// buffers (it is optional in Vulkan); `Some(false)`: three R32F fetches,
+    /// the path every device has, which tests run on any device.
+    pub rgb_texels: Option<bool>,
 }
 
 /// The default layout without correctives: frame-major on a CPU device,
@@ -207,6 +212,7 @@ impl Default for SkinOptions {
             verts_per_invocation: None,
             feature_lanes: None,
             frame_major: None,
+            rgb_texels: None,
         }
     }
 }
@@ -595,7 +601,14 @@ impl Skinner {
                 "{lanes} feature lanes asked for; this device's subgroups allow a power of two up to {most_lanes}"
             )));
         }
-        let rgb_verts = texel_format_supported(ctx, vk::Format::R32G32B32_SFLOAT);
+        let rgb_supported = texel_format_supported(ctx, vk::Format::R32G32B32_SFLOAT);
+        if opts.rgb_texels == Some(true) && !rgb_supported {
+            return Err(Error::Invalid(format!(
+                "RGB32F texels asked for; {} cannot read them from texel buffers",
+                ctx.device_name()
+            )));
+        }
+        let rgb_verts = opts.rgb_texels.unwrap_or(rgb_supported);
         use vk::Format as F;
         Ok(Skinner {
             feat_stride,
