@@ -651,6 +651,19 @@ mod tests {
 
     /// More values than the file has bytes (rows cut short under a header of
     /// many markers) is refused before it is allocated.
+    /// A trial without markers is a table of frames and times: line 4 may
+    /// hold just `Frame#` and `Time`.
+    #[test]
+    fn a_table_of_no_markers_reads() {
+        let text =
+            "PathFileType\t4\nDataRate\tNumFrames\tNumMarkers\tUnits\n100\t2\t0\tm\nFrame#\tTime\n\n1\t0\n2\t0.01\n";
+        let t = parse_trc(text, Path::new("z.trc")).unwrap();
+        assert_eq!(
+            (t.markers.len(), t.num_frames(), t.times.clone()),
+            (0, 2, vec![0.0, 0.01])
+        );
+    }
+
     #[test]
     fn short_rows_cannot_claim_more_values_than_the_file_holds() {
         let n = 100_000;
