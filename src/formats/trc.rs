@@ -683,7 +683,8 @@ mod tests {
         }
         let e = error(&text);
         assert!(
-            e.contains("more values than the file's") && e.contains(&format!("{} frames of {n} markers", rows - 1)),
+            e.contains(&format!("line {}: {} frames of {n} markers", rows + 4, rows - 1))
+                && e.contains("more values than the file's"),
             "{e}"
         );
         // One row fewer fits.
