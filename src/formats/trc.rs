@@ -690,6 +690,22 @@ mod tests {
         // One row fewer fits.
         let cut = text.rsplit_once(&format!("{}\t0\n", rows - 1)).unwrap().0.to_string();
         assert!(parse_trc(&cut, Path::new("h.trc")).is_ok());
+        // At the bound exactly: 723 frames of 7,735 markers are 2^24 − 1
+        // values, within it; a 724th is not.
+        let n = 7_735;
+        let mut text =
+            format!("PathFileType\t4\n DataRate\tNumFrames\tNumMarkers\tUnits\n100\t1\t{n}\tmm\nFrame#\tTime");
+        for m in 0..n {
+            text += &format!("\tM{m}\t\t");
+        }
+        text += "\n";
+        text += &"\tX\tY\tZ".repeat(n);
+        text += "\n";
+        let rows: String = (1..=723).map(|f| format!("{f}\t0\n")).collect();
+        assert_eq!(723 * 3 * n, MAX_VALUES_FLOOR - 1);
+        let t = parse_trc(&(text.clone() + &rows), Path::new("h.trc")).unwrap();
+        assert_eq!(t.num_frames(), 723);
+        assert!(parse_trc(&(text + &rows + "724\t0\n"), Path::new("h.trc")).is_err());
     }
 
     #[test]
