@@ -463,6 +463,10 @@ mod tests {
         let s = SAMPLE.replace("1\t0\t1.5\t2\t3\t\t\t\r\n", "1\t0\t1.5\t2\t3\r\n");
         let t = parse_trc(&s, Path::new("s.trc")).unwrap();
         assert!(t.position(0, 1)[1].is_nan());
+        // The last of exactly NumFrames rows short: missing markers too.
+        let s = SAMPLE.replace("2\t0.01\t1\t2\t3\tNaN\t5\t6\r\n", "2\t0.01\t1\t2\t3\r\n");
+        let t = parse_trc(&s, Path::new("s.trc")).unwrap();
+        assert!(t.num_frames() == 2 && t.position(1, 1)[0].is_nan());
     }
 
     /// A file cut inside its last frame is an error; a short row inside a
