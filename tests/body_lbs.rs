@@ -208,6 +208,25 @@ fn reduced_k_error_is_reported_and_bounded() {
     assert!(err > 1e-5 && err < 0.05, "K=4 error {err}");
 }
 
+/// Two subjects posed in one submit without correctives, each against the
+/// f64 reference to 1e-5 m.
+fn two_subjects_match_f64(
+    ctx: &odah::gpu::Context,
+    model: &BodyModel,
+    skinner: &odah::body::lbs_gpu::Skinner,
+    a: &PoseParams,
+    b: &PoseParams,
+) {
+    let sa = skinner.subject(ctx, &a.betas).unwrap();
+    let sb = skinner.subject(ctx, &b.betas).unwrap();
+    let both = skinner.pose_many(ctx, &[(&sa, a), (&sb, b)], false).unwrap();
+    for (batch, p) in both.iter().zip([a, b]) {
+        let (cv, _) = lbs::pose_batch(model, p, false);
+        let err = max_abs_diff(&batch.read_verts(ctx, model.num_verts).unwrap(), &cv);
+        assert!(err < 1e-5, "max vertex error {err}");
+    }
+}
+
 /// The frame-major layout without correctives on the SMPL fixture (K = 8, 82
 /// joint sets, 27 of them under 8 vertices, so chunks end inside a step of
 /// the fetching lanes) against the f64 reference, for several subjects in one
@@ -225,14 +244,7 @@ fn frame_major_skinning_without_correctives_matches_f64_reference() {
     assert!(skinner.frame_major);
     let a = random_params(&model, 130, 31, true);
     let b = random_params(&model, 5, 32, false);
-    let sa = skinner.subject(&ctx, &a.betas).unwrap();
-    let sb = skinner.subject(&ctx, &b.betas).unwrap();
-    let both = skinner.pose_many(&ctx, &[(&sa, &a), (&sb, &b)], false).unwrap();
-    for (batch, p) in both.iter().zip([&a, &b]) {
-        let (cv, _) = lbs::pose_batch(&model, p, false);
-        let err = max_abs_diff(&batch.read_verts(&ctx, model.num_verts).unwrap(), &cv);
-        assert!(err < 1e-5, "max vertex error {err}");
-    }
+    two_subjects_match_f64(&ctx, &model, &skinner, &a, &b);
     // With correctives the layout is refused, not silently dropped.
     let refused = odah::body::lbs_gpu::Skinner::new(
         &ctx,
@@ -266,14 +278,7 @@ fn vertex_major_skinning_without_correctives_matches_f64_reference() {
     a.poses[0].iter_mut().for_each(|r| *r = [0.0; 3]);
     a.poses[1].iter_mut().for_each(|r| *r = [3e-5, -2e-5, 1e-5]);
     let b = random_params(&model, 3, 42, false);
-    let sa = skinner.subject(&ctx, &a.betas).unwrap();
-    let sb = skinner.subject(&ctx, &b.betas).unwrap();
-    let both = skinner.pose_many(&ctx, &[(&sa, &a), (&sb, &b)], false).unwrap();
-    for (batch, p) in both.iter().zip([&a, &b]) {
-        let (cv, _) = lbs::pose_batch(&model, p, false);
-        let err = max_abs_diff(&batch.read_verts(&ctx, model.num_verts).unwrap(), &cv);
-        assert!(err < 1e-5, "max vertex error {err}");
-    }
+    two_subjects_match_f64(&ctx, &model, &skinner, &a, &b);
     common::assert_clean(&ctx);
 }
 

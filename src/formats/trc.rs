@@ -668,9 +668,8 @@ mod tests {
         );
     }
 
-    #[test]
-    fn short_rows_cannot_claim_more_values_than_the_file_holds() {
-        let n = 100_000;
+    /// The five header lines of a table of `n` markers.
+    fn header_of(n: usize) -> String {
         let mut text =
             format!("PathFileType\t4\n DataRate\tNumFrames\tNumMarkers\tUnits\n100\t1\t{n}\tmm\nFrame#\tTime");
         for m in 0..n {
@@ -680,7 +679,13 @@ mod tests {
         for m in 0..n {
             text += &format!("\tX{m}\tY{m}\tZ{m}");
         }
-        text += "\n";
+        text + "\n"
+    }
+
+    #[test]
+    fn short_rows_cannot_claim_more_values_than_the_file_holds() {
+        let n = 100_000;
+        let mut text = header_of(n);
         let rows = MAX_VALUES_FLOOR / (3 * n) + 2;
         for f in 1..=rows {
             text += &format!("{f}\t0\n");
@@ -697,14 +702,7 @@ mod tests {
         // At the bound exactly: 723 frames of 7,735 markers are 2^24 − 1
         // values, within it; a 724th is not.
         let n = 7_735;
-        let mut text =
-            format!("PathFileType\t4\n DataRate\tNumFrames\tNumMarkers\tUnits\n100\t1\t{n}\tmm\nFrame#\tTime");
-        for m in 0..n {
-            text += &format!("\tM{m}\t\t");
-        }
-        text += "\n";
-        text += &"\tX\tY\tZ".repeat(n);
-        text += "\n";
+        let text = header_of(n);
         let rows: String = (1..=723).map(|f| format!("{f}\t0\n")).collect();
         assert_eq!(723 * 3 * n, MAX_VALUES_FLOOR - 1);
         let t = parse_trc(&(text.clone() + &rows), Path::new("h.trc")).unwrap();
