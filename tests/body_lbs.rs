@@ -208,6 +208,22 @@ fn reduced_k_error_is_reported_and_bounded() {
     assert!(err > 1e-5 && err < 0.05, "K=4 error {err}");
 }
 
+/// A skinner without correctives in the layout asked for (checked taken).
+fn skinner_without_correctives(
+    ctx: &odah::gpu::Context,
+    model: &BodyModel,
+    frame_major: bool,
+) -> odah::body::lbs_gpu::Skinner {
+    let opts = odah::body::lbs_gpu::SkinOptions {
+        correctives: false,
+        frame_major: Some(frame_major),
+        ..Default::default()
+    };
+    let skinner = odah::body::lbs_gpu::Skinner::new(ctx, model, opts).unwrap();
+    assert_eq!(skinner.frame_major, frame_major);
+    skinner
+}
+
 /// Two subjects posed in one submit without correctives, each against the
 /// f64 reference to 1e-5 m.
 fn two_subjects_match_f64(
@@ -235,13 +251,7 @@ fn two_subjects_match_f64(
 fn frame_major_skinning_without_correctives_matches_f64_reference() {
     let Some((model, ..)) = smpl_fixture() else { return };
     let ctx = common::gpu();
-    let opts = odah::body::lbs_gpu::SkinOptions {
-        correctives: false,
-        frame_major: Some(true),
-        ..Default::default()
-    };
-    let skinner = odah::body::lbs_gpu::Skinner::new(&ctx, &model, opts).unwrap();
-    assert!(skinner.frame_major);
+    let skinner = skinner_without_correctives(&ctx, &model, true);
     let a = random_params(&model, 130, 31, true);
     let b = random_params(&model, 5, 32, false);
     two_subjects_match_f64(&ctx, &model, &skinner, &a, &b);
@@ -266,13 +276,7 @@ fn frame_major_skinning_without_correctives_matches_f64_reference() {
 fn vertex_major_skinning_without_correctives_matches_f64_reference() {
     let Some((model, ..)) = smpl_fixture() else { return };
     let ctx = common::gpu();
-    let opts = odah::body::lbs_gpu::SkinOptions {
-        correctives: false,
-        frame_major: Some(false),
-        ..Default::default()
-    };
-    let skinner = odah::body::lbs_gpu::Skinner::new(&ctx, &model, opts).unwrap();
-    assert!(!skinner.frame_major);
+    let skinner = skinner_without_correctives(&ctx, &model, false);
     let mut a = random_params(&model, 70, 41, true);
     // The rest pose and rotations below 1e-4 rad: the shaders' series branch.
     a.poses[0].iter_mut().for_each(|r| *r = [0.0; 3]);

@@ -781,6 +781,17 @@ mod tests {
         out
     }
 
+    /// An archive of `entries` (name, bytes), each stored with `method`.
+    fn zipped(entries: &[(&str, &[u8])], method: zip::CompressionMethod) -> Vec<u8> {
+        let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+        let opts = zip::write::SimpleFileOptions::default().compression_method(method);
+        for (name, bytes) in entries {
+            zip.start_file(*name, opts).unwrap();
+            zip.write_all(bytes).unwrap();
+        }
+        zip.finish().unwrap().into_inner()
+    }
+
     #[test]
     fn big_endian_arrays_read_as_their_values() {
         let vals = [1.5f64, -2.25, 1e300];
@@ -1019,33 +1030,16 @@ mod tests {
             );
         }
         // A longer header pads to the next boundary, never past it.
-        let shape = [
-            0,
-            123_456_789,
-            123_456_789,
-            123_456_789,
-            123_456_789,
-            123_456_789,
-            123_456_789,
-            123_456_789,
-        ];
+        let mut shape = vec![0];
+        shape.extend([123_456_789; 7]);
         let mut h = Vec::new();
         write_npy_header(&mut h, &shape, DType::F64).unwrap();
         assert_eq!(h.len(), 192);
         assert_eq!(read_header(&h, "x").unwrap().data_offset, 192);
+        let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
         let dict = format!(
             "{{'descr': '<f8', 'fortran_order': False, 'shape': ({}), }}",
-            [
-                "0",
-                "123456789",
-                "123456789",
-                "123456789",
-                "123456789",
-                "123456789",
-                "123456789",
-                "123456789"
-            ]
-            .join(", ")
+            dims.join(", ")
         );
         assert_eq!(&h[10..10 + dict.len()], dict.as_bytes());
         assert!(h[10 + dict.len()..191].iter().all(|&c| c == b' ') && h[191] == b'\n');
@@ -1099,11 +1093,7 @@ mod tests {
         big.resize(10 + 65_534, b' ');
         big.push(b'\n');
         big.extend_from_slice(&body);
-        let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
-        zip.start_file("big.npy", zip::write::SimpleFileOptions::default())
-            .unwrap();
-        zip.write_all(&big).unwrap();
-        let archive = zip.finish().unwrap().into_inner();
+        let archive = zipped(&[("big.npy", &big)], zip::CompressionMethod::default());
         let mut npz = Npz::from_reader(std::io::Cursor::new(archive), Path::new("h.npz"), NPZ_LIMIT).unwrap();
         let h = npz.header("big").unwrap().unwrap();
         assert_eq!((h.shape, h.data_offset), (vec![2], 65_545));
@@ -1139,11 +1129,7 @@ mod tests {
         let mut npy = Vec::new();
         write_npy_header(&mut npy, &[1 << 17], DType::F64).unwrap();
         npy.resize(npy.len() + (1 << 20), 0);
-        let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
-        let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
-        zip.start_file("a.npy", opts).unwrap();
-        zip.write_all(&npy).unwrap();
-        let mut archive = zip.finish().unwrap().into_inner();
+        let mut archive = zipped(&[("a.npy", &npy)], zip::CompressionMethod::Deflated);
         // The uncompressed size: local header offset 22, central directory 24.
         let truth = (npy.len() as u32).to_le_bytes();
         let sites: Vec<usize> = archive
@@ -1168,11 +1154,7 @@ mod tests {
     fn an_entry_the_size_of_the_budget_fits_it() {
         let mut npy = Vec::new();
         write_npy(&mut npy, &[4], &[1.0; 4], DType::F64).unwrap();
-        let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
-        zip.start_file("a.npy", zip::write::SimpleFileOptions::default())
-            .unwrap();
-        zip.write_all(&npy).unwrap();
-        let archive = zip.finish().unwrap().into_inner();
+        let archive = zipped(&[("a.npy", &npy)], zip::CompressionMethod::default());
         let read = |limit: usize| read_npz_within(std::io::Cursor::new(&archive), Path::new("l.npz"), limit as u64);
         assert_eq!(read(npy.len()).unwrap()[0].1.data, [1.0; 4]);
         let e = read(npy.len() - 1).unwrap_err().to_string();
@@ -1187,13 +1169,8 @@ mod tests {
             let mut npy = Vec::new();
             write_npy_header(&mut npy, &[n / 8], DType::F64).unwrap();
             npy.resize(npy.len() + n, 0);
-            let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
-            let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
-            for k in 0..3 {
-                zip.start_file(format!("a{k}.npy"), opts).unwrap();
-                zip.write_all(&npy).unwrap();
-            }
-            zip.finish().unwrap().into_inner()
+            let entries = [("a0.npy", &npy[..]), ("a1.npy", &npy), ("a2.npy", &npy)];
+            zipped(&entries, zip::CompressionMethod::Deflated)
         };
         let mib = 1 << 20;
         // Three 0.4 MiB arrays fit 2 MiB; three 1 MiB ones do not, though each alone would.

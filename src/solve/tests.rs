@@ -384,12 +384,13 @@ fn the_stopping_rules_are_inclusive() {
         cost_tolerance: 0.25,
         ..Default::default()
     };
-    let run = |step: f64, cand_cost: f64, settings: &LmSettings| {
-        let mut st = state(&[0.0], 4.0, settings);
+    let run_from = |x: f64, cand: f64, cand_cost: f64, settings: &LmSettings| {
+        let mut st = state(&[x], 4.0, settings);
         st.predicted = 1.0;
-        st.update(vec![step], cand_cost);
+        st.update(vec![cand], cand_cost);
         st.status
     };
+    let run = |step: f64, cand_cost: f64, settings: &LmSettings| run_from(0.0, step, cand_cost, settings);
     assert_eq!(run(0.5, 2.0, &s), Status::Converged, "a step at the tolerance");
     assert_eq!(run(-0.5, 2.0, &s), Status::Converged, "a step back at the tolerance");
     assert_eq!(run(0.6, 2.0, &s), Status::Running);
@@ -413,12 +414,7 @@ fn the_stopping_rules_are_inclusive() {
     };
     assert_eq!(run(0.6, 5.0, &limit), Status::Running, "λ = 1e30 exactly");
     // The step is the distance moved, wherever the parameter stands.
-    let from = |x: f64, cand: f64, cand_cost: f64| {
-        let mut st = state(&[x], 4.0, &s);
-        st.predicted = 1.0;
-        st.update(vec![cand], cand_cost);
-        st.status
-    };
+    let from = |x: f64, cand: f64, cand_cost: f64| run_from(x, cand, cand_cost, &s);
     assert_eq!(from(10.0, 10.5, 2.0), Status::Converged, "accepted, 0.5 from 10");
     assert_eq!(from(-10.0, -10.5, 5.0), Status::Converged, "rejected, 0.5 from -10");
     assert_eq!(from(10.0, 10.75, 2.0), Status::Running);
