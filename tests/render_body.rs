@@ -25,6 +25,70 @@ fn is_background(p: &[u8]) -> bool {
     p.iter().zip(clear).all(|(&a, b)| (a as i32 - b as i32).abs() <= 2)
 }
 
+/// The triangles of a mesh as corner positions.
+fn triangles(verts: &[f64], faces: &[u32]) -> Vec<[DVec3; 3]> {
+    let at = |i: u32| DVec3::from_slice(&verts[3 * i as usize..3 * i as usize + 3]);
+    faces.chunks_exact(3).map(|t| [at(t[0]), at(t[1]), at(t[2])]).collect()
+}
+
+/// A CPU rasteriser in f64, independent of the raster passes: at every pixel
+/// centre, the nearest triangle (by perspective-correct depth) covering it and
+/// the perspective-correct barycentric weights of its corners there.
+fn cpu_raster(cam: &Camera, tris: &[[DVec3; 3]]) -> Vec<Option<(usize, [f64; 3])>> {
+    let (w, h) = (cam.width, cam.height);
+    let mut best: Vec<Option<(usize, [f64; 3])>> = vec![None; (w * h) as usize];
+    let mut inv_z = vec![0.0f64; (w * h) as usize];
+    for (k, t) in tris.iter().enumerate() {
+        let Some(p) = t.iter().map(|&q| cam.project(q)).collect::<Option<Vec<_>>>() else {
+            continue;
+        };
+        let (a, b, c) = (p[0], p[1], p[2]);
+        let area = (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        let lo = |f: fn(f64, f64) -> f64, x: [f64; 3]| f(f(x[0], x[1]), x[2]);
+        let (xa, xb) = (
+            lo(f64::min, [a.0, b.0, c.0]).floor().max(0.0) as u32,
+            lo(f64::max, [a.0, b.0, c.0]).ceil().min(w as f64) as u32,
+        );
+        let (ya, yb) = (
+            lo(f64::min, [a.1, b.1, c.1]).floor().max(0.0) as u32,
+            lo(f64::max, [a.1, b.1, c.1]).ceil().min(h as f64) as u32,
+        );
+        for y in ya..yb {
+            for x in xa..xb {
+                let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+                let e = |p: (f64, f64, f64), q: (f64, f64, f64)| {
+                    ((q.0 - p.0) * (py - p.1) - (q.1 - p.1) * (px - p.0)) / area
+                };
+                // Screen-space weights of the corner opposite each edge.
+                let l = [e(b, c), e(c, a), e(a, b)];
+                if l.iter().any(|&x| x < 0.0) {
+                    continue;
+                }
+                let iz = l[0] / a.2 + l[1] / b.2 + l[2] / c.2;
+                let i = (y * w + x) as usize;
+                if iz > inv_z[i] {
+                    inv_z[i] = iz;
+                    best[i] = Some((k, [l[0] / a.2 / iz, l[1] / b.2 / iz, l[2] / c.2 / iz]));
+                }
+            }
+        }
+    }
+    best
+}
+
+/// Linear light as the 8-bit sRGB value the attachment stores.
+fn linear_to_srgb(c: f64) -> f64 {
+    let s = if c <= 0.0031308 {
+        12.92 * c
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    };
+    255.0 * s.clamp(0.0, 1.0)
+}
+
 #[test]
 fn silhouette_matches_projected_reference_vertices() {
     let m = odah::body::default_body(&DefaultBodyOptions {
@@ -58,38 +122,10 @@ fn silhouette_matches_projected_reference_vertices() {
     // An independent coverage reference: every projected triangle rasterised on
     // the CPU at pixel centres (the silhouette of a closed mesh is the union of
     // all its triangles, so winding does not matter here).
-    let uv: Vec<(f64, f64)> = cv
-        .chunks(3)
-        .map(|p| {
-            let (u, v, _) = cam.project(DVec3::new(p[0], p[1], p[2])).unwrap();
-            (u, v)
-        })
+    let reference: Vec<bool> = cpu_raster(&cam, &triangles(&cv, &m.faces))
+        .iter()
+        .map(|p| p.is_some())
         .collect();
-    let mut reference = vec![false; (w * h) as usize];
-    for t in m.faces.chunks(3) {
-        let [a, b, c] = [uv[t[0] as usize], uv[t[1] as usize], uv[t[2] as usize]];
-        let area = (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0);
-        if area.abs() < 1e-12 {
-            continue;
-        }
-        let (xa, xb) = (
-            a.0.min(b.0).min(c.0).floor().max(0.0) as u32,
-            a.0.max(b.0).max(c.0).ceil().min(w as f64) as u32,
-        );
-        let (ya, yb) = (
-            a.1.min(b.1).min(c.1).floor().max(0.0) as u32,
-            a.1.max(b.1).max(c.1).ceil().min(h as f64) as u32,
-        );
-        for y in ya..yb {
-            for x in xa..xb {
-                let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
-                let e = |p: (f64, f64), q: (f64, f64)| ((q.0 - p.0) * (py - p.1) - (q.1 - p.1) * (px - p.0)) / area;
-                if e(a, b) >= 0.0 && e(b, c) >= 0.0 && e(c, a) >= 0.0 {
-                    reference[(y * w + x) as usize] = true;
-                }
-            }
-        }
-    }
     let ref_count = reference.iter().filter(|&&c| c).count();
     assert!(ref_count > 500, "reference silhouette has only {ref_count} pixels");
     for msaa in [1, 4] {
@@ -113,6 +149,151 @@ fn silhouette_matches_projected_reference_vertices() {
         }
         eprintln!("msaa {msaa}: {differ} of {ref_count} pixels differ from the CPU coverage reference");
     }
+    common::assert_clean(&ctx);
+}
+
+/// body.frag's colours (a twin of its constants): the suits, skin, boots and
+/// the six scene parts from `rink::ICE` on.
+const OUTFITS: [[f64; 3]; 4] = [
+    [0.02, 0.08, 0.60],
+    [0.60, 0.03, 0.03],
+    [0.80, 0.45, 0.02],
+    [0.02, 0.02, 0.02],
+];
+const SKIN: [f64; 3] = [0.70, 0.45, 0.32];
+const BOOT: [f64; 3] = [0.03, 0.03, 0.03];
+const SCENE: [[f64; 3]; 6] = [
+    [0.80, 0.86, 0.92],
+    [0.92, 0.92, 0.92],
+    [0.03, 0.15, 0.65],
+    [0.70, 0.04, 0.04],
+    [0.90, 0.90, 0.88],
+    [0.05, 0.20, 0.55],
+];
+
+/// Part masks and the unshadowed shading against the CPU raster: every pixel
+/// carries the part of the nearest triangle's first corner (the flat,
+/// provoking vertex), 0 off the body, and is lit as body.frag says — base
+/// colour × (0.25 + 0.75 max(n·l, 0)) with n the interpolated normal — for
+/// the body in a suit and a backdrop holding every scene part.
+#[test]
+fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
+    use odah::render::{rink, SceneMesh};
+    let m = odah::body::default_body(&DefaultBodyOptions {
+        target_vertices: 6000,
+        ..Default::default()
+    });
+    let body_parts = m.part_labels.clone().unwrap();
+    let ctx = common::gpu();
+    let mut rng = common::Rng(23);
+    let params = PoseParams {
+        betas: (0..m.num_betas).map(|_| rng.uniform(-1.0, 1.0)).collect(),
+        poses: vec![(0..m.num_joints)
+            .map(|_| [0; 3].map(|_| rng.uniform(-0.4, 0.4)))
+            .collect()],
+        transl: vec![[0.1, 0.0, -0.1]],
+    };
+    let (w, h) = (320u32, 240u32);
+    let (eye, target) = (DVec3::new(1.0, 0.8, 4.0), DVec3::new(0.1, -0.1, 0.0));
+    let cam = Camera::look_at(eye, target, DVec3::Y, 30.0, 36.0, w, h);
+    // The backdrop: six two-sided vertical strips, one a scene part, facing
+    // the camera 3 m behind the body.
+    let fwd = (target - eye).normalize();
+    let right = fwd.cross(DVec3::Y).normalize();
+    let up = right.cross(fwd);
+    let (mut pos, mut nrm, mut parts, mut faces) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (i, part) in (rink::ICE..=rink::PADDING).enumerate() {
+        let base = parts.len() as u32;
+        let x0 = -6.0 + 2.0 * i as f64;
+        for (a, b) in [(x0, -6.0), (x0 + 2.0, -6.0), (x0 + 2.0, 6.0), (x0, 6.0)] {
+            let q = target + fwd * 3.0 + right * a + up * b;
+            pos.extend([q.x, q.y, q.z].map(|x| x as f32));
+            nrm.extend((-fwd).to_array().map(|x| x as f32));
+            parts.push(part);
+        }
+        faces.extend([base, base + 1, base + 2, base, base + 2, base + 3]);
+        faces.extend([base, base + 2, base + 1, base, base + 3, base + 2]);
+    }
+    let scene = SceneMesh::new(&ctx, &pos, &nrm, &parts, &faces).unwrap();
+    let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
+    let subject = skinner.subject(&ctx, &params.betas).unwrap();
+    let posed = skinner.pose(&ctx, &subject, &params, false).unwrap();
+    let mesh = BodyMesh::new(&ctx, &m.faces, m.part_labels.as_deref(), m.num_verts).unwrap();
+    let r = BodyRenderer::new(&ctx, w, h, 1).unwrap();
+
+    // The reference: body and backdrop triangles, their parts and normals.
+    let (cv, _) = lbs::pose_batch(&m, &params, true);
+    let cn = lbs::vertex_normals(&cv, &m.faces);
+    let pos64: Vec<f64> = pos.iter().map(|&x| x as f64).collect();
+    let mut tris = triangles(&cv, &m.faces);
+    let body_tris = tris.len();
+    tris.extend(triangles(&pos64, &faces));
+    let at = |v: &[f64], i: u32| DVec3::from_slice(&v[3 * i as usize..3 * i as usize + 3]);
+    let pixels = cpu_raster(&cam, &tris);
+    let part_of = |k: usize| {
+        if k < body_tris {
+            body_parts[m.faces[3 * k] as usize] as u32
+        } else {
+            parts[faces[3 * (k - body_tris)] as usize]
+        }
+    };
+
+    let mask = r.render_parts(&ctx, Some(&scene), &mesh, &posed, 0, &cam).unwrap();
+    assert!(mask == r.render_parts(&ctx, Some(&scene), &mesh, &posed, 0, &cam).unwrap());
+    let want: Vec<u8> = pixels
+        .iter()
+        .map(|p| match p {
+            Some((k, _)) if *k < body_tris => part_of(*k) as u8 + 1,
+            _ => 0,
+        })
+        .collect();
+    let on_body = want.iter().filter(|&&p| p > 0).count();
+    let wrong = mask.iter().zip(&want).filter(|(a, b)| a != b).count();
+    let shown: std::collections::BTreeSet<u8> = want.iter().copied().collect();
+    eprintln!("mask: {wrong} of {on_body} body pixels differ from the CPU raster; labels {shown:?}");
+    assert!(shown.len() >= 6, "the pose shows only the labels {shown:?}");
+    assert!(
+        wrong <= on_body / 50,
+        "{wrong} mask pixels differ from the CPU raster's parts ({on_body} on the body)"
+    );
+
+    let light = DVec3::new(0.3, 0.9, 0.4).normalize();
+    // Outfit 5 is suit 1: the index wraps over the four suits.
+    let img = r
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 5, None)
+        .unwrap();
+    let (mut off, mut total, mut worst) = (0usize, 0usize, 0.0f64);
+    for (i, p) in pixels.iter().enumerate() {
+        let Some((k, b)) = *p else { continue };
+        let (base, n) = if k < body_tris {
+            let t = &m.faces[3 * k..3 * k + 3];
+            let n = (0..3).map(|c| at(&cn, t[c]) * b[c]).sum::<DVec3>().normalize();
+            let base = match part_of(k) {
+                0 | 3 => SKIN,
+                5 | 6 => BOOT,
+                _ => OUTFITS[1],
+            };
+            (base, n)
+        } else {
+            (SCENE[(part_of(k) - rink::ICE) as usize], -fwd)
+        };
+        let lambert = n.dot(light).max(0.0);
+        total += 1;
+        let mut err: f64 = 0.0;
+        for c in 0..3 {
+            let expect = linear_to_srgb(base[c] * (0.25 + 0.75 * lambert));
+            err = err.max((img[4 * i + c] as f64 - expect).abs());
+        }
+        worst = worst.max(err);
+        if err > 2.0 {
+            off += 1;
+        }
+    }
+    eprintln!("shading: {off} of {total} pixels more than 2 levels from the CPU twin");
+    assert!(
+        off <= total / 50,
+        "{off} of {total} pixels more than 2 levels from body.frag's shading on the CPU"
+    );
     common::assert_clean(&ctx);
 }
 

@@ -139,7 +139,8 @@ pub struct BodyMesh {
 }
 
 impl BodyMesh {
-    /// Uploads the faces and per-vertex part labels (0 = head when absent).
+    /// Uploads the faces and per-vertex part labels (1 = torso for every
+    /// vertex when absent).
     pub fn new(ctx: &Context, faces: &[u32], part_labels: Option<&[u8]>, num_verts: usize) -> Result<BodyMesh> {
         let index = Buffer::new(
             ctx,
@@ -333,9 +334,12 @@ impl Pipelines {
             (12, vk::Format::R32G32B32_SFLOAT),
             (4, vk::Format::R32_UINT),
         ];
-        // Meshes are counter-clockwise seen from outside in a Y-up world; the
-        // camera's y-down image mirrors that, so front faces are clockwise here.
-        // The camera's depth is reversed (near = 1).
+        // Meshes are counter-clockwise seen from outside. The camera does not
+        // mirror (its image is what it sees; y-down framebuffer coordinates
+        // are only a labelling, which Vulkan's signed area accounts for), so
+        // front faces stay counter-clockwise. Culling the other winding
+        // draws the inside of the far side of the body: the same silhouette,
+        // seen from behind. The camera's depth is reversed (near = 1).
         let camera = GraphicsDesc {
             vertex: "body.vert",
             fragment: Some("body.frag"),
@@ -344,7 +348,7 @@ impl Pipelines {
             extent,
             samples,
             cull: vk::CullModeFlags::BACK,
-            front_face: vk::FrontFace::CLOCKWISE,
+            front_face: vk::FrontFace::COUNTER_CLOCKWISE,
             depth: DepthTest {
                 compare: vk::CompareOp::GREATER,
                 write: true,
