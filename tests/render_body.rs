@@ -25,6 +25,11 @@ fn is_background(p: &[u8]) -> bool {
     p.iter().zip(clear).all(|(&a, b)| (a as i32 - b as i32).abs() <= 2)
 }
 
+/// A flat `[V*3]` array as points.
+fn verts_of(v: &[f64]) -> Vec<DVec3> {
+    v.chunks_exact(3).map(DVec3::from_slice).collect()
+}
+
 /// The triangles of a mesh as corner positions.
 fn triangles(verts: &[f64], faces: &[u32]) -> Vec<[DVec3; 3]> {
     let at = |i: u32| DVec3::from_slice(&verts[3 * i as usize..3 * i as usize + 3]);
@@ -178,7 +183,7 @@ const SCENE: [[f64; 3]; 6] = [
 /// the body in a suit and a backdrop holding every scene part.
 #[test]
 fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
-    use odah::render::{rink, SceneMesh};
+    use odah::render::{rink, SceneMesh, ShadowBox};
     let m = odah::body::default_body(&DefaultBodyOptions {
         target_vertices: 6000,
         ..Default::default()
@@ -195,7 +200,7 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
     };
     let (w, h) = (320u32, 240u32);
     let (eye, target) = (DVec3::new(1.0, 0.8, 4.0), DVec3::new(0.1, -0.1, 0.0));
-    let cam = Camera::look_at(eye, target, DVec3::Y, 30.0, 36.0, w, h);
+    let cam = Camera::look_at(eye, target, DVec3::Y, 45.0, 36.0, w, h);
     // The backdrop: six two-sided vertical strips, one a scene part, facing
     // the camera 3 m behind the body.
     let fwd = (target - eye).normalize();
@@ -293,6 +298,114 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
     assert!(
         off <= total / 50,
         "{off} of {total} pixels more than 2 levels from body.frag's shading on the CPU"
+    );
+
+    // Self-shadowing from the shadow map: a CPU light map (the triangles
+    // projected along the light onto 5 mm cells, each keeping its highest
+    // point towards the light) says which body pixels another part shades
+    // (something ≥ 5 cm above them over their whole 3×3 cells) and which see
+    // the light (nothing 1 cm above). Shaded pixels drop to the ambient share
+    // 0.25 / (0.25 + 0.75 n·l), lit ones keep their bytes; no acne.
+    let shadowed = r
+        .render_in(
+            &ctx,
+            Some(&scene),
+            &mesh,
+            &posed,
+            0,
+            &cam,
+            5,
+            ShadowBox::around(&verts_of(&cv)),
+        )
+        .unwrap();
+    let u_l = light.any_orthonormal_vector();
+    let v_l = light.cross(u_l);
+    let cell = 0.005;
+    let n_cells = 500usize;
+    let to_cell = |p: DVec3| {
+        let at = |x: f64| ((x / cell) + 0.5 * n_cells as f64).floor();
+        (at(p.dot(u_l)), at(p.dot(v_l)))
+    };
+    let mut top = vec![f64::NEG_INFINITY; n_cells * n_cells];
+    for t in &tris[..body_tris] {
+        let q = t.map(|p| {
+            (
+                p.dot(u_l) / cell + 0.5 * n_cells as f64,
+                p.dot(v_l) / cell + 0.5 * n_cells as f64,
+                p.dot(light),
+            )
+        });
+        let area = (q[1].0 - q[0].0) * (q[2].1 - q[0].1) - (q[1].1 - q[0].1) * (q[2].0 - q[0].0);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        let span = |f: fn(&(f64, f64, f64)) -> f64| {
+            let v = q.iter().map(f);
+            (
+                v.clone().fold(f64::INFINITY, f64::min).floor().max(0.0) as usize,
+                (v.fold(f64::NEG_INFINITY, f64::max).ceil() as usize).min(n_cells),
+            )
+        };
+        let ((xa, xb), (ya, yb)) = (span(|p| p.0), span(|p| p.1));
+        for y in ya..yb {
+            for x in xa..xb {
+                let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+                let e = |a: (f64, f64, f64), b: (f64, f64, f64)| {
+                    ((b.0 - a.0) * (py - a.1) - (b.1 - a.1) * (px - a.0)) / area
+                };
+                let l = [e(q[1], q[2]), e(q[2], q[0]), e(q[0], q[1])];
+                if l.iter().all(|&x| x >= 0.0) {
+                    let h = l[0] * q[0].2 + l[1] * q[1].2 + l[2] * q[2].2;
+                    let c = &mut top[y * n_cells + x];
+                    *c = c.max(h);
+                }
+            }
+        }
+    }
+    let (mut shade_ok, mut lit_ok, mut bad) = (0, 0, 0);
+    for (i, p) in pixels.iter().enumerate() {
+        let Some((k, b)) = *p else { continue };
+        if k >= body_tris {
+            continue;
+        }
+        let t = &m.faces[3 * k..3 * k + 3];
+        let q = (0..3).map(|c| at(&cv, t[c]) * b[c]).sum::<DVec3>();
+        let n = (0..3).map(|c| at(&cn, t[c]) * b[c]).sum::<DVec3>().normalize();
+        let lambert = n.dot(light);
+        if lambert < 0.3 {
+            continue;
+        }
+        let (cx, cy) = to_cell(q);
+        let h = q.dot(light);
+        let around: Vec<f64> = (-1..=1)
+            .flat_map(|dy| (-1..=1).map(move |dx| (cx + dx as f64, cy + dy as f64)))
+            .map(|(x, y)| top[y as usize * n_cells + x as usize])
+            .collect();
+        let px = &shadowed[4 * i..4 * i + 4];
+        let ratio = srgb_to_linear(px[2].max(px[1]).max(px[0]))
+            / srgb_to_linear(img[4 * i + 2].max(img[4 * i + 1]).max(img[4 * i]));
+        if around.iter().all(|&t| t > h + 0.05) {
+            if (ratio - 0.25 / (0.25 + 0.75 * lambert)).abs() < 0.06 {
+                shade_ok += 1;
+            } else {
+                bad += 1;
+            }
+        } else if around.iter().all(|&t| t < h + 0.01) {
+            if px == &img[4 * i..4 * i + 4] {
+                lit_ok += 1;
+            } else {
+                bad += 1;
+            }
+        }
+    }
+    eprintln!("self-shadow: {shade_ok} shaded and {lit_ok} lit body pixels as the light map says, {bad} not");
+    assert!(
+        shade_ok > 50 && lit_ok > 1000,
+        "too few decided pixels: {shade_ok} shaded, {lit_ok} lit"
+    );
+    assert!(
+        bad <= (shade_ok + lit_ok) / 50,
+        "{bad} body pixels shadowed otherwise than the light map says"
     );
     common::assert_clean(&ctx);
 }
@@ -484,5 +597,87 @@ fn shadow_map_darkens_the_ice_behind_the_body_along_the_light() {
         "shadowed ice at {ratio:.3} of its lit value; the ambient share is {expect:.3}"
     );
     assert_eq!(patch(&dark, away), patch(&lit, away), "ice outside the shadow changed");
+
+    // The whole shadow: ice points on a 2 cm grid around the body, each
+    // shadowed where the ray from it towards the light meets a triangle (the
+    // triangles projected along the light onto the ice, rasterised at the
+    // grid points). Points within a grid step of the shadow's edge (the PCF
+    // softens it) and points the body hides from the camera are skipped.
+    let ice_y = 0.005;
+    let step = 0.02;
+    let flat = |p: DVec3| {
+        let q = p - light * ((p.y - ice_y) / light.y);
+        (q.x, q.z)
+    };
+    let ground: Vec<(f64, f64)> = verts.iter().map(|&p| flat(p)).collect();
+    let (mut x0, mut z0, mut x1, mut z1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for &(x, z) in ground
+        .iter()
+        .chain(verts.iter().map(|p| (p.x, p.z)).collect::<Vec<_>>().iter())
+    {
+        (x0, z0, x1, z1) = (x0.min(x), z0.min(z), x1.max(x), z1.max(z));
+    }
+    let (x0, z0) = (x0 - 0.5, z0 - 0.5);
+    let (nx, nz) = (((x1 + 0.5 - x0) / step) as usize, ((z1 + 0.5 - z0) / step) as usize);
+    let mut blocked = vec![false; nx * nz];
+    for t in m.faces.chunks_exact(3) {
+        let [a, b, c] = [0, 1, 2].map(|i| ground[t[i] as usize]);
+        let area = (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0);
+        if area.abs() < 1e-14 {
+            continue;
+        }
+        let cell = |v: f64, o: f64| ((v - o) / step).max(0.0) as usize;
+        for i in cell(a.0.min(b.0).min(c.0), x0)..(cell(a.0.max(b.0).max(c.0), x0) + 1).min(nx) {
+            for k in cell(a.1.min(b.1).min(c.1), z0)..(cell(a.1.max(b.1).max(c.1), z0) + 1).min(nz) {
+                let (px, pz) = (x0 + i as f64 * step, z0 + k as f64 * step);
+                let e = |p: (f64, f64), q: (f64, f64)| ((q.0 - p.0) * (pz - p.1) - (q.1 - p.1) * (px - p.0)) / area;
+                if e(a, b) >= 0.0 && e(b, c) >= 0.0 && e(c, a) >= 0.0 {
+                    blocked[k * nx + i] = true;
+                }
+            }
+        }
+    }
+    let body_px = cpu_raster(&cam, &triangles(&v, &m.faces));
+    let (mut dark_ok, mut lit_ok, mut bad) = (0, 0, Vec::new());
+    for k in 1..nz - 1 {
+        for i in 1..nx - 1 {
+            let here = blocked[k * nx + i];
+            let edge = (k - 1..=k + 1).any(|kk| (i - 1..=i + 1).any(|ii| blocked[kk * nx + ii] != here));
+            let p = DVec3::new(x0 + i as f64 * step, ice_y, z0 + k as f64 * step);
+            let Some((u, v, _)) = cam.project(p) else { continue };
+            let (x, y) = (u.floor() as i64, v.floor() as i64);
+            if edge || x < 1 || y < 1 || x >= w as i64 - 1 || y >= h as i64 - 1 {
+                continue;
+            }
+            let hidden =
+                (y - 1..=y + 1).any(|yy| (x - 1..=x + 1).any(|xx| body_px[(yy * w as i64 + xx) as usize].is_some()));
+            if hidden {
+                continue;
+            }
+            let at = ((y * w as i64 + x) * 4) as usize;
+            let ratio = srgb_to_linear(dark[at]) / srgb_to_linear(lit[at]);
+            if here && (ratio - expect).abs() < 0.05 {
+                dark_ok += 1;
+            } else if !here && dark[at..at + 4] == lit[at..at + 4] {
+                lit_ok += 1;
+            } else {
+                bad.push((p, here, ratio));
+            }
+        }
+    }
+    eprintln!(
+        "shadow grid: {dark_ok} shadowed and {lit_ok} lit ice points as the ray cast says, {} not",
+        bad.len()
+    );
+    assert!(
+        dark_ok > 300 && lit_ok > 3000,
+        "too few grid points seen: {dark_ok} shadowed, {lit_ok} lit"
+    );
+    assert!(
+        bad.len() <= (dark_ok + lit_ok) / 200,
+        "{} ice points shadowed otherwise than the ray cast says, e.g. {:?}",
+        bad.len(),
+        &bad[..bad.len().min(5)]
+    );
     assert_eq!(ctx.validation_errors(), 0);
 }
