@@ -201,16 +201,16 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
     let (w, h) = (320u32, 240u32);
     let (eye, target) = (DVec3::new(1.0, 0.8, 4.0), DVec3::new(0.1, -0.1, 0.0));
     let cam = Camera::look_at(eye, target, DVec3::Y, 45.0, 36.0, w, h);
-    // The backdrop: six two-sided vertical strips, one a scene part, facing
-    // the camera 3 m behind the body.
+    // The backdrop: six two-sided vertical strips 0.8 m wide, one a scene
+    // part each, facing the camera 3 m behind the body, all in view.
     let fwd = (target - eye).normalize();
     let right = fwd.cross(DVec3::Y).normalize();
     let up = right.cross(fwd);
     let (mut pos, mut nrm, mut parts, mut faces) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for (i, part) in (rink::ICE..=rink::PADDING).enumerate() {
         let base = parts.len() as u32;
-        let x0 = -6.0 + 2.0 * i as f64;
-        for (a, b) in [(x0, -6.0), (x0 + 2.0, -6.0), (x0 + 2.0, 6.0), (x0, 6.0)] {
+        let x0 = -2.4 + 0.8 * i as f64;
+        for (a, b) in [(x0, -6.0), (x0 + 0.8, -6.0), (x0 + 0.8, 6.0), (x0, 6.0)] {
             let q = target + fwd * 3.0 + right * a + up * b;
             pos.extend([q.x, q.y, q.z].map(|x| x as f32));
             nrm.extend((-fwd).to_array().map(|x| x as f32));
@@ -294,9 +294,20 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
             off += 1;
         }
     }
+    let scene_parts: std::collections::BTreeSet<u32> = pixels
+        .iter()
+        .flatten()
+        .map(|&(k, _)| part_of(k))
+        .filter(|&p| p >= rink::ICE)
+        .collect();
+    assert_eq!(
+        scene_parts.len(),
+        6,
+        "the backdrop shows only the scene parts {scene_parts:?}"
+    );
     eprintln!("shading: {off} of {total} pixels more than 2 levels from the CPU twin");
     assert!(
-        off <= total / 50,
+        off <= on_body / 200,
         "{off} of {total} pixels more than 2 levels from body.frag's shading on the CPU"
     );
 

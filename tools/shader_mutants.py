@@ -7,9 +7,12 @@ literal), then the tests that cover the pass. A mutant the build rejects
 (glslang or naga) is unviable; one the tests pass is missed.
 
     tools/shader_mutants.py glsl/lbs_skin.comp --test body_lbs [--filter gpu_] [--max 40] [--seed 1]
+    tools/shader_mutants.py glsl/lbs_skin.comp --test body_lbs --only mutants.out/shaders/lbs_skin.comp.txt
 
 The shader is restored after every mutant, also on Ctrl-C. Results go to
-mutants.out/shaders/<file>.txt (one line per mutant) and a summary to stdout.
+mutants.out/shaders/<file>.txt (one line per mutant) and a summary to stdout;
+`--only` retries the mutants an earlier results file lists as missed (after
+new tests) and writes <file>.only.txt beside it.
 Run scripts/mutants' environment first (source scripts/lavapipe-env).
 """
 import argparse
@@ -92,12 +95,23 @@ def main():
     ap.add_argument("--timeout", type=float, default=300)
     ap.add_argument("--filter", action="append", default=[],
                     help="only the tests whose names contain this (repeatable), as scripts/mutants")
+    ap.add_argument("--only", help="an earlier results file: retry just the mutants it lists as MISSED")
     a = ap.parse_args()
     path = (ROOT / a.shader).resolve()
     original = path.read_text()
     ms = mutants(original)
     total = len(ms)
-    if a.max and len(ms) > a.max:
+    if a.only:
+        missed = set()
+        for row in pathlib.Path(a.only).read_text().splitlines():
+            status, where, name, _, _, after = row.split("\t")
+            if status == "MISSED":
+                missed.add((int(where.rsplit(":", 1)[1]), name, after))
+        ms = [m for m in ms if (m[0], m[1], m[3]) in missed]
+        found = {(m[0], m[1], m[3]) for m in ms}
+        if found != missed:
+            sys.exit(f"shader_mutants: {len(missed - found)} of {a.only}'s missed mutants are not in {a.shader} any more")
+    elif a.max and len(ms) > a.max:
         ms = sorted(random.Random(a.seed).sample(ms, a.max))
     base = ["cargo", "test", "--profile", a.profile, "--quiet"]
     for t in a.test:
@@ -133,7 +147,7 @@ def main():
         path.write_text(original)
     outdir = ROOT / "mutants.out" / "shaders"
     outdir.mkdir(parents=True, exist_ok=True)
-    (outdir / (path.name + ".txt")).write_text(
+    (outdir / (path.name + (".only.txt" if a.only else ".txt"))).write_text(
         "".join(f"{s}\t{a.shader}:{l}\t{nm}\t{b}\t=>\t{af}\n" for s, l, nm, b, af in results)
     )
     count = {s: sum(1 for r in results if r[0] == s) for s in ("caught", "MISSED", "timeout", "unviable")}
