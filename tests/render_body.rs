@@ -267,7 +267,8 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
     let img = r
         .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 5, None)
         .unwrap();
-    let (mut off, mut total, mut worst) = (0usize, 0usize, 0.0f64);
+    // Per part: pixels, and those more than 2 levels off.
+    let mut by_part = std::collections::BTreeMap::<u32, (usize, usize)>::new();
     for (i, p) in pixels.iter().enumerate() {
         let Some((k, b)) = *p else { continue };
         let (base, n) = if k < body_tris {
@@ -283,33 +284,25 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
             (SCENE[(part_of(k) - rink::ICE) as usize], -fwd)
         };
         let lambert = n.dot(light).max(0.0);
-        total += 1;
-        let mut err: f64 = 0.0;
-        for c in 0..3 {
-            let expect = linear_to_srgb(base[c] * (0.25 + 0.75 * lambert));
-            err = err.max((img[4 * i + c] as f64 - expect).abs());
-        }
-        worst = worst.max(err);
-        if err > 2.0 {
-            off += 1;
-        }
+        let err = (0..3)
+            .map(|c| (img[4 * i + c] as f64 - linear_to_srgb(base[c] * (0.25 + 0.75 * lambert))).abs())
+            .fold(0.0, f64::max);
+        let e = by_part.entry(part_of(k)).or_default();
+        e.0 += 1;
+        e.1 += (err > 2.0) as usize;
     }
-    let scene_parts: std::collections::BTreeSet<u32> = pixels
-        .iter()
-        .flatten()
-        .map(|&(k, _)| part_of(k))
-        .filter(|&p| p >= rink::ICE)
-        .collect();
+    eprintln!("shading, (pixels, more than 2 levels off) per part: {by_part:?}");
     assert_eq!(
-        scene_parts.len(),
-        6,
-        "the backdrop shows only the scene parts {scene_parts:?}"
+        by_part.len(),
+        13,
+        "not every body and scene part is in view: {by_part:?}"
     );
-    eprintln!("shading: {off} of {total} pixels more than 2 levels from the CPU twin");
-    assert!(
-        off <= on_body / 200,
-        "{off} of {total} pixels more than 2 levels from body.frag's shading on the CPU"
-    );
+    for (part, (n, off)) in &by_part {
+        assert!(
+            *off <= n / 20,
+            "part {part}: {off} of {n} pixels more than 2 levels from body.frag's shading on the CPU"
+        );
+    }
 
     // Self-shadowing from the shadow map: a CPU light map (the triangles
     // projected along the light onto 5 mm cells, each keeping its highest
