@@ -816,8 +816,11 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
         count(clear) < total * 9 / 10,
         "mostly clear colour: the rink was not drawn"
     );
-    // Visibility from the depth buffer: the left view sees the skater's left
-    // markers and loses some of the right ones behind the body.
+    // Visibility from the depth buffer, as anatomy says: the left view sees
+    // the left leg's and arm's lateral markers (epicondyle, malleolus,
+    // elbow), loses their medial twins behind the limb itself, and loses the
+    // right side's lateral ones behind the body. (Drawing the far side of the
+    // body, as a wrong front-face winding does, sees nearly all of them.)
     let rig = side.parent().unwrap().parent().unwrap();
     let vis = odah::formats::npy::read_npz(&rig.join("visibility.npz")).unwrap();
     let names: serde_json::Value =
@@ -827,19 +830,29 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
     let m = &vis.iter().find(|(k, _)| k == "opensim_markers_visible").unwrap().1;
     let (nf, nm) = (m.shape[1], m.shape[2]);
     let c = cams.iter().position(|n| n == "L").unwrap();
-    let side_seen = |prefix: char| {
-        let idx: Vec<usize> = (0..nm).filter(|&k| markers[k].starts_with(prefix)).collect();
-        let seen: f64 = (0..nf)
-            .flat_map(|f| idx.iter().map(move |&k| (f, k)))
-            .map(|(f, k)| m.data[(c * nf + f) * nm + k])
-            .sum();
-        seen / (nf * idx.len()) as f64
+    let seen = |name: &str| {
+        let k = markers
+            .iter()
+            .position(|n| n == name)
+            .unwrap_or_else(|| panic!("no marker {name}"));
+        (0..nf).map(|f| m.data[(c * nf + f) * nm + k]).sum::<f64>() / nf as f64
     };
-    let (left, right) = (side_seen('L'), side_seen('R'));
-    assert!(
-        left > 0.9 && right < left - 0.2,
-        "left view sees left markers {left}, right markers {right}"
-    );
+    for (name, lo, hi) in [
+        ("L_FLE", 0.9, 1.0),
+        ("L_FAL", 0.9, 1.0),
+        ("LLEL", 0.9, 1.0),
+        ("L_FME", 0.0, 0.2),
+        ("LMEL", 0.0, 0.2),
+        ("R_FLE", 0.0, 0.1),
+        ("R_FAL", 0.0, 0.1),
+        ("RLEL", 0.0, 0.1),
+    ] {
+        let s = seen(name);
+        assert!(
+            (lo..=hi).contains(&s),
+            "the left view sees {name} in {s:.2} of the frames, not {lo}–{hi}"
+        );
+    }
     // Depth (EXR, metres): at the pixel of every visible body marker the
     // drawn surface is the marker's own depth (it lies on the surface).
     let png = side.file_name().unwrap().to_string_lossy().to_string();
@@ -866,11 +879,12 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
     let bvis = &vis.iter().find(|(k, _)| k == "body_markers_visible").unwrap().1;
     let fi = frames.data.iter().position(|&x| x as usize == frame).unwrap();
     let nb = b3.shape[1];
-    let mut checked = 0;
+    let (mut checked, mut visible) = (0, 0);
     for q in 0..nb {
         if bvis.data[(c * nf + fi) * nb + q] == 0.0 {
             continue;
         }
+        visible += 1;
         let p: Vec<f64> = (0..3).map(|a| b3.data[(fi * nb + q) * 3 + a]).collect();
         let pc: Vec<f64> = (0..3)
             .map(|i| (0..3).map(|j| r[i][j] * p[j]).sum::<f64>() + t[i])
@@ -889,7 +903,14 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
             checked += 1;
         }
     }
-    assert!(checked > nb / 4, "only {checked} visible body markers on the surface");
+    // About half the body faces a side view; at 320 px the skater is small,
+    // so many visible markers sit at the silhouette.
+    eprintln!("{visible} of {nb} body markers visible, {checked} of them on the drawn surface");
+    assert!(visible > nb / 4, "only {visible} of {nb} body markers visible");
+    assert!(
+        checked * 2 >= visible,
+        "only {checked} of {visible} visible body markers on the surface"
+    );
     // The part mask of the same frame labels head, torso and legs, and its
     // body pixels are where the image differs from the background.
     let mask = image::open(side.with_file_name(png.replace(".png", "_seg.png")))
