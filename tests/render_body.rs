@@ -6,7 +6,7 @@ mod common;
 
 use glam::DVec3;
 use odah::body::lbs_gpu::{SkinOptions, Skinner};
-use odah::body::{lbs, DefaultBodyOptions, PoseParams};
+use odah::body::{lbs, BodyModel, DefaultBodyOptions, PoseParams};
 use odah::render::{BodyMesh, BodyRenderer, Camera};
 
 /// An 8-bit sRGB value as linear light (the attachment encodes on write).
@@ -25,6 +25,11 @@ fn is_background(p: &[u8]) -> bool {
     p.iter().zip(clear).all(|(&a, b)| (a as i32 - b as i32).abs() <= 2)
 }
 
+/// Point `i` of a flat `[V*3]` array.
+fn point(v: &[f64], i: u32) -> DVec3 {
+    DVec3::from_slice(&v[3 * i as usize..3 * i as usize + 3])
+}
+
 /// A flat `[V*3]` array as points.
 fn verts_of(v: &[f64]) -> Vec<DVec3> {
     v.chunks_exact(3).map(DVec3::from_slice).collect()
@@ -32,54 +37,105 @@ fn verts_of(v: &[f64]) -> Vec<DVec3> {
 
 /// The triangles of a mesh as corner positions.
 fn triangles(verts: &[f64], faces: &[u32]) -> Vec<[DVec3; 3]> {
-    let at = |i: u32| DVec3::from_slice(&verts[3 * i as usize..3 * i as usize + 3]);
-    faces.chunks_exact(3).map(|t| [at(t[0]), at(t[1]), at(t[2])]).collect()
+    faces
+        .chunks_exact(3)
+        .map(|t| [point(verts, t[0]), point(verts, t[1]), point(verts, t[2])])
+        .collect()
+}
+
+/// The direction towards the light the body pass uses, normalised.
+fn light() -> DVec3 {
+    DVec3::from(odah::render::body_pass::LIGHT_DIR.map(f64::from)).normalize()
+}
+
+/// One frame of a random pose: β in ±1, each axis-angle component in ±`amplitude`.
+fn random_pose(m: &BodyModel, seed: u64, amplitude: f64, transl: [f64; 3]) -> PoseParams {
+    let mut rng = common::Rng(seed);
+    PoseParams {
+        betas: (0..m.num_betas).map(|_| rng.uniform(-1.0, 1.0)).collect(),
+        poses: vec![(0..m.num_joints)
+            .map(|_| [0; 3].map(|_| rng.uniform(-amplitude, amplitude)))
+            .collect()],
+        transl: vec![transl],
+    }
+}
+
+/// Scene geometry for `SceneMesh`, a two-sided quad (both windings) at a time.
+#[derive(Default)]
+struct Quads {
+    pos: Vec<f32>,
+    nrm: Vec<f32>,
+    parts: Vec<u32>,
+    faces: Vec<u32>,
+}
+
+impl Quads {
+    fn push(&mut self, corners: [DVec3; 4], normal: DVec3, part: u32) {
+        let base = self.parts.len() as u32;
+        for q in corners {
+            self.pos.extend(q.to_array().map(|x| x as f32));
+            self.nrm.extend(normal.to_array().map(|x| x as f32));
+            self.parts.push(part);
+        }
+        self.faces.extend([base, base + 1, base + 2, base, base + 2, base + 3]);
+        self.faces.extend([base, base + 2, base + 1, base, base + 3, base + 2]);
+    }
+
+    fn upload(&self, ctx: &odah::gpu::Context) -> odah::render::SceneMesh {
+        odah::render::SceneMesh::new(ctx, &self.pos, &self.nrm, &self.parts, &self.faces).unwrap()
+    }
+}
+
+/// Visits the points (x + `offset`, y + `offset`) of an `nx` × `ny` grid
+/// inside triangle `c` (grid units, edges included) with the screen-space
+/// weights of its corners there: the one edge-function rasteriser behind
+/// the image, light-map and ice-grid references.
+fn raster_grid(c: [(f64, f64); 3], nx: usize, ny: usize, offset: f64, mut visit: impl FnMut(usize, usize, [f64; 3])) {
+    let [a, b, d] = c;
+    let area = (b.0 - a.0) * (d.1 - a.1) - (b.1 - a.1) * (d.0 - a.0);
+    if area.abs() < 1e-12 {
+        return;
+    }
+    let span = |v: [f64; 3], n: usize| {
+        let (lo, hi) = (v[0].min(v[1]).min(v[2]) - offset, v[0].max(v[1]).max(v[2]) - offset);
+        (
+            lo.ceil().max(0.0) as usize,
+            ((hi.floor() + 1.0).max(0.0) as usize).min(n),
+        )
+    };
+    let ((xa, xb), (ya, yb)) = (span([a.0, b.0, d.0], nx), span([a.1, b.1, d.1], ny));
+    for y in ya..yb {
+        for x in xa..xb {
+            let (px, py) = (x as f64 + offset, y as f64 + offset);
+            let e = |p: (f64, f64), q: (f64, f64)| ((q.0 - p.0) * (py - p.1) - (q.1 - p.1) * (px - p.0)) / area;
+            let l = [e(b, d), e(d, a), e(a, b)];
+            if l.iter().all(|&w| w >= 0.0) {
+                visit(x, y, l);
+            }
+        }
+    }
 }
 
 /// A CPU rasteriser in f64, independent of the raster passes: at every pixel
 /// centre, the nearest triangle (by perspective-correct depth) covering it and
 /// the perspective-correct barycentric weights of its corners there.
 fn cpu_raster(cam: &Camera, tris: &[[DVec3; 3]]) -> Vec<Option<(usize, [f64; 3])>> {
-    let (w, h) = (cam.width, cam.height);
-    let mut best: Vec<Option<(usize, [f64; 3])>> = vec![None; (w * h) as usize];
-    let mut inv_z = vec![0.0f64; (w * h) as usize];
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let mut best: Vec<Option<(usize, [f64; 3])>> = vec![None; w * h];
+    let mut inv_z = vec![0.0f64; w * h];
     for (k, t) in tris.iter().enumerate() {
         let Some(p) = t.iter().map(|&q| cam.project(q)).collect::<Option<Vec<_>>>() else {
             continue;
         };
-        let (a, b, c) = (p[0], p[1], p[2]);
-        let area = (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0);
-        if area.abs() < 1e-12 {
-            continue;
-        }
-        let lo = |f: fn(f64, f64) -> f64, x: [f64; 3]| f(f(x[0], x[1]), x[2]);
-        let (xa, xb) = (
-            lo(f64::min, [a.0, b.0, c.0]).floor().max(0.0) as u32,
-            lo(f64::max, [a.0, b.0, c.0]).ceil().min(w as f64) as u32,
-        );
-        let (ya, yb) = (
-            lo(f64::min, [a.1, b.1, c.1]).floor().max(0.0) as u32,
-            lo(f64::max, [a.1, b.1, c.1]).ceil().min(h as f64) as u32,
-        );
-        for y in ya..yb {
-            for x in xa..xb {
-                let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
-                let e = |p: (f64, f64, f64), q: (f64, f64, f64)| {
-                    ((q.0 - p.0) * (py - p.1) - (q.1 - p.1) * (px - p.0)) / area
-                };
-                // Screen-space weights of the corner opposite each edge.
-                let l = [e(b, c), e(c, a), e(a, b)];
-                if l.iter().any(|&x| x < 0.0) {
-                    continue;
-                }
-                let iz = l[0] / a.2 + l[1] / b.2 + l[2] / c.2;
-                let i = (y * w + x) as usize;
-                if iz > inv_z[i] {
-                    inv_z[i] = iz;
-                    best[i] = Some((k, [l[0] / a.2 / iz, l[1] / b.2 / iz, l[2] / c.2 / iz]));
-                }
+        let z = [p[0].2, p[1].2, p[2].2];
+        raster_grid([0, 1, 2].map(|i| (p[i].0, p[i].1)), w, h, 0.5, |x, y, l| {
+            let iz = l[0] / z[0] + l[1] / z[1] + l[2] / z[2];
+            let i = y * w + x;
+            if iz > inv_z[i] {
+                inv_z[i] = iz;
+                best[i] = Some((k, [l[0] / z[0] / iz, l[1] / z[1] / iz, l[2] / z[2] / iz]));
             }
-        }
+        });
     }
     best
 }
@@ -101,14 +157,7 @@ fn silhouette_matches_projected_reference_vertices() {
         ..Default::default()
     });
     let ctx = common::gpu();
-    let mut rng = common::Rng(11);
-    let params = PoseParams {
-        betas: (0..m.num_betas).map(|_| rng.uniform(-1.0, 1.0)).collect(),
-        poses: vec![(0..m.num_joints)
-            .map(|_| [0; 3].map(|_| rng.uniform(-0.5, 0.5)))
-            .collect()],
-        transl: vec![[0.3, -0.1, 0.2]],
-    };
+    let params = random_pose(&m, 11, 0.5, [0.3, -0.1, 0.2]);
     let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
     let subject = skinner.subject(&ctx, &params.betas).unwrap();
     let posed = skinner.pose(&ctx, &subject, &params, false).unwrap();
@@ -183,21 +232,14 @@ const SCENE: [[f64; 3]; 6] = [
 /// the body in a suit and a backdrop holding every scene part.
 #[test]
 fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
-    use odah::render::{rink, SceneMesh, ShadowBox};
+    use odah::render::{rink, ShadowBox};
     let m = odah::body::default_body(&DefaultBodyOptions {
         target_vertices: 6000,
         ..Default::default()
     });
     let body_parts = m.part_labels.clone().unwrap();
     let ctx = common::gpu();
-    let mut rng = common::Rng(23);
-    let params = PoseParams {
-        betas: (0..m.num_betas).map(|_| rng.uniform(-1.0, 1.0)).collect(),
-        poses: vec![(0..m.num_joints)
-            .map(|_| [0; 3].map(|_| rng.uniform(-0.4, 0.4)))
-            .collect()],
-        transl: vec![[0.1, 0.0, -0.1]],
-    };
+    let params = random_pose(&m, 23, 0.4, [0.1, 0.0, -0.1]);
     let (w, h) = (320u32, 240u32);
     let (eye, target) = (DVec3::new(1.0, 0.8, 4.0), DVec3::new(0.1, -0.1, 0.0));
     let cam = Camera::look_at(eye, target, DVec3::Y, 45.0, 36.0, w, h);
@@ -206,20 +248,15 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
     let fwd = (target - eye).normalize();
     let right = fwd.cross(DVec3::Y).normalize();
     let up = right.cross(fwd);
-    let (mut pos, mut nrm, mut parts, mut faces) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut backdrop = Quads::default();
     for (i, part) in (rink::ICE..=rink::PADDING).enumerate() {
-        let base = parts.len() as u32;
         let x0 = -2.4 + 0.8 * i as f64;
-        for (a, b) in [(x0, -6.0), (x0 + 0.8, -6.0), (x0 + 0.8, 6.0), (x0, 6.0)] {
-            let q = target + fwd * 3.0 + right * a + up * b;
-            pos.extend([q.x, q.y, q.z].map(|x| x as f32));
-            nrm.extend((-fwd).to_array().map(|x| x as f32));
-            parts.push(part);
-        }
-        faces.extend([base, base + 1, base + 2, base, base + 2, base + 3]);
-        faces.extend([base, base + 2, base + 1, base, base + 3, base + 2]);
+        let corners = [(x0, -6.0), (x0 + 0.8, -6.0), (x0 + 0.8, 6.0), (x0, 6.0)]
+            .map(|(a, b)| target + fwd * 3.0 + right * a + up * b);
+        backdrop.push(corners, -fwd, part);
     }
-    let scene = SceneMesh::new(&ctx, &pos, &nrm, &parts, &faces).unwrap();
+    let scene = backdrop.upload(&ctx);
+    let Quads { pos, parts, faces, .. } = backdrop;
     let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
     let subject = skinner.subject(&ctx, &params.betas).unwrap();
     let posed = skinner.pose(&ctx, &subject, &params, false).unwrap();
@@ -233,7 +270,6 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
     let mut tris = triangles(&cv, &m.faces);
     let body_tris = tris.len();
     tris.extend(triangles(&pos64, &faces));
-    let at = |v: &[f64], i: u32| DVec3::from_slice(&v[3 * i as usize..3 * i as usize + 3]);
     let pixels = cpu_raster(&cam, &tris);
     let part_of = |k: usize| {
         if k < body_tris {
@@ -262,7 +298,7 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
         "{wrong} mask pixels differ from the CPU raster's parts ({on_body} on the body)"
     );
 
-    let light = DVec3::new(0.3, 0.9, 0.4).normalize();
+    let light = light();
     // Outfit 5 is suit 1: the index wraps over the four suits.
     let img = r
         .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 5, None)
@@ -273,7 +309,7 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
         let Some((k, b)) = *p else { continue };
         let (base, n) = if k < body_tris {
             let t = &m.faces[3 * k..3 * k + 3];
-            let n = (0..3).map(|c| at(&cn, t[c]) * b[c]).sum::<DVec3>().normalize();
+            let n = (0..3).map(|c| point(&cn, t[c]) * b[c]).sum::<DVec3>().normalize();
             let base = match part_of(k) {
                 0 | 3 => SKIN,
                 5 | 6 => BOOT,
@@ -336,35 +372,13 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
             (
                 p.dot(u_l) / cell + 0.5 * n_cells as f64,
                 p.dot(v_l) / cell + 0.5 * n_cells as f64,
-                p.dot(light),
             )
         });
-        let area = (q[1].0 - q[0].0) * (q[2].1 - q[0].1) - (q[1].1 - q[0].1) * (q[2].0 - q[0].0);
-        if area.abs() < 1e-12 {
-            continue;
-        }
-        let span = |f: fn(&(f64, f64, f64)) -> f64| {
-            let v = q.iter().map(f);
-            (
-                v.clone().fold(f64::INFINITY, f64::min).floor().max(0.0) as usize,
-                (v.fold(f64::NEG_INFINITY, f64::max).ceil() as usize).min(n_cells),
-            )
-        };
-        let ((xa, xb), (ya, yb)) = (span(|p| p.0), span(|p| p.1));
-        for y in ya..yb {
-            for x in xa..xb {
-                let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
-                let e = |a: (f64, f64, f64), b: (f64, f64, f64)| {
-                    ((b.0 - a.0) * (py - a.1) - (b.1 - a.1) * (px - a.0)) / area
-                };
-                let l = [e(q[1], q[2]), e(q[2], q[0]), e(q[0], q[1])];
-                if l.iter().all(|&x| x >= 0.0) {
-                    let h = l[0] * q[0].2 + l[1] * q[1].2 + l[2] * q[2].2;
-                    let c = &mut top[y * n_cells + x];
-                    *c = c.max(h);
-                }
-            }
-        }
+        let height = t.map(|p| p.dot(light));
+        raster_grid(q, n_cells, n_cells, 0.5, |x, y, l| {
+            let c = &mut top[y * n_cells + x];
+            *c = c.max(l[0] * height[0] + l[1] * height[1] + l[2] * height[2]);
+        });
     }
     let (mut shade_ok, mut lit_ok, mut bad) = (0, 0, 0);
     for (i, p) in pixels.iter().enumerate() {
@@ -373,8 +387,8 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
             continue;
         }
         let t = &m.faces[3 * k..3 * k + 3];
-        let q = (0..3).map(|c| at(&cv, t[c]) * b[c]).sum::<DVec3>();
-        let n = (0..3).map(|c| at(&cn, t[c]) * b[c]).sum::<DVec3>().normalize();
+        let q = (0..3).map(|c| point(&cv, t[c]) * b[c]).sum::<DVec3>();
+        let n = (0..3).map(|c| point(&cn, t[c]) * b[c]).sum::<DVec3>().normalize();
         let lambert = n.dot(light);
         if lambert < 0.3 {
             continue;
@@ -421,7 +435,6 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
 #[test]
 fn projected_labels_land_on_the_rendered_pixels() {
     use odah::render::camera_setups::{rig, CameraConfig};
-    use odah::render::SceneMesh;
     let ctx = common::gpu();
     let (w, h) = (640u32, 360u32);
     let cfg = CameraConfig {
@@ -448,20 +461,14 @@ fn projected_labels_land_on_the_rendered_pixels() {
         }
     }
     // Two-sided squares 8 cm across (10 px here), facing the camera.
-    let (mut pos, mut nrm, mut parts, mut faces) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut squares = Quads::default();
     let s = 0.04;
     for p in &pts {
-        let base = parts.len() as u32;
-        for (a, b) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
-            let q = *p + right * (a * s) + down * (b * s);
-            pos.extend([q.x as f32, q.y as f32, q.z as f32]);
-            nrm.extend((-fwd).to_array().map(|x| x as f32));
-            parts.push(odah::render::rink::RED);
-        }
-        faces.extend([base, base + 1, base + 2, base, base + 2, base + 3]);
-        faces.extend([base, base + 2, base + 1, base, base + 3, base + 2]);
+        let corners =
+            [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(a, b)| *p + right * (a * s) + down * (b * s));
+        squares.push(corners, -fwd, odah::render::rink::RED);
     }
-    let scene = SceneMesh::new(&ctx, &pos, &nrm, &parts, &faces).unwrap();
+    let scene = squares.upload(&ctx);
     // The body far behind the camera, out of view.
     let m = odah::body::default_body(&DefaultBodyOptions {
         target_vertices: 4000,
@@ -538,7 +545,7 @@ fn shadow_map_darkens_the_ice_behind_the_body_along_the_light() {
         ..params
     };
     let (v, _) = lbs::pose_batch(&m, &params, true);
-    let verts: Vec<DVec3> = v.chunks_exact(3).map(|p| DVec3::new(p[0], p[1], p[2])).collect();
+    let verts = verts_of(&v);
     let torso: Vec<DVec3> = verts
         .iter()
         .zip(m.part_labels.as_deref().unwrap())
@@ -546,7 +553,7 @@ fn shadow_map_darkens_the_ice_behind_the_body_along_the_light() {
         .map(|(v, _)| *v)
         .collect();
     let chest = torso.iter().copied().sum::<DVec3>() / torso.len() as f64;
-    let light = DVec3::new(0.3, 0.9, 0.4).normalize();
+    let light = light();
     let on_ice = |p: DVec3| p - light * (p.y / light.y);
     let shadowed = on_ice(chest);
     let away = on_ice(chest) + DVec3::new(0.0, 0.0, 2.5);
@@ -615,31 +622,20 @@ fn shadow_map_darkens_the_ice_behind_the_body_along_the_light() {
     };
     let ground: Vec<(f64, f64)> = verts.iter().map(|&p| flat(p)).collect();
     let (mut x0, mut z0, mut x1, mut z1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
-    for &(x, z) in ground
-        .iter()
-        .chain(verts.iter().map(|p| (p.x, p.z)).collect::<Vec<_>>().iter())
-    {
+    for (x, z) in ground.iter().copied().chain(verts.iter().map(|p| (p.x, p.z))) {
         (x0, z0, x1, z1) = (x0.min(x), z0.min(z), x1.max(x), z1.max(z));
     }
     let (x0, z0) = (x0 - 0.5, z0 - 0.5);
     let (nx, nz) = (((x1 + 0.5 - x0) / step) as usize, ((z1 + 0.5 - z0) / step) as usize);
     let mut blocked = vec![false; nx * nz];
+    let on_grid: Vec<(f64, f64)> = ground
+        .iter()
+        .map(|&(x, z)| ((x - x0) / step, (z - z0) / step))
+        .collect();
     for t in m.faces.chunks_exact(3) {
-        let [a, b, c] = [0, 1, 2].map(|i| ground[t[i] as usize]);
-        let area = (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0);
-        if area.abs() < 1e-14 {
-            continue;
-        }
-        let cell = |v: f64, o: f64| ((v - o) / step).max(0.0) as usize;
-        for i in cell(a.0.min(b.0).min(c.0), x0)..(cell(a.0.max(b.0).max(c.0), x0) + 1).min(nx) {
-            for k in cell(a.1.min(b.1).min(c.1), z0)..(cell(a.1.max(b.1).max(c.1), z0) + 1).min(nz) {
-                let (px, pz) = (x0 + i as f64 * step, z0 + k as f64 * step);
-                let e = |p: (f64, f64), q: (f64, f64)| ((q.0 - p.0) * (pz - p.1) - (q.1 - p.1) * (px - p.0)) / area;
-                if e(a, b) >= 0.0 && e(b, c) >= 0.0 && e(c, a) >= 0.0 {
-                    blocked[k * nx + i] = true;
-                }
-            }
-        }
+        raster_grid([0, 1, 2].map(|i| on_grid[t[i] as usize]), nx, nz, 0.0, |i, k, _| {
+            blocked[k * nx + i] = true;
+        });
     }
     let body_px = cpu_raster(&cam, &triangles(&v, &m.faces));
     let (mut dark_ok, mut lit_ok, mut bad) = (0, 0, Vec::new());

@@ -29,15 +29,20 @@ pub struct BodyPush {
     pub _pad: [u32; 3],
 }
 
+/// Direction towards the light (world, not normalised; the shaders normalise
+/// it): from above and a little to the side. Tests that check the shading
+/// and the shadows read it from here.
+pub const LIGHT_DIR: [f32; 3] = [0.3, 0.9, 0.4];
+
 impl BodyPush {
     /// The push block for `camera` (positions relative to its centre) and a
-    /// suit colour; the light comes from above and a little to the side.
+    /// suit colour, lit from [`LIGHT_DIR`].
     pub fn new(camera: &Camera, outfit: u32) -> BodyPush {
         let o = camera.centre();
         BodyPush {
             view_proj: camera.view_proj_relative(NEAR),
             origin: [o.x as f32, o.y as f32, o.z as f32, 0.0],
-            light_dir: [0.3, 0.9, 0.4, 0.0],
+            light_dir: [LIGHT_DIR[0], LIGHT_DIR[1], LIGHT_DIR[2], 0.0],
             shadow: [0.0; 4],
             outfit,
             _pad: [0; 3],
