@@ -51,6 +51,10 @@ pub(crate) struct FitCmd {
     /// Evaluate the normal equations on the CPU in f64 instead of the device.
     #[arg(long)]
     cpu: bool,
+    /// Keep the head as the torso carries it instead of turning it to look
+    /// ahead along the track (no marker is on the head either way).
+    #[arg(long)]
+    head_as_fitted: bool,
     /// Also write every frame's fitted mesh (<trial>_mesh.npz).
     #[arg(long)]
     mesh: bool,
@@ -74,6 +78,7 @@ impl FitCmd {
             ik_setup,
             no_joint_offsets,
             cpu,
+            head_as_fitted,
             mesh,
             out,
         } = self;
@@ -88,6 +93,7 @@ impl FitCmd {
             settings: odah::fit::FitSettings {
                 iterations,
                 chunk,
+                level_head: !head_as_fitted,
                 ..Default::default()
             },
             mesh,

@@ -186,7 +186,11 @@ pub fn joint_names(model: &BodyModel) -> Vec<String> {
 }
 
 /// Joints the fit holds at their rest rotation: the hands (fingers) and the
-/// face, which OpenSim models do not animate.
+/// face, which OpenSim models do not animate, and the neck: OpenSim's torso
+/// carries the head rigidly and no marker measures the neck, so a free neck
+/// only bent (by up to 3 rad) to pull the skin under C7 and CLAV a few mm,
+/// throwing the head about. The head is turned afterwards by
+/// [`super::gaze::level_head`].
 pub fn held_joints(names: &[String]) -> Vec<bool> {
     names
         .iter()
@@ -196,6 +200,7 @@ pub fn held_joints(names: &[String]) -> Vec<bool> {
                 || n.starts_with("left_hand_")
                 || n.starts_with("right_hand_")
                 || n == "jaw"
+                || n == "neck"
                 || n.ends_with("_eye_smplx")
         })
         .collect()

@@ -19,6 +19,7 @@
 //! virtual marker and its point on the mesh, averaged over frames and
 //! markers, and the same for the joint centres.
 
+pub mod gaze;
 pub mod gpu;
 pub mod layout;
 pub mod output;

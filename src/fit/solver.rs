@@ -124,6 +124,10 @@ pub struct FitSettings {
     /// Frames stepped together (one device batch); each chunk warm-starts
     /// from the frame before it. 0: the whole trial at once, no warm start.
     pub chunk: usize,
+    /// After the fit, turn the head to look ahead along the track
+    /// ([`super::gaze::level_head`]); off keeps the head as the torso
+    /// carries it.
+    pub level_head: bool,
 }
 
 impl Default for FitSettings {
@@ -133,6 +137,7 @@ impl Default for FitSettings {
             pose_prior: 0.002,
             temporal: 0.02,
             chunk: 32,
+            level_head: true,
         }
     }
 }

@@ -233,7 +233,11 @@ pub fn run(args: &FitConfig) -> Result<SubjectOutput> {
         let tp = TrialProblem::new(&body, &subject, &sk)?;
         let sol = solve_trial(ctx.as_ref(), &tp, &args.settings, false, &mut |_, _| {})?;
         let (xs, conv, secs) = (sol.xs, sol.converged, sol.seconds);
-        let (poses, transl) = tp.unpack(&xs);
+        let (mut poses, transl) = tp.unpack(&xs);
+        // After the distances' solution: the head carries no marker.
+        if args.settings.level_head {
+            fit::gaze::level_head(&body, &fit::layout::joint_names(&body), &mut poses);
+        }
         let d = tp.distances(&xs);
         let mut t = TrialOutput::new(&stem(m), times, poses, transl, &subject.layout, &d, conv, secs);
         t.motion = relative_to(m, &args.out).display().to_string();
