@@ -8,7 +8,8 @@ layout(push_constant) uniform Push {
     vec4 origin;        // xyz: local origin subtracted from positions
     vec4 light_dir;     // xyz: direction towards the light (world)
     vec4 shadow;        // xyz: centre of the shadow box (relative to origin); w: its half size (m), 0 = no shadow map
-    uint outfit;        // index of the suit colour
+    uint appearance;    // the skater's appearance (src/render/appearance.rs Appearance::packed)
+    uint look;          // features drawn (src/render/appearance.rs Features)
 } pc;
 
 // Light space of a point relative to the origin: xy in [0, 1] across the box,

@@ -9,7 +9,8 @@
 // would mix parts).
 layout(location = 0) in vec3 v_normal;
 layout(location = 1) flat in uint v_part;
-layout(location = 2) in vec3 v_rel;  // body.vert's output, unused here
+layout(location = 2) in vec3 v_rel;   // body.vert's outputs, unused here
+layout(location = 3) in vec3 v_surf;
 
 #include "body_common.glsl"
 

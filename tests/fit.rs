@@ -609,6 +609,7 @@ fn render_args(
         frames: None,
         msaa: 4,
         seed: 1,
+        features: Default::default(),
         png: true,
         mp4: false,
         ffmpeg: "ffmpeg".into(),
@@ -760,9 +761,11 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
     let dir = common::Scratch::new("render");
     let fit_dir = fitted_trial(&dir, 240, 3);
     const W: u32 = 320;
-    let render = |out: &std::path::Path| {
+    let render_as = |out: &std::path::Path, seed: u64, features: odah::render::Features| {
         odah::render::video::run(&odah::render::video::RenderConfig {
             frames: Some((0, 240)),
+            seed,
+            features,
             seg: true,
             depth: true,
             ctx: odah::gpu::ContextOptions {
@@ -773,9 +776,48 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
         })
         .unwrap()
     };
+    let render = |out: &std::path::Path| render_as(out, 1, odah::render::Features::ALL);
     let (a, b) = (dir.join("a"), dir.join("b"));
     let ra = render(&a);
     render(&b);
+    // Another skater (seed) in the plain look: paint only, so every label,
+    // mask, depth and visibility file is the same; the frames are not.
+    let c = dir.join("c");
+    render_as(&c, 7, odah::render::Features::PLAIN);
+    let (mut same, mut frames_differ) = (0, 0);
+    let mut stack = vec![a.clone()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+                continue;
+            }
+            let q = c.join(p.strip_prefix(&a).unwrap());
+            let (x, y) = (std::fs::read(&p).unwrap(), std::fs::read(&q).unwrap());
+            let name = p.file_name().unwrap().to_string_lossy().to_string();
+            if name == "labels.json" {
+                let mut jx: serde_json::Value = serde_json::from_slice(&x).unwrap();
+                let mut jy: serde_json::Value = serde_json::from_slice(&y).unwrap();
+                assert_ne!(
+                    jx["appearance"], jy["appearance"],
+                    "{name}: the appearance is not recorded"
+                );
+                assert_eq!(jx["appearance"]["look"].as_array().unwrap().len(), 4);
+                jx.as_object_mut().unwrap().remove("appearance");
+                jy.as_object_mut().unwrap().remove("appearance");
+                assert_eq!(jx, jy, "{} changes with the appearance", p.display());
+                same += 1;
+            } else if name.ends_with(".png") && !name.ends_with("_seg.png") {
+                frames_differ += (x != y) as usize;
+            } else {
+                assert!(x == y, "{} changes with the appearance", p.display());
+                same += 1;
+            }
+        }
+    }
+    assert!(same > 2 * ra.images, "only {same} label, mask and depth files compared");
+    assert_eq!(frames_differ, ra.images, "some frames look the same for another skater");
     assert!(ra.videos >= 1 && ra.images >= 2, "{ra:?}");
     let mut pngs: Vec<std::path::PathBuf> = Vec::new();
     let mut stack = vec![a.clone()];

@@ -7,7 +7,7 @@ mod common;
 use glam::DVec3;
 use odah::body::lbs_gpu::{SkinOptions, Skinner};
 use odah::body::{lbs, BodyModel, DefaultBodyOptions, PoseParams};
-use odah::render::{BodyMesh, BodyRenderer, Camera};
+use odah::render::{Appearance, BodyMesh, BodyRenderer, Camera, Features, Look};
 
 /// An 8-bit sRGB value as linear light (the attachment encodes on write).
 fn srgb_to_linear(c: u8) -> f64 {
@@ -161,7 +161,7 @@ fn silhouette_matches_projected_reference_vertices() {
     let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
     let subject = skinner.subject(&ctx, &params.betas).unwrap();
     let posed = skinner.pose(&ctx, &subject, &params, false).unwrap();
-    let mesh = BodyMesh::new(&ctx, &m.faces, m.part_labels.as_deref(), m.num_verts).unwrap();
+    let mesh = BodyMesh::new(&ctx, &m).unwrap();
     let (w, h) = (320u32, 240u32);
     let cam = Camera::look_at(
         DVec3::new(2.5, 0.3, 4.0),
@@ -184,8 +184,8 @@ fn silhouette_matches_projected_reference_vertices() {
     assert!(ref_count > 500, "reference silhouette has only {ref_count} pixels");
     for msaa in [1, 4] {
         let r = BodyRenderer::new(&ctx, w, h, msaa).unwrap();
-        let img = r.render(&ctx, &mesh, &posed, 0, &cam, 0).unwrap();
-        let again = r.render(&ctx, &mesh, &posed, 0, &cam, 0).unwrap();
+        let img = r.render(&ctx, &mesh, &posed, 0, &cam, Look::default()).unwrap();
+        let again = r.render(&ctx, &mesh, &posed, 0, &cam, Look::default()).unwrap();
         assert!(img == again, "msaa {msaa}: two renders differ");
         let gpu: Vec<bool> = img.chunks(4).map(|p| !is_background(&p[..3])).collect();
         let differ = gpu.iter().zip(&reference).filter(|(a, b)| a != b).count();
@@ -206,8 +206,9 @@ fn silhouette_matches_projected_reference_vertices() {
     common::assert_clean(&ctx);
 }
 
-/// body.frag's colours (a twin of its constants): the suits, skin, boots and
-/// the six scene parts from `rink::ICE` on.
+/// body.frag's colours in the plain look (a twin of its constants): the
+/// first suit designs' main colours, skin tone 1, boots and the six scene
+/// parts from `rink::ICE` on.
 const OUTFITS: [[f64; 3]; 4] = [
     [0.02, 0.08, 0.60],
     [0.60, 0.03, 0.03],
@@ -215,6 +216,18 @@ const OUTFITS: [[f64; 3]; 4] = [
     [0.02, 0.02, 0.02],
 ];
 const SKIN: [f64; 3] = [0.70, 0.45, 0.32];
+
+/// The plain look (Lambert shading, one colour per part) in suit design
+/// `design` with skin tone 1: what the CPU references shade.
+fn plain(design: u8) -> Look {
+    Look {
+        appearance: Appearance {
+            skin: 1,
+            ..Appearance::design(design)
+        },
+        features: Features::PLAIN,
+    }
+}
 const BOOT: [f64; 3] = [0.03, 0.03, 0.03];
 const SCENE: [[f64; 3]; 6] = [
     [0.80, 0.86, 0.92],
@@ -260,7 +273,7 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
     let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
     let subject = skinner.subject(&ctx, &params.betas).unwrap();
     let posed = skinner.pose(&ctx, &subject, &params, false).unwrap();
-    let mesh = BodyMesh::new(&ctx, &m.faces, m.part_labels.as_deref(), m.num_verts).unwrap();
+    let mesh = BodyMesh::new(&ctx, &m).unwrap();
     let r = BodyRenderer::new(&ctx, w, h, 1).unwrap();
 
     // The reference: body and backdrop triangles, their parts and normals.
@@ -299,9 +312,8 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
     );
 
     let light = light();
-    // Outfit 5 is suit 1: the index wraps over the four suits.
     let img = r
-        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 5, None)
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, plain(1), None)
         .unwrap();
     // Per part: pixels, and those more than 2 levels off.
     let mut by_part = std::collections::BTreeMap::<u32, (usize, usize)>::new();
@@ -354,7 +366,7 @@ fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
             &posed,
             0,
             &cam,
-            5,
+            plain(1),
             ShadowBox::around(&verts_of(&cv)),
         )
         .unwrap();
@@ -482,13 +494,13 @@ fn projected_labels_land_on_the_rendered_pixels() {
     let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
     let subject = skinner.subject(&ctx, &params.betas).unwrap();
     let posed = skinner.pose(&ctx, &subject, &params, false).unwrap();
-    let mesh = BodyMesh::new(&ctx, &m.faces, m.part_labels.as_deref(), m.num_verts).unwrap();
+    let mesh = BodyMesh::new(&ctx, &m).unwrap();
     // 4× MSAA, as the dataset renders: edge pixels carry their coverage,
     // which the centroid weights (from the green channel, linearised; the
     // squares' green is near zero, the background's high).
     let r = BodyRenderer::new(&ctx, w, h, 4).unwrap();
     let img = r
-        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0, None)
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, Look::default(), None)
         .unwrap();
     let g_bg = srgb_to_linear(img[1]);
     let red = |x: u32, y: u32| {
@@ -573,17 +585,17 @@ fn shadow_map_darkens_the_ice_behind_the_body_along_the_light() {
     let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
     let subject = skinner.subject(&ctx, &params.betas).unwrap();
     let posed = skinner.pose(&ctx, &subject, &params, true).unwrap();
-    let mesh = BodyMesh::new(&ctx, &m.faces, m.part_labels.as_deref(), m.num_verts).unwrap();
+    let mesh = BodyMesh::new(&ctx, &m).unwrap();
     let renderer = BodyRenderer::new(&ctx, w, h, 4).unwrap();
     let boxed = ShadowBox::around(&verts);
     let lit = renderer
-        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0, None)
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, Look::default(), None)
         .unwrap();
     let dark = renderer
-        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0, boxed)
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, Look::default(), boxed)
         .unwrap();
     let again = renderer
-        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0, boxed)
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, Look::default(), boxed)
         .unwrap();
     assert!(dark == again, "a shadowed frame differs between two renders");
     // Mean linear red over 5×5 pixels around a projected point.
@@ -680,4 +692,180 @@ fn shadow_map_darkens_the_ice_behind_the_body_along_the_light() {
         &bad[..bad.len().min(5)]
     );
     assert_eq!(ctx.validation_errors(), 0);
+}
+
+/// The point of the mesh (posed vertices `posed`) whose surface coordinates
+/// (odah::render::appearance::surface_coords) are `target` in the two axes
+/// `axes`, on a triangle of `part`, the one furthest along the third axis
+/// in direction `sign`: where the shaders paint what they place at
+/// `target`.
+fn painted_point(m: &BodyModel, posed: &[f64], part: u8, axes: (usize, usize), target: (f64, f64), sign: f64) -> DVec3 {
+    let surf = odah::render::appearance::surface_coords(m).unwrap();
+    let labels = m.part_labels.as_ref().unwrap();
+    let third = 3 - axes.0 - axes.1;
+    let s = |i: u32, a: usize| surf[3 * i as usize + a] as f64;
+    let mut best: Option<(f64, DVec3)> = None;
+    for t in m.faces.chunks_exact(3) {
+        if t.iter().any(|&i| labels[i as usize] != part) {
+            continue;
+        }
+        let c = [0, 1, 2].map(|k| (s(t[k], axes.0), s(t[k], axes.1)));
+        let mut found = None;
+        raster_grid(c.map(|(x, y)| (x - target.0, y - target.1)), 1, 1, 0.0, |_, _, l| {
+            found = Some(l)
+        });
+        let Some(l) = found else { continue };
+        let depth = sign * (0..3).map(|k| l[k] * s(t[k], third)).sum::<f64>();
+        if best.is_none_or(|(d, _)| depth > d) {
+            best = Some((depth, (0..3).map(|k| point(posed, t[k]) * l[k]).sum()));
+        }
+    }
+    best.expect("no triangle of the part covers the target").1
+}
+
+/// The look is paint in the body's surface coordinates: eyes and lips on
+/// the face, hair behind, the lane's armband on the upper arm, each only
+/// with its feature on; and it moves nothing: depth and the pixels off the
+/// body are the same for every look, while each feature changes the body.
+#[test]
+fn the_look_paints_face_hair_and_armband_and_moves_nothing() {
+    use odah::render::appearance::Lane;
+    let m = odah::body::default_body(&DefaultBodyOptions {
+        target_vertices: 6000,
+        ..Default::default()
+    });
+    let ctx = common::gpu();
+    let params = PoseParams {
+        betas: vec![0.0; m.num_betas],
+        poses: vec![vec![[0.0; 3]; m.num_joints]],
+        transl: vec![[0.0; 3]],
+    };
+    let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
+    let subject = skinner.subject(&ctx, &params.betas).unwrap();
+    let posed = skinner.pose(&ctx, &subject, &params, false).unwrap();
+    let mesh = BodyMesh::new(&ctx, &m).unwrap();
+    let (cv, _) = lbs::pose_batch(&m, &params, true);
+    let (w, h) = (240u32, 240u32);
+    let r = BodyRenderer::new(&ctx, w, h, 1).unwrap();
+    let full = Look::default();
+    let without = |f: Features| Look {
+        features: Features(Features::ALL.0 & !f.0),
+        ..full
+    };
+    // The linear colour at the pixel where `p` lands, seen from `from`.
+    let colour_at = |p: DVec3, from: DVec3, look: Look| {
+        let cam = Camera::look_at(p + from, p, DVec3::Y, 35.0, 36.0, w, h);
+        let img = r.render(&ctx, &mesh, &posed, 0, &cam, look).unwrap();
+        let (u, v, _) = cam.project(p).unwrap();
+        let i = 4 * (v as usize * w as usize + u as usize);
+        DVec3::new(
+            srgb_to_linear(img[i]),
+            srgb_to_linear(img[i + 1]),
+            srgb_to_linear(img[i + 2]),
+        )
+    };
+    let front = DVec3::new(0.0, 0.0, 0.6);
+    // glsl/body.frag: iris at (±0.032, 0.700) m, lips at (0, 0.630), hair
+    // at the back of the head; the body's left is +x.
+    let iris = painted_point(&m, &cv, 0, (0, 1), (0.032, 0.700), 1.0);
+    let lips = painted_point(&m, &cv, 0, (0, 1), (0.010, 0.632), 1.0);
+    let cheek = painted_point(&m, &cv, 0, (0, 1), (0.045, 0.660), 1.0);
+    let nape = painted_point(&m, &cv, 0, (0, 1), (0.0, 0.70), -1.0);
+    let skin = colour_at(cheek, front, full);
+    assert!(skin.x > skin.z && skin.x > 0.05, "cheek {skin}");
+    let eye = colour_at(iris, front, full);
+    assert!(
+        eye.length() < 0.2 * skin.length(),
+        "iris {eye} not dark against skin {skin}"
+    );
+    let bare = colour_at(iris, front, without(Features::FACE));
+    assert!(
+        (bare - skin).length() < 0.25 * skin.length(),
+        "no face, yet the iris is {bare}"
+    );
+    let lip = colour_at(lips, front, full);
+    assert!(
+        lip.x / lip.y > 1.2 * skin.x / skin.y,
+        "lips {lip} no redder than skin {skin}"
+    );
+    let hair = colour_at(nape, -front, full);
+    let nape_bare = colour_at(nape, -front, without(Features::FACE));
+    assert!(
+        hair.length() < 0.3 * nape_bare.length(),
+        "hair {hair} against skin {nape_bare}"
+    );
+    // The armband on the left upper arm, white for the inner lane and red
+    // for the outer; the suit's blue without SUIT.
+    let band = painted_point(&m, &cv, 2, (0, 2), (0.29, -0.03), 1.0);
+    let above = DVec3::new(0.0, 0.6, 0.2);
+    let lane = |l: Lane, f: Features| {
+        colour_at(
+            band,
+            above,
+            Look {
+                appearance: Appearance {
+                    lane: l,
+                    ..full.appearance
+                },
+                features: f,
+            },
+        )
+    };
+    let (white, red) = (lane(Lane::Inner, Features::ALL), lane(Lane::Outer, Features::ALL));
+    assert!(white.min_element() > 0.3, "inner lane's armband {white}");
+    assert!(red.x > 4.0 * red.y && red.x > 4.0 * red.z, "outer lane's armband {red}");
+    let suit = lane(Lane::Outer, Features::PLAIN);
+    assert!(
+        suit.z > 2.0 * suit.x,
+        "plain look's sleeve {suit} is not design 0's blue"
+    );
+
+    // Paint only: over a floor, every look gives the same depth and the
+    // same pixels off the body; each feature alone changes body pixels.
+    let cam = Camera::look_at(
+        DVec3::new(1.5, 0.2, 3.0),
+        DVec3::new(0.0, -0.1, 0.0),
+        DVec3::Y,
+        35.0,
+        36.0,
+        w,
+        h,
+    );
+    let mut floor = Quads::default();
+    let y = -1.03;
+    let c = [(-3.0, -3.0), (3.0, -3.0), (3.0, 3.0), (-3.0, 3.0)].map(|(x, z)| DVec3::new(x, y, z));
+    floor.push(c, DVec3::Y, odah::render::rink::ICE);
+    let scene = floor.upload(&ctx);
+    let bg = r.background(&ctx, &scene, &cam).unwrap();
+    let shadow = odah::render::ShadowBox::around(&verts_of(&cv));
+    let draw = |look: Look| {
+        r.render_on(&ctx, &bg, &mesh, &posed, 0, &cam, look, shadow, true)
+            .unwrap()
+    };
+    let (img_full, depth_full) = draw(full);
+    assert!(draw(full).0 == img_full, "the full look does not repeat bit for bit");
+    let mask = r.render_parts(&ctx, Some(&scene), &mesh, &posed, 0, &cam).unwrap();
+    let on_body: Vec<bool> = mask.iter().map(|&p| p > 0).collect();
+    let (img_plain, depth_plain) = draw(plain(0));
+    assert!(depth_plain == depth_full, "the look moved the depth");
+    for (i, f) in Features::NAMES.iter().enumerate() {
+        let (img, depth) = draw(Look {
+            features: Features(1 << i),
+            ..plain(0)
+        });
+        assert!(depth == depth_full, "{f} moved the depth");
+        let (mut changed, mut off_body) = (0, 0);
+        for (k, &b) in on_body.iter().enumerate() {
+            let differs = img[4 * k..4 * k + 3] != img_plain[4 * k..4 * k + 3];
+            if b {
+                changed += differs as usize;
+            } else {
+                off_body += differs as usize;
+            }
+        }
+        eprintln!("{f}: {changed} body pixels changed, {off_body} off the body");
+        assert!(changed > 20, "{f} changes only {changed} body pixels");
+        assert_eq!(off_body, 0, "{f} changes pixels off the body");
+    }
+    common::assert_clean(&ctx);
 }

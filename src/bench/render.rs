@@ -9,7 +9,7 @@ use crate::fit::stage::{solve_trial, synthetic_trial};
 use crate::fit::{self, FitSettings, ShapeOptions, SkeletonFrames, TrialProblem};
 use crate::gpu::{Context, ContextOptions};
 use crate::render::camera_setups::{rig, CameraConfig};
-use crate::render::{rink, BodyMesh, BodyRenderer, SceneMesh, ShadowBox};
+use crate::render::{rink, BodyMesh, BodyRenderer, Features, Look, SceneMesh, ShadowBox};
 use crate::Result;
 use std::time::Instant;
 
@@ -39,6 +39,10 @@ pub struct RenderBench {
     pub background_readback_ms: f64,
     /// PNG encoding of a read-back frame, ms per frame.
     pub encode_ms: f64,
+    /// The look's cost: the rink reused with readback, ms per frame, for
+    /// the plain look, each feature alone and the full look (the default,
+    /// which every other figure here uses), measured in this run.
+    pub look_ms: Vec<(String, f64)>,
     /// Frames per second: raster only, with readback, over the reused
     /// background with readback, and that with encoding (all with skinning).
     pub fps: [f64; 4],
@@ -82,7 +86,8 @@ pub fn run(
         false,
         &mut |_, _| {},
     )?;
-    let (poses, transl) = tp.unpack(&sol.xs);
+    let (mut poses, transl) = tp.unpack(&sol.xs);
+    fit::gaze::level_head(&body, &fit::layout::joint_names(&body), &mut poses);
     let params = PoseParams {
         betas: subject.betas.clone(),
         poses: poses[..frames]
@@ -105,7 +110,8 @@ pub fn run(
     let cam = rig(&cfg, 1, 0, mid, lane, mid)?.cameras[0].camera.clone();
     let r = rink::track(mid - 5.0, mid + 5.0, lane);
     let scene = SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces)?;
-    let mesh = BodyMesh::new(&ctx, &body.faces, body.part_labels.as_deref(), body.num_verts)?;
+    let mesh = BodyMesh::new(&ctx, &body)?;
+    let full = Look::default();
     let renderer = BodyRenderer::new(&ctx, width, height, msaa)?;
     // Warm-up.
     let posed = skinner.pose(&ctx, &subj, &params, false)?;
@@ -116,7 +122,7 @@ pub fn run(
             ShadowBox::around(&crate::render::camera_setups::bounds_corners(&all, cfg.margin_m))
         })
         .collect();
-    renderer.render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, 0, boxes[0])?;
+    renderer.render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, full, boxes[0])?;
     let t = Instant::now();
     let posed = skinner.pose(&ctx, &subj, &params, false)?;
     let skin_ms = t.elapsed().as_secs_f64() * 1e3 / frames as f64;
@@ -127,13 +133,13 @@ pub fn run(
     let mut encode = Vec::new();
     for (f, &shadow) in boxes.iter().enumerate() {
         let t = Instant::now();
-        renderer.raster_only(&ctx, Some(&scene), &mesh, &posed, f, &cam, 0, shadow)?;
+        renderer.raster_only(&ctx, Some(&scene), &mesh, &posed, f, &cam, full, shadow)?;
         raster.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
-        renderer.render_in(&ctx, Some(&scene), &mesh, &posed, f, &cam, 0, shadow)?;
+        renderer.render_in(&ctx, Some(&scene), &mesh, &posed, f, &cam, full, shadow)?;
         readback.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
-        let (rgba, _) = renderer.render_on(&ctx, &bg, &mesh, &posed, f, &cam, 0, shadow, false)?;
+        let (rgba, _) = renderer.render_on(&ctx, &bg, &mesh, &posed, f, &cam, full, shadow, false)?;
         over_bg.push(t.elapsed().as_secs_f64() * 1e3);
         let t = Instant::now();
         let rgb: Vec<u8> = rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
@@ -154,6 +160,25 @@ pub fn run(
     }
     let (raster_ms, raster_readback_ms, encode_ms) = (median(raster), median(readback), median(encode));
     let background_readback_ms = median(over_bg);
+    let mut variants = vec![("plain".to_string(), Features::PLAIN)];
+    variants.extend(
+        Features::NAMES
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (format!("{n} only"), Features(1 << i))),
+    );
+    variants.push(("full (default)".into(), Features::ALL));
+    let mut look_ms = Vec::new();
+    for (name, features) in variants {
+        let look = Look { features, ..full };
+        let mut t_look = Vec::new();
+        for (f, &shadow) in boxes.iter().enumerate() {
+            let t = Instant::now();
+            renderer.render_on(&ctx, &bg, &mesh, &posed, f, &cam, look, shadow, false)?;
+            t_look.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        look_ms.push((name, median(t_look)));
+    }
     let fps_encoded = 1e3 / (skin_ms + background_readback_ms + encode_ms);
     let (blender, blender_seconds) = match which("blender") {
         Some(p) => match blender_baseline(&body, &params, &cam, blender_frames) {
@@ -184,6 +209,7 @@ pub fn run(
         raster_readback_ms,
         background_readback_ms,
         encode_ms,
+        look_ms,
         fps: [
             1e3 / (skin_ms + raster_ms),
             1e3 / (skin_ms + raster_readback_ms),
@@ -280,6 +306,7 @@ impl RenderBench {
              raster + readback         {:8.2} ms   → {:6.1} frames/s\n\
              rink reused + readback    {:8.2} ms   → {:6.1} frames/s\n\
              + PNG encoding            {:8.2} ms   → {:6.1} frames/s\n\
+             the look, rink reused + readback:\n{}\
              baseline: {}\n{}",
             self.device,
             self.width,
@@ -297,6 +324,10 @@ impl RenderBench {
             self.fps[2],
             self.encode_ms,
             self.fps[3],
+            self.look_ms
+                .iter()
+                .map(|(n, ms)| format!("  {n:<22}  {ms:8.2} ms\n"))
+                .collect::<String>(),
             self.blender,
             self.blender_seconds
                 .iter()

@@ -126,9 +126,14 @@ pub(crate) struct BodyRender {
     /// Camera placement.
     #[arg(long, value_enum, default_value = "three-quarter")]
     view: odah::render::still::View,
-    /// Suit colour (0–3).
-    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=3))]
-    outfit: u32,
+    /// Suit design (0–5, see `odah render --help`), with skin tone 2, hair 1,
+    /// the inner lane's armband and start number 17.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=5))]
+    outfit: u8,
+    /// What of the look to draw: full, plain, or a comma-separated list of
+    /// face, suit, specular, relief.
+    #[arg(long, default_value = "full", value_parser = super::look_features)]
+    look: odah::render::Features,
 }
 
 impl BodyRender {
@@ -145,6 +150,7 @@ impl BodyRender {
             distance,
             view,
             outfit,
+            look,
         } = self;
         let m = odah::body::pose::load_body(&model)?;
         let p = odah::body::pose::load_params(&params, &m)?;
@@ -157,7 +163,10 @@ impl BodyRender {
             focal_mm: focal,
             distance,
             view,
-            outfit,
+            look: odah::render::Look {
+                appearance: odah::render::Appearance::design(outfit),
+                features: look,
+            },
         };
         let (rgba, _) = odah::render::still::render(&m, &p, &args)?;
         odah::render::still::write_png(&out, width, height, &rgba)?;

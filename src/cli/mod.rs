@@ -57,6 +57,11 @@ pub(crate) fn count_up_to(max: usize) -> impl Fn(&str) -> Result<usize, String> 
 }
 
 /// Samples per pixel: the counts Vulkan devices offer.
+/// `--look`: the features of the skater's look.
+pub(crate) fn look_features(s: &str) -> Result<odah::render::Features, String> {
+    odah::render::Features::parse(s).map_err(|e| e.to_string())
+}
+
 pub(crate) fn msaa_samples(s: &str) -> Result<u32, String> {
     match s.parse::<u32>() {
         Ok(v @ (1 | 2 | 4 | 8)) => Ok(v),

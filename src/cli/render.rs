@@ -82,9 +82,15 @@ pub(crate) struct RenderCmd {
     /// MSAA samples per pixel.
     #[arg(long, default_value_t = 4, value_parser = msaa_samples)]
     msaa: u32,
-    /// Seed of the outfit colours.
+    /// Seed of each trial's appearance: suit design (of 6), skin tone (of
+    /// 6), hair (of 4), lane armband and start number, recorded in
+    /// labels.json.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// What of the look to draw: full, plain (one suit colour, Lambert
+    /// shading), or a comma-separated list of face, suit, specular, relief.
+    #[arg(long, default_value = "full", value_parser = super::look_features)]
+    look: odah::render::Features,
     /// What to write: rgb (an MP4 per camera when ffmpeg is installed, else
     /// PNG frames), png and/or mp4 to choose, depth (EXR per frame, metres),
     /// seg (part mask PNG per frame, 0 background, 1 + part index); comma-separated.
@@ -110,6 +116,7 @@ impl RenderCmd {
             frames,
             msaa,
             seed,
+            look,
             outputs,
             two_view,
             out,
@@ -156,6 +163,7 @@ impl RenderCmd {
             frames,
             msaa,
             seed,
+            features: look,
             png,
             mp4,
             ffmpeg: "ffmpeg".into(),

@@ -102,8 +102,11 @@ pub struct Stage3 {
     pub outputs: Vec<String>,
     /// MSAA samples per pixel.
     pub msaa: u32,
-    /// Seed of the outfit colours.
+    /// Seed of each trial's appearance (recorded in labels.json).
     pub seed: u64,
+    /// What of the look to draw: "full", "plain", or a comma-separated
+    /// list of face, suit, specular, relief (as `odah render --look`).
+    pub look: String,
     /// Render only trial frames `[a, b)` (a quick look at a big study).
     pub frames: Option<[usize; 2]>,
     /// Also export every two-camera rig in the layout of the method's
@@ -119,6 +122,7 @@ impl Default for Stage3 {
             outputs: vec!["rgb".into()],
             msaa: 4,
             seed: 1,
+            look: "full".into(),
             frames: None,
             two_view: false,
         }
@@ -309,6 +313,9 @@ impl PipelineConfig {
             return Err("[baseline] noise_px: expected non-negative pixel values".into());
         }
         self.cameras.check().map_err(|m| format!("[cameras] {m}"))?;
+        if let Err(e) = crate::render::Features::parse(&self.stage3.look) {
+            return Err(format!("[stage3] {e}"));
+        }
         if ![1, 2, 4, 8].contains(&self.stage3.msaa) {
             return Err(format!("[stage3] msaa = {}: expected 1, 2, 4 or 8", self.stage3.msaa));
         }

@@ -913,6 +913,7 @@ fn run_render(plan: &Plan, cfg: &PipelineConfig, out: &Path, ctx: &ContextOption
         frames: cfg.stage3.frames.map(|[a, b]| (a, b)),
         msaa: cfg.stage3.msaa,
         seed: cfg.stage3.seed,
+        features: crate::render::Features::parse(&cfg.stage3.look)?,
         png: plan.video.contains("png"),
         mp4,
         ffmpeg: "ffmpeg".into(),

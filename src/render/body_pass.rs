@@ -2,8 +2,10 @@
 //! straight from the skinning pass's vertex and normal buffers (no host
 //! round-trip), with MSAA and reversed-Z depth, into an sRGB colour image.
 
+use super::appearance::{surface_coords, Look};
 use super::camera::Camera;
 use crate::body::lbs_gpu::PosedBatch;
+use crate::body::BodyModel;
 use crate::gpu::{Blend, Buffer, Context, DepthTest, GraphicsDesc, GraphicsPipeline, Image, PipelineLayout};
 use crate::{Error, Result};
 use ash::vk;
@@ -23,10 +25,12 @@ pub struct BodyPush {
     /// xyz: the shadow box's centre relative to `origin`; w: its half size
     /// (m), 0 for no shadow map.
     pub shadow: [f32; 4],
-    /// Suit colour index.
-    pub outfit: u32,
+    /// The skater's appearance ([`super::appearance::Appearance::packed`]).
+    pub appearance: u32,
+    /// The features drawn ([`super::appearance::Features`]).
+    pub look: u32,
     /// Up to the struct's alignment.
-    pub _pad: [u32; 3],
+    pub _pad: [u32; 2],
 }
 
 /// Direction towards the light (world, not normalised; the shaders normalise
@@ -36,16 +40,17 @@ pub const LIGHT_DIR: [f32; 3] = [0.3, 0.9, 0.4];
 
 impl BodyPush {
     /// The push block for `camera` (positions relative to its centre) and a
-    /// suit colour, lit from [`LIGHT_DIR`].
-    pub fn new(camera: &Camera, outfit: u32) -> BodyPush {
+    /// look, lit from [`LIGHT_DIR`].
+    pub fn new(camera: &Camera, look: Look) -> BodyPush {
         let o = camera.centre();
         BodyPush {
             view_proj: camera.view_proj_relative(NEAR),
             origin: [o.x as f32, o.y as f32, o.z as f32, 0.0],
             light_dir: [LIGHT_DIR[0], LIGHT_DIR[1], LIGHT_DIR[2], 0.0],
             shadow: [0.0; 4],
-            outfit,
-            _pad: [0; 3],
+            appearance: look.appearance.packed(),
+            look: look.features.0,
+            _pad: [0; 2],
         }
     }
 
@@ -135,18 +140,22 @@ pub const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
 /// Near plane, metres.
 pub const NEAR: f64 = 0.05;
 
-/// Mesh topology and labels for drawing a body model.
+/// Mesh topology, labels and paint coordinates for drawing a body model.
 pub struct BodyMesh {
     index: Buffer,
     index_count: u32,
     parts: Buffer,
+    surface: Buffer,
     num_verts: usize,
 }
 
 impl BodyMesh {
-    /// Uploads the faces and per-vertex part labels (1 = torso for every
-    /// vertex when absent).
-    pub fn new(ctx: &Context, faces: &[u32], part_labels: Option<&[u8]>, num_verts: usize) -> Result<BodyMesh> {
+    /// Uploads the faces, per-vertex part labels (1 = torso for every
+    /// vertex when absent) and surface coordinates
+    /// ([`super::appearance::surface_coords`]).
+    pub fn new(ctx: &Context, model: &BodyModel) -> Result<BodyMesh> {
+        let (faces, part_labels, num_verts): (&[u32], _, _) =
+            (&model.faces, model.part_labels.as_deref(), model.num_verts);
         let index = Buffer::new(
             ctx,
             "body_index",
@@ -167,10 +176,20 @@ impl BodyMesh {
             MemoryLocation::GpuOnly,
         )?;
         parts.write(ctx, &labels)?;
+        let coords = surface_coords(model)?;
+        let surface = Buffer::new(
+            ctx,
+            "body_surface",
+            std::mem::size_of_val(coords.as_slice()) as u64,
+            vk::BufferUsageFlags::VERTEX_BUFFER,
+            MemoryLocation::GpuOnly,
+        )?;
+        surface.write(ctx, &coords)?;
         Ok(BodyMesh {
             index,
             index_count: faces.len() as u32,
             parts,
+            surface,
             num_verts,
         })
     }
@@ -333,11 +352,13 @@ impl Pipelines {
             PUSH_STAGES,
             std::mem::size_of::<BodyPush>() as u32,
         )?;
-        // Positions and normals (vec3) and a part label (uint) per vertex.
+        // Positions and normals (vec3), a part label (uint) and surface
+        // coordinates (vec3) per vertex.
         let vertex_buffers = [
             (12, vk::Format::R32G32B32_SFLOAT),
             (12, vk::Format::R32G32B32_SFLOAT),
             (4, vk::Format::R32_UINT),
+            (12, vk::Format::R32G32B32_SFLOAT),
         ];
         // Meshes are counter-clockwise seen from outside. The camera does not
         // mirror (its image is what it sees; y-down framebuffer coordinates
@@ -370,6 +391,8 @@ impl Pipelines {
             &GraphicsDesc {
                 vertex: "shadow_map.vert",
                 fragment: None,
+                // Positions, normals and parts: the light needs no paint.
+                vertex_buffers: &vertex_buffers[..3],
                 extent: vk::Extent2D {
                     width: SHADOW_MAP_SIZE,
                     height: SHADOW_MAP_SIZE,
@@ -640,11 +663,13 @@ impl Targets {
 }
 
 /// One indexed draw of a mesh, its vertex streams starting at `offset`
-/// bytes (a frame's slice of a batch; the part labels are per mesh).
+/// bytes (a frame's slice of a batch; part labels and surface coordinates
+/// are per mesh).
 struct MeshDraw {
     verts: vk::Buffer,
     normals: vk::Buffer,
     parts: vk::Buffer,
+    surface: vk::Buffer,
     offset: u64,
     index: vk::Buffer,
     count: u32,
@@ -656,6 +681,7 @@ impl MeshDraw {
             verts: posed.verts.raw,
             normals: normals.raw,
             parts: mesh.parts.raw,
+            surface: mesh.surface.raw,
             offset: (frame * mesh.num_verts * 12) as u64,
             index: mesh.index.raw,
             count: mesh.index_count,
@@ -667,6 +693,8 @@ impl MeshDraw {
             verts: scene.verts.raw,
             normals: scene.normals.raw,
             parts: scene.parts.raw,
+            // The rink is painted in world coordinates.
+            surface: scene.verts.raw,
             offset: 0,
             index: scene.index.raw,
             count: scene.index_count,
@@ -675,7 +703,12 @@ impl MeshDraw {
 
     unsafe fn record(&self, d: &ash::Device, cb: vk::CommandBuffer) {
         let at = self.offset;
-        d.cmd_bind_vertex_buffers(cb, 0, &[self.verts, self.normals, self.parts], &[at, at, 0]);
+        d.cmd_bind_vertex_buffers(
+            cb,
+            0,
+            &[self.verts, self.normals, self.parts, self.surface],
+            &[at, at, 0, 0],
+        );
         d.cmd_bind_index_buffer(cb, self.index, 0, vk::IndexType::UINT32);
         d.cmd_draw_indexed(cb, self.count, 1, 0, 0, 0);
     }
@@ -692,7 +725,7 @@ struct FrameDraw<'a> {
     posed: &'a PosedBatch,
     frame: usize,
     camera: &'a Camera,
-    outfit: u32,
+    look: Look,
     shadow: Option<ShadowBox>,
     /// Copy the colour image back.
     color_back: bool,
@@ -703,7 +736,7 @@ struct FrameDraw<'a> {
 }
 
 impl<'a> FrameDraw<'a> {
-    fn body(mesh: &'a BodyMesh, posed: &'a PosedBatch, frame: usize, camera: &'a Camera, outfit: u32) -> Self {
+    fn body(mesh: &'a BodyMesh, posed: &'a PosedBatch, frame: usize, camera: &'a Camera, look: Look) -> Self {
         FrameDraw {
             scene: None,
             background: None,
@@ -711,7 +744,7 @@ impl<'a> FrameDraw<'a> {
             posed,
             frame,
             camera,
-            outfit,
+            look,
             shadow: None,
             color_back: true,
             depth_back: false,
@@ -763,9 +796,9 @@ impl BodyRenderer {
         posed: &PosedBatch,
         frame: usize,
         camera: &Camera,
-        outfit: u32,
+        look: Look,
     ) -> Result<Vec<u8>> {
-        self.draw(ctx, &FrameDraw::body(mesh, posed, frame, camera, outfit))
+        self.draw(ctx, &FrameDraw::body(mesh, posed, frame, camera, look))
             .map(|(c, _)| c)
     }
 
@@ -781,13 +814,13 @@ impl BodyRenderer {
         posed: &PosedBatch,
         frame: usize,
         camera: &Camera,
-        outfit: u32,
+        look: Look,
         shadow: Option<ShadowBox>,
     ) -> Result<Vec<u8>> {
         let job = FrameDraw {
             scene,
             shadow,
-            ..FrameDraw::body(mesh, posed, frame, camera, outfit)
+            ..FrameDraw::body(mesh, posed, frame, camera, look)
         };
         self.draw(ctx, &job).map(|(c, _)| c)
     }
@@ -803,14 +836,14 @@ impl BodyRenderer {
         posed: &PosedBatch,
         frame: usize,
         camera: &Camera,
-        outfit: u32,
+        look: Look,
         shadow: Option<ShadowBox>,
     ) -> Result<()> {
         let job = FrameDraw {
             scene,
             shadow,
             color_back: false,
-            ..FrameDraw::body(mesh, posed, frame, camera, outfit)
+            ..FrameDraw::body(mesh, posed, frame, camera, look)
         };
         self.draw(ctx, &job).map(|_| ())
     }
@@ -835,7 +868,7 @@ impl BodyRenderer {
             self.samples,
             vk::ImageUsageFlags::TRANSFER_SRC,
         )?;
-        let push = BodyPush::new(camera, 0);
+        let push = BodyPush::new(camera, Look::default());
         let d = &self.device;
         ctx.submit_and_wait(|cb| unsafe {
             use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
@@ -902,7 +935,7 @@ impl BodyRenderer {
         posed: &PosedBatch,
         frame: usize,
         camera: &Camera,
-        outfit: u32,
+        look: Look,
         shadow: Option<ShadowBox>,
         want_depth: bool,
     ) -> Result<(Vec<u8>, Vec<f32>)> {
@@ -910,7 +943,7 @@ impl BodyRenderer {
             background: Some(bg),
             shadow,
             depth_back: want_depth,
-            ..FrameDraw::body(mesh, posed, frame, camera, outfit)
+            ..FrameDraw::body(mesh, posed, frame, camera, look)
         };
         self.draw(ctx, &job)
     }
@@ -930,7 +963,7 @@ impl BodyRenderer {
         let job = FrameDraw {
             scene,
             seg: true,
-            ..FrameDraw::body(mesh, posed, frame, camera, 0)
+            ..FrameDraw::body(mesh, posed, frame, camera, Look::default())
         };
         let (rgba, _) = self.draw(ctx, &job)?;
         Ok(rgba
@@ -964,7 +997,7 @@ impl BodyRenderer {
         // Masks need no light; without a scene there is no ice to shadow, but
         // the body still shadows itself.
         let shadow = if job.seg { None } else { job.shadow };
-        let push = BodyPush::new(camera, job.outfit).with_shadow(shadow);
+        let push = BodyPush::new(camera, job.look).with_shadow(shadow);
         let body = MeshDraw::body(job.mesh, job.posed, normals, job.frame);
         ctx.submit_and_wait(|cb| unsafe {
             if shadow.is_some() {

@@ -331,7 +331,19 @@ pub fn run(args: &CamerasConfig) -> Result<CamerasReport> {
                     .join(format!("setup{setup}"))
                     .join(format!("rig{:02}", rig.index));
                 std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-                let e = write_rig(&dir, rig, &args.config, sk, times, qs, body_markers, markers, a, b)?;
+                let e = write_rig(
+                    &dir,
+                    rig,
+                    &args.config,
+                    sk,
+                    times,
+                    qs,
+                    body_markers,
+                    markers,
+                    a,
+                    b,
+                    None,
+                )?;
                 cells[cell].2.sum_px += e.sum_px;
                 cells[cell].2.count += e.count;
                 cells[cell].2.videos += 1;
@@ -346,7 +358,8 @@ pub fn run(args: &CamerasConfig) -> Result<CamerasReport> {
 }
 
 /// One rig's video span: cameras.json, calibration.toml, labels.npz and
-/// labels.json. Returns the eq. 4 sums over its frames and views.
+/// labels.json (with the rendered look's `appearance` when there is one).
+/// Returns the eq. 4 sums over its frames and views.
 #[allow(clippy::too_many_arguments)]
 pub fn write_rig(
     dir: &Path,
@@ -359,6 +372,7 @@ pub fn write_rig(
     markers: &BodyMarkers,
     a: usize,
     b: usize,
+    appearance: Option<&serde_json::Value>,
 ) -> Result<PixelError> {
     let cams: Vec<serde_json::Value> = rig
         .cameras
@@ -445,7 +459,7 @@ pub fn write_rig(
     ];
     let list: Vec<(&str, &Array)> = arrays.iter().map(|(n, a)| (*n, a)).collect();
     write_npz(&dir.join("labels.npz"), &list)?;
-    let names = serde_json::json!({
+    let mut names = serde_json::json!({
         "cameras": rig.cameras.iter().map(|c| c.name.clone()).collect::<Vec<_>>(),
         "opensim_markers": sk.marker_names,
         "opensim_joints": sk.joint_names,
@@ -460,6 +474,9 @@ pub fn write_rig(
         "visibility": "points outside the image are still listed; occlusion needs the render pass's depth",
         "mean_marker_pixel_error_px": err.mean(),
     });
+    if let Some(a) = appearance {
+        names["appearance"] = a.clone();
+    }
     let text = serde_json::to_string_pretty(&names).map_err(|e| Error::Invalid(e.to_string()))?;
     atomic_write(&dir.join("labels.json"), |w| w.write_all(text.as_bytes()))?;
     Ok(err)

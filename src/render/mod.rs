@@ -1,5 +1,6 @@
 //! Rendering: cameras and the raster passes that draw posed bodies.
 
+pub mod appearance;
 pub mod body_pass;
 pub mod camera;
 pub mod camera_setups;
@@ -8,5 +9,6 @@ pub mod rink;
 pub mod still;
 pub mod video;
 
+pub use appearance::{Appearance, Features, Look};
 pub use body_pass::{BodyMesh, BodyRenderer, SceneMesh, ShadowBox};
 pub use camera::Camera;

@@ -16,6 +16,10 @@ pub enum View {
     Front,
     /// At the body's left side (looking along −X).
     Side,
+    /// At the body's right side (looking along +X).
+    Right,
+    /// Behind the body (looking along +Z).
+    Back,
     /// Front-left, 45°.
     ThreeQuarter,
 }
@@ -39,8 +43,8 @@ pub struct StillConfig {
     pub distance: f64,
     /// Camera placement.
     pub view: View,
-    /// Suit colour index.
-    pub outfit: u32,
+    /// The skater's look.
+    pub look: crate::render::Look,
 }
 
 /// Skins frame `args.frame` on the GPU and rasterises it; returns RGBA8 pixels
@@ -67,6 +71,8 @@ pub fn render(model: &BodyModel, params: &PoseParams, args: &StillConfig) -> Res
     let dir = match args.view {
         View::Front => glam::DVec3::Z,
         View::Side => glam::DVec3::X,
+        View::Right => -glam::DVec3::X,
+        View::Back => -glam::DVec3::Z,
         View::ThreeQuarter => glam::DVec3::new(1.0, 0.0, 1.0).normalize(),
     };
     let cam = crate::render::Camera::look_at(
@@ -78,9 +84,9 @@ pub fn render(model: &BodyModel, params: &PoseParams, args: &StillConfig) -> Res
         args.width,
         args.height,
     );
-    let mesh = crate::render::BodyMesh::new(&ctx, &model.faces, model.part_labels.as_deref(), model.num_verts)?;
+    let mesh = crate::render::BodyMesh::new(&ctx, model)?;
     let renderer = crate::render::BodyRenderer::new(&ctx, args.width, args.height, args.msaa)?;
-    let rgba = renderer.render(&ctx, &mesh, &posed, 0, &cam, args.outfit)?;
+    let rgba = renderer.render(&ctx, &mesh, &posed, 0, &cam, args.look)?;
     Ok((rgba, cam))
 }
 

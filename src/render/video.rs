@@ -11,7 +11,7 @@ use crate::body::PoseParams;
 use crate::formats::npy::{Array, DType};
 use crate::gpu::{Context, ContextOptions};
 use crate::render::camera_setups::{rigs_along, visible_span, CameraConfig};
-use crate::render::{rink, BodyMesh, BodyRenderer, SceneMesh, ShadowBox};
+use crate::render::{rink, Appearance, BodyMesh, BodyRenderer, Features, Look, SceneMesh, ShadowBox};
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 
@@ -33,8 +33,11 @@ pub struct RenderConfig {
     pub frames: Option<(usize, usize)>,
     /// MSAA samples.
     pub msaa: u32,
-    /// Seed of the outfit colours.
+    /// Seed of each trial's appearance (suit design, skin, hair, lane
+    /// armband, start number).
     pub seed: u64,
+    /// The features of the look drawn (default: all).
+    pub features: Features,
     /// Write each camera's frames as numbered PNGs in its folder.
     pub png: bool,
     /// Encode each camera's frames as an MP4 through ffmpeg (with `png`,
@@ -76,17 +79,6 @@ pub struct RenderReport {
     pub write_seconds: f64,
 }
 
-/// The trial's outfit: one of the four colours, drawn from the seed and the
-/// trial name (FNV-1a), so a re-run gives the same suit.
-pub fn outfit(seed: u64, trial: &str) -> u32 {
-    let mut h: u64 = 0xcbf29ce484222325 ^ seed;
-    for b in trial.bytes() {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x100000001b3);
-    }
-    (h % 4) as u32
-}
-
 /// `odah render`.
 pub fn run(args: &RenderConfig) -> Result<RenderReport> {
     let fs = super::labels::FittedSubject::load(&args.fit)?;
@@ -105,7 +97,7 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
     let ctx = Context::new(&args.ctx)?;
     let skinner = Skinner::new(&ctx, body, SkinOptions::default())?;
     let subj = skinner.subject(&ctx, &subject.betas)?;
-    let mesh = BodyMesh::new(&ctx, &body.faces, body.part_labels.as_deref(), body.num_verts)?;
+    let mesh = BodyMesh::new(&ctx, body)?;
     let renderer = BodyRenderer::new(&ctx, args.config.width, args.config.height, args.msaa)?;
     // Masks at one sample per pixel, so no edge mixes two parts.
     let seg_renderer = if args.seg {
@@ -151,7 +143,16 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
         let tg = TrialGeometry::new(model, trial, res, shaped, &pts[..nm], &args.config)?;
         let r = rink::track(tg.x_range[0], tg.x_range[1], tg.lane);
         let scene = SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces)?;
-        let suit = outfit(args.seed, &trial.trial);
+        let look = Look {
+            appearance: Appearance::draw(args.seed, &trial.trial),
+            features: args.features,
+        };
+        let appearance = serde_json::json!({
+            "seed": args.seed,
+            "look": args.features.names(),
+            "skater": look.appearance.to_json(),
+            "note": "paint only: geometry, labels, masks and depth are the same for every appearance",
+        });
         let rigs = rigs_along(&args.config, args.setup, tg.x_range, tg.lane)?;
         let n_rigs = rigs.len();
         for (ri, rig) in rigs.into_iter().enumerate() {
@@ -186,6 +187,7 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                 markers,
                 a,
                 b,
+                Some(&appearance),
             )?;
             report.videos += 1;
             let nf = b - a;
@@ -229,7 +231,7 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                             &posed,
                             f - c0,
                             &nc.camera,
-                            suit,
+                            look,
                             ShadowBox::around(&tg.corners[f]),
                             true,
                         )?;
@@ -673,9 +675,12 @@ pub fn write_depth_exr(path: &Path, cam: &crate::render::Camera, depth: &[f32]) 
         .with_channel("Y")
         .with_pixel_fn(|p: Vec2<usize>| (z[p.y() * w + p.x()],));
     let image = Image::from_channels((w, h), pixels);
+    // One thread: the parallel writer stores the blocks in the order they
+    // finish compressing, so the same depth gave different bytes.
     crate::formats::atomic_write(path, |out| {
         image
             .write()
+            .non_parallel()
             .to_buffered(out)
             .map_err(|e| std::io::Error::other(e.to_string()))
     })
