@@ -32,8 +32,6 @@ vec3 light_space(vec3 p_rel) {
 // so that naga's SPIR-V reader cross-checks these modules like the others.
 layout(set = 0, binding = 0) uniform texture2D shadow_image;
 layout(set = 0, binding = 1) uniform samplerShadow shadow_sampler;
-// src/render/body_pass.rs SHADOW_MAP_SIZE.
-const float SHADOW_TEXELS = 1024.0;
 
 // Share of light reaching a point (1 lit, 0 in the skater's shadow): 3×3
 // percentage-closer filtering for a soft edge; outside the box, lit.
@@ -46,7 +44,7 @@ float lit(vec3 p_rel, float bias) {
     // keeps open ground lit.
     if (any(lessThan(s, vec3(0.0))) || any(greaterThan(s.xy, vec2(1.0)))) return 1.0;
     s.z = min(s.z, 1.0);
-    vec2 texel = vec2(1.0 / SHADOW_TEXELS);
+    vec2 texel = 1.0 / vec2(textureSize(sampler2DShadow(shadow_image, shadow_sampler), 0));
     float sum = 0.0;
     for (int dy = -1; dy <= 1; dy++) {
         for (int dx = -1; dx <= 1; dx++) {

@@ -780,10 +780,13 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
     let (a, b) = (dir.join("a"), dir.join("b"));
     let ra = render(&a);
     render(&b);
-    // Another skater (seed) in the plain look: paint only, so every label,
-    // mask, depth and visibility file is the same; the frames are not.
-    let c = dir.join("c");
-    render_as(&c, 7, odah::render::Features::PLAIN);
+    // Another skater (seed) without the paint, in the same hall and light:
+    // the look is paint only, so every label, mask, depth and visibility
+    // file is the same; the frames are not.
+    let unpainted = dir.join("c");
+    use odah::render::Features;
+    let unpaint = Features::FACE.0 | Features::SUIT.0 | Features::RELIEF.0;
+    render_as(&unpainted, 7, Features(Features::ALL.0 & !unpaint));
     let (mut same, mut frames_differ) = (0, 0);
     let mut stack = vec![a.clone()];
     while let Some(d) = stack.pop() {
@@ -793,7 +796,7 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
                 stack.push(p);
                 continue;
             }
-            let q = c.join(p.strip_prefix(&a).unwrap());
+            let q = unpainted.join(p.strip_prefix(&a).unwrap());
             let (x, y) = (std::fs::read(&p).unwrap(), std::fs::read(&q).unwrap());
             let name = p.file_name().unwrap().to_string_lossy().to_string();
             if name == "labels.json" {
@@ -803,7 +806,7 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
                     jx["appearance"], jy["appearance"],
                     "{name}: the appearance is not recorded"
                 );
-                assert_eq!(jx["appearance"]["look"].as_array().unwrap().len(), 4);
+                assert_eq!(jx["appearance"]["look"].as_array().unwrap().len(), 6);
                 jx.as_object_mut().unwrap().remove("appearance");
                 jy.as_object_mut().unwrap().remove("appearance");
                 assert_eq!(jx, jy, "{} changes with the appearance", p.display());
@@ -846,17 +849,28 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
             p.display()
         );
     }
-    // The side view shows the ice and the padding behind the skater.
+    // The side view shows the ice below and the hall's stands above,
+    // not the clear colour.
     let side = *frames_png.iter().find(|p| p.parent().unwrap().ends_with("L")).unwrap();
     let img = image::open(side).unwrap().to_rgb8();
     let near = |c: [u8; 3], r: [u8; 3]| c.iter().zip(r).all(|(a, b)| (*a as i32 - b as i32).abs() < 12);
-    let count = |r: [u8; 3]| img.pixels().filter(|p| near(p.0, r)).count();
-    let (clear, padding) = ([231, 234, 237], [29, 63, 104]);
+    let clear = [231, 234, 237];
     let total = (img.width() * img.height()) as usize;
-    assert!(count(padding) > total / 50, "no padding in view");
+    let cleared = img.pixels().filter(|p| near(p.0, clear)).count();
     assert!(
-        count(clear) < total * 9 / 10,
-        "mostly clear colour: the rink was not drawn"
+        cleared < total / 20,
+        "{cleared} of {total} pixels show the clear colour"
+    );
+    // Seats and spectators: no colour covers half of the top third (the
+    // sky of a rink without its hall is one colour).
+    let mut top = std::collections::HashMap::<[u8; 3], usize>::new();
+    for p in img.rows().take(img.height() as usize / 3).flatten() {
+        *top.entry(p.0).or_default() += 1;
+    }
+    let (most, n_top) = (top.values().max().unwrap(), top.values().sum::<usize>());
+    assert!(
+        most * 2 < n_top,
+        "one colour covers {most} of {n_top} top-third pixels: no stands"
     );
     // Visibility from the depth buffer, as anatomy says: the left view sees
     // the left leg's and arm's lateral markers (epicondyle, malleolus,
@@ -954,7 +968,9 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
         "only {checked} of {visible} visible body markers on the surface"
     );
     // The part mask of the same frame labels head, torso and legs, and its
-    // body pixels are where the image differs from the background.
+    // body pixels are where the paint shows: where the frame differs from
+    // the unpainted skater's, up to the edges MSAA blends (and, below the
+    // skater's knees, its reflection in the ice).
     let mask = image::open(side.with_file_name(png.replace(".png", "_seg.png")))
         .unwrap()
         .to_luma8();
@@ -966,17 +982,23 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
         assert!(hist[part] > 0, "no {name} in the mask: {hist:?}");
     }
     let rgb = image::open(side).unwrap().to_rgb8();
+    let bare = image::open(unpainted.join(side.strip_prefix(&a).unwrap()))
+        .unwrap()
+        .to_rgb8();
     let body: Vec<bool> = mask.pixels().map(|p| p.0[0] > 0).collect();
-    let skater_coloured = rgb
-        .pixels()
-        .zip(&body)
-        .filter(|(_, &b)| b)
-        .filter(|(p, _)| !near(p.0, clear) && !near(p.0, padding))
-        .count();
+    let painted: Vec<bool> = rgb.pixels().zip(bare.pixels()).map(|(x, y)| x != y).collect();
     let n_body = body.iter().filter(|&&b| b).count();
+    let on = body.iter().zip(&painted).filter(|(&b, &p)| b && p).count();
+    let w = rgb.width() as usize;
+    let rows: Vec<usize> = (0..body.len()).filter(|&k| body[k]).map(|k| k / w).collect();
+    let knees = rows.iter().min().unwrap() + (rows.iter().max().unwrap() - rows.iter().min().unwrap()) * 3 / 4;
+    let off = (0..body.len())
+        .filter(|&k| !body[k] && painted[k] && k / w < knees)
+        .count();
+    assert!(on * 10 > n_body * 9, "the paint shows on {on} of {n_body} mask pixels");
     assert!(
-        skater_coloured * 10 > n_body * 9,
-        "mask and image disagree: {skater_coloured} of {n_body}"
+        off * 4 < n_body,
+        "the paint shows on {off} pixels off the mask ({n_body} on it)"
     );
 }
 

@@ -725,8 +725,10 @@ fn painted_point(m: &BodyModel, posed: &[f64], part: u8, axes: (usize, usize), t
 
 /// The look is paint in the body's surface coordinates: eyes and lips on
 /// the face, hair behind, the lane's armband on the upper arm, each only
-/// with its feature on; and it moves nothing: depth and the pixels off the
-/// body are the same for every look, while each feature changes the body.
+/// with its feature on; and it moves nothing: depth is the same for every
+/// look, each paint feature changes the body and nothing off it, the
+/// arena's light changes both, the reflection only the ice under the
+/// mirror image.
 #[test]
 fn the_look_paints_face_hair_and_armband_and_moves_nothing() {
     use odah::render::appearance::Lane;
@@ -738,7 +740,8 @@ fn the_look_paints_face_hair_and_armband_and_moves_nothing() {
     let params = PoseParams {
         betas: vec![0.0; m.num_betas],
         poses: vec![vec![[0.0; 3]; m.num_joints]],
-        transl: vec![[0.0; 3]],
+        // Standing on the ice (y = 0), which the reflection mirrors in.
+        transl: vec![[0.0, 1.03, 0.0]],
     };
     let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
     let subject = skinner.subject(&ctx, &params.betas).unwrap();
@@ -823,8 +826,8 @@ fn the_look_paints_face_hair_and_armband_and_moves_nothing() {
     // Paint only: over a floor, every look gives the same depth and the
     // same pixels off the body; each feature alone changes body pixels.
     let cam = Camera::look_at(
-        DVec3::new(1.5, 0.2, 3.0),
-        DVec3::new(0.0, -0.1, 0.0),
+        DVec3::new(1.5, 1.2, 3.0),
+        DVec3::new(0.0, 0.9, 0.0),
         DVec3::Y,
         35.0,
         36.0,
@@ -832,13 +835,13 @@ fn the_look_paints_face_hair_and_armband_and_moves_nothing() {
         h,
     );
     let mut floor = Quads::default();
-    let y = -1.03;
+    let y = 0.0;
     let c = [(-3.0, -3.0), (3.0, -3.0), (3.0, 3.0), (-3.0, 3.0)].map(|(x, z)| DVec3::new(x, y, z));
     floor.push(c, DVec3::Y, odah::render::rink::ICE);
     let scene = floor.upload(&ctx);
-    let bg = r.background(&ctx, &scene, &cam).unwrap();
     let shadow = odah::render::ShadowBox::around(&verts_of(&cv));
     let draw = |look: Look| {
+        let bg = r.background(&ctx, &scene, &cam, look).unwrap();
         r.render_on(&ctx, &bg, &mesh, &posed, 0, &cam, look, shadow, true)
             .unwrap()
     };
@@ -847,6 +850,8 @@ fn the_look_paints_face_hair_and_armband_and_moves_nothing() {
     let mask = r.render_parts(&ctx, Some(&scene), &mesh, &posed, 0, &cam).unwrap();
     let on_body: Vec<bool> = mask.iter().map(|&p| p > 0).collect();
     let (img_plain, depth_plain) = draw(plain(0));
+    let mirrored: Vec<f64> = cv.chunks_exact(3).flat_map(|p| [p[0], -p[1], p[2]]).collect();
+    let mirror = cpu_raster(&cam, &triangles(&mirrored, &m.faces));
     assert!(depth_plain == depth_full, "the look moved the depth");
     for (i, f) in Features::NAMES.iter().enumerate() {
         let (img, depth) = draw(Look {
@@ -864,8 +869,29 @@ fn the_look_paints_face_hair_and_armband_and_moves_nothing() {
             }
         }
         eprintln!("{f}: {changed} body pixels changed, {off_body} off the body");
-        assert!(changed > 20, "{f} changes only {changed} body pixels");
-        assert_eq!(off_body, 0, "{f} changes pixels off the body");
+        match Features(1 << i) {
+            // The hall's light falls on the floor too.
+            Features::ARENA => assert!(
+                changed > 20 && off_body > 1000,
+                "the arena's light: {changed}, {off_body}"
+            ),
+            // The mirror image shows on the ice, never over the skater, and
+            // only where the CPU raster of the mirrored body lands.
+            Features::REFLECTION => {
+                assert!(changed == 0 && off_body > 100, "the reflection: {changed}, {off_body}");
+                let stray = (0..on_body.len())
+                    .filter(|&k| img[4 * k..4 * k + 3] != img_plain[4 * k..4 * k + 3] && mirror[k].is_none())
+                    .count();
+                assert!(
+                    stray * 50 <= off_body,
+                    "{stray} of {off_body} reflection pixels off the mirror image"
+                );
+            }
+            _ => {
+                assert!(changed > 20, "{f} changes only {changed} body pixels");
+                assert_eq!(off_body, 0, "{f} changes pixels off the body");
+            }
+        }
     }
     common::assert_clean(&ctx);
 }

@@ -43,6 +43,14 @@ pub struct RenderBench {
     /// the plain look, each feature alone and the full look (the default,
     /// which every other figure here uses), measured in this run.
     pub look_ms: Vec<(String, f64)>,
+    /// The rink as a camera sees it, drawn once per camera and copied under
+    /// its frames, ms: the rink alone (the plain look) and with the hall.
+    pub background_ms: [f64; 2],
+    /// Quality against time: MSAA samples and shadow-map sizes, each timed
+    /// (rink reused + readback, ms per frame) and compared with a reference
+    /// rendered at twice the size with 8× MSAA and a 4096² map (32 samples a
+    /// pixel), averaged 2×2 in linear light.
+    pub quality: Vec<Quality>,
     /// Frames per second: raster only, with readback, over the reused
     /// background with readback, and that with encoding (all with skinning).
     pub fps: [f64; 4],
@@ -53,6 +61,22 @@ pub struct RenderBench {
     pub blender_seconds: Vec<(String, u32, f64)>,
     /// odah's frames/s with encoding over Blender's, per engine.
     pub speedup: Vec<(String, f64)>,
+}
+
+/// One setting of [`RenderBench::quality`].
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Quality {
+    /// MSAA samples.
+    pub msaa: u32,
+    /// Shadow-map texels per side.
+    pub shadow_map: u32,
+    /// Median time per frame, ms.
+    pub ms: f64,
+    /// Mean absolute difference from the reference, 8-bit sRGB levels, over
+    /// the whole frame and over the skater's pixels.
+    pub error_levels: [f64; 2],
+    /// Pixels more than 8 levels off, share of the skater's pixels.
+    pub skater_off_8: f64,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -108,7 +132,8 @@ pub fn run(
     let mid = 0.5 * (pelvis[0] + pelvis[frames - 1]);
     let lane = transl.iter().map(|t| t.z).sum::<f64>() / transl.len() as f64;
     let cam = rig(&cfg, 1, 0, mid, lane, mid)?.cameras[0].camera.clone();
-    let r = rink::track(mid - 5.0, mid + 5.0, lane);
+    let mut r = rink::track(mid - 5.0, mid + 5.0, lane);
+    r.append(&rink::arena(mid - 5.0, mid + 5.0, lane));
     let scene = SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces)?;
     let mesh = BodyMesh::new(&ctx, &body)?;
     let full = Look::default();
@@ -126,7 +151,24 @@ pub fn run(
     let t = Instant::now();
     let posed = skinner.pose(&ctx, &subj, &params, false)?;
     let skin_ms = t.elapsed().as_secs_f64() * 1e3 / frames as f64;
-    let bg = renderer.background(&ctx, &scene, &cam)?;
+    let rink_only = rink::track(mid - 5.0, mid + 5.0, lane);
+    let rink_scene = SceneMesh::new(
+        &ctx,
+        &rink_only.positions,
+        &rink_only.normals,
+        &rink_only.parts,
+        &rink_only.faces,
+    )?;
+    let plain = Look {
+        features: Features::PLAIN,
+        ..full
+    };
+    let t = Instant::now();
+    renderer.background(&ctx, &rink_scene, &cam, plain)?;
+    let bg_rink_ms = t.elapsed().as_secs_f64() * 1e3;
+    let t = Instant::now();
+    let bg = renderer.background(&ctx, &scene, &cam, full)?;
+    let background_ms = [bg_rink_ms, t.elapsed().as_secs_f64() * 1e3];
     let mut raster = Vec::new();
     let mut readback = Vec::new();
     let mut over_bg = Vec::new();
@@ -179,6 +221,7 @@ pub fn run(
         }
         look_ms.push((name, median(t_look)));
     }
+    let quality = quality_rows(&ctx, &scene, &mesh, &posed, &cam, full, &boxes[..frames.min(4)])?;
     let fps_encoded = 1e3 / (skin_ms + background_readback_ms + encode_ms);
     let (blender, blender_seconds) = match which("blender") {
         Some(p) => match blender_baseline(&body, &params, &cam, blender_frames) {
@@ -210,6 +253,8 @@ pub fn run(
         background_readback_ms,
         encode_ms,
         look_ms,
+        background_ms,
+        quality,
         fps: [
             1e3 / (skin_ms + raster_ms),
             1e3 / (skin_ms + raster_readback_ms),
@@ -220,6 +265,106 @@ pub fn run(
         blender_seconds,
         speedup,
     })
+}
+
+/// [`RenderBench::quality`] over the frames of `boxes`.
+#[allow(clippy::too_many_arguments)]
+fn quality_rows(
+    ctx: &Context,
+    scene: &SceneMesh,
+    mesh: &BodyMesh,
+    posed: &crate::body::lbs_gpu::PosedBatch,
+    cam: &crate::render::Camera,
+    look: Look,
+    boxes: &[Option<ShadowBox>],
+) -> Result<Vec<Quality>> {
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let big = crate::render::Camera {
+        width: cam.width * 2,
+        height: cam.height * 2,
+        fx: cam.fx * 2.0,
+        fy: cam.fy * 2.0,
+        cx: cam.cx * 2.0,
+        cy: cam.cy * 2.0,
+        ..cam.clone()
+    };
+    let lin = |c: u8| {
+        let c = c as f64 / 255.0;
+        if c <= 0.04045 {
+            c / 12.92
+        } else {
+            ((c + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    let srgb = |c: f64| {
+        let s = if c <= 0.0031308 {
+            12.92 * c
+        } else {
+            1.055 * c.powf(1.0 / 2.4) - 0.055
+        };
+        255.0 * s.clamp(0.0, 1.0)
+    };
+    let reference: Vec<Vec<f64>> = {
+        let r = BodyRenderer::with_shadow_map(ctx, big.width, big.height, 8, 4096)?;
+        let bg = r.background(ctx, scene, &big, look)?;
+        let mut out = Vec::new();
+        for (f, &shadow) in boxes.iter().enumerate() {
+            let (img, _) = r.render_on(ctx, &bg, mesh, posed, f, &big, look, shadow, false)?;
+            let mut down = vec![0.0; w * h * 3];
+            for y in 0..h {
+                for x in 0..w {
+                    for c in 0..3 {
+                        let at = |dx: usize, dy: usize| lin(img[4 * ((2 * y + dy) * 2 * w + 2 * x + dx) + c]);
+                        down[3 * (y * w + x) + c] = srgb(0.25 * (at(0, 0) + at(1, 0) + at(0, 1) + at(1, 1)));
+                    }
+                }
+            }
+            out.push(down);
+        }
+        out
+    };
+    let masks: Vec<Vec<bool>> = {
+        let r = BodyRenderer::new(ctx, cam.width, cam.height, 1)?;
+        (0..boxes.len())
+            .map(|f| {
+                Ok(r.render_parts(ctx, None, mesh, posed, f, cam)?
+                    .iter()
+                    .map(|&p| p > 0)
+                    .collect())
+            })
+            .collect::<Result<_>>()?
+    };
+    let mut rows = Vec::new();
+    for (msaa, shadow_map) in [(1, 1024), (4, 1024), (8, 1024), (4, 512), (4, 2048)] {
+        let r = BodyRenderer::with_shadow_map(ctx, cam.width, cam.height, msaa, shadow_map)?;
+        let bg = r.background(ctx, scene, cam, look)?;
+        let (mut times, mut all, mut skater, mut off, mut n_skater) = (Vec::new(), 0.0, 0.0, 0usize, 0usize);
+        for (f, &shadow) in boxes.iter().enumerate() {
+            let t = Instant::now();
+            let (img, _) = r.render_on(ctx, &bg, mesh, posed, f, cam, look, shadow, false)?;
+            times.push(t.elapsed().as_secs_f64() * 1e3);
+            for k in 0..w * h {
+                let e = (0..3)
+                    .map(|c| (img[4 * k + c] as f64 - reference[f][3 * k + c]).abs())
+                    .sum::<f64>()
+                    / 3.0;
+                all += e;
+                if masks[f][k] {
+                    skater += e;
+                    n_skater += 1;
+                    off += (e > 8.0) as usize;
+                }
+            }
+        }
+        rows.push(Quality {
+            msaa,
+            shadow_map,
+            ms: median(times),
+            error_levels: [all / (w * h * boxes.len()) as f64, skater / n_skater.max(1) as f64],
+            skater_off_8: off as f64 / n_skater.max(1) as f64,
+        });
+    }
+    Ok(rows)
 }
 
 /// Renders the first frames of the sequence with Blender's EEVEE (16
@@ -307,6 +452,8 @@ impl RenderBench {
              rink reused + readback    {:8.2} ms   → {:6.1} frames/s\n\
              + PNG encoding            {:8.2} ms   → {:6.1} frames/s\n\
              the look, rink reused + readback:\n{}\
+             once per camera: the rink {:.1} ms, with the hall {:.1} ms\n\
+             quality against time (reference: 2× size, 8× MSAA, 4096² shadow map; error in 8-bit levels):\n{}\
              baseline: {}\n{}",
             self.device,
             self.width,
@@ -327,6 +474,20 @@ impl RenderBench {
             self.look_ms
                 .iter()
                 .map(|(n, ms)| format!("  {n:<22}  {ms:8.2} ms\n"))
+                .collect::<String>(),
+            self.background_ms[0],
+            self.background_ms[1],
+            self.quality
+                .iter()
+                .map(|q| format!(
+                    "  {}× MSAA, {:4}² shadow map {:8.2} ms   error {:5.2} (frame) {:5.2} (skater), {:4.1} % of the skater > 8\n",
+                    q.msaa,
+                    q.shadow_map,
+                    q.ms,
+                    q.error_levels[0],
+                    q.error_levels[1],
+                    100.0 * q.skater_off_8
+                ))
                 .collect::<String>(),
             self.blender,
             self.blender_seconds

@@ -131,7 +131,8 @@ pub(crate) struct BodyRender {
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=5))]
     outfit: u8,
     /// What of the look to draw: full, plain, or a comma-separated list of
-    /// face, suit, specular, relief.
+    /// face, suit, specular, relief, arena (its light; there is no hall or ice
+    /// here), reflection.
     #[arg(long, default_value = "full", value_parser = super::look_features)]
     look: odah::render::Features,
 }

@@ -88,7 +88,8 @@ pub(crate) struct RenderCmd {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// What of the look to draw: full, plain (one suit colour, Lambert
-    /// shading), or a comma-separated list of face, suit, specular, relief.
+    /// shading, the rink alone), or a comma-separated list of face, suit,
+    /// specular, relief, arena, reflection.
     #[arg(long, default_value = "full", value_parser = super::look_features)]
     look: odah::render::Features,
     /// What to write: rgb (an MP4 per camera when ffmpeg is installed, else

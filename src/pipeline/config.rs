@@ -105,7 +105,8 @@ pub struct Stage3 {
     /// Seed of each trial's appearance (recorded in labels.json).
     pub seed: u64,
     /// What of the look to draw: "full", "plain", or a comma-separated
-    /// list of face, suit, specular, relief (as `odah render --look`).
+    /// list of face, suit, specular, relief, arena, reflection (as `odah
+    /// render --look`).
     pub look: String,
     /// Render only trial frames `[a, b)` (a quick look at a big study).
     pub frames: Option<[usize; 2]>,

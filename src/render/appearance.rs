@@ -127,12 +127,21 @@ impl Features {
     pub const SPECULAR: Features = Features(4);
     /// Fabric relief and seam grooves as normal detail (bump mapping).
     pub const RELIEF: Features = Features(8);
+    /// The indoor oval's hall around the rink (stands with spectators,
+    /// walls, ceiling and light rigs, advertising on the padding), fill
+    /// lights and an environment term, glossy ice. The hall is drawn once
+    /// per camera with the rink, so a frame pays only for the lighting.
+    pub const ARENA: Features = Features(16);
+    /// The skater and the hall mirrored in the polished ice (a planar
+    /// reflection, Fresnel-weighted): one more draw of the body per frame,
+    /// the hall's once per camera.
+    pub const REFLECTION: Features = Features(32);
     /// Every feature: the default.
-    pub const ALL: Features = Features(15);
+    pub const ALL: Features = Features(63);
     /// None: flat suit colour, Lambert shading.
     pub const PLAIN: Features = Features(0);
     /// Names for `--look`, in bit order.
-    pub const NAMES: [&'static str; 4] = ["face", "suit", "specular", "relief"];
+    pub const NAMES: [&'static str; 6] = ["face", "suit", "specular", "relief", "arena", "reflection"];
 
     /// Whether every feature of `other` is on.
     pub fn contains(self, other: Features) -> bool {
@@ -310,7 +319,7 @@ mod tests {
             Features::ALL
         );
         let e = Features::parse("face,hood").unwrap_err().to_string();
-        assert!(e.contains("hood") && e.contains("relief"), "{e}");
+        assert!(e.contains("hood") && e.contains("arena"), "{e}");
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! straight from the skinning pass's vertex and normal buffers (no host
 //! round-trip), with MSAA and reversed-Z depth, into an sRGB colour image.
 
-use super::appearance::{surface_coords, Look};
+use super::appearance::{surface_coords, Features, Look};
 use super::camera::Camera;
 use crate::body::lbs_gpu::PosedBatch;
 use crate::body::BodyModel;
@@ -90,7 +90,8 @@ impl ShadowBox {
     }
 }
 
-/// Texels along each side of the shadow map (glsl/body_common.glsl's SHADOW_TEXELS).
+/// Texels along each side of the shadow map by default
+/// ([`BodyRenderer::with_shadow_map`] sets another; the shaders read it).
 pub const SHADOW_MAP_SIZE: u32 = 1024;
 
 /// A colour attachment cleared to `clear` (or loaded).
@@ -329,12 +330,14 @@ struct Pipelines {
     shadow_map: GraphicsPipeline,
     /// The ice under the skater, darkened where shadowed.
     receiver: GraphicsPipeline,
+    /// The body or the hall mirrored in the ice, blended over it.
+    mirror: GraphicsPipeline,
     // Last, so that it is destroyed after the pipelines.
     layout: PipelineLayout,
 }
 
 impl Pipelines {
-    fn new(ctx: &Context, extent: vk::Extent2D, samples: vk::SampleCountFlags) -> Result<Pipelines> {
+    fn new(ctx: &Context, extent: vk::Extent2D, samples: vk::SampleCountFlags, shadow_size: u32) -> Result<Pipelines> {
         let frag = |binding: u32, ty: vk::DescriptorType| {
             vk::DescriptorSetLayoutBinding::default()
                 .binding(binding)
@@ -394,8 +397,8 @@ impl Pipelines {
                 // Positions, normals and parts: the light needs no paint.
                 vertex_buffers: &vertex_buffers[..3],
                 extent: vk::Extent2D {
-                    width: SHADOW_MAP_SIZE,
-                    height: SHADOW_MAP_SIZE,
+                    width: shadow_size,
+                    height: shadow_size,
                 },
                 samples: vk::SampleCountFlags::TYPE_1,
                 cull: vk::CullModeFlags::NONE,
@@ -434,11 +437,31 @@ impl Pipelines {
                 ..camera
             },
         )?;
+        // The mirror image is wound the other way. It lies below the ice, so
+        // it shows where it is farther than what is drawn (reversed Z:
+        // LESS) — the ice between the camera and the skater — and writes no
+        // depth: the labels' depth stays the real surfaces'.
+        let mirror = GraphicsPipeline::new(
+            ctx,
+            &layout,
+            &GraphicsDesc {
+                vertex: "body_mirror.vert",
+                fragment: Some("body_mirror.frag"),
+                front_face: vk::FrontFace::CLOCKWISE,
+                depth: DepthTest {
+                    compare: vk::CompareOp::LESS,
+                    write: false,
+                },
+                color: Some((COLOR_FORMAT, Blend::Over)),
+                ..camera
+            },
+        )?;
         Ok(Pipelines {
             main,
             seg,
             shadow_map,
             receiver,
+            mirror,
             layout,
         })
     }
@@ -455,15 +478,15 @@ struct ShadowMap {
 }
 
 impl ShadowMap {
-    fn new(ctx: &Context, layout: &PipelineLayout) -> Result<ShadowMap> {
+    fn new(ctx: &Context, layout: &PipelineLayout, size: u32) -> Result<ShadowMap> {
         let d = &ctx.device;
         let image = Image::new(
             ctx,
             "shadow_map",
             DEPTH_FORMAT,
             vk::Extent2D {
-                width: SHADOW_MAP_SIZE,
-                height: SHADOW_MAP_SIZE,
+                width: size,
+                height: size,
             },
             vk::SampleCountFlags::TYPE_1,
             vk::ImageUsageFlags::SAMPLED,
@@ -754,8 +777,21 @@ impl<'a> FrameDraw<'a> {
 }
 
 impl BodyRenderer {
-    /// A renderer for `width`×`height` images with `msaa` samples per pixel.
+    /// A renderer for `width`×`height` images with `msaa` samples per pixel
+    /// and the default shadow map.
     pub fn new(ctx: &Context, width: u32, height: u32, msaa: u32) -> Result<BodyRenderer> {
+        BodyRenderer::with_shadow_map(ctx, width, height, msaa, SHADOW_MAP_SIZE)
+    }
+
+    /// [`BodyRenderer::new`] with a shadow map of `shadow_size`² texels
+    /// (`odah bench render` weighs sizes against a supersampled reference).
+    pub fn with_shadow_map(
+        ctx: &Context,
+        width: u32,
+        height: u32,
+        msaa: u32,
+        shadow_size: u32,
+    ) -> Result<BodyRenderer> {
         if !ctx.dynamic_rendering {
             return Err(Error::Gpu(
                 "rendering needs Vulkan 1.3 dynamic rendering, which this device lacks".into(),
@@ -774,8 +810,13 @@ impl BodyRenderer {
             return Err(Error::Gpu(format!("the device does not render with {msaa}× MSAA")));
         }
         let extent = vk::Extent2D { width, height };
-        let pipelines = Pipelines::new(ctx, extent, samples)?;
-        let shadow_map = ShadowMap::new(ctx, &pipelines.layout)?;
+        if !(64..=8192).contains(&shadow_size) {
+            return Err(Error::Invalid(format!(
+                "shadow map of {shadow_size}² texels: expected 64 to 8192"
+            )));
+        }
+        let pipelines = Pipelines::new(ctx, extent, samples, shadow_size)?;
+        let shadow_map = ShadowMap::new(ctx, &pipelines.layout, shadow_size)?;
         let targets = Targets::new(ctx, extent, samples)?;
         Ok(BodyRenderer {
             pipelines,
@@ -851,7 +892,7 @@ impl BodyRenderer {
     /// Renders the static scene alone for `camera`, to be copied under every
     /// frame that camera sees ([`BodyRenderer::render_on`]) instead of
     /// drawing it again.
-    pub fn background(&self, ctx: &Context, scene: &SceneMesh, camera: &Camera) -> Result<Background> {
+    pub fn background(&self, ctx: &Context, scene: &SceneMesh, camera: &Camera, look: Look) -> Result<Background> {
         let color = Image::new(
             ctx,
             "background_color",
@@ -868,7 +909,7 @@ impl BodyRenderer {
             self.samples,
             vk::ImageUsageFlags::TRANSFER_SRC,
         )?;
-        let push = BodyPush::new(camera, Look::default());
+        let push = BodyPush::new(camera, look);
         let d = &self.device;
         ctx.submit_and_wait(|cb| unsafe {
             use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
@@ -896,6 +937,10 @@ impl BodyRenderer {
             self.begin_camera_pass(cb, &color_atts, &depth_attachment(depth.view, false, true));
             self.use_pipeline(cb, &self.pipelines.main, &push);
             MeshDraw::scene(scene).record(d, cb);
+            if look.features.contains(Features::REFLECTION) {
+                self.use_pipeline(cb, &self.pipelines.mirror, &push);
+                MeshDraw::scene(scene).record(d, cb);
+            }
             d.cmd_end_rendering(cb);
             color.transition(
                 ctx,
@@ -1228,14 +1273,24 @@ impl BodyRenderer {
         } else {
             &self.pipelines.main
         };
+        let reflect = !job.seg && job.look.features.contains(Features::REFLECTION);
         if let Some(scene) = job.scene {
             self.use_pipeline(cb, main, push);
             MeshDraw::scene(scene).record(&self.device, cb);
+            if reflect {
+                self.use_pipeline(cb, &self.pipelines.mirror, push);
+                MeshDraw::scene(scene).record(&self.device, cb);
+            }
         }
-        // The skater's shadow on the ice, before the skater.
+        // The skater's shadow on the ice, then its reflection, before the
+        // skater.
         if (job.scene.is_some() || loaded) && shadowed {
             self.use_pipeline(cb, &self.pipelines.receiver, push);
             self.device.cmd_draw(cb, 4, 1, 0, 0);
+        }
+        if (job.scene.is_some() || loaded) && reflect {
+            self.use_pipeline(cb, &self.pipelines.mirror, push);
+            body.record(&self.device, cb);
         }
         self.use_pipeline(cb, main, push);
         body.record(&self.device, cb);

@@ -141,7 +141,10 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
             args.setup
         ));
         let tg = TrialGeometry::new(model, trial, res, shaped, &pts[..nm], &args.config)?;
-        let r = rink::track(tg.x_range[0], tg.x_range[1], tg.lane);
+        let mut r = rink::track(tg.x_range[0], tg.x_range[1], tg.lane);
+        if args.features.contains(Features::ARENA) {
+            r.append(&rink::arena(tg.x_range[0], tg.x_range[1], tg.lane));
+        }
         let scene = SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces)?;
         let look = Look {
             appearance: Appearance::draw(args.seed, &trial.trial),
@@ -201,7 +204,7 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
             let backgrounds = rig
                 .cameras
                 .iter()
-                .map(|nc| renderer.background(&ctx, &scene, &nc.camera))
+                .map(|nc| renderer.background(&ctx, &scene, &nc.camera, look))
                 .collect::<Result<Vec<_>>>()?;
             // The two-view export: view 0 is the network's "front", view 1 its "side".
             let decimate = (args.config.fps / 60.0).round().max(1.0) as usize;
