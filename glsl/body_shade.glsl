@@ -46,12 +46,12 @@ const vec3 SCENE[10] = vec3[10](vec3(0.80, 0.86, 0.92), vec3(0.92, 0.92, 0.92), 
 // Advertisers' colours on the padding, and the spectators' clothes.
 const vec3 BRANDS[6] = vec3[6](vec3(0.60, 0.02, 0.02), vec3(0.01, 0.05, 0.35), vec3(0.85, 0.55, 0.01),
                                vec3(0.01, 0.25, 0.05), vec3(0.02, 0.02, 0.02), vec3(0.85, 0.85, 0.85));
-const vec3 CLOTHES[5] = vec3[5](vec3(0.30, 0.04, 0.03), vec3(0.03, 0.05, 0.18), vec3(0.40, 0.22, 0.03),
-                                vec3(0.35, 0.35, 0.34), vec3(0.02, 0.02, 0.03));
+const vec3 CLOTHES[5] = vec3[5](vec3(0.09, 0.03, 0.03), vec3(0.03, 0.04, 0.08), vec3(0.10, 0.07, 0.03),
+                                vec3(0.10, 0.10, 0.10), vec3(0.02, 0.02, 0.03));
 // Fill lights from the ceiling's rows of lamps (directions towards them)
 // and the environment: what the ice sends up and the hall sends down.
 const vec3 FILL[2] = vec3[2](vec3(-0.45, 0.80, -0.40), vec3(0.50, 0.70, 0.50));
-const vec3 ENV_DOWN = vec3(0.24, 0.25, 0.28), ENV_UP = vec3(0.20, 0.21, 0.23);
+const vec3 ENV_DOWN = vec3(0.17, 0.18, 0.20), ENV_UP = vec3(0.12, 0.12, 0.13);
 
 // What the lighting needs of a surface point besides its colour.
 struct Material {
@@ -258,9 +258,14 @@ Material scene(vec3 w, uint part) {
         float row = floor((w.y - 1.0) / 0.5);
         float in_row = fract((w.y - 1.0) / 0.5);
         uint who = hash(ivec3(row, floor(u / 0.55), 3));
-        m.albedo = in_row < 0.3 ? vec3(0.03, 0.06, 0.15) : vec3(0.02, 0.04, 0.10);
-        if (who % 10u < 5u && in_row > 0.15) {
-            m.albedo = in_row > 0.8 ? vec3(0.45, 0.30, 0.22) : CLOTHES[(who >> 4) % 5u];
+        // Dim: the hall's light is on the ice, the stands lie in its shade.
+        m.albedo = in_row < 0.3 ? vec3(0.03, 0.04, 0.08) : vec3(0.02, 0.03, 0.05);
+        // A third of the seats taken: a body 0.3 m wide, a head above it.
+        float across = abs(fract(u / 0.55) - 0.5);
+        bool body = in_row > 0.15 && in_row < 0.75 && across < 0.27;
+        bool head = in_row >= 0.75 && in_row < 0.95 && across < 0.12;
+        if (who % 3u == 0u && (body || head)) {
+            m.albedo = head ? vec3(0.14, 0.09, 0.07) : CLOTHES[(who >> 4) % 5u];
         }
     }
     return m;
@@ -350,7 +355,7 @@ void main() {
             fills += 0.12 * max(dot(ns, f), 0.0);
             fill_spec += 0.4 * pow(max(dot(ns, normalize(f + view)), 0.0), mat.shine);
         }
-        c = mat.albedo * (e + 0.45 * lambert + fills);
+        c = mat.albedo * (e + 0.65 * lambert + fills);
         if (specular) {
             float key = lambert > 0.0 ? pow(max(dot(ns, normalize(l + view)), 0.0), mat.shine) * shade : 0.0;
             c += vec3(mat.spec * (key + fill_spec));

@@ -786,54 +786,42 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
     let unpainted = dir.join("c");
     use odah::render::Features;
     let unpaint = Features::FACE.0 | Features::SUIT.0 | Features::RELIEF.0;
-    render_as(&unpainted, 7, Features(Features::ALL.0 & !unpaint));
+    // A seed whose suit has another main colour, so that the paint shows
+    // on every suit pixel.
+    let design = |seed| odah::render::Appearance::draw(seed, "T1_fast_both_arms").design;
+    let seed = (2..).find(|&s| design(s) != design(1)).unwrap();
+    render_as(&unpainted, seed, Features(Features::ALL.0 & !unpaint));
     let (mut same, mut frames_differ) = (0, 0);
-    let mut stack = vec![a.clone()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-                continue;
-            }
-            let q = unpainted.join(p.strip_prefix(&a).unwrap());
-            let (x, y) = (std::fs::read(&p).unwrap(), std::fs::read(&q).unwrap());
-            let name = p.file_name().unwrap().to_string_lossy().to_string();
-            if name == "labels.json" {
-                let mut jx: serde_json::Value = serde_json::from_slice(&x).unwrap();
-                let mut jy: serde_json::Value = serde_json::from_slice(&y).unwrap();
-                assert_ne!(
-                    jx["appearance"], jy["appearance"],
-                    "{name}: the appearance is not recorded"
-                );
-                assert_eq!(jx["appearance"]["look"].as_array().unwrap().len(), 6);
-                jx.as_object_mut().unwrap().remove("appearance");
-                jy.as_object_mut().unwrap().remove("appearance");
-                assert_eq!(jx, jy, "{} changes with the appearance", p.display());
-                same += 1;
-            } else if name.ends_with(".png") && !name.ends_with("_seg.png") {
-                frames_differ += (x != y) as usize;
-            } else {
-                assert!(x == y, "{} changes with the appearance", p.display());
-                same += 1;
-            }
+    for p in common::files_under(&a) {
+        let q = unpainted.join(p.strip_prefix(&a).unwrap());
+        let (x, y) = (std::fs::read(&p).unwrap(), std::fs::read(&q).unwrap());
+        let name = p.file_name().unwrap().to_string_lossy().to_string();
+        if name == "labels.json" {
+            let mut jx: serde_json::Value = serde_json::from_slice(&x).unwrap();
+            let mut jy: serde_json::Value = serde_json::from_slice(&y).unwrap();
+            assert_ne!(
+                jx["appearance"], jy["appearance"],
+                "{name}: the appearance is not recorded"
+            );
+            assert_eq!(jx["appearance"]["look"].as_array().unwrap().len(), 6);
+            jx.as_object_mut().unwrap().remove("appearance");
+            jy.as_object_mut().unwrap().remove("appearance");
+            assert_eq!(jx, jy, "{} changes with the appearance", p.display());
+            same += 1;
+        } else if name.ends_with(".png") && !name.ends_with("_seg.png") {
+            frames_differ += (x != y) as usize;
+        } else {
+            assert!(x == y, "{} changes with the appearance", p.display());
+            same += 1;
         }
     }
     assert!(same > 2 * ra.images, "only {same} label, mask and depth files compared");
     assert_eq!(frames_differ, ra.images, "some frames look the same for another skater");
     assert!(ra.videos >= 1 && ra.images >= 2, "{ra:?}");
-    let mut pngs: Vec<std::path::PathBuf> = Vec::new();
-    let mut stack = vec![a.clone()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if p.extension().is_some_and(|x| x == "png") {
-                pngs.push(p);
-            }
-        }
-    }
+    let pngs: Vec<std::path::PathBuf> = common::files_under(&a)
+        .into_iter()
+        .filter(|p| p.extension().is_some_and(|x| x == "png"))
+        .collect();
     let frames_png: Vec<&std::path::PathBuf> = pngs
         .iter()
         .filter(|p| !p.to_string_lossy().ends_with("_seg.png"))
@@ -861,16 +849,18 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
         cleared < total / 20,
         "{cleared} of {total} pixels show the clear colour"
     );
-    // Seats and spectators: no colour covers half of the top third (the
-    // sky of a rink without its hall is one colour).
+    // Seat rows and spectators: the top third holds several colours that
+    // each cover 0.5 % of it or more (the sky of a rink without its hall
+    // is one colour).
     let mut top = std::collections::HashMap::<[u8; 3], usize>::new();
     for p in img.rows().take(img.height() as usize / 3).flatten() {
         *top.entry(p.0).or_default() += 1;
     }
-    let (most, n_top) = (top.values().max().unwrap(), top.values().sum::<usize>());
+    let n_top = top.values().sum::<usize>();
+    let common = top.values().filter(|&&n| n * 200 >= n_top).count();
     assert!(
-        most * 2 < n_top,
-        "one colour covers {most} of {n_top} top-third pixels: no stands"
+        common >= 4,
+        "{common} colours cover 0.5 % of the top third each: no stands"
     );
     // Visibility from the depth buffer, as anatomy says: the left view sees
     // the left leg's and arm's lateral markers (epicondyle, malleolus,
@@ -985,17 +975,24 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
     let bare = image::open(unpainted.join(side.strip_prefix(&a).unwrap()))
         .unwrap()
         .to_rgb8();
+    // Boots and blades look the same painted or not: the suit, skin and
+    // gloves (mask 1–5) must show the paint.
     let body: Vec<bool> = mask.pixels().map(|p| p.0[0] > 0).collect();
+    let suited: Vec<bool> = mask.pixels().map(|p| (1..=5).contains(&p.0[0])).collect();
     let painted: Vec<bool> = rgb.pixels().zip(bare.pixels()).map(|(x, y)| x != y).collect();
     let n_body = body.iter().filter(|&&b| b).count();
-    let on = body.iter().zip(&painted).filter(|(&b, &p)| b && p).count();
+    let n_suited = suited.iter().filter(|&&b| b).count();
+    let on = suited.iter().zip(&painted).filter(|(&b, &p)| b && p).count();
     let w = rgb.width() as usize;
     let rows: Vec<usize> = (0..body.len()).filter(|&k| body[k]).map(|k| k / w).collect();
     let knees = rows.iter().min().unwrap() + (rows.iter().max().unwrap() - rows.iter().min().unwrap()) * 3 / 4;
     let off = (0..body.len())
         .filter(|&k| !body[k] && painted[k] && k / w < knees)
         .count();
-    assert!(on * 10 > n_body * 9, "the paint shows on {on} of {n_body} mask pixels");
+    assert!(
+        on * 20 > n_suited * 19,
+        "the paint shows on {on} of {n_suited} suit, skin and glove pixels"
+    );
     assert!(
         off * 4 < n_body,
         "the paint shows on {off} pixels off the mask ({n_body} on it)"

@@ -48,9 +48,12 @@ pub struct RenderBench {
     pub background_ms: [f64; 2],
     /// Quality against time: MSAA samples and shadow-map sizes, each timed
     /// (rink reused + readback, ms per frame) and compared with a reference
-    /// rendered at twice the size with 8× MSAA and a 4096² map (32 samples a
-    /// pixel), averaged 2×2 in linear light.
+    /// rendered at twice the size with the device's most MSAA samples (8,
+    /// else 4) and a 4096² map, averaged 2×2 in linear light. Settings the
+    /// device cannot render are left out.
     pub quality: Vec<Quality>,
+    /// The reference's samples per pixel (4 × its MSAA).
+    pub reference_samples: u32,
     /// Frames per second: raster only, with readback, over the reused
     /// background with readback, and that with encoding (all with skinning).
     pub fps: [f64; 4],
@@ -221,7 +224,7 @@ pub fn run(
         }
         look_ms.push((name, median(t_look)));
     }
-    let quality = quality_rows(&ctx, &scene, &mesh, &posed, &cam, full, &boxes[..frames.min(4)])?;
+    let (quality, reference_samples) = quality_rows(&ctx, &scene, &mesh, &posed, &cam, full, &boxes[..frames.min(4)])?;
     let fps_encoded = 1e3 / (skin_ms + background_readback_ms + encode_ms);
     let (blender, blender_seconds) = match which("blender") {
         Some(p) => match blender_baseline(&body, &params, &cam, blender_frames) {
@@ -255,6 +258,7 @@ pub fn run(
         look_ms,
         background_ms,
         quality,
+        reference_samples,
         fps: [
             1e3 / (skin_ms + raster_ms),
             1e3 / (skin_ms + raster_readback_ms),
@@ -277,8 +281,14 @@ fn quality_rows(
     cam: &crate::render::Camera,
     look: Look,
     boxes: &[Option<ShadowBox>],
-) -> Result<Vec<Quality>> {
+) -> Result<(Vec<Quality>, u32)> {
     let (w, h) = (cam.width as usize, cam.height as usize);
+    let msaa_ok = |n: u32| {
+        let lim = &ctx.properties.limits;
+        let f = ash::vk::SampleCountFlags::from_raw(n);
+        lim.framebuffer_color_sample_counts.contains(f) && lim.framebuffer_depth_sample_counts.contains(f)
+    };
+    let ref_msaa = if msaa_ok(8) { 8 } else { 4 };
     let big = crate::render::Camera {
         width: cam.width * 2,
         height: cam.height * 2,
@@ -305,7 +315,7 @@ fn quality_rows(
         255.0 * s.clamp(0.0, 1.0)
     };
     let reference: Vec<Vec<f64>> = {
-        let r = BodyRenderer::with_shadow_map(ctx, big.width, big.height, 8, 4096)?;
+        let r = BodyRenderer::with_shadow_map(ctx, big.width, big.height, ref_msaa, 4096)?;
         let bg = r.background(ctx, scene, &big, look)?;
         let mut out = Vec::new();
         for (f, &shadow) in boxes.iter().enumerate() {
@@ -336,6 +346,9 @@ fn quality_rows(
     };
     let mut rows = Vec::new();
     for (msaa, shadow_map) in [(1, 1024), (4, 1024), (8, 1024), (4, 512), (4, 2048)] {
+        if !msaa_ok(msaa) {
+            continue;
+        }
         let r = BodyRenderer::with_shadow_map(ctx, cam.width, cam.height, msaa, shadow_map)?;
         let bg = r.background(ctx, scene, cam, look)?;
         let (mut times, mut all, mut skater, mut off, mut n_skater) = (Vec::new(), 0.0, 0.0, 0usize, 0usize);
@@ -364,7 +377,7 @@ fn quality_rows(
             skater_off_8: off as f64 / n_skater.max(1) as f64,
         });
     }
-    Ok(rows)
+    Ok((rows, 4 * ref_msaa))
 }
 
 /// Renders the first frames of the sequence with Blender's EEVEE (16
@@ -453,7 +466,7 @@ impl RenderBench {
              + PNG encoding            {:8.2} ms   → {:6.1} frames/s\n\
              the look, rink reused + readback:\n{}\
              once per camera: the rink {:.1} ms, with the hall {:.1} ms\n\
-             quality against time (reference: 2× size, 8× MSAA, 4096² shadow map; error in 8-bit levels):\n{}\
+             quality against time (reference: 2× size, {} samples a pixel, 4096² shadow map; error in 8-bit levels):\n{}\
              baseline: {}\n{}",
             self.device,
             self.width,
@@ -477,6 +490,7 @@ impl RenderBench {
                 .collect::<String>(),
             self.background_ms[0],
             self.background_ms[1],
+            self.reference_samples,
             self.quality
                 .iter()
                 .map(|q| format!(

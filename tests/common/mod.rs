@@ -5,6 +5,24 @@ pub mod pickle;
 
 use std::path::PathBuf;
 
+/// Every file below `dir` (not folders), sorted.
+pub fn files_under(dir: &std::path::Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
 /// The shared fixtures folder: $ODAH_FIXTURES, else ../shared/fixtures beside the
 /// checkout. `None` (and a plain "skipped" line) when absent, as in a user's clone.
 pub fn fixtures() -> Option<PathBuf> {
