@@ -402,3 +402,23 @@ noise_px = [0.0, 1.0, 3.0]
         .to_string()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_look_is_checked_when_the_configuration_is_read() {
+        let study = "[study.synthetic]\nskaters = 1\ntrials = 2\nbad_trials = 0\n";
+        let path = Path::new("study.toml");
+        let ok = PipelineConfig::parse(&format!("{study}[stage3]\nlook = \"face,arena\"\n"), path).unwrap();
+        assert_eq!(ok.stage3.look, "face,arena");
+        let e = PipelineConfig::parse(&format!("{study}[stage3]\nlook = \"shiny\"\n"), path)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("study.toml") && e.contains("[stage3]") && e.contains("shiny") && e.contains("reflection"),
+            "{e}"
+        );
+    }
+}
