@@ -822,6 +822,49 @@ fn the_look_paints_face_hair_and_armband_and_moves_nothing() {
         suit.z > 2.0 * suit.x,
         "plain look's sleeve {suit} is not design 0's blue"
     );
+    // Brows: arched over the eyes, at 0.726 m above the iris' 0.700 m.
+    let brow = painted_point(&m, &cv, 0, (0, 1), (0.034, 0.726), 1.0);
+    let b = colour_at(brow, front, full);
+    assert!(b.length() < 0.45 * skin.length(), "brow {b} against skin {skin}");
+    // Hair colour from the appearance: blond (3) against black (0).
+    let with_hair = |hair: u8| Look {
+        appearance: Appearance {
+            hair,
+            ..full.appearance
+        },
+        ..full
+    };
+    let (blond, black) = (
+        colour_at(nape, -front, with_hair(3)),
+        colour_at(nape, -front, with_hair(0)),
+    );
+    assert!(
+        blond.x > 4.0 * black.x + 0.02,
+        "blond {blond} against black {black} hair"
+    );
+    // The start number (17 for Appearance::design) on the outer left thigh,
+    // in glsl/body_shade.glsl's patch: white between the digits, ink on the
+    // 7's top bar, the suit beyond the patch (the front of the thigh). The patch runs from the back (left of the
+    // viewer) to the front; z ≈ r sin(angle) with the thigh's r ≈ 7.5 cm.
+    let thigh = |y: f64, a: f64| painted_point(&m, &cv, 4, (1, 2), (y, 0.075 * a.sin()), 1.0);
+    let side = DVec3::new(0.6, 0.0, 0.0);
+    let at = |y: f64, a: f64, f: Features| colour_at(thigh(y, a), side, Look { features: f, ..full });
+    let white = at(-0.21, 0.0, Features::ALL);
+    assert!(white.min_element() > 0.2, "between the digits {white}");
+    // (The digits' upright strokes are 4 mm wide: too thin to aim at.)
+    let ink = at(-0.172, -0.189, Features::ALL);
+    assert!(
+        ink.max_element() < 0.2 * white.min_element(),
+        "the 7's top bar: {ink} against {white}"
+    );
+    let bare = at(-0.21, 0.0, Features::PLAIN);
+    assert!(bare.z > 2.0 * bare.x, "the plain look's thigh {bare} is not blue");
+    let front_of_thigh = painted_point(&m, &cv, 4, (0, 1), (0.09, -0.21), 1.0);
+    let beyond = colour_at(front_of_thigh, DVec3::new(0.0, 0.0, 0.6), full);
+    assert!(
+        beyond.z > 2.0 * beyond.x,
+        "the thigh's front {beyond} is not the suit's blue"
+    );
 
     // Paint only: over a floor, every look gives the same depth and the
     // same pixels off the body; each feature alone changes body pixels.
