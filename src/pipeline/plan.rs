@@ -140,8 +140,10 @@ pub fn cameras_in(setup: u8) -> usize {
 const IMAGES_PER_TRIAL_FRAME: [f64; 4] = [1.76, 2.56, 1.36, 0.92];
 
 /// Measured on the 2-core machine with lavapipe: 1920×1080 frames rendered
-/// and written (`odah render`, 1,166 images in 94 s).
-const IMAGES_PER_SECOND_1080P: f64 = 12.4;
+/// in the default look and written (`odah render --setup 2 --outputs png`
+/// of the demo's subject P1: 3,440 images in 531 s, the hall drawn once per
+/// camera).
+const IMAGES_PER_SECOND_1080P: f64 = 6.5;
 
 fn list_trcs(dir: &Path, static_trc: &Path) -> Result<Vec<PathBuf>> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
