@@ -804,6 +804,30 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
                 "{name}: the appearance is not recorded"
             );
             assert_eq!(jx["appearance"]["look"].as_array().unwrap().len(), 6);
+            // What tools/detector_check.py reads: the suit's name and the
+            // joint centres it pairs with the detector's landmarks.
+            assert!(jx["appearance"]["skater"]["design_name"].is_string());
+            let joints: Vec<String> = serde_json::from_value(jx["opensim_joints"].clone()).unwrap();
+            for j in [
+                "ground_pelvis",
+                "hip_l",
+                "hip_r",
+                "knee_l",
+                "knee_r",
+                "ankle_l",
+                "ankle_r",
+                "acromial_l",
+                "acromial_r",
+                "elbow_l",
+                "elbow_r",
+                "radius_hand_l",
+                "radius_hand_r",
+            ] {
+                assert!(
+                    joints.iter().any(|n| n == j),
+                    "labels.json has no joint {j}: {joints:?}"
+                );
+            }
             jx.as_object_mut().unwrap().remove("appearance");
             jy.as_object_mut().unwrap().remove("appearance");
             assert_eq!(jx, jy, "{} changes with the appearance", p.display());

@@ -36,7 +36,8 @@ degrees, moving away over 120, side-on between. Per class it prints:
 
 The same tables follow per set-up, per skater height and per trial (suit).
 
-Never run in CI; tests/render_body.rs pins the conventions it relies on.
+Never run in CI; tests/fit.rs pins what it reads of the labels (joint names,
+the appearance, the `<frame>_seg.png` masks).
 """
 import argparse
 import json
