@@ -138,7 +138,6 @@ Material suit(vec3 q, uint part, uint design, bool outer_lane, uint number) {
     float ax = abs(q.x);
     // Angle around each segment's axis, 0 facing forward (torso), outward
     // (legs) or up (arms).
-    float seam_w = 0.0025;
     float a = 0.0;
     bool accent_on = false;
     float seam = 0.0;

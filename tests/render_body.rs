@@ -48,6 +48,15 @@ fn light() -> DVec3 {
     DVec3::from(odah::render::body_pass::LIGHT_DIR.map(f64::from)).normalize()
 }
 
+/// The built-in body at 6,000 vertices: enough for every part to cover
+/// pixels at the tests' 240–320 px images, quick to build and skin.
+fn small_body() -> BodyModel {
+    odah::body::default_body(&DefaultBodyOptions {
+        target_vertices: 6000,
+        ..Default::default()
+    })
+}
+
 /// One frame of a random pose: β in ±1, each axis-angle component in ±`amplitude`.
 fn random_pose(m: &BodyModel, seed: u64, amplitude: f64, transl: [f64; 3]) -> PoseParams {
     let mut rng = common::Rng(seed);
@@ -152,10 +161,7 @@ fn linear_to_srgb(c: f64) -> f64 {
 
 #[test]
 fn silhouette_matches_projected_reference_vertices() {
-    let m = odah::body::default_body(&DefaultBodyOptions {
-        target_vertices: 6000,
-        ..Default::default()
-    });
+    let m = small_body();
     let ctx = common::gpu();
     let params = random_pose(&m, 11, 0.5, [0.3, -0.1, 0.2]);
     let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
@@ -246,10 +252,7 @@ const SCENE: [[f64; 3]; 6] = [
 #[test]
 fn part_masks_and_shading_match_a_cpu_raster_of_the_parts() {
     use odah::render::{rink, ShadowBox};
-    let m = odah::body::default_body(&DefaultBodyOptions {
-        target_vertices: 6000,
-        ..Default::default()
-    });
+    let m = small_body();
     let body_parts = m.part_labels.clone().unwrap();
     let ctx = common::gpu();
     let params = random_pose(&m, 23, 0.4, [0.1, 0.0, -0.1]);
@@ -732,10 +735,7 @@ fn painted_point(m: &BodyModel, posed: &[f64], part: u8, axes: (usize, usize), t
 #[test]
 fn the_look_paints_face_hair_and_armband_and_moves_nothing() {
     use odah::render::appearance::Lane;
-    let m = odah::body::default_body(&DefaultBodyOptions {
-        target_vertices: 6000,
-        ..Default::default()
-    });
+    let m = small_body();
     let ctx = common::gpu();
     let params = PoseParams {
         betas: vec![0.0; m.num_betas],

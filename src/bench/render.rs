@@ -135,7 +135,8 @@ pub fn run(
     let mid = 0.5 * (pelvis[0] + pelvis[frames - 1]);
     let lane = transl.iter().map(|t| t.z).sum::<f64>() / transl.len() as f64;
     let cam = rig(&cfg, 1, 0, mid, lane, mid)?.cameras[0].camera.clone();
-    let mut r = rink::track(mid - 5.0, mid + 5.0, lane);
+    let rink_only = rink::track(mid - 5.0, mid + 5.0, lane);
+    let mut r = rink_only.clone();
     r.append(&rink::arena(mid - 5.0, mid + 5.0, lane));
     let scene = SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces)?;
     let mesh = BodyMesh::new(&ctx, &body)?;
@@ -154,7 +155,6 @@ pub fn run(
     let t = Instant::now();
     let posed = skinner.pose(&ctx, &subj, &params, false)?;
     let skin_ms = t.elapsed().as_secs_f64() * 1e3 / frames as f64;
-    let rink_only = rink::track(mid - 5.0, mid + 5.0, lane);
     let rink_scene = SceneMesh::new(
         &ctx,
         &rink_only.positions,

@@ -39,7 +39,7 @@ pub fn level_head(body: &BodyModel, names: &[String], poses: &mut [Vec<DVec3>]) 
         let f = world * FORWARD;
         // Look where the hips point: the face's own heading is undefined
         // when it points straight down, and backwards past it.
-        let pf = world_rotation(body, theta, Some(root)) * FORWARD;
+        let pf = rodrigues(theta[root].to_array()) * FORWARD;
         let h = DVec3::new(pf.x, 0.0, pf.z);
         if h.length() < 1e-9 {
             continue;

@@ -80,7 +80,23 @@ impl Buffer {
 
     /// A device-local storage buffer filled with `data`.
     pub fn from_slice<T: bytemuck::Pod>(ctx: &Context, name: &str, data: &[T]) -> Result<Buffer> {
-        let b = Buffer::storage(ctx, name, std::mem::size_of_val(data) as u64)?;
+        Buffer::with_data(ctx, name, vk::BufferUsageFlags::STORAGE_BUFFER, data)
+    }
+
+    /// A device-local buffer for `usage` (vertex, index, …) filled with `data`.
+    pub fn with_data<T: bytemuck::Pod>(
+        ctx: &Context,
+        name: &str,
+        usage: vk::BufferUsageFlags,
+        data: &[T],
+    ) -> Result<Buffer> {
+        let b = Buffer::new(
+            ctx,
+            name,
+            std::mem::size_of_val(data) as u64,
+            usage,
+            MemoryLocation::GpuOnly,
+        )?;
         b.write(ctx, data)?;
         Ok(b)
     }

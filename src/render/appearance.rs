@@ -52,21 +52,16 @@ pub struct Appearance {
 
 impl Appearance {
     /// The trial's appearance, drawn from the seed and the trial's name
-    /// (FNV-1a, then a SplitMix64 step per field), so a re-run gives the
-    /// same skater and another seed another one.
+    /// (FNV-1a, then the project's SplitMix64 stream from there, a draw per
+    /// field), so a re-run gives the same skater and another seed another.
     pub fn draw(seed: u64, trial: &str) -> Appearance {
         let mut h: u64 = 0xcbf29ce484222325 ^ seed;
         for b in trial.bytes() {
             h ^= b as u64;
             h = h.wrapping_mul(0x100000001b3);
         }
-        let mut next = |n: u64| {
-            h = h.wrapping_add(0x9e3779b97f4a7c15);
-            let mut z = h;
-            z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94d049bb133111eb);
-            ((z ^ (z >> 31)) % n) as u8
-        };
+        let mut rng = crate::synth::rng::Rng::from_state(h);
+        let mut next = |n: u64| (rng.next_u64() % n) as u8;
         Appearance {
             design: next(DESIGN_NAMES.len() as u64),
             skin: next(SKIN_TONES as u64),
@@ -226,19 +221,8 @@ pub fn surface_coords(model: &BodyModel) -> Result<Vec<f32>> {
         )));
     }
     let t = &model.v_template;
-    let joint = |j: usize| -> [f64; 3] {
-        let row = &model.j_regressor[j * v..(j + 1) * v];
-        let mut p = [0.0; 3];
-        for (i, &w) in row.iter().enumerate() {
-            if w != 0.0 {
-                for k in 0..3 {
-                    p[k] += w * t[3 * i + k];
-                }
-            }
-        }
-        p
-    };
-    let (pelvis, head) = (joint(PELVIS), joint(HEAD));
+    let joints = crate::body::lbs::regress_joints(model, t);
+    let (pelvis, head) = (joints[PELVIS], joints[HEAD]);
     let skate = |i: usize| model.part_labels.as_ref().is_some_and(|l| l[i] == 6);
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for i in (0..v).filter(|&i| !skate(i)) {

@@ -155,43 +155,17 @@ impl BodyMesh {
     /// vertex when absent) and surface coordinates
     /// ([`super::appearance::surface_coords`]).
     pub fn new(ctx: &Context, model: &BodyModel) -> Result<BodyMesh> {
-        let (faces, part_labels, num_verts): (&[u32], _, _) =
-            (&model.faces, model.part_labels.as_deref(), model.num_verts);
-        let index = Buffer::new(
-            ctx,
-            "body_index",
-            std::mem::size_of_val(faces) as u64,
-            vk::BufferUsageFlags::INDEX_BUFFER,
-            MemoryLocation::GpuOnly,
-        )?;
-        index.write(ctx, faces)?;
-        let labels: Vec<u32> = match part_labels {
+        let (index_usage, vertex) = (vk::BufferUsageFlags::INDEX_BUFFER, vk::BufferUsageFlags::VERTEX_BUFFER);
+        let labels: Vec<u32> = match &model.part_labels {
             Some(l) => l.iter().map(|&x| x as u32).collect(),
-            None => vec![1; num_verts],
+            None => vec![1; model.num_verts],
         };
-        let parts = Buffer::new(
-            ctx,
-            "body_parts",
-            (num_verts * 4) as u64,
-            vk::BufferUsageFlags::VERTEX_BUFFER,
-            MemoryLocation::GpuOnly,
-        )?;
-        parts.write(ctx, &labels)?;
-        let coords = surface_coords(model)?;
-        let surface = Buffer::new(
-            ctx,
-            "body_surface",
-            std::mem::size_of_val(coords.as_slice()) as u64,
-            vk::BufferUsageFlags::VERTEX_BUFFER,
-            MemoryLocation::GpuOnly,
-        )?;
-        surface.write(ctx, &coords)?;
         Ok(BodyMesh {
-            index,
-            index_count: faces.len() as u32,
-            parts,
-            surface,
-            num_verts,
+            index: Buffer::with_data(ctx, "body_index", index_usage, &model.faces)?,
+            index_count: model.faces.len() as u32,
+            parts: Buffer::with_data(ctx, "body_parts", vertex, &labels)?,
+            surface: Buffer::with_data(ctx, "body_surface", vertex, &surface_coords(model)?)?,
+            num_verts: model.num_verts,
         })
     }
 }
@@ -217,19 +191,10 @@ impl SceneMesh {
             ));
         }
         let vb = vk::BufferUsageFlags::VERTEX_BUFFER;
-        let up = |name: &str, bytes: u64, usage| Buffer::new(ctx, name, bytes, usage, MemoryLocation::GpuOnly);
-        let verts = up("scene_positions", (positions.len() * 4) as u64, vb)?;
-        verts.write(ctx, positions)?;
-        let nb = up("scene_normals", (normals.len() * 4) as u64, vb)?;
-        nb.write(ctx, normals)?;
-        let pb = up("scene_parts", (parts.len() * 4) as u64, vb)?;
-        pb.write(ctx, parts)?;
-        let index = up(
-            "scene_index",
-            (faces.len() * 4) as u64,
-            vk::BufferUsageFlags::INDEX_BUFFER,
-        )?;
-        index.write(ctx, faces)?;
+        let index = Buffer::with_data(ctx, "scene_index", vk::BufferUsageFlags::INDEX_BUFFER, faces)?;
+        let verts = Buffer::with_data(ctx, "scene_positions", vb, positions)?;
+        let nb = Buffer::with_data(ctx, "scene_normals", vb, normals)?;
+        let pb = Buffer::with_data(ctx, "scene_parts", vb, parts)?;
         Ok(SceneMesh {
             index,
             index_count: faces.len() as u32,

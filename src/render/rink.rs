@@ -54,37 +54,23 @@ pub struct Mesh {
 impl Mesh {
     /// A rectangle with corners `a`, `a+u`, `a+u+v`, `a+v`, facing `u × v`.
     fn quad(&mut self, a: [f64; 3], u: [f64; 3], v: [f64; 3], part: u32) {
-        let n = [
-            u[1] * v[2] - u[2] * v[1],
-            u[2] * v[0] - u[0] * v[2],
-            u[0] * v[1] - u[1] * v[0],
-        ];
-        let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-        let base = self.parts.len() as u32;
-        for (du, dv) in [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)] {
-            for k in 0..3 {
-                self.positions.push((a[k] + du * u[k] + dv * v[k]) as f32);
-                self.normals.push((n[k] / l) as f32);
-            }
-            self.parts.push(part);
-        }
-        // Both windings: the rink is seen from either side of its walls.
-        self.faces.extend([base, base + 2, base + 1, base, base + 3, base + 2]);
-        self.faces.extend([base, base + 1, base + 2, base, base + 2, base + 3]);
+        let corners = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
+            .map(|(du, dv)| [0, 1, 2].map(|k| a[k] + du * u[k] + dv * v[k]));
+        self.push_quad(corners, cross(u, v), part);
     }
 
     /// A quadrilateral through corners `c` in order (two triangles, both
     /// windings), facing (c1 − c0) × (c3 − c0): for pieces between two
     /// loops, which are not parallelograms in the curves.
     fn quad4(&mut self, c: [[f64; 3]; 4], part: u32) {
-        let base = self.parts.len() as u32;
-        let (u, v) = (sub(c[1], c[0]), sub(c[3], c[0]));
-        let n = [
-            u[1] * v[2] - u[2] * v[1],
-            u[2] * v[0] - u[0] * v[2],
-            u[0] * v[1] - u[1] * v[0],
-        ];
+        self.push_quad(c, cross(sub(c[1], c[0]), sub(c[3], c[0])), part);
+    }
+
+    /// Corners `c` with the normal `n` (normalised here) and both windings:
+    /// the rink is seen from either side of its walls.
+    fn push_quad(&mut self, c: [[f64; 3]; 4], n: [f64; 3], part: u32) {
         let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        let base = self.parts.len() as u32;
         for p in c {
             self.positions.extend(p.map(|x| x as f32));
             self.normals.extend(n.map(|x| (x / l) as f32));
@@ -115,6 +101,14 @@ fn oval_loop(xs: f64, xe: f64, zc: f64, r: f64, segments: usize) -> Vec<[f64; 2]
 
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn cross(u: [f64; 3], v: [f64; 3]) -> [f64; 3] {
+    [
+        u[1] * v[2] - u[2] * v[1],
+        u[2] * v[0] - u[0] * v[2],
+        u[0] * v[1] - u[1] * v[0],
+    ]
 }
 
 /// Inner radius of the skaters' inner lane in the curves (m).

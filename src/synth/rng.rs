@@ -21,6 +21,13 @@ impl Rng {
         r
     }
 
+    /// The stream that continues from a raw SplitMix64 state, for a caller
+    /// that derives the state itself (a hash of names); [`Rng::new`] is the
+    /// way to start from a seed.
+    pub fn from_state(state: u64) -> Rng {
+        Rng(state)
+    }
+
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
