@@ -794,7 +794,11 @@ fn systematic_bad_input_is_an_error() {
 }
 
 proptest::proptest! {
-    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+    #![proptest_config(proptest::prelude::ProptestConfig {
+        cases: 256,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x0DA4_F022),
+        ..Default::default()
+    })]
     /// Any table (NaN, ±∞, huge or repeated values, 0–3 markers, 0–40
     /// frames, any rate) gives a cleaned trial or an error, never a panic,
     /// and never more frames or missing samples than it had.

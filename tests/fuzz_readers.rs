@@ -5,7 +5,8 @@
 //! clear Err naming the file — never a panic or a hang — and a model that
 //! reads must also survive FK. (The setup XML readers: fuzz_setups.rs.)
 //! The seeds are the valid files below; `ODAH_FUZZ_SCALE=N` multiplies
-//! every case count for a long run outside CI.
+//! every case count for a long run outside CI, and `ODAH_FUZZ_SEED=N`
+//! draws other cases than CI's fixed seed (so a CI run is repeatable).
 //! Each test prints how many inputs it executed.
 
 use odah::formats::{mot, osim, trc};
@@ -51,6 +52,49 @@ fn mutate(base: &str, ops: &[(u8, usize, usize, String)]) -> String {
         }
     }
     s.into_iter().collect()
+}
+
+/// Replaces whole number literals of a JSON or TOML text, so the syntax
+/// survives and the reader's checks of values (ranges, shapes, NaN,
+/// overflow) are what gets exercised; a byte-level mutation almost never
+/// yields a file that parses.
+fn mutate_values(base: &str, ops: &[(u8, usize, usize, String)]) -> String {
+    let mut s = base.to_string();
+    for (_, pos, _, text) in ops {
+        let mut spans = Vec::new();
+        let b = s.as_bytes();
+        let mut i = 0;
+        while i < b.len() {
+            let starts = b[i].is_ascii_digit() || (b[i] == b'-' && b.get(i + 1).is_some_and(u8::is_ascii_digit));
+            let inside_word = i > 0 && (b[i - 1].is_ascii_alphanumeric() || b[i - 1] == b'_');
+            if starts && !inside_word {
+                let a = i;
+                i += 1;
+                while i < b.len() && (b[i].is_ascii_digit() || b"+-.eE".contains(&b[i])) {
+                    i += 1;
+                }
+                spans.push((a, i));
+            } else {
+                i += 1;
+            }
+        }
+        if spans.is_empty() {
+            break;
+        }
+        let (a, b) = spans[pos % spans.len()];
+        s.replace_range(a..b, text);
+    }
+    s
+}
+
+/// The seed of every runner: fixed, so CI repeats itself; ODAH_FUZZ_SEED
+/// picks another set of cases for a run outside CI.
+fn seed() -> proptest::test_runner::RngSeed {
+    let n = std::env::var("ODAH_FUZZ_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0x0DA4_F022);
+    proptest::test_runner::RngSeed::Fixed(n)
 }
 
 /// Replaces the content of text nodes (between `>` and `<`) so the XML stays
@@ -102,6 +146,7 @@ fn run<S: Strategy>(name: &str, cases: u32, strategy: S, body: impl Fn(S::Value)
     let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
         cases: cases.saturating_mul(scale.max(1)),
         failure_persistence: None,
+        rng_seed: seed(),
         ..ProptestConfig::default()
     });
     runner
@@ -419,7 +464,14 @@ fn json_and_toml_readers_never_panic() {
                         Err(odah::Error::Invalid("fuzz.in".into()))
                     }
                 });
-                (2, a as usize + b as usize)
+                let c = through_file(&dir, "fuzz.in", mutate_values(base, &m).as_bytes(), |p| {
+                    if read(p) {
+                        Ok(())
+                    } else {
+                        Err(odah::Error::Invalid("fuzz.in".into()))
+                    }
+                });
+                (3, a as usize + b as usize + c as usize)
             },
         );
     }

@@ -81,8 +81,21 @@ fn cases() -> u32 {
     400u32.saturating_mul(scale.max(1))
 }
 
+/// Fixed, so CI repeats itself; ODAH_FUZZ_SEED draws other cases.
+fn seed() -> proptest::test_runner::RngSeed {
+    let n = std::env::var("ODAH_FUZZ_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0x0DA4_F022);
+    proptest::test_runner::RngSeed::Fixed(n)
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig { cases: cases(), ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: cases(),
+        rng_seed: seed(),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn ik_setup_never_panics(o in ops()) {
