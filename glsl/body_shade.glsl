@@ -281,6 +281,44 @@ vec3 bump(vec3 n, float h) {
     return normalize(abs(det) * n - g);
 }
 
+#ifdef TEXTURED
+// The body's own texture (src/render/body_pass.rs Material, set 1): the
+// image with its mip chain, and per triangle its corners' surface
+// coordinates and texture coordinates (s.xyz, u) ×3, then (t0, t1, t2, 0);
+// t runs down the image's rows. The corners' coordinates are the
+// triangle's own, so a vertex on a seam of the texture's layout takes
+// another coordinate in each triangle; the fragment finds where it lies in
+// its triangle from the interpolated surface coordinates (a linear
+// attribute: the same perspective-correct barycentrics), so nothing is
+// split or pulled in the vertex stage.
+layout(set = 1, binding = 0) uniform texture2D body_texture;
+layout(set = 1, binding = 1) uniform sampler body_sampler;
+layout(set = 1, binding = 2, std430) readonly buffer Corners { vec4 corners[]; };
+
+// The texture coordinate of surface point p in triangle f, unclamped (its
+// screen derivatives pick the mip level), and clamped into the triangle
+// (what is sampled: a pixel centre past the triangle's edge still takes
+// this triangle's texels, never a neighbouring island's).
+void texture_coords(uint f, vec3 p, out vec2 raw, out vec2 inside) {
+    vec4 c0 = corners[4u * f], c1 = corners[4u * f + 1u], c2 = corners[4u * f + 2u];
+    vec4 t = corners[4u * f + 3u];
+    vec3 e0 = c1.xyz - c0.xyz, e1 = c2.xyz - c0.xyz, e2 = p - c0.xyz;
+    float d00 = dot(e0, e0), d01 = dot(e0, e1), d11 = dot(e1, e1);
+    float d20 = dot(e2, e0), d21 = dot(e2, e1);
+    float den = d00 * d11 - d01 * d01;
+    vec3 b = vec3(1.0 / 3.0);
+    if (den > 1e-30) {
+        float b1 = (d11 * d20 - d01 * d21) / den, b2 = (d00 * d21 - d01 * d20) / den;
+        b = vec3(1.0 - b1 - b2, b1, b2);
+    }
+    vec2 u0 = vec2(c0.w, t.x), u1 = vec2(c1.w, t.y), u2 = vec2(c2.w, t.z);
+    raw = b.x * u0 + b.y * u1 + b.z * u2;
+    vec3 k = max(b, vec3(0.0));
+    k /= k.x + k.y + k.z;
+    inside = k.x * u0 + k.y * u1 + k.z * u2;
+}
+#endif
+
 // How much of the light the ice reflects at grazing incidence.
 const float ICE_REFLECTANCE = 0.35;
 
@@ -312,6 +350,21 @@ void main() {
     } else {
         mat = suit(v_surf, v_part, design, ((look >> 10) & 1u) != 0u, (look >> 16) & 255u);
     }
+#ifdef TEXTURED
+    // Only the body is drawn with this shader (the rink's primitives would
+    // index past the table). The mip level comes from the footprint of the
+    // pixel's neighbours mapped through this triangle's own coordinates:
+    // the surface coordinates' derivatives (an interpolant) are reliable,
+    // derivatives of values read by gl_PrimitiveID in helper lanes are not
+    // on every device.
+    vec2 uv_raw, uv, uv_x, uv_y, unused;
+    vec3 ds_dx = dFdx(v_surf), ds_dy = dFdy(v_surf);
+    texture_coords(uint(gl_PrimitiveID), v_surf, uv_raw, uv);
+    texture_coords(uint(gl_PrimitiveID), v_surf + ds_dx, uv_x, unused);
+    texture_coords(uint(gl_PrimitiveID), v_surf + ds_dy, uv_y, unused);
+    vec3 painted = textureGrad(sampler2D(body_texture, body_sampler), uv, uv_x - uv_raw, uv_y - uv_raw).rgb;
+    mat = Material(painted, 0.2, 24.0, 0.0);
+#endif
     vec3 n = normalize(v_normal);
     // Relief changes the normal for shading only; the shadow lookup keeps
     // the smooth one its bias is sized for. Derivatives are taken outside

@@ -396,3 +396,84 @@ fn smpl_pickle_holds_what_smplx_reads() {
     assert!(err.contains("6890") && err.contains("--verts"), "{err}");
     assert!(!dir.join("small").exists());
 }
+
+/// A body's texture layout (`vt`, `ft`, as SMPL-X files carry it) survives
+/// odah's own file, is reported by `describe`, and each way of getting it
+/// wrong is an error naming the file and the array.
+#[test]
+fn texture_coordinates_round_trip_and_bad_ones_are_named() {
+    let dir = common::Scratch::new("body-files-uv");
+    let mut m = small_body();
+    let nf = m.faces.len() / 3;
+    // A seam: every corner its own coordinate.
+    m.uv = Some(odah::body::UvMap {
+        coords: (0..6 * nf).map(|i| (i % 97) as f64 / 97.0).collect(),
+        faces: (0..3 * nf as u32).collect(),
+    });
+    let p = dir.join("uv.npz");
+    m.save_npz(&p).unwrap();
+    let back = BodyModel::load_npz(&p).unwrap();
+    assert_eq!(back, m, "vt and ft round-trip");
+    assert!(back
+        .describe()
+        .contains(&format!("texture coordinates {} (vt)", 3 * nf)));
+    let ints = |v: &[u32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let vt = |t: usize| raw_npy("<f8", &[t, 2], false, &f8(&vec![0.5; 2 * t], false));
+    let mut bad_ft: Vec<u32> = (0..3 * nf as u32).collect();
+    bad_ft[4] = 3 * nf as u32;
+    let mut nan_vt = vec![0.5; 6 * nf];
+    nan_vt[7] = f64::NAN;
+    type Entries<'a> = Vec<(&'a str, Vec<u8>)>;
+    let cases: Vec<(&str, Entries, Vec<String>)> = vec![
+        (
+            "vt only",
+            vec![("vt", vt(3 * nf))],
+            vec!["'ft'".into(), "missing".into()],
+        ),
+        (
+            "ft only",
+            vec![("ft", raw_npy("<u4", &[nf, 3], false, &ints(&bad_ft)))],
+            vec!["'vt'".into(), "missing".into()],
+        ),
+        (
+            "ft out of range",
+            vec![
+                ("vt", vt(3 * nf)),
+                ("ft", raw_npy("<u4", &[nf, 3], false, &ints(&bad_ft))),
+            ],
+            vec![format!("ft[1][1] = {}", 3 * nf), "not an index into vt".into()],
+        ),
+        (
+            "ft a row short",
+            vec![
+                ("vt", vt(3 * nf)),
+                ("ft", raw_npy("<u4", &[nf - 1, 3], false, &ints(&bad_ft[3..]))),
+            ],
+            vec!["'ft'".into(), format!("[{nf},3]")],
+        ),
+        (
+            "vt not finite",
+            vec![
+                ("vt", raw_npy("<f8", &[3 * nf, 2], false, &f8(&nan_vt, false))),
+                (
+                    "ft",
+                    raw_npy("<u4", &[nf, 3], false, &ints(&(0..3 * nf as u32).collect::<Vec<_>>())),
+                ),
+            ],
+            vec!["vt[3][1]".into(), "finite".into()],
+        ),
+    ];
+    let plain = small_body();
+    for (what, extra, expect) in cases {
+        let p = save(
+            &dir,
+            &format!("{}.npz", what.replace(' ', "_")),
+            &encoded(&plain, &extra, None),
+        );
+        let e = BodyModel::load_npz(&p).unwrap_err().to_string();
+        for x in &expect {
+            assert!(e.contains(x.as_str()), "{what}: error does not mention {x:?}: {e}");
+        }
+        assert!(e.contains(&p.display().to_string()), "{what}: {e}");
+    }
+}

@@ -382,6 +382,7 @@ fn two_joint_body() -> BodyModel {
         parents: vec![None, Some(0)],
         part_labels: None,
         joint_names: Some(vec!["pelvis".into(), "spine".into()]),
+        uv: None,
     }
 }
 

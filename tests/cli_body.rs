@@ -449,3 +449,119 @@ fn require_gpu_refuses_a_software_driver_before_writing() {
         assert!(ok, "{err}");
     }
 }
+
+/// `odah body render --texture`: a body with `vt`/`ft` is painted from the
+/// image (another picture than the procedural paint, the same one twice);
+/// a body without them, or a file that is no image, is refused with the
+/// remedy and no PNG is left.
+#[test]
+fn body_render_paints_a_users_texture_or_says_what_is_missing() {
+    let dir = common::Scratch::new("cli-body-texture");
+    let (mut m, plain_model) = small_body(&dir, "texture");
+    let surf = odah::render::appearance::surface_coords(&m).unwrap();
+    // A front projection of the rest surface, one island per triangle side.
+    let mut coords = Vec::new();
+    for f in m.faces.chunks_exact(3) {
+        for &v in f {
+            let s = &surf[3 * v as usize..3 * v as usize + 3];
+            coords.push(0.5 + 0.4 * s[0] as f64 + if s[2] > 0.0 { 0.0 } else { 0.05 });
+            coords.push(0.5 + 0.4 * s[1] as f64);
+        }
+    }
+    m.uv = Some(odah::body::UvMap {
+        coords,
+        faces: (0..m.faces.len() as u32).collect(),
+    });
+    let model = dir.join("textured.npz");
+    m.save_npz(&model).unwrap();
+    let params = dir.join("p.json");
+    std::fs::write(&params, params_json(&m, 1)).unwrap();
+    // Horizontal stripes of red and white.
+    let tex = dir.join("stripes.png");
+    let img = image::RgbImage::from_fn(64, 64, |_, y| {
+        if (y / 8) % 2 == 0 {
+            image::Rgb([200, 20, 20])
+        } else {
+            image::Rgb([240, 240, 240])
+        }
+    });
+    img.save(&tex).unwrap();
+    let render = |model: &Path, texture: Option<&Path>, out: &Path| {
+        let mut args = vec![
+            "body",
+            "render",
+            "--model",
+            model.to_str().unwrap(),
+            "--params",
+            params.to_str().unwrap(),
+            "--width",
+            "160",
+            "--height",
+            "240",
+            "--view",
+            "front",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if let Some(t) = texture {
+            args.extend(["--texture", t.to_str().unwrap()]);
+        }
+        odah(&args)
+    };
+    let (a, b, c) = (dir.join("a.png"), dir.join("b.png"), dir.join("c.png"));
+    let (ok, err) = render(&model, Some(&tex), &a);
+    if !ok && err.contains("geometryShader") {
+        eprintln!("skipped: {err}");
+        return;
+    }
+    assert!(ok, "{err}");
+    assert!(render(&model, Some(&tex), &b).0);
+    assert!(render(&model, None, &c).0);
+    let (a, b, c) = (
+        std::fs::read(&a).unwrap(),
+        std::fs::read(&b).unwrap(),
+        std::fs::read(&c).unwrap(),
+    );
+    assert!(a == b, "two renders of the texture differ");
+    assert!(a != c, "the texture painted nothing");
+    // The stripes are there: many strongly red pixels, which no suit of the
+    // default design has (its suit is blue).
+    let png = image::load_from_memory(&a).unwrap().to_rgb8();
+    let red = png.pixels().filter(|p| p[0] > 100 && p[1] < 40 && p[2] < 40).count();
+    assert!(red > 100, "{red} red pixels");
+    let missing = dir.join("refused.png");
+    assert_fails_cleanly(
+        &[
+            "body",
+            "render",
+            "--model",
+            plain_model.to_str().unwrap(),
+            "--params",
+            params.to_str().unwrap(),
+            "--texture",
+            tex.to_str().unwrap(),
+            "--out",
+            missing.to_str().unwrap(),
+        ],
+        &missing,
+        "store 'vt' [T,2] and 'ft' [F,3]",
+    );
+    let not_image = dir.join("notes.png");
+    std::fs::write(&not_image, "a text file").unwrap();
+    assert_fails_cleanly(
+        &[
+            "body",
+            "render",
+            "--model",
+            model.to_str().unwrap(),
+            "--params",
+            params.to_str().unwrap(),
+            "--texture",
+            not_image.to_str().unwrap(),
+            "--out",
+            missing.to_str().unwrap(),
+        ],
+        &missing,
+        "notes.png",
+    );
+}

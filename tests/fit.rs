@@ -610,6 +610,7 @@ fn render_args(
         msaa: 4,
         seed: 1,
         features: Default::default(),
+        texture: None,
         png: true,
         mp4: false,
         ffmpeg: "ffmpeg".into(),

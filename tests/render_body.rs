@@ -938,3 +938,118 @@ fn the_look_paints_face_hair_and_armband_and_moves_nothing() {
     }
     common::assert_clean(&ctx);
 }
+
+/// A body that brings its own texture: each triangle takes its own three
+/// texture coordinates (`ft`), scattered over the image so that a wrong
+/// triangle, a coordinate per vertex instead of per corner, or a flipped
+/// image row order gives another colour. The image holds u in red and v in
+/// green (linear light), so in the plain look — albedo × one light factor —
+/// red / green at a pixel is the texture coordinate's u / v there, which
+/// the f64 CPU raster gives from the perspective-correct barycentrics of
+/// the triangle's corners.
+#[test]
+fn a_body_texture_paints_each_triangle_from_its_own_corners() {
+    let mut m = small_body();
+    let ctx = common::gpu();
+    if !ctx.primitive_id {
+        eprintln!(
+            "skipped: {} has no gl_PrimitiveID in fragment shaders",
+            ctx.device_name()
+        );
+        return;
+    }
+    // As a texture's layout does: the surface unrolled onto the image
+    // (here its front view, 0.25 of the image per metre), but every
+    // triangle an island of its own, shifted by up to 0.08 of the image.
+    let surf = odah::render::appearance::surface_coords(&m).unwrap();
+    let nf = m.faces.len() / 3;
+    let mut rng = common::Rng(41);
+    let mut coords = Vec::with_capacity(nf * 6);
+    for f in m.faces.chunks_exact(3) {
+        let (du, dv) = (rng.uniform(-0.08, 0.08), rng.uniform(-0.08, 0.08));
+        for &v in f {
+            coords.push(0.5 + du + 0.25 * surf[3 * v as usize] as f64);
+            coords.push(0.5 + dv + 0.25 * surf[3 * v as usize + 1] as f64);
+        }
+    }
+    let uv = odah::body::UvMap {
+        coords,
+        faces: (0..3 * nf as u32).collect(),
+    };
+    m.uv = Some(uv.clone());
+    // Texel (x, y), row 0 at the top: u = (x + ½) / n, v = 1 − (y + ½) / n.
+    // At 256² the body samples the full image; at 2048² its mip levels 1–3.
+    let gradient = |n: u32| {
+        let srgb = |l: f64| linear_to_srgb(l).round() as u8;
+        let mut rgba = Vec::with_capacity((n * n * 4) as usize);
+        for y in 0..n {
+            for x in 0..n {
+                let (u, v) = ((x as f64 + 0.5) / n as f64, 1.0 - (y as f64 + 0.5) / n as f64);
+                rgba.extend([srgb(u), srgb(v), 0, 255]);
+            }
+        }
+        odah::render::Texture::from_rgba(n, n, rgba).unwrap()
+    };
+    let params = random_pose(&m, 7, 0.3, [0.0, 0.0, 0.0]);
+    let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
+    let subject = skinner.subject(&ctx, &params.betas).unwrap();
+    let posed = skinner.pose(&ctx, &subject, &params, false).unwrap();
+    let painted = BodyMesh::new(&ctx, &m).unwrap();
+    let (w, h) = (240u32, 320u32);
+    let cam = Camera::look_at(
+        DVec3::new(0.4, 0.2, 3.2),
+        DVec3::new(0.0, -0.1, 0.0),
+        DVec3::Y,
+        35.0,
+        36.0,
+        w,
+        h,
+    );
+    let r = BodyRenderer::new(&ctx, w, h, 1).unwrap();
+    let look = plain(0);
+    let (cv, _) = lbs::pose_batch(&m, &params, true);
+    let reference = cpu_raster(&cam, &triangles(&cv, &m.faces));
+    for n in [256, 2048] {
+        let mesh = BodyMesh::textured(&ctx, &m, &gradient(n)).unwrap();
+        assert!(mesh.is_textured());
+        let img = r.render(&ctx, &mesh, &posed, 0, &cam, look).unwrap();
+        assert!(
+            img == r.render(&ctx, &mesh, &posed, 0, &cam, look).unwrap(),
+            "two renders differ"
+        );
+        // The texture changes colours, never coverage.
+        let procedural = r.render(&ctx, &painted, &posed, 0, &cam, look).unwrap();
+        let covered = |im: &[u8]| im.chunks(4).map(|p| !is_background(&p[..3])).collect::<Vec<_>>();
+        assert_eq!(covered(&img), covered(&procedural), "the texture moved the silhouette");
+        let mut errors = Vec::new();
+        for (i, hit) in reference.iter().enumerate() {
+            let Some((k, b)) = hit else { continue };
+            // Away from edges, where the raster's triangle is the reference's,
+            // and bright enough for 8-bit ratios.
+            let (pr, pg) = (img[4 * i], img[4 * i + 1]);
+            if b.iter().any(|&x| x < 0.1) || pr < 90 || pg < 90 {
+                continue;
+            }
+            let t = &uv.faces[3 * k..3 * k + 3];
+            let at = |axis: usize| (0..3).map(|c| b[c] * uv.coords[2 * t[c] as usize + axis]).sum::<f64>();
+            let want = at(0) / at(1);
+            let got = srgb_to_linear(pr) / srgb_to_linear(pg);
+            errors.push((got / want - 1.0).abs());
+        }
+        errors.sort_by(f64::total_cmp);
+        assert!(errors.len() > 800, "only {} pixels to compare", errors.len());
+        let median = errors[errors.len() / 2];
+        let p95 = errors[errors.len() * 95 / 100];
+        eprintln!(
+            "texture {n}²: {} pixels, red/green against the reference's u/v: median {:.4}, 95th percentile {:.4}",
+            errors.len(),
+            median,
+            p95
+        );
+        assert!(median < 0.02 && p95 < 0.06, "{n}²: median {median}, p95 {p95}");
+        // The full look (hall light, specular, reflection) draws too, clean.
+        let full = r.render(&ctx, &mesh, &posed, 0, &cam, Look::default()).unwrap();
+        assert_ne!(full, img);
+    }
+    common::assert_clean(&ctx);
+}

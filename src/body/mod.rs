@@ -9,4 +9,4 @@ pub mod preview;
 
 pub use default::{default_body, DefaultBodyOptions};
 pub use lbs::PoseParams;
-pub use model::BodyModel;
+pub use model::{BodyModel, UvMap};

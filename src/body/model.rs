@@ -38,11 +38,27 @@ pub struct BodyModel {
     pub part_labels: Option<Vec<u8>>,
     /// The joints' names, when the file carries them (`joint_names`, text).
     pub joint_names: Option<Vec<String>>,
+    /// Texture coordinates per face corner (`vt`, `ft`), when the file
+    /// carries them: the renderer then paints the body from a texture image.
+    pub uv: Option<UvMap>,
+}
+
+/// A texture's coordinates on the mesh, as SMPL-X files and OBJ store them:
+/// a table of coordinates and, per triangle, which of them each corner
+/// takes. Corners of one vertex may take different coordinates (a seam of
+/// the texture's layout), which a coordinate per vertex could not express.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UvMap {
+    /// Coordinates `[T,2]` (`vt`): u to the right, v up from the image's
+    /// bottom row (OpenGL's and OBJ's convention); 0–1 spans the image.
+    pub coords: Vec<f64>,
+    /// Per triangle of `faces`, the coordinate of each corner `[F,3]` (`ft`).
+    pub faces: Vec<u32>,
 }
 
 /// The arrays a body model is made of; every other entry of a file is
 /// listed, never parsed.
-pub const MODEL_ARRAYS: [&str; 9] = [
+pub const MODEL_ARRAYS: [&str; 11] = [
     "v_template",
     "f",
     "J_regressor",
@@ -52,6 +68,8 @@ pub const MODEL_ARRAYS: [&str; 9] = [
     "posedirs",
     "part_labels",
     "joint_names",
+    "vt",
+    "ft",
 ];
 
 /// One entry of a body model file and whether the model reads it.
@@ -73,6 +91,61 @@ fn expect_shape(path: &Path, name: &str, a: &Array, want: &[Option<usize>], desc
             format!("array '{name}' has shape {:?}, expected {desc}", a.shape),
         ))
     }
+}
+
+/// The texture layout of a file: `vt` and `ft` together or neither, every
+/// coordinate finite, every corner's index in the table.
+fn read_uv(path: &Path, vt: Option<Array>, ft: Option<Array>, faces: usize) -> Result<Option<UvMap>> {
+    let (vt, ft) = match (vt, ft) {
+        (None, None) => return Ok(None),
+        (Some(vt), Some(ft)) => (vt, ft),
+        (Some(_), None) => {
+            return Err(Error::format(
+                path,
+                "array 'vt' (texture coordinates) is there but 'ft' (their index per face corner) \
+                 is missing; store both, or neither for the procedural paint",
+            ))
+        }
+        (None, Some(_)) => {
+            return Err(Error::format(
+                path,
+                "array 'ft' (texture coordinates per face corner) is there but 'vt' (the coordinates) \
+                 is missing; store both, or neither for the procedural paint",
+            ))
+        }
+    };
+    expect_shape(path, "vt", &vt, &[None, Some(2)], "[T,2]")?;
+    expect_shape(
+        path,
+        "ft",
+        &ft,
+        &[Some(faces), Some(3)],
+        &format!("[{faces},3] (one row per face of 'f')"),
+    )?;
+    if let Some(i) = vt.data.iter().position(|x| !x.is_finite()) {
+        return Err(Error::format(
+            path,
+            format!(
+                "vt[{}][{}] = {} is not a finite texture coordinate",
+                i / 2,
+                i % 2,
+                vt.data[i]
+            ),
+        ));
+    }
+    let t = vt.shape[0];
+    for (i, &x) in ft.data.iter().enumerate() {
+        if x < 0.0 || x >= t as f64 || x.fract() != 0.0 {
+            return Err(Error::format(
+                path,
+                format!("ft[{}][{}] = {x} is not an index into vt (0..{t})", i / 3, i % 3),
+            ));
+        }
+    }
+    Ok(Some(UvMap {
+        coords: vt.data,
+        faces: ft.data.iter().map(|&x| x as u32).collect(),
+    }))
 }
 
 impl BodyModel {
@@ -165,6 +238,7 @@ impl BodyModel {
                 Some(out)
             }
         };
+        let uv = read_uv(path, take("vt")?, take("ft")?, f.shape[0])?;
         // Names are optional and only ever text: an entry numpy pickled (a
         // list of mixed objects), or one that is no array, is left alone
         // like any other extra.
@@ -238,6 +312,7 @@ impl BodyModel {
             parents,
             part_labels,
             joint_names,
+            uv,
         })
     }
 
@@ -295,6 +370,20 @@ impl BodyModel {
         }
         if let Some(pl) = &pl {
             list.push(("part_labels", pl));
+        }
+        let uv = self.uv.as_ref().map(|uv| {
+            [
+                Array::new(vec![uv.coords.len() / 2, 2], uv.coords.clone(), DType::F64),
+                Array::new(
+                    vec![uv.faces.len() / 3, 3],
+                    uv.faces.iter().map(|&x| x as f64).collect(),
+                    DType::U32,
+                ),
+            ]
+        });
+        if let Some([vt, ft]) = &uv {
+            list.push(("vt", vt));
+            list.push(("ft", ft));
         }
         npy::write_npz_with_text(
             path,
@@ -360,7 +449,7 @@ impl BodyModel {
         };
         format!(
             "vertices {}\nfaces {}\njoints {} ({names})\nshape directions {}\npose correctives {}\n\
-             influences per vertex at most {}\npart labels {}",
+             influences per vertex at most {}\npart labels {}\ntexture coordinates {}",
             self.num_verts,
             self.faces.len() / 3,
             self.num_joints,
@@ -378,6 +467,13 @@ impl BodyModel {
             match &self.part_labels {
                 Some(_) => PART_NAMES.join(", "),
                 None => "none".into(),
+            },
+            match &self.uv {
+                Some(uv) => format!(
+                    "{} (vt), per face corner (ft): --texture IMAGE paints the body",
+                    uv.coords.len() / 2
+                ),
+                None => "none (the procedural paint)".into(),
             }
         )
     }

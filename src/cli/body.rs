@@ -135,6 +135,10 @@ pub(crate) struct BodyRender {
     /// here), reflection.
     #[arg(long, default_value = "full", value_parser = super::look_features)]
     look: odah::render::Features,
+    /// The body's own texture image (PNG or JPEG, sRGB) at the model's
+    /// texture coordinates (`vt`, `ft`), instead of the drawn suit and face.
+    #[arg(long)]
+    texture: Option<std::path::PathBuf>,
 }
 
 impl BodyRender {
@@ -152,6 +156,7 @@ impl BodyRender {
             view,
             outfit,
             look,
+            texture,
         } = self;
         let m = odah::body::pose::load_body(&model)?;
         let p = odah::body::pose::load_params(&params, &m)?;
@@ -168,6 +173,7 @@ impl BodyRender {
                 appearance: odah::render::Appearance::design(outfit),
                 features: look,
             },
+            texture,
         };
         let (rgba, _) = odah::render::still::render(&m, &p, &args)?;
         odah::render::still::write_png(&out, width, height, &rgba)?;

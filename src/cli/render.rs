@@ -92,6 +92,11 @@ pub(crate) struct RenderCmd {
     /// specular, relief, arena, reflection.
     #[arg(long, default_value = "full", value_parser = super::look_features)]
     look: odah::render::Features,
+    /// The body's own texture image (PNG or JPEG, sRGB), painted at the
+    /// body model's texture coordinates (`vt`, `ft` in its .npz) instead of
+    /// the drawn suit and face; recorded in labels.json.
+    #[arg(long)]
+    texture: Option<PathBuf>,
     /// What to write: rgb (an MP4 per camera when ffmpeg is installed, else
     /// PNG frames), png and/or mp4 to choose, depth (EXR per frame, metres),
     /// seg (part mask PNG per frame, 0 background, 1 + part index); comma-separated.
@@ -118,6 +123,7 @@ impl RenderCmd {
             msaa,
             seed,
             look,
+            texture,
             outputs,
             two_view,
             out,
@@ -165,6 +171,7 @@ impl RenderCmd {
             msaa,
             seed,
             features: look,
+            texture,
             png,
             mp4,
             ffmpeg: "ffmpeg".into(),

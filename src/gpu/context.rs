@@ -216,6 +216,10 @@ pub struct Context {
     /// Whether shaders may use 64-bit integers (`shaderInt64`), which the FK
     /// and IK passes use to move a vec4 as two words.
     pub int64: bool,
+    /// Whether fragment shaders may read `gl_PrimitiveID` (the
+    /// `geometryShader` feature): a body's own texture coordinates per face
+    /// corner are looked up by it (glsl/body_shade.glsl, TEXTURED).
+    pub primitive_id: bool,
     /// Invocations per subgroup (8 on lavapipe with AVX, 32 on NVIDIA).
     pub subgroup_size: u32,
     /// Whether compute shaders may use subgroup shuffles, with which the
@@ -481,6 +485,7 @@ impl Context {
         unsafe { instance.get_physical_device_features2(pd, &mut feats2) };
         // 64-bit integers let a pass move a vec4 as two words (glsl/skeleton_fk.comp).
         let int64 = feats2.features.shader_int64 == vk::TRUE;
+        let primitive_id = feats2.features.geometry_shader == vk::TRUE;
         let mut f13 = vk::PhysicalDeviceVulkan13Features::default();
         if use13 {
             f13 = f13
@@ -488,7 +493,9 @@ impl Context {
                 .synchronization2(f13_avail.synchronization2 == vk::TRUE);
         }
         f12 = f12.scalar_block_layout(true).host_query_reset(true);
-        let base = vk::PhysicalDeviceFeatures::default().shader_int64(int64);
+        let base = vk::PhysicalDeviceFeatures::default()
+            .shader_int64(int64)
+            .geometry_shader(primitive_id);
         let mut dinfo = vk::DeviceCreateInfo::default()
             .queue_create_infos(&qinfo)
             .enabled_features(&base)
@@ -528,6 +535,7 @@ impl Context {
             timestamps: qprops.timestamp_valid_bits > 0 && properties.limits.timestamp_period > 0.0,
             dynamic_rendering: use13 && f13_avail.dynamic_rendering == vk::TRUE,
             int64,
+            primitive_id,
             subgroup_size: subgroup.subgroup_size.max(1),
             subgroup_shuffle,
             driver_info,

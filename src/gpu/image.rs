@@ -19,6 +19,8 @@ pub struct Image {
     pub extent: vk::Extent2D,
     /// Samples per pixel.
     pub samples: vk::SampleCountFlags,
+    /// Mip levels (1 for attachments).
+    pub levels: u32,
     allocation: Option<Allocation>,
     device: ash::Device,
     allocator: super::context::SharedAllocator,
@@ -34,13 +36,31 @@ impl Image {
         samples: vk::SampleCountFlags,
         usage: vk::ImageUsageFlags,
     ) -> Result<Image> {
-        let d = &ctx.device;
-        let depth = is_depth(format);
-        let attach = if depth {
+        let attach = if is_depth(format) {
             vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT
         } else {
             vk::ImageUsageFlags::COLOR_ATTACHMENT
         };
+        Image::create(ctx, name, format, extent, samples, attach | usage, 1)
+    }
+
+    /// An image shaders sample, with `levels` mip levels, filled by copies.
+    pub fn texture(ctx: &Context, name: &str, format: vk::Format, extent: vk::Extent2D, levels: u32) -> Result<Image> {
+        let usage = vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST;
+        Image::create(ctx, name, format, extent, vk::SampleCountFlags::TYPE_1, usage, levels)
+    }
+
+    fn create(
+        ctx: &Context,
+        name: &str,
+        format: vk::Format,
+        extent: vk::Extent2D,
+        samples: vk::SampleCountFlags,
+        usage: vk::ImageUsageFlags,
+        levels: u32,
+    ) -> Result<Image> {
+        let d = &ctx.device;
+        let depth = is_depth(format);
         let info = vk::ImageCreateInfo::default()
             .image_type(vk::ImageType::TYPE_2D)
             .format(format)
@@ -49,11 +69,11 @@ impl Image {
                 height: extent.height,
                 depth: 1,
             })
-            .mip_levels(1)
+            .mip_levels(levels)
             .array_layers(1)
             .samples(samples)
             .tiling(vk::ImageTiling::OPTIMAL)
-            .usage(attach | usage)
+            .usage(usage)
             .initial_layout(vk::ImageLayout::UNDEFINED);
         let raw =
             unsafe { d.create_image(&info, None) }.map_err(|e| Error::Gpu(format!("create image '{name}': {e}")))?;
@@ -78,7 +98,7 @@ impl Image {
                     .image(raw)
                     .view_type(vk::ImageViewType::TYPE_2D)
                     .format(format)
-                    .subresource_range(range(aspect)),
+                    .subresource_range(range(aspect, levels)),
                 None,
             )
         }
@@ -89,6 +109,7 @@ impl Image {
             format,
             extent,
             samples,
+            levels,
             allocation: Some(alloc),
             device: d.clone(),
             allocator: ctx.allocator.clone(),
@@ -125,7 +146,7 @@ impl Image {
             .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
             .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
             .image(self.raw)
-            .subresource_range(range(self.aspect()))];
+            .subresource_range(range(self.aspect(), self.levels))];
         unsafe {
             ctx.device
                 .cmd_pipeline_barrier(cb, src_stage, dst_stage, vk::DependencyFlags::empty(), &[], &[], &b)
@@ -161,11 +182,11 @@ fn is_depth(f: vk::Format) -> bool {
     )
 }
 
-fn range(aspect: vk::ImageAspectFlags) -> vk::ImageSubresourceRange {
+fn range(aspect: vk::ImageAspectFlags, levels: u32) -> vk::ImageSubresourceRange {
     vk::ImageSubresourceRange {
         aspect_mask: aspect,
         base_mip_level: 0,
-        level_count: 1,
+        level_count: levels,
         base_array_layer: 0,
         layer_count: 1,
     }

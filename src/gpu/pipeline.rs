@@ -99,6 +99,8 @@ pub struct PipelineLayout {
     pub raw: vk::PipelineLayout,
     /// The layout of set 0.
     pub set_layout: vk::DescriptorSetLayout,
+    /// The layouts of sets 1 and up, when there are more sets.
+    pub more_set_layouts: Vec<vk::DescriptorSetLayout>,
     device: ash::Device,
 }
 
@@ -112,30 +114,65 @@ impl PipelineLayout {
         push_stages: vk::ShaderStageFlags,
         push_size: u32,
     ) -> Result<PipelineLayout> {
+        PipelineLayout::with_sets(ctx, what, &[bindings], push_stages, push_size)
+    }
+
+    /// A layout with one set per entry of `sets` (set 0 first).
+    pub fn with_sets(
+        ctx: &Context,
+        what: &str,
+        sets: &[&[vk::DescriptorSetLayoutBinding]],
+        push_stages: vk::ShaderStageFlags,
+        push_size: u32,
+    ) -> Result<PipelineLayout> {
         let d = &ctx.device;
         let gpu = |step: &str, e: vk::Result| Error::Gpu(format!("{what}: {step}: {e}"));
-        let set_layout = unsafe {
-            d.create_descriptor_set_layout(&vk::DescriptorSetLayoutCreateInfo::default().bindings(bindings), None)
+        let mut sls = Vec::with_capacity(sets.len());
+        let destroy = |sls: &[vk::DescriptorSetLayout]| {
+            for &l in sls {
+                unsafe { d.destroy_descriptor_set_layout(l, None) };
+            }
+        };
+        for bindings in sets {
+            match descriptor_set_layout(ctx, bindings) {
+                Ok(l) => sls.push(l),
+                Err(e) => {
+                    destroy(&sls);
+                    return Err(gpu("descriptor set layout", e));
+                }
+            }
         }
-        .map_err(|e| gpu("descriptor set layout", e))?;
         let ranges = [vk::PushConstantRange::default()
             .stage_flags(push_stages)
             .offset(0)
             .size(push_size)];
-        let sls = [set_layout];
         let mut li = vk::PipelineLayoutCreateInfo::default().set_layouts(&sls);
         if push_size > 0 {
             li = li.push_constant_ranges(&ranges);
         }
         let raw = unsafe { d.create_pipeline_layout(&li, None) }.map_err(|e| {
-            unsafe { d.destroy_descriptor_set_layout(set_layout, None) };
+            destroy(&sls);
             gpu("pipeline layout", e)
         })?;
         Ok(PipelineLayout {
             raw,
-            set_layout,
+            set_layout: sls[0],
+            more_set_layouts: sls[1..].to_vec(),
             device: d.clone(),
         })
+    }
+}
+
+/// A descriptor set layout of `bindings`. Two made from the same bindings
+/// are compatible, so an object that owns its set (a body's material) can
+/// make its own layout for a pipeline layout made elsewhere.
+pub fn descriptor_set_layout(
+    ctx: &Context,
+    bindings: &[vk::DescriptorSetLayoutBinding],
+) -> std::result::Result<vk::DescriptorSetLayout, vk::Result> {
+    unsafe {
+        ctx.device
+            .create_descriptor_set_layout(&vk::DescriptorSetLayoutCreateInfo::default().bindings(bindings), None)
     }
 }
 
@@ -144,6 +181,9 @@ impl Drop for PipelineLayout {
         unsafe {
             self.device.destroy_pipeline_layout(self.raw, None);
             self.device.destroy_descriptor_set_layout(self.set_layout, None);
+            for &l in &self.more_set_layouts {
+                self.device.destroy_descriptor_set_layout(l, None);
+            }
         }
     }
 }

@@ -19,9 +19,12 @@ pub fn spirv(name: &str) -> Result<&'static [u8]> {
         .ok_or_else(|| Error::Gpu(format!("no compiled shader named {name}")))
 }
 
-/// One buffer binding of a compute pass (always descriptor set 0).
+/// One buffer binding of a shader (compute passes use descriptor set 0
+/// only; the body pass's textured shaders also set 1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct BindingDecl {
+    /// The `set = N` of the GLSL block (0 when not given).
+    pub set: u32,
     /// The `binding = N` of the GLSL block.
     pub binding: u32,
     /// Whether the shader writes it (a `readonly` block must be declared false).
@@ -62,6 +65,7 @@ pub struct PassDecl {
 /// A read-only storage buffer at binding N.
 pub const fn ro(binding: u32) -> BindingDecl {
     BindingDecl {
+        set: 0,
         binding,
         writable: false,
         kind: BindingKind::Storage,
@@ -70,6 +74,7 @@ pub const fn ro(binding: u32) -> BindingDecl {
 /// A written storage buffer at binding N.
 pub const fn rw(binding: u32) -> BindingDecl {
     BindingDecl {
+        set: 0,
         binding,
         writable: true,
         kind: BindingKind::Storage,
@@ -78,6 +83,7 @@ pub const fn rw(binding: u32) -> BindingDecl {
 /// A written storage texel buffer at binding N.
 pub const fn img(binding: u32) -> BindingDecl {
     BindingDecl {
+        set: 0,
         binding,
         writable: true,
         kind: BindingKind::StorageTexel,
@@ -86,6 +92,7 @@ pub const fn img(binding: u32) -> BindingDecl {
 /// A uniform texel buffer at binding N.
 pub const fn tex(binding: u32) -> BindingDecl {
     BindingDecl {
+        set: 0,
         binding,
         writable: false,
         kind: BindingKind::Texel,
@@ -95,7 +102,8 @@ pub const fn tex(binding: u32) -> BindingDecl {
 /// The interface a shader really has, as naga reads it from SPIR-V.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Reflected {
-    /// (binding, writable) of every storage buffer in set 0, sorted by binding.
+    /// Every buffer binding, sorted by set and binding (a compute pass's
+    /// declaration lists set 0's; `check` refuses any other set).
     pub bindings: Vec<BindingDecl>,
     /// Push-constant block size in bytes (0 if none).
     pub push_constant_size: u32,
@@ -117,7 +125,7 @@ pub struct Reflected {
 pub fn reflect(name: &str) -> Result<Reflected> {
     let bytes = spirv(name)?;
     let mut r = scan(bytes).map_err(|m| Error::Gpu(format!("{name}: {m}")))?;
-    r.bindings.sort_by_key(|b| b.binding);
+    r.bindings.sort_by_key(|b| (b.set, b.binding));
     let parsed = naga::front::spv::parse_u8_slice(bytes, &naga::front::spv::Options::default());
     if let Ok(module) = &parsed {
         let mut pc = 0;
@@ -340,14 +348,12 @@ fn scan(bytes: &[u8]) -> std::result::Result<Reflected, String> {
             }
         }
         let b = *binding.get(&id).ok_or("storage buffer without a binding")?;
-        if set.get(&id).copied().unwrap_or(0) != 0 {
-            return Err(format!("binding {b} is not in descriptor set 0 (odah uses set 0 only)"));
-        }
         let st = pointee.get(&ty).copied().unwrap_or(0);
         let members = struct_members.get(&st).copied().unwrap_or(0);
         let ro_members = nonwritable_members.get(&st).map_or(0, |m| m.len() as u32);
         let readonly = nonwritable_var.contains(&id) || (members > 0 && ro_members == members);
         out.push(BindingDecl {
+            set: set.get(&id).copied().unwrap_or(0),
             binding: b,
             writable: !readonly && matches!(kind, BindingKind::Storage | BindingKind::StorageTexel),
             kind,

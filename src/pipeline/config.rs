@@ -108,6 +108,9 @@ pub struct Stage3 {
     /// list of face, suit, specular, relief, arena, reflection (as `odah
     /// render --look`).
     pub look: String,
+    /// The body's own texture image (PNG or JPEG), painted at the `[stage2]
+    /// body`'s texture coordinates (`vt`, `ft`) instead of the drawn suit.
+    pub texture: Option<PathBuf>,
     /// Render only trial frames `[a, b)` (a quick look at a big study).
     pub frames: Option<[usize; 2]>,
     /// Also export every two-camera rig in the layout of the method's
@@ -124,6 +127,7 @@ impl Default for Stage3 {
             msaa: 4,
             seed: 1,
             look: "full".into(),
+            texture: None,
             frames: None,
             two_view: false,
         }
@@ -226,6 +230,7 @@ impl PipelineConfig {
         fix(&mut c.stage1.clean);
         fix(&mut c.stage1.limits);
         fix(&mut c.stage1.systematic_config);
+        fix(&mut c.stage3.texture);
         if c.stage2.body != "default" && Path::new(&c.stage2.body).is_relative() {
             c.stage2.body = base.join(&c.stage2.body).display().to_string();
         }
@@ -255,6 +260,7 @@ impl PipelineConfig {
                 (cfg.stage2.body != "default").then(|| PathBuf::from(&cfg.stage2.body)),
                 false,
             ),
+            ("[stage3] texture", cfg.stage3.texture.clone(), false),
         ];
         for (what, p, dir) in named {
             let Some(p) = p else { continue };
@@ -265,7 +271,37 @@ impl PipelineConfig {
                 return Err(Error::format(path, format!("{what}: {shown} is not a {kind}")));
             }
         }
+        if let Some(t) = &cfg.stage3.texture {
+            cfg.check_texture(t).map_err(|m| Error::format(path, m))?;
+        }
         Ok((cfg, bytes))
+    }
+
+    /// A texture needs an image odah reads and a body with texture
+    /// coordinates; both are known before stage 1 starts, not when stage 3
+    /// first paints.
+    fn check_texture(&self, t: &Path) -> std::result::Result<(), String> {
+        let shown = cut(&t.display().to_string(), 200);
+        image::image_dimensions(t)
+            .map_err(|e| format!("[stage3] texture: {shown} is not a PNG or JPEG odah reads ({e})"))?;
+        if self.stage2.body == "default" {
+            return Err(
+                "[stage3] texture: the built-in body has no texture coordinates; give [stage2] body \
+                        = \"MODEL.npz\" with 'vt' and 'ft' (as SMPL-X files have), or drop the texture"
+                    .into(),
+            );
+        }
+        let body = Path::new(&self.stage2.body);
+        let mut npz = crate::formats::npy::Npz::open(body).map_err(|e| format!("[stage2] body: {e}"))?;
+        for entry in ["vt", "ft"] {
+            if !matches!(npz.header(entry), Ok(Some(_))) {
+                return Err(format!(
+                    "[stage3] texture needs the body's texture coordinates, and {} has no '{entry}'",
+                    cut(&body.display().to_string(), 200)
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn check(&self) -> std::result::Result<(), String> {
@@ -420,5 +456,50 @@ mod tests {
             e.contains("study.toml") && e.contains("[stage3]") && e.contains("shiny") && e.contains("reflection"),
             "{e}"
         );
+    }
+
+    /// A texture is checked when the configuration is read: the image
+    /// decodes, and the body has the coordinates to paint it at.
+    #[test]
+    fn a_texture_needs_an_image_and_a_body_with_texture_coordinates() {
+        let dir = std::env::temp_dir().join(format!("odah-config-texture-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        image::RgbImage::from_pixel(4, 4, image::Rgb([9, 9, 9]))
+            .save(dir.join("skin.png"))
+            .unwrap();
+        std::fs::write(dir.join("notes.png"), "text").unwrap();
+        let body = crate::body::default_body(&crate::body::DefaultBodyOptions {
+            target_vertices: 2000,
+            ..Default::default()
+        });
+        body.save_npz(&dir.join("plain.npz")).unwrap();
+        let mut with_uv = body.clone();
+        with_uv.uv = Some(crate::body::UvMap {
+            coords: vec![0.5; 2],
+            faces: vec![0; body.faces.len()],
+        });
+        with_uv.save_npz(&dir.join("uv.npz")).unwrap();
+        let study = "[study.synthetic]\nskaters = 1\ntrials = 2\nbad_trials = 0\n";
+        let read = |body: &str, texture: &str| {
+            let p = dir.join("study.toml");
+            std::fs::write(
+                &p,
+                format!("{study}[stage2]\nbody = \"{body}\"\n[stage3]\ntexture = \"{texture}\"\n"),
+            )
+            .unwrap();
+            PipelineConfig::read(&p).map(|(c, _)| c)
+        };
+        let ok = read("uv.npz", "skin.png").unwrap();
+        assert_eq!(ok.stage3.texture, Some(dir.join("skin.png")), "relative to the file");
+        for (body, texture, expect) in [
+            ("default", "skin.png", "built-in body has no texture coordinates"),
+            ("plain.npz", "skin.png", "has no 'vt'"),
+            ("uv.npz", "notes.png", "notes.png is not a PNG or JPEG"),
+            ("uv.npz", "none.png", "[stage3] texture"),
+        ] {
+            let e = read(body, texture).unwrap_err().to_string();
+            assert!(e.contains("study.toml") && e.contains(expect), "{body} {texture}: {e}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

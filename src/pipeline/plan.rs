@@ -916,6 +916,7 @@ fn run_render(plan: &Plan, cfg: &PipelineConfig, out: &Path, ctx: &ContextOption
         msaa: cfg.stage3.msaa,
         seed: cfg.stage3.seed,
         features: crate::render::Features::parse(&cfg.stage3.look)?,
+        texture: cfg.stage3.texture.clone(),
         png: plan.video.contains("png"),
         mp4,
         ffmpeg: "ffmpeg".into(),

@@ -4,6 +4,7 @@
 
 use super::appearance::{surface_coords, Features, Look};
 use super::camera::Camera;
+use super::texture::Texture;
 use crate::body::lbs_gpu::PosedBatch;
 use crate::body::BodyModel;
 use crate::gpu::{Blend, Buffer, Context, DepthTest, GraphicsDesc, GraphicsPipeline, Image, PipelineLayout};
@@ -141,13 +142,15 @@ pub const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
 /// Near plane, metres.
 pub const NEAR: f64 = 0.05;
 
-/// Mesh topology, labels and paint coordinates for drawing a body model.
+/// Mesh topology, labels and paint coordinates for drawing a body model,
+/// and its own texture when it brings one.
 pub struct BodyMesh {
     index: Buffer,
     index_count: u32,
     parts: Buffer,
     surface: Buffer,
     num_verts: usize,
+    material: Option<Material>,
 }
 
 impl BodyMesh {
@@ -166,7 +169,255 @@ impl BodyMesh {
             parts: Buffer::with_data(ctx, "body_parts", vertex, &labels)?,
             surface: Buffer::with_data(ctx, "body_surface", vertex, &surface_coords(model)?)?,
             num_verts: model.num_verts,
+            material: None,
         })
+    }
+
+    /// [`BodyMesh::new`] painted with `texture` at the model's own texture
+    /// coordinates (`vt`, `ft`) instead of the procedural suit and face;
+    /// lighting, shadow and reflection are the look's as before.
+    pub fn textured(ctx: &Context, model: &BodyModel, texture: &Texture) -> Result<BodyMesh> {
+        let uv = model.uv.as_ref().ok_or_else(|| {
+            Error::Invalid(format!(
+                "the texture {} needs the body's texture coordinates, and the body model has none: \
+                 store 'vt' [T,2] and 'ft' [F,3] in its .npz (as SMPL-X files do), or leave the \
+                 texture out for the procedural paint",
+                texture.file.display()
+            ))
+        })?;
+        if !ctx.primitive_id {
+            return Err(Error::Gpu(format!(
+                "{} lacks the geometryShader feature (gl_PrimitiveID in fragment shaders), which \
+                 a body's own texture needs; leave the texture out for the procedural paint",
+                ctx.device_name()
+            )));
+        }
+        let mut mesh = BodyMesh::new(ctx, model)?;
+        let surf = surface_coords(model)?;
+        let mut corners = Vec::with_capacity(model.faces.len() / 3 * 16);
+        for (f, t) in model.faces.chunks_exact(3).zip(uv.faces.chunks_exact(3)) {
+            for k in 0..3 {
+                let (v, c) = (f[k] as usize, t[k] as usize);
+                corners.extend_from_slice(&surf[3 * v..3 * v + 3]);
+                corners.push(uv.coords[2 * c] as f32);
+            }
+            // v counts up from the image's bottom row, t down from its top.
+            corners.extend(t.iter().map(|&c| (1.0 - uv.coords[2 * c as usize + 1]) as f32));
+            corners.push(0.0);
+        }
+        mesh.material = Some(Material::new(ctx, texture, &corners)?);
+        Ok(mesh)
+    }
+
+    /// Whether the body is painted from its own texture.
+    pub fn is_textured(&self) -> bool {
+        self.material.is_some()
+    }
+}
+
+/// The bindings of set 1, a textured body's material: its image, its
+/// sampler and the per-triangle corner table (glsl/body_shade.glsl).
+fn material_bindings() -> [vk::DescriptorSetLayoutBinding<'static>; 3] {
+    let b = |binding: u32, ty: vk::DescriptorType| {
+        vk::DescriptorSetLayoutBinding::default()
+            .binding(binding)
+            .descriptor_type(ty)
+            .descriptor_count(1)
+            .stage_flags(vk::ShaderStageFlags::FRAGMENT)
+    };
+    [
+        b(0, vk::DescriptorType::SAMPLED_IMAGE),
+        b(1, vk::DescriptorType::SAMPLER),
+        b(2, vk::DescriptorType::STORAGE_BUFFER),
+    ]
+}
+
+/// A body's texture on the device, with its descriptor set (set 1).
+struct Material {
+    _image: Image,
+    _corners: Buffer,
+    sampler: vk::Sampler,
+    set_layout: vk::DescriptorSetLayout,
+    pool: vk::DescriptorPool,
+    set: vk::DescriptorSet,
+    device: ash::Device,
+}
+
+impl Material {
+    fn new(ctx: &Context, texture: &Texture, corners: &[f32]) -> Result<Material> {
+        let d = &ctx.device;
+        let (w, h) = texture.size();
+        let max = ctx.properties.limits.max_image_dimension2_d;
+        if w > max || h > max {
+            return Err(Error::Invalid(format!(
+                "the texture {} is {w}×{h}; {} samples at most {max}×{max}",
+                texture.file.display(),
+                ctx.device_name()
+            )));
+        }
+        let levels = texture.levels.len() as u32;
+        let image = Image::texture(
+            ctx,
+            "body_texture",
+            COLOR_FORMAT,
+            vk::Extent2D { width: w, height: h },
+            levels,
+        )?;
+        // Every level in one staging buffer, copied in one submission.
+        let mut bytes = Vec::new();
+        let mut regions = Vec::with_capacity(texture.levels.len());
+        for (i, (lw, lh, texels)) in texture.levels.iter().enumerate() {
+            regions.push(
+                vk::BufferImageCopy::default()
+                    .buffer_offset(bytes.len() as u64)
+                    .image_subresource(vk::ImageSubresourceLayers {
+                        aspect_mask: vk::ImageAspectFlags::COLOR,
+                        mip_level: i as u32,
+                        base_array_layer: 0,
+                        layer_count: 1,
+                    })
+                    .image_extent(vk::Extent3D {
+                        width: *lw,
+                        height: *lh,
+                        depth: 1,
+                    }),
+            );
+            bytes.extend_from_slice(texels);
+        }
+        let staging = Buffer::with_data(ctx, "body_texture_upload", vk::BufferUsageFlags::TRANSFER_SRC, &bytes)?;
+        ctx.submit_and_wait(|cb| unsafe {
+            use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+            image.transition(
+                ctx,
+                cb,
+                L::UNDEFINED,
+                L::TRANSFER_DST_OPTIMAL,
+                S::TOP_OF_PIPE,
+                A::empty(),
+                S::TRANSFER,
+                A::TRANSFER_WRITE,
+            );
+            d.cmd_copy_buffer_to_image(cb, staging.raw, image.raw, L::TRANSFER_DST_OPTIMAL, &regions);
+            image.transition(
+                ctx,
+                cb,
+                L::TRANSFER_DST_OPTIMAL,
+                L::SHADER_READ_ONLY_OPTIMAL,
+                S::TRANSFER,
+                A::TRANSFER_WRITE,
+                S::FRAGMENT_SHADER,
+                A::SHADER_READ,
+            );
+        })?;
+        let corners = Buffer::from_slice(ctx, "body_corners", corners)?;
+        // Trilinear: the mip level from the texture coordinates' screen
+        // derivatives; clamped at the border, as body textures are atlases.
+        let sampler = unsafe {
+            d.create_sampler(
+                &vk::SamplerCreateInfo::default()
+                    .mag_filter(vk::Filter::LINEAR)
+                    .min_filter(vk::Filter::LINEAR)
+                    .mipmap_mode(vk::SamplerMipmapMode::LINEAR)
+                    .address_mode_u(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                    .address_mode_v(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                    .address_mode_w(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                    .max_lod(vk::LOD_CLAMP_NONE),
+                None,
+            )
+        }
+        .map_err(|e| Error::Gpu(format!("body texture sampler: {e}")))?;
+        let mut m = Material {
+            _image: image,
+            _corners: corners,
+            sampler,
+            set_layout: vk::DescriptorSetLayout::null(),
+            pool: vk::DescriptorPool::null(),
+            set: vk::DescriptorSet::null(),
+            device: d.clone(),
+        };
+        // From here on Drop releases what was made.
+        m.set_layout = crate::gpu::pipeline::descriptor_set_layout(ctx, &material_bindings())
+            .map_err(|e| Error::Gpu(format!("body material layout: {e}")))?;
+        let pool_sizes = [
+            vk::DescriptorPoolSize {
+                ty: vk::DescriptorType::SAMPLED_IMAGE,
+                descriptor_count: 1,
+            },
+            vk::DescriptorPoolSize {
+                ty: vk::DescriptorType::SAMPLER,
+                descriptor_count: 1,
+            },
+            vk::DescriptorPoolSize {
+                ty: vk::DescriptorType::STORAGE_BUFFER,
+                descriptor_count: 1,
+            },
+        ];
+        m.pool = unsafe {
+            d.create_descriptor_pool(
+                &vk::DescriptorPoolCreateInfo::default()
+                    .max_sets(1)
+                    .pool_sizes(&pool_sizes),
+                None,
+            )
+        }
+        .map_err(|e| Error::Gpu(format!("body material pool: {e}")))?;
+        let layouts = [m.set_layout];
+        m.set = unsafe {
+            d.allocate_descriptor_sets(
+                &vk::DescriptorSetAllocateInfo::default()
+                    .descriptor_pool(m.pool)
+                    .set_layouts(&layouts),
+            )
+        }
+        .map_err(|e| Error::Gpu(format!("body material set: {e}")))?[0];
+        let image_info = [vk::DescriptorImageInfo {
+            sampler: vk::Sampler::null(),
+            image_view: m._image.view,
+            image_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+        }];
+        let sampler_info = [vk::DescriptorImageInfo {
+            sampler,
+            image_view: vk::ImageView::null(),
+            image_layout: vk::ImageLayout::UNDEFINED,
+        }];
+        let buffer_info = [vk::DescriptorBufferInfo {
+            buffer: m._corners.raw,
+            offset: 0,
+            range: vk::WHOLE_SIZE,
+        }];
+        unsafe {
+            d.update_descriptor_sets(
+                &[
+                    vk::WriteDescriptorSet::default()
+                        .dst_set(m.set)
+                        .dst_binding(0)
+                        .descriptor_type(vk::DescriptorType::SAMPLED_IMAGE)
+                        .image_info(&image_info),
+                    vk::WriteDescriptorSet::default()
+                        .dst_set(m.set)
+                        .dst_binding(1)
+                        .descriptor_type(vk::DescriptorType::SAMPLER)
+                        .image_info(&sampler_info),
+                    vk::WriteDescriptorSet::default()
+                        .dst_set(m.set)
+                        .dst_binding(2)
+                        .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
+                        .buffer_info(&buffer_info),
+                ],
+                &[],
+            )
+        };
+        Ok(m)
+    }
+}
+
+impl Drop for Material {
+    fn drop(&mut self) {
+        unsafe {
+            self.device.destroy_descriptor_pool(self.pool, None);
+            self.device.destroy_descriptor_set_layout(self.set_layout, None);
+            self.device.destroy_sampler(self.sampler, None);
+        }
     }
 }
 
@@ -297,6 +548,9 @@ struct Pipelines {
     receiver: GraphicsPipeline,
     /// The body or the hall mirrored in the ice, blended over it.
     mirror: GraphicsPipeline,
+    /// `main` and `mirror` for a body with its own texture (set 1), where
+    /// the device has gl_PrimitiveID in fragment shaders.
+    textured: Option<(GraphicsPipeline, GraphicsPipeline)>,
     // Last, so that it is destroyed after the pipelines.
     layout: PipelineLayout,
 }
@@ -310,12 +564,15 @@ impl Pipelines {
                 .descriptor_count(1)
                 .stage_flags(vk::ShaderStageFlags::FRAGMENT)
         };
-        let layout = PipelineLayout::new(
+        let layout = PipelineLayout::with_sets(
             ctx,
             "body pass",
             &[
-                frag(0, vk::DescriptorType::SAMPLED_IMAGE),
-                frag(1, vk::DescriptorType::SAMPLER),
+                &[
+                    frag(0, vk::DescriptorType::SAMPLED_IMAGE),
+                    frag(1, vk::DescriptorType::SAMPLER),
+                ],
+                &material_bindings(),
             ],
             PUSH_STAGES,
             std::mem::size_of::<BodyPush>() as u32,
@@ -406,27 +663,41 @@ impl Pipelines {
         // it shows where it is farther than what is drawn (reversed Z:
         // LESS) — the ice between the camera and the skater — and writes no
         // depth: the labels' depth stays the real surfaces'.
-        let mirror = GraphicsPipeline::new(
-            ctx,
-            &layout,
-            &GraphicsDesc {
-                vertex: "body_mirror.vert",
-                fragment: Some("body_mirror.frag"),
-                front_face: vk::FrontFace::CLOCKWISE,
-                depth: DepthTest {
-                    compare: vk::CompareOp::LESS,
-                    write: false,
-                },
-                color: Some((COLOR_FORMAT, Blend::Over)),
-                ..camera
+        let mirror_desc = GraphicsDesc {
+            vertex: "body_mirror.vert",
+            fragment: Some("body_mirror.frag"),
+            front_face: vk::FrontFace::CLOCKWISE,
+            depth: DepthTest {
+                compare: vk::CompareOp::LESS,
+                write: false,
             },
-        )?;
+            color: Some((COLOR_FORMAT, Blend::Over)),
+            ..camera
+        };
+        let mirror = GraphicsPipeline::new(ctx, &layout, &mirror_desc)?;
+        let textured = if ctx.primitive_id {
+            let main = GraphicsDesc {
+                fragment: Some("body_textured.frag"),
+                ..camera
+            };
+            let mirror = GraphicsDesc {
+                fragment: Some("body_mirror_textured.frag"),
+                ..mirror_desc
+            };
+            Some((
+                GraphicsPipeline::new(ctx, &layout, &main)?,
+                GraphicsPipeline::new(ctx, &layout, &mirror)?,
+            ))
+        } else {
+            None
+        };
         Ok(Pipelines {
             main,
             seg,
             shadow_map,
             receiver,
             mirror,
+            textured,
             layout,
         })
     }
@@ -1253,8 +1524,23 @@ impl BodyRenderer {
             self.use_pipeline(cb, &self.pipelines.receiver, push);
             self.device.cmd_draw(cb, 4, 1, 0, 0);
         }
+        // A body with its own texture: its pipelines and its material.
+        let (main, mirror) = match (&job.mesh.material, &self.pipelines.textured) {
+            (Some(m), Some((tm, tr))) if !job.seg => {
+                self.device.cmd_bind_descriptor_sets(
+                    cb,
+                    vk::PipelineBindPoint::GRAPHICS,
+                    self.pipelines.layout.raw,
+                    1,
+                    &[m.set],
+                    &[],
+                );
+                (tm, tr)
+            }
+            _ => (main, &self.pipelines.mirror),
+        };
         if (job.scene.is_some() || loaded) && reflect {
-            self.use_pipeline(cb, &self.pipelines.mirror, push);
+            self.use_pipeline(cb, mirror, push);
             body.record(&self.device, cb);
         }
         self.use_pipeline(cb, main, push);
@@ -1327,6 +1613,21 @@ mod tests {
             );
         }
         assert_eq!(std::mem::size_of::<BodyPush>(), 128);
+        // The textured variants add the material's corner table (set 1,
+        // binding 2, read only) and nothing else beyond the images.
+        for name in ["body_textured.frag", "body_mirror_textured.frag"] {
+            let r = crate::gpu::shaders::reflect(name).unwrap();
+            assert!(r.naga_checked, "{name}");
+            assert_eq!(r.push_constant_size as usize, std::mem::size_of::<BodyPush>(), "{name}");
+            assert_eq!(
+                r.bindings,
+                [crate::gpu::shaders::BindingDecl {
+                    set: 1,
+                    ..crate::gpu::shaders::ro(2)
+                }],
+                "{name}"
+            );
+        }
     }
 
     #[test]

@@ -7,8 +7,10 @@ pub mod camera_setups;
 pub mod labels;
 pub mod rink;
 pub mod still;
+pub mod texture;
 pub mod video;
 
 pub use appearance::{Appearance, Features, Look};
 pub use body_pass::{BodyMesh, BodyRenderer, SceneMesh, ShadowBox};
 pub use camera::Camera;
+pub use texture::Texture;

@@ -45,6 +45,8 @@ pub struct StillConfig {
     pub view: View,
     /// The skater's look.
     pub look: crate::render::Look,
+    /// The body's own texture image (it needs the model's `vt` and `ft`).
+    pub texture: Option<std::path::PathBuf>,
 }
 
 /// Skins frame `args.frame` on the GPU and rasterises it; returns RGBA8 pixels
@@ -57,6 +59,7 @@ pub fn render(model: &BodyModel, params: &PoseParams, args: &StillConfig) -> Res
             params.num_frames()
         )));
     }
+    let texture = args.texture.as_deref().map(crate::render::Texture::load).transpose()?;
     let ctx = Context::new(&args.ctx)?;
     let one = PoseParams {
         betas: params.betas.clone(),
@@ -84,7 +87,10 @@ pub fn render(model: &BodyModel, params: &PoseParams, args: &StillConfig) -> Res
         args.width,
         args.height,
     );
-    let mesh = crate::render::BodyMesh::new(&ctx, model)?;
+    let mesh = match &texture {
+        Some(t) => crate::render::BodyMesh::textured(&ctx, model, t)?,
+        None => crate::render::BodyMesh::new(&ctx, model)?,
+    };
     let renderer = crate::render::BodyRenderer::new(&ctx, args.width, args.height, args.msaa)?;
     let rgba = renderer.render(&ctx, &mesh, &posed, 0, &cam, args.look)?;
     Ok((rgba, cam))

@@ -11,7 +11,7 @@ use crate::body::PoseParams;
 use crate::formats::npy::{Array, DType};
 use crate::gpu::{Context, ContextOptions};
 use crate::render::camera_setups::{rigs_along, visible_span, CameraConfig};
-use crate::render::{rink, Appearance, BodyMesh, BodyRenderer, Features, Look, SceneMesh, ShadowBox};
+use crate::render::{rink, Appearance, BodyMesh, BodyRenderer, Features, Look, SceneMesh, ShadowBox, Texture};
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 
@@ -38,6 +38,9 @@ pub struct RenderConfig {
     pub seed: u64,
     /// The features of the look drawn (default: all).
     pub features: Features,
+    /// The body's own texture image, painted at the body model's texture
+    /// coordinates (`vt`, `ft`) instead of the procedural suit and face.
+    pub texture: Option<PathBuf>,
     /// Write each camera's frames as numbered PNGs in its folder.
     pub png: bool,
     /// Encode each camera's frames as an MP4 through ffmpeg (with `png`,
@@ -94,10 +97,14 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
             args.ffmpeg.display()
         )));
     }
+    let texture = args.texture.as_deref().map(Texture::load).transpose()?;
     let ctx = Context::new(&args.ctx)?;
     let skinner = Skinner::new(&ctx, body, SkinOptions::default())?;
     let subj = skinner.subject(&ctx, &subject.betas)?;
-    let mesh = BodyMesh::new(&ctx, body)?;
+    let mesh = match &texture {
+        Some(t) => BodyMesh::textured(&ctx, body, t)?,
+        None => BodyMesh::new(&ctx, body)?,
+    };
     let renderer = BodyRenderer::new(&ctx, args.config.width, args.config.height, args.msaa)?;
     // Masks at one sample per pixel, so no edge mixes two parts.
     let seg_renderer = if args.seg {
@@ -150,12 +157,16 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
             appearance: Appearance::draw(args.seed, &trial.trial),
             features: args.features,
         };
-        let appearance = serde_json::json!({
+        let mut appearance = serde_json::json!({
             "seed": args.seed,
             "look": args.features.names(),
             "skater": look.appearance.to_json(),
             "note": "paint only: geometry, labels, masks and depth are the same for every appearance",
         });
+        if let Some(t) = &texture {
+            // The body's own paint replaces the drawn suit, skin and hair.
+            appearance["texture"] = t.to_json();
+        }
         let rigs = rigs_along(&args.config, args.setup, tg.x_range, tg.lane)?;
         let n_rigs = rigs.len();
         for (ri, rig) in rigs.into_iter().enumerate() {

@@ -176,5 +176,6 @@ pub fn default_body(opts: &DefaultBodyOptions) -> BodyModel {
         parents: DEFAULT_PARENTS.to_vec(),
         part_labels: Some(part),
         joint_names: Some(DEFAULT_JOINT_NAMES.iter().map(|n| n.to_string()).collect()),
+        uv: None,
     }
 }
