@@ -65,11 +65,16 @@ fn write_npz(path: &Path, entries: &[(&str, Vec<u8>)]) {
     zip.finish().unwrap();
 }
 
+/// The built-in body without its texture atlas: `encoded` writes the
+/// arrays of SMPL's own files.
 fn small_body() -> BodyModel {
-    odah::body::default_body(&DefaultBodyOptions {
-        target_vertices: 2000,
-        ..Default::default()
-    })
+    BodyModel {
+        uv: None,
+        ..odah::body::default_body(&DefaultBodyOptions {
+            target_vertices: 2000,
+            ..Default::default()
+        })
+    }
 }
 
 /// The model's arrays in the dtypes and orders that other tools write, plus

@@ -394,6 +394,43 @@ fn export_round_trips() {
         ..Default::default()
     });
     assert_eq!(m, direct);
+    assert!(m.uv.is_some(), "the export carries the built-in atlas");
+    // The OBJ holds the same mesh and atlas, 1-based, v/vt per corner.
+    let obj = dir.join("export.obj");
+    let (ok, err) = odah(&[
+        "body",
+        "export",
+        "--format",
+        "obj",
+        "--out",
+        obj.to_str().unwrap(),
+        "--verts",
+        "4000",
+    ]);
+    assert!(ok, "{err}");
+    let text = std::fs::read_to_string(&obj).unwrap();
+    let rows = |tag: &str| -> Vec<Vec<&str>> {
+        text.lines()
+            .filter_map(|l| l.strip_prefix(tag))
+            .map(|r| r.split_whitespace().collect())
+            .collect()
+    };
+    let (v, vt, f) = (rows("v "), rows("vt "), rows("f "));
+    let uv = m.uv.as_ref().unwrap();
+    assert_eq!((v.len(), vt.len(), f.len()), (m.num_verts, uv.coords.len() / 2, m.faces.len() / 3));
+    for (i, row) in v.iter().enumerate() {
+        let p: Vec<f64> = row.iter().map(|x| x.parse().unwrap()).collect();
+        assert_eq!(p, m.v_template[3 * i..3 * i + 3]);
+    }
+    for (i, row) in f.iter().enumerate() {
+        for (k, corner) in row.iter().enumerate() {
+            let (a, b) = corner.split_once('/').unwrap();
+            assert_eq!(a.parse::<u32>().unwrap(), m.faces[3 * i + k] + 1);
+            assert_eq!(b.parse::<u32>().unwrap(), uv.faces[3 * i + k] + 1);
+        }
+    }
+    let t: Vec<f64> = vt[5].iter().map(|x| x.parse().unwrap()).collect();
+    assert_eq!(t, uv.coords[10..12]);
 }
 
 /// A GPU node whose container cannot see the vendor's driver falls back to
@@ -457,7 +494,10 @@ fn require_gpu_refuses_a_software_driver_before_writing() {
 #[test]
 fn body_render_paints_a_users_texture_or_says_what_is_missing() {
     let dir = common::Scratch::new("cli-body-texture");
-    let (mut m, plain_model) = small_body(&dir, "texture");
+    let (mut m, _) = small_body(&dir, "texture");
+    // Without the built-in atlas: a body that brings no coordinates.
+    let plain_model = dir.join("no-uv.npz");
+    BodyModel { uv: None, ..m.clone() }.save_npz(&plain_model).unwrap();
     let surf = odah::render::appearance::surface_coords(&m).unwrap();
     // A front projection of the rest surface, one island per triangle side.
     let mut coords = Vec::new();

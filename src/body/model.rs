@@ -392,6 +392,50 @@ impl BodyModel {
         )
     }
 
+    /// Writes the rest mesh as Wavefront OBJ (metres, Y up), with its
+    /// texture coordinates per face corner when it has them, so a texture
+    /// for it can be painted in Blender or any tool that opens OBJ.
+    pub fn save_obj(&self, path: &Path) -> Result<()> {
+        use std::io::Write;
+        crate::formats::ensure_parent(path)?;
+        crate::formats::atomic_write(path, |w| {
+            writeln!(
+                w,
+                "# odah body: {} vertices, {} faces",
+                self.num_verts,
+                self.faces.len() / 3
+            )?;
+            for p in self.v_template.chunks_exact(3) {
+                writeln!(w, "v {} {} {}", p[0], p[1], p[2])?;
+            }
+            match &self.uv {
+                Some(uv) => {
+                    for t in uv.coords.chunks_exact(2) {
+                        writeln!(w, "vt {} {}", t[0], t[1])?;
+                    }
+                    for (f, t) in self.faces.chunks_exact(3).zip(uv.faces.chunks_exact(3)) {
+                        writeln!(
+                            w,
+                            "f {}/{} {}/{} {}/{}",
+                            f[0] + 1,
+                            t[0] + 1,
+                            f[1] + 1,
+                            t[1] + 1,
+                            f[2] + 1,
+                            t[2] + 1
+                        )?;
+                    }
+                }
+                None => {
+                    for f in self.faces.chunks_exact(3) {
+                        writeln!(w, "f {} {} {}", f[0] + 1, f[1] + 1, f[2] + 1)?;
+                    }
+                }
+            }
+            Ok(())
+        })
+    }
+
     /// Writes the model as SMPL's own pickle (`<folder>/smpl/SMPL_NEUTRAL.pkl`),
     /// the only file `smplx.SMPL` and `smplx.create(folder, model_type="smpl")`
     /// read; returns the file's path. smplx keeps at most 10 betas unless

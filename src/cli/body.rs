@@ -190,13 +190,17 @@ pub(crate) enum ExportFormat {
     /// SMPL's pickle in a model folder (`<out>/smpl/SMPL_NEUTRAL.pkl`), for
     /// `smplx.create(out, model_type="smpl", num_betas=N)`.
     Smplx,
+    /// The rest mesh with its texture atlas as Wavefront OBJ (v, vt,
+    /// f v/vt), to paint a texture for `--texture` in Blender or the like.
+    Obj,
 }
 
 /// Write the built-in default body as an SMPL-X layout .npz, or as the
 /// model folder smplx's own loaders read.
 #[derive(Args)]
 pub(crate) struct BodyExport {
-    /// Output: the .npz (`--format npz`) or the model folder (`--format smplx`).
+    /// Output: the .npz (`--format npz`), the model folder (`--format
+    /// smplx`) or the .obj (`--format obj`).
     #[arg(long)]
     out: PathBuf,
     /// What to write.
@@ -222,6 +226,10 @@ impl BodyExport {
                 out.clone()
             }
             ExportFormat::Smplx => m.save_smpl_pickle(&out)?,
+            ExportFormat::Obj => {
+                m.save_obj(&out)?;
+                out.clone()
+            }
         };
         eprintln!(
             "wrote {}: {} vertices, {} faces, {} joints, {} shape directions",

@@ -285,11 +285,8 @@ impl PipelineConfig {
         image::image_dimensions(t)
             .map_err(|e| format!("[stage3] texture: {shown} is not a PNG or JPEG odah reads ({e})"))?;
         if self.stage2.body == "default" {
-            return Err(
-                "[stage3] texture: the built-in body has no texture coordinates; give [stage2] body \
-                        = \"MODEL.npz\" with 'vt' and 'ft' (as SMPL-X files have), or drop the texture"
-                    .into(),
-            );
+            // Its atlas: `odah body export` writes it for painting.
+            return Ok(());
         }
         let body = Path::new(&self.stage2.body);
         let mut npz = crate::formats::npy::Npz::open(body).map_err(|e| format!("[stage2] body: {e}"))?;
@@ -472,13 +469,9 @@ mod tests {
             target_vertices: 2000,
             ..Default::default()
         });
-        body.save_npz(&dir.join("plain.npz")).unwrap();
-        let mut with_uv = body.clone();
-        with_uv.uv = Some(crate::body::UvMap {
-            coords: vec![0.5; 2],
-            faces: vec![0; body.faces.len()],
-        });
-        with_uv.save_npz(&dir.join("uv.npz")).unwrap();
+        body.save_npz(&dir.join("uv.npz")).unwrap();
+        let plain = crate::body::BodyModel { uv: None, ..body };
+        plain.save_npz(&dir.join("plain.npz")).unwrap();
         let study = "[study.synthetic]\nskaters = 1\ntrials = 2\nbad_trials = 0\n";
         let read = |body: &str, texture: &str| {
             let p = dir.join("study.toml");
@@ -491,8 +484,9 @@ mod tests {
         };
         let ok = read("uv.npz", "skin.png").unwrap();
         assert_eq!(ok.stage3.texture, Some(dir.join("skin.png")), "relative to the file");
+        // The built-in body has its atlas.
+        read("default", "skin.png").unwrap();
         for (body, texture, expect) in [
-            ("default", "skin.png", "built-in body has no texture coordinates"),
             ("plain.npz", "skin.png", "has no 'vt'"),
             ("uv.npz", "notes.png", "notes.png is not a PNG or JPEG"),
             ("uv.npz", "none.png", "[stage3] texture"),

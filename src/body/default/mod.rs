@@ -16,6 +16,7 @@ mod sdf;
 mod shape;
 mod skate;
 mod skeleton;
+mod uv;
 
 #[cfg(test)]
 mod tests;
@@ -163,12 +164,15 @@ pub fn default_body(opts: &DefaultBodyOptions) -> BodyModel {
             }
         }
     }
+    let faces: Vec<u32> = all.tris.iter().flatten().copied().collect();
+    let v_template: Vec<f64> = all.verts.iter().flat_map(|p| p.to_array()).collect();
+    let uv = uv::atlas(&v_template, &faces, &part);
     BodyModel {
         num_verts: nv,
         num_joints: 24,
         num_betas: ns,
-        v_template: all.verts.iter().flat_map(|p| p.to_array()).collect(),
-        faces: all.tris.iter().flatten().copied().collect(),
+        v_template,
+        faces,
         shapedirs,
         posedirs: None,
         j_regressor,
@@ -176,6 +180,6 @@ pub fn default_body(opts: &DefaultBodyOptions) -> BodyModel {
         parents: DEFAULT_PARENTS.to_vec(),
         part_labels: Some(part),
         joint_names: Some(DEFAULT_JOINT_NAMES.iter().map(|n| n.to_string()).collect()),
-        uv: None,
+        uv: Some(uv),
     }
 }
