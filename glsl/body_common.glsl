@@ -29,12 +29,30 @@ vec3 light_space(vec3 p_rel) {
 // box of half size shadow.w around shadow.xyz. Only
 // fragment shaders (the descriptor set's stage) define SHADOW_LOOKUP.
 // Separate image and comparison sampler (rather than one combined sampler)
-// so that naga's SPIR-V reader cross-checks these modules like the others.
+// so that naga's SPIR-V reader cross-checks these modules like the others;
+// a second, plain sampler reads the occluders' depth for soft shadows.
 layout(set = 0, binding = 0) uniform texture2D shadow_image;
 layout(set = 0, binding = 1) uniform samplerShadow shadow_sampler;
+layout(set = 0, binding = 2) uniform sampler shadow_depth;
 
-// Share of light reaching a point (1 lit, 0 in the skater's shadow): 3×3
-// percentage-closer filtering for a soft edge; outside the box, lit.
+// src/render/appearance.rs Features::SOFT_SHADOW.
+const uint SOFT_SHADOW = 64u;
+// Tangent of the key light's angular radius: a penumbra grows by this
+// much per metre between the occluder and what it shades.
+const float LIGHT_TAN = 0.05;
+// A 16-point Poisson disk in the unit circle.
+const vec2 DISK[16] = vec2[16](
+    vec2(-0.942, -0.399), vec2(0.946, -0.769), vec2(-0.094, -0.929), vec2(0.345, 0.294),
+    vec2(-0.916, 0.458), vec2(-0.815, -0.879), vec2(-0.383, 0.277), vec2(0.975, 0.756),
+    vec2(0.443, -0.975), vec2(0.537, -0.474), vec2(-0.265, -0.419), vec2(0.792, 0.191),
+    vec2(-0.242, 0.997), vec2(-0.814, 0.914), vec2(0.200, 0.786), vec2(0.144, -0.141));
+
+// Share of light reaching a point (1 lit, 0 in the skater's shadow).
+// Outside the box, lit. Hard: 3×3 percentage-closer filtering for a
+// soft edge. Soft (pc.look & SOFT_SHADOW): the occluders' mean depth in a
+// disk as wide as the farthest one could cast, then percentage-closer
+// filtering over the penumbra that distance gives, the disk turned per
+// pixel (a fixed pattern of the pixel position, so frames repeat).
 float lit(vec3 p_rel, float bias) {
     if (pc.shadow.w <= 0.0) return 1.0;
     vec3 s = light_space(p_rel);
@@ -45,12 +63,35 @@ float lit(vec3 p_rel, float bias) {
     if (any(lessThan(s, vec3(0.0))) || any(greaterThan(s.xy, vec2(1.0)))) return 1.0;
     s.z = min(s.z, 1.0);
     vec2 texel = 1.0 / vec2(textureSize(sampler2DShadow(shadow_image, shadow_sampler), 0));
-    float sum = 0.0;
-    for (int dy = -1; dy <= 1; dy++) {
-        for (int dx = -1; dx <= 1; dx++) {
-            sum += texture(sampler2DShadow(shadow_image, shadow_sampler), vec3(s.xy + vec2(dx, dy) * texel, s.z - bias));
+    float zr = s.z - bias;
+    if ((pc.look & SOFT_SHADOW) == 0u) {
+        float sum = 0.0;
+        for (int dy = -1; dy <= 1; dy++) {
+            for (int dx = -1; dx <= 1; dx++) {
+                sum += texture(sampler2DShadow(shadow_image, shadow_sampler), vec3(s.xy + vec2(dx, dy) * texel, zr));
+            }
+        }
+        return sum / 9.0;
+    }
+    // Light-space units are the box's size in x, y and depth alike, so a
+    // depth difference times LIGHT_TAN is a radius in map coordinates.
+    float a = 6.2831853 * fract(52.9829189 * fract(dot(gl_FragCoord.xy, vec2(0.06711056, 0.00583715))));
+    mat2 turn = mat2(cos(a), sin(a), -sin(a), cos(a));
+    float search = clamp(zr * LIGHT_TAN, 2.0 * texel.x, 0.05);
+    float blockers = 0.0, n = 0.0;
+    for (int i = 0; i < 16; i++) {
+        float d = textureLod(sampler2D(shadow_image, shadow_depth), s.xy + turn * DISK[i] * search, 0.0).r;
+        if (d < zr) {
+            blockers += d;
+            n += 1.0;
         }
     }
-    return sum / 9.0;
+    if (n == 0.0) return 1.0;
+    float radius = max((zr - blockers / n) * LIGHT_TAN, 1.5 * texel.x);
+    float sum = 0.0;
+    for (int i = 0; i < 16; i++) {
+        sum += texture(sampler2DShadow(shadow_image, shadow_sampler), vec3(s.xy + turn * DISK[i] * radius, zr));
+    }
+    return sum / 16.0;
 }
 #endif

@@ -417,7 +417,10 @@ fn export_round_trips() {
     };
     let (v, vt, f) = (rows("v "), rows("vt "), rows("f "));
     let uv = m.uv.as_ref().unwrap();
-    assert_eq!((v.len(), vt.len(), f.len()), (m.num_verts, uv.coords.len() / 2, m.faces.len() / 3));
+    assert_eq!(
+        (v.len(), vt.len(), f.len()),
+        (m.num_verts, uv.coords.len() / 2, m.faces.len() / 3)
+    );
     for (i, row) in v.iter().enumerate() {
         let p: Vec<f64> = row.iter().map(|x| x.parse().unwrap()).collect();
         assert_eq!(p, m.v_template[3 * i..3 * i + 3]);

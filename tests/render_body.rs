@@ -591,14 +591,20 @@ fn shadow_map_darkens_the_ice_behind_the_body_along_the_light() {
     let mesh = BodyMesh::new(&ctx, &m).unwrap();
     let renderer = BodyRenderer::new(&ctx, w, h, 4).unwrap();
     let boxed = ShadowBox::around(&verts);
+    // The hard shadow first (3×3 filtered edge): the ray cast below is its
+    // reference; the soft shadow is checked against it at the end.
+    let hard = Look {
+        features: Features(Features::ALL.0 & !Features::SOFT_SHADOW.0),
+        ..Look::default()
+    };
     let lit = renderer
-        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, Look::default(), None)
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, hard, None)
         .unwrap();
     let dark = renderer
-        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, Look::default(), boxed)
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, hard, boxed)
         .unwrap();
     let again = renderer
-        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, Look::default(), boxed)
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, hard, boxed)
         .unwrap();
     assert!(dark == again, "a shadowed frame differs between two renders");
     // Mean linear red over 5×5 pixels around a projected point.
@@ -693,6 +699,130 @@ fn shadow_map_darkens_the_ice_behind_the_body_along_the_light() {
         "{} ice points shadowed otherwise than the ray cast says, e.g. {:?}",
         bad.len(),
         &bad[..bad.len().min(5)]
+    );
+
+    // The soft shadow: the same umbra well inside the ray cast's shadow,
+    // the same bytes well outside it, and in between a penumbra that
+    // widens with the occluder's height: sharp under the blades, wide
+    // where the head's shadow falls.
+    let soft = renderer
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, Look::default(), boxed)
+        .unwrap();
+    let again = renderer
+        .render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, Look::default(), boxed)
+        .unwrap();
+    assert!(soft == again, "a soft-shadowed frame differs between two renders");
+    assert_ne!(soft, dark);
+    // Grid distance to the other side of the ray cast's shadow edge, and the
+    // height above the ice of what casts the nearest shadow.
+    // The widest penumbra here is about 0.1 m (2 m from the head's shadow to
+    // the head along the light, 3° of light). The umbra is checked from
+    // 0.08 m inside the edge (the torso's shadow, 1.3 m from the torso),
+    // open ice from 0.3 m outside it (the search for occluders reaches
+    // further than the penumbra).
+    let reach = (0.3 / step) as i64;
+    let umbra_from = (0.08 / step) as i64;
+    let height_at: Vec<f64> = {
+        let mut h = vec![0.0f64; nx * nz];
+        for t in m.faces.chunks_exact(3) {
+            let top = t.iter().map(|&i| verts[i as usize].y).fold(0.0, f64::max);
+            raster_grid([0, 1, 2].map(|i| on_grid[t[i] as usize]), nx, nz, 0.0, |i, k, _| {
+                h[k * nx + i] = h[k * nx + i].max(top);
+            });
+        }
+        h
+    };
+    let (mut umbra, mut open, mut off) = (0, 0, Vec::new());
+    // (grid points in a partial shadow, edge points) per occluder height class.
+    let mut width = [(0usize, 0usize); 2];
+    for k in 1..nz - 1 {
+        for i in 1..nx - 1 {
+            let here = blocked[k * nx + i];
+            let p = DVec3::new(x0 + i as f64 * step, ice_y, z0 + k as f64 * step);
+            let Some((u, v, _)) = cam.project(p) else { continue };
+            let (x, y) = (u.floor() as i64, v.floor() as i64);
+            if x < 1 || y < 1 || x >= w as i64 - 1 || y >= h as i64 - 1 {
+                continue;
+            }
+            let hidden =
+                (y - 1..=y + 1).any(|yy| (x - 1..=x + 1).any(|xx| body_px[(yy * w as i64 + xx) as usize].is_some()));
+            if hidden {
+                continue;
+            }
+            // The nearest grid point on the other side, and its caster.
+            let mut nearest: Option<(i64, usize)> = None;
+            for dk in -reach..=reach {
+                for di in -reach..=reach {
+                    let (kk, ii) = (k as i64 + dk, i as i64 + di);
+                    if kk < 0 || ii < 0 || kk >= nz as i64 || ii >= nx as i64 {
+                        continue;
+                    }
+                    let j = kk as usize * nx + ii as usize;
+                    let d = dk * dk + di * di;
+                    if blocked[j] != here && nearest.is_none_or(|(b, _)| d < b) {
+                        nearest = Some((d, j));
+                    }
+                }
+            }
+            let at = ((y * w as i64 + x) * 4) as usize;
+            let ratio = srgb_to_linear(soft[at]) / srgb_to_linear(lit[at]);
+            let nearest = match nearest {
+                Some((d2, _)) if here && d2 > umbra_from * umbra_from => None,
+                n => n,
+            };
+            match nearest {
+                None if here => {
+                    umbra += 1;
+                    if (ratio - expect).abs() >= 0.05 {
+                        off.push((p, here, ratio));
+                    }
+                }
+                None => {
+                    open += 1;
+                    if soft[at..at + 4] != lit[at..at + 4] {
+                        off.push((p, here, ratio));
+                    }
+                }
+                Some((_, j)) => {
+                    // Within 6 cm of the edge: partly lit or not, by caster.
+                    let caster = if here { height_at[k * nx + i] } else { height_at[j] };
+                    let class = if caster < 0.3 {
+                        0
+                    } else if caster > 1.0 {
+                        1
+                    } else {
+                        continue;
+                    };
+                    let (d2, _) = nearest.unwrap();
+                    if d2 <= 9 {
+                        width[class].1 += 1;
+                        width[class].0 += (ratio > expect + 0.05 && ratio < 0.95) as usize;
+                    }
+                }
+            }
+        }
+    }
+    let share = |c: (usize, usize)| c.0 as f64 / c.1.max(1) as f64;
+    eprintln!(
+        "soft shadow: {umbra} umbra and {open} open points, {} otherwise; partly lit near the edge: \
+         {:.2} of {} points under low casters, {:.2} of {} under high ones",
+        off.len(),
+        share(width[0]),
+        width[0].1,
+        share(width[1]),
+        width[1].1
+    );
+    assert!(umbra > 20 && open > 1000, "umbra {umbra}, open {open}");
+    assert!(
+        off.len() <= (umbra + open) / 200,
+        "{} points deep in or far from the shadow changed, e.g. {:?}",
+        off.len(),
+        &off[..off.len().min(5)]
+    );
+    assert!(width[0].1 > 20 && width[1].1 > 20, "edge points {width:?}");
+    assert!(
+        share(width[1]) > 2.0 * share(width[0]),
+        "the penumbra is no wider under the head than under the blades: {width:?}"
     );
     assert_eq!(ctx.validation_errors(), 0);
 }
@@ -918,6 +1048,9 @@ fn the_look_paints_face_hair_and_armband_and_moves_nothing() {
                 changed > 20 && off_body > 1000,
                 "the arena's light: {changed}, {off_body}"
             ),
+            // The soft shadow falls on the ice around the hard one's edge
+            // and on the body (checked in the shadow test).
+            Features::SOFT_SHADOW => assert!(off_body > 20, "the soft shadow: {changed}, {off_body}"),
             // The mirror image shows on the ice, never over the skater, and
             // only where the CPU raster of the mirrored body lands.
             Features::REFLECTION => {

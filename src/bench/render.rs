@@ -224,6 +224,29 @@ pub fn run(
         }
         look_ms.push((name, median(t_look)));
     }
+    // The full look with the body's own texture instead of the procedural
+    // paint: a 2048² image at the built-in atlas, with its mip chain.
+    if ctx.primitive_id {
+        let n = 2048u32;
+        let texels: Vec<u8> = (0..n * n)
+            .flat_map(|i| {
+                let on = ((i % n) / 64 + (i / n) / 64).is_multiple_of(2);
+                if on {
+                    [200, 40, 40, 255]
+                } else {
+                    [230, 230, 230, 255]
+                }
+            })
+            .collect();
+        let textured = BodyMesh::textured(&ctx, &body, &crate::render::Texture::from_rgba(n, n, texels)?)?;
+        let mut t_look = Vec::new();
+        for (f, &shadow) in boxes.iter().enumerate() {
+            let t = Instant::now();
+            renderer.render_on(&ctx, &bg, &textured, &posed, f, &cam, full, shadow, false)?;
+            t_look.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        look_ms.push(("full, own texture 2048²".into(), median(t_look)));
+    }
     let (quality, reference_samples) = quality_rows(&ctx, &scene, &mesh, &posed, &cam, full, &boxes[..frames.min(4)])?;
     let fps_encoded = 1e3 / (skin_ms + background_readback_ms + encode_ms);
     let (blender, blender_seconds) = match which("blender") {

@@ -132,7 +132,7 @@ pub(crate) struct BodyRender {
     outfit: u8,
     /// What of the look to draw: full, plain, or a comma-separated list of
     /// face, suit, specular, relief, arena (its light; there is no hall or ice
-    /// here), reflection.
+    /// here), reflection, soft-shadow.
     #[arg(long, default_value = "full", value_parser = super::look_features)]
     look: odah::render::Features,
     /// The body's own texture image (PNG or JPEG, sRGB) at the model's

@@ -89,7 +89,7 @@ pub(crate) struct RenderCmd {
     seed: u64,
     /// What of the look to draw: full, plain (one suit colour, Lambert
     /// shading, the rink alone), or a comma-separated list of face, suit,
-    /// specular, relief, arena, reflection.
+    /// specular, relief, arena, reflection, soft-shadow.
     #[arg(long, default_value = "full", value_parser = super::look_features)]
     look: odah::render::Features,
     /// The body's own texture image (PNG or JPEG, sRGB), painted at the

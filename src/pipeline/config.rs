@@ -105,8 +105,8 @@ pub struct Stage3 {
     /// Seed of each trial's appearance (recorded in labels.json).
     pub seed: u64,
     /// What of the look to draw: "full", "plain", or a comma-separated
-    /// list of face, suit, specular, relief, arena, reflection (as `odah
-    /// render --look`).
+    /// list of face, suit, specular, relief, arena, reflection, soft-shadow
+    /// (as `odah render --look`).
     pub look: String,
     /// The body's own texture image (PNG or JPEG), painted at the `[stage2]
     /// body`'s texture coordinates (`vt`, `ft`) instead of the drawn suit.

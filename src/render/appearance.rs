@@ -131,12 +131,25 @@ impl Features {
     /// reflection, Fresnel-weighted): one more draw of the body per frame,
     /// the hall's once per camera.
     pub const REFLECTION: Features = Features(32);
+    /// The skater's shadow softened as an extended light's is: sharp where
+    /// the body nearly touches what it shades (the blades on the ice),
+    /// wider with the distance to it (percentage-closer soft shadows, the
+    /// key light 3° in radius); without it, a 3×3 filtered edge.
+    pub const SOFT_SHADOW: Features = Features(64);
     /// Every feature: the default.
-    pub const ALL: Features = Features(63);
+    pub const ALL: Features = Features(127);
     /// None: flat suit colour, Lambert shading.
     pub const PLAIN: Features = Features(0);
     /// Names for `--look`, in bit order.
-    pub const NAMES: [&'static str; 6] = ["face", "suit", "specular", "relief", "arena", "reflection"];
+    pub const NAMES: [&'static str; 7] = [
+        "face",
+        "suit",
+        "specular",
+        "relief",
+        "arena",
+        "reflection",
+        "soft-shadow",
+    ];
 
     /// Whether every feature of `other` is on.
     pub fn contains(self, other: Features) -> bool {

@@ -571,6 +571,7 @@ impl Pipelines {
                 &[
                     frag(0, vk::DescriptorType::SAMPLED_IMAGE),
                     frag(1, vk::DescriptorType::SAMPLER),
+                    frag(2, vk::DescriptorType::SAMPLER),
                 ],
                 &material_bindings(),
             ],
@@ -708,6 +709,8 @@ impl Pipelines {
 struct ShadowMap {
     image: Image,
     sampler: vk::Sampler,
+    /// Plain nearest reads of the occluders' depth (soft shadows).
+    depth_sampler: vk::Sampler,
     pool: vk::DescriptorPool,
     set: vk::DescriptorSet,
     device: ash::Device,
@@ -745,6 +748,23 @@ impl ShadowMap {
             )
         }
         .map_err(|e| Error::Gpu(format!("shadow sampler: {e}")))?;
+        let depth_sampler = unsafe {
+            d.create_sampler(
+                &vk::SamplerCreateInfo::default()
+                    .mag_filter(vk::Filter::NEAREST)
+                    .min_filter(vk::Filter::NEAREST)
+                    .mipmap_mode(vk::SamplerMipmapMode::NEAREST)
+                    .address_mode_u(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                    .address_mode_v(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                    .address_mode_w(vk::SamplerAddressMode::CLAMP_TO_EDGE)
+                    .max_lod(0.0),
+                None,
+            )
+        }
+        .map_err(|e| {
+            unsafe { d.destroy_sampler(sampler, None) };
+            Error::Gpu(format!("shadow depth sampler: {e}"))
+        })?;
         let pool_sizes = [
             vk::DescriptorPoolSize {
                 ty: vk::DescriptorType::SAMPLED_IMAGE,
@@ -752,7 +772,7 @@ impl ShadowMap {
             },
             vk::DescriptorPoolSize {
                 ty: vk::DescriptorType::SAMPLER,
-                descriptor_count: 1,
+                descriptor_count: 2,
             },
         ];
         let pool = unsafe {
@@ -764,13 +784,17 @@ impl ShadowMap {
             )
         }
         .map_err(|e| {
-            unsafe { d.destroy_sampler(sampler, None) };
+            unsafe {
+                d.destroy_sampler(sampler, None);
+                d.destroy_sampler(depth_sampler, None);
+            }
             Error::Gpu(format!("body descriptor pool: {e}"))
         })?;
-        // From here on Drop releases the sampler and pool.
+        // From here on Drop releases the samplers and pool.
         let mut map = ShadowMap {
             image,
             sampler,
+            depth_sampler,
             pool,
             set: vk::DescriptorSet::null(),
             device: d.clone(),
@@ -794,6 +818,10 @@ impl ShadowMap {
             image_view: vk::ImageView::null(),
             image_layout: vk::ImageLayout::UNDEFINED,
         }];
+        let depth_info = [vk::DescriptorImageInfo {
+            sampler: depth_sampler,
+            ..sampler_info[0]
+        }];
         unsafe {
             d.update_descriptor_sets(
                 &[
@@ -807,6 +835,11 @@ impl ShadowMap {
                         .dst_binding(1)
                         .descriptor_type(vk::DescriptorType::SAMPLER)
                         .image_info(&sampler_info),
+                    vk::WriteDescriptorSet::default()
+                        .dst_set(map.set)
+                        .dst_binding(2)
+                        .descriptor_type(vk::DescriptorType::SAMPLER)
+                        .image_info(&depth_info),
                 ],
                 &[],
             )
@@ -828,6 +861,7 @@ impl Drop for ShadowMap {
         unsafe {
             self.device.destroy_descriptor_pool(self.pool, None);
             self.device.destroy_sampler(self.sampler, None);
+            self.device.destroy_sampler(self.depth_sampler, None);
         }
     }
 }
