@@ -608,3 +608,73 @@ fn body_render_paints_a_users_texture_or_says_what_is_missing() {
         "notes.png",
     );
 }
+
+/// `odah body render --rink`: the body stands in the rink where its
+/// parameters put it (ice under it, its shadow there), the camera turned by
+/// `--yaw`; the same frame twice is the same bytes.
+#[test]
+fn body_render_in_the_rink_turns_the_camera_by_the_yaw() {
+    let dir = common::Scratch::new("cli-body-rink");
+    let (m, model) = small_body(&dir, "rink");
+    let params = dir.join("p.json");
+    let p = PoseParams {
+        betas: vec![0.0; m.num_betas],
+        poses: vec![vec![[0.0; 3]; m.num_joints]],
+        transl: vec![[30.0, 1.03, 2.0]],
+    };
+    std::fs::write(&params, serde_json::to_string(&p).unwrap()).unwrap();
+    let render = |name: &str, view: &str, extra: &[&str]| {
+        let out = dir.join(name);
+        let mut args = vec![
+            "body",
+            "render",
+            "--model",
+            model.to_str().unwrap(),
+            "--params",
+            params.to_str().unwrap(),
+            "--width",
+            "320",
+            "--height",
+            "180",
+            "--view",
+            view,
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let (ok, err) = odah(&args);
+        assert!(ok, "{err}");
+        image::open(&out).unwrap().to_rgb8()
+    };
+    let still = render("still.png", "front", &[]);
+    let rink = render("rink.png", "front", &["--rink"]);
+    let again = render("again.png", "front", &["--rink"]);
+    assert!(rink == again, "two renders in the rink differ");
+    // The bottom rows: the clear colour without the rink, ice with it.
+    let bottom = |im: &image::RgbImage| (0..320).map(|x| *im.get_pixel(x, 178)).collect::<Vec<_>>();
+    assert!(
+        bottom(&still).windows(2).all(|w| w[0] == w[1]),
+        "the still has a background"
+    );
+    assert_ne!(bottom(&still), bottom(&rink), "no ice under the body");
+    // A half turn puts the front camera behind the body: the back view.
+    let back = render("back.png", "back", &["--rink"]);
+    let turned = render("turned.png", "front", &["--rink", "--yaw", "180"]);
+    let differ = back.pixels().zip(turned.pixels()).filter(|(a, b)| a != b).count();
+    assert!(
+        differ * 100 < 320 * 180,
+        "{differ} pixels differ between --view back and --yaw 180"
+    );
+    assert_ne!(rink, turned);
+    let (ok, err) = odah(&[
+        "body",
+        "render",
+        "--params",
+        params.to_str().unwrap(),
+        "--yaw",
+        "nan",
+        "--out",
+        dir.join("x.png").to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("not a finite number"), "{err}");
+}

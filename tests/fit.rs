@@ -804,7 +804,10 @@ fn render_draws_the_rink_and_repeats_bit_for_bit() {
                 jx["appearance"], jy["appearance"],
                 "{name}: the appearance is not recorded"
             );
-            assert_eq!(jx["appearance"]["look"].as_array().unwrap().len(), Features::NAMES.len());
+            assert_eq!(
+                jx["appearance"]["look"].as_array().unwrap().len(),
+                Features::NAMES.len()
+            );
             // What tools/detector_check.py reads: the suit's name and the
             // joint centres it pairs with the detector's landmarks.
             assert!(jx["appearance"]["skater"]["design_name"].is_string());

@@ -8,13 +8,17 @@ default_body_posed.png (the fitted instant).
     python3 tools/readme_look.py FIT_DIR [--before OLD_FIT_DIR] [--trial T]
         [--frame F] [--odah target/release/odah] [--out docs/img]
 
-Each view is a 1920x1080 frame of `odah body render` (35 mm lens, 4 m from
-the pelvis), cropped around the skater for the page. The skater is turned
-about the pelvis to face the "front" camera (its heading is the pelvis'
-direction of travel), so front, back and sides are the skater's own. "Before"
-is OLD_FIT_DIR (a fit made before the head was turned to look ahead) drawn
-with `--look plain`, the look before the appearance work; without --before it
-is FIT_DIR in the plain look. Needs numpy and Pillow.
+Each view of look_views.png is a 1920x1080 frame of `odah body render
+--rink` (35 mm lens at the pelvis' height, 4 m from it): the
+skater where the fit puts it on the track, in the hall, its shadow and
+reflection on the ice, the camera placement turned by the skater's heading
+(the pelvis' direction of travel) so that front, back and sides are the
+skater's own; cropped around the pelvis for the page. "Before" is
+OLD_FIT_DIR (a fit made before the head was turned to look ahead) drawn with
+`--look plain` (the rink, no hall), the look before the appearance work;
+without --before it is FIT_DIR in the plain look. The other sheets are
+`odah body render` frames without the rink, the skater turned to face the
+camera. Needs numpy and Pillow.
 """
 import argparse, json, math, os, subprocess, sys, tempfile
 
@@ -29,13 +33,28 @@ LABELS = {"front": "front", "back": "back", "side": "left side", "right": "right
 DESIGNS = 6
 
 
+def heading_deg(fit, trial, frame):
+    """The pelvis' direction of travel at the frame, degrees about +y from +z."""
+    z = np.load(os.path.join(fit, f"{trial}.npz"))
+    transl = z["transl"]
+    f = frame if frame is not None else len(transl) // 2
+    v = transl[min(f + 5, len(transl) - 1)] - transl[max(f - 5, 0)]
+    return math.degrees(math.atan2(v[0], v[2]))
+
+
+def in_place(fit, trial, frame):
+    """The frame's betas, poses and translation as fitted."""
+    z = np.load(os.path.join(fit, f"{trial}.npz"))
+    f = frame if frame is not None else len(z["poses"]) // 2
+    return dict(betas=z["betas"].tolist(), poses=[z["poses"][f].tolist()], transl=[z["transl"][f].tolist()])
+
+
 def params(fit, trial, frame):
     """The frame's betas, poses and translation, turned to face +z."""
     z = np.load(os.path.join(fit, f"{trial}.npz"))
     poses, transl = z["poses"].copy(), z["transl"]
     f = frame if frame is not None else len(poses) // 2
-    v = transl[min(f + 5, len(transl) - 1)] - transl[max(f - 5, 0)]
-    heading = math.atan2(v[0], v[2])
+    heading = math.radians(heading_deg(fit, trial, frame))
     # Root rotation R' = R_y(-heading) R: the pelvis stays where it is.
     r = rot(poses[f, 0])
     c, s = math.cos(-heading), math.sin(-heading)
@@ -70,6 +89,18 @@ def render(odah, p, view, out, extra):
     return Image.open(out).convert("RGB")
 
 
+def crop_centre(im, w=400, h=560):
+    """The skater at the pelvis (the image centre) 4 m from a 35 mm lens:
+    about 800 px from the blades to the head, more of it below the pelvis."""
+    bh = 960
+    bw = bh * w // h
+    cx, cy = im.width // 2, im.height // 2
+    box = (cx - bw // 2, cy - 430, cx + bw // 2, cy - 430 + bh)
+    canvas = Image.new("RGB", (im.width + 2 * bw, im.height + 2 * bh), (255, 255, 255))
+    canvas.paste(im, (bw, bh))
+    return canvas.crop(tuple(b + o for b, o in zip(box, (bw, bh, bw, bh)))).resize((w, h), Image.LANCZOS)
+
+
 def crop(im, w=400, h=560):
     a = np.asarray(im).astype(int)
     bg = a[0, 0]
@@ -97,19 +128,20 @@ def main():
     trial = a.trial or fit_json["trials"][0]["trial"]
     tmp = tempfile.mkdtemp(prefix="odah-look-")
     after = params(a.fit, trial, a.frame)
-    before = params(a.before or a.fit, trial, a.frame)
+    yaw = ["--rink", "--yaw", f"{heading_deg(a.fit, trial, a.frame):.3f}"]
+    rows = [("before: plain look, head as the torso carries it", in_place(a.before or a.fit, trial, a.frame),
+             ["--look", "plain"]),
+            ("after: the default look, the head looking ahead, in the hall", in_place(a.fit, trial, a.frame), [])]
     w, h = 400, 560
     sheet = Image.new("RGB", (4 * w, 2 * (h + 24)), (255, 255, 255))
     d = ImageDraw.Draw(sheet)
-    rows = [("before: plain look, head as the torso carries it", before, ["--look", "plain"]),
-            ("after: the default look, the head looking ahead", after, [])]
     for r, (title, p, extra) in enumerate(rows):
         y = r * (h + 24)
         d.text((6, y + 5), title, fill=(0, 0, 0))
         for c, v in enumerate(VIEWS):
-            im = render(a.odah, p, v, os.path.join(tmp, f"{r}-{v}.png"), extra)
-            sheet.paste(crop(im, w, h), (c * w, y + 24))
-            d.text((c * w + 6, y + 28), LABELS[v], fill=(0, 0, 0))
+            im = render(a.odah, p, v, os.path.join(tmp, f"{r}-{v}.png"), extra + yaw)
+            sheet.paste(crop_centre(im, w, h), (c * w, y + 24))
+            d.text((c * w + 6, y + 28), LABELS[v], fill=(255, 255, 255) if r else (0, 0, 0))
     sheet.save(os.path.join(a.out, "look_views.png"))
     sheet = Image.new("RGB", (DESIGNS * 260, 364 + 24), (255, 255, 255))
     d = ImageDraw.Draw(sheet)

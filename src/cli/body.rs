@@ -1,6 +1,6 @@
 //! `odah body ...`: pose, render and export body models.
 
-use super::{msaa_samples, positive_count, positive_finite};
+use super::{finite, msaa_samples, positive_count, positive_finite};
 use clap::Args;
 use odah::gpu::ContextOptions;
 use std::path::PathBuf;
@@ -126,13 +126,21 @@ pub(crate) struct BodyRender {
     /// Camera placement.
     #[arg(long, value_enum, default_value = "three-quarter")]
     view: odah::render::still::View,
+    /// Turn the camera placement about the vertical through the pelvis by
+    /// this many degrees (counter-clockwise from above; 0: front on +Z).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_parser = finite)]
+    yaw: f64,
+    /// Draw the rink around the body where its parameters place it (and
+    /// the hall, with the look's arena), with the body's shadow on the ice.
+    #[arg(long)]
+    rink: bool,
     /// Suit design (0–5, see `odah render --help`), with skin tone 2, hair 1,
     /// the inner lane's armband and start number 17.
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=5))]
     outfit: u8,
     /// What of the look to draw: full, plain, or a comma-separated list of
-    /// face, suit, specular, relief, arena (its light; there is no hall or ice
-    /// here), reflection, soft-shadow.
+    /// face, suit, specular, relief, arena (its light; the hall with
+    /// --rink), reflection, soft-shadow (both need --rink).
     #[arg(long, default_value = "full", value_parser = super::look_features)]
     look: odah::render::Features,
     /// The body's own texture image (PNG or JPEG, sRGB) at the model's
@@ -154,6 +162,8 @@ impl BodyRender {
             focal,
             distance,
             view,
+            yaw,
+            rink,
             outfit,
             look,
             texture,
@@ -169,6 +179,8 @@ impl BodyRender {
             focal_mm: focal,
             distance,
             view,
+            yaw_deg: yaw,
+            rink,
             look: odah::render::Look {
                 appearance: odah::render::Appearance::design(outfit),
                 features: look,

@@ -70,6 +70,15 @@ pub(crate) fn msaa_samples(s: &str) -> Result<u32, String> {
     }
 }
 
+/// A number that must be finite (an angle).
+pub(crate) fn finite(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(v) => Err(format!("{v} is not a finite number")),
+        Err(e) => Err(format!("'{s}': {e}")),
+    }
+}
+
 /// A number that must be positive and finite (a focal length, a distance).
 pub(crate) fn positive_finite(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {

@@ -43,6 +43,13 @@ pub struct StillConfig {
     pub distance: f64,
     /// Camera placement.
     pub view: View,
+    /// The placement turned about the vertical through the pelvis, degrees
+    /// (counter-clockwise seen from above): 0 puts `front` on +Z; a body's
+    /// heading puts it in front of the body however it moves.
+    pub yaw_deg: f64,
+    /// Draw the rink around the body (the hall too with the look's arena),
+    /// the body standing where its parameters put it, its shadow on the ice.
+    pub rink: bool,
     /// The skater's look.
     pub look: crate::render::Look,
     /// The body's own texture image (it needs the model's `vt` and `ft`).
@@ -78,6 +85,7 @@ pub fn render(model: &BodyModel, params: &PoseParams, args: &StillConfig) -> Res
         View::Back => -glam::DVec3::Z,
         View::ThreeQuarter => glam::DVec3::new(1.0, 0.0, 1.0).normalize(),
     };
+    let dir = glam::DQuat::from_rotation_y(args.yaw_deg.to_radians()) * dir;
     let cam = crate::render::Camera::look_at(
         pelvis + dir * args.distance,
         pelvis,
@@ -92,7 +100,25 @@ pub fn render(model: &BodyModel, params: &PoseParams, args: &StillConfig) -> Res
         None => crate::render::BodyMesh::new(&ctx, model)?,
     };
     let renderer = crate::render::BodyRenderer::new(&ctx, args.width, args.height, args.msaa)?;
-    let rgba = renderer.render(&ctx, &mesh, &posed, 0, &cam, args.look)?;
+    if !args.rink {
+        let rgba = renderer.render(&ctx, &mesh, &posed, 0, &cam, args.look)?;
+        return Ok((rgba, cam));
+    }
+    // The rink 20 m either side of the body along the straight, its lane
+    // where the pelvis is; the shadow box around the joints as the videos
+    // put it around the markers and joints.
+    let (x0, x1, lane) = (pelvis.x - 20.0, pelvis.x + 20.0, pelvis.z);
+    let mut r = crate::render::rink::track(x0, x1, lane);
+    if args.look.features.contains(crate::render::Features::ARENA) {
+        r.append(&crate::render::rink::arena(x0, x1, lane));
+    }
+    let scene = crate::render::SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces)?;
+    let pts: Vec<glam::DVec3> = joints
+        .chunks_exact(3)
+        .map(|j| glam::DVec3::new(j[0] as f64, j[1] as f64, j[2] as f64))
+        .collect();
+    let shadow = crate::render::ShadowBox::around(&crate::render::camera_setups::bounds_corners(&pts, 0.3));
+    let rgba = renderer.render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, args.look, shadow)?;
     Ok((rgba, cam))
 }
 
