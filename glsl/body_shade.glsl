@@ -227,9 +227,10 @@ uint hash(ivec3 k) {
 }
 
 // The rink and, with ARENA, the hall, painted in world coordinates
-// (src/render/rink.rs): advertising on the padding (panels 6 m long with
-// block lettering), seat rows and spectators on the stands.
-Material scene(vec3 w, uint part) {
+// (src/render/rink.rs) with the surface's normal n: advertising on the
+// padding (panels 6 m long with block lettering), seat rows and spectators
+// on the stands.
+Material scene(vec3 w, vec3 n, uint part) {
     Material m = Material(SCENE[min(part - 7u, 9u)], 0.0, 1.0, 0.0);
     if ((pc.look & ARENA) == 0u) return m;
     if (part == 7u) {
@@ -253,6 +254,11 @@ Material scene(vec3 w, uint part) {
         m.spec = 0.3;
         m.shine = 30.0;
     } else if (part == 13u) {
+        // Along the tiers: the facet's horizontal direction (exact on the
+        // straights, per facet on the curves), so that a spectator stands
+        // upright on the slope rather than slanting with it.
+        vec2 across_n = vec2(-n.z, n.x);
+        u = dot(w.xz, across_n / max(length(across_n), 1e-6));
         // Rows 0.5 m high: a seat back, then the row's people or empty seats.
         float row = floor((w.y - 1.0) / 0.5);
         float in_row = fract((w.y - 1.0) / 0.5);
@@ -334,7 +340,7 @@ void main() {
     bool suit_on = (pc.look & SUIT) != 0u;
     Material mat;
     if (v_part >= 7u) {
-        mat = scene(v_surf, v_part);
+        mat = scene(v_surf, normalize(v_normal), v_part);
     } else if (v_part == 0u) {
         mat = head(v_surf, skin, hair, MAIN[design]);
     } else if (v_part == 3u) {
