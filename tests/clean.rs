@@ -796,7 +796,7 @@ fn systematic_bad_input_is_an_error() {
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig {
         cases: 256,
-        rng_seed: proptest::test_runner::RngSeed::Fixed(0x0DA4_F022),
+        rng_seed: common::fuzz_seed(),
         ..Default::default()
     })]
     /// Any table (NaN, ±∞, huge or repeated values, 0–3 markers, 0–40

@@ -9,6 +9,8 @@
 //! draws other cases than CI's fixed seed (so a CI run is repeatable).
 //! Each test prints how many inputs it executed.
 
+mod common;
+
 use odah::formats::{mot, osim, trc};
 use odah::skeleton::KinematicProgram;
 use proptest::prelude::*;
@@ -87,16 +89,6 @@ fn mutate_values(base: &str, ops: &[(u8, usize, usize, String)]) -> String {
     s
 }
 
-/// The seed of every runner: fixed, so CI repeats itself; ODAH_FUZZ_SEED
-/// picks another set of cases for a run outside CI.
-fn seed() -> proptest::test_runner::RngSeed {
-    let n = std::env::var("ODAH_FUZZ_SEED")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0x0DA4_F022);
-    proptest::test_runner::RngSeed::Fixed(n)
-}
-
 /// Replaces the content of text nodes (between `>` and `<`) so the XML stays
 /// well-formed and the model-level validation (numbers, names, references,
 /// function knots, joint trees) is what gets exercised.
@@ -146,7 +138,7 @@ fn run<S: Strategy>(name: &str, cases: u32, strategy: S, body: impl Fn(S::Value)
     let mut runner = proptest::test_runner::TestRunner::new(ProptestConfig {
         cases: cases.saturating_mul(scale.max(1)),
         failure_persistence: None,
-        rng_seed: seed(),
+        rng_seed: common::fuzz_seed(),
         ..ProptestConfig::default()
     });
     runner

@@ -1,6 +1,8 @@
 //! Property-based fuzzing of the IK and Scale setup readers: mutations of
 //! valid setups must give Ok or an Err naming the file — never a panic.
 
+mod common;
+
 use odah::kinematics::ik::IkSetup;
 use odah::kinematics::scale::setup::ScaleSetup;
 use proptest::prelude::*;
@@ -81,19 +83,10 @@ fn cases() -> u32 {
     400u32.saturating_mul(scale.max(1))
 }
 
-/// Fixed, so CI repeats itself; ODAH_FUZZ_SEED draws other cases.
-fn seed() -> proptest::test_runner::RngSeed {
-    let n = std::env::var("ODAH_FUZZ_SEED")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0x0DA4_F022);
-    proptest::test_runner::RngSeed::Fixed(n)
-}
-
 proptest! {
     #![proptest_config(ProptestConfig {
         cases: cases(),
-        rng_seed: seed(),
+        rng_seed: common::fuzz_seed(),
         ..ProptestConfig::default()
     })]
 

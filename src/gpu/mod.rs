@@ -5,6 +5,7 @@
 
 pub mod buffer;
 pub mod context;
+pub mod descriptor;
 pub mod graphics;
 pub mod image;
 pub mod pipeline;
@@ -13,6 +14,7 @@ pub mod timing;
 
 pub use buffer::Buffer;
 pub use context::{Context, ContextOptions, DeviceChoice};
+pub use descriptor::{Descriptor, DescriptorSet, Sampler};
 pub use graphics::{Blend, DepthTest, GraphicsDesc, GraphicsPipeline};
 pub use image::Image;
 pub(crate) use pipeline::host_read_barrier;

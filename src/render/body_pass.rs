@@ -7,7 +7,10 @@ use super::camera::Camera;
 use super::texture::Texture;
 use crate::body::lbs_gpu::PosedBatch;
 use crate::body::BodyModel;
-use crate::gpu::{Blend, Buffer, Context, DepthTest, GraphicsDesc, GraphicsPipeline, Image, PipelineLayout};
+use crate::gpu::{
+    Blend, Buffer, Context, DepthTest, Descriptor, DescriptorSet, GraphicsDesc, GraphicsPipeline, Image,
+    PipelineLayout, Sampler,
+};
 use crate::{Error, Result};
 use ash::vk;
 use gpu_allocator::MemoryLocation;
@@ -234,13 +237,24 @@ fn material_bindings() -> [vk::DescriptorSetLayoutBinding<'static>; 3] {
 
 /// A body's texture on the device, with its descriptor set (set 1).
 struct Material {
+    // The set first: dropped before what it points at.
+    set: DescriptorSet,
+    _set_layout: SetLayout,
+    _sampler: Sampler,
     _image: Image,
     _corners: Buffer,
-    sampler: vk::Sampler,
-    set_layout: vk::DescriptorSetLayout,
-    pool: vk::DescriptorPool,
-    set: vk::DescriptorSet,
+}
+
+/// A descriptor set layout owned by what allocates from it.
+struct SetLayout {
+    raw: vk::DescriptorSetLayout,
     device: ash::Device,
+}
+
+impl Drop for SetLayout {
+    fn drop(&mut self) {
+        unsafe { self.device.destroy_descriptor_set_layout(self.raw, None) };
+    }
 }
 
 impl Material {
@@ -312,112 +326,29 @@ impl Material {
         let corners = Buffer::from_slice(ctx, "body_corners", corners)?;
         // Trilinear: the mip level from the texture coordinates' screen
         // derivatives; clamped at the border, as body textures are atlases.
-        let sampler = unsafe {
-            d.create_sampler(
-                &vk::SamplerCreateInfo::default()
-                    .mag_filter(vk::Filter::LINEAR)
-                    .min_filter(vk::Filter::LINEAR)
-                    .mipmap_mode(vk::SamplerMipmapMode::LINEAR)
-                    .address_mode_u(vk::SamplerAddressMode::CLAMP_TO_EDGE)
-                    .address_mode_v(vk::SamplerAddressMode::CLAMP_TO_EDGE)
-                    .address_mode_w(vk::SamplerAddressMode::CLAMP_TO_EDGE)
-                    .max_lod(vk::LOD_CLAMP_NONE),
-                None,
-            )
-        }
-        .map_err(|e| Error::Gpu(format!("body texture sampler: {e}")))?;
-        let mut m = Material {
-            _image: image,
-            _corners: corners,
-            sampler,
-            set_layout: vk::DescriptorSetLayout::null(),
-            pool: vk::DescriptorPool::null(),
-            set: vk::DescriptorSet::null(),
+        let sampler = Sampler::new(ctx, "body texture", vk::Filter::LINEAR, None)?;
+        let set_layout = SetLayout {
+            raw: crate::gpu::pipeline::descriptor_set_layout(ctx, &material_bindings())
+                .map_err(|e| Error::Gpu(format!("body material layout: {e}")))?,
             device: d.clone(),
         };
-        // From here on Drop releases what was made.
-        m.set_layout = crate::gpu::pipeline::descriptor_set_layout(ctx, &material_bindings())
-            .map_err(|e| Error::Gpu(format!("body material layout: {e}")))?;
-        let pool_sizes = [
-            vk::DescriptorPoolSize {
-                ty: vk::DescriptorType::SAMPLED_IMAGE,
-                descriptor_count: 1,
-            },
-            vk::DescriptorPoolSize {
-                ty: vk::DescriptorType::SAMPLER,
-                descriptor_count: 1,
-            },
-            vk::DescriptorPoolSize {
-                ty: vk::DescriptorType::STORAGE_BUFFER,
-                descriptor_count: 1,
-            },
-        ];
-        m.pool = unsafe {
-            d.create_descriptor_pool(
-                &vk::DescriptorPoolCreateInfo::default()
-                    .max_sets(1)
-                    .pool_sizes(&pool_sizes),
-                None,
-            )
-        }
-        .map_err(|e| Error::Gpu(format!("body material pool: {e}")))?;
-        let layouts = [m.set_layout];
-        m.set = unsafe {
-            d.allocate_descriptor_sets(
-                &vk::DescriptorSetAllocateInfo::default()
-                    .descriptor_pool(m.pool)
-                    .set_layouts(&layouts),
-            )
-        }
-        .map_err(|e| Error::Gpu(format!("body material set: {e}")))?[0];
-        let image_info = [vk::DescriptorImageInfo {
-            sampler: vk::Sampler::null(),
-            image_view: m._image.view,
-            image_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-        }];
-        let sampler_info = [vk::DescriptorImageInfo {
-            sampler,
-            image_view: vk::ImageView::null(),
-            image_layout: vk::ImageLayout::UNDEFINED,
-        }];
-        let buffer_info = [vk::DescriptorBufferInfo {
-            buffer: m._corners.raw,
-            offset: 0,
-            range: vk::WHOLE_SIZE,
-        }];
-        unsafe {
-            d.update_descriptor_sets(
-                &[
-                    vk::WriteDescriptorSet::default()
-                        .dst_set(m.set)
-                        .dst_binding(0)
-                        .descriptor_type(vk::DescriptorType::SAMPLED_IMAGE)
-                        .image_info(&image_info),
-                    vk::WriteDescriptorSet::default()
-                        .dst_set(m.set)
-                        .dst_binding(1)
-                        .descriptor_type(vk::DescriptorType::SAMPLER)
-                        .image_info(&sampler_info),
-                    vk::WriteDescriptorSet::default()
-                        .dst_set(m.set)
-                        .dst_binding(2)
-                        .descriptor_type(vk::DescriptorType::STORAGE_BUFFER)
-                        .buffer_info(&buffer_info),
-                ],
-                &[],
-            )
-        };
-        Ok(m)
-    }
-}
-
-impl Drop for Material {
-    fn drop(&mut self) {
-        unsafe {
-            self.device.destroy_descriptor_pool(self.pool, None);
-            self.device.destroy_descriptor_set_layout(self.set_layout, None);
-            self.device.destroy_sampler(self.sampler, None);
-        }
+        let set = DescriptorSet::new(
+            ctx,
+            "body material",
+            set_layout.raw,
+            &[
+                Descriptor::Image(image.view),
+                Descriptor::Sampler(sampler.raw),
+                Descriptor::Storage(corners.raw),
+            ],
+        )?;
+        Ok(Material {
+            set,
+            _set_layout: set_layout,
+            _sampler: sampler,
+            _image: image,
+            _corners: corners,
+        })
     }
 }
 
@@ -705,15 +636,14 @@ impl Pipelines {
 }
 
 /// The skater seen from the light, and the descriptor set that hands it to
-/// the fragment shaders with a comparison sampler.
+/// the fragment shaders with a comparison sampler (and a plain one for the
+/// occluders' depth).
 struct ShadowMap {
+    // The set first: dropped before what it points at.
+    set: DescriptorSet,
+    _sampler: Sampler,
+    _depth_sampler: Sampler,
     image: Image,
-    sampler: vk::Sampler,
-    /// Plain nearest reads of the occluders' depth (soft shadows).
-    depth_sampler: vk::Sampler,
-    pool: vk::DescriptorPool,
-    set: vk::DescriptorSet,
-    device: ash::Device,
 }
 
 impl ShadowMap {
@@ -731,118 +661,24 @@ impl ShadowMap {
             vk::ImageUsageFlags::SAMPLED,
         )?;
         // Nearest texels with the comparison in the sampler; the shader
-        // filters 3×3 itself (no linear-filter support needed for depth).
-        let sampler = unsafe {
-            d.create_sampler(
-                &vk::SamplerCreateInfo::default()
-                    .mag_filter(vk::Filter::NEAREST)
-                    .min_filter(vk::Filter::NEAREST)
-                    .mipmap_mode(vk::SamplerMipmapMode::NEAREST)
-                    .address_mode_u(vk::SamplerAddressMode::CLAMP_TO_EDGE)
-                    .address_mode_v(vk::SamplerAddressMode::CLAMP_TO_EDGE)
-                    .address_mode_w(vk::SamplerAddressMode::CLAMP_TO_EDGE)
-                    .compare_enable(true)
-                    .compare_op(vk::CompareOp::LESS_OR_EQUAL)
-                    .max_lod(0.0),
-                None,
-            )
-        }
-        .map_err(|e| Error::Gpu(format!("shadow sampler: {e}")))?;
-        let depth_sampler = unsafe {
-            d.create_sampler(
-                &vk::SamplerCreateInfo::default()
-                    .mag_filter(vk::Filter::NEAREST)
-                    .min_filter(vk::Filter::NEAREST)
-                    .mipmap_mode(vk::SamplerMipmapMode::NEAREST)
-                    .address_mode_u(vk::SamplerAddressMode::CLAMP_TO_EDGE)
-                    .address_mode_v(vk::SamplerAddressMode::CLAMP_TO_EDGE)
-                    .address_mode_w(vk::SamplerAddressMode::CLAMP_TO_EDGE)
-                    .max_lod(0.0),
-                None,
-            )
-        }
-        .map_err(|e| {
-            unsafe { d.destroy_sampler(sampler, None) };
-            Error::Gpu(format!("shadow depth sampler: {e}"))
-        })?;
-        let pool_sizes = [
-            vk::DescriptorPoolSize {
-                ty: vk::DescriptorType::SAMPLED_IMAGE,
-                descriptor_count: 1,
-            },
-            vk::DescriptorPoolSize {
-                ty: vk::DescriptorType::SAMPLER,
-                descriptor_count: 2,
-            },
-        ];
-        let pool = unsafe {
-            d.create_descriptor_pool(
-                &vk::DescriptorPoolCreateInfo::default()
-                    .max_sets(1)
-                    .pool_sizes(&pool_sizes),
-                None,
-            )
-        }
-        .map_err(|e| {
-            unsafe {
-                d.destroy_sampler(sampler, None);
-                d.destroy_sampler(depth_sampler, None);
-            }
-            Error::Gpu(format!("body descriptor pool: {e}"))
-        })?;
-        // From here on Drop releases the samplers and pool.
-        let mut map = ShadowMap {
+        // filters itself (no linear-filter support needed for depth).
+        let sampler = Sampler::new(ctx, "shadow", vk::Filter::NEAREST, Some(vk::CompareOp::LESS_OR_EQUAL))?;
+        let depth_sampler = Sampler::new(ctx, "shadow depth", vk::Filter::NEAREST, None)?;
+        let set = DescriptorSet::new(
+            ctx,
+            "body pass",
+            layout.set_layout,
+            &[
+                Descriptor::Image(image.view),
+                Descriptor::Sampler(sampler.raw),
+                Descriptor::Sampler(depth_sampler.raw),
+            ],
+        )?;
+        let map = ShadowMap {
+            set,
+            _sampler: sampler,
+            _depth_sampler: depth_sampler,
             image,
-            sampler,
-            depth_sampler,
-            pool,
-            set: vk::DescriptorSet::null(),
-            device: d.clone(),
-        };
-        let set_layouts = [layout.set_layout];
-        map.set = unsafe {
-            d.allocate_descriptor_sets(
-                &vk::DescriptorSetAllocateInfo::default()
-                    .descriptor_pool(pool)
-                    .set_layouts(&set_layouts),
-            )
-        }
-        .map_err(|e| Error::Gpu(format!("body descriptor set: {e}")))?[0];
-        let image_info = [vk::DescriptorImageInfo {
-            sampler: vk::Sampler::null(),
-            image_view: map.image.view,
-            image_layout: vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-        }];
-        let sampler_info = [vk::DescriptorImageInfo {
-            sampler,
-            image_view: vk::ImageView::null(),
-            image_layout: vk::ImageLayout::UNDEFINED,
-        }];
-        let depth_info = [vk::DescriptorImageInfo {
-            sampler: depth_sampler,
-            ..sampler_info[0]
-        }];
-        unsafe {
-            d.update_descriptor_sets(
-                &[
-                    vk::WriteDescriptorSet::default()
-                        .dst_set(map.set)
-                        .dst_binding(0)
-                        .descriptor_type(vk::DescriptorType::SAMPLED_IMAGE)
-                        .image_info(&image_info),
-                    vk::WriteDescriptorSet::default()
-                        .dst_set(map.set)
-                        .dst_binding(1)
-                        .descriptor_type(vk::DescriptorType::SAMPLER)
-                        .image_info(&sampler_info),
-                    vk::WriteDescriptorSet::default()
-                        .dst_set(map.set)
-                        .dst_binding(2)
-                        .descriptor_type(vk::DescriptorType::SAMPLER)
-                        .image_info(&depth_info),
-                ],
-                &[],
-            )
         };
         // The map lives in SHADER_READ_ONLY_OPTIMAL between frames; it starts
         // cleared (all lit) so that a frame without a skater shadow reads
@@ -853,16 +689,6 @@ impl ShadowMap {
             shadow_pass_end(ctx, cb, &map.image);
         })?;
         Ok(map)
-    }
-}
-
-impl Drop for ShadowMap {
-    fn drop(&mut self) {
-        unsafe {
-            self.device.destroy_descriptor_pool(self.pool, None);
-            self.device.destroy_sampler(self.sampler, None);
-            self.device.destroy_sampler(self.depth_sampler, None);
-        }
     }
 }
 
@@ -1500,7 +1326,7 @@ impl BodyRenderer {
             vk::PipelineBindPoint::GRAPHICS,
             self.pipelines.layout.raw,
             0,
-            &[self.shadow_map.set],
+            &[self.shadow_map.set.raw],
             &[],
         );
     }
@@ -1566,7 +1392,7 @@ impl BodyRenderer {
                     vk::PipelineBindPoint::GRAPHICS,
                     self.pipelines.layout.raw,
                     1,
-                    &[m.set],
+                    &[m.set.raw],
                     &[],
                 );
                 (tm, tr)

@@ -122,3 +122,13 @@ impl AsRef<std::path::Path> for Scratch {
         &self.0
     }
 }
+
+/// The seed of the property tests' runners: fixed, so CI repeats itself;
+/// ODAH_FUZZ_SEED picks another set of cases for a run outside CI.
+pub fn fuzz_seed() -> proptest::test_runner::RngSeed {
+    let n = std::env::var("ODAH_FUZZ_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0x0DA4_F022);
+    proptest::test_runner::RngSeed::Fixed(n)
+}
