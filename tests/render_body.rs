@@ -1091,27 +1091,31 @@ fn a_body_texture_paints_each_triangle_from_its_own_corners() {
         );
         return;
     }
-    // As a texture's layout does: the surface unrolled onto the image
-    // (here its front view, 0.25 of the image per metre), but every
-    // triangle an island of its own, shifted by up to 0.08 of the image.
+    // As a texture's layout does, the surface unrolled onto the image (its
+    // front view, 6 image widths per metre, so that a triangle spans a few
+    // hundredths of the image and a corner mixed up shows), but every
+    // triangle an island of its own at a random place.
     let surf = odah::render::appearance::surface_coords(&m).unwrap();
     let nf = m.faces.len() / 3;
     let mut rng = common::Rng(41);
     let mut coords = Vec::with_capacity(nf * 6);
     for f in m.faces.chunks_exact(3) {
-        let (du, dv) = (rng.uniform(-0.08, 0.08), rng.uniform(-0.08, 0.08));
+        let (cu, cv) = (rng.uniform(0.35, 0.65), rng.uniform(0.35, 0.65));
+        let mid = |k: usize| f.iter().map(|&v| surf[3 * v as usize + k] as f64).sum::<f64>() / 3.0;
+        let (mx, my) = (mid(0), mid(1));
         for &v in f {
-            coords.push(0.5 + du + 0.25 * surf[3 * v as usize] as f64);
-            coords.push(0.5 + dv + 0.25 * surf[3 * v as usize + 1] as f64);
+            coords.push(cu + 6.0 * (surf[3 * v as usize] as f64 - mx));
+            coords.push(cv + 6.0 * (surf[3 * v as usize + 1] as f64 - my));
         }
     }
+    assert!(coords.iter().all(|c| (0.02..0.98).contains(c)));
     let uv = odah::body::UvMap {
         coords,
         faces: (0..3 * nf as u32).collect(),
     };
     m.uv = Some(uv.clone());
     // Texel (x, y), row 0 at the top: u = (x + ½) / n, v = 1 − (y + ½) / n.
-    // At 256² the body samples the full image; at 2048² its mip levels 1–3.
+    // At 256² the body samples mip levels up to about 3; at 2048² up to 6.
     let gradient = |n: u32| {
         let srgb = |l: f64| linear_to_srgb(l).round() as u8;
         let mut rgba = Vec::with_capacity((n * n * 4) as usize);
