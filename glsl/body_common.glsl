@@ -5,11 +5,12 @@
 // host) so that f32 keeps millimetres 100 m from the rink origin.
 layout(push_constant) uniform Push {
     mat4 view_proj;     // world (relative to origin) → clip, reversed-Z
-    vec4 origin;        // xyz: local origin subtracted from positions
-    vec4 light_dir;     // xyz: direction towards the light (world)
+    vec4 origin;        // xyz: local origin subtracted from positions; w: the shadow receiver's least x
+    vec4 light_dir;     // xyz: direction towards the light (world); w: the receiver's least z
     vec4 shadow;        // xyz: centre of the shadow box (relative to origin); w: its half size (m), 0 = no shadow map
     uint appearance;    // the skater's appearance (src/render/appearance.rs Appearance::packed)
     uint look;          // features drawn (src/render/appearance.rs Features)
+    vec2 receiver_hi;   // the receiver's greatest x and z (relative to origin)
 } pc;
 
 // Light space of a point relative to the origin: xy in [0, 1] across the box,

@@ -1190,3 +1190,88 @@ fn a_body_texture_paints_each_triangle_from_its_own_corners() {
     }
     common::assert_clean(&ctx);
 }
+
+/// A frame over a background is drawn, resolved and read back only in the
+/// skater's rectangle and composited into the background's own read-back:
+/// colour and depth are byte for byte the whole frame's, at 1× and 4×
+/// MSAA, in the plain and the full look (shadow, soft shadow, reflection),
+/// from cameras near and far.
+#[test]
+fn the_skaters_rectangle_gives_the_whole_frames_bytes() {
+    use odah::render::{rink, SceneMesh, ShadowBox};
+    let ctx = common::gpu();
+    let m = small_body();
+    let at = DVec3::new(20.0, 0.0, 2.0);
+    let base = random_pose(&m, 5, 0.4, at.to_array());
+    let (v, _) = lbs::pose_batch(&m, &base, true);
+    let low = v.chunks_exact(3).map(|p| p[1]).fold(f64::INFINITY, f64::min);
+    let params = PoseParams {
+        transl: vec![[at.x, at.y - low + 0.002, at.z]],
+        ..base
+    };
+    let (v, _) = lbs::pose_batch(&m, &params, true);
+    let verts = verts_of(&v);
+    // The box as odah render makes it: the bounds of the skater grown by
+    // the rig's margin (here its vertices').
+    let lo = verts.iter().fold(DVec3::splat(f64::INFINITY), |a, &p| a.min(p));
+    let hi = verts.iter().fold(DVec3::splat(f64::NEG_INFINITY), |a, &p| a.max(p));
+    let shadow = ShadowBox::around(&[lo - 0.25, hi + 0.25]);
+    let mut r = rink::track(0.0, 40.0, 2.0);
+    r.append(&rink::arena(0.0, 40.0, 2.0));
+    let scene = SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces).unwrap();
+    let skinner = Skinner::new(&ctx, &m, SkinOptions::default()).unwrap();
+    let subject = skinner.subject(&ctx, &params.betas).unwrap();
+    let posed = skinner.pose(&ctx, &subject, &params, true).unwrap();
+    let mesh = BodyMesh::new(&ctx, &m).unwrap();
+    let (w, h) = (480u32, 270u32);
+    let pelvis = at + DVec3::new(0.0, 0.9, 0.0);
+    // A side camera 5 m away and a 120 mm one 15 m ahead (the skater, its
+    // shadow and reflection fill most of their frames: drawn whole), an
+    // oblique one 12 m away and a front one 25 m ahead (a rectangle each).
+    let cams = [
+        (DVec3::new(0.0, 0.1, 5.0), 35.0),
+        (DVec3::new(15.0, 0.1, 1.0), 120.0),
+        (DVec3::new(-8.0, 0.1, 9.0), 35.0),
+        (DVec3::new(25.0, 0.1, -3.0), 35.0),
+    ]
+    .map(|(o, f)| Camera::look_at(pelvis + o, pelvis, DVec3::Y, f, 36.0, w, h));
+    let mut smaller = 0;
+    for msaa in [1, 4] {
+        let rect = BodyRenderer::new(&ctx, w, h, msaa).unwrap();
+        let whole = BodyRenderer::new(&ctx, w, h, msaa).unwrap().with_full_frame(true);
+        for look in [plain(1), Look::default()] {
+            for cam in &cams {
+                let bg = rect.background(&ctx, &scene, cam, look).unwrap();
+                let bg_whole = whole.background(&ctx, &scene, cam, look).unwrap();
+                let a = rect
+                    .render_on(&ctx, &bg, &mesh, &posed, 0, cam, look, shadow, true)
+                    .unwrap();
+                let b = whole
+                    .render_on(&ctx, &bg_whole, &mesh, &posed, 0, cam, look, shadow, true)
+                    .unwrap();
+                let (_, _, rw, rh) = rect.drawn_area(cam, shadow, look);
+                assert_eq!(whole.drawn_area(cam, shadow, look), (0, 0, w, h));
+                smaller += (rw * rh < w * h / 2) as usize;
+                let differ = a.0.chunks(4).zip(b.0.chunks(4)).filter(|(x, y)| x != y).count();
+                assert!(
+                    differ == 0,
+                    "msaa {msaa}: {differ} pixels differ in colour ({rw}×{rh} drawn)"
+                );
+                assert!(
+                    a.1.iter().zip(&b.1).all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "msaa {msaa}: depth differs"
+                );
+                let seen = cpu_raster(cam, &triangles(&v, &m.faces))
+                    .iter()
+                    .filter(|p| p.is_some())
+                    .count();
+                assert!(seen > 100, "the skater covers only {seen} pixels");
+            }
+        }
+    }
+    assert!(
+        smaller >= 8,
+        "only {smaller} of 16 frames drew less than half the image"
+    );
+    common::assert_clean(&ctx);
+}

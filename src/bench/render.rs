@@ -54,6 +54,10 @@ pub struct RenderBench {
     pub quality: Vec<Quality>,
     /// The reference's samples per pixel (4 × its MSAA).
     pub reference_samples: u32,
+    /// Each set-up's rig cameras: the share of the image a frame over the
+    /// background draws (the skater's rectangle) and its time against the
+    /// whole frame's, and whether the bytes agree.
+    pub areas: Vec<Area>,
     /// Frames per second: raster only, with readback, over the reused
     /// background with readback, and that with encoding (all with skinning).
     pub fps: [f64; 4],
@@ -64,6 +68,19 @@ pub struct RenderBench {
     pub blender_seconds: Vec<(String, u32, f64)>,
     /// odah's frames/s with encoding over Blender's, per engine.
     pub speedup: Vec<(String, f64)>,
+}
+
+/// One camera of [`RenderBench::areas`].
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Area {
+    /// Set-up and camera name.
+    pub camera: String,
+    /// Mean share of the image inside the skater's rectangle.
+    pub share: f64,
+    /// Median ms per frame over the background, rectangle and whole frame.
+    pub ms: [f64; 2],
+    /// Pixels (colour) where the two differ, over all frames: 0 is exact.
+    pub differ: usize,
 }
 
 /// One setting of [`RenderBench::quality`].
@@ -248,6 +265,36 @@ pub fn run(
         look_ms.push(("full, own texture 2048²".into(), median(t_look)));
     }
     let (quality, reference_samples) = quality_rows(&ctx, &scene, &mesh, &posed, &cam, full, &boxes[..frames.min(4)])?;
+    let whole = BodyRenderer::new(&ctx, width, height, msaa)?.with_full_frame(true);
+    let mut areas = Vec::new();
+    for setup in 1..=4u8 {
+        for c in rig(&cfg, setup, 0, mid, lane, mid)?.cameras {
+            let cam = &c.camera;
+            let (bg_rect, bg_whole) = (
+                renderer.background(&ctx, &scene, cam, full)?,
+                whole.background(&ctx, &scene, cam, full)?,
+            );
+            let (mut t_rect, mut t_whole, mut share, mut differ) = (Vec::new(), Vec::new(), 0.0, 0);
+            let some = &boxes[..frames.min(8)];
+            for (f, &shadow) in some.iter().enumerate() {
+                let t = Instant::now();
+                let (a, _) = renderer.render_on(&ctx, &bg_rect, &mesh, &posed, f, cam, full, shadow, false)?;
+                t_rect.push(t.elapsed().as_secs_f64() * 1e3);
+                let t = Instant::now();
+                let (b, _) = whole.render_on(&ctx, &bg_whole, &mesh, &posed, f, cam, full, shadow, false)?;
+                t_whole.push(t.elapsed().as_secs_f64() * 1e3);
+                differ += a.chunks(4).zip(b.chunks(4)).filter(|(x, y)| x != y).count();
+                let (_, _, w, h) = renderer.drawn_area(cam, shadow, full);
+                share += (w * h) as f64 / (width * height) as f64 / some.len() as f64;
+            }
+            areas.push(Area {
+                camera: format!("set-up {setup} {}", c.name),
+                share,
+                ms: [median(t_rect), median(t_whole)],
+                differ,
+            });
+        }
+    }
     let fps_encoded = 1e3 / (skin_ms + background_readback_ms + encode_ms);
     let (blender, blender_seconds) = match which("blender") {
         Some(p) => match blender_baseline(&body, &params, &cam, blender_frames) {
@@ -282,6 +329,7 @@ pub fn run(
         background_ms,
         quality,
         reference_samples,
+        areas,
         fps: [
             1e3 / (skin_ms + raster_ms),
             1e3 / (skin_ms + raster_readback_ms),
@@ -490,6 +538,7 @@ impl RenderBench {
              the look, rink reused + readback:\n{}\
              once per camera: the rink {:.1} ms, with the hall {:.1} ms\n\
              quality against time (reference: 2× size, {} samples a pixel, 4096² shadow map; error in 8-bit levels):\n{}\
+             over the background, the skater's rectangle against the whole frame (rig cameras at the straight's middle):\n{}\
              baseline: {}\n{}",
             self.device,
             self.width,
@@ -524,6 +573,18 @@ impl RenderBench {
                     q.error_levels[0],
                     q.error_levels[1],
                     100.0 * q.skater_off_8
+                ))
+                .collect::<String>(),
+            self.areas
+                .iter()
+                .map(|a| format!(
+                    "  {:<16} {:5.1} % of the image  {:8.2} ms (whole frame {:8.2} ms, {:.2}×), {} pixels differ\n",
+                    a.camera,
+                    100.0 * a.share,
+                    a.ms[0],
+                    a.ms[1],
+                    a.ms[1] / a.ms[0],
+                    a.differ
                 ))
                 .collect::<String>(),
             self.blender,

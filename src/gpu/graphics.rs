@@ -112,9 +112,13 @@ impl GraphicsPipeline {
             offset: vk::Offset2D { x: 0, y: 0 },
             extent: desc.extent,
         }];
+        // The scissor is set per pass (a frame may draw only the skater's
+        // rectangle); the static one is ignored.
         let vp = vk::PipelineViewportStateCreateInfo::default()
             .viewports(&viewport)
             .scissors(&scissor);
+        let dynamic = [vk::DynamicState::SCISSOR];
+        let dyn_state = vk::PipelineDynamicStateCreateInfo::default().dynamic_states(&dynamic);
         let rs = vk::PipelineRasterizationStateCreateInfo::default()
             .polygon_mode(vk::PolygonMode::FILL)
             .cull_mode(desc.cull)
@@ -158,6 +162,7 @@ impl GraphicsPipeline {
             .multisample_state(&ms)
             .depth_stencil_state(&ds)
             .color_blend_state(&cb)
+            .dynamic_state(&dyn_state)
             .layout(layout.raw)
             .push_next(&mut rendering)];
         let raw = unsafe {

@@ -156,6 +156,16 @@ impl Image {
     /// Records a copy of this (single-sample, TRANSFER_SRC_OPTIMAL) colour image
     /// into `dst`, tightly packed rows.
     pub fn copy_to_buffer(&self, ctx: &Context, cb: vk::CommandBuffer, dst: &Buffer) {
+        let whole = vk::Rect2D {
+            offset: vk::Offset2D { x: 0, y: 0 },
+            extent: self.extent,
+        };
+        self.copy_rect_to_buffer(ctx, cb, dst, whole);
+    }
+
+    /// [`Image::copy_to_buffer`] of the pixels in `rect` only, its rows
+    /// packed from the buffer's start.
+    pub fn copy_rect_to_buffer(&self, ctx: &Context, cb: vk::CommandBuffer, dst: &Buffer, rect: vk::Rect2D) {
         let region = [vk::BufferImageCopy::default()
             .image_subresource(vk::ImageSubresourceLayers {
                 aspect_mask: self.aspect(),
@@ -163,9 +173,14 @@ impl Image {
                 base_array_layer: 0,
                 layer_count: 1,
             })
+            .image_offset(vk::Offset3D {
+                x: rect.offset.x,
+                y: rect.offset.y,
+                z: 0,
+            })
             .image_extent(vk::Extent3D {
-                width: self.extent.width,
-                height: self.extent.height,
+                width: rect.extent.width,
+                height: rect.extent.height,
                 depth: 1,
             })];
         unsafe {

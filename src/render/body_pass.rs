@@ -22,9 +22,10 @@ use gpu_allocator::MemoryLocation;
 pub struct BodyPush {
     /// Clip from positions relative to `origin` (column-major).
     pub view_proj: [f32; 16],
-    /// xyz: the local origin (camera centre).
+    /// xyz: the local origin (camera centre); w: the shadow receiver's
+    /// least x (relative to the origin).
     pub origin: [f32; 4],
-    /// xyz: direction towards the light.
+    /// xyz: direction towards the light; w: the receiver's least z.
     pub light_dir: [f32; 4],
     /// xyz: the shadow box's centre relative to `origin`; w: its half size
     /// (m), 0 for no shadow map.
@@ -33,8 +34,9 @@ pub struct BodyPush {
     pub appearance: u32,
     /// The features drawn ([`super::appearance::Features`]).
     pub look: u32,
-    /// Up to the struct's alignment.
-    pub _pad: [u32; 2],
+    /// The receiver's greatest x and z: with the two above, the rectangle
+    /// on the ice where the skater's shadow can fall (none when empty).
+    pub receiver_hi: [f32; 2],
 }
 
 /// Direction towards the light (world, not normalised; the shaders normalise
@@ -54,19 +56,28 @@ impl BodyPush {
             shadow: [0.0; 4],
             appearance: look.appearance.packed(),
             look: look.features.0,
-            _pad: [0; 2],
+            receiver_hi: [0.0; 2],
         }
     }
 
     /// With the skater's shadow map over `shadow`.
     fn with_shadow(mut self, shadow: Option<ShadowBox>) -> BodyPush {
         if let Some(b) = shadow {
-            let c = b.centre - glam::DVec3::new(self.origin[0] as f64, self.origin[1] as f64, self.origin[2] as f64);
+            let o = glam::DVec3::new(self.origin[0] as f64, self.origin[1] as f64, self.origin[2] as f64);
+            let c = b.centre - o;
             self.shadow = [c.x as f32, c.y as f32, c.z as f32, b.half_size as f32];
+            let (lo, hi) = b.receiver();
+            self.origin[3] = (lo.x - o.x) as f32;
+            self.light_dir[3] = (lo.y - o.z) as f32;
+            self.receiver_hi = [(hi.x - o.x) as f32, (hi.y - o.z) as f32];
         }
         self
     }
 }
+
+/// Height of the shadow receiver above the ice (glsl/shadow_receiver.vert:
+/// above the lines at 2 mm and the blocks at 4 mm of src/render/rink.rs).
+pub const RECEIVER_Y: f64 = 0.005;
 
 /// Where the skater is in a frame, for the shadow map: an orthographic box
 /// seen from the light, centred on the skater's bounds and just large enough
@@ -78,6 +89,11 @@ pub struct ShadowBox {
     pub centre: glam::DVec3,
     /// Half size (m).
     pub half_size: f64,
+    /// The skater's bounds it was made from (world, m): where its shadow
+    /// can come from and what a frame over a background must redraw.
+    pub lo: glam::DVec3,
+    /// See `lo`.
+    pub hi: glam::DVec3,
 }
 
 impl ShadowBox {
@@ -90,7 +106,30 @@ impl ShadowBox {
         (lo.is_finite() && hi.is_finite()).then(|| ShadowBox {
             centre: 0.5 * (lo + hi),
             half_size: 0.5 * (hi - lo).length() + 0.05,
+            lo,
+            hi,
         })
+    }
+
+    /// The rectangle (x, z) on the ice where the shadow of the bounds can
+    /// fall along [`LIGHT_DIR`]: their corners' shadows, grown by the widest
+    /// soft penumbra (a tenth of the box's size; glsl/body_common.glsl's
+    /// LIGHT_TAN over the box's depth) and 5 cm.
+    pub fn receiver(&self) -> (glam::DVec2, glam::DVec2) {
+        let l = glam::DVec3::from(LIGHT_DIR.map(f64::from)).normalize();
+        let (mut lo, mut hi) = (glam::DVec2::splat(f64::INFINITY), glam::DVec2::splat(f64::NEG_INFINITY));
+        for k in 0..8 {
+            let p = glam::DVec3::new(
+                if k & 1 == 0 { self.lo.x } else { self.hi.x },
+                if k & 2 == 0 { self.lo.y } else { self.hi.y },
+                if k & 4 == 0 { self.lo.z } else { self.hi.z },
+            );
+            let q = p - l * (p.y - RECEIVER_Y) / l.y.max(0.1);
+            lo = lo.min(glam::DVec2::new(q.x, q.z));
+            hi = hi.max(glam::DVec2::new(q.x, q.z));
+        }
+        let grow = 0.1 * self.half_size + 0.05;
+        (lo - grow, hi + grow)
     }
 }
 
@@ -395,6 +434,9 @@ pub struct BodyRenderer {
     targets: Targets,
     extent: vk::Extent2D,
     samples: vk::SampleCountFlags,
+    /// Over a background, draw, resolve and read back the whole frame
+    /// rather than the skater's rectangle (the bytes are the same).
+    full_frame: bool,
     device: ash::Device,
 }
 
@@ -403,6 +445,11 @@ pub struct BodyRenderer {
 pub struct Background {
     color: Image,
     depth: Image,
+    /// The background as a frame without the skater reads back (resolved
+    /// colour, depth sample 0): what a frame drawn only in the skater's
+    /// rectangle is composited into.
+    host_color: Vec<u8>,
+    host_depth: Vec<f32>,
 }
 
 fn samples_flag(n: u32) -> Result<vk::SampleCountFlags> {
@@ -446,6 +493,14 @@ unsafe fn shadow_pass_begin(ctx: &Context, cb: vk::CommandBuffer, map: &Image, f
         .layer_count(1)
         .depth_attachment(&att);
     ctx.device.cmd_begin_rendering(cb, &info);
+    ctx.device.cmd_set_scissor(
+        cb,
+        0,
+        &[vk::Rect2D {
+            offset: vk::Offset2D { x: 0, y: 0 },
+            extent: map.extent,
+        }],
+    );
 }
 
 /// After the shadow pass: the map becomes readable by the fragment shaders.
@@ -852,6 +907,9 @@ struct FrameDraw<'a> {
     depth_back: bool,
     /// Part labels instead of shaded colour.
     seg: bool,
+    /// The pixels drawn, resolved and read back; the rest of the image is
+    /// the background's (only over a background).
+    area: Option<vk::Rect2D>,
 }
 
 impl<'a> FrameDraw<'a> {
@@ -868,6 +926,7 @@ impl<'a> FrameDraw<'a> {
             color_back: true,
             depth_back: false,
             seg: false,
+            area: None,
         }
     }
 }
@@ -920,8 +979,89 @@ impl BodyRenderer {
             targets,
             extent,
             samples,
+            full_frame: false,
             device: ctx.device.clone(),
         })
+    }
+
+    /// Frames over a background drawn whole instead of in the skater's
+    /// rectangle (`odah bench render` times both; the bytes are the same).
+    pub fn with_full_frame(mut self, on: bool) -> BodyRenderer {
+        self.full_frame = on;
+        self
+    }
+
+    /// The rectangle (x, y, width, height) that [`BodyRenderer::render_on`]
+    /// draws, resolves and reads back for this camera, shadow box and look;
+    /// the rest of its frame is the background's.
+    pub fn drawn_area(&self, camera: &Camera, shadow: Option<ShadowBox>, look: Look) -> (u32, u32, u32, u32) {
+        let r = if self.full_frame {
+            self.whole()
+        } else {
+            self.skater_area(camera, shadow, look)
+        };
+        (r.offset.x as u32, r.offset.y as u32, r.extent.width, r.extent.height)
+    }
+
+    /// The whole image.
+    fn whole(&self) -> vk::Rect2D {
+        vk::Rect2D {
+            offset: vk::Offset2D { x: 0, y: 0 },
+            extent: self.extent,
+        }
+    }
+
+    /// The pixels a frame over a background can change: the projection of
+    /// the skater's bounds (grown by 5 cm), of their mirror image in the ice
+    /// and of the shadow receiver's rectangle, grown by 2 pixels; the whole image when there is no box, a point is
+    /// behind the camera, or the rectangle is most of the image anyway.
+    fn skater_area(&self, camera: &Camera, shadow: Option<ShadowBox>, look: Look) -> vk::Rect2D {
+        let Some(b) = shadow else { return self.whole() };
+        let (blo, bhi) = (b.lo - 0.05, b.hi + 0.05);
+        let mut pts = Vec::with_capacity(20);
+        for k in 0..8 {
+            let c = glam::DVec3::new(
+                if k & 1 == 0 { blo.x } else { bhi.x },
+                if k & 2 == 0 { blo.y } else { bhi.y },
+                if k & 4 == 0 { blo.z } else { bhi.z },
+            );
+            pts.push(c);
+            if look.features.contains(Features::REFLECTION) {
+                pts.push(glam::DVec3::new(c.x, -c.y, c.z));
+            }
+        }
+        let (rlo, rhi) = b.receiver();
+        for (x, z) in [(rlo.x, rlo.y), (rhi.x, rlo.y), (rlo.x, rhi.y), (rhi.x, rhi.y)] {
+            pts.push(glam::DVec3::new(x, RECEIVER_Y, z));
+        }
+        let (mut lo, mut hi) = (glam::DVec2::splat(f64::INFINITY), glam::DVec2::splat(f64::NEG_INFINITY));
+        for p in pts {
+            match camera.project(p) {
+                Some((u, v, z)) if z > NEAR => {
+                    lo = lo.min(glam::DVec2::new(u, v));
+                    hi = hi.max(glam::DVec2::new(u, v));
+                }
+                _ => return self.whole(),
+            }
+        }
+        let (w, hgt) = (self.extent.width as f64, self.extent.height as f64);
+        let x0 = (lo.x.floor() - 2.0).clamp(0.0, w);
+        let y0 = (lo.y.floor() - 2.0).clamp(0.0, hgt);
+        let x1 = (hi.x.ceil() + 2.0).clamp(0.0, w);
+        let y1 = (hi.y.ceil() + 2.0).clamp(0.0, hgt);
+        if x1 <= x0 || y1 <= y0 || (x1 - x0) * (y1 - y0) > 0.6 * w * hgt {
+            return self.whole();
+        }
+        vk::Rect2D {
+            offset: vk::Offset2D {
+                x: x0 as i32,
+                y: y0 as i32,
+            },
+            extent: vk::Extent2D {
+                width: (x1 - x0) as u32,
+                height: (y1 - y0) as u32,
+            },
+        }
     }
 
     /// Renders frame `frame` of a posed batch (which must have normals) seen by
@@ -1030,7 +1170,12 @@ impl BodyRenderer {
                 A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
             );
             let color_atts = [color_attachment(color.view, false, CLEAR)];
-            self.begin_camera_pass(cb, &color_atts, &depth_attachment(depth.view, false, true));
+            self.begin_camera_pass(
+                cb,
+                &color_atts,
+                &depth_attachment(depth.view, false, true),
+                self.whole(),
+            );
             self.use_pipeline(cb, &self.pipelines.main, &push);
             MeshDraw::scene(scene).record(d, cb);
             if look.features.contains(Features::REFLECTION) {
@@ -1059,7 +1204,25 @@ impl BodyRenderer {
                 A::TRANSFER_READ,
             );
         })?;
-        Ok(Background { color, depth })
+        let mut bg = Background {
+            color,
+            depth,
+            host_color: Vec::new(),
+            host_depth: Vec::new(),
+        };
+        // A frame with nothing drawn over it, resolved and read back as a
+        // frame is: outside the skater's rectangle every frame is this.
+        let whole = self.whole();
+        ctx.submit_and_wait(|cb| unsafe {
+            self.record_fresh_targets(ctx, cb, Some(&bg), true, whole);
+            let (color_att, depth_att) = self.camera_attachments(true, false, true);
+            self.begin_camera_pass(cb, &[color_att], &depth_att, whole);
+            d.cmd_end_rendering(cb);
+            self.record_copies_back(ctx, cb, true, true, whole);
+        })?;
+        let (c, z) = self.read_back(ctx, None, true, true, whole)?;
+        (bg.host_color, bg.host_depth) = (c, z);
+        Ok(bg)
     }
 
     /// Renders a frame over a prepared background: the scene is copied in,
@@ -1080,10 +1243,12 @@ impl BodyRenderer {
         shadow: Option<ShadowBox>,
         want_depth: bool,
     ) -> Result<(Vec<u8>, Vec<f32>)> {
+        let area = (!self.full_frame).then(|| self.skater_area(camera, shadow, look));
         let job = FrameDraw {
             background: Some(bg),
             shadow,
             depth_back: want_depth,
+            area,
             ..FrameDraw::body(mesh, posed, frame, camera, look)
         };
         self.draw(ctx, &job)
@@ -1140,22 +1305,71 @@ impl BodyRenderer {
         let shadow = if job.seg { None } else { job.shadow };
         let push = BodyPush::new(camera, job.look).with_shadow(shadow);
         let body = MeshDraw::body(job.mesh, job.posed, normals, job.frame);
+        let area = match (job.background, job.area) {
+            (Some(_), Some(a)) => a,
+            _ => self.whole(),
+        };
         ctx.submit_and_wait(|cb| unsafe {
             if shadow.is_some() {
                 self.record_shadow_map(ctx, cb, &push, &body);
             }
-            self.record_fresh_targets(ctx, cb, job.background, job.depth_back);
-            self.record_camera_pass(cb, job, &push, &body, shadow.is_some());
-            self.record_copies_back(ctx, cb, job.color_back, job.depth_back);
+            self.record_fresh_targets(ctx, cb, job.background, job.depth_back, area);
+            self.record_camera_pass(cb, job, &push, &body, shadow.is_some(), area);
+            self.record_copies_back(ctx, cb, job.color_back, job.depth_back, area);
         })?;
-        let n = (self.extent.width * self.extent.height) as usize;
-        let depth = if job.depth_back {
-            self.targets.depth_readback.read::<f32>(ctx, n)?
+        self.read_back(
+            ctx,
+            job.background.filter(|_| area != self.whole()),
+            job.color_back,
+            job.depth_back,
+            area,
+        )
+    }
+
+    /// The frame's colour and depth from the host buffers: the whole image,
+    /// or `area` of it composited into the background's copies.
+    fn read_back(
+        &self,
+        ctx: &Context,
+        bg: Option<&Background>,
+        color_back: bool,
+        depth_back: bool,
+        area: vk::Rect2D,
+    ) -> Result<(Vec<u8>, Vec<f32>)> {
+        let (x0, y0) = (area.offset.x as usize, area.offset.y as usize);
+        let (rw, rh) = (area.extent.width as usize, area.extent.height as usize);
+        let w = self.extent.width as usize;
+        let n = rw * rh;
+        // Rows of the rectangle (packed) into the whole image's copy.
+        fn paste<T: Copy>(whole: &mut [T], rect: &[T], w: usize, x0: usize, y0: usize, rw: usize, k: usize) {
+            for (r, row) in rect.chunks_exact(rw * k).enumerate() {
+                let at = ((y0 + r) * w + x0) * k;
+                whole[at..at + rw * k].copy_from_slice(row);
+            }
+        }
+        let depth = if depth_back {
+            let d = self.targets.depth_readback.read::<f32>(ctx, n)?;
+            match bg {
+                Some(b) => {
+                    let mut whole = b.host_depth.clone();
+                    paste(&mut whole, &d, w, x0, y0, rw, 1);
+                    whole
+                }
+                None => d,
+            }
         } else {
             Vec::new()
         };
-        let color = if job.color_back {
-            self.targets.readback.read::<u8>(ctx, n * 4)?
+        let color = if color_back {
+            let c = self.targets.readback.read::<u8>(ctx, n * 4)?;
+            match bg {
+                Some(b) => {
+                    let mut whole = b.host_color.clone();
+                    paste(&mut whole, &c, w, x0, y0, rw, 4);
+                    whole
+                }
+                None => c,
+            }
         } else {
             Vec::new()
         };
@@ -1187,6 +1401,7 @@ impl BodyRenderer {
         cb: vk::CommandBuffer,
         bg: Option<&Background>,
         depth_back: bool,
+        area: vk::Rect2D,
     ) {
         use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
         let t = &self.targets;
@@ -1220,6 +1435,7 @@ impl BodyRenderer {
                 cb,
                 &b.color,
                 t.draw_target(),
+                area,
                 L::COLOR_ATTACHMENT_OPTIMAL,
                 S::COLOR_ATTACHMENT_OUTPUT,
                 A::COLOR_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_READ,
@@ -1235,6 +1451,7 @@ impl BodyRenderer {
                 cb,
                 &b.depth,
                 &t.depth,
+                area,
                 L::DEPTH_ATTACHMENT_OPTIMAL,
                 S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
                 A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
@@ -1246,8 +1463,8 @@ impl BodyRenderer {
         }
     }
 
-    /// Copies a background image into `dst` and leaves it in `layout`,
-    /// ready for `stage` and `access`.
+    /// Copies `area` of a background image into `dst` and leaves it in
+    /// `layout`, ready for `stage` and `access`.
     #[allow(clippy::too_many_arguments)]
     unsafe fn record_copy_in(
         &self,
@@ -1255,6 +1472,7 @@ impl BodyRenderer {
         cb: vk::CommandBuffer,
         src: &Image,
         dst: &Image,
+        area: vk::Rect2D,
         layout: vk::ImageLayout,
         stage: vk::PipelineStageFlags,
         access: vk::AccessFlags,
@@ -1276,12 +1494,19 @@ impl BodyRenderer {
             base_array_layer: 0,
             layer_count: 1,
         };
+        let at = vk::Offset3D {
+            x: area.offset.x,
+            y: area.offset.y,
+            z: 0,
+        };
         let region = [vk::ImageCopy::default()
             .src_subresource(sub)
+            .src_offset(at)
             .dst_subresource(sub)
+            .dst_offset(at)
             .extent(vk::Extent3D {
-                width: self.extent.width,
-                height: self.extent.height,
+                width: area.extent.width,
+                height: area.extent.height,
                 depth: 1,
             })];
         self.device.cmd_copy_image(
@@ -1304,6 +1529,41 @@ impl BodyRenderer {
         );
     }
 
+    /// The camera pass's colour attachment (resolved into the single-sample
+    /// image when multisampled) and depth (its sample 0 kept when wanted
+    /// back), cleared or, over a background, loaded.
+    fn camera_attachments(
+        &self,
+        loaded: bool,
+        seg: bool,
+        depth_back: bool,
+    ) -> (
+        vk::RenderingAttachmentInfo<'static>,
+        vk::RenderingAttachmentInfo<'static>,
+    ) {
+        let t = &self.targets;
+        let clear = if seg { [0.0, 0.0, 0.0, 1.0] } else { CLEAR };
+        let mut color_att = color_attachment(t.draw_target().view, loaded, clear);
+        if t.color_ms.is_some() {
+            color_att = color_att
+                .resolve_mode(vk::ResolveModeFlags::AVERAGE)
+                .resolve_image_view(t.color.view)
+                .resolve_image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+                .store_op(vk::AttachmentStoreOp::DONT_CARE);
+        }
+        let mut depth_att = depth_attachment(t.depth.view, loaded, false);
+        if depth_back {
+            depth_att = match &t.depth_resolve {
+                Some(r) => depth_att
+                    .resolve_mode(vk::ResolveModeFlags::SAMPLE_ZERO)
+                    .resolve_image_view(r.view)
+                    .resolve_image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL),
+                None => depth_att.store_op(vk::AttachmentStoreOp::STORE),
+            };
+        }
+        (color_att, depth_att)
+    }
+
     /// Begins a pass into the camera's attachments with the shadow map's
     /// descriptor set bound (every body and rink shader declares it).
     unsafe fn begin_camera_pass(
@@ -1311,16 +1571,15 @@ impl BodyRenderer {
         cb: vk::CommandBuffer,
         color: &[vk::RenderingAttachmentInfo],
         depth: &vk::RenderingAttachmentInfo,
+        area: vk::Rect2D,
     ) {
         let info = vk::RenderingInfo::default()
-            .render_area(vk::Rect2D {
-                offset: vk::Offset2D { x: 0, y: 0 },
-                extent: self.extent,
-            })
+            .render_area(area)
             .layer_count(1)
             .color_attachments(color)
             .depth_attachment(depth);
         self.device.cmd_begin_rendering(cb, &info);
+        self.device.cmd_set_scissor(cb, 0, &[area]);
         self.device.cmd_bind_descriptor_sets(
             cb,
             vk::PipelineBindPoint::GRAPHICS,
@@ -1341,29 +1600,11 @@ impl BodyRenderer {
         push: &BodyPush,
         body: &MeshDraw,
         shadowed: bool,
+        area: vk::Rect2D,
     ) {
-        let t = &self.targets;
         let loaded = job.background.is_some();
-        let clear = if job.seg { [0.0, 0.0, 0.0, 1.0] } else { CLEAR };
-        let mut color_att = color_attachment(t.draw_target().view, loaded, clear);
-        if t.color_ms.is_some() {
-            color_att = color_att
-                .resolve_mode(vk::ResolveModeFlags::AVERAGE)
-                .resolve_image_view(t.color.view)
-                .resolve_image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
-                .store_op(vk::AttachmentStoreOp::DONT_CARE);
-        }
-        let mut depth_att = depth_attachment(t.depth.view, loaded, false);
-        if job.depth_back {
-            depth_att = match &t.depth_resolve {
-                Some(r) => depth_att
-                    .resolve_mode(vk::ResolveModeFlags::SAMPLE_ZERO)
-                    .resolve_image_view(r.view)
-                    .resolve_image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL),
-                None => depth_att.store_op(vk::AttachmentStoreOp::STORE),
-            };
-        }
-        self.begin_camera_pass(cb, &[color_att], &depth_att);
+        let (color_att, depth_att) = self.camera_attachments(loaded, job.seg, job.depth_back);
+        self.begin_camera_pass(cb, &[color_att], &depth_att, area);
         let main = if job.seg {
             &self.pipelines.seg
         } else {
@@ -1409,7 +1650,14 @@ impl BodyRenderer {
     }
 
     /// Copies the depth (sample 0) and colour images into the host buffers.
-    unsafe fn record_copies_back(&self, ctx: &Context, cb: vk::CommandBuffer, color_back: bool, depth_back: bool) {
+    unsafe fn record_copies_back(
+        &self,
+        ctx: &Context,
+        cb: vk::CommandBuffer,
+        color_back: bool,
+        depth_back: bool,
+        area: vk::Rect2D,
+    ) {
         use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
         let t = &self.targets;
         if depth_back {
@@ -1424,7 +1672,7 @@ impl BodyRenderer {
                 S::TRANSFER,
                 A::TRANSFER_READ,
             );
-            src.copy_to_buffer(ctx, cb, &t.depth_readback);
+            src.copy_rect_to_buffer(ctx, cb, &t.depth_readback, area);
         }
         if !color_back {
             return;
@@ -1439,7 +1687,7 @@ impl BodyRenderer {
             S::TRANSFER,
             A::TRANSFER_READ,
         );
-        t.color.copy_to_buffer(ctx, cb, &t.readback);
+        t.color.copy_rect_to_buffer(ctx, cb, &t.readback, area);
         let mb = [vk::MemoryBarrier::default()
             .src_access_mask(A::TRANSFER_WRITE)
             .dst_access_mask(A::HOST_READ)];
