@@ -1195,7 +1195,8 @@ fn a_body_texture_paints_each_triangle_from_its_own_corners() {
 /// skater's rectangle and composited into the background's own read-back:
 /// colour and depth are byte for byte the whole frame's, at 1× and 4×
 /// MSAA, in the plain and the full look (shadow, soft shadow, reflection),
-/// from cameras near and far.
+/// from cameras near and far; and a rig's cameras drawn at one frame with
+/// one shadow map give each camera's own frame.
 #[test]
 fn the_skaters_rectangle_gives_the_whole_frames_bytes() {
     use odah::render::{rink, SceneMesh, ShadowBox};
@@ -1240,6 +1241,8 @@ fn the_skaters_rectangle_gives_the_whole_frames_bytes() {
         let rect = BodyRenderer::new(&ctx, w, h, msaa).unwrap();
         let whole = BodyRenderer::new(&ctx, w, h, msaa).unwrap().with_full_frame(true);
         for look in [plain(1), Look::default()] {
+            let mut each = Vec::new();
+            let mut bgs = Vec::new();
             for cam in &cams {
                 let bg = rect.background(&ctx, &scene, cam, look).unwrap();
                 let bg_whole = whole.background(&ctx, &scene, cam, look).unwrap();
@@ -1266,7 +1269,19 @@ fn the_skaters_rectangle_gives_the_whole_frames_bytes() {
                     .filter(|p| p.is_some())
                     .count();
                 assert!(seen > 100, "the skater covers only {seen} pixels");
+                each.push(a);
+                bgs.push(bg);
             }
+            // The rig's cameras at one frame, one shadow map for all, drawn
+            // for the first camera (the map holds another box before).
+            let elsewhere = ShadowBox::around(&[lo - 1.0, hi + 1.0]);
+            rect.render_on(&ctx, &bgs[0], &mesh, &posed, 0, &cams[0], look, elsewhere, false)
+                .unwrap();
+            let views: Vec<_> = bgs.iter().zip(&cams).collect();
+            let rig = rect
+                .render_rig_frame(&ctx, &views, &mesh, &posed, 0, look, shadow, true)
+                .unwrap();
+            assert!(rig == each, "msaa {msaa}: a shared shadow map changed a camera's frame");
         }
     }
     assert!(

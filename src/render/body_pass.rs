@@ -75,6 +75,24 @@ impl BodyPush {
     }
 }
 
+impl BodyPush {
+    /// The push block of the shadow map's pass: positions relative to the
+    /// shadow box's centre, so the map is the same whichever camera the
+    /// frame is for, and a rig's cameras share it.
+    fn light_view(b: &ShadowBox, look: Look) -> BodyPush {
+        let c = b.centre;
+        BodyPush {
+            view_proj: [0.0; 16],
+            origin: [c.x as f32, c.y as f32, c.z as f32, 0.0],
+            light_dir: [LIGHT_DIR[0], LIGHT_DIR[1], LIGHT_DIR[2], 0.0],
+            shadow: [0.0, 0.0, 0.0, b.half_size as f32],
+            appearance: look.appearance.packed(),
+            look: look.features.0,
+            receiver_hi: [0.0; 2],
+        }
+    }
+}
+
 /// Height of the shadow receiver above the ice (glsl/shadow_receiver.vert:
 /// above the lines at 2 mm and the blocks at 4 mm of src/render/rink.rs).
 pub const RECEIVER_Y: f64 = 0.005;
@@ -910,6 +928,9 @@ struct FrameDraw<'a> {
     /// The pixels drawn, resolved and read back; the rest of the image is
     /// the background's (only over a background).
     area: Option<vk::Rect2D>,
+    /// The shadow map already holds this frame's skater (an earlier camera
+    /// of the rig drew it).
+    shadow_ready: bool,
 }
 
 impl<'a> FrameDraw<'a> {
@@ -927,6 +948,7 @@ impl<'a> FrameDraw<'a> {
             depth_back: false,
             seg: false,
             area: None,
+            shadow_ready: false,
         }
     }
 }
@@ -1254,6 +1276,40 @@ impl BodyRenderer {
         self.draw(ctx, &job)
     }
 
+    /// [`BodyRenderer::render_on`] for every camera of a rig at one frame,
+    /// `views` pairing each camera with its background: the skater's shadow
+    /// map is drawn once, for the first, and read by all (the bytes are
+    /// each camera's `render_on`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn render_rig_frame(
+        &self,
+        ctx: &Context,
+        views: &[(&Background, &Camera)],
+        mesh: &BodyMesh,
+        posed: &PosedBatch,
+        frame: usize,
+        look: Look,
+        shadow: Option<ShadowBox>,
+        want_depth: bool,
+    ) -> Result<Vec<(Vec<u8>, Vec<f32>)>> {
+        views
+            .iter()
+            .enumerate()
+            .map(|(i, &(bg, camera))| {
+                let area = (!self.full_frame).then(|| self.skater_area(camera, shadow, look));
+                let job = FrameDraw {
+                    background: Some(bg),
+                    shadow,
+                    depth_back: want_depth,
+                    area,
+                    shadow_ready: i > 0,
+                    ..FrameDraw::body(mesh, posed, frame, camera, look)
+                };
+                self.draw(ctx, &job)
+            })
+            .collect()
+    }
+
     /// Part labels of every pixel (0: background or rink, 1 + the index in
     /// `PART_NAMES` for the body), for segmentation masks. Use a renderer
     /// with one sample per pixel: resolved edges would mix parts.
@@ -1310,8 +1366,8 @@ impl BodyRenderer {
             _ => self.whole(),
         };
         ctx.submit_and_wait(|cb| unsafe {
-            if shadow.is_some() {
-                self.record_shadow_map(ctx, cb, &push, &body);
+            if let (Some(b), false) = (shadow, job.shadow_ready) {
+                self.record_shadow_map(ctx, cb, &BodyPush::light_view(&b, job.look), &body);
             }
             self.record_fresh_targets(ctx, cb, job.background, job.depth_back, area);
             self.record_camera_pass(cb, job, &push, &body, shadow.is_some(), area);

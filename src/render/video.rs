@@ -235,22 +235,27 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                 // Frame by frame, every camera in turn, so that each camera's
                 // encoder always has work while the next frames render.
                 for f in c0..c1 {
-                    for (ci, nc) in rig.cameras.iter().enumerate() {
+                    // Every camera of the rig at this frame, one shadow map.
+                    let t1 = std::time::Instant::now();
+                    let views: Vec<_> = backgrounds
+                        .iter()
+                        .zip(&rig.cameras)
+                        .map(|(b, nc)| (b, &nc.camera))
+                        .collect();
+                    let frames = renderer.render_rig_frame(
+                        &ctx,
+                        &views,
+                        &mesh,
+                        &posed,
+                        f - c0,
+                        look,
+                        ShadowBox::around(&tg.corners[f]),
+                        true,
+                    )?;
+                    report.render_seconds += t1.elapsed().as_secs_f64();
+                    for (ci, (nc, (rgba, depth))) in rig.cameras.iter().zip(frames).enumerate() {
                         let cam_dir = &cam_dirs[ci];
-                        let t1 = std::time::Instant::now();
-                        let (rgba, depth) = renderer.render_on(
-                            &ctx,
-                            &backgrounds[ci],
-                            &mesh,
-                            &posed,
-                            f - c0,
-                            &nc.camera,
-                            look,
-                            ShadowBox::around(&tg.corners[f]),
-                            true,
-                        )?;
                         let t2 = std::time::Instant::now();
-                        report.render_seconds += (t2 - t1).as_secs_f64();
                         let cam = &nc.camera;
                         let points = [&tg.sk.markers[f][..], &tg.sk.centres[f], &tg.body_markers[f]];
                         vis.record(ci * nf + (f - a), cam, &depth, points);
