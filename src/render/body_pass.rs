@@ -1265,15 +1265,8 @@ impl BodyRenderer {
         shadow: Option<ShadowBox>,
         want_depth: bool,
     ) -> Result<(Vec<u8>, Vec<f32>)> {
-        let area = (!self.full_frame).then(|| self.skater_area(camera, shadow, look));
-        let job = FrameDraw {
-            background: Some(bg),
-            shadow,
-            depth_back: want_depth,
-            area,
-            ..FrameDraw::body(mesh, posed, frame, camera, look)
-        };
-        self.draw(ctx, &job)
+        self.render_rig_frame(ctx, &[(bg, camera)], mesh, posed, frame, look, shadow, want_depth)
+            .map(|mut v| v.remove(0))
     }
 
     /// [`BodyRenderer::render_on`] for every camera of a rig at one frame,
