@@ -141,9 +141,10 @@ const IMAGES_PER_TRIAL_FRAME: [f64; 4] = [1.76, 2.56, 1.36, 0.92];
 
 /// Measured on the 2-core machine with lavapipe: 1920×1080 frames rendered
 /// in the default look and written (`odah render --setup 2 --outputs png`
-/// of the demo's subject P1: 3,440 images in 531 s, the hall drawn once per
-/// camera).
-const IMAGES_PER_SECOND_1080P: f64 = 6.5;
+/// of the demo's subject P1: 3,440 images in 333 s of rendering and
+/// writing, the hall drawn once per camera, each frame in the skater's
+/// rectangle).
+const IMAGES_PER_SECOND_1080P: f64 = 10.3;
 
 fn list_trcs(dir: &Path, static_trc: &Path) -> Result<Vec<PathBuf>> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
