@@ -301,27 +301,13 @@ layout(set = 1, binding = 0) uniform texture2D body_texture;
 layout(set = 1, binding = 1) uniform sampler body_sampler;
 layout(set = 1, binding = 2, std430) readonly buffer Corners { vec4 corners[]; };
 
-// The texture coordinate of surface point p in triangle f, unclamped (its
-// screen derivatives pick the mip level), and clamped into the triangle
-// (what is sampled: a pixel centre past the triangle's edge still takes
-// this triangle's texels, never a neighbouring island's).
-void texture_coords(uint f, vec3 p, out vec2 raw, out vec2 inside) {
-    vec4 c0 = corners[4u * f], c1 = corners[4u * f + 1u], c2 = corners[4u * f + 2u];
-    vec4 t = corners[4u * f + 3u];
-    vec3 e0 = c1.xyz - c0.xyz, e1 = c2.xyz - c0.xyz, e2 = p - c0.xyz;
-    float d00 = dot(e0, e0), d01 = dot(e0, e1), d11 = dot(e1, e1);
-    float d20 = dot(e2, e0), d21 = dot(e2, e1);
-    float den = d00 * d11 - d01 * d01;
-    vec3 b = vec3(1.0 / 3.0);
-    if (den > 1e-30) {
-        float b1 = (d11 * d20 - d01 * d21) / den, b2 = (d00 * d21 - d01 * d20) / den;
-        b = vec3(1.0 - b1 - b2, b1, b2);
-    }
-    vec2 u0 = vec2(c0.w, t.x), u1 = vec2(c1.w, t.y), u2 = vec2(c2.w, t.z);
-    raw = b.x * u0 + b.y * u1 + b.z * u2;
-    vec3 k = max(b, vec3(0.0));
-    k /= k.x + k.y + k.z;
-    inside = k.x * u0 + k.y * u1 + k.z * u2;
+// The weights of corners 1 and 2 (corner 0 takes the rest) of a
+// displacement d from corner 0 in the plane of the edges e0, e1, whose Gram
+// matrix is g = (e0·e0, e0·e1, e1·e1): linear in d, so one function gives a
+// point's place in its triangle and the screen derivatives of it.
+vec2 weights(vec3 e0, vec3 e1, vec3 g, vec3 d) {
+    float d20 = dot(d, e0), d21 = dot(d, e1);
+    return vec2(g.z * d20 - g.y * d21, g.x * d21 - g.y * d20) / (g.x * g.z - g.y * g.y);
 }
 #endif
 
@@ -363,12 +349,23 @@ void main() {
     // the surface coordinates' derivatives (an interpolant) are reliable,
     // derivatives of values read by gl_PrimitiveID in helper lanes are not
     // on every device.
-    vec2 uv_raw, uv, uv_x, uv_y, unused;
     vec3 ds_dx = dFdx(v_surf), ds_dy = dFdy(v_surf);
-    texture_coords(uint(gl_PrimitiveID), v_surf, uv_raw, uv);
-    texture_coords(uint(gl_PrimitiveID), v_surf + ds_dx, uv_x, unused);
-    texture_coords(uint(gl_PrimitiveID), v_surf + ds_dy, uv_y, unused);
-    vec3 painted = textureGrad(sampler2D(body_texture, body_sampler), uv, uv_x - uv_raw, uv_y - uv_raw).rgb;
+    uint f = uint(gl_PrimitiveID);
+    vec4 c0 = corners[4u * f], c1 = corners[4u * f + 1u], c2 = corners[4u * f + 2u], t = corners[4u * f + 3u];
+    vec3 e0 = c1.xyz - c0.xyz, e1 = c2.xyz - c0.xyz;
+    vec3 g = vec3(dot(e0, e0), dot(e0, e1), dot(e1, e1));
+    bool degenerate = g.x * g.z - g.y * g.y <= 1e-30;
+    vec2 u0 = vec2(c0.w, t.x), du1 = vec2(c1.w, t.y) - u0, du2 = vec2(c2.w, t.z) - u0;
+    vec2 w = degenerate ? vec2(1.0 / 3.0) : weights(e0, e1, g, v_surf - c0.xyz);
+    vec2 wx = degenerate ? vec2(0.0) : weights(e0, e1, g, ds_dx);
+    vec2 wy = degenerate ? vec2(0.0) : weights(e0, e1, g, ds_dy);
+    // Sampled clamped into the triangle: a pixel centre past its edge still
+    // takes this triangle's texels, never a neighbouring island's.
+    vec3 k = max(vec3(1.0 - w.x - w.y, w), vec3(0.0));
+    k /= k.x + k.y + k.z;
+    vec2 uv = u0 + k.y * du1 + k.z * du2;
+    vec3 painted = textureGrad(sampler2D(body_texture, body_sampler), uv, wx.x * du1 + wx.y * du2,
+                               wy.x * du1 + wy.y * du2).rgb;
     mat = Material(painted, 0.2, 24.0, 0.0);
 #endif
     vec3 n = normalize(v_normal);
