@@ -369,22 +369,7 @@ fn quality_rows(
         cy: cam.cy * 2.0,
         ..cam.clone()
     };
-    let lin = |c: u8| {
-        let c = c as f64 / 255.0;
-        if c <= 0.04045 {
-            c / 12.92
-        } else {
-            ((c + 0.055) / 1.055).powf(2.4)
-        }
-    };
-    let srgb = |c: f64| {
-        let s = if c <= 0.0031308 {
-            12.92 * c
-        } else {
-            1.055 * c.powf(1.0 / 2.4) - 0.055
-        };
-        255.0 * s.clamp(0.0, 1.0)
-    };
+    use crate::render::texture::{linear_to_srgb as srgb, srgb_to_linear as lin};
     let reference: Vec<Vec<f64>> = {
         let r = BodyRenderer::with_shadow_map(ctx, big.width, big.height, ref_msaa, 4096)?;
         let bg = r.background(ctx, scene, &big, look)?;

@@ -53,6 +53,33 @@ impl Drop for Sampler {
     }
 }
 
+/// A descriptor set layout, destroyed with this value: for an object that
+/// allocates its own set (a body's material) for a pipeline layout made
+/// elsewhere (layouts of the same bindings are compatible).
+pub struct SetLayout {
+    /// The Vulkan handle.
+    pub raw: vk::DescriptorSetLayout,
+    device: ash::Device,
+}
+
+impl SetLayout {
+    /// A layout of `bindings`; `what` names it in errors.
+    pub fn new(ctx: &Context, what: &str, bindings: &[vk::DescriptorSetLayoutBinding]) -> Result<SetLayout> {
+        let raw = super::pipeline::descriptor_set_layout(ctx, bindings)
+            .map_err(|e| Error::Gpu(format!("{what} descriptor set layout: {e}")))?;
+        Ok(SetLayout {
+            raw,
+            device: ctx.device.clone(),
+        })
+    }
+}
+
+impl Drop for SetLayout {
+    fn drop(&mut self) {
+        unsafe { self.device.destroy_descriptor_set_layout(self.raw, None) };
+    }
+}
+
 /// What binding i of a set holds.
 #[derive(Clone, Copy)]
 pub enum Descriptor {

@@ -14,7 +14,7 @@ pub mod timing;
 
 pub use buffer::Buffer;
 pub use context::{Context, ContextOptions, DeviceChoice};
-pub use descriptor::{Descriptor, DescriptorSet, Sampler};
+pub use descriptor::{Descriptor, DescriptorSet, Sampler, SetLayout};
 pub use graphics::{Blend, DepthTest, GraphicsDesc, GraphicsPipeline};
 pub use image::Image;
 pub(crate) use pipeline::host_read_barrier;

@@ -4,12 +4,13 @@
 
 use super::appearance::{surface_coords, Features, Look};
 use super::camera::Camera;
+use super::camera_setups::bounds_corners;
 use super::texture::Texture;
 use crate::body::lbs_gpu::PosedBatch;
 use crate::body::BodyModel;
 use crate::gpu::{
     Blend, Buffer, Context, DepthTest, Descriptor, DescriptorSet, GraphicsDesc, GraphicsPipeline, Image,
-    PipelineLayout, Sampler,
+    PipelineLayout, Sampler, SetLayout,
 };
 use crate::{Error, Result};
 use ash::vk;
@@ -73,9 +74,7 @@ impl BodyPush {
         }
         self
     }
-}
 
-impl BodyPush {
     /// The push block of the shadow map's pass: positions relative to the
     /// shadow box's centre, so the map is the same whichever camera the
     /// frame is for, and a rig's cameras share it.
@@ -136,12 +135,7 @@ impl ShadowBox {
     pub fn receiver(&self) -> (glam::DVec2, glam::DVec2) {
         let l = glam::DVec3::from(LIGHT_DIR.map(f64::from)).normalize();
         let (mut lo, mut hi) = (glam::DVec2::splat(f64::INFINITY), glam::DVec2::splat(f64::NEG_INFINITY));
-        for k in 0..8 {
-            let p = glam::DVec3::new(
-                if k & 1 == 0 { self.lo.x } else { self.hi.x },
-                if k & 2 == 0 { self.lo.y } else { self.hi.y },
-                if k & 4 == 0 { self.lo.z } else { self.hi.z },
-            );
+        for p in bounds_corners(&[self.lo, self.hi], 0.0) {
             let q = p - l * (p.y - RECEIVER_Y) / l.y.max(0.1);
             lo = lo.min(glam::DVec2::new(q.x, q.z));
             hi = hi.max(glam::DVec2::new(q.x, q.z));
@@ -218,6 +212,11 @@ impl BodyMesh {
     /// vertex when absent) and surface coordinates
     /// ([`super::appearance::surface_coords`]).
     pub fn new(ctx: &Context, model: &BodyModel) -> Result<BodyMesh> {
+        BodyMesh::with_surface(ctx, model, &surface_coords(model)?)
+    }
+
+    /// [`BodyMesh::new`] with the surface coordinates already made.
+    fn with_surface(ctx: &Context, model: &BodyModel, surf: &[f32]) -> Result<BodyMesh> {
         let (index_usage, vertex) = (vk::BufferUsageFlags::INDEX_BUFFER, vk::BufferUsageFlags::VERTEX_BUFFER);
         let labels: Vec<u32> = match &model.part_labels {
             Some(l) => l.iter().map(|&x| x as u32).collect(),
@@ -227,7 +226,7 @@ impl BodyMesh {
             index: Buffer::with_data(ctx, "body_index", index_usage, &model.faces)?,
             index_count: model.faces.len() as u32,
             parts: Buffer::with_data(ctx, "body_parts", vertex, &labels)?,
-            surface: Buffer::with_data(ctx, "body_surface", vertex, &surface_coords(model)?)?,
+            surface: Buffer::with_data(ctx, "body_surface", vertex, surf)?,
             num_verts: model.num_verts,
             material: None,
         })
@@ -252,8 +251,8 @@ impl BodyMesh {
                 ctx.device_name()
             )));
         }
-        let mut mesh = BodyMesh::new(ctx, model)?;
         let surf = surface_coords(model)?;
+        let mut mesh = BodyMesh::with_surface(ctx, model, &surf)?;
         let mut corners = Vec::with_capacity(model.faces.len() / 3 * 16);
         for (f, t) in model.faces.chunks_exact(3).zip(uv.faces.chunks_exact(3)) {
             for k in 0..3 {
@@ -267,6 +266,14 @@ impl BodyMesh {
         }
         mesh.material = Some(Material::new(ctx, texture, &corners)?);
         Ok(mesh)
+    }
+
+    /// [`BodyMesh::textured`] with `texture`, else [`BodyMesh::new`].
+    pub fn painted(ctx: &Context, model: &BodyModel, texture: Option<&Texture>) -> Result<BodyMesh> {
+        match texture {
+            Some(t) => BodyMesh::textured(ctx, model, t),
+            None => BodyMesh::new(ctx, model),
+        }
     }
 
     /// Whether the body is painted from its own texture.
@@ -300,18 +307,6 @@ struct Material {
     _sampler: Sampler,
     _image: Image,
     _corners: Buffer,
-}
-
-/// A descriptor set layout owned by what allocates from it.
-struct SetLayout {
-    raw: vk::DescriptorSetLayout,
-    device: ash::Device,
-}
-
-impl Drop for SetLayout {
-    fn drop(&mut self) {
-        unsafe { self.device.destroy_descriptor_set_layout(self.raw, None) };
-    }
 }
 
 impl Material {
@@ -384,11 +379,7 @@ impl Material {
         // Trilinear: the mip level from the texture coordinates' screen
         // derivatives; clamped at the border, as body textures are atlases.
         let sampler = Sampler::new(ctx, "body texture", vk::Filter::LINEAR, None)?;
-        let set_layout = SetLayout {
-            raw: crate::gpu::pipeline::descriptor_set_layout(ctx, &material_bindings())
-                .map_err(|e| Error::Gpu(format!("body material layout: {e}")))?,
-            device: d.clone(),
-        };
+        let set_layout = SetLayout::new(ctx, "body material", &material_bindings())?;
         let set = DescriptorSet::new(
             ctx,
             "body material",
@@ -1039,14 +1030,8 @@ impl BodyRenderer {
     /// behind the camera, or the rectangle is most of the image anyway.
     fn skater_area(&self, camera: &Camera, shadow: Option<ShadowBox>, look: Look) -> vk::Rect2D {
         let Some(b) = shadow else { return self.whole() };
-        let (blo, bhi) = (b.lo - 0.05, b.hi + 0.05);
         let mut pts = Vec::with_capacity(20);
-        for k in 0..8 {
-            let c = glam::DVec3::new(
-                if k & 1 == 0 { blo.x } else { bhi.x },
-                if k & 2 == 0 { blo.y } else { bhi.y },
-                if k & 4 == 0 { blo.z } else { bhi.z },
-            );
+        for c in bounds_corners(&[b.lo, b.hi], 0.05) {
             pts.push(c);
             if look.features.contains(Features::REFLECTION) {
                 pts.push(glam::DVec3::new(c.x, -c.y, c.z));

@@ -95,10 +95,7 @@ pub fn render(model: &BodyModel, params: &PoseParams, args: &StillConfig) -> Res
         args.width,
         args.height,
     );
-    let mesh = match &texture {
-        Some(t) => crate::render::BodyMesh::textured(&ctx, model, t)?,
-        None => crate::render::BodyMesh::new(&ctx, model)?,
-    };
+    let mesh = crate::render::BodyMesh::painted(&ctx, model, texture.as_ref())?;
     let renderer = crate::render::BodyRenderer::new(&ctx, args.width, args.height, args.msaa)?;
     if !args.rink {
         let rgba = renderer.render(&ctx, &mesh, &posed, 0, &cam, args.look)?;

@@ -37,12 +37,7 @@ impl Texture {
             )
         })?;
         let (w, h) = (img.width(), img.height());
-        if w == 0 || h == 0 || w > MAX_SIDE || h > MAX_SIDE {
-            return Err(Error::format(
-                path,
-                format!("the texture is {w}×{h}; expected sides of 1 to {MAX_SIDE} texels"),
-            ));
-        }
+        check_size(w, h).map_err(|m| Error::format(path, m))?;
         Ok(Texture {
             file: path.to_path_buf(),
             sha256: hex_sha256(&bytes),
@@ -52,9 +47,7 @@ impl Texture {
 
     /// A texture from RGBA8 sRGB texels (tests and tools make their own).
     pub fn from_rgba(width: u32, height: u32, rgba: Vec<u8>) -> Result<Texture> {
-        if width == 0 || height == 0 || width > MAX_SIDE || height > MAX_SIDE {
-            return Err(Error::Invalid(format!("a {width}×{height} texture")));
-        }
+        check_size(width, height).map_err(Error::Invalid)?;
         if rgba.len() != (width * height * 4) as usize {
             return Err(Error::Invalid(format!(
                 "{} bytes are not a {width}×{height} RGBA8 texture",
@@ -85,14 +78,23 @@ impl Texture {
     }
 }
 
+fn check_size(w: u32, h: u32) -> std::result::Result<(), String> {
+    if w == 0 || h == 0 || w > MAX_SIDE || h > MAX_SIDE {
+        return Err(format!(
+            "the texture is {w}×{h}; expected sides of 1 to {MAX_SIDE} texels"
+        ));
+    }
+    Ok(())
+}
+
 fn hex_sha256(bytes: &[u8]) -> String {
     use sha2::Digest;
     sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// sRGB byte to linear light.
-fn to_linear(c: u8) -> f32 {
-    let c = c as f32 / 255.0;
+/// An 8-bit sRGB value as linear light.
+pub fn srgb_to_linear(c: u8) -> f64 {
+    let c = c as f64 / 255.0;
     if c <= 0.04045 {
         c / 12.92
     } else {
@@ -100,22 +102,26 @@ fn to_linear(c: u8) -> f32 {
     }
 }
 
-/// Linear light to the nearest sRGB byte.
-fn to_srgb(l: f32) -> u8 {
+/// Linear light as sRGB on the 8-bit scale (0–255, not rounded).
+pub fn linear_to_srgb(l: f64) -> f64 {
     let l = l.clamp(0.0, 1.0);
     let c = if l <= 0.003_130_8 {
         12.92 * l
     } else {
         1.055 * l.powf(1.0 / 2.4) - 0.055
     };
-    (c * 255.0).round() as u8
+    255.0 * c
+}
+
+fn to_srgb(l: f32) -> u8 {
+    linear_to_srgb(l as f64).round() as u8
 }
 
 /// Every level from `rgba` (w×h) down to 1×1: each texel the mean, in linear
 /// light, of the 2×2 (at an odd edge 1×2, 2×1 or 1×1) texels above it;
 /// alpha is averaged as it is.
 fn mip_chain(w: u32, h: u32, rgba: Vec<u8>) -> Vec<(u32, u32, Vec<u8>)> {
-    let lut: Vec<f32> = (0..=255u8).map(to_linear).collect();
+    let lut: Vec<f32> = (0..=255u8).map(|c| srgb_to_linear(c) as f32).collect();
     let mut levels = vec![(w, h, rgba)];
     loop {
         let (pw, ph, prev) = levels.last().expect("level 0 is there");
@@ -173,7 +179,7 @@ mod tests {
         assert_eq!(t.levels[1].2[3], 255);
         // Round trip of every byte through linear light.
         for c in 0..=255u8 {
-            assert_eq!(to_srgb(to_linear(c)), c);
+            assert_eq!(to_srgb(srgb_to_linear(c) as f32), c);
         }
     }
 

@@ -101,10 +101,7 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
     let ctx = Context::new(&args.ctx)?;
     let skinner = Skinner::new(&ctx, body, SkinOptions::default())?;
     let subj = skinner.subject(&ctx, &subject.betas)?;
-    let mesh = match &texture {
-        Some(t) => BodyMesh::textured(&ctx, body, t)?,
-        None => BodyMesh::new(&ctx, body)?,
-    };
+    let mesh = BodyMesh::painted(&ctx, body, texture.as_ref())?;
     let renderer = BodyRenderer::new(&ctx, args.config.width, args.config.height, args.msaa)?;
     // Masks at one sample per pixel, so no edge mixes two parts.
     let seg_renderer = if args.seg {
