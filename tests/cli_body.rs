@@ -38,6 +38,22 @@ fn params_json(m: &BodyModel, frames: usize) -> String {
     serde_json::to_string(&p).unwrap()
 }
 
+/// `odah body render --model MODEL --params PARAMS --out OUT` and `extra`.
+fn body_render<'a>(model: &'a Path, params: &'a Path, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec![
+        "body",
+        "render",
+        "--model",
+        model.to_str().unwrap(),
+        "--params",
+        params.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    args
+}
+
 fn assert_fails_cleanly(args: &[&str], out: &Path, expect: &str) {
     let (ok, err) = odah(args);
     assert!(!ok, "odah {args:?} succeeded on bad input");
@@ -530,26 +546,11 @@ fn body_render_paints_a_users_texture_or_says_what_is_missing() {
     });
     img.save(&tex).unwrap();
     let render = |model: &Path, texture: Option<&Path>, out: &Path| {
-        let mut args = vec![
-            "body",
-            "render",
-            "--model",
-            model.to_str().unwrap(),
-            "--params",
-            params.to_str().unwrap(),
-            "--width",
-            "160",
-            "--height",
-            "240",
-            "--view",
-            "front",
-            "--out",
-            out.to_str().unwrap(),
-        ];
+        let mut extra = vec!["--width", "160", "--height", "240", "--view", "front"];
         if let Some(t) = texture {
-            args.extend(["--texture", t.to_str().unwrap()]);
+            extra.extend(["--texture", t.to_str().unwrap()]);
         }
-        odah(&args)
+        odah(&body_render(model, &params, out, &extra))
     };
     let (a, b, c) = (dir.join("a.png"), dir.join("b.png"), dir.join("c.png"));
     let (ok, err) = render(&model, Some(&tex), &a);
@@ -574,36 +575,14 @@ fn body_render_paints_a_users_texture_or_says_what_is_missing() {
     assert!(red > 100, "{red} red pixels");
     let missing = dir.join("refused.png");
     assert_fails_cleanly(
-        &[
-            "body",
-            "render",
-            "--model",
-            plain_model.to_str().unwrap(),
-            "--params",
-            params.to_str().unwrap(),
-            "--texture",
-            tex.to_str().unwrap(),
-            "--out",
-            missing.to_str().unwrap(),
-        ],
+        &body_render(&plain_model, &params, &missing, &["--texture", tex.to_str().unwrap()]),
         &missing,
         "store 'vt' [T,2] and 'ft' [F,3]",
     );
     let not_image = dir.join("notes.png");
     std::fs::write(&not_image, "a text file").unwrap();
     assert_fails_cleanly(
-        &[
-            "body",
-            "render",
-            "--model",
-            model.to_str().unwrap(),
-            "--params",
-            params.to_str().unwrap(),
-            "--texture",
-            not_image.to_str().unwrap(),
-            "--out",
-            missing.to_str().unwrap(),
-        ],
+        &body_render(&model, &params, &missing, &["--texture", not_image.to_str().unwrap()]),
         &missing,
         "notes.png",
     );
@@ -625,24 +604,9 @@ fn body_render_in_the_rink_turns_the_camera_by_the_yaw() {
     std::fs::write(&params, serde_json::to_string(&p).unwrap()).unwrap();
     let render = |name: &str, view: &str, extra: &[&str]| {
         let out = dir.join(name);
-        let mut args = vec![
-            "body",
-            "render",
-            "--model",
-            model.to_str().unwrap(),
-            "--params",
-            params.to_str().unwrap(),
-            "--width",
-            "320",
-            "--height",
-            "180",
-            "--view",
-            view,
-            "--out",
-            out.to_str().unwrap(),
-        ];
+        let mut args = vec!["--width", "320", "--height", "180", "--view", view];
         args.extend_from_slice(extra);
-        let (ok, err) = odah(&args);
+        let (ok, err) = odah(&body_render(&model, &params, &out, &args));
         assert!(ok, "{err}");
         image::open(&out).unwrap().to_rgb8()
     };
