@@ -65,8 +65,11 @@ pub struct SetLayout {
 impl SetLayout {
     /// A layout of `bindings`; `what` names it in errors.
     pub fn new(ctx: &Context, what: &str, bindings: &[vk::DescriptorSetLayoutBinding]) -> Result<SetLayout> {
-        let raw = super::pipeline::descriptor_set_layout(ctx, bindings)
-            .map_err(|e| Error::Gpu(format!("{what} descriptor set layout: {e}")))?;
+        let raw = unsafe {
+            ctx.device
+                .create_descriptor_set_layout(&vk::DescriptorSetLayoutCreateInfo::default().bindings(bindings), None)
+        }
+        .map_err(|e| Error::Gpu(format!("{what}: descriptor set layout: {e}")))?;
         Ok(SetLayout {
             raw,
             device: ctx.device.clone(),

@@ -1,6 +1,7 @@
 //! Compute pipelines: one per pass, built from a [`PassDecl`], with storage
 //! buffers in set 0 and one push-constant block.
 
+use super::descriptor::SetLayout;
 use super::shaders::{spirv, BindingKind, PassDecl};
 use super::{Buffer, Context};
 use crate::{Error, Result};
@@ -97,10 +98,8 @@ impl Drop for ShaderModule {
 pub struct PipelineLayout {
     /// The pipeline layout.
     pub raw: vk::PipelineLayout,
-    /// The layout of set 0.
-    pub set_layout: vk::DescriptorSetLayout,
-    /// The layouts of sets 1 and up, when there are more sets.
-    pub more_set_layouts: Vec<vk::DescriptorSetLayout>,
+    /// The layouts of its sets, set 0 first (released after the layout).
+    pub sets: Vec<SetLayout>,
     device: ash::Device,
 }
 
@@ -125,23 +124,11 @@ impl PipelineLayout {
         push_stages: vk::ShaderStageFlags,
         push_size: u32,
     ) -> Result<PipelineLayout> {
-        let d = &ctx.device;
-        let gpu = |step: &str, e: vk::Result| Error::Gpu(format!("{what}: {step}: {e}"));
-        let mut sls = Vec::with_capacity(sets.len());
-        let destroy = |sls: &[vk::DescriptorSetLayout]| {
-            for &l in sls {
-                unsafe { d.destroy_descriptor_set_layout(l, None) };
-            }
-        };
-        for bindings in sets {
-            match descriptor_set_layout(ctx, bindings) {
-                Ok(l) => sls.push(l),
-                Err(e) => {
-                    destroy(&sls);
-                    return Err(gpu("descriptor set layout", e));
-                }
-            }
-        }
+        let sets = sets
+            .iter()
+            .map(|bindings| SetLayout::new(ctx, what, bindings))
+            .collect::<Result<Vec<_>>>()?;
+        let sls: Vec<vk::DescriptorSetLayout> = sets.iter().map(|l| l.raw).collect();
         let ranges = [vk::PushConstantRange::default()
             .stage_flags(push_stages)
             .offset(0)
@@ -150,29 +137,18 @@ impl PipelineLayout {
         if push_size > 0 {
             li = li.push_constant_ranges(&ranges);
         }
-        let raw = unsafe { d.create_pipeline_layout(&li, None) }.map_err(|e| {
-            destroy(&sls);
-            gpu("pipeline layout", e)
-        })?;
+        let raw = unsafe { ctx.device.create_pipeline_layout(&li, None) }
+            .map_err(|e| Error::Gpu(format!("{what}: pipeline layout: {e}")))?;
         Ok(PipelineLayout {
             raw,
-            set_layout: sls[0],
-            more_set_layouts: sls[1..].to_vec(),
-            device: d.clone(),
+            sets,
+            device: ctx.device.clone(),
         })
     }
-}
 
-/// A descriptor set layout of `bindings`. Two made from the same bindings
-/// are compatible, so an object that owns its set (a body's material) can
-/// make its own layout for a pipeline layout made elsewhere.
-pub fn descriptor_set_layout(
-    ctx: &Context,
-    bindings: &[vk::DescriptorSetLayoutBinding],
-) -> std::result::Result<vk::DescriptorSetLayout, vk::Result> {
-    unsafe {
-        ctx.device
-            .create_descriptor_set_layout(&vk::DescriptorSetLayoutCreateInfo::default().bindings(bindings), None)
+    /// The layout of set 0.
+    pub fn set_layout(&self) -> vk::DescriptorSetLayout {
+        self.sets[0].raw
     }
 }
 
@@ -180,10 +156,6 @@ impl Drop for PipelineLayout {
     fn drop(&mut self) {
         unsafe {
             self.device.destroy_pipeline_layout(self.raw, None);
-            self.device.destroy_descriptor_set_layout(self.set_layout, None);
-            for &l in &self.more_set_layouts {
-                self.device.destroy_descriptor_set_layout(l, None);
-            }
         }
     }
 }
@@ -302,7 +274,7 @@ impl ComputePipeline {
                 )));
             }
         }
-        let sls = [self.layout.set_layout];
+        let sls = [self.layout.set_layout()];
         let set = unsafe {
             self.device.allocate_descriptor_sets(
                 &vk::DescriptorSetAllocateInfo::default()

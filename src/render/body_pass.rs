@@ -731,7 +731,7 @@ impl ShadowMap {
         let set = DescriptorSet::new(
             ctx,
             "body pass",
-            layout.set_layout,
+            layout.set_layout(),
             &[
                 Descriptor::Image(image.view),
                 Descriptor::Sampler(sampler.raw),
