@@ -1130,8 +1130,8 @@ fn mp4_videos_repeat_bit_for_bit_when_ffmpeg_is_installed() {
     // Every rig of set-up 1 (two cameras) is one clip of its own.
     let rigs = std::fs::read_dir(a.join("T1_fast_both_arms/setup1")).unwrap().count();
     assert_eq!(actions.len(), rigs, "{actions:?}");
-    let rig_index: usize = rig.file_name().unwrap().to_string_lossy()[3..].parse().unwrap();
-    let action = odah::render::video::two_view_action("T1_fast_both_arms", 1, rig_index);
+    let folder = rig.file_name().unwrap().to_string_lossy().into_owned();
+    let action = odah::render::video::two_view_action("T1_fast_both_arms", 1, &folder);
     assert!(!action.contains('_'), "{action}");
     // Each clip's truth for the network's evaluation: radians at 60 fps,
     // one row per frame of the 60 fps videos, time from the clip's start.
@@ -1252,4 +1252,307 @@ fn rajagopal_walk_fits_its_applied_markers_within_5_mm() {
     );
     assert!(t.mean_marker_error_m < 0.005, "{}", t.mean_marker_error_m);
     assert!(t.mean_joint_error_m < 0.010, "{}", t.mean_joint_error_m);
+}
+
+/// Tracking cameras (`[cameras] tracking`): one rig per set-up follows the
+/// skater through the whole trial (at least 64 frames at 60 fps), and every
+/// file that states a camera states the one of its frame: cameras.json's
+/// per-frame K, R, t reproject the 3D labels onto the 2D labels, labels.npz
+/// holds the same cameras, each frame's Pose2Sim calibration reprojects its
+/// frame, and the baseline's reader triangulates the labels back through
+/// the per-frame views (through the first frame's, it would miss by metres).
+#[test]
+fn tracking_cameras_follow_the_skater_and_every_file_agrees_per_frame() {
+    let dir = common::Scratch::new("tracking");
+    let fit_dir = fitted_trial(&dir, 480, 2);
+    let out = dir.join("cams");
+    let config = odah::render::camera_setups::CameraConfig {
+        tracking: Some(Default::default()),
+        ..Default::default()
+    };
+    let r = odah::render::labels::run(&odah::render::labels::CamerasConfig {
+        fit: fit_dir.clone(),
+        setups: vec![1, 2, 3, 4],
+        config: config.clone(),
+        out: out.clone(),
+    })
+    .unwrap();
+    for (setup, lens) in &r.clip_frames {
+        assert_eq!(lens.len(), 1, "set-up {setup}: one tracking rig");
+        assert!(lens[0].div_ceil(4) >= 64, "set-up {setup}: {} frames", lens[0]);
+    }
+    let json = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    for setup in 1..=4 {
+        let rig = out.join(format!("T1_fast_both_arms/setup{setup}/track00"));
+        assert!(
+            !rig.join("calibration.toml").exists(),
+            "a per-clip calibration for moving cameras"
+        );
+        let cj = json(&rig.join("cameras.json"));
+        let [a, b] = [0, 1].map(|i| cj["frames"][i].as_u64().unwrap() as usize);
+        let arrays = odah::formats::npy::read_npz(&rig.join("labels.npz")).unwrap();
+        let get = |n: &str| &arrays.iter().find(|(k, _)| k == n).unwrap().1;
+        let (p2, p3) = (get("opensim_markers_2d"), get("opensim_markers_3d"));
+        let (ck, cr, ct) = (get("camera_K"), get("camera_R"), get("camera_t"));
+        let (nf, nm) = (p3.shape[0], p3.shape[1]);
+        assert_eq!(nf, b - a);
+        let cams = cj["cameras"].as_array().unwrap();
+        for (ci, cam) in cams.iter().enumerate() {
+            assert_eq!(cam["motion"], "tracking");
+            assert!(cam.get("K").is_none(), "one K for a moving camera");
+            let m = |key: &str, f: usize, i: usize, j: usize| cam[key][f][i][j].as_f64().unwrap();
+            // serde_json's parser may round the last bit.
+            let same = |x: f64, y: f64| (x - y).abs() <= 1e-12 * x.abs().max(1.0);
+            let mut worst: f64 = 0.0;
+            for f in 0..nf {
+                for i in 0..3 {
+                    assert!(same(
+                        ct.data[(ci * nf + f) * 3 + i],
+                        cam["t_per_frame"][f][i].as_f64().unwrap()
+                    ));
+                    for j in 0..3 {
+                        assert!(same(
+                            ck.data[((ci * nf + f) * 3 + i) * 3 + j],
+                            m("K_per_frame", f, i, j)
+                        ));
+                        assert!(same(
+                            cr.data[((ci * nf + f) * 3 + i) * 3 + j],
+                            m("R_per_frame", f, i, j)
+                        ));
+                    }
+                }
+                for mk in 0..nm {
+                    let x: Vec<f64> = (0..3).map(|k| p3.data[(f * nm + mk) * 3 + k]).collect();
+                    let c: Vec<f64> = (0..3)
+                        .map(|i| {
+                            (0..3).map(|j| m("R_per_frame", f, i, j) * x[j]).sum::<f64>()
+                                + cam["t_per_frame"][f][i].as_f64().unwrap()
+                        })
+                        .collect();
+                    let u = m("K_per_frame", f, 0, 0) * c[0] / c[2] + m("K_per_frame", f, 0, 2);
+                    let v = m("K_per_frame", f, 1, 1) * c[1] / c[2] + m("K_per_frame", f, 1, 2);
+                    let i = ((ci * nf + f) * nm + mk) * 2;
+                    worst = worst.max((u - p2.data[i]).abs()).max((v - p2.data[i + 1]).abs());
+                }
+            }
+            assert!(
+                worst < 0.5,
+                "set-up {setup} camera {ci}: labels {worst} px off their frame's camera"
+            );
+            // The side cameras turned with the skater (the front one looks
+            // along the skater's path).
+            let z = |f: usize| {
+                glam::DVec3::new(
+                    m("R_per_frame", f, 2, 0),
+                    m("R_per_frame", f, 2, 1),
+                    m("R_per_frame", f, 2, 2),
+                )
+            };
+            let turn = z(0).angle_between(z(nf - 1)).to_degrees();
+            assert!(
+                cam["name"] == "F" || turn > 10.0,
+                "set-up {setup} camera {ci} turned {turn}°"
+            );
+        }
+        // Each frame's Pose2Sim calibration (Z-up world) reprojects that frame.
+        for f in (0..nf).step_by(37) {
+            let cal: toml::Table = std::fs::read_to_string(rig.join(format!("calibration/{:05}.toml", a + f)))
+                .unwrap()
+                .parse()
+                .unwrap();
+            for (ci, cam) in cams.iter().enumerate() {
+                let s = &cal[cam["name"].as_str().unwrap()];
+                let fl = |v: &toml::Value| v.as_float().unwrap();
+                let arr = |k: &str| s[k].as_array().unwrap().clone();
+                let k: Vec<f64> = arr("matrix")
+                    .iter()
+                    .flat_map(|r| r.as_array().unwrap().iter().map(fl).collect::<Vec<_>>())
+                    .collect();
+                let rv: Vec<f64> = arr("rotation").iter().map(fl).collect();
+                let t: Vec<f64> = arr("translation").iter().map(fl).collect();
+                let rm = odah::body::lbs::rodrigues([rv[0], rv[1], rv[2]]);
+                let tv = glam::DVec3::new(t[0], t[1], t[2]);
+                for mk in (0..nm).step_by(5) {
+                    let x = glam::DVec3::new(
+                        p3.data[(f * nm + mk) * 3],
+                        p3.data[(f * nm + mk) * 3 + 1],
+                        p3.data[(f * nm + mk) * 3 + 2],
+                    );
+                    let c = rm * glam::DVec3::new(x.z, x.x, x.y) + tv;
+                    let (u, v) = (k[0] * c.x / c.z + k[2], k[4] * c.y / c.z + k[5]);
+                    let i = ((ci * nf + f) * nm + mk) * 2;
+                    let e = (u - p2.data[i]).abs().max((v - p2.data[i + 1]).abs());
+                    assert!(
+                        e < 1e-3,
+                        "set-up {setup} frame {} camera {ci}: Pose2Sim calibration {e} px off",
+                        a + f
+                    );
+                }
+            }
+        }
+        // The baseline's reader gives each frame its own views.
+        let rl = odah::evaluation::baseline::load_rig(&rig).unwrap();
+        let mut worst: f64 = 0.0;
+        for f in (0..nf).step_by(11) {
+            for mk in 0..nm {
+                let vs: Vec<_> = rl.views.iter().map(|v| &v[f]).collect();
+                let obs: Vec<[f64; 2]> = rl.points.iter().map(|c| c[f][mk]).collect();
+                let x = odah::evaluation::baseline::triangulate(&vs, &obs).unwrap();
+                let want = glam::DVec3::new(
+                    p3.data[(f * nm + mk) * 3],
+                    p3.data[(f * nm + mk) * 3 + 1],
+                    p3.data[(f * nm + mk) * 3 + 2],
+                );
+                worst = worst.max((x - want).length());
+            }
+        }
+        assert!(worst < 2e-3, "set-up {setup}: triangulated {worst} m off");
+    }
+    // The same trial and settings give the same files.
+    let again = dir.join("again");
+    odah::render::labels::run(&odah::render::labels::CamerasConfig {
+        fit: fit_dir,
+        setups: vec![2],
+        config,
+        out: again.clone(),
+    })
+    .unwrap();
+    for p in common::files_under(&again.join("T1_fast_both_arms")) {
+        let q = out.join(p.strip_prefix(&again).unwrap());
+        assert_eq!(
+            std::fs::read(&p).unwrap(),
+            std::fs::read(&q).unwrap(),
+            "{}",
+            p.display()
+        );
+    }
+}
+
+/// A tracking rig's render: the scene drawn for each frame's own camera
+/// (the rink moves behind the skater), the skater held at its place (the
+/// mask's centre stays put while a static camera's would cross a third of
+/// the image), the same bytes on a second run, and the two-view export's
+/// cameras per video frame under their own keys (no per-clip camera for
+/// the published scripts to misuse), equal to cameras.json's.
+#[test]
+fn tracking_render_holds_the_skater_and_writes_cameras_per_frame() {
+    let dir = common::Scratch::new("tracking-render");
+    let fit_dir = fitted_trial(&dir, 96, 2);
+    // A stand-in encoder: the two-view export needs one to run, not its video.
+    let fake = dir.join("ffmpeg");
+    std::fs::write(
+        &fake,
+        "#!/bin/sh\n[ \"$1\" = -version ] && exit 0\nfor last; do :; done\ncat >/dev/null\necho stand-in > \"$last\"\n",
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let (w, h) = (320u32, 180u32);
+    let render = |out: &std::path::Path| {
+        let mut args = render_args(&fit_dir, 1, w, h, out);
+        args.config.tracking = Some(Default::default());
+        odah::render::video::run(&odah::render::video::RenderConfig {
+            frames: Some((0, 48)),
+            msaa: 1,
+            seg: true,
+            ffmpeg: fake.clone(),
+            two_view: Some(out.join("two_view")),
+            ..args
+        })
+        .unwrap()
+    };
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let r = render(&a);
+    assert_eq!((r.videos, r.images), (1, 96));
+    render(&b);
+    for p in common::files_under(&a) {
+        let q = b.join(p.strip_prefix(&a).unwrap());
+        assert_eq!(
+            std::fs::read(&p).unwrap(),
+            std::fs::read(&q).unwrap(),
+            "{}",
+            p.display()
+        );
+    }
+    let rig = a.join("T1_fast_both_arms/setup1/track00");
+    let (mut centres, mut moved) = (Vec::new(), 0.0);
+    let mut first: Option<(image::GrayImage, image::RgbImage)> = None;
+    for f in (0..48).step_by(47) {
+        let mask = image::open(rig.join(format!("L/{f:05}_seg.png"))).unwrap().to_luma8();
+        let rgb = image::open(rig.join(format!("L/{f:05}.png"))).unwrap().to_rgb8();
+        let body: Vec<(f64, f64)> = mask
+            .enumerate_pixels()
+            .filter(|(_, _, p)| p.0[0] > 0)
+            .map(|(x, y, _)| (x as f64, y as f64))
+            .collect();
+        assert!(body.len() > 200, "frame {f}: {} skater pixels", body.len());
+        let n = body.len() as f64;
+        centres.push((
+            body.iter().map(|p| p.0).sum::<f64>() / n,
+            body.iter().map(|p| p.1).sum::<f64>() / n,
+        ));
+        if let Some((m0, c0)) = &first {
+            // The rink where neither frame shows the skater.
+            let (mut differ, mut all) = (0, 0);
+            for (x, y, p) in rgb.enumerate_pixels() {
+                if mask.get_pixel(x, y).0[0] == 0 && m0.get_pixel(x, y).0[0] == 0 {
+                    all += 1;
+                    differ += (p != c0.get_pixel(x, y)) as usize;
+                }
+            }
+            moved = differ as f64 / all as f64;
+        }
+        first = Some((mask, rgb));
+    }
+    assert!(moved > 0.2, "the rink behind the skater barely changed: {moved}");
+    // 47 frames at 240 fps is 2.6 m of the straight: a static camera 5 m
+    // away would see the skater cross half its image.
+    let (c0, c1) = (centres[0], centres[1]);
+    assert!(
+        (c0.0 - c1.0).abs() < 0.05 * w as f64 && (c0.1 - c1.1).abs() < 0.05 * h as f64,
+        "the skater moved from {c0:?} to {c1:?}"
+    );
+    assert!((c0.0 / w as f64 - 0.5).abs() < 0.1, "skater at {c0:?}");
+    // The two-view export: per-frame cameras at the 60 fps frames.
+    let cams: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rig.join("cameras.json")).unwrap()).unwrap();
+    let vdir = a.join("two_view/ODAH/video/fit");
+    let info = std::fs::read_dir(&vdir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.to_string_lossy().ends_with("_camera_info.npy"))
+        .expect("camera_info.npy");
+    assert!(
+        info.to_string_lossy().contains("-setup1-track00_"),
+        "{}",
+        info.display()
+    );
+    let bytes = std::fs::read(&info).unwrap();
+    let hl = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let outer = common::pickle::ndarray(&common::pickle::load(&bytes[10 + hl..]));
+    let d = common::pickle::dict_of_arrays(&outer.objects[0]);
+    let get = |k: &str| d.iter().find(|(n, _)| n == k).map(|(_, a)| a);
+    assert!(get("front_camera_matrix").is_none() && get("side_camera_rot_trans").is_none());
+    let frames = get("frames").expect("frames");
+    assert_eq!(frames.data, (0..48).step_by(4).map(|f| f as f64).collect::<Vec<_>>());
+    for (view, ci) in [("front", 0), ("side", 1)] {
+        let k = get(&format!("{view}_camera_matrix_per_frame")).unwrap();
+        let rt = get(&format!("{view}_camera_rot_trans_per_frame")).unwrap();
+        assert_eq!((k.shape.clone(), rt.shape.clone()), (vec![12, 3, 3], vec![12, 3, 4]));
+        let cam = &cams["cameras"][ci];
+        for (i, &f) in frames.data.iter().enumerate() {
+            let f = f as usize;
+            for r in 0..3 {
+                let near = |x: f64, y: &serde_json::Value| (x - y.as_f64().unwrap()).abs() < 1e-12;
+                assert!(near(rt.data[(i * 3 + r) * 4 + 3], &cam["t_per_frame"][f][r]));
+                for c in 0..3 {
+                    assert!(near(k.data[(i * 3 + r) * 3 + c], &cam["K_per_frame"][f][r][c]));
+                    assert!(near(rt.data[(i * 3 + r) * 4 + c], &cam["R_per_frame"][f][r][c]));
+                }
+            }
+        }
+    }
 }

@@ -596,7 +596,7 @@ fn dropped_detections_lose_the_points_two_views_no_longer_see() {
         })
         .collect();
     let rig = RigLabels {
-        views: cams.iter().map(View::from_camera).collect(),
+        views: cams.iter().map(|c| vec![View::from_camera(c); nf]).collect(),
         frames: (0..nf).collect(),
         times: (0..nf).map(|f| f as f64 / 240.0).collect(),
         fps: 240.0,

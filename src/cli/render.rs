@@ -19,6 +19,11 @@ pub(crate) struct CamerasCmd {
     /// Camera configuration (JSON; absent fields keep the method's values).
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Cameras that pan to follow the skater (one rig per trial, each
+    /// camera where the set-up puts it) instead of the method's static rigs;
+    /// the configuration's "tracking" settings, else the defaults.
+    #[arg(long)]
+    tracking: bool,
     /// Output folder.
     #[arg(long)]
     out: PathBuf,
@@ -30,13 +35,17 @@ impl CamerasCmd {
             fit,
             setup,
             config,
+            tracking,
             out,
         } = self;
         let SetupList(setups) = setup;
-        let config = match config {
-            Some(p) => odah::render::camera_setups::CameraConfig::load(&p)?,
-            None => Default::default(),
-        };
+        let config = with_tracking(
+            match config {
+                Some(p) => odah::render::camera_setups::CameraConfig::load(&p)?,
+                None => Default::default(),
+            },
+            tracking,
+        );
         let args = odah::render::labels::CamerasConfig {
             fit,
             setups,
@@ -44,8 +53,23 @@ impl CamerasCmd {
             out: out.clone(),
         };
         let r = odah::render::labels::run(&args)?;
-        for (s, n) in &r.videos {
-            println!("set-up {s}: {n} videos");
+        let fps = args.config.fps;
+        // The two-view export's 60 fps clips keep every k-th frame.
+        let k = (fps / 60.0).round().max(1.0) as usize;
+        for ((s, n), (_, lens)) in r.videos.iter().zip(&r.clip_frames) {
+            match (lens.iter().min(), lens.iter().max()) {
+                (Some(lo), Some(hi)) => {
+                    let mean = lens.iter().sum::<usize>() as f64 / lens.len() as f64;
+                    println!(
+                        "set-up {s}: {n} videos, {mean:.0} frames on average at {fps} fps ({lo}–{hi}); \
+                         {:.0} at 60 fps ({}–{})",
+                        mean / k as f64,
+                        lo.div_ceil(k),
+                        hi.div_ceil(k)
+                    );
+                }
+                _ => println!("set-up {s}: {n} videos"),
+            }
         }
         print!(
             "{}",
@@ -70,6 +94,11 @@ pub(crate) struct RenderCmd {
     /// Camera configuration (JSON; absent fields keep the method's values).
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Cameras that pan to follow the skater (one rig per trial, each
+    /// camera where the set-up puts it) instead of the method's static rigs;
+    /// the configuration's "tracking" settings, else the defaults.
+    #[arg(long)]
+    tracking: bool,
     /// Only this trial (its name in fit.json).
     #[arg(long)]
     trial: Option<String>,
@@ -117,6 +146,7 @@ impl RenderCmd {
             fit,
             setup,
             config,
+            tracking,
             trial,
             rig,
             frames,
@@ -161,6 +191,7 @@ impl RenderCmd {
             (None, Some(c)) => c,
             (None, None) => Default::default(),
         };
+        let config = with_tracking(config, tracking);
         let args = odah::render::video::RenderConfig {
             fit,
             setup,
@@ -193,6 +224,18 @@ impl RenderCmd {
         );
         Ok(())
     }
+}
+
+/// `--tracking`: the configuration's tracking settings, or the defaults
+/// where it has none.
+fn with_tracking(
+    mut c: odah::render::camera_setups::CameraConfig,
+    on: bool,
+) -> odah::render::camera_setups::CameraConfig {
+    if on && c.tracking.is_none() {
+        c.tracking = Some(Default::default());
+    }
+    c
 }
 
 /// `odah cameras --setup`: the set-ups to place.

@@ -63,8 +63,9 @@ impl View {
 /// One rig's views and labels.
 #[derive(Debug, Clone)]
 pub struct RigLabels {
-    /// Cameras.
-    pub views: Vec<View>,
+    /// Each camera at each label frame, `[camera][frame]` (a static
+    /// camera's one view repeated).
+    pub views: Vec<Vec<View>>,
     /// Trial frame index of each label frame.
     pub frames: Vec<usize>,
     /// Time of each label frame (s).
@@ -102,27 +103,59 @@ pub fn load_rig(dir: &Path) -> Result<RigLabels> {
     let mut views = Vec::new();
     let mut fps = 0.0;
     for (i, cam) in cams.iter().enumerate() {
-        let m =
-            |v: &serde_json::Value, r: usize, k: usize, what: &str| num(&v[r][k], &cj, &format!("camera {i} {what}"));
-        let mut kk = [[0.0; 3]; 3];
-        let mut rr = [[0.0; 3]; 3];
-        for r in 0..3 {
-            for k in 0..3 {
-                kk[r][k] = m(&cam["K"], r, k, "K")?;
-                rr[r][k] = m(&cam["R"], r, k, "R")?;
+        // A tracking camera has one K, R and t per frame (checked against
+        // the labels' frames below), a static one one of each.
+        let tracking = cam.get("K_per_frame").is_some();
+        let per = |key: &str| -> Result<Vec<&serde_json::Value>> {
+            if !tracking {
+                return Ok(vec![&cam[key]]);
             }
+            let name = format!("{key}_per_frame");
+            cam[&name]
+                .as_array()
+                .map(|v| v.iter().collect())
+                .ok_or_else(|| Error::format(&cj, format!("camera {i} '{name}': expected a list, one per frame")))
+        };
+        let (ks, rs, ts) = (per("K")?, per("R")?, per("t")?);
+        if rs.len() != ks.len() || ts.len() != ks.len() {
+            return Err(Error::format(
+                &cj,
+                format!(
+                    "camera {i}: {} K, {} R and {} t; expected one of each per frame",
+                    ks.len(),
+                    rs.len(),
+                    ts.len()
+                ),
+            ));
         }
-        let t = [0, 1, 2]
-            .map(|k| num(&cam["t"][k], &cj, &format!("camera {i} t")))
-            .into_iter()
-            .collect::<Result<Vec<f64>>>()?;
-        let t = [t[0], t[1], t[2]];
+        let mut at = Vec::with_capacity(ks.len());
+        for f in 0..ks.len() {
+            let which = |what: &str| match tracking {
+                true => format!("camera {i} {what} (frame {f})"),
+                false => format!("camera {i} {what}"),
+            };
+            let m = |v: &serde_json::Value, r: usize, k: usize, what: &str| num(&v[r][k], &cj, &which(what));
+            let mut kk = [[0.0; 3]; 3];
+            let mut rr = [[0.0; 3]; 3];
+            for r in 0..3 {
+                for k in 0..3 {
+                    kk[r][k] = m(ks[f], r, k, "K")?;
+                    rr[r][k] = m(rs[f], r, k, "R")?;
+                }
+            }
+            let t = [0, 1, 2]
+                .map(|k| num(&ts[f][k], &cj, &which("t")))
+                .into_iter()
+                .collect::<Result<Vec<f64>>>()?;
+            at.push((kk, rr, [t[0], t[1], t[2]]));
+        }
         let size = [
             num(&cam["width"], &cj, &format!("camera {i} width"))?,
             num(&cam["height"], &cj, &format!("camera {i} height"))?,
         ];
         fps = num(&cam["fps"], &cj, &format!("camera {i} fps"))?;
-        views.push(View::new(kk, rr, t, size));
+        let at: Vec<View> = at.into_iter().map(|(k, r, t)| View::new(k, r, t, size)).collect();
+        views.push(at);
     }
     let lj = dir.join("labels.json");
     let l = json(&lj)?;
@@ -144,6 +177,18 @@ pub fn load_rig(dir: &Path) -> Result<RigLabels> {
     let pts = get("opensim_markers_2d")?;
     let (nc, nm) = (views.len(), markers.len());
     let nf = get("frames")?.data.len();
+    for (i, v) in views.iter_mut().enumerate() {
+        match v.len() {
+            1 => *v = vec![v[0].clone(); nf],
+            n if n == nf => {}
+            n => {
+                return Err(Error::format(
+                    &cj,
+                    format!("camera {i} has {n} per-frame cameras; labels.npz has {nf} frames"),
+                ))
+            }
+        }
+    }
     if pts.shape != [nc, nf, nm, 2] {
         return Err(Error::format(
             &np,
@@ -277,8 +322,8 @@ pub fn triangulate_trial(rigs: &[RigLabels], det: &Detections, stream: &[u64], n
                                     );
                                     let inside = x[0].is_finite()
                                         && x[1].is_finite()
-                                        && (0.0..=v.size[0]).contains(&x[0])
-                                        && (0.0..=v.size[1]).contains(&x[1]);
+                                        && (0.0..=v[fi].size[0]).contains(&x[0])
+                                        && (0.0..=v[fi].size[1]).contains(&x[1]);
                                     let seen = r.visible.as_ref().is_none_or(|vis| vis[ci][fi][mi]);
                                     (inside && seen && keep).then_some([x[0] + du, x[1] + dv])
                                 })
@@ -314,7 +359,7 @@ pub fn triangulate_trial(rigs: &[RigLabels], det: &Detections, stream: &[u64], n
                     .views
                     .iter()
                     .zip(&observed[ri])
-                    .filter_map(|(v, c)| c[fi][m].map(|o| (v, o)))
+                    .filter_map(|(v, c)| c[fi][m].map(|o| (&v[fi], o)))
                     .unzip();
                 triangulate(&vs, &os).map_or([f64::NAN; 3], |x| (x * 1e3).to_array())
             })
@@ -327,7 +372,8 @@ pub fn triangulate_trial(rigs: &[RigLabels], det: &Detections, stream: &[u64], n
     Ok(trc)
 }
 
-/// The rig folders of one trial and set-up (`<labels>/<trial>/setup<S>/rig*`), in order.
+/// The rig folders of one trial and set-up (`<labels>/<trial>/setup<S>/rig*`
+/// for static rigs, `track*` for tracking ones), in order.
 pub fn rig_dirs(labels: &Path, trial: &str, setup: u8) -> Result<Vec<PathBuf>> {
     let d = labels.join(trial).join(format!("setup{setup}"));
     if !d.is_dir() {
@@ -336,7 +382,13 @@ pub fn rig_dirs(labels: &Path, trial: &str, setup: u8) -> Result<Vec<PathBuf>> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(&d)
         .map_err(|e| Error::io(&d, e))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_dir() && p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("rig")))
+        .filter(|p| {
+            p.is_dir()
+                && p.file_name().is_some_and(|n| {
+                    let n = n.to_string_lossy();
+                    n.starts_with("rig") || n.starts_with("track")
+                })
+        })
         .collect();
     v.sort();
     Ok(v)

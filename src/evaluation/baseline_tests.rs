@@ -171,8 +171,12 @@ fn a_rig_folder_reads_back_as_written() {
     write_rig(&d, &["M0", "M1"], None);
     let r = load_rig(&d).unwrap();
     assert_eq!(r.views.len(), 2);
-    assert_eq!(r.views[1].p, View::new(K, SIDE, [0.5, 0.25, 4.0], [1920.0, 1080.0]).p);
-    assert_eq!(r.views[0].size, [1920.0, 1080.0]);
+    assert_eq!(
+        r.views[1][2].p,
+        View::new(K, SIDE, [0.5, 0.25, 4.0], [1920.0, 1080.0]).p
+    );
+    assert_eq!(r.views[0][0].size, [1920.0, 1080.0]);
+    assert_eq!(r.views[0].len(), 3, "a static camera's view at every frame");
     assert_eq!(r.fps, 240.0, "the rate of the cameras (the last one read)");
     assert_eq!(r.frames, [5, 6, 7]);
     assert_eq!(r.times, [0.05, 0.06, 0.07]);
@@ -256,6 +260,7 @@ fn two_rigs() -> (Vec<RigLabels>, impl Fn(usize, usize, usize) -> [f64; 3]) {
     };
     let rig = |ri: usize, frames: Vec<usize>| {
         let vs = views();
+        let n = frames.len();
         let points = vs
             .iter()
             .map(|v| {
@@ -268,7 +273,7 @@ fn two_rigs() -> (Vec<RigLabels>, impl Fn(usize, usize, usize) -> [f64; 3]) {
         RigLabels {
             times: frames.iter().map(|&f| f as f64 / 100.0).collect(),
             frames,
-            views: vs,
+            views: vs.iter().map(|v| vec![v.clone(); n]).collect(),
             fps: 100.0,
             markers: vec!["M0".into(), "M1".into()],
             points,
@@ -397,7 +402,7 @@ fn detections_are_the_labels_plus_the_seeds_draws_in_order() {
             let got = trc.position(f, m);
             match pair {
                 (&Some(o0), &Some(o1)) => {
-                    let want = triangulate(&[&r.views[0], &r.views[1]], &[o0, o1]).unwrap() * 1e3;
+                    let want = triangulate(&[&r.views[0][f], &r.views[1][f]], &[o0, o1]).unwrap() * 1e3;
                     let err = (0..3).map(|k| (got[k] - want[k]).abs()).fold(0.0, f64::max);
                     assert!(err < 1e-9, "frame {f} marker {m}: {got:?} vs {want}");
                     seen += 1;

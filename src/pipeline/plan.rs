@@ -146,6 +146,13 @@ const IMAGES_PER_TRIAL_FRAME: [f64; 4] = [1.76, 2.56, 1.36, 0.92];
 /// rectangle).
 const IMAGES_PER_SECOND_1080P: f64 = 10.3;
 
+/// The same with tracking cameras, whose rink and hall are drawn again for
+/// every frame (`odah render --setup 2 --tracking --outputs png` of the
+/// demo's trial T01_normal_one_arm: 896 images in 669 s of rendering and
+/// 8 s of writing). A tracking rig sees the skater for the whole trial:
+/// every trial frame is an image of every camera.
+const TRACKING_IMAGES_PER_SECOND_1080P: f64 = 1.32;
+
 fn list_trcs(dir: &Path, static_trc: &Path) -> Result<Vec<PathBuf>> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| Error::io(dir, e))?
@@ -376,15 +383,20 @@ impl Plan {
                 None => s.frames as f64 / trials,
             };
             for &st in &cfg.stage3.setups {
-                let images = per_trial * trials * kept * IMAGES_PER_TRIAL_FRAME[st as usize - 1];
+                let (per_frame, rate) = match cfg.cameras.tracking {
+                    Some(_) => (cameras_in(st) as f64, TRACKING_IMAGES_PER_SECOND_1080P),
+                    None => (IMAGES_PER_TRIAL_FRAME[st as usize - 1], IMAGES_PER_SECOND_1080P),
+                };
+                let images = per_trial * trials * kept * per_frame;
                 let video = format!("stage3/{id}/video/*/setup{st}");
                 // The two-view export shares one folder (the network's
                 // layout) between subjects and set-ups: each job owns its
                 // files by name.
-                // Videos and camera_info.npy of the subject's clips of this set-up.
-                let tv_video = format!("stage3/two_view/ODAH/video/{id}/*-setup{st}-rig*");
+                // Videos and camera_info.npy of the subject's clips of this
+                // set-up, static (`-rigKK`) and tracking (`-trackKK`).
+                let tv_video = format!("stage3/two_view/ODAH/video/{id}/*-setup{st}-*");
                 let tv_truth =
-                    format!("stage3/two_view/ODAH/ik_groundtruth_sync_final/{id}/ik_*-setup{st}-rig*_radians.mot");
+                    format!("stage3/two_view/ODAH/ik_groundtruth_sync_final/{id}/ik_*-setup{st}-*_radians.mot");
                 let mut owns = vec![video.as_str()];
                 if cfg.stage3.two_view && cameras_in(st) == 2 {
                     owns.extend([tv_video.as_str(), tv_truth.as_str()]);
@@ -395,7 +407,7 @@ impl Plan {
                     Task::Render(k, st),
                     vec![fits[k]],
                     owns,
-                    2.0 + images * px.max(0.05) / IMAGES_PER_SECOND_1080P,
+                    2.0 + images * px.max(0.05) / rate,
                 );
                 jobs[j].images = images;
                 leaves.push(j);
@@ -535,9 +547,18 @@ impl Plan {
         );
         let _ = writeln!(
             s,
-            "estimates assume this project's 2-core lavapipe machine ({IMAGES_PER_SECOND_1080P} images/s at 1920×1080, \
+            "estimates assume this project's 2-core lavapipe machine ({} images/s at 1920×1080{}, \
              scaled by pixel count); a GPU host renders faster. Disk for the images: about {} as PNG, {} as MP4; \
              labels and stage outputs about {}.",
+            match cfg.cameras.tracking {
+                Some(_) => TRACKING_IMAGES_PER_SECOND_1080P,
+                None => IMAGES_PER_SECOND_1080P,
+            },
+            if cfg.cameras.tracking.is_some() {
+                " with tracking cameras, the scene drawn every frame"
+            } else {
+                ""
+            },
             bytes(images * px * PNG_BYTES_PER_PIXEL),
             bytes(images * px * MP4_BYTES_PER_PIXEL),
             bytes(

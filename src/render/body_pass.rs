@@ -1288,6 +1288,39 @@ impl BodyRenderer {
             .collect()
     }
 
+    /// [`BodyRenderer::render_rig_frame`] for cameras that move (a tracking
+    /// rig), which no prepared background fits: the scene is drawn in each
+    /// camera's pass, over the whole frame; the shadow map is still drawn
+    /// once, for the first camera.
+    #[allow(clippy::too_many_arguments)]
+    pub fn render_rig_frame_in(
+        &self,
+        ctx: &Context,
+        scene: &SceneMesh,
+        cameras: &[&Camera],
+        mesh: &BodyMesh,
+        posed: &PosedBatch,
+        frame: usize,
+        look: Look,
+        shadow: Option<ShadowBox>,
+        want_depth: bool,
+    ) -> Result<Vec<(Vec<u8>, Vec<f32>)>> {
+        cameras
+            .iter()
+            .enumerate()
+            .map(|(i, &camera)| {
+                let job = FrameDraw {
+                    scene: Some(scene),
+                    shadow,
+                    depth_back: want_depth,
+                    shadow_ready: i > 0,
+                    ..FrameDraw::body(mesh, posed, frame, camera, look)
+                };
+                self.draw(ctx, &job)
+            })
+            .collect()
+    }
+
     /// Part labels of every pixel (0: background or rink, 1 + the index in
     /// `PART_NAMES` for the body), for segmentation masks. Use a renderer
     /// with one sample per pixel: resolved edges would mix parts.

@@ -17,6 +17,7 @@
 //! set-up covers one camera's width of the straight; rigs repeat along the
 //! path (the method's Fig. 5) so that every part of it is seen.
 
+use super::tracking::{follow, height_px, Tracking};
 use super::Camera;
 use crate::{Error, Result};
 use glam::DVec3;
@@ -64,6 +65,10 @@ pub struct CameraConfig {
     /// Skater bounds are grown by this much (m) around the skeleton's
     /// markers and joints for the visibility test (the flesh and the blades).
     pub margin_m: f64,
+    /// Cameras that pan (and optionally zoom) to follow the skater instead
+    /// of the method's static ones: one rig per trial at the middle of the
+    /// skater's path, each camera where its set-up puts it.
+    pub tracking: Option<Tracking>,
 }
 
 impl Default for CameraConfig {
@@ -83,6 +88,7 @@ impl Default for CameraConfig {
             oblique_deg: 45.0,
             rig_spacing_m: None,
             margin_m: 0.25,
+            tracking: None,
         }
     }
 }
@@ -148,6 +154,9 @@ impl CameraConfig {
         if !(0.0..90.0).contains(&self.oblique_deg) {
             return Err(format!("'oblique_deg' is {}; expected 0 to 90", self.oblique_deg));
         }
+        if let Some(t) = &self.tracking {
+            t.check()?;
+        }
         Ok(())
     }
 
@@ -180,8 +189,48 @@ pub struct Rig {
     pub index: usize,
     /// x of the station (m).
     pub station_x: f64,
-    /// Its cameras.
+    /// Its cameras (a tracking rig's as they stand at the trial's first
+    /// frame).
     pub cameras: Vec<NamedCamera>,
+    /// A tracking rig's cameras at every trial frame, `[frame][camera]`;
+    /// empty for a static rig.
+    #[serde(skip)]
+    pub track: Vec<Vec<Camera>>,
+    /// A clip lasts while every camera sees the skater at least this tall
+    /// (px).
+    pub min_height_px: f64,
+}
+
+impl Rig {
+    /// Camera `ci` at trial frame `f`.
+    pub fn camera(&self, ci: usize, f: usize) -> &Camera {
+        match self.track.get(f) {
+            Some(cams) => &cams[ci],
+            None => &self.cameras[ci].camera,
+        }
+    }
+
+    /// Whether the cameras follow the skater.
+    pub fn is_tracking(&self) -> bool {
+        !self.track.is_empty()
+    }
+
+    /// The rig's folder in a set-up's: `rigKK` along the straight for the
+    /// method's static rigs, `trackKK` for tracking ones, so that both kinds
+    /// can share a dataset.
+    pub fn folder(&self) -> String {
+        let kind = if self.is_tracking() { "track" } else { "rig" };
+        format!("{kind}{:02}", self.index)
+    }
+
+    /// Whether every camera sees the whole skater (`corners`) at frame `f`,
+    /// at least [`Rig::min_height_px`] tall.
+    pub fn sees(&self, f: usize, corners: &[DVec3]) -> bool {
+        (0..self.cameras.len()).all(|ci| {
+            let c = self.camera(ci, f);
+            sees_all(c, corners) && (self.min_height_px <= 0.0 || height_px(c, corners) >= self.min_height_px)
+        })
+    }
 }
 
 /// The method's set-up names, for tables.
@@ -275,7 +324,61 @@ pub fn rig(
         index,
         station_x,
         cameras,
+        track: Vec::new(),
+        min_height_px: 0.0,
     })
+}
+
+/// The rigs of a set-up for one trial: the method's static rigs along the
+/// skater's path ([`rigs_along`]), or with `cfg.tracking` one rig at the
+/// path's middle whose cameras follow `pelvis` (per frame; `corners`: the
+/// skater's bounds per frame). A tracking rig's side cameras all stand
+/// `side_distance_m` from the lane, the oblique ones that far along the
+/// boards from the middle that they see it at `oblique_deg`: a static
+/// oblique camera stands `side_distance_m` from its station, nearer the
+/// lane (3.5 m at 45°), where a camera that turns to the passing skater
+/// would see a crouched skater taller than its image.
+pub fn trial_rigs(
+    cfg: &CameraConfig,
+    setup: u8,
+    x_range: [f64; 2],
+    lane_z: f64,
+    pelvis: &[DVec3],
+    corners: &[Vec<DVec3>],
+) -> Result<Vec<Rig>> {
+    let Some(t) = &cfg.tracking else {
+        return rigs_along(cfg, setup, x_range, lane_z);
+    };
+    let mid = 0.5 * (x_range[0] + x_range[1]);
+    let mut r = rig(cfg, setup, 0, mid, lane_z, mid)?;
+    let stretch = 1.0 / cfg.oblique_deg.to_radians().cos();
+    for nc in r
+        .cameras
+        .iter_mut()
+        .filter(|nc| nc.name != "F" && matches!(setup, 2 | 4))
+    {
+        let eye = nc.camera.centre();
+        let target = DVec3::new(mid, cfg.aim_height_m, lane_z);
+        let off = eye - target;
+        let moved = DVec3::new(target.x + off.x * stretch, eye.y, target.z + off.z * stretch);
+        nc.camera = Camera::look_at(
+            moved,
+            target,
+            DVec3::Y,
+            cfg.side_focal_mm,
+            cfg.sensor_mm,
+            cfg.width,
+            cfg.height,
+        );
+    }
+    r.track = follow(cfg, t, &r.cameras, pelvis, corners);
+    if let Some(first) = r.track.first() {
+        for (nc, c) in r.cameras.iter_mut().zip(first) {
+            nc.camera = c.clone();
+        }
+    }
+    r.min_height_px = t.min_height_px;
+    Ok(vec![r])
 }
 
 /// Rigs of a set-up along the part of the straight the skater covers
@@ -324,12 +427,13 @@ pub fn bounds_corners(pts: &[DVec3], m: f64) -> Vec<DVec3> {
 }
 
 /// The longest run of frames in which every camera of the rig sees the
-/// whole skater (`corners[f]`): the rig's one video. `None` if no frame.
+/// whole skater (`corners[f]`; a tracking rig's at least its minimum
+/// height): the rig's one video. `None` if no frame.
 pub fn visible_span(rig: &Rig, corners: &[Vec<DVec3>]) -> Option<(usize, usize)> {
     let mut best: Option<(usize, usize)> = None;
     let mut start = None;
     for (f, c) in corners.iter().enumerate() {
-        let ok = rig.cameras.iter().all(|nc| sees_all(&nc.camera, c));
+        let ok = rig.sees(f, c);
         match (ok, start) {
             (true, None) => start = Some(f),
             (false, Some(s)) => {
@@ -362,15 +466,16 @@ pub const POSE2SIM_FROM_OPENSIM: [[f64; 3]; 3] = [[0.0, 0.0, 1.0], [1.0, 0.0, 0.
 /// rotation (Rodrigues vector, world → camera) and translation (m). A camera
 /// `x_cam = R·p + t` in OpenSim's ground is `x_cam = (R·Pᵀ)·p_z + t` there:
 /// the rotation's columns are permuted and the translation is unchanged.
-pub fn pose2sim_toml(rig: &Rig) -> String {
+/// The cameras are those of trial frame `f` (any frame of a static rig).
+pub fn pose2sim_toml(rig: &Rig, f: usize) -> String {
     let p = POSE2SIM_FROM_OPENSIM;
     let pt = glam::DMat3::from_cols(p[0].into(), p[1].into(), p[2].into());
     let mut s = String::from(
         "# Pose2Sim's world, Z up: (X, Y, Z) = (z, x, y) of OpenSim's ground (y up).\n\
          # Pose2Sim's triangulation turns its output back (zup2yup), so its TRC is in OpenSim's frame.\n\n",
     );
-    for nc in &rig.cameras {
-        let c = &nc.camera;
+    for (ci, nc) in rig.cameras.iter().enumerate() {
+        let c = rig.camera(ci, f);
         let r = glam::DMat3::from_cols(c.r[0].into(), c.r[1].into(), c.r[2].into()).transpose();
         let rv = crate::fit::log_rotation(r * pt);
         s += &format!(
@@ -516,7 +621,7 @@ mod tests {
     #[test]
     fn pose2sim_calibration_lists_every_camera() {
         let r = rig(&CameraConfig::default(), 4, 0, 0.0, 0.0, 0.0).unwrap();
-        let t = pose2sim_toml(&r);
+        let t = pose2sim_toml(&r, 0);
         for n in ["[a]", "[b]", "[c]", "[d]", "[metadata]"] {
             assert!(t.contains(n), "{n}");
         }

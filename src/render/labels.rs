@@ -16,7 +16,7 @@ use crate::formats::atomic_write;
 use crate::formats::npy::{write_npz, Array, DType};
 use crate::formats::{mot, osim};
 use crate::render::camera_setups::{
-    bounds_corners, pose2sim_toml, rigs_along, visible_span, CameraConfig, Rig, SETUP_NAMES,
+    bounds_corners, pose2sim_toml, trial_rigs, visible_span, CameraConfig, Rig, SETUP_NAMES,
 };
 use crate::{Error, Result};
 use glam::DVec3;
@@ -74,6 +74,8 @@ pub struct CamerasReport {
     pub cells: Vec<(u8, String, PixelError)>,
     /// Videos written per set-up.
     pub videos: Vec<(u8, usize)>,
+    /// Each video's length in trial frames, per set-up.
+    pub clip_frames: Vec<(u8, Vec<usize>)>,
 }
 
 /// One fitted trial as the cameras need it.
@@ -88,6 +90,8 @@ pub struct TrialGeometry {
     pub body_markers: Vec<Vec<DVec3>>,
     /// The skater's bounds per frame (8 corners).
     pub corners: Vec<Vec<DVec3>>,
+    /// The pelvis per frame: what tracking cameras follow.
+    pub pelvis: Vec<DVec3>,
     /// Mean pelvis z: the lane.
     pub lane: f64,
     /// Pelvis x from first to last.
@@ -129,7 +133,8 @@ impl TrialGeometry {
             .iter()
             .position(|n| n == "pelvis")
             .ok_or_else(|| Error::Invalid("the OpenSim model has no body 'pelvis'".into()))?;
-        let px: Vec<f64> = sk.bodies.iter().map(|b| b[pelvis].p[0]).collect();
+        let pelvis_at: Vec<DVec3> = sk.bodies.iter().map(|b| DVec3::from(b[pelvis].p)).collect();
+        let px: Vec<f64> = pelvis_at.iter().map(|p| p.x).collect();
         let lane = sk.bodies.iter().map(|b| b[pelvis].p[2]).sum::<f64>() / sk.len().max(1) as f64;
         let x_range = [
             px.iter().cloned().fold(f64::INFINITY, f64::min),
@@ -147,6 +152,7 @@ impl TrialGeometry {
             qs,
             body_markers,
             corners,
+            pelvis: pelvis_at,
             lane,
             x_range,
         })
@@ -299,6 +305,7 @@ pub fn run(args: &CamerasConfig) -> Result<CamerasReport> {
     let marker_pts = &fs.marker_pts[..];
     let mut cells: Vec<(u8, String, PixelError)> = Vec::new();
     let mut videos: Vec<(u8, usize)> = args.setups.iter().map(|&s| (s, 0)).collect();
+    let mut clip_frames: Vec<(u8, Vec<usize>)> = args.setups.iter().map(|&s| (s, Vec::new())).collect();
     std::fs::create_dir_all(&args.out).map_err(|e| Error::io(&args.out, e))?;
     for trial in &subject.trials {
         let tg = TrialGeometry::new(model, trial, res, shaped, marker_pts, &args.config)?;
@@ -313,7 +320,7 @@ pub fn run(args: &CamerasConfig) -> Result<CamerasReport> {
         );
         let cond = arm_condition(&trial.trial);
         for &setup in &args.setups {
-            let rigs = rigs_along(&args.config, setup, x_range, lane)?;
+            let rigs = trial_rigs(&args.config, setup, x_range, lane, &tg.pelvis, corners)?;
             let cell = match cells.iter().position(|c| c.0 == setup && c.1 == cond) {
                 Some(i) => i,
                 None => {
@@ -329,7 +336,7 @@ pub fn run(args: &CamerasConfig) -> Result<CamerasReport> {
                     .out
                     .join(&trial.trial)
                     .join(format!("setup{setup}"))
-                    .join(format!("rig{:02}", rig.index));
+                    .join(rig.folder());
                 std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
                 let e = write_rig(
                     &dir,
@@ -350,16 +357,32 @@ pub fn run(args: &CamerasConfig) -> Result<CamerasReport> {
                 if let Some(v) = videos.iter_mut().find(|v| v.0 == setup) {
                     v.1 += 1;
                 }
+                if let Some(v) = clip_frames.iter_mut().find(|v| v.0 == setup) {
+                    v.1.push(b - a);
+                }
             }
         }
     }
     write_table(&args.out.join("pixel_errors.tsv"), &cells, &args.setups)?;
-    Ok(CamerasReport { cells, videos })
+    Ok(CamerasReport {
+        cells,
+        videos,
+        clip_frames,
+    })
 }
 
-/// One rig's video span: cameras.json, calibration.toml, labels.npz and
-/// labels.json (with the rendered look's `appearance` when there is one).
-/// Returns the eq. 4 sums over its frames and views.
+/// One rig's video span: cameras.json, the Pose2Sim calibration,
+/// labels.npz and labels.json (with the rendered look's `appearance` when
+/// there is one). Returns the eq. 4 sums over its frames and views.
+///
+/// A tracking rig's cameras move: cameras.json gives each camera's K, R and
+/// t per frame (`K_per_frame`, …, index k ↔ trial frame a + k) instead of
+/// one `K`, `R`, `t`, so that a reader expecting one camera per clip fails
+/// instead of using the first frame's for all; Pose2Sim, which triangulates
+/// a trial with one calibration, gets one file per frame
+/// (`calibration/NNNNN.toml`, NNNNN the trial frame) instead of
+/// `calibration.toml`. labels.npz holds every rig's cameras per frame
+/// (`camera_K`, `camera_R`, `camera_t`).
 #[allow(clippy::too_many_arguments)]
 pub fn write_rig(
     dir: &Path,
@@ -374,21 +397,32 @@ pub fn write_rig(
     b: usize,
     appearance: Option<&serde_json::Value>,
 ) -> Result<PixelError> {
+    let k_of = |c: &crate::render::Camera| [[c.fx, 0.0, c.cx], [0.0, c.fy, c.cy], [0.0, 0.0, 1.0]];
     let cams: Vec<serde_json::Value> = rig
         .cameras
         .iter()
-        .map(|nc| {
+        .enumerate()
+        .map(|(ci, nc)| {
             let c = &nc.camera;
-            serde_json::json!({
+            let mut j = serde_json::json!({
                 "name": nc.name,
-                "K": [[c.fx, 0.0, c.cx], [0.0, c.fy, c.cy], [0.0, 0.0, 1.0]],
-                "R": c.r,
-                "t": c.t,
+                "motion": if rig.is_tracking() { "tracking" } else { "static" },
                 "distortion": [0.0, 0.0, 0.0, 0.0, 0.0],
                 "width": c.width,
                 "height": c.height,
                 "fps": cfg.fps,
-            })
+            });
+            if rig.is_tracking() {
+                let at: Vec<&crate::render::Camera> = (a..b).map(|f| rig.camera(ci, f)).collect();
+                j["K_per_frame"] = serde_json::json!(at.iter().map(|c| k_of(c)).collect::<Vec<_>>());
+                j["R_per_frame"] = serde_json::json!(at.iter().map(|c| c.r).collect::<Vec<_>>());
+                j["t_per_frame"] = serde_json::json!(at.iter().map(|c| c.t).collect::<Vec<_>>());
+            } else {
+                j["K"] = serde_json::json!(k_of(c));
+                j["R"] = serde_json::json!(c.r);
+                j["t"] = serde_json::json!(c.t);
+            }
+            j
         })
         .collect();
     let text = serde_json::to_string_pretty(&serde_json::json!({
@@ -397,12 +431,22 @@ pub fn write_rig(
         "station_x_m": rig.station_x,
         "frames": [a, b],
         "frame": "OpenSim ground (x along the straight, y up, z right); x_cam = R x_world + t, OpenCV axes",
+        "tracking": cfg.tracking.as_ref().filter(|_| rig.is_tracking()),
         "cameras": cams,
     }))
     .map_err(|e| Error::Invalid(e.to_string()))?;
     atomic_write(&dir.join("cameras.json"), |w| w.write_all(text.as_bytes()))?;
-    let toml = pose2sim_toml(rig);
-    atomic_write(&dir.join("calibration.toml"), |w| w.write_all(toml.as_bytes()))?;
+    if rig.is_tracking() {
+        let cal = dir.join("calibration");
+        std::fs::create_dir_all(&cal).map_err(|e| Error::io(&cal, e))?;
+        for f in a..b {
+            let toml = pose2sim_toml(rig, f);
+            atomic_write(&cal.join(format!("{f:05}.toml")), |w| w.write_all(toml.as_bytes()))?;
+        }
+    } else {
+        let toml = pose2sim_toml(rig, a);
+        atomic_write(&dir.join("calibration.toml"), |w| w.write_all(toml.as_bytes()))?;
+    }
     let nf = b - a;
     let nc = rig.cameras.len();
     let (osim_marker, skin) = (&markers.osim, &markers.skin);
@@ -416,9 +460,15 @@ pub fn write_rig(
     let inside = |c: &crate::render::Camera, x: [f64; 2]| {
         x[0] >= 0.0 && x[1] >= 0.0 && x[0] <= c.width as f64 && x[1] <= c.height as f64
     };
-    for ncam in &rig.cameras {
-        let c = &ncam.camera;
-        for ((markers, centres), bm) in sk.markers[a..b].iter().zip(&sk.centres[a..b]).zip(&body_markers[a..b]) {
+    let (mut ck, mut cr, mut ct) = (Vec::new(), Vec::new(), Vec::new());
+    for ci in 0..nc {
+        for (f, ((markers, centres), bm)) in
+            (a..b).zip(sk.markers[a..b].iter().zip(&sk.centres[a..b]).zip(&body_markers[a..b]))
+        {
+            let c = rig.camera(ci, f);
+            ck.extend(k_of(c).iter().flatten());
+            cr.extend(c.r.iter().flatten());
+            ct.extend(c.t);
             om2.extend(markers.iter().flat_map(|&p| proj(c, p)));
             oj2.extend(centres.iter().flat_map(|&p| proj(c, p)));
             for (k, &om) in osim_marker.iter().enumerate() {
@@ -456,6 +506,9 @@ pub fn write_rig(
             Array::new(vec![nf, nm, 3], flat3(body_markers), DType::F64),
         ),
         ("coordinates", Array::new(vec![nf, qs[0].len()], q, DType::F64)),
+        ("camera_K", Array::new(vec![nc, nf, 3, 3], ck, DType::F64)),
+        ("camera_R", Array::new(vec![nc, nf, 3, 3], cr, DType::F64)),
+        ("camera_t", Array::new(vec![nc, nf, 3], ct, DType::F64)),
     ];
     let list: Vec<(&str, &Array)> = arrays.iter().map(|(n, a)| (*n, a)).collect();
     write_npz(&dir.join("labels.npz"), &list)?;

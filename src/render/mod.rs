@@ -8,6 +8,7 @@ pub mod labels;
 pub mod rink;
 pub mod still;
 pub mod texture;
+pub mod tracking;
 pub mod video;
 
 pub use appearance::{Appearance, Features, Look};

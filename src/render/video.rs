@@ -10,7 +10,7 @@ use crate::body::lbs_gpu::{SkinOptions, Skinner};
 use crate::body::PoseParams;
 use crate::formats::npy::{Array, DType};
 use crate::gpu::{Context, ContextOptions};
-use crate::render::camera_setups::{rigs_along, visible_span, CameraConfig};
+use crate::render::camera_setups::{trial_rigs, visible_span, CameraConfig};
 use crate::render::{rink, Appearance, BodyMesh, BodyRenderer, Features, Look, SceneMesh, ShadowBox, Texture};
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
@@ -164,7 +164,7 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
             // The body's own paint replaces the drawn suit, skin and hair.
             appearance["texture"] = t.to_json();
         }
-        let rigs = rigs_along(&args.config, args.setup, tg.x_range, tg.lane)?;
+        let rigs = trial_rigs(&args.config, args.setup, tg.x_range, tg.lane, &tg.pelvis, &tg.corners)?;
         let n_rigs = rigs.len();
         for (ri, rig) in rigs.into_iter().enumerate() {
             crate::progress::fraction(done * n_rigs + ri, todo * n_rigs);
@@ -185,7 +185,7 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                 .out
                 .join(&trial.trial)
                 .join(format!("setup{}", args.setup))
-                .join(format!("rig{:02}", rig.index));
+                .join(rig.folder());
             std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
             write_rig(
                 &dir,
@@ -207,13 +207,16 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                 nf,
                 [tg.sk.marker_names.len(), tg.sk.joint_names.len(), nm],
             );
-            // The rink as each camera sees it, drawn once and copied under
-            // every frame.
-            let backgrounds = rig
-                .cameras
-                .iter()
-                .map(|nc| renderer.background(&ctx, &scene, &nc.camera, look))
-                .collect::<Result<Vec<_>>>()?;
+            // The rink as each static camera sees it, drawn once and copied
+            // under every frame; a tracking camera's changes every frame.
+            let backgrounds = if rig.is_tracking() {
+                Vec::new()
+            } else {
+                rig.cameras
+                    .iter()
+                    .map(|nc| renderer.background(&ctx, &scene, &nc.camera, look))
+                    .collect::<Result<Vec<_>>>()?
+            };
             // The two-view export: view 0 is the network's "front", view 1 its "side".
             let decimate = (args.config.fps / 60.0).round().max(1.0) as usize;
             let mut two_view = start_two_view(args, model, &trial.trial, &rig, &tg.qs, (a, b), decimate)?;
@@ -234,26 +237,19 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                 for f in c0..c1 {
                     // Every camera of the rig at this frame, one shadow map.
                     let t1 = std::time::Instant::now();
-                    let views: Vec<_> = backgrounds
-                        .iter()
-                        .zip(&rig.cameras)
-                        .map(|(b, nc)| (b, &nc.camera))
-                        .collect();
-                    let frames = renderer.render_rig_frame(
-                        &ctx,
-                        &views,
-                        &mesh,
-                        &posed,
-                        f - c0,
-                        look,
-                        ShadowBox::around(&tg.corners[f]),
-                        true,
-                    )?;
+                    let shadow = ShadowBox::around(&tg.corners[f]);
+                    let cams: Vec<_> = (0..rig.cameras.len()).map(|ci| rig.camera(ci, f)).collect();
+                    let frames = if rig.is_tracking() {
+                        renderer.render_rig_frame_in(&ctx, &scene, &cams, &mesh, &posed, f - c0, look, shadow, true)?
+                    } else {
+                        let views: Vec<_> = backgrounds.iter().zip(cams.iter().copied()).collect();
+                        renderer.render_rig_frame(&ctx, &views, &mesh, &posed, f - c0, look, shadow, true)?
+                    };
                     report.render_seconds += t1.elapsed().as_secs_f64();
-                    for (ci, (nc, (rgba, depth))) in rig.cameras.iter().zip(frames).enumerate() {
+                    for (ci, (rgba, depth)) in frames.into_iter().enumerate() {
                         let cam_dir = &cam_dirs[ci];
                         let t2 = std::time::Instant::now();
-                        let cam = &nc.camera;
+                        let cam = cams[ci];
                         let points = [&tg.sk.markers[f][..], &tg.sk.centres[f], &tg.body_markers[f]];
                         vis.record(ci * nf + (f - a), cam, &depth, points);
                         if !two_view.is_empty() && (f - a) % decimate == 0 {
@@ -320,13 +316,13 @@ pub fn two_view_subject(fit: &Path) -> String {
         .unwrap_or_else(|| "subject".into())
 }
 
-/// A clip's action in the two-view export: `<trial>-setup<S>-rig<KK>` with
-/// the trial's `_` as `-`. The network's scripts take the action as a
-/// video's name up to its first `_`, so the action may hold none: with one,
-/// every clip of a trial would be read as the same action and all but the
-/// first skipped.
-pub fn two_view_action(trial: &str, setup: u8, rig: usize) -> String {
-    format!("{}-setup{setup}-rig{rig:02}", trial.replace('_', "-"))
+/// A clip's action in the two-view export: `<trial>-setup<S>-<rig folder>`
+/// (`rigKK`, `trackKK`) with the trial's `_` as `-`. The network's scripts
+/// take the action as a video's name up to its first `_`, so the action may
+/// hold none: with one, every clip of a trial would be read as the same
+/// action and all but the first skipped.
+pub fn two_view_action(trial: &str, setup: u8, rig_folder: &str) -> String {
+    format!("{}-setup{setup}-{rig_folder}", trial.replace('_', "-"))
 }
 
 /// Why a subject's or trial's name cannot go into the two-view export, if
@@ -386,7 +382,7 @@ fn start_two_view(
     let mut two_view = Vec::new();
 
     let subject_name = two_view_subject(&args.fit);
-    let action = two_view_action(trial, args.setup, rig.index);
+    let action = two_view_action(trial, args.setup, &rig.folder());
     let root = root.join(TWO_VIEW_DATASET);
     let vdir = root.join("video").join(&subject_name);
     std::fs::create_dir_all(&vdir).map_err(|e| Error::io(&vdir, e))?;
@@ -395,19 +391,54 @@ fn start_two_view(
         ..args.config.clone()
     };
     let mut items = Vec::new();
-    for (view, nc) in ["front", "side"].iter().zip(&rig.cameras) {
+    let k_of = |c: &crate::render::Camera| [c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0];
+    let rt_of = |c: &crate::render::Camera| -> Vec<f64> {
+        (0..3).flat_map(|i| [c.r[i][0], c.r[i][1], c.r[i][2], c.t[i]]).collect()
+    };
+    // The clip's frames at 60 fps, as the videos hold them.
+    let frames: Vec<usize> = (a..b).step_by(decimate).collect();
+    for (ci, view) in ["front", "side"].iter().enumerate() {
         two_view.push(Mp4::start(
             &args.ffmpeg,
             &vdir.join(format!("{action}_{view}.mp4")),
             &cfg60,
         )?);
-        let c = &nc.camera;
-        let k = vec![c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0];
-        items.push((format!("{view}_camera_matrix"), Array::new(vec![3, 3], k, DType::F64)));
-        let rt: Vec<f64> = (0..3).flat_map(|i| [c.r[i][0], c.r[i][1], c.r[i][2], c.t[i]]).collect();
+        if rig.is_tracking() {
+            // The scripts read one camera per clip; a tracking clip's are
+            // per video frame, under their own keys, so that the published
+            // scripts stop at the missing key instead of projecting every
+            // frame through the first frame's camera.
+            let n = frames.len();
+            let k: Vec<f64> = frames.iter().flat_map(|&f| k_of(rig.camera(ci, f))).collect();
+            let rt: Vec<f64> = frames.iter().flat_map(|&f| rt_of(rig.camera(ci, f))).collect();
+            items.push((
+                format!("{view}_camera_matrix_per_frame"),
+                Array::new(vec![n, 3, 3], k, DType::F64),
+            ));
+            items.push((
+                format!("{view}_camera_rot_trans_per_frame"),
+                Array::new(vec![n, 3, 4], rt, DType::F64),
+            ));
+        } else {
+            let c = rig.camera(ci, a);
+            items.push((
+                format!("{view}_camera_matrix"),
+                Array::new(vec![3, 3], k_of(c).to_vec(), DType::F64),
+            ));
+            items.push((
+                format!("{view}_camera_rot_trans"),
+                Array::new(vec![3, 4], rt_of(c), DType::F64),
+            ));
+        }
+    }
+    if rig.is_tracking() {
         items.push((
-            format!("{view}_camera_rot_trans"),
-            Array::new(vec![3, 4], rt, DType::F64),
+            "frames".to_string(),
+            Array::new(
+                vec![frames.len()],
+                frames.iter().map(|&f| f as f64).collect(),
+                DType::I32,
+            ),
         ));
     }
     let refs: Vec<(&str, &Array)> = items.iter().map(|(n, a)| (n.as_str(), a)).collect();

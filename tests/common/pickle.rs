@@ -184,6 +184,7 @@ pub fn ndarray(v: &Val) -> NdArray {
                     "f4" => f32::from_le_bytes(c.try_into().unwrap()) as f64,
                     "i8" => i64::from_le_bytes(c.try_into().unwrap()) as f64,
                     "u4" => u32::from_le_bytes(c.try_into().unwrap()) as f64,
+                    "i4" => i32::from_le_bytes(c.try_into().unwrap()) as f64,
                     other => panic!("dtype {other}"),
                 })
                 .collect();
