@@ -5,13 +5,12 @@
 //! A static camera sees a skater at 10–14 m/s for about 0.4 s; a camera that
 //! pans keeps the skater in view, and large, for the whole straight. The
 //! operator is a critically damped follower of the aim that would put the
-//! pelvis exactly at its place, fed the aim's own rate (an operator sees the
-//! skater coming), with the head's limits on angular speed and acceleration:
-//! smooth like footage from a fluid head, and behind the skater wherever the
-//! limits bind. The whole trial is known in advance, but the follower only
-//! looks at the present frame, so a camera never anticipates more than an
-//! operator could. Everything is f64 and runs in frame order: the same trial
-//! gives the same cameras bit for bit.
+//! pelvis exactly at its place, smoothed over the follower's own time scale
+//! (no head follows a stroke's flicker), fed the aim's rate and acceleration
+//! (an operator sees the skater coming), with the head's limits on angular
+//! speed and acceleration: smooth like footage from a fluid head, and behind
+//! the skater wherever the limits bind. Everything is f64 and runs in frame
+//! order: the same trial gives the same cameras bit for bit.
 
 use super::camera_setups::{CameraConfig, NamedCamera};
 use super::Camera;
@@ -208,9 +207,61 @@ pub fn height_px(cam: &Camera, corners: &[DVec3]) -> f64 {
     vs.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - vs.iter().cloned().fold(f64::INFINITY, f64::min)
 }
 
+/// `x` smoothed by a Gaussian of `sigma` frames: the target an operator
+/// follows, without the frame-to-frame flicker of a pelvis or of a skater's
+/// bounds that no head could or should follow. Beyond the ends the sequence
+/// is continued by point reflection through its end value, so a steady turn
+/// stays a steady turn up to the clip's first and last frames.
+fn smooth(x: &[f64], sigma: f64) -> Vec<f64> {
+    let n = x.len() as isize;
+    if n == 0 {
+        return Vec::new();
+    }
+    let r = (3.0 * sigma).ceil() as isize;
+    let w: Vec<f64> = (-r..=r).map(|k| (-0.5 * (k as f64 / sigma).powi(2)).exp()).collect();
+    let norm: f64 = w.iter().sum();
+    let value = |i: isize| -> f64 {
+        let last = n - 1;
+        match i {
+            i if i < 0 => 2.0 * x[0] - x[(-i).min(last) as usize],
+            i if i > last => 2.0 * x[last as usize] - x[(2 * last - i).max(0) as usize],
+            i => x[i as usize],
+        }
+    };
+    (0..n)
+        .map(|f| (-r..=r).zip(&w).map(|(k, wk)| wk * value(f + k)).sum::<f64>() / norm)
+        .collect()
+}
+
+/// Steps a follower through a whole target sequence: it starts on the
+/// target with the target's rate (the operator has the skater framed as the
+/// clip starts, already turning with it) and steps from each frame to the
+/// next on what it saw at the earlier one. Returns its position per frame.
+fn run_axis(target: &[f64], omega: f64, vmax: f64, amax: f64, dt: f64) -> Vec<f64> {
+    let Some(&x0) = target.first() else {
+        return Vec::new();
+    };
+    let mut axis = Axis {
+        x: x0,
+        v: at(target, 0, dt).1.clamp(-vmax, vmax),
+    };
+    let mut out = vec![x0];
+    for f in 1..target.len() {
+        axis.step(at(target, f - 1, dt), omega, vmax, amax, dt);
+        out.push(axis.x);
+    }
+    out
+}
+
 /// Every camera of a rig through a trial, `[frame][camera]`: each stands
 /// where `start` has it and follows `pelvis` (per frame) as `t` says, at
 /// `cfg.fps`; `corners` (per frame) are the skater's bounds, for the zoom.
+///
+/// The zoom is followed first (its target, the focal length that gives the
+/// skater its share of the image, does not depend on the head), then pan
+/// and tilt towards the aim that puts the pelvis at its place through the
+/// lens the zoom has at that frame. Targets are smoothed over the
+/// follower's own time scale, 1 / (2π `response_hz`).
 pub fn follow(
     cfg: &CameraConfig,
     t: &Tracking,
@@ -220,7 +271,8 @@ pub fn follow(
 ) -> Vec<Vec<Camera>> {
     let n = pelvis.len();
     let dt = 1.0 / cfg.fps;
-    let omega = std::f64::consts::TAU * t.response_hz;
+    let omega = TAU * t.response_hz;
+    let sigma = cfg.fps / omega;
     let (vmax, amax) = (t.max_speed_deg_s.to_radians(), t.max_accel_deg_s2.to_radians());
     let want = [t.place[0] * cfg.width as f64, t.place[1] * cfg.height as f64];
     let [lo, hi] = t.focal_range_mm;
@@ -229,76 +281,41 @@ pub fn follow(
         .map(|nc| {
             let eye = nc.camera.centre();
             let focal0 = nc.camera.fx / cfg.width as f64 * cfg.sensor_mm;
-            // The zoom's target: the focal length that gives the skater its
-            // share of the image height, seen from the aim at the pelvis.
-            let zoom: Option<Vec<f64>> = t.zoom_height.map(|share| {
-                (0..n)
-                    .map(|f| {
-                        let (p, q) = aim_at(cfg, eye, pelvis[f], want, focal0);
-                        let h = height_px(&aimed(cfg, eye, p, q, focal0), &corners[f]);
-                        let f_mm = if h > 0.0 {
-                            focal0 * share * cfg.height as f64 / h
-                        } else {
-                            hi
-                        };
-                        f_mm.clamp(lo, hi).ln()
-                    })
-                    .collect()
-            });
-            let mut lens = zoom.as_ref().map(|z| Axis { x: z[0], v: 0.0 });
-            let focal_at = |lens: &Option<Axis>| lens.map_or(focal0, |l| l.x.exp());
-            // The pan and tilt that would put the pelvis at its place, solved
-            // at the lens the follower has (so the pan sees the zoom's lag),
-            // the pan unwrapped so that it never jumps by a turn.
-            let target = |f: usize, focal: f64, prev: Option<&(f64, f64)>| {
-                let (mut p, q) = aim_at(cfg, eye, pelvis[f], want, focal);
-                if let Some(&(pp, _)) = prev {
-                    p = pp + (p - pp + PI).rem_euclid(TAU) - PI;
+            let focal: Vec<f64> = match t.zoom_height {
+                None => vec![focal0; n],
+                Some(share) => {
+                    let z: Vec<f64> = (0..n)
+                        .map(|f| {
+                            let (p, q) = aim_at(cfg, eye, pelvis[f], want, focal0);
+                            let h = height_px(&aimed(cfg, eye, p, q, focal0), &corners[f]);
+                            let f_mm = if h > 0.0 {
+                                focal0 * share * cfg.height as f64 / h
+                            } else {
+                                hi
+                            };
+                            f_mm.clamp(lo, hi).ln()
+                        })
+                        .collect();
+                    run_axis(&smooth(&z, sigma), omega, t.max_zoom_rate.ln(), f64::INFINITY, dt)
+                        .into_iter()
+                        .map(|l| l.clamp(lo.ln(), hi.ln()).exp())
+                        .collect()
                 }
-                (p, q)
             };
+            // The aims, the pan unwrapped so that it never jumps by a turn.
             let mut pans: Vec<f64> = Vec::with_capacity(n);
             let mut tilts: Vec<f64> = Vec::with_capacity(n);
-            let mut head: Option<(Axis, Axis)> = None;
-            let mut cams = Vec::with_capacity(n);
             for f in 0..n {
-                // Frame f - 1's targets and their derivatives need frame f's
-                // aim: the follower steps from f - 1 to f on what it saw at
-                // f - 1.
-                let prev = pans.last().zip(tilts.last()).map(|(&p, &q)| (p, q));
-                let (p, q) = target(f, focal_at(&lens), prev.as_ref());
+                let (mut p, q) = aim_at(cfg, eye, pelvis[f], want, focal[f]);
+                if let Some(&pp) = pans.last() {
+                    p = pp + (p - pp + PI).rem_euclid(TAU) - PI;
+                }
                 pans.push(p);
                 tilts.push(q);
-                match &mut head {
-                    None => {
-                        // The operator has the skater framed as the clip
-                        // starts, already turning with it.
-                        let next = (f + 1 < n).then(|| target(f + 1, focal_at(&lens), Some(&(p, q))));
-                        let v = next.map_or((0.0, 0.0), |(p1, q1)| ((p1 - p) / dt, (q1 - q) / dt));
-                        head = Some((
-                            Axis {
-                                x: p,
-                                v: v.0.clamp(-vmax, vmax),
-                            },
-                            Axis {
-                                x: q,
-                                v: v.1.clamp(-vmax, vmax),
-                            },
-                        ));
-                    }
-                    Some((pan, tilt)) => {
-                        pan.step(at(&pans, f - 1, dt), omega, vmax, amax, dt);
-                        tilt.step(at(&tilts, f - 1, dt), omega, vmax, amax, dt);
-                    }
-                }
-                if let (Some(l), Some(z), true) = (&mut lens, &zoom, f > 0) {
-                    l.step(at(z, f - 1, dt), omega, t.max_zoom_rate.ln(), f64::INFINITY, dt);
-                    l.x = l.x.clamp(lo.ln(), hi.ln());
-                }
-                let (pan, tilt) = head.expect("set at the first frame");
-                cams.push(aimed(cfg, eye, pan.x, tilt.x, focal_at(&lens)));
             }
-            cams
+            let pan = run_axis(&smooth(&pans, sigma), omega, vmax, amax, dt);
+            let tilt = run_axis(&smooth(&tilts, sigma), omega, vmax, amax, dt);
+            (0..n).map(|f| aimed(cfg, eye, pan[f], tilt[f], focal[f])).collect()
         })
         .collect();
     (0..n)
@@ -327,8 +344,15 @@ mod tests {
         let pelvis: Vec<DVec3> = (0..frames)
             .map(|f| {
                 let t = f as f64 / 240.0;
-                // Side-to-side sway of the strokes, 0.3 m at 1.4 Hz.
-                DVec3::new(-12.0 + speed * t, 0.9, 0.3 * (std::f64::consts::TAU * 1.4 * t).sin())
+                // Side-to-side sway of the strokes, 0.3 m at 1.4 Hz, and
+                // a few millimetres of frame-to-frame flicker (a fitted
+                // pelvis has some).
+                let flicker = 0.004 * ((f * 7919) % 13) as f64 / 13.0;
+                DVec3::new(
+                    -12.0 + speed * t,
+                    0.9 + flicker,
+                    0.3 * (std::f64::consts::TAU * 1.4 * t).sin() - flicker,
+                )
             })
             .collect();
         let corners = pelvis
@@ -406,9 +430,14 @@ mod tests {
                     t.max_accel_deg_s2
                 );
                 if free {
+                    // Smooth: the flicker does not drive the head to its
+                    // limits (followed raw, it does on every frame).
+                    assert!(amax < 0.6 * al, "accel {}", amax.to_degrees());
                     // The fastest turn the pass needs is below the limit.
                     assert!(vmax > 0.7 * 13.0 / 5.0, "never turned fast: {}", vmax.to_degrees());
-                    assert!(off < 10.0, "pelvis {off} px from its place");
+                    // Within a third of the sway (0.3 m at 5 m: 112 px),
+                    // most of which the operator follows.
+                    assert!(off < 40.0, "pelvis {off} px from its place");
                 } else {
                     assert!(vmax > 0.99 * vl, "the limit never bound");
                     assert!(off > 200.0, "a slow head kept up: {off} px");
