@@ -617,6 +617,8 @@ fn render_args(
         two_view: None,
         seg: false,
         depth: false,
+        depth16: false,
+        bbox: false,
         out: out.to_path_buf(),
         ctx: Default::default(),
     }
@@ -1555,4 +1557,108 @@ fn tracking_render_holds_the_skater_and_writes_cameras_per_frame() {
             }
         }
     }
+}
+
+/// `depth16` is the EXR's depth in whole millimetres (0 where nothing is
+/// drawn or beyond 65.535 m), and `bbox`'s box around every skinned vertex
+/// holds the skater's mask, which reaches its edges: the raster and the
+/// projection agree on where the body is.
+#[test]
+fn depth16_is_the_depth_in_millimetres_and_boxes_hold_the_mask() {
+    let dir = common::Scratch::new("depth16-bbox");
+    let fit_dir = fitted_trial(&dir, 240, 2);
+    let (w, h) = (320u32, 180u32);
+    let out = dir.join("out");
+    odah::render::video::run(&odah::render::video::RenderConfig {
+        frames: Some((0, 240)),
+        msaa: 1,
+        seg: true,
+        depth: true,
+        depth16: true,
+        bbox: true,
+        ..render_args(&fit_dir, 1, w, h, &out)
+    })
+    .unwrap();
+    let rig = std::fs::read_dir(out.join("T1_fast_both_arms/setup1"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let labels = odah::formats::npy::read_npz(&rig.join("labels.npz")).unwrap();
+    let frames: Vec<usize> = labels
+        .iter()
+        .find(|(k, _)| k == "frames")
+        .unwrap()
+        .1
+        .data
+        .iter()
+        .map(|&f| f as usize)
+        .collect();
+    let boxes = odah::formats::npy::read_npz(&rig.join("bboxes.npz")).unwrap();
+    let b = &boxes.iter().find(|(k, _)| k == "body_bbox").unwrap().1;
+    assert_eq!(b.shape, [2, frames.len(), 4]);
+    let (mut compared, mut far) = (0usize, 0usize);
+    for (ci, cam) in ["L", "R"].iter().enumerate() {
+        for (fi, f) in frames.iter().enumerate().step_by(9) {
+            let d16 = image::open(rig.join(format!("{cam}/{f:05}_depth16.png"))).unwrap();
+            let image::DynamicImage::ImageLuma16(d16) = d16 else {
+                panic!("depth16 is not a 16-bit grey PNG")
+            };
+            let exr =
+                exr::prelude::read_first_flat_layer_from_file(rig.join(format!("{cam}/{f:05}_depth.exr"))).unwrap();
+            let z: Vec<f32> = exr.layer_data.channel_data.list[0]
+                .sample_data
+                .values_as_f32()
+                .collect();
+            for (p, &zm) in d16.pixels().zip(&z) {
+                let mm = p.0[0];
+                if zm.is_finite() && (zm as f64) < 65.5345 {
+                    assert!(
+                        (mm as f64 - zm as f64 * 1000.0).abs() <= 0.5 + 1e-3,
+                        "{mm} mm against {zm} m"
+                    );
+                    compared += 1;
+                } else {
+                    assert_eq!(mm, 0, "{zm} m written as {mm}");
+                    far += 1;
+                }
+            }
+            let mask = image::open(rig.join(format!("{cam}/{f:05}_seg.png")))
+                .unwrap()
+                .to_luma8();
+            let bb: Vec<f64> = (0..4).map(|k| b.data[(ci * frames.len() + fi) * 4 + k]).collect();
+            let mut ext = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+            for (x, y, p) in mask.enumerate_pixels() {
+                if p.0[0] > 0 {
+                    // Pixel centres (x + 0.5) are what the raster covers.
+                    let (u, v) = (x as f64 + 0.5, y as f64 + 0.5);
+                    assert!(
+                        u >= bb[0] - 1e-3 && u <= bb[2] + 1e-3 && v >= bb[1] - 1e-3 && v <= bb[3] + 1e-3,
+                        "{cam} frame {f}: skater pixel ({u}, {v}) outside its box {bb:?}"
+                    );
+                    ext = [ext[0].min(u), ext[1].min(v), ext[2].max(u), ext[3].max(v)];
+                }
+            }
+            assert!(ext[0].is_finite(), "{cam} frame {f}: no skater pixel");
+            // Inside the image the mask reaches the box's left, top and
+            // right edges (a sliver thinner than a pixel may fall between
+            // pixel centres); the bottom may lie lower than the mask, where
+            // the ice hides a blade's edge dug into it.
+            for (k, size) in [(0, w), (1, h), (2, w)] {
+                if bb[k] > 1.0 && bb[k] < size as f64 - 1.0 {
+                    assert!(
+                        (ext[k] - bb[k]).abs() < 1.5,
+                        "{cam} frame {f}: box edge {k} at {} px, mask at {}",
+                        bb[k],
+                        ext[k]
+                    );
+                }
+            }
+        }
+    }
+    assert!(
+        compared > 0 && far > 0,
+        "{compared} pixels compared, {far} empty or far"
+    );
 }

@@ -146,6 +146,8 @@ fn killed_and_resumed_and_sharded_runs_give_the_uninterrupted_dataset() {
     assert_eq!(files, manifest_paths(&a), "dataset files and manifest disagree");
     for must in [
         "report/report.md",
+        "report/clips.csv",
+        "report/clips.sqlite",
         "report/baseline_mae.png",
         "stage4/eval/mae.json",
         "stage2/P1/fit.json",
@@ -156,6 +158,82 @@ fn killed_and_resumed_and_sharded_runs_give_the_uninterrupted_dataset() {
     assert!(files
         .iter()
         .any(|f| f.starts_with("stage3/P1/video/") && f.contains("/setup3/rig") && f.ends_with(".png")));
+    // The clip index: a row per camera of every labelled rig, the same in
+    // CSV and SQLite, joined with the render where there is one.
+    let rigs: Vec<&String> = files
+        .iter()
+        .filter(|f| f.contains("/labels/") && f.ends_with("/cameras.json"))
+        .collect();
+    let csv = std::fs::read_to_string(a.join("report/clips.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    // RFC 4180 fields: a quoted field may hold commas and doubled quotes.
+    let fields = |l: &str| -> Vec<String> {
+        let (mut out, mut cur, mut quoted) = (Vec::new(), String::new(), false);
+        let mut chars = l.chars().peekable();
+        while let Some(c) = chars.next() {
+            match (c, quoted) {
+                ('"', true) if chars.peek() == Some(&'"') => {
+                    cur.push('"');
+                    chars.next();
+                }
+                ('"', _) => quoted = !quoted,
+                (',', false) => out.push(std::mem::take(&mut cur)),
+                _ => cur.push(c),
+            }
+        }
+        out.push(cur);
+        out
+    };
+    let rows: Vec<Vec<String>> = lines.map(fields).collect();
+    let col = |n: &str| {
+        header
+            .iter()
+            .position(|h| *h == n)
+            .unwrap_or_else(|| panic!("no column {n}"))
+    };
+    let cameras_of = |rig: &str| -> usize {
+        let j: serde_json::Value = serde_json::from_slice(&std::fs::read(a.join(rig)).unwrap()).unwrap();
+        j["cameras"].as_array().unwrap().len()
+    };
+    assert_eq!(
+        rows.len(),
+        rigs.iter().map(|r| cameras_of(r)).sum::<usize>(),
+        "one row per camera and rig"
+    );
+    let db = rusqlite::Connection::open(a.join("report/clips.sqlite")).unwrap();
+    let n: i64 = db.query_row("SELECT COUNT(*) FROM clips", [], |r| r.get(0)).unwrap();
+    assert_eq!(n as usize, rows.len());
+    for r in &rows {
+        assert_eq!(r.len(), header.len(), "{r:?}");
+        let labels = r[col("labels")].as_str();
+        let cj: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(a.join(labels).join("cameras.json")).unwrap()).unwrap();
+        let span = cj["frames"][1].as_u64().unwrap() - cj["frames"][0].as_u64().unwrap();
+        assert_eq!(r[col("frames")], span.to_string(), "{labels}");
+        assert_eq!(r[col("camera_kind")], "static");
+        let h: f64 = r[col("skater_height_px_mean")].parse().unwrap();
+        assert!(h > 5.0 && h < 180.0, "{labels}: skater {h} px tall at 320×180");
+        let (setup, cam) = (&r[col("setup")], r[col("camera")].as_str());
+        let (frames, vis, outfit): (i64, Option<f64>, Option<String>) = db
+            .query_row(
+                "SELECT frames, visible_share, outfit FROM clips WHERE labels = ?1 AND camera = ?2",
+                [labels, cam],
+                |q| Ok((q.get(0)?, q.get(1)?, q.get(2)?)),
+            )
+            .unwrap();
+        assert_eq!(frames as u64, span);
+        // Rendered rigs (set-ups 1 and 3 here) have the render's columns.
+        let rendered = a
+            .join(labels.replace("/labels/", "/video/"))
+            .join("visibility.npz")
+            .is_file();
+        assert_eq!(vis.is_some() && outfit.is_some(), rendered, "{labels} set-up {setup}");
+        assert_eq!(outfit.unwrap_or_default(), r[col("outfit")], "CSV and SQLite differ");
+        if let Some(v) = vis {
+            assert!(v > 0.0 && v <= 1.0, "{labels}: {v} of the markers seen");
+        }
+    }
 
     // Killed twice mid-run (while a render and while a baseline is writing), then resumed.
     let b = root.join("b");

@@ -39,6 +39,12 @@ pub struct RenderBench {
     pub background_readback_ms: f64,
     /// PNG encoding of a read-back frame, ms per frame.
     pub encode_ms: f64,
+    /// What each optional output of `odah render` adds per frame and
+    /// camera, ms (median): the depth EXR and 16-bit PNG written, the part
+    /// mask drawn at one sample and written, the skater's box from the
+    /// skinned vertices read back and projected; and a tracking camera's
+    /// frame, whose rink and hall are drawn in the frame's pass.
+    pub outputs_ms: Vec<(String, f64)>,
     /// The look's cost: the rink reused with readback, ms per frame, for
     /// the plain look, each feature alone and the full look (the default,
     /// which every other figure here uses), measured in this run.
@@ -97,6 +103,61 @@ pub struct Quality {
     pub error_levels: [f64; 2],
     /// Pixels more than 8 levels off, share of the skater's pixels.
     pub skater_off_8: f64,
+}
+
+/// The optional outputs' cost per frame (see [`RenderBench::outputs_ms`]),
+/// written to a scratch folder that is removed afterwards.
+#[allow(clippy::too_many_arguments)]
+fn output_rows(
+    ctx: &Context,
+    renderer: &BodyRenderer,
+    scene: &SceneMesh,
+    mesh: &BodyMesh,
+    posed: &crate::body::lbs_gpu::PosedBatch,
+    cam: &crate::render::Camera,
+    bg: &crate::render::body_pass::Background,
+    look: Look,
+    boxes: &[Option<ShadowBox>],
+    num_verts: usize,
+) -> Result<Vec<(String, f64)>> {
+    use crate::render::video::{skater_box, write_depth16, write_depth_exr, write_mask};
+    let dir = std::env::temp_dir().join(format!("odah-bench-outputs-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| crate::Error::io(&dir, e))?;
+    let seg = BodyRenderer::new(ctx, cam.width, cam.height, 1)?;
+    let mut ms: [Vec<f64>; 4] = Default::default();
+    let timed = |v: &mut Vec<f64>, t: Instant| v.push(t.elapsed().as_secs_f64() * 1e3);
+    let result = (|| -> Result<()> {
+        for (f, &shadow) in boxes.iter().enumerate().take(8) {
+            let (_, depth) = renderer.render_on(ctx, bg, mesh, posed, f, cam, look, shadow, true)?;
+            let t = Instant::now();
+            write_depth_exr(&dir.join("depth.exr"), cam, &depth)?;
+            timed(&mut ms[0], t);
+            let t = Instant::now();
+            write_depth16(&dir.join("depth16.png"), cam, &depth)?;
+            timed(&mut ms[1], t);
+            let t = Instant::now();
+            let parts = seg.render_parts(ctx, Some(scene), mesh, posed, f, cam)?;
+            write_mask(&dir.join("seg.png"), cam, &parts)?;
+            timed(&mut ms[2], t);
+            // `odah render` reads a batch's vertices once; a frame's share.
+            let t = Instant::now();
+            let verts = posed.read_verts(ctx, num_verts)?;
+            let read = t.elapsed().as_secs_f64() * 1e3 / posed.num_frames as f64;
+            let t = Instant::now();
+            std::hint::black_box(skater_box(cam, &verts[f * num_verts * 3..(f + 1) * num_verts * 3]));
+            ms[3].push(read + t.elapsed().as_secs_f64() * 1e3);
+        }
+        Ok(())
+    })();
+    std::fs::remove_dir_all(&dir).ok();
+    result?;
+    let names = [
+        "depth (EXR)",
+        "depth16 (16-bit PNG)",
+        "seg (mask drawn + PNG)",
+        "bbox (vertices → box)",
+    ];
+    Ok(names.iter().map(|n| n.to_string()).zip(ms.map(median)).collect())
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -222,6 +283,24 @@ pub fn run(
     }
     let (raster_ms, raster_readback_ms, encode_ms) = (median(raster), median(readback), median(encode));
     let background_readback_ms = median(over_bg);
+    let outputs_ms = output_rows(
+        &ctx,
+        &renderer,
+        &scene,
+        &mesh,
+        &posed,
+        &cam,
+        &bg,
+        full,
+        &boxes,
+        body.num_verts,
+    )?
+    .into_iter()
+    .chain(std::iter::once((
+        "tracking camera frame (scene drawn in it)".to_string(),
+        raster_readback_ms,
+    )))
+    .collect();
     let mut variants = vec![("plain".to_string(), Features::PLAIN)];
     variants.extend(
         Features::NAMES
@@ -325,6 +404,7 @@ pub fn run(
         raster_readback_ms,
         background_readback_ms,
         encode_ms,
+        outputs_ms,
         look_ms,
         background_ms,
         quality,
@@ -521,6 +601,7 @@ impl RenderBench {
              rink reused + readback    {:8.2} ms   → {:6.1} frames/s\n\
              + PNG encoding            {:8.2} ms   → {:6.1} frames/s\n\
              the look, rink reused + readback:\n{}\
+             each optional output, per frame and camera:\n{}\
              once per camera: the rink {:.1} ms, with the hall {:.1} ms\n\
              quality against time (reference: 2× size, {} samples a pixel, 4096² shadow map; error in 8-bit levels):\n{}\
              over the background, the skater's rectangle against the whole frame (rig cameras at the straight's middle):\n{}\
@@ -544,6 +625,10 @@ impl RenderBench {
             self.look_ms
                 .iter()
                 .map(|(n, ms)| format!("  {n:<22}  {ms:8.2} ms\n"))
+                .collect::<String>(),
+            self.outputs_ms
+                .iter()
+                .map(|(n, ms)| format!("  {n:<42}  {ms:8.2} ms\n"))
                 .collect::<String>(),
             self.background_ms[0],
             self.background_ms[1],

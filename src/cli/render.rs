@@ -128,7 +128,9 @@ pub(crate) struct RenderCmd {
     texture: Option<PathBuf>,
     /// What to write: rgb (an MP4 per camera when ffmpeg is installed, else
     /// PNG frames), png and/or mp4 to choose, depth (EXR per frame, metres),
-    /// seg (part mask PNG per frame, 0 background, 1 + part index); comma-separated.
+    /// depth16 (16-bit PNG per frame, millimetres, 0 = none), seg (part mask
+    /// PNG per frame, 0 background, 1 + part index), bbox (bboxes.npz per
+    /// rig: the whole skater's box per camera and frame, px); comma-separated.
     #[arg(long, default_value = "rgb", value_parser = outputs)]
     outputs: Outputs,
     /// Also export two-camera rigs for the two-view kinematics network
@@ -163,7 +165,14 @@ impl RenderCmd {
                 "--two-view writes videos and needs ffmpeg (apt-get install ffmpeg)".into(),
             ));
         }
-        let Outputs { png, mp4, depth, seg } = outputs;
+        let Outputs {
+            png,
+            mp4,
+            depth,
+            depth16,
+            seg,
+            bbox,
+        } = outputs;
         // Only `rgb`: MP4 where ffmpeg runs, else PNG (ffmpeg asked once).
         let (png, mp4) = if png || mp4 {
             (png, mp4)
@@ -209,6 +218,8 @@ impl RenderCmd {
             two_view,
             seg,
             depth,
+            depth16,
+            bbox,
             out: out.clone(),
             ctx,
         };
@@ -289,7 +300,9 @@ pub(crate) struct Outputs {
     /// MP4 asked for (`mp4`); with neither, MP4 where ffmpeg runs, else PNG.
     mp4: bool,
     depth: bool,
+    depth16: bool,
     seg: bool,
+    bbox: bool,
 }
 
 fn outputs(s: &str) -> Result<Outputs, String> {
@@ -297,7 +310,9 @@ fn outputs(s: &str) -> Result<Outputs, String> {
         png: false,
         mp4: false,
         depth: false,
+        depth16: false,
         seg: false,
+        bbox: false,
     };
     for x in s.split(',').map(str::trim) {
         match x {
@@ -305,8 +320,10 @@ fn outputs(s: &str) -> Result<Outputs, String> {
             "png" => o.png = true,
             "mp4" => o.mp4 = true,
             "depth" => o.depth = true,
+            "depth16" => o.depth16 = true,
             "seg" => o.seg = true,
-            _ => return Err(format!("'{x}': expected rgb, png, mp4, depth or seg")),
+            "bbox" => o.bbox = true,
+            _ => return Err(format!("'{x}': expected rgb, png, mp4, depth, depth16, seg or bbox")),
         }
     }
     Ok(o)

@@ -328,8 +328,10 @@ impl PipelineConfig {
             }
         }
         for o in &self.stage3.outputs {
-            if !["rgb", "png", "mp4", "depth", "seg"].contains(&o.as_str()) {
-                return Err(format!("[stage3] outputs: '{o}': expected rgb, png, mp4, depth or seg"));
+            if !["rgb", "png", "mp4", "depth", "depth16", "seg", "bbox"].contains(&o.as_str()) {
+                return Err(format!(
+                    "[stage3] outputs: '{o}': expected rgb, png, mp4, depth, depth16, seg or bbox"
+                ));
             }
         }
         if let Some([a, b]) = self.stage3.frames {

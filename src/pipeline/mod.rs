@@ -17,6 +17,7 @@
 //!   read them all (evaluation, report).
 
 pub mod config;
+pub mod index;
 pub mod manifest;
 pub mod plan;
 pub mod report;

@@ -387,6 +387,7 @@ impl Plan {
                     Some(_) => (cameras_in(st) as f64, TRACKING_IMAGES_PER_SECOND_1080P),
                     None => (IMAGES_PER_TRIAL_FRAME[st as usize - 1], IMAGES_PER_SECOND_1080P),
                 };
+                let extra = output_costs(&cfg.stage3.outputs).0;
                 let images = per_trial * trials * kept * per_frame;
                 let video = format!("stage3/{id}/video/*/setup{st}");
                 // The two-view export shares one folder (the network's
@@ -407,7 +408,7 @@ impl Plan {
                     Task::Render(k, st),
                     vec![fits[k]],
                     owns,
-                    2.0 + images * px.max(0.05) / rate,
+                    2.0 + images * px.max(0.05) * (1.0 / rate + extra),
                 );
                 jobs[j].images = images;
                 leaves.push(j);
@@ -548,7 +549,7 @@ impl Plan {
         let _ = writeln!(
             s,
             "estimates assume this project's 2-core lavapipe machine ({} images/s at 1920×1080{}, \
-             scaled by pixel count); a GPU host renders faster. Disk for the images: about {} as PNG, {} as MP4; \
+             scaled by pixel count); a GPU host renders faster. Disk for the images: about {} as PNG, {} as MP4{}; \
              labels and stage outputs about {}.",
             match cfg.cameras.tracking {
                 Some(_) => TRACKING_IMAGES_PER_SECOND_1080P,
@@ -561,6 +562,10 @@ impl Plan {
             },
             bytes(images * px * PNG_BYTES_PER_PIXEL),
             bytes(images * px * MP4_BYTES_PER_PIXEL),
+            match output_costs(&cfg.stage3.outputs).1 {
+                b if b > 0.0 => format!(", plus {} for depth and masks", bytes(images * px * b)),
+                _ => String::new(),
+            },
             bytes(
                 self.subjects.iter().map(|s| s.frames as f64).sum::<f64>()
                     * cfg.label_setups().len().max(1) as f64
@@ -576,6 +581,27 @@ impl Plan {
 /// H.264 videos of a 2-trial render (1,528 frames, 7.7e-4 B/px).
 const PNG_BYTES_PER_PIXEL: f64 = 0.038;
 const MP4_BYTES_PER_PIXEL: f64 = 7.7e-4;
+
+/// What each optional per-frame output adds per image at 1920×1080: seconds
+/// and bytes per pixel, measured on the demo's P1 (`odah render --setup 1
+/// --trial T01_normal_one_arm --rig 5 --outputs png,X`, 102 images, against
+/// `png` alone in the same session): the depth EXR is uncompressed f32, the
+/// 16-bit PNG a hundredth of it; the mask draws the frame again at one
+/// sample; the boxes read the skinned vertices back once per batch.
+const OUTPUT_COSTS_1080P: [(&str, f64, f64); 4] = [
+    ("depth", 0.024, 4.0),
+    ("depth16", 0.011, 0.031),
+    ("seg", 0.016, 0.0078),
+    ("bbox", 0.000_5, 0.0),
+];
+
+/// Seconds per 1080p image and bytes per pixel that `outputs` add.
+fn output_costs(outputs: &[String]) -> (f64, f64) {
+    OUTPUT_COSTS_1080P
+        .iter()
+        .filter(|(n, _, _)| outputs.iter().any(|o| o == n))
+        .fold((0.0, 0.0), |(t, b), (_, dt, db)| (t + dt, b + db))
+}
 /// The method's whole study without videos came to 1,765 MB for 41,852
 /// fitted frames labelled for 4 set-ups.
 const LABEL_BYTES_PER_FRAME_AND_SETUP: f64 = 10.5e3;
@@ -945,6 +971,8 @@ fn run_render(plan: &Plan, cfg: &PipelineConfig, out: &Path, ctx: &ContextOption
         two_view: cfg.stage3.two_view.then(|| out.join("stage3/two_view")),
         seg: has("seg"),
         depth: has("depth"),
+        depth16: has("depth16"),
+        bbox: has("bbox"),
         out: out.join(format!("stage3/{}/video", s.id)),
         ctx: ctx.clone(),
     })?;

@@ -244,6 +244,17 @@ pub fn write(plan: &Plan, cfg: &PipelineConfig, out: &Path) -> Result<()> {
             samples.push((st, name, p.strip_prefix(out).unwrap_or(&p).display().to_string()));
         }
     }
+    // The index of every clip, for filtering the dataset.
+    let clips = crate::pipeline::index::clips(out)?;
+    crate::pipeline::index::write_csv(&dir.join("clips.csv"), &clips)?;
+    crate::pipeline::index::write_sqlite(&dir.join("clips.sqlite"), &clips)?;
+    let _ = writeln!(
+        md,
+        "## The clips\n\n{} clips (a camera of a rig each) in `clips.csv` and `clips.sqlite` (table `clips`): \
+         subject, trial, speed class, arm condition, set-up, rig, camera and its kind, frames, the skater's \
+         height in pixels, the share of markers seen, outfit and folders.\n",
+        clips.len()
+    );
     let _ = writeln!(md, "## Plots\n");
     for (f, caption) in &plots {
         let _ = writeln!(md, "![{caption}]({f})\n");

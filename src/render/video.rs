@@ -63,6 +63,14 @@ pub struct RenderConfig {
     /// Also write each frame's depth (metres along the optical axis, +∞
     /// where nothing is drawn) as a one-channel EXR next to the image.
     pub depth: bool,
+    /// Also write each frame's depth as a 16-bit grey PNG in millimetres
+    /// (0 where nothing is drawn or beyond 65.535 m): a sixth of the EXR's
+    /// size, read by every image library.
+    pub depth16: bool,
+    /// Also write each rig's per-frame 2D boxes of the skater (`bboxes.npz`):
+    /// every skinned vertex projected, so the box is the whole body's even
+    /// where the rink hides part of it.
+    pub bbox: bool,
     /// Output folder.
     pub out: PathBuf,
     /// Device selection.
@@ -221,6 +229,7 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
             let decimate = (args.config.fps / 60.0).round().max(1.0) as usize;
             let mut two_view = start_two_view(args, model, &trial.trial, &rig, &tg.qs, (a, b), decimate)?;
             let step = skinner.max_frames_per_batch().clamp(1, 64);
+            let mut boxes = args.bbox.then(|| Boxes::new(rig.cameras.len(), nf));
             let (cam_dirs, mut encoders) = camera_outputs(args, &rig, &dir)?;
             for c0 in (a..b).step_by(step) {
                 let c1 = (c0 + step).min(b);
@@ -232,6 +241,17 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                 let t0 = std::time::Instant::now();
                 let posed = skinner.pose(&ctx, &subj, &params, false)?;
                 report.render_seconds += t0.elapsed().as_secs_f64();
+                if let Some(bb) = &mut boxes {
+                    let t = std::time::Instant::now();
+                    let verts = posed.read_verts(&ctx, body.num_verts)?;
+                    for f in c0..c1 {
+                        let v = &verts[(f - c0) * body.num_verts * 3..(f - c0 + 1) * body.num_verts * 3];
+                        for ci in 0..rig.cameras.len() {
+                            bb.record(ci, f - a, rig.camera(ci, f), v);
+                        }
+                    }
+                    report.write_seconds += t.elapsed().as_secs_f64();
+                }
                 // Frame by frame, every camera in turn, so that each camera's
                 // encoder always has work while the next frames render.
                 for f in c0..c1 {
@@ -269,6 +289,9 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                         if args.depth {
                             write_depth_exr(&cam_dir.join(format!("{f:05}_depth.exr")), cam, &depth)?;
                         }
+                        if args.depth16 {
+                            write_depth16(&cam_dir.join(format!("{f:05}_depth16.png")), cam, &depth)?;
+                        }
                         if let Some(sr) = &seg_renderer {
                             let parts = sr.render_parts(&ctx, Some(&scene), &mesh, &posed, f - c0, cam)?;
                             write_mask(&cam_dir.join(format!("{f:05}_seg.png")), cam, &parts)?;
@@ -282,6 +305,9 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                 e.finish()?;
             }
             vis.write(&dir.join("visibility.npz"))?;
+            if let Some(bb) = boxes {
+                bb.write(&dir.join("bboxes.npz"))?;
+            }
         }
         done += 1;
     }
@@ -473,7 +499,7 @@ fn camera_outputs(
     let mut cam_dirs = Vec::with_capacity(rig.cameras.len());
     let mut encoders = Vec::new();
     // A camera's folder holds its per-frame files; an MP4-only render has none.
-    let per_frame = args.png || args.depth || args.seg;
+    let per_frame = args.png || args.depth || args.depth16 || args.seg;
     for nc in &rig.cameras {
         let cam_dir = dir.join(&nc.name);
         if per_frame {
@@ -540,6 +566,78 @@ impl Visibility {
         let list: Vec<(&str, &Array)> = names.iter().copied().zip(&arrays).collect();
         write_npz(path, &list)
     }
+}
+
+/// Each camera's box around the whole skater per frame: the extremes of
+/// every skinned vertex's projection (px, not clipped to the image), NaN
+/// where a vertex is behind the camera; written as `bboxes.npz`.
+struct Boxes {
+    frames: usize,
+    /// `[camera][frame]` x0, y0, x1, y1.
+    boxes: Vec<[f64; 4]>,
+}
+
+impl Boxes {
+    fn new(cameras: usize, frames: usize) -> Boxes {
+        Boxes {
+            frames,
+            boxes: vec![[f64::NAN; 4]; cameras * frames],
+        }
+    }
+
+    fn record(&mut self, ci: usize, row: usize, cam: &crate::render::Camera, verts: &[f32]) {
+        self.boxes[ci * self.frames + row] = skater_box(cam, verts);
+    }
+
+    fn write(self, path: &Path) -> Result<()> {
+        use crate::formats::npy::{write_npz, Array, DType};
+        let nc = self.boxes.len() / self.frames.max(1);
+        let data: Vec<f64> = self.boxes.iter().flatten().copied().collect();
+        let a = Array::new(vec![nc, self.frames, 4], data, DType::F32);
+        write_npz(path, &[("body_bbox", &a)])
+    }
+}
+
+/// The box (x0, y0, x1, y1, px, not clipped to the image) around every
+/// vertex of `verts` ([V * 3] world positions) as `cam` sees it; NaN where a
+/// vertex is behind the camera.
+pub fn skater_box(cam: &crate::render::Camera, verts: &[f32]) -> [f64; 4] {
+    let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+    for v in verts.chunks_exact(3) {
+        let p = glam::DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64);
+        let Some((x, y, _)) = cam.project(p) else {
+            return [f64::NAN; 4];
+        };
+        b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+    }
+    b
+}
+
+/// Depth along the optical axis in millimetres as a 16-bit grey PNG: 0
+/// where nothing was drawn or the surface lies beyond 65.535 m (the far
+/// end of the hall), else the nearest millimetre.
+pub fn write_depth16(path: &Path, cam: &crate::render::Camera, depth: &[f32]) -> Result<()> {
+    use image::ImageEncoder;
+    let near = crate::render::body_pass::NEAR;
+    let mm: Vec<u8> = depth
+        .iter()
+        .flat_map(|&d| {
+            let z = if d > 0.0 { near / d as f64 * 1000.0 } else { 0.0 };
+            let v = if z.is_finite() && z > 0.0 && z < 65535.5 {
+                z.round() as u16
+            } else {
+                0
+            };
+            // The encoder takes native-endian samples and writes PNG's
+            // big-endian ones.
+            v.to_ne_bytes()
+        })
+        .collect();
+    crate::formats::atomic_write(path, |w| {
+        image::codecs::png::PngEncoder::new(w)
+            .write_image(&mm, cam.width, cam.height, image::ExtendedColorType::L16)
+            .map_err(|e| std::io::Error::other(e.to_string()))
+    })
 }
 
 /// Whether ffmpeg is on the PATH.
