@@ -619,6 +619,7 @@ fn render_args(
         depth: false,
         depth16: false,
         bbox: false,
+        capture: Default::default(),
         out: out.to_path_buf(),
         ctx: Default::default(),
     }
@@ -1661,4 +1662,185 @@ fn depth16_is_the_depth_in_millimetres_and_boxes_hold_the_mask() {
         compared > 0 && far > 0,
         "{compared} pixels compared, {far} empty or far"
     );
+}
+
+/// Motion blur: a frame with the shutter open is the mean, in linear light,
+/// of its instants drawn one by one (here rebuilt from the library's
+/// parts, averaged and encoded in f64 by the test); the bytes repeat.
+/// Vignetting and noise change the frames and nothing else: labels,
+/// depth and visibility are those of the clean render.
+#[test]
+fn motion_blur_is_the_mean_of_its_instants_and_effects_leave_the_labels() {
+    use odah::render::{capture::Capture, Features};
+    let dir = common::Scratch::new("blur");
+    let fit_dir = fitted_trial(&dir, 96, 1);
+    let (w, h) = (160u32, 90u32);
+    let render = |out: &std::path::Path, capture: Capture| {
+        odah::render::video::run(&odah::render::video::RenderConfig {
+            msaa: 1,
+            depth: true,
+            capture,
+            ..render_args(&fit_dir, 1, w, h, out)
+        })
+        .unwrap()
+    };
+    let blur = Capture {
+        shutter_s: 1.0 / 240.0,
+        blur_samples: 3,
+        ..Default::default()
+    };
+    let (a, b, clean, dev) = (dir.join("a"), dir.join("b"), dir.join("clean"), dir.join("dev"));
+    render(&a, blur.clone());
+    render(&b, blur.clone());
+    render(&clean, Capture::default());
+    render(
+        &dev,
+        Capture {
+            vignetting: 0.5,
+            noise: 0.02,
+            ..Default::default()
+        },
+    );
+    for p in common::files_under(&a) {
+        let q = b.join(p.strip_prefix(&a).unwrap());
+        assert_eq!(
+            std::fs::read(&p).unwrap(),
+            std::fs::read(&q).unwrap(),
+            "{}",
+            p.display()
+        );
+    }
+    // Effects change the frames only.
+    let (mut frames_differ, mut same) = (0, 0);
+    for p in common::files_under(&clean) {
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        let q = dev.join(p.strip_prefix(&clean).unwrap());
+        let (x, y) = (std::fs::read(&p).unwrap(), std::fs::read(&q).unwrap());
+        if name.ends_with(".png") {
+            frames_differ += (x != y) as usize;
+        } else if name == "labels.json" {
+            let strip = |v: &[u8]| {
+                let mut j: serde_json::Value = serde_json::from_slice(v).unwrap();
+                j["appearance"]["capture"] = serde_json::Value::Null;
+                j
+            };
+            assert_eq!(strip(&x), strip(&y), "{}", p.display());
+        } else {
+            assert_eq!(x, y, "{} changed with the capture effects", p.display());
+            same += 1;
+        }
+    }
+    assert!(
+        frames_differ > 0 && same > 0,
+        "{frames_differ} frames differ, {same} files the same"
+    );
+
+    // One frame rebuilt from its instants.
+    let rig_dir = std::fs::read_dir(a.join("T1_fast_both_arms/setup1"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .min()
+        .unwrap();
+    let index: usize = rig_dir.file_name().unwrap().to_string_lossy()[3..].parse().unwrap();
+    let f = std::fs::read_dir(rig_dir.join("L"))
+        .unwrap()
+        .flatten()
+        .filter_map(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .strip_suffix(".png")
+                .and_then(|s| s.parse::<usize>().ok())
+        })
+        .min()
+        .unwrap()
+        + 2;
+    let fs = odah::render::labels::FittedSubject::load(&fit_dir).unwrap();
+    let trial = &fs.subject.trials[0];
+    let cfg = odah::render::camera_setups::CameraConfig {
+        width: w,
+        height: h,
+        ..Default::default()
+    };
+    let tg =
+        odah::render::labels::TrialGeometry::new(&fs.model, trial, &fs.res, &fs.shaped, &fs.marker_pts, &cfg).unwrap();
+    let rigs = odah::render::camera_setups::trial_rigs(&cfg, 1, tg.x_range, tg.lane, &tg.pelvis, &tg.corners).unwrap();
+    let cam = &rigs.iter().find(|r| r.index == index).unwrap().cameras[0].camera;
+    let ctx = odah::gpu::Context::new(&Default::default()).unwrap();
+    let skinner = odah::body::lbs_gpu::Skinner::new(&ctx, &fs.body, Default::default()).unwrap();
+    let subj = skinner.subject(&ctx, &fs.subject.betas).unwrap();
+    let mesh = odah::render::BodyMesh::painted(&ctx, &fs.body, None).unwrap();
+    let renderer = odah::render::BodyRenderer::new(&ctx, w, h, 1).unwrap();
+    let mut r = odah::render::rink::track(tg.x_range[0], tg.x_range[1], tg.lane);
+    r.append(&odah::render::rink::arena(tg.x_range[0], tg.x_range[1], tg.lane));
+    let scene = odah::render::SceneMesh::new(&ctx, &r.positions, &r.normals, &r.parts, &r.faces).unwrap();
+    let look = odah::render::Look {
+        appearance: odah::render::Appearance::draw(1, &trial.trial),
+        features: Features::ALL,
+    };
+    let bg = renderer.background(&ctx, &scene, cam, look).unwrap();
+    // 1/240 s at 240 fps is one frame: three instants a third of a frame apart.
+    let (poses, transl): (Vec<_>, Vec<_>) = [-1.0 / 3.0, 0.0, 1.0 / 3.0]
+        .iter()
+        .map(|o| odah::render::capture::pose_at(&trial.poses, &trial.transl, f as f64 + o))
+        .unzip();
+    let params = odah::body::PoseParams {
+        betas: fs.subject.betas.clone(),
+        poses,
+        transl,
+    };
+    let posed = skinner.pose(&ctx, &subj, &params, false).unwrap();
+    let shadow = odah::render::ShadowBox::around(&tg.corners[f]);
+    let decode = |c: u8| {
+        let c = c as f64 / 255.0;
+        if c <= 0.04045 {
+            c / 12.92
+        } else {
+            ((c + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    let encode = |l: f64| {
+        let c = if l <= 0.0031308 {
+            12.92 * l
+        } else {
+            1.055 * l.powf(1.0 / 2.4) - 0.055
+        };
+        (255.0 * c.clamp(0.0, 1.0)).round()
+    };
+    let mut sum = vec![0.0f64; (w * h * 3) as usize];
+    for k in 0..3 {
+        let (rgba, _) = renderer
+            .render_on(&ctx, &bg, &mesh, &posed, k, cam, look, shadow, false)
+            .unwrap();
+        for (s, p) in sum.chunks_exact_mut(3).zip(rgba.chunks_exact(4)) {
+            for c in 0..3 {
+                s[c] += decode(p[c]);
+            }
+        }
+    }
+    let got = image::open(rig_dir.join(format!("L/{f:05}.png"))).unwrap().to_rgb8();
+    let unblurred = image::open(
+        clean
+            .join(rig_dir.strip_prefix(&a).unwrap())
+            .join(format!("L/{f:05}.png")),
+    )
+    .unwrap()
+    .to_rgb8();
+    let (mut off, mut worst, mut blurred) = (0usize, 0.0f64, 0usize);
+    for (i, (p, q)) in got.pixels().zip(unblurred.pixels()).enumerate() {
+        for c in 0..3 {
+            let want = encode(sum[i * 3 + c] / 3.0);
+            let d = (p.0[c] as f64 - want).abs();
+            worst = worst.max(d);
+            off += (d > 0.0) as usize;
+        }
+        blurred += (p != q) as usize;
+    }
+    // f32 sums against f64 ones: a level apart where a mean sits on a
+    // rounding boundary.
+    assert!(
+        worst <= 1.0 && off * 1000 < sum.len(),
+        "{off} channels off, worst {worst} levels"
+    );
+    assert!(blurred > 20, "the blur changed only {blurred} pixels");
 }

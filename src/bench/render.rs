@@ -39,11 +39,13 @@ pub struct RenderBench {
     pub background_readback_ms: f64,
     /// PNG encoding of a read-back frame, ms per frame.
     pub encode_ms: f64,
-    /// What each optional output of `odah render` adds per frame and
-    /// camera, ms (median): the depth EXR and 16-bit PNG written, the part
-    /// mask drawn at one sample and written, the skater's box from the
-    /// skinned vertices read back and projected; and a tracking camera's
-    /// frame, whose rink and hall are drawn in the frame's pass.
+    /// What each optional output and capture effect of `odah render` adds
+    /// or costs per frame and camera, ms (median): the depth EXR and 16-bit
+    /// PNG written, the part mask drawn at one sample and written, the
+    /// skater's box from the skinned vertices read back and projected,
+    /// vignetting and noise, a motion-blurred frame of 9 instants (in place
+    /// of the frame); and a tracking camera's frame, whose rink and hall are
+    /// drawn in the frame's pass.
     pub outputs_ms: Vec<(String, f64)>,
     /// The look's cost: the rink reused with readback, ms per frame, for
     /// the plain look, each feature alone and the full look (the default,
@@ -120,11 +122,12 @@ fn output_rows(
     boxes: &[Option<ShadowBox>],
     num_verts: usize,
 ) -> Result<Vec<(String, f64)>> {
+    use crate::render::capture::{self, Capture};
     use crate::render::video::{skater_box, write_depth16, write_depth_exr, write_mask};
     let dir = std::env::temp_dir().join(format!("odah-bench-outputs-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| crate::Error::io(&dir, e))?;
     let seg = BodyRenderer::new(ctx, cam.width, cam.height, 1)?;
-    let mut ms: [Vec<f64>; 4] = Default::default();
+    let mut ms: [Vec<f64>; 6] = Default::default();
     let timed = |v: &mut Vec<f64>, t: Instant| v.push(t.elapsed().as_secs_f64() * 1e3);
     let result = (|| -> Result<()> {
         for (f, &shadow) in boxes.iter().enumerate().take(8) {
@@ -146,6 +149,42 @@ fn output_rows(
             let t = Instant::now();
             std::hint::black_box(skater_box(cam, &verts[f * num_verts * 3..(f + 1) * num_verts * 3]));
             ms[3].push(read + t.elapsed().as_secs_f64() * 1e3);
+            // Vignetting and noise on one frame.
+            let (rgba, _) = renderer.render_on(ctx, bg, mesh, posed, f, cam, look, shadow, false)?;
+            let dev = Capture {
+                vignetting: 0.7,
+                noise: 0.01,
+                ..Default::default()
+            };
+            let t = Instant::now();
+            std::hint::black_box(capture::develop(
+                &mut capture::to_linear(&rgba),
+                cam,
+                &dev,
+                1,
+                &[f as u64],
+            ));
+            timed(&mut ms[4], t);
+            // Motion blur: the default 9 instants drawn and averaged (the
+            // batch's frames stand in for the instants, at the same cost).
+            let t = Instant::now();
+            let mut e = capture::Exposure::new(rgba.len() / 4);
+            for k in 0..9 {
+                let (c, _) = renderer.render_on(
+                    ctx,
+                    bg,
+                    mesh,
+                    posed,
+                    (f + k) % posed.num_frames,
+                    cam,
+                    look,
+                    shadow,
+                    false,
+                )?;
+                e.add(&c);
+            }
+            std::hint::black_box(capture::develop(&mut e.mean(), cam, &Capture::default(), 1, &[]));
+            timed(&mut ms[5], t);
         }
         Ok(())
     })();

@@ -137,6 +137,24 @@ pub(crate) struct RenderCmd {
     /// (Lin et al. 2024) under this folder (60 fps videos, camera_info.npy; needs ffmpeg).
     #[arg(long)]
     two_view: Option<PathBuf>,
+    /// Motion blur: the shutter's open time in seconds (up to one frame's,
+    /// 1/240 s at 240 fps); 0: none.
+    #[arg(long, default_value_t = 0.0)]
+    shutter: f64,
+    /// Instants drawn over the open shutter (odd: the middle one is the
+    /// frame the labels describe).
+    #[arg(long, default_value_t = 9)]
+    blur_samples: u32,
+    /// Vignetting: the image corners' share of the centre's light (1: none).
+    #[arg(long, default_value_t = 1.0)]
+    vignetting: f64,
+    /// Sensor noise: standard deviation in linear light, share of full
+    /// scale (0: none), seeded per frame and camera from --seed.
+    #[arg(long, default_value_t = 0.0)]
+    noise: f64,
+    /// The MP4 encoder's constant rate factor (H.264, 0–51).
+    #[arg(long, default_value_t = 18)]
+    crf: u32,
     /// Output folder.
     #[arg(long)]
     out: PathBuf,
@@ -158,8 +176,20 @@ impl RenderCmd {
             texture,
             outputs,
             two_view,
+            shutter,
+            blur_samples,
+            vignetting,
+            noise,
+            crf,
             out,
         } = self;
+        let capture = odah::render::capture::Capture {
+            shutter_s: shutter,
+            blur_samples,
+            vignetting,
+            noise,
+            crf,
+        };
         if two_view.is_some() && !odah::render::video::ffmpeg_available() {
             return Err(odah::Error::Invalid(
                 "--two-view writes videos and needs ffmpeg (apt-get install ffmpeg)".into(),
@@ -220,6 +250,7 @@ impl RenderCmd {
             depth,
             depth16,
             bbox,
+            capture,
             out: out.clone(),
             ctx,
         };

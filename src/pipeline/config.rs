@@ -98,7 +98,8 @@ impl Default for Stage2 {
 pub struct Stage3 {
     /// Set-ups to render (1–4).
     pub setups: Vec<u8>,
-    /// What to write: rgb, png, mp4, depth, seg (as `odah render --outputs`).
+    /// What to write: rgb, png, mp4, depth, depth16, seg, bbox (as `odah
+    /// render --outputs`).
     pub outputs: Vec<String>,
     /// MSAA samples per pixel.
     pub msaa: u32,
@@ -117,6 +118,9 @@ pub struct Stage3 {
     /// two-view kinematics network (Lin et al. 2024) under
     /// `stage3/two_view/`: 60 fps videos and camera_info.npy. Needs ffmpeg.
     pub two_view: bool,
+    /// Motion blur, vignetting, sensor noise and the MP4 encoder's quality
+    /// (`[stage3.capture]`; as `odah render --shutter` etc.).
+    pub capture: crate::render::capture::Capture,
 }
 
 impl Default for Stage3 {
@@ -130,6 +134,7 @@ impl Default for Stage3 {
             texture: None,
             frames: None,
             two_view: false,
+            capture: Default::default(),
         }
     }
 }
@@ -349,6 +354,10 @@ impl PipelineConfig {
             return Err("[baseline] noise_px: expected non-negative pixel values".into());
         }
         self.cameras.check().map_err(|m| format!("[cameras] {m}"))?;
+        self.stage3
+            .capture
+            .check(self.cameras.fps)
+            .map_err(|m| format!("[stage3.capture] {m}"))?;
         if let Err(e) = crate::render::Features::parse(&self.stage3.look) {
             return Err(format!("[stage3] {e}"));
         }

@@ -284,7 +284,7 @@ pub fn write_csv(path: &Path, rows: &[Clip]) -> Result<()> {
     })
 }
 
-/// `clips.sqlite`: table `clips` with [`COLUMNS`], written to a temporary
+/// `clips.sqlite`: table `clips` with the CSV's columns, written to a temporary
 /// file beside `path` and renamed when complete. The same rows give the
 /// same bytes.
 pub fn write_sqlite(path: &Path, rows: &[Clip]) -> Result<()> {

@@ -973,6 +973,7 @@ fn run_render(plan: &Plan, cfg: &PipelineConfig, out: &Path, ctx: &ContextOption
         depth: has("depth"),
         depth16: has("depth16"),
         bbox: has("bbox"),
+        capture: cfg.stage3.capture.clone(),
         out: out.join(format!("stage3/{}/video", s.id)),
         ctx: ctx.clone(),
     })?;

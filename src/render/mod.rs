@@ -4,6 +4,7 @@ pub mod appearance;
 pub mod body_pass;
 pub mod camera;
 pub mod camera_setups;
+pub mod capture;
 pub mod labels;
 pub mod rink;
 pub mod still;

@@ -11,7 +11,9 @@ use crate::body::PoseParams;
 use crate::formats::npy::{Array, DType};
 use crate::gpu::{Context, ContextOptions};
 use crate::render::camera_setups::{trial_rigs, visible_span, CameraConfig};
-use crate::render::{rink, Appearance, BodyMesh, BodyRenderer, Features, Look, SceneMesh, ShadowBox, Texture};
+use crate::render::{
+    capture, rink, Appearance, BodyMesh, BodyRenderer, Camera, Features, Look, SceneMesh, ShadowBox, Texture,
+};
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 
@@ -71,6 +73,8 @@ pub struct RenderConfig {
     /// every skinned vertex projected, so the box is the whole body's even
     /// where the rink hides part of it.
     pub bbox: bool,
+    /// Motion blur, vignetting, sensor noise and the MP4 encoder's quality.
+    pub capture: capture::Capture,
     /// Output folder.
     pub out: PathBuf,
     /// Device selection.
@@ -105,6 +109,9 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
             args.ffmpeg.display()
         )));
     }
+    args.capture
+        .check(args.config.fps)
+        .map_err(|m| Error::Invalid(format!("capture effects: {m}")))?;
     let texture = args.texture.as_deref().map(Texture::load).transpose()?;
     let ctx = Context::new(&args.ctx)?;
     let skinner = Skinner::new(&ctx, body, SkinOptions::default())?;
@@ -172,6 +179,7 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
             // The body's own paint replaces the drawn suit, skin and hair.
             appearance["texture"] = t.to_json();
         }
+        appearance["capture"] = args.capture.to_json(args.config.fps);
         let rigs = trial_rigs(&args.config, args.setup, tg.x_range, tg.lane, &tg.pelvis, &tg.corners)?;
         let n_rigs = rigs.len();
         for (ri, rig) in rigs.into_iter().enumerate() {
@@ -259,12 +267,84 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                     let t1 = std::time::Instant::now();
                     let shadow = ShadowBox::around(&tg.corners[f]);
                     let cams: Vec<_> = (0..rig.cameras.len()).map(|ci| rig.camera(ci, f)).collect();
-                    let frames = if rig.is_tracking() {
-                        renderer.render_rig_frame_in(&ctx, &scene, &cams, &mesh, &posed, f - c0, look, shadow, true)?
-                    } else {
-                        let views: Vec<_> = backgrounds.iter().zip(cams.iter().copied()).collect();
-                        renderer.render_rig_frame(&ctx, &views, &mesh, &posed, f - c0, look, shadow, true)?
+                    let draw = |posed: &crate::body::lbs_gpu::PosedBatch, k: usize, cams: &[&Camera]| {
+                        if rig.is_tracking() {
+                            renderer.render_rig_frame_in(&ctx, &scene, cams, &mesh, posed, k, look, shadow, true)
+                        } else {
+                            let views: Vec<_> = backgrounds.iter().zip(cams.iter().copied()).collect();
+                            renderer.render_rig_frame(&ctx, &views, &mesh, posed, k, look, shadow, true)
+                        }
                     };
+                    let frames = if args.capture.blurs() {
+                        // The exposure's instants, skinned as one batch and
+                        // drawn one by one; the middle one gives the depth.
+                        let offsets = args.capture.sample_offsets(args.config.fps);
+                        let (poses, transl): (Vec<_>, Vec<_>) = offsets
+                            .iter()
+                            .map(|o| capture::pose_at(&trial.poses, &trial.transl, f as f64 + o))
+                            .unzip();
+                        let params = PoseParams {
+                            betas: subject.betas.clone(),
+                            poses,
+                            transl,
+                        };
+                        let sampled = skinner.pose(&ctx, &subj, &params, false)?;
+                        let mut exposures: Vec<_> = cams
+                            .iter()
+                            .map(|_| capture::Exposure::new((args.config.width * args.config.height) as usize))
+                            .collect();
+                        let mut depths = Vec::new();
+                        for (k, o) in offsets.iter().enumerate() {
+                            let at: Vec<Camera> = (0..cams.len())
+                                .map(|ci| capture::camera_at(&rig, ci, f as f64 + o, tg.times.len()))
+                                .collect();
+                            let refs: Vec<&Camera> = at.iter().collect();
+                            for (ci, (rgba, depth)) in draw(&sampled, k, &refs)?.into_iter().enumerate() {
+                                exposures[ci].add(&rgba);
+                                if *o == 0.0 {
+                                    depths.push(depth);
+                                }
+                            }
+                        }
+                        exposures
+                            .into_iter()
+                            .zip(depths)
+                            .map(|(e, d)| (Developing::Linear(e.mean()), d))
+                            .collect::<Vec<_>>()
+                    } else {
+                        draw(&posed, f - c0, &cams)?
+                            .into_iter()
+                            .map(|(c, d)| (Developing::Srgb(c), d))
+                            .collect()
+                    };
+                    // Vignetting and noise, each camera's frame its own noise.
+                    let frames: Vec<(Vec<u8>, Vec<f32>)> = frames
+                        .into_iter()
+                        .enumerate()
+                        .map(|(ci, (img, depth))| {
+                            let stream = [
+                                capture::stream_of(&trial.trial),
+                                args.setup as u64,
+                                capture::stream_of(&rig.folder()),
+                                ci as u64,
+                                f as u64,
+                            ];
+                            let rgba = match img {
+                                Developing::Srgb(c) if !args.capture.develops() => c,
+                                Developing::Srgb(c) => capture::develop(
+                                    &mut capture::to_linear(&c),
+                                    cams[ci],
+                                    &args.capture,
+                                    args.seed,
+                                    &stream,
+                                ),
+                                Developing::Linear(mut l) => {
+                                    capture::develop(&mut l, cams[ci], &args.capture, args.seed, &stream)
+                                }
+                            };
+                            (rgba, depth)
+                        })
+                        .collect();
                     report.render_seconds += t1.elapsed().as_secs_f64();
                     for (ci, (rgba, depth)) in frames.into_iter().enumerate() {
                         let cam_dir = &cam_dirs[ci];
@@ -329,6 +409,13 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
         )));
     }
     Ok(report)
+}
+
+/// A frame's colour on its way out: as rendered (sRGB), or the linear mean
+/// of an exposure's samples.
+enum Developing {
+    Srgb(Vec<u8>),
+    Linear(Vec<f32>),
 }
 
 /// The dataset folder the two-view network's scripts read (they fix the
@@ -428,6 +515,7 @@ fn start_two_view(
             &args.ffmpeg,
             &vdir.join(format!("{action}_{view}.mp4")),
             &cfg60,
+            args.capture.crf,
         )?);
         if rig.is_tracking() {
             // The scripts read one camera per clip; a tracking clip's are
@@ -510,6 +598,7 @@ fn camera_outputs(
                 &args.ffmpeg,
                 &dir.join(format!("{}.mp4", nc.name)),
                 &args.config,
+                args.capture.crf,
             )?);
         }
         cam_dirs.push(cam_dir);
@@ -658,7 +747,7 @@ pub fn ffmpeg_runs(program: &Path) -> bool {
 }
 
 /// One camera's video: raw RGB frames piped to ffmpeg (H.264, yuv420p,
-/// CRF 18, one thread so the bytes repeat), written to a temporary name and
+/// the configured CRF (18 by default), one thread so the bytes repeat), written to a temporary name and
 /// renamed when ffmpeg finished cleanly.
 ///
 /// A thread of its own converts and writes the frames, behind a short queue,
@@ -681,7 +770,7 @@ struct Mp4 {
 const ENCODE_QUEUE: usize = 4;
 
 impl Mp4 {
-    fn start(ffmpeg: &Path, path: &Path, cfg: &CameraConfig) -> Result<Mp4> {
+    fn start(ffmpeg: &Path, path: &Path, cfg: &CameraConfig, crf: u32) -> Result<Mp4> {
         use std::io::Write;
         let tmp = path.with_extension("mp4.part");
         let mut child = std::process::Command::new(ffmpeg)
@@ -689,9 +778,9 @@ impl Mp4 {
             .arg(format!("{}x{}", cfg.width, cfg.height))
             .arg("-r")
             .arg(format!("{}", cfg.fps))
-            .args([
-                "-i", "-", "-c:v", "libx264", "-preset", "veryfast", "-crf", "18", "-pix_fmt", "yuv420p",
-            ])
+            .args(["-i", "-", "-c:v", "libx264", "-preset", "veryfast", "-crf"])
+            .arg(crf.to_string())
+            .args(["-pix_fmt", "yuv420p"])
             .args(["-threads", "1", "-bitexact", "-map_metadata", "-1", "-f", "mp4"])
             .arg(&tmp)
             .stdin(std::process::Stdio::piped())
