@@ -619,6 +619,7 @@ fn render_args(
         depth: false,
         depth16: false,
         bbox: false,
+        flow: false,
         capture: Default::default(),
         out: out.to_path_buf(),
         ctx: Default::default(),
@@ -1664,6 +1665,45 @@ fn depth16_is_the_depth_in_millimetres_and_boxes_hold_the_mask() {
     );
 }
 
+/// The render job's first trial rebuilt from the library's parts: the
+/// fitted subject, the trial's geometry, camera L of set-up 1's rig `index`
+/// at `w`×`h`, and a skinner with the subject's shape.
+struct Rebuilt {
+    fs: odah::render::labels::FittedSubject,
+    tg: odah::render::labels::TrialGeometry,
+    cam: odah::render::Camera,
+    ctx: odah::gpu::Context,
+    skinner: odah::body::lbs_gpu::Skinner,
+    subj: odah::body::lbs_gpu::Subject,
+}
+
+fn rebuilt(fit_dir: &std::path::Path, w: u32, h: u32, index: usize) -> Rebuilt {
+    let fs = odah::render::labels::FittedSubject::load(fit_dir).unwrap();
+    let cfg = odah::render::camera_setups::CameraConfig {
+        width: w,
+        height: h,
+        ..Default::default()
+    };
+    let trial = &fs.subject.trials[0];
+    let tg =
+        odah::render::labels::TrialGeometry::new(&fs.model, trial, &fs.res, &fs.shaped, &fs.marker_pts, &cfg).unwrap();
+    let rigs = odah::render::camera_setups::trial_rigs(&cfg, 1, tg.x_range, tg.lane, &tg.pelvis, &tg.corners).unwrap();
+    let cam = rigs.iter().find(|r| r.index == index).unwrap().cameras[0]
+        .camera
+        .clone();
+    let ctx = odah::gpu::Context::new(&Default::default()).unwrap();
+    let skinner = odah::body::lbs_gpu::Skinner::new(&ctx, &fs.body, Default::default()).unwrap();
+    let subj = skinner.subject(&ctx, &fs.subject.betas).unwrap();
+    Rebuilt {
+        fs,
+        tg,
+        cam,
+        ctx,
+        skinner,
+        subj,
+    }
+}
+
 /// Motion blur: a frame with the shutter open is the mean, in linear light,
 /// of its instants drawn one by one (here rebuilt from the library's
 /// parts, averaged and encoded in f64 by the test); the bytes repeat.
@@ -1755,20 +1795,15 @@ fn motion_blur_is_the_mean_of_its_instants_and_effects_leave_the_labels() {
         .min()
         .unwrap()
         + 2;
-    let fs = odah::render::labels::FittedSubject::load(&fit_dir).unwrap();
-    let trial = &fs.subject.trials[0];
-    let cfg = odah::render::camera_setups::CameraConfig {
-        width: w,
-        height: h,
-        ..Default::default()
-    };
-    let tg =
-        odah::render::labels::TrialGeometry::new(&fs.model, trial, &fs.res, &fs.shaped, &fs.marker_pts, &cfg).unwrap();
-    let rigs = odah::render::camera_setups::trial_rigs(&cfg, 1, tg.x_range, tg.lane, &tg.pelvis, &tg.corners).unwrap();
-    let cam = &rigs.iter().find(|r| r.index == index).unwrap().cameras[0].camera;
-    let ctx = odah::gpu::Context::new(&Default::default()).unwrap();
-    let skinner = odah::body::lbs_gpu::Skinner::new(&ctx, &fs.body, Default::default()).unwrap();
-    let subj = skinner.subject(&ctx, &fs.subject.betas).unwrap();
+    let Rebuilt {
+        fs,
+        tg,
+        cam,
+        ctx,
+        skinner,
+        subj,
+    } = rebuilt(&fit_dir, w, h, index);
+    let (trial, cam) = (&fs.subject.trials[0], &cam);
     let mesh = odah::render::BodyMesh::painted(&ctx, &fs.body, None).unwrap();
     let renderer = odah::render::BodyRenderer::new(&ctx, w, h, 1).unwrap();
     let mut r = odah::render::rink::track(tg.x_range[0], tg.x_range[1], tg.lane);
@@ -1843,4 +1878,165 @@ fn motion_blur_is_the_mean_of_its_instants_and_effects_leave_the_labels() {
         "{off} channels off, worst {worst} levels"
     );
     assert!(blurred > 20, "the blur changed only {blurred} pixels");
+}
+
+/// Forward optical flow, checked two ways. At the pixels of the skater's
+/// visible vertices it is the vertices' own projected motion to the next
+/// frame (the skinned mesh, skinned again here and projected in f64). And
+/// frame t + 1 sampled where the flow points reproduces frame t on the
+/// skater's pixels the occlusion mask keeps, far better than frame t + 1
+/// sampled in place: the photometric errors are printed.
+#[test]
+fn flow_is_the_vertices_motion_and_warps_the_next_frame_onto_this_one() {
+    let dir = common::Scratch::new("flow");
+    let fit_dir = fitted_trial(&dir, 96, 1);
+    let (w, h) = (480u32, 270u32);
+    let out = dir.join("out");
+    odah::render::video::run(&odah::render::video::RenderConfig {
+        msaa: 1,
+        depth: true,
+        seg: true,
+        flow: true,
+        ..render_args(&fit_dir, 1, w, h, &out)
+    })
+    .unwrap();
+    let rig_dir = std::fs::read_dir(out.join("T1_fast_both_arms/setup1"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .min()
+        .unwrap();
+    let index: usize = rig_dir.file_name().unwrap().to_string_lossy()[3..].parse().unwrap();
+    let frames: Vec<usize> = std::fs::read_dir(rig_dir.join("L"))
+        .unwrap()
+        .flatten()
+        .filter_map(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .strip_suffix("_flow.exr")
+                .and_then(|s| s.parse().ok())
+        })
+        .collect();
+    let f = *frames.iter().min().unwrap() + 3;
+    let read_exr = |p: std::path::PathBuf| -> Vec<Vec<f32>> {
+        let img = exr::prelude::read_all_flat_layers_from_file(&p).unwrap();
+        let layer = &img.layer_data[0];
+        let mut chans: Vec<(String, Vec<f32>)> = layer
+            .channel_data
+            .list
+            .iter()
+            .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
+            .collect();
+        chans.sort_by(|a, b| b.0.cmp(&a.0));
+        chans.into_iter().map(|c| c.1).collect()
+    };
+    let flow = read_exr(rig_dir.join(format!("L/{f:05}_flow.exr")));
+    assert_eq!(flow.len(), 2, "two channels");
+    let (fu, fv) = (&flow[0], &flow[1]); // R, G (sorted descending: R before G)
+    let depth = &read_exr(rig_dir.join(format!("L/{f:05}_depth.exr")))[0];
+    // The skinned vertices at f and f + 1, projected in f64.
+    let Rebuilt {
+        fs,
+        tg: _,
+        cam,
+        ctx,
+        skinner,
+        subj,
+    } = rebuilt(&fit_dir, w, h, index);
+    let (trial, cam) = (&fs.subject.trials[0], &cam);
+    let params = odah::body::PoseParams {
+        betas: fs.subject.betas.clone(),
+        poses: trial.poses[f..f + 2].to_vec(),
+        transl: trial.transl[f..f + 2].to_vec(),
+    };
+    let posed = skinner.pose(&ctx, &subj, &params, false).unwrap();
+    let nv = fs.body.num_verts;
+    let verts = posed.read_verts(&ctx, nv).unwrap();
+    let at = |k: usize, i: usize| {
+        glam::DVec3::new(
+            verts[(k * nv + i) * 3] as f64,
+            verts[(k * nv + i) * 3 + 1] as f64,
+            verts[(k * nv + i) * 3 + 2] as f64,
+        )
+    };
+    let (mut checked, mut worst, mut moved) = (0usize, 0.0f64, 0.0f64);
+    for i in 0..nv {
+        let (Some((u0, v0, z0)), Some((u1, v1, _))) = (cam.project(at(0, i)), cam.project(at(1, i))) else {
+            continue;
+        };
+        let (x, y) = (u0.floor(), v0.floor());
+        if x < 1.0 || y < 1.0 || x >= w as f64 - 1.0 || y >= h as f64 - 1.0 {
+            continue;
+        }
+        let p = y as usize * w as usize + x as usize;
+        // A vertex on the drawn surface: its pixel shows it.
+        if (depth[p] as f64 - z0).abs() > 0.005 {
+            continue;
+        }
+        // The flow at the pixel centre, against the vertex's motion moved
+        // by the flow's change across the half pixel between them.
+        let want = (u1 - u0, v1 - v0);
+        let got = (fu[p] as f64, fv[p] as f64);
+        let err = ((got.0 - want.0).powi(2) + (got.1 - want.1).powi(2)).sqrt();
+        worst = worst.max(err);
+        moved = moved.max((want.0.powi(2) + want.1.powi(2)).sqrt());
+        checked += 1;
+    }
+    eprintln!("flow at {checked} visible vertices: worst {worst:.4} px (motion up to {moved:.2} px)");
+    assert!(checked > 200, "only {checked} visible vertices");
+    assert!(moved > 2.0, "the skater barely moved: {moved} px");
+    assert!(worst < 0.1 + 0.05 * moved, "flow {worst} px off the vertices' motion");
+    // Warp frame t + 1 back onto frame t.
+    let img = |k: usize| image::open(rig_dir.join(format!("L/{k:05}.png"))).unwrap().to_rgb8();
+    let (i0, i1) = (img(f), img(f + 1));
+    let mask = image::open(rig_dir.join(format!("L/{f:05}_seg.png")))
+        .unwrap()
+        .to_luma8();
+    let occ = image::open(rig_dir.join(format!("L/{f:05}_flowocc.png")))
+        .unwrap()
+        .to_luma8();
+    let sample = |x: f64, y: f64| -> [f64; 3] {
+        let (x, y) = (x - 0.5, y - 0.5);
+        let (x0, y0) = (x.floor().max(0.0), y.floor().max(0.0));
+        let (ax, ay) = (x - x0, y - y0);
+        let px = |xx: f64, yy: f64| i1.get_pixel((xx as u32).min(w - 1), (yy as u32).min(h - 1)).0;
+        std::array::from_fn(|c| {
+            (1.0 - ax) * (1.0 - ay) * px(x0, y0)[c] as f64
+                + ax * (1.0 - ay) * px(x0 + 1.0, y0)[c] as f64
+                + (1.0 - ax) * ay * px(x0, y0 + 1.0)[c] as f64
+                + ax * ay * px(x0 + 1.0, y0 + 1.0)[c] as f64
+        })
+    };
+    let (mut warped, mut still, mut n, mut hidden) = (0.0, 0.0, 0usize, 0usize);
+    for (x, y, m) in mask.enumerate_pixels() {
+        if m.0[0] == 0 {
+            continue;
+        }
+        if occ.get_pixel(x, y).0[0] != 0 {
+            hidden += 1;
+            continue;
+        }
+        let p = (y * w + x) as usize;
+        let (cx, cy) = (x as f64 + 0.5, y as f64 + 0.5);
+        let t = i0.get_pixel(x, y).0;
+        let a = sample(cx + fu[p] as f64, cy + fv[p] as f64);
+        let b = sample(cx, cy);
+        for c in 0..3 {
+            warped += (a[c] - t[c] as f64).abs();
+            still += (b[c] - t[c] as f64).abs();
+        }
+        n += 3;
+    }
+    let (warped, still) = (warped / n as f64, still / n as f64);
+    eprintln!(
+        "frame {} warped onto frame {f} over {} unoccluded skater pixels ({hidden} occluded): \
+         {warped:.2} levels mean absolute error, {still:.2} unwarped",
+        f + 1,
+        n / 3
+    );
+    assert!(n > 300 * 3, "only {} skater pixels", n / 3);
+    assert!(
+        warped < 0.5 * still && warped < 8.0,
+        "warped {warped}, unwarped {still}"
+    );
 }

@@ -1277,7 +1277,11 @@ fn the_skaters_rectangle_gives_the_whole_frames_bytes() {
             let elsewhere = ShadowBox::around(&[lo - 1.0, hi + 1.0]);
             rect.render_on(&ctx, &bgs[0], &mesh, &posed, 0, &cams[0], look, elsewhere, false)
                 .unwrap();
-            let views: Vec<_> = bgs.iter().zip(&cams).collect();
+            let views: Vec<_> = bgs
+                .iter()
+                .zip(&cams)
+                .map(|(b, c)| (odah::render::body_pass::Under::Background(b), c))
+                .collect();
             let rig = rect
                 .render_rig_frame(&ctx, &views, &mesh, &posed, 0, look, shadow, true)
                 .unwrap();

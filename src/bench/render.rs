@@ -44,7 +44,7 @@ pub struct RenderBench {
     /// PNG written, the part mask drawn at one sample and written, the
     /// skater's box from the skinned vertices read back and projected,
     /// vignetting and noise, a motion-blurred frame of 9 instants (in place
-    /// of the frame); and a tracking camera's frame, whose rink and hall are
+    /// of the frame), the forward flow drawn and written; and a tracking camera's frame, whose rink and hall are
     /// drawn in the frame's pass.
     pub outputs_ms: Vec<(String, f64)>,
     /// The look's cost: the rink reused with readback, ms per frame, for
@@ -127,7 +127,8 @@ fn output_rows(
     let dir = std::env::temp_dir().join(format!("odah-bench-outputs-{}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(|e| crate::Error::io(&dir, e))?;
     let seg = BodyRenderer::new(ctx, cam.width, cam.height, 1)?;
-    let mut ms: [Vec<f64>; 6] = Default::default();
+    let mut ms: [Vec<f64>; 7] = Default::default();
+    let flow = crate::render::flow::FlowRenderer::new(ctx, cam.width, cam.height)?;
     let timed = |v: &mut Vec<f64>, t: Instant| v.push(t.elapsed().as_secs_f64() * 1e3);
     let result = (|| -> Result<()> {
         for (f, &shadow) in boxes.iter().enumerate().take(8) {
@@ -185,6 +186,12 @@ fn output_rows(
             }
             std::hint::black_box(capture::develop(&mut e.mean(), cam, &Capture::default(), 1, &[]));
             timed(&mut ms[5], t);
+            // Forward flow to the next frame, drawn and written.
+            let t = Instant::now();
+            let next = (f + 1) % posed.num_frames;
+            let fl = flow.render(ctx, Some(scene), mesh, (posed, f), (posed, next), cam, cam)?;
+            crate::render::flow::write_flow(&dir.join("flow.exr"), &dir.join("flowocc.png"), &fl)?;
+            timed(&mut ms[6], t);
         }
         Ok(())
     })();
@@ -195,7 +202,11 @@ fn output_rows(
         "depth16 (16-bit PNG)",
         "seg (mask drawn + PNG)",
         "bbox (vertices → box)",
+        "vignetting + noise",
+        "motion blur, 9 instants (the whole frame)",
+        "flow (drawn + EXR and occlusion PNG)",
     ];
+    debug_assert_eq!(names.len(), ms.len());
     Ok(names.iter().map(|n| n.to_string()).zip(ms.map(median)).collect())
 }
 

@@ -130,7 +130,8 @@ pub(crate) struct RenderCmd {
     /// PNG frames), png and/or mp4 to choose, depth (EXR per frame, metres),
     /// depth16 (16-bit PNG per frame, millimetres, 0 = none), seg (part mask
     /// PNG per frame, 0 background, 1 + part index), bbox (bboxes.npz per
-    /// rig: the whole skater's box per camera and frame, px); comma-separated.
+    /// rig: the whole skater's box per camera and frame, px), flow (forward
+    /// optical flow EXR per frame, pixels, and its occlusion PNG); comma-separated.
     #[arg(long, default_value = "rgb", value_parser = outputs)]
     outputs: Outputs,
     /// Also export two-camera rigs for the two-view kinematics network
@@ -202,6 +203,7 @@ impl RenderCmd {
             depth16,
             seg,
             bbox,
+            flow,
         } = outputs;
         // Only `rgb`: MP4 where ffmpeg runs, else PNG (ffmpeg asked once).
         let (png, mp4) = if png || mp4 {
@@ -250,6 +252,7 @@ impl RenderCmd {
             depth,
             depth16,
             bbox,
+            flow,
             capture,
             out: out.clone(),
             ctx,
@@ -334,6 +337,7 @@ pub(crate) struct Outputs {
     depth16: bool,
     seg: bool,
     bbox: bool,
+    flow: bool,
 }
 
 fn outputs(s: &str) -> Result<Outputs, String> {
@@ -344,6 +348,7 @@ fn outputs(s: &str) -> Result<Outputs, String> {
         depth16: false,
         seg: false,
         bbox: false,
+        flow: false,
     };
     for x in s.split(',').map(str::trim) {
         match x {
@@ -354,7 +359,12 @@ fn outputs(s: &str) -> Result<Outputs, String> {
             "depth16" => o.depth16 = true,
             "seg" => o.seg = true,
             "bbox" => o.bbox = true,
-            _ => return Err(format!("'{x}': expected rgb, png, mp4, depth, depth16, seg or bbox")),
+            "flow" => o.flow = true,
+            _ => {
+                return Err(format!(
+                    "'{x}': expected rgb, png, mp4, depth, depth16, seg, bbox or flow"
+                ))
+            }
         }
     }
     Ok(o)

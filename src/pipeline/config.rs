@@ -98,8 +98,8 @@ impl Default for Stage2 {
 pub struct Stage3 {
     /// Set-ups to render (1–4).
     pub setups: Vec<u8>,
-    /// What to write: rgb, png, mp4, depth, depth16, seg, bbox (as `odah
-    /// render --outputs`).
+    /// What to write: rgb, png, mp4, depth, depth16, seg, bbox, flow (as
+    /// `odah render --outputs`).
     pub outputs: Vec<String>,
     /// MSAA samples per pixel.
     pub msaa: u32,
@@ -333,9 +333,9 @@ impl PipelineConfig {
             }
         }
         for o in &self.stage3.outputs {
-            if !["rgb", "png", "mp4", "depth", "depth16", "seg", "bbox"].contains(&o.as_str()) {
+            if !["rgb", "png", "mp4", "depth", "depth16", "seg", "bbox", "flow"].contains(&o.as_str()) {
                 return Err(format!(
-                    "[stage3] outputs: '{o}': expected rgb, png, mp4, depth, depth16, seg or bbox"
+                    "[stage3] outputs: '{o}': expected rgb, png, mp4, depth, depth16, seg, bbox or flow"
                 ));
             }
         }

@@ -588,11 +588,13 @@ const MP4_BYTES_PER_PIXEL: f64 = 7.7e-4;
 /// `png` alone in the same session): the depth EXR is uncompressed f32, the
 /// 16-bit PNG a hundredth of it; the mask draws the frame again at one
 /// sample; the boxes read the skinned vertices back once per batch.
-const OUTPUT_COSTS_1080P: [(&str, f64, f64); 4] = [
+const OUTPUT_COSTS_1080P: [(&str, f64, f64); 5] = [
     ("depth", 0.024, 4.0),
     ("depth16", 0.011, 0.031),
     ("seg", 0.016, 0.0078),
     ("bbox", 0.000_5, 0.0),
+    // `odah bench render`'s flow row; the EXR holds two f32 channels.
+    ("flow", 0.9, 8.0),
 ];
 
 /// Seconds per 1080p image and bytes per pixel that `outputs` add.
@@ -973,6 +975,7 @@ fn run_render(plan: &Plan, cfg: &PipelineConfig, out: &Path, ctx: &ContextOption
         depth: has("depth"),
         depth16: has("depth16"),
         bbox: has("bbox"),
+        flow: has("flow"),
         capture: cfg.stage3.capture.clone(),
         out: out.join(format!("stage3/{}/video", s.id)),
         ctx: ctx.clone(),

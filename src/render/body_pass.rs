@@ -199,11 +199,11 @@ pub const NEAR: f64 = 0.05;
 /// Mesh topology, labels and paint coordinates for drawing a body model,
 /// and its own texture when it brings one.
 pub struct BodyMesh {
-    index: Buffer,
-    index_count: u32,
+    pub(crate) index: Buffer,
+    pub(crate) index_count: u32,
     parts: Buffer,
     surface: Buffer,
-    num_verts: usize,
+    pub(crate) num_verts: usize,
     material: Option<Material>,
 }
 
@@ -404,9 +404,9 @@ impl Material {
 /// world positions and normals with a part label per vertex (7 and up, see
 /// glsl/body.frag), uploaded once and reused for every frame and camera.
 pub struct SceneMesh {
-    index: Buffer,
-    index_count: u32,
-    verts: Buffer,
+    pub(crate) index: Buffer,
+    pub(crate) index_count: u32,
+    pub(crate) verts: Buffer,
     normals: Buffer,
     parts: Buffer,
 }
@@ -447,6 +447,17 @@ pub struct BodyRenderer {
     /// rather than the skater's rectangle (the bytes are the same).
     full_frame: bool,
     device: ash::Device,
+}
+
+/// What a rig's frame is drawn over.
+#[derive(Clone, Copy)]
+pub enum Under<'a> {
+    /// A static camera's prepared background, copied in (only the skater's
+    /// rectangle is drawn).
+    Background(&'a Background),
+    /// The scene drawn in the frame's own pass: for a camera that moves,
+    /// which no prepared background fits.
+    Scene(&'a SceneMesh),
 }
 
 /// The static scene as one camera sees it, rendered once (colour and depth,
@@ -1250,19 +1261,28 @@ impl BodyRenderer {
         shadow: Option<ShadowBox>,
         want_depth: bool,
     ) -> Result<(Vec<u8>, Vec<f32>)> {
-        self.render_rig_frame(ctx, &[(bg, camera)], mesh, posed, frame, look, shadow, want_depth)
-            .map(|mut v| v.remove(0))
+        self.render_rig_frame(
+            ctx,
+            &[(Under::Background(bg), camera)],
+            mesh,
+            posed,
+            frame,
+            look,
+            shadow,
+            want_depth,
+        )
+        .map(|mut v| v.remove(0))
     }
 
     /// [`BodyRenderer::render_on`] for every camera of a rig at one frame,
-    /// `views` pairing each camera with its background: the skater's shadow
-    /// map is drawn once, for the first, and read by all (the bytes are
-    /// each camera's `render_on`).
+    /// `views` pairing each camera with what it is drawn over: the skater's
+    /// shadow map is drawn once, for the first, and read by all (the bytes
+    /// are each camera's own frame's).
     #[allow(clippy::too_many_arguments)]
     pub fn render_rig_frame(
         &self,
         ctx: &Context,
-        views: &[(&Background, &Camera)],
+        views: &[(Under, &Camera)],
         mesh: &BodyMesh,
         posed: &PosedBatch,
         frame: usize,
@@ -1273,46 +1293,21 @@ impl BodyRenderer {
         views
             .iter()
             .enumerate()
-            .map(|(i, &(bg, camera))| {
-                let area = (!self.full_frame).then(|| self.skater_area(camera, shadow, look));
+            .map(|(i, &(under, camera))| {
+                let (background, scene, area) = match under {
+                    Under::Background(bg) => (
+                        Some(bg),
+                        None,
+                        (!self.full_frame).then(|| self.skater_area(camera, shadow, look)),
+                    ),
+                    Under::Scene(s) => (None, Some(s), None),
+                };
                 let job = FrameDraw {
-                    background: Some(bg),
+                    background,
+                    scene,
                     shadow,
                     depth_back: want_depth,
                     area,
-                    shadow_ready: i > 0,
-                    ..FrameDraw::body(mesh, posed, frame, camera, look)
-                };
-                self.draw(ctx, &job)
-            })
-            .collect()
-    }
-
-    /// [`BodyRenderer::render_rig_frame`] for cameras that move (a tracking
-    /// rig), which no prepared background fits: the scene is drawn in each
-    /// camera's pass, over the whole frame; the shadow map is still drawn
-    /// once, for the first camera.
-    #[allow(clippy::too_many_arguments)]
-    pub fn render_rig_frame_in(
-        &self,
-        ctx: &Context,
-        scene: &SceneMesh,
-        cameras: &[&Camera],
-        mesh: &BodyMesh,
-        posed: &PosedBatch,
-        frame: usize,
-        look: Look,
-        shadow: Option<ShadowBox>,
-        want_depth: bool,
-    ) -> Result<Vec<(Vec<u8>, Vec<f32>)>> {
-        cameras
-            .iter()
-            .enumerate()
-            .map(|(i, &camera)| {
-                let job = FrameDraw {
-                    scene: Some(scene),
-                    shadow,
-                    depth_back: want_depth,
                     shadow_ready: i > 0,
                     ..FrameDraw::body(mesh, posed, frame, camera, look)
                 };

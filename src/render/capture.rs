@@ -272,8 +272,14 @@ pub fn develop(linear: &mut [f32], cam: &Camera, capture: &Capture, seed: u64, s
     }
     if capture.noise > 0.0 {
         let mut rng = Rng::new(seed, stream);
-        for v in linear.iter_mut() {
-            *v += rng.normal(0.0, capture.noise) as f32;
+        let table = gaussian_table();
+        let sd = capture.noise as f32;
+        // Four draws from each 64 random bits.
+        for chunk in linear.chunks_mut(4) {
+            let bits = rng.next_u64();
+            for (k, v) in chunk.iter_mut().enumerate() {
+                *v += sd * table[((bits >> (16 * k)) & 0xFFFF) as usize];
+            }
         }
     }
     let t = thresholds();
@@ -285,6 +291,69 @@ pub fn develop(linear: &mut [f32], cam: &Camera, capture: &Capture, seed: u64, s
         out.push(255);
     }
     out
+}
+
+/// The standard normal's quantiles at (i + ½) / 65536: indexed by 16
+/// random bits, a draw from the normal distribution (to ±4.3 σ) at a
+/// fraction of the cost of Box–Muller, which the noise of every channel of
+/// every pixel of every frame would pay.
+fn gaussian_table() -> &'static [f32; 65536] {
+    static TABLE: std::sync::OnceLock<Box<[f32; 65536]>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut t = Box::new([0.0f32; 65536]);
+        for (i, v) in t.iter_mut().enumerate() {
+            *v = normal_quantile((i as f64 + 0.5) / 65536.0) as f32;
+        }
+        t
+    })
+}
+
+/// The standard normal's quantile function (Acklam's rational
+/// approximation, relative error below 1.2e-9).
+fn normal_quantile(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969_683_028_665_376e1,
+        2.209_460_984_245_205e2,
+        -2.759_285_104_469_687e2,
+        1.383_577_518_672_69e2,
+        -3.066_479_806_614_716e1,
+        2.506_628_277_459_239,
+    ];
+    const B: [f64; 5] = [
+        -5.447_609_879_822_406e1,
+        1.615_858_368_580_409e2,
+        -1.556_989_798_598_866e2,
+        6.680_131_188_771_972e1,
+        -1.328_068_155_288_572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784_894_002_430_293e-3,
+        -3.223_964_580_411_365e-1,
+        -2.400_758_277_161_838,
+        -2.549_732_539_343_734,
+        4.374_664_141_464_968,
+        2.938_163_982_698_783,
+    ];
+    const D: [f64; 4] = [
+        7.784_695_709_041_462e-3,
+        3.224_671_290_700_398e-1,
+        2.445_134_137_142_996,
+        3.754_408_661_907_416,
+    ];
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    if p < 0.02425 {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p > 1.0 - 0.02425 {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    }
 }
 
 /// A name's stream number for the noise (FNV-1a: stable across builds).
@@ -318,6 +387,25 @@ mod tests {
                 "{l}: {got} vs {want}"
             );
         }
+    }
+
+    #[test]
+    fn the_gaussian_table_is_the_normal_distribution() {
+        // Known quantiles of N(0, 1).
+        for (p, z) in [
+            (0.5, 0.0),
+            (0.975, 1.959_963_984_540_054),
+            (0.001, -3.090_232_306_167_813),
+        ] {
+            assert!((normal_quantile(p) - z).abs() < 1e-8, "{p}: {}", normal_quantile(p));
+        }
+        let t = gaussian_table();
+        let mean = t.iter().map(|&v| v as f64).sum::<f64>() / 65536.0;
+        let var = t.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / 65536.0;
+        assert!(
+            mean.abs() < 1e-6 && (var - 1.0).abs() < 1e-3,
+            "mean {mean}, variance {var}"
+        );
     }
 
     #[test]

@@ -5,6 +5,7 @@ pub mod body_pass;
 pub mod camera;
 pub mod camera_setups;
 pub mod capture;
+pub mod flow;
 pub mod labels;
 pub mod rink;
 pub mod still;

@@ -10,6 +10,7 @@ use crate::body::lbs_gpu::{SkinOptions, Skinner};
 use crate::body::PoseParams;
 use crate::formats::npy::{Array, DType};
 use crate::gpu::{Context, ContextOptions};
+use crate::render::body_pass::Under;
 use crate::render::camera_setups::{trial_rigs, visible_span, CameraConfig};
 use crate::render::{
     capture, rink, Appearance, BodyMesh, BodyRenderer, Camera, Features, Look, SceneMesh, ShadowBox, Texture,
@@ -69,6 +70,10 @@ pub struct RenderConfig {
     /// (0 where nothing is drawn or beyond 65.535 m): a sixth of the EXR's
     /// size, read by every image library.
     pub depth16: bool,
+    /// Also write each frame's forward optical flow to the next trial frame
+    /// (`_flow.exr`, R and G: pixels) and where its points are hidden there
+    /// (`_flowocc.png`, 255); none for a trial's last frame.
+    pub flow: bool,
     /// Also write each rig's per-frame 2D boxes of the skater (`bboxes.npz`):
     /// every skinned vertex projected, so the box is the whole body's even
     /// where the rink hides part of it.
@@ -118,6 +123,15 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
     let subj = skinner.subject(&ctx, &subject.betas)?;
     let mesh = BodyMesh::painted(&ctx, body, texture.as_ref())?;
     let renderer = BodyRenderer::new(&ctx, args.config.width, args.config.height, args.msaa)?;
+    let flow_renderer = if args.flow {
+        Some(crate::render::flow::FlowRenderer::new(
+            &ctx,
+            args.config.width,
+            args.config.height,
+        )?)
+    } else {
+        None
+    };
     // Masks at one sample per pixel, so no edge mixes two parts.
     let seg_renderer = if args.seg {
         Some(BodyRenderer::new(&ctx, args.config.width, args.config.height, 1)?)
@@ -241,10 +255,12 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
             let (cam_dirs, mut encoders) = camera_outputs(args, &rig, &dir)?;
             for c0 in (a..b).step_by(step) {
                 let c1 = (c0 + step).min(b);
+                // The flow of the batch's last frame needs the next one.
+                let c1e = if args.flow { (c1 + 1).min(trial.poses.len()) } else { c1 };
                 let params = PoseParams {
                     betas: subject.betas.clone(),
-                    poses: trial.poses[c0..c1].to_vec(),
-                    transl: trial.transl[c0..c1].to_vec(),
+                    poses: trial.poses[c0..c1e].to_vec(),
+                    transl: trial.transl[c0..c1e].to_vec(),
                 };
                 let t0 = std::time::Instant::now();
                 let posed = skinner.pose(&ctx, &subj, &params, false)?;
@@ -268,12 +284,15 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                     let shadow = ShadowBox::around(&tg.corners[f]);
                     let cams: Vec<_> = (0..rig.cameras.len()).map(|ci| rig.camera(ci, f)).collect();
                     let draw = |posed: &crate::body::lbs_gpu::PosedBatch, k: usize, cams: &[&Camera]| {
-                        if rig.is_tracking() {
-                            renderer.render_rig_frame_in(&ctx, &scene, cams, &mesh, posed, k, look, shadow, true)
-                        } else {
-                            let views: Vec<_> = backgrounds.iter().zip(cams.iter().copied()).collect();
-                            renderer.render_rig_frame(&ctx, &views, &mesh, posed, k, look, shadow, true)
-                        }
+                        let views: Vec<_> = cams
+                            .iter()
+                            .enumerate()
+                            .map(|(ci, &c)| match backgrounds.get(ci) {
+                                Some(bg) => (Under::Background(bg), c),
+                                None => (Under::Scene(&scene), c),
+                            })
+                            .collect();
+                        renderer.render_rig_frame(&ctx, &views, &mesh, posed, k, look, shadow, true)
                     };
                     let frames = if args.capture.blurs() {
                         // The exposure's instants, skinned as one batch and
@@ -371,6 +390,22 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                         }
                         if args.depth16 {
                             write_depth16(&cam_dir.join(format!("{f:05}_depth16.png")), cam, &depth)?;
+                        }
+                        if let (Some(fr), true) = (&flow_renderer, f + 1 < c1e) {
+                            let flow = fr.render(
+                                &ctx,
+                                Some(&scene),
+                                &mesh,
+                                (&posed, f - c0),
+                                (&posed, f + 1 - c0),
+                                cam,
+                                rig.camera(ci, f + 1),
+                            )?;
+                            crate::render::flow::write_flow(
+                                &cam_dir.join(format!("{f:05}_flow.exr")),
+                                &cam_dir.join(format!("{f:05}_flowocc.png")),
+                                &flow,
+                            )?;
                         }
                         if let Some(sr) = &seg_renderer {
                             let parts = sr.render_parts(&ctx, Some(&scene), &mesh, &posed, f - c0, cam)?;
@@ -587,7 +622,7 @@ fn camera_outputs(
     let mut cam_dirs = Vec::with_capacity(rig.cameras.len());
     let mut encoders = Vec::new();
     // A camera's folder holds its per-frame files; an MP4-only render has none.
-    let per_frame = args.png || args.depth || args.depth16 || args.seg;
+    let per_frame = args.png || args.depth || args.depth16 || args.seg || args.flow;
     for nc in &rig.cameras {
         let cam_dir = dir.join(&nc.name);
         if per_frame {
