@@ -44,7 +44,8 @@ pub struct RenderBench {
     /// PNG written, the part mask drawn at one sample and written, the
     /// skater's box from the skinned vertices read back and projected,
     /// vignetting and noise, a motion-blurred frame of 9 instants (in place
-    /// of the frame), the forward flow drawn and written; and a tracking camera's frame, whose rink and hall are
+    /// of the frame), the forward flow drawn and written, MP4 encoding at
+    /// two CRFs where ffmpeg runs (with the size); and a tracking camera's frame, whose rink and hall are
     /// drawn in the frame's pass.
     pub outputs_ms: Vec<(String, f64)>,
     /// The look's cost: the rink reused with readback, ms per frame, for
@@ -128,6 +129,8 @@ fn output_rows(
     std::fs::create_dir_all(&dir).map_err(|e| crate::Error::io(&dir, e))?;
     let seg = BodyRenderer::new(ctx, cam.width, cam.height, 1)?;
     let mut ms: [Vec<f64>; 7] = Default::default();
+    let mut kept: Vec<Vec<u8>> = Vec::new();
+    let mut mp4_rows = Vec::new();
     let flow = crate::render::flow::FlowRenderer::new(ctx, cam.width, cam.height)?;
     let timed = |v: &mut Vec<f64>, t: Instant| v.push(t.elapsed().as_secs_f64() * 1e3);
     let result = (|| -> Result<()> {
@@ -152,6 +155,7 @@ fn output_rows(
             ms[3].push(read + t.elapsed().as_secs_f64() * 1e3);
             // Vignetting and noise on one frame.
             let (rgba, _) = renderer.render_on(ctx, bg, mesh, posed, f, cam, look, shadow, false)?;
+            kept.push(rgba.clone());
             let dev = Capture {
                 vignetting: 0.7,
                 noise: 0.01,
@@ -193,6 +197,27 @@ fn output_rows(
             crate::render::flow::write_flow(&dir.join("flow.exr"), &dir.join("flowocc.png"), &fl)?;
             timed(&mut ms[6], t);
         }
+        // The encoder's quality against its time and size, where ffmpeg
+        // runs: the frames above through `odah render`'s MP4 writer.
+        if crate::render::video::ffmpeg_available() && !kept.is_empty() {
+            let cfg = crate::render::camera_setups::CameraConfig {
+                width: cam.width,
+                height: cam.height,
+                ..Default::default()
+            };
+            for crf in [18, 28] {
+                let path = dir.join(format!("crf{crf}.mp4"));
+                let t = Instant::now();
+                let mut mp4 = crate::render::video::Mp4::start(std::path::Path::new("ffmpeg"), &path, &cfg, crf)?;
+                for k in &kept {
+                    mp4.frame(k)?;
+                }
+                mp4.finish()?;
+                let per = t.elapsed().as_secs_f64() * 1e3 / kept.len() as f64;
+                let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0) / kept.len() as u64;
+                mp4_rows.push((format!("MP4 at CRF {crf} ({} KB a frame)", bytes / 1000), per));
+            }
+        }
         Ok(())
     })();
     std::fs::remove_dir_all(&dir).ok();
@@ -207,7 +232,12 @@ fn output_rows(
         "flow (drawn + EXR and occlusion PNG)",
     ];
     debug_assert_eq!(names.len(), ms.len());
-    Ok(names.iter().map(|n| n.to_string()).zip(ms.map(median)).collect())
+    Ok(names
+        .iter()
+        .map(|n| n.to_string())
+        .zip(ms.map(median))
+        .chain(mp4_rows)
+        .collect())
 }
 
 fn median(mut v: Vec<f64>) -> f64 {

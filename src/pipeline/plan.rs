@@ -594,7 +594,7 @@ const OUTPUT_COSTS_1080P: [(&str, f64, f64); 5] = [
     ("seg", 0.016, 0.0078),
     ("bbox", 0.000_5, 0.0),
     // `odah bench render`'s flow row; the EXR holds two f32 channels.
-    ("flow", 0.9, 8.0),
+    ("flow", 0.104, 8.0),
 ];
 
 /// Seconds per 1080p image and bytes per pixel that `outputs` add.

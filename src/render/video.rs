@@ -791,7 +791,7 @@ pub fn ffmpeg_runs(program: &Path) -> bool {
 /// encoder's time, not the sum of them. That matters where the raster is
 /// faster than one x264 thread at 1080p, as on a GPU. Each encoder still gets
 /// its frames in order, so the bytes are the same.
-struct Mp4 {
+pub(crate) struct Mp4 {
     queue: Option<std::sync::mpsc::SyncSender<Vec<u8>>>,
     writer: Option<std::thread::JoinHandle<std::io::Result<()>>>,
     child: std::process::Child,
@@ -805,7 +805,7 @@ struct Mp4 {
 const ENCODE_QUEUE: usize = 4;
 
 impl Mp4 {
-    fn start(ffmpeg: &Path, path: &Path, cfg: &CameraConfig, crf: u32) -> Result<Mp4> {
+    pub(crate) fn start(ffmpeg: &Path, path: &Path, cfg: &CameraConfig, crf: u32) -> Result<Mp4> {
         use std::io::Write;
         let tmp = path.with_extension("mp4.part");
         let mut child = std::process::Command::new(ffmpeg)
@@ -854,7 +854,7 @@ impl Mp4 {
         })
     }
 
-    fn frame(&mut self, rgba: &[u8]) -> Result<()> {
+    pub(crate) fn frame(&mut self, rgba: &[u8]) -> Result<()> {
         let sent = self.queue.as_ref().is_some_and(|q| q.send(rgba.to_vec()).is_ok());
         if sent {
             return Ok(());
@@ -878,7 +878,7 @@ impl Mp4 {
     }
 
     /// Every early return leaves the clean-up to Drop.
-    fn finish(mut self) -> Result<()> {
+    pub(crate) fn finish(mut self) -> Result<()> {
         let written = self.join_writer();
         let status = self.child.wait().map_err(|e| Error::io(&self.tmp, e))?;
         let failure = match (written, status.success()) {
