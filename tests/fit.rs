@@ -1615,11 +1615,8 @@ fn depth16_is_the_depth_in_millimetres_and_boxes_hold_the_mask() {
                 .collect();
             for (p, &zm) in d16.pixels().zip(&z) {
                 let mm = p.0[0];
-                if zm.is_finite() && (zm as f64) < 65.5345 {
-                    assert!(
-                        (mm as f64 - zm as f64 * 1000.0).abs() <= 0.5 + 1e-3,
-                        "{mm} mm against {zm} m"
-                    );
+                if zm.is_finite() && (zm as f64 * 1000.0).round() < 65535.5 {
+                    assert_eq!(mm as f64, (zm as f64 * 1000.0).round(), "{mm} mm against {zm} m");
                     compared += 1;
                 } else {
                     assert_eq!(mm, 0, "{zm} m written as {mm}");

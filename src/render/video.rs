@@ -742,11 +742,12 @@ pub fn skater_box(cam: &crate::render::Camera, verts: &[f32]) -> [f64; 4] {
 /// end of the hall), else the nearest millimetre.
 pub fn write_depth16(path: &Path, cam: &crate::render::Camera, depth: &[f32]) -> Result<()> {
     use image::ImageEncoder;
-    let near = crate::render::body_pass::NEAR;
+    // The EXR's own metres (f32), so both files agree to the rounding.
+    let near = crate::render::body_pass::NEAR as f32;
     let mm: Vec<u8> = depth
         .iter()
         .flat_map(|&d| {
-            let z = if d > 0.0 { near / d as f64 * 1000.0 } else { 0.0 };
+            let z = if d > 0.0 { (near / d) as f64 * 1000.0 } else { 0.0 };
             let v = if z.is_finite() && z > 0.0 && z < 65535.5 {
                 z.round() as u16
             } else {
