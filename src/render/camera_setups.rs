@@ -268,11 +268,27 @@ pub fn rig(
     lane_z: f64,
     straight_mid_x: f64,
 ) -> Result<Rig> {
+    rig_placed(cfg, setup, index, station_x, lane_z, straight_mid_x, false)
+}
+
+/// [`rig`], the oblique cameras `side_distance_m` from the station
+/// (`from_lane` false: the method's) or from the lane (true: a tracking
+/// rig's, see [`trial_rigs`]).
+fn rig_placed(
+    cfg: &CameraConfig,
+    setup: u8,
+    index: usize,
+    station_x: f64,
+    lane_z: f64,
+    straight_mid_x: f64,
+    from_lane: bool,
+) -> Result<Rig> {
     let target = DVec3::new(station_x, cfg.aim_height_m, lane_z);
     let d = cfg.side_distance_m;
     let side = |name: &str, s: f64, turn_deg: f64| {
         // s = −1: the skater's left (−z), +1: right. turn > 0: ahead (+x).
         let a = turn_deg.to_radians();
+        let d = if from_lane { d / a.cos() } else { d };
         let eye = DVec3::new(station_x + d * a.sin(), cfg.height_m, lane_z + s * d * a.cos());
         NamedCamera {
             name: name.to_string(),
@@ -350,27 +366,7 @@ pub fn trial_rigs(
         return rigs_along(cfg, setup, x_range, lane_z);
     };
     let mid = 0.5 * (x_range[0] + x_range[1]);
-    let mut r = rig(cfg, setup, 0, mid, lane_z, mid)?;
-    let stretch = 1.0 / cfg.oblique_deg.to_radians().cos();
-    for nc in r
-        .cameras
-        .iter_mut()
-        .filter(|nc| nc.name != "F" && matches!(setup, 2 | 4))
-    {
-        let eye = nc.camera.centre();
-        let target = DVec3::new(mid, cfg.aim_height_m, lane_z);
-        let off = eye - target;
-        let moved = DVec3::new(target.x + off.x * stretch, eye.y, target.z + off.z * stretch);
-        nc.camera = Camera::look_at(
-            moved,
-            target,
-            DVec3::Y,
-            cfg.side_focal_mm,
-            cfg.sensor_mm,
-            cfg.width,
-            cfg.height,
-        );
-    }
+    let mut r = rig_placed(cfg, setup, 0, mid, lane_z, mid, true)?;
     r.track = follow(cfg, t, &r.cameras, pelvis, corners);
     if let Some(first) = r.track.first() {
         for (nc, c) in r.cameras.iter_mut().zip(first) {
