@@ -826,3 +826,54 @@ fn two_view_export_is_owned_per_job_and_redone_byte_for_byte() {
     );
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// `--dry-run` costs what a configuration asks for: motion blur draws
+/// every instant of the exposure (9 by default), the optional outputs add
+/// their measured time, and tracking cameras their own rate.
+#[test]
+fn dry_run_costs_the_outputs_the_effects_and_the_cameras() {
+    let root = tmp("dry-run-costs");
+    let base = "[study.synthetic]\nskaters = 6\ntrials = 52\nbad_trials = 6\n\n[stage3]\nsetups = [1, 2, 3, 4]\n";
+    let render_seconds = |extra: &str| -> f64 {
+        let cfg = root.join("c.toml");
+        std::fs::write(&cfg, format!("{base}{extra}")).unwrap();
+        let out = odah(&[
+            "pipeline",
+            cfg.to_str().unwrap(),
+            "--out",
+            root.join("x").to_str().unwrap(),
+            "--dry-run",
+        ]);
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        let line = text
+            .lines()
+            .find(|l| l.starts_with("stage 3: render"))
+            .unwrap_or_else(|| panic!("no render line in {text}"));
+        // The last field: [Nh][Nm]Ns.
+        let t = line.split_whitespace().last().unwrap();
+        let (mut secs, mut num) = (0.0, String::new());
+        for c in t.chars() {
+            match c {
+                'h' => secs += num.parse::<f64>().unwrap() * 3600.0,
+                'm' => secs += num.parse::<f64>().unwrap() * 60.0,
+                's' => secs += num.parse::<f64>().unwrap(),
+                _ => {
+                    num.push(c);
+                    continue;
+                }
+            }
+            num.clear();
+        }
+        secs
+    };
+    let plain = render_seconds("outputs = [\"png\"]\n");
+    let blurred = render_seconds("outputs = [\"png\"]\n\n[stage3.capture]\nshutter_s = 0.004\n");
+    let flow = render_seconds("outputs = [\"png\", \"flow\"]\n");
+    let tracking = render_seconds("outputs = [\"png\"]\n\n[cameras.tracking]\n");
+    // Nine draws, and the linear-light average and encoding on top.
+    let r = blurred / plain;
+    assert!((9.0..10.0).contains(&r), "blur: {blurred} s against {plain} s");
+    assert!(flow > 1.5 * plain, "flow: {flow} s against {plain} s");
+    assert!(tracking > 5.0 * plain, "tracking: {tracking} s against {plain} s");
+    let _ = std::fs::remove_dir_all(&root);
+}

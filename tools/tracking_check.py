@@ -71,7 +71,7 @@ def check_rig(rig):
             v = np.diff(ang) * fps
             speed = max(speed, np.abs(v).max(initial=0))
             accel = max(accel, np.abs(np.diff(v) * fps).max(initial=0))
-        for f in range(0, b - a, 17):
+        for f in range(b - a):
             cal = tomllib.loads((rig / "calibration" / f"{a + f:05d}.toml").read_text())[cam["name"]]
             Rz = rodrigues(cal["rotation"])
             Kz = np.array(cal["matrix"])

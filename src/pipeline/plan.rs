@@ -387,7 +387,9 @@ impl Plan {
                     Some(_) => (cameras_in(st) as f64, TRACKING_IMAGES_PER_SECOND_1080P),
                     None => (IMAGES_PER_TRIAL_FRAME[st as usize - 1], IMAGES_PER_SECOND_1080P),
                 };
-                let extra = output_costs(&cfg.stage3.outputs).0;
+                let extra = output_costs(&cfg.stage3.outputs).0 + capture_cost(&cfg.stage3.capture);
+                // A blurred frame draws every instant of its exposure.
+                let rate = rate / capture_draws(&cfg.stage3.capture);
                 let images = per_trial * trials * kept * per_frame;
                 let video = format!("stage3/{id}/video/*/setup{st}");
                 // The two-view export shares one folder (the network's
@@ -596,6 +598,29 @@ const OUTPUT_COSTS_1080P: [(&str, f64, f64); 5] = [
     // `odah bench render`'s flow row; the EXR holds two f32 channels.
     ("flow", 0.104, 8.0),
 ];
+
+/// What vignetting and noise add per 1080p image (`odah bench render`'s
+/// row, s).
+const DEVELOP_SECONDS_1080P: f64 = 0.061;
+
+/// Seconds per 1080p image the capture effects add besides the blur's
+/// extra draws.
+fn capture_cost(c: &crate::render::capture::Capture) -> f64 {
+    if c.develops() {
+        DEVELOP_SECONDS_1080P
+    } else {
+        0.0
+    }
+}
+
+/// Frames drawn per image: the exposure's instants with motion blur.
+fn capture_draws(c: &crate::render::capture::Capture) -> f64 {
+    if c.blurs() {
+        c.blur_samples as f64
+    } else {
+        1.0
+    }
+}
 
 /// Seconds per 1080p image and bytes per pixel that `outputs` add.
 fn output_costs(outputs: &[String]) -> (f64, f64) {
