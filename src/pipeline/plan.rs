@@ -587,16 +587,17 @@ const MP4_BYTES_PER_PIXEL: f64 = 7.7e-4;
 /// What each optional per-frame output adds per image at 1920×1080: seconds
 /// and bytes per pixel, measured on the demo's P1 (`odah render --setup 1
 /// --trial T01_normal_one_arm --rig 5 --outputs png,X`, 102 images, against
-/// `png` alone in the same session): the depth EXR is uncompressed f32, the
-/// 16-bit PNG a hundredth of it; the mask draws the frame again at one
-/// sample; the boxes read the skinned vertices back once per batch.
+/// `png` alone in the same session): the EXRs are ZIP-compressed f32 (the
+/// depth 273 KB a frame, the flow's two channels 1.4 MB), the 16-bit PNG
+/// 65 KB; the mask draws the frame again at one sample; the boxes read the
+/// skinned vertices back once per batch.
 const OUTPUT_COSTS_1080P: [(&str, f64, f64); 5] = [
-    ("depth", 0.024, 4.0),
+    ("depth", 0.026, 0.13),
     ("depth16", 0.011, 0.031),
     ("seg", 0.016, 0.0078),
     ("bbox", 0.000_5, 0.0),
-    // `odah bench render`'s flow row; the EXR holds two f32 channels.
-    ("flow", 0.104, 8.0),
+    // `odah bench render`'s flow row.
+    ("flow", 0.104, 0.70),
 ];
 
 /// What vignetting and noise add per 1080p image (`odah bench render`'s

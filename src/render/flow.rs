@@ -346,7 +346,7 @@ impl FlowRenderer {
 }
 
 /// A frame's flow as a two-channel float EXR (R: u, G: v, pixels; NaN where
-/// nothing is drawn) and its occlusion as an 8-bit PNG beside it (255 where
+/// nothing is drawn; ZIP-compressed) and its occlusion as an 8-bit PNG beside it (255 where
 /// the point is hidden at t + 1 or leaves the image).
 pub fn write_flow(exr_path: &std::path::Path, occ_path: &std::path::Path, flow: &Flow) -> Result<()> {
     use exr::prelude::*;
@@ -358,7 +358,7 @@ pub fn write_flow(exr_path: &std::path::Path, occ_path: &std::path::Path, flow: 
             let f = flow.uv[p.y() * w + p.x()];
             (f[0], f[1])
         });
-    let image = Image::from_channels((w, h), pixels);
+    let image = Image::from_encoded_channels((w, h), Encoding::SMALL_LOSSLESS, pixels);
     crate::formats::atomic_write(exr_path, |out| {
         image
             .write()

@@ -67,8 +67,8 @@ pub struct RenderConfig {
     /// where nothing is drawn) as a one-channel EXR next to the image.
     pub depth: bool,
     /// Also write each frame's depth as a 16-bit grey PNG in millimetres
-    /// (0 where nothing is drawn or beyond 65.535 m): a sixth of the EXR's
-    /// size, read by every image library.
+    /// (0 where nothing is drawn or beyond 65.535 m): a quarter of the
+    /// EXR's size, read by every image library.
     pub depth16: bool,
     /// Also write each frame's forward optical flow to the next trial frame
     /// (`_flow.exr`, R and G: pixels) and where its points are hidden there
@@ -929,7 +929,8 @@ pub fn write_mask(path: &Path, cam: &crate::render::Camera, parts: &[u8]) -> Res
 }
 
 /// Depth in metres (z along the optical axis) from reversed-Z values, as a
-/// one-channel float EXR; +∞ where nothing was drawn. The channel is "Y"
+/// one-channel float EXR, ZIP-compressed (lossless; a thirtieth of the raw
+/// floats, at the same writing time); +∞ where nothing was drawn. The channel is "Y"
 /// (luminance), which ffmpeg and most EXR readers take for a grey image and
 /// decode (they refuse a lone "Z"). Written to a
 /// temporary name and renamed, like every output.
@@ -944,7 +945,7 @@ pub fn write_depth_exr(path: &Path, cam: &crate::render::Camera, depth: &[f32]) 
     let pixels = SpecificChannels::build()
         .with_channel("Y")
         .with_pixel_fn(|p: Vec2<usize>| (z[p.y() * w + p.x()],));
-    let image = Image::from_channels((w, h), pixels);
+    let image = Image::from_encoded_channels((w, h), Encoding::SMALL_LOSSLESS, pixels);
     // One thread: the parallel writer stores the blocks in the order they
     // finish compressing, so the same depth gave different bytes.
     crate::formats::atomic_write(path, |out| {
