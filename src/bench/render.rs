@@ -135,7 +135,7 @@ fn output_rows(
     let timed = |v: &mut Vec<f64>, t: Instant| v.push(t.elapsed().as_secs_f64() * 1e3);
     let result = (|| -> Result<()> {
         for (f, &shadow) in boxes.iter().enumerate().take(8) {
-            let (_, depth) = renderer.render_on(ctx, bg, mesh, posed, f, cam, look, shadow, true)?;
+            let (rgba, depth) = renderer.render_on(ctx, bg, mesh, posed, f, cam, look, shadow, true)?;
             let t = Instant::now();
             write_depth_exr(&dir.join("depth.exr"), cam, &depth)?;
             timed(&mut ms[0], t);
@@ -153,8 +153,7 @@ fn output_rows(
             let t = Instant::now();
             std::hint::black_box(skater_box(cam, &verts[f * num_verts * 3..(f + 1) * num_verts * 3]));
             ms[3].push(read + t.elapsed().as_secs_f64() * 1e3);
-            // Vignetting and noise on one frame.
-            let (rgba, _) = renderer.render_on(ctx, bg, mesh, posed, f, cam, look, shadow, false)?;
+            // Vignetting and noise on the same frame.
             kept.push(rgba.clone());
             let dev = Capture {
                 vignetting: 0.7,

@@ -6,7 +6,7 @@
 //! client read.
 
 use crate::formats::atomic_write;
-use crate::formats::npy::read_npz;
+use crate::formats::npy::{Array, Npz};
 use crate::render::labels::arm_condition;
 use crate::{Error, Result};
 use std::io::Write;
@@ -125,17 +125,31 @@ fn rig_clips(
     let first = cj["frames"][0]
         .as_u64()
         .ok_or_else(|| Error::format(&cj_path, "\"frames\": expected [first, end]"))? as usize;
+    // Only the two arrays the index needs: labels.npz also holds the 3D
+    // labels, the coordinates and the cameras per frame.
     let np = rig_dir.join("labels.npz");
-    let arrays = read_npz(&np)?;
-    let get = |n: &str| {
-        arrays
-            .iter()
-            .find(|(k, _)| k == n)
-            .map(|(_, a)| a)
-            .ok_or_else(|| Error::format(&np, format!("no array '{n}'")))
+    let mut labels = Npz::open(&np)?;
+    let mut get = |n: &str| -> Result<Array> {
+        match labels.array(n)? {
+            Some(a) if a.shape.len() == 4 && a.shape[3] == 2 => Ok(a),
+            Some(a) => Err(Error::format(
+                &np,
+                format!("'{n}' has shape {:?}; expected [cameras, frames, points, 2]", a.shape),
+            )),
+            None => Err(Error::format(&np, format!("no array '{n}'"))),
+        }
     };
     let (m2, j2) = (get("opensim_markers_2d")?, get("opensim_joints_2d")?);
     let [nc, nf, nm] = [m2.shape[0], m2.shape[1], m2.shape[2]];
+    if j2.shape[..2] != m2.shape[..2] {
+        return Err(Error::format(
+            &np,
+            format!(
+                "opensim_joints_2d has shape {:?}, opensim_markers_2d {:?}",
+                j2.shape, m2.shape
+            ),
+        ));
+    }
     let nj = j2.shape[2];
     let video_dir = out
         .join("stage3")
@@ -145,10 +159,7 @@ fn rig_clips(
         .join(format!("setup{setup}"))
         .join(&rig);
     let visible = match video_dir.join("visibility.npz") {
-        p if p.is_file() => read_npz(&p)?
-            .into_iter()
-            .find(|(k, _)| k == "opensim_markers_visible")
-            .map(|(_, a)| a),
+        p if p.is_file() => Npz::open(&p)?.array("opensim_markers_visible")?,
         _ => None,
     };
     let skater = match video_dir.join("labels.json") {

@@ -13,12 +13,11 @@
 //! seed gives the same bytes.
 
 use super::camera_setups::Rig;
-use super::texture::srgb_to_linear;
+use super::texture::{srgb_fraction_to_linear, srgb_to_linear};
 use super::Camera;
 use crate::synth::rng::Rng;
 use glam::{DQuat, DVec3};
 use serde::{Deserialize, Serialize};
-use std::f64::consts::{PI, TAU};
 
 /// The capture effects; the defaults are a clean render (everything off)
 /// and the MP4 quality odah always used.
@@ -169,15 +168,13 @@ pub fn camera_at(rig: &Rig, ci: usize, t: f64, frames: usize) -> Camera {
     if w == 0.0 {
         return a.clone();
     }
-    let head = |c: &Camera| {
-        let z = DVec3::from(c.r[2]);
-        (z.z.atan2(z.x), z.y.atan2(z.x.hypot(z.z)))
-    };
+    use super::tracking::{angles, direction, unwrapped};
+    let head = |c: &Camera| angles(DVec3::from(c.r[2]));
     let ((pa, qa), (pb, qb)) = (head(a), head(b));
-    let pb = pa + (pb - pa + PI).rem_euclid(TAU) - PI;
+    let pb = unwrapped(pb, pa);
     let (p, q) = (pa + w * (pb - pa), qa + w * (qb - qa));
     let eye = a.centre();
-    let dir = DVec3::new(q.cos() * p.cos(), q.sin(), q.cos() * p.sin());
+    let dir = direction(p, q);
     let fx = a.fx + w * (b.fx - a.fx);
     Camera {
         fx,
@@ -195,8 +192,9 @@ pub struct Exposure {
 }
 
 /// sRGB level → linear light, as f32 (a table: every sample decodes the same).
-fn decode_table() -> [f32; 256] {
-    std::array::from_fn(|k| srgb_to_linear(k as u8) as f32)
+fn decode_table() -> &'static [f32; 256] {
+    static TABLE: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| std::array::from_fn(|k| srgb_to_linear(k as u8) as f32))
 }
 
 impl Exposure {
@@ -237,15 +235,9 @@ pub fn to_linear(rgba: &[u8]) -> Vec<f32> {
 /// [`thresholds`]`[k-1]` ≤ l < `[k]`, the midpoints between levels in sRGB
 /// space, so encoding rounds to the nearest level exactly as rounding the
 /// sRGB curve would.
-fn thresholds() -> [f32; 255] {
-    std::array::from_fn(|k| {
-        let c = (k as f64 + 0.5) / 255.0;
-        (if c <= 0.04045 {
-            c / 12.92
-        } else {
-            ((c + 0.055) / 1.055).powf(2.4)
-        }) as f32
-    })
+fn thresholds() -> &'static [f32; 255] {
+    static TABLE: std::sync::OnceLock<[f32; 255]> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| std::array::from_fn(|k| srgb_fraction_to_linear((k as f64 + 0.5) / 255.0) as f32))
 }
 
 /// Vignetting, then noise, on linear RGB, encoded back to RGBA sRGB (alpha

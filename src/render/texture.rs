@@ -94,7 +94,11 @@ fn hex_sha256(bytes: &[u8]) -> String {
 
 /// An 8-bit sRGB value as linear light.
 pub fn srgb_to_linear(c: u8) -> f64 {
-    let c = c as f64 / 255.0;
+    srgb_fraction_to_linear(c as f64 / 255.0)
+}
+
+/// An sRGB value in [0, 1] (not only a level's) as linear light.
+pub fn srgb_fraction_to_linear(c: f64) -> f64 {
     if c <= 0.04045 {
         c / 12.92
     } else {

@@ -113,8 +113,19 @@ impl Tracking {
 
 /// The direction a head at `pan` (about the vertical, from +x towards +z)
 /// and `tilt` (up from the horizontal) looks along.
-fn direction(pan: f64, tilt: f64) -> DVec3 {
+pub(crate) fn direction(pan: f64, tilt: f64) -> DVec3 {
     DVec3::new(tilt.cos() * pan.cos(), tilt.sin(), tilt.cos() * pan.sin())
+}
+
+/// The (pan, tilt) that [`direction`] turns into `d`.
+pub(crate) fn angles(d: DVec3) -> (f64, f64) {
+    (d.z.atan2(d.x), d.y.atan2(d.x.hypot(d.z)))
+}
+
+/// `pan` moved by whole turns to lie within half a turn of `near`, so a
+/// pan sequence never jumps by a turn.
+pub(crate) fn unwrapped(pan: f64, near: f64) -> f64 {
+    near + (pan - near + PI).rem_euclid(TAU) - PI
 }
 
 /// The camera at `eye` on a level head (no roll) aimed at (`pan`, `tilt`)
@@ -135,8 +146,8 @@ pub fn aimed(cfg: &CameraConfig, eye: DVec3, pan: f64, tilt: f64, focal_mm: f64)
 /// from the aim straight at `p`), or the straight aim where `p` cannot be
 /// put there (a place beyond the image's field of view).
 fn aim_at(cfg: &CameraConfig, eye: DVec3, p: DVec3, want: [f64; 2], focal_mm: f64) -> (f64, f64) {
-    let d = p - eye;
-    let mut a = [d.z.atan2(d.x), d.y.atan2(d.x.hypot(d.z))];
+    let (pan, tilt) = angles(p - eye);
+    let mut a = [pan, tilt];
     let straight = a;
     let px = |a: [f64; 2]| aimed(cfg, eye, a[0], a[1], focal_mm).project(p).map(|(u, v, _)| [u, v]);
     for _ in 0..8 {
@@ -308,7 +319,7 @@ pub fn follow(
             for f in 0..n {
                 let (mut p, q) = aim_at(cfg, eye, pelvis[f], want, focal[f]);
                 if let Some(&pp) = pans.last() {
-                    p = pp + (p - pp + PI).rem_euclid(TAU) - PI;
+                    p = unwrapped(p, pp);
                 }
                 pans.push(p);
                 tilts.push(q);
@@ -326,12 +337,8 @@ pub fn follow(
 /// A camera's head angles (pan, tilt) and focal length (mm), read back from
 /// its R and K: what a test of the head's limits measures.
 pub fn head_of(cfg: &CameraConfig, cam: &Camera) -> (f64, f64, f64) {
-    let z = DVec3::from(cam.r[2]);
-    (
-        z.z.atan2(z.x),
-        z.y.atan2(z.x.hypot(z.z)),
-        cam.fx / cfg.width as f64 * cfg.sensor_mm,
-    )
+    let (pan, tilt) = angles(DVec3::from(cam.r[2]));
+    (pan, tilt, cam.fx / cfg.width as f64 * cfg.sensor_mm)
 }
 
 #[cfg(test)]

@@ -252,6 +252,12 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
             let mut two_view = start_two_view(args, model, &trial.trial, &rig, &tg.qs, (a, b), decimate)?;
             let step = skinner.max_frames_per_batch().clamp(1, 64);
             let mut boxes = args.bbox.then(|| Boxes::new(rig.cameras.len(), nf));
+            // The noise's stream: the trial, set-up and rig, then camera and frame.
+            let rig_stream = [
+                capture::stream_of(&trial.trial),
+                args.setup as u64,
+                capture::stream_of(&rig.folder()),
+            ];
             let (cam_dirs, mut encoders) = camera_outputs(args, &rig, &dir)?;
             for c0 in (a..b).step_by(step) {
                 let c1 = (c0 + step).min(b);
@@ -341,13 +347,7 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                         .into_iter()
                         .enumerate()
                         .map(|(ci, (img, depth))| {
-                            let stream = [
-                                capture::stream_of(&trial.trial),
-                                args.setup as u64,
-                                capture::stream_of(&rig.folder()),
-                                ci as u64,
-                                f as u64,
-                            ];
+                            let stream = [rig_stream[0], rig_stream[1], rig_stream[2], ci as u64, f as u64];
                             let rgba = match img {
                                 Developing::Srgb(c) if !args.capture.develops() => c,
                                 Developing::Srgb(c) => capture::develop(
