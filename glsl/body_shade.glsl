@@ -19,6 +19,15 @@ layout(location = 3) in vec3 v_surf;
 
 layout(location = 0) out vec4 out_color;
 
+// The part every fragment of a draw belongs to (src/render/body_pass.rs
+// draws the body part by part and the rink as one draw): as a constant it
+// lets the compiler drop the other parts' paint, which a CPU driver would
+// otherwise evaluate for every fragment (lavapipe runs both sides of each
+// branch under a mask). ANY_PART reads each fragment's label; SCENE_PART
+// is any of the rink's parts (7 and up), read from the label.
+layout(constant_id = 0) const uint PART = 255u;
+const uint ANY_PART = 255u, SCENE_PART = 254u;
+
 // src/render/appearance.rs Features.
 const uint FACE = 1u, SUIT = 2u, SPECULAR = 4u, RELIEF = 8u, ARENA = 16u;
 
@@ -315,9 +324,15 @@ vec2 weights(vec3 e0, vec3 e1, vec3 g, vec3 d) {
 const float ICE_REFLECTANCE = 0.35;
 
 void main() {
+    // Through a variable: tests on the constant itself would be
+    // specialization-constant operations, which naga's reader (the
+    // interface cross-check) lacks; drivers fold these all the same.
+    uint fixed_part = PART;
+    uint part = fixed_part < SCENE_PART ? fixed_part : v_part;
+    bool rink = fixed_part == SCENE_PART || (fixed_part == ANY_PART && v_part >= 7u);
 #ifdef MIRROR
     // The ice and its markings lie in the mirror's plane.
-    if (v_part >= 7u && v_part <= 10u) discard;
+    if (rink && part <= 10u) discard;
 #endif
     uint look = pc.appearance;
     uint design = min(look & 15u, 5u);
@@ -325,22 +340,22 @@ void main() {
     vec3 hair = HAIR[(look >> 8) & 3u];
     bool suit_on = (pc.look & SUIT) != 0u;
     Material mat;
-    if (v_part >= 7u) {
-        mat = scene(v_surf, normalize(v_normal), v_part);
-    } else if (v_part == 0u) {
+    if (rink) {
+        mat = scene(v_surf, normalize(v_normal), part);
+    } else if (part == 0u) {
         mat = head(v_surf, skin, hair, MAIN[design]);
-    } else if (v_part == 3u) {
+    } else if (part == 3u) {
         // Gloves with the suit; bare hands in the plain look.
         mat = suit_on ? Material(vec3(0.07), 0.2, 30.0, 0.0) : Material(skin, 0.06, 12.0, 0.0);
-    } else if (v_part == 5u) {
+    } else if (part == 5u) {
         mat = Material(BOOT, 0.45, 60.0, 0.0);
-    } else if (v_part == 6u) {
+    } else if (part == 6u) {
         // The boot's shell down to its sole 0.955 m below the pelvis, then
         // the cups, tube and blade.
         bool steel = suit_on && v_surf.y < -0.956;
         mat = steel ? Material(STEEL, 0.8, 120.0, 0.0) : Material(BOOT, 0.45, 60.0, 0.0);
     } else {
-        mat = suit(v_surf, v_part, design, ((look >> 10) & 1u) != 0u, (look >> 16) & 255u);
+        mat = suit(v_surf, part, design, ((look >> 10) & 1u) != 0u, (look >> 16) & 255u);
     }
 #ifdef TEXTURED
     // Only the body is drawn with this shader (the rink's primitives would
@@ -373,7 +388,7 @@ void main() {
     // the smooth one its bias is sized for. Derivatives are taken outside
     // any branch (they are undefined in non-uniform control flow).
     vec3 nb = bump(n, mat.height);
-    vec3 ns = (pc.look & RELIEF) != 0u && v_part < 7u ? nb : n;
+    vec3 ns = (pc.look & RELIEF) != 0u && !rink ? nb : n;
     vec3 l = normalize(pc.light_dir.xyz);
     // Surfaces turned from the light are dark already. The lookup point is
     // pushed 12 mm off the surface along its normal (ten shadow texels, more
@@ -381,11 +396,11 @@ void main() {
     // the light grazes it, against self-shadowing acne at the terminator.
     float ln = max(dot(n, l), 0.0);
     float shade = 1.0;
-    if (v_part < 7u && ln > 0.0) {
+    if (!rink && ln > 0.0) {
         shade = lit(v_rel + 0.012 * n, 0.001 + 0.003 * (1.0 - ln));
     }
     float lambert = max(dot(ns, l), 0.0) * shade;
-    bool specular = (pc.look & SPECULAR) != 0u && (v_part < 7u || (pc.look & ARENA) != 0u);
+    bool specular = (pc.look & SPECULAR) != 0u && (!rink || (pc.look & ARENA) != 0u);
     // The camera is the local origin: the view direction is -v_rel; the
     // reflection sees the real point from the camera mirrored in the ice.
 #ifdef MIRROR
@@ -415,7 +430,7 @@ void main() {
             float key = lambert > 0.0 ? pow(max(dot(ns, normalize(l + view)), 0.0), mat.shine) * shade : 0.0;
             c += vec3(mat.spec * (key + fill_spec));
         }
-        if (v_part == 16u) c = mat.albedo;  // the lamps glow
+        if (rink && part == 16u) c = mat.albedo;  // the lamps glow
     }
 #ifdef MIRROR
     // Polished ice reflects by Schlick's Fresnel term for the ray from the

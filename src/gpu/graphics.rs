@@ -53,6 +53,9 @@ pub struct GraphicsDesc<'a> {
     pub color: Option<(vk::Format, Blend)>,
     /// The depth attachment's format.
     pub depth_format: vk::Format,
+    /// The fragment shader's specialization constants, `constant_id` i
+    /// set to entry i (32-bit each); empty leaves the shader's defaults.
+    pub specialization: &'a [u32],
 }
 
 /// A built graphics pipeline.
@@ -71,13 +74,26 @@ impl GraphicsPipeline {
             .stage(vk::ShaderStageFlags::VERTEX)
             .module(vs.raw)
             .name(c"main")];
+        let entries: Vec<vk::SpecializationMapEntry> = (0u32..)
+            .zip(desc.specialization)
+            .map(|(i, _)| vk::SpecializationMapEntry {
+                constant_id: i,
+                offset: 4 * i,
+                size: 4,
+            })
+            .collect();
+        let spec = vk::SpecializationInfo::default()
+            .map_entries(&entries)
+            .data(bytemuck::cast_slice(desc.specialization));
         if let Some(fs) = &fs {
-            stages.push(
-                vk::PipelineShaderStageCreateInfo::default()
-                    .stage(vk::ShaderStageFlags::FRAGMENT)
-                    .module(fs.raw)
-                    .name(c"main"),
-            );
+            let mut stage = vk::PipelineShaderStageCreateInfo::default()
+                .stage(vk::ShaderStageFlags::FRAGMENT)
+                .module(fs.raw)
+                .name(c"main");
+            if !desc.specialization.is_empty() {
+                stage = stage.specialization_info(&spec);
+            }
+            stages.push(stage);
         }
         let bindings: Vec<vk::VertexInputBindingDescription> = (0u32..)
             .zip(desc.vertex_buffers)

@@ -201,6 +201,9 @@ pub const NEAR: f64 = 0.05;
 pub struct BodyMesh {
     pub(crate) index: Buffer,
     pub(crate) index_count: u32,
+    /// The triangles part by part (the index buffer sorted so), each run
+    /// drawn with its part's pipeline.
+    ranges: Vec<PartRange>,
     parts: Buffer,
     surface: Buffer,
     pub(crate) num_verts: usize,
@@ -222,9 +225,11 @@ impl BodyMesh {
             Some(l) => l.iter().map(|&x| x as u32).collect(),
             None => vec![1; model.num_verts],
         };
+        let (faces, ranges) = by_part(&model.faces, &labels);
         Ok(BodyMesh {
-            index: Buffer::with_data(ctx, "body_index", index_usage, &model.faces)?,
+            index: Buffer::with_data(ctx, "body_index", index_usage, &faces)?,
             index_count: model.faces.len() as u32,
+            ranges,
             parts: Buffer::with_data(ctx, "body_parts", vertex, &labels)?,
             surface: Buffer::with_data(ctx, "body_surface", vertex, surf)?,
             num_verts: model.num_verts,
@@ -253,6 +258,15 @@ impl BodyMesh {
         }
         let surf = surface_coords(model)?;
         let mut mesh = BodyMesh::with_surface(ctx, model, &surf)?;
+        // The corner table follows the model's own triangle order, which
+        // gl_PrimitiveID counts in one draw; the texture replaces the
+        // per-part paint anyway.
+        mesh.index = Buffer::with_data(ctx, "body_index", vk::BufferUsageFlags::INDEX_BUFFER, &model.faces)?;
+        mesh.ranges = vec![PartRange {
+            class: ANY_CLASS,
+            first: 0,
+            count: mesh.index_count,
+        }];
         let mut corners = Vec::with_capacity(model.faces.len() / 3 * 16);
         for (f, t) in model.faces.chunks_exact(3).zip(uv.faces.chunks_exact(3)) {
             for k in 0..3 {
@@ -280,6 +294,55 @@ impl BodyMesh {
     pub fn is_textured(&self) -> bool {
         self.material.is_some()
     }
+}
+
+/// The pipelines a camera pass shades with, one per part class: the body's
+/// parts (0–6, `PART_NAMES`), the rink's, and any part read per fragment.
+const PART_CLASSES: usize = 9;
+/// The rink's class (every part from 7).
+const SCENE_CLASS: usize = 7;
+/// The class for labels outside the body's parts, and a textured body.
+const ANY_CLASS: usize = 8;
+
+/// glsl/body_shade.glsl's PART constant for a class.
+fn part_constant(class: usize) -> u32 {
+    match class {
+        SCENE_CLASS => 254,
+        ANY_CLASS => 255,
+        c => c as u32,
+    }
+}
+
+/// A run of triangles of one part class in a mesh's index buffer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct PartRange {
+    class: usize,
+    first: u32,
+    count: u32,
+}
+
+/// The faces reordered part by part (a triangle's part is its first
+/// vertex's, the provoking vertex of its flat label), keeping their order
+/// within a part, and the runs.
+fn by_part(faces: &[u32], labels: &[u32]) -> (Vec<u32>, Vec<PartRange>) {
+    let class = |t: &[u32]| match labels[t[0] as usize] as usize {
+        c if c < SCENE_CLASS => c,
+        _ => ANY_CLASS,
+    };
+    let mut tris: Vec<&[u32]> = faces.chunks_exact(3).collect();
+    tris.sort_by_key(|t| class(t));
+    let mut ranges: Vec<PartRange> = Vec::new();
+    for (i, t) in tris.iter().enumerate() {
+        match ranges.last_mut() {
+            Some(r) if r.class == class(t) => r.count += 3,
+            _ => ranges.push(PartRange {
+                class: class(t),
+                first: 3 * i as u32,
+                count: 3,
+            }),
+        }
+    }
+    (tris.concat(), ranges)
 }
 
 /// The bindings of set 1, a textured body's material: its image, its
@@ -446,6 +509,9 @@ pub struct BodyRenderer {
     /// Over a background, draw, resolve and read back the whole frame
     /// rather than the skater's rectangle (the bytes are the same).
     full_frame: bool,
+    /// Shade each part with its own pipeline (else one that reads every
+    /// fragment's label).
+    part_shaders: bool,
     device: ash::Device,
 }
 
@@ -544,16 +610,17 @@ const PUSH_STAGES: vk::ShaderStageFlags =
 
 /// The pass's pipelines over their one layout (set 0: the shadow map).
 struct Pipelines {
-    /// The body or rink into the camera's image.
-    main: GraphicsPipeline,
+    /// The body or rink into the camera's image, per part class.
+    main: Vec<GraphicsPipeline>,
     /// The same geometry writing part labels instead of colour.
     seg: GraphicsPipeline,
     /// Depth only, from the light, into the shadow map.
     shadow_map: GraphicsPipeline,
     /// The ice under the skater, darkened where shadowed.
     receiver: GraphicsPipeline,
-    /// The body or the hall mirrored in the ice, blended over it.
-    mirror: GraphicsPipeline,
+    /// The body or the hall mirrored in the ice, blended over it, per part
+    /// class.
+    mirror: Vec<GraphicsPipeline>,
     /// `main` and `mirror` for a body with its own texture (set 1), where
     /// the device has gl_PrimitiveID in fragment shaders.
     textured: Option<(GraphicsPipeline, GraphicsPipeline)>,
@@ -613,8 +680,24 @@ impl Pipelines {
             },
             color: Some((COLOR_FORMAT, Blend::Replace)),
             depth_format: DEPTH_FORMAT,
+            specialization: &[],
         };
-        let main = GraphicsPipeline::new(ctx, &layout, &camera)?;
+        let per_class = |desc: &GraphicsDesc| -> Result<Vec<GraphicsPipeline>> {
+            (0..PART_CLASSES)
+                .map(|c| {
+                    let k = [part_constant(c)];
+                    GraphicsPipeline::new(
+                        ctx,
+                        &layout,
+                        &GraphicsDesc {
+                            specialization: &k,
+                            ..*desc
+                        },
+                    )
+                })
+                .collect()
+        };
+        let main = per_class(&camera)?;
         // Both faces go into the shadow map: the body's own bias keeps it
         // from shadowing itself. The light's depth is not reversed.
         let shadow_map = GraphicsPipeline::new(
@@ -681,7 +764,7 @@ impl Pipelines {
             color: Some((COLOR_FORMAT, Blend::Over)),
             ..camera
         };
-        let mirror = GraphicsPipeline::new(ctx, &layout, &mirror_desc)?;
+        let mirror = per_class(&mirror_desc)?;
         let textured = if ctx.primitive_id {
             let main = GraphicsDesc {
                 fragment: Some("body_textured.frag"),
@@ -859,7 +942,7 @@ impl Targets {
 /// One indexed draw of a mesh, its vertex streams starting at `offset`
 /// bytes (a frame's slice of a batch; part labels and surface coordinates
 /// are per mesh).
-struct MeshDraw {
+struct MeshDraw<'a> {
     verts: vk::Buffer,
     normals: vk::Buffer,
     parts: vk::Buffer,
@@ -867,10 +950,18 @@ struct MeshDraw {
     offset: u64,
     index: vk::Buffer,
     count: u32,
+    ranges: &'a [PartRange],
 }
 
-impl MeshDraw {
-    fn body(mesh: &BodyMesh, posed: &PosedBatch, normals: &Buffer, frame: usize) -> MeshDraw {
+/// The rink's triangles are one run of the rink's class.
+const SCENE_RANGE: [PartRange; 1] = [PartRange {
+    class: SCENE_CLASS,
+    first: 0,
+    count: u32::MAX,
+}];
+
+impl<'a> MeshDraw<'a> {
+    fn body(mesh: &'a BodyMesh, posed: &PosedBatch, normals: &Buffer, frame: usize) -> MeshDraw<'a> {
         MeshDraw {
             verts: posed.verts.raw,
             normals: normals.raw,
@@ -879,10 +970,11 @@ impl MeshDraw {
             offset: (frame * mesh.num_verts * 12) as u64,
             index: mesh.index.raw,
             count: mesh.index_count,
+            ranges: &mesh.ranges,
         }
     }
 
-    fn scene(scene: &SceneMesh) -> MeshDraw {
+    fn scene(scene: &SceneMesh) -> MeshDraw<'static> {
         MeshDraw {
             verts: scene.verts.raw,
             normals: scene.normals.raw,
@@ -892,10 +984,12 @@ impl MeshDraw {
             offset: 0,
             index: scene.index.raw,
             count: scene.index_count,
+            ranges: &SCENE_RANGE,
         }
     }
 
-    unsafe fn record(&self, d: &ash::Device, cb: vk::CommandBuffer) {
+    /// Binds the mesh's buffers.
+    unsafe fn bind(&self, d: &ash::Device, cb: vk::CommandBuffer) {
         let at = self.offset;
         d.cmd_bind_vertex_buffers(
             cb,
@@ -904,7 +998,34 @@ impl MeshDraw {
             &[at, at, 0, 0],
         );
         d.cmd_bind_index_buffer(cb, self.index, 0, vk::IndexType::UINT32);
+    }
+
+    /// Draws every triangle with the pipeline bound.
+    unsafe fn record(&self, d: &ash::Device, cb: vk::CommandBuffer) {
+        self.bind(d, cb);
         d.cmd_draw_indexed(cb, self.count, 1, 0, 0, 0);
+    }
+
+    /// Draws each run of one part with `pipeline(class)`, given the frame's
+    /// push block.
+    unsafe fn record_by_part<'p>(
+        &self,
+        r: &'p BodyRenderer,
+        cb: vk::CommandBuffer,
+        pipeline: impl Fn(usize) -> &'p GraphicsPipeline,
+        push: &BodyPush,
+    ) {
+        self.bind(&r.device, cb);
+        if !r.part_shaders {
+            r.use_pipeline(cb, pipeline(ANY_CLASS), push);
+            r.device.cmd_draw_indexed(cb, self.count, 1, 0, 0, 0);
+            return;
+        }
+        for range in self.ranges {
+            r.use_pipeline(cb, pipeline(range.class), push);
+            let count = range.count.min(self.count - range.first);
+            r.device.cmd_draw_indexed(cb, count, 1, range.first, 0, 0);
+        }
     }
 }
 
@@ -1004,6 +1125,7 @@ impl BodyRenderer {
             extent,
             samples,
             full_frame: false,
+            part_shaders: true,
             device: ctx.device.clone(),
         })
     }
@@ -1012,6 +1134,16 @@ impl BodyRenderer {
     /// rectangle (`odah bench render` times both; the bytes are the same).
     pub fn with_full_frame(mut self, on: bool) -> BodyRenderer {
         self.full_frame = on;
+        self
+    }
+
+    /// Shade the body part by part, each with a pipeline specialised for
+    /// it (the default), or every part in one draw whose shader reads each
+    /// fragment's part: the same image. Per part pays on drivers that run
+    /// every side of a branch (lavapipe: about half the frame time); one
+    /// draw saves the draw calls where branches are cheap.
+    pub fn with_part_shaders(mut self, on: bool) -> BodyRenderer {
+        self.part_shaders = on;
         self
     }
 
@@ -1194,11 +1326,10 @@ impl BodyRenderer {
                 &depth_attachment(depth.view, false, true),
                 self.whole(),
             );
-            self.use_pipeline(cb, &self.pipelines.main, &push);
-            MeshDraw::scene(scene).record(d, cb);
+            let p = &self.pipelines;
+            MeshDraw::scene(scene).record_by_part(self, cb, |c| &p.main[c], &push);
             if look.features.contains(Features::REFLECTION) {
-                self.use_pipeline(cb, &self.pipelines.mirror, &push);
-                MeshDraw::scene(scene).record(d, cb);
+                MeshDraw::scene(scene).record_by_part(self, cb, |c| &p.mirror[c], &push);
             }
             d.cmd_end_rendering(cb);
             color.transition(
@@ -1667,18 +1798,17 @@ impl BodyRenderer {
         let loaded = job.background.is_some();
         let (color_att, depth_att) = self.camera_attachments(loaded, job.seg, job.depth_back);
         self.begin_camera_pass(cb, &[color_att], &depth_att, area);
-        let main = if job.seg {
-            &self.pipelines.seg
-        } else {
-            &self.pipelines.main
-        };
+        let p = &self.pipelines;
         let reflect = !job.seg && job.look.features.contains(Features::REFLECTION);
         if let Some(scene) = job.scene {
-            self.use_pipeline(cb, main, push);
-            MeshDraw::scene(scene).record(&self.device, cb);
-            if reflect {
-                self.use_pipeline(cb, &self.pipelines.mirror, push);
+            if job.seg {
+                self.use_pipeline(cb, &p.seg, push);
                 MeshDraw::scene(scene).record(&self.device, cb);
+            } else {
+                MeshDraw::scene(scene).record_by_part(self, cb, |c| &p.main[c], push);
+            }
+            if reflect {
+                MeshDraw::scene(scene).record_by_part(self, cb, |c| &p.mirror[c], push);
             }
         }
         // The skater's shadow on the ice, then its reflection, before the
@@ -1688,26 +1818,29 @@ impl BodyRenderer {
             self.device.cmd_draw(cb, 4, 1, 0, 0);
         }
         // A body with its own texture: its pipelines and its material.
-        let (main, mirror) = match (&job.mesh.material, &self.pipelines.textured) {
+        let textured = match (&job.mesh.material, &p.textured) {
             (Some(m), Some((tm, tr))) if !job.seg => {
                 self.device.cmd_bind_descriptor_sets(
                     cb,
                     vk::PipelineBindPoint::GRAPHICS,
-                    self.pipelines.layout.raw,
+                    p.layout.raw,
                     1,
                     &[m.set.raw],
                     &[],
                 );
-                (tm, tr)
+                Some((tm, tr))
             }
-            _ => (main, &self.pipelines.mirror),
+            _ => None,
         };
         if (job.scene.is_some() || loaded) && reflect {
-            self.use_pipeline(cb, mirror, push);
-            body.record(&self.device, cb);
+            body.record_by_part(self, cb, |c| textured.map_or(&p.mirror[c], |t| t.1), push);
         }
-        self.use_pipeline(cb, main, push);
-        body.record(&self.device, cb);
+        if job.seg {
+            self.use_pipeline(cb, &p.seg, push);
+            body.record(&self.device, cb);
+        } else {
+            body.record_by_part(self, cb, |c| textured.map_or(&p.main[c], |t| t.0), push);
+        }
         self.device.cmd_end_rendering(cb);
     }
 
@@ -1798,6 +1931,34 @@ mod tests {
                 "{name}"
             );
         }
+    }
+
+    #[test]
+    fn faces_by_part_keep_every_triangle_in_runs_of_its_first_vertex_part() {
+        // Labels 0–6 are the body's parts; 9 is outside them (one class).
+        let labels = [4, 0, 9, 1, 1, 6];
+        let faces = [0, 1, 2, 1, 0, 3, 2, 3, 4, 3, 4, 5, 5, 0, 1, 0, 5, 4, 4, 3, 2];
+        let (sorted, ranges) = by_part(&faces, &labels);
+        let tris = |f: &[u32]| {
+            let mut t: Vec<Vec<u32>> = f.chunks(3).map(|c| c.to_vec()).collect();
+            t.sort();
+            t
+        };
+        assert_eq!(tris(&sorted), tris(&faces));
+        let classes: Vec<usize> = ranges.iter().map(|r| r.class).collect();
+        assert_eq!(classes, [0, 1, 4, 6, ANY_CLASS]);
+        let mut at = 0;
+        for r in &ranges {
+            assert_eq!(r.first, at);
+            for t in sorted[r.first as usize..(r.first + r.count) as usize].chunks(3) {
+                let c = labels[t[0] as usize] as usize;
+                assert_eq!(if c < SCENE_CLASS { c } else { ANY_CLASS }, r.class);
+            }
+            at += r.count;
+        }
+        assert_eq!(at as usize, faces.len());
+        // Within a part, the model's order: the two torso triangles.
+        assert_eq!(&sorted[3..9], &[3, 4, 5, 4, 3, 2]);
     }
 
     #[test]

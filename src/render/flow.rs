@@ -116,6 +116,7 @@ impl FlowRenderer {
             },
             color: Some((FLOW_FORMAT, Blend::Replace)),
             depth_format: DEPTH_FORMAT,
+            specialization: &[],
         };
         let flow = GraphicsPipeline::new(ctx, &layout, &desc)?;
         let depth_only = GraphicsPipeline::new(
