@@ -12,6 +12,7 @@ pub mod still;
 pub mod texture;
 pub mod tracking;
 pub mod video;
+pub mod writer;
 
 pub use appearance::{Appearance, Features, Look};
 pub use body_pass::{BodyMesh, BodyRenderer, SceneMesh, ShadowBox};

@@ -157,6 +157,8 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
         check_two_view_names(&two_view_subject(&args.fit), &trials)?;
     }
     let mut report = RenderReport::default();
+    // Frame files are encoded and written beside the render.
+    let writers = crate::render::writer::Writers::for_this_machine()?;
     let todo = subject
         .trials
         .iter()
@@ -378,18 +380,20 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                             encoders[ci].frame(&rgba)?;
                         }
                         if args.png {
-                            crate::render::still::write_png(
-                                &cam_dir.join(format!("{f:05}.png")),
-                                args.config.width,
-                                args.config.height,
-                                &rgba,
-                            )?;
+                            let path = cam_dir.join(format!("{f:05}.png"));
+                            let (w, h) = (args.config.width, args.config.height);
+                            writers.submit(move || crate::render::still::write_png(&path, w, h, &rgba))?;
                         }
+                        let depth = std::sync::Arc::new(depth);
                         if args.depth {
-                            write_depth_exr(&cam_dir.join(format!("{f:05}_depth.exr")), cam, &depth)?;
+                            let (path, cam, depth) =
+                                (cam_dir.join(format!("{f:05}_depth.exr")), cam.clone(), depth.clone());
+                            writers.submit(move || write_depth_exr(&path, &cam, &depth))?;
                         }
                         if args.depth16 {
-                            write_depth16(&cam_dir.join(format!("{f:05}_depth16.png")), cam, &depth)?;
+                            let (path, cam, depth) =
+                                (cam_dir.join(format!("{f:05}_depth16.png")), cam.clone(), depth.clone());
+                            writers.submit(move || write_depth16(&path, &cam, &depth))?;
                         }
                         if let (Some(fr), true) = (&flow_renderer, f + 1 < c1e) {
                             let flow = fr.render(
@@ -401,15 +405,16 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                                 cam,
                                 rig.camera(ci, f + 1),
                             )?;
-                            crate::render::flow::write_flow(
-                                &cam_dir.join(format!("{f:05}_flow.exr")),
-                                &cam_dir.join(format!("{f:05}_flowocc.png")),
-                                &flow,
-                            )?;
+                            let paths = (
+                                cam_dir.join(format!("{f:05}_flow.exr")),
+                                cam_dir.join(format!("{f:05}_flowocc.png")),
+                            );
+                            writers.submit(move || crate::render::flow::write_flow(&paths.0, &paths.1, &flow))?;
                         }
                         if let Some(sr) = &seg_renderer {
                             let parts = sr.render_parts(&ctx, Some(&scene), &mesh, &posed, f - c0, cam)?;
-                            write_mask(&cam_dir.join(format!("{f:05}_seg.png")), cam, &parts)?;
+                            let (path, cam) = (cam_dir.join(format!("{f:05}_seg.png")), cam.clone());
+                            writers.submit(move || write_mask(&path, &cam, &parts))?;
                         }
                         report.write_seconds += t2.elapsed().as_secs_f64();
                         report.images += 1;
@@ -426,6 +431,7 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
         }
         done += 1;
     }
+    writers.finish()?;
     if ctx.validation_errors() > 0 {
         return Err(Error::Gpu(format!(
             "the Vulkan validation layer reported {} errors while rendering",
