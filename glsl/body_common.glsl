@@ -13,6 +13,20 @@ layout(push_constant) uniform Push {
     vec2 receiver_hi;   // the receiver's greatest x and z (relative to origin)
 } pc;
 
+// The look's features (src/render/appearance.rs Features) fixed for the
+// pipeline (src/render/body_pass.rs builds one set per look): constant,
+// they let the compiler drop the code of the features that are off and of
+// the shadow filter not used, which a CPU driver would otherwise run (it
+// runs both sides of every branch). ANY_LOOK reads pc.look instead. Read
+// through a variable: naga's reader lacks specialization-constant
+// operations.
+layout(constant_id = 1) const uint LOOK = 0xFFFFFFFFu;
+const uint ANY_LOOK = 0xFFFFFFFFu;
+uint look_features() {
+    uint fixed_look = LOOK;
+    return fixed_look == ANY_LOOK ? pc.look : fixed_look;
+}
+
 // Light space of a point relative to the origin: xy in [0, 1] across the box,
 // z the depth from the light's side in [0, 1].
 vec3 light_space(vec3 p_rel) {
@@ -50,7 +64,7 @@ const vec2 DISK[16] = vec2[16](
 
 // Share of light reaching a point (1 lit, 0 in the skater's shadow).
 // Outside the box, lit. Hard: 3×3 percentage-closer filtering for a
-// soft edge. Soft (pc.look & SOFT_SHADOW): the occluders' mean depth in a
+// soft edge. Soft (SOFT_SHADOW in the look): the occluders' mean depth in a
 // disk as wide as the farthest one could cast, then percentage-closer
 // filtering over the penumbra that distance gives, the disk turned per
 // pixel (a fixed pattern of the pixel position, so frames repeat).
@@ -65,7 +79,7 @@ float lit(vec3 p_rel, float bias) {
     s.z = min(s.z, 1.0);
     vec2 texel = 1.0 / vec2(textureSize(sampler2DShadow(shadow_image, shadow_sampler), 0));
     float zr = s.z - bias;
-    if ((pc.look & SOFT_SHADOW) == 0u) {
+    if ((look_features() & SOFT_SHADOW) == 0u) {
         float sum = 0.0;
         for (int dy = -1; dy <= 1; dy++) {
             for (int dx = -1; dx <= 1; dx++) {

@@ -4,7 +4,7 @@
 // body's surface coordinates (src/render/appearance.rs surface_coords: the
 // rest pose in the 1.75 m reference body's frame, metres from the pelvis
 // joint, x to the body's left, y up, z forward), so the paint moves with the
-// skin and never moves geometry. Each feature is a bit of pc.look; with none
+// skin and never moves geometry. Each feature is a bit of look_features(); with none
 // the look is the plain one: Lambert shading with an ambient term, the suit
 // in its design's main colour, skin on head and hands, black boots. Parts
 // from 7 are the rink's. The body shadows itself through the shadow map;
@@ -103,8 +103,8 @@ float digit(uint d, vec2 p, float s) {
 // nose tip 0.112 m forward at 0.668 m, ears at ±0.076 m.
 Material head(vec3 q, vec3 skin, vec3 hair, vec3 suit) {
     Material m = Material(skin, 0.06, 12.0, 0.0);
-    if ((pc.look & SUIT) != 0u && q.y < 0.585) return Material(suit, 0.25, 40.0, 0.0);
-    if ((pc.look & FACE) == 0u) return m;
+    if ((look_features() & SUIT) != 0u && q.y < 0.585) return Material(suit, 0.25, 40.0, 0.0);
+    if ((look_features() & FACE) == 0u) return m;
     vec2 xy = vec2(abs(q.x), q.y);
     float front = q.z / max(length(q.xz), 1e-4);  // 1 facing forward, -1 back
     // The ear (a flat ellipsoid at ±0.076 m) and a margin around it.
@@ -221,7 +221,7 @@ Material suit(vec3 q, uint part, uint design, bool outer_lane, uint number) {
     m.height -= 0.0008 * seam;
     // Without SUIT the paint is left off; its relief (seams, panels, the
     // band's and strap's edges) stays for RELIEF alone.
-    if ((pc.look & SUIT) == 0u) {
+    if ((look_features() & SUIT) == 0u) {
         m.albedo = main;
         m.spec = 0.25;
     }
@@ -241,7 +241,7 @@ uint hash(ivec3 k) {
 // on the stands.
 Material scene(vec3 w, vec3 n, uint part) {
     Material m = Material(SCENE[min(part - 7u, 9u)], 0.0, 1.0, 0.0);
-    if ((pc.look & ARENA) == 0u) return m;
+    if ((look_features() & ARENA) == 0u) return m;
     if (part == 7u) {
         m.spec = 0.25;  // polished ice: the lamps' highlights
         m.shine = 60.0;
@@ -338,7 +338,7 @@ void main() {
     uint design = min(look & 15u, 5u);
     vec3 skin = SKIN_TONES[min((look >> 4) & 15u, 5u)];
     vec3 hair = HAIR[(look >> 8) & 3u];
-    bool suit_on = (pc.look & SUIT) != 0u;
+    bool suit_on = (look_features() & SUIT) != 0u;
     Material mat;
     if (rink) {
         mat = scene(v_surf, normalize(v_normal), part);
@@ -388,7 +388,7 @@ void main() {
     // the smooth one its bias is sized for. Derivatives are taken outside
     // any branch (they are undefined in non-uniform control flow).
     vec3 nb = bump(n, mat.height);
-    vec3 ns = (pc.look & RELIEF) != 0u && !rink ? nb : n;
+    vec3 ns = (look_features() & RELIEF) != 0u && !rink ? nb : n;
     vec3 l = normalize(pc.light_dir.xyz);
     // Surfaces turned from the light are dark already. The lookup point is
     // pushed 12 mm off the surface along its normal (ten shadow texels, more
@@ -400,7 +400,7 @@ void main() {
         shade = lit(v_rel + 0.012 * n, 0.001 + 0.003 * (1.0 - ln));
     }
     float lambert = max(dot(ns, l), 0.0) * shade;
-    bool specular = (pc.look & SPECULAR) != 0u && (!rink || (pc.look & ARENA) != 0u);
+    bool specular = (look_features() & SPECULAR) != 0u && (!rink || (look_features() & ARENA) != 0u);
     // The camera is the local origin: the view direction is -v_rel; the
     // reflection sees the real point from the camera mirrored in the ice.
 #ifdef MIRROR
@@ -409,7 +409,7 @@ void main() {
     vec3 view = -normalize(v_rel);
 #endif
     vec3 c;
-    if ((pc.look & ARENA) == 0u) {
+    if ((look_features() & ARENA) == 0u) {
         // One light and a constant ambient share.
         c = mat.albedo * (0.25 + 0.75 * lambert);
         if (specular && lambert > 0.0) {

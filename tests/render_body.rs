@@ -1286,16 +1286,19 @@ fn the_skaters_rectangle_gives_the_whole_frames_bytes() {
                 .render_rig_frame(&ctx, &views, &mesh, &posed, 0, look, shadow, true)
                 .unwrap();
             assert!(rig == each, "msaa {msaa}: a shared shadow map changed a camera's frame");
-            // One shader reading each fragment's part, on the rink and the
-            // body alike, paints what the per-part pipelines paint.
-            let one = BodyRenderer::new(&ctx, w, h, msaa).unwrap().with_part_shaders(false);
+            // One shader reading each fragment's part and the look at run
+            // time, on the rink and the body alike, paints what the
+            // pipelines specialised for each part and the look paint.
+            let one = BodyRenderer::new(&ctx, w, h, msaa)
+                .unwrap()
+                .with_specialized_shaders(false);
             for (cam, a) in cams.iter().zip(&each) {
                 let bg = one.background(&ctx, &scene, cam, look).unwrap();
                 let b = one
                     .render_on(&ctx, &bg, &mesh, &posed, 0, cam, look, shadow, true)
                     .unwrap();
                 let differ = a.0.chunks(4).zip(b.0.chunks(4)).filter(|(x, y)| x != y).count();
-                assert_eq!(differ, 0, "msaa {msaa}: per-part shading changed {differ} pixels");
+                assert_eq!(differ, 0, "msaa {msaa}: specialised shading changed {differ} pixels");
             }
         }
     }

@@ -15,6 +15,8 @@ use crate::gpu::{
 use crate::{Error, Result};
 use ash::vk;
 use gpu_allocator::MemoryLocation;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
 
 /// Push constants shared by every body and rink shader (glsl/body_common.glsl;
 /// std430 layout: 128 bytes, the most Vulkan guarantees).
@@ -509,9 +511,9 @@ pub struct BodyRenderer {
     /// Over a background, draw, resolve and read back the whole frame
     /// rather than the skater's rectangle (the bytes are the same).
     full_frame: bool,
-    /// Shade each part with its own pipeline (else one that reads every
-    /// fragment's label).
-    part_shaders: bool,
+    /// Shade each part and look with pipelines specialised for them (else
+    /// one that reads both per fragment).
+    specialized: bool,
     device: ash::Device,
 }
 
@@ -608,24 +610,104 @@ unsafe fn shadow_pass_end(ctx: &Context, cb: vk::CommandBuffer, map: &Image) {
 const PUSH_STAGES: vk::ShaderStageFlags =
     vk::ShaderStageFlags::from_raw(vk::ShaderStageFlags::VERTEX.as_raw() | vk::ShaderStageFlags::FRAGMENT.as_raw());
 
+/// Positions and normals (vec3), a part label (uint) and surface
+/// coordinates (vec3) per vertex.
+const VERTEX_BUFFERS: [(u32, vk::Format); 4] = [
+    (12, vk::Format::R32G32B32_SFLOAT),
+    (12, vk::Format::R32G32B32_SFLOAT),
+    (4, vk::Format::R32_UINT),
+    (12, vk::Format::R32G32B32_SFLOAT),
+];
+
+/// glsl/body_common.glsl's LOOK constant that reads the push block's.
+const ANY_LOOK: u32 = u32::MAX;
+
 /// The pass's pipelines over their one layout (set 0: the shadow map).
 struct Pipelines {
-    /// The body or rink into the camera's image, per part class.
-    main: Vec<GraphicsPipeline>,
     /// The same geometry writing part labels instead of colour.
     seg: GraphicsPipeline,
     /// Depth only, from the light, into the shadow map.
     shadow_map: GraphicsPipeline,
-    /// The ice under the skater, darkened where shadowed.
-    receiver: GraphicsPipeline,
+    /// The shaded pipelines per look (its features, or ANY_LOOK), built
+    /// when a look is first drawn: most jobs draw one.
+    looks: Mutex<HashMap<u32, Arc<LookPipelines>>>,
+    extent: vk::Extent2D,
+    samples: vk::SampleCountFlags,
+    // Last, so that it is destroyed after the pipelines.
+    layout: PipelineLayout,
+}
+
+/// The pipelines that shade one look.
+struct LookPipelines {
+    /// The body or rink into the camera's image, per part class.
+    main: Vec<GraphicsPipeline>,
     /// The body or the hall mirrored in the ice, blended over it, per part
     /// class.
     mirror: Vec<GraphicsPipeline>,
+    /// The ice under the skater, darkened where shadowed.
+    receiver: GraphicsPipeline,
     /// `main` and `mirror` for a body with its own texture (set 1), where
     /// the device has gl_PrimitiveID in fragment shaders.
     textured: Option<(GraphicsPipeline, GraphicsPipeline)>,
-    // Last, so that it is destroyed after the pipelines.
-    layout: PipelineLayout,
+}
+
+/// The camera pass's pipeline descriptions: the body or rink, the shadow
+/// receiver, the mirror image.
+fn camera_descs(extent: vk::Extent2D, samples: vk::SampleCountFlags) -> [GraphicsDesc<'static>; 3] {
+    // Meshes are counter-clockwise seen from outside. The camera does not
+    // mirror (its image is what it sees; y-down framebuffer coordinates
+    // are only a labelling, which Vulkan's signed area accounts for), so
+    // front faces stay counter-clockwise. Culling the other winding
+    // draws the inside of the far side of the body: the same silhouette,
+    // seen from behind. The camera's depth is reversed (near = 1).
+    let camera = GraphicsDesc {
+        vertex: "body.vert",
+        fragment: Some("body.frag"),
+        vertex_buffers: &VERTEX_BUFFERS,
+        topology: vk::PrimitiveTopology::TRIANGLE_LIST,
+        extent,
+        samples,
+        cull: vk::CullModeFlags::BACK,
+        front_face: vk::FrontFace::COUNTER_CLOCKWISE,
+        depth: DepthTest {
+            compare: vk::CompareOp::GREATER,
+            write: true,
+        },
+        color: Some((COLOR_FORMAT, Blend::Replace)),
+        depth_format: DEPTH_FORMAT,
+        specialization: &[],
+    };
+    // The receiver's square comes from gl_VertexIndex alone; it blends
+    // black with the shadow's strength over the ice already drawn.
+    let receiver = GraphicsDesc {
+        vertex: "shadow_receiver.vert",
+        fragment: Some("shadow_receiver.frag"),
+        vertex_buffers: &[],
+        topology: vk::PrimitiveTopology::TRIANGLE_STRIP,
+        cull: vk::CullModeFlags::NONE,
+        depth: DepthTest {
+            compare: vk::CompareOp::GREATER,
+            write: false,
+        },
+        color: Some((COLOR_FORMAT, Blend::Over)),
+        ..camera
+    };
+    // The mirror image is wound the other way. It lies below the ice, so
+    // it shows where it is farther than what is drawn (reversed Z:
+    // LESS) — the ice between the camera and the skater — and writes no
+    // depth: the labels' depth stays the real surfaces'.
+    let mirror = GraphicsDesc {
+        vertex: "body_mirror.vert",
+        fragment: Some("body_mirror.frag"),
+        front_face: vk::FrontFace::CLOCKWISE,
+        depth: DepthTest {
+            compare: vk::CompareOp::LESS,
+            write: false,
+        },
+        color: Some((COLOR_FORMAT, Blend::Over)),
+        ..camera
+    };
+    [camera, receiver, mirror]
 }
 
 impl Pipelines {
@@ -651,53 +733,7 @@ impl Pipelines {
             PUSH_STAGES,
             std::mem::size_of::<BodyPush>() as u32,
         )?;
-        // Positions and normals (vec3), a part label (uint) and surface
-        // coordinates (vec3) per vertex.
-        let vertex_buffers = [
-            (12, vk::Format::R32G32B32_SFLOAT),
-            (12, vk::Format::R32G32B32_SFLOAT),
-            (4, vk::Format::R32_UINT),
-            (12, vk::Format::R32G32B32_SFLOAT),
-        ];
-        // Meshes are counter-clockwise seen from outside. The camera does not
-        // mirror (its image is what it sees; y-down framebuffer coordinates
-        // are only a labelling, which Vulkan's signed area accounts for), so
-        // front faces stay counter-clockwise. Culling the other winding
-        // draws the inside of the far side of the body: the same silhouette,
-        // seen from behind. The camera's depth is reversed (near = 1).
-        let camera = GraphicsDesc {
-            vertex: "body.vert",
-            fragment: Some("body.frag"),
-            vertex_buffers: &vertex_buffers,
-            topology: vk::PrimitiveTopology::TRIANGLE_LIST,
-            extent,
-            samples,
-            cull: vk::CullModeFlags::BACK,
-            front_face: vk::FrontFace::COUNTER_CLOCKWISE,
-            depth: DepthTest {
-                compare: vk::CompareOp::GREATER,
-                write: true,
-            },
-            color: Some((COLOR_FORMAT, Blend::Replace)),
-            depth_format: DEPTH_FORMAT,
-            specialization: &[],
-        };
-        let per_class = |desc: &GraphicsDesc| -> Result<Vec<GraphicsPipeline>> {
-            (0..PART_CLASSES)
-                .map(|c| {
-                    let k = [part_constant(c)];
-                    GraphicsPipeline::new(
-                        ctx,
-                        &layout,
-                        &GraphicsDesc {
-                            specialization: &k,
-                            ..*desc
-                        },
-                    )
-                })
-                .collect()
-        };
-        let main = per_class(&camera)?;
+        let [camera, ..] = camera_descs(extent, samples);
         // Both faces go into the shadow map: the body's own bias keeps it
         // from shadowing itself. The light's depth is not reversed.
         let shadow_map = GraphicsPipeline::new(
@@ -707,7 +743,7 @@ impl Pipelines {
                 vertex: "shadow_map.vert",
                 fragment: None,
                 // Positions, normals and parts: the light needs no paint.
-                vertex_buffers: &vertex_buffers[..3],
+                vertex_buffers: &VERTEX_BUFFERS[..3],
                 extent: vk::Extent2D {
                     width: shadow_size,
                     height: shadow_size,
@@ -722,25 +758,6 @@ impl Pipelines {
                 ..camera
             },
         )?;
-        // The receiver's square comes from gl_VertexIndex alone; it blends
-        // black with the shadow's strength over the ice already drawn.
-        let receiver = GraphicsPipeline::new(
-            ctx,
-            &layout,
-            &GraphicsDesc {
-                vertex: "shadow_receiver.vert",
-                fragment: Some("shadow_receiver.frag"),
-                vertex_buffers: &[],
-                topology: vk::PrimitiveTopology::TRIANGLE_STRIP,
-                cull: vk::CullModeFlags::NONE,
-                depth: DepthTest {
-                    compare: vk::CompareOp::GREATER,
-                    write: false,
-                },
-                color: Some((COLOR_FORMAT, Blend::Over)),
-                ..camera
-            },
-        )?;
         let seg = GraphicsPipeline::new(
             ctx,
             &layout,
@@ -749,22 +766,41 @@ impl Pipelines {
                 ..camera
             },
         )?;
-        // The mirror image is wound the other way. It lies below the ice, so
-        // it shows where it is farther than what is drawn (reversed Z:
-        // LESS) — the ice between the camera and the skater — and writes no
-        // depth: the labels' depth stays the real surfaces'.
-        let mirror_desc = GraphicsDesc {
-            vertex: "body_mirror.vert",
-            fragment: Some("body_mirror.frag"),
-            front_face: vk::FrontFace::CLOCKWISE,
-            depth: DepthTest {
-                compare: vk::CompareOp::LESS,
-                write: false,
-            },
-            color: Some((COLOR_FORMAT, Blend::Over)),
-            ..camera
+        Ok(Pipelines {
+            seg,
+            shadow_map,
+            looks: Mutex::new(HashMap::new()),
+            extent,
+            samples,
+            layout,
+        })
+    }
+
+    /// The pipelines of the look `key` (features, or ANY_LOOK), built on
+    /// first use.
+    fn look(&self, ctx: &Context, key: u32) -> Result<Arc<LookPipelines>> {
+        let mut looks = self
+            .looks
+            .lock()
+            .map_err(|_| Error::Gpu("a thread panicked while building the body pass's pipelines".into()))?;
+        if let Some(p) = looks.get(&key) {
+            return Ok(Arc::clone(p));
+        }
+        let [camera, receiver, mirror] = camera_descs(self.extent, self.samples);
+        let build = |desc: &GraphicsDesc, class: usize| {
+            let k = [part_constant(class), key];
+            GraphicsPipeline::new(
+                ctx,
+                &self.layout,
+                &GraphicsDesc {
+                    specialization: &k,
+                    ..*desc
+                },
+            )
         };
-        let mirror = per_class(&mirror_desc)?;
+        let per_class = |desc: &GraphicsDesc| -> Result<Vec<GraphicsPipeline>> {
+            (0..PART_CLASSES).map(|c| build(desc, c)).collect()
+        };
         let textured = if ctx.primitive_id {
             let main = GraphicsDesc {
                 fragment: Some("body_textured.frag"),
@@ -772,24 +808,20 @@ impl Pipelines {
             };
             let mirror = GraphicsDesc {
                 fragment: Some("body_mirror_textured.frag"),
-                ..mirror_desc
+                ..mirror
             };
-            Some((
-                GraphicsPipeline::new(ctx, &layout, &main)?,
-                GraphicsPipeline::new(ctx, &layout, &mirror)?,
-            ))
+            Some((build(&main, ANY_CLASS)?, build(&mirror, ANY_CLASS)?))
         } else {
             None
         };
-        Ok(Pipelines {
-            main,
-            seg,
-            shadow_map,
-            receiver,
-            mirror,
+        let p = Arc::new(LookPipelines {
+            main: per_class(&camera)?,
+            mirror: per_class(&mirror)?,
+            receiver: build(&receiver, ANY_CLASS)?,
             textured,
-            layout,
-        })
+        });
+        looks.insert(key, Arc::clone(&p));
+        Ok(p)
     }
 }
 
@@ -1016,7 +1048,7 @@ impl<'a> MeshDraw<'a> {
         push: &BodyPush,
     ) {
         self.bind(&r.device, cb);
-        if !r.part_shaders {
+        if !r.specialized {
             r.use_pipeline(cb, pipeline(ANY_CLASS), push);
             r.device.cmd_draw_indexed(cb, self.count, 1, 0, 0, 0);
             return;
@@ -1125,7 +1157,7 @@ impl BodyRenderer {
             extent,
             samples,
             full_frame: false,
-            part_shaders: true,
+            specialized: true,
             device: ctx.device.clone(),
         })
     }
@@ -1137,14 +1169,21 @@ impl BodyRenderer {
         self
     }
 
-    /// Shade the body part by part, each with a pipeline specialised for
-    /// it (the default), or every part in one draw whose shader reads each
-    /// fragment's part: the same image. Per part pays on drivers that run
-    /// every side of a branch (lavapipe: about half the frame time); one
-    /// draw saves the draw calls where branches are cheap.
-    pub fn with_part_shaders(mut self, on: bool) -> BodyRenderer {
-        self.part_shaders = on;
+    /// Shade the body part by part with pipelines specialised for each
+    /// part and for the look's features (the default), or everything in
+    /// one draw whose shader reads each fragment's part and the look at run
+    /// time: the same image. Specialised pays on drivers that run every
+    /// side of a branch (lavapipe: most of the shading's time); one draw
+    /// saves draw calls and pipelines where branches are cheap.
+    pub fn with_specialized_shaders(mut self, on: bool) -> BodyRenderer {
+        self.specialized = on;
         self
+    }
+
+    /// The pipelines for `look`.
+    fn look_pipelines(&self, ctx: &Context, look: Look) -> Result<Arc<LookPipelines>> {
+        let key = if self.specialized { look.features.0 } else { ANY_LOOK };
+        self.pipelines.look(ctx, key)
     }
 
     /// The rectangle (x, y, width, height) that [`BodyRenderer::render_on`]
@@ -1296,6 +1335,7 @@ impl BodyRenderer {
             vk::ImageUsageFlags::TRANSFER_SRC,
         )?;
         let push = BodyPush::new(camera, look);
+        let lp = self.look_pipelines(ctx, look)?;
         let d = &self.device;
         ctx.submit_and_wait(|cb| unsafe {
             use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
@@ -1326,10 +1366,9 @@ impl BodyRenderer {
                 &depth_attachment(depth.view, false, true),
                 self.whole(),
             );
-            let p = &self.pipelines;
-            MeshDraw::scene(scene).record_by_part(self, cb, |c| &p.main[c], &push);
+            MeshDraw::scene(scene).record_by_part(self, cb, |c| &lp.main[c], &push);
             if look.features.contains(Features::REFLECTION) {
-                MeshDraw::scene(scene).record_by_part(self, cb, |c| &p.mirror[c], &push);
+                MeshDraw::scene(scene).record_by_part(self, cb, |c| &lp.mirror[c], &push);
             }
             d.cmd_end_rendering(cb);
             color.transition(
@@ -1502,12 +1541,17 @@ impl BodyRenderer {
             (Some(_), Some(a)) => a,
             _ => self.whole(),
         };
+        // Masks draw with the seg pipeline alone.
+        let lp = (!job.seg).then(|| self.look_pipelines(ctx, job.look)).transpose()?;
         ctx.submit_and_wait(|cb| unsafe {
             if let (Some(b), false) = (shadow, job.shadow_ready) {
                 self.record_shadow_map(ctx, cb, &BodyPush::light_view(&b, job.look), &body);
             }
             self.record_fresh_targets(ctx, cb, job.background, job.depth_back, area);
-            self.record_camera_pass(cb, job, &push, &body, shadow.is_some(), area);
+            match &lp {
+                Some(lp) => self.record_camera_pass(cb, job, lp, &push, &body, shadow.is_some(), area),
+                None => self.record_seg_pass(cb, job, &push, &body, area),
+            }
             self.record_copies_back(ctx, cb, job.color_back, job.depth_back, area);
         })?;
         self.read_back(
@@ -1785,45 +1829,41 @@ impl BodyRenderer {
 
     /// The camera pass: the rink (when drawn, not copied), the skater's
     /// shadow on the ice, then the skater; MSAA resolved at its end.
-    /// `shadowed`: the frame has a shadow map (never for masks).
+    /// `shadowed`: the frame has a shadow map.
+    #[allow(clippy::too_many_arguments)]
     unsafe fn record_camera_pass(
         &self,
         cb: vk::CommandBuffer,
         job: &FrameDraw,
+        lp: &LookPipelines,
         push: &BodyPush,
         body: &MeshDraw,
         shadowed: bool,
         area: vk::Rect2D,
     ) {
         let loaded = job.background.is_some();
-        let (color_att, depth_att) = self.camera_attachments(loaded, job.seg, job.depth_back);
+        let (color_att, depth_att) = self.camera_attachments(loaded, false, job.depth_back);
         self.begin_camera_pass(cb, &[color_att], &depth_att, area);
-        let p = &self.pipelines;
-        let reflect = !job.seg && job.look.features.contains(Features::REFLECTION);
+        let reflect = job.look.features.contains(Features::REFLECTION);
         if let Some(scene) = job.scene {
-            if job.seg {
-                self.use_pipeline(cb, &p.seg, push);
-                MeshDraw::scene(scene).record(&self.device, cb);
-            } else {
-                MeshDraw::scene(scene).record_by_part(self, cb, |c| &p.main[c], push);
-            }
+            MeshDraw::scene(scene).record_by_part(self, cb, |c| &lp.main[c], push);
             if reflect {
-                MeshDraw::scene(scene).record_by_part(self, cb, |c| &p.mirror[c], push);
+                MeshDraw::scene(scene).record_by_part(self, cb, |c| &lp.mirror[c], push);
             }
         }
         // The skater's shadow on the ice, then its reflection, before the
         // skater.
         if (job.scene.is_some() || loaded) && shadowed {
-            self.use_pipeline(cb, &self.pipelines.receiver, push);
+            self.use_pipeline(cb, &lp.receiver, push);
             self.device.cmd_draw(cb, 4, 1, 0, 0);
         }
         // A body with its own texture: its pipelines and its material.
-        let textured = match (&job.mesh.material, &p.textured) {
-            (Some(m), Some((tm, tr))) if !job.seg => {
+        let textured = match (&job.mesh.material, &lp.textured) {
+            (Some(m), Some((tm, tr))) => {
                 self.device.cmd_bind_descriptor_sets(
                     cb,
                     vk::PipelineBindPoint::GRAPHICS,
-                    p.layout.raw,
+                    self.pipelines.layout.raw,
                     1,
                     &[m.set.raw],
                     &[],
@@ -1833,14 +1873,29 @@ impl BodyRenderer {
             _ => None,
         };
         if (job.scene.is_some() || loaded) && reflect {
-            body.record_by_part(self, cb, |c| textured.map_or(&p.mirror[c], |t| t.1), push);
+            body.record_by_part(self, cb, |c| textured.map_or(&lp.mirror[c], |t| t.1), push);
         }
-        if job.seg {
-            self.use_pipeline(cb, &p.seg, push);
-            body.record(&self.device, cb);
-        } else {
-            body.record_by_part(self, cb, |c| textured.map_or(&p.main[c], |t| t.0), push);
+        body.record_by_part(self, cb, |c| textured.map_or(&lp.main[c], |t| t.0), push);
+        self.device.cmd_end_rendering(cb);
+    }
+
+    /// The masks' pass: the rink (when drawn) and the body with part labels
+    /// for colour, at one sample.
+    unsafe fn record_seg_pass(
+        &self,
+        cb: vk::CommandBuffer,
+        job: &FrameDraw,
+        push: &BodyPush,
+        body: &MeshDraw,
+        area: vk::Rect2D,
+    ) {
+        let (color_att, depth_att) = self.camera_attachments(job.background.is_some(), true, job.depth_back);
+        self.begin_camera_pass(cb, &[color_att], &depth_att, area);
+        self.use_pipeline(cb, &self.pipelines.seg, push);
+        if let Some(scene) = job.scene {
+            MeshDraw::scene(scene).record(&self.device, cb);
         }
+        body.record(&self.device, cb);
         self.device.cmd_end_rendering(cb);
     }
 
