@@ -1224,6 +1224,11 @@ fn the_skaters_rectangle_gives_the_whole_frames_bytes() {
     let subject = skinner.subject(&ctx, &params.betas).unwrap();
     let posed = skinner.pose(&ctx, &subject, &params, true).unwrap();
     let mesh = BodyMesh::new(&ctx, &m).unwrap();
+    // The rectangle and the receiver from the skinned vertices' extent (as
+    // odah render draws), the whole frame from the loose box: what the
+    // tighter bounds leave out must be what the frame does not change.
+    let fitted = shadow.map(|b| b.fitted(&posed.read_verts(&ctx, m.num_verts).unwrap()));
+    assert!(fitted != shadow);
     let (w, h) = (480u32, 270u32);
     let pelvis = at + DVec3::new(0.0, 0.9, 0.0);
     // A side camera 5 m away and a 120 mm one 15 m ahead (the skater, its
@@ -1247,12 +1252,12 @@ fn the_skaters_rectangle_gives_the_whole_frames_bytes() {
                 let bg = rect.background(&ctx, &scene, cam, look).unwrap();
                 let bg_whole = whole.background(&ctx, &scene, cam, look).unwrap();
                 let a = rect
-                    .render_on(&ctx, &bg, &mesh, &posed, 0, cam, look, shadow, true)
+                    .render_on(&ctx, &bg, &mesh, &posed, 0, cam, look, fitted, true)
                     .unwrap();
                 let b = whole
                     .render_on(&ctx, &bg_whole, &mesh, &posed, 0, cam, look, shadow, true)
                     .unwrap();
-                let (_, _, rw, rh) = rect.drawn_area(cam, shadow, look);
+                let (_, _, rw, rh) = rect.drawn_area(cam, fitted, look);
                 assert_eq!(whole.drawn_area(cam, shadow, look), (0, 0, w, h));
                 smaller += (rw * rh < w * h / 2) as usize;
                 let differ = a.0.chunks(4).zip(b.0.chunks(4)).filter(|(x, y)| x != y).count();
@@ -1283,7 +1288,7 @@ fn the_skaters_rectangle_gives_the_whole_frames_bytes() {
                 .map(|(b, c)| (odah::render::body_pass::Under::Background(b), c))
                 .collect();
             let rig = rect
-                .render_rig_frame(&ctx, &views, &mesh, &posed, 0, look, shadow, true)
+                .render_rig_frame(&ctx, &views, &mesh, &posed, 0, look, fitted, true)
                 .unwrap();
             assert!(rig == each, "msaa {msaa}: a shared shadow map changed a camera's frame");
             // One shader reading each fragment's part and the look at run
@@ -1295,7 +1300,7 @@ fn the_skaters_rectangle_gives_the_whole_frames_bytes() {
             for (cam, a) in cams.iter().zip(&each) {
                 let bg = one.background(&ctx, &scene, cam, look).unwrap();
                 let b = one
-                    .render_on(&ctx, &bg, &mesh, &posed, 0, cam, look, shadow, true)
+                    .render_on(&ctx, &bg, &mesh, &posed, 0, cam, look, fitted, true)
                     .unwrap();
                 let differ = a.0.chunks(4).zip(b.0.chunks(4)).filter(|(x, y)| x != y).count();
                 assert_eq!(differ, 0, "msaa {msaa}: specialised shading changed {differ} pixels");

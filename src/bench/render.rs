@@ -301,11 +301,15 @@ pub fn run(
     let renderer = BodyRenderer::new(&ctx, width, height, msaa)?;
     // Warm-up.
     let posed = skinner.pose(&ctx, &subj, &params, false)?;
-    // The skater's shadow box per frame, as `odah render` gives it.
+    // The skater's shadow box per frame, as `odah render` gives it: the
+    // markers' bounds with the rig's margin for the map, the skinned
+    // vertices' for what a frame redraws.
+    let verts = posed.read_verts(&ctx, body.num_verts)?;
     let boxes: Vec<Option<ShadowBox>> = (0..frames)
         .map(|f| {
             let all: Vec<glam::DVec3> = sk.markers[f].iter().chain(&sk.centres[f]).copied().collect();
             ShadowBox::around(&crate::render::camera_setups::bounds_corners(&all, cfg.margin_m))
+                .map(|b| b.fitted(&verts[f * body.num_verts * 3..(f + 1) * body.num_verts * 3]))
         })
         .collect();
     renderer.render_in(&ctx, Some(&scene), &mesh, &posed, 0, &cam, full, boxes[0])?;

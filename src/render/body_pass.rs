@@ -109,10 +109,14 @@ pub struct ShadowBox {
     /// Half size (m).
     pub half_size: f64,
     /// The skater's bounds it was made from (world, m): where its shadow
-    /// can come from and what a frame over a background must redraw.
+    /// can come from and, unless `body` is known, what a frame over a
+    /// background must redraw.
     pub lo: glam::DVec3,
     /// See `lo`.
     pub hi: glam::DVec3,
+    /// The skater's own surface's bounds (lo, hi) when known
+    /// ([`ShadowBox::fitted`]): what a frame redraws, its shadow's reach.
+    pub body: Option<(glam::DVec3, glam::DVec3)>,
 }
 
 impl ShadowBox {
@@ -127,7 +131,37 @@ impl ShadowBox {
             half_size: 0.5 * (hi - lo).length() + 0.05,
             lo,
             hi,
+            body: None,
         })
+    }
+
+    /// The box with the bounds of the skater's own surface (skinned
+    /// vertices, `[V*3]` world metres) as what a frame redraws: the
+    /// skater's rectangle and the pixels the shadow receiver shades shrink
+    /// from the markers' box with its margin to the body's extent, while
+    /// the shadow map's box and the receiver's geometry stay, so the bytes
+    /// are the same. No vertices: the box as it is.
+    pub fn fitted(self, verts: &[f32]) -> ShadowBox {
+        let (lo, hi) = verts.chunks_exact(3).fold(
+            (glam::DVec3::splat(f64::INFINITY), glam::DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| {
+                let p = glam::DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                (lo.min(p), hi.max(p))
+            },
+        );
+        if !(lo.is_finite() && hi.is_finite()) {
+            return self;
+        }
+        // f32 positions: a millimetre more than their rounding either way.
+        ShadowBox {
+            body: Some((lo - 1e-3, hi + 1e-3)),
+            ..self
+        }
+    }
+
+    /// What a frame redraws: the body's bounds, else the markers'.
+    fn drawn(&self) -> (glam::DVec3, glam::DVec3) {
+        self.body.unwrap_or((self.lo, self.hi))
     }
 
     /// The rectangle (x, z) on the ice where the shadow of the bounds can
@@ -135,9 +169,20 @@ impl ShadowBox {
     /// soft penumbra (a tenth of the box's size; glsl/body_common.glsl's
     /// LIGHT_TAN over the box's depth) and 5 cm.
     pub fn receiver(&self) -> (glam::DVec2, glam::DVec2) {
+        self.shadow_of(self.lo, self.hi)
+    }
+
+    /// [`ShadowBox::receiver`] for the body's own bounds when known: where
+    /// its shadow falls, inside the receiver.
+    pub fn reach(&self) -> (glam::DVec2, glam::DVec2) {
+        let (lo, hi) = self.drawn();
+        self.shadow_of(lo, hi)
+    }
+
+    fn shadow_of(&self, blo: glam::DVec3, bhi: glam::DVec3) -> (glam::DVec2, glam::DVec2) {
         let l = glam::DVec3::from(LIGHT_DIR.map(f64::from)).normalize();
         let (mut lo, mut hi) = (glam::DVec2::splat(f64::INFINITY), glam::DVec2::splat(f64::NEG_INFINITY));
-        for p in bounds_corners(&[self.lo, self.hi], 0.0) {
+        for p in bounds_corners(&[blo, bhi], 0.0) {
             let q = p - l * (p.y - RECEIVER_Y) / l.y.max(0.1);
             lo = lo.min(glam::DVec2::new(q.x, q.z));
             hi = hi.max(glam::DVec2::new(q.x, q.z));
@@ -145,6 +190,16 @@ impl ShadowBox {
         let grow = 0.1 * self.half_size + 0.05;
         (lo - grow, hi + grow)
     }
+}
+
+/// The corners of an (x, z) rectangle on the ice, where the receiver lies.
+fn ice_corners((lo, hi): (glam::DVec2, glam::DVec2)) -> [glam::DVec3; 4] {
+    [(lo.x, lo.y), (hi.x, lo.y), (lo.x, hi.y), (hi.x, hi.y)].map(|(x, z)| glam::DVec3::new(x, RECEIVER_Y, z))
+}
+
+/// Pixels in a rectangle.
+fn area_of(r: vk::Rect2D) -> f64 {
+    r.extent.width as f64 * r.extent.height as f64
 }
 
 /// Texels along each side of the shadow map by default
@@ -1213,35 +1268,61 @@ impl BodyRenderer {
     fn skater_area(&self, camera: &Camera, shadow: Option<ShadowBox>, look: Look) -> vk::Rect2D {
         let Some(b) = shadow else { return self.whole() };
         let mut pts = Vec::with_capacity(20);
-        for c in bounds_corners(&[b.lo, b.hi], 0.05) {
+        let (lo, hi) = b.drawn();
+        for c in bounds_corners(&[lo, hi], 0.05) {
             pts.push(c);
             if look.features.contains(Features::REFLECTION) {
                 pts.push(glam::DVec3::new(c.x, -c.y, c.z));
             }
         }
-        let (rlo, rhi) = b.receiver();
-        for (x, z) in [(rlo.x, rlo.y), (rhi.x, rlo.y), (rlo.x, rhi.y), (rhi.x, rhi.y)] {
-            pts.push(glam::DVec3::new(x, RECEIVER_Y, z));
+        pts.extend(ice_corners(b.reach()));
+        let whole = self.whole();
+        match self.screen_rect(camera, &pts) {
+            Some(r) if area_of(r) <= 0.6 * area_of(whole) => r,
+            _ => whole,
         }
+    }
+
+    /// The pixels the shadow receiver shades within `area`: where the
+    /// body's shadow can fall ([`ShadowBox::reach`]); the receiver's quad
+    /// itself stays the markers' box's, so each pixel it shades gets the
+    /// same interpolated point, and the same bytes, either way.
+    fn receiver_scissor(&self, camera: &Camera, b: &ShadowBox, area: vk::Rect2D) -> vk::Rect2D {
+        let Some(r) = self.screen_rect(camera, &ice_corners(b.reach())) else {
+            return area;
+        };
+        let x0 = r.offset.x.max(area.offset.x);
+        let y0 = r.offset.y.max(area.offset.y);
+        let x1 = (r.offset.x + r.extent.width as i32).min(area.offset.x + area.extent.width as i32);
+        let y1 = (r.offset.y + r.extent.height as i32).min(area.offset.y + area.extent.height as i32);
+        vk::Rect2D {
+            offset: vk::Offset2D { x: x0, y: y0 },
+            extent: vk::Extent2D {
+                width: (x1 - x0).max(0) as u32,
+                height: (y1 - y0).max(0) as u32,
+            },
+        }
+    }
+
+    /// The pixels around the projections of `pts`, grown by 2 pixels and
+    /// clamped to the image; none when a point is behind the camera or the
+    /// rectangle is empty.
+    fn screen_rect(&self, camera: &Camera, pts: &[glam::DVec3]) -> Option<vk::Rect2D> {
         let (mut lo, mut hi) = (glam::DVec2::splat(f64::INFINITY), glam::DVec2::splat(f64::NEG_INFINITY));
-        for p in pts {
-            match camera.project(p) {
-                Some((u, v, z)) if z > NEAR => {
-                    lo = lo.min(glam::DVec2::new(u, v));
-                    hi = hi.max(glam::DVec2::new(u, v));
-                }
-                _ => return self.whole(),
+        for &p in pts {
+            let (u, v, z) = camera.project(p)?;
+            if z <= NEAR {
+                return None;
             }
+            lo = lo.min(glam::DVec2::new(u, v));
+            hi = hi.max(glam::DVec2::new(u, v));
         }
         let (w, hgt) = (self.extent.width as f64, self.extent.height as f64);
         let x0 = (lo.x.floor() - 2.0).clamp(0.0, w);
         let y0 = (lo.y.floor() - 2.0).clamp(0.0, hgt);
         let x1 = (hi.x.ceil() + 2.0).clamp(0.0, w);
         let y1 = (hi.y.ceil() + 2.0).clamp(0.0, hgt);
-        if x1 <= x0 || y1 <= y0 || (x1 - x0) * (y1 - y0) > 0.6 * w * hgt {
-            return self.whole();
-        }
-        vk::Rect2D {
+        (x1 > x0 && y1 > y0).then_some(vk::Rect2D {
             offset: vk::Offset2D {
                 x: x0 as i32,
                 y: y0 as i32,
@@ -1250,7 +1331,7 @@ impl BodyRenderer {
                 width: (x1 - x0) as u32,
                 height: (y1 - y0) as u32,
             },
-        }
+        })
     }
 
     /// Renders frame `frame` of a posed batch (which must have normals) seen by
@@ -1853,9 +1934,14 @@ impl BodyRenderer {
         }
         // The skater's shadow on the ice, then its reflection, before the
         // skater.
-        if (job.scene.is_some() || loaded) && shadowed {
-            self.use_pipeline(cb, &lp.receiver, push);
-            self.device.cmd_draw(cb, 4, 1, 0, 0);
+        if let (true, Some(b)) = (job.scene.is_some() || loaded, job.shadow.filter(|_| shadowed)) {
+            let cut = self.receiver_scissor(job.camera, &b, area);
+            if cut.extent.width > 0 && cut.extent.height > 0 {
+                self.device.cmd_set_scissor(cb, 0, &[cut]);
+                self.use_pipeline(cb, &lp.receiver, push);
+                self.device.cmd_draw(cb, 4, 1, 0, 0);
+                self.device.cmd_set_scissor(cb, 0, &[area]);
+            }
         }
         // A body with its own texture: its pipelines and its material.
         let textured = match (&job.mesh.material, &lp.textured) {

@@ -273,13 +273,17 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                 let t0 = std::time::Instant::now();
                 let posed = skinner.pose(&ctx, &subj, &params, false)?;
                 report.render_seconds += t0.elapsed().as_secs_f64();
+                // The skinned vertices: the boxes, and each frame's extent
+                // (what a frame over the background redraws).
+                let t = std::time::Instant::now();
+                let verts = posed.read_verts(&ctx, body.num_verts)?;
+                let frame_verts = |f: usize| &verts[(f - c0) * body.num_verts * 3..(f - c0 + 1) * body.num_verts * 3];
+                report.render_seconds += t.elapsed().as_secs_f64();
                 if let Some(bb) = &mut boxes {
                     let t = std::time::Instant::now();
-                    let verts = posed.read_verts(&ctx, body.num_verts)?;
                     for f in c0..c1 {
-                        let v = &verts[(f - c0) * body.num_verts * 3..(f - c0 + 1) * body.num_verts * 3];
                         for ci in 0..rig.cameras.len() {
-                            bb.record(ci, f - a, rig.camera(ci, f), v);
+                            bb.record(ci, f - a, rig.camera(ci, f), frame_verts(f));
                         }
                     }
                     report.write_seconds += t.elapsed().as_secs_f64();
@@ -289,7 +293,15 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
                 for f in c0..c1 {
                     // Every camera of the rig at this frame, one shadow map.
                     let t1 = std::time::Instant::now();
-                    let shadow = ShadowBox::around(&tg.corners[f]);
+                    // A blurred frame's instants move the body beyond this
+                    // instant's extent: they keep the markers' box.
+                    let shadow = ShadowBox::around(&tg.corners[f]).map(|b| {
+                        if args.capture.blurs() {
+                            b
+                        } else {
+                            b.fitted(frame_verts(f))
+                        }
+                    });
                     let cams: Vec<_> = (0..rig.cameras.len()).map(|ci| rig.camera(ci, f)).collect();
                     let draw = |posed: &crate::body::lbs_gpu::PosedBatch, k: usize, cams: &[&Camera]| {
                         let views: Vec<_> = cams
