@@ -79,7 +79,16 @@ float lit(vec3 p_rel, float bias) {
     s.z = min(s.z, 1.0);
     vec2 texel = 1.0 / vec2(textureSize(sampler2DShadow(shadow_image, shadow_sampler), 0));
     float zr = s.z - bias;
-    if ((look_features() & SOFT_SHADOW) == 0u) {
+#ifdef MIRROR
+    // The reflection, a faint copy on the ice (Fresnel-weighted, a tenth to
+    // a third of the light), takes the 3×3 filter: the soft one's 32 taps
+    // per fragment are a lavapipe frame's largest single cost, and their
+    // penumbrae do not show through the reflectance.
+    bool soft = false;
+#else
+    bool soft = (look_features() & SOFT_SHADOW) != 0u;
+#endif
+    if (!soft) {
         float sum = 0.0;
         for (int dy = -1; dy <= 1; dy++) {
             for (int dx = -1; dx <= 1; dx++) {

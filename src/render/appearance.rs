@@ -134,7 +134,8 @@ impl Features {
     /// The skater's shadow softened as an extended light's is: sharp where
     /// the body nearly touches what it shades (the blades on the ice),
     /// wider with the distance to it (percentage-closer soft shadows, the
-    /// key light 3° in radius); without it, a 3×3 filtered edge.
+    /// key light 3° in radius); without it, a 3×3 filtered edge. The
+    /// skater's faint reflection in the ice keeps the 3×3 edge either way.
     pub const SOFT_SHADOW: Features = Features(64);
     /// Every feature: the default.
     pub const ALL: Features = Features(127);
