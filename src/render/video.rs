@@ -95,7 +95,10 @@ pub struct RenderReport {
     pub images: usize,
     /// Seconds spent skinning and rasterising with readback, and writing PNGs.
     pub render_seconds: f64,
-    /// Seconds spent encoding and writing PNGs.
+    /// Seconds the render waited on writing: handing frames to the
+    /// writers (and encoders) when their queues are full, and the files
+    /// still queued at the end (the rest of the writing overlaps the
+    /// render).
     pub write_seconds: f64,
 }
 
@@ -443,7 +446,10 @@ pub fn run(args: &RenderConfig) -> Result<RenderReport> {
         }
         done += 1;
     }
+    // The files still queued: writing the render no longer overlaps.
+    let t = std::time::Instant::now();
     writers.finish()?;
+    report.write_seconds += t.elapsed().as_secs_f64();
     if ctx.validation_errors() > 0 {
         return Err(Error::Gpu(format!(
             "the Vulkan validation layer reported {} errors while rendering",
