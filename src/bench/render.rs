@@ -39,6 +39,10 @@ pub struct RenderBench {
     pub background_readback_ms: f64,
     /// PNG encoding of a read-back frame, ms per frame.
     pub encode_ms: f64,
+    /// Frames rendered over the background and handed to the frame
+    /// writers, which encode and write each PNG beside the next frames'
+    /// render (what `odah render` does): ms per frame, end to end.
+    pub written_ms: f64,
     /// What each optional output and capture effect of `odah render` adds
     /// or costs per frame and camera, ms (median): the depth EXR and 16-bit
     /// PNG written, the part mask drawn at one sample and written, the
@@ -68,14 +72,16 @@ pub struct RenderBench {
     /// whole frame's, and whether the bytes agree.
     pub areas: Vec<Area>,
     /// Frames per second: raster only, with readback, over the reused
-    /// background with readback, and that with encoding (all with skinning).
-    pub fps: [f64; 4],
+    /// background with readback, that with encoding after each frame, and
+    /// written beside the render (all with skinning).
+    pub fps: [f64; 5],
     /// The Blender baseline, when installed (else why not).
     pub blender: String,
     /// Blender's seconds per frame (after its first frame), per engine:
     /// (engine, samples, seconds), measured in this run.
     pub blender_seconds: Vec<(String, u32, f64)>,
-    /// odah's frames/s with encoding over Blender's, per engine.
+    /// odah's frames/s written (beside the render) over Blender's, per
+    /// engine.
     pub speedup: Vec<(String, f64)>,
 }
 
@@ -239,6 +245,37 @@ fn output_rows(
         .collect())
 }
 
+/// [`RenderBench::written_ms`]: every frame over the background, its PNG
+/// written to a scratch folder (removed afterwards) by the writer pool.
+#[allow(clippy::too_many_arguments)]
+fn written(
+    ctx: &Context,
+    renderer: &BodyRenderer,
+    bg: &crate::render::body_pass::Background,
+    mesh: &BodyMesh,
+    posed: &crate::body::lbs_gpu::PosedBatch,
+    cam: &crate::render::Camera,
+    look: Look,
+    boxes: &[Option<ShadowBox>],
+) -> Result<f64> {
+    let dir = std::env::temp_dir().join(format!("odah-bench-written-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).map_err(|e| crate::Error::io(&dir, e))?;
+    let run = || -> Result<f64> {
+        let writers = crate::render::writer::Writers::for_this_machine()?;
+        let t = Instant::now();
+        for (f, &shadow) in boxes.iter().enumerate() {
+            let (rgba, _) = renderer.render_on(ctx, bg, mesh, posed, f, cam, look, shadow, false)?;
+            let (path, w, h) = (dir.join(format!("{f:05}.png")), cam.width, cam.height);
+            writers.submit(move || crate::render::still::write_png(&path, w, h, &rgba))?;
+        }
+        writers.finish()?;
+        Ok(t.elapsed().as_secs_f64() * 1e3 / boxes.len() as f64)
+    };
+    let ms = run();
+    std::fs::remove_dir_all(&dir).ok();
+    ms
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -366,6 +403,7 @@ pub fn run(
     }
     let (raster_ms, raster_readback_ms, encode_ms) = (median(raster), median(readback), median(encode));
     let background_readback_ms = median(over_bg);
+    let written_ms = written(&ctx, &renderer, &bg, &mesh, &posed, &cam, full, &boxes)?;
     let outputs_ms = output_rows(
         &ctx,
         &renderer,
@@ -457,7 +495,7 @@ pub fn run(
             });
         }
     }
-    let fps_encoded = 1e3 / (skin_ms + background_readback_ms + encode_ms);
+    let fps_written = 1e3 / (skin_ms + written_ms);
     let (blender, blender_seconds) = match which("blender") {
         Some(p) => match blender_baseline(&body, &params, &cam, blender_frames) {
             Ok(v) => (
@@ -473,7 +511,7 @@ pub fn run(
     };
     let speedup = blender_seconds
         .iter()
-        .map(|(e, s, secs)| (format!("{e} {s}"), fps_encoded * secs))
+        .map(|(e, s, secs)| (format!("{e} {s}"), fps_written * secs))
         .collect();
     Ok(RenderBench {
         device: ctx.device_name(),
@@ -487,6 +525,7 @@ pub fn run(
         raster_readback_ms,
         background_readback_ms,
         encode_ms,
+        written_ms,
         outputs_ms,
         look_ms,
         background_ms,
@@ -498,6 +537,7 @@ pub fn run(
             1e3 / (skin_ms + raster_readback_ms),
             1e3 / (skin_ms + background_readback_ms),
             1e3 / (skin_ms + background_readback_ms + encode_ms),
+            fps_written,
         ],
         blender,
         blender_seconds,
@@ -683,6 +723,7 @@ impl RenderBench {
              raster + readback         {:8.2} ms   → {:6.1} frames/s\n\
              rink reused + readback    {:8.2} ms   → {:6.1} frames/s\n\
              + PNG encoding            {:8.2} ms   → {:6.1} frames/s\n\
+             written beside the render {:8.2} ms   → {:6.1} frames/s (PNGs encoded by the frame writers, end to end)\n\
              the look, rink reused + readback:\n{}\
              each optional output, per frame and camera:\n{}\
              once per camera: the rink {:.1} ms, with the hall {:.1} ms\n\
@@ -705,6 +746,8 @@ impl RenderBench {
             self.fps[2],
             self.encode_ms,
             self.fps[3],
+            self.written_ms,
+            self.fps[4],
             self.look_ms
                 .iter()
                 .map(|(n, ms)| format!("  {n:<22}  {ms:8.2} ms\n"))
@@ -745,7 +788,7 @@ impl RenderBench {
                 .iter()
                 .zip(&self.speedup)
                 .map(|((e, smp, secs), (_, x))| format!(
-                    "  {e:<10} {smp:>2} samples {secs:8.2} s/frame → odah (with encoding) {x:.0}× faster\n"
+                    "  {e:<10} {smp:>2} samples {secs:8.2} s/frame → odah (frames written) {x:.0}× faster\n"
                 ))
                 .collect::<String>()
         )
