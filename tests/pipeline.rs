@@ -874,6 +874,7 @@ fn dry_run_costs_the_outputs_the_effects_and_the_cameras() {
     let r = blurred / plain;
     assert!((9.0..10.0).contains(&r), "blur: {blurred} s against {plain} s");
     assert!(flow > 1.5 * plain, "flow: {flow} s against {plain} s");
-    assert!(tracking > 5.0 * plain, "tracking: {tracking} s against {plain} s");
+    // Tracking frames draw the rink and hall in every frame (3× here).
+    assert!(tracking > 2.0 * plain, "tracking: {tracking} s against {plain} s");
     let _ = std::fs::remove_dir_all(&root);
 }

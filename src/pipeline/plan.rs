@@ -141,17 +141,18 @@ const IMAGES_PER_TRIAL_FRAME: [f64; 4] = [1.76, 2.56, 1.36, 0.92];
 
 /// Measured on the 2-core machine with lavapipe: 1920×1080 frames rendered
 /// in the default look and written (`odah render --setup 2 --outputs png`
-/// of the demo's subject P1: 3,440 images in 333 s of rendering and
-/// writing, the hall drawn once per camera, each frame in the skater's
-/// rectangle).
-const IMAGES_PER_SECOND_1080P: f64 = 10.3;
+/// of the demo's subject P1: 3,440 images in 223.7 s of rendering and
+/// writing, the hall drawn once per camera, each frame in the body's own
+/// rectangle, the files written beside the render). The full study's first
+/// render job (`--outputs mp4`, one trial) ran at 15.3.
+const IMAGES_PER_SECOND_1080P: f64 = 15.4;
 
 /// The same with tracking cameras, whose rink and hall are drawn again for
 /// every frame (`odah render --setup 2 --tracking --outputs png` of the
-/// demo's trial T01_normal_one_arm: 896 images in 669 s of rendering and
-/// 8 s of writing). A tracking rig sees the skater for the whole trial:
+/// demo's trial T01_normal_one_arm: 896 images in 177.4 s of rendering and
+/// 0.3 s of writing). A tracking rig sees the skater for the whole trial:
 /// every trial frame is an image of every camera.
-const TRACKING_IMAGES_PER_SECOND_1080P: f64 = 1.32;
+const TRACKING_IMAGES_PER_SECOND_1080P: f64 = 5.04;
 
 fn list_trcs(dir: &Path, static_trc: &Path) -> Result<Vec<PathBuf>> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
