@@ -1305,6 +1305,18 @@ fn the_skaters_rectangle_gives_the_whole_frames_bytes() {
                 let differ = a.0.chunks(4).zip(b.0.chunks(4)).filter(|(x, y)| x != y).count();
                 assert_eq!(differ, 0, "msaa {msaa}: specialised shading changed {differ} pixels");
             }
+            // Timing each part of a frame changes nothing drawn.
+            let timed = BodyRenderer::new(&ctx, w, h, msaa)
+                .unwrap()
+                .with_part_times(&ctx)
+                .unwrap();
+            let t = timed
+                .render_on(&ctx, &bgs[0], &mesh, &posed, 0, &cams[0], look, fitted, true)
+                .unwrap();
+            assert!(t == each[0], "msaa {msaa}: timing the parts changed the frame");
+            let parts = timed.part_times();
+            assert_eq!(parts.len(), if ctx.timestamps { 5 } else { 1 }, "{parts:?}");
+            assert!(parts.iter().all(|(_, ms)| ms.is_finite() && *ms >= 0.0), "{parts:?}");
         }
     }
     assert!(

@@ -43,6 +43,11 @@ pub struct RenderBench {
     /// writers, which encode and write each PNG beside the next frames'
     /// render (what `odah render` does): ms per frame, end to end.
     pub written_ms: f64,
+    /// The parts of a frame over the background, ms (median per part):
+    /// timestamps around the shadow map, the attachments copied in, the
+    /// camera pass (shading and MSAA resolve), the copies back; the host's
+    /// read-back and composite on the CPU clock.
+    pub parts_ms: Vec<(String, f64)>,
     /// What each optional output and capture effect of `odah render` adds
     /// or costs per frame and camera, ms (median): the depth EXR and 16-bit
     /// PNG written, the part mask drawn at one sample and written, the
@@ -364,6 +369,8 @@ pub fn run(
         features: Features::PLAIN,
         ..full
     };
+    // The plain look's pipelines are built on its first draw: not timed.
+    renderer.background(&ctx, &rink_scene, &cam, plain)?;
     let t = Instant::now();
     renderer.background(&ctx, &rink_scene, &cam, plain)?;
     let bg_rink_ms = t.elapsed().as_secs_f64() * 1e3;
@@ -404,6 +411,21 @@ pub fn run(
     let (raster_ms, raster_readback_ms, encode_ms) = (median(raster), median(readback), median(encode));
     let background_readback_ms = median(over_bg);
     let written_ms = written(&ctx, &renderer, &bg, &mesh, &posed, &cam, full, &boxes)?;
+    let parts_ms = {
+        let timed = BodyRenderer::new(&ctx, width, height, msaa)?.with_part_times(&ctx)?;
+        let bg = timed.background(&ctx, &scene, &cam, full)?;
+        let mut each: Vec<(String, Vec<f64>)> = Vec::new();
+        for (f, &shadow) in boxes.iter().enumerate() {
+            timed.render_on(&ctx, &bg, &mesh, &posed, f, &cam, full, shadow, false)?;
+            for (i, (name, ms)) in timed.part_times().into_iter().enumerate() {
+                match each.get_mut(i) {
+                    Some(e) => e.1.push(ms),
+                    None => each.push((name, vec![ms])),
+                }
+            }
+        }
+        each.into_iter().map(|(n, v)| (n, median(v))).collect()
+    };
     let outputs_ms = output_rows(
         &ctx,
         &renderer,
@@ -526,6 +548,7 @@ pub fn run(
         background_readback_ms,
         encode_ms,
         written_ms,
+        parts_ms,
         outputs_ms,
         look_ms,
         background_ms,
@@ -724,6 +747,7 @@ impl RenderBench {
              rink reused + readback    {:8.2} ms   → {:6.1} frames/s\n\
              + PNG encoding            {:8.2} ms   → {:6.1} frames/s\n\
              written beside the render {:8.2} ms   → {:6.1} frames/s (PNGs encoded by the frame writers, end to end)\n\
+             the parts of a frame over the background (timestamps; the host's share on the CPU clock):\n{}\
              the look, rink reused + readback:\n{}\
              each optional output, per frame and camera:\n{}\
              once per camera: the rink {:.1} ms, with the hall {:.1} ms\n\
@@ -748,6 +772,10 @@ impl RenderBench {
             self.fps[3],
             self.written_ms,
             self.fps[4],
+            self.parts_ms
+                .iter()
+                .map(|(n, ms)| format!("  {n:<32}  {ms:8.2} ms\n"))
+                .collect::<String>(),
             self.look_ms
                 .iter()
                 .map(|(n, ms)| format!("  {n:<22}  {ms:8.2} ms\n"))

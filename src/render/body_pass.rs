@@ -10,7 +10,7 @@ use crate::body::lbs_gpu::PosedBatch;
 use crate::body::BodyModel;
 use crate::gpu::{
     Blend, Buffer, Context, DepthTest, Descriptor, DescriptorSet, GraphicsDesc, GraphicsPipeline, Image,
-    PipelineLayout, Sampler, SetLayout,
+    PipelineLayout, Sampler, SetLayout, Timer,
 };
 use crate::{Error, Result};
 use ash::vk;
@@ -569,8 +569,14 @@ pub struct BodyRenderer {
     /// Shade each part and look with pipelines specialised for them (else
     /// one that reads both per fragment).
     specialized: bool,
+    /// Timestamps around each part of a frame, and the last frame's times
+    /// ([`BodyRenderer::with_part_times`]).
+    parts: Option<Mutex<PartTimes>>,
     device: ash::Device,
 }
+
+/// A frame's timestamps and the last frame's parts, ms.
+type PartTimes = (Timer, Vec<(String, f64)>);
 
 /// What a rig's frame is drawn over.
 #[derive(Clone, Copy)]
@@ -1213,6 +1219,7 @@ impl BodyRenderer {
             samples,
             full_frame: false,
             specialized: true,
+            parts: None,
             device: ctx.device.clone(),
         })
     }
@@ -1233,6 +1240,26 @@ impl BodyRenderer {
     pub fn with_specialized_shaders(mut self, on: bool) -> BodyRenderer {
         self.specialized = on;
         self
+    }
+
+    /// Time each part of every frame drawn (timestamp queries; the host's
+    /// share on the CPU clock), for benchmarks: [`BodyRenderer::part_times`].
+    /// A device without timestamps times the host's share only.
+    pub fn with_part_times(mut self, ctx: &Context) -> Result<BodyRenderer> {
+        self.parts = Some(Mutex::new((Timer::new(ctx, 8)?, Vec::new())));
+        Ok(self)
+    }
+
+    /// The last frame's parts and their milliseconds, in order: the shadow
+    /// map, the attachments made fresh or copied in from the background,
+    /// the camera pass (rink when drawn, shadow receiver, reflection,
+    /// body, MSAA resolve), the copies back, and the host's share (read
+    /// back and composited into the background's copy).
+    pub fn part_times(&self) -> Vec<(String, f64)> {
+        self.parts
+            .as_ref()
+            .and_then(|p| p.lock().ok().map(|p| p.1.clone()))
+            .unwrap_or_default()
     }
 
     /// The pipelines for `look`.
@@ -1624,24 +1651,50 @@ impl BodyRenderer {
         };
         // Masks draw with the seg pipeline alone.
         let lp = (!job.seg).then(|| self.look_pipelines(ctx, job.look)).transpose()?;
+        let mut parts = match &self.parts {
+            Some(p) => Some(
+                p.lock()
+                    .map_err(|_| Error::Gpu("a thread panicked while timing the body pass".into()))?,
+            ),
+            None => None,
+        };
         ctx.submit_and_wait(|cb| unsafe {
+            if let Some(p) = parts.as_mut() {
+                p.0.begin(cb);
+            }
+            let mut mark = |label: &str| {
+                if let Some(p) = parts.as_mut() {
+                    p.0.mark(cb, label);
+                }
+            };
             if let (Some(b), false) = (shadow, job.shadow_ready) {
                 self.record_shadow_map(ctx, cb, &BodyPush::light_view(&b, job.look), &body);
             }
+            mark("shadow map");
             self.record_fresh_targets(ctx, cb, job.background, job.depth_back, area);
+            mark("targets fresh or copied in");
             match &lp {
                 Some(lp) => self.record_camera_pass(cb, job, lp, &push, &body, shadow.is_some(), area),
                 None => self.record_seg_pass(cb, job, &push, &body, area),
             }
+            mark("camera pass (shading, resolve)");
             self.record_copies_back(ctx, cb, job.color_back, job.depth_back, area);
+            mark("copies back");
         })?;
-        self.read_back(
+        let t = std::time::Instant::now();
+        let frame = self.read_back(
             ctx,
             job.background.filter(|_| area != self.whole()),
             job.color_back,
             job.depth_back,
             area,
-        )
+        )?;
+        if let Some(p) = parts.as_mut() {
+            let mut times = p.0.results()?;
+            times.push(("host read-back and composite".into(), t.elapsed().as_secs_f64() * 1e3));
+            p.1 = times;
+        }
+        Ok(frame)
     }
 
     /// The frame's colour and depth from the host buffers: the whole image,
