@@ -224,6 +224,7 @@ fn run(cli: Cli) -> odah::Result<()> {
 }
 
 fn main() -> ExitCode {
+    keep_freed_memory();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -232,3 +233,22 @@ fn main() -> ExitCode {
         }
     }
 }
+
+/// A render allocates and frees several 8 MB buffers a frame (a 1080p
+/// frame's colour and depth, composited into copies of the background's);
+/// glibc returns blocks that large to the kernel when freed, so every frame
+/// paid for fresh pages (3.5 ms to copy a depth image into a fresh vector
+/// against 0.5 ms into reused memory). Kept in the heap, the next frame
+/// reuses them.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn keep_freed_memory() {
+    // SAFETY: mallopt only tunes glibc's allocator; called before any
+    // other thread exists.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 256 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn keep_freed_memory() {}
