@@ -141,11 +141,10 @@ const IMAGES_PER_TRIAL_FRAME: [f64; 4] = [1.76, 2.56, 1.36, 0.92];
 
 /// Measured on the 2-core machine with lavapipe: 1920×1080 frames rendered
 /// in the default look and written (`odah render --setup 2 --outputs png`
-/// of the demo's subject P1: 3,440 images in 223.7 s of rendering and
+/// of the demo's subject P1: 3,440 images in 179.0 s of rendering and
 /// writing, the hall drawn once per camera, each frame in the body's own
-/// rectangle, the files written beside the render). The full study's first
-/// render job (`--outputs mp4`, one trial) ran at 15.3.
-const IMAGES_PER_SECOND_1080P: f64 = 15.4;
+/// rectangle, the files written beside the render).
+const IMAGES_PER_SECOND_1080P: f64 = 19.2;
 
 /// The same with tracking cameras, whose rink and hall are drawn again for
 /// every frame (`odah render --setup 2 --tracking --outputs png` of the
