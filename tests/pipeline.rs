@@ -870,9 +870,10 @@ fn dry_run_costs_the_outputs_the_effects_and_the_cameras() {
     let blurred = render_seconds("outputs = [\"png\"]\n\n[stage3.capture]\nshutter_s = 0.004\n");
     let flow = render_seconds("outputs = [\"png\", \"flow\"]\n");
     let tracking = render_seconds("outputs = [\"png\"]\n\n[cameras.tracking]\n");
-    // Nine draws, and the linear-light average and encoding on top.
+    // Nine draws, and the linear-light average and encoding on top (about
+    // one draw's time at this machine's rate).
     let r = blurred / plain;
-    assert!((9.0..10.0).contains(&r), "blur: {blurred} s against {plain} s");
+    assert!((9.0..11.0).contains(&r), "blur: {blurred} s against {plain} s");
     assert!(flow > 1.5 * plain, "flow: {flow} s against {plain} s");
     // Tracking frames draw the rink and hall in every frame (3× here).
     assert!(tracking > 2.0 * plain, "tracking: {tracking} s against {plain} s");
