@@ -125,6 +125,38 @@ impl Image {
         }
     }
 
+    /// Makes the image a colour attachment whose old content is discarded,
+    /// ready to be drawn into.
+    pub fn fresh_color_attachment(&self, ctx: &Context, cb: vk::CommandBuffer) {
+        use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+        self.transition(
+            ctx,
+            cb,
+            L::UNDEFINED,
+            L::COLOR_ATTACHMENT_OPTIMAL,
+            S::TOP_OF_PIPE,
+            A::empty(),
+            S::COLOR_ATTACHMENT_OUTPUT,
+            A::COLOR_ATTACHMENT_WRITE,
+        );
+    }
+
+    /// Makes the image a depth attachment whose old content is discarded,
+    /// ready for the depth tests and as a pass's depth resolve target.
+    pub fn fresh_depth_attachment(&self, ctx: &Context, cb: vk::CommandBuffer) {
+        use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+        self.transition(
+            ctx,
+            cb,
+            L::UNDEFINED,
+            L::DEPTH_ATTACHMENT_OPTIMAL,
+            S::TOP_OF_PIPE,
+            A::empty(),
+            S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS | S::COLOR_ATTACHMENT_OUTPUT,
+            A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ | A::COLOR_ATTACHMENT_WRITE,
+        );
+    }
+
     /// Records a layout transition with the given access/stage scopes.
     #[allow(clippy::too_many_arguments)]
     pub fn transition(

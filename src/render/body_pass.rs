@@ -1447,26 +1447,8 @@ impl BodyRenderer {
         let d = &self.device;
         ctx.submit_and_wait(|cb| unsafe {
             use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
-            color.transition(
-                ctx,
-                cb,
-                L::UNDEFINED,
-                L::COLOR_ATTACHMENT_OPTIMAL,
-                S::TOP_OF_PIPE,
-                A::empty(),
-                S::COLOR_ATTACHMENT_OUTPUT,
-                A::COLOR_ATTACHMENT_WRITE,
-            );
-            depth.transition(
-                ctx,
-                cb,
-                L::UNDEFINED,
-                L::DEPTH_ATTACHMENT_OPTIMAL,
-                S::TOP_OF_PIPE,
-                A::empty(),
-                S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
-                A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
-            );
+            color.fresh_color_attachment(ctx, cb);
+            depth.fresh_depth_attachment(ctx, cb);
             let color_atts = [color_attachment(color.view, false, CLEAR)];
             self.begin_camera_pass(
                 cb,
@@ -1776,30 +1758,8 @@ impl BodyRenderer {
     ) {
         use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
         let t = &self.targets;
-        let fresh_color = |img: &Image| {
-            img.transition(
-                ctx,
-                cb,
-                L::UNDEFINED,
-                L::COLOR_ATTACHMENT_OPTIMAL,
-                S::TOP_OF_PIPE,
-                A::empty(),
-                S::COLOR_ATTACHMENT_OUTPUT,
-                A::COLOR_ATTACHMENT_WRITE,
-            );
-        };
-        let fresh_depth = |img: &Image| {
-            img.transition(
-                ctx,
-                cb,
-                L::UNDEFINED,
-                L::DEPTH_ATTACHMENT_OPTIMAL,
-                S::TOP_OF_PIPE,
-                A::empty(),
-                S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS | S::COLOR_ATTACHMENT_OUTPUT,
-                A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ | A::COLOR_ATTACHMENT_WRITE,
-            );
-        };
+        let fresh_color = |img: &Image| img.fresh_color_attachment(ctx, cb);
+        let fresh_depth = |img: &Image| img.fresh_depth_attachment(ctx, cb);
         match bg {
             Some(b) => self.record_copy_in(
                 ctx,

@@ -209,27 +209,9 @@ impl FlowRenderer {
                     })
             };
             for img in [&self.depth0, &self.depth1] {
-                img.transition(
-                    ctx,
-                    cb,
-                    L::UNDEFINED,
-                    L::DEPTH_ATTACHMENT_OPTIMAL,
-                    S::TOP_OF_PIPE,
-                    A::empty(),
-                    S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
-                    A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_READ,
-                );
+                img.fresh_depth_attachment(ctx, cb);
             }
-            self.color.transition(
-                ctx,
-                cb,
-                L::UNDEFINED,
-                L::COLOR_ATTACHMENT_OPTIMAL,
-                S::TOP_OF_PIPE,
-                A::empty(),
-                S::COLOR_ATTACHMENT_OUTPUT,
-                A::COLOR_ATTACHMENT_WRITE,
-            );
+            self.color.fresh_color_attachment(ctx, cb);
             let draw = |pipeline: &GraphicsPipeline, two: bool| {
                 d.cmd_bind_pipeline(cb, vk::PipelineBindPoint::GRAPHICS, pipeline.raw);
                 d.cmd_push_constants(
