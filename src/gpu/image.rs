@@ -157,6 +157,35 @@ impl Image {
         );
     }
 
+    /// After a pass drew into the image (colour or depth attachment, or
+    /// a depth resolve target), makes it the source of copies.
+    pub fn drawn_to_transfer_src(&self, ctx: &Context, cb: vk::CommandBuffer) {
+        use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+        let (from, stage, access) = if is_depth(self.format) {
+            (
+                L::DEPTH_ATTACHMENT_OPTIMAL,
+                S::LATE_FRAGMENT_TESTS | S::COLOR_ATTACHMENT_OUTPUT,
+                A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_WRITE,
+            )
+        } else {
+            (
+                L::COLOR_ATTACHMENT_OPTIMAL,
+                S::COLOR_ATTACHMENT_OUTPUT,
+                A::COLOR_ATTACHMENT_WRITE,
+            )
+        };
+        self.transition(
+            ctx,
+            cb,
+            from,
+            L::TRANSFER_SRC_OPTIMAL,
+            stage,
+            access,
+            S::TRANSFER,
+            A::TRANSFER_READ,
+        );
+    }
+
     /// Records a layout transition with the given access/stage scopes.
     #[allow(clippy::too_many_arguments)]
     pub fn transition(

@@ -1446,7 +1446,6 @@ impl BodyRenderer {
         let lp = self.look_pipelines(ctx, look)?;
         let d = &self.device;
         ctx.submit_and_wait(|cb| unsafe {
-            use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
             color.fresh_color_attachment(ctx, cb);
             depth.fresh_depth_attachment(ctx, cb);
             let color_atts = [color_attachment(color.view, false, CLEAR)];
@@ -1461,26 +1460,8 @@ impl BodyRenderer {
                 MeshDraw::scene(scene).record_by_part(self, cb, |c| &lp.mirror[c], &push);
             }
             d.cmd_end_rendering(cb);
-            color.transition(
-                ctx,
-                cb,
-                L::COLOR_ATTACHMENT_OPTIMAL,
-                L::TRANSFER_SRC_OPTIMAL,
-                S::COLOR_ATTACHMENT_OUTPUT,
-                A::COLOR_ATTACHMENT_WRITE,
-                S::TRANSFER,
-                A::TRANSFER_READ,
-            );
-            depth.transition(
-                ctx,
-                cb,
-                L::DEPTH_ATTACHMENT_OPTIMAL,
-                L::TRANSFER_SRC_OPTIMAL,
-                S::LATE_FRAGMENT_TESTS,
-                A::DEPTH_STENCIL_ATTACHMENT_WRITE,
-                S::TRANSFER,
-                A::TRANSFER_READ,
-            );
+            color.drawn_to_transfer_src(ctx, cb);
+            depth.drawn_to_transfer_src(ctx, cb);
         })?;
         let mut bg = Background {
             color,
@@ -2007,35 +1988,17 @@ impl BodyRenderer {
         depth_back: bool,
         area: vk::Rect2D,
     ) {
-        use vk::{AccessFlags as A, ImageLayout as L, PipelineStageFlags as S};
+        use vk::{AccessFlags as A, PipelineStageFlags as S};
         let t = &self.targets;
         if depth_back {
             let src = t.depth_resolve.as_ref().unwrap_or(&t.depth);
-            src.transition(
-                ctx,
-                cb,
-                L::DEPTH_ATTACHMENT_OPTIMAL,
-                L::TRANSFER_SRC_OPTIMAL,
-                S::LATE_FRAGMENT_TESTS | S::COLOR_ATTACHMENT_OUTPUT,
-                A::DEPTH_STENCIL_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_WRITE,
-                S::TRANSFER,
-                A::TRANSFER_READ,
-            );
+            src.drawn_to_transfer_src(ctx, cb);
             src.copy_rect_to_buffer(ctx, cb, &t.depth_readback, area);
         }
         if !color_back {
             return;
         }
-        t.color.transition(
-            ctx,
-            cb,
-            L::COLOR_ATTACHMENT_OPTIMAL,
-            L::TRANSFER_SRC_OPTIMAL,
-            S::COLOR_ATTACHMENT_OUTPUT,
-            A::COLOR_ATTACHMENT_WRITE,
-            S::TRANSFER,
-            A::TRANSFER_READ,
-        );
+        t.color.drawn_to_transfer_src(ctx, cb);
         t.color.copy_rect_to_buffer(ctx, cb, &t.readback, area);
         let mb = [vk::MemoryBarrier::default()
             .src_access_mask(A::TRANSFER_WRITE)

@@ -269,27 +269,9 @@ impl FlowRenderer {
             d.cmd_begin_rendering(cb, &info);
             draw(&self.flow, true);
             d.cmd_end_rendering(cb);
-            self.color.transition(
-                ctx,
-                cb,
-                L::COLOR_ATTACHMENT_OPTIMAL,
-                L::TRANSFER_SRC_OPTIMAL,
-                S::COLOR_ATTACHMENT_OUTPUT,
-                A::COLOR_ATTACHMENT_WRITE,
-                S::TRANSFER,
-                A::TRANSFER_READ,
-            );
+            self.color.drawn_to_transfer_src(ctx, cb);
             self.color.copy_to_buffer(ctx, cb, &self.color_back);
-            self.depth1.transition(
-                ctx,
-                cb,
-                L::DEPTH_ATTACHMENT_OPTIMAL,
-                L::TRANSFER_SRC_OPTIMAL,
-                S::LATE_FRAGMENT_TESTS,
-                A::DEPTH_STENCIL_ATTACHMENT_WRITE,
-                S::TRANSFER,
-                A::TRANSFER_READ,
-            );
+            self.depth1.drawn_to_transfer_src(ctx, cb);
             self.depth1.copy_to_buffer(ctx, cb, &self.depth_back);
             let mb = [vk::MemoryBarrier::default()
                 .src_access_mask(A::TRANSFER_WRITE)
